@@ -1,0 +1,133 @@
+"""Ingest throughput: :func:`pipeline.ingest.read_trial` against mcap's generic decoders.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_ingest.py [raw/2026-12-12] [--repeats 3]
+
+Reads every ``*.mcap`` of the day folder. If the folder does not exist, a synthetic day
+of similar size is written to a temporary folder first (9 trials, 15 DAQ channels at
+1 kHz plus controller and table topics, 35-60 s each, protobuf blocks of 100 samples;
+``--encoding json`` for JSON blocks).
+
+Throughput is MB/s of sample payload (8 bytes per sample, every sample-block message
+of every file), median of ``--repeats`` runs of the whole day. The baseline decodes
+every message with ``mcap.reader.make_reader(...).iter_decoded_messages()`` and
+``mcap_protobuf.decoder.DecoderFactory`` (plus ``json.loads`` for JSON channels) into
+Python lists per topic, which is what a straightforward reader would do. Target: the
+project's ingest >= 100 MB/s on protobuf blocks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from mcap.decoder import DecoderFactory as McapDecoderFactory  # noqa: E402
+from mcap.reader import make_reader  # noqa: E402
+from mcap.records import Schema  # noqa: E402
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory  # noqa: E402
+
+from pipeline.ingest import read_trial  # noqa: E402
+
+
+class _JsonDecoderFactory(McapDecoderFactory):
+    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Callable[[bytes], Any] | None:
+        return json.loads if message_encoding == "json" else None
+
+
+def baseline_read(path: Path) -> int:
+    """Decode every message with mcap's generic decoders into lists; returns #samples."""
+    values: dict[str, list[float]] = {}
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[ProtobufDecoderFactory(), _JsonDecoderFactory()])
+        for _schema, channel, _message, msg in reader.iter_decoded_messages():
+            if channel.topic == "/events":
+                continue
+            v = msg["values"] if isinstance(msg, dict) else msg.values
+            values.setdefault(channel.topic, []).extend(v)
+    return sum(len(v) for v in values.values())
+
+
+def project_read(path: Path) -> int:
+    trial = read_trial(path)
+    return sum(int(ch.t_s.size) for ch in trial.channels.values())
+
+
+def synthetic_day(folder: Path, encoding: str) -> None:
+    from tests.rawfactory import write_synthetic_trial
+
+    durations = [35.0, 60.0, 45.0, 50.0, 40.0, 55.0, 38.0, 58.0, 47.0]
+    laws = ["none", "none", "lqr", "bang_bang", "modified_bang_bang", "modified_bang_bang",
+            "modified_bang_bang", "lqr", "none"]  # fmt: skip
+    for k, (dur, law) in enumerate(zip(durations, laws, strict=True), start=1):
+        write_synthetic_trial(
+            folder / f"{k:02d}-synthetic-{law}.mcap", duration_s=dur, control_law=law,
+            trial_id=f"synthetic/{k:02d}", sequence=k, encoding=encoding, seed=k,
+        )  # fmt: skip
+
+
+def timed(fn: Callable[[Path], int], files: list[Path], repeats: int) -> tuple[float, int]:
+    times = []
+    n = 0
+    for _ in range(repeats):
+        t = time.perf_counter()
+        n = sum(fn(p) for p in files)
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), n
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("day", nargs="?", default="raw/2026-12-12")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--encoding", choices=["protobuf", "json"], default="protobuf")
+    args = ap.parse_args(argv)
+
+    day = Path(args.day)
+    tmp: tempfile.TemporaryDirectory[str] | None = None
+    if not day.is_dir():
+        tmp = tempfile.TemporaryDirectory(prefix="bench-ingest-")
+        day = Path(tmp.name)
+        t = time.perf_counter()
+        synthetic_day(day, args.encoding)
+        print(f"{args.day} not found: wrote a synthetic day ({args.encoding}) to {day} "
+              f"in {time.perf_counter() - t:.1f} s")  # fmt: skip
+    try:
+        files = sorted(day.glob("*.mcap"))
+        if not files:
+            print(f"no .mcap files in {day}", file=sys.stderr)
+            return 2
+        size_mb = sum(p.stat().st_size for p in files) / 1e6
+        project_read(files[0])  # warm imports
+        t_base, n_base = timed(baseline_read, files, args.repeats)
+        t_proj, n_proj = timed(project_read, files, args.repeats)
+        payload_mb = n_base * 8 / 1e6
+        print(f"{len(files)} files, {size_mb:.1f} MB on disk, {n_base} samples "
+              f"= {payload_mb:.1f} MB of sample payload (project ingest placed {n_proj})")  # fmt: skip
+        print(f"baseline (mcap iter_decoded_messages + protobuf/json decoders -> lists): "
+              f"{t_base:.3f} s  {payload_mb / t_base:8.1f} MB/s")  # fmt: skip
+        print(f"project  (pipeline.ingest.read_trial, full Trial):                  "
+              f"{t_proj:.3f} s  {payload_mb / t_proj:8.1f} MB/s")  # fmt: skip
+        print(f"ratio project/baseline: {t_base / t_proj:.1f}x   (median of {args.repeats} runs)")
+        target = 100.0
+        ok = payload_mb / t_proj >= target
+        print(f"target >= {target:.0f} MB/s: {'met' if ok else 'NOT met'}")
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,386 @@
+"""The data objects passed between the pipeline's stages.
+
+Every object here is a frozen dataclass; stages return new objects and never mutate
+their inputs. Units are SI inside the code and are part of every field name
+(``_m``, ``_m_s``, ``_m_s2``, ``_N``, ``_kg``, ``_s``, ``_hz``). Arrays are NumPy
+``float64`` unless a field says otherwise.
+
+Data flow (see ``docs/architecture.md``)::
+
+    raw/<day>/*.mcap --ingest--> Trial --reconstruct--> Kinematics
+        --identify--> IdentifiedModel --resimulate--> SimulationResult
+        --compare--> pandas tables --report--> reports/<day>/
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Standard gravity, m/s^2 (the paper's unit "g").
+G_M_S2 = 9.80665
+
+#: Conversions from the raw format's engineering units to SI.
+UNIT_TO_SI: Mapping[str, float] = {
+    "cm": 0.01,
+    "mm": 0.001,
+    "m": 1.0,
+    "g": G_M_S2,
+    "m/s^2": 1.0,
+    "m/s2": 1.0,
+    "cm/s": 0.01,
+    "m/s": 1.0,
+    "kN": 1000.0,
+    "N": 1.0,
+}
+
+
+@dataclass(frozen=True)
+class ProcessingStep:
+    """A structured provenance record: one processing step that succeeded."""
+
+    name: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------- ingest
+
+
+@dataclass(frozen=True)
+class QualityFlag:
+    """One data-quality problem, where it is, and how big.
+
+    ``kind`` is one of: ``lost_blocks``, ``clipped``, ``nonfinite``, ``cut_off``,
+    ``aborted``, ``missing_channel``, ``missing_metadata``, ``bad_metadata``,
+    ``duplicate_trial_id``, ``short_pre_start``, ``decode_error``,
+    ``duplicate_blocks`` (a seq received twice), ``timing`` (blocks off their topic's
+    sample grid), ``no_start_event`` (time zero taken from the first DAQ sample).
+    ``str(flag)`` is the short form written to ``summary.json``, for example
+    ``"lost_blocks /daq/floor2_vel at 4.0-4.3 s"``.
+    """
+
+    kind: str
+    topic: str | None = None
+    t_start_s: float | None = None
+    t_end_s: float | None = None
+    count: int = 0
+    detail: str = ""
+
+    def __str__(self) -> str:
+        parts = [self.kind]
+        if self.topic:
+            parts.append(self.topic)
+        if self.t_start_s is not None and self.t_end_s is not None:
+            parts.append(f"at {self.t_start_s:.1f}-{self.t_end_s:.1f} s")
+        if self.count:
+            parts.append(f"({self.count} samples)")
+        if self.detail:
+            parts.append(f"- {self.detail}")
+        return " ".join(parts)
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """Channel metadata of one topic, parsed from its MCAP channel metadata.
+
+    Fields that a topic does not carry (controller and table topics carry only
+    ``unit`` and ``sample_rate_hz``) are ``None``.
+    """
+
+    topic: str
+    unit: str
+    sample_rate_hz: float
+    quantity: str | None = None  # displacement | acceleration | velocity | force | command
+    location: str | None = None  # base | floor1..floorN | actuator | tendon1..tendonK
+    frame: str | None = None  # absolute | relative
+    sensitivity: float | None = None  # engineering units per volt
+    offset_v: float | None = None
+    range_v: float | None = None  # full scale is +-range_v
+    lowpass_hz: float | None = None  # analog anti-alias Butterworth ahead of the ADC
+    lowpass_order: int | None = None
+    direction: float | None = None  # tendon load cells: +1 or -1
+    extra: Mapping[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One sampled signal at its own sample instants.
+
+    ``t_s`` is on the trial time base (seconds, zero at the ``start`` event, lab
+    clock); ``values_si`` is in SI units (m, m/s, m/s^2, N); ``valid`` is ``False``
+    where a sample was lost, clipped or not finite (``values_si`` is NaN there for
+    lost and non-finite samples, and holds the clipped value for clipped ones).
+    """
+
+    info: ChannelInfo
+    t_s: np.ndarray
+    values_si: np.ndarray
+    valid: np.ndarray  # bool
+
+    @property
+    def topic(self) -> str:
+        return self.info.topic
+
+
+@dataclass(frozen=True)
+class Event:
+    t_s: float
+    event: str  # start | stop | abort | marker
+    text: str
+
+
+@dataclass(frozen=True)
+class TrialMeta:
+    """The ``trial`` metadata record. Free text (``name``, ``operator``, ``notes``,
+    ``excitation``) is untrusted: escape it in HTML and never use it as a path."""
+
+    format_version: str
+    trial_id: str
+    sequence: int
+    name: str
+    started_at: str
+    kind: str  # identification | earthquake | actuator_identification
+    excitation: str
+    excitation_scale: float
+    control_law: str  # none | lqr | bang_bang | modified_bang_bang
+    excitation_source: str = ""
+    operator: str = ""
+    notes: str = ""
+    extra: Mapping[str, str] = field(default_factory=dict)  # unknown keys, kept as read
+
+
+@dataclass(frozen=True)
+class ControllerMeta:
+    """The ``controller`` metadata record, in SI (``u_max_N``)."""
+
+    law: str
+    sample_rate_hz: float
+    delay_samples: int
+    u_max_N: float
+    gain_K: np.ndarray | None = None  # LQR: u = -K z, z = [x (m); x' (m/s)] relative
+    switching_row: np.ndarray | None = None  # bang-bang laws: v = b z
+    order: int | None = None  # modified bang-bang
+    alpha: float | None = None  # modified bang-bang, units of v
+    Q: np.ndarray | None = None
+    R: np.ndarray | None = None
+    extra: Mapping[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RigMeta:
+    """The ``rig`` metadata record (nominal values, SI)."""
+
+    n_stories: int
+    floor_masses_kg: tuple[float, ...]
+    n_tendons: int
+    tendon_angle_deg: float
+    tendon_stiffness_N_per_m: float  # each tendon, nominal
+    control_floor: int  # 1-based
+    extra: Mapping[str, str] = field(default_factory=dict)  # unknown keys, kept as read
+
+    @property
+    def tendon_horizontal_stiffness_N_per_m(self) -> float:
+        """Nominal k_h = n k_c cos^2(theta)."""
+        c = np.cos(np.deg2rad(self.tendon_angle_deg))
+        return float(self.n_tendons * self.tendon_stiffness_N_per_m * c * c)
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One trial as ingested: engineering units (SI), one time base, quality flags.
+
+    ``t_s`` is the DAQ time base (seconds, zero at the ``start`` event; samples
+    before the start event have negative times and are the quiet data used for
+    offsets and noise). ``daq`` maps a DAQ channel name (``floor1_disp``, ...) to its
+    SI values on ``t_s`` (NaN where not valid). ``controller_force_cmd_N`` and
+    ``table_drive_m_s2`` are the controller's and the table controller's signals
+    brought onto ``t_s`` (zero-order hold for the controller's held output, linear
+    interpolation for the table drive); NaN where the source had no sample.
+    ``channels`` keeps every topic at its own sample instants.
+    """
+
+    path: Path
+    stem: str
+    file_sha256: str
+    meta: TrialMeta
+    rig: RigMeta
+    controller: ControllerMeta | None
+    status: str  # completed | aborted | cut_off
+    end_reason: str
+    start_time_ns: int  # lab clock of trial time zero
+    t_s: np.ndarray
+    daq: Mapping[str, np.ndarray]
+    channels: Mapping[str, Channel]
+    controller_force_cmd_N: np.ndarray | None
+    controller_switching: np.ndarray | None
+    table_drive_m_s2: np.ndarray | None
+    events: tuple[Event, ...]
+    flags: tuple[QualityFlag, ...]
+    steps: tuple[ProcessingStep, ...] = ()
+
+    @property
+    def daq_rate_hz(self) -> float:
+        return float(1.0 / np.median(np.diff(self.t_s)))
+
+    def info(self, name: str) -> ChannelInfo:
+        """Channel metadata of DAQ channel ``name`` (``floor1_disp``)."""
+        return self.channels[f"/daq/{name}"].info
+
+
+# ----------------------------------------------------------------------- reconstruct
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Reconstructed relative kinematics of one trial on its DAQ time base.
+
+    Arrays are ``(n_samples, n_stories)`` except ``t_s``, ``control_force_N`` and
+    ``base_acc_m_s2`` (``(n_samples,)``). ``rel_vel_m_s`` is the best estimate
+    (Kalman RTS smoothed); every velocity estimate is kept in
+    ``velocity_estimates_m_s`` under ``kalman_smoothed``, ``kalman_filtered``,
+    ``chain_causal``, ``chain_zero_phase`` and ``analog``.
+    """
+
+    stem: str
+    t_s: np.ndarray
+    rel_disp_m: np.ndarray
+    rel_vel_m_s: np.ndarray
+    abs_acc_m_s2: np.ndarray
+    control_force_N: np.ndarray
+    base_acc_m_s2: np.ndarray
+    velocity_estimates_m_s: Mapping[str, np.ndarray]
+    actuator_disp_m: np.ndarray | None = None
+    steps: tuple[ProcessingStep, ...] = ()
+
+    @property
+    def n_stories(self) -> int:
+        return int(self.rel_disp_m.shape[1])
+
+
+# -------------------------------------------------------------------------- identify
+
+
+@dataclass(frozen=True)
+class ActuatorModel:
+    """Actuator path: x_a = gain * exp(-s delay) / (1 + s / (2 pi bandwidth)) x_cmd."""
+
+    bandwidth_hz: float
+    delay_s: float
+    gain: float = 1.0
+    bandwidth_hz_stderr: float | None = None
+    delay_s_stderr: float | None = None
+    gain_stderr: float | None = None
+
+
+@dataclass(frozen=True)
+class IdentifiedModel:
+    """The rig as identified from the day's runs.
+
+    ``story_stiffness_N_per_m`` is the frame alone; ``tendon_horizontal_stiffness_N_per_m``
+    is n k_c cos^2(theta); ``frequencies_hz``, ``damping_ratios`` and
+    ``mode_shapes`` are of the structure as tested (tendons attached, actuator
+    locked). ``damping_C`` is the identified damping matrix (N s/m).
+    ``stderr`` holds standard errors keyed like the fields.
+    """
+
+    masses_kg: np.ndarray
+    story_stiffness_N_per_m: np.ndarray
+    tendon_horizontal_stiffness_N_per_m: float
+    damping_C: np.ndarray
+    frequencies_hz: np.ndarray
+    damping_ratios: np.ndarray
+    mode_shapes: np.ndarray  # columns, normalised to 1 at the top floor
+    actuator: ActuatorModel
+    control_floor: int = 1
+    stderr: Mapping[str, Any] = field(default_factory=dict)
+    source_trials: tuple[str, ...] = ()
+    steps: tuple[ProcessingStep, ...] = ()
+
+
+# ------------------------------------------------------------------------ resimulate
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A closed-loop simulation on a time base (same shapes as :class:`Kinematics`)."""
+
+    t_s: np.ndarray
+    rel_disp_m: np.ndarray
+    rel_vel_m_s: np.ndarray
+    abs_acc_m_s2: np.ndarray
+    control_force_N: np.ndarray
+    force_cmd_N: np.ndarray | None = None
+    stem: str = ""
+    feedback: str = "ideal"  # ideal | sensor_model
+    steps: tuple[ProcessingStep, ...] = ()
+
+
+@dataclass(frozen=True)
+class TrialOutcome:
+    """What the pipeline made of one raw file: processed, or failed with a reason."""
+
+    stem: str
+    file: str
+    trial_id: str
+    kind: str
+    law: str
+    status: str  # processed | failed
+    flags: tuple[str, ...] = ()
+    error: str = ""
+
+
+# --------------------------------------------------------------------- compare/report
+
+
+@dataclass(frozen=True)
+class FrequencyResponse:
+    """A measured frequency response (identification runs), with the model's beside it.
+
+    ``measured`` and ``model`` are complex ``(n_freq, n_outputs)``; ``coherence`` real.
+    """
+
+    label: str
+    f_hz: np.ndarray
+    measured: np.ndarray
+    input_name: str
+    output_names: tuple[str, ...]
+    model: np.ndarray | None = None
+    coherence: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """Everything the pipeline made of one trial, for comparison and reporting.
+
+    For a failed trial only ``outcome`` (with its ``error``) and whatever metadata
+    could be read are set.
+    """
+
+    outcome: TrialOutcome
+    meta: TrialMeta | None = None
+    controller: ControllerMeta | None = None
+    kinematics: Kinematics | None = None
+    simulation: SimulationResult | None = None
+    frf: tuple[FrequencyResponse, ...] = ()
+    flags: tuple[QualityFlag, ...] = ()
+
+
+@dataclass(frozen=True)
+class DayReportInput:
+    """What the report stage needs for one processed day.
+
+    ``validation`` and ``provenance`` are JSON-ready dicts (``validation`` empty where
+    the day has no truth). ``settings`` holds report-relevant settings such as
+    ``feedback`` ("ideal" or "sensor_model") and ``rerun_exaggeration``.
+    """
+
+    day: str
+    trials: tuple[TrialResult, ...]
+    model: IdentifiedModel | None
+    validation: Mapping[str, Any] = field(default_factory=dict)
+    provenance: Mapping[str, Any] = field(default_factory=dict)
+    settings: Mapping[str, Any] = field(default_factory=dict)

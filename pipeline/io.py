@@ -1,0 +1,284 @@
+"""File helpers shared by the stages: hashing, atomic writes, safe paths, JSON.
+
+Every writer here is atomic: the data goes to a temporary file in the target's own
+folder, is flushed and ``fsync``-ed, and replaces the target with :func:`os.replace`,
+so a reader never sees a half-written file and a crash leaves either the old file or
+the new one (plus, at worst, a stray ``.<name>.*.tmp`` file). Parent folders are
+created as needed.
+
+:func:`safe_join` and :func:`safe_stem` keep untrusted text (trial metadata, record
+names) from ever becoming a path outside the output folder.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import json
+import logging
+import math
+import os
+import re
+import tempfile
+from collections.abc import Iterator, Mapping
+from functools import cache
+from pathlib import Path, PurePath
+from typing import Any
+
+import numpy as np
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "atomic_write_bytes",
+    "atomic_write_json",
+    "atomic_write_parquet",
+    "atomic_write_text",
+    "safe_join",
+    "safe_stem",
+    "sha256_bytes",
+    "sha256_file",
+    "to_jsonable",
+]
+
+_CHUNK_BYTES = 1 << 20
+
+# --------------------------------------------------------------------------- hashing
+
+
+def sha256_bytes(data: bytes | bytearray | memoryview) -> str:
+    """Hex SHA-256 digest of ``data``."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def sha256_file(path: str | os.PathLike[str]) -> str:
+    """Hex SHA-256 digest of the file at ``path``, read in 1 MiB chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(_CHUNK_BYTES):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+# --------------------------------------------------------------------- atomic writes
+
+
+@cache
+def _default_mode() -> int:
+    """File mode for new files: 0o666 minus the process umask (read once)."""
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Flush a folder's entry table (POSIX); a no-op where folders cannot be opened."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - Windows
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover - some filesystems refuse
+        pass
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def _atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success fsync it and replace ``path``.
+
+    On any exception the temporary file is removed and the target is untouched.
+    """
+    target = Path(path)
+    if target.name in ("", ".", ".."):
+        raise ValueError(f"cannot write to {target}: not a file name")
+    folder = target.parent
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    replaced = False
+    try:
+        yield tmp
+        mode = target.stat().st_mode & 0o777 if target.exists() else _default_mode()
+        os.chmod(tmp, mode)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+        replaced = True
+    finally:
+        if not replaced:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+    _fsync_dir(folder)
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes | bytearray | memoryview) -> None:
+    """Write ``data`` to ``path`` atomically (see the module docstring)."""
+    with _atomic_target(path) as tmp, open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str, *, encoding: str = "utf-8") -> None:
+    """Write ``text`` to ``path`` atomically, encoded with ``encoding``.
+
+    Line endings are written as given (no newline translation).
+    """
+    atomic_write_bytes(path, text.encode(encoding))
+
+
+def atomic_write_parquet(path: str | os.PathLike[str], df: Any, **kwargs: Any) -> None:
+    """Write a pandas DataFrame to a Parquet file atomically (pyarrow engine).
+
+    Parameters
+    ----------
+    path : path-like
+        Target file.
+    df : pandas.DataFrame
+        The table.
+    **kwargs
+        Passed to :meth:`pandas.DataFrame.to_parquet` (``index``, ``compression``...).
+    """
+    import pandas as pd
+
+    if not isinstance(df, pd.DataFrame):
+        raise TypeError(f"df must be a pandas DataFrame, got {type(df).__name__}")
+    with _atomic_target(path) as tmp:
+        df.to_parquet(tmp, engine="pyarrow", **kwargs)
+
+
+# ---------------------------------------------------------------------------- JSON
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Convert ``obj`` to plain JSON types, recursively.
+
+    Non-finite floats become ``None`` (JSON ``null``); NumPy scalars become Python
+    scalars and arrays become nested lists; tuples become lists; paths become strings;
+    dataclass instances become dicts of their fields. Mapping keys that are not
+    strings (ints, floats, bools, ``None``, NumPy scalars) become strings as
+    :mod:`json` would write them.
+
+    Raises
+    ------
+    TypeError
+        For an object of another type, naming the type and where it is.
+    """
+    return _to_jsonable(obj, "$")
+
+
+def _to_jsonable(obj: Any, where: str) -> Any:
+    if obj is None or isinstance(obj, bool | str):
+        return obj
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.ndarray):
+        if obj.dtype.kind not in "biuf":
+            raise TypeError(f"{where}: cannot write a numpy array of dtype {obj.dtype} as JSON")
+        return _to_jsonable(obj.tolist(), where)
+    if isinstance(obj, Mapping):
+        out: dict[str, Any] = {}
+        for k, v in obj.items():
+            key = _json_key(k, where)
+            if key in out:
+                raise TypeError(f"{where}: two keys map to the JSON key {key!r}")
+            out[key] = _to_jsonable(v, f"{where}.{key}")
+        return out
+    if isinstance(obj, list | tuple):
+        return [_to_jsonable(v, f"{where}[{i}]") for i, v in enumerate(obj)]
+    if isinstance(obj, PurePath):
+        return str(obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return _to_jsonable(
+            {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)},
+            where,
+        )
+    raise TypeError(f"{where}: cannot write an object of type {type(obj).__name__} as JSON")
+
+
+def _json_key(k: Any, where: str) -> str:
+    if isinstance(k, str):
+        return k
+    if k is None or isinstance(k, bool | np.bool_ | int | np.integer | float | np.floating):
+        scalar = _to_jsonable(k, where)
+        if scalar is None and k is not None:  # a non-finite float key
+            return str(float(k))  # "nan", "inf", "-inf"
+        return json.dumps(scalar)  # as json writes keys: "1", "1.5", "true", "null"
+    raise TypeError(f"{where}: cannot use a key of type {type(k).__name__} in JSON")
+
+
+def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> None:
+    """Write ``obj`` as JSON to ``path`` atomically.
+
+    Keys sorted, indent 2, UTF-8, a final newline; converted by :func:`to_jsonable`
+    first, so NaN and infinities are written as ``null`` and NumPy types are accepted.
+    """
+    text = json.dumps(to_jsonable(obj), sort_keys=True, indent=2, allow_nan=False)
+    atomic_write_text(path, text + "\n")
+
+
+# ---------------------------------------------------------------------------- paths
+
+
+def safe_join(root: str | os.PathLike[str], *parts: str | os.PathLike[str]) -> Path:
+    """Join ``parts`` under ``root`` and refuse any result outside ``root``.
+
+    Parameters
+    ----------
+    root : path-like
+        The folder that must contain the result.
+    *parts : str or path-like
+        Relative path components (untrusted).
+
+    Returns
+    -------
+    pathlib.Path
+        The joined path, resolved (symlinks followed, ``..`` removed).
+
+    Raises
+    ------
+    ValueError
+        If a part is absolute or holds a NUL character, or if the resolved result is
+        not ``root`` or inside it (``..``, or a symlink pointing out).
+    """
+    root_resolved = Path(root).resolve()
+    for part in parts:
+        s = os.fspath(part)
+        if "\x00" in s:
+            raise ValueError(f"path part {s!r} contains a NUL character")
+        if PurePath(s).is_absolute() or s.startswith(("/", "\\")):
+            raise ValueError(f"path part {s!r} is absolute; only relative parts may be joined")
+    candidate = root_resolved.joinpath(*(os.fspath(p) for p in parts)).resolve()
+    if not candidate.is_relative_to(root_resolved):
+        raise ValueError(f"path {'/'.join(os.fspath(p) for p in parts)!r} escapes {root_resolved}")
+    return candidate
+
+
+_UNSAFE_CHARS = re.compile(r"[^A-Za-z0-9._-]")
+_MAX_STEM_CHARS = 200
+
+
+def safe_stem(name: str) -> str:
+    """Reduce ``name`` to a safe file-name stem.
+
+    Keeps only the ASCII characters ``A-Z a-z 0-9 . _ -``, drops leading dots (no
+    hidden files, no ``.`` or ``..``) and truncates to 200 characters.
+
+    Raises
+    ------
+    ValueError
+        If nothing is left.
+    """
+    stem = _UNSAFE_CHARS.sub("", str(name)).lstrip(".")[:_MAX_STEM_CHARS]
+    if not stem:
+        raise ValueError(f"name {name!r} has no safe characters for a file name")
+    return stem

@@ -1,0 +1,207 @@
+r"""Control design at equal peak control force (the paper's comparison).
+
+The paper compares laws "under the same maximum control force": LQR's weight R is
+tuned until its peak force under a design record equals the target; the bang-bang laws
+get ``u_max`` = target. For the modified law, ``alpha`` must satisfy Eq. 17,
+:math:`\alpha \ge \max|v| / \sqrt 2`, where ``v`` is the switching function *of the
+controlled run*; it is not known before the run, so the design solves the fixed point
+:math:`\alpha = \max_t |v(t; \alpha)| / \sqrt 2` (the smallest admissible alpha, the
+strongest law that keeps :math:`|y| \le 1`) by bracketing and Brent's method on the
+design record.
+
+The weighting used by default is the energy weight :math:`Q = \mathrm{diag}(K, M)`
+(strain plus kinetic energy, twice over), as in the independent check of DESIGN.md.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize as opt
+
+from pipeline.physics.control import (
+    BangBang,
+    ControlLaw,
+    LinearFeedback,
+    ModifiedBangBang,
+    NoControl,
+    design_lqr,
+    design_lyapunov,
+)
+from pipeline.physics.ground_motion import GroundMotion
+from pipeline.physics.simulate import ActuatorDynamics, DigitalController, simulate
+from pipeline.physics.structure import StructuralModel
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "DesignCase",
+    "LawSpec",
+    "design_alpha",
+    "design_equal_peak",
+    "energy_Q",
+    "peak_force_N",
+    "tune_lqr",
+]
+
+
+def energy_Q(model: StructuralModel) -> np.ndarray:
+    """The energy weight ``Q = blockdiag(K, M)``."""
+    n = model.n
+    Q = np.zeros((2 * n, 2 * n))
+    Q[:n, :n] = model.K
+    Q[n:, n:] = model.M
+    return Q
+
+
+@dataclass(frozen=True)
+class DesignCase:
+    """What a design is tuned on: model, record, controller timing, actuator."""
+
+    model: StructuralModel
+    ground: GroundMotion
+    controller: DigitalController = field(default_factory=DigitalController)
+    actuator: ActuatorDynamics = field(default_factory=ActuatorDynamics)
+    duration_s: float | None = None
+
+    def run(self, law: ControlLaw):  # -> SimulationResult
+        return simulate(
+            self.model, law, self.ground, controller=self.controller,
+            actuator=self.actuator, duration_s=self.duration_s,
+        )
+
+
+def peak_force_N(case: DesignCase, law: ControlLaw) -> float:
+    """Peak applied control force of ``law`` on the design case."""
+    return float(np.max(np.abs(case.run(law).control_force_N)))
+
+
+def _solve_monotone(
+    f: Callable[[float], float], x0: float, step: float, *, what: str, max_expand: int = 60
+) -> float:
+    """Root of ``f`` in log space, expanding a bracket from ``x0`` by ``step``."""
+    a, fa = x0, f(x0)
+    b, fb = a, fa
+    for _ in range(max_expand):
+        b = a + (step if fa > 0 else -step)
+        fb = f(b)
+        if np.sign(fb) != np.sign(fa):
+            break
+        a, fa = b, fb
+    else:
+        raise ValueError(f"could not bracket the {what}")
+    return float(opt.brentq(f, min(a, b), max(a, b), xtol=1e-10, rtol=1e-10))
+
+
+def tune_lqr(
+    case: DesignCase,
+    Q: np.ndarray,
+    target_peak_N: float,
+    *,
+    u_max_N: float = math.inf,
+    rtol: float = 1e-4,
+) -> LinearFeedback:
+    """LQR whose peak force on the design case equals ``target_peak_N``.
+
+    R is found by Brent's method on ``log10 R`` (peak force falls as R grows).
+    ``u_max_N`` is the actuator limit recorded with the law (not reached at the
+    design point).
+    """
+    if not target_peak_N > 0:
+        raise ValueError(f"target_peak_N must be > 0, got {target_peak_N}")
+    ss = case.model.state_space()
+
+    def law_for(log_r: float) -> LinearFeedback:
+        d = design_lqr(ss.A, ss.B, Q, 10.0**log_r)
+        return LinearFeedback(K=d.K, u_max_N=u_max_N, Q=Q, R=10.0**log_r)
+
+    def g(log_r: float) -> float:
+        return math.log(peak_force_N(case, law_for(log_r)) / target_peak_N)
+
+    # initial guess from the scale of the problem: K ~ sqrt(q / R)
+    x0 = math.log10(float(np.trace(Q[: case.model.n, : case.model.n])) * 1e-4 / target_peak_N**2)
+    log_r = _solve_monotone(g, x0, 1.0, what="LQR weight R for the target peak force")
+    law = law_for(log_r)
+    got = peak_force_N(case, law)
+    if abs(got / target_peak_N - 1) > rtol * 10:
+        raise RuntimeError(f"LQR tuning missed the target: {got:.6g} N vs {target_peak_N:.6g} N")
+    log.debug("LQR tuned: R = %.4g, peak force %.6g N", 10**log_r, got)
+    return law
+
+
+def design_alpha(
+    case: DesignCase, b: np.ndarray, u_max_N: float, order: int, *,
+    y3_coefficient: float = 1.0 / 16.0,
+) -> float:
+    """Solve ``alpha = max|v(alpha)| / sqrt 2`` (Eq. 17 with equality) on the case."""
+    z_unc = case.run(NoControl())
+    v_unc = float(np.max(np.abs(np.hstack([z_unc.rel_disp_m, z_unc.rel_vel_m_s]) @ b)))
+    if not v_unc > 0:
+        raise ValueError("the design record does not excite the switching function v")
+
+    def g(log_a: float) -> float:
+        law = ModifiedBangBang(b=b, u_max_N=u_max_N, alpha=10.0**log_a, order=order,
+                               y3_coefficient=y3_coefficient)
+        r = case.run(law)
+        v = np.hstack([r.rel_disp_m, r.rel_vel_m_s]) @ b
+        return math.log(float(np.max(np.abs(v))) / math.sqrt(2) / 10.0**log_a)
+
+    x0 = math.log10(v_unc / math.sqrt(2))
+    return 10.0 ** _solve_monotone(g, x0, 0.3, what="modified bang-bang alpha (Eq. 17)")
+
+
+@dataclass(frozen=True)
+class LawSpec:
+    """A law to design: ``kind`` none | lqr | bang_bang | modified_bang_bang."""
+
+    kind: str
+    order: int | None = None
+
+    @property
+    def label(self) -> str:
+        return f"{self.kind}{self.order}" if self.order else self.kind
+
+
+def design_equal_peak(
+    case: DesignCase,
+    target_peak_N: float,
+    specs: list[LawSpec],
+    *,
+    Q: np.ndarray | None = None,
+    y3_coefficient: float = 1.0 / 16.0,
+) -> dict[str, ControlLaw]:
+    """Design every law in ``specs`` at the same peak control force.
+
+    Returns laws keyed by :attr:`LawSpec.label` (``none``, ``lqr``, ``bang_bang``,
+    ``modified_bang_bang3``...).
+    """
+    Qm = energy_Q(case.model) if Q is None else np.asarray(Q, float)
+    ss = case.model.state_space()
+    out: dict[str, ControlLaw] = {}
+    b: np.ndarray | None = None
+    for spec in specs:
+        if spec.kind == "none":
+            out[spec.label] = NoControl()
+        elif spec.kind == "lqr":
+            out[spec.label] = tune_lqr(case, Qm, target_peak_N)
+        elif spec.kind in ("bang_bang", "modified_bang_bang"):
+            if b is None:
+                b = design_lyapunov(ss.A, Qm) @ ss.B
+            if spec.kind == "bang_bang":
+                out[spec.label] = BangBang(b=b, u_max_N=target_peak_N, Q=Qm)
+            else:
+                if spec.order is None:
+                    raise ValueError("modified_bang_bang needs an order")
+                alpha = design_alpha(case, b, target_peak_N, spec.order,
+                                     y3_coefficient=y3_coefficient)
+                out[spec.label] = ModifiedBangBang(
+                    b=b, u_max_N=target_peak_N, alpha=alpha, order=spec.order,
+                    y3_coefficient=y3_coefficient, Q=Qm,
+                )
+        else:
+            raise ValueError(f"unknown law kind {spec.kind!r}")
+    return out

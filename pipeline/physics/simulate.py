@@ -1,0 +1,485 @@
+r"""Closed-loop simulation of a structure under a digital controller.
+
+The plant is a linear continuous system, augmented with whatever the loop contains
+(the structure's state ``z = [x; x']``, a first-order actuator, analog filters):
+
+.. math::
+
+    \dot s = A s + b_c\, c(t) + e\, \ddot x_g(t), \qquad y = C_{fb}\, s
+
+The controller samples ``y`` (plus optional measurement noise and quantization) at
+``rate_hz``, evaluates its law ``u = f(y)``, saturates it at ``u_max``, forms the
+actuator command ``c = c_u u + c_y \cdot y`` (``c = u`` for a force actuator;
+``c = x_c + u / k_h`` for the tendon rig), and outputs it ``delay_samples`` controller
+samples later through a zero-order hold; a pure actuator delay follows (rounded to the
+simulation step). The plant is discretised exactly at the simulation step
+``h = 1 / (rate_hz * substeps)``: zero-order hold for the command (exact: it is
+piecewise constant), first-order hold for the ground acceleration (exact for a record
+that is piecewise linear between its samples, the usual assumption for
+strong-motion records).
+
+The per-step loop is compiled with numba; it costs well under a microsecond a step for
+the 3-story rig (``benchmarks/bench_simulate.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+import scipy.linalg as sla
+import scipy.signal as sig
+
+from pipeline.data import SimulationResult
+from pipeline.physics.control import ControlLaw, KernelParams
+from pipeline.physics.ground_motion import GroundMotion
+from pipeline.physics.structure import StructuralModel
+
+__all__ = [
+    "ActuatorDynamics",
+    "DigitalController",
+    "LoopPlant",
+    "LoopResult",
+    "direct_force_plant",
+    "discretize_foh",
+    "ground_on_grid",
+    "simulate",
+    "simulate_loop",
+    "tendon_plant",
+    "with_analog_velocity",
+]
+
+
+@dataclass(frozen=True)
+class DigitalController:
+    """Controller timing: sample rate, computation delay, plant steps per sample."""
+
+    rate_hz: float = 500.0
+    delay_samples: int = 1
+    substeps: int = 1
+
+    def __post_init__(self) -> None:
+        if not (self.rate_hz > 0 and math.isfinite(self.rate_hz)):
+            raise ValueError(f"controller rate_hz must be > 0, got {self.rate_hz}")
+        if self.delay_samples < 0:
+            raise ValueError(f"controller delay_samples must be >= 0, got {self.delay_samples}")
+        if self.substeps < 1:
+            raise ValueError(f"controller substeps must be >= 1, got {self.substeps}")
+
+    @property
+    def sim_dt_s(self) -> float:
+        return 1.0 / (self.rate_hz * self.substeps)
+
+
+@dataclass(frozen=True)
+class ActuatorDynamics:
+    """Actuator: ``gain * exp(-s delay_s) / (1 + s / (2 pi bandwidth_hz))``.
+
+    ``bandwidth_hz=None`` is an ideal (infinitely fast) actuator; the delay is then
+    still applied.
+    """
+
+    bandwidth_hz: float | None = None
+    delay_s: float = 0.0
+    gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.bandwidth_hz is not None and not self.bandwidth_hz > 0:
+            raise ValueError(f"actuator bandwidth_hz must be > 0, got {self.bandwidth_hz}")
+        if not self.delay_s >= 0:
+            raise ValueError(f"actuator delay_s must be >= 0, got {self.delay_s}")
+        if not self.gain > 0:
+            raise ValueError(f"actuator gain must be > 0, got {self.gain}")
+
+
+@dataclass(frozen=True)
+class LoopPlant:
+    """Augmented continuous plant of a closed loop (see the module docstring).
+
+    ``structure`` is the model on which the applied control force ``F`` acts as an
+    external force on the control floor (the frame, for the tendon rig); its first
+    ``2n`` states are ``z``. ``F = force_from_state @ s + force_from_cmd * c``.
+    """
+
+    A: np.ndarray
+    b_cmd: np.ndarray
+    e_ground: np.ndarray
+    C_fb: np.ndarray
+    cmd_from_u: float
+    cmd_from_fb: np.ndarray
+    force_from_state: np.ndarray
+    force_from_cmd: float
+    structure: StructuralModel
+    state_names: tuple[str, ...] = field(default=())
+
+    @property
+    def n_states(self) -> int:
+        return int(self.A.shape[0])
+
+
+def direct_force_plant(
+    model: StructuralModel, actuator: ActuatorDynamics | None = None
+) -> LoopPlant:
+    """The law's force acts on the control floor, through an optional first-order lag.
+
+    Feedback is the ideal state ``z``.
+    """
+    actuator = actuator or ActuatorDynamics()
+    ss = model.state_space()
+    n2 = ss.n_states
+    names = tuple(f"x{i + 1}" for i in range(model.n)) + tuple(
+        f"v{i + 1}" for i in range(model.n)
+    )
+    if actuator.bandwidth_hz is None:
+        return LoopPlant(
+            A=ss.A, b_cmd=ss.B * actuator.gain, e_ground=ss.E, C_fb=np.eye(n2),
+            cmd_from_u=1.0, cmd_from_fb=np.zeros(n2), force_from_state=np.zeros(n2),
+            force_from_cmd=actuator.gain, structure=model, state_names=names,
+        )
+    w = 2 * np.pi * actuator.bandwidth_hz
+    A = np.zeros((n2 + 1, n2 + 1))
+    A[:n2, :n2] = ss.A
+    A[:n2, n2] = ss.B
+    A[n2, n2] = -w
+    b = np.zeros(n2 + 1)
+    b[n2] = w * actuator.gain
+    f = np.zeros(n2 + 1)
+    f[n2] = 1.0
+    return LoopPlant(
+        A=A, b_cmd=b, e_ground=np.append(ss.E, 0.0), C_fb=np.eye(n2, n2 + 1),
+        cmd_from_u=1.0, cmd_from_fb=np.zeros(n2), force_from_state=f, force_from_cmd=0.0,
+        structure=model, state_names=(*names, "force"),
+    )
+
+
+def tendon_plant(
+    frame: StructuralModel,
+    *,
+    tendon_horizontal_stiffness_N_per_m: float,
+    command_stiffness_N_per_m: float,
+    actuator: ActuatorDynamics,
+) -> LoopPlant:
+    """The tendon rig: force ``k_h (x_a - x_c)``, command ``x_cmd = x_c + u / k_cmd``.
+
+    ``tendon_horizontal_stiffness_N_per_m`` is the (true or identified) ``k_h`` of the
+    tendons; ``command_stiffness_N_per_m`` is the ``k_h`` the controller divides by (the
+    nominal one from the ``rig`` record). The actuator displacement follows the
+    command through ``actuator`` (a lag is required here).
+    """
+    if actuator.bandwidth_hz is None:
+        raise ValueError("tendon_plant needs an actuator bandwidth_hz (a lag state)")
+    kh = float(tendon_horizontal_stiffness_N_per_m)
+    if not kh > 0 or not command_stiffness_N_per_m > 0:
+        raise ValueError("tendon stiffnesses must be > 0")
+    ss = frame.state_space()
+    n, n2 = frame.n, ss.n_states
+    c = frame.control_floor - 1
+    w = 2 * np.pi * actuator.bandwidth_hz
+    A = np.zeros((n2 + 1, n2 + 1))
+    A[:n2, :n2] = ss.A
+    # F = kh (xa - xc) acts through B
+    A[:n2, c] += -kh * ss.B
+    A[:n2, n2] = kh * ss.B
+    A[n2, n2] = -w
+    b = np.zeros(n2 + 1)
+    b[n2] = w * actuator.gain
+    f = np.zeros(n2 + 1)
+    f[n2] = kh
+    f[c] = -kh
+    cmd_fb = np.zeros(n2)
+    cmd_fb[c] = 1.0
+    names = tuple(f"x{i + 1}" for i in range(n)) + tuple(f"v{i + 1}" for i in range(n))
+    return LoopPlant(
+        A=A, b_cmd=b, e_ground=np.append(ss.E, 0.0), C_fb=np.eye(n2, n2 + 1),
+        cmd_from_u=1.0 / float(command_stiffness_N_per_m), cmd_from_fb=cmd_fb,
+        force_from_state=f, force_from_cmd=0.0, structure=frame,
+        state_names=(*names, "actuator_disp"),
+    )
+
+
+def analog_velocity_filter(
+    lowpass_hz: float | None, lowpass_order: int, differentiator_hz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """State space (a, b, c, d) of the lab's analog velocity chain from displacement.
+
+    Butterworth low-pass (``lowpass_hz``, ``lowpass_order``; None for none) in series
+    with a band-limited differentiator ``s / (1 + s / (2 pi differentiator_hz))``.
+    """
+    wd = 2 * np.pi * differentiator_hz
+    num, den = np.array([wd, 0.0]), np.array([1.0, wd])
+    if lowpass_hz is not None:
+        bl, al = sig.butter(lowpass_order, 2 * np.pi * lowpass_hz, analog=True)
+        num, den = np.polymul(num, bl), np.polymul(den, al)
+    a, b, c, d = sig.tf2ss(num, den)
+    return a, b.ravel(), c.ravel(), d.ravel()
+
+
+def with_analog_velocity(
+    plant: LoopPlant, *, lowpass_hz: float | None, lowpass_order: int, differentiator_hz: float
+) -> LoopPlant:
+    """Replace the plant's velocity feedback by the lab's analog differentiator chain.
+
+    Each floor's relative displacement drives its own chain; the law then reads the
+    displacement directly and the chain's output as the velocity.
+    """
+    a, b, c, d = analog_velocity_filter(lowpass_hz, lowpass_order, differentiator_hz)
+    n = plant.structure.n
+    nf = a.shape[0]
+    ns = plant.n_states
+    A = np.zeros((ns + n * nf, ns + n * nf))
+    A[:ns, :ns] = plant.A
+    C_fb = np.zeros((2 * n, ns + n * nf))
+    C_fb[:n, :ns] = plant.C_fb[:n, :]
+    names = list(plant.state_names)
+    for i in range(n):
+        sl = slice(ns + i * nf, ns + (i + 1) * nf)
+        A[sl, sl] = a
+        A[sl, i] = b  # driven by x_i (state i)
+        C_fb[n + i, sl] = c
+        C_fb[n + i, i] += d[0]
+        names += [f"vel_filter{i + 1}_{k}" for k in range(nf)]
+    pad = np.zeros(n * nf)
+    return LoopPlant(
+        A=A, b_cmd=np.append(plant.b_cmd, pad), e_ground=np.append(plant.e_ground, pad),
+        C_fb=C_fb, cmd_from_u=plant.cmd_from_u, cmd_from_fb=plant.cmd_from_fb,
+        force_from_state=np.append(plant.force_from_state, pad),
+        force_from_cmd=plant.force_from_cmd, structure=plant.structure,
+        state_names=tuple(names),
+    )
+
+
+def discretize_foh(
+    A: np.ndarray, b_zoh: np.ndarray, e_foh: np.ndarray, h: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Exact discretization: ZOH for ``b_zoh``, first-order hold for ``e_foh``.
+
+    Returns ``Phi, Gc, Ew0, Ew1`` with
+    ``s[k+1] = Phi s[k] + Gc c[k] + Ew0 w[k] + Ew1 w[k+1]``.
+    """
+    ns = A.shape[0]
+    big = np.zeros((ns + 3, ns + 3))
+    big[:ns, :ns] = A * h
+    big[:ns, ns] = b_zoh * h
+    big[:ns, ns + 1] = e_foh * h
+    big[ns + 1, ns + 2] = 1.0
+    ex = sla.expm(big)
+    Phi = ex[:ns, :ns]
+    Gc = ex[:ns, ns]
+    G1 = ex[:ns, ns + 1]  # int e^{A tau} e dtau
+    G2 = ex[:ns, ns + 2]  # FOH ramp term
+    return Phi, Gc, G1 - G2, G2
+
+
+@numba.njit(cache=True, fastmath=False)
+def _loop_kernel(
+    Phi, Gc, Ew0, Ew1, C_fb, w, substeps, delay_ctrl, delay_sim,
+    code, gain, u_max, alpha, coeffs, cmd_u, cmd_fb, noise, quant, s0,
+    states_out, cmd_out, u_out,
+):  # pragma: no cover - compiled
+    ns = Phi.shape[0]
+    nfb = C_fb.shape[0]
+    n_steps = w.shape[0] - 1
+    s = s0.copy()
+    snew = np.empty(ns)
+    y = np.empty(nfb)
+    n_ctrl = u_out.shape[0]
+    cmd_hist = np.zeros(n_ctrl)
+    ncoef = coeffs.shape[0]
+    for m in range(ns):
+        states_out[0, m] = s[m]
+    for k in range(n_steps):
+        if k % substeps == 0:
+            j = k // substeps
+            for i in range(nfb):
+                acc = 0.0
+                for m in range(ns):
+                    acc += C_fb[i, m] * s[m]
+                acc += noise[j, i]
+                q = quant[i]
+                if q > 0.0:
+                    acc = q * np.round(acc / q)
+                y[i] = acc
+            u = 0.0
+            if code != 0:
+                v = 0.0
+                for i in range(nfb):
+                    v += gain[i] * y[i]
+                if code == 1:
+                    u = -v
+                elif code == 2:
+                    if v > 0.0:
+                        u = -u_max
+                    elif v < 0.0:
+                        u = u_max
+                else:
+                    a2 = alpha * alpha
+                    yy = (v * v - a2) / a2
+                    p = coeffs[ncoef - 1]
+                    for c_i in range(ncoef - 2, -1, -1):
+                        p = p * yy + coeffs[c_i]
+                    u = -u_max * v / (alpha * p)
+                if u > u_max:
+                    u = u_max
+                elif u < -u_max:
+                    u = -u_max
+            u_out[j] = u
+            c = cmd_u * u
+            for i in range(nfb):
+                c += cmd_fb[i] * y[i]
+            cmd_hist[j] = c
+        kk = k - delay_sim
+        c_app = 0.0
+        if kk >= 0:
+            j_app = kk // substeps - delay_ctrl
+            if j_app >= 0:
+                c_app = cmd_hist[j_app]
+        cmd_out[k] = c_app
+        wk = w[k]
+        wk1 = w[k + 1]
+        for m in range(ns):
+            acc = Gc[m] * c_app + Ew0[m] * wk + Ew1[m] * wk1
+            for r in range(ns):
+                acc += Phi[m, r] * s[r]
+            snew[m] = acc
+        for m in range(ns):
+            s[m] = snew[m]
+            states_out[k + 1, m] = s[m]
+    if n_steps > 0:
+        cmd_out[n_steps] = cmd_out[n_steps - 1]
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """Raw output of :func:`simulate_loop` on the simulation grid."""
+
+    t_s: np.ndarray
+    states: np.ndarray  # (N+1, n_states)
+    cmd_applied: np.ndarray  # (N+1,), the actuator command acting from t_k
+    u_ctrl: np.ndarray  # (n_ctrl,), the law's output at each controller sample
+    t_ctrl_s: np.ndarray
+    force_N: np.ndarray  # (N+1,), applied control force on the control floor
+
+
+def simulate_loop(
+    plant: LoopPlant,
+    law: ControlLaw,
+    ground_acc_m_s2: np.ndarray,
+    controller: DigitalController,
+    *,
+    actuator_delay_s: float = 0.0,
+    noise: np.ndarray | None = None,
+    quantization: np.ndarray | None = None,
+    s0: np.ndarray | None = None,
+    t0_s: float = 0.0,
+) -> LoopResult:
+    """Run the closed loop on the simulation grid ``h = controller.sim_dt_s``.
+
+    Parameters
+    ----------
+    ground_acc_m_s2
+        Ground acceleration at the grid instants ``t0_s + k h``, ``k = 0..N``.
+    noise
+        Optional measurement noise added to the feedback at each controller sample,
+        ``(n_ctrl, n_feedback)``.
+    quantization
+        Optional quantization step per feedback signal (0 for none).
+    """
+    w = np.ascontiguousarray(ground_acc_m_s2, dtype=float)
+    if w.ndim != 1 or w.size < 2:
+        raise ValueError("ground_acc_m_s2 must be a 1-D array with at least 2 samples")
+    if not np.all(np.isfinite(w)):
+        raise ValueError("ground_acc_m_s2 has non-finite samples")
+    h = controller.sim_dt_s
+    Phi, Gc, Ew0, Ew1 = discretize_foh(plant.A, plant.b_cmd, plant.e_ground, h)
+    n_steps = w.size - 1
+    n_ctrl = n_steps // controller.substeps + 1
+    nfb = plant.C_fb.shape[0]
+    kp: KernelParams = law.kernel_params(nfb)
+    if noise is None:
+        noise_arr = np.zeros((n_ctrl, nfb))
+    else:
+        noise_arr = np.ascontiguousarray(noise, dtype=float)
+        if noise_arr.shape[0] < n_ctrl or noise_arr.shape[1] != nfb:
+            raise ValueError(f"noise must be ({n_ctrl}, {nfb}), got {noise_arr.shape}")
+    quant = np.zeros(nfb) if quantization is None else np.asarray(quantization, float)
+    s_init = np.zeros(plant.n_states) if s0 is None else np.asarray(s0, float)
+    states = np.empty((n_steps + 1, plant.n_states))
+    cmd = np.empty(n_steps + 1)
+    u_ctrl = np.zeros(n_ctrl)
+    delay_sim = round(actuator_delay_s / h)
+    u_max = kp.u_max_N if math.isfinite(kp.u_max_N) else 1e300
+    _loop_kernel(
+        Phi, Gc, Ew0, Ew1, np.ascontiguousarray(plant.C_fb, dtype=float), w,
+        controller.substeps, controller.delay_samples, delay_sim, kp.code,
+        np.ascontiguousarray(kp.gain, dtype=float), u_max, kp.alpha,
+        np.ascontiguousarray(kp.coeffs, dtype=float), plant.cmd_from_u,
+        np.ascontiguousarray(plant.cmd_from_fb, dtype=float), noise_arr, quant, s_init,
+        states, cmd, u_ctrl,
+    )
+    force = states @ plant.force_from_state + plant.force_from_cmd * cmd
+    t = t0_s + h * np.arange(n_steps + 1)
+    t_ctrl = t0_s + (1.0 / controller.rate_hz) * np.arange(n_ctrl)
+    return LoopResult(t, states, cmd, u_ctrl, t_ctrl, force)
+
+
+def ground_on_grid(ground: GroundMotion, dt_s: float, duration_s: float | None = None,
+                   method: str = "linear") -> np.ndarray:
+    """A record's acceleration on a uniform grid of step ``dt_s`` from t = 0.
+
+    ``method="linear"`` treats the record as piecewise linear between its samples
+    (exact for the FOH discretization); ``"bandlimited"`` resamples with a polyphase
+    anti-aliasing filter. Zero beyond the record's end.
+    """
+    dur = ground.duration_s if duration_s is None else duration_s
+    n = round(dur / dt_s)
+    t = dt_s * np.arange(n + 1)
+    if method == "linear":
+        return np.interp(t, ground.t_s, ground.acc_m_s2, left=0.0, right=0.0)
+    if method == "bandlimited":
+        g = ground.resampled(1.0 / dt_s)
+        return np.interp(t, g.t_s, g.acc_m_s2, left=0.0, right=0.0)
+    raise ValueError(f"unknown resampling method {method!r}: expected linear or bandlimited")
+
+
+def result_from_loop(plant: LoopPlant, res: LoopResult, *, stem: str = "",
+                     feedback: str = "ideal") -> SimulationResult:
+    """Physical outputs (relative displacement, velocity, absolute acceleration,
+    applied force) of a loop simulation."""
+    model = plant.structure
+    n = model.n
+    z = res.states[:, : 2 * n]
+    Cz, Du, _ = model.output_map("abs_acc")
+    abs_acc = z @ Cz.T + res.force_N[:, None] * Du[None, :]
+    u_held = res.u_ctrl[
+        np.minimum(
+            np.floor((res.t_s - res.t_s[0]) / (res.t_ctrl_s[1] - res.t_ctrl_s[0]) + 1e-9)
+            .astype(int), res.u_ctrl.size - 1,
+        )
+    ] if res.u_ctrl.size > 1 else np.full(res.t_s.size, res.u_ctrl[0] if res.u_ctrl.size else 0.0)
+    return SimulationResult(
+        t_s=res.t_s, rel_disp_m=z[:, :n].copy(), rel_vel_m_s=z[:, n:].copy(),
+        abs_acc_m_s2=abs_acc, control_force_N=res.force_N, force_cmd_N=u_held,
+        stem=stem, feedback=feedback,
+    )
+
+
+def simulate(
+    model: StructuralModel,
+    law: ControlLaw,
+    ground: GroundMotion,
+    *,
+    controller: DigitalController | None = None,
+    actuator: ActuatorDynamics | None = None,
+    duration_s: float | None = None,
+    resample: str = "linear",
+) -> SimulationResult:
+    """Simulate ``model`` under ``law`` driven by ``ground`` (force actuator, ideal
+    state feedback). The convenience entry point for design and studies."""
+    controller = controller or DigitalController()
+    actuator = actuator or ActuatorDynamics()
+    plant = direct_force_plant(model, actuator)
+    w = ground_on_grid(ground, controller.sim_dt_s, duration_s, resample)
+    res = simulate_loop(plant, law, w, controller, actuator_delay_s=actuator.delay_s)
+    return result_from_loop(plant, res)

@@ -1,0 +1,352 @@
+"""The day's report: ``index.html``, ``table1.csv``, ``table1.tex`` and a page per trial.
+
+The HTML is rendered from Jinja2 templates kept as files in
+``pipeline/report/templates/*.html.jinja`` with autoescaping on for every template, so
+metadata text (trial names, notes, operators, excitations: untrusted) always shows as
+text. Pages are self-contained (inline CSS, figures as base64 PNG, no external URL,
+a Content-Security-Policy that allows no script) and sections collapse (``<details>``).
+Output file names come from the trial's raw-file stem (``outcome.stem``), never from
+metadata; every file is written atomically (:mod:`pipeline.io`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import jinja2
+import numpy as np
+import pandas as pd
+
+from pipeline import __version__, compare
+from pipeline.data import DayReportInput, IdentifiedModel, TrialResult
+from pipeline.io import atomic_write_text, safe_join
+from pipeline.report import plots
+from pipeline.report.latex import table1_tex
+from pipeline.report.layout import (
+    COLUMNS,
+    DECIMALS,
+    format_frame,
+    law_label,
+    scale_label,
+    table1_layout,
+)
+
+log = logging.getLogger(__name__)
+
+TEMPLATES_DIR = Path(__file__).with_name("templates")
+
+FEEDBACK_TEXT = {
+    "ideal": "ideal feedback: the re-simulated controller saw the simulated states exactly",
+    "sensor_model": "sensor-model feedback: the re-simulated controller saw the simulated "
+    "states through models of the rig's sensors and signal chain",
+}
+
+ERROR_DECIMALS: dict[str, int] = {
+    **{c: 3 for c in compare.ERRORS_COLUMNS if c.endswith(("_cm", "_g", "_kN"))},
+    **{c: 1 for c in compare.ERRORS_COLUMNS if c.endswith("_pct")},
+    **{c: 3 for c in compare.ERRORS_COLUMNS if c.startswith("J_")},
+}
+
+
+def environment() -> jinja2.Environment:
+    """The Jinja2 environment of the report's templates (autoescape on everywhere)."""
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATES_DIR),
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+    )
+    env.filters["law_label"] = law_label
+    env.filters["scale_label"] = scale_label
+    return env
+
+
+def check_stem(stem: str) -> str:
+    """``stem`` if it is a plain file name (no folder part, not ``.``/``..``), else raise."""
+    if (
+        not stem
+        or stem in (".", "..")
+        or "/" in stem
+        or "\\" in stem
+        or "\x00" in stem
+        or Path(stem).name != stem
+    ):
+        raise ValueError(f"trial stem {stem!r} is not a plain file name; refusing to write it")
+    return stem
+
+
+def trial_page_path(out_dir: Path, stem: str) -> Path:
+    """``<out_dir>/trials/<stem>.html``, refusing anything outside ``out_dir``."""
+    return safe_join(out_dir, "trials", f"{check_stem(stem)}.html")
+
+
+# ------------------------------------------------------------------ generic tables
+
+
+def _scalar_text(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool | np.bool_):
+        return str(bool(v))
+    if isinstance(v, int | np.integer):
+        return str(int(v))
+    if isinstance(v, float | np.floating):
+        f = float(v)
+        return "–" if not math.isfinite(f) else f"{f:.6g}"
+    return str(v)
+
+
+def _is_scalar(v: Any) -> bool:
+    return not isinstance(v, Mapping | list | tuple | np.ndarray)
+
+
+def _is_flat(v: Any) -> bool:
+    """A scalar or a list of scalars."""
+    if isinstance(v, np.ndarray):
+        return v.ndim <= 1
+    if isinstance(v, list | tuple):
+        return all(_is_scalar(x) for x in v)
+    return _is_scalar(v)
+
+
+def _flat_text(v: Any) -> str:
+    if isinstance(v, np.ndarray):
+        v = v.tolist()
+    if isinstance(v, list | tuple):
+        return ", ".join(_scalar_text(x) for x in v)
+    return _scalar_text(v)
+
+
+def tree(obj: Any) -> dict[str, Any]:
+    """A JSON-like object as a tree of renderable nodes (for the ``tree`` macro).
+
+    * a scalar or a list of scalars: ``{"type": "text", "text": ...}``;
+    * a mapping whose values are all mappings of flat values, or a list of such
+      mappings: ``{"type": "matrix", "columns": [...], "rows": [(key, [texts])]}``;
+    * any other mapping: ``{"type": "kv", "items": [(key, node)]}``;
+    * any other list: a ``kv`` node keyed by index.
+    """
+    if _is_flat(obj):
+        return {"type": "text", "text": _flat_text(obj)}
+    items: list[tuple[str, Any]]
+    if isinstance(obj, Mapping):
+        items = [(str(k), v) for k, v in obj.items()]
+    else:
+        items = [(str(i), v) for i, v in enumerate(obj)]
+    if items and all(
+        isinstance(v, Mapping) and all(_is_flat(x) for x in v.values()) for _, v in items
+    ):
+        columns = list(dict.fromkeys(str(c) for _, v in items for c in v))
+        rows = [
+            (k, [_flat_text(v.get(c, "")) if c in v else "" for c in columns]) for k, v in items
+        ]
+        return {"type": "matrix", "columns": columns, "rows": rows}
+    return {"type": "kv", "items": [(k, tree(v)) for k, v in items]}
+
+
+# ------------------------------------------------------------------ model section
+
+
+def _with_err(values: Any, errs: Any, decimals: int, factor: float = 1.0) -> list[str]:
+    v = np.atleast_1d(np.asarray(values, dtype=float)) * factor
+    e = None if errs is None else np.atleast_1d(np.asarray(errs, dtype=float)) * factor
+    out = []
+    for i, x in enumerate(v):
+        s = f"{x:.{decimals}f}"
+        if e is not None and i < e.size and np.isfinite(e[i]):
+            s += f" ± {e[i]:.{decimals}f}"
+        out.append(s)
+    return out
+
+
+def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
+    """The identified model as texts: per-mode and per-story rows, scalar rows."""
+    if model is None:
+        return None
+    se = model.stderr
+    n = len(np.atleast_1d(model.frequencies_hz))
+    per_index = [
+        ("Natural frequency (Hz), as tested", _with_err(model.frequencies_hz, se.get("frequencies_hz"), 3)),
+        ("Damping ratio (%), as tested", _with_err(model.damping_ratios, se.get("damping_ratios"), 2, 100.0)),
+        ("Story stiffness, frame alone (kN/m)", _with_err(model.story_stiffness_N_per_m, se.get("story_stiffness_N_per_m"), 1, 1e-3)),
+        ("Floor mass (kg)", _with_err(model.masses_kg, se.get("masses_kg"), 1)),
+    ]  # fmt: skip
+    a = model.actuator
+    scalars = [
+        (
+            "Tendon horizontal stiffness n k_c cos²θ (kN/m)",
+            _with_err(
+                model.tendon_horizontal_stiffness_N_per_m,
+                se.get("tendon_horizontal_stiffness_N_per_m"),
+                1,
+                1e-3,
+            )[0],
+        ),
+        ("Actuator bandwidth (Hz)", _with_err(a.bandwidth_hz, a.bandwidth_hz_stderr, 2)[0]),
+        ("Actuator delay (ms)", _with_err(a.delay_s, a.delay_s_stderr, 2, 1e3)[0]),
+        ("Actuator gain", _with_err(a.gain, a.gain_stderr, 3)[0]),
+        ("Control floor", str(model.control_floor)),
+        ("Identified from", ", ".join(model.source_trials)),
+    ]
+    return {"n": n, "per_index": per_index, "scalars": scalars}
+
+
+# ------------------------------------------------------------------ trials
+
+
+def _trial_flags(r: TrialResult) -> list[str]:
+    return list(dict.fromkeys([*r.outcome.flags, *(str(f) for f in r.flags)]))
+
+
+def trial_context(r: TrialResult) -> dict[str, Any]:
+    """Metadata of one trial for the templates (texts; escaped by the templates)."""
+    m, c = r.meta, r.controller
+    order = c.order if c is not None else None
+    law = m.control_law if m is not None else r.outcome.law
+    meta_rows: list[tuple[str, str]] = [
+        ("Trial id", m.trial_id if m else r.outcome.trial_id),
+        ("Raw file", r.outcome.file),
+        ("Status", r.outcome.status),
+        ("Kind", m.kind if m else r.outcome.kind),
+        ("Control law", law_label(law, order)),
+    ]
+    if m is not None:
+        meta_rows += [
+            ("Name", m.name),
+            ("Excitation", m.excitation),
+            ("Excitation scale", f"{m.excitation_scale:g} ({scale_label(m.excitation_scale)})"),
+            ("Started at", m.started_at),
+            ("Operator", m.operator),
+            ("Notes", m.notes),
+        ]
+    if c is not None:
+        meta_rows += [
+            ("Controller rate (Hz)", f"{c.sample_rate_hz:g}"),
+            ("Controller delay (samples)", str(c.delay_samples)),
+            ("u_max (kN)", f"{c.u_max_N / 1000.0:.3f}"),
+        ]
+        if c.alpha is not None:
+            meta_rows.append(("alpha", f"{c.alpha:.6g}"))
+    if r.simulation is not None:
+        meta_rows.append(("Re-simulation feedback", r.simulation.feedback))
+    return {
+        "stem": r.outcome.stem,
+        "trial_id": m.trial_id if m else r.outcome.trial_id,
+        "name": m.name if m else "",
+        "law": law,
+        "law_label": law_label(law, order),
+        "status": r.outcome.status,
+        "error": r.outcome.error,
+        "flags": _trial_flags(r),
+        "meta_rows": meta_rows,
+        "file": r.outcome.file,
+    }
+
+
+def _frame_context(df: pd.DataFrame, decimals: dict[str, int]) -> dict[str, Any]:
+    return {"columns": list(df.columns), "rows": format_frame(df, decimals)}
+
+
+PEAK_DECIMALS: dict[str, int] = {**DECIMALS, "rms_rel_disp_cm": 3, "rms_abs_acc_g": 3,
+                                 "rms_control_force_kN": 3, "excitation_scale": 3}  # fmt: skip
+
+
+# ------------------------------------------------------------------ writer
+
+
+def write_day_report(out_dir: Path, day: DayReportInput) -> list[Path]:
+    """Write the day's report into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir
+        The output folder (created if needed), e.g. ``reports/<day>``.
+    day
+        The processed day.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written: ``table1.csv``, ``table1.tex``, ``trials/<stem>.html`` per
+        trial, ``index.html`` (last).
+
+    Raises
+    ------
+    ValueError
+        If a trial's stem is not a plain file name, or two trials share a stem.
+    """
+    out_dir = Path(out_dir)
+    stems = [r.outcome.stem for r in day.trials]
+    for s in stems:
+        check_stem(s)
+    dupes = sorted({s for s in stems if stems.count(s) > 1})
+    if dupes:
+        raise ValueError(f"trials share the stem(s) {dupes}: each needs its own page")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    env = environment()
+    control_floor = day.model.control_floor if day.model is not None else 1
+
+    t1 = compare.table1(day)
+    peaks = compare.peaks_table(day)
+    errs = compare.errors_table(day)
+    blocks = table1_layout(t1, control_floor=control_floor)
+    written: list[Path] = []
+
+    csv_path = out_dir / "table1.csv"
+    atomic_write_text(csv_path, t1.to_csv(index=False, lineterminator="\n"))
+    written.append(csv_path)
+    tex_path = out_dir / "table1.tex"
+    atomic_write_text(tex_path, table1_tex(blocks, day.day))
+    written.append(tex_path)
+
+    feedback = str(day.settings.get("feedback", "unknown"))
+    common = {
+        "day": day.day,
+        "version": __version__,
+        "feedback": feedback,
+        "feedback_text": FEEDBACK_TEXT.get(feedback, "not recorded"),
+    }
+    trials = [trial_context(r) for r in day.trials]
+    peak_cols = [c for c in peaks.columns if c not in ("excitation", "stem", "name", "trial_id")]
+    err_cols = [c for c in errs.columns if c not in ("stem",)]
+    page = env.get_template("trial.html.jinja")
+    for r, ctx in zip(day.trials, trials, strict=True):
+        stem = r.outcome.stem
+        figure = plots.time_histories_png(r)
+        frfs = [{"label": f.label, "png": plots.frf_png(f)} for f in r.frf]
+        html = page.render(
+            **common,
+            trial=ctx,
+            peaks=_frame_context(peaks[peaks["stem"] == stem][peak_cols], PEAK_DECIMALS),
+            errors=_frame_context(errs[errs["stem"] == stem][err_cols], ERROR_DECIMALS),
+            figure=figure,
+            frfs=frfs,
+        )
+        path = trial_page_path(out_dir, stem)
+        atomic_write_text(path, html)
+        written.append(path)
+
+    index = env.get_template("index.html.jinja").render(
+        **common,
+        blocks=blocks,
+        columns=COLUMNS,
+        trials=trials,
+        failed=[t for t in trials if t["status"] != "processed"],
+        model=model_context(day.model),
+        validation=tree(day.validation) if day.validation else None,
+        provenance=tree(day.provenance) if day.provenance else None,
+        errors=_frame_context(errs[err_cols], ERROR_DECIMALS),
+        settings=tree(dict(day.settings)) if day.settings else None,
+    )
+    index_path = out_dir / "index.html"
+    atomic_write_text(index_path, index)
+    written.append(index_path)
+    log.info("wrote the report of %s: %d files in %s", day.day, len(written), out_dir)
+    return written
+

@@ -1,0 +1,207 @@
+"""The paper's Table 1 layout, built once from :func:`pipeline.compare.table1` and
+rendered by both the HTML templates and :mod:`pipeline.report.latex`.
+
+Layout (Wu & Soong, Table 1): one block per excitation and scale; in a block one group
+of rows per trial (uncontrolled, LQR, bang-bang, modified bang-bang by order), one row
+per floor. Columns: relative displacement values (cm) Simu./Exp., its reduction (%)
+Simu./Exp. shown on the top floor's row, absolute acceleration values (g) Simu./Exp.,
+its reduction (top floor), the maximum actuator force (kN) Simu./Exp. shown on the
+control floor's row.
+
+Cell texts are formatted here and nowhere else, so the HTML and the LaTeX show the
+same digits: displacements, accelerations and forces with 3 decimals, reductions with
+1. A value that should be shown but does not exist (no simulation, no uncontrolled
+reference) is :data:`MISSING`; positions the layout leaves empty are ``""``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from fractions import Fraction
+
+import pandas as pd
+
+#: Text of a value that should be shown but does not exist.
+MISSING = "–"
+
+#: The ten numeric columns, in order: (quantity, source, decimals).
+COLUMNS: tuple[tuple[str, str, int], ...] = (
+    ("peak_rel_disp_cm", "sim", 3),
+    ("peak_rel_disp_cm", "exp", 3),
+    ("disp_reduction_pct", "sim", 1),
+    ("disp_reduction_pct", "exp", 1),
+    ("peak_abs_acc_g", "sim", 3),
+    ("peak_abs_acc_g", "exp", 3),
+    ("acc_reduction_pct", "sim", 1),
+    ("acc_reduction_pct", "exp", 1),
+    ("peak_control_force_kN", "sim", 3),
+    ("peak_control_force_kN", "exp", 3),
+)
+
+DECIMALS: dict[str, int] = {q: d for q, _, d in COLUMNS}
+
+LAW_LABELS: dict[str, str] = {
+    "none": "Without control",
+    "lqr": "Linear control (LQR)",
+    "bang_bang": "Bang-bang control",
+    "modified_bang_bang": "Modified B-B control",
+}
+
+
+def ordinal(n: int) -> str:
+    """``1st``, ``2nd``, ``3rd``, ``4th``, ... ``11th``, ``21st``."""
+    if 10 <= n % 100 <= 20:
+        suffix = "th"
+    else:
+        suffix = {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"
+
+
+def law_label(law: str, order: int | None = None) -> str:
+    """The paper's name of a control law (``Modified B-B control, 3rd order``)."""
+    label = LAW_LABELS.get(law, law)
+    if law == "modified_bang_bang" and order is not None:
+        label = f"{label}, {ordinal(int(order))} order"
+    return label
+
+
+def scale_label(scale: float) -> str:
+    """``0.25`` -> ``1/4``, ``0.5`` -> ``1/2``, ``1.0`` -> ``1``, ``0.37`` -> ``0.37``."""
+    frac = Fraction(scale).limit_denominator(16)
+    if math.isclose(float(frac), scale, rel_tol=1e-9, abs_tol=1e-12):
+        return str(frac)
+    return f"{scale:g}"
+
+
+def block_title(excitation: str, scale: float) -> str:
+    """The title of an excitation block, e.g. ``1/4-scaled El Centro 1940 N-S input``."""
+    return f"{scale_label(scale)}-scaled {excitation} input"
+
+
+def fmt(value: object, decimals: int) -> str:
+    """A number with a fixed number of decimals; :data:`MISSING` for NaN / None."""
+    if value is None or value is pd.NA:
+        return MISSING
+    v = float(value)  # type: ignore[arg-type]
+    if not math.isfinite(v):
+        return MISSING
+    return f"{v:.{decimals}f}"
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One numeric cell: its text and what it is (for data attributes and tests)."""
+
+    text: str
+    quantity: str
+    source: str
+    shown: bool
+
+
+@dataclass(frozen=True)
+class Row:
+    """One floor of one trial."""
+
+    stem: str
+    trial_id: str
+    floor: int
+    first: bool  # the trial's first row (carries the label)
+    n_rows: int  # the trial's number of rows (rowspan)
+    label: str
+    cells: tuple[Cell, ...]
+
+
+@dataclass(frozen=True)
+class Block:
+    """One excitation block."""
+
+    title: str
+    excitation: str
+    excitation_scale: float
+    rows: tuple[Row, ...]
+
+
+def table1_layout(df: pd.DataFrame, control_floor: int = 1) -> tuple[Block, ...]:
+    """Blocks of rows of the paper's Table 1 from :func:`pipeline.compare.table1`.
+
+    Parameters
+    ----------
+    df
+        The Table 1 DataFrame, rows already in the paper's order.
+    control_floor
+        The floor whose row shows the actuator force.
+    """
+    blocks: list[Block] = []
+    if df.empty:
+        return ()
+    block_keys: list[tuple[str, float]] = list(
+        dict.fromkeys(zip(df["excitation"], df["excitation_scale"], strict=True))
+    )
+    for excitation, scale in block_keys:
+        bdf = df[(df["excitation"] == excitation) & (df["excitation_scale"] == scale)]
+        rows: list[Row] = []
+        for stem in dict.fromkeys(bdf["stem"]):
+            tdf = bdf[bdf["stem"] == stem]
+            floors = sorted(int(f) for f in tdf["floor"].unique())
+            top = max(floors)
+            first = tdf.iloc[0]
+            order = first["order"]
+            label = law_label(str(first["law"]), None if pd.isna(order) else int(order))
+            uncontrolled = first["law"] == "none"
+            for i, floor in enumerate(floors):
+                cells: list[Cell] = []
+                for quantity, source, decimals in COLUMNS:
+                    if quantity.endswith("_reduction_pct"):
+                        shown = floor == top and not uncontrolled
+                    elif quantity == "peak_control_force_kN":
+                        shown = floor == control_floor
+                    else:
+                        shown = True
+                    text = ""
+                    if shown:
+                        m = tdf[(tdf["floor"] == floor) & (tdf["source"] == source)]
+                        text = fmt(m[quantity].iloc[0], decimals) if len(m) else MISSING
+                    cells.append(Cell(text=text, quantity=quantity, source=source, shown=shown))
+                rows.append(
+                    Row(
+                        stem=str(stem),
+                        trial_id=str(first["trial_id"]),
+                        floor=floor,
+                        first=i == 0,
+                        n_rows=len(floors),
+                        label=label,
+                        cells=tuple(cells),
+                    )
+                )
+        blocks.append(
+            Block(
+                title=block_title(str(excitation), float(scale)),
+                excitation=str(excitation),
+                excitation_scale=float(scale),
+                rows=tuple(rows),
+            )
+        )
+    return tuple(blocks)
+
+
+def format_frame(df: pd.DataFrame, decimals: dict[str, int], default: int = 3) -> list[list[str]]:
+    """Rows of a DataFrame as texts: floats with fixed decimals (per column), else str."""
+    out: list[list[str]] = []
+    for rec in df.itertuples(index=False):
+        row: list[str] = []
+        for col, v in zip(df.columns, rec, strict=True):
+            if v is None or v is pd.NA:
+                row.append("")
+            elif isinstance(v, float):
+                row.append(fmt(v, decimals.get(col, default)))
+            else:
+                row.append(str(v))
+        out.append(row)
+    return out
+
+
+def plain_rows(blocks: Sequence[Block]) -> list[list[str]]:
+    """All numeric cell texts of the layout, row by row (for tests and checks)."""
+    return [[c.text for c in r.cells] for b in blocks for r in b.rows]

@@ -1,0 +1,410 @@
+"""Rerun recordings (``.rrd``, rerun-sdk 0.41) of a trial and of a whole day.
+
+Open one with ``rerun reports/<day>/trials/<stem>.rrd``; the saved blueprint lays the
+views out. Every recording uses an explicit :class:`rerun.RecordingStream` (application
+id ``shaketable``), one timeline ``time`` (a duration in seconds, zero at the trial's
+start event; pre-start samples have negative times), and sends whole signals with
+``send_columns`` (no per-sample logging).
+
+Entity paths of a trial recording (``write_trial_rrd``), ``i`` = 1..n_stories:
+
+* ``/exp/floor<i>/rel_disp_cm``, ``/sim/floor<i>/rel_disp_cm`` - relative
+  displacement (cm), experiment (reconstructed kinematics) and re-simulation;
+* ``/exp/floor<i>/abs_acc_g``, ``/sim/floor<i>/abs_acc_g`` - absolute acceleration (g);
+* ``/exp/control_force_kN``, ``/sim/control_force_kN`` - control force on the control
+  floor (kN);
+* ``/exp/base_acc_g`` - the measured table (base) acceleration (g);
+* ``/structure/base`` - the table, a static box;
+* ``/structure/floor<i>`` - floor ``i`` as a box at height ``i * story_height_m``,
+  displaced horizontally (x) by ``exaggeration`` times the measured relative
+  displacement, decimated to ``structure_rate_hz`` (default 50 Hz);
+* ``/structure/columns`` - the four corner columns as line strips through the floors;
+* ``/structure/tendon_force`` - the control force as an arrow from the tendons' base
+  anchor towards floor 1, its length ``|force| / max|force|`` times the tendon length
+  (pointing back when the force is negative);
+* ``/description`` - a text document stating the exaggeration and these conventions.
+
+Series without a simulation (a trial not re-simulated) are simply absent.
+
+A day recording (``write_day_rrd``) holds each trial's top-floor relative displacement
+under ``/trials/<stem>/exp/floor<n>/rel_disp_cm`` and ``/trials/<stem>/sim/...``
+(``<stem>`` the raw file's stem, escaped as an entity-path part), and its control force
+under ``/trials/<stem>/exp/control_force_kN``, all on the same ``time`` timeline (time
+in trial), with one plot per excitation block.
+
+Files are written atomically: recorded to a temporary file in the target's folder,
+which then replaces the target.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from pipeline.data import G_M_S2, DayReportInput, Kinematics, SimulationResult, TrialResult
+from pipeline.report.layout import block_title, law_label
+
+log = logging.getLogger(__name__)
+
+APPLICATION_ID = "shaketable"
+TIMELINE = "time"
+
+#: Drawing of the structure (display only, not the rig's dimensions): floor plan
+#: half-sizes (m) and slab half-thickness, tendon angle from the horizontal.
+FLOOR_HALF_X_M = 0.6
+FLOOR_HALF_Y_M = 0.45
+SLAB_HALF_Z_M = 0.02
+TENDON_ANGLE_DEG = 36.0
+
+EXP_COLOR = (30, 30, 30)
+SIM_COLOR = (220, 40, 40)
+FLOOR_COLOR = (70, 110, 200)
+COLUMN_COLOR = (120, 120, 120)
+TENDON_COLOR = (230, 140, 20)
+
+
+def _time(t_s: np.ndarray) -> rr.TimeColumn:
+    return rr.TimeColumn(TIMELINE, duration=np.asarray(t_s, dtype=np.float64))
+
+
+def _series_style(rec: rr.RecordingStream, path: str, name: str, color: Sequence[int]) -> None:
+    rec.log(path, rr.SeriesLines(colors=[list(color)], names=[name], widths=[1.5]), static=True)
+
+
+def _send_scalars(rec: rr.RecordingStream, path: str, t_s: np.ndarray, values: np.ndarray) -> None:
+    rec.send_columns(
+        path,
+        indexes=[_time(t_s)],
+        columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)),
+    )
+
+
+def _send_source(
+    rec: rr.RecordingStream, source: str, obj: Kinematics | SimulationResult, n_stories: int
+) -> None:
+    label = "experiment" if source == "exp" else "simulation"
+    color = EXP_COLOR if source == "exp" else SIM_COLOR
+    for i in range(n_stories):
+        floor = i + 1
+        p = f"/{source}/floor{floor}/rel_disp_cm"
+        _series_style(rec, p, f"{label} floor {floor}", color)
+        _send_scalars(rec, p, obj.t_s, obj.rel_disp_m[:, i] * 100.0)
+        p = f"/{source}/floor{floor}/abs_acc_g"
+        _series_style(rec, p, f"{label} floor {floor}", color)
+        _send_scalars(rec, p, obj.t_s, obj.abs_acc_m_s2[:, i] / G_M_S2)
+    p = f"/{source}/control_force_kN"
+    _series_style(rec, p, f"{label} control force", color)
+    _send_scalars(rec, p, obj.t_s, obj.control_force_N / 1000.0)
+
+
+def decimation_step(t_s: np.ndarray, rate_hz: float) -> int:
+    """Every how many samples to keep to bring ``t_s`` down to about ``rate_hz``."""
+    if t_s.size < 2:
+        return 1
+    fs = 1.0 / float(np.median(np.diff(t_s)))
+    return max(1, round(fs / rate_hz))
+
+
+def _send_structure(
+    rec: rr.RecordingStream,
+    k: Kinematics,
+    exaggeration: float,
+    n_stories: int,
+    story_height_m: float,
+    rate_hz: float,
+) -> int:
+    """The 3D structure, decimated; returns the number of time rows sent."""
+    step = decimation_step(k.t_s, rate_hz)
+    t = k.t_s[::step]
+    x = np.nan_to_num(k.rel_disp_m[::step, :n_stories], nan=0.0) * exaggeration  # (m, n)
+    n_t = t.size
+    tcol = [_time(t)]
+    rec.log("/structure", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(
+        "/structure/base",
+        rr.Boxes3D(
+            centers=[[0.0, 0.0, -SLAB_HALF_Z_M]],
+            half_sizes=[[FLOOR_HALF_X_M * 1.3, FLOOR_HALF_Y_M * 1.3, SLAB_HALF_Z_M]],
+            colors=[[90, 90, 90]],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
+    for i in range(n_stories):
+        p = f"/structure/floor{i + 1}"
+        rec.log(
+            p,
+            rr.Boxes3D(
+                half_sizes=[[FLOOR_HALF_X_M, FLOOR_HALF_Y_M, SLAB_HALF_Z_M]],
+                colors=[list(FLOOR_COLOR)],
+                fill_mode="solid",
+                labels=[f"floor {i + 1}"],
+            ),
+            static=True,
+        )
+        centers = np.zeros((n_t, 3))
+        centers[:, 0] = x[:, i]
+        centers[:, 2] = (i + 1) * story_height_m
+        rec.send_columns(p, indexes=tcol, columns=rr.Boxes3D.columns(centers=centers))
+
+    # columns: 4 corner strips per time row, each through base + every floor
+    corners = [(sx * FLOOR_HALF_X_M, sy * FLOOR_HALF_Y_M) for sx in (-1, 1) for sy in (-1, 1)]
+    z = np.arange(n_stories + 1) * story_height_m
+    xs = np.concatenate([np.zeros((n_t, 1)), x], axis=1)  # (n_t, n+1)
+    strips = np.empty((n_t, 4, n_stories + 1, 3))
+    for c, (cx, cy) in enumerate(corners):
+        strips[:, c, :, 0] = xs + cx
+        strips[:, c, :, 1] = cy
+        strips[:, c, :, 2] = z[None, :]
+    rec.log(
+        "/structure/columns",
+        rr.LineStrips3D(strips=np.zeros((0, 2, 3)), colors=[list(COLUMN_COLOR)], radii=[0.01]),
+        static=True,
+    )
+    rec.send_columns(
+        "/structure/columns",
+        indexes=tcol,
+        columns=rr.LineStrips3D.columns(strips=list(strips.reshape(n_t * 4, n_stories + 1, 3)))
+        .partition([4] * n_t),
+    )
+
+    # tendon force arrow: from the base anchor towards floor 1's near edge
+    f_kn = np.nan_to_num(k.control_force_N[::step], nan=0.0) / 1000.0
+    anchor = np.array([-FLOOR_HALF_X_M - story_height_m / math.tan(math.radians(TENDON_ANGLE_DEG)),
+                       0.0, 0.0])  # fmt: skip
+    target = np.zeros((n_t, 3))
+    target[:, 0] = x[:, 0] - FLOOR_HALF_X_M
+    target[:, 2] = story_height_m
+    d = target - anchor
+    length = np.linalg.norm(d, axis=1, keepdims=True)
+    peak = float(np.max(np.abs(f_kn))) if f_kn.size else 0.0
+    scale = (f_kn / peak)[:, None] if peak > 0 else np.zeros((n_t, 1))
+    vectors = d / length * length * scale
+    rec.log(
+        "/structure/tendon_force",
+        rr.Arrows3D(vectors=[[0.0, 0.0, 0.0]], colors=[list(TENDON_COLOR)], radii=[0.015]),
+        static=True,
+    )
+    rec.send_columns(
+        "/structure/tendon_force",
+        indexes=tcol,
+        columns=rr.Arrows3D.columns(vectors=vectors, origins=np.tile(anchor, (n_t, 1))),
+    )
+    return n_t
+
+
+def trial_blueprint(n_stories: int, exaggeration: float, has_sim: bool) -> rrb.Blueprint:
+    """The trial recording's layout: the 3D structure and the force on the left, per-floor
+    displacement and acceleration (experiment against simulation) on the right."""
+    sources = ("exp", "sim") if has_sim else ("exp",)
+    plots: list[rrb.TimeSeriesView] = []
+    for floor in range(n_stories, 0, -1):  # top floor first, as the building stands
+        for q, title in (("rel_disp_cm", "relative displacement (cm)"),
+                         ("abs_acc_g", "absolute acceleration (g)")):  # fmt: skip
+            plots.append(
+                rrb.TimeSeriesView(
+                    name=f"Floor {floor} {title}",
+                    origin="/",
+                    contents=[f"/{s}/floor{floor}/{q}" for s in sources],
+                )
+            )
+    structure = rrb.Spatial3DView(
+        name=f"Structure (displacement × {exaggeration:g})", origin="/structure"
+    )
+    force = rrb.TimeSeriesView(
+        name="Control force (kN)",
+        origin="/",
+        contents=[f"/{s}/control_force_kN" for s in sources],
+    )
+    left = rrb.Vertical(
+        structure, force, rrb.TextDocumentView(origin="/description"), row_shares=[3, 2, 1]
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(left, rrb.Grid(*plots, grid_columns=2), column_shares=[2, 3]),
+        collapse_panels=True,
+    )
+
+
+def _tmp_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+
+
+def _finish(rec: rr.RecordingStream, tmp: Path, path: Path) -> None:
+    rec.flush()
+    rec.disconnect()
+    os.replace(tmp, path)
+
+
+def write_trial_rrd(
+    path: Path,
+    result: TrialResult,
+    exaggeration: float,
+    n_stories: int,
+    story_height_m: float = 0.76,
+    *,
+    structure_rate_hz: float = 50.0,
+) -> Path:
+    """Write one trial's Rerun recording, with its blueprint, to ``path``.
+
+    Parameters
+    ----------
+    path
+        The ``.rrd`` file, e.g. ``reports/<day>/trials/<stem>.rrd``; its folder must exist.
+    result
+        The trial; it needs kinematics (a simulation is optional).
+    exaggeration
+        Factor on the measured displacement in the 3D view (> 0), stated in the
+        view's name and in ``/description``.
+    n_stories
+        Number of stories drawn and plotted (at most the kinematics' floors).
+    story_height_m
+        Drawn story height (display only).
+    structure_rate_hz
+        Rate the 3D structure is decimated to.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        If the trial has no kinematics or a parameter is out of range.
+    """
+    path = Path(path)
+    stem = result.outcome.stem
+    k, s = result.kinematics, result.simulation
+    if k is None:
+        raise ValueError(f"trial {stem!r} has no kinematics: nothing to record in {path}")
+    if not exaggeration > 0:
+        raise ValueError(f"exaggeration must be > 0, got {exaggeration}")
+    if not story_height_m > 0:
+        raise ValueError(f"story_height_m must be > 0, got {story_height_m}")
+    if not 1 <= n_stories <= k.n_stories:
+        raise ValueError(
+            f"n_stories={n_stories} for trial {stem!r}, whose kinematics have "
+            f"{k.n_stories} floors"
+        )
+    if s is not None and s.rel_disp_m.shape[1] < n_stories:
+        raise ValueError(
+            f"n_stories={n_stories} for trial {stem!r}, whose simulation has "
+            f"{s.rel_disp_m.shape[1]} floors"
+        )
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=stem)
+    tmp = _tmp_path(path)
+    try:
+        rec.save(tmp, default_blueprint=trial_blueprint(n_stories, exaggeration, s is not None))
+        title = stem if result.meta is None else f"{result.meta.trial_id} {stem}"
+        rec.send_recording_name(title)
+        rec.log(
+            "/description",
+            rr.TextDocument(
+                f"Trial {stem}. Floors move by {exaggeration:g} x the measured relative "
+                f"displacement (drawn story height {story_height_m:g} m); the arrow is the "
+                "control force, its length scaled to the peak force. Black: experiment, "
+                "red dashed: re-simulation. Timeline `time`: seconds from the start event."
+            ),
+            static=True,
+        )
+        _send_source(rec, "exp", k, n_stories)
+        rec.log("/exp/base_acc_g", rr.SeriesLines(names=["table acceleration"]), static=True)
+        _send_scalars(rec, "/exp/base_acc_g", k.t_s, k.base_acc_m_s2 / G_M_S2)
+        if s is not None:
+            _send_source(rec, "sim", s, n_stories)
+        n_rows = _send_structure(rec, k, exaggeration, n_stories, story_height_m, structure_rate_hz)
+        _finish(rec, tmp, path)
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
+    log.debug("wrote %s (%d structure rows)", path, n_rows)
+    return path
+
+
+def day_entity(stem: str, source: str, leaf: str) -> str:
+    """``/trials/<stem>/<source>/<leaf>``, the stem escaped as one entity-path part."""
+    return f"/trials/{rr.escape_entity_path_part(stem)}/{source}/{leaf}"
+
+
+def write_day_rrd(path: Path, day: DayReportInput) -> Path:
+    """One recording of the whole day to compare trials on one time-in-trial timeline.
+
+    Each trial with kinematics contributes its top-floor relative displacement
+    (experiment and, where re-simulated, simulation) and its control force; the
+    blueprint has one plot per excitation block (experiment and simulation) and one of
+    the control forces.
+    """
+    path = Path(path)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"day-{day.day}")
+    blocks: dict[str, list[str]] = {}
+    forces: list[str] = []
+    trials = [r for r in day.trials if r.kinematics is not None]
+    for r in trials:
+        m = r.meta
+        title = block_title(m.excitation, m.excitation_scale) if m else "other"
+        if m is not None and m.kind != "earthquake":
+            title = f"{m.kind} trials"
+        n = r.kinematics.n_stories if r.kinematics is not None else 0
+        leaf = f"floor{n}/rel_disp_cm"
+        blocks.setdefault(title, []).append(day_entity(r.outcome.stem, "exp", leaf))
+        if r.simulation is not None:
+            blocks[title].append(day_entity(r.outcome.stem, "sim", leaf))
+        forces.append(day_entity(r.outcome.stem, "exp", "control_force_kN"))
+    views = [
+        rrb.TimeSeriesView(name=f"Top floor displacement (cm): {title}", origin="/", contents=c)
+        for title, c in blocks.items()
+    ]
+    views.append(rrb.TimeSeriesView(name="Control force (kN)", origin="/", contents=forces))
+    blueprint = rrb.Blueprint(rrb.Vertical(*views), collapse_panels=True)
+    tmp = _tmp_path(path)
+    try:
+        rec.save(tmp, default_blueprint=blueprint)
+        rec.send_recording_name(f"day {day.day}")
+        for j, r in enumerate(trials):
+            k = r.kinematics
+            assert k is not None
+            stem = r.outcome.stem
+            tag = r.meta.trial_id if r.meta is not None else stem
+            order = r.controller.order if r.controller is not None else None
+            label = f"{tag} {law_label(r.outcome.law if r.meta is None else r.meta.control_law, order)}"
+            color = [int(c * 255) for c in _palette(j)]
+            n = k.n_stories
+            p = day_entity(stem, "exp", f"floor{n}/rel_disp_cm")
+            _series_style(rec, p, f"{label} (exp)", color)
+            _send_scalars(rec, p, k.t_s, k.rel_disp_m[:, n - 1] * 100.0)
+            p = day_entity(stem, "exp", "control_force_kN")
+            _series_style(rec, p, f"{label} (exp)", color)
+            _send_scalars(rec, p, k.t_s, k.control_force_N / 1000.0)
+            s = r.simulation
+            if s is not None:
+                p = day_entity(stem, "sim", f"floor{n}/rel_disp_cm")
+                rec.log(
+                    p,
+                    rr.SeriesLines(colors=[color], names=[f"{label} (sim)"], widths=[0.8]),
+                    static=True,
+                )
+                _send_scalars(rec, p, s.t_s, s.rel_disp_m[:, n - 1] * 100.0)
+        _finish(rec, tmp, path)
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _palette(j: int) -> tuple[float, float, float]:
+    tab10 = (
+        (0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
+        (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5),
+        (0.74, 0.74, 0.13), (0.09, 0.75, 0.81),
+    )  # fmt: skip
+    return tab10[j % len(tab10)]

@@ -1,0 +1,228 @@
+"""Re-simulation of a trial with the identified model and the trial's own control law.
+
+For every trial:
+
+* the model is the identified one (:class:`pipeline.data.IdentifiedModel`): frame
+  stiffnesses, damping matrix, the tendons' horizontal stiffness, the actuator path
+  (gain, first-order bandwidth, pure delay);
+* the law is rebuilt from the trial's ``controller`` metadata (gain, switching row,
+  order, alpha, force limit) - not re-designed - and runs at the recorded controller
+  rate with the recorded computation delay;
+* the input is the trial's *measured* table acceleration (the reconstructed base
+  acceleration, anti-alias lag compensated), not the drive signal;
+* controlled trials use the tendon loop (``x_cmd = x_c + u / k_h,nominal``, force
+  ``k_h (x_a - x_c)``); uncontrolled and identification trials the structure as
+  tested with the actuator locked (the load cells then read the passive tendon force
+  ``-k_h x_c``);
+* feedback (``ResimulateConfig.feedback``): ``"ideal"`` - the law reads the model's
+  exact relative displacements and velocities; ``"sensor_model"`` - it reads the
+  displacements and the output of a model of the lab's analog low-pass +
+  differentiator chain, as the lab's controller does.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from pipeline.data import IdentifiedModel, Kinematics, ProcessingStep, SimulationResult, Trial
+from pipeline.physics.control import NoControl, law_from_metadata
+from pipeline.physics.simulate import (
+    ActuatorDynamics,
+    DigitalController,
+    direct_force_plant,
+    result_from_loop,
+    simulate_loop,
+    tendon_plant,
+    with_analog_velocity,
+)
+from pipeline.physics.structure import StructuralModel, shear_stiffness_matrix
+
+log = logging.getLogger(__name__)
+
+__all__ = ["ResimulateConfig", "frame_model", "resimulate", "simulation_frame", "tested_model"]
+
+
+@dataclass(frozen=True)
+class ResimulateConfig:
+    """Re-simulation options.
+
+    ``feedback``: ``"sensor_model"`` (default; the law reads a model of the lab's
+    analog velocity chain) or ``"ideal"`` (exact states).
+    ``velocity_chain_lowpass_hz`` / ``velocity_chain_lowpass_order`` /
+    ``velocity_differentiator_hz``: the analog chain's low-pass and differentiator
+    corner; ``None`` takes them from the ``floor1_vel`` channel metadata
+    (``chain_lowpass_hz``, ``chain_lowpass_order``, ``differentiator_hz``) and, where
+    absent there, 30 Hz / 2 / 50 Hz.
+    ``min_substeps``: at least this many plant steps per controller sample.
+    """
+
+    feedback: Literal["ideal", "sensor_model"] = "sensor_model"
+    velocity_chain_lowpass_hz: float | None = None
+    velocity_chain_lowpass_order: int | None = None
+    velocity_differentiator_hz: float | None = None
+    min_substeps: int = 1
+
+    def __post_init__(self) -> None:
+        if self.min_substeps < 1:
+            raise ValueError(f"min_substeps must be >= 1, got {self.min_substeps}")
+
+
+_CHAIN_DEFAULTS = {"chain_lowpass_hz": 30.0, "chain_lowpass_order": 2, "differentiator_hz": 50.0}
+
+
+def frame_model(model: IdentifiedModel) -> StructuralModel:
+    """The identified frame alone (control design model)."""
+    return StructuralModel(
+        M=np.diag(model.masses_kg), K=shear_stiffness_matrix(model.story_stiffness_N_per_m),
+        C=np.asarray(model.damping_C, float), control_floor=model.control_floor,
+    )
+
+
+def tested_model(model: IdentifiedModel) -> StructuralModel:
+    """The identified structure as tested (tendons attached, actuator locked)."""
+    return frame_model(model).with_stiffness_added(model.tendon_horizontal_stiffness_N_per_m)
+
+
+def _chain_params(trial: Trial, cfg: ResimulateConfig) -> dict[str, float]:
+    extra: dict[str, str] = {}
+    ch = trial.channels.get("/daq/floor1_vel")
+    if ch is not None:
+        extra = dict(ch.info.extra)
+    out = {}
+    for key, cfg_val in (
+        ("chain_lowpass_hz", cfg.velocity_chain_lowpass_hz),
+        ("chain_lowpass_order", cfg.velocity_chain_lowpass_order),
+        ("differentiator_hz", cfg.velocity_differentiator_hz),
+    ):
+        if cfg_val is not None:
+            out[key] = float(cfg_val)
+        elif key in extra:
+            out[key] = float(extra[key])
+        else:
+            out[key] = _CHAIN_DEFAULTS[key]
+    return out
+
+
+def _fill_gaps(x: np.ndarray) -> tuple[np.ndarray, int]:
+    bad = ~np.isfinite(x)
+    if not bad.any():
+        return x, 0
+    idx = np.arange(x.size)
+    good = ~bad
+    if not good.any():
+        raise ValueError("the measured table acceleration has no finite samples")
+    return np.interp(idx, idx[good], x[good]), int(bad.sum())
+
+
+def resimulate(
+    trial: Trial,
+    kin: Kinematics,
+    model: IdentifiedModel,
+    config: ResimulateConfig | None = None,
+) -> SimulationResult:
+    """Re-simulate one trial (see the module docstring); output on the trial's DAQ
+    instants from t = 0."""
+    cfg = config or ResimulateConfig()
+    steps: list[ProcessingStep] = []
+    t = kin.t_s
+    keep = t >= -1e-12
+    t_out = t[keep]
+    if t_out.size < 2:
+        raise ValueError(f"{trial.stem}: no data after the start event to re-simulate")
+    acc, n_filled = _fill_gaps(np.asarray(kin.base_acc_m_s2, float)[keep])
+    if n_filled:
+        steps.append(ProcessingStep("fill_base_acc_gaps", {"samples": n_filled, "method": "linear"}))
+    daq_rate = 1.0 / float(np.median(np.diff(t_out)))
+    ctrl_meta = trial.controller
+    law_name = trial.meta.control_law
+    controlled = law_name != "none" and ctrl_meta is not None
+    rate = ctrl_meta.sample_rate_hz if ctrl_meta is not None else 500.0
+    delay = ctrl_meta.delay_samples if ctrl_meta is not None else 1
+    substeps = max(cfg.min_substeps, math.ceil(daq_rate / rate - 1e-9))
+    controller = DigitalController(rate_hz=rate, delay_samples=delay, substeps=substeps)
+    h = controller.sim_dt_s
+    n_steps = int(np.floor((t_out[-1] - t_out[0]) / h + 1e-9))
+    t_grid = t_out[0] + h * np.arange(n_steps + 1)
+    w = np.interp(t_grid, t_out, acc)
+    act = model.actuator
+    actuator = ActuatorDynamics(bandwidth_hz=act.bandwidth_hz, delay_s=act.delay_s, gain=act.gain)
+    kh = model.tendon_horizontal_stiffness_N_per_m
+    feedback = "ideal"
+    if controlled:
+        assert ctrl_meta is not None
+        law = law_from_metadata(
+            ctrl_meta.law, u_max_N=ctrl_meta.u_max_N, gain_K=ctrl_meta.gain_K,
+            switching_row=ctrl_meta.switching_row, order=ctrl_meta.order, alpha=ctrl_meta.alpha,
+            y3_coefficient=float(ctrl_meta.extra.get("y3_coefficient", 1.0 / 16.0)),
+        )
+        plant = tendon_plant(
+            frame_model(model), tendon_horizontal_stiffness_N_per_m=kh,
+            command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m,
+            actuator=actuator,
+        )
+        if cfg.feedback == "sensor_model":
+            chain = _chain_params(trial, cfg)
+            plant = with_analog_velocity(
+                plant, lowpass_hz=chain["chain_lowpass_hz"],
+                lowpass_order=int(chain["chain_lowpass_order"]),
+                differentiator_hz=chain["differentiator_hz"],
+            )
+            feedback = "sensor_model"
+            steps.append(ProcessingStep("sensor_model_feedback", chain))
+        res = simulate_loop(plant, law, w, controller, actuator_delay_s=actuator.delay_s,
+                            t0_s=float(t_grid[0]))
+        sim = result_from_loop(plant, res, stem=trial.stem, feedback=feedback)
+        force = sim.control_force_N
+    else:
+        law = NoControl()
+        plant = direct_force_plant(tested_model(model))
+        res = simulate_loop(plant, law, w, controller, t0_s=float(t_grid[0]))
+        sim = result_from_loop(plant, res, stem=trial.stem, feedback="ideal")
+        c = model.control_floor - 1
+        force = -kh * sim.rel_disp_m[:, c]  # passive tendon force, as the load cells read it
+
+    def on_out(x: np.ndarray) -> np.ndarray:
+        if x.ndim == 1:
+            return np.interp(t_out, sim.t_s, x)
+        return np.column_stack([np.interp(t_out, sim.t_s, x[:, i]) for i in range(x.shape[1])])
+
+    steps.append(
+        ProcessingStep(
+            "resimulate",
+            {
+                "law": law_name, "controller_rate_hz": rate, "delay_samples": delay,
+                "substeps": substeps, "feedback": feedback, "input": "measured base acceleration",
+                "actuator": {"bandwidth_hz": act.bandwidth_hz, "delay_s": act.delay_s,
+                             "gain": act.gain},
+            },
+        )
+    )
+    return SimulationResult(
+        t_s=t_out, rel_disp_m=on_out(sim.rel_disp_m), rel_vel_m_s=on_out(sim.rel_vel_m_s),
+        abs_acc_m_s2=on_out(sim.abs_acc_m_s2), control_force_N=on_out(force),
+        force_cmd_N=on_out(sim.force_cmd_N) if sim.force_cmd_N is not None else None,
+        stem=trial.stem, feedback=feedback, steps=tuple(steps),
+    )
+
+
+def simulation_frame(sim: SimulationResult):  # -> pandas.DataFrame
+    """The ``simulation.parquet`` columns (same as ``kinematics.parquet``)."""
+    import pandas as pd
+
+    cols: dict[str, np.ndarray] = {"t_s": sim.t_s}
+    n = sim.rel_disp_m.shape[1]
+    for i in range(n):
+        cols[f"floor{i + 1}_rel_disp_m"] = sim.rel_disp_m[:, i]
+    for i in range(n):
+        cols[f"floor{i + 1}_rel_vel_m_s"] = sim.rel_vel_m_s[:, i]
+    for i in range(n):
+        cols[f"floor{i + 1}_abs_acc_m_s2"] = sim.abs_acc_m_s2[:, i]
+    cols["control_force_N"] = sim.control_force_N
+    if sim.force_cmd_N is not None:
+        cols["force_cmd_N"] = sim.force_cmd_N
+    return pd.DataFrame(cols)

@@ -1,0 +1,242 @@
+"""Tests of pipeline.io: hashing, atomic writes, JSON conversion, safe paths."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from pandas.testing import assert_frame_equal
+
+from pipeline.io import (
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_parquet,
+    atomic_write_text,
+    safe_join,
+    safe_stem,
+    sha256_bytes,
+    sha256_file,
+    to_jsonable,
+)
+
+
+def _all_files(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file())
+
+
+def _strict_loads(text: str) -> object:
+    def no_constants(name: str) -> None:
+        raise AssertionError(f"JSON holds the non-standard constant {name}")
+
+    return json.loads(text, parse_constant=no_constants)
+
+
+# --------------------------------------------------------------------------- hashing
+
+
+def test_sha256_known_vectors() -> None:
+    # FIPS 180-2 test vectors
+    assert sha256_bytes(b"abc") == (
+        "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+    )
+    assert sha256_bytes(b"") == ("e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855")
+
+
+def test_sha256_file_matches_bytes_across_chunks(tmp_path: Path) -> None:
+    data = np.random.default_rng(0).integers(0, 256, size=3 * (1 << 20) + 17, dtype=np.uint8)
+    path = tmp_path / "blob.bin"
+    path.write_bytes(data.tobytes())
+    assert sha256_file(path) == hashlib.sha256(data.tobytes()).hexdigest()
+    assert sha256_file(str(path)) == sha256_bytes(data.tobytes())
+    with pytest.raises(FileNotFoundError):
+        sha256_file(tmp_path / "missing.bin")
+
+
+# --------------------------------------------------------------------- atomic writes
+
+
+def test_atomic_write_bytes_and_text(tmp_path: Path) -> None:
+    target = tmp_path / "new" / "deeper" / "out.bin"
+    atomic_write_bytes(target, b"\x00\x01hello")
+    assert target.read_bytes() == b"\x00\x01hello"
+    atomic_write_bytes(target, bytearray(b"second"))  # replace
+    assert target.read_bytes() == b"second"
+    text_path = tmp_path / "new" / "t.txt"
+    atomic_write_text(text_path, "héllo\r\nworld\n")
+    assert text_path.read_bytes() == "héllo\r\nworld\n".encode()
+    atomic_write_text(text_path, "x", encoding="utf-16")
+    assert text_path.read_text(encoding="utf-16") == "x"
+    assert _all_files(tmp_path) == ["new/deeper/out.bin", "new/t.txt"]
+
+
+def test_atomic_write_mode(tmp_path: Path) -> None:
+    target = tmp_path / "m.txt"
+    atomic_write_text(target, "a")
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask
+    target.chmod(0o600)
+    atomic_write_text(target, "b")  # an existing file keeps its mode
+    assert target.stat().st_mode & 0o777 == 0o600
+
+
+def test_atomic_write_failure_leaves_old_file_and_no_temp(tmp_path: Path) -> None:
+    target = tmp_path / "table.parquet"
+    good = pd.DataFrame({"a": [1.0, 2.0], "b": ["x", "y"]})
+    atomic_write_parquet(target, good)
+    before = target.read_bytes()
+    bad = pd.DataFrame({"a": [object(), object()]})  # pyarrow cannot convert
+    with pytest.raises(Exception, match="object"):
+        atomic_write_parquet(target, bad)
+    assert target.read_bytes() == before
+    assert _all_files(tmp_path) == ["table.parquet"]
+    with pytest.raises(TypeError, match="str"):
+        atomic_write_bytes(target, "not bytes")  # type: ignore[arg-type]
+    assert target.read_bytes() == before
+    assert _all_files(tmp_path) == ["table.parquet"]
+
+
+def test_atomic_write_parquet_roundtrip(tmp_path: Path) -> None:
+    df = pd.DataFrame(
+        {
+            "floor": [1, 2, 3],
+            "peak_disp_cm": [0.45, 1.10, np.nan],
+            "law": ["none", "lqr", "mbb3"],
+        }
+    )
+    path = tmp_path / "out" / "peaks.parquet"
+    atomic_write_parquet(path, df, index=False)
+    assert_frame_equal(pd.read_parquet(path), df)
+    assert _all_files(tmp_path) == ["out/peaks.parquet"]
+    with pytest.raises(TypeError, match="pandas DataFrame"):
+        atomic_write_parquet(path, {"a": [1]})
+
+
+def test_atomic_write_rejects_non_file_target(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="not a file name"):
+        atomic_write_bytes(tmp_path / "..", b"x")
+
+
+# ---------------------------------------------------------------------------- JSON
+
+
+@dataclass(frozen=True)
+class _Point:
+    x: float
+    label: str
+
+
+def test_json_nan_numpy_and_sorted(tmp_path: Path) -> None:
+    obj = {
+        "z": float("nan"),
+        "a": np.float32(1.5),
+        "i": np.int64(7),
+        "flag": np.bool_(True),
+        "arr": np.array([1.0, np.nan, np.inf]),
+        "ints": np.arange(3, dtype=np.int16),
+        "nested": {"t": (1, -np.inf, "s"), "p": Path("reports/day1")},
+        "pt": _Point(np.float64(2.0), "p"),
+        1: "int key",
+    }
+    path = tmp_path / "summary.json"
+    atomic_write_json(path, obj)
+    text = path.read_text()
+    loaded = _strict_loads(text)
+    assert loaded == {
+        "z": None,
+        "a": 1.5,
+        "i": 7,
+        "flag": True,
+        "arr": [1.0, None, None],
+        "ints": [0, 1, 2],
+        "nested": {"t": [1, None, "s"], "p": "reports/day1"},
+        "pt": {"x": 2.0, "label": "p"},
+        "1": "int key",
+    }
+    assert text == json.dumps(loaded, sort_keys=True, indent=2) + "\n"
+    assert list(json.loads(text)) == sorted(loaded)  # keys written sorted
+    assert _all_files(tmp_path) == ["summary.json"]
+
+
+def test_to_jsonable_rejects_unknown_types() -> None:
+    with pytest.raises(TypeError, match=r"\$\.a\[1\]: cannot write an object of type set"):
+        to_jsonable({"a": [1, {2}]})
+    with pytest.raises(TypeError, match="complex"):
+        to_jsonable(np.array([1j]))
+    with pytest.raises(TypeError, match="two keys map to the JSON key '1'"):
+        to_jsonable({1: "a", "1": "b"})
+    assert to_jsonable({float("nan"): 1, None: 2, True: 3}) == {"nan": 1, "null": 2, "true": 3}
+
+
+def test_atomic_write_json_unsupported_writes_nothing(tmp_path: Path) -> None:
+    path = tmp_path / "x.json"
+    with pytest.raises(TypeError, match="object"):
+        atomic_write_json(path, {"a": object()})
+    assert not path.exists()
+    assert _all_files(tmp_path) == []
+
+
+# ---------------------------------------------------------------------------- paths
+
+
+def test_safe_join_inside(tmp_path: Path) -> None:
+    root = tmp_path / "reports"
+    assert safe_join(root, "day1", "trials", "t01.rrd") == (
+        root.resolve() / "day1" / "trials" / "t01.rrd"
+    )
+    assert safe_join(root, "a/../b") == root.resolve() / "b"
+    assert safe_join(root) == root.resolve()
+
+
+@pytest.mark.parametrize(
+    ("parts", "match"),
+    [
+        (("../../x",), "escapes"),
+        (("a", "..", "..", "x"), "escapes"),
+        (("..",), "escapes"),
+        (("/etc/passwd",), "absolute"),
+        (("ok", "/abs"), "absolute"),
+        (("a\x00b",), "NUL"),
+    ],
+)
+def test_safe_join_rejects(tmp_path: Path, parts: tuple[str, ...], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        safe_join(tmp_path, *parts)
+
+
+def test_safe_join_rejects_symlink_out(tmp_path: Path) -> None:
+    root = tmp_path / "root"
+    outside = tmp_path / "outside"
+    root.mkdir()
+    outside.mkdir()
+    (root / "link").symlink_to(outside, target_is_directory=True)
+    with pytest.raises(ValueError, match="escapes"):
+        safe_join(root, "link", "file.txt")
+
+
+@pytest.mark.parametrize(
+    ("name", "expected"),
+    [
+        ("trial_01-a.b", "trial_01-a.b"),
+        ("El Centro x 1/4", "ElCentrox14"),
+        ("../../etc/passwd", "etcpasswd"),
+        ("..hidden", "hidden"),
+        ("<script>alert(1)</script>", "scriptalert1script"),
+        ("Pacoíma Dam", "PacomaDam"),
+    ],
+)
+def test_safe_stem(name: str, expected: str) -> None:
+    assert safe_stem(name) == expected
+
+
+def test_safe_stem_empty_and_long() -> None:
+    for bad in ["", "..", "/", "???", "éé"]:
+        with pytest.raises(ValueError, match="no safe characters"):
+            safe_stem(bad)
+    assert safe_stem("a" * 500) == "a" * 200

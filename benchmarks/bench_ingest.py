@@ -42,7 +42,9 @@ from pipeline.ingest import read_trial  # noqa: E402
 
 
 class _JsonDecoderFactory(McapDecoderFactory):
-    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Callable[[bytes], Any] | None:
+    def decoder_for(
+        self, message_encoding: str, schema: Schema | None
+    ) -> Callable[[bytes], Any] | None:
         return json.loads if message_encoding == "json" else None
 
 
@@ -50,7 +52,9 @@ def baseline_read(path: Path) -> int:
     """Decode every message with mcap's generic decoders into lists; returns #samples."""
     values: dict[str, list[float]] = {}
     with open(path, "rb") as fh:
-        reader = make_reader(fh, decoder_factories=[ProtobufDecoderFactory(), _JsonDecoderFactory()])
+        reader = make_reader(
+            fh, decoder_factories=[ProtobufDecoderFactory(), _JsonDecoderFactory()]
+        )
         for _schema, channel, _message, msg in reader.iter_decoded_messages():
             if channel.topic == "/events":
                 continue
@@ -68,13 +72,27 @@ def synthetic_day(folder: Path, encoding: str) -> None:
     from tests.rawfactory import write_synthetic_trial
 
     durations = [35.0, 60.0, 45.0, 50.0, 40.0, 55.0, 38.0, 58.0, 47.0]
-    laws = ["none", "none", "lqr", "bang_bang", "modified_bang_bang", "modified_bang_bang",
-            "modified_bang_bang", "lqr", "none"]  # fmt: skip
+    laws = [
+        "none",
+        "none",
+        "lqr",
+        "bang_bang",
+        "modified_bang_bang",
+        "modified_bang_bang",
+        "modified_bang_bang",
+        "lqr",
+        "none",
+    ]
     for k, (dur, law) in enumerate(zip(durations, laws, strict=True), start=1):
         write_synthetic_trial(
-            folder / f"{k:02d}-synthetic-{law}.mcap", duration_s=dur, control_law=law,
-            trial_id=f"synthetic/{k:02d}", sequence=k, encoding=encoding, seed=k,
-        )  # fmt: skip
+            folder / f"{k:02d}-synthetic-{law}.mcap",
+            duration_s=dur,
+            control_law=law,
+            trial_id=f"synthetic/{k:02d}",
+            sequence=k,
+            encoding=encoding,
+            seed=k,
+        )
 
 
 def timed(fn: Callable[[Path], int], files: list[Path], repeats: int) -> tuple[float, int]:
@@ -101,8 +119,10 @@ def main(argv: list[str] | None = None) -> int:
         day = Path(tmp.name)
         t = time.perf_counter()
         synthetic_day(day, args.encoding)
-        print(f"{args.day} not found: wrote a synthetic day ({args.encoding}) to {day} "
-              f"in {time.perf_counter() - t:.1f} s")  # fmt: skip
+        print(
+            f"{args.day} not found: wrote a synthetic day ({args.encoding}) to {day} "
+            f"in {time.perf_counter() - t:.1f} s"
+        )
     try:
         files = sorted(day.glob("*.mcap"))
         if not files:
@@ -113,12 +133,18 @@ def main(argv: list[str] | None = None) -> int:
         t_base, n_base = timed(baseline_read, files, args.repeats)
         t_proj, n_proj = timed(project_read, files, args.repeats)
         payload_mb = n_base * 8 / 1e6
-        print(f"{len(files)} files, {size_mb:.1f} MB on disk, {n_base} samples "
-              f"= {payload_mb:.1f} MB of sample payload (project ingest placed {n_proj})")  # fmt: skip
-        print(f"baseline (mcap iter_decoded_messages + protobuf/json decoders -> lists): "
-              f"{t_base:.3f} s  {payload_mb / t_base:8.1f} MB/s")  # fmt: skip
-        print(f"project  (pipeline.ingest.read_trial, full Trial):                  "
-              f"{t_proj:.3f} s  {payload_mb / t_proj:8.1f} MB/s")  # fmt: skip
+        print(
+            f"{len(files)} files, {size_mb:.1f} MB on disk, {n_base} samples "
+            f"= {payload_mb:.1f} MB of sample payload (project ingest placed {n_proj})"
+        )
+        print(
+            f"baseline (mcap iter_decoded_messages + protobuf/json decoders -> lists): "
+            f"{t_base:.3f} s  {payload_mb / t_base:8.1f} MB/s"
+        )
+        print(
+            f"project  (pipeline.ingest.read_trial, full Trial):                  "
+            f"{t_proj:.3f} s  {payload_mb / t_proj:8.1f} MB/s"
+        )
         print(f"ratio project/baseline: {t_base / t_proj:.1f}x   (median of {args.repeats} runs)")
         target = 100.0
         ok = payload_mb / t_proj >= target

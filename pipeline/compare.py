@@ -15,7 +15,7 @@ samples are not part of the response):
 * reduction (%) = ``(r_ref - r) / r_ref * 100``, with ``r_ref`` the same peak of the
   uncontrolled trial (law ``none``, kind ``earthquake``) of the same excitation and
   excitation scale, same source (``exp`` or ``sim``), same floor. When several such
-  trials exist the first processed one in the day's order is the reference. An
+  trials exist the first one (with kinematics) in the day's order is the reference. An
   uncontrolled trial has no reduction (NaN), nor has a trial with no reference;
 * experiment-versus-simulation difference (%) = ``(sim - exp) / exp * 100``;
 * the normalised time-history errors of the real-time hybrid simulation benchmark, per
@@ -241,9 +241,10 @@ def trial_peaks(result: TrialResult, control_floor: int = 1) -> pd.DataFrame:
 
 
 def _is_earthquake(result: TrialResult) -> bool:
+    """An earthquake trial with kinematics (a trial whose later stages failed still has
+    its experiment's peaks; its ``sim`` rows are missing)."""
     return (
-        result.outcome.status == "processed"
-        and result.meta is not None
+        result.meta is not None
         and result.meta.kind == "earthquake"
         and result.kinematics is not None
     )
@@ -254,7 +255,7 @@ def _law_rank(law: str) -> int:
 
 
 def earthquake_trials(day: DayReportInput) -> list[TrialResult]:
-    """The day's processed earthquake trials in the paper's Table 1 order.
+    """The day's earthquake trials with kinematics in the paper's Table 1 order.
 
     Blocks of excitation (in order of first appearance) and scale (in order of first
     appearance), then law (none, LQR, bang-bang, modified bang-bang by order), then
@@ -281,7 +282,7 @@ def earthquake_trials(day: DayReportInput) -> list[TrialResult]:
 def find_reference(day: DayReportInput, result: TrialResult) -> TrialResult | None:
     """The uncontrolled trial the reductions of ``result`` are measured against.
 
-    The first processed earthquake trial with law ``none`` of the same excitation and
+    The first earthquake trial with kinematics and law ``none`` of the same excitation and
     excitation scale; ``None`` for an uncontrolled trial itself or when there is none.
     """
     if result.meta is None or result.meta.control_law == "none":
@@ -307,9 +308,7 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
     (the uncontrolled trial used for the reductions, empty where none).
     """
     control_floor = _control_floor(day)
-    peaks = {
-        id(r): trial_peaks(r, control_floor) for r in day.trials if _is_earthquake(r)
-    }
+    peaks = {id(r): trial_peaks(r, control_floor) for r in day.trials if _is_earthquake(r)}
     rows: list[dict[str, object]] = []
     for r in earthquake_trials(day):
         assert r.meta is not None
@@ -367,8 +366,8 @@ def table1(day: DayReportInput) -> pd.DataFrame:
     Parameters
     ----------
     day
-        The processed day. Only processed earthquake trials with kinematics appear;
-        the ``sim`` rows only where the trial was re-simulated.
+        The processed day. Only earthquake trials with kinematics appear (also one
+        whose later stages failed); the ``sim`` rows only where it was re-simulated.
 
     Returns
     -------
@@ -413,7 +412,7 @@ ERRORS_COLUMNS: tuple[str, ...] = (
 def errors_table(day: DayReportInput) -> pd.DataFrame:
     """Experiment-versus-simulation errors per trial and floor.
 
-    Every processed trial with both kinematics and a simulation has one row per floor.
+    Every trial (any kind) with both kinematics and a simulation has one row per floor.
 
     Returns
     -------
@@ -428,7 +427,7 @@ def errors_table(day: DayReportInput) -> pd.DataFrame:
     others = [r for r in day.trials if not any(r is e for e in eq)]
     rows: list[dict[str, object]] = []
     for r in [*eq, *others]:
-        if r.outcome.status != "processed" or r.kinematics is None or r.simulation is None:
+        if r.kinematics is None or r.simulation is None:
             continue
         k, s = r.kinematics, r.simulation
         p = trial_peaks(r, control_floor)

@@ -100,7 +100,10 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
         elif origin is tuple and args:
             if len(args) != len(value):
                 raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
-            items = [_convert(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True))]
+            items = [
+                _convert(v, a, f"{where}[{i}]")
+                for i, (v, a) in enumerate(zip(value, args, strict=True))
+            ]
         else:
             inner = args[0] if args else Any
             items = [_convert(v, inner, f"{where}[{i}]") for i, v in enumerate(value)]
@@ -123,9 +126,7 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
     unknown = sorted(set(data) - set(fields))
     if unknown:
         valid = ", ".join(sorted(fields)) or "(none)"
-        raise ConfigError(
-            f"{where or 'config'}: unknown key {unknown[0]!r} (valid keys: {valid})"
-        )
+        raise ConfigError(f"{where or 'config'}: unknown key {unknown[0]!r} (valid keys: {valid})")
     kwargs = {}
     for name, value in data.items():
         key = f"{where}.{name}" if where else name
@@ -224,7 +225,7 @@ def load_config(path: str | Path | None) -> PipelineConfig:
         raise ConfigError(
             f"{p}: unknown table [{unknown[0]}] (valid tables: {', '.join(sorted(classes))})"
         )
-    stages = {}
+    stages: dict[str, Any] = {}
     for name, cls in classes.items():
         table = data.get(name, {})
         if not isinstance(table, dict):

@@ -47,7 +47,9 @@ class Executor(Protocol):
     name: str
 
     def map(
-        self, fn: Callable[[Any], R], items: Sequence[Any],
+        self,
+        fn: Callable[[Any], R],
+        items: Sequence[Any],
         progress: Callable[[int], None] | None = None,
     ) -> list[Outcome[R]]: ...
 
@@ -55,7 +57,7 @@ class Executor(Protocol):
 class SerialExecutor:
     name = "serial"
 
-    def map(self, fn, items, progress=None):  # type: ignore[no-untyped-def]
+    def map(self, fn, items, progress=None):
         out = []
         for item in items:
             out.append(_call(fn, item))
@@ -71,7 +73,7 @@ class ProcessExecutor:
         self.pool = pool
         self.name = f"processes:{jobs}"
 
-    def map(self, fn, items, progress=None):  # type: ignore[no-untyped-def]
+    def map(self, fn, items, progress=None):
         futures = [self.pool.submit(_call, fn, item) for item in items]
         out = []
         for f in futures:
@@ -88,7 +90,7 @@ class DaskExecutor:
         self.client = client
         self.name = f"dask:{client.scheduler.address}"
 
-    def map(self, fn, items, progress=None):  # type: ignore[no-untyped-def]
+    def map(self, fn, items, progress=None):
         futures = [self.client.submit(_call, fn, item, pure=False) for item in items]
         out = []
         for f in futures:

@@ -200,7 +200,9 @@ def _split_records(
             raise ValueError(f"{_opname(op)} record at byte {off} runs past the chunk end")
         if op == 0x05:  # Message: channel_id u16, sequence u32, log_time u64, publish u64, data
             if ln < 22:
-                raise ValueError(f"MESSAGE record at byte {off} is {ln} bytes, shorter than its header")  # fmt: skip
+                raise ValueError(
+                    f"MESSAGE record at byte {off} is {ln} bytes, shorter than its header"
+                )
             if off > n23:
                 cid, _seq, t = unpack("<HIQ", buf, off + 9)
             lists = get(cid)
@@ -256,9 +258,12 @@ def _scan_file(path: Path, data: bytes) -> _Scan:
                     chans: dict[int, McapChannel] = {}
                     msgs: dict[int, tuple[list[int], list[bytes]]] = {}
                     _split_records(raw, chans, msgs)
-                except Exception as exc:  # noqa: BLE001 - any failure: the chunk is lost
+                except Exception as exc:
                     last_bad = _BadChunk(
-                        off, chunk.message_start_time, chunk.message_end_time, str(exc) or type(exc).__name__
+                        off,
+                        chunk.message_start_time,
+                        chunk.message_end_time,
+                        str(exc) or type(exc).__name__,
                     )
                     scan.bad_chunks.append(last_bad)
                 else:
@@ -291,7 +296,7 @@ def _scan_file(path: Path, data: bytes) -> _Scan:
                 if data[e : e + 8] != _MAGIC:
                     scan.end_problem = "footer not followed by the closing magic bytes"
                 break
-        except Exception as exc:  # noqa: BLE001 - a malformed record is reported, not fatal
+        except Exception as exc:
             scan.bad_records.append(f"{_opname(op)} record at byte {off}: {exc}")
         off = e
     # channels lost with a bad chunk may be repeated in the summary section
@@ -407,7 +412,9 @@ def _varints(buf: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray] 
     return np.bitwise_or.reduce(np.where(keep, parts, np.uint64(0)), axis=1), last + 1
 
 
-def _decode_pb_vectorized(payloads: list[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:  # fmt: skip
+def _decode_pb_vectorized(
+    payloads: list[bytes],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """Decode all of a topic's protobuf blocks at once, field by field across messages.
 
     Handles any field order, omitted (zero) fields and unknown varint or
@@ -538,8 +545,14 @@ def _decode_json_blocks(log_times: list[int], payloads: list[bytes]) -> _Blocks:
     return _blocks(t0s, pers, seqs, counts, values, bad)
 
 
-def _blocks(t0s: list[int], pers: list[int], seqs: list[int], counts: list[int],
-            values: np.ndarray, bad: list[tuple[int, str]]) -> _Blocks:  # fmt: skip
+def _blocks(
+    t0s: list[int],
+    pers: list[int],
+    seqs: list[int],
+    counts: list[int],
+    values: np.ndarray,
+    bad: list[tuple[int, str]],
+) -> _Blocks:
     if any(s >= _I64 for s in seqs):
         raise ValueError("seq beyond 2**63")
     return _Blocks(
@@ -582,7 +595,9 @@ def _seq_range(a: int, b: int) -> str:
     return str(a) if a == b else f"{a}-{b}"
 
 
-def _assemble(topic: str, blk: _Blocks, start_ns_hint: int, flags: list[QualityFlag]) -> _Series | None:
+def _assemble(
+    topic: str, blk: _Blocks, start_ns_hint: int, flags: list[QualityFlag]
+) -> _Series | None:
     """Sort blocks by seq, drop duplicates, place samples on the topic's grid, flag gaps.
 
     ``start_ns_hint`` is only used for flag times (trial time zero).
@@ -599,8 +614,14 @@ def _assemble(topic: str, blk: _Blocks, start_ns_hint: int, flags: list[QualityF
     keep[1:] = seq[1:] != seq[:-1]
     if not keep.all():
         dup = seq[~keep]
-        flags.append(QualityFlag("duplicate_blocks", topic, count=int(blk.count[order][~keep].sum()),
-                                 detail=f"{dup.size} repeated seq ({_fmt_seqs(dup)}); first kept"))  # fmt: skip
+        flags.append(
+            QualityFlag(
+                "duplicate_blocks",
+                topic,
+                count=int(blk.count[order][~keep].sum()),
+                detail=f"{dup.size} repeated seq ({_fmt_seqs(dup)}); first kept",
+            )
+        )
     order = order[keep]
     seq = seq[keep]
     t0 = blk.t0_ns[order]
@@ -616,7 +637,7 @@ def _assemble(topic: str, blk: _Blocks, start_ns_hint: int, flags: list[QualityF
     regular = bool((per == P).all() and not (d % P).any())
     if regular and (bidx[1:] >= bidx[:-1] + cnt[:-1]).all():
         n = int(bidx[-1] + cnt[-1])
-        if n == int(cnt.sum()) and (order == np.arange(order.size)).all():  # contiguous, in order
+        if n == blk.values.size and (order == np.arange(order.size)).all():  # all, in order, no gap
             raw = blk.values
             present = np.ones(n, dtype=bool)
         else:
@@ -633,9 +654,15 @@ def _assemble(topic: str, blk: _Blocks, start_ns_hint: int, flags: list[QualityF
         ds = np.repeat(t0, cnt) + within * np.repeat(per, cnt) - T0
         off_grid = (ds % P) != 0
         idx = ds // P
-        flags.append(QualityFlag("timing", topic, count=int(off_grid.sum()),
-                                 detail=f"blocks overlap, or have period_ns other than {P}, or lie "
-                                        "off the grid; off-grid samples dropped, later samples win"))  # fmt: skip
+        flags.append(
+            QualityFlag(
+                "timing",
+                topic,
+                count=int(off_grid.sum()),
+                detail=f"blocks overlap, or have period_ns other than {P}, or lie "
+                "off the grid; off-grid samples dropped, later samples win",
+            )
+        )
         ok = ~off_grid
         n = int(idx[ok].max()) + 1 if ok.any() else 0
         raw = np.full(n, np.nan)
@@ -648,13 +675,28 @@ def _assemble(topic: str, blk: _Blocks, start_ns_hint: int, flags: list[QualityF
     for g in gaps:
         end_prev = int(t0[g] + (cnt[g] - 1) * per[g])  # last sample of the block before
         a_ns, b_ns = end_prev + P, int(t0[g + 1])
-        flags.append(QualityFlag("lost_blocks", topic, rel(a_ns), rel(b_ns), count=(b_ns - a_ns) // P,
-                                 detail=f"seq {_seq_range(int(seq[g]) + 1, int(seq[g + 1]) - 1)}"))  # fmt: skip
+        flags.append(
+            QualityFlag(
+                "lost_blocks",
+                topic,
+                rel(a_ns),
+                rel(b_ns),
+                count=(b_ns - a_ns) // P,
+                detail=f"seq {_seq_range(int(seq[g]) + 1, int(seq[g + 1]) - 1)}",
+            )
+        )
     if seq[0] > 0:
         bs = int(np.median(cnt))
-        flags.append(QualityFlag("lost_blocks", topic, rel(T0 - int(seq[0]) * bs * P), rel(T0),
-                                 count=int(seq[0]) * bs,
-                                 detail=f"seq {_seq_range(0, int(seq[0]) - 1)} before the first block"))  # fmt: skip
+        flags.append(
+            QualityFlag(
+                "lost_blocks",
+                topic,
+                rel(T0 - int(seq[0]) * bs * P),
+                rel(T0),
+                count=int(seq[0]) * bs,
+                detail=f"seq {_seq_range(0, int(seq[0]) - 1)} before the first block",
+            )
+        )
     return _Series(topic, T0, P, raw, present, int(np.median(cnt)))
 
 
@@ -678,7 +720,11 @@ def _num(path: Path, rec: str, md: Mapping[str, str], key: str, kind: type = flo
             return int(f)
         v = float(s)
     except ValueError:
-        raise IngestError(path, f"metadata {rec!r} key {key!r}: {s!r} is not a{'n integer' if kind is int else ' number'}") from None  # fmt: skip
+        raise IngestError(
+            path,
+            f"metadata {rec!r} key {key!r}: {s!r} is not "
+            + ("an integer" if kind is int else "a number"),
+        ) from None
     if not np.isfinite(v):
         raise IngestError(path, f"metadata {rec!r} key {key!r}: {s!r} is not finite")
     return v
@@ -690,27 +736,48 @@ def _json(path: Path, rec: str, md: Mapping[str, str], key: str) -> np.ndarray:
         v = json.loads(s)
         arr = np.asarray(v, dtype=np.float64)
     except (ValueError, TypeError) as exc:
-        raise IngestError(path, f"metadata {rec!r} key {key!r}: invalid JSON number list ({exc})") from None  # fmt: skip
+        raise IngestError(
+            path, f"metadata {rec!r} key {key!r}: invalid JSON number list ({exc})"
+        ) from None
     if not np.all(np.isfinite(arr)):
         raise IngestError(path, f"metadata {rec!r} key {key!r}: non-finite entries")
     return arr
 
 
-_TRIAL_KEYS = ("format_version", "trial_id", "sequence", "name", "started_at", "kind",
-               "excitation", "excitation_scale", "control_law", "excitation_source",
-               "operator", "notes")  # fmt: skip
+_TRIAL_KEYS = (
+    "format_version",
+    "trial_id",
+    "sequence",
+    "name",
+    "started_at",
+    "kind",
+    "excitation",
+    "excitation_scale",
+    "control_law",
+    "excitation_source",
+    "operator",
+    "notes",
+)
 
 
 def _parse_trial(path: Path, md: Mapping[str, str]) -> TrialMeta:
     version = _get(path, META_TRIAL, md, "format_version")
     if version != FORMAT_VERSION:
-        raise IngestError(path, f"format_version {version!r} is not supported (this ingest reads format_version {FORMAT_VERSION!r})")  # fmt: skip
+        raise IngestError(
+            path,
+            f"format_version {version!r} is not supported "
+            f"(this ingest reads format_version {FORMAT_VERSION!r})",
+        )
     kind = _get(path, META_TRIAL, md, "kind")
     if kind not in TRIAL_KINDS:
-        raise IngestError(path, f"metadata 'trial' key 'kind': {kind!r} is not one of {TRIAL_KINDS}")
+        raise IngestError(
+            path, f"metadata 'trial' key 'kind': {kind!r} is not one of {TRIAL_KINDS}"
+        )
     law = _get(path, META_TRIAL, md, "control_law")
     if law not in CONTROL_LAWS:
-        raise IngestError(path, f"metadata 'trial' key 'control_law': {law!r} is not one of {CONTROL_LAWS}")  # fmt: skip
+        raise IngestError(
+            path, f"metadata 'trial' key 'control_law': {law!r} is not one of {CONTROL_LAWS}"
+        )
     trial_id = _get(path, META_TRIAL, md, "trial_id")
     if not trial_id.strip():
         raise IngestError(path, "metadata 'trial' key 'trial_id' is empty")
@@ -731,8 +798,14 @@ def _parse_trial(path: Path, md: Mapping[str, str]) -> TrialMeta:
     )
 
 
-_RIG_KEYS = ("n_stories", "floor_masses_kg", "n_tendons", "tendon_angle_deg",
-             "tendon_stiffness_kN_per_m", "control_floor")  # fmt: skip
+_RIG_KEYS = (
+    "n_stories",
+    "floor_masses_kg",
+    "n_tendons",
+    "tendon_angle_deg",
+    "tendon_stiffness_kN_per_m",
+    "control_floor",
+)
 
 
 def _parse_rig(path: Path, md: Mapping[str, str]) -> RigMeta:
@@ -741,7 +814,11 @@ def _parse_rig(path: Path, md: Mapping[str, str]) -> RigMeta:
         raise IngestError(path, f"metadata 'rig' key 'n_stories': {n} < 1")
     masses = _json(path, META_RIG, md, "floor_masses_kg").ravel()
     if masses.size != n or (masses <= 0).any():
-        raise IngestError(path, f"metadata 'rig' key 'floor_masses_kg': need {n} positive masses, got {masses.tolist()}")  # fmt: skip
+        raise IngestError(
+            path,
+            f"metadata 'rig' key 'floor_masses_kg': need {n} positive masses, "
+            f"got {masses.tolist()}",
+        )
     cf = _num(path, META_RIG, md, "control_floor", int)
     if not 1 <= cf <= n:
         raise IngestError(path, f"metadata 'rig' key 'control_floor': {cf} not in 1..{n}")
@@ -756,21 +833,41 @@ def _parse_rig(path: Path, md: Mapping[str, str]) -> RigMeta:
     )
 
 
-_CTRL_KEYS = ("law", "sample_rate_hz", "delay_samples", "u_max_kN", "gain_K",
-              "switching_row", "order", "alpha", "Q", "R")  # fmt: skip
+_CTRL_KEYS = (
+    "law",
+    "sample_rate_hz",
+    "delay_samples",
+    "u_max_kN",
+    "gain_K",
+    "switching_row",
+    "order",
+    "alpha",
+    "Q",
+    "R",
+)
 
 
-def _parse_controller(path: Path, md: Mapping[str, str], trial: TrialMeta, n_stories: int) -> ControllerMeta:
+def _parse_controller(
+    path: Path, md: Mapping[str, str], trial: TrialMeta, n_stories: int
+) -> ControllerMeta:
     law = _get(path, META_CONTROLLER, md, "law")
     if law != trial.control_law:
-        raise IngestError(path, f"metadata 'controller' key 'law': {law!r} but 'trial' says control_law {trial.control_law!r}")  # fmt: skip
+        raise IngestError(
+            path,
+            f"metadata 'controller' key 'law': {law!r} but 'trial' says "
+            f"control_law {trial.control_law!r}",
+        )
 
     def opt_vec(key: str) -> np.ndarray | None:
         if key not in md:
             return None
         v = _json(path, META_CONTROLLER, md, key)
         if v.size != 2 * n_stories:
-            raise IngestError(path, f"metadata 'controller' key {key!r}: {v.size} entries, expected 2 n_stories = {2 * n_stories}")  # fmt: skip
+            raise IngestError(
+                path,
+                f"metadata 'controller' key {key!r}: {v.size} entries, "
+                f"expected 2 n_stories = {2 * n_stories}",
+            )
         return v.ravel()
 
     gain_K = opt_vec("gain_K")
@@ -778,11 +875,15 @@ def _parse_controller(path: Path, md: Mapping[str, str], trial: TrialMeta, n_sto
     if law == "lqr" and gain_K is None:
         raise IngestError(path, "metadata 'controller' has no key 'gain_K' (required for lqr)")
     if law in ("bang_bang", "modified_bang_bang") and switching_row is None:
-        raise IngestError(path, f"metadata 'controller' has no key 'switching_row' (required for {law})")  # fmt: skip
+        raise IngestError(
+            path, f"metadata 'controller' has no key 'switching_row' (required for {law})"
+        )
     order = _num(path, META_CONTROLLER, md, "order", int) if "order" in md else None
     alpha = _num(path, META_CONTROLLER, md, "alpha") if "alpha" in md else None
     if law == "modified_bang_bang" and (order is None or alpha is None):
-        raise IngestError(path, "metadata 'controller' needs keys 'order' and 'alpha' for modified_bang_bang")  # fmt: skip
+        raise IngestError(
+            path, "metadata 'controller' needs keys 'order' and 'alpha' for modified_bang_bang"
+        )
     return ControllerMeta(
         law=law,
         sample_rate_hz=_num(path, META_CONTROLLER, md, "sample_rate_hz"),
@@ -798,12 +899,24 @@ def _parse_controller(path: Path, md: Mapping[str, str], trial: TrialMeta, n_sto
     )
 
 
-_DAQ_KEYS = ("quantity", "location", "frame", "unit", "sensitivity", "offset_v", "range_v",
-             "sample_rate_hz", "lowpass_hz", "lowpass_order", "direction")  # fmt: skip
+_DAQ_KEYS = (
+    "quantity",
+    "location",
+    "frame",
+    "unit",
+    "sensitivity",
+    "offset_v",
+    "range_v",
+    "sample_rate_hz",
+    "lowpass_hz",
+    "lowpass_order",
+    "direction",
+)
 
 
 def _channel_info(path: Path, topic: str, md: Mapping[str, str], daq: bool) -> ChannelInfo:
     """Parse a channel's metadata; raises IngestError naming the topic."""
+
     def f(key: str, required: bool) -> float | None:
         if key not in md:
             if required:
@@ -812,9 +925,13 @@ def _channel_info(path: Path, topic: str, md: Mapping[str, str], daq: bool) -> C
         try:
             v = float(md[key])
         except ValueError:
-            raise IngestError(path, f"{topic}: channel metadata {key!r}={md[key]!r} is not a number", topic) from None  # fmt: skip
+            raise IngestError(
+                path, f"{topic}: channel metadata {key!r}={md[key]!r} is not a number", topic
+            ) from None
         if not np.isfinite(v):
-            raise IngestError(path, f"{topic}: channel metadata {key!r}={md[key]!r} is not finite", topic)
+            raise IngestError(
+                path, f"{topic}: channel metadata {key!r}={md[key]!r} is not finite", topic
+            )
         return v
 
     unit = md.get("unit")
@@ -828,16 +945,26 @@ def _channel_info(path: Path, topic: str, md: Mapping[str, str], daq: bool) -> C
             raise IngestError(path, f"{topic}: channel metadata range_v={rng} must be > 0", topic)
         order = f("lowpass_order", False)
         return ChannelInfo(
-            topic=topic, unit=unit, sample_rate_hz=rate, quantity=md.get("quantity"),
-            location=md.get("location"), frame=md.get("frame"),
-            sensitivity=f("sensitivity", True), offset_v=f("offset_v", True), range_v=rng,
+            topic=topic,
+            unit=unit,
+            sample_rate_hz=rate,
+            quantity=md.get("quantity"),
+            location=md.get("location"),
+            frame=md.get("frame"),
+            sensitivity=f("sensitivity", True),
+            offset_v=f("offset_v", True),
+            range_v=rng,
             lowpass_hz=f("lowpass_hz", False),
             lowpass_order=None if order is None else int(order),
             direction=f("direction", False),
             extra={k: v for k, v in md.items() if k not in _DAQ_KEYS},
-        )  # fmt: skip
-    return ChannelInfo(topic=topic, unit=unit, sample_rate_hz=rate,
-                       extra={k: v for k, v in md.items() if k not in ("unit", "sample_rate_hz")})  # fmt: skip
+        )
+    return ChannelInfo(
+        topic=topic,
+        unit=unit,
+        sample_rate_hz=rate,
+        extra={k: v for k, v in md.items() if k not in ("unit", "sample_rate_hz")},
+    )
 
 
 # ============================================================================ read_trial
@@ -901,16 +1028,28 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
     if META_CONTROLLER in scan.metadata:
         controller = _parse_controller(path, scan.metadata[META_CONTROLLER], meta, rig.n_stories)
     elif meta.control_law != "none":
-        raise IngestError(path, f"no 'controller' metadata record (required: control_law is {meta.control_law!r})")  # fmt: skip
+        raise IngestError(
+            path, f"no 'controller' metadata record (required: control_law is {meta.control_law!r})"
+        )
     for name in scan.duplicate_metadata:
-        flags.append(QualityFlag("bad_metadata", detail=f"metadata record {name!r} repeated; the first is used"))  # fmt: skip
+        flags.append(
+            QualityFlag(
+                "bad_metadata", detail=f"metadata record {name!r} repeated; the first is used"
+            )
+        )
     end = scan.metadata.get(META_TRIAL_END)
     if end is None:
         status, end_reason = "cut_off", ""
     else:
         status, end_reason = end.get("status", ""), end.get("reason", "")
         if status not in END_STATUSES:
-            flags.append(QualityFlag("bad_metadata", detail=f"trial_end status {status!r} is not one of {END_STATUSES}; taken as aborted"))  # fmt: skip
+            flags.append(
+                QualityFlag(
+                    "bad_metadata",
+                    detail=f"trial_end status {status!r} is not one of {END_STATUSES}; "
+                    "taken as aborted",
+                )
+            )
             end_reason = f"status {status!r}: {end_reason}"
             status = "aborted"
 
@@ -921,7 +1060,13 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
     unknown = [cid for cid in scan.messages if cid not in scan.channels]
     if unknown:
         n_msg = sum(len(scan.messages[c][0]) for c in unknown)
-        flags.append(QualityFlag("decode_error", detail=f"{n_msg} messages on channel ids {sorted(unknown)} with no channel record; dropped"))  # fmt: skip
+        flags.append(
+            QualityFlag(
+                "decode_error",
+                detail=f"{n_msg} messages on channel ids {sorted(unknown)} "
+                "with no channel record; dropped",
+            )
+        )
 
     # events first: they define time zero
     events_raw: list[tuple[int, str, str]] = []
@@ -931,7 +1076,11 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
                 d = json.loads(buf)
                 events_raw.append((lt, str(d["event"]), str(d.get("text", ""))))
             except (ValueError, KeyError, TypeError) as exc:
-                flags.append(QualityFlag("decode_error", EVENTS_TOPIC, detail=f"event at log time {lt}: {exc}"))  # fmt: skip
+                flags.append(
+                    QualityFlag(
+                        "decode_error", EVENTS_TOPIC, detail=f"event at log time {lt}: {exc}"
+                    )
+                )
     events_raw.sort(key=lambda e: e[0])
     starts = [lt for lt, ev, _ in events_raw if ev == "start"]
 
@@ -944,10 +1093,22 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
         cid = cids[0]
         ch = scan.channels[cid]
         if len(cids) > 1:
-            flags.append(QualityFlag("bad_metadata", topic, detail=f"{len(cids)} channels on one topic; only the first is read"))  # fmt: skip
+            flags.append(
+                QualityFlag(
+                    "bad_metadata",
+                    topic,
+                    detail=f"{len(cids)} channels on one topic; only the first is read",
+                )
+            )
         dec = _DECODERS.get(ch.message_encoding)
         if dec is None:
-            flags.append(QualityFlag("decode_error", topic, detail=f"unsupported message encoding {ch.message_encoding!r}; topic dropped"))  # fmt: skip
+            flags.append(
+                QualityFlag(
+                    "decode_error",
+                    topic,
+                    detail=f"unsupported message encoding {ch.message_encoding!r}; topic dropped",
+                )
+            )
             continue
         try:
             blk = dec(*scan.messages.get(cid, ([], [])))
@@ -959,28 +1120,50 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
 
     # ---- time zero (provisional for flags until the DAQ grid is known)
     daq_topics = [t for t in blocks if t.startswith(DAQ_PREFIX)]
-    first_daq = min((int(blocks[t].t0_ns.min()) for t in daq_topics if blocks[t].t0_ns.size), default=None)
+    first_daq = min(
+        (int(blocks[t].t0_ns.min()) for t in daq_topics if blocks[t].t0_ns.size), default=None
+    )
     if starts:
         start_ns = starts[0]
         if len(starts) > 1:
-            flags.append(QualityFlag("bad_metadata", EVENTS_TOPIC, detail=f"{len(starts)} start events; the first is time zero"))  # fmt: skip
+            flags.append(
+                QualityFlag(
+                    "bad_metadata",
+                    EVENTS_TOPIC,
+                    detail=f"{len(starts)} start events; the first is time zero",
+                )
+            )
     elif first_daq is not None:
         start_ns = first_daq
-        flags.append(QualityFlag("no_start_event", EVENTS_TOPIC, detail="time zero is the first DAQ sample"))  # fmt: skip
+        flags.append(
+            QualityFlag("no_start_event", EVENTS_TOPIC, detail="time zero is the first DAQ sample")
+        )
     else:
         start_ns = 0
 
     for topic, blk in blocks.items():
         for lt, why in blk.bad:
-            flags.append(QualityFlag("decode_error", topic, (lt - start_ns) * 1e-9, (lt - start_ns) * 1e-9, detail=why))  # fmt: skip
+            flags.append(
+                QualityFlag(
+                    "decode_error",
+                    topic,
+                    (lt - start_ns) * 1e-9,
+                    (lt - start_ns) * 1e-9,
+                    detail=why,
+                )
+            )
     for bc in scan.bad_chunks:
         topics = sorted({scan.channels[c].topic for c in bc.channel_ids if c in scan.channels})
-        flags.append(QualityFlag(
-            "decode_error", topics[0] if len(topics) == 1 else None,
-            (bc.start_ns - start_ns) * 1e-9, (bc.end_ns - start_ns) * 1e-9,
-            detail=f"chunk at byte {bc.offset} unreadable ({bc.reason}); its messages are lost"
-                   + (f"; topics {', '.join(topics)}" if len(topics) > 1 else ""),
-        ))  # fmt: skip
+        flags.append(
+            QualityFlag(
+                "decode_error",
+                topics[0] if len(topics) == 1 else None,
+                (bc.start_ns - start_ns) * 1e-9,
+                (bc.end_ns - start_ns) * 1e-9,
+                detail=f"chunk at byte {bc.offset} unreadable ({bc.reason}); its messages are lost"
+                + (f"; topics {', '.join(topics)}" if len(topics) > 1 else ""),
+            )
+        )
     for msg in scan.bad_records:
         flags.append(QualityFlag("decode_error", detail=msg))
 
@@ -993,18 +1176,35 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
         try:
             info = _channel_info(path, topic, chan_md[topic], is_daq)
             if info.unit not in UNIT_TO_SI and topic != SWITCHING_TOPIC:
-                raise IngestError(path, f"{topic}: unit {info.unit!r} is not one of {sorted(UNIT_TO_SI)}", topic)  # fmt: skip
+                raise IngestError(
+                    path, f"{topic}: unit {info.unit!r} is not one of {sorted(UNIT_TO_SI)}", topic
+                )
         except IngestError as exc:
             if topic in required:
                 raise
-            flags.append(QualityFlag("bad_metadata", topic, detail=f"{exc.problem}; channel dropped"))
+            flags.append(
+                QualityFlag("bad_metadata", topic, detail=f"{exc.problem}; channel dropped")
+            )
             continue
-        s = _assemble(topic, blk, start_ns, flags)
+        try:
+            s = _assemble(topic, blk, start_ns, flags)
+        except ValueError as exc:
+            if topic in required:
+                raise IngestError(path, f"{topic}: {exc}", topic) from None
+            flags.append(QualityFlag("decode_error", topic, detail=f"{exc}; channel dropped"))
+            continue
         if s is None:
             continue
         rate_from_period = 1e9 / s.period_ns
         if abs(rate_from_period - info.sample_rate_hz) > 1e-6 * info.sample_rate_hz:
-            flags.append(QualityFlag("bad_metadata", topic, detail=f"sample_rate_hz {info.sample_rate_hz:g} but blocks have period_ns {s.period_ns} ({rate_from_period:g} Hz); the blocks are used"))  # fmt: skip
+            flags.append(
+                QualityFlag(
+                    "bad_metadata",
+                    topic,
+                    detail=f"sample_rate_hz {info.sample_rate_hz:g} but blocks have period_ns "
+                    f"{s.period_ns} ({rate_from_period:g} Hz); the blocks are used",
+                )
+            )
         series[topic] = s
         infos[topic] = info
 
@@ -1020,7 +1220,11 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
     keys = {t: (series[t].period_ns, series[t].t0_ns % series[t].period_ns) for t in daq}
     counts = Counter(keys.values())
     best = max(counts.values())
-    base_key = keys[f"{DAQ_PREFIX}base_acc"] if counts[keys[f"{DAQ_PREFIX}base_acc"]] == best else counts.most_common(1)[0][0]  # fmt: skip
+    base_key = (
+        keys[f"{DAQ_PREFIX}base_acc"]
+        if counts[keys[f"{DAQ_PREFIX}base_acc"]] == best
+        else counts.most_common(1)[0][0]
+    )
     P = base_key[0]
     on_base = [t for t in daq if keys[t] == base_key]
     g0 = min(series[t].t0_ns for t in on_base)
@@ -1042,11 +1246,24 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
             a, b = _span(own_t, nonfinite)
             flags.append(QualityFlag("nonfinite", topic, a, b, count=int(nonfinite.sum())))
         if topic.startswith(DAQ_PREFIX):
-            assert info.range_v is not None and info.sensitivity is not None and info.offset_v is not None
-            clipped = finite & (np.abs(np.where(finite, raw, 0.0)) >= info.range_v * CLIP_FRACTION)
+            assert (
+                info.range_v is not None
+                and info.sensitivity is not None
+                and info.offset_v is not None
+            )
+            clipped = np.abs(raw) >= info.range_v * CLIP_FRACTION  # NaN compares False
             if clipped.any():
                 a, b = _span(own_t, clipped)
-                flags.append(QualityFlag("clipped", topic, a, b, count=int(clipped.sum()), detail=f"at full scale +-{info.range_v:g} V"))  # fmt: skip
+                flags.append(
+                    QualityFlag(
+                        "clipped",
+                        topic,
+                        a,
+                        b,
+                        count=int(clipped.sum()),
+                        detail=f"at full scale +-{info.range_v:g} V",
+                    )
+                )
             eng = (raw - info.offset_v) * info.sensitivity
         else:
             clipped = np.zeros(raw.size, dtype=bool)
@@ -1065,12 +1282,26 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
             i0 = (s.t0_ns - g0) // P
             out[i0 : i0 + masked.size] = masked
         else:
-            out = np.interp(grid_rel_ns.astype(np.float64), own_rel_ns.astype(np.float64), masked,
-                            left=np.nan, right=np.nan)  # fmt: skip
-            steps.append(ProcessingStep("resample_daq_channel", {
-                "topic": topic, "method": "linear", "from_period_ns": s.period_ns,
-                "from_phase_ns": keys[topic][1], "to_period_ns": P, "to_phase_ns": base_key[1],
-            }))  # fmt: skip
+            out = np.interp(
+                grid_rel_ns.astype(np.float64),
+                own_rel_ns.astype(np.float64),
+                masked,
+                left=np.nan,
+                right=np.nan,
+            )
+            steps.append(
+                ProcessingStep(
+                    "resample_daq_channel",
+                    {
+                        "topic": topic,
+                        "method": "linear",
+                        "from_period_ns": s.period_ns,
+                        "from_phase_ns": keys[topic][1],
+                        "to_period_ns": P,
+                        "to_phase_ns": base_key[1],
+                    },
+                )
+            )
         daq_si[name] = out
 
     def zoh(topic: str) -> np.ndarray | None:
@@ -1089,8 +1320,12 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
         if ch is None:
             return None
         s = series[topic]
-        rel = (s.t0_ns - start_ns + np.arange(s.raw.size, dtype=np.int64) * s.period_ns).astype(np.float64)
-        return np.interp(grid_rel_ns.astype(np.float64), rel, ch.values_si, left=np.nan, right=np.nan)
+        rel = (s.t0_ns - start_ns + np.arange(s.raw.size, dtype=np.int64) * s.period_ns).astype(
+            np.float64
+        )
+        return np.interp(
+            grid_rel_ns.astype(np.float64), rel, ch.values_si, left=np.nan, right=np.nan
+        )
 
     force = zoh(FORCE_CMD_TOPIC)
     switching = zoh(SWITCHING_TOPIC)
@@ -1098,27 +1333,65 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
 
     # ---- trial-level flags
     if end is None:
-        flags.append(QualityFlag("cut_off", detail="no trial_end record" + (f"; {scan.end_problem}" if scan.end_problem else "") + f"; data up to {t_s[-1]:.3f} s"))  # fmt: skip
+        flags.append(
+            QualityFlag(
+                "cut_off",
+                detail="no trial_end record"
+                + (f"; {scan.end_problem}" if scan.end_problem else "")
+                + f"; data up to {t_s[-1]:.3f} s",
+            )
+        )
     elif scan.end_problem:
-        flags.append(QualityFlag("cut_off", detail=f"{scan.end_problem} (after the trial_end record)"))
+        flags.append(
+            QualityFlag("cut_off", detail=f"{scan.end_problem} (after the trial_end record)")
+        )
     if status == "aborted":
         flags.append(QualityFlag("aborted", detail=end_reason or "no reason given"))
     n_pre = int(np.count_nonzero(grid_rel_ns < 0))
-    if n_pre * P < pre_start_required_s * 1e9 * (1 - 1e-9):
-        flags.append(QualityFlag("short_pre_start", detail=f"{n_pre * P * 1e-9:.3f} s of data before the start event, {pre_start_required_s:g} s required"))  # fmt: skip
-    steps.insert(0, ProcessingStep("ingest", {
-        "file": path.name, "sha256": sha, "start_ns": start_ns, "daq_t0_ns": g0,
-        "daq_period_ns": P, "n_samples": int(n),
-        "controller_alignment": "zero_order_hold", "table_alignment": "linear",
-    }))  # fmt: skip
+    if starts and n_pre * P < pre_start_required_s * 1e9 * (1 - 1e-9):
+        flags.append(
+            QualityFlag(
+                "short_pre_start",
+                detail=f"{n_pre * P * 1e-9:.3f} s of data before the start event, "
+                f"{pre_start_required_s:g} s required",
+            )
+        )
+    steps.insert(
+        0,
+        ProcessingStep(
+            "ingest",
+            {
+                "file": path.name,
+                "sha256": sha,
+                "start_ns": start_ns,
+                "daq_t0_ns": g0,
+                "daq_period_ns": P,
+                "n_samples": int(n),
+                "controller_alignment": "zero_order_hold",
+                "table_alignment": "linear",
+            },
+        ),
+    )
     return Trial(
-        path=path, stem=path.stem, file_sha256=sha, meta=meta, rig=rig, controller=controller,
-        status=status, end_reason=end_reason, start_time_ns=start_ns, t_s=t_s, daq=daq_si,
-        channels=channels, controller_force_cmd_N=force, controller_switching=switching,
+        path=path,
+        stem=path.stem,
+        file_sha256=sha,
+        meta=meta,
+        rig=rig,
+        controller=controller,
+        status=status,
+        end_reason=end_reason,
+        start_time_ns=start_ns,
+        t_s=t_s,
+        daq=daq_si,
+        channels=channels,
+        controller_force_cmd_N=force,
+        controller_switching=switching,
         table_drive_m_s2=table,
         events=tuple(Event((lt - start_ns) * 1e-9, ev, txt) for lt, ev, txt in events_raw),
-        flags=tuple(flags), steps=tuple(steps),
-    )  # fmt: skip
+        flags=tuple(flags),
+        steps=tuple(steps),
+    )
 
 
 # ============================================================================ a day
@@ -1135,7 +1408,10 @@ def check_day(items: Sequence[Trial | IngestError]) -> list[Trial | IngestError]
     for it in items:
         if isinstance(it, Trial) and len(files[it.meta.trial_id]) > 1:
             names = files[it.meta.trial_id]
-            flag = QualityFlag("duplicate_trial_id", detail=f"trial_id {it.meta.trial_id!r} is used by {', '.join(names)}")  # fmt: skip
+            flag = QualityFlag(
+                "duplicate_trial_id",
+                detail=f"trial_id {it.meta.trial_id!r} is used by {', '.join(names)}",
+            )
             it = replace(it, flags=(*it.flags, flag))
         out.append(it)
     return out
@@ -1151,7 +1427,9 @@ def day_files(day_dir: Path | str) -> list[Path]:
     return sorted(p for p in day.glob("*.mcap") if p.is_file())
 
 
-def read_day(day_dir: Path | str, *, pre_start_required_s: float = 0.5) -> list[Trial | IngestError]:
+def read_day(
+    day_dir: Path | str, *, pre_start_required_s: float = 0.5
+) -> list[Trial | IngestError]:
     """Read every ``*.mcap`` of a day folder; a file that fails gives an
     :class:`IngestError` in its place and the others are still read."""
     out: list[Trial | IngestError] = []
@@ -1179,7 +1457,18 @@ def _printable(s: str, width: int | None = None) -> str:
 
 def format_day_table(items: Iterable[Trial | IngestError]) -> str:
     """The ``shaketable inspect`` table of a day."""
-    head = ("file", "trial_id", "kind", "law", "order", "dur_s", "n_ch", "daq_hz", "status", "flags")
+    head = (
+        "file",
+        "trial_id",
+        "kind",
+        "law",
+        "order",
+        "dur_s",
+        "n_ch",
+        "daq_hz",
+        "status",
+        "flags",
+    )
     rows: list[tuple[str, ...]] = []
     notes: list[str] = []
     for it in items:
@@ -1187,15 +1476,31 @@ def format_day_table(items: Iterable[Trial | IngestError]) -> str:
             rows.append((it.path.name, "-", "-", "-", "-", "-", "-", "-", "ERROR", "-"))
             notes.append(f"{it.path.name}: ERROR {_printable(it.problem)}")
             continue
-        order = "-" if it.controller is None or it.controller.order is None else str(it.controller.order)
-        rows.append((
-            it.path.name, _printable(it.meta.trial_id, 24), it.meta.kind, it.meta.control_law, order,
-            f"{it.t_s[-1]:.1f}", str(len(it.channels)), f"{it.daq_rate_hz:g}", it.status,
-            str(len(it.flags)),
-        ))  # fmt: skip
+        order = (
+            "-"
+            if it.controller is None or it.controller.order is None
+            else str(it.controller.order)
+        )
+        rows.append(
+            (
+                it.path.name,
+                _printable(it.meta.trial_id, 24),
+                it.meta.kind,
+                it.meta.control_law,
+                order,
+                f"{it.t_s[-1]:.1f}",
+                str(len(it.channels)),
+                f"{it.daq_rate_hz:g}",
+                it.status,
+                str(len(it.flags)),
+            )
+        )
         notes += [f"{it.path.name}: {_printable(str(f))}" for f in it.flags]
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in [head, *rows]]  # fmt: skip
+    lines = [
+        "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()
+        for r in [head, *rows]
+    ]
     lines.insert(1, "  ".join("-" * w for w in widths))
     if notes:
         lines += ["", "flags and errors:"] + [f"  {x}" for x in notes]

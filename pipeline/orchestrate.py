@@ -134,7 +134,7 @@ def _front(job: _FrontJob) -> _Front:
     cache = StageCache(job.cache_root)
     hit = cache.get("front", job.key)
     if hit is not None:
-        return hit  # type: ignore[no-any-return]
+        return hit
     from pipeline.ingest import read_trial
     from pipeline.reconstruct import reconstruct
 
@@ -173,7 +173,7 @@ def _back(job: _BackJob) -> SimulationResult:
     tdir = safe_join(job.out_dir, "trials", job.trial.stem)
     atomic_write_parquet(tdir / "kinematics.parquet", kinematics_frame(job.kinematics))
     atomic_write_parquet(tdir / "simulation.parquet", simulation_frame(sim))
-    return sim  # type: ignore[no-any-return]
+    return sim
 
 
 @dataclass(frozen=True)
@@ -189,7 +189,10 @@ def _rrd(job: _RrdJob) -> Path:
     from pipeline.report.rerun_export import write_trial_rrd
 
     write_trial_rrd(
-        job.path, job.result, exaggeration=job.exaggeration, n_stories=job.n_stories,
+        job.path,
+        job.result,
+        exaggeration=job.exaggeration,
+        n_stories=job.n_stories,
         story_height_m=job.story_height_m,
     )
     return job.path
@@ -202,48 +205,57 @@ def _stem(path: Path) -> str:
     return path.name[: -len(".mcap")] if path.name.endswith(".mcap") else path.stem
 
 
-def _outcome(path: Path, trial: Trial | None, status: str, error: str = "",
-             extra_flags: Sequence[str] = ()) -> TrialOutcome:
+def _outcome(
+    path: Path, trial: Trial | None, status: str, error: str = "", extra_flags: Sequence[str] = ()
+) -> TrialOutcome:
     flags = tuple(str(f) for f in trial.flags) if trial is not None else ()
     return TrialOutcome(
-        stem=_stem(path), file=path.name,
+        stem=_stem(path),
+        file=path.name,
         trial_id=trial.meta.trial_id if trial is not None else "",
         kind=trial.meta.kind if trial is not None else "",
         law=trial.meta.control_law if trial is not None else "",
-        status=status, flags=flags + tuple(extra_flags), error=error,
+        status=status,
+        flags=flags + tuple(extra_flags),
+        error=error,
     )
 
 
-def _duplicate_ids(trials: dict[str, Trial]) -> dict[str, str]:
-    """stem -> message for trials whose trial_id another file also uses."""
-    seen: dict[str, list[str]] = {}
-    for stem, t in trials.items():
-        seen.setdefault(t.meta.trial_id, []).append(stem)
+def _duplicate_ids(trials: dict[str, Trial]) -> dict[str, tuple[str, bool]]:
+    """stem -> (message, is_first) for trials whose trial_id another file also uses.
+
+    The first file of a group (in run order) is processed and flagged; the others
+    fail: which of them is right cannot be known from the files.
+    """
+    groups: dict[str, list[str]] = {}
+    for stem in sorted(trials):
+        groups.setdefault(trials[stem].meta.trial_id, []).append(stem)
     out = {}
-    for tid, stems in seen.items():
+    for tid, stems in groups.items():
         if len(stems) > 1:
-            for s in stems:
+            for i, s in enumerate(stems):
                 others = ", ".join(f"{o}.mcap" for o in stems if o != s)
-                out[s] = f"duplicate_trial_id {tid!r} also in {others}"
+                out[s] = (f"duplicate_trial_id {tid!r} also in {others}", i == 0)
     return out
 
 
-def _identify(fronts: dict[str, _Front], config: PipelineConfig, cache: StageCache,
-              front_keys: dict[str, str]):  # -> (model, frfs, key)
+def _identify(
+    fronts: dict[str, _Front], config: PipelineConfig, cache: StageCache, front_keys: dict[str, str]
+):  # -> (model, frfs, key)
     from pipeline.identify import identify_day
 
     trials = [f.trial for f in fronts.values() if f.kinematics is not None]
     kins = {f.trial.stem: f.kinematics for f in fronts.values() if f.kinematics is not None}
     id_stems = sorted(
-        t.stem for t in trials
-        if t.meta.kind in ("identification", "actuator_identification")
+        t.stem for t in trials if t.meta.kind in ("identification", "actuator_identification")
     )
-    key = make_key("identify", code_version(), config.hash("identify"),
-                   [front_keys[s] for s in id_stems])
+    key = make_key(
+        "identify", code_version(), config.hash("identify"), [front_keys[s] for s in id_stems]
+    )
     hit = cache.get("identify", key)
     if hit is not None:
         return (*hit, key)
-    model, frfs = identify_day(trials, kins, config.identify)  # type: ignore[arg-type]
+    model, frfs = identify_day(trials, kins, config.identify)
     cache.put("identify", key, (model, frfs))
     return model, frfs, key
 
@@ -289,7 +301,8 @@ def process_day(
     truth_dir = day_dir / "truth"
     truth_hashes = (
         {p.name: sha256_file(p) for p in sorted(truth_dir.iterdir()) if p.is_file()}
-        if truth_dir.is_dir() else {}
+        if truth_dir.is_dir()
+        else {}
     )
     day_key = make_key("day", code_version(), cfg.as_dict(), hashes, truth_hashes)
     manifest_path = out_dir / MANIFEST
@@ -312,7 +325,9 @@ def process_day(
 
     bar = _progress(progress, total=2 * len(files) + 3, desc=day_dir.name)
     front_keys = {
-        _stem(p): make_key("front", code_version(), cfg.hash("ingest", "reconstruct"), hashes[p.name])
+        _stem(p): make_key(
+            "front", code_version(), cfg.hash("ingest", "reconstruct"), hashes[p.name]
+        )
         for p in files
     }
     jobs_front = [
@@ -336,13 +351,11 @@ def process_day(
         timings["ingest_reconstruct"] = time.perf_counter() - t0
 
         dup = _duplicate_ids({s: f.trial for s, f in fronts.items()})
-        for stem, msg in dup.items():
-            # the later file of a pair is not processed further: which is right is unknown
-            p = day_dir / f"{stem}.mcap"
-            later = sorted(s for s in dup if fronts[s].trial.meta.trial_id
-                           == fronts[stem].trial.meta.trial_id)[1:]
-            if stem in later:
-                outcomes[stem] = _outcome(p, fronts[stem].trial, "failed", msg, (msg,))
+        for stem, (msg, first) in dup.items():
+            if not first:
+                outcomes[stem] = _outcome(
+                    day_dir / f"{stem}.mcap", fronts[stem].trial, "failed", msg, (msg,)
+                )
         good = {s: f for s, f in fronts.items() if s not in outcomes}
 
         t0 = time.perf_counter()
@@ -355,7 +368,9 @@ def process_day(
             log.error("%s: identification failed: %s", day_dir.name, exc)
             for stem, f in good.items():
                 outcomes[stem] = _outcome(
-                    day_dir / f"{stem}.mcap", f.trial, "failed",
+                    day_dir / f"{stem}.mcap",
+                    f.trial,
+                    "failed",
                     f"identification of the day failed: {type(exc).__name__}: {exc}",
                 )
         bar.update(1)
@@ -367,8 +382,15 @@ def process_day(
             back_stems = [s for s in good if s not in outcomes]
             back_jobs = [
                 _BackJob(
-                    good[s].trial, good[s].kinematics, model, cfg, out_dir, cache.root,  # type: ignore[arg-type]
-                    make_key("resim", code_version(), cfg.hash("resimulate"), front_keys[s], model_key),
+                    good[s].trial,
+                    good[s].kinematics,
+                    model,
+                    cfg,
+                    out_dir,
+                    cache.root,  # type: ignore[arg-type]
+                    make_key(
+                        "resim", code_version(), cfg.hash("resimulate"), front_keys[s], model_key
+                    ),
                 )
                 for s in back_stems
             ]
@@ -376,31 +398,37 @@ def process_day(
                 if res.ok and res.value is not None:
                     sims[s] = res.value
                 else:
-                    outcomes[s] = _outcome(day_dir / f"{s}.mcap", good[s].trial, "failed",
-                                           f"re-simulation failed: {res.error}")
+                    outcomes[s] = _outcome(
+                        day_dir / f"{s}.mcap",
+                        good[s].trial,
+                        "failed",
+                        f"re-simulation failed: {res.error}",
+                    )
                     log.error("%s: re-simulation failed: %s", s, res.error)
             timings["resimulate"] = time.perf_counter() - t0
 
         for stem, f in fronts.items():
             if stem not in outcomes:
-                outcomes[stem] = _outcome(day_dir / f"{stem}.mcap", f.trial, "processed")
-                if dup.get(stem):
-                    o = outcomes[stem]
-                    outcomes[stem] = TrialOutcome(**{**o.__dict__, "flags": (*o.flags, dup[stem])})
+                extra = (dup[stem][0],) if stem in dup else ()
+                outcomes[stem] = _outcome(
+                    day_dir / f"{stem}.mcap", f.trial, "processed", extra_flags=extra
+                )
 
         results = []
         for p in files:
             stem = _stem(p)
-            f = fronts.get(stem)
+            fr = fronts.get(stem)
             results.append(
                 TrialResult(
                     outcome=outcomes[stem],
-                    meta=f.trial.meta if f else None,
-                    controller=f.trial.controller if f else None,
-                    kinematics=f.kinematics if f and outcomes[stem].status == "processed" else None,
+                    meta=fr.trial.meta if fr else None,
+                    controller=fr.trial.controller if fr else None,
+                    kinematics=fr.kinematics
+                    if fr and outcomes[stem].status == "processed"
+                    else None,
                     simulation=sims.get(stem),
                     frf=tuple(frfs.get(stem, ())),
-                    flags=f.trial.flags if f else (),
+                    flags=fr.trial.flags if fr else (),
                 )
             )
 
@@ -435,8 +463,12 @@ def process_day(
             "story_height_m": cfg.report.story_height_m,
         }
         report_in = DayReportInput(
-            day=day_dir.name, trials=tuple(results), model=model, validation=validation,
-            provenance=provenance, settings=settings,
+            day=day_dir.name,
+            trials=tuple(results),
+            model=model,
+            validation=validation,
+            provenance=provenance,
+            settings=settings,
         )
 
         t0 = time.perf_counter()
@@ -455,8 +487,9 @@ def process_day(
     return res
 
 
-def _write_report(out_dir: Path, day: DayReportInput, cfg: PipelineConfig, ex: Executor,
-                  bar: Any) -> list[Path]:
+def _write_report(
+    out_dir: Path, day: DayReportInput, cfg: PipelineConfig, ex: Executor, bar: Any
+) -> list[Path]:
     from pipeline.compare import errors_table
     from pipeline.report import write_day_report
 
@@ -474,8 +507,13 @@ def _write_report(out_dir: Path, day: DayReportInput, cfg: PipelineConfig, ex: E
     if cfg.report.rerun:
         n = day.model.masses_kg.size if day.model is not None else 3
         jobs = [
-            _RrdJob(r, safe_join(out_dir, "trials", f"{r.outcome.stem}.rrd"),
-                    cfg.report.rerun_exaggeration, n, cfg.report.story_height_m)
+            _RrdJob(
+                r,
+                safe_join(out_dir, "trials", f"{r.outcome.stem}.rrd"),
+                cfg.report.rerun_exaggeration,
+                n,
+                cfg.report.story_height_m,
+            )
             for r in day.trials
             if r.outcome.status == "processed" and r.kinematics is not None
         ]
@@ -497,8 +535,13 @@ def _summary(day: DayReportInput) -> dict[str, Any]:
     for r in day.trials:
         o = r.outcome
         entry: dict[str, Any] = {
-            "trial_id": o.trial_id, "file": o.file, "stem": o.stem, "kind": o.kind,
-            "law": o.law, "status": o.status, "flags": list(o.flags),
+            "trial_id": o.trial_id,
+            "file": o.file,
+            "stem": o.stem,
+            "kind": o.kind,
+            "law": o.law,
+            "status": o.status,
+            "flags": list(o.flags),
         }
         if r.controller is not None and r.controller.order is not None:
             entry["order"] = r.controller.order
@@ -581,8 +624,15 @@ def process_days(
     paths = [Path(d) for d in days]
     if len(paths) == 1:
         out = Path(out_root) / paths[0].name if out_root is not None else None
-        r = process_day(paths[0], out, config=cfg, jobs=jobs, scheduler=scheduler,
-                        use_cache=use_cache, progress=progress)
+        r = process_day(
+            paths[0],
+            out,
+            config=cfg,
+            jobs=jobs,
+            scheduler=scheduler,
+            use_cache=use_cache,
+            progress=progress,
+        )
         return [(paths[0], r, "")]
     djobs = [
         _DayJob(p, Path(out_root) / p.name if out_root is not None else None, cfg, use_cache)
@@ -611,14 +661,30 @@ def cli_run(args: Any) -> int:
     else:
         out_root = None
     if len(days) == 1 and args.out is not None:
-        results = [(days[0], process_day(
-            days[0], args.out, config=args.config, jobs=args.jobs, scheduler=args.scheduler,
-            use_cache=not args.no_cache, progress=not args.no_progress,
-        ), "")]
+        results: list[tuple[Path, DayResult | None, str]] = [
+            (
+                days[0],
+                process_day(
+                    days[0],
+                    args.out,
+                    config=args.config,
+                    jobs=args.jobs,
+                    scheduler=args.scheduler,
+                    use_cache=not args.no_cache,
+                    progress=not args.no_progress,
+                ),
+                "",
+            )
+        ]
     else:
         results = process_days(
-            days, out_root, config=args.config, jobs=args.jobs, scheduler=args.scheduler,
-            use_cache=not args.no_cache, progress=not args.no_progress,
+            days,
+            out_root,
+            config=args.config,
+            jobs=args.jobs,
+            scheduler=args.scheduler,
+            use_cache=not args.no_cache,
+            progress=not args.no_progress,
         )
     code = EXIT_OK
     for day, res, err in results:
@@ -629,7 +695,9 @@ def cli_run(args: Any) -> int:
         n = len(res.summary["trials"])
         bad = res.failed
         state = "unchanged (cached)" if res.from_cache else f"{res.timings_s.get('total', 0):.1f} s"
-        print(f"{day}: {n - len(bad)}/{n} trials processed -> {res.out_dir / 'index.html'} [{state}]")
+        print(
+            f"{day}: {n - len(bad)}/{n} trials processed -> {res.out_dir / 'index.html'} [{state}]"
+        )
         for t in bad:
             print(f"  failed: {t['file']}: {t.get('error', '')}")
         if bad:
@@ -661,12 +729,13 @@ def day_model_and_records(
     out = out_dir if out_dir is not None else Path("reports") / Path(day).name
     cache = StageCache(out / ".cache")
     keys = {
-        _stem(p): make_key("front", code_version(), cfg.hash("ingest", "reconstruct"),
-                           sha256_file(p))
+        _stem(p): make_key(
+            "front", code_version(), cfg.hash("ingest", "reconstruct"), sha256_file(p)
+        )
         for p in files
     }
     jobs = [_FrontJob(p, "", cfg, cache.root, keys[_stem(p)]) for p in files]
-    fronts = {}
+    fronts: dict[str, _Front] = {}
     for p, res in zip(files, ex.map(_front, jobs), strict=True):
         if res.ok and res.value is not None and res.value.kinematics is not None:
             fronts[_stem(p)] = res.value
@@ -685,8 +754,9 @@ def day_model_and_records(
             acc = np.nan_to_num(kin.base_acc_m_s2[keep])
             name = f"{t.meta.excitation} x {t.meta.excitation_scale:g}"
             dt = float(np.median(np.diff(kin.t_s[keep])))
-            records[name] = GroundMotion(name=name, dt_s=dt, acc_m_s2=acc,
-                                         source=f"measured table acceleration, {t.stem}")
+            records[name] = GroundMotion(
+                name=name, dt_s=dt, acc_m_s2=acc, source=f"measured table acceleration, {t.stem}"
+            )
     if not records:
         raise ValueError(f"{day}: no uncontrolled earthquake trial to take a record from")
     return model, records, k_cmd

@@ -34,6 +34,7 @@ from typing import IO, Any
 
 import numpy as np
 from google.protobuf import descriptor_pb2
+from google.protobuf.message import Message
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
@@ -143,7 +144,7 @@ def event_schema_json() -> bytes:
     return json.dumps(EVENT_JSONSCHEMA, sort_keys=True).encode()
 
 
-def sample_block_message_class() -> type:
+def sample_block_message_class() -> type[Message]:
     """A protobuf message class for ``shaketable.SampleBlock`` (tests and tools only;
     the writer and the ingest encode and decode by hand)."""
     from google.protobuf import descriptor_pool, message_factory
@@ -322,7 +323,9 @@ class RawTrialWriter:
         overwrite: bool = False,
     ) -> None:
         if compression not in _COMPRESSION:
-            raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}, got {compression!r}")
+            raise ValueError(
+                f"compression must be one of {sorted(_COMPRESSION)}, got {compression!r}"
+            )
         self._check_encoding(encoding)
         self.path = Path(path)
         self._default_encoding = encoding
@@ -351,9 +354,7 @@ class RawTrialWriter:
     @staticmethod
     def _check_encoding(encoding: str) -> None:
         if encoding not in SAMPLE_BLOCK_ENCODINGS:
-            raise ValueError(
-                f"encoding must be one of {SAMPLE_BLOCK_ENCODINGS}, got {encoding!r}"
-            )
+            raise ValueError(f"encoding must be one of {SAMPLE_BLOCK_ENCODINGS}, got {encoding!r}")
 
     def _check_open(self) -> None:
         if self._closed:
@@ -363,7 +364,9 @@ class RawTrialWriter:
         if key not in self._schema_ids:
             if key == ENCODING_PROTOBUF:
                 sid = self._writer.register_schema(
-                    SAMPLE_BLOCK_SCHEMA_NAME, SchemaEncoding.Protobuf, sample_block_schema_protobuf()
+                    SAMPLE_BLOCK_SCHEMA_NAME,
+                    SchemaEncoding.Protobuf,
+                    sample_block_schema_protobuf(),
                 )
             elif key == ENCODING_JSON:
                 sid = self._writer.register_schema(
@@ -400,7 +403,9 @@ class RawTrialWriter:
         self._channels[topic] = (cid, enc)
         return cid
 
-    def write_block(self, topic: str, t0_ns: int, period_ns: int, seq: int, values: np.ndarray) -> None:
+    def write_block(
+        self, topic: str, t0_ns: int, period_ns: int, seq: int, values: np.ndarray
+    ) -> None:
         """Write one sample block (log time = publish time = ``t0_ns``)."""
         self._check_open()
         try:
@@ -433,7 +438,11 @@ class RawTrialWriter:
         ``encoding``, if given, must be the channel's (it is fixed by
         :meth:`add_channel`). Blocks with a seq in ``skip_seqs`` are dropped.
         """
-        if encoding is not None and topic in self._channels and self._channels[topic][1] != encoding:
+        if (
+            encoding is not None
+            and topic in self._channels
+            and self._channels[topic][1] != encoding
+        ):
             raise ValueError(
                 f"{self.path}: topic {topic!r} was registered with encoding "
                 f"{self._channels[topic][1]!r}, not {encoding!r}"
@@ -441,10 +450,8 @@ class RawTrialWriter:
         stream = BlockStream(
             topic, t0_ns, period_ns, np.asarray(values), block_size, first_seq, frozenset(skip_seqs)
         )
-        n = 0
         for bt0, seq, v in stream.blocks():
             self.write_block(topic, bt0, period_ns, seq, v)
-            n += 1
         return first_seq + -(-len(stream.values) // block_size)
 
     def write_interleaved(

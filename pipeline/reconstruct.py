@@ -335,7 +335,7 @@ def compensate_anti_alias(
     if bad.all() or x.size < 2:
         return x.copy()
     n = x.size
-    pad = max(int(round(pad_s * fs_hz)), 16)
+    pad = max(round(pad_s * fs_hz), 16)
     n_fft = scipy.fft.next_fast_len(n + 2 * pad, real=True)
     n_gap = n_fft - n  # padding samples between the end and the (wrapped) start
     ramp = 0.5 - 0.5 * np.cos(np.pi * (np.arange(1, n_gap + 1) / (n_gap + 1)))
@@ -397,7 +397,7 @@ def chain_velocity(
         y = scipy.signal.sosfiltfilt(sos, x)
         v = np.gradient(y, 1.0 / fs_hz)
     else:
-        if not 0 < diff_corner_hz:
+        if not diff_corner_hz > 0:
             raise ValueError(f"chain_velocity: diff_corner_hz must be > 0, got {diff_corner_hz}")
         zi = scipy.signal.sosfilt_zi(sos) * x[0]
         y, _ = scipy.signal.sosfilt(sos, x, zi=zi)
@@ -471,7 +471,9 @@ def kalman_model(
     if not (meas_var_m2 > 0 and math.isfinite(meas_var_m2)):
         raise ValueError(f"kalman_model: meas_var_m2 must be finite and > 0, got {meas_var_m2}")
     if not (acc_var_m2_s4 >= 0 and math.isfinite(acc_var_m2_s4)):
-        raise ValueError(f"kalman_model: acc_var_m2_s4 must be finite and >= 0, got {acc_var_m2_s4}")
+        raise ValueError(
+            f"kalman_model: acc_var_m2_s4 must be finite and >= 0, got {acc_var_m2_s4}"
+        )
     if hold not in ("foh", "zoh"):
         raise ValueError(f"kalman_model: hold must be 'foh' or 'zoh', got {hold!r}")
     T = 1.0 / fs_hz
@@ -487,10 +489,7 @@ def kalman_model(
     F = E[:n, :n]
     gam0 = E[:n, n]  # int_0^T e^{A tau} B d tau (zero-order hold)
     gam1 = E[:n, n + 1]  # response to the ramp part
-    if hold == "foh":
-        B = np.column_stack([gam0 - gam1, gam1])
-    else:
-        B = gam0[:, None].copy()
+    B = np.column_stack([gam0 - gam1, gam1]) if hold == "foh" else gam0[:, None].copy()
     g = B.sum(axis=1)
     # Van Loan: bias random walk, G = [0, 0, 1]^T
     Gq = np.zeros((n, n))
@@ -1146,16 +1145,17 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     )
 
     # -- velocities
-    chain_kw = {
+    chain_kw: dict[str, float] = {
         "lowpass_hz": config.chain_lowpass_hz,
         "lowpass_order": config.chain_lowpass_order,
         "diff_corner_hz": config.chain_diff_corner_hz,
     }
+    chain_args = (config.chain_lowpass_hz, config.chain_lowpass_order, config.chain_diff_corner_hz)
     v_causal = np.column_stack(
-        [chain_velocity(rel_raw[:, i], fs, zero_phase=False, **chain_kw) for i in range(n_st)]
+        [chain_velocity(rel_raw[:, i], fs, *chain_args, zero_phase=False) for i in range(n_st)]
     )
     v_zero = np.column_stack(
-        [chain_velocity(rel_disp[:, i], fs, zero_phase=True, **chain_kw) for i in range(n_st)]
+        [chain_velocity(rel_disp[:, i], fs, *chain_args, zero_phase=True) for i in range(n_st)]
     )
     steps.append(
         ProcessingStep(

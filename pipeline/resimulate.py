@@ -78,8 +78,10 @@ _CHAIN_DEFAULTS = {"chain_lowpass_hz": 30.0, "chain_lowpass_order": 2, "differen
 def frame_model(model: IdentifiedModel) -> StructuralModel:
     """The identified frame alone (control design model)."""
     return StructuralModel(
-        M=np.diag(model.masses_kg), K=shear_stiffness_matrix(model.story_stiffness_N_per_m),
-        C=np.asarray(model.damping_C, float), control_floor=model.control_floor,
+        M=np.diag(model.masses_kg),
+        K=shear_stiffness_matrix(model.story_stiffness_N_per_m),
+        C=np.asarray(model.damping_C, float),
+        control_floor=model.control_floor,
     )
 
 
@@ -136,7 +138,9 @@ def resimulate(
         raise ValueError(f"{trial.stem}: no data after the start event to re-simulate")
     acc, n_filled = _fill_gaps(np.asarray(kin.base_acc_m_s2, float)[keep])
     if n_filled:
-        steps.append(ProcessingStep("fill_base_acc_gaps", {"samples": n_filled, "method": "linear"}))
+        steps.append(
+            ProcessingStep("fill_base_acc_gaps", {"samples": n_filled, "method": "linear"})
+        )
     daq_rate = 1.0 / float(np.median(np.diff(t_out)))
     ctrl_meta = trial.controller
     law_name = trial.meta.control_law
@@ -156,26 +160,33 @@ def resimulate(
     if controlled:
         assert ctrl_meta is not None
         law = law_from_metadata(
-            ctrl_meta.law, u_max_N=ctrl_meta.u_max_N, gain_K=ctrl_meta.gain_K,
-            switching_row=ctrl_meta.switching_row, order=ctrl_meta.order, alpha=ctrl_meta.alpha,
+            ctrl_meta.law,
+            u_max_N=ctrl_meta.u_max_N,
+            gain_K=ctrl_meta.gain_K,
+            switching_row=ctrl_meta.switching_row,
+            order=ctrl_meta.order,
+            alpha=ctrl_meta.alpha,
             y3_coefficient=float(ctrl_meta.extra.get("y3_coefficient", 1.0 / 16.0)),
         )
         plant = tendon_plant(
-            frame_model(model), tendon_horizontal_stiffness_N_per_m=kh,
+            frame_model(model),
+            tendon_horizontal_stiffness_N_per_m=kh,
             command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m,
             actuator=actuator,
         )
         if cfg.feedback == "sensor_model":
             chain = _chain_params(trial, cfg)
             plant = with_analog_velocity(
-                plant, lowpass_hz=chain["chain_lowpass_hz"],
+                plant,
+                lowpass_hz=chain["chain_lowpass_hz"],
                 lowpass_order=int(chain["chain_lowpass_order"]),
                 differentiator_hz=chain["differentiator_hz"],
             )
             feedback = "sensor_model"
             steps.append(ProcessingStep("sensor_model_feedback", chain))
-        res = simulate_loop(plant, law, w, controller, actuator_delay_s=actuator.delay_s,
-                            t0_s=float(t_grid[0]))
+        res = simulate_loop(
+            plant, law, w, controller, actuator_delay_s=actuator.delay_s, t0_s=float(t_grid[0])
+        )
         sim = result_from_loop(plant, res, stem=trial.stem, feedback=feedback)
         force = sim.control_force_N
     else:
@@ -195,18 +206,30 @@ def resimulate(
         ProcessingStep(
             "resimulate",
             {
-                "law": law_name, "controller_rate_hz": rate, "delay_samples": delay,
-                "substeps": substeps, "feedback": feedback, "input": "measured base acceleration",
-                "actuator": {"bandwidth_hz": act.bandwidth_hz, "delay_s": act.delay_s,
-                             "gain": act.gain},
+                "law": law_name,
+                "controller_rate_hz": rate,
+                "delay_samples": delay,
+                "substeps": substeps,
+                "feedback": feedback,
+                "input": "measured base acceleration",
+                "actuator": {
+                    "bandwidth_hz": act.bandwidth_hz,
+                    "delay_s": act.delay_s,
+                    "gain": act.gain,
+                },
             },
         )
     )
     return SimulationResult(
-        t_s=t_out, rel_disp_m=on_out(sim.rel_disp_m), rel_vel_m_s=on_out(sim.rel_vel_m_s),
-        abs_acc_m_s2=on_out(sim.abs_acc_m_s2), control_force_N=on_out(force),
+        t_s=t_out,
+        rel_disp_m=on_out(sim.rel_disp_m),
+        rel_vel_m_s=on_out(sim.rel_vel_m_s),
+        abs_acc_m_s2=on_out(sim.abs_acc_m_s2),
+        control_force_N=on_out(force),
         force_cmd_N=on_out(sim.force_cmd_N) if sim.force_cmd_N is not None else None,
-        stem=trial.stem, feedback=feedback, steps=tuple(steps),
+        stem=trial.stem,
+        feedback=feedback,
+        steps=tuple(steps),
     )
 
 

@@ -100,8 +100,10 @@ def _loop_peaks(point: SweepPoint, law: Any) -> dict[str, float]:
         delay = 0.0
     else:
         plant = tendon_plant(
-            frame_model(m), tendon_horizontal_stiffness_N_per_m=m.tendon_horizontal_stiffness_N_per_m,
-            command_stiffness_N_per_m=point.command_stiffness_N_per_m, actuator=act,
+            frame_model(m),
+            tendon_horizontal_stiffness_N_per_m=m.tendon_horizontal_stiffness_N_per_m,
+            command_stiffness_N_per_m=point.command_stiffness_N_per_m,
+            actuator=act,
         )
         delay = act.delay_s
         res = simulate_loop(plant, law, w, point.controller, actuator_delay_s=delay)
@@ -122,7 +124,9 @@ def sweep_point(point: SweepPoint) -> dict[str, Any]:
     spec = LawSpec(point.law, point.order)
     law = design_equal_peak(case, point.peak_force_kN * 1e3, [spec])[spec.label]
     row: dict[str, Any] = {
-        "excitation": point.excitation, "law": point.law, "order": point.order,
+        "excitation": point.excitation,
+        "law": point.law,
+        "order": point.order,
         "design_peak_force_kN": point.peak_force_kN,
     }
     row.update(_loop_peaks(point, law))
@@ -149,20 +153,33 @@ def run_sweep(
         if o.ok:
             rows.append(o.value)
         else:
-            rows.append({"excitation": p.excitation, "law": p.law, "order": p.order,
-                         "design_peak_force_kN": p.peak_force_kN, "error": o.error})
+            rows.append(
+                {
+                    "excitation": p.excitation,
+                    "law": p.law,
+                    "order": p.order,
+                    "design_peak_force_kN": p.peak_force_kN,
+                    "error": o.error,
+                }
+            )
     df = pd.DataFrame(rows)
     base = {
-        name: _loop_peaks(SweepPoint(model, rec, name, "none", None, 0.0, ctrl,
-                                     command_stiffness_N_per_m), None)
+        name: _loop_peaks(
+            SweepPoint(model, rec, name, "none", None, 0.0, ctrl, command_stiffness_N_per_m), None
+        )
         for name, rec in records.items()
     }
     df["uncontrolled_peak_rel_disp_cm"] = df["excitation"].map(
-        lambda e: base[e]["peak_rel_disp_cm"])
+        lambda e: base[e]["peak_rel_disp_cm"]
+    )
     df["uncontrolled_peak_abs_acc_g"] = df["excitation"].map(lambda e: base[e]["peak_abs_acc_g"])
     if "peak_rel_disp_cm" in df:
-        df["disp_reduction_pct"] = 100 * (1 - df["peak_rel_disp_cm"] / df["uncontrolled_peak_rel_disp_cm"])
-        df["acc_reduction_pct"] = 100 * (1 - df["peak_abs_acc_g"] / df["uncontrolled_peak_abs_acc_g"])
+        df["disp_reduction_pct"] = 100 * (
+            1 - df["peak_rel_disp_cm"] / df["uncontrolled_peak_rel_disp_cm"]
+        )
+        df["acc_reduction_pct"] = 100 * (
+            1 - df["peak_abs_acc_g"] / df["uncontrolled_peak_abs_acc_g"]
+        )
     return df
 
 

@@ -26,7 +26,7 @@ import hashlib
 import json
 import struct
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -91,13 +91,26 @@ class SyntheticTrial:
 def _daq_channel_specs(n_stories: int, n_tendons: int) -> dict[str, dict[str, str]]:
     """name -> channel metadata (without sample_rate_hz)."""
 
-    def spec(quantity: str, location: str, frame: str, unit: str, sens: float, off: float,
-             rng_v: float = 10.0) -> dict[str, str]:
+    def spec(
+        quantity: str,
+        location: str,
+        frame: str,
+        unit: str,
+        sens: float,
+        off: float,
+        rng_v: float = 10.0,
+    ) -> dict[str, str]:
         return {
-            "quantity": quantity, "location": location, "frame": frame, "unit": unit,
-            "sensitivity": repr(sens), "offset_v": repr(off), "range_v": repr(rng_v),
-            "lowpass_hz": "50.0", "lowpass_order": "4",
-        }  # fmt: skip
+            "quantity": quantity,
+            "location": location,
+            "frame": frame,
+            "unit": unit,
+            "sensitivity": repr(sens),
+            "offset_v": repr(off),
+            "range_v": repr(rng_v),
+            "lowpass_hz": "50.0",
+            "lowpass_order": "4",
+        }
 
     out = {
         "base_disp": spec("displacement", "base", "absolute", "cm", 1.0, 0.012),
@@ -116,12 +129,17 @@ def _daq_channel_specs(n_stories: int, n_tendons: int) -> dict[str, dict[str, st
     return out
 
 
-def _signal(t_s: np.ndarray, amp: float, f_hz: float, phase: float, rng: np.random.Generator,
-            noise: float) -> np.ndarray:
+def _signal(
+    t_s: np.ndarray, amp: float, f_hz: float, phase: float, rng: np.random.Generator, noise: float
+) -> np.ndarray:
     """Zero before the start (quiet, with noise), a smooth two-tone signal after."""
     ramp = np.clip(t_s / 0.2, 0.0, 1.0)
-    x = amp * ramp * (np.sin(2 * np.pi * f_hz * t_s + phase) + 0.3 * np.sin(2 * np.pi * 3.3 * f_hz * t_s))
-    return x + noise * rng.standard_normal(t_s.size)  # fmt: skip
+    x = (
+        amp
+        * ramp
+        * (np.sin(2 * np.pi * f_hz * t_s + phase) + 0.3 * np.sin(2 * np.pi * 3.3 * f_hz * t_s))
+    )
+    return x + noise * rng.standard_normal(t_s.size)
 
 
 def _quantize(volts: np.ndarray, range_v: float) -> np.ndarray:
@@ -154,6 +172,7 @@ def write_synthetic_trial(
     seed: int = 0,
     omit_topics: Iterable[str] = (),
     skip_seqs: Mapping[str, Iterable[int]] | None = None,
+    duplicate_seqs: Mapping[str, Iterable[int]] | None = None,
     nan_ranges: Mapping[str, tuple[float, float]] | None = None,
     overrange: Mapping[str, float] | None = None,
     daq_rate_overrides: Mapping[str, float] | None = None,
@@ -179,6 +198,8 @@ def write_synthetic_trial(
         Topics not written at all (``"/daq/floor2_acc"``).
     skip_seqs : mapping topic -> seqs
         Blocks not written (lost blocks).
+    duplicate_seqs : mapping topic -> seqs
+        Blocks written a second time, after all the data (a repeated seq).
     nan_ranges : mapping topic -> (t_a, t_b)
         Trial-time span (s) written as NaN (a non-finite burst).
     overrange : mapping topic -> gain
@@ -204,38 +225,60 @@ def write_synthetic_trial(
     # --- metadata records
     masses = [1000.0 + 10.0 * i for i in range(n_stories)]
     trial_md = {
-        "format_version": "1", "trial_id": trial_id, "sequence": str(sequence),
-        "name": f"synthetic {control_law}", "started_at": "2026-12-12T10:00:00Z", "kind": kind,
-        "excitation": "El Centro 1940 N-S", "excitation_scale": "0.25",
-        "excitation_source": "synthetic", "control_law": control_law,
-        "operator": "pytest <b>&amp;</b>", "notes": "synthetic trial; <script>x</script>",
-    }  # fmt: skip
+        "format_version": "1",
+        "trial_id": trial_id,
+        "sequence": str(sequence),
+        "name": f"synthetic {control_law}",
+        "started_at": "2026-12-12T10:00:00Z",
+        "kind": kind,
+        "excitation": "El Centro 1940 N-S",
+        "excitation_scale": "0.25",
+        "excitation_source": "synthetic",
+        "control_law": control_law,
+        "operator": "pytest <b>&amp;</b>",
+        "notes": "synthetic trial; <script>x</script>",
+    }
     rig_md = {
-        "n_stories": str(n_stories), "floor_masses_kg": json.dumps(masses),
-        "n_tendons": str(n_tendons), "tendon_angle_deg": "36.0",
-        "tendon_stiffness_kN_per_m": "438.0", "control_floor": "1",
-    }  # fmt: skip
+        "n_stories": str(n_stories),
+        "floor_masses_kg": json.dumps(masses),
+        "n_tendons": str(n_tendons),
+        "tendon_angle_deg": "36.0",
+        "tendon_stiffness_kN_per_m": "438.0",
+        "control_floor": "1",
+    }
     b = [float(x) for x in np.linspace(0.5, 1.5, 2 * n_stories)]
     ctrl_md = {
-        "law": control_law, "sample_rate_hz": repr(controller_rate_hz), "delay_samples": "1",
-        "u_max_kN": "1.59", "switching_row": json.dumps(b), "order": "3", "alpha": "0.02",
-        "Q": json.dumps(np.eye(2 * n_stories).tolist()), "R": json.dumps([[1.0]]),
-    }  # fmt: skip
+        "law": control_law,
+        "sample_rate_hz": repr(controller_rate_hz),
+        "delay_samples": "1",
+        "u_max_kN": "1.59",
+        "switching_row": json.dumps(b),
+        "order": "3",
+        "alpha": "0.02",
+        "Q": json.dumps(np.eye(2 * n_stories).tolist()),
+        "R": json.dumps([[1.0]]),
+    }
     if control_law == "lqr":
         ctrl_md["gain_K"] = json.dumps(b)
         del ctrl_md["switching_row"], ctrl_md["order"], ctrl_md["alpha"]
-    for md, over in ((trial_md, trial_overrides), (rig_md, rig_overrides), (ctrl_md, controller_overrides)):
-        for k, v in (over or {}).items():
-            if v is None:
-                md.pop(k, None)
+    for md, over in (
+        (trial_md, trial_overrides),
+        (rig_md, rig_overrides),
+        (ctrl_md, controller_overrides),
+    ):
+        for key, val in (over or {}).items():
+            if val is None:
+                md.pop(key, None)
             else:
-                md[k] = v  # fmt: skip
+                md[key] = val
 
     # --- which topics, at which encoding
     specs = _daq_channel_specs(n_stories, n_tendons)
     if not extra_daq:
-        keep = {"base_disp", "base_acc"} | {f"floor{i}_{q}" for i in range(1, n_stories + 1) for q in ("disp", "acc")}
-        specs = {k: v for k, v in specs.items() if k in keep}  # fmt: skip
+        keep = {"base_disp", "base_acc"} | {
+            f"floor{i}_{q}" for i in range(1, n_stories + 1) for q in ("disp", "acc")
+        }
+        specs = {k: v for k, v in specs.items() if k in keep}
     topics: list[str] = [DAQ_PREFIX + name for name in specs]
     if control_law != "none":
         topics.append(FORCE_CMD_TOPIC)
@@ -277,7 +320,9 @@ def write_synthetic_trial(
             eng = _signal(t_s, amp, 1.0 + 0.37 * k, 0.5 * k, rng, 1e-3 * sens)
             volts = _quantize(eng / sens + off, rng_v)
             step = 2.0 * rng_v / 2**ADC_BITS * sens
-            truths[topic] = TopicTruth(topic, unit, t_ns, period, eng, volts, step, sens, off, rng_v)
+            truths[topic] = TopicTruth(
+                topic, unit, t_ns, period, eng, volts, step, sens, off, rng_v
+            )
             written = volts.copy()
         else:
             if topic == TABLE_DRIVE_TOPIC:
@@ -297,9 +342,11 @@ def write_synthetic_trial(
             a, b2 = nan_ranges[topic]
             ts = (t_ns - start_ns) * 1e-9
             written[(ts >= a) & (ts <= b2)] = np.nan
-            truths[topic] = TopicTruth(**{**truths[topic].__dict__, "written": written})
+            truths[topic] = replace(truths[topic], written=written)
         streams.append(
-            BlockStream(topic, int(t_ns[0]), period, written, block_size, 0, skips.get(topic, frozenset()))
+            BlockStream(
+                topic, int(t_ns[0]), period, written, block_size, 0, skips.get(topic, frozenset())
+            )
         )
 
     events: list[tuple[int, str, str]] = []
@@ -329,13 +376,28 @@ def write_synthetic_trial(
                 md = {"unit": truths[topic].unit, "sample_rate_hz": repr(controller_rate_hz)}
             w.add_channel(topic, md, encodings[topic])
         w.write_interleaved(streams, events)
+        for s in streams:
+            for seq in (duplicate_seqs or {}).get(s.topic, ()):
+                i0 = seq * block_size
+                w.write_block(
+                    s.topic,
+                    s.t0_ns + i0 * s.period_ns,
+                    s.period_ns,
+                    seq,
+                    s.values[i0 : i0 + block_size],
+                )
         if end_status is not None:
             w.end_trial(end_status, end_reason)
     return SyntheticTrial(
-        path=Path(path), start_ns=start_ns, n_stories=n_stories, topics=truths,
+        path=Path(path),
+        start_ns=start_ns,
+        n_stories=n_stories,
+        topics=truths,
         metadata={k: v for k, v in metadata.items() if k not in skip_records},
-        encodings=encodings, block_size=block_size, events=tuple(events),
-    )  # fmt: skip
+        encodings=encodings,
+        block_size=block_size,
+        events=tuple(events),
+    )
 
 
 # ------------------------------------------------------------------- damaging files

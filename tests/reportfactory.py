@@ -381,43 +381,53 @@ def with_specs(*changes: tuple[str, dict[str, object]]) -> tuple[TrialSpec, ...]
 
 
 class TableParser(HTMLParser):
-    """Collects every ``<table>`` as rows of cells: (text, attributes) per cell."""
+    """Collects every ``<table>`` (nested ones too) as rows of cells: (text, attributes).
+
+    A cell's text includes the text of tables nested in it, whitespace collapsed.
+    """
 
     def __init__(self) -> None:
         super().__init__(convert_charrefs=True)
         self.tables: list[dict[str, object]] = []
-        self._stack: list[dict[str, object]] = []
-        self._row: list[tuple[str, dict[str, str]]] | None = None
-        self._cell: list[str] | None = None
-        self._cell_attrs: dict[str, str] = {}
+        # per open table: [table, current row or None, current cell parts or None, attrs]
+        self._stack: list[list[object]] = []
 
     def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
         a = {k: (v or "") for k, v in attrs}
         if tag == "table":
             t: dict[str, object] = {"id": a.get("id", ""), "rows": []}
             self.tables.append(t)
-            self._stack.append(t)
-        elif tag == "tr" and self._stack:
-            self._row = []
-        elif tag in ("td", "th") and self._row is not None:
-            self._cell = []
-            self._cell_attrs = a
+            self._stack.append([t, None, None, {}])
+        elif not self._stack:
+            return
+        elif tag == "tr":
+            self._stack[-1][1] = []
+        elif tag in ("td", "th") and self._stack[-1][1] is not None:
+            self._stack[-1][2] = []
+            self._stack[-1][3] = a
 
     def handle_endtag(self, tag: str) -> None:
-        if tag in ("td", "th") and self._cell is not None and self._row is not None:
-            self._row.append((" ".join("".join(self._cell).split()), self._cell_attrs))
-            self._cell = None
-        elif tag == "tr" and self._row is not None and self._stack:
-            rows = self._stack[-1]["rows"]
-            assert isinstance(rows, list)
-            rows.append(self._row)
-            self._row = None
-        elif tag == "table" and self._stack:
+        if not self._stack:
+            return
+        top = self._stack[-1]
+        if tag in ("td", "th") and top[2] is not None and top[1] is not None:
+            parts = top[2]
+            assert isinstance(parts, list) and isinstance(top[1], list)
+            top[1].append((" ".join("".join(parts).split()), top[3]))
+            top[2] = None
+        elif tag == "tr" and top[1] is not None:
+            rows = top[0]["rows"]  # type: ignore[index]
+            rows.append(top[1])
+            top[1] = None
+        elif tag == "table":
             self._stack.pop()
 
     def handle_data(self, data: str) -> None:
-        if self._cell is not None:
-            self._cell.append(data)
+        for frame in self._stack:
+            if frame[2] is not None:
+                parts = frame[2]
+                assert isinstance(parts, list)
+                parts.append(data)
 
 
 def parse_tables(html: str) -> dict[str, list[list[tuple[str, dict[str, str]]]]]:

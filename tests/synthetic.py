@@ -130,7 +130,9 @@ def base_motion(
     f = np.fft.rfftfreq(n, dt)
     lo, hi = spec.band_hz
     # acceleration spectrum: flat in the band with cosine edges
-    shape = np.clip((f - 0.5 * lo) / (0.5 * lo), 0, 1) * np.clip((1.25 * hi - f) / (0.25 * hi), 0, 1)
+    shape = np.clip((f - 0.5 * lo) / (0.5 * lo), 0, 1) * np.clip(
+        (1.25 * hi - f) / (0.25 * hi), 0, 1
+    )
     shape = np.sin(0.5 * np.pi * shape) ** 2
     A = shape * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size))
     w = 2 * np.pi * f
@@ -180,14 +182,14 @@ def make_trial(spec: SyntheticSpec = SyntheticSpec()) -> tuple[Trial, pd.DataFra
     -------
     trial, truth
         ``truth`` has the columns of ``truth/<stem>.parquet`` (RAW_FORMAT.md) on the DAQ
-        sample instants, plus ``floor<i>_abs_disp_m`` and ``base_disp_m``.
+        sample instants, plus ``base_disp_m`` and ``base_vel_m_s``.
     """
     rng = np.random.default_rng(spec.seed)
     fs = spec.fs_hz
     ff = spec.fine_factor
     fs_f = fs * ff
-    n = int(round((spec.quiet_s + spec.duration_s) * fs)) + 1
-    k0 = int(round(spec.quiet_s * fs))
+    n = round((spec.quiet_s + spec.duration_s) * fs) + 1
+    k0 = round(spec.quiet_s * fs)
     t = (np.arange(n) - k0) / fs
     tf = (np.arange((n - 1) * ff + 1) - k0 * ff) / fs_f
     dt_f = 1.0 / fs_f
@@ -214,14 +216,30 @@ def make_trial(spec: SyntheticSpec = SyntheticSpec()) -> tuple[Trial, pd.DataFra
     sensors.append(
         (
             _Sensor(
-                "base_disp", "displacement", "base", "absolute", "cm", spec.disp_range_m, 0.0123, spec.disp_noise_m
+                "base_disp",
+                "displacement",
+                "base",
+                "absolute",
+                "cm",
+                spec.disp_range_m,
+                0.0123,
+                spec.disp_noise_m,
             ),
             db,
         )
     )
     sensors.append(
         (
-            _Sensor("base_acc", "acceleration", "base", "absolute", "g", spec.acc_range_g * g, 0.003 * g, spec.acc_noise_g * g),
+            _Sensor(
+                "base_acc",
+                "acceleration",
+                "base",
+                "absolute",
+                "g",
+                spec.acc_range_g * g,
+                0.003 * g,
+                spec.acc_noise_g * g,
+            ),
             ab + spec.acc_bias_drift_g * g * t_span / t_span[-1],
         )
     )
@@ -282,7 +300,16 @@ def make_trial(spec: SyntheticSpec = SyntheticSpec()) -> tuple[Trial, pd.DataFra
         )
     sensors.append(
         (
-            _Sensor("actuator_disp", "displacement", "actuator", "absolute", "cm", spec.disp_range_m, 0.004, spec.disp_noise_m),
+            _Sensor(
+                "actuator_disp",
+                "displacement",
+                "actuator",
+                "absolute",
+                "cm",
+                spec.disp_range_m,
+                0.004,
+                spec.disp_noise_m,
+            ),
             np.zeros_like(tf),
         )
     )
@@ -292,13 +319,24 @@ def make_trial(spec: SyntheticSpec = SyntheticSpec()) -> tuple[Trial, pd.DataFra
         )
         sensors.append(
             (
-                _Sensor(f"tendon{j + 1}_force", "force", f"tendon{j + 1}", "absolute", "kN", spec.force_range_N, 0.0, spec.force_noise_N),
+                _Sensor(
+                    f"tendon{j + 1}_force",
+                    "force",
+                    f"tendon{j + 1}",
+                    "absolute",
+                    "kN",
+                    spec.force_range_N,
+                    0.0,
+                    spec.force_noise_N,
+                ),
                 tension,
             )
         )
     sensors.append(
         (
-            _Sensor("actuator_cmd", "command", "actuator", "absolute", "cm", spec.disp_range_m, 0.0, 0.0),
+            _Sensor(
+                "actuator_cmd", "command", "actuator", "absolute", "cm", spec.disp_range_m, 0.0, 0.0
+            ),
             np.zeros_like(tf),
         )
     )
@@ -390,10 +428,13 @@ def make_trial(spec: SyntheticSpec = SyntheticSpec()) -> tuple[Trial, pd.DataFra
     truth["control_force_N"] = force_true[::ff]
     truth["base_acc_m_s2"] = ab[::ff]
     truth["base_disp_m"] = db[::ff]
+    truth["base_vel_m_s"] = vb[::ff]
     return trial, pd.DataFrame(truth)
 
 
-def with_daq(trial: Trial, changes: dict[str, np.ndarray | None], infos: dict[str, ChannelInfo] | None = None) -> Trial:
+def with_daq(
+    trial: Trial, changes: dict[str, np.ndarray | None], infos: dict[str, ChannelInfo] | None = None
+) -> Trial:
     """A copy of ``trial`` with DAQ channels replaced (array), added, or removed (None)."""
     daq = dict(trial.daq)
     channels = dict(trial.channels)
@@ -406,5 +447,7 @@ def with_daq(trial: Trial, changes: dict[str, np.ndarray | None], infos: dict[st
         values = np.asarray(values, dtype=float)
         info = (infos or {}).get(name) or channels[topic].info
         daq[name] = values
-        channels[topic] = Channel(info=info, t_s=trial.t_s, values_si=values, valid=np.isfinite(values))
+        channels[topic] = Channel(
+            info=info, t_s=trial.t_s, values_si=values, valid=np.isfinite(values)
+        )
     return replace(trial, daq=daq, channels=channels)

@@ -8,7 +8,6 @@ import numpy as np
 import pandas as pd
 import pytest
 from numpy.testing import assert_allclose
-from tests.reportfactory import DEFAULT_SPECS, make_day, with_specs
 
 from pipeline.compare import (
     ERRORS_COLUMNS,
@@ -17,6 +16,7 @@ from pipeline.compare import (
     normalised_errors,
     table1,
 )
+from tests.reportfactory import DEFAULT_SPECS, make_day, with_specs
 
 SPECS = {s.stem: s for s in DEFAULT_SPECS}
 REF = {  # the uncontrolled reference of each (excitation, scale) block
@@ -208,7 +208,7 @@ def test_bad_kinematics_shape_names_trial() -> None:
     assert tr.kinematics is not None
     k = replace(tr.kinematics, rel_disp_m=tr.kinematics.rel_disp_m[:-5])
     day2 = replace(day, trials=(replace(tr, kinematics=k),))
-    with pytest.raises(ValueError, match="2026-12-12_02_el_none.*rel_disp_m"):
+    with pytest.raises(ValueError, match=r"2026-12-12_02_el_none.*rel_disp_m"):
         table1(day2)
 
 
@@ -228,3 +228,22 @@ def test_empty_day() -> None:
     assert len(table1(day)) == 0
     assert tuple(table1(day).columns[:12]) == TABLE1_COLUMNS
     assert len(errors_table(day)) == 0
+
+
+def test_failed_after_reconstruction_keeps_experiment_rows() -> None:
+    day = make_day().day
+    trials = list(day.trials)
+    i = next(j for j, t in enumerate(trials) if t.outcome.stem == "2026-12-12_03_el_lqr")
+    t = trials[i]
+    trials[i] = replace(
+        t,
+        outcome=replace(t.outcome, status="failed", error="resimulate: diverged"),
+        simulation=None,
+    )
+    df = table1(replace(day, trials=tuple(trials)))
+    rows = df[df["stem"] == "2026-12-12_03_el_lqr"]
+    assert set(rows["source"]) == {"exp"} and len(rows) == 3
+    assert_allclose(_row(df, "2026-12-12_03_el_lqr", 3, "exp")["disp_reduction_pct"], 40.0)
+    assert "2026-12-12_03_el_lqr" not in set(
+        errors_table(replace(day, trials=tuple(trials)))["stem"]
+    )

@@ -88,7 +88,8 @@ class KernelParams:
 class ControlLaw(Protocol):
     """A state-feedback law ``u = f(z)`` with a force limit."""
 
-    name: str
+    @property
+    def name(self) -> str: ...
 
     @property
     def u_max_N(self) -> float: ...
@@ -325,11 +326,13 @@ def law_from_metadata(
     if law == "modified_bang_bang":
         if switching_row is None or order is None or alpha is None:
             raise ValueError(
-                "controller metadata: law 'modified_bang_bang' needs switching_row, order "
-                "and alpha"
+                "controller metadata: law 'modified_bang_bang' needs switching_row, order and alpha"
             )
         return ModifiedBangBang(
-            b=switching_row, u_max_N=u_max_N, alpha=alpha, order=int(order),
+            b=switching_row,
+            u_max_N=u_max_N,
+            alpha=alpha,
+            order=int(order),
             y3_coefficient=y3_coefficient,
         )
     raise ValueError(

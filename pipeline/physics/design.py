@@ -70,8 +70,12 @@ class DesignCase:
 
     def run(self, law: ControlLaw):  # -> SimulationResult
         return simulate(
-            self.model, law, self.ground, controller=self.controller,
-            actuator=self.actuator, duration_s=self.duration_s,
+            self.model,
+            law,
+            self.ground,
+            controller=self.controller,
+            actuator=self.actuator,
+            duration_s=self.duration_s,
         )
 
 
@@ -134,7 +138,11 @@ def tune_lqr(
 
 
 def design_alpha(
-    case: DesignCase, b: np.ndarray, u_max_N: float, order: int, *,
+    case: DesignCase,
+    b: np.ndarray,
+    u_max_N: float,
+    order: int,
+    *,
     y3_coefficient: float = 1.0 / 16.0,
 ) -> float:
     """Solve ``alpha = max|v(alpha)| / sqrt 2`` (Eq. 17 with equality) on the case."""
@@ -144,8 +152,9 @@ def design_alpha(
         raise ValueError("the design record does not excite the switching function v")
 
     def g(log_a: float) -> float:
-        law = ModifiedBangBang(b=b, u_max_N=u_max_N, alpha=10.0**log_a, order=order,
-                               y3_coefficient=y3_coefficient)
+        law = ModifiedBangBang(
+            b=b, u_max_N=u_max_N, alpha=10.0**log_a, order=order, y3_coefficient=y3_coefficient
+        )
         r = case.run(law)
         v = np.hstack([r.rel_disp_m, r.rel_vel_m_s]) @ b
         return math.log(float(np.max(np.abs(v))) / math.sqrt(2) / 10.0**log_a)
@@ -196,11 +205,16 @@ def design_equal_peak(
             else:
                 if spec.order is None:
                     raise ValueError("modified_bang_bang needs an order")
-                alpha = design_alpha(case, b, target_peak_N, spec.order,
-                                     y3_coefficient=y3_coefficient)
+                alpha = design_alpha(
+                    case, b, target_peak_N, spec.order, y3_coefficient=y3_coefficient
+                )
                 out[spec.label] = ModifiedBangBang(
-                    b=b, u_max_N=target_peak_N, alpha=alpha, order=spec.order,
-                    y3_coefficient=y3_coefficient, Q=Qm,
+                    b=b,
+                    u_max_N=target_peak_N,
+                    alpha=alpha,
+                    order=spec.order,
+                    y3_coefficient=y3_coefficient,
+                    Q=Qm,
                 )
         else:
             raise ValueError(f"unknown law kind {spec.kind!r}")

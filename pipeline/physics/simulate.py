@@ -129,14 +129,19 @@ def direct_force_plant(
     actuator = actuator or ActuatorDynamics()
     ss = model.state_space()
     n2 = ss.n_states
-    names = tuple(f"x{i + 1}" for i in range(model.n)) + tuple(
-        f"v{i + 1}" for i in range(model.n)
-    )
+    names = tuple(f"x{i + 1}" for i in range(model.n)) + tuple(f"v{i + 1}" for i in range(model.n))
     if actuator.bandwidth_hz is None:
         return LoopPlant(
-            A=ss.A, b_cmd=ss.B * actuator.gain, e_ground=ss.E, C_fb=np.eye(n2),
-            cmd_from_u=1.0, cmd_from_fb=np.zeros(n2), force_from_state=np.zeros(n2),
-            force_from_cmd=actuator.gain, structure=model, state_names=names,
+            A=ss.A,
+            b_cmd=ss.B * actuator.gain,
+            e_ground=ss.E,
+            C_fb=np.eye(n2),
+            cmd_from_u=1.0,
+            cmd_from_fb=np.zeros(n2),
+            force_from_state=np.zeros(n2),
+            force_from_cmd=actuator.gain,
+            structure=model,
+            state_names=names,
         )
     w = 2 * np.pi * actuator.bandwidth_hz
     A = np.zeros((n2 + 1, n2 + 1))
@@ -148,9 +153,16 @@ def direct_force_plant(
     f = np.zeros(n2 + 1)
     f[n2] = 1.0
     return LoopPlant(
-        A=A, b_cmd=b, e_ground=np.append(ss.E, 0.0), C_fb=np.eye(n2, n2 + 1),
-        cmd_from_u=1.0, cmd_from_fb=np.zeros(n2), force_from_state=f, force_from_cmd=0.0,
-        structure=model, state_names=(*names, "force"),
+        A=A,
+        b_cmd=b,
+        e_ground=np.append(ss.E, 0.0),
+        C_fb=np.eye(n2, n2 + 1),
+        cmd_from_u=1.0,
+        cmd_from_fb=np.zeros(n2),
+        force_from_state=f,
+        force_from_cmd=0.0,
+        structure=model,
+        state_names=(*names, "force"),
     )
 
 
@@ -192,9 +204,15 @@ def tendon_plant(
     cmd_fb[c] = 1.0
     names = tuple(f"x{i + 1}" for i in range(n)) + tuple(f"v{i + 1}" for i in range(n))
     return LoopPlant(
-        A=A, b_cmd=b, e_ground=np.append(ss.E, 0.0), C_fb=np.eye(n2, n2 + 1),
-        cmd_from_u=1.0 / float(command_stiffness_N_per_m), cmd_from_fb=cmd_fb,
-        force_from_state=f, force_from_cmd=0.0, structure=frame,
+        A=A,
+        b_cmd=b,
+        e_ground=np.append(ss.E, 0.0),
+        C_fb=np.eye(n2, n2 + 1),
+        cmd_from_u=1.0 / float(command_stiffness_N_per_m),
+        cmd_from_fb=cmd_fb,
+        force_from_state=f,
+        force_from_cmd=0.0,
+        structure=frame,
         state_names=(*names, "actuator_disp"),
     )
 
@@ -242,10 +260,15 @@ def with_analog_velocity(
         names += [f"vel_filter{i + 1}_{k}" for k in range(nf)]
     pad = np.zeros(n * nf)
     return LoopPlant(
-        A=A, b_cmd=np.append(plant.b_cmd, pad), e_ground=np.append(plant.e_ground, pad),
-        C_fb=C_fb, cmd_from_u=plant.cmd_from_u, cmd_from_fb=plant.cmd_from_fb,
+        A=A,
+        b_cmd=np.append(plant.b_cmd, pad),
+        e_ground=np.append(plant.e_ground, pad),
+        C_fb=C_fb,
+        cmd_from_u=plant.cmd_from_u,
+        cmd_from_fb=plant.cmd_from_fb,
         force_from_state=np.append(plant.force_from_state, pad),
-        force_from_cmd=plant.force_from_cmd, structure=plant.structure,
+        force_from_cmd=plant.force_from_cmd,
+        structure=plant.structure,
         state_names=tuple(names),
     )
 
@@ -274,9 +297,28 @@ def discretize_foh(
 
 @numba.njit(cache=True, fastmath=False)
 def _loop_kernel(
-    Phi, Gc, Ew0, Ew1, C_fb, w, substeps, delay_ctrl, delay_sim,
-    code, gain, u_max, alpha, coeffs, cmd_u, cmd_fb, noise, quant, s0,
-    states_out, cmd_out, u_out,
+    Phi,
+    Gc,
+    Ew0,
+    Ew1,
+    C_fb,
+    w,
+    substeps,
+    delay_ctrl,
+    delay_sim,
+    code,
+    gain,
+    u_max,
+    alpha,
+    coeffs,
+    cmd_u,
+    cmd_fb,
+    noise,
+    quant,
+    s0,
+    states_out,
+    cmd_out,
+    u_out,
 ):  # pragma: no cover - compiled
     ns = Phi.shape[0]
     nfb = C_fb.shape[0]
@@ -411,12 +453,28 @@ def simulate_loop(
     delay_sim = round(actuator_delay_s / h)
     u_max = kp.u_max_N if math.isfinite(kp.u_max_N) else 1e300
     _loop_kernel(
-        Phi, Gc, Ew0, Ew1, np.ascontiguousarray(plant.C_fb, dtype=float), w,
-        controller.substeps, controller.delay_samples, delay_sim, kp.code,
-        np.ascontiguousarray(kp.gain, dtype=float), u_max, kp.alpha,
-        np.ascontiguousarray(kp.coeffs, dtype=float), plant.cmd_from_u,
-        np.ascontiguousarray(plant.cmd_from_fb, dtype=float), noise_arr, quant, s_init,
-        states, cmd, u_ctrl,
+        Phi,
+        Gc,
+        Ew0,
+        Ew1,
+        np.ascontiguousarray(plant.C_fb, dtype=float),
+        w,
+        controller.substeps,
+        controller.delay_samples,
+        delay_sim,
+        kp.code,
+        np.ascontiguousarray(kp.gain, dtype=float),
+        u_max,
+        kp.alpha,
+        np.ascontiguousarray(kp.coeffs, dtype=float),
+        plant.cmd_from_u,
+        np.ascontiguousarray(plant.cmd_from_fb, dtype=float),
+        noise_arr,
+        quant,
+        s_init,
+        states,
+        cmd,
+        u_ctrl,
     )
     force = states @ plant.force_from_state + plant.force_from_cmd * cmd
     t = t0_s + h * np.arange(n_steps + 1)
@@ -424,8 +482,9 @@ def simulate_loop(
     return LoopResult(t, states, cmd, u_ctrl, t_ctrl, force)
 
 
-def ground_on_grid(ground: GroundMotion, dt_s: float, duration_s: float | None = None,
-                   method: str = "linear") -> np.ndarray:
+def ground_on_grid(
+    ground: GroundMotion, dt_s: float, duration_s: float | None = None, method: str = "linear"
+) -> np.ndarray:
     """A record's acceleration on a uniform grid of step ``dt_s`` from t = 0.
 
     ``method="linear"`` treats the record as piecewise linear between its samples
@@ -443,8 +502,9 @@ def ground_on_grid(ground: GroundMotion, dt_s: float, duration_s: float | None =
     raise ValueError(f"unknown resampling method {method!r}: expected linear or bandlimited")
 
 
-def result_from_loop(plant: LoopPlant, res: LoopResult, *, stem: str = "",
-                     feedback: str = "ideal") -> SimulationResult:
+def result_from_loop(
+    plant: LoopPlant, res: LoopResult, *, stem: str = "", feedback: str = "ideal"
+) -> SimulationResult:
     """Physical outputs (relative displacement, velocity, absolute acceleration,
     applied force) of a loop simulation."""
     model = plant.structure
@@ -452,16 +512,27 @@ def result_from_loop(plant: LoopPlant, res: LoopResult, *, stem: str = "",
     z = res.states[:, : 2 * n]
     Cz, Du, _ = model.output_map("abs_acc")
     abs_acc = z @ Cz.T + res.force_N[:, None] * Du[None, :]
-    u_held = res.u_ctrl[
-        np.minimum(
-            np.floor((res.t_s - res.t_s[0]) / (res.t_ctrl_s[1] - res.t_ctrl_s[0]) + 1e-9)
-            .astype(int), res.u_ctrl.size - 1,
-        )
-    ] if res.u_ctrl.size > 1 else np.full(res.t_s.size, res.u_ctrl[0] if res.u_ctrl.size else 0.0)
+    u_held = (
+        res.u_ctrl[
+            np.minimum(
+                np.floor(
+                    (res.t_s - res.t_s[0]) / (res.t_ctrl_s[1] - res.t_ctrl_s[0]) + 1e-9
+                ).astype(int),
+                res.u_ctrl.size - 1,
+            )
+        ]
+        if res.u_ctrl.size > 1
+        else np.full(res.t_s.size, res.u_ctrl[0] if res.u_ctrl.size else 0.0)
+    )
     return SimulationResult(
-        t_s=res.t_s, rel_disp_m=z[:, :n].copy(), rel_vel_m_s=z[:, n:].copy(),
-        abs_acc_m_s2=abs_acc, control_force_N=res.force_N, force_cmd_N=u_held,
-        stem=stem, feedback=feedback,
+        t_s=res.t_s,
+        rel_disp_m=z[:, :n].copy(),
+        rel_vel_m_s=z[:, n:].copy(),
+        abs_acc_m_s2=abs_acc,
+        control_force_N=res.force_N,
+        force_cmd_N=u_held,
+        stem=stem,
+        feedback=feedback,
     )
 
 

@@ -253,9 +253,7 @@ def shear_building(
     m = _positive_vector("masses_kg", masses_kg)
     k = _positive_vector("story_stiffness_N_per_m", story_stiffness_N_per_m)
     if m.size != k.size:
-        raise ValueError(
-            f"masses_kg has {m.size} entries but story_stiffness_N_per_m has {k.size}"
-        )
+        raise ValueError(f"masses_kg has {m.size} entries but story_stiffness_N_per_m has {k.size}")
     M = np.diag(m)
     K = shear_stiffness_matrix(k)
     if (damping_ratios is None) == (C is None):
@@ -321,7 +319,9 @@ class RigParameters:
     @cached_property
     def damping_matrix(self) -> np.ndarray:
         tested = shear_building(
-            self.masses_kg, self.frame_story_stiffness_N_per_m, damping_ratios=0.0,
+            self.masses_kg,
+            self.frame_story_stiffness_N_per_m,
+            damping_ratios=0.0,
             control_floor=self.tendons.control_floor,
         ).with_stiffness_added(self.tendons.horizontal_stiffness_N_per_m)
         return modal_damping_matrix(tested.M, tested.K, self.damping_ratios_tested)

@@ -172,11 +172,20 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
     se = model.stderr
     n = len(np.atleast_1d(model.frequencies_hz))
     per_index = [
-        ("Natural frequency (Hz), as tested", _with_err(model.frequencies_hz, se.get("frequencies_hz"), 3)),
-        ("Damping ratio (%), as tested", _with_err(model.damping_ratios, se.get("damping_ratios"), 2, 100.0)),
-        ("Story stiffness, frame alone (kN/m)", _with_err(model.story_stiffness_N_per_m, se.get("story_stiffness_N_per_m"), 1, 1e-3)),
+        (
+            "Natural frequency (Hz), as tested",
+            _with_err(model.frequencies_hz, se.get("frequencies_hz"), 3),
+        ),
+        (
+            "Damping ratio (%), as tested",
+            _with_err(model.damping_ratios, se.get("damping_ratios"), 2, 100.0),
+        ),
+        (
+            "Story stiffness, frame alone (kN/m)",
+            _with_err(model.story_stiffness_N_per_m, se.get("story_stiffness_N_per_m"), 1, 1e-3),
+        ),
         ("Floor mass (kg)", _with_err(model.masses_kg, se.get("masses_kg"), 1)),
-    ]  # fmt: skip
+    ]
     a = model.actuator
     scalars = [
         (
@@ -349,4 +358,3 @@ def write_day_report(out_dir: Path, day: DayReportInput) -> list[Path]:
     written.append(index_path)
     log.info("wrote the report of %s: %d files in %s", day.day, len(written), out_dir)
     return written
-

@@ -91,4 +91,3 @@ def table1_tex(blocks: Sequence[Block], day: str = "") -> str:
             lines.append(" & ".join(cells) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}", ""]
     return "\n".join(lines)
-

@@ -39,8 +39,8 @@ def time_histories_png(result: TrialResult, floor: int | None = None) -> str | N
     fig = Figure(figsize=(8.0, 6.5), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     series = [
-        ("relative displacement, floor %d (cm)" % (i + 1), lambda o: o.rel_disp_m[:, i] * 100.0),
-        ("absolute acceleration, floor %d (g)" % (i + 1), lambda o: o.abs_acc_m_s2[:, i] / G_M_S2),
+        (f"relative displacement, floor {i + 1} (cm)", lambda o: o.rel_disp_m[:, i] * 100.0),
+        (f"absolute acceleration, floor {i + 1} (g)", lambda o: o.abs_acc_m_s2[:, i] / G_M_S2),
         ("control force (kN)", lambda o: o.control_force_N / 1000.0),
     ]
     for ax, (label, get) in zip(axes, series, strict=True):
@@ -68,9 +68,7 @@ def frf_png(frf: FrequencyResponse) -> str:
         name = frf.output_names[j] if j < len(frf.output_names) else f"output {j + 1}"
         color = f"C{j % 10}"
         axes[0].loglog(frf.f_hz, np.abs(measured[:, j]), color=color, lw=0.9, label=name)
-        axes[1].semilogx(
-            frf.f_hz, np.degrees(np.angle(measured[:, j])), color=color, lw=0.9
-        )
+        axes[1].semilogx(frf.f_hz, np.degrees(np.angle(measured[:, j])), color=color, lw=0.9)
         if model is not None:
             axes[0].loglog(frf.f_hz, np.abs(model[:, j]), color=color, lw=1.2, ls="--")
             axes[1].semilogx(
@@ -84,9 +82,7 @@ def frf_png(frf: FrequencyResponse) -> str:
     axes[0].set_ylabel("magnitude")
     axes[1].set_ylabel("phase (deg)")
     axes[-1].set_xlabel("frequency (Hz)")
-    axes[0].set_title(
-        f"{frf.input_name} → outputs: measured (solid), model (dashed)", fontsize=9
-    )
+    axes[0].set_title(f"{frf.input_name} → outputs: measured (solid), model (dashed)", fontsize=9)
     axes[0].legend(fontsize=7, loc="lower left")
     for ax in axes:
         ax.grid(True, which="both", linewidth=0.3)

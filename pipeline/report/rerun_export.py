@@ -166,14 +166,16 @@ def _send_structure(
         strips[:, c, :, 2] = z[None, :]
     rec.log(
         "/structure/columns",
-        rr.LineStrips3D(strips=np.zeros((0, 2, 3)), colors=[list(COLUMN_COLOR)], radii=[0.01]),
+        rr.LineStrips3D.from_fields(colors=[list(COLUMN_COLOR)], radii=[0.01]),
         static=True,
     )
     rec.send_columns(
         "/structure/columns",
         indexes=tcol,
-        columns=rr.LineStrips3D.columns(strips=list(strips.reshape(n_t * 4, n_stories + 1, 3)))
-        .partition([4] * n_t),
+        # a 3D array takes the SDK's pure-numpy path (a list of strips is ~10x slower)
+        columns=rr.LineStrips3D.columns(strips=strips.reshape(n_t * 4, n_stories + 1, 3)).partition(
+            [4] * n_t
+        ),
     )
 
     # tendon force arrow: from the base anchor towards floor 1's near edge
@@ -183,14 +185,13 @@ def _send_structure(
     target = np.zeros((n_t, 3))
     target[:, 0] = x[:, 0] - FLOOR_HALF_X_M
     target[:, 2] = story_height_m
-    d = target - anchor
-    length = np.linalg.norm(d, axis=1, keepdims=True)
+    d = target - anchor  # the tendon, base anchor to floor 1
     peak = float(np.max(np.abs(f_kn))) if f_kn.size else 0.0
     scale = (f_kn / peak)[:, None] if peak > 0 else np.zeros((n_t, 1))
-    vectors = d / length * length * scale
+    vectors = d * scale
     rec.log(
         "/structure/tendon_force",
-        rr.Arrows3D(vectors=[[0.0, 0.0, 0.0]], colors=[list(TENDON_COLOR)], radii=[0.015]),
+        rr.Arrows3D.from_fields(colors=[list(TENDON_COLOR)], radii=[0.015]),
         static=True,
     )
     rec.send_columns(
@@ -291,8 +292,7 @@ def write_trial_rrd(
         raise ValueError(f"story_height_m must be > 0, got {story_height_m}")
     if not 1 <= n_stories <= k.n_stories:
         raise ValueError(
-            f"n_stories={n_stories} for trial {stem!r}, whose kinematics have "
-            f"{k.n_stories} floors"
+            f"n_stories={n_stories} for trial {stem!r}, whose kinematics have {k.n_stories} floors"
         )
     if s is not None and s.rel_disp_m.shape[1] < n_stories:
         raise ValueError(
@@ -301,6 +301,7 @@ def write_trial_rrd(
         )
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=stem)
     tmp = _tmp_path(path)
+    done = False
     try:
         rec.save(tmp, default_blueprint=trial_blueprint(n_stories, exaggeration, s is not None))
         title = stem if result.meta is None else f"{result.meta.trial_id} {stem}"
@@ -322,10 +323,11 @@ def write_trial_rrd(
             _send_source(rec, "sim", s, n_stories)
         n_rows = _send_structure(rec, k, exaggeration, n_stories, story_height_m, structure_rate_hz)
         _finish(rec, tmp, path)
-    except BaseException:
-        rec.disconnect()
-        tmp.unlink(missing_ok=True)
-        raise
+        done = True
+    finally:
+        if not done:
+            rec.disconnect()
+            tmp.unlink(missing_ok=True)
     log.debug("wrote %s (%d structure rows)", path, n_rows)
     return path
 
@@ -366,6 +368,7 @@ def write_day_rrd(path: Path, day: DayReportInput) -> Path:
     views.append(rrb.TimeSeriesView(name="Control force (kN)", origin="/", contents=forces))
     blueprint = rrb.Blueprint(rrb.Vertical(*views), collapse_panels=True)
     tmp = _tmp_path(path)
+    done = False
     try:
         rec.save(tmp, default_blueprint=blueprint)
         rec.send_recording_name(f"day {day.day}")
@@ -375,7 +378,9 @@ def write_day_rrd(path: Path, day: DayReportInput) -> Path:
             stem = r.outcome.stem
             tag = r.meta.trial_id if r.meta is not None else stem
             order = r.controller.order if r.controller is not None else None
-            label = f"{tag} {law_label(r.outcome.law if r.meta is None else r.meta.control_law, order)}"
+            label = (
+                f"{tag} {law_label(r.outcome.law if r.meta is None else r.meta.control_law, order)}"
+            )
             color = [int(c * 255) for c in _palette(j)]
             n = k.n_stories
             p = day_entity(stem, "exp", f"floor{n}/rel_disp_cm")
@@ -394,10 +399,11 @@ def write_day_rrd(path: Path, day: DayReportInput) -> Path:
                 )
                 _send_scalars(rec, p, s.t_s, s.rel_disp_m[:, n - 1] * 100.0)
         _finish(rec, tmp, path)
-    except BaseException:
-        rec.disconnect()
-        tmp.unlink(missing_ok=True)
-        raise
+        done = True
+    finally:
+        if not done:
+            rec.disconnect()
+            tmp.unlink(missing_ok=True)
     return path
 
 

@@ -1,0 +1,324 @@
+r"""The virtual lab's transducers, anti-alias filters, ADCs and device clocks.
+
+Signal path of every DAQ channel (``docs/virtual-lab.md`` has the values and why):
+
+1. the physical signal (engineering units) on the 4 kHz physics grid;
+2. the analog anti-alias filter, Butterworth (``lowpass_order``, ``lowpass_hz``), simulated
+   exactly on the physics grid for an input that is linear between grid instants
+   (first-order-hold discretization of the analog filter, run as second-order
+   sections);
+3. sampled at the DAQ instants (a subset of the physics grid, with the DAQ's own phase);
+4. plus the transducer's zero error (a constant the calibration ``offset_v`` does not
+   remove; the quiet data before the start event shows it) and white noise;
+5. to volts: ``v = eng / sensitivity + offset_v``;
+6. the 16-bit ADC over +-``range_v``: step ``2 range_v / 2**16``, rounded to the
+   nearest code, clipped at +-``range_v`` (full scale).
+
+So ``engineering = (volts - offset_v) * sensitivity`` recovers step 4 to within half a
+quantization step (unless clipped): :class:`SensorReading` keeps step 4 (``eng``) for the
+round-trip checks.
+
+Device clocks: every device samples on the common physics grid (step 250 us): the
+controller on every 8th instant (500 Hz, phase 0, the simulation grid's origin), the
+DAQ on every 4th (1000 Hz) with a phase of 1-3 physics steps, the table controller
+on every 16th (250 Hz) with a phase of 0-15 steps, drawn per trial (the devices are
+started independently).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.signal as sig
+
+from pipeline.physics.simulate import discretize_foh
+
+__all__ = [
+    "ADC_BITS",
+    "AntiAliasFilter",
+    "DeviceTiming",
+    "SensorReading",
+    "SensorSpec",
+    "adc_quantize",
+    "default_sensor_specs",
+    "quantization_step_v",
+]
+
+#: Resolution of every ADC in the virtual lab.
+ADC_BITS = 16
+
+
+def quantization_step_v(range_v: float, bits: int = ADC_BITS) -> float:
+    """One ADC code, volts: ``2 range_v / 2**bits``."""
+    if not (math.isfinite(range_v) and range_v > 0):
+        raise ValueError(f"range_v must be finite and > 0, got {range_v!r}")
+    return 2.0 * range_v / 2**bits
+
+
+def adc_quantize(volts: np.ndarray, range_v: float, bits: int = ADC_BITS) -> np.ndarray:
+    """Round to the nearest ADC code and clip at +-``range_v`` (full scale)."""
+    step = quantization_step_v(range_v, bits)
+    return np.clip(np.round(np.asarray(volts, float) / step) * step, -range_v, range_v)
+
+
+@dataclass(frozen=True)
+class AntiAliasFilter:
+    """An analog Butterworth low-pass ahead of an ADC."""
+
+    cutoff_hz: float = 100.0
+    order: int = 4
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.cutoff_hz) and self.cutoff_hz > 0):
+            raise ValueError(f"anti-alias cutoff_hz must be > 0, got {self.cutoff_hz!r}")
+        if not 1 <= self.order <= 10:
+            raise ValueError(f"anti-alias order must be 1..10, got {self.order!r}")
+
+    def analog_response(self, f_hz: np.ndarray) -> np.ndarray:
+        """The analog filter's complex frequency response at ``f_hz``."""
+        b, a = sig.butter(self.order, 2 * math.pi * self.cutoff_hz, analog=True)
+        _, h = sig.freqs(b, a, worN=2 * math.pi * np.asarray(f_hz, float))
+        return np.asarray(h)
+
+    def discrete_sos(self, dt_s: float) -> np.ndarray:
+        """Second-order sections of the filter for an input linear between samples
+        ``dt_s`` apart (exact first-order-hold discretization)."""
+        z, p, k = sig.butter(self.order, 2 * math.pi * self.cutoff_hz, analog=True, output="zpk")
+        a, b, c, d = sig.zpk2ss(z, p, k)
+        Phi, _, G0, G1 = discretize_foh(a, np.zeros(a.shape[0]), b.ravel(), dt_s)
+        # x[k+1] = Phi x[k] + G0 u[k] + G1 u[k+1]; with x' = x - G1 u a standard system
+        B = (Phi @ G1 + G0)[:, None]
+        D = (c @ G1[:, None] + d).reshape(1, 1)
+        zd, pd, kd = sig.ss2zpk(Phi, B, c.reshape(1, -1), D)
+        return sig.zpk2sos(zd, pd, kd)
+
+    def apply(self, x: np.ndarray, dt_s: float) -> np.ndarray:
+        """Filter a signal given at instants ``dt_s`` apart (settled on ``x[0]`` before
+        the first)."""
+        sos = self.discrete_sos(dt_s)
+        x = np.asarray(x, float)
+        return sig.sosfilt(sos, x, zi=sig.sosfilt_zi(sos) * x[0])[0]
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """One DAQ channel: transducer, calibration, anti-alias filter, ADC.
+
+    ``sensitivity`` is engineering units per volt, ``offset_v`` the calibration
+    offset (both written to the channel metadata); ``zero_error_eng`` is the true
+    zero's departure from that calibration and ``noise_rms_eng`` the white noise at the
+    ADC (both truth only).
+    """
+
+    name: str
+    quantity: str
+    location: str
+    frame: str
+    unit: str
+    sensitivity: float
+    offset_v: float
+    range_v: float
+    noise_rms_eng: float
+    zero_error_eng: float = 0.0
+    antialias: AntiAliasFilter = field(default_factory=AntiAliasFilter)
+    direction: str | None = None
+
+    @property
+    def step_eng(self) -> float:
+        """One ADC code in engineering units."""
+        return quantization_step_v(self.range_v) * self.sensitivity
+
+    @property
+    def full_scale_eng(self) -> tuple[float, float]:
+        """The engineering values at -range_v and +range_v."""
+        return (
+            (-self.range_v - self.offset_v) * self.sensitivity,
+            (self.range_v - self.offset_v) * self.sensitivity,
+        )
+
+    def channel_metadata(self, sample_rate_hz: float) -> dict[str, str]:
+        """Channel metadata exactly as RAW_FORMAT.md lists it (all strings)."""
+        md = {
+            "quantity": self.quantity,
+            "location": self.location,
+            "frame": self.frame,
+            "unit": self.unit,
+            "sensitivity": repr(float(self.sensitivity)),
+            "offset_v": repr(float(self.offset_v)),
+            "range_v": repr(float(self.range_v)),
+            "sample_rate_hz": repr(float(sample_rate_hz)),
+            "lowpass_hz": repr(float(self.antialias.cutoff_hz)),
+            "lowpass_order": str(int(self.antialias.order)),
+        }
+        if self.direction is not None:
+            md["direction"] = self.direction
+        return md
+
+    def truth_dict(self) -> dict[str, object]:
+        return {
+            "quantity": self.quantity,
+            "location": self.location,
+            "frame": self.frame,
+            "unit": self.unit,
+            "sensitivity": float(self.sensitivity),
+            "offset_v": float(self.offset_v),
+            "range_v": float(self.range_v),
+            "step_eng": float(self.step_eng),
+            "noise_rms_eng": float(self.noise_rms_eng),
+            "zero_error_eng": float(self.zero_error_eng),
+            "lowpass_hz": float(self.antialias.cutoff_hz),
+            "lowpass_order": int(self.antialias.order),
+            **({"direction": self.direction} if self.direction is not None else {}),
+        }
+
+    def acquire(
+        self,
+        physical_eng: np.ndarray,
+        dt_s: float,
+        sample_index: np.ndarray,
+        rng: np.random.Generator,
+        *,
+        sos: np.ndarray | None = None,
+    ) -> SensorReading:
+        """Run the channel's signal path on a physical signal given on the physics grid.
+
+        Parameters
+        ----------
+        physical_eng
+            The physical quantity in this channel's engineering unit, on the physics
+            grid (step ``dt_s``).
+        sample_index
+            Physics-grid indices of the DAQ's sample instants.
+        sos
+            The anti-alias filter's sections for ``dt_s`` (computed if not given).
+        """
+        sections = self.antialias.discrete_sos(dt_s) if sos is None else sos
+        x = np.asarray(physical_eng, float)
+        # the filter has long settled on the (constant) value the signal starts from
+        zi = sig.sosfilt_zi(sections) * x[0]
+        filtered = sig.sosfilt(sections, x, zi=zi)[0][sample_index]
+        eng = filtered + self.zero_error_eng + self.noise_rms_eng * rng.standard_normal(
+            filtered.size
+        )
+        volts_analog = eng / self.sensitivity + self.offset_v
+        volts = adc_quantize(volts_analog, self.range_v)
+        clipped = np.abs(volts_analog) >= self.range_v
+        return SensorReading(eng=eng, volts=volts, clipped=clipped)
+
+
+@dataclass(frozen=True)
+class SensorReading:
+    """What one channel produced: ``eng`` (engineering units at the ADC input, noise
+    and zero error included, before quantization), ``volts`` (the ADC output written to
+    the file) and where it clipped."""
+
+    eng: np.ndarray
+    volts: np.ndarray
+    clipped: np.ndarray
+
+
+@dataclass(frozen=True)
+class DeviceTiming:
+    """Rates of the lab's devices on the common physics grid (all integer divisors)."""
+
+    physics_rate_hz: float = 4000.0
+    daq_rate_hz: float = 1000.0
+    controller_rate_hz: float = 500.0
+    table_rate_hz: float = 250.0
+    controller_delay_samples: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("daq_rate_hz", "controller_rate_hz", "table_rate_hz"):
+            r = self.physics_rate_hz / getattr(self, name)
+            if abs(r - round(r)) > 1e-9 or round(r) < 1:
+                raise ValueError(
+                    f"{name}={getattr(self, name)} must divide the physics rate "
+                    f"{self.physics_rate_hz} Hz"
+                )
+        if round(1e9 / self.physics_rate_hz) * self.physics_rate_hz != 1e9:
+            raise ValueError(f"physics_rate_hz={self.physics_rate_hz} is not a whole ns step")
+
+    def every(self, rate_hz: float) -> int:
+        """Physics steps per sample of a device at ``rate_hz``."""
+        return round(self.physics_rate_hz / rate_hz)
+
+    @property
+    def step_ns(self) -> int:
+        return round(1e9 / self.physics_rate_hz)
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.physics_rate_hz
+
+    def truth_dict(self) -> dict[str, object]:
+        return {
+            "physics_rate_hz": self.physics_rate_hz,
+            "daq_rate_hz": self.daq_rate_hz,
+            "controller_rate_hz": self.controller_rate_hz,
+            "table_rate_hz": self.table_rate_hz,
+            "controller_delay_samples": self.controller_delay_samples,
+        }
+
+
+def default_sensor_specs(
+    n_stories: int,
+    n_tendons: int,
+    rng: np.random.Generator,
+    *,
+    antialias: AntiAliasFilter | None = None,
+) -> Mapping[str, SensorSpec]:
+    """The lab's DAQ channels (RAW_FORMAT.md names) with seeded calibration offsets and
+    zero errors. Order: base, floors, actuator, tendons, command."""
+    aa = antialias or AntiAliasFilter()
+
+    def off(scale_v: float) -> float:
+        return float(np.round(rng.uniform(-scale_v, scale_v), 4))
+
+    def zero(scale_eng: float) -> float:
+        return float(rng.normal(0.0, scale_eng))
+
+    specs: dict[str, SensorSpec] = {}
+
+    def add(name: str, quantity: str, location: str, frame: str, unit: str, sens: float,
+            rng_v: float, noise: float, zero_sd: float, offset_scale_v: float,
+            direction: str | None = None) -> None:  # fmt: skip
+        specs[name] = SensorSpec(
+            name=name, quantity=quantity, location=location, frame=frame, unit=unit,
+            sensitivity=sens, offset_v=off(offset_scale_v), range_v=rng_v,
+            noise_rms_eng=noise, zero_error_eng=zero(zero_sd), antialias=aa,
+            direction=direction,
+        )  # fmt: skip
+
+    # magnetostrictive displacement transducers: +-15 cm over +-10 V
+    add("base_disp", "displacement", "base", "absolute", "cm", 1.5, 10.0, 5e-4, 0.01, 0.05)
+    # accelerometers: +-2.5 g over +-10 V
+    add("base_acc", "acceleration", "base", "absolute", "g", 0.25, 10.0, 8e-4, 0.002, 0.02)
+    for i in range(1, n_stories + 1):
+        add(f"floor{i}_disp", "displacement", f"floor{i}", "absolute", "cm", 1.5, 10.0, 5e-4,
+            0.01, 0.05)  # fmt: skip
+        add(f"floor{i}_acc", "acceleration", f"floor{i}", "absolute", "g", 0.25, 10.0, 8e-4,
+            0.002, 0.02)  # fmt: skip
+        # analog differentiator output: +-50 cm/s over +-10 V
+        add(f"floor{i}_vel", "velocity", f"floor{i}", "relative", "cm/s", 5.0, 10.0, 0.02,
+            0.02, 0.01)  # fmt: skip
+    # actuator LVDT: +-2.5 cm over +-10 V
+    add("actuator_disp", "displacement", "actuator", "relative", "cm", 0.25, 10.0, 2e-4, 0.002,
+        0.02)  # fmt: skip
+    # tendon load cells: 0-20 kN over +-10 V (offset -10 V at zero tension)
+    for j in range(1, n_tendons + 1):
+        specs[f"tendon{j}_force"] = SensorSpec(
+            name=f"tendon{j}_force", quantity="force", location=f"tendon{j}", frame="absolute",
+            unit="kN", sensitivity=1.0, offset_v=-10.0 + off(0.02), range_v=10.0,
+            noise_rms_eng=4e-3, zero_error_eng=zero(0.01), antialias=aa,
+            direction="+1" if j % 2 else "-1",
+        )  # fmt: skip
+    # the command as the DAQ sees it (an electrical signal: tiny noise, no zero error)
+    specs["actuator_cmd"] = SensorSpec(
+        name="actuator_cmd", quantity="command", location="actuator", frame="relative",
+        unit="cm", sensitivity=0.25, offset_v=0.0, range_v=10.0, noise_rms_eng=5e-5,
+        zero_error_eng=0.0, antialias=aa,
+    )  # fmt: skip
+    return specs

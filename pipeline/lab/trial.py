@@ -1,0 +1,530 @@
+r"""Simulate one trial of the virtual lab and write it in the raw format.
+
+:func:`simulate_trial` runs the physics on the common 4 kHz grid and passes every
+signal through its sensor path (:mod:`pipeline.lab.sensors`); :func:`write_trial`
+writes the result with :class:`pipeline.rawformat.RawTrialWriter`.
+
+Three kinds of run:
+
+* actuator locked (``identification`` and uncontrolled ``earthquake`` trials): the
+  true structure as tested (the tendons a passive brace, ``k_h`` at floor 1),
+  :func:`~pipeline.physics.simulate.direct_force_plant` with
+  :class:`~pipeline.physics.control.NoControl`; the tendon force is ``-k_h x_1``, the
+  actuator and its command stay at zero;
+* controlled ``earthquake`` trials:
+  ``tendon_plant(true frame, true k_h, command_stiffness = nominal k_h, true actuator)``
+  with the analog velocity chain (:func:`~pipeline.physics.simulate.with_analog_velocity`):
+  the digital controller (500 Hz, one-sample delay, zero-order hold) reads the
+  relative displacements and the analog velocities with ADC noise and quantization,
+  and commands ``x_cmd = x_1 + u / k_h,nominal``; the actuator's pure delay follows;
+* ``actuator_identification``: the table stands still and the actuator follows an
+  open-loop displacement command (band-limited noise, recorded on ``actuator_cmd``):
+  the same tendon plant with the command entering as the plant's exogenous input
+  (the "ground" slot of :class:`~pipeline.physics.simulate.LoopPlant`, whose own
+  ground acceleration is zero here), delayed by shifting it on the grid.
+
+The table's acceleration is the table model's response to its drive (held at the
+table controller's rate); the structure sees that acceleration (first-order hold
+on the 4 kHz grid).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import scipy.signal as sig
+
+from pipeline.data import G_M_S2
+from pipeline.lab.rig import TrueRig
+from pipeline.lab.sensors import DeviceTiming, SensorSpec, quantization_step_v
+from pipeline.physics.control import ControlLaw, NoControl
+from pipeline.physics.ground_motion import GroundMotion
+from pipeline.physics.simulate import (
+    DigitalController,
+    LoopPlant,
+    direct_force_plant,
+    simulate_loop,
+    tendon_plant,
+    with_analog_velocity,
+)
+from pipeline.rawformat import (
+    DAQ_PREFIX,
+    FORCE_CMD_TOPIC,
+    SWITCHING_TOPIC,
+    TABLE_DRIVE_TOPIC,
+    BlockStream,
+    RawTrialWriter,
+)
+
+__all__ = [
+    "KIND_ACTUATOR_ID",
+    "TopicRecord",
+    "TrialPlan",
+    "TrialRecording",
+    "simulate_trial",
+    "table_drive",
+    "write_trial",
+]
+
+KIND_ACTUATOR_ID = "actuator_identification"
+_LOCKED_KINDS = ("identification", "earthquake")
+
+#: Physics steps simulated past the end of the recording (so that the actuator delay
+#: and the last held samples are all inside the simulation).
+_TAIL_STEPS = 64
+
+
+def table_drive(
+    record: GroundMotion,
+    *,
+    scale: float,
+    rate_hz: float,
+    duration_s: float | None = None,
+    highpass_hz: float = 0.1,
+    taper_s: float = 0.5,
+) -> GroundMotion:
+    """The table controller's drive for a record: the acceleration it will target.
+
+    The record is scaled, cut to ``duration_s`` (the part played), resampled to the
+    table controller's rate (band-limited), given a raised-cosine fade-out of
+    ``taper_s`` at the cut, and baseline corrected as a table's displacement
+    compensation does: a zero-phase 4th-order Butterworth high-pass at ``highpass_hz``
+    (run over the record padded with zeros) so the table does not drift off centre.
+    """
+    g = record.scaled(scale) if scale != 1.0 else record
+    if duration_s is not None and duration_s < g.duration_s:
+        n = round(duration_s / g.dt_s) + 1
+        acc = np.array(g.acc_m_s2[:n])
+        n_tap = min(round(taper_s / g.dt_s), n // 2)
+        if n_tap > 0:
+            acc[n - n_tap :] *= 0.5 * (1.0 + np.cos(np.pi * np.arange(1, n_tap + 1) / n_tap))
+        g = GroundMotion(
+            name=g.name, dt_s=g.dt_s, acc_m_s2=acc, source=g.source, scale=g.scale,
+            units_note=g.units_note, description=g.description, steps=g.steps,
+        )  # fmt: skip
+    g = g.resampled(rate_hz)
+    acc = np.array(g.acc_m_s2)
+    if highpass_hz > 0:
+        pad = round(10.0 / highpass_hz * rate_hz)
+        x = np.concatenate([np.zeros(pad), acc, np.zeros(pad)])
+        sos = sig.butter(4, highpass_hz, btype="highpass", fs=rate_hz, output="sos")
+        acc = sig.sosfiltfilt(sos, x)[pad : pad + g.n_samples]
+    acc = _end_at_rest(acc, g.dt_s)
+    return GroundMotion(
+        name=g.name, dt_s=g.dt_s, acc_m_s2=acc, source=g.source, scale=g.scale,
+        units_note=g.units_note, description=g.description, steps=g.steps,
+    )  # fmt: skip
+
+
+def _end_at_rest(acc: np.ndarray, dt_s: float) -> np.ndarray:
+    """Subtract two smooth pulses (zero at both ends) so that a table driven by ``acc``
+    held over each sample ends with zero velocity and zero displacement: the sum of
+    the samples and their first moment about the end both vanish."""
+    n = acc.size
+    t = dt_s * np.arange(n)
+    t_end = dt_s * n
+    s = np.sin(np.pi * t / t_end) ** 2
+    shapes = np.vstack([s, s * (t / t_end)])
+    lever = t_end - t - 0.5 * dt_s  # integral of (t_end - t) over each held sample / dt
+    A = np.array([[shapes[0].sum(), shapes[1].sum()],
+                  [(shapes[0] * lever).sum(), (shapes[1] * lever).sum()]])  # fmt: skip
+    rhs = np.array([acc.sum(), (acc * lever).sum()])
+    coef = np.linalg.solve(A, rhs)
+    return acc - coef @ shapes
+
+
+@dataclass(frozen=True)
+class TrialPlan:
+    """What to run.
+
+    ``drive`` is the table drive (acceleration target, m/s^2) at the table
+    controller's rate, starting at the first table sample after the start event;
+    ``actuator_command_m`` (``actuator_identification`` only) is the open-loop
+    actuator command on the physics grid from the start event on.
+    """
+
+    kind: str
+    law: ControlLaw = field(default_factory=NoControl)
+    drive: GroundMotion | None = None
+    actuator_command_m: np.ndarray | None = None
+    command_dt_s: float = 0.00025
+    start_ns: int = 1_797_069_600_000_000_000
+    pre_start_s: float = 2.0
+    post_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in (*_LOCKED_KINDS, KIND_ACTUATOR_ID):
+            raise ValueError(f"trial kind {self.kind!r} is not one of the raw format's kinds")
+        if self.kind == KIND_ACTUATOR_ID:
+            if self.actuator_command_m is None:
+                raise ValueError("an actuator_identification trial needs actuator_command_m")
+            if self.law.name != "none":
+                raise ValueError("an actuator_identification trial runs open loop (law none)")
+        elif self.drive is None:
+            raise ValueError(f"a {self.kind} trial needs a table drive")
+        if self.kind == "identification" and self.law.name != "none":
+            raise ValueError("identification trials run with the actuator locked (law none)")
+
+    @property
+    def excitation_duration_s(self) -> float:
+        if self.drive is not None:
+            return self.drive.duration_s
+        assert self.actuator_command_m is not None
+        return (self.actuator_command_m.size - 1) * self.command_dt_s
+
+
+@dataclass(frozen=True)
+class TopicRecord:
+    """One sample-block topic as written: sample instants ``t0_ns + k period_ns``;
+    ``values`` are what the file holds (volts for DAQ channels, engineering units
+    otherwise); ``eng`` the engineering values before quantization (DAQ: at the ADC
+    input, noise and zero error included); ``step_eng`` one ADC code (0: not
+    quantized)."""
+
+    topic: str
+    t0_ns: int
+    period_ns: int
+    values: np.ndarray
+    eng: np.ndarray
+    unit: str
+    metadata: Mapping[str, str]
+    step_eng: float = 0.0
+    clipped: np.ndarray | None = None
+    block_size: int = 100
+
+    @property
+    def t_ns(self) -> np.ndarray:
+        return self.t0_ns + self.period_ns * np.arange(self.values.size, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class TrialRecording:
+    """A simulated trial: topics, events, truth on the DAQ instants and timing facts."""
+
+    start_ns: int
+    end_ns: int
+    topics: Mapping[str, TopicRecord]
+    events: tuple[tuple[int, str, str], ...]
+    truth: pd.DataFrame
+    timing: Mapping[str, int | float]
+
+    def t_s(self, topic: str) -> np.ndarray:
+        """Trial time (s) of a topic's samples (exact integer-ns arithmetic first)."""
+        return (self.topics[topic].t_ns - self.start_ns) * 1e-9
+
+
+# ------------------------------------------------------------------------- plants
+
+
+def _locked_plant(rig: TrueRig) -> LoopPlant:
+    return direct_force_plant(rig.tested_model())
+
+
+def _controlled_plant(rig: TrueRig) -> LoopPlant:
+    return tendon_plant(
+        rig.frame_model(),
+        tendon_horizontal_stiffness_N_per_m=rig.tendon_horizontal_stiffness_N_per_m,
+        command_stiffness_N_per_m=rig.nominal_tendon_horizontal_stiffness_N_per_m,
+        actuator=rig.actuator,
+    )
+
+
+def _actuator_test_plant(rig: TrueRig) -> LoopPlant:
+    """The tendon plant with the actuator command as the exogenous input."""
+    tp = _controlled_plant(rig)
+    return LoopPlant(
+        A=tp.A, b_cmd=np.zeros_like(tp.b_cmd), e_ground=tp.b_cmd.copy(), C_fb=tp.C_fb,
+        cmd_from_u=0.0, cmd_from_fb=np.zeros_like(tp.cmd_from_fb),
+        force_from_state=tp.force_from_state, force_from_cmd=0.0, structure=tp.structure,
+        state_names=tp.state_names,
+    )  # fmt: skip
+
+
+# --------------------------------------------------------------------- simulation
+
+
+def _iso_utc(t_ns: int) -> str:
+    sec, ns = divmod(int(t_ns), 1_000_000_000)
+    t = dt.datetime.fromtimestamp(sec, tz=dt.UTC).replace(microsecond=ns // 1000)
+    return t.isoformat(timespec="microseconds").replace("+00:00", "Z")
+
+
+def simulate_trial(
+    rig: TrueRig,
+    sensors: Mapping[str, SensorSpec],
+    plan: TrialPlan,
+    *,
+    seed: int | np.random.SeedSequence,
+    timing: DeviceTiming | None = None,
+    tendon_pretension_N: tuple[float, ...] = (4500.0, 4300.0),
+) -> TrialRecording:
+    """Simulate one trial; return every topic as it would be written, and the truth.
+
+    Parameters
+    ----------
+    rig
+        The true rig.
+    sensors
+        The DAQ channels (:func:`pipeline.lab.sensors.default_sensor_specs`).
+    plan
+        Kind, law, excitation and start time.
+    seed
+        Seeds the device phases, the controller's ADC noise and the DAQ noise.
+    tendon_pretension_N
+        Each tendon's static tension T_j0 (the load cells read it).
+    """
+    timing = timing or DeviceTiming()
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    rng_time, rng_ctrl, rng_daq = (np.random.default_rng(s) for s in ss.spawn(3))
+    h_ns = timing.step_ns
+    h = timing.dt_s
+    n = rig.structure.n_stories
+    c_floor = rig.structure.tendons.control_floor - 1
+    n_tendons = rig.structure.tendons.n_tendons
+    if len(tendon_pretension_N) != n_tendons:
+        raise ValueError(
+            f"tendon_pretension_N has {len(tendon_pretension_N)} values for {n_tendons} tendons"
+        )
+    every_daq = timing.every(timing.daq_rate_hz)
+    every_ctrl = timing.every(timing.controller_rate_hz)
+    every_tab = timing.every(timing.table_rate_hz)
+
+    # --- the grid: controller samples at k = 0, 8, 16, ...; DAQ and table with phases
+    daq_phase = int(rng_time.integers(1, every_daq))
+    tab_phase = int(rng_time.integers(0, every_tab))
+    lead_ns = int(rng_time.integers(every_daq * h_ns, 3 * every_ctrl * h_ns))
+    start_ns = int(plan.start_ns)
+    g0_ns = start_ns - round(plan.pre_start_s * 1e9) - lead_ns
+    end_ns = start_ns + round((plan.excitation_duration_s + plan.post_s) * 1e9)
+    n_rec = (end_ns - g0_ns) // h_ns  # last grid index inside the recording
+    n_sim = n_rec + _TAIL_STEPS
+    k_start = -(-(start_ns - g0_ns) // h_ns)  # first grid index at/after the start event
+
+    # --- the table drive (held between table samples) and the table's response
+    tab_idx = np.arange(tab_phase, n_sim + 1, every_tab)
+    drive_tab = np.zeros(tab_idx.size)
+    if plan.drive is not None:
+        if abs(plan.drive.rate_hz - timing.table_rate_hz) > 1e-9 * timing.table_rate_hz:
+            raise ValueError(
+                f"the table drive is at {plan.drive.rate_hz} Hz, the table controller runs at "
+                f"{timing.table_rate_hz} Hz"
+            )
+        m0 = int(np.searchsorted(tab_idx, k_start))
+        m1 = min(tab_idx.size, m0 + plan.drive.n_samples)
+        drive_tab[m0:m1] = plan.drive.acc_m_s2[: m1 - m0]
+    drive_grid = np.zeros(n_sim + 1)
+    for m, k in enumerate(tab_idx):
+        drive_grid[k : k + every_tab] = drive_tab[m]
+    table = rig.table.respond(drive_grid, h)  # (N+1, 3): d, v, a
+    w_table = table[:, 2]
+
+    # --- the loop
+    vc = rig.velocity_chain
+    locked = plan.kind in _LOCKED_KINDS and plan.law.name == "none"
+    if plan.kind == KIND_ACTUATOR_ID:
+        base_plant = _actuator_test_plant(rig)
+    elif locked:
+        base_plant = _locked_plant(rig)
+    else:
+        base_plant = _controlled_plant(rig)
+    plant = with_analog_velocity(
+        base_plant, lowpass_hz=vc.lowpass_hz, lowpass_order=vc.lowpass_order,
+        differentiator_hz=vc.differentiator_hz,
+    )  # fmt: skip
+    delay_steps = round(rig.actuator.delay_s / h)
+    cmd_test = np.zeros(n_sim + 1)
+    if plan.kind == KIND_ACTUATOR_ID:
+        assert plan.actuator_command_m is not None
+        if abs(plan.command_dt_s - h) > 1e-12:
+            raise ValueError(
+                f"the actuator command must be on the physics grid ({h} s), got "
+                f"command_dt_s={plan.command_dt_s}"
+            )
+        c = np.asarray(plan.actuator_command_m, float)
+        m1 = min(n_sim + 1, k_start + c.size)
+        cmd_test[k_start:m1] = c[: m1 - k_start]
+        w = np.zeros(n_sim + 1)
+        w[delay_steps:] = cmd_test[: n_sim + 1 - delay_steps]  # the actuator's pure delay
+    else:
+        w = w_table
+    controller = DigitalController(
+        rate_hz=timing.controller_rate_hz,
+        delay_samples=timing.controller_delay_samples,
+        substeps=every_ctrl,
+    )
+    n_ctrl = n_sim // every_ctrl + 1
+    disp_spec = sensors[f"floor{c_floor + 1}_disp"]
+    vel_spec = sensors[f"floor{c_floor + 1}_vel"]
+    # the controller's ADC reads floor-minus-base displacement and the analog velocity
+    quant = np.concatenate([
+        np.full(n, disp_spec.step_eng * 0.01), np.full(n, vel_spec.step_eng * 0.01)
+    ])  # fmt: skip
+    noise_sd = np.concatenate([
+        np.full(n, math.sqrt(2.0) * disp_spec.noise_rms_eng * 0.01),
+        np.full(n, vel_spec.noise_rms_eng * 0.01),
+    ])  # fmt: skip
+    noise = rng_ctrl.standard_normal((n_ctrl, 2 * n)) * noise_sd
+    res = simulate_loop(
+        plant, plan.law, w, controller,
+        actuator_delay_s=0.0 if plan.kind == KIND_ACTUATOR_ID else rig.actuator.delay_s,
+        noise=noise, quantization=quant,
+    )  # fmt: skip
+    s = res.states
+    x = s[:, :n]
+    v = s[:, n : 2 * n]
+    v_analog = s @ plant.C_fb[n:].T
+    frame = rig.frame_model()
+    kh = rig.tendon_horizontal_stiffness_N_per_m
+    if locked:
+        force = -kh * x[:, c_floor]
+        x_act = np.zeros(n_sim + 1)
+        cmd_dac = np.zeros(n_sim + 1)
+    else:
+        force = res.force_N
+        x_act = s[:, 2 * n]
+        if plan.kind == KIND_ACTUATOR_ID:
+            cmd_dac = cmd_test
+        else:
+            # the DAC output is the applied command before the actuator's pure delay
+            cmd_dac = np.empty(n_sim + 1)
+            cmd_dac[: n_sim + 1 - delay_steps] = res.cmd_applied[delay_steps:]
+            cmd_dac[n_sim + 1 - delay_steps :] = res.cmd_applied[-1]
+    Minv = np.linalg.inv(frame.M)
+    abs_acc = -(x @ (Minv @ frame.K).T) - v @ (Minv @ frame.C).T + np.outer(force, Minv @ frame.d)
+
+    # --- DAQ channels
+    daq_idx = np.arange(daq_phase, n_rec + 1, every_daq)
+    cos_t = rig.structure.tendons.cos_theta
+    physical: dict[str, np.ndarray] = {
+        "base_disp": 100.0 * table[:, 0],
+        "base_acc": w_table / G_M_S2 if plan.kind != KIND_ACTUATOR_ID else w_table * 0.0,
+    }
+    for i in range(n):
+        physical[f"floor{i + 1}_disp"] = 100.0 * (table[:, 0] + x[:, i])
+        physical[f"floor{i + 1}_acc"] = abs_acc[:, i] / G_M_S2
+        physical[f"floor{i + 1}_vel"] = 100.0 * v_analog[:, i]
+    physical["actuator_disp"] = 100.0 * x_act
+    for j in range(n_tendons):
+        name = f"tendon{j + 1}_force"
+        direction = float(sensors[name].direction or "+1")
+        physical[name] = (tendon_pretension_N[j] + direction * force / (n_tendons * cos_t)) / 1e3
+    physical["actuator_cmd"] = 100.0 * cmd_dac
+    daq_period_ns = every_daq * h_ns
+    topics: dict[str, TopicRecord] = {}
+    sos_cache: dict[tuple[float, int], np.ndarray] = {}
+    daq_block = round(0.1 * timing.daq_rate_hz)
+    for name, spec in sensors.items():
+        if name not in physical:
+            raise ValueError(f"sensor {name!r} has no physical signal in the virtual lab")
+        key = (spec.antialias.cutoff_hz, spec.antialias.order)
+        if key not in sos_cache:
+            sos_cache[key] = spec.antialias.discrete_sos(h)
+        reading = spec.acquire(physical[name], h, daq_idx, rng_daq, sos=sos_cache[key])
+        topics[DAQ_PREFIX + name] = TopicRecord(
+            topic=DAQ_PREFIX + name, t0_ns=g0_ns + int(daq_idx[0]) * h_ns,
+            period_ns=daq_period_ns, values=reading.volts, eng=reading.eng, unit=spec.unit,
+            metadata=spec.channel_metadata(timing.daq_rate_hz), step_eng=spec.step_eng,
+            clipped=reading.clipped, block_size=daq_block,
+        )  # fmt: skip
+
+    # --- controller topics (the law's output at each controller sample instant)
+    ctrl_period_ns = every_ctrl * h_ns
+    n_ctrl_rec = n_rec // every_ctrl + 1
+    ctrl_block = round(0.1 * timing.controller_rate_hz)
+    ctrl_md = {"unit": "kN", "sample_rate_hz": repr(float(timing.controller_rate_hz))}
+    if plan.law.name != "none":
+        u_kN = res.u_ctrl[:n_ctrl_rec] / 1e3
+        topics[FORCE_CMD_TOPIC] = TopicRecord(
+            FORCE_CMD_TOPIC, g0_ns, ctrl_period_ns, u_kN, u_kN.copy(), "kN", ctrl_md,
+            block_size=ctrl_block,
+        )  # fmt: skip
+        if plan.law.name in ("bang_bang", "modified_bang_bang"):
+            y = s[: n_ctrl_rec * every_ctrl : every_ctrl] @ plant.C_fb.T + noise[:n_ctrl_rec]
+            y = quant * np.round(y / quant)
+            b = plan.law.kernel_params(2 * n).gain
+            v_sw = y @ b
+            sw_md = {"unit": "m", "sample_rate_hz": ctrl_md["sample_rate_hz"]}
+            topics[SWITCHING_TOPIC] = TopicRecord(
+                SWITCHING_TOPIC, g0_ns, ctrl_period_ns, v_sw, v_sw.copy(), "m", sw_md,
+                block_size=ctrl_block,
+            )  # fmt: skip
+
+    # --- table drive (g), at the table controller's instants
+    tab_rec = tab_idx <= n_rec
+    drive_g = drive_tab[tab_rec] / G_M_S2
+    topics[TABLE_DRIVE_TOPIC] = TopicRecord(
+        TABLE_DRIVE_TOPIC, g0_ns + int(tab_idx[0]) * h_ns, every_tab * h_ns, drive_g,
+        drive_g.copy(), "g", {"unit": "g", "sample_rate_hz": repr(float(timing.table_rate_hz))},
+        block_size=round(0.1 * timing.table_rate_hz),
+    )  # fmt: skip
+
+    # --- truth on the DAQ instants
+    t_daq_ns = g0_ns + daq_idx.astype(np.int64) * h_ns
+    truth: dict[str, np.ndarray] = {"t_s": (t_daq_ns - start_ns) * 1e-9}
+    for i in range(n):
+        truth[f"floor{i + 1}_rel_disp_m"] = x[daq_idx, i]
+    for i in range(n):
+        truth[f"floor{i + 1}_rel_vel_m_s"] = v[daq_idx, i]
+    for i in range(n):
+        truth[f"floor{i + 1}_abs_acc_m_s2"] = abs_acc[daq_idx, i]
+    truth["control_force_N"] = force[daq_idx]
+    truth["base_acc_m_s2"] = (w_table if plan.kind != KIND_ACTUATOR_ID else 0.0 * w_table)[
+        daq_idx
+    ]
+    truth["base_vel_m_s"] = table[daq_idx, 1]
+    truth["base_disp_m"] = table[daq_idx, 0]
+    for i in range(n):
+        truth[f"floor{i + 1}_analog_vel_m_s"] = v_analog[daq_idx, i]
+    truth["actuator_disp_m"] = x_act[daq_idx]
+    truth["actuator_cmd_m"] = cmd_dac[daq_idx]
+
+    events = ((start_ns, "start", ""), (end_ns, "stop", ""))
+    timing_facts: dict[str, int | float] = {
+        "grid_t0_ns": g0_ns,
+        "physics_step_ns": h_ns,
+        "daq_phase_steps": daq_phase,
+        "table_phase_steps": tab_phase,
+        "controller_phase_steps": 0,
+        "start_grid_index": k_start,
+        "actuator_delay_steps": delay_steps,
+    }
+    return TrialRecording(
+        start_ns=start_ns, end_ns=end_ns, topics=topics, events=events,
+        truth=pd.DataFrame(truth), timing=timing_facts,
+    )  # fmt: skip
+
+
+def write_trial(
+    path: str | Path,
+    rec: TrialRecording,
+    metadata: Mapping[str, Mapping[str, str]],
+    *,
+    encoding: str = "protobuf",
+) -> None:
+    """Write a simulated trial in the raw format (file must not exist).
+
+    ``metadata`` maps record names (``trial``, ``rig``, ``controller``) to their
+    string fields; ``trial_end`` is written by the writer after the data.
+    """
+    with RawTrialWriter(path, encoding=encoding) as w:
+        for name, md in metadata.items():
+            w.add_metadata(name, dict(md))
+        for topic, tr in rec.topics.items():
+            w.add_channel(topic, dict(tr.metadata))
+        streams = [
+            BlockStream(tr.topic, tr.t0_ns, tr.period_ns, tr.values, tr.block_size)
+            for tr in rec.topics.values()
+        ]
+        w.write_interleaved(streams, rec.events)
+        w.end_trial("completed", "")
+
+
+def started_at(t_ns: int) -> str:
+    """ISO 8601 UTC of a lab-clock instant (for the ``trial`` record)."""
+    return _iso_utc(t_ns)

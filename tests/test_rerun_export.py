@@ -1,0 +1,233 @@
+"""Rerun recordings read back with the SDK's reader and checked by ``rerun rrd verify``."""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from numpy.testing import assert_allclose
+from rerun.chunk import RrdReader
+
+from pipeline.data import G_M_S2, TrialResult
+from pipeline.report.rerun_export import (
+    APPLICATION_ID,
+    FLOOR_HALF_X_M,
+    day_entity,
+    decimation_step,
+    write_day_rrd,
+    write_trial_rrd,
+)
+from tests.reportfactory import FS_HZ, make_day
+
+EXAG = 50.0
+H = 0.76
+
+
+def _rerun_cli() -> str:
+    cand = Path(sys.executable).with_name("rerun")
+    if cand.exists():
+        return str(cand)
+    found = shutil.which("rerun")
+    if found is None:
+        pytest.fail("the rerun CLI is missing: install rerun-sdk in the venv (.venv/bin/rerun)")
+    return found
+
+
+def read_rrd(path: Path) -> dict[str, dict[str, tuple[np.ndarray | None, list[object]]]]:
+    """entity -> component -> (times in s or None for static, values per row)."""
+    out: dict[str, dict[str, tuple[np.ndarray | None, list[object]]]] = {}
+    chunks = sorted(
+        RrdReader(path).stream().to_chunks(), key=lambda c: (c.entity_path, c.is_static)
+    )
+    for c in chunks:
+        rb = c.to_record_batch()
+        names = rb.schema.names
+        t = None
+        if "time" in names:
+            t = rb.column("time").cast(pa.int64()).to_numpy().astype(float) / 1e9
+        for name in names:
+            if name in ("time", "rerun.controls.RowId") or name.startswith("log_"):
+                continue
+            vals = rb.column(name).to_pylist()
+            comp = out.setdefault(c.entity_path, {})
+            if name in comp and t is not None and comp[name][0] is not None:
+                t0, v0 = comp[name]
+                assert t0 is not None
+                comp[name] = (np.concatenate([t0, t]), v0 + vals)
+            else:
+                comp[name] = (t, vals)
+    # sort temporal data by time
+    for comp in out.values():
+        for name, (t, vals) in list(comp.items()):
+            if t is not None:
+                order = np.argsort(t, kind="stable")
+                comp[name] = (t[order], [vals[i] for i in order])
+    return out
+
+
+def scalars(data: dict, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    t, vals = data[entity]["Scalars:scalars"]
+    assert t is not None
+    assert all(len(v) == 1 for v in vals)
+    return t, np.array([v[0] for v in vals], dtype=float)
+
+
+@pytest.fixture(scope="module")
+def day_trials() -> dict[str, TrialResult]:
+    return {t.outcome.stem: t for t in make_day().day.trials}
+
+
+@pytest.fixture(scope="module")
+def mbb3(tmp_path_factory: pytest.TempPathFactory, day_trials: dict[str, TrialResult]):
+    tr = day_trials["2026-12-12_05_el_mbb3"]  # simulation on its own 400 Hz time base
+    path = tmp_path_factory.mktemp("rrd") / f"{tr.outcome.stem}.rrd"
+    assert write_trial_rrd(path, tr, EXAG, 3, story_height_m=H) == path
+    return path, tr, read_rrd(path)
+
+
+def test_trial_entity_paths(mbb3) -> None:
+    _, _, data = mbb3
+    want = {"/description", "/exp/base_acc_g", "/exp/control_force_kN", "/sim/control_force_kN"}
+    want |= {"/structure", "/structure/base", "/structure/columns", "/structure/tendon_force"}
+    for i in (1, 2, 3):
+        want |= {f"/{s}/floor{i}/{q}" for s in ("exp", "sim") for q in ("rel_disp_cm", "abs_acc_g")}
+        want.add(f"/structure/floor{i}")
+    assert want <= set(data)
+    assert set(data) - want <= {"/__properties"}
+
+
+def test_trial_signals_read_back(mbb3) -> None:
+    _, tr, data = mbb3
+    k, s = tr.kinematics, tr.simulation
+    assert k is not None and s is not None
+    for i in range(3):
+        t, v = scalars(data, f"/exp/floor{i + 1}/rel_disp_cm")
+        assert t.size == k.t_s.size  # every sample, pre-start included
+        assert_allclose(t, k.t_s, atol=1e-9)
+        assert_allclose(v, k.rel_disp_m[:, i] * 100, rtol=1e-12)
+        t, v = scalars(data, f"/sim/floor{i + 1}/abs_acc_g")
+        assert t.size == s.t_s.size == 2 * k.t_s.size
+        assert_allclose(t, s.t_s, atol=1e-9)
+        assert_allclose(v, s.abs_acc_m_s2[:, i] / G_M_S2, rtol=1e-12)
+    t, v = scalars(data, "/exp/control_force_kN")
+    assert_allclose(v, k.control_force_N / 1000, rtol=1e-12)
+    # a known value: the experiment's top-floor peak after the start is 0.8 cm
+    t, v = scalars(data, "/exp/floor3/rel_disp_cm")
+    assert_allclose(np.max(np.abs(v[t >= 0])), 0.8, rtol=1e-12)
+    # series styles are static
+    names = data["/sim/floor3/rel_disp_cm"]["SeriesLines:names"]
+    assert names[0] is None and names[1] == [["simulation floor 3"]]
+
+
+def test_structure_read_back(mbb3) -> None:
+    _, tr, data = mbb3
+    k = tr.kinematics
+    assert k is not None
+    step = decimation_step(k.t_s, 50.0)
+    assert step == round(FS_HZ / 50.0) == 4
+    n_t = math.ceil(k.t_s.size / step)
+    for i in range(3):
+        t, centers = data[f"/structure/floor{i + 1}"]["Boxes3D:centers"]
+        assert t is not None and t.size == n_t
+        assert_allclose(t, k.t_s[::step], atol=1e-9)
+        c = np.array([row[0] for row in centers])
+        assert_allclose(c[:, 0], EXAG * k.rel_disp_m[::step, i], rtol=1e-6, atol=1e-7)
+        assert_allclose(c[:, 2], (i + 1) * H, rtol=1e-6)
+        hs = data[f"/structure/floor{i + 1}"]["Boxes3D:half_sizes"]
+        assert hs[0] is None  # static
+    t, strips = data["/structure/columns"]["LineStrips3D:strips"]
+    assert t is not None and t.size == n_t
+    assert all(len(row) == 4 for row in strips)  # four columns per instant
+    assert all(len(strip) == 4 for row in strips for strip in row)  # base + 3 floors
+    top = np.array([row[0][3] for row in strips])
+    assert_allclose(top[:, 0], EXAG * k.rel_disp_m[::step, 2] - FLOOR_HALF_X_M, atol=1e-6)
+    t, vec = data["/structure/tendon_force"]["Arrows3D:vectors"]
+    _, origins = data["/structure/tendon_force"]["Arrows3D:origins"]
+    v = np.array([row[0] for row in vec])
+    o = np.array([row[0] for row in origins])
+    f = k.control_force_N[::step]
+    j = int(np.argmax(f))
+    # at the peak force the arrow reaches floor 1's edge
+    tip = o[j] + v[j]
+    assert_allclose(tip, [EXAG * k.rel_disp_m[::step][j, 0] - FLOOR_HALF_X_M, 0, H], atol=1e-5)
+    zero = int(np.argmin(np.abs(f)))
+    assert np.linalg.norm(v[zero]) < 1e-6 * np.linalg.norm(v[j]) + 1e-9
+
+
+def test_recording_and_blueprint(mbb3) -> None:
+    path, tr, _ = mbb3
+    r = RrdReader(path)
+    (rec,) = r.recordings()
+    assert rec.application_id == APPLICATION_ID
+    assert rec.recording_id == tr.outcome.stem
+    (bp,) = r.blueprints()
+    assert bp.application_id == APPLICATION_ID
+    entities = {c.entity_path for c in r.stream(store=bp).to_chunks()}
+    views = {e for e in entities if e.startswith("/view/") and e.count("/") == 2}
+    assert len(views) == 2 * 3 + 3  # 6 floor plots, force, 3D, description
+    # the file has a footer/manifest: the lazy store opens without a fallback
+    assert len(r.store()) > 0
+
+
+def test_rrd_verify(mbb3, tmp_path: Path) -> None:
+    path, _, _ = mbb3
+    res = subprocess.run(
+        [_rerun_cli(), "rrd", "verify", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "RERUN_ANALYTICS": "0"},
+        cwd=tmp_path,
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_trial_without_simulation(tmp_path: Path, day_trials: dict[str, TrialResult]) -> None:
+    tr = day_trials["2026-12-12_08_nr_lqr_quarter"]
+    path = write_trial_rrd(tmp_path / "t.rrd", tr, 10.0, 3)
+    data = read_rrd(path)
+    assert not any(e.startswith("/sim") for e in data)
+    assert "/exp/floor3/rel_disp_cm" in data
+    assert [p.name for p in tmp_path.iterdir()] == ["t.rrd"]  # no temporary file left
+
+
+def test_trial_bad_input(tmp_path: Path, day_trials: dict[str, TrialResult]) -> None:
+    broken = day_trials["2026-12-12_09_broken"]
+    with pytest.raises(ValueError, match=r"2026-12-12_09_broken.*no kinematics"):
+        write_trial_rrd(tmp_path / "b.rrd", broken, 10.0, 3)
+    ok = day_trials["2026-12-12_02_el_none"]
+    with pytest.raises(ValueError, match="exaggeration must be > 0"):
+        write_trial_rrd(tmp_path / "b.rrd", ok, 0.0, 3)
+    with pytest.raises(ValueError, match="n_stories=4"):
+        write_trial_rrd(tmp_path / "b.rrd", ok, 10.0, 4)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_day_rrd(tmp_path: Path) -> None:
+    day = make_day().day
+    path = write_day_rrd(tmp_path / "day.rrd", day)
+    data = read_rrd(path)
+    r = RrdReader(path)
+    assert r.recordings()[0].recording_id == "day-2026-12-12"
+    with_k = [t for t in day.trials if t.kinematics is not None]
+    assert len(with_k) == 8
+    for tr in with_k:
+        k = tr.kinematics
+        assert k is not None
+        t, v = scalars(data, day_entity(tr.outcome.stem, "exp", "floor3/rel_disp_cm"))
+        assert_allclose(t, k.t_s, atol=1e-9)  # time in trial, for every trial
+        assert_allclose(v, k.rel_disp_m[:, 2] * 100, rtol=1e-12)
+        sim_path = day_entity(tr.outcome.stem, "sim", "floor3/rel_disp_cm")
+        assert (sim_path in data) == (tr.simulation is not None)
+    assert not any("09_broken" in e for e in data)
+    res = subprocess.run(
+        [_rerun_cli(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120
+    )
+    assert res.returncode == 0, res.stdout + res.stderr

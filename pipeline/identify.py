@@ -643,7 +643,7 @@ def _initial_stiffness(
     M = np.diag(masses)
     method = "K = M Phi Omega^2 Phi^-1, shear projection"
     k0: np.ndarray | None = None
-    if np.linalg.cond(shapes) < 1e6:
+    if np.all(np.isfinite(shapes)) and np.linalg.cond(shapes) < 1e6:
         Kest = M @ shapes @ np.diag((2 * np.pi * f_peaks) ** 2) @ np.linalg.inv(shapes)
         Kest = 0.5 * (Kest + Kest.T) - added_K
         basis = np.stack([_shear_basis(n, i).ravel() for i in range(n)], axis=1)
@@ -779,7 +779,8 @@ def identify_structure(
             cnt[floors[o]] += 1
         v = v / np.maximum(cnt, 1)
         v = v * np.exp(-1j * np.angle(v[-1]))
-        shapes[:, r_] = v.real / v.real[-1]
+        top = v.real[-1]
+        shapes[:, r_] = v.real / top if abs(top) > 1e-300 else np.nan
     k0, init_method = _initial_stiffness(m, added_K, f_pk, shapes)
     theta0 = np.concatenate([np.log(k0), np.log(z_pk)])
 

@@ -57,7 +57,7 @@ class ResimulateConfig:
     ``velocity_differentiator_hz``: the analog chain's low-pass and differentiator
     corner; ``None`` takes them from the ``floor1_vel`` channel metadata
     (``chain_lowpass_hz``, ``chain_lowpass_order``, ``differentiator_hz``) and, where
-    absent there, 30 Hz / 2 / 50 Hz.
+    absent there, the lab's circuit design: 50 Hz / 2nd order / 100 Hz.
     ``min_substeps``: at least this many plant steps per controller sample.
     """
 
@@ -72,7 +72,7 @@ class ResimulateConfig:
             raise ValueError(f"min_substeps must be >= 1, got {self.min_substeps}")
 
 
-_CHAIN_DEFAULTS = {"chain_lowpass_hz": 30.0, "chain_lowpass_order": 2, "differentiator_hz": 50.0}
+_CHAIN_DEFAULTS = {"chain_lowpass_hz": 50.0, "chain_lowpass_order": 2, "differentiator_hz": 100.0}
 
 
 def frame_model(model: IdentifiedModel) -> StructuralModel:

@@ -96,7 +96,7 @@ def test_series_coefficients() -> None:
 
 @pytest.mark.parametrize("order", [0, 5, -1, 2.5])
 def test_order_out_of_range(order) -> None:
-    with pytest.raises(ValueError, match="modified bang-bang order must be an integer 1..4"):
+    with pytest.raises(ValueError, match=r"modified bang-bang order must be an integer 1\.\.4"):
         series_coefficients(order)
     with pytest.raises(ValueError, match="order"):
         ModifiedBangBang(b=[1.0], u_max_N=1.0, alpha=1.0, order=order)
@@ -162,8 +162,9 @@ def test_law_forces() -> None:
 
 def test_law_from_metadata_round_trip_and_errors() -> None:
     law = ModifiedBangBang(b=[1.0, 2.0], u_max_N=7.0, alpha=0.2, order=2)
-    again = law_from_metadata("modified_bang_bang", u_max_N=7.0, switching_row=law.b,
-                              order=2, alpha=0.2)
+    again = law_from_metadata(
+        "modified_bang_bang", u_max_N=7.0, switching_row=law.b, order=2, alpha=0.2
+    )
     z = np.random.default_rng(0).normal(size=(50, 2)) * 0.1
     assert_allclose(again.force(z), law.force(z))
     with pytest.raises(ValueError, match="unknown control law 'pid'"):

@@ -44,14 +44,16 @@ def _rel_err(a: np.ndarray, b: np.ndarray) -> float:
 
 def test_uncontrolled_sdof_matches_lsim(el_centro: GroundMotion) -> None:
     model = _sdof()
-    res = simulate(model, NoControl(), el_centro,
-                   controller=DigitalController(rate_hz=1000.0, delay_samples=0))
+    res = simulate(
+        model, NoControl(), el_centro, controller=DigitalController(rate_hz=1000.0, delay_samples=0)
+    )
     ss = model.state_space()
     Cz, _, _ = model.output_map("abs_acc")
     C = np.vstack([np.eye(2), Cz])
     # lsim's default input interpolation is linear: the same piecewise-linear record
-    _, y, _ = sig.lsim((ss.A, ss.E[:, None], C, np.zeros((3, 1))), el_centro.acc_m_s2,
-                       el_centro.t_s)
+    _, y, _ = sig.lsim(
+        (ss.A, ss.E[:, None], C, np.zeros((3, 1))), el_centro.acc_m_s2, el_centro.t_s
+    )
     every = round(el_centro.dt_s * 1000.0)
     assert every == 20
     sl = slice(0, None, every)
@@ -65,13 +67,21 @@ def test_free_vibration_closed_form() -> None:
     model = _sdof()
     plant = direct_force_plant(model)
     x0, h, n = 0.01, 1e-3, 3000
-    res = simulate_loop(plant, NoControl(), np.zeros(n + 1),
-                        DigitalController(rate_hz=1 / h, delay_samples=0), s0=np.array([x0, 0.0]))
+    res = simulate_loop(
+        plant,
+        NoControl(),
+        np.zeros(n + 1),
+        DigitalController(rate_hz=1 / h, delay_samples=0),
+        s0=np.array([x0, 0.0]),
+    )
     w = 2 * math.pi * F_HZ
     wd = w * math.sqrt(1 - ZETA**2)
     t = res.t_s
-    x = x0 * np.exp(-ZETA * w * t) * (np.cos(wd * t) + ZETA / math.sqrt(1 - ZETA**2)
-                                      * np.sin(wd * t))
+    x = (
+        x0
+        * np.exp(-ZETA * w * t)
+        * (np.cos(wd * t) + ZETA / math.sqrt(1 - ZETA**2) * np.sin(wd * t))
+    )
     assert_allclose(res.states[:, 0], x, rtol=0, atol=1e-12 * x0 * 1e3)
 
 
@@ -90,8 +100,9 @@ def test_foh_discretization_against_lsim_piecewise_linear() -> None:
     t = h * np.arange(n + 1)
     # lsim: ground by linear interpolation, the command as a ZOH, separately (linearity)
     _, _, xw = sig.lsim((ss.A, ss.E[:, None], np.eye(6), np.zeros((6, 1))), w, t)
-    _, _, xc = sig.lsim((ss.A, ss.B[:, None], np.eye(6), np.zeros((6, 1))),
-                        np.append(c, c[-1]), t, interp=False)
+    _, _, xc = sig.lsim(
+        (ss.A, ss.B[:, None], np.eye(6), np.zeros((6, 1))), np.append(c, c[-1]), t, interp=False
+    )
     ref = xw + xc
     for i in range(6):
         assert _rel_err(s[:, i], ref[:, i]) < 1e-8
@@ -114,18 +125,23 @@ def test_one_sample_delay_shifts_force_by_one_controller_period() -> None:
     t = np.arange(n + 1) / 4000.0
     ground = np.sin(2 * np.pi * 3.0 * t) * np.exp(-t)
     runs = {
-        d: simulate_loop(plant, law, ground,
-                         DigitalController(rate_hz=1000.0, delay_samples=d, substeps=substeps))
+        d: simulate_loop(
+            plant,
+            law,
+            ground,
+            DigitalController(rate_hz=1000.0, delay_samples=d, substeps=substeps),
+        )
         for d in (0, 1)
     }
     f0, f1 = runs[0].force_N, runs[1].force_N
     assert np.max(np.abs(f0)) > 1.0
     assert_allclose(runs[0].u_ctrl, runs[1].u_ctrl, rtol=0, atol=0)  # same states sampled
-    assert_allclose(f1[substeps:-1], f0[:-substeps - 1], rtol=0, atol=0)
+    assert_allclose(f1[substeps:-1], f0[: -substeps - 1], rtol=0, atol=0)
     assert np.all(f1[:substeps] == 0.0)
-    # an actuator delay of 2.5 sim steps rounds to ... exactly 2 or 3 (documented rounding)
-    res = simulate_loop(plant, law, ground, DigitalController(1000.0, 0, substeps),
-                        actuator_delay_s=3 / 4000.0)
+    # an actuator delay of exactly 3 simulation steps shifts the force by 3 steps
+    res = simulate_loop(
+        plant, law, ground, DigitalController(1000.0, 0, substeps), actuator_delay_s=3 / 4000.0
+    )
     assert_allclose(res.force_N[3:-1], f0[:-4], rtol=0, atol=0)
 
 
@@ -144,7 +160,6 @@ def test_actuator_first_order_lag_step_response() -> None:
 
 def test_kernel_law_equals_python_law(el_centro: GroundMotion) -> None:
     model = _sdof()
-    ss = model.state_space()
     b = np.array([0.5, 0.74])
     law = ModifiedBangBang(b=b, u_max_N=2500.0, alpha=0.05, order=3)
     ctrl = DigitalController(rate_hz=500.0, delay_samples=0, substeps=2)
@@ -166,16 +181,19 @@ def test_tendon_plant_equals_direct_force_when_ideal(el_centro: GroundMotion) ->
     ctrl = DigitalController(rate_hz=20000.0, delay_samples=0)
     w = ground_on_grid(ground, ctrl.sim_dt_s, 8.0)
     direct = direct_force_plant(frame)
-    tendon = tendon_plant(frame, tendon_horizontal_stiffness_N_per_m=kh,
-                          command_stiffness_N_per_m=kh,
-                          actuator=ActuatorDynamics(bandwidth_hz=1e5))
+    tendon = tendon_plant(
+        frame,
+        tendon_horizontal_stiffness_N_per_m=kh,
+        command_stiffness_N_per_m=kh,
+        actuator=ActuatorDynamics(bandwidth_hz=1e5),
+    )
     r_d = result_from_loop(direct, simulate_loop(direct, law, w, ctrl))
     r_t = result_from_loop(tendon, simulate_loop(tendon, law, w, ctrl))
     assert np.max(np.abs(r_d.control_force_N)) > 300.0
     # what remains is the floor moving during a held sample (kh x' h) and the lag
-    assert _rel_err(r_t.rel_disp_m, r_d.rel_disp_m) < 2e-3
-    assert _rel_err(r_t.abs_acc_m_s2, r_d.abs_acc_m_s2) < 5e-3
-    assert _rel_err(r_t.control_force_N, r_d.control_force_N) < 1e-2
+    assert _rel_err(r_t.rel_disp_m, r_d.rel_disp_m) < 3e-4  # measured 1.0e-4
+    assert _rel_err(r_t.abs_acc_m_s2, r_d.abs_acc_m_s2) < 4e-3  # measured 2.1e-3
+    assert _rel_err(r_t.control_force_N, r_d.control_force_N) < 3e-3  # measured 1.0e-3
 
 
 def test_bad_simulation_input() -> None:
@@ -189,8 +207,12 @@ def test_bad_simulation_input() -> None:
     with pytest.raises(ValueError, match="ground_acc_m_s2 has non-finite samples"):
         simulate_loop(plant, NoControl(), np.array([0.0, np.nan, 0.0]), DigitalController())
     with pytest.raises(ValueError, match="tendon_plant needs an actuator bandwidth_hz"):
-        tendon_plant(_sdof(), tendon_horizontal_stiffness_N_per_m=1.0,
-                     command_stiffness_N_per_m=1.0, actuator=ActuatorDynamics())
+        tendon_plant(
+            _sdof(),
+            tendon_horizontal_stiffness_N_per_m=1.0,
+            command_stiffness_N_per_m=1.0,
+            actuator=ActuatorDynamics(),
+        )
     gm = GroundMotion(name="x", dt_s=0.01, acc_m_s2=np.zeros(10), source="test")
     with pytest.raises(ValueError, match="unknown resampling method 'cubic'"):
         ground_on_grid(gm, 0.001, method="cubic")

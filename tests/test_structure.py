@@ -56,15 +56,17 @@ def test_nominal_rig_tested_frequencies_match_eigh() -> None:
     # mode shapes satisfy K phi = w^2 M phi
     for i in range(model.n):
         phi = modal.shapes[:, i]
-        assert_allclose(model.K @ phi, w2[i] * model.M @ phi, rtol=1e-7,
-                        atol=1e-9 * np.abs(model.K @ phi).max())
+        assert_allclose(
+            model.K @ phi, w2[i] * model.M @ phi, rtol=1e-7, atol=1e-9 * np.abs(model.K @ phi).max()
+        )
 
 
 def test_nominal_rig_tendons_and_tested_stiffness() -> None:
     kh = 2 * 438e3 * math.cos(math.radians(36.0)) ** 2
     assert_allclose(NOMINAL_RIG.tendons.horizontal_stiffness_N_per_m, kh, rtol=1e-12)
-    assert_allclose(NOMINAL_RIG.tested_story_stiffness_N_per_m,
-                    [1307e3 + kh, 910e3, 1345e3], rtol=1e-12)
+    assert_allclose(
+        NOMINAL_RIG.tested_story_stiffness_N_per_m, [1307e3 + kh, 910e3, 1345e3], rtol=1e-12
+    )
     assert abs(kh - 573e3) < 1e3
     Kt = NOMINAL_RIG.tested_model().K
     Kf = NOMINAL_RIG.frame_model().K
@@ -108,5 +110,5 @@ def test_bad_rig_and_tendon_parameters() -> None:
         Tendons(angle_deg=90.0)
     with pytest.raises(ValueError, match="damping_ratios must be finite and >= 0"):
         shear_building([1.0], [1.0], damping_ratios=-0.1)
-    with pytest.raises(ValueError, match="control_floor must be in 1..1"):
+    with pytest.raises(ValueError, match=r"control_floor must be in 1\.\.1"):
         shear_building([1.0], [1.0], damping_ratios=0.0, control_floor=2)

@@ -38,20 +38,21 @@ import numpy as np
 import tomli_w
 
 from pipeline.data import G_M_S2
+from pipeline.lab.design import design_case, design_lab_laws
 from pipeline.lab.rig import TrueRig, perturbed_rig
 from pipeline.lab.sensors import DeviceTiming, SensorSpec, default_sensor_specs
 from pipeline.lab.trial import (
     KIND_ACTUATOR_ID,
     TrialPlan,
     TrialRecording,
+    compensate_drive,
     simulate_trial,
     started_at,
     table_drive,
     write_trial,
 )
 from pipeline.physics.control import ControlLaw, LinearFeedback, NoControl
-from pipeline.lab.design import design_case
-from pipeline.physics.design import LawSpec, design_equal_peak
+from pipeline.physics.design import LawSpec
 from pipeline.physics.ground_motion import (
     RECORDS,
     GroundMotion,
@@ -90,9 +91,7 @@ def _check_keys(table: Mapping[str, Any], allowed: Sequence[str], required: Sequ
                 where: str, src: str) -> None:  # fmt: skip
     for k in table:
         if k not in allowed:
-            raise ConfigError(
-                f"{src}: unknown key {where}.{k} (allowed: {', '.join(allowed)})"
-            )
+            raise ConfigError(f"{src}: unknown key {where}.{k} (allowed: {', '.join(allowed)})")
     for k in required:
         if k not in table:
             raise ConfigError(f"{src}: missing key {where}.{k}")
@@ -201,8 +200,15 @@ class DaySchedule:
 
 _DAY_KEYS = ("date", "seed", "rig_seed", "first_start_utc", "minutes_between_trials",
              "operator", "encoding", "pre_start_s", "post_s")  # fmt: skip
-_CTRL_KEYS = ("rate_hz", "delay_samples", "actuator_limit_kN", "design_plant",
-              "design_actuator_bandwidth_hz", "design_actuator_delay_s", "design_substeps")
+_CTRL_KEYS = (
+    "rate_hz",
+    "delay_samples",
+    "actuator_limit_kN",
+    "design_plant",
+    "design_actuator_bandwidth_hz",
+    "design_actuator_delay_s",
+    "design_substeps",
+)
 _EXC_KEYS = {
     "record": ("type", "label", "record", "scale", "duration_s", "target_peak_force_kN"),
     "white_noise": ("type", "label", "f_lo_hz", "f_hi_hz", "rms_g", "duration_s"),
@@ -275,7 +281,7 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
         }  # fmt: skip
         if etype == "record":
             rec = _str(ex, "record", where, src)
-            if rec not in RECORDS and not Path(rec).suffix.lower() in (".at2", ".csv"):
+            if rec not in RECORDS and Path(rec).suffix.lower() not in (".at2", ".csv"):
                 raise ConfigError(
                     f"{src}: {where}.record {rec!r} is neither a record key "
                     f"({', '.join(RECORDS)}) nor an .AT2/.csv path"
@@ -310,10 +316,10 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
         kind = _str(tr, "kind", where, src)
         if kind not in ("identification", "earthquake", KIND_ACTUATOR_ID):
             raise ConfigError(f"{src}: {where}.kind {kind!r} is not a trial kind of RAW_FORMAT.md")
-        exc = _str(tr, "excitation", where, src)
-        if exc not in excitations:
-            raise ConfigError(f"{src}: {where}.excitation {exc!r} is not in [excitations]")
-        etype = excitations[exc].type
+        exc_key = _str(tr, "excitation", where, src)
+        if exc_key not in excitations:
+            raise ConfigError(f"{src}: {where}.excitation {exc_key!r} is not in [excitations]")
+        etype = excitations[exc_key].type
         want = {"identification": ("white_noise", "record"), "earthquake": ("record",),
                 KIND_ACTUATOR_ID: ("actuator_noise",)}[kind]  # fmt: skip
         if etype not in want:
@@ -323,9 +329,9 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
             raise ConfigError(f"{src}: {where}.law must be one of {_LAWS}, got {law!r}")
         if law != "none" and kind != "earthquake":
             raise ConfigError(f"{src}: {where}: a {kind} trial runs with law 'none'")
-        if law != "none" and excitations[exc].target_peak_force_kN is None:
+        if law != "none" and excitations[exc_key].target_peak_force_kN is None:
             raise ConfigError(
-                f"{src}: {where}: law {law!r} needs excitations.{exc}.target_peak_force_kN"
+                f"{src}: {where}: law {law!r} needs excitations.{exc_key}.target_peak_force_kN"
             )
         order: int | None = None
         if law == "modified_bang_bang":
@@ -335,7 +341,7 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
         elif "order" in tr:
             raise ConfigError(f"{src}: {where}.order is only for law 'modified_bang_bang'")
         trials.append(TrialConfig(
-            sequence=i, name=name, kind=kind, excitation=exc, law=law, order=order,
+            sequence=i, name=name, kind=kind, excitation=exc_key, law=law, order=order,
             operator=_str(tr, "operator", where, src, ""), notes=_str(tr, "notes", where, src, ""),
         ))  # fmt: skip
     if not trials:
@@ -379,7 +385,7 @@ def _white_noise_drive(ex: ExcitationConfig, timing: DeviceTiming, seed: int
                        ) -> tuple[GroundMotion, str]:  # fmt: skip
     g = band_limited_white_noise(ex.duration_s, timing.table_rate_hz, ex.f_lo_hz, ex.f_hi_hz,
                                  ex.rms * G_M_S2, seed)  # fmt: skip
-    return g, g.source
+    return compensate_drive(g), g.source
 
 
 def _actuator_command(ex: ExcitationConfig, timing: DeviceTiming, seed: int
@@ -419,7 +425,7 @@ def design_laws(schedule: DaySchedule, timing: DeviceTiming
         target = ex.target_peak_force_kN * 1e3
         case = design_case(NOMINAL_RIG, drive, ctrl, plant=schedule.design_plant,
                            actuator=actuator)  # fmt: skip
-        laws = design_equal_peak(case, target, specs)
+        laws = design_lab_laws(case, target, specs)
         for spec in specs:
             law = laws[spec.label]
             if isinstance(law, LinearFeedback):
@@ -582,7 +588,7 @@ def build_day(
                 metadata["controller"] = _controller_record(law, schedule, target_N)
             path = tmp / f"{tr.stem}.mcap"
             write_trial(path, rec, metadata, encoding=enc)
-            rec.truth.to_parquet(tmp / "truth" / f"{tr.stem}.parquet", index=False)
+            _write_truth(tmp / "truth" / f"{tr.stem}.parquet", rec)
             files.append(out / path.name)
             used_laws[tr.stem] = law
             if keep_recordings:
@@ -606,7 +612,8 @@ def build_day(
             "controller_adc": {
                 "inputs": "floor-minus-base displacement and analog velocity, 16-bit",
                 "displacement_noise_rms_m": math.sqrt(2.0)
-                * sensors["floor1_disp"].noise_rms_eng * 0.01,
+                * sensors["floor1_disp"].noise_rms_eng
+                * 0.01,
                 "displacement_step_m": sensors["floor1_disp"].step_eng * 0.01,
                 "velocity_noise_rms_m_s": sensors["floor1_vel"].noise_rms_eng * 0.01,
                 "velocity_step_m_s": sensors["floor1_vel"].step_eng * 0.01,
@@ -622,6 +629,24 @@ def build_day(
         out_dir=out, files=tuple(files), rig=rig, sensors=sensors, recordings=recordings,
         laws=used_laws,
     )  # fmt: skip
+
+
+def _write_truth(path: Path, rec: TrialRecording) -> None:
+    """The truth table: ``t_s`` in float64, the physical signals in float32 (relative
+    precision 6e-8, far below any error the validation measures), zstd-compressed."""
+    df = rec.truth.copy()
+    for col in df.columns:
+        if col != "t_s":
+            df[col] = df[col].astype(np.float32)
+    df.to_parquet(
+        path,
+        index=False,
+        engine="pyarrow",
+        compression="zstd",
+        compression_level=19,
+        use_dictionary=False,
+        use_byte_stream_split=True,
+    )
 
 
 def _replace_dir(tmp: Path, out: Path, force: bool) -> None:

@@ -20,11 +20,21 @@ Either way the design knows only nominal values; the true rig differs.
 
 from __future__ import annotations
 
+import logging
+import math
 from dataclasses import dataclass
 
+import scipy.optimize as opt
+
 from pipeline.data import SimulationResult
-from pipeline.physics.control import ControlLaw
-from pipeline.physics.design import DesignCase
+from pipeline.physics.control import BangBang, ControlLaw, ModifiedBangBang
+from pipeline.physics.design import (
+    DesignCase,
+    LawSpec,
+    design_alpha,
+    design_equal_peak,
+    peak_force_N,
+)
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.simulate import (
     ActuatorDynamics,
@@ -36,7 +46,9 @@ from pipeline.physics.simulate import (
 )
 from pipeline.physics.structure import RigParameters
 
-__all__ = ["TendonDesignCase", "design_case"]
+log = logging.getLogger(__name__)
+
+__all__ = ["TendonDesignCase", "design_case", "design_lab_laws"]
 
 
 @dataclass(frozen=True)
@@ -79,3 +91,60 @@ def design_case(
             tendon_horizontal_stiffness_N_per_m=nominal.tendons.horizontal_stiffness_N_per_m,
         )  # fmt: skip
     raise ValueError(f"design plant must be 'frame' or 'tendon', got {plant!r}")
+
+
+def design_lab_laws(
+    case: DesignCase, target_peak_N: float, specs: list[LawSpec]
+) -> dict[str, ControlLaw]:
+    """Every law at the same peak *applied* force on ``case`` (keys as
+    :func:`~pipeline.physics.design.design_equal_peak`).
+
+    LQR is tuned by :func:`design_equal_peak` (its R already targets the applied peak
+    force of ``case.run``). For the bang-bang laws ``design_equal_peak`` sets
+    ``u_max`` = target, which bounds the commanded force only; on a tendon design case
+    their ``u_max`` is instead tuned (Brent's method on ``log u_max``, ``alpha``
+    re-designed by Eq. 17 at each trial value) until the applied peak equals the
+    target. On a frame case applied and commanded forces agree and the result is
+    ``design_equal_peak``'s.
+    """
+    laws = design_equal_peak(case, target_peak_N, specs)
+    if not isinstance(case, TendonDesignCase):
+        return laws
+    out: dict[str, ControlLaw] = {}
+    for spec in specs:
+        law = laws[spec.label]
+        if isinstance(law, ModifiedBangBang | BangBang):
+            out[spec.label] = _tune_u_max(case, law, target_peak_N)
+        else:
+            out[spec.label] = law
+    return out
+
+
+def _law_with_u_max(case: DesignCase, law: ControlLaw, u_max_N: float) -> ControlLaw:
+    if isinstance(law, ModifiedBangBang):
+        alpha = design_alpha(case, law.b, u_max_N, law.order, y3_coefficient=law.y3_coefficient)
+        return ModifiedBangBang(b=law.b, u_max_N=u_max_N, alpha=alpha, order=law.order,
+                                y3_coefficient=law.y3_coefficient, Q=law.Q)  # fmt: skip
+    if isinstance(law, BangBang):
+        return BangBang(b=law.b, u_max_N=u_max_N, Q=law.Q)
+    raise TypeError(f"cannot retune u_max of a {type(law).__name__}")
+
+
+def _tune_u_max(case: DesignCase, law: ControlLaw, target_peak_N: float) -> ControlLaw:
+    def g(log_u: float) -> float:
+        trial = _law_with_u_max(case, law, math.exp(log_u))
+        return math.log(peak_force_N(case, trial) / target_peak_N)
+
+    lo, hi = math.log(0.05 * target_peak_N), math.log(target_peak_N)
+    g_lo, g_hi = g(lo), g(hi)
+    if g_lo > 0 or g_hi < 0:
+        raise ValueError(
+            f"cannot reach an applied peak force of {target_peak_N:.4g} N with "
+            f"{law.name}: u_max in [{math.exp(lo):.4g}, {math.exp(hi):.4g}] N gives "
+            f"log ratios {g_lo:.3g}, {g_hi:.3g}"
+        )
+    log_u = float(opt.brentq(g, lo, hi, xtol=1e-6))
+    tuned = _law_with_u_max(case, law, math.exp(log_u))
+    log.debug("%s: u_max %.4g N for an applied peak of %.4g N", law.name, tuned.u_max_N,
+              target_peak_N)  # fmt: skip
+    return tuned

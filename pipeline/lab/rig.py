@@ -260,8 +260,10 @@ def perturbed_rig(
         structure = replace(
             nominal, damping_ratios_tested=(mid(p.damping_ratio_range),) * nominal.n_stories
         )
-        bw, delay, gain = mid(p.actuator_bandwidth_hz), mid(p.actuator_delay_s), mid(
-            p.actuator_gain
+        bw, delay, gain = (
+            mid(p.actuator_bandwidth_hz),
+            mid(p.actuator_delay_s),
+            mid(p.actuator_gain),
         )
         table = TableDynamics(
             mid(p.table_natural_hz), mid(p.table_damping_ratio), mid(p.table_gain), table_rate_hz

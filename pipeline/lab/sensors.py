@@ -200,8 +200,8 @@ class SensorSpec:
         # the filter has long settled on the (constant) value the signal starts from
         zi = sig.sosfilt_zi(sections) * x[0]
         filtered = sig.sosfilt(sections, x, zi=zi)[0][sample_index]
-        eng = filtered + self.zero_error_eng + self.noise_rms_eng * rng.standard_normal(
-            filtered.size
+        eng = (
+            filtered + self.zero_error_eng + self.noise_rms_eng * rng.standard_normal(filtered.size)
         )
         volts_analog = eng / self.sensitivity + self.offset_v
         volts = adc_quantize(volts_analog, self.range_v)

@@ -40,9 +40,9 @@ import numpy as np
 import pandas as pd
 import scipy.signal as sig
 
-from pipeline.data import G_M_S2
+from pipeline.data import G_M_S2, ProcessingStep
 from pipeline.lab.rig import TrueRig
-from pipeline.lab.sensors import DeviceTiming, SensorSpec, quantization_step_v
+from pipeline.lab.sensors import DeviceTiming, SensorSpec
 from pipeline.physics.control import ControlLaw, NoControl
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.simulate import (
@@ -67,6 +67,7 @@ __all__ = [
     "TopicRecord",
     "TrialPlan",
     "TrialRecording",
+    "compensate_drive",
     "simulate_trial",
     "table_drive",
     "write_trial",
@@ -109,16 +110,29 @@ def table_drive(
             units_note=g.units_note, description=g.description, steps=g.steps,
         )  # fmt: skip
     g = g.resampled(rate_hz)
+    return compensate_drive(g, highpass_hz=highpass_hz)
+
+
+def compensate_drive(g: GroundMotion, *, highpass_hz: float = 0.1) -> GroundMotion:
+    """The table controller's displacement compensation of a drive record.
+
+    A zero-phase 4th-order Butterworth high-pass at ``highpass_hz`` (over the record
+    padded with zeros; 0 for none), then two smooth pulses (zero at both ends) are
+    subtracted so that the table ends at rest where it started (zero velocity and
+    displacement after the drive, for a drive held over each sample).
+    """
     acc = np.array(g.acc_m_s2)
     if highpass_hz > 0:
-        pad = round(10.0 / highpass_hz * rate_hz)
+        fs = g.rate_hz
+        pad = round(10.0 / highpass_hz * fs)
         x = np.concatenate([np.zeros(pad), acc, np.zeros(pad)])
-        sos = sig.butter(4, highpass_hz, btype="highpass", fs=rate_hz, output="sos")
+        sos = sig.butter(4, highpass_hz, btype="highpass", fs=fs, output="sos")
         acc = sig.sosfiltfilt(sos, x)[pad : pad + g.n_samples]
     acc = _end_at_rest(acc, g.dt_s)
+    step = ProcessingStep("table_compensation", {"highpass_hz": highpass_hz, "end_at_rest": True})
     return GroundMotion(
         name=g.name, dt_s=g.dt_s, acc_m_s2=acc, source=g.source, scale=g.scale,
-        units_note=g.units_note, description=g.description, steps=g.steps,
+        units_note=g.units_note, description=g.description, steps=(*g.steps, step),
     )  # fmt: skip
 
 
@@ -474,15 +488,8 @@ def simulate_trial(
     for i in range(n):
         truth[f"floor{i + 1}_abs_acc_m_s2"] = abs_acc[daq_idx, i]
     truth["control_force_N"] = force[daq_idx]
-    truth["base_acc_m_s2"] = (w_table if plan.kind != KIND_ACTUATOR_ID else 0.0 * w_table)[
-        daq_idx
-    ]
-    truth["base_vel_m_s"] = table[daq_idx, 1]
-    truth["base_disp_m"] = table[daq_idx, 0]
-    for i in range(n):
-        truth[f"floor{i + 1}_analog_vel_m_s"] = v_analog[daq_idx, i]
+    truth["base_acc_m_s2"] = (w_table if plan.kind != KIND_ACTUATOR_ID else 0.0 * w_table)[daq_idx]
     truth["actuator_disp_m"] = x_act[daq_idx]
-    truth["actuator_cmd_m"] = cmd_dac[daq_idx]
 
     events = ((start_ns, "start", ""), (end_ns, "stop", ""))
     timing_facts: dict[str, int | float] = {

@@ -331,7 +331,7 @@ def _loop_kernel(
     ncoef = coeffs.shape[0]
     for m in range(ns):
         states_out[0, m] = s[m]
-    for k in range(n_steps):
+    for k in range(n_steps + 1):  # the last pass samples the controller, no step
         if k % substeps == 0:
             j = k // substeps
             for i in range(nfb):
@@ -378,6 +378,8 @@ def _loop_kernel(
             if j_app >= 0:
                 c_app = cmd_hist[j_app]
         cmd_out[k] = c_app
+        if k == n_steps:
+            break
         wk = w[k]
         wk1 = w[k + 1]
         for m in range(ns):
@@ -388,8 +390,6 @@ def _loop_kernel(
         for m in range(ns):
             s[m] = snew[m]
             states_out[k + 1, m] = s[m]
-    if n_steps > 0:
-        cmd_out[n_steps] = cmd_out[n_steps - 1]
 
 
 @dataclass(frozen=True)

@@ -159,7 +159,7 @@ def _send_structure(
     corners = [(sx * FLOOR_HALF_X_M, sy * FLOOR_HALF_Y_M) for sx in (-1, 1) for sy in (-1, 1)]
     z = np.arange(n_stories + 1) * story_height_m
     xs = np.concatenate([np.zeros((n_t, 1)), x], axis=1)  # (n_t, n+1)
-    strips = np.empty((n_t, 4, n_stories + 1, 3))
+    strips = np.empty((n_t, 4, n_stories + 1, 3), dtype=np.float32)  # stored as float32
     for c, (cx, cy) in enumerate(corners):
         strips[:, c, :, 0] = xs + cx
         strips[:, c, :, 1] = cy

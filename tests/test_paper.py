@@ -1,0 +1,172 @@
+"""The paper's SDOF study: numbers against the paper, the optimal reference, the outputs."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose
+
+from pipeline.config import ConfigError
+from pipeline.paper import (
+    FIG1_COLUMNS,
+    SDOF_COLUMNS,
+    PaperConfig,
+    StudyResult,
+    cli,
+    design_case,
+    load_paper_config,
+    optimal_control,
+    quadratic_cost,
+    run_study,
+)
+from pipeline.physics.design import energy_Q
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
+
+
+@pytest.fixture(scope="module")
+def cfg() -> PaperConfig:
+    return load_paper_config(CONFIG)
+
+
+@pytest.fixture(scope="module")
+def study(cfg: PaperConfig) -> StudyResult:
+    return run_study(cfg)
+
+
+def test_config_file_is_the_defaults(cfg: PaperConfig) -> None:
+    assert cfg == PaperConfig()
+    assert cfg.controller.rate_hz == 1000.0 and cfg.controller.delay_samples == 0
+    assert cfg.force.mapping == "tendon_force"
+
+
+def test_force_mapping(study: StudyResult) -> None:
+    assert_allclose(study.target_horizontal_N, 2 * math.cos(math.radians(36)) * 1590.0, rtol=1e-12)
+
+
+def test_equal_peak_force_across_laws(study: StudyResult) -> None:
+    peaks = [r.peak_force_kN for r in study.rows if r.law != "none"]
+    assert len(peaks) == 5
+    assert_allclose(peaks, 1.59, rtol=5e-3)
+
+
+def test_lqr_within_3_points_of_paper(study: StudyResult) -> None:
+    r = study.row("lqr")
+    assert abs(r.disp_reduction_pct - 40.9) <= 3.0
+    assert abs(r.acc_reduction_pct - 36.5) <= 3.0
+
+
+def test_modified_3rd_order_within_6_points_of_paper(study: StudyResult) -> None:
+    r = study.row("modified_bang_bang3")
+    assert abs(r.disp_reduction_pct - 57.6) <= 6.0
+    assert abs(r.acc_reduction_pct - 46.7) <= 6.0
+
+
+def test_bang_bang_against_paper(study: StudyResult) -> None:
+    r = study.row("bang_bang")
+    assert abs(r.disp_reduction_pct - 62.2) <= 6.0
+    # NOT within 6 points: at the chosen 1000 Hz / no-delay controller the bang-bang
+    # acceleration reduction is 42.4 % against the paper's 48.6 % (6.2 points; the
+    # chattering law's peak acceleration depends on the sample rate). The report says
+    # so; assert the number we get.
+    assert_allclose(r.acc_reduction_pct, 42.37, atol=0.05)
+    assert 6.0 < 48.6 - r.acc_reduction_pct < 6.3
+
+
+def test_uncontrolled_peaks(study: StudyResult) -> None:
+    r = study.row("none")
+    assert_allclose(r.peak_disp_mm, 8.385, atol=2e-3)
+    assert_allclose(r.peak_acc_g, 0.5682, atol=2e-4)
+
+
+def test_optimal_control_gradient_is_the_costate() -> None:
+    cfg = PaperConfig()
+    case = design_case(cfg)
+    Q = energy_Q(case.model)
+    res = optimal_control(
+        case.model, case.ground, 2573.0, Q, rate_hz=50.0, duration_s=4.0, max_iter=3000
+    )
+    assert res.converged, res.kkt_residual
+    # KKT: at +u_max the gradient is <= 0, at -u_max >= 0
+    u = res.u_N / 2573.0
+    g = res.switching
+    assert np.all(g[u >= 1 - 1e-9] <= 1e-9 * np.abs(g).max() + 1e-12)
+    assert np.all(g[u <= -1 + 1e-9] >= -1e-9 * np.abs(g).max() - 1e-12)
+
+
+def test_optimal_beats_every_causal_law_on_its_grid() -> None:
+    cfg = PaperConfig()
+    rate = 50.0
+    case = design_case(cfg, rate_hz=rate, delay_samples=0)
+    case = type(case)(
+        model=case.model, ground=case.ground, controller=case.controller, duration_s=6.0
+    )
+    Q = energy_Q(case.model)
+    st = run_study(cfg, case)
+    res = optimal_control(
+        case.model,
+        case.ground,
+        st.target_horizontal_N,
+        Q,
+        rate_hz=rate,
+        duration_s=6.0,
+        max_iter=5000,
+    )
+    assert res.converged
+    for label in ("lqr", "bang_bang", "modified_bang_bang3"):
+        # every law's force history is a feasible ZOH control on the same grid
+        assert res.cost_J <= quadratic_cost(st.runs[label], Q) * (1 + 1e-9)
+    assert res.cost_J < res.cost_uncontrolled_J
+    assert_allclose(res.cost_uncontrolled_J, quadratic_cost(st.runs["none"], Q), rtol=1e-9)
+
+
+def test_config_errors_name_the_key(tmp_path: Path) -> None:
+    p = tmp_path / "x.toml"
+    p.write_text("[structure]\nmass_kg = -1.0\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"structure.mass_kg must be finite and > 0"):
+        load_paper_config(p)
+    p.write_text("[structure]\nmas_kg = 1.0\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"x.toml: structure: unknown key 'mas_kg'"):
+        load_paper_config(p)
+    p.write_text("[design]\norders = [1, 7]\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"design.orders must be in 1..4, got 7"):
+        load_paper_config(p)
+    p.write_text("[record]\nresample = 'cubic'\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"resample: expected one of 'linear', 'bandlimited'"):
+        load_paper_config(p)
+    with pytest.raises(ConfigError, match="config file not found"):
+        load_paper_config(tmp_path / "missing.toml")
+
+
+def test_cli_writes_the_outputs(tmp_path: Path) -> None:
+    cfg_file = tmp_path / "fast.toml"
+    cfg_file.write_text(
+        CONFIG.read_text(encoding="utf-8")
+        .replace("n_points = 11", "n_points = 3")
+        .replace("[sensitivity]\nenabled = true", "[sensitivity]\nenabled = false")
+        .replace("[optimal]\nenabled = true", "[optimal]\nenabled = false"),
+        encoding="utf-8",
+    )
+    out = tmp_path / "paper"
+    assert cli(argparse.Namespace(out=str(out), config=str(cfg_file))) == 0
+    sdof = pd.read_csv(out / "sdof_study.csv")
+    assert list(sdof.columns) == SDOF_COLUMNS
+    assert list(sdof.law) == ["none", "lqr", "bang_bang"] + ["modified_bang_bang"] * 3
+    assert sdof.order.tolist()[3:] == [1, 2, 3]
+    lqr = sdof[sdof.law == "lqr"].iloc[0]
+    assert lqr.paper_disp_reduction_pct == 40.9 and lqr.paper_acc_reduction_pct == 36.5
+    fig1 = pd.read_csv(out / "fig1.csv")
+    assert list(fig1.columns) == FIG1_COLUMNS
+    assert len(fig1) == 3 * 5
+    assert_allclose(sorted(set(fig1.peak_force_kN.round(4))), [0.5, 1.75, 3.0], atol=1e-3)
+    html = (out / "index.html").read_text(encoding="utf-8")
+    assert html.count("data:image/png;base64,") == 2
+    assert "http://" not in html and "https://" not in html and "<script" not in html
+    for text in ("Assumptions", "remaining gap", "3/16", "Q = diag(k, m)"):
+        assert text in html
+    assert not list(out.glob(".*.tmp"))

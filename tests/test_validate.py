@@ -1,0 +1,360 @@
+"""Tests of pipeline.validate: truth loading, reconstruction, model and day validation.
+
+The expected numbers are analytic: estimates are the truth plus known offsets, scale
+errors or gaps, so every RMS, peak and percentage error is known in closed form.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import tomli_w
+from numpy.testing import assert_allclose
+
+from pipeline.data import (
+    ActuatorModel,
+    IdentifiedModel,
+    Kinematics,
+    ProcessingStep,
+    SimulationResult,
+    TrialOutcome,
+    TrialResult,
+)
+from pipeline.lab.rig import perturbed_rig
+from pipeline.validate import (
+    TARGETS,
+    TruthRig,
+    error_stats,
+    load_truth,
+    validate_day,
+    validate_kinematics,
+    validate_model,
+    validate_simulation,
+)
+
+FS = 1000.0
+N_PRE = 200
+N = 3000
+T = (np.arange(N_PRE + N) - N_PRE) / FS  # quiet data before the start event
+OMEGA = 2 * np.pi * np.array([1.0, 2.0, 3.0])
+
+
+def _truth_df(t: np.ndarray = T) -> pd.DataFrame:
+    on = (t >= 0).astype(float)
+    cols: dict[str, np.ndarray] = {"t_s": t}
+    for i, w in enumerate(OMEGA):
+        cols[f"floor{i + 1}_rel_disp_m"] = on * 0.01 * (i + 1) * np.sin(w * t)
+        cols[f"floor{i + 1}_rel_vel_m_s"] = on * 0.01 * (i + 1) * w * np.cos(w * t)
+        cols[f"floor{i + 1}_abs_acc_m_s2"] = on * -0.01 * (i + 1) * w**2 * np.sin(w * t)
+    cols["control_force_N"] = on * 500.0 * np.sin(OMEGA[0] * t)
+    cols["base_acc_m_s2"] = on * 0.3 * np.cos(5.0 * t)
+    return pd.DataFrame(cols)
+
+
+def _kin_from(df: pd.DataFrame, *, disp_offset: float = 0.0, acc_scale: float = 1.0,
+              vel_scale: dict[str, float] | None = None) -> Kinematics:  # fmt: skip
+    def stack(q: str) -> np.ndarray:
+        return np.column_stack([df[f"floor{i + 1}_{q}"].to_numpy() for i in range(3)])
+
+    vel = stack("rel_vel_m_s")
+    est = {m: s * vel for m, s in (vel_scale or {"kalman_smoothed": 1.0}).items()}
+    return Kinematics(
+        stem="03-el-centro",
+        t_s=df["t_s"].to_numpy(),
+        rel_disp_m=stack("rel_disp_m") + disp_offset,
+        rel_vel_m_s=est.get("kalman_smoothed", vel),
+        abs_acc_m_s2=acc_scale * stack("abs_acc_m_s2"),
+        control_force_N=df["control_force_N"].to_numpy() + 10.0,
+        base_acc_m_s2=df["base_acc_m_s2"].to_numpy(),
+        velocity_estimates_m_s=est,
+    )
+
+
+def _rig_toml(tmp: Path, seed: int = 7) -> dict[str, object]:
+    """A truth/rig.toml as the virtual lab writes it (its own truth_dict)."""
+    data = {"format": "virtual lab truth, SI units (pipeline.lab)",
+            **perturbed_rig(seed).truth_dict()}  # fmt: skip
+    (tmp / "truth").mkdir(parents=True, exist_ok=True)
+    (tmp / "truth" / "rig.toml").write_text(tomli_w.dumps(data), encoding="utf-8")
+    return data
+
+
+def _model_from(rig: TruthRig, *, f_scale: float = 1.0, z_scale: float = 1.0,
+                k_scale: float = 1.0, kh_scale: float = 1.0, delay_add_s: float = 0.0,
+                steps: tuple[ProcessingStep, ...] = ()) -> IdentifiedModel:  # fmt: skip
+    assert rig.damping_ratios is not None and rig.damping_C is not None
+    assert rig.actuator_bandwidth_hz is not None and rig.actuator_delay_s is not None
+    return IdentifiedModel(
+        masses_kg=rig.masses_kg.copy(),
+        story_stiffness_N_per_m=k_scale * rig.frame_story_stiffness_N_per_m,
+        tendon_horizontal_stiffness_N_per_m=kh_scale * rig.tendon_horizontal_stiffness_N_per_m,
+        damping_C=rig.damping_C.copy(),
+        frequencies_hz=f_scale * rig.frequencies_hz,
+        damping_ratios=z_scale * rig.damping_ratios,
+        mode_shapes=np.eye(3),
+        actuator=ActuatorModel(
+            bandwidth_hz=1.1 * rig.actuator_bandwidth_hz,
+            delay_s=rig.actuator_delay_s + delay_add_s,
+            gain=1.0,
+        ),
+        steps=steps,
+    )
+
+
+# ------------------------------------------------------------------------------ truth
+
+
+def test_load_truth_none_without_truth_folder(tmp_path: Path) -> None:
+    assert load_truth(tmp_path) is None
+    assert validate_day(tmp_path, {}, None) == {}
+
+
+def test_load_truth_reads_the_virtual_labs_files(tmp_path: Path) -> None:
+    data = _rig_toml(tmp_path)
+    df = _truth_df()
+    df.to_parquet(tmp_path / "truth" / "03-el-centro.parquet")
+    truth = load_truth(tmp_path)
+    assert truth is not None
+    assert list(truth.trials) == ["03-el-centro"]
+    pd.testing.assert_frame_equal(truth.trials["03-el-centro"], df)
+    s = data["structure"]
+    assert isinstance(s, dict)
+    r = truth.rig
+    assert_allclose(r.masses_kg, s["masses_kg"])
+    assert_allclose(r.frame_story_stiffness_N_per_m, s["frame_story_stiffness_N_per_m"])
+    assert_allclose(r.frequencies_hz, s["frequencies_hz"])
+    assert_allclose(r.damping_ratios, s["damping_ratios"])  # type: ignore[arg-type]
+    assert r.damping_C is not None and r.damping_C.shape == (3, 3)
+    assert r.tendon_horizontal_stiffness_N_per_m == pytest.approx(
+        data["tendons"]["horizontal_stiffness_N_per_m"]  # type: ignore[index]
+    )
+    assert r.actuator_delay_s == pytest.approx(data["actuator"]["delay_s"])  # type: ignore[index]
+    assert r.actuator_bandwidth_hz == pytest.approx(
+        data["actuator"]["bandwidth_hz"]  # type: ignore[index]
+    )
+    assert r.control_floor == 1
+
+
+def test_truth_rig_flat_keys_and_errors(tmp_path: Path) -> None:
+    flat = {
+        "masses_kg": [1.0, 2.0],
+        "frame_story_stiffness_N_per_m": [3.0, 4.0],
+        "tendon_horizontal_stiffness_N_per_m": 5.0,
+        "frequencies_hz": [6.0, 7.0],
+    }
+    r = TruthRig.from_mapping(flat)
+    assert r.damping_ratios is None and r.actuator_delay_s is None
+    with pytest.raises(ValueError, match=r"x\.toml: missing frame_story_stiffness_N_per_m"):
+        TruthRig.from_mapping({k: v for k, v in flat.items() if "stiffness" not in k}, "x.toml")
+    with pytest.raises(ValueError, match="differ in length"):
+        TruthRig.from_mapping({**flat, "masses_kg": [1.0]})
+    (tmp_path / "truth").mkdir()
+    with pytest.raises(ValueError, match=r"rig\.toml: not found"):
+        load_truth(tmp_path)
+    (tmp_path / "truth" / "rig.toml").write_text("not = [valid", encoding="utf-8")
+    with pytest.raises(ValueError, match="not valid TOML"):
+        load_truth(tmp_path)
+    (tmp_path / "truth" / "rig.toml").write_text(tomli_w.dumps(flat), encoding="utf-8")
+    pd.DataFrame({"x": [1.0]}).to_parquet(tmp_path / "truth" / "01-a.parquet")
+    with pytest.raises(ValueError, match=r"01-a\.parquet: truth table has no t_s"):
+        load_truth(tmp_path)
+
+
+# --------------------------------------------------------------------- reconstruction
+
+
+def test_error_stats_analytic() -> None:
+    t = np.linspace(0, 1, 1001)
+    true = np.sin(2 * np.pi * 5 * t)
+    est = 1.02 * true
+    est[10] = np.nan
+    e = error_stats(est, true)
+    ok = np.isfinite(est)
+    assert e["n_samples"] == 1000 and e["n_missing"] == 1
+    assert_allclose(e["rms_err"], 0.02 * np.sqrt(np.mean(true[ok] ** 2)))
+    assert_allclose(e["rms_err_pct"], 2.0)
+    assert_allclose(e["peak_value_err_pct"], 2.0)
+    assert_allclose(e["peak_err"], 0.02 * np.max(np.abs(true[ok])))
+    with pytest.raises(ValueError, match="differ in shape"):
+        error_stats(np.zeros(3), np.zeros(4))
+
+
+def test_validate_kinematics_known_errors() -> None:
+    df = _truth_df()
+    kin = _kin_from(
+        df, disp_offset=1e-4, acc_scale=1.03,
+        vel_scale={"kalman_smoothed": 1.0, "chain_causal": 0.95, "analog": 1.1},
+    )  # fmt: skip
+    v = validate_kinematics(kin, df)
+    assert v["time_match"] == "exact" and v["max_dt_s"] == 0.0
+    assert v["n_samples"] == N  # t >= 0 only
+    on = df["t_s"].to_numpy() >= 0
+    for i in range(3):
+        fl = v["floors"][f"floor{i + 1}"]
+        true_d = df[f"floor{i + 1}_rel_disp_m"].to_numpy()[on]
+        assert_allclose(fl["rel_disp"]["rms_err"], 1e-4, rtol=1e-9)
+        assert_allclose(fl["rel_disp"]["bias"], 1e-4, rtol=1e-9)
+        assert_allclose(
+            fl["rel_disp"]["rms_err_pct"], 100 * 1e-4 / np.sqrt(np.mean(true_d**2)), rtol=1e-9
+        )
+        assert_allclose(
+            fl["rel_disp"]["peak_value_err_pct"],
+            100 * (np.max(np.abs(true_d + 1e-4)) / np.max(np.abs(true_d)) - 1),
+            rtol=1e-9,
+        )
+        assert_allclose(fl["abs_acc"]["rms_err_pct"], 3.0, rtol=1e-9)
+        assert_allclose(fl["rel_vel"]["best"]["rms_err"], 0.0, atol=1e-15)
+        assert_allclose(fl["rel_vel"]["chain_causal"]["rms_err_pct"], 5.0, rtol=1e-9)
+        assert_allclose(fl["rel_vel"]["analog"]["rms_err_pct"], 10.0, rtol=1e-9)
+    assert_allclose(v["control_force"]["rms_err"], 10.0, rtol=1e-9)
+    assert_allclose(v["base_acc"]["rms_err"], 0.0, atol=1e-15)
+    # headline numbers, worst over floors
+    assert_allclose(v["acc_rms_err_pct"], 3.0, rtol=1e-9)
+    assert_allclose(v["vel_rms_err_pct"], 0.0, atol=1e-12)
+    assert_allclose(v["vel_rms_err_pct_by_method"]["analog"], 10.0, rtol=1e-9)
+    assert v["disp_rms_err_pct"] == pytest.approx(
+        max(v["floors"][f]["rel_disp"]["rms_err_pct"] for f in v["floors"])
+    )
+    json.dumps(v, allow_nan=False)
+
+
+def test_validate_kinematics_counts_missing_samples() -> None:
+    df = _truth_df()
+    kin = _kin_from(df)
+    kin.rel_disp_m[N_PRE + 100 : N_PRE + 150, 1] = np.nan
+    v = validate_kinematics(kin, df)
+    assert v["floors"]["floor2"]["rel_disp"]["n_missing"] == 50
+    assert v["floors"]["floor2"]["rel_disp"]["n_samples"] == N - 50
+    assert v["floors"]["floor1"]["rel_disp"]["n_missing"] == 0
+
+
+def test_validate_kinematics_interpolates_other_instants() -> None:
+    """Truth on other instants (half a sample later): interpolated, and said so."""
+    df = _truth_df()
+    shifted = _truth_df(T + 0.5 / FS)
+    kin = _kin_from(df)
+    v = validate_kinematics(kin, shifted, t_min_s=0.01)  # past the onset kink
+    assert v["time_match"] == "interpolated"
+    assert "interpolated" in v["note"]
+    assert v["max_dt_s"] == pytest.approx(0.5 / FS)
+    # linear interpolation half-way between samples of a sine: error (w h)^2 / 8 of it
+    assert_allclose(v["disp_rms_err_pct"], 100 * (OMEGA[2] / FS) ** 2 / 8, rtol=1e-3)
+    with pytest.raises(ValueError, match="no common time span"):
+        validate_kinematics(kin, _truth_df(T + 100.0))
+
+
+def test_validate_kinematics_missing_column() -> None:
+    df = _truth_df().drop(columns=["floor2_abs_acc_m_s2"])
+    with pytest.raises(ValueError, match="no column 'floor2_abs_acc_m_s2'"):
+        validate_kinematics(_kin_from(_truth_df()), df)
+
+
+def test_validate_simulation() -> None:
+    df = _truth_df()
+    on = df[df["t_s"] >= 0]
+    t = on["t_s"].to_numpy()
+
+    def stack(q: str) -> np.ndarray:
+        return np.column_stack([on[f"floor{i + 1}_{q}"].to_numpy() for i in range(3)])
+
+    sim = SimulationResult(
+        t_s=t, rel_disp_m=0.9 * stack("rel_disp_m"), rel_vel_m_s=stack("rel_vel_m_s"),
+        abs_acc_m_s2=stack("abs_acc_m_s2"), control_force_N=on["control_force_N"].to_numpy(),
+        stem="03-el-centro",
+    )  # fmt: skip
+    v = validate_simulation(sim, df)
+    assert v["time_match"] == "exact"
+    assert_allclose(v["disp_rms_err_pct"], 10.0, rtol=1e-9)
+    assert_allclose(v["peak_disp_err_pct"], 10.0, rtol=1e-9)
+    assert_allclose(v["force_rms_err_pct"], 0.0, atol=1e-12)
+
+
+# --------------------------------------------------------------------- identification
+
+
+def test_validate_model_percentages_and_targets(tmp_path: Path) -> None:
+    _rig_toml(tmp_path)
+    truth = load_truth(tmp_path)
+    assert truth is not None
+    rig = truth.rig
+    good = validate_model(_model_from(rig, f_scale=1.004, z_scale=0.8, k_scale=0.992,
+                                      kh_scale=1.005, delay_add_s=-1.5e-3), rig)  # fmt: skip
+    assert_allclose(good["frequencies_hz"]["error_pct"], [0.4] * 3, rtol=1e-9)
+    assert_allclose(good["damping_ratios"]["error_pct"], [-20.0] * 3, rtol=1e-9)
+    assert_allclose(good["story_stiffness_N_per_m"]["error_pct"], [-0.8] * 3, rtol=1e-9)
+    assert_allclose(good["tendon_horizontal_stiffness_N_per_m"]["error_pct"], 0.5, rtol=1e-9)
+    assert_allclose(good["actuator_delay_s"]["error_ms"], -1.5, rtol=1e-9)
+    assert_allclose(good["actuator_bandwidth_hz"]["error_pct"], 10.0, rtol=1e-9)
+    assert_allclose(good["masses_kg"]["error_pct"], [0.0] * 3, atol=1e-12)
+    assert_allclose(good["damping_C"]["rel_frobenius_err_pct"], 0.0, atol=1e-9)
+    # tested first story = frame + k_h
+    kt = rig.frame_story_stiffness_N_per_m.copy()
+    kt[0] += rig.tendon_horizontal_stiffness_N_per_m
+    k_id = 0.992 * rig.frame_story_stiffness_N_per_m
+    k_id[0] += 1.005 * rig.tendon_horizontal_stiffness_N_per_m
+    assert_allclose(good["tested_story_stiffness_N_per_m"]["error_pct"], 100 * (k_id / kt - 1))
+    assert good["all_within_target"] is True
+    assert good["frequencies_hz"]["target_pct"] == TARGETS["frequencies_pct"]
+    json.dumps(good, allow_nan=False)
+
+    bad = validate_model(_model_from(rig, f_scale=1.006, delay_add_s=2.5e-3), rig)
+    assert bad["frequencies_hz"]["within_target"] is False
+    assert bad["actuator_delay_s"]["within_target"] is False
+    assert bad["all_within_target"] is False
+
+
+def test_validate_model_reports_nominal_parts_and_floor_mismatch(tmp_path: Path) -> None:
+    _rig_toml(tmp_path)
+    truth = load_truth(tmp_path)
+    assert truth is not None
+    step = ProcessingStep("identify_actuator", {"status": "nominal, not identified"})
+    v = validate_model(_model_from(truth.rig, steps=(step,)), truth.rig)
+    assert v["not_identified"] == ["identify_actuator"]
+    two = TruthRig.from_mapping({
+        "masses_kg": [1.0, 2.0], "frame_story_stiffness_N_per_m": [3.0, 4.0],
+        "tendon_horizontal_stiffness_N_per_m": 5.0, "frequencies_hz": [6.0, 7.0],
+    })  # fmt: skip
+    with pytest.raises(ValueError, match=r"model has 3 floors, truth/rig\.toml has 2"):
+        validate_model(_model_from(truth.rig), two)
+
+
+# ------------------------------------------------------------------------------ day
+
+
+def test_validate_day_block(tmp_path: Path) -> None:
+    _rig_toml(tmp_path)
+    df = _truth_df()
+    df.to_parquet(tmp_path / "truth" / "03-el-centro.parquet")
+    truth = load_truth(tmp_path)
+    assert truth is not None
+    kin = _kin_from(df, acc_scale=1.01)
+    other = Kinematics(**{**kin.__dict__, "stem": "04-no-truth"})
+    model = _model_from(truth.rig)
+    v = validate_day(tmp_path, {kin.stem: kin, other.stem: other}, model)
+    assert set(v) == {"truth_dir", "reconstruction", "identification", "targets", "notes"}
+    assert list(v["reconstruction"]) == ["03-el-centro"]
+    assert v["reconstruction"]["03-el-centro"]["acc_rms_err_pct"] == pytest.approx(1.0)
+    assert v["notes"] == ["04-no-truth: no truth/04-no-truth.parquet"]
+    assert v["identification"]["all_within_target"] is True
+    json.dumps(v, allow_nan=False)
+
+    # the orchestrator's form: the day's TrialResults, with their simulations
+    sim = SimulationResult(
+        t_s=kin.t_s, rel_disp_m=kin.rel_disp_m, rel_vel_m_s=kin.rel_vel_m_s,
+        abs_acc_m_s2=kin.abs_acc_m_s2, control_force_N=kin.control_force_N, stem=kin.stem,
+    )  # fmt: skip
+    outcome = TrialOutcome(stem=kin.stem, file=f"{kin.stem}.mcap", trial_id="x", kind="earthquake",
+                           law="none", status="processed")  # fmt: skip
+    failed = TrialOutcome(stem="05-bad", file="05-bad.mcap", trial_id="y", kind="earthquake",
+                          law="none", status="failed", error="decode_error")  # fmt: skip
+    results = [TrialResult(outcome=outcome, kinematics=kin, simulation=sim),
+               TrialResult(outcome=failed)]  # fmt: skip
+    v2 = validate_day(tmp_path, results, None)
+    assert list(v2["reconstruction"]) == ["03-el-centro"]
+    assert v2["simulation"]["03-el-centro"]["acc_rms_err_pct"] == pytest.approx(1.0)
+    assert "identification" not in v2
+    assert v2["notes"] == ["no identified model to validate"]

@@ -41,7 +41,9 @@ What it does, in order (each step leaves a :class:`~pipeline.data.ProcessingStep
 
 5. **Absolute acceleration** from the compensated accelerometers, with a consistency
    check against the second derivative of the compensated absolute displacement in a
-   common band (ratio of RMS values, per floor and base).
+   common band (ratio of RMS values, per floor and base); a channel at its noise level
+   (band-limited RMS below ``check_min_snr`` times the quiet one) is recorded but not
+   judged.
 6. **Control force** from the tendon load cells:
    ``sum_j direction_j cos(theta) (T_j - T_j0)`` with ``T_j0`` the quiet-data median.
 
@@ -147,6 +149,11 @@ class ReconstructConfig:
     check_tolerance
         A consistency RMS ratio further than this from 1 is logged as a warning
         (default 0.1).
+    check_min_snr
+        The check is judged only where the band-limited accelerometer RMS after the start
+        event is at least this multiple of its quiet-data RMS (default 10): a channel
+        at its noise level (the base of a run with the table still) carries no motion
+        to compare, and its ratio is a ratio of two noises (recorded, not warned about).
     """
 
     quiet_window_s: float | None = None
@@ -169,6 +176,7 @@ class ReconstructConfig:
     adc_bits: int = 16
     check_lowpass_hz: float = 20.0
     check_tolerance: float = 0.1
+    check_min_snr: float = 10.0
 
     def __post_init__(self) -> None:
         if self.quiet_window_s is not None and not self.quiet_window_s > 0:
@@ -185,6 +193,7 @@ class ReconstructConfig:
             "kalman_vel_initial_std_m_s": self.kalman_vel_initial_std_m_s,
             "check_lowpass_hz": self.check_lowpass_hz,
             "check_tolerance": self.check_tolerance,
+            "check_min_snr": self.check_min_snr,
         }
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
@@ -1000,9 +1009,16 @@ def _quiet_var(x: np.ndarray, quiet: np.ndarray) -> float:
 
 
 def _acc_consistency(
-    disp: np.ndarray, acc: np.ndarray, fs: float, fc: float, evaluate: np.ndarray
-) -> tuple[float, float]:
-    """RMS ratio and relative RMS difference of d2(disp)/dt2 and acc in a common band."""
+    disp: np.ndarray,
+    acc: np.ndarray,
+    fs: float,
+    fc: float,
+    evaluate: np.ndarray,
+    quiet: np.ndarray,
+) -> tuple[float, float, float]:
+    """RMS ratio and relative RMS difference of d2(disp)/dt2 and acc in a common band,
+    and the band-limited acc's signal-to-noise ratio (RMS over ``evaluate`` / RMS over
+    ``quiet``; NaN where the quiet RMS is zero)."""
     sos = scipy.signal.butter(4, min(fc, 0.45 * fs), fs=fs, output="sos")
     d, bad_d = _fill_nan(disp)
     a, bad_a = _fill_nan(acc)
@@ -1012,11 +1028,13 @@ def _acc_consistency(
     d2[1:-1] = (d[2:] - 2.0 * d[1:-1] + d[:-2]) * fs * fs
     sel = evaluate & ~bad_d & ~bad_a & np.isfinite(d2)
     if sel.sum() < 10:
-        return float("nan"), float("nan")
+        return float("nan"), float("nan"), float("nan")
     ra = _rms(a[sel])
     if ra == 0.0:
-        return float("nan"), float("nan")
-    return _rms(d2[sel]) / ra, _rms(d2[sel] - a[sel]) / ra
+        return float("nan"), float("nan"), float("nan")
+    rq = _rms(a[quiet & ~bad_a])
+    snr = ra / rq if rq > 0 else float("nan")
+    return _rms(d2[sel]) / ra, _rms(d2[sel] - a[sel]) / ra, snr
 
 
 def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -> Kinematics:
@@ -1253,9 +1271,10 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     for name, d, a in [("base", base_disp, base_acc)] + [
         (f"floor{i + 1}", floor_disp[i], floor_acc[i]) for i in range(n_st)
     ]:
-        ratio, rel = _acc_consistency(d, a, fs, config.check_lowpass_hz, evaluate)
-        check[name] = {"rms_ratio": ratio, "rel_rms_diff": rel}
-        if not (abs(ratio - 1.0) <= config.check_tolerance):
+        ratio, rel, snr = _acc_consistency(d, a, fs, config.check_lowpass_hz, evaluate, quiet)
+        judged = not snr < config.check_min_snr  # NaN (no quiet noise) counts as judged
+        check[name] = {"rms_ratio": ratio, "rel_rms_diff": rel, "snr": snr, "judged": judged}
+        if judged and not (abs(ratio - 1.0) <= config.check_tolerance):
             log.warning(
                 "trial %s: %s accelerometer vs displacement'' RMS ratio %.3f (tolerance %.2f)",
                 trial.stem,
@@ -1275,6 +1294,7 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
             {
                 "method": "rms(d2 disp/dt2) / rms(acc), zero-phase Butterworth(4) band",
                 "lowpass_hz": config.check_lowpass_hz,
+                "min_snr": config.check_min_snr,
                 "channels": check,
             },
         )

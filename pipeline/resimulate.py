@@ -10,6 +10,10 @@ For every trial:
   rate with the recorded computation delay;
 * the input is the trial's *measured* table acceleration (the reconstructed base
   acceleration, anti-alias lag compensated), not the drive signal;
+* the actuator-identification run (table still, actuator following its open-loop
+  test command) is driven by the recorded ``actuator_cmd`` (anti-alias lag
+  compensated) through the identified actuator path, the tendons pulling on the
+  structure; its table motion (standing still) is not simulated;
 * controlled trials use the tendon loop (``x_cmd = x_c + u / k_h,nominal``, force
   ``k_h (x_a - x_c)``); uncontrolled and identification trials the structure as
   tested with the actuator locked (the load cells then read the passive tendon force
@@ -157,7 +161,9 @@ def resimulate(
     actuator = ActuatorDynamics(bandwidth_hz=act.bandwidth_hz, delay_s=act.delay_s, gain=act.gain)
     kh = model.tendon_horizontal_stiffness_N_per_m
     feedback = "ideal"
-    if controlled:
+    if trial.meta.kind == "actuator_identification":
+        sim, force, feedback = _actuator_run(trial, model, t_grid, controller, actuator, steps)
+    elif controlled:
         assert ctrl_meta is not None
         law = law_from_metadata(
             ctrl_meta.law,
@@ -231,6 +237,54 @@ def resimulate(
         feedback=feedback,
         steps=tuple(steps),
     )
+
+
+def _actuator_run(
+    trial: Trial,
+    model: IdentifiedModel,
+    t_grid: np.ndarray,
+    controller: DigitalController,
+    actuator: ActuatorDynamics,
+    steps: list[ProcessingStep],
+) -> tuple[SimulationResult, np.ndarray, str]:
+    """The open-loop actuator run: the recorded command drives the actuator lag state
+    (fed through the plant's external input), delayed by the identified delay."""
+    import dataclasses
+
+    from pipeline.reconstruct import compensate_anti_alias
+
+    if "actuator_cmd" not in trial.daq:
+        raise ValueError(f"{trial.stem}: actuator identification run without actuator_cmd")
+    cmd = np.asarray(trial.daq["actuator_cmd"], float)
+    info = trial.info("actuator_cmd")
+    fs = trial.daq_rate_hz
+    cmd_filled, _ = _fill_gaps(cmd)
+    if info.lowpass_hz and info.lowpass_order:
+        cmd_filled = compensate_anti_alias(cmd_filled, fs, info.lowpass_hz, info.lowpass_order)
+    quiet = trial.t_s < 0
+    if quiet.any():
+        cmd_filled = cmd_filled - float(np.median(cmd_filled[quiet]))
+    w = np.interp(t_grid - actuator.delay_s, trial.t_s, cmd_filled, left=0.0, right=0.0)
+    plant = tendon_plant(
+        frame_model(model),
+        tendon_horizontal_stiffness_N_per_m=model.tendon_horizontal_stiffness_N_per_m,
+        command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m,
+        actuator=actuator,
+    )
+    plant = dataclasses.replace(
+        plant, e_ground=plant.b_cmd.copy(), cmd_from_fb=np.zeros_like(plant.cmd_from_fb)
+    )
+    res = simulate_loop(plant, NoControl(), w, controller, t0_s=float(t_grid[0]))
+    sim = result_from_loop(plant, res, stem=trial.stem, feedback="ideal")
+    # the plant's "ground" input here is the command: absolute = relative acceleration
+    steps.append(
+        ProcessingStep(
+            "actuator_run_input",
+            {"input": "recorded actuator_cmd, anti-alias compensated, delayed "
+             f"{actuator.delay_s:.4f} s", "table": "standing still (not simulated)"},
+        )
+    )
+    return sim, sim.control_force_N, "open_loop_command"
 
 
 def simulation_frame(sim: SimulationResult):  # -> pandas.DataFrame

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import jinja2
+import markupsafe
 import numpy as np
 import pandas as pd
 
@@ -64,7 +65,14 @@ def environment() -> jinja2.Environment:
     )
     env.filters["law_label"] = law_label
     env.filters["scale_label"] = scale_label
+    env.filters["wbr"] = wbr
     return env
+
+
+def wbr(text: str) -> markupsafe.Markup:
+    """``text`` escaped, with a line-break opportunity after each ``_`` (long column
+    names such as ``exp_peak_rel_disp_cm`` may then wrap in a narrow header)."""
+    return markupsafe.Markup("_<wbr>").join(markupsafe.escape(str(text)).split("_"))
 
 
 def check_stem(stem: str) -> str:
@@ -153,15 +161,25 @@ def tree(obj: Any) -> dict[str, Any]:
 # ------------------------------------------------------------------ model section
 
 
+def _err_decimals(err: float, decimals: int, max_decimals: int = 6) -> int:
+    """At least ``decimals``, more where needed to show one significant digit of ``err``
+    (an uncertainty written as ``± 0.000`` says nothing)."""
+    if not (math.isfinite(err) and err > 0):
+        return decimals
+    needed = -math.floor(math.log10(err))
+    return int(min(max(decimals, needed), max_decimals))
+
+
 def _with_err(values: Any, errs: Any, decimals: int, factor: float = 1.0) -> list[str]:
     v = np.atleast_1d(np.asarray(values, dtype=float)) * factor
     e = None if errs is None else np.atleast_1d(np.asarray(errs, dtype=float)) * factor
     out = []
     for i, x in enumerate(v):
-        s = f"{x:.{decimals}f}"
         if e is not None and i < e.size and np.isfinite(e[i]):
-            s += f" ± {e[i]:.{decimals}f}"
-        out.append(s)
+            d = _err_decimals(float(e[i]), decimals)
+            out.append(f"{x:.{d}f} ± {e[i]:.{d}f}")
+        else:
+            out.append(f"{x:.{decimals}f}")
     return out
 
 
@@ -206,6 +224,144 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
     return {"n": n, "per_index": per_index, "scalars": scalars}
 
 
+# ------------------------------------------------------------------ validation
+
+#: Identification quantities of ``validation.identification``: label, factor to the
+#: shown unit, significant digits.
+_ID_QUANTITIES: dict[str, tuple[str, float, int]] = {
+    "frequencies_hz": ("Natural frequencies (Hz), as tested", 1.0, 5),
+    "damping_ratios": ("Damping ratios (%), as tested", 100.0, 3),
+    "story_stiffness_N_per_m": ("Story stiffness, frame alone (kN/m)", 1e-3, 5),
+    "tested_story_stiffness_N_per_m": ("Story stiffness, as tested (kN/m)", 1e-3, 5),
+    "tendon_horizontal_stiffness_N_per_m": ("Tendon horizontal stiffness (kN/m)", 1e-3, 5),
+    "masses_kg": ("Floor masses (kg)", 1.0, 5),
+    "actuator_bandwidth_hz": ("Actuator bandwidth (Hz)", 1.0, 4),
+    "actuator_delay_s": ("Actuator delay (ms)", 1e3, 4),
+    "actuator_gain": ("Actuator gain", 1.0, 4),
+}
+
+#: Per-trial columns of ``validation.reconstruction`` / ``validation.simulation``.
+_TRIAL_ERROR_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("disp_rms_err_pct", "disp. RMS error (%)"),
+    ("vel_rms_err_pct", "vel. RMS error (%)"),
+    ("acc_rms_err_pct", "acc. RMS error (%)"),
+    ("force_rms_err_pct", "force RMS error (%)"),
+    ("peak_disp_err_pct", "peak disp. error (%)"),
+    ("peak_acc_err_pct", "peak acc. error (%)"),
+    ("peak_force_err_pct", "peak force error (%)"),
+)
+
+
+def _num(v: Any) -> float | None:
+    if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.integer | np.floating):
+        return None
+    f = float(v)
+    return f if math.isfinite(f) else None
+
+
+def _sig_text(v: Any, factor: float = 1.0, digits: int = 4) -> str:
+    """A number (or list of numbers) with ``digits`` significant digits; ``–`` if absent."""
+    if isinstance(v, list | tuple | np.ndarray):
+        return ", ".join(_sig_text(x, factor, digits) for x in v)
+    f = _num(v)
+    return "–" if f is None else f"{f * factor:.{digits}g}"
+
+
+def _signed_text(v: Any, decimals: int = 2) -> str:
+    if isinstance(v, list | tuple | np.ndarray):
+        return ", ".join(_signed_text(x, decimals) for x in v)
+    f = _num(v)
+    return "–" if f is None else f"{f:+.{decimals}f}"
+
+
+def _identification_rows(ident: Mapping[str, Any]) -> list[list[str]]:
+    rows: list[list[str]] = []
+    keys = [k for k in _ID_QUANTITIES if k in ident]
+    keys += [k for k in ident if k not in _ID_QUANTITIES]
+    for key in keys:
+        q = ident[key]
+        if not isinstance(q, Mapping):
+            continue
+        if "identified" in q and "true" in q:
+            label, factor, digits = _ID_QUANTITIES.get(key, (key, 1.0, 4))
+            if "error_pct" in q:
+                err = f"{_signed_text(q['error_pct'])} %"
+            elif "error_ms" in q:
+                err = f"{_signed_text(q['error_ms'], 3)} ms"
+            else:
+                err = "–"
+            if "target_pct" in q:
+                target = f"± {_sig_text(q['target_pct'])} %"
+            elif "target_ms" in q:
+                target = f"± {_sig_text(q['target_ms'])} ms"
+            else:
+                target = ""
+            within = q.get("within_target")
+            rows.append(
+                [
+                    label,
+                    _sig_text(q["identified"], factor, digits),
+                    _sig_text(q["true"], factor, digits),
+                    err,
+                    target,
+                    "" if within is None else ("yes" if within else "NO"),
+                ]
+            )
+        elif "rel_frobenius_err_pct" in q:
+            rows.append(
+                [
+                    f"{key} (relative Frobenius error)",
+                    "",
+                    "",
+                    f"{_sig_text(q['rel_frobenius_err_pct'], 1.0, 3)} %",
+                    "",
+                    "",
+                ]
+            )
+    return rows
+
+
+def _trial_error_frame(block: Mapping[str, Any], extra: Sequence[str] = ()) -> dict[str, Any]:
+    """Per-trial summary errors: ``{"columns": [...], "rows": [(stem, [texts])]}``."""
+    trials = {str(k): v for k, v in block.items() if isinstance(v, Mapping)}
+    present = [
+        (k, label)
+        for k, label in _TRIAL_ERROR_COLUMNS
+        if any(k in v for v in trials.values())
+    ]
+    cols = [k for k in extra if any(k in v for v in trials.values())]
+    rows = []
+    for stem, v in trials.items():
+        cells = [_signed_text(v.get(k), 2) if "peak" in k else _sig_text(v.get(k), 1.0, 3)
+                 for k, _ in present]  # fmt: skip
+        cells += [str(v.get(k, "")) for k in cols]
+        rows.append((stem, cells))
+    return {"columns": [label for _, label in present] + cols, "rows": rows}
+
+
+def validation_context(validation: Mapping[str, Any]) -> dict[str, Any] | None:
+    """A readable summary of the ``validation`` block: identification against truth,
+    and per-trial reconstruction and re-simulation errors (the full block is shown
+    beside it as a generic tree)."""
+    if not validation:
+        return None
+    ident = validation.get("identification")
+    recon = validation.get("reconstruction")
+    sim = validation.get("simulation")
+    all_within = ident.get("all_within_target") if isinstance(ident, Mapping) else None
+    notes = validation.get("notes")
+    return {
+        "identification": _identification_rows(ident) if isinstance(ident, Mapping) else [],
+        "all_within": all_within if isinstance(all_within, bool) else None,
+        "reconstruction": _trial_error_frame(recon) if isinstance(recon, Mapping) else None,
+        "simulation": (
+            _trial_error_frame(sim, extra=("feedback",)) if isinstance(sim, Mapping) else None
+        ),
+        "notes": [str(n) for n in notes] if isinstance(notes, list | tuple) else [],
+        "error": str(validation["error"]) if "error" in validation else "",
+    }
+
+
 # ------------------------------------------------------------------ trials
 
 
@@ -229,11 +385,13 @@ def trial_context(r: TrialResult) -> dict[str, Any]:
         meta_rows += [
             ("Name", m.name),
             ("Excitation", m.excitation),
+            ("Excitation source", m.excitation_source),
             ("Excitation scale", f"{m.excitation_scale:g} ({scale_label(m.excitation_scale)})"),
             ("Started at", m.started_at),
             ("Operator", m.operator),
             ("Notes", m.notes),
         ]
+        meta_rows += [(f"Trial {k}", str(v)) for k, v in m.extra.items()]
     if c is not None:
         meta_rows += [
             ("Controller rate (Hz)", f"{c.sample_rate_hz:g}"),
@@ -242,6 +400,7 @@ def trial_context(r: TrialResult) -> dict[str, Any]:
         ]
         if c.alpha is not None:
             meta_rows.append(("alpha", f"{c.alpha:.6g}"))
+        meta_rows += [(f"Controller {k}", str(v)) for k, v in c.extra.items()]
     if r.simulation is not None:
         meta_rows.append(("Re-simulation feedback", r.simulation.feedback))
     return {
@@ -261,6 +420,17 @@ def trial_context(r: TrialResult) -> dict[str, Any]:
 def _frame_context(df: pd.DataFrame, decimals: dict[str, int]) -> dict[str, Any]:
     return {"columns": list(df.columns), "rows": format_frame(df, decimals)}
 
+
+#: Columns a trial's page leaves out of its tables (they are in its metadata).
+TRIAL_PAGE_DROP: tuple[str, ...] = (
+    "excitation", "excitation_scale", "stem", "name", "trial_id", "kind", "law", "order",
+)  # fmt: skip
+#: Columns the index's experiment-versus-simulation table leaves out (the RMS values
+#: and the trial's kind and law are in ``errors.csv`` and on the trial's page).
+INDEX_ERRORS_DROP: tuple[str, ...] = (
+    "stem", "kind", "exp_rms_rel_disp_cm", "sim_rms_rel_disp_cm",
+    "exp_rms_abs_acc_g", "sim_rms_abs_acc_g",
+)  # fmt: skip
 
 PEAK_DECIMALS: dict[str, int] = {**DECIMALS, "rms_rel_disp_cm": 3, "rms_abs_acc_g": 3,
                                  "rms_control_force_kN": 3, "excitation_scale": 3}  # fmt: skip
@@ -322,12 +492,22 @@ def write_day_report(out_dir: Path, day: DayReportInput) -> list[Path]:
         "feedback_text": FEEDBACK_TEXT.get(feedback, "not recorded"),
     }
     trials = [trial_context(r) for r in day.trials]
-    peak_cols = [c for c in peaks.columns if c not in ("excitation", "stem", "name", "trial_id")]
-    err_cols = [c for c in errs.columns if c not in ("stem",)]
+    # a trial's page shows its metadata above the tables: no need to repeat it per row
+    peak_cols = [c for c in peaks.columns if c not in TRIAL_PAGE_DROP]
+    err_cols = [c for c in errs.columns if c not in TRIAL_PAGE_DROP]
+    index_err_cols = [c for c in errs.columns if c not in INDEX_ERRORS_DROP]
     page = env.get_template("trial.html.jinja")
     for r, ctx in zip(day.trials, trials, strict=True):
         stem = r.outcome.stem
-        figure = plots.time_histories_png(r)
+        ref = compare.find_reference(day, r) if r.meta is not None else None
+        figure = plots.time_histories_png(
+            r,
+            control_floor=control_floor,
+            reference=ref,
+        )
+        ctx["reference"] = (
+            {"stem": ref.outcome.stem, "label": trial_context(ref)["trial_id"]} if ref else None
+        )
         frfs = [{"label": f.label, "png": plots.frf_png(f)} for f in r.frf]
         html = page.render(
             **common,
@@ -345,12 +525,14 @@ def write_day_report(out_dir: Path, day: DayReportInput) -> list[Path]:
         **common,
         blocks=blocks,
         columns=COLUMNS,
+        control_floor=control_floor,
         trials=trials,
         failed=[t for t in trials if t["status"] != "processed"],
         model=model_context(day.model),
         validation=tree(day.validation) if day.validation else None,
+        validation_summary=validation_context(day.validation),
         provenance=tree(day.provenance) if day.provenance else None,
-        errors=_frame_context(errs[err_cols], ERROR_DECIMALS),
+        errors=_frame_context(errs[index_err_cols], ERROR_DECIMALS),
         settings=tree(dict(day.settings)) if day.settings else None,
     )
     index_path = out_dir / "index.html"

@@ -13,6 +13,7 @@ from matplotlib.figure import Figure
 from pipeline.data import G_M_S2, FrequencyResponse, TrialResult
 
 EXP_STYLE = {"color": "black", "linewidth": 0.9, "label": "experiment"}
+REF_STYLE = {"color": "0.65", "linewidth": 0.8, "label": "uncontrolled"}
 SIM_STYLE = {"color": "tab:red", "linewidth": 0.9, "linestyle": "--", "label": "simulation"}
 
 
@@ -29,29 +30,54 @@ def _after_start(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
     return (np.asarray(t)[m], *(np.asarray(y)[m] for y in ys))
 
 
-def time_histories_png(result: TrialResult, floor: int | None = None) -> str | None:
-    """Top-floor displacement, acceleration and the control force, experiment against
-    simulation (the paper's Fig. 4), over ``t >= 0``; ``None`` without kinematics."""
+def time_histories_png(
+    result: TrialResult,
+    floor: int | None = None,
+    *,
+    control_floor: int = 1,
+    reference: TrialResult | None = None,
+) -> str | None:
+    """The paper's Fig. 4 for one trial: top-floor relative displacement and absolute
+    acceleration and the control force on the control floor, experiment against
+    simulation, over ``t >= 0``; ``None`` without kinematics.
+
+    ``reference``: the uncontrolled trial of the same excitation, drawn (experiment)
+    in grey behind, so the reduction shows.
+    """
     k, s = result.kinematics, result.simulation
     if k is None:
         return None
     i = (floor if floor is not None else k.n_stories) - 1
-    fig = Figure(figsize=(8.0, 6.5), layout="constrained")
+    ref = reference.kinematics if reference is not None else None
+    fig = Figure(figsize=(10.0, 7.0), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     series = [
-        (f"relative displacement, floor {i + 1} (cm)", lambda o: o.rel_disp_m[:, i] * 100.0),
-        (f"absolute acceleration, floor {i + 1} (g)", lambda o: o.abs_acc_m_s2[:, i] / G_M_S2),
-        ("control force (kN)", lambda o: o.control_force_N / 1000.0),
+        (f"floor {i + 1} rel. displacement (cm)", lambda o: o.rel_disp_m[:, i] * 100.0),
+        (f"floor {i + 1} abs. acceleration (g)", lambda o: o.abs_acc_m_s2[:, i] / G_M_S2),
+        (f"control force, floor {control_floor} (kN)", lambda o: o.control_force_N / 1000.0),
     ]
-    for ax, (label, get) in zip(axes, series, strict=True):
+    for j, (ax, (label, get)) in enumerate(zip(axes, series, strict=True)):
+        if ref is not None and ref.rel_disp_m.shape[1] > i and j < 2:
+            tr, yr = _after_start(ref.t_s, get(ref))
+            ax.plot(tr, yr, **REF_STYLE)
         t, y = _after_start(k.t_s, get(k))
         ax.plot(t, y, **EXP_STYLE)
         if s is not None:
             ts, ys = _after_start(s.t_s, get(s))
             ax.plot(ts, ys, **SIM_STYLE)
-        ax.set_ylabel(label, fontsize=8)
+        ax.set_ylabel(label, fontsize=9)
         ax.grid(True, linewidth=0.3)
-    axes[0].legend(loc="upper right", fontsize=8)
+        peak = np.nanmax(np.abs(y)) if y.size and np.isfinite(y).any() else float("nan")
+        if np.isfinite(peak):
+            ax.text(0.005, 0.97, f"experiment peak {peak:.3f}", transform=ax.transAxes,
+                    fontsize=8, va="top", ha="left")  # fmt: skip
+    handles, labels = axes[0].get_legend_handles_labels()
+    if ref is not None and reference is not None:
+        labels = [
+            f"uncontrolled ({reference.outcome.stem}), experiment" if lb == REF_STYLE["label"]
+            else lb for lb in labels
+        ]  # fmt: skip
+    axes[0].legend(handles, labels, loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time (s)")
     return figure_png_b64(fig)
 
@@ -76,8 +102,9 @@ def frf_png(frf: FrequencyResponse) -> str:
             )
     if frf.coherence is not None:
         coh = np.asarray(frf.coherence).reshape(len(frf.f_hz), -1)
-        axes[2].semilogx(frf.f_hz, coh, lw=0.9)
-        axes[2].set_ylabel("coherence")
+        axes[2].semilogx(frf.f_hz, coh, color="0.3", lw=0.9)
+        axes[2].set_ylabel("coherence" if coh.shape[1] > 1 or measured.shape[1] == 1
+                           else "coherence (lowest\nover the outputs)")  # fmt: skip
         axes[2].set_ylim(0, 1.05)
     axes[0].set_ylabel("magnitude")
     axes[1].set_ylabel("phase (deg)")

@@ -1,0 +1,55 @@
+"""Shared fixtures: the committed day, a second generated day, and both processed.
+
+The processed days are session-scoped: the (slow) processing runs once per test
+session, and every end-to-end test that asks for it reads the same output folder.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMITTED_DAY = ROOT / "raw" / "2026-12-12"
+LAB_CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
+
+#: The second day: another noise seed and another draw of the true rig.
+SECOND_DAY_SEED = 4242
+SECOND_DAY_RIG_SEED = 777
+
+os.environ.setdefault("RERUN_ANALYTICS", "0")
+
+
+@pytest.fixture(scope="session")
+def committed_day() -> Path:
+    assert COMMITTED_DAY.is_dir(), f"the embedded day {COMMITTED_DAY} is missing"
+    return COMMITTED_DAY
+
+
+@pytest.fixture(scope="session")
+def processed_day(committed_day: Path, tmp_path_factory: pytest.TempPathFactory):
+    """The committed day processed with the default config (a DayResult)."""
+    from pipeline.orchestrate import process_day
+
+    out = tmp_path_factory.mktemp("processed") / committed_day.name
+    return process_day(committed_day, out, use_cache=True)
+
+
+@pytest.fixture(scope="session")
+def second_day(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A day generated with a different seed and a differently perturbed rig."""
+    from pipeline.lab.day import build_day
+
+    out = tmp_path_factory.mktemp("second") / "2026-12-13"
+    build_day(LAB_CONFIG, out, seed=SECOND_DAY_SEED, rig_seed=SECOND_DAY_RIG_SEED)
+    return out
+
+
+@pytest.fixture(scope="session")
+def processed_second_day(second_day: Path, tmp_path_factory: pytest.TempPathFactory):
+    from pipeline.orchestrate import process_day
+
+    out = tmp_path_factory.mktemp("processed2") / second_day.name
+    return process_day(second_day, out, use_cache=True)

@@ -1,0 +1,321 @@
+"""End to end: reconstruction and identification against the virtual lab's truth.
+
+Two days, each processed once per session by the ``conftest`` fixtures: the committed
+day (``raw/2026-12-12``) and a second day the virtual lab generates with another noise
+seed and another draw of the true rig. For both, from the processed outputs
+(``trials/<stem>/kinematics.parquet`` and ``summary.json``) and the truth
+(``truth/<stem>.parquet``, ``truth/rig.toml``, read here only):
+
+* the Kalman-smoothed relative velocity has an RMS error of at most 2 % of the true
+  RMS velocity on every floor of every earthquake trial, at least 3 times smaller than
+  the causal differentiator chain's (what a real-time controller sees) and smaller than
+  the zero-phase chain's;
+* the peak relative displacement is within 1 % of the true peak on every floor of
+  every earthquake trial;
+* the identified natural frequencies are within 0.5 %, damping ratios within 25 %,
+  frame story stiffnesses and the tendons' k_h within 1 %, the actuator delay within
+  2 ms of truth;
+* the ``validation`` block of ``summary.json`` exists and its numbers agree with the
+  ones computed here independently (NumPy on the parquet columns).
+
+Errors are computed from the start event on (``t_s >= 0``), as the validation does:
+the pre-start data are quiet and would only dilute the RMS values. The targets are
+written here, not read from the pipeline, so that loosening them there fails here.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.validate import TARGETS, TruthRig, load_truth
+
+pytestmark = pytest.mark.slow
+
+#: The issue's targets ("Reconstruction and identification").
+KALMAN_VEL_RMS_PCT = 2.0
+CAUSAL_OVER_KALMAN_MIN = 3.0
+PEAK_DISP_PCT = 1.0
+FREQ_PCT = 0.5
+DAMPING_PCT = 25.0
+STIFFNESS_PCT = 1.0
+KH_PCT = 1.0
+DELAY_MS = 2.0
+
+#: Agreement of the validation block with the independent numbers here.
+AGREE_RTOL = 1e-6
+
+#: Two instants within this are the same DAQ sample.
+TIME_TOL_S = 1e-9
+
+VELOCITY_COLUMNS = {
+    "kalman_smoothed": "floor{i}_rel_vel_m_s",  # the best estimate (OUTPUTS.md column)
+    "chain_causal": "floor{i}_rel_vel_chain_causal_m_s",
+    "chain_zero_phase": "floor{i}_rel_vel_chain_zero_phase_m_s",
+}
+
+
+# ----------------------------------------------------------------------- the cases
+
+
+@dataclass(frozen=True)
+class FloorErrors:
+    """Independent errors of one floor of one trial (SI; RMS over t >= 0)."""
+
+    true_vel_rms_m_s: float
+    vel_rms_err_m_s: dict[str, float]  # by method (VELOCITY_COLUMNS keys)
+    true_peak_disp_m: float
+    est_peak_disp_m: float
+
+    @property
+    def peak_disp_err_pct(self) -> float:
+        return 100.0 * (self.est_peak_disp_m - self.true_peak_disp_m) / self.true_peak_disp_m
+
+    def vel_rms_err_pct(self, method: str) -> float:
+        return 100.0 * self.vel_rms_err_m_s[method] / self.true_vel_rms_m_s
+
+
+@dataclass(frozen=True)
+class DayCase:
+    """One processed day, its truth and the errors computed here."""
+
+    name: str
+    raw_dir: Path
+    out_dir: Path
+    summary: dict[str, Any]
+    truth_rig: TruthRig
+    earthquakes: dict[str, dict[str, FloorErrors]]  # stem -> floor<i> -> errors
+
+    @property
+    def validation(self) -> dict[str, Any]:
+        v: dict[str, Any] = self.summary["validation"]
+        return v
+
+
+def _truth_rows(t_est: np.ndarray, t_true: np.ndarray, what: str) -> np.ndarray:
+    """Index of the truth row at each estimate instant (the same DAQ instants)."""
+    j = np.clip(np.searchsorted(t_true, t_est), 1, t_true.size - 1)
+    j = np.where(np.abs(t_true[j - 1] - t_est) <= np.abs(t_true[j] - t_est), j - 1, j)
+    dt = float(np.max(np.abs(t_true[j] - t_est)))
+    assert dt <= TIME_TOL_S, f"{what}: kinematics and truth instants differ by up to {dt:.3g} s"
+    return j
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def _trial_errors(raw_dir: Path, out_dir: Path, stem: str) -> dict[str, FloorErrors]:
+    kin = pd.read_parquet(out_dir / "trials" / stem / "kinematics.parquet")
+    truth = pd.read_parquet(raw_dir / "truth" / f"{stem}.parquet")
+    t = kin["t_s"].to_numpy(float)
+    keep = t >= -TIME_TOL_S
+    rows = _truth_rows(t[keep], truth["t_s"].to_numpy(float), stem)
+    n_floors = sum(1 for c in kin.columns if c.endswith("_rel_disp_m"))
+    assert n_floors == 3, f"{stem}: expected 3 floors in kinematics.parquet, got {n_floors}"
+    out: dict[str, FloorErrors] = {}
+    for i in range(1, n_floors + 1):
+        v_true = truth[f"floor{i}_rel_vel_m_s"].to_numpy(float)[rows]
+        d_true = truth[f"floor{i}_rel_disp_m"].to_numpy(float)[rows]
+        d_est = kin[f"floor{i}_rel_disp_m"].to_numpy(float)[keep]
+        errs = {}
+        for method, col in VELOCITY_COLUMNS.items():
+            v_est = kin[col.format(i=i)].to_numpy(float)[keep]
+            assert np.all(np.isfinite(v_est)), f"{stem} floor{i}: {method} velocity has NaN"
+            errs[method] = _rms(v_est - v_true)
+        assert np.all(np.isfinite(d_est)), f"{stem} floor{i}: displacement has NaN"
+        out[f"floor{i}"] = FloorErrors(
+            true_vel_rms_m_s=_rms(v_true),
+            vel_rms_err_m_s=errs,
+            true_peak_disp_m=float(np.max(np.abs(d_true))),
+            est_peak_disp_m=float(np.max(np.abs(d_est))),
+        )
+    return out
+
+
+def _make_case(name: str, raw_dir: Path, result: Any) -> DayCase:
+    out_dir = Path(result.out_dir)
+    summary = json.loads((out_dir / "summary.json").read_text(encoding="utf-8"))
+    truth = load_truth(raw_dir)
+    assert truth is not None, f"{raw_dir}: no truth/ folder"
+    quakes = [t for t in summary["trials"] if t["kind"] == "earthquake"]
+    assert len(quakes) >= 2, f"{name}: only {len(quakes)} earthquake trials"
+    bad = [f"{t['file']}: {t.get('error', '')}" for t in quakes if t["status"] != "processed"]
+    assert not bad, f"{name}: earthquake trials not processed: {bad}"
+    return DayCase(
+        name=name,
+        raw_dir=raw_dir,
+        out_dir=out_dir,
+        summary=summary,
+        truth_rig=truth.rig,
+        earthquakes={t["stem"]: _trial_errors(raw_dir, out_dir, t["stem"]) for t in quakes},
+    )
+
+
+@pytest.fixture(scope="module", params=["committed", "second"])
+def day(request: pytest.FixtureRequest) -> DayCase:
+    """Each processed day with its independently computed errors (once per module)."""
+    if request.param == "committed":
+        raw_dir = request.getfixturevalue("committed_day")
+        result = request.getfixturevalue("processed_day")
+    else:
+        raw_dir = request.getfixturevalue("second_day")
+        result = request.getfixturevalue("processed_second_day")
+    return _make_case(request.param, Path(raw_dir), result)
+
+
+def _floors(case: DayCase) -> list[tuple[str, str, FloorErrors]]:
+    return [(s, fl, e) for s, floors in case.earthquakes.items() for fl, e in floors.items()]
+
+
+# ------------------------------------------------------------------- reconstruction
+
+
+def test_kalman_velocity_rms_error_at_most_2_pct_of_true_rms(day: DayCase) -> None:
+    worst = {f"{s} {fl}": e.vel_rms_err_pct("kalman_smoothed") for s, fl, e in _floors(day)}
+    bad = {k: round(v, 3) for k, v in worst.items() if not v <= KALMAN_VEL_RMS_PCT}
+    assert not bad, f"{day.name}: Kalman RMS velocity error above {KALMAN_VEL_RMS_PCT} %: {bad}"
+
+
+def test_kalman_velocity_beats_both_differentiator_chains(day: DayCase) -> None:
+    for stem, fl, e in _floors(day):
+        k = e.vel_rms_err_m_s["kalman_smoothed"]
+        causal = e.vel_rms_err_m_s["chain_causal"]
+        zero = e.vel_rms_err_m_s["chain_zero_phase"]
+        assert causal >= CAUSAL_OVER_KALMAN_MIN * k, (
+            f"{day.name} {stem} {fl}: causal chain RMS error {causal:.3g} m/s is only "
+            f"{causal / k:.2f} x the Kalman one {k:.3g} m/s"
+        )
+        assert zero > k, (
+            f"{day.name} {stem} {fl}: zero-phase chain RMS error {zero:.3g} m/s is not "
+            f"above the Kalman one {k:.3g} m/s"
+        )
+
+
+def test_peak_relative_displacement_within_1_pct(day: DayCase) -> None:
+    errs = {f"{s} {fl}": e.peak_disp_err_pct for s, fl, e in _floors(day)}
+    bad = {k: round(v, 3) for k, v in errs.items() if not abs(v) <= PEAK_DISP_PCT}
+    assert not bad, f"{day.name}: peak relative displacement off by more than 1 %: {bad}"
+
+
+# ------------------------------------------------------------------- identification
+
+
+def _pct(identified: Any, true: Any) -> np.ndarray:
+    a, b = np.asarray(identified, dtype=float), np.asarray(true, dtype=float)
+    return np.asarray(100.0 * (a - b) / b)
+
+
+def _identification_errors(case: DayCase) -> dict[str, np.ndarray]:
+    m, tr = case.summary["model"], case.truth_rig
+    assert m, f"{case.name}: summary.json has no model block"
+    assert tr.damping_ratios is not None and tr.actuator_delay_s is not None
+    return {
+        "frequencies_hz": _pct(m["frequencies_hz"], tr.frequencies_hz),
+        "damping_ratios": _pct(m["damping_ratios"], tr.damping_ratios),
+        "story_stiffness_N_per_m": _pct(
+            m["story_stiffness_N_per_m"], tr.frame_story_stiffness_N_per_m
+        ),
+        "tendon_horizontal_stiffness_N_per_m": _pct(
+            m["tendon_horizontal_stiffness_N_per_m"], tr.tendon_horizontal_stiffness_N_per_m
+        ),
+        "actuator_delay_ms": np.asarray(
+            1e3 * (float(m["actuator"]["delay_s"]) - tr.actuator_delay_s)
+        ),
+    }
+
+
+@pytest.mark.parametrize(
+    ("key", "limit"),
+    [
+        ("frequencies_hz", FREQ_PCT),
+        ("damping_ratios", DAMPING_PCT),
+        ("story_stiffness_N_per_m", STIFFNESS_PCT),
+        ("tendon_horizontal_stiffness_N_per_m", KH_PCT),
+        ("actuator_delay_ms", DELAY_MS),
+    ],
+)
+def test_identified_model_within_target(day: DayCase, key: str, limit: float) -> None:
+    err = _identification_errors(day)[key]
+    assert err.size >= 1 and np.all(np.isfinite(err)), f"{day.name}: {key} error {err}"
+    assert np.all(np.abs(err) <= limit), (
+        f"{day.name}: identified {key} off by {np.round(err, 4).tolist()} "
+        f"({'ms' if key.endswith('_ms') else '%'}), target {limit}"
+    )
+
+
+# ----------------------------------------------------------------- validation block
+
+
+def test_pipeline_targets_are_the_issue_targets() -> None:
+    assert dict(TARGETS) == {
+        "frequencies_pct": FREQ_PCT,
+        "damping_ratios_pct": DAMPING_PCT,
+        "story_stiffness_pct": STIFFNESS_PCT,
+        "tendon_horizontal_stiffness_pct": KH_PCT,
+        "actuator_delay_ms": DELAY_MS,
+    }
+
+
+def test_validation_block_covers_every_earthquake_trial(day: DayCase) -> None:
+    v = day.validation
+    assert v and "error" not in v, f"{day.name}: validation block missing or failed: {v}"
+    assert set(day.earthquakes) <= set(v["reconstruction"]), (
+        f"{day.name}: earthquake trials without reconstruction validation: "
+        f"{sorted(set(day.earthquakes) - set(v['reconstruction']))}"
+    )
+    assert "identification" in v, f"{day.name}: no identification validation ({v['notes']})"
+    for stem in day.earthquakes:
+        rec = v["reconstruction"][stem]
+        assert rec["time_match"] == "exact", f"{day.name} {stem}: {rec.get('note')}"
+
+
+def test_validation_reconstruction_numbers_agree(day: DayCase) -> None:
+    rec = day.validation["reconstruction"]
+    for stem, fl, e in _floors(day):
+        got = rec[stem]["floors"][fl]
+        vel = got["rel_vel"]
+        np.testing.assert_allclose(
+            vel["best"]["rms_err"], e.vel_rms_err_m_s["kalman_smoothed"], rtol=AGREE_RTOL
+        )
+        for method, err in e.vel_rms_err_m_s.items():
+            np.testing.assert_allclose(
+                vel[method]["rms_err"], err, rtol=AGREE_RTOL, err_msg=f"{stem} {fl} {method}"
+            )
+        np.testing.assert_allclose(
+            vel["best"]["true_rms"], e.true_vel_rms_m_s, rtol=AGREE_RTOL, err_msg=f"{stem} {fl}"
+        )
+        disp = got["rel_disp"]
+        np.testing.assert_allclose(disp["true_peak"], e.true_peak_disp_m, rtol=AGREE_RTOL)
+        np.testing.assert_allclose(disp["est_peak"], e.est_peak_disp_m, rtol=AGREE_RTOL)
+        np.testing.assert_allclose(
+            disp["peak_value_err_pct"], e.peak_disp_err_pct, rtol=AGREE_RTOL, atol=1e-9
+        )
+    for stem, floors in day.earthquakes.items():
+        worst = max(f.vel_rms_err_pct("kalman_smoothed") for f in floors.values())
+        np.testing.assert_allclose(rec[stem]["vel_rms_err_pct"], worst, rtol=AGREE_RTOL)
+
+
+def test_validation_identification_numbers_agree(day: DayCase) -> None:
+    ident = day.validation["identification"]
+    mine = _identification_errors(day)
+    for key in (
+        "frequencies_hz",
+        "damping_ratios",
+        "story_stiffness_N_per_m",
+        "tendon_horizontal_stiffness_N_per_m",
+    ):
+        np.testing.assert_allclose(
+            ident[key]["error_pct"], mine[key], rtol=AGREE_RTOL, atol=1e-9, err_msg=key
+        )
+        assert ident[key]["within_target"] is True, f"{day.name}: {key} {ident[key]}"
+    np.testing.assert_allclose(
+        ident["actuator_delay_s"]["error_ms"], mine["actuator_delay_ms"], rtol=0, atol=1e-9
+    )
+    assert ident["actuator_delay_s"]["within_target"] is True

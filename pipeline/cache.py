@@ -26,11 +26,29 @@ log = logging.getLogger(__name__)
 __all__ = ["StageCache", "code_version", "make_key"]
 
 
+#: Libraries whose version can change a stage's numbers; part of :func:`code_version`.
+_DEPENDENCIES = ("numpy", "scipy", "pandas", "pyarrow", "numba", "matplotlib", "rerun-sdk", "mcap")
+
+
+def _dependency_versions() -> list[str]:
+    from importlib import metadata
+
+    out = []
+    for name in _DEPENDENCIES:
+        try:
+            out.append(f"{name}=={metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            out.append(f"{name}==absent")
+    return out
+
+
 @lru_cache(maxsize=1)
 def code_version() -> str:
-    """Hash of the installed package's Python sources and templates."""
+    """Hash of the package's Python sources and templates and of the versions of the
+    libraries the stages compute with (an upgrade of scipy invalidates the cache)."""
     root = Path(pipeline.__file__).parent
     h = hashlib.sha256(pipeline.__version__.encode())
+    h.update("\n".join(_dependency_versions()).encode())
     for p in sorted(root.rglob("*")):
         if p.suffix in (".py", ".jinja", ".css") and "__pycache__" not in p.parts:
             h.update(str(p.relative_to(root)).encode())

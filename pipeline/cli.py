@@ -1,11 +1,15 @@
 """The ``shaketable`` command line.
 
-Exit codes (documented in README.md):
+Exit codes (documented in README.md and in ``shaketable --help``):
 
-* 0 - success; every trial processed
-* 1 - finished, but one or more trials failed (they are listed in the report)
-* 2 - bad usage or bad input (a missing folder, an invalid config); nothing written
-* 3 - an internal error (a bug): the traceback is logged
+* 0 - success; every trial processed (``sweep``: every grid point)
+* 1 - finished, but one or more trials (grid points) failed: they are listed in the
+  report, in ``summary.json`` (with the reason) and on stdout
+* 2 - bad usage or bad input (a missing folder, no ``.mcap`` files, an invalid
+  config, ``--jobs 0``, an unreachable ``--scheduler``); nothing written
+* 3 - an internal error (a bug), or a day of several that could not be processed
+  at all: the traceback is logged
+* 130 - interrupted (Ctrl-C)
 """
 
 from __future__ import annotations
@@ -22,6 +26,14 @@ EXIT_OK = 0
 EXIT_TRIALS_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERNAL = 3
+EXIT_INTERRUPTED = 130
+
+EXIT_CODES_HELP = """exit codes:
+  0    success: every trial processed
+  1    finished, but some trials failed (listed in summary.json and the report)
+  2    bad usage or input: missing folder, no .mcap files, invalid config
+  3    internal error (a bug; the traceback is logged)
+  130  interrupted"""
 
 # subcommand -> "module:function"; each function takes the parsed argparse.Namespace
 # and returns an exit code. Imported lazily so that ``shaketable --help`` is fast.
@@ -44,6 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Shaking-table active-tendon control pipeline: ingest, reconstruct, "
         "identify, re-simulate and report a lab day; reproduce the paper's SDOF study; "
         "run the virtual lab.",
+        epilog=EXIT_CODES_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv: debug)")
     p.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
@@ -65,12 +79,37 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("inspect", help="print a raw day as a table (trials, laws, flags)")
     sp.add_argument("day", help="raw day folder, e.g. raw/2026-12-12")
 
-    sp = sub.add_parser("run", help="process one or more days into reports")
+    sp = sub.add_parser(
+        "run",
+        help="process one or more days into reports",
+        description="Process raw lab days: ingest, reconstruct, identify, re-simulate, "
+        "compare, report. Every stage is cached by content hash in <out>/.cache; an "
+        "unchanged day returns at once.",
+        epilog=EXIT_CODES_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sp.add_argument("days", nargs="+", help="raw day folders, e.g. raw/2026-12-12 (or raw/*)")
-    sp.add_argument("--out", default=None, help="output folder (default reports/<day>)")
-    sp.add_argument("--config", default=None, help="TOML config (default configs/pipeline.toml)")
-    sp.add_argument("--jobs", "-j", type=int, default=1, help="local worker processes")
-    sp.add_argument("--scheduler", default=None, help="Dask distributed scheduler address")
+    sp.add_argument(
+        "--out",
+        default=None,
+        help="output folder of one day (default reports/<day>); with several days, the "
+        "folder that gets one <day> folder each",
+    )
+    sp.add_argument(
+        "--config",
+        default=None,
+        help="TOML config (default: the built-in defaults, spelled out in configs/pipeline.toml)",
+    )
+    sp.add_argument(
+        "--jobs",
+        "-j",
+        type=int,
+        default=1,
+        help="local worker processes (one day: its trials in parallel; several: whole days)",
+    )
+    sp.add_argument(
+        "--scheduler", default=None, help="Dask distributed scheduler address (tcp://host:8786)"
+    )
     sp.add_argument("--no-cache", action="store_true", help="ignore and rebuild the stage cache")
     sp.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -78,8 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("day", help="raw day folder")
     sp.add_argument("--out", default=None, help="output folder (default reports/<day>/sweep)")
     sp.add_argument("--config", default=None, help="TOML config with a [sweep] table")
-    sp.add_argument("--jobs", "-j", type=int, default=1)
-    sp.add_argument("--scheduler", default=None)
+    sp.add_argument("--jobs", "-j", type=int, default=1, help="local worker processes")
+    sp.add_argument("--scheduler", default=None, help="Dask distributed scheduler address")
     sp.add_argument("--no-progress", action="store_true")
     return p
 
@@ -103,7 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         log.error("%s: %s", type(exc).__name__, exc)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED
     except Exception:
         log.exception("internal error")
         return EXIT_INTERNAL

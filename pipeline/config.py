@@ -9,7 +9,9 @@ them, one TOML table per stage::
 
 Unknown keys and values of the wrong type are errors that name the key
 (``ConfigError: configs/x.toml: [reconstruct] chain_lowpass_hz: expected a number,
-got 'abc'``). Missing keys take the defaults.
+got 'abc'``; ``... [reconstruct]: unknown key 'chain_lowpas_hz' (did you mean
+'chain_lowpass_hz'?)``). Missing keys take the defaults. A value a stage config
+rejects in its own checks (``__post_init__``) is an error naming the table.
 """
 
 from __future__ import annotations
@@ -119,6 +121,13 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
     raise ConfigError(f"{where}: unsupported config type {tp!r}")
 
 
+def _did_you_mean(name: str, valid: typing.Iterable[str]) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(name, list(valid), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
     """Build dataclass ``cls`` from a TOML table, validating keys and types."""
     hints = typing.get_type_hints(cls)
@@ -126,10 +135,13 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
     unknown = sorted(set(data) - set(fields))
     if unknown:
         valid = ", ".join(sorted(fields)) or "(none)"
-        raise ConfigError(f"{where or 'config'}: unknown key {unknown[0]!r} (valid keys: {valid})")
+        raise ConfigError(
+            f"{where or 'config'}: unknown key {unknown[0]!r}{_did_you_mean(unknown[0], fields)}"
+            f" (valid keys: {valid})"
+        )
     kwargs = {}
     for name, value in data.items():
-        key = f"{where}.{name}" if where else name
+        key = f"{where} {name}" if where.endswith("]") else f"{where}.{name}" if where else name
         kwargs[name] = _convert(value, hints[name], key)
     try:
         return cls(**kwargs)
@@ -217,13 +229,16 @@ def load_config(path: str | Path | None) -> PipelineConfig:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"config file not found: {p}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {p} cannot be read: {exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
     classes = _stage_configs()
     unknown = sorted(set(data) - set(classes))
     if unknown:
         raise ConfigError(
-            f"{p}: unknown table [{unknown[0]}] (valid tables: {', '.join(sorted(classes))})"
+            f"{p}: unknown table [{unknown[0]}]{_did_you_mean(unknown[0], classes)}"
+            f" (valid tables: {', '.join(sorted(classes))})"
         )
     stages: dict[str, Any] = {}
     for name, cls in classes.items():

@@ -1,16 +1,25 @@
 """Where stage work runs: in this process, in local worker processes, or on Dask.
 
-Every executor has one method, :meth:`Executor.map`, which runs a picklable
-top-level function over items and returns one :class:`Outcome` per item, in order:
-an exception in one item never stops the others.
+Every executor has two methods. :meth:`Executor.map` runs a picklable top-level
+function over items and returns one :class:`Outcome` per item, in order: an exception
+in one item (or a worker that dies under it) never stops the others.
+:meth:`Executor.start` submits the same work and returns a :class:`Pending` whose
+:meth:`Pending.results` waits for it, so the caller can do other work meanwhile (the
+serial executor runs the items when ``results`` is called).
+
+Local processes are forked (POSIX): workers inherit the imported modules and the
+logging set-up, and are started when the executor is made, before the main process
+starts threads of its own. On Dask the workers must see the raw and output folders at
+the same paths as the client (a shared file system), as usual on a cluster.
 """
 
 from __future__ import annotations
 
 import logging
+import multiprocessing as mp
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Generic, Protocol, TypeVar
@@ -20,7 +29,17 @@ log = logging.getLogger(__name__)
 T = TypeVar("T")
 R = TypeVar("R")
 
-__all__ = ["Executor", "Outcome", "make_executor"]
+__all__ = [
+    "DaskExecutor",
+    "Executor",
+    "Outcome",
+    "Pending",
+    "ProcessExecutor",
+    "SerialExecutor",
+    "make_executor",
+]
+
+Progress = Callable[[int], None] | None
 
 
 @dataclass(frozen=True)
@@ -43,27 +62,83 @@ def _call(fn: Callable[[Any], R], item: Any) -> Outcome[R]:
         return Outcome(error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
 
 
+def _lost(exc: BaseException) -> Outcome[Any]:
+    """The outcome of an item whose worker failed under it (killed, out of memory)."""
+    return Outcome(error=f"worker failed: {type(exc).__name__}: {exc}")
+
+
+class Pending(Protocol):
+    def results(self, progress: Progress = None) -> list[Outcome[Any]]: ...
+
+
 class Executor(Protocol):
     name: str
 
     def map(
-        self,
-        fn: Callable[[Any], R],
-        items: Sequence[Any],
-        progress: Callable[[int], None] | None = None,
+        self, fn: Callable[[Any], R], items: Sequence[Any], progress: Progress = None
     ) -> list[Outcome[R]]: ...
 
+    def start(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Pending: ...
 
-class SerialExecutor:
-    name = "serial"
 
-    def map(self, fn, items, progress=None):
+@dataclass
+class _Deferred:
+    fn: Callable[[Any], Any]
+    items: Sequence[Any]
+
+    def results(self, progress: Progress = None) -> list[Outcome[Any]]:
         out = []
-        for item in items:
-            out.append(_call(fn, item))
+        for item in self.items:
+            out.append(_call(self.fn, item))
             if progress:
                 progress(1)
         return out
+
+
+class SerialExecutor:
+    """Everything in this process, in order."""
+
+    name = "serial"
+
+    def start(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Pending:
+        return _Deferred(fn, list(items))
+
+    def map(
+        self, fn: Callable[[Any], R], items: Sequence[Any], progress: Progress = None
+    ) -> list[Outcome[R]]:
+        return self.start(fn, items).results(progress)
+
+
+def _gather(futures: list[Any], progress: Progress, result: Callable[[Any], Any]) -> list[Any]:
+    """Results of ``futures`` in order; progress as each completes."""
+    out: list[Any] = [None] * len(futures)
+    index = {id(f): i for i, f in enumerate(futures)}
+    remaining = set(futures)
+    while remaining:
+        done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
+        for f in done:
+            out[index[id(f)]] = result(f)
+            if progress:
+                progress(1)
+    return out
+
+
+@dataclass
+class _PoolPending:
+    futures: list[Future[Any]]
+
+    def results(self, progress: Progress = None) -> list[Outcome[Any]]:
+        def one(f: Future[Any]) -> Outcome[Any]:
+            try:
+                return f.result()
+            except Exception as exc:  # BrokenProcessPool: a worker died
+                return _lost(exc)
+
+        return _gather(self.futures, progress, one)
+
+
+def _noop(_: Any) -> None:
+    return None
 
 
 class ProcessExecutor:
@@ -71,15 +146,46 @@ class ProcessExecutor:
 
     def __init__(self, pool: ProcessPoolExecutor, jobs: int) -> None:
         self.pool = pool
+        self.jobs = jobs
         self.name = f"processes:{jobs}"
 
-    def map(self, fn, items, progress=None):
-        futures = [self.pool.submit(_call, fn, item) for item in items]
-        out = []
-        for f in futures:
-            out.append(f.result())
-            if progress:
-                progress(1)
+    def start(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Pending:
+        futures = []
+        for item in items:
+            try:
+                futures.append(self.pool.submit(_call, fn, item))
+            except Exception as exc:  # the pool broke earlier
+                f: Future[Any] = Future()
+                f.set_result(_lost(exc))
+                futures.append(f)
+        return _PoolPending(futures)
+
+    def map(
+        self, fn: Callable[[Any], R], items: Sequence[Any], progress: Progress = None
+    ) -> list[Outcome[R]]:
+        return self.start(fn, items).results(progress)
+
+
+@dataclass
+class _DaskPending:
+    futures: list[Any]
+
+    def results(self, progress: Progress = None) -> list[Outcome[Any]]:
+        from distributed import wait as dask_wait
+
+        out: list[Outcome[Any]] = [_lost(RuntimeError("not run"))] * len(self.futures)
+        index = {f.key: i for i, f in enumerate(self.futures)}
+        remaining = list(self.futures)
+        while remaining:
+            done, not_done = dask_wait(remaining, return_when="FIRST_COMPLETED")
+            for f in done:
+                try:
+                    out[index[f.key]] = f.result()
+                except Exception as exc:  # KilledWorker, a lost connection
+                    out[index[f.key]] = _lost(exc)
+                if progress:
+                    progress(1)
+            remaining = list(not_done)
         return out
 
 
@@ -90,36 +196,51 @@ class DaskExecutor:
         self.client = client
         self.name = f"dask:{client.scheduler.address}"
 
-    def map(self, fn, items, progress=None):
-        futures = [self.client.submit(_call, fn, item, pure=False) for item in items]
-        out = []
-        for f in futures:
-            out.append(f.result())
-            if progress:
-                progress(1)
-        return out
+    def start(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Pending:
+        if not items:
+            return _DaskPending([])
+        # items (trials with their signals: megabytes) go to the workers directly,
+        # not inside the task graph
+        data = self.client.scatter(list(items), hash=False)
+        return _DaskPending([self.client.submit(_call, fn, d, pure=False) for d in data])
+
+    def map(
+        self, fn: Callable[[Any], R], items: Sequence[Any], progress: Progress = None
+    ) -> list[Outcome[R]]:
+        return self.start(fn, items).results(progress)
 
 
 @contextmanager
 def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Executor]:
-    """An executor for ``--jobs`` / ``--scheduler``; closed on exit."""
+    """An executor for ``--jobs`` / ``--scheduler``; closed on exit.
+
+    Raises
+    ------
+    ValueError
+        ``jobs`` < 1, or the scheduler cannot be reached (the message names it).
+    """
     if scheduler:
         from distributed import Client
 
-        client = Client(scheduler, timeout="10s")
+        try:
+            client = Client(scheduler, timeout="10s")
+        except OSError as exc:
+            raise ValueError(f"--scheduler {scheduler}: cannot connect: {exc}") from exc
         try:
             yield DaskExecutor(client)
         finally:
             client.close()
         return
-    if jobs < 1:
-        raise ValueError(f"--jobs must be >= 1, got {jobs}")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"--jobs must be an integer >= 1, got {jobs!r}")
     if jobs == 1:
         yield SerialExecutor()
         return
-    import multiprocessing as mp
-
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork")) as pool:
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        # start every worker now, while this process has no threads of its own yet
+        for f in [pool.submit(_noop, None) for _ in range(jobs)]:
+            f.result()
         yield ProcessExecutor(pool, jobs)
 
 

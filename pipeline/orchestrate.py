@@ -2,31 +2,47 @@
 
 ``process_day`` runs, for one raw day folder::
 
-    per trial (parallel)   ingest -> reconstruct             cache key: file hash + config + code
-    day                    identify (identification runs)    key: their keys + config + code
-    per trial (parallel)   resimulate -> parquet, .rrd      key: trial key + model key + config
-    day                    compare -> report (HTML, CSV, LaTeX, summary.json, day .rrd)
-    day                    validation against truth/ (virtual-lab days only; the only
-                           step that reads truth)
+    per trial (parallel)   ingest -> reconstruct         key: file name + content hash
+                                                              + [ingest], [reconstruct] + code
+    day                    identify (identification runs) key: their front keys + [identify]
+                                                              + code
+    per trial (parallel)   resimulate -> parquet          key: front key + model key
+                                                              + [resimulate] + code
+    per trial (parallel)   Rerun recording                skipped when unchanged
+    day                    compare -> report (HTML, CSV, LaTeX, errors.csv, summary.json,
+                           day.rrd); validation against truth/ (virtual-lab days only;
+                           the only step that reads truth)
 
-An unchanged day is recognised by its day key (inputs, config and code) in
-``<out>/manifest.json`` and is not processed again. A trial that fails at any stage is
-reported as failed with its reason; the others go on. Output paths come from the raw
-files' names, never from metadata text; every file is written atomically.
+"code" is :func:`pipeline.cache.code_version` (the package's sources and the versions
+of the numerical libraries). Stage outputs live in ``<out>/.cache``; a changed trial
+re-runs its own front and back stages (and, for an identification run, identification
+and every back stage), never the others'.
+
+``<out>/manifest.json`` records the day's keys (the raw files' and truth files'
+hashes, the config, the code version) and every output file written with its size and
+modification time. A run whose keys match and whose outputs are all as recorded
+returns at once. The manifest is removed before a run writes anything and written
+last, so a run killed at any point (SIGKILL included) leaves no manifest, and the next
+run redoes the day from the stage cache; cache entries and outputs are written
+atomically. Files a previous run wrote that this run does not (a trial removed from
+the day) are deleted.
+
+A trial that fails at any stage is reported as failed with its reason; the others go
+on. Output paths come from the raw files' names, never from metadata text.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import shutil
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 import pipeline
 from pipeline.cache import StageCache, code_version, make_key
@@ -43,11 +59,25 @@ from pipeline.data import (
 from pipeline.executors import Executor, make_executor
 from pipeline.io import atomic_write_json, atomic_write_parquet, safe_join, sha256_file
 
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+
 log = logging.getLogger(__name__)
 
-__all__ = ["DayResult", "cli_run", "cli_sweep", "process_day", "process_days"]
+__all__ = [
+    "DayResult",
+    "cli_run",
+    "cli_sweep",
+    "day_model_and_records",
+    "process_day",
+    "process_days",
+]
 
 MANIFEST = "manifest.json"
+MANIFEST_FORMAT = 2
+CACHE_DIR = ".cache"
+
+ConfigSpec = PipelineConfig | str | Path | None
 
 
 # ----------------------------------------------------------------------------- result
@@ -56,15 +86,34 @@ MANIFEST = "manifest.json"
 @dataclass
 class DayResult:
     """What :func:`process_day` returns: the day's numbers as pandas DataFrames, and
-    where its files are. The same files the CLI writes."""
+    where its files are (the same files the CLI writes).
+
+    The tables are read from the output folder on first use (``table1.csv``,
+    ``errors.csv``), so an unchanged day returns without loading pandas.
+    ``computed`` names, per stage (``front`` = ingest + reconstruct, ``identify``,
+    ``resimulate``), the trials this run computed rather than took from the cache.
+    """
 
     day: str
     out_dir: Path
     summary: dict[str, Any]
-    table1: pd.DataFrame
-    errors: pd.DataFrame
     from_cache: bool = False
     timings_s: dict[str, float] = field(default_factory=dict)
+    computed: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    _frames: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def _csv(self, name: str) -> pd.DataFrame:
+        if name not in self._frames:
+            import pandas as pd
+
+            p = self.out_dir / name
+            self._frames[name] = pd.read_csv(p) if p.exists() else pd.DataFrame()
+        return self._frames[name]
+
+    @property
+    def table1(self) -> pd.DataFrame:
+        """Table 1 (``table1.csv``): peaks per trial, floor and source, reductions."""
+        return self._csv("table1.csv")
 
     @property
     def peaks(self) -> pd.DataFrame:
@@ -72,8 +121,16 @@ class DayResult:
         return self.table1
 
     @property
+    def errors(self) -> pd.DataFrame:
+        """Experiment-versus-simulation errors per trial and floor (``errors.csv``)."""
+        return self._csv("errors.csv")
+
+    @property
     def model(self) -> pd.DataFrame:
-        """The identified model: one row per floor/mode."""
+        """The identified model: one row per floor (masses, story stiffnesses of the
+        frame) and mode (frequencies and damping as tested); empty without a model."""
+        import pandas as pd
+
         m = self.summary.get("model") or {}
         if not m:
             return pd.DataFrame()
@@ -91,6 +148,8 @@ class DayResult:
     @property
     def trials(self) -> pd.DataFrame:
         """One row per raw file: trial id, kind, law, status, flags, error."""
+        import pandas as pd
+
         return pd.DataFrame(self.summary.get("trials", []))
 
     @property
@@ -99,15 +158,15 @@ class DayResult:
 
     @property
     def failed(self) -> list[dict[str, Any]]:
+        """The ``summary.json`` entries of the trials that did not get through."""
         return [t for t in self.summary.get("trials", []) if t.get("status") != "processed"]
 
     @classmethod
     def load(cls, out_dir: Path, *, from_cache: bool = True) -> DayResult:
+        """The result of a processed day from its output folder."""
+        out_dir = Path(out_dir)
         summary = json.loads((out_dir / "summary.json").read_text(encoding="utf-8"))
-        table1 = pd.read_csv(out_dir / "table1.csv")
-        errs = out_dir / "errors.csv"
-        errors = pd.read_csv(errs) if errs.exists() else pd.DataFrame()
-        return cls(summary["day"], out_dir, summary, table1, errors, from_cache=from_cache)
+        return cls(summary["day"], out_dir, summary, from_cache=from_cache)
 
 
 # ------------------------------------------------------------------- per-trial workers
@@ -116,7 +175,6 @@ class DayResult:
 @dataclass(frozen=True)
 class _FrontJob:
     path: Path
-    file_sha256: str
     config: PipelineConfig
     cache_root: Path | None
     key: str
@@ -129,12 +187,14 @@ class _Front:
     reconstruct_error: str = ""
 
 
-def _front(job: _FrontJob) -> _Front:
-    """Ingest and reconstruct one file (cached)."""
+def _front(job: _FrontJob) -> tuple[_Front, bool]:
+    """Ingest and reconstruct one file (cached). Returns ``(front, computed)``."""
     cache = StageCache(job.cache_root)
     hit = cache.get("front", job.key)
-    if hit is not None:
-        return hit
+    if isinstance(hit, _Front):
+        if hit.trial.path != job.path:  # the same file, now in another folder
+            hit = dataclasses.replace(hit, trial=dataclasses.replace(hit.trial, path=job.path))
+        return hit, False
     from pipeline.ingest import read_trial
     from pipeline.reconstruct import reconstruct
 
@@ -142,11 +202,11 @@ def _front(job: _FrontJob) -> _Front:
     try:
         kin = reconstruct(trial, job.config.reconstruct)
         front = _Front(trial, kin)
-    except Exception as exc:
+    except Exception as exc:  # the trial fails, the day goes on
         log.warning("%s: reconstruction failed: %s", job.path.name, exc)
-        front = _Front(trial, None, f"{type(exc).__name__}: {exc}")
+        front = _Front(trial, None, f"reconstruction failed: {type(exc).__name__}: {exc}")
     cache.put("front", job.key, front)
-    return front
+    return front, True
 
 
 @dataclass(frozen=True)
@@ -158,22 +218,31 @@ class _BackJob:
     out_dir: Path
     cache_root: Path | None
     key: str
+    write_kinematics: bool = True
+    write_simulation: bool = True
 
 
-def _back(job: _BackJob) -> SimulationResult:
-    """Re-simulate one trial and write its parquet files (cached)."""
-    from pipeline.reconstruct import kinematics_frame
+def _back(job: _BackJob) -> tuple[SimulationResult, bool]:
+    """Re-simulate one trial (cached) and write its parquet files (unless unchanged).
+    Returns ``(simulation, computed)``."""
     from pipeline.resimulate import resimulate, simulation_frame
 
     cache = StageCache(job.cache_root)
-    sim = cache.get("resimulate", job.key)
-    if sim is None:
+    hit = cache.get("resimulate", job.key)
+    computed = not isinstance(hit, SimulationResult)
+    if isinstance(hit, SimulationResult):
+        sim = hit
+    else:
         sim = resimulate(job.trial, job.kinematics, job.model, job.config.resimulate)
         cache.put("resimulate", job.key, sim)
     tdir = safe_join(job.out_dir, "trials", job.trial.stem)
-    atomic_write_parquet(tdir / "kinematics.parquet", kinematics_frame(job.kinematics))
-    atomic_write_parquet(tdir / "simulation.parquet", simulation_frame(sim))
-    return sim
+    if job.write_kinematics:
+        from pipeline.reconstruct import kinematics_frame
+
+        atomic_write_parquet(tdir / "kinematics.parquet", kinematics_frame(job.kinematics))
+    if job.write_simulation:
+        atomic_write_parquet(tdir / "simulation.parquet", simulation_frame(sim))
+    return sim, computed
 
 
 @dataclass(frozen=True)
@@ -198,11 +267,26 @@ def _rrd(job: _RrdJob) -> Path:
     return job.path
 
 
-# ---------------------------------------------------------------------------- the day
+# --------------------------------------------------------------------------- helpers
 
 
 def _stem(path: Path) -> str:
     return path.name[: -len(".mcap")] if path.name.endswith(".mcap") else path.stem
+
+
+def _day_files(day_dir: Path) -> list[Path]:
+    if not day_dir.is_dir():
+        raise FileNotFoundError(f"raw day folder not found: {day_dir}")
+    files = sorted(p for p in day_dir.glob("*.mcap") if p.is_file())
+    if not files:
+        raise FileNotFoundError(f"no .mcap files in {day_dir}")
+    return files
+
+
+def _check_out_dir(day_dir: Path, out_dir: Path) -> None:
+    raw, out = day_dir.resolve(), out_dir.resolve()
+    if out == raw or out.is_relative_to(raw):
+        raise ValueError(f"output folder {out_dir} is inside the raw day folder {day_dir}")
 
 
 def _outcome(
@@ -239,32 +323,159 @@ def _duplicate_ids(trials: dict[str, Trial]) -> dict[str, tuple[str, bool]]:
     return out
 
 
+def _front_key(cfg: PipelineConfig, path: Path, sha256: str) -> str:
+    # the file name is part of the key: the stem names the trial's outputs
+    return make_key("front", code_version(), cfg.hash("ingest", "reconstruct"), path.name, sha256)
+
+
 def _identify(
     fronts: dict[str, _Front], config: PipelineConfig, cache: StageCache, front_keys: dict[str, str]
-):  # -> (model, frfs, key)
+) -> tuple[IdentifiedModel, dict[str, Any], str, bool]:
+    """The day's model (cached): ``(model, frfs by stem, key, computed)``."""
     from pipeline.identify import identify_day
 
-    trials = [f.trial for f in fronts.values() if f.kinematics is not None]
-    kins = {f.trial.stem: f.kinematics for f in fronts.values() if f.kinematics is not None}
+    usable = {s: f for s, f in sorted(fronts.items()) if f.kinematics is not None}
     id_stems = sorted(
-        t.stem for t in trials if t.meta.kind in ("identification", "actuator_identification")
+        s
+        for s, f in usable.items()
+        if f.trial.meta.kind in ("identification", "actuator_identification")
     )
     key = make_key(
         "identify", code_version(), config.hash("identify"), [front_keys[s] for s in id_stems]
     )
     hit = cache.get("identify", key)
-    if hit is not None:
-        return (*hit, key)
+    if isinstance(hit, tuple) and len(hit) == 2:
+        return hit[0], hit[1], key, False
+    trials = [f.trial for f in usable.values()]
+    kins = {s: f.kinematics for s, f in usable.items() if f.kinematics is not None}
     model, frfs = identify_day(trials, kins, config.identify)
     cache.put("identify", key, (model, frfs))
-    return model, frfs, key
+    return model, frfs, key, True
+
+
+def _config_fingerprint(config: ConfigSpec) -> str:
+    """What the config is, without loading it (the warm path must stay fast)."""
+    if config is None:
+        return "defaults"  # the defaults live in the code: code_version covers them
+    if isinstance(config, PipelineConfig):
+        return "typed:" + config.hash()
+    try:
+        return "toml:" + sha256_file(config)
+    except OSError:
+        return f"unreadable:{config}"  # load_config reports it
+
+
+def _input_hashes(day_dir: Path, files: Sequence[Path]) -> tuple[dict[str, str], dict[str, str]]:
+    hashes = {p.name: sha256_file(p) for p in files}
+    truth_dir = day_dir / "truth"
+    truth = (
+        {p.name: sha256_file(p) for p in sorted(truth_dir.iterdir()) if p.is_file()}
+        if truth_dir.is_dir()
+        else {}
+    )
+    return hashes, truth
+
+
+def _read_manifest(path: Path) -> dict[str, Any]:
+    try:
+        m = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return {}
+    except (OSError, ValueError) as exc:
+        log.warning("ignoring unreadable manifest %s: %s", path, exc)
+        return {}
+    if not isinstance(m, dict) or m.get("format") != MANIFEST_FORMAT:
+        return {}
+    if not isinstance(m.get("outputs"), dict):
+        return {}
+    return m
+
+
+def _stat_record(path: Path, key: str = "") -> dict[str, Any]:
+    st = path.stat()
+    return {"key": key, "size": st.st_size, "mtime_ns": st.st_mtime_ns}
+
+
+def _unchanged(out_dir: Path, rel: str, rec: Any, key: str | None = None) -> bool:
+    """Output ``rel`` is as a previous run recorded it (and was made from ``key``)."""
+    if not isinstance(rec, dict) or (key is not None and (not key or rec.get("key") != key)):
+        return False
+    try:
+        st = (out_dir / rel).stat()
+    except OSError:
+        return False
+    return bool(st.st_size == rec.get("size") and st.st_mtime_ns == rec.get("mtime_ns"))
+
+
+def _outputs_current(out_dir: Path, outputs: dict[str, Any]) -> bool:
+    return bool(outputs) and all(_unchanged(out_dir, rel, rec) for rel, rec in outputs.items())
+
+
+def _current(day_dir: Path, out_dir: Path, config: ConfigSpec) -> tuple[str, DayResult | None]:
+    """``(source key, result if the outputs are current)`` for a day."""
+    files = _day_files(day_dir)
+    hashes, truth = _input_hashes(day_dir, files)
+    source_key = make_key("day-source", code_version(), _config_fingerprint(config), hashes, truth)
+    m = _read_manifest(out_dir / MANIFEST)
+    if (
+        m.get("source_key") == source_key
+        and (out_dir / "summary.json").is_file()
+        and _outputs_current(out_dir, m["outputs"])
+    ):
+        return source_key, DayResult.load(out_dir)
+    return source_key, None
+
+
+def _remove_stale(out_dir: Path, previous: dict[str, Any], now: set[str]) -> None:
+    """Delete files a previous run wrote that this run did not."""
+    for rel in sorted(set(previous) - now):
+        try:
+            p = safe_join(out_dir, rel)
+        except ValueError:
+            continue
+        if p.is_file():
+            log.info("removing %s: no longer an output of the day", p)
+            p.unlink(missing_ok=True)
+            parent = p.parent
+            while parent != out_dir.resolve() and parent.is_dir() and not any(parent.iterdir()):
+                parent.rmdir()
+                parent = parent.parent
+
+
+class _NoBar:
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress(enabled: bool, total: int, desc: str) -> Any:
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    # disable=None: no bar when stderr is not a terminal (logs, CI)
+    return tqdm(total=total, desc=desc, unit="step", leave=False, disable=None)
+
+
+@contextmanager
+def _executor(executor: Executor | None, jobs: int, scheduler: str | None) -> Iterator[Executor]:
+    if executor is not None:
+        yield executor
+        return
+    with make_executor(jobs, scheduler) as ex:
+        yield ex
+
+
+# ---------------------------------------------------------------------------- the day
 
 
 def process_day(
     day: str | Path,
     out: str | Path | None = None,
     *,
-    config: PipelineConfig | str | Path | None = None,
+    config: ConfigSpec = None,
     jobs: int = 1,
     scheduler: str | None = None,
     use_cache: bool = True,
@@ -278,191 +489,236 @@ def process_day(
     day
         The raw day folder (``raw/2026-12-12``): ``*.mcap`` files, one per trial.
     out
-        Output folder; default ``reports/<day folder name>``.
+        Output folder; default ``reports/<day folder name>``. Must not be inside
+        ``day``.
     config
-        A :class:`PipelineConfig`, a TOML path, or None for the defaults.
+        A :class:`PipelineConfig`, a TOML path, or None for the defaults. Validated
+        before anything runs (:class:`pipeline.config.ConfigError` names the key).
     jobs, scheduler
-        Local worker processes, or a Dask scheduler address.
+        Local worker processes, or a Dask scheduler address (``tcp://host:8786``).
     use_cache
-        Reuse cached stage outputs and skip an unchanged day.
-    """
-    day_dir = Path(day)
-    if not day_dir.is_dir():
-        raise FileNotFoundError(f"raw day folder not found: {day_dir}")
-    files = sorted(p for p in day_dir.glob("*.mcap") if p.is_file())
-    if not files:
-        raise FileNotFoundError(f"no .mcap files in {day_dir}")
-    cfg = config if isinstance(config, PipelineConfig) else load_config(config)
-    out_dir = Path(out) if out is not None else Path("reports") / day_dir.name
-    t_start = time.perf_counter()
-    timings: dict[str, float] = {}
+        Reuse cached stage outputs and return an unchanged day at once; False
+        empties ``<out>/.cache`` and recomputes everything.
+    progress
+        Show a progress bar (on a terminal).
+    executor
+        An executor to use instead of making one (``jobs`` and ``scheduler`` are
+        then ignored).
 
-    hashes = {p.name: sha256_file(p) for p in files}
-    truth_dir = day_dir / "truth"
-    truth_hashes = (
-        {p.name: sha256_file(p) for p in sorted(truth_dir.iterdir()) if p.is_file()}
-        if truth_dir.is_dir()
-        else {}
-    )
+    Returns
+    -------
+    DayResult
+        Tables (``peaks``/``table1``, ``errors``, ``model``, ``trials``), the
+        summary, where the files are, timings and what was computed.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such folder, or no ``.mcap`` file in it.
+    pipeline.config.ConfigError
+        An invalid config.
+    ValueError
+        ``out`` inside ``day``; ``jobs`` < 1; an unreachable scheduler.
+    """
+    t_start = time.perf_counter()
+    day_dir = Path(day)
+    out_dir = Path(out) if out is not None else Path("reports") / day_dir.name
+    files = _day_files(day_dir)
+    _check_out_dir(day_dir, out_dir)
+    if use_cache:
+        source_key, current = _current(day_dir, out_dir, config)
+        if current is not None:
+            log.info("%s: unchanged since the last run; outputs are current", day_dir.name)
+            current.timings_s = {"total": time.perf_counter() - t_start}
+            return current
+    else:
+        source_key = ""
+    cfg = config if isinstance(config, PipelineConfig) else load_config(config)
+    with _executor(executor, jobs, scheduler) as ex:
+        res = _process(day_dir, files, out_dir, cfg, source_key, ex, use_cache, progress)
+    res.timings_s["total"] = time.perf_counter() - t_start
+    return res
+
+
+def _process(
+    day_dir: Path,
+    files: list[Path],
+    out_dir: Path,
+    cfg: PipelineConfig,
+    source_key: str,
+    ex: Executor,
+    use_cache: bool,
+    progress: bool,
+) -> DayResult:
+    timings: dict[str, float] = {}
+    hashes, truth_hashes = _input_hashes(day_dir, files)
     day_key = make_key("day", code_version(), cfg.as_dict(), hashes, truth_hashes)
     manifest_path = out_dir / MANIFEST
-    if use_cache and manifest_path.exists():
-        try:
-            manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
-            if manifest.get("day_key") == day_key and all(
-                (out_dir / rel).exists() for rel in manifest.get("outputs", [])
-            ):
-                log.info("%s: unchanged since the last run; outputs are current", day_dir.name)
-                res = DayResult.load(out_dir)
-                res.timings_s = {"total": time.perf_counter() - t_start}
-                return res
-        except (OSError, ValueError, KeyError) as exc:
-            log.warning("ignoring unreadable manifest %s: %s", manifest_path, exc)
+    previous = _read_manifest(manifest_path).get("outputs", {})
     out_dir.mkdir(parents=True, exist_ok=True)
-    cache = StageCache(out_dir / ".cache" if use_cache else None)
+    # From here on the outputs may be half old, half new: no manifest until the end.
+    manifest_path.unlink(missing_ok=True)
     if not use_cache:
-        shutil.rmtree(out_dir / ".cache", ignore_errors=True)
+        shutil.rmtree(out_dir / CACHE_DIR, ignore_errors=True)
+    recorded = previous if use_cache else {}
+    cache = StageCache(out_dir / CACHE_DIR if use_cache else None)
+    n = len(files)
+    bar = _progress(progress, total=3 * n + 2, desc=day_dir.name)
+    computed: dict[str, list[str]] = {"front": [], "identify": [], "resimulate": []}
+    by_stem = {_stem(p): p for p in files}
 
-    bar = _progress(progress, total=2 * len(files) + 3, desc=day_dir.name)
-    front_keys = {
-        _stem(p): make_key(
-            "front", code_version(), cfg.hash("ingest", "reconstruct"), hashes[p.name]
-        )
-        for p in files
-    }
-    jobs_front = [
-        _FrontJob(p, hashes[p.name], cfg, cache.root, front_keys[_stem(p)]) for p in files
-    ]
+    # ---- ingest + reconstruct, per trial; the longest files first (load balance)
+    t0 = time.perf_counter()
+    front_keys = {_stem(p): _front_key(cfg, p, hashes[p.name]) for p in files}
+    order = sorted(files, key=lambda p: (-p.stat().st_size, p.name))
+    jobs_front = [_FrontJob(p, cfg, cache.root, front_keys[_stem(p)]) for p in order]
     outcomes: dict[str, TrialOutcome] = {}
     fronts: dict[str, _Front] = {}
-    with _executor(executor, jobs, scheduler) as ex:
+    for p, res in zip(order, ex.map(_front, jobs_front, bar.update), strict=True):
+        stem = _stem(p)
+        if not res.ok or res.value is None:
+            outcomes[stem] = _outcome(p, None, "failed", res.error or "no result")
+            log.error("%s: %s", p.name, res.error)
+            continue
+        front, was_computed = res.value
+        fronts[stem] = front
+        if was_computed:
+            computed["front"].append(stem)
+        if front.kinematics is None:
+            outcomes[stem] = _outcome(p, front.trial, "failed", front.reconstruct_error)
+    timings["ingest_reconstruct"] = time.perf_counter() - t0
+
+    dup = _duplicate_ids({s: f.trial for s, f in fronts.items()})
+    for stem, (msg, first) in dup.items():
+        if not first and stem not in outcomes:
+            outcomes[stem] = _outcome(by_stem[stem], fronts[stem].trial, "failed", msg, (msg,))
+    good = {s: f for s, f in sorted(fronts.items()) if s not in outcomes}
+
+    # ---- identify, for the day
+    t0 = time.perf_counter()
+    model: IdentifiedModel | None = None
+    frfs: dict[str, Any] = {}
+    model_key = ""
+    try:
+        model, frfs, model_key, id_computed = _identify(good, cfg, cache, front_keys)
+        if id_computed:
+            computed["identify"].append(day_dir.name)
+    except Exception as exc:  # every trial then fails with the reason
+        log.error("%s: identification failed: %s", day_dir.name, exc)
+        for stem, f in good.items():
+            outcomes[stem] = _outcome(
+                by_stem[stem],
+                f.trial,
+                "failed",
+                f"identification of the day failed: {type(exc).__name__}: {exc}",
+            )
+    bar.update(1)
+    timings["identify"] = time.perf_counter() - t0
+
+    # ---- re-simulate, per trial
+    sims: dict[str, SimulationResult] = {}
+    out_keys: dict[str, str] = {}  # output rel path -> the key it was made from
+    if model is not None:
         t0 = time.perf_counter()
-        for p, res in zip(files, ex.map(_front, jobs_front, bar.update), strict=True):
-            stem = _stem(p)
-            if not res.ok:
-                outcomes[stem] = _outcome(p, None, "failed", res.error or "")
-                log.error("%s: %s", p.name, res.error)
-                continue
-            front = res.value
-            assert front is not None
-            fronts[stem] = front
-            if front.kinematics is None:
-                outcomes[stem] = _outcome(p, front.trial, "failed", front.reconstruct_error)
-        timings["ingest_reconstruct"] = time.perf_counter() - t0
-
-        dup = _duplicate_ids({s: f.trial for s, f in fronts.items()})
-        for stem, (msg, first) in dup.items():
-            if not first:
-                outcomes[stem] = _outcome(
-                    day_dir / f"{stem}.mcap", fronts[stem].trial, "failed", msg, (msg,)
-                )
-        good = {s: f for s, f in fronts.items() if s not in outcomes}
-
-        t0 = time.perf_counter()
-        model: IdentifiedModel | None = None
-        frfs: dict[str, Any] = {}
-        model_key = ""
-        try:
-            model, frfs, model_key = _identify(good, cfg, cache, front_keys)
-        except Exception as exc:
-            log.error("%s: identification failed: %s", day_dir.name, exc)
-            for stem, f in good.items():
-                outcomes[stem] = _outcome(
-                    day_dir / f"{stem}.mcap",
-                    f.trial,
-                    "failed",
-                    f"identification of the day failed: {type(exc).__name__}: {exc}",
-                )
-        bar.update(1)
-        timings["identify"] = time.perf_counter() - t0
-
-        sims: dict[str, SimulationResult] = {}
-        if model is not None:
-            t0 = time.perf_counter()
-            back_stems = [s for s in good if s not in outcomes]
-            back_jobs = [
+        back_stems = [s for s in good if s not in outcomes]
+        back_jobs = []
+        for s in back_stems:
+            kin = good[s].kinematics
+            assert kin is not None
+            key = make_key(
+                "resim", code_version(), cfg.hash("resimulate"), front_keys[s], model_key
+            )
+            k_rel, s_rel = f"trials/{s}/kinematics.parquet", f"trials/{s}/simulation.parquet"
+            out_keys[k_rel], out_keys[s_rel] = front_keys[s], key
+            back_jobs.append(
                 _BackJob(
                     good[s].trial,
-                    good[s].kinematics,
+                    kin,
                     model,
                     cfg,
                     out_dir,
-                    cache.root,  # type: ignore[arg-type]
-                    make_key(
-                        "resim", code_version(), cfg.hash("resimulate"), front_keys[s], model_key
+                    cache.root,
+                    key,
+                    write_kinematics=not _unchanged(
+                        out_dir, k_rel, recorded.get(k_rel), front_keys[s]
                     ),
+                    write_simulation=not _unchanged(out_dir, s_rel, recorded.get(s_rel), key),
                 )
-                for s in back_stems
-            ]
-            for s, res in zip(back_stems, ex.map(_back, back_jobs, bar.update), strict=True):
-                if res.ok and res.value is not None:
-                    sims[s] = res.value
-                else:
-                    outcomes[s] = _outcome(
-                        day_dir / f"{s}.mcap",
-                        good[s].trial,
-                        "failed",
-                        f"re-simulation failed: {res.error}",
-                    )
-                    log.error("%s: re-simulation failed: %s", s, res.error)
-            timings["resimulate"] = time.perf_counter() - t0
-
-        for stem, f in fronts.items():
-            if stem not in outcomes:
-                extra = (dup[stem][0],) if stem in dup else ()
-                outcomes[stem] = _outcome(
-                    day_dir / f"{stem}.mcap", f.trial, "processed", extra_flags=extra
+            )
+        for s, back in zip(back_stems, ex.map(_back, back_jobs, bar.update), strict=True):
+            if back.ok and back.value is not None:
+                sims[s], was_computed = back.value
+                if was_computed:
+                    computed["resimulate"].append(s)
+            else:
+                outcomes[s] = _outcome(
+                    by_stem[s], good[s].trial, "failed", f"re-simulation failed: {back.error}"
                 )
+                log.error("%s: re-simulation failed: %s", s, back.error)
+        timings["resimulate"] = time.perf_counter() - t0
 
-        results = []
+    for stem, f in fronts.items():
+        if stem not in outcomes:
+            outcomes[stem] = _outcome(by_stem[stem], f.trial, "processed")
+    for stem, (msg, _) in dup.items():  # every file of a duplicate group says so
+        if msg not in outcomes[stem].flags:
+            o = outcomes[stem]
+            outcomes[stem] = dataclasses.replace(o, flags=(*o.flags, msg))
+
+    def results_now() -> list[TrialResult]:
+        out = []
         for p in files:
             stem = _stem(p)
             fr = fronts.get(stem)
-            results.append(
+            ok = outcomes[stem].status == "processed"
+            out.append(
                 TrialResult(
                     outcome=outcomes[stem],
                     meta=fr.trial.meta if fr else None,
                     controller=fr.trial.controller if fr else None,
-                    kinematics=fr.kinematics
-                    if fr and outcomes[stem].status == "processed"
-                    else None,
-                    simulation=sims.get(stem),
+                    kinematics=fr.kinematics if fr and ok else None,
+                    simulation=sims.get(stem) if ok else None,
                     frf=tuple(frfs.get(stem, ())),
                     flags=fr.trial.flags if fr else (),
                 )
             )
+        return out
 
-        # validation against truth (virtual-lab days only; the only reader of truth/)
-        t0 = time.perf_counter()
-        validation: dict[str, Any] = {}
-        if truth_dir.is_dir():
-            try:
-                from pipeline.validate import validate_day
+    results = results_now()
 
-                validation = validate_day(day_dir, results, model)
-            except Exception as exc:
-                log.error("validation against truth failed: %s", exc)
-                validation = {"error": f"{type(exc).__name__}: {exc}"}
-        timings["validate"] = time.perf_counter() - t0
+    # ---- validation against truth (virtual-lab days only; the only reader of truth/)
+    t0 = time.perf_counter()
+    validation: dict[str, Any] = {}
+    if (day_dir / "truth").is_dir():
+        try:
+            from pipeline.validate import validate_day
 
-        provenance = {
-            "package": "shaketable-pipeline",
-            "version": pipeline.__version__,
-            "code_version": code_version(),
-            "config_hash": cfg.hash(),
-            "config": cfg.as_dict(),
-            "input_files": hashes,
-            "truth_files": truth_hashes,
-            "day_key": day_key,
-            "executor": ex.name,
-            "generated_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        }
-        settings = {
-            "feedback": cfg.resimulate.feedback,
-            "rerun_exaggeration": cfg.report.rerun_exaggeration,
-            "story_height_m": cfg.report.story_height_m,
-        }
-        report_in = DayReportInput(
+            validation = validate_day(day_dir, results, model)
+        except Exception as exc:  # the report goes on without it
+            log.error("validation against truth failed: %s", exc)
+            validation = {"error": f"{type(exc).__name__}: {exc}"}
+    timings["validate"] = time.perf_counter() - t0
+
+    provenance = {
+        "package": "shaketable-pipeline",
+        "version": pipeline.__version__,
+        "code_version": code_version(),
+        "config_hash": cfg.hash(),
+        "config": cfg.as_dict(),
+        "input_files": hashes,
+        "truth_files": truth_hashes,
+        "day_key": day_key,
+        "executor": ex.name,
+        "generated_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    settings = {
+        "feedback": cfg.resimulate.feedback,
+        "rerun_exaggeration": cfg.report.rerun_exaggeration,
+        "story_height_m": cfg.report.story_height_m,
+    }
+
+    def report_input() -> DayReportInput:
+        return DayReportInput(
             day=day_dir.name,
             trials=tuple(results),
             model=model,
@@ -471,63 +727,111 @@ def process_day(
             settings=settings,
         )
 
-        t0 = time.perf_counter()
-        written = _write_report(out_dir, report_in, cfg, ex, bar)
-        timings["report"] = time.perf_counter() - t0
-
-    summary = _summary(report_in)
-    atomic_write_json(out_dir / "summary.json", summary)
-    written.append(out_dir / "summary.json")
-    rel = sorted({str(p.relative_to(out_dir)) for p in written})
-    atomic_write_json(manifest_path, {"day_key": day_key, "outputs": rel})
-    bar.close()
-    res = DayResult.load(out_dir, from_cache=False)
-    timings["total"] = time.perf_counter() - t_start
-    res.timings_s = timings
-    return res
-
-
-def _write_report(
-    out_dir: Path, day: DayReportInput, cfg: PipelineConfig, ex: Executor, bar: Any
-) -> list[Path]:
-    from pipeline.compare import errors_table
-    from pipeline.report import write_day_report
-
-    written = list(write_day_report(out_dir, day))
-    errors_path = out_dir / "errors.csv"
-    from pipeline.io import atomic_write_text
-
-    atomic_write_text(errors_path, errors_table(day).to_csv(index=False))
-    written.append(errors_path)
-    for r in day.trials:
-        if r.outcome.status == "processed":
-            tdir = out_dir / "trials" / r.outcome.stem
-            written += [tdir / "kinematics.parquet", tdir / "simulation.parquet"]
-    bar.update(1)
+    # ---- report: the Rerun recordings (in the workers) while the pages are written
+    t0 = time.perf_counter()
+    written: dict[str, str] = {}  # rel -> key
+    rrd_jobs: list[_RrdJob] = []
     if cfg.report.rerun:
-        n = day.model.masses_kg.size if day.model is not None else 3
-        jobs = [
-            _RrdJob(
-                r,
-                safe_join(out_dir, "trials", f"{r.outcome.stem}.rrd"),
-                cfg.report.rerun_exaggeration,
-                n,
-                cfg.report.story_height_m,
+        n_st = model.masses_kg.size if model is not None else 3
+        for r in results:
+            if r.outcome.status != "processed" or r.kinematics is None:
+                continue
+            s = r.outcome.stem
+            rel = f"trials/{s}.rrd"
+            key = make_key(
+                "rrd",
+                code_version(),
+                cfg.hash("report"),
+                out_keys.get(f"trials/{s}/kinematics.parquet", ""),
+                out_keys.get(f"trials/{s}/simulation.parquet", ""),
+                model_key,
+                dataclasses.asdict(r.outcome),
             )
-            for r in day.trials
-            if r.outcome.status == "processed" and r.kinematics is not None
-        ]
-        for job, res in zip(jobs, ex.map(_rrd, jobs), strict=True):
-            if res.ok:
-                written.append(job.path)
-            else:
-                log.error("%s: Rerun recording failed: %s", job.path.name, res.error)
+            if _unchanged(out_dir, rel, recorded.get(rel), key):
+                written[rel] = key
+                continue
+            out_keys[rel] = key
+            rrd_jobs.append(
+                _RrdJob(
+                    r,
+                    safe_join(out_dir, "trials", f"{s}.rrd"),
+                    cfg.report.rerun_exaggeration,
+                    n_st,
+                    cfg.report.story_height_m,
+                )
+            )
+    pending = ex.start(_rrd, rrd_jobs)
+    day_in = report_input()
+    pages = _write_pages(out_dir, day_in)
+    rrd_failed = False
+    for job, res in zip(rrd_jobs, pending.results(bar.update), strict=True):
+        s = job.result.outcome.stem
+        if res.ok:
+            written[f"trials/{s}.rrd"] = out_keys[f"trials/{s}.rrd"]
+        else:
+            log.error("%s: Rerun recording failed: %s", s, res.error)
+            outcomes[s] = dataclasses.replace(
+                outcomes[s], status="failed", error=f"Rerun recording failed: {res.error}"
+            )
+            rrd_failed = True
+    if rrd_failed:  # the pages must show those trials as failed
+        results = results_now()
+        day_in = report_input()
+        pages = _write_pages(out_dir, day_in)
+    written.update({rel: "" for rel in pages})
+    if cfg.report.rerun:
         from pipeline.report.rerun_export import write_day_rrd
 
-        write_day_rrd(out_dir / "day.rrd", day)
-        written.append(out_dir / "day.rrd")
+        write_day_rrd(out_dir / "day.rrd", day_in)
+        written["day.rrd"] = ""
+    for r in day_in.trials:
+        if r.outcome.status == "processed":
+            for name in ("kinematics.parquet", "simulation.parquet"):
+                rel = f"trials/{r.outcome.stem}/{name}"
+                written[rel] = out_keys.get(rel, "")
     bar.update(1)
-    return written
+    timings["report"] = time.perf_counter() - t0
+
+    atomic_write_json(out_dir / "summary.json", _summary(day_in))
+    written["summary.json"] = ""
+    outputs = {rel: _stat_record(out_dir / rel, key) for rel, key in sorted(written.items())}
+    _remove_stale(out_dir, previous, set(outputs))
+    atomic_write_json(
+        manifest_path,
+        {
+            "format": MANIFEST_FORMAT,
+            "source_key": source_key,
+            "day_key": day_key,
+            "outputs": outputs,
+        },
+    )
+    bar.close()
+    n_cached = n - len(computed["front"])
+    log.info(
+        "%s: %d trial(s) ingested and reconstructed, %d from the cache; %d re-simulated",
+        day_dir.name,
+        len(computed["front"]),
+        n_cached,
+        len(computed["resimulate"]),
+    )
+    result = DayResult.load(out_dir, from_cache=False)
+    result.timings_s = timings
+    result.computed = {k: tuple(v) for k, v in computed.items()}
+    return result
+
+
+def _write_pages(out_dir: Path, day: DayReportInput) -> list[str]:
+    """index.html, table1.csv/.tex, the trial pages and errors.csv; relative paths."""
+    from pipeline.compare import errors_table
+    from pipeline.io import atomic_write_text
+    from pipeline.report import write_day_report
+
+    paths = list(write_day_report(out_dir, day))
+    errors_path = out_dir / "errors.csv"
+    atomic_write_text(errors_path, errors_table(day).to_csv(index=False, lineterminator="\n"))
+    paths.append(errors_path)
+    root = out_dir.resolve()
+    return [str(Path(p).resolve().relative_to(root)) for p in paths]
 
 
 def _summary(day: DayReportInput) -> dict[str, Any]:
@@ -562,37 +866,6 @@ def _summary(day: DayReportInput) -> dict[str, Any]:
     }
 
 
-class _NoBar:
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-def _progress(enabled: bool, total: int, desc: str) -> Any:
-    if not enabled:
-        return _NoBar()
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit="step", leave=False)
-
-
-class _given:
-    def __init__(self, ex: Executor) -> None:
-        self.ex = ex
-
-    def __enter__(self) -> Executor:
-        return self.ex
-
-    def __exit__(self, *a: object) -> None:
-        return None
-
-
-def _executor(executor: Executor | None, jobs: int, scheduler: str | None) -> Any:
-    return _given(executor) if executor is not None else make_executor(jobs, scheduler)
-
-
 # ------------------------------------------------------------------------- many days
 
 
@@ -600,7 +873,7 @@ def _executor(executor: Executor | None, jobs: int, scheduler: str | None) -> An
 class _DayJob:
     day: Path
     out: Path | None
-    config: PipelineConfig
+    config: ConfigSpec
     use_cache: bool
 
 
@@ -608,89 +881,135 @@ def _day_worker(job: _DayJob) -> DayResult:
     return process_day(job.day, job.out, config=job.config, use_cache=job.use_cache)
 
 
-def process_days(
-    days: Sequence[str | Path],
-    out_root: str | Path | None = None,
+DayOutcome = tuple[Path, DayResult | None, str]
+
+
+def _run_days(
+    pairs: Sequence[tuple[Path, Path | None]],
     *,
-    config: PipelineConfig | str | Path | None = None,
-    jobs: int = 1,
-    scheduler: str | None = None,
-    use_cache: bool = True,
-    progress: bool = False,
-) -> list[tuple[Path, DayResult | None, str]]:
-    """Process several days (a campaign). With one day, trials run in parallel; with
-    several, whole days do. Returns ``(day, result or None, error)`` per day."""
-    cfg = config if isinstance(config, PipelineConfig) else load_config(config)
-    paths = [Path(d) for d in days]
-    if len(paths) == 1:
-        out = Path(out_root) / paths[0].name if out_root is not None else None
-        r = process_day(
-            paths[0],
-            out,
-            config=cfg,
+    config: ConfigSpec,
+    jobs: int,
+    scheduler: str | None,
+    use_cache: bool,
+    progress: bool,
+) -> list[DayOutcome]:
+    outs = [o if o is not None else Path("reports") / d.name for d, o in pairs]
+    seen: dict[Path, Path] = {}
+    for (d, _), o in zip(pairs, outs, strict=True):
+        _day_files(d)
+        _check_out_dir(d, o)
+        r = o.resolve()
+        if r in seen:
+            raise ValueError(f"{seen[r]} and {d} would both be written to {o}")
+        seen[r] = d
+    if len(pairs) == 1:
+        day0 = pairs[0][0]
+        res = process_day(
+            day0,
+            outs[0],
+            config=config,
             jobs=jobs,
             scheduler=scheduler,
             use_cache=use_cache,
             progress=progress,
         )
-        return [(paths[0], r, "")]
-    djobs = [
-        _DayJob(p, Path(out_root) / p.name if out_root is not None else None, cfg, use_cache)
-        for p in paths
+        return [(day0, res, "")]
+    # Several days: the current ones answer at once, the others run as whole days.
+    done: dict[int, DayOutcome] = {}
+    todo: list[int] = []
+    for i, ((d, _), o) in enumerate(zip(pairs, outs, strict=True)):
+        current = _current(d, o, config)[1] if use_cache else None
+        if current is not None:
+            done[i] = (d, current, "")
+        else:
+            todo.append(i)
+    if todo:
+        if not isinstance(config, PipelineConfig):
+            load_config(config)  # a bad config is an error before any day runs
+        djobs = [_DayJob(pairs[i][0], outs[i], config, use_cache) for i in todo]
+        bar = _progress(progress, total=len(djobs), desc="days")
+        with make_executor(jobs, scheduler) as ex:
+            results = ex.map(_day_worker, djobs, bar.update)
+        bar.close()
+        for i, day_out in zip(todo, results, strict=True):
+            if not day_out.ok:
+                log.error("%s: %s", pairs[i][0], day_out.error)
+            done[i] = (pairs[i][0], day_out.value, day_out.error or "")
+    return [done[i] for i in range(len(pairs))]
+
+
+def process_days(
+    days: Sequence[str | Path],
+    out_root: str | Path | None = None,
+    *,
+    config: ConfigSpec = None,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    use_cache: bool = True,
+    progress: bool = False,
+) -> list[tuple[Path, DayResult | None, str]]:
+    """Process several days (a campaign) into ``<out_root>/<day name>`` each (default
+    ``reports/<day name>``).
+
+    With one day its trials run in parallel; with several, whole days do (each day's
+    stages then run serially in its worker). Returns ``(day, result or None, error)``
+    per day, in order; a day that could not be processed at all has ``None`` and the
+    error.
+
+    Raises
+    ------
+    FileNotFoundError
+        A day folder is missing or has no ``.mcap`` file.
+    ValueError
+        Two days would write to the same folder; an output folder inside a raw one.
+    pipeline.config.ConfigError
+        An invalid config.
+    """
+    pairs = [
+        (Path(d), Path(out_root) / Path(d).name if out_root is not None else None) for d in days
     ]
-    bar = _progress(progress, total=len(djobs), desc="days")
-    with make_executor(jobs, scheduler) as ex:
-        outs = ex.map(_day_worker, djobs, bar.update)
-    bar.close()
-    return [(p, o.value, o.error or "") for p, o in zip(paths, outs, strict=True)]
+    return _run_days(
+        pairs,
+        config=config,
+        jobs=jobs,
+        scheduler=scheduler,
+        use_cache=use_cache,
+        progress=progress,
+    )
 
 
 # ------------------------------------------------------------------------------- CLI
 
 
 def cli_run(args: Any) -> int:
-    from pipeline.cli import EXIT_OK, EXIT_TRIALS_FAILED, EXIT_USAGE
+    """``shaketable run DAY [DAY ...]``; exit codes in :mod:`pipeline.cli`."""
+    from pipeline.cli import EXIT_INTERNAL, EXIT_OK, EXIT_TRIALS_FAILED, UsageError
 
     days = [Path(d) for d in args.days]
-    missing = [str(d) for d in days if not d.is_dir()]
-    if missing:
-        log.error("not a raw day folder: %s", ", ".join(missing))
-        return EXIT_USAGE
-    if args.out is not None and len(days) > 1:
-        out_root: Path | None = Path(args.out)
-    else:
-        out_root = None
-    if len(days) == 1 and args.out is not None:
-        results: list[tuple[Path, DayResult | None, str]] = [
-            (
-                days[0],
-                process_day(
-                    days[0],
-                    args.out,
-                    config=args.config,
-                    jobs=args.jobs,
-                    scheduler=args.scheduler,
-                    use_cache=not args.no_cache,
-                    progress=not args.no_progress,
-                ),
-                "",
-            )
+    for d in days:
+        if not d.is_dir():
+            raise UsageError(f"not a raw day folder: {d}")
+        if not any(p.is_file() for p in d.glob("*.mcap")):
+            raise UsageError(f"no .mcap files in {d}")
+    if len(days) == 1:
+        pairs: list[tuple[Path, Path | None]] = [
+            (days[0], Path(args.out) if args.out is not None else None)
         ]
     else:
-        results = process_days(
-            days,
-            out_root,
-            config=args.config,
-            jobs=args.jobs,
-            scheduler=args.scheduler,
-            use_cache=not args.no_cache,
-            progress=not args.no_progress,
-        )
+        pairs = [(d, Path(args.out) / d.name if args.out is not None else None) for d in days]
+    results = _run_days(
+        pairs,
+        config=args.config,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        use_cache=not args.no_cache,
+        progress=not args.no_progress,
+    )
     code = EXIT_OK
     for day, res, err in results:
         if res is None:
             print(f"{day}: FAILED: {err}")
-            code = EXIT_TRIALS_FAILED
+            code = max(code, EXIT_INTERNAL)
             continue
         n = len(res.summary["trials"])
         bad = res.failed
@@ -701,7 +1020,7 @@ def cli_run(args: Any) -> int:
         for t in bad:
             print(f"  failed: {t['file']}: {t.get('error', '')}")
         if bad:
-            code = EXIT_TRIALS_FAILED
+            code = max(code, EXIT_TRIALS_FAILED)
     return code
 
 
@@ -712,39 +1031,49 @@ def cli_sweep(args: Any) -> int:
 
 
 def day_model_and_records(
-    day: Path, cfg: PipelineConfig, ex: Executor, out_dir: Path | None = None
+    day: Path,
+    cfg: PipelineConfig,
+    ex: Executor,
+    out_dir: Path | None = None,
+    *,
+    cache_dir: Path | None = None,
 ) -> tuple[IdentifiedModel, dict[str, Any], float]:
     """The day's identified model, its measured earthquake records (the uncontrolled
     trials' table acceleration) and the controller's command stiffness (nominal k_h).
 
-    Uses (and fills) the same stage cache as :func:`process_day`.
+    Uses (and fills) the same stage cache as :func:`process_day`: ``cache_dir``, by
+    default ``<out_dir>/.cache`` with ``out_dir`` by default ``reports/<day>``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No ``.mcap`` file in ``day``.
+    ValueError
+        No identification could be made, or no uncontrolled earthquake trial.
     """
     import numpy as np
 
     from pipeline.physics.ground_motion import GroundMotion
 
-    files = sorted(p for p in Path(day).glob("*.mcap") if p.is_file())
-    if not files:
-        raise FileNotFoundError(f"no .mcap files in {day}")
-    out = out_dir if out_dir is not None else Path("reports") / Path(day).name
-    cache = StageCache(out / ".cache")
-    keys = {
-        _stem(p): make_key(
-            "front", code_version(), cfg.hash("ingest", "reconstruct"), sha256_file(p)
-        )
-        for p in files
-    }
-    jobs = [_FrontJob(p, "", cfg, cache.root, keys[_stem(p)]) for p in files]
+    day = Path(day)
+    files = _day_files(day)
+    out = out_dir if out_dir is not None else Path("reports") / day.name
+    cache = StageCache(cache_dir if cache_dir is not None else out / CACHE_DIR)
+    keys = {_stem(p): _front_key(cfg, p, sha256_file(p)) for p in files}
+    jobs = [_FrontJob(p, cfg, cache.root, keys[_stem(p)]) for p in files]
     fronts: dict[str, _Front] = {}
     for p, res in zip(files, ex.map(_front, jobs), strict=True):
-        if res.ok and res.value is not None and res.value.kinematics is not None:
-            fronts[_stem(p)] = res.value
+        if res.ok and res.value is not None and res.value[0].kinematics is not None:
+            fronts[_stem(p)] = res.value[0]
         else:
-            log.warning("%s: left out of the sweep: %s", p.name, res.error)
-    model, _, _ = _identify(fronts, cfg, cache, keys)
+            why = res.error if not res.ok else res.value[0].reconstruct_error if res.value else ""
+            log.warning("%s: left out of the sweep: %s", p.name, why)
+    dup = _duplicate_ids({s: f.trial for s, f in fronts.items()})
+    fronts = {s: f for s, f in fronts.items() if s not in dup or dup[s][1]}
+    model, _, _, _ = _identify(fronts, cfg, cache, keys)
     records: dict[str, Any] = {}
     k_cmd = 0.0
-    for f in fronts.values():
+    for _, f in sorted(fronts.items()):
         t = f.trial
         k_cmd = t.rig.tendon_horizontal_stiffness_N_per_m
         if t.meta.kind == "earthquake" and t.meta.control_law == "none":

@@ -126,7 +126,8 @@ class ReconstructConfig:
         The final segment counts as quiet when its standard deviation is at most this
         multiple of the pre-start one (default 3.0).
     chain_lowpass_hz, chain_lowpass_order
-        Low-pass of the differentiator chain (default 30 Hz, 2nd-order Butterworth).
+        Low-pass of the differentiator chain (default 50 Hz, 2nd-order Butterworth:
+        the lab's analog chain, so the causal chain is what its controller sees).
         Zero-phase: applied forward and backward (magnitude squared, -6 dB at cutoff).
     chain_diff_corner_hz
         Corner of the causal band-limited differentiator ``s / (1 + s / w_d)``
@@ -166,7 +167,7 @@ class ReconstructConfig:
     drift: str = "auto"
     drift_tail_s: float = 1.0
     drift_quiet_factor: float = 3.0
-    chain_lowpass_hz: float = 30.0
+    chain_lowpass_hz: float = 50.0
     chain_lowpass_order: int = 2
     chain_diff_corner_hz: float = 100.0
     kalman_bias_rw_m2_s5: float = 1e-7

@@ -280,8 +280,11 @@ def _actuator_run(
     steps.append(
         ProcessingStep(
             "actuator_run_input",
-            {"input": "recorded actuator_cmd, anti-alias compensated, delayed "
-             f"{actuator.delay_s:.4f} s", "table": "standing still (not simulated)"},
+            {
+                "input": "recorded actuator_cmd, anti-alias compensated, delayed "
+                f"{actuator.delay_s:.4f} s",
+                "table": "standing still (not simulated)",
+            },
         )
     )
     return sim, sim.control_force_N, "open_loop_command"

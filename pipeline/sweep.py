@@ -5,7 +5,14 @@ uncontrolled trial) and every point of the grid (law, order, peak force), the la
 designed at that peak force on the *identified* frame model (the project's own
 equal-peak design step: LQR's R tuned, alpha iterated per Eq. 17), then simulated in
 the tendon loop with the identified actuator; peaks and reductions against the
-uncontrolled simulation are tabulated in ``sweep.csv``. Grid points run on the same
+uncontrolled simulation are tabulated in ``sweep.csv``.
+
+What "peak force" is measured on is ``design_plant``: ``"tendon"`` (default) tunes the
+peak force *applied* in the identified tendon loop (identified k_h and actuator, the
+controller's nominal command stiffness) to the target, as the lab's own designs do
+(:mod:`pipeline.lab.design`); ``"frame"`` tunes it on the frame with an ideal force
+actuator, and the actuator's lag then adds tens of percent to the applied force
+(the passive tendon stiffness is cancelled only in part). Grid points run on the same
 executor as the day's trials (``--jobs`` or ``--scheduler``).
 """
 
@@ -19,8 +26,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.data import G_M_S2, IdentifiedModel
-from pipeline.physics.design import DesignCase, LawSpec, design_equal_peak
+from pipeline.data import G_M_S2, IdentifiedModel, SimulationResult
+from pipeline.lab.design import TendonDesignCase, design_lab_laws
+from pipeline.physics.design import DesignCase, LawSpec, peak_force_N
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.simulate import (
     ActuatorDynamics,
@@ -33,7 +41,7 @@ from pipeline.physics.simulate import (
 
 log = logging.getLogger(__name__)
 
-__all__ = ["SweepConfig", "SweepPoint", "run_sweep", "sweep_point"]
+__all__ = ["SweepConfig", "SweepPoint", "design_case", "run_sweep", "sweep_point"]
 
 
 @dataclass(frozen=True)
@@ -42,7 +50,8 @@ class SweepConfig:
 
     ``laws``: law kinds (``lqr``, ``bang_bang``, ``modified_bang_bang``);
     ``orders``: modified bang-bang orders; ``peak_forces_kN``: design peak forces;
-    ``controller_rate_hz`` / ``delay_samples``: the digital controller simulated.
+    ``controller_rate_hz`` / ``delay_samples``: the digital controller simulated;
+    ``design_plant``: ``tendon`` or ``frame`` (see the module docstring).
     """
 
     laws: tuple[str, ...] = ("lqr", "modified_bang_bang")
@@ -50,8 +59,11 @@ class SweepConfig:
     peak_forces_kN: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5)
     controller_rate_hz: float = 500.0
     delay_samples: int = 1
+    design_plant: str = "tendon"
 
     def __post_init__(self) -> None:
+        if self.design_plant not in ("tendon", "frame"):
+            raise ValueError(f"design_plant must be 'tendon' or 'frame', got {self.design_plant!r}")
         for law in self.laws:
             if law not in ("lqr", "bang_bang", "modified_bang_bang"):
                 raise ValueError(f"laws: unknown law {law!r}")
@@ -81,17 +93,61 @@ class SweepPoint:
     peak_force_kN: float
     controller: DigitalController
     command_stiffness_N_per_m: float
+    design_plant: str = "tendon"
+
+
+def _actuator(model: IdentifiedModel) -> ActuatorDynamics:
+    a = model.actuator
+    return ActuatorDynamics(bandwidth_hz=a.bandwidth_hz, delay_s=a.delay_s, gain=a.gain)
+
+
+@dataclass(frozen=True)
+class _LoopDesignCase(TendonDesignCase):
+    """Design runs through the identified tendon loop; the controller commands with its
+    own (nominal) stiffness, the tendons have the identified one."""
+
+    command_stiffness_N_per_m: float = 0.0
+
+    def run(self, law: Any) -> SimulationResult:
+        plant = tendon_plant(
+            self.model,
+            tendon_horizontal_stiffness_N_per_m=self.tendon_horizontal_stiffness_N_per_m,
+            command_stiffness_N_per_m=self.command_stiffness_N_per_m,
+            actuator=self.actuator,
+        )
+        w = _record_on_grid(self.ground, self.controller.sim_dt_s)
+        res = simulate_loop(plant, law, w, self.controller, actuator_delay_s=self.actuator.delay_s)
+        return result_from_loop(plant, res)
+
+
+def _record_on_grid(record: GroundMotion, h: float) -> np.ndarray:
+    n = round(record.duration_s / h)
+    return np.interp(h * np.arange(n + 1), record.t_s, record.acc_m_s2)
+
+
+def design_case(point: SweepPoint) -> DesignCase:
+    """The case a grid point's law is designed on (``design_plant``)."""
+    from pipeline.resimulate import frame_model
+
+    frame = frame_model(point.model)
+    if point.design_plant == "frame":
+        return DesignCase(frame, point.record, point.controller)
+    return _LoopDesignCase(
+        model=frame,
+        ground=point.record,
+        controller=point.controller,
+        actuator=_actuator(point.model),
+        tendon_horizontal_stiffness_N_per_m=point.model.tendon_horizontal_stiffness_N_per_m,
+        command_stiffness_N_per_m=point.command_stiffness_N_per_m,
+    )
 
 
 def _loop_peaks(point: SweepPoint, law: Any) -> dict[str, float]:
     from pipeline.resimulate import frame_model, tested_model
 
     m = point.model
-    a = m.actuator
-    act = ActuatorDynamics(bandwidth_hz=a.bandwidth_hz, delay_s=a.delay_s, gain=a.gain)
-    h = point.controller.sim_dt_s
-    n = round(point.record.duration_s / h)
-    w = np.interp(h * np.arange(n + 1), point.record.t_s, point.record.acc_m_s2)
+    act = _actuator(m)
+    w = _record_on_grid(point.record, point.controller.sim_dt_s)
     if law is None:
         plant = direct_force_plant(tested_model(m))
         from pipeline.physics.control import NoControl
@@ -118,16 +174,18 @@ def _loop_peaks(point: SweepPoint, law: Any) -> dict[str, float]:
 
 def sweep_point(point: SweepPoint) -> dict[str, Any]:
     """Design and simulate one grid point (a top-level function, for executors)."""
-    from pipeline.resimulate import frame_model
-
-    case = DesignCase(frame_model(point.model), point.record, point.controller)
+    case = design_case(point)
     spec = LawSpec(point.law, point.order)
-    law = design_equal_peak(case, point.peak_force_kN * 1e3, [spec])[spec.label]
+    law = design_lab_laws(case, point.peak_force_kN * 1e3, [spec])[spec.label]
     row: dict[str, Any] = {
         "excitation": point.excitation,
         "law": point.law,
         "order": point.order,
+        "design_plant": point.design_plant,
         "design_peak_force_kN": point.peak_force_kN,
+        # the peak force of the design simulation: the design's target, met by
+        # construction (the tuning's tolerance)
+        "design_sim_peak_force_kN": peak_force_N(case, law) / 1e3,
     }
     row.update(_loop_peaks(point, law))
     return row
@@ -143,7 +201,9 @@ def run_sweep(
     """Run the grid over every record; reductions against the uncontrolled loop."""
     ctrl = DigitalController(config.controller_rate_hz, config.delay_samples)
     points = [
-        SweepPoint(model, rec, name, law, order, f, ctrl, command_stiffness_N_per_m)
+        SweepPoint(
+            model, rec, name, law, order, f, ctrl, command_stiffness_N_per_m, config.design_plant
+        )
         for name, rec in records.items()
         for (law, order, f) in config.grid()
     ]
@@ -185,7 +245,7 @@ def run_sweep(
 
 def cli_sweep(args: Any) -> int:
     """``shaketable sweep DAY``: the grid over the day's identified model and records."""
-    from pipeline.cli import EXIT_OK
+    from pipeline.cli import EXIT_OK, EXIT_TRIALS_FAILED
     from pipeline.config import load_config
     from pipeline.executors import make_executor
     from pipeline.io import atomic_write_text
@@ -193,12 +253,17 @@ def cli_sweep(args: Any) -> int:
 
     cfg = load_config(args.config)
     day = Path(args.day)
+    if not day.is_dir():
+        raise FileNotFoundError(f"raw day folder not found: {day}")
     out = Path(args.out) if args.out else Path("reports") / day.name / "sweep"
+    # the day's stage cache: that of `shaketable run` by default, else beside the sweep
+    cache_dir = Path("reports") / day.name / ".cache" if not args.out else out / ".cache"
     with make_executor(args.jobs, args.scheduler) as ex:
-        model, records, k_cmd = day_model_and_records(day, cfg, ex)
+        model, records, k_cmd = day_model_and_records(day, cfg, ex, cache_dir=cache_dir)
         df = run_sweep(model, records, cfg.sweep, ex, k_cmd)
     atomic_write_text(out / "sweep.csv", df.to_csv(index=False))
     with pd.option_context("display.width", 160, "display.max_columns", 20):
         print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     print(f"-> {out / 'sweep.csv'}")
-    return EXIT_OK
+    failed = "error" in df.columns and bool(df["error"].notna().any())
+    return EXIT_TRIALS_FAILED if failed else EXIT_OK

@@ -9,7 +9,8 @@ seed and another draw of the true rig. For both, from the processed outputs
 * the Kalman-smoothed relative velocity has an RMS error of at most 2 % of the true
   RMS velocity on every floor of every earthquake trial, at least 3 times smaller than
   the causal differentiator chain's (what a real-time controller sees) and smaller than
-  the zero-phase chain's;
+  the zero-phase chain's; it also beats the recorded analog velocity channels (the
+  controller's own signal) by the same factor of 3;
 * the peak relative displacement is within 1 % of the true peak on every floor of
   every earthquake trial;
 * the identified natural frequencies are within 0.5 %, damping ratios within 25 %,
@@ -58,6 +59,7 @@ VELOCITY_COLUMNS = {
     "kalman_smoothed": "floor{i}_rel_vel_m_s",  # the best estimate (OUTPUTS.md column)
     "chain_causal": "floor{i}_rel_vel_chain_causal_m_s",
     "chain_zero_phase": "floor{i}_rel_vel_chain_zero_phase_m_s",
+    "analog": "floor{i}_rel_vel_analog_m_s",  # the lab's analog differentiators, recorded
 }
 
 
@@ -195,6 +197,17 @@ def test_kalman_velocity_beats_both_differentiator_chains(day: DayCase) -> None:
         assert zero > k, (
             f"{day.name} {stem} {fl}: zero-phase chain RMS error {zero:.3g} m/s is not "
             f"above the Kalman one {k:.3g} m/s"
+        )
+
+
+def test_kalman_velocity_beats_the_recorded_analog_velocity(day: DayCase) -> None:
+    # the controller's own velocity signal (analog chain + DAQ anti-alias filter)
+    for stem, fl, e in _floors(day):
+        k = e.vel_rms_err_m_s["kalman_smoothed"]
+        analog = e.vel_rms_err_m_s["analog"]
+        assert analog >= CAUSAL_OVER_KALMAN_MIN * k, (
+            f"{day.name} {stem} {fl}: analog velocity RMS error {analog:.3g} m/s is only "
+            f"{analog / k:.2f} x the Kalman one {k:.3g} m/s"
         )
 
 

@@ -325,9 +325,7 @@ def _trial_error_frame(block: Mapping[str, Any], extra: Sequence[str] = ()) -> d
     """Per-trial summary errors: ``{"columns": [...], "rows": [(stem, [texts])]}``."""
     trials = {str(k): v for k, v in block.items() if isinstance(v, Mapping)}
     present = [
-        (k, label)
-        for k, label in _TRIAL_ERROR_COLUMNS
-        if any(k in v for v in trials.values())
+        (k, label) for k, label in _TRIAL_ERROR_COLUMNS if any(k in v for v in trials.values())
     ]
     cols = [k for k in extra if any(k in v for v in trials.values())]
     rows = []
@@ -369,6 +367,14 @@ def _trial_flags(r: TrialResult) -> list[str]:
     return list(dict.fromkeys([*r.outcome.flags, *(str(f) for f in r.flags)]))
 
 
+#: Page titles of trials that are not earthquake tests (their law is ``none``, but an
+#: actuator identification drives the actuator open loop: "Without control" misleads).
+KIND_TITLES: dict[str, str] = {
+    "identification": "System identification (actuator locked)",
+    "actuator_identification": "Actuator identification (open-loop test command)",
+}
+
+
 def trial_context(r: TrialResult) -> dict[str, Any]:
     """Metadata of one trial for the templates (texts; escaped by the templates)."""
     m, c = r.meta, r.controller
@@ -403,8 +409,10 @@ def trial_context(r: TrialResult) -> dict[str, Any]:
         meta_rows += [(f"Controller {k}", str(v)) for k, v in c.extra.items()]
     if r.simulation is not None:
         meta_rows.append(("Re-simulation feedback", r.simulation.feedback))
+    kind = m.kind if m else r.outcome.kind
     return {
         "stem": r.outcome.stem,
+        "title": KIND_TITLES.get(kind, law_label(law, order)),
         "trial_id": m.trial_id if m else r.outcome.trial_id,
         "name": m.name if m else "",
         "law": law,

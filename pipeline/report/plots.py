@@ -82,34 +82,52 @@ def time_histories_png(
     return figure_png_b64(fig)
 
 
+#: Bins of a measured FRF with a lower coherence are drawn faint (unexcited or noisy).
+COHERENCE_FAINT = 0.5
+
+
 def frf_png(frf: FrequencyResponse) -> str:
     """Magnitude and phase of a measured frequency response with the model's beside it
-    (and the coherence when there is one)."""
+    (and the coherence when there is one; measured bins with a coherence below
+    :data:`COHERENCE_FAINT` are drawn faint: there the estimate is noise)."""
     n_rows = 3 if frf.coherence is not None else 2
-    fig = Figure(figsize=(8.0, 2.4 * n_rows), layout="constrained")
+    fig = Figure(figsize=(10.0, 2.4 * n_rows), layout="constrained")
     axes = fig.subplots(n_rows, 1, sharex=True)
-    measured = np.asarray(frf.measured).reshape(len(frf.f_hz), -1)
-    model = None if frf.model is None else np.asarray(frf.model).reshape(len(frf.f_hz), -1)
+    f_hz = np.asarray(frf.f_hz, dtype=float)
+    measured = np.asarray(frf.measured).reshape(len(f_hz), -1)
+    model = None if frf.model is None else np.asarray(frf.model).reshape(len(f_hz), -1)
+    coh = None if frf.coherence is None else np.asarray(frf.coherence).reshape(len(f_hz), -1)
     for j in range(measured.shape[1]):
         name = frf.output_names[j] if j < len(frf.output_names) else f"output {j + 1}"
         color = f"C{j % 10}"
-        axes[0].loglog(frf.f_hz, np.abs(measured[:, j]), color=color, lw=0.9, label=name)
-        axes[1].semilogx(frf.f_hz, np.degrees(np.angle(measured[:, j])), color=color, lw=0.9)
+        mag = np.abs(measured[:, j])
+        phase = np.degrees(np.angle(measured[:, j]))
+        good = np.ones(len(f_hz), dtype=bool)
+        if coh is not None:
+            good = coh[:, j if coh.shape[1] > 1 else 0] >= COHERENCE_FAINT
+        if not good.all():
+            axes[0].loglog(f_hz, mag, color=color, lw=0.6, alpha=0.25)
+            axes[1].semilogx(f_hz, phase, color=color, lw=0.6, alpha=0.25)
+        axes[0].loglog(f_hz, np.where(good, mag, np.nan), color=color, lw=0.9, label=name)
+        axes[1].semilogx(f_hz, np.where(good, phase, np.nan), color=color, lw=0.9)
         if model is not None:
-            axes[0].loglog(frf.f_hz, np.abs(model[:, j]), color=color, lw=1.2, ls="--")
+            axes[0].loglog(f_hz, np.abs(model[:, j]), color="k", lw=0.9, ls="--", alpha=0.8)
             axes[1].semilogx(
-                frf.f_hz, np.degrees(np.angle(model[:, j])), color=color, lw=1.2, ls="--"
+                f_hz, np.degrees(np.angle(model[:, j])), color="k", lw=0.9, ls="--", alpha=0.8
             )
-    if frf.coherence is not None:
-        coh = np.asarray(frf.coherence).reshape(len(frf.f_hz), -1)
-        axes[2].semilogx(frf.f_hz, coh, color="0.3", lw=0.9)
+    if coh is not None:
+        axes[2].semilogx(f_hz, coh, color="0.3", lw=0.9)
+        axes[2].axhline(COHERENCE_FAINT, color="0.6", lw=0.6, ls=":")
         axes[2].set_ylabel("coherence" if coh.shape[1] > 1 or measured.shape[1] == 1
                            else "coherence (lowest\nover the outputs)")  # fmt: skip
         axes[2].set_ylim(0, 1.05)
     axes[0].set_ylabel("magnitude")
     axes[1].set_ylabel("phase (deg)")
     axes[-1].set_xlabel("frequency (Hz)")
-    axes[0].set_title(f"{frf.input_name} → outputs: measured (solid), model (dashed)", fontsize=9)
+    title = f"{frf.input_name} → outputs: measured (solid), model (black dashed)"
+    if coh is not None:
+        title += f"; faint: coherence < {COHERENCE_FAINT:g}"
+    axes[0].set_title(title, fontsize=9)
     axes[0].legend(fontsize=7, loc="lower left")
     for ax in axes:
         ax.grid(True, which="both", linewidth=0.3)

@@ -1,0 +1,230 @@
+"""Helpers of the end-to-end report tests (tests/test_e2e_report.py).
+
+* :func:`rewrite_trial` re-writes one raw trial file with changed ``trial`` metadata:
+  every record of the original read back with the mcap package, in file order, and
+  written again with :class:`pipeline.rawformat.RawTrialWriter` (same channels and
+  channel metadata, same blocks, seqs and log times, same events, same ``trial_end``);
+* :func:`read_rrd_series` reads a Rerun recording back with the SDK's reader, as
+  numpy arrays per entity and component;
+* :func:`chromium`, :func:`dump_dom` and :func:`screenshot` drive headless Chromium;
+* :func:`table1_html_rows` and :func:`table1_tex_rows` take Table 1 out of the report.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from mcap.reader import make_reader
+from rerun.chunk import RrdReader
+
+from pipeline.rawformat import (
+    ENCODING_PROTOBUF,
+    EVENTS_TOPIC,
+    META_TRIAL,
+    META_TRIAL_END,
+    RawTrialWriter,
+    sample_block_message_class,
+)
+from tests.reportfactory import parse_tables
+
+CHROMIUM = "/usr/bin/chromium"
+INSTALL_CHROMIUM = "apt-get update && apt-get install -y chromium"
+
+
+# ------------------------------------------------------------------ raw files
+
+
+def rewrite_trial(src: Path, dst: Path, trial_changes: Mapping[str, str]) -> dict[str, int]:
+    """Copy the raw trial ``src`` to ``dst`` with some ``trial`` metadata values replaced.
+
+    Returns the number of records copied by kind (``metadata``, ``channels``,
+    ``blocks``, ``events``).
+    """
+    block_cls = sample_block_message_class()
+    counts = {"metadata": 0, "channels": 0, "blocks": 0, "events": 0}
+    with open(src, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        assert summary is not None, f"{src}: no summary section"
+        metadata = list(reader.iter_metadata())
+        messages = list(reader.iter_messages(log_time_order=False))
+    names = [m.name for m in metadata]
+    assert names.count(META_TRIAL) == 1, f"{src}: metadata records {names}"
+    end = [m for m in metadata if m.name == META_TRIAL_END]
+    with RawTrialWriter(dst) as w:
+        for m in metadata:
+            if m.name == META_TRIAL_END:
+                continue
+            data = dict(m.metadata)
+            if m.name == META_TRIAL:
+                unknown = set(trial_changes) - set(data)
+                assert not unknown, f"{src}: no trial metadata keys {sorted(unknown)}"
+                data.update(trial_changes)
+            w.add_metadata(m.name, data)
+            counts["metadata"] += 1
+        for ch in sorted(summary.channels.values(), key=lambda c: c.id):
+            if ch.topic == EVENTS_TOPIC:
+                continue  # registered by the writer with its first event
+            w.add_channel(ch.topic, dict(ch.metadata), encoding=ch.message_encoding)
+            counts["channels"] += 1
+        for _schema, ch, msg in messages:
+            if ch.topic == EVENTS_TOPIC:
+                ev = json.loads(msg.data)
+                w.write_event(msg.log_time, ev["event"], ev["text"])
+                counts["events"] += 1
+                continue
+            if ch.message_encoding == ENCODING_PROTOBUF:
+                b = block_cls.FromString(msg.data)
+                t0, period, seq, values = b.t0_ns, b.period_ns, b.seq, np.array(b.values)
+            else:
+                d = json.loads(msg.data)
+                t0, period, seq = d["t0_ns"], d["period_ns"], d["seq"]
+                values = np.asarray(d["values"], dtype=float)
+            assert msg.log_time == t0, f"{src} {ch.topic}: log time {msg.log_time} != t0 {t0}"
+            w.write_block(ch.topic, int(t0), int(period), int(seq), values)
+            counts["blocks"] += 1
+        if end:
+            w.end_trial(end[0].metadata["status"], end[0].metadata.get("reason", ""))
+            counts["metadata"] += 1
+    return counts
+
+
+def trial_metadata(path: Path) -> dict[str, dict[str, str]]:
+    """The metadata records of a raw file by name."""
+    with open(path, "rb") as fh:
+        return {m.name: dict(m.metadata) for m in make_reader(fh).iter_metadata()}
+
+
+# ------------------------------------------------------------------ rrd files
+
+
+def read_rrd_series(path: Path) -> dict[str, dict[str, tuple[np.ndarray | None, pa.Array]]]:
+    """entity -> component -> (times in s, or None for static; the values per row, an
+    Arrow array), temporal rows sorted by time."""
+    parts: dict[str, dict[str, list[tuple[np.ndarray | None, pa.Array]]]] = {}
+    for c in RrdReader(path).stream().to_chunks():
+        rb = c.to_record_batch()
+        names = rb.schema.names
+        t = None
+        if "time" in names:
+            t = rb.column("time").cast(pa.int64()).to_numpy().astype(float) / 1e9
+        for name in names:
+            if name in ("time", "rerun.controls.RowId") or name.startswith("log_"):
+                continue
+            parts.setdefault(c.entity_path, {}).setdefault(name, []).append((t, rb.column(name)))
+    out: dict[str, dict[str, tuple[np.ndarray | None, pa.Array]]] = {}
+    for entity, comps in parts.items():
+        for name, pieces in comps.items():
+            temporal = [(t, v) for t, v in pieces if t is not None]
+            if not temporal:
+                out.setdefault(entity, {})[name] = (None, pa.concat_arrays([v for _, v in pieces]))
+                continue
+            t = np.concatenate([tt for tt, _ in temporal])
+            vals = pa.concat_arrays([v for _, v in temporal])
+            order = np.argsort(t, kind="stable")
+            out.setdefault(entity, {})[name] = (t[order], vals.take(pa.array(order)))
+    return out
+
+
+def scalar_series(data: Mapping[str, Mapping[str, tuple]], entity: str) -> tuple[np.ndarray, ...]:
+    """``(t_s, values)`` of a ``Scalars`` entity with one scalar per row."""
+    t, vals = data[entity]["Scalars:scalars"]
+    assert t is not None, f"{entity} is static"
+    lengths = vals.value_lengths().to_numpy(zero_copy_only=False)
+    assert np.all(lengths == 1), f"{entity}: rows with {set(lengths.tolist())} scalars"
+    return t, vals.flatten().to_numpy(zero_copy_only=False).astype(float)
+
+
+def first_points(data: Mapping[str, Mapping[str, tuple]], entity: str, comp: str) -> np.ndarray:
+    """The first 3D point of each row of a component (e.g. ``Boxes3D:centers``)."""
+    _, vals = data[entity][comp]
+    rows = vals.to_pylist()
+    return np.array([r[0] for r in rows], dtype=float)
+
+
+# ------------------------------------------------------------------ browser
+
+
+def chromium() -> str:
+    exe = CHROMIUM if Path(CHROMIUM).exists() else shutil.which("chromium")
+    if exe is None:
+        pytest.fail(f"headless Chromium is needed and missing: run `{INSTALL_CHROMIUM}`")
+    return exe
+
+
+def _chromium_cmd(profile: Path) -> list[str]:
+    return [
+        chromium(),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={profile}",
+    ]
+
+
+def dump_dom(html: Path, profile: Path) -> str:
+    """The DOM of a page after Chromium loaded it (scripts would have run)."""
+    res = subprocess.run(
+        [*_chromium_cmd(profile), "--dump-dom", html.resolve().as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
+    assert res.returncode == 0, f"chromium failed ({res.returncode}): {res.stderr[-2000:]}"
+    assert "<html" in res.stdout, f"chromium dumped no DOM: {res.stderr[-2000:]}"
+    return res.stdout
+
+
+def screenshot(html: Path, png: Path, profile: Path, size: str = "1400,3000") -> Path:
+    res = subprocess.run(
+        [
+            *_chromium_cmd(profile),
+            "--hide-scrollbars",
+            f"--screenshot={png}",
+            f"--window-size={size}",
+            html.resolve().as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
+    assert res.returncode == 0 and png.is_file(), f"screenshot failed: {res.stderr[-2000:]}"
+    return png
+
+
+# ------------------------------------------------------------------ Table 1
+
+
+def table1_html_rows(html: str) -> list[tuple[str, int, list[tuple[str, dict[str, str]]]]]:
+    """``(stem, floor, the ten numeric cells)`` of every data row of Table 1."""
+    stems_floors = re.findall(r'<tr data-stem="([^"]+)" data-floor="(\d+)">', html)
+    rows = []
+    for r in parse_tables(html)["table1"]:
+        cells = [c for c in r if "num" in c[1].get("class", "")]
+        if len(cells) == 11:  # the floor number and ten values
+            rows.append(cells[1:])
+    assert len(rows) == len(stems_floors), (len(rows), len(stems_floors))
+    return [(s, int(f), cells) for (s, f), cells in zip(stems_floors, rows, strict=True)]
+
+
+def table1_tex_rows(tex: str) -> list[list[str]]:
+    """The data rows of ``table1.tex``, split into cells."""
+    out = []
+    for line in tex.splitlines():
+        if not line.endswith(r"\\") or "multicolumn" in line or "Simu." in line:
+            continue
+        out.append([c.strip() for c in re.split(r"(?<!\\)&", line[:-2])])
+    return out

@@ -1,0 +1,511 @@
+"""The report of the committed day, end to end (the session's ``processed_day``).
+
+* experiment against re-simulation: every earthquake trial, every floor, within 10 %
+  (the paper's "generally within 10 %"), from ``table1.csv``;
+* the modified bang-bang laws above LQR at equal peak force (the paper's Table 1);
+* every ``.rrd`` read back against the parquet files and verified by ``rerun rrd verify``;
+* Table 1 digit for digit in ``index.html``, ``table1.csv`` and ``table1.tex``;
+* a copy of the day with a script in one trial's notes and ``../../x`` as its name,
+  processed and rendered in headless Chromium: Table 1 in the DOM, the script shown
+  as text, nothing written outside the output folder.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose
+from rerun.chunk import RrdReader
+
+from pipeline.compare import TABLE1_COLUMNS
+from pipeline.data import G_M_S2
+from pipeline.report.layout import COLUMNS, MISSING, fmt
+from pipeline.report.rerun_export import (
+    APPLICATION_ID,
+    FLOOR_HALF_X_M,
+    day_entity,
+    decimation_step,
+)
+from tests.e2e_helpers import (
+    dump_dom,
+    first_points,
+    read_rrd_series,
+    rewrite_trial,
+    scalar_series,
+    table1_html_rows,
+    table1_tex_rows,
+    trial_metadata,
+)
+
+pytestmark = pytest.mark.slow
+
+log = logging.getLogger(__name__)
+
+#: The paper: "the differences between experiment and simulation are generally within
+#: 10 %, not only for the responses but also for the control forces".
+EXP_SIM_TOLERANCE_PCT = 10.0
+#: Designs are compared at equal peak control force (DESIGN.md); the experiments'
+#: forces scatter by a few percent (the paper's: 1.010 to 1.054 kN against 1.000).
+EQUAL_FORCE_TOLERANCE = 0.05
+
+#: The trial of the crafted copy, and what its metadata says.
+TAMPERED_STEM = "05-el-centro-mbb3"
+SCRIPT = (
+    "<script>document.title='PWNED';"
+    "document.body.insertAdjacentHTML('beforeend','<p id=\"pwned\">PWNED</p>')</script>"
+)
+TAMPERED_NAME = "../../x"
+
+
+# ------------------------------------------------------------------ fixtures
+
+
+@pytest.fixture(scope="module")
+def out(processed_day) -> Path:
+    assert not processed_day.failed, processed_day.failed
+    return Path(processed_day.out_dir)
+
+
+@pytest.fixture(scope="module")
+def csv(out: Path) -> pd.DataFrame:
+    return pd.read_csv(out / "table1.csv")
+
+
+@pytest.fixture(scope="module")
+def summary(processed_day) -> dict:
+    return processed_day.summary
+
+
+@pytest.fixture(scope="module")
+def control_floor(summary: dict) -> int:
+    return int(summary["model"].get("control_floor", 1))
+
+
+@pytest.fixture(scope="module")
+def n_floors(summary: dict) -> int:
+    return len(summary["model"]["masses_kg"])
+
+
+def _earthquake_stems(summary: dict) -> list[str]:
+    return [t["stem"] for t in summary["trials"] if t["kind"] == "earthquake"]
+
+
+def _pair(csv: pd.DataFrame, stem: str, floor: int, column: str) -> tuple[float, float]:
+    """(exp, sim) of one Table 1 value."""
+    rows = csv[(csv["stem"] == stem) & (csv["floor"] == floor)].set_index("source")
+    return float(rows.loc["exp", column]), float(rows.loc["sim", column])
+
+
+# ------------------------------------------------------------------ 1. exp vs sim
+
+
+def test_every_earthquake_trial_in_table1(csv: pd.DataFrame, summary: dict, n_floors: int) -> None:
+    assert tuple(csv.columns[: len(TABLE1_COLUMNS)]) == TABLE1_COLUMNS
+    stems = _earthquake_stems(summary)
+    assert len(stems) == 8
+    assert list(dict.fromkeys(csv["stem"])) == stems  # the paper's order is the day's here
+    for stem in stems:
+        rows = csv[csv["stem"] == stem]
+        assert sorted(zip(rows["floor"], rows["source"], strict=True)) == sorted(
+            (f, s) for f in range(1, n_floors + 1) for s in ("exp", "sim")
+        ), stem
+
+
+def test_experiment_against_simulation_within_10_pct(
+    csv: pd.DataFrame, summary: dict, n_floors: int, control_floor: int
+) -> None:
+    worst = (0.0, "")
+    n = 0
+    for stem in _earthquake_stems(summary):
+        for floor in range(1, n_floors + 1):
+            columns = ["peak_rel_disp_cm", "peak_abs_acc_g"]
+            if floor == control_floor:
+                columns.append("peak_control_force_kN")
+            for c in columns:
+                exp, sim = _pair(csv, stem, floor, c)
+                assert exp > 0 and np.isfinite(sim), (stem, floor, c, exp, sim)
+                diff = abs(sim - exp) / exp * 100.0
+                assert diff <= EXP_SIM_TOLERANCE_PCT, (stem, floor, c, exp, sim, diff)
+                worst = max(worst, (diff, f"{stem} floor {floor} {c}"))
+                n += 1
+            # the force is reported on the control floor only
+            other = csv[(csv["stem"] == stem) & (csv["floor"] == floor)]
+            assert other["peak_control_force_kN"].isna().all() == (floor != control_floor)
+    assert n == 8 * (2 * n_floors + 1)
+    log.info("worst experiment-vs-simulation peak difference: %.2f %% (%s)", *worst)
+
+
+def test_errors_csv_agrees_with_table1(out: Path, csv: pd.DataFrame, control_floor: int) -> None:
+    errs = pd.read_csv(out / "errors.csv")
+    for rec in errs[errs["kind"] == "earthquake"].to_dict("records"):
+        stem, floor = rec["stem"], int(rec["floor"])
+        for q, col in (
+            ("rel_disp_cm", "disp"),
+            ("abs_acc_g", "acc"),
+            ("control_force_kN", "force"),
+        ):
+            if q == "control_force_kN" and floor != control_floor:
+                continue
+            exp, sim = _pair(csv, stem, floor, f"peak_{q}")
+            assert_allclose(rec[f"exp_peak_{q}"], exp, rtol=1e-12)
+            assert_allclose(rec[f"sim_peak_{q}"], sim, rtol=1e-12)
+            assert_allclose(rec[f"peak_{col}_diff_pct"], (sim - exp) / exp * 100, rtol=1e-9)
+
+
+# ------------------------------------------------------------------ 2. MBB vs LQR
+
+
+def _law_rows(csv: pd.DataFrame, floor: int) -> pd.DataFrame:
+    return csv[csv["floor"] == floor]
+
+
+def mbb_against_lqr(csv: pd.DataFrame, top: int, control_floor: int) -> pd.DataFrame:
+    """Per excitation block, source and modified bang-bang trial: its top-floor
+    reductions and peak force beside LQR's."""
+    rows = []
+    for (exc, scale), block in csv.groupby(["excitation", "excitation_scale"], sort=False):
+        for source in ("exp", "sim"):
+            b = block[block["source"] == source]
+            lqr_top = b[(b["law"] == "lqr") & (b["floor"] == top)]
+            lqr_cf = b[(b["law"] == "lqr") & (b["floor"] == control_floor)]
+            assert len(lqr_top) == 1, f"{exc} x {scale}: {len(lqr_top)} LQR trials"
+            for stem in b[b["law"] == "modified_bang_bang"]["stem"].unique():
+                m_top = b[(b["stem"] == stem) & (b["floor"] == top)].iloc[0]
+                m_cf = b[(b["stem"] == stem) & (b["floor"] == control_floor)].iloc[0]
+                rows.append(
+                    {
+                        "excitation": exc,
+                        "scale": scale,
+                        "source": source,
+                        "stem": stem,
+                        "order": int(m_top["order"]),
+                        "mbb_disp_red": m_top["disp_reduction_pct"],
+                        "lqr_disp_red": lqr_top["disp_reduction_pct"].iloc[0],
+                        "mbb_acc_red": m_top["acc_reduction_pct"],
+                        "lqr_acc_red": lqr_top["acc_reduction_pct"].iloc[0],
+                        "mbb_force_kN": m_cf["peak_control_force_kN"],
+                        "lqr_force_kN": lqr_cf["peak_control_force_kN"].iloc[0],
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def test_mbb_beats_lqr_at_equal_force(
+    csv: pd.DataFrame, n_floors: int, control_floor: int, record_property
+) -> None:
+    cmp = mbb_against_lqr(csv, n_floors, control_floor)
+    assert len(cmp) == 2 * 4  # El Centro: order 3; Corralitos: orders 1, 2, 3
+    assert set(cmp["order"]) == {1, 2, 3}
+    record_property("mbb_vs_lqr", cmp.round(2).to_dict("records"))
+    for r in cmp.to_dict("records"):
+        ratio = r["mbb_force_kN"] / r["lqr_force_kN"]
+        assert abs(ratio - 1) <= EQUAL_FORCE_TOLERANCE, ("peak forces not equal", r)
+        assert r["mbb_disp_red"] > r["lqr_disp_red"], ("displacement", r)
+
+
+def test_mbb_against_lqr_acceleration_reported(
+    csv: pd.DataFrame, n_floors: int, control_floor: int, record_property
+) -> None:
+    """Reported, not asserted: the lead is looking at the control design."""
+    cmp = mbb_against_lqr(csv, n_floors, control_floor)
+    worse = cmp[~(cmp["mbb_acc_red"] > cmp["lqr_acc_red"])]
+    record_property("mbb_acc_not_above_lqr", worse.round(2).to_dict("records"))
+    for r in worse.to_dict("records"):
+        log.warning(
+            "acceleration: modified bang-bang order %d (%s, %s) reduces the top floor by "
+            "%.1f %%, LQR by %.1f %%",
+            r["order"], r["stem"], r["source"], r["mbb_acc_red"], r["lqr_acc_red"],
+        )  # fmt: skip
+    assert cmp["mbb_acc_red"].notna().all() and cmp["lqr_acc_red"].notna().all()
+
+
+# ------------------------------------------------------------------ 3. rrd files
+
+
+def _rerun_cli() -> str:
+    cand = Path(sys.executable).with_name("rerun")
+    if cand.exists():
+        return str(cand)
+    found = shutil.which("rerun")
+    if found is None:
+        pytest.fail("the rerun CLI is missing: install rerun-sdk in the venv (.venv/bin/rerun)")
+    return found
+
+
+def _processed(summary: dict) -> list[str]:
+    return [t["stem"] for t in summary["trials"] if t["status"] == "processed"]
+
+
+def test_rrd_files_verify(out: Path, summary: dict, tmp_path: Path) -> None:
+    paths = [out / "trials" / f"{s}.rrd" for s in _processed(summary)] + [out / "day.rrd"]
+    assert len(paths) == 11
+    env = {**os.environ, "RERUN_ANALYTICS": "0"}
+    procs = [
+        (
+            p,
+            subprocess.Popen(
+                [_rerun_cli(), "rrd", "verify", str(p)],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                env=env,
+                cwd=tmp_path,
+            ),
+        )
+        for p in paths
+    ]
+    failed = []
+    for p, proc in procs:
+        text, _ = proc.communicate(timeout=300)
+        if proc.returncode != 0:
+            failed.append((p.name, text[-1000:]))
+    assert failed == []
+
+
+@pytest.mark.parametrize(
+    "stem",
+    [
+        "01-white-noise-id", "02-actuator-id", "03-el-centro-none", "04-el-centro-lqr",
+        "05-el-centro-mbb3", "06-corralitos-none", "07-corralitos-lqr", "08-corralitos-mbb1",
+        "09-corralitos-mbb2", "10-corralitos-mbb3",
+    ],
+)  # fmt: skip
+def test_trial_rrd_against_parquet(out: Path, summary: dict, n_floors: int, stem: str) -> None:
+    assert stem in _processed(summary)
+    path = out / "trials" / f"{stem}.rrd"
+    kin = pd.read_parquet(out / "trials" / stem / "kinematics.parquet")
+    sim = pd.read_parquet(out / "trials" / stem / "simulation.parquet")
+    data = read_rrd_series(path)
+
+    want = {"/description", "/exp/base_acc_g", "/structure", "/structure/base"}
+    want |= {"/structure/columns", "/structure/tendon_force"}
+    want |= {f"/{s}/control_force_kN" for s in ("exp", "sim")}
+    for i in range(1, n_floors + 1):
+        want |= {f"/{s}/floor{i}/{q}" for s in ("exp", "sim") for q in ("rel_disp_cm", "abs_acc_g")}
+        want.add(f"/structure/floor{i}")
+    assert set(data) - {"/__properties"} == want
+
+    for source, frame in (("exp", kin), ("sim", sim)):
+        t_s = frame["t_s"].to_numpy()
+        for i in range(1, n_floors + 1):
+            for q, col, factor in (
+                ("rel_disp_cm", f"floor{i}_rel_disp_m", 100.0),
+                ("abs_acc_g", f"floor{i}_abs_acc_m_s2", 1.0 / G_M_S2),
+            ):
+                t, v = scalar_series(data, f"/{source}/floor{i}/{q}")
+                assert t.size == len(frame), (source, i, q)  # every sample, pre-start too
+                assert_allclose(t, t_s, atol=1e-9)
+                assert_allclose(v, frame[col].to_numpy() * factor, rtol=1e-12, atol=1e-15)
+        t, v = scalar_series(data, f"/{source}/control_force_kN")
+        assert t.size == len(frame)
+        assert_allclose(v, frame["control_force_N"].to_numpy() / 1000.0, rtol=1e-12)
+
+    # the 3D structure: decimated, floors displaced by exaggeration x displacement
+    exag = float(summary["provenance"]["config"]["report"]["rerun_exaggeration"])
+    t_s = kin["t_s"].to_numpy()
+    step = decimation_step(t_s, 50.0)
+    n_t = math.ceil(t_s.size / step)
+    for i in range(1, n_floors + 1):
+        tb, _ = data[f"/structure/floor{i}"]["Boxes3D:centers"]
+        assert tb is not None and tb.size == n_t
+        assert_allclose(tb, t_s[::step], atol=1e-9)
+        c = first_points(data, f"/structure/floor{i}", "Boxes3D:centers")
+        disp = np.nan_to_num(kin[f"floor{i}_rel_disp_m"].to_numpy()[::step])
+        assert_allclose(c[:, 0], exag * disp, rtol=1e-6, atol=1e-6)
+    ta, _ = data["/structure/tendon_force"]["Arrows3D:vectors"]
+    assert ta is not None and ta.size == n_t
+    v = first_points(data, "/structure/tendon_force", "Arrows3D:vectors")
+    o = first_points(data, "/structure/tendon_force", "Arrows3D:origins")
+    f = np.nan_to_num(kin["control_force_N"].to_numpy()[::step])
+    j = int(np.argmax(np.abs(f)))
+    tip = o[j] + np.sign(f[j]) * v[j]  # at the peak force the arrow spans the tendon
+    x1 = exag * np.nan_to_num(kin["floor1_rel_disp_m"].to_numpy()[::step])[j]
+    assert_allclose(tip[[0, 1]], [x1 - FLOOR_HALF_X_M, 0.0], atol=1e-5)
+
+    reader = RrdReader(path)
+    (rec,) = reader.recordings()
+    assert rec.application_id == APPLICATION_ID and rec.recording_id == stem
+    assert len(reader.blueprints()) == 1
+
+
+def test_day_rrd_against_parquet(out: Path, summary: dict, n_floors: int) -> None:
+    data = read_rrd_series(out / "day.rrd")
+    stems = _processed(summary)
+    leaf = f"floor{n_floors}/rel_disp_cm"
+    want = set()
+    for stem in stems:
+        want |= {day_entity(stem, s, leaf) for s in ("exp", "sim")}
+        want.add(day_entity(stem, "exp", "control_force_kN"))
+    assert set(data) - {"/__properties"} == want
+    for stem in stems:
+        kin = pd.read_parquet(out / "trials" / stem / "kinematics.parquet")
+        sim = pd.read_parquet(out / "trials" / stem / "simulation.parquet")
+        for source, frame in (("exp", kin), ("sim", sim)):
+            t, v = scalar_series(data, day_entity(stem, source, leaf))
+            assert t.size == len(frame)
+            assert_allclose(t, frame["t_s"].to_numpy(), atol=1e-9)
+            assert_allclose(v, frame[f"floor{n_floors}_rel_disp_m"].to_numpy() * 100, rtol=1e-12)
+        t, v = scalar_series(data, day_entity(stem, "exp", "control_force_kN"))
+        assert_allclose(v, kin["control_force_N"].to_numpy() / 1000, rtol=1e-12)
+    (rec,) = RrdReader(out / "day.rrd").recordings()
+    assert rec.recording_id == f"day-{summary['day']}"
+
+
+# ------------------------------------------------------------------ 4. HTML, CSV, LaTeX
+
+
+def _check_table1_html(html: str, csv: pd.DataFrame, control_floor: int, n_floors: int) -> int:
+    rows = table1_html_rows(html)
+    assert len(rows) == len(csv) // 2  # one row per (trial, floor); exp and sim side by side
+    checked = 0
+    for stem, floor, cells in rows:
+        assert len(cells) == len(COLUMNS)
+        for (text, attrs), (quantity, source, decimals) in zip(cells, COLUMNS, strict=True):
+            shown = "data-q" in attrs
+            if quantity.endswith("_reduction_pct"):
+                law = csv[csv["stem"] == stem]["law"].iloc[0]
+                assert shown == (floor == n_floors and law != "none"), (stem, floor, quantity)
+            elif quantity == "peak_control_force_kN":
+                assert shown == (floor == control_floor)
+            else:
+                assert shown
+            if not shown:
+                assert text == ""
+                continue
+            assert (attrs["data-q"], attrs["data-source"]) == (quantity, source)
+            m = csv[(csv["stem"] == stem) & (csv["floor"] == floor) & (csv["source"] == source)]
+            assert len(m) == 1
+            want = fmt(m.iloc[0][quantity], decimals)
+            assert want != MISSING, (stem, floor, quantity, source)  # every value exists
+            assert text == want, (stem, floor, quantity, source)
+            checked += 1
+    return checked
+
+
+def test_table1_html_csv_tex_agree(
+    out: Path, csv: pd.DataFrame, control_floor: int, n_floors: int
+) -> None:
+    html = (out / "index.html").read_text(encoding="utf-8")
+    checked = _check_table1_html(html, csv, control_floor, n_floors)
+    # 8 trials x (3 floors x 4 values + 2 forces) + 6 controlled x 4 reductions
+    assert checked == 8 * (4 * n_floors + 2) + 6 * 4
+    tex = (out / "table1.tex").read_text(encoding="utf-8")
+    tex_rows = table1_tex_rows(tex)
+    html_rows = table1_html_rows(html)
+    assert len(tex_rows) == len(html_rows)
+    for cells, (_stem, floor, hcells) in zip(tex_rows, html_rows, strict=True):
+        assert len(cells) == 12, cells
+        assert cells[1] == str(floor)
+        assert cells[2:] == ["--" if c[0] == MISSING else c[0] for c in hcells]
+    # a spot value: the uncontrolled El Centro top floor, experiment, in all three
+    r = csv[(csv["stem"] == "03-el-centro-none") & (csv["floor"] == 3) & (csv["source"] == "exp")]
+    text = fmt(r["peak_rel_disp_cm"].iloc[0], 3)
+    assert "Without control & 1 & " in tex and f"& {text} &" in tex and f">{text}<" in html
+
+
+# ------------------------------------------------------------------ 5. hostile metadata
+
+
+def _snapshot(root: Path, skip: Path) -> dict[str, tuple[int, int]]:
+    return {
+        str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in root.rglob("*")
+        if p.is_file() and not p.is_relative_to(skip)
+    }
+
+
+@pytest.fixture(scope="module")
+def tampered(
+    committed_day: Path, out: Path, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, Path, dict, dict]:
+    """The committed day with one trial's name and notes hostile, processed (the stage
+    cache of the committed day's run reused: only the changed trial is recomputed)."""
+    from pipeline.orchestrate import process_day
+
+    root = tmp_path_factory.mktemp("tampered")
+    raw = root / "raw" / committed_day.name
+    raw.mkdir(parents=True)
+    for p in committed_day.iterdir():
+        if p.is_file() and p.name != f"{TAMPERED_STEM}.mcap":
+            shutil.copy2(p, raw / p.name)
+    if (committed_day / "truth").is_dir():
+        shutil.copytree(committed_day / "truth", raw / "truth")
+    counts = rewrite_trial(
+        committed_day / f"{TAMPERED_STEM}.mcap",
+        raw / f"{TAMPERED_STEM}.mcap",
+        {"notes": SCRIPT, "name": TAMPERED_NAME},
+    )
+    report = root / "a" / "b" / "report"
+    if (out / ".cache").is_dir():
+        shutil.copytree(out / ".cache", report / ".cache")
+    before = _snapshot(root, report)
+    work = root / "cwd"
+    work.mkdir()
+    old_cwd = Path.cwd()
+    os.chdir(work)
+    try:
+        res = process_day(raw, report, use_cache=True)
+    finally:
+        os.chdir(old_cwd)
+    after = _snapshot(root, report)
+    return (
+        report,
+        raw,
+        {"counts": counts, "summary": res.summary},
+        {"before": before, "after": after},
+    )
+
+
+def test_tampered_copy_is_faithful(tampered, committed_day: Path) -> None:
+    _, raw, info, _ = tampered
+    counts = info["counts"]
+    assert counts["blocks"] > 1000 and counts["events"] >= 1 and counts["metadata"] == 4
+    md = trial_metadata(raw / f"{TAMPERED_STEM}.mcap")
+    orig = trial_metadata(committed_day / f"{TAMPERED_STEM}.mcap")
+    assert md["trial"] == {**orig["trial"], "notes": SCRIPT, "name": TAMPERED_NAME}
+    assert {k: v for k, v in md.items() if k != "trial"} == {
+        k: v for k, v in orig.items() if k != "trial"
+    }
+    assert all(t["status"] == "processed" for t in info["summary"]["trials"])
+
+
+def test_tampered_nothing_outside_out_dir(tampered) -> None:
+    report, _, _, snaps = tampered
+    assert snaps["after"] == snaps["before"]  # raw copy untouched, nothing new, cwd empty
+    root = report.parents[2]
+    assert not any(p.name == "x" or p.name.startswith("x.") for p in root.rglob("*"))
+    names = {p.name for p in (report / "trials").iterdir()}
+    assert f"{TAMPERED_STEM}.html" in names and f"{TAMPERED_STEM}.rrd" in names
+
+
+def test_tampered_day_in_browser(
+    tampered, csv: pd.DataFrame, control_floor: int, n_floors: int, tmp_path: Path
+) -> None:
+    report, _, _, _ = tampered
+    tcsv = pd.read_csv(report / "table1.csv")
+    # the same numbers as the committed day (only metadata text changed)
+    numeric = [c for c in TABLE1_COLUMNS if c.endswith(("_cm", "_g", "_kN", "_pct"))]
+    assert_allclose(tcsv[numeric].to_numpy(float), csv[numeric].to_numpy(float), rtol=1e-12)
+    assert tcsv[tcsv["stem"] == TAMPERED_STEM]["name"].eq(TAMPERED_NAME).all()
+
+    index = dump_dom(report / "index.html", tmp_path / "profile")
+    page = dump_dom(report / "trials" / f"{TAMPERED_STEM}.html", tmp_path / "profile")
+    assert _check_table1_html(index, tcsv, control_floor, n_floors) == 8 * (4 * n_floors + 2) + 24
+    for dom in (index, page):
+        assert "<script" not in dom.lower()  # no script element reached the DOM
+        assert '<p id="pwned">' not in dom  # the element the script would add
+        title = dom.split("<title>", 1)[1].split("</title>", 1)[0]
+        assert "PWNED" not in title
+    # shown as text on the trial's page: the notes and the name
+    escaped = SCRIPT.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    assert escaped in page
+    assert f'<pre class="text">{TAMPERED_NAME}</pre>' in page

@@ -1,0 +1,398 @@
+"""The orchestrator: one command for a day, cached, parallel, nothing lost.
+
+Fast tests use synthetic trials (tests/rawfactory.py) and the executors alone; the
+whole-day tests (marked slow) process the committed day, reusing the session's
+processed copy (tests/conftest.py) and its stage cache where they can.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+
+from pipeline.cli import EXIT_OK, EXIT_TRIALS_FAILED, EXIT_USAGE, main
+from pipeline.executors import make_executor
+from pipeline.orchestrate import (
+    MANIFEST,
+    DayResult,
+    _duplicate_ids,
+    _remove_stale,
+    process_day,
+    process_days,
+)
+from tests.rawfactory import corrupt_chunk, tree_sha256, truncate_file, write_synthetic_trial
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# ------------------------------------------------------------------------- helpers
+
+
+def rewrite_trial(src: Path, dst: Path, **trial_meta: str) -> None:
+    """Copy an MCAP trial file record by record, with ``trial`` metadata changed."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    with open(src, "rb") as f_in, open(dst, "wb") as f_out:
+        reader = make_reader(f_in)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        assert summary is not None
+        w = Writer(f_out, compression=CompressionType.ZSTD)
+        w.start(profile=header.profile, library=header.library)
+        schema_ids = {
+            sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()
+        }
+        channel_ids = {
+            cid: w.register_channel(
+                c.topic, c.message_encoding, schema_ids.get(c.schema_id, 0), dict(c.metadata)
+            )
+            for cid, c in summary.channels.items()
+        }
+        for m in reader.iter_metadata():
+            data = dict(m.metadata)
+            if m.name == "trial":
+                data.update(trial_meta)
+            w.add_metadata(m.name, data)
+        for _, channel, msg in reader.iter_messages(log_time_order=False):
+            w.add_message(
+                channel_ids[channel.id], msg.log_time, msg.data, msg.publish_time, msg.sequence
+            )
+        w.finish()
+
+
+def copy_day(src: Path, dst: Path) -> Path:
+    """A copy of a raw day (trials and truth) whose files can be changed."""
+    shutil.copytree(src, dst)
+    for p in dst.rglob("*"):
+        if p.is_file():
+            p.chmod(0o644)
+    return dst
+
+
+def comparable_summary(path: Path) -> dict[str, Any]:
+    s = json.loads(path.read_text(encoding="utf-8"))
+    for k in ("generated_at", "executor", "timings_s"):
+        s["provenance"].pop(k, None)
+    return s
+
+
+def files_outside(root: Path, inside: Path) -> set[str]:
+    return {
+        str(p.relative_to(root))
+        for p in root.rglob("*")
+        if p.is_file() and not p.resolve().is_relative_to(inside.resolve())
+    }
+
+
+def assert_same_outputs(a: Path, b: Path) -> None:
+    assert (a / "table1.csv").read_bytes() == (b / "table1.csv").read_bytes()
+    assert comparable_summary(a / "summary.json") == comparable_summary(b / "summary.json")
+    for name in ("kinematics.parquet", "simulation.parquet"):
+        pa = sorted((a / "trials").glob(f"*/{name}"))
+        pb = sorted((b / "trials").glob(f"*/{name}"))
+        assert [p.parent.name for p in pa] == [p.parent.name for p in pb]
+        assert pa, f"no {name} in {a}"
+        for x, y in zip(pa, pb, strict=True):
+            pd.testing.assert_frame_equal(pd.read_parquet(x), pd.read_parquet(y))
+
+
+def synthetic_day(folder: Path, names: dict[str, dict[str, Any]]) -> Path:
+    """A small day of synthetic trials: file name -> write_synthetic_trial kwargs."""
+    folder.mkdir(parents=True)
+    for i, (fname, kw) in enumerate(names.items(), start=1):
+        kw = {"trial_id": f"2026-12-12/{i:02d}", "sequence": i, **kw}
+        write_synthetic_trial(folder / fname, **kw)
+    return folder
+
+
+# --------------------------------------------------------------------- executors
+
+
+def _square(x: int) -> int:
+    if x == 3:
+        raise ValueError("three is bad")
+    return x * x
+
+
+def _die(x: int) -> int:
+    if x == 1:
+        os._exit(7)  # a worker killed under its item
+    return x
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_executor_map_keeps_order_and_isolates_errors(jobs: int) -> None:
+    seen: list[int] = []
+    with make_executor(jobs) as ex:
+        outs = ex.map(_square, list(range(6)), seen.append)
+    assert [o.value for o in outs] == [0, 1, 4, None, 16, 25]
+    assert outs[3].error == "ValueError: three is bad"
+    assert not outs[3].ok and outs[2].ok
+    assert sum(seen) == 6
+
+
+def test_process_executor_survives_a_dying_worker() -> None:
+    with make_executor(2) as ex:
+        outs = ex.map(_die, [0, 1, 2])
+    assert not outs[1].ok
+    assert "worker failed" in (outs[1].error or "")
+
+
+def test_make_executor_rejects_bad_jobs() -> None:
+    with (
+        pytest.raises(ValueError, match="--jobs must be an integer >= 1, got 0"),
+        make_executor(0),
+    ):
+        pass
+
+
+# --------------------------------------------------------------------- helpers
+
+
+def test_duplicate_ids_first_processed_others_fail() -> None:
+    class T:
+        def __init__(self, tid: str) -> None:
+            self.meta = type("M", (), {"trial_id": tid})()
+
+    dup = _duplicate_ids({"01-a": T("d/1"), "02-b": T("d/1"), "03-c": T("d/3")})  # type: ignore[dict-item]
+    assert set(dup) == {"01-a", "02-b"}
+    assert dup["01-a"] == ("duplicate_trial_id 'd/1' also in 02-b.mcap", True)
+    assert dup["02-b"][1] is False
+
+
+def test_remove_stale_deletes_only_old_outputs_inside(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    (out / "trials" / "old").mkdir(parents=True)
+    (out / "trials" / "old" / "kinematics.parquet").write_text("x")
+    (out / "keep.csv").write_text("y")
+    (tmp_path / "victim").write_text("z")
+    previous = {"trials/old/kinematics.parquet": {}, "keep.csv": {}, "../victim": {}}
+    _remove_stale(out, previous, {"keep.csv"})
+    assert not (out / "trials" / "old").exists()
+    assert (out / "keep.csv").exists()
+    assert (tmp_path / "victim").exists()
+
+
+# --------------------------------------------------------------- synthetic days
+
+
+def test_metadata_name_never_becomes_a_path(tmp_path: Path) -> None:
+    day = synthetic_day(
+        tmp_path / "raw" / "2026-12-12",
+        {
+            "01-noise.mcap": {"kind": "identification", "control_law": "none"},
+            "02-evil.mcap": {"trial_overrides": {"name": "../../x", "notes": "<b>../../y</b>"}},
+        },
+    )
+    raw_before = tree_sha256(day)
+    out = tmp_path / "reports" / "deep" / "out"
+    before = files_outside(tmp_path, out)
+    code = main(["-q", "run", str(day), "--out", str(out), "--no-progress"])
+    assert code in (EXIT_OK, EXIT_TRIALS_FAILED)
+    assert files_outside(tmp_path, out) == before  # nothing written outside the output
+    assert tree_sha256(day) == raw_before  # raw files untouched
+    assert not (tmp_path / "x").exists() and not (tmp_path / "reports" / "x").exists()
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert [t["stem"] for t in summary["trials"]] == ["01-noise", "02-evil"]
+    assert (out / "trials" / "02-evil.html").is_file()
+    for t in summary["trials"]:
+        assert t["status"] == "processed" or t["error"]
+
+
+def test_duplicate_trial_ids_and_a_non_mcap_file(tmp_path: Path) -> None:
+    day = synthetic_day(
+        tmp_path / "day",
+        {
+            "01-a.mcap": {"trial_id": "2026-12-12/07"},
+            "02-b.mcap": {"trial_id": "2026-12-12/07", "seed": 1},
+        },
+    )
+    (day / "03-junk.mcap").write_bytes(b"this is not an MCAP file\n" * 10)
+    out = tmp_path / "out"
+    code = main(["-q", "run", str(day), "--out", str(out), "--no-progress"])
+    assert code == EXIT_TRIALS_FAILED
+    s = {t["stem"]: t for t in json.loads((out / "summary.json").read_text())["trials"]}
+    assert "duplicate_trial_id '2026-12-12/07' also in 02-b.mcap" in s["01-a"]["flags"]
+    assert s["02-b"]["status"] == "failed"
+    assert s["02-b"]["error"] == "duplicate_trial_id '2026-12-12/07' also in 01-a.mcap"
+    assert s["03-junk"]["status"] == "failed"
+    assert "03-junk.mcap" in s["03-junk"]["error"]
+    assert s["03-junk"]["file"] == "03-junk.mcap" and s["03-junk"]["trial_id"] == ""
+
+
+def test_cli_usage_errors(tmp_path: Path, committed_day: Path) -> None:
+    assert main(["-q", "run", str(tmp_path / "nope")]) == EXIT_USAGE
+    (tmp_path / "empty").mkdir()
+    assert main(["-q", "run", str(tmp_path / "empty")]) == EXIT_USAGE
+    out = tmp_path / "o"
+    assert main(["-q", "run", str(committed_day), "--out", str(out), "-j", "0"]) == EXIT_USAGE
+    assert not (out / MANIFEST).exists()
+    inside = committed_day / "reports"
+    assert main(["-q", "run", str(committed_day), "--out", str(inside)]) == EXIT_USAGE
+    assert not inside.exists()
+    with pytest.raises(ValueError, match="would both be written"):
+        process_days([committed_day, committed_day], tmp_path / "two")
+
+
+# ------------------------------------------------------------------ whole days
+
+
+@pytest.mark.slow
+def test_api_returns_dataframes(processed_day: DayResult) -> None:
+    r = processed_day
+    assert r.failed == []
+    assert isinstance(r.peaks, pd.DataFrame)
+    assert set(r.peaks["source"]) == {"exp", "sim"}
+    assert len(r.peaks) == 8 * 3 * 2  # earthquake trials x floors x sources
+    assert {"trial_id", "floor", "peak_rel_disp_cm", "disp_reduction_pct"} <= set(r.peaks.columns)
+    assert len(r.errors) > 0
+    assert list(r.model["floor_or_mode"]) == [1, 2, 3]
+    f1 = float(r.model["frequency_hz"].iloc[0])
+    assert 2.3 < f1 < 2.9  # nominal rig as tested: about 2.6 Hz
+    assert len(r.trials) == 10 and set(r.trials["status"]) == {"processed"}
+    for name in ("index.html", "table1.csv", "table1.tex", "summary.json", "errors.csv"):
+        assert (r.out_dir / name).is_file()
+    for stem in r.trials["stem"]:
+        assert (r.out_dir / "trials" / stem / "kinematics.parquet").is_file()
+        assert (r.out_dir / "trials" / f"{stem}.rrd").is_file()
+
+
+@pytest.mark.slow
+def test_unchanged_day_comes_from_cache(processed_day: DayResult, committed_day: Path) -> None:
+    again = process_day(committed_day, processed_day.out_dir)
+    assert again.from_cache
+    assert again.summary == processed_day.summary
+    pd.testing.assert_frame_equal(again.table1, processed_day.table1)
+
+
+@pytest.mark.slow
+def test_changed_trial_reruns_only_what_depends_on_it(
+    processed_day: DayResult, committed_day: Path, tmp_path: Path
+) -> None:
+    day = copy_day(committed_day, tmp_path / "raw" / committed_day.name)
+    out = tmp_path / "out"
+    shutil.copytree(processed_day.out_dir, out)  # outputs, manifest and stage cache
+    r0 = process_day(day, out)
+    assert r0.from_cache  # same contents, another folder
+
+    os.utime(day / "04-el-centro-lqr.mcap")  # touched, not changed
+    assert process_day(day, out).from_cache
+
+    src = committed_day / "04-el-centro-lqr.mcap"
+    rewrite_trial(src, day / "04-el-centro-lqr.mcap", notes="re-logged")
+    r1 = process_day(day, out)
+    assert not r1.from_cache
+    assert r1.computed == {
+        "front": ("04-el-centro-lqr",),
+        "identify": (),
+        "resimulate": ("04-el-centro-lqr",),
+    }
+    assert (out / "table1.csv").read_bytes() == (processed_day.out_dir / "table1.csv").read_bytes()
+
+    rewrite_trial(committed_day / "02-actuator-id.mcap", day / "02-actuator-id.mcap", notes="x")
+    r2 = process_day(day, out)
+    assert r2.computed["front"] == ("02-actuator-id",)
+    assert r2.computed["identify"] == (day.name,)  # the model depends on it
+    assert len(r2.computed["resimulate"]) == 10  # and every re-simulation on the model
+
+    (day / "10-corralitos-mbb3.mcap").unlink()  # a trial removed: its outputs go
+    r3 = process_day(day, out)
+    assert r3.computed["front"] == ()
+    assert not (out / "trials" / "10-corralitos-mbb3").exists()
+    assert not (out / "trials" / "10-corralitos-mbb3.rrd").exists()
+    assert len(r3.summary["trials"]) == 9
+
+
+@pytest.mark.slow
+def test_killed_run_then_rerun_gives_the_same_reports(
+    processed_day: DayResult, committed_day: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "pipeline", "-q", "run", str(committed_day), "--out", str(out)]
+    cmd.append("--no-progress")
+    env = {**os.environ, "RERUN_ANALYTICS": "0"}
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    try:
+        while not list((out / ".cache" / "front").glob("*.pkl")):
+            assert proc.poll() is None, "the run ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    assert not (out / MANIFEST).exists()
+    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == EXIT_OK, done.stderr
+    assert_same_outputs(out, processed_day.out_dir)
+    assert not list(out.rglob(".*.tmp"))  # no stray temporary files left visible to users
+
+
+@pytest.mark.slow
+def test_two_jobs_same_results_as_serial(
+    processed_day: DayResult, committed_day: Path, tmp_path: Path
+) -> None:
+    r = process_day(committed_day, tmp_path / "j2", jobs=2, use_cache=False)
+    assert r.summary["provenance"]["executor"] == "processes:2"
+    assert_same_outputs(r.out_dir, processed_day.out_dir)
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_same_table1(
+    processed_day: DayResult, committed_day: Path, tmp_path: Path
+) -> None:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2,
+        processes=True,
+        host="127.0.0.1",
+        threads_per_worker=1,
+        dashboard_address=None,
+    ) as cluster:
+        r = process_day(
+            committed_day, tmp_path / "dask", scheduler=cluster.scheduler_address, use_cache=False
+        )
+    assert r.summary["provenance"]["executor"].startswith("dask:tcp://127.0.0.1:")
+    assert (r.out_dir / "table1.csv").read_bytes() == (
+        processed_day.out_dir / "table1.csv"
+    ).read_bytes()
+    assert r.failed == []
+
+
+@pytest.mark.slow
+def test_bad_trials_are_listed_the_good_ones_reported(
+    processed_day: DayResult, committed_day: Path, tmp_path: Path
+) -> None:
+    day = copy_day(committed_day, tmp_path / "raw" / "2026-12-12")
+    truncate_file(day / "03-el-centro-none.mcap", 0.5)
+    corrupt_chunk(day / "07-corralitos-lqr.mcap", index=0)
+    (day / "11-not-mcap.mcap").write_text("timestamp,acc\n0.0,0.1\n", encoding="utf-8")
+    out = tmp_path / "out"
+    shutil.copytree(processed_day.out_dir / ".cache", out / ".cache")  # the good trials
+    code = main(["-q", "run", str(day), "--out", str(out), "--no-progress"])
+    assert code == EXIT_TRIALS_FAILED
+    s = {t["file"]: t for t in json.loads((out / "summary.json").read_text())["trials"]}
+    assert len(s) == 11
+    junk = s["11-not-mcap.mcap"]
+    assert junk["status"] == "failed" and "11-not-mcap.mcap" in junk["error"]
+    cut = s["03-el-centro-none.mcap"]
+    assert cut["status"] == "failed" or any(f.startswith("cut_off") for f in cut["flags"])
+    bad = s["07-corralitos-lqr.mcap"]
+    assert bad["status"] == "failed" or any(f.startswith("decode_error") for f in bad["flags"])
+    for f in ("01-white-noise-id", "04-el-centro-lqr", "05-el-centro-mbb3", "10-corralitos-mbb3"):
+        assert s[f"{f}.mcap"]["status"] == "processed"
+    t1 = pd.read_csv(out / "table1.csv")
+    assert {"2026-12-12/04", "2026-12-12/05", "2026-12-12/10"} <= set(t1["trial_id"])
+    assert "11-not-mcap.mcap" in (out / "index.html").read_text(encoding="utf-8")

@@ -115,7 +115,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("sweep", help="re-simulate a grid of control designs over a day")
     sp.add_argument("day", help="raw day folder")
-    sp.add_argument("--out", default=None, help="output folder (default reports/<day>/sweep)")
+    sp.add_argument(
+        "--out",
+        default=None,
+        help="output folder (default reports/<day>/sweep, reusing the stage cache of "
+        "`shaketable run` in reports/<day>/.cache; with --out the cache is <out>/.cache)",
+    )
     sp.add_argument("--config", default=None, help="TOML config with a [sweep] table")
     sp.add_argument("--jobs", "-j", type=int, default=1, help="local worker processes")
     sp.add_argument("--scheduler", default=None, help="Dask distributed scheduler address")

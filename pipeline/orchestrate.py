@@ -442,6 +442,14 @@ def _remove_stale(out_dir: Path, previous: dict[str, Any], now: set[str]) -> Non
                 parent = parent.parent
 
 
+def _remove_temporaries(out_dir: Path) -> None:
+    """Temporary files a killed run left behind (atomic writes that never finished)."""
+    for pattern in (".*.tmp", ".tmp-*.pkl"):
+        for p in out_dir.rglob(pattern):
+            if p.is_file():
+                p.unlink(missing_ok=True)
+
+
 class _NoBar:
     def update(self, n: int = 1) -> None:
         pass
@@ -560,6 +568,7 @@ def _process(
     manifest_path.unlink(missing_ok=True)
     if not use_cache:
         shutil.rmtree(out_dir / CACHE_DIR, ignore_errors=True)
+    _remove_temporaries(out_dir)
     recorded = previous if use_cache else {}
     cache = StageCache(out_dir / CACHE_DIR if use_cache else None)
     n = len(files)
@@ -816,7 +825,7 @@ def _process(
     )
     result = DayResult.load(out_dir, from_cache=False)
     result.timings_s = timings
-    result.computed = {k: tuple(v) for k, v in computed.items()}
+    result.computed = {k: tuple(sorted(v)) for k, v in computed.items()}
     return result
 
 

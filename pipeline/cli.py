@@ -50,6 +50,17 @@ class UsageError(Exception):
     """Bad input from the user: reported without a traceback, exit code 2."""
 
 
+def default_jobs() -> int:
+    """Local worker processes by default: the CPUs this process may use, at most 4."""
+    import os
+
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n = os.cpu_count() or 1
+    return max(1, min(4, n))
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="shaketable",
@@ -104,8 +115,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs",
         "-j",
         type=int,
-        default=1,
-        help="local worker processes (one day: its trials in parallel; several: whole days)",
+        default=default_jobs(),
+        help="local worker processes (one day: its trials in parallel; several: whole days); "
+        f"default: the number of CPUs, at most 4 (here {default_jobs()}); 1 runs everything "
+        "in this process",
     )
     sp.add_argument(
         "--scheduler", default=None, help="Dask distributed scheduler address (tcp://host:8786)"

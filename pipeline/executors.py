@@ -211,8 +211,13 @@ class DaskExecutor:
 
 
 @contextmanager
-def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Executor]:
+def make_executor(
+    jobs: int = 1, scheduler: str | None = None, preload: Sequence[str] = ()
+) -> Iterator[Executor]:
     """An executor for ``--jobs`` / ``--scheduler``; closed on exit.
+
+    ``preload``: modules imported in this process before local workers are forked,
+    so every worker starts with them (instead of importing them on first use).
 
     Raises
     ------
@@ -237,6 +242,11 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Execu
         yield SerialExecutor()
         return
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    if ctx is not None:
+        import importlib
+
+        for name in preload:
+            importlib.import_module(name)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         # start every worker now, while this process has no threads of its own yet
         for f in [pool.submit(_noop, None) for _ in range(jobs)]:

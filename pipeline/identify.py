@@ -132,7 +132,7 @@ class IdentifyConfig:
         Smear the model FRF by the Welch window's spectral kernel before comparing
         (default True; see the module docstring).
     n_bootstrap
-        Bootstrap replicates over the Welch segments (default 50; 0 for Jacobian
+        Bootstrap replicates over the Welch segments (default 20; 0 for Jacobian
         standard errors only).
     seed
         Seed of the bootstrap's random generator (default 20261212).
@@ -156,7 +156,7 @@ class IdentifyConfig:
     mode_window_frac: float | None = 0.25
     coherence_min: float = 0.5
     leakage_correction: bool = True
-    n_bootstrap: int = 50
+    n_bootstrap: int = 20
     seed: int = 20261212
     actuator_segment_s: float = 4.0
     actuator_band_hz: tuple[float, float] = (0.5, 80.0)

@@ -51,6 +51,7 @@ from pipeline.data import (
     DayReportInput,
     IdentifiedModel,
     Kinematics,
+    ProcessingStep,
     SimulationResult,
     Trial,
     TrialOutcome,
@@ -74,6 +75,17 @@ __all__ = [
 ]
 
 MANIFEST = "manifest.json"
+
+#: Imported before local workers are forked, so that each starts with them.
+STAGE_MODULES = (
+    "pipeline.ingest",
+    "pipeline.reconstruct",
+    "pipeline.identify",
+    "pipeline.resimulate",
+    "pipeline.compare",
+    "pipeline.report.html",
+    "pipeline.report.rerun_export",
+)
 MANIFEST_FORMAT = 2
 CACHE_DIR = ".cache"
 
@@ -187,6 +199,24 @@ class _Front:
     reconstruct_error: str = ""
 
 
+def _without_native_samples(trial: Trial) -> Trial:
+    """The trial without its topics' native samples (metadata kept).
+
+    Later stages use the DAQ-base signals (``Trial.daq`` and the aligned controller
+    and table signals) and the channel metadata only; the native copies would double
+    what the cache stores and what workers send back.
+    """
+    import numpy as np
+
+    empty = np.zeros(0)
+    channels = {
+        topic: dataclasses.replace(ch, t_s=empty, values_si=empty, valid=np.zeros(0, bool))
+        for topic, ch in trial.channels.items()
+    }
+    step = ProcessingStep("drop_native_samples", {"kept": "channel metadata, DAQ-base signals"})
+    return dataclasses.replace(trial, channels=channels, steps=(*trial.steps, step))
+
+
 def _front(job: _FrontJob) -> tuple[_Front, bool]:
     """Ingest and reconstruct one file (cached). Returns ``(front, computed)``."""
     cache = StageCache(job.cache_root)
@@ -201,7 +231,7 @@ def _front(job: _FrontJob) -> tuple[_Front, bool]:
     trial = read_trial(job.path, pre_start_required_s=job.config.ingest.pre_start_required_s)
     try:
         kin = reconstruct(trial, job.config.reconstruct)
-        front = _Front(trial, kin)
+        front = _Front(_without_native_samples(trial), kin)
     except Exception as exc:  # the trial fails, the day goes on
         log.warning("%s: reconstruction failed: %s", job.path.name, exc)
         front = _Front(trial, None, f"reconstruction failed: {type(exc).__name__}: {exc}")
@@ -472,7 +502,7 @@ def _executor(executor: Executor | None, jobs: int, scheduler: str | None) -> It
     if executor is not None:
         yield executor
         return
-    with make_executor(jobs, scheduler) as ex:
+    with make_executor(jobs, scheduler, preload=STAGE_MODULES) as ex:
         yield ex
 
 
@@ -769,9 +799,21 @@ def _process(
                     cfg.report.story_height_m,
                 )
             )
-    pending = ex.start(_rrd, rrd_jobs)
     day_in = report_input()
-    pages = _write_pages(out_dir, day_in)
+    figures = None
+    if ex.name != "serial":  # render the trial pages' figures in the workers too
+        from pipeline.report.html import figure_jobs, render_trial_figures
+
+        fig_jobs = figure_jobs(day_in)
+        fig_pending = ex.start(render_trial_figures, fig_jobs)
+    pending = ex.start(_rrd, rrd_jobs)
+    if ex.name != "serial":
+        figures = {
+            job.result.outcome.stem: res.value
+            for job, res in zip(fig_jobs, fig_pending.results(), strict=True)
+            if res.ok and res.value is not None
+        }
+    pages = _write_pages(out_dir, day_in, figures)
     rrd_failed = False
     for job, res in zip(rrd_jobs, pending.results(bar.update), strict=True):
         s = job.result.outcome.stem
@@ -829,13 +871,15 @@ def _process(
     return result
 
 
-def _write_pages(out_dir: Path, day: DayReportInput) -> list[str]:
+def _write_pages(
+    out_dir: Path, day: DayReportInput, figures: dict[str, Any] | None = None
+) -> list[str]:
     """index.html, table1.csv/.tex, the trial pages and errors.csv; relative paths."""
     from pipeline.compare import errors_table
     from pipeline.io import atomic_write_text
     from pipeline.report import write_day_report
 
-    paths = list(write_day_report(out_dir, day))
+    paths = list(write_day_report(out_dir, day, figures))
     errors_path = out_dir / "errors.csv"
     atomic_write_text(errors_path, errors_table(day).to_csv(index=False, lineterminator="\n"))
     paths.append(errors_path)
@@ -937,7 +981,7 @@ def _run_days(
             load_config(config)  # a bad config is an error before any day runs
         djobs = [_DayJob(pairs[i][0], outs[i], config, use_cache) for i in todo]
         bar = _progress(progress, total=len(djobs), desc="days")
-        with make_executor(jobs, scheduler) as ex:
+        with make_executor(jobs, scheduler, preload=STAGE_MODULES) as ex:
             results = ex.map(_day_worker, djobs, bar.update)
         bar.close()
         for i, day_out in zip(todo, results, strict=True):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -447,7 +448,38 @@ PEAK_DECIMALS: dict[str, int] = {**DECIMALS, "rms_rel_disp_cm": 3, "rms_abs_acc_
 # ------------------------------------------------------------------ writer
 
 
-def write_day_report(out_dir: Path, day: DayReportInput) -> list[Path]:
+@dataclass(frozen=True)
+class FigureJob:
+    """What one trial page's figures need (picklable: figures render in workers)."""
+
+    result: TrialResult
+    reference: TrialResult | None
+    control_floor: int
+
+
+def figure_jobs(day: DayReportInput) -> list[FigureJob]:
+    """One :class:`FigureJob` per trial of the day."""
+    control_floor = day.model.control_floor if day.model is not None else 1
+    return [
+        FigureJob(r, compare.find_reference(day, r) if r.meta is not None else None, control_floor)
+        for r in day.trials
+    ]
+
+
+def render_trial_figures(job: FigureJob) -> tuple[str | None, list[dict[str, str]]]:
+    """A trial page's figures: the Fig. 4-style histories and the FRF plots (base64 PNG)."""
+    figure = plots.time_histories_png(
+        job.result, control_floor=job.control_floor, reference=job.reference
+    )
+    frfs = [{"label": f.label, "png": plots.frf_png(f)} for f in job.result.frf]
+    return figure, frfs
+
+
+def write_day_report(
+    out_dir: Path,
+    day: DayReportInput,
+    figures: Mapping[str, tuple[str | None, list[dict[str, str]]]] | None = None,
+) -> list[Path]:
     """Write the day's report into ``out_dir``.
 
     Parameters
@@ -456,6 +488,9 @@ def write_day_report(out_dir: Path, day: DayReportInput) -> list[Path]:
         The output folder (created if needed), e.g. ``reports/<day>``.
     day
         The processed day.
+    figures
+        Figures already rendered by :func:`render_trial_figures` (for example in
+        worker processes), by stem; trials missing here are rendered now.
 
     Returns
     -------
@@ -505,18 +540,16 @@ def write_day_report(out_dir: Path, day: DayReportInput) -> list[Path]:
     err_cols = [c for c in errs.columns if c not in TRIAL_PAGE_DROP]
     index_err_cols = [c for c in errs.columns if c not in INDEX_ERRORS_DROP]
     page = env.get_template("trial.html.jinja")
-    for r, ctx in zip(day.trials, trials, strict=True):
+    for job, ctx in zip(figure_jobs(day), trials, strict=True):
+        r, ref = job.result, job.reference
         stem = r.outcome.stem
-        ref = compare.find_reference(day, r) if r.meta is not None else None
-        figure = plots.time_histories_png(
-            r,
-            control_floor=control_floor,
-            reference=ref,
-        )
+        if figures is not None and stem in figures:
+            figure, frfs = figures[stem]
+        else:
+            figure, frfs = render_trial_figures(job)
         ctx["reference"] = (
             {"stem": ref.outcome.stem, "label": trial_context(ref)["trial_id"]} if ref else None
         )
-        frfs = [{"label": f.label, "png": plots.frf_png(f)} for f in r.frf]
         html = page.render(
             **common,
             trial=ctx,

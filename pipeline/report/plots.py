@@ -9,6 +9,7 @@ import io
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from pipeline.data import G_M_S2, FrequencyResponse, TrialResult
 
@@ -21,13 +22,54 @@ def figure_png_b64(fig: Figure, dpi: int = 100) -> str:
     """A figure as a base64-encoded PNG (no timestamp metadata: reproducible bytes)."""
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
+    # fast zlib level: line plots compress well anyway, and encoding dominated
+    fig.savefig(
+        buf, format="png", dpi=dpi, metadata={"Software": None}, pil_kwargs={"compress_level": 2}
+    )
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
 def _after_start(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
     m = np.asarray(t) >= 0.0
     return (np.asarray(t)[m], *(np.asarray(y)[m] for y in ys))
+
+
+#: Time histories longer than this are drawn as a min/max envelope of this many bins
+#: (a few per pixel column: the picture is the same, the rendering much faster).
+ENVELOPE_BINS = 1500
+
+
+def envelope(
+    t: np.ndarray, y: np.ndarray, n_bins: int = ENVELOPE_BINS
+) -> tuple[np.ndarray, np.ndarray]:
+    """Min/max envelope of ``y`` in ``n_bins`` equal bins (two points a bin, at the
+    bin's mid time); NaN-aware. Short signals are returned unchanged."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if y.size <= 2 * n_bins:
+        return t, y
+    starts = np.linspace(0, y.size, n_bins + 1).astype(int)[:-1]
+    with np.errstate(invalid="ignore"):
+        lo = np.fmin.reduceat(y, starts)
+        hi = np.fmax.reduceat(y, starts)
+    ends = np.append(starts[1:], y.size) - 1
+    tm = 0.5 * (t[starts] + t[ends])
+    return np.repeat(tm, 2), np.column_stack([lo, hi]).ravel()
+
+
+def frf_plot_index(
+    f_hz: np.ndarray, f_dense_max_hz: float = 25.0, f_max_hz: float = 100.0, n_sparse: int = 300
+) -> np.ndarray:
+    """Bins of a frequency response to draw: every bin up to ``f_dense_max_hz`` (the
+    modes: their peaks are a bin or two wide), log-spaced ones above, none beyond
+    ``f_max_hz``."""
+    f_hz = np.asarray(f_hz, dtype=float)
+    dense = np.flatnonzero((f_hz > 0) & (f_hz <= f_dense_max_hz))
+    high = np.flatnonzero((f_hz > f_dense_max_hz) & (f_hz <= f_max_hz))
+    if high.size > n_sparse:
+        pick = np.unique(np.geomspace(1, high.size, n_sparse).astype(int) - 1)
+        high = high[pick]
+    return np.concatenate([dense, high])
 
 
 def time_histories_png(
@@ -49,7 +91,9 @@ def time_histories_png(
         return None
     i = (floor if floor is not None else k.n_stories) - 1
     ref = reference.kinematics if reference is not None else None
-    fig = Figure(figsize=(10.0, 7.0), layout="constrained")
+    # fixed margins: a constrained layout costs as much as drawing the figure
+    fig = Figure(figsize=(10.0, 7.0))
+    fig.subplots_adjust(left=0.08, right=0.985, top=0.985, bottom=0.07, hspace=0.08)
     axes = fig.subplots(3, 1, sharex=True)
     series = [
         (f"floor {i + 1} rel. displacement (cm)", lambda o: o.rel_disp_m[:, i] * 100.0),
@@ -59,12 +103,12 @@ def time_histories_png(
     for j, (ax, (label, get)) in enumerate(zip(axes, series, strict=True)):
         if ref is not None and ref.rel_disp_m.shape[1] > i and j < 2:
             tr, yr = _after_start(ref.t_s, get(ref))
-            ax.plot(tr, yr, **REF_STYLE)
+            ax.plot(*envelope(tr, yr), **REF_STYLE)
         t, y = _after_start(k.t_s, get(k))
-        ax.plot(t, y, **EXP_STYLE)
+        ax.plot(*envelope(t, y), **EXP_STYLE)
         if s is not None:
             ts, ys = _after_start(s.t_s, get(s))
-            ax.plot(ts, ys, **SIM_STYLE)
+            ax.plot(*envelope(ts, ys), **SIM_STYLE)
         ax.set_ylabel(label, fontsize=9)
         ax.grid(True, linewidth=0.3)
         peak = np.nanmax(np.abs(y)) if y.size and np.isfinite(y).any() else float("nan")
@@ -91,12 +135,21 @@ def frf_png(frf: FrequencyResponse) -> str:
     (and the coherence when there is one; measured bins with a coherence below
     :data:`COHERENCE_FAINT` are drawn faint: there the estimate is noise)."""
     n_rows = 3 if frf.coherence is not None else 2
-    fig = Figure(figsize=(10.0, 2.4 * n_rows), layout="constrained")
+    fig = Figure(figsize=(10.0, 2.4 * n_rows))
+    fig.subplots_adjust(
+        left=0.08,
+        right=0.985,
+        top=1 - 0.3 / (2.4 * n_rows),
+        bottom=0.5 / (2.4 * n_rows),
+        hspace=0.1,
+    )
     axes = fig.subplots(n_rows, 1, sharex=True)
-    f_hz = np.asarray(frf.f_hz, dtype=float)
-    measured = np.asarray(frf.measured).reshape(len(f_hz), -1)
-    model = None if frf.model is None else np.asarray(frf.model).reshape(len(f_hz), -1)
-    coh = None if frf.coherence is None else np.asarray(frf.coherence).reshape(len(f_hz), -1)
+    f_all = np.asarray(frf.f_hz, dtype=float)
+    idx = frf_plot_index(f_all)
+    f_hz = f_all[idx]
+    measured = np.asarray(frf.measured).reshape(len(f_all), -1)[idx]
+    model = None if frf.model is None else np.asarray(frf.model).reshape(len(f_all), -1)[idx]
+    coh = None if frf.coherence is None else np.asarray(frf.coherence).reshape(len(f_all), -1)[idx]
     for j in range(measured.shape[1]):
         name = frf.output_names[j] if j < len(frf.output_names) else f"output {j + 1}"
         color = f"C{j % 10}"
@@ -129,6 +182,13 @@ def frf_png(frf: FrequencyResponse) -> str:
         title += f"; faint: coherence < {COHERENCE_FAINT:g}"
     axes[0].set_title(title, fontsize=9)
     axes[0].legend(fontsize=7, loc="lower left")
+    # plain tick labels: the default log-axis labels go through mathtext, which costs
+    # more than the rest of the figure
+    plain = FuncFormatter(lambda v, _pos: f"{v:g}")
     for ax in axes:
         ax.grid(True, which="both", linewidth=0.3)
+        ax.xaxis.set_major_formatter(plain)
+        ax.xaxis.set_minor_formatter(NullFormatter())
+    axes[0].yaxis.set_major_formatter(plain)
+    axes[0].yaxis.set_minor_formatter(NullFormatter())
     return figure_png_b64(fig)

@@ -34,6 +34,7 @@ from typing import Literal
 import numpy as np
 
 from pipeline.data import IdentifiedModel, Kinematics, ProcessingStep, SimulationResult, Trial
+from pipeline.identify import frame_model, tested_model
 from pipeline.physics.control import NoControl, law_from_metadata
 from pipeline.physics.simulate import (
     ActuatorDynamics,
@@ -44,7 +45,6 @@ from pipeline.physics.simulate import (
     tendon_plant,
     with_analog_velocity,
 )
-from pipeline.physics.structure import StructuralModel, shear_stiffness_matrix
 
 log = logging.getLogger(__name__)
 
@@ -77,21 +77,6 @@ class ResimulateConfig:
 
 
 _CHAIN_DEFAULTS = {"chain_lowpass_hz": 50.0, "chain_lowpass_order": 2, "differentiator_hz": 100.0}
-
-
-def frame_model(model: IdentifiedModel) -> StructuralModel:
-    """The identified frame alone (control design model)."""
-    return StructuralModel(
-        M=np.diag(model.masses_kg),
-        K=shear_stiffness_matrix(model.story_stiffness_N_per_m),
-        C=np.asarray(model.damping_C, float),
-        control_floor=model.control_floor,
-    )
-
-
-def tested_model(model: IdentifiedModel) -> StructuralModel:
-    """The identified structure as tested (tendons attached, actuator locked)."""
-    return frame_model(model).with_stiffness_added(model.tendon_horizontal_stiffness_N_per_m)
 
 
 def _chain_params(trial: Trial, cfg: ResimulateConfig) -> dict[str, float]:

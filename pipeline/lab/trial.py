@@ -62,6 +62,11 @@ from pipeline.rawformat import (
     RawTrialWriter,
 )
 
+#: Every device writes one sample block per this many seconds (its acquisition
+#: buffer): 250 DAQ samples, 125 controller samples, 62 table samples a block. A lost
+#: block is a 0.25 s gap.
+BLOCK_S = 0.25
+
 __all__ = [
     "KIND_ACTUATOR_ID",
     "TopicRecord",
@@ -432,7 +437,7 @@ def simulate_trial(
     daq_period_ns = every_daq * h_ns
     topics: dict[str, TopicRecord] = {}
     sos_cache: dict[tuple[float, int], np.ndarray] = {}
-    daq_block = round(0.1 * timing.daq_rate_hz)
+    daq_block = round(BLOCK_S * timing.daq_rate_hz)
     for name, spec in sensors.items():
         if name not in physical:
             raise ValueError(f"sensor {name!r} has no physical signal in the virtual lab")
@@ -450,7 +455,7 @@ def simulate_trial(
     # --- controller topics (the law's output at each controller sample instant)
     ctrl_period_ns = every_ctrl * h_ns
     n_ctrl_rec = n_rec // every_ctrl + 1
-    ctrl_block = round(0.1 * timing.controller_rate_hz)
+    ctrl_block = round(BLOCK_S * timing.controller_rate_hz)
     ctrl_md = {"unit": "kN", "sample_rate_hz": repr(float(timing.controller_rate_hz))}
     if plan.law.name != "none":
         u_kN = res.u_ctrl[:n_ctrl_rec] / 1e3
@@ -475,7 +480,7 @@ def simulate_trial(
     topics[TABLE_DRIVE_TOPIC] = TopicRecord(
         TABLE_DRIVE_TOPIC, g0_ns + int(tab_idx[0]) * h_ns, every_tab * h_ns, drive_g,
         drive_g.copy(), "g", {"unit": "g", "sample_rate_hz": repr(float(timing.table_rate_hz))},
-        block_size=round(0.1 * timing.table_rate_hz),
+        block_size=round(BLOCK_S * timing.table_rate_hz),
     )  # fmt: skip
 
     # --- truth on the DAQ instants

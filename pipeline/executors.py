@@ -141,6 +141,17 @@ def _noop(_: Any) -> None:
     return None
 
 
+def _single_threaded_worker() -> None:
+    """Worker initializer: one BLAS/OpenMP thread per worker process.
+
+    The workers already use every core between them; a multi-threaded BLAS in each
+    would oversubscribe the machine and slow all of them down.
+    """
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+
+
 class ProcessExecutor:
     """Local worker processes (``--jobs N``)."""
 
@@ -247,7 +258,9 @@ def make_executor(
 
         for name in preload:
             importlib.import_module(name)
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        max_workers=jobs, mp_context=ctx, initializer=_single_threaded_worker
+    ) as pool:
         # start every worker now, while this process has no threads of its own yet
         for f in [pool.submit(_noop, None) for _ in range(jobs)]:
             f.result()

@@ -350,7 +350,8 @@ def test_plan_validation() -> None:
 
 
 def test_round_trip_through_ingest(el_centro_day: Any) -> None:
-    ingest = pytest.importorskip("pipeline.ingest")
+    from pipeline import ingest
+
     rec = el_centro_day.recordings["01-el-centro-none"]
     trial = ingest.read_trial(el_centro_day.files[0])
     for topic, tr in rec.topics.items():
@@ -373,9 +374,9 @@ def _embedded_files() -> list[Path]:
     return sorted(EMBEDDED_DAY.glob("*.mcap"))
 
 
-@pytest.mark.skipif(not RERUN.exists(), reason="rerun CLI not installed")
 @pytest.mark.parametrize("path", _embedded_files(), ids=lambda p: p.name)
 def test_rerun_mcap_check_embedded(path: Path) -> None:
+    assert RERUN.exists(), f"the rerun CLI (from rerun-sdk) is missing: {RERUN}"
     res = subprocess.run([str(RERUN), "mcap", "check", str(path)], capture_output=True,
                          text=True, timeout=120)  # fmt: skip
     assert res.returncode == 0, res.stderr
@@ -384,8 +385,8 @@ def test_rerun_mcap_check_embedded(path: Path) -> None:
     assert rows and all(r.split()[0] == "ok" for r in rows), res.stdout
 
 
-@pytest.mark.skipif(not RERUN.exists(), reason="rerun CLI not installed")
 def test_rerun_mcap_check_json_encoding(tmp_path: Path) -> None:
+    assert RERUN.exists(), f"the rerun CLI (from rerun-sdk) is missing: {RERUN}"
     day = build_day(_short_config(["el-centro-lqr"], duration_s=3.0), tmp_path / "d",
                     encoding="json")  # fmt: skip
     res = subprocess.run([str(RERUN), "mcap", "check", str(day.files[0])], capture_output=True,
@@ -398,8 +399,7 @@ def test_rerun_mcap_check_json_encoding(tmp_path: Path) -> None:
 def test_full_day_rebuild_matches_embedded(tmp_path: Path) -> None:
     """Rebuild the whole embedded day from its schedule and compare every decoded
     array; check the controlled trials behave."""
-    if not _embedded_files():
-        pytest.skip("no embedded day")
+    assert _embedded_files(), f"the embedded day {EMBEDDED_DAY} is missing"
     day = build_day(CONFIG, tmp_path / "day", keep_recordings=True)
     for path in day.files:
         a = read_mcap(path)
@@ -418,8 +418,7 @@ def test_full_day_rebuild_matches_embedded(tmp_path: Path) -> None:
 
 
 def test_embedded_day_is_the_schedule() -> None:
-    if not _embedded_files():
-        pytest.skip("no embedded day")
+    assert _embedded_files(), f"the embedded day {EMBEDDED_DAY} is missing"
     sched = load_schedule(CONFIG)
     assert [p.stem for p in _embedded_files()] == [t.stem for t in sched.trials]
     assert (EMBEDDED_DAY / "truth" / "rig.toml").is_file()

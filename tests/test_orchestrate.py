@@ -353,7 +353,8 @@ def test_two_jobs_same_results_as_serial(
 def test_dask_local_cluster_same_table1(
     processed_day: DayResult, committed_day: Path, tmp_path: Path
 ) -> None:
-    distributed = pytest.importorskip("distributed")
+    import distributed
+
     with distributed.LocalCluster(
         n_workers=2,
         processes=True,

@@ -191,11 +191,9 @@ def test_interleaved_writing_is_in_time_order(tmp_path: Path) -> None:
 RERUN = Path(sys.executable).parent / "rerun"
 
 
-@pytest.mark.skipif(
-    not RERUN.exists() and shutil.which("rerun") is None, reason="rerun CLI not installed"
-)
 @pytest.mark.parametrize("encoding", ["protobuf", "mixed"])
 def test_rerun_mcap_check_accepts_the_file(tmp_path: Path, encoding: str) -> None:
+    assert RERUN.exists() or shutil.which("rerun"), "the rerun CLI (from rerun-sdk) is missing"
     truth = write_synthetic_trial(tmp_path / "01-x.mcap", encoding=encoding, chunk_size=64 * 1024)
     exe = str(RERUN) if RERUN.exists() else "rerun"
     r = subprocess.run(
@@ -218,8 +216,7 @@ def test_rerun_mcap_check_accepts_the_file(tmp_path: Path, encoding: str) -> Non
 
 def test_rerun_mcap_check_rejects_a_cut_file(tmp_path: Path) -> None:
     """The independent checker does see the damage the ingest must tolerate."""
-    if not RERUN.exists():
-        pytest.skip("rerun CLI not installed")
+    assert RERUN.exists(), f"the rerun CLI (from rerun-sdk) is missing: {RERUN}"
     truth = write_synthetic_trial(tmp_path / "01-x.mcap", chunk_size=64 * 1024)
     data = truth.path.read_bytes()
     truth.path.write_bytes(data[: len(data) // 2])

@@ -109,15 +109,6 @@ class StructureConfig:
 
 
 @dataclass(frozen=True)
-class TendonConfig:
-    """The active tendons (each ``stiffness_N_per_m``) at ``angle_deg`` from horizontal."""
-
-    n_tendons: int = 2
-    stiffness_N_per_m: float = 438e3
-    angle_deg: float = 36.0
-
-
-@dataclass(frozen=True)
 class ForceConfig:
     """How the paper's force values map onto the horizontal control force u.
 
@@ -212,7 +203,7 @@ class PaperConfig:
     """Every assumption of the SDOF study (``configs/paper.toml``)."""
 
     structure: StructureConfig = field(default_factory=StructureConfig)
-    tendons: TendonConfig = field(default_factory=TendonConfig)
+    tendons: Tendons = field(default_factory=Tendons)
     force: ForceConfig = field(default_factory=ForceConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -243,7 +234,6 @@ class PaperConfig:
                 "fig1 needs 0 < force_min_kN < force_max_kN and n_points >= 2, got "
                 f"{f.force_min_kN}, {f.force_max_kN}, {f.n_points}"
             )
-        Tendons(self.tendons.n_tendons, self.tendons.angle_deg, self.tendons.stiffness_N_per_m)
         DigitalController(
             self.controller.rate_hz, self.controller.delay_samples, self.controller.substeps
         )
@@ -284,8 +274,7 @@ def horizontal_per_paper_force(cfg: PaperConfig) -> float:
     """Factor from the paper's force convention to the horizontal control force."""
     if cfg.force.mapping == "horizontal":
         return 1.0
-    t = cfg.tendons
-    return t.n_tendons * math.cos(math.radians(t.angle_deg))
+    return cfg.tendons.n_tendons * cfg.tendons.cos_theta
 
 
 def load_ground(cfg: PaperConfig) -> GroundMotion:
@@ -873,9 +862,7 @@ def run_paper(cfg: PaperConfig, out: Path, *, config_path: Path | None = None) -
         "horizontal_per_paper_force": horizontal_per_paper_force(cfg),
         "target_horizontal_force_N": study.target_horizontal_N,
         "stiffness_N_per_m": float(case.model.K[0, 0]),
-        "tendon_horizontal_stiffness_N_per_m": Tendons(
-            cfg.tendons.n_tendons, cfg.tendons.angle_deg, cfg.tendons.stiffness_N_per_m
-        ).horizontal_stiffness_N_per_m,
+        "tendon_horizontal_stiffness_N_per_m": cfg.tendons.horizontal_stiffness_N_per_m,
         "Q": energy_Q(case.model).tolist(),
         "record": {
             "key": cfg.record.key,

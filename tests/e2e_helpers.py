@@ -16,6 +16,7 @@ import json
 import re
 import shutil
 import subprocess
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -148,6 +149,17 @@ def first_points(data: Mapping[str, Mapping[str, tuple]], entity: str, comp: str
     _, vals = data[entity][comp]
     rows = vals.to_pylist()
     return np.array([r[0] for r in rows], dtype=float)
+
+
+def rerun_cli() -> str:
+    """The ``rerun`` CLI of the venv (bundled with rerun-sdk); fails if missing."""
+    cand = Path(sys.executable).with_name("rerun")
+    if cand.exists():
+        return str(cand)
+    found = shutil.which("rerun")
+    if found is None:
+        pytest.fail("the rerun CLI is missing: install rerun-sdk in the venv (.venv/bin/rerun)")
+    return found
 
 
 # ------------------------------------------------------------------ browser

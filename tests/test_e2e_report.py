@@ -17,7 +17,6 @@ import math
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +38,7 @@ from tests.e2e_helpers import (
     dump_dom,
     first_points,
     read_rrd_series,
+    rerun_cli,
     rewrite_trial,
     scalar_series,
     table1_html_rows,
@@ -231,16 +231,6 @@ def test_mbb_against_lqr_acceleration_reported(
 # ------------------------------------------------------------------ 3. rrd files
 
 
-def _rerun_cli() -> str:
-    cand = Path(sys.executable).with_name("rerun")
-    if cand.exists():
-        return str(cand)
-    found = shutil.which("rerun")
-    if found is None:
-        pytest.fail("the rerun CLI is missing: install rerun-sdk in the venv (.venv/bin/rerun)")
-    return found
-
-
 def _processed(summary: dict) -> list[str]:
     return [t["stem"] for t in summary["trials"] if t["status"] == "processed"]
 
@@ -253,7 +243,7 @@ def test_rrd_files_verify(out: Path, summary: dict, tmp_path: Path) -> None:
         (
             p,
             subprocess.Popen(
-                [_rerun_cli(), "rrd", "verify", str(p)],
+                [rerun_cli(), "rrd", "verify", str(p)],
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,
                 text=True,

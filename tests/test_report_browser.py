@@ -7,8 +7,6 @@ Install it with ``apt-get update && apt-get install -y chromium``.
 from __future__ import annotations
 
 import re
-import shutil
-import subprocess
 from pathlib import Path
 
 import pandas as pd
@@ -16,38 +14,8 @@ import pytest
 
 from pipeline.report import write_day_report
 from pipeline.report.layout import COLUMNS, MISSING, fmt
+from tests.e2e_helpers import dump_dom
 from tests.reportfactory import make_day, parse_tables
-
-CHROMIUM = "/usr/bin/chromium"
-INSTALL = "apt-get update && apt-get install -y chromium"
-
-
-def _chromium() -> str:
-    exe = CHROMIUM if Path(CHROMIUM).exists() else shutil.which("chromium")
-    if exe is None:
-        pytest.fail(f"headless Chromium is needed for this test and is missing: run `{INSTALL}`")
-    return exe
-
-
-def dump_dom(html: Path, profile: Path) -> str:
-    cmd = [
-        _chromium(),
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        f"--user-data-dir={profile}",
-        "--dump-dom",
-        html.resolve().as_uri(),
-    ]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=90)
-    assert res.returncode == 0, f"chromium failed ({res.returncode}): {res.stderr[-2000:]}"
-    assert "<html" in res.stdout, f"chromium dumped no DOM: {res.stderr[-2000:]}"
-    return res.stdout
 
 
 @pytest.fixture(scope="module")

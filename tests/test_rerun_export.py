@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -24,20 +22,11 @@ from pipeline.report.rerun_export import (
     write_day_rrd,
     write_trial_rrd,
 )
+from tests.e2e_helpers import rerun_cli
 from tests.reportfactory import FS_HZ, make_day
 
 EXAG = 50.0
 H = 0.76
-
-
-def _rerun_cli() -> str:
-    cand = Path(sys.executable).with_name("rerun")
-    if cand.exists():
-        return str(cand)
-    found = shutil.which("rerun")
-    if found is None:
-        pytest.fail("the rerun CLI is missing: install rerun-sdk in the venv (.venv/bin/rerun)")
-    return found
 
 
 def read_rrd(path: Path) -> dict[str, dict[str, tuple[np.ndarray | None, list[object]]]]:
@@ -179,7 +168,7 @@ def test_recording_and_blueprint(mbb3) -> None:
 def test_rrd_verify(mbb3, tmp_path: Path) -> None:
     path, _, _ = mbb3
     res = subprocess.run(
-        [_rerun_cli(), "rrd", "verify", str(path)],
+        [rerun_cli(), "rrd", "verify", str(path)],
         capture_output=True,
         text=True,
         timeout=120,
@@ -228,6 +217,6 @@ def test_day_rrd(tmp_path: Path) -> None:
         assert (sim_path in data) == (tr.simulation is not None)
     assert not any("09_broken" in e for e in data)
     res = subprocess.run(
-        [_rerun_cli(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120
+        [rerun_cli(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120
     )
     assert res.returncode == 0, res.stdout + res.stderr

@@ -98,9 +98,9 @@ __all__ = [
 ]
 
 #: The actuator assumed when the day has no actuator-identification run: a
-#: servo-hydraulic actuator of this class (first-order bandwidth 35 Hz, 5 ms pure delay,
-#: unit gain). Nominal, not identified.
-DEFAULT_ACTUATOR = ActuatorModel(bandwidth_hz=35.0, delay_s=0.005, gain=1.0)
+#: servo-hydraulic actuator of this class (first-order bandwidth 60 Hz, 2 ms pure delay,
+#: unit gain: the rig's catalogue values). Nominal, not identified.
+DEFAULT_ACTUATOR = ActuatorModel(bandwidth_hz=60.0, delay_s=0.002, gain=1.0)
 
 KIND_STRUCTURE = "identification"
 KIND_ACTUATOR = "actuator_identification"

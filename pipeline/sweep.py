@@ -28,7 +28,7 @@ import pandas as pd
 
 from pipeline.data import G_M_S2, IdentifiedModel, SimulationResult
 from pipeline.lab.design import TendonDesignCase, design_lab_laws
-from pipeline.physics.design import DesignCase, LawSpec, peak_force_N
+from pipeline.physics.design import WEIGHTS, DesignCase, LawSpec, peak_force_N, weight_Q
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.simulate import (
     ActuatorDynamics,
@@ -51,7 +51,9 @@ class SweepConfig:
     ``laws``: law kinds (``lqr``, ``bang_bang``, ``modified_bang_bang``);
     ``orders``: modified bang-bang orders; ``peak_forces_kN``: design peak forces;
     ``controller_rate_hz`` / ``delay_samples``: the digital controller simulated;
-    ``design_plant``: ``tendon`` or ``frame`` (see the module docstring).
+    ``design_plant``: ``tendon`` or ``frame`` (see the module docstring);
+    ``design_weight``: the weight Q of every law, a key of
+    :data:`pipeline.physics.design.WEIGHTS` (default ``acceleration``, the lab's).
     """
 
     laws: tuple[str, ...] = ("lqr", "modified_bang_bang")
@@ -60,10 +62,16 @@ class SweepConfig:
     controller_rate_hz: float = 500.0
     delay_samples: int = 1
     design_plant: str = "tendon"
+    design_weight: str = "acceleration"
 
     def __post_init__(self) -> None:
         if self.design_plant not in ("tendon", "frame"):
             raise ValueError(f"design_plant must be 'tendon' or 'frame', got {self.design_plant!r}")
+        if self.design_weight not in WEIGHTS:
+            raise ValueError(
+                f"design_weight must be one of {', '.join(sorted(WEIGHTS))}, "
+                f"got {self.design_weight!r}"
+            )
         for law in self.laws:
             if law not in ("lqr", "bang_bang", "modified_bang_bang"):
                 raise ValueError(f"laws: unknown law {law!r}")
@@ -94,6 +102,7 @@ class SweepPoint:
     controller: DigitalController
     command_stiffness_N_per_m: float
     design_plant: str = "tendon"
+    design_weight: str = "acceleration"
 
 
 def _actuator(model: IdentifiedModel) -> ActuatorDynamics:
@@ -176,12 +185,14 @@ def sweep_point(point: SweepPoint) -> dict[str, Any]:
     """Design and simulate one grid point (a top-level function, for executors)."""
     case = design_case(point)
     spec = LawSpec(point.law, point.order)
-    law = design_lab_laws(case, point.peak_force_kN * 1e3, [spec])[spec.label]
+    Q = weight_Q(case.model, point.design_weight)
+    law = design_lab_laws(case, point.peak_force_kN * 1e3, [spec], Q=Q)[spec.label]
     row: dict[str, Any] = {
         "excitation": point.excitation,
         "law": point.law,
         "order": point.order,
         "design_plant": point.design_plant,
+        "design_weight": point.design_weight,
         "design_peak_force_kN": point.peak_force_kN,
         # the peak force of the design simulation: the design's target, met by
         # construction (the tuning's tolerance)
@@ -202,7 +213,16 @@ def run_sweep(
     ctrl = DigitalController(config.controller_rate_hz, config.delay_samples)
     points = [
         SweepPoint(
-            model, rec, name, law, order, f, ctrl, command_stiffness_N_per_m, config.design_plant
+            model,
+            rec,
+            name,
+            law,
+            order,
+            f,
+            ctrl,
+            command_stiffness_N_per_m,
+            config.design_plant,
+            config.design_weight,
         )
         for name, rec in records.items()
         for (law, order, f) in config.grid()

@@ -199,33 +199,38 @@ def mbb_against_lqr(csv: pd.DataFrame, top: int, control_floor: int) -> pd.DataF
     return pd.DataFrame(rows)
 
 
+@pytest.fixture(scope="module", params=["committed", "second"])
+def day_csv(request: pytest.FixtureRequest, csv: pd.DataFrame) -> pd.DataFrame:
+    """Table 1 of the committed day, and of the second day (another seed, another
+    draw of the rig): the comparison must not hang on one draw."""
+    if request.param == "committed":
+        return csv
+    second = request.getfixturevalue("processed_second_day")
+    assert not second.failed, second.failed
+    return pd.read_csv(Path(second.out_dir) / "table1.csv")
+
+
 def test_mbb_beats_lqr_at_equal_force(
-    csv: pd.DataFrame, n_floors: int, control_floor: int, record_property
+    day_csv: pd.DataFrame, n_floors: int, control_floor: int, record_property
 ) -> None:
-    cmp = mbb_against_lqr(csv, n_floors, control_floor)
+    """The paper's Table 1: at equal peak force, every modified bang-bang trial reduces
+    the top floor's peak displacement and peak acceleration more than LQR does, in
+    the experiment and in the re-simulation."""
+    cmp = mbb_against_lqr(day_csv, n_floors, control_floor)
     assert len(cmp) == 2 * 4  # El Centro: order 3; Corralitos: orders 1, 2, 3
     assert set(cmp["order"]) == {1, 2, 3}
     record_property("mbb_vs_lqr", cmp.round(2).to_dict("records"))
     for r in cmp.to_dict("records"):
+        log.info(
+            "%s %s: modified bang-bang %.1f / %.1f %%, LQR %.1f / %.1f %% (disp / acc), "
+            "forces %.3f / %.3f kN",
+            r["stem"], r["source"], r["mbb_disp_red"], r["mbb_acc_red"], r["lqr_disp_red"],
+            r["lqr_acc_red"], r["mbb_force_kN"], r["lqr_force_kN"],
+        )  # fmt: skip
         ratio = r["mbb_force_kN"] / r["lqr_force_kN"]
         assert abs(ratio - 1) <= EQUAL_FORCE_TOLERANCE, ("peak forces not equal", r)
         assert r["mbb_disp_red"] > r["lqr_disp_red"], ("displacement", r)
-
-
-def test_mbb_against_lqr_acceleration_reported(
-    csv: pd.DataFrame, n_floors: int, control_floor: int, record_property
-) -> None:
-    """Reported, not asserted: the lead is looking at the control design."""
-    cmp = mbb_against_lqr(csv, n_floors, control_floor)
-    worse = cmp[~(cmp["mbb_acc_red"] > cmp["lqr_acc_red"])]
-    record_property("mbb_acc_not_above_lqr", worse.round(2).to_dict("records"))
-    for r in worse.to_dict("records"):
-        log.warning(
-            "acceleration: modified bang-bang order %d (%s, %s) reduces the top floor by "
-            "%.1f %%, LQR by %.1f %%",
-            r["order"], r["stem"], r["source"], r["mbb_acc_red"], r["lqr_acc_red"],
-        )  # fmt: skip
-    assert cmp["mbb_acc_red"].notna().all() and cmp["lqr_acc_red"].notna().all()
+        assert r["mbb_acc_red"] > r["lqr_acc_red"], ("acceleration", r)
 
 
 # ------------------------------------------------------------------ 3. rrd files

@@ -18,7 +18,7 @@ from mcap.reader import make_reader
 
 from pipeline.data import G_M_S2, UNIT_TO_SI
 from pipeline.lab.day import ConfigError, build_day, load_schedule
-from pipeline.lab.rig import TableDynamics, perturbed_rig
+from pipeline.lab.rig import RigPerturbation, TableDynamics, perturbed_rig
 from pipeline.lab.sensors import (
     AntiAliasFilter,
     SensorSpec,
@@ -186,7 +186,11 @@ def test_perturbed_rig_within_ranges_and_seeded() -> None:
     assert rig.structure.masses_kg == nom.masses_kg
     np.testing.assert_allclose(rig.tested_model().modal().damping_ratios,
                                rig.structure.damping_ratios_tested, rtol=1e-9)  # fmt: skip
-    assert 0.004 <= rig.actuator.delay_s <= 0.006
+    ranges = RigPerturbation()
+    lo, hi = ranges.actuator_delay_s
+    assert lo - 0.000125 <= rig.actuator.delay_s <= hi + 0.000125  # rounded to the 4 kHz grid
+    bw_lo, bw_hi = ranges.actuator_bandwidth_hz
+    assert rig.actuator.bandwidth_hz is not None and bw_lo <= rig.actuator.bandwidth_hz <= bw_hi
     assert rig.actuator.delay_s * 4000 == pytest.approx(round(rig.actuator.delay_s * 4000))
     assert perturbed_rig(7) == rig
     assert perturbed_rig(8).structure != rig.structure
@@ -332,6 +336,11 @@ def test_bad_schedule_keys_are_named(tmp_path: Path) -> None:
     raw["excitations"]["el_centro"]["record"] = "taft_1952"
     with pytest.raises(ConfigError, match="taft_1952"):
         load_schedule(raw)
+    raw = _short_config(["el-centro-none"])
+    raw.setdefault("controller", {})["design_weight"] = "kinetic"
+    with pytest.raises(ConfigError, match=r"controller\.design_weight must be one of"):
+        load_schedule(raw)
+    assert load_schedule(_short_config(["el-centro-none"])).design_weight == "acceleration"
 
 
 def test_refuses_to_overwrite_without_force(el_centro_day: Any) -> None:
@@ -429,3 +438,38 @@ def test_table_drive_of_a_record_is_at_the_table_rate() -> None:
     assert d.rate_hz == pytest.approx(250.0)
     assert d.duration_s == pytest.approx(5.0, abs=0.01)
     assert d.pga_m_s2 == pytest.approx(0.25 * 0.319 * G_M_S2, rel=0.1)
+
+
+def test_design_case_reads_through_the_velocity_chain() -> None:
+    """The lab's tendon design case with its analog velocity chain: a chain that is
+    nearly ideal (no low-pass, a 20 kHz differentiator) reproduces the exact-state run;
+    the lab's own chain (50 Hz low-pass, 100 Hz differentiator) lags, and so changes
+    the applied force by a measurable amount."""
+    from pipeline.lab.design import CATALOGUE_ACTUATOR, VelocityChainSpec, design_case
+    from pipeline.physics.control import LinearFeedback, design_lqr
+    from pipeline.physics.design import acceleration_Q
+    from pipeline.physics.simulate import DigitalController
+    from pipeline.physics.structure import NOMINAL_RIG
+
+    ground = load_record("el_centro_chopra").scaled(0.25)
+    ctrl = DigitalController(rate_hz=500.0, delay_samples=1, substeps=8)
+    frame = NOMINAL_RIG.frame_model()
+    ss = frame.state_space()
+    law = LinearFeedback(K=design_lqr(ss.A, ss.B, acceleration_Q(frame), 1e-4).K, u_max_N=4e3)
+
+    def run(chain: VelocityChainSpec | None) -> Any:
+        case = design_case(NOMINAL_RIG, ground, ctrl, actuator=CATALOGUE_ACTUATOR,
+                           velocity_chain=chain)  # fmt: skip
+        return case.run(law)
+
+    exact = run(None)
+    near = run(VelocityChainSpec(None, 2, 20_000.0))
+    lab = run(VelocityChainSpec(50.0, 2, 100.0))
+    peak = lambda r: float(np.abs(r.control_force_N).max())  # noqa: E731
+    assert 300.0 < peak(exact) < 3000.0
+    np.testing.assert_allclose(near.control_force_N, exact.control_force_N, rtol=0,
+                               atol=0.02 * peak(exact))  # fmt: skip
+    assert abs(peak(near) / peak(exact) - 1) < 0.01
+    d_near = np.abs(near.control_force_N - exact.control_force_N).max()
+    d_lab = np.abs(lab.control_force_N - exact.control_force_N).max()
+    assert d_lab > 5 * d_near

@@ -31,6 +31,7 @@ def test_grid_expands_orders_for_the_modified_law_only() -> None:
         ({"orders": [5]}, "orders: 5 is not in 1..4"),
         ({"peak_forces_kN": [1.0, 0.0]}, "peak_forces_kN must all be > 0"),
         ({"peak_force_kN": [1.0]}, "unknown key 'peak_force_kN'"),
+        ({"design_weight": "kinetic"}, "design_weight must be one of acceleration, energy"),
     ],
 )
 def test_bad_sweep_tables(table: dict[str, object], match: str) -> None:
@@ -61,6 +62,7 @@ def test_sweep_small_grid_on_the_day(processed_day, committed_day: Path, tmp_pat
     # the design simulation (the identified tendon loop) meets the designed peak force,
     # and so does the sweep's own simulation of that loop
     assert (df["design_plant"] == "tendon").all()
+    assert (df["design_weight"] == "acceleration").all()
     np.testing.assert_allclose(df["design_sim_peak_force_kN"], 0.8, rtol=0.02)
     np.testing.assert_allclose(df["peak_control_force_kN"], 0.8, rtol=0.02)
     for col in ("disp_reduction_pct", "acc_reduction_pct"):

@@ -38,8 +38,13 @@ import numpy as np
 import tomli_w
 
 from pipeline.data import G_M_S2
-from pipeline.lab.design import design_case, design_lab_laws
-from pipeline.lab.rig import TrueRig, perturbed_rig
+from pipeline.lab.design import (
+    CATALOGUE_ACTUATOR,
+    VelocityChainSpec,
+    design_case,
+    design_lab_laws,
+)
+from pipeline.lab.rig import TrueRig, VelocityChain, perturbed_rig
 from pipeline.lab.sensors import DeviceTiming, SensorSpec, default_sensor_specs
 from pipeline.lab.trial import (
     KIND_ACTUATOR_ID,
@@ -52,7 +57,7 @@ from pipeline.lab.trial import (
     write_trial,
 )
 from pipeline.physics.control import ControlLaw, LinearFeedback, NoControl
-from pipeline.physics.design import LawSpec
+from pipeline.physics.design import WEIGHTS, LawSpec, weight_Q
 from pipeline.physics.ground_motion import (
     RECORDS,
     GroundMotion,
@@ -190,6 +195,7 @@ class DaySchedule:
     pre_start_s: float
     post_s: float
     design_plant: str
+    design_weight: str
     design_actuator_bandwidth_hz: float
     design_actuator_delay_s: float
     design_substeps: int
@@ -205,6 +211,7 @@ _CTRL_KEYS = (
     "delay_samples",
     "actuator_limit_kN",
     "design_plant",
+    "design_weight",
     "design_actuator_bandwidth_hz",
     "design_actuator_delay_s",
     "design_substeps",
@@ -261,6 +268,12 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
     if design_plant not in ("tendon", "frame"):
         raise ConfigError(
             f"{src}: controller.design_plant must be 'tendon' or 'frame', got {design_plant!r}"
+        )
+    design_weight = _str(ctrl, "design_weight", "controller", src, "acceleration")
+    if design_weight not in WEIGHTS:
+        raise ConfigError(
+            f"{src}: controller.design_weight must be one of {', '.join(sorted(WEIGHTS))}, "
+            f"got {design_weight!r}"
         )
     design_substeps = _int(ctrl, "design_substeps", "controller", src, 4)
     if design_substeps < 1:
@@ -356,10 +369,11 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
         pre_start_s=_num(day, "pre_start_s", "day", src, default=2.0),
         post_s=_num(day, "post_s", "day", src, default=3.0),
         design_plant=design_plant,
+        design_weight=design_weight,
         design_actuator_bandwidth_hz=_num(ctrl, "design_actuator_bandwidth_hz", "controller",
-                                          src, default=35.0),
+                                          src, default=CATALOGUE_ACTUATOR.bandwidth_hz),
         design_actuator_delay_s=_num(ctrl, "design_actuator_delay_s", "controller", src,
-                                     positive=False, default=0.005),
+                                     positive=False, default=CATALOGUE_ACTUATOR.delay_s),
         design_substeps=design_substeps,
         excitations=excitations, trials=tuple(trials), source=src,
     )  # fmt: skip
@@ -413,6 +427,8 @@ def design_laws(schedule: DaySchedule, timing: DeviceTiming
                              substeps=schedule.design_substeps)  # fmt: skip
     actuator = ActuatorDynamics(bandwidth_hz=schedule.design_actuator_bandwidth_hz,
                                 delay_s=schedule.design_actuator_delay_s)  # fmt: skip
+    chain = VelocityChain()  # the lab's own electronics, as built (nominal = true)
+    vchain = VelocityChainSpec(chain.lowpass_hz, chain.lowpass_order, chain.differentiator_hz)
     for key, ex in schedule.excitations.items():
         specs: list[LawSpec] = []
         for tr in schedule.trials:
@@ -424,8 +440,9 @@ def design_laws(schedule: DaySchedule, timing: DeviceTiming
         drive, _ = _record_drive(ex, timing)
         target = ex.target_peak_force_kN * 1e3
         case = design_case(NOMINAL_RIG, drive, ctrl, plant=schedule.design_plant,
-                           actuator=actuator)  # fmt: skip
-        laws = design_lab_laws(case, target, specs)
+                           actuator=actuator, velocity_chain=vchain)  # fmt: skip
+        Q = weight_Q(NOMINAL_RIG.frame_model(), schedule.design_weight)
+        laws = design_lab_laws(case, target, specs, Q=Q)
         for spec in specs:
             law = laws[spec.label]
             if isinstance(law, LinearFeedback):
@@ -471,8 +488,8 @@ def _controller_record(law: ControlLaw, schedule: DaySchedule, target_N: float) 
     md["u_max_kN"] = f"{law.u_max_N / 1e3:.9g}"
     md["design_peak_force_kN"] = f"{target_N / 1e3:.9g}"
     md["design_model"] = (
-        f"nominal frame (rig record), energy weight Q = diag(K, M); peak force on the "
-        f"{schedule.design_plant} plant"
+        f"nominal frame (rig record), {WEIGHTS[schedule.design_weight][1]}; peak force on "
+        f"the {schedule.design_plant} plant"
     )
     return md
 

@@ -8,12 +8,21 @@ on the NOMINAL frame model (the laws act on the frame alone with u on floor 1). 
   actuator), as :class:`~pipeline.physics.design.DesignCase` does by default;
 * ``design_plant = "tendon"`` (the schedule's default): the nominal tendon rig the lab
   believes in - nominal ``k_h``, the actuator's nominal (catalogue) bandwidth and delay,
-  gain 1 - driven by the digital controller with ``x_cmd = x_1 + u / k_h``. The peak
+  gain 1 - driven by the digital controller with ``x_cmd = x_1 + u / k_h``, reading
+  its velocities through the lab's analog chain (when the day gives it). The peak
   *applied* tendon force is then tuned to the target, as the paper's simulations
   report it (1.000 kN for every law in Table 1). With the actuator's lag and delay
   the tendons' passive stiffness is cancelled only in part; the residual,
-  ``k_h (x_a - x_cmd)``, adds several hundred newtons to the applied force, so a
-  frame-only design lands 30-50 % above its target on the rig.
+  ``k_h (x_a - x_cmd)``, adds a few hundred newtons to the applied force, so a
+  frame-only design lands 26-30 % above its target on the rig (60 Hz, 2 ms actuator
+  and one 500 Hz controller sample).
+
+The weight Q (the same for LQR and the Lyapunov laws) is the schedule's
+``controller.design_weight``: ``"acceleration"`` by default
+(:func:`pipeline.physics.design.acceleration_Q`). With the energy weight the modified
+law's top-floor acceleration reduction falls below LQR's on this three-storey frame
+even with an ideal force actuator (El Centro x 1/4: 22 % against 33 %), see
+``docs/virtual-lab.md``.
 
 Either way the design knows only nominal values; the true rig differs.
 """
@@ -24,6 +33,7 @@ import logging
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import scipy.optimize as opt
 
 from pipeline.data import SimulationResult
@@ -43,23 +53,42 @@ from pipeline.physics.simulate import (
     result_from_loop,
     simulate_loop,
     tendon_plant,
+    with_analog_velocity,
 )
 from pipeline.physics.structure import RigParameters
 
 log = logging.getLogger(__name__)
 
-__all__ = ["TendonDesignCase", "design_case", "design_lab_laws"]
+__all__ = [
+    "CATALOGUE_ACTUATOR",
+    "TendonDesignCase",
+    "VelocityChainSpec",
+    "design_case",
+    "design_lab_laws",
+]
+
+#: The actuator as the lab's catalogue gives it (60 Hz, 2 ms, unit gain): what the
+#: controller design assumes. The true one is drawn around it
+#: (:func:`pipeline.lab.rig.perturbed_rig`).
+CATALOGUE_ACTUATOR = ActuatorDynamics(bandwidth_hz=60.0, delay_s=0.002, gain=1.0)
 
 
 @dataclass(frozen=True)
 class TendonDesignCase(DesignCase):
-    """A design case whose runs go through the nominal tendon rig (ideal state feedback).
+    """A design case whose runs go through the nominal tendon rig.
 
     ``model`` stays the frame (the laws are designed on it); :meth:`run` simulates
     ``tendon_plant(model, k_h, k_h, actuator)`` and reports the applied tendon force.
+    With ``velocity_differentiator_hz`` set, the law reads its velocities through the
+    lab's analog chain (:func:`~pipeline.physics.simulate.with_analog_velocity`: the
+    low-pass ``velocity_lowpass_hz`` of ``velocity_lowpass_order``, then the
+    differentiator), as on the rig; otherwise it reads the exact states.
     """
 
     tendon_horizontal_stiffness_N_per_m: float = 0.0
+    velocity_lowpass_hz: float | None = None
+    velocity_lowpass_order: int = 2
+    velocity_differentiator_hz: float | None = None
 
     def run(self, law: ControlLaw) -> SimulationResult:
         plant = tendon_plant(
@@ -68,9 +97,27 @@ class TendonDesignCase(DesignCase):
             command_stiffness_N_per_m=self.tendon_horizontal_stiffness_N_per_m,
             actuator=self.actuator,
         )
+        if self.velocity_differentiator_hz is not None:
+            plant = with_analog_velocity(
+                plant,
+                lowpass_hz=self.velocity_lowpass_hz,
+                lowpass_order=self.velocity_lowpass_order,
+                differentiator_hz=self.velocity_differentiator_hz,
+            )
         w = ground_on_grid(self.ground, self.controller.sim_dt_s, self.duration_s)
         res = simulate_loop(plant, law, w, self.controller, actuator_delay_s=self.actuator.delay_s)
         return result_from_loop(plant, res)
+
+
+@dataclass(frozen=True)
+class VelocityChainSpec:
+    """The analog velocity chain the design case reads through (the lab's electronics,
+    known to it): Butterworth low-pass (``lowpass_hz``, ``lowpass_order``) then the
+    band-limited differentiator (``differentiator_hz``)."""
+
+    lowpass_hz: float | None
+    lowpass_order: int
+    differentiator_hz: float
 
 
 def design_case(
@@ -80,24 +127,35 @@ def design_case(
     *,
     plant: str = "tendon",
     actuator: ActuatorDynamics | None = None,
+    velocity_chain: VelocityChainSpec | None = None,
 ) -> DesignCase:
-    """The lab's design case on the nominal rig (see the module docstring)."""
+    """The lab's design case on the nominal rig (see the module docstring).
+
+    ``velocity_chain`` (tendon plant only): the analog chain the controller reads its
+    velocities through; None: exact states.
+    """
     if plant == "frame":
         return DesignCase(model=nominal.frame_model(), ground=ground, controller=controller)
     if plant == "tendon":
-        act = actuator or ActuatorDynamics(bandwidth_hz=35.0, delay_s=0.005, gain=1.0)
+        act = actuator or CATALOGUE_ACTUATOR
         return TendonDesignCase(
             model=nominal.frame_model(), ground=ground, controller=controller, actuator=act,
             tendon_horizontal_stiffness_N_per_m=nominal.tendons.horizontal_stiffness_N_per_m,
+            velocity_lowpass_hz=None if velocity_chain is None else velocity_chain.lowpass_hz,
+            velocity_lowpass_order=2 if velocity_chain is None else velocity_chain.lowpass_order,
+            velocity_differentiator_hz=(
+                None if velocity_chain is None else velocity_chain.differentiator_hz
+            ),
         )  # fmt: skip
     raise ValueError(f"design plant must be 'frame' or 'tendon', got {plant!r}")
 
 
 def design_lab_laws(
-    case: DesignCase, target_peak_N: float, specs: list[LawSpec]
+    case: DesignCase, target_peak_N: float, specs: list[LawSpec], *, Q: np.ndarray | None = None
 ) -> dict[str, ControlLaw]:
     """Every law at the same peak *applied* force on ``case`` (keys as
-    :func:`~pipeline.physics.design.design_equal_peak`).
+    :func:`~pipeline.physics.design.design_equal_peak`), all with the weight ``Q``
+    (default: the energy weight; see :func:`~pipeline.physics.design.weight_Q`).
 
     LQR is tuned by :func:`design_equal_peak` (its R already targets the applied peak
     force of ``case.run``). For the bang-bang laws ``design_equal_peak`` sets
@@ -107,7 +165,7 @@ def design_lab_laws(
     target. On a frame case applied and commanded forces agree and the result is
     ``design_equal_peak``'s.
     """
-    laws = design_equal_peak(case, target_peak_N, specs)
+    laws = design_equal_peak(case, target_peak_N, specs, Q=Q)
     if not isinstance(case, TendonDesignCase):
         return laws
     out: dict[str, ControlLaw] = {}

@@ -13,9 +13,10 @@ Models
   for the structure as tested (tendons attached, actuator locked).
 * Tendons: n k_c cos^2(theta), k_c nominal x (1 + e), e uniform in +-3 %.
 * Actuator (servo-hydraulic, displacement controlled): piston displacement
-  :math:`x_a = g\,e^{-s\tau} / (1 + s/\omega_a)\, x_{cmd}`, bandwidth about 35 Hz, pure
-  delay 4-6 ms (rounded to the physics step), gain about 1.03 (the force overshoot
-  of the paper's experiments).
+  :math:`x_a = g\,e^{-s\tau} / (1 + s/\omega_a)\, x_{cmd}`, bandwidth 55-65 Hz, pure
+  delay 1.5-2.5 ms (rounded to the physics step), gain about 1.03 (the force overshoot
+  of the paper's experiments); its catalogue values are
+  :data:`pipeline.lab.design.CATALOGUE_ACTUATOR`.
 * Table: its acceleration tracks the drive through
   :math:`g_t \omega_t^2 / (s^2 + 2\zeta_t\omega_t s + \omega_t^2)`, about 35 Hz,
   damping about 0.7, gain about 0.98; velocity and displacement are its integrals.
@@ -138,8 +139,8 @@ class RigPerturbation:
     story_stiffness_rel: float = 0.03
     tendon_stiffness_rel: float = 0.03
     damping_ratio_range: tuple[float, float] = (0.006, 0.010)
-    actuator_bandwidth_hz: tuple[float, float] = (32.0, 38.0)
-    actuator_delay_s: tuple[float, float] = (0.004, 0.006)
+    actuator_bandwidth_hz: tuple[float, float] = (55.0, 65.0)
+    actuator_delay_s: tuple[float, float] = (0.0015, 0.0025)
     actuator_gain: tuple[float, float] = (1.02, 1.04)
     table_natural_hz: tuple[float, float] = (32.0, 38.0)
     table_damping_ratio: tuple[float, float] = (0.65, 0.75)

@@ -9,8 +9,21 @@ controlled run*; it is not known before the run, so the design solves the fixed 
 strongest law that keeps :math:`|y| \le 1`) by bracketing and Brent's method on the
 design record.
 
-The weighting used by default is the energy weight :math:`Q = \mathrm{diag}(K, M)`
-(strain plus kinetic energy, twice over), as in the independent check of DESIGN.md.
+Two state weightings are known by name (:data:`WEIGHTS`, :func:`weight_Q`); the same Q
+serves LQR, the Lyapunov equation (Eq. 9) and so the switching function of the
+bang-bang laws:
+
+* ``"energy"``, :math:`Q = \mathrm{diag}(K, M)` (strain plus kinetic energy, twice
+  over), as in the independent check of DESIGN.md; the default of
+  :func:`design_equal_peak` and the paper's SDOF study;
+* ``"acceleration"``, :math:`Q = C_a^T C_a` with :math:`C_a = [-M^{-1}K, -M^{-1}C]`:
+  :math:`z^T Q z` is the sum of the squared absolute floor accelerations the structure's
+  own restoring and damping forces cause. For a lightly damped multi-storey frame the
+  energy weight's Lyapunov solution is dominated by the first mode (its weight goes as
+  :math:`1/(\zeta_i \omega_i)`), so the near-saturated bang-bang force excites the
+  higher modes it does not see, and the top-floor acceleration suffers; the
+  acceleration weight raises mode i by :math:`\omega_i^2`. It is what the virtual lab
+  designs its three-storey trials with (:mod:`pipeline.lab.design`).
 """
 
 from __future__ import annotations
@@ -39,13 +52,16 @@ from pipeline.physics.structure import StructuralModel
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "WEIGHTS",
     "DesignCase",
     "LawSpec",
+    "acceleration_Q",
     "design_alpha",
     "design_equal_peak",
     "energy_Q",
     "peak_force_N",
     "tune_lqr",
+    "weight_Q",
 ]
 
 
@@ -56,6 +72,38 @@ def energy_Q(model: StructuralModel) -> np.ndarray:
     Q[:n, :n] = model.K
     Q[n:, n:] = model.M
     return Q
+
+
+def acceleration_Q(model: StructuralModel) -> np.ndarray:
+    """The acceleration weight ``Q = Ca^T Ca``, ``Ca = [-M^-1 K, -M^-1 C]``.
+
+    ``Ca z`` is the absolute floor acceleration without the control force's direct
+    part, so ``z^T Q z`` is its sum of squares (m^2/s^4). Q is positive semi-definite
+    of rank n; the pair (A, Ca) is observable for any frame with K invertible, so the
+    Lyapunov solution S is positive definite.
+    """
+    M_inv = np.linalg.inv(np.asarray(model.M, float))
+    Ca = np.hstack([-M_inv @ model.K, -M_inv @ model.C])
+    Q = Ca.T @ Ca
+    return 0.5 * (Q + Q.T)
+
+
+#: The named state weightings: name -> (builder, a line for reports and metadata).
+WEIGHTS: dict[str, tuple[Callable[[StructuralModel], np.ndarray], str]] = {
+    "energy": (energy_Q, "energy weight Q = diag(K, M)"),
+    "acceleration": (acceleration_Q, "acceleration weight Q = Ca^T Ca, Ca = [-M^-1 K, -M^-1 C]"),
+}
+
+
+def weight_Q(model: StructuralModel, name: str) -> np.ndarray:
+    """The weighting ``name`` (a key of :data:`WEIGHTS`) for ``model``."""
+    try:
+        builder, _ = WEIGHTS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown design weight {name!r}; choose one of {', '.join(sorted(WEIGHTS))}"
+        ) from None
+    return builder(model)
 
 
 @dataclass(frozen=True)
@@ -127,7 +175,12 @@ def tune_lqr(
         return math.log(peak_force_N(case, law_for(log_r)) / target_peak_N)
 
     # initial guess from the scale of the problem: K ~ sqrt(q / R)
-    x0 = math.log10(float(np.trace(Q[: case.model.n, : case.model.n])) * 1e-4 / target_peak_N**2)
+    q_scale = float(np.trace(Q[: case.model.n, : case.model.n]))
+    if not q_scale > 0:
+        q_scale = float(np.trace(Q))
+    if not q_scale > 0:
+        raise ValueError("Q has no positive diagonal: nothing for LQR to weigh")
+    x0 = math.log10(q_scale * 1e-4 / target_peak_N**2)
     log_r = _solve_monotone(g, x0, 1.0, what="LQR weight R for the target peak force")
     law = law_for(log_r)
     got = peak_force_N(case, law)

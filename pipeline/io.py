@@ -7,7 +7,8 @@ the new one (plus, at worst, a stray ``.<name>.*.tmp`` file). Parent folders are
 created as needed.
 
 :func:`safe_join` and :func:`safe_stem` keep untrusted text (trial metadata, record
-names) from ever becoming a path outside the output folder.
+names) from ever becoming a path outside the output folder; :func:`csv_text` keeps it
+from becoming a spreadsheet formula.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ __all__ = [
     "atomic_write_json",
     "atomic_write_parquet",
     "atomic_write_text",
+    "csv_text",
     "safe_join",
     "safe_stem",
     "sha256_bytes",
@@ -282,3 +284,27 @@ def safe_stem(name: str) -> str:
     if not stem:
         raise ValueError(f"name {name!r} has no safe characters for a file name")
     return stem
+
+
+#: A spreadsheet reads a cell that starts with one of these as a formula (OWASP,
+#: "CSV injection").
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_text(df: Any) -> str:
+    """``df`` as CSV text (no index, ``\n`` line ends), safe to open in a spreadsheet.
+
+    Text cells (trial names, excitation labels: untrusted metadata) that start with
+    ``= + - @``, a tab or a carriage return get a leading ``'``, so a spreadsheet shows
+    them as text instead of evaluating them; numeric columns are written as they are.
+    """
+    import pandas as pd
+
+    out = df.copy()
+    for col in out.columns:
+        s = out[col]
+        if pd.api.types.is_object_dtype(s.dtype) or pd.api.types.is_string_dtype(s.dtype):
+            out[col] = s.map(
+                lambda v: "'" + v if isinstance(v, str) and v.startswith(_FORMULA_START) else v
+            )
+    return str(out.to_csv(index=False, lineterminator="\n"))

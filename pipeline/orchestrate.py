@@ -876,12 +876,12 @@ def _write_pages(
 ) -> list[str]:
     """index.html, table1.csv/.tex, the trial pages and errors.csv; relative paths."""
     from pipeline.compare import errors_table
-    from pipeline.io import atomic_write_text
+    from pipeline.io import atomic_write_text, csv_text
     from pipeline.report import write_day_report
 
     paths = list(write_day_report(out_dir, day, figures))
     errors_path = out_dir / "errors.csv"
-    atomic_write_text(errors_path, errors_table(day).to_csv(index=False, lineterminator="\n"))
+    atomic_write_text(errors_path, csv_text(errors_table(day)))
     paths.append(errors_path)
     root = out_dir.resolve()
     return [str(Path(p).resolve().relative_to(root)) for p in paths]

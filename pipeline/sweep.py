@@ -268,7 +268,7 @@ def cli_sweep(args: Any) -> int:
     from pipeline.cli import EXIT_OK, EXIT_TRIALS_FAILED
     from pipeline.config import load_config
     from pipeline.executors import make_executor
-    from pipeline.io import atomic_write_text
+    from pipeline.io import atomic_write_text, csv_text
     from pipeline.orchestrate import day_model_and_records
 
     cfg = load_config(args.config)
@@ -281,7 +281,7 @@ def cli_sweep(args: Any) -> int:
     with make_executor(args.jobs, args.scheduler) as ex:
         model, records, k_cmd = day_model_and_records(day, cfg, ex, cache_dir=cache_dir)
         df = run_sweep(model, records, cfg.sweep, ex, k_cmd)
-    atomic_write_text(out / "sweep.csv", df.to_csv(index=False))
+    atomic_write_text(out / "sweep.csv", csv_text(df))
     with pd.option_context("display.width", 160, "display.max_columns", 20):
         print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     print(f"-> {out / 'sweep.csv'}")

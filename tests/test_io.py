@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ from pipeline.io import (
     atomic_write_json,
     atomic_write_parquet,
     atomic_write_text,
+    csv_text,
     safe_join,
     safe_stem,
     sha256_bytes,
@@ -240,3 +242,27 @@ def test_safe_stem_empty_and_long() -> None:
         with pytest.raises(ValueError, match="no safe characters"):
             safe_stem(bad)
     assert safe_stem("a" * 500) == "a" * 200
+
+
+def test_csv_text_neutralises_formulas_in_text_cells_only() -> None:
+    """CSV injection: text cells starting with = + - @ (or a tab / CR) are quoted with a
+    leading apostrophe; numbers, including negative ones, and safe text are untouched."""
+    df = pd.DataFrame(
+        {
+            "name": ["el-centro-lqr", '=HYPERLINK("http://x","y")', "+1", "-cmd", "@SUM(A1)",
+                     "\tx", None],
+            "label": pd.array(["a", "b", "c", "d", "e", "f", "=g"], dtype="string"),
+            "value_cm": [-1.5, 2.0, -0.0, 3.25, -4.0, 5.0, float("nan")],
+            "floor": [1, 2, 3, 1, 2, 3, 1],
+        }
+    )  # fmt: skip
+    text = csv_text(df)
+    back = pd.read_csv(io.StringIO(text), keep_default_na=False, dtype=str)
+    assert back["name"].tolist() == [
+        "el-centro-lqr", '\'=HYPERLINK("http://x","y")', "'+1", "'-cmd", "'@SUM(A1)", "'\tx", "",
+    ]  # fmt: skip
+    assert back["label"].tolist() == ["a", "b", "c", "d", "e", "f", "'=g"]
+    assert back["value_cm"].tolist() == ["-1.5", "2.0", "-0.0", "3.25", "-4.0", "5.0", ""]
+    assert back["floor"].tolist() == ["1", "2", "3", "1", "2", "3", "1"]
+    assert text.endswith("\n") and "\r\n" not in text
+    assert df["name"].iloc[1].startswith("=")  # the caller's frame is not changed

@@ -25,7 +25,7 @@ import pandas as pd
 
 from pipeline import __version__, compare
 from pipeline.data import DayReportInput, IdentifiedModel, TrialResult
-from pipeline.io import atomic_write_text, safe_join
+from pipeline.io import atomic_write_text, csv_text, safe_join
 from pipeline.report import plots
 from pipeline.report.latex import table1_tex
 from pipeline.report.layout import (
@@ -521,7 +521,7 @@ def write_day_report(
     written: list[Path] = []
 
     csv_path = out_dir / "table1.csv"
-    atomic_write_text(csv_path, t1.to_csv(index=False, lineterminator="\n"))
+    atomic_write_text(csv_path, csv_text(t1))
     written.append(csv_path)
     tex_path = out_dir / "table1.tex"
     atomic_write_text(tex_path, table1_tex(blocks, day.day))

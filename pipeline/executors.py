@@ -9,7 +9,9 @@ serial executor runs the items when ``results`` is called).
 
 Local processes are forked (POSIX): workers inherit the imported modules and the
 logging set-up, and are started when the executor is made, before the main process
-starts threads of its own. On Dask the workers must see the raw and output folders at
+starts threads of its own. A local worker exits by itself within
+:data:`PARENT_POLL_S` when the main process dies without closing the pool (SIGKILL).
+On Dask the workers must see the raw and output folders at
 the same paths as the client (a shared file system), as usual on a cluster.
 """
 
@@ -17,6 +19,9 @@ from __future__ import annotations
 
 import logging
 import multiprocessing as mp
+import os
+import threading
+import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -141,8 +146,30 @@ def _noop(_: Any) -> None:
     return None
 
 
-def _single_threaded_worker() -> None:
-    """Worker initializer: one BLAS/OpenMP thread per worker process.
+#: The exit status of a worker that found itself orphaned (nobody reads it).
+EXIT_ORPHANED = 1
+
+#: How often a local worker checks that the process that started it is still alive, s.
+PARENT_POLL_S = 0.5
+
+
+def _exit_when_orphaned(parent_pid: int) -> None:
+    """Exit this worker as soon as ``parent_pid`` is no longer its parent.
+
+    A pool's workers block on its call queue, whose write end they inherited too, so
+    when the main process dies without closing the pool (SIGKILL, the OOM killer) they
+    would wait forever, holding their memory. An orphan is re-parented (to init or a
+    subreaper), which ``os.getppid`` shows.
+    """
+    while True:
+        time.sleep(PARENT_POLL_S)
+        if os.getppid() != parent_pid:
+            os._exit(EXIT_ORPHANED)
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Worker initializer: one BLAS/OpenMP thread per worker process, and exit when
+    orphaned (:func:`_exit_when_orphaned`).
 
     The workers already use every core between them; a multi-threaded BLAS in each
     would oversubscribe the machine and slow all of them down.
@@ -150,6 +177,9 @@ def _single_threaded_worker() -> None:
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1)
+    threading.Thread(
+        target=_exit_when_orphaned, args=(parent_pid,), name="parent-watch", daemon=True
+    ).start()
 
 
 class ProcessExecutor:
@@ -259,7 +289,7 @@ def make_executor(
         for name in preload:
             importlib.import_module(name)
     with ProcessPoolExecutor(
-        max_workers=jobs, mp_context=ctx, initializer=_single_threaded_worker
+        max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
     ) as pool:
         # start every worker now, while this process has no threads of its own yet
         for f in [pool.submit(_noop, None) for _ in range(jobs)]:

@@ -21,7 +21,7 @@ import pandas as pd
 import pytest
 
 from pipeline.cli import EXIT_OK, EXIT_TRIALS_FAILED, EXIT_USAGE, main
-from pipeline.executors import make_executor
+from pipeline.executors import PARENT_POLL_S, make_executor
 from pipeline.orchestrate import (
     MANIFEST,
     DayResult,
@@ -315,12 +315,34 @@ def test_changed_trial_reruns_only_what_depends_on_it(
 
 
 @pytest.mark.slow
+def _stat(pid: int) -> list[str] | None:
+    """Fields of /proc/<pid>/stat after the command name (state, ppid, ...)."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return None
+    return text[text.rindex(")") + 2 :].split()
+
+
+def _live_children(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit() and (st := _stat(int(d.name))) and int(st[1]) == pid:
+            out.append(int(d.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    st = _stat(pid)
+    return st is not None and st[0] not in ("Z", "X")
+
+
 def test_killed_run_then_rerun_gives_the_same_reports(
     processed_day: DayResult, committed_day: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "pipeline", "-q", "run", str(committed_day), "--out", str(out)]
-    cmd.append("--no-progress")
+    cmd += ["--no-progress", "--jobs", "2"]
     env = {**os.environ, "RERUN_ANALYTICS": "0"}
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
@@ -329,11 +351,18 @@ def test_killed_run_then_rerun_gives_the_same_reports(
             assert proc.poll() is None, "the run ended before it could be killed"
             assert time.monotonic() < deadline
             time.sleep(0.02)
+        workers = _live_children(proc.pid)
         proc.send_signal(signal.SIGKILL)
     finally:
         proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
     assert not (out / MANIFEST).exists()
+    # the killed run's two worker processes do not linger (holding ~300 MB each)
+    assert len(workers) == 2, workers
+    deadline = time.monotonic() + 10 * PARENT_POLL_S + 5
+    while (alive := [p for p in workers if _alive(p)]) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive, f"worker processes {alive} outlived the killed run"
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == EXIT_OK, done.stderr
     assert_same_outputs(out, processed_day.out_dir)

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.data import G_M_S2, IdentifiedModel, SimulationResult
+from pipeline.data import G_M_S2, IdentifiedModel
 from pipeline.lab.design import TendonDesignCase, design_lab_laws
 from pipeline.physics.design import WEIGHTS, DesignCase, LawSpec, peak_force_N, weight_Q
 from pipeline.physics.ground_motion import GroundMotion
@@ -34,6 +34,7 @@ from pipeline.physics.simulate import (
     ActuatorDynamics,
     DigitalController,
     direct_force_plant,
+    ground_on_grid,
     result_from_loop,
     simulate_loop,
     tendon_plant,
@@ -110,30 +111,6 @@ def _actuator(model: IdentifiedModel) -> ActuatorDynamics:
     return ActuatorDynamics(bandwidth_hz=a.bandwidth_hz, delay_s=a.delay_s, gain=a.gain)
 
 
-@dataclass(frozen=True)
-class _LoopDesignCase(TendonDesignCase):
-    """Design runs through the identified tendon loop; the controller commands with its
-    own (nominal) stiffness, the tendons have the identified one."""
-
-    command_stiffness_N_per_m: float = 0.0
-
-    def run(self, law: Any) -> SimulationResult:
-        plant = tendon_plant(
-            self.model,
-            tendon_horizontal_stiffness_N_per_m=self.tendon_horizontal_stiffness_N_per_m,
-            command_stiffness_N_per_m=self.command_stiffness_N_per_m,
-            actuator=self.actuator,
-        )
-        w = _record_on_grid(self.ground, self.controller.sim_dt_s)
-        res = simulate_loop(plant, law, w, self.controller, actuator_delay_s=self.actuator.delay_s)
-        return result_from_loop(plant, res)
-
-
-def _record_on_grid(record: GroundMotion, h: float) -> np.ndarray:
-    n = round(record.duration_s / h)
-    return np.interp(h * np.arange(n + 1), record.t_s, record.acc_m_s2)
-
-
 def design_case(point: SweepPoint) -> DesignCase:
     """The case a grid point's law is designed on (``design_plant``)."""
     from pipeline.resimulate import frame_model
@@ -141,7 +118,7 @@ def design_case(point: SweepPoint) -> DesignCase:
     frame = frame_model(point.model)
     if point.design_plant == "frame":
         return DesignCase(frame, point.record, point.controller)
-    return _LoopDesignCase(
+    return TendonDesignCase(
         model=frame,
         ground=point.record,
         controller=point.controller,
@@ -156,7 +133,7 @@ def _loop_peaks(point: SweepPoint, law: Any) -> dict[str, float]:
 
     m = point.model
     act = _actuator(m)
-    w = _record_on_grid(point.record, point.controller.sim_dt_s)
+    w = ground_on_grid(point.record, point.controller.sim_dt_s)
     if law is None:
         plant = direct_force_plant(tested_model(m))
         from pipeline.physics.control import NoControl

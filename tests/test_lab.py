@@ -442,13 +442,13 @@ def test_table_drive_of_a_record_is_at_the_table_rate() -> None:
 
 def test_design_case_reads_through_the_velocity_chain() -> None:
     """The lab's tendon design case with its analog velocity chain: a chain that is
-    nearly ideal (no low-pass, a 20 kHz differentiator) reproduces the exact-state run;
+    nearly ideal (a 20 kHz low-pass and differentiator) reproduces the exact-state run;
     the lab's own chain (50 Hz low-pass, 100 Hz differentiator) lags, and so changes
     the applied force by a measurable amount."""
-    from pipeline.lab.design import CATALOGUE_ACTUATOR, VelocityChainSpec, design_case
+    from pipeline.lab.design import CATALOGUE_ACTUATOR, design_case
     from pipeline.physics.control import LinearFeedback, design_lqr
     from pipeline.physics.design import acceleration_Q
-    from pipeline.physics.simulate import DigitalController
+    from pipeline.physics.simulate import DigitalController, VelocityChain
     from pipeline.physics.structure import NOMINAL_RIG
 
     ground = load_record("el_centro_chopra").scaled(0.25)
@@ -457,14 +457,14 @@ def test_design_case_reads_through_the_velocity_chain() -> None:
     ss = frame.state_space()
     law = LinearFeedback(K=design_lqr(ss.A, ss.B, acceleration_Q(frame), 1e-4).K, u_max_N=4e3)
 
-    def run(chain: VelocityChainSpec | None) -> Any:
+    def run(chain: VelocityChain | None) -> Any:
         case = design_case(NOMINAL_RIG, ground, ctrl, actuator=CATALOGUE_ACTUATOR,
                            velocity_chain=chain)  # fmt: skip
         return case.run(law)
 
     exact = run(None)
-    near = run(VelocityChainSpec(None, 2, 20_000.0))
-    lab = run(VelocityChainSpec(50.0, 2, 100.0))
+    near = run(VelocityChain(20_000.0, 2, 20_000.0))
+    lab = run(VelocityChain(50.0, 2, 100.0))
     peak = lambda r: float(np.abs(r.control_force_N).max())  # noqa: E731
     assert 300.0 < peak(exact) < 3000.0
     np.testing.assert_allclose(near.control_force_N, exact.control_force_N, rtol=0,

@@ -40,7 +40,6 @@ import tomli_w
 from pipeline.data import G_M_S2
 from pipeline.lab.design import (
     CATALOGUE_ACTUATOR,
-    VelocityChainSpec,
     design_case,
     design_lab_laws,
 )
@@ -427,8 +426,7 @@ def design_laws(schedule: DaySchedule, timing: DeviceTiming
                              substeps=schedule.design_substeps)  # fmt: skip
     actuator = ActuatorDynamics(bandwidth_hz=schedule.design_actuator_bandwidth_hz,
                                 delay_s=schedule.design_actuator_delay_s)  # fmt: skip
-    chain = VelocityChain()  # the lab's own electronics, as built (nominal = true)
-    vchain = VelocityChainSpec(chain.lowpass_hz, chain.lowpass_order, chain.differentiator_hz)
+    vchain = VelocityChain()  # the lab's own electronics, as built (nominal = true)
     for key, ex in schedule.excitations.items():
         specs: list[LawSpec] = []
         for tr in schedule.trials:

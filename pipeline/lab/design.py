@@ -49,6 +49,7 @@ from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.simulate import (
     ActuatorDynamics,
     DigitalController,
+    VelocityChain,
     ground_on_grid,
     result_from_loop,
     simulate_loop,
@@ -62,7 +63,6 @@ log = logging.getLogger(__name__)
 __all__ = [
     "CATALOGUE_ACTUATOR",
     "TendonDesignCase",
-    "VelocityChainSpec",
     "design_case",
     "design_lab_laws",
 ]
@@ -75,49 +75,41 @@ CATALOGUE_ACTUATOR = ActuatorDynamics(bandwidth_hz=60.0, delay_s=0.002, gain=1.0
 
 @dataclass(frozen=True)
 class TendonDesignCase(DesignCase):
-    """A design case whose runs go through the nominal tendon rig.
+    """A design case whose runs go through a tendon rig.
 
     ``model`` stays the frame (the laws are designed on it); :meth:`run` simulates
-    ``tendon_plant(model, k_h, k_h, actuator)`` and reports the applied tendon force.
-    With ``velocity_differentiator_hz`` set, the law reads its velocities through the
-    lab's analog chain (:func:`~pipeline.physics.simulate.with_analog_velocity`: the
-    low-pass ``velocity_lowpass_hz`` of ``velocity_lowpass_order``, then the
-    differentiator), as on the rig; otherwise it reads the exact states.
+    ``tendon_plant(model, k_h, k_cmd, actuator)`` and reports the applied tendon force.
+    ``command_stiffness_N_per_m`` (k_cmd) is the stiffness the controller divides by,
+    by default the tendons' own. With ``velocity_chain`` the law reads its velocities
+    through that analog chain (:func:`~pipeline.physics.simulate.with_analog_velocity`),
+    as on the rig; without, it reads the exact states.
     """
 
     tendon_horizontal_stiffness_N_per_m: float = 0.0
-    velocity_lowpass_hz: float | None = None
-    velocity_lowpass_order: int = 2
-    velocity_differentiator_hz: float | None = None
+    command_stiffness_N_per_m: float | None = None
+    velocity_chain: VelocityChain | None = None
 
     def run(self, law: ControlLaw) -> SimulationResult:
+        k_h = self.tendon_horizontal_stiffness_N_per_m
         plant = tendon_plant(
             self.model,
-            tendon_horizontal_stiffness_N_per_m=self.tendon_horizontal_stiffness_N_per_m,
-            command_stiffness_N_per_m=self.tendon_horizontal_stiffness_N_per_m,
+            tendon_horizontal_stiffness_N_per_m=k_h,
+            command_stiffness_N_per_m=(
+                k_h if self.command_stiffness_N_per_m is None else self.command_stiffness_N_per_m
+            ),
             actuator=self.actuator,
         )
-        if self.velocity_differentiator_hz is not None:
+        if self.velocity_chain is not None:
+            vc = self.velocity_chain
             plant = with_analog_velocity(
                 plant,
-                lowpass_hz=self.velocity_lowpass_hz,
-                lowpass_order=self.velocity_lowpass_order,
-                differentiator_hz=self.velocity_differentiator_hz,
+                lowpass_hz=vc.lowpass_hz,
+                lowpass_order=vc.lowpass_order,
+                differentiator_hz=vc.differentiator_hz,
             )
         w = ground_on_grid(self.ground, self.controller.sim_dt_s, self.duration_s)
         res = simulate_loop(plant, law, w, self.controller, actuator_delay_s=self.actuator.delay_s)
         return result_from_loop(plant, res)
-
-
-@dataclass(frozen=True)
-class VelocityChainSpec:
-    """The analog velocity chain the design case reads through (the lab's electronics,
-    known to it): Butterworth low-pass (``lowpass_hz``, ``lowpass_order``) then the
-    band-limited differentiator (``differentiator_hz``)."""
-
-    lowpass_hz: float | None
-    lowpass_order: int
-    differentiator_hz: float
 
 
 def design_case(
@@ -127,7 +119,7 @@ def design_case(
     *,
     plant: str = "tendon",
     actuator: ActuatorDynamics | None = None,
-    velocity_chain: VelocityChainSpec | None = None,
+    velocity_chain: VelocityChain | None = None,
 ) -> DesignCase:
     """The lab's design case on the nominal rig (see the module docstring).
 
@@ -141,11 +133,7 @@ def design_case(
         return TendonDesignCase(
             model=nominal.frame_model(), ground=ground, controller=controller, actuator=act,
             tendon_horizontal_stiffness_N_per_m=nominal.tendons.horizontal_stiffness_N_per_m,
-            velocity_lowpass_hz=None if velocity_chain is None else velocity_chain.lowpass_hz,
-            velocity_lowpass_order=2 if velocity_chain is None else velocity_chain.lowpass_order,
-            velocity_differentiator_hz=(
-                None if velocity_chain is None else velocity_chain.differentiator_hz
-            ),
+            velocity_chain=velocity_chain,
         )  # fmt: skip
     raise ValueError(f"design plant must be 'frame' or 'tendon', got {plant!r}")
 

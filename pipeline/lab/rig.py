@@ -33,7 +33,7 @@ import numba
 import numpy as np
 import scipy.linalg as sla
 
-from pipeline.physics.simulate import ActuatorDynamics
+from pipeline.physics.simulate import ActuatorDynamics, VelocityChain
 from pipeline.physics.structure import NOMINAL_RIG, RigParameters, StructuralModel, Tendons
 
 __all__ = [
@@ -120,16 +120,6 @@ def _run_lti(Phi, g, u, out):  # pragma: no cover - compiled
             snew[m] = acc
         for m in range(ns):
             s[m] = snew[m]
-
-
-@dataclass(frozen=True)
-class VelocityChain:
-    """The lab's analog velocity chain: Butterworth low-pass, then a band-limited
-    differentiator ``s / (1 + s / (2 pi differentiator_hz))``."""
-
-    lowpass_hz: float = 50.0
-    lowpass_order: int = 2
-    differentiator_hz: float = 100.0
 
 
 @dataclass(frozen=True)

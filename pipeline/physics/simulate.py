@@ -42,6 +42,7 @@ __all__ = [
     "DigitalController",
     "LoopPlant",
     "LoopResult",
+    "VelocityChain",
     "direct_force_plant",
     "discretize_foh",
     "ground_on_grid",
@@ -232,6 +233,17 @@ def analog_velocity_filter(
         num, den = np.polymul(num, bl), np.polymul(den, al)
     a, b, c, d = sig.tf2ss(num, den)
     return a, b.ravel(), c.ravel(), d.ravel()
+
+
+@dataclass(frozen=True)
+class VelocityChain:
+    """The lab's analog velocity chain: Butterworth low-pass, then a band-limited
+    differentiator ``s / (1 + s / (2 pi differentiator_hz))`` (the parameters of
+    :func:`with_analog_velocity`)."""
+
+    lowpass_hz: float = 50.0
+    lowpass_order: int = 2
+    differentiator_hz: float = 100.0
 
 
 def with_analog_velocity(

@@ -1,8 +1,9 @@
 """Typed configuration, loaded from TOML and validated.
 
-Each stage owns a frozen config dataclass with documented defaults
-(:class:`pipeline.reconstruct.ReconstructConfig`, ...). :class:`PipelineConfig` groups
-them, one TOML table per stage::
+Every stage's frozen config dataclass, with its documented defaults, lives here
+(:class:`ReconstructConfig`, ...), so that loading a config file imports no stage
+(this module imports nothing of the package). :class:`PipelineConfig` groups them, one
+TOML table per stage::
 
     [reconstruct]
     chain_lowpass_hz = 20.0
@@ -19,13 +20,29 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import tomllib
 import types
 import typing
 from pathlib import Path
 from typing import Any, Literal, TypeVar, Union, get_args, get_origin
 
-__all__ = ["ConfigError", "PipelineConfig", "config_hash", "from_dict", "load_config", "to_dict"]
+__all__ = [
+    "DESIGN_WEIGHT_NAMES",
+    "STAGE_CONFIGS",
+    "ConfigError",
+    "IdentifyConfig",
+    "IngestConfig",
+    "PipelineConfig",
+    "ReconstructConfig",
+    "ReportConfig",
+    "ResimulateConfig",
+    "SweepConfig",
+    "config_hash",
+    "from_dict",
+    "load_config",
+    "to_dict",
+]
 
 T = TypeVar("T")
 
@@ -179,21 +196,342 @@ class IngestConfig:
     pre_start_required_s: float = 0.5
 
 
-def _stage_configs() -> dict[str, type]:
-    from pipeline.identify import IdentifyConfig
-    from pipeline.reconstruct import ReconstructConfig
-    from pipeline.report.settings import ReportConfig
-    from pipeline.resimulate import ResimulateConfig
-    from pipeline.sweep import SweepConfig
+#: The state weightings Q known by name (built by :func:`pipeline.physics.design.weight_Q`).
+DESIGN_WEIGHT_NAMES: tuple[str, ...] = ("acceleration", "energy")
 
-    return {
-        "ingest": IngestConfig,
-        "reconstruct": ReconstructConfig,
-        "identify": IdentifyConfig,
-        "resimulate": ResimulateConfig,
-        "report": ReportConfig,
-        "sweep": SweepConfig,
-    }
+
+@dataclasses.dataclass(frozen=True)
+class ReconstructConfig:
+    """Settings of the reconstruct stage (defaults are the project's choices).
+
+    Parameters
+    ----------
+    quiet_window_s
+        Length of the quiet window used for offsets and noise, ending ``quiet_guard_s``
+        before the start event. ``None`` (default): all pre-start data.
+    quiet_guard_s
+        Samples this close to the start event are not used as quiet data (default
+        0.02 s; the anti-alias compensation is slightly non-causal).
+    min_quiet_samples
+        Fewer quiet samples than this is an error (default 50).
+    compensate_anti_alias
+        Divide out the analog anti-alias Butterworth of each channel (default True).
+    aa_pass_fraction, aa_stop_fraction
+        The full inverse ``1/H(jw)`` is applied up to ``aa_pass_fraction * lowpass_hz``
+        (default 0.5); between that and ``aa_stop_fraction * lowpass_hz`` (default 0.8)
+        the correction's log-magnitude and phase taper smoothly (raised cosine) to no
+        correction; above, the data are left as recorded (no noise is amplified).
+    aa_pad_s
+        Padding each side of the record before the FFT (default 0.5 s); the padding
+        joins the last sample to the first smoothly, so no edge step rings.
+    drift
+        ``"auto"`` (default): remove a linear trend from the relative displacement only
+        when the record ends in a quiet segment (see :func:`remove_linear_drift`);
+        ``"none"``: never.
+    drift_tail_s
+        Length of the final segment examined for quietness (default 1.0 s).
+    drift_quiet_factor
+        The final segment counts as quiet when its standard deviation is at most this
+        multiple of the pre-start one (default 3.0).
+    chain_lowpass_hz, chain_lowpass_order
+        Low-pass of the differentiator chain (default 50 Hz, 2nd-order Butterworth:
+        the lab's analog chain, so the causal chain is what its controller sees).
+        Zero-phase: applied forward and backward (magnitude squared, -6 dB at cutoff).
+    chain_diff_corner_hz
+        Corner of the causal band-limited differentiator ``s / (1 + s / w_d)``
+        (default 100 Hz).
+    kalman_bias_rw_m2_s5
+        Intensity of the white noise driving the accelerometer-bias random walk,
+        (m/s^2)^2/s (default 1e-7: about 2.4e-3 m/s^2 of wander per minute).
+    kalman_bias_initial_std_m_s2, kalman_vel_initial_std_m_s
+        Initial standard deviations of the bias and velocity states (defaults 0.01 m/s^2
+        and 0.01 m/s; the record starts at rest).
+    kalman_input_hold
+        ``"foh"`` (default): the acceleration is taken as piecewise linear between
+        samples (exact discretisation, no half-sample lag); ``"zoh"``: piecewise constant.
+    adc_bits
+        ADC resolution used for the quantisation floor ``LSB^2 / 12`` of the noise
+        variances (default 16); the LSB comes from ``range_v`` and ``sensitivity``.
+    check_lowpass_hz
+        Common band of the acceleration consistency check (zero-phase 4th-order
+        Butterworth, default 20 Hz).
+    check_tolerance
+        A consistency RMS ratio further than this from 1 is logged as a warning
+        (default 0.1).
+    check_min_snr
+        The check is judged only where the band-limited accelerometer RMS after the start
+        event is at least this multiple of its quiet-data RMS (default 10): a channel
+        at its noise level (the base of a run with the table still) carries no motion
+        to compare, and its ratio is a ratio of two noises (recorded, not warned about).
+    """
+
+    quiet_window_s: float | None = None
+    quiet_guard_s: float = 0.02
+    min_quiet_samples: int = 50
+    compensate_anti_alias: bool = True
+    aa_pass_fraction: float = 0.5
+    aa_stop_fraction: float = 0.8
+    aa_pad_s: float = 0.5
+    drift: str = "auto"
+    drift_tail_s: float = 1.0
+    drift_quiet_factor: float = 3.0
+    chain_lowpass_hz: float = 50.0
+    chain_lowpass_order: int = 2
+    chain_diff_corner_hz: float = 100.0
+    kalman_bias_rw_m2_s5: float = 1e-7
+    kalman_bias_initial_std_m_s2: float = 0.01
+    kalman_vel_initial_std_m_s: float = 0.01
+    kalman_input_hold: str = "foh"
+    adc_bits: int = 16
+    check_lowpass_hz: float = 20.0
+    check_tolerance: float = 0.1
+    check_min_snr: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.quiet_window_s is not None and not self.quiet_window_s > 0:
+            raise ValueError(
+                f"ReconstructConfig.quiet_window_s must be > 0 or None, got {self.quiet_window_s}"
+            )
+        positive = {
+            "aa_pad_s": self.aa_pad_s,
+            "drift_tail_s": self.drift_tail_s,
+            "drift_quiet_factor": self.drift_quiet_factor,
+            "chain_lowpass_hz": self.chain_lowpass_hz,
+            "chain_diff_corner_hz": self.chain_diff_corner_hz,
+            "kalman_bias_initial_std_m_s2": self.kalman_bias_initial_std_m_s2,
+            "kalman_vel_initial_std_m_s": self.kalman_vel_initial_std_m_s,
+            "check_lowpass_hz": self.check_lowpass_hz,
+            "check_tolerance": self.check_tolerance,
+            "check_min_snr": self.check_min_snr,
+        }
+        for name, value in positive.items():
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"ReconstructConfig.{name} must be finite and > 0, got {value}")
+        if not (math.isfinite(self.quiet_guard_s) and self.quiet_guard_s >= 0):
+            raise ValueError(
+                f"ReconstructConfig.quiet_guard_s must be >= 0, got {self.quiet_guard_s}"
+            )
+        if not (math.isfinite(self.kalman_bias_rw_m2_s5) and self.kalman_bias_rw_m2_s5 >= 0):
+            raise ValueError(
+                "ReconstructConfig.kalman_bias_rw_m2_s5 must be >= 0, "
+                f"got {self.kalman_bias_rw_m2_s5}"
+            )
+        if not 0 < self.aa_pass_fraction < self.aa_stop_fraction:
+            raise ValueError(
+                "ReconstructConfig.aa_pass_fraction and aa_stop_fraction must satisfy "
+                f"0 < pass < stop, got {self.aa_pass_fraction}, {self.aa_stop_fraction}"
+            )
+        if self.min_quiet_samples < 2:
+            raise ValueError(
+                f"ReconstructConfig.min_quiet_samples must be >= 2, got {self.min_quiet_samples}"
+            )
+        if self.chain_lowpass_order < 1:
+            raise ValueError(
+                "ReconstructConfig.chain_lowpass_order must be >= 1, "
+                f"got {self.chain_lowpass_order}"
+            )
+        if self.adc_bits < 1:
+            raise ValueError(f"ReconstructConfig.adc_bits must be >= 1, got {self.adc_bits}")
+        if self.drift not in ("auto", "none"):
+            raise ValueError(
+                f"ReconstructConfig.drift must be 'auto' or 'none', got {self.drift!r}"
+            )
+        if self.kalman_input_hold not in ("foh", "zoh"):
+            raise ValueError(
+                "ReconstructConfig.kalman_input_hold must be 'foh' or 'zoh', "
+                f"got {self.kalman_input_hold!r}"
+            )
+
+
+@dataclasses.dataclass(frozen=True)
+class IdentifyConfig:
+    """Settings of the identify stage (defaults are the project's choices).
+
+    Parameters
+    ----------
+    welch_segment_s
+        Welch segment length for the structural FRFs (default 20 s: 0.05 Hz bins).
+    welch_overlap
+        Fraction of overlap of consecutive Welch segments (default 0.5).
+    band_hz
+        Frequency band of the structural FRFs (default 0.5-20 Hz); the fit uses the
+        bins in it that are inside a mode window.
+    mode_window_frac
+        Half-width of the fit window around each picked mode, as a fraction of its
+        frequency (default 0.25); ``None`` fits the whole band.
+    coherence_min
+        Bins with a lower coherence are left out of the fits (default 0.5).
+    leakage_correction
+        Smear the model FRF by the Welch window's spectral kernel before comparing
+        (default True; see the module docstring).
+    n_bootstrap
+        Bootstrap replicates over the Welch segments (default 20; 0 for Jacobian
+        standard errors only).
+    seed
+        Seed of the bootstrap's random generator (default 20261212).
+    actuator_segment_s
+        Welch segment length of the actuator FRF (default 4 s).
+    actuator_band_hz
+        Band of the actuator-path fit (default 0.5-80 Hz; bins below
+        ``coherence_min`` are dropped, so an unexcited band costs nothing).
+    tendon_lowpass_hz
+        Zero-phase low-pass (4th-order Butterworth, forward-backward) applied to force
+        and ``x_a - x_1`` before the k_h regression (default 40 Hz; noise out, the
+        static relation untouched).
+    kh_from_locked_tendons
+        Without an actuator run, take k_h from the locked identification run's load
+        cells (default True) rather than the nominal ``rig`` record.
+    """
+
+    welch_segment_s: float = 20.0
+    welch_overlap: float = 0.5
+    band_hz: tuple[float, float] = (0.5, 20.0)
+    mode_window_frac: float | None = 0.25
+    coherence_min: float = 0.5
+    leakage_correction: bool = True
+    n_bootstrap: int = 20
+    seed: int = 20261212
+    actuator_segment_s: float = 4.0
+    actuator_band_hz: tuple[float, float] = (0.5, 80.0)
+    tendon_lowpass_hz: float = 40.0
+    kh_from_locked_tendons: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("welch_segment_s", "actuator_segment_s", "tendon_lowpass_hz"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"IdentifyConfig.{name} must be finite and > 0, got {v!r}")
+        if not 0.0 <= self.welch_overlap < 1.0:
+            raise ValueError(
+                f"IdentifyConfig.welch_overlap must be in [0, 1), got {self.welch_overlap!r}"
+            )
+        for name in ("band_hz", "actuator_band_hz"):
+            lo, hi = getattr(self, name)
+            if not (0.0 <= lo < hi and math.isfinite(hi)):
+                raise ValueError(
+                    f"IdentifyConfig.{name} must be (low, high), 0 <= low < high, "
+                    f"got {getattr(self, name)!r}"
+                )
+        if self.mode_window_frac is not None and not 0.0 < self.mode_window_frac < 1.0:
+            raise ValueError(
+                "IdentifyConfig.mode_window_frac must be in (0, 1) or None, "
+                f"got {self.mode_window_frac!r}"
+            )
+        if not 0.0 <= self.coherence_min < 1.0:
+            raise ValueError(
+                f"IdentifyConfig.coherence_min must be in [0, 1), got {self.coherence_min!r}"
+            )
+        if self.n_bootstrap < 0:
+            raise ValueError(f"IdentifyConfig.n_bootstrap must be >= 0, got {self.n_bootstrap}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ResimulateConfig:
+    """Re-simulation options.
+
+    ``feedback``: ``"sensor_model"`` (default; the law reads a model of the lab's
+    analog velocity chain) or ``"ideal"`` (exact states).
+    ``velocity_chain_lowpass_hz`` / ``velocity_chain_lowpass_order`` /
+    ``velocity_differentiator_hz``: the analog chain's low-pass and differentiator
+    corner; ``None`` takes them from the ``floor1_vel`` channel metadata
+    (``chain_lowpass_hz``, ``chain_lowpass_order``, ``differentiator_hz``) and, where
+    absent there, the lab's circuit design: 50 Hz / 2nd order / 100 Hz.
+    ``min_substeps``: at least this many plant steps per controller sample.
+    """
+
+    feedback: Literal["ideal", "sensor_model"] = "sensor_model"
+    velocity_chain_lowpass_hz: float | None = None
+    velocity_chain_lowpass_order: int | None = None
+    velocity_differentiator_hz: float | None = None
+    min_substeps: int = 1
+
+    def __post_init__(self) -> None:
+        if self.min_substeps < 1:
+            raise ValueError(f"min_substeps must be >= 1, got {self.min_substeps}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ReportConfig:
+    """Report options.
+
+    ``rerun_exaggeration``: factor on the measured displacement in the Rerun 3D view
+    (floors move by ``exaggeration x`` their displacement, stated in the viewer).
+    ``rerun``: write the ``.rrd`` recordings. ``plots``: embed plots in the pages.
+    ``story_height_m``: drawn story height in the 3D view.
+    """
+
+    rerun_exaggeration: float = 20.0
+    rerun: bool = True
+    plots: bool = True
+    story_height_m: float = 0.76
+
+    def __post_init__(self) -> None:
+        if not self.rerun_exaggeration > 0:
+            raise ValueError(f"rerun_exaggeration must be > 0, got {self.rerun_exaggeration}")
+        if not self.story_height_m > 0:
+            raise ValueError(f"story_height_m must be > 0, got {self.story_height_m}")
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """The design grid.
+
+    ``laws``: law kinds (``lqr``, ``bang_bang``, ``modified_bang_bang``);
+    ``orders``: modified bang-bang orders; ``peak_forces_kN``: design peak forces;
+    ``controller_rate_hz`` / ``delay_samples``: the digital controller simulated;
+    ``design_plant``: ``tendon`` or ``frame`` (see the module docstring);
+    ``design_weight``: the weight Q of every law, a key of
+    :data:`DESIGN_WEIGHT_NAMES` (default ``acceleration``, the lab's).
+    """
+
+    laws: tuple[str, ...] = ("lqr", "modified_bang_bang")
+    orders: tuple[int, ...] = (1, 2, 3)
+    peak_forces_kN: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5)
+    controller_rate_hz: float = 500.0
+    delay_samples: int = 1
+    design_plant: str = "tendon"
+    design_weight: str = "acceleration"
+
+    def __post_init__(self) -> None:
+        if self.design_plant not in ("tendon", "frame"):
+            raise ValueError(f"design_plant must be 'tendon' or 'frame', got {self.design_plant!r}")
+        if self.design_weight not in DESIGN_WEIGHT_NAMES:
+            raise ValueError(
+                f"design_weight must be one of {', '.join(sorted(DESIGN_WEIGHT_NAMES))}, "
+                f"got {self.design_weight!r}"
+            )
+        for law in self.laws:
+            if law not in ("lqr", "bang_bang", "modified_bang_bang"):
+                raise ValueError(f"laws: unknown law {law!r}")
+        for o in self.orders:
+            if not 1 <= o <= 4:
+                raise ValueError(f"orders: {o} is not in 1..4")
+        if any(not f > 0 for f in self.peak_forces_kN):
+            raise ValueError("peak_forces_kN must all be > 0")
+
+    def grid(self) -> list[tuple[str, int | None, float]]:
+        pts: list[tuple[str, int | None, float]] = []
+        for law in self.laws:
+            orders: tuple[int | None, ...] = self.orders if law == "modified_bang_bang" else (None,)
+            for o in orders:
+                for f in self.peak_forces_kN:
+                    pts.append((law, o, f))
+        return pts
+
+
+#: One TOML table per stage: its name and its config class.
+STAGE_CONFIGS: dict[str, type] = {
+    "ingest": IngestConfig,
+    "reconstruct": ReconstructConfig,
+    "identify": IdentifyConfig,
+    "resimulate": ResimulateConfig,
+    "report": ReportConfig,
+    "sweep": SweepConfig,
+}
+
+
+def _stage_configs() -> dict[str, type]:
+    return STAGE_CONFIGS
 
 
 @dataclasses.dataclass(frozen=True)

@@ -58,6 +58,7 @@ import scipy.linalg as sla
 import scipy.optimize as so
 import scipy.signal as sig
 
+from pipeline.config import IdentifyConfig
 from pipeline.data import (
     ActuatorModel,
     FrequencyResponse,
@@ -108,88 +109,6 @@ NOT_IDENTIFIED = "nominal, not identified"
 
 
 # ------------------------------------------------------------------------------ config
-
-
-@dataclass(frozen=True)
-class IdentifyConfig:
-    """Settings of the identify stage (defaults are the project's choices).
-
-    Parameters
-    ----------
-    welch_segment_s
-        Welch segment length for the structural FRFs (default 20 s: 0.05 Hz bins).
-    welch_overlap
-        Fraction of overlap of consecutive Welch segments (default 0.5).
-    band_hz
-        Frequency band of the structural FRFs (default 0.5-20 Hz); the fit uses the
-        bins in it that are inside a mode window.
-    mode_window_frac
-        Half-width of the fit window around each picked mode, as a fraction of its
-        frequency (default 0.25); ``None`` fits the whole band.
-    coherence_min
-        Bins with a lower coherence are left out of the fits (default 0.5).
-    leakage_correction
-        Smear the model FRF by the Welch window's spectral kernel before comparing
-        (default True; see the module docstring).
-    n_bootstrap
-        Bootstrap replicates over the Welch segments (default 20; 0 for Jacobian
-        standard errors only).
-    seed
-        Seed of the bootstrap's random generator (default 20261212).
-    actuator_segment_s
-        Welch segment length of the actuator FRF (default 4 s).
-    actuator_band_hz
-        Band of the actuator-path fit (default 0.5-80 Hz; bins below
-        ``coherence_min`` are dropped, so an unexcited band costs nothing).
-    tendon_lowpass_hz
-        Zero-phase low-pass (4th-order Butterworth, forward-backward) applied to force
-        and ``x_a - x_1`` before the k_h regression (default 40 Hz; noise out, the
-        static relation untouched).
-    kh_from_locked_tendons
-        Without an actuator run, take k_h from the locked identification run's load
-        cells (default True) rather than the nominal ``rig`` record.
-    """
-
-    welch_segment_s: float = 20.0
-    welch_overlap: float = 0.5
-    band_hz: tuple[float, float] = (0.5, 20.0)
-    mode_window_frac: float | None = 0.25
-    coherence_min: float = 0.5
-    leakage_correction: bool = True
-    n_bootstrap: int = 20
-    seed: int = 20261212
-    actuator_segment_s: float = 4.0
-    actuator_band_hz: tuple[float, float] = (0.5, 80.0)
-    tendon_lowpass_hz: float = 40.0
-    kh_from_locked_tendons: bool = True
-
-    def __post_init__(self) -> None:
-        for name in ("welch_segment_s", "actuator_segment_s", "tendon_lowpass_hz"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"IdentifyConfig.{name} must be finite and > 0, got {v!r}")
-        if not 0.0 <= self.welch_overlap < 1.0:
-            raise ValueError(
-                f"IdentifyConfig.welch_overlap must be in [0, 1), got {self.welch_overlap!r}"
-            )
-        for name in ("band_hz", "actuator_band_hz"):
-            lo, hi = getattr(self, name)
-            if not (0.0 <= lo < hi and math.isfinite(hi)):
-                raise ValueError(
-                    f"IdentifyConfig.{name} must be (low, high), 0 <= low < high, "
-                    f"got {getattr(self, name)!r}"
-                )
-        if self.mode_window_frac is not None and not 0.0 < self.mode_window_frac < 1.0:
-            raise ValueError(
-                "IdentifyConfig.mode_window_frac must be in (0, 1) or None, "
-                f"got {self.mode_window_frac!r}"
-            )
-        if not 0.0 <= self.coherence_min < 1.0:
-            raise ValueError(
-                f"IdentifyConfig.coherence_min must be in [0, 1), got {self.coherence_min!r}"
-            )
-        if self.n_bootstrap < 0:
-            raise ValueError(f"IdentifyConfig.n_bootstrap must be >= 0, got {self.n_bootstrap}")
 
 
 # ------------------------------------------------------------------------------- Welch

@@ -28,11 +28,10 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
+from pipeline.config import ResimulateConfig
 from pipeline.data import IdentifiedModel, Kinematics, ProcessingStep, SimulationResult, Trial
 from pipeline.identify import frame_model, tested_model
 from pipeline.physics.control import NoControl, law_from_metadata
@@ -49,31 +48,6 @@ from pipeline.physics.simulate import (
 log = logging.getLogger(__name__)
 
 __all__ = ["ResimulateConfig", "frame_model", "resimulate", "simulation_frame", "tested_model"]
-
-
-@dataclass(frozen=True)
-class ResimulateConfig:
-    """Re-simulation options.
-
-    ``feedback``: ``"sensor_model"`` (default; the law reads a model of the lab's
-    analog velocity chain) or ``"ideal"`` (exact states).
-    ``velocity_chain_lowpass_hz`` / ``velocity_chain_lowpass_order`` /
-    ``velocity_differentiator_hz``: the analog chain's low-pass and differentiator
-    corner; ``None`` takes them from the ``floor1_vel`` channel metadata
-    (``chain_lowpass_hz``, ``chain_lowpass_order``, ``differentiator_hz``) and, where
-    absent there, the lab's circuit design: 50 Hz / 2nd order / 100 Hz.
-    ``min_substeps``: at least this many plant steps per controller sample.
-    """
-
-    feedback: Literal["ideal", "sensor_model"] = "sensor_model"
-    velocity_chain_lowpass_hz: float | None = None
-    velocity_chain_lowpass_order: int | None = None
-    velocity_differentiator_hz: float | None = None
-    min_substeps: int = 1
-
-    def __post_init__(self) -> None:
-        if self.min_substeps < 1:
-            raise ValueError(f"min_substeps must be >= 1, got {self.min_substeps}")
 
 
 _CHAIN_DEFAULTS = {"chain_lowpass_hz": 50.0, "chain_lowpass_order": 2, "differentiator_hz": 100.0}

@@ -26,9 +26,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from pipeline.config import SweepConfig
 from pipeline.data import G_M_S2, IdentifiedModel
 from pipeline.lab.design import TendonDesignCase, design_lab_laws
-from pipeline.physics.design import WEIGHTS, DesignCase, LawSpec, peak_force_N, weight_Q
+from pipeline.physics.design import DesignCase, LawSpec, peak_force_N, weight_Q
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.simulate import (
     ActuatorDynamics,
@@ -43,53 +44,6 @@ from pipeline.physics.simulate import (
 log = logging.getLogger(__name__)
 
 __all__ = ["SweepConfig", "SweepPoint", "design_case", "run_sweep", "sweep_point"]
-
-
-@dataclass(frozen=True)
-class SweepConfig:
-    """The design grid.
-
-    ``laws``: law kinds (``lqr``, ``bang_bang``, ``modified_bang_bang``);
-    ``orders``: modified bang-bang orders; ``peak_forces_kN``: design peak forces;
-    ``controller_rate_hz`` / ``delay_samples``: the digital controller simulated;
-    ``design_plant``: ``tendon`` or ``frame`` (see the module docstring);
-    ``design_weight``: the weight Q of every law, a key of
-    :data:`pipeline.physics.design.WEIGHTS` (default ``acceleration``, the lab's).
-    """
-
-    laws: tuple[str, ...] = ("lqr", "modified_bang_bang")
-    orders: tuple[int, ...] = (1, 2, 3)
-    peak_forces_kN: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5)
-    controller_rate_hz: float = 500.0
-    delay_samples: int = 1
-    design_plant: str = "tendon"
-    design_weight: str = "acceleration"
-
-    def __post_init__(self) -> None:
-        if self.design_plant not in ("tendon", "frame"):
-            raise ValueError(f"design_plant must be 'tendon' or 'frame', got {self.design_plant!r}")
-        if self.design_weight not in WEIGHTS:
-            raise ValueError(
-                f"design_weight must be one of {', '.join(sorted(WEIGHTS))}, "
-                f"got {self.design_weight!r}"
-            )
-        for law in self.laws:
-            if law not in ("lqr", "bang_bang", "modified_bang_bang"):
-                raise ValueError(f"laws: unknown law {law!r}")
-        for o in self.orders:
-            if not 1 <= o <= 4:
-                raise ValueError(f"orders: {o} is not in 1..4")
-        if any(not f > 0 for f in self.peak_forces_kN):
-            raise ValueError("peak_forces_kN must all be > 0")
-
-    def grid(self) -> list[tuple[str, int | None, float]]:
-        pts: list[tuple[str, int | None, float]] = []
-        for law in self.laws:
-            orders: tuple[int | None, ...] = self.orders if law == "modified_bang_bang" else (None,)
-            for o in orders:
-                for f in self.peak_forces_kN:
-                    pts.append((law, o, f))
-        return pts
 
 
 @dataclass(frozen=True)

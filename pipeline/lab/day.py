@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 
+from pipeline.config import ConfigError
 from pipeline.data import G_M_S2
 from pipeline.lab.design import (
     CATALOGUE_ACTUATOR,
@@ -85,10 +86,6 @@ _EXC_TYPES = ("record", "white_noise", "actuator_noise")
 
 
 # ---------------------------------------------------------------------------- config
-
-
-class ConfigError(ValueError):
-    """An invalid schedule: the message names the file and the key."""
 
 
 def _check_keys(table: Mapping[str, Any], allowed: Sequence[str], required: Sequence[str],

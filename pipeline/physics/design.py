@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.optimize as opt
 
+from pipeline.config import DESIGN_WEIGHT_NAMES
 from pipeline.physics.control import (
     BangBang,
     ControlLaw,
@@ -93,6 +94,10 @@ WEIGHTS: dict[str, tuple[Callable[[StructuralModel], np.ndarray], str]] = {
     "energy": (energy_Q, "energy weight Q = diag(K, M)"),
     "acceleration": (acceleration_Q, "acceleration weight Q = Ca^T Ca, Ca = [-M^-1 K, -M^-1 C]"),
 }
+
+
+if set(WEIGHTS) != set(DESIGN_WEIGHT_NAMES):  # pragma: no cover - a programming error
+    raise AssertionError("pipeline.config.DESIGN_WEIGHT_NAMES must list the keys of WEIGHTS")
 
 
 def weight_Q(model: StructuralModel, name: str) -> np.ndarray:

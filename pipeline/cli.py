@@ -20,13 +20,15 @@ import logging
 import sys
 from collections.abc import Sequence
 
+from pipeline.errors import (
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_USAGE,
+    UsageError,
+)
+
 log = logging.getLogger("pipeline")
 
-EXIT_OK = 0
-EXIT_TRIALS_FAILED = 1
-EXIT_USAGE = 2
-EXIT_INTERNAL = 3
-EXIT_INTERRUPTED = 130
 
 EXIT_CODES_HELP = """exit codes:
   0    success: every trial processed
@@ -44,10 +46,6 @@ _COMMANDS = {
     "run": "pipeline.orchestrate:cli_run",
     "sweep": "pipeline.orchestrate:cli_sweep",
 }
-
-
-class UsageError(Exception):
-    """Bad input from the user: reported without a traceback, exit code 2."""
 
 
 def default_jobs() -> int:

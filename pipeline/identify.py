@@ -67,7 +67,8 @@ from pipeline.data import (
     ProcessingStep,
     Trial,
 )
-from pipeline.io import to_jsonable
+from pipeline.formats.outputs import NOT_IDENTIFIED, model_summary
+from pipeline.physics.models import DEFAULT_ACTUATOR, frame_model, tested_model
 from pipeline.physics.structure import (
     StructuralModel,
     modal_damping_matrix,
@@ -98,14 +99,9 @@ __all__ = [
     "welch_frf",
 ]
 
-#: The actuator assumed when the day has no actuator-identification run: a
-#: servo-hydraulic actuator of this class (first-order bandwidth 60 Hz, 2 ms pure delay,
-#: unit gain: the rig's catalogue values). Nominal, not identified.
-DEFAULT_ACTUATOR = ActuatorModel(bandwidth_hz=60.0, delay_s=0.002, gain=1.0)
 
 KIND_STRUCTURE = "identification"
 KIND_ACTUATOR = "actuator_identification"
-NOT_IDENTIFIED = "nominal, not identified"
 
 
 # ------------------------------------------------------------------------------ config
@@ -1441,54 +1437,3 @@ def identify_day(
 
 
 # ------------------------------------------------------------------ model helpers
-
-
-def frame_model(model: IdentifiedModel) -> StructuralModel:
-    """The identified frame alone (u on the control floor): the control design model."""
-    return StructuralModel(
-        M=np.diag(np.asarray(model.masses_kg, float)),
-        K=shear_stiffness_matrix(model.story_stiffness_N_per_m),
-        C=np.asarray(model.damping_C, float),
-        control_floor=model.control_floor,
-    )
-
-
-def tested_model(model: IdentifiedModel) -> StructuralModel:
-    """The identified structure as tested (tendons attached, actuator locked)."""
-    return frame_model(model).with_stiffness_added(model.tendon_horizontal_stiffness_N_per_m)
-
-
-def model_summary(model: IdentifiedModel) -> dict[str, Any]:
-    """The ``model`` block of ``summary.json`` (OUTPUTS.md), JSON-ready.
-
-    Keys: ``frequencies_hz``, ``damping_ratios`` (as tested), ``story_stiffness_N_per_m``
-    (frame alone), ``tendon_horizontal_stiffness_N_per_m``, ``masses_kg``,
-    ``actuator: {bandwidth_hz, delay_s, gain, ..._stderr}``; extras ``control_floor``,
-    ``mode_shapes`` (rows = floors), ``stderr`` (keyed like the fields),
-    ``source_trials`` and ``not_identified`` (the parts taken from nominal values).
-    """
-    a = model.actuator
-    not_identified = [
-        str(s.name) for s in model.steps if str(s.params.get("status", "")) == NOT_IDENTIFIED
-    ]
-    return {
-        "frequencies_hz": to_jsonable(model.frequencies_hz),
-        "damping_ratios": to_jsonable(model.damping_ratios),
-        "story_stiffness_N_per_m": to_jsonable(model.story_stiffness_N_per_m),
-        "tendon_horizontal_stiffness_N_per_m": float(model.tendon_horizontal_stiffness_N_per_m),
-        "masses_kg": to_jsonable(model.masses_kg),
-        "actuator": {
-            "bandwidth_hz": to_jsonable(a.bandwidth_hz),
-            "delay_s": to_jsonable(a.delay_s),
-            "gain": to_jsonable(a.gain),
-            "bandwidth_hz_stderr": to_jsonable(a.bandwidth_hz_stderr),
-            "delay_s_stderr": to_jsonable(a.delay_s_stderr),
-            "gain_stderr": to_jsonable(a.gain_stderr),
-        },
-        "control_floor": int(model.control_floor),
-        "mode_shapes": to_jsonable(np.asarray(model.mode_shapes, float)),
-        "damping_C_N_s_per_m": to_jsonable(np.asarray(model.damping_C, float)),
-        "stderr": {str(k): to_jsonable(v) for k, v in model.stderr.items()},
-        "source_trials": list(model.source_trials),
-        "not_identified": not_identified,
-    }

@@ -87,7 +87,7 @@ from pipeline.data import (
     Trial,
     TrialMeta,
 )
-from pipeline.rawformat import (
+from pipeline.formats.raw import (
     CONTROL_LAWS,
     DAQ_PREFIX,
     ENCODING_JSON,

@@ -255,7 +255,8 @@ class _BackJob:
 def _back(job: _BackJob) -> tuple[SimulationResult, bool]:
     """Re-simulate one trial (cached) and write its parquet files (unless unchanged).
     Returns ``(simulation, computed)``."""
-    from pipeline.resimulate import resimulate, simulation_frame
+    from pipeline.formats.outputs import simulation_frame
+    from pipeline.resimulate import resimulate
 
     cache = StageCache(job.cache_root)
     hit = cache.get("resimulate", job.key)
@@ -267,7 +268,7 @@ def _back(job: _BackJob) -> tuple[SimulationResult, bool]:
         cache.put("resimulate", job.key, sim)
     tdir = safe_join(job.out_dir, "trials", job.trial.stem)
     if job.write_kinematics:
-        from pipeline.reconstruct import kinematics_frame
+        from pipeline.formats.outputs import kinematics_frame
 
         atomic_write_parquet(tdir / "kinematics.parquet", kinematics_frame(job.kinematics))
     if job.write_simulation:
@@ -907,7 +908,7 @@ def _summary(day: DayReportInput) -> dict[str, Any]:
         trials.append(entry)
     model_block: dict[str, Any] = {}
     if day.model is not None:
-        from pipeline.identify import model_summary
+        from pipeline.formats.outputs import model_summary
 
         model_block = model_summary(day.model)
     return {
@@ -1036,7 +1037,7 @@ def process_days(
 
 def cli_run(args: Any) -> int:
     """``shaketable run DAY [DAY ...]``; exit codes in :mod:`pipeline.cli`."""
-    from pipeline.cli import EXIT_INTERNAL, EXIT_OK, EXIT_TRIALS_FAILED, UsageError
+    from pipeline.errors import EXIT_INTERNAL, EXIT_OK, EXIT_TRIALS_FAILED, UsageError
 
     days = [Path(d) for d in args.days]
     for d in days:

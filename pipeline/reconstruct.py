@@ -62,12 +62,10 @@ from __future__ import annotations
 import logging
 import math
 import re
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import pandas as pd
 import scipy.fft
 import scipy.linalg
 import scipy.signal
@@ -78,14 +76,6 @@ from pipeline.data import UNIT_TO_SI, Kinematics, ProcessingStep, Trial
 
 log = logging.getLogger(__name__)
 
-#: Keys of ``Kinematics.velocity_estimates_m_s``, in a fixed order.
-VELOCITY_METHODS: tuple[str, ...] = (
-    "kalman_smoothed",
-    "kalman_filtered",
-    "chain_causal",
-    "chain_zero_phase",
-    "analog",
-)
 
 _TENDON_RE = re.compile(r"^tendon(\d+)_force$")
 
@@ -1254,31 +1244,3 @@ def _control_force(trial: Trial, prep: _Prep) -> tuple[np.ndarray, ProcessingSte
 
 
 # --------------------------------------------------------------------------- outputs
-
-
-def kinematics_frame(kin: Kinematics) -> pd.DataFrame:
-    """The ``kinematics.parquet`` table of OUTPUTS.md, with extra columns.
-
-    Columns: ``t_s``; per floor ``floor<i>_rel_disp_m``, ``floor<i>_rel_vel_m_s``,
-    ``floor<i>_abs_acc_m_s2``; ``control_force_N``; then the extras
-    ``base_acc_m_s2``, ``floor<i>_rel_vel_<method>_m_s`` for every velocity estimate
-    (methods in :data:`VELOCITY_METHODS` order, then any others), and
-    ``actuator_disp_m`` when present.
-    """
-    cols: dict[str, np.ndarray] = {"t_s": np.asarray(kin.t_s, dtype=float)}
-    n = kin.n_stories
-    for i in range(n):
-        cols[f"floor{i + 1}_rel_disp_m"] = kin.rel_disp_m[:, i]
-        cols[f"floor{i + 1}_rel_vel_m_s"] = kin.rel_vel_m_s[:, i]
-        cols[f"floor{i + 1}_abs_acc_m_s2"] = kin.abs_acc_m_s2[:, i]
-    cols["control_force_N"] = kin.control_force_N
-    cols["base_acc_m_s2"] = kin.base_acc_m_s2
-    methods = [m for m in VELOCITY_METHODS if m in kin.velocity_estimates_m_s]
-    methods += [m for m in kin.velocity_estimates_m_s if m not in VELOCITY_METHODS]
-    est: Mapping[str, np.ndarray] = kin.velocity_estimates_m_s
-    for m in methods:
-        for i in range(n):
-            cols[f"floor{i + 1}_rel_vel_{m}_m_s"] = est[m][:, i]
-    if kin.actuator_disp_m is not None:
-        cols["actuator_disp_m"] = kin.actuator_disp_m
-    return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in cols.items()})

@@ -33,8 +33,9 @@ import numpy as np
 
 from pipeline.config import ResimulateConfig
 from pipeline.data import IdentifiedModel, Kinematics, ProcessingStep, SimulationResult, Trial
-from pipeline.identify import frame_model, tested_model
+from pipeline.formats.outputs import simulation_frame
 from pipeline.physics.control import NoControl, law_from_metadata
+from pipeline.physics.models import frame_model, tested_model
 from pipeline.physics.simulate import (
     ActuatorDynamics,
     DigitalController,
@@ -247,21 +248,3 @@ def _actuator_run(
         )
     )
     return sim, sim.control_force_N, "open_loop_command"
-
-
-def simulation_frame(sim: SimulationResult):  # -> pandas.DataFrame
-    """The ``simulation.parquet`` columns (same as ``kinematics.parquet``)."""
-    import pandas as pd
-
-    cols: dict[str, np.ndarray] = {"t_s": sim.t_s}
-    n = sim.rel_disp_m.shape[1]
-    for i in range(n):
-        cols[f"floor{i + 1}_rel_disp_m"] = sim.rel_disp_m[:, i]
-    for i in range(n):
-        cols[f"floor{i + 1}_rel_vel_m_s"] = sim.rel_vel_m_s[:, i]
-    for i in range(n):
-        cols[f"floor{i + 1}_abs_acc_m_s2"] = sim.abs_acc_m_s2[:, i]
-    cols["control_force_N"] = sim.control_force_N
-    if sim.force_cmd_N is not None:
-        cols["force_cmd_N"] = sim.force_cmd_N
-    return pd.DataFrame(cols)

@@ -67,7 +67,7 @@ def _actuator(model: IdentifiedModel) -> ActuatorDynamics:
 
 def design_case(point: SweepPoint) -> DesignCase:
     """The case a grid point's law is designed on (``design_plant``)."""
-    from pipeline.resimulate import frame_model
+    from pipeline.physics.models import frame_model
 
     frame = frame_model(point.model)
     if point.design_plant == "frame":
@@ -83,7 +83,7 @@ def design_case(point: SweepPoint) -> DesignCase:
 
 
 def _loop_peaks(point: SweepPoint, law: Any) -> dict[str, float]:
-    from pipeline.resimulate import frame_model, tested_model
+    from pipeline.physics.models import frame_model, tested_model
 
     m = point.model
     act = _actuator(m)
@@ -196,8 +196,8 @@ def run_sweep(
 
 def cli_sweep(args: Any) -> int:
     """``shaketable sweep DAY``: the grid over the day's identified model and records."""
-    from pipeline.cli import EXIT_OK, EXIT_TRIALS_FAILED
     from pipeline.config import load_config
+    from pipeline.errors import EXIT_OK, EXIT_TRIALS_FAILED
     from pipeline.executors import make_executor
     from pipeline.io import atomic_write_text, csv_text
     from pipeline.orchestrate import day_model_and_records

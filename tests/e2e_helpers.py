@@ -2,7 +2,7 @@
 
 * :func:`rewrite_trial` re-writes one raw trial file with changed ``trial`` metadata:
   every record of the original read back with the mcap package, in file order, and
-  written again with :class:`pipeline.rawformat.RawTrialWriter` (same channels and
+  written again with :class:`pipeline.formats.raw.RawTrialWriter` (same channels and
   channel metadata, same blocks, seqs and log times, same events, same ``trial_end``);
 * :func:`read_rrd_series` reads a Rerun recording back with the SDK's reader, as
   numpy arrays per entity and component;
@@ -26,7 +26,7 @@ import pytest
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
-from pipeline.rawformat import (
+from pipeline.formats.raw import (
     ENCODING_PROTOBUF,
     EVENTS_TOPIC,
     META_TRIAL,

@@ -1,5 +1,5 @@
 """Synthetic raw trial files for tests (and benchmarks), written with
-:class:`pipeline.rawformat.RawTrialWriter`.
+:class:`pipeline.formats.raw.RawTrialWriter`.
 
 :func:`write_synthetic_trial` writes one small, fully known trial (by default 3 stories,
 1000 Hz DAQ, 500 Hz controller, 200 Hz table drive, 3 s after a 0.5 s quiet lead-in
@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.data import UNIT_TO_SI
-from pipeline.rawformat import (
+from pipeline.formats.raw import (
     DAQ_PREFIX,
     FORCE_CMD_TOPIC,
     SWITCHING_TOPIC,

@@ -8,8 +8,9 @@ from pathlib import Path
 import pytest
 import tomli_w
 
-from pipeline.cli import EXIT_USAGE, main
+from pipeline.cli import main
 from pipeline.config import ConfigError, PipelineConfig, load_config
+from pipeline.errors import EXIT_USAGE
 
 ROOT = Path(__file__).resolve().parents[1]
 

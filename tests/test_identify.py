@@ -29,21 +29,20 @@ from pipeline.data import (
     Trial,
     TrialMeta,
 )
+from pipeline.formats.outputs import model_summary
 from pipeline.identify import (
-    DEFAULT_ACTUATOR,
     IdentificationRun,
     IdentifyConfig,
-    frame_model,
     identify_actuator,
     identify_day,
     identify_structure,
     identify_tendon_stiffness,
-    model_summary,
     shear_building_frf,
     welch_frf,
 )
-from pipeline.identify import tested_model as as_tested_model
 from pipeline.physics.control import NoControl
+from pipeline.physics.models import DEFAULT_ACTUATOR, frame_model
+from pipeline.physics.models import tested_model as as_tested_model
 from pipeline.physics.simulate import (
     ActuatorDynamics,
     DigitalController,

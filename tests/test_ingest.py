@@ -15,6 +15,7 @@ import pytest
 
 from pipeline.cli import main as cli_main
 from pipeline.data import UNIT_TO_SI, Trial
+from pipeline.formats.raw import encode_sample_block_pb, encode_varint, sample_block_message_class
 from pipeline.ingest import (
     IngestError,
     _decode_pb_blocks,
@@ -22,7 +23,6 @@ from pipeline.ingest import (
     read_day,
     read_trial,
 )
-from pipeline.rawformat import encode_sample_block_pb, encode_varint, sample_block_message_class
 from tests.rawfactory import (
     SyntheticTrial,
     chunk_records,

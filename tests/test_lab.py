@@ -17,6 +17,7 @@ import scipy.signal as sig
 from mcap.reader import make_reader
 
 from pipeline.data import G_M_S2, UNIT_TO_SI
+from pipeline.formats.raw import sample_block_message_class
 from pipeline.lab.day import ConfigError, build_day, load_schedule
 from pipeline.lab.rig import RigPerturbation, TableDynamics, perturbed_rig
 from pipeline.lab.sensors import (
@@ -28,7 +29,6 @@ from pipeline.lab.sensors import (
 )
 from pipeline.lab.trial import TrialPlan, compensate_drive, table_drive
 from pipeline.physics.ground_motion import GroundMotion, load_record
-from pipeline.rawformat import sample_block_message_class
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"

@@ -20,7 +20,8 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from pipeline.cli import EXIT_OK, EXIT_TRIALS_FAILED, EXIT_USAGE, main
+from pipeline.cli import main
+from pipeline.errors import EXIT_OK, EXIT_TRIALS_FAILED, EXIT_USAGE
 from pipeline.executors import PARENT_POLL_S, make_executor
 from pipeline.orchestrate import (
     MANIFEST,

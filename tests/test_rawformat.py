@@ -16,7 +16,7 @@ from google.protobuf import descriptor_pb2
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from pipeline.rawformat import (
+from pipeline.formats.raw import (
     EVENT_SCHEMA_NAME,
     SAMPLE_BLOCK_SCHEMA_NAME,
     BlockStream,

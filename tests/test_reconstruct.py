@@ -11,8 +11,8 @@ import scipy.signal
 from filterpy.kalman import KalmanFilter
 from numpy.testing import assert_allclose
 
+from pipeline.formats.outputs import VELOCITY_METHODS, kinematics_frame
 from pipeline.reconstruct import (
-    VELOCITY_METHODS,
     ReconstructConfig,
     chain_velocity,
     compensate_anti_alias,
@@ -21,7 +21,6 @@ from pipeline.reconstruct import (
     kalman_inputs,
     kalman_model,
     kalman_velocity,
-    kinematics_frame,
     reconstruct,
     remove_linear_drift,
     rts_smoother,

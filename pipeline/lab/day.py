@@ -39,6 +39,7 @@ import tomli_w
 
 from pipeline.config import ConfigError
 from pipeline.data import G_M_S2
+from pipeline.formats.raw import FORMAT_VERSION
 from pipeline.lab.design import (
     CATALOGUE_ACTUATOR,
     design_case,
@@ -66,7 +67,6 @@ from pipeline.physics.ground_motion import (
 )
 from pipeline.physics.simulate import ActuatorDynamics, DigitalController
 from pipeline.physics.structure import NOMINAL_RIG
-from pipeline.rawformat import FORMAT_VERSION
 
 log = logging.getLogger(__name__)
 
@@ -685,7 +685,7 @@ def _replace_dir(tmp: Path, out: Path, force: bool) -> None:
 
 def cli(args: argparse.Namespace) -> int:
     """``shaketable lab CONFIG --out DIR [--seed N] [--encoding E] [--force]``."""
-    from pipeline.cli import UsageError
+    from pipeline.errors import UsageError
 
     schedule = load_schedule(args.config)
     out = Path(args.out) if args.out else Path("raw") / schedule.date

@@ -46,6 +46,7 @@ from pipeline.physics.design import (
     peak_force_N,
 )
 from pipeline.physics.ground_motion import GroundMotion
+from pipeline.physics.models import DEFAULT_ACTUATOR
 from pipeline.physics.simulate import (
     ActuatorDynamics,
     DigitalController,
@@ -70,7 +71,11 @@ __all__ = [
 #: The actuator as the lab's catalogue gives it (60 Hz, 2 ms, unit gain): what the
 #: controller design assumes. The true one is drawn around it
 #: (:func:`pipeline.lab.rig.perturbed_rig`).
-CATALOGUE_ACTUATOR = ActuatorDynamics(bandwidth_hz=60.0, delay_s=0.002, gain=1.0)
+CATALOGUE_ACTUATOR = ActuatorDynamics(
+    bandwidth_hz=DEFAULT_ACTUATOR.bandwidth_hz,
+    delay_s=DEFAULT_ACTUATOR.delay_s,
+    gain=DEFAULT_ACTUATOR.gain,
+)
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@ r"""Simulate one trial of the virtual lab and write it in the raw format.
 
 :func:`simulate_trial` runs the physics on the common 4 kHz grid and passes every
 signal through its sensor path (:mod:`pipeline.lab.sensors`); :func:`write_trial`
-writes the result with :class:`pipeline.rawformat.RawTrialWriter`.
+writes the result with :class:`pipeline.formats.raw.RawTrialWriter`.
 
 Three kinds of run:
 
@@ -41,6 +41,14 @@ import pandas as pd
 import scipy.signal as sig
 
 from pipeline.data import G_M_S2, ProcessingStep
+from pipeline.formats.raw import (
+    DAQ_PREFIX,
+    FORCE_CMD_TOPIC,
+    SWITCHING_TOPIC,
+    TABLE_DRIVE_TOPIC,
+    BlockStream,
+    RawTrialWriter,
+)
 from pipeline.lab.rig import TrueRig
 from pipeline.lab.sensors import DeviceTiming, SensorSpec
 from pipeline.physics.control import ControlLaw, NoControl
@@ -52,14 +60,6 @@ from pipeline.physics.simulate import (
     simulate_loop,
     tendon_plant,
     with_analog_velocity,
-)
-from pipeline.rawformat import (
-    DAQ_PREFIX,
-    FORCE_CMD_TOPIC,
-    SWITCHING_TOPIC,
-    TABLE_DRIVE_TOPIC,
-    BlockStream,
-    RawTrialWriter,
 )
 
 #: Every device writes one sample block per this many seconds (its acquisition

@@ -1,0 +1,119 @@
+"""The outputs contract: the tables and JSON blocks that users and scripts read.
+
+What a processed day's files hold (docs/outputs.md): the ``kinematics.parquet`` and
+``simulation.parquet`` columns, the ``model`` block of ``summary.json``. The stages
+produce data objects (:mod:`pipeline.data`); this module alone turns them into the
+documented columns and keys, so that the contract has one home.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from pipeline.data import IdentifiedModel, Kinematics, SimulationResult
+from pipeline.io import to_jsonable
+
+__all__ = [
+    "NOT_IDENTIFIED",
+    "VELOCITY_METHODS",
+    "kinematics_frame",
+    "model_summary",
+    "simulation_frame",
+]
+
+#: Keys of ``Kinematics.velocity_estimates_m_s``, in a fixed order.
+VELOCITY_METHODS: tuple[str, ...] = (
+    "kalman_smoothed",
+    "kalman_filtered",
+    "chain_causal",
+    "chain_zero_phase",
+    "analog",
+)
+
+
+#: ``ProcessingStep.params["status"]`` of a model part taken from nominal values.
+NOT_IDENTIFIED = "nominal, not identified"
+
+
+def kinematics_frame(kin: Kinematics) -> pd.DataFrame:
+    """The ``kinematics.parquet`` table of docs/outputs.md, with extra columns.
+
+    Columns: ``t_s``; per floor ``floor<i>_rel_disp_m``, ``floor<i>_rel_vel_m_s``,
+    ``floor<i>_abs_acc_m_s2``; ``control_force_N``; then the extras
+    ``base_acc_m_s2``, ``floor<i>_rel_vel_<method>_m_s`` for every velocity estimate
+    (methods in :data:`VELOCITY_METHODS` order, then any others), and
+    ``actuator_disp_m`` when present.
+    """
+    cols: dict[str, np.ndarray] = {"t_s": np.asarray(kin.t_s, dtype=float)}
+    n = kin.n_stories
+    for i in range(n):
+        cols[f"floor{i + 1}_rel_disp_m"] = kin.rel_disp_m[:, i]
+        cols[f"floor{i + 1}_rel_vel_m_s"] = kin.rel_vel_m_s[:, i]
+        cols[f"floor{i + 1}_abs_acc_m_s2"] = kin.abs_acc_m_s2[:, i]
+    cols["control_force_N"] = kin.control_force_N
+    cols["base_acc_m_s2"] = kin.base_acc_m_s2
+    methods = [m for m in VELOCITY_METHODS if m in kin.velocity_estimates_m_s]
+    methods += [m for m in kin.velocity_estimates_m_s if m not in VELOCITY_METHODS]
+    est: Mapping[str, np.ndarray] = kin.velocity_estimates_m_s
+    for m in methods:
+        for i in range(n):
+            cols[f"floor{i + 1}_rel_vel_{m}_m_s"] = est[m][:, i]
+    if kin.actuator_disp_m is not None:
+        cols["actuator_disp_m"] = kin.actuator_disp_m
+    return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in cols.items()})
+
+
+def simulation_frame(sim: SimulationResult) -> pd.DataFrame:
+    """The ``simulation.parquet`` columns (same as ``kinematics.parquet``)."""
+    cols: dict[str, np.ndarray] = {"t_s": sim.t_s}
+    n = sim.rel_disp_m.shape[1]
+    for i in range(n):
+        cols[f"floor{i + 1}_rel_disp_m"] = sim.rel_disp_m[:, i]
+    for i in range(n):
+        cols[f"floor{i + 1}_rel_vel_m_s"] = sim.rel_vel_m_s[:, i]
+    for i in range(n):
+        cols[f"floor{i + 1}_abs_acc_m_s2"] = sim.abs_acc_m_s2[:, i]
+    cols["control_force_N"] = sim.control_force_N
+    if sim.force_cmd_N is not None:
+        cols["force_cmd_N"] = sim.force_cmd_N
+    return pd.DataFrame(cols)
+
+
+def model_summary(model: IdentifiedModel) -> dict[str, Any]:
+    """The ``model`` block of ``summary.json`` (docs/outputs.md), JSON-ready.
+
+    Keys: ``frequencies_hz``, ``damping_ratios`` (as tested), ``story_stiffness_N_per_m``
+    (frame alone), ``tendon_horizontal_stiffness_N_per_m``, ``masses_kg``,
+    ``actuator: {bandwidth_hz, delay_s, gain, ..._stderr}``; extras ``control_floor``,
+    ``mode_shapes`` (rows = floors), ``stderr`` (keyed like the fields),
+    ``source_trials`` and ``not_identified`` (the parts taken from nominal values).
+    """
+    a = model.actuator
+    not_identified = [
+        str(s.name) for s in model.steps if str(s.params.get("status", "")) == NOT_IDENTIFIED
+    ]
+    return {
+        "frequencies_hz": to_jsonable(model.frequencies_hz),
+        "damping_ratios": to_jsonable(model.damping_ratios),
+        "story_stiffness_N_per_m": to_jsonable(model.story_stiffness_N_per_m),
+        "tendon_horizontal_stiffness_N_per_m": float(model.tendon_horizontal_stiffness_N_per_m),
+        "masses_kg": to_jsonable(model.masses_kg),
+        "actuator": {
+            "bandwidth_hz": to_jsonable(a.bandwidth_hz),
+            "delay_s": to_jsonable(a.delay_s),
+            "gain": to_jsonable(a.gain),
+            "bandwidth_hz_stderr": to_jsonable(a.bandwidth_hz_stderr),
+            "delay_s_stderr": to_jsonable(a.delay_s_stderr),
+            "gain_stderr": to_jsonable(a.gain_stderr),
+        },
+        "control_floor": int(model.control_floor),
+        "mode_shapes": to_jsonable(np.asarray(model.mode_shapes, float)),
+        "damping_C_N_s_per_m": to_jsonable(np.asarray(model.damping_C, float)),
+        "stderr": {str(k): to_jsonable(v) for k, v in model.stderr.items()},
+        "source_trials": list(model.source_trials),
+        "not_identified": not_identified,
+    }

@@ -148,7 +148,7 @@ def make_frf(n_out: int = N_STORIES) -> FrequencyResponse:
     )
 
 
-def make_trial(spec: TrialSpec, feedback: str = "sensor_model") -> TrialResult:
+def make_trial_result(spec: TrialSpec, feedback: str = "sensor_model") -> TrialResult:
     outcome = TrialOutcome(
         stem=spec.stem,
         file=f"{spec.stem}.mcap",
@@ -331,14 +331,14 @@ class SyntheticDay:
     specs: dict[str, TrialSpec] = field(default_factory=dict)
 
 
-def make_day(
+def make_day_input(
     specs: Sequence[TrialSpec] = DEFAULT_SPECS,
     *,
     validation: bool = True,
     feedback: str = "sensor_model",
 ) -> SyntheticDay:
     """A synthetic day of trials (default :data:`DEFAULT_SPECS`)."""
-    trials = tuple(make_trial(s, feedback) for s in specs)
+    trials = tuple(make_trial_result(s, feedback) for s in specs)
     val = (
         {
             "reconstruction": {

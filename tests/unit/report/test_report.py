@@ -16,10 +16,10 @@ from pipeline.compare import TABLE1_COLUMNS, errors_table, table1
 from pipeline.report import write_day_report
 from pipeline.report.latex import escape_latex
 from pipeline.report.layout import COLUMNS, MISSING, fmt, law_label, ordinal, scale_label
-from tests.reportfactory import (
+from tests.builders.results import (
     DEFAULT_SPECS,
     TRICKY_EXCITATION,
-    make_day,
+    make_day_input,
     parse_tables,
 )
 
@@ -30,7 +30,7 @@ STEMS = [s.stem for s in DEFAULT_SPECS]
 def report(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Path]]:
     root = tmp_path_factory.mktemp("rep")
     out = root / "a" / "b" / "out"
-    paths = write_day_report(out, make_day().day)
+    paths = write_day_report(out, make_day_input().day)
     return out, paths
 
 
@@ -98,7 +98,7 @@ def test_nothing_outside_out_dir(report: tuple[Path, list[Path]]) -> None:
 
 
 def test_bad_stem_refused(tmp_path: Path) -> None:
-    day = make_day().day
+    day = make_day_input().day
     tr = day.trials[3]
     bad = replace(day, trials=(replace(tr, outcome=replace(tr.outcome, stem="../evil")),))
     with pytest.raises(ValueError, match=r"'\.\./evil' is not a plain file name"):
@@ -107,14 +107,14 @@ def test_bad_stem_refused(tmp_path: Path) -> None:
 
 
 def test_duplicate_stems_refused(tmp_path: Path) -> None:
-    day = make_day().day
+    day = make_day_input().day
     dup = replace(day, trials=(day.trials[1], day.trials[1]))
     with pytest.raises(ValueError, match="share the stem"):
         write_day_report(tmp_path / "out", dup)
 
 
 def test_rewrite_is_identical(tmp_path: Path) -> None:
-    day = make_day(DEFAULT_SPECS[:3]).day  # an FRF, a reference, a reduction
+    day = make_day_input(DEFAULT_SPECS[:3]).day  # an FRF, a reference, a reduction
     paths = write_day_report(tmp_path / "one", day)
     again = write_day_report(tmp_path / "two", day)
     for p, q in zip(paths, again, strict=True):
@@ -126,7 +126,7 @@ def test_rewrite_is_identical(tmp_path: Path) -> None:
 
 
 def test_csv_is_table1(csv: pd.DataFrame) -> None:
-    df = table1(make_day().day)
+    df = table1(make_day_input().day)
     assert tuple(csv.columns[:12]) == TABLE1_COLUMNS
     assert list(csv.columns) == list(df.columns)
     assert len(csv) == len(df)
@@ -328,7 +328,7 @@ def test_validation_rendered_generically(index: str, tmp_path: Path) -> None:
     assert "validation" in t
     text = " ".join(c[0] for r in t["validation"] for c in r)
     assert "disp_rms_err_pct" in text and "1.25" in text and "3.12, 8.95, 13.1" in text
-    write_day_report(tmp_path, make_day(DEFAULT_SPECS[1:3], validation=False).day)
+    write_day_report(tmp_path, make_day_input(DEFAULT_SPECS[1:3], validation=False).day)
     html = (tmp_path / "index.html").read_text(encoding="utf-8")
     assert "section-validation" not in html
 
@@ -349,7 +349,7 @@ def test_quality_failed_provenance_feedback(index: str) -> None:
 def test_errors_table_in_html(index: str) -> None:
     t = parse_tables(index)["errors"]
     header = [c[0] for c in t[0]]
-    df = errors_table(make_day().day)
+    df = errors_table(make_day_input().day)
     assert len(t) - 1 == len(df)
     j = header.index("J_rms_disp")
     row = next(r for r in t[1:] if r[0][0] == "T03" and r[header.index("floor")][0] == "3")
@@ -359,7 +359,7 @@ def test_errors_table_in_html(index: str) -> None:
 
 
 def test_empty_day(tmp_path: Path) -> None:
-    day = replace(make_day(specs=()).day, model=None, provenance={}, validation={})
+    day = replace(make_day_input(specs=()).day, model=None, provenance={}, validation={})
     paths = write_day_report(tmp_path, day)
     assert [p.name for p in paths] == ["table1.csv", "table1.tex", "index.html"]
     html = (tmp_path / "index.html").read_text(encoding="utf-8")

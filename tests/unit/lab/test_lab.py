@@ -30,7 +30,7 @@ from pipeline.lab.sensors import (
 from pipeline.lab.trial import TrialPlan, compensate_drive, table_drive
 from pipeline.physics.ground_motion import GroundMotion, load_record
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
 EMBEDDED_DAY = ROOT / "raw" / "2026-12-12"
 RERUN = ROOT / ".venv" / "bin" / "rerun"

@@ -14,14 +14,14 @@ import pytest
 
 from pipeline.report import write_day_report
 from pipeline.report.layout import COLUMNS, MISSING, fmt
-from tests.e2e_helpers import dump_dom
-from tests.reportfactory import make_day, parse_tables
+from tests.builders.outputs import dump_dom
+from tests.builders.results import make_day_input, parse_tables
 
 
 @pytest.fixture(scope="module")
 def rendered(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, str]:
     out = tmp_path_factory.mktemp("browser")
-    write_day_report(out / "report", make_day().day)
+    write_day_report(out / "report", make_day_input().day)
     index = dump_dom(out / "report" / "index.html", out / "profile")
     trial = dump_dom(out / "report" / "trials" / "2026-12-12_04_el_mbb1.html", out / "profile")
     return out / "report", index, trial

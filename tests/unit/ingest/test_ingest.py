@@ -1,4 +1,4 @@
-"""Ingest of raw trial files written by tests.rawfactory: round trips against the known
+"""Ingest of raw trial files written by tests.builders.raw_files: round trips against the known
 truth, independent re-implementations of the time alignment, and one crafted file per
 fault (each either a clear IngestError or a flagged trial). Every test checks that the
 raw folder is byte-identical afterwards."""
@@ -23,13 +23,13 @@ from pipeline.ingest import (
     read_day,
     read_trial,
 )
-from tests.rawfactory import (
+from tests.builders.raw_files import (
     SyntheticTrial,
     chunk_records,
     corrupt_chunk,
     tree_sha256,
     truncate_file,
-    write_synthetic_trial,
+    write_raw_trial,
 )
 
 
@@ -92,7 +92,7 @@ def _check_round_trip(truth: SyntheticTrial, trial: Trial) -> None:
 
 @pytest.mark.parametrize("encoding", ["protobuf", "json", "mixed"])
 def test_round_trip(raw: Path, encoding: str) -> None:
-    truth = write_synthetic_trial(raw / "01-rt.mcap", encoding=encoding)
+    truth = write_raw_trial(raw / "01-rt.mcap", encoding=encoding)
     if encoding == "mixed":
         assert set(truth.encodings.values()) == {"protobuf", "json"}
     trial = ingest(truth.path)
@@ -116,7 +116,7 @@ def test_round_trip(raw: Path, encoding: str) -> None:
 
 
 def test_metadata_parsed_to_si(raw: Path) -> None:
-    truth = write_synthetic_trial(
+    truth = write_raw_trial(
         raw / "01-m.mcap",
         trial_overrides={"lab_humidity": "40 %"},
         rig_overrides={"builder": "shop"},
@@ -157,7 +157,7 @@ def test_metadata_parsed_to_si(raw: Path) -> None:
 
 
 def test_controller_and_table_alignment_match_independent_implementations(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "01-a.mcap")
+    truth = write_raw_trial(raw / "01-a.mcap")
     t = ingest(truth.path)
     grid_ns = truth.topics["/daq/base_acc"].t_ns
     # zero-order hold, by brute force: the latest controller sample at or before each instant
@@ -188,7 +188,7 @@ def test_controller_and_table_alignment_match_independent_implementations(raw: P
 
 
 def test_daq_channel_at_other_rate_is_resampled_and_recorded(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "01-r.mcap", daq_rate_overrides={"floor1_vel": 2000.0})
+    truth = write_raw_trial(raw / "01-r.mcap", daq_rate_overrides={"floor1_vel": 2000.0})
     t = ingest(truth.path)
     steps = [s for s in t.steps if s.name == "resample_daq_channel"]
     assert len(steps) == 1 and steps[0].params["topic"] == "/daq/floor1_vel"
@@ -201,7 +201,7 @@ def test_daq_channel_at_other_rate_is_resampled_and_recorded(raw: Path) -> None:
 
 
 def test_uncontrolled_trial_needs_no_controller(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "01-n.mcap", control_law="none")
+    truth = write_raw_trial(raw / "01-n.mcap", control_law="none")
     t = ingest(truth.path)
     assert (
         t.controller is None and t.controller_force_cmd_N is None and t.controller_switching is None
@@ -253,7 +253,7 @@ def test_hand_decoder_accepts_any_valid_protobuf_layout() -> None:
 
 
 def test_cut_off_at_half_length(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "03-cut.mcap", chunk_size=64 * 1024)
+    truth = write_raw_trial(raw / "03-cut.mcap", chunk_size=64 * 1024)
     size = truncate_file(truth.path, 0.5)
     t = ingest(truth.path)
     assert t.status == "cut_off"
@@ -269,7 +269,7 @@ def test_cut_off_at_half_length(raw: Path) -> None:
 
 
 def test_corrupt_chunk_keeps_the_others(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "04-bad.mcap", chunk_size=64 * 1024)
+    truth = write_raw_trial(raw / "04-bad.mcap", chunk_size=64 * 1024)
     assert len(chunk_records(truth.path)) >= 6
     t_a, t_b = corrupt_chunk(truth.path, index=3)
     t = ingest(truth.path)
@@ -300,7 +300,7 @@ def test_unreadable_file_is_a_clear_error(raw: Path) -> None:
 
 
 def test_missing_required_channel(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "06-nofloor.mcap", omit_topics=["/daq/floor2_acc"])
+    truth = write_raw_trial(raw / "06-nofloor.mcap", omit_topics=["/daq/floor2_acc"])
     with pytest.raises(
         IngestError, match=r"06-nofloor\.mcap: required DAQ channel /daq/floor2_acc is missing"
     ) as e:
@@ -309,24 +309,22 @@ def test_missing_required_channel(raw: Path) -> None:
 
 
 def test_missing_optional_channel_is_fine(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "06-novel.mcap", omit_topics=["/daq/floor2_vel"])
+    truth = write_raw_trial(raw / "06-novel.mcap", omit_topics=["/daq/floor2_vel"])
     t = ingest(truth.path)
     assert "floor2_vel" not in t.daq and t.flags == ()
 
 
 def test_no_trial_metadata(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "07-anon.mcap", omit_records=["trial"])
+    truth = write_raw_trial(raw / "07-anon.mcap", omit_records=["trial"])
     with pytest.raises(IngestError, match=r"07-anon\.mcap: no 'trial' metadata record"):
         ingest(truth.path)
 
 
 def test_no_rig_or_controller_metadata(raw: Path) -> None:
-    a = write_synthetic_trial(raw / "07-norig.mcap", omit_records=["rig"])
+    a = write_raw_trial(raw / "07-norig.mcap", omit_records=["rig"])
     with pytest.raises(IngestError, match=r"07-norig\.mcap: no 'rig' metadata record"):
         ingest(a.path)
-    b = write_synthetic_trial(
-        raw / "07-noctrl.mcap", omit_records=["controller"], control_law="lqr"
-    )
+    b = write_raw_trial(raw / "07-noctrl.mcap", omit_records=["controller"], control_law="lqr")
     with pytest.raises(
         IngestError,
         match=r"07-noctrl\.mcap: no 'controller' metadata record "
@@ -336,16 +334,12 @@ def test_no_rig_or_controller_metadata(raw: Path) -> None:
 
 
 def test_bad_json_in_metadata_names_record_and_key(raw: Path) -> None:
-    truth = write_synthetic_trial(
-        raw / "07-json.mcap", controller_overrides={"switching_row": "[1, 2,"}
-    )
+    truth = write_raw_trial(raw / "07-json.mcap", controller_overrides={"switching_row": "[1, 2,"})
     with pytest.raises(
         IngestError, match=r"07-json\.mcap: metadata 'controller' key 'switching_row': invalid JSON"
     ):
         ingest(truth.path)
-    t2 = write_synthetic_trial(
-        raw / "07-mass.mcap", rig_overrides={"floor_masses_kg": "[1000, 1000]"}
-    )
+    t2 = write_raw_trial(raw / "07-mass.mcap", rig_overrides={"floor_masses_kg": "[1000, 1000]"})
     with pytest.raises(
         IngestError, match=r"metadata 'rig' key 'floor_masses_kg': need 3 positive masses"
     ):
@@ -353,7 +347,7 @@ def test_bad_json_in_metadata_names_record_and_key(raw: Path) -> None:
 
 
 def test_seq_gap_is_flagged_and_nan_filled(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "08-gap.mcap", skip_seqs={"/daq/floor2_vel": {7, 8}})
+    truth = write_raw_trial(raw / "08-gap.mcap", skip_seqs={"/daq/floor2_vel": {7, 8}})
     t = ingest(truth.path)
     tt = truth.topics["/daq/floor2_vel"]
     # blocks 7 and 8 are samples 700..899 of the topic
@@ -370,7 +364,7 @@ def test_seq_gap_is_flagged_and_nan_filled(raw: Path) -> None:
 
 
 def test_lost_first_blocks_and_duplicates(raw: Path) -> None:
-    truth = write_synthetic_trial(
+    truth = write_raw_trial(
         raw / "08-dup.mcap",
         skip_seqs={"/daq/floor1_vel": {0, 1}},
         duplicate_seqs={"/daq/floor3_vel": {4}},
@@ -391,7 +385,7 @@ def test_lost_first_blocks_and_duplicates(raw: Path) -> None:
 
 
 def test_nan_burst(raw: Path) -> None:
-    truth = write_synthetic_trial(
+    truth = write_raw_trial(
         raw / "09-nan.mcap", nan_ranges={"/daq/floor1_acc": (1.0, 1.2)}, encoding="json"
     )
     t = ingest(truth.path)
@@ -406,7 +400,7 @@ def test_nan_burst(raw: Path) -> None:
 
 
 def test_clipped_sensor(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "10-clip.mcap", overrange={"/daq/floor3_disp": 4.0})
+    truth = write_raw_trial(raw / "10-clip.mcap", overrange={"/daq/floor3_disp": 4.0})
     tt = truth.topics["/daq/floor3_disp"]
     at_full_scale = np.abs(tt.written) >= tt.range_v
     assert at_full_scale.sum() > 50  # the factory did saturate the channel
@@ -429,7 +423,7 @@ def test_clipped_sensor(raw: Path) -> None:
 
 @pytest.mark.parametrize("version", ["2", "1.0", ""])
 def test_unknown_format_version(raw: Path, version: str) -> None:
-    truth = write_synthetic_trial(raw / "11-v2.mcap", trial_overrides={"format_version": version})
+    truth = write_raw_trial(raw / "11-v2.mcap", trial_overrides={"format_version": version})
     with pytest.raises(
         IngestError,
         match=rf"11-v2\.mcap: format_version '{version}' is not supported "
@@ -439,13 +433,11 @@ def test_unknown_format_version(raw: Path, version: str) -> None:
 
 
 def test_aborted_and_no_start(raw: Path) -> None:
-    a = write_synthetic_trial(
-        raw / "12-abort.mcap", end_status="aborted", end_reason="actuator overheat"
-    )
+    a = write_raw_trial(raw / "12-abort.mcap", end_status="aborted", end_reason="actuator overheat")
     t = ingest(a.path)
     assert t.status == "aborted" and t.end_reason == "actuator overheat"
     assert flags_of(t, "aborted") == ["aborted - actuator overheat"]
-    b = write_synthetic_trial(raw / "12-nostart.mcap", start_event=False)
+    b = write_raw_trial(raw / "12-nostart.mcap", start_event=False)
     t = ingest(b.path)
     assert flags_of(t, "no_start_event") == [
         "no_start_event /events - time zero is the first DAQ sample"
@@ -454,7 +446,7 @@ def test_aborted_and_no_start(raw: Path) -> None:
 
 
 def test_short_pre_start(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "13-short.mcap", pre_start_s=0.2)
+    truth = write_raw_trial(raw / "13-short.mcap", pre_start_s=0.2)
     t = ingest(truth.path)
     (f,) = flags_of(t, "short_pre_start")
     assert "0.201 s of data before the start event, 0.5 s required" in f
@@ -465,7 +457,7 @@ def test_bad_optional_channel_metadata_drops_the_channel(
     raw: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     p = raw / "14-range.mcap"
-    from tests import rawfactory
+    from tests.builders import raw_files as rawfactory
 
     orig = rawfactory._daq_channel_specs
 
@@ -475,7 +467,7 @@ def test_bad_optional_channel_metadata_drops_the_channel(
         return s
 
     monkeypatch.setattr(rawfactory, "_daq_channel_specs", wrong)
-    write_synthetic_trial(p)
+    write_raw_trial(p)
     t = ingest(p)
     assert flags_of(t, "bad_metadata") == [
         "bad_metadata /daq/actuator_disp - /daq/actuator_disp: channel metadata "
@@ -488,12 +480,12 @@ def test_bad_optional_channel_metadata_drops_the_channel(
 
 
 def test_day_with_duplicate_ids_and_a_bad_file(raw: Path) -> None:
-    write_synthetic_trial(raw / "01-a.mcap", trial_id="2026-12-12/01", seed=1)
-    write_synthetic_trial(raw / "02-b.mcap", trial_id="2026-12-12/01", seed=2, encoding="json")
-    write_synthetic_trial(
+    write_raw_trial(raw / "01-a.mcap", trial_id="2026-12-12/01", seed=1)
+    write_raw_trial(raw / "02-b.mcap", trial_id="2026-12-12/01", seed=2, encoding="json")
+    write_raw_trial(
         raw / "03-c.mcap", trial_id="2026-12-12/03", seed=3, omit_topics=["/daq/base_disp"]
     )
-    write_synthetic_trial(raw / "04-d.mcap", trial_id="2026-12-12/04", seed=4)
+    write_raw_trial(raw / "04-d.mcap", trial_id="2026-12-12/04", seed=4)
     (raw / "truth").mkdir()
     (raw / "truth" / "rig.toml").write_text("# not read by the ingest\n")
     frozen = Frozen(raw)
@@ -509,8 +501,8 @@ def test_day_with_duplicate_ids_and_a_bad_file(raw: Path) -> None:
 
 
 def test_cli_inspect(raw: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    write_synthetic_trial(raw / "01-a.mcap", control_law="none", trial_id="d/01")
-    write_synthetic_trial(raw / "02-b.mcap", trial_id="d/02", skip_seqs={"/daq/floor1_acc": {3}})
+    write_raw_trial(raw / "01-a.mcap", control_law="none", trial_id="d/01")
+    write_raw_trial(raw / "02-b.mcap", trial_id="d/02", skip_seqs={"/daq/floor1_acc": {3}})
     frozen = Frozen(raw)
     assert cli_main(["inspect", str(raw)]) == 0
     out = capsys.readouterr().out
@@ -562,7 +554,7 @@ def test_cli_inspect(raw: Path, capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_json_metadata_lists_parse(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "15-lqr.mcap", control_law="lqr")
+    truth = write_raw_trial(raw / "15-lqr.mcap", control_law="lqr")
     t = ingest(truth.path)
     assert t.controller is not None and t.controller.gain_K is not None
     np.testing.assert_array_equal(
@@ -573,7 +565,7 @@ def test_json_metadata_lists_parse(raw: Path) -> None:
 
 def test_corrupt_first_chunk_recovers_channels_from_the_summary(raw: Path) -> None:
     """The first chunk holds the channel records; the summary section repeats them."""
-    truth = write_synthetic_trial(raw / "16-bad0.mcap", chunk_size=64 * 1024)
+    truth = write_raw_trial(raw / "16-bad0.mcap", chunk_size=64 * 1024)
     corrupt_chunk(truth.path, index=0)
     t = ingest(truth.path)
     assert len(t.channels) == 18
@@ -588,7 +580,7 @@ def test_corrupt_first_chunk_recovers_channels_from_the_summary(raw: Path) -> No
 
 
 def test_cut_inside_the_metadata_is_an_error_naming_the_file(raw: Path) -> None:
-    truth = write_synthetic_trial(raw / "17-stub.mcap")
+    truth = write_raw_trial(raw / "17-stub.mcap")
     data = truth.path.read_bytes()
     truth.path.write_bytes(data[:200])
     with pytest.raises(

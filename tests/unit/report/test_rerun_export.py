@@ -22,8 +22,8 @@ from pipeline.report.rerun_export import (
     write_day_rrd,
     write_trial_rrd,
 )
-from tests.e2e_helpers import rerun_cli
-from tests.reportfactory import FS_HZ, make_day
+from tests.builders.outputs import rerun_cli
+from tests.builders.results import FS_HZ, make_day_input
 
 EXAG = 50.0
 H = 0.76
@@ -70,7 +70,7 @@ def scalars(data: dict, entity: str) -> tuple[np.ndarray, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def day_trials() -> dict[str, TrialResult]:
-    return {t.outcome.stem: t for t in make_day().day.trials}
+    return {t.outcome.stem: t for t in make_day_input().day.trials}
 
 
 @pytest.fixture(scope="module")
@@ -200,7 +200,7 @@ def test_trial_bad_input(tmp_path: Path, day_trials: dict[str, TrialResult]) -> 
 
 
 def test_day_rrd(tmp_path: Path) -> None:
-    day = make_day().day
+    day = make_day_input().day
     path = write_day_rrd(tmp_path / "day.rrd", day)
     data = read_rrd(path)
     r = RrdReader(path)

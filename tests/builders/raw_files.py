@@ -1,7 +1,7 @@
 """Synthetic raw trial files for tests (and benchmarks), written with
 :class:`pipeline.formats.raw.RawTrialWriter`.
 
-:func:`write_synthetic_trial` writes one small, fully known trial (by default 3 stories,
+:func:`write_raw_trial` writes one small, fully known trial (by default 3 stories,
 1000 Hz DAQ, 500 Hz controller, 200 Hz table drive, 3 s after a 0.5 s quiet lead-in
 before the ``start`` event) and returns a :class:`SyntheticTrial` holding the truth:
 every topic's sample instants (lab clock, ns), engineering values before quantization,
@@ -16,8 +16,8 @@ saturate at exactly +-range_v, the format's "full scale".
 
 Usage::
 
-    from tests.rawfactory import write_synthetic_trial
-    truth = write_synthetic_trial(tmp_path / "01-x.mcap", skip_seqs={"/daq/floor2_acc": {7}})
+    from tests.builders.raw_files import write_raw_trial
+    truth = write_raw_trial(tmp_path / "01-x.mcap", skip_seqs={"/daq/floor2_acc": {7}})
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ class TopicTruth:
 
 @dataclass(frozen=True)
 class SyntheticTrial:
-    """The truth about a file written by :func:`write_synthetic_trial`."""
+    """The truth about a file written by :func:`write_raw_trial`."""
 
     path: Path
     start_ns: int
@@ -151,7 +151,7 @@ def _quantize(volts: np.ndarray, range_v: float) -> np.ndarray:
 # -------------------------------------------------------------------------- the file
 
 
-def write_synthetic_trial(
+def write_raw_trial(
     path: Path,
     *,
     n_stories: int = 3,

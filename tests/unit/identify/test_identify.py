@@ -526,7 +526,7 @@ def test_identify_day_uses_the_gap_free_part() -> None:
 
 # ------------------------------------------------------ the virtual lab's day (slow)
 
-_DAY = Path(__file__).resolve().parents[1] / "raw" / "2026-12-12"
+_DAY = Path(__file__).resolve().parents[3] / "raw" / "2026-12-12"
 
 if (_DAY / "truth").is_dir():  # defined only where the committed day exists
 

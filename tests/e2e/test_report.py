@@ -34,7 +34,7 @@ from pipeline.report.rerun_export import (
     day_entity,
     decimation_step,
 )
-from tests.e2e_helpers import (
+from tests.builders.outputs import (
     dump_dom,
     first_points,
     read_rrd_series,

@@ -175,7 +175,7 @@ class _Sensor:
     noise_si: float
 
 
-def make_trial(spec: SyntheticSpec = SyntheticSpec()) -> tuple[Trial, pd.DataFrame]:
+def make_trial_and_truth(spec: SyntheticSpec = SyntheticSpec()) -> tuple[Trial, pd.DataFrame]:
     """Build the synthetic trial and its truth.
 
     Returns

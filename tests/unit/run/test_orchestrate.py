@@ -31,9 +31,9 @@ from pipeline.orchestrate import (
     process_day,
     process_days,
 )
-from tests.rawfactory import corrupt_chunk, tree_sha256, truncate_file, write_synthetic_trial
+from tests.builders.raw_files import corrupt_chunk, tree_sha256, truncate_file, write_raw_trial
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 # ------------------------------------------------------------------------- helpers
@@ -109,11 +109,11 @@ def assert_same_outputs(a: Path, b: Path) -> None:
 
 
 def synthetic_day(folder: Path, names: dict[str, dict[str, Any]]) -> Path:
-    """A small day of synthetic trials: file name -> write_synthetic_trial kwargs."""
+    """A small day of synthetic trials: file name -> write_raw_trial kwargs."""
     folder.mkdir(parents=True)
     for i, (fname, kw) in enumerate(names.items(), start=1):
         kw = {"trial_id": f"2026-12-12/{i:02d}", "sequence": i, **kw}
-        write_synthetic_trial(folder / fname, **kw)
+        write_raw_trial(folder / fname, **kw)
     return folder
 
 

@@ -28,7 +28,7 @@ from pipeline.formats.raw import (
     sample_block_message_class,
     sample_block_schema_protobuf,
 )
-from tests.rawfactory import write_synthetic_trial
+from tests.builders.raw_files import write_raw_trial
 
 SampleBlock = sample_block_message_class()
 
@@ -181,7 +181,7 @@ def test_writer_file_reads_back_with_mcap_and_protobuf_decoder(tmp_path: Path) -
 
 
 def test_interleaved_writing_is_in_time_order(tmp_path: Path) -> None:
-    truth = write_synthetic_trial(tmp_path / "01-x.mcap", encoding="mixed", chunk_size=32 * 1024)
+    truth = write_raw_trial(tmp_path / "01-x.mcap", encoding="mixed", chunk_size=32 * 1024)
     with open(truth.path, "rb") as fh:
         times = [m.log_time for _, _, m in make_reader(fh).iter_messages(log_time_order=False)]
     assert times == sorted(times)
@@ -194,7 +194,7 @@ RERUN = Path(sys.executable).parent / "rerun"
 @pytest.mark.parametrize("encoding", ["protobuf", "mixed"])
 def test_rerun_mcap_check_accepts_the_file(tmp_path: Path, encoding: str) -> None:
     assert RERUN.exists() or shutil.which("rerun"), "the rerun CLI (from rerun-sdk) is missing"
-    truth = write_synthetic_trial(tmp_path / "01-x.mcap", encoding=encoding, chunk_size=64 * 1024)
+    truth = write_raw_trial(tmp_path / "01-x.mcap", encoding=encoding, chunk_size=64 * 1024)
     exe = str(RERUN) if RERUN.exists() else "rerun"
     r = subprocess.run(
         [exe, "mcap", "check", str(truth.path)],
@@ -217,7 +217,7 @@ def test_rerun_mcap_check_accepts_the_file(tmp_path: Path, encoding: str) -> Non
 def test_rerun_mcap_check_rejects_a_cut_file(tmp_path: Path) -> None:
     """The independent checker does see the damage the ingest must tolerate."""
     assert RERUN.exists(), f"the rerun CLI (from rerun-sdk) is missing: {RERUN}"
-    truth = write_synthetic_trial(tmp_path / "01-x.mcap", chunk_size=64 * 1024)
+    truth = write_raw_trial(tmp_path / "01-x.mcap", chunk_size=64 * 1024)
     data = truth.path.read_bytes()
     truth.path.write_bytes(data[: len(data) // 2])
     r = subprocess.run(

@@ -26,8 +26,8 @@ from pipeline.reconstruct import (
     rts_smoother,
     rts_smoother_numpy,
 )
-from tests.kalman_reference import filterpy_filter
-from tests.synthetic import SyntheticSpec, make_trial, with_daq
+from tests.builders.filterpy_reference import filterpy_filter
+from tests.builders.trials import SyntheticSpec, make_trial_and_truth, with_daq
 
 FS = 1000.0
 GAPS = (
@@ -40,7 +40,7 @@ GAPS = (
 
 @pytest.fixture(scope="module")
 def synthetic() -> tuple:
-    trial, truth = make_trial(SyntheticSpec(seed=0))
+    trial, truth = make_trial_and_truth(SyntheticSpec(seed=0))
     return trial, truth, reconstruct(trial)
 
 
@@ -308,7 +308,7 @@ def test_steps_record_processing(synthetic: tuple) -> None:
 
 
 def test_nan_gaps_are_bridged() -> None:
-    trial, truth = make_trial(SyntheticSpec(seed=4, nan_gaps=GAPS))
+    trial, truth = make_trial_and_truth(SyntheticSpec(seed=4, nan_gaps=GAPS))
     kin = reconstruct(trial)
     assert np.isfinite(kin.rel_vel_m_s).all()
     gap2 = (kin.t_s >= 3.0) & (kin.t_s < 3.3)

@@ -34,7 +34,7 @@ from pipeline.formats.raw import (
     RawTrialWriter,
     sample_block_message_class,
 )
-from tests.reportfactory import parse_tables
+from tests.builders.results import parse_tables
 
 CHROMIUM = "/usr/bin/chromium"
 INSTALL_CHROMIUM = "apt-get update && apt-get install -y chromium"

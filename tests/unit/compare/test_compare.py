@@ -16,7 +16,7 @@ from pipeline.compare import (
     normalised_errors,
     table1,
 )
-from tests.reportfactory import DEFAULT_SPECS, make_day, with_specs
+from tests.builders.results import DEFAULT_SPECS, make_day_input, with_specs
 
 SPECS = {s.stem: s for s in DEFAULT_SPECS}
 REF = {  # the uncontrolled reference of each (excitation, scale) block
@@ -29,12 +29,12 @@ REF = {  # the uncontrolled reference of each (excitation, scale) block
 
 @pytest.fixture(scope="module")
 def t1() -> pd.DataFrame:
-    return table1(make_day().day)
+    return table1(make_day_input().day)
 
 
 @pytest.fixture(scope="module")
 def err() -> pd.DataFrame:
-    return errors_table(make_day().day)
+    return errors_table(make_day_input().day)
 
 
 def _row(df: pd.DataFrame, stem: str, floor: int, source: str) -> pd.Series:
@@ -190,7 +190,7 @@ def test_normalised_errors_bad_shapes() -> None:
 
 
 def test_nonfinite_samples_ignored() -> None:
-    day = make_day(with_specs(("2026-12-12_02_el_none", {"sim_factor": 1.0}))).day
+    day = make_day_input(with_specs(("2026-12-12_02_el_none", {"sim_factor": 1.0}))).day
     tr = day.trials[1]
     assert tr.kinematics is not None
     disp = tr.kinematics.rel_disp_m.copy()
@@ -203,7 +203,7 @@ def test_nonfinite_samples_ignored() -> None:
 
 
 def test_bad_kinematics_shape_names_trial() -> None:
-    day = make_day().day
+    day = make_day_input().day
     tr = day.trials[1]
     assert tr.kinematics is not None
     k = replace(tr.kinematics, rel_disp_m=tr.kinematics.rel_disp_m[:-5])
@@ -213,7 +213,7 @@ def test_bad_kinematics_shape_names_trial() -> None:
 
 
 def test_control_floor_from_model() -> None:
-    day = make_day().day
+    day = make_day_input().day
     assert day.model is not None
     day2 = replace(day, model=replace(day.model, control_floor=2))
     df = table1(day2)
@@ -224,14 +224,14 @@ def test_control_floor_from_model() -> None:
 
 
 def test_empty_day() -> None:
-    day = make_day(specs=()).day
+    day = make_day_input(specs=()).day
     assert len(table1(day)) == 0
     assert tuple(table1(day).columns[:12]) == TABLE1_COLUMNS
     assert len(errors_table(day)) == 0
 
 
 def test_failed_after_reconstruction_keeps_experiment_rows() -> None:
-    day = make_day().day
+    day = make_day_input().day
     trials = list(day.trials)
     i = next(j for j, t in enumerate(trials) if t.outcome.stem == "2026-12-12_03_el_lqr")
     t = trials[i]

@@ -26,7 +26,7 @@ from pipeline.paper import (
 )
 from pipeline.physics.design import energy_Q
 
-CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
+CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper.toml"
 
 
 @pytest.fixture(scope="module")

@@ -31,7 +31,6 @@ sys.path.insert(0, str(ROOT))
 from pipeline.data import Trial  # noqa: E402
 from pipeline.reconstruct import (  # noqa: E402
     ReconstructConfig,
-    _quiet_mask,
     compensate_anti_alias,
     kalman_filter,
     kalman_inputs,
@@ -39,7 +38,8 @@ from pipeline.reconstruct import (  # noqa: E402
     rts_smoother,
     rts_smoother_numpy,
 )
-from tests.kalman_reference import filterpy_filter  # noqa: E402
+from pipeline.reconstruct.channels import quiet_mask as _quiet_mask  # noqa: E402
+from tests.builders.filterpy_reference import filterpy_filter  # noqa: E402
 
 
 def _load_trial(duration_s: float, day: Path = ROOT / "raw" / "2026-12-12") -> tuple[Trial, str]:
@@ -52,7 +52,8 @@ def _load_trial(duration_s: float, day: Path = ROOT / "raw" / "2026-12-12") -> t
                 return read_trial(files[-1]), f"real trial {files[-1].name}"
         except Exception as exc:  # optional: the ingest stage may not exist yet
             print(f"(could not read a real trial: {exc!r}; using the synthetic one)")
-    from tests.synthetic import SyntheticSpec, make_trial
+    from tests.builders.trials import SyntheticSpec
+    from tests.builders.trials import make_trial_and_truth as make_trial
 
     trial, _ = make_trial(SyntheticSpec(duration_s=duration_s, excitation_s=duration_s - 5.0))
     return trial, f"synthetic trial, {duration_s:.0f} s"

@@ -14,7 +14,7 @@ earthquake-like displacement. The truth is computed exactly at a fine rate (8 kH
   discretisation; it is sampled at the DAQ rate, offset, clipped and quantised by a
   16-bit ADC; the truth is sampled at the same instants.
 
-No MCAP is involved; channel metadata follow RAW_FORMAT.md.
+No MCAP is involved; channel metadata follow docs/raw-format.md.
 """
 
 from __future__ import annotations
@@ -181,7 +181,7 @@ def make_trial_and_truth(spec: SyntheticSpec = SyntheticSpec()) -> tuple[Trial, 
     Returns
     -------
     trial, truth
-        ``truth`` has the columns of ``truth/<stem>.parquet`` (RAW_FORMAT.md) on the DAQ
+        ``truth`` has the columns of ``truth/<stem>.parquet`` (docs/raw-format.md) on the DAQ
         sample instants, plus ``base_disp_m`` and ``base_vel_m_s``.
     """
     rng = np.random.default_rng(spec.seed)

@@ -1,0 +1,167 @@
+"""DAQ channels of one trial as reconstruction uses them.
+
+The quiet window (samples before the ``start`` event, minus a guard) and its statistics,
+channel lookup with checks, offset removal (quiet-data median) and anti-alias
+compensation (:class:`TrialChannels`, which returns each channel as a
+:class:`PreparedChannel` that says what was done to it), and the motion sensors of a
+trial prepared together (:func:`motion_sensors`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.config import ReconstructConfig
+from pipeline.data import UNIT_TO_SI, Trial
+from pipeline.reconstruct.signals import compensate_anti_alias
+
+# ------------------------------------------------------------------- quiet window
+
+
+def quiet_mask(t: np.ndarray, config: ReconstructConfig) -> np.ndarray:
+    """The quiet samples: ``t <= -quiet_guard_s``, at most ``quiet_window_s`` of them."""
+    end = -config.quiet_guard_s
+    mask = t <= end
+    if config.quiet_window_s is not None:
+        mask &= t >= end - config.quiet_window_s
+    return mask
+
+
+def quiet_variance(x: np.ndarray, quiet: np.ndarray) -> float:
+    """Variance of the valid quiet samples of ``x``; 0 with fewer than two."""
+    q = x[quiet]
+    q = q[np.isfinite(q)]
+    return float(np.var(q)) if q.size > 1 else 0.0
+
+
+def quantisation_step(trial: Trial, name: str, bits: int) -> float:
+    """Quantisation step of a DAQ channel in SI, 0 if the metadata cannot say."""
+    info = trial.info(name)
+    if info.range_v is None or info.sensitivity is None or info.unit not in UNIT_TO_SI:
+        return 0.0
+    return float(2.0 * info.range_v * abs(info.sensitivity) * UNIT_TO_SI[info.unit] / 2**bits)
+
+
+# ----------------------------------------------------------------------- channels
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedChannel:
+    """One DAQ channel in SI with its quiet median removed.
+
+    ``compensation`` holds the analog filter that was divided out (``lowpass_hz``,
+    ``lowpass_order``), ``None`` when the channel was not compensated;
+    ``no_metadata`` says that compensation was asked for but the channel metadata do
+    not describe its anti-alias filter.
+    """
+
+    name: str
+    x: np.ndarray
+    offset: float
+    compensation: dict[str, float] | None = None
+    no_metadata: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class TrialChannels:
+    """Read access to a trial's DAQ channels, with the quiet window and settings."""
+
+    trial: Trial
+    config: ReconstructConfig
+    quiet: np.ndarray
+    fs: float
+
+    def has(self, name: str) -> bool:
+        return name in self.trial.daq
+
+    def raw(self, name: str, purpose: str) -> np.ndarray:
+        """Channel ``name`` as recorded (SI); ``purpose`` names the need in the error."""
+        if name not in self.trial.daq:
+            raise ValueError(
+                f"trial {self.trial.stem!r}: DAQ channel {name!r} is missing (needed for {purpose})"
+            )
+        x = np.asarray(self.trial.daq[name], dtype=float)
+        if x.shape != self.trial.t_s.shape:
+            raise ValueError(
+                f"trial {self.trial.stem!r}: DAQ channel {name!r} has {x.size} samples, "
+                f"the time base {self.trial.t_s.size}"
+            )
+        return x
+
+    def quiet_median(self, name: str, x: np.ndarray) -> float:
+        """Median of the valid quiet samples of ``x`` (channel ``name``)."""
+        q = x[self.quiet]
+        q = q[np.isfinite(q)]
+        if q.size < self.config.min_quiet_samples:
+            raise ValueError(
+                f"trial {self.trial.stem!r}: channel {name!r} has {q.size} valid quiet samples "
+                f"before the start event (ReconstructConfig.min_quiet_samples = "
+                f"{self.config.min_quiet_samples}); offsets cannot be removed"
+            )
+        return float(np.median(q))
+
+    def get(self, name: str, purpose: str, compensate: bool = True) -> PreparedChannel:
+        """Channel in SI, quiet median removed, anti-alias compensated if configured."""
+        x = self.raw(name, purpose)
+        off = self.quiet_median(name, x)
+        x = x - off
+        info = self.trial.info(name)
+        if not (compensate and self.config.compensate_anti_alias):
+            return PreparedChannel(name, x, off)
+        if info.lowpass_hz is None or info.lowpass_order is None:
+            return PreparedChannel(name, x, off, no_metadata=True)
+        c = self.config
+        x = compensate_anti_alias(
+            x,
+            self.fs,
+            float(info.lowpass_hz),
+            int(info.lowpass_order),
+            c.aa_pass_fraction,
+            c.aa_stop_fraction,
+            c.aa_pad_s,
+        )
+        compensation: dict[str, float] = {
+            "lowpass_hz": float(info.lowpass_hz),
+            "lowpass_order": int(info.lowpass_order),
+        }
+        return PreparedChannel(name, x, off, compensation)
+
+
+# ------------------------------------------------------------------ motion sensors
+
+
+@dataclass(frozen=True, eq=False)
+class MotionSensors:
+    """The displacement transducers and accelerometers of a trial, prepared.
+
+    Offsets removed and compensated (:meth:`TrialChannels.get`), in the order they
+    were read; ``rel_disp_raw_m`` is the *uncompensated* relative displacement
+    ``floor<i>_disp - base_disp`` with its quiet median removed, ``(n, n_stories)``:
+    what the lab's real-time chain sees.
+    """
+
+    base_disp: PreparedChannel
+    base_acc: PreparedChannel
+    floor_disp: tuple[PreparedChannel, ...]
+    floor_acc: tuple[PreparedChannel, ...]
+    rel_disp_raw_m: np.ndarray
+
+    def in_read_order(self) -> tuple[PreparedChannel, ...]:
+        return (self.base_disp, self.base_acc, *self.floor_disp, *self.floor_acc)
+
+
+def motion_sensors(channels: TrialChannels, n_stories: int) -> MotionSensors:
+    """Read and prepare the base and floor displacements and accelerations."""
+    floors = range(1, n_stories + 1)
+    base_disp = channels.get("base_disp", "relative displacement")
+    base_acc = channels.get("base_acc", "relative acceleration")
+    floor_disp = tuple(channels.get(f"floor{i}_disp", "relative displacement") for i in floors)
+    floor_acc = tuple(channels.get(f"floor{i}_acc", "absolute acceleration") for i in floors)
+    base_raw = channels.raw("base_disp", "relative displacement")
+    rel_raw = np.column_stack(
+        [channels.raw(f"floor{i}_disp", "relative displacement") - base_raw for i in floors]
+    )
+    rel_raw -= np.nanmedian(rel_raw[channels.quiet], axis=0)
+    return MotionSensors(base_disp, base_acc, floor_disp, floor_acc, rel_raw)

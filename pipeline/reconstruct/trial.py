@@ -1,0 +1,208 @@
+"""``reconstruct(trial, config)``: one trial's DAQ channels to :class:`~pipeline.data.Kinematics`.
+
+A short sequence of named phases, each returning its result and its
+:class:`~pipeline.data.ProcessingStep` (the order of the steps is the order of the
+list in :mod:`pipeline.reconstruct`): time base and quiet window, motion sensors
+(offsets, anti-alias compensation), relative displacement and drift, the velocity
+estimates (:mod:`.velocity`), the acceleration checks (:mod:`.checks`), the control
+force and actuator displacement (:mod:`.forces`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pipeline.config import ReconstructConfig
+from pipeline.data import Kinematics, ProcessingStep, Trial
+from pipeline.reconstruct.channels import MotionSensors, TrialChannels, motion_sensors, quiet_mask
+from pipeline.reconstruct.checks import acceleration_checks
+from pipeline.reconstruct.forces import actuator_displacement, control_force
+from pipeline.reconstruct.signals import remove_linear_drift
+from pipeline.reconstruct.velocity import analog_estimate, chain_estimates, kalman_estimates
+
+
+def _time_base(trial: Trial) -> tuple[np.ndarray, float]:
+    """The trial's DAQ time base and rate, checked to be uniform."""
+    t = np.asarray(trial.t_s, dtype=float)
+    if t.ndim != 1 or t.size < 4:
+        raise ValueError(f"trial {trial.stem!r}: time base must be 1-D with >= 4 samples")
+    dt = np.diff(t)
+    fs = trial.daq_rate_hz
+    if np.max(np.abs(dt * fs - 1.0)) > 1e-3:
+        raise ValueError(
+            f"trial {trial.stem!r}: DAQ time base is not uniform "
+            f"(steps {dt.min():.6g}-{dt.max():.6g} s)"
+        )
+    return t, fs
+
+
+def _quiet_window(
+    trial: Trial, t: np.ndarray, config: ReconstructConfig
+) -> tuple[np.ndarray, ProcessingStep]:
+    """The quiet samples before the start event (enough of them) and their step."""
+    quiet = quiet_mask(t, config)
+    n_quiet = int(quiet.sum())
+    if n_quiet < config.min_quiet_samples:
+        raise ValueError(
+            f"trial {trial.stem!r}: {n_quiet} quiet samples before the start event, need "
+            f">= {config.min_quiet_samples} (ReconstructConfig.min_quiet_samples) for offsets "
+            "and noise"
+        )
+    return quiet, ProcessingStep(
+        "quiet_window",
+        {
+            "t_start_s": float(t[quiet][0]),
+            "t_end_s": float(t[quiet][-1]),
+            "n_samples": n_quiet,
+            "guard_s": config.quiet_guard_s,
+        },
+    )
+
+
+def _relative_displacement(
+    sensors: MotionSensors, quiet: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``floor<i>_disp - base_disp`` (compensated) with its quiet median removed, and
+    that median per floor."""
+    rel_disp = np.column_stack([d.x - sensors.base_disp.x for d in sensors.floor_disp])
+    rel_off = np.nanmedian(rel_disp[quiet], axis=0)
+    return rel_disp - rel_off, rel_off
+
+
+def _offsets_step(sensors: MotionSensors, rel_off: np.ndarray) -> ProcessingStep:
+    return ProcessingStep(
+        "offsets",
+        {
+            "method": "quiet-data median",
+            "offsets_si": {c.name: float(c.offset) for c in sensors.in_read_order()},
+            "relative_displacement_offsets_m": [float(v) for v in rel_off],
+        },
+    )
+
+
+def _anti_alias_step(sensors: MotionSensors, config: ReconstructConfig) -> ProcessingStep:
+    read = sensors.in_read_order()
+    return ProcessingStep(
+        "anti_alias_compensation",
+        {
+            "enabled": config.compensate_anti_alias,
+            "method": "divide by analog Butterworth H(jw), log-magnitude/phase taper",
+            "pass_fraction": config.aa_pass_fraction,
+            "stop_fraction": config.aa_stop_fraction,
+            "pad_s": config.aa_pad_s,
+            "channels": {c.name: dict(c.compensation) for c in read if c.compensation is not None},
+            "no_metadata": [c.name for c in read if c.no_metadata],
+        },
+    )
+
+
+def _remove_drift(
+    trial: Trial, rel_disp: np.ndarray, t: np.ndarray, quiet: np.ndarray, config: ReconstructConfig
+) -> tuple[np.ndarray, ProcessingStep]:
+    """Relative displacement with a linear drift removed per floor where
+    ``drift="auto"`` finds a final quiet segment (after the last ``stop`` event), and
+    the ``relative_displacement`` step."""
+    n_st = rel_disp.shape[1]
+    drift_info: list[dict[str, Any]] = []
+    if config.drift == "auto":
+        rel_disp = rel_disp.copy()
+        stops = [e.t_s for e in trial.events if e.event == "stop"]
+        tail = t >= t[-1] - config.drift_tail_s
+        if stops:
+            tail &= t > max(stops)
+        for i in range(n_st):
+            rel_disp[:, i], info = remove_linear_drift(
+                rel_disp[:, i],
+                t,
+                quiet,
+                tail,
+                config.drift_quiet_factor,
+                config.min_quiet_samples,
+            )
+            drift_info.append(info)
+    return rel_disp, ProcessingStep(
+        "relative_displacement",
+        {
+            "method": "floor<i>_disp - base_disp",
+            "drift": config.drift,
+            "drift_per_floor": drift_info,
+            "n_nan": [int(np.sum(~np.isfinite(rel_disp[:, i]))) for i in range(n_st)],
+        },
+    )
+
+
+def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -> Kinematics:
+    """Reconstruct relative kinematics and control force of one trial.
+
+    Parameters
+    ----------
+    trial
+        The ingested trial (DAQ channels in SI on ``trial.t_s``; ``t < 0`` is quiet).
+    config
+        Settings; see :class:`ReconstructConfig`.
+
+    Returns
+    -------
+    Kinematics
+        ``rel_vel_m_s`` is the Kalman-smoothed estimate; every estimate is in
+        ``velocity_estimates_m_s`` (``analog`` only if every ``floor<i>_vel`` channel
+        exists). NaN samples of the inputs stay NaN in displacement and acceleration.
+
+    Raises
+    ------
+    ValueError
+        A needed channel is missing, the time base is not uniform, there is too little
+        quiet data, or a load cell has no ``direction``.
+    """
+    t, fs = _time_base(trial)
+    n_st = int(trial.rig.n_stories)
+    quiet, quiet_step = _quiet_window(trial, t, config)
+    channels = TrialChannels(trial, config, quiet, fs)
+    sensors = motion_sensors(channels, n_st)
+    rel_disp, rel_off = _relative_displacement(sensors, quiet)
+    rel_disp, disp_step = _remove_drift(trial, rel_disp, t, quiet, config)
+    v_causal, v_zero, chain_step = chain_estimates(sensors.rel_disp_raw_m, rel_disp, fs, config)
+    v_kf, v_ks, kalman_step = kalman_estimates(trial, sensors, rel_disp, quiet, fs, config)
+    analog, analog_step = analog_estimate(channels, n_st)
+    places = [("base", sensors.base_disp.x, sensors.base_acc.x)] + [
+        (f"floor{i + 1}", sensors.floor_disp[i].x, sensors.floor_acc[i].x) for i in range(n_st)
+    ]
+    check_steps = acceleration_checks(trial.stem, places, t, fs, quiet, config)
+    force, force_step = control_force(trial, channels)
+    actuator, actuator_step = actuator_displacement(channels)
+
+    estimates: dict[str, np.ndarray] = {
+        "kalman_smoothed": v_ks,
+        "kalman_filtered": v_kf,
+        "chain_causal": v_causal,
+        "chain_zero_phase": v_zero,
+    }
+    if analog is not None:
+        estimates["analog"] = analog
+    steps = [
+        quiet_step,
+        _offsets_step(sensors, rel_off),
+        _anti_alias_step(sensors, config),
+        disp_step,
+        chain_step,
+        kalman_step,
+        analog_step,
+        *check_steps,
+        force_step,
+    ]
+    if actuator_step is not None:
+        steps.append(actuator_step)
+    return Kinematics(
+        stem=trial.stem,
+        t_s=t.copy(),
+        rel_disp_m=rel_disp,
+        rel_vel_m_s=v_ks,
+        abs_acc_m_s2=np.column_stack([c.x for c in sensors.floor_acc]),
+        control_force_N=force,
+        base_acc_m_s2=sensors.base_acc.x,
+        velocity_estimates_m_s=estimates,
+        actuator_disp_m=actuator,
+        steps=(*trial.steps, *steps),
+    )

@@ -1,0 +1,170 @@
+"""The relative-velocity estimates of a trial, one phase per method.
+
+- :func:`chain_estimates`: the lab's analog chain done digitally, causal (on the
+  uncompensated displacement) and zero-phase (on the compensated one);
+- :func:`kalman_estimates`: the Kalman filter and RTS smoother per floor, noise
+  covariances from the quiet data with the ADC quantisation as a floor;
+- :func:`analog_estimate`: the lab's analog velocity channels as recorded.
+
+Each returns its estimates and its :class:`~pipeline.data.ProcessingStep`.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+
+from pipeline.config import ReconstructConfig
+from pipeline.data import ProcessingStep, Trial
+from pipeline.reconstruct.channels import (
+    MotionSensors,
+    TrialChannels,
+    quantisation_step,
+    quiet_variance,
+)
+from pipeline.reconstruct.kalman import KalmanResult, kalman_model, kalman_velocity
+from pipeline.reconstruct.signals import chain_velocity
+
+#: The stage's logger (its records keep the name they had as one module).
+log = logging.getLogger("pipeline.reconstruct")
+
+
+def chain_estimates(
+    rel_disp_raw: np.ndarray, rel_disp: np.ndarray, fs: float, config: ReconstructConfig
+) -> tuple[np.ndarray, np.ndarray, ProcessingStep]:
+    """Causal and zero-phase chain velocities ``(n, n_stories)`` and their step."""
+    n_st = rel_disp.shape[1]
+    chain_kw: dict[str, float] = {
+        "lowpass_hz": config.chain_lowpass_hz,
+        "lowpass_order": config.chain_lowpass_order,
+        "diff_corner_hz": config.chain_diff_corner_hz,
+    }
+    chain_args = (config.chain_lowpass_hz, config.chain_lowpass_order, config.chain_diff_corner_hz)
+    v_causal = np.column_stack(
+        [chain_velocity(rel_disp_raw[:, i], fs, *chain_args, zero_phase=False) for i in range(n_st)]
+    )
+    v_zero = np.column_stack(
+        [chain_velocity(rel_disp[:, i], fs, *chain_args, zero_phase=True) for i in range(n_st)]
+    )
+    step = ProcessingStep(
+        "velocity_chain",
+        {
+            **chain_kw,
+            "causal_input": "uncompensated relative displacement",
+            "causal": "Butterworth sosfilt + bilinear s/(1+s/wd)",
+            "zero_phase": "Butterworth sosfiltfilt + central difference",
+        },
+    )
+    return v_causal, v_zero, step
+
+
+def _kalman_floor(
+    trial: Trial,
+    floor: int,
+    rel_disp: np.ndarray,
+    rel_acc: np.ndarray,
+    base_lsb: tuple[float, float],
+    quiet: np.ndarray,
+    fs: float,
+    config: ReconstructConfig,
+) -> tuple[KalmanResult, dict[str, Any]]:
+    """Kalman filter and smoother of floor ``floor`` (1-based) and its recorded
+    parameters; ``base_lsb`` is the quantisation step of ``base_disp`` and
+    ``base_acc``."""
+    lsb_base_d, lsb_base_a = base_lsb
+    lsb_d = quantisation_step(trial, f"floor{floor}_disp", config.adc_bits)
+    lsb_a = quantisation_step(trial, f"floor{floor}_acc", config.adc_bits)
+    floor_r = (lsb_d**2 + lsb_base_d**2) / 12.0
+    floor_q = (lsb_a**2 + lsb_base_a**2) / 12.0
+    meas_var = max(quiet_variance(rel_disp, quiet), floor_r)
+    acc_var = max(quiet_variance(rel_acc, quiet), floor_q)
+    if not meas_var > 0:
+        raise ValueError(
+            f"trial {trial.stem!r}: floor{floor} relative displacement has zero quiet "
+            "variance and no quantisation metadata (range_v, sensitivity)"
+        )
+    model = kalman_model(
+        fs, meas_var, acc_var, config.kalman_bias_rw_m2_s5, config.kalman_input_hold
+    )
+    res = kalman_velocity(
+        rel_disp,
+        rel_acc,
+        model,
+        config.kalman_vel_initial_std_m_s,
+        config.kalman_bias_initial_std_m_s2,
+    )
+    params = {
+        "meas_var_m2": meas_var,
+        "acc_var_m2_s4": acc_var,
+        "quantisation_floor_meas_var_m2": floor_r,
+        "quantisation_floor_acc_var_m2_s4": floor_q,
+        "final_bias_m_s2": float(res.x_smoothed[-1, 2]),
+        "n_missing_measurements": int(np.sum(~np.isfinite(rel_disp))),
+        "n_missing_inputs": int(np.sum(~np.isfinite(rel_acc))),
+    }
+    return res, params
+
+
+def kalman_estimates(
+    trial: Trial,
+    sensors: MotionSensors,
+    rel_disp: np.ndarray,
+    quiet: np.ndarray,
+    fs: float,
+    config: ReconstructConfig,
+) -> tuple[np.ndarray, np.ndarray, ProcessingStep]:
+    """Filtered and smoothed Kalman velocities ``(n, n_stories)`` and their step.
+
+    Input per floor: floor minus base acceleration (compensated); measurement: the
+    relative displacement ``rel_disp`` (compensated, drift handled).
+    """
+    N, n_st = rel_disp.shape
+    v_kf = np.empty((N, n_st))
+    v_ks = np.empty((N, n_st))
+    kalman_params: list[dict[str, Any]] = []
+    base_lsb = (
+        quantisation_step(trial, "base_disp", config.adc_bits),
+        quantisation_step(trial, "base_acc", config.adc_bits),
+    )
+    for i in range(n_st):
+        rel_acc = sensors.floor_acc[i].x - sensors.base_acc.x
+        res, params = _kalman_floor(
+            trial, i + 1, rel_disp[:, i], rel_acc, base_lsb, quiet, fs, config
+        )
+        v_kf[:, i] = res.x_filtered[:, 1]
+        v_ks[:, i] = res.x_smoothed[:, 1]
+        kalman_params.append(params)
+    step = ProcessingStep(
+        "velocity_kalman",
+        {
+            "state": "[rel_disp_m, rel_vel_m_s, acc_bias_m_s2]",
+            "input": "floor acc - base acc (compensated)",
+            "measurement": "relative displacement (compensated)",
+            "hold": config.kalman_input_hold,
+            "bias_rw_m2_s5": config.kalman_bias_rw_m2_s5,
+            "smoother": "RTS with input term",
+            "floors": kalman_params,
+        },
+    )
+    return v_kf, v_ks, step
+
+
+def analog_estimate(
+    channels: TrialChannels, n_stories: int
+) -> tuple[np.ndarray | None, ProcessingStep]:
+    """The ``floor<i>_vel`` channels (quiet median removed only) and their step;
+    ``None`` unless every floor has one."""
+    analog_names = [f"floor{i}_vel" for i in range(1, n_stories + 1)]
+    if all(channels.has(nm) for nm in analog_names):
+        analog = np.column_stack(
+            [channels.get(nm, "analog velocity", compensate=False).x for nm in analog_names]
+        )
+        return analog, ProcessingStep(
+            "velocity_analog",
+            {"channels": analog_names, "processing": "quiet median removed only"},
+        )
+    missing = [nm for nm in analog_names if not channels.has(nm)]
+    log.info("trial %s: no analog velocity estimate, missing %s", channels.trial.stem, missing)
+    return None, ProcessingStep("velocity_analog", {"skipped": True, "missing": missing})

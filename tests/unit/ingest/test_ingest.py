@@ -16,13 +16,8 @@ import pytest
 from pipeline.cli import main as cli_main
 from pipeline.data import UNIT_TO_SI, Trial
 from pipeline.formats.raw import encode_sample_block_pb, encode_varint, sample_block_message_class
-from pipeline.ingest import (
-    IngestError,
-    _decode_pb_blocks,
-    decode_sample_block_pb,
-    read_day,
-    read_trial,
-)
+from pipeline.ingest import IngestError, decode_sample_block_pb, read_day, read_trial
+from pipeline.ingest.decode import decode_pb_blocks
 from tests.builders.raw_files import (
     SyntheticTrial,
     chunk_records,
@@ -235,17 +230,17 @@ def test_hand_decoder_accepts_any_valid_protobuf_layout() -> None:
     )
     m = SB.FromString(odd)  # the library agrees it is the same block
     assert (m.t0_ns, m.period_ns, m.seq, list(m.values)) == (-7, 1_000_000, 42, v.tolist())
-    blk = _decode_pb_blocks([0, 0, 0], [lib, odd, encode_sample_block_pb(5, 1, 0, np.zeros(0))])
+    blk = decode_pb_blocks([0, 0, 0], [lib, odd, encode_sample_block_pb(5, 1, 0, np.zeros(0))])
     assert blk.t0_ns.tolist() == [-7, -7, 5] and blk.seq.tolist() == [42, 42, 0]
     assert blk.count.tolist() == [3, 3, 0] and blk.bad == ()
     np.testing.assert_array_equal(blk.values, np.concatenate([v, v]))
     # the vectorized path (uniform layout) gives the same answer as message by message
     msgs = [encode_sample_block_pb(10 * k - 50, 3, k, np.arange(k, dtype=float)) for k in range(20)]
-    fast = _decode_pb_blocks([0] * 20, msgs)
-    slow = _decode_pb_blocks([0] * 21, [*msgs, odd])
+    fast = decode_pb_blocks([0] * 20, msgs)
+    slow = decode_pb_blocks([0] * 21, [*msgs, odd])
     np.testing.assert_array_equal(fast.t0_ns, slow.t0_ns[:20])
     np.testing.assert_array_equal(fast.values, slow.values[: fast.values.size])
-    bad = _decode_pb_blocks([123], [lib[:-5]])
+    bad = decode_pb_blocks([123], [lib[:-5]])
     assert bad.seq.size == 0 and bad.bad[0][0] == 123
 
 

@@ -1,0 +1,309 @@
+"""Sample-block decoding: protobuf ``SampleBlock`` and JSON blocks, and JSON events.
+
+Protobuf blocks are decoded by hand: varints for fields 1-3, field 4 packed doubles
+read with :func:`numpy.frombuffer`; unpacked doubles, unknown fields and any field
+order are accepted. All of a topic's blocks are first decoded at once, field by field
+across messages; anything that vectorised decoder does not handle falls back to
+:func:`decode_sample_block_pb`, message by message. JSON blocks are read with
+:func:`json.loads`. The encoding is the channel's message encoding (:data:`DECODERS`).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pipeline.data import QualityFlag
+from pipeline.formats.raw import ENCODING_JSON, ENCODING_PROTOBUF, EVENTS_TOPIC
+
+
+@dataclass(frozen=True)
+class Blocks:
+    """The decoded blocks of one topic, in file order."""
+
+    t0_ns: np.ndarray  # int64
+    period_ns: np.ndarray  # int64
+    seq: np.ndarray  # int64
+    count: np.ndarray  # int64
+    values: np.ndarray  # float64, all blocks concatenated in file order
+    bad: tuple[tuple[int, str], ...]  # (log_time, reason) of blocks that failed to decode
+
+
+_I64 = 1 << 63
+_U64 = 1 << 64
+
+
+def decode_sample_block_pb(buf: bytes) -> tuple[int, int, int, list[bytes]]:
+    """Decode one protobuf ``SampleBlock`` by hand.
+
+    Returns ``(t0_ns, period_ns, seq, value_segments)`` where the segments are raw
+    little-endian doubles (concatenate and :func:`numpy.frombuffer`). Raises
+    :class:`ValueError` (or :class:`IndexError` on a cut message) if malformed.
+    """
+    t0 = per = seq = 0
+    segs: list[bytes] = []
+    pos = 0
+    n = len(buf)
+    while pos < n:
+        tag = buf[pos]
+        pos += 1
+        if tag & 0x80:  # multi-byte tag (field number >= 16): unknown field
+            shift = 7
+            tag &= 0x7F
+            while True:
+                c = buf[pos]
+                pos += 1
+                tag |= (c & 0x7F) << shift
+                if c < 0x80:
+                    break
+                shift += 7
+        wt = tag & 7
+        fn = tag >> 3
+        if wt == 0:
+            v = 0
+            shift = 0
+            while True:
+                c = buf[pos]
+                pos += 1
+                v |= (c & 0x7F) << shift
+                if c < 0x80:
+                    break
+                shift += 7
+            if fn == 1:
+                t0 = v - _U64 if v >= _I64 else v
+            elif fn == 2:
+                per = v - _U64 if v >= _I64 else v
+            elif fn == 3:
+                seq = v
+        elif wt == 2:
+            ln = 0
+            shift = 0
+            while True:
+                c = buf[pos]
+                pos += 1
+                ln |= (c & 0x7F) << shift
+                if c < 0x80:
+                    break
+                shift += 7
+            end = pos + ln
+            if end > n:
+                raise ValueError("length-delimited field runs past the message end")
+            if fn == 4:
+                if ln % 8:
+                    raise ValueError(f"packed doubles of {ln} bytes (not a multiple of 8)")
+                segs.append(buf[pos:end])
+            pos = end
+        elif wt == 1:
+            if pos + 8 > n:
+                raise ValueError("fixed64 field runs past the message end")
+            if fn == 4:  # an unpacked double
+                segs.append(buf[pos : pos + 8])
+            pos += 8
+        elif wt == 5:
+            pos += 4
+        else:
+            raise ValueError(f"unsupported wire type {wt} (field {fn})")
+    if pos != n:
+        raise ValueError("message ends inside a field")
+    return t0, per, seq, segs
+
+
+def _varints(buf: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Decode one varint at each ``pos`` of ``buf`` (uint8, padded by >= 10 bytes).
+    Returns ``(values uint64, n_bytes)``, or None if a varint is longer than 10 bytes."""
+    win = buf[pos[:, None] + np.arange(10)]
+    more = win >= 0x80
+    if more.all(axis=1).any():
+        return None
+    last = np.argmax(~more, axis=1)
+    keep = np.arange(10) <= last[:, None]
+    parts = (win & 0x7F).astype(np.uint64) << (np.arange(10, dtype=np.uint64) * np.uint64(7))
+    return np.bitwise_or.reduce(np.where(keep, parts, np.uint64(0)), axis=1), last + 1
+
+
+def _decode_pb_vectorized(
+    payloads: list[bytes],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Decode all of a topic's protobuf blocks at once, field by field across messages.
+
+    Handles any field order, omitted (zero) fields and unknown varint or
+    length-delimited fields. Returns None (the caller then decodes message by message)
+    for anything else: multi-byte tags, fixed-width fields, unpacked or repeated
+    ``values`` segments, malformed messages. Returns ``(t0, period, seq, count, values)``.
+    """
+    m = len(payloads)
+    joined = b"".join(payloads)
+    lens = np.fromiter(map(len, payloads), dtype=np.int64, count=m)
+    ends = np.cumsum(lens)
+    pos = ends - lens
+    buf = np.frombuffer(joined + bytes(16), dtype=np.uint8)
+    t0 = np.zeros(m, dtype=np.uint64)
+    per = np.zeros(m, dtype=np.uint64)
+    seq = np.zeros(m, dtype=np.uint64)
+    vstart = np.full(m, -1, dtype=np.int64)
+    vlen = np.zeros(m, dtype=np.int64)
+    targets = {1: t0, 2: per, 3: seq}
+    for _ in range(32):
+        act = np.nonzero(pos < ends)[0]
+        if act.size == 0:
+            break
+        p = pos[act]
+        tag = buf[p]
+        if (tag >= 0x80).any():
+            return None
+        wt = tag & 7
+        fn = tag >> 3
+        if ((wt != 0) & (wt != 2)).any():
+            return None
+        dec = _varints(buf, p + 1)
+        if dec is None:
+            return None
+        val, nb = dec
+        p = p + 1 + nb
+        is0 = wt == 0
+        for f, arr in targets.items():
+            sel = is0 & (fn == f)
+            arr[act[sel]] = val[sel]
+        is2 = ~is0
+        if is2.any():
+            if (val[is2] > np.uint64(len(joined))).any():
+                return None
+            ln = val.astype(np.int64)
+            sel4 = is2 & (fn == 4)
+            if (vstart[act[sel4]] >= 0).any():
+                return None  # values in several segments
+            vstart[act[sel4]] = p[sel4]
+            vlen[act[sel4]] = ln[sel4]
+            p = np.where(is2, p + ln, p)
+        if (p > ends[act]).any():
+            return None
+        pos[act] = p
+    else:
+        return None
+    if (vlen % 8).any():
+        return None
+    mv = memoryview(joined)
+    has = np.nonzero(vlen)[0]
+    vs = vstart[has].tolist()
+    ve = (vstart[has] + vlen[has]).tolist()
+    data = b"".join([mv[a:b] for a, b in zip(vs, ve, strict=True)])
+    values = np.frombuffer(data, dtype="<f8").astype(np.float64, copy=False)
+    if seq.max(initial=0) >= np.uint64(_I64):
+        return None
+    return t0.view(np.int64), per.view(np.int64), seq.view(np.int64), vlen >> 3, values
+
+
+def decode_pb_blocks(log_times: list[int], payloads: list[bytes]) -> Blocks:
+    """Decode a topic's protobuf blocks; a block that fails is listed in ``bad``."""
+    if payloads:
+        fast = _decode_pb_vectorized(payloads)
+        if fast is not None:
+            t0a, pera, seqa, cnta, values = fast
+            return Blocks(t0a, pera, seqa, cnta, values, ())
+    t0s: list[int] = []
+    pers: list[int] = []
+    seqs: list[int] = []
+    counts: list[int] = []
+    segs_all: list[bytes] = []
+    bad: list[tuple[int, str]] = []
+    dec = decode_sample_block_pb
+    for lt, buf in zip(log_times, payloads, strict=True):
+        try:
+            t0, per, seq, segs = dec(buf)
+        except (ValueError, IndexError) as exc:
+            bad.append((lt, f"protobuf: {exc or 'message cut short'}"))
+            continue
+        t0s.append(t0)
+        pers.append(per)
+        seqs.append(seq)
+        if len(segs) == 1:
+            segs_all.append(segs[0])
+            counts.append(len(segs[0]) >> 3)
+        else:
+            s = b"".join(segs)
+            segs_all.append(s)
+            counts.append(len(s) >> 3)
+    values = np.frombuffer(b"".join(segs_all), dtype="<f8").astype(np.float64, copy=False)
+    return _blocks(t0s, pers, seqs, counts, values, bad)
+
+
+def decode_json_blocks(log_times: list[int], payloads: list[bytes]) -> Blocks:
+    """Decode a topic's JSON blocks; a block that fails is listed in ``bad``.
+    Raises :class:`ValueError` if the values of the blocks are not all numbers."""
+    t0s: list[int] = []
+    pers: list[int] = []
+    seqs: list[int] = []
+    counts: list[int] = []
+    vals: list[Any] = []
+    bad: list[tuple[int, str]] = []
+    for lt, buf in zip(log_times, payloads, strict=True):
+        try:
+            d = json.loads(buf)
+            t0, per, seq, v = d["t0_ns"], d["period_ns"], d["seq"], d["values"]
+            if not all(type(x) is int for x in (t0, per, seq)) or not isinstance(v, list):
+                raise ValueError("t0_ns, period_ns, seq must be integers and values a list")
+        except (ValueError, KeyError, TypeError) as exc:
+            bad.append((lt, f"json: {exc}"))
+            continue
+        t0s.append(t0)
+        pers.append(per)
+        seqs.append(seq)
+        counts.append(len(v))
+        vals.extend(v)
+    try:
+        values = np.array(vals, dtype=np.float64)  # null -> NaN
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"json values are not all numbers: {exc}") from None
+    return _blocks(t0s, pers, seqs, counts, values, bad)
+
+
+def _blocks(
+    t0s: list[int],
+    pers: list[int],
+    seqs: list[int],
+    counts: list[int],
+    values: np.ndarray,
+    bad: list[tuple[int, str]],
+) -> Blocks:
+    if any(s >= _I64 for s in seqs):
+        raise ValueError("seq beyond 2**63")
+    return Blocks(
+        np.array(t0s, dtype=np.int64),
+        np.array(pers, dtype=np.int64),
+        np.array(seqs, dtype=np.int64),
+        np.array(counts, dtype=np.int64),
+        values,
+        tuple(bad),
+    )
+
+
+DECODERS: dict[str, Callable[[list[int], list[bytes]], Blocks]] = {
+    ENCODING_PROTOBUF: decode_pb_blocks,
+    ENCODING_JSON: decode_json_blocks,
+}
+
+
+def decode_events(
+    messages: Iterable[tuple[list[int], list[bytes]]],
+) -> tuple[list[tuple[int, str, str]], list[QualityFlag]]:
+    """The ``(log_time, event, text)`` of every JSON event message, sorted by log time,
+    and a ``decode_error`` flag for each message that is not a valid event."""
+    events_raw: list[tuple[int, str, str]] = []
+    flags: list[QualityFlag] = []
+    for log_times, payloads in messages:
+        for lt, buf in zip(log_times, payloads, strict=True):
+            try:
+                d = json.loads(buf)
+                events_raw.append((lt, str(d["event"]), str(d.get("text", ""))))
+            except (ValueError, KeyError, TypeError) as exc:
+                flags.append(
+                    QualityFlag(
+                        "decode_error", EVENTS_TOPIC, detail=f"event at log time {lt}: {exc}"
+                    )
+                )
+    events_raw.sort(key=lambda e: e[0])
+    return events_raw, flags

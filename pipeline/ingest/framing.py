@@ -1,0 +1,265 @@
+"""MCAP record framing: walk a file's records, decompress and CRC-check its chunks.
+
+The framing is walked directly (records are parsed with :mod:`mcap.records`) instead of
+through :func:`mcap.reader.make_reader`, because the readers there cannot serve a
+damaged file: the seeking reader fails on a file without a summary section (it parses
+the cut-off tail as a footer), and both readers stop at the first bad chunk, losing the
+ones after it. Here a file cut off mid-record keeps every record before the cut (its
+:attr:`FileScan.end_problem` says where), and a chunk that fails decompression or its
+CRC is dropped alone (a :class:`BadChunk`, naming its channels from the message index
+records that follow it) while the other chunks are kept. Channel records lost with a
+bad chunk are recovered from the summary section when there is one.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Channel as McapChannel
+from mcap.records import Chunk as McapChunk
+from mcap.records import Metadata as McapMetadata
+
+from pipeline.ingest.errors import IngestError
+
+MAGIC = b"\x89MCAP0\r\n"
+
+#: ``channel_id -> (log_times, payloads)`` of the messages read, in file order.
+Messages = dict[int, tuple[list[int], list[bytes]]]
+
+
+@dataclass(frozen=True)
+class BadChunk:
+    """A chunk that could not be read: where, its time range, why, its channel ids."""
+
+    offset: int
+    start_ns: int
+    end_ns: int
+    reason: str
+    channel_ids: frozenset[int] = frozenset()
+
+
+@dataclass(frozen=True)
+class FileScan:
+    """Everything read out of a file's records."""
+
+    metadata: dict[str, dict[str, str]]
+    duplicate_metadata: list[str]
+    channels: dict[int, McapChannel]
+    summary_channels: dict[int, McapChannel]
+    messages: Messages
+    bad_chunks: list[BadChunk]
+    bad_records: list[str]
+    footer: bool
+    data_end: bool
+    end_problem: str | None  # how the file ends, if not with a footer
+    n_records: int
+
+
+@dataclass
+class _OpenBadChunk:
+    """A bad chunk while its message index records are still being read."""
+
+    offset: int
+    start_ns: int
+    end_ns: int
+    reason: str
+    channel_ids: set[int] = field(default_factory=set)
+
+    def closed(self) -> BadChunk:
+        return BadChunk(
+            self.offset, self.start_ns, self.end_ns, self.reason, frozenset(self.channel_ids)
+        )
+
+
+def _opname(opcode: int) -> str:
+    try:
+        return Opcode(opcode).name
+    except ValueError:
+        return f"opcode 0x{opcode:02x}"
+
+
+def _stream(buf: bytes | memoryview) -> ReadDataStream:
+    return ReadDataStream(io.BytesIO(bytes(buf)))
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "":
+        return data
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return bytes(lz4.frame.decompress(data))
+    raise ValueError(f"unsupported chunk compression {compression!r}")
+
+
+def _split_records(buf: bytes, channels: dict[int, McapChannel], messages: Messages) -> None:
+    """Parse the records inside a decompressed chunk: channel records into ``channels``,
+    messages into ``messages[channel_id] = (log_times, payloads)``."""
+    unpack = struct.unpack_from
+    off, n = 0, len(buf)
+    n23 = n - 23
+    get = messages.get
+    while off < n:
+        if off <= n23:  # room for a message header: one unpack for the common case
+            op, ln, cid, _seq, t = unpack("<BQHIQ", buf, off)
+        elif off + 9 <= n:
+            op, ln = unpack("<BQ", buf, off)
+        else:
+            raise ValueError(f"record header cut at byte {off} of {n}")
+        e = off + 9 + ln
+        if e > n:
+            raise ValueError(f"{_opname(op)} record at byte {off} runs past the chunk end")
+        if op == 0x05:  # Message: channel_id u16, sequence u32, log_time u64, publish u64, data
+            if ln < 22:
+                raise ValueError(
+                    f"MESSAGE record at byte {off} is {ln} bytes, shorter than its header"
+                )
+            if off > n23:
+                cid, _seq, t = unpack("<HIQ", buf, off + 9)
+            lists = get(cid)
+            if lists is None:
+                lists = messages[cid] = ([], [])
+            lists[0].append(t)
+            lists[1].append(buf[off + 31 : e])
+        elif op == 0x04:
+            ch = McapChannel.read(_stream(buf[off + 9 : e]))
+            channels[ch.id] = ch
+        off = e
+
+
+def _read_chunk(record: bytes, off: int) -> tuple[dict[int, McapChannel], Messages] | _OpenBadChunk:
+    """The channels and messages of the chunk record starting at byte ``off``, or the
+    bad chunk if it fails decompression, its size or CRC check, or record parsing.
+    A chunk record that cannot be parsed at all raises (a bad record)."""
+    chunk = McapChunk.read(_stream(record))
+    try:
+        raw = _decompress(chunk.compression, chunk.data, chunk.uncompressed_size)
+        if len(raw) != chunk.uncompressed_size:
+            raise ValueError(f"decompressed to {len(raw)} bytes, not {chunk.uncompressed_size}")
+        if chunk.uncompressed_crc and zlib.crc32(raw) != chunk.uncompressed_crc:
+            raise ValueError("CRC mismatch")
+        chans: dict[int, McapChannel] = {}
+        msgs: Messages = {}
+        _split_records(raw, chans, msgs)
+    except Exception as exc:
+        return _OpenBadChunk(
+            off,
+            chunk.message_start_time,
+            chunk.message_end_time,
+            str(exc) or type(exc).__name__,
+        )
+    return chans, msgs
+
+
+def _merge_messages(into: Messages, msgs: Messages) -> None:
+    for cid, (lt, pl) in msgs.items():
+        have = into.get(cid)
+        if have is None:
+            into[cid] = (lt, pl)
+        else:
+            have[0].extend(lt)
+            have[1].extend(pl)
+
+
+def _end_of_records(data: bytes, off: int) -> str | None:
+    """Why no whole record starts at ``off`` (the file ends), or None if one does."""
+    n = len(data)
+    if off >= n:
+        return f"file ends at byte {n} without a footer"
+    if off + 9 > n:
+        return f"file ends at byte {n} inside a record header"
+    op, ln = struct.unpack_from("<BQ", data, off)
+    if off + 9 + ln > n:
+        return (
+            f"file ends at byte {n} inside a {_opname(op)} record "
+            f"(starting at byte {off}, {ln} bytes long)"
+        )
+    return None
+
+
+def scan_file(path: Path, data: bytes) -> FileScan:
+    """Walk the top-level records of ``data``; never raises past the header."""
+    if len(data) < 8 or data[:8] != MAGIC:
+        raise IngestError(path, "not an MCAP file (bad magic bytes at the start)")
+    metadata: dict[str, dict[str, str]] = {}
+    duplicate_metadata: list[str] = []
+    channels: dict[int, McapChannel] = {}
+    summary_channels: dict[int, McapChannel] = {}
+    messages: Messages = {}
+    bad_chunks: list[_OpenBadChunk] = []
+    bad_records: list[str] = []
+    footer = data_end = False
+    end_problem: str | None = None
+    n_records = 0
+    unpack = struct.unpack_from
+    off = 8
+    last_bad: _OpenBadChunk | None = None
+    while True:
+        end_problem = _end_of_records(data, off)
+        if end_problem is not None:
+            break
+        op, ln = unpack("<BQ", data, off)
+        b = off + 9
+        e = b + ln
+        n_records += 1
+        if op != Opcode.MESSAGE_INDEX:
+            last_bad = None
+        try:
+            if op == Opcode.CHUNK:
+                read = _read_chunk(data[b:e], off)
+                if isinstance(read, _OpenBadChunk):
+                    last_bad = read
+                    bad_chunks.append(last_bad)
+                else:
+                    channels.update(read[0])
+                    _merge_messages(messages, read[1])
+            elif op == Opcode.MESSAGE_INDEX:
+                if last_bad is not None:
+                    last_bad.channel_ids.add(unpack("<H", data, b)[0])
+            elif op == Opcode.METADATA:
+                md = McapMetadata.read(_stream(data[b:e]))
+                if md.name in metadata:
+                    duplicate_metadata.append(md.name)
+                else:
+                    metadata[md.name] = dict(md.metadata)
+            elif op == Opcode.CHANNEL:
+                ch = McapChannel.read(_stream(data[b:e]))
+                (summary_channels if data_end else channels)[ch.id] = ch
+            elif op == Opcode.MESSAGE and not data_end:
+                _split_records(data[off:e], channels, messages)
+            elif op == Opcode.DATA_END:
+                data_end = True
+            elif op == Opcode.FOOTER:
+                footer = True
+                if data[e : e + 8] != MAGIC:
+                    end_problem = "footer not followed by the closing magic bytes"
+                break
+        except Exception as exc:
+            bad_records.append(f"{_opname(op)} record at byte {off}: {exc}")
+        off = e
+    # channels lost with a bad chunk may be repeated in the summary section
+    for cid, ch in summary_channels.items():
+        channels.setdefault(cid, ch)
+    return FileScan(
+        metadata=metadata,
+        duplicate_metadata=duplicate_metadata,
+        channels=channels,
+        summary_channels=summary_channels,
+        messages=messages,
+        bad_chunks=[c.closed() for c in bad_chunks],
+        bad_records=bad_records,
+        footer=footer,
+        data_end=data_end,
+        end_problem=end_problem,
+        n_records=n_records,
+    )

@@ -1,0 +1,417 @@
+"""``read_trial``: one raw trial file -> :class:`~pipeline.data.Trial`, as a sequence of
+phases, each returning its result and its quality flags:
+
+1. read the file once, read-only, and hash its bytes (``Trial.file_sha256``);
+2. walk its records (:mod:`~pipeline.ingest.framing`); a file with no readable
+   record at all raises :class:`~pipeline.ingest.errors.IngestError`;
+3. parse the trial-level metadata (:mod:`~pipeline.ingest.metadata`);
+4. group channels by topic; decode the events, then every sample topic
+   (:mod:`~pipeline.ingest.decode`);
+5. fix time zero and flag what could not be decoded (:mod:`~pipeline.ingest.timebase`);
+6. assemble each topic on its own grid (:mod:`~pipeline.ingest.assemble`), check that
+   the required DAQ channels are there;
+7. build the DAQ base grid, convert every topic to SI and bring the DAQ channels, the
+   controller's and the table's signals onto the grid;
+8. trial-level flags (``cut_off``, ``aborted``, ``short_pre_start``) and the ``ingest``
+   processing step.
+
+The flags of the trial are those of the phases, in this order.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.data import Channel, ChannelInfo, Event, ProcessingStep, QualityFlag, Trial
+from pipeline.formats.raw import (
+    DAQ_PREFIX,
+    EVENTS_TOPIC,
+    FORCE_CMD_TOPIC,
+    SWITCHING_TOPIC,
+    TABLE_DRIVE_TOPIC,
+    required_daq_channels,
+)
+from pipeline.ingest.assemble import AssemblyError, Series, assemble_topic, to_channel
+from pipeline.ingest.decode import DECODERS, Blocks, decode_events
+from pipeline.ingest.errors import IngestError
+from pipeline.ingest.framing import FileScan, scan_file
+from pipeline.ingest.metadata import TrialRecords, checked_channel_info, parse_trial_records
+from pipeline.ingest.timebase import (
+    DaqGrid,
+    daq_grid,
+    daq_on_grid,
+    hold_on_grid,
+    interpolate_on_grid,
+    time_zero,
+)
+
+
+def _file_bytes_and_sha256(path: Path) -> tuple[bytes, str]:
+    with open(path, "rb") as fh:  # read-only
+        data = fh.read()
+    return data, hashlib.sha256(data).hexdigest()
+
+
+def _require_readable(path: Path, scan: FileScan) -> None:
+    if not scan.metadata and not scan.messages:
+        why = scan.end_problem or "; ".join(scan.bad_records + [c.reason for c in scan.bad_chunks])
+        raise IngestError(path, f"nothing readable in the file ({why or 'no records'})")
+
+
+def _topics(scan: FileScan) -> tuple[dict[str, list[int]], list[QualityFlag]]:
+    """The channel ids of each topic, and a flag for messages with no channel record."""
+    by_topic: dict[str, list[int]] = {}
+    for cid, ch in scan.channels.items():
+        by_topic.setdefault(ch.topic, []).append(cid)
+    unknown = [cid for cid in scan.messages if cid not in scan.channels]
+    if not unknown:
+        return by_topic, []
+    n_msg = sum(len(scan.messages[c][0]) for c in unknown)
+    flag = QualityFlag(
+        "decode_error",
+        detail=f"{n_msg} messages on channel ids {sorted(unknown)} with no channel record; dropped",
+    )
+    return by_topic, [flag]
+
+
+def _events(
+    scan: FileScan, by_topic: Mapping[str, list[int]]
+) -> tuple[list[tuple[int, str, str]], list[QualityFlag]]:
+    """``(log_time, event, text)`` of the events, sorted; they define time zero."""
+    return decode_events(scan.messages.get(cid, ([], [])) for cid in by_topic.get(EVENTS_TOPIC, []))
+
+
+@dataclass(frozen=True)
+class _Decoded:
+    """The decoded sample topics, in topic order, and their channel metadata."""
+
+    blocks: dict[str, Blocks]
+    channel_md: dict[str, dict[str, str]]
+    flags: list[QualityFlag]
+
+
+def _decode_topics(scan: FileScan, by_topic: Mapping[str, list[int]]) -> _Decoded:
+    """Decode every sample topic with its channel's encoding (the first channel of a
+    topic); a topic that cannot be decoded is dropped with a flag."""
+    blocks: dict[str, Blocks] = {}
+    chan_md: dict[str, dict[str, str]] = {}
+    flags: list[QualityFlag] = []
+    for topic, cids in sorted(by_topic.items()):
+        if topic == EVENTS_TOPIC:
+            continue
+        cid = cids[0]
+        ch = scan.channels[cid]
+        if len(cids) > 1:
+            flags.append(
+                QualityFlag(
+                    "bad_metadata",
+                    topic,
+                    detail=f"{len(cids)} channels on one topic; only the first is read",
+                )
+            )
+        dec = DECODERS.get(ch.message_encoding)
+        if dec is None:
+            flags.append(
+                QualityFlag(
+                    "decode_error",
+                    topic,
+                    detail=f"unsupported message encoding {ch.message_encoding!r}; topic dropped",
+                )
+            )
+            continue
+        try:
+            blk = dec(*scan.messages.get(cid, ([], [])))
+        except ValueError as exc:
+            flags.append(QualityFlag("decode_error", topic, detail=f"{exc}; topic dropped"))
+            continue
+        blocks[topic] = blk
+        chan_md[topic] = dict(ch.metadata)
+    return _Decoded(blocks, chan_md, flags)
+
+
+def _unreadable_flags(
+    scan: FileScan, blocks: Mapping[str, Blocks], start_ns: int
+) -> list[QualityFlag]:
+    """``decode_error`` for every block, chunk and record that could not be read."""
+    flags: list[QualityFlag] = []
+    for topic, blk in blocks.items():
+        for lt, why in blk.bad:
+            flags.append(
+                QualityFlag(
+                    "decode_error",
+                    topic,
+                    (lt - start_ns) * 1e-9,
+                    (lt - start_ns) * 1e-9,
+                    detail=why,
+                )
+            )
+    for bc in scan.bad_chunks:
+        topics = sorted({scan.channels[c].topic for c in bc.channel_ids if c in scan.channels})
+        flags.append(
+            QualityFlag(
+                "decode_error",
+                topics[0] if len(topics) == 1 else None,
+                (bc.start_ns - start_ns) * 1e-9,
+                (bc.end_ns - start_ns) * 1e-9,
+                detail=f"chunk at byte {bc.offset} unreadable ({bc.reason}); its messages are lost"
+                + (f"; topics {', '.join(topics)}" if len(topics) > 1 else ""),
+            )
+        )
+    for msg in scan.bad_records:
+        flags.append(QualityFlag("decode_error", detail=msg))
+    return flags
+
+
+def _topic_series(
+    path: Path, topic: str, blk: Blocks, md: Mapping[str, str], start_ns: int, required: bool
+) -> tuple[Series | None, ChannelInfo | None, list[QualityFlag]]:
+    """One topic's metadata and series (None: dropped or empty) and its flags. A
+    problem with a required channel raises; with another channel it drops the channel."""
+    try:
+        info = checked_channel_info(path, topic, md)
+    except IngestError as exc:
+        if required:
+            raise
+        return (
+            None,
+            None,
+            [QualityFlag("bad_metadata", topic, detail=f"{exc.problem}; channel dropped")],
+        )
+    try:
+        s, flags = assemble_topic(topic, blk, start_ns)
+    except AssemblyError as exc:
+        if required:
+            raise IngestError(path, f"{topic}: {exc}", topic) from None
+        dropped = QualityFlag("decode_error", topic, detail=f"{exc}; channel dropped")
+        return None, None, [*exc.flags, dropped]
+    if s is None:
+        return None, None, flags
+    rate_from_period = 1e9 / s.period_ns
+    if abs(rate_from_period - info.sample_rate_hz) > 1e-6 * info.sample_rate_hz:
+        flags.append(
+            QualityFlag(
+                "bad_metadata",
+                topic,
+                detail=f"sample_rate_hz {info.sample_rate_hz:g} but blocks have period_ns "
+                f"{s.period_ns} ({rate_from_period:g} Hz); the blocks are used",
+            )
+        )
+    return s, info, flags
+
+
+@dataclass(frozen=True)
+class _Assembled:
+    """The topics kept, each on its own grid, with their channel metadata."""
+
+    series: dict[str, Series]
+    infos: dict[str, ChannelInfo]
+    flags: list[QualityFlag]
+
+
+def _assemble_topics(
+    path: Path, decoded: _Decoded, required: frozenset[str], start_ns: int
+) -> _Assembled:
+    """Assemble every decoded topic in topic order; a required DAQ channel that cannot
+    be used raises, another one is dropped with a flag."""
+    series: dict[str, Series] = {}
+    infos: dict[str, ChannelInfo] = {}
+    flags: list[QualityFlag] = []
+    for topic, blk in decoded.blocks.items():
+        md = decoded.channel_md[topic]
+        s, info, topic_flags = _topic_series(path, topic, blk, md, start_ns, topic in required)
+        flags += topic_flags
+        if s is not None and info is not None:
+            series[topic] = s
+            infos[topic] = info
+    return _Assembled(series, infos, flags)
+
+
+def _require_daq_channels(
+    path: Path,
+    required: frozenset[str],
+    series: Mapping[str, Series],
+    by_topic: Mapping[str, list[int]],
+    scan: FileScan,
+) -> None:
+    for topic in sorted(required):
+        if topic not in series:
+            why = "has no readable samples" if topic in by_topic else "is missing"
+            if topic not in by_topic and scan.bad_chunks:
+                why += " (a corrupt chunk may have held its channel record)"
+            raise IngestError(path, f"required DAQ channel {topic} {why}", topic)
+
+
+@dataclass(frozen=True)
+class _OnGrid:
+    """Every topic in SI at its own instants, and the DAQ channels on the base grid."""
+
+    channels: dict[str, Channel]
+    daq: dict[str, np.ndarray]
+    flags: list[QualityFlag]
+    steps: list[ProcessingStep]  # resample_daq_channel
+
+
+def _channels_on_grid(assembled: _Assembled, start_ns: int, grid: DaqGrid) -> _OnGrid:
+    """Convert every topic to SI (with its ``nonfinite`` / ``clipped`` flags) and bring
+    each DAQ channel onto the base grid (with its ``resample_daq_channel`` step)."""
+    channels: dict[str, Channel] = {}
+    daq_si: dict[str, np.ndarray] = {}
+    flags: list[QualityFlag] = []
+    steps: list[ProcessingStep] = []
+    for topic, s in assembled.series.items():
+        channel, own_rel_ns, topic_flags = to_channel(s, assembled.infos[topic], start_ns)
+        flags += topic_flags
+        channels[topic] = channel
+        if not topic.startswith(DAQ_PREFIX):
+            continue
+        out, step = daq_on_grid(s, channel, own_rel_ns, grid)
+        if step is not None:
+            steps.append(step)
+        daq_si[topic[len(DAQ_PREFIX) :]] = out
+    return _OnGrid(channels, daq_si, flags, steps)
+
+
+_Align = Callable[[Series, Channel, int, np.ndarray], np.ndarray]
+
+
+def _aligned(
+    align: _Align, topic: str, assembled: _Assembled, on_grid: _OnGrid, start_ns: int, grid: DaqGrid
+) -> np.ndarray | None:
+    """``topic`` brought onto the DAQ grid by ``align`` (None if the file has none)."""
+    ch = on_grid.channels.get(topic)
+    if ch is None:
+        return None
+    return align(assembled.series[topic], ch, start_ns, grid.rel_ns)
+
+
+def _trial_flags(
+    records: TrialRecords,
+    end_problem: str | None,
+    grid: DaqGrid,
+    starts: Sequence[int],
+    pre_start_required_s: float,
+) -> list[QualityFlag]:
+    """``cut_off``, ``aborted`` and ``short_pre_start``."""
+    flags: list[QualityFlag] = []
+    if not records.has_end:
+        flags.append(
+            QualityFlag(
+                "cut_off",
+                detail="no trial_end record"
+                + (f"; {end_problem}" if end_problem else "")
+                + f"; data up to {grid.t_s[-1]:.3f} s",
+            )
+        )
+    elif end_problem:
+        flags.append(QualityFlag("cut_off", detail=f"{end_problem} (after the trial_end record)"))
+    if records.status == "aborted":
+        flags.append(QualityFlag("aborted", detail=records.end_reason or "no reason given"))
+    P = grid.period_ns
+    n_pre = int(np.count_nonzero(grid.rel_ns < 0))
+    if starts and n_pre * P < pre_start_required_s * 1e9 * (1 - 1e-9):
+        flags.append(
+            QualityFlag(
+                "short_pre_start",
+                detail=f"{n_pre * P * 1e-9:.3f} s of data before the start event, "
+                f"{pre_start_required_s:g} s required",
+            )
+        )
+    return flags
+
+
+def _ingest_step(path: Path, sha: str, start_ns: int, grid: DaqGrid) -> ProcessingStep:
+    return ProcessingStep(
+        "ingest",
+        {
+            "file": path.name,
+            "sha256": sha,
+            "start_ns": start_ns,
+            "daq_t0_ns": grid.t0_ns,
+            "daq_period_ns": grid.period_ns,
+            "n_samples": int(grid.n),
+            "controller_alignment": "zero_order_hold",
+            "table_alignment": "linear",
+        },
+    )
+
+
+def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
+    """Read one raw trial file.
+
+    Parameters
+    ----------
+    path : Path
+        A ``.mcap`` file in the lab's raw format (opened read-only).
+    pre_start_required_s : float
+        Quiet data needed before the ``start`` event; less gives flag
+        ``short_pre_start``.
+
+    Returns
+    -------
+    Trial
+        SI values on the DAQ time base, every topic at its own instants, flags.
+
+    Raises
+    ------
+    IngestError
+        The file cannot be used: not MCAP or nothing readable, no ``trial`` / ``rig``
+        record (or ``controller`` for a controlled trial), an unsupported
+        ``format_version``, bad metadata, a missing required DAQ channel.
+    FileNotFoundError
+        ``path`` does not exist.
+    """
+    path = Path(path)
+    data, sha = _file_bytes_and_sha256(path)
+    scan = scan_file(path, data)
+    _require_readable(path, scan)
+    records = parse_trial_records(path, scan.metadata, scan.duplicate_metadata, scan.end_problem)
+    by_topic, topic_flags = _topics(scan)
+    events_raw, event_flags = _events(scan, by_topic)
+    starts = [lt for lt, ev, _ in events_raw if ev == "start"]
+    decoded = _decode_topics(scan, by_topic)
+    start_ns, zero_flags = time_zero(starts, decoded.blocks)
+    unreadable = _unreadable_flags(scan, decoded.blocks, start_ns)
+    required = frozenset(DAQ_PREFIX + n for n in required_daq_channels(records.rig.n_stories))
+    assembled = _assemble_topics(path, decoded, required, start_ns)
+    _require_daq_channels(path, required, assembled.series, by_topic, scan)
+    grid = daq_grid(assembled.series, start_ns)
+    on_grid = _channels_on_grid(assembled, start_ns, grid)
+    force = _aligned(hold_on_grid, FORCE_CMD_TOPIC, assembled, on_grid, start_ns, grid)
+    switching = _aligned(hold_on_grid, SWITCHING_TOPIC, assembled, on_grid, start_ns, grid)
+    table = _aligned(interpolate_on_grid, TABLE_DRIVE_TOPIC, assembled, on_grid, start_ns, grid)
+    flags = (
+        *records.flags,
+        *topic_flags,
+        *event_flags,
+        *decoded.flags,
+        *zero_flags,
+        *unreadable,
+        *assembled.flags,
+        *on_grid.flags,
+        *_trial_flags(records, scan.end_problem, grid, starts, pre_start_required_s),
+    )
+    return Trial(
+        path=path,
+        stem=path.stem,
+        file_sha256=sha,
+        meta=records.meta,
+        rig=records.rig,
+        controller=records.controller,
+        status=records.status,
+        end_reason=records.end_reason,
+        start_time_ns=start_ns,
+        t_s=grid.t_s,
+        daq=on_grid.daq,
+        channels=on_grid.channels,
+        controller_force_cmd_N=force,
+        controller_switching=switching,
+        table_drive_m_s2=table,
+        events=tuple(Event((lt - start_ns) * 1e-9, ev, txt) for lt, ev, txt in events_raw),
+        flags=flags,
+        steps=(_ingest_step(path, sha, start_ns, grid), *on_grid.steps),
+    )

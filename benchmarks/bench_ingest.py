@@ -69,7 +69,7 @@ def project_read(path: Path) -> int:
 
 
 def synthetic_day(folder: Path, encoding: str) -> None:
-    from tests.rawfactory import write_synthetic_trial
+    from tests.builders.raw_files import write_raw_trial as write_synthetic_trial
 
     durations = [35.0, 60.0, 45.0, 50.0, 40.0, 55.0, 38.0, 58.0, 47.0]
     laws = [

@@ -1,6 +1,6 @@
 """The lab's raw log format (MCAP, ``format_version`` 1): constants, schemas and a writer.
 
-This module is the code side of ``RAW_FORMAT.md``. It holds the names the format
+This module is the code side of ``docs/raw-format.md``. It holds the names the format
 promises (topics, metadata records, schema names), the two schemas of
 ``shaketable.SampleBlock`` (a protobuf ``FileDescriptorSet`` built at run time and a
 JSON schema), the ``shaketable.Event`` JSON schema, a fast hand-written protobuf
@@ -8,7 +8,7 @@ encoder for sample blocks, and :class:`RawTrialWriter`, which writes one trial f
 top of :class:`mcap.writer.Writer` (zstd-compressed chunks).
 
 Writing never depends on :mod:`pipeline.ingest`; the ingest never depends on the writer
-(it reads only what ``RAW_FORMAT.md`` promises).
+(it reads only what ``docs/raw-format.md`` promises).
 
 Wire format of a protobuf ``SampleBlock`` (proto3, what :func:`encode_sample_block_pb`
 writes, byte for byte what the protobuf library writes)::
@@ -273,7 +273,7 @@ def _check_str_map(what: str, data: Mapping[str, str]) -> dict[str, str]:
     for k, v in data.items():
         if not isinstance(k, str) or not isinstance(v, str):
             raise TypeError(
-                f"{what}: every key and value must be a str (RAW_FORMAT.md), "
+                f"{what}: every key and value must be a str (docs/raw-format.md), "
                 f"got {k!r}: {type(v).__name__}"
             )
         out[k] = v

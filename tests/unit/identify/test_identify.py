@@ -554,3 +554,17 @@ if (_DAY / "truth").is_dir():  # defined only where the committed day exists
         assert abs(kh_err) <= TARGETS["tendon_horizontal_stiffness_pct"]
         assert abs(v["actuator_delay_s"]["error_ms"]) <= TARGETS["actuator_delay_ms"]
         assert math.isfinite(v["actuator_bandwidth_hz"]["error_pct"])
+
+
+def test_the_package_keeps_its_public_names() -> None:
+    import pipeline.identify as identify
+
+    expected = {
+        "DEFAULT_ACTUATOR", "KIND_ACTUATOR", "KIND_STRUCTURE", "NOT_IDENTIFIED", "ActuatorID",
+        "ActuatorPathID", "IdentificationRun", "IdentifyConfig", "StructureID", "TendonID",
+        "WelchFRF", "actuator_frf", "frame_model", "identify_actuator", "identify_actuator_path",
+        "identify_day", "identify_structure", "identify_tendon_stiffness", "model_summary",
+        "shear_building_frf", "tested_model", "welch_frf",
+    }  # fmt: skip
+    assert set(identify.__all__) == expected
+    assert all(getattr(identify, name) is not None for name in expected)

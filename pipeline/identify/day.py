@@ -1,0 +1,470 @@
+"""The day's identification: choose the runs, fit tendons, actuator and structure, and
+assemble the :class:`IdentifiedModel` with its processing records.
+
+:func:`identify_day` runs these phases in order: choose the runs
+(:func:`_choose_runs`); the tendons and the actuator, from the first actuator run
+(:func:`_identified_actuator`) or, without one, the documented default actuator and a
+k_h from the locked tendons' load cells or the nominal ``rig`` record
+(:func:`_nominal_actuator`); the structure (:func:`_structure_runs`,
+:func:`~pipeline.identify.structure.identify_structure`); the frame's story
+stiffnesses, the tendons taken out (:func:`_frame_stiffness`); and the model's standard
+errors (:func:`_model_stderr`) and ``identify_structure`` record
+(:func:`_structure_step`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pipeline.config import IdentifyConfig
+from pipeline.data import (
+    ActuatorModel,
+    FrequencyResponse,
+    IdentifiedModel,
+    Kinematics,
+    ProcessingStep,
+    RigMeta,
+    Trial,
+)
+from pipeline.formats.outputs import NOT_IDENTIFIED
+from pipeline.identify.actuator import TendonID, identify_actuator, identify_tendon_stiffness
+from pipeline.identify.structure import IdentificationRun, StructureID, identify_structure
+from pipeline.physics.models import DEFAULT_ACTUATOR
+
+log = logging.getLogger(__name__)
+
+__all__ = ["KIND_ACTUATOR", "KIND_STRUCTURE", "identify_day"]
+
+
+KIND_STRUCTURE = "identification"
+KIND_ACTUATOR = "actuator_identification"
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+def _longest_finite(mask: np.ndarray) -> slice:
+    """The longest run of True in ``mask``."""
+    if not mask.any():
+        return slice(0, 0)
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    d = np.diff(m)
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    i = int(np.argmax(ends - starts))
+    return slice(int(starts[i]), int(ends[i]))
+
+
+def _span(kin: Kinematics, arrays: Sequence[np.ndarray | None], what: str) -> slice:
+    """Samples with t >= 0 where every array is finite (longest such stretch)."""
+    ok = np.asarray(kin.t_s) >= -1e-12
+    for a in arrays:
+        if a is None:
+            continue
+        a = np.asarray(a, float)
+        ok &= np.all(np.isfinite(a.reshape(a.shape[0], -1)), axis=1)
+    sl = _longest_finite(ok)
+    n_ok, n_all = sl.stop - sl.start, int((np.asarray(kin.t_s) >= -1e-12).sum())
+    if n_ok < n_all:
+        log.warning(
+            "%s %s: using the longest gap-free stretch, %d of %d samples after start",
+            what,
+            kin.stem,
+            n_ok,
+            n_all,
+        )
+    return sl
+
+
+def _lowpass_of(trial: Trial, name: str) -> tuple[float, int] | None:
+    ch = trial.channels.get(f"/daq/{name}")
+    if ch is None or ch.info.lowpass_hz is None:
+        return None
+    return float(ch.info.lowpass_hz), int(ch.info.lowpass_order or 1)
+
+
+def _fs(kin: Kinematics) -> float:
+    return float(1.0 / np.median(np.diff(kin.t_s)))
+
+
+def _describe(trials: Sequence[Trial]) -> str:
+    return ", ".join(f"{t.stem}.mcap ({t.meta.kind})" for t in trials) or "(no trials)"
+
+
+# ---------------------------------------------------------------------------- phases
+
+
+@dataclass(frozen=True)
+class _DayRuns:
+    """The day's identification runs and actuator-identification runs, by sequence."""
+
+    id_trials: tuple[Trial, ...]
+    act_trials: tuple[Trial, ...]
+
+    @property
+    def rig(self) -> RigMeta:
+        """The rig record used: the first identification run's."""
+        return self.id_trials[0].rig
+
+    @property
+    def used(self) -> tuple[Trial, ...]:
+        """The trials identified from: every identification run, the first actuator run."""
+        return (*self.id_trials, *self.act_trials[:1])
+
+
+@dataclass(frozen=True)
+class _TendonsAndActuator:
+    """The tendons' k_h (and its standard error, if any), the actuator, their
+    ``identify_tendons`` and ``identify_actuator`` records, the actuator's standard
+    errors and its FRF (by trial stem)."""
+
+    k_h: float
+    k_h_stderr: float | None
+    actuator: ActuatorModel
+    steps: tuple[ProcessingStep, ProcessingStep]
+    stderr: Mapping[str, float | None]
+    frfs: Mapping[str, tuple[FrequencyResponse, ...]]
+
+
+@dataclass(frozen=True)
+class _FrameStiffness:
+    """Story stiffnesses as tested (fitted) and of the frame alone, with their errors."""
+
+    tested: np.ndarray
+    tested_stderr: np.ndarray
+    frame: np.ndarray
+    frame_stderr: np.ndarray
+
+
+def _choose_runs(trials: Sequence[Trial], kinematics: Mapping[str, Kinematics]) -> _DayRuns:
+    """The runs to identify from; raises without an identification run or without the
+    kinematics of a run used, warns of runs with another rig record."""
+    id_trials = sorted(
+        (t for t in trials if t.meta.kind == KIND_STRUCTURE), key=lambda t: t.meta.sequence
+    )
+    if not id_trials:
+        raise ValueError(
+            "identify_day: no identification run (kind 'identification') among "
+            f"the day's trials: {_describe(trials)}"
+        )
+    act_trials = sorted(
+        (t for t in trials if t.meta.kind == KIND_ACTUATOR), key=lambda t: t.meta.sequence
+    )
+    for t in (*id_trials, *act_trials[:1]):
+        if t.stem not in kinematics:
+            raise ValueError(
+                f"identify_day: no reconstructed kinematics for {t.stem}.mcap "
+                f"({t.meta.kind}); have: {', '.join(sorted(kinematics)) or 'none'}"
+            )
+    rig = id_trials[0].rig
+    for t in (*id_trials, *act_trials):
+        if t.rig.floor_masses_kg != rig.floor_masses_kg or t.rig.control_floor != rig.control_floor:
+            log.warning(
+                "identify_day: %s has another rig record than %s; using %s's",
+                t.stem,
+                id_trials[0].stem,
+                id_trials[0].stem,
+            )
+    return _DayRuns(id_trials=tuple(id_trials), act_trials=tuple(act_trials))
+
+
+def _identified_actuator(
+    act_trials: Sequence[Trial],
+    kinematics: Mapping[str, Kinematics],
+    rig: RigMeta,
+    c: int,
+    cfg: IdentifyConfig,
+) -> _TendonsAndActuator:
+    """Actuator path and k_h from the first actuator-identification run."""
+    at = act_trials[0]
+    if len(act_trials) > 1:
+        log.info("identify_day: %d actuator runs; using %s", len(act_trials), at.stem)
+    kin = kinematics[at.stem]
+    fs = _fs(kin)
+    cmd = at.daq.get("actuator_cmd")
+    raw_xa = at.daq.get("actuator_disp")
+    if cmd is None or raw_xa is None:
+        raise ValueError(
+            f"identify_day: {at.stem}.mcap ({KIND_ACTUATOR}) lacks DAQ channel "
+            f"{'actuator_cmd' if cmd is None else 'actuator_disp'}"
+        )
+    xa_kin = kin.actuator_disp_m if kin.actuator_disp_m is not None else raw_xa
+    sl = _span(
+        kin,
+        [cmd, raw_xa, xa_kin, kin.control_force_N, kin.rel_disp_m[:, c - 1]],
+        "actuator run",
+    )
+    aid = identify_actuator(
+        cmd[sl],
+        raw_xa[sl],
+        fs,
+        force_N=kin.control_force_N[sl],
+        floor_disp_m=kin.rel_disp_m[sl, c - 1],
+        actuator_disp_for_force_m=xa_kin[sl],
+        cmd_lowpass=_lowpass_of(at, "actuator_cmd"),
+        disp_lowpass=_lowpass_of(at, "actuator_disp"),
+        config=cfg,
+        label=at.stem,
+    )
+    actuator = aid.path.actuator
+    assert aid.tendons is not None
+    kh, kh_se = aid.tendons.k_h_N_per_m, aid.tendons.k_h_stderr_N_per_m
+    tendons_step = ProcessingStep(
+        "identify_tendons",
+        {
+            "source": at.stem,
+            "method": aid.tendons.method,
+            "k_h_N_per_m": kh,
+            "stderr_N_per_m": kh_se,
+            "offset_N": aid.tendons.offset_N,
+            "r2": aid.tendons.r2,
+            "nominal_k_h_N_per_m": rig.tendon_horizontal_stiffness_N_per_m,
+        },
+    )
+    actuator_step = ProcessingStep(
+        "identify_actuator",
+        {
+            "source": at.stem,
+            "model": "gain exp(-s delay) / (1 + s / (2 pi bandwidth))",
+            "bandwidth_hz": actuator.bandwidth_hz,
+            "delay_s": actuator.delay_s,
+            "gain": actuator.gain,
+            "initial": dict(aid.path.initial),
+            **aid.path.fit,
+        },
+    )
+    return _TendonsAndActuator(
+        k_h=kh,
+        k_h_stderr=kh_se,
+        actuator=actuator,
+        steps=(tendons_step, actuator_step),
+        stderr={
+            "actuator_bandwidth_hz": actuator.bandwidth_hz_stderr,
+            "actuator_delay_s": actuator.delay_s_stderr,
+            "actuator_gain": actuator.gain_stderr,
+        },
+        frfs={at.stem: (aid.path.frf,)},
+    )
+
+
+def _locked_tendon_kh(t0: Trial, kin: Kinematics, c: int, cfg: IdentifyConfig) -> TendonID | None:
+    """k_h from the load cells of a locked identification run, if it has them and the
+    fit succeeds (else ``None``, with a warning if the fit failed)."""
+    F = kin.control_force_N
+    if not (np.any(np.isfinite(F)) and np.nanstd(F) > 0):
+        return None
+    sl = _span(kin, [F, kin.rel_disp_m[:, c - 1]], "locked-tendon k_h")
+    xa = None if kin.actuator_disp_m is None else kin.actuator_disp_m[sl]
+    if xa is not None and not np.all(np.isfinite(xa)):
+        xa = None
+    try:
+        return identify_tendon_stiffness(F[sl], xa, kin.rel_disp_m[sl, c - 1], _fs(kin), config=cfg)
+    except ValueError as exc:
+        log.warning("identify_day: k_h from %s's load cells failed: %s", t0.stem, exc)
+        return None
+
+
+def _nominal_actuator(
+    trials: Sequence[Trial],
+    t0: Trial,
+    kinematics: Mapping[str, Kinematics],
+    rig: RigMeta,
+    c: int,
+    cfg: IdentifyConfig,
+) -> _TendonsAndActuator:
+    """Without an actuator run: the documented default actuator, and k_h from the load
+    cells of the first identification run ``t0`` (tendons locked) or the rig record."""
+    log.warning(
+        "identify_day: no actuator identification run (kind %r) among %s: the "
+        "actuator is the documented default and k_h is not identified from it",
+        KIND_ACTUATOR,
+        _describe(trials),
+    )
+    actuator = DEFAULT_ACTUATOR
+    kh = rig.tendon_horizontal_stiffness_N_per_m
+    kh_se: float | None = None
+    kh_source = "nominal rig record"
+    if cfg.kh_from_locked_tendons:
+        td = _locked_tendon_kh(t0, kinematics[t0.stem], c, cfg)
+        if td is not None:
+            kh, kh_se = td.k_h_N_per_m, td.k_h_stderr_N_per_m
+            kh_source = f"load cells of the locked identification run {t0.stem}"
+    tendons_step = ProcessingStep(
+        "identify_tendons",
+        {
+            "status": NOT_IDENTIFIED
+            if kh_source == "nominal rig record"
+            else "from locked tendons (no actuator run)",
+            "source": kh_source,
+            "k_h_N_per_m": kh,
+        },
+    )
+    actuator_step = ProcessingStep(
+        "identify_actuator",
+        {
+            "status": NOT_IDENTIFIED,
+            "reason": "no actuator_identification run",
+            "bandwidth_hz": actuator.bandwidth_hz,
+            "delay_s": actuator.delay_s,
+            "gain": actuator.gain,
+        },
+    )
+    return _TendonsAndActuator(
+        k_h=kh,
+        k_h_stderr=kh_se,
+        actuator=actuator,
+        steps=(tendons_step, actuator_step),
+        stderr={},
+        frfs={},
+    )
+
+
+def _structure_runs(
+    id_trials: Sequence[Trial], kinematics: Mapping[str, Kinematics]
+) -> list[IdentificationRun]:
+    """The identification runs' reconstructed signals, each on its longest gap-free
+    stretch after the start."""
+    runs = []
+    for t in id_trials:
+        kin = kinematics[t.stem]
+        sl = _span(kin, [kin.base_acc_m_s2, kin.abs_acc_m_s2, kin.rel_disp_m], "identification run")
+        runs.append(
+            IdentificationRun(
+                label=t.stem,
+                fs_hz=_fs(kin),
+                base_acc_m_s2=kin.base_acc_m_s2[sl],
+                abs_acc_m_s2=kin.abs_acc_m_s2[sl],
+                rel_disp_m=kin.rel_disp_m[sl],
+            )
+        )
+    return runs
+
+
+def _frame_stiffness(sid: StructureID, kh: float, kh_se: float | None, c: int) -> _FrameStiffness:
+    """The frame's story stiffnesses: the fitted ones less the tendons' k_h on story 1
+    when the tendons act on floor 1 (else the fit already excludes them); raises if
+    one is not positive."""
+    k_fit = np.asarray(sid.story_stiffness_N_per_m, float)
+    se_k = np.asarray(sid.stderr["story_stiffness_N_per_m"], float)
+    if c == 1:
+        k_frame = k_fit.copy()
+        k_frame[0] -= kh
+        se_frame = se_k.copy()
+        se_frame[0] = math.hypot(se_k[0], kh_se or 0.0)
+    else:
+        k_frame, se_frame = k_fit, se_k
+    if np.any(k_frame <= 0):
+        raise ValueError(
+            f"identify_day: frame story stiffness {k_frame.tolist()} N/m is not "
+            f"positive (tested {k_fit.tolist()}, k_h {kh:.6g} N/m)"
+        )
+    return _FrameStiffness(tested=k_fit, tested_stderr=se_k, frame=k_frame, frame_stderr=se_frame)
+
+
+def _model_stderr(
+    ta: _TendonsAndActuator, sid: StructureID, k: _FrameStiffness, c: int
+) -> dict[str, Any]:
+    """The model's ``stderr``: actuator, k_h, stiffnesses (tested when the tendons act
+    on floor 1, frame), frequencies, damping ratios, then the Jacobian ones."""
+    stderr: dict[str, Any] = dict(ta.stderr)
+    if ta.k_h_stderr is not None:
+        stderr["tendon_horizontal_stiffness_N_per_m"] = ta.k_h_stderr
+    if c == 1:
+        stderr["tested_story_stiffness_N_per_m"] = k.tested_stderr
+    stderr["story_stiffness_N_per_m"] = k.frame_stderr
+    stderr["frequencies_hz"] = sid.stderr["frequencies_hz"]
+    stderr["damping_ratios"] = sid.stderr["damping_ratios"]
+    for key, val in sid.stderr_jacobian.items():
+        stderr[f"{key}_jacobian"] = val
+    return stderr
+
+
+def _structure_step(
+    id_trials: Sequence[Trial], sid: StructureID, k: _FrameStiffness
+) -> ProcessingStep:
+    """The ``identify_structure`` record."""
+    return ProcessingStep(
+        "identify_structure",
+        {
+            "sources": [t.stem for t in id_trials],
+            "initial": dict(sid.initial),
+            **sid.fit,
+            "tested_story_stiffness_N_per_m": k.tested.tolist(),
+            "stderr": "bootstrap over Welch segments" if sid.stderr_bootstrap else "Jacobian",
+        },
+    )
+
+
+# ---------------------------------------------------------------------------- the day
+
+
+def identify_day(
+    trials: Sequence[Trial],
+    kinematics: Mapping[str, Kinematics],
+    config: IdentifyConfig | None = None,
+) -> tuple[IdentifiedModel, dict[str, tuple[FrequencyResponse, ...]]]:
+    """Identify the day's rig from its identification and actuator-identification runs.
+
+    Parameters
+    ----------
+    trials
+        The day's ingested trials (any kinds; the ones of ``kind`` "identification"
+        and "actuator_identification" are used; masses and control floor from the
+        ``rig`` record).
+    kinematics
+        Reconstructed kinematics by trial stem (needed for the runs used).
+    config
+        Settings (:class:`IdentifyConfig`).
+
+    Returns
+    -------
+    model, frfs
+        The :class:`IdentifiedModel` (frame story stiffnesses, tendons' k_h, damping C,
+        tested frequencies, damping ratios and mode shapes, actuator, standard errors,
+        source trials, steps) and the measured-vs-model FRFs by trial stem.
+
+    Raises
+    ------
+    ValueError
+        No identification run (the message lists the day's files and kinds), or the
+        kinematics of a run used is missing.
+    """
+    cfg = config or IdentifyConfig()
+    runs = _choose_runs(trials, kinematics)
+    rig = runs.rig
+    masses = np.asarray(rig.floor_masses_kg, dtype=float)
+    c = int(rig.control_floor)
+    if runs.act_trials:
+        ta = _identified_actuator(runs.act_trials, kinematics, rig, c, cfg)
+    else:
+        ta = _nominal_actuator(trials, runs.id_trials[0], kinematics, rig, c, cfg)
+    sid = identify_structure(
+        _structure_runs(runs.id_trials, kinematics),
+        masses,
+        config=cfg,
+        added_stiffness_N_per_m=0.0 if c == 1 else ta.k_h,
+        control_floor=c,
+    )
+    k = _frame_stiffness(sid, ta.k_h, ta.k_h_stderr, c)
+    frfs: dict[str, tuple[FrequencyResponse, ...]] = dict(ta.frfs)
+    frfs.update(sid.frf)
+    model = IdentifiedModel(
+        masses_kg=masses,
+        story_stiffness_N_per_m=k.frame,
+        tendon_horizontal_stiffness_N_per_m=float(ta.k_h),
+        damping_C=sid.damping_C,
+        frequencies_hz=sid.frequencies_hz,
+        damping_ratios=sid.damping_ratios,
+        mode_shapes=sid.mode_shapes,
+        actuator=ta.actuator,
+        control_floor=c,
+        stderr=_model_stderr(ta, sid, k, c),
+        source_trials=tuple(t.stem for t in runs.used),
+        steps=(_structure_step(runs.id_trials, sid, k), *ta.steps),
+    )
+    return model, frfs

@@ -1,0 +1,234 @@
+"""Spectral estimation for the identify stage: Welch H1 frequency responses pooled over
+runs (every segment's spectra kept), the Welch window's leakage kernel, the H1 standard
+error from the coherence, the moving-block bootstrap over segments, and the Jacobian
+standard errors of a least-squares fit (shared by the structure and actuator fits).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize as so
+import scipy.signal as sig
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "WelchFRF",
+    "block_bootstrap",
+    "h1_sigma",
+    "jacobian_stderr",
+    "leakage_kernel",
+    "welch_frf",
+]
+
+
+@dataclass(frozen=True)
+class WelchFRF:
+    """H1 frequency responses of one input to several outputs, by Welch averaging.
+
+    Only the bins in the requested band are kept. ``Sxx_seg`` ``(n_seg, n_f)``,
+    ``Sxy_seg`` and ``Syy_seg`` ``(n_seg, n_f, n_out)`` are the per-segment
+    (unnormalised) spectra; ``run_of_segment`` says which run each segment came from.
+    """
+
+    f_hz: np.ndarray
+    Sxx_seg: np.ndarray
+    Sxy_seg: np.ndarray
+    Syy_seg: np.ndarray
+    fs_hz: float
+    nperseg: int
+    overlap: float
+    window: np.ndarray
+    run_of_segment: np.ndarray
+
+    @property
+    def n_segments(self) -> int:
+        return int(self.Sxx_seg.shape[0])
+
+    @property
+    def n_effective(self) -> float:
+        """Equivalent number of independent averages (Welch 1967: overlapping
+        segments of one run are correlated through the window)."""
+        step = max(1, round(self.nperseg * (1.0 - self.overlap)))
+        w = self.window
+        w2 = float(np.sum(w * w))
+        rho = [
+            float(np.sum(w[: w.size - j * step] * w[j * step :])) ** 2 / w2**2
+            for j in range(1, math.ceil(w.size / step))
+        ]
+        n_eff = 0.0
+        for run in np.unique(self.run_of_segment):
+            k = int(np.sum(self.run_of_segment == run))
+            corr = 1.0 + 2.0 * sum((1.0 - (j + 1) / k) * r for j, r in enumerate(rho) if j + 1 < k)
+            n_eff += k / corr
+        return n_eff
+
+    @property
+    def df_hz(self) -> float:
+        return self.fs_hz / self.nperseg
+
+    def estimate(self, segments: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(H1, coherence)`` from all segments or from the given segment indices."""
+        if segments is None:
+            sxx, sxy, syy = self.Sxx_seg.sum(0), self.Sxy_seg.sum(0), self.Syy_seg.sum(0)
+        else:
+            sxx = self.Sxx_seg[segments].sum(0)
+            sxy = self.Sxy_seg[segments].sum(0)
+            syy = self.Syy_seg[segments].sum(0)
+        H = sxy / sxx[:, None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            coh = np.abs(sxy) ** 2 / (sxx[:, None] * syy)
+        return H, np.nan_to_num(np.clip(coh, 0.0, 1.0))
+
+    def subset_runs(self, run: int) -> WelchFRF:
+        """The same estimate from one run's segments only."""
+        keep = self.run_of_segment == run
+        return WelchFRF(
+            self.f_hz,
+            self.Sxx_seg[keep],
+            self.Sxy_seg[keep],
+            self.Syy_seg[keep],
+            self.fs_hz,
+            self.nperseg,
+            self.overlap,
+            self.window,
+            self.run_of_segment[keep],
+        )
+
+
+def _segment_spectra(
+    x: np.ndarray, Y: np.ndarray, nperseg: int, step: int, window: np.ndarray, sel: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    n_seg = 1 + (x.size - nperseg) // step
+    starts = step * np.arange(n_seg)
+    idx = starts[:, None] + np.arange(nperseg)[None, :]
+    xs = x[idx]
+    xs = (xs - xs.mean(axis=1, keepdims=True)) * window
+    X = np.fft.rfft(xs, axis=1)[:, sel]
+    ys = Y[idx]  # (n_seg, nperseg, n_out)
+    ys = (ys - ys.mean(axis=1, keepdims=True)) * window[None, :, None]
+    Yf = np.fft.rfft(ys, axis=1)[:, sel, :]
+    return np.abs(X) ** 2, np.conj(X)[:, :, None] * Yf, np.abs(Yf) ** 2
+
+
+def welch_frf(
+    inputs: Sequence[np.ndarray],
+    outputs: Sequence[np.ndarray],
+    fs_hz: float,
+    *,
+    segment_s: float,
+    overlap: float = 0.5,
+    band_hz: tuple[float, float] = (0.0, math.inf),
+) -> WelchFRF:
+    """Welch H1 estimate of input -> outputs, pooled over several runs.
+
+    Equivalent to ``scipy.signal.csd`` / ``welch`` (Hann window, constant detrend per
+    segment) summed over runs; the segments of each run are kept separately.
+
+    Parameters
+    ----------
+    inputs, outputs
+        Per run: input ``(N,)`` and outputs ``(N, n_out)`` (or ``(N,)``), finite, on a
+        uniform time base at ``fs_hz``.
+    segment_s
+        Segment length (s); reduced to a quarter of the shortest run if longer.
+    overlap
+        Fraction of overlap of consecutive segments.
+    band_hz
+        Keep the bins with ``band_hz[0] <= f <= band_hz[1]``.
+    """
+    if len(inputs) != len(outputs) or not inputs:
+        raise ValueError("welch_frf: give one output array per input array (at least one run)")
+    xs = [np.asarray(x, dtype=float) for x in inputs]
+    ys = [np.asarray(y, dtype=float).reshape(len(y), -1) for y in outputs]
+    for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
+        if x.ndim != 1 or y.shape[0] != x.size:
+            raise ValueError(
+                f"welch_frf: run {i}: input {x.shape} and outputs {y.shape} differ in length"
+            )
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+            raise ValueError(f"welch_frf: run {i} has non-finite samples")
+    n_min = min(x.size for x in xs)
+    nperseg = round(segment_s * fs_hz)
+    if nperseg > n_min // 4:
+        reduced = max(n_min // 4, 1)
+        log.info(
+            "Welch segment %d samples > a quarter of the shortest run (%d); using %d",
+            nperseg,
+            n_min,
+            reduced,
+        )
+        nperseg = reduced
+    if nperseg < 64:
+        raise ValueError(f"welch_frf: runs too short for a spectral estimate ({n_min} samples)")
+    step = max(1, round(nperseg * (1.0 - overlap)))
+    window = sig.get_window("hann", nperseg)
+    f_all = np.fft.rfftfreq(nperseg, 1.0 / fs_hz)
+    sel = np.flatnonzero((f_all >= band_hz[0]) & (f_all <= band_hz[1]) & (f_all > 0))
+    if sel.size < 3:
+        raise ValueError(
+            f"welch_frf: band {band_hz} Hz holds fewer than 3 bins at "
+            f"{fs_hz / nperseg:.4g} Hz resolution"
+        )
+    parts = [
+        _segment_spectra(x, y, nperseg, step, window, sel) for x, y in zip(xs, ys, strict=True)
+    ]
+    run_of = np.concatenate([np.full(p[0].shape[0], i) for i, p in enumerate(parts)])
+    return WelchFRF(
+        f_hz=f_all[sel],
+        Sxx_seg=np.concatenate([p[0] for p in parts]),
+        Sxy_seg=np.concatenate([p[1] for p in parts]),
+        Syy_seg=np.concatenate([p[2] for p in parts]),
+        fs_hz=float(fs_hz),
+        nperseg=nperseg,
+        overlap=float(overlap),
+        window=window,
+        run_of_segment=run_of,
+    )
+
+
+def leakage_kernel(
+    window: np.ndarray, fs_hz: float, *, half_width_bins: int = 5, per_bin: int = 8
+) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets (Hz) and weights (sum 1) of the window's spectral kernel |W(nu)|^2."""
+    n = window.size
+    df = fs_hz / n
+    offs = df * np.arange(-half_width_bins * per_bin, half_width_bins * per_bin + 1) / per_bin
+    # W(nu) = sum_n w[n] exp(-2 pi i nu n / fs); |W| is symmetric in nu
+    ph = np.exp(-2j * np.pi * np.outer(offs, np.arange(n)) / fs_hz)
+    W2 = np.abs(ph @ window) ** 2
+    return offs, W2 / W2.sum()
+
+
+def h1_sigma(H: np.ndarray, coh: np.ndarray, n_avg: float) -> np.ndarray:
+    """Standard error of Re/Im of H1 (Bendat & Piersol): |H| sqrt((1-g2)/(2 n g2))."""
+    g2 = np.clip(coh, 1e-6, 1.0 - 1e-9)
+    return np.abs(H) * np.sqrt((1.0 - g2) / (2.0 * max(n_avg, 1.0) * g2))
+
+
+def block_bootstrap(rng: np.random.Generator, run_of: np.ndarray, block: int) -> np.ndarray:
+    """Segment indices of one moving-block bootstrap replicate, drawn per run."""
+    out = []
+    for run in np.unique(run_of):
+        idx = np.flatnonzero(run_of == run)
+        n = idx.size
+        b = max(1, min(block, n))
+        n_blocks = math.ceil(n / b)
+        starts = rng.integers(0, n - b + 1, n_blocks)
+        pick = (starts[:, None] + np.arange(b)[None, :]).ravel()[:n]
+        out.append(idx[pick])
+    return np.concatenate(out)
+
+
+def jacobian_stderr(res: so.OptimizeResult) -> tuple[np.ndarray, np.ndarray, float]:
+    """Covariance of the parameters (scaled by the reduced chi-square) and chi2_red."""
+    J = res.jac
+    dof = max(J.shape[0] - J.shape[1], 1)
+    chi2 = float(2.0 * res.cost / dof)
+    cov = np.linalg.pinv(J.T @ J) * chi2
+    return cov, np.sqrt(np.diag(cov)), chi2

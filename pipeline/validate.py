@@ -1,13 +1,15 @@
-"""Validation against a virtual lab's truth: the only module that reads ``truth/``.
+"""Validation against a virtual lab's truth: the only processing-side reader of ``truth/``.
 
-A virtual lab writes, beside a day's raw logs (RAW_FORMAT.md)::
+A virtual lab writes, beside a day's raw logs (docs/raw-format.md), the ``truth/``
+folder whose contract is :mod:`pipeline.formats.truth` (written by the lab, read here
+through it, docs/virtual-lab.md)::
 
     truth/<stem>.parquet   t_s, floor<i>_rel_disp_m, floor<i>_rel_vel_m_s,
-                           floor<i>_abs_acc_m_s2, control_force_N, base_acc_m_s2
-                           on the DAQ sample instants
+                           floor<i>_abs_acc_m_s2, control_force_N, base_acc_m_s2,
+                           actuator_disp_m on the DAQ sample instants
     truth/rig.toml         the true masses, frame story stiffnesses, tendons' k_h,
                            damping (C and modal ratios), natural frequencies as tested,
-                           actuator bandwidth, delay and gain
+                           actuator bandwidth, delay and gain, ...
 
 Processing never calls this module; the orchestrator's final validation step does
 (:func:`validate_day`), and only where ``truth/`` exists. What it measures:
@@ -31,9 +33,7 @@ from __future__ import annotations
 
 import logging
 import math
-import tomllib
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +41,22 @@ import numpy as np
 import pandas as pd
 
 from pipeline.data import IdentifiedModel, Kinematics, SimulationResult, TrialResult
+from pipeline.formats.outputs import NOT_IDENTIFIED
+from pipeline.formats.truth import (
+    ABS_ACC,
+    BASE_ACC,
+    CONTROL_FORCE,
+    REL_DISP,
+    REL_VEL,
+    RIG_FILE,
+    TIME,
+    TRUTH_DIR,
+    Truth,
+    TruthRig,
+    floor_column,
+    load_truth,
+    trial_file_name,
+)
 from pipeline.io import to_jsonable
 
 log = logging.getLogger(__name__)
@@ -61,7 +77,8 @@ __all__ = [
 #: Two time stamps within this are the same DAQ instant.
 TIME_TOLERANCE_S = 1e-9
 
-#: Identification targets on the virtual lab (DESIGN.md / the identify brief).
+#: Identification targets on the virtual lab (reported in the ``validation`` block of
+#: ``summary.json``, docs/outputs.md).
 TARGETS: Mapping[str, float] = {
     "frequencies_pct": 0.5,
     "damping_ratios_pct": 25.0,
@@ -70,190 +87,8 @@ TARGETS: Mapping[str, float] = {
     "actuator_delay_ms": 2.0,
 }
 
-
-# ------------------------------------------------------------------------------ truth
-
-
-def _flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in data.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
-
-
-def _lookup(flat: Mapping[str, Any], candidates: tuple[str, ...]) -> Any:
-    """The first candidate key present, exactly or as a dotted suffix (``a.b.key``)."""
-    for c in candidates:
-        if c in flat:
-            return flat[c]
-    for c in candidates:
-        hits = [k for k in flat if k.endswith("." + c)]
-        if hits:
-            return flat[sorted(hits, key=len)[0]]
-    return None
-
-
-_KEYS: Mapping[str, tuple[str, ...]] = {
-    "masses_kg": ("structure.masses_kg", "masses_kg"),
-    "frame_story_stiffness_N_per_m": (
-        "structure.frame_story_stiffness_N_per_m",
-        "frame_story_stiffness_N_per_m",
-        "story_stiffness_N_per_m",
-    ),
-    "tested_story_stiffness_N_per_m": (
-        "structure.tested_story_stiffness_N_per_m",
-        "tested_story_stiffness_N_per_m",
-    ),
-    "tendon_horizontal_stiffness_N_per_m": (
-        "tendons.horizontal_stiffness_N_per_m",
-        "tendon_horizontal_stiffness_N_per_m",
-        "horizontal_stiffness_N_per_m",
-    ),
-    "damping_ratios": ("structure.damping_ratios", "damping_ratios"),
-    "damping_C": ("structure.damping_C_N_s_per_m", "damping_C_N_s_per_m", "damping_C"),
-    "frequencies_hz": ("structure.frequencies_hz", "frequencies_hz"),
-    "mode_shapes": ("structure.mode_shapes", "mode_shapes"),
-    "control_floor": ("structure.control_floor", "control_floor"),
-    "actuator_bandwidth_hz": ("actuator.bandwidth_hz", "actuator_bandwidth_hz"),
-    "actuator_delay_s": ("actuator.delay_s", "actuator_delay_s"),
-    "actuator_gain": ("actuator.gain", "actuator_gain"),
-}
-
-_REQUIRED = (
-    "masses_kg",
-    "frame_story_stiffness_N_per_m",
-    "tendon_horizontal_stiffness_N_per_m",
-    "frequencies_hz",
-)
-
-
-@dataclass(frozen=True)
-class TruthRig:
-    """The true rig of ``truth/rig.toml`` (SI). Optional entries are ``None`` when the
-    file does not hold them; ``raw`` is the parsed file."""
-
-    masses_kg: np.ndarray
-    frame_story_stiffness_N_per_m: np.ndarray
-    tendon_horizontal_stiffness_N_per_m: float
-    frequencies_hz: np.ndarray
-    damping_ratios: np.ndarray | None = None
-    damping_C: np.ndarray | None = None
-    tested_story_stiffness_N_per_m: np.ndarray | None = None
-    mode_shapes: np.ndarray | None = None
-    control_floor: int = 1
-    actuator_bandwidth_hz: float | None = None
-    actuator_delay_s: float | None = None
-    actuator_gain: float | None = None
-    raw: Mapping[str, Any] = field(default_factory=dict)
-
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], source: str = "rig.toml") -> TruthRig:
-        """Parse the truth rig record (key names as the virtual lab writes them, flat
-        or in ``[structure]``/``[tendons]``/``[actuator]`` tables)."""
-        flat = _flatten(data)
-        got = {name: _lookup(flat, cands) for name, cands in _KEYS.items()}
-        missing = [n for n in _REQUIRED if got[n] is None]
-        if missing:
-            raise ValueError(
-                f"{source}: missing {', '.join(missing)} (looked for keys "
-                + "; ".join(" or ".join(_KEYS[n]) for n in missing)
-                + ")"
-            )
-
-        def vec(name: str) -> np.ndarray | None:
-            v = got[name]
-            if v is None:
-                return None
-            try:
-                return np.asarray(v, dtype=float)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"{source}: {name} is not numeric: {v!r}") from exc
-
-        def num(name: str) -> float | None:
-            v = got[name]
-            if v is None:
-                return None
-            try:
-                return float(v)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"{source}: {name} is not a number: {v!r}") from exc
-
-        masses = vec("masses_kg")
-        k = vec("frame_story_stiffness_N_per_m")
-        f = vec("frequencies_hz")
-        kh = num("tendon_horizontal_stiffness_N_per_m")
-        assert masses is not None and k is not None and f is not None and kh is not None
-        if not masses.shape == k.shape == f.shape:
-            raise ValueError(
-                f"{source}: masses_kg {masses.shape}, frame_story_stiffness_N_per_m "
-                f"{k.shape} and frequencies_hz {f.shape} differ in length"
-            )
-        cf = got["control_floor"]
-        return cls(
-            masses_kg=masses,
-            frame_story_stiffness_N_per_m=k,
-            tendon_horizontal_stiffness_N_per_m=kh,
-            frequencies_hz=f,
-            damping_ratios=vec("damping_ratios"),
-            damping_C=vec("damping_C"),
-            tested_story_stiffness_N_per_m=vec("tested_story_stiffness_N_per_m"),
-            mode_shapes=vec("mode_shapes"),
-            control_floor=int(cf) if cf is not None else 1,
-            actuator_bandwidth_hz=num("actuator_bandwidth_hz"),
-            actuator_delay_s=num("actuator_delay_s"),
-            actuator_gain=num("actuator_gain"),
-            raw=dict(data),
-        )
-
-
-@dataclass(frozen=True)
-class Truth:
-    """A day's truth: the true rig and the true signals by trial stem."""
-
-    day_dir: Path
-    rig: TruthRig
-    trials: Mapping[str, pd.DataFrame]
-
-
-def load_truth(day_dir: str | Path) -> Truth | None:
-    """Read ``<day_dir>/truth/``: ``rig.toml`` and every ``<stem>.parquet``.
-
-    Returns
-    -------
-    Truth or None
-        ``None`` when the day has no ``truth/`` folder (a real lab).
-
-    Raises
-    ------
-    ValueError
-        ``truth/`` exists but ``rig.toml`` is missing or malformed, or a parquet file
-        cannot be read or has no ``t_s`` column (the message names the file).
-    """
-    tdir = Path(day_dir) / "truth"
-    if not tdir.is_dir():
-        return None
-    rig_path = tdir / "rig.toml"
-    if not rig_path.is_file():
-        raise ValueError(f"{rig_path}: not found (the truth folder has no rig record)")
-    try:
-        data = tomllib.loads(rig_path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{rig_path}: not valid TOML: {exc}") from exc
-    rig = TruthRig.from_mapping(data, str(rig_path))
-    trials: dict[str, pd.DataFrame] = {}
-    for p in sorted(tdir.glob("*.parquet")):
-        try:
-            df = pd.read_parquet(p)
-        except Exception as exc:  # pyarrow raises several types
-            raise ValueError(f"{p}: cannot read the truth table: {exc}") from exc
-        if "t_s" not in df.columns:
-            raise ValueError(f"{p}: truth table has no t_s column (columns: {list(df.columns)})")
-        trials[p.stem] = df
-    return Truth(day_dir=Path(day_dir), rig=rig, trials=trials)
+#: The truth at the compared instants, by column name.
+_At = Callable[[str], np.ndarray]
 
 
 # ---------------------------------------------------------------------- signal errors
@@ -298,9 +133,9 @@ def error_stats(estimate: np.ndarray, true: np.ndarray) -> dict[str, Any]:
 
 def _match_time(
     t_est: np.ndarray, truth_df: pd.DataFrame, t_min_s: float | None
-) -> tuple[np.ndarray, Any, dict[str, Any]]:
+) -> tuple[np.ndarray, _At, dict[str, Any]]:
     """Estimate sample indices to compare and a function giving the truth there."""
-    t_true = np.asarray(truth_df["t_s"], dtype=float)
+    t_true = np.asarray(truth_df[TIME], dtype=float)
     t_est = np.asarray(t_est, dtype=float)
     keep = np.ones(t_est.size, dtype=bool)
     if t_min_s is not None:
@@ -321,7 +156,7 @@ def _match_time(
     dt = np.abs(t_true[j] - te)
     max_dt = float(dt.max())
     if max_dt <= TIME_TOLERANCE_S:
-        info = {"time_match": "exact", "max_dt_s": max_dt}
+        info: dict[str, Any] = {"time_match": "exact", "max_dt_s": max_dt}
 
         def at(col: str) -> np.ndarray:
             return np.asarray(truth_df[col], dtype=float)[j]
@@ -345,6 +180,29 @@ def _match_time(
 def _require(truth_df: pd.DataFrame, col: str, what: str) -> None:
     if col not in truth_df.columns:
         raise ValueError(f"truth table for {what} has no column {col!r}")
+
+
+def _floor_errors(
+    truth_df: pd.DataFrame,
+    at: _At,
+    floor: int,
+    rel_disp: np.ndarray,
+    rel_vel: Mapping[str, np.ndarray],
+    abs_acc: np.ndarray,
+    what: str,
+) -> dict[str, Any]:
+    """One floor's errors: ``rel_disp``, ``rel_vel`` (one entry per estimate, in the
+    order given) and ``abs_acc``; the arrays are the estimates at the compared
+    instants."""
+    disp_col, vel_col, acc_col = (floor_column(floor, q) for q in (REL_DISP, REL_VEL, ABS_ACC))
+    for col in (disp_col, vel_col, acc_col):
+        _require(truth_df, col, what)
+    vel = {m: error_stats(v, at(vel_col)) for m, v in rel_vel.items()}
+    return {
+        "rel_disp": error_stats(rel_disp, at(disp_col)),
+        "rel_vel": vel,
+        "abs_acc": error_stats(abs_acc, at(acc_col)),
+    }
 
 
 def _summary(
@@ -390,7 +248,7 @@ def validate_kinematics(
     kin
         The reconstructed kinematics.
     truth_df
-        ``truth/<stem>.parquet`` (see the module docstring).
+        ``truth/<stem>.parquet`` (:mod:`pipeline.formats.truth`).
     t_min_s
         Compare from this trial time on (default 0: the start event; the quiet
         pre-start data would only dilute the RMS); ``None`` for every sample.
@@ -407,28 +265,22 @@ def validate_kinematics(
         ``force_rms_err_pct``, ``peak_disp_err_pct``, ...). JSON-ready.
     """
     idx, at, info = _match_time(kin.t_s, truth_df, t_min_s)
-    n = kin.n_stories
-    floors: dict[str, dict[str, Any]] = {}
     methods = list(kin.velocity_estimates_m_s)
-    for i in range(n):
-        fl = f"floor{i + 1}"
-        for col in (f"{fl}_rel_disp_m", f"{fl}_rel_vel_m_s", f"{fl}_abs_acc_m_s2"):
-            _require(truth_df, col, kin.stem)
-        vel = {"best": error_stats(kin.rel_vel_m_s[idx, i], at(f"{fl}_rel_vel_m_s"))}
+    floors: dict[str, dict[str, Any]] = {}
+    for i in range(kin.n_stories):
+        vel = {"best": kin.rel_vel_m_s[idx, i]}
         for m, v in kin.velocity_estimates_m_s.items():
-            vel[m] = error_stats(np.asarray(v)[idx, i], at(f"{fl}_rel_vel_m_s"))
-        floors[fl] = {
-            "rel_disp": error_stats(kin.rel_disp_m[idx, i], at(f"{fl}_rel_disp_m")),
-            "rel_vel": vel,
-            "abs_acc": error_stats(kin.abs_acc_m_s2[idx, i], at(f"{fl}_abs_acc_m_s2")),
-        }
+            vel[m] = np.asarray(v)[idx, i]
+        floors[f"floor{i + 1}"] = _floor_errors(
+            truth_df, at, i + 1, kin.rel_disp_m[idx, i], vel, kin.abs_acc_m_s2[idx, i], kin.stem
+        )
     out: dict[str, Any] = {**info, "floors": floors}
     force = None
-    if "control_force_N" in truth_df.columns:
-        force = error_stats(np.asarray(kin.control_force_N)[idx], at("control_force_N"))
+    if CONTROL_FORCE in truth_df.columns:
+        force = error_stats(np.asarray(kin.control_force_N)[idx], at(CONTROL_FORCE))
         out["control_force"] = force
-    if "base_acc_m_s2" in truth_df.columns:
-        out["base_acc"] = error_stats(np.asarray(kin.base_acc_m_s2)[idx], at("base_acc_m_s2"))
+    if BASE_ACC in truth_df.columns:
+        out["base_acc"] = error_stats(np.asarray(kin.base_acc_m_s2)[idx], at(BASE_ACC))
     out.update(_summary(floors, force, methods))
     return to_jsonable(out)
 
@@ -439,21 +291,16 @@ def validate_simulation(
     """Errors of a re-simulation against the true response (as
     :func:`validate_kinematics`, one velocity: ``rel_vel.best``)."""
     idx, at, info = _match_time(sim.t_s, truth_df, t_min_s)
-    n = sim.rel_disp_m.shape[1]
     floors: dict[str, dict[str, Any]] = {}
-    for i in range(n):
-        fl = f"floor{i + 1}"
-        for col in (f"{fl}_rel_disp_m", f"{fl}_rel_vel_m_s", f"{fl}_abs_acc_m_s2"):
-            _require(truth_df, col, sim.stem or "the simulation")
-        floors[fl] = {
-            "rel_disp": error_stats(sim.rel_disp_m[idx, i], at(f"{fl}_rel_disp_m")),
-            "rel_vel": {"best": error_stats(sim.rel_vel_m_s[idx, i], at(f"{fl}_rel_vel_m_s"))},
-            "abs_acc": error_stats(sim.abs_acc_m_s2[idx, i], at(f"{fl}_abs_acc_m_s2")),
-        }
+    for i in range(sim.rel_disp_m.shape[1]):
+        floors[f"floor{i + 1}"] = _floor_errors(
+            truth_df, at, i + 1, sim.rel_disp_m[idx, i], {"best": sim.rel_vel_m_s[idx, i]},
+            sim.abs_acc_m_s2[idx, i], sim.stem or "the simulation",
+        )  # fmt: skip
     out: dict[str, Any] = {**info, "floors": floors, "feedback": sim.feedback}
     force = None
-    if "control_force_N" in truth_df.columns:
-        force = error_stats(np.asarray(sim.control_force_N)[idx], at("control_force_N"))
+    if CONTROL_FORCE in truth_df.columns:
+        force = error_stats(np.asarray(sim.control_force_N)[idx], at(CONTROL_FORCE))
         out["control_force"] = force
     out.update(_summary(floors, force, []))
     return to_jsonable(out)
@@ -483,6 +330,78 @@ def _compare(identified: Any, true: Any, target_pct: float | None = None) -> dic
     return out
 
 
+def _structure_errors(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any]:
+    """Frequencies, frame story stiffnesses, k_h, masses and (where true) damping ratios."""
+    out: dict[str, Any] = {
+        "frequencies_hz": _compare(
+            model.frequencies_hz, truth_rig.frequencies_hz, TARGETS["frequencies_pct"]
+        ),
+        "story_stiffness_N_per_m": _compare(
+            model.story_stiffness_N_per_m,
+            truth_rig.frame_story_stiffness_N_per_m,
+            TARGETS["story_stiffness_pct"],
+        ),
+        "tendon_horizontal_stiffness_N_per_m": _compare(
+            model.tendon_horizontal_stiffness_N_per_m,
+            truth_rig.tendon_horizontal_stiffness_N_per_m,
+            TARGETS["tendon_horizontal_stiffness_pct"],
+        ),
+        "masses_kg": _compare(model.masses_kg, truth_rig.masses_kg),
+    }
+    if truth_rig.damping_ratios is not None:
+        out["damping_ratios"] = _compare(
+            model.damping_ratios, truth_rig.damping_ratios, TARGETS["damping_ratios_pct"]
+        )
+    return out
+
+
+def _tested_stiffness_errors(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any]:
+    """The as-tested story stiffnesses (frame + k_h at floor 1), where the tendons act on
+    floor 1; else nothing."""
+    if int(model.control_floor) - 1 != 0:
+        return {}
+    k_t = np.asarray(model.story_stiffness_N_per_m, dtype=float).copy()
+    k_t[0] += model.tendon_horizontal_stiffness_N_per_m
+    true_t = truth_rig.tested_story_stiffness_N_per_m
+    if true_t is None:
+        true_t = truth_rig.frame_story_stiffness_N_per_m.copy()
+        true_t[0] += truth_rig.tendon_horizontal_stiffness_N_per_m
+    return {"tested_story_stiffness_N_per_m": _compare(k_t, true_t, TARGETS["story_stiffness_pct"])}
+
+
+def _damping_matrix_errors(model: IdentifiedModel, truth_rig: TruthRig, n: int) -> dict[str, Any]:
+    """The damping matrix's relative Frobenius error (%), where the truth holds it."""
+    if truth_rig.damping_C is None or truth_rig.damping_C.shape != (n, n):
+        return {}
+    dC = np.asarray(model.damping_C, float) - truth_rig.damping_C
+    return {
+        "damping_C": {
+            "rel_frobenius_err_pct": 100.0
+            * float(np.linalg.norm(dC) / np.linalg.norm(truth_rig.damping_C))
+        }
+    }
+
+
+def _actuator_errors(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any]:
+    """Actuator delay (ms, against its target), bandwidth and gain (%), where true."""
+    act = model.actuator
+    out: dict[str, Any] = {}
+    if truth_rig.actuator_delay_s is not None:
+        err_ms = 1e3 * (act.delay_s - truth_rig.actuator_delay_s)
+        out["actuator_delay_s"] = {
+            "true": truth_rig.actuator_delay_s,
+            "identified": act.delay_s,
+            "error_ms": err_ms,
+            "target_ms": TARGETS["actuator_delay_ms"],
+            "within_target": bool(abs(err_ms) <= TARGETS["actuator_delay_ms"]),
+        }
+    if truth_rig.actuator_bandwidth_hz is not None:
+        out["actuator_bandwidth_hz"] = _compare(act.bandwidth_hz, truth_rig.actuator_bandwidth_hz)
+    if truth_rig.actuator_gain is not None:
+        out["actuator_gain"] = _compare(act.gain, truth_rig.actuator_gain)
+    return out
+
+
 def validate_model(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any]:
     """Identified model against the true rig.
 
@@ -506,61 +425,18 @@ def validate_model(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any
     n_true = truth_rig.masses_kg.size
     n = np.asarray(model.masses_kg).size
     if n != n_true:
-        raise ValueError(f"validate_model: model has {n} floors, truth/rig.toml has {n_true}")
+        raise ValueError(
+            f"validate_model: model has {n} floors, {TRUTH_DIR}/{RIG_FILE} has {n_true}"
+        )
     not_identified = [
-        s.name for s in model.steps if str(s.params.get("status", "")) == "nominal, not identified"
+        s.name for s in model.steps if str(s.params.get("status", "")) == NOT_IDENTIFIED
     ]
     out: dict[str, Any] = {
-        "frequencies_hz": _compare(
-            model.frequencies_hz, truth_rig.frequencies_hz, TARGETS["frequencies_pct"]
-        ),
-        "story_stiffness_N_per_m": _compare(
-            model.story_stiffness_N_per_m,
-            truth_rig.frame_story_stiffness_N_per_m,
-            TARGETS["story_stiffness_pct"],
-        ),
-        "tendon_horizontal_stiffness_N_per_m": _compare(
-            model.tendon_horizontal_stiffness_N_per_m,
-            truth_rig.tendon_horizontal_stiffness_N_per_m,
-            TARGETS["tendon_horizontal_stiffness_pct"],
-        ),
-        "masses_kg": _compare(model.masses_kg, truth_rig.masses_kg),
+        **_structure_errors(model, truth_rig),
+        **_tested_stiffness_errors(model, truth_rig),
+        **_damping_matrix_errors(model, truth_rig, n),
+        **_actuator_errors(model, truth_rig),
     }
-    if truth_rig.damping_ratios is not None:
-        out["damping_ratios"] = _compare(
-            model.damping_ratios, truth_rig.damping_ratios, TARGETS["damping_ratios_pct"]
-        )
-    c = int(model.control_floor) - 1
-    k_t = np.asarray(model.story_stiffness_N_per_m, dtype=float).copy()
-    if c == 0:
-        k_t[0] += model.tendon_horizontal_stiffness_N_per_m
-        true_t = truth_rig.tested_story_stiffness_N_per_m
-        if true_t is None:
-            true_t = truth_rig.frame_story_stiffness_N_per_m.copy()
-            true_t[0] += truth_rig.tendon_horizontal_stiffness_N_per_m
-        out["tested_story_stiffness_N_per_m"] = _compare(
-            k_t, true_t, TARGETS["story_stiffness_pct"]
-        )
-    if truth_rig.damping_C is not None and truth_rig.damping_C.shape == (n, n):
-        dC = np.asarray(model.damping_C, float) - truth_rig.damping_C
-        out["damping_C"] = {
-            "rel_frobenius_err_pct": 100.0
-            * float(np.linalg.norm(dC) / np.linalg.norm(truth_rig.damping_C))
-        }
-    act = model.actuator
-    if truth_rig.actuator_delay_s is not None:
-        err_ms = 1e3 * (act.delay_s - truth_rig.actuator_delay_s)
-        out["actuator_delay_s"] = {
-            "true": truth_rig.actuator_delay_s,
-            "identified": act.delay_s,
-            "error_ms": err_ms,
-            "target_ms": TARGETS["actuator_delay_ms"],
-            "within_target": bool(abs(err_ms) <= TARGETS["actuator_delay_ms"]),
-        }
-    if truth_rig.actuator_bandwidth_hz is not None:
-        out["actuator_bandwidth_hz"] = _compare(act.bandwidth_hz, truth_rig.actuator_bandwidth_hz)
-    if truth_rig.actuator_gain is not None:
-        out["actuator_gain"] = _compare(act.gain, truth_rig.actuator_gain)
     out["not_identified"] = not_identified
     out["all_within_target"] = all(
         v.get("within_target", True) for v in out.values() if isinstance(v, dict)
@@ -569,6 +445,60 @@ def validate_model(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any
 
 
 # ------------------------------------------------------------------------------ day
+
+
+def _day_inputs(
+    kinematics: Mapping[str, Kinematics] | Sequence[TrialResult],
+    simulations: Mapping[str, SimulationResult] | None,
+) -> tuple[dict[str, Kinematics], dict[str, SimulationResult]]:
+    """Kinematics and re-simulations by stem, from either form :func:`validate_day` takes."""
+    kins: dict[str, Kinematics] = {}
+    sims: dict[str, SimulationResult] = {}
+    if isinstance(kinematics, Mapping):
+        kins = dict(kinematics)
+    else:
+        for r in kinematics:
+            if r.kinematics is not None:
+                kins[r.outcome.stem] = r.kinematics
+            if r.simulation is not None:
+                sims[r.outcome.stem] = r.simulation
+    sims.update(simulations or {})
+    return kins, sims
+
+
+def _validate_reconstructions(
+    kins: Mapping[str, Kinematics], truth: Truth, t_min_s: float | None
+) -> tuple[dict[str, Any], list[str]]:
+    """Per stem, :func:`validate_kinematics`; and the notes (no truth, failures)."""
+    notes: list[str] = []
+    recon: dict[str, Any] = {}
+    for stem in sorted(kins):
+        df = truth.trials.get(stem)
+        if df is None:
+            notes.append(f"{stem}: no {TRUTH_DIR}/{trial_file_name(stem)}")
+            continue
+        try:
+            recon[stem] = validate_kinematics(kins[stem], df, t_min_s=t_min_s)
+        except ValueError as exc:
+            notes.append(f"{stem}: reconstruction not validated: {exc}")
+    return recon, notes
+
+
+def _validate_simulations(
+    sims_in: Mapping[str, SimulationResult], truth: Truth, t_min_s: float | None
+) -> tuple[dict[str, Any], list[str]]:
+    """Per stem with truth, :func:`validate_simulation`; and the notes (failures)."""
+    notes: list[str] = []
+    sims: dict[str, Any] = {}
+    for stem in sorted(sims_in):
+        df = truth.trials.get(stem)
+        if df is None:
+            continue
+        try:
+            sims[stem] = validate_simulation(sims_in[stem], df, t_min_s=t_min_s)
+        except ValueError as exc:
+            notes.append(f"{stem}: simulation not validated: {exc}")
+    return sims, notes
 
 
 def validate_day(
@@ -580,7 +510,7 @@ def validate_day(
     truth: Truth | None = None,
     t_min_s: float | None = 0.0,
 ) -> dict[str, Any]:
-    """The ``validation`` block of ``summary.json`` (OUTPUTS.md), JSON-ready.
+    """The ``validation`` block of ``summary.json`` (docs/outputs.md), JSON-ready.
 
     Parameters
     ----------
@@ -595,7 +525,8 @@ def validate_day(
     simulations
         Optional re-simulations by trial stem (added to those of the trial results).
     truth
-        Already loaded truth (default: :func:`load_truth` of ``day_dir``).
+        Already loaded truth (default: :func:`~pipeline.formats.truth.load_truth` of
+        ``day_dir``).
     t_min_s
         See :func:`validate_kinematics`.
 
@@ -610,29 +541,9 @@ def validate_day(
     tr = truth if truth is not None else load_truth(day_dir)
     if tr is None:
         return {}
-    kins: dict[str, Kinematics] = {}
-    sims_in: dict[str, SimulationResult] = {}
-    if isinstance(kinematics, Mapping):
-        kins = dict(kinematics)
-    else:
-        for r in kinematics:
-            if r.kinematics is not None:
-                kins[r.outcome.stem] = r.kinematics
-            if r.simulation is not None:
-                sims_in[r.outcome.stem] = r.simulation
-    sims_in.update(simulations or {})
-    notes: list[str] = []
-    recon: dict[str, Any] = {}
-    for stem in sorted(kins):
-        df = tr.trials.get(stem)
-        if df is None:
-            notes.append(f"{stem}: no truth/{stem}.parquet")
-            continue
-        try:
-            recon[stem] = validate_kinematics(kins[stem], df, t_min_s=t_min_s)
-        except ValueError as exc:
-            notes.append(f"{stem}: reconstruction not validated: {exc}")
-    out: dict[str, Any] = {"truth_dir": "truth", "reconstruction": recon}
+    kins, sims_in = _day_inputs(kinematics, simulations)
+    recon, notes = _validate_reconstructions(kins, tr, t_min_s)
+    out: dict[str, Any] = {"truth_dir": TRUTH_DIR, "reconstruction": recon}
     if model is not None:
         try:
             out["identification"] = validate_model(model, tr.rig)
@@ -641,16 +552,8 @@ def validate_day(
     else:
         notes.append("no identified model to validate")
     if sims_in:
-        sims: dict[str, Any] = {}
-        for stem in sorted(sims_in):
-            df = tr.trials.get(stem)
-            if df is None:
-                continue
-            try:
-                sims[stem] = validate_simulation(sims_in[stem], df, t_min_s=t_min_s)
-            except ValueError as exc:
-                notes.append(f"{stem}: simulation not validated: {exc}")
-        out["simulation"] = sims
+        out["simulation"], sim_notes = _validate_simulations(sims_in, tr, t_min_s)
+        notes += sim_notes
     out["targets"] = dict(TARGETS)
     out["notes"] = notes
     return to_jsonable(out)

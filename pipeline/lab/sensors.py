@@ -140,7 +140,7 @@ class SensorSpec:
         )
 
     def channel_metadata(self, sample_rate_hz: float) -> dict[str, str]:
-        """Channel metadata exactly as RAW_FORMAT.md lists it (all strings)."""
+        """Channel metadata exactly as docs/raw-format.md lists it (all strings)."""
         md = {
             "quantity": self.quantity,
             "location": self.location,
@@ -270,7 +270,7 @@ def default_sensor_specs(
     *,
     antialias: AntiAliasFilter | None = None,
 ) -> Mapping[str, SensorSpec]:
-    """The lab's DAQ channels (RAW_FORMAT.md names) with seeded calibration offsets and
+    """The lab's DAQ channels (docs/raw-format.md names) with seeded calibration offsets and
     zero errors. Order: base, floors, actuator, tendons, command."""
     aa = antialias or AntiAliasFilter()
 

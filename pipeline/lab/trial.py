@@ -49,6 +49,7 @@ from pipeline.formats.raw import (
     BlockStream,
     RawTrialWriter,
 )
+from pipeline.formats.truth import trial_truth_table
 from pipeline.lab.rig import TrueRig
 from pipeline.lab.sensors import DeviceTiming, SensorSpec
 from pipeline.physics.control import ControlLaw, NoControl
@@ -56,6 +57,7 @@ from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.simulate import (
     DigitalController,
     LoopPlant,
+    LoopResult,
     direct_force_plant,
     simulate_loop,
     tendon_plant,
@@ -274,6 +276,364 @@ def _iso_utc(t_ns: int) -> str:
     return t.isoformat(timespec="microseconds").replace("+00:00", "Z")
 
 
+@dataclass(frozen=True)
+class _Grid:
+    """The trial's physics grid (step ``h_s``, ``h_ns``): its origin ``g0_ns``, the
+    devices' samples per step and phases on it, the last index inside the recording
+    (``n_rec``) and of the simulation (``n_sim``), and the start event's index."""
+
+    h_ns: int
+    h_s: float
+    every_daq: int
+    every_ctrl: int
+    every_tab: int
+    daq_phase: int
+    tab_phase: int
+    start_ns: int
+    end_ns: int
+    g0_ns: int
+    n_rec: int
+    n_sim: int
+    k_start: int
+
+
+def _grid(plan: TrialPlan, timing: DeviceTiming, rng_time: np.random.Generator) -> _Grid:
+    """Controller samples at k = 0, 8, 16, ...; the DAQ and the table with seeded phases,
+    and the grid starting a seeded lead before the pre-start recording."""
+    h_ns = timing.step_ns
+    every_daq = timing.every(timing.daq_rate_hz)
+    every_ctrl = timing.every(timing.controller_rate_hz)
+    every_tab = timing.every(timing.table_rate_hz)
+    daq_phase = int(rng_time.integers(1, every_daq))
+    tab_phase = int(rng_time.integers(0, every_tab))
+    lead_ns = int(rng_time.integers(every_daq * h_ns, 3 * every_ctrl * h_ns))
+    start_ns = int(plan.start_ns)
+    g0_ns = start_ns - round(plan.pre_start_s * 1e9) - lead_ns
+    end_ns = start_ns + round((plan.excitation_duration_s + plan.post_s) * 1e9)
+    n_rec = (end_ns - g0_ns) // h_ns  # last grid index inside the recording
+    return _Grid(
+        h_ns=h_ns, h_s=timing.dt_s, every_daq=every_daq, every_ctrl=every_ctrl,
+        every_tab=every_tab, daq_phase=daq_phase, tab_phase=tab_phase, start_ns=start_ns,
+        end_ns=end_ns, g0_ns=g0_ns, n_rec=n_rec, n_sim=n_rec + _TAIL_STEPS,
+        k_start=-(-(start_ns - g0_ns) // h_ns),  # first grid index at/after the start event
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _TableMotion:
+    """The table drive at the table controller's samples (grid indices ``tab_idx``) and
+    the table's response on the grid (``table``: displacement, velocity, acceleration)."""
+
+    tab_idx: np.ndarray
+    drive_tab: np.ndarray
+    table: np.ndarray
+
+    @property
+    def acc(self) -> np.ndarray:
+        return self.table[:, 2]
+
+
+def _table_motion(rig: TrueRig, plan: TrialPlan, timing: DeviceTiming, g: _Grid) -> _TableMotion:
+    """The table drive (held between table samples) and the table's response."""
+    tab_idx = np.arange(g.tab_phase, g.n_sim + 1, g.every_tab)
+    drive_tab = np.zeros(tab_idx.size)
+    if plan.drive is not None:
+        if abs(plan.drive.rate_hz - timing.table_rate_hz) > 1e-9 * timing.table_rate_hz:
+            raise ValueError(
+                f"the table drive is at {plan.drive.rate_hz} Hz, the table controller runs at "
+                f"{timing.table_rate_hz} Hz"
+            )
+        m0 = int(np.searchsorted(tab_idx, g.k_start))
+        m1 = min(tab_idx.size, m0 + plan.drive.n_samples)
+        drive_tab[m0:m1] = plan.drive.acc_m_s2[: m1 - m0]
+    drive_grid = np.zeros(g.n_sim + 1)
+    for m, k in enumerate(tab_idx):
+        drive_grid[k : k + g.every_tab] = drive_tab[m]
+    table = rig.table.respond(drive_grid, g.h_s)  # (N+1, 3): d, v, a
+    return _TableMotion(tab_idx=tab_idx, drive_tab=drive_tab, table=table)
+
+
+@dataclass(frozen=True)
+class _Loop:
+    """The closed (or open) loop as simulated: the plant with its analog velocity chain,
+    the result, the controller's ADC noise and quantization steps, the open-loop
+    actuator command (zero unless ``actuator_identification``) and the actuator's delay
+    in grid steps; ``locked``: the actuator held at zero."""
+
+    plant: LoopPlant
+    result: LoopResult
+    noise: np.ndarray
+    quant: np.ndarray
+    cmd_test: np.ndarray
+    delay_steps: int
+    locked: bool
+
+
+def _loop_plant(rig: TrueRig, plan: TrialPlan, locked: bool) -> LoopPlant:
+    """The trial kind's plant, reading its velocities through the rig's analog chain."""
+    if plan.kind == KIND_ACTUATOR_ID:
+        base_plant = _actuator_test_plant(rig)
+    elif locked:
+        base_plant = _locked_plant(rig)
+    else:
+        base_plant = _controlled_plant(rig)
+    vc = rig.velocity_chain
+    return with_analog_velocity(
+        base_plant, lowpass_hz=vc.lowpass_hz, lowpass_order=vc.lowpass_order,
+        differentiator_hz=vc.differentiator_hz,
+    )  # fmt: skip
+
+
+def _exogenous_input(
+    plan: TrialPlan, g: _Grid, w_table: np.ndarray, delay_steps: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's exogenous input and the open-loop actuator command: the table's
+    acceleration and zeros, or (``actuator_identification``) the command delayed by the
+    actuator's pure delay and the command."""
+    n_sim = g.n_sim
+    cmd_test = np.zeros(n_sim + 1)
+    if plan.kind != KIND_ACTUATOR_ID:
+        return w_table, cmd_test
+    assert plan.actuator_command_m is not None
+    if abs(plan.command_dt_s - g.h_s) > 1e-12:
+        raise ValueError(
+            f"the actuator command must be on the physics grid ({g.h_s} s), got "
+            f"command_dt_s={plan.command_dt_s}"
+        )
+    c = np.asarray(plan.actuator_command_m, float)
+    m1 = min(n_sim + 1, g.k_start + c.size)
+    cmd_test[g.k_start : m1] = c[: m1 - g.k_start]
+    w = np.zeros(n_sim + 1)
+    w[delay_steps:] = cmd_test[: n_sim + 1 - delay_steps]  # the actuator's pure delay
+    return w, cmd_test
+
+
+def _controller_adc(
+    sensors: Mapping[str, SensorSpec], control_floor: int, n: int, n_ctrl: int,
+    rng_ctrl: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The controller's ADC quantization steps and noise (one row per controller
+    sample): it reads floor-minus-base displacement and the analog velocity."""
+    disp_spec = sensors[f"floor{control_floor}_disp"]
+    vel_spec = sensors[f"floor{control_floor}_vel"]
+    quant = np.concatenate([
+        np.full(n, disp_spec.step_eng * 0.01), np.full(n, vel_spec.step_eng * 0.01)
+    ])  # fmt: skip
+    noise_sd = np.concatenate([
+        np.full(n, math.sqrt(2.0) * disp_spec.noise_rms_eng * 0.01),
+        np.full(n, vel_spec.noise_rms_eng * 0.01),
+    ])  # fmt: skip
+    noise = rng_ctrl.standard_normal((n_ctrl, 2 * n)) * noise_sd
+    return quant, noise
+
+
+def _run_loop(
+    rig: TrueRig, sensors: Mapping[str, SensorSpec], plan: TrialPlan, timing: DeviceTiming,
+    g: _Grid, w_table: np.ndarray, rng_ctrl: np.random.Generator,
+) -> _Loop:  # fmt: skip
+    """Simulate the loop on the grid (the digital controller at its rate and delay)."""
+    n = rig.structure.n_stories
+    locked = plan.kind in _LOCKED_KINDS and plan.law.name == "none"
+    plant = _loop_plant(rig, plan, locked)
+    delay_steps = round(rig.actuator.delay_s / g.h_s)
+    w, cmd_test = _exogenous_input(plan, g, w_table, delay_steps)
+    controller = DigitalController(
+        rate_hz=timing.controller_rate_hz,
+        delay_samples=timing.controller_delay_samples,
+        substeps=g.every_ctrl,
+    )
+    n_ctrl = g.n_sim // g.every_ctrl + 1
+    control_floor = rig.structure.tendons.control_floor
+    quant, noise = _controller_adc(sensors, control_floor, n, n_ctrl, rng_ctrl)
+    res = simulate_loop(
+        plant, plan.law, w, controller,
+        actuator_delay_s=0.0 if plan.kind == KIND_ACTUATOR_ID else rig.actuator.delay_s,
+        noise=noise, quantization=quant,
+    )  # fmt: skip
+    return _Loop(plant=plant, result=res, noise=noise, quant=quant, cmd_test=cmd_test,
+                 delay_steps=delay_steps, locked=locked)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Motion:
+    """The physical motion on the grid: relative displacements and velocities, the
+    analog velocities, the control force, the actuator's displacement, the DAC's
+    command output and the absolute accelerations."""
+
+    x: np.ndarray
+    v: np.ndarray
+    v_analog: np.ndarray
+    force: np.ndarray
+    x_act: np.ndarray
+    cmd_dac: np.ndarray
+    abs_acc: np.ndarray
+
+
+def _motion(rig: TrueRig, plan: TrialPlan, g: _Grid, loop: _Loop) -> _Motion:
+    """The structure's motion, force and actuator signals from the loop's states."""
+    n = rig.structure.n_stories
+    c_floor = rig.structure.tendons.control_floor - 1
+    n_sim = g.n_sim
+    res = loop.result
+    s = res.states
+    x = s[:, :n]
+    v = s[:, n : 2 * n]
+    v_analog = s @ loop.plant.C_fb[n:].T
+    frame = rig.frame_model()
+    kh = rig.tendon_horizontal_stiffness_N_per_m
+    if loop.locked:
+        force = -kh * x[:, c_floor]
+        x_act = np.zeros(n_sim + 1)
+        cmd_dac = np.zeros(n_sim + 1)
+    else:
+        force = res.force_N
+        x_act = s[:, 2 * n]
+        if plan.kind == KIND_ACTUATOR_ID:
+            cmd_dac = loop.cmd_test
+        else:
+            # the DAC output is the applied command before the actuator's pure delay
+            delay_steps = loop.delay_steps
+            cmd_dac = np.empty(n_sim + 1)
+            cmd_dac[: n_sim + 1 - delay_steps] = res.cmd_applied[delay_steps:]
+            cmd_dac[n_sim + 1 - delay_steps :] = res.cmd_applied[-1]
+    Minv = np.linalg.inv(frame.M)
+    abs_acc = -(x @ (Minv @ frame.K).T) - v @ (Minv @ frame.C).T + np.outer(force, Minv @ frame.d)
+    return _Motion(x=x, v=v, v_analog=v_analog, force=force, x_act=x_act, cmd_dac=cmd_dac,
+                   abs_acc=abs_acc)  # fmt: skip
+
+
+def _base_acc(plan: TrialPlan, table: _TableMotion) -> np.ndarray:
+    """The table's acceleration (m/s^2); zero when the table stands still."""
+    w_table = table.acc
+    return w_table if plan.kind != KIND_ACTUATOR_ID else 0.0 * w_table
+
+
+def _physical_signals(
+    rig: TrueRig, sensors: Mapping[str, SensorSpec], plan: TrialPlan, table: _TableMotion,
+    m: _Motion, tendon_pretension_N: tuple[float, ...],
+) -> dict[str, np.ndarray]:  # fmt: skip
+    """Every DAQ channel's physical signal on the grid, in its engineering unit."""
+    n = rig.structure.n_stories
+    n_tendons = rig.structure.tendons.n_tendons
+    cos_t = rig.structure.tendons.cos_theta
+    w_table = table.acc
+    d_table = table.table[:, 0]
+    physical: dict[str, np.ndarray] = {
+        "base_disp": 100.0 * d_table,
+        "base_acc": w_table / G_M_S2 if plan.kind != KIND_ACTUATOR_ID else w_table * 0.0,
+    }
+    for i in range(n):
+        physical[f"floor{i + 1}_disp"] = 100.0 * (d_table + m.x[:, i])
+        physical[f"floor{i + 1}_acc"] = m.abs_acc[:, i] / G_M_S2
+        physical[f"floor{i + 1}_vel"] = 100.0 * m.v_analog[:, i]
+    physical["actuator_disp"] = 100.0 * m.x_act
+    for j in range(n_tendons):
+        name = f"tendon{j + 1}_force"
+        direction = float(sensors[name].direction or "+1")
+        physical[name] = (tendon_pretension_N[j] + direction * m.force / (n_tendons * cos_t)) / 1e3
+    physical["actuator_cmd"] = 100.0 * m.cmd_dac
+    return physical
+
+
+def _daq_topics(
+    sensors: Mapping[str, SensorSpec], physical: Mapping[str, np.ndarray], timing: DeviceTiming,
+    g: _Grid, daq_idx: np.ndarray, rng_daq: np.random.Generator,
+) -> dict[str, TopicRecord]:  # fmt: skip
+    """Every DAQ channel through its sensor path, sampled at ``daq_idx`` (sensor order)."""
+    topics: dict[str, TopicRecord] = {}
+    sos_cache: dict[tuple[float, int], np.ndarray] = {}
+    daq_block = round(BLOCK_S * timing.daq_rate_hz)
+    for name, spec in sensors.items():
+        if name not in physical:
+            raise ValueError(f"sensor {name!r} has no physical signal in the virtual lab")
+        key = (spec.antialias.cutoff_hz, spec.antialias.order)
+        if key not in sos_cache:
+            sos_cache[key] = spec.antialias.discrete_sos(g.h_s)
+        reading = spec.acquire(physical[name], g.h_s, daq_idx, rng_daq, sos=sos_cache[key])
+        topics[DAQ_PREFIX + name] = TopicRecord(
+            topic=DAQ_PREFIX + name, t0_ns=g.g0_ns + int(daq_idx[0]) * g.h_ns,
+            period_ns=g.every_daq * g.h_ns, values=reading.volts, eng=reading.eng,
+            unit=spec.unit, metadata=spec.channel_metadata(timing.daq_rate_hz),
+            step_eng=spec.step_eng, clipped=reading.clipped, block_size=daq_block,
+        )  # fmt: skip
+    return topics
+
+
+def _controller_topics(
+    plan: TrialPlan, timing: DeviceTiming, g: _Grid, loop: _Loop, n: int
+) -> dict[str, TopicRecord]:
+    """The law's output (and, for the bang-bang laws, its switching function) at each
+    controller sample instant; none when the actuator is locked."""
+    if plan.law.name == "none":
+        return {}
+    ctrl_period_ns = g.every_ctrl * g.h_ns
+    n_ctrl_rec = g.n_rec // g.every_ctrl + 1
+    ctrl_block = round(BLOCK_S * timing.controller_rate_hz)
+    ctrl_md = {"unit": "kN", "sample_rate_hz": repr(float(timing.controller_rate_hz))}
+    topics: dict[str, TopicRecord] = {}
+    u_kN = loop.result.u_ctrl[:n_ctrl_rec] / 1e3
+    topics[FORCE_CMD_TOPIC] = TopicRecord(
+        FORCE_CMD_TOPIC, g.g0_ns, ctrl_period_ns, u_kN, u_kN.copy(), "kN", ctrl_md,
+        block_size=ctrl_block,
+    )  # fmt: skip
+    if plan.law.name in ("bang_bang", "modified_bang_bang"):
+        s = loop.result.states
+        quant = loop.quant
+        y = (
+            s[: n_ctrl_rec * g.every_ctrl : g.every_ctrl] @ loop.plant.C_fb.T
+            + loop.noise[:n_ctrl_rec]
+        )
+        y = quant * np.round(y / quant)
+        b = plan.law.kernel_params(2 * n).gain
+        v_sw = y @ b
+        sw_md = {"unit": "m", "sample_rate_hz": ctrl_md["sample_rate_hz"]}
+        topics[SWITCHING_TOPIC] = TopicRecord(
+            SWITCHING_TOPIC, g.g0_ns, ctrl_period_ns, v_sw, v_sw.copy(), "m", sw_md,
+            block_size=ctrl_block,
+        )  # fmt: skip
+    return topics
+
+
+def _table_topic(timing: DeviceTiming, g: _Grid, table: _TableMotion) -> TopicRecord:
+    """The table drive (g), at the table controller's instants inside the recording."""
+    tab_rec = table.tab_idx <= g.n_rec
+    drive_g = table.drive_tab[tab_rec] / G_M_S2
+    return TopicRecord(
+        TABLE_DRIVE_TOPIC, g.g0_ns + int(table.tab_idx[0]) * g.h_ns, g.every_tab * g.h_ns,
+        drive_g, drive_g.copy(), "g",
+        {"unit": "g", "sample_rate_hz": repr(float(timing.table_rate_hz))},
+        block_size=round(BLOCK_S * timing.table_rate_hz),
+    )  # fmt: skip
+
+
+def _truth(
+    plan: TrialPlan, g: _Grid, daq_idx: np.ndarray, table: _TableMotion, m: _Motion
+) -> pd.DataFrame:
+    """The truth table on the DAQ instants (:mod:`pipeline.formats.truth`)."""
+    t_daq_ns = g.g0_ns + daq_idx.astype(np.int64) * g.h_ns
+    return trial_truth_table(
+        t_s=(t_daq_ns - g.start_ns) * 1e-9,
+        rel_disp_m=m.x[daq_idx],
+        rel_vel_m_s=m.v[daq_idx],
+        abs_acc_m_s2=m.abs_acc[daq_idx],
+        control_force_N=m.force[daq_idx],
+        base_acc_m_s2=_base_acc(plan, table)[daq_idx],
+        actuator_disp_m=m.x_act[daq_idx],
+    )
+
+
+def _timing_facts(g: _Grid, delay_steps: int) -> dict[str, int | float]:
+    return {
+        "grid_t0_ns": g.g0_ns,
+        "physics_step_ns": g.h_ns,
+        "daq_phase_steps": g.daq_phase,
+        "table_phase_steps": g.tab_phase,
+        "controller_phase_steps": 0,
+        "start_grid_index": g.k_start,
+        "actuator_delay_steps": delay_steps,
+    }
+
+
 def simulate_trial(
     rig: TrueRig,
     sensors: Mapping[str, SensorSpec],
@@ -284,6 +644,12 @@ def simulate_trial(
     tendon_pretension_N: tuple[float, ...] = (4500.0, 4300.0),
 ) -> TrialRecording:
     """Simulate one trial; return every topic as it would be written, and the truth.
+
+    The phases: the grid and the devices' phases on it (:func:`_grid`), the table's
+    motion (:func:`_table_motion`), the loop (:func:`_run_loop`), the structure's
+    motion (:func:`_motion`), then the topics - DAQ channels through their sensor
+    paths, the controller's outputs, the table drive - and the truth on the DAQ
+    instants.
 
     Parameters
     ----------
@@ -301,214 +667,27 @@ def simulate_trial(
     timing = timing or DeviceTiming()
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     rng_time, rng_ctrl, rng_daq = (np.random.default_rng(s) for s in ss.spawn(3))
-    h_ns = timing.step_ns
-    h = timing.dt_s
-    n = rig.structure.n_stories
-    c_floor = rig.structure.tendons.control_floor - 1
     n_tendons = rig.structure.tendons.n_tendons
     if len(tendon_pretension_N) != n_tendons:
         raise ValueError(
             f"tendon_pretension_N has {len(tendon_pretension_N)} values for {n_tendons} tendons"
         )
-    every_daq = timing.every(timing.daq_rate_hz)
-    every_ctrl = timing.every(timing.controller_rate_hz)
-    every_tab = timing.every(timing.table_rate_hz)
-
-    # --- the grid: controller samples at k = 0, 8, 16, ...; DAQ and table with phases
-    daq_phase = int(rng_time.integers(1, every_daq))
-    tab_phase = int(rng_time.integers(0, every_tab))
-    lead_ns = int(rng_time.integers(every_daq * h_ns, 3 * every_ctrl * h_ns))
-    start_ns = int(plan.start_ns)
-    g0_ns = start_ns - round(plan.pre_start_s * 1e9) - lead_ns
-    end_ns = start_ns + round((plan.excitation_duration_s + plan.post_s) * 1e9)
-    n_rec = (end_ns - g0_ns) // h_ns  # last grid index inside the recording
-    n_sim = n_rec + _TAIL_STEPS
-    k_start = -(-(start_ns - g0_ns) // h_ns)  # first grid index at/after the start event
-
-    # --- the table drive (held between table samples) and the table's response
-    tab_idx = np.arange(tab_phase, n_sim + 1, every_tab)
-    drive_tab = np.zeros(tab_idx.size)
-    if plan.drive is not None:
-        if abs(plan.drive.rate_hz - timing.table_rate_hz) > 1e-9 * timing.table_rate_hz:
-            raise ValueError(
-                f"the table drive is at {plan.drive.rate_hz} Hz, the table controller runs at "
-                f"{timing.table_rate_hz} Hz"
-            )
-        m0 = int(np.searchsorted(tab_idx, k_start))
-        m1 = min(tab_idx.size, m0 + plan.drive.n_samples)
-        drive_tab[m0:m1] = plan.drive.acc_m_s2[: m1 - m0]
-    drive_grid = np.zeros(n_sim + 1)
-    for m, k in enumerate(tab_idx):
-        drive_grid[k : k + every_tab] = drive_tab[m]
-    table = rig.table.respond(drive_grid, h)  # (N+1, 3): d, v, a
-    w_table = table[:, 2]
-
-    # --- the loop
-    vc = rig.velocity_chain
-    locked = plan.kind in _LOCKED_KINDS and plan.law.name == "none"
-    if plan.kind == KIND_ACTUATOR_ID:
-        base_plant = _actuator_test_plant(rig)
-    elif locked:
-        base_plant = _locked_plant(rig)
-    else:
-        base_plant = _controlled_plant(rig)
-    plant = with_analog_velocity(
-        base_plant, lowpass_hz=vc.lowpass_hz, lowpass_order=vc.lowpass_order,
-        differentiator_hz=vc.differentiator_hz,
-    )  # fmt: skip
-    delay_steps = round(rig.actuator.delay_s / h)
-    cmd_test = np.zeros(n_sim + 1)
-    if plan.kind == KIND_ACTUATOR_ID:
-        assert plan.actuator_command_m is not None
-        if abs(plan.command_dt_s - h) > 1e-12:
-            raise ValueError(
-                f"the actuator command must be on the physics grid ({h} s), got "
-                f"command_dt_s={plan.command_dt_s}"
-            )
-        c = np.asarray(plan.actuator_command_m, float)
-        m1 = min(n_sim + 1, k_start + c.size)
-        cmd_test[k_start:m1] = c[: m1 - k_start]
-        w = np.zeros(n_sim + 1)
-        w[delay_steps:] = cmd_test[: n_sim + 1 - delay_steps]  # the actuator's pure delay
-    else:
-        w = w_table
-    controller = DigitalController(
-        rate_hz=timing.controller_rate_hz,
-        delay_samples=timing.controller_delay_samples,
-        substeps=every_ctrl,
-    )
-    n_ctrl = n_sim // every_ctrl + 1
-    disp_spec = sensors[f"floor{c_floor + 1}_disp"]
-    vel_spec = sensors[f"floor{c_floor + 1}_vel"]
-    # the controller's ADC reads floor-minus-base displacement and the analog velocity
-    quant = np.concatenate([
-        np.full(n, disp_spec.step_eng * 0.01), np.full(n, vel_spec.step_eng * 0.01)
-    ])  # fmt: skip
-    noise_sd = np.concatenate([
-        np.full(n, math.sqrt(2.0) * disp_spec.noise_rms_eng * 0.01),
-        np.full(n, vel_spec.noise_rms_eng * 0.01),
-    ])  # fmt: skip
-    noise = rng_ctrl.standard_normal((n_ctrl, 2 * n)) * noise_sd
-    res = simulate_loop(
-        plant, plan.law, w, controller,
-        actuator_delay_s=0.0 if plan.kind == KIND_ACTUATOR_ID else rig.actuator.delay_s,
-        noise=noise, quantization=quant,
-    )  # fmt: skip
-    s = res.states
-    x = s[:, :n]
-    v = s[:, n : 2 * n]
-    v_analog = s @ plant.C_fb[n:].T
-    frame = rig.frame_model()
-    kh = rig.tendon_horizontal_stiffness_N_per_m
-    if locked:
-        force = -kh * x[:, c_floor]
-        x_act = np.zeros(n_sim + 1)
-        cmd_dac = np.zeros(n_sim + 1)
-    else:
-        force = res.force_N
-        x_act = s[:, 2 * n]
-        if plan.kind == KIND_ACTUATOR_ID:
-            cmd_dac = cmd_test
-        else:
-            # the DAC output is the applied command before the actuator's pure delay
-            cmd_dac = np.empty(n_sim + 1)
-            cmd_dac[: n_sim + 1 - delay_steps] = res.cmd_applied[delay_steps:]
-            cmd_dac[n_sim + 1 - delay_steps :] = res.cmd_applied[-1]
-    Minv = np.linalg.inv(frame.M)
-    abs_acc = -(x @ (Minv @ frame.K).T) - v @ (Minv @ frame.C).T + np.outer(force, Minv @ frame.d)
-
-    # --- DAQ channels
-    daq_idx = np.arange(daq_phase, n_rec + 1, every_daq)
-    cos_t = rig.structure.tendons.cos_theta
-    physical: dict[str, np.ndarray] = {
-        "base_disp": 100.0 * table[:, 0],
-        "base_acc": w_table / G_M_S2 if plan.kind != KIND_ACTUATOR_ID else w_table * 0.0,
-    }
-    for i in range(n):
-        physical[f"floor{i + 1}_disp"] = 100.0 * (table[:, 0] + x[:, i])
-        physical[f"floor{i + 1}_acc"] = abs_acc[:, i] / G_M_S2
-        physical[f"floor{i + 1}_vel"] = 100.0 * v_analog[:, i]
-    physical["actuator_disp"] = 100.0 * x_act
-    for j in range(n_tendons):
-        name = f"tendon{j + 1}_force"
-        direction = float(sensors[name].direction or "+1")
-        physical[name] = (tendon_pretension_N[j] + direction * force / (n_tendons * cos_t)) / 1e3
-    physical["actuator_cmd"] = 100.0 * cmd_dac
-    daq_period_ns = every_daq * h_ns
-    topics: dict[str, TopicRecord] = {}
-    sos_cache: dict[tuple[float, int], np.ndarray] = {}
-    daq_block = round(BLOCK_S * timing.daq_rate_hz)
-    for name, spec in sensors.items():
-        if name not in physical:
-            raise ValueError(f"sensor {name!r} has no physical signal in the virtual lab")
-        key = (spec.antialias.cutoff_hz, spec.antialias.order)
-        if key not in sos_cache:
-            sos_cache[key] = spec.antialias.discrete_sos(h)
-        reading = spec.acquire(physical[name], h, daq_idx, rng_daq, sos=sos_cache[key])
-        topics[DAQ_PREFIX + name] = TopicRecord(
-            topic=DAQ_PREFIX + name, t0_ns=g0_ns + int(daq_idx[0]) * h_ns,
-            period_ns=daq_period_ns, values=reading.volts, eng=reading.eng, unit=spec.unit,
-            metadata=spec.channel_metadata(timing.daq_rate_hz), step_eng=spec.step_eng,
-            clipped=reading.clipped, block_size=daq_block,
-        )  # fmt: skip
-
-    # --- controller topics (the law's output at each controller sample instant)
-    ctrl_period_ns = every_ctrl * h_ns
-    n_ctrl_rec = n_rec // every_ctrl + 1
-    ctrl_block = round(BLOCK_S * timing.controller_rate_hz)
-    ctrl_md = {"unit": "kN", "sample_rate_hz": repr(float(timing.controller_rate_hz))}
-    if plan.law.name != "none":
-        u_kN = res.u_ctrl[:n_ctrl_rec] / 1e3
-        topics[FORCE_CMD_TOPIC] = TopicRecord(
-            FORCE_CMD_TOPIC, g0_ns, ctrl_period_ns, u_kN, u_kN.copy(), "kN", ctrl_md,
-            block_size=ctrl_block,
-        )  # fmt: skip
-        if plan.law.name in ("bang_bang", "modified_bang_bang"):
-            y = s[: n_ctrl_rec * every_ctrl : every_ctrl] @ plant.C_fb.T + noise[:n_ctrl_rec]
-            y = quant * np.round(y / quant)
-            b = plan.law.kernel_params(2 * n).gain
-            v_sw = y @ b
-            sw_md = {"unit": "m", "sample_rate_hz": ctrl_md["sample_rate_hz"]}
-            topics[SWITCHING_TOPIC] = TopicRecord(
-                SWITCHING_TOPIC, g0_ns, ctrl_period_ns, v_sw, v_sw.copy(), "m", sw_md,
-                block_size=ctrl_block,
-            )  # fmt: skip
-
-    # --- table drive (g), at the table controller's instants
-    tab_rec = tab_idx <= n_rec
-    drive_g = drive_tab[tab_rec] / G_M_S2
-    topics[TABLE_DRIVE_TOPIC] = TopicRecord(
-        TABLE_DRIVE_TOPIC, g0_ns + int(tab_idx[0]) * h_ns, every_tab * h_ns, drive_g,
-        drive_g.copy(), "g", {"unit": "g", "sample_rate_hz": repr(float(timing.table_rate_hz))},
-        block_size=round(BLOCK_S * timing.table_rate_hz),
-    )  # fmt: skip
-
-    # --- truth on the DAQ instants
-    t_daq_ns = g0_ns + daq_idx.astype(np.int64) * h_ns
-    truth: dict[str, np.ndarray] = {"t_s": (t_daq_ns - start_ns) * 1e-9}
-    for i in range(n):
-        truth[f"floor{i + 1}_rel_disp_m"] = x[daq_idx, i]
-    for i in range(n):
-        truth[f"floor{i + 1}_rel_vel_m_s"] = v[daq_idx, i]
-    for i in range(n):
-        truth[f"floor{i + 1}_abs_acc_m_s2"] = abs_acc[daq_idx, i]
-    truth["control_force_N"] = force[daq_idx]
-    truth["base_acc_m_s2"] = (w_table if plan.kind != KIND_ACTUATOR_ID else 0.0 * w_table)[daq_idx]
-    truth["actuator_disp_m"] = x_act[daq_idx]
-
-    events = ((start_ns, "start", ""), (end_ns, "stop", ""))
-    timing_facts: dict[str, int | float] = {
-        "grid_t0_ns": g0_ns,
-        "physics_step_ns": h_ns,
-        "daq_phase_steps": daq_phase,
-        "table_phase_steps": tab_phase,
-        "controller_phase_steps": 0,
-        "start_grid_index": k_start,
-        "actuator_delay_steps": delay_steps,
+    g = _grid(plan, timing, rng_time)
+    table = _table_motion(rig, plan, timing, g)
+    loop = _run_loop(rig, sensors, plan, timing, g, table.acc, rng_ctrl)
+    motion = _motion(rig, plan, g, loop)
+    daq_idx = np.arange(g.daq_phase, g.n_rec + 1, g.every_daq)
+    physical = _physical_signals(rig, sensors, plan, table, motion, tendon_pretension_N)
+    topics = {
+        **_daq_topics(sensors, physical, timing, g, daq_idx, rng_daq),
+        **_controller_topics(plan, timing, g, loop, rig.structure.n_stories),
+        TABLE_DRIVE_TOPIC: _table_topic(timing, g, table),
     }
     return TrialRecording(
-        start_ns=start_ns, end_ns=end_ns, topics=topics, events=events,
-        truth=pd.DataFrame(truth), timing=timing_facts,
+        start_ns=g.start_ns, end_ns=g.end_ns, topics=topics,
+        events=((g.start_ns, "start", ""), (g.end_ns, "stop", "")),
+        truth=_truth(plan, g, daq_idx, table, motion),
+        timing=_timing_facts(g, loop.delay_steps),
     )  # fmt: skip
 
 

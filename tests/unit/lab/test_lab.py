@@ -16,9 +16,10 @@ import pytest
 import scipy.signal as sig
 from mcap.reader import make_reader
 
+from pipeline.config import ConfigError
 from pipeline.data import G_M_S2, UNIT_TO_SI
 from pipeline.formats.raw import sample_block_message_class
-from pipeline.lab.day import ConfigError, build_day, load_schedule
+from pipeline.lab.day import build_day, load_schedule
 from pipeline.lab.rig import RigPerturbation, TableDynamics, perturbed_rig
 from pipeline.lab.sensors import (
     AntiAliasFilter,
@@ -36,7 +37,7 @@ EMBEDDED_DAY = ROOT / "raw" / "2026-12-12"
 RERUN = ROOT / ".venv" / "bin" / "rerun"
 
 #: Table 1 of the paper, El Centro x 1/4 without control, simulation column (the
-#: nominal rig of DESIGN.md is tuned to it; the experiment column differs by up to 10 %).
+#: nominal rig of docs/virtual-lab.md is tuned to it; the experiment column differs by up to 10 %).
 PAPER_SIM_DISP_CM = (0.451, 1.096, 1.528)
 PAPER_SIM_ACC_G = (0.217, 0.316, 0.400)
 
@@ -286,7 +287,7 @@ def test_another_seed_gives_another_day(el_centro_day: Any, tmp_path: Path) -> N
 
 
 def test_file_contents_match_the_recording(el_centro_day: Any) -> None:
-    """Independent decode: volts and times as simulated, metadata as RAW_FORMAT.md."""
+    """Independent decode: volts and times as simulated, metadata as docs/raw-format.md."""
     rec = el_centro_day.recordings["01-el-centro-none"]
     f = read_mcap(el_centro_day.files[0])
     for topic, tr in rec.topics.items():

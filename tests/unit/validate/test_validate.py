@@ -139,26 +139,43 @@ def test_load_truth_reads_the_virtual_labs_files(tmp_path: Path) -> None:
     assert r.control_floor == 1
 
 
-def test_truth_rig_flat_keys_and_errors(tmp_path: Path) -> None:
-    flat = {
-        "masses_kg": [1.0, 2.0],
-        "frame_story_stiffness_N_per_m": [3.0, 4.0],
-        "tendon_horizontal_stiffness_N_per_m": 5.0,
-        "frequencies_hz": [6.0, 7.0],
+def _minimal_rig(n: int = 2) -> dict[str, dict[str, object]]:
+    """The entries validation needs, where the contract puts them."""
+    return {
+        "structure": {
+            "masses_kg": [1.0, 2.0][:n],
+            "frame_story_stiffness_N_per_m": [3.0, 4.0][:n],
+            "frequencies_hz": [6.0, 7.0][:n],
+        },
+        "tendons": {"horizontal_stiffness_N_per_m": 5.0},
     }
-    r = TruthRig.from_mapping(flat)
+
+
+def test_truth_rig_reads_the_contract_keys_and_errors(tmp_path: Path) -> None:
+    r = TruthRig.from_mapping(_minimal_rig())
     assert r.damping_ratios is None and r.actuator_delay_s is None
-    with pytest.raises(ValueError, match=r"x\.toml: missing frame_story_stiffness_N_per_m"):
-        TruthRig.from_mapping({k: v for k, v in flat.items() if "stiffness" not in k}, "x.toml")
+    assert r.tendon_horizontal_stiffness_N_per_m == 5.0
+    # no guessing: a flat record (the keys outside their tables) is not the format
+    flat = {k: v for table in _minimal_rig().values() for k, v in table.items()}
+    with pytest.raises(ValueError, match=r"x\.toml: missing structure\.masses_kg"):
+        TruthRig.from_mapping(flat, "x.toml")
+    no_k = _minimal_rig()
+    del no_k["structure"]["frame_story_stiffness_N_per_m"]
+    with pytest.raises(
+        ValueError, match=r"x\.toml: missing structure\.frame_story_stiffness_N_per_m$"
+    ):
+        TruthRig.from_mapping(no_k, "x.toml")
+    short = _minimal_rig()
+    short["structure"]["masses_kg"] = [1.0]
     with pytest.raises(ValueError, match="differ in length"):
-        TruthRig.from_mapping({**flat, "masses_kg": [1.0]})
+        TruthRig.from_mapping(short)
     (tmp_path / "truth").mkdir()
     with pytest.raises(ValueError, match=r"rig\.toml: not found"):
         load_truth(tmp_path)
     (tmp_path / "truth" / "rig.toml").write_text("not = [valid", encoding="utf-8")
     with pytest.raises(ValueError, match="not valid TOML"):
         load_truth(tmp_path)
-    (tmp_path / "truth" / "rig.toml").write_text(tomli_w.dumps(flat), encoding="utf-8")
+    (tmp_path / "truth" / "rig.toml").write_text(tomli_w.dumps(_minimal_rig()), encoding="utf-8")
     pd.DataFrame({"x": [1.0]}).to_parquet(tmp_path / "truth" / "01-a.parquet")
     with pytest.raises(ValueError, match=r"01-a\.parquet: truth table has no t_s"):
         load_truth(tmp_path)
@@ -314,10 +331,7 @@ def test_validate_model_reports_nominal_parts_and_floor_mismatch(tmp_path: Path)
     step = ProcessingStep("identify_actuator", {"status": "nominal, not identified"})
     v = validate_model(_model_from(truth.rig, steps=(step,)), truth.rig)
     assert v["not_identified"] == ["identify_actuator"]
-    two = TruthRig.from_mapping({
-        "masses_kg": [1.0, 2.0], "frame_story_stiffness_N_per_m": [3.0, 4.0],
-        "tendon_horizontal_stiffness_N_per_m": 5.0, "frequencies_hz": [6.0, 7.0],
-    })  # fmt: skip
+    two = TruthRig.from_mapping(_minimal_rig())
     with pytest.raises(ValueError, match=r"model has 3 floors, truth/rig\.toml has 2"):
         validate_model(_model_from(truth.rig), two)
 

@@ -1,0 +1,353 @@
+"""The virtual lab's day schedule: read and validate ``configs/lab-*.toml``.
+
+:func:`load_schedule` reads a schedule (a TOML path or its parsed mapping) into a
+:class:`DaySchedule`: ``[day]`` (date, seeds, clock, operator, encoding, recording
+margins), ``[controller]`` (rate, delay, actuator limit, how the laws are designed),
+``[excitations.<key>]`` (a record, table white noise or actuator noise) and
+``[[trials]]`` in run order. An unknown key, a missing one or a value of the wrong type
+or range is a :class:`~pipeline.config.ConfigError` naming it.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+import os
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pipeline.config import ConfigError
+from pipeline.lab.design import CATALOGUE_ACTUATOR
+from pipeline.lab.trial import KIND_ACTUATOR_ID
+from pipeline.physics.design import WEIGHTS, LawSpec
+from pipeline.physics.ground_motion import RECORDS
+
+__all__ = [
+    "DaySchedule",
+    "ExcitationConfig",
+    "TrialConfig",
+    "load_schedule",
+]
+
+_NAME_RE = re.compile(r"^[a-z0-9][a-z0-9-]{0,60}$")
+_LAWS = ("none", "lqr", "bang_bang", "modified_bang_bang")
+_EXC_TYPES = ("record", "white_noise", "actuator_noise")
+
+
+def _check_keys(table: Mapping[str, Any], allowed: Sequence[str], required: Sequence[str],
+                where: str, src: str) -> None:  # fmt: skip
+    for k in table:
+        if k not in allowed:
+            raise ConfigError(f"{src}: unknown key {where}.{k} (allowed: {', '.join(allowed)})")
+    for k in required:
+        if k not in table:
+            raise ConfigError(f"{src}: missing key {where}.{k}")
+
+
+def _num(table: Mapping[str, Any], key: str, where: str, src: str, *, positive: bool = True,
+         default: float | None = None) -> float:  # fmt: skip
+    if key not in table:
+        if default is None:
+            raise ConfigError(f"{src}: missing key {where}.{key}")
+        return default
+    v = table[key]
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise ConfigError(f"{src}: {where}.{key} must be a finite number, got {v!r}")
+    if positive and not v > 0:
+        raise ConfigError(f"{src}: {where}.{key} must be > 0, got {v!r}")
+    return float(v)
+
+
+def _str(table: Mapping[str, Any], key: str, where: str, src: str, default: str | None = None
+         ) -> str:  # fmt: skip
+    if key not in table:
+        if default is None:
+            raise ConfigError(f"{src}: missing key {where}.{key}")
+        return default
+    v = table[key]
+    if not isinstance(v, str):
+        raise ConfigError(f"{src}: {where}.{key} must be a string, got {v!r}")
+    return v
+
+
+def _int(table: Mapping[str, Any], key: str, where: str, src: str, default: int | None = None
+         ) -> int:  # fmt: skip
+    if key not in table:
+        if default is None:
+            raise ConfigError(f"{src}: missing key {where}.{key}")
+        return default
+    v = table[key]
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ConfigError(f"{src}: {where}.{key} must be an integer, got {v!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class ExcitationConfig:
+    """One excitation of the schedule (``[excitations.<key>]``)."""
+
+    key: str
+    type: str  # record | white_noise | actuator_noise
+    label: str
+    duration_s: float
+    record: str = ""
+    scale: float = 1.0
+    target_peak_force_kN: float | None = None
+    f_lo_hz: float = 0.0
+    f_hi_hz: float = 0.0
+    rms: float = 0.0  # white_noise: g; actuator_noise: mm
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """One trial of the schedule (``[[trials]]``), in run order."""
+
+    sequence: int
+    name: str
+    kind: str
+    excitation: str
+    law: str
+    order: int | None = None
+    operator: str = ""
+    notes: str = ""
+
+    @property
+    def stem(self) -> str:
+        return f"{self.sequence:02d}-{self.name}"
+
+    @property
+    def law_spec(self) -> LawSpec:
+        return LawSpec(self.law, self.order)
+
+
+@dataclass(frozen=True)
+class DaySchedule:
+    """A validated day schedule."""
+
+    date: str
+    seed: int
+    rig_seed: int | None
+    first_start_utc: str
+    minutes_between_trials: float
+    operator: str
+    encoding: str
+    controller_rate_hz: float
+    controller_delay_samples: int
+    actuator_limit_kN: float
+    pre_start_s: float
+    post_s: float
+    design_plant: str
+    design_weight: str
+    design_actuator_bandwidth_hz: float
+    design_actuator_delay_s: float
+    design_substeps: int
+    excitations: Mapping[str, ExcitationConfig]
+    trials: tuple[TrialConfig, ...]
+    source: str = "<dict>"
+
+
+_DAY_KEYS = ("date", "seed", "rig_seed", "first_start_utc", "minutes_between_trials",
+             "operator", "encoding", "pre_start_s", "post_s")  # fmt: skip
+_CTRL_KEYS = (
+    "rate_hz",
+    "delay_samples",
+    "actuator_limit_kN",
+    "design_plant",
+    "design_weight",
+    "design_actuator_bandwidth_hz",
+    "design_actuator_delay_s",
+    "design_substeps",
+)
+_EXC_KEYS = {
+    "record": ("type", "label", "record", "scale", "duration_s", "target_peak_force_kN"),
+    "white_noise": ("type", "label", "f_lo_hz", "f_hi_hz", "rms_g", "duration_s"),
+    "actuator_noise": ("type", "label", "f_lo_hz", "f_hi_hz", "rms_mm", "duration_s"),
+}
+_TRIAL_KEYS = ("name", "kind", "excitation", "law", "order", "operator", "notes")
+
+
+def _read(config: str | os.PathLike[str] | Mapping[str, Any]) -> tuple[Mapping[str, Any], str]:
+    """The parsed schedule and its source's name (for messages)."""
+    if isinstance(config, Mapping):
+        return config, "<dict>"
+    p = Path(config)
+    src = str(p)
+    if not p.is_file():
+        raise FileNotFoundError(f"lab schedule {p} does not exist")
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8")), src
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{src}: not valid TOML: {exc}") from None
+
+
+def _day_section(day: Mapping[str, Any], src: str) -> tuple[str, int, int | None, str, str]:
+    """``[day]``: date, seed, rig seed, first start (ISO 8601 UTC) and encoding."""
+    _check_keys(day, _DAY_KEYS, ("date", "seed"), "day", src)
+    date = _str(day, "date", "day", src)
+    try:
+        dt.date.fromisoformat(date)
+    except ValueError:
+        raise ConfigError(f"{src}: day.date must be YYYY-MM-DD, got {date!r}") from None
+    seed = _int(day, "seed", "day", src)
+    rig_seed = _int(day, "rig_seed", "day", src) if "rig_seed" in day else None
+    if seed < 0 or (rig_seed is not None and rig_seed < 0):
+        raise ConfigError(f"{src}: day.seed and day.rig_seed must be >= 0")
+    first = _str(day, "first_start_utc", "day", src, f"{date}T09:30:00Z")
+    try:
+        dt.datetime.fromisoformat(first.replace("Z", "+00:00"))
+    except ValueError:
+        raise ConfigError(f"{src}: day.first_start_utc is not ISO 8601: {first!r}") from None
+    encoding = _str(day, "encoding", "day", src, "protobuf")
+    if encoding not in ("protobuf", "json"):
+        raise ConfigError(f"{src}: day.encoding must be protobuf or json, got {encoding!r}")
+    return date, seed, rig_seed, first, encoding
+
+
+def _controller_section(ctrl: Mapping[str, Any], src: str) -> tuple[int, str, str, int]:
+    """``[controller]``: delay (samples), design plant, design weight, design substeps."""
+    _check_keys(ctrl, _CTRL_KEYS, (), "controller", src)
+    delay = _int(ctrl, "delay_samples", "controller", src, 1)
+    if delay < 0:
+        raise ConfigError(f"{src}: controller.delay_samples must be >= 0, got {delay}")
+    design_plant = _str(ctrl, "design_plant", "controller", src, "tendon")
+    if design_plant not in ("tendon", "frame"):
+        raise ConfigError(
+            f"{src}: controller.design_plant must be 'tendon' or 'frame', got {design_plant!r}"
+        )
+    design_weight = _str(ctrl, "design_weight", "controller", src, "acceleration")
+    if design_weight not in WEIGHTS:
+        raise ConfigError(
+            f"{src}: controller.design_weight must be one of {', '.join(sorted(WEIGHTS))}, "
+            f"got {design_weight!r}"
+        )
+    design_substeps = _int(ctrl, "design_substeps", "controller", src, 4)
+    if design_substeps < 1:
+        raise ConfigError(f"{src}: controller.design_substeps must be >= 1")
+    return delay, design_plant, design_weight, design_substeps
+
+
+def _excitation(key: str, ex: Any, src: str) -> ExcitationConfig:
+    """``[excitations.<key>]``."""
+    where = f"excitations.{key}"
+    if not isinstance(ex, Mapping):
+        raise ConfigError(f"{src}: {where} must be a table")
+    etype = _str(ex, "type", where, src)
+    if etype not in _EXC_TYPES:
+        raise ConfigError(f"{src}: {where}.type must be one of {_EXC_TYPES}, got {etype!r}")
+    _check_keys(ex, _EXC_KEYS[etype], ("type", "label", "duration_s"), where, src)
+    kw: dict[str, Any] = {
+        "key": key, "type": etype, "label": _str(ex, "label", where, src),
+        "duration_s": _num(ex, "duration_s", where, src),
+    }  # fmt: skip
+    if etype == "record":
+        rec = _str(ex, "record", where, src)
+        if rec not in RECORDS and Path(rec).suffix.lower() not in (".at2", ".csv"):
+            raise ConfigError(
+                f"{src}: {where}.record {rec!r} is neither a record key "
+                f"({', '.join(RECORDS)}) nor an .AT2/.csv path"
+            )
+        kw["record"] = rec
+        kw["scale"] = _num(ex, "scale", where, src)
+        if "target_peak_force_kN" in ex:
+            kw["target_peak_force_kN"] = _num(ex, "target_peak_force_kN", where, src)
+    else:
+        kw["f_lo_hz"] = _num(ex, "f_lo_hz", where, src, positive=False)
+        kw["f_hi_hz"] = _num(ex, "f_hi_hz", where, src)
+        if kw["f_lo_hz"] < 0 or kw["f_lo_hz"] >= kw["f_hi_hz"]:
+            raise ConfigError(f"{src}: {where} needs 0 <= f_lo_hz < f_hi_hz")
+        kw["rms"] = _num(ex, "rms_g" if etype == "white_noise" else "rms_mm", where, src)
+    return ExcitationConfig(**kw)
+
+
+#: The excitation types each trial kind may use.
+_KIND_EXCITATIONS = {
+    "identification": ("white_noise", "record"),
+    "earthquake": ("record",),
+    KIND_ACTUATOR_ID: ("actuator_noise",),
+}
+
+
+def _trial(
+    sequence: int, tr: Any, excitations: Mapping[str, ExcitationConfig],
+    earlier_names: Sequence[str], src: str,
+) -> TrialConfig:  # fmt: skip
+    """``[[trials]]`` number ``sequence`` (from 1), after the trials named ``earlier_names``."""
+    where = f"trials[{sequence}]"
+    if not isinstance(tr, Mapping):
+        raise ConfigError(f"{src}: {where} must be a table")
+    _check_keys(tr, _TRIAL_KEYS, ("name", "kind", "excitation", "law"), where, src)
+    name = _str(tr, "name", where, src)
+    if not _NAME_RE.match(name):
+        raise ConfigError(
+            f"{src}: {where}.name {name!r} must be lower-case letters, digits and '-'"
+        )
+    if name in earlier_names:
+        raise ConfigError(f"{src}: {where}.name {name!r} is used twice")
+    kind = _str(tr, "kind", where, src)
+    if kind not in _KIND_EXCITATIONS:
+        raise ConfigError(f"{src}: {where}.kind {kind!r} is not a trial kind of docs/raw-format.md")
+    exc_key = _str(tr, "excitation", where, src)
+    if exc_key not in excitations:
+        raise ConfigError(f"{src}: {where}.excitation {exc_key!r} is not in [excitations]")
+    etype = excitations[exc_key].type
+    if etype not in _KIND_EXCITATIONS[kind]:
+        raise ConfigError(f"{src}: {where}: a {kind} trial cannot use a {etype} excitation")
+    law = _str(tr, "law", where, src)
+    if law not in _LAWS:
+        raise ConfigError(f"{src}: {where}.law must be one of {_LAWS}, got {law!r}")
+    if law != "none" and kind != "earthquake":
+        raise ConfigError(f"{src}: {where}: a {kind} trial runs with law 'none'")
+    if law != "none" and excitations[exc_key].target_peak_force_kN is None:
+        raise ConfigError(
+            f"{src}: {where}: law {law!r} needs excitations.{exc_key}.target_peak_force_kN"
+        )
+    order: int | None = None
+    if law == "modified_bang_bang":
+        order = _int(tr, "order", where, src)
+        if not 1 <= order <= 4:
+            raise ConfigError(f"{src}: {where}.order must be 1..4, got {order}")
+    elif "order" in tr:
+        raise ConfigError(f"{src}: {where}.order is only for law 'modified_bang_bang'")
+    return TrialConfig(
+        sequence=sequence, name=name, kind=kind, excitation=exc_key, law=law, order=order,
+        operator=_str(tr, "operator", where, src, ""), notes=_str(tr, "notes", where, src, ""),
+    )  # fmt: skip
+
+
+def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySchedule:
+    """Read and validate a schedule (a TOML path, or the parsed TOML as a mapping)."""
+    raw, src = _read(config)
+    _check_keys(raw, ("day", "controller", "excitations", "trials"),
+                ("day", "excitations", "trials"), "<top>", src)  # fmt: skip
+    day = raw["day"]
+    date, seed, rig_seed, first, encoding = _day_section(day, src)
+    ctrl = raw.get("controller", {})
+    delay, design_plant, design_weight, design_substeps = _controller_section(ctrl, src)
+    excitations = {key: _excitation(key, ex, src) for key, ex in raw["excitations"].items()}
+    trials: list[TrialConfig] = []
+    for i, tr in enumerate(raw["trials"], start=1):
+        trials.append(_trial(i, tr, excitations, [t.name for t in trials], src))
+    if not trials:
+        raise ConfigError(f"{src}: the schedule has no trials")
+    return DaySchedule(
+        date=date, seed=seed, rig_seed=rig_seed, first_start_utc=first,
+        minutes_between_trials=_num(day, "minutes_between_trials", "day", src, default=15.0),
+        operator=_str(day, "operator", "day", src, ""), encoding=encoding,
+        controller_rate_hz=_num(ctrl, "rate_hz", "controller", src, default=500.0),
+        controller_delay_samples=delay,
+        actuator_limit_kN=_num(ctrl, "actuator_limit_kN", "controller", src, default=4.0),
+        pre_start_s=_num(day, "pre_start_s", "day", src, default=2.0),
+        post_s=_num(day, "post_s", "day", src, default=3.0),
+        design_plant=design_plant,
+        design_weight=design_weight,
+        design_actuator_bandwidth_hz=_num(ctrl, "design_actuator_bandwidth_hz", "controller",
+                                          src, default=CATALOGUE_ACTUATOR.bandwidth_hz),
+        design_actuator_delay_s=_num(ctrl, "design_actuator_delay_s", "controller", src,
+                                     positive=False, default=CATALOGUE_ACTUATOR.delay_s),
+        design_substeps=design_substeps,
+        excitations=excitations, trials=tuple(trials), source=src,
+    )  # fmt: skip

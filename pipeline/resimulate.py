@@ -22,36 +22,66 @@ For every trial:
   exact relative displacements and velocities; ``"sensor_model"`` - it reads the
   displacements and the output of a model of the lab's analog low-pass +
   differentiator chain, as the lab's controller does.
+
+The loops are built by :mod:`pipeline.physics.models` (``identified_tendon_plant``,
+``identified_tested_plant``) and the open-loop actuator run is
+:func:`pipeline.physics.simulate.simulate_open_loop_command`; this module prepares the
+measured inputs, sets the loop timing, runs the trial's case and records the steps.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.config import ResimulateConfig
 from pipeline.data import IdentifiedModel, Kinematics, ProcessingStep, SimulationResult, Trial
-from pipeline.formats.outputs import simulation_frame
 from pipeline.physics.control import NoControl, law_from_metadata
-from pipeline.physics.models import frame_model, tested_model
+from pipeline.physics.models import (
+    identified_actuator,
+    identified_tendon_plant,
+    identified_tested_plant,
+)
 from pipeline.physics.simulate import (
-    ActuatorDynamics,
     DigitalController,
-    direct_force_plant,
     result_from_loop,
     simulate_loop,
-    tendon_plant,
+    simulate_open_loop_command,
     with_analog_velocity,
 )
+from pipeline.reconstruct import compensate_anti_alias
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ResimulateConfig", "frame_model", "resimulate", "simulation_frame", "tested_model"]
+__all__ = ["ResimulateConfig", "resimulate"]
 
 
 _CHAIN_DEFAULTS = {"chain_lowpass_hz": 50.0, "chain_lowpass_order": 2, "differentiator_hz": 100.0}
+
+
+@dataclass(frozen=True)
+class _LoopTiming:
+    """The recorded controller's timing, and the simulation grid it sets."""
+
+    controller: DigitalController
+    rate_hz: float
+    delay_samples: int
+    substeps: int
+    t_grid: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One re-simulation on the grid: outputs, the force the load cells would read,
+    what the law read, and the processing records of the run."""
+
+    sim: SimulationResult
+    force_N: np.ndarray
+    feedback: str
+    steps: tuple[ProcessingStep, ...] = ()
 
 
 def _chain_params(trial: Trial, cfg: ResimulateConfig) -> dict[str, float]:
@@ -94,21 +124,40 @@ def resimulate(
     """Re-simulate one trial (see the module docstring); output on the trial's DAQ
     instants from t = 0."""
     cfg = config or ResimulateConfig()
-    steps: list[ProcessingStep] = []
+    t_out, acc, input_steps = _measured_input(trial, kin)
+    timing = _loop_timing(trial, t_out, cfg)
+    if trial.meta.kind == "actuator_identification":
+        run = _actuator_run(trial, model, timing)
+    elif trial.meta.control_law != "none" and trial.controller is not None:
+        run = _controlled_run(trial, model, cfg, timing, t_out, acc)
+    else:
+        run = _passive_run(trial, model, timing, t_out, acc)
+    steps = (*input_steps, *run.steps, _resimulate_step(trial, model, timing, run.feedback))
+    return _on_output_grid(trial, t_out, run, steps)
+
+
+def _measured_input(
+    trial: Trial, kin: Kinematics
+) -> tuple[np.ndarray, np.ndarray, tuple[ProcessingStep, ...]]:
+    """The output instants (t >= 0) and the measured table acceleration on them, its
+    gaps filled linearly."""
     t = kin.t_s
     keep = t >= -1e-12
     t_out = t[keep]
     if t_out.size < 2:
         raise ValueError(f"{trial.stem}: no data after the start event to re-simulate")
     acc, n_filled = _fill_gaps(np.asarray(kin.base_acc_m_s2, float)[keep])
-    if n_filled:
-        steps.append(
-            ProcessingStep("fill_base_acc_gaps", {"samples": n_filled, "method": "linear"})
-        )
+    if not n_filled:
+        return t_out, acc, ()
+    step = ProcessingStep("fill_base_acc_gaps", {"samples": n_filled, "method": "linear"})
+    return t_out, acc, (step,)
+
+
+def _loop_timing(trial: Trial, t_out: np.ndarray, cfg: ResimulateConfig) -> _LoopTiming:
+    """The recorded controller rate and delay, enough plant steps per controller sample
+    to resolve the DAQ rate, and the simulation grid over the output instants."""
     daq_rate = 1.0 / float(np.median(np.diff(t_out)))
     ctrl_meta = trial.controller
-    law_name = trial.meta.control_law
-    controlled = law_name != "none" and ctrl_meta is not None
     rate = ctrl_meta.sample_rate_hz if ctrl_meta is not None else 500.0
     delay = ctrl_meta.delay_samples if ctrl_meta is not None else 1
     substeps = max(cfg.min_substeps, math.ceil(daq_rate / rate - 1e-9))
@@ -116,103 +165,75 @@ def resimulate(
     h = controller.sim_dt_s
     n_steps = int(np.floor((t_out[-1] - t_out[0]) / h + 1e-9))
     t_grid = t_out[0] + h * np.arange(n_steps + 1)
-    w = np.interp(t_grid, t_out, acc)
-    act = model.actuator
-    actuator = ActuatorDynamics(bandwidth_hz=act.bandwidth_hz, delay_s=act.delay_s, gain=act.gain)
-    kh = model.tendon_horizontal_stiffness_N_per_m
-    feedback = "ideal"
-    if trial.meta.kind == "actuator_identification":
-        sim, force, feedback = _actuator_run(trial, model, t_grid, controller, actuator, steps)
-    elif controlled:
-        assert ctrl_meta is not None
-        law = law_from_metadata(
-            ctrl_meta.law,
-            u_max_N=ctrl_meta.u_max_N,
-            gain_K=ctrl_meta.gain_K,
-            switching_row=ctrl_meta.switching_row,
-            order=ctrl_meta.order,
-            alpha=ctrl_meta.alpha,
-            y3_coefficient=float(ctrl_meta.extra.get("y3_coefficient", 1.0 / 16.0)),
-        )
-        plant = tendon_plant(
-            frame_model(model),
-            tendon_horizontal_stiffness_N_per_m=kh,
-            command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m,
-            actuator=actuator,
-        )
-        if cfg.feedback == "sensor_model":
-            chain = _chain_params(trial, cfg)
-            plant = with_analog_velocity(
-                plant,
-                lowpass_hz=chain["chain_lowpass_hz"],
-                lowpass_order=int(chain["chain_lowpass_order"]),
-                differentiator_hz=chain["differentiator_hz"],
-            )
-            feedback = "sensor_model"
-            steps.append(ProcessingStep("sensor_model_feedback", chain))
-        res = simulate_loop(
-            plant, law, w, controller, actuator_delay_s=actuator.delay_s, t0_s=float(t_grid[0])
-        )
-        sim = result_from_loop(plant, res, stem=trial.stem, feedback=feedback)
-        force = sim.control_force_N
-    else:
-        law = NoControl()
-        plant = direct_force_plant(tested_model(model))
-        res = simulate_loop(plant, law, w, controller, t0_s=float(t_grid[0]))
-        sim = result_from_loop(plant, res, stem=trial.stem, feedback="ideal")
-        c = model.control_floor - 1
-        force = -kh * sim.rel_disp_m[:, c]  # passive tendon force, as the load cells read it
-
-    def on_out(x: np.ndarray) -> np.ndarray:
-        if x.ndim == 1:
-            return np.interp(t_out, sim.t_s, x)
-        return np.column_stack([np.interp(t_out, sim.t_s, x[:, i]) for i in range(x.shape[1])])
-
-    steps.append(
-        ProcessingStep(
-            "resimulate",
-            {
-                "law": law_name,
-                "controller_rate_hz": rate,
-                "delay_samples": delay,
-                "substeps": substeps,
-                "feedback": feedback,
-                "input": "measured base acceleration",
-                "actuator": {
-                    "bandwidth_hz": act.bandwidth_hz,
-                    "delay_s": act.delay_s,
-                    "gain": act.gain,
-                },
-            },
-        )
-    )
-    return SimulationResult(
-        t_s=t_out,
-        rel_disp_m=on_out(sim.rel_disp_m),
-        rel_vel_m_s=on_out(sim.rel_vel_m_s),
-        abs_acc_m_s2=on_out(sim.abs_acc_m_s2),
-        control_force_N=on_out(force),
-        force_cmd_N=on_out(sim.force_cmd_N) if sim.force_cmd_N is not None else None,
-        stem=trial.stem,
-        feedback=feedback,
-        steps=tuple(steps),
-    )
+    return _LoopTiming(controller, rate, delay, substeps, t_grid)
 
 
-def _actuator_run(
+def _controlled_run(
     trial: Trial,
     model: IdentifiedModel,
-    t_grid: np.ndarray,
-    controller: DigitalController,
-    actuator: ActuatorDynamics,
-    steps: list[ProcessingStep],
-) -> tuple[SimulationResult, np.ndarray, str]:
-    """The open-loop actuator run: the recorded command drives the actuator lag state
-    (fed through the plant's external input), delayed by the identified delay."""
-    import dataclasses
+    cfg: ResimulateConfig,
+    timing: _LoopTiming,
+    t_out: np.ndarray,
+    acc: np.ndarray,
+) -> _Run:
+    """The trial's law, rebuilt from its metadata, in the identified tendon loop."""
+    ctrl_meta = trial.controller
+    assert ctrl_meta is not None
+    law = law_from_metadata(
+        ctrl_meta.law,
+        u_max_N=ctrl_meta.u_max_N,
+        gain_K=ctrl_meta.gain_K,
+        switching_row=ctrl_meta.switching_row,
+        order=ctrl_meta.order,
+        alpha=ctrl_meta.alpha,
+        y3_coefficient=float(ctrl_meta.extra.get("y3_coefficient", 1.0 / 16.0)),
+    )
+    plant = identified_tendon_plant(
+        model, command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m
+    )
+    feedback = "ideal"
+    steps: tuple[ProcessingStep, ...] = ()
+    if cfg.feedback == "sensor_model":
+        chain = _chain_params(trial, cfg)
+        plant = with_analog_velocity(
+            plant,
+            lowpass_hz=chain["chain_lowpass_hz"],
+            lowpass_order=int(chain["chain_lowpass_order"]),
+            differentiator_hz=chain["differentiator_hz"],
+        )
+        feedback = "sensor_model"
+        steps = (ProcessingStep("sensor_model_feedback", chain),)
+    t_grid = timing.t_grid
+    w = np.interp(t_grid, t_out, acc)
+    res = simulate_loop(
+        plant,
+        law,
+        w,
+        timing.controller,
+        actuator_delay_s=identified_actuator(model).delay_s,
+        t0_s=float(t_grid[0]),
+    )
+    sim = result_from_loop(plant, res, stem=trial.stem, feedback=feedback)
+    return _Run(sim, sim.control_force_N, feedback, steps)
 
-    from pipeline.reconstruct import compensate_anti_alias
 
+def _passive_run(
+    trial: Trial, model: IdentifiedModel, timing: _LoopTiming, t_out: np.ndarray, acc: np.ndarray
+) -> _Run:
+    """No law: the structure as tested; the load cells read the passive tendon force."""
+    t_grid = timing.t_grid
+    w = np.interp(t_grid, t_out, acc)
+    plant = identified_tested_plant(model)
+    res = simulate_loop(plant, NoControl(), w, timing.controller, t0_s=float(t_grid[0]))
+    sim = result_from_loop(plant, res, stem=trial.stem, feedback="ideal")
+    c = model.control_floor - 1
+    # passive tendon force, as the load cells read it
+    force = -model.tendon_horizontal_stiffness_N_per_m * sim.rel_disp_m[:, c]
+    return _Run(sim, force, "ideal")
+
+
+def _recorded_command(trial: Trial) -> np.ndarray:
+    """The recorded ``actuator_cmd``, gaps filled, its anti-alias filter compensated."""
     if "actuator_cmd" not in trial.daq:
         raise ValueError(f"{trial.stem}: actuator identification run without actuator_cmd")
     cmd = np.asarray(trial.daq["actuator_cmd"], float)
@@ -221,30 +242,77 @@ def _actuator_run(
     cmd_filled, _ = _fill_gaps(cmd)
     if info.lowpass_hz and info.lowpass_order:
         cmd_filled = compensate_anti_alias(cmd_filled, fs, info.lowpass_hz, info.lowpass_order)
-    quiet = trial.t_s < 0
-    if quiet.any():
-        cmd_filled = cmd_filled - float(np.median(cmd_filled[quiet]))
-    w = np.interp(t_grid - actuator.delay_s, trial.t_s, cmd_filled, left=0.0, right=0.0)
-    plant = tendon_plant(
-        frame_model(model),
-        tendon_horizontal_stiffness_N_per_m=model.tendon_horizontal_stiffness_N_per_m,
-        command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m,
-        actuator=actuator,
+    return cmd_filled
+
+
+def _actuator_run(trial: Trial, model: IdentifiedModel, timing: _LoopTiming) -> _Run:
+    """The open-loop actuator run: the recorded command drives the identified actuator
+    (:func:`~pipeline.physics.simulate.simulate_open_loop_command`), the tendons pulling
+    on the standing structure."""
+    delay_s = identified_actuator(model).delay_s
+    plant = identified_tendon_plant(
+        model, command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m
     )
-    plant = dataclasses.replace(
-        plant, e_ground=plant.b_cmd.copy(), cmd_from_fb=np.zeros_like(plant.cmd_from_fb)
+    sim = simulate_open_loop_command(
+        plant,
+        trial.t_s,
+        _recorded_command(trial),
+        timing.t_grid,
+        timing.controller,
+        delay_s,
+        stem=trial.stem,
     )
-    res = simulate_loop(plant, NoControl(), w, controller, t0_s=float(t_grid[0]))
-    sim = result_from_loop(plant, res, stem=trial.stem, feedback="ideal")
-    # the plant's "ground" input here is the command: absolute = relative acceleration
-    steps.append(
-        ProcessingStep(
-            "actuator_run_input",
-            {
-                "input": "recorded actuator_cmd, anti-alias compensated, delayed "
-                f"{actuator.delay_s:.4f} s",
-                "table": "standing still (not simulated)",
+    step = ProcessingStep(
+        "actuator_run_input",
+        {
+            "input": f"recorded actuator_cmd, anti-alias compensated, delayed {delay_s:.4f} s",
+            "table": "standing still (not simulated)",
+        },
+    )
+    return _Run(sim, sim.control_force_N, "open_loop_command", (step,))
+
+
+def _resimulate_step(
+    trial: Trial, model: IdentifiedModel, timing: _LoopTiming, feedback: str
+) -> ProcessingStep:
+    act = model.actuator
+    return ProcessingStep(
+        "resimulate",
+        {
+            "law": trial.meta.control_law,
+            "controller_rate_hz": timing.rate_hz,
+            "delay_samples": timing.delay_samples,
+            "substeps": timing.substeps,
+            "feedback": feedback,
+            "input": "measured base acceleration",
+            "actuator": {
+                "bandwidth_hz": act.bandwidth_hz,
+                "delay_s": act.delay_s,
+                "gain": act.gain,
             },
-        )
+        },
     )
-    return sim, sim.control_force_N, "open_loop_command"
+
+
+def _on_output_grid(
+    trial: Trial, t_out: np.ndarray, run: _Run, steps: tuple[ProcessingStep, ...]
+) -> SimulationResult:
+    """The run interpolated onto the output instants."""
+    sim = run.sim
+
+    def on_out(x: np.ndarray) -> np.ndarray:
+        if x.ndim == 1:
+            return np.interp(t_out, sim.t_s, x)
+        return np.column_stack([np.interp(t_out, sim.t_s, x[:, i]) for i in range(x.shape[1])])
+
+    return SimulationResult(
+        t_s=t_out,
+        rel_disp_m=on_out(sim.rel_disp_m),
+        rel_vel_m_s=on_out(sim.rel_vel_m_s),
+        abs_acc_m_s2=on_out(sim.abs_acc_m_s2),
+        control_force_N=on_out(run.force_N),
+        force_cmd_N=on_out(sim.force_cmd_N) if sim.force_cmd_N is not None else None,
+        stem=trial.stem,
+        feedback=run.feedback,
+        steps=steps,
+    )

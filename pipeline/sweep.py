@@ -9,8 +9,9 @@ uncontrolled simulation are tabulated in ``sweep.csv``.
 
 What "peak force" is measured on is ``design_plant``: ``"tendon"`` (default) tunes the
 peak force *applied* in the identified tendon loop (identified k_h and actuator, the
-controller's nominal command stiffness) to the target, as the lab's own designs do
-(:mod:`pipeline.lab.design`); ``"frame"`` tunes it on the frame with an ideal force
+controller's nominal command stiffness) to the target
+(:class:`pipeline.physics.design.TendonDesignCase`), as the virtual lab's own designs
+do; ``"frame"`` tunes it on the frame with an ideal force
 actuator, and the actuator's lag then adds tens of percent to the applied force
 (the passive tendon stiffness is cancelled only in part). Grid points run on the same
 executor as the day's trials (``--jobs`` or ``--scheduler``).
@@ -28,17 +29,27 @@ import pandas as pd
 
 from pipeline.config import SweepConfig
 from pipeline.data import G_M_S2, IdentifiedModel
-from pipeline.lab.design import TendonDesignCase, design_lab_laws
-from pipeline.physics.design import DesignCase, LawSpec, peak_force_N, weight_Q
+from pipeline.physics.control import NoControl
+from pipeline.physics.design import (
+    DesignCase,
+    LawSpec,
+    TendonDesignCase,
+    design_equal_applied_peak,
+    peak_force_N,
+    weight_Q,
+)
 from pipeline.physics.ground_motion import GroundMotion
+from pipeline.physics.models import (
+    frame_model,
+    identified_actuator,
+    identified_tendon_plant,
+    identified_tested_plant,
+)
 from pipeline.physics.simulate import (
-    ActuatorDynamics,
     DigitalController,
-    direct_force_plant,
     ground_on_grid,
     result_from_loop,
     simulate_loop,
-    tendon_plant,
 )
 
 log = logging.getLogger(__name__)
@@ -60,15 +71,8 @@ class SweepPoint:
     design_weight: str = "acceleration"
 
 
-def _actuator(model: IdentifiedModel) -> ActuatorDynamics:
-    a = model.actuator
-    return ActuatorDynamics(bandwidth_hz=a.bandwidth_hz, delay_s=a.delay_s, gain=a.gain)
-
-
 def design_case(point: SweepPoint) -> DesignCase:
     """The case a grid point's law is designed on (``design_plant``)."""
-    from pipeline.physics.models import frame_model
-
     frame = frame_model(point.model)
     if point.design_plant == "frame":
         return DesignCase(frame, point.record, point.controller)
@@ -76,32 +80,23 @@ def design_case(point: SweepPoint) -> DesignCase:
         model=frame,
         ground=point.record,
         controller=point.controller,
-        actuator=_actuator(point.model),
+        actuator=identified_actuator(point.model),
         tendon_horizontal_stiffness_N_per_m=point.model.tendon_horizontal_stiffness_N_per_m,
         command_stiffness_N_per_m=point.command_stiffness_N_per_m,
     )
 
 
 def _loop_peaks(point: SweepPoint, law: Any) -> dict[str, float]:
-    from pipeline.physics.models import frame_model, tested_model
-
     m = point.model
-    act = _actuator(m)
     w = ground_on_grid(point.record, point.controller.sim_dt_s)
     if law is None:
-        plant = direct_force_plant(tested_model(m))
-        from pipeline.physics.control import NoControl
-
+        plant = identified_tested_plant(m)
         res = simulate_loop(plant, NoControl(), w, point.controller)
-        delay = 0.0
     else:
-        plant = tendon_plant(
-            frame_model(m),
-            tendon_horizontal_stiffness_N_per_m=m.tendon_horizontal_stiffness_N_per_m,
-            command_stiffness_N_per_m=point.command_stiffness_N_per_m,
-            actuator=act,
+        plant = identified_tendon_plant(
+            m, command_stiffness_N_per_m=point.command_stiffness_N_per_m
         )
-        delay = act.delay_s
+        delay = identified_actuator(m).delay_s
         res = simulate_loop(plant, law, w, point.controller, actuator_delay_s=delay)
     sim = result_from_loop(plant, res)
     top = sim.rel_disp_m.shape[1] - 1
@@ -117,7 +112,7 @@ def sweep_point(point: SweepPoint) -> dict[str, Any]:
     case = design_case(point)
     spec = LawSpec(point.law, point.order)
     Q = weight_Q(case.model, point.design_weight)
-    law = design_lab_laws(case, point.peak_force_kN * 1e3, [spec], Q=Q)[spec.label]
+    law = design_equal_applied_peak(case, point.peak_force_kN * 1e3, [spec], Q=Q)[spec.label]
     row: dict[str, Any] = {
         "excitation": point.excitation,
         "law": point.law,
@@ -198,9 +193,9 @@ def cli_sweep(args: Any) -> int:
     """``shaketable sweep DAY``: the grid over the day's identified model and records."""
     from pipeline.config import load_config
     from pipeline.errors import EXIT_OK, EXIT_TRIALS_FAILED
-    from pipeline.executors import make_executor
     from pipeline.io import atomic_write_text, csv_text
-    from pipeline.orchestrate import day_model_and_records
+    from pipeline.run.executors import make_executor
+    from pipeline.run.sweep_inputs import day_model_and_records
 
     cfg = load_config(args.config)
     day = Path(args.day)

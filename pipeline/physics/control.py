@@ -101,7 +101,7 @@ class ControlLaw(Protocol):
     def kernel_params(self, n_states: int) -> KernelParams: ...
 
     def metadata(self) -> dict[str, str]:
-        """The ``controller`` metadata fields of RAW_FORMAT.md this law defines."""
+        """The ``controller`` metadata fields of ``docs/raw-format.md`` this law defines."""
         ...
 
 

@@ -14,8 +14,8 @@ serves LQR, the Lyapunov equation (Eq. 9) and so the switching function of the
 bang-bang laws:
 
 * ``"energy"``, :math:`Q = \mathrm{diag}(K, M)` (strain plus kinetic energy, twice
-  over), as in the independent check of DESIGN.md; the default of
-  :func:`design_equal_peak` and the paper's SDOF study;
+  over); the default of :func:`design_equal_peak` and the paper's SDOF study
+  (``docs/architecture.md``);
 * ``"acceleration"``, :math:`Q = C_a^T C_a` with :math:`C_a = [-M^{-1}K, -M^{-1}C]`:
   :math:`z^T Q z` is the sum of the squared absolute floor accelerations the structure's
   own restoring and damping forces cause. For a lightly damped multi-storey frame the
@@ -24,6 +24,17 @@ bang-bang laws:
   higher modes it does not see, and the top-floor acceleration suffers; the
   acceleration weight raises mode i by :math:`\omega_i^2`. It is what the virtual lab
   designs its three-storey trials with (:mod:`pipeline.lab.design`).
+
+What "peak force" is measured on is the design case's simulation
+(:meth:`DesignCase.run`): the force on the frame with an ideal force actuator
+(:class:`DesignCase`), or the force *applied* by a tendon rig
+(:class:`TendonDesignCase`: ``k_h``, a command stiffness, an actuator with lag and
+delay, optionally the analog velocity chain the controller reads through). In the
+tendon rig the tendons' passive stiffness is cancelled only in part; the residual
+``k_h (x_a - x_cmd)`` adds to the applied force, so the bang-bang laws' ``u_max``
+(which bounds the commanded force only) is tuned until the applied peak equals the
+target (:func:`design_equal_applied_peak`). The virtual lab (:mod:`pipeline.lab.design`)
+and the sweep (:mod:`pipeline.sweep`) design on it.
 """
 
 from __future__ import annotations
@@ -37,6 +48,7 @@ import numpy as np
 import scipy.optimize as opt
 
 from pipeline.config import DESIGN_WEIGHT_NAMES
+from pipeline.data import SimulationResult
 from pipeline.physics.control import (
     BangBang,
     ControlLaw,
@@ -47,7 +59,17 @@ from pipeline.physics.control import (
     design_lyapunov,
 )
 from pipeline.physics.ground_motion import GroundMotion
-from pipeline.physics.simulate import ActuatorDynamics, DigitalController, simulate
+from pipeline.physics.simulate import (
+    ActuatorDynamics,
+    DigitalController,
+    VelocityChain,
+    ground_on_grid,
+    result_from_loop,
+    simulate,
+    simulate_loop,
+    tendon_plant,
+    with_analog_velocity,
+)
 from pipeline.physics.structure import StructuralModel
 
 log = logging.getLogger(__name__)
@@ -56,8 +78,10 @@ __all__ = [
     "WEIGHTS",
     "DesignCase",
     "LawSpec",
+    "TendonDesignCase",
     "acceleration_Q",
     "design_alpha",
+    "design_equal_applied_peak",
     "design_equal_peak",
     "energy_Q",
     "peak_force_N",
@@ -130,6 +154,45 @@ class DesignCase:
             actuator=self.actuator,
             duration_s=self.duration_s,
         )
+
+
+@dataclass(frozen=True)
+class TendonDesignCase(DesignCase):
+    """A design case whose runs go through a tendon rig.
+
+    ``model`` stays the frame (the laws are designed on it); :meth:`run` simulates
+    ``tendon_plant(model, k_h, k_cmd, actuator)`` and reports the applied tendon force.
+    ``command_stiffness_N_per_m`` (k_cmd) is the stiffness the controller divides by,
+    by default the tendons' own. With ``velocity_chain`` the law reads its velocities
+    through that analog chain (:func:`~pipeline.physics.simulate.with_analog_velocity`),
+    as on the rig; without, it reads the exact states.
+    """
+
+    tendon_horizontal_stiffness_N_per_m: float = 0.0
+    command_stiffness_N_per_m: float | None = None
+    velocity_chain: VelocityChain | None = None
+
+    def run(self, law: ControlLaw) -> SimulationResult:
+        k_h = self.tendon_horizontal_stiffness_N_per_m
+        plant = tendon_plant(
+            self.model,
+            tendon_horizontal_stiffness_N_per_m=k_h,
+            command_stiffness_N_per_m=(
+                k_h if self.command_stiffness_N_per_m is None else self.command_stiffness_N_per_m
+            ),
+            actuator=self.actuator,
+        )
+        if self.velocity_chain is not None:
+            vc = self.velocity_chain
+            plant = with_analog_velocity(
+                plant,
+                lowpass_hz=vc.lowpass_hz,
+                lowpass_order=vc.lowpass_order,
+                differentiator_hz=vc.differentiator_hz,
+            )
+        w = ground_on_grid(self.ground, self.controller.sim_dt_s, self.duration_s)
+        res = simulate_loop(plant, law, w, self.controller, actuator_delay_s=self.actuator.delay_s)
+        return result_from_loop(plant, res)
 
 
 def peak_force_N(case: DesignCase, law: ControlLaw) -> float:
@@ -277,3 +340,61 @@ def design_equal_peak(
         else:
             raise ValueError(f"unknown law kind {spec.kind!r}")
     return out
+
+
+def design_equal_applied_peak(
+    case: DesignCase, target_peak_N: float, specs: list[LawSpec], *, Q: np.ndarray | None = None
+) -> dict[str, ControlLaw]:
+    """Every law at the same peak *applied* force on ``case`` (keys as
+    :func:`design_equal_peak`), all with the weight ``Q`` (default: the energy weight;
+    see :func:`weight_Q`).
+
+    LQR is tuned by :func:`design_equal_peak` (its R already targets the applied peak
+    force of ``case.run``). For the bang-bang laws ``design_equal_peak`` sets
+    ``u_max`` = target, which bounds the commanded force only; on a tendon design case
+    their ``u_max`` is instead tuned (Brent's method on ``log u_max``, ``alpha``
+    re-designed by Eq. 17 at each trial value) until the applied peak equals the
+    target. On a frame case applied and commanded forces agree and the result is
+    ``design_equal_peak``'s.
+    """
+    laws = design_equal_peak(case, target_peak_N, specs, Q=Q)
+    if not isinstance(case, TendonDesignCase):
+        return laws
+    out: dict[str, ControlLaw] = {}
+    for spec in specs:
+        law = laws[spec.label]
+        if isinstance(law, ModifiedBangBang | BangBang):
+            out[spec.label] = _tune_u_max(case, law, target_peak_N)
+        else:
+            out[spec.label] = law
+    return out
+
+
+def _law_with_u_max(case: DesignCase, law: ControlLaw, u_max_N: float) -> ControlLaw:
+    if isinstance(law, ModifiedBangBang):
+        alpha = design_alpha(case, law.b, u_max_N, law.order, y3_coefficient=law.y3_coefficient)
+        return ModifiedBangBang(b=law.b, u_max_N=u_max_N, alpha=alpha, order=law.order,
+                                y3_coefficient=law.y3_coefficient, Q=law.Q)  # fmt: skip
+    if isinstance(law, BangBang):
+        return BangBang(b=law.b, u_max_N=u_max_N, Q=law.Q)
+    raise TypeError(f"cannot retune u_max of a {type(law).__name__}")
+
+
+def _tune_u_max(case: DesignCase, law: ControlLaw, target_peak_N: float) -> ControlLaw:
+    def g(log_u: float) -> float:
+        trial = _law_with_u_max(case, law, math.exp(log_u))
+        return math.log(peak_force_N(case, trial) / target_peak_N)
+
+    lo, hi = math.log(0.05 * target_peak_N), math.log(target_peak_N)
+    g_lo, g_hi = g(lo), g(hi)
+    if g_lo > 0 or g_hi < 0:
+        raise ValueError(
+            f"cannot reach an applied peak force of {target_peak_N:.4g} N with "
+            f"{law.name}: u_max in [{math.exp(lo):.4g}, {math.exp(hi):.4g}] N gives "
+            f"log ratios {g_lo:.3g}, {g_hi:.3g}"
+        )
+    log_u = float(opt.brentq(g, lo, hi, xtol=1e-6))
+    tuned = _law_with_u_max(case, law, math.exp(log_u))
+    log.debug("%s: u_max %.4g N for an applied peak of %.4g N", law.name, tuned.u_max_N,
+              target_peak_N)  # fmt: skip
+    return tuned

@@ -1,10 +1,16 @@
-"""Identified models as physics: the design model, the tested structure, the default actuator.
+"""Identified models as physics: the design model, the tested structure, the default
+actuator, and the loops they run in.
 
 An :class:`~pipeline.data.IdentifiedModel` (what identification returns) becomes the
 :class:`~pipeline.physics.structure.StructuralModel` a law is designed on
 (:func:`frame_model`: the frame alone) or the structure as tested
-(:func:`tested_model`: tendons attached, actuator locked). One home for these
-conversions, used by re-simulation, the sweep and the report.
+(:func:`tested_model`: tendons attached, actuator locked); its actuator path becomes
+:class:`~pipeline.physics.simulate.ActuatorDynamics` (:func:`identified_actuator`).
+The loops built from them: the tendon rig under a law
+(:func:`identified_tendon_plant`: the identified frame, ``k_h`` and actuator, the
+controller dividing by its nominal command stiffness) and the structure as tested
+with the force on its control floor (:func:`identified_tested_plant`). One home for
+these conversions, used by re-simulation, the sweep and the report.
 """
 
 from __future__ import annotations
@@ -12,9 +18,22 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.data import ActuatorModel, IdentifiedModel
+from pipeline.physics.simulate import (
+    ActuatorDynamics,
+    LoopPlant,
+    direct_force_plant,
+    tendon_plant,
+)
 from pipeline.physics.structure import StructuralModel, shear_stiffness_matrix
 
-__all__ = ["DEFAULT_ACTUATOR", "frame_model", "tested_model"]
+__all__ = [
+    "DEFAULT_ACTUATOR",
+    "frame_model",
+    "identified_actuator",
+    "identified_tendon_plant",
+    "identified_tested_plant",
+    "tested_model",
+]
 
 #: The rig's catalogue actuator: a servo-hydraulic actuator of this class (first-order
 #: bandwidth 60 Hz, 2 ms pure delay, unit gain). Identification assumes it when a day has
@@ -36,3 +55,30 @@ def frame_model(model: IdentifiedModel) -> StructuralModel:
 def tested_model(model: IdentifiedModel) -> StructuralModel:
     """The identified structure as tested (tendons attached, actuator locked)."""
     return frame_model(model).with_stiffness_added(model.tendon_horizontal_stiffness_N_per_m)
+
+
+def identified_actuator(model: IdentifiedModel) -> ActuatorDynamics:
+    """The identified actuator path (gain, first-order bandwidth, pure delay)."""
+    a = model.actuator
+    return ActuatorDynamics(bandwidth_hz=a.bandwidth_hz, delay_s=a.delay_s, gain=a.gain)
+
+
+def identified_tendon_plant(
+    model: IdentifiedModel, *, command_stiffness_N_per_m: float
+) -> LoopPlant:
+    """The identified tendon loop: frame, tendons' ``k_h`` and actuator as identified;
+    the controller commands ``x_cmd = x_c + u / k_cmd`` with ``k_cmd`` =
+    ``command_stiffness_N_per_m`` (the nominal ``k_h`` the rig's controller divides by).
+    """
+    return tendon_plant(
+        frame_model(model),
+        tendon_horizontal_stiffness_N_per_m=model.tendon_horizontal_stiffness_N_per_m,
+        command_stiffness_N_per_m=command_stiffness_N_per_m,
+        actuator=identified_actuator(model),
+    )
+
+
+def identified_tested_plant(model: IdentifiedModel) -> LoopPlant:
+    """The identified structure as tested (:func:`tested_model`), a law's force acting
+    directly on its control floor (no actuator): the loop of an uncontrolled run."""
+    return direct_force_plant(tested_model(model))

@@ -24,6 +24,7 @@ the 3-story rig (``benchmarks/bench_simulate.py``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -33,7 +34,7 @@ import scipy.linalg as sla
 import scipy.signal as sig
 
 from pipeline.data import SimulationResult
-from pipeline.physics.control import ControlLaw, KernelParams
+from pipeline.physics.control import ControlLaw, KernelParams, NoControl
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.structure import StructuralModel
 
@@ -43,11 +44,14 @@ __all__ = [
     "LoopPlant",
     "LoopResult",
     "VelocityChain",
+    "command_driven_plant",
     "direct_force_plant",
     "discretize_foh",
     "ground_on_grid",
+    "open_loop_command_on_grid",
     "simulate",
     "simulate_loop",
+    "simulate_open_loop_command",
     "tendon_plant",
     "with_analog_velocity",
 ]
@@ -566,3 +570,49 @@ def simulate(
     w = ground_on_grid(ground, controller.sim_dt_s, duration_s, resample)
     res = simulate_loop(plant, law, w, controller, actuator_delay_s=actuator.delay_s)
     return result_from_loop(plant, res)
+
+
+def command_driven_plant(plant: LoopPlant) -> LoopPlant:
+    """The loop opened: the actuator follows an external command, no law, no feedback.
+
+    The plant's external input (``e_ground``, the ground acceleration in a closed loop)
+    becomes the actuator command (``b_cmd``), and nothing of the feedback enters the
+    command. The base stands still, so the absolute accelerations are the relative ones.
+    """
+    return dataclasses.replace(
+        plant, e_ground=plant.b_cmd.copy(), cmd_from_fb=np.zeros_like(plant.cmd_from_fb)
+    )
+
+
+def open_loop_command_on_grid(
+    t_s: np.ndarray, command: np.ndarray, t_grid: np.ndarray, delay_s: float
+) -> np.ndarray:
+    """A recorded actuator command on the simulation grid, as the actuator sees it.
+
+    The command is taken relative to its median before the start (``t_s < 0``, where
+    the actuator is at rest) and delayed by the actuator's pure delay ``delay_s``;
+    zero outside the record.
+    """
+    quiet = t_s < 0
+    if quiet.any():
+        command = command - float(np.median(command[quiet]))
+    return np.interp(t_grid - delay_s, t_s, command, left=0.0, right=0.0)
+
+
+def simulate_open_loop_command(
+    plant: LoopPlant,
+    t_s: np.ndarray,
+    command: np.ndarray,
+    t_grid: np.ndarray,
+    controller: DigitalController,
+    delay_s: float,
+    *,
+    stem: str = "",
+) -> SimulationResult:
+    """An open-loop actuator run: the recorded ``command`` (at ``t_s``) drives the
+    actuator of ``plant`` (:func:`command_driven_plant`), delayed by ``delay_s``
+    (:func:`open_loop_command_on_grid`), on the grid ``t_grid``."""
+    w = open_loop_command_on_grid(t_s, command, t_grid, delay_s)
+    driven = command_driven_plant(plant)
+    res = simulate_loop(driven, NoControl(), w, controller, t0_s=float(t_grid[0]))
+    return result_from_loop(driven, res, stem=stem, feedback="ideal")

@@ -18,7 +18,7 @@ and in state space, :math:`z = [x; \dot x]`,
 ``u`` is the horizontal control force on the control floor (unit vector ``d``).
 Absolute floor acceleration is :math:`\ddot x + \ddot x_g`.
 
-Tendons (DESIGN.md): n tendons at angle theta connect the actuator at the base to the
+Tendons (``docs/architecture.md``): n tendons at angle theta connect the actuator at the base to the
 control floor. Horizontal force on it: :math:`k_h (x_a - x_c)`,
 :math:`k_h = n k_c \cos^2\theta`. With the actuator locked the tendons are a passive
 brace adding ``k_h`` at the control floor ("as tested" stiffness). With the loop closed
@@ -348,7 +348,7 @@ class RigParameters:
         return k
 
 
-#: The nominal rig of DESIGN.md.
+#: The nominal rig (``docs/virtual-lab.md`` lists its values).
 NOMINAL_RIG = RigParameters()
 
 #: re-exported for convenience

@@ -41,8 +41,8 @@ def test_bad_sweep_tables(table: dict[str, object], match: str) -> None:
 
 @pytest.mark.slow
 def test_sweep_small_grid_on_the_day(processed_day, committed_day: Path, tmp_path: Path) -> None:
-    from pipeline.executors import make_executor
-    from pipeline.orchestrate import day_model_and_records
+    from pipeline.run.executors import make_executor
+    from pipeline.run.sweep_inputs import day_model_and_records
     from pipeline.sweep import run_sweep
 
     cfg = PipelineConfig.default()

@@ -15,9 +15,15 @@ Prints medians of repeats and the ratios against baselines measured in the same 
 (linearity). Targets: cold < 10 s, warm < 1 s, linear in days, ``--jobs 2`` at least
 1.7x faster than ``--jobs 1`` on 4 days (on a 2-core machine).
 
+With ``--baseline DIR`` (a checkout of other code, e.g. ``git worktree add DIR
+<commit>``), the committed day's cold and warm runs of that code are measured side by
+side with this one's, interleaved (so that a busy machine slows both alike), and the
+ratios printed.
+
 Usage::
 
     .venv/bin/python benchmarks/bench_day.py [--repeats 3] [--days-dir DIR] [--quick]
+        [--baseline DIR]
 """
 
 from __future__ import annotations
@@ -38,13 +44,14 @@ LAB_CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
 SEEDS = (101, 202, 303, 404)
 
 
-def run_cli(days: list[Path], out: Path, jobs: int = 1) -> float:
-    """Wall time of one ``python -m pipeline run`` (must exit 0)."""
+def run_cli(days: list[Path], out: Path, jobs: int = 1, root: Path = ROOT) -> float:
+    """Wall time of one ``python -m pipeline run`` of the code in ``root`` (must exit 0)."""
     cmd = [sys.executable, "-m", "pipeline", "-q", "run", *map(str, days)]
     cmd += ["--out", str(out), "--jobs", str(jobs), "--no-progress"]
-    env = {**os.environ, "RERUN_ANALYTICS": "0"}
+    path = os.pathsep.join(p for p in (str(root), os.environ.get("PYTHONPATH", "")) if p)
+    env = {**os.environ, "RERUN_ANALYTICS": "0", "PYTHONPATH": path}
     t = time.perf_counter()
-    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+    done = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True)
     dt = time.perf_counter() - t
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} -> {done.returncode}\n{done.stderr[-2000:]}")
@@ -80,11 +87,39 @@ def median(xs: list[float]) -> float:
     return statistics.median(xs)
 
 
+def side_by_side(baseline: Path, work: Path, repeats: int) -> None:
+    """Cold and warm times of the committed day, this code and ``baseline``'s,
+    interleaved; medians and ratios (this / baseline)."""
+    trees = {"this": ROOT, "baseline": baseline.resolve()}
+    cold: dict[str, list[float]] = {k: [] for k in trees}
+    warm: dict[str, list[float]] = {k: [] for k in trees}
+    for _ in range(repeats):
+        for name, root in trees.items():
+            out = work / f"side-{name}"
+            shutil.rmtree(out, ignore_errors=True)
+            cold[name].append(run_cli([DAY], out, root=root))
+            for _ in range(2):
+                warm[name].append(run_cli([DAY], out, root=root))
+    print(f"\nside by side with {trees['baseline']} ({repeats} interleaved repeats, --jobs 1):")
+    for label, times, fmt in (("cold", cold, ".2f"), ("warm", warm, ".3f")):
+        a, b = median(times["this"]), median(times["baseline"])
+        print(
+            f"  {label}: this {a:{fmt}} s, baseline {b:{fmt}} s; ratio {a / b:.3f} "
+            f"({'within' if abs(a / b - 1) <= 0.10 else 'OUTSIDE'} 10 %)"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3, help="repeats of the single-day runs")
     ap.add_argument("--days-dir", type=Path, default=None, help="keep generated days here")
     ap.add_argument("--quick", action="store_true", help="skip the multi-day runs")
+    ap.add_argument(
+        "--baseline",
+        type=Path,
+        default=None,
+        help="a checkout of other code: its committed-day cold and warm times side by side",
+    )
     args = ap.parse_args()
     print(f"CPUs: {os.cpu_count()}; python {sys.version.split()[0]}")
     work = Path(tempfile.mkdtemp(prefix="bench_day_"))
@@ -111,6 +146,8 @@ def main() -> None:
         print(f"  cold (no cache), --jobs 2: median {c2:.2f} s; speed-up vs --jobs 1 {c / c2:.2f}x")
         print(f"  targets: cold < 10 s: {'met' if min(c, c2) < 10 else 'MISSED'}; ", end="")
         print(f"warm < 1 s: {'met' if w < 1 else 'MISSED'}")
+        if args.baseline is not None:
+            side_by_side(args.baseline, work, args.repeats)
         if args.quick:
             return
 

@@ -2,25 +2,39 @@
 
 Stages, in the order data flows: :mod:`pipeline.ingest`, :mod:`pipeline.reconstruct`,
 :mod:`pipeline.identify`, :mod:`pipeline.resimulate`, :mod:`pipeline.compare`,
-:mod:`pipeline.report`; physics in :mod:`pipeline.physics`; the virtual lab in
-:mod:`pipeline.lab`; data objects in :mod:`pipeline.data`.
+:mod:`pipeline.report`; run together, cached and in parallel, by :mod:`pipeline.run`
+(:func:`process_day`, :func:`process_days`, :class:`DayResult`); physics in
+:mod:`pipeline.physics`; the virtual lab in :mod:`pipeline.lab`; data objects in
+:mod:`pipeline.data`.
+
+``import pipeline`` is cheap: the run API (:mod:`pipeline.run.api`) is imported on
+first use of one of its names, and the stages only when a day is processed.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from pipeline.version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover
-    from pipeline.orchestrate import DayResult
+    from pipeline.run.api import DayResult, process_day, process_days
+
+__all__ = ["DayResult", "__version__", "process_day", "process_days"]
+
+_RUN_API = ("DayResult", "process_day", "process_days")
 
 
-def process_day(path: Any, **kwargs: Any) -> DayResult:
-    """Process one lab day; see :func:`pipeline.orchestrate.process_day`."""
-    from pipeline.orchestrate import process_day as _process_day
+def __getattr__(name: str) -> Any:
+    """``pipeline.process_day`` and the other run API names, imported on first use."""
+    if name in _RUN_API:
+        from pipeline.run import api
 
-    return _process_day(path, **kwargs)
+        value = getattr(api, name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["__version__", "process_day"]
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_RUN_API})

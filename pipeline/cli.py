@@ -43,8 +43,8 @@ _COMMANDS = {
     "paper": "pipeline.paper:cli",
     "lab": "pipeline.lab.day:cli",
     "inspect": "pipeline.ingest:cli_inspect",
-    "run": "pipeline.orchestrate:cli_run",
-    "sweep": "pipeline.orchestrate:cli_sweep",
+    "run": "pipeline.run.commands:cli_run",
+    "sweep": "pipeline.run.commands:cli_sweep",
 }
 
 

@@ -31,7 +31,7 @@ def committed_day() -> Path:
 @pytest.fixture(scope="session")
 def processed_day(committed_day: Path, tmp_path_factory: pytest.TempPathFactory):
     """The committed day processed with the default config (a DayResult)."""
-    from pipeline.orchestrate import process_day
+    from pipeline import process_day
 
     out = tmp_path_factory.mktemp("processed") / committed_day.name
     return process_day(committed_day, out, use_cache=True)
@@ -49,7 +49,7 @@ def second_day(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="session")
 def processed_second_day(second_day: Path, tmp_path_factory: pytest.TempPathFactory):
-    from pipeline.orchestrate import process_day
+    from pipeline import process_day
 
     out = tmp_path_factory.mktemp("processed2") / second_day.name
     return process_day(second_day, out, use_cache=True)

@@ -1,7 +1,7 @@
 """The outputs contract: the tables and JSON blocks that users and scripts read.
 
 What a processed day's files hold (docs/outputs.md): the ``kinematics.parquet`` and
-``simulation.parquet`` columns, the ``model`` block of ``summary.json``. The stages
+``simulation.parquet`` columns, ``summary.json`` and its ``model`` block. The stages
 produce data objects (:mod:`pipeline.data`); this module alone turns them into the
 documented columns and keys, so that the contract has one home.
 """
@@ -14,12 +14,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.data import IdentifiedModel, Kinematics, SimulationResult
+from pipeline.data import DayReportInput, IdentifiedModel, Kinematics, SimulationResult
 from pipeline.io import to_jsonable
 
 __all__ = [
     "NOT_IDENTIFIED",
     "VELOCITY_METHODS",
+    "day_summary",
     "kinematics_frame",
     "model_summary",
     "simulation_frame",
@@ -116,4 +117,41 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
         "stderr": {str(k): to_jsonable(v) for k, v in model.stderr.items()},
         "source_trials": list(model.source_trials),
         "not_identified": not_identified,
+    }
+
+
+def day_summary(day: DayReportInput) -> dict[str, Any]:
+    """``summary.json`` (docs/outputs.md), JSON-ready.
+
+    Keys: ``day``; ``trials``, one entry per raw file in file order (``trial_id``,
+    ``file``, ``stem``, ``kind``, ``law``, ``status``, ``flags``, and ``order`` when the
+    controller has one, ``error`` when it failed); ``model`` (:func:`model_summary`,
+    ``{}`` without a model); ``validation``; ``provenance``.
+    """
+    trials = []
+    for r in day.trials:
+        o = r.outcome
+        entry: dict[str, Any] = {
+            "trial_id": o.trial_id,
+            "file": o.file,
+            "stem": o.stem,
+            "kind": o.kind,
+            "law": o.law,
+            "status": o.status,
+            "flags": list(o.flags),
+        }
+        if r.controller is not None and r.controller.order is not None:
+            entry["order"] = r.controller.order
+        if o.error:
+            entry["error"] = o.error
+        trials.append(entry)
+    model_block: dict[str, Any] = {}
+    if day.model is not None:
+        model_block = model_summary(day.model)
+    return {
+        "day": day.day,
+        "trials": trials,
+        "model": model_block,
+        "validation": dict(day.validation),
+        "provenance": dict(day.provenance),
     }

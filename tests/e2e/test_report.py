@@ -424,7 +424,7 @@ def tampered(
 ) -> tuple[Path, Path, dict, dict]:
     """The committed day with one trial's name and notes hostile, processed (the stage
     cache of the committed day's run reused: only the changed trial is recomputed)."""
-    from pipeline.orchestrate import process_day
+    from pipeline import process_day
 
     root = tmp_path_factory.mktemp("tampered")
     raw = root / "raw" / committed_day.name

@@ -19,7 +19,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-import pipeline
+from pipeline.version import __version__
 
 log = logging.getLogger(__name__)
 
@@ -46,8 +46,8 @@ def _dependency_versions() -> list[str]:
 def code_version() -> str:
     """Hash of the package's Python sources and templates and of the versions of the
     libraries the stages compute with (an upgrade of scipy invalidates the cache)."""
-    root = Path(pipeline.__file__).parent
-    h = hashlib.sha256(pipeline.__version__.encode())
+    root = Path(__file__).parent.parent  # the package folder, pipeline/
+    h = hashlib.sha256(__version__.encode())
     h.update("\n".join(_dependency_versions()).encode())
     for p in sorted(root.rglob("*")):
         if p.suffix in (".py", ".jinja", ".css") and "__pycache__" not in p.parts:

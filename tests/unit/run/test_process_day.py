@@ -1,8 +1,8 @@
-"""The orchestrator: one command for a day, cached, parallel, nothing lost.
+"""Processing a day (pipeline.run): one call for a day, cached, parallel, nothing lost.
 
-Fast tests use synthetic trials (tests/rawfactory.py) and the executors alone; the
-whole-day tests (marked slow) process the committed day, reusing the session's
-processed copy (tests/conftest.py) and its stage cache where they can.
+Fast tests use synthetic trials (tests/builders/raw_files.py); the whole-day tests
+(marked slow) process the committed day, reusing the session's processed copy
+(tests/conftest.py) and its stage cache where they can.
 """
 
 from __future__ import annotations
@@ -20,17 +20,12 @@ from typing import Any
 import pandas as pd
 import pytest
 
+from pipeline import DayResult, process_day, process_days
 from pipeline.cli import main
 from pipeline.errors import EXIT_OK, EXIT_TRIALS_FAILED, EXIT_USAGE
-from pipeline.executors import PARENT_POLL_S, make_executor
-from pipeline.orchestrate import (
-    MANIFEST,
-    DayResult,
-    _duplicate_ids,
-    _remove_stale,
-    process_day,
-    process_days,
-)
+from pipeline.run.day import duplicate_ids
+from pipeline.run.executors import PARENT_POLL_S
+from pipeline.run.manifest import MANIFEST
 from tests.builders.raw_files import corrupt_chunk, tree_sha256, truncate_file, write_raw_trial
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -117,47 +112,6 @@ def synthetic_day(folder: Path, names: dict[str, dict[str, Any]]) -> Path:
     return folder
 
 
-# --------------------------------------------------------------------- executors
-
-
-def _square(x: int) -> int:
-    if x == 3:
-        raise ValueError("three is bad")
-    return x * x
-
-
-def _die(x: int) -> int:
-    if x == 1:
-        os._exit(7)  # a worker killed under its item
-    return x
-
-
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_executor_map_keeps_order_and_isolates_errors(jobs: int) -> None:
-    seen: list[int] = []
-    with make_executor(jobs) as ex:
-        outs = ex.map(_square, list(range(6)), seen.append)
-    assert [o.value for o in outs] == [0, 1, 4, None, 16, 25]
-    assert outs[3].error == "ValueError: three is bad"
-    assert not outs[3].ok and outs[2].ok
-    assert sum(seen) == 6
-
-
-def test_process_executor_survives_a_dying_worker() -> None:
-    with make_executor(2) as ex:
-        outs = ex.map(_die, [0, 1, 2])
-    assert not outs[1].ok
-    assert "worker failed" in (outs[1].error or "")
-
-
-def test_make_executor_rejects_bad_jobs() -> None:
-    with (
-        pytest.raises(ValueError, match="--jobs must be an integer >= 1, got 0"),
-        make_executor(0),
-    ):
-        pass
-
-
 # --------------------------------------------------------------------- helpers
 
 
@@ -166,23 +120,10 @@ def test_duplicate_ids_first_processed_others_fail() -> None:
         def __init__(self, tid: str) -> None:
             self.meta = type("M", (), {"trial_id": tid})()
 
-    dup = _duplicate_ids({"01-a": T("d/1"), "02-b": T("d/1"), "03-c": T("d/3")})  # type: ignore[dict-item]
+    dup = duplicate_ids({"01-a": T("d/1"), "02-b": T("d/1"), "03-c": T("d/3")})  # type: ignore[dict-item]
     assert set(dup) == {"01-a", "02-b"}
     assert dup["01-a"] == ("duplicate_trial_id 'd/1' also in 02-b.mcap", True)
     assert dup["02-b"][1] is False
-
-
-def test_remove_stale_deletes_only_old_outputs_inside(tmp_path: Path) -> None:
-    out = tmp_path / "out"
-    (out / "trials" / "old").mkdir(parents=True)
-    (out / "trials" / "old" / "kinematics.parquet").write_text("x")
-    (out / "keep.csv").write_text("y")
-    (tmp_path / "victim").write_text("z")
-    previous = {"trials/old/kinematics.parquet": {}, "keep.csv": {}, "../victim": {}}
-    _remove_stale(out, previous, {"keep.csv"})
-    assert not (out / "trials" / "old").exists()
-    assert (out / "keep.csv").exists()
-    assert (tmp_path / "victim").exists()
 
 
 # --------------------------------------------------------------- synthetic days

@@ -1,0 +1,342 @@
+"""The public API: :func:`process_day`, :func:`process_days` and their :class:`DayResult`.
+
+Only light modules are imported here at import time (``import pipeline`` stays cheap);
+the stages, the executors and pandas are imported when a day is processed or a table
+read. An unchanged day (its manifest current, :mod:`pipeline.run.manifest`) returns
+without loading the stages.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+
+    from pipeline.config import PipelineConfig
+    from pipeline.run.executors import Executor
+
+log = logging.getLogger(__name__)
+
+__all__ = ["DayOutcome", "DayResult", "process_day", "process_days", "run_days"]
+
+
+@dataclass
+class DayResult:
+    """What :func:`process_day` returns: the day's numbers as pandas DataFrames, and
+    where its files are (the same files the CLI writes).
+
+    The tables are read from the output folder on first use (``table1.csv``,
+    ``errors.csv``), so an unchanged day returns without loading pandas.
+    ``computed`` names, per stage (``front`` = ingest + reconstruct, ``identify``,
+    ``resimulate``), the trials this run computed rather than took from the cache.
+    """
+
+    day: str
+    out_dir: Path
+    summary: dict[str, Any]
+    from_cache: bool = False
+    timings_s: dict[str, float] = field(default_factory=dict)
+    computed: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    _frames: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def _csv(self, name: str) -> pd.DataFrame:
+        if name not in self._frames:
+            import pandas as pd
+
+            p = self.out_dir / name
+            self._frames[name] = pd.read_csv(p) if p.exists() else pd.DataFrame()
+        return self._frames[name]
+
+    @property
+    def table1(self) -> pd.DataFrame:
+        """Table 1 (``table1.csv``): peaks per trial, floor and source, reductions."""
+        return self._csv("table1.csv")
+
+    @property
+    def peaks(self) -> pd.DataFrame:
+        """Peak responses per trial, floor and source (``table1.csv``)."""
+        return self.table1
+
+    @property
+    def errors(self) -> pd.DataFrame:
+        """Experiment-versus-simulation errors per trial and floor (``errors.csv``)."""
+        return self._csv("errors.csv")
+
+    @property
+    def model(self) -> pd.DataFrame:
+        """The identified model: one row per floor (masses, story stiffnesses of the
+        frame) and mode (frequencies and damping as tested); empty without a model."""
+        import pandas as pd
+
+        m = self.summary.get("model") or {}
+        if not m:
+            return pd.DataFrame()
+        n = len(m.get("masses_kg", []))
+        return pd.DataFrame(
+            {
+                "floor_or_mode": range(1, n + 1),
+                "mass_kg": m.get("masses_kg"),
+                "story_stiffness_N_per_m": m.get("story_stiffness_N_per_m"),
+                "frequency_hz": m.get("frequencies_hz"),
+                "damping_ratio": m.get("damping_ratios"),
+            }
+        )
+
+    @property
+    def trials(self) -> pd.DataFrame:
+        """One row per raw file: trial id, kind, law, status, flags, error."""
+        import pandas as pd
+
+        return pd.DataFrame(self.summary.get("trials", []))
+
+    @property
+    def validation(self) -> dict[str, Any]:
+        return dict(self.summary.get("validation") or {})
+
+    @property
+    def failed(self) -> list[dict[str, Any]]:
+        """The ``summary.json`` entries of the trials that did not get through."""
+        return [t for t in self.summary.get("trials", []) if t.get("status") != "processed"]
+
+    @classmethod
+    def load(cls, out_dir: Path, *, from_cache: bool = True) -> DayResult:
+        """The result of a processed day from its output folder."""
+        out_dir = Path(out_dir)
+        summary = json.loads((out_dir / "summary.json").read_text(encoding="utf-8"))
+        return cls(summary["day"], out_dir, summary, from_cache=from_cache)
+
+
+def _current(
+    day_dir: Path, out_dir: Path, config: PipelineConfig | str | Path | None
+) -> tuple[str, DayResult | None]:
+    """``(source key, result if the outputs are current)`` for a day."""
+    from pipeline.run.manifest import is_current, source_key
+
+    key = source_key(day_dir, config)
+    if is_current(out_dir, key):
+        return key, DayResult.load(out_dir)
+    return key, None
+
+
+@contextmanager
+def _executor(executor: Executor | None, jobs: int, scheduler: str | None) -> Iterator[Executor]:
+    if executor is not None:
+        yield executor
+        return
+    from pipeline.run.executors import make_executor
+    from pipeline.run.jobs import STAGE_MODULES
+
+    with make_executor(jobs, scheduler, preload=STAGE_MODULES) as ex:
+        yield ex
+
+
+def process_day(
+    day: str | Path,
+    out: str | Path | None = None,
+    *,
+    config: PipelineConfig | str | Path | None = None,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    use_cache: bool = True,
+    progress: bool = False,
+    executor: Executor | None = None,
+) -> DayResult:
+    """Process one raw day folder into a report folder.
+
+    Every stage is cached by content hash in ``<out>/.cache`` (a changed trial re-runs
+    its own stages only); a day whose inputs, config and code are those of the last
+    run, with its outputs as that run wrote them, returns at once. A trial that fails
+    at any stage is reported as failed with its reason; the others go on.
+
+    Parameters
+    ----------
+    day
+        The raw day folder (``raw/2026-12-12``): ``*.mcap`` files, one per trial.
+    out
+        Output folder; default ``reports/<day folder name>``. Must not be inside
+        ``day``.
+    config
+        A :class:`PipelineConfig`, a TOML path, or None for the defaults. Validated
+        before anything runs (:class:`pipeline.config.ConfigError` names the key).
+    jobs, scheduler
+        Local worker processes, or a Dask scheduler address (``tcp://host:8786``).
+    use_cache
+        Reuse cached stage outputs and return an unchanged day at once; False
+        empties ``<out>/.cache`` and recomputes everything.
+    progress
+        Show a progress bar (on a terminal).
+    executor
+        An executor to use instead of making one (``jobs`` and ``scheduler`` are
+        then ignored).
+
+    Returns
+    -------
+    DayResult
+        Tables (``peaks``/``table1``, ``errors``, ``model``, ``trials``), the
+        summary, where the files are, timings and what was computed.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such folder, or no ``.mcap`` file in it.
+    pipeline.config.ConfigError
+        An invalid config.
+    ValueError
+        ``out`` inside ``day``; ``jobs`` < 1; an unreachable scheduler.
+    """
+    from pipeline.run.folders import check_out_dir, day_files
+
+    t_start = time.perf_counter()
+    day_dir = Path(day)
+    out_dir = Path(out) if out is not None else Path("reports") / day_dir.name
+    files = day_files(day_dir)
+    check_out_dir(day_dir, out_dir)
+    if use_cache:
+        source_key, current = _current(day_dir, out_dir, config)
+        if current is not None:
+            log.info("%s: unchanged since the last run; outputs are current", day_dir.name)
+            current.timings_s = {"total": time.perf_counter() - t_start}
+            return current
+    else:
+        source_key = ""
+    from pipeline.config import PipelineConfig, load_config
+    from pipeline.run.day import process
+
+    cfg = config if isinstance(config, PipelineConfig) else load_config(config)
+    with _executor(executor, jobs, scheduler) as ex:
+        run = process(day_dir, files, out_dir, cfg, source_key, ex, use_cache, progress)
+    res = DayResult.load(out_dir, from_cache=False)
+    res.timings_s = run.timings_s
+    res.computed = run.computed
+    res.timings_s["total"] = time.perf_counter() - t_start
+    return res
+
+
+# ------------------------------------------------------------------------- many days
+
+
+@dataclass(frozen=True)
+class _DayJob:
+    day: Path
+    out: Path | None
+    config: PipelineConfig | str | Path | None
+    use_cache: bool
+
+
+def _day_worker(job: _DayJob) -> DayResult:
+    return process_day(job.day, job.out, config=job.config, use_cache=job.use_cache)
+
+
+#: ``(day folder, result or None, error)``: what :func:`run_days` says of one day.
+DayOutcome = tuple[Path, DayResult | None, str]
+
+
+def run_days(
+    pairs: Sequence[tuple[Path, Path | None]],
+    *,
+    config: PipelineConfig | str | Path | None,
+    jobs: int,
+    scheduler: str | None,
+    use_cache: bool,
+    progress: bool,
+) -> list[DayOutcome]:
+    """Process ``(day folder, output folder or None for reports/<day>)`` pairs: one
+    day with its trials in parallel, several as whole days in parallel (the current
+    ones answer at once). Checks every pair before anything runs."""
+    from pipeline.config import PipelineConfig, load_config
+    from pipeline.run.executors import make_executor
+    from pipeline.run.folders import check_out_dir, day_files
+    from pipeline.run.jobs import STAGE_MODULES
+    from pipeline.run.progress import progress_bar
+
+    outs = [o if o is not None else Path("reports") / d.name for d, o in pairs]
+    seen: dict[Path, Path] = {}
+    for (d, _), o in zip(pairs, outs, strict=True):
+        day_files(d)
+        check_out_dir(d, o)
+        r = o.resolve()
+        if r in seen:
+            raise ValueError(f"{seen[r]} and {d} would both be written to {o}")
+        seen[r] = d
+    if len(pairs) == 1:
+        day0 = pairs[0][0]
+        res = process_day(
+            day0,
+            outs[0],
+            config=config,
+            jobs=jobs,
+            scheduler=scheduler,
+            use_cache=use_cache,
+            progress=progress,
+        )
+        return [(day0, res, "")]
+    # Several days: the current ones answer at once, the others run as whole days.
+    done: dict[int, DayOutcome] = {}
+    todo: list[int] = []
+    for i, ((d, _), o) in enumerate(zip(pairs, outs, strict=True)):
+        current = _current(d, o, config)[1] if use_cache else None
+        if current is not None:
+            done[i] = (d, current, "")
+        else:
+            todo.append(i)
+    if todo:
+        if not isinstance(config, PipelineConfig):
+            load_config(config)  # a bad config is an error before any day runs
+        djobs = [_DayJob(pairs[i][0], outs[i], config, use_cache) for i in todo]
+        bar = progress_bar(progress, total=len(djobs), desc="days")
+        with make_executor(jobs, scheduler, preload=STAGE_MODULES) as ex:
+            results = ex.map(_day_worker, djobs, bar.update)
+        bar.close()
+        for i, day_out in zip(todo, results, strict=True):
+            if not day_out.ok:
+                log.error("%s: %s", pairs[i][0], day_out.error)
+            done[i] = (pairs[i][0], day_out.value, day_out.error or "")
+    return [done[i] for i in range(len(pairs))]
+
+
+def process_days(
+    days: Sequence[str | Path],
+    out_root: str | Path | None = None,
+    *,
+    config: PipelineConfig | str | Path | None = None,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    use_cache: bool = True,
+    progress: bool = False,
+) -> list[tuple[Path, DayResult | None, str]]:
+    """Process several days (a campaign) into ``<out_root>/<day name>`` each (default
+    ``reports/<day name>``).
+
+    With one day its trials run in parallel; with several, whole days do (each day's
+    stages then run serially in its worker). Returns ``(day, result or None, error)``
+    per day, in order; a day that could not be processed at all has ``None`` and the
+    error.
+
+    Raises
+    ------
+    FileNotFoundError
+        A day folder is missing or has no ``.mcap`` file.
+    ValueError
+        Two days would write to the same folder; an output folder inside a raw one.
+    pipeline.config.ConfigError
+        An invalid config.
+    """
+    pairs = [
+        (Path(d), Path(out_root) / Path(d).name if out_root is not None else None) for d in days
+    ]
+    return run_days(
+        pairs,
+        config=config,
+        jobs=jobs,
+        scheduler=scheduler,
+        use_cache=use_cache,
+        progress=progress,
+    )

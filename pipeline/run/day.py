@@ -1,0 +1,621 @@
+"""Processing one day, as a sequence of named phases.
+
+:func:`process` runs, for one raw day folder::
+
+    per trial (parallel)   ingest -> reconstruct          _ingest_and_reconstruct
+    day                    duplicate trial ids             _duplicate_failures
+    day                    identify (identification runs)  _identify
+    per trial (parallel)   resimulate -> parquet           _resimulate
+    day                    validation against truth/       _validate
+                           (virtual-lab days only; the only step that reads truth)
+    per trial (parallel)   Rerun recording                 _plan_recordings, _report
+    day                    compare -> report (HTML, CSV,   _report
+                           LaTeX, errors.csv, day.rrd)
+    day                    summary.json, manifest.json     _write_summary, record_outputs
+
+Each phase returns what it made (a frozen record, or plain values); the trials that
+fail in a phase come back as its ``failed`` outcomes, and the others go on. The stage
+jobs and their cache keys are in :mod:`pipeline.run.jobs`, the manifest in
+:mod:`pipeline.run.manifest`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pipeline.config import PipelineConfig
+from pipeline.data import (
+    DayReportInput,
+    IdentifiedModel,
+    SimulationResult,
+    Trial,
+    TrialOutcome,
+    TrialResult,
+)
+from pipeline.io import atomic_write_json, safe_join
+from pipeline.run.cache import StageCache, code_version, make_key
+from pipeline.run.executors import Executor
+from pipeline.run.folders import CACHE_DIR, input_hashes, stem
+from pipeline.run.jobs import (
+    BackJob,
+    Front,
+    FrontJob,
+    RrdJob,
+    back_key,
+    front_key,
+    identify_model,
+    run_back,
+    run_front,
+    write_rrd,
+)
+from pipeline.run.manifest import open_outputs, record_outputs, unchanged
+from pipeline.run.progress import progress_bar
+from pipeline.version import __version__
+
+log = logging.getLogger(__name__)
+
+__all__ = ["DayRun", "duplicate_ids", "process"]
+
+
+@dataclass(frozen=True)
+class DayRun:
+    """What processing a day computed; its outputs are in the output folder.
+
+    ``computed`` names, per stage (``front``, ``identify``, ``resimulate``), what this
+    run computed rather than took from the cache.
+    """
+
+    timings_s: dict[str, float]
+    computed: dict[str, tuple[str, ...]]
+
+
+@dataclass(frozen=True)
+class _Day:
+    """The fixed setting of one day's run, shared by its phases."""
+
+    day_dir: Path
+    files: tuple[Path, ...]
+    out_dir: Path
+    cfg: PipelineConfig
+    ex: Executor
+    cache: StageCache
+    recorded: Mapping[str, Any]  # the previous run's output records ({} without cache)
+    bar: Any
+    by_stem: dict[str, Path]
+
+
+def outcome(
+    path: Path, trial: Trial | None, status: str, error: str = "", extra_flags: Sequence[str] = ()
+) -> TrialOutcome:
+    """What the run made of one raw file (the trial may be unreadable: None)."""
+    flags = tuple(str(f) for f in trial.flags) if trial is not None else ()
+    return TrialOutcome(
+        stem=stem(path),
+        file=path.name,
+        trial_id=trial.meta.trial_id if trial is not None else "",
+        kind=trial.meta.kind if trial is not None else "",
+        law=trial.meta.control_law if trial is not None else "",
+        status=status,
+        flags=flags + tuple(extra_flags),
+        error=error,
+    )
+
+
+def duplicate_ids(trials: dict[str, Trial]) -> dict[str, tuple[str, bool]]:
+    """stem -> (message, is_first) for trials whose trial_id another file also uses.
+
+    The first file of a group (in run order) is processed and flagged; the others
+    fail: which of them is right cannot be known from the files.
+    """
+    groups: dict[str, list[str]] = {}
+    for s in sorted(trials):
+        groups.setdefault(trials[s].meta.trial_id, []).append(s)
+    out = {}
+    for tid, stems in groups.items():
+        if len(stems) > 1:
+            for i, s in enumerate(stems):
+                others = ", ".join(f"{o}.mcap" for o in stems if o != s)
+                out[s] = (f"duplicate_trial_id {tid!r} also in {others}", i == 0)
+    return out
+
+
+# ------------------------------------------------------------- ingest + reconstruct
+
+
+@dataclass(frozen=True)
+class _Fronts:
+    fronts: dict[str, Front]  # stem -> front, of the files that could be read
+    keys: dict[str, str]  # stem -> front key, of every file
+    failed: dict[str, TrialOutcome]
+    computed: tuple[str, ...]
+
+
+def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Fronts:
+    """Every file read and reconstructed, the longest files first (load balance)."""
+    keys = {stem(p): front_key(day.cfg, p, hashes[p.name]) for p in day.files}
+    order = sorted(day.files, key=lambda p: (-p.stat().st_size, p.name))
+    jobs = [FrontJob(p, day.cfg, day.cache.root, keys[stem(p)]) for p in order]
+    failed: dict[str, TrialOutcome] = {}
+    fronts: dict[str, Front] = {}
+    computed: list[str] = []
+    for p, res in zip(order, day.ex.map(run_front, jobs, day.bar.update), strict=True):
+        s = stem(p)
+        if not res.ok or res.value is None:
+            failed[s] = outcome(p, None, "failed", res.error or "no result")
+            log.error("%s: %s", p.name, res.error)
+            continue
+        front, was_computed = res.value
+        fronts[s] = front
+        if was_computed:
+            computed.append(s)
+        if front.kinematics is None:
+            failed[s] = outcome(p, front.trial, "failed", front.reconstruct_error)
+    return _Fronts(fronts, keys, failed, tuple(computed))
+
+
+def _duplicate_failures(
+    day: _Day, fronts: _Fronts, dup: dict[str, tuple[str, bool]]
+) -> dict[str, TrialOutcome]:
+    """The files of a duplicate-id group after its first fail (unless failed already)."""
+    failed = {}
+    for s, (msg, first) in dup.items():
+        if not first and s not in fronts.failed:
+            failed[s] = outcome(day.by_stem[s], fronts.fronts[s].trial, "failed", msg, (msg,))
+    return failed
+
+
+# ------------------------------------------------------------------------- identify
+
+
+@dataclass(frozen=True)
+class _Identified:
+    model: IdentifiedModel | None  # None: identification failed
+    frfs: dict[str, Any]
+    key: str
+    computed: bool
+    failed: dict[str, TrialOutcome]  # every trial, when identification failed
+
+
+def _identify(day: _Day, good: dict[str, Front], front_keys: dict[str, str]) -> _Identified:
+    """The day's model from the good trials; when it fails every trial fails with the
+    reason."""
+    try:
+        model, frfs, key, computed = identify_model(good, day.cfg, day.cache, front_keys)
+    except Exception as exc:  # every trial then fails with the reason
+        log.error("%s: identification failed: %s", day.day_dir.name, exc)
+        why = f"identification of the day failed: {type(exc).__name__}: {exc}"
+        failed = {s: outcome(day.by_stem[s], f.trial, "failed", why) for s, f in good.items()}
+        return _Identified(None, {}, "", False, failed)
+    return _Identified(model, frfs, key, computed, {})
+
+
+# ----------------------------------------------------------------------- resimulate
+
+
+@dataclass(frozen=True)
+class _Resimulated:
+    sims: dict[str, SimulationResult]
+    out_keys: dict[str, str]  # output rel path -> the key it was made from
+    computed: tuple[str, ...]
+    failed: dict[str, TrialOutcome]
+
+
+_NOT_RESIMULATED = _Resimulated({}, {}, (), {})
+
+
+def _resimulate(
+    day: _Day,
+    good: dict[str, Front],
+    failed: Mapping[str, TrialOutcome],
+    ident: _Identified,
+    front_keys: dict[str, str],
+) -> _Resimulated:
+    """Every good trial re-simulated with the day's model; its parquet files written
+    unless they are as the previous run wrote them from the same keys."""
+    assert ident.model is not None
+    stems = [s for s in good if s not in failed]
+    jobs: list[BackJob] = []
+    out_keys: dict[str, str] = {}
+    for s in stems:
+        kin = good[s].kinematics
+        assert kin is not None
+        key = back_key(day.cfg, front_keys[s], ident.key)
+        k_rel, s_rel = f"trials/{s}/kinematics.parquet", f"trials/{s}/simulation.parquet"
+        out_keys[k_rel], out_keys[s_rel] = front_keys[s], key
+        jobs.append(
+            BackJob(
+                good[s].trial,
+                kin,
+                ident.model,
+                day.cfg,
+                day.out_dir,
+                day.cache.root,
+                key,
+                write_kinematics=not unchanged(
+                    day.out_dir, k_rel, day.recorded.get(k_rel), front_keys[s]
+                ),
+                write_simulation=not unchanged(day.out_dir, s_rel, day.recorded.get(s_rel), key),
+            )
+        )
+    sims: dict[str, SimulationResult] = {}
+    computed: list[str] = []
+    now_failed: dict[str, TrialOutcome] = {}
+    for s, back in zip(stems, day.ex.map(run_back, jobs, day.bar.update), strict=True):
+        if back.ok and back.value is not None:
+            sims[s], was_computed = back.value
+            if was_computed:
+                computed.append(s)
+        else:
+            now_failed[s] = outcome(
+                day.by_stem[s], good[s].trial, "failed", f"re-simulation failed: {back.error}"
+            )
+            log.error("%s: re-simulation failed: %s", s, back.error)
+    return _Resimulated(sims, out_keys, tuple(computed), now_failed)
+
+
+# ------------------------------------------------------------------------- outcomes
+
+
+def _final_outcomes(
+    day: _Day,
+    fronts: dict[str, Front],
+    failed: Mapping[str, TrialOutcome],
+    dup: dict[str, tuple[str, bool]],
+) -> dict[str, TrialOutcome]:
+    """Every file's outcome: the failed ones, the others processed; every file of a
+    duplicate-id group flagged."""
+    outcomes = dict(failed)
+    for s, f in fronts.items():
+        if s not in outcomes:
+            outcomes[s] = outcome(day.by_stem[s], f.trial, "processed")
+    for s, (msg, _) in dup.items():  # every file of a duplicate group says so
+        if msg not in outcomes[s].flags:
+            o = outcomes[s]
+            outcomes[s] = dataclasses.replace(o, flags=(*o.flags, msg))
+    return outcomes
+
+
+@dataclass(frozen=True)
+class _Products:
+    """What the stages made of the day's files, for the report."""
+
+    files: tuple[Path, ...]
+    fronts: dict[str, Front]
+    sims: dict[str, SimulationResult]
+    frfs: dict[str, Any]
+
+    def results(self, outcomes: Mapping[str, TrialOutcome]) -> list[TrialResult]:
+        """One result per file, in file order; a failed trial without its data."""
+        out = []
+        for p in self.files:
+            s = stem(p)
+            fr = self.fronts.get(s)
+            ok = outcomes[s].status == "processed"
+            out.append(
+                TrialResult(
+                    outcome=outcomes[s],
+                    meta=fr.trial.meta if fr else None,
+                    controller=fr.trial.controller if fr else None,
+                    kinematics=fr.kinematics if fr and ok else None,
+                    simulation=self.sims.get(s) if ok else None,
+                    frf=tuple(self.frfs.get(s, ())),
+                    flags=fr.trial.flags if fr else (),
+                )
+            )
+        return out
+
+
+# ------------------------------------------------------------------------- validate
+
+
+def _validate(
+    day_dir: Path, results: list[TrialResult], model: IdentifiedModel | None
+) -> dict[str, Any]:
+    """Errors against truth (virtual-lab days only; the only reader of truth/)."""
+    if not (day_dir / "truth").is_dir():
+        return {}
+    try:
+        from pipeline.validate import validate_day
+
+        return validate_day(day_dir, results, model)
+    except Exception as exc:  # the report goes on without it
+        log.error("validation against truth failed: %s", exc)
+        return {"error": f"{type(exc).__name__}: {exc}"}
+
+
+# --------------------------------------------------------------------------- report
+
+
+@dataclass(frozen=True)
+class _ReportFrame:
+    """Everything in the report but the trials (which a failed recording changes)."""
+
+    day: str
+    model: IdentifiedModel | None
+    validation: dict[str, Any]
+    provenance: dict[str, Any]
+    settings: dict[str, Any]
+
+    def input(self, results: Sequence[TrialResult]) -> DayReportInput:
+        return DayReportInput(
+            day=self.day,
+            trials=tuple(results),
+            model=self.model,
+            validation=self.validation,
+            provenance=self.provenance,
+            settings=self.settings,
+        )
+
+
+def _provenance(
+    cfg: PipelineConfig,
+    hashes: dict[str, str],
+    truth_hashes: dict[str, str],
+    day_key: str,
+    ex: Executor,
+) -> dict[str, Any]:
+    return {
+        "package": "shaketable-pipeline",
+        "version": __version__,
+        "code_version": code_version(),
+        "config_hash": cfg.hash(),
+        "config": cfg.as_dict(),
+        "input_files": hashes,
+        "truth_files": truth_hashes,
+        "day_key": day_key,
+        "executor": ex.name,
+        "generated_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def _report_settings(cfg: PipelineConfig) -> dict[str, Any]:
+    return {
+        "feedback": cfg.resimulate.feedback,
+        "rerun_exaggeration": cfg.report.rerun_exaggeration,
+        "story_height_m": cfg.report.story_height_m,
+    }
+
+
+@dataclass(frozen=True)
+class _Recordings:
+    jobs: tuple[RrdJob, ...]  # the recordings to write
+    keys: dict[str, str]  # rel -> key, of the recordings to write
+    unchanged: dict[str, str]  # rel -> key, of those as the previous run wrote them
+
+
+def _plan_recordings(
+    day: _Day,
+    results: Sequence[TrialResult],
+    model: IdentifiedModel | None,
+    model_key: str,
+    out_keys: Mapping[str, str],
+) -> _Recordings:
+    """The processed trials' Rerun recordings, those unchanged since the last run
+    apart."""
+    cfg = day.cfg
+    jobs: list[RrdJob] = []
+    keys: dict[str, str] = {}
+    kept: dict[str, str] = {}
+    if not cfg.report.rerun:
+        return _Recordings((), keys, kept)
+    n_st = model.masses_kg.size if model is not None else 3
+    for r in results:
+        if r.outcome.status != "processed" or r.kinematics is None:
+            continue
+        s = r.outcome.stem
+        rel = f"trials/{s}.rrd"
+        key = make_key(
+            "rrd",
+            code_version(),
+            cfg.hash("report"),
+            out_keys.get(f"trials/{s}/kinematics.parquet", ""),
+            out_keys.get(f"trials/{s}/simulation.parquet", ""),
+            model_key,
+            dataclasses.asdict(r.outcome),
+        )
+        if unchanged(day.out_dir, rel, day.recorded.get(rel), key):
+            kept[rel] = key
+            continue
+        keys[rel] = key
+        jobs.append(
+            RrdJob(
+                r,
+                safe_join(day.out_dir, "trials", f"{s}.rrd"),
+                cfg.report.rerun_exaggeration,
+                n_st,
+                cfg.report.story_height_m,
+            )
+        )
+    return _Recordings(tuple(jobs), keys, kept)
+
+
+def _write_pages(
+    out_dir: Path, day: DayReportInput, figures: dict[str, Any] | None = None
+) -> list[str]:
+    """index.html, table1.csv/.tex, the trial pages and errors.csv; relative paths."""
+    from pipeline.compare import errors_table
+    from pipeline.io import atomic_write_text, csv_text
+    from pipeline.report import write_day_report
+
+    paths = list(write_day_report(out_dir, day, figures))
+    errors_path = out_dir / "errors.csv"
+    atomic_write_text(errors_path, csv_text(errors_table(day)))
+    paths.append(errors_path)
+    root = out_dir.resolve()
+    return [str(Path(p).resolve().relative_to(root)) for p in paths]
+
+
+def _render(
+    day: _Day, day_in: DayReportInput, rrd_jobs: Sequence[RrdJob]
+) -> tuple[list[str], dict[str, str]]:
+    """The Rerun recordings (in the workers) while the pages are written (their
+    figures rendered in the workers too, unless serial). Returns ``(pages, errors of
+    the recordings that failed, by stem)``."""
+    ex = day.ex
+    fig_jobs: list[Any] = []
+    fig_pending = None
+    if ex.name != "serial":  # render the trial pages' figures in the workers too
+        from pipeline.report.html import figure_jobs, render_trial_figures
+
+        fig_jobs = figure_jobs(day_in)
+        fig_pending = ex.start(render_trial_figures, fig_jobs)
+    pending = ex.start(write_rrd, list(rrd_jobs))
+    figures = None
+    if fig_pending is not None:
+        figures = {
+            job.result.outcome.stem: res.value
+            for job, res in zip(fig_jobs, fig_pending.results(), strict=True)
+            if res.ok and res.value is not None
+        }
+    pages = _write_pages(day.out_dir, day_in, figures)
+    errors: dict[str, str] = {}
+    for job, res in zip(rrd_jobs, pending.results(day.bar.update), strict=True):
+        s = job.result.outcome.stem
+        if not res.ok:
+            log.error("%s: Rerun recording failed: %s", s, res.error)
+            errors[s] = str(res.error)
+    return pages, errors
+
+
+def _report(
+    day: _Day,
+    products: _Products,
+    outcomes: dict[str, TrialOutcome],
+    results: list[TrialResult],
+    frame: _ReportFrame,
+    model_key: str,
+    out_keys: Mapping[str, str],
+) -> tuple[DayReportInput, dict[str, str]]:
+    """The report of ``results`` (``products`` with ``outcomes``): Rerun recordings,
+    pages, tables, ``day.rrd``. Returns the report's input (a trial whose recording
+    failed shown as failed) and the outputs written (relative path -> the key each was
+    made from; ``""`` for day-wide files)."""
+    recordings = _plan_recordings(day, results, frame.model, model_key, out_keys)
+    day_in = frame.input(results)
+    pages, rrd_errors = _render(day, day_in, recordings.jobs)
+    written = dict(recordings.unchanged)
+    for job in recordings.jobs:
+        s = job.result.outcome.stem
+        if s not in rrd_errors:
+            written[f"trials/{s}.rrd"] = recordings.keys[f"trials/{s}.rrd"]
+    if rrd_errors:  # the pages must show those trials as failed
+        outcomes = dict(outcomes)
+        for s, error in rrd_errors.items():
+            outcomes[s] = dataclasses.replace(
+                outcomes[s], status="failed", error=f"Rerun recording failed: {error}"
+            )
+        day_in = frame.input(products.results(outcomes))
+        pages = _write_pages(day.out_dir, day_in)
+    written.update({rel: "" for rel in pages})
+    if day.cfg.report.rerun:
+        from pipeline.report.rerun_export import write_day_rrd
+
+        write_day_rrd(day.out_dir / "day.rrd", day_in)
+        written["day.rrd"] = ""
+    for r in day_in.trials:
+        if r.outcome.status == "processed":
+            for name in ("kinematics.parquet", "simulation.parquet"):
+                rel = f"trials/{r.outcome.stem}/{name}"
+                written[rel] = out_keys.get(rel, "")
+    return day_in, written
+
+
+def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
+    from pipeline.formats.outputs import day_summary
+
+    atomic_write_json(out_dir / "summary.json", day_summary(day_in))
+
+
+# ------------------------------------------------------------------------- the day
+
+
+def process(
+    day_dir: Path,
+    files: Sequence[Path],
+    out_dir: Path,
+    cfg: PipelineConfig,
+    source_key: str,
+    ex: Executor,
+    use_cache: bool,
+    progress: bool,
+) -> DayRun:
+    """Process one day's files into ``out_dir`` (see the module docstring); the
+    caller has checked the folders and that the day is not current already."""
+    timings: dict[str, float] = {}
+    hashes, truth_hashes = input_hashes(day_dir, files)
+    day_key = make_key("day", code_version(), cfg.as_dict(), hashes, truth_hashes)
+    previous = open_outputs(out_dir, use_cache)
+    n = len(files)
+    day = _Day(
+        day_dir,
+        tuple(files),
+        out_dir,
+        cfg,
+        ex,
+        StageCache(out_dir / CACHE_DIR if use_cache else None),
+        previous if use_cache else {},
+        progress_bar(progress, total=3 * n + 2, desc=day_dir.name),
+        {stem(p): p for p in files},
+    )
+
+    t0 = time.perf_counter()
+    fronts = _ingest_and_reconstruct(day, hashes)
+    timings["ingest_reconstruct"] = time.perf_counter() - t0
+    dup = duplicate_ids({s: f.trial for s, f in fronts.fronts.items()})
+    failed = {**fronts.failed, **_duplicate_failures(day, fronts, dup)}
+    good = {s: f for s, f in sorted(fronts.fronts.items()) if s not in failed}
+
+    t0 = time.perf_counter()
+    ident = _identify(day, good, fronts.keys)
+    failed.update(ident.failed)
+    day.bar.update(1)
+    timings["identify"] = time.perf_counter() - t0
+
+    resim = _NOT_RESIMULATED
+    if ident.model is not None:
+        t0 = time.perf_counter()
+        resim = _resimulate(day, good, failed, ident, fronts.keys)
+        timings["resimulate"] = time.perf_counter() - t0
+    outcomes = _final_outcomes(day, fronts.fronts, {**failed, **resim.failed}, dup)
+    products = _Products(day.files, fronts.fronts, resim.sims, ident.frfs)
+
+    t0 = time.perf_counter()
+    results = products.results(outcomes)
+    validation = _validate(day_dir, results, ident.model)
+    timings["validate"] = time.perf_counter() - t0
+    frame = _ReportFrame(
+        day=day_dir.name,
+        model=ident.model,
+        validation=validation,
+        provenance=_provenance(cfg, hashes, truth_hashes, day_key, ex),
+        settings=_report_settings(cfg),
+    )
+
+    t0 = time.perf_counter()
+    day_in, written = _report(day, products, outcomes, results, frame, ident.key, resim.out_keys)
+    day.bar.update(1)
+    timings["report"] = time.perf_counter() - t0
+
+    _write_summary(out_dir, day_in)
+    written["summary.json"] = ""
+    record_outputs(out_dir, written, previous, source_key=source_key, day_key=day_key)
+    day.bar.close()
+    computed = {
+        "front": tuple(sorted(fronts.computed)),
+        "identify": (day_dir.name,) if ident.computed else (),
+        "resimulate": tuple(sorted(resim.computed)),
+    }
+    log.info(
+        "%s: %d trial(s) ingested and reconstructed, %d from the cache; %d re-simulated",
+        day_dir.name,
+        len(fronts.computed),
+        n - len(fronts.computed),
+        len(resim.computed),
+    )
+    return DayRun(timings, computed)

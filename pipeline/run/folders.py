@@ -1,0 +1,56 @@
+"""A day's folders: the raw files a day is made of, and where its outputs may go.
+
+Output paths come from the raw files' names (:func:`stem`), never from metadata text.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from pipeline.io import sha256_file
+
+__all__ = ["CACHE_DIR", "check_out_dir", "day_files", "input_hashes", "stem"]
+
+#: The stage cache's folder inside a day's output folder.
+CACHE_DIR = ".cache"
+
+
+def stem(path: Path) -> str:
+    """The trial's name, from its file name: ``04-el-centro-lqr.mcap`` -> ``04-el-centro-lqr``."""
+    return path.name[: -len(".mcap")] if path.name.endswith(".mcap") else path.stem
+
+
+def day_files(day_dir: Path) -> list[Path]:
+    """The day's ``*.mcap`` files, sorted by name.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such folder, or no ``.mcap`` file in it.
+    """
+    if not day_dir.is_dir():
+        raise FileNotFoundError(f"raw day folder not found: {day_dir}")
+    files = sorted(p for p in day_dir.glob("*.mcap") if p.is_file())
+    if not files:
+        raise FileNotFoundError(f"no .mcap files in {day_dir}")
+    return files
+
+
+def check_out_dir(day_dir: Path, out_dir: Path) -> None:
+    """Raise ValueError when ``out_dir`` is (inside) the raw day folder."""
+    raw, out = day_dir.resolve(), out_dir.resolve()
+    if out == raw or out.is_relative_to(raw):
+        raise ValueError(f"output folder {out_dir} is inside the raw day folder {day_dir}")
+
+
+def input_hashes(day_dir: Path, files: Sequence[Path]) -> tuple[dict[str, str], dict[str, str]]:
+    """``(raw file name -> SHA-256, truth file name -> SHA-256)``; no truth: ``{}``."""
+    hashes = {p.name: sha256_file(p) for p in files}
+    truth_dir = day_dir / "truth"
+    truth = (
+        {p.name: sha256_file(p) for p in sorted(truth_dir.iterdir()) if p.is_file()}
+        if truth_dir.is_dir()
+        else {}
+    )
+    return hashes, truth

@@ -1,0 +1,228 @@
+"""The stage jobs of a day, each through the stage cache.
+
+Per trial, in the workers (a top-level function of one frozen, picklable job each):
+:func:`run_front` (ingest + reconstruct), :func:`run_back` (re-simulate, and write the
+trial's parquet files), :func:`write_rrd` (the trial's Rerun recording). For the day,
+in the main process: :func:`identify_model`. Every cache key holds the code version
+(:func:`pipeline.run.cache.code_version`), the stage's config and the keys of the
+stage outputs it consumes, so a changed trial re-runs only its own stages (and, for an
+identification run, identification and every back stage).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pipeline.config import PipelineConfig
+from pipeline.data import (
+    IdentifiedModel,
+    Kinematics,
+    ProcessingStep,
+    SimulationResult,
+    Trial,
+    TrialResult,
+)
+from pipeline.io import atomic_write_parquet, safe_join
+from pipeline.run.cache import StageCache, code_version, make_key
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "STAGE_MODULES",
+    "BackJob",
+    "Front",
+    "FrontJob",
+    "RrdJob",
+    "back_key",
+    "front_key",
+    "identify_model",
+    "run_back",
+    "run_front",
+    "write_rrd",
+]
+
+#: The modules of the stages the jobs run (with their packages): imported before local
+#: workers are forked, so that each starts with them.
+STAGE_MODULES = (
+    "pipeline.ingest.trial",
+    "pipeline.reconstruct.trial",
+    "pipeline.identify.day",
+    "pipeline.resimulate",
+    "pipeline.compare",
+    "pipeline.report.html",
+    "pipeline.report.rerun_export",
+)
+
+
+# ------------------------------------------------------------- ingest + reconstruct
+
+
+@dataclass(frozen=True)
+class FrontJob:
+    path: Path
+    config: PipelineConfig
+    cache_root: Path | None
+    key: str
+
+
+@dataclass(frozen=True)
+class Front:
+    """A trial as read, and its kinematics (None, with the reason, when reconstruction
+    failed)."""
+
+    trial: Trial
+    kinematics: Kinematics | None
+    reconstruct_error: str = ""
+
+
+def front_key(cfg: PipelineConfig, path: Path, sha256: str) -> str:
+    """The key of a file's :class:`Front`."""
+    # the file name is part of the key: the stem names the trial's outputs
+    return make_key("front", code_version(), cfg.hash("ingest", "reconstruct"), path.name, sha256)
+
+
+def without_native_samples(trial: Trial) -> Trial:
+    """The trial without its topics' native samples (metadata kept).
+
+    Later stages use the DAQ-base signals (``Trial.daq`` and the aligned controller
+    and table signals) and the channel metadata only; the native copies would double
+    what the cache stores and what workers send back.
+    """
+    import numpy as np
+
+    empty = np.zeros(0)
+    channels = {
+        topic: dataclasses.replace(ch, t_s=empty, values_si=empty, valid=np.zeros(0, bool))
+        for topic, ch in trial.channels.items()
+    }
+    step = ProcessingStep("drop_native_samples", {"kept": "channel metadata, DAQ-base signals"})
+    return dataclasses.replace(trial, channels=channels, steps=(*trial.steps, step))
+
+
+def run_front(job: FrontJob) -> tuple[Front, bool]:
+    """Ingest and reconstruct one file (cached). Returns ``(front, computed)``."""
+    cache = StageCache(job.cache_root)
+    hit = cache.get("front", job.key)
+    if isinstance(hit, Front):
+        if hit.trial.path != job.path:  # the same file, now in another folder
+            hit = dataclasses.replace(hit, trial=dataclasses.replace(hit.trial, path=job.path))
+        return hit, False
+    from pipeline.ingest import read_trial
+    from pipeline.reconstruct import reconstruct
+
+    trial = read_trial(job.path, pre_start_required_s=job.config.ingest.pre_start_required_s)
+    try:
+        kin = reconstruct(trial, job.config.reconstruct)
+        front = Front(without_native_samples(trial), kin)
+    except Exception as exc:  # the trial fails, the day goes on
+        log.warning("%s: reconstruction failed: %s", job.path.name, exc)
+        front = Front(trial, None, f"reconstruction failed: {type(exc).__name__}: {exc}")
+    cache.put("front", job.key, front)
+    return front, True
+
+
+# ------------------------------------------------------------------------- identify
+
+
+def identify_model(
+    fronts: dict[str, Front], config: PipelineConfig, cache: StageCache, front_keys: dict[str, str]
+) -> tuple[IdentifiedModel, dict[str, Any], str, bool]:
+    """The day's model (cached): ``(model, frfs by stem, key, computed)``.
+
+    The key holds the front keys of the identification runs only: a changed
+    earthquake trial does not re-identify the day.
+    """
+    from pipeline.identify import identify_day
+
+    usable = {s: f for s, f in sorted(fronts.items()) if f.kinematics is not None}
+    id_stems = sorted(
+        s
+        for s, f in usable.items()
+        if f.trial.meta.kind in ("identification", "actuator_identification")
+    )
+    key = make_key(
+        "identify", code_version(), config.hash("identify"), [front_keys[s] for s in id_stems]
+    )
+    hit = cache.get("identify", key)
+    if isinstance(hit, tuple) and len(hit) == 2:
+        return hit[0], hit[1], key, False
+    trials = [f.trial for f in usable.values()]
+    kins = {s: f.kinematics for s, f in usable.items() if f.kinematics is not None}
+    model, frfs = identify_day(trials, kins, config.identify)
+    cache.put("identify", key, (model, frfs))
+    return model, frfs, key, True
+
+
+# ----------------------------------------------------------------------- resimulate
+
+
+@dataclass(frozen=True)
+class BackJob:
+    trial: Trial
+    kinematics: Kinematics
+    model: IdentifiedModel
+    config: PipelineConfig
+    out_dir: Path
+    cache_root: Path | None
+    key: str
+    write_kinematics: bool = True
+    write_simulation: bool = True
+
+
+def back_key(cfg: PipelineConfig, front_key: str, model_key: str) -> str:
+    """The key of a trial's re-simulation."""
+    return make_key("resim", code_version(), cfg.hash("resimulate"), front_key, model_key)
+
+
+def run_back(job: BackJob) -> tuple[SimulationResult, bool]:
+    """Re-simulate one trial (cached) and write its parquet files (unless unchanged).
+    Returns ``(simulation, computed)``."""
+    from pipeline.formats.outputs import simulation_frame
+    from pipeline.resimulate import resimulate
+
+    cache = StageCache(job.cache_root)
+    hit = cache.get("resimulate", job.key)
+    computed = not isinstance(hit, SimulationResult)
+    if isinstance(hit, SimulationResult):
+        sim = hit
+    else:
+        sim = resimulate(job.trial, job.kinematics, job.model, job.config.resimulate)
+        cache.put("resimulate", job.key, sim)
+    tdir = safe_join(job.out_dir, "trials", job.trial.stem)
+    if job.write_kinematics:
+        from pipeline.formats.outputs import kinematics_frame
+
+        atomic_write_parquet(tdir / "kinematics.parquet", kinematics_frame(job.kinematics))
+    if job.write_simulation:
+        atomic_write_parquet(tdir / "simulation.parquet", simulation_frame(sim))
+    return sim, computed
+
+
+# -------------------------------------------------------------------- Rerun records
+
+
+@dataclass(frozen=True)
+class RrdJob:
+    result: TrialResult
+    path: Path
+    exaggeration: float
+    n_stories: int
+    story_height_m: float
+
+
+def write_rrd(job: RrdJob) -> Path:
+    """Write one trial's Rerun recording."""
+    from pipeline.report.rerun_export import write_trial_rrd
+
+    write_trial_rrd(
+        job.path,
+        job.result,
+        exaggeration=job.exaggeration,
+        n_stories=job.n_stories,
+        story_height_m=job.story_height_m,
+    )
+    return job.path

@@ -1,0 +1,86 @@
+"""The sweep's inputs from a raw day: its identified model and measured records.
+
+Made by the same stage jobs as :func:`pipeline.process_day`, through the same stage
+cache, so that a sweep after ``shaketable run`` ingests and identifies nothing again.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+from pipeline.config import PipelineConfig
+from pipeline.data import IdentifiedModel
+from pipeline.io import sha256_file
+from pipeline.run.cache import StageCache
+from pipeline.run.day import duplicate_ids
+from pipeline.run.executors import Executor
+from pipeline.run.folders import CACHE_DIR, day_files, stem
+from pipeline.run.jobs import Front, FrontJob, front_key, identify_model, run_front
+
+log = logging.getLogger(__name__)
+
+__all__ = ["day_model_and_records"]
+
+
+def day_model_and_records(
+    day: Path,
+    cfg: PipelineConfig,
+    ex: Executor,
+    out_dir: Path | None = None,
+    *,
+    cache_dir: Path | None = None,
+) -> tuple[IdentifiedModel, dict[str, Any], float]:
+    """The day's identified model, its measured earthquake records (the uncontrolled
+    trials' table acceleration) and the controller's command stiffness (nominal k_h).
+
+    Uses (and fills) the same stage cache as :func:`pipeline.process_day`:
+    ``cache_dir``, by default ``<out_dir>/.cache`` with ``out_dir`` by default
+    ``reports/<day>``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No ``.mcap`` file in ``day``.
+    ValueError
+        No identification could be made, or no uncontrolled earthquake trial.
+    """
+    import numpy as np
+
+    from pipeline.physics.ground_motion import GroundMotion
+
+    day = Path(day)
+    files = day_files(day)
+    out = out_dir if out_dir is not None else Path("reports") / day.name
+    cache = StageCache(cache_dir if cache_dir is not None else out / CACHE_DIR)
+    keys = {stem(p): front_key(cfg, p, sha256_file(p)) for p in files}
+    jobs = [FrontJob(p, cfg, cache.root, keys[stem(p)]) for p in files]
+    fronts: dict[str, Front] = {}
+    for p, res in zip(files, ex.map(run_front, jobs), strict=True):
+        if res.ok and res.value is not None and res.value[0].kinematics is not None:
+            fronts[stem(p)] = res.value[0]
+        else:
+            why = res.error if not res.ok else res.value[0].reconstruct_error if res.value else ""
+            log.warning("%s: left out of the sweep: %s", p.name, why)
+    dup = duplicate_ids({s: f.trial for s, f in fronts.items()})
+    fronts = {s: f for s, f in fronts.items() if s not in dup or dup[s][1]}
+    model, _, _, _ = identify_model(fronts, cfg, cache, keys)
+    records: dict[str, Any] = {}
+    k_cmd = 0.0
+    for _, f in sorted(fronts.items()):
+        t = f.trial
+        k_cmd = t.rig.tendon_horizontal_stiffness_N_per_m
+        if t.meta.kind == "earthquake" and t.meta.control_law == "none":
+            kin = f.kinematics
+            assert kin is not None
+            keep = kin.t_s >= 0
+            acc = np.nan_to_num(kin.base_acc_m_s2[keep])
+            name = f"{t.meta.excitation} x {t.meta.excitation_scale:g}"
+            dt = float(np.median(np.diff(kin.t_s[keep])))
+            records[name] = GroundMotion(
+                name=name, dt_s=dt, acc_m_s2=acc, source=f"measured table acceleration, {t.stem}"
+            )
+    if not records:
+        raise ValueError(f"{day}: no uncontrolled earthquake trial to take a record from")
+    return model, records, k_cmd

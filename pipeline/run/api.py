@@ -251,11 +251,7 @@ def run_days(
     """Process ``(day folder, output folder or None for reports/<day>)`` pairs: one
     day with its trials in parallel, several as whole days in parallel (the current
     ones answer at once). Checks every pair before anything runs."""
-    from pipeline.config import PipelineConfig, load_config
-    from pipeline.run.executors import make_executor
     from pipeline.run.folders import check_out_dir, day_files
-    from pipeline.run.jobs import STAGE_MODULES
-    from pipeline.run.progress import progress_bar
 
     outs = [o if o is not None else Path("reports") / d.name for d, o in pairs]
     seen: dict[Path, Path] = {}
@@ -288,6 +284,11 @@ def run_days(
         else:
             todo.append(i)
     if todo:
+        from pipeline.config import PipelineConfig, load_config
+        from pipeline.run.executors import make_executor
+        from pipeline.run.jobs import STAGE_MODULES
+        from pipeline.run.progress import progress_bar
+
         if not isinstance(config, PipelineConfig):
             load_config(config)  # a bad config is an error before any day runs
         djobs = [_DayJob(pairs[i][0], outs[i], config, use_cache) for i in todo]

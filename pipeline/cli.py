@@ -15,14 +15,16 @@ Exit codes (documented in README.md and in ``shaketable --help``):
 from __future__ import annotations
 
 import argparse
-import importlib
 import logging
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from pipeline.errors import (
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TRIALS_FAILED,
     EXIT_USAGE,
     UsageError,
 )
@@ -36,16 +38,6 @@ EXIT_CODES_HELP = """exit codes:
   2    bad usage or input: missing folder, no .mcap files, invalid config
   3    internal error (a bug; the traceback is logged)
   130  interrupted"""
-
-# subcommand -> "module:function"; each function takes the parsed argparse.Namespace
-# and returns an exit code. Imported lazily so that ``shaketable --help`` is fast.
-_COMMANDS = {
-    "paper": "pipeline.paper:cli",
-    "lab": "pipeline.lab.day:cli",
-    "inspect": "pipeline.ingest:cli_inspect",
-    "run": "pipeline.run.commands:cli_run",
-    "sweep": "pipeline.run.commands:cli_sweep",
-}
 
 
 def default_jobs() -> int:
@@ -139,6 +131,144 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+# ---------------------------------------------------------------------- the commands
+# Each handler takes the parsed arguments and returns an exit code. The library code
+# it calls is imported inside it, so that ``shaketable --help`` stays fast and nothing
+# in the package needs to import this module.
+
+
+def _cmd_paper(args: argparse.Namespace) -> int:
+    """``shaketable paper [--out DIR] [--config TOML]``."""
+    from pipeline.paper import DEFAULT_CONFIG, load_paper_config, run_paper
+
+    config_path = (
+        Path(args.config) if args.config else (DEFAULT_CONFIG if DEFAULT_CONFIG.is_file() else None)
+    )
+    cfg = load_paper_config(config_path)
+    out = Path(args.out or "reports/paper")
+    summary = run_paper(cfg, out, config_path=config_path)
+    for r in summary["rows"]:
+        lab = r["label"]
+        pd_, pa = r["paper_disp_reduction_pct"], r["paper_acc_reduction_pct"]
+        paper = "" if pd_ is None else f"   paper {pd_:.1f} / {pa:.1f}"
+        print(
+            f"{lab:22s} {r['peak_force_kN']:.3f} kN  disp -{r['disp_reduction_pct']:5.1f} %"
+            f"  acc -{r['acc_reduction_pct']:5.1f} %{paper}"
+        )
+    print(f"wrote {out}/index.html ({summary['elapsed_s']:.1f} s)")
+    return EXIT_OK
+
+
+def _cmd_lab(args: argparse.Namespace) -> int:
+    """``shaketable lab CONFIG --out DIR [--seed N] [--encoding E] [--force]``."""
+    from pipeline.lab.day import build_day, load_schedule
+
+    schedule = load_schedule(args.config)
+    out = Path(args.out) if args.out else Path("raw") / schedule.date
+    if out.exists() and not args.force:
+        raise UsageError(f"{out} exists: refusing to overwrite it without --force")
+    build = build_day(schedule, out, seed=args.seed, encoding=args.encoding, force=args.force)
+    total = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
+    print(f"wrote {len(build.files)} trials to {out} ({total / 1e6:.2f} MB)")
+    return EXIT_OK
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    """``shaketable inspect raw/<day>``: the day's trials, laws, status and flags.
+
+    Exit code 0 when every file was read, 1 when one or more could not be read.
+    """
+    from pipeline.ingest import IngestError, day_files, format_day_table, read_day
+
+    day = Path(args.day)
+    if not day_files(day):
+        raise FileNotFoundError(f"no .mcap files in {day}")
+    items = read_day(day)
+    print(f"{day}: {len(items)} trial files")
+    print(format_day_table(items))
+    return EXIT_TRIALS_FAILED if any(isinstance(it, IngestError) for it in items) else EXIT_OK
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    """``shaketable run DAY [DAY ...]``."""
+    from pipeline.run.api import run_days
+
+    days = [Path(d) for d in args.days]
+    for d in days:
+        if not d.is_dir():
+            raise UsageError(f"not a raw day folder: {d}")
+        if not any(p.is_file() for p in d.glob("*.mcap")):
+            raise UsageError(f"no .mcap files in {d}")
+    if len(days) == 1:
+        pairs: list[tuple[Path, Path | None]] = [
+            (days[0], Path(args.out) if args.out is not None else None)
+        ]
+    else:
+        pairs = [(d, Path(args.out) / d.name if args.out is not None else None) for d in days]
+    results = run_days(
+        pairs,
+        config=args.config,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        use_cache=not args.no_cache,
+        progress=not args.no_progress,
+    )
+    code = EXIT_OK
+    for day, res, err in results:
+        if res is None:
+            print(f"{day}: FAILED: {err}")
+            code = max(code, EXIT_INTERNAL)
+            continue
+        n = len(res.summary["trials"])
+        bad = res.failed
+        state = "unchanged (cached)" if res.from_cache else f"{res.timings_s.get('total', 0):.1f} s"
+        print(
+            f"{day}: {n - len(bad)}/{n} trials processed -> {res.out_dir / 'index.html'} [{state}]"
+        )
+        for t in bad:
+            print(f"  failed: {t['file']}: {t.get('error', '')}")
+        if bad:
+            code = max(code, EXIT_TRIALS_FAILED)
+    return code
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """``shaketable sweep DAY``: the design grid over the day's identified model."""
+    import pandas as pd
+
+    from pipeline.config import load_config
+    from pipeline.io import atomic_write_text, csv_text
+    from pipeline.run.executors import make_executor
+    from pipeline.run.sweep_inputs import day_model_and_records
+    from pipeline.sweep import run_sweep
+
+    cfg = load_config(args.config)
+    day = Path(args.day)
+    if not day.is_dir():
+        raise FileNotFoundError(f"raw day folder not found: {day}")
+    out = Path(args.out) if args.out else Path("reports") / day.name / "sweep"
+    # the day's stage cache: that of `shaketable run` by default, else beside the sweep
+    cache_dir = Path("reports") / day.name / ".cache" if not args.out else out / ".cache"
+    with make_executor(args.jobs, args.scheduler) as ex:
+        model, records, k_cmd = day_model_and_records(day, cfg, ex, cache_dir=cache_dir)
+        df = run_sweep(model, records, cfg.sweep, ex, k_cmd)
+    atomic_write_text(out / "sweep.csv", csv_text(df))
+    with pd.option_context("display.width", 160, "display.max_columns", 20):
+        print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+    print(f"-> {out / 'sweep.csv'}")
+    failed = "error" in df.columns and bool(df["error"].notna().any())
+    return EXIT_TRIALS_FAILED if failed else EXIT_OK
+
+
+_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "paper": _cmd_paper,
+    "lab": _cmd_lab,
+    "inspect": _cmd_inspect,
+    "run": _cmd_run,
+    "sweep": _cmd_sweep,
+}
+
+
 def _setup_logging(verbose: int, quiet: bool) -> None:
     level = logging.WARNING if quiet else (logging.DEBUG if verbose > 1 else logging.INFO)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
@@ -147,10 +277,8 @@ def _setup_logging(verbose: int, quiet: bool) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _setup_logging(args.verbose, args.quiet)
-    module_name, func_name = _COMMANDS[args.command].split(":")
     try:
-        func = getattr(importlib.import_module(module_name), func_name)
-        return int(func(args))
+        return int(_COMMANDS[args.command](args))
     except UsageError as exc:
         log.error("%s", exc)
         return EXIT_USAGE

@@ -42,7 +42,7 @@ from pipeline.data import G_M_S2, DayReportInput, TrialResult
 
 log = logging.getLogger(__name__)
 
-#: The columns of ``table1.csv`` (docs: /work/shared/OUTPUTS.md), in order.
+#: The columns of ``table1.csv`` (docs/outputs.md), in order.
 TABLE1_COLUMNS: tuple[str, ...] = (
     "trial_id",
     "excitation",

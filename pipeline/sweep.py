@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -187,29 +186,3 @@ def run_sweep(
             1 - df["peak_abs_acc_g"] / df["uncontrolled_peak_abs_acc_g"]
         )
     return df
-
-
-def cli_sweep(args: Any) -> int:
-    """``shaketable sweep DAY``: the grid over the day's identified model and records."""
-    from pipeline.config import load_config
-    from pipeline.errors import EXIT_OK, EXIT_TRIALS_FAILED
-    from pipeline.io import atomic_write_text, csv_text
-    from pipeline.run.executors import make_executor
-    from pipeline.run.sweep_inputs import day_model_and_records
-
-    cfg = load_config(args.config)
-    day = Path(args.day)
-    if not day.is_dir():
-        raise FileNotFoundError(f"raw day folder not found: {day}")
-    out = Path(args.out) if args.out else Path("reports") / day.name / "sweep"
-    # the day's stage cache: that of `shaketable run` by default, else beside the sweep
-    cache_dir = Path("reports") / day.name / ".cache" if not args.out else out / ".cache"
-    with make_executor(args.jobs, args.scheduler) as ex:
-        model, records, k_cmd = day_model_and_records(day, cfg, ex, cache_dir=cache_dir)
-        df = run_sweep(model, records, cfg.sweep, ex, k_cmd)
-    atomic_write_text(out / "sweep.csv", csv_text(df))
-    with pd.option_context("display.width", 160, "display.max_columns", 20):
-        print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
-    print(f"-> {out / 'sweep.csv'}")
-    failed = "error" in df.columns and bool(df["error"].notna().any())
-    return EXIT_TRIALS_FAILED if failed else EXIT_OK

@@ -113,7 +113,7 @@ def compare(old: Path, new: Path, ignore_code: bool) -> list[str]:
                 diffs.append(f"{rel}: values differ")
         elif suffix == ".rrd":
             r = subprocess.run(
-                [rerun, "rrd", "compare", str(a), str(b)], capture_output=True, text=True
+                [rerun, "rrd", "compare", "--unordered", str(a), str(b)], capture_output=True, text=True
             )
             if r.returncode != 0:
                 diffs.append(f"{rel}: rerun rrd compare: {(r.stdout + r.stderr).strip()[:200]}")

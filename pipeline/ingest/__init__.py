@@ -62,7 +62,7 @@ Modules, in the order data flows
 - :mod:`~pipeline.ingest.timebase`: time zero and the DAQ base grid (step 5);
 - :mod:`~pipeline.ingest.trial`: :func:`read_trial`, the phases above in sequence;
 - :mod:`~pipeline.ingest.day`: :func:`read_day`, :func:`check_day`, :func:`day_files`;
-- :mod:`~pipeline.ingest.inspect`: the ``shaketable inspect`` table and command.
+- :mod:`~pipeline.ingest.table`: the day table that ``shaketable inspect`` prints.
 """
 
 from __future__ import annotations
@@ -71,14 +71,13 @@ from pipeline.ingest.assemble import CLIP_FRACTION
 from pipeline.ingest.day import check_day, day_files, read_day
 from pipeline.ingest.decode import decode_sample_block_pb
 from pipeline.ingest.errors import IngestError
-from pipeline.ingest.inspect import cli_inspect, format_day_table
+from pipeline.ingest.table import format_day_table
 from pipeline.ingest.trial import read_trial
 
 __all__ = [
     "CLIP_FRACTION",
     "IngestError",
     "check_day",
-    "cli_inspect",
     "day_files",
     "decode_sample_block_pb",
     "format_day_table",

@@ -19,7 +19,6 @@ temporary folder beside ``<out>`` and renamed into place when complete; an exist
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import datetime as dt
 import json
@@ -78,7 +77,6 @@ __all__ = [
     "ExcitationConfig",
     "TrialConfig",
     "build_day",
-    "cli",
     "design_laws",
     "load_schedule",
 ]
@@ -438,17 +436,3 @@ def _replace_dir(tmp: Path, out: Path, force: bool) -> None:
 
 
 # ---------------------------------------------------------------------------- CLI
-
-
-def cli(args: argparse.Namespace) -> int:
-    """``shaketable lab CONFIG --out DIR [--seed N] [--encoding E] [--force]``."""
-    from pipeline.errors import UsageError
-
-    schedule = load_schedule(args.config)
-    out = Path(args.out) if args.out else Path("raw") / schedule.date
-    if out.exists() and not args.force:
-        raise UsageError(f"{out} exists: refusing to overwrite it without --force")
-    build = build_day(schedule, out, seed=args.seed, encoding=args.encoding, force=args.force)
-    total = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
-    print(f"wrote {len(build.files)} trials to {out} ({total / 1e6:.2f} MB)")
-    return 0

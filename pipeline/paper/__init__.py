@@ -21,12 +21,11 @@ reference), ``sensitivity.csv`` (controller rate, delay, record resampling) and
 Modules: ``config`` (:class:`PaperConfig` and its tables, :func:`load_paper_config`),
 ``study`` (the SDOF model, equal-peak designs, Fig. 1 curves, sensitivity), ``optimal``
 (the offline optimal reference), ``plots`` (the figures), ``report`` (:func:`run_paper`:
-the tables, ``study.json`` and the page), ``command`` (:func:`cli`).
+the tables, ``study.json`` and the page); the command is in :mod:`pipeline.cli`.
 """
 
 from __future__ import annotations
 
-from pipeline.paper.command import cli
 from pipeline.paper.config import (
     DEFAULT_CONFIG,
     ControllerConfig,
@@ -78,7 +77,6 @@ __all__ = [
     "StructureConfig",
     "StudyResult",
     "StudyRow",
-    "cli",
     "design_case",
     "fig1_curves",
     "horizontal_per_paper_force",

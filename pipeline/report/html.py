@@ -23,7 +23,7 @@ import markupsafe
 import numpy as np
 import pandas as pd
 
-from pipeline import __version__, compare
+from pipeline import compare
 from pipeline.data import DayReportInput, IdentifiedModel, TrialResult
 from pipeline.io import atomic_write_text, csv_text, safe_join
 from pipeline.report import plots
@@ -36,6 +36,7 @@ from pipeline.report.layout import (
     scale_label,
     table1_layout,
 )
+from pipeline.version import __version__
 
 log = logging.getLogger(__name__)
 

@@ -41,10 +41,8 @@ Modules:
 * :mod:`pipeline.run.executors` - serial, local-process and Dask executors;
 * :mod:`pipeline.run.progress` - the progress bar;
 * :mod:`pipeline.run.sweep_inputs` - the sweep's model and records from a raw day;
-* :mod:`pipeline.run.commands` - the ``run`` and ``sweep`` command handlers.
 """
 
 from pipeline.run.api import DayResult, process_day, process_days
-from pipeline.run.commands import cli_run, cli_sweep
 
-__all__ = ["DayResult", "cli_run", "cli_sweep", "process_day", "process_days"]
+__all__ = ["DayResult", "process_day", "process_days"]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from pathlib import Path
@@ -12,13 +11,13 @@ import pandas as pd
 import pytest
 from numpy.testing import assert_allclose
 
+from pipeline.cli import main as cli_main
 from pipeline.config import ConfigError
 from pipeline.paper import (
     FIG1_COLUMNS,
     SDOF_COLUMNS,
     PaperConfig,
     StudyResult,
-    cli,
     design_case,
     load_paper_config,
     optimal_control,
@@ -154,7 +153,7 @@ def test_cli_writes_the_outputs(tmp_path: Path) -> None:
         encoding="utf-8",
     )
     out = tmp_path / "paper"
-    assert cli(argparse.Namespace(out=str(out), config=str(cfg_file))) == 0
+    assert cli_main(["paper", "--out", str(out), "--config", str(cfg_file)]) == 0
     sdof = pd.read_csv(out / "sdof_study.csv")
     assert list(sdof.columns) == SDOF_COLUMNS
     assert list(sdof.law) == ["none", "lqr", "bang_bang"] + ["modified_bang_bang"] * 3

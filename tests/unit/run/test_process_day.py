@@ -256,7 +256,6 @@ def test_changed_trial_reruns_only_what_depends_on_it(
     assert len(r3.summary["trials"]) == 9
 
 
-@pytest.mark.slow
 def _stat(pid: int) -> list[str] | None:
     """Fields of /proc/<pid>/stat after the command name (state, ppid, ...)."""
     try:
@@ -279,6 +278,7 @@ def _alive(pid: int) -> bool:
     return st is not None and st[0] not in ("Z", "X")
 
 
+@pytest.mark.slow
 def test_killed_run_then_rerun_gives_the_same_reports(
     processed_day: DayResult, committed_day: Path, tmp_path: Path
 ) -> None:

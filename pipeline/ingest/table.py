@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Iterable
-from pathlib import Path
 
 from pipeline.data import Trial
-from pipeline.ingest.day import day_files, read_day
 from pipeline.ingest.errors import IngestError
 
 
@@ -66,18 +63,3 @@ def format_day_table(items: Iterable[Trial | IngestError]) -> str:
     if notes:
         lines += ["", "flags and errors:"] + [f"  {x}" for x in notes]
     return "\n".join(lines)
-
-
-def cli_inspect(args: argparse.Namespace) -> int:
-    """``shaketable inspect raw/<day>``: print the day's trials, laws, status and flags.
-
-    Returns 0 when every file was read, 1 when one or more files could not be read.
-    """
-    day = Path(args.day)
-    files = day_files(day)
-    if not files:
-        raise FileNotFoundError(f"no .mcap files in {day}")
-    items = read_day(day)
-    print(f"{day}: {len(items)} trial files")
-    print(format_day_table(items))
-    return 1 if any(isinstance(it, IngestError) for it in items) else 0

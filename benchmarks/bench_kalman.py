@@ -8,7 +8,7 @@ compiled path at least 50 times faster.
 
 The trial is a real one from ``raw/2026-12-12`` when that folder exists and
 ``pipeline.ingest.read_trial`` is importable, otherwise the synthetic trial of
-``tests/synthetic.py`` (60 s at 1 kHz).
+``tests/builders/trials.py`` (60 s at 1 kHz).
 
 Run: ``.venv/bin/python benchmarks/bench_kalman.py [--repeats N] [--duration S]``
 """

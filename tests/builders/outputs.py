@@ -1,4 +1,4 @@
-"""Helpers of the end-to-end report tests (tests/test_e2e_report.py).
+"""Helpers of the end-to-end report tests (tests/e2e/test_report.py).
 
 * :func:`rewrite_trial` re-writes one raw trial file with changed ``trial`` metadata:
   every record of the original read back with the mcap package, in file order, and

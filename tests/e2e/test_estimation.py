@@ -56,7 +56,7 @@ AGREE_RTOL = 1e-6
 TIME_TOL_S = 1e-9
 
 VELOCITY_COLUMNS = {
-    "kalman_smoothed": "floor{i}_rel_vel_m_s",  # the best estimate (OUTPUTS.md column)
+    "kalman_smoothed": "floor{i}_rel_vel_m_s",  # the best estimate (docs/outputs.md column)
     "chain_causal": "floor{i}_rel_vel_chain_causal_m_s",
     "chain_zero_phase": "floor{i}_rel_vel_chain_zero_phase_m_s",
     "analog": "floor{i}_rel_vel_analog_m_s",  # the lab's analog differentiators, recorded

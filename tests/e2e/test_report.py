@@ -53,7 +53,7 @@ log = logging.getLogger(__name__)
 #: The paper: "the differences between experiment and simulation are generally within
 #: 10 %, not only for the responses but also for the control forces".
 EXP_SIM_TOLERANCE_PCT = 10.0
-#: Designs are compared at equal peak control force (DESIGN.md); the experiments'
+#: Designs are compared at equal peak control force (docs/architecture.md); the experiments'
 #: forces scatter by a few percent (the paper's: 1.010 to 1.054 kN against 1.000).
 EQUAL_FORCE_TOLERANCE = 0.05
 

@@ -1,4 +1,4 @@
-"""The compare stage against the analytic answers of the synthetic day (reportfactory)."""
+"""The compare stage against the analytic answers of the synthetic day (tests/builders/results.py)."""
 
 from __future__ import annotations
 

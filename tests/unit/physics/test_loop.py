@@ -1,0 +1,182 @@
+"""The small-signal loop model against python-control and against the simulator."""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from pipeline.physics.control import (
+    BangBang,
+    LinearFeedback,
+    ModifiedBangBang,
+    NoControl,
+    design_lyapunov,
+)
+from pipeline.physics.design import acceleration_Q
+from pipeline.physics.loop import (
+    LoopSpec,
+    discrete_loop,
+    law_margins,
+    loop_margins,
+    small_signal_gain,
+)
+from pipeline.physics.simulate import (
+    ActuatorDynamics,
+    DigitalController,
+    VelocityChain,
+    simulate_loop,
+    tendon_plant,
+    with_analog_velocity,
+)
+from pipeline.physics.structure import NOMINAL_RIG, shear_building
+
+
+@pytest.mark.parametrize(("order", "s_minus_one"), [(1, 0.5), (2, 0.375), (3, 0.3125)])
+def test_small_signal_gain_of_the_modified_law(order: int, s_minus_one: float) -> None:
+    b = np.array([1.0, -2.0, 3.0, 0.5, 0.1, -0.2])
+    law = ModifiedBangBang(b=b, u_max_N=700.0, alpha=0.02, order=order)
+    g = small_signal_gain(law)
+    assert g is not None
+    assert_allclose(g, 700.0 / (0.02 * s_minus_one) * b, rtol=1e-12)
+    # the slope of the law's force at z = 0, by a central difference along b
+    eps = 1e-9 * 0.02
+    z = eps * b / (b @ b)
+    slope = (law.force(-z[None])[0] - law.force(z[None])[0]) / (2 * eps)
+    assert slope == pytest.approx(700.0 / (0.02 * s_minus_one), rel=1e-6)
+
+
+def test_small_signal_gain_of_the_other_laws() -> None:
+    K = np.arange(6.0)
+    assert_allclose(small_signal_gain(LinearFeedback(K=K, u_max_N=10.0)), K)
+    assert small_signal_gain(BangBang(b=K + 1, u_max_N=1.0)) is None
+    assert small_signal_gain(NoControl()).size == 0
+    spec = _nominal_spec(VelocityChain())
+    assert law_margins(spec, NoControl()).gain_margin == math.inf
+    bb = law_margins(spec, BangBang(b=_switching_row(), u_max_N=500.0))
+    assert bb.gain_margin == 0.0 and 10.0 < bb.critical_hz < 30.0
+
+
+def _sdof_spec(delay_samples: int, actuator_delay_s: float) -> LoopSpec:
+    model = shear_building([1000.0], [1000.0 * (2 * math.pi * 3.0) ** 2], damping_ratios=0.02)
+    return LoopSpec(
+        model=model,
+        tendon_horizontal_stiffness_N_per_m=0.0,
+        command_stiffness_N_per_m=1.0,
+        actuator=ActuatorDynamics(bandwidth_hz=40.0, delay_s=actuator_delay_s, gain=1.1),
+        controller=DigitalController(rate_hz=200.0, delay_samples=delay_samples),
+    )
+
+
+def _control_loop(spec: LoopSpec, gain: np.ndarray) -> ct.TransferFunction:
+    """The same loop built independently with python-control: the frame and the
+    actuator lag as a continuous system, ZOH-discretised, the delays as z^-k."""
+    ss = spec.model.state_space()
+    wa = 2 * math.pi * spec.actuator.bandwidth_hz
+    frame = ct.ss(ss.A, ss.B[:, None], np.asarray(gain)[None, :], 0.0)
+    act = ct.tf([spec.actuator.gain * wa], [1.0, wa])
+    T = 1.0 / spec.controller.rate_hz
+    plant = ct.c2d(ct.ss2tf(frame * act), T, "zoh")
+    k = spec.controller.delay_samples + round(spec.actuator.delay_s / T)
+    delay = ct.tf([1.0], [1.0] + [0.0] * k, T)
+    return ct.minreal(plant * delay, verbose=False)
+
+
+@pytest.mark.parametrize(("delay_samples", "actuator_delay_s"), [(0, 0.0), (1, 0.005), (2, 0.01)])
+def test_margins_agree_with_python_control(delay_samples: int, actuator_delay_s: float) -> None:
+    spec = _sdof_spec(delay_samples, actuator_delay_s)
+    gain = np.array([2.0e5, 3.0e3])  # displacement and velocity feedback
+    ours = loop_margins(spec, gain)
+    L = _control_loop(spec, gain)
+    gm, pm, _, wpc, wgc, _ = ct.stability_margins(L, method="poly")
+    assert ours.gain_margin == pytest.approx(gm, rel=1e-5)
+    assert ours.phase_margin_deg == pytest.approx(pm, abs=1e-3)
+    assert ours.critical_hz == pytest.approx(wpc / (2 * math.pi), rel=1e-5)
+    assert ours.crossover_hz == pytest.approx(wgc / (2 * math.pi), rel=1e-5)
+    w = 2 * math.pi * ours.f_hz[::50]
+    assert_allclose(ours.loop_response[::50], L(np.exp(1j * w * L.dt)), rtol=1e-6, atol=1e-9)
+
+
+def test_gain_margin_is_where_the_closed_loop_reaches_the_unit_circle() -> None:
+    """A fractional delay (the actuator's 2.25 ms in a 2 ms sample): scaling the gain
+    by the margin puts a closed-loop pole on the unit circle at the critical frequency."""
+    spec = _nominal_spec(VelocityChain())
+    g = _switching_row() * 5e4
+    m = loop_margins(spec, g)
+    dl = discrete_loop(spec)
+    poles = dl.closed_loop_poles(m.gain_margin * g)
+    i = int(np.argmax(np.abs(poles)))
+    assert abs(poles[i]) == pytest.approx(1.0, abs=1e-6)
+    f_pole = abs(np.angle(poles[i])) / (2 * math.pi * dl.dt_s)
+    assert f_pole == pytest.approx(m.critical_hz, rel=1e-6)
+    assert np.max(np.abs(dl.closed_loop_poles(0.9 * m.gain_margin * g))) < 1.0
+
+
+def _switching_row() -> np.ndarray:
+    frame = NOMINAL_RIG.frame_model()
+    ss = frame.state_space()
+    return design_lyapunov(ss.A, acceleration_Q(frame)) @ ss.B
+
+
+def _nominal_spec(chain: VelocityChain | None, substeps: int = 8) -> LoopSpec:
+    kh = NOMINAL_RIG.tendons.horizontal_stiffness_N_per_m
+    return LoopSpec(
+        model=NOMINAL_RIG.frame_model(),
+        tendon_horizontal_stiffness_N_per_m=0.985 * kh,
+        command_stiffness_N_per_m=kh,
+        actuator=ActuatorDynamics(bandwidth_hz=58.0, delay_s=0.00225, gain=1.03),
+        controller=DigitalController(rate_hz=500.0, delay_samples=1, substeps=substeps),
+        velocity_chain=chain,
+    )
+
+
+def _free_response(spec: LoopSpec, K: np.ndarray, seconds: float) -> tuple[np.ndarray, float]:
+    """Force of the tendon loop under ``u = -K y`` from an initial displacement of
+    floor 3, on the simulation grid, and its step."""
+    plant = tendon_plant(
+        spec.model,
+        tendon_horizontal_stiffness_N_per_m=spec.tendon_horizontal_stiffness_N_per_m,
+        command_stiffness_N_per_m=spec.command_stiffness_N_per_m,
+        actuator=spec.actuator,
+    )
+    vc = spec.velocity_chain
+    assert vc is not None
+    plant = with_analog_velocity(plant, lowpass_hz=vc.lowpass_hz, lowpass_order=vc.lowpass_order,
+                                 differentiator_hz=vc.differentiator_hz)  # fmt: skip
+    h = spec.controller.sim_dt_s
+    s0 = np.zeros(plant.n_states)
+    s0[2] = 1e-3
+    w = np.zeros(round(seconds / h) + 1)
+    res = simulate_loop(plant, LinearFeedback(K=K), w, spec.controller,
+                        actuator_delay_s=spec.actuator.delay_s, s0=s0)  # fmt: skip
+    return res.force_N, h
+
+
+def _band_rms(x: np.ndarray, h: float, f0: float, t0: float, t1: float) -> tuple[float, float]:
+    """RMS of ``x`` within +-30 % of ``f0`` over [t0, t1) and the peak frequency there."""
+    seg = x[round(t0 / h) : round(t1 / h)]
+    seg = seg - seg.mean()
+    spec = np.fft.rfft(seg * np.hanning(seg.size))
+    f = np.fft.rfftfreq(seg.size, h)
+    band = (f > 0.7 * f0) & (f < 1.3 * f0)
+    power = np.abs(spec[band]) ** 2
+    return float(np.sqrt(power.sum())), float(f[band][np.argmax(power)])
+
+
+def test_the_simulator_oscillates_at_the_predicted_margin_and_frequency() -> None:
+    spec = _nominal_spec(VelocityChain())
+    g = _switching_row() * 5e4
+    m = loop_margins(spec, g)
+    assert 10.0 < m.critical_hz < 30.0
+    force, h = _free_response(spec, m.gain_margin * g, 12.0)
+    early, _ = _band_rms(force, h, m.critical_hz, 2.0, 6.0)
+    late, f_peak = _band_rms(force, h, m.critical_hz, 8.0, 12.0)
+    assert 0.8 < late / early < 1.25  # neither grows nor decays much
+    assert f_peak == pytest.approx(m.critical_hz, rel=0.05)
+    force, h = _free_response(spec, 0.8 * m.gain_margin * g, 12.0)
+    early, _ = _band_rms(force, h, m.critical_hz, 2.0, 6.0)
+    late, _ = _band_rms(force, h, m.critical_hz, 8.0, 12.0)
+    assert late / early < 0.2  # decays

@@ -6,7 +6,8 @@ Exit codes (documented in README.md and in ``shaketable --help``):
 * 1 - finished, but one or more trials (grid points) failed: they are listed in the
   report, in ``summary.json`` (with the reason) and on stdout
 * 2 - bad usage or bad input (a missing folder, no ``.mcap`` files, an invalid
-  config, ``--jobs 0``, an unreachable ``--scheduler``); nothing written
+  config, ``--jobs 0``, an unreachable ``--scheduler``), or the output folder is in
+  use by another ``shaketable run`` (or ``cache prune``); nothing written
 * 3 - an internal error (a bug), or a day of several that could not be processed
   at all: the traceback is logged
 * 130 - interrupted (Ctrl-C)
@@ -35,7 +36,8 @@ log = logging.getLogger("pipeline")
 EXIT_CODES_HELP = """exit codes:
   0    success: every trial processed
   1    finished, but some trials failed (listed in summary.json and the report)
-  2    bad usage or input: missing folder, no .mcap files, invalid config
+  2    bad usage or input: missing folder, no .mcap files, invalid config,
+       --jobs < 1; or the output folder is in use by another run (see --wait)
   3    internal error (a bug; the traceback is logged)
   130  interrupted"""
 
@@ -115,6 +117,38 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("--no-cache", action="store_true", help="ignore and rebuild the stage cache")
     sp.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sp.add_argument(
+        "--wait",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="when another run is writing the same output folder, wait up to this long "
+        "for it to finish (default 0: fail at once with exit code 2)",
+    )
+
+    sp = sub.add_parser(
+        "cache",
+        help="manage a processed day's stage cache (<out>/.cache)",
+        description="The stage cache of a processed day's output folder.",
+    )
+    csub = sp.add_subparsers(dest="cache_command", required=True, metavar="ACTION")
+    cp = csub.add_parser(
+        "prune",
+        help="remove stage-cache entries, unused ones first",
+        description="Remove entries of <out>/.cache. The entries the current outputs were "
+        "made from (listed in manifest.json) are kept; the others go, least recently used "
+        "first. --max-size removes entries (unused first, then used, least recently used "
+        "first) until the cache holds at most MB megabytes; --all removes every entry (the "
+        "outputs stay current; a changed trial then recomputes everything). Exit code 2 "
+        "when the folder is missing or a run is writing it.",
+    )
+    cp.add_argument("out", help="a processed day's output folder, e.g. reports/2026-12-12")
+    size = cp.add_mutually_exclusive_group()
+    size.add_argument(
+        "--max-size", type=float, default=None, metavar="MB", help="keep at most MB (1e6 bytes)"
+    )
+    size.add_argument("--all", action="store_true", help="remove every entry")
+    cp.add_argument("--wait", type=float, default=0.0, metavar="SECONDS", help="as for run")
 
     sp = sub.add_parser("sweep", help="re-simulate a grid of control designs over a day")
     sp.add_argument("day", help="raw day folder")
@@ -193,6 +227,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     """``shaketable run DAY [DAY ...]``."""
     from pipeline.run.api import run_days
 
+    if args.jobs < 1 and not args.scheduler:
+        raise UsageError(f"--jobs must be an integer >= 1, got {args.jobs}")
+    if not args.wait >= 0:
+        raise UsageError(f"--wait must be >= 0 seconds, got {args.wait}")
     days = [Path(d) for d in args.days]
     for d in days:
         if not d.is_dir():
@@ -212,6 +250,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         use_cache=not args.no_cache,
         progress=not args.no_progress,
+        wait_s=args.wait,
     )
     code = EXIT_OK
     for day, res, err in results:
@@ -230,6 +269,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if bad:
             code = max(code, EXIT_TRIALS_FAILED)
     return code
+
+
+def _cmd_cache(args: argparse.Namespace) -> int:
+    """``shaketable cache prune OUT [--max-size MB | --all]``."""
+    from pipeline.run.manifest import prune_cache
+
+    out = Path(args.out)
+    if not out.is_dir():
+        raise UsageError(f"not an output folder: {out}")
+    if args.max_size is not None and not args.max_size >= 0:
+        raise UsageError(f"--max-size must be >= 0 MB, got {args.max_size}")
+    if not args.wait >= 0:
+        raise UsageError(f"--wait must be >= 0 seconds, got {args.wait}")
+    max_bytes = None if args.max_size is None else int(args.max_size * 1e6)
+    res = prune_cache(out, max_bytes=max_bytes, remove_all=args.all, wait_s=args.wait)
+    print(
+        f"{out}: removed {len(res.removed)} cache entries ({res.removed_bytes / 1e6:.1f} MB), "
+        f"kept {len(res.kept)} ({res.kept_bytes / 1e6:.1f} MB)"
+    )
+    return EXIT_OK
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -265,6 +324,7 @@ _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "lab": _cmd_lab,
     "inspect": _cmd_inspect,
     "run": _cmd_run,
+    "cache": _cmd_cache,
     "sweep": _cmd_sweep,
 }
 

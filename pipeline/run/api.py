@@ -12,7 +12,7 @@ import json
 import logging
 import time
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 log = logging.getLogger(__name__)
 
-__all__ = ["DayOutcome", "DayResult", "process_day", "process_days", "run_days"]
+__all__ = ["DayOutcome", "DayResult", "check_jobs", "process_day", "process_days", "run_days"]
 
 
 @dataclass
@@ -114,6 +114,14 @@ class DayResult:
         return cls(summary["day"], out_dir, summary, from_cache=from_cache)
 
 
+@dataclass(frozen=True)
+class _DayJob:
+    day: Path
+    out: Path | None
+    config: PipelineConfig | str | Path | None
+    use_cache: bool
+
+
 def _current(
     day_dir: Path, out_dir: Path, config: PipelineConfig | str | Path | None
 ) -> tuple[str, DayResult | None]:
@@ -148,13 +156,16 @@ def process_day(
     use_cache: bool = True,
     progress: bool = False,
     executor: Executor | None = None,
+    wait_s: float = 0.0,
 ) -> DayResult:
     """Process one raw day folder into a report folder.
 
     Every stage is cached by content hash in ``<out>/.cache`` (a changed trial re-runs
     its own stages only); a day whose inputs, config and code are those of the last
     run, with its outputs as that run wrote them, returns at once. A trial that fails
-    at any stage is reported as failed with its reason; the others go on.
+    at any stage is reported as failed with its reason; the others go on. One run at a
+    time writes an output folder (a lock on ``<out>/.lock``): another run into it fails
+    at once, or after waiting ``wait_s`` seconds for the first to finish.
 
     Parameters
     ----------
@@ -176,6 +187,9 @@ def process_day(
     executor
         An executor to use instead of making one (``jobs`` and ``scheduler`` are
         then ignored).
+    wait_s
+        How long to wait for another run writing ``out`` to finish (default 0: fail
+        at once with :class:`~pipeline.run.manifest.OutputLocked`).
 
     Returns
     -------
@@ -190,16 +204,55 @@ def process_day(
     pipeline.config.ConfigError
         An invalid config.
     ValueError
-        ``out`` inside ``day``; ``jobs`` < 1; an unreachable scheduler.
+        ``out`` inside ``day``; ``jobs`` < 1; ``wait_s`` < 0; an unreachable
+        scheduler.
+    pipeline.run.manifest.OutputLocked
+        Another run is writing ``out`` (still, after ``wait_s``).
     """
     from pipeline.run.folders import check_out_dir, day_files
+    from pipeline.run.manifest import output_lock
 
     t_start = time.perf_counter()
     day_dir = Path(day)
     out_dir = Path(out) if out is not None else Path("reports") / day_dir.name
     files = day_files(day_dir)
     check_out_dir(day_dir, out_dir)
-    if use_cache:
+    if executor is None and not scheduler:
+        check_jobs(jobs)
+    with output_lock(out_dir, wait_s):
+        return _process_locked(
+            _DayJob(day_dir, out_dir, config, use_cache),
+            files,
+            t_start,
+            executor=executor,
+            jobs=jobs,
+            scheduler=scheduler,
+            progress=progress,
+        )
+
+
+def check_jobs(jobs: Any) -> None:
+    """Raise ValueError unless ``jobs`` is an integer >= 1 (``--jobs``)."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"--jobs must be an integer >= 1, got {jobs!r}")
+
+
+def _process_locked(
+    job: _DayJob,
+    files: Sequence[Path],
+    t_start: float,
+    *,
+    executor: Executor | None = None,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    progress: bool = False,
+) -> DayResult:
+    """:func:`process_day` once the arguments are checked and the output folder is
+    locked (by this call's caller: :func:`process_day`, or :func:`run_days` for a
+    day that runs in a worker)."""
+    day_dir, config = job.day, job.config
+    out_dir = job.out if job.out is not None else Path("reports") / day_dir.name
+    if job.use_cache:
         source_key, current = _current(day_dir, out_dir, config)
         if current is not None:
             log.info("%s: unchanged since the last run; outputs are current", day_dir.name)
@@ -212,7 +265,7 @@ def process_day(
 
     cfg = config if isinstance(config, PipelineConfig) else load_config(config)
     with _executor(executor, jobs, scheduler) as ex:
-        run = process(day_dir, files, out_dir, cfg, source_key, ex, use_cache, progress)
+        run = process(day_dir, files, out_dir, cfg, source_key, ex, job.use_cache, progress)
     res = DayResult.load(out_dir, from_cache=False)
     res.timings_s = run.timings_s
     res.computed = run.computed
@@ -223,16 +276,11 @@ def process_day(
 # ------------------------------------------------------------------------- many days
 
 
-@dataclass(frozen=True)
-class _DayJob:
-    day: Path
-    out: Path | None
-    config: PipelineConfig | str | Path | None
-    use_cache: bool
-
-
 def _day_worker(job: _DayJob) -> DayResult:
-    return process_day(job.day, job.out, config=job.config, use_cache=job.use_cache)
+    """One whole day in a worker; :func:`run_days` holds its output folder's lock."""
+    from pipeline.run.folders import day_files
+
+    return _process_locked(job, day_files(job.day), time.perf_counter())
 
 
 #: ``(day folder, result or None, error)``: what :func:`run_days` says of one day.
@@ -247,12 +295,17 @@ def run_days(
     scheduler: str | None,
     use_cache: bool,
     progress: bool,
+    wait_s: float = 0.0,
 ) -> list[DayOutcome]:
     """Process ``(day folder, output folder or None for reports/<day>)`` pairs: one
     day with its trials in parallel, several as whole days in parallel (the current
-    ones answer at once). Checks every pair before anything runs."""
+    ones answer at once). Checks every pair (and ``jobs``) before anything runs, then
+    locks every output folder (:func:`pipeline.run.manifest.output_lock`, waiting up
+    to ``wait_s`` for each) until all the days are done."""
     from pipeline.run.folders import check_out_dir, day_files
 
+    if not scheduler:
+        check_jobs(jobs)
     outs = [o if o is not None else Path("reports") / d.name for d, o in pairs]
     seen: dict[Path, Path] = {}
     for (d, _), o in zip(pairs, outs, strict=True):
@@ -272,15 +325,30 @@ def run_days(
             scheduler=scheduler,
             use_cache=use_cache,
             progress=progress,
+            wait_s=wait_s,
         )
         return [(day0, res, "")]
-    # Several days: the current ones answer at once, the others run as whole days.
+    from pipeline.run.manifest import output_lock
+
+    with ExitStack() as locks:
+        for o in outs:
+            locks.enter_context(output_lock(o, wait_s))
+        jobs_ = [_DayJob(d, o, config, use_cache) for (d, _), o in zip(pairs, outs, strict=True)]
+        return _run_several(jobs_, jobs=jobs, scheduler=scheduler, progress=progress)
+
+
+def _run_several(
+    djobs: Sequence[_DayJob], *, jobs: int, scheduler: str | None, progress: bool
+) -> list[DayOutcome]:
+    """Several days, their output folders locked: the current ones answer at once,
+    the others run as whole days in the workers."""
     done: dict[int, DayOutcome] = {}
     todo: list[int] = []
-    for i, ((d, _), o) in enumerate(zip(pairs, outs, strict=True)):
-        current = _current(d, o, config)[1] if use_cache else None
+    for i, job in enumerate(djobs):
+        assert job.out is not None
+        current = _current(job.day, job.out, job.config)[1] if job.use_cache else None
         if current is not None:
-            done[i] = (d, current, "")
+            done[i] = (job.day, current, "")
         else:
             todo.append(i)
     if todo:
@@ -289,18 +357,18 @@ def run_days(
         from pipeline.run.jobs import STAGE_MODULES
         from pipeline.run.progress import progress_bar
 
+        config = djobs[0].config
         if not isinstance(config, PipelineConfig):
             load_config(config)  # a bad config is an error before any day runs
-        djobs = [_DayJob(pairs[i][0], outs[i], config, use_cache) for i in todo]
-        bar = progress_bar(progress, total=len(djobs), desc="days")
+        bar = progress_bar(progress, total=len(todo), desc="days")
         with make_executor(jobs, scheduler, preload=STAGE_MODULES) as ex:
-            results = ex.map(_day_worker, djobs, bar.update)
+            results = ex.map(_day_worker, [djobs[i] for i in todo], bar.update)
         bar.close()
         for i, day_out in zip(todo, results, strict=True):
             if not day_out.ok:
-                log.error("%s: %s", pairs[i][0], day_out.error)
-            done[i] = (pairs[i][0], day_out.value, day_out.error or "")
-    return [done[i] for i in range(len(pairs))]
+                log.error("%s: %s", djobs[i].day, day_out.error)
+            done[i] = (djobs[i].day, day_out.value, day_out.error or "")
+    return [done[i] for i in range(len(djobs))]
 
 
 def process_days(
@@ -312,6 +380,7 @@ def process_days(
     scheduler: str | None = None,
     use_cache: bool = True,
     progress: bool = False,
+    wait_s: float = 0.0,
 ) -> list[tuple[Path, DayResult | None, str]]:
     """Process several days (a campaign) into ``<out_root>/<day name>`` each (default
     ``reports/<day name>``).
@@ -319,16 +388,20 @@ def process_days(
     With one day its trials run in parallel; with several, whole days do (each day's
     stages then run serially in its worker). Returns ``(day, result or None, error)``
     per day, in order; a day that could not be processed at all has ``None`` and the
-    error.
+    error. Every output folder is locked until all the days are done (``wait_s``: see
+    :func:`process_day`).
 
     Raises
     ------
     FileNotFoundError
         A day folder is missing or has no ``.mcap`` file.
     ValueError
-        Two days would write to the same folder; an output folder inside a raw one.
+        Two days would write to the same folder; an output folder inside a raw one;
+        ``jobs`` < 1.
     pipeline.config.ConfigError
         An invalid config.
+    pipeline.run.manifest.OutputLocked
+        Another run is writing one of the output folders.
     """
     pairs = [
         (Path(d), Path(out_root) / Path(d).name if out_root is not None else None) for d in days
@@ -340,4 +413,5 @@ def process_days(
         scheduler=scheduler,
         use_cache=use_cache,
         progress=progress,
+        wait_s=wait_s,
     )

@@ -4,17 +4,25 @@ A stage's output is stored under the hash of everything it depends on: the input
 files' content hashes, the stage's config, the keys of the stage outputs it consumes
 and the code version (:func:`code_version`, a hash of the package's source and
 templates). Entries are pickles written atomically (temporary file + ``os.replace``),
-so a run killed at any point leaves either a whole entry or none.
+so a run killed at any point leaves either a whole entry or none. Reading an entry
+touches its modification time, so "oldest" means least recently used.
+
+The cache grows by one entry a changed input, config or code version; :func:`prune`
+removes entries (``shaketable cache prune``): those no current output was made from
+first, least recently used first, down to a size (or all of them).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
 import os
 import pickle
 import tempfile
+from collections.abc import Collection
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -23,7 +31,15 @@ from pipeline.version import __version__
 
 log = logging.getLogger(__name__)
 
-__all__ = ["StageCache", "code_version", "make_key"]
+__all__ = [
+    "CacheEntry",
+    "PruneResult",
+    "StageCache",
+    "cache_entries",
+    "code_version",
+    "make_key",
+    "prune",
+]
 
 
 #: Libraries whose version can change a stage's numbers; part of :func:`code_version`.
@@ -78,12 +94,15 @@ class StageCache:
         p = self._path(stage, key)
         try:
             with p.open("rb") as f:
-                return pickle.load(f)
+                value = pickle.load(f)
         except FileNotFoundError:
             return None
         except Exception as exc:  # a damaged entry is rebuilt, never trusted
             log.warning("cache entry %s unreadable (%s): rebuilding", p, exc)
             return None
+        with contextlib.suppress(OSError):  # a read-only cache still serves
+            os.utime(p)  # used now: the last to be pruned
+        return value
 
     def put(self, stage: str, key: str, value: Any) -> None:
         if self.root is None:
@@ -98,3 +117,87 @@ class StageCache:
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
+
+
+# ----------------------------------------------------------------------- pruning
+
+
+@dataclass(frozen=True)
+class CacheEntry:
+    """One stored stage output: ``<root>/<stage>/<key>.pkl``."""
+
+    stage: str
+    key: str
+    path: Path
+    size: int  # bytes
+    mtime_ns: int  # last written or read
+
+    @property
+    def name(self) -> str:
+        """``<stage>/<key>``, as the manifest lists it."""
+        return f"{self.stage}/{self.key}"
+
+
+def cache_entries(root: Path) -> list[CacheEntry]:
+    """Every entry under ``root`` (temporary files of unfinished writes excluded),
+    sorted by name."""
+    out: list[CacheEntry] = []
+    if not root.is_dir():
+        return out
+    for stage_dir in sorted(p for p in root.iterdir() if p.is_dir()):
+        for p in sorted(stage_dir.glob("*.pkl")):
+            if p.name.startswith(".") or not p.is_file():
+                continue
+            st = p.stat()
+            out.append(CacheEntry(stage_dir.name, p.stem, p, st.st_size, st.st_mtime_ns))
+    return out
+
+
+@dataclass(frozen=True)
+class PruneResult:
+    """What :func:`prune` removed and kept."""
+
+    removed: tuple[CacheEntry, ...]
+    kept: tuple[CacheEntry, ...]
+
+    @property
+    def removed_bytes(self) -> int:
+        return sum(e.size for e in self.removed)
+
+    @property
+    def kept_bytes(self) -> int:
+        return sum(e.size for e in self.kept)
+
+
+def prune(
+    root: Path,
+    referenced: Collection[str] = (),
+    *,
+    max_bytes: int | None = None,
+    remove_all: bool = False,
+) -> PruneResult:
+    """Remove cache entries under ``root``.
+
+    ``referenced`` names (``<stage>/<key>``) the entries the current outputs were made
+    from. Candidates are taken in order: unreferenced entries, least recently used
+    first, then referenced ones, least recently used first. Without ``max_bytes`` every
+    unreferenced entry goes; with it, candidates go in that order until the cache holds
+    at most ``max_bytes``; ``remove_all`` removes every entry. The caller holds the
+    output folder's lock (:func:`pipeline.run.manifest.output_lock`).
+    """
+    if max_bytes is not None and max_bytes < 0:
+        raise ValueError(f"max_bytes must be >= 0, got {max_bytes}")
+    refs = set(referenced)
+    entries = cache_entries(root)
+    order = sorted(entries, key=lambda e: (e.name in refs, e.mtime_ns, e.name))
+    total = sum(e.size for e in entries)
+    removed: list[CacheEntry] = []
+    for e in order:
+        if not remove_all and (e.name in refs if max_bytes is None else total <= max_bytes):
+            break
+        e.path.unlink(missing_ok=True)
+        removed.append(e)
+        total -= e.size
+    gone = {e.name for e in removed}
+    kept = tuple(e for e in entries if e.name not in gone)
+    return PruneResult(tuple(sorted(removed, key=lambda e: e.name)), kept)

@@ -532,6 +532,18 @@ def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
     atomic_write_json(out_dir / "summary.json", day_summary(day_in))
 
 
+def _cache_used(fronts: _Fronts, ident: _Identified, resim: _Resimulated) -> list[str]:
+    """The stage-cache entries (``<stage>/<key>``) this run's outputs came from (listed
+    in the manifest: ``shaketable cache prune`` removes the others first)."""
+    used = {f"front/{k}" for k in fronts.keys.values()}
+    if ident.key:
+        used.add(f"identify/{ident.key}")
+    used |= {
+        f"resimulate/{k}" for rel, k in resim.out_keys.items() if rel.endswith("simulation.parquet")
+    }
+    return sorted(used)
+
+
 # ------------------------------------------------------------------------- the day
 
 
@@ -604,7 +616,14 @@ def process(
 
     _write_summary(out_dir, day_in)
     written["summary.json"] = ""
-    record_outputs(out_dir, written, previous, source_key=source_key, day_key=day_key)
+    record_outputs(
+        out_dir,
+        written,
+        previous,
+        source_key=source_key,
+        day_key=day_key,
+        cache_entries=_cache_used(fronts, ident, resim),
+    )
     day.bar.close()
     computed = {
         "front": tuple(sorted(fronts.computed)),

@@ -8,28 +8,48 @@ anything (:func:`open_outputs`) and written last (:func:`record_outputs`), so a 
 killed at any point (SIGKILL included) leaves no manifest, and the next run redoes the
 day from the stage cache. Files a previous run wrote that this run does not (a trial
 removed from the day) are deleted (:func:`remove_stale`).
+
+One run at a time writes an output folder: :func:`output_lock` holds an exclusive
+``flock`` on ``<out>/.lock`` while a run (or ``shaketable cache prune``) works in it.
+A second run into the same folder fails at once with :class:`OutputLocked` (exit code
+2), or waits up to ``wait_s`` for the first to finish. The kernel releases the lock
+when its holder ends, however it ends (SIGKILL included), so a killed run never leaves
+a folder locked. The manifest also lists the stage-cache entries its outputs were made
+from (:func:`cache_references`), which ``shaketable cache prune`` keeps longest.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
+import os
 import shutil
+import socket
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from pipeline.config import PipelineConfig
+from pipeline.errors import UsageError
 from pipeline.io import atomic_write_json, safe_join, sha256_file
-from pipeline.run.cache import code_version, make_key
+from pipeline.run.cache import PruneResult, code_version, make_key, prune
 from pipeline.run.folders import CACHE_DIR, day_files, input_hashes
 
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "LOCK",
     "MANIFEST",
     "MANIFEST_FORMAT",
+    "OutputLocked",
+    "cache_references",
     "is_current",
     "open_outputs",
+    "output_lock",
+    "prune_cache",
     "read_manifest",
     "record_outputs",
     "remove_stale",
@@ -40,6 +60,12 @@ __all__ = [
 
 MANIFEST = "manifest.json"
 MANIFEST_FORMAT = 2
+
+#: The lock file of an output folder (empty unless a run holds it: then its holder).
+LOCK = ".lock"
+
+#: How often a run waiting for an output folder tries its lock again, s.
+LOCK_POLL_S = 0.1
 
 
 def read_manifest(path: Path) -> dict[str, Any]:
@@ -156,9 +182,11 @@ def record_outputs(
     *,
     source_key: str,
     day_key: str,
+    cache_entries: Sequence[str] = (),
 ) -> None:
     """Write the manifest of the outputs this run wrote (relative path -> the key it
-    was made from), after removing those of the previous run it did not write."""
+    was made from), after removing those of the previous run it did not write.
+    ``cache_entries``: the stage-cache entries (``<stage>/<key>``) they came from."""
     outputs = {rel: _stat_record(out_dir / rel, key) for rel, key in sorted(written.items())}
     remove_stale(out_dir, previous, set(outputs))
     atomic_write_json(
@@ -168,5 +196,123 @@ def record_outputs(
             "source_key": source_key,
             "day_key": day_key,
             "outputs": outputs,
+            "cache": sorted(set(cache_entries)),
         },
     )
+
+
+def cache_references(out_dir: Path) -> set[str]:
+    """The stage-cache entries (``<stage>/<key>``) the current manifest's outputs were
+    made from; empty without a manifest."""
+    refs = read_manifest(out_dir / MANIFEST).get("cache", [])
+    return {str(r) for r in refs} if isinstance(refs, list) else set()
+
+
+# ------------------------------------------------------------------- the folder lock
+
+
+class OutputLocked(UsageError):
+    """Another run is writing the output folder (exit code 2)."""
+
+
+def _holder(path: Path) -> str:
+    """Who holds the lock at ``path``, as its holder wrote it (may be empty)."""
+    try:
+        info = json.loads(path.read_text(encoding="utf-8") or "{}")
+    except (OSError, ValueError):
+        return ""
+    if not isinstance(info, dict) or "pid" not in info:
+        return ""
+    return (
+        f" (pid {info.get('pid')} on {info.get('host', '?')}, since {info.get('since', '?')}:"
+        f" {info.get('command', '')})"
+    )
+
+
+def _try_lock(fd: int) -> bool:
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
+
+
+@contextmanager
+def output_lock(out_dir: Path, wait_s: float = 0.0, command: str = "run") -> Iterator[Path]:
+    """Hold ``<out_dir>/.lock`` exclusively (creating the folder) while the block runs.
+
+    ``wait_s``: how long to wait for another holder to finish (0: not at all).
+    ``command`` is written into the lock file for the message another run gets.
+
+    Raises
+    ------
+    OutputLocked
+        Another process holds the lock (after ``wait_s``); the message names it.
+    """
+    if not wait_s >= 0:
+        raise ValueError(f"wait_s must be >= 0, got {wait_s!r}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / LOCK
+    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    try:
+        deadline = time.monotonic() + wait_s
+        waiting = False
+        while not _try_lock(fd):
+            if wait_s > 0 and not waiting:
+                waiting = True
+                log.warning(
+                    "output folder %s is in use by another shaketable command%s: waiting "
+                    "up to %g s for it to finish",
+                    out_dir,
+                    _holder(path),
+                    wait_s,
+                )
+            if time.monotonic() >= deadline:
+                waited = f" after waiting {wait_s:g} s" if wait_s > 0 else ""
+                raise OutputLocked(
+                    f"output folder {out_dir} is in use by another shaketable "
+                    f"command{_holder(path)}{waited}; wait for it to finish (or pass "
+                    "--wait SECONDS), or write to another --out"
+                )
+            time.sleep(LOCK_POLL_S)
+        info = {
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "since": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "command": command,
+        }
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(info).encode(), 0)
+        try:
+            yield path
+        finally:
+            os.ftruncate(fd, 0)  # an idle folder's lock file is empty
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def prune_cache(
+    out_dir: Path,
+    *,
+    max_bytes: int | None = None,
+    remove_all: bool = False,
+    wait_s: float = 0.0,
+) -> PruneResult:
+    """Prune the stage cache of the output folder ``out_dir`` (``shaketable cache
+    prune``), holding its lock: the entries the current manifest does not list go
+    first, least recently used first (:func:`pipeline.run.cache.prune`).
+
+    Raises
+    ------
+    FileNotFoundError
+        ``out_dir`` is not a folder.
+    OutputLocked
+        A run is writing ``out_dir``.
+    """
+    if not out_dir.is_dir():
+        raise FileNotFoundError(f"output folder not found: {out_dir}")
+    with output_lock(out_dir, wait_s, command="cache prune"):
+        refs = cache_references(out_dir)
+        if not refs:
+            log.warning("%s: no manifest lists the cache: every entry counts as unused", out_dir)
+        return prune(out_dir / CACHE_DIR, refs, max_bytes=max_bytes, remove_all=remove_all)

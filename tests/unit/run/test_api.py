@@ -27,8 +27,10 @@ def test_process_day_shows_its_signature_and_docstring() -> None:
         "use_cache",
         "progress",
         "executor",
+        "wait_s",
     ]
     assert params["jobs"].default == 1 and params["use_cache"].default is True
+    assert params["wait_s"].default == 0.0
     assert "Process one raw day folder into a report folder." in (
         pipeline.process_day.__doc__ or ""
     )
@@ -41,6 +43,7 @@ def test_process_day_shows_its_signature_and_docstring() -> None:
         "scheduler",
         "use_cache",
         "progress",
+        "wait_s",
     ]
 
 

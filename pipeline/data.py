@@ -58,7 +58,9 @@ class QualityFlag:
     ``aborted``, ``missing_channel``, ``missing_metadata``, ``bad_metadata``,
     ``duplicate_trial_id``, ``short_pre_start``, ``decode_error``,
     ``duplicate_blocks`` (a seq received twice), ``timing`` (blocks off their topic's
-    sample grid), ``no_start_event`` (time zero taken from the first DAQ sample).
+    sample grid), ``no_start_event`` (time zero taken from the first DAQ sample);
+    from loop health (:mod:`pipeline.loop_health`): ``limit_cycle`` (the quiet
+    pre-start force above 5 % of u_max) and ``low_margin`` (gain margin below 1.5).
     ``str(flag)`` is the short form written to ``summary.json``, for example
     ``"lost_blocks /daq/floor2_vel at 4.0-4.3 s"``.
     """
@@ -319,6 +321,65 @@ class SimulationResult:
     steps: tuple[ProcessingStep, ...] = ()
 
 
+# ----------------------------------------------------------------------- loop health
+
+
+@dataclass(frozen=True)
+class ForceWindow:
+    """The applied control force in one window without excitation (loop health).
+
+    ``label`` is ``pre_start`` (the quiet data before the start event) or
+    ``post_excitation`` (the end of the record, after the table drive stopped);
+    ``dominant_hz`` is the force's spectral peak (NaN when it cannot be told);
+    ``saturated_fraction`` the share of the window's command samples at +-u_max.
+    """
+
+    label: str
+    t_start_s: float
+    t_end_s: float
+    n_samples: int
+    force_rms_N: float
+    dominant_hz: float
+    saturated_fraction: float
+
+
+@dataclass(frozen=True)
+class LoopHealth:
+    """How one controlled trial's loop behaved (:mod:`pipeline.loop_health`).
+
+    ``windows``: the quiet windows (:class:`ForceWindow`, ``pre_start`` first);
+    ``saturated_fraction``: share of the record's command samples at +-u_max;
+    ``force_*``: the commanded against the applied force after the start event
+    (``force_lag_s`` > 0: the applied force lags); the margins are the law's
+    small-signal ones on the identified loop (python-control's conventions; inf where
+    there is no crossing, NaN frequencies then), ``f_hz`` and ``loop_response`` the
+    loop's frequency response ``L(e^{jwT})`` for the plots; ``margin_error`` says why
+    there are no margins. ``flags`` are ``limit_cycle`` and ``low_margin``.
+    """
+
+    stem: str
+    law: str
+    u_max_N: float
+    windows: tuple[ForceWindow, ...]
+    saturated_fraction: float
+    force_cmd_rms_N: float
+    force_rms_error_N: float
+    force_lag_s: float
+    gain_margin: float
+    phase_margin_deg: float
+    crossover_hz: float
+    critical_hz: float
+    f_hz: np.ndarray
+    loop_response: np.ndarray  # complex
+    margin_error: str = ""
+    flags: tuple[QualityFlag, ...] = ()
+    steps: tuple[ProcessingStep, ...] = ()
+
+    def window(self, label: str) -> ForceWindow | None:
+        """The window called ``label`` (``pre_start``, ``post_excitation``), if any."""
+        return next((w for w in self.windows if w.label == label), None)
+
+
 @dataclass(frozen=True)
 class TrialOutcome:
     """What the pipeline made of one raw file: processed, or failed with a reason."""
@@ -367,6 +428,7 @@ class TrialResult:
     simulation: SimulationResult | None = None
     frf: tuple[FrequencyResponse, ...] = ()
     flags: tuple[QualityFlag, ...] = ()
+    loop_health: LoopHealth | None = None
 
 
 @dataclass(frozen=True)

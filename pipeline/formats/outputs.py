@@ -14,7 +14,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.data import DayReportInput, IdentifiedModel, Kinematics, SimulationResult
+from pipeline.data import (
+    DayReportInput,
+    IdentifiedModel,
+    Kinematics,
+    LoopHealth,
+    SimulationResult,
+)
 from pipeline.io import to_jsonable
 
 __all__ = [
@@ -22,6 +28,7 @@ __all__ = [
     "VELOCITY_METHODS",
     "day_summary",
     "kinematics_frame",
+    "loop_health_summary",
     "model_summary",
     "simulation_frame",
 ]
@@ -120,12 +127,46 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
     }
 
 
+def loop_health_summary(h: LoopHealth) -> dict[str, Any]:
+    """A trial's ``loop_health`` block of ``summary.json`` (docs/outputs.md), JSON-ready
+    (non-finite numbers as ``null``: a margin without its crossing below the Nyquist
+    frequency, or not computed, then ``margin_error`` says why)."""
+    windows = {
+        w.label: {
+            "t_start_s": w.t_start_s,
+            "t_end_s": w.t_end_s,
+            "n_samples": w.n_samples,
+            "force_rms_N": w.force_rms_N,
+            "force_rms_fraction_of_u_max": w.force_rms_N / h.u_max_N,
+            "dominant_hz": w.dominant_hz,
+            "saturated_fraction": w.saturated_fraction,
+        }
+        for w in h.windows
+    }
+    block = {
+        "u_max_N": h.u_max_N,
+        "quiet_windows": windows,
+        "saturated_fraction": h.saturated_fraction,
+        "force_cmd_rms_N": h.force_cmd_rms_N,
+        "force_rms_error_N": h.force_rms_error_N,
+        "force_lag_s": h.force_lag_s,
+        "gain_margin": h.gain_margin,
+        "phase_margin_deg": h.phase_margin_deg,
+        "crossover_hz": h.crossover_hz,
+        "critical_hz": h.critical_hz,
+        "margin_error": h.margin_error,
+        "flags": [str(f) for f in h.flags],
+    }
+    return dict(to_jsonable(block))
+
+
 def day_summary(day: DayReportInput) -> dict[str, Any]:
     """``summary.json`` (docs/outputs.md), JSON-ready.
 
     Keys: ``day``; ``trials``, one entry per raw file in file order (``trial_id``,
     ``file``, ``stem``, ``kind``, ``law``, ``status``, ``flags``, and ``order`` when the
-    controller has one, ``error`` when it failed); ``model`` (:func:`model_summary`,
+    controller has one, ``error`` when it failed, ``loop_health`` for a controlled
+    trial, :func:`loop_health_summary`); ``model`` (:func:`model_summary`,
     ``{}`` without a model); ``validation``; ``provenance``.
     """
     trials = []
@@ -144,6 +185,8 @@ def day_summary(day: DayReportInput) -> dict[str, Any]:
             entry["order"] = r.controller.order
         if o.error:
             entry["error"] = o.error
+        if r.loop_health is not None:
+            entry["loop_health"] = loop_health_summary(r.loop_health)
         trials.append(entry)
     model_block: dict[str, Any] = {}
     if day.model is not None:

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline import compare
-from pipeline.data import DayReportInput, IdentifiedModel, TrialResult
+from pipeline.data import DayReportInput, IdentifiedModel, LoopHealth, TrialResult
 from pipeline.io import atomic_write_text, csv_text, safe_join
 from pipeline.report import plots
 from pipeline.report.latex import table1_tex
@@ -362,6 +362,65 @@ def validation_context(validation: Mapping[str, Any]) -> dict[str, Any] | None:
     }
 
 
+# ------------------------------------------------------------------ loop health
+
+
+def _num_text(v: float, fmt: str, unit: str = "") -> str:
+    """``v`` formatted, ``–`` where NaN, ``∞`` where infinite (no crossing)."""
+    f = float(v)
+    if math.isnan(f):
+        return "–"
+    if math.isinf(f):
+        return "∞" if f > 0 else "-∞"
+    return f"{f:{fmt}}{unit}"
+
+
+def loop_health_context(h: LoopHealth | None) -> dict[str, Any] | None:
+    """A trial's loop health as texts: the quiet windows (rows), the scalar rows, and
+    its flags' kinds."""
+    if h is None:
+        return None
+    windows = [
+        {
+            "label": {"pre_start": "before the start event",
+                      "post_excitation": "after the excitation"}.get(w.label, w.label),
+            "span": f"{w.t_start_s:.2f} to {w.t_end_s:.2f} s",
+            "rms": _num_text(w.force_rms_N, ".1f"),
+            "pct": _num_text(100.0 * w.force_rms_N / h.u_max_N, ".1f"),
+            "hz": _num_text(w.dominant_hz, ".2f"),
+            "sat": _num_text(100.0 * w.saturated_fraction, ".1f"),
+        }
+        for w in h.windows
+    ]  # fmt: skip
+    rows = [
+        ("u_max (N)", _num_text(h.u_max_N, ".0f")),
+        ("Command at ±u_max, whole record (%)", _num_text(100 * h.saturated_fraction, ".2f")),
+        ("Commanded force RMS after the start (N)", _num_text(h.force_cmd_rms_N, ".1f")),
+        ("Applied − commanded force RMS (N)", _num_text(h.force_rms_error_N, ".1f")),
+        ("Applied force lag behind the command (ms)", _num_text(1e3 * h.force_lag_s, ".2f")),
+        ("Gain margin, identified loop", _num_text(h.gain_margin, ".3f")),
+        ("Phase margin (deg)", _num_text(h.phase_margin_deg, ".1f")),
+        ("Gain crossover (Hz)", _num_text(h.crossover_hz, ".2f")),
+        ("Critical frequency, phase −180° (Hz)", _num_text(h.critical_hz, ".2f")),
+    ]  # fmt: skip
+    if h.margin_error:
+        rows.append(("Margins not computed", h.margin_error))
+    pre = h.window("pre_start")
+    return {
+        "windows": windows,
+        "rows": rows,
+        "kinds": sorted({f.kind for f in h.flags}),
+        "gain_margin": _num_text(h.gain_margin, ".2f"),
+        "phase_margin": _num_text(h.phase_margin_deg, ".1f"),
+        "critical_hz": _num_text(h.critical_hz, ".2f"),
+        "pre_rms": _num_text(pre.force_rms_N, ".0f") if pre else "–",
+        "pre_pct": _num_text(100.0 * pre.force_rms_N / h.u_max_N, ".1f") if pre else "–",
+        "pre_hz": _num_text(pre.dominant_hz, ".2f") if pre else "–",
+        "sat": _num_text(100 * h.saturated_fraction, ".2f"),
+        "lag_ms": _num_text(1e3 * h.force_lag_s, ".2f"),
+    }
+
+
 # ------------------------------------------------------------------ trials
 
 
@@ -424,6 +483,7 @@ def trial_context(r: TrialResult) -> dict[str, Any]:
         "flags": _trial_flags(r),
         "meta_rows": meta_rows,
         "file": r.outcome.file,
+        "loop_health": loop_health_context(r.loop_health),
     }
 
 
@@ -467,19 +527,26 @@ def figure_jobs(day: DayReportInput) -> list[FigureJob]:
     ]
 
 
-def render_trial_figures(job: FigureJob) -> tuple[str | None, list[dict[str, str]]]:
-    """A trial page's figures: the Fig. 4-style histories and the FRF plots (base64 PNG)."""
+#: A trial page's figures: the histories, the FRF plots, the loop's Bode/Nyquist plot.
+TrialFigures = tuple[str | None, list[dict[str, str]], str | None]
+
+
+def render_trial_figures(job: FigureJob) -> TrialFigures:
+    """A trial page's figures (base64 PNG): the Fig. 4-style histories, the FRF plots
+    and the identified loop's Bode and Nyquist plot (controlled trials)."""
     figure = plots.time_histories_png(
         job.result, control_floor=job.control_floor, reference=job.reference
     )
     frfs = [{"label": f.label, "png": plots.frf_png(f)} for f in job.result.frf]
-    return figure, frfs
+    health = job.result.loop_health
+    loop = plots.loop_png(health) if health is not None else None
+    return figure, frfs, loop
 
 
 def write_day_report(
     out_dir: Path,
     day: DayReportInput,
-    figures: Mapping[str, tuple[str | None, list[dict[str, str]]]] | None = None,
+    figures: Mapping[str, TrialFigures] | None = None,
 ) -> list[Path]:
     """Write the day's report into ``out_dir``.
 
@@ -545,9 +612,9 @@ def write_day_report(
         r, ref = job.result, job.reference
         stem = r.outcome.stem
         if figures is not None and stem in figures:
-            figure, frfs = figures[stem]
+            figure, frfs, loop_figure = figures[stem]
         else:
-            figure, frfs = render_trial_figures(job)
+            figure, frfs, loop_figure = render_trial_figures(job)
         ctx["reference"] = (
             {"stem": ref.outcome.stem, "label": trial_context(ref)["trial_id"]} if ref else None
         )
@@ -558,6 +625,7 @@ def write_day_report(
             errors=_frame_context(errs[errs["stem"] == stem][err_cols], ERROR_DECIMALS),
             figure=figure,
             frfs=frfs,
+            loop_figure=loop_figure,
         )
         path = trial_page_path(out_dir, stem)
         atomic_write_text(path, html)
@@ -569,6 +637,7 @@ def write_day_report(
         columns=COLUMNS,
         control_floor=control_floor,
         trials=trials,
+        loop_trials=[t for t in trials if t["loop_health"] is not None],
         failed=[t for t in trials if t["status"] != "processed"],
         model=model_context(day.model),
         validation=tree(day.validation) if day.validation else None,

@@ -11,7 +11,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, NullFormatter
 
-from pipeline.data import G_M_S2, FrequencyResponse, TrialResult
+from pipeline.data import G_M_S2, FrequencyResponse, LoopHealth, TrialResult
 
 EXP_STYLE = {"color": "black", "linewidth": 0.9, "label": "experiment"}
 REF_STYLE = {"color": "0.65", "linewidth": 0.8, "label": "uncontrolled"}
@@ -191,4 +191,69 @@ def frf_png(frf: FrequencyResponse) -> str:
         ax.xaxis.set_minor_formatter(NullFormatter())
     axes[0].yaxis.set_major_formatter(plain)
     axes[0].yaxis.set_minor_formatter(NullFormatter())
+    return figure_png_b64(fig)
+
+
+def loop_png(health: LoopHealth) -> str | None:
+    """The identified loop's frequency response ``L(e^{jwT})`` (law's small-signal gain
+    times the loop from the force command to the controller's inputs): Bode magnitude
+    and phase with the gain crossover and the critical (phase -180 degrees) frequency
+    marked, and the Nyquist plot near -1; ``None`` without a response."""
+    f = np.asarray(health.f_hz, dtype=float)
+    L = np.asarray(health.loop_response, dtype=complex)
+    if f.size < 2 or L.size != f.size:
+        return None
+    fig = Figure(figsize=(10.0, 4.6))
+    fig.subplots_adjust(left=0.08, right=0.985, top=0.93, bottom=0.11, wspace=0.25, hspace=0.1)
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.6, 1.0))
+    ax_mag = fig.add_subplot(grid[0, 0])
+    ax_ph = fig.add_subplot(grid[1, 0], sharex=ax_mag)
+    ax_ny = fig.add_subplot(grid[:, 1])
+    mag = np.abs(L)
+    phase = np.degrees(np.unwrap(np.angle(L)))
+    ax_mag.loglog(f, mag, color="black", lw=0.9)
+    ax_mag.axhline(1.0, color="0.5", lw=0.6, ls=":")
+    ax_ph.semilogx(f, phase, color="black", lw=0.9)
+    gm = health.gain_margin
+    for k in range(-3, 2):
+        ax_ph.axhline(-180.0 + 360.0 * k, color="0.5", lw=0.6, ls=":")
+    ax_ph.set_ylim(max(phase.min(), -540.0) - 20.0, min(phase.max(), 180.0) + 20.0)
+    for freq, style, label in (
+        (health.crossover_hz, {"color": "tab:blue"}, "gain crossover"),
+        (health.critical_hz, {"color": "tab:red"}, "critical (phase -180°)"),
+    ):
+        if np.isfinite(freq):
+            for ax in (ax_mag, ax_ph):
+                ax.axvline(freq, lw=0.8, ls="--", **style)
+            ax_mag.plot([], [], lw=0.8, ls="--", label=f"{label} {freq:.2f} Hz", **style)
+    ax_mag.set_ylabel("|L|")
+    ax_ph.set_ylabel("phase of L (deg)")
+    ax_ph.set_xlabel("frequency (Hz)")
+    ax_mag.legend(fontsize=7, loc="lower left")
+    pm = health.phase_margin_deg
+    ax_mag.set_title(f"identified loop: gain margin {gm:.2f}, phase margin {pm:.1f}°", fontsize=9)
+    ax_ny.plot(L.real, L.imag, color="black", lw=0.9, label="L, 0 to Nyquist frequency")
+    ax_ny.plot([-1.0], [0.0], "x", color="tab:red", ms=8, label="-1")
+    if np.isfinite(gm) and gm > 0:
+        ax_ny.plot([-1.0 / gm], [0.0], "o", color="tab:red", ms=4, mfc="none",
+                   label=f"-1 / gain margin ({health.critical_hz:.2f} Hz)")  # fmt: skip
+    theta = np.linspace(0, 2 * np.pi, 200)
+    ax_ny.plot(np.cos(theta), np.sin(theta), color="0.7", lw=0.5, ls=":")
+    r = 2.5 * max(1.0, 1.0 / gm if np.isfinite(gm) and gm > 0 else 1.0)
+    ax_ny.set_xlim(-r, r)
+    ax_ny.set_ylim(-r, r)
+    ax_ny.set_aspect("equal", adjustable="box")
+    ax_ny.set_xlabel("Re L")
+    ax_ny.set_ylabel("Im L")
+    ax_ny.set_title("Nyquist (near -1)", fontsize=9)
+    ax_ny.legend(fontsize=7, loc="upper right")
+    plain = FuncFormatter(lambda v, _pos: f"{v:g}")
+    for ax in (ax_mag, ax_ph):
+        ax.grid(True, which="major", linewidth=0.3)
+        ax.xaxis.set_major_formatter(plain)
+        ax.xaxis.set_minor_formatter(NullFormatter())
+    ax_mag.yaxis.set_major_formatter(plain)
+    ax_mag.yaxis.set_minor_formatter(NullFormatter())
+    ax_mag.tick_params(labelbottom=False)
+    ax_ny.grid(True, linewidth=0.3)
     return figure_png_b64(fig)

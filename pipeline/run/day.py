@@ -6,6 +6,8 @@
     day                    duplicate trial ids             _duplicate_failures
     day                    identify (identification runs)  _identify
     per trial (parallel)   resimulate -> parquet           _resimulate
+    per controlled trial   loop health (quiet-window       _loop_health
+                           force, margins; flags)
     day                    validation against truth/       _validate
                            (virtual-lab days only; the only step that reads truth)
     per trial (parallel)   Rerun recording                 _plan_recordings, _report
@@ -33,6 +35,7 @@ from pipeline.config import PipelineConfig
 from pipeline.data import (
     DayReportInput,
     IdentifiedModel,
+    LoopHealth,
     SimulationResult,
     Trial,
     TrialOutcome,
@@ -50,8 +53,10 @@ from pipeline.run.jobs import (
     back_key,
     front_key,
     identify_model,
+    loop_health_key,
     run_back,
     run_front,
+    trial_loop_health,
     write_rrd,
 )
 from pipeline.run.manifest import open_outputs, record_outputs, unchanged
@@ -67,8 +72,8 @@ __all__ = ["DayRun", "duplicate_ids", "process"]
 class DayRun:
     """What processing a day computed; its outputs are in the output folder.
 
-    ``computed`` names, per stage (``front``, ``identify``, ``resimulate``), what this
-    run computed rather than took from the cache.
+    ``computed`` names, per stage (``front``, ``identify``, ``resimulate``,
+    ``loop_health``), what this run computed rather than took from the cache.
     """
 
     timings_s: dict[str, float]
@@ -259,6 +264,56 @@ def _resimulate(
     return _Resimulated(sims, out_keys, tuple(computed), now_failed)
 
 
+# ---------------------------------------------------------------------- loop health
+
+
+@dataclass(frozen=True)
+class _Health:
+    health: dict[str, LoopHealth]  # stem -> loop health, of the controlled trials
+    computed: tuple[str, ...]
+
+
+def _loop_health(
+    day: _Day,
+    good: dict[str, Front],
+    failed: Mapping[str, TrialOutcome],
+    ident: _Identified,
+    front_keys: dict[str, str],
+) -> _Health:
+    """Every good controlled trial's loop health (:mod:`pipeline.loop_health`); a trial
+    whose loop health cannot be computed keeps going without it (logged)."""
+    assert ident.model is not None
+    health: dict[str, LoopHealth] = {}
+    computed: list[str] = []
+    for s, front in good.items():
+        if s in failed or front.kinematics is None or front.trial.meta.control_law == "none":
+            continue
+        key = loop_health_key(day.cfg, front_keys[s], ident.key)
+        try:
+            h, was_computed = trial_loop_health(front, ident.model, day.cfg, day.cache, key)
+        except Exception as exc:  # the trial goes on without it
+            log.error("%s: loop health failed: %s: %s", s, type(exc).__name__, exc)
+            continue
+        if h is not None:
+            health[s] = h
+        if was_computed:
+            computed.append(s)
+    return _Health(health, tuple(computed))
+
+
+def _with_loop_flags(
+    outcomes: dict[str, TrialOutcome], health: Mapping[str, LoopHealth]
+) -> dict[str, TrialOutcome]:
+    """The loop-health flags (``limit_cycle``, ``low_margin``) added to the outcomes."""
+    out = dict(outcomes)
+    for s, h in health.items():
+        o = out.get(s)
+        if o is not None and h.flags:
+            extra = tuple(str(f) for f in h.flags if str(f) not in o.flags)
+            out[s] = dataclasses.replace(o, flags=(*o.flags, *extra))
+    return out
+
+
 # ------------------------------------------------------------------------- outcomes
 
 
@@ -289,6 +344,7 @@ class _Products:
     fronts: dict[str, Front]
     sims: dict[str, SimulationResult]
     frfs: dict[str, Any]
+    health: Mapping[str, LoopHealth] = dataclasses.field(default_factory=dict)
 
     def results(self, outcomes: Mapping[str, TrialOutcome]) -> list[TrialResult]:
         """One result per file, in file order; a failed trial without its data."""
@@ -297,6 +353,7 @@ class _Products:
             s = stem(p)
             fr = self.fronts.get(s)
             ok = outcomes[s].status == "processed"
+            health = self.health.get(s) if ok else None
             out.append(
                 TrialResult(
                     outcome=outcomes[s],
@@ -305,7 +362,8 @@ class _Products:
                     kinematics=fr.kinematics if fr and ok else None,
                     simulation=self.sims.get(s) if ok else None,
                     frf=tuple(self.frfs.get(s, ())),
-                    flags=fr.trial.flags if fr else (),
+                    flags=(*(fr.trial.flags if fr else ()), *(health.flags if health else ())),
+                    loop_health=health,
                 )
             )
         return out
@@ -594,8 +652,14 @@ def process(
         t0 = time.perf_counter()
         resim = _resimulate(day, good, failed, ident, fronts.keys)
         timings["resimulate"] = time.perf_counter() - t0
+    health = _Health({}, ())
+    if ident.model is not None:
+        t0 = time.perf_counter()
+        health = _loop_health(day, good, {**failed, **resim.failed}, ident, fronts.keys)
+        timings["loop_health"] = time.perf_counter() - t0
     outcomes = _final_outcomes(day, fronts.fronts, {**failed, **resim.failed}, dup)
-    products = _Products(day.files, fronts.fronts, resim.sims, ident.frfs)
+    outcomes = _with_loop_flags(outcomes, health.health)
+    products = _Products(day.files, fronts.fronts, resim.sims, ident.frfs, health.health)
 
     t0 = time.perf_counter()
     results = products.results(outcomes)
@@ -629,6 +693,7 @@ def process(
         "front": tuple(sorted(fronts.computed)),
         "identify": (day_dir.name,) if ident.computed else (),
         "resimulate": tuple(sorted(resim.computed)),
+        "loop_health": tuple(sorted(health.computed)),
     }
     log.info(
         "%s: %d trial(s) ingested and reconstructed, %d from the cache; %d re-simulated",

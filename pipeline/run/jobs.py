@@ -3,8 +3,9 @@
 Per trial, in the workers (a top-level function of one frozen, picklable job each):
 :func:`run_front` (ingest + reconstruct), :func:`run_back` (re-simulate, and write the
 trial's parquet files), :func:`write_rrd` (the trial's Rerun recording). For the day,
-in the main process: :func:`identify_model`. Every cache key holds the code version
-(:func:`pipeline.run.cache.code_version`), the stage's config and the keys of the
+in the main process: :func:`identify_model`, then per controlled trial
+:func:`trial_loop_health` (fast: the margins of a small loop). Every cache key holds
+the code version (:func:`pipeline.run.cache.code_version`), the stage's config and the keys of the
 stage outputs it consumes, so a changed trial re-runs only its own stages (and, for an
 identification run, identification and every back stage).
 """
@@ -21,6 +22,7 @@ from pipeline.config import PipelineConfig
 from pipeline.data import (
     IdentifiedModel,
     Kinematics,
+    LoopHealth,
     ProcessingStep,
     SimulationResult,
     Trial,
@@ -40,8 +42,10 @@ __all__ = [
     "back_key",
     "front_key",
     "identify_model",
+    "loop_health_key",
     "run_back",
     "run_front",
+    "trial_loop_health",
     "write_rrd",
 ]
 
@@ -200,6 +204,35 @@ def run_back(job: BackJob) -> tuple[SimulationResult, bool]:
     if job.write_simulation:
         atomic_write_parquet(tdir / "simulation.parquet", simulation_frame(sim))
     return sim, computed
+
+
+# ----------------------------------------------------------------------- loop health
+
+
+def loop_health_key(cfg: PipelineConfig, front_key: str, model_key: str) -> str:
+    """The key of a trial's loop health (its quiet window is reconstruction's, its
+    velocity chain re-simulation's)."""
+    return make_key(
+        "loop_health", code_version(), cfg.hash("reconstruct", "resimulate"), front_key, model_key
+    )
+
+
+def trial_loop_health(
+    front: Front, model: IdentifiedModel, config: PipelineConfig, cache: StageCache, key: str
+) -> tuple[LoopHealth | None, bool]:
+    """One trial's loop health (cached; ``None`` for a trial without a loop).
+    Returns ``(health, computed)``."""
+    hit = cache.get("loop_health", key)
+    if isinstance(hit, tuple) and len(hit) == 1:
+        return hit[0], False
+    from pipeline.loop_health import loop_health
+
+    assert front.kinematics is not None
+    health = loop_health(
+        front.trial, front.kinematics, model, config.reconstruct, config.resimulate
+    )
+    cache.put("loop_health", key, (health,))
+    return health, True
 
 
 # -------------------------------------------------------------------- Rerun records

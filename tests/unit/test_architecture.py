@@ -29,6 +29,7 @@ PROCESSING = (
     "pipeline.reconstruct",
     "pipeline.identify",
     "pipeline.resimulate",
+    "pipeline.loop_health",
     "pipeline.compare",
     "pipeline.report",
     "pipeline.validate",

@@ -239,6 +239,7 @@ def test_changed_trial_reruns_only_what_depends_on_it(
         "front": ("04-el-centro-lqr",),
         "identify": (),
         "resimulate": ("04-el-centro-lqr",),
+        "loop_health": ("04-el-centro-lqr",),
     }
     assert (out / "table1.csv").read_bytes() == (processed_day.out_dir / "table1.csv").read_bytes()
 

@@ -1,0 +1,433 @@
+r"""Loop health: how a controlled trial's loop behaved, and how close to unstable it is.
+
+For every controlled trial (law not ``none``; the actuator-identification run drives
+its actuator open loop and has no loop to judge), from the trial, its kinematics and
+the day's identified model:
+
+* **quiet windows** (:func:`force_windows`): the applied control force (load cells,
+  :attr:`pipeline.data.Kinematics.control_force_N`) where nothing excites the rig:
+  ``pre_start``, the quiet data before the start event exactly as reconstruction takes
+  them (:func:`pipeline.reconstruct.channels.quiet_mask`), and ``post_excitation``,
+  the last :data:`POST_WINDOW_S` of the record (before the last ``stop`` event) once
+  the table drive has ended. Per window: RMS, dominant frequency (the peak of a
+  Hann-windowed, zero-padded spectrum, refined by a parabola through the log
+  magnitudes) and the share of command samples at +-u_max;
+* **saturation** (:func:`saturated_fraction`): the share of the record's command
+  samples (``/controller/force_cmd`` held on the DAQ base, so the share of time, equal
+  to the share of controller steps up to a sample) at +-u_max (within
+  :data:`SATURATION_RTOL`);
+* **command against applied force** (:func:`force_tracking`), after the start event:
+  the RMS of their difference and the lag of the applied force (peak of their
+  cross-correlation within +-:data:`MAX_LAG_S`, refined by a parabola);
+* **margins** (:func:`identified_margins`): the law's small-signal gain margin, phase
+  margin, gain-crossover and critical (phase-crossover) frequencies on the
+  *identified* loop (:mod:`pipeline.physics.loop`): the identified frame, tendons'
+  ``k_h`` and actuator (gain, bandwidth, delay), the controller's rate and delay from
+  its metadata, the nominal ``k_h`` the controller divides by (``rig`` record), the
+  velocities read through the analog velocity chain of the ``floor1_vel`` channel
+  metadata (as re-simulation reads it, :func:`velocity_chain`).
+
+Flags (:class:`pipeline.data.QualityFlag`): ``limit_cycle`` when the pre-start force
+RMS exceeds :data:`LIMIT_CYCLE_FRACTION` of u_max (before the start event the rig is at
+rest: a force there is the loop's own oscillation); ``low_margin`` when the gain margin
+is below :data:`LOW_MARGIN`. The post-excitation window is reported, not judged (the
+structure may still ring there).
+
+A processing stage: it uses physics and the earlier stages, never the virtual lab nor
+truth; :mod:`pipeline.validate` checks it against truth with the same functions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.config import ReconstructConfig, ResimulateConfig
+from pipeline.data import (
+    ForceWindow,
+    IdentifiedModel,
+    Kinematics,
+    LoopHealth,
+    ProcessingStep,
+    QualityFlag,
+    Trial,
+)
+from pipeline.physics.control import ControlLaw, law_from_metadata
+from pipeline.physics.loop import LoopMargins, LoopSpec, law_margins
+from pipeline.physics.models import frame_model, identified_actuator
+from pipeline.physics.simulate import DigitalController, VelocityChain
+from pipeline.reconstruct.channels import quiet_mask
+
+__all__ = [
+    "LIMIT_CYCLE_FRACTION",
+    "LOW_MARGIN",
+    "MARGIN_SUBSTEPS",
+    "MAX_LAG_S",
+    "POST_WINDOW_S",
+    "SATURATION_RTOL",
+    "dominant_frequency_hz",
+    "excitation_end_s",
+    "force_tracking",
+    "force_window",
+    "force_windows",
+    "identified_margins",
+    "loop_flags",
+    "loop_health",
+    "post_excitation_mask",
+    "saturated_fraction",
+    "trial_law",
+    "velocity_chain",
+]
+
+#: ``limit_cycle``: the pre-start force RMS above this share of u_max.
+LIMIT_CYCLE_FRACTION = 0.05
+#: ``low_margin``: a small-signal gain margin below this.
+LOW_MARGIN = 1.5
+#: Length of the post-excitation window, at the end of the record (s).
+POST_WINDOW_S = 1.0
+#: Largest lag searched between the commanded and the applied force (s).
+MAX_LAG_S = 0.05
+#: A command within this relative distance of u_max counts as saturated.
+SATURATION_RTOL = 1e-6
+#: Plant steps per controller sample in the margin model: the actuator delay is
+#: rounded to ``1 / (rate * MARGIN_SUBSTEPS)`` (31 us at 500 Hz), a continuous delay.
+MARGIN_SUBSTEPS = 64
+#: The table drive counts as ended where it stays below this share of its peak.
+_DRIVE_END_FRACTION = 1e-3
+#: Fewest samples a window needs for its statistics.
+_MIN_WINDOW_SAMPLES = 50
+#: Spectral peaks below this are not taken as the dominant frequency (offsets, drift).
+_MIN_DOMINANT_HZ = 0.5
+
+
+# ------------------------------------------------------------------ the law, the chain
+
+
+def trial_law(trial: Trial) -> ControlLaw:
+    """The trial's law, rebuilt from its ``controller`` metadata (not re-designed)."""
+    c = trial.controller
+    if c is None:
+        raise ValueError(f"{trial.stem}: a controlled trial without controller metadata")
+    return law_from_metadata(
+        c.law,
+        u_max_N=c.u_max_N,
+        gain_K=c.gain_K,
+        switching_row=c.switching_row,
+        order=c.order,
+        alpha=c.alpha,
+        y3_coefficient=float(c.extra.get("y3_coefficient", 1.0 / 16.0)),
+    )
+
+
+def velocity_chain(trial: Trial, cfg: ResimulateConfig | None = None) -> VelocityChain:
+    """The analog velocity chain the controller reads, as re-simulation takes it: the
+    config's values, else the ``floor1_vel`` channel metadata (``chain_lowpass_hz``,
+    ``chain_lowpass_order``, ``differentiator_hz``), else the lab's circuit design."""
+    cfg = cfg or ResimulateConfig()
+    ch = trial.channels.get("/daq/floor1_vel")
+    extra = dict(ch.info.extra) if ch is not None else {}
+    default = VelocityChain()
+
+    def pick(cfg_val: float | None, key: str, fallback: float) -> float:
+        if cfg_val is not None:
+            return float(cfg_val)
+        return float(extra[key]) if key in extra else float(fallback)
+
+    return VelocityChain(
+        lowpass_hz=pick(cfg.velocity_chain_lowpass_hz, "chain_lowpass_hz", default.lowpass_hz),
+        lowpass_order=int(
+            pick(cfg.velocity_chain_lowpass_order, "chain_lowpass_order", default.lowpass_order)
+        ),
+        differentiator_hz=pick(
+            cfg.velocity_differentiator_hz, "differentiator_hz", default.differentiator_hz
+        ),
+    )
+
+
+# ------------------------------------------------------------------------ windows
+
+
+def dominant_frequency_hz(x: np.ndarray, fs_hz: float, pad: int = 32) -> float:
+    """The spectral peak of ``x`` (mean removed, Hann window, zero-padded ``pad``
+    times), refined by a parabola through the log magnitudes at and beside it; NaN
+    for fewer than :data:`_MIN_WINDOW_SAMPLES` finite samples or a constant signal."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if x.size < _MIN_WINDOW_SAMPLES or not np.ptp(x) > 0:
+        return math.nan
+    n = x.size
+    n_fft = 1 << math.ceil(math.log2(n * pad))
+    mag = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(n), n_fft))
+    df = fs_hz / n_fft
+    lo = max(1, math.ceil(_MIN_DOMINANT_HZ / df))
+    if lo >= mag.size - 1:
+        return math.nan
+    k = lo + int(np.argmax(mag[lo:-1]))
+    a, b, c = np.log(np.maximum(mag[k - 1 : k + 2], 1e-300))
+    denom = a - 2 * b + c
+    shift = 0.5 * (a - c) / denom if denom < 0 else 0.0
+    return float((k + shift) * df)
+
+
+def saturated_fraction(cmd_N: np.ndarray | None, u_max_N: float) -> float:
+    """Share of the finite command samples at +-u_max (NaN without any)."""
+    if cmd_N is None or not (math.isfinite(u_max_N) and u_max_N > 0):
+        return math.nan
+    c = np.asarray(cmd_N, float)
+    c = c[np.isfinite(c)]
+    if c.size == 0:
+        return math.nan
+    return float(np.mean(np.abs(c) >= u_max_N * (1.0 - SATURATION_RTOL)))
+
+
+def force_window(
+    label: str,
+    t_s: np.ndarray,
+    force_N: np.ndarray,
+    mask: np.ndarray,
+    cmd_N: np.ndarray | None = None,
+    u_max_N: float = math.nan,
+) -> ForceWindow | None:
+    """The force statistics of the samples ``mask`` (``None`` with fewer than
+    :data:`_MIN_WINDOW_SAMPLES` finite ones). Used on the reconstructed force and, by
+    validation, on the true one."""
+    t = np.asarray(t_s, float)
+    f = np.asarray(force_N, float)
+    ok = np.asarray(mask, bool) & np.isfinite(f)
+    if int(ok.sum()) < _MIN_WINDOW_SAMPLES:
+        return None
+    fs = 1.0 / float(np.median(np.diff(t)))
+    x = f[ok]
+    return ForceWindow(
+        label=label,
+        t_start_s=float(t[ok][0]),
+        t_end_s=float(t[ok][-1]),
+        n_samples=int(ok.sum()),
+        force_rms_N=float(np.sqrt(np.mean(x * x))),
+        dominant_hz=dominant_frequency_hz(x, fs),
+        saturated_fraction=saturated_fraction(
+            None if cmd_N is None else np.asarray(cmd_N, float)[ok], u_max_N
+        ),
+    )
+
+
+def excitation_end_s(trial: Trial) -> float | None:
+    """The last instant the table drive is above a thousandth of its peak (``None``
+    without a drive, or a drive that is zero throughout)."""
+    d = trial.table_drive_m_s2
+    if d is None:
+        return None
+    a = np.abs(np.nan_to_num(np.asarray(d, float)))
+    peak = float(a.max()) if a.size else 0.0
+    if not peak > 0:
+        return None
+    return float(trial.t_s[np.flatnonzero(a > _DRIVE_END_FRACTION * peak)[-1]])
+
+
+def post_excitation_mask(trial: Trial, t_s: np.ndarray) -> np.ndarray:
+    """The last :data:`POST_WINDOW_S` before the last ``stop`` event (the record's end
+    without one), after the end of the table drive."""
+    t = np.asarray(t_s, float)
+    stops = [e.t_s for e in trial.events if e.event == "stop"]
+    end = min(max(stops), float(t[-1])) if stops else float(t[-1])
+    mask = (t >= end - POST_WINDOW_S) & (t <= end) & (t > 0.0)
+    drive_end = excitation_end_s(trial)
+    if drive_end is not None:
+        mask &= t > drive_end
+    return mask
+
+
+def force_windows(
+    trial: Trial, kin: Kinematics, reconstruct_cfg: ReconstructConfig | None = None
+) -> tuple[ForceWindow, ...]:
+    """The ``pre_start`` and ``post_excitation`` windows of the applied force (those
+    with enough samples)."""
+    cfg = reconstruct_cfg or ReconstructConfig()
+    u_max = trial.controller.u_max_N if trial.controller is not None else math.nan
+    cmd = trial.controller_force_cmd_N
+    t, f = kin.t_s, kin.control_force_N
+    out = (
+        force_window("pre_start", t, f, quiet_mask(t, cfg), cmd, u_max),
+        force_window("post_excitation", t, f, post_excitation_mask(trial, t), cmd, u_max),
+    )
+    return tuple(w for w in out if w is not None)
+
+
+# ------------------------------------------------------------------ command tracking
+
+
+@dataclass(frozen=True)
+class ForceTracking:
+    """Commanded against applied force after the start event."""
+
+    cmd_rms_N: float
+    rms_error_N: float
+    lag_s: float
+
+
+def _peak_lag(a: np.ndarray, b: np.ndarray, max_lag: int) -> float:
+    """The lag (samples, sub-sample refined) at which ``b`` best matches ``a`` shifted:
+    ``b[n] ~ a[n - lag]``."""
+    n = a.size
+    n_fft = 1 << math.ceil(math.log2(2 * n))
+    xc = np.fft.irfft(np.conj(np.fft.rfft(a, n_fft)) * np.fft.rfft(b, n_fft), n_fft)
+    lags = np.arange(-max_lag, max_lag + 1)
+    vals = xc[lags % n_fft]
+    k = int(np.argmax(vals))
+    if 0 < k < vals.size - 1:
+        y0, y1, y2 = vals[k - 1 : k + 2]
+        denom = y0 - 2 * y1 + y2
+        shift = 0.5 * (y0 - y2) / denom if denom < 0 else 0.0
+        return float(lags[k] + shift)
+    return float(lags[k])
+
+
+def force_tracking(trial: Trial, kin: Kinematics) -> ForceTracking:
+    """RMS of (applied - commanded) force and the applied force's lag, over the
+    samples after the start event where both are finite (NaN without a command)."""
+    nan = math.nan
+    cmd = trial.controller_force_cmd_N
+    if cmd is None:
+        return ForceTracking(nan, nan, nan)
+    t = kin.t_s
+    c = np.asarray(cmd, float)
+    f = np.asarray(kin.control_force_N, float)
+    ok = (t >= 0.0) & np.isfinite(c) & np.isfinite(f)
+    if int(ok.sum()) < _MIN_WINDOW_SAMPLES:
+        return ForceTracking(nan, nan, nan)
+    c, f = c[ok], f[ok]
+    fs = 1.0 / float(np.median(np.diff(t)))
+    lag = nan
+    if np.ptp(c) > 0 and np.ptp(f) > 0:
+        max_lag = max(1, round(MAX_LAG_S * fs))
+        lag = _peak_lag(c - c.mean(), f - f.mean(), max_lag) / fs
+    return ForceTracking(
+        cmd_rms_N=float(np.sqrt(np.mean(c * c))),
+        rms_error_N=float(np.sqrt(np.mean((f - c) ** 2))),
+        lag_s=lag,
+    )
+
+
+# ------------------------------------------------------------------------- margins
+
+
+def identified_margins(
+    trial: Trial, model: IdentifiedModel, law: ControlLaw, cfg: ResimulateConfig | None = None
+) -> tuple[LoopMargins, LoopSpec]:
+    """The law's small-signal margins on the identified loop (module docstring)."""
+    c = trial.controller
+    assert c is not None
+    spec = LoopSpec(
+        model=frame_model(model),
+        tendon_horizontal_stiffness_N_per_m=model.tendon_horizontal_stiffness_N_per_m,
+        command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m,
+        actuator=identified_actuator(model),
+        controller=DigitalController(
+            rate_hz=c.sample_rate_hz, delay_samples=c.delay_samples, substeps=MARGIN_SUBSTEPS
+        ),
+        velocity_chain=velocity_chain(trial, cfg),
+    )
+    return law_margins(spec, law), spec
+
+
+# --------------------------------------------------------------------------- flags
+
+
+def loop_flags(
+    windows: tuple[ForceWindow, ...], u_max_N: float, gain_margin: float, critical_hz: float
+) -> tuple[QualityFlag, ...]:
+    """``limit_cycle`` (pre-start force RMS above :data:`LIMIT_CYCLE_FRACTION` of
+    u_max; its time span the window) and ``low_margin`` (gain margin below
+    :data:`LOW_MARGIN`)."""
+    flags: list[QualityFlag] = []
+    pre = next((w for w in windows if w.label == "pre_start"), None)
+    if pre is not None and pre.force_rms_N > LIMIT_CYCLE_FRACTION * u_max_N:
+        flags.append(
+            QualityFlag(
+                "limit_cycle",
+                t_start_s=pre.t_start_s,
+                t_end_s=pre.t_end_s,
+                detail=f"applied force {pre.force_rms_N:.0f} N RMS "
+                f"({100 * pre.force_rms_N / u_max_N:.0f} % of u_max {u_max_N:.0f} N) at "
+                f"{pre.dominant_hz:.2f} Hz before the start event (limit "
+                f"{100 * LIMIT_CYCLE_FRACTION:g} %)",
+            )
+        )
+    if gain_margin < LOW_MARGIN:
+        at = f" (critical {critical_hz:.2f} Hz)" if math.isfinite(critical_hz) else ""
+        flags.append(
+            QualityFlag(
+                "low_margin",
+                detail=f"small-signal gain margin {gain_margin:.2f} < {LOW_MARGIN:g} on the "
+                f"identified loop{at}",
+            )
+        )
+    return tuple(flags)
+
+
+# ------------------------------------------------------------------------ the stage
+
+
+def loop_health(
+    trial: Trial,
+    kin: Kinematics,
+    model: IdentifiedModel,
+    reconstruct_cfg: ReconstructConfig | None = None,
+    resimulate_cfg: ResimulateConfig | None = None,
+) -> LoopHealth | None:
+    """The loop health of one trial (module docstring); ``None`` for a trial without a
+    loop (law ``none``: uncontrolled, identification and the open-loop actuator run)."""
+    if trial.meta.control_law == "none" or trial.meta.kind == "actuator_identification":
+        return None
+    law = trial_law(trial)
+    u_max = float(law.u_max_N)
+    windows = force_windows(trial, kin, reconstruct_cfg)
+    track = force_tracking(trial, kin)
+    nan = math.nan
+    try:
+        margins, spec = identified_margins(trial, model, law, resimulate_cfg)
+        f_hz = np.asarray(margins.f_hz, float)
+        response = np.asarray(margins.loop_response, complex)
+        gm, pm, f_c, f_crit = (margins.gain_margin, margins.phase_margin_deg,
+                               margins.crossover_hz, margins.critical_hz)  # fmt: skip
+        error = ""
+        chain = spec.velocity_chain
+    except (ValueError, TypeError, np.linalg.LinAlgError) as exc:
+        f_hz, response = np.zeros(0), np.zeros(0, complex)
+        gm, pm, f_c, f_crit = nan, nan, nan, nan
+        error = f"{type(exc).__name__}: {exc}"
+        chain = None
+    step = ProcessingStep(
+        "loop_health",
+        {
+            "quiet_windows": [w.label for w in windows],
+            "limit_cycle_fraction_of_u_max": LIMIT_CYCLE_FRACTION,
+            "low_margin": LOW_MARGIN,
+            "loop": "identified frame, k_h and actuator; controller rate and delay from its "
+            "metadata; nominal k_h of the rig record; velocities through the analog chain",
+            "velocity_chain": None if chain is None else dataclasses.asdict(chain),
+            "margin_error": error,
+        },
+    )
+    return LoopHealth(
+        stem=trial.stem,
+        law=trial.meta.control_law,
+        u_max_N=u_max,
+        windows=windows,
+        saturated_fraction=saturated_fraction(trial.controller_force_cmd_N, u_max),
+        force_cmd_rms_N=track.cmd_rms_N,
+        force_rms_error_N=track.rms_error_N,
+        force_lag_s=track.lag_s,
+        gain_margin=gm,
+        phase_margin_deg=pm,
+        crossover_hz=f_c,
+        critical_hz=f_crit,
+        f_hz=f_hz,
+        loop_response=response,
+        margin_error=error,
+        flags=loop_flags(windows, u_max, gm, f_crit),
+        steps=(step,),
+    )

@@ -72,6 +72,26 @@ EVENT_KINDS = ("start", "stop", "abort", "marker")
 DAQ_QUANTITIES = ("displacement", "acceleration", "velocity", "force", "command")
 
 
+#: Optional DAQ channel key: the ADC's resolution in bits. Its codes are two's
+#: complement, ``-2**(bits-1) .. 2**(bits-1) - 1`` of ``2 range_v / 2**bits`` volts each,
+#: so the bottom code reads ``-range_v`` and the top one ``range_v`` minus one LSB.
+ADC_BITS_KEY = "adc_bits"
+#: The resolutions a channel's ``adc_bits`` may state (inclusive).
+ADC_BITS_LIMITS = (2, 32)
+
+
+def adc_lsb_v(range_v: float, bits: int) -> float:
+    """One code of a ``bits``-bit ADC over +-``range_v``: ``2 range_v / 2**bits`` volts."""
+    return 2.0 * range_v / 2**bits
+
+
+def adc_code_limits_v(range_v: float, bits: int) -> tuple[float, float]:
+    """The volts of the bottom and top codes of a two's-complement ``bits``-bit ADC over
+    +-``range_v``: ``(-range_v, range_v - 1 LSB)``. A sample at either is saturated."""
+    lsb = adc_lsb_v(range_v, bits)
+    return -(2 ** (bits - 1)) * lsb, (2 ** (bits - 1) - 1) * lsb
+
+
 def required_daq_channels(n_stories: int) -> tuple[str, ...]:
     """Names of the DAQ channels every trial must carry (``base_disp``, ...)."""
     names = ["base_disp", "base_acc"]
@@ -514,6 +534,8 @@ class RawTrialWriter:
 
 
 __all__ = [
+    "ADC_BITS_KEY",
+    "ADC_BITS_LIMITS",
     "CONTROL_LAWS",
     "DAQ_PREFIX",
     "ENCODING_JSON",
@@ -532,6 +554,8 @@ __all__ = [
     "TRIAL_KINDS",
     "BlockStream",
     "RawTrialWriter",
+    "adc_code_limits_v",
+    "adc_lsb_v",
     "encode_sample_block_json",
     "encode_sample_block_pb",
     "encode_varint",

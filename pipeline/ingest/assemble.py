@@ -1,29 +1,43 @@
 """Assembly: one topic's decoded blocks -> its samples on its own grid -> SI values.
 
-Blocks are sorted by ``seq``; repeated seqs are dropped, the first kept (flag
-``duplicate_blocks``); missing seqs are lost blocks, NaN on the grid (flag
-``lost_blocks <topic> at a-b s``; lost blocks at the very end of a topic cannot be seen
-from seqs); blocks that overlap or lie off the topic's grid are placed sample by sample
-(flag ``timing``). Then :func:`to_channel` converts the raw values to SI: DAQ volts to
-engineering units, ``(volts - offset_v) sensitivity``, then to SI with
-:data:`pipeline.data.UNIT_TO_SI` (controller and table topics are already in
-engineering units); non-finite samples (flag ``nonfinite``) and DAQ samples at full
-scale, ``|volts| >= range_v (1 - 1e-9)`` (flag ``clipped``), are not valid.
+:func:`assemble_topic` places the blocks on the topic's grid
+(:mod:`~pipeline.ingest.placement`: repeated seqs, conflicting copies, timestamps
+checked against seqs, lost blocks). Then :func:`to_channel` converts the raw values to
+SI: DAQ volts to engineering units, ``(volts - offset_v) sensitivity``, then to SI
+with :data:`pipeline.data.UNIT_TO_SI` (controller and table topics are already in
+engineering units). Non-finite samples (flag ``nonfinite``) and saturated DAQ samples
+(flag ``clipped``) are not valid. A DAQ sample is saturated when
+
+- the channel states ``adc_bits``: it is at the ADC's bottom code ``-range_v`` or its
+  top code ``range_v - 1 LSB`` (two's complement, LSB = ``2 range_v / 2**adc_bits``),
+  or beyond them;
+- without ``adc_bits``: ``|volts| >= range_v (1 - 1e-9)`` (full scale), or it belongs
+  to a run of at least :data:`HELD_RUN_SAMPLES` identical samples at the channel's
+  maximum (or minimum) value when that value is at least :data:`HELD_MIN_FRACTION` of
+  full scale: an ADC of unknown resolution saturates at some code just short of
+  ``range_v``, and a live transducer's noise never holds its extreme value that long.
 """
 
 from __future__ import annotations
 
-from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.data import UNIT_TO_SI, Channel, ChannelInfo, QualityFlag
-from pipeline.formats.raw import DAQ_PREFIX
+from pipeline.formats.raw import DAQ_PREFIX, adc_code_limits_v, adc_lsb_v
 from pipeline.ingest.decode import Blocks
+from pipeline.ingest.metadata import adc_bits
+from pipeline.ingest.placement import drop_repeated_blocks, lost_block_flags, place_on_grid
 
-#: A sample at or beyond this fraction of ``range_v`` is at full scale (clipped).
+#: Without ``adc_bits``, a sample at or beyond this fraction of ``range_v`` is at full
+#: scale (clipped).
 CLIP_FRACTION = 1.0 - 1e-9
+#: Without ``adc_bits``: a run of at least this many identical samples at the
+#: channel's maximum or minimum is saturation ...
+HELD_RUN_SAMPLES = 5
+#: ... when that value is at least this fraction of ``range_v`` from zero volts.
+HELD_MIN_FRACTION = 0.5
 
 
 @dataclass(frozen=True)
@@ -36,6 +50,7 @@ class Series:
     raw: np.ndarray  # NaN where lost
     present: np.ndarray  # bool: a sample was received
     block_size: int
+    last_seq: int = -1  # the highest seq placed
 
 
 class AssemblyError(ValueError):
@@ -47,179 +62,94 @@ class AssemblyError(ValueError):
         self.flags = flags
 
 
-@dataclass(frozen=True)
-class _Kept:
-    """The blocks kept (one per seq), in seq order."""
-
-    order: np.ndarray  # index of each kept block in file order
-    seq: np.ndarray
-    t0_ns: np.ndarray
-    period_ns: np.ndarray
-    count: np.ndarray
-    start: np.ndarray  # index of each kept block's first value in Blocks.values
-
-
-@dataclass(frozen=True)
-class _Placed:
-    """Samples on the topic's grid ``T0 + i P``."""
-
-    period_ns: int  # P
-    t0_ns: int  # T0
-    raw: np.ndarray
-    present: np.ndarray
-    timing: QualityFlag | None
-
-
-def _fmt_seqs(seqs: np.ndarray, limit: int = 5) -> str:
-    s = ", ".join(str(int(x)) for x in seqs[:limit])
-    return s + (", ..." if seqs.size > limit else "")
-
-
-def _seq_range(a: int, b: int) -> str:
-    return str(a) if a == b else f"{a}-{b}"
-
-
-def _drop_repeated_blocks(topic: str, blk: Blocks) -> tuple[_Kept, QualityFlag | None]:
-    """Sort the blocks by seq and keep the first of each seq."""
-    starts = np.zeros(blk.count.size, dtype=np.int64)
-    np.cumsum(blk.count[:-1], out=starts[1:])
-    order = np.argsort(blk.seq, kind="stable")
-    seq = blk.seq[order]
-    keep = np.ones(seq.size, dtype=bool)
-    keep[1:] = seq[1:] != seq[:-1]
-    flag = None
-    if not keep.all():
-        dup = seq[~keep]
-        flag = QualityFlag(
-            "duplicate_blocks",
-            topic,
-            count=int(blk.count[order][~keep].sum()),
-            detail=f"{dup.size} repeated seq ({_fmt_seqs(dup)}); first kept",
-        )
-    order = order[keep]
-    kept = _Kept(
-        order=order,
-        seq=seq[keep],
-        t0_ns=blk.t0_ns[order],
-        period_ns=blk.period_ns[order],
-        count=blk.count[order],
-        start=starts[order],
-    )
-    return kept, flag
-
-
-def _place_on_grid(topic: str, k: _Kept, values: np.ndarray) -> _Placed:
-    """Place the kept blocks' samples on the grid of the most common period, starting
-    at the earliest block; raises :class:`ValueError` on a period <= 0."""
-    t0, per, cnt, st = k.t0_ns, k.period_ns, k.count, k.start
-    if (per <= 0).any():
-        raise ValueError(f"period_ns <= 0 in blocks {_fmt_seqs(k.seq[per <= 0])}")
-    P = int(Counter(per.tolist()).most_common(1)[0][0])
-    T0 = int(t0.min())
-    d = t0 - T0
-    bidx = d // P  # grid index of each block's first sample
-    regular = bool((per == P).all() and not (d % P).any())
-    if regular and (bidx[1:] >= bidx[:-1] + cnt[:-1]).all():
-        n = int(bidx[-1] + cnt[-1])
-        if n == values.size and (k.order == np.arange(k.order.size)).all():  # all, in order
-            return _Placed(P, T0, values, np.ones(n, dtype=bool), None)
-        raw = np.full(n, np.nan)
-        present = np.zeros(n, dtype=bool)
-        for b0, c, s0 in zip(bidx.tolist(), cnt.tolist(), st.tolist(), strict=True):
-            raw[b0 : b0 + c] = values[s0 : s0 + c]
-            present[b0 : b0 + c] = True
-        return _Placed(P, T0, raw, present, None)
-    # irregular blocks: place sample by sample
-    total = int(cnt.sum())
-    csum = np.concatenate(([0], np.cumsum(cnt)[:-1]))
-    within = np.arange(total, dtype=np.int64) - np.repeat(csum, cnt)
-    src = np.repeat(st, cnt) + within
-    ds = np.repeat(t0, cnt) + within * np.repeat(per, cnt) - T0
-    off_grid = (ds % P) != 0
-    idx = ds // P
-    timing = QualityFlag(
-        "timing",
-        topic,
-        count=int(off_grid.sum()),
-        detail=f"blocks overlap, or have period_ns other than {P}, or lie "
-        "off the grid; off-grid samples dropped, later samples win",
-    )
-    ok = ~off_grid
-    n = int(idx[ok].max()) + 1 if ok.any() else 0
-    raw = np.full(n, np.nan)
-    present = np.zeros(n, dtype=bool)
-    raw[idx[ok]] = values[src[ok]]
-    present[idx[ok]] = True
-    return _Placed(P, T0, raw, present, timing)
-
-
-def _lost_block_flags(
-    topic: str, k: _Kept, P: int, T0: int, start_ns_hint: int
-) -> list[QualityFlag]:
-    """Missing seqs between received blocks, and before the first one."""
-    rel = lambda t_ns: float(t_ns - start_ns_hint) * 1e-9  # noqa: E731
-    seq, t0, per, cnt = k.seq, k.t0_ns, k.period_ns, k.count
-    flags: list[QualityFlag] = []
-    gaps = np.nonzero(np.diff(seq) > 1)[0]
-    for g in gaps:
-        end_prev = int(t0[g] + (cnt[g] - 1) * per[g])  # last sample of the block before
-        a_ns, b_ns = end_prev + P, int(t0[g + 1])
-        flags.append(
-            QualityFlag(
-                "lost_blocks",
-                topic,
-                rel(a_ns),
-                rel(b_ns),
-                count=(b_ns - a_ns) // P,
-                detail=f"seq {_seq_range(int(seq[g]) + 1, int(seq[g + 1]) - 1)}",
-            )
-        )
-    if seq[0] > 0:
-        bs = int(np.median(cnt))
-        flags.append(
-            QualityFlag(
-                "lost_blocks",
-                topic,
-                rel(T0 - int(seq[0]) * bs * P),
-                rel(T0),
-                count=int(seq[0]) * bs,
-                detail=f"seq {_seq_range(0, int(seq[0]) - 1)} before the first block",
-            )
-        )
-    return flags
-
-
 def assemble_topic(
     topic: str, blk: Blocks, start_ns_hint: int
 ) -> tuple[Series | None, list[QualityFlag]]:
-    """Sort blocks by seq, drop duplicates, place samples on the topic's grid, flag gaps.
+    """Sort blocks by seq, drop repeats and conflicting copies, place samples on the
+    topic's grid, flag what was dropped and what is missing.
 
     Returns the series (None if the topic has no block) and its flags, in the order
-    ``duplicate_blocks``, ``timing``, ``lost_blocks``. ``start_ns_hint`` is only used
-    for flag times (trial time zero). Raises :class:`AssemblyError` (a ValueError
-    carrying the flags found before it) if the blocks cannot be placed.
+    ``duplicate_blocks``, ``conflicting_blocks``, ``timing``, ``lost_blocks``.
+    ``start_ns_hint`` is only used for flag times (trial time zero). Raises
+    :class:`AssemblyError` (a ValueError carrying the flags found before it) if the
+    blocks cannot be placed.
     """
     if blk.seq.size == 0:
         return None, []
     flags: list[QualityFlag] = []
     try:
-        kept, repeated = _drop_repeated_blocks(topic, blk)
-        if repeated is not None:
-            flags.append(repeated)
-        placed = _place_on_grid(topic, kept, blk.values)
-        if placed.timing is not None:
-            flags.append(placed.timing)
-        P, T0 = placed.period_ns, placed.t0_ns
-        flags += _lost_block_flags(topic, kept, P, T0, start_ns_hint)
+        kept, conflicting, repeat_flags = drop_repeated_blocks(topic, blk, start_ns_hint)
+        flags += repeat_flags
+        if kept.seq.size == 0:
+            raise ValueError("no block left once the conflicting copies are dropped")
+        placed = place_on_grid(topic, kept, blk.values, start_ns_hint)
+        flags += placed.flags
+        flags += lost_block_flags(topic, placed, conflicting, start_ns_hint)
     except ValueError as exc:
         raise AssemblyError(str(exc), tuple(flags)) from None
-    series = Series(topic, T0, P, placed.raw, placed.present, int(np.median(kept.count)))
+    series = Series(
+        topic,
+        placed.t0_ns,
+        placed.period_ns,
+        placed.raw,
+        placed.present,
+        int(np.median(placed.blocks.count)),
+        int(placed.blocks.seq[-1]),
+    )
     return series, flags
 
 
 def _span(t_s: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
     where = np.nonzero(mask)[0]
     return float(t_s[where[0]]), float(t_s[where[-1]])
+
+
+def _held_runs(raw: np.ndarray, value: float, min_run: int) -> np.ndarray:
+    """Samples in runs of at least ``min_run`` consecutive samples equal to ``value``."""
+    at = raw == value
+    if at.sum() < min_run:
+        return np.zeros(raw.size, dtype=bool)
+    edges = np.diff(np.concatenate(([0], at.view(np.int8), [0])))
+    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    out = np.zeros(raw.size, dtype=bool)
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+        if b - a >= min_run:
+            out[a:b] = True
+    return out
+
+
+def saturated(raw: np.ndarray, info: ChannelInfo) -> tuple[np.ndarray, str]:
+    """Which DAQ samples (volts) are saturated (module docstring), and how it reads
+    in the ``clipped`` flag."""
+    assert info.range_v is not None
+    rng = info.range_v
+    bits = adc_bits(info)
+    parts: list[str] = []
+    if bits is not None:
+        lo, hi = adc_code_limits_v(rng, bits)
+        half = 0.5 * adc_lsb_v(rng, bits)
+        top, bottom = raw >= hi - half, raw <= lo + half  # NaN compares False
+        for n, what, v in ((top.sum(), "top", hi), (bottom.sum(), "bottom", lo)):
+            if n:
+                parts.append(f"{n} at the {what} code {v:.6g} V")
+        return top | bottom, ", ".join(parts) + f" ({bits}-bit ADC over +-{rng:g} V)"
+    full = np.abs(raw) >= rng * CLIP_FRACTION
+    if full.any():
+        parts.append(f"{int(full.sum())} at full scale +-{rng:g} V")
+    out = full
+    finite = raw[np.isfinite(raw)]
+    if finite.size and finite.max() > finite.min():
+        for value, what in ((float(finite.max()), "maximum"), (float(finite.min()), "minimum")):
+            if abs(value) < HELD_MIN_FRACTION * rng:
+                continue
+            held = _held_runs(raw, value, HELD_RUN_SAMPLES) & ~full
+            if held.any():
+                parts.append(
+                    f"{int(held.sum())} held at {value:.6g} V, the channel's {what}, in runs "
+                    f"of >= {HELD_RUN_SAMPLES} samples (no adc_bits: saturation taken)"
+                )
+                out = out | held
+    return out, "; ".join(parts)
 
 
 def to_channel(
@@ -238,21 +168,11 @@ def to_channel(
         a, b = _span(own_t, nonfinite)
         flags.append(QualityFlag("nonfinite", topic, a, b, count=int(nonfinite.sum())))
     if topic.startswith(DAQ_PREFIX):
-        assert info.range_v is not None and info.sensitivity is not None
-        assert info.offset_v is not None
-        clipped = np.abs(raw) >= info.range_v * CLIP_FRACTION  # NaN compares False
+        assert info.sensitivity is not None and info.offset_v is not None
+        clipped, how = saturated(raw, info)
         if clipped.any():
             a, b = _span(own_t, clipped)
-            flags.append(
-                QualityFlag(
-                    "clipped",
-                    topic,
-                    a,
-                    b,
-                    count=int(clipped.sum()),
-                    detail=f"at full scale +-{info.range_v:g} V",
-                )
-            )
+            flags.append(QualityFlag("clipped", topic, a, b, count=int(clipped.sum()), detail=how))
         eng = (raw - info.offset_v) * info.sensitivity
     else:
         clipped = np.zeros(raw.size, dtype=bool)

@@ -37,7 +37,8 @@ def check_day(items: Sequence[Trial | IngestError]) -> list[Trial | IngestError]
 
 
 def day_files(day_dir: Path | str) -> list[Path]:
-    """The trial files of a day folder, in name (run) order."""
+    """The trial files of a day folder, in name (run) order. A symbolic link out of
+    the folder is listed: :func:`read_trial` refuses it, so it is reported, not read."""
     day = Path(day_dir)
     if not day.exists():
         raise FileNotFoundError(f"raw day folder {day} does not exist")

@@ -189,7 +189,11 @@ def _end_of_records(data: bytes, off: int) -> str | None:
 
 def scan_file(path: Path, data: bytes) -> FileScan:
     """Walk the top-level records of ``data``; never raises past the header."""
-    if len(data) < 8 or data[:8] != MAGIC:
+    if not data:
+        raise IngestError(path, "empty file (0 bytes)")
+    if len(data) < len(MAGIC) and MAGIC.startswith(data):
+        raise IngestError(path, f"file ends at byte {len(data)} inside the MCAP magic bytes")
+    if data[: len(MAGIC)] != MAGIC:
         raise IngestError(path, "not an MCAP file (bad magic bytes at the start)")
     metadata: dict[str, dict[str, str]] = {}
     duplicate_metadata: list[str] = []

@@ -21,6 +21,8 @@ import numpy as np
 
 from pipeline.data import UNIT_TO_SI, ChannelInfo, ControllerMeta, QualityFlag, RigMeta, TrialMeta
 from pipeline.formats.raw import (
+    ADC_BITS_KEY,
+    ADC_BITS_LIMITS,
     CONTROL_LAWS,
     DAQ_PREFIX,
     END_STATUSES,
@@ -245,37 +247,106 @@ _DAQ_KEYS = (
     "direction",
 )
 
+#: A DAQ channel's ``|sensitivity|`` (engineering units per volt) must lie in this range:
+#: outside it the number is a typo or a unit mistake, not a transducer.
+SENSITIVITY_LIMITS = (1e-6, 1e6)
 
-def channel_info(path: Path, topic: str, md: Mapping[str, str], daq: bool) -> ChannelInfo:
-    """Parse a channel's metadata; raises IngestError naming the topic."""
 
-    def f(key: str, required: bool) -> float | None:
-        if key not in md:
-            if required:
-                raise IngestError(path, f"{topic}: channel metadata has no key {key!r}", topic)
-            return None
-        try:
-            v = float(md[key])
-        except ValueError:
-            raise IngestError(
-                path, f"{topic}: channel metadata {key!r}={md[key]!r} is not a number", topic
-            ) from None
-        if not np.isfinite(v):
-            raise IngestError(
-                path, f"{topic}: channel metadata {key!r}={md[key]!r} is not finite", topic
-            )
+def _bad_key(path: Path, topic: str, md: Mapping[str, str], key: str, why: str) -> IngestError:
+    return IngestError(path, f"{topic}: channel metadata key {key!r} = {md[key]!r} {why}", topic)
+
+
+def _channel_number(
+    path: Path, topic: str, md: Mapping[str, str], key: str, required: bool
+) -> float | None:
+    """The finite number under ``key`` (None if absent and not required)."""
+    if key not in md:
+        if required:
+            raise IngestError(path, f"{topic}: channel metadata has no key {key!r}", topic)
+        return None
+    try:
+        v = float(md[key])
+    except ValueError:
+        raise _bad_key(path, topic, md, key, "is not a number") from None
+    if not np.isfinite(v):
+        raise _bad_key(path, topic, md, key, "is not finite")
+    return v
+
+
+def _calibration(
+    path: Path, topic: str, md: Mapping[str, str]
+) -> tuple[float, float, float, int | None]:
+    """``(sensitivity, offset_v, range_v, adc_bits or None)`` of a DAQ channel,
+    validated: range_v > 0, sensitivity non-zero (negative: an inverted transducer) and
+    within :data:`SENSITIVITY_LIMITS`, ``|offset_v| <= range_v``, ``adc_bits`` an
+    integer in :data:`~pipeline.formats.raw.ADC_BITS_LIMITS`."""
+
+    def num(key: str) -> float:
+        v = _channel_number(path, topic, md, key, True)
+        assert v is not None
         return v
 
+    rng = num("range_v")
+    if rng <= 0:
+        raise _bad_key(path, topic, md, "range_v", "must be > 0 (full scale is +-range_v)")
+    sens = num("sensitivity")
+    lo, hi = SENSITIVITY_LIMITS
+    if sens == 0:
+        raise _bad_key(
+            path, topic, md, "sensitivity", "is zero: every sample would read 0 (a negative "
+            "sensitivity, an inverted transducer, is accepted)",
+        )  # fmt: skip
+    if not lo <= abs(sens) <= hi:
+        raise _bad_key(
+            path, topic, md, "sensitivity", f"is absurd: |sensitivity| must lie within "
+            f"{lo:g}..{hi:g} {md.get('unit', '')} per volt",
+        )  # fmt: skip
+    off = num("offset_v")
+    if abs(off) > rng:
+        raise _bad_key(path, topic, md, "offset_v", f"lies beyond the range +-{rng:g} V")
+    bits = None
+    if ADC_BITS_KEY in md:
+        b = _channel_number(path, topic, md, ADC_BITS_KEY, True)
+        blo, bhi = ADC_BITS_LIMITS
+        if b is None or not b.is_integer() or not blo <= b <= bhi:
+            raise _bad_key(path, topic, md, ADC_BITS_KEY, f"is not an integer in {blo}..{bhi}")
+        bits = int(b)
+    return sens, off, rng, bits
+
+
+def _daq_filter_and_direction(
+    path: Path, topic: str, md: Mapping[str, str]
+) -> tuple[float | None, int | None, float | None]:
+    """``(lowpass_hz, lowpass_order, direction)``, optional, validated."""
+    lp = _channel_number(path, topic, md, "lowpass_hz", False)
+    if lp is not None and lp <= 0:
+        raise _bad_key(path, topic, md, "lowpass_hz", "must be > 0")
+    order = _channel_number(path, topic, md, "lowpass_order", False)
+    if order is not None and not (order.is_integer() and 1 <= order <= 20):
+        raise _bad_key(path, topic, md, "lowpass_order", "is not an integer in 1..20")
+    direction = _channel_number(path, topic, md, "direction", False)
+    if direction is not None and direction not in (1.0, -1.0):
+        raise _bad_key(path, topic, md, "direction", "is not +1 or -1")
+    return lp, None if order is None else int(order), direction
+
+
+def channel_info(path: Path, topic: str, md: Mapping[str, str], daq: bool) -> ChannelInfo:
+    """Parse a channel's metadata; raises IngestError naming the file, the topic and
+    the key. A DAQ channel's ``adc_bits``, if given, is kept in ``extra`` (validated,
+    as a plain integer string)."""
     unit = md.get("unit")
     if unit is None:
         raise IngestError(path, f"{topic}: channel metadata has no key 'unit'", topic)
-    rate = f("sample_rate_hz", True)
+    rate = _channel_number(path, topic, md, "sample_rate_hz", True)
     assert rate is not None
+    if rate <= 0:
+        raise _bad_key(path, topic, md, "sample_rate_hz", "must be > 0")
     if daq:
-        rng = f("range_v", True)
-        if rng is not None and rng <= 0:
-            raise IngestError(path, f"{topic}: channel metadata range_v={rng} must be > 0", topic)
-        order = f("lowpass_order", False)
+        sens, off, rng, bits = _calibration(path, topic, md)
+        lowpass_hz, lowpass_order, direction = _daq_filter_and_direction(path, topic, md)
+        extra = {k: v for k, v in md.items() if k not in _DAQ_KEYS}
+        if bits is not None:
+            extra[ADC_BITS_KEY] = str(bits)
         return ChannelInfo(
             topic=topic,
             unit=unit,
@@ -283,13 +354,13 @@ def channel_info(path: Path, topic: str, md: Mapping[str, str], daq: bool) -> Ch
             quantity=md.get("quantity"),
             location=md.get("location"),
             frame=md.get("frame"),
-            sensitivity=f("sensitivity", True),
-            offset_v=f("offset_v", True),
+            sensitivity=sens,
+            offset_v=off,
             range_v=rng,
-            lowpass_hz=f("lowpass_hz", False),
-            lowpass_order=None if order is None else int(order),
-            direction=f("direction", False),
-            extra={k: v for k, v in md.items() if k not in _DAQ_KEYS},
+            lowpass_hz=lowpass_hz,
+            lowpass_order=lowpass_order,
+            direction=direction,
+            extra=extra,
         )
     return ChannelInfo(
         topic=topic,
@@ -297,6 +368,12 @@ def channel_info(path: Path, topic: str, md: Mapping[str, str], daq: bool) -> Ch
         sample_rate_hz=rate,
         extra={k: v for k, v in md.items() if k not in ("unit", "sample_rate_hz")},
     )
+
+
+def adc_bits(info: ChannelInfo) -> int | None:
+    """The channel's ``adc_bits`` (validated by :func:`channel_info`), or None."""
+    v = info.extra.get(ADC_BITS_KEY)
+    return None if v is None else int(v)
 
 
 def checked_channel_info(path: Path, topic: str, md: Mapping[str, str]) -> ChannelInfo:

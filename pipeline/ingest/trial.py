@@ -21,6 +21,7 @@ The flags of the trial are those of the phases, in this order.
 from __future__ import annotations
 
 import hashlib
+import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -238,12 +239,63 @@ def _require_daq_channels(
     by_topic: Mapping[str, list[int]],
     scan: FileScan,
 ) -> None:
+    """Raise if a required DAQ channel has no samples; in a file that is cut off
+    (no footer), say so first: the cut, not the wiring, is then the likely cause."""
     for topic in sorted(required):
         if topic not in series:
+            if scan.end_problem and not scan.footer and not series:
+                raise IngestError(
+                    path,
+                    f"cut off before any sample was complete: {scan.end_problem}; "
+                    f"no sample of the required DAQ channel {topic} before the cut",
+                    topic,
+                )
             why = "has no readable samples" if topic in by_topic else "is missing"
             if topic not in by_topic and scan.bad_chunks:
                 why += " (a corrupt chunk may have held its channel record)"
+            if scan.end_problem and not scan.footer:
+                why += f" (the file is cut off: {scan.end_problem})"
             raise IngestError(path, f"required DAQ channel {topic} {why}", topic)
+
+
+def _lost_at_end_flags(
+    series: Mapping[str, Series], grid: DaqGrid, start_ns: int
+) -> list[QualityFlag]:
+    """``lost_blocks`` for a DAQ channel that ends at least one of its blocks before the
+    DAQ base grid does (lost blocks at the very end of a topic leave no seq gap)."""
+    grid_end = grid.t0_ns + (grid.n - 1) * grid.period_ns
+    flags: list[QualityFlag] = []
+    for topic, s in series.items():
+        if not topic.startswith(DAQ_PREFIX):
+            continue
+        end = s.t0_ns + (s.raw.size - 1) * s.period_ns
+        short = grid_end - end
+        if short >= s.block_size * s.period_ns:
+            flags.append(
+                QualityFlag(
+                    "lost_blocks",
+                    topic,
+                    (end + s.period_ns - start_ns) * 1e-9,
+                    (grid_end - start_ns) * 1e-9,
+                    count=int(short // s.period_ns),
+                    detail=f"after seq {s.last_seq}, the last block received: the channel "
+                    f"ends {short * 1e-9:.3f} s before the other DAQ channels",
+                )
+            )
+    return flags
+
+
+def _not_followed(path: Path) -> None:
+    """Raise for a symbolic link whose target lies outside the file's folder (a day
+    folder's trials are its own files; a link out of it is never followed)."""
+    if not path.is_symlink():
+        return
+    target = path.resolve()
+    if not target.is_relative_to(path.parent.resolve()):
+        raise IngestError(
+            path,
+            f"a symbolic link to {os.readlink(path)!r}, outside the day folder; not followed",
+        )
 
 
 @dataclass(frozen=True)
@@ -359,13 +411,16 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
     Raises
     ------
     IngestError
-        The file cannot be used: not MCAP or nothing readable, no ``trial`` / ``rig``
-        record (or ``controller`` for a controlled trial), an unsupported
-        ``format_version``, bad metadata, a missing required DAQ channel.
+        The file cannot be used: not MCAP or nothing readable, cut off before any
+        sample, a symbolic link out of its folder, no ``trial`` / ``rig`` record (or
+        ``controller`` for a controlled trial), an unsupported ``format_version``, bad
+        metadata (a required channel's calibration included), a missing required DAQ
+        channel.
     FileNotFoundError
         ``path`` does not exist.
     """
     path = Path(path)
+    _not_followed(path)
     data, sha = _file_bytes_and_sha256(path)
     scan = scan_file(path, data)
     _require_readable(path, scan)
@@ -393,6 +448,7 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
         *unreadable,
         *assembled.flags,
         *on_grid.flags,
+        *_lost_at_end_flags(assembled.series, grid, start_ns),
         *_trial_flags(records, scan.end_problem, grid, starts, pre_start_required_s),
     )
     return Trial(

@@ -11,11 +11,13 @@ Signal path of every DAQ channel (``docs/virtual-lab.md`` has the values and why
 4. plus the transducer's zero error (a constant the calibration ``offset_v`` does not
    remove; the quiet data before the start event shows it) and white noise;
 5. to volts: ``v = eng / sensitivity + offset_v``;
-6. the 16-bit ADC over +-``range_v``: step ``2 range_v / 2**16``, rounded to the
-   nearest code, clipped at +-``range_v`` (full scale).
+6. the 16-bit two's-complement ADC over +-``range_v``: step (LSB) ``2 range_v / 2**16``,
+   rounded to the nearest code, codes ``-2**15 .. 2**15 - 1``: a saturated sample reads
+   ``-range_v`` at the bottom and ``range_v - 1 LSB`` at the top, as a real ADC does.
+   The channel metadata records ``adc_bits`` (docs/raw-format.md).
 
 So ``engineering = (volts - offset_v) * sensitivity`` recovers step 4 to within half a
-quantization step (unless clipped): :class:`SensorReading` keeps step 4 (``eng``) for the
+quantization step (unless saturated): :class:`SensorReading` keeps step 4 (``eng``) for the
 round-trip checks.
 
 Device clocks: every device samples on the common physics grid (step 250 us): the
@@ -34,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.signal as sig
 
+from pipeline.formats.raw import ADC_BITS_KEY, adc_code_limits_v, adc_lsb_v
 from pipeline.physics.simulate import discretize_foh
 
 __all__ = [
@@ -43,6 +46,7 @@ __all__ = [
     "SensorReading",
     "SensorSpec",
     "adc_quantize",
+    "adc_saturated",
     "default_sensor_specs",
     "quantization_step_v",
 ]
@@ -55,13 +59,26 @@ def quantization_step_v(range_v: float, bits: int = ADC_BITS) -> float:
     """One ADC code, volts: ``2 range_v / 2**bits``."""
     if not (math.isfinite(range_v) and range_v > 0):
         raise ValueError(f"range_v must be finite and > 0, got {range_v!r}")
-    return 2.0 * range_v / 2**bits
+    return adc_lsb_v(range_v, bits)
 
 
 def adc_quantize(volts: np.ndarray, range_v: float, bits: int = ADC_BITS) -> np.ndarray:
-    """Round to the nearest ADC code and clip at +-``range_v`` (full scale)."""
+    """A two's-complement ADC: round to the nearest code, saturating at the bottom code
+    ``-range_v`` and the top code ``range_v - 1 LSB``."""
     step = quantization_step_v(range_v, bits)
-    return np.clip(np.round(np.asarray(volts, float) / step) * step, -range_v, range_v)
+    code = np.clip(
+        np.round(np.asarray(volts, float) / step), -(2 ** (bits - 1)), 2 ** (bits - 1) - 1
+    )
+    return code * step
+
+
+def adc_saturated(volts: np.ndarray, range_v: float, bits: int = ADC_BITS) -> np.ndarray:
+    """Where the ADC input lies beyond its codes' rounding intervals (the output is the
+    bottom or top code and no longer tells the input)."""
+    lo, hi = adc_code_limits_v(range_v, bits)
+    half = 0.5 * quantization_step_v(range_v, bits)
+    v = np.asarray(volts, float)
+    return (v >= hi + half) | (v < lo - half)
 
 
 @dataclass(frozen=True)
@@ -133,11 +150,10 @@ class SensorSpec:
 
     @property
     def full_scale_eng(self) -> tuple[float, float]:
-        """The engineering values at -range_v and +range_v."""
-        return (
-            (-self.range_v - self.offset_v) * self.sensitivity,
-            (self.range_v - self.offset_v) * self.sensitivity,
-        )
+        """The engineering values of the ADC's bottom and top codes (-range_v and
+        range_v - 1 LSB)."""
+        lo, hi = adc_code_limits_v(self.range_v, ADC_BITS)
+        return (lo - self.offset_v) * self.sensitivity, (hi - self.offset_v) * self.sensitivity
 
     def channel_metadata(self, sample_rate_hz: float) -> dict[str, str]:
         """Channel metadata exactly as docs/raw-format.md lists it (all strings)."""
@@ -152,6 +168,7 @@ class SensorSpec:
             "sample_rate_hz": repr(float(sample_rate_hz)),
             "lowpass_hz": repr(float(self.antialias.cutoff_hz)),
             "lowpass_order": str(int(self.antialias.order)),
+            ADC_BITS_KEY: str(ADC_BITS),
         }
         if self.direction is not None:
             md["direction"] = self.direction
@@ -205,7 +222,7 @@ class SensorSpec:
         )
         volts_analog = eng / self.sensitivity + self.offset_v
         volts = adc_quantize(volts_analog, self.range_v)
-        clipped = np.abs(volts_analog) >= self.range_v
+        clipped = adc_saturated(volts_analog, self.range_v)
         return SensorReading(eng=eng, volts=volts, clipped=clipped)
 
 
@@ -307,11 +324,12 @@ def default_sensor_specs(
     # actuator LVDT: +-2.5 cm over +-10 V
     add("actuator_disp", "displacement", "actuator", "relative", "cm", 0.25, 10.0, 2e-4, 0.002,
         0.02)  # fmt: skip
-    # tendon load cells: 0-20 kN over +-10 V (offset -10 V at zero tension)
+    # tendon load cells: 0-20 kN over +-10 V (zero tension reads just above -10 V: an
+    # offset_v beyond the range would be bad metadata, docs/raw-format.md)
     for j in range(1, n_tendons + 1):
         specs[f"tendon{j}_force"] = SensorSpec(
             name=f"tendon{j}_force", quantity="force", location=f"tendon{j}", frame="absolute",
-            unit="kN", sensitivity=1.0, offset_v=-10.0 + off(0.02), range_v=10.0,
+            unit="kN", sensitivity=1.0, offset_v=-10.0 + abs(off(0.02)), range_v=10.0,
             noise_rms_eng=4e-3, zero_error_eng=zero(0.01), antialias=aa,
             direction="+1" if j % 2 else "-1",
         )  # fmt: skip

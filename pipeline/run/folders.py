@@ -5,12 +5,13 @@ Output paths come from the raw files' names (:func:`stem`), never from metadata 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
 from pipeline.io import sha256_file
 
-__all__ = ["CACHE_DIR", "check_out_dir", "day_files", "input_hashes", "stem"]
+__all__ = ["CACHE_DIR", "check_out_dir", "day_files", "input_hashes", "links_out", "stem"]
 
 #: The stage cache's folder inside a day's output folder.
 CACHE_DIR = ".cache"
@@ -21,8 +22,15 @@ def stem(path: Path) -> str:
     return path.name[: -len(".mcap")] if path.name.endswith(".mcap") else path.stem
 
 
+def links_out(path: Path) -> bool:
+    """``path`` is a symbolic link whose target lies outside its folder: it is listed
+    as a trial file (and fails as one: the ingest never follows it), never read."""
+    return path.is_symlink() and not path.resolve().is_relative_to(path.parent.resolve())
+
+
 def day_files(day_dir: Path) -> list[Path]:
-    """The day's ``*.mcap`` files, sorted by name.
+    """The day's ``*.mcap`` files, sorted by name (a symbolic link out of the folder
+    included: it is reported as a failed trial, :func:`links_out`).
 
     Raises
     ------
@@ -45,8 +53,9 @@ def check_out_dir(day_dir: Path, out_dir: Path) -> None:
 
 
 def input_hashes(day_dir: Path, files: Sequence[Path]) -> tuple[dict[str, str], dict[str, str]]:
-    """``(raw file name -> SHA-256, truth file name -> SHA-256)``; no truth: ``{}``."""
-    hashes = {p.name: sha256_file(p) for p in files}
+    """``(raw file name -> SHA-256, truth file name -> SHA-256)``; no truth: ``{}``. A
+    symbolic link out of the day folder is keyed by its text (its target is never read)."""
+    hashes = {p.name: ("link:" + os.readlink(p)) if links_out(p) else sha256_file(p) for p in files}
     truth_dir = day_dir / "truth"
     truth = (
         {p.name: sha256_file(p) for p in sorted(truth_dir.iterdir()) if p.is_file()}

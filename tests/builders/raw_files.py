@@ -11,8 +11,10 @@ clipping, missing channels or metadata, other format versions, no ``trial_end``)
 :func:`truncate_file` and :func:`corrupt_chunk` damage a written file afterwards;
 :func:`tree_sha256` fingerprints a folder to prove it was not modified.
 
-DAQ channels are quantized to 16 bits over +-range_v (step 2 range_v / 2**16) and
-saturate at exactly +-range_v, the format's "full scale".
+DAQ channels are quantized by a 16-bit two's-complement ADC over +-range_v (step
+2 range_v / 2**16, codes -2**15 .. 2**15 - 1): they saturate at -range_v and at
+range_v - 1 LSB, and the channel metadata says ``adc_bits`` = "16" (``adc_bits=None``
+leaves the key out, as an older DAQ would).
 
 Usage::
 
@@ -33,6 +35,7 @@ import numpy as np
 
 from pipeline.data import UNIT_TO_SI
 from pipeline.formats.raw import (
+    ADC_BITS_KEY,
     DAQ_PREFIX,
     FORCE_CMD_TOPIC,
     SWITCHING_TOPIC,
@@ -143,9 +146,10 @@ def _signal(
 
 
 def _quantize(volts: np.ndarray, range_v: float) -> np.ndarray:
+    """A two's-complement ADC: codes -2**(b-1) .. 2**(b-1) - 1 of 2 range_v / 2**b."""
     step = 2.0 * range_v / 2**ADC_BITS
-    q = np.round(volts / step) * step
-    return np.clip(q, -range_v, range_v)
+    half = 2 ** (ADC_BITS - 1)
+    return np.clip(np.round(volts / step), -half, half - 1) * step
 
 
 # -------------------------------------------------------------------------- the file
@@ -184,6 +188,7 @@ def write_raw_trial(
     end_reason: str = "",
     start_event: bool = True,
     extra_daq: bool = True,
+    adc_bits: int | None = ADC_BITS,
 ) -> SyntheticTrial:
     """Write a synthetic trial file and return its truth.
 
@@ -203,7 +208,8 @@ def write_raw_trial(
     nan_ranges : mapping topic -> (t_a, t_b)
         Trial-time span (s) written as NaN (a non-finite burst).
     overrange : mapping topic -> gain
-        Multiply that topic's signal so that it saturates at +-range_v (clipping).
+        Multiply that topic's signal so that it saturates (at -range_v and
+        range_v - 1 LSB, the ADC's bottom and top codes).
     daq_rate_overrides : mapping DAQ name -> rate
         A DAQ channel sampled at another rate (and phase) than the rest.
     trial_overrides, rig_overrides, controller_overrides : mapping
@@ -214,6 +220,9 @@ def write_raw_trial(
         ``trial_end`` status; ``None`` writes no ``trial_end`` record.
     extra_daq : bool
         Write the optional DAQ channels (velocities, actuator, tendons, command).
+    adc_bits : int or None
+        The ``adc_bits`` written in every DAQ channel's metadata (None: no such key;
+        the samples are quantized to 16 bits either way).
     """
     rng = np.random.default_rng(seed)
     omit = set(omit_topics)
@@ -274,6 +283,9 @@ def write_raw_trial(
 
     # --- which topics, at which encoding
     specs = _daq_channel_specs(n_stories, n_tendons)
+    if adc_bits is not None:
+        for md in specs.values():
+            md[ADC_BITS_KEY] = str(adc_bits)
     if not extra_daq:
         keep = {"base_disp", "base_acc"} | {
             f"floor{i}_{q}" for i in range(1, n_stories + 1) for q in ("disp", "acc")

@@ -373,7 +373,8 @@ def test_lost_first_blocks_and_duplicates(raw: Path) -> None:
         np.isnan(t.daq["floor1_vel"][:200]).all() and np.isfinite(t.daq["floor1_vel"][200:]).all()
     )
     assert flags_of(t, "duplicate_blocks") == [
-        "duplicate_blocks /daq/floor3_vel (100 samples) - 1 repeated seq (4); first kept"
+        "duplicate_blocks /daq/floor3_vel (100 samples) - 1 repeated seq (4) with identical "
+        "contents; first kept"
     ]
     _tt = truth.topics["/daq/floor3_vel"]
     assert t.channels["/daq/floor3_vel"].t_s.size == _tt.t_ns.size
@@ -397,8 +398,10 @@ def test_nan_burst(raw: Path) -> None:
 def test_clipped_sensor(raw: Path) -> None:
     truth = write_raw_trial(raw / "10-clip.mcap", overrange={"/daq/floor3_disp": 4.0})
     tt = truth.topics["/daq/floor3_disp"]
-    at_full_scale = np.abs(tt.written) >= tt.range_v
-    assert at_full_scale.sum() > 50  # the factory did saturate the channel
+    lsb = 2 * tt.range_v / 2**16
+    at_full_scale = (tt.written >= tt.range_v - lsb) | (tt.written <= -tt.range_v)
+    assert (tt.written == tt.range_v - lsb).sum() > 50  # the top code, 1 LSB short
+    assert (tt.written == -tt.range_v).sum() > 50  # the bottom code
     t = ingest(truth.path)
     (flag,) = [f for f in t.flags if f.kind == "clipped"]
     assert (flag.topic, flag.count) == ("/daq/floor3_disp", int(at_full_scale.sum()))
@@ -412,8 +415,14 @@ def test_clipped_sensor(raw: Path) -> None:
         (tt.written[at_full_scale] - tt.offset_v) * tt.sensitivity * 0.01,
     )
     assert np.isnan(t.daq["floor3_disp"][at_full_scale]).all()
-    # one quantization step below full scale is not clipped
-    assert not (np.abs(tt.written[~at_full_scale]) >= tt.range_v).any()
+    # one code inside the top and the bottom ones is not clipped
+    n_top, n_bottom = (tt.written == tt.range_v - lsb).sum(), (tt.written == -tt.range_v).sum()
+    assert flag.detail == (
+        f"{n_top} at the top code 9.99969 V, {n_bottom} at the bottom code -10 V "
+        "(16-bit ADC over +-10 V)"
+    )
+    inside = tt.written[~at_full_scale]
+    assert inside.max() <= tt.range_v - 2 * lsb and inside.min() >= -tt.range_v + lsb
 
 
 @pytest.mark.parametrize("version", ["2", "1.0", ""])
@@ -465,8 +474,8 @@ def test_bad_optional_channel_metadata_drops_the_channel(
     write_raw_trial(p)
     t = ingest(p)
     assert flags_of(t, "bad_metadata") == [
-        "bad_metadata /daq/actuator_disp - /daq/actuator_disp: channel metadata "
-        "range_v=-1.0 must be > 0; channel dropped"
+        "bad_metadata /daq/actuator_disp - /daq/actuator_disp: channel metadata key "
+        "'range_v' = '-1' must be > 0 (full scale is +-range_v); channel dropped"
     ]
     assert "actuator_disp" not in t.daq
 

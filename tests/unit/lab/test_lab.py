@@ -108,7 +108,9 @@ def test_quantization_step_is_two_range_over_65536() -> None:
     step = quantization_step_v(5.0)
     v = np.array([0.0, 0.49 * step, 0.51 * step, -3.2 * step, 7.0, -9.0])
     q = adc_quantize(v, 5.0)
-    np.testing.assert_allclose(q, [0.0, 0.0, step, -3.0 * step, 5.0, -5.0])
+    # two's complement: the top code is one LSB short of +range_v, the bottom is -range_v
+    np.testing.assert_allclose(q, [0.0, 0.0, step, -3.0 * step, 5.0 - step, -5.0])
+    assert q[4] == 32767 * step and q[5] == -32768 * step
     # every output is a whole number of codes and within +-range_v
     codes = q / step
     np.testing.assert_allclose(codes, np.round(codes), atol=1e-9)
@@ -155,7 +157,9 @@ def test_sensor_signal_path_calibration_and_clipping() -> None:
     ok = ~r.clipped
     assert np.all(np.abs(eng_back[ok] - r.eng[ok]) <= 0.5 * spec.step_eng + 1e-12)
     assert r.eng[0] == pytest.approx(0.003)  # the zero error shows in the quiet data
-    assert r.clipped[-1] and r.volts[-1] == spec.range_v  # 3 g is beyond +-2.5 g
+    # 3 g is beyond +-2.5 g: the top code, one LSB short of range_v
+    assert r.clipped[-1] and r.volts[-1] == spec.range_v - quantization_step_v(spec.range_v)
+    assert spec.channel_metadata(1000.0)["adc_bits"] == "16"
     assert spec.step_eng == pytest.approx(0.25 * 20.0 / 65536.0)
 
 

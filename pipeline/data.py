@@ -60,9 +60,18 @@ class QualityFlag:
     ``duplicate_blocks`` (a seq received twice), ``timing`` (blocks off their topic's
     sample grid), ``no_start_event`` (time zero taken from the first DAQ sample);
     from loop health (:mod:`pipeline.loop_health`): ``limit_cycle`` (the quiet
-    pre-start force above 5 % of u_max) and ``low_margin`` (gain margin below 1.5).
+    pre-start force above 5 % of u_max) and ``low_margin`` (gain margin below 1.5);
+    from the cross-checks (docs/outputs.md, "Quality flags"): ``sensor_consistency``
+    (an accelerometer against its displacement transducer, reconstruct),
+    ``kalman_innovation`` (the Kalman filter's innovations against their predicted
+    variance, reconstruct), ``fit_quality`` (an identification fit, on the model; its
+    ``topic`` is ``/model/structure``, ``/model/actuator`` or ``/model/tendons``) and
+    ``resim_error`` (experiment against re-simulation; its ``topic`` is the simulated
+    signal, ``/sim/floor<i>/rel_disp_cm``, ``/sim/floor<i>/abs_acc_g`` or
+    ``/sim/control_force_kN``).
     ``str(flag)`` is the short form written to ``summary.json``, for example
-    ``"lost_blocks /daq/floor2_vel at 4.0-4.3 s"``.
+    ``"lost_blocks /daq/floor2_vel at 4.0-4.3 s"``. ``values`` holds the flag's numbers
+    (name, value) beside the text, and :meth:`as_dict` all fields, JSON-ready.
     """
 
     kind: str
@@ -71,6 +80,24 @@ class QualityFlag:
     t_end_s: float | None = None
     count: int = 0
     detail: str = ""
+    values: tuple[tuple[str, float], ...] = ()
+
+    def as_dict(self) -> dict[str, Any]:
+        """Every field, JSON-ready (``values`` as a mapping; non-finite numbers None)."""
+
+        def num(v: float | None) -> float | None:
+            return None if v is None or not np.isfinite(v) else float(v)
+
+        return {
+            "kind": self.kind,
+            "topic": self.topic,
+            "t_start_s": num(self.t_start_s),
+            "t_end_s": num(self.t_end_s),
+            "count": int(self.count),
+            "detail": self.detail,
+            "values": {str(k): num(v) for k, v in self.values},
+            "text": str(self),
+        }
 
     def __str__(self) -> str:
         parts = [self.kind]
@@ -244,7 +271,10 @@ class Kinematics:
     ``base_acc_m_s2`` (``(n_samples,)``). ``rel_vel_m_s`` is the best estimate
     (Kalman RTS smoothed); every velocity estimate is kept in
     ``velocity_estimates_m_s`` under ``kalman_smoothed``, ``kalman_filtered``,
-    ``chain_causal``, ``chain_zero_phase`` and ``analog``.
+    ``chain_causal``, ``chain_zero_phase`` and ``analog``. ``rel_disp_m`` is the best
+    displacement estimate (Kalman RTS smoothed, NaN where the measurement is); the
+    estimates are in ``displacement_estimates_m`` under ``kalman_smoothed`` and
+    ``difference`` (floor minus base transducer, compensated, offset and drift removed).
     """
 
     stem: str
@@ -257,6 +287,10 @@ class Kinematics:
     velocity_estimates_m_s: Mapping[str, np.ndarray]
     actuator_disp_m: np.ndarray | None = None
     steps: tuple[ProcessingStep, ...] = ()
+    #: The reconstruction's cross-checks that failed (``sensor_consistency``,
+    #: ``kalman_innovation``); the ingest flags stay on the :class:`Trial`.
+    flags: tuple[QualityFlag, ...] = ()
+    displacement_estimates_m: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def n_stories(self) -> int:
@@ -301,6 +335,8 @@ class IdentifiedModel:
     stderr: Mapping[str, Any] = field(default_factory=dict)
     source_trials: tuple[str, ...] = ()
     steps: tuple[ProcessingStep, ...] = ()
+    #: Identification fits beyond their documented thresholds (``fit_quality``).
+    flags: tuple[QualityFlag, ...] = ()
 
 
 # ------------------------------------------------------------------------ resimulate
@@ -319,6 +355,8 @@ class SimulationResult:
     stem: str = ""
     feedback: str = "ideal"  # ideal | sensor_model
     steps: tuple[ProcessingStep, ...] = ()
+    #: Experiment against re-simulation beyond the documented thresholds (``resim_error``).
+    flags: tuple[QualityFlag, ...] = ()
 
 
 # ----------------------------------------------------------------------- loop health

@@ -31,6 +31,7 @@ measured inputs, sets the loop timing, runs the trial's case and records the ste
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -38,7 +39,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.config import ResimulateConfig
-from pipeline.data import IdentifiedModel, Kinematics, ProcessingStep, SimulationResult, Trial
+from pipeline.data import (
+    IdentifiedModel,
+    Kinematics,
+    ProcessingStep,
+    QualityFlag,
+    SimulationResult,
+    Trial,
+)
 from pipeline.physics.control import NoControl, law_from_metadata
 from pipeline.physics.models import (
     identified_actuator,
@@ -56,7 +64,7 @@ from pipeline.reconstruct import compensate_anti_alias
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ResimulateConfig", "resimulate"]
+__all__ = ["MAX_J_RMS_DISP", "MAX_PEAK_DIFF_PCT", "ResimulateConfig", "resim_flags", "resimulate"]
 
 
 _CHAIN_DEFAULTS = {"chain_lowpass_hz": 50.0, "chain_lowpass_order": 2, "differentiator_hz": 100.0}
@@ -133,7 +141,8 @@ def resimulate(
     else:
         run = _passive_run(trial, model, timing, t_out, acc)
     steps = (*input_steps, *run.steps, _resimulate_step(trial, model, timing, run.feedback))
-    return _on_output_grid(trial, t_out, run, steps)
+    sim = _on_output_grid(trial, t_out, run, steps)
+    return dataclasses.replace(sim, flags=resim_flags(kin, sim, model.control_floor))
 
 
 def _measured_input(
@@ -316,3 +325,102 @@ def _on_output_grid(
         feedback=run.feedback,
         steps=steps,
     )
+
+
+# ----------------------------------------------------------------------- the checks
+
+#: Experiment against re-simulation: a peak (displacement, acceleration, force of a
+#: floor) differing by more than this is a ``resim_error`` flag (clean days: at most
+#: 3.7 %; the paper's "generally within 10 %").
+MAX_PEAK_DIFF_PCT = 10.0
+#: ... and a floor's displacement history with ``RMS(sim - exp) / RMS(exp)`` above this
+#: (clean days: at most 0.079). The acceleration histories are not judged: a limit
+#: cycle or actuator chatter at 18 Hz makes their phase-sensitive error large (up to
+#: 1.3 on the committed day) while their peaks agree.
+MAX_J_RMS_DISP = 0.25
+
+
+def _diff_span(t: np.ndarray, d: np.ndarray) -> tuple[float, float]:
+    """Where ``|d|`` is at least half its largest."""
+    a = np.abs(np.where(np.isfinite(d), d, 0.0))
+    big = np.flatnonzero(a >= 0.5 * a.max()) if a.max() > 0 else np.arange(t.size)
+    return float(t[big[0]]), float(t[big[-1]])
+
+
+def _signal_flags(
+    topic: str, what: str, t: np.ndarray, exp: np.ndarray, sim: np.ndarray, j_rms_limit: float
+) -> list[QualityFlag]:
+    ok = np.isfinite(exp) & np.isfinite(sim)
+    if ok.sum() < 2:
+        return []
+    e, s_ = exp[ok], sim[ok]
+    pe, ps = float(np.max(np.abs(e))), float(np.max(np.abs(s_)))
+    rms_e = float(np.sqrt(np.mean(e * e)))
+    if pe == 0.0 or rms_e == 0.0:
+        return []
+    diff = (ps - pe) / pe * 100.0
+    j_rms = float(np.sqrt(np.mean((s_ - e) ** 2))) / rms_e
+    bad = []
+    if abs(diff) > MAX_PEAK_DIFF_PCT:
+        bad.append(
+            f"peak {ps:.4g} against {pe:.4g} measured ({diff:+.1f} %, "
+            f"allowed +-{MAX_PEAK_DIFF_PCT:g} %)"
+        )
+    if j_rms > j_rms_limit:
+        bad.append(f"J_rms {j_rms:.3f} (allowed {j_rms_limit:g})")
+    if not bad:
+        return []
+    t_a, t_b = _diff_span(t[ok], s_ - e)
+    return [
+        QualityFlag(
+            "resim_error",
+            topic,
+            t_a,
+            t_b,
+            detail=f"{what}, simulation against experiment: " + "; ".join(bad),
+            values=(("peak_diff_pct", diff), ("j_rms", j_rms), ("exp_peak", pe), ("sim_peak", ps)),
+        )
+    ]
+
+
+def resim_flags(
+    kin: Kinematics, sim: SimulationResult, control_floor: int = 1
+) -> tuple[QualityFlag, ...]:
+    """``resim_error`` flags of a re-simulation against its experiment (over the
+    simulation's instants, which are the experiment's from t = 0): per floor the peak
+    relative displacement and absolute acceleration and the displacement history
+    (:data:`MAX_PEAK_DIFF_PCT`, :data:`MAX_J_RMS_DISP`), and the peak control force.
+    Units in the texts: m, m/s^2, N."""
+    keep = np.asarray(kin.t_s) >= -1e-12
+    t = np.asarray(kin.t_s)[keep]
+    if t.shape != sim.t_s.shape:
+        return ()
+    flags: list[QualityFlag] = []
+    n = min(kin.rel_disp_m.shape[1], sim.rel_disp_m.shape[1])
+    for i in range(n):
+        f = i + 1
+        flags += _signal_flags(
+            f"/sim/floor{f}/rel_disp_cm",
+            f"floor {f} relative displacement",
+            t,
+            kin.rel_disp_m[keep, i],
+            sim.rel_disp_m[:, i],
+            MAX_J_RMS_DISP,
+        )
+        flags += _signal_flags(
+            f"/sim/floor{f}/abs_acc_g",
+            f"floor {f} absolute acceleration",
+            t,
+            kin.abs_acc_m_s2[keep, i],
+            sim.abs_acc_m_s2[:, i],
+            math.inf,
+        )
+    flags += _signal_flags(
+        "/sim/control_force_kN",
+        f"control force on floor {control_floor}",
+        t,
+        kin.control_force_N[keep],
+        sim.control_force_N,
+        math.inf,
+    )
+    return tuple(flags)

@@ -8,7 +8,7 @@ documented columns and keys, so that the contract has one home.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -19,19 +19,58 @@ from pipeline.data import (
     IdentifiedModel,
     Kinematics,
     LoopHealth,
+    QualityFlag,
     SimulationResult,
 )
 from pipeline.io import to_jsonable
 
 __all__ = [
     "NOT_IDENTIFIED",
+    "NO_DATA",
+    "TABLE1_FLAGS_COLUMN",
     "VELOCITY_METHODS",
+    "cell_flags_text",
     "day_summary",
     "kinematics_frame",
     "loop_health_summary",
     "model_summary",
+    "parse_cell_flags",
+    "quality_flags_summary",
     "simulation_frame",
 ]
+
+#: The ``table1.csv`` column naming, per row, the cells computed from flagged data:
+#: ``;``-separated ``column=kind`` entries (docs/outputs.md, "Marks in Table 1").
+TABLE1_FLAGS_COLUMN = "flags"
+#: The kind of an entry whose cell the data cannot support (the cell is empty):
+#: ``column=no_data:<reason>``.
+NO_DATA = "no_data"
+
+
+def _entry_text(text: str) -> str:
+    """``text`` safe inside one ``column=kind`` entry (no ``;``, no line break)."""
+    return " ".join(str(text).replace(";", ",").split())
+
+
+def cell_flags_text(entries: Iterable[tuple[str, str]]) -> str:
+    """The ``flags`` cell of a row: ``column=kind`` entries joined by ``;`` (repeats
+    dropped, order kept); ``""`` for none."""
+    out = [f"{_entry_text(c)}={_entry_text(k)}" for c, k in entries]
+    return ";".join(dict.fromkeys(out))
+
+
+def parse_cell_flags(text: object) -> list[tuple[str, str]]:
+    """The ``(column, kind)`` entries of a ``flags`` cell (inverse of
+    :func:`cell_flags_text`; an empty or missing cell has none)."""
+    if not isinstance(text, str) or not text.strip():
+        return []
+    out = []
+    for part in text.split(";"):
+        col, sep, kind = part.partition("=")
+        if sep:
+            out.append((col.strip(), kind.strip()))
+    return out
+
 
 #: Keys of ``Kinematics.velocity_estimates_m_s``, in a fixed order.
 VELOCITY_METHODS: tuple[str, ...] = (
@@ -53,7 +92,9 @@ def kinematics_frame(kin: Kinematics) -> pd.DataFrame:
     Columns: ``t_s``; per floor ``floor<i>_rel_disp_m``, ``floor<i>_rel_vel_m_s``,
     ``floor<i>_abs_acc_m_s2``; ``control_force_N``; then the extras
     ``base_acc_m_s2``, ``floor<i>_rel_vel_<method>_m_s`` for every velocity estimate
-    (methods in :data:`VELOCITY_METHODS` order, then any others), and
+    (methods in :data:`VELOCITY_METHODS` order, then any others),
+    ``floor<i>_rel_disp_<method>_m`` for every displacement estimate (``kalman_smoothed``
+    is ``floor<i>_rel_disp_m``; ``difference`` the two transducers' difference), and
     ``actuator_disp_m`` when present.
     """
     cols: dict[str, np.ndarray] = {"t_s": np.asarray(kin.t_s, dtype=float)}
@@ -70,6 +111,9 @@ def kinematics_frame(kin: Kinematics) -> pd.DataFrame:
     for m in methods:
         for i in range(n):
             cols[f"floor{i + 1}_rel_vel_{m}_m_s"] = est[m][:, i]
+    for m, d in kin.displacement_estimates_m.items():
+        for i in range(n):
+            cols[f"floor{i + 1}_rel_disp_{m}_m"] = d[:, i]
     if kin.actuator_disp_m is not None:
         cols["actuator_disp_m"] = kin.actuator_disp_m
     return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in cols.items()})
@@ -124,7 +168,24 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
         "stderr": {str(k): to_jsonable(v) for k, v in model.stderr.items()},
         "source_trials": list(model.source_trials),
         "not_identified": not_identified,
+        "flags": [str(f) for f in model.flags],
+        "quality_flags": quality_flags_summary(model.flags),
     }
+
+
+def quality_flags_summary(
+    flags: Sequence[QualityFlag], texts: Sequence[str] = ()
+) -> list[dict[str, Any]]:
+    """The ``quality_flags`` list of ``summary.json``: every flag with all its fields
+    (:meth:`QualityFlag.as_dict`: kind, topic, time span, count, detail, its numbers
+    and its text), then the flags known only as text (``texts`` not among ``flags``,
+    e.g. ``duplicate_trial_id``) as ``{kind, text}``."""
+    out = [f.as_dict() for f in flags]
+    known = {str(f) for f in flags}
+    for t in dict.fromkeys(texts):
+        if t not in known:
+            out.append({"kind": t.split(" ", 1)[0], "text": t})
+    return out
 
 
 def loop_health_summary(h: LoopHealth) -> dict[str, Any]:
@@ -160,13 +221,18 @@ def loop_health_summary(h: LoopHealth) -> dict[str, Any]:
     return dict(to_jsonable(block))
 
 
+def _unique(flags: Sequence[QualityFlag]) -> list[QualityFlag]:
+    return list(dict.fromkeys(flags))
+
+
 def day_summary(day: DayReportInput) -> dict[str, Any]:
     """``summary.json`` (docs/outputs.md), JSON-ready.
 
     Keys: ``day``; ``trials``, one entry per raw file in file order (``trial_id``,
     ``file``, ``stem``, ``kind``, ``law``, ``status``, ``flags``, and ``order`` when the
     controller has one, ``error`` when it failed, ``loop_health`` for a controlled
-    trial, :func:`loop_health_summary`); ``model`` (:func:`model_summary`,
+    trial, :func:`loop_health_summary`, ``quality_flags``, the flags with their numbers,
+    :func:`quality_flags_summary`); ``model`` (:func:`model_summary`,
     ``{}`` without a model); ``validation``; ``provenance``.
     """
     trials = []
@@ -180,6 +246,7 @@ def day_summary(day: DayReportInput) -> dict[str, Any]:
             "law": o.law,
             "status": o.status,
             "flags": list(o.flags),
+            "quality_flags": quality_flags_summary(_unique(r.flags), o.flags),
         }
         if r.controller is not None and r.controller.order is not None:
             entry["order"] = r.controller.order

@@ -14,6 +14,7 @@ errors (:func:`_model_stderr`) and ``identify_structure`` record
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -34,6 +35,7 @@ from pipeline.data import (
 )
 from pipeline.formats.outputs import NOT_IDENTIFIED
 from pipeline.identify.actuator import TendonID, identify_actuator, identify_tendon_stiffness
+from pipeline.identify.quality import fit_flags
 from pipeline.identify.structure import IdentificationRun, StructureID, identify_structure
 from pipeline.physics.models import DEFAULT_ACTUATOR
 
@@ -467,4 +469,4 @@ def identify_day(
         source_trials=tuple(t.stem for t in runs.used),
         steps=(_structure_step(runs.id_trials, sid, k), *ta.steps),
     )
-    return model, frfs
+    return dataclasses.replace(model, flags=fit_flags(model)), frfs

@@ -464,3 +464,85 @@ def kalman_velocity(
     xf, Pf, xp, Pp = kalman_filter(z, u, model, x0, P0, gap_acc_var)
     xs, Ps = rts_smoother(xf, Pf, xp, Pp, model.F)
     return KalmanResult(xf, Pf, xp, Pp, xs, Ps)
+
+
+@dataclass(frozen=True)
+class InnovationStats:
+    """The forward filter's innovations against their predicted variance, one floor.
+
+    The normalised innovation squared ``NIS_k = (z_k - H x_{k|k-1})^2 / S_k``, ``S_k = H
+    P_{k|k-1} H^T + R``, has mean 1 when the model (its noise variances and its
+    input) describes the data. ``mean_nis`` is its mean over the evaluated samples,
+    ``max_window_nis`` the largest mean over a sliding window of ``window_s`` (at
+    ``t_max_s``, the window's centre); ``t_start_s``/``t_end_s`` span the windows whose
+    mean exceeds ``threshold`` (NaN when none does).
+    """
+
+    mean_nis: float
+    max_window_nis: float
+    window_s: float
+    t_max_s: float
+    threshold: float
+    t_start_s: float
+    t_end_s: float
+    n_samples: int
+
+    def as_params(self) -> dict[str, float | int]:
+        return {
+            "mean_nis": self.mean_nis,
+            "max_window_nis": self.max_window_nis,
+            "window_s": self.window_s,
+            "t_max_s": self.t_max_s,
+            "threshold": self.threshold,
+            "t_start_s": self.t_start_s,
+            "t_end_s": self.t_end_s,
+            "n_samples": self.n_samples,
+        }
+
+
+def innovation_stats(
+    z: np.ndarray,
+    result: KalmanResult,
+    R: float,
+    t_s: np.ndarray,
+    evaluate: np.ndarray,
+    window_s: float,
+    threshold: float,
+) -> InnovationStats:
+    """:class:`InnovationStats` of the measurements ``z`` (NaN: none) at the samples
+    where ``evaluate`` is true (the first sample, the filter's start, is left out)."""
+    z = np.asarray(z, dtype=float)
+    t_s = np.asarray(t_s, dtype=float)
+    y = z - result.x_prior[:, 0]
+    S = result.P_prior[:, 0, 0] + float(R)
+    nis = y * y / S
+    ok = np.asarray(evaluate, bool) & np.isfinite(nis)
+    ok[:1] = False
+    nan = float("nan")
+    n_ok = int(ok.sum())
+    if n_ok == 0:
+        return InnovationStats(nan, nan, window_s, nan, threshold, nan, nan, 0)
+    fs = 1.0 / float(np.median(np.diff(t_s)))
+    n_win = max(1, round(window_s * fs))
+    box = np.ones(n_win)
+    num = np.convolve(np.where(ok, nis, 0.0), box, "same")
+    cnt = np.convolve(ok.astype(float), box, "same")
+    full = cnt >= 0.5 * n_win
+    win = np.where(full, num / np.maximum(cnt, 1.0), nan)
+    if not np.any(np.isfinite(win)):
+        win = np.where(cnt > 0, num / np.maximum(cnt, 1.0), nan)
+    i_max = int(np.nanargmax(win))
+    above = np.flatnonzero(win > threshold)
+    t_ok = t_s[ok]
+    t_a = max(float(t_s[above[0]]) - 0.5 * window_s, float(t_ok[0])) if above.size else nan
+    t_b = min(float(t_s[above[-1]]) + 0.5 * window_s, float(t_ok[-1])) if above.size else nan
+    return InnovationStats(
+        mean_nis=float(np.mean(nis[ok])),
+        max_window_nis=float(win[i_max]),
+        window_s=float(window_s),
+        t_max_s=float(t_s[i_max]),
+        threshold=float(threshold),
+        t_start_s=t_a,
+        t_end_s=t_b,
+        n_samples=n_ok,
+    )

@@ -27,6 +27,7 @@ from pipeline import compare
 from pipeline.data import DayReportInput, IdentifiedModel, LoopHealth, TrialResult
 from pipeline.io import atomic_write_text, csv_text, safe_join
 from pipeline.report import plots
+from pipeline.report.flags import flag_rows, mark_rows, model_flag_rows, note_links
 from pipeline.report.latex import table1_tex
 from pipeline.report.layout import (
     COLUMNS,
@@ -35,6 +36,7 @@ from pipeline.report.layout import (
     law_label,
     scale_label,
     table1_layout,
+    table_notes,
 )
 from pipeline.version import __version__
 
@@ -425,7 +427,7 @@ def loop_health_context(h: LoopHealth | None) -> dict[str, Any] | None:
 
 
 def _trial_flags(r: TrialResult) -> list[str]:
-    return list(dict.fromkeys([*r.outcome.flags, *(str(f) for f in r.flags)]))
+    return [text for _f, text in compare.trial_flags(r)]
 
 
 #: Page titles of trials that are not earthquake tests (their law is ``none``, but an
@@ -585,7 +587,10 @@ def write_day_report(
     t1 = compare.table1(day)
     peaks = compare.peaks_table(day)
     errs = compare.errors_table(day)
-    blocks = table1_layout(t1, control_floor=control_floor)
+    marks = compare.table1_marks(day)
+    stem_ids = {r.outcome.stem: trial_context(r)["trial_id"] for r in day.trials}
+    blocks = table1_layout(t1, control_floor, marks, stem_ids)
+    notes = table_notes(blocks)
     written: list[Path] = []
 
     csv_path = out_dir / "table1.csv"
@@ -618,6 +623,8 @@ def write_day_report(
         ctx["reference"] = (
             {"stem": ref.outcome.stem, "label": trial_context(ref)["trial_id"]} if ref else None
         )
+        ctx["flag_rows"] = flag_rows(r, marks, stem_ids)
+        ctx["mark_rows"] = mark_rows(r, marks, stem_ids)
         html = page.render(
             **common,
             trial=ctx,
@@ -634,6 +641,9 @@ def write_day_report(
     index = env.get_template("index.html.jinja").render(
         **common,
         blocks=blocks,
+        notes=notes,
+        note_links=note_links(notes, day.trials),
+        model_flags=model_flag_rows(day.model),
         columns=COLUMNS,
         control_floor=control_floor,
         trials=trials,

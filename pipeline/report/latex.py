@@ -2,8 +2,9 @@
 
 The numbers are the cell texts of :func:`pipeline.report.layout.table1_layout`, so
 they agree digit for digit with ``index.html``; strings (excitations, trial ids) are
-escaped with :func:`escape_latex`. The file is a ``table`` float; it needs
-``\\usepackage{booktabs}`` in the preamble.
+escaped with :func:`escape_latex`. A marked cell carries its note letters as
+``\\textsuperscript{a}``, the notes under the tabular. The file is a ``table`` float;
+it needs ``\\usepackage{booktabs}`` in the preamble.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
-from pipeline.report.layout import MISSING, Block
+from pipeline.report.layout import MISSING, Block, Cell, table_notes
 
 _LATEX_SPECIAL = {
     "\\": r"\textbackslash{}",
@@ -40,8 +41,26 @@ def escape_latex(text: str) -> str:
     return _LATEX_RE.sub(lambda m: _LATEX_SPECIAL[m.group(0)], str(text))
 
 
-def _cell(text: str) -> str:
-    return "--" if text == MISSING else escape_latex(text)
+def _cell(cell: Cell) -> str:
+    text = "--" if cell.text == MISSING else escape_latex(cell.text)
+    if cell.notes:
+        text += r"\textsuperscript{" + ",".join(n.letter for n in cell.notes) + "}"
+    return text
+
+
+def _notes(blocks: Sequence[Block]) -> list[str]:
+    """The notes under the table: one line per mark letter."""
+    notes = table_notes(blocks)
+    if not notes:
+        return []
+    lines = [r"\par\smallskip", r"\begin{minipage}{\linewidth}\footnotesize"]
+    lines.append(
+        r"Marked values are computed from flagged data (see each trial's page); "
+        r"``--'' with a mark: no value, for the reason given.\par"
+    )
+    lines += [rf"\textsuperscript{{{n.letter}}}~{escape_latex(n.label)}\par" for n in notes]
+    lines.append(r"\end{minipage}")
+    return lines
 
 
 def table1_tex(blocks: Sequence[Block], day: str = "") -> str:
@@ -87,7 +106,7 @@ def table1_tex(blocks: Sequence[Block], day: str = "") -> str:
             else:
                 label = ""
             after_first = row.first
-            cells = [label, str(row.floor), *(_cell(c.text) for c in row.cells)]
+            cells = [label, str(row.floor), *(_cell(c) for c in row.cells)]
             lines.append(" & ".join(cells) + r" \\")
-    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}", ""]
+    lines += [r"\bottomrule", r"\end{tabular}", *_notes(blocks), r"\end{table}", ""]
     return "\n".join(lines)

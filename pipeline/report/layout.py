@@ -12,16 +12,24 @@ Cell texts are formatted here and nowhere else, so the HTML and the LaTeX show t
 same digits: displacements, accelerations and forces with 3 decimals, reductions with
 1. A value that should be shown but does not exist (no simulation, no uncontrolled
 reference) is :data:`MISSING`; positions the layout leaves empty are ``""``.
+
+Marks (:func:`pipeline.compare.table1_marks`): a shown cell computed from flagged data,
+or without a value for a reason, carries :class:`Note` letters (``a``, ``b``, ...,
+``z``, ``aa``, ...), one per distinct flag (or reason) in the order they first appear;
+:func:`table_notes` lists them for the text under the table.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 
 import pandas as pd
+
+from pipeline.compare import CellMark
+from pipeline.formats.outputs import NO_DATA
 
 #: Text of a value that should be shown but does not exist.
 MISSING = "–"
@@ -88,13 +96,46 @@ def fmt(value: object, decimals: int) -> str:
 
 
 @dataclass(frozen=True)
+class Note:
+    """One mark of Table 1: its letter and what it says.
+
+    ``trial`` is the stem of the trial the flag belongs to (``""``: the day's model),
+    ``trial_id`` its id, ``kind`` the flag's kind (:data:`NO_DATA` for a cell without a
+    value), ``text`` the flag's text (or the reason).
+    """
+
+    letter: str
+    kind: str
+    text: str
+    trial: str
+    trial_id: str
+
+    @property
+    def no_data(self) -> bool:
+        return self.kind == NO_DATA
+
+    @property
+    def label(self) -> str:
+        """The note as the text under the table shows it."""
+        who = f"{self.trial_id} ({self.trial})" if self.trial else "identified model"
+        what = f"no value: {self.text}" if self.no_data else self.text
+        return f"{who}: {what}"
+
+
+@dataclass(frozen=True)
 class Cell:
-    """One numeric cell: its text and what it is (for data attributes and tests)."""
+    """One numeric cell: its text and what it is (for data attributes and tests), and
+    its marks (:class:`Note`, only on shown cells)."""
 
     text: str
     quantity: str
     source: str
     shown: bool
+    notes: tuple[Note, ...] = ()
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(n.kind for n in self.notes))
 
 
 @dataclass(frozen=True)
@@ -120,7 +161,37 @@ class Block:
     rows: tuple[Row, ...]
 
 
-def table1_layout(df: pd.DataFrame, control_floor: int = 1) -> tuple[Block, ...]:
+def letter(i: int) -> str:
+    """The ``i``-th (0-based) note letter: ``a`` ... ``z``, ``aa``, ``ab``, ..."""
+    out = ""
+    i += 1
+    while i > 0:
+        i, r = divmod(i - 1, 26)
+        out = chr(ord("a") + r) + out
+    return out
+
+
+class _Letters:
+    """Note letters handed out in order of first use, one per distinct mark."""
+
+    def __init__(self, trial_ids: Mapping[str, str]) -> None:
+        self.notes: dict[tuple[str, str, str], Note] = {}
+        self.trial_ids = trial_ids
+
+    def note(self, m: CellMark) -> Note:
+        key = (m.trial, m.kind, m.text)
+        if key not in self.notes:
+            tid = self.trial_ids.get(m.trial, m.trial)
+            self.notes[key] = Note(letter(len(self.notes)), m.kind, m.text, m.trial, tid)
+        return self.notes[key]
+
+
+def table1_layout(
+    df: pd.DataFrame,
+    control_floor: int = 1,
+    marks: Mapping[tuple[str, int, str], Sequence[CellMark]] | None = None,
+    trial_ids: Mapping[str, str] | None = None,
+) -> tuple[Block, ...]:
     """Blocks of rows of the paper's Table 1 from :func:`pipeline.compare.table1`.
 
     Parameters
@@ -129,10 +200,17 @@ def table1_layout(df: pd.DataFrame, control_floor: int = 1) -> tuple[Block, ...]
         The Table 1 DataFrame, rows already in the paper's order.
     control_floor
         The floor whose row shows the actuator force.
+    marks
+        :func:`pipeline.compare.table1_marks` of the day (none: no marks).
+    trial_ids
+        Trial id by stem, for the notes (default: the ids in ``df``).
     """
     blocks: list[Block] = []
     if df.empty:
         return ()
+    ids = dict(zip(df["stem"], df["trial_id"], strict=True))
+    letters = _Letters({**ids, **(trial_ids or {})})
+    marks = marks or {}
     block_keys: list[tuple[str, float]] = list(
         dict.fromkeys(zip(df["excitation"], df["excitation_scale"], strict=True))
     )
@@ -157,10 +235,14 @@ def table1_layout(df: pd.DataFrame, control_floor: int = 1) -> tuple[Block, ...]
                     else:
                         shown = True
                     text = ""
+                    notes: tuple[Note, ...] = ()
                     if shown:
                         m = tdf[(tdf["floor"] == floor) & (tdf["source"] == source)]
                         text = fmt(m[quantity].iloc[0], decimals) if len(m) else MISSING
-                    cells.append(Cell(text=text, quantity=quantity, source=source, shown=shown))
+                        on = marks.get((str(stem), floor, source), ())
+                        found = [letters.note(x) for x in on if x.column == quantity]
+                        notes = tuple(dict.fromkeys(found))
+                    cells.append(Cell(text, quantity, source, shown, notes))
                 rows.append(
                     Row(
                         stem=str(stem),
@@ -181,6 +263,17 @@ def table1_layout(df: pd.DataFrame, control_floor: int = 1) -> tuple[Block, ...]
             )
         )
     return tuple(blocks)
+
+
+def table_notes(blocks: Sequence[Block]) -> list[Note]:
+    """Every note of the layout, once, in letter order."""
+    seen: dict[str, Note] = {}
+    for b in blocks:
+        for r in b.rows:
+            for c in r.cells:
+                for n in c.notes:
+                    seen.setdefault(n.letter, n)
+    return sorted(seen.values(), key=lambda n: (len(n.letter), n.letter))
 
 
 def format_frame(df: pd.DataFrame, decimals: dict[str, int], default: int = 3) -> list[list[str]]:

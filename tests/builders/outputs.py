@@ -17,7 +17,7 @@ import re
 import shutil
 import subprocess
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -43,14 +43,25 @@ INSTALL_CHROMIUM = "apt-get update && apt-get install -y chromium"
 # ------------------------------------------------------------------ raw files
 
 
-def rewrite_trial(src: Path, dst: Path, trial_changes: Mapping[str, str]) -> dict[str, int]:
-    """Copy the raw trial ``src`` to ``dst`` with some ``trial`` metadata values replaced.
+#: ``edit_block(topic, seq, values) -> values``: a block's values as written instead.
+BlockEdit = Callable[[str, int, np.ndarray], np.ndarray]
+
+
+def rewrite_trial(
+    src: Path,
+    dst: Path,
+    trial_changes: Mapping[str, str],
+    edit_block: BlockEdit | None = None,
+) -> dict[str, int]:
+    """Copy the raw trial ``src`` to ``dst`` with some ``trial`` metadata values replaced
+    and, with ``edit_block``, some blocks' values rewritten (a fault made the way a DAQ
+    makes it: the same records, other samples).
 
     Returns the number of records copied by kind (``metadata``, ``channels``,
-    ``blocks``, ``events``).
+    ``blocks``, ``events``) and ``edited``, the blocks whose values changed.
     """
     block_cls = sample_block_message_class()
-    counts = {"metadata": 0, "channels": 0, "blocks": 0, "events": 0}
+    counts = {"metadata": 0, "channels": 0, "blocks": 0, "events": 0, "edited": 0}
     with open(src, "rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
@@ -90,6 +101,11 @@ def rewrite_trial(src: Path, dst: Path, trial_changes: Mapping[str, str]) -> dic
                 t0, period, seq = d["t0_ns"], d["period_ns"], d["seq"]
                 values = np.asarray(d["values"], dtype=float)
             assert msg.log_time == t0, f"{src} {ch.topic}: log time {msg.log_time} != t0 {t0}"
+            if edit_block is not None:
+                edited = np.asarray(edit_block(ch.topic, int(seq), values), dtype=float)
+                assert edited.shape == values.shape, (ch.topic, seq, edited.shape)
+                counts["edited"] += int(not np.array_equal(edited, values, equal_nan=True))
+                values = edited
             w.write_block(ch.topic, int(t0), int(period), int(seq), values)
             counts["blocks"] += 1
         if end:

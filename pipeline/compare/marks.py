@@ -1,0 +1,283 @@
+"""Which flag marks which Table 1 cell, and which cells the data cannot support.
+
+See :func:`table1_marks`; the rules are in docs/outputs.md ("Marks in Table 1").
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.compare.peaks import (
+    SOURCES,
+    _control_floor,
+    _n_floors,
+    _no_reference_reason,
+    _response_mask,
+    _signals,
+    earthquake_trials,
+    find_reference,
+)
+from pipeline.data import DayReportInput, QualityFlag, TrialResult
+from pipeline.formats.outputs import NO_DATA
+
+#: Table 1's value columns, in order: the peaks, then the reductions.
+PEAK_COLUMNS: tuple[str, ...] = ("peak_rel_disp_cm", "peak_abs_acc_g", "peak_control_force_kN")
+REDUCTION_OF: dict[str, str] = {
+    "disp_reduction_pct": "peak_rel_disp_cm",
+    "acc_reduction_pct": "peak_abs_acc_g",
+}
+VALUE_COLUMNS: tuple[str, ...] = (*PEAK_COLUMNS, *REDUCTION_OF)
+
+#: Flag kinds that mark no cell: a block received twice with the same content (the
+#: first copy is kept; the data are whole).
+NO_MARK_KINDS: frozenset[str] = frozenset({"duplicate_blocks"})
+
+#: ``(source, column, floor)`` of a peak cell; ``floor`` None: every floor.
+Cell = tuple[str, str, int | None]
+
+_ALL_PEAKS: frozenset[Cell] = frozenset((s, c, None) for s in SOURCES for c in PEAK_COLUMNS)
+_SIM_PEAKS: frozenset[Cell] = frozenset(("sim", c, None) for c in PEAK_COLUMNS)
+_DAQ_MOTION = re.compile(r"^/daq/(base|floor(\d+))_(disp|acc)$")
+_DAQ_TENDON = re.compile(r"^/daq/tendon\d+_force$")
+_SIM_SIGNAL = re.compile(r"^/sim/(?:floor(\d+)/(rel_disp_cm|abs_acc_g)|control_force_kN)$")
+_SIM_COLUMN = {"rel_disp_cm": "peak_rel_disp_cm", "abs_acc_g": "peak_abs_acc_g"}
+#: Topics no Table 1 value is computed from (velocity channels, the actuator's
+#: command and piston, the controller's and the table's own topics).
+_UNUSED_PREFIXES = ("/daq/", "/controller/", "/table/")
+
+
+@dataclass(frozen=True)
+class CellMark:
+    """A mark on one Table 1 cell: the flag's kind (or :data:`NO_DATA`), its text (or
+    the reason there is no value), and the trial the flag belongs to (``""``: the day's
+    model)."""
+
+    column: str
+    kind: str
+    text: str
+    trial: str = ""
+
+    @property
+    def entry(self) -> tuple[str, str]:
+        """``(column, kind)`` as ``table1.csv``'s ``flags`` column writes it."""
+        kind = f"{NO_DATA}:{self.text}" if self.kind == NO_DATA else self.kind
+        return self.column, kind
+
+
+def acc_feeds_disp(result: TrialResult) -> bool:
+    """Whether the trial's relative displacement is an estimate that uses the
+    accelerometers: the Kalman smoother's (``Kinematics.displacement_estimates_m``
+    holds it under a ``kalman`` key, equal to ``rel_disp_m``) rather than the
+    transducers' difference."""
+    k = result.kinematics
+    if k is None:
+        return False
+    estimates = getattr(k, "displacement_estimates_m", None) or {}
+    return any(
+        "kalman" in str(name)
+        and np.shape(d) == np.shape(k.rel_disp_m)
+        and np.array_equal(np.asarray(d), np.asarray(k.rel_disp_m), equal_nan=True)
+        for name, d in estimates.items()
+    )
+
+
+def topic_cells(topic: str, acc_in_disp: bool = False) -> frozenset[Cell] | None:
+    """The peak cells computed from ``topic``; None for a topic unknown here (its flag
+    then marks the whole trial).
+
+    ``/daq/floor<i>_disp``: the experiment's displacement of floor i (``base_disp``:
+    of every floor); ``/daq/floor<i>_acc``: its acceleration (and displacement when
+    ``acc_in_disp``); ``/daq/base_acc``: every simulated cell (the simulation's input;
+    the experiment's displacements too when ``acc_in_disp``); ``/daq/tendon<j>_force``:
+    the experiment's control force; ``/sim/...``: that simulated signal; ``/model/...``:
+    every simulated cell; other ``/daq/``, ``/controller/`` and ``/table/`` topics: none.
+    """
+    m = _DAQ_MOTION.match(topic)
+    if m:
+        floor = int(m.group(2)) if m.group(2) else None
+        if m.group(3) == "disp":
+            return frozenset({("exp", "peak_rel_disp_cm", floor)})
+        cells = {("exp", "peak_rel_disp_cm", floor)} if acc_in_disp else set()
+        cells |= _SIM_PEAKS if floor is None else {("exp", "peak_abs_acc_g", floor)}
+        return frozenset(cells)
+    if _DAQ_TENDON.match(topic):
+        return frozenset({("exp", "peak_control_force_kN", None)})
+    m = _SIM_SIGNAL.match(topic)
+    if m:
+        if m.group(1) is None:
+            return frozenset({("sim", "peak_control_force_kN", None)})
+        return frozenset({("sim", _SIM_COLUMN[m.group(2)], int(m.group(1)))})
+    if topic.startswith("/model/"):
+        return _SIM_PEAKS
+    if topic.startswith(_UNUSED_PREFIXES):
+        return frozenset()
+    return None
+
+
+def flag_cells(flag: QualityFlag, acc_in_disp: bool = False) -> frozenset[Cell]:
+    """The peak cells a flag marks (:func:`topic_cells` of its topic; the whole
+    trial for a flag without a topic, e.g. ``limit_cycle``, ``low_margin``,
+    ``cut_off``; none for :data:`NO_MARK_KINDS`). A ``sensor_consistency`` flag marks
+    both sensors of its place: the accelerometer and the displacement transducer."""
+    if flag.kind in NO_MARK_KINDS:
+        return frozenset()
+    if not flag.topic:
+        return _ALL_PEAKS
+    cells = topic_cells(flag.topic, acc_in_disp)
+    if cells is None:
+        return _ALL_PEAKS
+    if flag.kind == "sensor_consistency" and flag.topic.endswith("_acc"):
+        partner = topic_cells(flag.topic[: -len("_acc")] + "_disp", acc_in_disp) or frozenset()
+        cells = cells | partner
+    return cells
+
+
+def _text_flag(text: str) -> QualityFlag:
+    """A flag known only as its text (``summary.json``'s short form)."""
+    kind, _, rest = text.partition(" ")
+    topic = rest.split(" ", 1)[0] if rest.startswith("/") else None
+    return QualityFlag(kind, topic, detail=text)
+
+
+def trial_flags(result: TrialResult) -> list[tuple[QualityFlag, str]]:
+    """Every flag of a trial with its text: its quality flags, then those of its
+    outcome known only as text (e.g. ``duplicate_trial_id``), repeats dropped."""
+    out: dict[str, QualityFlag] = {str(f): f for f in result.flags}
+    for text in result.outcome.flags:
+        out.setdefault(text, _text_flag(text))
+    return [(f, t) for t, f in out.items()]
+
+
+def _peak_marks(day: DayReportInput, r: TrialResult) -> dict[Cell, list[CellMark]]:
+    """The flag marks on a trial's peak cells, keyed ``(source, column, floor)`` with
+    floor None for marks on every floor."""
+    acc_in_disp = acc_feeds_disp(r)
+    marks: dict[Cell, list[CellMark]] = {}
+    flags = [(f, t, r.outcome.stem) for f, t in trial_flags(r)]
+    if day.model is not None:
+        flags += [(f, f"model: {f}", "") for f in day.model.flags]
+    for f, text, trial in flags:
+        for source, column, floor in sorted(flag_cells(f, acc_in_disp), key=str):
+            m = CellMark(column, f.kind, text, trial)
+            marks.setdefault((source, column, floor), []).append(m)
+    return marks
+
+
+def _marks_at(
+    marks: dict[Cell, list[CellMark]], source: str, column: str, floor: int
+) -> list[CellMark]:
+    out = [*marks.get((source, column, None), ()), *marks.get((source, column, floor), ())]
+    return list(dict.fromkeys(out))
+
+
+def _signal_of(r: TrialResult, source: str, column: str, floor: int) -> np.ndarray | None:
+    sig = _signals(r, source)
+    if sig is None:
+        return None
+    t, disp, acc, force = sig
+    v = {"peak_rel_disp_cm": disp, "peak_abs_acc_g": acc}.get(column)
+    v = force if v is None else np.asarray(v)[:, floor - 1]
+    return np.asarray(v, dtype=float)[_response_mask(t)]
+
+
+def _failure(r: TrialResult) -> str:
+    error = r.outcome.error.split(":", 1)[0].strip() if r.outcome.error else ""
+    return f"trial failed ({error})" if error else "trial failed"
+
+
+def _no_data_reason(r: TrialResult, source: str, column: str, floor: int) -> str:
+    """Why a peak cell cannot have a value (``""``: it can)."""
+    obj = r.kinematics if source == "exp" else r.simulation
+    if obj is None:
+        if r.outcome.status != "processed" or source == "exp":
+            return _failure(r)
+        return "not re-simulated"
+    if floor > obj.rel_disp_m.shape[1]:
+        return f"no floor {floor} in the {'experiment' if source == 'exp' else 'simulation'}"
+    v = _signal_of(r, source, column, floor)
+    v = v[np.isfinite(v)] if v is not None else np.zeros(0)
+    if v.size == 0:
+        return "no valid samples after the start"
+    if source == "exp" and float(np.ptp(v)) == 0.0:
+        return "constant signal (no sensor output)"
+    return ""
+
+
+def _trial_cell_marks(
+    day: DayReportInput, r: TrialResult, control_floor: int
+) -> dict[tuple[int, str], dict[str, list[CellMark]]]:
+    """``(floor, source) -> column -> marks`` of a trial's peak cells."""
+    flag_marks = _peak_marks(day, r)
+    n = r.kinematics.n_stories if r.kinematics is not None else _n_floors(day)
+    out: dict[tuple[int, str], dict[str, list[CellMark]]] = {}
+    for source in SOURCES:
+        for floor in range(1, n + 1):
+            cols: dict[str, list[CellMark]] = {}
+            for column in PEAK_COLUMNS:
+                if column == "peak_control_force_kN" and floor != control_floor:
+                    continue
+                cell = _marks_at(flag_marks, source, column, floor)
+                reason = _no_data_reason(r, source, column, floor)
+                if reason:
+                    cell.append(CellMark(column, NO_DATA, reason, r.outcome.stem))
+                cols[column] = cell
+            out[(floor, source)] = cols
+    return out
+
+
+def _reduction_marks(
+    day: DayReportInput,
+    r: TrialResult,
+    own: dict[str, list[CellMark]],
+    ref: TrialResult | None,
+    ref_cells: dict[str, list[CellMark]] | None,
+) -> dict[str, list[CellMark]]:
+    """The marks of one row's reductions: its own peak's and its reference's (a
+    reference's no-data reason names it; a flag's ``trial`` is the reference's stem),
+    or no data without a reference."""
+    out: dict[str, list[CellMark]] = {}
+    for column, peak in REDUCTION_OF.items():
+        if ref is None or ref_cells is None:
+            reason = _no_reference_reason(day, r)
+            out[column] = [CellMark(column, NO_DATA, reason, r.outcome.stem)]
+            continue
+        assert ref.meta is not None
+        marks = [CellMark(column, m.kind, m.text, m.trial) for m in own.get(peak, ())]
+        for m in ref_cells.get(peak, ()):  # a flag's text stays: its trial says whose
+            text = f"reference {ref.meta.trial_id}: {m.text}" if m.kind == NO_DATA else m.text
+            marks.append(CellMark(column, m.kind, text, m.trial))
+        out[column] = list(dict.fromkeys(marks))
+    return out
+
+
+def table1_marks(day: DayReportInput) -> dict[tuple[str, int, str], tuple[CellMark, ...]]:
+    """The marks of every Table 1 row, keyed ``(stem, floor, source)``, in
+    :data:`VALUE_COLUMNS` order.
+
+    A peak cell is marked by every flag of its trial whose data it is computed from
+    (:func:`flag_cells`), and by the day's model flags on the ``sim`` rows; a
+    reduction by the marks of its own peak and of its reference's (same floor and
+    source). A cell the data cannot support gets a :data:`NO_DATA` mark with the
+    reason (its trial failed, it was not re-simulated, its signal has no valid or
+    only constant samples after the start, the reduction has no reference); its value
+    is NaN. Uncontrolled trials have no reductions, other floors than the control
+    floor no force: those cells have no marks.
+    """
+    control_floor = _control_floor(day)
+    trials = earthquake_trials(day, with_failed=True)
+    peaks = {id(r): _trial_cell_marks(day, r, control_floor) for r in trials}
+    out: dict[tuple[str, int, str], tuple[CellMark, ...]] = {}
+    for r in trials:
+        ref = find_reference(day, r)
+        controlled = r.meta is not None and r.meta.control_law != "none"
+        for (floor, source), cols in peaks[id(r)].items():
+            cells = dict(cols)
+            if controlled:
+                ref_cells = peaks[id(ref)].get((floor, source)) if ref is not None else None
+                cells.update(_reduction_marks(day, r, cols, ref, ref_cells))
+            marks = [m for c in VALUE_COLUMNS for m in cells.get(c, ())]
+            out[(r.outcome.stem, floor, source)] = tuple(marks)
+    return out

@@ -1,0 +1,321 @@
+"""Statistics of one trial's signals, the order of Table 1's trials, references.
+
+See :mod:`pipeline.compare` for the definitions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from pipeline.data import G_M_S2, DayReportInput, TrialResult
+from pipeline.formats.outputs import TABLE1_FLAGS_COLUMN
+
+#: The columns of ``table1.csv`` (docs/outputs.md), in order.
+TABLE1_COLUMNS: tuple[str, ...] = (
+    "trial_id",
+    "excitation",
+    "excitation_scale",
+    "law",
+    "order",
+    "floor",
+    "source",
+    "peak_rel_disp_cm",
+    "peak_abs_acc_g",
+    "peak_control_force_kN",
+    "disp_reduction_pct",
+    "acc_reduction_pct",
+)
+#: Extra identification columns appended after :data:`TABLE1_COLUMNS`.
+TABLE1_EXTRA_COLUMNS: tuple[str, ...] = ("stem", "name", TABLE1_FLAGS_COLUMN)
+FLAGS_COLUMN = TABLE1_FLAGS_COLUMN
+
+#: Display order of the control laws (the paper's Table 1 order).
+LAW_ORDER: tuple[str, ...] = ("none", "lqr", "bang_bang", "modified_bang_bang")
+
+SOURCES: tuple[str, ...] = ("exp", "sim")
+
+
+@dataclass(frozen=True)
+class SignalStats:
+    """Peak and RMS of one floor's (or the control force's) signal over ``t >= 0``."""
+
+    peak: float
+    rms: float
+
+
+def _stats(values: np.ndarray) -> SignalStats:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return SignalStats(peak=float("nan"), rms=float("nan"))
+    return SignalStats(peak=float(np.max(np.abs(v))), rms=float(np.sqrt(np.mean(v * v))))
+
+
+def _response_mask(t_s: np.ndarray) -> np.ndarray:
+    return np.asarray(t_s, dtype=float) >= 0.0
+
+
+def _pct_diff(sim: float, exp: float) -> float:
+    if not (np.isfinite(sim) and np.isfinite(exp)) or exp == 0.0:
+        return float("nan")
+    return (sim - exp) / exp * 100.0
+
+
+def _reduction(value: float, ref: float) -> float:
+    if not (np.isfinite(value) and np.isfinite(ref)) or ref == 0.0:
+        return float("nan")
+    return (ref - value) / ref * 100.0
+
+
+def normalised_errors(
+    t_exp_s: np.ndarray, exp: np.ndarray, t_sim_s: np.ndarray, sim: np.ndarray
+) -> tuple[float, float]:
+    """The benchmark's normalised errors ``(J_rms, J_peak)`` of one signal.
+
+    Parameters
+    ----------
+    t_exp_s, exp
+        The experiment's time base (s) and signal.
+    t_sim_s, sim
+        The simulation's time base (s) and signal; interpolated linearly onto
+        ``t_exp_s`` when the time bases differ.
+
+    Returns
+    -------
+    tuple of float
+        ``J_rms = RMS(sim - exp) / RMS(exp)`` and ``J_peak = max|sim - exp| / max|exp|``
+        over the experiment samples with ``t >= 0`` inside the simulated span; NaN when
+        there are none or the experiment's signal is zero.
+    """
+    t_exp_s = np.asarray(t_exp_s, dtype=float)
+    exp = np.asarray(exp, dtype=float)
+    t_sim_s = np.asarray(t_sim_s, dtype=float)
+    sim = np.asarray(sim, dtype=float)
+    if t_exp_s.shape != exp.shape or t_sim_s.shape != sim.shape:
+        raise ValueError(
+            f"normalised_errors: time base and signal shapes differ "
+            f"(exp {t_exp_s.shape} vs {exp.shape}, sim {t_sim_s.shape} vs {sim.shape})"
+        )
+    if t_sim_s.shape == t_exp_s.shape and np.array_equal(t_sim_s, t_exp_s):
+        sim_on_exp = sim
+        inside = np.ones(t_exp_s.shape, dtype=bool)
+    else:
+        ok = np.isfinite(t_sim_s) & np.isfinite(sim)
+        if ok.sum() < 2:
+            return float("nan"), float("nan")
+        ts, ss = t_sim_s[ok], sim[ok]
+        order = np.argsort(ts, kind="stable")
+        ts, ss = ts[order], ss[order]
+        sim_on_exp = np.interp(t_exp_s, ts, ss)
+        inside = (t_exp_s >= ts[0]) & (t_exp_s <= ts[-1])
+    keep = inside & (t_exp_s >= 0.0) & np.isfinite(exp) & np.isfinite(sim_on_exp)
+    if not keep.any():
+        return float("nan"), float("nan")
+    e = exp[keep]
+    d = sim_on_exp[keep] - e
+    rms_e = float(np.sqrt(np.mean(e * e)))
+    peak_e = float(np.max(np.abs(e)))
+    j_rms = float(np.sqrt(np.mean(d * d))) / rms_e if rms_e > 0 else float("nan")
+    j_peak = float(np.max(np.abs(d))) / peak_e if peak_e > 0 else float("nan")
+    return j_rms, j_peak
+
+
+def _control_floor(day: DayReportInput) -> int:
+    if day.model is not None:
+        return int(day.model.control_floor)
+    return int(day.settings.get("control_floor", 1))
+
+
+def _order(result: TrialResult) -> int | None:
+    if result.controller is not None and result.controller.order is not None:
+        return int(result.controller.order)
+    return None
+
+
+def _law(result: TrialResult) -> str:
+    if result.meta is not None:
+        return result.meta.control_law
+    return result.outcome.law
+
+
+def _signals(result: TrialResult, source: str) -> tuple[np.ndarray, ...] | None:
+    """``(t_s, rel_disp_m, abs_acc_m_s2, control_force_N)`` of one source, or None."""
+    obj = result.kinematics if source == "exp" else result.simulation
+    if obj is None:
+        return None
+    return obj.t_s, obj.rel_disp_m, obj.abs_acc_m_s2, obj.control_force_N
+
+
+def trial_peaks(result: TrialResult, control_floor: int = 1) -> pd.DataFrame:
+    """Peaks and RMS values of one trial, one row per (floor, source).
+
+    Parameters
+    ----------
+    result
+        The trial; a source without data (no kinematics, no simulation) has no rows.
+    control_floor
+        1-based floor the control force acts on; the force columns are NaN elsewhere.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``floor, source, peak_rel_disp_cm, peak_abs_acc_g,
+        peak_control_force_kN, rms_rel_disp_cm, rms_abs_acc_g, rms_control_force_kN``.
+    """
+    rows: list[dict[str, object]] = []
+    for source in SOURCES:
+        sig = _signals(result, source)
+        if sig is None:
+            continue
+        t_s, disp_m, acc_m_s2, force_n = sig
+        mask = _response_mask(t_s)
+        disp = np.asarray(disp_m, dtype=float)
+        acc = np.asarray(acc_m_s2, dtype=float)
+        if disp.ndim != 2 or disp.shape[0] != t_s.shape[0] or acc.shape != disp.shape:
+            raise ValueError(
+                f"trial {result.outcome.stem!r} ({source}): rel_disp_m {disp.shape} and "
+                f"abs_acc_m_s2 {acc.shape} must be (n_samples={t_s.shape[0]}, n_stories)"
+            )
+        f_stats = _stats(np.asarray(force_n, dtype=float)[mask])
+        for i in range(disp.shape[1]):
+            floor = i + 1
+            d = _stats(disp[mask, i])
+            a = _stats(acc[mask, i])
+            on_cf = floor == control_floor
+            rows.append(
+                {
+                    "floor": floor,
+                    "source": source,
+                    "peak_rel_disp_cm": d.peak * 100.0,
+                    "peak_abs_acc_g": a.peak / G_M_S2,
+                    "peak_control_force_kN": f_stats.peak / 1000.0 if on_cf else np.nan,
+                    "rms_rel_disp_cm": d.rms * 100.0,
+                    "rms_abs_acc_g": a.rms / G_M_S2,
+                    "rms_control_force_kN": f_stats.rms / 1000.0 if on_cf else np.nan,
+                }
+            )
+    return pd.DataFrame(
+        rows,
+        columns=[
+            "floor",
+            "source",
+            "peak_rel_disp_cm",
+            "peak_abs_acc_g",
+            "peak_control_force_kN",
+            "rms_rel_disp_cm",
+            "rms_abs_acc_g",
+            "rms_control_force_kN",
+        ],
+    )
+
+
+def _is_earthquake(result: TrialResult, with_failed: bool = False) -> bool:
+    """An earthquake trial with kinematics (a trial whose later stages failed still has
+    its experiment's peaks; its ``sim`` rows have no values); ``with_failed``: also one
+    without (it failed before: every cell without a value)."""
+    return (
+        result.meta is not None
+        and result.meta.kind == "earthquake"
+        and (with_failed or result.kinematics is not None)
+    )
+
+
+def _law_rank(law: str) -> int:
+    return LAW_ORDER.index(law) if law in LAW_ORDER else len(LAW_ORDER)
+
+
+def earthquake_trials(day: DayReportInput, with_failed: bool = False) -> list[TrialResult]:
+    """The day's earthquake trials with kinematics in the paper's Table 1 order
+    (``with_failed``: those without kinematics too, as Table 1 lists them).
+
+    Blocks of excitation (in order of first appearance) and scale (in order of first
+    appearance), then law (none, LQR, bang-bang, modified bang-bang by order), then
+    the day's order.
+    """
+    trials = [r for r in day.trials if _is_earthquake(r, with_failed)]
+    block_keys: list[tuple[str, float]] = []
+    for r in trials:
+        assert r.meta is not None
+        key = (r.meta.excitation, float(r.meta.excitation_scale))
+        if key not in block_keys:
+            block_keys.append(key)
+
+    def sort_key(item: tuple[int, TrialResult]) -> tuple[int, int, int, int]:
+        pos, r = item
+        assert r.meta is not None
+        block = block_keys.index((r.meta.excitation, float(r.meta.excitation_scale)))
+        order = _order(r)
+        return (block, _law_rank(r.meta.control_law), order if order is not None else -1, pos)
+
+    return [r for _, r in sorted(enumerate(trials), key=sort_key)]
+
+
+def _same_block(a: TrialResult, b: TrialResult) -> bool:
+    assert a.meta is not None and b.meta is not None
+    return a.meta.excitation == b.meta.excitation and bool(
+        np.isclose(a.meta.excitation_scale, b.meta.excitation_scale, rtol=1e-9)
+    )
+
+
+def find_reference(day: DayReportInput, result: TrialResult) -> TrialResult | None:
+    """The uncontrolled trial the reductions of ``result`` are measured against.
+
+    The first earthquake trial with kinematics and law ``none`` of the same excitation and
+    excitation scale; ``None`` for an uncontrolled trial itself or when there is none.
+    """
+    if result.meta is None or result.meta.control_law == "none":
+        return None
+    for r in day.trials:
+        if not _is_earthquake(r) or r is result:
+            continue
+        assert r.meta is not None
+        if r.meta.control_law == "none" and _same_block(r, result):
+            return r
+    return None
+
+
+def _no_reference_reason(day: DayReportInput, result: TrialResult) -> str:
+    """Why a controlled trial has no reference: none of its block, or it failed."""
+    for r in day.trials:
+        if r is not result and _is_earthquake(r, True) and _same_block(r, result):
+            assert r.meta is not None
+            if r.meta.control_law == "none":
+                return f"uncontrolled reference {r.meta.trial_id} failed"
+    return "no uncontrolled trial of this excitation and scale"
+
+
+def _n_floors(day: DayReportInput) -> int:
+    """Floors of a trial without kinematics: the model's, else the day's largest."""
+    if day.model is not None:
+        return int(np.asarray(day.model.masses_kg).size)
+    n = [r.kinematics.n_stories for r in day.trials if r.kinematics is not None]
+    return max(n) if n else 3
+
+
+_PEAK_KEYS = (
+    "peak_rel_disp_cm",
+    "peak_abs_acc_g",
+    "peak_control_force_kN",
+    "rms_rel_disp_cm",
+    "rms_abs_acc_g",
+    "rms_control_force_kN",
+)
+
+
+def _peak_records(day: DayReportInput, r: TrialResult, control_floor: int) -> list[dict]:
+    """One record per (floor, source) of a Table 1 trial: its peaks (NaN for a source
+    without data)."""
+    got = {
+        (int(rec["floor"]), str(rec["source"])): rec
+        for rec in trial_peaks(r, control_floor).to_dict("records")
+    }
+    n = r.kinematics.n_stories if r.kinematics is not None else _n_floors(day)
+    nan = {k: float("nan") for k in _PEAK_KEYS}
+    return [
+        {"floor": f, "source": src, **{k: got.get((f, src), nan)[k] for k in _PEAK_KEYS}}
+        for src in SOURCES
+        for f in range(1, n + 1)
+    ]

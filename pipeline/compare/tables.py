@@ -1,0 +1,224 @@
+"""Table 1, the peaks table and the experiment-versus-simulation errors.
+
+See :mod:`pipeline.compare` for the definitions, :mod:`pipeline.compare.marks` for the
+``flags`` column.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import pandas as pd
+
+from pipeline.compare.marks import table1_marks
+from pipeline.compare.peaks import (
+    _PEAK_KEYS,
+    FLAGS_COLUMN,
+    TABLE1_COLUMNS,
+    TABLE1_EXTRA_COLUMNS,
+    _control_floor,
+    _law,
+    _order,
+    _pct_diff,
+    _peak_records,
+    _reduction,
+    earthquake_trials,
+    find_reference,
+    normalised_errors,
+    trial_peaks,
+)
+from pipeline.data import DayReportInput
+from pipeline.formats.outputs import NO_DATA, cell_flags_text
+
+
+def peaks_table(day: DayReportInput) -> pd.DataFrame:
+    """Peaks, RMS values and reductions of every earthquake trial, floor and source.
+
+    The columns of :func:`table1` (``flags`` included) followed by the RMS values
+    (``rms_rel_disp_cm, rms_abs_acc_g, rms_control_force_kN``) and ``reference_stem``
+    (the uncontrolled trial used for the reductions, empty where none). A cell that the
+    data cannot support (:func:`table1_marks`, ``no_data``) is NaN.
+    """
+    control_floor = _control_floor(day)
+    trials = earthquake_trials(day, with_failed=True)
+    records = {id(r): _peak_records(day, r, control_floor) for r in trials}
+    marks = table1_marks(day)
+    rows: list[dict[str, object]] = []
+    for r in trials:
+        assert r.meta is not None
+        ref = find_reference(day, r)
+        ref_recs = {(x["floor"], x["source"]): x for x in records.get(id(ref), [])}
+        for rec in records[id(r)]:
+            ref_rec = ref_recs.get((rec["floor"], rec["source"]), {})
+            row = {
+                "trial_id": r.meta.trial_id,
+                "excitation": r.meta.excitation,
+                "excitation_scale": float(r.meta.excitation_scale),
+                "law": r.meta.control_law,
+                "order": _order(r),
+                "floor": int(rec["floor"]),
+                "source": rec["source"],
+                **{k: rec[k] for k in _PEAK_KEYS[:3]},
+                "disp_reduction_pct": _reduction(
+                    rec["peak_rel_disp_cm"], ref_rec.get("peak_rel_disp_cm", float("nan"))
+                ),
+                "acc_reduction_pct": _reduction(
+                    rec["peak_abs_acc_g"], ref_rec.get("peak_abs_acc_g", float("nan"))
+                ),
+                "stem": r.outcome.stem,
+                "name": r.meta.name,
+                FLAGS_COLUMN: "",
+                **{k: rec[k] for k in _PEAK_KEYS[3:]},
+                "reference_stem": ref.outcome.stem if ref is not None else "",
+            }
+            cell_marks = marks.get((r.outcome.stem, int(rec["floor"]), str(rec["source"])), ())
+            for m in cell_marks:
+                if m.kind == NO_DATA:
+                    row[m.column] = float("nan")
+            row[FLAGS_COLUMN] = cell_flags_text(m.entry for m in cell_marks)
+            rows.append(row)
+    columns = [
+        *TABLE1_COLUMNS,
+        *TABLE1_EXTRA_COLUMNS,
+        "rms_rel_disp_cm",
+        "rms_abs_acc_g",
+        "rms_control_force_kN",
+        "reference_stem",
+    ]
+    df = pd.DataFrame(rows, columns=columns)
+    df["order"] = df["order"].astype("Int64")
+    df["floor"] = df["floor"].astype("int64")
+    for c in columns:
+        if c.endswith(("_cm", "_g", "_kN", "_pct")) or c == "excitation_scale":
+            df[c] = df[c].astype("float64")
+    return df.reset_index(drop=True)
+
+
+def table1(day: DayReportInput) -> pd.DataFrame:
+    """The day's Table 1: one row per (earthquake trial, floor, source).
+
+    Parameters
+    ----------
+    day
+        The processed day. Every earthquake trial whose metadata could be read
+        appears, with both sources on every floor; a value the data cannot support
+        (a failed stage, no simulation, a signal without valid samples) is NaN.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``trial_id, excitation, excitation_scale, law, order, floor, source,
+        peak_rel_disp_cm, peak_abs_acc_g, peak_control_force_kN, disp_reduction_pct,
+        acc_reduction_pct, stem, name, flags`` (``order`` nullable integer, NaN where a
+        value does not exist; ``flags`` the row's marks, :func:`table1_marks`), rows in
+        the paper's order (see :func:`earthquake_trials`), then ``exp`` before ``sim``,
+        floors ascending.
+    """
+    df = peaks_table(day)
+    return df[[*TABLE1_COLUMNS, *TABLE1_EXTRA_COLUMNS]].copy()
+
+
+ERRORS_COLUMNS: tuple[str, ...] = (
+    "trial_id",
+    "stem",
+    "kind",
+    "law",
+    "order",
+    "floor",
+    "exp_peak_rel_disp_cm",
+    "sim_peak_rel_disp_cm",
+    "peak_disp_diff_pct",
+    "exp_peak_abs_acc_g",
+    "sim_peak_abs_acc_g",
+    "peak_acc_diff_pct",
+    "exp_peak_control_force_kN",
+    "sim_peak_control_force_kN",
+    "peak_force_diff_pct",
+    "exp_rms_rel_disp_cm",
+    "sim_rms_rel_disp_cm",
+    "exp_rms_abs_acc_g",
+    "sim_rms_abs_acc_g",
+    "J_rms_disp",
+    "J_peak_disp",
+    "J_rms_acc",
+    "J_peak_acc",
+)
+
+
+def errors_table(day: DayReportInput) -> pd.DataFrame:
+    """Experiment-versus-simulation errors per trial and floor.
+
+    Every trial (any kind) with both kinematics and a simulation has one row per floor.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns :data:`ERRORS_COLUMNS`: the peaks of both sources, their differences
+        ``(sim - exp) / exp * 100`` (the force on the control floor's row only), RMS
+        values, and the normalised errors ``J_rms``, ``J_peak`` of the displacement and
+        acceleration histories (see the module docstring).
+    """
+    control_floor = _control_floor(day)
+    eq = earthquake_trials(day)
+    others = [r for r in day.trials if not any(r is e for e in eq)]
+    rows: list[dict[str, object]] = []
+    for r in [*eq, *others]:
+        if r.kinematics is None or r.simulation is None:
+            continue
+        k, s = r.kinematics, r.simulation
+        p = trial_peaks(r, control_floor)
+        n = min(k.rel_disp_m.shape[1], s.rel_disp_m.shape[1])
+        for i in range(n):
+            floor = i + 1
+            pe = p[(p["floor"] == floor) & (p["source"] == "exp")].iloc[0]
+            ps = p[(p["floor"] == floor) & (p["source"] == "sim")].iloc[0]
+            j_rms_d, j_peak_d = normalised_errors(
+                k.t_s, k.rel_disp_m[:, i], s.t_s, s.rel_disp_m[:, i]
+            )
+            j_rms_a, j_peak_a = normalised_errors(
+                k.t_s, k.abs_acc_m_s2[:, i], s.t_s, s.abs_acc_m_s2[:, i]
+            )
+            rows.append(
+                {
+                    "trial_id": r.meta.trial_id if r.meta is not None else r.outcome.trial_id,
+                    "stem": r.outcome.stem,
+                    "kind": r.meta.kind if r.meta is not None else r.outcome.kind,
+                    "law": _law(r),
+                    "order": _order(r),
+                    "floor": floor,
+                    "exp_peak_rel_disp_cm": pe["peak_rel_disp_cm"],
+                    "sim_peak_rel_disp_cm": ps["peak_rel_disp_cm"],
+                    "peak_disp_diff_pct": _pct_diff(
+                        float(ps["peak_rel_disp_cm"]), float(pe["peak_rel_disp_cm"])
+                    ),
+                    "exp_peak_abs_acc_g": pe["peak_abs_acc_g"],
+                    "sim_peak_abs_acc_g": ps["peak_abs_acc_g"],
+                    "peak_acc_diff_pct": _pct_diff(
+                        float(ps["peak_abs_acc_g"]), float(pe["peak_abs_acc_g"])
+                    ),
+                    "exp_peak_control_force_kN": pe["peak_control_force_kN"],
+                    "sim_peak_control_force_kN": ps["peak_control_force_kN"],
+                    "peak_force_diff_pct": _pct_diff(
+                        float(ps["peak_control_force_kN"]), float(pe["peak_control_force_kN"])
+                    ),
+                    "exp_rms_rel_disp_cm": pe["rms_rel_disp_cm"],
+                    "sim_rms_rel_disp_cm": ps["rms_rel_disp_cm"],
+                    "exp_rms_abs_acc_g": pe["rms_abs_acc_g"],
+                    "sim_rms_abs_acc_g": ps["rms_abs_acc_g"],
+                    "J_rms_disp": j_rms_d,
+                    "J_peak_disp": j_peak_d,
+                    "J_rms_acc": j_rms_a,
+                    "J_peak_acc": j_peak_a,
+                }
+            )
+    df = pd.DataFrame(rows, columns=list(ERRORS_COLUMNS))
+    df["order"] = df["order"].astype("Int64")
+    df["floor"] = df["floor"].astype("int64")
+    for c in ERRORS_COLUMNS[6:]:
+        df[c] = df[c].astype("float64")
+    return df.reset_index(drop=True)
+
+
+def trial_rows(df: pd.DataFrame, stems: Sequence[str]) -> pd.DataFrame:
+    """The rows of a table built here that belong to the given trial stems."""
+    return df[df["stem"].isin(list(stems))]

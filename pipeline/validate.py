@@ -15,9 +15,11 @@ Processing never calls this module; the orchestrator's final validation step doe
 (:func:`validate_day`), and only where ``truth/`` exists. What it measures:
 
 * reconstruction (:func:`validate_kinematics`): per floor, RMS and peak error of every
-  estimate (relative displacement, every velocity estimate, absolute acceleration) and
-  of the control force and base acceleration, also relative to the true RMS (%), and
-  the error of the peak value (%), the quantity Table 1 reports;
+  estimate (relative displacement, every displacement and velocity estimate, absolute
+  acceleration) and of the control force and base acceleration, also relative to the
+  true RMS (%), and the error of the peak value (%), the quantity Table 1 reports; for
+  the day, the worst peak-displacement error of the earthquake trials against its
+  target (:data:`PEAK_DISP_TARGET_PCT`, the ``peak_displacement`` block);
 * identification (:func:`validate_model`): identified vs true frequencies, damping
   ratios, story stiffnesses, k_h (%), actuator delay (ms), bandwidth and gain (%),
   against the project's targets (:data:`TARGETS`);
@@ -62,12 +64,14 @@ from pipeline.io import to_jsonable
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "PEAK_DISP_TARGET_PCT",
     "TARGETS",
     "TIME_TOLERANCE_S",
     "Truth",
     "TruthRig",
     "error_stats",
     "load_truth",
+    "peak_displacement_summary",
     "validate_day",
     "validate_kinematics",
     "validate_model",
@@ -86,6 +90,10 @@ TARGETS: Mapping[str, float] = {
     "tendon_horizontal_stiffness_pct": 1.0,
     "actuator_delay_ms": 2.0,
 }
+
+#: Target of the peak relative displacement's error against truth, % of the true peak,
+#: every floor of every earthquake trial (Table 1's displacement column).
+PEAK_DISP_TARGET_PCT = 1.0
 
 #: The truth at the compared instants, by column name.
 _At = Callable[[str], np.ndarray]
@@ -190,19 +198,25 @@ def _floor_errors(
     rel_vel: Mapping[str, np.ndarray],
     abs_acc: np.ndarray,
     what: str,
+    disp_estimates: Mapping[str, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """One floor's errors: ``rel_disp``, ``rel_vel`` (one entry per estimate, in the
-    order given) and ``abs_acc``; the arrays are the estimates at the compared
-    instants."""
+    order given), ``abs_acc`` and, where given, ``rel_disp_by_method`` (one entry per
+    displacement estimate); the arrays are the estimates at the compared instants."""
     disp_col, vel_col, acc_col = (floor_column(floor, q) for q in (REL_DISP, REL_VEL, ABS_ACC))
     for col in (disp_col, vel_col, acc_col):
         _require(truth_df, col, what)
     vel = {m: error_stats(v, at(vel_col)) for m, v in rel_vel.items()}
-    return {
+    out = {
         "rel_disp": error_stats(rel_disp, at(disp_col)),
         "rel_vel": vel,
         "abs_acc": error_stats(abs_acc, at(acc_col)),
     }
+    if disp_estimates:
+        out["rel_disp_by_method"] = {
+            m: error_stats(d, at(disp_col)) for m, d in disp_estimates.items()
+        }
+    return out
 
 
 def _summary(
@@ -235,6 +249,16 @@ def _summary(
         out["peak_force_err_pct"] = force.get("peak_value_err_pct", math.nan)
     if methods:
         out["vel_rms_err_pct_by_method"] = {m: worst("rel_vel", sub=m) for m in methods}
+    disp_methods = sorted(
+        {m for fl in per_floor.values() for m in fl.get("rel_disp_by_method", {})}
+    )
+    if disp_methods:
+        out["peak_disp_err_pct_by_method"] = {
+            m: worst("rel_disp_by_method", "peak_value_err_pct", sub=m) for m in disp_methods
+        }
+        out["disp_rms_err_pct_by_method"] = {
+            m: worst("rel_disp_by_method", sub=m) for m in disp_methods
+        }
     return out
 
 
@@ -256,13 +280,15 @@ def validate_kinematics(
     Returns
     -------
     dict
-        ``floors``: per ``floor<i>``: ``rel_disp``, ``abs_acc`` (each
-        :func:`error_stats`) and ``rel_vel``: one entry per velocity estimate plus
-        ``best`` (``kin.rel_vel_m_s``); ``control_force``, ``base_acc``; the time
+        ``floors``: per ``floor<i>``: ``rel_disp`` (``kin.rel_disp_m``), ``abs_acc``
+        (each :func:`error_stats`), ``rel_vel``: one entry per velocity estimate plus
+        ``best`` (``kin.rel_vel_m_s``), and ``rel_disp_by_method``: one entry per
+        displacement estimate; ``control_force``, ``base_acc``; the time
         matching (``time_match``, ``max_dt_s``, ``n_samples``, ``t_span_s``, maybe
         ``note``); and the headline numbers, worst over floors, at the top level
         (``disp_rms_err_pct``, ``vel_rms_err_pct``, ``acc_rms_err_pct``,
-        ``force_rms_err_pct``, ``peak_disp_err_pct``, ...). JSON-ready.
+        ``force_rms_err_pct``, ``peak_disp_err_pct``, ``peak_disp_err_pct_by_method``,
+        ...). JSON-ready.
     """
     idx, at, info = _match_time(kin.t_s, truth_df, t_min_s)
     methods = list(kin.velocity_estimates_m_s)
@@ -271,9 +297,11 @@ def validate_kinematics(
         vel = {"best": kin.rel_vel_m_s[idx, i]}
         for m, v in kin.velocity_estimates_m_s.items():
             vel[m] = np.asarray(v)[idx, i]
+        disp = {m: np.asarray(d)[idx, i] for m, d in kin.displacement_estimates_m.items()}
         floors[f"floor{i + 1}"] = _floor_errors(
-            truth_df, at, i + 1, kin.rel_disp_m[idx, i], vel, kin.abs_acc_m_s2[idx, i], kin.stem
-        )
+            truth_df, at, i + 1, kin.rel_disp_m[idx, i], vel, kin.abs_acc_m_s2[idx, i], kin.stem,
+            disp,
+        )  # fmt: skip
     out: dict[str, Any] = {**info, "floors": floors}
     force = None
     if CONTROL_FORCE in truth_df.columns:
@@ -501,6 +529,55 @@ def _validate_simulations(
     return sims, notes
 
 
+def _kinds(kinematics: Mapping[str, Kinematics] | Sequence[TrialResult]) -> dict[str, str]:
+    """Trial kind by stem, where the input says it (trial results do)."""
+    if isinstance(kinematics, Mapping):
+        return {}
+    return {r.outcome.stem: r.outcome.kind for r in kinematics}
+
+
+def peak_displacement_summary(
+    recon: Mapping[str, Mapping[str, Any]], kinds: Mapping[str, str] | None = None
+) -> dict[str, Any]:
+    """The day's peak-displacement errors against truth (the ``peak_displacement`` block).
+
+    Over the earthquake trials (every trial when ``kinds`` is not known) and their
+    floors: ``worst_pct`` (signed, of ``rel_disp_m``, the estimate Table 1 uses) and
+    where (``worst_trial``, ``worst_floor``), ``by_method`` (the worst |error| of every
+    displacement estimate), ``per_floor`` (worst signed error of ``rel_disp_m`` per
+    floor), ``target_pct`` (:data:`PEAK_DISP_TARGET_PCT`) and ``within_target``.
+    """
+    stems = [s for s in sorted(recon) if not kinds or kinds.get(s) == "earthquake"]
+    worst: tuple[float, str, str] = (math.nan, "", "")
+    by_method: dict[str, float] = {}
+    per_floor: dict[str, float] = {}
+    for stem in stems:
+        for fl, errs in recon[stem].get("floors", {}).items():
+            v = errs.get("rel_disp", {}).get("peak_value_err_pct")
+            if v is None or not math.isfinite(v):
+                continue
+            if not abs(v) <= abs(worst[0]):  # NaN at first
+                worst = (v, stem, fl)
+            if not abs(v) <= abs(per_floor.get(fl, math.nan)):
+                per_floor[fl] = v
+            for m, e in errs.get("rel_disp_by_method", {}).items():
+                mv = e.get("peak_value_err_pct")
+                if mv is not None and math.isfinite(mv):
+                    by_method[m] = max(by_method.get(m, 0.0), abs(mv))
+    return {
+        "trials": "earthquake" if kinds else "all",
+        "n_trials": len(stems),
+        "estimate": "rel_disp_m (kalman_smoothed)",
+        "worst_pct": worst[0],
+        "worst_trial": worst[1],
+        "worst_floor": worst[2],
+        "per_floor": dict(sorted(per_floor.items())),
+        "by_method": dict(sorted(by_method.items())),
+        "target_pct": PEAK_DISP_TARGET_PCT,
+        "within_target": bool(math.isfinite(worst[0]) and abs(worst[0]) <= PEAK_DISP_TARGET_PCT),
+    }
+
+
 def validate_day(
     day_dir: str | Path,
     kinematics: Mapping[str, Kinematics] | Sequence[TrialResult],
@@ -534,7 +611,8 @@ def validate_day(
     -------
     dict
         ``{}`` when the day has no truth; else ``truth_dir``, ``reconstruction``
-        (per stem, :func:`validate_kinematics`), ``identification``
+        (per stem, :func:`validate_kinematics`), ``peak_displacement``
+        (:func:`peak_displacement_summary`), ``identification``
         (:func:`validate_model`, or absent), ``simulation`` (per stem, where given),
         ``targets`` and ``notes`` (trials without truth, failures of a comparison).
     """
@@ -544,6 +622,8 @@ def validate_day(
     kins, sims_in = _day_inputs(kinematics, simulations)
     recon, notes = _validate_reconstructions(kins, tr, t_min_s)
     out: dict[str, Any] = {"truth_dir": TRUTH_DIR, "reconstruction": recon}
+    if recon:
+        out["peak_displacement"] = peak_displacement_summary(recon, _kinds(kinematics))
     if model is not None:
         try:
             out["identification"] = validate_model(model, tr.rig)

@@ -21,7 +21,9 @@ What it does, in order (each step leaves a :class:`~pipeline.data.ProcessingStep
    removed only when the record ends in a quiet segment (after the ``stop`` event,
    as quiet as the pre-start data), estimated from the medians of the pre-start and
    the final quiet segment (:func:`remove_linear_drift`). Real response is never
-   high-passed.
+   high-passed. This difference is the Kalman filter's measurement (below); the
+   smoothed Kalman displacement, which also uses the accelerometers, is the best
+   estimate (``rel_disp_m``; both in ``Kinematics.displacement_estimates_m``).
 4. **Relative velocity**, several ways (keys of ``Kinematics.velocity_estimates_m_s``):
 
    - ``chain_causal``: the lab's analog chain done digitally and causally, a

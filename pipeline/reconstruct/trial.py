@@ -17,7 +17,7 @@ import numpy as np
 from pipeline.config import ReconstructConfig
 from pipeline.data import Kinematics, ProcessingStep, Trial
 from pipeline.reconstruct.channels import MotionSensors, TrialChannels, motion_sensors, quiet_mask
-from pipeline.reconstruct.checks import acceleration_checks
+from pipeline.reconstruct.checks import acceleration_checks, innovation_flags
 from pipeline.reconstruct.forces import actuator_displacement, control_force
 from pipeline.reconstruct.signals import remove_linear_drift
 from pipeline.reconstruct.velocity import analog_estimate, chain_estimates, kalman_estimates
@@ -146,9 +146,11 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     Returns
     -------
     Kinematics
-        ``rel_vel_m_s`` is the Kalman-smoothed estimate; every estimate is in
-        ``velocity_estimates_m_s`` (``analog`` only if every ``floor<i>_vel`` channel
-        exists). NaN samples of the inputs stay NaN in displacement and acceleration.
+        ``rel_vel_m_s`` and ``rel_disp_m`` are the Kalman-smoothed estimates; every
+        estimate is in ``velocity_estimates_m_s`` (``analog`` only if every
+        ``floor<i>_vel`` channel exists) and ``displacement_estimates_m``
+        (``kalman_smoothed``, ``difference``). NaN samples of the inputs stay NaN in
+        displacement and acceleration.
 
     Raises
     ------
@@ -164,12 +166,12 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     rel_disp, rel_off = _relative_displacement(sensors, quiet)
     rel_disp, disp_step = _remove_drift(trial, rel_disp, t, quiet, config)
     v_causal, v_zero, chain_step = chain_estimates(sensors.rel_disp_raw_m, rel_disp, fs, config)
-    v_kf, v_ks, kalman_step = kalman_estimates(trial, sensors, rel_disp, quiet, fs, config)
+    v_kf, v_ks, d_ks, kalman_step = kalman_estimates(trial, sensors, rel_disp, quiet, fs, config)
     analog, analog_step = analog_estimate(channels, n_st)
     places = [("base", sensors.base_disp.x, sensors.base_acc.x)] + [
         (f"floor{i + 1}", sensors.floor_disp[i].x, sensors.floor_acc[i].x) for i in range(n_st)
     ]
-    check_steps = acceleration_checks(trial.stem, places, t, fs, quiet, config)
+    check_steps, check_flags = acceleration_checks(trial.stem, places, t, fs, quiet, config)
     force, force_step = control_force(trial, channels)
     actuator, actuator_step = actuator_displacement(channels)
 
@@ -197,12 +199,14 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     return Kinematics(
         stem=trial.stem,
         t_s=t.copy(),
-        rel_disp_m=rel_disp,
+        rel_disp_m=d_ks,
         rel_vel_m_s=v_ks,
         abs_acc_m_s2=np.column_stack([c.x for c in sensors.floor_acc]),
         control_force_N=force,
         base_acc_m_s2=sensors.base_acc.x,
         velocity_estimates_m_s=estimates,
+        displacement_estimates_m={"kalman_smoothed": d_ks, "difference": rel_disp},
         actuator_disp_m=actuator,
         steps=(*trial.steps, *steps),
+        flags=(*check_flags, *innovation_flags(kalman_step)),
     )

@@ -24,7 +24,17 @@ from pipeline.reconstruct.channels import (
     quantisation_step,
     quiet_variance,
 )
-from pipeline.reconstruct.kalman import KalmanResult, kalman_model, kalman_velocity
+from pipeline.reconstruct.checks import (
+    CHECK_END_GUARD_S,
+    INNOVATION_MAX_NIS,
+    INNOVATION_WINDOW_S,
+)
+from pipeline.reconstruct.kalman import (
+    KalmanResult,
+    innovation_stats,
+    kalman_model,
+    kalman_velocity,
+)
 from pipeline.reconstruct.signals import chain_velocity
 
 #: The stage's logger (its records keep the name they had as one module).
@@ -95,6 +105,16 @@ def _kalman_floor(
         config.kalman_vel_initial_std_m_s,
         config.kalman_bias_initial_std_m_s2,
     )
+    t = np.asarray(trial.t_s, dtype=float)
+    innovation = innovation_stats(
+        rel_disp,
+        res,
+        meas_var,
+        t,
+        (t >= 0.0) & (t <= t[-1] - CHECK_END_GUARD_S),
+        INNOVATION_WINDOW_S,
+        INNOVATION_MAX_NIS,
+    )
     params = {
         "meas_var_m2": meas_var,
         "acc_var_m2_s4": acc_var,
@@ -103,6 +123,7 @@ def _kalman_floor(
         "final_bias_m_s2": float(res.x_smoothed[-1, 2]),
         "n_missing_measurements": int(np.sum(~np.isfinite(rel_disp))),
         "n_missing_inputs": int(np.sum(~np.isfinite(rel_acc))),
+        "innovation": innovation.as_params(),
     }
     return res, params
 
@@ -114,15 +135,18 @@ def kalman_estimates(
     quiet: np.ndarray,
     fs: float,
     config: ReconstructConfig,
-) -> tuple[np.ndarray, np.ndarray, ProcessingStep]:
-    """Filtered and smoothed Kalman velocities ``(n, n_stories)`` and their step.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, ProcessingStep]:
+    """Filtered and smoothed Kalman velocities, the smoothed displacement (each ``(n,
+    n_stories)``) and their step.
 
     Input per floor: floor minus base acceleration (compensated); measurement: the
-    relative displacement ``rel_disp`` (compensated, drift handled).
+    relative displacement ``rel_disp`` (compensated, drift handled). The smoothed
+    displacement is NaN where the measurement is (a gap is not filled in).
     """
     N, n_st = rel_disp.shape
     v_kf = np.empty((N, n_st))
     v_ks = np.empty((N, n_st))
+    d_ks = np.empty((N, n_st))
     kalman_params: list[dict[str, Any]] = []
     base_lsb = (
         quantisation_step(trial, "base_disp", config.adc_bits),
@@ -135,6 +159,7 @@ def kalman_estimates(
         )
         v_kf[:, i] = res.x_filtered[:, 1]
         v_ks[:, i] = res.x_smoothed[:, 1]
+        d_ks[:, i] = np.where(np.isfinite(rel_disp[:, i]), res.x_smoothed[:, 0], np.nan)
         kalman_params.append(params)
     step = ProcessingStep(
         "velocity_kalman",
@@ -145,10 +170,11 @@ def kalman_estimates(
             "hold": config.kalman_input_hold,
             "bias_rw_m2_s5": config.kalman_bias_rw_m2_s5,
             "smoother": "RTS with input term",
+            "displacement": "smoothed state d (NaN where the measurement is missing)",
             "floors": kalman_params,
         },
     )
-    return v_kf, v_ks, step
+    return v_kf, v_ks, d_ks, step
 
 
 def analog_estimate(

@@ -26,10 +26,12 @@ from pipeline.data import (
 )
 from pipeline.lab.rig import perturbed_rig
 from pipeline.validate import (
+    PEAK_DISP_TARGET_PCT,
     TARGETS,
     TruthRig,
     error_stats,
     load_truth,
+    peak_displacement_summary,
     validate_day,
     validate_kinematics,
     validate_model,
@@ -239,6 +241,45 @@ def test_validate_kinematics_known_errors() -> None:
     json.dumps(v, allow_nan=False)
 
 
+def test_every_displacement_estimate_is_validated_and_the_day_headline() -> None:
+    df = _truth_df()
+    kin = _kin_from(df)
+    exact = kin.rel_disp_m.copy()
+    scale = np.array([1.002, 0.995, 1.0])  # the difference: peaks off by +0.2, -0.5, 0 %
+    kin = Kinematics(**{**kin.__dict__, "rel_disp_m": exact * 1.0001,
+                        "displacement_estimates_m": {"kalman_smoothed": exact * 1.0001,
+                                                     "difference": exact * scale}})  # fmt: skip
+    v = validate_kinematics(kin, df)
+    for i in range(3):
+        fl = v["floors"][f"floor{i + 1}"]
+        assert_allclose(fl["rel_disp"]["peak_value_err_pct"], 0.01, rtol=1e-6)
+        by = fl["rel_disp_by_method"]
+        assert_allclose(by["kalman_smoothed"]["peak_value_err_pct"], 0.01, rtol=1e-6)
+        assert_allclose(by["difference"]["peak_value_err_pct"], 100 * (scale[i] - 1), atol=1e-9)
+    assert_allclose(v["peak_disp_err_pct_by_method"]["difference"], 0.5, rtol=1e-6)
+    assert_allclose(v["peak_disp_err_pct_by_method"]["kalman_smoothed"], 0.01, rtol=1e-6)
+    assert_allclose(v["disp_rms_err_pct_by_method"]["difference"], 0.5, rtol=1e-6)
+
+    # the day: earthquake trials only, the worst signed error and where
+    bad = Kinematics(**{**kin.__dict__, "stem": "04-quake",
+                        "rel_disp_m": exact * np.array([1.0, 0.98, 1.0])})  # fmt: skip
+    recon = {"03-el-centro": v, "04-quake": validate_kinematics(bad, df),
+             "01-noise": validate_kinematics(bad, df)}  # fmt: skip
+    kinds = {"03-el-centro": "earthquake", "04-quake": "earthquake", "01-noise": "identification"}
+    head = peak_displacement_summary(recon, kinds)
+    assert head["n_trials"] == 2 and head["trials"] == "earthquake"
+    assert_allclose(head["worst_pct"], -2.0, rtol=1e-6)
+    assert (head["worst_trial"], head["worst_floor"]) == ("04-quake", "floor2")
+    assert_allclose(head["per_floor"]["floor1"], 0.01, rtol=1e-6)
+    assert_allclose(head["per_floor"]["floor2"], -2.0, rtol=1e-6)
+    assert_allclose(head["by_method"]["difference"], 0.5, rtol=1e-6)
+    assert head["target_pct"] == PEAK_DISP_TARGET_PCT == 1.0
+    assert head["within_target"] is False
+    ok = peak_displacement_summary({"03-el-centro": v}, kinds)
+    assert ok["within_target"] is True
+    json.dumps(head, allow_nan=False)
+
+
 def test_validate_kinematics_counts_missing_samples() -> None:
     df = _truth_df()
     kin = _kin_from(df)
@@ -349,7 +390,10 @@ def test_validate_day_block(tmp_path: Path) -> None:
     other = Kinematics(**{**kin.__dict__, "stem": "04-no-truth"})
     model = _model_from(truth.rig)
     v = validate_day(tmp_path, {kin.stem: kin, other.stem: other}, model)
-    assert set(v) == {"truth_dir", "reconstruction", "identification", "targets", "notes"}
+    assert set(v) == {
+        "truth_dir", "reconstruction", "peak_displacement", "identification", "targets", "notes"
+    }  # fmt: skip
+    assert v["peak_displacement"]["trials"] == "all"  # kinds unknown from a mapping
     assert list(v["reconstruction"]) == ["03-el-centro"]
     assert v["reconstruction"]["03-el-centro"]["acc_rms_err_pct"] == pytest.approx(1.0)
     assert v["notes"] == ["04-no-truth: no truth/04-no-truth.parquet"]
@@ -369,6 +413,8 @@ def test_validate_day_block(tmp_path: Path) -> None:
                TrialResult(outcome=failed)]  # fmt: skip
     v2 = validate_day(tmp_path, results, None)
     assert list(v2["reconstruction"]) == ["03-el-centro"]
+    assert v2["peak_displacement"]["trials"] == "earthquake"
+    assert v2["peak_displacement"]["n_trials"] == 1
     assert v2["simulation"]["03-el-centro"]["acc_rms_err_pct"] == pytest.approx(1.0)
     assert "identification" not in v2
     assert v2["notes"] == ["no identified model to validate"]

@@ -47,6 +47,7 @@ import numpy as np
 
 from pipeline.config import ReconstructConfig, ResimulateConfig
 from pipeline.data import (
+    ControllerMeta,
     ForceWindow,
     IdentifiedModel,
     Kinematics,
@@ -68,6 +69,7 @@ __all__ = [
     "MAX_LAG_S",
     "POST_WINDOW_S",
     "SATURATION_RTOL",
+    "controller_law",
     "dominant_frequency_hz",
     "excitation_end_s",
     "force_tracking",
@@ -108,9 +110,13 @@ _MIN_DOMINANT_HZ = 0.5
 
 def trial_law(trial: Trial) -> ControlLaw:
     """The trial's law, rebuilt from its ``controller`` metadata (not re-designed)."""
-    c = trial.controller
-    if c is None:
+    if trial.controller is None:
         raise ValueError(f"{trial.stem}: a controlled trial without controller metadata")
+    return controller_law(trial.controller)
+
+
+def controller_law(c: ControllerMeta) -> ControlLaw:
+    """A law rebuilt from ``controller`` metadata (as re-simulation rebuilds it)."""
     return law_from_metadata(
         c.law,
         u_max_N=c.u_max_N,

@@ -60,6 +60,10 @@ from pipeline.formats.truth import (
     trial_file_name,
 )
 from pipeline.io import to_jsonable
+from pipeline.loop_health import LIMIT_CYCLE_FRACTION, controller_law, force_window
+from pipeline.physics.loop import LoopSpec, law_margins
+from pipeline.physics.simulate import ActuatorDynamics, DigitalController, VelocityChain
+from pipeline.physics.structure import shear_building
 
 log = logging.getLogger(__name__)
 
@@ -72,8 +76,10 @@ __all__ = [
     "error_stats",
     "load_truth",
     "peak_displacement_summary",
+    "true_loop_spec",
     "validate_day",
     "validate_kinematics",
+    "validate_loop_health",
     "validate_model",
     "validate_simulation",
 ]
@@ -472,6 +478,84 @@ def validate_model(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any
     return to_jsonable(out)
 
 
+# ---------------------------------------------------------------------- loop health
+
+
+def true_loop_spec(rig: TruthRig) -> LoopSpec:
+    """The true rig's loop (``rig.toml``): true frame, ``k_h`` and actuator, the nominal
+    ``k_h`` the controller divides by, its rate and delay on the lab's physics step,
+    the true velocity chain (KeyError where the file lacks an entry)."""
+    timing, chain, n = rig.raw["timing"], rig.raw["velocity_chain"], rig.masses_kg.size
+    rate = float(timing["controller_rate_hz"])
+    C = None if rig.damping_C is None else rig.damping_C.reshape(n, n)
+    zeta = None if C is not None else rig.damping_ratios
+    frame = shear_building(rig.masses_kg, rig.frame_story_stiffness_N_per_m, C=C,
+                           damping_ratios=zeta, control_floor=rig.control_floor)  # fmt: skip
+    delay, gain = float(rig.actuator_delay_s or 0.0), float(rig.actuator_gain or 1.0)
+    substeps = max(1, round(float(timing["physics_rate_hz"]) / rate))
+    vc = VelocityChain(
+        float(chain["lowpass_hz"]), int(chain["lowpass_order"]), float(chain["differentiator_hz"])
+    )
+    return LoopSpec(
+        model=frame,
+        tendon_horizontal_stiffness_N_per_m=rig.tendon_horizontal_stiffness_N_per_m,
+        command_stiffness_N_per_m=float(rig.raw["tendons"]["nominal_horizontal_stiffness_N_per_m"]),
+        actuator=ActuatorDynamics(rig.actuator_bandwidth_hz, delay, gain),
+        controller=DigitalController(rate, int(timing["controller_delay_samples"]), substeps),
+        velocity_chain=vc,
+    )
+
+
+def validate_loop_health(r: TrialResult, df: pd.DataFrame, spec: LoopSpec | None) -> dict[str, Any]:
+    """A trial's loop health against truth: each quiet window's force beside the true
+    force over the same span, ``limit_cycle`` beside the true pre-start force RMS above
+    :data:`~pipeline.loop_health.LIMIT_CYCLE_FRACTION` of u_max, and the identified
+    loop's margins beside the true rig's (``spec``, :func:`true_loop_spec`)."""
+    h = r.loop_health
+    assert h is not None
+    out: dict[str, Any] = {"u_max_N": h.u_max_N, "gain_margin": h.gain_margin}
+    out.update(phase_margin_deg=h.phase_margin_deg, critical_hz=h.critical_hz)
+    t, f = np.asarray(df[TIME], float), np.asarray(df[CONTROL_FORCE], float)
+    for w in h.windows:
+        span = (t >= w.t_start_s - TIME_TOLERANCE_S) & (t <= w.t_end_s + TIME_TOLERANCE_S)
+        tw = force_window(w.label, t, f, span)
+        if tw is None:
+            continue
+        out[w.label] = {
+            "force_rms_N": w.force_rms_N,
+            "true_force_rms_N": tw.force_rms_N,
+            "true_fraction_of_u_max": tw.force_rms_N / h.u_max_N,
+            "dominant_hz": w.dominant_hz,
+            "true_dominant_hz": tw.dominant_hz,
+        }
+        if w.label == "pre_start":
+            flagged = any(fl.kind == "limit_cycle" for fl in h.flags)
+            true_lc = tw.force_rms_N > LIMIT_CYCLE_FRACTION * h.u_max_N
+            out.update(limit_cycle=flagged, true_limit_cycle=true_lc)
+            out["limit_cycle_agrees"] = flagged == true_lc
+    if spec is not None and r.controller is not None:
+        m = law_margins(spec, controller_law(r.controller))
+        out.update(true_gain_margin=m.gain_margin, true_phase_margin_deg=m.phase_margin_deg)
+        out["true_critical_hz"] = m.critical_hz
+        out["gain_margin_err_pct"] = 100 * (h.gain_margin / m.gain_margin - 1)
+    return out
+
+
+def _validate_loop_health(
+    results: Sequence[TrialResult], truth: Truth
+) -> tuple[dict[str, Any], list[str]]:
+    """Per controlled trial with loop health and truth, :func:`validate_loop_health`."""
+    notes: list[str] = []
+    todo = [(r, truth.trials[r.outcome.stem]) for r in results
+            if r.loop_health is not None and r.outcome.stem in truth.trials]  # fmt: skip
+    spec: LoopSpec | None = None
+    try:
+        spec = true_loop_spec(truth.rig) if todo else None
+    except (KeyError, TypeError, ValueError) as exc:
+        notes.append(f"true-rig margins not computed: {type(exc).__name__}: {exc}")
+    return {r.outcome.stem: validate_loop_health(r, df, spec) for r, df in todo}, notes
+
+
 # ------------------------------------------------------------------------------ day
 
 
@@ -614,6 +698,8 @@ def validate_day(
         (per stem, :func:`validate_kinematics`), ``peak_displacement``
         (:func:`peak_displacement_summary`), ``identification``
         (:func:`validate_model`, or absent), ``simulation`` (per stem, where given),
+        ``loop_health`` (per controlled trial of a result list,
+        :func:`validate_loop_health`),
         ``targets`` and ``notes`` (trials without truth, failures of a comparison).
     """
     tr = truth if truth is not None else load_truth(day_dir)
@@ -634,6 +720,11 @@ def validate_day(
     if sims_in:
         out["simulation"], sim_notes = _validate_simulations(sims_in, tr, t_min_s)
         notes += sim_notes
+    if not isinstance(kinematics, Mapping):
+        loop, loop_notes = _validate_loop_health(kinematics, tr)
+        if loop:
+            out["loop_health"] = loop
+        notes += loop_notes
     out["targets"] = dict(TARGETS)
     out["notes"] = notes
     return to_jsonable(out)

@@ -361,7 +361,39 @@ def validation_context(validation: Mapping[str, Any]) -> dict[str, Any] | None:
         ),
         "notes": [str(n) for n in notes] if isinstance(notes, list | tuple) else [],
         "error": str(validation["error"]) if "error" in validation else "",
+        "loop_health": _loop_validation_rows(validation.get("loop_health")),
     }
+
+
+def _loop_validation_rows(block: Any) -> list[tuple[str, list[str]]]:
+    """Per trial of ``validation.loop_health``: pre-start force RMS measured and true
+    (% of u_max), limit cycle flagged and true, gain margin identified and true, its
+    error (%), critical frequency predicted against the true force's peak."""
+    if not isinstance(block, Mapping):
+        return []
+    rows = []
+    for stem, v in block.items():
+        if not isinstance(v, Mapping):
+            continue
+        pre_block = v.get("pre_start")
+        pre: Mapping[str, Any] = pre_block if isinstance(pre_block, Mapping) else {}
+        u = _num(v.get("u_max_N")) or math.nan
+
+        def pct(x: Any, u: float = u) -> str:
+            f = _num(x)
+            return "–" if f is None or not u > 0 else f"{100 * f / u:.1f}"
+
+        def yes(x: Any) -> str:
+            return "–" if not isinstance(x, bool) else ("yes" if x else "no")
+
+        rows.append((str(stem), [
+            pct(pre.get("force_rms_N")), pct(pre.get("true_force_rms_N")),
+            yes(v.get("limit_cycle")), yes(v.get("true_limit_cycle")),
+            _sig_text(v.get("gain_margin"), 1.0, 4), _sig_text(v.get("true_gain_margin"), 1.0, 4),
+            _signed_text(v.get("gain_margin_err_pct"), 2),
+            _sig_text(v.get("critical_hz"), 1.0, 4), _sig_text(pre.get("true_dominant_hz"), 1.0, 4),
+        ]))  # fmt: skip
+    return rows
 
 
 # ------------------------------------------------------------------ loop health

@@ -218,14 +218,14 @@ def loop_png(health: LoopHealth) -> str | None:
     for k in range(-3, 2):
         ax_ph.axhline(-180.0 + 360.0 * k, color="0.5", lw=0.6, ls=":")
     ax_ph.set_ylim(max(phase.min(), -540.0) - 20.0, min(phase.max(), 180.0) + 20.0)
-    for freq, style, label in (
-        (health.crossover_hz, {"color": "tab:blue"}, "gain crossover"),
-        (health.critical_hz, {"color": "tab:red"}, "critical (phase -180°)"),
+    for freq, color, label in (
+        (health.crossover_hz, "tab:blue", "gain crossover"),
+        (health.critical_hz, "tab:red", "critical (phase -180°)"),
     ):
         if np.isfinite(freq):
             for ax in (ax_mag, ax_ph):
-                ax.axvline(freq, lw=0.8, ls="--", **style)
-            ax_mag.plot([], [], lw=0.8, ls="--", label=f"{label} {freq:.2f} Hz", **style)
+                ax.axvline(freq, lw=0.8, ls="--", color=color)
+            ax_mag.plot([], [], lw=0.8, ls="--", color=color, label=f"{label} {freq:.2f} Hz")
     ax_mag.set_ylabel("|L|")
     ax_ph.set_ylabel("phase of L (deg)")
     ax_ph.set_xlabel("frequency (Hz)")

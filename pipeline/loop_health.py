@@ -351,11 +351,18 @@ def loop_flags(
     flags: list[QualityFlag] = []
     pre = next((w for w in windows if w.label == "pre_start"), None)
     if pre is not None and pre.force_rms_N > LIMIT_CYCLE_FRACTION * u_max_N:
+        values = (
+            ("force_rms_N", pre.force_rms_N),
+            ("fraction_of_u_max", pre.force_rms_N / u_max_N),
+            ("dominant_hz", pre.dominant_hz),
+            ("u_max_N", u_max_N),
+        )
         flags.append(
             QualityFlag(
                 "limit_cycle",
                 t_start_s=pre.t_start_s,
                 t_end_s=pre.t_end_s,
+                values=values,
                 detail=f"applied force {pre.force_rms_N:.0f} N RMS "
                 f"({100 * pre.force_rms_N / u_max_N:.0f} % of u_max {u_max_N:.0f} N) at "
                 f"{pre.dominant_hz:.2f} Hz before the start event (limit "
@@ -367,6 +374,7 @@ def loop_flags(
         flags.append(
             QualityFlag(
                 "low_margin",
+                values=(("gain_margin", gain_margin), ("critical_hz", critical_hz)),
                 detail=f"small-signal gain margin {gain_margin:.2f} < {LOW_MARGIN:g} on the "
                 f"identified loop{at}",
             )

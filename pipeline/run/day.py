@@ -271,6 +271,7 @@ def _resimulate(
 class _Health:
     health: dict[str, LoopHealth]  # stem -> loop health, of the controlled trials
     computed: tuple[str, ...]
+    keys: tuple[str, ...] = ()  # the cache keys of the loop healths
 
 
 def _loop_health(
@@ -285,6 +286,7 @@ def _loop_health(
     assert ident.model is not None
     health: dict[str, LoopHealth] = {}
     computed: list[str] = []
+    keys: list[str] = []
     for s, front in good.items():
         if s in failed or front.kinematics is None or front.trial.meta.control_law == "none":
             continue
@@ -294,11 +296,12 @@ def _loop_health(
         except Exception as exc:  # the trial goes on without it
             log.error("%s: loop health failed: %s: %s", s, type(exc).__name__, exc)
             continue
+        keys.append(key)
         if h is not None:
             health[s] = h
         if was_computed:
             computed.append(s)
-    return _Health(health, tuple(computed))
+    return _Health(health, tuple(computed), tuple(keys))
 
 
 def _with_loop_flags(
@@ -686,7 +689,9 @@ def process(
         previous,
         source_key=source_key,
         day_key=day_key,
-        cache_entries=_cache_used(fronts, ident, resim),
+        cache_entries=sorted(
+            [*_cache_used(fronts, ident, resim), *(f"loop_health/{k}" for k in health.keys)]
+        ),
     )
     day.bar.close()
     computed = {

@@ -1,0 +1,312 @@
+"""Loop health (pipeline.loop_health) on trials built with known answers.
+
+A trial here is a :class:`~pipeline.data.Trial` made directly: 1 kHz from -2 s to 6 s,
+the table drive on over 0-4 s; the applied force and the command are chosen per test
+(a sine of known RMS and frequency, a delayed copy of a known command). The margins
+are checked by what must hold of any loop: the law's gain times c divides the gain
+margin by c and leaves the critical frequency alone; the loop is the identified one
+(the same margins as a loop built by hand from the identified model); the velocity
+chain comes from the channel metadata.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.data import (
+    ActuatorModel,
+    Channel,
+    ChannelInfo,
+    ControllerMeta,
+    Event,
+    IdentifiedModel,
+    Kinematics,
+    RigMeta,
+    Trial,
+    TrialMeta,
+)
+from pipeline.formats.outputs import loop_health_summary
+from pipeline.loop_health import (
+    LIMIT_CYCLE_FRACTION,
+    MARGIN_SUBSTEPS,
+    dominant_frequency_hz,
+    force_tracking,
+    force_windows,
+    loop_health,
+    saturated_fraction,
+)
+from pipeline.physics.control import LinearFeedback, design_lqr
+from pipeline.physics.design import acceleration_Q
+from pipeline.physics.loop import LoopSpec, law_margins
+from pipeline.physics.models import frame_model
+from pipeline.physics.simulate import ActuatorDynamics, DigitalController, VelocityChain
+from pipeline.physics.structure import modal_damping_matrix, shear_stiffness_matrix
+
+FS = 1000.0
+T = np.round(np.arange(-2000, 6001) / FS, 9)
+U_MAX = 700.0
+K_FRAME = np.array([1307e3, 910e3, 1345e3])
+K_H = 573e3
+
+
+def _model() -> IdentifiedModel:
+    M = np.diag([981.0] * 3)
+    K_tested = shear_stiffness_matrix(K_FRAME + np.array([K_H, 0.0, 0.0]))
+    return IdentifiedModel(
+        masses_kg=np.full(3, 981.0),
+        story_stiffness_N_per_m=K_FRAME,
+        tendon_horizontal_stiffness_N_per_m=K_H,
+        damping_C=modal_damping_matrix(M, K_tested, 0.02),
+        frequencies_hz=np.array([2.6, 7.7, 9.9]),
+        damping_ratios=np.full(3, 0.02),
+        mode_shapes=np.eye(3),
+        actuator=ActuatorModel(bandwidth_hz=60.0, delay_s=0.002, gain=1.0),
+    )
+
+
+def _lqr_gain(model: IdentifiedModel) -> np.ndarray:
+    frame = frame_model(model)
+    ss = frame.state_space()
+    return design_lqr(ss.A, ss.B, acceleration_Q(frame), 1e-5).K
+
+
+def _trial(
+    force_cmd: np.ndarray | None = None,
+    *,
+    law: str = "lqr",
+    kind: str = "earthquake",
+    gain_K: np.ndarray | None = None,
+    chain: dict[str, str] | None = None,
+) -> Trial:
+    drive = np.where((T >= 0) & (T <= 4.0), np.sin(2 * np.pi * 1.3 * T) + 1.5, 0.0)
+    controller = None
+    if law != "none":
+        controller = ControllerMeta(
+            law=law, sample_rate_hz=500.0, delay_samples=1, u_max_N=U_MAX,
+            gain_K=gain_K if gain_K is not None else _lqr_gain(_model()),
+        )  # fmt: skip
+    vel = ChannelInfo("/daq/floor1_vel", "cm/s", FS, extra=chain or {})
+    empty = np.zeros(0)
+    return Trial(
+        path=Path("01-test.mcap"),
+        stem="01-test",
+        file_sha256="",
+        meta=TrialMeta("1", "d/01", 1, "test", "", kind, "test", 1.0, law),
+        rig=RigMeta(3, (981.0,) * 3, 2, 36.0, K_H / (2 * np.cos(np.deg2rad(36.0)) ** 2), 1),
+        controller=controller,
+        status="completed",
+        end_reason="",
+        start_time_ns=0,
+        t_s=T,
+        daq={},
+        channels={"/daq/floor1_vel": Channel(vel, empty, empty, np.zeros(0, bool))},
+        controller_force_cmd_N=force_cmd,
+        controller_switching=None,
+        table_drive_m_s2=drive,
+        events=(Event(0.0, "start", ""), Event(6.0, "stop", "")),
+        flags=(),
+    )
+
+
+def _kin(force: np.ndarray) -> Kinematics:
+    z = np.zeros((T.size, 3))
+    return Kinematics("01-test", T, z, z, z, np.asarray(force, float), np.zeros(T.size), {})
+
+
+# ------------------------------------------------------------------------ windows
+
+
+def test_dominant_frequency_of_a_limit_cycle_waveform() -> None:
+    rng = np.random.default_rng(1)
+    t = np.arange(1980) / FS
+    x = 300 * np.sin(2 * np.pi * 18.23 * t) + 60 * np.sin(2 * np.pi * 54.69 * t + 0.3)
+    x += 5.0 * rng.standard_normal(t.size) + 40.0  # noise and an offset
+    assert dominant_frequency_hz(x, FS) == pytest.approx(18.23, abs=0.005)
+    assert math.isnan(dominant_frequency_hz(x[:20], FS))
+    assert math.isnan(dominant_frequency_hz(np.full(500, 3.0), FS))
+
+
+def test_saturated_fraction_counts_commands_at_u_max() -> None:
+    u = U_MAX
+    cmd = np.array([u, -u, 0.5 * u, u * (1 - 1e-9), np.nan, 0.0, -0.999 * u, -u])
+    assert saturated_fraction(cmd, u) == pytest.approx(4 / 7)
+    assert math.isnan(saturated_fraction(None, u))
+    assert math.isnan(saturated_fraction(np.full(3, np.nan), u))
+
+
+@pytest.mark.parametrize("fraction, flagged", [(0.20, True), (0.04, False)])
+def test_quiet_windows_and_the_limit_cycle_flag(fraction: float, flagged: bool) -> None:
+    amp = fraction * U_MAX * math.sqrt(2.0)  # RMS = fraction of u_max
+    f0 = 18.2
+    force = np.where(T < 0, amp * np.sin(2 * np.pi * f0 * T), 50.0 * np.sin(2 * np.pi * 2 * T))
+    force[T > 4.0] = 0.5 * amp * np.sin(2 * np.pi * f0 * T[T > 4.0])
+    cmd = np.where(T < -1.0, U_MAX, 0.0)  # the command at +u_max for the first second
+    h = loop_health(_trial(cmd), _kin(force), _model())
+    assert h is not None
+    pre, post = h.window("pre_start"), h.window("post_excitation")
+    assert pre is not None and post is not None
+    # reconstruction's quiet window: t <= -0.02 s (the guard before the start event)
+    assert (pre.t_start_s, pre.t_end_s) == (pytest.approx(-2.0), pytest.approx(-0.02))
+    assert pre.force_rms_N == pytest.approx(fraction * U_MAX, rel=0.01)
+    assert pre.dominant_hz == pytest.approx(f0, abs=0.01)
+    assert pre.saturated_fraction == pytest.approx(1000 / 1981, rel=1e-9)
+    # the last second before the stop event, after the drive ended at 4 s
+    assert (post.t_start_s, post.t_end_s) == (pytest.approx(5.0), pytest.approx(6.0))
+    assert post.force_rms_N == pytest.approx(0.5 * fraction * U_MAX, rel=0.01)
+    kinds = [f.kind for f in h.flags]
+    assert ("limit_cycle" in kinds) == flagged
+    if flagged:
+        flag = next(f for f in h.flags if f.kind == "limit_cycle")
+        assert (flag.t_start_s, flag.t_end_s) == (pre.t_start_s, pre.t_end_s)
+        values = dict(flag.values)
+        assert values["fraction_of_u_max"] == pytest.approx(fraction, rel=0.01)
+        assert values["dominant_hz"] == pytest.approx(f0, abs=0.01)
+        assert "18.20 Hz" in flag.detail and f"{100 * fraction:.0f} % of u_max" in flag.detail
+    assert LIMIT_CYCLE_FRACTION == 0.05
+
+
+def test_post_window_needs_the_drive_to_have_ended() -> None:
+    trial = _trial(np.zeros(T.size))
+    late = dataclasses.replace(trial, table_drive_m_s2=np.where(T > 0, 1.0, 0.0))
+    windows = force_windows(late, _kin(np.ones(T.size)))
+    assert [w.label for w in windows] == ["pre_start"]
+
+
+# ------------------------------------------------------------------ force tracking
+
+
+def test_force_tracking_lag_and_error() -> None:
+    rng = np.random.default_rng(7)
+    n = T.size
+    spec = np.fft.rfft(rng.standard_normal(n))
+    f = np.fft.rfftfreq(n, 1 / FS)
+    spec[(f < 0.5) | (f > 30.0)] = 0.0
+    spec *= 300.0 / np.std(np.fft.irfft(spec, n))  # a 300 N RMS command
+    cmd = np.fft.irfft(spec, n)
+    delay = 0.0064  # a fractional number of samples, applied exactly in frequency
+    applied = 0.9 * np.fft.irfft(spec * np.exp(-2j * np.pi * f * delay), n)
+    track = force_tracking(_trial(cmd), _kin(applied))
+    assert track.lag_s == pytest.approx(delay, abs=2e-4)
+    after = T >= 0
+    assert track.cmd_rms_N == pytest.approx(np.sqrt(np.mean(cmd[after] ** 2)))
+    assert track.rms_error_N == pytest.approx(np.sqrt(np.mean((applied - cmd)[after] ** 2)))
+    same = force_tracking(_trial(cmd), _kin(cmd + 5.0))
+    assert same.lag_s == pytest.approx(0.0, abs=1e-9)
+    assert same.rms_error_N == pytest.approx(5.0)
+    assert math.isnan(force_tracking(_trial(None), _kin(cmd)).lag_s)
+
+
+# ------------------------------------------------------------------------- margins
+
+
+def _by_hand(model: IdentifiedModel, chain: VelocityChain) -> LoopSpec:
+    return LoopSpec(
+        model=frame_model(model),
+        tendon_horizontal_stiffness_N_per_m=model.tendon_horizontal_stiffness_N_per_m,
+        command_stiffness_N_per_m=K_H,
+        actuator=ActuatorDynamics(60.0, 0.002, 1.0),
+        controller=DigitalController(500.0, 1, MARGIN_SUBSTEPS),
+        velocity_chain=chain,
+    )
+
+
+def test_margins_are_the_identified_loops() -> None:
+    model = _model()
+    K = _lqr_gain(model)
+    h = loop_health(_trial(np.zeros(T.size), gain_K=K), _kin(np.zeros(T.size)), model)
+    assert h is not None and h.margin_error == ""
+    m = law_margins(_by_hand(model, VelocityChain()), LinearFeedback(K=K, u_max_N=U_MAX))
+    assert h.gain_margin == pytest.approx(m.gain_margin, rel=1e-12)
+    assert h.phase_margin_deg == pytest.approx(m.phase_margin_deg, rel=1e-12)
+    assert h.critical_hz == pytest.approx(m.critical_hz, rel=1e-12)
+    assert 3.0 < h.gain_margin < 8.0  # an LQR of the lab's kind (about 5)
+    assert not any(f.kind == "low_margin" for f in h.flags)
+    assert h.f_hz.size == h.loop_response.size > 1000
+
+
+@pytest.mark.parametrize("c", [2.0, 5.0])
+def test_gain_times_c_divides_the_gain_margin_by_c(c: float) -> None:
+    model = _model()
+    K = _lqr_gain(model)
+    base = loop_health(_trial(gain_K=K), _kin(np.zeros(T.size)), model)
+    scaled = loop_health(_trial(gain_K=c * K), _kin(np.zeros(T.size)), model)
+    assert base is not None and scaled is not None
+    assert scaled.gain_margin == pytest.approx(base.gain_margin / c, rel=1e-7)
+    assert scaled.critical_hz == pytest.approx(base.critical_hz, rel=1e-7)
+    assert ("low_margin" in [f.kind for f in scaled.flags]) == (scaled.gain_margin < 1.5)
+    if scaled.gain_margin < 1.5:
+        flag = next(f for f in scaled.flags if f.kind == "low_margin")
+        assert dict(flag.values)["gain_margin"] == pytest.approx(scaled.gain_margin)
+
+
+def test_velocity_chain_comes_from_the_channel_metadata() -> None:
+    model = _model()
+    K = _lqr_gain(model)
+    chain = {"chain_lowpass_hz": "30", "chain_lowpass_order": "2", "differentiator_hz": "80"}
+    h = loop_health(_trial(gain_K=K, chain=chain), _kin(np.zeros(T.size)), model)
+    assert h is not None
+    spec = _by_hand(model, VelocityChain(30.0, 2, 80.0))
+    m = law_margins(spec, LinearFeedback(K=K, u_max_N=U_MAX))
+    assert h.gain_margin == pytest.approx(m.gain_margin, rel=1e-12)
+    default = loop_health(_trial(gain_K=K), _kin(np.zeros(T.size)), model)
+    assert default is not None and abs(default.gain_margin - h.gain_margin) > 0.05
+
+
+def test_no_loop_health_without_a_loop() -> None:
+    model = _model()
+    kin = _kin(np.zeros(T.size))
+    assert loop_health(_trial(law="none"), kin, model) is None
+    assert loop_health(_trial(law="none", kind="actuator_identification"), kin, model) is None
+
+
+def test_summary_block_is_json() -> None:
+    h = loop_health(_trial(np.zeros(T.size)), _kin(np.zeros(T.size)), _model())
+    assert h is not None
+    block = loop_health_summary(h)
+    text = json.dumps(block, allow_nan=False)
+    assert set(json.loads(text)) == {
+        "u_max_N", "quiet_windows", "saturated_fraction", "force_cmd_rms_N",
+        "force_rms_error_N", "force_lag_s", "gain_margin", "phase_margin_deg",
+        "crossover_hz", "critical_hz", "margin_error", "flags",
+    }  # fmt: skip
+    assert set(block["quiet_windows"]) == {"pre_start", "post_excitation"}
+    assert block["force_lag_s"] is None  # a zero force has no lag
+
+
+# -------------------------------------------------------------------------- report
+
+
+def test_pages_show_the_loop_health(tmp_path: Path) -> None:
+    from pipeline.report import write_day_report
+    from tests.builders.results import DEFAULT_SPECS, make_day_input
+
+    amp = 0.2 * U_MAX * math.sqrt(2.0)
+    force = np.where(T < 0, amp * np.sin(2 * np.pi * 18.2 * T), 0.0)
+    K = _lqr_gain(_model())
+    h = loop_health(_trial(np.zeros(T.size), gain_K=2 * K), _kin(force), _model())
+    assert h is not None and {f.kind for f in h.flags} == {"limit_cycle"}
+    keep = ("2026-12-12_02_el_none", "2026-12-12_03_el_lqr", "2026-12-12_05_el_mbb3")
+    day = make_day_input([sp for sp in DEFAULT_SPECS if sp.stem in keep]).day
+    stem = "2026-12-12_05_el_mbb3"
+    trials = tuple(
+        dataclasses.replace(r, loop_health=h, flags=(*r.flags, *h.flags))
+        if r.outcome.stem == stem else r
+        for r in day.trials
+    )  # fmt: skip
+    write_day_report(tmp_path, dataclasses.replace(day, trials=trials))
+    page = (tmp_path / "trials" / f"{stem}.html").read_text(encoding="utf-8")
+    assert 'id="section-loop-health"' in page
+    assert 'id="loop-health-verdict"' in page and "limit_cycle" in page
+    assert 'alt="Bode and Nyquist plots of the identified loop"' in page
+    assert f"{h.gain_margin:.3f}" in page
+    index = (tmp_path / "index.html").read_text(encoding="utf-8")
+    assert 'id="loop-health-summary"' in index
+    assert f'<tr data-stem="{stem}">' in index
+    other = (tmp_path / "trials" / "2026-12-12_03_el_lqr.html").read_text(encoding="utf-8")
+    assert 'id="section-loop-health"' not in other  # no loop health computed for it

@@ -312,13 +312,7 @@ def test_killed_run_then_rerun_gives_the_same_reports(
     assert not list(out.rglob(".*.tmp"))  # no stray temporary files left visible to users
 
 
-@pytest.mark.slow
-def test_two_jobs_same_results_as_serial(
-    processed_day: DayResult, committed_day: Path, tmp_path: Path
-) -> None:
-    r = process_day(committed_day, tmp_path / "j2", jobs=2, use_cache=False)
-    assert r.summary["provenance"]["executor"] == "processes:2"
-    assert_same_outputs(r.out_dir, processed_day.out_dir)
+# Two worker processes, no cache, another folder: tests/e2e/test_reproducible.py.
 
 
 @pytest.mark.slow

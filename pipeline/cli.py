@@ -162,7 +162,29 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--jobs", "-j", type=int, default=1, help="local worker processes")
     sp.add_argument("--scheduler", default=None, help="Dask distributed scheduler address")
     sp.add_argument("--no-progress", action="store_true")
+    _add_import_parser(sub)
     return p
+
+
+def _add_import_parser(sub: argparse._SubParsersAction) -> None:
+    sp = sub.add_parser(
+        "import",
+        help="convert a DAQ's files (CSV/TSV, TDMS, MAT) into raw trial files",
+        description="Convert a DAQ's files into the lab's raw format, one .mcap a trial, "
+        "from a channel map in TOML (docs/import.md). Each file written is read back by "
+        "the ingest and its flags printed. Exit code 0: every trial written; 1: one or "
+        "more could not be (named, the others are written); 2: a bad map or usage "
+        "(nothing written).",
+    )
+    sp.add_argument("map", help="channel map TOML, e.g. configs/import-example.toml")
+    sp.add_argument(
+        "sources",
+        nargs="*",
+        help="source files (they select the trials that name them) or folders (every "
+        "trial's files are looked up there); default: the map's folder",
+    )
+    sp.add_argument("--out", required=True, help="raw day folder to write, e.g. raw/2027-01-15")
+    sp.add_argument("--force", action="store_true", help="replace raw files that exist")
 
 
 # ---------------------------------------------------------------------- the commands
@@ -319,6 +341,41 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_TRIALS_FAILED if failed else EXIT_OK
 
 
+def _cmd_import(args: argparse.Namespace) -> int:
+    """``shaketable import MAP [SOURCE ...] --out DIR [--force]``."""
+    from pipeline.importers import SourceError, import_trial, load_channel_map, select_trials
+    from pipeline.ingest import IngestError, read_trial
+
+    cmap = load_channel_map(args.map)
+    chosen = select_trials(cmap, [Path(s) for s in args.sources])
+    out = Path(args.out)
+    existing = [out / t.out for t, _ in chosen if (out / t.out).exists()]
+    if existing and not args.force:
+        raise UsageError(f"{existing[0]} exists: refusing to overwrite it without --force")
+    failed = []
+    for spec, files in chosen:
+        try:
+            res = import_trial(cmap, spec, files, out, overwrite=args.force)
+            flags = read_trial(res.path).flags
+        except (SourceError, IngestError) as exc:
+            if isinstance(exc, IngestError):
+                exc.path.unlink(missing_ok=True)  # never leave a file the ingest refuses
+            log.error("%s: %s", spec.where, exc)
+            failed.append(spec.out)
+            continue
+        kinds = ", ".join(sorted({f.kind for f in flags})) or "no flags"
+        src = ", ".join(p.name for p in res.sources)
+        skipped = f" (left out: {', '.join(res.skipped)})" if res.skipped else ""
+        print(
+            f"{res.path.name} <- {src}: {len(res.topics)} topics{skipped}, "
+            f"{res.duration_s:.1f} s; ingest: {kinds}"
+        )
+    print(f"wrote {len(chosen) - len(failed)} of {len(chosen)} trials to {out}")
+    if failed:
+        print(f"failed: {', '.join(failed)}", file=sys.stderr)
+    return EXIT_TRIALS_FAILED if failed else EXIT_OK
+
+
 _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "paper": _cmd_paper,
     "lab": _cmd_lab,
@@ -326,6 +383,7 @@ _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "run": _cmd_run,
     "cache": _cmd_cache,
     "sweep": _cmd_sweep,
+    "import": _cmd_import,
 }
 
 

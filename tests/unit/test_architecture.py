@@ -26,6 +26,7 @@ MAX_MODULE_LINES = 800
 #: virtual lab (a lab without the simulator must be able to run it).
 PROCESSING = (
     "pipeline.ingest",
+    "pipeline.importers",
     "pipeline.reconstruct",
     "pipeline.identify",
     "pipeline.resimulate",

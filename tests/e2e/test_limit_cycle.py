@@ -57,8 +57,8 @@ pytestmark = pytest.mark.slow
 
 
 def _schedule() -> dict[str, Any]:
-    """Today's schedule cut to the trials above; ``controller.min_gain_margin = 0``
-    (today's design) where the lab knows that key."""
+    """Today's schedule cut to the trials above, with today's design: the acceleration
+    weight and ``controller.min_gain_margin = 0`` (where the lab knows that key)."""
     from pipeline.lab.schedule import load_schedule
 
     raw = copy.deepcopy(tomllib.loads(CONFIG.read_text(encoding="utf-8")))
@@ -66,6 +66,8 @@ def _schedule() -> dict[str, Any]:
     raw["excitations"] = {k: v for k, v in raw["excitations"].items() if k in DURATIONS_S}
     for key, duration in DURATIONS_S.items():
         raw["excitations"][key]["duration_s"] = duration
+    raw["controller"]["design_weight"] = "acceleration"
+    raw["controller"].pop("design_energy_weight", None)
     with_key = copy.deepcopy(raw)
     with_key["controller"]["min_gain_margin"] = 0.0
     try:

@@ -11,8 +11,10 @@ seed and another draw of the true rig. For both, from the processed outputs
   the causal differentiator chain's (what a real-time controller sees) and smaller than
   the zero-phase chain's; it also beats the recorded analog velocity channels (the
   controller's own signal) by the same factor of 3;
-* the peak relative displacement is within 1 % of the true peak on every floor of
-  every earthquake trial;
+* the peak relative displacement (``floor<i>_rel_disp_m``, the Kalman-smoothed
+  estimate Table 1 uses) is within 1 % of the true peak on every floor of every
+  earthquake trial, within 0.25 % at worst over the day, and closer to it than the raw
+  difference of the two transducers (``floor<i>_rel_disp_difference_m``);
 * the identified natural frequencies are within 0.5 %, damping ratios within 25 %,
   frame story stiffnesses and the tendons' k_h within 1 %, the actuator delay within
   2 ms of truth;
@@ -43,6 +45,8 @@ pytestmark = pytest.mark.slow
 KALMAN_VEL_RMS_PCT = 2.0
 CAUSAL_OVER_KALMAN_MIN = 3.0
 PEAK_DISP_PCT = 1.0
+#: What the smoothed displacement achieves (about 0.05 % on both days): a guard.
+PEAK_DISP_SMOOTHED_PCT = 0.25
 FREQ_PCT = 0.5
 DAMPING_PCT = 25.0
 STIFFNESS_PCT = 1.0
@@ -73,11 +77,16 @@ class FloorErrors:
     true_vel_rms_m_s: float
     vel_rms_err_m_s: dict[str, float]  # by method (VELOCITY_COLUMNS keys)
     true_peak_disp_m: float
-    est_peak_disp_m: float
+    est_peak_disp_m: float  # floor<i>_rel_disp_m, the smoothed estimate
+    difference_peak_disp_m: float  # floor<i>_rel_disp_difference_m
 
     @property
     def peak_disp_err_pct(self) -> float:
         return 100.0 * (self.est_peak_disp_m - self.true_peak_disp_m) / self.true_peak_disp_m
+
+    @property
+    def difference_peak_disp_err_pct(self) -> float:
+        return 100.0 * (self.difference_peak_disp_m - self.true_peak_disp_m) / self.true_peak_disp_m
 
     def vel_rms_err_pct(self, method: str) -> float:
         return 100.0 * self.vel_rms_err_m_s[method] / self.true_vel_rms_m_s
@@ -126,6 +135,10 @@ def _trial_errors(raw_dir: Path, out_dir: Path, stem: str) -> dict[str, FloorErr
         v_true = truth[f"floor{i}_rel_vel_m_s"].to_numpy(float)[rows]
         d_true = truth[f"floor{i}_rel_disp_m"].to_numpy(float)[rows]
         d_est = kin[f"floor{i}_rel_disp_m"].to_numpy(float)[keep]
+        d_diff = kin[f"floor{i}_rel_disp_difference_m"].to_numpy(float)[keep]
+        assert np.array_equal(
+            kin[f"floor{i}_rel_disp_m"], kin[f"floor{i}_rel_disp_kalman_smoothed_m"]
+        ), f"{stem} floor{i}: rel_disp_m is not the smoothed estimate"
         errs = {}
         for method, col in VELOCITY_COLUMNS.items():
             v_est = kin[col.format(i=i)].to_numpy(float)[keep]
@@ -137,6 +150,7 @@ def _trial_errors(raw_dir: Path, out_dir: Path, stem: str) -> dict[str, FloorErr
             vel_rms_err_m_s=errs,
             true_peak_disp_m=float(np.max(np.abs(d_true))),
             est_peak_disp_m=float(np.max(np.abs(d_est))),
+            difference_peak_disp_m=float(np.max(np.abs(d_diff))),
         )
     return out
 
@@ -215,6 +229,21 @@ def test_peak_relative_displacement_within_1_pct(day: DayCase) -> None:
     errs = {f"{s} {fl}": e.peak_disp_err_pct for s, fl, e in _floors(day)}
     bad = {k: round(v, 3) for k, v in errs.items() if not abs(v) <= PEAK_DISP_PCT}
     assert not bad, f"{day.name}: peak relative displacement off by more than 1 %: {bad}"
+
+
+def test_smoothed_peak_displacement_beats_the_transducer_difference(day: DayCase) -> None:
+    kalman = {f"{s} {fl}": e.peak_disp_err_pct for s, fl, e in _floors(day)}
+    diff = {f"{s} {fl}": e.difference_peak_disp_err_pct for s, fl, e in _floors(day)}
+    worst_k, worst_d = max(map(abs, kalman.values())), max(map(abs, diff.values()))
+    assert worst_k <= PEAK_DISP_SMOOTHED_PCT, (
+        f"{day.name}: smoothed peak displacement off by up to {worst_k:.3f} % "
+        f"(guard {PEAK_DISP_SMOOTHED_PCT} %): {kalman}"
+    )
+    assert worst_k < worst_d, f"{day.name}: smoothed {worst_k:.3f} % vs difference {worst_d:.3f} %"
+    for fl in ("floor1", "floor2", "floor3"):  # per floor too
+        k = max(abs(e.peak_disp_err_pct) for _, f, e in _floors(day) if f == fl)
+        d = max(abs(e.difference_peak_disp_err_pct) for _, f, e in _floors(day) if f == fl)
+        assert k < d, f"{day.name} {fl}: smoothed {k:.3f} % vs difference {d:.3f} %"
 
 
 # ------------------------------------------------------------------- identification
@@ -310,9 +339,35 @@ def test_validation_reconstruction_numbers_agree(day: DayCase) -> None:
         np.testing.assert_allclose(
             disp["peak_value_err_pct"], e.peak_disp_err_pct, rtol=AGREE_RTOL, atol=1e-9
         )
+        by = got["rel_disp_by_method"]
+        np.testing.assert_allclose(
+            by["difference"]["peak_value_err_pct"], e.difference_peak_disp_err_pct,
+            rtol=AGREE_RTOL, atol=1e-9,
+        )  # fmt: skip
+        np.testing.assert_allclose(
+            by["kalman_smoothed"]["est_peak"], e.est_peak_disp_m, rtol=AGREE_RTOL
+        )
     for stem, floors in day.earthquakes.items():
         worst = max(f.vel_rms_err_pct("kalman_smoothed") for f in floors.values())
         np.testing.assert_allclose(rec[stem]["vel_rms_err_pct"], worst, rtol=AGREE_RTOL)
+
+
+def test_validation_peak_displacement_block_agrees(day: DayCase) -> None:
+    block = day.validation["peak_displacement"]
+    errs = {(s, fl): e.peak_disp_err_pct for s, fl, e in _floors(day)}
+    (stem, fl), worst = max(errs.items(), key=lambda kv: abs(kv[1]))
+    assert block["trials"] == "earthquake" and block["n_trials"] == len(day.earthquakes)
+    np.testing.assert_allclose(block["worst_pct"], worst, rtol=AGREE_RTOL, atol=1e-9)
+    assert (block["worst_trial"], block["worst_floor"]) == (stem, fl)
+    for floor in ("floor1", "floor2", "floor3"):
+        w = max((v for (s, f), v in errs.items() if f == floor), key=abs)
+        np.testing.assert_allclose(block["per_floor"][floor], w, rtol=AGREE_RTOL, atol=1e-9)
+    worst_diff = max(abs(e.difference_peak_disp_err_pct) for _, _, e in _floors(day))
+    np.testing.assert_allclose(block["by_method"]["difference"], worst_diff, rtol=AGREE_RTOL)
+    assert block["target_pct"] == PEAK_DISP_PCT and block["within_target"] is True
+    # visible in the report: the day page's validation section shows the numbers
+    html = (day.out_dir / "index.html").read_text(encoding="utf-8")
+    assert "peak disp. error (%)" in html
 
 
 def test_validation_identification_numbers_agree(day: DayCase) -> None:

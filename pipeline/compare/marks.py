@@ -253,6 +253,12 @@ def _reduction_marks(
     return out
 
 
+def _no_data_only(marks: list[CellMark]) -> list[CellMark]:
+    """A cell without a value carries its reasons only."""
+    reasons = [m for m in marks if m.kind == NO_DATA]
+    return reasons or marks
+
+
 def table1_marks(day: DayReportInput) -> dict[tuple[str, int, str], tuple[CellMark, ...]]:
     """The marks of every Table 1 row, keyed ``(stem, floor, source)``, in
     :data:`VALUE_COLUMNS` order.
@@ -263,7 +269,7 @@ def table1_marks(day: DayReportInput) -> dict[tuple[str, int, str], tuple[CellMa
     source). A cell the data cannot support gets a :data:`NO_DATA` mark with the
     reason (its trial failed, it was not re-simulated, its signal has no valid or
     only constant samples after the start, the reduction has no reference); its value
-    is NaN. Uncontrolled trials have no reductions, other floors than the control
+    is NaN, and it carries no other mark. Uncontrolled trials have no reductions, other floors than the control
     floor no force: those cells have no marks.
     """
     control_floor = _control_floor(day)
@@ -278,6 +284,6 @@ def table1_marks(day: DayReportInput) -> dict[tuple[str, int, str], tuple[CellMa
             if controlled:
                 ref_cells = peaks[id(ref)].get((floor, source)) if ref is not None else None
                 cells.update(_reduction_marks(day, r, cols, ref, ref_cells))
-            marks = [m for c in VALUE_COLUMNS for m in cells.get(c, ())]
+            marks = [m for c in VALUE_COLUMNS for m in _no_data_only(cells.get(c, []))]
             out[(r.outcome.stem, floor, source)] = tuple(marks)
     return out

@@ -171,6 +171,10 @@ def letter(i: int) -> str:
     return out
 
 
+def _letter_key(n: Note) -> tuple[int, str]:
+    return len(n.letter), n.letter
+
+
 class _Letters:
     """Note letters handed out in order of first use, one per distinct mark."""
 
@@ -241,7 +245,7 @@ def table1_layout(
                         text = fmt(m[quantity].iloc[0], decimals) if len(m) else MISSING
                         on = marks.get((str(stem), floor, source), ())
                         found = [letters.note(x) for x in on if x.column == quantity]
-                        notes = tuple(dict.fromkeys(found))
+                        notes = tuple(sorted(set(found), key=_letter_key))
                     cells.append(Cell(text, quantity, source, shown, notes))
                 rows.append(
                     Row(
@@ -273,7 +277,7 @@ def table_notes(blocks: Sequence[Block]) -> list[Note]:
             for c in r.cells:
                 for n in c.notes:
                     seen.setdefault(n.letter, n)
-    return sorted(seen.values(), key=lambda n: (len(n.letter), n.letter))
+    return sorted(seen.values(), key=_letter_key)
 
 
 def format_frame(df: pd.DataFrame, decimals: dict[str, int], default: int = 3) -> list[list[str]]:

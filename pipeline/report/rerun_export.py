@@ -22,7 +22,14 @@ Entity paths of a trial recording (``write_trial_rrd``), ``i`` = 1..n_stories:
 * ``/structure/tendon_force`` - the control force as an arrow from the tendons' base
   anchor towards floor 1, its length ``|force| / max|force|`` times the tendon length
   (pointing back when the force is negative);
-* ``/description`` - a text document stating the exaggeration and these conventions.
+* ``/description`` - a text document stating the exaggeration and these conventions;
+* ``/flags/log`` - the trial's quality flags as a text log (level ``WARN``), each entry
+  at its flag's start time (``t = 0`` for a flag without a time span);
+* ``/flags/marks/<panel>/<j>`` - the span of flag ``j`` (1-based, the trial page's
+  order) drawn on the panel of the channel it concerns: a thick orange line at the
+  panel's peak level over the flag's span only (no samples elsewhere). Panels:
+  ``floor<i>/rel_disp_cm``, ``floor<i>/abs_acc_g``, ``control_force_kN`` and ``base``
+  (the table's acceleration); see :func:`flag_panels`.
 
 Series without a simulation (a trial not re-simulated) are simply absent.
 
@@ -41,15 +48,24 @@ from __future__ import annotations
 import logging
 import math
 import os
+import re
 import uuid
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from pipeline.data import G_M_S2, DayReportInput, Kinematics, SimulationResult, TrialResult
+from pipeline.data import (
+    G_M_S2,
+    DayReportInput,
+    Kinematics,
+    QualityFlag,
+    SimulationResult,
+    TrialResult,
+)
 from pipeline.report.layout import block_title, law_label
 
 log = logging.getLogger(__name__)
@@ -65,6 +81,7 @@ SLAB_HALF_Z_M = 0.02
 TENDON_ANGLE_DEG = 36.0
 
 EXP_COLOR = (30, 30, 30)
+FLAG_COLOR = (240, 140, 0)
 SIM_COLOR = (220, 40, 40)
 FLOOR_COLOR = (70, 110, 200)
 COLUMN_COLOR = (120, 120, 120)
@@ -202,9 +219,17 @@ def _send_structure(
     return n_t
 
 
-def trial_blueprint(n_stories: int, exaggeration: float, has_sim: bool) -> rrb.Blueprint:
-    """The trial recording's layout: the 3D structure and the force on the left, per-floor
-    displacement and acceleration (experiment against simulation) on the right."""
+def trial_blueprint(
+    n_stories: int,
+    exaggeration: float,
+    has_sim: bool,
+    marks: Mapping[str, Sequence[str]] | None = None,
+) -> rrb.Blueprint:
+    """The trial recording's layout: the 3D structure, the force, the table's
+    acceleration and the flags' text log on the left, per-floor displacement and
+    acceleration (experiment against simulation) on the right; ``marks`` (panel ->
+    flag-span entities, :func:`flag_panels`) adds each flag's span to its panel."""
+    marks = marks or {}
     sources = ("exp", "sim") if has_sim else ("exp",)
     plots: list[rrb.TimeSeriesView] = []
     for floor in range(n_stories, 0, -1):  # top floor first, as the building stands
@@ -214,7 +239,8 @@ def trial_blueprint(n_stories: int, exaggeration: float, has_sim: bool) -> rrb.B
                 rrb.TimeSeriesView(
                     name=f"Floor {floor} {title}",
                     origin="/",
-                    contents=[f"/{s}/floor{floor}/{q}" for s in sources],
+                    contents=[f"/{s}/floor{floor}/{q}" for s in sources]
+                    + list(marks.get(f"floor{floor}/{q}", ())),
                 )
             )
     structure = rrb.Spatial3DView(
@@ -223,15 +249,137 @@ def trial_blueprint(n_stories: int, exaggeration: float, has_sim: bool) -> rrb.B
     force = rrb.TimeSeriesView(
         name="Control force (kN)",
         origin="/",
-        contents=[f"/{s}/control_force_kN" for s in sources],
+        contents=[f"/{s}/control_force_kN" for s in sources]
+        + list(marks.get("control_force_kN", ())),
     )
+    base = rrb.TimeSeriesView(
+        name="Table acceleration (g)",
+        origin="/",
+        contents=["/exp/base_acc_g", *marks.get("base", ())],
+    )
+    log_view = rrb.TextLogView(origin="/flags", name="Quality flags")
     left = rrb.Vertical(
-        structure, force, rrb.TextDocumentView(origin="/description"), row_shares=[3, 2, 1]
+        structure,
+        force,
+        base,
+        rrb.Tabs(log_view, rrb.TextDocumentView(origin="/description", name="About")),
+        row_shares=[3, 2, 1, 1],
     )
     return rrb.Blueprint(
         rrb.Horizontal(left, rrb.Grid(*plots, grid_columns=2), column_shares=[2, 3]),
         collapse_panels=True,
     )
+
+
+# ------------------------------------------------------------------------- flags
+
+_DAQ_PANEL = re.compile(r"^/daq/(?:floor(\d+)_(disp|acc)|(base)_(?:disp|acc)|tendon\d+_force)$")
+_SIM_PANEL = re.compile(r"^/sim/(?:floor(\d+)/(rel_disp_cm|abs_acc_g)|control_force_kN)$")
+#: Trial-wide kinds drawn on the control force's panel (the loop's health).
+_FORCE_KINDS = frozenset({"limit_cycle", "low_margin"})
+
+
+def flag_panels(flag: QualityFlag, n_stories: int) -> tuple[str, ...]:
+    """The panels (``floor<i>/rel_disp_cm``, ``floor<i>/abs_acc_g``,
+    ``control_force_kN``, ``base``) of the channel a flag concerns: a floor's
+    displacement transducer or accelerometer, the table's sensors, the load cells; a
+    simulated signal's own panel; both sensors of the place for ``sensor_consistency``;
+    the control force for ``limit_cycle`` and ``low_margin``; none otherwise."""
+    if flag.kind in _FORCE_KINDS:
+        return ("control_force_kN",)
+    topic = flag.topic or ""
+    out: list[str] = []
+    m = _DAQ_PANEL.match(topic)
+    if m:
+        if m.group(3):
+            out.append("base")
+        elif m.group(1):
+            q = {"disp": "rel_disp_cm", "acc": "abs_acc_g"}[m.group(2)]
+            out.append(f"floor{m.group(1)}/{q}")
+            if flag.kind == "sensor_consistency":
+                out.append(f"floor{m.group(1)}/rel_disp_cm")
+        else:
+            out.append("control_force_kN")
+    m = _SIM_PANEL.match(topic)
+    if m:
+        out.append(f"floor{m.group(1)}/{m.group(2)}" if m.group(1) else "control_force_kN")
+    return tuple(p for p in dict.fromkeys(out) if not p.startswith("floor") or
+                 int(p[5:].split("/")[0]) <= n_stories)  # fmt: skip
+
+
+def _panel_signal(k: Kinematics, panel: str) -> np.ndarray:
+    """The experiment's signal shown on a panel (its plotted units)."""
+    if panel == "base":
+        return np.asarray(k.base_acc_m_s2, float) / G_M_S2
+    if panel == "control_force_kN":
+        return np.asarray(k.control_force_N, float) / 1000.0
+    floor, q = panel[5:].split("/")
+    i = int(floor) - 1
+    if q == "rel_disp_cm":
+        return np.asarray(k.rel_disp_m[:, i], float) * 100.0
+    return np.asarray(k.abs_acc_m_s2[:, i], float) / G_M_S2
+
+
+@dataclass(frozen=True)
+class _FlagSpan:
+    """One flag's span drawn on one panel."""
+
+    path: str
+    panel: str
+    name: str
+    t_s: np.ndarray
+    level: float
+
+
+def _flag_spans(result: TrialResult, n_stories: int) -> list[_FlagSpan]:
+    """The span marks of a trial's flags (:func:`flag_panels`), at 1.05 times the
+    panel's experiment peak, on the experiment's samples inside the span."""
+    from pipeline.compare import trial_flags
+
+    k = result.kinematics
+    assert k is not None
+    t = np.asarray(k.t_s, float)
+    out = []
+    for j, (f, _text) in enumerate(trial_flags(result), start=1):
+        if f.t_start_s is None or f.t_end_s is None:
+            continue
+        inside = (t >= f.t_start_s) & (t <= f.t_end_s)
+        if not inside.any():  # a span shorter than a sample: its nearest one
+            inside[int(np.argmin(np.abs(t - f.t_start_s)))] = True
+        for panel in flag_panels(f, n_stories):
+            v = _panel_signal(k, panel)
+            level = float(np.nanmax(np.abs(v))) if np.any(np.isfinite(v)) else 1.0
+            path = f"/flags/marks/{panel}/{j}"
+            out.append(_FlagSpan(path, panel, f"flag {j}: {f.kind}", t[inside], 1.05 * level))
+    return out
+
+
+def _send_flags(rec: rr.RecordingStream, result: TrialResult, spans: Sequence[_FlagSpan]) -> None:
+    """The flags' text log (each at its start, ``t = 0`` without one) and span marks."""
+    from pipeline.compare import trial_flags
+
+    flags = trial_flags(result)
+    if flags:
+        t_log = np.array([f.t_start_s if f.t_start_s is not None else 0.0 for f, _ in flags])
+        order = np.argsort(t_log, kind="stable")
+        rec.send_columns(
+            "/flags/log",
+            indexes=[_time(t_log[order])],
+            columns=rr.TextLog.columns(
+                text=[f"[{j + 1}] {flags[j][1]}" for j in order], level=["WARN"] * len(flags)
+            ),
+        )
+    for sp in spans:
+        style = rr.SeriesLines(colors=[list(FLAG_COLOR)], names=[sp.name], widths=[4.0])
+        rec.log(sp.path, style, static=True)
+        _send_scalars(rec, sp.path, sp.t_s, np.full(sp.t_s.size, sp.level))
+
+
+def _span_panels(spans: Sequence[_FlagSpan]) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for sp in spans:
+        out.setdefault(sp.panel, []).append(sp.path)
+    return out
 
 
 def _tmp_path(path: Path) -> Path:
@@ -302,8 +450,10 @@ def write_trial_rrd(
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=stem)
     tmp = _tmp_path(path)
     done = False
+    spans = _flag_spans(result, n_stories)
+    blueprint = trial_blueprint(n_stories, exaggeration, s is not None, _span_panels(spans))
     try:
-        rec.save(tmp, default_blueprint=trial_blueprint(n_stories, exaggeration, s is not None))
+        rec.save(tmp, default_blueprint=blueprint)
         title = stem if result.meta is None else f"{result.meta.trial_id} {stem}"
         rec.send_recording_name(title)
         rec.log(
@@ -322,6 +472,7 @@ def write_trial_rrd(
         if s is not None:
             _send_source(rec, "sim", s, n_stories)
         n_rows = _send_structure(rec, k, exaggeration, n_stories, story_height_m, structure_rate_hz)
+        _send_flags(rec, result, spans)
         _finish(rec, tmp, path)
         done = True
     finally:

@@ -236,23 +236,43 @@ def screenshot(html: Path, png: Path, profile: Path, size: str = "1400,3000") ->
 # ------------------------------------------------------------------ Table 1
 
 
+def unmarked(text: str, attrs: Mapping[str, str]) -> str:
+    """A Table 1 cell's value without its mark letters (``data-marks``)."""
+    for letter in reversed(attrs.get("data-marks", "").split()):
+        assert text.endswith(letter), (text, attrs)
+        text = text[: -len(letter)]
+    return text
+
+
 def table1_html_rows(html: str) -> list[tuple[str, int, list[tuple[str, dict[str, str]]]]]:
-    """``(stem, floor, the ten numeric cells)`` of every data row of Table 1."""
+    """``(stem, floor, the ten numeric cells)`` of every data row of Table 1; a cell's
+    text is its value without the mark letters (those are in ``data-marks``)."""
     stems_floors = re.findall(r'<tr data-stem="([^"]+)" data-floor="(\d+)">', html)
     rows = []
     for r in parse_tables(html)["table1"]:
         cells = [c for c in r if "num" in c[1].get("class", "")]
         if len(cells) == 11:  # the floor number and ten values
-            rows.append(cells[1:])
+            rows.append([(unmarked(t, a), a) for t, a in cells[1:]])
     assert len(rows) == len(stems_floors), (len(rows), len(stems_floors))
     return [(s, int(f), cells) for (s, f), cells in zip(stems_floors, rows, strict=True)]
 
 
-def table1_tex_rows(tex: str) -> list[list[str]]:
-    """The data rows of ``table1.tex``, split into cells."""
-    out = []
+TEX_MARK = re.compile(r"\\textsuperscript\{([a-z,]+)\}$")
+
+
+def table1_tex_rows(tex: str, marks: bool = False) -> list[list[str]]:
+    """The data rows of ``table1.tex``, split into cells; a cell's mark
+    (``\\textsuperscript{a,b}``) is stripped, or with ``marks`` kept as ``(text,
+    "a,b")`` pairs."""
+    out: list[list] = []
     for line in tex.splitlines():
         if not line.endswith(r"\\") or "multicolumn" in line or "Simu." in line:
             continue
-        out.append([c.strip() for c in re.split(r"(?<!\\)&", line[:-2])])
+        cells = []
+        for c in re.split(r"(?<!\\)&", line[:-2]):
+            c = c.strip()
+            m = TEX_MARK.search(c)
+            text, letters = (c[: m.start()], m.group(1)) if m else (c, "")
+            cells.append((text, letters) if marks else text)
+        out.append(cells)
     return out

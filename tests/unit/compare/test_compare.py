@@ -45,22 +45,27 @@ def _row(df: pd.DataFrame, stem: str, floor: int, source: str) -> pd.Series:
 
 def test_table1_columns_are_the_contract(t1: pd.DataFrame) -> None:
     assert tuple(t1.columns[: len(TABLE1_COLUMNS)]) == TABLE1_COLUMNS
-    assert list(t1.columns[len(TABLE1_COLUMNS) :]) == ["stem", "name"]
+    assert list(t1.columns[len(TABLE1_COLUMNS) :]) == ["stem", "name", "flags"]
 
 
-def test_table1_rows_earthquake_processed_only(t1: pd.DataFrame) -> None:
-    # identification (T01) and failed (T09) trials are not in Table 1
-    assert set(t1["trial_id"]) == {"T02", "T03", "T04", "T05", "T06", "T07", "T08"}
+def test_table1_rows_every_earthquake_trial(t1: pd.DataFrame) -> None:
+    # the identification run (T01) is not in Table 1; the failed T09 is, without values
+    assert set(t1["trial_id"]) == {"T02", "T03", "T04", "T05", "T06", "T07", "T08", "T09"}
     counts = t1.groupby(["stem", "source"]).size()
     assert (counts == 3).all()
-    # T08 was not re-simulated: exp rows only
-    assert set(t1[t1["trial_id"] == "T08"]["source"]) == {"exp"}
-    assert len(t1) == 6 * 3 * 2 + 3
+    assert len(t1) == 8 * 3 * 2
+    # T08 was not re-simulated: its sim rows have no values, and say why
+    sim = t1[(t1["trial_id"] == "T08") & (t1["source"] == "sim")]
+    assert sim[["peak_rel_disp_cm", "peak_abs_acc_g"]].isna().all().all()
+    assert all("peak_rel_disp_cm=no_data:not re-simulated" in f for f in sim["flags"])
+    failed = t1[t1["trial_id"] == "T09"]
+    assert failed[["peak_rel_disp_cm", "peak_abs_acc_g"]].isna().all().all()
+    assert all("peak_abs_acc_g=no_data:trial failed (decode_error)" in f for f in failed["flags"])
 
 
 def test_table1_paper_order(t1: pd.DataFrame) -> None:
     order = list(dict.fromkeys(t1["trial_id"]))
-    assert order == ["T02", "T03", "T04", "T05", "T06", "T07", "T08"]
+    assert order == ["T02", "T03", "T09", "T04", "T05", "T06", "T07", "T08"]
     r = t1[t1["stem"] == "2026-12-12_05_el_mbb3"]
     assert list(r["order"]) == [3] * 6
     assert t1[t1["law"] == "lqr"]["order"].isna().all()
@@ -242,8 +247,12 @@ def test_failed_after_reconstruction_keeps_experiment_rows() -> None:
     )
     df = table1(replace(day, trials=tuple(trials)))
     rows = df[df["stem"] == "2026-12-12_03_el_lqr"]
-    assert set(rows["source"]) == {"exp"} and len(rows) == 3
+    assert len(rows[rows["source"] == "exp"]) == 3
     assert_allclose(_row(df, "2026-12-12_03_el_lqr", 3, "exp")["disp_reduction_pct"], 40.0)
+    assert _row(df, "2026-12-12_03_el_lqr", 3, "exp")["flags"] == ""
+    sim = _row(df, "2026-12-12_03_el_lqr", 3, "sim")
+    assert np.isnan(sim["peak_rel_disp_cm"]) and np.isnan(sim["disp_reduction_pct"])
+    assert "peak_rel_disp_cm=no_data:trial failed (resimulate)" in sim["flags"]
     assert "2026-12-12_03_el_lqr" not in set(
         errors_table(replace(day, trials=tuple(trials)))["stem"]
     )

@@ -16,6 +16,7 @@ from pipeline.compare import TABLE1_COLUMNS, errors_table, table1
 from pipeline.report import write_day_report
 from pipeline.report.latex import escape_latex
 from pipeline.report.layout import COLUMNS, MISSING, fmt, law_label, ordinal, scale_label
+from tests.builders.outputs import TEX_MARK, unmarked
 from tests.builders.results import (
     DEFAULT_SPECS,
     TRICKY_EXCITATION,
@@ -58,7 +59,7 @@ def html_table1_rows(index: str) -> list[tuple[str, int, list[tuple[str, dict[st
         if len(cells) != 11:
             continue  # header and block-title rows
         # the row's stem: from a data-q cell, or from the trial label link order
-        out.append((cells[0][0], cells[1:]))
+        out.append((cells[0][0], [(unmarked(t, a), a) for t, a in cells[1:]]))
     stems_floors = re.findall(r'<tr data-stem="([^"]+)" data-floor="(\d+)">', index)
     assert len(stems_floors) == len(out)
     return [(s, int(f), cells) for (s, f), (_, cells) in zip(stems_floors, out, strict=True)]
@@ -69,7 +70,7 @@ def tex_rows(tex: str) -> list[list[str]]:
     for line in tex.splitlines():
         if not line.endswith(r"\\") or "multicolumn" in line or "Simu." in line:
             continue
-        cells = [c.strip() for c in re.split(r"(?<!\\)&", line[:-2])]
+        cells = [TEX_MARK.sub("", c.strip()) for c in re.split(r"(?<!\\)&", line[:-2])]
         rows.append(cells)
     return rows
 
@@ -137,7 +138,7 @@ def test_csv_is_table1(csv: pd.DataFrame) -> None:
             assert csv[c].isna().tolist() == df[c].isna().tolist()
             assert_allclose(csv[c].dropna(), df[c].dropna().astype(float))
         else:
-            assert csv[c].astype(str).tolist() == df[c].astype(str).tolist(), c
+            assert csv[c].fillna("").astype(str).tolist() == df[c].astype(str).tolist(), c
 
 
 def test_csv_values_as_constructed(csv: pd.DataFrame) -> None:
@@ -157,7 +158,7 @@ def test_csv_values_as_constructed(csv: pd.DataFrame) -> None:
 
 def test_html_table1_agrees_with_csv(index: str, csv: pd.DataFrame) -> None:
     rows = html_table1_rows(index)
-    assert len(rows) == 7 * 3
+    assert len(rows) == 8 * 3  # the failed T09 too, without values
     n_checked = 0
     for stem, floor, cells in rows:
         assert len(cells) == len(COLUMNS)
@@ -172,7 +173,7 @@ def test_html_table1_agrees_with_csv(index: str, csv: pd.DataFrame) -> None:
             n_checked += 1
     # per trial: 4 values x 3 floors + 2 forces; 4 reductions (top floor) except for
     # the uncontrolled trials' reductions
-    assert n_checked == 7 * (4 * 3 + 2) + 5 * 4
+    assert n_checked == 8 * (4 * 3 + 2) + 6 * 4
 
 
 def test_html_table1_spot_values(index: str) -> None:
@@ -210,6 +211,7 @@ def test_html_table1_layout(index: str) -> None:
     assert labels == [
         "Without control T02",
         "Linear control (LQR) T03",
+        "Linear control (LQR) T09",
         "Modified B-B control, 1st order T04",
         "Modified B-B control, 3rd order T05",
         "Without control T06",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ import pytest
 from numpy.testing import assert_allclose
 from rerun.chunk import RrdReader
 
-from pipeline.data import G_M_S2, TrialResult
+from pipeline.data import G_M_S2, QualityFlag, TrialResult
 from pipeline.report.rerun_export import (
     APPLICATION_ID,
     FLOOR_HALF_X_M,
@@ -160,7 +161,8 @@ def test_recording_and_blueprint(mbb3) -> None:
     assert bp.application_id == APPLICATION_ID
     entities = {c.entity_path for c in r.stream(store=bp).to_chunks()}
     views = {e for e in entities if e.startswith("/view/") and e.count("/") == 2}
-    assert len(views) == 2 * 3 + 3  # 6 floor plots, force, 3D, description
+    # 6 floor plots, force, table acceleration, 3D, flags' text log, description
+    assert len(views) == 2 * 3 + 5
     # the file has a footer/manifest: the lazy store opens without a fallback
     assert len(r.store()) > 0
 
@@ -218,5 +220,94 @@ def test_day_rrd(tmp_path: Path) -> None:
     assert not any("09_broken" in e for e in data)
     res = subprocess.run(
         [rerun_cli(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+# ------------------------------------------------------------------ flags
+
+
+def view_contents(path: Path) -> dict[str, list[str]]:
+    """Blueprint view name -> the entities in its contents query."""
+    r = RrdReader(path)
+    (bp,) = r.blueprints()
+    names: dict[str, str] = {}
+    contents: dict[str, list[str]] = {}
+    for c in r.stream(store=bp).to_chunks():
+        rb = c.to_record_batch()
+        if "ViewBlueprint:display_name" in rb.schema.names:
+            names[c.entity_path] = rb.column("ViewBlueprint:display_name").to_pylist()[-1][0]
+        if "ViewContents:query" in rb.schema.names:
+            view = c.entity_path.rsplit("/", 1)[0]
+            contents[view] = rb.column("ViewContents:query").to_pylist()[-1]
+    return {names[v]: q for v, q in contents.items() if v in names}
+
+
+@pytest.fixture(scope="module")
+def flagged(tmp_path_factory: pytest.TempPathFactory, day_trials: dict[str, TrialResult]):
+    """T03 (its own lost_blocks flag on /daq/floor2_vel at 4.0-4.3 s) with a clipped
+    floor-3 accelerometer, a sensor-consistency flag on floor 2, a limit cycle before
+    the start and a low margin (no span)."""
+    tr = day_trials["2026-12-12_03_el_lqr"]
+    extra = (
+        QualityFlag("clipped", "/daq/floor3_acc", 1.0, 1.5, count=100),
+        QualityFlag("sensor_consistency", "/daq/floor2_acc", 2.0, 2.5, detail="ratio 0.3"),
+        QualityFlag("limit_cycle", None, -0.5, 0.0, detail="419 N RMS at 18 Hz"),
+        QualityFlag("low_margin", detail="gain margin 0.67"),
+    )
+    tr = replace(tr, flags=(*tr.flags, *extra))
+    path = tmp_path_factory.mktemp("flags") / "t03.rrd"
+    write_trial_rrd(path, tr, EXAG, 3, story_height_m=H)
+    return path, tr, read_rrd(path)
+
+
+def test_flags_text_log_at_their_start(flagged) -> None:
+    _, tr, data = flagged
+    t, texts = data["/flags/log"]["TextLog:text"]
+    _, levels = data["/flags/log"]["TextLog:level"]
+    assert t is not None
+    # in time order; a flag without a span at the start event (t = 0)
+    assert_allclose(t, [-0.5, 0.0, 1.0, 2.0, 4.0], atol=1e-9)
+    want = [str(tr.flags[i]) for i in (3, 4, 1, 2, 0)]
+    assert [v[0] for v in texts] == [
+        f"[{i + 1}] {w}" for i, w in zip((3, 4, 1, 2, 0), want, strict=True)
+    ]
+    assert all(v == ["WARN"] for v in levels)
+
+
+def test_flags_spans_on_their_channels_panels(flagged) -> None:
+    path, tr, data = flagged
+    k = tr.kinematics
+    assert k is not None
+    marks = {e for e in data if e.startswith("/flags/marks/")}
+    assert marks == {
+        "/flags/marks/floor3/abs_acc_g/2",
+        "/flags/marks/floor2/abs_acc_g/3",
+        "/flags/marks/floor2/rel_disp_cm/3",
+        "/flags/marks/control_force_kN/4",
+    }  # lost_blocks on a velocity channel and low_margin (no span): the log only
+    t, v = scalars(data, "/flags/marks/floor3/abs_acc_g/2")
+    inside = (k.t_s >= 1.0) & (k.t_s <= 1.5)
+    assert_allclose(t, k.t_s[inside], atol=1e-9)  # samples over the span only
+    peak = np.max(np.abs(k.abs_acc_m_s2[:, 2])) / G_M_S2
+    assert_allclose(v, 1.05 * peak, rtol=1e-12)
+    t, _ = scalars(data, "/flags/marks/control_force_kN/4")
+    assert t.min() >= -0.5 - 1e-9 and t.max() <= 1e-9
+    views = view_contents(path)
+    assert "/flags/marks/floor3/abs_acc_g/2" in views["Floor 3 absolute acceleration (g)"]
+    assert "/flags/marks/floor2/rel_disp_cm/3" in views["Floor 2 relative displacement (cm)"]
+    assert "/flags/marks/control_force_kN/4" in views["Control force (kN)"]
+    assert "/exp/base_acc_g" in views["Table acceleration (g)"]
+
+
+def test_flagged_recording_verifies(flagged, tmp_path: Path) -> None:
+    path, _, _ = flagged
+    res = subprocess.run(
+        [rerun_cli(), "rrd", "verify", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "RERUN_ANALYTICS": "0"},
+        cwd=tmp_path,
     )
     assert res.returncode == 0, res.stdout + res.stderr

@@ -219,16 +219,24 @@ def process_day(
     check_out_dir(day_dir, out_dir)
     if executor is None and not scheduler:
         check_jobs(jobs)
+    cfg = _load(config)  # a bad config is an error before the output folder is touched
     with output_lock(out_dir, wait_s):
         return _process_locked(
             _DayJob(day_dir, out_dir, config, use_cache),
             files,
             t_start,
+            cfg=cfg,
             executor=executor,
             jobs=jobs,
             scheduler=scheduler,
             progress=progress,
         )
+
+
+def _load(config: PipelineConfig | str | Path | None) -> PipelineConfig:
+    from pipeline.config import PipelineConfig, load_config
+
+    return config if isinstance(config, PipelineConfig) else load_config(config)
 
 
 def check_jobs(jobs: Any) -> None:
@@ -242,6 +250,7 @@ def _process_locked(
     files: Sequence[Path],
     t_start: float,
     *,
+    cfg: PipelineConfig | None = None,
     executor: Executor | None = None,
     jobs: int = 1,
     scheduler: str | None = None,
@@ -249,7 +258,7 @@ def _process_locked(
 ) -> DayResult:
     """:func:`process_day` once the arguments are checked and the output folder is
     locked (by this call's caller: :func:`process_day`, or :func:`run_days` for a
-    day that runs in a worker)."""
+    day that runs in a worker); ``cfg`` is ``job.config`` loaded (None: load it)."""
     day_dir, config = job.day, job.config
     out_dir = job.out if job.out is not None else Path("reports") / day_dir.name
     if job.use_cache:
@@ -260,10 +269,10 @@ def _process_locked(
             return current
     else:
         source_key = ""
-    from pipeline.config import PipelineConfig, load_config
     from pipeline.run.day import process
 
-    cfg = config if isinstance(config, PipelineConfig) else load_config(config)
+    if cfg is None:
+        cfg = _load(config)
     with _executor(executor, jobs, scheduler) as ex:
         run = process(day_dir, files, out_dir, cfg, source_key, ex, job.use_cache, progress)
     res = DayResult.load(out_dir, from_cache=False)
@@ -330,6 +339,7 @@ def run_days(
         return [(day0, res, "")]
     from pipeline.run.manifest import output_lock
 
+    _load(config)  # a bad config is an error before any output folder is touched
     with ExitStack() as locks:
         for o in outs:
             locks.enter_context(output_lock(o, wait_s))
@@ -352,14 +362,10 @@ def _run_several(
         else:
             todo.append(i)
     if todo:
-        from pipeline.config import PipelineConfig, load_config
         from pipeline.run.executors import make_executor
         from pipeline.run.jobs import STAGE_MODULES
         from pipeline.run.progress import progress_bar
 
-        config = djobs[0].config
-        if not isinstance(config, PipelineConfig):
-            load_config(config)  # a bad config is an error before any day runs
         bar = progress_bar(progress, total=len(todo), desc="days")
         with make_executor(jobs, scheduler, preload=STAGE_MODULES) as ex:
             results = ex.map(_day_worker, [djobs[i] for i in todo], bar.update)

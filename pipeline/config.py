@@ -197,7 +197,7 @@ class IngestConfig:
 
 
 #: The state weightings Q known by name (built by :func:`pipeline.physics.design.weight_Q`).
-DESIGN_WEIGHT_NAMES: tuple[str, ...] = ("acceleration", "energy")
+DESIGN_WEIGHT_NAMES: tuple[str, ...] = ("acceleration", "acceleration_energy", "energy")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -478,19 +478,35 @@ class SweepConfig:
 
     ``laws``: law kinds (``lqr``, ``bang_bang``, ``modified_bang_bang``);
     ``orders``: modified bang-bang orders; ``peak_forces_kN``: design peak forces;
+    ``design_margins``: the small-signal gain margins the modified laws are designed
+    for (their alpha raised above Eq. 17's bound where needed; 0: Eq. 17's alpha), one
+    grid axis; ``min_gain_margin``: the margin a design must have on the sweep's loop
+    (rows below it are marked ``below_min_margin``);
     ``controller_rate_hz`` / ``delay_samples``: the digital controller simulated;
     ``design_plant``: ``tendon`` or ``frame`` (see the module docstring);
-    ``design_weight``: the weight Q of every law, a key of
-    :data:`DESIGN_WEIGHT_NAMES` (default ``acceleration``, the lab's).
+    ``design_weight``: the weight Q of every law, a key of :data:`DESIGN_WEIGHT_NAMES`
+    (default ``acceleration_energy``, the lab's), with ``design_energy_weight`` its gamma;
+    ``quiet_s`` / ``quiet_noise_disp_m`` / ``quiet_noise_vel_m_s`` / ``quiet_seed``: the
+    limit-cycle test, a quiet record of that length (the last half judged) with that
+    white noise (RMS) on the controller's displacement and velocity inputs;
+    ``limit_cycle_fraction``: its force RMS over u_max above which a design limit-cycles.
     """
 
     laws: tuple[str, ...] = ("lqr", "modified_bang_bang")
     orders: tuple[int, ...] = (1, 2, 3)
     peak_forces_kN: tuple[float, ...] = (0.5, 0.75, 1.0, 1.25, 1.5)
+    design_margins: tuple[float, ...] = (0.0, 1.5, 2.0)
+    min_gain_margin: float = 1.5
     controller_rate_hz: float = 500.0
     delay_samples: int = 1
     design_plant: str = "tendon"
-    design_weight: str = "acceleration"
+    design_weight: str = "acceleration_energy"
+    design_energy_weight: float = 0.4
+    quiet_s: float = 8.0
+    quiet_noise_disp_m: float = 7.1e-6
+    quiet_noise_vel_m_s: float = 2.0e-4
+    quiet_seed: int = 12
+    limit_cycle_fraction: float = 0.05
 
     def __post_init__(self) -> None:
         if self.design_plant not in ("tendon", "frame"):
@@ -508,8 +524,21 @@ class SweepConfig:
                 raise ValueError(f"orders: {o} is not in 1..4")
         if any(not f > 0 for f in self.peak_forces_kN):
             raise ValueError("peak_forces_kN must all be > 0")
+        if not self.design_margins or any(not m >= 0 for m in self.design_margins):
+            raise ValueError("design_margins must be one or more numbers >= 0")
+        for name in ("min_gain_margin", "design_energy_weight", "quiet_noise_disp_m",
+                     "quiet_noise_vel_m_s"):  # fmt: skip
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if not self.quiet_s >= 1.0:
+            raise ValueError(f"quiet_s must be >= 1 s, got {self.quiet_s!r}")
+        if not 0 < self.limit_cycle_fraction < 1:
+            raise ValueError(
+                f"limit_cycle_fraction must be in (0, 1), got {self.limit_cycle_fraction}"
+            )
 
     def grid(self) -> list[tuple[str, int | None, float]]:
+        """``(law, order, peak force kN)`` points, without the margin axis."""
         pts: list[tuple[str, int | None, float]] = []
         for law in self.laws:
             orders: tuple[int | None, ...] = self.orders if law == "modified_bang_bang" else (None,)
@@ -517,6 +546,15 @@ class SweepConfig:
                 for f in self.peak_forces_kN:
                     pts.append((law, o, f))
         return pts
+
+    def design_grid(self) -> list[tuple[str, int | None, float, float]]:
+        """``(law, order, peak force kN, design margin)``: :meth:`grid` with the modified
+        laws at every one of ``design_margins`` (the other laws at 0: no requirement)."""
+        return [
+            (law, o, f, m)
+            for law, o, f in self.grid()
+            for m in (self.design_margins if law == "modified_bang_bang" else (0.0,))
+        ]
 
 
 #: One TOML table per stage: its name and its config class.

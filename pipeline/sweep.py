@@ -1,26 +1,42 @@
 """Sweeps of control designs over a day's identified model and measured records.
 
 For every earthquake excitation of the day (the measured table acceleration of its
-uncontrolled trial) and every point of the grid (law, order, peak force), the law is
-designed at that peak force on the *identified* frame model (the project's own
-equal-peak design step: LQR's R tuned, alpha iterated per Eq. 17), then simulated in
-the tendon loop with the identified actuator; peaks and reductions against the
-uncontrolled simulation are tabulated in ``sweep.csv``.
+uncontrolled trial) and every point of the grid (law, order, peak force, design gain
+margin: :meth:`pipeline.config.SweepConfig.design_grid`), the law is designed at that
+peak force on the *identified* frame model (the project's own equal-peak design step:
+LQR's R tuned, alpha iterated per Eq. 17 and raised where needed for the point's
+small-signal gain margin), then simulated in the tendon loop with the identified
+actuator. Per point, ``sweep.csv`` holds:
+
+* the peaks and reductions against the uncontrolled simulation;
+* the law's small-signal **gain and phase margins**, crossover and critical
+  frequencies on the sweep's loop (the identified frame, tendons and actuator, the
+  controller, the analog velocity chain: :mod:`pipeline.physics.loop`), and
+  ``below_min_margin`` when the gain margin is under ``min_gain_margin``;
+* the **limit-cycle test**: the same loop on a quiet record (no ground motion) with
+  white noise on the controller's inputs; the applied force's RMS over the last half,
+  as a fraction of u_max (LQR: of its design peak force), and ``limit_cycle`` when it
+  exceeds ``limit_cycle_fraction``;
+* the **reduction margins over LQR** (``disp_margin_over_lqr_pts``,
+  ``acc_margin_over_lqr_pts``): the point's reductions minus LQR's at the same record
+  and peak force, in percentage points.
 
 What "peak force" is measured on is ``design_plant``: ``"tendon"`` (default) tunes the
 peak force *applied* in the identified tendon loop (identified k_h and actuator, the
-controller's nominal command stiffness) to the target
+controller's nominal command stiffness, the velocity chain) to the target
 (:class:`pipeline.physics.design.TendonDesignCase`), as the virtual lab's own designs
-do; ``"frame"`` tunes it on the frame with an ideal force
-actuator, and the actuator's lag then adds tens of percent to the applied force
-(the passive tendon stiffness is cancelled only in part). Grid points run on the same
-executor as the day's trials (``--jobs`` or ``--scheduler``).
+do; ``"frame"`` tunes it on the frame with an ideal force actuator, and the actuator's
+lag then adds tens of percent to the applied force (the passive tendon stiffness is
+cancelled only in part). Grid points run on the same executor as the day's trials
+(``--jobs`` or ``--scheduler``). :func:`pipeline.report.sweep.write_sweep_page` draws
+the page.
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -28,7 +44,7 @@ import pandas as pd
 
 from pipeline.config import SweepConfig
 from pipeline.data import G_M_S2, IdentifiedModel
-from pipeline.physics.control import NoControl
+from pipeline.physics.control import ControlLaw, LinearFeedback, NoControl
 from pipeline.physics.design import (
     DesignCase,
     LawSpec,
@@ -38,6 +54,7 @@ from pipeline.physics.design import (
     weight_Q,
 )
 from pipeline.physics.ground_motion import GroundMotion
+from pipeline.physics.loop import LoopSpec, law_margins
 from pipeline.physics.models import (
     frame_model,
     identified_actuator,
@@ -46,14 +63,25 @@ from pipeline.physics.models import (
 )
 from pipeline.physics.simulate import (
     DigitalController,
+    LoopPlant,
+    VelocityChain,
     ground_on_grid,
     result_from_loop,
     simulate_loop,
+    with_analog_velocity,
 )
 
 log = logging.getLogger(__name__)
 
-__all__ = ["SweepConfig", "SweepPoint", "design_case", "run_sweep", "sweep_point"]
+__all__ = [
+    "SweepConfig",
+    "SweepPoint",
+    "design_case",
+    "quiet_force_rms_N",
+    "run_sweep",
+    "sweep_loop",
+    "sweep_point",
+]
 
 
 @dataclass(frozen=True)
@@ -67,7 +95,10 @@ class SweepPoint:
     controller: DigitalController
     command_stiffness_N_per_m: float
     design_plant: str = "tendon"
-    design_weight: str = "acceleration"
+    design_weight: str = "acceleration_energy"
+    design_margin: float = 0.0
+    config: SweepConfig = field(default_factory=SweepConfig)
+    velocity_chain: VelocityChain | None = field(default_factory=VelocityChain)
 
 
 def design_case(point: SweepPoint) -> DesignCase:
@@ -82,7 +113,32 @@ def design_case(point: SweepPoint) -> DesignCase:
         actuator=identified_actuator(point.model),
         tendon_horizontal_stiffness_N_per_m=point.model.tendon_horizontal_stiffness_N_per_m,
         command_stiffness_N_per_m=point.command_stiffness_N_per_m,
+        velocity_chain=point.velocity_chain,
     )
+
+
+def sweep_loop(point: SweepPoint) -> LoopSpec:
+    """The small-signal loop a point's margins are taken on: the identified tendon
+    loop with the velocity chain (whatever the design plant)."""
+    return LoopSpec(
+        model=frame_model(point.model),
+        tendon_horizontal_stiffness_N_per_m=point.model.tendon_horizontal_stiffness_N_per_m,
+        command_stiffness_N_per_m=point.command_stiffness_N_per_m,
+        actuator=identified_actuator(point.model),
+        controller=point.controller,
+        velocity_chain=point.velocity_chain,
+    )
+
+
+def _controlled_plant(point: SweepPoint) -> LoopPlant:
+    plant = identified_tendon_plant(
+        point.model, command_stiffness_N_per_m=point.command_stiffness_N_per_m
+    )
+    vc = point.velocity_chain
+    if vc is None:
+        return plant
+    return with_analog_velocity(plant, lowpass_hz=vc.lowpass_hz, lowpass_order=vc.lowpass_order,
+                                differentiator_hz=vc.differentiator_hz)  # fmt: skip
 
 
 def _loop_peaks(point: SweepPoint, law: Any) -> dict[str, float]:
@@ -92,9 +148,7 @@ def _loop_peaks(point: SweepPoint, law: Any) -> dict[str, float]:
         plant = identified_tested_plant(m)
         res = simulate_loop(plant, NoControl(), w, point.controller)
     else:
-        plant = identified_tendon_plant(
-            m, command_stiffness_N_per_m=point.command_stiffness_N_per_m
-        )
+        plant = _controlled_plant(point)
         delay = identified_actuator(m).delay_s
         res = simulate_loop(plant, law, w, point.controller, actuator_delay_s=delay)
     sim = result_from_loop(plant, res)
@@ -106,12 +160,52 @@ def _loop_peaks(point: SweepPoint, law: Any) -> dict[str, float]:
     }
 
 
+def quiet_force_rms_N(point: SweepPoint, law: ControlLaw) -> float:
+    """The limit-cycle test: the applied force's RMS over the last half of a quiet
+    record (no ground motion, ``config.quiet_s`` long) of the point's loop, the
+    controller's inputs read with seeded white noise (``quiet_noise_disp_m`` on the
+    displacements, ``quiet_noise_vel_m_s`` on the velocities)."""
+    cfg = point.config
+    plant = _controlled_plant(point)
+    ctrl = point.controller
+    n_steps = round(cfg.quiet_s / ctrl.sim_dt_s)
+    n_ctrl = n_steps // ctrl.substeps + 1
+    n = len(point.model.masses_kg)
+    sd = np.concatenate([np.full(n, cfg.quiet_noise_disp_m), np.full(n, cfg.quiet_noise_vel_m_s)])
+    rng = np.random.default_rng(np.random.SeedSequence([cfg.quiet_seed, 0x51E]))
+    noise = rng.standard_normal((n_ctrl, 2 * n)) * sd
+    res = simulate_loop(plant, law, np.zeros(n_steps + 1), ctrl, noise=noise,
+                        actuator_delay_s=identified_actuator(point.model).delay_s)  # fmt: skip
+    tail = res.force_N[res.t_s >= 0.5 * cfg.quiet_s]
+    return float(np.sqrt(np.mean(tail**2)))
+
+
+def _health(point: SweepPoint, law: ControlLaw) -> dict[str, Any]:
+    """Margins on the sweep's loop and the limit-cycle test of one designed law."""
+    cfg = point.config
+    m = law_margins(sweep_loop(point), law)
+    rms = quiet_force_rms_N(point, law)
+    scale = point.peak_force_kN * 1e3 if isinstance(law, LinearFeedback) else law.u_max_N
+    frac = rms / scale
+    return {
+        "gain_margin": m.gain_margin,
+        "phase_margin_deg": m.phase_margin_deg,
+        "crossover_hz": m.crossover_hz,
+        "critical_hz": m.critical_hz,
+        "below_min_margin": bool(m.gain_margin < cfg.min_gain_margin),
+        "quiet_force_rms_N": rms,
+        "quiet_force_rms_frac": frac,
+        "limit_cycle": bool(frac > cfg.limit_cycle_fraction),
+    }
+
+
 def sweep_point(point: SweepPoint) -> dict[str, Any]:
     """Design and simulate one grid point (a top-level function, for executors)."""
     case = design_case(point)
     spec = LawSpec(point.law, point.order)
-    Q = weight_Q(case.model, point.design_weight)
-    law = design_equal_applied_peak(case, point.peak_force_kN * 1e3, [spec], Q=Q)[spec.label]
+    Q = weight_Q(case.model, point.design_weight, energy_weight=point.config.design_energy_weight)
+    law = design_equal_applied_peak(case, point.peak_force_kN * 1e3, [spec], Q=Q,
+                                    min_gain_margin=point.design_margin)[spec.label]  # fmt: skip
     row: dict[str, Any] = {
         "excitation": point.excitation,
         "law": point.law,
@@ -119,12 +213,49 @@ def sweep_point(point: SweepPoint) -> dict[str, Any]:
         "design_plant": point.design_plant,
         "design_weight": point.design_weight,
         "design_peak_force_kN": point.peak_force_kN,
+        "design_min_gain_margin": point.design_margin,
         # the peak force of the design simulation: the design's target, met by
         # construction (the tuning's tolerance)
         "design_sim_peak_force_kN": peak_force_N(case, law) / 1e3,
+        "u_max_kN": law.u_max_N / 1e3 if math.isfinite(law.u_max_N) else math.nan,
+        "alpha": getattr(law, "alpha", math.nan),
     }
     row.update(_loop_peaks(point, law))
+    row.update(_health(point, law))
     return row
+
+
+def _points(
+    model: IdentifiedModel, records: dict[str, GroundMotion], config: SweepConfig,
+    command_stiffness_N_per_m: float, velocity_chain: VelocityChain | None,
+) -> list[SweepPoint]:  # fmt: skip
+    ctrl = DigitalController(config.controller_rate_hz, config.delay_samples)
+    k_cmd = command_stiffness_N_per_m
+    # fmt: off
+    return [
+        SweepPoint(
+            model=model, record=rec, excitation=name, law=law, order=order,
+            peak_force_kN=f, controller=ctrl, command_stiffness_N_per_m=k_cmd,
+            design_plant=config.design_plant, design_weight=config.design_weight,
+            design_margin=margin, config=config, velocity_chain=velocity_chain,
+        )
+        for name, rec in records.items()
+        for (law, order, f, margin) in config.design_grid()
+    ]
+    # fmt: on
+
+
+def _margins_over_lqr(df: pd.DataFrame) -> pd.DataFrame:
+    """``disp_margin_over_lqr_pts`` / ``acc_margin_over_lqr_pts``: each row's
+    reductions minus LQR's at the same record and design peak force (NaN without an
+    LQR point there)."""
+    out = df.copy()
+    for col, name in (("disp_reduction_pct", "disp"), ("acc_reduction_pct", "acc")):
+        lqr = df[df["law"] == "lqr"].set_index(["excitation", "design_peak_force_kN"])[col]
+        ref = [lqr.get((e, f), math.nan) for e, f in
+               zip(df["excitation"], df["design_peak_force_kN"], strict=True)]  # fmt: skip
+        out[f"{name}_margin_over_lqr_pts"] = df[col] - np.array(ref, dtype=float)
+    return out
 
 
 def run_sweep(
@@ -133,41 +264,26 @@ def run_sweep(
     config: SweepConfig,
     executor: Any,
     command_stiffness_N_per_m: float,
+    velocity_chain: VelocityChain | None = None,
 ) -> pd.DataFrame:
-    """Run the grid over every record; reductions against the uncontrolled loop."""
-    ctrl = DigitalController(config.controller_rate_hz, config.delay_samples)
-    points = [
-        SweepPoint(
-            model,
-            rec,
-            name,
-            law,
-            order,
-            f,
-            ctrl,
-            command_stiffness_N_per_m,
-            config.design_plant,
-            config.design_weight,
-        )
-        for name, rec in records.items()
-        for (law, order, f) in config.grid()
-    ]
+    """Run the grid over every record; reductions against the uncontrolled loop.
+
+    ``velocity_chain``: the analog chain the controller reads its velocities through
+    (default: the lab's circuit, :class:`~pipeline.physics.simulate.VelocityChain`).
+    """
+    chain = velocity_chain or VelocityChain()
+    points = _points(model, records, config, command_stiffness_N_per_m, chain)
     outs = executor.map(sweep_point, points)
     rows = []
     for p, o in zip(points, outs, strict=True):
         if o.ok:
             rows.append(o.value)
         else:
-            rows.append(
-                {
-                    "excitation": p.excitation,
-                    "law": p.law,
-                    "order": p.order,
-                    "design_peak_force_kN": p.peak_force_kN,
-                    "error": o.error,
-                }
-            )
+            rows.append({"excitation": p.excitation, "law": p.law, "order": p.order,
+                         "design_peak_force_kN": p.peak_force_kN,
+                         "design_min_gain_margin": p.design_margin, "error": o.error})  # fmt: skip
     df = pd.DataFrame(rows)
+    ctrl = DigitalController(config.controller_rate_hz, config.delay_samples)
     base = {
         name: _loop_peaks(
             SweepPoint(model, rec, name, "none", None, 0.0, ctrl, command_stiffness_N_per_m), None
@@ -185,4 +301,5 @@ def run_sweep(
         df["acc_reduction_pct"] = 100 * (
             1 - df["peak_abs_acc_g"] / df["uncontrolled_peak_abs_acc_g"]
         )
+        df = _margins_over_lqr(df)
     return df

@@ -58,8 +58,8 @@ from pipeline.lab.trial import (
     table_drive,
     write_trial,
 )
-from pipeline.physics.control import ControlLaw, LinearFeedback, NoControl
-from pipeline.physics.design import WEIGHTS, LawSpec, weight_Q
+from pipeline.physics.control import ControlLaw, LinearFeedback, ModifiedBangBang, NoControl
+from pipeline.physics.design import LawSpec, weight_Q, weight_text
 from pipeline.physics.ground_motion import (
     RECORDS,
     GroundMotion,
@@ -143,8 +143,10 @@ def design_laws(schedule: DaySchedule, timing: DeviceTiming
         target = ex.target_peak_force_kN * 1e3
         case = design_case(NOMINAL_RIG, drive, ctrl, plant=schedule.design_plant,
                            actuator=actuator, velocity_chain=vchain)  # fmt: skip
-        Q = weight_Q(NOMINAL_RIG.frame_model(), schedule.design_weight)
-        laws = design_lab_laws(case, target, specs, Q=Q)
+        Q = weight_Q(NOMINAL_RIG.frame_model(), schedule.design_weight,
+                     energy_weight=schedule.design_energy_weight)  # fmt: skip
+        laws = design_lab_laws(case, target, specs, Q=Q,
+                               min_gain_margin=schedule.min_gain_margin)  # fmt: skip
         for spec in specs:
             law = laws[spec.label]
             if isinstance(law, LinearFeedback):
@@ -221,10 +223,15 @@ def _controller_record(law: ControlLaw, schedule: DaySchedule, target_N: float) 
     md["delay_samples"] = str(schedule.controller_delay_samples)
     md["u_max_kN"] = f"{law.u_max_N / 1e3:.9g}"
     md["design_peak_force_kN"] = f"{target_N / 1e3:.9g}"
+    weight = weight_text(schedule.design_weight, schedule.design_energy_weight)
     md["design_model"] = (
-        f"nominal frame (rig record), {WEIGHTS[schedule.design_weight][1]}; peak force on "
-        f"the {schedule.design_plant} plant"
+        f"nominal frame (rig record), {weight}; peak force on the {schedule.design_plant} plant"
     )
+    if isinstance(law, ModifiedBangBang) and schedule.min_gain_margin > 0:
+        md["design_model"] += (
+            f"; alpha at least Eq. 17's bound and the value for a small-signal gain margin of "
+            f"{schedule.min_gain_margin:g} on the nominal loop"
+        )
     return md
 
 

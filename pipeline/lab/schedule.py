@@ -2,7 +2,10 @@
 
 :func:`load_schedule` reads a schedule (a TOML path or its parsed mapping) into a
 :class:`DaySchedule`: ``[day]`` (date, seeds, clock, operator, encoding, recording
-margins), ``[controller]`` (rate, delay, actuator limit, how the laws are designed),
+margins), ``[controller]`` (rate, delay, actuator limit, how the laws are designed: the design
+plant, the weight Q and its ``design_energy_weight``, ``min_gain_margin`` - the modified
+laws' small-signal gain margin on the nominal loop, 1.5 by default, 0 for Eq. 17's alpha
+alone),
 ``[excitations.<key>]`` (a record, table white noise or actuator noise) and
 ``[[trials]]`` in run order. An unknown key, a missing one or a value of the wrong type
 or range is a :class:`~pipeline.config.ConfigError` naming it.
@@ -23,7 +26,7 @@ from typing import Any
 from pipeline.config import ConfigError
 from pipeline.lab.design import CATALOGUE_ACTUATOR
 from pipeline.lab.trial import KIND_ACTUATOR_ID
-from pipeline.physics.design import WEIGHTS, LawSpec
+from pipeline.physics.design import DEFAULT_ENERGY_WEIGHT, WEIGHTS, LawSpec
 from pipeline.physics.ground_motion import RECORDS
 
 __all__ = [
@@ -148,6 +151,8 @@ class DaySchedule:
     excitations: Mapping[str, ExcitationConfig]
     trials: tuple[TrialConfig, ...]
     source: str = "<dict>"
+    min_gain_margin: float = 1.5
+    design_energy_weight: float = DEFAULT_ENERGY_WEIGHT
 
 
 _DAY_KEYS = ("date", "seed", "rig_seed", "first_start_utc", "minutes_between_trials",
@@ -161,6 +166,8 @@ _CTRL_KEYS = (
     "design_actuator_bandwidth_hz",
     "design_actuator_delay_s",
     "design_substeps",
+    "min_gain_margin",
+    "design_energy_weight",
 )
 _EXC_KEYS = {
     "record": ("type", "label", "record", "scale", "duration_s", "target_peak_force_kN"),
@@ -227,6 +234,9 @@ def _controller_section(ctrl: Mapping[str, Any], src: str) -> tuple[int, str, st
     design_substeps = _int(ctrl, "design_substeps", "controller", src, 4)
     if design_substeps < 1:
         raise ConfigError(f"{src}: controller.design_substeps must be >= 1")
+    for key in ("min_gain_margin", "design_energy_weight"):
+        if _num(ctrl, key, "controller", src, positive=False, default=0.0) < 0:
+            raise ConfigError(f"{src}: controller.{key} must be >= 0, got {ctrl[key]!r}")
     return delay, design_plant, design_weight, design_substeps
 
 
@@ -350,4 +360,8 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
                                      positive=False, default=CATALOGUE_ACTUATOR.delay_s),
         design_substeps=design_substeps,
         excitations=excitations, trials=tuple(trials), source=src,
+        min_gain_margin=_num(ctrl, "min_gain_margin", "controller", src, positive=False,
+                             default=1.5),
+        design_energy_weight=_num(ctrl, "design_energy_weight", "controller", src,
+                                  positive=False, default=DEFAULT_ENERGY_WEIGHT),
     )  # fmt: skip

@@ -59,6 +59,7 @@ from pipeline.physics.control import (
     design_lyapunov,
 )
 from pipeline.physics.ground_motion import GroundMotion
+from pipeline.physics.loop import LoopSpec, loop_margins, series_at_minus_one
 from pipeline.physics.simulate import (
     ActuatorDynamics,
     DigitalController,
@@ -75,18 +76,24 @@ from pipeline.physics.structure import StructuralModel
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "DEFAULT_ENERGY_WEIGHT",
     "WEIGHTS",
     "DesignCase",
     "LawSpec",
     "TendonDesignCase",
     "acceleration_Q",
+    "acceleration_energy_Q",
     "design_alpha",
     "design_equal_applied_peak",
     "design_equal_peak",
     "energy_Q",
+    "loop_spec",
+    "margin_alpha",
     "peak_force_N",
+    "row_gain_margin",
     "tune_lqr",
     "weight_Q",
+    "weight_text",
 ]
 
 
@@ -113,10 +120,37 @@ def acceleration_Q(model: StructuralModel) -> np.ndarray:
     return 0.5 * (Q + Q.T)
 
 
+#: The default ``energy_weight`` (gamma) of :func:`acceleration_energy_Q`.
+DEFAULT_ENERGY_WEIGHT = 0.4
+
+
+def acceleration_energy_Q(
+    model: StructuralModel, energy_weight: float = DEFAULT_ENERGY_WEIGHT
+) -> np.ndarray:
+    r"""The acceleration weight plus a share of the energy weight:
+    :math:`Q = C_a^T C_a + \gamma\,(\omega_1^2 / ar m)\,\mathrm{diag}(K, M)`.
+
+    :math:`\omega_1` is the model's first natural frequency and :math:`ar m` its mean
+    floor mass, so the second term is, in the units of the first (m^2/s^4), the squared
+    acceleration of a first-mode motion with the structure's energy (twice its energy
+    per unit mass, times :math:`\omega_1^2`); ``energy_weight`` (gamma) weighs it
+    against the floor accelerations. gamma = 0 is :func:`acceleration_Q`.
+    """
+    if not (math.isfinite(energy_weight) and energy_weight >= 0):
+        raise ValueError(f"energy_weight must be finite and >= 0, got {energy_weight!r}")
+    w1 = 2.0 * math.pi * float(model.modal().frequencies_hz[0])
+    m_bar = float(np.mean(np.diag(model.M)))
+    return acceleration_Q(model) + energy_weight * w1**2 / m_bar * energy_Q(model)
+
+
 #: The named state weightings: name -> (builder, a line for reports and metadata).
 WEIGHTS: dict[str, tuple[Callable[[StructuralModel], np.ndarray], str]] = {
     "energy": (energy_Q, "energy weight Q = diag(K, M)"),
     "acceleration": (acceleration_Q, "acceleration weight Q = Ca^T Ca, Ca = [-M^-1 K, -M^-1 C]"),
+    "acceleration_energy": (
+        acceleration_energy_Q,
+        "acceleration-energy weight Q = Ca^T Ca + gamma (w1^2 / m) diag(K, M)",
+    ),
 }
 
 
@@ -124,15 +158,26 @@ if set(WEIGHTS) != set(DESIGN_WEIGHT_NAMES):  # pragma: no cover - a programming
     raise AssertionError("pipeline.config.DESIGN_WEIGHT_NAMES must list the keys of WEIGHTS")
 
 
-def weight_Q(model: StructuralModel, name: str) -> np.ndarray:
-    """The weighting ``name`` (a key of :data:`WEIGHTS`) for ``model``."""
+def weight_Q(
+    model: StructuralModel, name: str, *, energy_weight: float = DEFAULT_ENERGY_WEIGHT
+) -> np.ndarray:
+    """The weighting ``name`` (a key of :data:`WEIGHTS`) for ``model``; ``energy_weight``
+    is gamma of ``acceleration_energy`` (ignored by the others)."""
     try:
         builder, _ = WEIGHTS[name]
     except KeyError:
         raise ValueError(
             f"unknown design weight {name!r}; choose one of {', '.join(sorted(WEIGHTS))}"
         ) from None
+    if name == "acceleration_energy":
+        return acceleration_energy_Q(model, energy_weight)
     return builder(model)
+
+
+def weight_text(name: str, energy_weight: float = DEFAULT_ENERGY_WEIGHT) -> str:
+    """A line naming the weight (for reports and metadata), gamma included."""
+    text = WEIGHTS[name][1]
+    return f"{text}, gamma = {energy_weight:g}" if name == "acceleration_energy" else text
 
 
 @dataclass(frozen=True)
@@ -193,6 +238,66 @@ class TendonDesignCase(DesignCase):
         w = ground_on_grid(self.ground, self.controller.sim_dt_s, self.duration_s)
         res = simulate_loop(plant, law, w, self.controller, actuator_delay_s=self.actuator.delay_s)
         return result_from_loop(plant, res)
+
+
+def loop_spec(case: DesignCase) -> LoopSpec:
+    """The small-signal loop of a design case (:mod:`pipeline.physics.loop`): the tendon
+    rig of a :class:`TendonDesignCase`, else the force acting directly through the
+    case's actuator."""
+    if isinstance(case, TendonDesignCase):
+        k_h = case.tendon_horizontal_stiffness_N_per_m
+        k_cmd = case.command_stiffness_N_per_m
+        return LoopSpec(model=case.model, tendon_horizontal_stiffness_N_per_m=k_h,
+                        command_stiffness_N_per_m=k_h if k_cmd is None else k_cmd,
+                        actuator=case.actuator, controller=case.controller,
+                        velocity_chain=case.velocity_chain)  # fmt: skip
+    return LoopSpec(model=case.model, tendon_horizontal_stiffness_N_per_m=0.0,
+                    command_stiffness_N_per_m=1.0, actuator=case.actuator,
+                    controller=case.controller)  # fmt: skip
+
+
+def row_gain_margin(case: DesignCase, b: np.ndarray) -> float:
+    """Gain margin of the state-feedback row ``b`` itself (``u = -b . y``) in the
+    case's small-signal loop (:func:`loop_spec`)."""
+    return loop_margins(loop_spec(case), np.asarray(b, float)).gain_margin
+
+
+def margin_alpha(
+    u_max_N: float, order: int, min_gain_margin: float, row_margin: float, *,
+    y3_coefficient: float = 1.0 / 16.0,
+) -> float:  # fmt: skip
+    """The smallest alpha at which the modified law's small-signal loop has a gain
+    margin of ``min_gain_margin``.
+
+    The law's gain at rest is ``u_max b / (alpha S_N(-1))`` and the loop is linear in
+    it, so with ``row_margin`` the gain margin of the row ``b`` itself
+    (:func:`row_gain_margin`) the law's margin is ``row_margin alpha S_N(-1) / u_max``:
+    alpha = ``u_max min_gain_margin / (S_N(-1) row_margin)``. 0 when
+    ``min_gain_margin`` is 0 (no requirement) or the loop never reaches -180 degrees
+    (an infinite ``row_margin``).
+    """
+    if not (min_gain_margin > 0 and math.isfinite(row_margin)):
+        return 0.0
+    probe = ModifiedBangBang(b=np.ones(1), u_max_N=1.0, alpha=1.0, order=order,
+                             y3_coefficient=y3_coefficient)  # fmt: skip
+    return u_max_N * min_gain_margin / (series_at_minus_one(probe) * row_margin)
+
+
+def _alpha(
+    case: DesignCase, b: np.ndarray, u_max_N: float, order: int, y3_coefficient: float,
+    min_gain_margin: float, row_margin: float,
+) -> float:  # fmt: skip
+    """Eq. 17's alpha, raised to :func:`margin_alpha` when that is larger (then Eq. 17
+    holds at it: one run checks ``max|v| <= sqrt(2) alpha``)."""
+    a_m = margin_alpha(u_max_N, order, min_gain_margin, row_margin, y3_coefficient=y3_coefficient)
+    if a_m > 0:
+        law = ModifiedBangBang(b=b, u_max_N=u_max_N, alpha=a_m, order=order,
+                               y3_coefficient=y3_coefficient)  # fmt: skip
+        r = case.run(law)
+        v = np.hstack([r.rel_disp_m, r.rel_vel_m_s]) @ b
+        if float(np.max(np.abs(v))) <= math.sqrt(2) * a_m:
+            return a_m
+    return max(a_m, design_alpha(case, b, u_max_N, order, y3_coefficient=y3_coefficient))
 
 
 def peak_force_N(case: DesignCase, law: ControlLaw) -> float:
@@ -303,16 +408,20 @@ def design_equal_peak(
     *,
     Q: np.ndarray | None = None,
     y3_coefficient: float = 1.0 / 16.0,
+    min_gain_margin: float = 0.0,
 ) -> dict[str, ControlLaw]:
     """Design every law in ``specs`` at the same peak control force.
 
     Returns laws keyed by :attr:`LawSpec.label` (``none``, ``lqr``, ``bang_bang``,
-    ``modified_bang_bang3``...).
+    ``modified_bang_bang3``...). ``min_gain_margin`` > 0: the modified laws' alpha is
+    raised above Eq. 17's bound where needed for that small-signal gain margin on the
+    case's loop (:func:`margin_alpha`); 0 keeps Eq. 17's alpha.
     """
     Qm = energy_Q(case.model) if Q is None else np.asarray(Q, float)
     ss = case.model.state_space()
     out: dict[str, ControlLaw] = {}
     b: np.ndarray | None = None
+    row_margin = math.inf
     for spec in specs:
         if spec.kind == "none":
             out[spec.label] = NoControl()
@@ -321,14 +430,15 @@ def design_equal_peak(
         elif spec.kind in ("bang_bang", "modified_bang_bang"):
             if b is None:
                 b = design_lyapunov(ss.A, Qm) @ ss.B
+                if min_gain_margin > 0:
+                    row_margin = row_gain_margin(case, b)
             if spec.kind == "bang_bang":
                 out[spec.label] = BangBang(b=b, u_max_N=target_peak_N, Q=Qm)
             else:
                 if spec.order is None:
                     raise ValueError("modified_bang_bang needs an order")
-                alpha = design_alpha(
-                    case, b, target_peak_N, spec.order, y3_coefficient=y3_coefficient
-                )
+                alpha = _alpha(case, b, target_peak_N, spec.order, y3_coefficient,
+                               min_gain_margin, row_margin)  # fmt: skip
                 out[spec.label] = ModifiedBangBang(
                     b=b,
                     u_max_N=target_peak_N,
@@ -343,36 +453,49 @@ def design_equal_peak(
 
 
 def design_equal_applied_peak(
-    case: DesignCase, target_peak_N: float, specs: list[LawSpec], *, Q: np.ndarray | None = None
+    case: DesignCase,
+    target_peak_N: float,
+    specs: list[LawSpec],
+    *,
+    Q: np.ndarray | None = None,
+    min_gain_margin: float = 0.0,
 ) -> dict[str, ControlLaw]:
     """Every law at the same peak *applied* force on ``case`` (keys as
     :func:`design_equal_peak`), all with the weight ``Q`` (default: the energy weight;
-    see :func:`weight_Q`).
+    see :func:`weight_Q`), the modified laws with at least ``min_gain_margin`` (0:
+    Eq. 17's alpha, see :func:`design_equal_peak`).
 
     LQR is tuned by :func:`design_equal_peak` (its R already targets the applied peak
     force of ``case.run``). For the bang-bang laws ``design_equal_peak`` sets
     ``u_max`` = target, which bounds the commanded force only; on a tendon design case
     their ``u_max`` is instead tuned (Brent's method on ``log u_max``, ``alpha``
-    re-designed by Eq. 17 at each trial value) until the applied peak equals the
-    target. On a frame case applied and commanded forces agree and the result is
-    ``design_equal_peak``'s.
+    re-designed at each trial value) until the applied peak equals the target. On a
+    frame case applied and commanded forces agree and the result is
+    ``design_equal_peak``'s (with a margin, a raised alpha leaves the commanded peak
+    below ``u_max``: its ``u_max`` is tuned too).
     """
-    laws = design_equal_peak(case, target_peak_N, specs, Q=Q)
-    if not isinstance(case, TendonDesignCase):
+    laws = design_equal_peak(case, target_peak_N, specs, Q=Q, min_gain_margin=min_gain_margin)
+    if not isinstance(case, TendonDesignCase) and not min_gain_margin > 0:
         return laws
+    row_margin = math.inf
     out: dict[str, ControlLaw] = {}
     for spec in specs:
         law = laws[spec.label]
+        if isinstance(law, ModifiedBangBang) and min_gain_margin > 0 and math.isinf(row_margin):
+            row_margin = row_gain_margin(case, law.b)
         if isinstance(law, ModifiedBangBang | BangBang):
-            out[spec.label] = _tune_u_max(case, law, target_peak_N)
+            out[spec.label] = _tune_u_max(case, law, target_peak_N, min_gain_margin, row_margin)
         else:
             out[spec.label] = law
     return out
 
 
-def _law_with_u_max(case: DesignCase, law: ControlLaw, u_max_N: float) -> ControlLaw:
+def _law_with_u_max(
+    case: DesignCase, law: ControlLaw, u_max_N: float, min_gain_margin: float, row_margin: float
+) -> ControlLaw:
     if isinstance(law, ModifiedBangBang):
-        alpha = design_alpha(case, law.b, u_max_N, law.order, y3_coefficient=law.y3_coefficient)
+        alpha = _alpha(case, law.b, u_max_N, law.order, law.y3_coefficient, min_gain_margin,
+                       row_margin)  # fmt: skip
         return ModifiedBangBang(b=law.b, u_max_N=u_max_N, alpha=alpha, order=law.order,
                                 y3_coefficient=law.y3_coefficient, Q=law.Q)  # fmt: skip
     if isinstance(law, BangBang):
@@ -380,21 +503,38 @@ def _law_with_u_max(case: DesignCase, law: ControlLaw, u_max_N: float) -> Contro
     raise TypeError(f"cannot retune u_max of a {type(law).__name__}")
 
 
-def _tune_u_max(case: DesignCase, law: ControlLaw, target_peak_N: float) -> ControlLaw:
+def _tune_u_max(
+    case: DesignCase, law: ControlLaw, target_peak_N: float, min_gain_margin: float = 0.0,
+    row_margin: float = math.inf,
+) -> ControlLaw:  # fmt: skip
     def g(log_u: float) -> float:
-        trial = _law_with_u_max(case, law, math.exp(log_u))
+        trial = _law_with_u_max(case, law, math.exp(log_u), min_gain_margin, row_margin)
         return math.log(peak_force_N(case, trial) / target_peak_N)
 
     lo, hi = math.log(0.05 * target_peak_N), math.log(target_peak_N)
     g_lo, g_hi = g(lo), g(hi)
+    # a raised alpha leaves the peak command below u_max: widen the bracket upwards
+    for _ in range(6 if min_gain_margin > 0 else 0):
+        if g_hi >= 0:
+            break
+        lo, g_lo = hi, g_hi
+        hi = hi + math.log(2.0)
+        g_hi = g(hi)
     if g_lo > 0 or g_hi < 0:
+        capped = (
+            f" (a gain margin of {min_gain_margin:g} caps the law's small-signal gain, "
+            f"and so its force: {target_peak_N * math.exp(g_hi):.4g} N at u_max "
+            f"{math.exp(hi):.4g} N)"
+            if min_gain_margin > 0 and g_hi < 0
+            else ""
+        )
         raise ValueError(
             f"cannot reach an applied peak force of {target_peak_N:.4g} N with "
             f"{law.name}: u_max in [{math.exp(lo):.4g}, {math.exp(hi):.4g}] N gives "
-            f"log ratios {g_lo:.3g}, {g_hi:.3g}"
+            f"log ratios {g_lo:.3g}, {g_hi:.3g}{capped}"
         )
     log_u = float(opt.brentq(g, lo, hi, xtol=1e-6))
-    tuned = _law_with_u_max(case, law, math.exp(log_u))
+    tuned = _law_with_u_max(case, law, math.exp(log_u), min_gain_margin, row_margin)
     log.debug("%s: u_max %.4g N for an applied peak of %.4g N", law.name, tuned.u_max_N,
               target_peak_N)  # fmt: skip
     return tuned

@@ -345,7 +345,19 @@ def test_bad_schedule_keys_are_named(tmp_path: Path) -> None:
     raw.setdefault("controller", {})["design_weight"] = "kinetic"
     with pytest.raises(ConfigError, match=r"controller\.design_weight must be one of"):
         load_schedule(raw)
-    assert load_schedule(_short_config(["el-centro-none"])).design_weight == "acceleration"
+    sched = load_schedule(_short_config(["el-centro-none"]))
+    assert sched.design_weight == "acceleration_energy"
+    assert (sched.design_energy_weight, sched.min_gain_margin) == (0.4, 1.75)
+    raw = _short_config(["el-centro-none"])
+    for key in ("min_gain_margin", "design_energy_weight"):
+        del raw["controller"][key]
+    raw["controller"]["design_weight"] = "acceleration"
+    sched = load_schedule(raw)  # the defaults
+    assert (sched.design_weight, sched.design_energy_weight, sched.min_gain_margin) == (
+        "acceleration", 0.4, 1.5)  # fmt: skip
+    raw["controller"]["min_gain_margin"] = -1.0
+    with pytest.raises(ConfigError, match=r"controller\.min_gain_margin must be >= 0"):
+        load_schedule(raw)
 
 
 def test_refuses_to_overwrite_without_force(el_centro_day: Any) -> None:

@@ -54,11 +54,15 @@ class ProcessingStep:
 class QualityFlag:
     """One data-quality problem, where it is, and how big.
 
-    ``kind`` is one of: ``lost_blocks``, ``clipped``, ``nonfinite``, ``cut_off``,
-    ``aborted``, ``missing_channel``, ``missing_metadata``, ``bad_metadata``,
-    ``duplicate_trial_id``, ``short_pre_start``, ``decode_error``,
-    ``duplicate_blocks`` (a seq received twice), ``timing`` (blocks off their topic's
-    sample grid), ``no_start_event`` (time zero taken from the first DAQ sample);
+    ``kind`` is one of: ``lost_blocks``, ``clipped`` (saturated samples: an ADC's top
+    or bottom code, full scale, or a run held at the channel's extreme), ``nonfinite``,
+    ``cut_off``, ``aborted``, ``missing_channel``, ``missing_metadata``,
+    ``bad_metadata``, ``duplicate_trial_id``, ``short_pre_start``, ``decode_error``,
+    ``duplicate_blocks`` (a seq received twice with the same contents),
+    ``conflicting_blocks`` (a seq received with different contents: every copy
+    dropped), ``timing`` (a block dropped for its timestamp: overlap, wrong period_ns,
+    off the grid, out of seq order; or a forward clock jump), ``no_start_event`` (time
+    zero taken from the first DAQ sample); docs/faults.md lists what makes each;
     from loop health (:mod:`pipeline.loop_health`): ``limit_cycle`` (the quiet
     pre-start force above 5 % of u_max) and ``low_margin`` (gain margin below 1.5);
     from the cross-checks (docs/outputs.md, "Quality flags"): ``sensor_consistency``

@@ -18,11 +18,18 @@ What the ingest does, in order
    field 4 packed doubles read with :func:`numpy.frombuffer`; unpacked doubles,
    unknown fields and any field order are accepted), JSON blocks with
    :func:`json.loads`. The encoding is the channel's message encoding.
-3. **Assemble** each topic on its own sample grid: blocks sorted by ``seq``;
-   duplicate seqs dropped (flag ``duplicate_blocks``); missing seqs are lost blocks,
-   NaN on the grid (flag ``lost_blocks <topic> at a-b s``; lost blocks at the very end
-   of a topic cannot be seen from seqs); non-finite samples (``nonfinite``); DAQ
-   samples at full scale, ``|volts| >= range_v (1 - 1e-9)``, are clipped (``clipped``).
+3. **Assemble** each topic on its own grid (:mod:`~pipeline.ingest.placement`):
+   blocks sorted by ``seq``; a seq repeated with identical contents keeps its first
+   copy (flag ``duplicate_blocks``), one repeated with different contents loses every
+   copy (``conflicting_blocks``); a block at another period, off the grid, or whose
+   samples would land on samples already placed (a ``t0_ns`` that jumped) is dropped
+   with a ``timing`` flag (seq, time, cause) and never overwrites valid data; missing
+   seqs are lost blocks, NaN on the grid (flag ``lost_blocks <topic> at a-b s``); a
+   DAQ channel ending a block or more before the others lost its last blocks;
+   non-finite samples (``nonfinite``); saturated DAQ samples (``clipped``): with
+   ``adc_bits``, the ADC's bottom and top codes (``-range_v``, ``range_v - 1 LSB``),
+   without it full scale and runs held at the channel's extreme value
+   (:mod:`~pipeline.ingest.assemble`).
    All sample times are integer ns on the lab clock; trial time is
    ``t_s = (t0_ns + i period_ns - start_ns) 1e-9``, the subtraction done in integers.
 4. **Convert** DAQ volts to engineering units, ``(volts - offset_v) sensitivity``, then
@@ -45,7 +52,11 @@ What the ingest does, in order
    ``trial_end`` (missing: status ``cut_off``). JSON-valued keys are parsed, unknown
    keys kept in ``extra``, ``u_max_kN`` and ``tendon_stiffness_kN_per_m`` converted to N.
    The required DAQ channels are ``base_disp``, ``base_acc``, ``floor<i>_disp`` and
-   ``floor<i>_acc`` for every story.
+   ``floor<i>_acc`` for every story. A DAQ channel's calibration is validated
+   (``range_v`` > 0, ``sensitivity`` non-zero and plausible, ``|offset_v| <= range_v``,
+   ``adc_bits``): a bad required channel is an error naming file, channel and key.
+7. **Files**: a file cut before any sample is an error saying it is cut off; a
+   symbolic link out of its folder is never followed (an error).
 
 Errors that make a file unusable raise :class:`IngestError` (a :class:`ValueError`)
 naming the file and what is wrong; data-quality problems become
@@ -58,7 +69,8 @@ Modules, in the order data flows
 - :mod:`~pipeline.ingest.framing`: MCAP records and chunks (step 1);
 - :mod:`~pipeline.ingest.decode`: sample blocks and events (step 2);
 - :mod:`~pipeline.ingest.metadata`: trial, rig, controller and channel metadata (6);
-- :mod:`~pipeline.ingest.assemble`: one topic on its own grid, in SI (steps 3, 4);
+- :mod:`~pipeline.ingest.placement`: a topic's blocks on its grid (step 3);
+- :mod:`~pipeline.ingest.assemble`: one topic on its own grid, in SI, saturation (3, 4);
 - :mod:`~pipeline.ingest.timebase`: time zero and the DAQ base grid (step 5);
 - :mod:`~pipeline.ingest.trial`: :func:`read_trial`, the phases above in sequence;
 - :mod:`~pipeline.ingest.day`: :func:`read_day`, :func:`check_day`, :func:`day_files`;

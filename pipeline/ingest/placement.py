@@ -20,8 +20,9 @@
    claims, the cause, and how far its ``t0_ns`` jumped from the end of the block
    before it), and the span where its samples should have been is in a
    ``lost_blocks`` flag. Consecutive seqs placed with a gap between them (a forward
-   jump of the clock that the blocks after it confirm) get a ``timing`` flag for the
-   span without data.
+   jump of the clock that the blocks after it confirm) get a ``timing`` flag from the
+   gap to the topic's end: no data in the gap, and every sample after it rests on the
+   jumped clock.
 4. **Lost blocks.** Missing seqs between placed blocks and before the first one are
    lost blocks (NaN on the grid, flag ``lost_blocks <topic> at a-b s``, naming the
    seqs and, when they were received but dropped, why). Lost blocks at the very end
@@ -332,11 +333,7 @@ def _timing_flags(
         if len(grp) > 1 and cause == CAUSE_OVERLAP:
             what = "their samples land on samples placed already"
         jump = _jump_ns(k, i)
-        jumped = (
-            ""
-            if jump is None
-            else f"; t0_ns jumps {jump * 1e-9:+.6f} s from seq {int(k.seq[i]) - 1}"
-        )
+        jumped = f"; t0_ns jumps {jump * 1e-9:+.6f} s from seq {int(k.seq[i]) - 1}" if jump else ""
         n_blocks = "block" if len(grp) == 1 else f"{len(grp)} blocks"
         flags.append(
             QualityFlag(
@@ -351,17 +348,21 @@ def _timing_flags(
         )
     end = placed.t0_ns[:-1] + placed.count[:-1] * P
     gap = placed.t0_ns[1:] - end
+    topic_end = int(placed.t0_ns[-1] + (placed.count[-1] - 1) * P)
     for g in np.nonzero((placed.seq[1:] == placed.seq[:-1] + 1) & (gap > 0))[0].tolist():
         a, b = int(end[g]), int(placed.t0_ns[g + 1])
+        s_prev, s_next = int(placed.seq[g]), int(placed.seq[g + 1])
+        n_after = int(placed.count[g + 1 :].sum())
         flags.append(
             QualityFlag(
                 "timing",
                 topic,
                 rel(a),
-                rel(b - P),
-                count=(b - a) // P,
-                detail=f"seq {int(placed.seq[g + 1])}: t0_ns jumps {(b - a) * 1e-9:+.6f} s "
-                f"from seq {int(placed.seq[g])} with no seq missing; no data in between",
+                rel(topic_end),
+                count=n_after,
+                detail=f"seq {s_next}: t0_ns jumps {(b - a) * 1e-9:+.6f} s from seq {s_prev} "
+                f"with no seq missing: {(b - a) // P} samples without data, and the {n_after} "
+                f"samples from seq {s_next} on rest on the jumped clock",
             )
         )
     return flags

@@ -11,6 +11,13 @@ clipping, missing channels or metadata, other format versions, no ``trial_end``)
 :func:`truncate_file` and :func:`corrupt_chunk` damage a written file afterwards;
 :func:`tree_sha256` fingerprints a folder to prove it was not modified.
 
+:func:`read_raw` reads any valid raw file record by record (the ``mcap`` package's reader,
+blocks decoded with the protobuf library or ``json``, never with the ingest under test)
+and :func:`write_raw` writes it back, so that a fault can be made by editing a valid
+file (:mod:`tests.builders.faults`); :func:`top_records`, :func:`chunks`,
+:func:`chunk_payload` and :func:`chunk_messages` walk the MCAP framing with
+:mod:`struct` for byte-level damage.
+
 DAQ channels are quantized by a 16-bit two's-complement ADC over +-range_v (step
 2 range_v / 2**16, codes -2**15 .. 2**15 - 1): they saturate at -range_v and at
 range_v - 1 LSB, and the channel metadata says ``adc_bits`` = "16" (``adc_bits=None``
@@ -27,7 +34,7 @@ from __future__ import annotations
 import hashlib
 import json
 import struct
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -37,11 +44,15 @@ from pipeline.data import UNIT_TO_SI
 from pipeline.formats.raw import (
     ADC_BITS_KEY,
     DAQ_PREFIX,
+    ENCODING_JSON,
+    EVENTS_TOPIC,
     FORCE_CMD_TOPIC,
+    META_TRIAL_END,
     SWITCHING_TOPIC,
     TABLE_DRIVE_TOPIC,
     BlockStream,
     RawTrialWriter,
+    sample_block_message_class,
 )
 
 #: Lab clock of the start event in the default trial (2026-12-12T10:00:00Z + 0.123456789 s).
@@ -465,3 +476,193 @@ def tree_sha256(folder: Path) -> dict[str, str]:
         for p in sorted(folder.rglob("*"))
         if p.is_file()
     }
+
+
+# ------------------------------------------------------------ records of a raw file
+
+
+@dataclass
+class Block:
+    """One sample block (what a ``shaketable.SampleBlock`` holds)."""
+
+    t0_ns: int
+    period_ns: int
+    seq: int
+    values: np.ndarray
+
+
+@dataclass
+class Message:
+    """One message in file order: a block, or an event's JSON payload."""
+
+    topic: str
+    log_time: int
+    block: Block | None = None
+    payload: bytes = b""
+
+
+@dataclass
+class RawContent:
+    """A raw trial file's records: metadata (``trial_end`` apart), channels and
+    messages in file order."""
+
+    metadata: dict[str, dict[str, str]]
+    trial_end: dict[str, str] | None
+    channels: dict[str, tuple[str, dict[str, str]]]  # topic -> (encoding, metadata)
+    messages: list[Message] = field(default_factory=list)
+
+    def blocks(self, topic: str) -> list[Block]:
+        """The topic's blocks, in seq order (the objects themselves: edit them)."""
+        return sorted(
+            (m.block for m in self.messages if m.topic == topic and m.block is not None),
+            key=lambda b: b.seq,
+        )
+
+    def start_ns(self) -> int:
+        """The log time of the ``start`` event."""
+        for m in self.messages:
+            if m.topic == EVENTS_TOPIC and json.loads(m.payload)["event"] == "start":
+                return m.log_time
+        raise AssertionError("no start event")
+
+
+def _decode_block(encoding: str, data: bytes) -> Block:
+    if encoding == ENCODING_JSON:
+        d = json.loads(data)
+        return Block(d["t0_ns"], d["period_ns"], d["seq"], np.array(d["values"], dtype=float))
+    m = sample_block_message_class().FromString(data)
+    return Block(m.t0_ns, m.period_ns, m.seq, np.array(m.values, dtype=float))
+
+
+def read_raw(path: Path) -> RawContent:
+    """Every record of a valid raw file, with the ``mcap`` package's reader."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        metadata: dict[str, dict[str, str]] = {}
+        trial_end = None
+        for md in reader.iter_metadata():
+            if md.name == META_TRIAL_END:
+                trial_end = dict(md.metadata)
+            else:
+                metadata[md.name] = dict(md.metadata)
+        summary = reader.get_summary()
+        assert summary is not None
+        channels = {
+            c.topic: (c.message_encoding, dict(c.metadata))
+            for c in summary.channels.values()
+            if c.topic != EVENTS_TOPIC
+        }
+        content = RawContent(metadata, trial_end, channels)
+        for _, ch, msg in reader.iter_messages(log_time_order=False):
+            if ch.topic == EVENTS_TOPIC:
+                content.messages.append(Message(ch.topic, msg.log_time, payload=msg.data))
+            else:
+                block = _decode_block(ch.message_encoding, msg.data)
+                content.messages.append(Message(ch.topic, msg.log_time, block))
+    return content
+
+
+def write_raw(content: RawContent, path: Path, *, chunk_size: int = 1 << 20) -> None:
+    """Write ``content`` as a raw file (replacing ``path``), records in its order."""
+    with RawTrialWriter(path, chunk_size=chunk_size, overwrite=True) as w:
+        for name, md in content.metadata.items():
+            w.add_metadata(name, md)
+        for topic, (enc, md) in content.channels.items():
+            w.add_channel(topic, md, enc)
+        for m in content.messages:
+            if m.block is None:
+                ev = json.loads(m.payload)
+                w.write_event(m.log_time, ev["event"], ev.get("text", ""))
+            else:
+                b = m.block
+                w.write_block(m.topic, b.t0_ns, b.period_ns, b.seq, b.values)
+        if content.trial_end is not None:
+            w.end_trial(content.trial_end["status"], content.trial_end.get("reason", ""))
+
+
+def rewrite(path: Path, edit: Callable[[RawContent], None], *, chunk_size: int = 1 << 20) -> None:
+    """Read ``path``, let ``edit`` change its records, write it back in place."""
+    content = read_raw(path)
+    edit(content)
+    write_raw(content, path, chunk_size=chunk_size)
+
+
+# --------------------------------------------------------------- the record framing
+
+_CHUNK, DATA_END, _FOOTER = 0x06, 0x0F, 0x02
+
+
+def top_records(path: Path) -> list[tuple[int, int, int]]:
+    """``(offset, opcode, length)`` of every top-level record after the magic."""
+    data = path.read_bytes()
+    out = []
+    off = 8
+    while off + 9 <= len(data):
+        op, ln = struct.unpack_from("<BQ", data, off)
+        out.append((off, op, ln))
+        if op == _FOOTER:
+            break
+        off += 9 + ln
+    return out
+
+
+def chunks(path: Path) -> list[tuple[int, int]]:
+    """``(offset, length)`` of every chunk record."""
+    return [(off, ln) for off, op, ln in top_records(path) if op == _CHUNK]
+
+
+def chunk_times(path: Path, index: int) -> tuple[int, int]:
+    """``(message_start_time, message_end_time)`` of chunk ``index``."""
+    off, _ = chunks(path)[index]
+    return struct.unpack_from("<QQ", path.read_bytes(), off + 9)
+
+
+def chunk_payload(path: Path, index: int) -> tuple[bytes, int, int, str]:
+    """``(compressed data, uncompressed size, uncompressed CRC, compression)`` of chunk
+    ``index``."""
+    data = path.read_bytes()
+    off, _ = chunks(path)[index]
+    body = off + 9
+    usize, crc = struct.unpack_from("<QI", data, body + 16)
+    (clen,) = struct.unpack_from("<I", data, body + 28)
+    comp = data[body + 32 : body + 32 + clen].decode()
+    doff = body + 32 + clen
+    (dlen,) = struct.unpack_from("<Q", data, doff)
+    return data[doff + 8 : doff + 8 + dlen], usize, crc, comp
+
+
+def chunk_messages(path: Path, index: int) -> list[tuple[int, int, int]]:
+    """``(channel_id, sequence, log_time)`` of the messages in chunk ``index``
+    (decompressed and walked here, independently of the ingest)."""
+    import zstandard
+
+    raw, usize, _, comp = chunk_payload(path, index)
+    if comp == "zstd":
+        raw = zstandard.ZstdDecompressor().decompress(raw, max_output_size=usize)
+    out = []
+    p = 0
+    while p + 9 <= len(raw):
+        op, ln = struct.unpack_from("<BQ", raw, p)
+        if op == 0x05:
+            out.append(struct.unpack_from("<HIQ", raw, p + 9))
+        p += 9 + ln
+    return out
+
+
+def channel_ids(path: Path) -> dict[int, str]:
+    """channel id -> topic, from the summary (a valid file)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    return {cid: c.topic for cid, c in summary.channels.items()}
+
+
+def cut(path: Path, n_bytes: int) -> int:
+    """Keep the first ``n_bytes`` of the file (a crash); returns the new size."""
+    data = path.read_bytes()
+    path.write_bytes(data[:n_bytes])
+    return n_bytes

@@ -1,0 +1,220 @@
+"""The fault suite: every fault kind of docs/faults.md, each made by rewriting a valid
+raw file of a short virtual-lab day (tests/builders/faults.py).
+
+One day holds them all: the base day's four trials, untouched, and one file per fault
+(a copy of its LQR trial with the fault, or what the case puts in the folder). It is
+processed once, from its files (no stage cache), with ``pipeline.process_day(...,
+jobs=1)``; each case then asserts, in ``summary.json``, its file's exact error (a
+failed trial) or exact ingest flags (a processed one), and that no Table 1 cell of
+its trial computed from flagged data is unmarked: ``table1.csv``'s ``flags`` column
+holds ``column=kind`` entries (docs/outputs.md), and the day's page marks the cell.
+The base day's trials must be bit-identical to a clean run of the base day alone
+(their ``kinematics.parquet`` and ``simulation.parquet``, and their ``table1.csv``
+rows), and the raw folder unchanged by the run.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass
+from html.parser import HTMLParser
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from pipeline import process_day
+from tests.builders.faults import (
+    CASES,
+    INGEST_KINDS,
+    STEMS,
+    TARGET,
+    Expect,
+    FaultCase,
+    build_base_day,
+    case_stem,
+    fault_day,
+)
+from tests.builders.raw_files import tree_sha256
+
+pytestmark = pytest.mark.slow
+
+#: The report without Rerun recordings and plots: what the faults change is elsewhere.
+FAST_CONFIG = "[report]\nrerun = false\nplots = false\n"
+#: table1.csv's numeric columns (a marked or empty one must not hold a wrong number).
+NUMBERS = (
+    "peak_rel_disp_cm",
+    "peak_abs_acc_g",
+    "peak_control_force_kN",
+    "disp_reduction_pct",
+    "acc_reduction_pct",
+)
+
+
+@dataclass(frozen=True)
+class Run:
+    """The clean run of the base day, and the fault day's run with its expectations."""
+
+    clean: Path
+    out: Path
+    day: Path
+    expect: dict[str, Expect]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
+    root = tmp_path_factory.mktemp("faults")
+    base = build_base_day(root / "raw" / "2026-12-12")
+    config = root / "fast.toml"
+    config.write_text(FAST_CONFIG, encoding="utf-8")
+    clean = root / "clean"
+    process_day(base, clean, config=config, jobs=1, use_cache=False)
+    assert [t["status"] for t in _trials(clean).values()] == ["processed"] * len(STEMS)
+    day = root / "faults" / "2026-12-12"
+    expect = fault_day(base, day, CASES)
+    raw_before = tree_sha256(day)
+    out = root / "out"
+    process_day(day, out, config=config, jobs=1, use_cache=False)
+    assert tree_sha256(day) == raw_before  # raw files are read-only to processing
+    return Run(clean, out, day, expect)
+
+
+def _trials(out: Path) -> dict[str, dict[str, Any]]:
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    return {t["stem"]: t for t in summary["trials"]}
+
+
+def _flag_texts(trial: dict[str, Any]) -> list[str]:
+    """The trial's ingest flags, as ``summary.json`` writes them."""
+    texts = [f if isinstance(f, str) else f["text"] for f in trial["flags"]]
+    return [t for t in texts if t.split(" ", 1)[0] in INGEST_KINDS]
+
+
+def _table1(out: Path) -> list[dict[str, str]]:
+    with open(out / "table1.csv", newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _rows(table: list[dict[str, str]], stem: str) -> list[dict[str, str]]:
+    return [r for r in table if r["stem"] == stem]
+
+
+def _marks(row: dict[str, str]) -> set[tuple[str, str]]:
+    """The ``(column, kind)`` entries of a row's ``flags`` cell (docs/outputs.md)."""
+    text = row.get("flags") or ""
+    out = set()
+    for entry in filter(None, text.split(";")):
+        col, _, kind = entry.partition("=")
+        out.add((col, kind))
+    return out
+
+
+def _check_marks(run: Run, expect: Expect) -> None:
+    """No number of the faulty trial reaches Table 1 unmarked."""
+    t1 = _table1(run.out)
+    rows = _rows(t1, expect.stem)
+    if expect.error is not None:  # a failed trial: no row, or rows without numbers
+        for r in rows:
+            assert all(r[c] == "" for c in NUMBERS), r
+        return
+    if expect.same_numbers:
+        clean = _rows(_table1(run.clean), TARGET)
+        assert len(rows) == len(clean) > 0
+        for r, c in zip(rows, clean, strict=True):
+            for col in NUMBERS:
+                if c[col] == "":
+                    assert r[col] == "", (col, r)
+                else:
+                    assert math.isclose(float(r[col]), float(c[col]), rel_tol=1e-9), (col, r)
+    _check_changed_cells_marked(run, rows)
+    if not expect.marks:
+        return
+    assert t1 and "flags" in t1[0], "table1.csv has no flags column (docs/outputs.md)"
+    for floor, column, kind in expect.marks:
+        (row,) = [r for r in rows if r["floor"] == str(floor) and r["source"] == "exp"]
+        assert (column, kind) in _marks(row), (floor, column, kind, row.get("flags"))
+    _check_page_mark(run.out / "index.html", expect)
+
+
+def _check_changed_cells_marked(run: Run, rows: list[dict[str, str]]) -> None:
+    """Every number of the faulty copy that differs from the clean LQR trial's (the
+    file it was made from) is marked, or empty with a reason: no wrong value unmarked."""
+    clean = {(r["floor"], r["source"]): r for r in _rows(_table1(run.clean), TARGET)}
+    for r in rows:
+        c = clean[(r["floor"], r["source"])]
+        marked = {col for col, _ in _marks(r)}
+        for col in NUMBERS:
+            same = r[col] == c[col] or (
+                r[col] != ""
+                and c[col] != ""
+                and math.isclose(float(r[col]), float(c[col]), rel_tol=1e-9)
+            )
+            if not same:
+                assert col in marked, (r["stem"], r["floor"], r["source"], col, r[col], c[col])
+
+
+class _Table1Cells(HTMLParser):
+    """The day page's Table 1 cells: ``(stem, floor, column, source) -> flag kinds``."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.row: tuple[str, str] | None = None
+        self.cells: dict[tuple[str, int, str, str], set[str]] = {}
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        a = dict(attrs)
+        if tag == "tr" and "data-stem" in a:
+            self.row = (a["data-stem"] or "", a.get("data-floor") or "")
+        elif tag == "td" and self.row is not None and "data-q" in a:
+            key = (self.row[0], int(self.row[1]), a["data-q"] or "", a.get("data-source") or "")
+            self.cells[key] = set((a.get("data-flags") or "").split())
+
+
+def _check_page_mark(page: Path, expect: Expect) -> None:
+    """The day's page marks the same cells (``data-flags``, a letter linking to the
+    trial page's flag)."""
+    parser = _Table1Cells()
+    parser.feed(page.read_text(encoding="utf-8"))
+    for floor, column, kind in expect.marks:
+        kinds = parser.cells.get((expect.stem, floor, column, "exp"))
+        assert kinds is not None and kind in kinds, (expect.stem, floor, column, kinds)
+
+
+def test_base_day_trials_are_bit_identical_to_a_clean_run(run: Run) -> None:
+    trials = _trials(run.out)
+    clean_t1, t1 = _table1(run.clean), _table1(run.out)
+    for stem in STEMS:
+        assert trials[stem]["status"] == "processed", stem
+        for name in ("kinematics.parquet", "simulation.parquet"):
+            a = (run.clean / "trials" / stem / name).read_bytes()
+            assert (run.out / "trials" / stem / name).read_bytes() == a, f"{stem}/{name}"
+        assert _rows(t1, stem) == _rows(clean_t1, stem), stem
+        assert trials[stem]["flags"] == _trials(run.clean)[stem]["flags"], stem
+
+
+def test_every_file_is_listed_and_no_stray_one(run: Run) -> None:
+    stems = set(STEMS) | {case_stem(i, c) for i, c in enumerate(CASES)}
+    assert set(_trials(run.out)) == stems
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+def test_fault(case: FaultCase, run: Run) -> None:
+    expect = run.expect[case.name]
+    t = _trials(run.out)[expect.stem]
+    if expect.error is not None:
+        assert t["status"] == "failed"
+        assert t["error"] == expect.error
+    else:
+        assert t["status"] == "processed", t.get("error")
+        assert _flag_texts(t) == list(expect.flags)
+    _check_marks(run, expect)
+
+
+def test_the_suite_has_every_kind_of_issue_11() -> None:
+    names = {c.name for c in CASES}
+    assert len(names) == len(CASES) >= 25
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "faults.md").read_text(encoding="utf-8")
+    for c in CASES:
+        assert f"`{c.name}`" in doc, c.name

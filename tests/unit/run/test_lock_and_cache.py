@@ -180,8 +180,8 @@ def test_bad_jobs_fail_even_when_the_day_is_cached(tmp_path: Path) -> None:
     assert main([*args, "-j", "1"]) in FINISHED
     manifest = (out / MANIFEST).read_bytes()
     assert process_day(day, out).from_cache  # the day is current
-    for jobs in ("0", "-3"):
-        assert main([*args, "-j", jobs]) == EXIT_USAGE
+    for text in ("0", "-3"):
+        assert main([*args, "-j", text]) == EXIT_USAGE
     for jobs in (0, -3):
         with pytest.raises(ValueError, match="--jobs must be an integer >= 1"):
             process_day(day, out, jobs=jobs)

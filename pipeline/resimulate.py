@@ -27,6 +27,11 @@ The loops are built by :mod:`pipeline.physics.models` (``identified_tendon_plant
 ``identified_tested_plant``) and the open-loop actuator run is
 :func:`pipeline.physics.simulate.simulate_open_loop_command`; this module prepares the
 measured inputs, sets the loop timing, runs the trial's case and records the steps.
+
+Every re-simulation is then checked against its experiment (:func:`resim_flags`): a
+peak differing by more than :data:`MAX_PEAK_DIFF_PCT`, or a displacement history
+with ``J_rms`` above :data:`MAX_J_RMS_DISP`, is a ``resim_error`` flag on
+:attr:`SimulationResult.flags` (docs/outputs.md, "Quality flags").
 """
 
 from __future__ import annotations

@@ -45,6 +45,7 @@ from tests.builders.outputs import (
     table1_tex_rows,
     trial_metadata,
 )
+from tests.builders.results import parse_tables
 
 pytestmark = pytest.mark.slow
 
@@ -287,7 +288,13 @@ def test_trial_rrd_against_parquet(out: Path, summary: dict, n_floors: int, stem
     for i in range(1, n_floors + 1):
         want |= {f"/{s}/floor{i}/{q}" for s in ("exp", "sim") for q in ("rel_disp_cm", "abs_acc_g")}
         want.add(f"/structure/floor{i}")
-    assert set(data) - {"/__properties"} == want
+    flags = next(t["flags"] for t in summary["trials"] if t["stem"] == stem)
+    flag_entities = {e for e in data if e.startswith("/flags/")}
+    assert ("/flags/log" in flag_entities) == bool(flags)  # every flag in the text log
+    if flags:
+        _, texts = data["/flags/log"]["TextLog:text"]
+        assert sorted(v[0].split("] ", 1)[1] for v in texts.to_pylist()) == sorted(flags)
+    assert set(data) - {"/__properties"} - flag_entities == want
 
     for source, frame in (("exp", kin), ("sim", sim)):
         t_s = frame["t_s"].to_numpy()
@@ -504,3 +511,207 @@ def test_tampered_day_in_browser(
     escaped = SCRIPT.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
     assert escaped in page
     assert f'<pre class="text">{TAMPERED_NAME}</pre>' in page
+
+
+# ------------------------------------------------------------------ 6. flags and marks
+
+#: Flag kinds a clean day may carry before the coordinator rebuilds the embedded day
+#: with designs that keep their gain margin (issue 12): the loop-health ones.
+LOOP_KINDS = {"limit_cycle", "low_margin"}
+#: The cross-checks of issue 11 that a clean day must not trip.
+CHECK_KINDS = {"sensor_consistency", "kalman_innovation", "fit_quality", "resim_error"}
+
+
+def _row_marks(csv: pd.DataFrame) -> dict[tuple[str, int, str], list[tuple[str, str]]]:
+    from pipeline.formats.outputs import parse_cell_flags
+
+    return {
+        (r.stem, int(r.floor), r.source): parse_cell_flags(r.flags)
+        for r in csv.itertuples()
+        if isinstance(r.flags, str) and r.flags
+    }
+
+
+@pytest.fixture(scope="module", params=["committed", "second"])
+def clean_day(request: pytest.FixtureRequest, processed_day) -> tuple[Path, dict]:
+    day = (
+        processed_day
+        if request.param == "committed"
+        else request.getfixturevalue("processed_second_day")
+    )
+    assert not day.failed, day.failed
+    return Path(day.out_dir), day.summary
+
+
+def test_clean_day_no_new_flags_no_marks(clean_day) -> None:
+    """Neither the committed nor the second day trips a cross-check; Table 1 carries
+    marks only where a loop-health flag (issue 12, gone once the embedded day is
+    rebuilt) marks a whole trial."""
+    out, summary = clean_day
+    kinds = {q["kind"] for t in summary["trials"] for q in t["quality_flags"]}
+    assert kinds <= LOOP_KINDS, kinds
+    assert summary["model"]["flags"] == []
+    loop_stems = {t["stem"] for t in summary["trials"] if t["flags"]}
+    csv = pd.read_csv(out / "table1.csv")
+    marks = _row_marks(csv)
+    assert {stem for stem, _, _ in marks} == loop_stems & set(csv["stem"])
+    assert {k for entries in marks.values() for _, k in entries} <= LOOP_KINDS
+    html = (out / "index.html").read_text(encoding="utf-8")
+    for stem, _floor, cells in table1_html_rows(html):
+        for _text, attrs in cells:
+            assert ("data-marks" in attrs) == (stem in loop_stems and "data-q" in attrs)
+    if not loop_stems:
+        assert r"\textsuperscript" not in (out / "table1.tex").read_text(encoding="utf-8")
+
+
+#: The crafted fault: two blocks (0.5 s, 3.0-3.5 s, the strong motion) of the floor-3
+#: accelerometer of the uncontrolled El Centro trial held at the ADC's top code, as a
+#: 16-bit two's-complement converter on +-10 V saturates (+10 V - 1 LSB).
+FAULT_STEM = "03-el-centro-none"
+FAULT_TOPIC = "/daq/floor3_acc"
+FAULT_SEQS = {20, 21}
+TOP_CODE_V = 10.0 - 20.0 / 2**16
+
+
+@pytest.fixture(scope="module")
+def faulted(committed_day: Path, out: Path, tmp_path_factory: pytest.TempPathFactory):
+    """The committed day with the fault rewritten into one raw file, processed with the
+    committed day's stage cache (only the faulted trial's stages are recomputed)."""
+    from pipeline import process_day
+
+    root = tmp_path_factory.mktemp("faulted")
+    raw = root / "raw" / committed_day.name
+    raw.mkdir(parents=True)
+    for p in committed_day.iterdir():
+        if p.is_file() and p.name != f"{FAULT_STEM}.mcap":
+            shutil.copy2(p, raw / p.name)
+
+    def hold(topic: str, seq: int, values: np.ndarray) -> np.ndarray:
+        return (
+            np.full_like(values, TOP_CODE_V)
+            if topic == FAULT_TOPIC and seq in FAULT_SEQS
+            else values
+        )
+
+    counts = rewrite_trial(
+        committed_day / f"{FAULT_STEM}.mcap", raw / f"{FAULT_STEM}.mcap", {}, hold
+    )
+    assert counts["edited"] == len(FAULT_SEQS)
+    report = root / "report"
+    if (out / ".cache").is_dir():
+        shutil.copytree(out / ".cache", report / ".cache")
+    res = process_day(raw, report, use_cache=True)
+    assert not res.failed, res.failed
+    return report, res.summary
+
+
+def _expected_fault_cells(report: Path, csv: pd.DataFrame) -> set[tuple[str, int, str, str]]:
+    """The cells computed from the faulted channel: the trial's floor-3 acceleration
+    (and displacement, when it is the Kalman estimate that uses the accelerometers),
+    and the same reductions of the trials measured against it."""
+    kin = pd.read_parquet(report / "trials" / FAULT_STEM / "kinematics.parquet")
+    kalman = "floor3_rel_disp_kalman_smoothed_m" in kin and np.array_equal(
+        kin["floor3_rel_disp_kalman_smoothed_m"], kin["floor3_rel_disp_m"], equal_nan=True
+    )
+    peaks = ["peak_abs_acc_g", *(["peak_rel_disp_cm"] if kalman else [])]
+    reductions = ["acc_reduction_pct", *(["disp_reduction_pct"] if kalman else [])]
+    want = {(FAULT_STEM, 3, "exp", c) for c in peaks}
+    block = csv[csv["stem"] == FAULT_STEM].iloc[0]
+    dependents = csv[
+        (csv["excitation"] == block["excitation"])
+        & (csv["excitation_scale"] == block["excitation_scale"])
+        & (csv["law"] != "none")
+    ]["stem"].unique()
+    assert len(dependents) == 2
+    want |= {(s, 3, "exp", c) for s in dependents for c in reductions}
+    return want
+
+
+def test_fault_flagged_with_numbers(faulted) -> None:
+    _, summary = faulted
+    entry = next(t for t in summary["trials"] if t["stem"] == FAULT_STEM)
+    assert entry["status"] == "processed"
+    clipped = [q for q in entry["quality_flags"] if q["kind"] == "clipped"]
+    assert len(clipped) == 1 and clipped[0]["topic"] == FAULT_TOPIC
+    assert clipped[0]["count"] == 500
+    assert_allclose([clipped[0]["t_start_s"], clipped[0]["t_end_s"]], [3.0, 3.5], atol=0.01)
+    assert clipped[0]["text"] in entry["flags"]
+    for t in summary["trials"]:  # the other trials carry no new flag
+        if t["stem"] != FAULT_STEM:
+            assert {q["kind"] for q in t["quality_flags"]} <= LOOP_KINDS
+
+
+def test_fault_marks_exactly_the_affected_cells(faulted, csv: pd.DataFrame) -> None:
+    report, summary = faulted
+    fcsv = pd.read_csv(report / "table1.csv")
+    want = _expected_fault_cells(report, fcsv)
+    loop_stems = {
+        t["stem"] for t in summary["trials"] if {q["kind"] for q in t["quality_flags"]} & LOOP_KINDS
+    }
+    got = {
+        (stem, floor, source, col)
+        for (stem, floor, source), entries in _row_marks(fcsv).items()
+        for col, kind in entries
+        if kind not in LOOP_KINDS
+    }
+    assert got == want
+    assert {k for entries in _row_marks(fcsv).values() for _, k in entries} <= LOOP_KINDS | {
+        "clipped"
+    }
+    # every value the fault does not reach is bit-identical to the clean day's
+    value_cols = [c for c in TABLE1_COLUMNS if c.endswith(("_cm", "_g", "_kN", "_pct"))]
+    assert list(fcsv["stem"]) == list(csv["stem"])
+    for i in range(len(csv)):
+        key = (csv["stem"][i], int(csv["floor"][i]), csv["source"][i])
+        for c in value_cols:
+            a, b = csv[c][i], fcsv[c][i]
+            if (*key, c) in want:
+                continue
+            assert (np.isnan(a) and np.isnan(b)) or a == b, (key, c, a, b)
+    # the faulted peak leaves the held samples out: below the top code's 2.5 g
+    r = fcsv[(fcsv["stem"] == FAULT_STEM) & (fcsv["floor"] == 3) & (fcsv["source"] == "exp")]
+    assert float(r["peak_abs_acc_g"].iloc[0]) < 1.0
+
+    # index.html: the same cells (reductions shown on the top floor: floor 3) marked
+    html = (report / "index.html").read_text(encoding="utf-8")
+    shown = set()
+    letters = set()
+    for stem, floor, cells in table1_html_rows(html):
+        for _text, attrs in cells:
+            kinds = set(attrs.get("data-flags", "").split())
+            if "clipped" in kinds:
+                shown.add((stem, floor, attrs["data-source"], attrs["data-q"]))
+                letters |= set(attrs["data-marks"].split())
+            elif kinds:
+                assert stem in loop_stems and kinds <= LOOP_KINDS
+    assert shown == want
+    (letter,) = {n for n in letters if f'<li id="note-{n}" data-kind="clipped">' in html}
+    assert f'href="trials/{FAULT_STEM}.html#flag-1"' in html
+
+    # table1.tex: the same letters on the same cells
+    tex = (report / "table1.tex").read_text(encoding="utf-8")
+    tex_rows = table1_tex_rows(tex, marks=True)
+    html_rows = table1_html_rows(html)
+    assert len(tex_rows) == len(html_rows)
+    for cells, (_stem, _floor, hcells) in zip(tex_rows, html_rows, strict=True):
+        for (text, marks), (htext, attrs) in zip(cells[2:], hcells, strict=True):
+            assert text == ("--" if htext == MISSING else htext)
+            assert marks == ",".join(attrs.get("data-marks", "").split())
+    assert rf"\textsuperscript{{{letter}}}~" in tex.split(r"\end{tabular}", 1)[1]
+
+
+def test_fault_on_trial_page_and_recording(faulted) -> None:
+    report, _ = faulted
+    page = (report / "trials" / f"{FAULT_STEM}.html").read_text(encoding="utf-8")
+    assert '<tr id="flag-1" class="flag" data-kind="clipped">' in page
+    flags = parse_tables(page)["flags"]
+    row = [c[0] for c in flags[1]]
+    assert row[1:5] == ["clipped", FAULT_TOPIC, "3.00-3.50 s", "500"]
+    marks = parse_tables(page)["table1-marks"]
+    assert ["3", "exp", "peak_abs_acc_g", "clipped"] in [[c[0] for c in r][:4] for r in marks]
+    data = read_rrd_series(report / "trials" / f"{FAULT_STEM}.rrd")
+    t, v = scalar_series(data, "/flags/marks/floor3/abs_acc_g/1")
+    assert t.min() >= 3.0 - 0.01 and t.max() <= 3.5 + 0.01 and np.all(v == v[0])
+    tl, texts = data["/flags/log"]["TextLog:text"]
+    assert tl is not None and abs(tl[0] - 3.0) < 0.01
+    assert texts.to_pylist()[0][0].startswith("[1] clipped /daq/floor3_acc")

@@ -233,6 +233,16 @@ def process_day(
         )
 
 
+def _warn_other_day(out_dir: Path, day: str) -> None:
+    """Say so when ``out_dir`` holds another day's report, which this run replaces."""
+    try:
+        previous = json.loads((out_dir / "summary.json").read_text(encoding="utf-8"))["day"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return
+    if previous != day:
+        log.warning("%s: replacing the report of day %r in %s", day, previous, out_dir)
+
+
 def _load(config: PipelineConfig | str | Path | None) -> PipelineConfig:
     from pipeline.config import PipelineConfig, load_config
 
@@ -269,6 +279,7 @@ def _process_locked(
             return current
     else:
         source_key = ""
+    _warn_other_day(out_dir, day_dir.name)
     from pipeline.run.day import process
 
     if cfg is None:

@@ -117,11 +117,14 @@ def _config_fingerprint(config: PipelineConfig | str | Path | None) -> str:
 
 
 def source_key(day_dir: Path, config: PipelineConfig | str | Path | None) -> str:
-    """The key of what a day's outputs are made from: its raw and truth files, the
-    config (as given, not loaded) and the code version."""
+    """The key of what a day's outputs are made from: its name (the report says which
+    day it is), raw and truth files, the config (as given, not loaded) and the code
+    version."""
     files = day_files(day_dir)
     hashes, truth = input_hashes(day_dir, files)
-    return make_key("day-source", code_version(), _config_fingerprint(config), hashes, truth)
+    return make_key(
+        "day-source", code_version(), day_dir.name, _config_fingerprint(config), hashes, truth
+    )
 
 
 def is_current(out_dir: Path, key: str) -> bool:

@@ -173,7 +173,9 @@ def test_run_into_a_locked_folder_is_a_usage_error(tmp_path: Path) -> None:
 # ------------------------------------------------------ arguments before the cache
 
 
-def test_bad_jobs_fail_even_when_the_day_is_cached(tmp_path: Path) -> None:
+def test_bad_jobs_fail_even_when_the_day_is_cached(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     day = small_day(tmp_path / "raw" / "2026-12-12")
     out = tmp_path / "out"
     args = ["-q", "run", str(day), "--out", str(out), "--no-progress"]
@@ -186,6 +188,14 @@ def test_bad_jobs_fail_even_when_the_day_is_cached(tmp_path: Path) -> None:
         with pytest.raises(ValueError, match="--jobs must be an integer >= 1"):
             process_day(day, out, jobs=jobs)
     assert (out / MANIFEST).read_bytes() == manifest  # nothing touched
+
+    # another day into the same folder (one run after the other) says what it replaces
+    other = small_day(tmp_path / "raw" / "2026-12-13")
+    caplog.clear()
+    assert main(["-q", "run", str(other), "--out", str(out), "--no-progress", "-j", "1"]) in (
+        FINISHED
+    )
+    assert "2026-12-13: replacing the report of day '2026-12-12' in" in caplog.text
 
 
 # ------------------------------------------------------------------ cache pruning

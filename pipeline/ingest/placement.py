@@ -254,7 +254,10 @@ class _Occupied:
         self.b: list[int] = []  # one past the last
 
     def conflict(self, seq: int, a: int, b: int) -> tuple[str, list[int]] | None:
-        """Why ``[a, b)`` cannot go in at ``seq`` (cause, seqs it clashes with), or None."""
+        """Why ``[a, b)`` cannot go in at ``seq`` (cause, seqs it clashes with), or None
+        (always for an empty block: it has no sample to misplace)."""
+        if a == b:
+            return None
         lo, hi = bisect.bisect_right(self.b, a), bisect.bisect_left(self.a, b)
         if lo < hi:
             return CAUSE_OVERLAP, self.seq[lo:hi]
@@ -295,7 +298,8 @@ def _place_chains(k: Kept, gr: _Grid) -> tuple[np.ndarray, dict[int, _Why]]:
             b = a + int(k.count[i])
             clash = occ.conflict(int(k.seq[i]), a, b)
             if clash is None:
-                occ.add(int(k.seq[i]), a, b)
+                if b > a:
+                    occ.add(int(k.seq[i]), a, b)
                 placed.append(i)
             else:
                 cause, seqs = clash

@@ -632,6 +632,8 @@ def _resolve_trial(map_path: Path, mf: _MapFile, index: int, table: Any) -> Tria
     channels = []
     for name, topic, entry, where in _channel_entries(mf, t, twhere):
         spec = _resolve_channel(map_path, name, topic, entry, where)
+        if spec.file not in files and spec.optional:
+            continue  # an optional channel from a file this trial does not have
         if spec.file not in files:
             raise ConfigError(
                 f"{where} file: {spec.file!r} is not one of {twhere}'s sources "

@@ -115,7 +115,7 @@ def read_trial_sources(
         for c in chans:
             if c.source not in got or (c.time.time and c.time.time not in got):
                 skipped.append(c.name)
-                log.info("%s: optional channel %s is not in the file: left out", path, c.name)
+                log.debug("%s: optional channel %s is not in the file: left out", path, c.name)
         arrays.update({(alias, n): a for n, a in got.items()})
     return arrays, skipped
 

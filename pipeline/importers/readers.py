@@ -2,7 +2,7 @@
 arrays asked for and the time base the file states for them (docs/import.md).
 
 - CSV/TSV (:func:`read_csv`, pandas): a column per name, floats parsed exactly
-  (``float_precision="round_trip"``); an empty cell is NaN (columns of different
+  (pandas' round-trip parser); an empty cell is NaN (columns of different
   lengths are padded with empty cells).
 - NI TDMS (:func:`read_tdms`, npTDMS): ``group/channel``; the time base is the
   channel's ``wf_start_offset`` and ``wf_increment`` properties, where it has them.
@@ -53,6 +53,17 @@ FORMATS: Mapping[str, str] = {
 _DEFAULT_CSV = CsvOptions()
 
 
+def _exact_floats() -> dict[str, str]:
+    """pandas < 3 parses floats exactly only with ``float_precision="round_trip"``; from
+    3.0 on that is the default and the argument is deprecated."""
+    import pandas as pd
+
+    return {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+
+
+_EXACT_FLOATS = _exact_floats()
+
+
 @dataclass(frozen=True)
 class SourceArray:
     """One array of a source file.
@@ -82,7 +93,8 @@ class _Missing(SourceError):
 
 
 def _missing(path: Path, what: str, part: str, available: Sequence[str], array: str) -> SourceError:
-    close = difflib.get_close_matches(part, list(available), n=1)
+    same_case = [a for a in available if a.lower() == part.lower()]
+    close = same_case or difflib.get_close_matches(part, list(available), n=1)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
     shown = ", ".join(repr(a) for a in list(available)[:40])
     more = f", ... ({len(available)} in all)" if len(available) > 40 else ""
@@ -136,7 +148,7 @@ def read_csv(
     if not wanted:
         return {}
     try:
-        df = pd.read_csv(path, usecols=wanted, float_precision="round_trip", **kw)
+        df = pd.read_csv(path, usecols=wanted, **kw, **_EXACT_FLOATS)
     except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise SourceError(path, f"cannot be read as {kw['sep']!r}-separated text: {exc}") from None
     out = {}
@@ -160,16 +172,33 @@ def read_csv(
 # ------------------------------------------------------------------------- TDMS
 
 
+#: Seconds from the TDMS epoch (1904-01-01 UTC) to the Unix epoch.
+_TDMS_EPOCH_S = 2_082_844_800
+
+
+def _tdms_timestamps_ns(ts: Any) -> np.ndarray:
+    """TDMS timestamps (seconds since 1904 and 2**-64 fractions) as datetime64[ns],
+    rounded to the nearest ns in integer arithmetic (npTDMS's own conversion goes
+    through floats)."""
+    frac = np.asarray(ts["second_fractions"], dtype=np.uint64)
+    hi, lo = frac >> np.uint64(32), frac & np.uint64(0xFFFFFFFF)
+    g, half = np.uint64(1_000_000_000), np.uint64(1 << 31)
+    ns = (hi * g + ((lo * g + half) >> np.uint64(32)) + half) >> np.uint64(32)
+    sec = np.asarray(ts["seconds"], dtype=np.int64) - _TDMS_EPOCH_S
+    return (sec * 1_000_000_000 + ns.astype(np.int64)).astype("datetime64[ns]")
+
+
 def read_tdms(
     path: Path, names: Sequence[str], *, optional: Collection[str] = ()
 ) -> dict[str, SourceArray]:
     """Channels ``group/channel`` of an NI TDMS file, with their waveform time base; a
     channel in ``optional`` the file does not have is left out."""
     from nptdms import TdmsFile
+    from nptdms.timestamp import TimestampArray
 
     out: dict[str, SourceArray] = {}
     try:
-        f = TdmsFile.open(path)
+        f = TdmsFile.open(path, raw_timestamps=True)  # timestamps to the ns, not the us
     except Exception as exc:  # npTDMS raises plain ValueError/KeyError/struct.error
         raise SourceError(path, f"not a readable TDMS file: {exc}") from None
     with f:
@@ -186,7 +215,10 @@ def read_tdms(
             if channel not in chans:
                 raise _missing(path, f"channel in group {group!r}:", channel, list(chans), name)
             ch = chans[channel]
-            values = _as_float(path, name, ch[:])
+            data = ch[:]
+            if isinstance(data, TimestampArray):
+                data = _tdms_timestamps_ns(data)
+            values = _as_float(path, name, data)
             props = ch.properties
             wf = None
             if "wf_increment" in props:
@@ -261,7 +293,7 @@ def read_mat_v5(
 ) -> dict[str, SourceArray]:
     """Variables or struct field paths of a v4/v5/v7 .mat file (scipy.io.loadmat); a
     name in ``optional`` the file does not have is left out."""
-    from scipy.io import loadmat
+    from scipy.io import loadmat, whosmat
 
     tops = sorted({n.split(".", 1)[0] for n in names})
     try:
@@ -270,6 +302,10 @@ def read_mat_v5(
         raise SourceError(path, f"cannot be read as a MATLAB v5 file: {exc}") from None
 
     def read(n: str) -> SourceArray:
+        top = n.split(".", 1)[0]
+        if top not in data:  # loaded were only the names asked for: list the file's
+            listed = [w[0] for w in whosmat(str(path), appendmat=False)]
+            raise _missing(path, "variable", top, listed, n)
         node = _struct_path(path, data, n, lambda x: isinstance(x, Mapping), "__")
         return SourceArray(_matlab_array(path, n, node))
 

@@ -190,13 +190,28 @@ def _sources(rec: RawRecording, fmt: str, units: str) -> dict[str, dict[str, Any
             out[t.topic] = {"source": f"{'daq' if t.daq else dev}.{t.name}", "time": f"time.{dev}"}
         elif dev == "daq":  # mat73: the DAQ's matrix, one column a channel
             out[t.topic] = {"source": "daq.data", "column": daq_main.index(t), "time": "daq.t"}
+        elif t.daq:  # a DAQ channel on a grid of its own: a one-column matrix
+            var = f"daq_{t.name}"
+            out[t.topic] = {"source": f"{var}.values", "column": 0, "time": f"{var}.t"}
         else:
-            var = dev if not t.daq else f"daq_{t.name}"
-            out[t.topic] = {"source": f"{var}.{t.name}", "time": f"{var}.t"}
+            out[t.topic] = {"source": f"{dev}.{t.name}", "time": f"{dev}.t"}
     return out
 
 
 # ------------------------------------------------------------------ writers
+
+
+def tdms_timestamps(t_ns: np.ndarray) -> Any:
+    """Lab-clock instants (ns since the Unix epoch) as a TDMS timestamp array (seconds
+    since 1904 and 2**-64 fractions, each the smallest at or after the instant), for
+    ``nptdms.ChannelObject``: its writer truncates datetime64 data to microseconds."""
+    from nptdms.timestamp import TimestampArray
+
+    arr = np.zeros(len(t_ns), dtype=[("second_fractions", "<u8"), ("seconds", "<i8")])
+    for i, n in enumerate(int(v) for v in t_ns):
+        s, r = divmod(n, 1_000_000_000)
+        arr[i] = (-((-r << 64) // 1_000_000_000), s + 2_082_844_800)
+    return TimestampArray(arr)
 
 
 def export_trial(rec: RawRecording, path: Path, fmt: str, units: str = "volts") -> Path:
@@ -272,8 +287,10 @@ def _write_mat73(rec: RawRecording, path: Path, units: str) -> None:
     for t in rec.topics.values():
         s = src[t.topic]
         var, field = s["source"].split(".")
-        if "column" in s:
+        if s["source"] == "daq.data":
             daq_cols.append(_values(t, units))
+        elif "column" in s:
+            variables.setdefault(var, {})[field] = _values(t, units).reshape(-1, 1)
         else:
             variables.setdefault(var, {})[field] = _values(t, units)
         tvar, tfield = s["time"].split(".")
@@ -406,6 +423,32 @@ def channel_map(
         out["topics"] = {k: topics[k] for k in sorted(topics, key=order.index)}
     out["trials"] = trials
     return out
+
+
+def write_csv_for_map(rec: RawRecording, spec: Any, folder: Path) -> list[Path]:
+    """Write the CSV files a map's trial (a ``TrialSpec``) names, from ``rec``: each of
+    its channels under the map's column names, volts or engineering units as the map
+    says, times in the files' time (the map's start event at the recording's)."""
+    import pandas as pd
+
+    start_s = next(t for t, ev, _ in spec.events if ev == "start")
+    cols: dict[str, dict[str, pd.Series]] = {alias: {} for alias in spec.files}
+    for c in spec.channels:
+        t = rec.topics.get(c.topic)
+        if t is None:
+            continue
+        frame = cols[c.file]
+        if c.time.time and c.time.time not in frame:
+            frame[c.time.time] = pd.Series((t.t_ns - rec.start_ns) / 1e9 + start_s)
+        values = t.engineering() if c.source_units == "engineering" else t.values
+        frame[c.source] = pd.Series(values / c.source_scale)
+    paths = []
+    for alias, frame in cols.items():
+        if frame:
+            path = folder / spec.files[alias]
+            pd.DataFrame(frame).to_csv(path, index=False)
+            paths.append(path)
+    return paths
 
 
 def write_channel_map(path: Path, data: Mapping[str, Any]) -> Path:

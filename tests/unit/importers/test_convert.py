@@ -287,3 +287,35 @@ def test_a_tdms_time_channel_of_timestamps(raw_day: list[Path], tmp_path: Path) 
     assert b.flags == ()
     assert np.array_equal(a.t_s, b.t_s)  # TDMS timestamps are the lab clock, to the ns
     assert np.array_equal(a.daq["floor1_acc"], b.daq["floor1_acc"])
+
+
+def test_json_blocks_and_a_per_trial_topic_override(raw_day: list[Path], tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+    from nptdms import ChannelObject, TdmsFile, TdmsWriter
+
+    recs = [read_raw_recording(p) for p in raw_day]
+    files = [export_trial(r, tmp_path / f"{r.path.stem}.tdms", "tdms", "volts") for r in recs]
+    m = channel_map(recs, "tdms", "volts", [f.name for f in files])
+    m["encoding"] = "json"
+    # the second trial's table drive was logged in mg: the map scales it back to g
+    m["trials"][1]["topics"] = {"/table/drive": {"source_scale": 1e-3}}
+    with TdmsFile.open(files[1]) as f:
+        chans = [
+            (g.name, c.name, c[:], dict(c.properties)) for g in f.groups() for c in g.channels()
+        ]
+    with TdmsWriter(files[1]) as w:
+        w.write_segment([
+            ChannelObject(g, c, v * (1e3 if (g, c) == ("Table", "drive") else 1.0), properties=p)
+            for g, c, v, p in chans
+        ])  # fmt: skip
+    written = _import_all(write_channel_map(tmp_path / "map.toml", m), tmp_path / "out")
+    for orig, new in zip(raw_day, written, strict=True):
+        with open(new, "rb") as f:
+            summary = make_reader(f).get_summary()
+        assert summary is not None
+        assert {c.message_encoding for c in summary.channels.values()} == {"json"}
+        a, b = read_trial(orig), read_trial(new)
+        assert b.flags == ()
+        drive_a, drive_b = (t.channels["/table/drive"].values_si for t in (a, b))
+        assert np.allclose(drive_a, drive_b, rtol=1e-15, atol=0)
+        assert np.array_equal(a.daq["floor3_acc"], b.daq["floor3_acc"])

@@ -269,8 +269,8 @@ def table1_marks(day: DayReportInput) -> dict[tuple[str, int, str], tuple[CellMa
     source). A cell the data cannot support gets a :data:`NO_DATA` mark with the
     reason (its trial failed, it was not re-simulated, its signal has no valid or
     only constant samples after the start, the reduction has no reference); its value
-    is NaN, and it carries no other mark. Uncontrolled trials have no reductions, other floors than the control
-    floor no force: those cells have no marks.
+    is NaN, and it carries no other mark. Uncontrolled trials have no reductions,
+    other floors than the control floor no force: those cells have no marks.
     """
     control_floor = _control_floor(day)
     trials = earthquake_trials(day, with_failed=True)

@@ -36,6 +36,7 @@ from pipeline.data import (
     DayReportInput,
     IdentifiedModel,
     LoopHealth,
+    QualityFlag,
     SimulationResult,
     Trial,
     TrialOutcome,
@@ -320,6 +321,48 @@ def _with_loop_flags(
 # ------------------------------------------------------------------------- outcomes
 
 
+def _model_flags_of(trial: Trial, model: IdentifiedModel | None) -> tuple[QualityFlag, ...]:
+    """The model's ``fit_quality`` flags that belong to ``trial``: the structure's to
+    the identification runs it was fitted to, the actuator's and tendons' to the
+    actuator run (to the identification runs when there is none)."""
+    if model is None or trial.stem not in model.source_trials:
+        return ()
+    structure = "/model/structure"
+    act = next((st for st in model.steps if st.name == "identify_actuator"), None)
+    has_actuator_run = act is not None and "source" in act.params
+    if trial.meta.kind == "identification":
+        return tuple(f for f in model.flags if f.topic == structure or not has_actuator_run)
+    return tuple(f for f in model.flags if f.topic != structure)
+
+
+def stage_flags(
+    front: Front | None, sim: SimulationResult | None, model: IdentifiedModel | None
+) -> tuple[QualityFlag, ...]:
+    """The cross-check flags of one trial's stages after ingest: reconstruction's
+    (:attr:`Kinematics.flags`), re-simulation's (:attr:`SimulationResult.flags`) and
+    the model's fit flags that belong to the trial (:func:`_model_flags_of`)."""
+    if front is None:
+        return ()
+    kin = front.kinematics.flags if front.kinematics is not None else ()
+    return (*kin, *(sim.flags if sim is not None else ()), *_model_flags_of(front.trial, model))
+
+
+def _with_stage_flags(
+    outcomes: dict[str, TrialOutcome],
+    fronts: Mapping[str, Front],
+    sims: Mapping[str, SimulationResult],
+    model: IdentifiedModel | None,
+) -> dict[str, TrialOutcome]:
+    """The stages' cross-check flags (:func:`stage_flags`) added to the outcomes."""
+    out = dict(outcomes)
+    for s, o in outcomes.items():
+        extra = [str(f) for f in stage_flags(fronts.get(s), sims.get(s), model)]
+        extra = [f for f in dict.fromkeys(extra) if f not in o.flags]
+        if extra:
+            out[s] = dataclasses.replace(o, flags=(*o.flags, *extra))
+    return out
+
+
 def _final_outcomes(
     day: _Day,
     fronts: dict[str, Front],
@@ -348,6 +391,7 @@ class _Products:
     sims: dict[str, SimulationResult]
     frfs: dict[str, Any]
     health: Mapping[str, LoopHealth] = dataclasses.field(default_factory=dict)
+    model: IdentifiedModel | None = None
 
     def results(self, outcomes: Mapping[str, TrialOutcome]) -> list[TrialResult]:
         """One result per file, in file order; a failed trial without its data."""
@@ -365,7 +409,11 @@ class _Products:
                     kinematics=fr.kinematics if fr and ok else None,
                     simulation=self.sims.get(s) if ok else None,
                     frf=tuple(self.frfs.get(s, ())),
-                    flags=(*(fr.trial.flags if fr else ()), *(health.flags if health else ())),
+                    flags=(
+                        *(fr.trial.flags if fr else ()),
+                        *stage_flags(fr, self.sims.get(s), self.model),
+                        *(health.flags if health else ()),
+                    ),
                     loop_health=health,
                 )
             )
@@ -661,8 +709,11 @@ def process(
         health = _loop_health(day, good, {**failed, **resim.failed}, ident, fronts.keys)
         timings["loop_health"] = time.perf_counter() - t0
     outcomes = _final_outcomes(day, fronts.fronts, {**failed, **resim.failed}, dup)
+    outcomes = _with_stage_flags(outcomes, fronts.fronts, resim.sims, ident.model)
     outcomes = _with_loop_flags(outcomes, health.health)
-    products = _Products(day.files, fronts.fronts, resim.sims, ident.frfs, health.health)
+    products = _Products(
+        day.files, fronts.fronts, resim.sims, ident.frfs, health.health, ident.model
+    )
 
     t0 = time.perf_counter()
     results = products.results(outcomes)

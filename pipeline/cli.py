@@ -319,6 +319,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     from pipeline.config import load_config
     from pipeline.io import atomic_write_text, csv_text
+    from pipeline.report.sweep import write_sweep_page
     from pipeline.run.executors import make_executor
     from pipeline.run.sweep_inputs import day_model_and_records
     from pipeline.sweep import run_sweep
@@ -334,9 +335,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         model, records, k_cmd = day_model_and_records(day, cfg, ex, cache_dir=cache_dir)
         df = run_sweep(model, records, cfg.sweep, ex, k_cmd)
     atomic_write_text(out / "sweep.csv", csv_text(df))
+    page = write_sweep_page(df, out, title=day.name, min_gain_margin=cfg.sweep.min_gain_margin,
+                            limit_cycle_fraction=cfg.sweep.limit_cycle_fraction)  # fmt: skip
     with pd.option_context("display.width", 160, "display.max_columns", 20):
         print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
-    print(f"-> {out / 'sweep.csv'}")
+    print(f"-> {out / 'sweep.csv'}, {page}")
     failed = "error" in df.columns and bool(df["error"].notna().any())
     return EXIT_TRIALS_FAILED if failed else EXIT_OK
 

@@ -22,10 +22,20 @@ design case's simulation:
 
 The weight Q (the same for LQR and the Lyapunov laws) is the schedule's
 ``controller.design_weight``: ``"acceleration"`` by default
-(:func:`pipeline.physics.design.acceleration_Q`). With the energy weight the modified
-law's top-floor acceleration reduction falls below LQR's on this three-storey frame
-even with an ideal force actuator (El Centro x 1/4: 22 % against 33 %), see
+(:func:`pipeline.physics.design.acceleration_Q`); the day's config uses
+``"acceleration_energy"`` (:func:`pipeline.physics.design.acceleration_energy_Q`, gamma
+``controller.design_energy_weight``). With the energy weight alone the modified law's
+top-floor acceleration reduction falls below LQR's on this three-storey frame even
+with an ideal force actuator (El Centro x 1/4: 22 % against 33 %), see
 ``docs/virtual-lab.md``.
+
+``controller.min_gain_margin`` (default 1.5; the day's config 1.75): the modified laws'
+alpha is raised above Eq. 17's bound where needed for that small-signal gain margin on
+the design case's loop (:func:`pipeline.physics.design.margin_alpha`,
+:mod:`pipeline.physics.loop`): the nominal tendons, the catalogue actuator and its
+delay, the controller's sample delay and the velocity chain. 0 keeps Eq. 17's alpha
+(with the acceleration weight: the design before issue 12, whose second- and
+third-order laws limit-cycle at 18 Hz on the rig).
 
 Either way the design knows only nominal values; the true rig differs.
 """

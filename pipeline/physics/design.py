@@ -22,8 +22,29 @@ bang-bang laws:
   energy weight's Lyapunov solution is dominated by the first mode (its weight goes as
   :math:`1/(\zeta_i \omega_i)`), so the near-saturated bang-bang force excites the
   higher modes it does not see, and the top-floor acceleration suffers; the
-  acceleration weight raises mode i by :math:`\omega_i^2`. It is what the virtual lab
+  acceleration weight raises mode i by :math:`\omega_i^2`;
+* ``"acceleration_energy"``, :math:`Q = C_a^T C_a + \gamma (\omega_1^2/\bar m)
+  \mathrm{diag}(K, M)` (:func:`acceleration_energy_Q`): the accelerations plus gamma
+  times the first-mode acceleration of the structure's energy. A gain margin bounds
+  the loop gain at the critical frequency (18 Hz on the lab's rig, above the modes);
+  what the law achieves is set by its loop gain at the modes. Per unit of loop gain at
+  18 Hz, the acceleration weight's row has 4.1 / 16.7 / 14.2 at modes 1-3 of the
+  nominal frame, the energy weight's 35 / 17 / 7.4, gamma = 0.4 gives 6.7 / 16.7 /
+  13.6: more on the first mode (the displacement peak) while keeping the higher ones
+  (the acceleration peak). With a margin of 1.5-1.75 the modified laws then lead LQR by
+  5-6 points under El Centro (``docs/virtual-lab.md``). It is what the virtual lab
   designs its three-storey trials with (:mod:`pipeline.lab.design`).
+
+**Gain margin.** ``min_gain_margin`` (:func:`design_equal_peak`,
+:func:`design_equal_applied_peak`): the modified law's small-signal gain is
+:math:`u_{max} b / (\alpha S_N(-1))` (:func:`pipeline.physics.loop.small_signal_gain`),
+linear in :math:`u_{max}/\alpha`, so the alpha that gives the case's loop
+(:func:`loop_spec`) a gain margin m is :math:`u_{max} m / (S_N(-1) m_b)`, with
+:math:`m_b` the margin of the row b itself (:func:`margin_alpha`). Eq. 17 only bounds
+alpha from below; the design takes the larger of the two (0: Eq. 17's alpha alone).
+A margin caps the law's small-signal gain and so, with alpha growing with
+:math:`u_{max}`, the largest applied force the law reaches: a target above it is an
+error naming the cap.
 
 What "peak force" is measured on is the design case's simulation
 (:meth:`DesignCase.run`): the force on the frame with an ideal force actuator

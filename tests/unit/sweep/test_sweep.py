@@ -72,11 +72,13 @@ def _nominal_identified_model() -> IdentifiedModel:
     )
 
 
-def test_sweep_rows_carry_margins_the_limit_cycle_test_and_the_margin_over_lqr() -> None:
-    """On the nominal rig with the acceleration weight, Eq. 17's third-order law has a
-    gain margin below 1 and limit-cycles in the quiet test (force RMS a large share of
-    u_max); designed for a margin of 1.5 it has that margin on the sweep's loop and
-    stays quiet; the reduction margins are against the LQR row at the same force."""
+EXC = "El Centro <b>x 0.25</b>"  # metadata text: escaped on the page
+
+
+@pytest.fixture(scope="module")
+def nominal_sweep() -> pd.DataFrame:
+    """LQR and the third-order law at Eq. 17's alpha and at a margin of 1.5, 0.8 kN, on
+    6 s of El Centro x 1/4, the nominal rig, the acceleration weight."""
     from pipeline.run.executors import make_executor
     from pipeline.sweep import run_sweep
 
@@ -86,7 +88,17 @@ def test_sweep_rows_carry_margins_the_limit_cycle_test_and_the_margin_over_lqr()
                       design_weight="acceleration")  # fmt: skip
     k_h = NOMINAL_RIG.tendons.horizontal_stiffness_N_per_m
     with make_executor(1) as ex:
-        df = run_sweep(_nominal_identified_model(), {"el": rec}, cfg, ex, k_h)
+        return run_sweep(_nominal_identified_model(), {EXC: rec}, cfg, ex, k_h)
+
+
+def test_sweep_rows_carry_margins_the_limit_cycle_test_and_the_margin_over_lqr(
+    nominal_sweep: pd.DataFrame,
+) -> None:
+    """On the nominal rig with the acceleration weight, Eq. 17's third-order law has a
+    gain margin below 1 and limit-cycles in the quiet test (force RMS a large share of
+    u_max); designed for a margin of 1.5 it has that margin on the sweep's loop and
+    stays quiet; the reduction margins are against the LQR row at the same force."""
+    df = nominal_sweep
     assert "error" not in df.columns
     lqr, free, held = (df.iloc[i] for i in range(3))
     assert (lqr.law, free.design_min_gain_margin, held.design_min_gain_margin) == ("lqr", 0, 1.5)
@@ -102,6 +114,26 @@ def test_sweep_rows_carry_margins_the_limit_cycle_test_and_the_margin_over_lqr()
         want = df[f"{name}_reduction_pct"].to_numpy() - lqr[f"{name}_reduction_pct"]
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
     assert held.disp_margin_over_lqr_pts > 2  # the margin costs some, not all, of the gain
+
+
+def test_sweep_page_marks_the_rows_and_plots_the_trade_off(
+    nominal_sweep: pd.DataFrame, tmp_path: Path
+) -> None:
+    from pipeline.report.sweep import write_sweep_page
+
+    path = write_sweep_page(nominal_sweep, tmp_path, title="day <1>", min_gain_margin=1.5,
+                            limit_cycle_fraction=0.05)  # fmt: skip
+    html = path.read_text("utf-8")
+    assert path.name == "sweep.html"
+    assert "<b>x 0.25</b>" not in html and "El Centro &lt;b&gt;x 0.25&lt;/b&gt;" in html
+    assert "day &lt;1&gt;" in html
+    assert html.count('src="data:image/png;base64,') == 1  # one excitation, one figure
+    body = html[html.index("<tbody>") :]
+    rows = body.split("<tr>")[1:]
+    assert len(rows) == 3
+    assert "limit cycle" not in rows[0] and "low margin" not in rows[0]  # LQR
+    assert "limit cycle" in rows[1] and "low margin" in rows[1]  # Eq. 17's alpha
+    assert "limit cycle" not in rows[2] and "low margin" not in rows[2]  # margin 1.5
 
 
 @pytest.mark.slow

@@ -581,6 +581,8 @@ def write_day_report(
     out_dir: Path,
     day: DayReportInput,
     figures: Mapping[str, TrialFigures] | None = None,
+    *,
+    plots: bool = True,
 ) -> list[Path]:
     """Write the day's report into ``out_dir``.
 
@@ -593,6 +595,9 @@ def write_day_report(
     figures
         Figures already rendered by :func:`render_trial_figures` (for example in
         worker processes), by stem; trials missing here are rendered now.
+    plots
+        Render the trial pages' figures (``[report] plots``); ``False`` writes the
+        pages without them (faster; the tables and flags are all there).
 
     Returns
     -------
@@ -648,7 +653,9 @@ def write_day_report(
     for job, ctx in zip(figure_jobs(day), trials, strict=True):
         r, ref = job.result, job.reference
         stem = r.outcome.stem
-        if figures is not None and stem in figures:
+        if not plots:
+            figure, frfs, loop_figure = None, [], None
+        elif figures is not None and stem in figures:
             figure, frfs, loop_figure = figures[stem]
         else:
             figure, frfs, loop_figure = render_trial_figures(job)

@@ -545,14 +545,14 @@ def _plan_recordings(
 
 
 def _write_pages(
-    out_dir: Path, day: DayReportInput, figures: dict[str, Any] | None = None
+    out_dir: Path, day: DayReportInput, figures: dict[str, Any] | None = None, plots: bool = True
 ) -> list[str]:
     """index.html, table1.csv/.tex, the trial pages and errors.csv; relative paths."""
     from pipeline.compare import errors_table
     from pipeline.io import atomic_write_text, csv_text
     from pipeline.report import write_day_report
 
-    paths = list(write_day_report(out_dir, day, figures))
+    paths = list(write_day_report(out_dir, day, figures, plots=plots))
     errors_path = out_dir / "errors.csv"
     atomic_write_text(errors_path, csv_text(errors_table(day)))
     paths.append(errors_path)
@@ -569,7 +569,8 @@ def _render(
     ex = day.ex
     fig_jobs: list[Any] = []
     fig_pending = None
-    if ex.name != "serial":  # render the trial pages' figures in the workers too
+    plots = bool(day.cfg.report.plots)
+    if plots and ex.name != "serial":  # render the trial pages' figures in the workers too
         from pipeline.report.html import figure_jobs, render_trial_figures
 
         fig_jobs = figure_jobs(day_in)
@@ -582,7 +583,7 @@ def _render(
             for job, res in zip(fig_jobs, fig_pending.results(), strict=True)
             if res.ok and res.value is not None
         }
-    pages = _write_pages(day.out_dir, day_in, figures)
+    pages = _write_pages(day.out_dir, day_in, figures, plots)
     errors: dict[str, str] = {}
     for job, res in zip(rrd_jobs, pending.results(day.bar.update), strict=True):
         s = job.result.outcome.stem
@@ -620,7 +621,7 @@ def _report(
                 outcomes[s], status="failed", error=f"Rerun recording failed: {error}"
             )
         day_in = frame.input(products.results(outcomes))
-        pages = _write_pages(day.out_dir, day_in)
+        pages = _write_pages(day.out_dir, day_in, plots=bool(day.cfg.report.plots))
     written.update({rel: "" for rel in pages})
     if day.cfg.report.rerun:
         from pipeline.report.rerun_export import write_day_rrd

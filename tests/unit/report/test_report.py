@@ -380,3 +380,24 @@ def test_labels() -> None:
     ]  # fmt: skip
     assert fmt(float("nan"), 3) == MISSING and fmt(None, 1) == MISSING
     assert fmt(1.23456, 3) == "1.235"
+
+
+def test_plots_off_writes_pages_without_figures(
+    report: tuple[Path, list[Path]], tmp_path: Path
+) -> None:
+    """``[report] plots = false``: the same pages and tables, no embedded figures."""
+    out = tmp_path / "noplots"
+    paths = write_day_report(out, make_day_input().day, plots=False)
+    with_plots = report[0]
+    assert sorted(p.relative_to(out) for p in paths) == sorted(
+        p.relative_to(with_plots) for p in report[1]
+    )
+    pages = [p for p in paths if p.parent.name == "trials" and p.suffix == ".html"]
+    with_figures = [
+        p.name
+        for p in pages
+        if "data:image/png;base64" in (with_plots / "trials" / p.name).read_text()
+    ]
+    assert len(with_figures) >= len(pages) - 1 > 0  # all but the broken trial
+    assert all("data:image/png;base64" not in p.read_text(encoding="utf-8") for p in pages)
+    assert (out / "table1.csv").read_bytes() == (with_plots / "table1.csv").read_bytes()

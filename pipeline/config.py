@@ -251,7 +251,8 @@ class ReconstructConfig:
         samples (exact discretisation, no half-sample lag); ``"zoh"``: piecewise constant.
     adc_bits
         ADC resolution used for the quantisation floor ``LSB^2 / 12`` of the noise
-        variances (default 16); the LSB comes from ``range_v`` and ``sensitivity``.
+        variances of channels that do not state their own ``adc_bits`` (default 16);
+        the LSB comes from ``range_v`` and ``sensitivity``.
     check_lowpass_hz
         Common band of the acceleration consistency check (zero-phase 4th-order
         Butterworth, default 20 Hz).

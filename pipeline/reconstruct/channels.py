@@ -37,10 +37,17 @@ def quiet_variance(x: np.ndarray, quiet: np.ndarray) -> float:
 
 
 def quantisation_step(trial: Trial, name: str, bits: int) -> float:
-    """Quantisation step of a DAQ channel in SI, 0 if the metadata cannot say."""
+    """Quantisation step of a DAQ channel in SI, 0 if the metadata cannot say.
+
+    The channel's own ``adc_bits`` (docs/raw-format.md; validated by ingest) wins over
+    ``bits`` (the config's default resolution for channels that do not state theirs).
+    """
     info = trial.info(name)
     if info.range_v is None or info.sensitivity is None or info.unit not in UNIT_TO_SI:
         return 0.0
+    stated = info.extra.get("adc_bits")
+    if stated is not None:
+        bits = int(stated)
     return float(2.0 * info.range_v * abs(info.sensitivity) * UNIT_TO_SI[info.unit] / 2**bits)
 
 

@@ -413,3 +413,22 @@ def test_kinematics_frame_columns(synthetic: tuple) -> None:
     assert "actuator_disp_m" in df.columns
     assert len(df) == kin.t_s.size
     assert_allclose(df["floor2_rel_vel_m_s"], kin.rel_vel_m_s[:, 1])
+
+
+def test_quantisation_step_takes_the_channels_adc_bits() -> None:
+    """A channel that states ``adc_bits`` is quantised at its own resolution."""
+    import dataclasses
+
+    from pipeline.reconstruct.channels import quantisation_step
+
+    trial, _ = make_trial_and_truth(SyntheticSpec(duration_s=2.0))
+    topic = "/daq/floor1_acc"
+    ch = trial.channels[topic]
+    info = ch.info
+    lsb16 = 2.0 * info.range_v * abs(info.sensitivity) * 9.80665 / 2**16
+    assert info.unit == "g"
+    assert quantisation_step(trial, "floor1_acc", 16) == pytest.approx(lsb16, rel=1e-12)
+    stated = dataclasses.replace(info, extra={**info.extra, "adc_bits": "12"})
+    channels = {**trial.channels, topic: dataclasses.replace(ch, info=stated)}
+    trial12 = dataclasses.replace(trial, channels=channels)
+    assert quantisation_step(trial12, "floor1_acc", 16) == pytest.approx(16 * lsb16, rel=1e-12)

@@ -17,7 +17,7 @@ idealisation to the lab's, for each weight Q:
 
 Each row also gives the modified law's small-signal gain margin in that loop. The
 uncontrolled reference is the structure as tested (tendons attached, actuator locked),
-as on the lab day. Usage (about 10 minutes on 2 cores)::
+as on the lab day. Usage (about 4 minutes on 2 cores)::
 
     .venv/bin/python scripts/why_margin.py [--order 3] [--jobs 2] [--records el_centro,corralitos]
 """

@@ -108,7 +108,9 @@ class QualityFlag:
         if self.topic:
             parts.append(self.topic)
         if self.t_start_s is not None and self.t_end_s is not None:
-            parts.append(f"at {self.t_start_s:.1f}-{self.t_end_s:.1f} s")
+            a, b = round(self.t_start_s, 1) + 0.0, round(self.t_end_s, 1) + 0.0  # no "-0.0"
+            sep = " to " if a < 0 or b < 0 else "-"  # "at -2.0 to 0.0 s", not "-2.0-0.0"
+            parts.append(f"at {a:.1f}{sep}{b:.1f} s")
         if self.count:
             parts.append(f"({self.count} samples)")
         if self.detail:

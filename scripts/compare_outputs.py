@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-RUN_SPECIFIC = {"generated_at", "elapsed_s", "elapsed", "started_at", "finished_at"}
+#: Documented as run-specific in docs/outputs.md ("Reproducibility").
+RUN_SPECIFIC = {"generated_at", "elapsed_s", "elapsed", "started_at", "finished_at", "executor"}
 CODE_SPECIFIC = {"code_version", "day_key"}
 #: Cache bookkeeping (mtimes, sizes, stage keys): not an output a user reads.
 SKIP_FILES = {"manifest.json"}
@@ -113,7 +114,9 @@ def compare(old: Path, new: Path, ignore_code: bool) -> list[str]:
                 diffs.append(f"{rel}: values differ")
         elif suffix == ".rrd":
             r = subprocess.run(
-                [rerun, "rrd", "compare", "--unordered", str(a), str(b)], capture_output=True, text=True
+                [rerun, "rrd", "compare", "--unordered", str(a), str(b)],
+                capture_output=True,
+                text=True,
             )
             if r.returncode != 0:
                 diffs.append(f"{rel}: rerun rrd compare: {(r.stdout + r.stderr).strip()[:200]}")

@@ -577,6 +577,18 @@ def render_trial_figures(job: FigureJob) -> TrialFigures:
     return figure, frfs, loop
 
 
+def _figures_of(
+    job: FigureJob, figures: Mapping[str, TrialFigures] | None, plots: bool
+) -> TrialFigures:
+    """A trial page's figures: none with ``plots`` off, those rendered already, or now."""
+    if not plots:
+        return None, [], None
+    stem = job.result.outcome.stem
+    if figures is not None and stem in figures:
+        return figures[stem]
+    return render_trial_figures(job)
+
+
 def write_day_report(
     out_dir: Path,
     day: DayReportInput,
@@ -653,12 +665,7 @@ def write_day_report(
     for job, ctx in zip(figure_jobs(day), trials, strict=True):
         r, ref = job.result, job.reference
         stem = r.outcome.stem
-        if not plots:
-            figure, frfs, loop_figure = None, [], None
-        elif figures is not None and stem in figures:
-            figure, frfs, loop_figure = figures[stem]
-        else:
-            figure, frfs, loop_figure = render_trial_figures(job)
+        figure, frfs, loop_figure = _figures_of(job, figures, plots)
         ctx["reference"] = (
             {"stem": ref.outcome.stem, "label": trial_context(ref)["trial_id"]} if ref else None
         )

@@ -367,7 +367,7 @@ def test_lost_first_blocks_and_duplicates(raw: Path) -> None:
     t = ingest(truth.path)
     (lost,) = flags_of(t, "lost_blocks")
     assert lost.startswith(
-        "lost_blocks /daq/floor1_vel at -0.5--0.3 s (200 samples) - seq 0-1 before"
+        "lost_blocks /daq/floor1_vel at -0.5 to -0.3 s (200 samples) - seq 0-1 before"
     )
     assert (
         np.isnan(t.daq["floor1_vel"][:200]).all() and np.isfinite(t.daq["floor1_vel"][200:]).all()
@@ -548,7 +548,7 @@ def test_cli_inspect(raw: Path, capsys: pytest.CaptureFixture[str]) -> None:
         "completed",
         "1",
     ]
-    assert "02-b.mcap: lost_blocks /daq/floor1_acc at -0.2--0.1 s (100 samples) - seq 3" in out
+    assert "02-b.mcap: lost_blocks /daq/floor1_acc at -0.2 to -0.1 s (100 samples) - seq 3" in out
     # a bad file: listed, exit 1; a missing folder: exit 2
     (raw / "03-bad.mcap").write_bytes(b"\x89MCAP0\r\n")
     assert cli_main(["inspect", str(raw)]) == 1

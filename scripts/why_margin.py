@@ -162,12 +162,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--records", default="el_centro,corralitos",
                    help="excitation keys of configs/lab-2026-12-12.toml")  # fmt: skip
+    p.add_argument("--json", type=Path, default=None,
+                   help="also write the rows as JSON (the day's page reads "
+                        "pipeline/data/why_margin.json)")  # fmt: skip
     args = p.parse_args(argv)
     jobs = [Job(rec, stage, w, args.order) for rec in args.records.split(",")
             for stage in STAGES for w in WEIGHT_NAMES]  # fmt: skip
     with ProcessPoolExecutor(args.jobs) as ex:
         rows = list(ex.map(run, jobs))
     print(_table(rows, args.order))
+    if args.json is not None:
+        import json
+
+        from pipeline.io import atomic_write_text
+
+        doc = {
+            "what": "modified bang-bang minus LQR, top floor, percentage points, at equal "
+            "peak applied force on the nominal rig (scripts/why_margin.py)",
+            "order": args.order,
+            "paper_el_centro_pts": list(PAPER_EL_CENTRO),
+            "rows": rows,
+        }
+        atomic_write_text(args.json, json.dumps(doc, indent=1, sort_keys=True) + "\n")
     return 0
 
 

@@ -34,9 +34,11 @@ column; a cell the data cannot support is NaN with a ``no_data`` mark and its re
 
 Modules: :mod:`~pipeline.compare.peaks` (statistics, the trials' order, references,
 peaks per trial), :mod:`~pipeline.compare.marks` (which flag marks which cell),
-:mod:`~pipeline.compare.tables` (Table 1, the peaks and the error tables).
+:mod:`~pipeline.compare.tables` (Table 1, the peaks and the error tables),
+:mod:`~pipeline.compare.margins` (the modified laws' margin over LQR).
 """
 
+from pipeline.compare.margins import MARGIN_COLUMNS, margins_over_lqr
 from pipeline.compare.marks import (
     NO_MARK_KINDS,
     PEAK_COLUMNS,
@@ -73,6 +75,7 @@ __all__ = [
     "ERRORS_COLUMNS",
     "FLAGS_COLUMN",
     "LAW_ORDER",
+    "MARGIN_COLUMNS",
     "NO_MARK_KINDS",
     "PEAK_COLUMNS",
     "REDUCTION_OF",
@@ -87,6 +90,7 @@ __all__ = [
     "errors_table",
     "find_reference",
     "flag_cells",
+    "margins_over_lqr",
     "normalised_errors",
     "peaks_table",
     "table1",

@@ -38,6 +38,7 @@ from pipeline.report.layout import (
     table1_layout,
     table_notes,
 )
+from pipeline.report.margins import day_margin_rows, design_study
 from pipeline.version import __version__
 
 log = logging.getLogger(__name__)
@@ -694,6 +695,8 @@ def write_day_report(
         control_floor=control_floor,
         trials=trials,
         loop_trials=[t for t in trials if t["loop_health"] is not None],
+        margin_rows=day_margin_rows(t1),
+        design_study=design_study(),
         failed=[t for t in trials if t["status"] != "processed"],
         model=model_context(day.model),
         validation=tree(day.validation) if day.validation else None,

@@ -1,0 +1,109 @@
+"""The day page's section on the modified laws' margin over LQR.
+
+Two tables: the day's own margin (:func:`pipeline.compare.margins_over_lqr` of its
+Table 1) and, beside it, why the paper's simulated margin is larger: the design study
+of ``scripts/why_margin.py`` (docs/virtual-lab.md, "Why the paper's margin is larger"),
+which the script writes to ``pipeline/data/why_margin.json`` and this module reads.
+The study is of the nominal rig and does not change from day to day.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from functools import cache
+from importlib import resources
+from typing import Any
+
+import pandas as pd
+
+from pipeline.compare import margins_over_lqr
+
+__all__ = ["day_margin_rows", "design_study"]
+
+STUDY_FILE = "why_margin.json"
+#: The study's record keys (configs/lab-2026-12-12.toml excitations) as the page names them.
+RECORD_LABELS = {"el_centro": "El Centro x 1/4", "corralitos": "stand-in (Corralitos x 0.14)"}
+STAGE_ORDER = (
+    "ideal",
+    "+ actuator, delays",
+    "+ tendon loop",
+    "+ velocity chain",
+    "+ gain margin 1.75",
+)
+
+
+def _pts(x: float) -> str:
+    return "-" if not math.isfinite(x) else f"{x:+.1f}"
+
+
+def day_margin_rows(table1: pd.DataFrame) -> list[dict[str, str]]:
+    """The day's margins, formatted for the page (one row per block and source)."""
+    rows = []
+    for r in margins_over_lqr(table1).itertuples(index=False):
+        rows.append(
+            {
+                "excitation": str(r.excitation),
+                "scale": f"{float(r.excitation_scale):g}",
+                "source": "Simu." if r.source == "sim" else "Exp.",
+                "lqr": f"{r.lqr_disp_reduction_pct:.1f} / {r.lqr_acc_reduction_pct:.1f}",
+                "disp": _pts(float(r.disp_margin_pts)),
+                "disp_order": "-" if r.best_disp_order is None else str(r.best_disp_order),
+                "acc": _pts(float(r.acc_margin_pts)),
+                "acc_order": "-" if r.best_acc_order is None else str(r.best_acc_order),
+                "flagged": "yes" if r.flagged else "",
+            }
+        )
+    return rows
+
+
+@cache
+def _study() -> dict[str, Any] | None:
+    try:
+        text = resources.files("pipeline").joinpath("data", STUDY_FILE).read_text("utf-8")
+    except (FileNotFoundError, OSError):
+        return None
+    return dict(json.loads(text))
+
+
+def design_study() -> dict[str, Any] | None:
+    """The design study's ladder for the page: ``{"weights", "rows", "paper", "order"}``,
+    a row per (record, loop stage) with ``"d / a (gain margin)"`` per weight; ``None``
+    when the package carries no study."""
+    doc = _study()
+    if doc is None:
+        return None
+    weights = list(dict.fromkeys(str(r["weight"]) for r in doc["rows"]))
+    records = list(dict.fromkeys(str(r["record"]) for r in doc["rows"]))
+    out = []
+    for rec in records:
+        for stage in STAGE_ORDER:
+            cells = []
+            for w in weights:
+                r = next(
+                    (
+                        x
+                        for x in doc["rows"]
+                        if (x["record"], x["stage"], x["weight"]) == (rec, stage, w)
+                    ),
+                    None,
+                )
+                if r is None:
+                    cells.append("")
+                    continue
+                dd = float(r["mbb_disp"]) - float(r["lqr_disp"])
+                da = float(r["mbb_acc"]) - float(r["lqr_acc"])
+                gm = float(r["gain_margin"])
+                cells.append(
+                    f"{dd:+.1f} / {da:+.1f} ({gm:.2f})"
+                    if math.isfinite(gm)
+                    else f"{dd:+.1f} / {da:+.1f} (inf)"
+                )
+            out.append({"record": RECORD_LABELS.get(rec, rec), "stage": stage, "cells": cells})
+    paper = doc.get("paper_el_centro_pts") or [math.nan, math.nan]
+    return {
+        "weights": weights,
+        "rows": out,
+        "paper": f"{float(paper[0]):+.1f} / {float(paper[1]):+.1f}",
+        "order": int(doc.get("order", 3)),
+    }

@@ -46,7 +46,7 @@ from pipeline.formats.truth import (
     write_trial_truth,
 )
 from pipeline.lab.design import design_case, design_lab_laws
-from pipeline.lab.rig import TrueRig, VelocityChain, perturbed_rig
+from pipeline.lab.rig import RigPerturbation, TrueRig, VelocityChain, perturbed_rig
 from pipeline.lab.schedule import DaySchedule, ExcitationConfig, TrialConfig, load_schedule
 from pipeline.lab.sensors import DeviceTiming, SensorSpec, default_sensor_specs
 from pipeline.lab.trial import (
@@ -67,7 +67,7 @@ from pipeline.physics.ground_motion import (
     load_record,
 )
 from pipeline.physics.simulate import ActuatorDynamics, DigitalController
-from pipeline.physics.structure import NOMINAL_RIG
+from pipeline.physics.structure import RigParameters
 
 log = logging.getLogger(__name__)
 
@@ -141,9 +141,9 @@ def design_laws(schedule: DaySchedule, timing: DeviceTiming
         assert ex.target_peak_force_kN is not None
         drive, _ = _record_drive(ex, timing)
         target = ex.target_peak_force_kN * 1e3
-        case = design_case(NOMINAL_RIG, drive, ctrl, plant=schedule.design_plant,
+        case = design_case(schedule.rig, drive, ctrl, plant=schedule.design_plant,
                            actuator=actuator, velocity_chain=vchain)  # fmt: skip
-        Q = weight_Q(NOMINAL_RIG.frame_model(), schedule.design_weight,
+        Q = weight_Q(schedule.rig.frame_model(), schedule.design_weight,
                      energy_weight=schedule.design_energy_weight)  # fmt: skip
         laws = design_lab_laws(case, target, specs, Q=Q,
                                min_gain_margin=schedule.min_gain_margin)  # fmt: skip
@@ -193,7 +193,10 @@ def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
         controller_rate_hz=schedule.controller_rate_hz,
         controller_delay_samples=schedule.controller_delay_samples,
     )
-    rig = perturbed_rig(rig_seed, table_rate_hz=timing.table_rate_hz)
+    rig = perturbed_rig(
+        rig_seed, nominal=schedule.rig, table_rate_hz=timing.table_rate_hz,
+        perturbation=RigPerturbation(damping_ratio_range=schedule.damping_ratio_range),
+    )  # fmt: skip
     sensors = default_sensor_specs(
         rig.structure.n_stories, rig.structure.tendons.n_tendons,
         np.random.default_rng(np.random.SeedSequence([day_seed, 0x5E5])),
@@ -204,9 +207,8 @@ def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
                 pretension=pretension, laws=laws)  # fmt: skip
 
 
-def _rig_record(n_stories: int) -> dict[str, str]:
-    nom = NOMINAL_RIG
-    assert nom.n_stories == n_stories
+def _rig_record(nom: RigParameters) -> dict[str, str]:
+    """The ``rig`` record: the nominal rig of the schedule (``[rig]``)."""
     return {
         "n_stories": str(nom.n_stories),
         "floor_masses_kg": json.dumps([float(m) for m in nom.masses_kg]),
@@ -310,7 +312,7 @@ def _trial_metadata(lab: _Lab, tr: TrialConfig, run: _TrialRun) -> dict[str, dic
         "operator": tr.operator or schedule.operator,
         "notes": tr.notes,
     }
-    metadata = {"trial": trial_md, "rig": _rig_record(lab.rig.structure.n_stories)}
+    metadata = {"trial": trial_md, "rig": _rig_record(lab.rig.nominal)}
     if tr.law != "none":
         metadata["controller"] = _controller_record(run.law, schedule, run.target_N)
     return metadata

@@ -6,6 +6,8 @@ margins), ``[controller]`` (rate, delay, actuator limit, how the laws are design
 plant, the weight Q and its ``design_energy_weight``, ``min_gain_margin`` - the modified
 laws' small-signal gain margin on the nominal loop, 1.5 by default, 0 for Eq. 17's alpha
 alone),
+``[rig]`` (the nominal rig: masses, story stiffnesses, damping, tendons, control floor;
+today's three-story :data:`~pipeline.physics.structure.NOMINAL_RIG` when absent),
 ``[excitations.<key>]`` (a record, table white noise or actuator noise) and
 ``[[trials]]`` in run order. An unknown key, a missing one or a value of the wrong type
 or range is a :class:`~pipeline.config.ConfigError` naming it.
@@ -28,6 +30,7 @@ from pipeline.lab.design import CATALOGUE_ACTUATOR
 from pipeline.lab.trial import KIND_ACTUATOR_ID
 from pipeline.physics.design import DEFAULT_ENERGY_WEIGHT, WEIGHTS, LawSpec
 from pipeline.physics.ground_motion import RECORDS
+from pipeline.physics.structure import NOMINAL_RIG, RigParameters, Tendons
 
 __all__ = [
     "DaySchedule",
@@ -153,6 +156,8 @@ class DaySchedule:
     source: str = "<dict>"
     min_gain_margin: float = 1.5
     design_energy_weight: float = DEFAULT_ENERGY_WEIGHT
+    rig: RigParameters = NOMINAL_RIG
+    damping_ratio_range: tuple[float, float] = (0.006, 0.010)
 
 
 _DAY_KEYS = ("date", "seed", "rig_seed", "first_start_utc", "minutes_between_trials",
@@ -174,6 +179,9 @@ _EXC_KEYS = {
     "white_noise": ("type", "label", "f_lo_hz", "f_hi_hz", "rms_g", "duration_s"),
     "actuator_noise": ("type", "label", "f_lo_hz", "f_hi_hz", "rms_mm", "duration_s"),
 }
+_RIG_KEYS = ("stories", "masses_kg", "story_stiffness_kN_per_m", "damping_ratios",
+             "damping_ratio_range", "n_tendons", "tendon_angle_deg",
+             "tendon_stiffness_kN_per_m", "control_floor", "story_height_m")  # fmt: skip
 _TRIAL_KEYS = ("name", "kind", "excitation", "law", "order", "operator", "notes")
 
 
@@ -212,6 +220,63 @@ def _day_section(day: Mapping[str, Any], src: str) -> tuple[str, int, int | None
     if encoding not in ("protobuf", "json"):
         raise ConfigError(f"{src}: day.encoding must be protobuf or json, got {encoding!r}")
     return date, seed, rig_seed, first, encoding
+
+
+def _num_list(table: Mapping[str, Any], key: str, src: str, n: int | None) -> tuple[float, ...]:
+    v = table[key]
+    if (
+        not isinstance(v, list)
+        or not v
+        or any(isinstance(x, bool) or not isinstance(x, int | float) for x in v)
+    ):
+        raise ConfigError(f"{src}: rig.{key} must be a non-empty list of numbers, got {v!r}")
+    if n is not None and len(v) not in ((1, n) if key == "damping_ratios" else (n,)):
+        raise ConfigError(f"{src}: rig.{key} has {len(v)} entries for {n} stories")
+    if not all(math.isfinite(x) and x > 0 for x in v):
+        raise ConfigError(f"{src}: rig.{key} entries must be finite and > 0, got {v!r}")
+    return tuple(float(x) for x in v)
+
+
+def _rig_section(rig: Mapping[str, Any], src: str
+                 ) -> tuple[RigParameters, tuple[float, float] | None]:  # fmt: skip
+    """``[rig]``: the nominal rig (the ``rig`` record) and the true damping ratios' range."""
+    _check_keys(rig, _RIG_KEYS, ("masses_kg", "story_stiffness_kN_per_m"), "rig", src)
+    masses = _num_list(rig, "masses_kg", src, None)
+    n = len(masses)
+    if not 1 <= n <= 8:
+        raise ConfigError(f"{src}: rig.masses_kg: 1 to 8 stories, got {n}")
+    if _int(rig, "stories", "rig", src, n) != n:
+        raise ConfigError(f"{src}: rig.stories is {rig['stories']} but masses_kg has {n} entries")
+    k = _num_list(rig, "story_stiffness_kN_per_m", src, n)
+    nom = NOMINAL_RIG
+    zeta = _num_list(rig, "damping_ratios", src, n) if "damping_ratios" in rig else (0.008,)
+    zeta = zeta * n if len(zeta) == 1 else zeta
+    zrange = _num_list(rig, "damping_ratio_range", src, 2) if "damping_ratio_range" in rig else None
+    if zrange is not None and not zrange[0] <= zrange[1] < 1.0:
+        raise ConfigError(f"{src}: rig.damping_ratio_range must be [lo, hi], lo <= hi < 1")
+    if zrange is None and "damping_ratios" in rig:  # the true ratios: nominal -25 % to +25 %
+        zrange = (0.75 * min(zeta), 1.25 * max(zeta))
+    floor = _int(rig, "control_floor", "rig", src, nom.tendons.control_floor)
+    if not 1 <= floor <= n:
+        raise ConfigError(f"{src}: rig.control_floor must be in 1..{n}, got {floor}")
+    n_tendons = _int(rig, "n_tendons", "rig", src, nom.tendons.n_tendons)
+    if n_tendons < 1:
+        raise ConfigError(f"{src}: rig.n_tendons must be >= 1, got {n_tendons}")
+    angle = _num(rig, "tendon_angle_deg", "rig", src, positive=False,
+                 default=nom.tendons.angle_deg)  # fmt: skip
+    if not 0.0 <= angle < 90.0:
+        raise ConfigError(f"{src}: rig.tendon_angle_deg must be in [0, 90), got {angle}")
+    tendons = Tendons(
+        n_tendons=n_tendons, angle_deg=angle, control_floor=floor,
+        stiffness_N_per_m=_num(rig, "tendon_stiffness_kN_per_m", "rig", src,
+                               default=nom.tendons.stiffness_N_per_m / 1e3) * 1e3,
+    )  # fmt: skip
+    params = RigParameters(
+        masses_kg=masses, frame_story_stiffness_N_per_m=tuple(x * 1e3 for x in k),
+        tendons=tendons, damping_ratios_tested=zeta,
+        story_height_m=_num(rig, "story_height_m", "rig", src, default=nom.story_height_m),
+    )  # fmt: skip
+    return params, (zrange[0], zrange[1]) if zrange is not None else None
 
 
 def _controller_section(ctrl: Mapping[str, Any], src: str) -> tuple[int, str, str, int]:
@@ -331,13 +396,16 @@ def _trial(
 def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySchedule:
     """Read and validate a schedule (a TOML path, or the parsed TOML as a mapping)."""
     raw, src = _read(config)
-    _check_keys(raw, ("day", "controller", "excitations", "trials"),
+    _check_keys(raw, ("day", "controller", "rig", "excitations", "trials"),
                 ("day", "excitations", "trials"), "<top>", src)  # fmt: skip
     day = raw["day"]
     date, seed, rig_seed, first, encoding = _day_section(day, src)
     ctrl = raw.get("controller", {})
     delay, design_plant, design_weight, design_substeps = _controller_section(ctrl, src)
     excitations = {key: _excitation(key, ex, src) for key, ex in raw["excitations"].items()}
+    rig, zrange = NOMINAL_RIG, None
+    if "rig" in raw:
+        rig, zrange = _rig_section(raw["rig"], src)
     trials: list[TrialConfig] = []
     for i, tr in enumerate(raw["trials"], start=1):
         trials.append(_trial(i, tr, excitations, [t.name for t in trials], src))
@@ -364,4 +432,5 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
                              default=1.5),
         design_energy_weight=_num(ctrl, "design_energy_weight", "controller", src,
                                   positive=False, default=DEFAULT_ENERGY_WEIGHT),
+        rig=rig, damping_ratio_range=zrange or (0.006, 0.010),
     )  # fmt: skip

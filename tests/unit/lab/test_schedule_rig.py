@@ -1,0 +1,93 @@
+"""The schedule's ``[rig]`` table (pipeline.lab.schedule): another rig than the lab's
+three-story frame, defaulting to it."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.config import ConfigError
+from pipeline.lab.day import _rig_record
+from pipeline.lab.rig import RigPerturbation, perturbed_rig
+from pipeline.lab.schedule import load_schedule
+from pipeline.physics.structure import NOMINAL_RIG
+
+ROOT = Path(__file__).resolve().parents[3]
+EMBEDDED = ROOT / "configs" / "lab-2026-12-12.toml"
+ONE = ROOT / "configs" / "lab-1story.toml"
+FIVE = ROOT / "configs" / "lab-5story.toml"
+
+
+def _raw(path: Path) -> dict:
+    return tomllib.loads(path.read_text(encoding="utf-8"))
+
+
+def test_no_rig_table_is_the_nominal_three_story_rig() -> None:
+    s = load_schedule(EMBEDDED)
+    assert s.rig == NOMINAL_RIG
+    assert s.damping_ratio_range == RigPerturbation().damping_ratio_range
+
+
+def test_one_story_rig_is_the_papers_example() -> None:
+    """2.942 t; the frame alone (the design model) at 4.1 Hz and 2.62 % damping, two
+    tendons of 438 kN/m at 36 deg (the paper's SDOF numbers, pipeline/paper)."""
+    s = load_schedule(ONE)
+    assert s.rig.masses_kg == (2942.0,)
+    frame = s.rig.frame_model().modal()
+    assert frame.frequencies_hz[0] == pytest.approx(4.1, rel=1e-6)
+    assert frame.damping_ratios[0] == pytest.approx(0.0262, rel=1e-3)
+    kh = 2 * 438e3 * math.cos(math.radians(36.0)) ** 2
+    assert s.rig.tendons.horizontal_stiffness_N_per_m == pytest.approx(kh, rel=1e-12)
+    tested = s.rig.tested_model().modal().frequencies_hz[0]
+    k = 2942.0 * (2 * math.pi * 4.1) ** 2
+    assert tested == pytest.approx(math.sqrt((k + kh) / 2942.0) / (2 * math.pi), rel=1e-6)
+
+
+def test_five_story_rig_and_its_record() -> None:
+    s = load_schedule(FIVE)
+    assert s.rig.n_stories == 5
+    rec = _rig_record(s.rig)
+    assert rec["n_stories"] == "5"
+    assert json.loads(rec["floor_masses_kg"]) == [981.0] * 5
+    assert rec["control_floor"] == "1"
+    true = perturbed_rig(7, nominal=s.rig,
+                         perturbation=RigPerturbation(damping_ratio_range=(0.006, 0.010)))  # fmt: skip
+    z = np.asarray(true.structure.damping_ratios_tested)
+    assert z.size == 5 and np.all((z >= 0.006) & (z <= 0.010))
+    rel = np.asarray(true.structure.frame_story_stiffness_N_per_m) / np.asarray(
+        s.rig.frame_story_stiffness_N_per_m
+    )
+    assert np.all(np.abs(rel - 1.0) <= 0.03)
+
+
+def test_damping_range_defaults_to_the_ratios_plus_minus_25_pct() -> None:
+    raw = copy.deepcopy(_raw(ONE))
+    del raw["rig"]["damping_ratio_range"]
+    s = load_schedule(raw)
+    assert s.damping_ratio_range == pytest.approx((0.75 * 0.023035, 1.25 * 0.023035))
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"story_stiffness_kN_per_m": [1000.0, 1000.0]}, "story_stiffness_kN_per_m has 2 entries"),
+        ({"masses_kg": [981.0] * 9, "story_stiffness_kN_per_m": [1e3] * 9}, "1 to 8 stories"),
+        ({"stories": 2}, "rig.stories is 2"),
+        ({"control_floor": 2}, "control_floor must be in 1..1"),
+        ({"masses_kg": [-1.0]}, "finite and > 0"),
+        ({"damping_ratio_range": [0.03, 0.02]}, "damping_ratio_range"),
+        ({"tendon_angle_deg": 95.0}, "tendon_angle_deg"),
+        ({"colour": "red"}, "unknown key rig.colour"),
+    ],
+)
+def test_bad_rig_tables_name_the_key(change: dict, message: str) -> None:
+    raw = copy.deepcopy(_raw(ONE))
+    raw["rig"].update(change)
+    with pytest.raises(ConfigError, match=message):
+        load_schedule(raw)

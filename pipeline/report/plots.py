@@ -9,7 +9,7 @@ import io
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.ticker import FuncFormatter, NullFormatter
+from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
 
 from pipeline.data import G_M_S2, FrequencyResponse, LoopHealth, TrialResult
 
@@ -254,6 +254,9 @@ def loop_png(health: LoopHealth) -> str | None:
         ax.xaxis.set_minor_formatter(NullFormatter())
     ax_mag.yaxis.set_major_formatter(plain)
     ax_mag.yaxis.set_minor_formatter(NullFormatter())
+    # no minor ticks on the log axes: unlabelled, and most of the figure's drawing time
+    for axis in (ax_mag.xaxis, ax_mag.yaxis, ax_ph.xaxis):
+        axis.set_minor_locator(NullLocator())
     ax_mag.tick_params(labelbottom=False)
     ax_ny.grid(True, linewidth=0.3)
     return figure_png_b64(fig)

@@ -137,8 +137,10 @@ def _send_structure(
     n_stories: int,
     story_height_m: float,
     rate_hz: float,
+    control_floor: int = 1,
 ) -> int:
-    """The 3D structure, decimated; returns the number of time rows sent."""
+    """The 3D structure, decimated; returns the number of time rows sent. The tendon
+    arrow runs from its base anchor to the near edge of ``control_floor``."""
     step = decimation_step(k.t_s, rate_hz)
     t = k.t_s[::step]
     x = np.nan_to_num(k.rel_disp_m[::step, :n_stories], nan=0.0) * exaggeration  # (m, n)
@@ -195,14 +197,15 @@ def _send_structure(
         ),
     )
 
-    # tendon force arrow: from the base anchor towards floor 1's near edge
+    # tendon force arrow: from the base anchor towards the control floor's near edge
     f_kn = np.nan_to_num(k.control_force_N[::step], nan=0.0) / 1000.0
-    anchor = np.array([-FLOOR_HALF_X_M - story_height_m / math.tan(math.radians(TENDON_ANGLE_DEG)),
+    h = min(max(control_floor, 1), n_stories) * story_height_m
+    anchor = np.array([-FLOOR_HALF_X_M - h / math.tan(math.radians(TENDON_ANGLE_DEG)),
                        0.0, 0.0])  # fmt: skip
     target = np.zeros((n_t, 3))
-    target[:, 0] = x[:, 0] - FLOOR_HALF_X_M
-    target[:, 2] = story_height_m
-    d = target - anchor  # the tendon, base anchor to floor 1
+    target[:, 0] = x[:, min(max(control_floor, 1), n_stories) - 1] - FLOOR_HALF_X_M
+    target[:, 2] = h
+    d = target - anchor  # the tendon, base anchor to the control floor
     peak = float(np.max(np.abs(f_kn))) if f_kn.size else 0.0
     scale = (f_kn / peak)[:, None] if peak > 0 else np.zeros((n_t, 1))
     vectors = d * scale
@@ -400,6 +403,7 @@ def write_trial_rrd(
     story_height_m: float = 0.76,
     *,
     structure_rate_hz: float = 50.0,
+    control_floor: int = 1,
 ) -> Path:
     """Write one trial's Rerun recording, with its blueprint, to ``path``.
 
@@ -418,6 +422,8 @@ def write_trial_rrd(
         Drawn story height (display only).
     structure_rate_hz
         Rate the 3D structure is decimated to.
+    control_floor
+        The floor the tendons pull on (the ``rig`` record's, 1-based): the force arrow's end.
 
     Returns
     -------
@@ -471,7 +477,8 @@ def write_trial_rrd(
         _send_scalars(rec, "/exp/base_acc_g", k.t_s, k.base_acc_m_s2 / G_M_S2)
         if s is not None:
             _send_source(rec, "sim", s, n_stories)
-        n_rows = _send_structure(rec, k, exaggeration, n_stories, story_height_m, structure_rate_hz)
+        n_rows = _send_structure(rec, k, exaggeration, n_stories, story_height_m,
+                                 structure_rate_hz, control_floor)  # fmt: skip
         _send_flags(rec, result, spans)
         _finish(rec, tmp, path)
         done = True

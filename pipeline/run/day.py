@@ -513,10 +513,10 @@ def _plan_recordings(
     kept: dict[str, str] = {}
     if not cfg.report.rerun:
         return _Recordings((), keys, kept)
-    n_st = model.masses_kg.size if model is not None else 3
     for r in results:
         if r.outcome.status != "processed" or r.kinematics is None:
             continue
+        n_st = model.masses_kg.size if model is not None else r.kinematics.n_stories
         s = r.outcome.stem
         rel = f"trials/{s}.rrd"
         key = make_key(
@@ -539,6 +539,7 @@ def _plan_recordings(
                 cfg.report.rerun_exaggeration,
                 n_st,
                 cfg.report.story_height_m,
+                model.control_floor if model is not None else 1,
             )
         )
     return _Recordings(tuple(jobs), keys, kept)

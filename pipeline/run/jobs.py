@@ -245,6 +245,7 @@ class RrdJob:
     exaggeration: float
     n_stories: int
     story_height_m: float
+    control_floor: int = 1
 
 
 def write_rrd(job: RrdJob) -> Path:
@@ -257,5 +258,6 @@ def write_rrd(job: RrdJob) -> Path:
         exaggeration=job.exaggeration,
         n_stories=job.n_stories,
         story_height_m=job.story_height_m,
+        control_floor=job.control_floor,
     )
     return job.path

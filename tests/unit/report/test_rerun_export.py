@@ -311,3 +311,24 @@ def test_flagged_recording_verifies(flagged, tmp_path: Path) -> None:
         cwd=tmp_path,
     )
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_tendon_arrow_ends_at_the_control_floor(tmp_path: Path, day_trials) -> None:
+    """A rig whose tendons pull on floor 2 (the ``rig`` record's control floor): at the
+    peak force the arrow's tip is floor 2's near edge, at twice the story height."""
+    tr = day_trials["2026-12-12_05_el_mbb3"]
+    path = tmp_path / "cf2.rrd"
+    write_trial_rrd(path, tr, EXAG, 3, story_height_m=H, control_floor=2)
+    data = read_rrd(path)
+    k = tr.kinematics
+    assert k is not None
+    step = decimation_step(k.t_s, 50.0)
+    _, vec = data["/structure/tendon_force"]["Arrows3D:vectors"]
+    _, origins = data["/structure/tendon_force"]["Arrows3D:origins"]
+    v = np.array([row[0] for row in vec])
+    o = np.array([row[0] for row in origins])
+    j = int(np.argmax(k.control_force_N[::step]))
+    tip = o[j] + v[j]
+    assert_allclose(tip, [EXAG * k.rel_disp_m[::step][j, 1] - FLOOR_HALF_X_M, 0, 2 * H], atol=1e-5)
+    assert_allclose(o[j], [-FLOOR_HALF_X_M - 2 * H / math.tan(math.radians(36.0)), 0, 0],
+                    atol=1e-6)  # fmt: skip

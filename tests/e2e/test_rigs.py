@@ -1,0 +1,127 @@
+"""Other rigs end to end: the one-story (the paper's example as a specimen) and the
+five-story days of configs/lab-1story.toml and configs/lab-5story.toml, built by the
+virtual lab and processed with the default config, against the three-story targets
+(issue 13):
+
+* natural frequencies within 0.5 %, damping ratios within 25 %, frame story and tendon
+  stiffnesses within 1 % (``summary.json``'s validation block, against truth/);
+* Kalman velocity RMS error within 2 % on every floor of every trial (all floors here
+  have a displacement transducer);
+* experiment against re-simulation within 10 % on every floor of every earthquake
+  trial (peak displacement and acceleration, and the control force on the control
+  floor), from ``table1.csv``;
+* Table 1 with one row pair per floor, and each trial's Rerun recording with one box
+  per floor and the tendon arrow at the control floor's height.
+
+The schedules are run as committed (each day builds in about 10 s and processes in
+about 10 s on 2 cores).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from rerun.chunk import RrdReader
+
+from pipeline.lab.day import build_day
+
+pytestmark = pytest.mark.slow
+
+log = logging.getLogger(__name__)
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIGS = {1: ROOT / "configs" / "lab-1story.toml", 5: ROOT / "configs" / "lab-5story.toml"}
+
+FREQ_PCT = 0.5
+DAMPING_PCT = 25.0
+STIFFNESS_PCT = 1.0
+VEL_RMS_PCT = 2.0
+EXP_SIM_PCT = 10.0
+
+
+@pytest.fixture(scope="module", params=sorted(CONFIGS), ids=lambda n: f"{n}story")
+def processed(request, tmp_path_factory: pytest.TempPathFactory):
+    from pipeline import process_day
+
+    n = request.param
+    root = tmp_path_factory.mktemp(f"rig{n}")
+    day = root / f"day-{n}story"
+    build_day(CONFIGS[n], day)
+    result = process_day(day, root / "out", use_cache=False)
+    assert not result.failed, result.failed
+    return n, Path(result.out_dir), result.summary
+
+
+def test_model_has_the_rigs_stories(processed) -> None:
+    n, _, summary = processed
+    assert len(summary["model"]["masses_kg"]) == n
+    assert len(summary["model"]["frequencies_hz"]) == n
+    assert int(summary["model"]["control_floor"]) == 1
+
+
+def test_identification_against_truth(processed) -> None:
+    n, _, summary = processed
+    idn = summary["validation"]["identification"]
+    for key, target in (
+        ("frequencies_hz", FREQ_PCT),
+        ("damping_ratios", DAMPING_PCT),
+        ("story_stiffness_N_per_m", STIFFNESS_PCT),
+    ):
+        err = np.abs(np.asarray(idn[key]["error_pct"], dtype=float))
+        assert err.size == n, key
+        assert np.all(err <= target), (key, idn[key]["error_pct"])
+        log.info("%d-story %s: max error %.3f %%", n, key, err.max())
+    kh = idn["tendon_horizontal_stiffness_N_per_m"]
+    assert abs(kh["error_pct"]) <= STIFFNESS_PCT, kh
+
+
+def test_kalman_velocity_rms(processed) -> None:
+    n, _, summary = processed
+    rec = summary["validation"]["reconstruction"]
+    assert rec
+    for stem, r in rec.items():
+        assert sorted(r["floors"]) == sorted(f"floor{i}" for i in range(1, n + 1)), stem
+        for floor, q in r["floors"].items():
+            err = q["rel_vel"]["kalman_smoothed"]["rms_err_pct"]
+            assert err <= VEL_RMS_PCT, (stem, floor, err)
+        kalman = r["vel_rms_err_pct_by_method"]["kalman_smoothed"]
+        assert kalman <= VEL_RMS_PCT, (stem, kalman)
+
+
+def test_experiment_against_simulation(processed) -> None:
+    n, out, summary = processed
+    csv = pd.read_csv(out / "table1.csv")
+    stems = [t["stem"] for t in summary["trials"] if t["kind"] == "earthquake"]
+    assert len(stems) == 3
+    worst = (0.0, "")
+    for stem in stems:
+        rows = csv[csv["stem"] == stem]
+        assert sorted(zip(rows["floor"], rows["source"], strict=True)) == sorted(
+            (f, s) for f in range(1, n + 1) for s in ("exp", "sim")
+        ), stem
+        for floor in range(1, n + 1):
+            cols = ["peak_rel_disp_cm", "peak_abs_acc_g"] + (
+                ["peak_control_force_kN"] if floor == 1 else []
+            )
+            r = rows[rows["floor"] == floor].set_index("source")
+            for c in cols:
+                exp, sim = float(r.loc["exp", c]), float(r.loc["sim", c])
+                assert exp > 0 and np.isfinite(sim), (stem, floor, c)
+                diff = abs(sim - exp) / exp * 100.0
+                assert diff <= EXP_SIM_PCT, (stem, floor, c, exp, sim, diff)
+                worst = max(worst, (diff, f"{stem} floor {floor} {c}"))
+    log.info("%d-story worst experiment-vs-simulation: %.2f %% (%s)", n, *worst)
+
+
+def test_rerun_structure_has_every_floor(processed) -> None:
+    n, out, _ = processed
+    path = out / "trials" / "04-el-centro-lqr.rrd"
+    entities = {c.entity_path for c in RrdReader(path).stream().to_chunks()}
+    floors = {e for e in entities if e.startswith("/structure/floor")}
+    assert floors == {f"/structure/floor{i}" for i in range(1, n + 1)}
+    assert {f"/exp/floor{i}/rel_disp_cm" for i in range(1, n + 1)} <= entities
+    assert {f"/sim/floor{i}/abs_acc_g" for i in range(1, n + 1)} <= entities

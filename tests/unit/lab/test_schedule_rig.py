@@ -56,8 +56,8 @@ def test_five_story_rig_and_its_record() -> None:
     assert rec["n_stories"] == "5"
     assert json.loads(rec["floor_masses_kg"]) == [981.0] * 5
     assert rec["control_floor"] == "1"
-    true = perturbed_rig(7, nominal=s.rig,
-                         perturbation=RigPerturbation(damping_ratio_range=(0.006, 0.010)))  # fmt: skip
+    p = RigPerturbation(damping_ratio_range=(0.006, 0.010))
+    true = perturbed_rig(7, nominal=s.rig, perturbation=p)
     z = np.asarray(true.structure.damping_ratios_tested)
     assert z.size == 5 and np.all((z >= 0.006) & (z <= 0.010))
     rel = np.asarray(true.structure.frame_story_stiffness_N_per_m) / np.asarray(

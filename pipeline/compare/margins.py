@@ -73,6 +73,7 @@ def margins_over_lqr(table1: pd.DataFrame) -> pd.DataFrame:
         od, bd = _best(mbb, "disp_reduction_pct") if not mbb.empty else (None, math.nan)
         oa, ba = _best(mbb, "acc_reduction_pct") if not mbb.empty else (None, math.nan)
         used = pd.concat([lqr, mbb])
-        flagged = bool(used[FLAGS_COLUMN].fillna("").astype(str).str.len().gt(0).any())
+        marks = used[FLAGS_COLUMN]  # NaN (read back from CSV) or "" when clean
+        flagged = bool((marks.notna() & marks.astype(str).str.len().gt(0)).any())
         rows.append((*key, ld, la, od, bd - ld, oa, ba - la, flagged))
     return pd.DataFrame(rows, columns=list(MARGIN_COLUMNS))

@@ -234,6 +234,22 @@ def test_mbb_beats_lqr_at_equal_force(
         assert r["mbb_acc_red"] > r["lqr_acc_red"], ("acceleration", r)
 
 
+def test_best_mbb_margin_over_lqr_meets_the_lab_targets(day_csv: pd.DataFrame) -> None:
+    """Issue 12's targets, on both days, experiment and simulation: the best modified
+    law beats LQR in the top-floor peaks by at least 3 points in displacement on each
+    record and by at least 2 points in acceleration under El Centro (by more than 0
+    under the stand-in record), from cells no flag marks."""
+    from pipeline.compare import margins_over_lqr
+
+    m = margins_over_lqr(day_csv)
+    assert len(m) == 4  # two records x two sources
+    for r in m.to_dict("records"):
+        assert not r["flagged"], r
+        assert r["disp_margin_pts"] >= 3.0, r
+        el_centro = str(r["excitation"]).startswith("El Centro")
+        assert r["acc_margin_pts"] >= (2.0 if el_centro else 0.0), r
+
+
 # ------------------------------------------------------------------ 3. rrd files
 
 

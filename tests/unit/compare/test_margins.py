@@ -52,3 +52,13 @@ def test_no_modified_trial_gives_nan() -> None:
     m = margins_over_lqr(pd.DataFrame([_row("EC", "lqr", math.nan, 3, "exp", 20.0, 30.0)]))
     assert len(m) == 1 and math.isnan(m.iloc[0].disp_margin_pts)
     assert m.iloc[0].best_disp_order is None
+
+
+def test_flags_read_back_from_csv_as_nan_are_clean() -> None:
+    """table1.csv read with pandas gives an all-NaN float ``flags`` column on a clean day."""
+    rows = [
+        _row("EC", "lqr", math.nan, 3, "exp", 20.0, 30.0, flags=math.nan),
+        _row("EC", "modified_bang_bang", 3, 3, "exp", 25.0, 33.0, flags=math.nan),
+    ]
+    m = margins_over_lqr(pd.DataFrame(rows))
+    assert not m.iloc[0].flagged and m.iloc[0].disp_margin_pts == pytest.approx(5.0)

@@ -144,18 +144,31 @@ class StructureID:
 # ------------------------------------------------------------- starting values, fit
 
 
+#: Two local maxima closer than this fraction of their frequency (or 3 bins) are one
+#: mode whose peak the estimate's noise split (modes of a shear building of up to 8
+#: stories are 10 % or more apart); the less prominent one is not a mode.
+PEAK_MIN_SEPARATION_FRAC = 0.04
+
+
 def _pick_peaks(f: np.ndarray, S: np.ndarray, n_modes: int) -> tuple[np.ndarray, np.ndarray]:
-    """Frequencies (parabolic interpolation) and half-power damping of the n biggest
-    peaks of the magnitude ``S``, sorted by frequency."""
+    """Frequencies (parabolic interpolation) and half-power damping of the n most
+    prominent peaks of the magnitude ``S`` that are at least
+    :data:`PEAK_MIN_SEPARATION_FRAC` apart, sorted by frequency."""
     idx, props = sig.find_peaks(S, prominence=0.0)
-    if idx.size < n_modes:
+    df = f[1] - f[0]
+    chosen: list[int] = []
+    for i in idx[np.argsort(props["prominences"], kind="stable")[::-1]]:
+        if len(chosen) == n_modes:
+            break
+        if all(abs(f[i] - f[c]) > max(3 * df, PEAK_MIN_SEPARATION_FRAC * f[c]) for c in chosen):
+            chosen.append(int(i))
+    if len(chosen) < n_modes:
         raise ValueError(
-            f"found only {idx.size} resonance peak(s) in the FRF, expected "
+            f"found only {len(chosen)} resonance peak(s) in the FRF, expected "
             f"{n_modes}: check the band and the excitation"
         )
-    top = np.sort(idx[np.argsort(props["prominences"])[::-1][:n_modes]])
+    top = np.sort(np.asarray(chosen))
     freqs, zetas = [], []
-    df = f[1] - f[0]
     for i in top:
         fi = f[i]
         if 0 < i < S.size - 1:

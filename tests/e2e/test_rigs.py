@@ -14,12 +14,13 @@ virtual lab and processed with the default config, against the three-story targe
   per floor and the tendon arrow at the control floor's height.
 
 The schedules are run as committed (each day builds in about 10 s and processes in
-about 10 s on 2 cores).
+about 10 s on 2 cores), and the five-story one also with its tendons on floor 2.
 """
 
 from __future__ import annotations
 
 import logging
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,9 @@ log = logging.getLogger(__name__)
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = {1: ROOT / "configs" / "lab-1story.toml", 5: ROOT / "configs" / "lab-5story.toml"}
+#: (stories, control floor): the two schedules as committed, and the five-story one
+#: with its tendons on floor 2 (the control floor read from the ``rig`` record)
+RIGS = ((1, 1), (5, 1), (5, 2))
 
 FREQ_PCT = 0.5
 DAMPING_PCT = 25.0
@@ -43,28 +47,30 @@ VEL_RMS_PCT = 2.0
 EXP_SIM_PCT = 10.0
 
 
-@pytest.fixture(scope="module", params=sorted(CONFIGS), ids=lambda n: f"{n}story")
+@pytest.fixture(scope="module", params=RIGS, ids=lambda r: f"{r[0]}story-floor{r[1]}")
 def processed(request, tmp_path_factory: pytest.TempPathFactory):
     from pipeline import process_day
 
-    n = request.param
-    root = tmp_path_factory.mktemp(f"rig{n}")
+    n, floor = request.param
+    root = tmp_path_factory.mktemp(f"rig{n}-{floor}")
     day = root / f"day-{n}story"
-    build_day(CONFIGS[n], day)
+    schedule = tomllib.loads(CONFIGS[n].read_text(encoding="utf-8"))
+    schedule["rig"]["control_floor"] = floor
+    build_day(schedule, day)
     result = process_day(day, root / "out", use_cache=False)
     assert not result.failed, result.failed
-    return n, Path(result.out_dir), result.summary
+    return n, floor, Path(result.out_dir), result.summary
 
 
 def test_model_has_the_rigs_stories(processed) -> None:
-    n, _, summary = processed
+    n, floor, _, summary = processed
     assert len(summary["model"]["masses_kg"]) == n
     assert len(summary["model"]["frequencies_hz"]) == n
-    assert int(summary["model"]["control_floor"]) == 1
+    assert int(summary["model"]["control_floor"]) == floor
 
 
 def test_identification_against_truth(processed) -> None:
-    n, _, summary = processed
+    n, _, _, summary = processed
     idn = summary["validation"]["identification"]
     for key, target in (
         ("frequencies_hz", FREQ_PCT),
@@ -80,7 +86,7 @@ def test_identification_against_truth(processed) -> None:
 
 
 def test_kalman_velocity_rms(processed) -> None:
-    n, _, summary = processed
+    n, _, _, summary = processed
     rec = summary["validation"]["reconstruction"]
     assert rec
     for stem, r in rec.items():
@@ -93,7 +99,7 @@ def test_kalman_velocity_rms(processed) -> None:
 
 
 def test_experiment_against_simulation(processed) -> None:
-    n, out, summary = processed
+    n, control_floor, out, summary = processed
     csv = pd.read_csv(out / "table1.csv")
     stems = [t["stem"] for t in summary["trials"] if t["kind"] == "earthquake"]
     assert len(stems) == 3
@@ -105,7 +111,7 @@ def test_experiment_against_simulation(processed) -> None:
         ), stem
         for floor in range(1, n + 1):
             cols = ["peak_rel_disp_cm", "peak_abs_acc_g"] + (
-                ["peak_control_force_kN"] if floor == 1 else []
+                ["peak_control_force_kN"] if floor == control_floor else []
             )
             r = rows[rows["floor"] == floor].set_index("source")
             for c in cols:
@@ -118,7 +124,7 @@ def test_experiment_against_simulation(processed) -> None:
 
 
 def test_rerun_structure_has_every_floor(processed) -> None:
-    n, out, _ = processed
+    n, _, out, _ = processed
     path = out / "trials" / "04-el-centro-lqr.rrd"
     entities = {c.entity_path for c in RrdReader(path).stream().to_chunks()}
     floors = {e for e in entities if e.startswith("/structure/floor")}

@@ -27,6 +27,7 @@ from typing import Any
 
 from pipeline.config import ConfigError
 from pipeline.lab.design import CATALOGUE_ACTUATOR
+from pipeline.lab.rig import RigPerturbation
 from pipeline.lab.trial import KIND_ACTUATOR_ID
 from pipeline.physics.design import DEFAULT_ENERGY_WEIGHT, WEIGHTS, LawSpec
 from pipeline.physics.ground_motion import RECORDS
@@ -157,7 +158,7 @@ class DaySchedule:
     min_gain_margin: float = 1.5
     design_energy_weight: float = DEFAULT_ENERGY_WEIGHT
     rig: RigParameters = NOMINAL_RIG
-    damping_ratio_range: tuple[float, float] = (0.006, 0.010)
+    damping_ratio_range: tuple[float, float] = RigPerturbation().damping_ratio_range
 
 
 _DAY_KEYS = ("date", "seed", "rig_seed", "first_start_utc", "minutes_between_trials",
@@ -432,5 +433,5 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
                              default=1.5),
         design_energy_weight=_num(ctrl, "design_energy_weight", "controller", src,
                                   positive=False, default=DEFAULT_ENERGY_WEIGHT),
-        rig=rig, damping_ratio_range=zrange or (0.006, 0.010),
+        rig=rig, damping_ratio_range=zrange or RigPerturbation().damping_ratio_range,
     )  # fmt: skip

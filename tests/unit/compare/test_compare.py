@@ -1,4 +1,4 @@
-"""The compare stage against the analytic answers of the synthetic day (tests/builders/results.py)."""
+"""The compare stage against the analytic answers of the synthetic day (builders/results)."""
 
 from __future__ import annotations
 

@@ -20,6 +20,7 @@ temporary folder beside ``<out>`` and renamed into place when complete; an exist
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime as dt
 import json
 import logging
@@ -34,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.data import G_M_S2
+from pipeline.data import G_M_S2, IdentifiedModel
 from pipeline.formats.raw import FORMAT_VERSION
 from pipeline.formats.truth import (
     RIG_FILE,
@@ -46,6 +47,7 @@ from pipeline.formats.truth import (
     write_trial_truth,
 )
 from pipeline.lab.design import design_case, design_lab_laws
+from pipeline.lab.identified import identified_design_case, identify_written_runs
 from pipeline.lab.rig import RigPerturbation, TrueRig, VelocityChain, perturbed_rig
 from pipeline.lab.schedule import DaySchedule, ExcitationConfig, TrialConfig, load_schedule
 from pipeline.lab.sensors import DeviceTiming, SensorSpec, default_sensor_specs
@@ -117,9 +119,11 @@ def _actuator_command(ex: ExcitationConfig, timing: DeviceTiming, seed: int
 # ------------------------------------------------------------------------- design
 
 
-def design_laws(schedule: DaySchedule, timing: DeviceTiming
+def design_laws(schedule: DaySchedule, timing: DeviceTiming,
+                model: IdentifiedModel | None = None,
                 ) -> dict[tuple[str, str], tuple[ControlLaw, float]]:  # fmt: skip
-    """Design every controlled trial's law on the nominal frame model.
+    """Design every controlled trial's law on the nominal frame model, or with
+    ``model`` on the identified one (:mod:`pipeline.lab.identified`).
 
     Returns ``(excitation key, law label) -> (law, target peak force N)``. LQR's
     recorded ``u_max_N`` is the actuator limit (its design point lies below it).
@@ -141,9 +145,15 @@ def design_laws(schedule: DaySchedule, timing: DeviceTiming
         assert ex.target_peak_force_kN is not None
         drive, _ = _record_drive(ex, timing)
         target = ex.target_peak_force_kN * 1e3
-        case = design_case(schedule.rig, drive, ctrl, plant=schedule.design_plant,
-                           actuator=actuator, velocity_chain=vchain)  # fmt: skip
-        Q = weight_Q(schedule.rig.frame_model(), schedule.design_weight,
+        if model is None:
+            case = design_case(schedule.rig, drive, ctrl, plant=schedule.design_plant,
+                               actuator=actuator, velocity_chain=vchain)  # fmt: skip
+        else:
+            case = identified_design_case(
+                model, drive, ctrl, velocity_chain=vchain,
+                command_stiffness_N_per_m=schedule.rig.tendons.horizontal_stiffness_N_per_m,
+            )  # fmt: skip
+        Q = weight_Q(case.model, schedule.design_weight,
                      energy_weight=schedule.design_energy_weight)  # fmt: skip
         laws = design_lab_laws(case, target, specs, Q=Q,
                                min_gain_margin=schedule.min_gain_margin)  # fmt: skip
@@ -185,6 +195,7 @@ class _Lab:
     sensors: Mapping[str, SensorSpec]
     pretension: tuple[float, ...]
     laws: Mapping[tuple[str, str], tuple[ControlLaw, float]]
+    design_basis: str = "nominal frame (rig record)"
 
 
 def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
@@ -202,7 +213,7 @@ def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
         np.random.default_rng(np.random.SeedSequence([day_seed, 0x5E5])),
     )  # fmt: skip
     pretension = tuple(4500.0 - 200.0 * j for j in range(rig.structure.tendons.n_tendons))
-    laws = design_laws(schedule, timing)
+    laws = design_laws(schedule, timing) if schedule.design_model == "nominal" else {}
     return _Lab(schedule=schedule, day_seed=day_seed, timing=timing, rig=rig, sensors=sensors,
                 pretension=pretension, laws=laws)  # fmt: skip
 
@@ -219,20 +230,21 @@ def _rig_record(nom: RigParameters) -> dict[str, str]:
     }
 
 
-def _controller_record(law: ControlLaw, schedule: DaySchedule, target_N: float) -> dict[str, str]:
+def _controller_record(
+    law: ControlLaw, schedule: DaySchedule, target_N: float, basis: str
+) -> dict[str, str]:
     md = dict(law.metadata())
     md["sample_rate_hz"] = repr(float(schedule.controller_rate_hz))
     md["delay_samples"] = str(schedule.controller_delay_samples)
     md["u_max_kN"] = f"{law.u_max_N / 1e3:.9g}"
     md["design_peak_force_kN"] = f"{target_N / 1e3:.9g}"
     weight = weight_text(schedule.design_weight, schedule.design_energy_weight)
-    md["design_model"] = (
-        f"nominal frame (rig record), {weight}; peak force on the {schedule.design_plant} plant"
-    )
+    md["design_model"] = f"{basis}, {weight}; peak force on the {schedule.design_plant} plant"
     if isinstance(law, ModifiedBangBang) and schedule.min_gain_margin > 0:
         md["design_model"] += (
             f"; alpha at least Eq. 17's bound and the value for a small-signal gain margin of "
-            f"{schedule.min_gain_margin:g} on the nominal loop"
+            f"{schedule.min_gain_margin:g} on the "
+            f"{'nominal' if schedule.design_model == 'nominal' else 'identified'} loop"
         )
     return md
 
@@ -314,7 +326,9 @@ def _trial_metadata(lab: _Lab, tr: TrialConfig, run: _TrialRun) -> dict[str, dic
     }
     metadata = {"trial": trial_md, "rig": _rig_record(lab.rig.nominal)}
     if tr.law != "none":
-        metadata["controller"] = _controller_record(run.law, schedule, run.target_N)
+        metadata["controller"] = _controller_record(
+            run.law, schedule, run.target_N, lab.design_basis
+        )
     return metadata
 
 
@@ -344,6 +358,23 @@ def _day_truth(lab: _Lab, rig_seed: int, trials: Mapping[str, Mapping[str, Any]]
     )
 
 
+def _identified_lab(lab: _Lab, folder: Path, written: Mapping[str, ControlLaw]) -> _Lab:
+    """The lab with its laws designed on the model identified from the identification
+    and actuator runs written so far (``controller.design_model = "identified"``)."""
+    kinds = {tr.stem: tr.kind for tr in lab.schedule.trials}
+    runs = [s for s in written if kinds[s] in ("identification", "actuator_identification")]
+    if not runs:
+        raise ValueError(
+            f"{lab.schedule.source}: controller.design_model = 'identified' needs an "
+            "identification run before the first controlled trial"
+        )
+    model = identify_written_runs([folder / f"{s}.mcap" for s in runs])
+    laws = design_laws(lab.schedule, lab.timing, model)
+    basis = f"identified model ({', '.join(runs)})"
+    log.info("designed the laws on the %s", basis)
+    return dataclasses.replace(lab, laws=laws, design_basis=basis)
+
+
 def _write_day(
     lab: _Lab, folder: Path, rig_seed: int, encoding: str, keep_recordings: bool
 ) -> tuple[dict[str, ControlLaw], dict[str, TrialRecording]]:
@@ -356,6 +387,8 @@ def _write_day(
     trial_truth: dict[str, Any] = {}
     (folder / TRUTH_DIR).mkdir()
     for tr in lab.schedule.trials:
+        if tr.law != "none" and not lab.laws:
+            lab = _identified_lab(lab, folder, used_laws)
         run = _run_trial(lab, tr, _start_ns(lab.schedule, tr.sequence, rng_clock))
         rec = run.recording
         path = folder / f"{tr.stem}.mcap"

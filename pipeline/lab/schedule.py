@@ -159,7 +159,14 @@ class DaySchedule:
     design_energy_weight: float = DEFAULT_ENERGY_WEIGHT
     rig: RigParameters = NOMINAL_RIG
     damping_ratio_range: tuple[float, float] = RigPerturbation().damping_ratio_range
+    #: What the laws are designed on: ``"nominal"`` (the rig record's nominal rig and the
+    #: catalogue actuator) or ``"identified"`` (the model the pipeline identifies from
+    #: the day's identification and actuator runs, written before the controlled trials,
+    #: as a lab designs after its morning's identification).
+    design_model: str = "nominal"
 
+
+DESIGN_MODELS = ("nominal", "identified")
 
 _DAY_KEYS = ("date", "seed", "rig_seed", "first_start_utc", "minutes_between_trials",
              "operator", "encoding", "pre_start_s", "post_s")  # fmt: skip
@@ -174,6 +181,7 @@ _CTRL_KEYS = (
     "design_substeps",
     "min_gain_margin",
     "design_energy_weight",
+    "design_model",
 )
 _EXC_KEYS = {
     "record": ("type", "label", "record", "scale", "duration_s", "target_peak_force_kN"),
@@ -306,6 +314,17 @@ def _controller_section(ctrl: Mapping[str, Any], src: str) -> tuple[int, str, st
     return delay, design_plant, design_weight, design_substeps
 
 
+def _design_model(ctrl: Mapping[str, Any], src: str) -> str:
+    """``controller.design_model``: ``nominal`` (default) or ``identified``."""
+    model = _str(ctrl, "design_model", "controller", src, "nominal")
+    if model not in DESIGN_MODELS:
+        raise ConfigError(
+            f"{src}: controller.design_model must be one of {', '.join(DESIGN_MODELS)}, "
+            f"got {model!r}"
+        )
+    return model
+
+
 def _excitation(key: str, ex: Any, src: str) -> ExcitationConfig:
     """``[excitations.<key>]``."""
     where = f"excitations.{key}"
@@ -434,4 +453,5 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
         design_energy_weight=_num(ctrl, "design_energy_weight", "controller", src,
                                   positive=False, default=DEFAULT_ENERGY_WEIGHT),
         rig=rig, damping_ratio_range=zrange or RigPerturbation().damping_ratio_range,
+        design_model=_design_model(ctrl, src),
     )  # fmt: skip

@@ -68,6 +68,7 @@ def _schedule() -> dict[str, Any]:
         raw["excitations"][key]["duration_s"] = duration
     raw["controller"]["design_weight"] = "acceleration"
     raw["controller"].pop("design_energy_weight", None)
+    raw["controller"]["design_model"] = "nominal"  # today's design: on the nominal rig
     with_key = copy.deepcopy(raw)
     with_key["controller"]["min_gain_margin"] = 0.0
     try:

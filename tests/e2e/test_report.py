@@ -54,9 +54,10 @@ log = logging.getLogger(__name__)
 #: The paper: "the differences between experiment and simulation are generally within
 #: 10 %, not only for the responses but also for the control forces".
 EXP_SIM_TOLERANCE_PCT = 10.0
-#: Designs are compared at equal peak control force (docs/architecture.md); the experiments'
-#: forces scatter by a few percent (the paper's: 1.010 to 1.054 kN against 1.000).
-EQUAL_FORCE_TOLERANCE = 0.05
+#: Designs are compared at equal peak applied force (docs/architecture.md), within 3 %
+#: (issue 12): the lab designs on the day's identified rig, so the experiments' forces
+#: meet the design force up to the loop's noise (the paper's: 1.010 to 1.054 kN).
+EQUAL_FORCE_TOLERANCE = 0.03
 
 #: The trial of the crafted copy, and what its metadata says.
 TAMPERED_STEM = "05-el-centro-mbb3"

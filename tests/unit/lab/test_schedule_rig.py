@@ -91,3 +91,22 @@ def test_bad_rig_tables_name_the_key(change: dict, message: str) -> None:
     raw["rig"].update(change)
     with pytest.raises(ConfigError, match=message):
         load_schedule(raw)
+
+
+def test_design_model_key() -> None:
+    """``controller.design_model``: nominal by default, identified in the embedded day's
+    schedule, anything else an error naming the key."""
+    import copy
+    import tomllib
+
+    from pipeline.config import ConfigError
+    from pipeline.lab.schedule import load_schedule
+
+    raw = tomllib.loads(EMBEDDED.read_text(encoding="utf-8"))
+    assert load_schedule(raw).design_model == "identified"
+    nominal = copy.deepcopy(raw)
+    del nominal["controller"]["design_model"]
+    assert load_schedule(nominal).design_model == "nominal"
+    nominal["controller"]["design_model"] = "truth"
+    with pytest.raises(ConfigError, match=r"controller\.design_model must be one of"):
+        load_schedule(nominal)

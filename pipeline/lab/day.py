@@ -360,14 +360,19 @@ def _day_truth(lab: _Lab, rig_seed: int, trials: Mapping[str, Mapping[str, Any]]
 
 def _identified_lab(lab: _Lab, folder: Path, written: Mapping[str, ControlLaw]) -> _Lab:
     """The lab with its laws designed on the model identified from the identification
-    and actuator runs written so far (``controller.design_model = "identified"``)."""
+    and actuator runs written so far (``controller.design_model = "identified"``); on
+    the nominal rig, with a warning, when none was written before."""
     kinds = {tr.stem: tr.kind for tr in lab.schedule.trials}
     runs = [s for s in written if kinds[s] in ("identification", "actuator_identification")]
-    if not runs:
-        raise ValueError(
-            f"{lab.schedule.source}: controller.design_model = 'identified' needs an "
-            "identification run before the first controlled trial"
+    if not runs:  # nothing identified yet: the nominal design, and the record says so
+        log.warning(
+            "%s: controller.design_model = 'identified' but no identification run comes "
+            "before the first controlled trial: designing on the nominal rig",
+            lab.schedule.source,
         )
+        basis = "nominal frame (rig record; no identification run before the trial)"
+        return dataclasses.replace(lab, laws=design_laws(lab.schedule, lab.timing),
+                                   design_basis=basis)  # fmt: skip
     model = identify_written_runs([folder / f"{s}.mcap" for s in runs])
     laws = design_laws(lab.schedule, lab.timing, model)
     basis = f"identified model ({', '.join(runs)})"

@@ -25,7 +25,6 @@ as on the lab day. Usage (about 4 minutes on 2 cores)::
 from __future__ import annotations
 
 import argparse
-import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,6 +55,7 @@ from pipeline.physics.simulate import (
     simulate_loop,
 )
 from pipeline.physics.structure import NOMINAL_RIG
+from pipeline.report.margins import study_cell
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "lab-2026-12-12.toml"
 STAGES = ("ideal", "+ actuator, delays", "+ tendon loop", "+ velocity chain", "+ gain margin 1.75")
@@ -137,11 +137,7 @@ def _table(rows: list[dict[str, float | str]], order: int) -> str:
             for w in WEIGHT_NAMES:
                 key = (rec, stage, w)
                 r = next(x for x in rows if (x["record"], x["stage"], x["weight"]) == key)
-                dd = float(r["mbb_disp"]) - float(r["lqr_disp"])
-                da = float(r["mbb_acc"]) - float(r["lqr_acc"])
-                gm = float(r["gain_margin"])
-                cells.append(f"{dd:+.1f} / {da:+.1f} ({gm:.2f})" if math.isfinite(gm)
-                             else f"{dd:+.1f} / {da:+.1f} (inf)")  # fmt: skip
+                cells.append(study_cell(r))
             paper = ""
             if rec == "el_centro" and stage == "ideal":
                 paper = f"{PAPER_EL_CENTRO[0]:+.1f} / {PAPER_EL_CENTRO[1]:+.1f}"

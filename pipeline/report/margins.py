@@ -19,18 +19,11 @@ import pandas as pd
 
 from pipeline.compare import margins_over_lqr
 
-__all__ = ["day_margin_rows", "design_study"]
+__all__ = ["day_margin_rows", "design_study", "study_cell"]
 
 STUDY_FILE = "why_margin.json"
 #: The study's record keys (configs/lab-2026-12-12.toml excitations) as the page names them.
 RECORD_LABELS = {"el_centro": "El Centro x 1/4", "corralitos": "stand-in (Corralitos x 0.14)"}
-STAGE_ORDER = (
-    "ideal",
-    "+ actuator, delays",
-    "+ tendon loop",
-    "+ velocity chain",
-    "+ gain margin 1.75",
-)
 
 
 def _pts(x: float) -> str:
@@ -57,6 +50,17 @@ def day_margin_rows(table1: pd.DataFrame) -> list[dict[str, str]]:
     return rows
 
 
+def study_cell(row: dict[str, Any]) -> str:
+    """One study row as ``"+d / +a (gain margin)"``: the modified law's reductions minus
+    LQR's, in points, and its small-signal gain margin (``inf`` without one)."""
+    dd = float(row["mbb_disp"]) - float(row["lqr_disp"])
+    da = float(row["mbb_acc"]) - float(row["lqr_acc"])
+    gm = float(row["gain_margin"])
+    return (
+        f"{dd:+.1f} / {da:+.1f} ({gm:.2f})" if math.isfinite(gm) else f"{dd:+.1f} / {da:+.1f} (inf)"
+    )
+
+
 @cache
 def _study() -> dict[str, Any] | None:
     try:
@@ -75,30 +79,15 @@ def design_study() -> dict[str, Any] | None:
         return None
     weights = list(dict.fromkeys(str(r["weight"]) for r in doc["rows"]))
     records = list(dict.fromkeys(str(r["record"]) for r in doc["rows"]))
+    stages = list(dict.fromkeys(str(r["stage"]) for r in doc["rows"]))  # the script's order
+    by_key = {(r["record"], r["stage"], r["weight"]): r for r in doc["rows"]}
     out = []
     for rec in records:
-        for stage in STAGE_ORDER:
-            cells = []
-            for w in weights:
-                r = next(
-                    (
-                        x
-                        for x in doc["rows"]
-                        if (x["record"], x["stage"], x["weight"]) == (rec, stage, w)
-                    ),
-                    None,
-                )
-                if r is None:
-                    cells.append("")
-                    continue
-                dd = float(r["mbb_disp"]) - float(r["lqr_disp"])
-                da = float(r["mbb_acc"]) - float(r["lqr_acc"])
-                gm = float(r["gain_margin"])
-                cells.append(
-                    f"{dd:+.1f} / {da:+.1f} ({gm:.2f})"
-                    if math.isfinite(gm)
-                    else f"{dd:+.1f} / {da:+.1f} (inf)"
-                )
+        for stage in stages:
+            cells = [
+                study_cell(by_key[(rec, stage, w)]) if (rec, stage, w) in by_key else ""
+                for w in weights
+            ]
             out.append({"record": RECORD_LABELS.get(rec, rec), "stage": stage, "cells": cells})
     paper = doc.get("paper_el_centro_pts") or [math.nan, math.nan]
     return {

@@ -50,7 +50,12 @@ from pipeline.lab.design import design_case, design_lab_laws
 from pipeline.lab.identified import identified_design_case, identify_written_runs
 from pipeline.lab.rig import RigPerturbation, TrueRig, VelocityChain, perturbed_rig
 from pipeline.lab.schedule import DaySchedule, ExcitationConfig, TrialConfig, load_schedule
-from pipeline.lab.sensors import DeviceTiming, SensorSpec, default_sensor_specs
+from pipeline.lab.sensors import (
+    DeviceTiming,
+    SensorSpec,
+    default_sensor_specs,
+    with_rate_antialias,
+)
 from pipeline.lab.trial import (
     TrialPlan,
     TrialRecording,
@@ -200,18 +205,23 @@ class _Lab:
 
 def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
     """Draw the true rig and the sensors' calibration, and design the laws."""
-    timing = DeviceTiming(
+    timing = DeviceTiming.for_rates(
+        daq_rate_hz=schedule.daq_rate_hz,
         controller_rate_hz=schedule.controller_rate_hz,
         controller_delay_samples=schedule.controller_delay_samples,
+        channel_rates_hz=schedule.channel_rates_hz,
     )
     rig = perturbed_rig(
         rig_seed, nominal=schedule.rig, table_rate_hz=timing.table_rate_hz,
         perturbation=RigPerturbation(damping_ratio_range=schedule.damping_ratio_range),
+        physics_rate_hz=timing.physics_rate_hz,
     )  # fmt: skip
     sensors = default_sensor_specs(
         rig.structure.n_stories, rig.structure.tendons.n_tendons,
         np.random.default_rng(np.random.SeedSequence([day_seed, 0x5E5])),
     )  # fmt: skip
+    # every channel's anti-alias filter suits its rate (100 Hz at today's 1 kHz)
+    sensors = {n: with_rate_antialias(s, timing.channel_rate_hz(n)) for n, s in sensors.items()}
     pretension = tuple(4500.0 - 200.0 * j for j in range(rig.structure.tendons.n_tendons))
     laws = design_laws(schedule, timing) if schedule.design_model == "nominal" else {}
     return _Lab(schedule=schedule, day_seed=day_seed, timing=timing, rig=rig, sensors=sensors,
@@ -301,6 +311,7 @@ def _run_trial(lab: _Lab, tr: TrialConfig, start_ns: int) -> _TrialRun:
     rec = simulate_trial(
         lab.rig, lab.sensors, plan, seed=np.random.SeedSequence([lab.day_seed, tr.sequence]),
         timing=timing, tendon_pretension_N=lab.pretension,
+        omit_channels=schedule.omit_channels,
     )  # fmt: skip
     return _TrialRun(recording=rec, law=law, target_N=target_N, excitation_source=exc_source,
                      excitation_seed=exc_seed)  # fmt: skip
@@ -352,7 +363,11 @@ def _day_truth(lab: _Lab, rig_seed: int, trials: Mapping[str, Mapping[str, Any]]
         rig_seed=rig_seed,
         tendon_pretension_N=lab.pretension,
         timing=lab.timing.truth_dict(),
-        sensors={name: spec.truth_dict() for name, spec in lab.sensors.items()},
+        sensors={
+            name: spec.truth_dict()
+            for name, spec in lab.sensors.items()
+            if name not in lab.schedule.omit_channels
+        },
         controller_adc=_controller_adc_truth(lab.sensors),
         trials=trials,
     )
@@ -457,9 +472,10 @@ def build_day(
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    recorded = {n: s for n, s in lab.sensors.items() if n not in schedule.omit_channels}
     return DayBuild(
         out_dir=out, files=tuple(out / f"{tr.stem}.mcap" for tr in schedule.trials),
-        rig=lab.rig, sensors=lab.sensors, recordings=recordings, laws=used_laws,
+        rig=lab.rig, sensors=recorded, recordings=recordings, laws=used_laws,
     )  # fmt: skip
 
 

@@ -236,13 +236,15 @@ def perturbed_rig(
     perturbation: RigPerturbation | None = None,
     table_rate_hz: float = 250.0,
     velocity_chain: VelocityChain | None = None,
+    physics_rate_hz: float = PHYSICS_RATE_HZ,
 ) -> TrueRig:
     """Draw the true rig from ``nominal`` with a seeded generator.
 
     ``rig_seed=None`` gives the nominal structure with the nominal-centre actuator and
     table (no random draw): a reference for checks. The masses are always the
-    nominal (weighed) ones. The actuator delay is rounded to the 4 kHz physics step
-    (the simulator applies it on that grid), so the truth is exactly what acts.
+    nominal (weighed) ones. The actuator delay is rounded to the physics step
+    (``physics_rate_hz``, 4 kHz by default; the simulator applies it on that grid), so
+    the truth is exactly what acts.
     """
     p = perturbation or RigPerturbation()
     chain = velocity_chain or VelocityChain()
@@ -291,7 +293,7 @@ def perturbed_rig(
             gain=_uniform(rng, p.table_gain),
             rate_hz=table_rate_hz,
         )
-    delay = round(delay * PHYSICS_RATE_HZ) / PHYSICS_RATE_HZ
+    delay = round(delay * physics_rate_hz) / physics_rate_hz
     return TrueRig(
         structure=structure,
         actuator=ActuatorDynamics(bandwidth_hz=bw, delay_s=delay, gain=gain),

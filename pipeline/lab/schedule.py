@@ -6,6 +6,8 @@ margins), ``[controller]`` (rate, delay, actuator limit, how the laws are design
 plant, the weight Q and its ``design_energy_weight``, ``min_gain_margin`` - the modified
 laws' small-signal gain margin on the nominal loop, 1.5 by default, 0 for Eq. 17's alpha
 alone),
+``[daq]`` (the DAQ's rate ``rate_hz``, per-channel ``channel_rates_hz`` and the channels
+it does not record, ``omit_channels``),
 ``[rig]`` (the nominal rig: masses, story stiffnesses, damping, tendons, control floor;
 today's three-story :data:`~pipeline.physics.structure.NOMINAL_RIG` when absent),
 ``[excitations.<key>]`` (a record, table white noise or actuator noise) and
@@ -21,7 +23,7 @@ import os
 import re
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +40,7 @@ __all__ = [
     "ExcitationConfig",
     "TrialConfig",
     "load_schedule",
+    "rig_daq_channels",
 ]
 
 _NAME_RE = re.compile(r"^[a-z0-9][a-z0-9-]{0,60}$")
@@ -164,6 +167,10 @@ class DaySchedule:
     #: the day's identification and actuator runs, written before the controlled trials,
     #: as a lab designs after its morning's identification).
     design_model: str = "nominal"
+    #: ``[daq]``: the DAQ's rate, channels recorded at another rate, channels not recorded.
+    daq_rate_hz: float = 1000.0
+    channel_rates_hz: Mapping[str, float] = field(default_factory=dict)
+    omit_channels: tuple[str, ...] = ()
 
 
 DESIGN_MODELS = ("nominal", "identified")
@@ -191,6 +198,13 @@ _EXC_KEYS = {
 _RIG_KEYS = ("stories", "masses_kg", "story_stiffness_kN_per_m", "damping_ratios",
              "damping_ratio_range", "n_tendons", "tendon_angle_deg",
              "tendon_stiffness_kN_per_m", "control_floor", "story_height_m")  # fmt: skip
+_DAQ_KEYS = ("rate_hz", "channel_rates_hz", "omit_channels")
+#: The DAQ's and the controller's allowed rates (Hz): whole Hz, so that every device's
+#: period is a whole number of ns on the lab's physics grid.
+DAQ_RATE_RANGE_HZ = (200.0, 5000.0)
+CONTROLLER_RATE_RANGE_HZ = (200.0, 2000.0)
+#: DAQ channels a schedule may not omit (the table's motion is every trial's input).
+REQUIRED_CHANNELS = ("base_acc", "base_disp")
 _TRIAL_KEYS = ("name", "kind", "excitation", "law", "order", "operator", "notes")
 
 
@@ -314,6 +328,72 @@ def _controller_section(ctrl: Mapping[str, Any], src: str) -> tuple[int, str, st
     return delay, design_plant, design_weight, design_substeps
 
 
+def _rate(v: Any, where: str, lo_hi: tuple[float, float], src: str) -> float:
+    """A device rate: a whole number of Hz in ``lo_hi`` whose period is a whole number of
+    ns."""
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise ConfigError(f"{src}: {where} must be a number (Hz), got {v!r}")
+    lo, hi = lo_hi
+    if not lo <= v <= hi:
+        raise ConfigError(f"{src}: {where} must be {lo:g} to {hi:g} Hz, got {v!r}")
+    if v != round(v) or 1e9 % round(v) != 0:
+        raise ConfigError(
+            f"{src}: {where} must be a whole number of Hz with a whole-ns period, got {v!r}"
+        )
+    return float(v)
+
+
+def rig_daq_channels(rig: RigParameters) -> tuple[str, ...]:
+    """The DAQ channel names of a rig (docs/raw-format.md), as the virtual lab wires them."""
+    names = ["base_disp", "base_acc"]
+    for i in range(1, rig.n_stories + 1):
+        names += [f"floor{i}_disp", f"floor{i}_acc", f"floor{i}_vel"]
+    names.append("actuator_disp")
+    names += [f"tendon{j}_force" for j in range(1, rig.tendons.n_tendons + 1)]
+    names.append("actuator_cmd")
+    return tuple(names)
+
+
+def _daq_section(daq: Any, rig: RigParameters, src: str
+                 ) -> tuple[float, dict[str, float], tuple[str, ...]]:  # fmt: skip
+    """``[daq]``: the DAQ rate, per-channel rates and the channels not recorded."""
+    if not isinstance(daq, Mapping):
+        raise ConfigError(f"{src}: [daq] must be a table")
+    _check_keys(daq, _DAQ_KEYS, (), "daq", src)
+    rate = _rate(daq.get("rate_hz", 1000.0), "daq.rate_hz", DAQ_RATE_RANGE_HZ, src)
+    names = rig_daq_channels(rig)
+    per = daq.get("channel_rates_hz", {})
+    if not isinstance(per, Mapping):
+        raise ConfigError(f"{src}: daq.channel_rates_hz must be a table channel = rate_hz")
+    rates: dict[str, float] = {}
+    for name, v in per.items():
+        if name not in names:
+            raise ConfigError(
+                f"{src}: daq.channel_rates_hz.{name}: not a channel of this rig "
+                f"({', '.join(names)})"
+            )
+        rates[name] = _rate(v, f"daq.channel_rates_hz.{name}", DAQ_RATE_RANGE_HZ, src)
+    omit = daq.get("omit_channels", [])
+    if not isinstance(omit, list) or not all(isinstance(x, str) for x in omit):
+        raise ConfigError(f"{src}: daq.omit_channels must be a list of channel names")
+    for name in omit:
+        if name not in names:
+            raise ConfigError(
+                f"{src}: daq.omit_channels: {name!r} is not a channel of this rig "
+                f"({', '.join(names)})"
+            )
+        if name in REQUIRED_CHANNELS:
+            raise ConfigError(
+                f"{src}: daq.omit_channels: {name!r} cannot be omitted (the table's motion "
+                "is every trial's input)"
+            )
+        if name in rates:
+            raise ConfigError(f"{src}: daq.{name} is both omitted and given a rate")
+    if len(set(omit)) != len(omit):
+        raise ConfigError(f"{src}: daq.omit_channels lists a channel twice")
+    return rate, rates, tuple(omit)
+
+
 def _design_model(ctrl: Mapping[str, Any], src: str) -> str:
     """``controller.design_model``: ``nominal`` (default) or ``identified``."""
     model = _str(ctrl, "design_model", "controller", src, "nominal")
@@ -416,7 +496,7 @@ def _trial(
 def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySchedule:
     """Read and validate a schedule (a TOML path, or the parsed TOML as a mapping)."""
     raw, src = _read(config)
-    _check_keys(raw, ("day", "controller", "rig", "excitations", "trials"),
+    _check_keys(raw, ("day", "controller", "daq", "rig", "excitations", "trials"),
                 ("day", "excitations", "trials"), "<top>", src)  # fmt: skip
     day = raw["day"]
     date, seed, rig_seed, first, encoding = _day_section(day, src)
@@ -426,6 +506,9 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
     rig, zrange = NOMINAL_RIG, None
     if "rig" in raw:
         rig, zrange = _rig_section(raw["rig"], src)
+    daq_rate, channel_rates, omit = _daq_section(raw.get("daq", {}), rig, src)
+    ctrl_rate = _rate(ctrl.get("rate_hz", 500.0), "controller.rate_hz",
+                      CONTROLLER_RATE_RANGE_HZ, src)  # fmt: skip
     trials: list[TrialConfig] = []
     for i, tr in enumerate(raw["trials"], start=1):
         trials.append(_trial(i, tr, excitations, [t.name for t in trials], src))
@@ -435,7 +518,7 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
         date=date, seed=seed, rig_seed=rig_seed, first_start_utc=first,
         minutes_between_trials=_num(day, "minutes_between_trials", "day", src, default=15.0),
         operator=_str(day, "operator", "day", src, ""), encoding=encoding,
-        controller_rate_hz=_num(ctrl, "rate_hz", "controller", src, default=500.0),
+        controller_rate_hz=ctrl_rate,
         controller_delay_samples=delay,
         actuator_limit_kN=_num(ctrl, "actuator_limit_kN", "controller", src, default=4.0),
         pre_start_s=_num(day, "pre_start_s", "day", src, default=2.0),
@@ -454,4 +537,5 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
                                   positive=False, default=DEFAULT_ENERGY_WEIGHT),
         rig=rig, damping_ratio_range=zrange or RigPerturbation().damping_ratio_range,
         design_model=_design_model(ctrl, src),
+        daq_rate_hz=daq_rate, channel_rates_hz=channel_rates, omit_channels=omit,
     )  # fmt: skip

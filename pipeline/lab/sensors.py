@@ -20,18 +20,23 @@ So ``engineering = (volts - offset_v) * sensitivity`` recovers step 4 to within 
 quantization step (unless saturated): :class:`SensorReading` keeps step 4 (``eng``) for the
 round-trip checks.
 
-Device clocks: every device samples on the common physics grid (step 250 us): the
-controller on every 8th instant (500 Hz, phase 0, the simulation grid's origin), the
-DAQ on every 4th (1000 Hz) with a phase of 1-3 physics steps, the table controller
-on every 16th (250 Hz) with a phase of 0-15 steps, drawn per trial (the devices are
-started independently).
+Device clocks: every device samples on the common physics grid (by default step 250 us,
+4 kHz): the controller on every 8th instant (500 Hz, phase 0, the simulation grid's
+origin), the DAQ on every 4th (1000 Hz) with a phase of 1-3 physics steps, the table
+controller on every 16th (250 Hz) with a phase of 0-15 steps, drawn per trial (the
+devices are started independently). Other rates (``[daq]``, ``[controller] rate_hz``)
+take the physics rate :func:`physics_rate_for` gives: the smallest common multiple of
+every device's rate that is at least 4 kHz and twice the fastest device. A DAQ channel
+at its own rate (``channel_rates_hz``) samples every k-th instant of the fastest DAQ
+channel (one DAQ clock divided down; same first instant), and its anti-alias filter's
+cutoff is :func:`antialias_cutoff_hz` of its rate.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.signal as sig
@@ -47,8 +52,11 @@ __all__ = [
     "SensorSpec",
     "adc_quantize",
     "adc_saturated",
+    "antialias_cutoff_hz",
     "default_sensor_specs",
+    "physics_rate_for",
     "quantization_step_v",
+    "with_rate_antialias",
 ]
 
 #: Resolution of every ADC in the virtual lab.
@@ -237,26 +245,102 @@ class SensorReading:
     clipped: np.ndarray
 
 
+#: The physics grid's lowest rate (Hz) and its lowest multiple of the fastest device.
+MIN_PHYSICS_RATE_HZ = 4000.0
+_PHYSICS_OVER_FASTEST = 2
+
+
+def physics_rate_for(rates_hz: Sequence[float]) -> float:
+    """The physics grid's rate for devices at ``rates_hz`` (whole Hz): the smallest
+    common multiple of them all that is at least 4 kHz and twice the fastest, with a whole
+    ns step (4 kHz for 1 kHz DAQ, 500 Hz controller, 250 Hz table; 10 kHz for a 5 kHz DAQ
+    with a 2 kHz controller)."""
+    ints = [round(r) for r in rates_hz]
+    if any(i < 1 or abs(i - r) > 1e-9 for i, r in zip(ints, rates_hz, strict=True)):
+        raise ValueError(f"device rates must be whole Hz, got {list(rates_hz)}")
+    lcm = math.lcm(*ints)
+    floor_hz = max(MIN_PHYSICS_RATE_HZ, _PHYSICS_OVER_FASTEST * max(ints))
+    m = max(1, math.ceil(floor_hz / lcm))
+    for k in range(m, m + 1000):
+        if 1_000_000_000 % (k * lcm) == 0:
+            return float(k * lcm)
+    raise ValueError(f"no physics rate with a whole-ns step for device rates {list(rates_hz)}")
+
+
+def antialias_cutoff_hz(rate_hz: float) -> float:
+    """The anti-alias cutoff of a channel sampled at ``rate_hz``: a tenth of the rate (100 Hz
+    at 1 kHz, 500 Hz at 5 kHz), but at least 40 Hz (a fifth of the rate at 200 Hz: the
+    structure's modes stay in the flat band; 4th order, -32 dB at Nyquist)."""
+    return max(0.1 * rate_hz, min(40.0, 0.2 * rate_hz))
+
+
+def with_rate_antialias(spec: SensorSpec, rate_hz: float) -> SensorSpec:
+    """``spec`` with the anti-alias filter :func:`antialias_cutoff_hz` of ``rate_hz``
+    (the same order)."""
+    cutoff = antialias_cutoff_hz(rate_hz)
+    if cutoff == spec.antialias.cutoff_hz:
+        return spec
+    return replace(spec, antialias=AntiAliasFilter(cutoff_hz=cutoff, order=spec.antialias.order))
+
+
 @dataclass(frozen=True)
 class DeviceTiming:
-    """Rates of the lab's devices on the common physics grid (all integer divisors)."""
+    """Rates of the lab's devices on the common physics grid (all integer divisors).
+
+    ``daq_rate_hz`` is the DAQ's rate; ``channel_rates_hz`` the channels recorded at
+    another rate (each a whole divisor of the fastest DAQ rate: one DAQ clock divided
+    down).
+    """
 
     physics_rate_hz: float = 4000.0
     daq_rate_hz: float = 1000.0
     controller_rate_hz: float = 500.0
     table_rate_hz: float = 250.0
     controller_delay_samples: int = 1
+    channel_rates_hz: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("daq_rate_hz", "controller_rate_hz", "table_rate_hz"):
-            r = self.physics_rate_hz / getattr(self, name)
+        rates = {"daq_rate_hz": self.daq_rate_hz, "controller_rate_hz": self.controller_rate_hz,
+                 "table_rate_hz": self.table_rate_hz}  # fmt: skip
+        rates.update({f"channel_rates_hz.{k}": v for k, v in self.channel_rates_hz.items()})
+        for name, rate in rates.items():
+            r = self.physics_rate_hz / rate
             if abs(r - round(r)) > 1e-9 or round(r) < 1:
                 raise ValueError(
-                    f"{name}={getattr(self, name)} must divide the physics rate "
-                    f"{self.physics_rate_hz} Hz"
+                    f"{name}={rate} must divide the physics rate {self.physics_rate_hz} Hz"
+                )
+        fastest = self.fastest_daq_rate_hz
+        for name, rate in self.channel_rates_hz.items():
+            r = fastest / rate
+            if abs(r - round(r)) > 1e-9:
+                raise ValueError(
+                    f"channel_rates_hz.{name}={rate} must divide the fastest DAQ rate "
+                    f"{fastest} Hz (one DAQ clock divided down)"
                 )
         if round(1e9 / self.physics_rate_hz) * self.physics_rate_hz != 1e9:
             raise ValueError(f"physics_rate_hz={self.physics_rate_hz} is not a whole ns step")
+
+    @classmethod
+    def for_rates(cls, *, daq_rate_hz: float = 1000.0, controller_rate_hz: float = 500.0,
+                  table_rate_hz: float = 250.0, controller_delay_samples: int = 1,
+                  channel_rates_hz: Mapping[str, float] | None = None) -> DeviceTiming:  # fmt: skip
+        """The timing of devices at these rates on the physics grid :func:`physics_rate_for`
+        gives."""
+        per = dict(channel_rates_hz or {})
+        physics = physics_rate_for([daq_rate_hz, controller_rate_hz, table_rate_hz, *per.values()])
+        return cls(physics_rate_hz=physics, daq_rate_hz=daq_rate_hz,
+                   controller_rate_hz=controller_rate_hz, table_rate_hz=table_rate_hz,
+                   controller_delay_samples=controller_delay_samples,
+                   channel_rates_hz=per)  # fmt: skip
+
+    def channel_rate_hz(self, name: str) -> float:
+        """The rate of DAQ channel ``name``."""
+        return float(self.channel_rates_hz.get(name, self.daq_rate_hz))
+
+    @property
+    def fastest_daq_rate_hz(self) -> float:
+        """The fastest DAQ channel's rate (the DAQ clock)."""
+        return max([self.daq_rate_hz, *self.channel_rates_hz.values()])
 
     def every(self, rate_hz: float) -> int:
         """Physics steps per sample of a device at ``rate_hz``."""
@@ -271,9 +355,11 @@ class DeviceTiming:
         return 1.0 / self.physics_rate_hz
 
     def truth_dict(self) -> dict[str, object]:
+        """``rig.toml``'s ``[timing]`` (``daq_rate_hz``: the fastest DAQ channel's, the truth
+        tables' instants)."""
         return {
             "physics_rate_hz": self.physics_rate_hz,
-            "daq_rate_hz": self.daq_rate_hz,
+            "daq_rate_hz": self.fastest_daq_rate_hz,
             "controller_rate_hz": self.controller_rate_hz,
             "table_rate_hz": self.table_rate_hz,
             "controller_delay_samples": self.controller_delay_samples,

@@ -1,6 +1,7 @@
 r"""Simulate one trial of the virtual lab and write it in the raw format.
 
-:func:`simulate_trial` runs the physics on the common 4 kHz grid and passes every
+:func:`simulate_trial` runs the physics on the common grid (4 kHz at the default rates;
+:func:`pipeline.lab.sensors.physics_rate_for`) and passes every
 signal through its sensor path (:mod:`pipeline.lab.sensors`); :func:`write_trial`
 writes the result with :class:`pipeline.formats.raw.RawTrialWriter`.
 
@@ -14,7 +15,7 @@ Three kinds of run:
 * controlled ``earthquake`` trials:
   ``tendon_plant(true frame, true k_h, command_stiffness = nominal k_h, true actuator)``
   with the analog velocity chain (:func:`~pipeline.physics.simulate.with_analog_velocity`):
-  the digital controller (500 Hz, one-sample delay, zero-order hold) reads the
+  the digital controller (500 Hz by default, one-sample delay, zero-order hold) reads the
   relative displacements and the analog velocities with ADC noise and quantization,
   and commands ``x_cmd = x_1 + u / k_h,nominal``; the actuator's pure delay follows;
 * ``actuator_identification``: the table stands still and the actuator follows an
@@ -25,14 +26,14 @@ Three kinds of run:
 
 The table's acceleration is the table model's response to its drive (held at the
 table controller's rate); the structure sees that acceleration (first-order hold
-on the 4 kHz grid).
+on the physics grid).
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -298,15 +299,17 @@ class _Grid:
 
 
 def _grid(plan: TrialPlan, timing: DeviceTiming, rng_time: np.random.Generator) -> _Grid:
-    """Controller samples at k = 0, 8, 16, ...; the DAQ and the table with seeded phases,
-    and the grid starting a seeded lead before the pre-start recording."""
+    """Controller samples at k = 0, 8, 16, ... (at 4 kHz and 500 Hz); the DAQ clock (the
+    fastest DAQ channel) and the table with seeded phases, and the grid starting a seeded
+    lead before the pre-start recording."""
     h_ns = timing.step_ns
-    every_daq = timing.every(timing.daq_rate_hz)
+    every_daq = timing.every(timing.fastest_daq_rate_hz)  # the DAQ clock's
     every_ctrl = timing.every(timing.controller_rate_hz)
     every_tab = timing.every(timing.table_rate_hz)
     daq_phase = int(rng_time.integers(1, every_daq))
     tab_phase = int(rng_time.integers(0, every_tab))
-    lead_ns = int(rng_time.integers(every_daq * h_ns, 3 * every_ctrl * h_ns))
+    lead_hi = 3 * max(every_ctrl, every_daq)  # 3 controller samples at today's rates
+    lead_ns = int(rng_time.integers(every_daq * h_ns, lead_hi * h_ns))
     start_ns = int(plan.start_ns)
     g0_ns = start_ns - round(plan.pre_start_s * 1e9) - lead_ns
     end_ns = start_ns + round((plan.excitation_duration_s + plan.post_s) * 1e9)
@@ -537,24 +540,30 @@ def _physical_signals(
 
 def _daq_topics(
     sensors: Mapping[str, SensorSpec], physical: Mapping[str, np.ndarray], timing: DeviceTiming,
-    g: _Grid, daq_idx: np.ndarray, rng_daq: np.random.Generator,
+    g: _Grid, rng_daq: np.random.Generator, omit: Collection[str] = (),
 ) -> dict[str, TopicRecord]:  # fmt: skip
-    """Every DAQ channel through its sensor path, sampled at ``daq_idx`` (sensor order)."""
+    """Every recorded DAQ channel (not in ``omit``) through its sensor path, sampled at its
+    rate from the DAQ clock's first instant on (sensor order)."""
     topics: dict[str, TopicRecord] = {}
     sos_cache: dict[tuple[float, int], np.ndarray] = {}
-    daq_block = round(BLOCK_S * timing.daq_rate_hz)
     for name, spec in sensors.items():
         if name not in physical:
             raise ValueError(f"sensor {name!r} has no physical signal in the virtual lab")
+        if name in omit:
+            continue
+        rate_hz = timing.channel_rate_hz(name)
+        every = timing.every(rate_hz)
+        idx = np.arange(g.daq_phase, g.n_rec + 1, every)
         key = (spec.antialias.cutoff_hz, spec.antialias.order)
         if key not in sos_cache:
             sos_cache[key] = spec.antialias.discrete_sos(g.h_s)
-        reading = spec.acquire(physical[name], g.h_s, daq_idx, rng_daq, sos=sos_cache[key])
+        reading = spec.acquire(physical[name], g.h_s, idx, rng_daq, sos=sos_cache[key])
         topics[DAQ_PREFIX + name] = TopicRecord(
-            topic=DAQ_PREFIX + name, t0_ns=g.g0_ns + int(daq_idx[0]) * g.h_ns,
-            period_ns=g.every_daq * g.h_ns, values=reading.volts, eng=reading.eng,
-            unit=spec.unit, metadata=spec.channel_metadata(timing.daq_rate_hz),
-            step_eng=spec.step_eng, clipped=reading.clipped, block_size=daq_block,
+            topic=DAQ_PREFIX + name, t0_ns=g.g0_ns + int(idx[0]) * g.h_ns,
+            period_ns=every * g.h_ns, values=reading.volts, eng=reading.eng,
+            unit=spec.unit, metadata=spec.channel_metadata(rate_hz),
+            step_eng=spec.step_eng, clipped=reading.clipped,
+            block_size=round(BLOCK_S * rate_hz),
         )  # fmt: skip
     return topics
 
@@ -609,7 +618,8 @@ def _table_topic(timing: DeviceTiming, g: _Grid, table: _TableMotion) -> TopicRe
 def _truth(
     plan: TrialPlan, g: _Grid, daq_idx: np.ndarray, table: _TableMotion, m: _Motion
 ) -> pd.DataFrame:
-    """The truth table on the DAQ instants (:mod:`pipeline.formats.truth`)."""
+    """The truth table on the DAQ clock's instants (the fastest DAQ channel's;
+    :mod:`pipeline.formats.truth`)."""
     t_daq_ns = g.g0_ns + daq_idx.astype(np.int64) * g.h_ns
     return trial_truth_table(
         t_s=(t_daq_ns - g.start_ns) * 1e-9,
@@ -642,6 +652,7 @@ def simulate_trial(
     seed: int | np.random.SeedSequence,
     timing: DeviceTiming | None = None,
     tendon_pretension_N: tuple[float, ...] = (4500.0, 4300.0),
+    omit_channels: Collection[str] = (),
 ) -> TrialRecording:
     """Simulate one trial; return every topic as it would be written, and the truth.
 
@@ -663,6 +674,9 @@ def simulate_trial(
         Seeds the device phases, the controller's ADC noise and the DAQ noise.
     tendon_pretension_N
         Each tendon's static tension T_j0 (the load cells read it).
+    omit_channels
+        DAQ channels of ``sensors`` not recorded (the controller still reads its own
+        analog chain).
     """
     timing = timing or DeviceTiming()
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
@@ -679,7 +693,7 @@ def simulate_trial(
     daq_idx = np.arange(g.daq_phase, g.n_rec + 1, g.every_daq)
     physical = _physical_signals(rig, sensors, plan, table, motion, tendon_pretension_N)
     topics = {
-        **_daq_topics(sensors, physical, timing, g, daq_idx, rng_daq),
+        **_daq_topics(sensors, physical, timing, g, rng_daq, omit_channels),
         **_controller_topics(plan, timing, g, loop, rig.structure.n_stories),
         TABLE_DRIVE_TOPIC: _table_topic(timing, g, table),
     }

@@ -297,10 +297,22 @@ class Kinematics:
     #: ``kalman_innovation``); the ingest flags stay on the :class:`Trial`.
     flags: tuple[QualityFlag, ...] = ()
     displacement_estimates_m: Mapping[str, np.ndarray] = field(default_factory=dict)
+    #: 1-based floors without a displacement transducer: their ``rel_disp_m`` and
+    #: ``rel_vel_m_s`` are NaN as reconstructed, and are estimated through the
+    #: identified model once there is one (:mod:`pipeline.reconstruct.model_based`).
+    floors_without_displacement: tuple[int, ...] = ()
+    #: The floors whose displacement and velocity are that model-based estimate
+    #: (``floors_without_displacement`` once estimated, else empty).
+    model_estimated_floors: tuple[int, ...] = ()
 
     @property
     def n_stories(self) -> int:
         return int(self.rel_disp_m.shape[1])
+
+    @property
+    def needs_model_estimate(self) -> bool:
+        """Floors without a displacement transducer still to be estimated."""
+        return bool(self.floors_without_displacement) and not self.model_estimated_floors
 
 
 # -------------------------------------------------------------------------- identify

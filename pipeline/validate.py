@@ -309,6 +309,8 @@ def validate_kinematics(
             disp,
         )  # fmt: skip
     out: dict[str, Any] = {**info, "floors": floors}
+    if kin.model_estimated_floors:  # their displacement and velocity: through the model
+        out["model_estimated_floors"] = list(kin.model_estimated_floors)
     force = None
     if CONTROL_FORCE in truth_df.columns:
         force = error_stats(np.asarray(kin.control_force_N)[idx], at(CONTROL_FORCE))

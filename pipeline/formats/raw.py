@@ -93,10 +93,13 @@ def adc_code_limits_v(range_v: float, bits: int) -> tuple[float, float]:
 
 
 def required_daq_channels(n_stories: int) -> tuple[str, ...]:
-    """Names of the DAQ channels every trial must carry (``base_disp``, ...)."""
+    """Names of the DAQ channels every trial must carry: ``base_disp``, ``base_acc``
+    and ``floor<i>_acc`` for every story. A floor's displacement transducer
+    (``floor<i>_disp``) may be absent: its displacement and velocity are then estimated
+    through the identified model (docs/sensor-layouts.md)."""
     names = ["base_disp", "base_acc"]
     for i in range(1, n_stories + 1):
-        names += [f"floor{i}_disp", f"floor{i}_acc"]
+        names.append(f"floor{i}_acc")
     return tuple(names)
 
 

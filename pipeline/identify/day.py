@@ -278,9 +278,12 @@ def _nominal_actuator(
     rig: RigMeta,
     c: int,
     cfg: IdentifyConfig,
+    kh_from_load_cells: bool = True,
 ) -> _TendonsAndActuator:
-    """Without an actuator run: the documented default actuator, and k_h from the load
-    cells of the first identification run ``t0`` (tendons locked) or the rig record."""
+    """Without an actuator run (or with the control floor's displacement unmeasured):
+    the documented default actuator, and k_h from the load cells of the first
+    identification run ``t0`` (tendons locked) or, when ``kh_from_load_cells`` is false
+    or they cannot tell, the rig record."""
     log.warning(
         "identify_day: no actuator identification run (kind %r) among %s: the "
         "actuator is the documented default and k_h is not identified from it",
@@ -291,7 +294,7 @@ def _nominal_actuator(
     kh = rig.tendon_horizontal_stiffness_N_per_m
     kh_se: float | None = None
     kh_source = "nominal rig record"
-    if cfg.kh_from_locked_tendons:
+    if cfg.kh_from_locked_tendons and kh_from_load_cells:
         td = _locked_tendon_kh(t0, kinematics[t0.stem], c, cfg)
         if td is not None:
             kh, kh_se = td.k_h_N_per_m, td.k_h_stderr_N_per_m
@@ -334,14 +337,17 @@ def _structure_runs(
     runs = []
     for t in id_trials:
         kin = kinematics[t.stem]
-        sl = _span(kin, [kin.base_acc_m_s2, kin.abs_acc_m_s2, kin.rel_disp_m], "identification run")
+        # a floor without a displacement transducer: the accelerations alone (the FRF
+        # model is fitted to every output it is given, each floor's or none)
+        disp = None if kin.floors_without_displacement else kin.rel_disp_m
+        sl = _span(kin, [kin.base_acc_m_s2, kin.abs_acc_m_s2, disp], "identification run")
         runs.append(
             IdentificationRun(
                 label=t.stem,
                 fs_hz=_fs(kin),
                 base_acc_m_s2=kin.base_acc_m_s2[sl],
                 abs_acc_m_s2=kin.abs_acc_m_s2[sl],
-                rel_disp_m=kin.rel_disp_m[sl],
+                rel_disp_m=None if disp is None else disp[sl],
             )
         )
     return runs
@@ -441,7 +447,23 @@ def identify_day(
     rig = runs.rig
     masses = np.asarray(rig.floor_masses_kg, dtype=float)
     c = int(rig.control_floor)
-    if runs.act_trials:
+    unmeasured_c = [
+        t.stem
+        for t in (*runs.act_trials, *runs.id_trials)
+        if c in kinematics[t.stem].floors_without_displacement
+    ]
+    if unmeasured_c:
+        log.warning(
+            "identify_day: the control floor %d has no displacement transducer in %s: "
+            "the tendons and the actuator are not identified (documented default actuator, "
+            "nominal k_h)",
+            c,
+            ", ".join(unmeasured_c),
+        )
+        ta = _nominal_actuator(
+            trials, runs.id_trials[0], kinematics, rig, c, cfg, kh_from_load_cells=False
+        )
+    elif runs.act_trials:
         ta = _identified_actuator(runs.act_trials, kinematics, rig, c, cfg)
     else:
         ta = _nominal_actuator(trials, runs.id_trials[0], kinematics, rig, c, cfg)

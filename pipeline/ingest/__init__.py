@@ -51,8 +51,9 @@ What the ingest does, in order
    (required), ``controller`` (required unless ``control_law`` is "none"),
    ``trial_end`` (missing: status ``cut_off``). JSON-valued keys are parsed, unknown
    keys kept in ``extra``, ``u_max_kN`` and ``tendon_stiffness_kN_per_m`` converted to N.
-   The required DAQ channels are ``base_disp``, ``base_acc``, ``floor<i>_disp`` and
-   ``floor<i>_acc`` for every story. A DAQ channel's calibration is validated
+   The required DAQ channels are ``base_disp``, ``base_acc`` and ``floor<i>_acc``
+   for every story (a floor may lack its displacement transducer ``floor<i>_disp``).
+   A DAQ channel's calibration is validated
    (``range_v`` > 0, ``sensitivity`` non-zero and plausible, ``|offset_v| <= range_v``,
    ``adc_bits``): a bad required channel is an error naming file, channel and key.
 7. **Files**: a file cut before any sample is an error saying it is cut off; a

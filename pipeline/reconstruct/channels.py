@@ -144,31 +144,53 @@ class MotionSensors:
     """The displacement transducers and accelerometers of a trial, prepared.
 
     Offsets removed and compensated (:meth:`TrialChannels.get`), in the order they
-    were read; ``rel_disp_raw_m`` is the *uncompensated* relative displacement
-    ``floor<i>_disp - base_disp`` with its quiet median removed, ``(n, n_stories)``:
-    what the lab's real-time chain sees.
+    were read; ``floor_disp[i]`` is ``None`` for a floor without a displacement
+    transducer (no ``floor<i+1>_disp`` channel). ``rel_disp_raw_m`` is the
+    *uncompensated* relative displacement ``floor<i>_disp - base_disp`` with its quiet
+    median removed, ``(n, n_stories)``, NaN on a floor without a transducer: what the
+    lab's real-time chain sees.
     """
 
     base_disp: PreparedChannel
     base_acc: PreparedChannel
-    floor_disp: tuple[PreparedChannel, ...]
+    floor_disp: tuple[PreparedChannel | None, ...]
     floor_acc: tuple[PreparedChannel, ...]
     rel_disp_raw_m: np.ndarray
 
     def in_read_order(self) -> tuple[PreparedChannel, ...]:
-        return (self.base_disp, self.base_acc, *self.floor_disp, *self.floor_acc)
+        disp = tuple(d for d in self.floor_disp if d is not None)
+        return (self.base_disp, self.base_acc, *disp, *self.floor_acc)
+
+    @property
+    def floors_without_displacement(self) -> tuple[int, ...]:
+        """1-based floors that have no displacement transducer."""
+        return tuple(i + 1 for i, d in enumerate(self.floor_disp) if d is None)
 
 
 def motion_sensors(channels: TrialChannels, n_stories: int) -> MotionSensors:
-    """Read and prepare the base and floor displacements and accelerations."""
+    """Read and prepare the base and floor displacements and accelerations; a floor's
+    displacement transducer may be missing (``None``), its accelerometer may not."""
     floors = range(1, n_stories + 1)
     base_disp = channels.get("base_disp", "relative displacement")
     base_acc = channels.get("base_acc", "relative acceleration")
-    floor_disp = tuple(channels.get(f"floor{i}_disp", "relative displacement") for i in floors)
+    floor_disp = tuple(
+        channels.get(f"floor{i}_disp", "relative displacement")
+        if channels.has(f"floor{i}_disp")
+        else None
+        for i in floors
+    )
     floor_acc = tuple(channels.get(f"floor{i}_acc", "absolute acceleration") for i in floors)
     base_raw = channels.raw("base_disp", "relative displacement")
+    nan = np.full(base_raw.shape, np.nan)
     rel_raw = np.column_stack(
-        [channels.raw(f"floor{i}_disp", "relative displacement") - base_raw for i in floors]
+        [
+            channels.raw(f"floor{i}_disp", "relative displacement") - base_raw
+            if floor_disp[i - 1] is not None
+            else nan
+            for i in floors
+        ]
     )
-    rel_raw -= np.nanmedian(rel_raw[channels.quiet], axis=0)
+    measured = [i for i in range(n_stories) if floor_disp[i] is not None]
+    if measured:
+        rel_raw[:, measured] -= np.nanmedian(rel_raw[channels.quiet][:, measured], axis=0)
     return MotionSensors(base_disp, base_acc, floor_disp, floor_acc, rel_raw)

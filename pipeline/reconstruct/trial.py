@@ -65,9 +65,15 @@ def _relative_displacement(
     sensors: MotionSensors, quiet: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """``floor<i>_disp - base_disp`` (compensated) with its quiet median removed, and
-    that median per floor."""
-    rel_disp = np.column_stack([d.x - sensors.base_disp.x for d in sensors.floor_disp])
-    rel_off = np.nanmedian(rel_disp[quiet], axis=0)
+    that median per floor (NaN for a floor without a displacement transducer)."""
+    nan = np.full(sensors.base_disp.x.shape, np.nan)
+    rel_disp = np.column_stack(
+        [d.x - sensors.base_disp.x if d is not None else nan for d in sensors.floor_disp]
+    )
+    rel_off = np.full(rel_disp.shape[1], np.nan)
+    measured = [i for i, d in enumerate(sensors.floor_disp) if d is not None]
+    if measured:
+        rel_off[measured] = np.nanmedian(rel_disp[quiet][:, measured], axis=0)
     return rel_disp - rel_off, rel_off
 
 
@@ -77,7 +83,9 @@ def _offsets_step(sensors: MotionSensors, rel_off: np.ndarray) -> ProcessingStep
         {
             "method": "quiet-data median",
             "offsets_si": {c.name: float(c.offset) for c in sensors.in_read_order()},
-            "relative_displacement_offsets_m": [float(v) for v in rel_off],
+            "relative_displacement_offsets_m": [
+                float(v) if np.isfinite(v) else None for v in rel_off
+            ],
         },
     )
 
@@ -113,6 +121,9 @@ def _remove_drift(
         if stops:
             tail &= t > max(stops)
         for i in range(n_st):
+            if not np.isfinite(rel_disp[:, i]).any():  # no displacement transducer
+                drift_info.append({"skipped": "no displacement transducer"})
+                continue
             rel_disp[:, i], info = remove_linear_drift(
                 rel_disp[:, i],
                 t,
@@ -169,7 +180,9 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     v_kf, v_ks, d_ks, kalman_step = kalman_estimates(trial, sensors, rel_disp, quiet, fs, config)
     analog, analog_step = analog_estimate(channels, n_st)
     places = [("base", sensors.base_disp.x, sensors.base_acc.x)] + [
-        (f"floor{i + 1}", sensors.floor_disp[i].x, sensors.floor_acc[i].x) for i in range(n_st)
+        (f"floor{i + 1}", disp.x, sensors.floor_acc[i].x)
+        for i, disp in enumerate(sensors.floor_disp)
+        if disp is not None
     ]
     check_steps, check_flags = acceleration_checks(trial.stem, places, t, fs, quiet, config)
     force, force_step = control_force(trial, channels)
@@ -209,4 +222,5 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
         actuator_disp_m=actuator,
         steps=(*trial.steps, *steps),
         flags=(*check_flags, *innovation_flags(kalman_step)),
+        floors_without_displacement=sensors.floors_without_displacement,
     )

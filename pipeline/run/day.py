@@ -54,10 +54,12 @@ from pipeline.run.jobs import (
     back_key,
     front_key,
     identify_model,
+    kinematics_key,
     loop_health_key,
     run_back,
     run_front,
     trial_loop_health,
+    with_model_estimate,
     write_rrd,
 )
 from pipeline.run.manifest import open_outputs, record_outputs, unchanged
@@ -201,6 +203,25 @@ def _identify(day: _Day, good: dict[str, Front], front_keys: dict[str, str]) -> 
     return _Identified(model, frfs, key, computed, {})
 
 
+def _estimate_floors(
+    day: _Day, fronts: _Fronts, good: dict[str, Front], failed: Mapping[str, TrialOutcome],
+    model: IdentifiedModel,
+) -> dict[str, TrialOutcome]:  # fmt: skip
+    """Floors without a displacement transducer estimated through the day's model, in
+    ``good`` and ``fronts.fronts``; a trial whose estimate fails fails."""
+    now_failed = {}
+    for s, front in good.items():
+        if s in failed:
+            continue
+        try:
+            good[s] = fronts.fronts[s] = with_model_estimate(front, model, day.cfg)
+        except Exception as exc:  # the trial fails, the day goes on
+            why = f"model-based estimate failed: {type(exc).__name__}: {exc}"
+            log.error("%s: %s", s, why)
+            now_failed[s] = outcome(day.by_stem[s], front.trial, "failed", why)
+    return now_failed
+
+
 # ----------------------------------------------------------------------- resimulate
 
 
@@ -232,8 +253,9 @@ def _resimulate(
         kin = good[s].kinematics
         assert kin is not None
         key = back_key(day.cfg, front_keys[s], ident.key)
+        k_key = kinematics_key(kin, front_keys[s], ident.key)
         k_rel, s_rel = f"trials/{s}/kinematics.parquet", f"trials/{s}/simulation.parquet"
-        out_keys[k_rel], out_keys[s_rel] = front_keys[s], key
+        out_keys[k_rel], out_keys[s_rel] = k_key, key
         jobs.append(
             BackJob(
                 good[s].trial,
@@ -243,9 +265,7 @@ def _resimulate(
                 day.out_dir,
                 day.cache.root,
                 key,
-                write_kinematics=not unchanged(
-                    day.out_dir, k_rel, day.recorded.get(k_rel), front_keys[s]
-                ),
+                write_kinematics=not unchanged(day.out_dir, k_rel, day.recorded.get(k_rel), k_key),
                 write_simulation=not unchanged(day.out_dir, s_rel, day.recorded.get(s_rel), key),
             )
         )
@@ -703,6 +723,7 @@ def process(
     resim = _NOT_RESIMULATED
     if ident.model is not None:
         t0 = time.perf_counter()
+        failed.update(_estimate_floors(day, fronts, good, failed, ident.model))
         resim = _resimulate(day, good, failed, ident, fronts.keys)
         timings["resimulate"] = time.perf_counter() - t0
     health = _Health({}, ())

@@ -161,6 +161,30 @@ def identify_model(
     return model, frfs, key, True
 
 
+# ------------------------------------------------------ floors without a transducer
+
+
+def with_model_estimate(front: Front, model: IdentifiedModel, cfg: PipelineConfig) -> Front:
+    """The front with its floors without a displacement transducer estimated through
+    the identified model (:mod:`pipeline.reconstruct.model_based`); unchanged when
+    every floor has one."""
+    kin = front.kinematics
+    if kin is None or not kin.needs_model_estimate:
+        return front
+    from pipeline.reconstruct.model_based import estimate_unmeasured_floors
+
+    est = estimate_unmeasured_floors(front.trial, kin, model, cfg.reconstruct)
+    return dataclasses.replace(front, kinematics=est)
+
+
+def kinematics_key(kin: Kinematics, front_key: str, model_key: str) -> str:
+    """What a trial's ``kinematics.parquet`` is made from: its front, and the model
+    too when floors were estimated through it."""
+    if not kin.model_estimated_floors:
+        return front_key
+    return make_key("kinematics", code_version(), front_key, model_key)
+
+
 # ----------------------------------------------------------------------- resimulate
 
 

@@ -109,9 +109,7 @@ def test_required_channels() -> None:
     assert required_daq_channels(2) == (
         "base_disp",
         "base_acc",
-        "floor1_disp",
         "floor1_acc",
-        "floor2_disp",
         "floor2_acc",
     )
 

@@ -72,7 +72,9 @@ class QualityFlag:
     ``topic`` is ``/model/structure``, ``/model/actuator`` or ``/model/tendons``) and
     ``resim_error`` (experiment against re-simulation; its ``topic`` is the simulated
     signal, ``/sim/floor<i>/rel_disp_cm``, ``/sim/floor<i>/abs_acc_g`` or
-    ``/sim/control_force_kN``).
+    ``/sim/control_force_kN``); and ``model_estimate`` (not a fault: a floor without a
+    displacement transducer, estimated through the identified model,
+    :mod:`pipeline.reconstruct.model_based`; its ``topic`` is ``/daq/floor<i>_disp``).
     ``str(flag)`` is the short form written to ``summary.json``, for example
     ``"lost_blocks /daq/floor2_vel at 4.0-4.3 s"``. ``values`` holds the flag's numbers
     (name, value) beside the text, and :meth:`as_dict` all fields, JSON-ready.

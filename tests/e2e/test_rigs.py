@@ -14,7 +14,11 @@ virtual lab and processed with the default config, against the three-story targe
   per floor and the tendon arrow at the control floor's height.
 
 The schedules are run as committed (each day builds in about 10 s and processes in
-about 10 s on 2 cores), and the five-story one also with its tendons on floor 2.
+about 10 s on 2 cores), and the five-story one also with its tendons on floor 2 and
+another sensor layout (``[daq] omit_channels``): no displacement transducer on floor
+3, whose displacement and velocity are then estimated through the identified model
+(target: velocity RMS error within 5 %, docs/sensor-layouts.md), and no analog velocity
+channel on any floor.
 """
 
 from __future__ import annotations
@@ -37,8 +41,13 @@ log = logging.getLogger(__name__)
 ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = {1: ROOT / "configs" / "lab-1story.toml", 5: ROOT / "configs" / "lab-5story.toml"}
 #: (stories, control floor): the two schedules as committed, and the five-story one
-#: with its tendons on floor 2 (the control floor read from the ``rig`` record)
+#: with its tendons on floor 2 (the control floor read from the ``rig`` record) and
+#: the sensor layout of :data:`OMIT`
 RIGS = ((1, 1), (5, 1), (5, 2))
+#: The channels the five-story day with its tendons on floor 2 does not record.
+OMIT = {(5, 2): ["floor3_disp", *(f"floor{i}_vel" for i in range(1, 6))]}
+#: Velocity RMS error on a floor with only an accelerometer (issue 13).
+VEL_RMS_MODEL_PCT = 5.0
 
 FREQ_PCT = 0.5
 DAMPING_PCT = 25.0
@@ -56,6 +65,8 @@ def processed(request, tmp_path_factory: pytest.TempPathFactory):
     day = root / f"day-{n}story"
     schedule = tomllib.loads(CONFIGS[n].read_text(encoding="utf-8"))
     schedule["rig"]["control_floor"] = floor
+    if (n, floor) in OMIT:
+        schedule.setdefault("daq", {})["omit_channels"] = OMIT[(n, floor)]
     build_day(schedule, day)
     result = process_day(day, root / "out", use_cache=False)
     assert not result.failed, result.failed
@@ -86,16 +97,45 @@ def test_identification_against_truth(processed) -> None:
 
 
 def test_kalman_velocity_rms(processed) -> None:
-    n, _, _, summary = processed
+    n, floor, _, summary = processed
+    omitted = {int(c[5:-5]) for c in OMIT.get((n, floor), ()) if c.endswith("_disp")}
     rec = summary["validation"]["reconstruction"]
     assert rec
     for stem, r in rec.items():
         assert sorted(r["floors"]) == sorted(f"floor{i}" for i in range(1, n + 1)), stem
-        for floor, q in r["floors"].items():
+        assert r.get("model_estimated_floors", []) == sorted(omitted), stem
+        for name, q in r["floors"].items():
             err = q["rel_vel"]["kalman_smoothed"]["rms_err_pct"]
-            assert err <= VEL_RMS_PCT, (stem, floor, err)
-        kalman = r["vel_rms_err_pct_by_method"]["kalman_smoothed"]
-        assert kalman <= VEL_RMS_PCT, (stem, kalman)
+            limit = VEL_RMS_MODEL_PCT if int(name[5:]) in omitted else VEL_RMS_PCT
+            assert err <= limit, (stem, name, err)
+            log.info("%s %s: velocity RMS error %.3f %%", stem, name, err)
+        if not omitted:
+            kalman = r["vel_rms_err_pct_by_method"]["kalman_smoothed"]
+            assert kalman <= VEL_RMS_PCT, (stem, kalman)
+
+
+def test_sensor_layout_is_said_in_the_report(processed) -> None:
+    """Each trial of the day without floor 3's transducer says so: a ``model_estimate``
+    flag on its page and a mark on floor 3's experimental displacement in Table 1; and
+    no velocity estimate claims analog channels the day does not have. The days with
+    every transducer have no such flag."""
+    n, floor, out, summary = processed
+    csv = pd.read_csv(out / "table1.csv", keep_default_na=False)
+    if (n, floor) not in OMIT:
+        assert not any("model_estimate" in f for f in csv["flags"])
+        assert not any("model_estimate" in f for t in summary["trials"] for f in t["flags"])
+        return
+    exp3 = csv[(csv["floor"] == 3) & (csv["source"] == "exp")]
+    assert len(exp3) == 3
+    assert all("peak_rel_disp_cm=model_estimate" in f for f in exp3["flags"]), exp3["flags"]
+    others = csv[(csv["floor"] != 3) & (csv["source"] == "exp")]
+    assert not any("model_estimate" in f for f in others["flags"])
+    page = (out / "trials" / "04-el-centro-lqr.html").read_text(encoding="utf-8")
+    assert "floor3 has no displacement transducer" in page
+    kin = pd.read_parquet(out / "trials" / "04-el-centro-lqr" / "kinematics.parquet")
+    assert not any("analog" in c for c in kin.columns)
+    assert kin["floor3_rel_disp_difference_m"].isna().all()
+    assert kin["floor3_rel_vel_m_s"].notna().all()
 
 
 def test_experiment_against_simulation(processed) -> None:

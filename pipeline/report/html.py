@@ -471,6 +471,36 @@ KIND_TITLES: dict[str, str] = {
 }
 
 
+def _floors(floors: tuple[int, ...]) -> str:
+    return ("floor " if len(floors) == 1 else "floors ") + ", ".join(str(f) for f in floors)
+
+
+def _layout_rows(r: TrialResult) -> list[tuple[str, str]]:
+    """The trial's sensor layout where it is not the full one: floors without a
+    displacement transducer (docs/sensor-layouts.md), no analog velocity channels."""
+    k = r.kinematics
+    if k is None:
+        return []
+    rows = []
+    if k.floors_without_displacement:
+        how = (
+            "estimated by the Kalman filter through the identified model"
+            if k.model_estimated_floors
+            else "not estimated (no identified model)"
+        )
+        rows.append(
+            (
+                "No displacement transducer",
+                f"{_floors(k.floors_without_displacement)}: displacement and velocity {how}",
+            )
+        )
+    if "analog" not in k.velocity_estimates_m_s:
+        rows.append(
+            ("Analog velocity channels", "not recorded on every floor (no analog estimate)")
+        )
+    return rows
+
+
 def trial_context(r: TrialResult) -> dict[str, Any]:
     """Metadata of one trial for the templates (texts; escaped by the templates)."""
     m, c = r.meta, r.controller
@@ -505,6 +535,7 @@ def trial_context(r: TrialResult) -> dict[str, Any]:
         meta_rows += [(f"Controller {k}", str(v)) for k, v in c.extra.items()]
     if r.simulation is not None:
         meta_rows.append(("Re-simulation feedback", r.simulation.feedback))
+    meta_rows += _layout_rows(r)
     kind = m.kind if m else r.outcome.kind
     return {
         "stem": r.outcome.stem,

@@ -131,7 +131,10 @@ def test_sensor_layout_is_said_in_the_report(processed) -> None:
     others = csv[(csv["floor"] != 3) & (csv["source"] == "exp")]
     assert not any("model_estimate" in f for f in others["flags"])
     page = (out / "trials" / "04-el-centro-lqr.html").read_text(encoding="utf-8")
-    assert "floor3 has no displacement transducer" in page
+    assert "floor3 has no displacement transducer" in page  # the flag
+    # the trial's table
+    assert "floor 3: displacement and velocity estimated by the Kalman filter" in page
+    assert "not recorded on every floor (no analog estimate)" in page
     kin = pd.read_parquet(out / "trials" / "04-el-centro-lqr" / "kinematics.parquet")
     assert not any("analog" in c for c in kin.columns)
     assert kin["floor3_rel_disp_difference_m"].isna().all()

@@ -110,16 +110,16 @@ def _steady_gain(dm: _Discrete, q: float) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 @njit(cache=True)
-def _filter_kernel(Phi, G0, G1, K, H, D, y, w, xf, xp, innov):  # pragma: no cover - compiled
-    """Steady-state filter from rest: ``xp[k]`` prior, ``xf[k]`` posterior,
-    ``innov[k]`` innovation (NaN rows: prediction only)."""
+def _filter_kernel(Phi, G0, G1, K, H, D, y, w, xf, innov):  # pragma: no cover - compiled
+    """Steady-state filter from rest: ``xf[k]`` the posterior, ``innov[k]`` the
+    innovation when ``innov`` has rows (NaN rows of ``y``: prediction only)."""
     N, n = xf.shape
     m = H.shape[0]
+    keep = innov.shape[0] > 0
     x = np.zeros(n)
-    e = np.empty(m)
+    xn = np.zeros(n)
+    e = np.zeros(m)
     for k in range(N):
-        for i in range(n):
-            xp[k, i] = x[i]
         ok = True
         for j in range(m):
             if not np.isfinite(y[k, j]):
@@ -132,19 +132,17 @@ def _filter_kernel(Phi, G0, G1, K, H, D, y, w, xf, xp, innov):  # pragma: no cov
                 for i in range(w.shape[1]):
                     acc -= D[j, i] * w[k, i]
                 e[j] = acc
-                innov[k, j] = acc
             for i in range(n):
                 acc = x[i]
                 for j in range(m):
                     acc += K[i, j] * e[j]
                 x[i] = acc
-        else:
+        if keep:
             for j in range(m):
-                innov[k, j] = np.nan
+                innov[k, j] = e[j] if ok else np.nan
         for i in range(n):
             xf[k, i] = x[i]
         if k + 1 < N:
-            xn = np.zeros(n)
             for i in range(n):
                 acc = 0.0
                 for r in range(n):
@@ -157,30 +155,37 @@ def _filter_kernel(Phi, G0, G1, K, H, D, y, w, xf, xp, innov):  # pragma: no cov
 
 
 @njit(cache=True)
-def _smoother_kernel(xf, xp, Cs, xs):  # pragma: no cover - compiled
-    """Steady-state RTS: ``xs[k] = xf[k] + Cs (xs[k+1] - xp[k+1])``."""
-    N, n = xf.shape
-    for i in range(n):
-        xs[N - 1, i] = xf[N - 1, i]
+def _smoother_kernel(Phi, G0, G1, Cs, w, x):  # pragma: no cover - compiled
+    """Steady-state RTS in place: ``x`` holds the filtered states and becomes the
+    smoothed ones, ``xs[k] = xf[k] + Cs (xs[k+1] - xp[k+1])`` with the prior
+    ``xp[k+1] = Phi xf[k] + G0 w[k] + G1 w[k+1]`` recomputed (not stored)."""
+    N, n = x.shape
     d = np.empty(n)
     for k in range(N - 2, -1, -1):
         for i in range(n):
-            d[i] = xs[k + 1, i] - xp[k + 1, i]
+            acc = 0.0
+            for r in range(n):
+                acc += Phi[i, r] * x[k, r]
+            for r in range(w.shape[1]):
+                acc += G0[i, r] * w[k, r] + G1[i, r] * w[k + 1, r]
+            d[i] = x[k + 1, i] - acc
         for i in range(n):
-            acc = xf[k, i]
+            acc = x[k, i]
             for r in range(n):
                 acc += Cs[i, r] * d[r]
-            xs[k, i] = acc
+            x[k, i] = acc
 
 
 def _run_filter(
-    dm: _Discrete, K: np.ndarray, y: np.ndarray, w: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    N, n = y.shape[0], dm.Phi.shape[0]
-    xf, xp = np.empty((N, n)), np.empty((N, n))
-    innov = np.empty((N, dm.H.shape[0]))
-    _filter_kernel(dm.Phi, dm.G0, dm.G1, K, dm.H, dm.D, y, w, xf, xp, innov)
-    return xf, xp, innov
+    dm: _Discrete, K: np.ndarray, y: np.ndarray, w: np.ndarray, innovations: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """Filtered states ``(N, 2n)`` and (``innovations``) the innovations, else an
+    empty ``(0, m)`` array."""
+    N, n, m = y.shape[0], dm.Phi.shape[0], dm.H.shape[0]
+    xf = np.empty((N, n))
+    innov = np.empty((N if innovations else 0, m))
+    _filter_kernel(dm.Phi, dm.G0, dm.G1, K, dm.H, dm.D, y, w, xf, innov)
+    return xf, innov
 
 
 def _neg_log_likelihood(dm: _Discrete, q: float, y: np.ndarray, w: np.ndarray) -> float:
@@ -190,7 +195,7 @@ def _neg_log_likelihood(dm: _Discrete, q: float, y: np.ndarray, w: np.ndarray) -
         _, K, S = _steady_gain(dm, q)
     except (np.linalg.LinAlgError, ValueError):
         return math.inf
-    _, _, e = _run_filter(dm, K, y, w)
+    _, e = _run_filter(dm, K, y, w, innovations=True)
     e = e[np.all(np.isfinite(e), axis=1)]
     if e.shape[0] == 0:
         return math.inf
@@ -296,29 +301,36 @@ def estimate_unmeasured_floors(
     w, n_filled = _inputs(kin)
     q, cost = _tune_process_noise(dm, y, w)
     P, K, S = _steady_gain(dm, q)
-    xf, xp, _ = _run_filter(dm, K, y, w)
+    x, _ = _run_filter(dm, K, y, w)
+    v_filtered = x[:, [n + i for i in missing]].copy()
     Pf = P - K @ S @ K.T
     Cs = np.linalg.solve(P, dm.Phi @ Pf).T  # Pf Phi^T P^-1 (P symmetric)
-    xs = np.empty_like(xf)
-    _smoother_kernel(xf, xp, np.ascontiguousarray(Cs), xs)
-    return _with_estimate(kin, missing, xf, xs, _step(kin, measured, missing, dm, q, cost, P, Pf,
-                                                      n_filled, y))  # fmt: skip
+    _smoother_kernel(dm.Phi, dm.G0, dm.G1, np.ascontiguousarray(Cs), w, x)  # x: smoothed
+    step = _step(kin, measured, missing, dm, q, cost, P, Pf, n_filled, y)
+    return _with_estimate(kin, missing, v_filtered, x, step)
 
 
 def _with_estimate(
-    kin: Kinematics, missing: list[int], xf: np.ndarray, xs: np.ndarray, step: ProcessingStep
+    kin: Kinematics,
+    missing: list[int],
+    v_filtered: np.ndarray,
+    xs: np.ndarray,
+    step: ProcessingStep,
 ) -> Kinematics:
+    """``kin`` with the missing floors taken from the smoothed states ``xs`` (and the
+    filtered velocities ``v_filtered``, one column per missing floor)."""
     n = kin.n_stories
     rel_disp = np.array(kin.rel_disp_m, float)
     rel_vel = np.array(kin.rel_vel_m_s, float)
     vel = {k: np.array(v, float) for k, v in kin.velocity_estimates_m_s.items()}
     disp = {k: np.array(v, float) for k, v in kin.displacement_estimates_m.items()}
-    for i in missing:
+    for j, i in enumerate(missing):
         rel_disp[:, i] = xs[:, i]
         rel_vel[:, i] = xs[:, n + i]
-        for key, src in (("kalman_smoothed", xs), ("kalman_filtered", xf)):
-            if key in vel:
-                vel[key][:, i] = src[:, n + i]
+        if "kalman_smoothed" in vel:
+            vel["kalman_smoothed"][:, i] = xs[:, n + i]
+        if "kalman_filtered" in vel:
+            vel["kalman_filtered"][:, i] = v_filtered[:, j]
         if "kalman_smoothed" in disp:
             disp["kalman_smoothed"][:, i] = xs[:, i]
     vel[MODEL_VELOCITY_METHOD] = xs[:, n:].copy()

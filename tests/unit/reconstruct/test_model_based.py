@@ -149,3 +149,43 @@ def test_model_of_other_size_is_an_error(case) -> None:
     )
     with pytest.raises(ValueError, match="3 stories, the identified model 2"):
         estimate_unmeasured_floors(trial, kin, two)
+
+
+def test_compiled_filter_and_in_place_smoother_match_plain_numpy(case) -> None:
+    """The compiled steady-state filter and the in-place smoother (priors recomputed,
+    not stored) against a plain NumPy Kalman filter and RTS smoother with the same
+    gains and stored priors, on the first 3000 samples with a gap in the data."""
+    from pipeline.config import ReconstructConfig
+    from pipeline.reconstruct.model_based import _inputs, _run_filter, _smoother_kernel
+
+    trial, _, kin = case
+    fs = 1.0 / float(np.median(np.diff(kin.t_s)))
+    dm = _model(trial, kin, _true_model(SPEC), [0, 2], fs, ReconstructConfig())
+    N = 3000
+    diff = kin.displacement_estimates_m["difference"]
+    y = np.ascontiguousarray(np.column_stack([diff[:, [0, 2]], kin.abs_acc_m_s2])[:N])
+    y[1200:1260, 0] = np.nan  # a gap: prediction only
+    w = np.ascontiguousarray(_inputs(kin)[0][:N])
+    P, K, S = _steady_gain(dm, 2e-7)
+    xf, e = _run_filter(dm, K, y, w, innovations=True)
+    # plain NumPy
+    n = dm.Phi.shape[0]
+    x = np.zeros(n)
+    ref_f, ref_p, ref_e = np.empty((N, n)), np.empty((N, n)), np.full(y.shape, np.nan)
+    for k in range(N):
+        ref_p[k] = x
+        if np.all(np.isfinite(y[k])):
+            ref_e[k] = y[k] - dm.H @ x - dm.D @ w[k]
+            x = x + K @ ref_e[k]
+        ref_f[k] = x
+        if k + 1 < N:
+            x = dm.Phi @ x + dm.G0 @ w[k] + dm.G1 @ w[k + 1]
+    np.testing.assert_allclose(xf, ref_f, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(e, ref_e, rtol=1e-9, atol=1e-12)
+    Cs = (P - K @ S @ K.T) @ dm.Phi.T @ np.linalg.inv(P)
+    ref_s = ref_f.copy()
+    for k in range(N - 2, -1, -1):
+        ref_s[k] = ref_f[k] + Cs @ (ref_s[k + 1] - ref_p[k + 1])
+    xs = xf.copy()
+    _smoother_kernel(dm.Phi, dm.G0, dm.G1, np.ascontiguousarray(Cs), w, xs)
+    np.testing.assert_allclose(xs, ref_s, rtol=1e-7, atol=1e-13)

@@ -37,9 +37,11 @@ What the ingest does, in order
    already in engineering units (kN, g) and are converted to SI the same way.
 5. **Time base**: time zero is the log time of the first ``start`` event (no start
    event: flag ``no_start_event`` and use the first DAQ sample). The DAQ base grid is
-   the grid (period and phase) shared by most ``/daq/`` channels, spanning all of
-   them. A DAQ channel on another grid is linearly interpolated onto the base grid and
-   a :class:`~pipeline.data.ProcessingStep` ``resample_daq_channel`` records it.
+   the fastest ``/daq/`` channels' grid (period, and the phase most of them share),
+   spanning all of them. A DAQ channel on another grid is brought up onto it (never
+   decimated): band-limited when its instants are every k-th base instant, else
+   linearly; a :class:`~pipeline.data.ProcessingStep` ``resample_daq_channel`` records
+   it (:mod:`~pipeline.ingest.timebase`).
    ``/controller/force_cmd`` (kN -> N) and ``/controller/switching`` are brought onto
    the base grid by zero-order hold: each DAQ instant takes the latest controller
    sample at or before it (the controller holds its output until its next step),

@@ -3,10 +3,20 @@
 Time zero is the log time of the first ``start`` event (no start event: flag
 ``no_start_event`` and use the first DAQ sample). All sample times are integer ns on
 the lab clock; trial time is ``t_s = (t0_ns + i period_ns - start_ns) 1e-9``, the
-subtraction done in integers. The DAQ base grid is the grid (period and phase) shared
-by most ``/daq/`` channels, spanning all of them. A DAQ channel on another grid is
-linearly interpolated onto the base grid and a :class:`~pipeline.data.ProcessingStep`
-``resample_daq_channel`` records it. The controller's signals are brought onto the
+subtraction done in integers. The DAQ base grid is the fastest ``/daq/`` channels'
+grid (period, and the phase most of them share, ``base_acc``'s on a tie), spanning every
+channel on it: a channel recorded slower is never decimated (which would alias it), it
+is brought up onto the base grid. A DAQ channel on another grid gets a
+:class:`~pipeline.data.ProcessingStep` ``resample_daq_channel``: when its instants are
+every k-th base-grid instant (one DAQ clock divided down) it is interpolated
+band-limited (``method`` ``polyphase``: :func:`scipy.signal.resample_poly` up by k with
+a Kaiser-windowed (beta 8.6) sinc of 40 k + 1 taps, each polyphase branch scaled to unit
+sum, so its centre tap is 1 and every k-th other a zero: its own samples are kept to
+rounding and a constant is interpolated exactly), each gap-free
+stretch separately; otherwise (another phase, a rate not
+dividing the base rate) linearly (``linear``). :func:`measured_on_grid` tells the
+base-grid instants that hold a channel's own samples (the reconstruction's Kalman filter
+uses a slower displacement channel only there). The controller's signals are brought onto the
 base grid by zero-order hold (:func:`hold_on_grid`), the table drive by linear
 interpolation (:func:`interpolate_on_grid`). Outside its span (and across its lost
 blocks) a signal is NaN.
@@ -19,6 +29,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.signal
 
 from pipeline.data import Channel, ProcessingStep, QualityFlag
 from pipeline.formats.raw import DAQ_PREFIX, EVENTS_TOPIC
@@ -65,15 +76,17 @@ class DaqGrid:
 
 
 def daq_grid(series: Mapping[str, Series], start_ns: int) -> DaqGrid:
-    """The (period, phase) most DAQ channels share (``base_acc``'s on a tie), spanning
-    every DAQ channel on it."""
+    """The fastest DAQ channels' period with the phase most of them share (``base_acc``'s
+    on a tie), spanning every DAQ channel on it."""
     daq = [t for t in series if t.startswith(DAQ_PREFIX)]
     keys = {t: (series[t].period_ns, series[t].t0_ns % series[t].period_ns) for t in daq}
-    counts = Counter(keys.values())
+    fastest = min(k[0] for k in keys.values())
+    counts = Counter(k for k in keys.values() if k[0] == fastest)
     best = max(counts.values())
+    base_acc = keys.get(f"{DAQ_PREFIX}base_acc")
     base_key = (
-        keys[f"{DAQ_PREFIX}base_acc"]
-        if counts[keys[f"{DAQ_PREFIX}base_acc"]] == best
+        base_acc
+        if base_acc is not None and counts.get(base_acc, 0) == best
         else counts.most_common(1)[0][0]
     )
     P = base_key[0]
@@ -86,20 +99,76 @@ def daq_grid(series: Mapping[str, Series], start_ns: int) -> DaqGrid:
     return DaqGrid(keys, base_key, P, g0, n, grid_rel_ns, t_s)
 
 
+#: Shortest gap-free stretch (own samples) interpolated band-limited; shorter ones linearly.
+MIN_POLYPHASE_SAMPLES = 8
+#: The interpolating low-pass: zero crossings each side and Kaiser beta (-86 dB).
+_HALF_ZEROS = 20
+_BETA = 8.6
+
+
+def _place(out: np.ndarray, values: np.ndarray, i0: int, every: int) -> None:
+    """Put ``values`` at base-grid indices ``i0, i0 + every, ...`` that lie on the grid."""
+    idx = i0 + every * np.arange(values.size)
+    inside = (idx >= 0) & (idx < out.size)
+    out[idx[inside]] = values[inside]
+
+
+def _polyphase_up(masked: np.ndarray, k: int) -> tuple[np.ndarray, int]:
+    """Band-limited up-sampling by ``k`` of each gap-free stretch of ``masked`` (NaN: no
+    sample); NaN across gaps. Returns the values at ``k`` times the rate (index ``k j``
+    is own sample ``j``) and the number of stretches interpolated linearly (too short)."""
+    n = masked.size
+    out = np.full((n - 1) * k + 1, np.nan)
+    # resample_poly's own low-pass, unnormalised: its centre tap times k is exactly 1 and
+    # every k-th other tap a zero of the sinc, so the own samples come through unchanged
+    # (each of its k phases scaled to unit sum: a constant is interpolated exactly)
+    h = scipy.signal.firwin(2 * _HALF_ZEROS * k + 1, 1.0 / k, window=("kaiser", _BETA), scale=False)
+    for r in range(k):
+        h[r::k] /= k * h[r::k].sum()  # resample_poly multiplies by k
+    finite = np.isfinite(masked)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], finite.astype(np.int8), [0]])))
+    n_linear = 0
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        run = masked[a:b]
+        m = (run.size - 1) * k + 1
+        if run.size >= MIN_POLYPHASE_SAMPLES:
+            y = scipy.signal.resample_poly(run, k, 1, window=h, padtype="line")[:m]
+        else:
+            y = np.interp(np.arange(m) / k, np.arange(run.size), run)
+            n_linear += run.size > 1
+        out[a * k : a * k + m] = y
+    return out, n_linear
+
+
 def daq_on_grid(
     s: Series, channel: Channel, own_rel_ns: np.ndarray, grid: DaqGrid
 ) -> tuple[np.ndarray, ProcessingStep | None]:
     """A DAQ channel's valid SI values on the base grid (NaN elsewhere): placed if it is
-    on the base grid, else linearly interpolated, with its ``resample_daq_channel``
+    on the base grid; band-limited (``polyphase``) if its instants are every k-th
+    base-grid instant; else linearly interpolated; with its ``resample_daq_channel``
     step."""
     topic = s.topic
     masked = np.where(channel.valid, channel.values_si, np.nan)
     P = grid.period_ns
+    out = np.full(grid.n, np.nan)
     if grid.keys[topic] == grid.base_key:
-        out = np.full(grid.n, np.nan)
-        i0 = (s.t0_ns - grid.t0_ns) // P
-        out[i0 : i0 + masked.size] = masked
+        _place(out, masked, (s.t0_ns - grid.t0_ns) // P, 1)
         return out, None
+    k, rem = divmod(s.period_ns, P)
+    params: dict[str, object] = {
+        "topic": topic,
+        "from_period_ns": s.period_ns,
+        "from_phase_ns": grid.keys[topic][1],
+        "to_period_ns": P,
+        "to_phase_ns": grid.base_key[1],
+    }
+    if rem == 0 and k > 1 and (s.t0_ns - grid.t0_ns) % P == 0 and masked.size > 1:
+        up, n_linear = _polyphase_up(masked, k)
+        _place(out, up, (s.t0_ns - grid.t0_ns) // P, 1)
+        params.update(method="polyphase", factor=int(k), window=f"kaiser {_BETA}",
+                      linear_stretches=int(n_linear),
+                      measured="every k-th base-grid instant (measured_on_grid)")  # fmt: skip
+        return out, ProcessingStep("resample_daq_channel", params)
     out = np.interp(
         grid.rel_ns.astype(np.float64),
         own_rel_ns.astype(np.float64),
@@ -107,18 +176,17 @@ def daq_on_grid(
         left=np.nan,
         right=np.nan,
     )
-    step = ProcessingStep(
-        "resample_daq_channel",
-        {
-            "topic": topic,
-            "method": "linear",
-            "from_period_ns": s.period_ns,
-            "from_phase_ns": grid.keys[topic][1],
-            "to_period_ns": P,
-            "to_phase_ns": grid.base_key[1],
-        },
-    )
-    return out, step
+    params["method"] = "linear"
+    return out, ProcessingStep("resample_daq_channel", params)
+
+
+def measured_on_grid(channel: Channel, t_s: np.ndarray) -> np.ndarray:
+    """Where the trial's base-grid instants ``t_s`` hold one of ``channel``'s own samples
+    (to the ns): all of them for a channel on the base grid, every k-th for one recorded
+    k times slower, and none between the samples of one on another phase."""
+    own_ns = np.round(np.asarray(channel.t_s, float) * 1e9).astype(np.int64)
+    grid_ns = np.round(np.asarray(t_s, float) * 1e9).astype(np.int64)
+    return np.isin(grid_ns, own_ns)
 
 
 def hold_on_grid(s: Series, channel: Channel, start_ns: int, grid_rel_ns: np.ndarray) -> np.ndarray:

@@ -268,10 +268,12 @@ def physics_rate_for(rates_hz: Sequence[float]) -> float:
 
 
 def antialias_cutoff_hz(rate_hz: float) -> float:
-    """The anti-alias cutoff of a channel sampled at ``rate_hz``: a tenth of the rate (100 Hz
-    at 1 kHz, 500 Hz at 5 kHz), but at least 40 Hz (a fifth of the rate at 200 Hz: the
-    structure's modes stay in the flat band; 4th order, -32 dB at Nyquist)."""
-    return max(0.1 * rate_hz, min(40.0, 0.2 * rate_hz))
+    """The anti-alias cutoff of a channel sampled at ``rate_hz``: the lab's 100 Hz filter
+    (today's, at 1 kHz), a tenth of the rate above 1 kHz (500 Hz at 5 kHz), and at most
+    0.4 of the rate below 250 Hz (80 Hz at 200 Hz, as a delta-sigma DAQ's flat band: the
+    reconstruction's compensation of the filter reaches half its cutoff in full, and the
+    structure's response, below 60 Hz, must stay inside it)."""
+    return max(0.1 * rate_hz, min(100.0, 0.4 * rate_hz))
 
 
 def with_rate_antialias(spec: SensorSpec, rate_hz: float) -> SensorSpec:

@@ -18,6 +18,8 @@ import numpy as np
 
 from pipeline.config import ReconstructConfig
 from pipeline.data import ProcessingStep, Trial
+from pipeline.formats.raw import DAQ_PREFIX
+from pipeline.ingest.timebase import measured_on_grid
 from pipeline.reconstruct.channels import (
     MotionSensors,
     TrialChannels,
@@ -52,12 +54,14 @@ def chain_estimates(
         "diff_corner_hz": config.chain_diff_corner_hz,
     }
     chain_args = (config.chain_lowpass_hz, config.chain_lowpass_order, config.chain_diff_corner_hz)
-    v_causal = np.column_stack(
-        [chain_velocity(rel_disp_raw[:, i], fs, *chain_args, zero_phase=False) for i in range(n_st)]
-    )
-    v_zero = np.column_stack(
-        [chain_velocity(rel_disp[:, i], fs, *chain_args, zero_phase=True) for i in range(n_st)]
-    )
+
+    def chain(x: np.ndarray, zero_phase: bool) -> np.ndarray:
+        if not np.isfinite(x).any():  # a floor without a displacement transducer
+            return np.full(x.shape, np.nan)
+        return chain_velocity(x, fs, *chain_args, zero_phase=zero_phase)
+
+    v_causal = np.column_stack([chain(rel_disp_raw[:, i], False) for i in range(n_st)])
+    v_zero = np.column_stack([chain(rel_disp[:, i], True) for i in range(n_st)])
     step = ProcessingStep(
         "velocity_chain",
         {
@@ -68,6 +72,23 @@ def chain_estimates(
         },
     )
     return v_causal, v_zero, step
+
+
+def _measured_instants(trial: Trial, floor: int) -> np.ndarray | None:
+    """The grid instants holding own samples of ``floor<floor>_disp`` and ``base_disp``
+    where either is recorded slower than the DAQ grid on every k-th of its instants
+    (ingest's ``polyphase`` interpolation; :func:`pipeline.ingest.timebase.measured_on_grid`);
+    ``None`` when both are at the grid's rate (every instant is measured)."""
+    fs = trial.daq_rate_hz
+    mask: np.ndarray | None = None
+    for name in (f"floor{floor}_disp", "base_disp"):
+        ch = trial.channels.get(DAQ_PREFIX + name)
+        if ch is None or not ch.info.sample_rate_hz < fs * (1.0 - 1e-6):
+            continue
+        m = measured_on_grid(ch, trial.t_s)
+        if m.any():  # instants coincide (else it was interpolated linearly: use them all)
+            mask = m if mask is None else mask & m
+    return mask
 
 
 def _kalman_floor(
@@ -84,6 +105,9 @@ def _kalman_floor(
     parameters; ``base_lsb`` is the quantisation step of ``base_disp`` and
     ``base_acc``."""
     lsb_base_d, lsb_base_a = base_lsb
+    measured = _measured_instants(trial, floor)
+    if measured is not None:  # a displacement channel slower than the grid: its own samples
+        rel_disp = np.where(measured, rel_disp, np.nan)
     lsb_d = quantisation_step(trial, f"floor{floor}_disp", config.adc_bits)
     lsb_a = quantisation_step(trial, f"floor{floor}_acc", config.adc_bits)
     floor_r = (lsb_d**2 + lsb_base_d**2) / 12.0
@@ -115,6 +139,11 @@ def _kalman_floor(
         INNOVATION_WINDOW_S,
         INNOVATION_MAX_NIS,
     )
+    instants = (
+        "every grid instant"
+        if measured is None
+        else f"the displacement channels' own samples ({int(measured.sum())} instants)"
+    )
     params = {
         "meas_var_m2": meas_var,
         "acc_var_m2_s4": acc_var,
@@ -123,6 +152,7 @@ def _kalman_floor(
         "final_bias_m_s2": float(res.x_smoothed[-1, 2]),
         "n_missing_measurements": int(np.sum(~np.isfinite(rel_disp))),
         "n_missing_inputs": int(np.sum(~np.isfinite(rel_acc))),
+        "measurement_instants": instants,
         "innovation": innovation.as_params(),
     }
     return res, params
@@ -153,6 +183,10 @@ def kalman_estimates(
         quantisation_step(trial, "base_acc", config.adc_bits),
     )
     for i in range(n_st):
+        if sensors.floor_disp[i] is None:  # estimated later, through the identified model
+            v_kf[:, i] = v_ks[:, i] = d_ks[:, i] = np.nan
+            kalman_params.append({"floor": i + 1, "skipped": "no displacement transducer"})
+            continue
         rel_acc = sensors.floor_acc[i].x - sensors.base_acc.x
         res, params = _kalman_floor(
             trial, i + 1, rel_disp[:, i], rel_acc, base_lsb, quiet, fs, config

@@ -183,15 +183,23 @@ def test_controller_and_table_alignment_match_independent_implementations(raw: P
 
 
 def test_daq_channel_at_other_rate_is_resampled_and_recorded(raw: Path) -> None:
+    """One channel at 2 kHz, on another phase than the 1 kHz ones: the base grid is the
+    fastest channel's (docs/sensor-layouts.md, "Mixed rates"), the 1 kHz channels are
+    brought up onto it linearly (their instants are not on it), each with its step."""
     truth = write_raw_trial(raw / "01-r.mcap", daq_rate_overrides={"floor1_vel": 2000.0})
     t = ingest(truth.path)
-    steps = [s for s in t.steps if s.name == "resample_daq_channel"]
-    assert len(steps) == 1 and steps[0].params["topic"] == "/daq/floor1_vel"
-    assert steps[0].params["from_period_ns"] == 500_000 and steps[0].params["method"] == "linear"
+    steps = {s.params["topic"]: s for s in t.steps if s.name == "resample_daq_channel"}
+    daq_topics = [tp for tp in t.channels if tp.startswith("/daq/")]
+    assert sorted(steps) == sorted(tp for tp in daq_topics if tp != "/daq/floor1_vel")
+    step = steps["/daq/base_acc"]
+    assert step.params["from_period_ns"] == 1_000_000 and step.params["to_period_ns"] == 500_000
+    assert step.params["method"] == "linear"
     ch = t.channels["/daq/floor1_vel"]
-    assert ch.t_s.size == 2 * t.t_s.size + 1 or abs(ch.t_s.size - 2 * t.t_s.size) <= 2
-    expect = np.interp(t.t_s, ch.t_s, ch.values_si, left=np.nan, right=np.nan)
-    np.testing.assert_allclose(t.daq["floor1_vel"], expect, rtol=0, atol=1e-12, equal_nan=True)
+    assert t.daq_rate_hz == pytest.approx(2000.0)
+    np.testing.assert_array_equal(t.daq["floor1_vel"], ch.values_si)
+    acc = t.channels["/daq/base_acc"]
+    expect = np.interp(t.t_s, acc.t_s, acc.values_si, left=np.nan, right=np.nan)
+    np.testing.assert_allclose(t.daq["base_acc"], expect, rtol=0, atol=1e-12, equal_nan=True)
     assert t.flags == ()
 
 

@@ -115,8 +115,9 @@ def test_antialias_cutoff_suits_the_rate() -> None:
     assert antialias_cutoff_hz(1000.0) == 100.0  # today's
     assert antialias_cutoff_hz(5000.0) == 500.0
     assert antialias_cutoff_hz(2000.0) == 200.0
-    assert antialias_cutoff_hz(200.0) == 40.0
-    assert antialias_cutoff_hz(400.0) == 40.0
+    assert antialias_cutoff_hz(200.0) == 80.0
+    assert antialias_cutoff_hz(400.0) == 100.0
+    assert antialias_cutoff_hz(250.0) == 100.0
 
 
 def test_device_timing_refuses_a_rate_not_dividing_the_daq_clock() -> None:

@@ -391,6 +391,14 @@ def _daq_section(daq: Any, rig: RigParameters, src: str
             raise ConfigError(f"{src}: daq.{name} is both omitted and given a rate")
     if len(set(omit)) != len(omit):
         raise ConfigError(f"{src}: daq.omit_channels lists a channel twice")
+    fastest = max([rate, *rates.values()])
+    for name, r in {"rate_hz": rate, **{f"channel_rates_hz.{k}": v for k, v in rates.items()}
+                    }.items():  # fmt: skip
+        if round(fastest) % round(r):
+            raise ConfigError(
+                f"{src}: daq.{name} = {r:g} Hz does not divide the fastest DAQ rate "
+                f"{fastest:g} Hz (every channel samples off one DAQ clock)"
+            )
     return rate, rates, tuple(omit)
 
 

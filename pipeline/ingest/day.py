@@ -38,13 +38,14 @@ def check_day(items: Sequence[Trial | IngestError]) -> list[Trial | IngestError]
 
 def day_files(day_dir: Path | str) -> list[Path]:
     """The trial files of a day folder, in name (run) order. A symbolic link out of
-    the folder is listed: :func:`read_trial` refuses it, so it is reported, not read."""
+    the folder, or to nothing, is listed: :func:`read_trial` refuses it, so it is
+    reported, not read."""
     day = Path(day_dir)
     if not day.exists():
         raise FileNotFoundError(f"raw day folder {day} does not exist")
     if not day.is_dir():
         raise NotADirectoryError(f"raw day folder {day} is not a directory")
-    return sorted(p for p in day.glob("*.mcap") if p.is_file())
+    return sorted(p for p in day.glob("*.mcap") if p.is_file() or p.is_symlink())
 
 
 def read_day(

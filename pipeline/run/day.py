@@ -45,7 +45,7 @@ from pipeline.data import (
 from pipeline.io import atomic_write_json, safe_join
 from pipeline.run.cache import StageCache, code_version, make_key
 from pipeline.run.executors import Executor
-from pipeline.run.folders import CACHE_DIR, input_hashes, stem
+from pipeline.run.folders import CACHE_DIR, file_size, input_hashes, stem
 from pipeline.run.jobs import (
     BackJob,
     Front,
@@ -147,7 +147,7 @@ class _Fronts:
 def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Fronts:
     """Every file read and reconstructed, the longest files first (load balance)."""
     keys = {stem(p): front_key(day.cfg, p, hashes[p.name]) for p in day.files}
-    order = sorted(day.files, key=lambda p: (-p.stat().st_size, p.name))
+    order = sorted(day.files, key=lambda p: (-file_size(p), p.name))
     jobs = [FrontJob(p, day.cfg, day.cache.root, keys[stem(p)]) for p in order]
     failed: dict[str, TrialOutcome] = {}
     fronts: dict[str, Front] = {}

@@ -11,7 +11,15 @@ from pathlib import Path
 
 from pipeline.io import sha256_file
 
-__all__ = ["CACHE_DIR", "check_out_dir", "day_files", "input_hashes", "links_out", "stem"]
+__all__ = [
+    "CACHE_DIR",
+    "check_out_dir",
+    "day_files",
+    "file_size",
+    "input_hashes",
+    "links_out",
+    "stem",
+]
 
 #: The stage cache's folder inside a day's output folder.
 CACHE_DIR = ".cache"
@@ -23,14 +31,22 @@ def stem(path: Path) -> str:
 
 
 def links_out(path: Path) -> bool:
-    """``path`` is a symbolic link whose target lies outside its folder: it is listed
-    as a trial file (and fails as one: the ingest never follows it), never read."""
-    return path.is_symlink() and not path.resolve().is_relative_to(path.parent.resolve())
+    """``path`` is a symbolic link whose target lies outside its folder, or does not
+    exist (a dangling link): it is listed as a trial file (and fails as one: the
+    ingest never follows a link out of the folder), never read."""
+    if not path.is_symlink():
+        return False
+    return not path.exists() or not path.resolve().is_relative_to(path.parent.resolve())
+
+
+def file_size(path: Path) -> int:
+    """The file's size in bytes; 0 for a link that is not followed (:func:`links_out`)."""
+    return 0 if links_out(path) else path.stat().st_size
 
 
 def day_files(day_dir: Path) -> list[Path]:
-    """The day's ``*.mcap`` files, sorted by name (a symbolic link out of the folder
-    included: it is reported as a failed trial, :func:`links_out`).
+    """The day's ``*.mcap`` files, sorted by name (a symbolic link out of the folder or
+    to nothing included: it is reported as a failed trial, :func:`links_out`).
 
     Raises
     ------
@@ -39,7 +55,7 @@ def day_files(day_dir: Path) -> list[Path]:
     """
     if not day_dir.is_dir():
         raise FileNotFoundError(f"raw day folder not found: {day_dir}")
-    files = sorted(p for p in day_dir.glob("*.mcap") if p.is_file())
+    files = sorted(p for p in day_dir.glob("*.mcap") if p.is_file() or p.is_symlink())
     if not files:
         raise FileNotFoundError(f"no .mcap files in {day_dir}")
     return files

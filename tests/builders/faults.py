@@ -306,6 +306,20 @@ def _bad_optional_range(p: Path) -> Expect:
     )
 
 
+def _bad_disp_calibration(p: Path) -> Expect:
+    """A floor's displacement transducer with an impossible offset: a floor may lack its
+    transducer, so the channel is dropped (flagged) and the floor is estimated through
+    the identified model, which marks its displacement in Table 1."""
+    topic = "/daq/floor2_disp"
+    _channel_key(p, topic, "offset_v", "12.5")
+    problem = f"{topic}: channel metadata key 'offset_v' = '12.5' lies beyond the range +-10 V"
+    return Expect(
+        p.stem,
+        flags=(_flag("bad_metadata", topic, detail=f"{problem}; channel dropped"),),
+        marks=((2, "peak_rel_disp_cm", "model_estimate"),),
+    )
+
+
 def _inverted_transducer(p: Path) -> Expect:
     """An accelerometer mounted upside down, recorded as such: negative sensitivity,
     volts mirrored about the offset. The numbers must not change."""
@@ -836,6 +850,14 @@ def _symlink_out(p: Path) -> Expect:
     return Expect(p.stem, error=_ingest_error(p, problem))
 
 
+def _dangling_symlink(p: Path) -> Expect:
+    """A link in the day folder to a file that does not exist (a moved or deleted
+    trial): listed and failed, not skipped."""
+    os.symlink("99-moved-away.mcap", p)
+    return Expect(p.stem, error=_ingest_error(p, "a symbolic link to '99-moved-away.mcap', "
+                                                  "which does not exist"))  # fmt: skip
+
+
 def _not_mcap(p: Path) -> Expect:
     p.write_text("timestamp,acc\n0.0,0.1\n", encoding="utf-8")
     return Expect(p.stem, error=_ingest_error(p, "not an MCAP file (bad magic bytes at the start)"))
@@ -901,15 +923,18 @@ CASES: tuple[FaultCase, ...] = (
                                "is absurd: |sensitivity| must lie within 1e-06..1e+06 g per volt")),
     FaultCase("sensitivity_negative", "accepted (an inverted transducer)", _inverted_transducer),
     FaultCase("offset_beyond_range", "error",
-              _bad_calibration("/daq/floor1_disp", "offset_v", "12.5",
+              _bad_calibration("/daq/floor1_acc", "offset_v", "12.5",
                                "lies beyond the range +-10 V")),
+    FaultCase("disp_transducer_bad_calibration",
+              "bad_metadata, channel dropped; the floor estimated through the model",
+              _bad_disp_calibration),
     FaultCase("range_not_positive", "error",
               _bad_calibration("/daq/base_acc", "range_v", "0",
                                "must be > 0 (full scale is +-range_v)")),
     FaultCase("range_not_positive_optional_channel", "bad_metadata, channel dropped",
               _bad_optional_range),
     FaultCase("adc_bits_bad", "error",
-              _bad_calibration("/daq/floor3_disp", "adc_bits", "16.5",
+              _bad_calibration("/daq/floor3_acc", "adc_bits", "16.5",
                                "is not an integer in 2..32")),
     FaultCase("t0_jumps_back", "timing (overlap) + lost_blocks", _t0_backwards),
     FaultCase("t0_jumps_forward", "timing (overlap) + lost_blocks", _t0_jumps_forward),
@@ -954,6 +979,7 @@ CASES: tuple[FaultCase, ...] = (
                             "metadata 'controller' key 'gain_K': 5 entries, expected "
                             "2 n_stories = 6")),
     FaultCase("symlink_out_of_day", "error (not followed)", _symlink_out, copy=False),
+    FaultCase("dangling_symlink", "error", _dangling_symlink, copy=False),
     FaultCase("not_mcap", "error", _not_mcap, copy=False),
     FaultCase("empty_file", "error", _empty, copy=False),
     FaultCase("stray_files", "ignored", _stray_files),

@@ -290,6 +290,8 @@ def _not_followed(path: Path) -> None:
     folder's trials are its own files; a link out of it is never followed)."""
     if not path.is_symlink():
         return
+    if not path.exists():
+        raise IngestError(path, f"a symbolic link to {os.readlink(path)!r}, which does not exist")
     target = path.resolve()
     if not target.is_relative_to(path.parent.resolve()):
         raise IngestError(

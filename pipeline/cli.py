@@ -162,6 +162,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--jobs", "-j", type=int, default=1, help="local worker processes")
     sp.add_argument("--scheduler", default=None, help="Dask distributed scheduler address")
     sp.add_argument("--no-progress", action="store_true")
+    sp.add_argument(
+        "--wait",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="when a run (or cache prune) holds the folder whose stage cache the sweep "
+        "uses, wait up to this long (default: fail at once, exit code 2)",
+    )
     _add_import_parser(sub)
     return p
 
@@ -321,6 +329,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from pipeline.io import atomic_write_text, csv_text
     from pipeline.report.sweep import write_sweep_page
     from pipeline.run.executors import make_executor
+    from pipeline.run.manifest import output_lock
     from pipeline.run.sweep_inputs import day_model_and_records
     from pipeline.sweep import run_sweep
 
@@ -331,7 +340,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("reports") / day.name / "sweep"
     # the day's stage cache: that of `shaketable run` by default, else beside the sweep
     cache_dir = Path("reports") / day.name / ".cache" if not args.out else out / ".cache"
-    with make_executor(args.jobs, args.scheduler) as ex:
+    # one command at a time in the folder whose cache it uses (docs/outputs.md, "Lock")
+    with (
+        output_lock(cache_dir.parent, args.wait, "sweep"),
+        make_executor(args.jobs, args.scheduler) as ex,
+    ):
         model, records, k_cmd = day_model_and_records(day, cfg, ex, cache_dir=cache_dir)
         df = run_sweep(model, records, cfg.sweep, ex, k_cmd)
     atomic_write_text(out / "sweep.csv", csv_text(df))

@@ -164,6 +164,11 @@ def test_run_into_a_locked_folder_is_a_usage_error(tmp_path: Path) -> None:
             EXIT_USAGE
         )
         assert main(["-q", "cache", "prune", str(out)]) == EXIT_USAGE
+        # the sweep uses <out>/sweep/.cache with --out <out>/sweep: it locks <out>/sweep
+        sweep_out = out / "sweep"
+        with output_lock(sweep_out):
+            assert main(["-q", "sweep", str(day), "--out", str(sweep_out)]) == EXIT_USAGE
+        assert not (sweep_out / "sweep.csv").exists()
         with pytest.raises(OutputLocked):
             process_day(day, out)
     assert not (out / MANIFEST).exists()

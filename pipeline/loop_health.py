@@ -103,6 +103,12 @@ _DRIVE_END_FRACTION = 1e-3
 _MIN_WINDOW_SAMPLES = 50
 #: Spectral peaks below this are not taken as the dominant frequency (offsets, drift).
 _MIN_DOMINANT_HZ = 0.5
+#: A dominant frequency is one whose spectral line stands out: its power at least this
+#: many times the median power over the band. Broadband noise (the load cells' on a
+#: quiet LQR or locked rig) stays below it: the largest of M periodogram ordinates of
+#: white noise exceeds 25 times their median with probability about M exp(-25 ln 2),
+#: 6e-5 for M = 2000; the modified laws' quiet-window lines reach 180-950.
+DOMINANT_MIN_PROMINENCE = 25.0
 
 
 # ------------------------------------------------------------------ the law, the chain
@@ -159,7 +165,9 @@ def velocity_chain(trial: Trial, cfg: ResimulateConfig | None = None) -> Velocit
 def dominant_frequency_hz(x: np.ndarray, fs_hz: float, pad: int = 32) -> float:
     """The spectral peak of ``x`` (mean removed, Hann window, zero-padded ``pad``
     times), refined by a parabola through the log magnitudes at and beside it; NaN
-    for fewer than :data:`_MIN_WINDOW_SAMPLES` finite samples or a constant signal."""
+    for fewer than :data:`_MIN_WINDOW_SAMPLES` finite samples, a constant signal, or a
+    broadband one (the peak's power below :data:`DOMINANT_MIN_PROMINENCE` times the
+    median over the band from :data:`_MIN_DOMINANT_HZ` to Nyquist: no line to name)."""
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
     if x.size < _MIN_WINDOW_SAMPLES or not np.ptp(x) > 0:
@@ -172,6 +180,8 @@ def dominant_frequency_hz(x: np.ndarray, fs_hz: float, pad: int = 32) -> float:
     if lo >= mag.size - 1:
         return math.nan
     k = lo + int(np.argmax(mag[lo:-1]))
+    if mag[k] ** 2 < DOMINANT_MIN_PROMINENCE * float(np.median(mag[lo:] ** 2)):
+        return math.nan
     a, b, c = np.log(np.maximum(mag[k - 1 : k + 2], 1e-300))
     denom = a - 2 * b + c
     shift = 0.5 * (a - c) / denom if denom < 0 else 0.0
@@ -364,8 +374,13 @@ def loop_flags(
                 t_end_s=pre.t_end_s,
                 values=values,
                 detail=f"applied force {pre.force_rms_N:.0f} N RMS "
-                f"({100 * pre.force_rms_N / u_max_N:.0f} % of u_max {u_max_N:.0f} N) at "
-                f"{pre.dominant_hz:.2f} Hz before the start event (limit "
+                f"({100 * pre.force_rms_N / u_max_N:.0f} % of u_max {u_max_N:.0f} N) "
+                + (
+                    f"at {pre.dominant_hz:.2f} Hz"
+                    if math.isfinite(pre.dominant_hz)
+                    else "broadband (no dominant frequency)"
+                )
+                + " before the start event (limit "
                 f"{100 * LIMIT_CYCLE_FRACTION:g} %)",
             )
         )

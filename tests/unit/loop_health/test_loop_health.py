@@ -132,6 +132,18 @@ def test_dominant_frequency_of_a_limit_cycle_waveform() -> None:
     assert math.isnan(dominant_frequency_hz(np.full(500, 3.0), FS))
 
 
+def test_broadband_noise_has_no_dominant_frequency() -> None:
+    """White noise (a quiet LQR trial's load cells) names no frequency; a line 1.5 times
+    the noise RMS in it is found (seeded: 20 draws each)."""
+    rng = np.random.default_rng(7)
+    t = np.arange(1980) / FS
+    for _ in range(20):
+        noise = 4.6 * rng.standard_normal(t.size)
+        assert math.isnan(dominant_frequency_hz(noise, FS))
+        line = 1.5 * 4.6 * np.sqrt(2) * np.sin(2 * np.pi * 14.1 * t + rng.uniform(0, 6.3))
+        assert dominant_frequency_hz(noise + line, FS) == pytest.approx(14.1, abs=0.05)
+
+
 def test_saturated_fraction_counts_commands_at_u_max() -> None:
     u = U_MAX
     cmd = np.array([u, -u, 0.5 * u, u * (1 - 1e-9), np.nan, 0.0, -0.999 * u, -u])

@@ -103,6 +103,10 @@ _DRIVE_END_FRACTION = 1e-3
 _MIN_WINDOW_SAMPLES = 50
 #: Spectral peaks below this are not taken as the dominant frequency (offsets, drift).
 _MIN_DOMINANT_HZ = 0.5
+#: After the excitation a force above LIMIT_CYCLE_FRACTION is a limit cycle when its
+#: dominant frequency is within this fraction of the loop's critical frequency (the
+#: structure's free decay after the drive rings at its modes, well below it).
+POST_CRITICAL_TOLERANCE = 0.15
 #: A dominant frequency is one whose spectral line stands out: its power at least this
 #: many times the median power over the band. Broadband noise (the load cells' on a
 #: quiet LQR or locked rig) stays below it: the largest of M periodogram ordinates of
@@ -352,15 +356,47 @@ def identified_margins(
 # --------------------------------------------------------------------------- flags
 
 
+def _post_limit_cycle(post: ForceWindow, u_max_N: float, critical_hz: float) -> QualityFlag:
+    return QualityFlag(
+        "limit_cycle",
+        t_start_s=post.t_start_s,
+        t_end_s=post.t_end_s,
+        values=(
+            ("force_rms_N", post.force_rms_N),
+            ("fraction_of_u_max", post.force_rms_N / u_max_N),
+            ("dominant_hz", post.dominant_hz),
+            ("critical_hz", critical_hz),
+            ("u_max_N", u_max_N),
+        ),
+        detail=f"applied force {post.force_rms_N:.0f} N RMS "
+        f"({100 * post.force_rms_N / u_max_N:.0f} % of u_max {u_max_N:.0f} N) at "
+        f"{post.dominant_hz:.2f} Hz after the excitation, at the loop's critical frequency "
+        f"{critical_hz:.2f} Hz (limit {100 * LIMIT_CYCLE_FRACTION:g} %)",
+    )
+
+
 def loop_flags(
     windows: tuple[ForceWindow, ...], u_max_N: float, gain_margin: float, critical_hz: float
 ) -> tuple[QualityFlag, ...]:
     """``limit_cycle`` (pre-start force RMS above :data:`LIMIT_CYCLE_FRACTION` of
-    u_max; its time span the window) and ``low_margin`` (gain margin below
-    :data:`LOW_MARGIN`)."""
+    u_max; or after the excitation, where the structure still rings, the same at a
+    dominant frequency within :data:`POST_CRITICAL_TOLERANCE` of the loop's critical
+    frequency: the loop's own oscillation, not the structure's free decay; its time
+    span the window) and ``low_margin`` (gain margin below :data:`LOW_MARGIN`)."""
     flags: list[QualityFlag] = []
     pre = next((w for w in windows if w.label == "pre_start"), None)
-    if pre is not None and pre.force_rms_N > LIMIT_CYCLE_FRACTION * u_max_N:
+    post = next((w for w in windows if w.label == "post_excitation"), None)
+    pre_cycle = pre is not None and pre.force_rms_N > LIMIT_CYCLE_FRACTION * u_max_N
+    if (
+        not pre_cycle
+        and post is not None
+        and post.force_rms_N > LIMIT_CYCLE_FRACTION * u_max_N
+        and math.isfinite(post.dominant_hz)
+        and math.isfinite(critical_hz)
+        and abs(post.dominant_hz / critical_hz - 1.0) <= POST_CRITICAL_TOLERANCE
+    ):
+        flags.append(_post_limit_cycle(post, u_max_N, critical_hz))
+    if pre is not None and pre_cycle:
         values = (
             ("force_rms_N", pre.force_rms_N),
             ("fraction_of_u_max", pre.force_rms_N / u_max_N),

@@ -531,7 +531,9 @@ def validate_loop_health(r: TrialResult, df: pd.DataFrame, spec: LoopSpec | None
             "true_dominant_hz": tw.dominant_hz,
         }
         if w.label == "pre_start":
-            flagged = any(fl.kind == "limit_cycle" for fl in h.flags)
+            flagged = any(  # the pre-start window's flag (not the post-excitation one)
+                fl.kind == "limit_cycle" and (fl.t_start_s or 0.0) < 0.0 for fl in h.flags
+            )
             true_lc = tw.force_rms_N > LIMIT_CYCLE_FRACTION * h.u_max_N
             out.update(limit_cycle=flagged, true_limit_cycle=true_lc)
             out["limit_cycle_agrees"] = flagged == true_lc

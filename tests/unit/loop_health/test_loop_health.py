@@ -322,3 +322,28 @@ def test_pages_show_the_loop_health(tmp_path: Path) -> None:
     assert f'<tr data-stem="{stem}">' in index
     other = (tmp_path / "trials" / "2026-12-12_03_el_lqr.html").read_text(encoding="utf-8")
     assert 'id="section-loop-health"' not in other  # no loop health computed for it
+
+
+def test_post_excitation_limit_cycle_is_judged_at_the_critical_frequency() -> None:
+    """After the excitation the structure still rings: a force above 5 % of u_max there
+    is a limit cycle only at the loop's critical frequency (within 15 %), and the
+    pre-start window's flag wins when both would be raised."""
+    from pipeline.data import ForceWindow
+    from pipeline.loop_health import loop_flags
+
+    def w(label: str, rms: float, hz: float) -> ForceWindow:
+        return ForceWindow(label, -2.0 if label == "pre_start" else 17.0,
+                           -0.02 if label == "pre_start" else 18.0, 1000, rms, hz, 0.0)  # fmt: skip
+
+    quiet = w("pre_start", 5.0, math.nan)
+    u_max, crit = 600.0, 18.2
+    ringing = loop_flags((quiet, w("post_excitation", 60.0, 2.5)), u_max, 2.0, crit)
+    assert ringing == ()  # the structure's first mode decaying: no flag
+    cycling = loop_flags((quiet, w("post_excitation", 60.0, 17.0)), u_max, 2.0, crit)
+    assert [f.kind for f in cycling] == ["limit_cycle"]
+    assert cycling[0].t_start_s == 17.0 and "after the excitation" in cycling[0].detail
+    assert dict(cycling[0].values)["critical_hz"] == crit
+    assert loop_flags((quiet, w("post_excitation", 20.0, 18.0)), u_max, 2.0, crit) == ()
+    both = loop_flags((w("pre_start", 60.0, 18.0), w("post_excitation", 60.0, 18.0)), u_max,
+                      2.0, crit)  # fmt: skip
+    assert len(both) == 1 and "before the start event" in both[0].detail

@@ -22,7 +22,7 @@ import math
 import os
 import re
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from functools import cache
 from pathlib import Path, PurePath
 from typing import Any
@@ -151,6 +151,28 @@ def atomic_write_parquet(path: str | os.PathLike[str], df: Any, **kwargs: Any) -
         raise TypeError(f"df must be a pandas DataFrame, got {type(df).__name__}")
     with _atomic_target(path) as tmp:
         df.to_parquet(tmp, engine="pyarrow", **kwargs)
+
+
+def atomic_write_parquet_chunks(path: str | os.PathLike[str], frames: Iterable[Any]) -> None:
+    """Write pandas DataFrames (the same columns, in order) as the row groups of one
+    Parquet file, atomically, without the index: one chunk in memory at a time (a long
+    run's table; docs/long-runs.md). Read back, the file is the frames concatenated."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    with _atomic_target(path) as tmp:
+        writer = None
+        try:
+            for df in frames:
+                table = pa.Table.from_pandas(df, preserve_index=False)
+                if writer is None:
+                    writer = pq.ParquetWriter(tmp, table.schema)
+                writer.write_table(table)
+        finally:
+            if writer is not None:
+                writer.close()
+        if writer is None:
+            raise ValueError(f"{path}: no frame to write")
 
 
 # ---------------------------------------------------------------------------- JSON

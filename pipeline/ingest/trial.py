@@ -20,6 +20,7 @@ The flags of the trial are those of the phases, in this order.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -317,17 +318,30 @@ def _channels_on_grid(assembled: _Assembled, start_ns: int, grid: DaqGrid) -> _O
     daq_si: dict[str, np.ndarray] = {}
     flags: list[QualityFlag] = []
     steps: list[ProcessingStep] = []
+    times: dict[tuple[int, int, int], np.ndarray] = {}  # one t_s per set of instants
     for topic, s in assembled.series.items():
         channel, own_rel_ns, topic_flags = to_channel(s, assembled.infos[topic], start_ns)
         flags += topic_flags
+        t_s = times.setdefault((s.t0_ns, s.period_ns, s.raw.size), _read_only(channel.t_s))
+        channel = dataclasses.replace(channel, t_s=t_s)
         channels[topic] = channel
         if not topic.startswith(DAQ_PREFIX):
             continue
         out, step = daq_on_grid(s, channel, own_rel_ns, grid)
         if step is not None:
             steps.append(step)
+        if out.shape == channel.values_si.shape and np.array_equal(
+            out, channel.values_si, equal_nan=True
+        ):  # on the grid, nothing invalid: the same samples, one (read-only) array
+            out = _read_only(channel.values_si)
         daq_si[topic[len(DAQ_PREFIX) :]] = out
     return _OnGrid(channels, daq_si, flags, steps)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """``a``, made read-only: it is shared (memory; long runs, docs/long-runs.md)."""
+    a.flags.writeable = False
+    return a
 
 
 _Align = Callable[[Series, Channel, int, np.ndarray], np.ndarray]

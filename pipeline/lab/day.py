@@ -48,7 +48,7 @@ from pipeline.formats.truth import (
 )
 from pipeline.lab.design import design_case, design_lab_laws
 from pipeline.lab.identified import identified_design_case, identify_written_runs
-from pipeline.lab.rig import RigPerturbation, TrueRig, VelocityChain, perturbed_rig
+from pipeline.lab.rig import RigPerturbation, StrokeError, TrueRig, VelocityChain, perturbed_rig
 from pipeline.lab.schedule import DaySchedule, ExcitationConfig, TrialConfig, load_schedule
 from pipeline.lab.sensors import (
     DeviceTiming,
@@ -108,7 +108,7 @@ def _noise_seed(day_seed: int, sequence: int) -> int:
 def _white_noise_drive(ex: ExcitationConfig, timing: DeviceTiming, seed: int
                        ) -> tuple[GroundMotion, str]:  # fmt: skip
     g = band_limited_white_noise(ex.duration_s, timing.table_rate_hz, ex.f_lo_hz, ex.f_hi_hz,
-                                 ex.rms * G_M_S2, seed)  # fmt: skip
+                                 ex.rms * G_M_S2, seed, at_rest=True)  # fmt: skip
     return compensate_drive(g), g.source
 
 
@@ -177,7 +177,8 @@ def design_laws(schedule: DaySchedule, timing: DeviceTiming,
 
 @dataclass(frozen=True)
 class DayBuild:
-    """What :func:`build_day` wrote (and, if asked, the recordings in memory)."""
+    """What :func:`build_day` wrote (and, if asked, the recordings in memory);
+    ``sensors`` are the recorded DAQ channels (not ``[daq] omit_channels``)."""
 
     out_dir: Path
     files: tuple[Path, ...]
@@ -308,11 +309,15 @@ def _run_trial(lab: _Lab, tr: TrialConfig, start_ns: int) -> _TrialRun:
         command_dt_s=timing.dt_s, start_ns=start_ns, pre_start_s=schedule.pre_start_s,
         post_s=schedule.post_s,
     )  # fmt: skip
-    rec = simulate_trial(
-        lab.rig, lab.sensors, plan, seed=np.random.SeedSequence([lab.day_seed, tr.sequence]),
-        timing=timing, tendon_pretension_N=lab.pretension,
-        omit_channels=schedule.omit_channels,
-    )  # fmt: skip
+    try:
+        rec = simulate_trial(
+            lab.rig, lab.sensors, plan, seed=np.random.SeedSequence([lab.day_seed, tr.sequence]),
+            timing=timing, tendon_pretension_N=lab.pretension,
+            omit_channels=schedule.omit_channels,
+        )  # fmt: skip
+    except StrokeError as e:
+        raise StrokeError(e.needed_m, e.available_m, trial=tr.name,
+                          excitation=tr.excitation) from None  # fmt: skip
     return _TrialRun(recording=rec, law=law, target_N=target_N, excitation_source=exc_source,
                      excitation_seed=exc_seed)  # fmt: skip
 

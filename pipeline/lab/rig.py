@@ -40,6 +40,7 @@ __all__ = [
     "PHYSICS_RATE_HZ",
     "PHYSICS_STEP_NS",
     "RigPerturbation",
+    "StrokeError",
     "TableDynamics",
     "TrueRig",
     "VelocityChain",
@@ -53,20 +54,27 @@ PHYSICS_STEP_NS = 250_000
 
 @dataclass(frozen=True)
 class TableDynamics:
-    r"""The shaking table's acceleration tracking of its drive.
+    r"""The shaking table: a displacement-controlled servo-hydraulic table.
 
-    :math:`a(s) = g\,\omega^2 / (s^2 + 2\zeta\omega s + \omega^2)\; a_{drive}(s)`,
-    :math:`\omega = 2\pi f`; the drive is the table controller's output, held between
-    its samples (zero-order hold at ``rate_hz``).
+    The table controller turns its drive (the high-passed acceleration target, held
+    between its samples: zero-order hold at ``rate_hz``) into a displacement reference
+    :math:`d_{ref}`, its exact double integral, and the table's displacement tracks it:
+    :math:`d(s) = g\,\omega^2 / (s^2 + 2\zeta\omega s + \omega^2)\; d_{ref}(s)`,
+    :math:`\omega = 2\pi f`; so its acceleration is the same transfer of the drive.
+    The drive's compensation (:func:`pipeline.lab.trial.compensate_drive`) makes the
+    reference start and end at rest; ``stroke_m`` is the actuator's stroke (+-): a
+    trial whose table displacement would exceed it is refused at generation
+    (:class:`StrokeError`), so the table never reaches its end stops.
     """
 
     natural_hz: float = 35.0
     damping_ratio: float = 0.7
     gain: float = 0.98
     rate_hz: float = 250.0
+    stroke_m: float = 0.125
 
     def __post_init__(self) -> None:
-        for name in ("natural_hz", "damping_ratio", "gain", "rate_hz"):
+        for name in ("natural_hz", "damping_ratio", "gain", "rate_hz", "stroke_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"table {name} must be finite and > 0, got {v!r}")
@@ -102,6 +110,30 @@ class TableDynamics:
         states = np.empty((drive.size, 4))
         _run_lti(Phi, g, drive, states)
         return states[:, :3].copy()
+
+    def check_stroke(self, displacement_m: np.ndarray) -> None:
+        """Raise :class:`StrokeError` if the table displacement leaves ``+-stroke_m``."""
+        needed_m = float(np.max(np.abs(displacement_m), initial=0.0))
+        if needed_m > self.stroke_m:
+            raise StrokeError(needed_m, self.stroke_m)
+
+
+class StrokeError(ValueError):
+    """A table drive that needs more than the table's stroke."""
+
+    def __init__(self, needed_m: float, available_m: float, *, trial: str | None = None,
+                 excitation: str | None = None) -> None:  # fmt: skip
+        self.needed_m = needed_m
+        self.available_m = available_m
+        where = "" if trial is None else f"trial {trial!r}"
+        if excitation is not None:
+            where += f" (excitation {excitation!r})"
+        super().__init__(
+            (f"{where}: " if where else "")
+            + f"the table drive needs a stroke of +-{needed_m * 1e3:.1f} mm, the table has "
+            f"+-{available_m * 1e3:.1f} mm (table stroke_m); lower the excitation's "
+            "amplitude or its low-frequency content"
+        )
 
 
 @numba.njit(cache=True)

@@ -353,6 +353,7 @@ def _table_motion(rig: TrueRig, plan: TrialPlan, timing: DeviceTiming, g: _Grid)
     for m, k in enumerate(tab_idx):
         drive_grid[k : k + g.every_tab] = drive_tab[m]
     table = rig.table.respond(drive_grid, g.h_s)  # (N+1, 3): d, v, a
+    rig.table.check_stroke(table[:, 0])  # StrokeError: refused before anything is written
     return _TableMotion(tab_idx=tab_idx, drive_tab=drive_tab, table=table)
 
 

@@ -6,6 +6,8 @@ the DAQ rate (:func:`kalman_model`). The production filter and smoother are comp
 loops (numba, cached on disk); they implement exactly the math of filterpy's
 ``KalmanFilter.predict``/``update`` (Joseph-form covariance update) so the two agree to
 rounding (tested to 1e-9). :func:`rts_smoother_numpy` is the plain-NumPy reference.
+:func:`kalman_velocity` runs the same filter and smoother without storing the
+per-sample covariances (:mod:`pipeline.reconstruct.kalman_lean`, the same bits).
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 from numba import njit
+
+from pipeline.reconstruct.kalman_lean import filter_and_smooth
 
 
 @dataclass(frozen=True)
@@ -314,19 +318,19 @@ def _rts_kernel(xf, Pf, xp, Pp, F):  # pragma: no cover - compiled
 
 @dataclass(frozen=True)
 class KalmanResult:
-    """Forward filter and RTS smoother output of one floor.
+    """Forward filter and RTS smoother output of one floor (what the pipeline keeps).
 
-    ``x_*`` are ``(n, 3)``: columns displacement (m), velocity (m/s), bias (m/s^2);
-    ``P_*`` are ``(n, 3, 3)``. ``x_prior``/``P_prior`` are the one-step predictions
-    (including the input term ``B u``) that the smoother uses.
+    ``x_filtered`` and ``x_smoothed`` are ``(n, 3)``: columns displacement (m), velocity
+    (m/s), bias (m/s^2); ``x_prior_disp_m`` and ``var_prior_disp_m2`` the one-step
+    prediction of the displacement and its variance, ``(n,)`` (the innovations). The
+    per-sample covariances are not kept (:mod:`pipeline.reconstruct.kalman_lean`);
+    :func:`kalman_filter` and :func:`rts_smoother` return them all.
     """
 
     x_filtered: np.ndarray
-    P_filtered: np.ndarray
-    x_prior: np.ndarray
-    P_prior: np.ndarray
     x_smoothed: np.ndarray
-    P_smoothed: np.ndarray
+    x_prior_disp_m: np.ndarray
+    var_prior_disp_m2: np.ndarray
 
 
 def kalman_filter(
@@ -461,9 +465,12 @@ def kalman_velocity(
     x0 = np.array([z[zok[0]] if zok.size else 0.0, 0.0, 0.0])
     P0 = np.diag([model.R, vel_initial_std_m_s**2, bias_initial_std_m_s2**2])
     u = kalman_inputs(a, model.hold)
-    xf, Pf, xp, Pp = kalman_filter(z, u, model, x0, P0, gap_acc_var)
-    xs, Ps = rts_smoother(xf, Pf, xp, Pp, model.F)
-    return KalmanResult(xf, Pf, xp, Pp, xs, Ps)
+    lean = filter_and_smooth(
+        z, u, model.F, model.B, model.H, model.R, model.Q, model.Qu, gap_acc_var, x0, P0
+    )  # the numbers of kalman_filter + rts_smoother, without the covariances
+    return KalmanResult(
+        lean.x_filtered, lean.x_smoothed, lean.x_prior_disp_m, lean.var_prior_disp_m2
+    )
 
 
 @dataclass(frozen=True)
@@ -513,8 +520,8 @@ def innovation_stats(
     where ``evaluate`` is true (the first sample, the filter's start, is left out)."""
     z = np.asarray(z, dtype=float)
     t_s = np.asarray(t_s, dtype=float)
-    y = z - result.x_prior[:, 0]
-    S = result.P_prior[:, 0, 0] + float(R)
+    y = z - result.x_prior_disp_m
+    S = result.var_prior_disp_m2 + float(R)
     nis = y * y / S
     ok = np.asarray(evaluate, bool) & np.isfinite(nis)
     ok[:1] = False

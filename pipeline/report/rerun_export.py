@@ -31,7 +31,10 @@ Entity paths of a trial recording (``write_trial_rrd``), ``i`` = 1..n_stories:
   ``floor<i>/rel_disp_cm``, ``floor<i>/abs_acc_g``, ``control_force_kN`` and ``base``
   (the table's acceleration); see :func:`flag_panels`.
 
-Series without a simulation (a trial not re-simulated) are simply absent.
+Series without a simulation (a trial not re-simulated) are simply absent. A series of
+more than :data:`~pipeline.report.decimate.RRD_MAX_POINTS` samples (a long run) is sent
+as its min/max envelope (:func:`~pipeline.report.decimate.minmax_envelope`; every
+bin's peak at its own time; docs/long-runs.md).
 
 A day recording (``write_day_rrd``) holds each trial's top-floor relative displacement
 under ``/trials/<stem>/exp/floor<n>/rel_disp_cm`` and ``/trials/<stem>/sim/...``
@@ -66,6 +69,7 @@ from pipeline.data import (
     SimulationResult,
     TrialResult,
 )
+from pipeline.report.decimate import minmax_envelope
 from pipeline.report.layout import block_title, law_label
 
 log = logging.getLogger(__name__)
@@ -97,6 +101,9 @@ def _series_style(rec: rr.RecordingStream, path: str, name: str, color: Sequence
 
 
 def _send_scalars(rec: rr.RecordingStream, path: str, t_s: np.ndarray, values: np.ndarray) -> None:
+    """One series; longer than :data:`~pipeline.report.decimate.RRD_MAX_POINTS` samples,
+    as its min/max envelope (a long run stays a readable recording)."""
+    t_s, values = minmax_envelope(t_s, values)
     rec.send_columns(
         path,
         indexes=[_time(t_s)],

@@ -28,7 +28,7 @@ from pipeline.data import (
     Trial,
     TrialResult,
 )
-from pipeline.io import atomic_write_parquet, safe_join
+from pipeline.io import atomic_write_parquet, atomic_write_parquet_chunks, safe_join
 from pipeline.run.cache import StageCache, code_version, make_key
 
 log = logging.getLogger(__name__)
@@ -126,6 +126,8 @@ def run_front(job: FrontJob) -> tuple[Front, bool]:
         log.warning("%s: reconstruction failed: %s", job.path.name, exc)
         front = Front(trial, None, f"reconstruction failed: {type(exc).__name__}: {exc}")
     cache.put("front", job.key, front)
+    del trial
+    release_freed_memory()
     return front, True
 
 
@@ -224,10 +226,70 @@ def run_back(job: BackJob) -> tuple[SimulationResult, bool]:
     if job.write_kinematics:
         from pipeline.formats.outputs import kinematics_frame
 
-        atomic_write_parquet(tdir / "kinematics.parquet", kinematics_frame(job.kinematics))
+        _write_table(tdir / "kinematics.parquet", kinematics_frame, job.kinematics)
     if job.write_simulation:
-        atomic_write_parquet(tdir / "simulation.parquet", simulation_frame(sim))
+        _write_table(tdir / "simulation.parquet", simulation_frame, sim)
+    release_freed_memory()
     return sim, computed
+
+
+#: A table of more rows than this is written in row groups of this many rows, one in
+#: memory at a time (a long run; docs/long-runs.md); a shorter one as one frame.
+PARQUET_CHUNK_ROWS = 500_000
+
+
+def _write_table(path: Path, frame: Any, obj: Any) -> None:
+    """``frame(obj)`` to ``path``; by row chunks of ``obj`` when it is long."""
+    n = int(obj.t_s.size)
+    if n <= PARQUET_CHUNK_ROWS:
+        atomic_write_parquet(path, frame(obj))
+        return
+    chunks = (
+        frame(_rows(obj, slice(a, a + PARQUET_CHUNK_ROWS))) for a in range(0, n, PARQUET_CHUNK_ROWS)
+    )
+    atomic_write_parquet_chunks(path, chunks)
+
+
+def _rows(obj: Any, rows: slice) -> Any:
+    """A dataclass of per-sample arrays (``Kinematics``, ``SimulationResult``) cut to
+    ``rows``: every array (and every array of a mapping) whose first axis is the
+    samples' (views, no copy)."""
+    import numpy as np
+
+    n = obj.t_s.size
+
+    def cut(v: Any) -> Any:
+        if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == n:
+            return v[rows]
+        if isinstance(v, dict):
+            return {k: cut(x) for k, x in v.items()}
+        return v
+
+    return dataclasses.replace(
+        obj, **{f.name: cut(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
+    )
+
+
+def release_freed_memory() -> None:
+    """Give the memory freed by a stage back to the system (glibc's ``malloc_trim``;
+    nothing elsewhere): freed blocks of a long run's arrays would otherwise stay in the
+    process's heap and count in its resident size (docs/long-runs.md)."""
+    import ctypes
+    import ctypes.util
+
+    global _LIBC
+    if _LIBC is None:
+        name = ctypes.util.find_library("c")
+        try:
+            lib = ctypes.CDLL(name) if name else False
+            _LIBC = lib if lib and hasattr(lib, "malloc_trim") else False
+        except OSError:
+            _LIBC = False
+    if _LIBC:
+        _LIBC.malloc_trim(0)
+
+
+_LIBC: Any = None
 
 
 # ----------------------------------------------------------------------- loop health
@@ -284,4 +346,5 @@ def write_rrd(job: RrdJob) -> Path:
         story_height_m=job.story_height_m,
         control_floor=job.control_floor,
     )
+    release_freed_memory()
     return job.path

@@ -556,7 +556,8 @@ def _repeat_block(p: Path, change: bool) -> Expect:
     c = read_raw(p)
     blocks, k, start = _fault_block(c)
     b = blocks[k]
-    again = Block(b.t0_ns, b.period_ns, b.seq, b.values + (0.5 if change else 0.0))
+    # a copy, not ``values + 0.0``: that turns a sample of -0.0 into +0.0 (other bytes)
+    again = Block(b.t0_ns, b.period_ns, b.seq, b.values + 0.5 if change else b.values.copy())
     c.messages.append(Message(CHANNEL, b.t0_ns, again))
     write_raw(c, p)
     n = b.values.size

@@ -57,6 +57,7 @@ def band_limited_white_noise(
     seed: int,
     *,
     taper_s: float = 0.5,
+    at_rest: bool = False,
 ) -> GroundMotion:
     """Seeded band-limited white-noise acceleration (for system identification).
 
@@ -80,6 +81,13 @@ def band_limited_white_noise(
         Seed of the generator.
     taper_s : float, optional
         Length of each end taper, s; ``2 * taper_s`` must be shorter than the record.
+    at_rest : bool, optional
+        Taper the *displacement* instead (a table drive): the band-limited
+        displacement ``d`` (the masked spectrum over ``-(2 pi f)^2``) is multiplied by
+        the raised-cosine taper ``w`` of ``max(taper_s, 1 / f_lo_hz)`` and the record
+        is ``(w d)''`` (``w a + 2 w' v + w'' d``, exact), so its double integral starts
+        and ends at rest and stays within the band-limited displacement: a long record
+        cannot drift. Equal to the masked noise between the tapers (before scaling).
     """
     duration = _positive_finite("duration_s", duration_s)
     fs = _positive_finite("rate_hz", rate_hz)
@@ -109,7 +117,16 @@ def band_limited_white_noise(
             f"(resolution {fs / n:.4g} Hz)"
         )
     spec[~keep] = 0.0
-    x = np.fft.irfft(spec, n=n) * _cosine_taper(n, n_taper)
+    if at_rest:
+        n_taper = max(n_taper, round(fs / max(f_lo, f[keep][0])))
+        if 2 * n_taper >= n:
+            raise ValueError(
+                f"duration_s ({duration}) is too short for a displacement taper of "
+                f"{n_taper / fs} s (1 / f_lo_hz) at each end"
+            )
+        x = _at_rest_noise(spec, f, n, n_taper, fs)
+    else:
+        x = np.fft.irfft(spec, n=n) * _cosine_taper(n, n_taper)
     x *= rms / np.sqrt(np.mean(x * x))
     return GroundMotion(
         name="band_limited_white_noise",
@@ -132,10 +149,33 @@ def band_limited_white_noise(
                     "seed": seed_i,
                     "taper_s": n_taper / fs,
                     "method": "fft_mask",
+                    **({"taper": "displacement"} if at_rest else {}),
                 },
             ),
         ),
     )
+
+
+def _at_rest_noise(spec: np.ndarray, f: np.ndarray, n: int, n_taper: int, fs: float
+                   ) -> np.ndarray:  # fmt: skip
+    """``(w d)''`` for the masked spectrum ``spec`` (acceleration), ``w`` the raised-cosine
+    taper of ``n_taper`` samples, ``d`` and ``v`` its band-limited displacement and
+    velocity; ``w'`` and ``w''`` analytic."""
+    w_rad = 2.0 * np.pi * f
+    w_rad[0] = 1.0  # the DC bin is zero in spec
+    a = np.fft.irfft(spec, n=n)
+    v = np.fft.irfft(spec / (1j * w_rad), n=n)
+    d = np.fft.irfft(spec / -(w_rad * w_rad), n=n)
+    w = _cosine_taper(n, n_taper)
+    dw = np.zeros(n)
+    ddw = np.zeros(n)
+    phase = np.pi * np.arange(n_taper) / n_taper
+    rate = np.pi / n_taper * fs  # d(phase)/dt, rad/s
+    dw[:n_taper] = 0.5 * rate * np.sin(phase)
+    ddw[:n_taper] = 0.5 * rate * rate * np.cos(phase)
+    dw[n - n_taper :] = -dw[:n_taper][::-1]
+    ddw[n - n_taper :] = ddw[:n_taper][::-1]
+    return w * a + 2.0 * dw * v + ddw * d
 
 
 @dataclass(frozen=True)

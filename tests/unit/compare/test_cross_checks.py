@@ -71,7 +71,7 @@ def test_innovation_stats_analytic() -> None:
     z = np.zeros(n)
     z[400:600] = 3.0
     zeros = np.zeros((n, 3))
-    res = KalmanResult(zeros, np.zeros((n, 3, 3)), zeros, np.zeros((n, 3, 3)), zeros, zeros)
+    res = KalmanResult(zeros, zeros, np.zeros(n), np.zeros(n))
     st = innovation_stats(z, res, 1.0, t, np.ones(n, bool), 0.1, 5.0)
     assert_allclose(st.mean_nis, 9.0 * 200 / 999)
     assert_allclose(st.max_window_nis, 9.0)

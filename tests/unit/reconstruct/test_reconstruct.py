@@ -188,7 +188,11 @@ def test_smoother_beats_filter_and_keeps_input_term() -> None:
     # filterpy's rts_smoother recomputes the prior as F x and so drops B u: far worse
     kf = KalmanFilter(dim_x=3, dim_z=1)
     kf.F, kf.Q = m.F, m.Q
-    xs_fp, *_ = kf.rts_smoother(res.x_filtered[:, :, None], res.P_filtered)
+    u = kalman_inputs(a, m.hold)
+    P0 = np.diag([m.R, 0.01**2, 0.01**2])
+    xf, Pf, _, _ = kalman_filter(z, u, m, np.array([z[0], 0.0, 0.0]), P0, float(np.var(a)))
+    assert np.array_equal(xf, res.x_filtered)
+    xs_fp, *_ = kf.rts_smoother(xf[:, :, None], Pf)
     assert _rel_rms(xs_fp[:, 1, 0], v_true) > 10 * err_s
 
 
@@ -432,3 +436,35 @@ def test_quantisation_step_takes_the_channels_adc_bits() -> None:
     channels = {**trial.channels, topic: dataclasses.replace(ch, info=stated)}
     trial12 = dataclasses.replace(trial, channels=channels)
     assert quantisation_step(trial12, "floor1_acc", 16) == pytest.approx(16 * lsb16, rel=1e-12)
+
+
+@pytest.mark.parametrize("block", [1, 7, 4096, 10_000])
+def test_lean_filter_and_smoother_equal_the_full_ones_bit_for_bit(block: int) -> None:
+    """kalman_velocity's lean pass (covariance checkpoints, blocks recomputed backwards)
+    gives the same bits as kalman_filter + rts_smoother, with lost measurements and
+    inputs across block edges."""
+    from pipeline.reconstruct.kalman_lean import filter_and_smooth
+
+    rng = np.random.default_rng(11)
+    n = 9001
+    t = np.arange(n) / FS
+    z = 0.003 * np.sin(2 * np.pi * 2.7 * t) + 3e-6 * rng.standard_normal(n)
+    a = -0.003 * (2 * np.pi * 2.7) ** 2 * np.sin(2 * np.pi * 2.7 * t) + 0.01
+    a += 2e-3 * rng.standard_normal(n)
+    z[400:430] = np.nan
+    z[4090:4100] = np.nan
+    a[900:910] = np.nan
+    a[8191] = np.nan
+    gap_var = float(np.nanvar(a))
+    for hold in ("foh", "zoh"):
+        m = kalman_model(FS, (3e-6) ** 2, (2e-3) ** 2, 1e-6, hold)
+        u = kalman_inputs(a, hold)
+        x0 = np.array([z[0], 0.0, 0.0])
+        P0 = np.diag([m.R, 1e-4, 1e-4])
+        xf, Pf, xp, Pp = kalman_filter(z, u, m, x0, P0, gap_var)
+        xs, _ = rts_smoother(xf, Pf, xp, Pp, m.F)
+        lean = filter_and_smooth(z, u, m.F, m.B, m.H, m.R, m.Q, m.Qu, gap_var, x0, P0, block)
+        assert np.array_equal(lean.x_filtered, xf)
+        assert np.array_equal(lean.x_smoothed, xs)
+        assert np.array_equal(lean.x_prior_disp_m, xp[:, 0])
+        assert np.array_equal(lean.var_prior_disp_m2, Pp[:, 0, 0])

@@ -160,6 +160,7 @@ def identify_model(
     kins = {s: f.kinematics for s, f in usable.items() if f.kinematics is not None}
     model, frfs = identify_day(trials, kins, config.identify)
     cache.put("identify", key, (model, frfs))
+    release_freed_memory()
     return model, frfs, key, True
 
 

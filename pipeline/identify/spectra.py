@@ -101,19 +101,36 @@ class WelchFRF:
         )
 
 
+#: Segments transformed at once hold at most about this many samples (memory: a long
+#: run's segments are never all copied at once; the result does not depend on it).
+_BATCH_SAMPLES = 1 << 22
+
+
 def _segment_spectra(
     x: np.ndarray, Y: np.ndarray, nperseg: int, step: int, window: np.ndarray, sel: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-segment auto and cross spectra in the band ``sel``, the segments taken a
+    batch at a time (each segment's transform is independent of the batch)."""
     n_seg = 1 + (x.size - nperseg) // step
-    starts = step * np.arange(n_seg)
-    idx = starts[:, None] + np.arange(nperseg)[None, :]
-    xs = x[idx]
-    xs = (xs - xs.mean(axis=1, keepdims=True)) * window
-    X = np.fft.rfft(xs, axis=1)[:, sel]
-    ys = Y[idx]  # (n_seg, nperseg, n_out)
-    ys = (ys - ys.mean(axis=1, keepdims=True)) * window[None, :, None]
-    Yf = np.fft.rfft(ys, axis=1)[:, sel, :]
-    return np.abs(X) ** 2, np.conj(X)[:, :, None] * Yf, np.abs(Yf) ** 2
+    n_out = Y.shape[1]
+    sxx = np.empty((n_seg, sel.size))
+    sxy = np.empty((n_seg, sel.size, n_out), dtype=complex)
+    syy = np.empty((n_seg, sel.size, n_out))
+    batch = max(1, _BATCH_SAMPLES // (nperseg * (n_out + 1)))
+    offsets = np.arange(nperseg)[None, :]
+    for a in range(0, n_seg, batch):
+        b = min(n_seg, a + batch)
+        idx = step * np.arange(a, b)[:, None] + offsets
+        xs = x[idx]
+        xs = (xs - xs.mean(axis=1, keepdims=True)) * window
+        X = np.fft.rfft(xs, axis=1)[:, sel]
+        ys = Y[idx]  # (batch, nperseg, n_out)
+        ys = (ys - ys.mean(axis=1, keepdims=True)) * window[None, :, None]
+        Yf = np.fft.rfft(ys, axis=1)[:, sel, :]
+        sxx[a:b] = np.abs(X) ** 2
+        sxy[a:b] = np.conj(X)[:, :, None] * Yf
+        syy[a:b] = np.abs(Yf) ** 2
+    return sxx, sxy, syy
 
 
 def welch_frf(

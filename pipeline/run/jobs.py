@@ -89,12 +89,21 @@ def front_key(cfg: PipelineConfig, path: Path, sha256: str) -> str:
     return make_key("front", code_version(), cfg.hash("ingest", "reconstruct"), path.name, sha256)
 
 
-def without_native_samples(trial: Trial) -> Trial:
-    """The trial without its topics' native samples (metadata kept).
+#: The DAQ channels the stages after reconstruction read from ``Trial.daq``: the
+#: actuator run's command and piston (identification, re-simulation of that run).
+DAQ_KEPT_AFTER_RECONSTRUCT = ("actuator_cmd", "actuator_disp")
+
+
+def without_native_samples(trial: Trial, reconstructed: bool = False) -> Trial:
+    """The trial without its topics' native samples (metadata kept) and, once
+    ``reconstructed``, without the DAQ-base channels no later stage reads (all but
+    :data:`DAQ_KEPT_AFTER_RECONSTRUCT`: the motion sensors, load cells and velocity
+    channels live on in the kinematics).
 
     Later stages use the DAQ-base signals (``Trial.daq`` and the aligned controller
-    and table signals) and the channel metadata only; the native copies would double
-    what the cache stores and what workers send back.
+    and table signals) and the channel metadata only; the native copies, and the
+    reconstructed channels, would double what the cache stores, what workers send back
+    and what a long run holds in memory (docs/long-runs.md).
     """
     import numpy as np
 
@@ -103,8 +112,13 @@ def without_native_samples(trial: Trial) -> Trial:
         topic: dataclasses.replace(ch, t_s=empty, values_si=empty, valid=np.zeros(0, bool))
         for topic, ch in trial.channels.items()
     }
-    step = ProcessingStep("drop_native_samples", {"kept": "channel metadata, DAQ-base signals"})
-    return dataclasses.replace(trial, channels=channels, steps=(*trial.steps, step))
+    kept = "channel metadata, DAQ-base signals"
+    daq = trial.daq
+    if reconstructed:
+        daq = {k: v for k, v in trial.daq.items() if k in DAQ_KEPT_AFTER_RECONSTRUCT}
+        kept = f"channel metadata, DAQ-base {', '.join(daq) or 'none'}, controller and table"
+    step = ProcessingStep("drop_native_samples", {"kept": kept})
+    return dataclasses.replace(trial, channels=channels, daq=daq, steps=(*trial.steps, step))
 
 
 def run_front(job: FrontJob) -> tuple[Front, bool]:
@@ -121,7 +135,7 @@ def run_front(job: FrontJob) -> tuple[Front, bool]:
     trial = read_trial(job.path, pre_start_required_s=job.config.ingest.pre_start_required_s)
     try:
         kin = reconstruct(trial, job.config.reconstruct)
-        front = Front(without_native_samples(trial), kin)
+        front = Front(without_native_samples(trial, reconstructed=True), kin)
     except Exception as exc:  # the trial fails, the day goes on
         log.warning("%s: reconstruction failed: %s", job.path.name, exc)
         front = Front(trial, None, f"reconstruction failed: {type(exc).__name__}: {exc}")

@@ -51,6 +51,9 @@ def schedule(minutes: float) -> dict[str, Any]:
     raw = copy.deepcopy(tomllib.loads(LAB_CONFIG.read_text()))
     raw["trials"] = [t for t in raw["trials"] if t["name"] in ID_TRIALS]
     raw["excitations"]["white_noise"]["duration_s"] = 60.0 * minutes
+    # the committed day's drive tapers its acceleration (it was recorded so); a long
+    # run needs the displacement taper, else its table walks off (docs/long-runs.md)
+    raw["excitations"]["white_noise"]["taper"] = "displacement"
     return raw
 
 

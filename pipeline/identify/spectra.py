@@ -102,8 +102,9 @@ class WelchFRF:
 
 
 #: Segments transformed at once hold at most about this many samples (memory: a long
-#: run's segments are never all copied at once; the result does not depend on it).
-_BATCH_SAMPLES = 1 << 22
+#: run's segments are never all copied at once; each segment's spectra do not depend
+#: on it). Runs whose segments fit are transformed in one go.
+_BATCH_SAMPLES = 1 << 24
 
 
 def _segment_spectra(
@@ -113,6 +114,15 @@ def _segment_spectra(
     batch at a time (each segment's transform is independent of the batch)."""
     n_seg = 1 + (x.size - nperseg) // step
     n_out = Y.shape[1]
+    if n_seg * nperseg * (n_out + 1) <= _BATCH_SAMPLES:  # a short run: all at once
+        idx = step * np.arange(n_seg)[:, None] + np.arange(nperseg)[None, :]
+        xs = x[idx]
+        xs = (xs - xs.mean(axis=1, keepdims=True)) * window
+        X = np.fft.rfft(xs, axis=1)[:, sel]
+        ys = Y[idx]  # (n_seg, nperseg, n_out)
+        ys = (ys - ys.mean(axis=1, keepdims=True)) * window[None, :, None]
+        Yf = np.fft.rfft(ys, axis=1)[:, sel, :]
+        return np.abs(X) ** 2, np.conj(X)[:, :, None] * Yf, np.abs(Yf) ** 2
     sxx = np.empty((n_seg, sel.size))
     sxy = np.empty((n_seg, sel.size, n_out), dtype=complex)
     syy = np.empty((n_seg, sel.size, n_out))

@@ -108,7 +108,8 @@ def _noise_seed(day_seed: int, sequence: int) -> int:
 def _white_noise_drive(ex: ExcitationConfig, timing: DeviceTiming, seed: int
                        ) -> tuple[GroundMotion, str]:  # fmt: skip
     g = band_limited_white_noise(ex.duration_s, timing.table_rate_hz, ex.f_lo_hz, ex.f_hi_hz,
-                                 ex.rms * G_M_S2, seed, at_rest=True)  # fmt: skip
+                                 ex.rms * G_M_S2, seed,
+                                 at_rest=ex.taper == "displacement")  # fmt: skip
     return compensate_drive(g), g.source
 
 

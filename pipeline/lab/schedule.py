@@ -110,6 +110,12 @@ class ExcitationConfig:
     f_lo_hz: float = 0.0
     f_hi_hz: float = 0.0
     rms: float = 0.0  # white_noise: g; actuator_noise: mm
+    #: white_noise: what the raised-cosine end tapers shape, ``"displacement"`` (the
+    #: table starts and ends at rest: no drift, docs/long-runs.md) or
+    #: ``"acceleration"`` (the drive before issue 13: its integral keeps the band-limited
+    #: velocity's starting value and the table walks, 12 cm over the committed day's
+    #: 60 s run; kept for that day, which was recorded with it).
+    taper: str = "displacement"
 
 
 @dataclass(frozen=True)
@@ -192,7 +198,7 @@ _CTRL_KEYS = (
 )
 _EXC_KEYS = {
     "record": ("type", "label", "record", "scale", "duration_s", "target_peak_force_kN"),
-    "white_noise": ("type", "label", "f_lo_hz", "f_hi_hz", "rms_g", "duration_s"),
+    "white_noise": ("type", "label", "f_lo_hz", "f_hi_hz", "rms_g", "duration_s", "taper"),
     "actuator_noise": ("type", "label", "f_lo_hz", "f_hi_hz", "rms_mm", "duration_s"),
 }
 _RIG_KEYS = ("stories", "masses_kg", "story_stiffness_kN_per_m", "damping_ratios",
@@ -413,6 +419,10 @@ def _design_model(ctrl: Mapping[str, Any], src: str) -> str:
     return model
 
 
+#: ``[excitations.<key>] taper`` of a white-noise excitation (:class:`ExcitationConfig`).
+WHITE_NOISE_TAPERS = ("displacement", "acceleration")
+
+
 def _excitation(key: str, ex: Any, src: str) -> ExcitationConfig:
     """``[excitations.<key>]``."""
     where = f"excitations.{key}"
@@ -443,6 +453,12 @@ def _excitation(key: str, ex: Any, src: str) -> ExcitationConfig:
         if kw["f_lo_hz"] < 0 or kw["f_lo_hz"] >= kw["f_hi_hz"]:
             raise ConfigError(f"{src}: {where} needs 0 <= f_lo_hz < f_hi_hz")
         kw["rms"] = _num(ex, "rms_g" if etype == "white_noise" else "rms_mm", where, src)
+        if etype == "white_noise":
+            kw["taper"] = _str(ex, "taper", where, src, "displacement")
+            if kw["taper"] not in WHITE_NOISE_TAPERS:
+                raise ConfigError(
+                    f"{src}: {where}.taper must be one of {WHITE_NOISE_TAPERS}, got {kw['taper']!r}"
+                )
     return ExcitationConfig(**kw)
 
 

@@ -111,3 +111,24 @@ def test_an_excitation_beyond_the_stroke_is_refused_naming_the_trial(tmp_path: P
     assert "+-125.0 mm" in msg
     assert info.value.needed_m > 0.2 and info.value.available_m == 0.125
     assert not (tmp_path / "day").exists()
+
+
+def test_the_white_noise_taper_is_a_schedule_key() -> None:
+    """``taper``: ``displacement`` by default, ``acceleration`` on the committed day
+    (recorded so), anything else a ConfigError naming the key."""
+    import copy
+    import tomllib
+    from pathlib import Path
+
+    from pipeline.config import ConfigError
+    from pipeline.lab.schedule import load_schedule
+
+    root = Path(__file__).resolve().parents[3]
+    raw = tomllib.loads((root / "configs" / "lab-2026-12-12.toml").read_text(encoding="utf-8"))
+    assert load_schedule(raw).excitations["white_noise"].taper == "acceleration"
+    other = copy.deepcopy(raw)
+    del other["excitations"]["white_noise"]["taper"]
+    assert load_schedule(other).excitations["white_noise"].taper == "displacement"
+    other["excitations"]["white_noise"]["taper"] = "velocity"
+    with pytest.raises(ConfigError, match=r"excitations.white_noise.taper must be one of"):
+        load_schedule(other)

@@ -507,6 +507,14 @@ class InnovationStats:
         }
 
 
+def _window_mean(num: np.ndarray, cnt: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """``np.where(where, num / np.maximum(cnt, 1.0), nan)``, in one new array."""
+    out = np.maximum(cnt, 1.0)
+    np.divide(num, out, out=out)
+    out[~where] = np.nan
+    return out
+
+
 def innovation_stats(
     z: np.ndarray,
     result: KalmanResult,
@@ -518,33 +526,41 @@ def innovation_stats(
 ) -> InnovationStats:
     """:class:`InnovationStats` of the measurements ``z`` (NaN: none) at the samples
     where ``evaluate`` is true (the first sample, the filter's start, is left out)."""
-    z = np.asarray(z, dtype=float)
+    # computed in place, a few full-length arrays at a time (a long run: docs/long-runs.md);
+    # the same operations as y = z - x_prior, nis = y * y / S
     t_s = np.asarray(t_s, dtype=float)
-    y = z - result.x_prior_disp_m
-    S = result.var_prior_disp_m2 + float(R)
-    nis = y * y / S
-    ok = np.asarray(evaluate, bool) & np.isfinite(nis)
+    nis = np.subtract(np.asarray(z, dtype=float), result.x_prior_disp_m)
+    np.multiply(nis, nis, out=nis)
+    S = np.add(result.var_prior_disp_m2, float(R))
+    np.divide(nis, S, out=nis)
+    del S
+    ok = np.isfinite(nis)
+    ok &= np.asarray(evaluate, bool)
     ok[:1] = False
     nan = float("nan")
     n_ok = int(ok.sum())
     if n_ok == 0:
         return InnovationStats(nan, nan, window_s, nan, threshold, nan, nan, 0)
+    mean_nis = float(np.mean(nis[ok]))
+    i_first, i_last = int(ok.argmax()), ok.size - 1 - int(ok[::-1].argmax())
     fs = 1.0 / float(np.median(np.diff(t_s)))
     n_win = max(1, round(window_s * fs))
     box = np.ones(n_win)
-    num = np.convolve(np.where(ok, nis, 0.0), box, "same")
+    np.copyto(nis, 0.0, where=~ok)  # np.where(ok, nis, 0.0)
+    num = np.convolve(nis, box, "same")
+    del nis
     cnt = np.convolve(ok.astype(float), box, "same")
-    full = cnt >= 0.5 * n_win
-    win = np.where(full, num / np.maximum(cnt, 1.0), nan)
+    del ok
+    win = _window_mean(num, cnt, cnt >= 0.5 * n_win)
     if not np.any(np.isfinite(win)):
-        win = np.where(cnt > 0, num / np.maximum(cnt, 1.0), nan)
+        win = _window_mean(num, cnt, cnt > 0)
+    del num, cnt
     i_max = int(np.nanargmax(win))
     above = np.flatnonzero(win > threshold)
-    t_ok = t_s[ok]
-    t_a = max(float(t_s[above[0]]) - 0.5 * window_s, float(t_ok[0])) if above.size else nan
-    t_b = min(float(t_s[above[-1]]) + 0.5 * window_s, float(t_ok[-1])) if above.size else nan
+    t_a = max(float(t_s[above[0]]) - 0.5 * window_s, float(t_s[i_first])) if above.size else nan
+    t_b = min(float(t_s[above[-1]]) + 0.5 * window_s, float(t_s[i_last])) if above.size else nan
     return InnovationStats(
-        mean_nis=float(np.mean(nis[ok])),
+        mean_nis=mean_nis,
         max_window_nis=float(win[i_max]),
         window_s=float(window_s),
         t_max_s=float(t_s[i_max]),

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +55,7 @@ from pipeline.data import IdentifiedModel, Kinematics, ProcessingStep, QualityFl
 from pipeline.physics.models import frame_model
 from pipeline.reconstruct.channels import quantisation_step, quiet_mask, quiet_variance
 from pipeline.reconstruct.signals import fill_nan
+from pipeline.reconstruct.trial import comparison_estimate
 
 __all__ = ["MODEL_VELOCITY_METHOD", "estimate_unmeasured_floors"]
 
@@ -322,18 +324,27 @@ def _with_estimate(
     n = kin.n_stories
     rel_disp = np.array(kin.rel_disp_m, float)
     rel_vel = np.array(kin.rel_vel_m_s, float)
-    vel = {k: np.array(v, float) for k, v in kin.velocity_estimates_m_s.items()}
-    disp = {k: np.array(v, float) for k, v in kin.displacement_estimates_m.items()}
+
+    def copied(estimates: Mapping[str, np.ndarray], primary: np.ndarray, new: np.ndarray
+               ) -> dict[str, np.ndarray]:  # fmt: skip
+        """Each estimate copied in its own dtype; the one that is ``primary`` (the
+        smoothed estimate, one array in :func:`~pipeline.reconstruct.reconstruct`)
+        is ``new``, the updated primary."""
+        return {k: new if v is primary else np.array(v) for k, v in estimates.items()}
+
+    vel = copied(kin.velocity_estimates_m_s, kin.rel_vel_m_s, rel_vel)
+    disp = copied(kin.displacement_estimates_m, kin.rel_disp_m, rel_disp)
     for j, i in enumerate(missing):
         rel_disp[:, i] = xs[:, i]
         rel_vel[:, i] = xs[:, n + i]
-        if "kalman_smoothed" in vel:
-            vel["kalman_smoothed"][:, i] = xs[:, n + i]
+        v_ks, d_ks = vel.get("kalman_smoothed"), disp.get("kalman_smoothed")
+        if v_ks is not None and v_ks is not rel_vel:
+            v_ks[:, i] = xs[:, n + i]
+        if d_ks is not None and d_ks is not rel_disp:
+            d_ks[:, i] = xs[:, i]
         if "kalman_filtered" in vel:
             vel["kalman_filtered"][:, i] = v_filtered[:, j]
-        if "kalman_smoothed" in disp:
-            disp["kalman_smoothed"][:, i] = xs[:, i]
-    vel[MODEL_VELOCITY_METHOD] = xs[:, n:].copy()
+    vel[MODEL_VELOCITY_METHOD] = comparison_estimate(xs[:, n:])
     return dataclasses.replace(
         kin,
         rel_disp_m=rel_disp,

@@ -144,6 +144,20 @@ def _remove_drift(
     )
 
 
+#: The dtype of the estimates kept for comparison only (every velocity estimate but
+#: ``kalman_smoothed``, the displacement ``difference``): single precision, a relative
+#: rounding of 6e-8, five orders of magnitude below their errors and 2^-8 of a 16-bit
+#: ADC step; it halves what a long run holds of them (docs/long-runs.md). The
+#: estimates the later stages compute with (``rel_disp_m``, ``rel_vel_m_s``,
+#: ``abs_acc_m_s2``) stay double.
+COMPARISON_DTYPE = np.float32
+
+
+def comparison_estimate(a: np.ndarray) -> np.ndarray:
+    """``a`` stored as a comparison estimate (:data:`COMPARISON_DTYPE`)."""
+    return np.asarray(a, dtype=COMPARISON_DTYPE)
+
+
 def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -> Kinematics:
     """Reconstruct relative kinematics and control force of one trial.
 
@@ -177,8 +191,10 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     rel_disp, rel_off = _relative_displacement(sensors, quiet)
     rel_disp, disp_step = _remove_drift(trial, rel_disp, t, quiet, config)
     v_causal, v_zero, chain_step = chain_estimates(sensors.rel_disp_raw_m, rel_disp, fs, config)
+    v_causal, v_zero = comparison_estimate(v_causal), comparison_estimate(v_zero)
     v_kf, v_ks, d_ks, kalman_step = kalman_estimates(trial, sensors, rel_disp, quiet, fs, config)
     analog, analog_step = analog_estimate(channels, n_st)
+    analog = comparison_estimate(analog) if analog is not None else None
     places = [("base", sensors.base_disp.x, sensors.base_acc.x)] + [
         (f"floor{i + 1}", disp.x, sensors.floor_acc[i].x)
         for i, disp in enumerate(sensors.floor_disp)
@@ -218,7 +234,10 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
         control_force_N=force,
         base_acc_m_s2=sensors.base_acc.x,
         velocity_estimates_m_s=estimates,
-        displacement_estimates_m={"kalman_smoothed": d_ks, "difference": rel_disp},
+        displacement_estimates_m={
+            "kalman_smoothed": d_ks,
+            "difference": comparison_estimate(rel_disp),
+        },
         actuator_disp_m=actuator,
         steps=(*trial.steps, *steps),
         flags=(*check_flags, *innovation_flags(kalman_step)),

@@ -174,7 +174,7 @@ def kalman_estimates(
     displacement is NaN where the measurement is (a gap is not filled in).
     """
     N, n_st = rel_disp.shape
-    v_kf = np.empty((N, n_st))
+    v_kf = np.empty((N, n_st), np.float32)  # a comparison estimate (reconstruct.trial)
     v_ks = np.empty((N, n_st))
     d_ks = np.empty((N, n_st))
     kalman_params: list[dict[str, Any]] = []

@@ -195,6 +195,7 @@ def kalman_estimates(
         v_ks[:, i] = res.x_smoothed[:, 1]
         d_ks[:, i] = np.where(np.isfinite(rel_disp[:, i]), res.x_smoothed[:, 0], np.nan)
         kalman_params.append(params)
+        del res, rel_acc  # not held through the next floor's filter (long runs)
     step = ProcessingStep(
         "velocity_kalman",
         {

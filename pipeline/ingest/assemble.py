@@ -153,32 +153,41 @@ def saturated(raw: np.ndarray, info: ChannelInfo) -> tuple[np.ndarray, str]:
 
 
 def to_channel(
-    s: Series, info: ChannelInfo, start_ns: int
+    s: Series, info: ChannelInfo, start_ns: int, t_s: np.ndarray | None = None
 ) -> tuple[Channel, np.ndarray, list[QualityFlag]]:
     """The topic's SI values at its own instants (trial time), with ``nonfinite`` and
-    (DAQ) ``clipped`` flags. Also returns the instants in integer ns from time zero."""
+    (DAQ) ``clipped`` flags. Also returns the instants in integer ns from time zero.
+    ``t_s``: those instants in s computed already (another topic's on the same grid:
+    used, not computed again). The SI values are computed in one new array, in place
+    (memory; long runs)."""
     topic = s.topic
     flags: list[QualityFlag] = []
-    own_rel_ns = s.t0_ns - start_ns + np.arange(s.raw.size, dtype=np.int64) * s.period_ns
-    own_t = own_rel_ns * 1e-9
     raw = s.raw
     finite = np.isfinite(raw)
     nonfinite = s.present & ~finite
+    is_daq = topic.startswith(DAQ_PREFIX)
+    if is_daq:
+        assert info.sensitivity is not None and info.offset_v is not None
+        clipped, how = saturated(raw, info)
+    else:
+        clipped = np.zeros(raw.size, dtype=bool)
+    own_rel_ns = s.t0_ns - start_ns + np.arange(s.raw.size, dtype=np.int64) * s.period_ns
+    own_t = own_rel_ns * 1e-9 if t_s is None else t_s
     if nonfinite.any():
         a, b = _span(own_t, nonfinite)
         flags.append(QualityFlag("nonfinite", topic, a, b, count=int(nonfinite.sum())))
-    if topic.startswith(DAQ_PREFIX):
-        assert info.sensitivity is not None and info.offset_v is not None
-        clipped, how = saturated(raw, info)
-        if clipped.any():
-            a, b = _span(own_t, clipped)
-            flags.append(QualityFlag("clipped", topic, a, b, count=int(clipped.sum()), detail=how))
-        eng = (raw - info.offset_v) * info.sensitivity
-    else:
-        clipped = np.zeros(raw.size, dtype=bool)
-        eng = raw
+    if is_daq and clipped.any():
+        a, b = _span(own_t, clipped)
+        flags.append(QualityFlag("clipped", topic, a, b, count=int(clipped.sum()), detail=how))
     factor = UNIT_TO_SI.get(info.unit, 1.0)
-    values_si = eng * factor if factor != 1.0 else eng.copy()
+    if is_daq:
+        assert info.sensitivity is not None and info.offset_v is not None
+        values_si = np.subtract(raw, info.offset_v)  # (volts - offset_v) sensitivity
+        values_si *= info.sensitivity
+        if factor != 1.0:
+            values_si *= factor
+    else:
+        values_si = raw * factor if factor != 1.0 else raw.copy()
     valid = finite & ~clipped
     values_si[~finite] = np.nan
     return Channel(info=info, t_s=own_t, values_si=values_si, valid=valid), own_rel_ns, flags

@@ -11,7 +11,7 @@ across messages; anything that vectorised decoder does not handle falls back to
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,6 +19,7 @@ import numpy as np
 
 from pipeline.data import QualityFlag
 from pipeline.formats.raw import ENCODING_JSON, ENCODING_PROTOBUF, EVENTS_TOPIC
+from pipeline.ingest.framing import Payloads
 
 
 @dataclass(frozen=True)
@@ -125,8 +126,19 @@ def _varints(buf: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray] 
     return np.bitwise_or.reduce(np.where(keep, parts, np.uint64(0)), axis=1), last + 1
 
 
+def _joined(payloads: Sequence[bytes], pad: int) -> tuple[bytes | bytearray, int, np.ndarray]:
+    """The payloads end to end followed by ``pad`` zero bytes, their total size and
+    where each ends (one copy for a list; none for :class:`Payloads`, packed already)."""
+    if isinstance(payloads, Payloads):
+        buf, n, ends = payloads.packed(pad)
+        return buf, n, np.array(ends, dtype=np.int64)
+    lens = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+    joined = b"".join([*payloads, bytes(pad)])
+    return joined, len(joined) - pad, np.cumsum(lens)
+
+
 def _decode_pb_vectorized(
-    payloads: list[bytes],
+    payloads: Sequence[bytes],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """Decode all of a topic's protobuf blocks at once, field by field across messages.
 
@@ -136,11 +148,11 @@ def _decode_pb_vectorized(
     ``values`` segments, malformed messages. Returns ``(t0, period, seq, count, values)``.
     """
     m = len(payloads)
-    joined = b"".join(payloads)
-    lens = np.fromiter(map(len, payloads), dtype=np.int64, count=m)
-    ends = np.cumsum(lens)
-    pos = ends - lens
-    buf = np.frombuffer(joined + bytes(16), dtype=np.uint8)
+    joined, n_joined, ends = _joined(payloads, 16)
+    pos = np.empty_like(ends)
+    pos[:1] = 0
+    pos[1:] = ends[:-1]
+    buf = np.frombuffer(joined, dtype=np.uint8)
     t0 = np.zeros(m, dtype=np.uint64)
     per = np.zeros(m, dtype=np.uint64)
     seq = np.zeros(m, dtype=np.uint64)
@@ -170,7 +182,7 @@ def _decode_pb_vectorized(
             arr[act[sel]] = val[sel]
         is2 = ~is0
         if is2.any():
-            if (val[is2] > np.uint64(len(joined))).any():
+            if (val[is2] > np.uint64(n_joined)).any():
                 return None
             ln = val.astype(np.int64)
             sel4 = is2 & (fn == 4)
@@ -197,7 +209,7 @@ def _decode_pb_vectorized(
     return t0.view(np.int64), per.view(np.int64), seq.view(np.int64), vlen >> 3, values
 
 
-def decode_pb_blocks(log_times: list[int], payloads: list[bytes]) -> Blocks:
+def decode_pb_blocks(log_times: Sequence[int], payloads: Sequence[bytes]) -> Blocks:
     """Decode a topic's protobuf blocks; a block that fails is listed in ``bad``."""
     if payloads:
         fast = _decode_pb_vectorized(payloads)
@@ -231,7 +243,7 @@ def decode_pb_blocks(log_times: list[int], payloads: list[bytes]) -> Blocks:
     return _blocks(t0s, pers, seqs, counts, values, bad)
 
 
-def decode_json_blocks(log_times: list[int], payloads: list[bytes]) -> Blocks:
+def decode_json_blocks(log_times: Sequence[int], payloads: Sequence[bytes]) -> Blocks:
     """Decode a topic's JSON blocks; a block that fails is listed in ``bad``.
     Raises :class:`ValueError` if the values of the blocks are not all numbers."""
     t0s: list[int] = []
@@ -281,14 +293,14 @@ def _blocks(
     )
 
 
-DECODERS: dict[str, Callable[[list[int], list[bytes]], Blocks]] = {
+DECODERS: dict[str, Callable[[Sequence[int], Sequence[bytes]], Blocks]] = {
     ENCODING_PROTOBUF: decode_pb_blocks,
     ENCODING_JSON: decode_json_blocks,
 }
 
 
 def decode_events(
-    messages: Iterable[tuple[list[int], list[bytes]]],
+    messages: Iterable[tuple[Sequence[int], Sequence[bytes]]],
 ) -> tuple[list[tuple[int, str, str]], list[QualityFlag]]:
     """The ``(log_time, event, text)`` of every JSON event message, sorted by log time,
     and a ``decode_error`` flag for each message that is not a valid event."""

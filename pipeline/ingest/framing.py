@@ -14,10 +14,14 @@ bad chunk are recovered from the summary section when there is one.
 from __future__ import annotations
 
 import io
+import mmap
 import struct
 import zlib
+from array import array
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import overload
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
@@ -29,8 +33,63 @@ from pipeline.ingest.errors import IngestError
 
 MAGIC = b"\x89MCAP0\r\n"
 
+
+class Payloads(Sequence[bytes]):
+    """The payloads of one channel's messages, in file order, packed end to end in one
+    buffer: one object per channel, not one per message, and no copy to join them for
+    decoding (memory; long runs, docs/long-runs.md). Items are ``bytes``."""
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self._ends = array("q")  # one past each payload's last byte
+        self._padded = False
+
+    def extend(self, buf: bytes, starts: list[int], ends: list[int]) -> None:
+        """Append the payloads ``buf[a:e]`` for ``a, e`` in ``starts, ends``."""
+        if self._padded:
+            raise ValueError("payloads already packed for decoding")
+        dst, out = self._buf, self._ends
+        with memoryview(buf) as mv:
+            for a, e in zip(starts, ends, strict=True):
+                dst += mv[a:e]
+                out.append(len(dst))
+
+    def packed(self, pad: int) -> tuple[bytearray, int, list[int]]:
+        """The payloads end to end followed by ``pad`` zero bytes, their total size and
+        where each ends; no more payloads can be added afterwards."""
+        n = self._ends[-1] if self._ends else 0
+        if not self._padded:
+            self._buf += bytes(pad)
+            self._padded = True
+        return self._buf, n, self._ends.tolist()
+
+    def __len__(self) -> int:
+        return len(self._ends)
+
+    @overload
+    def __getitem__(self, i: int) -> bytes: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[bytes]: ...
+    def __getitem__(self, i: int | slice) -> bytes | list[bytes]:
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        n = len(self._ends)
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError("payload index out of range")
+        a = self._ends[i - 1] if i else 0
+        with memoryview(self._buf) as mv:
+            return mv[a : self._ends[i]].tobytes()
+
+    def __iter__(self) -> Iterator[bytes]:
+        return (self[i] for i in range(len(self._ends)))
+
+
 #: ``channel_id -> (log_times, payloads)`` of the messages read, in file order.
-Messages = dict[int, tuple[list[int], list[bytes]]]
+Messages = dict[int, tuple[list[int], Payloads]]
+#: ``channel_id -> (log_times, starts, ends)`` of the messages in one buffer, in order.
+_Index = dict[int, tuple[list[int], list[int], list[int]]]
 
 
 @dataclass(frozen=True)
@@ -102,9 +161,10 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     raise ValueError(f"unsupported chunk compression {compression!r}")
 
 
-def _split_records(buf: bytes, channels: dict[int, McapChannel], messages: Messages) -> None:
+def _split_records(buf: bytes, channels: dict[int, McapChannel], messages: _Index) -> None:
     """Parse the records inside a decompressed chunk: channel records into ``channels``,
-    messages into ``messages[channel_id] = (log_times, payloads)``."""
+    messages into ``messages[channel_id] = (log_times, starts, ends)``, where the
+    payload of a message is ``buf[start:end]``."""
     unpack = struct.unpack_from
     off, n = 0, len(buf)
     n23 = n - 23
@@ -128,18 +188,22 @@ def _split_records(buf: bytes, channels: dict[int, McapChannel], messages: Messa
                 cid, _seq, t = unpack("<HIQ", buf, off + 9)
             lists = get(cid)
             if lists is None:
-                lists = messages[cid] = ([], [])
+                lists = messages[cid] = ([], [], [])
             lists[0].append(t)
-            lists[1].append(buf[off + 31 : e])
+            lists[1].append(off + 31)
+            lists[2].append(e)
         elif op == 0x04:
             ch = McapChannel.read(_stream(buf[off + 9 : e]))
             channels[ch.id] = ch
         off = e
 
 
-def _read_chunk(record: bytes, off: int) -> tuple[dict[int, McapChannel], Messages] | _OpenBadChunk:
-    """The channels and messages of the chunk record starting at byte ``off``, or the
-    bad chunk if it fails decompression, its size or CRC check, or record parsing.
+def _read_chunk(
+    record: bytes, off: int
+) -> tuple[dict[int, McapChannel], bytes, _Index] | _OpenBadChunk:
+    """The channels, decompressed records and messages (in those records) of the chunk
+    record starting at byte ``off``, or the bad chunk if it fails decompression, its
+    size or CRC check, or record parsing.
     A chunk record that cannot be parsed at all raises (a bad record)."""
     chunk = McapChunk.read(_stream(record))
     try:
@@ -149,7 +213,7 @@ def _read_chunk(record: bytes, off: int) -> tuple[dict[int, McapChannel], Messag
         if chunk.uncompressed_crc and zlib.crc32(raw) != chunk.uncompressed_crc:
             raise ValueError("CRC mismatch")
         chans: dict[int, McapChannel] = {}
-        msgs: Messages = {}
+        msgs: _Index = {}
         _split_records(raw, chans, msgs)
     except Exception as exc:
         return _OpenBadChunk(
@@ -158,20 +222,20 @@ def _read_chunk(record: bytes, off: int) -> tuple[dict[int, McapChannel], Messag
             chunk.message_end_time,
             str(exc) or type(exc).__name__,
         )
-    return chans, msgs
+    return chans, raw, msgs
 
 
-def _merge_messages(into: Messages, msgs: Messages) -> None:
-    for cid, (lt, pl) in msgs.items():
+def _add_messages(into: Messages, buf: bytes, msgs: _Index) -> None:
+    """Append the messages ``msgs`` found in ``buf`` to ``into``, channel by channel."""
+    for cid, (lt, starts, ends) in msgs.items():
         have = into.get(cid)
         if have is None:
-            into[cid] = (lt, pl)
-        else:
-            have[0].extend(lt)
-            have[1].extend(pl)
+            have = into[cid] = ([], Payloads())
+        have[0].extend(lt)
+        have[1].extend(buf, starts, ends)
 
 
-def _end_of_records(data: bytes, off: int) -> str | None:
+def _end_of_records(data: bytes | mmap.mmap, off: int) -> str | None:
     """Why no whole record starts at ``off`` (the file ends), or None if one does."""
     n = len(data)
     if off >= n:
@@ -187,8 +251,9 @@ def _end_of_records(data: bytes, off: int) -> str | None:
     return None
 
 
-def scan_file(path: Path, data: bytes) -> FileScan:
-    """Walk the top-level records of ``data``; never raises past the header."""
+def scan_file(path: Path, data: bytes | mmap.mmap) -> FileScan:
+    """Walk the top-level records of ``data`` (the file's bytes, or the file mapped
+    read-only); never raises past the header. Nothing kept refers to ``data``."""
     if not data:
         raise IngestError(path, "empty file (0 bytes)")
     if len(data) < len(MAGIC) and MAGIC.startswith(data):
@@ -226,7 +291,7 @@ def scan_file(path: Path, data: bytes) -> FileScan:
                     bad_chunks.append(last_bad)
                 else:
                     channels.update(read[0])
-                    _merge_messages(messages, read[1])
+                    _add_messages(messages, read[1], read[2])
             elif op == Opcode.MESSAGE_INDEX:
                 if last_bad is not None:
                     last_bad.channel_ids.add(unpack("<H", data, b)[0])
@@ -240,7 +305,10 @@ def scan_file(path: Path, data: bytes) -> FileScan:
                 ch = McapChannel.read(_stream(data[b:e]))
                 (summary_channels if data_end else channels)[ch.id] = ch
             elif op == Opcode.MESSAGE and not data_end:
-                _split_records(data[off:e], channels, messages)
+                record = data[off:e]
+                found: _Index = {}
+                _split_records(record, channels, found)
+                _add_messages(messages, record, found)
             elif op == Opcode.DATA_END:
                 data_end = True
             elif op == Opcode.FOOTER:

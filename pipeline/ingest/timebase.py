@@ -107,10 +107,12 @@ _BETA = 8.6
 
 
 def _place(out: np.ndarray, values: np.ndarray, i0: int, every: int) -> None:
-    """Put ``values`` at base-grid indices ``i0, i0 + every, ...`` that lie on the grid."""
-    idx = i0 + every * np.arange(values.size)
-    inside = (idx >= 0) & (idx < out.size)
-    out[idx[inside]] = values[inside]
+    """Put ``values`` at base-grid indices ``i0, i0 + every, ...`` that lie on the grid
+    (``every >= 1``; by slices: no index arrays, memory)."""
+    j0 = max(0, -(i0 // every))  # the first j with i0 + every j >= 0
+    j1 = min(values.size, -((i0 - out.size) // every))  # one past the last j < out.size
+    if j1 > j0:
+        out[i0 + every * j0 : i0 + every * (j1 - 1) + 1 : every] = values[j0:j1]
 
 
 def _polyphase_up(masked: np.ndarray, k: int) -> tuple[np.ndarray, int]:
@@ -148,7 +150,9 @@ def daq_on_grid(
     base-grid instant; else linearly interpolated; with its ``resample_daq_channel``
     step."""
     topic = s.topic
-    masked = np.where(channel.valid, channel.values_si, np.nan)
+    valid = channel.valid
+    # the valid values, NaN elsewhere (all valid: the values themselves, no copy; read only)
+    masked = channel.values_si if valid.all() else np.where(valid, channel.values_si, np.nan)
     P = grid.period_ns
     out = np.full(grid.n, np.nan)
     if grid.keys[topic] == grid.base_key:

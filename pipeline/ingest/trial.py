@@ -1,9 +1,10 @@
 """``read_trial``: one raw trial file -> :class:`~pipeline.data.Trial`, as a sequence of
 phases, each returning its result and its quality flags:
 
-1. read the file once, read-only, and hash its bytes (``Trial.file_sha256``);
-2. walk its records (:mod:`~pipeline.ingest.framing`); a file with no readable
-   record at all raises :class:`~pipeline.ingest.errors.IngestError`;
+1. map the file read-only and hash its bytes (``Trial.file_sha256``);
+2. walk its records (:mod:`~pipeline.ingest.framing`; each channel's payloads packed
+   in one buffer); a file with no readable record at all raises
+   :class:`~pipeline.ingest.errors.IngestError`; the file is unmapped;
 3. parse the trial-level metadata (:mod:`~pipeline.ingest.metadata`);
 4. group channels by topic; decode the events, then every sample topic
    (:mod:`~pipeline.ingest.decode`);
@@ -16,12 +17,17 @@ phases, each returning its result and its quality flags:
    processing step.
 
 The flags of the trial are those of the phases, in this order.
+
+Memory (long runs, docs/long-runs.md): a phase frees what it has consumed as it goes,
+topic by topic (a topic's payloads once decoded, its blocks once on its grid, its raw
+samples once in SI), so the peak stays close to the size of the returned trial.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import mmap
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -53,10 +59,16 @@ from pipeline.ingest.timebase import (
 )
 
 
-def _file_bytes_and_sha256(path: Path) -> tuple[bytes, str]:
+def _scan_and_sha256(path: Path) -> tuple[FileScan, str]:
+    """Walk the file's records and hash its bytes. The file is mapped read-only, not
+    read into memory (long runs, docs/long-runs.md): the scan copies out only what it
+    keeps, and the mapping is closed before the records are decoded."""
     with open(path, "rb") as fh:  # read-only
-        data = fh.read()
-    return data, hashlib.sha256(data).hexdigest()
+        if os.fstat(fh.fileno()).st_size == 0:
+            return scan_file(path, b""), hashlib.sha256(b"").hexdigest()
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
+            sha = hashlib.sha256(data).hexdigest()
+            return scan_file(path, data), sha
 
 
 def _require_readable(path: Path, scan: FileScan) -> None:
@@ -97,42 +109,59 @@ class _Decoded:
     flags: list[QualityFlag]
 
 
+def _decode_topic(
+    topic: str, cids: list[int], scan: FileScan
+) -> tuple[Blocks | None, list[QualityFlag]]:
+    """One sample topic decoded with its first channel's encoding (None: dropped), and
+    its flags. Its messages are taken out of ``scan``: they are freed on return."""
+    messages: list[tuple[Sequence[int], Sequence[bytes]]]
+    messages = [scan.messages.pop(c, ([], [])) for c in cids]
+    ch = scan.channels[cids[0]]
+    flags: list[QualityFlag] = []
+    if len(cids) > 1:
+        flags.append(
+            QualityFlag(
+                "bad_metadata",
+                topic,
+                detail=f"{len(cids)} channels on one topic; only the first is read",
+            )
+        )
+    dec = DECODERS.get(ch.message_encoding)
+    if dec is None:
+        flags.append(
+            QualityFlag(
+                "decode_error",
+                topic,
+                detail=f"unsupported message encoding {ch.message_encoding!r}; topic dropped",
+            )
+        )
+        return None, flags
+    log_times, payloads = messages[0]
+    del messages
+    try:
+        return dec(log_times, payloads), flags
+    except ValueError as exc:
+        flags.append(QualityFlag("decode_error", topic, detail=f"{exc}; topic dropped"))
+        return None, flags
+
+
 def _decode_topics(scan: FileScan, by_topic: Mapping[str, list[int]]) -> _Decoded:
     """Decode every sample topic with its channel's encoding (the first channel of a
-    topic); a topic that cannot be decoded is dropped with a flag."""
+    topic); a topic that cannot be decoded is dropped with a flag. The messages are
+    taken out of ``scan`` topic by topic, each topic's payloads freed once decoded
+    (memory; long runs, docs/long-runs.md); none are left in it afterwards."""
     blocks: dict[str, Blocks] = {}
     chan_md: dict[str, dict[str, str]] = {}
     flags: list[QualityFlag] = []
     for topic, cids in sorted(by_topic.items()):
         if topic == EVENTS_TOPIC:
             continue
-        cid = cids[0]
-        ch = scan.channels[cid]
-        if len(cids) > 1:
-            flags.append(
-                QualityFlag(
-                    "bad_metadata",
-                    topic,
-                    detail=f"{len(cids)} channels on one topic; only the first is read",
-                )
-            )
-        dec = DECODERS.get(ch.message_encoding)
-        if dec is None:
-            flags.append(
-                QualityFlag(
-                    "decode_error",
-                    topic,
-                    detail=f"unsupported message encoding {ch.message_encoding!r}; topic dropped",
-                )
-            )
-            continue
-        try:
-            blk = dec(*scan.messages.get(cid, ([], [])))
-        except ValueError as exc:
-            flags.append(QualityFlag("decode_error", topic, detail=f"{exc}; topic dropped"))
-            continue
-        blocks[topic] = blk
-        chan_md[topic] = dict(ch.metadata)
+        blk, topic_flags = _decode_topic(topic, cids, scan)
+        flags += topic_flags
+        if blk is not None:
+            blocks[topic] = blk
+            chan_md[topic] = dict(scan.channels[cids[0]].metadata)
+    scan.messages.clear()  # the events' (decoded already), those without a channel record
     return _Decoded(blocks, chan_md, flags)
 
 
@@ -219,13 +248,17 @@ def _assemble_topics(
     path: Path, decoded: _Decoded, required: frozenset[str], start_ns: int
 ) -> _Assembled:
     """Assemble every decoded topic in topic order; a required DAQ channel that cannot
-    be used raises, another one is dropped with a flag."""
+    be used raises, another one is dropped with a flag. The blocks are taken out of
+    ``decoded`` as they are assembled (a topic's blocks are freed once it is on its
+    grid, unless its samples are the grid's as they are)."""
     series: dict[str, Series] = {}
     infos: dict[str, ChannelInfo] = {}
     flags: list[QualityFlag] = []
-    for topic, blk in decoded.blocks.items():
+    for topic in list(decoded.blocks):
         md = decoded.channel_md[topic]
-        s, info, topic_flags = _topic_series(path, topic, blk, md, start_ns, topic in required)
+        s, info, topic_flags = _topic_series(
+            path, topic, decoded.blocks.pop(topic), md, start_ns, topic in required
+        )
         flags += topic_flags
         if s is not None and info is not None:
             series[topic] = s
@@ -320,9 +353,12 @@ def _channels_on_grid(assembled: _Assembled, start_ns: int, grid: DaqGrid) -> _O
     steps: list[ProcessingStep] = []
     times: dict[tuple[int, int, int], np.ndarray] = {}  # one t_s per set of instants
     for topic, s in assembled.series.items():
-        channel, own_rel_ns, topic_flags = to_channel(s, assembled.infos[topic], start_ns)
+        key = (s.t0_ns, s.period_ns, s.raw.size)
+        info = assembled.infos[topic]
+        channel, own_rel_ns, topic_flags = to_channel(s, info, start_ns, times.get(key))
+        s = assembled.series[topic] = _without_samples(s)  # the raw samples are freed
         flags += topic_flags
-        t_s = times.setdefault((s.t0_ns, s.period_ns, s.raw.size), _read_only(channel.t_s))
+        t_s = times.setdefault(key, _read_only(channel.t_s))
         channel = dataclasses.replace(channel, t_s=t_s)
         channels[topic] = channel
         if not topic.startswith(DAQ_PREFIX):
@@ -330,12 +366,27 @@ def _channels_on_grid(assembled: _Assembled, start_ns: int, grid: DaqGrid) -> _O
         out, step = daq_on_grid(s, channel, own_rel_ns, grid)
         if step is not None:
             steps.append(step)
-        if out.shape == channel.values_si.shape and np.array_equal(
-            out, channel.values_si, equal_nan=True
-        ):  # on the grid, nothing invalid: the same samples, one (read-only) array
+        if out.shape == channel.values_si.shape and _same_samples(out, channel.values_si):
+            # on the grid, nothing invalid: the same samples, one (read-only) array
             out = _read_only(channel.values_si)
         daq_si[topic[len(DAQ_PREFIX) :]] = out
     return _OnGrid(channels, daq_si, flags, steps)
+
+
+def _without_samples(s: Series) -> Series:
+    """``s`` once in SI: its grid as it was (instants, size, block size, last seq), its
+    raw samples and ``present`` freed (zero-stride stand-ins of the same size; memory,
+    long runs). Only the grid is read after the SI conversion."""
+    n = s.raw.shape
+    return dataclasses.replace(
+        s, raw=np.broadcast_to(np.float64(np.nan), n), present=np.broadcast_to(np.True_, n)
+    )
+
+
+def _same_samples(a: np.ndarray, b: np.ndarray) -> bool:
+    """``np.array_equal(a, b, equal_nan=True)``; without a NaN in ``a``, by one
+    comparison (no boolean-indexed copies of both: memory, long runs)."""
+    return bool(np.array_equal(a, b)) or bool(np.array_equal(a, b, equal_nan=True))
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -437,8 +488,7 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
     """
     path = Path(path)
     _not_followed(path)
-    data, sha = _file_bytes_and_sha256(path)
-    scan = scan_file(path, data)
+    scan, sha = _scan_and_sha256(path)
     _require_readable(path, scan)
     records = parse_trial_records(path, scan.metadata, scan.duplicate_metadata, scan.end_problem)
     by_topic, topic_flags = _topics(scan)

@@ -17,7 +17,9 @@ Prints, per day: data duration (the trials' recorded seconds), raw sample bytes,
 RSS, RSS / raw bytes, processing seconds per data-minute; then the long run against the
 baseline measured in the same call: the ratios of RSS / raw bytes and of seconds per
 data-minute. Targets: RSS <= 3x the raw sample data on the long run; seconds per
-data-minute of the long run at most ~1.2x the baseline's (linear in duration).
+data-minute of the long run at most ~1.2x the baseline's (linear in duration). Also
+printed: the long run's peak above the baseline's, per raw byte it adds (what the
+data costs beyond the fixed footprint of the process; docs/long-runs.md).
 
 Usage::
 
@@ -157,9 +159,13 @@ def main() -> None:
                   f"= {m['per_min']:5.2f} s per data-minute", flush=True)  # fmt: skip
     base, long = res["baseline (1 min)"], res[f"long ({args.minutes:g} min)"]
     per_raw = (long["rss"] / long["raw"]) / (base["rss"] / base["raw"])
+    above = (long["rss"] - base["rss"]) / (long["raw"] - base["raw"])
     print(f"long / baseline: RSS per raw byte {per_raw:.2f}x, "
           f"seconds per data-minute {long['per_min'] / base['per_min']:.2f}x "
           f"(targets: RSS <= 3x raw on the long run, time per data-minute <= ~1.2x)")  # fmt: skip
+    print(f"long - baseline: peak RSS above the baseline's (the interpreter, libraries, "
+          f"compiled kernels and report the 1-minute day needs too) = {above:.2f} x the "
+          f"raw samples the long day adds")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -145,17 +145,15 @@ class MotionSensors:
 
     Offsets removed and compensated (:meth:`TrialChannels.get`), in the order they
     were read; ``floor_disp[i]`` is ``None`` for a floor without a displacement
-    transducer (no ``floor<i+1>_disp`` channel). ``rel_disp_raw_m`` is the
-    *uncompensated* relative displacement ``floor<i>_disp - base_disp`` with its quiet
-    median removed, ``(n, n_stories)``, NaN on a floor without a transducer: what the
-    lab's real-time chain sees.
+    transducer (no ``floor<i+1>_disp`` channel). The uncompensated relative
+    displacement is :func:`raw_relative_displacement` (made when needed, not kept: a
+    long run, docs/long-runs.md).
     """
 
     base_disp: PreparedChannel
     base_acc: PreparedChannel
     floor_disp: tuple[PreparedChannel | None, ...]
     floor_acc: tuple[PreparedChannel, ...]
-    rel_disp_raw_m: np.ndarray
 
     def in_read_order(self) -> tuple[PreparedChannel, ...]:
         disp = tuple(d for d in self.floor_disp if d is not None)
@@ -180,6 +178,16 @@ def motion_sensors(channels: TrialChannels, n_stories: int) -> MotionSensors:
         for i in floors
     )
     floor_acc = tuple(channels.get(f"floor{i}_acc", "absolute acceleration") for i in floors)
+    return MotionSensors(base_disp, base_acc, floor_disp, floor_acc)
+
+
+def raw_relative_displacement(channels: TrialChannels, sensors: MotionSensors) -> np.ndarray:
+    """The *uncompensated* relative displacement ``floor<i>_disp - base_disp`` with its
+    quiet median removed, ``(n, n_stories)``, NaN on a floor without a transducer: what
+    the lab's real-time chain sees."""
+    floors = range(1, len(sensors.floor_disp) + 1)
+    floor_disp = sensors.floor_disp
+    n_stories = len(floor_disp)
     base_raw = channels.raw("base_disp", "relative displacement")
     nan = np.full(base_raw.shape, np.nan)
     rel_raw = np.column_stack(
@@ -193,4 +201,4 @@ def motion_sensors(channels: TrialChannels, n_stories: int) -> MotionSensors:
     measured = [i for i in range(n_stories) if floor_disp[i] is not None]
     if measured:
         rel_raw[:, measured] -= np.nanmedian(rel_raw[channels.quiet][:, measured], axis=0)
-    return MotionSensors(base_disp, base_acc, floor_disp, floor_acc, rel_raw)
+    return rel_raw

@@ -16,7 +16,13 @@ import numpy as np
 
 from pipeline.config import ReconstructConfig
 from pipeline.data import Kinematics, ProcessingStep, Trial
-from pipeline.reconstruct.channels import MotionSensors, TrialChannels, motion_sensors, quiet_mask
+from pipeline.reconstruct.channels import (
+    MotionSensors,
+    TrialChannels,
+    motion_sensors,
+    quiet_mask,
+    raw_relative_displacement,
+)
 from pipeline.reconstruct.checks import acceleration_checks, innovation_flags
 from pipeline.reconstruct.forces import actuator_displacement, control_force
 from pipeline.reconstruct.signals import remove_linear_drift
@@ -190,7 +196,9 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     sensors = motion_sensors(channels, n_st)
     rel_disp, rel_off = _relative_displacement(sensors, quiet)
     rel_disp, disp_step = _remove_drift(trial, rel_disp, t, quiet, config)
-    v_causal, v_zero, chain_step = chain_estimates(sensors.rel_disp_raw_m, rel_disp, fs, config)
+    rel_raw = raw_relative_displacement(channels, sensors)
+    v_causal, v_zero, chain_step = chain_estimates(rel_raw, rel_disp, fs, config)
+    del rel_raw
     v_causal, v_zero = comparison_estimate(v_causal), comparison_estimate(v_zero)
     v_kf, v_ks, d_ks, kalman_step = kalman_estimates(trial, sensors, rel_disp, quiet, fs, config)
     analog, analog_step = analog_estimate(channels, n_st)

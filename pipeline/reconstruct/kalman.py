@@ -461,8 +461,9 @@ def kalman_velocity(
     if gap_acc_var is None:
         ok = np.isfinite(a)
         gap_acc_var = float(np.var(a[ok])) if ok.any() else 1.0
-    zok = np.flatnonzero(np.isfinite(z))
-    x0 = np.array([z[zok[0]] if zok.size else 0.0, 0.0, 0.0])
+    zok = np.isfinite(z)
+    x0 = np.array([z[int(zok.argmax())] if zok.any() else 0.0, 0.0, 0.0])
+    del zok
     P0 = np.diag([model.R, vel_initial_std_m_s**2, bias_initial_std_m_s2**2])
     u = kalman_inputs(a, model.hold)
     lean = filter_and_smooth(

@@ -35,6 +35,8 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_json",
     "atomic_write_parquet",
+    "atomic_write_parquet_chunks",
+    "atomic_write_parquet_columns",
     "atomic_write_text",
     "csv_text",
     "safe_join",
@@ -173,6 +175,39 @@ def atomic_write_parquet_chunks(path: str | os.PathLike[str], frames: Iterable[A
                 writer.close()
         if writer is None:
             raise ValueError(f"{path}: no frame to write")
+
+
+def atomic_write_parquet_columns(
+    path: str | os.PathLike[str], columns: Mapping[str, np.ndarray], *, chunk_rows: int
+) -> None:
+    """Write equal-length 1-D columns as the row groups of ``chunk_rows`` rows of one
+    Parquet file, atomically, without the index: only one row group's columns are
+    copied at a time, never a whole table (a long run's; docs/long-runs.md).
+
+    The file is the one :func:`atomic_write_parquet_chunks` writes from the frame of
+    these columns cut into the same row chunks: the schema (with its pandas metadata)
+    of that frame, NaN written as null.
+    """
+    import pandas as pd
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    sizes = {len(v) for v in columns.values()}
+    if len(sizes) != 1 or chunk_rows < 1:
+        raise ValueError(f"{path}: give columns of one length and chunk_rows >= 1")
+    n = sizes.pop()
+    if n == 0:
+        raise ValueError(f"{path}: no rows to write")
+    empty = pd.DataFrame({k: v[:0] for k, v in columns.items()})
+    schema = pa.Table.from_pandas(empty, preserve_index=False).schema
+    with _atomic_target(path) as tmp, pq.ParquetWriter(tmp, schema) as writer:
+        for a in range(0, n, chunk_rows):
+            arrays = [
+                pa.array(np.ascontiguousarray(v[a : a + chunk_rows]), from_pandas=True)
+                for v in columns.values()
+            ]
+            writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
+            del arrays
 
 
 # ---------------------------------------------------------------------------- JSON

@@ -24,9 +24,13 @@ For every trial:
   differentiator chain, as the lab's controller does.
 
 The loops are built by :mod:`pipeline.physics.models` (``identified_tendon_plant``,
-``identified_tested_plant``) and the open-loop actuator run is
+``identified_tested_plant``) and the open-loop actuator run is that of
 :func:`pipeline.physics.simulate.simulate_open_loop_command`; this module prepares the
 measured inputs, sets the loop timing, runs the trial's case and records the steps.
+The loop runs a chunk of steps at a time (:class:`~pipeline.physics.simulate.ChunkedLoop`),
+each chunk interpolated onto the output instants it spans: a long run's states and its
+outputs on the simulation grid are never all held (docs/long-runs.md), and the numbers
+are those of the whole run interpolated at once.
 
 Every re-simulation is then checked against its experiment (:func:`resim_flags`): a
 peak differing by more than :data:`MAX_PEAK_DIFF_PCT`, or a displacement history
@@ -39,6 +43,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,17 +57,20 @@ from pipeline.data import (
     SimulationResult,
     Trial,
 )
-from pipeline.physics.control import NoControl, law_from_metadata
+from pipeline.physics.control import ControlLaw, NoControl, law_from_metadata
 from pipeline.physics.models import (
     identified_actuator,
     identified_tendon_plant,
     identified_tested_plant,
 )
 from pipeline.physics.simulate import (
+    ChunkedLoop,
     DigitalController,
-    result_from_loop,
-    simulate_loop,
-    simulate_open_loop_command,
+    LoopPlant,
+    command_driven_plant,
+    command_from_rest,
+    held_control,
+    physical_outputs,
     with_analog_velocity,
 )
 from pipeline.reconstruct import compensate_anti_alias
@@ -77,24 +85,28 @@ _CHAIN_DEFAULTS = {"chain_lowpass_hz": 50.0, "chain_lowpass_order": 2, "differen
 
 @dataclass(frozen=True)
 class _LoopTiming:
-    """The recorded controller's timing, and the simulation grid it sets."""
+    """The recorded controller's timing, and the simulation grid it sets: ``n_steps``
+    steps of ``controller.sim_dt_s`` from ``t0_s``."""
 
     controller: DigitalController
     rate_hz: float
     delay_samples: int
     substeps: int
-    t_grid: np.ndarray
+    n_steps: int
+    t0_s: float
 
 
 @dataclass(frozen=True)
 class _Run:
-    """One re-simulation on the grid: outputs, the force the load cells would read,
-    what the law read, and the processing records of the run."""
+    """One re-simulation, to run a chunk of steps at a time (:func:`_on_output_grid`):
+    the loop, what the law read, the processing records of the run, and
+    ``passive_force`` ``(floor index, k_h)`` when the load cells read the passive tendon
+    force ``-k_h x`` of that floor (else the loop's applied force)."""
 
-    sim: SimulationResult
-    force_N: np.ndarray
+    loop: ChunkedLoop
     feedback: str
     steps: tuple[ProcessingStep, ...] = ()
+    passive_force: tuple[int, float] | None = None
 
 
 def _chain_params(trial: Trial, cfg: ResimulateConfig) -> dict[str, float]:
@@ -156,8 +168,8 @@ def _measured_input(
     """The output instants (t >= 0) and the measured table acceleration on them, its
     gaps filled linearly."""
     t = kin.t_s
-    keep = t >= -1e-12
-    t_out = t[keep]
+    keep = _rows(t >= -1e-12)
+    t_out = np.array(t[keep])
     if t_out.size < 2:
         raise ValueError(f"{trial.stem}: no data after the start event to re-simulate")
     acc, n_filled = _fill_gaps(np.asarray(kin.base_acc_m_s2, float)[keep])
@@ -165,6 +177,15 @@ def _measured_input(
         return t_out, acc, ()
     step = ProcessingStep("fill_base_acc_gaps", {"samples": n_filled, "method": "linear"})
     return t_out, acc, (step,)
+
+
+def _rows(keep: np.ndarray) -> slice | np.ndarray:
+    """The rows ``keep`` says, as a slice when they are one run of rows (then cut as
+    views, not copies), else the mask itself."""
+    idx = np.flatnonzero(keep)
+    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return keep
 
 
 def _loop_timing(trial: Trial, t_out: np.ndarray, cfg: ResimulateConfig) -> _LoopTiming:
@@ -178,8 +199,28 @@ def _loop_timing(trial: Trial, t_out: np.ndarray, cfg: ResimulateConfig) -> _Loo
     controller = DigitalController(rate_hz=rate, delay_samples=delay, substeps=substeps)
     h = controller.sim_dt_s
     n_steps = int(np.floor((t_out[-1] - t_out[0]) / h + 1e-9))
-    t_grid = t_out[0] + h * np.arange(n_steps + 1)
-    return _LoopTiming(controller, rate, delay, substeps, t_grid)
+    # the grid's first instant, t_out[0] + h * 0, as the loop's instants are formed
+    return _LoopTiming(controller, rate, delay, substeps, n_steps, float(t_out[0] + h * 0))
+
+
+def _loop(
+    plant: LoopPlant,
+    law: ControlLaw,
+    timing: _LoopTiming,
+    ground: Callable[[np.ndarray], np.ndarray],
+    actuator_delay_s: float = 0.0,
+) -> ChunkedLoop:
+    """The loop on the timing's grid, driven by ``ground(instants)``."""
+    loop = ChunkedLoop(
+        plant,
+        law,
+        lambda k0, k1: ground(loop.t_grid(k0, k1)),
+        timing.n_steps,
+        timing.controller,
+        actuator_delay_s=actuator_delay_s,
+        t0_s=timing.t0_s,
+    )
+    return loop
 
 
 def _controlled_run(
@@ -217,33 +258,20 @@ def _controlled_run(
         )
         feedback = "sensor_model"
         steps = (ProcessingStep("sensor_model_feedback", chain),)
-    t_grid = timing.t_grid
-    w = np.interp(t_grid, t_out, acc)
-    res = simulate_loop(
-        plant,
-        law,
-        w,
-        timing.controller,
-        actuator_delay_s=identified_actuator(model).delay_s,
-        t0_s=float(t_grid[0]),
-    )
-    sim = result_from_loop(plant, res, stem=trial.stem, feedback=feedback)
-    return _Run(sim, sim.control_force_N, feedback, steps)
+    delay_s = identified_actuator(model).delay_s
+    loop = _loop(plant, law, timing, lambda t: np.interp(t, t_out, acc), delay_s)
+    return _Run(loop, feedback, steps)
 
 
 def _passive_run(
     trial: Trial, model: IdentifiedModel, timing: _LoopTiming, t_out: np.ndarray, acc: np.ndarray
 ) -> _Run:
     """No law: the structure as tested; the load cells read the passive tendon force."""
-    t_grid = timing.t_grid
-    w = np.interp(t_grid, t_out, acc)
     plant = identified_tested_plant(model)
-    res = simulate_loop(plant, NoControl(), w, timing.controller, t0_s=float(t_grid[0]))
-    sim = result_from_loop(plant, res, stem=trial.stem, feedback="ideal")
-    c = model.control_floor - 1
+    loop = _loop(plant, NoControl(), timing, lambda t: np.interp(t, t_out, acc))
     # passive tendon force, as the load cells read it
-    force = -model.tendon_horizontal_stiffness_N_per_m * sim.rel_disp_m[:, c]
-    return _Run(sim, force, "ideal")
+    passive = (model.control_floor - 1, model.tendon_horizontal_stiffness_N_per_m)
+    return _Run(loop, "ideal", passive_force=passive)
 
 
 def _recorded_command(trial: Trial) -> np.ndarray:
@@ -261,20 +289,20 @@ def _recorded_command(trial: Trial) -> np.ndarray:
 
 def _actuator_run(trial: Trial, model: IdentifiedModel, timing: _LoopTiming) -> _Run:
     """The open-loop actuator run: the recorded command drives the identified actuator
-    (:func:`~pipeline.physics.simulate.simulate_open_loop_command`), the tendons pulling
-    on the standing structure."""
+    (as :func:`~pipeline.physics.simulate.simulate_open_loop_command`), the tendons
+    pulling on the standing structure."""
     delay_s = identified_actuator(model).delay_s
     plant = identified_tendon_plant(
         model, command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m
     )
-    sim = simulate_open_loop_command(
-        plant,
-        trial.t_s,
-        _recorded_command(trial),
-        timing.t_grid,
-        timing.controller,
-        delay_s,
-        stem=trial.stem,
+    t_s = trial.t_s
+    cmd = command_from_rest(t_s, _recorded_command(trial))
+    driven = command_driven_plant(plant)
+    loop = _loop(
+        driven,
+        NoControl(),
+        timing,
+        lambda t: np.interp(t - delay_s, t_s, cmd, left=0.0, right=0.0),
     )
     step = ProcessingStep(
         "actuator_run_input",
@@ -283,7 +311,7 @@ def _actuator_run(trial: Trial, model: IdentifiedModel, timing: _LoopTiming) -> 
             "table": "standing still (not simulated)",
         },
     )
-    return _Run(sim, sim.control_force_N, "open_loop_command", (step,))
+    return _Run(loop, "open_loop_command", (step,))
 
 
 def _resimulate_step(
@@ -311,25 +339,53 @@ def _resimulate_step(
 def _on_output_grid(
     trial: Trial, t_out: np.ndarray, run: _Run, steps: tuple[ProcessingStep, ...]
 ) -> SimulationResult:
-    """The run interpolated onto the output instants."""
-    sim = run.sim
-
-    def on_out(x: np.ndarray) -> np.ndarray:
-        if x.ndim == 1:
-            return np.interp(t_out, sim.t_s, x)
-        return np.column_stack([np.interp(t_out, sim.t_s, x[:, i]) for i in range(x.shape[1])])
-
+    """Run the loop a chunk of steps at a time, each chunk interpolated onto the output
+    instants it spans (the values of one interpolation over the whole run: an instant
+    falls between two steps of one chunk), into arrays allocated once."""
+    loop = run.loop
+    n_out, n = t_out.size, loop.plant.structure.n
+    rel_disp, rel_vel, abs_acc = (np.empty((n_out, n)) for _ in range(3))
+    force, held = np.empty(n_out), np.empty(n_out)
+    a = 0
+    for ch in loop.chunks():
+        b = _chunk_end(t_out, ch.t_s, ch.k0 + ch.t_s.size - 1 == loop.n_steps)
+        x = t_out[a:b]
+        outs = physical_outputs(loop.plant, ch.states, ch.force_N)
+        for out, sim in zip((rel_disp, rel_vel, abs_acc), outs, strict=True):
+            for i in range(n):
+                out[a:b, i] = np.interp(x, ch.t_s, sim[:, i])
+        if run.passive_force is None:
+            force[a:b] = np.interp(x, ch.t_s, ch.force_N)
+        else:
+            c, k_h = run.passive_force
+            force[a:b] = np.interp(x, ch.t_s, -k_h * outs[0][:, c])
+        a = b
+    # the law's output held, once all its samples are known
+    t_first = loop.t_grid(0, 0)[0]
+    a = 0
+    for k0, k1 in loop.bounds():
+        t_c = loop.t_grid(k0, k1)
+        b = _chunk_end(t_out, t_c, k1 == loop.n_steps)
+        u = held_control(t_c, t_first, loop.u_ctrl, loop.t_ctrl_s)
+        held[a:b] = np.interp(t_out[a:b], t_c, u)
+        a = b
     return SimulationResult(
         t_s=t_out,
-        rel_disp_m=on_out(sim.rel_disp_m),
-        rel_vel_m_s=on_out(sim.rel_vel_m_s),
-        abs_acc_m_s2=on_out(sim.abs_acc_m_s2),
-        control_force_N=on_out(run.force_N),
-        force_cmd_N=on_out(sim.force_cmd_N) if sim.force_cmd_N is not None else None,
+        rel_disp_m=rel_disp,
+        rel_vel_m_s=rel_vel,
+        abs_acc_m_s2=abs_acc,
+        control_force_N=force,
+        force_cmd_N=held,
         stem=trial.stem,
         feedback=run.feedback,
         steps=steps,
     )
+
+
+def _chunk_end(t_out: np.ndarray, t_chunk: np.ndarray, last: bool) -> int:
+    """The end of the output instants a chunk of steps interpolates: those before its
+    last step (the next chunk's first), or all that are left after the last chunk."""
+    return t_out.size if last else int(np.searchsorted(t_out, t_chunk[-1], "left"))
 
 
 # ----------------------------------------------------------------------- the checks
@@ -356,9 +412,11 @@ def _signal_flags(
     topic: str, what: str, t: np.ndarray, exp: np.ndarray, sim: np.ndarray, j_rms_limit: float
 ) -> list[QualityFlag]:
     ok = np.isfinite(exp) & np.isfinite(sim)
-    if ok.sum() < 2:
+    n_ok = int(ok.sum())
+    if n_ok < 2:
         return []
-    e, s_ = exp[ok], sim[ok]
+    every = n_ok == ok.size  # then no copies of the histories
+    e, s_ = (exp, sim) if every else (exp[ok], sim[ok])
     pe, ps = float(np.max(np.abs(e))), float(np.max(np.abs(s_)))
     rms_e = float(np.sqrt(np.mean(e * e)))
     if pe == 0.0 or rms_e == 0.0:
@@ -375,7 +433,7 @@ def _signal_flags(
         bad.append(f"J_rms {j_rms:.3f} (allowed {j_rms_limit:g})")
     if not bad:
         return []
-    t_a, t_b = _diff_span(t[ok], s_ - e)
+    t_a, t_b = _diff_span(t if every else t[ok], s_ - e)
     return [
         QualityFlag(
             "resim_error",
@@ -396,7 +454,7 @@ def resim_flags(
     relative displacement and absolute acceleration and the displacement history
     (:data:`MAX_PEAK_DIFF_PCT`, :data:`MAX_J_RMS_DISP`), and the peak control force.
     Units in the texts: m, m/s^2, N."""
-    keep = np.asarray(kin.t_s) >= -1e-12
+    keep = _rows(np.asarray(kin.t_s) >= -1e-12)
     t = np.asarray(kin.t_s)[keep]
     if t.shape != sim.t_s.shape:
         return ()

@@ -31,11 +31,13 @@ __all__ = [
     "VELOCITY_METHODS",
     "cell_flags_text",
     "day_summary",
+    "kinematics_columns",
     "kinematics_frame",
     "loop_health_summary",
     "model_summary",
     "parse_cell_flags",
     "quality_flags_summary",
+    "simulation_columns",
     "simulation_frame",
 ]
 
@@ -87,7 +89,14 @@ NOT_IDENTIFIED = "nominal, not identified"
 
 
 def kinematics_frame(kin: Kinematics) -> pd.DataFrame:
-    """The ``kinematics.parquet`` table of docs/outputs.md, with extra columns.
+    """The ``kinematics.parquet`` table of docs/outputs.md, with extra columns (those of
+    :func:`kinematics_columns`)."""
+    return pd.DataFrame(kinematics_columns(kin))
+
+
+def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
+    """The columns of the ``kinematics.parquet`` table of docs/outputs.md, in order (views
+    of the kinematics' arrays, no copy when they are float).
 
     Columns: ``t_s``; per floor ``floor<i>_rel_disp_m``, ``floor<i>_rel_vel_m_s``,
     ``floor<i>_abs_acc_m_s2``; ``control_force_N``; then the extras
@@ -116,11 +125,17 @@ def kinematics_frame(kin: Kinematics) -> pd.DataFrame:
             cols[f"floor{i + 1}_rel_disp_{m}_m"] = d[:, i]
     if kin.actuator_disp_m is not None:
         cols["actuator_disp_m"] = kin.actuator_disp_m
-    return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in cols.items()})
+    return {k: np.asarray(v, dtype=float) for k, v in cols.items()}
 
 
 def simulation_frame(sim: SimulationResult) -> pd.DataFrame:
-    """The ``simulation.parquet`` columns (same as ``kinematics.parquet``)."""
+    """The ``simulation.parquet`` table (the columns of :func:`simulation_columns`)."""
+    return pd.DataFrame(simulation_columns(sim))
+
+
+def simulation_columns(sim: SimulationResult) -> dict[str, np.ndarray]:
+    """The ``simulation.parquet`` columns (same as ``kinematics.parquet``), in order
+    (views of the simulation's arrays)."""
     cols: dict[str, np.ndarray] = {"t_s": sim.t_s}
     n = sim.rel_disp_m.shape[1]
     for i in range(n):
@@ -132,7 +147,7 @@ def simulation_frame(sim: SimulationResult) -> pd.DataFrame:
     cols["control_force_N"] = sim.control_force_N
     if sim.force_cmd_N is not None:
         cols["force_cmd_N"] = sim.force_cmd_N
-    return pd.DataFrame(cols)
+    return cols
 
 
 def model_summary(model: IdentifiedModel) -> dict[str, Any]:

@@ -102,50 +102,73 @@ class WelchFRF:
 
 
 #: Segments transformed at once hold at most about this many samples (memory: a long
-#: run's segments are never all copied at once; each segment's spectra do not depend
-#: on it). Runs whose segments fit are transformed in one go.
-_BATCH_SAMPLES = 1 << 24
+#: run's segments are never all copied at once, and a batch's few working copies stay
+#: small; each segment's spectra do not depend on the batch).
+_BATCH_SAMPLES = 1 << 20
+#: A run of at most this many segment samples (all series) keeps its spectra laid out
+#: frequency-major, as its one-shot transform once left them, a longer one
+#: segment-major: the layout sets the order of the sums over segments, and so their
+#: last bits (the committed days' results are those of these layouts).
+_FREQUENCY_MAJOR_SAMPLES = 1 << 24
 
 
 def _segment_spectra(
-    x: np.ndarray, Y: np.ndarray, nperseg: int, step: int, window: np.ndarray, sel: np.ndarray
+    x: np.ndarray,
+    Y: Sequence[np.ndarray],
+    nperseg: int,
+    step: int,
+    window: np.ndarray,
+    sel: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-segment auto and cross spectra in the band ``sel``, the segments taken a
-    batch at a time (each segment's transform is independent of the batch)."""
+    batch at a time (each segment's transform is independent of the batch). ``Y`` are
+    the outputs' column blocks ``(N, n_i)``, side by side (never stacked whole)."""
     n_seg = 1 + (x.size - nperseg) // step
-    n_out = Y.shape[1]
-    if n_seg * nperseg * (n_out + 1) <= _BATCH_SAMPLES:  # a short run: all at once
-        idx = step * np.arange(n_seg)[:, None] + np.arange(nperseg)[None, :]
-        xs = x[idx]
-        xs = (xs - xs.mean(axis=1, keepdims=True)) * window
-        X = np.fft.rfft(xs, axis=1)[:, sel]
-        ys = Y[idx]  # (n_seg, nperseg, n_out)
-        ys = (ys - ys.mean(axis=1, keepdims=True)) * window[None, :, None]
-        Yf = np.fft.rfft(ys, axis=1)[:, sel, :]
-        return np.abs(X) ** 2, np.conj(X)[:, :, None] * Yf, np.abs(Yf) ** 2
-    sxx = np.empty((n_seg, sel.size))
-    sxy = np.empty((n_seg, sel.size, n_out), dtype=complex)
-    syy = np.empty((n_seg, sel.size, n_out))
+    n_out = sum(y.shape[1] for y in Y)
+    if n_seg * nperseg * (n_out + 1) <= _FREQUENCY_MAJOR_SAMPLES:
+        sxx = np.empty((sel.size, n_seg)).T
+        sxy = np.empty((sel.size, n_seg, n_out), dtype=complex).transpose(1, 0, 2)
+        syy = np.empty((sel.size, n_seg, n_out)).transpose(1, 0, 2)
+    else:
+        sxx = np.empty((n_seg, sel.size))
+        sxy = np.empty((n_seg, sel.size, n_out), dtype=complex)
+        syy = np.empty((n_seg, sel.size, n_out))
     batch = max(1, _BATCH_SAMPLES // (nperseg * (n_out + 1)))
     offsets = np.arange(nperseg)[None, :]
+    wy = window[None, :, None]
     for a in range(0, n_seg, batch):
         b = min(n_seg, a + batch)
         idx = step * np.arange(a, b)[:, None] + offsets
         xs = x[idx]
-        xs = (xs - xs.mean(axis=1, keepdims=True)) * window
+        xs -= xs.mean(axis=1, keepdims=True)
+        xs *= window
         X = np.fft.rfft(xs, axis=1)[:, sel]
-        ys = Y[idx]  # (batch, nperseg, n_out)
-        ys = (ys - ys.mean(axis=1, keepdims=True)) * window[None, :, None]
+        del xs
+        ys = np.empty((b - a, nperseg, n_out))  # (batch, nperseg, n_out)
+        c = 0
+        for y in Y:
+            ys[:, :, c : c + y.shape[1]] = y[idx]
+            c += y.shape[1]
+        ys -= ys.mean(axis=1, keepdims=True)
+        ys *= wy
         Yf = np.fft.rfft(ys, axis=1)[:, sel, :]
+        del ys
         sxx[a:b] = np.abs(X) ** 2
-        sxy[a:b] = np.conj(X)[:, :, None] * Yf
+        np.multiply(np.conj(X)[:, :, None], Yf, out=sxy[a:b])
         syy[a:b] = np.abs(Yf) ** 2
     return sxx, sxy, syy
 
 
+def _output_blocks(y: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
+    """A run's outputs as 2-D column blocks: one array ``(N, n_out)`` or ``(N,)``, or a
+    tuple of such blocks standing side by side."""
+    blocks = list(y) if isinstance(y, tuple) else [y]
+    return [np.asarray(b, dtype=float).reshape(len(b), -1) for b in blocks]
+
+
 def welch_frf(
     inputs: Sequence[np.ndarray],
-    outputs: Sequence[np.ndarray],
+    outputs: Sequence[np.ndarray | Sequence[np.ndarray]],
     fs_hz: float,
     *,
     segment_s: float,
@@ -160,8 +183,8 @@ def welch_frf(
     Parameters
     ----------
     inputs, outputs
-        Per run: input ``(N,)`` and outputs ``(N, n_out)`` (or ``(N,)``), finite, on a
-        uniform time base at ``fs_hz``.
+        Per run: input ``(N,)`` and outputs ``(N, n_out)`` (or ``(N,)``, or a tuple of
+        such column blocks, side by side), finite, on a uniform time base at ``fs_hz``.
     segment_s
         Segment length (s); reduced to a quarter of the shortest run if longer.
     overlap
@@ -172,13 +195,14 @@ def welch_frf(
     if len(inputs) != len(outputs) or not inputs:
         raise ValueError("welch_frf: give one output array per input array (at least one run)")
     xs = [np.asarray(x, dtype=float) for x in inputs]
-    ys = [np.asarray(y, dtype=float).reshape(len(y), -1) for y in outputs]
+    ys = [_output_blocks(y) for y in outputs]
     for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
-        if x.ndim != 1 or y.shape[0] != x.size:
+        shapes = [b.shape for b in y]
+        if x.ndim != 1 or not y or any(b.shape[0] != x.size for b in y):
             raise ValueError(
-                f"welch_frf: run {i}: input {x.shape} and outputs {y.shape} differ in length"
+                f"welch_frf: run {i}: input {x.shape} and outputs {shapes} differ in length"
             )
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        if not (np.all(np.isfinite(x)) and all(np.all(np.isfinite(b)) for b in y)):
             raise ValueError(f"welch_frf: run {i} has non-finite samples")
     n_min = min(x.size for x in xs)
     nperseg = round(segment_s * fs_hz)

@@ -94,14 +94,22 @@ class IdentificationRun:
 
     def outputs(self) -> tuple[np.ndarray, tuple[str, ...]]:
         """Stacked outputs ``[abs_acc..., rel_disp...]`` and their kinds."""
-        cols, kinds = [], []
+        return np.hstack(self.output_blocks()), self.output_kinds()
+
+    def output_blocks(self) -> tuple[np.ndarray, ...]:
+        """The outputs ``[abs_acc..., rel_disp...]`` as column blocks, not stacked (no
+        copy of a long run's signals)."""
+        blocks = (self.abs_acc_m_s2, self.rel_disp_m)
+        return tuple(np.asarray(y, float) for y in blocks if y is not None)
+
+    def output_kinds(self) -> tuple[str, ...]:
+        """The kinds of :meth:`outputs`' columns."""
+        kinds: list[str] = []
         if self.abs_acc_m_s2 is not None:
-            cols.append(np.asarray(self.abs_acc_m_s2, float))
             kinds += ["abs_acc"] * self.n_stories
         if self.rel_disp_m is not None:
-            cols.append(np.asarray(self.rel_disp_m, float))
             kinds += ["rel_disp"] * self.n_stories
-        return np.hstack(cols), tuple(kinds)
+        return tuple(kinds)
 
 
 @dataclass(frozen=True)
@@ -297,7 +305,7 @@ def _check_runs(
     if not (np.all(np.isfinite(m)) and np.all(m > 0)):
         raise ValueError(f"identify_structure: masses_kg must be positive, got {m.tolist()}")
     fs = runs[0].fs_hz
-    kinds0 = runs[0].outputs()[1]
+    kinds0 = runs[0].output_kinds()
     for r in runs:
         if abs(r.fs_hz - fs) > 1e-9 * fs:
             raise ValueError(
@@ -309,7 +317,7 @@ def _check_runs(
                 f"identify_structure: run {r.label!r} has {r.n_stories} floors "
                 f"but masses_kg has {n}"
             )
-        if r.outputs()[1] != kinds0:
+        if r.output_kinds() != kinds0:
             raise ValueError(
                 f"identify_structure: run {r.label!r} has other outputs than run {runs[0].label!r}"
             )
@@ -320,10 +328,9 @@ def _measure_frfs(
     runs: Sequence[IdentificationRun], fs: float, cfg: IdentifyConfig
 ) -> _MeasuredFRFs:
     """Welch H1 of base acceleration to every output, pooled over the runs."""
-    outs = [r.outputs()[0] for r in runs]
     wf = welch_frf(
         [r.base_acc_m_s2 for r in runs],
-        outs,
+        [r.output_blocks() for r in runs],
         fs,
         segment_s=cfg.welch_segment_s,
         overlap=cfg.welch_overlap,

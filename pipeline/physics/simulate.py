@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numba
@@ -40,15 +41,20 @@ from pipeline.physics.structure import StructuralModel
 
 __all__ = [
     "ActuatorDynamics",
+    "ChunkedLoop",
     "DigitalController",
+    "LoopChunk",
     "LoopPlant",
     "LoopResult",
     "VelocityChain",
     "command_driven_plant",
+    "command_from_rest",
     "direct_force_plant",
     "discretize_foh",
     "ground_on_grid",
+    "held_control",
     "open_loop_command_on_grid",
+    "physical_outputs",
     "simulate",
     "simulate_loop",
     "simulate_open_loop_command",
@@ -331,23 +337,26 @@ def _loop_kernel(
     cmd_fb,
     noise,
     quant,
-    s0,
+    s,
+    cmd_hist,
+    k_start,
     states_out,
     cmd_out,
     u_out,
 ):  # pragma: no cover - compiled
+    # steps k_start .. k_stop = k_start + w.shape[0] - 1 of the run: ``w``, ``states_out``
+    # and ``cmd_out`` hold those steps' rows; ``s`` (the state at k_start, left at
+    # k_stop's) and ``cmd_hist`` carry over to the next range, which starts at k_stop
+    # (its controller sample is then taken again, with the same result)
     ns = Phi.shape[0]
     nfb = C_fb.shape[0]
-    n_steps = w.shape[0] - 1
-    s = s0.copy()
+    k_stop = k_start + w.shape[0] - 1
     snew = np.empty(ns)
     y = np.empty(nfb)
-    n_ctrl = u_out.shape[0]
-    cmd_hist = np.zeros(n_ctrl)
     ncoef = coeffs.shape[0]
     for m in range(ns):
         states_out[0, m] = s[m]
-    for k in range(n_steps + 1):  # the last pass samples the controller, no step
+    for k in range(k_start, k_stop + 1):  # the last pass samples the controller, no step
         if k % substeps == 0:
             j = k // substeps
             for i in range(nfb):
@@ -393,11 +402,11 @@ def _loop_kernel(
             j_app = kk // substeps - delay_ctrl
             if j_app >= 0:
                 c_app = cmd_hist[j_app]
-        cmd_out[k] = c_app
-        if k == n_steps:
+        cmd_out[k - k_start] = c_app
+        if k == k_stop:
             break
-        wk = w[k]
-        wk1 = w[k + 1]
+        wk = w[k - k_start]
+        wk1 = w[k - k_start + 1]
         for m in range(ns):
             acc = Gc[m] * c_app + Ew0[m] * wk + Ew1[m] * wk1
             for r in range(ns):
@@ -405,7 +414,7 @@ def _loop_kernel(
             snew[m] = acc
         for m in range(ns):
             s[m] = snew[m]
-            states_out[k + 1, m] = s[m]
+            states_out[k + 1 - k_start, m] = s[m]
 
 
 @dataclass(frozen=True)
@@ -449,53 +458,174 @@ def simulate_loop(
         raise ValueError("ground_acc_m_s2 must be a 1-D array with at least 2 samples")
     if not np.all(np.isfinite(w)):
         raise ValueError("ground_acc_m_s2 has non-finite samples")
-    h = controller.sim_dt_s
-    Phi, Gc, Ew0, Ew1 = discretize_foh(plant.A, plant.b_cmd, plant.e_ground, h)
     n_steps = w.size - 1
-    n_ctrl = n_steps // controller.substeps + 1
-    nfb = plant.C_fb.shape[0]
-    kp: KernelParams = law.kernel_params(nfb)
-    if noise is None:
-        noise_arr = np.zeros((n_ctrl, nfb))
-    else:
-        noise_arr = np.ascontiguousarray(noise, dtype=float)
-        if noise_arr.shape[0] < n_ctrl or noise_arr.shape[1] != nfb:
-            raise ValueError(f"noise must be ({n_ctrl}, {nfb}), got {noise_arr.shape}")
-    quant = np.zeros(nfb) if quantization is None else np.asarray(quantization, float)
+    k = _KernelArgs.make(plant, law, n_steps, controller, actuator_delay_s, noise, quantization)
     s_init = np.zeros(plant.n_states) if s0 is None else np.asarray(s0, float)
     states = np.empty((n_steps + 1, plant.n_states))
     cmd = np.empty(n_steps + 1)
-    u_ctrl = np.zeros(n_ctrl)
-    delay_sim = round(actuator_delay_s / h)
-    u_max = kp.u_max_N if math.isfinite(kp.u_max_N) else 1e300
-    _loop_kernel(
-        Phi,
-        Gc,
-        Ew0,
-        Ew1,
-        np.ascontiguousarray(plant.C_fb, dtype=float),
-        w,
-        controller.substeps,
-        controller.delay_samples,
-        delay_sim,
-        kp.code,
-        np.ascontiguousarray(kp.gain, dtype=float),
-        u_max,
-        kp.alpha,
-        np.ascontiguousarray(kp.coeffs, dtype=float),
-        plant.cmd_from_u,
-        np.ascontiguousarray(plant.cmd_from_fb, dtype=float),
-        noise_arr,
-        quant,
-        s_init,
-        states,
-        cmd,
-        u_ctrl,
-    )
+    u_ctrl = np.zeros(k.n_ctrl)
+    k.run(w, s_init.copy(), np.zeros(k.n_ctrl), 0, states, cmd, u_ctrl)
     force = states @ plant.force_from_state + plant.force_from_cmd * cmd
-    t = t0_s + h * np.arange(n_steps + 1)
-    t_ctrl = t0_s + (1.0 / controller.rate_hz) * np.arange(n_ctrl)
+    t = t0_s + k.h * np.arange(n_steps + 1)
+    t_ctrl = t0_s + (1.0 / controller.rate_hz) * np.arange(k.n_ctrl)
     return LoopResult(t, states, cmd, u_ctrl, t_ctrl, force)
+
+
+@dataclass(frozen=True)
+class _KernelArgs:
+    """The arguments of :func:`_loop_kernel` that do not change along a run."""
+
+    h: float
+    n_ctrl: int
+    head: tuple[object, ...]  # Phi .. C_fb
+    tail: tuple[object, ...]  # substeps .. quant
+
+    @staticmethod
+    def make(
+        plant: LoopPlant,
+        law: ControlLaw,
+        n_steps: int,
+        controller: DigitalController,
+        actuator_delay_s: float,
+        noise: np.ndarray | None,
+        quantization: np.ndarray | None,
+        zero_noise: np.ndarray | None = None,
+    ) -> _KernelArgs:
+        h = controller.sim_dt_s
+        Phi, Gc, Ew0, Ew1 = discretize_foh(plant.A, plant.b_cmd, plant.e_ground, h)
+        n_ctrl = n_steps // controller.substeps + 1
+        nfb = plant.C_fb.shape[0]
+        kp: KernelParams = law.kernel_params(nfb)
+        if noise is None:
+            noise_arr = np.zeros((n_ctrl, nfb)) if zero_noise is None else zero_noise
+        else:
+            noise_arr = np.ascontiguousarray(noise, dtype=float)
+            if noise_arr.shape[0] < n_ctrl or noise_arr.shape[1] != nfb:
+                raise ValueError(f"noise must be ({n_ctrl}, {nfb}), got {noise_arr.shape}")
+        quant = np.zeros(nfb) if quantization is None else np.asarray(quantization, float)
+        delay_sim = round(actuator_delay_s / h)
+        u_max = kp.u_max_N if math.isfinite(kp.u_max_N) else 1e300
+        head = (Phi, Gc, Ew0, Ew1, np.ascontiguousarray(plant.C_fb, dtype=float))
+        tail = (
+            controller.substeps,
+            controller.delay_samples,
+            delay_sim,
+            kp.code,
+            np.ascontiguousarray(kp.gain, dtype=float),
+            u_max,
+            kp.alpha,
+            np.ascontiguousarray(kp.coeffs, dtype=float),
+            plant.cmd_from_u,
+            np.ascontiguousarray(plant.cmd_from_fb, dtype=float),
+            noise_arr,
+            quant,
+        )
+        return _KernelArgs(h, n_ctrl, head, tail)
+
+    def run(self, w: np.ndarray, *state_and_outputs: object) -> None:
+        """Steps ``k_start .. k_start + w.size - 1`` (see :func:`_loop_kernel`)."""
+        _loop_kernel(*self.head, w, *self.tail, *state_and_outputs)  # type: ignore[call-arg]
+
+
+@dataclass(frozen=True)
+class LoopChunk:
+    """Steps ``k0 .. k0 + t_s.size - 1`` of a :class:`ChunkedLoop` (rows as in
+    :class:`LoopResult`); the next chunk starts with this one's last step."""
+
+    k0: int
+    t_s: np.ndarray
+    states: np.ndarray
+    cmd_applied: np.ndarray
+    force_N: np.ndarray
+
+
+class ChunkedLoop:
+    """:func:`simulate_loop` a chunk of steps at a time (memory: a long run's states are
+    never all held). The chunks' rows are those of :func:`simulate_loop` bit for bit;
+    ``u_ctrl`` and ``t_ctrl_s`` (as in :class:`LoopResult`) are complete once
+    :meth:`chunks` is exhausted.
+
+    ``ground(k0, k1)`` gives the ground acceleration at the grid instants
+    ``t0_s + k h``, ``k = k0..k1`` (finite).
+    """
+
+    def __init__(
+        self,
+        plant: LoopPlant,
+        law: ControlLaw,
+        ground: Callable[[int, int], np.ndarray],
+        n_steps: int,
+        controller: DigitalController,
+        *,
+        actuator_delay_s: float = 0.0,
+        t0_s: float = 0.0,
+        chunk_steps: int = 1 << 16,
+    ) -> None:
+        if n_steps < 1:
+            raise ValueError("a loop simulation needs at least 1 step")
+        self.plant = plant
+        self.ground = ground
+        self.n_steps = n_steps
+        self.t0_s = t0_s
+        self.chunk_steps = max(1, chunk_steps)
+        nfb = plant.C_fb.shape[0]
+        # no measurement noise: one row of zeros for every controller sample
+        zero = np.broadcast_to(np.zeros((1, nfb)), (n_steps // controller.substeps + 1, nfb))
+        self._k = _KernelArgs.make(
+            plant, law, n_steps, controller, actuator_delay_s, None, None, zero
+        )
+        self.h = self._k.h
+        self.u_ctrl = np.zeros(self._k.n_ctrl)
+        self.t_ctrl_s = t0_s + (1.0 / controller.rate_hz) * np.arange(self._k.n_ctrl)
+
+    def t_grid(self, k0: int, k1: int) -> np.ndarray:
+        """The grid instants of steps ``k0..k1`` (those of :class:`LoopResult`)."""
+        return self.t0_s + self.h * np.arange(k0, k1 + 1)
+
+    def bounds(self) -> Iterator[tuple[int, int]]:
+        """``(k0, k1)`` of the chunks, in order (consecutive chunks share a step)."""
+        for k0 in range(0, self.n_steps, self.chunk_steps):
+            yield k0, min(self.n_steps, k0 + self.chunk_steps)
+
+    def chunks(self) -> Iterator[LoopChunk]:
+        """Run the loop, one chunk of steps after the other."""
+        plant = self.plant
+        s = np.zeros(plant.n_states)
+        cmd_hist = np.zeros(self._k.n_ctrl)
+        for k0, k1 in self.bounds():
+            w = np.ascontiguousarray(self.ground(k0, k1), dtype=float)
+            if w.shape != (k1 - k0 + 1,) or not np.all(np.isfinite(w)):
+                raise ValueError("ground(k0, k1) must give k1 - k0 + 1 finite samples")
+            states = np.empty((k1 - k0 + 1, plant.n_states))
+            cmd = np.empty(k1 - k0 + 1)
+            self._k.run(w, s, cmd_hist, k0, states, cmd, self.u_ctrl)
+            force = states @ plant.force_from_state + plant.force_from_cmd * cmd
+            yield LoopChunk(k0, self.t_grid(k0, k1), states, cmd, force)
+
+
+def physical_outputs(
+    plant: LoopPlant, states: np.ndarray, force_N: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(rel_disp, rel_vel, abs_acc)`` (views where possible) of loop states and the
+    applied force (rows of a :class:`LoopResult` or a :class:`LoopChunk`)."""
+    model = plant.structure
+    n = model.n
+    z = states[:, : 2 * n]
+    Cz, Du, _ = model.output_map("abs_acc")
+    abs_acc = z @ Cz.T + force_N[:, None] * Du[None, :]
+    return z[:, :n], z[:, n:], abs_acc
+
+
+def held_control(
+    t_s: np.ndarray, t_first_s: float, u_ctrl: np.ndarray, t_ctrl_s: np.ndarray
+) -> np.ndarray:
+    """The law's output held between its samples, at the instants ``t_s`` of a run
+    starting at ``t_first_s``."""
+    if u_ctrl.size > 1:
+        dt = t_ctrl_s[1] - t_ctrl_s[0]
+        i = np.floor((t_s - t_first_s) / dt + 1e-9).astype(int)
+        return u_ctrl[np.minimum(i, u_ctrl.size - 1)]
+    return np.full(t_s.size, u_ctrl[0] if u_ctrl.size else 0.0)
 
 
 def ground_on_grid(
@@ -523,30 +653,14 @@ def result_from_loop(
 ) -> SimulationResult:
     """Physical outputs (relative displacement, velocity, absolute acceleration,
     applied force) of a loop simulation."""
-    model = plant.structure
-    n = model.n
-    z = res.states[:, : 2 * n]
-    Cz, Du, _ = model.output_map("abs_acc")
-    abs_acc = z @ Cz.T + res.force_N[:, None] * Du[None, :]
-    u_held = (
-        res.u_ctrl[
-            np.minimum(
-                np.floor(
-                    (res.t_s - res.t_s[0]) / (res.t_ctrl_s[1] - res.t_ctrl_s[0]) + 1e-9
-                ).astype(int),
-                res.u_ctrl.size - 1,
-            )
-        ]
-        if res.u_ctrl.size > 1
-        else np.full(res.t_s.size, res.u_ctrl[0] if res.u_ctrl.size else 0.0)
-    )
+    rel_disp, rel_vel, abs_acc = physical_outputs(plant, res.states, res.force_N)
     return SimulationResult(
         t_s=res.t_s,
-        rel_disp_m=z[:, :n].copy(),
-        rel_vel_m_s=z[:, n:].copy(),
+        rel_disp_m=rel_disp.copy(),
+        rel_vel_m_s=rel_vel.copy(),
         abs_acc_m_s2=abs_acc,
         control_force_N=res.force_N,
-        force_cmd_N=u_held,
+        force_cmd_N=held_control(res.t_s, res.t_s[0], res.u_ctrl, res.t_ctrl_s),
         stem=stem,
         feedback=feedback,
     )
@@ -593,10 +707,17 @@ def open_loop_command_on_grid(
     the actuator is at rest) and delayed by the actuator's pure delay ``delay_s``;
     zero outside the record.
     """
+    command = command_from_rest(t_s, command)
+    return np.interp(t_grid - delay_s, t_s, command, left=0.0, right=0.0)
+
+
+def command_from_rest(t_s: np.ndarray, command: np.ndarray) -> np.ndarray:
+    """A recorded actuator command relative to its median before the start (``t_s <
+    0``, where the actuator is at rest); unchanged without such samples."""
     quiet = t_s < 0
     if quiet.any():
         command = command - float(np.median(command[quiet]))
-    return np.interp(t_grid - delay_s, t_s, command, left=0.0, right=0.0)
+    return command
 
 
 def simulate_open_loop_command(

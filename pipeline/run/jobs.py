@@ -28,7 +28,7 @@ from pipeline.data import (
     Trial,
     TrialResult,
 )
-from pipeline.io import atomic_write_parquet, atomic_write_parquet_chunks, safe_join
+from pipeline.io import atomic_write_parquet, atomic_write_parquet_columns, safe_join
 from pipeline.run.cache import StageCache, code_version, make_key
 
 log = logging.getLogger(__name__)
@@ -226,7 +226,7 @@ def back_key(cfg: PipelineConfig, front_key: str, model_key: str) -> str:
 def run_back(job: BackJob) -> tuple[SimulationResult, bool]:
     """Re-simulate one trial (cached) and write its parquet files (unless unchanged).
     Returns ``(simulation, computed)``."""
-    from pipeline.formats.outputs import simulation_frame
+    from pipeline.formats.outputs import simulation_columns
     from pipeline.resimulate import resimulate
 
     cache = StageCache(job.cache_root)
@@ -239,11 +239,11 @@ def run_back(job: BackJob) -> tuple[SimulationResult, bool]:
         cache.put("resimulate", job.key, sim)
     tdir = safe_join(job.out_dir, "trials", job.trial.stem)
     if job.write_kinematics:
-        from pipeline.formats.outputs import kinematics_frame
+        from pipeline.formats.outputs import kinematics_columns
 
-        _write_table(tdir / "kinematics.parquet", kinematics_frame, job.kinematics)
+        _write_table(tdir / "kinematics.parquet", kinematics_columns, job.kinematics)
     if job.write_simulation:
-        _write_table(tdir / "simulation.parquet", simulation_frame, sim)
+        _write_table(tdir / "simulation.parquet", simulation_columns, sim)
     release_freed_memory()
     return sim, computed
 
@@ -253,36 +253,17 @@ def run_back(job: BackJob) -> tuple[SimulationResult, bool]:
 PARQUET_CHUNK_ROWS = 500_000
 
 
-def _write_table(path: Path, frame: Any, obj: Any) -> None:
-    """``frame(obj)`` to ``path``; by row chunks of ``obj`` when it is long."""
+def _write_table(path: Path, columns: Any, obj: Any) -> None:
+    """The table of ``columns(obj)`` (the column arrays of the table, in order) to
+    ``path``: as one frame, or when long by row groups built straight from the arrays
+    (no frame of the whole table, one row group's columns copied at a time)."""
+    import pandas as pd
+
     n = int(obj.t_s.size)
     if n <= PARQUET_CHUNK_ROWS:
-        atomic_write_parquet(path, frame(obj))
+        atomic_write_parquet(path, pd.DataFrame(columns(obj)))
         return
-    chunks = (
-        frame(_rows(obj, slice(a, a + PARQUET_CHUNK_ROWS))) for a in range(0, n, PARQUET_CHUNK_ROWS)
-    )
-    atomic_write_parquet_chunks(path, chunks)
-
-
-def _rows(obj: Any, rows: slice) -> Any:
-    """A dataclass of per-sample arrays (``Kinematics``, ``SimulationResult``) cut to
-    ``rows``: every array (and every array of a mapping) whose first axis is the
-    samples' (views, no copy)."""
-    import numpy as np
-
-    n = obj.t_s.size
-
-    def cut(v: Any) -> Any:
-        if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == n:
-            return v[rows]
-        if isinstance(v, dict):
-            return {k: cut(x) for k, x in v.items()}
-        return v
-
-    return dataclasses.replace(
-        obj, **{f.name: cut(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
-    )
+    atomic_write_parquet_columns(path, columns(obj), chunk_rows=PARQUET_CHUNK_ROWS)
 
 
 def release_freed_memory() -> None:

@@ -36,6 +36,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -52,11 +53,13 @@ from pipeline.formats.truth import (
     REL_VEL,
     RIG_FILE,
     TIME,
+    TRIAL_SUFFIX,
     TRUTH_DIR,
     Truth,
     TruthRig,
     floor_column,
     load_truth,
+    read_rig_truth,
     trial_file_name,
 )
 from pipeline.io import to_jsonable
@@ -64,6 +67,17 @@ from pipeline.loop_health import LIMIT_CYCLE_FRACTION, controller_law, force_win
 from pipeline.physics.loop import LoopSpec, law_margins
 from pipeline.physics.simulate import ActuatorDynamics, DigitalController, VelocityChain
 from pipeline.physics.structure import shear_building
+from pipeline.validate_signals import (
+    TIME_TOLERANCE_S,
+    ParquetTruthTable,
+    TruthTable,
+    _At,
+    _column,
+    _match_time,
+    _summary,
+    error_stats,
+    truth_table,
+)
 
 log = logging.getLogger(__name__)
 
@@ -84,9 +98,6 @@ __all__ = [
     "validate_simulation",
 ]
 
-#: Two time stamps within this are the same DAQ instant.
-TIME_TOLERANCE_S = 1e-9
-
 #: Identification targets on the virtual lab (reported in the ``validation`` block of
 #: ``summary.json``, docs/outputs.md).
 TARGETS: Mapping[str, float] = {
@@ -101,175 +112,47 @@ TARGETS: Mapping[str, float] = {
 #: every floor of every earthquake trial (Table 1's displacement column).
 PEAK_DISP_TARGET_PCT = 1.0
 
-#: The truth at the compared instants, by column name.
-_At = Callable[[str], np.ndarray]
-
 
 # ---------------------------------------------------------------------- signal errors
 
 
-def error_stats(estimate: np.ndarray, true: np.ndarray) -> dict[str, Any]:
-    """Errors of an estimated signal against the true one (samples where both finite).
-
-    Keys: ``rms_err``, ``peak_err`` (max |error|), ``bias`` (mean error), ``true_rms``,
-    ``true_peak`` and ``est_peak`` (max |x|), ``rms_err_pct`` (100 rms_err / true_rms),
-    ``peak_value_err_pct`` (100 (est_peak - true_peak) / true_peak), ``n_samples`` and
-    ``n_missing`` (samples where the estimate is not finite). Units are the signal's.
-    """
-    e = np.asarray(estimate, dtype=float)
-    t = np.asarray(true, dtype=float)
-    if e.shape != t.shape:
-        raise ValueError(f"error_stats: estimate {e.shape} and truth {t.shape} differ in shape")
-    ok = np.isfinite(e) & np.isfinite(t)
-    n_missing = int(np.sum(np.isfinite(t) & ~np.isfinite(e)))
-    if not ok.any():
-        return {"n_samples": 0, "n_missing": n_missing}
-    d = e[ok] - t[ok]
-    true_rms = float(np.sqrt(np.mean(t[ok] ** 2)))
-    true_peak = float(np.max(np.abs(t[ok])))
-    est_peak = float(np.max(np.abs(e[ok])))
-    rms_err = float(np.sqrt(np.mean(d**2)))
-    return {
-        "rms_err": rms_err,
-        "peak_err": float(np.max(np.abs(d))),
-        "bias": float(np.mean(d)),
-        "true_rms": true_rms,
-        "true_peak": true_peak,
-        "est_peak": est_peak,
-        "rms_err_pct": 100.0 * rms_err / true_rms if true_rms > 0 else math.nan,
-        "peak_value_err_pct": 100.0 * (est_peak - true_peak) / true_peak
-        if true_peak > 0
-        else math.nan,
-        "n_samples": int(ok.sum()),
-        "n_missing": n_missing,
-    }
-
-
-def _match_time(
-    t_est: np.ndarray, truth_df: pd.DataFrame, t_min_s: float | None
-) -> tuple[np.ndarray, _At, dict[str, Any]]:
-    """Estimate sample indices to compare and a function giving the truth there."""
-    t_true = np.asarray(truth_df[TIME], dtype=float)
-    t_est = np.asarray(t_est, dtype=float)
-    keep = np.ones(t_est.size, dtype=bool)
-    if t_min_s is not None:
-        keep &= t_est >= t_min_s - TIME_TOLERANCE_S
-    if t_true.size == 0:
-        raise ValueError("truth table has no samples")
-    keep &= (t_est >= t_true[0] - TIME_TOLERANCE_S) & (t_est <= t_true[-1] + TIME_TOLERANCE_S)
-    idx_est = np.flatnonzero(keep)
-    if idx_est.size == 0:
-        raise ValueError(
-            f"no common time span: estimate {t_est[0]:.6g}-{t_est[-1]:.6g} s, "
-            f"truth {t_true[0]:.6g}-{t_true[-1]:.6g} s"
-        )
-    te = t_est[idx_est]
-    j = np.clip(np.searchsorted(t_true, te), 1, t_true.size - 1)
-    j = np.where(np.abs(t_true[j - 1] - te) <= np.abs(t_true[j] - te), j - 1, j)
-    j = np.where(t_true.size == 1, 0, j)
-    dt = np.abs(t_true[j] - te)
-    max_dt = float(dt.max())
-    if max_dt <= TIME_TOLERANCE_S:
-        info: dict[str, Any] = {"time_match": "exact", "max_dt_s": max_dt}
-
-        def at(col: str) -> np.ndarray:
-            return np.asarray(truth_df[col], dtype=float)[j]
-    else:
-        info = {
-            "time_match": "interpolated",
-            "max_dt_s": max_dt,
-            "note": "truth instants differ from the estimate's by up to "
-            f"{max_dt:.3g} s: truth linearly interpolated onto the estimate's instants",
-        }
-        log.info("validation: %s", info["note"])
-
-        def at(col: str) -> np.ndarray:
-            return np.interp(te, t_true, np.asarray(truth_df[col], dtype=float))
-
-    info["n_samples"] = int(idx_est.size)
-    info["t_span_s"] = [float(te[0]), float(te[-1])]
-    return idx_est, at, info
-
-
-def _require(truth_df: pd.DataFrame, col: str, what: str) -> None:
-    if col not in truth_df.columns:
+def _require(table: TruthTable, col: str, what: str) -> None:
+    if col not in table.columns:
         raise ValueError(f"truth table for {what} has no column {col!r}")
 
 
 def _floor_errors(
-    truth_df: pd.DataFrame,
+    table: TruthTable,
     at: _At,
     floor: int,
-    rel_disp: np.ndarray,
-    rel_vel: Mapping[str, np.ndarray],
-    abs_acc: np.ndarray,
+    rel_disp: Callable[[], np.ndarray],
+    rel_vel: Mapping[str, Callable[[], np.ndarray]],
+    abs_acc: Callable[[], np.ndarray],
     what: str,
-    disp_estimates: Mapping[str, np.ndarray] | None = None,
+    disp_estimates: Mapping[str, Callable[[], np.ndarray]] | None = None,
 ) -> dict[str, Any]:
     """One floor's errors: ``rel_disp``, ``rel_vel`` (one entry per estimate, in the
     order given), ``abs_acc`` and, where given, ``rel_disp_by_method`` (one entry per
-    displacement estimate); the arrays are the estimates at the compared instants."""
+    displacement estimate); each estimate at the compared instants is given by a
+    function (made when it is compared), each truth column read once."""
     disp_col, vel_col, acc_col = (floor_column(floor, q) for q in (REL_DISP, REL_VEL, ABS_ACC))
     for col in (disp_col, vel_col, acc_col):
-        _require(truth_df, col, what)
-    vel = {m: error_stats(v, at(vel_col)) for m, v in rel_vel.items()}
-    out = {
-        "rel_disp": error_stats(rel_disp, at(disp_col)),
-        "rel_vel": vel,
-        "abs_acc": error_stats(abs_acc, at(acc_col)),
-    }
+        _require(table, col, what)
+    true = at(vel_col)
+    vel = {m: error_stats(v(), true) for m, v in rel_vel.items()}
+    true = at(disp_col)
+    out: dict[str, Any] = {"rel_disp": error_stats(rel_disp(), true)}
+    by_method = {m: error_stats(d(), true) for m, d in (disp_estimates or {}).items()}
+    del true
+    out["rel_vel"] = vel
+    out["abs_acc"] = error_stats(abs_acc(), at(acc_col))
     if disp_estimates:
-        out["rel_disp_by_method"] = {
-            m: error_stats(d, at(disp_col)) for m, d in disp_estimates.items()
-        }
-    return out
-
-
-def _summary(
-    per_floor: Mapping[str, Mapping[str, Any]], force: Mapping[str, Any] | None, methods: list[str]
-) -> dict[str, Any]:
-    def worst(q: str, key: str = "rms_err_pct", sub: str | None = None) -> float:
-        vals = []
-        for fl in per_floor.values():
-            d = fl.get(q)
-            if d is None:
-                continue
-            if sub is not None:
-                d = d.get(sub)
-                if d is None:
-                    continue
-            v = d.get(key)
-            if v is not None and math.isfinite(v):
-                vals.append(abs(v))
-        return max(vals) if vals else math.nan
-
-    out: dict[str, Any] = {
-        "disp_rms_err_pct": worst("rel_disp"),
-        "vel_rms_err_pct": worst("rel_vel", sub="best"),
-        "acc_rms_err_pct": worst("abs_acc"),
-        "peak_disp_err_pct": worst("rel_disp", "peak_value_err_pct"),
-        "peak_acc_err_pct": worst("abs_acc", "peak_value_err_pct"),
-    }
-    if force is not None:
-        out["force_rms_err_pct"] = force.get("rms_err_pct", math.nan)
-        out["peak_force_err_pct"] = force.get("peak_value_err_pct", math.nan)
-    if methods:
-        out["vel_rms_err_pct_by_method"] = {m: worst("rel_vel", sub=m) for m in methods}
-    disp_methods = sorted(
-        {m for fl in per_floor.values() for m in fl.get("rel_disp_by_method", {})}
-    )
-    if disp_methods:
-        out["peak_disp_err_pct_by_method"] = {
-            m: worst("rel_disp_by_method", "peak_value_err_pct", sub=m) for m in disp_methods
-        }
-        out["disp_rms_err_pct_by_method"] = {
-            m: worst("rel_disp_by_method", sub=m) for m in disp_methods
-        }
+        out["rel_disp_by_method"] = by_method
     return out
 
 
 def validate_kinematics(
-    kin: Kinematics, truth_df: pd.DataFrame, *, t_min_s: float | None = 0.0
+    kin: Kinematics, truth_df: TruthTable | pd.DataFrame, *, t_min_s: float | None = 0.0
 ) -> dict[str, Any]:
     """Reconstruction errors of one trial against its truth table.
 
@@ -278,7 +161,9 @@ def validate_kinematics(
     kin
         The reconstructed kinematics.
     truth_df
-        ``truth/<stem>.parquet`` (:mod:`pipeline.formats.truth`).
+        ``truth/<stem>.parquet`` (:mod:`pipeline.formats.truth`): a DataFrame or a
+        table read column by column
+        (:class:`~pipeline.validate_signals.ParquetTruthTable`).
     t_min_s
         Compare from this trial time on (default 0: the start event; the quiet
         pre-start data would only dilute the RMS); ``None`` for every sample.
@@ -296,46 +181,49 @@ def validate_kinematics(
         ``force_rms_err_pct``, ``peak_disp_err_pct``, ``peak_disp_err_pct_by_method``,
         ...). JSON-ready.
     """
-    idx, at, info = _match_time(kin.t_s, truth_df, t_min_s)
+    table = truth_table(truth_df)
+    idx, at, info = _match_time(kin.t_s, table, TIME, t_min_s)
     methods = list(kin.velocity_estimates_m_s)
     floors: dict[str, dict[str, Any]] = {}
     for i in range(kin.n_stories):
-        vel = {"best": kin.rel_vel_m_s[idx, i]}
+        vel = {"best": _column(kin.rel_vel_m_s, idx, i)}
         for m, v in kin.velocity_estimates_m_s.items():
-            vel[m] = np.asarray(v)[idx, i]
-        disp = {m: np.asarray(d)[idx, i] for m, d in kin.displacement_estimates_m.items()}
+            vel[m] = _column(v, idx, i)
+        disp = {m: _column(d, idx, i) for m, d in kin.displacement_estimates_m.items()}
         floors[f"floor{i + 1}"] = _floor_errors(
-            truth_df, at, i + 1, kin.rel_disp_m[idx, i], vel, kin.abs_acc_m_s2[idx, i], kin.stem,
-            disp,
+            table, at, i + 1, _column(kin.rel_disp_m, idx, i), vel,
+            _column(kin.abs_acc_m_s2, idx, i), kin.stem, disp,
         )  # fmt: skip
     out: dict[str, Any] = {**info, "floors": floors}
     if kin.model_estimated_floors:  # their displacement and velocity: through the model
         out["model_estimated_floors"] = list(kin.model_estimated_floors)
     force = None
-    if CONTROL_FORCE in truth_df.columns:
+    if CONTROL_FORCE in table.columns:
         force = error_stats(np.asarray(kin.control_force_N)[idx], at(CONTROL_FORCE))
         out["control_force"] = force
-    if BASE_ACC in truth_df.columns:
+    if BASE_ACC in table.columns:
         out["base_acc"] = error_stats(np.asarray(kin.base_acc_m_s2)[idx], at(BASE_ACC))
     out.update(_summary(floors, force, methods))
     return to_jsonable(out)
 
 
 def validate_simulation(
-    sim: SimulationResult, truth_df: pd.DataFrame, *, t_min_s: float | None = 0.0
+    sim: SimulationResult, truth_df: TruthTable | pd.DataFrame, *, t_min_s: float | None = 0.0
 ) -> dict[str, Any]:
     """Errors of a re-simulation against the true response (as
     :func:`validate_kinematics`, one velocity: ``rel_vel.best``)."""
-    idx, at, info = _match_time(sim.t_s, truth_df, t_min_s)
+    table = truth_table(truth_df)
+    idx, at, info = _match_time(sim.t_s, table, TIME, t_min_s)
     floors: dict[str, dict[str, Any]] = {}
     for i in range(sim.rel_disp_m.shape[1]):
         floors[f"floor{i + 1}"] = _floor_errors(
-            truth_df, at, i + 1, sim.rel_disp_m[idx, i], {"best": sim.rel_vel_m_s[idx, i]},
-            sim.abs_acc_m_s2[idx, i], sim.stem or "the simulation",
+            table, at, i + 1, _column(sim.rel_disp_m, idx, i),
+            {"best": _column(sim.rel_vel_m_s, idx, i)}, _column(sim.abs_acc_m_s2, idx, i),
+            sim.stem or "the simulation",
         )  # fmt: skip
     out: dict[str, Any] = {**info, "floors": floors, "feedback": sim.feedback}
     force = None
-    if CONTROL_FORCE in truth_df.columns:
+    if CONTROL_FORCE in table.columns:
         force = error_stats(np.asarray(sim.control_force_N)[idx], at(CONTROL_FORCE))
         out["control_force"] = force
     out.update(_summary(floors, force, []))
@@ -508,7 +396,9 @@ def true_loop_spec(rig: TruthRig) -> LoopSpec:
     )
 
 
-def validate_loop_health(r: TrialResult, df: pd.DataFrame, spec: LoopSpec | None) -> dict[str, Any]:
+def validate_loop_health(
+    r: TrialResult, df: TruthTable | pd.DataFrame, spec: LoopSpec | None
+) -> dict[str, Any]:
     """A trial's loop health against truth: each quiet window's force beside the true
     force over the same span, ``limit_cycle`` beside the true pre-start force RMS above
     :data:`~pipeline.loop_health.LIMIT_CYCLE_FRACTION` of u_max, and the identified
@@ -517,7 +407,8 @@ def validate_loop_health(r: TrialResult, df: pd.DataFrame, spec: LoopSpec | None
     assert h is not None
     out: dict[str, Any] = {"u_max_N": h.u_max_N, "gain_margin": h.gain_margin}
     out.update(phase_margin_deg=h.phase_margin_deg, critical_hz=h.critical_hz)
-    t, f = np.asarray(df[TIME], float), np.asarray(df[CONTROL_FORCE], float)
+    table = truth_table(df)
+    t, f = table.column(TIME), table.column(CONTROL_FORCE)
     for w in h.windows:
         span = (t >= w.t_start_s - TIME_TOLERANCE_S) & (t <= w.t_end_s + TIME_TOLERANCE_S)
         tw = force_window(w.label, t, f, span)
@@ -546,7 +437,7 @@ def validate_loop_health(r: TrialResult, df: pd.DataFrame, spec: LoopSpec | None
 
 
 def _validate_loop_health(
-    results: Sequence[TrialResult], truth: Truth
+    results: Sequence[TrialResult], truth: _DayTruth
 ) -> tuple[dict[str, Any], list[str]]:
     """Per controlled trial with loop health and truth, :func:`validate_loop_health`."""
     notes: list[str] = []
@@ -561,6 +452,31 @@ def _validate_loop_health(
 
 
 # ------------------------------------------------------------------------------ day
+
+
+@dataclass(frozen=True)
+class _DayTruth:
+    """A day's truth, its trial tables read column by column (a long run's table is
+    never in memory whole)."""
+
+    rig: TruthRig
+    trials: Mapping[str, TruthTable]
+
+    @classmethod
+    def of(cls, truth: Truth) -> _DayTruth:
+        return cls(truth.rig, {s: truth_table(df) for s, df in truth.trials.items()})
+
+    @classmethod
+    def read(cls, day_dir: str | Path) -> _DayTruth | None:
+        """As :func:`~pipeline.formats.truth.load_truth` (``None`` without ``truth/``,
+        the same errors), the trial tables' columns read when used."""
+        tdir = Path(day_dir) / TRUTH_DIR
+        if not tdir.is_dir():
+            return None
+        rig_path = tdir / RIG_FILE
+        rig = TruthRig.from_mapping(read_rig_truth(rig_path), str(rig_path))
+        trials = {p.stem: ParquetTruthTable(p, TIME) for p in sorted(tdir.glob(f"*{TRIAL_SUFFIX}"))}
+        return cls(rig, trials)
 
 
 def _day_inputs(
@@ -583,7 +499,7 @@ def _day_inputs(
 
 
 def _validate_reconstructions(
-    kins: Mapping[str, Kinematics], truth: Truth, t_min_s: float | None
+    kins: Mapping[str, Kinematics], truth: _DayTruth, t_min_s: float | None
 ) -> tuple[dict[str, Any], list[str]]:
     """Per stem, :func:`validate_kinematics`; and the notes (no truth, failures)."""
     notes: list[str] = []
@@ -601,7 +517,7 @@ def _validate_reconstructions(
 
 
 def _validate_simulations(
-    sims_in: Mapping[str, SimulationResult], truth: Truth, t_min_s: float | None
+    sims_in: Mapping[str, SimulationResult], truth: _DayTruth, t_min_s: float | None
 ) -> tuple[dict[str, Any], list[str]]:
     """Per stem with truth, :func:`validate_simulation`; and the notes (failures)."""
     notes: list[str] = []
@@ -690,7 +606,8 @@ def validate_day(
     simulations
         Optional re-simulations by trial stem (added to those of the trial results).
     truth
-        Already loaded truth (default: :func:`~pipeline.formats.truth.load_truth` of
+        Already loaded truth (default: ``day_dir``'s ``truth/``, each trial table read
+        column by column as it is compared; :func:`~pipeline.formats.truth.load_truth` of
         ``day_dir``).
     t_min_s
         See :func:`validate_kinematics`.
@@ -706,7 +623,7 @@ def validate_day(
         :func:`validate_loop_health`),
         ``targets`` and ``notes`` (trials without truth, failures of a comparison).
     """
-    tr = truth if truth is not None else load_truth(day_dir)
+    tr = _DayTruth.of(truth) if truth is not None else _DayTruth.read(day_dir)
     if tr is None:
         return {}
     kins, sims_in = _day_inputs(kinematics, simulations)

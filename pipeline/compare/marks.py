@@ -13,6 +13,7 @@ import numpy as np
 from pipeline.compare.peaks import (
     SOURCES,
     _control_floor,
+    _finite,
     _n_floors,
     _no_reference_reason,
     _response_mask,
@@ -198,7 +199,7 @@ def _no_data_reason(r: TrialResult, source: str, column: str, floor: int) -> str
     if floor > obj.rel_disp_m.shape[1]:
         return f"no floor {floor} in the {'experiment' if source == 'exp' else 'simulation'}"
     v = _signal_of(r, source, column, floor)
-    v = v[np.isfinite(v)] if v is not None else np.zeros(0)
+    v = _finite(v) if v is not None else np.zeros(0)
     if v.size == 0:
         return "no valid samples after the start"
     if source == "exp" and float(np.ptp(v)) == 0.0:

@@ -46,16 +46,33 @@ class SignalStats:
     rms: float
 
 
-def _stats(values: np.ndarray) -> SignalStats:
+def _finite(values: np.ndarray) -> np.ndarray:
+    """The finite samples of ``values``: the array itself where all are (no copy)."""
     v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
+    ok = np.isfinite(v)
+    return v if bool(ok.all()) else v[ok]
+
+
+def _stats(values: np.ndarray) -> SignalStats:
+    v = _finite(values)
     if v.size == 0:
         return SignalStats(peak=float("nan"), rms=float("nan"))
     return SignalStats(peak=float(np.max(np.abs(v))), rms=float(np.sqrt(np.mean(v * v))))
 
 
-def _response_mask(t_s: np.ndarray) -> np.ndarray:
-    return np.asarray(t_s, dtype=float) >= 0.0
+def _run_or_mask(mask: np.ndarray) -> slice | np.ndarray:
+    """The samples selected by a boolean mask: a slice where they are one run (a view
+    of an array indexed with it, no copy), else the mask itself."""
+    n = int(np.count_nonzero(mask))
+    a = int(np.argmax(mask)) if n else 0
+    if mask.ndim == 1 and bool(mask[a : a + n].all()):
+        return slice(a, a + n)
+    return mask
+
+
+def _response_mask(t_s: np.ndarray) -> slice | np.ndarray:
+    """The samples with ``t >= 0`` (a slice where they are one run: the usual case)."""
+    return _run_or_mask(np.asarray(t_s, dtype=float) >= 0.0)
 
 
 def _pct_diff(sim: float, exp: float) -> float:
@@ -68,6 +85,20 @@ def _reduction(value: float, ref: float) -> float:
     if not (np.isfinite(value) and np.isfinite(ref)) or ref == 0.0:
         return float("nan")
     return (ref - value) / ref * 100.0
+
+
+#: Samples per block of :func:`_interp`.
+_INTERP_BLOCK = 1 << 16
+
+
+def _interp(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """``np.interp(x, xp, fp)`` block by block of ``x`` (the same values: each is
+    interpolated on its own; no full-length temporaries beside the result)."""
+    fp = np.ascontiguousarray(fp)
+    out = np.empty(x.shape, dtype=float)
+    for s in range(0, x.size, _INTERP_BLOCK):
+        out[s : s + _INTERP_BLOCK] = np.interp(x[s : s + _INTERP_BLOCK], xp, fp)
+    return out
 
 
 def normalised_errors(
@@ -101,21 +132,35 @@ def normalised_errors(
         )
     if t_sim_s.shape == t_exp_s.shape and np.array_equal(t_sim_s, t_exp_s):
         sim_on_exp = sim
-        inside = np.ones(t_exp_s.shape, dtype=bool)
+        inside = None
     else:
         ok = np.isfinite(t_sim_s) & np.isfinite(sim)
-        if ok.sum() < 2:
+        n_ok = int(ok.sum())
+        if n_ok < 2:
             return float("nan"), float("nan")
-        ts, ss = t_sim_s[ok], sim[ok]
-        order = np.argsort(ts, kind="stable")
-        ts, ss = ts[order], ss[order]
-        sim_on_exp = np.interp(t_exp_s, ts, ss)
+        # copies only where needed: all finite and in time order (the usual case) is
+        # the simulation as it is (a stable sort of sorted times keeps their order)
+        ts, ss = (t_sim_s, sim) if n_ok == ok.size else (t_sim_s[ok], sim[ok])
+        del ok
+        if not bool(np.all(ts[1:] >= ts[:-1])):
+            order = np.argsort(ts, kind="stable")
+            ts, ss = ts[order], ss[order]
+            del order
+        sim_on_exp = _interp(t_exp_s, ts, ss)
         inside = (t_exp_s >= ts[0]) & (t_exp_s <= ts[-1])
-    keep = inside & (t_exp_s >= 0.0) & np.isfinite(exp) & np.isfinite(sim_on_exp)
+        del ts, ss
+    keep = (t_exp_s >= 0.0) & np.isfinite(exp)
+    keep &= np.isfinite(sim_on_exp)
+    if inside is not None:
+        keep &= inside
+        del inside
     if not keep.any():
         return float("nan"), float("nan")
-    e = exp[keep]
-    d = sim_on_exp[keep] - e
+    sel = _run_or_mask(keep)  # one run: views, no copies
+    del keep
+    e = exp[sel]
+    d = sim_on_exp[sel] - e
+    del sim_on_exp
     rms_e = float(np.sqrt(np.mean(e * e)))
     peak_e = float(np.max(np.abs(e)))
     j_rms = float(np.sqrt(np.mean(d * d))) / rms_e if rms_e > 0 else float("nan")

@@ -11,6 +11,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
 
+from pipeline.compare.peaks import _run_or_mask
 from pipeline.data import G_M_S2, FrequencyResponse, LoopHealth, TrialResult
 
 EXP_STYLE = {"color": "black", "linewidth": 0.9, "label": "experiment"}
@@ -30,7 +31,8 @@ def figure_png_b64(fig: Figure, dpi: int = 100) -> str:
 
 
 def _after_start(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
-    m = np.asarray(t) >= 0.0
+    """The samples with ``t >= 0`` (views where they are one run, the usual case)."""
+    m = _run_or_mask(np.asarray(t) >= 0.0)
     return (np.asarray(t)[m], *(np.asarray(y)[m] for y in ys))
 
 
@@ -101,17 +103,21 @@ def time_histories_png(
         (f"control force, floor {control_floor} (kN)", lambda o: o.control_force_N / 1000.0),
     ]
     for j, (ax, (label, get)) in enumerate(zip(axes, series, strict=True)):
+        # one full-length signal at a time (a long run's are 3.6 M samples each)
         if ref is not None and ref.rel_disp_m.shape[1] > i and j < 2:
             tr, yr = _after_start(ref.t_s, get(ref))
             ax.plot(*envelope(tr, yr), **REF_STYLE)
+            del tr, yr
         t, y = _after_start(k.t_s, get(k))
         ax.plot(*envelope(t, y), **EXP_STYLE)
+        peak = np.nanmax(np.abs(y)) if y.size and np.isfinite(y).any() else float("nan")
+        del t, y
         if s is not None:
             ts, ys = _after_start(s.t_s, get(s))
             ax.plot(*envelope(ts, ys), **SIM_STYLE)
+            del ts, ys
         ax.set_ylabel(label, fontsize=9)
         ax.grid(True, linewidth=0.3)
-        peak = np.nanmax(np.abs(y)) if y.size and np.isfinite(y).any() else float("nan")
         if np.isfinite(peak):
             ax.text(0.005, 0.97, f"experiment peak {peak:.3f}", transform=ax.transAxes,
                     fontsize=8, va="top", ha="left")  # fmt: skip

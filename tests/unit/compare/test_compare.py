@@ -256,3 +256,46 @@ def test_failed_after_reconstruction_keeps_experiment_rows() -> None:
     assert "2026-12-12_03_el_lqr" not in set(
         errors_table(replace(day, trials=tuple(trials)))["stem"]
     )
+
+
+def _normalised_errors_copies(
+    t_exp: np.ndarray, exp: np.ndarray, t_sim: np.ndarray, sim: np.ndarray
+) -> tuple[float, float]:
+    """The former computation, on masked copies."""
+    if t_sim.shape == t_exp.shape and np.array_equal(t_sim, t_exp):
+        sim_on_exp, inside = sim, np.ones(t_exp.shape, dtype=bool)
+    else:
+        ok = np.isfinite(t_sim) & np.isfinite(sim)
+        ts, ss = t_sim[ok], sim[ok]
+        order = np.argsort(ts, kind="stable")
+        ts, ss = ts[order], ss[order]
+        sim_on_exp = np.interp(t_exp, ts, ss)
+        inside = (t_exp >= ts[0]) & (t_exp <= ts[-1])
+    keep = inside & (t_exp >= 0.0) & np.isfinite(exp) & np.isfinite(sim_on_exp)
+    e = exp[keep]
+    d = sim_on_exp[keep] - e
+    rms_e = float(np.sqrt(np.mean(e * e)))
+    return (float(np.sqrt(np.mean(d * d))) / rms_e,
+            float(np.max(np.abs(d))) / float(np.max(np.abs(e))))  # fmt: skip
+
+
+def test_normalised_errors_same_bits_as_on_copies(monkeypatch: pytest.MonkeyPatch) -> None:
+    import pipeline.compare.peaks as peaks
+
+    monkeypatch.setattr(peaks, "_INTERP_BLOCK", 777)
+    rng = np.random.default_rng(4)
+    t = (np.arange(50_000) - 2_000) * 1e-3
+    x = rng.standard_normal((t.size, 3))
+    exp, sim = x[:, 1], x[:, 1] + 0.01 * x[:, 2]  # strided views, as a floor's column
+    t_shift = t + 0.4e-3
+    unsorted = t_shift.copy()
+    unsorted[[10, 11]] = unsorted[[11, 10]]
+    with_nan = sim.copy()
+    with_nan[[100, 30_000]] = np.nan
+    for ts, s in ((t, sim), (t, with_nan), (t_shift, sim), (unsorted, sim), (t_shift, with_nan)):
+        assert normalised_errors(t, exp, ts, s) == _normalised_errors_copies(t, exp, ts, s)
+    gappy = exp.copy()
+    gappy[40_000] = np.nan  # the compared samples are not one run
+    assert normalised_errors(t, gappy, t_shift, sim) == _normalised_errors_copies(
+        t, gappy, t_shift, sim
+    )

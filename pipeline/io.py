@@ -178,7 +178,11 @@ def atomic_write_parquet_chunks(path: str | os.PathLike[str], frames: Iterable[A
 
 
 def atomic_write_parquet_columns(
-    path: str | os.PathLike[str], columns: Mapping[str, np.ndarray], *, chunk_rows: int
+    path: str | os.PathLike[str],
+    columns: Mapping[str, np.ndarray],
+    *,
+    chunk_rows: int,
+    dtype: np.dtype | None = None,
 ) -> None:
     """Write equal-length 1-D columns as the row groups of ``chunk_rows`` rows of one
     Parquet file, atomically, without the index: only one row group's columns are
@@ -186,7 +190,8 @@ def atomic_write_parquet_columns(
 
     The file is the one :func:`atomic_write_parquet_chunks` writes from the frame of
     these columns cut into the same row chunks: the schema (with its pandas metadata)
-    of that frame, NaN written as null.
+    of that frame, NaN written as null. ``dtype``: every column converted to it, a row
+    group at a time (the file is then that of the frame of the converted columns).
     """
     import pandas as pd
     import pyarrow as pa
@@ -198,12 +203,12 @@ def atomic_write_parquet_columns(
     n = sizes.pop()
     if n == 0:
         raise ValueError(f"{path}: no rows to write")
-    empty = pd.DataFrame({k: v[:0] for k, v in columns.items()})
+    empty = pd.DataFrame({k: np.asarray(v[:0], dtype=dtype) for k, v in columns.items()})
     schema = pa.Table.from_pandas(empty, preserve_index=False).schema
     with _atomic_target(path) as tmp, pq.ParquetWriter(tmp, schema) as writer:
         for a in range(0, n, chunk_rows):
             arrays = [
-                pa.array(np.ascontiguousarray(v[a : a + chunk_rows]), from_pandas=True)
+                pa.array(np.ascontiguousarray(v[a : a + chunk_rows], dtype=dtype), from_pandas=True)
                 for v in columns.values()
             ]
             writer.write_table(pa.Table.from_arrays(arrays, schema=schema))

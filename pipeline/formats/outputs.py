@@ -90,13 +90,16 @@ NOT_IDENTIFIED = "nominal, not identified"
 
 def kinematics_frame(kin: Kinematics) -> pd.DataFrame:
     """The ``kinematics.parquet`` table of docs/outputs.md, with extra columns (those of
-    :func:`kinematics_columns`)."""
-    return pd.DataFrame(kinematics_columns(kin))
+    :func:`kinematics_columns`), every column double."""
+    return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in kinematics_columns(kin).items()})
 
 
 def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
     """The columns of the ``kinematics.parquet`` table of docs/outputs.md, in order (views
-    of the kinematics' arrays, no copy when they are float).
+    of the kinematics' arrays, in their own dtype: the comparison estimates are single
+    precision, :data:`pipeline.reconstruct.trial.COMPARISON_DTYPE`; the table holds
+    doubles, :func:`kinematics_frame`, and a long table's writer converts a row group
+    at a time).
 
     Columns: ``t_s``; per floor ``floor<i>_rel_disp_m``, ``floor<i>_rel_vel_m_s``,
     ``floor<i>_abs_acc_m_s2``; ``control_force_N``; then the extras
@@ -125,7 +128,7 @@ def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
             cols[f"floor{i + 1}_rel_disp_{m}_m"] = d[:, i]
     if kin.actuator_disp_m is not None:
         cols["actuator_disp_m"] = kin.actuator_disp_m
-    return {k: np.asarray(v, dtype=float) for k, v in cols.items()}
+    return cols
 
 
 def simulation_frame(sim: SimulationResult) -> pd.DataFrame:

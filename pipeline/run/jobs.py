@@ -256,14 +256,19 @@ PARQUET_CHUNK_ROWS = 500_000
 def _write_table(path: Path, columns: Any, obj: Any) -> None:
     """The table of ``columns(obj)`` (the column arrays of the table, in order) to
     ``path``: as one frame, or when long by row groups built straight from the arrays
-    (no frame of the whole table, one row group's columns copied at a time)."""
+    (no frame of the whole table, one row group's columns copied at a time). Every
+    column is written as double (the comparison estimates are kept single)."""
+    import numpy as np
     import pandas as pd
 
     n = int(obj.t_s.size)
     if n <= PARQUET_CHUNK_ROWS:
-        atomic_write_parquet(path, pd.DataFrame(columns(obj)))
+        cols = {k: np.asarray(v, dtype=float) for k, v in columns(obj).items()}
+        atomic_write_parquet(path, pd.DataFrame(cols))
         return
-    atomic_write_parquet_columns(path, columns(obj), chunk_rows=PARQUET_CHUNK_ROWS)
+    atomic_write_parquet_columns(
+        path, columns(obj), chunk_rows=PARQUET_CHUNK_ROWS, dtype=np.dtype(float)
+    )
 
 
 def release_freed_memory() -> None:

@@ -352,6 +352,7 @@ def _channels_on_grid(assembled: _Assembled, start_ns: int, grid: DaqGrid) -> _O
     flags: list[QualityFlag] = []
     steps: list[ProcessingStep] = []
     times: dict[tuple[int, int, int], np.ndarray] = {}  # one t_s per set of instants
+    valid: dict[int, np.ndarray] = {}  # one all-true mask per length
     for topic, s in assembled.series.items():
         key = (s.t0_ns, s.period_ns, s.raw.size)
         info = assembled.infos[topic]
@@ -359,7 +360,7 @@ def _channels_on_grid(assembled: _Assembled, start_ns: int, grid: DaqGrid) -> _O
         s = assembled.series[topic] = _without_samples(s)  # the raw samples are freed
         flags += topic_flags
         t_s = times.setdefault(key, _read_only(channel.t_s))
-        channel = dataclasses.replace(channel, t_s=t_s)
+        channel = dataclasses.replace(channel, t_s=t_s, valid=_shared_if_all(channel.valid, valid))
         channels[topic] = channel
         if not topic.startswith(DAQ_PREFIX):
             continue
@@ -370,7 +371,24 @@ def _channels_on_grid(assembled: _Assembled, start_ns: int, grid: DaqGrid) -> _O
             # on the grid, nothing invalid: the same samples, one (read-only) array
             out = _read_only(channel.values_si)
         daq_si[topic[len(DAQ_PREFIX) :]] = out
+    on_grid = next((t for t in times.values() if _same_instants(t, grid.t_s)), None)
+    if on_grid is not None:  # the DAQ's own instants are the grid's: one array
+        for topic, ch in channels.items():
+            if ch.t_s is on_grid:
+                channels[topic] = dataclasses.replace(ch, t_s=grid.t_s)
     return _OnGrid(channels, daq_si, flags, steps)
+
+
+def _same_instants(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and a.dtype == b.dtype and bool(np.array_equal(a, b))
+
+
+def _shared_if_all(mask: np.ndarray, shared: dict[int, np.ndarray]) -> np.ndarray:
+    """``mask``, or when every sample is valid one read-only all-true mask per length
+    (memory: a long run's channels share it, docs/long-runs.md)."""
+    if not mask.all():
+        return mask
+    return shared.setdefault(mask.size, _read_only(mask))
 
 
 def _without_samples(s: Series) -> Series:

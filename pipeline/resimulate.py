@@ -169,7 +169,7 @@ def _measured_input(
     gaps filled linearly."""
     t = kin.t_s
     keep = _rows(t >= -1e-12)
-    t_out = np.array(t[keep])
+    t_out = np.asarray(t[keep])  # a view of the kinematics' instants when one run
     if t_out.size < 2:
         raise ValueError(f"{trial.stem}: no data after the start event to re-simulate")
     acc, n_filled = _fill_gaps(np.asarray(kin.base_acc_m_s2, float)[keep])

@@ -235,7 +235,7 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
         steps.append(actuator_step)
     return Kinematics(
         stem=trial.stem,
-        t_s=t.copy(),
+        t_s=t,  # the trial's own time array (not copied: a long run, docs/long-runs.md)
         rel_disp_m=d_ks,
         rel_vel_m_s=v_ks,
         abs_acc_m_s2=np.column_stack([c.x for c in sensors.floor_acc]),

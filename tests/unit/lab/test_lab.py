@@ -30,11 +30,11 @@ from pipeline.lab.sensors import (
 )
 from pipeline.lab.trial import TrialPlan, compensate_drive, table_drive
 from pipeline.physics.ground_motion import GroundMotion, load_record
+from tests.builders.outputs import rerun_cli
 
 ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
 EMBEDDED_DAY = ROOT / "raw" / "2026-12-12"
-RERUN = ROOT / ".venv" / "bin" / "rerun"
 
 #: Table 1 of the paper, El Centro x 1/4 without control, simulation column (the
 #: nominal rig of docs/virtual-lab.md is tuned to it; the experiment column differs by up to 10 %).
@@ -402,8 +402,7 @@ def _embedded_files() -> list[Path]:
 
 @pytest.mark.parametrize("path", _embedded_files(), ids=lambda p: p.name)
 def test_rerun_mcap_check_embedded(path: Path) -> None:
-    assert RERUN.exists(), f"the rerun CLI (from rerun-sdk) is missing: {RERUN}"
-    res = subprocess.run([str(RERUN), "mcap", "check", str(path)], capture_output=True,
+    res = subprocess.run([rerun_cli(), "mcap", "check", str(path)], capture_output=True,
                          text=True, timeout=120)  # fmt: skip
     assert res.returncode == 0, res.stderr
     rows = [ln for ln in res.stdout.splitlines() if ln.strip().split(" ")[0] in
@@ -412,10 +411,9 @@ def test_rerun_mcap_check_embedded(path: Path) -> None:
 
 
 def test_rerun_mcap_check_json_encoding(tmp_path: Path) -> None:
-    assert RERUN.exists(), f"the rerun CLI (from rerun-sdk) is missing: {RERUN}"
     day = build_day(_short_config(["el-centro-lqr"], duration_s=3.0), tmp_path / "d",
                     encoding="json")  # fmt: skip
-    res = subprocess.run([str(RERUN), "mcap", "check", str(day.files[0])], capture_output=True,
+    res = subprocess.run([rerun_cli(), "mcap", "check", str(day.files[0])], capture_output=True,
                          text=True, timeout=120)  # fmt: skip
     assert res.returncode == 0, res.stderr
     assert read_mcap(day.files[0])["topics"]["/controller/force_cmd"][1].size > 0

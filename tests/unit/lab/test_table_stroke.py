@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
 import scipy.signal as sig
 
 from pipeline.data import G_M_S2
@@ -82,11 +81,9 @@ def test_drive_to_table_acceleration_transfer_in_band_is_the_tables() -> None:
     dt = 1.0 / FS_TABLE_HZ  # the hold: the sampled response of a held drive
     z = np.exp(s * dt)
     A, b = TABLE.state_space()
-    big = np.zeros((5, 5))
-    big[:4, :4] = A * dt
-    big[:4, 4] = b * dt
-    ex = sla.expm(big)
-    Phi, g = ex[:4, :4], ex[:4, 4]
+    # scipy's zero-order-hold discretisation, not the rig's own (pipeline.lab.rig)
+    Phi, g, *_ = sig.cont2discrete((A, b[:, None], np.eye(4), np.zeros((4, 1))), dt, "zoh")
+    g = g[:, 0]
     band = (f >= 0.5) & (f <= 25.0)
     exact = np.zeros(f.size, complex)
     exact[band] = [np.linalg.solve(zk * np.eye(4) - Phi, g)[2] for zk in z[band]]

@@ -337,13 +337,12 @@ def _with_estimate(
     for j, i in enumerate(missing):
         rel_disp[:, i] = xs[:, i]
         rel_vel[:, i] = xs[:, n + i]
-        v_ks, d_ks = vel.get("kalman_smoothed"), disp.get("kalman_smoothed")
-        if v_ks is not None and v_ks is not rel_vel:
-            v_ks[:, i] = xs[:, n + i]
-        if d_ks is not None and d_ks is not rel_disp:
-            d_ks[:, i] = xs[:, i]
+        if "kalman_smoothed" in vel:  # (rel_vel itself, as reconstructed: the same values)
+            vel["kalman_smoothed"][:, i] = xs[:, n + i]
         if "kalman_filtered" in vel:
             vel["kalman_filtered"][:, i] = v_filtered[:, j]
+        if "kalman_smoothed" in disp:
+            disp["kalman_smoothed"][:, i] = xs[:, i]
     vel[MODEL_VELOCITY_METHOD] = comparison_estimate(xs[:, n:])
     return dataclasses.replace(
         kin,

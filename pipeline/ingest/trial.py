@@ -371,16 +371,12 @@ def _channels_on_grid(assembled: _Assembled, start_ns: int, grid: DaqGrid) -> _O
             # on the grid, nothing invalid: the same samples, one (read-only) array
             out = _read_only(channel.values_si)
         daq_si[topic[len(DAQ_PREFIX) :]] = out
-    on_grid = next((t for t in times.values() if _same_instants(t, grid.t_s)), None)
+    on_grid = next((t for t in times.values() if np.array_equal(t, grid.t_s)), None)
     if on_grid is not None:  # the DAQ's own instants are the grid's: one array
         for topic, ch in channels.items():
             if ch.t_s is on_grid:
                 channels[topic] = dataclasses.replace(ch, t_s=grid.t_s)
     return _OnGrid(channels, daq_si, flags, steps)
-
-
-def _same_instants(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.shape == b.shape and a.dtype == b.dtype and bool(np.array_equal(a, b))
 
 
 def _shared_if_all(mask: np.ndarray, shared: dict[int, np.ndarray]) -> np.ndarray:

@@ -3,7 +3,10 @@
 Every object here is a frozen dataclass; stages return new objects and never mutate
 their inputs. Units are SI inside the code and are part of every field name
 (``_m``, ``_m_s``, ``_m_s2``, ``_N``, ``_kg``, ``_s``, ``_hz``). Arrays are NumPy
-``float64`` unless a field says otherwise.
+``float64`` unless a field says otherwise; the per-sample signals the stages hand on
+(the samples of a :class:`Trial`, every array of :class:`Kinematics` and
+:class:`SimulationResult` but ``t_s``) are held in :data:`SAMPLE_DTYPE`, and every
+stage computes in ``float64``.
 
 Data flow (see ``docs/architecture.md``)::
 
@@ -23,6 +26,19 @@ import numpy as np
 
 #: Standard gravity, m/s^2 (the paper's unit "g").
 G_M_S2 = 9.80665
+
+#: The dtype the per-sample signals are held in between and inside the stages (the
+#: trial's samples ``Channel.values_si``, ``Trial.daq`` and its aligned controller and
+#: table signals; the kinematics' estimates; the re-simulation's outputs): single
+#: precision. Its relative rounding, 6e-8, is below the quantization of any DAQ's ADC
+#: (a 16-bit ADC's step is 3e-5 of its range, a 24-bit one's 1.2e-7, the rounding at
+#: most 6e-8 of it), far below the transducers' noise and five orders of magnitude below
+#: the estimates' errors against the truth; it halves what a long run holds
+#: (docs/long-runs.md). Time bases stay ``float64`` (a 1 ms step an hour into a trial
+#: needs more than float32's 24 bits), every stage computes in ``float64`` (the signals
+#: are converted where they are read, a column or a block at a time), and the Parquet
+#: outputs hold doubles.
+SAMPLE_DTYPE = np.float32
 
 #: Conversions from the raw format's engineering units to SI.
 UNIT_TO_SI: Mapping[str, float] = {
@@ -151,6 +167,7 @@ class Channel:
     clock); ``values_si`` is in SI units (m, m/s, m/s^2, N); ``valid`` is ``False``
     where a sample was lost, clipped or not finite (``values_si`` is NaN there for
     lost and non-finite samples, and holds the clipped value for clipped ones).
+    ``values_si`` is :data:`SAMPLE_DTYPE` (``t_s`` is ``float64``).
     """
 
     info: ChannelInfo
@@ -276,7 +293,8 @@ class Kinematics:
     """Reconstructed relative kinematics of one trial on its DAQ time base.
 
     Arrays are ``(n_samples, n_stories)`` except ``t_s``, ``control_force_N`` and
-    ``base_acc_m_s2`` (``(n_samples,)``). ``rel_vel_m_s`` is the best estimate
+    ``base_acc_m_s2`` (``(n_samples,)``); all but ``t_s`` (float64) are held in
+    :data:`SAMPLE_DTYPE`. ``rel_vel_m_s`` is the best estimate
     (Kalman RTS smoothed); every velocity estimate is kept in
     ``velocity_estimates_m_s`` under ``kalman_smoothed``, ``kalman_filtered``,
     ``chain_causal``, ``chain_zero_phase`` and ``analog``. ``rel_disp_m`` is the best
@@ -364,7 +382,8 @@ class IdentifiedModel:
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """A closed-loop simulation on a time base (same shapes as :class:`Kinematics`)."""
+    """A closed-loop simulation on a time base (same shapes as :class:`Kinematics`; the
+    re-simulation holds its outputs in :data:`SAMPLE_DTYPE`, ``t_s`` in float64)."""
 
     t_s: np.ndarray
     rel_disp_m: np.ndarray

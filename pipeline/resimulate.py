@@ -50,6 +50,7 @@ import numpy as np
 
 from pipeline.config import ResimulateConfig
 from pipeline.data import (
+    SAMPLE_DTYPE,
     IdentifiedModel,
     Kinematics,
     ProcessingStep,
@@ -344,8 +345,9 @@ def _on_output_grid(
     falls between two steps of one chunk), into arrays allocated once."""
     loop = run.loop
     n_out, n = t_out.size, loop.plant.structure.n
-    rel_disp, rel_vel, abs_acc = (np.empty((n_out, n)) for _ in range(3))
-    force, held = np.empty(n_out), np.empty(n_out)
+    # computed in float64 a chunk at a time, held as the samples are (SAMPLE_DTYPE)
+    rel_disp, rel_vel, abs_acc = (np.empty((n_out, n), SAMPLE_DTYPE) for _ in range(3))
+    force, held = np.empty(n_out, SAMPLE_DTYPE), np.empty(n_out, SAMPLE_DTYPE)
     a = 0
     for ch in loop.chunks():
         b = _chunk_end(t_out, ch.t_s, ch.k0 + ch.t_s.size - 1 == loop.n_steps)
@@ -411,6 +413,7 @@ def _diff_span(t: np.ndarray, d: np.ndarray) -> tuple[float, float]:
 def _signal_flags(
     topic: str, what: str, t: np.ndarray, exp: np.ndarray, sim: np.ndarray, j_rms_limit: float
 ) -> list[QualityFlag]:
+    exp, sim = np.asarray(exp, np.float64), np.asarray(sim, np.float64)  # held: in float64
     ok = np.isfinite(exp) & np.isfinite(sim)
     n_ok = int(ok.sum())
     if n_ok < 2:

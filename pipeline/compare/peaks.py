@@ -217,14 +217,14 @@ def trial_peaks(result: TrialResult, control_floor: int = 1) -> pd.DataFrame:
             continue
         t_s, disp_m, acc_m_s2, force_n = sig
         mask = _response_mask(t_s)
-        disp = np.asarray(disp_m, dtype=float)
-        acc = np.asarray(acc_m_s2, dtype=float)
+        # in the dtype they are held in; each column converted by _stats (float64)
+        disp, acc = np.asarray(disp_m), np.asarray(acc_m_s2)
         if disp.ndim != 2 or disp.shape[0] != t_s.shape[0] or acc.shape != disp.shape:
             raise ValueError(
                 f"trial {result.outcome.stem!r} ({source}): rel_disp_m {disp.shape} and "
                 f"abs_acc_m_s2 {acc.shape} must be (n_samples={t_s.shape[0]}, n_stories)"
             )
-        f_stats = _stats(np.asarray(force_n, dtype=float)[mask])
+        f_stats = _stats(np.asarray(force_n)[mask])
         for i in range(disp.shape[1]):
             floor = i + 1
             d = _stats(disp[mask, i])

@@ -96,10 +96,9 @@ def kinematics_frame(kin: Kinematics) -> pd.DataFrame:
 
 def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
     """The columns of the ``kinematics.parquet`` table of docs/outputs.md, in order (views
-    of the kinematics' arrays, in their own dtype: the comparison estimates are single
-    precision, :data:`pipeline.reconstruct.trial.COMPARISON_DTYPE`; the table holds
-    doubles, :func:`kinematics_frame`, and a long table's writer converts a row group
-    at a time).
+    of the kinematics' arrays, in their own dtype: :data:`pipeline.data.SAMPLE_DTYPE`,
+    single precision; the table holds doubles, :func:`kinematics_frame`, and a long
+    table's writer converts a row group at a time).
 
     Columns: ``t_s``; per floor ``floor<i>_rel_disp_m``, ``floor<i>_rel_vel_m_s``,
     ``floor<i>_abs_acc_m_s2``; ``control_force_N``; then the extras
@@ -132,8 +131,9 @@ def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
 
 
 def simulation_frame(sim: SimulationResult) -> pd.DataFrame:
-    """The ``simulation.parquet`` table (the columns of :func:`simulation_columns`)."""
-    return pd.DataFrame(simulation_columns(sim))
+    """The ``simulation.parquet`` table (the columns of :func:`simulation_columns`),
+    every column double."""
+    return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in simulation_columns(sim).items()})
 
 
 def simulation_columns(sim: SimulationResult) -> dict[str, np.ndarray]:

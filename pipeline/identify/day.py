@@ -195,6 +195,8 @@ def _identified_actuator(
             f"identify_day: {at.stem}.mcap ({KIND_ACTUATOR}) lacks DAQ channel "
             f"{'actuator_cmd' if cmd is None else 'actuator_disp'}"
         )
+    # computed in float64 (the trial holds its samples in SAMPLE_DTYPE)
+    cmd, raw_xa = np.asarray(cmd, np.float64), np.asarray(raw_xa, np.float64)
     xa_kin = kin.actuator_disp_m if kin.actuator_disp_m is not None else raw_xa
     sl = _span(
         kin,

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.data import UNIT_TO_SI, Channel, ChannelInfo, QualityFlag
+from pipeline.data import SAMPLE_DTYPE, UNIT_TO_SI, Channel, ChannelInfo, QualityFlag
 from pipeline.formats.raw import DAQ_PREFIX, adc_code_limits_v, adc_lsb_v
 from pipeline.ingest.decode import Blocks
 from pipeline.ingest.metadata import adc_bits
@@ -182,12 +182,27 @@ def to_channel(
     factor = UNIT_TO_SI.get(info.unit, 1.0)
     if is_daq:
         assert info.sensitivity is not None and info.offset_v is not None
-        values_si = np.subtract(raw, info.offset_v)  # (volts - offset_v) sensitivity
-        values_si *= info.sensitivity
-        if factor != 1.0:
-            values_si *= factor
+        # (volts - offset_v) sensitivity
+        values_si = si_samples(raw, info.offset_v, info.sensitivity * factor)
     else:
-        values_si = raw * factor if factor != 1.0 else raw.copy()
+        values_si = si_samples(raw, 0.0, factor)
     valid = finite & ~clipped
     values_si[~finite] = np.nan
     return Channel(info=info, t_s=own_t, values_si=values_si, valid=valid), own_rel_ns, flags
+
+
+#: Samples converted at a time by :func:`si_samples` (its float64 scratch: 8 MB).
+SI_BLOCK = 1 << 20
+
+
+def si_samples(raw: np.ndarray, offset: float, scale: float) -> np.ndarray:
+    """``(raw - offset) * scale`` computed in float64 and stored in
+    :data:`~pipeline.data.SAMPLE_DTYPE`, a block at a time (no float64 copy of a long
+    run's channel; docs/long-runs.md)."""
+    out = np.empty(raw.size, dtype=SAMPLE_DTYPE)
+    for a in range(0, raw.size, SI_BLOCK):
+        b = raw[a : a + SI_BLOCK] - offset
+        if scale != 1.0:
+            b *= scale
+        out[a : a + SI_BLOCK] = b
+    return out

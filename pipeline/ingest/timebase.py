@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
-from pipeline.data import Channel, ProcessingStep, QualityFlag
+from pipeline.data import SAMPLE_DTYPE, Channel, ProcessingStep, QualityFlag
 from pipeline.formats.raw import DAQ_PREFIX, EVENTS_TOPIC
 from pipeline.ingest.assemble import Series
 from pipeline.ingest.decode import Blocks
@@ -154,7 +154,7 @@ def daq_on_grid(
     # the valid values, NaN elsewhere (all valid: the values themselves, no copy; read only)
     masked = channel.values_si if valid.all() else np.where(valid, channel.values_si, np.nan)
     P = grid.period_ns
-    out = np.full(grid.n, np.nan)
+    out = np.full(grid.n, np.nan, dtype=SAMPLE_DTYPE)
     if grid.keys[topic] == grid.base_key:
         _place(out, masked, (s.t0_ns - grid.t0_ns) // P, 1)
         return out, None
@@ -173,7 +173,7 @@ def daq_on_grid(
                       linear_stretches=int(n_linear),
                       measured="every k-th base-grid instant (measured_on_grid)")  # fmt: skip
         return out, ProcessingStep("resample_daq_channel", params)
-    out = np.interp(
+    out[:] = np.interp(
         grid.rel_ns.astype(np.float64),
         own_rel_ns.astype(np.float64),
         masked,

@@ -35,7 +35,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.data import Channel, ChannelInfo, Event, ProcessingStep, QualityFlag, Trial
+from pipeline.data import (
+    SAMPLE_DTYPE,
+    Channel,
+    ChannelInfo,
+    Event,
+    ProcessingStep,
+    QualityFlag,
+    Trial,
+)
 from pipeline.formats.raw import (
     DAQ_PREFIX,
     EVENTS_TOPIC,
@@ -419,7 +427,8 @@ def _aligned(
     ch = on_grid.channels.get(topic)
     if ch is None:
         return None
-    return align(assembled.series[topic], ch, start_ns, grid.rel_ns)
+    aligned = align(assembled.series[topic], ch, start_ns, grid.rel_ns)
+    return np.asarray(aligned, dtype=SAMPLE_DTYPE)  # as the samples are held
 
 
 def _trial_flags(

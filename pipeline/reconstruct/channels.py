@@ -9,6 +9,7 @@ trial prepared together (:func:`motion_sensors`).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +32,7 @@ def quiet_mask(t: np.ndarray, config: ReconstructConfig) -> np.ndarray:
 
 def quiet_variance(x: np.ndarray, quiet: np.ndarray) -> float:
     """Variance of the valid quiet samples of ``x``; 0 with fewer than two."""
-    q = x[quiet]
+    q = np.asarray(x[quiet], dtype=np.float64)  # held samples: computed in float64
     q = q[np.isfinite(q)]
     return float(np.var(q)) if q.size > 1 else 0.0
 
@@ -83,13 +84,15 @@ class TrialChannels:
     def has(self, name: str) -> bool:
         return name in self.trial.daq
 
-    def raw(self, name: str, purpose: str) -> np.ndarray:
-        """Channel ``name`` as recorded (SI); ``purpose`` names the need in the error."""
+    def held(self, name: str, purpose: str) -> np.ndarray:
+        """Channel ``name`` as recorded (SI) and as the trial holds it (its samples'
+        dtype, :data:`~pipeline.data.SAMPLE_DTYPE`; not copied, read only); ``purpose``
+        names the need in the error."""
         if name not in self.trial.daq:
             raise ValueError(
                 f"trial {self.trial.stem!r}: DAQ channel {name!r} is missing (needed for {purpose})"
             )
-        x = np.asarray(self.trial.daq[name], dtype=float)
+        x = np.asarray(self.trial.daq[name])
         if x.shape != self.trial.t_s.shape:
             raise ValueError(
                 f"trial {self.trial.stem!r}: DAQ channel {name!r} has {x.size} samples, "
@@ -97,9 +100,14 @@ class TrialChannels:
             )
         return x
 
+    def raw(self, name: str, purpose: str) -> np.ndarray:
+        """Channel ``name`` as recorded (SI), in float64 (the held array itself when it
+        is float64 already: not to be written); ``purpose`` names the need in the error."""
+        return np.asarray(self.held(name, purpose), dtype=np.float64)
+
     def quiet_median(self, name: str, x: np.ndarray) -> float:
         """Median of the valid quiet samples of ``x`` (channel ``name``)."""
-        q = x[self.quiet]
+        q = np.asarray(x[self.quiet], dtype=np.float64)
         q = q[np.isfinite(q)]
         if q.size < self.config.min_quiet_samples:
             raise ValueError(
@@ -113,7 +121,8 @@ class TrialChannels:
         """Channel in SI, quiet median removed, anti-alias compensated if configured."""
         x = self.raw(name, purpose)
         off = self.quiet_median(name, x)
-        x = x - off
+        # a float64 copy of the held samples is this function's own: the offset taken in place
+        x = x - off if x is self.trial.daq[name] else np.subtract(x, off, out=x)
         info = self.trial.info(name)
         if not (compensate and self.config.compensate_anti_alias):
             return PreparedChannel(name, x, off)
@@ -155,6 +164,19 @@ class MotionSensors:
     floor_disp: tuple[PreparedChannel | None, ...]
     floor_acc: tuple[PreparedChannel, ...]
 
+    def without_displacement_samples(self) -> MotionSensors:
+        """These sensors with the displacement transducers' samples dropped (their
+        metadata kept): once the relative displacement is made from them, a long run
+        need not hold them (docs/long-runs.md)."""
+        empty = np.zeros(0)
+        return dataclasses.replace(
+            self,
+            base_disp=dataclasses.replace(self.base_disp, x=empty),
+            floor_disp=tuple(
+                None if d is None else dataclasses.replace(d, x=empty) for d in self.floor_disp
+            ),
+        )
+
     def in_read_order(self) -> tuple[PreparedChannel, ...]:
         disp = tuple(d for d in self.floor_disp if d is not None)
         return (self.base_disp, self.base_acc, *disp, *self.floor_acc)
@@ -189,15 +211,11 @@ def raw_relative_displacement(channels: TrialChannels, sensors: MotionSensors) -
     floor_disp = sensors.floor_disp
     n_stories = len(floor_disp)
     base_raw = channels.raw("base_disp", "relative displacement")
-    nan = np.full(base_raw.shape, np.nan)
-    rel_raw = np.column_stack(
-        [
-            channels.raw(f"floor{i}_disp", "relative displacement") - base_raw
-            if floor_disp[i - 1] is not None
-            else nan
-            for i in floors
-        ]
-    )
+    rel_raw = np.full((base_raw.size, n_stories), np.nan)
+    for i in floors:  # the columns computed in float64 from the held samples, in place
+        if floor_disp[i - 1] is not None:
+            floor_raw = channels.held(f"floor{i}_disp", "relative displacement")
+            np.subtract(floor_raw, base_raw, out=rel_raw[:, i - 1])
     measured = [i for i in range(n_stories) if floor_disp[i] is not None]
     if measured:
         rel_raw[:, measured] -= np.nanmedian(rel_raw[channels.quiet][:, measured], axis=0)

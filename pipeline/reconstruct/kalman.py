@@ -131,10 +131,12 @@ def kalman_inputs(acc_m_s2: np.ndarray, hold: str) -> np.ndarray:
     ``"foh"``: ``u_k = [a_{k-1}, a_k]``; ``"zoh"``: ``u_k = [a_{k-1}]``. Shape ``(n, m)``.
     """
     a = np.asarray(acc_m_s2, dtype=float)
-    prev = np.concatenate([[0.0], a[:-1]])
+    u = np.empty((a.size, 2 if hold == "foh" else 1))  # filled in place (a long run)
+    u[:1, 0] = 0.0
+    u[1:, 0] = a[:-1]
     if hold == "foh":
-        return np.column_stack([prev, a])
-    return prev[:, None].copy()
+        u[:, 1] = a
+    return u
 
 
 @njit(cache=True)
@@ -327,7 +329,7 @@ class KalmanResult:
     :func:`kalman_filter` and :func:`rts_smoother` return them all.
     """
 
-    x_filtered: np.ndarray
+    x_filtered: np.ndarray | None  # None: written to ``filtered_velocity_out`` only
     x_smoothed: np.ndarray
     x_prior_disp_m: np.ndarray
     var_prior_disp_m2: np.ndarray
@@ -429,6 +431,7 @@ def kalman_velocity(
     vel_initial_std_m_s: float = 0.01,
     bias_initial_std_m_s2: float = 0.01,
     gap_acc_var: float | None = None,
+    filtered_velocity_out: np.ndarray | None = None,
 ) -> KalmanResult:
     """Kalman filter and input-aware RTS smoother of one floor.
 
@@ -446,6 +449,10 @@ def kalman_velocity(
     gap_acc_var
         Process-noise inflation for a missing input sample; default: the variance of
         the valid input samples.
+    filtered_velocity_out
+        An ``(n,)`` array to receive the filtered velocity; the result's
+        ``x_filtered`` is then ``None`` (the smoother runs in place over the filtered
+        means: the same numbers, one ``(n, 3)`` array fewer on a long run).
 
     Returns
     -------
@@ -467,7 +474,18 @@ def kalman_velocity(
     P0 = np.diag([model.R, vel_initial_std_m_s**2, bias_initial_std_m_s2**2])
     u = kalman_inputs(a, model.hold)
     lean = filter_and_smooth(
-        z, u, model.F, model.B, model.H, model.R, model.Q, model.Qu, gap_acc_var, x0, P0
+        z,
+        u,
+        model.F,
+        model.B,
+        model.H,
+        model.R,
+        model.Q,
+        model.Qu,
+        gap_acc_var,
+        x0,
+        P0,
+        filtered_velocity_out=filtered_velocity_out,
     )  # the numbers of kalman_filter + rts_smoother, without the covariances
     return KalmanResult(
         lean.x_filtered, lean.x_smoothed, lean.x_prior_disp_m, lean.var_prior_disp_m2

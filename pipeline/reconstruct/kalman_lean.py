@@ -248,10 +248,14 @@ def _rts_step(k, Pfk, Ppk1, Ps, xf, xs, xpk1, F, M, X, C, D, tmp):  # pragma: no
 
 
 @njit(cache=True)
-def _rts_lean(xf, checkpoints, block, z, u, F, B, H, R, Q, Qu, gap_var):  # pragma: no cover
+def _rts_lean(
+    xf, checkpoints, block, z, u, F, B, H, R, Q, Qu, gap_var, in_place
+):  # pragma: no cover
+    # in place: step k reads xf[k] (still the filtered mean: the pass runs backwards and
+    # writes xs[k] last) and xs[k + 1] (smoothed already) - the same numbers
     N = xf.shape[0]
     n = xf.shape[1]
-    xs = xf.copy()
+    xs = xf if in_place else xf.copy()
     Pf = np.empty((block, n, n))
     Pp = np.empty((block + 1, n, n))
     Ps = np.empty((n, n))
@@ -288,7 +292,7 @@ class LeanKalman:
     one-step prediction of the displacement with its variance ``(N,)`` (the
     innovations)."""
 
-    x_filtered: np.ndarray
+    x_filtered: np.ndarray | None  # None: smoothed in place (``filtered_velocity_out``)
     x_smoothed: np.ndarray
     x_prior_disp_m: np.ndarray
     var_prior_disp_m2: np.ndarray
@@ -307,12 +311,16 @@ def filter_and_smooth(
     x0: np.ndarray,
     P0: np.ndarray,
     block: int = CHECKPOINT_STEPS,
+    filtered_velocity_out: np.ndarray | None = None,
 ) -> LeanKalman:
     """Forward filter (checkpointing its prior covariance every ``block`` steps) and
     the input-aware RTS smoother (recomputing each block's covariances backwards).
 
     Arguments as :func:`pipeline.reconstruct.kalman.kalman_filter`'s (the model's
-    matrices unpacked)."""
+    matrices unpacked). ``filtered_velocity_out``: an ``(N,)`` array (any float dtype,
+    a column view too) that receives the filtered velocity; the smoother then runs in
+    place over the filtered means (the same numbers, one ``(N, 3)`` array fewer: a long
+    run, docs/long-runs.md) and the result's ``x_filtered`` is ``None``."""
     if block < 1:
         raise ValueError(f"block must be >= 1, got {block}")
     z = np.ascontiguousarray(z, dtype=float)
@@ -326,5 +334,8 @@ def filter_and_smooth(
         z, u, F, B, H, R, Q, Qu, gap_var, np.array(x0, dtype=float),
         np.array(P0, dtype=float), int(block),
     )  # fmt: skip
-    xs = _rts_lean(xf, checkpoints, int(block), z, u, F, B, H, R, Q, Qu, gap_var)
-    return LeanKalman(xf, xs, xp0, pp00)
+    in_place = filtered_velocity_out is not None
+    if filtered_velocity_out is not None:
+        filtered_velocity_out[...] = xf[:, 1]
+    xs = _rts_lean(xf, checkpoints, int(block), z, u, F, B, H, R, Q, Qu, gap_var, in_place)
+    return LeanKalman(None if in_place else xf, xs, xp0, pp00)

@@ -55,7 +55,7 @@ from pipeline.data import IdentifiedModel, Kinematics, ProcessingStep, QualityFl
 from pipeline.physics.models import frame_model
 from pipeline.reconstruct.channels import quantisation_step, quiet_mask, quiet_variance
 from pipeline.reconstruct.signals import fill_nan
-from pipeline.reconstruct.trial import comparison_estimate
+from pipeline.reconstruct.trial import held
 
 __all__ = ["MODEL_VELOCITY_METHOD", "estimate_unmeasured_floors"]
 
@@ -322,8 +322,8 @@ def _with_estimate(
     """``kin`` with the missing floors taken from the smoothed states ``xs`` (and the
     filtered velocities ``v_filtered``, one column per missing floor)."""
     n = kin.n_stories
-    rel_disp = np.array(kin.rel_disp_m, float)
-    rel_vel = np.array(kin.rel_vel_m_s, float)
+    rel_disp = np.array(kin.rel_disp_m)  # copies, in the dtype the samples are held in
+    rel_vel = np.array(kin.rel_vel_m_s)
 
     def copied(estimates: Mapping[str, np.ndarray], primary: np.ndarray, new: np.ndarray
                ) -> dict[str, np.ndarray]:  # fmt: skip
@@ -343,7 +343,7 @@ def _with_estimate(
             vel["kalman_filtered"][:, i] = v_filtered[:, j]
         if "kalman_smoothed" in disp:
             disp["kalman_smoothed"][:, i] = xs[:, i]
-    vel[MODEL_VELOCITY_METHOD] = comparison_estimate(xs[:, n:])
+    vel[MODEL_VELOCITY_METHOD] = held(xs[:, n:])
     return dataclasses.replace(
         kin,
         rel_disp_m=rel_disp,

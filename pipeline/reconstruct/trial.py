@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.config import ReconstructConfig
-from pipeline.data import Kinematics, ProcessingStep, Trial
+from pipeline.data import SAMPLE_DTYPE, Kinematics, ProcessingStep, Trial
 from pipeline.reconstruct.channels import (
     MotionSensors,
     TrialChannels,
@@ -72,15 +72,19 @@ def _relative_displacement(
 ) -> tuple[np.ndarray, np.ndarray]:
     """``floor<i>_disp - base_disp`` (compensated) with its quiet median removed, and
     that median per floor (NaN for a floor without a displacement transducer)."""
-    nan = np.full(sensors.base_disp.x.shape, np.nan)
-    rel_disp = np.column_stack(
-        [d.x - sensors.base_disp.x if d is not None else nan for d in sensors.floor_disp]
-    )
+    base = sensors.base_disp.x
+    # column-major: each floor's column is contiguous, read by the chain and the Kalman
+    # filter without a copy (a long run, docs/long-runs.md); NaN on a floor without one
+    rel_disp = np.full((base.size, len(sensors.floor_disp)), np.nan, order="F")
+    for i, d in enumerate(sensors.floor_disp):
+        if d is not None:
+            np.subtract(d.x, base, out=rel_disp[:, i])
     rel_off = np.full(rel_disp.shape[1], np.nan)
     measured = [i for i, d in enumerate(sensors.floor_disp) if d is not None]
     if measured:
         rel_off[measured] = np.nanmedian(rel_disp[quiet][:, measured], axis=0)
-    return rel_disp - rel_off, rel_off
+    rel_disp -= rel_off
+    return rel_disp, rel_off
 
 
 def _offsets_step(sensors: MotionSensors, rel_off: np.ndarray) -> ProcessingStep:
@@ -121,7 +125,7 @@ def _remove_drift(
     n_st = rel_disp.shape[1]
     drift_info: list[dict[str, Any]] = []
     if config.drift == "auto":
-        rel_disp = rel_disp.copy()
+        rel_disp = rel_disp.copy(order="K")  # (column-major, as made)
         stops = [e.t_s for e in trial.events if e.event == "stop"]
         tail = t >= t[-1] - config.drift_tail_s
         if stops:
@@ -150,18 +154,12 @@ def _remove_drift(
     )
 
 
-#: The dtype of the estimates kept for comparison only (every velocity estimate but
-#: ``kalman_smoothed``, the displacement ``difference``): single precision, a relative
-#: rounding of 6e-8, five orders of magnitude below their errors and 2^-8 of a 16-bit
-#: ADC step; it halves what a long run holds of them (docs/long-runs.md). The
-#: estimates the later stages compute with (``rel_disp_m``, ``rel_vel_m_s``,
-#: ``abs_acc_m_s2``) stay double.
-COMPARISON_DTYPE = np.float32
-
-
-def comparison_estimate(a: np.ndarray) -> np.ndarray:
-    """``a`` stored as a comparison estimate (:data:`COMPARISON_DTYPE`)."""
-    return np.asarray(a, dtype=COMPARISON_DTYPE)
+def held(a: np.ndarray) -> np.ndarray:
+    """``a`` as the kinematics hold their samples (:data:`~pipeline.data.SAMPLE_DTYPE`):
+    every estimate is computed in float64 and held in single precision, a relative
+    rounding of 6e-8, five orders of magnitude below the estimates' errors against the
+    truth and 2^-8 of a 16-bit ADC step (docs/long-runs.md)."""
+    return np.asarray(a, dtype=SAMPLE_DTYPE)
 
 
 def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -> Kinematics:
@@ -199,17 +197,29 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     rel_raw = raw_relative_displacement(channels, sensors)
     v_causal, v_zero, chain_step = chain_estimates(rel_raw, rel_disp, fs, config)
     del rel_raw
-    v_causal, v_zero = comparison_estimate(v_causal), comparison_estimate(v_zero)
-    v_kf, v_ks, d_ks, kalman_step = kalman_estimates(trial, sensors, rel_disp, quiet, fs, config)
-    analog, analog_step = analog_estimate(channels, n_st)
-    analog = comparison_estimate(analog) if analog is not None else None
     places = [("base", sensors.base_disp.x, sensors.base_acc.x)] + [
         (f"floor{i + 1}", disp.x, sensors.floor_acc[i].x)
         for i, disp in enumerate(sensors.floor_disp)
         if disp is not None
     ]
     check_steps, check_flags = acceleration_checks(trial.stem, places, t, fs, quiet, config)
+    # the transducers' samples are in rel_disp now: not held through the Kalman passes
+    del places
+    sensors = sensors.without_displacement_samples()
+    v_kf, v_ks, d_ks, kalman_step = kalman_estimates(trial, sensors, rel_disp, quiet, fs, config)
+    # what the kinematics keep of the sensors and the relative displacement, held; the
+    # double-precision arrays dropped before the channels still to be read (long runs)
+    sensor_steps = [_offsets_step(sensors, rel_off), _anti_alias_step(sensors, config)]
+    no_displacement = sensors.floors_without_displacement
+    abs_acc = np.empty((t.size, n_st), dtype=SAMPLE_DTYPE)
+    for i, c in enumerate(sensors.floor_acc):
+        abs_acc[:, i] = c.x
+    base_acc, difference = held(sensors.base_acc.x), held(rel_disp)
+    del sensors, rel_disp
+    analog, analog_step = analog_estimate(channels, n_st)
+    analog = held(analog) if analog is not None else None
     force, force_step = control_force(trial, channels)
+    force = held(force)
     actuator, actuator_step = actuator_displacement(channels)
 
     estimates: dict[str, np.ndarray] = {
@@ -222,8 +232,7 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
         estimates["analog"] = analog
     steps = [
         quiet_step,
-        _offsets_step(sensors, rel_off),
-        _anti_alias_step(sensors, config),
+        *sensor_steps,
         disp_step,
         chain_step,
         kalman_step,
@@ -238,16 +247,13 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
         t_s=t,  # the trial's own time array (not copied: a long run, docs/long-runs.md)
         rel_disp_m=d_ks,
         rel_vel_m_s=v_ks,
-        abs_acc_m_s2=np.column_stack([c.x for c in sensors.floor_acc]),
+        abs_acc_m_s2=abs_acc,
         control_force_N=force,
-        base_acc_m_s2=sensors.base_acc.x,
+        base_acc_m_s2=base_acc,
         velocity_estimates_m_s=estimates,
-        displacement_estimates_m={
-            "kalman_smoothed": d_ks,
-            "difference": comparison_estimate(rel_disp),
-        },
-        actuator_disp_m=actuator,
+        displacement_estimates_m={"kalman_smoothed": d_ks, "difference": difference},
+        actuator_disp_m=None if actuator is None else held(actuator),
         steps=(*trial.steps, *steps),
         flags=(*check_flags, *innovation_flags(kalman_step)),
-        floors_without_displacement=sensors.floors_without_displacement,
+        floors_without_displacement=no_displacement,
     )

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.config import ReconstructConfig
-from pipeline.data import ProcessingStep, Trial
+from pipeline.data import SAMPLE_DTYPE, ProcessingStep, Trial
 from pipeline.formats.raw import DAQ_PREFIX
 from pipeline.ingest.timebase import measured_on_grid
 from pipeline.reconstruct.channels import (
@@ -46,7 +46,8 @@ log = logging.getLogger("pipeline.reconstruct")
 def chain_estimates(
     rel_disp_raw: np.ndarray, rel_disp: np.ndarray, fs: float, config: ReconstructConfig
 ) -> tuple[np.ndarray, np.ndarray, ProcessingStep]:
-    """Causal and zero-phase chain velocities ``(n, n_stories)`` and their step."""
+    """Causal and zero-phase chain velocities ``(n, n_stories)``, held in
+    :data:`~pipeline.data.SAMPLE_DTYPE`, and their step."""
     n_st = rel_disp.shape[1]
     chain_kw: dict[str, float] = {
         "lowpass_hz": config.chain_lowpass_hz,
@@ -60,8 +61,12 @@ def chain_estimates(
             return np.full(x.shape, np.nan)
         return chain_velocity(x, fs, *chain_args, zero_phase=zero_phase)
 
-    v_causal = np.column_stack([chain(rel_disp_raw[:, i], False) for i in range(n_st)])
-    v_zero = np.column_stack([chain(rel_disp[:, i], True) for i in range(n_st)])
+    # computed a floor at a time in float64, held as the kinematics hold their estimates
+    v_causal = np.empty(rel_disp.shape, dtype=SAMPLE_DTYPE)
+    v_zero = np.empty(rel_disp.shape, dtype=SAMPLE_DTYPE)
+    for i in range(n_st):
+        v_causal[:, i] = chain(rel_disp_raw[:, i], False)
+        v_zero[:, i] = chain(rel_disp[:, i], True)
     step = ProcessingStep(
         "velocity_chain",
         {
@@ -100,10 +105,12 @@ def _kalman_floor(
     quiet: np.ndarray,
     fs: float,
     config: ReconstructConfig,
+    filtered_velocity_out: np.ndarray | None = None,
 ) -> tuple[KalmanResult, dict[str, Any]]:
     """Kalman filter and smoother of floor ``floor`` (1-based) and its recorded
     parameters; ``base_lsb`` is the quantisation step of ``base_disp`` and
-    ``base_acc``."""
+    ``base_acc``; ``filtered_velocity_out`` receives the filtered velocity
+    (:func:`~pipeline.reconstruct.kalman.kalman_velocity`)."""
     lsb_base_d, lsb_base_a = base_lsb
     measured = _measured_instants(trial, floor)
     if measured is not None:  # a displacement channel slower than the grid: its own samples
@@ -128,6 +135,7 @@ def _kalman_floor(
         model,
         config.kalman_vel_initial_std_m_s,
         config.kalman_bias_initial_std_m_s2,
+        filtered_velocity_out=filtered_velocity_out,
     )
     t = np.asarray(trial.t_s, dtype=float)
     innovation = innovation_stats(
@@ -174,9 +182,8 @@ def kalman_estimates(
     displacement is NaN where the measurement is (a gap is not filled in).
     """
     N, n_st = rel_disp.shape
-    v_kf = np.empty((N, n_st), np.float32)  # a comparison estimate (reconstruct.trial)
-    v_ks = np.empty((N, n_st))
-    d_ks = np.empty((N, n_st))
+    # computed in float64 a floor at a time, held as the kinematics hold their samples
+    v_kf, v_ks, d_ks = (np.empty((N, n_st), SAMPLE_DTYPE) for _ in range(3))
     kalman_params: list[dict[str, Any]] = []
     base_lsb = (
         quantisation_step(trial, "base_disp", config.adc_bits),
@@ -188,10 +195,10 @@ def kalman_estimates(
             kalman_params.append({"floor": i + 1, "skipped": "no displacement transducer"})
             continue
         rel_acc = sensors.floor_acc[i].x - sensors.base_acc.x
+        # the filtered velocity straight into its column; the smoother then in place
         res, params = _kalman_floor(
-            trial, i + 1, rel_disp[:, i], rel_acc, base_lsb, quiet, fs, config
+            trial, i + 1, rel_disp[:, i], rel_acc, base_lsb, quiet, fs, config, v_kf[:, i]
         )
-        v_kf[:, i] = res.x_filtered[:, 1]
         v_ks[:, i] = res.x_smoothed[:, 1]
         d_ks[:, i] = np.where(np.isfinite(rel_disp[:, i]), res.x_smoothed[:, 0], np.nan)
         kalman_params.append(params)
@@ -219,9 +226,10 @@ def analog_estimate(
     ``None`` unless every floor has one."""
     analog_names = [f"floor{i}_vel" for i in range(1, n_stories + 1)]
     if all(channels.has(nm) for nm in analog_names):
-        analog = np.column_stack(
-            [channels.get(nm, "analog velocity", compensate=False).x for nm in analog_names]
-        )
+        n = channels.trial.t_s.size  # held as the kinematics hold their estimates
+        analog = np.empty((n, n_stories), dtype=SAMPLE_DTYPE)
+        for i, nm in enumerate(analog_names):
+            analog[:, i] = channels.get(nm, "analog velocity", compensate=False).x
         return analog, ProcessingStep(
             "velocity_analog",
             {"channels": analog_names, "processing": "quiet median removed only"},

@@ -96,6 +96,13 @@ def _time(t_s: np.ndarray) -> rr.TimeColumn:
     return rr.TimeColumn(TIMELINE, duration=np.asarray(t_s, dtype=np.float64))
 
 
+def _f64(a: np.ndarray) -> np.ndarray:
+    """A held signal (single precision, :data:`~pipeline.data.SAMPLE_DTYPE`) in float64,
+    to be scaled to its plotted unit in double (the values of the Parquet column times
+    the factor)."""
+    return np.asarray(a, dtype=np.float64)
+
+
 def _series_style(rec: rr.RecordingStream, path: str, name: str, color: Sequence[int]) -> None:
     rec.log(path, rr.SeriesLines(colors=[list(color)], names=[name], widths=[1.5]), static=True)
 
@@ -120,13 +127,13 @@ def _send_source(
         floor = i + 1
         p = f"/{source}/floor{floor}/rel_disp_cm"
         _series_style(rec, p, f"{label} floor {floor}", color)
-        _send_scalars(rec, p, obj.t_s, obj.rel_disp_m[:, i] * 100.0)
+        _send_scalars(rec, p, obj.t_s, _f64(obj.rel_disp_m[:, i]) * 100.0)
         p = f"/{source}/floor{floor}/abs_acc_g"
         _series_style(rec, p, f"{label} floor {floor}", color)
-        _send_scalars(rec, p, obj.t_s, obj.abs_acc_m_s2[:, i] / G_M_S2)
+        _send_scalars(rec, p, obj.t_s, _f64(obj.abs_acc_m_s2[:, i]) / G_M_S2)
     p = f"/{source}/control_force_kN"
     _series_style(rec, p, f"{label} control force", color)
-    _send_scalars(rec, p, obj.t_s, obj.control_force_N / 1000.0)
+    _send_scalars(rec, p, obj.t_s, _f64(obj.control_force_N) / 1000.0)
 
 
 def decimation_step(t_s: np.ndarray, rate_hz: float) -> int:
@@ -135,6 +142,12 @@ def decimation_step(t_s: np.ndarray, rate_hz: float) -> int:
         return 1
     fs = 1.0 / float(np.median(np.diff(t_s)))
     return max(1, round(fs / rate_hz))
+
+
+#: Time rows of the 3D structure sent per ``send_columns`` call: a long run's structure
+#: is built and encoded a block at a time (its corner strips alone are 35 MB on 60 min
+#: at 50 Hz; docs/long-runs.md), the recording the same rows.
+STRUCTURE_BLOCK_ROWS = 16_384
 
 
 def _send_structure(
@@ -150,9 +163,10 @@ def _send_structure(
     arrow runs from its base anchor to the near edge of ``control_floor``."""
     step = decimation_step(k.t_s, rate_hz)
     t = k.t_s[::step]
-    x = np.nan_to_num(k.rel_disp_m[::step, :n_stories], nan=0.0) * exaggeration  # (m, n)
-    n_t = t.size
-    tcol = [_time(t)]
+    x = np.nan_to_num(np.asarray(k.rel_disp_m[::step, :n_stories], np.float64), nan=0.0)
+    x *= exaggeration  # (m, n)
+    f_kn = np.nan_to_num(np.asarray(k.control_force_N[::step], np.float64), nan=0.0) / 1000.0
+    peak = float(np.max(np.abs(f_kn))) if f_kn.size else 0.0
     rec.log("/structure", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(
         "/structure/base",
@@ -165,9 +179,8 @@ def _send_structure(
         static=True,
     )
     for i in range(n_stories):
-        p = f"/structure/floor{i + 1}"
         rec.log(
-            p,
+            f"/structure/floor{i + 1}",
             rr.Boxes3D(
                 half_sizes=[[FLOOR_HALF_X_M, FLOOR_HALF_Y_M, SLAB_HALF_Z_M]],
                 colors=[list(FLOOR_COLOR)],
@@ -176,10 +189,45 @@ def _send_structure(
             ),
             static=True,
         )
+    rec.log(
+        "/structure/columns",
+        rr.LineStrips3D.from_fields(colors=[list(COLUMN_COLOR)], radii=[0.01]),
+        static=True,
+    )
+    rec.log(
+        "/structure/tendon_force",
+        rr.Arrows3D.from_fields(colors=[list(TENDON_COLOR)], radii=[0.015]),
+        static=True,
+    )
+    for a in range(0, t.size, STRUCTURE_BLOCK_ROWS):
+        sl = slice(a, a + STRUCTURE_BLOCK_ROWS)
+        _send_structure_rows(rec, t[sl], x[sl], f_kn[sl], peak, n_stories, story_height_m,
+                             control_floor)  # fmt: skip
+    return int(t.size)
+
+
+def _send_structure_rows(
+    rec: rr.RecordingStream,
+    t: np.ndarray,
+    x: np.ndarray,
+    f_kn: np.ndarray,
+    peak_kn: float,
+    n_stories: int,
+    story_height_m: float,
+    control_floor: int,
+) -> None:
+    """One block of the structure's time rows: the floors' centres, the columns' corner
+    strips and the tendon arrow (``x``: the floors' drawn displacements, ``(m, n)``;
+    ``f_kn``: the force, its length scaled to ``peak_kn``)."""
+    n_t = t.size
+    tcol = [_time(t)]
+    for i in range(n_stories):
         centers = np.zeros((n_t, 3))
         centers[:, 0] = x[:, i]
         centers[:, 2] = (i + 1) * story_height_m
-        rec.send_columns(p, indexes=tcol, columns=rr.Boxes3D.columns(centers=centers))
+        rec.send_columns(
+            f"/structure/floor{i + 1}", indexes=tcol, columns=rr.Boxes3D.columns(centers=centers)
+        )
 
     # columns: 4 corner strips per time row, each through base + every floor
     corners = [(sx * FLOOR_HALF_X_M, sy * FLOOR_HALF_Y_M) for sx in (-1, 1) for sy in (-1, 1)]
@@ -190,11 +238,6 @@ def _send_structure(
         strips[:, c, :, 0] = xs + cx
         strips[:, c, :, 1] = cy
         strips[:, c, :, 2] = z[None, :]
-    rec.log(
-        "/structure/columns",
-        rr.LineStrips3D.from_fields(colors=[list(COLUMN_COLOR)], radii=[0.01]),
-        static=True,
-    )
     rec.send_columns(
         "/structure/columns",
         indexes=tcol,
@@ -205,7 +248,6 @@ def _send_structure(
     )
 
     # tendon force arrow: from the base anchor towards the control floor's near edge
-    f_kn = np.nan_to_num(k.control_force_N[::step], nan=0.0) / 1000.0
     h = min(max(control_floor, 1), n_stories) * story_height_m
     anchor = np.array([-FLOOR_HALF_X_M - h / math.tan(math.radians(TENDON_ANGLE_DEG)),
                        0.0, 0.0])  # fmt: skip
@@ -213,20 +255,12 @@ def _send_structure(
     target[:, 0] = x[:, min(max(control_floor, 1), n_stories) - 1] - FLOOR_HALF_X_M
     target[:, 2] = h
     d = target - anchor  # the tendon, base anchor to the control floor
-    peak = float(np.max(np.abs(f_kn))) if f_kn.size else 0.0
-    scale = (f_kn / peak)[:, None] if peak > 0 else np.zeros((n_t, 1))
-    vectors = d * scale
-    rec.log(
-        "/structure/tendon_force",
-        rr.Arrows3D.from_fields(colors=[list(TENDON_COLOR)], radii=[0.015]),
-        static=True,
-    )
+    scale = (f_kn / peak_kn)[:, None] if peak_kn > 0 else np.zeros((n_t, 1))
     rec.send_columns(
         "/structure/tendon_force",
         indexes=tcol,
-        columns=rr.Arrows3D.columns(vectors=vectors, origins=np.tile(anchor, (n_t, 1))),
+        columns=rr.Arrows3D.columns(vectors=d * scale, origins=np.tile(anchor, (n_t, 1))),
     )
-    return n_t
 
 
 def trial_blueprint(
@@ -481,7 +515,7 @@ def write_trial_rrd(
         )
         _send_source(rec, "exp", k, n_stories)
         rec.log("/exp/base_acc_g", rr.SeriesLines(names=["table acceleration"]), static=True)
-        _send_scalars(rec, "/exp/base_acc_g", k.t_s, k.base_acc_m_s2 / G_M_S2)
+        _send_scalars(rec, "/exp/base_acc_g", k.t_s, _f64(k.base_acc_m_s2) / G_M_S2)
         if s is not None:
             _send_source(rec, "sim", s, n_stories)
         n_rows = _send_structure(rec, k, exaggeration, n_stories, story_height_m,
@@ -550,10 +584,10 @@ def write_day_rrd(path: Path, day: DayReportInput) -> Path:
             n = k.n_stories
             p = day_entity(stem, "exp", f"floor{n}/rel_disp_cm")
             _series_style(rec, p, f"{label} (exp)", color)
-            _send_scalars(rec, p, k.t_s, k.rel_disp_m[:, n - 1] * 100.0)
+            _send_scalars(rec, p, k.t_s, _f64(k.rel_disp_m[:, n - 1]) * 100.0)
             p = day_entity(stem, "exp", "control_force_kN")
             _series_style(rec, p, f"{label} (exp)", color)
-            _send_scalars(rec, p, k.t_s, k.control_force_N / 1000.0)
+            _send_scalars(rec, p, k.t_s, _f64(k.control_force_N) / 1000.0)
             s = r.simulation
             if s is not None:
                 p = day_entity(stem, "sim", f"floor{n}/rel_disp_cm")
@@ -562,7 +596,7 @@ def write_day_rrd(path: Path, day: DayReportInput) -> Path:
                     rr.SeriesLines(colors=[color], names=[f"{label} (sim)"], widths=[0.8]),
                     static=True,
                 )
-                _send_scalars(rec, p, s.t_s, s.rel_disp_m[:, n - 1] * 100.0)
+                _send_scalars(rec, p, s.t_s, _f64(s.rel_disp_m[:, n - 1]) * 100.0)
         _finish(rec, tmp, path)
         done = True
     finally:

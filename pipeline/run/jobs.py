@@ -257,7 +257,8 @@ def _write_table(path: Path, columns: Any, obj: Any) -> None:
     """The table of ``columns(obj)`` (the column arrays of the table, in order) to
     ``path``: as one frame, or when long by row groups built straight from the arrays
     (no frame of the whole table, one row group's columns copied at a time). Every
-    column is written as double (the comparison estimates are kept single)."""
+    column is written as double (the arrays are held in single precision,
+    :data:`pipeline.data.SAMPLE_DTYPE`)."""
     import numpy as np
     import pandas as pd
 

@@ -75,7 +75,7 @@ def day_model_and_records(
             kin = f.kinematics
             assert kin is not None
             keep = kin.t_s >= 0
-            acc = np.nan_to_num(kin.base_acc_m_s2[keep])
+            acc = np.nan_to_num(np.asarray(kin.base_acc_m_s2[keep], np.float64))
             name = f"{t.meta.excitation} x {t.meta.excitation_scale:g}"
             dt = float(np.median(np.diff(kin.t_s[keep])))
             records[name] = GroundMotion(

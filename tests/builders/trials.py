@@ -29,6 +29,7 @@ import scipy.signal
 
 from pipeline.data import (
     G_M_S2,
+    SAMPLE_DTYPE,
     UNIT_TO_SI,
     Channel,
     ChannelInfo,
@@ -75,6 +76,9 @@ class SyntheticSpec:
     analog_diff_corner_hz: float = 80.0
     acc_bias_drift_g: float = 1e-4  # linear accelerometer drift over the record
     nan_gaps: tuple[tuple[str, float, float], ...] = ()  # (channel, t0_s, t1_s)
+    #: The dtype the trial holds its samples in: ingest's (pipeline.data.SAMPLE_DTYPE);
+    #: "float64" for the samples as computed, before that rounding.
+    sample_dtype: str = np.dtype(SAMPLE_DTYPE).name
 
 
 def modal_damping_matrix(M: np.ndarray, K: np.ndarray, zeta: float) -> np.ndarray:
@@ -380,6 +384,7 @@ def make_trial_and_truth(spec: SyntheticSpec = SyntheticSpec()) -> tuple[Trial, 
             lowpass_order=spec.lowpass_order,
             direction=spec.directions[int(s.location[6:]) - 1] if s.quantity == "force" else None,
         )
+        values = np.asarray(values, dtype=spec.sample_dtype)  # held as ingest holds samples
         daq[s.name] = values
         channels[info.topic] = Channel(info=info, t_s=t.copy(), values_si=values, valid=valid)
 
@@ -444,7 +449,7 @@ def with_daq(
             daq.pop(name, None)
             channels.pop(topic, None)
             continue
-        values = np.asarray(values, dtype=float)
+        values = np.asarray(values, dtype=SAMPLE_DTYPE)  # held as ingest holds samples
         info = (infos or {}).get(name) or channels[topic].info
         daq[name] = values
         channels[topic] = Channel(

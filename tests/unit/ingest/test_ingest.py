@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main as cli_main
-from pipeline.data import UNIT_TO_SI, Trial
+from pipeline.data import SAMPLE_DTYPE, UNIT_TO_SI, Trial
 from pipeline.formats.raw import encode_sample_block_pb, encode_varint, sample_block_message_class
 from pipeline.ingest import IngestError, decode_sample_block_pb, read_day, read_trial
 from pipeline.ingest.decode import decode_pb_blocks
@@ -26,6 +26,7 @@ from tests.builders.raw_files import (
     truncate_file,
     write_raw_trial,
 )
+from tests.builders.samples import assert_held
 
 
 @pytest.fixture
@@ -46,6 +47,11 @@ class Frozen:
 
     def check(self) -> None:
         assert tree_sha256(self.folder) == self.before
+
+
+#: The relative rounding of a sample held in SAMPLE_DTYPE (round to nearest: half an ulp)
+#: over the float64 computation's own last bits.
+SAMPLE_ROUNDING = 2.0**-24 * (1 + 1e-9)
 
 
 def ingest(path: Path, **kw: float) -> Trial:
@@ -73,15 +79,17 @@ def _check_round_trip(truth: SyntheticTrial, trial: Trial) -> None:
         scale = UNIT_TO_SI[tt.unit]
         if tt.step_eng:  # quantized sensor: within one quantization step of what it saw
             assert np.max(np.abs(ch.values_si - tt.si)) <= tt.step_eng * scale
-            # and exactly (volts - offset) * sensitivity of what was written
+            # and (volts - offset) * sensitivity of what was written, rounded to the
+            # samples' dtype (single precision: at most half its ulp, 2^-24 relative)
             np.testing.assert_allclose(
                 ch.values_si,
                 (tt.written - tt.offset_v) * tt.sensitivity * scale,
-                rtol=0,
-                atol=1e-12,
+                rtol=SAMPLE_ROUNDING,
+                atol=1e-300,
             )
         else:
-            np.testing.assert_allclose(ch.values_si, tt.si, rtol=1e-15, atol=0)
+            np.testing.assert_allclose(ch.values_si, tt.si, rtol=SAMPLE_ROUNDING, atol=0)
+        assert ch.values_si.dtype == SAMPLE_DTYPE
         assert ch.valid.all()
 
 
@@ -163,7 +171,7 @@ def test_controller_and_table_alignment_match_independent_implementations(raw: P
         if before.size and tn < fc.t_ns[-1] + fc.period_ns:
             expect[k] = fc.eng[before[-1]] * 1e3  # kN -> N
     assert t.controller_force_cmd_N is not None
-    np.testing.assert_allclose(t.controller_force_cmd_N, expect, rtol=1e-15, equal_nan=True)
+    assert_held(t.controller_force_cmd_N, expect, 0.5)
     assert np.isnan(t.controller_force_cmd_N).sum() == np.isnan(expect).sum()
     sw = truth.topics["/controller/switching"]
     assert t.controller_switching is not None
@@ -179,7 +187,7 @@ def test_controller_and_table_alignment_match_independent_implementations(raw: P
     lin = (tb.eng[jj] * (1 - w) + tb.eng[jj + 1] * w) * 9.80665
     lin[~inside] = np.nan
     assert t.table_drive_m_s2 is not None
-    np.testing.assert_allclose(t.table_drive_m_s2, lin, rtol=0, atol=1e-12, equal_nan=True)
+    assert_held(t.table_drive_m_s2, lin)
 
 
 def test_daq_channel_at_other_rate_is_resampled_and_recorded(raw: Path) -> None:
@@ -199,7 +207,7 @@ def test_daq_channel_at_other_rate_is_resampled_and_recorded(raw: Path) -> None:
     np.testing.assert_array_equal(t.daq["floor1_vel"], ch.values_si)
     acc = t.channels["/daq/base_acc"]
     expect = np.interp(t.t_s, acc.t_s, acc.values_si, left=np.nan, right=np.nan)
-    np.testing.assert_allclose(t.daq["base_acc"], expect, rtol=0, atol=1e-12, equal_nan=True)
+    assert_held(t.daq["base_acc"], expect, 0.5)  # interpolated from the held samples
     assert t.flags == ()
 
 

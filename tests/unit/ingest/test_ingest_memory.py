@@ -1,10 +1,12 @@
-"""The ingest's memory: ``read_trial`` holds little beyond the trial it returns.
+"""The ingest's memory: ``read_trial`` holds little beyond the samples it decodes.
 
 A long run's trial is read topic by topic (the file mapped, not read into memory;
-each topic's payloads freed once decoded, its raw samples once in SI), so the peak of
-the memory traced during the call stays close to the size of the returned
-:class:`~pipeline.data.Trial`. Measured in bytes allocated (``tracemalloc`` traces
-NumPy's allocations), not in time.
+each topic's payloads freed once decoded, its decoded doubles once in SI), and the
+trial holds its samples in single precision (``pipeline.data.SAMPLE_DTYPE``). The
+peak of the memory traced during the call is then the file's samples as decoded
+doubles and the part of the trial converted so far: under 1.75 x the samples in the
+raw format's doubles. Measured in bytes allocated (``tracemalloc`` traces NumPy's
+allocations), not in time.
 """
 
 from __future__ import annotations
@@ -14,13 +16,17 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.data import Trial
+from pipeline.data import SAMPLE_DTYPE, Trial
 from pipeline.ingest import read_trial
 from tests.builders.raw_files import write_raw_trial
 
-#: Traced peak above the returned trial's arrays, as a fraction of its samples' bytes
-#: (at 808a215, which held every stage's copies at once: about 3).
-MAX_EXCESS_PER_SAMPLE_BYTE = 0.5
+#: Traced peak of ``read_trial`` per byte of the file's samples as doubles (at 808a215,
+#: which held every stage's copies at once: about 4; with the trial in double precision
+#: and the same topic-by-topic reading, 1.55).
+MAX_PEAK_PER_SAMPLE_BYTE = 1.75
+#: The returned trial's arrays per byte of its samples as doubles: single precision
+#: (0.5) and the time bases, valid masks and aligned signals.
+MAX_TRIAL_PER_SAMPLE_BYTE = 0.75
 
 
 def _trial_bytes(trial: Trial) -> int:
@@ -45,7 +51,7 @@ def _trial_bytes(trial: Trial) -> int:
     return sum(seen.values())
 
 
-def test_read_trial_peak_memory_close_to_the_trial(tmp_path: Path) -> None:
+def test_read_trial_peak_memory_close_to_the_samples(tmp_path: Path) -> None:
     day = tmp_path / "raw" / "2026-12-12"
     day.mkdir(parents=True)
     path = day / "01-long.mcap"
@@ -61,10 +67,12 @@ def test_read_trial_peak_memory_close_to_the_trial(tmp_path: Path) -> None:
     finally:
         if started:
             tracemalloc.stop()
-    samples = sum(ch.values_si.nbytes for ch in trial.channels.values())
+    # 8 bytes a sample: the raw format's doubles (as benchmarks/bench_long_run.py counts)
+    samples = sum(8 * ch.values_si.size for ch in trial.channels.values())
     assert samples > 5e6  # a trial long enough for its arrays to dominate
-    excess = peak - _trial_bytes(trial)
-    assert excess < MAX_EXCESS_PER_SAMPLE_BYTE * samples, (
+    assert peak < MAX_PEAK_PER_SAMPLE_BYTE * samples, (
         f"read_trial's traced peak is {peak / 1e6:.1f} MB for a trial of "
-        f"{_trial_bytes(trial) / 1e6:.1f} MB ({samples / 1e6:.1f} MB of samples)"
+        f"{_trial_bytes(trial) / 1e6:.1f} MB ({samples / 1e6:.1f} MB of samples as doubles)"
     )
+    assert _trial_bytes(trial) < MAX_TRIAL_PER_SAMPLE_BYTE * samples
+    assert all(a.dtype == SAMPLE_DTYPE for a in trial.daq.values())

@@ -8,9 +8,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.data import Channel, ChannelInfo
+from pipeline.data import SAMPLE_DTYPE, Channel, ChannelInfo
 from pipeline.ingest.assemble import Series
 from pipeline.ingest.timebase import daq_grid, daq_on_grid, measured_on_grid
+from tests.builders.samples import assert_held
 
 START_NS = 1_000_000_000
 
@@ -23,7 +24,8 @@ def _series(name: str, period_ns: int, t0_ns: int, x: np.ndarray) -> Series:
 def _channel(s: Series) -> tuple[Channel, np.ndarray]:
     rel = s.t0_ns - START_NS + np.arange(s.raw.size, dtype=np.int64) * s.period_ns
     info = ChannelInfo(topic=s.topic, unit="m", sample_rate_hz=1e9 / s.period_ns)
-    return Channel(info, rel * 1e-9, s.raw.copy(), np.isfinite(s.raw)), rel
+    held = s.raw.astype(SAMPLE_DTYPE)  # as ingest holds the samples
+    return Channel(info, rel * 1e-9, held, np.isfinite(s.raw)), rel
 
 
 def _sine(f_hz: float, period_ns: int, t0_ns: int, n: int) -> np.ndarray:
@@ -72,7 +74,7 @@ def test_slower_channel_keeps_its_samples_and_is_band_limited_between() -> None:
     out, step = daq_on_grid(s, ch, rel, g)
     assert step is not None and step.params["method"] == "polyphase"
     assert step.params["factor"] == 4 and step.params["from_period_ns"] == 2_000_000
-    np.testing.assert_allclose(out[::4], s.raw, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out[::4], ch.values_si, rtol=0, atol=1e-12)
     true = _sine(7.0, 500_000, g.t0_ns, g.n)
     inner = slice(400, g.n - 400)  # away from the ends (the filter's edge effects)
     assert out.size == g.n and np.isnan(out[-3:]).all() and np.isfinite(out[:-3]).all()
@@ -93,7 +95,7 @@ def test_gap_in_a_slower_channel_stays_a_gap() -> None:
     out, _ = daq_on_grid(s, ch, rel, g)
     assert np.isnan(out[4 * 1000 - 3 : 4 * 1009 + 4]).all()
     assert np.isfinite(out[4 * 999]) and np.isfinite(out[4 * 1010])
-    np.testing.assert_allclose(out[::4][:1000], s.raw[:1000], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out[::4][:1000], ch.values_si[:1000], rtol=0, atol=1e-12)
 
 
 def test_channel_on_the_grid_is_placed_unchanged() -> None:
@@ -103,7 +105,7 @@ def test_channel_on_the_grid_is_placed_unchanged() -> None:
     ch, rel = _channel(s)
     out, step = daq_on_grid(s, ch, rel, g)
     assert step is None
-    np.testing.assert_array_equal(out, s.raw)
+    np.testing.assert_array_equal(out, ch.values_si)
     assert measured_on_grid(ch, g.t_s).all()
 
 
@@ -116,9 +118,9 @@ def test_other_phase_is_interpolated_linearly() -> None:
     ch, rel = _channel(s)
     out, step = daq_on_grid(s, ch, rel, g)
     assert step is not None and step.params["method"] == "linear"
-    expect = np.interp(g.rel_ns.astype(float), rel.astype(float), s.raw, left=np.nan,
+    expect = np.interp(g.rel_ns.astype(float), rel.astype(float), ch.values_si, left=np.nan,
                        right=np.nan)  # fmt: skip
-    np.testing.assert_allclose(out, expect, rtol=0, atol=1e-15, equal_nan=True)
+    assert_held(out, expect, 0.5)  # interpolated in float64, held in single precision
     assert not measured_on_grid(ch, g.t_s).any()
 
 
@@ -134,7 +136,7 @@ def test_polyphase_factor_of_the_rate_ratio(k: int) -> None:
     ch, rel = _channel(slow)
     out, step = daq_on_grid(slow, ch, rel, g)
     assert step is not None and step.params["factor"] == k
-    np.testing.assert_allclose(out[::k], slow.raw, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out[::k], ch.values_si, rtol=0, atol=1e-12)
     true = _sine(3.0, p, t0, g.n)
     inner = slice(1000, g.n - 1000)
     assert np.max(np.abs(out[inner] - true[inner])) < 1e-4

@@ -387,10 +387,14 @@ def test_round_trip_through_ingest(el_centro_day: Any) -> None:
         ok = np.asarray(ch.valid)
         assert ok.mean() > 0.99
         if tr.step_eng > 0:
+            # within a step, and the rounding to the held samples' single precision
             err = np.abs(ch.values_si[ok] - tr.eng[ok] * si)
-            assert err.max() <= tr.step_eng * si * (1 + 1e-9), topic
-        else:
-            np.testing.assert_allclose(ch.values_si[ok], tr.eng[ok] * si, rtol=1e-12, atol=0)
+            held = 2.0**-24 * np.abs(tr.eng[ok] * si)
+            assert np.all(err <= tr.step_eng * si * (1 + 1e-9) + held), topic
+        else:  # rounded to the held samples' single precision: half an ulp
+            np.testing.assert_allclose(
+                ch.values_si[ok], tr.eng[ok] * si, rtol=2.0**-24 * (1 + 1e-9), atol=0
+            )
 
 
 # -------------------------------------------------------------------- embedded day

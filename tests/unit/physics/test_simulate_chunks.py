@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pipeline import resimulate as rs
+from pipeline.data import SAMPLE_DTYPE
 from pipeline.physics.control import BangBang, LinearFeedback, NoControl, design_lqr
 from pipeline.physics.design import energy_Q
 from pipeline.physics.simulate import (
@@ -126,6 +127,8 @@ def test_chunked_output_grid_is_the_whole_runs_interpolation(passive: bool) -> N
         (got.control_force_N, force),
         (got.force_cmd_N, sim.force_cmd_N),
     ):
-        assert np.array_equal(a, on_out(b))
+        # the same float64 values, held in single precision (pipeline.data.SAMPLE_DTYPE)
+        assert a.dtype == SAMPLE_DTYPE
+        assert np.array_equal(a, on_out(b).astype(SAMPLE_DTYPE))
         assert a.flags.c_contiguous
     assert got.t_s is t_out

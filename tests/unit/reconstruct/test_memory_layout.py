@@ -1,6 +1,7 @@
-"""What a reconstruction keeps, and how (docs/long-runs.md): the comparison estimates
-in single precision, the estimates later stages compute with in double, and the
-innovation statistics computed in place with the same bits as the direct formula."""
+"""What a reconstruction keeps, and how (docs/long-runs.md): every estimate held in
+single precision (``pipeline.data.SAMPLE_DTYPE``, computed in double), the trial's
+samples held so too, and the innovation statistics computed in place with the same bits
+as the direct formula."""
 
 from __future__ import annotations
 
@@ -9,9 +10,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from pipeline.data import SAMPLE_DTYPE
 from pipeline.reconstruct import reconstruct
 from pipeline.reconstruct.kalman import InnovationStats, KalmanResult, innovation_stats
-from pipeline.reconstruct.trial import COMPARISON_DTYPE, comparison_estimate
+from pipeline.reconstruct.trial import held
 from tests.builders.trials import SyntheticSpec, make_trial_and_truth
 
 
@@ -62,30 +64,63 @@ def test_innovation_stats_in_place_has_the_direct_formulas_bits(sparse: bool) ->
     assert got.t_start_s < 4.4 < got.t_end_s  # the burst (4.0-4.4 s) is found
 
 
-def test_comparison_estimates_are_single_and_primaries_double() -> None:
+def _estimates(kin):  # type: ignore[no-untyped-def]
+    """Every per-sample array of ``kin`` by name."""
+    out = {n: getattr(kin, n) for n in ("rel_disp_m", "rel_vel_m_s", "abs_acc_m_s2",
+                                        "control_force_N", "base_acc_m_s2")}  # fmt: skip
+    out |= {f"vel:{m}": v for m, v in kin.velocity_estimates_m_s.items()}
+    out |= {f"disp:{m}": d for m, d in kin.displacement_estimates_m.items()}
+    return out
+
+
+def test_estimates_are_held_single_and_the_rounding_is_far_below_their_errors() -> None:
     trial, truth = make_trial_and_truth(SyntheticSpec(seed=0))
     kin = reconstruct(trial)
-    assert np.dtype(COMPARISON_DTYPE) == np.dtype(np.float32)
-    for name in ("rel_disp_m", "rel_vel_m_s", "abs_acc_m_s2"):
-        assert getattr(kin, name).dtype == np.float64, name
+    assert np.dtype(SAMPLE_DTYPE) == np.dtype(np.float32)
+    assert kin.t_s.dtype == np.float64
+    for name, a in _estimates(kin).items():
+        assert a.dtype == SAMPLE_DTYPE, name
     assert kin.velocity_estimates_m_s["kalman_smoothed"] is kin.rel_vel_m_s
     assert kin.displacement_estimates_m["kalman_smoothed"] is kin.rel_disp_m
-    for m, v in kin.velocity_estimates_m_s.items():
-        if m != "kalman_smoothed":
-            assert v.dtype == np.float32, m
-    assert kin.displacement_estimates_m["difference"].dtype == np.float32
     # single precision is far below the estimates' own errors against the truth
     n = kin.rel_vel_m_s.shape[1]
     true = np.column_stack([truth[f"floor{i + 1}_rel_vel_m_s"].to_numpy() for i in range(n)])
     assert true.shape == kin.rel_vel_m_s.shape
-    v32 = kin.velocity_estimates_m_s["kalman_filtered"].astype(float)
-    err = float(np.sqrt(np.nanmean((v32 - true) ** 2)))
-    assert err > 1e3 * 2.0**-24 * float(np.max(np.abs(true)))
+    for m in ("kalman_smoothed", "kalman_filtered"):
+        v32 = kin.velocity_estimates_m_s[m].astype(float)
+        err = float(np.sqrt(np.nanmean((v32 - true) ** 2)))
+        assert err > 1e3 * 2.0**-24 * float(np.max(np.abs(true))), m
 
 
-def test_comparison_estimate_rounds_to_nearest_single() -> None:
+def test_holding_the_trial_single_changes_the_estimates_by_rounding_only() -> None:
+    """The same trial's samples held in double (as computed, before their rounding to
+    single): every estimate within 1e-5 of its full scale (the rounding of the inputs
+    carried through the filters) of the single-held trial's, and that difference under
+    1e-3 of the estimate's own RMS error against the truth."""
+    trial, truth = make_trial_and_truth(SyntheticSpec(seed=1))
+    double, _ = make_trial_and_truth(SyntheticSpec(seed=1, sample_dtype="float64"))
+    assert all(a.dtype == SAMPLE_DTYPE for a in trial.daq.values())  # as ingest holds them
+    a, b = trial.daq["floor1_acc"], double.daq["floor1_acc"]
+    assert b.dtype == np.float64 and np.count_nonzero(a != b) > 0  # rounded: not the same
+    k32, k64 = reconstruct(trial), reconstruct(double)
+    e32, e64 = _estimates(k32), _estimates(k64)
+    for name, a in e32.items():
+        b = e64[name].astype(float)
+        ok = np.isfinite(b)
+        np.testing.assert_array_equal(np.isfinite(a), ok)
+        scale = float(np.max(np.abs(b[ok])))
+        assert float(np.max(np.abs(a[ok] - b[ok]))) <= 1e-5 * scale, name
+    n = k32.rel_vel_m_s.shape[1]
+    for i in range(n):
+        true = truth[f"floor{i + 1}_rel_vel_m_s"].to_numpy()
+        v32, v64 = k32.rel_vel_m_s[:, i].astype(float), k64.rel_vel_m_s[:, i].astype(float)
+        err = float(np.sqrt(np.mean((v64 - true) ** 2)))
+        assert float(np.sqrt(np.mean((v32 - v64) ** 2))) < 1e-3 * err
+
+
+def test_held_rounds_to_nearest_single() -> None:
     a = np.array([0.1, -3.0e-5, np.nan, 1.0 / 3.0])
-    s = comparison_estimate(a)
+    s = held(a)
     assert s.dtype == np.float32
     np.testing.assert_array_equal(s, a.astype(np.float32))
     ok = np.isfinite(a)

@@ -343,8 +343,12 @@ def test_control_force_formula_on_crafted_tensions(synthetic: tuple) -> None:
     crafted = with_daq(trial, {"tendon1_force": T1, "tendon2_force": T2})
     kin = reconstruct(crafted, ReconstructConfig(compensate_anti_alias=False))
     c = np.cos(np.deg2rad(36.0))
-    # directions +1 (tendon 1), -1 (tendon 2)
-    assert_allclose(kin.control_force_N, c * (300.0 * s + 250.0 * s**2), atol=1e-9)
+    # directions +1 (tendon 1), -1 (tendon 2); of the tensions as the trial holds them
+    # (single precision: 2^-24 of 6 kN is 3.6e-4 N), to the force's own rounding
+    h1, h2 = (crafted.daq[f"tendon{j}_force"].astype(float) for j in (1, 2))
+    assert_allclose(kin.control_force_N, c * ((h1 - 4000.0) - (h2 - 6000.0)), rtol=2.0**-24,
+                    atol=1e-12)  # fmt: skip
+    assert_allclose(kin.control_force_N, c * (300.0 * s + 250.0 * s**2), atol=2 * 2.0**-24 * 6e3)
     assert_allclose(
         control_force_from_tensions(
             np.column_stack([T1, T2]), np.array([1.0, -1.0]), 36.0, np.array([4000.0, 6000.0])
@@ -468,3 +472,12 @@ def test_lean_filter_and_smoother_equal_the_full_ones_bit_for_bit(block: int) ->
         assert np.array_equal(lean.x_smoothed, xs)
         assert np.array_equal(lean.x_prior_disp_m, xp[:, 0])
         assert np.array_equal(lean.var_prior_disp_m2, Pp[:, 0, 0])
+        # smoothed in place over the filtered means, the filtered velocity written out
+        # (a single-precision column, as the kinematics hold it): the same numbers
+        out = np.zeros((z.size, 2), np.float32)
+        inplace = filter_and_smooth(z, u, m.F, m.B, m.H, m.R, m.Q, m.Qu, gap_var, x0, P0,
+                                    block, filtered_velocity_out=out[:, 1])  # fmt: skip
+        assert inplace.x_filtered is None
+        assert np.array_equal(inplace.x_smoothed, xs)
+        assert np.array_equal(out[:, 1], xf[:, 1].astype(np.float32))
+        assert np.array_equal(inplace.x_prior_disp_m, xp[:, 0])

@@ -15,6 +15,7 @@ from numpy.testing import assert_allclose
 from rerun.chunk import RrdReader
 
 from pipeline.data import G_M_S2, QualityFlag, TrialResult
+from pipeline.report import rerun_export
 from pipeline.report.rerun_export import (
     APPLICATION_ID,
     FLOOR_HALF_X_M,
@@ -149,6 +150,32 @@ def test_structure_read_back(mbb3) -> None:
     assert_allclose(tip, [EXAG * k.rel_disp_m[::step][j, 0] - FLOOR_HALF_X_M, 0, H], atol=1e-5)
     zero = int(np.argmin(np.abs(f)))
     assert np.linalg.norm(v[zero]) < 1e-6 * np.linalg.norm(v[j]) + 1e-9
+
+
+def test_structure_sent_in_blocks_is_the_same_structure(
+    mbb3, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A long run's 3D structure is sent a block of time rows at a time (memory); with
+    blocks of 7 rows the recording holds the same rows, values and times as in one."""
+    _, tr, whole = mbb3
+    monkeypatch.setattr(rerun_export, "STRUCTURE_BLOCK_ROWS", 7)
+    path = tmp_path / "blocks.rrd"
+    write_trial_rrd(path, tr, EXAG, 3, story_height_m=H)
+    blocks = read_rrd(path)
+    n_t = whole["/structure/columns"]["LineStrips3D:strips"][0].size
+    assert n_t > 10 * 7  # many blocks
+    entities = [f"/structure/floor{i}" for i in (1, 2, 3)]
+    entities += ["/structure/columns", "/structure/tendon_force"]
+    for e in entities:
+        assert set(blocks[e]) == set(whole[e]), e
+        for comp, (t, vals) in whole[e].items():
+            tb, vb = blocks[e][comp]
+            if t is None:
+                assert tb is None and vb == vals, (e, comp)
+            else:
+                assert tb is not None
+                np.testing.assert_array_equal(tb, t)
+                assert vb == vals, (e, comp)
 
 
 def test_recording_and_blueprint(mbb3) -> None:

@@ -31,6 +31,7 @@ __all__ = [
     "VELOCITY_METHODS",
     "cell_flags_text",
     "day_summary",
+    "double_frame",
     "kinematics_columns",
     "kinematics_frame",
     "loop_health_summary",
@@ -88,10 +89,17 @@ VELOCITY_METHODS: tuple[str, ...] = (
 NOT_IDENTIFIED = "nominal, not identified"
 
 
+def double_frame(columns: Mapping[str, np.ndarray]) -> pd.DataFrame:
+    """The table of ``columns`` (name -> column array, in order), every column double:
+    how the Parquet outputs hold the single-precision arrays
+    (:data:`~pipeline.data.SAMPLE_DTYPE`)."""
+    return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in columns.items()})
+
+
 def kinematics_frame(kin: Kinematics) -> pd.DataFrame:
     """The ``kinematics.parquet`` table of docs/outputs.md, with extra columns (those of
     :func:`kinematics_columns`), every column double."""
-    return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in kinematics_columns(kin).items()})
+    return double_frame(kinematics_columns(kin))
 
 
 def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
@@ -133,7 +141,7 @@ def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
 def simulation_frame(sim: SimulationResult) -> pd.DataFrame:
     """The ``simulation.parquet`` table (the columns of :func:`simulation_columns`),
     every column double."""
-    return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in simulation_columns(sim).items()})
+    return double_frame(simulation_columns(sim))
 
 
 def simulation_columns(sim: SimulationResult) -> dict[str, np.ndarray]:

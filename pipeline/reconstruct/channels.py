@@ -30,10 +30,15 @@ def quiet_mask(t: np.ndarray, config: ReconstructConfig) -> np.ndarray:
     return mask
 
 
+def quiet_samples(x: np.ndarray, quiet: np.ndarray) -> np.ndarray:
+    """The valid (finite) quiet samples of ``x``, in float64 (held samples are single)."""
+    q = np.asarray(x[quiet], dtype=np.float64)
+    return q[np.isfinite(q)]
+
+
 def quiet_variance(x: np.ndarray, quiet: np.ndarray) -> float:
     """Variance of the valid quiet samples of ``x``; 0 with fewer than two."""
-    q = np.asarray(x[quiet], dtype=np.float64)  # held samples: computed in float64
-    q = q[np.isfinite(q)]
+    q = quiet_samples(x, quiet)
     return float(np.var(q)) if q.size > 1 else 0.0
 
 
@@ -107,8 +112,7 @@ class TrialChannels:
 
     def quiet_median(self, name: str, x: np.ndarray) -> float:
         """Median of the valid quiet samples of ``x`` (channel ``name``)."""
-        q = np.asarray(x[self.quiet], dtype=np.float64)
-        q = q[np.isfinite(q)]
+        q = quiet_samples(x, self.quiet)
         if q.size < self.config.min_quiet_samples:
             raise ValueError(
                 f"trial {self.trial.stem!r}: channel {name!r} has {q.size} valid quiet samples "

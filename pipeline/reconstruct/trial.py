@@ -216,8 +216,7 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
         abs_acc[:, i] = c.x
     base_acc, difference = held(sensors.base_acc.x), held(rel_disp)
     del sensors, rel_disp
-    analog, analog_step = analog_estimate(channels, n_st)
-    analog = held(analog) if analog is not None else None
+    analog, analog_step = analog_estimate(channels, n_st)  # held already
     force, force_step = control_force(trial, channels)
     force = held(force)
     actuator, actuator_step = actuator_displacement(channels)

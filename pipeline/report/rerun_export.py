@@ -163,9 +163,8 @@ def _send_structure(
     arrow runs from its base anchor to the near edge of ``control_floor``."""
     step = decimation_step(k.t_s, rate_hz)
     t = k.t_s[::step]
-    x = np.nan_to_num(np.asarray(k.rel_disp_m[::step, :n_stories], np.float64), nan=0.0)
-    x *= exaggeration  # (m, n)
-    f_kn = np.nan_to_num(np.asarray(k.control_force_N[::step], np.float64), nan=0.0) / 1000.0
+    x = np.nan_to_num(_f64(k.rel_disp_m[::step, :n_stories]), nan=0.0) * exaggeration  # (m, n)
+    f_kn = np.nan_to_num(_f64(k.control_force_N[::step]), nan=0.0) / 1000.0
     peak = float(np.max(np.abs(f_kn))) if f_kn.size else 0.0
     rec.log("/structure", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(

@@ -260,12 +260,12 @@ def _write_table(path: Path, columns: Any, obj: Any) -> None:
     column is written as double (the arrays are held in single precision,
     :data:`pipeline.data.SAMPLE_DTYPE`)."""
     import numpy as np
-    import pandas as pd
+
+    from pipeline.formats.outputs import double_frame
 
     n = int(obj.t_s.size)
     if n <= PARQUET_CHUNK_ROWS:
-        cols = {k: np.asarray(v, dtype=float) for k, v in columns(obj).items()}
-        atomic_write_parquet(path, pd.DataFrame(cols))
+        atomic_write_parquet(path, double_frame(columns(obj)))
         return
     atomic_write_parquet_columns(
         path, columns(obj), chunk_rows=PARQUET_CHUNK_ROWS, dtype=np.dtype(float)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -210,6 +211,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     )
     cfg = load_paper_config(config_path)
     out = Path(args.out or "reports/paper")
+    t_start = time.perf_counter()
     summary = run_paper(cfg, out, config_path=config_path)
     for r in summary["rows"]:
         lab = r["label"]
@@ -219,7 +221,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             f"{lab:22s} {r['peak_force_kN']:.3f} kN  disp -{r['disp_reduction_pct']:5.1f} %"
             f"  acc -{r['acc_reduction_pct']:5.1f} %{paper}"
         )
-    print(f"wrote {out}/index.html ({summary['elapsed_s']:.1f} s)")
+    print(f"wrote {out}/index.html ({time.perf_counter() - t_start:.1f} s)")
     return EXIT_OK
 
 

@@ -57,7 +57,7 @@ from pipeline.data import (
     Trial,
 )
 from pipeline.physics.control import ControlLaw, law_from_metadata
-from pipeline.physics.loop import LoopMargins, LoopSpec, law_margins
+from pipeline.physics.loop import LoopMargins, LoopSpec, below_margin, law_margins
 from pipeline.physics.models import frame_model, identified_actuator
 from pipeline.physics.simulate import DigitalController, VelocityChain
 from pipeline.reconstruct.channels import quiet_mask
@@ -420,7 +420,7 @@ def loop_flags(
                 f"{100 * LIMIT_CYCLE_FRACTION:g} %)",
             )
         )
-    if gain_margin < LOW_MARGIN:
+    if below_margin(gain_margin, LOW_MARGIN):
         at = f" (critical {critical_hz:.2f} Hz)" if math.isfinite(critical_hz) else ""
         flags.append(
             QualityFlag(

@@ -54,7 +54,7 @@ from pipeline.physics.design import (
     weight_Q,
 )
 from pipeline.physics.ground_motion import GroundMotion
-from pipeline.physics.loop import LoopSpec, law_margins
+from pipeline.physics.loop import LoopSpec, below_margin, law_margins
 from pipeline.physics.models import (
     frame_model,
     identified_actuator,
@@ -192,7 +192,7 @@ def _health(point: SweepPoint, law: ControlLaw) -> dict[str, Any]:
         "phase_margin_deg": m.phase_margin_deg,
         "crossover_hz": m.crossover_hz,
         "critical_hz": m.critical_hz,
-        "below_min_margin": bool(m.gain_margin < cfg.min_gain_margin),
+        "below_min_margin": below_margin(m.gain_margin, cfg.min_gain_margin),
         "quiet_force_rms_N": rms,
         "quiet_force_rms_frac": frac,
         "limit_cycle": bool(frac > cfg.limit_cycle_fraction),

@@ -140,7 +140,7 @@ def _summary(
     opt_res: OptimalResult | None,
     config_path: Path | None,
 ) -> dict[str, Any]:
-    """The content of ``study.json`` (without ``elapsed_s``, added when written)."""
+    """The content of ``study.json``: nothing in it depends on when or how long it ran."""
     rows = list(study.rows)
     peaks = [r.peak_horizontal_force_kN for r in rows if r.law != "none"]
     equal_peak_spread = (max(peaks) - min(peaks)) / max(peaks)
@@ -207,8 +207,8 @@ def run_paper(cfg: PaperConfig, out: Path, *, config_path: Path | None = None) -
     atomic_write_text(out / "sdof_variants.csv", variants_df.to_csv(index=False))
     if not sens.empty:
         atomic_write_text(out / "sensitivity.csv", sens.to_csv(index=False))
-    summary["elapsed_s"] = time.perf_counter() - t_start
     atomic_write_json(out / "study.json", summary)
     atomic_write_text(out / "index.html", _render_html(context))
-    log.info("paper study written to %s in %.1f s", out, summary["elapsed_s"])
+    # The run time goes to the log only: the committed outputs hold nothing run-specific.
+    log.info("paper study written to %s in %.1f s", out, time.perf_counter() - t_start)
     return summary

@@ -67,10 +67,37 @@ from pipeline.physics.simulate import (
 )
 from pipeline.physics.structure import StructuralModel
 
+#: Relative tolerance of every gain-margin check (:func:`below_margin`). A design for a
+#: margin m meets m to the rounding of the linear algebra under it (a margin of 1.5 has
+#: come out as 1.4999999999999998 with one LAPACK build and 1.5000000000000002 with
+#: another), so a margin counts as below m only when it is below m by more than this.
+MARGIN_RTOL = 1e-6
+
+
+def below_margin(gain_margin: float, required: float) -> bool:
+    """Whether ``gain_margin`` is below ``required`` by more than :data:`MARGIN_RTOL`.
+
+    Parameters
+    ----------
+    gain_margin : float
+        The loop's gain margin (NaN: not computed, never below).
+    required : float
+        The margin asked for; 0 or less asks for none.
+
+    Returns
+    -------
+    bool
+        True when ``gain_margin < required * (1 - MARGIN_RTOL)``.
+    """
+    return bool(required > 0 and gain_margin < required * (1.0 - MARGIN_RTOL))
+
+
 __all__ = [
+    "MARGIN_RTOL",
     "DiscreteLoop",
     "LoopMargins",
     "LoopSpec",
+    "below_margin",
     "discrete_loop",
     "law_margins",
     "loop_margins",

@@ -19,6 +19,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from pipeline.io import atomic_write_text
+from pipeline.physics.loop import below_margin
 from pipeline.report.html import environment
 from pipeline.report.plots import figure_png_b64
 from pipeline.version import __version__
@@ -104,7 +105,7 @@ def _rows(df: pd.DataFrame, min_gain_margin: float) -> list[dict[str, Any]]:
             "excitation": str(r.get("excitation", "")),
             "law": law,
             "cells": [_cell(r.get(c), TABLE_COLUMNS[c]) for c in cols],
-            "low_margin": bool(gm < min_gain_margin),  # NaN: no margin computed
+            "low_margin": below_margin(gm, min_gain_margin),  # NaN: no margin computed
             "limit_cycle": bool(r.get("limit_cycle", False) is True),
             "error": "" if pd.isna(r.get("error", math.nan)) else str(r.get("error")),
         })  # fmt: skip

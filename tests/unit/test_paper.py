@@ -25,8 +25,10 @@ from pipeline.paper import (
     run_study,
 )
 from pipeline.physics.design import energy_Q
+from tests.builders.lock import require_lock_or_skip
 
-CONFIG = Path(__file__).resolve().parents[2] / "configs" / "paper.toml"
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "configs" / "paper.toml"
 
 
 @pytest.fixture(scope="module")
@@ -178,3 +180,24 @@ def test_cli_writes_the_outputs(tmp_path: Path) -> None:
     # no path of this machine in the outputs (the config path is the one given)
     text = (out / "study.json").read_text(encoding="utf-8").replace(str(cfg_file), "")
     assert str(Path.home()) not in text and "site-packages" not in text
+    assert "elapsed_s" not in summary  # nothing run-specific in the committed outputs
+
+
+@pytest.mark.slow
+def test_committed_paper_study_is_a_rerun_under_the_lock(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``reports/paper/`` is what ``shaketable paper`` writes with the locked dependency
+    set, byte for byte, so a rerun leaves ``git status`` clean (skips itself only
+    outside CI with other releases installed)."""
+    require_lock_or_skip()
+    committed = ROOT / "reports" / "paper"
+    out = tmp_path / "paper"
+    monkeypatch.chdir(ROOT)  # the committed study names its config as the CLI's default
+    assert cli_main(["paper", "--out", str(out)]) == 0
+    names = sorted(p.name for p in committed.iterdir() if p.is_file())
+    assert names == sorted(p.name for p in out.iterdir() if p.is_file())
+    for name in names:
+        assert (out / name).read_bytes() == (committed / name).read_bytes(), (
+            f"reports/paper/{name} is not a rerun: run `shaketable paper` under the lock"
+        )

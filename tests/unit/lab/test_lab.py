@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 import subprocess
 import tomllib
 from pathlib import Path
@@ -30,6 +31,7 @@ from pipeline.lab.sensors import (
 )
 from pipeline.lab.trial import TrialPlan, compensate_drive, table_drive
 from pipeline.physics.ground_motion import GroundMotion, load_record
+from tests.builders.lock import require_lock_or_skip
 from tests.builders.outputs import rerun_cli
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -423,18 +425,60 @@ def test_rerun_mcap_check_json_encoding(tmp_path: Path) -> None:
     assert read_mcap(day.files[0])["topics"]["/controller/force_cmd"][1].size > 0
 
 
-@pytest.mark.slow
-def test_full_day_rebuild_matches_embedded(tmp_path: Path) -> None:
-    """Rebuild the whole embedded day from its schedule and compare every decoded
-    array; check the controlled trials behave."""
+#: How close a rebuild of the embedded day is to the committed files when the numerical
+#: libraries are not the locked ones (``requirements-lock.txt``; under the lock the files
+#: are byte-identical, :func:`test_full_day_rebuild_is_byte_identical_under_the_lock`).
+#: Metadata numbers (the designed gains, printed to 9 digits): relative 1e-6. Samples,
+#: relative to the channel's largest value: 1e-6 where the loop is linear (uncontrolled
+#: and LQR trials); 5e-3 under the switching laws, whose switching turns a rounding of
+#: the gains into a different switching instant and then a slightly different history (a
+#: new LAPACK moved the designed gains by 1.2e-8, and the order-1 trial's force command by
+#: 1.5e-3 of its largest value, its RMS by 1.3e-3).
+REBUILD_METADATA_RTOL = 1e-6
+REBUILD_SAMPLE_TOL_LINEAR = 1e-6
+REBUILD_SAMPLE_TOL_SWITCHING = 5e-3
+
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+@pytest.fixture(scope="module")
+def rebuilt_day(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The whole embedded day rebuilt from its schedule and seed."""
     assert _embedded_files(), f"the embedded day {EMBEDDED_DAY} is missing"
-    day = build_day(CONFIG, tmp_path / "day", keep_recordings=True)
+    return build_day(CONFIG, tmp_path_factory.mktemp("rebuild") / "day", keep_recordings=True)
+
+
+def _assert_text_close(got: str, want: str, rtol: float, where: str) -> None:
+    """Metadata text equal but for its numbers, which agree within ``rtol``."""
+    assert _NUMBER.sub("#", got) == _NUMBER.sub("#", want), where
+    for g, w in zip(_NUMBER.findall(got), _NUMBER.findall(want), strict=True):
+        assert float(g) == pytest.approx(float(w), rel=rtol, abs=1e-300), where
+
+
+@pytest.mark.slow
+def test_full_day_rebuild_matches_embedded(rebuilt_day: Any) -> None:
+    """Rebuild the whole embedded day from its schedule and compare every decoded value
+    within the stated tolerances (any release of the numerical libraries); check the
+    controlled trials behave."""
+    day = rebuilt_day
     for path in day.files:
         a = read_mcap(path)
         b = read_mcap(EMBEDDED_DAY / path.name)
-        assert a["metadata"] == b["metadata"]
-        for topic in a["topics"]:
-            np.testing.assert_array_equal(a["topics"][topic][1], b["topics"][topic][1])
+        assert a["metadata"].keys() == b["metadata"].keys()
+        for record, fields in b["metadata"].items():
+            assert a["metadata"][record].keys() == fields.keys(), (path.name, record)
+            for key, want in fields.items():
+                _assert_text_close(a["metadata"][record][key], want, REBUILD_METADATA_RTOL,
+                                   f"{path.name} {record}.{key}")  # fmt: skip
+        law = b["metadata"].get("controller", {}).get("law", "none")
+        tol = REBUILD_SAMPLE_TOL_SWITCHING if "bang" in law else REBUILD_SAMPLE_TOL_LINEAR
+        assert a["topics"].keys() == b["topics"].keys(), path.name
+        for topic, (t_b, v_b) in b["topics"].items():
+            t_a, v_a = a["topics"][topic]
+            np.testing.assert_array_equal(t_a, t_b, err_msg=f"{path.name} {topic}")
+            scale = float(np.abs(v_b).max()) or 1.0
+            np.testing.assert_allclose(v_a, v_b, rtol=0, atol=tol * scale,
+                                       err_msg=f"{path.name} {topic} ({law})")  # fmt: skip
     peaks = {stem: np.abs(r.truth["floor3_rel_disp_m"]).max() for stem, r in day.recordings.items()}
     for prefix, none in (("el-centro", "03-el-centro-none"), ("corralitos", "06-corralitos-none")):
         lqr = next(s for s in peaks if s.endswith(f"{prefix}-lqr"))
@@ -443,6 +487,23 @@ def test_full_day_rebuild_matches_embedded(tmp_path: Path) -> None:
             assert peaks[s] < peaks[none]  # controlled and stable
         assert min(peaks[s] for s in mbb) < peaks[lqr]
     assert sum(p.stat().st_size for p in EMBEDDED_DAY.rglob("*") if p.is_file()) <= 20e6
+
+
+@pytest.mark.slow
+def test_full_day_rebuild_is_byte_identical_under_the_lock(rebuilt_day: Any) -> None:
+    """With the locked dependency set the rebuild is the committed day, byte for byte:
+    raw files and truth. (Skips itself, saying why, only outside CI with other
+    releases installed, as ``scripts/check-latest.sh`` does; fails in CI.)"""
+    require_lock_or_skip()
+    made = sorted(p.relative_to(rebuilt_day.out_dir)
+                  for p in rebuilt_day.out_dir.rglob("*") if p.is_file())  # fmt: skip
+    committed = sorted(p.relative_to(EMBEDDED_DAY) for p in EMBEDDED_DAY.rglob("*") if p.is_file())
+    assert made == committed
+    for rel in committed:
+        assert (EMBEDDED_DAY / rel).read_bytes() == (rebuilt_day.out_dir / rel).read_bytes(), (
+            f"{rel} differs from a rebuild under the lock: rebuild the embedded day "
+            "(docs/contributing.md)"
+        )
 
 
 def test_embedded_day_is_the_schedule() -> None:

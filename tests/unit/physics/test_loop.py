@@ -18,7 +18,9 @@ from pipeline.physics.control import (
 )
 from pipeline.physics.design import acceleration_Q
 from pipeline.physics.loop import (
+    MARGIN_RTOL,
     LoopSpec,
+    below_margin,
     discrete_loop,
     law_margins,
     loop_margins,
@@ -33,6 +35,18 @@ from pipeline.physics.simulate import (
     with_analog_velocity,
 )
 from pipeline.physics.structure import NOMINAL_RIG, shear_building
+
+
+def test_margin_checks_allow_the_rounding_of_the_linear_algebra() -> None:
+    """A design for 1.5 that comes out one ulp low meets 1.5; a margin short by more than
+    the stated tolerance does not; NaN (not computed) and no requirement never flag."""
+    assert MARGIN_RTOL == 1e-6
+    assert not below_margin(1.4999999999999998, 1.5)
+    assert not below_margin(1.5 * (1 - 0.5e-6), 1.5)
+    assert below_margin(1.5 * (1 - 2e-6), 1.5)
+    assert below_margin(0.9, 1.5)
+    assert not below_margin(float("nan"), 1.5)
+    assert not below_margin(0.1, 0.0)
 
 
 @pytest.mark.parametrize(("order", "s_minus_one"), [(1, 0.5), (2, 0.375), (3, 0.3125)])

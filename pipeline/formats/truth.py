@@ -17,7 +17,10 @@ on the control floor), ``base_acc_m_s2``, ``actuator_disp_m``; every column but
 
 ``rig.toml`` (:func:`rig_record`, SI units): the top-level keys :data:`RIG_TOP_KEYS`;
 the tables of :data:`RIG_TABLE_KEYS` (``structure``, ``tendons``, ``actuator``,
-``table``, ``velocity_chain``, ``timing``, ``controller_adc``); ``sensors.<channel>``
+``table``, ``velocity_chain``, ``timing``, ``controller_adc``); for the frame rig
+(``rig_kind = "frame"``, :data:`RIG_OPTIONAL_TOP_KEYS`) also the tables of
+:data:`RIG_OPTIONAL_TABLE_KEYS` (``frame``, ``modes``, ``servo``,
+``accelerometer_noise``), which older days' truth does not have; ``sensors.<channel>``
 with :data:`SENSOR_KEYS` (and ``direction`` for the tendon load cells); and
 ``trials.<stem>``: ``law`` and ``timing`` (:data:`TRIAL_TIMING_KEYS`,
 :func:`trial_record`). Validation reads the entries of :data:`TruthRig` from their
@@ -46,6 +49,8 @@ __all__ = [
     "REL_DISP",
     "REL_VEL",
     "RIG_FILE",
+    "RIG_OPTIONAL_TABLE_KEYS",
+    "RIG_OPTIONAL_TOP_KEYS",
     "RIG_TABLE_KEYS",
     "RIG_TOP_KEYS",
     "SENSOR_KEYS",
@@ -215,6 +220,54 @@ RIG_TABLE_KEYS: Mapping[str, tuple[str, ...]] = {
     ),
 }
 
+#: ``rig.toml``'s optional top-level entry: ``rig_kind`` (``"frame"``; absent for the
+#: idealised shear rig and in the truth of days written before the frame rig).
+RIG_OPTIONAL_TOP_KEYS = ("rig_kind",)
+
+#: The frame rig's own tables (``rig_kind = "frame"``; :mod:`pipeline.lab.frame_truth`):
+#: optional, but when present, with exactly these keys.
+RIG_OPTIONAL_TABLE_KEYS: Mapping[str, tuple[str, ...]] = {
+    "frame": (
+        "weighed_masses_kg",
+        "dynamic_masses_kg",
+        "stiffness_K_N_per_m",
+        "locked_stiffness_K_N_per_m",
+        "drawing_story_stiffness_N_per_m",
+        "nonadjacent_coupling",
+        "column_EI_N_m2",
+        "beam_EI_N_m2",
+        "story_height_m",
+        "bay_width_m",
+        "beam_column_ratio",
+        "rayleigh_damping_ratios",
+        "rayleigh_mass_1_per_s",
+        "rayleigh_stiffness_s",
+        "dashpot_N_s_per_m",
+        "integration_substeps",
+    ),
+    "modes": tuple(
+        f"{which}_{q}"
+        for which in ("frame", "tested")
+        for q in ("frequencies_hz", "damping_ratios", "shapes_re", "shapes_im")
+    ),
+    "servo": (
+        "valve_natural_hz",
+        "valve_damping_ratio",
+        "loop_gain_1_per_s",
+        "feedback_gain",
+        "oil_stiffness_N_per_m",
+        "oil_stiffness_over_tendons",
+        "series_stiffness_N_per_m",
+        "piston_mass_kg",
+        "piston_damping_N_s_per_m",
+        "command_delay_s",
+        "friction_N",
+        "friction_velocity_m_s",
+        "bandwidth_hz",
+    ),
+    "accelerometer_noise": ("channels", "pink_level_g_per_sqrt_hz", "pink_f_min_hz"),
+}
+
 #: ``sensors.<channel>``'s keys (the tendon load cells add ``direction``, "+1" or "-1").
 SENSOR_KEYS = (
     "quantity",
@@ -282,8 +335,10 @@ def rig_record(
     """The ``rig.toml`` record.
 
     ``rig`` holds the ``structure``, ``tendons``, ``actuator``, ``table`` and
-    ``velocity_chain`` tables (:meth:`pipeline.lab.rig.TrueRig.truth_dict`; a
-    ``rig_seed`` in it is replaced by ``rig_seed``); ``trials`` maps stems to
+    ``velocity_chain`` tables (:meth:`pipeline.lab.rig.TrueRig.truth_dict`; the frame
+    rig's, :func:`pipeline.lab.frame_truth.frame_truth_dict`, adds ``rig_kind`` and the
+    tables of :data:`RIG_OPTIONAL_TABLE_KEYS`; a ``rig_seed`` in it is replaced by
+    ``rig_seed``); ``trials`` maps stems to
     :func:`trial_record`.
     """
     return {
@@ -314,9 +369,13 @@ def _check_keys(table: Mapping[str, Any], keys: Sequence[str], optional: Sequenc
 def check_rig_record(record: Mapping[str, Any]) -> None:
     """Raise ``ValueError`` unless ``record`` has exactly the contract's tables and keys."""
     tables = (*RIG_TABLE_KEYS, "sensors", "trials")
-    _check_keys(record, (*RIG_TOP_KEYS, *tables), (), RIG_FILE)
+    optional = (*RIG_OPTIONAL_TOP_KEYS, *RIG_OPTIONAL_TABLE_KEYS)
+    _check_keys(record, (*RIG_TOP_KEYS, *tables), optional, RIG_FILE)
     for name, keys in RIG_TABLE_KEYS.items():
         _check_keys(record[name], keys, (), f"{RIG_FILE} [{name}]")
+    for name, keys in RIG_OPTIONAL_TABLE_KEYS.items():
+        if name in record:
+            _check_keys(record[name], keys, (), f"{RIG_FILE} [{name}]")
     for channel, spec in record["sensors"].items():
         _check_keys(spec, SENSOR_KEYS, _SENSOR_OPTIONAL_KEYS, f"{RIG_FILE} [sensors.{channel}]")
     for stem, tr in record["trials"].items():

@@ -47,6 +47,9 @@ from pipeline.formats.truth import (
     write_trial_truth,
 )
 from pipeline.lab.design import design_case, design_lab_laws
+from pipeline.lab.frame_rig import FrameRig, draw_frame_rig
+from pipeline.lab.frame_trial import simulate_frame_trial
+from pipeline.lab.frame_truth import frame_truth_dict
 from pipeline.lab.identified import identified_design_case, identify_written_runs
 from pipeline.lab.rig import RigPerturbation, StrokeError, TrueRig, VelocityChain, perturbed_rig
 from pipeline.lab.schedule import DaySchedule, ExcitationConfig, TrialConfig, load_schedule
@@ -183,7 +186,7 @@ class DayBuild:
 
     out_dir: Path
     files: tuple[Path, ...]
-    rig: TrueRig
+    rig: TrueRig | FrameRig
     sensors: Mapping[str, SensorSpec]
     recordings: Mapping[str, TrialRecording] = field(default_factory=dict)
     laws: Mapping[str, ControlLaw] = field(default_factory=dict)
@@ -198,7 +201,7 @@ class _Lab:
     schedule: DaySchedule
     day_seed: int
     timing: DeviceTiming
-    rig: TrueRig
+    rig: TrueRig | FrameRig
     sensors: Mapping[str, SensorSpec]
     pretension: tuple[float, ...]
     laws: Mapping[tuple[str, str], tuple[ControlLaw, float]]
@@ -213,21 +216,37 @@ def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
         controller_delay_samples=schedule.controller_delay_samples,
         channel_rates_hz=schedule.channel_rates_hz,
     )
-    rig = perturbed_rig(
-        rig_seed, nominal=schedule.rig, table_rate_hz=timing.table_rate_hz,
-        perturbation=RigPerturbation(damping_ratio_range=schedule.damping_ratio_range),
-        physics_rate_hz=timing.physics_rate_hz,
-    )  # fmt: skip
+    rig = _true_rig(schedule, rig_seed, timing)
+    nom = schedule.rig
     sensors = default_sensor_specs(
-        rig.structure.n_stories, rig.structure.tendons.n_tendons,
+        nom.n_stories, nom.tendons.n_tendons,
         np.random.default_rng(np.random.SeedSequence([day_seed, 0x5E5])),
     )  # fmt: skip
     # every channel's anti-alias filter suits its rate (100 Hz at today's 1 kHz)
     sensors = {n: with_rate_antialias(s, timing.channel_rate_hz(n)) for n, s in sensors.items()}
-    pretension = tuple(4500.0 - 200.0 * j for j in range(rig.structure.tendons.n_tendons))
+    pretension = tuple(4500.0 - 200.0 * j for j in range(nom.tendons.n_tendons))
     laws = design_laws(schedule, timing) if schedule.design_model == "nominal" else {}
     return _Lab(schedule=schedule, day_seed=day_seed, timing=timing, rig=rig, sensors=sensors,
                 pretension=pretension, laws=laws)  # fmt: skip
+
+
+def _true_rig(schedule: DaySchedule, rig_seed: int, timing: DeviceTiming) -> TrueRig | FrameRig:
+    """The day's true rig, drawn from the schedule's nominal rig (``[rig] kind``)."""
+    nom = schedule.rig
+    if schedule.rig_kind == "frame":
+        return draw_frame_rig(
+            rig_seed, weighed_masses_kg=nom.masses_kg,
+            story_stiffness_N_per_m=nom.frame_story_stiffness_N_per_m,
+            n_tendons=nom.tendons.n_tendons, tendon_angle_deg=nom.tendons.angle_deg,
+            tendon_stiffness_N_per_m=nom.tendons.stiffness_N_per_m,
+            control_floor=nom.tendons.control_floor, story_height_m=nom.story_height_m,
+            table_rate_hz=timing.table_rate_hz, physics_rate_hz=timing.physics_rate_hz,
+        )  # fmt: skip
+    return perturbed_rig(
+        rig_seed, nominal=nom, table_rate_hz=timing.table_rate_hz,
+        perturbation=RigPerturbation(damping_ratio_range=schedule.damping_ratio_range),
+        physics_rate_hz=timing.physics_rate_hz,
+    )  # fmt: skip
 
 
 def _rig_record(nom: RigParameters) -> dict[str, str]:
@@ -310,12 +329,18 @@ def _run_trial(lab: _Lab, tr: TrialConfig, start_ns: int) -> _TrialRun:
         command_dt_s=timing.dt_s, start_ns=start_ns, pre_start_s=schedule.pre_start_s,
         post_s=schedule.post_s,
     )  # fmt: skip
+    seed = np.random.SeedSequence([lab.day_seed, tr.sequence])
     try:
-        rec = simulate_trial(
-            lab.rig, lab.sensors, plan, seed=np.random.SeedSequence([lab.day_seed, tr.sequence]),
-            timing=timing, tendon_pretension_N=lab.pretension,
-            omit_channels=schedule.omit_channels,
-        )  # fmt: skip
+        if isinstance(lab.rig, FrameRig):
+            rec = simulate_frame_trial(
+                lab.rig, lab.sensors, plan, seed=seed, timing=timing,
+                tendon_pretension_N=lab.pretension, omit_channels=schedule.omit_channels,
+            )  # fmt: skip
+        else:
+            rec = simulate_trial(
+                lab.rig, lab.sensors, plan, seed=seed, timing=timing,
+                tendon_pretension_N=lab.pretension, omit_channels=schedule.omit_channels,
+            )  # fmt: skip
     except StrokeError as e:
         raise StrokeError(e.needed_m, e.available_m, trial=tr.name,
                           excitation=tr.excitation) from None  # fmt: skip
@@ -341,7 +366,7 @@ def _trial_metadata(lab: _Lab, tr: TrialConfig, run: _TrialRun) -> dict[str, dic
         "operator": tr.operator or schedule.operator,
         "notes": tr.notes,
     }
-    metadata = {"trial": trial_md, "rig": _rig_record(lab.rig.nominal)}
+    metadata = {"trial": trial_md, "rig": _rig_record(schedule.rig)}
     if tr.law != "none":
         metadata["controller"] = _controller_record(
             run.law, schedule, run.target_N, lab.design_basis
@@ -365,7 +390,7 @@ def _day_truth(lab: _Lab, rig_seed: int, trials: Mapping[str, Mapping[str, Any]]
     return rig_record(
         day=lab.schedule.date,
         seed=lab.day_seed,
-        rig=lab.rig.truth_dict(),
+        rig=frame_truth_dict(lab.rig) if isinstance(lab.rig, FrameRig) else lab.rig.truth_dict(),
         rig_seed=rig_seed,
         tendon_pretension_N=lab.pretension,
         timing=lab.timing.truth_dict(),

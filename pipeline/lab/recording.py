@@ -47,11 +47,13 @@ __all__ = [
     "TrialPlan",
     "TrialRecording",
     "base_acc",
+    "check_pretension",
     "compensate_drive",
     "controller_adc",
     "controller_topics",
     "daq_topics",
     "physical_signals",
+    "record_trial",
     "started_at",
     "table_drive",
     "table_motion",
@@ -490,6 +492,37 @@ def timing_facts(g: Grid, delay_steps: int) -> dict[str, int | float]:
         "start_grid_index": g.k_start,
         "actuator_delay_steps": delay_steps,
     }
+
+
+def check_pretension(tendon_pretension_N: tuple[float, ...], n_tendons: int) -> None:
+    """One pretension a tendon, or ``ValueError``."""
+    if len(tendon_pretension_N) != n_tendons:
+        raise ValueError(
+            f"tendon_pretension_N has {len(tendon_pretension_N)} values for {n_tendons} tendons"
+        )
+
+
+def record_trial(
+    sensors: Mapping[str, SensorSpec], physical: Mapping[str, np.ndarray], plan: TrialPlan,
+    timing: DeviceTiming, g: Grid, table: TableMotion, motion: Motion, *,
+    rng_daq: np.random.Generator, omit_channels: Collection[str], u_ctrl_N: np.ndarray,
+    feedback: Callable[[int], np.ndarray], delay_steps: int,
+) -> TrialRecording:  # fmt: skip
+    """The trial as it is written: every DAQ channel through its sensor path
+    (:func:`daq_topics`), the controller's outputs (:func:`controller_topics`), the table
+    drive, the events, and the truth on the DAQ clock's instants."""
+    topics = {
+        **daq_topics(sensors, physical, timing, g, rng_daq, omit_channels),
+        **controller_topics(plan, timing, g, u_ctrl_N, feedback),
+        TABLE_DRIVE_TOPIC: table_topic(timing, g, table),
+    }
+    daq_idx = np.arange(g.daq_phase, g.n_rec + 1, g.every_daq)
+    return TrialRecording(
+        start_ns=g.start_ns, end_ns=g.end_ns, topics=topics,
+        events=((g.start_ns, "start", ""), (g.end_ns, "stop", "")),
+        truth=truth_on_daq_instants(plan, g, daq_idx, table, motion),
+        timing=timing_facts(g, delay_steps),
+    )  # fmt: skip
 
 
 def write_trial(

@@ -8,8 +8,9 @@ laws' small-signal gain margin on the nominal loop, 1.5 by default, 0 for Eq. 17
 alone),
 ``[daq]`` (the DAQ's rate ``rate_hz``, per-channel ``channel_rates_hz`` and the channels
 it does not record, ``omit_channels``),
-``[rig]`` (the nominal rig: masses, story stiffnesses, damping, tendons, control floor;
-today's three-story :data:`~pipeline.physics.structure.NOMINAL_RIG` when absent),
+``[rig]`` (the rig's ``kind``, :data:`RIG_KINDS`, and the nominal rig: masses, story
+stiffnesses, damping, tendons, control floor; today's three-story
+:data:`~pipeline.physics.structure.NOMINAL_RIG` when absent or given only ``kind``),
 ``[excitations.<key>]`` (a record, table white noise or actuator noise) and
 ``[[trials]]`` in run order. An unknown key, a missing one or a value of the wrong type
 or range is a :class:`~pipeline.config.ConfigError` naming it.
@@ -36,6 +37,7 @@ from pipeline.physics.ground_motion import RECORDS
 from pipeline.physics.structure import NOMINAL_RIG, RigParameters, Tendons
 
 __all__ = [
+    "RIG_KINDS",
     "DaySchedule",
     "ExcitationConfig",
     "TrialConfig",
@@ -173,6 +175,8 @@ class DaySchedule:
     #: the day's identification and actuator runs, written before the controlled trials,
     #: as a lab designs after its morning's identification).
     design_model: str = "nominal"
+    #: ``[rig] kind`` (:data:`RIG_KINDS`): the idealised shear rig or the frame rig.
+    rig_kind: str = "shear"
     #: ``[daq]``: the DAQ's rate, channels recorded at another rate, channels not recorded.
     daq_rate_hz: float = 1000.0
     channel_rates_hz: Mapping[str, float] = field(default_factory=dict)
@@ -201,6 +205,11 @@ _EXC_KEYS = {
     "white_noise": ("type", "label", "f_lo_hz", "f_hi_hz", "rms_g", "duration_s", "taper"),
     "actuator_noise": ("type", "label", "f_lo_hz", "f_hi_hz", "rms_mm", "duration_s"),
 }
+#: ``[rig] kind``: the rig the day runs on. ``"shear"`` (the default): the idealised rig
+#: inside the pipeline's model class (:mod:`pipeline.lab.rig`, :mod:`pipeline.lab.trial`);
+#: ``"frame"``: the frame rig written independently of the pipeline's models
+#: (:mod:`pipeline.lab.frame_rig`, :mod:`pipeline.lab.frame_trial`; docs/virtual-lab.md).
+RIG_KINDS = ("shear", "frame")
 _RIG_KEYS = ("stories", "masses_kg", "story_stiffness_kN_per_m", "damping_ratios",
              "damping_ratio_range", "n_tendons", "tendon_angle_deg",
              "tendon_stiffness_kN_per_m", "control_floor", "story_height_m")  # fmt: skip
@@ -306,6 +315,16 @@ def _rig_section(rig: Mapping[str, Any], src: str
         story_height_m=_num(rig, "story_height_m", "rig", src, default=nom.story_height_m),
     )  # fmt: skip
     return params, (zrange[0], zrange[1]) if zrange is not None else None
+
+
+def _rig_kind(rig: Any, src: str) -> tuple[str, dict[str, Any]]:
+    """``[rig] kind`` (default ``"shear"``) and the table's other (nominal-rig) keys."""
+    if not isinstance(rig, Mapping):
+        raise ConfigError(f"{src}: [rig] must be a table")
+    kind = _str(rig, "kind", "rig", src, "shear")
+    if kind not in RIG_KINDS:
+        raise ConfigError(f"{src}: rig.kind must be one of {', '.join(RIG_KINDS)}, got {kind!r}")
+    return kind, {k: v for k, v in rig.items() if k != "kind"}
 
 
 def _controller_section(ctrl: Mapping[str, Any], src: str) -> tuple[int, str, str, int]:
@@ -527,9 +546,11 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
     ctrl = raw.get("controller", {})
     delay, design_plant, design_weight, design_substeps = _controller_section(ctrl, src)
     excitations = {key: _excitation(key, ex, src) for key, ex in raw["excitations"].items()}
-    rig, zrange = NOMINAL_RIG, None
+    rig, zrange, rig_kind = NOMINAL_RIG, None, "shear"
     if "rig" in raw:
-        rig, zrange = _rig_section(raw["rig"], src)
+        rig_kind, nominal_keys = _rig_kind(raw["rig"], src)
+        if nominal_keys:  # a [rig] table with only `kind` keeps the lab's nominal rig
+            rig, zrange = _rig_section(nominal_keys, src)
     daq_rate, channel_rates, omit = _daq_section(raw.get("daq", {}), rig, src)
     ctrl_rate = _rate(ctrl.get("rate_hz", 500.0), "controller.rate_hz",
                       CONTROLLER_RATE_RANGE_HZ, src)  # fmt: skip
@@ -562,4 +583,5 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
         rig=rig, damping_ratio_range=zrange or RigPerturbation().damping_ratio_range,
         design_model=_design_model(ctrl, src),
         daq_rate_hz=daq_rate, channel_rates_hz=channel_rates, omit_channels=omit,
+        rig_kind=rig_kind,
     )  # fmt: skip

@@ -39,7 +39,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.formats.raw import TABLE_DRIVE_TOPIC
 from pipeline.lab.recording import (
     BLOCK_S,
     KIND_ACTUATOR_ID,
@@ -49,18 +48,15 @@ from pipeline.lab.recording import (
     TopicRecord,
     TrialPlan,
     TrialRecording,
+    check_pretension,
     compensate_drive,
     controller_adc,
-    controller_topics,
-    daq_topics,
     physical_signals,
+    record_trial,
     started_at,
     table_drive,
     table_motion,
-    table_topic,
-    timing_facts,
     trial_grid,
-    truth_on_daq_instants,
     write_trial,
 )
 from pipeline.lab.rig import TrueRig
@@ -275,27 +271,16 @@ def simulate_trial(
     timing = timing or DeviceTiming()
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     rng_time, rng_ctrl, rng_daq = (np.random.default_rng(s) for s in ss.spawn(3))
-    n_tendons = rig.structure.tendons.n_tendons
-    if len(tendon_pretension_N) != n_tendons:
-        raise ValueError(
-            f"tendon_pretension_N has {len(tendon_pretension_N)} values for {n_tendons} tendons"
-        )
+    check_pretension(tendon_pretension_N, rig.structure.tendons.n_tendons)
     g = trial_grid(plan, timing, rng_time)
     table = table_motion(rig.table, plan, timing, g)
     loop = _run_loop(rig, sensors, plan, timing, g, table.acc, rng_ctrl)
     motion = _motion(rig, plan, g, loop)
-    daq_idx = np.arange(g.daq_phase, g.n_rec + 1, g.every_daq)
     physical = physical_signals(
         sensors, plan, table, motion, tendon_pretension_N, cos_theta=rig.structure.tendons.cos_theta
     )
-    topics = {
-        **daq_topics(sensors, physical, timing, g, rng_daq, omit_channels),
-        **controller_topics(plan, timing, g, loop.result.u_ctrl, lambda m: _feedback(g, loop, m)),
-        TABLE_DRIVE_TOPIC: table_topic(timing, g, table),
-    }
-    return TrialRecording(
-        start_ns=g.start_ns, end_ns=g.end_ns, topics=topics,
-        events=((g.start_ns, "start", ""), (g.end_ns, "stop", "")),
-        truth=truth_on_daq_instants(plan, g, daq_idx, table, motion),
-        timing=timing_facts(g, loop.delay_steps),
+    return record_trial(
+        sensors, physical, plan, timing, g, table, motion, rng_daq=rng_daq,
+        omit_channels=omit_channels, u_ctrl_N=loop.result.u_ctrl,
+        feedback=lambda m: _feedback(g, loop, m), delay_steps=loop.delay_steps,
     )  # fmt: skip

@@ -237,3 +237,58 @@ def test_document_references_exist() -> None:
         for ref in re.findall(r"\b(?:RAW_FORMAT|OUTPUTS|DESIGN)\.md\b", p.read_text("utf-8")):
             missing.add(f"{p.relative_to(ROOT)}: {ref} (not in the project)")
     assert sorted(missing) == []
+
+
+#: The frame rig's modules (``[rig] kind = "frame"``): written independently of the
+#: pipeline's model. They, and what they import, may not use the pipeline's simulation,
+#: models, structure, loop or identification.
+FRAME_RIG = (
+    "pipeline.lab.frame_rig",
+    "pipeline.lab.frame_plant",
+    "pipeline.lab.frame_trial",
+    "pipeline.lab.frame_truth",
+    "pipeline.lab.servo",
+    "pipeline.lab.table",
+    "pipeline.lab.recording",
+)
+PIPELINE_MODEL = (
+    "pipeline.physics.simulate",
+    "pipeline.physics.models",
+    "pipeline.physics.structure",
+    "pipeline.physics.loop",
+    "pipeline.identify",
+)
+#: The one way out of the frame rig to the pipeline's model code: the lab's sensors
+#: discretise their anti-alias filters with ``physics.simulate.discretize_foh`` (sensor
+#: code, shared by both rigs; not the plant).
+SENSORS = "pipeline.lab.sensors"
+
+
+def _reachable(graph: dict[str, dict[str, int]], start: str, stop: str) -> set[str]:
+    """Modules reachable from ``start`` through the import graph, not past ``stop``."""
+    seen, todo = set(), [start]
+    while todo:
+        mod = todo.pop()
+        if mod in seen:
+            continue
+        seen.add(mod)
+        if mod != stop:
+            todo.extend(graph.get(mod, {}))
+    return seen
+
+
+def test_the_frame_rig_imports_none_of_the_pipelines_model() -> None:
+    for mod in FRAME_RIG:
+        assert mod in GRAPH, f"{mod} is not a module of the package"
+        direct = [t for t in GRAPH[mod] if any(_in(t, p) for p in PIPELINE_MODEL)]
+        assert direct == [], f"{mod} imports {direct}"
+        reached = _reachable(GRAPH, mod, SENSORS) - {SENSORS}
+        bad = sorted(
+            t
+            for t in reached
+            if any(_in(t, p) for p in (*PIPELINE_MODEL, "pipeline.lab.rig", "pipeline.lab.trial"))
+        )
+        assert bad == [], f"{mod} reaches {bad}"
+    model_imports = [t for t in GRAPH[SENSORS] if any(_in(t, p) for p in PIPELINE_MODEL)]
+    assert model_imports == ["pipeline.physics.simulate"]
+    assert "discretize_foh" in (PACKAGE / "lab" / "sensors.py").read_text(encoding="utf-8")

@@ -345,8 +345,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         output_lock(cache_dir.parent, args.wait, "sweep"),
         make_executor(args.jobs, args.scheduler) as ex,
     ):
-        model, records, k_cmd = day_model_and_records(day, cfg, ex, cache_dir=cache_dir)
-        df = run_sweep(model, records, cfg.sweep, ex, k_cmd)
+        inputs = day_model_and_records(day, cfg, ex, cache_dir=cache_dir)
+        df = run_sweep(inputs.model, inputs.records, cfg.sweep, ex,
+                       inputs.command_stiffness_N_per_m, inputs.velocity_chain)  # fmt: skip
     atomic_write_text(out / "sweep.csv", csv_text(df))
     page = write_sweep_page(df, out, title=day.name, min_gain_margin=cfg.sweep.min_gain_margin,
                             limit_cycle_fraction=cfg.sweep.limit_cycle_fraction)  # fmt: skip

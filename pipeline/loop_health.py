@@ -25,7 +25,8 @@ the day's identified model:
   ``k_h`` and actuator (gain, bandwidth, delay), the controller's rate and delay from
   its metadata, the nominal ``k_h`` the controller divides by (``rig`` record), the
   velocities read through the analog velocity chain of the ``floor1_vel`` channel
-  metadata (as re-simulation reads it, :func:`velocity_chain`).
+  metadata (the law and the chain as re-simulation takes them,
+  :mod:`pipeline.physics.recorded_controller`).
 
 Flags (:class:`pipeline.data.QualityFlag`): ``limit_cycle`` when the pre-start force
 RMS exceeds :data:`LIMIT_CYCLE_FRACTION` of u_max (before the start event the rig is at
@@ -47,7 +48,6 @@ import numpy as np
 
 from pipeline.config import ReconstructConfig, ResimulateConfig
 from pipeline.data import (
-    ControllerMeta,
     ForceWindow,
     IdentifiedModel,
     Kinematics,
@@ -56,10 +56,11 @@ from pipeline.data import (
     QualityFlag,
     Trial,
 )
-from pipeline.physics.control import ControlLaw, law_from_metadata
+from pipeline.physics.control import ControlLaw
 from pipeline.physics.loop import LoopMargins, LoopSpec, law_margins
 from pipeline.physics.models import frame_model, identified_actuator
-from pipeline.physics.simulate import DigitalController, VelocityChain
+from pipeline.physics.recorded_controller import trial_law, velocity_chain
+from pipeline.physics.simulate import DigitalController
 from pipeline.reconstruct.channels import quiet_mask
 
 __all__ = [
@@ -69,7 +70,6 @@ __all__ = [
     "MAX_LAG_S",
     "POST_WINDOW_S",
     "SATURATION_RTOL",
-    "controller_law",
     "dominant_frequency_hz",
     "excitation_end_s",
     "force_tracking",
@@ -80,8 +80,6 @@ __all__ = [
     "loop_health",
     "post_excitation_mask",
     "saturated_fraction",
-    "trial_law",
-    "velocity_chain",
 ]
 
 #: ``limit_cycle``: the pre-start force RMS above this share of u_max.
@@ -113,54 +111,6 @@ POST_CRITICAL_TOLERANCE = 0.15
 #: white noise exceeds 25 times their median with probability about M exp(-25 ln 2),
 #: 6e-5 for M = 2000; the modified laws' quiet-window lines reach 180-950.
 DOMINANT_MIN_PROMINENCE = 25.0
-
-
-# ------------------------------------------------------------------ the law, the chain
-
-
-def trial_law(trial: Trial) -> ControlLaw:
-    """The trial's law, rebuilt from its ``controller`` metadata (not re-designed)."""
-    if trial.controller is None:
-        raise ValueError(f"{trial.stem}: a controlled trial without controller metadata")
-    return controller_law(trial.controller)
-
-
-def controller_law(c: ControllerMeta) -> ControlLaw:
-    """A law rebuilt from ``controller`` metadata (as re-simulation rebuilds it)."""
-    return law_from_metadata(
-        c.law,
-        u_max_N=c.u_max_N,
-        gain_K=c.gain_K,
-        switching_row=c.switching_row,
-        order=c.order,
-        alpha=c.alpha,
-        y3_coefficient=float(c.extra.get("y3_coefficient", 1.0 / 16.0)),
-    )
-
-
-def velocity_chain(trial: Trial, cfg: ResimulateConfig | None = None) -> VelocityChain:
-    """The analog velocity chain the controller reads, as re-simulation takes it: the
-    config's values, else the ``floor1_vel`` channel metadata (``chain_lowpass_hz``,
-    ``chain_lowpass_order``, ``differentiator_hz``), else the lab's circuit design."""
-    cfg = cfg or ResimulateConfig()
-    ch = trial.channels.get("/daq/floor1_vel")
-    extra = dict(ch.info.extra) if ch is not None else {}
-    default = VelocityChain()
-
-    def pick(cfg_val: float | None, key: str, fallback: float) -> float:
-        if cfg_val is not None:
-            return float(cfg_val)
-        return float(extra[key]) if key in extra else float(fallback)
-
-    return VelocityChain(
-        lowpass_hz=pick(cfg.velocity_chain_lowpass_hz, "chain_lowpass_hz", default.lowpass_hz),
-        lowpass_order=int(
-            pick(cfg.velocity_chain_lowpass_order, "chain_lowpass_order", default.lowpass_order)
-        ),
-        differentiator_hz=pick(
-            cfg.velocity_differentiator_hz, "differentiator_hz", default.differentiator_hz
-        ),
-    )
 
 
 # ------------------------------------------------------------------------ windows

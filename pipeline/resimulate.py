@@ -6,14 +6,17 @@ For every trial:
   stiffnesses, damping matrix, the tendons' horizontal stiffness, the actuator path
   (gain, first-order bandwidth, pure delay);
 * the law is rebuilt from the trial's ``controller`` metadata (gain, switching row,
-  order, alpha, force limit) - not re-designed - and runs at the recorded controller
+  order, alpha, force limit) - not re-designed, :mod:`pipeline.physics.recorded_controller`,
+  as loop health rebuilds it - and runs at the recorded controller
   rate with the recorded computation delay;
 * the input is the trial's *measured* table acceleration (the reconstructed base
   acceleration, anti-alias lag compensated), not the drive signal;
 * the actuator-identification run (table still, actuator following its open-loop
   test command) is driven by the recorded ``actuator_cmd`` (anti-alias lag
-  compensated) through the identified actuator path, the tendons pulling on the
-  structure; its table motion (standing still) is not simulated;
+  compensated as reconstruction compensates its channels: the same function and
+  config, :func:`pipeline.reconstruct.channels.anti_alias_compensated`) through the
+  identified actuator path, the tendons pulling on the structure; its table motion
+  (standing still) is not simulated;
 * controlled trials use the tendon loop (``x_cmd = x_c + u / k_h,nominal``, force
   ``k_h (x_a - x_c)``); uncontrolled and identification trials the structure as
   tested with the actuator locked (the load cells then read the passive tendon force
@@ -48,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.config import ResimulateConfig
+from pipeline.config import ReconstructConfig, ResimulateConfig
 from pipeline.data import (
     SAMPLE_DTYPE,
     IdentifiedModel,
@@ -58,12 +61,13 @@ from pipeline.data import (
     SimulationResult,
     Trial,
 )
-from pipeline.physics.control import ControlLaw, NoControl, law_from_metadata
+from pipeline.physics.control import ControlLaw, NoControl
 from pipeline.physics.models import (
     identified_actuator,
     identified_tendon_plant,
     identified_tested_plant,
 )
+from pipeline.physics.recorded_controller import trial_law, velocity_chain
 from pipeline.physics.simulate import (
     ChunkedLoop,
     DigitalController,
@@ -74,14 +78,11 @@ from pipeline.physics.simulate import (
     physical_outputs,
     with_analog_velocity,
 )
-from pipeline.reconstruct import compensate_anti_alias
+from pipeline.reconstruct.channels import PreparedChannel, anti_alias_compensated
 
 log = logging.getLogger(__name__)
 
 __all__ = ["MAX_J_RMS_DISP", "MAX_PEAK_DIFF_PCT", "ResimulateConfig", "resim_flags", "resimulate"]
-
-
-_CHAIN_DEFAULTS = {"chain_lowpass_hz": 50.0, "chain_lowpass_order": 2, "differentiator_hz": 100.0}
 
 
 @dataclass(frozen=True)
@@ -110,26 +111,6 @@ class _Run:
     passive_force: tuple[int, float] | None = None
 
 
-def _chain_params(trial: Trial, cfg: ResimulateConfig) -> dict[str, float]:
-    extra: dict[str, str] = {}
-    ch = trial.channels.get("/daq/floor1_vel")
-    if ch is not None:
-        extra = dict(ch.info.extra)
-    out = {}
-    for key, cfg_val in (
-        ("chain_lowpass_hz", cfg.velocity_chain_lowpass_hz),
-        ("chain_lowpass_order", cfg.velocity_chain_lowpass_order),
-        ("differentiator_hz", cfg.velocity_differentiator_hz),
-    ):
-        if cfg_val is not None:
-            out[key] = float(cfg_val)
-        elif key in extra:
-            out[key] = float(extra[key])
-        else:
-            out[key] = _CHAIN_DEFAULTS[key]
-    return out
-
-
 def _fill_gaps(x: np.ndarray) -> tuple[np.ndarray, int]:
     bad = ~np.isfinite(x)
     if not bad.any():
@@ -146,14 +127,16 @@ def resimulate(
     kin: Kinematics,
     model: IdentifiedModel,
     config: ResimulateConfig | None = None,
+    reconstruct_config: ReconstructConfig | None = None,
 ) -> SimulationResult:
     """Re-simulate one trial (see the module docstring); output on the trial's DAQ
-    instants from t = 0."""
+    instants from t = 0. ``reconstruct_config``: how the recorded actuator command of
+    the actuator run is compensated (as reconstruction compensates every channel)."""
     cfg = config or ResimulateConfig()
     t_out, acc, input_steps = _measured_input(trial, kin)
     timing = _loop_timing(trial, t_out, cfg)
     if trial.meta.kind == "actuator_identification":
-        run = _actuator_run(trial, model, timing)
+        run = _actuator_run(trial, model, timing, reconstruct_config or ReconstructConfig())
     elif trial.meta.control_law != "none" and trial.controller is not None:
         run = _controlled_run(trial, model, cfg, timing, t_out, acc)
     else:
@@ -233,32 +216,27 @@ def _controlled_run(
     acc: np.ndarray,
 ) -> _Run:
     """The trial's law, rebuilt from its metadata, in the identified tendon loop."""
-    ctrl_meta = trial.controller
-    assert ctrl_meta is not None
-    law = law_from_metadata(
-        ctrl_meta.law,
-        u_max_N=ctrl_meta.u_max_N,
-        gain_K=ctrl_meta.gain_K,
-        switching_row=ctrl_meta.switching_row,
-        order=ctrl_meta.order,
-        alpha=ctrl_meta.alpha,
-        y3_coefficient=float(ctrl_meta.extra.get("y3_coefficient", 1.0 / 16.0)),
-    )
+    law = trial_law(trial)
     plant = identified_tendon_plant(
         model, command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m
     )
     feedback = "ideal"
     steps: tuple[ProcessingStep, ...] = ()
     if cfg.feedback == "sensor_model":
-        chain = _chain_params(trial, cfg)
+        chain = velocity_chain(trial, cfg)
         plant = with_analog_velocity(
             plant,
-            lowpass_hz=chain["chain_lowpass_hz"],
-            lowpass_order=int(chain["chain_lowpass_order"]),
-            differentiator_hz=chain["differentiator_hz"],
+            lowpass_hz=chain.lowpass_hz,
+            lowpass_order=chain.lowpass_order,
+            differentiator_hz=chain.differentiator_hz,
         )
         feedback = "sensor_model"
-        steps = (ProcessingStep("sensor_model_feedback", chain),)
+        params = {
+            "chain_lowpass_hz": chain.lowpass_hz,
+            "chain_lowpass_order": chain.lowpass_order,
+            "differentiator_hz": chain.differentiator_hz,
+        }
+        steps = (ProcessingStep("sensor_model_feedback", params),)
     delay_s = identified_actuator(model).delay_s
     loop = _loop(plant, law, timing, lambda t: np.interp(t, t_out, acc), delay_s)
     return _Run(loop, feedback, steps)
@@ -275,20 +253,18 @@ def _passive_run(
     return _Run(loop, "ideal", passive_force=passive)
 
 
-def _recorded_command(trial: Trial) -> np.ndarray:
-    """The recorded ``actuator_cmd``, gaps filled, its anti-alias filter compensated."""
+def _recorded_command(trial: Trial, config: ReconstructConfig) -> PreparedChannel:
+    """The recorded ``actuator_cmd``, gaps filled, its anti-alias filter compensated as
+    reconstruction compensates its channels (``config``)."""
     if "actuator_cmd" not in trial.daq:
         raise ValueError(f"{trial.stem}: actuator identification run without actuator_cmd")
-    cmd = np.asarray(trial.daq["actuator_cmd"], float)
-    info = trial.info("actuator_cmd")
-    fs = trial.daq_rate_hz
-    cmd_filled, _ = _fill_gaps(cmd)
-    if info.lowpass_hz and info.lowpass_order:
-        cmd_filled = compensate_anti_alias(cmd_filled, fs, info.lowpass_hz, info.lowpass_order)
-    return cmd_filled
+    cmd, _ = _fill_gaps(np.asarray(trial.daq["actuator_cmd"], float))
+    return anti_alias_compensated(trial, "actuator_cmd", cmd, trial.daq_rate_hz, config)
 
 
-def _actuator_run(trial: Trial, model: IdentifiedModel, timing: _LoopTiming) -> _Run:
+def _actuator_run(
+    trial: Trial, model: IdentifiedModel, timing: _LoopTiming, reconstruct_cfg: ReconstructConfig
+) -> _Run:
     """The open-loop actuator run: the recorded command drives the identified actuator
     (as :func:`~pipeline.physics.simulate.simulate_open_loop_command`), the tendons
     pulling on the standing structure."""
@@ -297,7 +273,8 @@ def _actuator_run(trial: Trial, model: IdentifiedModel, timing: _LoopTiming) -> 
         model, command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m
     )
     t_s = trial.t_s
-    cmd = command_from_rest(t_s, _recorded_command(trial))
+    recorded = _recorded_command(trial, reconstruct_cfg)
+    cmd = command_from_rest(t_s, recorded.x)
     driven = command_driven_plant(plant)
     loop = _loop(
         driven,
@@ -308,7 +285,9 @@ def _actuator_run(trial: Trial, model: IdentifiedModel, timing: _LoopTiming) -> 
     step = ProcessingStep(
         "actuator_run_input",
         {
-            "input": f"recorded actuator_cmd, anti-alias compensated, delayed {delay_s:.4f} s",
+            "input": "recorded actuator_cmd, "
+            + ("anti-alias compensated" if recorded.compensation else "not compensated")
+            + f", delayed {delay_s:.4f} s",
             "table": "standing still (not simulated)",
         },
     )

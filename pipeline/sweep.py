@@ -61,6 +61,7 @@ from pipeline.physics.models import (
     identified_tendon_plant,
     identified_tested_plant,
 )
+from pipeline.physics.recorded_controller import DEFAULT_VELOCITY_CHAIN
 from pipeline.physics.simulate import (
     DigitalController,
     LoopPlant,
@@ -98,7 +99,7 @@ class SweepPoint:
     design_weight: str = "acceleration_energy"
     design_margin: float = 0.0
     config: SweepConfig = field(default_factory=SweepConfig)
-    velocity_chain: VelocityChain | None = field(default_factory=VelocityChain)
+    velocity_chain: VelocityChain | None = DEFAULT_VELOCITY_CHAIN
 
 
 def design_case(point: SweepPoint) -> DesignCase:
@@ -268,10 +269,12 @@ def run_sweep(
 ) -> pd.DataFrame:
     """Run the grid over every record; reductions against the uncontrolled loop.
 
-    ``velocity_chain``: the analog chain the controller reads its velocities through
-    (default: the lab's circuit, :class:`~pipeline.physics.simulate.VelocityChain`).
+    ``velocity_chain``: the analog chain the controller reads its velocities through,
+    as the day's trials recorded it (:func:`pipeline.run.sweep_inputs.day_model_and_records`);
+    default the lab's circuit,
+    :data:`~pipeline.physics.recorded_controller.DEFAULT_VELOCITY_CHAIN`.
     """
-    chain = velocity_chain or VelocityChain()
+    chain = velocity_chain or DEFAULT_VELOCITY_CHAIN
     points = _points(model, records, config, command_stiffness_N_per_m, chain)
     outs = executor.map(sweep_point, points)
     rows = []

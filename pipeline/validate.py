@@ -63,8 +63,9 @@ from pipeline.formats.truth import (
     trial_file_name,
 )
 from pipeline.io import to_jsonable
-from pipeline.loop_health import LIMIT_CYCLE_FRACTION, controller_law, force_window
+from pipeline.loop_health import LIMIT_CYCLE_FRACTION, force_window
 from pipeline.physics.loop import LoopSpec, law_margins
+from pipeline.physics.recorded_controller import controller_law
 from pipeline.physics.simulate import ActuatorDynamics, DigitalController, VelocityChain
 from pipeline.physics.structure import shear_building
 from pipeline.validate_signals import (

@@ -32,6 +32,7 @@ from pipeline.identify.spectra import (
     jacobian_stderr,
     welch_frf,
 )
+from pipeline.reconstruct.signals import analog_butterworth_response
 
 log = logging.getLogger(__name__)
 
@@ -49,13 +50,11 @@ __all__ = [
 # ------------------------------------------------------------------- model, results
 
 
-def _butter_response(f_hz: np.ndarray, lowpass: tuple[float, int] | None) -> np.ndarray:
+def _filter_response(f_hz: np.ndarray, lowpass: tuple[float, int] | None) -> np.ndarray:
+    """The analog anti-alias filter ``(lowpass_hz, order)`` at ``f_hz``; 1 without one."""
     if lowpass is None:
         return np.ones(np.shape(f_hz), dtype=complex)
-    fc, order = lowpass
-    b, a = sig.butter(int(order), 2.0 * np.pi * float(fc), analog=True)
-    _, h = sig.freqs(b, a, worN=2.0 * np.pi * np.asarray(f_hz, float))
-    return np.asarray(h)
+    return analog_butterworth_response(f_hz, *lowpass)
 
 
 def actuator_frf(f_hz: np.ndarray, gain: float, bandwidth_hz: float, delay_s: float) -> np.ndarray:
@@ -137,7 +136,7 @@ def _actuator_spectrum(
         band_hz=(cfg.actuator_band_hz[0], min(cfg.actuator_band_hz[1], 0.45 * fs_hz)),
     )
     f = wf.f_hz
-    filt = _butter_response(f, disp_lowpass) / _butter_response(f, cmd_lowpass)
+    filt = _filter_response(f, disp_lowpass) / _filter_response(f, cmd_lowpass)
     Hraw, coh2 = wf.estimate()
     H = Hraw[:, 0] / filt
     coh = coh2[:, 0]

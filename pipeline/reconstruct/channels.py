@@ -127,26 +127,45 @@ class TrialChannels:
         off = self.quiet_median(name, x)
         # a float64 copy of the held samples is this function's own: the offset taken in place
         x = x - off if x is self.trial.daq[name] else np.subtract(x, off, out=x)
-        info = self.trial.info(name)
-        if not (compensate and self.config.compensate_anti_alias):
+        if not compensate:
             return PreparedChannel(name, x, off)
-        if info.lowpass_hz is None or info.lowpass_order is None:
-            return PreparedChannel(name, x, off, no_metadata=True)
-        c = self.config
-        x = compensate_anti_alias(
-            x,
-            self.fs,
-            float(info.lowpass_hz),
-            int(info.lowpass_order),
-            c.aa_pass_fraction,
-            c.aa_stop_fraction,
-            c.aa_pad_s,
-        )
-        compensation: dict[str, float] = {
-            "lowpass_hz": float(info.lowpass_hz),
-            "lowpass_order": int(info.lowpass_order),
-        }
-        return PreparedChannel(name, x, off, compensation)
+        return anti_alias_compensated(self.trial, name, x, self.fs, self.config, off)
+
+
+def anti_alias_compensated(
+    trial: Trial,
+    name: str,
+    x: np.ndarray,
+    fs_hz: float,
+    config: ReconstructConfig,
+    offset: float = 0.0,
+) -> PreparedChannel:
+    """``x``, samples of DAQ channel ``name`` at ``fs_hz``, with the analog anti-alias
+    filter of its channel metadata divided out (:func:`compensate_anti_alias`) as ``config``
+    says (``compensate_anti_alias``, ``aa_pass_fraction``, ``aa_stop_fraction``,
+    ``aa_pad_s``); ``x`` itself when the config turns it off or the metadata do not
+    describe the filter (``offset``: the quiet median already removed from ``x``, kept
+    on the result). The one place a channel is compensated: reconstruction's channels
+    and re-simulation's recorded actuator command."""
+    if not config.compensate_anti_alias:
+        return PreparedChannel(name, x, offset)
+    info = trial.info(name)
+    if info.lowpass_hz is None or info.lowpass_order is None:
+        return PreparedChannel(name, x, offset, no_metadata=True)
+    compensation: dict[str, float] = {
+        "lowpass_hz": float(info.lowpass_hz),
+        "lowpass_order": int(info.lowpass_order),
+    }
+    x = compensate_anti_alias(
+        x,
+        fs_hz,
+        compensation["lowpass_hz"],
+        int(info.lowpass_order),
+        config.aa_pass_fraction,
+        config.aa_stop_fraction,
+        config.aa_pad_s,
+    )
+    return PreparedChannel(name, x, offset, compensation)
 
 
 # ------------------------------------------------------------------ motion sensors

@@ -39,6 +39,17 @@ def rms(x: np.ndarray) -> float:
 # ------------------------------------------------------------ anti-alias compensation
 
 
+def analog_butterworth_response(f_hz: np.ndarray, lowpass_hz: float, order: int) -> np.ndarray:
+    """Complex response at ``f_hz`` (Hz) of the analog Butterworth low-pass of corner
+    ``lowpass_hz`` and ``order`` (``scipy.signal.butter(order, 2 pi lowpass_hz,
+    analog=True)``): the anti-alias filter a DAQ channel's metadata describe. Divided
+    out of the samples by :func:`anti_alias_correction` and out of the actuator's
+    measured frequency response by identification."""
+    b, a = scipy.signal.butter(int(order), 2.0 * np.pi * float(lowpass_hz), analog=True)
+    _, h = scipy.signal.freqs(b, a, worN=2.0 * np.pi * np.asarray(f_hz, dtype=float))
+    return np.asarray(h)
+
+
 def anti_alias_correction(
     f_hz: np.ndarray,
     lowpass_hz: float,
@@ -48,8 +59,8 @@ def anti_alias_correction(
 ) -> np.ndarray:
     """Frequency response that undoes an analog Butterworth, tapered off smoothly.
 
-    With ``H(jw)`` the analog Butterworth ``scipy.signal.butter(order, 2 pi fc,
-    analog=True)`` and ``w(f)`` a weight equal to 1 below ``pass_fraction * fc``, 0 above
+    With ``H(jw)`` the analog Butterworth (:func:`analog_butterworth_response`) and
+    ``w(f)`` a weight equal to 1 below ``pass_fraction * fc``, 0 above
     ``stop_fraction * fc`` and a raised cosine between, the correction is
 
     .. math:: C(f) = \\exp\\left(-w(f) \\left[\\ln|H| + j \\arg H\\right]\\right),
@@ -75,8 +86,7 @@ def anti_alias_correction(
         raise ValueError(
             f"anti-alias filter needs lowpass_hz > 0 and order >= 1, got {lowpass_hz}, {order}"
         )
-    b, a = scipy.signal.butter(order, 2.0 * np.pi * lowpass_hz, analog=True)
-    _, h = scipy.signal.freqs(b, a, worN=2.0 * np.pi * np.asarray(f_hz, dtype=float))
+    h = analog_butterworth_response(f_hz, lowpass_hz, order)
     f1 = pass_fraction * lowpass_hz
     f2 = stop_fraction * lowpass_hz
     w = np.clip((f2 - f_hz) / (f2 - f1), 0.0, 1.0)

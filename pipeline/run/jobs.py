@@ -219,7 +219,8 @@ class BackJob:
 
 
 def back_key(cfg: PipelineConfig, front_key: str, model_key: str) -> str:
-    """The key of a trial's re-simulation."""
+    """The key of a trial's re-simulation (the reconstruction config it also reads is
+    in ``front_key``)."""
     return make_key("resim", code_version(), cfg.hash("resimulate"), front_key, model_key)
 
 
@@ -235,7 +236,8 @@ def run_back(job: BackJob) -> tuple[SimulationResult, bool]:
     if isinstance(hit, SimulationResult):
         sim = hit
     else:
-        sim = resimulate(job.trial, job.kinematics, job.model, job.config.resimulate)
+        cfg = job.config
+        sim = resimulate(job.trial, job.kinematics, job.model, cfg.resimulate, cfg.reconstruct)
         cache.put("resimulate", job.key, sim)
     tdir = safe_join(job.out_dir, "trials", job.trial.stem)
     if job.write_kinematics:

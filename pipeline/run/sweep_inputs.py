@@ -1,4 +1,5 @@
-"""The sweep's inputs from a raw day: its identified model and measured records.
+"""The sweep's inputs from a raw day: its identified model, measured records and the
+controller's command stiffness and velocity chain.
 
 Made by the same stage jobs as :func:`pipeline.process_day`, through the same stage
 cache, so that a sweep after ``shaketable run`` ingests and identifies nothing again.
@@ -7,12 +8,15 @@ cache, so that a sweep after ``shaketable run`` ingests and identifies nothing a
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from pipeline.config import PipelineConfig
 from pipeline.data import IdentifiedModel
 from pipeline.io import sha256_file
+from pipeline.physics.recorded_controller import DEFAULT_VELOCITY_CHAIN, velocity_chain
+from pipeline.physics.simulate import VelocityChain
 from pipeline.run.cache import StageCache
 from pipeline.run.day import duplicate_ids
 from pipeline.run.executors import Executor
@@ -21,7 +25,21 @@ from pipeline.run.jobs import Front, FrontJob, front_key, identify_model, run_fr
 
 log = logging.getLogger(__name__)
 
-__all__ = ["day_model_and_records"]
+__all__ = ["SweepInputs", "day_model_and_records"]
+
+
+@dataclass(frozen=True)
+class SweepInputs:
+    """A day's inputs to :func:`pipeline.sweep.run_sweep`: the identified model, the
+    measured earthquake records by name, and the rig's controller as the trials
+    recorded it: its command stiffness (the nominal k_h it divides by, ``rig`` record)
+    and the analog velocity chain it reads
+    (:func:`pipeline.physics.recorded_controller.velocity_chain`)."""
+
+    model: IdentifiedModel
+    records: dict[str, Any]
+    command_stiffness_N_per_m: float
+    velocity_chain: VelocityChain
 
 
 def day_model_and_records(
@@ -31,9 +49,10 @@ def day_model_and_records(
     out_dir: Path | None = None,
     *,
     cache_dir: Path | None = None,
-) -> tuple[IdentifiedModel, dict[str, Any], float]:
+) -> SweepInputs:
     """The day's identified model, its measured earthquake records (the uncontrolled
-    trials' table acceleration) and the controller's command stiffness (nominal k_h).
+    trials' table acceleration), and the controller's command stiffness (nominal k_h)
+    and velocity chain, those of the last trial in name order (:class:`SweepInputs`).
 
     Uses (and fills) the same stage cache as :func:`pipeline.process_day`:
     ``cache_dir``, by default ``<out_dir>/.cache`` with ``out_dir`` by default
@@ -67,10 +86,11 @@ def day_model_and_records(
     fronts = {s: f for s, f in fronts.items() if s not in dup or dup[s][1]}
     model, _, _, _ = identify_model(fronts, cfg, cache, keys)
     records: dict[str, Any] = {}
-    k_cmd = 0.0
+    k_cmd, chain = 0.0, DEFAULT_VELOCITY_CHAIN
     for _, f in sorted(fronts.items()):
         t = f.trial
         k_cmd = t.rig.tendon_horizontal_stiffness_N_per_m
+        chain = velocity_chain(t, cfg.resimulate)
         if t.meta.kind == "earthquake" and t.meta.control_law == "none":
             kin = f.kinematics
             assert kin is not None
@@ -83,4 +103,4 @@ def day_model_and_records(
             )
     if not records:
         raise ValueError(f"{day}: no uncontrolled earthquake trial to take a record from")
-    return model, records, k_cmd
+    return SweepInputs(model, records, k_cmd, chain)

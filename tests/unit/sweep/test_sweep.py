@@ -148,10 +148,11 @@ def test_sweep_small_grid_on_the_day(processed_day, committed_day: Path, tmp_pat
         design_margins=(1.5,),
     )  # fmt: skip
     with make_executor(2) as ex:
-        model, records, k_cmd = day_model_and_records(
+        inputs = day_model_and_records(
             committed_day, cfg, ex, cache_dir=processed_day.out_dir / ".cache"
         )
-        df = run_sweep(model, records, grid, ex, k_cmd)
+        model, records, k_cmd = inputs.model, inputs.records, inputs.command_stiffness_N_per_m
+        df = run_sweep(model, records, grid, ex, k_cmd, inputs.velocity_chain)
     assert set(records) == {
         "El Centro 1940 N-S x 0.25",
         "Loma Prieta 1989 Corralitos CLS000 (stand-in for Taft 1952) x 0.14",

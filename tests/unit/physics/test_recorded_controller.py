@@ -1,0 +1,77 @@
+"""A trial's law and velocity chain from its records (pipeline.physics.recorded_controller):
+the ``controller`` record rebuilt, the chain's precedence (config, channel metadata,
+the lab's circuit), and the one place both defaults live."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from pipeline.config import ResimulateConfig
+from pipeline.data import Channel, ChannelInfo, ControllerMeta, RigMeta, Trial, TrialMeta
+from pipeline.physics.control import LinearFeedback, ModifiedBangBang
+from pipeline.physics.recorded_controller import (
+    DEFAULT_VELOCITY_CHAIN,
+    DEFAULT_Y3_COEFFICIENT,
+    controller_law,
+    trial_law,
+    velocity_chain,
+)
+from pipeline.physics.simulate import VelocityChain
+
+B = np.array([3.0, -1.0, 0.5, 0.02, 0.01, -0.03])
+K = np.array([1e4, 2e3, -5e3, 300.0, 20.0, 40.0])
+
+
+def _mbb(extra: dict[str, str] | None = None) -> ControllerMeta:
+    return ControllerMeta(
+        law="modified_bang_bang", sample_rate_hz=500.0, delay_samples=1, u_max_N=700.0,
+        switching_row=B, order=3, alpha=0.4, extra=extra or {},
+    )  # fmt: skip
+
+
+def _trial(controller: ControllerMeta | None, chain: dict[str, str] | None = None) -> Trial:
+    t = np.arange(-100, 400) / 1000.0
+    empty = np.zeros(0)
+    channels = {}
+    if chain is not None:
+        info = ChannelInfo("/daq/floor1_vel", "cm/s", 1000.0, extra=chain)
+        channels["/daq/floor1_vel"] = Channel(info, empty, empty, np.zeros(0, bool))
+    law = controller.law if controller is not None else "none"
+    return Trial(
+        path=Path("01-test.mcap"), stem="01-test", file_sha256="",
+        meta=TrialMeta("1", "d/01", 1, "test", "", "earthquake", "test", 1.0, law),
+        rig=RigMeta(3, (981.0,) * 3, 2, 36.0, 4e5, 1), controller=controller,
+        status="completed", end_reason="", start_time_ns=0, t_s=t, daq={},
+        channels=channels, controller_force_cmd_N=None, controller_switching=None,
+        table_drive_m_s2=None, events=(), flags=(),
+    )  # fmt: skip
+
+
+def test_the_law_is_the_recorded_one() -> None:
+    z = np.random.default_rng(3).normal(size=(40, 6)) * 0.05
+    law = controller_law(_mbb())
+    by_hand = ModifiedBangBang(b=B, u_max_N=700.0, alpha=0.4, order=3, y3_coefficient=1 / 16)
+    assert_allclose(law.force(z), by_hand.force(z), rtol=0, atol=0)
+    assert DEFAULT_Y3_COEFFICIENT == 1 / 16  # Eq. 16
+    recorded_3_16 = controller_law(_mbb({"y3_coefficient": "0.1875"}))
+    assert isinstance(recorded_3_16, ModifiedBangBang) and recorded_3_16.y3_coefficient == 3 / 16
+    lqr = trial_law(_trial(ControllerMeta("lqr", 500.0, 1, 900.0, gain_K=K)))
+    assert isinstance(lqr, LinearFeedback)
+    assert_allclose(lqr.force(z), np.clip(-(z @ K), -900.0, 900.0), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="01-test: a controlled trial without controller"):
+        trial_law(_trial(None))
+
+
+def test_the_chain_config_then_metadata_then_the_lab_circuit() -> None:
+    assert VelocityChain(50.0, 2, 100.0) == DEFAULT_VELOCITY_CHAIN
+    assert velocity_chain(_trial(_mbb())) == DEFAULT_VELOCITY_CHAIN  # no velocity channel
+    assert velocity_chain(_trial(_mbb(), {"adc_bits": "16"})) == DEFAULT_VELOCITY_CHAIN
+    md = {"chain_lowpass_hz": "30", "chain_lowpass_order": "4", "differentiator_hz": "80"}
+    assert velocity_chain(_trial(_mbb(), md)) == VelocityChain(30.0, 4, 80.0)
+    cfg = ResimulateConfig(velocity_chain_lowpass_hz=40.0, velocity_differentiator_hz=120.0)
+    assert velocity_chain(_trial(_mbb(), md), cfg) == VelocityChain(40.0, 4, 120.0)
+    assert velocity_chain(_trial(_mbb()), cfg) == VelocityChain(40.0, 2, 120.0)

@@ -1,0 +1,75 @@
+"""One anti-alias compensation: the analog Butterworth's response against its analytic
+form, and the compensation of a channel as the config says, the same for
+reconstruction's channels and re-simulation's recorded actuator command."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from pipeline import resimulate as rs
+from pipeline.config import ReconstructConfig
+from pipeline.data import Channel, ChannelInfo, RigMeta, Trial, TrialMeta
+from pipeline.identify.actuator import _filter_response
+from pipeline.reconstruct.channels import TrialChannels, anti_alias_compensated, quiet_mask
+from pipeline.reconstruct.signals import analog_butterworth_response, compensate_anti_alias
+
+FS = 1000.0
+
+
+def test_butterworth_response_is_the_analytic_one() -> None:
+    # order 2: H(s) = wc^2 / (s^2 + sqrt(2) wc s + wc^2); |H(j wc)| = 1/sqrt(2), -90 deg
+    fc = 100.0
+    f = np.array([0.0, 10.0, fc, 250.0])
+    s = 2j * np.pi * f
+    wc = 2 * np.pi * fc
+    expected = wc**2 / (s**2 + math.sqrt(2.0) * wc * s + wc**2)
+    h = analog_butterworth_response(f, fc, 2)
+    assert_allclose(h, expected, rtol=1e-12)
+    assert abs(h[2]) == pytest.approx(1 / math.sqrt(2.0), rel=1e-12)
+    assert np.angle(h[2]) == pytest.approx(-math.pi / 2, rel=1e-12)
+    # identification divides out the same response (1 without a filter)
+    assert np.array_equal(_filter_response(f, (fc, 2)), h)
+    assert np.array_equal(_filter_response(f, None), np.ones(4, complex))
+
+
+def _trial(cmd: np.ndarray, lowpass: tuple[float, int] | None) -> Trial:
+    t = np.arange(-500, cmd.size - 500) / FS
+    fc, order = lowpass if lowpass is not None else (None, None)
+    info = ChannelInfo("/daq/actuator_cmd", "m", FS, lowpass_hz=fc, lowpass_order=order)
+    empty = np.zeros(0)
+    return Trial(
+        path=Path("02-act.mcap"), stem="02-act", file_sha256="",
+        meta=TrialMeta("2", "d/02", 2, "act", "", "actuator_identification", "act", 1.0, "none"),
+        rig=RigMeta(3, (981.0,) * 3, 2, 36.0, 4e5, 1), controller=None,
+        status="completed", end_reason="", start_time_ns=0, t_s=t,
+        daq={"actuator_cmd": cmd.astype(np.float32)},
+        channels={"/daq/actuator_cmd": Channel(info, empty, empty, np.zeros(0, bool))},
+        controller_force_cmd_N=None, controller_switching=None, table_drive_m_s2=None,
+        events=(), flags=(),
+    )  # fmt: skip
+
+
+def test_resimulation_compensates_the_command_as_the_config_says() -> None:
+    rng = np.random.default_rng(5)
+    cmd = np.cumsum(rng.standard_normal(3000)) * 1e-4
+    trial = _trial(cmd, (100.0, 4))
+    x, fs = np.asarray(trial.daq["actuator_cmd"], float), trial.daq_rate_hz
+    cfg = ReconstructConfig(aa_pass_fraction=0.3, aa_stop_fraction=0.6, aa_pad_s=0.25)
+    got = rs._recorded_command(trial, cfg)
+    assert got.compensation == {"lowpass_hz": 100.0, "lowpass_order": 4}
+    assert np.array_equal(got.x, compensate_anti_alias(x, fs, 100.0, 4, 0.3, 0.6, 0.25))
+    # the same function as reconstruction's channels (which also remove the quiet median)
+    channels = TrialChannels(trial, cfg, quiet_mask(trial.t_s, cfg), fs)
+    prepared = channels.get("actuator_cmd", "test")
+    again = anti_alias_compensated(trial, "actuator_cmd", x - prepared.offset, fs, cfg)
+    assert np.array_equal(prepared.x, again.x)
+    # switched off, or no filter in the metadata: the command as recorded
+    off = rs._recorded_command(trial, ReconstructConfig(compensate_anti_alias=False))
+    assert off.compensation is None and np.array_equal(off.x, x)
+    bare = rs._recorded_command(_trial(cmd, None), cfg)
+    assert bare.compensation is None and bare.no_metadata and np.array_equal(bare.x, x)

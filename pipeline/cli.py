@@ -54,6 +54,7 @@ def default_jobs() -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``shaketable`` argument parser: every command and its options."""
     p = argparse.ArgumentParser(
         prog="shaketable",
         description="Shaking-table active-tendon control pipeline: ingest, reconstruct, "
@@ -410,6 +411,8 @@ def _setup_logging(verbose: int, quiet: bool) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command ``argv`` (default: the process's arguments); returns its exit
+    code (:mod:`pipeline.errors`: errors are logged and mapped to their codes)."""
     args = build_parser().parse_args(argv)
     _setup_logging(args.verbose, args.quiet)
     try:

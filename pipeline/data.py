@@ -182,6 +182,8 @@ class Channel:
 
 @dataclass(frozen=True)
 class Event:
+    """An ``/events`` message: its time on the trial time base (s), kind and text."""
+
     t_s: float
     event: str  # start | stop | abort | marker
     text: str

@@ -87,6 +87,9 @@ __all__ = [
 
 @dataclass(frozen=True)
 class SweepPoint:
+    """One grid point: the law (kind, order, peak force, design gain margin) designed
+    and simulated on ``record`` in the identified loop (:func:`sweep_point`)."""
+
     model: IdentifiedModel
     record: GroundMotion
     excitation: str

@@ -160,10 +160,12 @@ EVENT_JSONSCHEMA: Mapping[str, Any] = {
 
 
 def sample_block_schema_json() -> bytes:
+    """The JSON Schema of a JSON-encoded sample block, as the MCAP schema's bytes."""
     return json.dumps(SAMPLE_BLOCK_JSONSCHEMA, sort_keys=True).encode()
 
 
 def event_schema_json() -> bytes:
+    """The JSON Schema of an ``/events`` message, as the MCAP schema's bytes."""
     return json.dumps(EVENT_JSONSCHEMA, sort_keys=True).encode()
 
 
@@ -249,6 +251,7 @@ def encode_sample_block_json(t0_ns: int, period_ns: int, seq: int, values: np.nd
 
 
 def encode_event(event: str, text: str) -> bytes:
+    """An ``/events`` message's JSON bytes (``event``: start, stop, abort or marker)."""
     return json.dumps({"event": event, "text": text}).encode()
 
 

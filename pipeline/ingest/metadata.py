@@ -95,6 +95,7 @@ _TRIAL_KEYS = (
 
 
 def parse_trial(path: Path, md: Mapping[str, str]) -> TrialMeta:
+    """The ``trial`` metadata record, validated (:class:`IngestError` naming the key)."""
     version = _get(path, META_TRIAL, md, "format_version")
     if version != FORMAT_VERSION:
         raise IngestError(
@@ -143,6 +144,7 @@ _RIG_KEYS = (
 
 
 def parse_rig(path: Path, md: Mapping[str, str]) -> RigMeta:
+    """The ``rig`` metadata record in SI, validated (:class:`IngestError` naming the key)."""
     n = _num(path, META_RIG, md, "n_stories", int)
     if n < 1:
         raise IngestError(path, f"metadata 'rig' key 'n_stories': {n} < 1")
@@ -184,6 +186,8 @@ _CTRL_KEYS = (
 def parse_controller(
     path: Path, md: Mapping[str, str], trial: TrialMeta, n_stories: int
 ) -> ControllerMeta:
+    """The ``controller`` metadata record in SI, validated against the trial's law and
+    the rig's stories (:class:`IngestError` naming the key)."""
     law = _get(path, META_CONTROLLER, md, "law")
     if law != trial.control_law:
         raise IngestError(

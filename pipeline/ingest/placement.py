@@ -98,6 +98,7 @@ def fmt_seqs(seqs: np.ndarray | list[int], limit: int = 5) -> str:
 
 
 def seq_range(a: int, b: int) -> str:
+    """Block sequence numbers ``a`` to ``b`` as text (``"7"`` or ``"7-9"``)."""
     return str(a) if a == b else f"{a}-{b}"
 
 

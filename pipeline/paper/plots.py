@@ -30,6 +30,8 @@ _STYLE = {
 
 
 def plot_fig1(cfg: PaperConfig, fig1: pd.DataFrame) -> str:
+    """Fig. 1 (peak response reductions against peak control force, the paper's values
+    starred) as a base64 PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -65,6 +67,9 @@ def plot_fig1(cfg: PaperConfig, fig1: pd.DataFrame) -> str:
 
 
 def plot_fig2(cfg: PaperConfig, study: StudyResult) -> str:
+    """Fig. 2-style histories over the configured window, as a base64 PNG: per law
+    (LQR, bang-bang, modified of order 3) the relative displacement against the
+    uncontrolled run's, and the control force in the paper's convention."""
     import matplotlib
 
     matplotlib.use("Agg")

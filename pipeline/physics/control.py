@@ -111,6 +111,8 @@ def _json_list(a: np.ndarray) -> str:
 
 @dataclass(frozen=True)
 class NoControl:
+    """No law: zero force (uncontrolled and identification runs)."""
+
     name: str = "none"
 
     @property

@@ -73,10 +73,15 @@ def _lost(exc: BaseException) -> Outcome[Any]:
 
 
 class Pending(Protocol):
+    """Work started by :meth:`Executor.start`; ``results`` waits for its outcomes."""
+
     def results(self, progress: Progress = None) -> list[Outcome[Any]]: ...
 
 
 class Executor(Protocol):
+    """Runs a function over items (serial, local processes or Dask): one
+    :class:`Outcome` per item, in order."""
+
     name: str
 
     def map(

@@ -67,6 +67,8 @@ STAGE_MODULES = (
 
 @dataclass(frozen=True)
 class FrontJob:
+    """Ingest and reconstruct the file ``path`` (:func:`run_front`), cached under ``key``."""
+
     path: Path
     config: PipelineConfig
     cache_root: Path | None
@@ -207,6 +209,9 @@ def kinematics_key(kin: Kinematics, front_key: str, model_key: str) -> str:
 
 @dataclass(frozen=True)
 class BackJob:
+    """Re-simulate a trial and write its parquet files (:func:`run_back`), cached under
+    ``key``."""
+
     trial: Trial
     kinematics: Kinematics
     model: IdentifiedModel
@@ -330,6 +335,8 @@ def trial_loop_health(
 
 @dataclass(frozen=True)
 class RrdJob:
+    """Write a trial's Rerun recording to ``path`` (:func:`write_rrd`)."""
+
     result: TrialResult
     path: Path
     exaggeration: float

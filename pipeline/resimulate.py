@@ -31,9 +31,9 @@ The loops are built by :mod:`pipeline.physics.models` (``identified_tendon_plant
 :func:`pipeline.physics.simulate.simulate_open_loop_command`; this module prepares the
 measured inputs, sets the loop timing, runs the trial's case and records the steps.
 The loop runs a chunk of steps at a time (:class:`~pipeline.physics.simulate.ChunkedLoop`),
-each chunk interpolated onto the output instants it spans: a long run's states and its
-outputs on the simulation grid are never all held (docs/long-runs.md), and the numbers
-are those of the whole run interpolated at once.
+each chunk interpolated onto the output instants it spans: the states and outputs on
+the simulation grid are never all held (:mod:`pipeline.memory`), and the numbers are
+those of the whole run interpolated at once.
 
 Every re-simulation is then checked against its experiment (:func:`resim_flags`): a
 peak differing by more than :data:`MAX_PEAK_DIFF_PCT`, or a displacement history
@@ -61,6 +61,7 @@ from pipeline.data import (
     SimulationResult,
     Trial,
 )
+from pipeline.memory import finite_pair, row_selection
 from pipeline.physics.control import ControlLaw, NoControl
 from pipeline.physics.models import (
     identified_actuator,
@@ -152,8 +153,8 @@ def _measured_input(
     """The output instants (t >= 0) and the measured table acceleration on them, its
     gaps filled linearly."""
     t = kin.t_s
-    keep = _rows(t >= -1e-12)
-    t_out = np.asarray(t[keep])  # a view of the kinematics' instants when one run
+    keep = row_selection(t >= -1e-12)
+    t_out = np.asarray(t[keep])
     if t_out.size < 2:
         raise ValueError(f"{trial.stem}: no data after the start event to re-simulate")
     acc, n_filled = _fill_gaps(np.asarray(kin.base_acc_m_s2, float)[keep])
@@ -161,15 +162,6 @@ def _measured_input(
         return t_out, acc, ()
     step = ProcessingStep("fill_base_acc_gaps", {"samples": n_filled, "method": "linear"})
     return t_out, acc, (step,)
-
-
-def _rows(keep: np.ndarray) -> slice | np.ndarray:
-    """The rows ``keep`` says, as a slice when they are one run of rows (then cut as
-    views, not copies), else the mask itself."""
-    idx = np.flatnonzero(keep)
-    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
-        return slice(int(idx[0]), int(idx[-1]) + 1)
-    return keep
 
 
 def _loop_timing(trial: Trial, t_out: np.ndarray, cfg: ResimulateConfig) -> _LoopTiming:
@@ -392,13 +384,9 @@ def _diff_span(t: np.ndarray, d: np.ndarray) -> tuple[float, float]:
 def _signal_flags(
     topic: str, what: str, t: np.ndarray, exp: np.ndarray, sim: np.ndarray, j_rms_limit: float
 ) -> list[QualityFlag]:
-    exp, sim = np.asarray(exp, np.float64), np.asarray(sim, np.float64)  # held: in float64
-    ok = np.isfinite(exp) & np.isfinite(sim)
-    n_ok = int(ok.sum())
-    if n_ok < 2:
+    e, s_, ok = finite_pair(exp, sim)
+    if e.size < 2:
         return []
-    every = n_ok == ok.size  # then no copies of the histories
-    e, s_ = (exp, sim) if every else (exp[ok], sim[ok])
     pe, ps = float(np.max(np.abs(e))), float(np.max(np.abs(s_)))
     rms_e = float(np.sqrt(np.mean(e * e)))
     if pe == 0.0 or rms_e == 0.0:
@@ -415,7 +403,7 @@ def _signal_flags(
         bad.append(f"J_rms {j_rms:.3f} (allowed {j_rms_limit:g})")
     if not bad:
         return []
-    t_a, t_b = _diff_span(t if every else t[ok], s_ - e)
+    t_a, t_b = _diff_span(t if ok is None else t[ok], s_ - e)
     return [
         QualityFlag(
             "resim_error",
@@ -436,7 +424,7 @@ def resim_flags(
     relative displacement and absolute acceleration and the displacement history
     (:data:`MAX_PEAK_DIFF_PCT`, :data:`MAX_J_RMS_DISP`), and the peak control force.
     Units in the texts: m, m/s^2, N."""
-    keep = _rows(np.asarray(kin.t_s) >= -1e-12)
+    keep = row_selection(np.asarray(kin.t_s) >= -1e-12)
     t = np.asarray(kin.t_s)[keep]
     if t.shape != sim.t_s.shape:
         return ()

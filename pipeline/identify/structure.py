@@ -98,7 +98,7 @@ class IdentificationRun:
 
     def output_blocks(self) -> tuple[np.ndarray, ...]:
         """The outputs ``[abs_acc..., rel_disp...]`` as column blocks, not stacked (no
-        copy of a long run's signals)."""
+        copy of the signals)."""
         blocks = (self.abs_acc_m_s2, self.rel_disp_m)
         return tuple(np.asarray(y, float) for y in blocks if y is not None)
 

@@ -158,8 +158,7 @@ def to_channel(
     """The topic's SI values at its own instants (trial time), with ``nonfinite`` and
     (DAQ) ``clipped`` flags. Also returns the instants in integer ns from time zero.
     ``t_s``: those instants in s computed already (another topic's on the same grid:
-    used, not computed again). The SI values are computed in one new array, in place
-    (memory; long runs)."""
+    used, not computed again). The SI values are computed in one new array, in place."""
     topic = s.topic
     flags: list[QualityFlag] = []
     raw = s.raw

@@ -37,7 +37,7 @@ MAGIC = b"\x89MCAP0\r\n"
 class Payloads(Sequence[bytes]):
     """The payloads of one channel's messages, in file order, packed end to end in one
     buffer: one object per channel, not one per message, and no copy to join them for
-    decoding (memory; long runs, docs/long-runs.md). Items are ``bytes``."""
+    decoding (:mod:`pipeline.memory`). Items are ``bytes``."""
 
     def __init__(self) -> None:
         self._buf = bytearray()

@@ -18,7 +18,7 @@ phases, each returning its result and its quality flags:
 
 The flags of the trial are those of the phases, in this order.
 
-Memory (long runs, docs/long-runs.md): a phase frees what it has consumed as it goes,
+Memory (:mod:`pipeline.memory`): a phase frees what it has consumed as it goes,
 topic by topic (a topic's payloads once decoded, its blocks once on its grid, its raw
 samples once in SI), so the peak stays close to the size of the returned trial.
 """
@@ -65,12 +65,13 @@ from pipeline.ingest.timebase import (
     interpolate_on_grid,
     time_zero,
 )
+from pipeline.memory import freed, read_only, same_samples, shared_all_true
 
 
 def _scan_and_sha256(path: Path) -> tuple[FileScan, str]:
     """Walk the file's records and hash its bytes. The file is mapped read-only, not
-    read into memory (long runs, docs/long-runs.md): the scan copies out only what it
-    keeps, and the mapping is closed before the records are decoded."""
+    read into memory: the scan copies out only what it keeps, and the mapping is closed
+    before the records are decoded."""
     with open(path, "rb") as fh:  # read-only
         if os.fstat(fh.fileno()).st_size == 0:
             return scan_file(path, b""), hashlib.sha256(b"").hexdigest()
@@ -156,8 +157,8 @@ def _decode_topic(
 def _decode_topics(scan: FileScan, by_topic: Mapping[str, list[int]]) -> _Decoded:
     """Decode every sample topic with its channel's encoding (the first channel of a
     topic); a topic that cannot be decoded is dropped with a flag. The messages are
-    taken out of ``scan`` topic by topic, each topic's payloads freed once decoded
-    (memory; long runs, docs/long-runs.md); none are left in it afterwards."""
+    taken out of ``scan`` topic by topic, each topic's payloads freed once decoded;
+    none are left in it afterwards."""
     blocks: dict[str, Blocks] = {}
     chan_md: dict[str, dict[str, str]] = {}
     flags: list[QualityFlag] = []
@@ -367,17 +368,17 @@ def _channels_on_grid(assembled: _Assembled, start_ns: int, grid: DaqGrid) -> _O
         channel, own_rel_ns, topic_flags = to_channel(s, info, start_ns, times.get(key))
         s = assembled.series[topic] = _without_samples(s)  # the raw samples are freed
         flags += topic_flags
-        t_s = times.setdefault(key, _read_only(channel.t_s))
-        channel = dataclasses.replace(channel, t_s=t_s, valid=_shared_if_all(channel.valid, valid))
+        t_s = times.setdefault(key, read_only(channel.t_s))
+        channel = dataclasses.replace(channel, t_s=t_s, valid=shared_all_true(channel.valid, valid))
         channels[topic] = channel
         if not topic.startswith(DAQ_PREFIX):
             continue
         out, step = daq_on_grid(s, channel, own_rel_ns, grid)
         if step is not None:
             steps.append(step)
-        if out.shape == channel.values_si.shape and _same_samples(out, channel.values_si):
+        if out.shape == channel.values_si.shape and same_samples(out, channel.values_si):
             # on the grid, nothing invalid: the same samples, one (read-only) array
-            out = _read_only(channel.values_si)
+            out = read_only(channel.values_si)
         daq_si[topic[len(DAQ_PREFIX) :]] = out
     on_grid = next((t for t in times.values() if np.array_equal(t, grid.t_s)), None)
     if on_grid is not None:  # the DAQ's own instants are the grid's: one array
@@ -387,34 +388,12 @@ def _channels_on_grid(assembled: _Assembled, start_ns: int, grid: DaqGrid) -> _O
     return _OnGrid(channels, daq_si, flags, steps)
 
 
-def _shared_if_all(mask: np.ndarray, shared: dict[int, np.ndarray]) -> np.ndarray:
-    """``mask``, or when every sample is valid one read-only all-true mask per length
-    (memory: a long run's channels share it, docs/long-runs.md)."""
-    if not mask.all():
-        return mask
-    return shared.setdefault(mask.size, _read_only(mask))
-
-
 def _without_samples(s: Series) -> Series:
     """``s`` once in SI: its grid as it was (instants, size, block size, last seq), its
-    raw samples and ``present`` freed (zero-stride stand-ins of the same size; memory,
-    long runs). Only the grid is read after the SI conversion."""
+    raw samples and ``present`` freed (:func:`~pipeline.memory.freed` stand-ins of the
+    same size). Only the grid is read after the SI conversion."""
     n = s.raw.shape
-    return dataclasses.replace(
-        s, raw=np.broadcast_to(np.float64(np.nan), n), present=np.broadcast_to(np.True_, n)
-    )
-
-
-def _same_samples(a: np.ndarray, b: np.ndarray) -> bool:
-    """``np.array_equal(a, b, equal_nan=True)``; without a NaN in ``a``, by one
-    comparison (no boolean-indexed copies of both: memory, long runs)."""
-    return bool(np.array_equal(a, b)) or bool(np.array_equal(a, b, equal_nan=True))
-
-
-def _read_only(a: np.ndarray) -> np.ndarray:
-    """``a``, made read-only: it is shared (memory; long runs, docs/long-runs.md)."""
-    a.flags.writeable = False
-    return a
+    return dataclasses.replace(s, raw=freed(n, np.float64(np.nan)), present=freed(n, np.True_))
 
 
 _Align = Callable[[Series, Channel, int, np.ndarray], np.ndarray]

@@ -178,8 +178,7 @@ class MotionSensors:
     Offsets removed and compensated (:meth:`TrialChannels.get`), in the order they
     were read; ``floor_disp[i]`` is ``None`` for a floor without a displacement
     transducer (no ``floor<i+1>_disp`` channel). The uncompensated relative
-    displacement is :func:`raw_relative_displacement` (made when needed, not kept: a
-    long run, docs/long-runs.md).
+    displacement is :func:`raw_relative_displacement`.
     """
 
     base_disp: PreparedChannel
@@ -189,8 +188,8 @@ class MotionSensors:
 
     def without_displacement_samples(self) -> MotionSensors:
         """These sensors with the displacement transducers' samples dropped (their
-        metadata kept): once the relative displacement is made from them, a long run
-        need not hold them (docs/long-runs.md)."""
+        metadata kept), for a driver that has made the relative displacement from them
+        and need not hold them (:mod:`pipeline.memory`)."""
         empty = np.zeros(0)
         return dataclasses.replace(
             self,

@@ -6,6 +6,12 @@ list in :mod:`pipeline.reconstruct`): time base and quiet window, motion sensors
 (offsets, anti-alias compensation), relative displacement and drift, the velocity
 estimates (:mod:`.velocity`), the acceleration checks (:mod:`.checks`), the control
 force and actuator displacement (:mod:`.forces`).
+
+Memory (:mod:`pipeline.memory`, docs/long-runs.md) is :func:`reconstruct`'s business:
+it orders the phases so that the acceleration checks run before the Kalman passes and
+drops the transducers' samples, the double-precision accelerations and relative
+displacement as soon as the phases that read them are done; the relative displacement
+is made column-major so that each floor's filters read their column without a copy.
 """
 
 from __future__ import annotations
@@ -73,8 +79,7 @@ def _relative_displacement(
     """``floor<i>_disp - base_disp`` (compensated) with its quiet median removed, and
     that median per floor (NaN for a floor without a displacement transducer)."""
     base = sensors.base_disp.x
-    # column-major: each floor's column is contiguous, read by the chain and the Kalman
-    # filter without a copy (a long run, docs/long-runs.md); NaN on a floor without one
+    # column-major (each floor's column contiguous); NaN on a floor without a transducer
     rel_disp = np.full((base.size, len(sensors.floor_disp)), np.nan, order="F")
     for i, d in enumerate(sensors.floor_disp):
         if d is not None:
@@ -208,7 +213,7 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     sensors = sensors.without_displacement_samples()
     v_kf, v_ks, d_ks, kalman_step = kalman_estimates(trial, sensors, rel_disp, quiet, fs, config)
     # what the kinematics keep of the sensors and the relative displacement, held; the
-    # double-precision arrays dropped before the channels still to be read (long runs)
+    # double-precision arrays dropped before the channels still to be read
     sensor_steps = [_offsets_step(sensors, rel_off), _anti_alias_step(sensors, config)]
     no_displacement = sensors.floors_without_displacement
     abs_acc = np.empty((t.size, n_st), dtype=SAMPLE_DTYPE)
@@ -243,7 +248,7 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
         steps.append(actuator_step)
     return Kinematics(
         stem=trial.stem,
-        t_s=t,  # the trial's own time array (not copied: a long run, docs/long-runs.md)
+        t_s=t,  # the trial's own time array, not copied
         rel_disp_m=d_ks,
         rel_vel_m_s=v_ks,
         abs_acc_m_s2=abs_acc,

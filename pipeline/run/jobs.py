@@ -29,6 +29,7 @@ from pipeline.data import (
     TrialResult,
 )
 from pipeline.io import atomic_write_parquet, atomic_write_parquet_columns, safe_join
+from pipeline.memory import release_freed_memory
 from pipeline.run.cache import StageCache, code_version, make_key
 
 log = logging.getLogger(__name__)
@@ -277,28 +278,6 @@ def _write_table(path: Path, columns: Any, obj: Any) -> None:
     atomic_write_parquet_columns(
         path, columns(obj), chunk_rows=PARQUET_CHUNK_ROWS, dtype=np.dtype(float)
     )
-
-
-def release_freed_memory() -> None:
-    """Give the memory freed by a stage back to the system (glibc's ``malloc_trim``;
-    nothing elsewhere): freed blocks of a long run's arrays would otherwise stay in the
-    process's heap and count in its resident size (docs/long-runs.md)."""
-    import ctypes
-    import ctypes.util
-
-    global _LIBC
-    if _LIBC is None:
-        name = ctypes.util.find_library("c")
-        try:
-            lib = ctypes.CDLL(name) if name else False
-            _LIBC = lib if lib and hasattr(lib, "malloc_trim") else False
-        except OSError:
-            _LIBC = False
-    if _LIBC:
-        _LIBC.malloc_trim(0)
-
-
-_LIBC: Any = None
 
 
 # ----------------------------------------------------------------------- loop health

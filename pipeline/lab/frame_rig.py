@@ -277,6 +277,7 @@ def complex_modes(A: np.ndarray, n_floors: int, n_modes: int) -> ComplexModes:
 
 
 def second_order_state_matrix(M: np.ndarray, C: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """The state matrix of ``M q'' + C q' + K q = 0`` for the state ``[q, q']``."""
     n = M.shape[0]
     Minv = np.linalg.inv(M)
     return np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])

@@ -483,6 +483,8 @@ def truth_on_daq_instants(
 
 
 def timing_facts(g: Grid, delay_steps: int) -> dict[str, int | float]:
+    """The trial's timing as the truth records it: the grid's start and step (ns), the
+    devices' phases and the controller's delay, in physics steps."""
     return {
         "grid_t0_ns": g.g0_ns,
         "physics_step_ns": g.h_ns,

@@ -29,6 +29,7 @@ from pipeline.data import (
     TrialResult,
 )
 from pipeline.io import atomic_write_parquet, atomic_write_parquet_columns, safe_join
+from pipeline.memory import release_freed_memory
 from pipeline.run.cache import StageCache, code_version, make_key
 
 log = logging.getLogger(__name__)
@@ -67,6 +68,8 @@ STAGE_MODULES = (
 
 @dataclass(frozen=True)
 class FrontJob:
+    """Ingest and reconstruct the file ``path`` (:func:`run_front`), cached under ``key``."""
+
     path: Path
     config: PipelineConfig
     cache_root: Path | None
@@ -207,6 +210,9 @@ def kinematics_key(kin: Kinematics, front_key: str, model_key: str) -> str:
 
 @dataclass(frozen=True)
 class BackJob:
+    """Re-simulate a trial and write its parquet files (:func:`run_back`), cached under
+    ``key``."""
+
     trial: Trial
     kinematics: Kinematics
     model: IdentifiedModel
@@ -219,7 +225,8 @@ class BackJob:
 
 
 def back_key(cfg: PipelineConfig, front_key: str, model_key: str) -> str:
-    """The key of a trial's re-simulation."""
+    """The key of a trial's re-simulation (the reconstruction config it also reads is
+    in ``front_key``)."""
     return make_key("resim", code_version(), cfg.hash("resimulate"), front_key, model_key)
 
 
@@ -235,7 +242,8 @@ def run_back(job: BackJob) -> tuple[SimulationResult, bool]:
     if isinstance(hit, SimulationResult):
         sim = hit
     else:
-        sim = resimulate(job.trial, job.kinematics, job.model, job.config.resimulate)
+        cfg = job.config
+        sim = resimulate(job.trial, job.kinematics, job.model, cfg.resimulate, cfg.reconstruct)
         cache.put("resimulate", job.key, sim)
     tdir = safe_join(job.out_dir, "trials", job.trial.stem)
     if job.write_kinematics:
@@ -272,28 +280,6 @@ def _write_table(path: Path, columns: Any, obj: Any) -> None:
     )
 
 
-def release_freed_memory() -> None:
-    """Give the memory freed by a stage back to the system (glibc's ``malloc_trim``;
-    nothing elsewhere): freed blocks of a long run's arrays would otherwise stay in the
-    process's heap and count in its resident size (docs/long-runs.md)."""
-    import ctypes
-    import ctypes.util
-
-    global _LIBC
-    if _LIBC is None:
-        name = ctypes.util.find_library("c")
-        try:
-            lib = ctypes.CDLL(name) if name else False
-            _LIBC = lib if lib and hasattr(lib, "malloc_trim") else False
-        except OSError:
-            _LIBC = False
-    if _LIBC:
-        _LIBC.malloc_trim(0)
-
-
-_LIBC: Any = None
-
-
 # ----------------------------------------------------------------------- loop health
 
 
@@ -328,6 +314,8 @@ def trial_loop_health(
 
 @dataclass(frozen=True)
 class RrdJob:
+    """Write a trial's Rerun recording to ``path`` (:func:`write_rrd`)."""
+
     result: TrialResult
     path: Path
     exaggeration: float

@@ -6,8 +6,9 @@ Exit codes (documented in README.md and in ``shaketable --help``):
 * 1 - finished, but one or more trials (grid points) failed: they are listed in the
   report, in ``summary.json`` (with the reason) and on stdout
 * 2 - bad usage or bad input (a missing folder, no ``.mcap`` files, an invalid
-  config, ``--jobs 0``, an unreachable ``--scheduler``), or the output folder is in
-  use by another ``shaketable run`` (or ``cache prune``); nothing written
+  config, ``--jobs 0``, an unreachable ``--scheduler`` or a worker of it that does not
+  see the day), or the output folder is in use by another ``shaketable run`` (or
+  ``cache prune``); nothing written
 * 3 - an internal error (a bug), or a day of several that could not be processed
   at all: the traceback is logged
 * 130 - interrupted (Ctrl-C)
@@ -37,9 +38,17 @@ EXIT_CODES_HELP = """exit codes:
   0    success: every trial processed
   1    finished, but some trials failed (listed in summary.json and the report)
   2    bad usage or input: missing folder, no .mcap files, invalid config,
-       --jobs < 1; or the output folder is in use by another run (see --wait)
+       --jobs < 1, a --scheduler worker that does not see the day; or the output
+       folder is in use by another run (see --wait)
   3    internal error (a bug; the traceback is logged)
   130  interrupted"""
+
+
+SCHEDULER_HELP = (
+    "Dask distributed scheduler address (tcp://host:8786); the scheduler and the workers "
+    "need this package installed, the workers the same folders at the same absolute paths "
+    "(checked before any work is sent)"
+)
 
 
 def default_jobs() -> int:
@@ -112,9 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"default: the number of CPUs, at most 4 (here {default_jobs()}); 1 runs everything "
         "in this process",
     )
-    sp.add_argument(
-        "--scheduler", default=None, help="Dask distributed scheduler address (tcp://host:8786)"
-    )
+    sp.add_argument("--scheduler", default=None, help=SCHEDULER_HELP)
     sp.add_argument("--no-cache", action="store_true", help="ignore and rebuild the stage cache")
     sp.add_argument("--no-progress", action="store_true", help="no progress bar")
     sp.add_argument(
@@ -283,7 +290,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         wait_s=args.wait,
     )
     code = EXIT_OK
-    for day, res, err in results:
+    for day, (_, res, err) in zip(days, results, strict=True):  # the days as given
         if res is None:
             print(f"{day}: FAILED: {err}")
             code = max(code, EXIT_INTERNAL)
@@ -329,6 +336,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from pipeline.io import atomic_write_text, csv_text
     from pipeline.report.sweep import write_sweep_page
     from pipeline.run.executors import make_executor
+    from pipeline.run.folders import absolute
     from pipeline.run.manifest import output_lock
     from pipeline.run.sweep_inputs import day_model_and_records
     from pipeline.sweep import run_sweep
@@ -343,7 +351,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     # one command at a time in the folder whose cache it uses (docs/outputs.md, "Lock")
     with (
         output_lock(cache_dir.parent, args.wait, "sweep"),
-        make_executor(args.jobs, args.scheduler) as ex,
+        make_executor(args.jobs, args.scheduler, days=[absolute(day)]) as ex,
     ):
         model, records, k_cmd = day_model_and_records(day, cfg, ex, cache_dir=cache_dir)
         df = run_sweep(model, records, cfg.sweep, ex, k_cmd)

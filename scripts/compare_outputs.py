@@ -66,7 +66,7 @@ def _masked_values(root: Path, ignore_code: bool) -> list[str]:
     s = root / "summary.json"
     if s.exists():
         prov = json.loads(s.read_text()).get("provenance", {})
-        for k in ("generated_at", "elapsed_s") + (
+        for k in ("generated_at", "elapsed_s", "executor") + (
             ("code_version", "day_key") if ignore_code else ()
         ):
             if k in prov:

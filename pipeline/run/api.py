@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import ExitStack, contextmanager
@@ -135,15 +136,26 @@ def _current(
 
 
 @contextmanager
-def _executor(executor: Executor | None, jobs: int, scheduler: str | None) -> Iterator[Executor]:
+def _executor(
+    executor: Executor | None, jobs: int, scheduler: str | None, day_dir: Path
+) -> Iterator[Executor]:
     if executor is not None:
         yield executor
         return
     from pipeline.run.executors import make_executor
     from pipeline.run.jobs import STAGE_MODULES
 
-    with make_executor(jobs, scheduler, preload=STAGE_MODULES) as ex:
+    with make_executor(jobs, scheduler, preload=STAGE_MODULES, days=[day_dir]) as ex:
         yield ex
+
+
+def _absolute_config(
+    config: PipelineConfig | str | Path | None,
+) -> PipelineConfig | str | Path | None:
+    """A config file's path made absolute (a worker may load it: several days)."""
+    from pipeline.run.folders import absolute
+
+    return absolute(config) if isinstance(config, str | os.PathLike) else config
 
 
 def process_day(
@@ -179,6 +191,10 @@ def process_day(
         before anything runs (:class:`pipeline.config.ConfigError` names the key).
     jobs, scheduler
         Local worker processes, or a Dask scheduler address (``tcp://host:8786``).
+        The paths (``day``, ``out``, a config file) are made absolute here, so a
+        cluster's workers, each in a working folder of its own, read and write the
+        same files; before any work is sent every worker must list the day's
+        ``.mcap`` files as this process does (the same folders at the same paths).
     use_cache
         Reuse cached stage outputs and return an unchanged day at once; False
         empties ``<out>/.cache`` and recomputes everything.
@@ -206,15 +222,19 @@ def process_day(
     ValueError
         ``out`` inside ``day``; ``jobs`` < 1; ``wait_s`` < 0; an unreachable
         scheduler.
+    pipeline.errors.UsageError
+        A worker of the cluster does not see the day's files (the message names the
+        worker and the folder; no trial is run), or no worker answers.
     pipeline.run.manifest.OutputLocked
         Another run is writing ``out`` (still, after ``wait_s``).
     """
-    from pipeline.run.folders import check_out_dir, day_files
+    from pipeline.run.folders import absolute, check_out_dir, day_files
     from pipeline.run.manifest import output_lock
 
     t_start = time.perf_counter()
-    day_dir = Path(day)
-    out_dir = Path(out) if out is not None else Path("reports") / day_dir.name
+    day_dir = absolute(day)
+    out_dir = absolute(out if out is not None else Path("reports") / day_dir.name)
+    config = _absolute_config(config)
     files = day_files(day_dir)
     check_out_dir(day_dir, out_dir)
     if executor is None and not scheduler:
@@ -284,7 +304,7 @@ def _process_locked(
 
     if cfg is None:
         cfg = _load(config)
-    with _executor(executor, jobs, scheduler) as ex:
+    with _executor(executor, jobs, scheduler, day_dir) as ex:
         run = process(day_dir, files, out_dir, cfg, source_key, ex, job.use_cache, progress)
     res = DayResult.load(out_dir, from_cache=False)
     res.timings_s = run.timings_s
@@ -321,12 +341,15 @@ def run_days(
     day with its trials in parallel, several as whole days in parallel (the current
     ones answer at once). Checks every pair (and ``jobs``) before anything runs, then
     locks every output folder (:func:`pipeline.run.manifest.output_lock`, waiting up
-    to ``wait_s`` for each) until all the days are done."""
-    from pipeline.run.folders import check_out_dir, day_files
+    to ``wait_s`` for each) until all the days are done. Every path is made absolute
+    first (:func:`pipeline.run.folders.absolute`): a worker may be elsewhere."""
+    from pipeline.run.folders import absolute, check_out_dir, day_files
 
     if not scheduler:
         check_jobs(jobs)
-    outs = [o if o is not None else Path("reports") / d.name for d, o in pairs]
+    pairs = [(absolute(d), o) for d, o in pairs]
+    outs = [absolute(o if o is not None else Path("reports") / d.name) for d, o in pairs]
+    config = _absolute_config(config)
     seen: dict[Path, Path] = {}
     for (d, _), o in zip(pairs, outs, strict=True):
         day_files(d)
@@ -378,7 +401,8 @@ def _run_several(
         from pipeline.run.progress import progress_bar
 
         bar = progress_bar(progress, total=len(todo), desc="days")
-        with make_executor(jobs, scheduler, preload=STAGE_MODULES) as ex:
+        days = [djobs[i].day for i in todo]
+        with make_executor(jobs, scheduler, preload=STAGE_MODULES, days=days) as ex:
             results = ex.map(_day_worker, [djobs[i] for i in todo], bar.update)
         bar.close()
         for i, day_out in zip(todo, results, strict=True):

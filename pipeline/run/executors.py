@@ -11,8 +11,11 @@ Local processes are forked (POSIX): workers inherit the imported modules and the
 logging set-up, and are started when the executor is made, before the main process
 starts threads of its own. A local worker exits by itself within
 :data:`PARENT_POLL_S` when the main process dies without closing the pool (SIGKILL).
-On Dask the workers must see the raw and output folders at
-the same paths as the client (a shared file system), as usual on a cluster.
+On Dask the workers must see the raw and output folders at the same absolute paths as
+the client (a shared file system, mounted alike), and have the package installed: the
+callers send absolute paths only (:func:`pipeline.run.folders.absolute`), and
+:func:`make_executor` checks that every worker lists each day folder's ``.mcap`` files
+as this process does before it hands the executor out (:meth:`DaskExecutor.check_days`).
 """
 
 from __future__ import annotations
@@ -25,9 +28,13 @@ import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Generic, Protocol, TypeVar
+
+from pipeline.errors import UsageError
+from pipeline.run.folders import day_files
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +48,8 @@ __all__ = [
     "Pending",
     "ProcessExecutor",
     "SerialExecutor",
+    "day_listing",
+    "listing_mismatch",
     "make_executor",
 ]
 
@@ -230,12 +239,97 @@ class _DaskPending:
         return out
 
 
+#: How long a cluster has for a first worker to join, and its workers to answer the
+#: folder check (:meth:`DaskExecutor.check_days`), s.
+WORKER_CHECK_TIMEOUT_S = 10.0
+
+#: What a cluster's workers need of the folders (the folder check's messages say it).
+SAME_FOLDERS = "the workers must mount the same folders at the same paths"
+
+
+def day_listing(folder: str | Path) -> list[str] | None:
+    """The names of the day folder's ``.mcap`` files as this process sees them
+    (:func:`pipeline.run.folders.day_files`); None when it cannot list them."""
+    try:
+        return [p.name for p in day_files(Path(folder))]
+    except OSError:  # no such folder (as this process sees it), no .mcap file, no access
+        return None
+
+
+def _day_listings(folders: Sequence[str]) -> dict[str, list[str] | None]:
+    """The folder check's task, on a worker: :func:`day_listing` of each folder."""
+    return {f: day_listing(f) for f in folders}
+
+
+def listing_mismatch(
+    worker: str,
+    here: dict[str, list[str]],
+    seen: dict[str, list[str] | None] | BaseException,
+) -> str | None:
+    """Why ``worker`` cannot work on the day folders ``here`` (folder -> its ``.mcap``
+    names, as this process lists them), given what it listed (``seen``, or the error
+    its check task raised); None when it sees the same files."""
+    if isinstance(seen, BaseException):  # the task lists folders: its environment failed
+        first_line = next(iter(str(seen).splitlines()), "")
+        return (
+            f"worker {worker} failed the folder check: {type(seen).__name__}: {first_line} "
+            "(the scheduler and the workers must have this version of the package installed)"
+        )
+    for folder, names in here.items():
+        theirs = seen.get(folder)
+        if theirs is None:
+            return f"worker {worker} cannot see {folder} ({SAME_FOLDERS})"
+        missing, extra = sorted(set(names) - set(theirs)), sorted(set(theirs) - set(names))
+        if missing or extra:
+            first = f"no {missing[0]}" if missing else f"an extra {extra[0]}"
+            return (
+                f"worker {worker} sees other files in {folder} ({len(theirs)} .mcap files, "
+                f"{first}; here {len(names)}) ({SAME_FOLDERS})"
+            )
+    return None
+
+
 class DaskExecutor:
     """A Dask distributed cluster (``--scheduler ADDRESS``)."""
 
     def __init__(self, client: Any) -> None:
         self.client = client
         self.name = f"dask:{client.scheduler.address}"
+
+    def check_days(self, days: Sequence[Path]) -> None:
+        """Raise :class:`~pipeline.errors.UsageError` unless every worker lists each
+        day folder's ``.mcap`` files as this process does: one small task per worker,
+        answered within :data:`WORKER_CHECK_TIMEOUT_S` (a worker that joins later is
+        not checked). The message names the worker and the folder."""
+        from distributed import wait as dask_wait
+
+        address = self.client.scheduler.address
+        here = {str(d): [p.name for p in day_files(d)] for d in days}
+        try:
+            self.client.wait_for_workers(1, timeout=WORKER_CHECK_TIMEOUT_S)
+        except TimeoutError:
+            raise UsageError(
+                f"--scheduler {address}: no worker joined within {WORKER_CHECK_TIMEOUT_S:g} s"
+            ) from None
+        tasks = {
+            w: self.client.submit(
+                _day_listings, list(here), workers=[w], allow_other_workers=False, pure=False
+            )
+            for w in sorted(self.client.ncores())
+        }
+        with suppress(TimeoutError):  # the workers that did not answer are named below
+            dask_wait(list(tasks.values()), timeout=WORKER_CHECK_TIMEOUT_S)
+        for w, f in tasks.items():
+            if not f.done():
+                why: str | None = (
+                    f"worker {w} did not answer the folder check within "
+                    f"{WORKER_CHECK_TIMEOUT_S:g} s (busy or unreachable)"
+                )
+            else:
+                why = listing_mismatch(w, here, f.exception() or f.result())
+            if why:
+                self.client.cancel(list(tasks.values()))
+                raise UsageError(why)
 
     def start(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Pending:
         if not items:
@@ -253,17 +347,25 @@ class DaskExecutor:
 
 @contextmanager
 def make_executor(
-    jobs: int = 1, scheduler: str | None = None, preload: Sequence[str] = ()
+    jobs: int = 1,
+    scheduler: str | None = None,
+    preload: Sequence[str] = (),
+    days: Sequence[Path] = (),
 ) -> Iterator[Executor]:
     """An executor for ``--jobs`` / ``--scheduler``; closed on exit.
 
     ``preload``: modules imported in this process before local workers are forked,
     so every worker starts with them (instead of importing them on first use).
+    ``days``: the (absolute) day folders the work reads; on a cluster, every worker
+    must list their ``.mcap`` files as this process does before any work is sent
+    (:meth:`DaskExecutor.check_days`). Local workers share this process's view.
 
     Raises
     ------
     ValueError
         ``jobs`` < 1, or the scheduler cannot be reached (the message names it).
+    pipeline.errors.UsageError
+        A worker does not see a day folder's files, or no worker answers.
     """
     if scheduler:
         from distributed import Client
@@ -273,7 +375,10 @@ def make_executor(
         except OSError as exc:
             raise ValueError(f"--scheduler {scheduler}: cannot connect: {exc}") from exc
         try:
-            yield DaskExecutor(client)
+            ex = DaskExecutor(client)
+            if days:
+                ex.check_days(days)
+            yield ex
         finally:
             client.close()
         return

@@ -13,6 +13,7 @@ from pipeline.io import sha256_file
 
 __all__ = [
     "CACHE_DIR",
+    "absolute",
     "check_out_dir",
     "day_files",
     "file_size",
@@ -23,6 +24,13 @@ __all__ = [
 
 #: The stage cache's folder inside a day's output folder.
 CACHE_DIR = ".cache"
+
+
+def absolute(path: str | os.PathLike[str]) -> Path:
+    """``path`` made absolute against this process's working folder, nothing else
+    changed (no link followed: a day keeps its folder's name). Every path sent to a
+    worker is made so first: a Dask worker has a working folder of its own."""
+    return Path(path).absolute()
 
 
 def stem(path: Path) -> str:

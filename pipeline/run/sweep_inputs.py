@@ -16,7 +16,7 @@ from pipeline.io import sha256_file
 from pipeline.run.cache import StageCache
 from pipeline.run.day import duplicate_ids
 from pipeline.run.executors import Executor
-from pipeline.run.folders import CACHE_DIR, day_files, stem
+from pipeline.run.folders import CACHE_DIR, absolute, day_files, stem
 from pipeline.run.jobs import Front, FrontJob, front_key, identify_model, run_front
 
 log = logging.getLogger(__name__)
@@ -37,7 +37,8 @@ def day_model_and_records(
 
     Uses (and fills) the same stage cache as :func:`pipeline.process_day`:
     ``cache_dir``, by default ``<out_dir>/.cache`` with ``out_dir`` by default
-    ``reports/<day>``.
+    ``reports/<day>``. The jobs get absolute paths; on a cluster, make ``ex`` with the
+    day in ``make_executor(days=...)``, which checks that the workers see it.
 
     Raises
     ------
@@ -50,10 +51,10 @@ def day_model_and_records(
 
     from pipeline.physics.ground_motion import GroundMotion
 
-    day = Path(day)
+    day = absolute(day)  # the jobs' paths: a worker has a working folder of its own
     files = day_files(day)
     out = out_dir if out_dir is not None else Path("reports") / day.name
-    cache = StageCache(cache_dir if cache_dir is not None else out / CACHE_DIR)
+    cache = StageCache(absolute(cache_dir if cache_dir is not None else out / CACHE_DIR))
     keys = {stem(p): front_key(cfg, p, sha256_file(p)) for p in files}
     jobs = [FrontJob(p, cfg, cache.root, keys[stem(p)]) for p in files]
     fronts: dict[str, Front] = {}

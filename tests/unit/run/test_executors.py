@@ -1,12 +1,17 @@
-"""The executors: order kept, one bad item (or a dying worker) never stops the others."""
+"""The executors: order kept, one bad item (or a dying worker) never stops the others;
+a cluster whose workers do not see a day is refused before any work is sent."""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 import pytest
 
-from pipeline.run.executors import make_executor
+from pipeline.errors import UsageError
+from pipeline.run.executors import day_listing, listing_mismatch, make_executor
 
 
 def _square(x: int) -> int:
@@ -45,3 +50,80 @@ def test_make_executor_rejects_bad_jobs() -> None:
         make_executor(0),
     ):
         pass
+
+
+# ------------------------------------------------------- a cluster's folder check
+
+SAME = "(the workers must mount the same folders at the same paths)"
+
+
+def test_day_listing_is_the_mcap_names_or_none(tmp_path: Path) -> None:
+    day = tmp_path / "day"
+    day.mkdir()
+    for name in ("02-b.mcap", "01-a.mcap", "notes.txt"):
+        (day / name).write_bytes(b"x")
+    assert day_listing(day) == ["01-a.mcap", "02-b.mcap"]
+    assert day_listing(tmp_path / "missing") is None
+    assert day_listing(tmp_path) is None  # a folder without .mcap files
+
+
+def test_listing_mismatch_names_the_worker_and_the_folder() -> None:
+    here = {"/data/raw/d": ["01-a.mcap", "02-b.mcap"]}
+    w = "tcp://10.0.0.7:40001"
+    assert listing_mismatch(w, here, {"/data/raw/d": ["01-a.mcap", "02-b.mcap"]}) is None
+    assert listing_mismatch(w, here, {"/data/raw/d": None}) == (
+        f"worker {w} cannot see /data/raw/d {SAME}"
+    )
+    assert listing_mismatch(w, here, {"/data/raw/d": ["01-a.mcap"]}) == (
+        f"worker {w} sees other files in /data/raw/d (1 .mcap files, no 02-b.mcap; here 2) {SAME}"
+    )
+    extra = listing_mismatch(w, here, {"/data/raw/d": ["01-a.mcap", "02-b.mcap", "03-c.mcap"]})
+    assert extra == (
+        f"worker {w} sees other files in /data/raw/d (3 .mcap files, an extra 03-c.mcap; "
+        f"here 2) {SAME}"
+    )
+    failed = listing_mismatch(w, here, ModuleNotFoundError("No module named 'pipeline'\nmore"))
+    assert failed == (
+        f"worker {w} failed the folder check: ModuleNotFoundError: No module named 'pipeline' "
+        "(the scheduler and the workers must have this version of the package installed)"
+    )
+
+
+@pytest.fixture(scope="module")
+def two_threads_cluster() -> Iterator[Any]:
+    """An in-process cluster of two single-thread workers (they share this process's
+    module globals, so a test can give one of them another view of the folders)."""
+    import distributed
+
+    with distributed.LocalCluster(
+        n_workers=2, processes=False, threads_per_worker=1, dashboard_address=":0"
+    ) as cluster:
+        yield cluster
+
+
+def test_cluster_check_names_the_worker_that_cannot_see_the_day(
+    two_threads_cluster: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import distributed
+
+    import pipeline.run.executors as executors
+
+    day = tmp_path / "raw" / "2026-12-12"
+    day.mkdir(parents=True)
+    (day / "01-a.mcap").write_bytes(b"x")
+    address = two_threads_cluster.scheduler_address
+    with make_executor(scheduler=address, days=[day]) as ex:  # both workers see the day
+        assert [o.value for o in ex.map(_square, [2, 4])] == [4, 16]
+    blind = sorted(w.address for w in two_threads_cluster.workers.values())[1]
+    real = executors.day_listing
+
+    def listing(folder: str | Path) -> list[str] | None:  # the blind worker's view
+        return None if distributed.get_worker().address == blind else real(folder)
+
+    monkeypatch.setattr(executors, "day_listing", listing)
+    with (
+        pytest.raises(UsageError) as err,
+        make_executor(scheduler=address, days=[day]),
+    ):
+        pass
+    assert str(err.value) == f"worker {blind} cannot see {day} {SAME}"

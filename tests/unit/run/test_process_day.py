@@ -326,7 +326,7 @@ def test_dask_local_cluster_same_table1(
         processes=True,
         host="127.0.0.1",
         threads_per_worker=1,
-        dashboard_address=None,
+        dashboard_address=":0",  # any free port: 8787 may be taken
     ) as cluster:
         r = process_day(
             committed_day, tmp_path / "dask", scheduler=cluster.scheduler_address, use_cache=False

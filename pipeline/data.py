@@ -1,8 +1,9 @@
 """The data objects passed between the pipeline's stages.
 
-Every object here is a frozen dataclass; stages return new objects and never mutate
-their inputs. Units are SI inside the code and are part of every field name
-(``_m``, ``_m_s``, ``_m_s2``, ``_N``, ``_kg``, ``_s``, ``_hz``). Arrays are NumPy
+Every object here is a frozen dataclass (and :class:`FlagKind` the enumeration of the
+quality flags' kinds); stages return new objects and never mutate their inputs. Units
+are SI inside the code and are part of every field name (``_m``, ``_m_s``, ``_m_s2``,
+``_N``, ``_kg``, ``_s``, ``_hz``). Arrays are NumPy
 ``float64`` unless a field says otherwise; the per-sample signals the stages hand on
 (the samples of a :class:`Trial`, every array of :class:`Kinematics` and
 :class:`SimulationResult` but ``t_s``) are held in :data:`SAMPLE_DTYPE`, and every
@@ -17,8 +18,9 @@ Data flow (see ``docs/architecture.md``)::
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -66,43 +68,86 @@ class ProcessingStep:
 # ----------------------------------------------------------------------------- ingest
 
 
+class FlagKind(StrEnum):
+    """The kind of a :class:`QualityFlag`; its text is the kind's documented name
+    (``str(FlagKind.LOST_BLOCKS) == "lost_blocks"``; docs/faults.md lists what makes
+    each ingest kind, docs/outputs.md "Quality flags" the cross-checks)."""
+
+    # ingest (pipeline.ingest)
+    #: Blocks of a topic never received (a gap in the seqs, or dropped).
+    LOST_BLOCKS = "lost_blocks"
+    #: Saturated samples: an ADC's top or bottom code, full scale, or a run held at the
+    #: channel's extreme.
+    CLIPPED = "clipped"
+    NONFINITE = "nonfinite"
+    #: The file ends before its trial did.
+    CUT_OFF = "cut_off"
+    ABORTED = "aborted"
+    BAD_METADATA = "bad_metadata"
+    #: A trial_id another file of the day uses too.
+    DUPLICATE_TRIAL_ID = "duplicate_trial_id"
+    SHORT_PRE_START = "short_pre_start"
+    DECODE_ERROR = "decode_error"
+    #: A seq received twice with the same contents (the data are whole: no mark).
+    DUPLICATE_BLOCKS = "duplicate_blocks"
+    #: A seq received with different contents: every copy dropped.
+    CONFLICTING_BLOCKS = "conflicting_blocks"
+    #: A block dropped for its timestamp (overlap, wrong period_ns, off the grid, out of
+    #: seq order), or a forward clock jump.
+    TIMING = "timing"
+    #: Time zero taken from the first DAQ sample.
+    NO_START_EVENT = "no_start_event"
+    # reconstruct (pipeline.reconstruct)
+    #: An accelerometer against its displacement transducer.
+    SENSOR_CONSISTENCY = "sensor_consistency"
+    #: The Kalman filter's innovations against their predicted variance.
+    KALMAN_INNOVATION = "kalman_innovation"
+    #: Not a fault: a floor without a displacement transducer, estimated through the
+    #: identified model (its topic is ``/daq/floor<i>_disp``).
+    MODEL_ESTIMATE = "model_estimate"
+    # identify (pipeline.identify.quality)
+    #: An identification fit beyond its threshold (on the model; topic
+    #: ``/model/structure``, ``/model/actuator`` or ``/model/tendons``).
+    FIT_QUALITY = "fit_quality"
+    # resimulate (pipeline.resimulate)
+    #: Experiment against re-simulation beyond its threshold (topic: the simulated
+    #: signal, ``/sim/floor<i>/rel_disp_cm``, ``/sim/floor<i>/abs_acc_g`` or
+    #: ``/sim/control_force_kN``).
+    RESIM_ERROR = "resim_error"
+    # loop health (pipeline.loop_health)
+    #: The quiet pre-start force above 5 % of u_max.
+    LIMIT_CYCLE = "limit_cycle"
+    #: The law's gain margin on the identified loop below 1.5.
+    LOW_MARGIN = "low_margin"
+
+
 @dataclass(frozen=True)
 class QualityFlag:
     """One data-quality problem, where it is, and how big.
 
-    ``kind`` is one of: ``lost_blocks``, ``clipped`` (saturated samples: an ADC's top
-    or bottom code, full scale, or a run held at the channel's extreme), ``nonfinite``,
-    ``cut_off``, ``aborted``, ``missing_channel``, ``missing_metadata``,
-    ``bad_metadata``, ``duplicate_trial_id``, ``short_pre_start``, ``decode_error``,
-    ``duplicate_blocks`` (a seq received twice with the same contents),
-    ``conflicting_blocks`` (a seq received with different contents: every copy
-    dropped), ``timing`` (a block dropped for its timestamp: overlap, wrong period_ns,
-    off the grid, out of seq order; or a forward clock jump), ``no_start_event`` (time
-    zero taken from the first DAQ sample); docs/faults.md lists what makes each;
-    from loop health (:mod:`pipeline.loop_health`): ``limit_cycle`` (the quiet
-    pre-start force above 5 % of u_max) and ``low_margin`` (gain margin below 1.5);
-    from the cross-checks (docs/outputs.md, "Quality flags"): ``sensor_consistency``
-    (an accelerometer against its displacement transducer, reconstruct),
-    ``kalman_innovation`` (the Kalman filter's innovations against their predicted
-    variance, reconstruct), ``fit_quality`` (an identification fit, on the model; its
-    ``topic`` is ``/model/structure``, ``/model/actuator`` or ``/model/tendons``) and
-    ``resim_error`` (experiment against re-simulation; its ``topic`` is the simulated
-    signal, ``/sim/floor<i>/rel_disp_cm``, ``/sim/floor<i>/abs_acc_g`` or
-    ``/sim/control_force_kN``); and ``model_estimate`` (not a fault: a floor without a
-    displacement transducer, estimated through the identified model,
-    :mod:`pipeline.reconstruct.model_based`; its ``topic`` is ``/daq/floor<i>_disp``).
-    ``str(flag)`` is the short form written to ``summary.json``, for example
-    ``"lost_blocks /daq/floor2_vel at 4.0-4.3 s"``. ``values`` holds the flag's numbers
-    (name, value) beside the text, and :meth:`as_dict` all fields, JSON-ready.
+    ``kind`` is a :class:`FlagKind` (a text given is converted, and an unknown one
+    refused). ``str(flag)`` is the short form written to ``summary.json`` and the
+    pages, for example ``"lost_blocks /daq/floor2_vel at 4.0-4.3 s"``. ``values`` holds
+    the flag's numbers (name, value) beside the text, and :meth:`as_dict` all fields,
+    JSON-ready. A trial's flags from every stage are collected in :class:`TrialFlags`.
     """
 
-    kind: str
+    kind: FlagKind
     topic: str | None = None
     t_start_s: float | None = None
     t_end_s: float | None = None
     count: int = 0
     detail: str = ""
     values: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, FlagKind):
+            try:
+                kind = FlagKind(self.kind)
+            except ValueError:
+                known = ", ".join(k.value for k in FlagKind)
+                raise ValueError(f"unknown flag kind {self.kind!r} (known: {known})") from None
+            object.__setattr__(self, "kind", kind)
 
     def as_dict(self) -> dict[str, Any]:
         """Every field, JSON-ready (``values`` as a mapping; non-finite numbers None)."""
@@ -111,7 +156,7 @@ class QualityFlag:
             return None if v is None or not np.isfinite(v) else float(v)
 
         return {
-            "kind": self.kind,
+            "kind": self.kind.value,
             "topic": self.topic,
             "t_start_s": num(self.t_start_s),
             "t_end_s": num(self.t_end_s),
@@ -122,7 +167,7 @@ class QualityFlag:
         }
 
     def __str__(self) -> str:
-        parts = [self.kind]
+        parts = [self.kind.value]
         if self.topic:
             parts.append(self.topic)
         if self.t_start_s is not None and self.t_end_s is not None:
@@ -134,6 +179,51 @@ class QualityFlag:
         if self.detail:
             parts.append(f"- {self.detail}")
         return " ".join(parts)
+
+
+@dataclass(frozen=True)
+class TrialFlags:
+    """Every quality flag of one trial, from every stage, in the order they were raised
+    (ingest; the duplicate trial id; reconstruction, re-simulation and the model's fits;
+    loop health), each once: a flag whose text is already there is not added again.
+
+    The flags stay objects through the run; they become text (``str(flag)``) only where
+    ``summary.json`` and the pages are written.
+    """
+
+    flags: tuple[QualityFlag, ...] = ()
+
+    def __post_init__(self) -> None:
+        first: dict[str, QualityFlag] = {}
+        for f in self.flags:
+            first.setdefault(str(f), f)
+        if len(first) != len(self.flags):
+            object.__setattr__(self, "flags", tuple(first.values()))
+
+    def __iter__(self) -> Iterator[QualityFlag]:
+        return iter(self.flags)
+
+    def __len__(self) -> int:
+        return len(self.flags)
+
+    def __getitem__(self, i: int) -> QualityFlag:
+        return self.flags[i]
+
+    def __bool__(self) -> bool:
+        return bool(self.flags)
+
+    def merged(self, *more: Iterable[QualityFlag]) -> TrialFlags:
+        """These flags followed by those of ``more`` not among them (by text)."""
+        added = [f for group in more for f in group]
+        return TrialFlags((*self.flags, *added)) if added else self
+
+    def of_kind(self, *kinds: FlagKind) -> TrialFlags:
+        """The flags of the given kinds, in order."""
+        return TrialFlags(tuple(f for f in self.flags if f.kind in kinds))
+
+    def texts(self) -> list[str]:
+        """The flags' short forms (``str(flag)``), as ``summary.json``'s ``flags``."""
+        return [str(f) for f in self.flags]
 
 
 @dataclass(frozen=True)
@@ -459,7 +549,8 @@ class LoopHealth:
 
 @dataclass(frozen=True)
 class TrialOutcome:
-    """What the pipeline made of one raw file: processed, or failed with a reason."""
+    """What the pipeline made of one raw file: processed, or failed with a reason, and
+    every quality flag its stages raised (:class:`TrialFlags`)."""
 
     stem: str
     file: str
@@ -467,7 +558,7 @@ class TrialOutcome:
     kind: str
     law: str
     status: str  # processed | failed
-    flags: tuple[str, ...] = ()
+    flags: TrialFlags = TrialFlags()
     error: str = ""
 
 
@@ -504,8 +595,12 @@ class TrialResult:
     kinematics: Kinematics | None = None
     simulation: SimulationResult | None = None
     frf: tuple[FrequencyResponse, ...] = ()
-    flags: tuple[QualityFlag, ...] = ()
     loop_health: LoopHealth | None = None
+
+    @property
+    def flags(self) -> TrialFlags:
+        """Every quality flag of the trial (those of its outcome)."""
+        return self.outcome.flags
 
 
 @dataclass(frozen=True)

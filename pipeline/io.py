@@ -32,6 +32,7 @@ import numpy as np
 logger = logging.getLogger(__name__)
 
 __all__ = [
+    "atomic_target",
     "atomic_write_bytes",
     "atomic_write_json",
     "atomic_write_parquet",
@@ -91,7 +92,7 @@ def _fsync_dir(folder: Path) -> None:
 
 
 @contextlib.contextmanager
-def _atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
+def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success fsync it and replace ``path``.
 
     On any exception the temporary file is removed and the target is untouched.
@@ -122,7 +123,7 @@ def _atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes | bytearray | memoryview) -> None:
     """Write ``data`` to ``path`` atomically (see the module docstring)."""
-    with _atomic_target(path) as tmp, open(tmp, "wb") as f:
+    with atomic_target(path) as tmp, open(tmp, "wb") as f:
         f.write(data)
         f.flush()
 
@@ -151,7 +152,7 @@ def atomic_write_parquet(path: str | os.PathLike[str], df: Any, **kwargs: Any) -
 
     if not isinstance(df, pd.DataFrame):
         raise TypeError(f"df must be a pandas DataFrame, got {type(df).__name__}")
-    with _atomic_target(path) as tmp:
+    with atomic_target(path) as tmp:
         df.to_parquet(tmp, engine="pyarrow", **kwargs)
 
 
@@ -162,7 +163,7 @@ def atomic_write_parquet_chunks(path: str | os.PathLike[str], frames: Iterable[A
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    with _atomic_target(path) as tmp:
+    with atomic_target(path) as tmp:
         writer = None
         try:
             for df in frames:
@@ -205,7 +206,7 @@ def atomic_write_parquet_columns(
         raise ValueError(f"{path}: no rows to write")
     empty = pd.DataFrame({k: np.asarray(v[:0], dtype=dtype) for k, v in columns.items()})
     schema = pa.Table.from_pandas(empty, preserve_index=False).schema
-    with _atomic_target(path) as tmp, pq.ParquetWriter(tmp, schema) as writer:
+    with atomic_target(path) as tmp, pq.ParquetWriter(tmp, schema) as writer:
         for a in range(0, n, chunk_rows):
             arrays = [
                 pa.array(np.ascontiguousarray(v[a : a + chunk_rows], dtype=dtype), from_pandas=True)

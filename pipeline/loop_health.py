@@ -48,6 +48,7 @@ import numpy as np
 from pipeline.config import ReconstructConfig, ResimulateConfig
 from pipeline.data import (
     ControllerMeta,
+    FlagKind,
     ForceWindow,
     IdentifiedModel,
     Kinematics,
@@ -61,6 +62,7 @@ from pipeline.physics.loop import LoopMargins, LoopSpec, law_margins
 from pipeline.physics.models import frame_model, identified_actuator
 from pipeline.physics.simulate import DigitalController, VelocityChain
 from pipeline.reconstruct.channels import quiet_mask
+from pipeline.response import response_samples
 
 __all__ = [
     "LIMIT_CYCLE_FRACTION",
@@ -315,7 +317,7 @@ def force_tracking(trial: Trial, kin: Kinematics) -> ForceTracking:
     t = kin.t_s
     c = np.asarray(cmd, float)
     f = np.asarray(kin.control_force_N, float)
-    ok = (t >= 0.0) & np.isfinite(c) & np.isfinite(f)
+    ok = response_samples(t) & np.isfinite(c) & np.isfinite(f)
     if int(ok.sum()) < _MIN_WINDOW_SAMPLES:
         return ForceTracking(nan, nan, nan)
     c, f = c[ok], f[ok]
@@ -358,7 +360,7 @@ def identified_margins(
 
 def _post_limit_cycle(post: ForceWindow, u_max_N: float, critical_hz: float) -> QualityFlag:
     return QualityFlag(
-        "limit_cycle",
+        FlagKind.LIMIT_CYCLE,
         t_start_s=post.t_start_s,
         t_end_s=post.t_end_s,
         values=(
@@ -405,7 +407,7 @@ def loop_flags(
         )
         flags.append(
             QualityFlag(
-                "limit_cycle",
+                FlagKind.LIMIT_CYCLE,
                 t_start_s=pre.t_start_s,
                 t_end_s=pre.t_end_s,
                 values=values,
@@ -424,7 +426,7 @@ def loop_flags(
         at = f" (critical {critical_hz:.2f} Hz)" if math.isfinite(critical_hz) else ""
         flags.append(
             QualityFlag(
-                "low_margin",
+                FlagKind.LOW_MARGIN,
                 values=(("gain_margin", gain_margin), ("critical_hz", critical_hz)),
                 detail=f"small-signal gain margin {gain_margin:.2f} < {LOW_MARGIN:g} on the "
                 f"identified loop{at}",

@@ -51,6 +51,7 @@ import numpy as np
 from pipeline.config import ResimulateConfig
 from pipeline.data import (
     SAMPLE_DTYPE,
+    FlagKind,
     IdentifiedModel,
     Kinematics,
     ProcessingStep,
@@ -75,6 +76,7 @@ from pipeline.physics.simulate import (
     with_analog_velocity,
 )
 from pipeline.reconstruct import compensate_anti_alias
+from pipeline.response import j_rms_and_peak, response_rows
 
 log = logging.getLogger(__name__)
 
@@ -169,7 +171,7 @@ def _measured_input(
     """The output instants (t >= 0) and the measured table acceleration on them, its
     gaps filled linearly."""
     t = kin.t_s
-    keep = _rows(t >= -1e-12)
+    keep = response_rows(t)
     t_out = np.asarray(t[keep])  # a view of the kinematics' instants when one run
     if t_out.size < 2:
         raise ValueError(f"{trial.stem}: no data after the start event to re-simulate")
@@ -178,15 +180,6 @@ def _measured_input(
         return t_out, acc, ()
     step = ProcessingStep("fill_base_acc_gaps", {"samples": n_filled, "method": "linear"})
     return t_out, acc, (step,)
-
-
-def _rows(keep: np.ndarray) -> slice | np.ndarray:
-    """The rows ``keep`` says, as a slice when they are one run of rows (then cut as
-    views, not copies), else the mask itself."""
-    idx = np.flatnonzero(keep)
-    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
-        return slice(int(idx[0]), int(idx[-1]) + 1)
-    return keep
 
 
 def _loop_timing(trial: Trial, t_out: np.ndarray, cfg: ResimulateConfig) -> _LoopTiming:
@@ -421,11 +414,10 @@ def _signal_flags(
     every = n_ok == ok.size  # then no copies of the histories
     e, s_ = (exp, sim) if every else (exp[ok], sim[ok])
     pe, ps = float(np.max(np.abs(e))), float(np.max(np.abs(s_)))
-    rms_e = float(np.sqrt(np.mean(e * e)))
-    if pe == 0.0 or rms_e == 0.0:
+    if pe == 0.0:  # no experiment signal to judge against
         return []
     diff = (ps - pe) / pe * 100.0
-    j_rms = float(np.sqrt(np.mean((s_ - e) ** 2))) / rms_e
+    j_rms, _ = j_rms_and_peak(e, s_)
     bad = []
     if abs(diff) > MAX_PEAK_DIFF_PCT:
         bad.append(
@@ -439,7 +431,7 @@ def _signal_flags(
     t_a, t_b = _diff_span(t if every else t[ok], s_ - e)
     return [
         QualityFlag(
-            "resim_error",
+            FlagKind.RESIM_ERROR,
             topic,
             t_a,
             t_b,
@@ -457,7 +449,7 @@ def resim_flags(
     relative displacement and absolute acceleration and the displacement history
     (:data:`MAX_PEAK_DIFF_PCT`, :data:`MAX_J_RMS_DISP`), and the peak control force.
     Units in the texts: m, m/s^2, N."""
-    keep = _rows(np.asarray(kin.t_s) >= -1e-12)
+    keep = response_rows(kin.t_s)
     t = np.asarray(kin.t_s)[keep]
     if t.shape != sim.t_s.shape:
         return ()

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.data import IdentifiedModel, Kinematics, SimulationResult, TrialResult
+from pipeline.data import FlagKind, IdentifiedModel, Kinematics, SimulationResult, TrialResult
 from pipeline.formats.outputs import NOT_IDENTIFIED
 from pipeline.formats.truth import (
     ABS_ACC,
@@ -70,13 +70,13 @@ from pipeline.physics.structure import shear_building
 from pipeline.validate_signals import (
     TIME_TOLERANCE_S,
     ParquetTruthTable,
+    TruthAt,
     TruthTable,
-    _At,
-    _column,
-    _match_time,
-    _summary,
     error_stats,
+    floor_samples,
+    match_time,
     truth_table,
+    worst_errors_summary,
 )
 
 log = logging.getLogger(__name__)
@@ -123,7 +123,7 @@ def _require(table: TruthTable, col: str, what: str) -> None:
 
 def _floor_errors(
     table: TruthTable,
-    at: _At,
+    at: TruthAt,
     floor: int,
     rel_disp: Callable[[], np.ndarray],
     rel_vel: Mapping[str, Callable[[], np.ndarray]],
@@ -182,17 +182,17 @@ def validate_kinematics(
         ...). JSON-ready.
     """
     table = truth_table(truth_df)
-    idx, at, info = _match_time(kin.t_s, table, TIME, t_min_s)
+    idx, at, info = match_time(kin.t_s, table, TIME, t_min_s)
     methods = list(kin.velocity_estimates_m_s)
     floors: dict[str, dict[str, Any]] = {}
     for i in range(kin.n_stories):
-        vel = {"best": _column(kin.rel_vel_m_s, idx, i)}
+        vel = {"best": floor_samples(kin.rel_vel_m_s, idx, i)}
         for m, v in kin.velocity_estimates_m_s.items():
-            vel[m] = _column(v, idx, i)
-        disp = {m: _column(d, idx, i) for m, d in kin.displacement_estimates_m.items()}
+            vel[m] = floor_samples(v, idx, i)
+        disp = {m: floor_samples(d, idx, i) for m, d in kin.displacement_estimates_m.items()}
         floors[f"floor{i + 1}"] = _floor_errors(
-            table, at, i + 1, _column(kin.rel_disp_m, idx, i), vel,
-            _column(kin.abs_acc_m_s2, idx, i), kin.stem, disp,
+            table, at, i + 1, floor_samples(kin.rel_disp_m, idx, i), vel,
+            floor_samples(kin.abs_acc_m_s2, idx, i), kin.stem, disp,
         )  # fmt: skip
     out: dict[str, Any] = {**info, "floors": floors}
     if kin.model_estimated_floors:  # their displacement and velocity: through the model
@@ -203,7 +203,7 @@ def validate_kinematics(
         out["control_force"] = force
     if BASE_ACC in table.columns:
         out["base_acc"] = error_stats(np.asarray(kin.base_acc_m_s2)[idx], at(BASE_ACC))
-    out.update(_summary(floors, force, methods))
+    out.update(worst_errors_summary(floors, force, methods))
     return to_jsonable(out)
 
 
@@ -213,20 +213,20 @@ def validate_simulation(
     """Errors of a re-simulation against the true response (as
     :func:`validate_kinematics`, one velocity: ``rel_vel.best``)."""
     table = truth_table(truth_df)
-    idx, at, info = _match_time(sim.t_s, table, TIME, t_min_s)
+    idx, at, info = match_time(sim.t_s, table, TIME, t_min_s)
     floors: dict[str, dict[str, Any]] = {}
     for i in range(sim.rel_disp_m.shape[1]):
         floors[f"floor{i + 1}"] = _floor_errors(
-            table, at, i + 1, _column(sim.rel_disp_m, idx, i),
-            {"best": _column(sim.rel_vel_m_s, idx, i)}, _column(sim.abs_acc_m_s2, idx, i),
-            sim.stem or "the simulation",
+            table, at, i + 1, floor_samples(sim.rel_disp_m, idx, i),
+            {"best": floor_samples(sim.rel_vel_m_s, idx, i)},
+            floor_samples(sim.abs_acc_m_s2, idx, i), sim.stem or "the simulation",
         )  # fmt: skip
     out: dict[str, Any] = {**info, "floors": floors, "feedback": sim.feedback}
     force = None
     if CONTROL_FORCE in table.columns:
         force = error_stats(np.asarray(sim.control_force_N)[idx], at(CONTROL_FORCE))
         out["control_force"] = force
-    out.update(_summary(floors, force, []))
+    out.update(worst_errors_summary(floors, force, []))
     return to_jsonable(out)
 
 
@@ -423,7 +423,7 @@ def validate_loop_health(
         }
         if w.label == "pre_start":
             flagged = any(  # the pre-start window's flag (not the post-excitation one)
-                fl.kind == "limit_cycle" and (fl.t_start_s or 0.0) < 0.0 for fl in h.flags
+                fl.kind == FlagKind.LIMIT_CYCLE and (fl.t_start_s or 0.0) < 0.0 for fl in h.flags
             )
             true_lc = tw.force_rms_N > LIMIT_CYCLE_FRACTION * h.u_max_N
             out.update(limit_cycle=flagged, true_limit_cycle=true_lc)

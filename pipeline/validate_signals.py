@@ -27,9 +27,14 @@ log = logging.getLogger(__name__)
 __all__ = [
     "TIME_TOLERANCE_S",
     "ParquetTruthTable",
+    "SampleSelection",
+    "TruthAt",
     "TruthTable",
     "error_stats",
+    "floor_samples",
+    "match_time",
     "truth_table",
+    "worst_errors_summary",
 ]
 
 #: Two time stamps within this are the same DAQ instant.
@@ -163,12 +168,12 @@ def error_stats(estimate: np.ndarray, true: np.ndarray) -> dict[str, Any]:
 
 
 #: The truth at the compared instants, by column name.
-_At = Callable[[str], np.ndarray]
+TruthAt = Callable[[str], np.ndarray]
 #: The compared estimate samples: a slice (a contiguous run) or their indices.
-_Sel = slice | np.ndarray
+SampleSelection = slice | np.ndarray
 
 
-def _kept(t_est: np.ndarray, t_true: np.ndarray, t_min_s: float | None) -> _Sel:
+def _kept(t_est: np.ndarray, t_true: np.ndarray, t_min_s: float | None) -> SampleSelection:
     """The estimate samples inside the truth's span (and from ``t_min_s`` on)."""
     keep = (t_est >= t_true[0] - TIME_TOLERANCE_S) & (t_est <= t_true[-1] + TIME_TOLERANCE_S)
     if t_min_s is not None:
@@ -185,7 +190,7 @@ def _kept(t_est: np.ndarray, t_true: np.ndarray, t_min_s: float | None) -> _Sel:
     return np.flatnonzero(keep)
 
 
-def _nearest(t_true: np.ndarray, te: np.ndarray) -> tuple[_Sel, float]:
+def _nearest(t_true: np.ndarray, te: np.ndarray) -> tuple[SampleSelection, float]:
     """The nearest truth instant of every ``te`` (a slice where they are consecutive)
     and the largest time difference; block by block."""
     n_true = t_true.size
@@ -211,9 +216,9 @@ def _nearest(t_true: np.ndarray, te: np.ndarray) -> tuple[_Sel, float]:
     return np.concatenate(parts), max_dt
 
 
-def _match_time(
+def match_time(
     t_est: np.ndarray, table: TruthTable, time_col: str, t_min_s: float | None
-) -> tuple[_Sel, _At, dict[str, Any]]:
+) -> tuple[SampleSelection, TruthAt, dict[str, Any]]:
     """Estimate samples to compare and a function giving the truth there (the truth's
     instants in ``time_col``)."""
     t_true = table.column(time_col)
@@ -246,14 +251,17 @@ def _match_time(
     return sel, at, info
 
 
-def _column(a: Any, sel: _Sel, i: int) -> Callable[[], np.ndarray]:
+def floor_samples(a: Any, sel: SampleSelection, i: int) -> Callable[[], np.ndarray]:
     """Floor ``i`` of a per-floor array at the compared samples (a view for a slice)."""
     return lambda: np.asarray(a)[sel, i]
 
 
-def _summary(
+def worst_errors_summary(
     per_floor: Mapping[str, Mapping[str, Any]], force: Mapping[str, Any] | None, methods: list[str]
 ) -> dict[str, Any]:
+    """The worst (largest absolute) error percentages over the floors, of every
+    quantity (and velocity and displacement estimate), and the force's."""
+
     def worst(q: str, key: str = "rms_err_pct", sub: str | None = None) -> float:
         vals = []
         for fl in per_floor.values():

@@ -55,7 +55,7 @@ from pipeline.physics.simulate import (
     simulate_loop,
 )
 from pipeline.physics.structure import NOMINAL_RIG
-from pipeline.report.margins import study_cell
+from pipeline.report.advantage_over_lqr import study_cell
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "lab-2026-12-12.toml"
 STAGES = ("ideal", "+ actuator, delays", "+ tendon loop", "+ velocity chain", "+ gain margin 1.75")

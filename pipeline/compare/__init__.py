@@ -3,8 +3,9 @@
 Every number the report shows (HTML, CSV, LaTeX) comes from the DataFrames built here;
 the report only formats them.
 
-Definitions (all over the trial's own time base, ``t >= 0`` only: the quiet pre-start
-samples are not part of the response):
+Definitions (all over the trial's own time base, ``t >= 0`` only,
+:func:`pipeline.response.response_samples`: the quiet pre-start samples are not part of
+the response):
 
 * peak relative displacement (cm) per floor: ``max |x_i(t)|``;
 * peak absolute acceleration (g) per floor: ``max |x_i''(t) + x_g''(t)| / g``;
@@ -26,6 +27,9 @@ samples are not part of the response):
       J_rms  = RMS(s_sim - s_exp) / RMS(s_exp)
       J_peak = max |s_sim - s_exp| / max |s_exp|
 
+  (:func:`pipeline.response.j_rms_and_peak`, which re-simulation's ``resim_error``
+  check uses too).
+
 Non-finite samples (lost data) are left out of every statistic.
 
 **Marks** (:mod:`pipeline.compare.marks`, docs/outputs.md "Marks in Table 1"): a cell
@@ -35,10 +39,11 @@ column; a cell the data cannot support is NaN with a ``no_data`` mark and its re
 Modules: :mod:`~pipeline.compare.peaks` (statistics, the trials' order, references,
 peaks per trial), :mod:`~pipeline.compare.marks` (which flag marks which cell),
 :mod:`~pipeline.compare.tables` (Table 1, the peaks and the error tables),
-:mod:`~pipeline.compare.margins` (the modified laws' margin over LQR).
+:mod:`~pipeline.compare.advantage_over_lqr` (the modified laws' advantage over LQR:
+their reductions minus LQR's, in points).
 """
 
-from pipeline.compare.margins import MARGIN_COLUMNS, margins_over_lqr
+from pipeline.compare.advantage_over_lqr import ADVANTAGE_COLUMNS, modified_law_advantage
 from pipeline.compare.marks import (
     NO_MARK_KINDS,
     PEAK_COLUMNS,
@@ -49,7 +54,6 @@ from pipeline.compare.marks import (
     flag_cells,
     table1_marks,
     topic_cells,
-    trial_flags,
 )
 from pipeline.compare.peaks import (
     FLAGS_COLUMN,
@@ -72,10 +76,10 @@ from pipeline.compare.tables import (
 )
 
 __all__ = [
+    "ADVANTAGE_COLUMNS",
     "ERRORS_COLUMNS",
     "FLAGS_COLUMN",
     "LAW_ORDER",
-    "MARGIN_COLUMNS",
     "NO_MARK_KINDS",
     "PEAK_COLUMNS",
     "REDUCTION_OF",
@@ -90,13 +94,12 @@ __all__ = [
     "errors_table",
     "find_reference",
     "flag_cells",
-    "margins_over_lqr",
+    "modified_law_advantage",
     "normalised_errors",
     "peaks_table",
     "table1",
     "table1_marks",
     "topic_cells",
-    "trial_flags",
     "trial_peaks",
     "trial_rows",
 ]

@@ -12,17 +12,17 @@ import numpy as np
 
 from pipeline.compare.peaks import (
     SOURCES,
-    _control_floor,
-    _finite,
-    _n_floors,
-    _no_reference_reason,
-    _response_mask,
-    _signals,
+    day_control_floor,
+    default_n_floors,
     earthquake_trials,
     find_reference,
+    finite_samples,
+    no_reference_reason,
+    source_signals,
 )
-from pipeline.data import DayReportInput, QualityFlag, TrialResult
+from pipeline.data import DayReportInput, FlagKind, QualityFlag, TrialResult
 from pipeline.formats.outputs import NO_DATA
+from pipeline.response import response_rows
 
 #: Table 1's value columns, in order: the peaks, then the reductions.
 PEAK_COLUMNS: tuple[str, ...] = ("peak_rel_disp_cm", "peak_abs_acc_g", "peak_control_force_kN")
@@ -34,7 +34,7 @@ VALUE_COLUMNS: tuple[str, ...] = (*PEAK_COLUMNS, *REDUCTION_OF)
 
 #: Flag kinds that mark no cell: a block received twice with the same content (the
 #: first copy is kept; the data are whole).
-NO_MARK_KINDS: frozenset[str] = frozenset({"duplicate_blocks"})
+NO_MARK_KINDS: frozenset[FlagKind] = frozenset({FlagKind.DUPLICATE_BLOCKS})
 
 #: ``(source, column, floor)`` of a peak cell; ``floor`` None: every floor.
 Cell = tuple[str, str, int | None]
@@ -130,26 +130,10 @@ def flag_cells(flag: QualityFlag, acc_in_disp: bool = False) -> frozenset[Cell]:
     cells = topic_cells(flag.topic, acc_in_disp)
     if cells is None:
         return _ALL_PEAKS
-    if flag.kind == "sensor_consistency" and flag.topic.endswith("_acc"):
+    if flag.kind == FlagKind.SENSOR_CONSISTENCY and flag.topic.endswith("_acc"):
         partner = topic_cells(flag.topic[: -len("_acc")] + "_disp", acc_in_disp) or frozenset()
         cells = cells | partner
     return cells
-
-
-def _text_flag(text: str) -> QualityFlag:
-    """A flag known only as its text (``summary.json``'s short form)."""
-    kind, _, rest = text.partition(" ")
-    topic = rest.split(" ", 1)[0] if rest.startswith("/") else None
-    return QualityFlag(kind, topic, detail=text)
-
-
-def trial_flags(result: TrialResult) -> list[tuple[QualityFlag, str]]:
-    """Every flag of a trial with its text: its quality flags, then those of its
-    outcome known only as text (e.g. ``duplicate_trial_id``), repeats dropped."""
-    out: dict[str, QualityFlag] = {str(f): f for f in result.flags}
-    for text in result.outcome.flags:
-        out.setdefault(text, _text_flag(text))
-    return [(f, t) for t, f in out.items()]
 
 
 def _peak_marks(day: DayReportInput, r: TrialResult) -> dict[Cell, list[CellMark]]:
@@ -157,7 +141,7 @@ def _peak_marks(day: DayReportInput, r: TrialResult) -> dict[Cell, list[CellMark
     floor None for marks on every floor."""
     acc_in_disp = acc_feeds_disp(r)
     marks: dict[Cell, list[CellMark]] = {}
-    flags = [(f, t, r.outcome.stem) for f, t in trial_flags(r)]
+    flags = [(f, str(f), r.outcome.stem) for f in r.flags]
     if day.model is not None:
         flags += [(f, f"model: {f}", "") for f in day.model.flags]
     for f, text, trial in flags:
@@ -175,13 +159,13 @@ def _marks_at(
 
 
 def _signal_of(r: TrialResult, source: str, column: str, floor: int) -> np.ndarray | None:
-    sig = _signals(r, source)
+    sig = source_signals(r, source)
     if sig is None:
         return None
     t, disp, acc, force = sig
     v = {"peak_rel_disp_cm": disp, "peak_abs_acc_g": acc}.get(column)
     v = force if v is None else np.asarray(v)[:, floor - 1]
-    return np.asarray(v, dtype=float)[_response_mask(t)]
+    return np.asarray(v, dtype=float)[response_rows(t)]
 
 
 def _failure(r: TrialResult) -> str:
@@ -199,7 +183,7 @@ def _no_data_reason(r: TrialResult, source: str, column: str, floor: int) -> str
     if floor > obj.rel_disp_m.shape[1]:
         return f"no floor {floor} in the {'experiment' if source == 'exp' else 'simulation'}"
     v = _signal_of(r, source, column, floor)
-    v = _finite(v) if v is not None else np.zeros(0)
+    v = finite_samples(v) if v is not None else np.zeros(0)
     if v.size == 0:
         return "no valid samples after the start"
     if source == "exp" and float(np.ptp(v)) == 0.0:
@@ -212,7 +196,7 @@ def _trial_cell_marks(
 ) -> dict[tuple[int, str], dict[str, list[CellMark]]]:
     """``(floor, source) -> column -> marks`` of a trial's peak cells."""
     flag_marks = _peak_marks(day, r)
-    n = r.kinematics.n_stories if r.kinematics is not None else _n_floors(day)
+    n = r.kinematics.n_stories if r.kinematics is not None else default_n_floors(day)
     out: dict[tuple[int, str], dict[str, list[CellMark]]] = {}
     for source in SOURCES:
         for floor in range(1, n + 1):
@@ -242,7 +226,7 @@ def _reduction_marks(
     out: dict[str, list[CellMark]] = {}
     for column, peak in REDUCTION_OF.items():
         if ref is None or ref_cells is None:
-            reason = _no_reference_reason(day, r)
+            reason = no_reference_reason(day, r)
             out[column] = [CellMark(column, NO_DATA, reason, r.outcome.stem)]
             continue
         assert ref.meta is not None
@@ -273,7 +257,7 @@ def table1_marks(day: DayReportInput) -> dict[tuple[str, int, str], tuple[CellMa
     is NaN, and it carries no other mark. Uncontrolled trials have no reductions,
     other floors than the control floor no force: those cells have no marks.
     """
-    control_floor = _control_floor(day)
+    control_floor = day_control_floor(day)
     trials = earthquake_trials(day, with_failed=True)
     peaks = {id(r): _trial_cell_marks(day, r, control_floor) for r in trials}
     out: dict[tuple[str, int, str], tuple[CellMark, ...]] = {}

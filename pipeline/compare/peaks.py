@@ -12,6 +12,7 @@ import pandas as pd
 
 from pipeline.data import G_M_S2, DayReportInput, TrialResult
 from pipeline.formats.outputs import TABLE1_FLAGS_COLUMN
+from pipeline.response import j_rms_and_peak, mask_rows, response_rows, response_samples
 
 #: The columns of ``table1.csv`` (docs/outputs.md), in order.
 TABLE1_COLUMNS: tuple[str, ...] = (
@@ -46,7 +47,7 @@ class SignalStats:
     rms: float
 
 
-def _finite(values: np.ndarray) -> np.ndarray:
+def finite_samples(values: np.ndarray) -> np.ndarray:
     """The finite samples of ``values``: the array itself where all are (no copy)."""
     v = np.asarray(values, dtype=float)
     ok = np.isfinite(v)
@@ -54,34 +55,19 @@ def _finite(values: np.ndarray) -> np.ndarray:
 
 
 def _stats(values: np.ndarray) -> SignalStats:
-    v = _finite(values)
+    v = finite_samples(values)
     if v.size == 0:
         return SignalStats(peak=float("nan"), rms=float("nan"))
     return SignalStats(peak=float(np.max(np.abs(v))), rms=float(np.sqrt(np.mean(v * v))))
 
 
-def _run_or_mask(mask: np.ndarray) -> slice | np.ndarray:
-    """The samples selected by a boolean mask: a slice where they are one run (a view
-    of an array indexed with it, no copy), else the mask itself."""
-    n = int(np.count_nonzero(mask))
-    a = int(np.argmax(mask)) if n else 0
-    if mask.ndim == 1 and bool(mask[a : a + n].all()):
-        return slice(a, a + n)
-    return mask
-
-
-def _response_mask(t_s: np.ndarray) -> slice | np.ndarray:
-    """The samples with ``t >= 0`` (a slice where they are one run: the usual case)."""
-    return _run_or_mask(np.asarray(t_s, dtype=float) >= 0.0)
-
-
-def _pct_diff(sim: float, exp: float) -> float:
+def pct_difference(sim: float, exp: float) -> float:
     if not (np.isfinite(sim) and np.isfinite(exp)) or exp == 0.0:
         return float("nan")
     return (sim - exp) / exp * 100.0
 
 
-def _reduction(value: float, ref: float) -> float:
+def reduction_pct(value: float, ref: float) -> float:
     if not (np.isfinite(value) and np.isfinite(ref)) or ref == 0.0:
         return float("nan")
     return (ref - value) / ref * 100.0
@@ -149,44 +135,37 @@ def normalised_errors(
         sim_on_exp = _interp(t_exp_s, ts, ss)
         inside = (t_exp_s >= ts[0]) & (t_exp_s <= ts[-1])
         del ts, ss
-    keep = (t_exp_s >= 0.0) & np.isfinite(exp)
+    keep = response_samples(t_exp_s) & np.isfinite(exp)
     keep &= np.isfinite(sim_on_exp)
     if inside is not None:
         keep &= inside
         del inside
     if not keep.any():
         return float("nan"), float("nan")
-    sel = _run_or_mask(keep)  # one run: views, no copies
+    sel = mask_rows(keep)  # one run: views, no copies
     del keep
-    e = exp[sel]
-    d = sim_on_exp[sel] - e
-    del sim_on_exp
-    rms_e = float(np.sqrt(np.mean(e * e)))
-    peak_e = float(np.max(np.abs(e)))
-    j_rms = float(np.sqrt(np.mean(d * d))) / rms_e if rms_e > 0 else float("nan")
-    j_peak = float(np.max(np.abs(d))) / peak_e if peak_e > 0 else float("nan")
-    return j_rms, j_peak
+    return j_rms_and_peak(exp[sel], sim_on_exp[sel])
 
 
-def _control_floor(day: DayReportInput) -> int:
+def day_control_floor(day: DayReportInput) -> int:
     if day.model is not None:
         return int(day.model.control_floor)
     return int(day.settings.get("control_floor", 1))
 
 
-def _order(result: TrialResult) -> int | None:
+def controller_order(result: TrialResult) -> int | None:
     if result.controller is not None and result.controller.order is not None:
         return int(result.controller.order)
     return None
 
 
-def _law(result: TrialResult) -> str:
+def trial_law(result: TrialResult) -> str:
     if result.meta is not None:
         return result.meta.control_law
     return result.outcome.law
 
 
-def _signals(result: TrialResult, source: str) -> tuple[np.ndarray, ...] | None:
+def source_signals(result: TrialResult, source: str) -> tuple[np.ndarray, ...] | None:
     """``(t_s, rel_disp_m, abs_acc_m_s2, control_force_N)`` of one source, or None."""
     obj = result.kinematics if source == "exp" else result.simulation
     if obj is None:
@@ -212,11 +191,11 @@ def trial_peaks(result: TrialResult, control_floor: int = 1) -> pd.DataFrame:
     """
     rows: list[dict[str, object]] = []
     for source in SOURCES:
-        sig = _signals(result, source)
+        sig = source_signals(result, source)
         if sig is None:
             continue
         t_s, disp_m, acc_m_s2, force_n = sig
-        mask = _response_mask(t_s)
+        mask = response_rows(t_s)
         # in the dtype they are held in; each column converted by _stats (float64)
         disp, acc = np.asarray(disp_m), np.asarray(acc_m_s2)
         if disp.ndim != 2 or disp.shape[0] != t_s.shape[0] or acc.shape != disp.shape:
@@ -292,7 +271,7 @@ def earthquake_trials(day: DayReportInput, with_failed: bool = False) -> list[Tr
         pos, r = item
         assert r.meta is not None
         block = block_keys.index((r.meta.excitation, float(r.meta.excitation_scale)))
-        order = _order(r)
+        order = controller_order(r)
         return (block, _law_rank(r.meta.control_law), order if order is not None else -1, pos)
 
     return [r for _, r in sorted(enumerate(trials), key=sort_key)]
@@ -322,7 +301,7 @@ def find_reference(day: DayReportInput, result: TrialResult) -> TrialResult | No
     return None
 
 
-def _no_reference_reason(day: DayReportInput, result: TrialResult) -> str:
+def no_reference_reason(day: DayReportInput, result: TrialResult) -> str:
     """Why a controlled trial has no reference: none of its block, or it failed."""
     for r in day.trials:
         if r is not result and _is_earthquake(r, True) and _same_block(r, result):
@@ -332,7 +311,7 @@ def _no_reference_reason(day: DayReportInput, result: TrialResult) -> str:
     return "no uncontrolled trial of this excitation and scale"
 
 
-def _n_floors(day: DayReportInput) -> int:
+def default_n_floors(day: DayReportInput) -> int:
     """Floors of a trial without kinematics: the model's, else the day's largest."""
     if day.model is not None:
         return int(np.asarray(day.model.masses_kg).size)
@@ -340,7 +319,7 @@ def _n_floors(day: DayReportInput) -> int:
     return max(n) if n else 3
 
 
-_PEAK_KEYS = (
+PEAK_AND_RMS_COLUMNS = (
     "peak_rel_disp_cm",
     "peak_abs_acc_g",
     "peak_control_force_kN",
@@ -350,17 +329,17 @@ _PEAK_KEYS = (
 )
 
 
-def _peak_records(day: DayReportInput, r: TrialResult, control_floor: int) -> list[dict]:
+def peak_records(day: DayReportInput, r: TrialResult, control_floor: int) -> list[dict]:
     """One record per (floor, source) of a Table 1 trial: its peaks (NaN for a source
     without data)."""
     got = {
         (int(rec["floor"]), str(rec["source"])): rec
         for rec in trial_peaks(r, control_floor).to_dict("records")
     }
-    n = r.kinematics.n_stories if r.kinematics is not None else _n_floors(day)
-    nan = {k: float("nan") for k in _PEAK_KEYS}
+    n = r.kinematics.n_stories if r.kinematics is not None else default_n_floors(day)
+    nan = {k: float("nan") for k in PEAK_AND_RMS_COLUMNS}
     return [
-        {"floor": f, "source": src, **{k: got.get((f, src), nan)[k] for k in _PEAK_KEYS}}
+        {"floor": f, "source": src, **{k: got.get((f, src), nan)[k] for k in PEAK_AND_RMS_COLUMNS}}
         for src in SOURCES
         for f in range(1, n + 1)
     ]

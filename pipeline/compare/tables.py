@@ -12,19 +12,19 @@ import pandas as pd
 
 from pipeline.compare.marks import table1_marks
 from pipeline.compare.peaks import (
-    _PEAK_KEYS,
     FLAGS_COLUMN,
+    PEAK_AND_RMS_COLUMNS,
     TABLE1_COLUMNS,
     TABLE1_EXTRA_COLUMNS,
-    _control_floor,
-    _law,
-    _order,
-    _pct_diff,
-    _peak_records,
-    _reduction,
+    controller_order,
+    day_control_floor,
     earthquake_trials,
     find_reference,
     normalised_errors,
+    pct_difference,
+    peak_records,
+    reduction_pct,
+    trial_law,
     trial_peaks,
 )
 from pipeline.data import DayReportInput
@@ -39,9 +39,9 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
     (the uncontrolled trial used for the reductions, empty where none). A cell that the
     data cannot support (:func:`table1_marks`, ``no_data``) is NaN.
     """
-    control_floor = _control_floor(day)
+    control_floor = day_control_floor(day)
     trials = earthquake_trials(day, with_failed=True)
-    records = {id(r): _peak_records(day, r, control_floor) for r in trials}
+    records = {id(r): peak_records(day, r, control_floor) for r in trials}
     marks = table1_marks(day)
     rows: list[dict[str, object]] = []
     for r in trials:
@@ -55,20 +55,20 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
                 "excitation": r.meta.excitation,
                 "excitation_scale": float(r.meta.excitation_scale),
                 "law": r.meta.control_law,
-                "order": _order(r),
+                "order": controller_order(r),
                 "floor": int(rec["floor"]),
                 "source": rec["source"],
-                **{k: rec[k] for k in _PEAK_KEYS[:3]},
-                "disp_reduction_pct": _reduction(
+                **{k: rec[k] for k in PEAK_AND_RMS_COLUMNS[:3]},
+                "disp_reduction_pct": reduction_pct(
                     rec["peak_rel_disp_cm"], ref_rec.get("peak_rel_disp_cm", float("nan"))
                 ),
-                "acc_reduction_pct": _reduction(
+                "acc_reduction_pct": reduction_pct(
                     rec["peak_abs_acc_g"], ref_rec.get("peak_abs_acc_g", float("nan"))
                 ),
                 "stem": r.outcome.stem,
                 "name": r.meta.name,
                 FLAGS_COLUMN: "",
-                **{k: rec[k] for k in _PEAK_KEYS[3:]},
+                **{k: rec[k] for k in PEAK_AND_RMS_COLUMNS[3:]},
                 "reference_stem": ref.outcome.stem if ref is not None else "",
             }
             cell_marks = marks.get((r.outcome.stem, int(rec["floor"]), str(rec["source"])), ())
@@ -158,7 +158,7 @@ def errors_table(day: DayReportInput) -> pd.DataFrame:
         values, and the normalised errors ``J_rms``, ``J_peak`` of the displacement and
         acceleration histories (see the module docstring).
     """
-    control_floor = _control_floor(day)
+    control_floor = day_control_floor(day)
     eq = earthquake_trials(day)
     others = [r for r in day.trials if not any(r is e for e in eq)]
     rows: list[dict[str, object]] = []
@@ -183,22 +183,22 @@ def errors_table(day: DayReportInput) -> pd.DataFrame:
                     "trial_id": r.meta.trial_id if r.meta is not None else r.outcome.trial_id,
                     "stem": r.outcome.stem,
                     "kind": r.meta.kind if r.meta is not None else r.outcome.kind,
-                    "law": _law(r),
-                    "order": _order(r),
+                    "law": trial_law(r),
+                    "order": controller_order(r),
                     "floor": floor,
                     "exp_peak_rel_disp_cm": pe["peak_rel_disp_cm"],
                     "sim_peak_rel_disp_cm": ps["peak_rel_disp_cm"],
-                    "peak_disp_diff_pct": _pct_diff(
+                    "peak_disp_diff_pct": pct_difference(
                         float(ps["peak_rel_disp_cm"]), float(pe["peak_rel_disp_cm"])
                     ),
                     "exp_peak_abs_acc_g": pe["peak_abs_acc_g"],
                     "sim_peak_abs_acc_g": ps["peak_abs_acc_g"],
-                    "peak_acc_diff_pct": _pct_diff(
+                    "peak_acc_diff_pct": pct_difference(
                         float(ps["peak_abs_acc_g"]), float(pe["peak_abs_acc_g"])
                     ),
                     "exp_peak_control_force_kN": pe["peak_control_force_kN"],
                     "sim_peak_control_force_kN": ps["peak_control_force_kN"],
-                    "peak_force_diff_pct": _pct_diff(
+                    "peak_force_diff_pct": pct_difference(
                         float(ps["peak_control_force_kN"]), float(pe["peak_control_force_kN"])
                     ),
                     "exp_rms_rel_disp_cm": pe["rms_rel_disp_cm"],

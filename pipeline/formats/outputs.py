@@ -8,7 +8,7 @@ documented columns and keys, so that the contract has one home.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -199,19 +199,11 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
     }
 
 
-def quality_flags_summary(
-    flags: Sequence[QualityFlag], texts: Sequence[str] = ()
-) -> list[dict[str, Any]]:
+def quality_flags_summary(flags: Iterable[QualityFlag]) -> list[dict[str, Any]]:
     """The ``quality_flags`` list of ``summary.json``: every flag with all its fields
     (:meth:`QualityFlag.as_dict`: kind, topic, time span, count, detail, its numbers
-    and its text), then the flags known only as text (``texts`` not among ``flags``,
-    e.g. ``duplicate_trial_id``) as ``{kind, text}``."""
-    out = [f.as_dict() for f in flags]
-    known = {str(f) for f in flags}
-    for t in dict.fromkeys(texts):
-        if t not in known:
-            out.append({"kind": t.split(" ", 1)[0], "text": t})
-    return out
+    and its text)."""
+    return [f.as_dict() for f in flags]
 
 
 def loop_health_summary(h: LoopHealth) -> dict[str, Any]:
@@ -247,10 +239,6 @@ def loop_health_summary(h: LoopHealth) -> dict[str, Any]:
     return dict(to_jsonable(block))
 
 
-def _unique(flags: Sequence[QualityFlag]) -> list[QualityFlag]:
-    return list(dict.fromkeys(flags))
-
-
 def day_summary(day: DayReportInput) -> dict[str, Any]:
     """``summary.json`` (docs/outputs.md), JSON-ready.
 
@@ -271,8 +259,8 @@ def day_summary(day: DayReportInput) -> dict[str, Any]:
             "kind": o.kind,
             "law": o.law,
             "status": o.status,
-            "flags": list(o.flags),
-            "quality_flags": quality_flags_summary(_unique(r.flags), o.flags),
+            "flags": o.flags.texts(),
+            "quality_flags": quality_flags_summary(o.flags),
         }
         if r.controller is not None and r.controller.order is not None:
             entry["order"] = r.controller.order

@@ -38,6 +38,7 @@ from pipeline.identify.actuator import TendonID, identify_actuator, identify_ten
 from pipeline.identify.quality import fit_flags
 from pipeline.identify.structure import IdentificationRun, StructureID, identify_structure
 from pipeline.physics.models import DEFAULT_ACTUATOR
+from pipeline.response import response_samples
 
 log = logging.getLogger(__name__)
 
@@ -64,14 +65,15 @@ def _longest_finite(mask: np.ndarray) -> slice:
 
 def _span(kin: Kinematics, arrays: Sequence[np.ndarray | None], what: str) -> slice:
     """Samples with t >= 0 where every array is finite (longest such stretch)."""
-    ok = np.asarray(kin.t_s) >= -1e-12
+    response = response_samples(kin.t_s)
+    ok = response.copy()
     for a in arrays:
         if a is None:
             continue
         a = np.asarray(a, float)
         ok &= np.all(np.isfinite(a.reshape(a.shape[0], -1)), axis=1)
     sl = _longest_finite(ok)
-    n_ok, n_all = sl.stop - sl.start, int((np.asarray(kin.t_s) >= -1e-12).sum())
+    n_ok, n_all = sl.stop - sl.start, int(response.sum())
     if n_ok < n_all:
         log.warning(
             "%s %s: using the longest gap-free stretch, %d of %d samples after start",

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.data import IdentifiedModel, ProcessingStep, QualityFlag
+from pipeline.data import FlagKind, IdentifiedModel, ProcessingStep, QualityFlag
 from pipeline.formats.outputs import NOT_IDENTIFIED
 
 __all__ = ["MAX_REDUCED_CHI2", "MAX_REL_STDERR", "MIN_TENDON_R2", "fit_flags"]
@@ -51,7 +51,7 @@ def _step(model: IdentifiedModel, name: str) -> ProcessingStep | None:
 
 def _flag(topic: str, what: str, value: float, limit: float, key: str) -> QualityFlag:
     return QualityFlag(
-        "fit_quality",
+        FlagKind.FIT_QUALITY,
         topic,
         detail=f"{what} {value:.4g} (limit {limit:g})",
         values=((key, float(value)), ("limit", float(limit))),
@@ -65,7 +65,7 @@ def _chi2_flags(topic: str, what: str, params: Mapping[str, Any]) -> list[Qualit
         out.append(_flag(topic, f"{what} reduced chi-square", float(chi2), MAX_REDUCED_CHI2,
                          "reduced_chi2"))  # fmt: skip
     if params.get("success") is False:
-        out.append(QualityFlag("fit_quality", topic, detail=f"{what}: least squares did not "
+        out.append(QualityFlag(FlagKind.FIT_QUALITY, topic, detail=f"{what}: least squares did not "
                                "converge", values=(("success", 0.0),)))  # fmt: skip
     return out
 

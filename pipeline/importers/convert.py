@@ -38,7 +38,7 @@ from pipeline.formats.raw import (
 from pipeline.importers.channel_map import ChannelMap, ChannelSpec, CsvOptions, TrialSpec
 from pipeline.importers.errors import SourceError
 from pipeline.importers.readers import SourceArray, read_arrays, source_format
-from pipeline.io import _atomic_target, safe_join
+from pipeline.io import atomic_target, safe_join
 
 log = logging.getLogger(__name__)
 
@@ -292,7 +292,7 @@ def write_raw(
         raise FileExistsError(f"{path} exists (use --force to replace it)")
     events = [(spec.clock_zero_ns + round(t * 1e9), ev, text) for t, ev, text in spec.events]
     with (
-        _atomic_target(path) as tmp,
+        atomic_target(path) as tmp,
         RawTrialWriter(tmp, encoding=encoding, overwrite=True) as w,
     ):
         for name, md in spec.records.items():

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.data import SAMPLE_DTYPE, UNIT_TO_SI, Channel, ChannelInfo, QualityFlag
+from pipeline.data import SAMPLE_DTYPE, UNIT_TO_SI, Channel, ChannelInfo, FlagKind, QualityFlag
 from pipeline.formats.raw import DAQ_PREFIX, adc_code_limits_v, adc_lsb_v
 from pipeline.ingest.decode import Blocks
 from pipeline.ingest.metadata import adc_bits
@@ -175,10 +175,12 @@ def to_channel(
     own_t = own_rel_ns * 1e-9 if t_s is None else t_s
     if nonfinite.any():
         a, b = _span(own_t, nonfinite)
-        flags.append(QualityFlag("nonfinite", topic, a, b, count=int(nonfinite.sum())))
+        flags.append(QualityFlag(FlagKind.NONFINITE, topic, a, b, count=int(nonfinite.sum())))
     if is_daq and clipped.any():
         a, b = _span(own_t, clipped)
-        flags.append(QualityFlag("clipped", topic, a, b, count=int(clipped.sum()), detail=how))
+        flags.append(
+            QualityFlag(FlagKind.CLIPPED, topic, a, b, count=int(clipped.sum()), detail=how)
+        )
     factor = UNIT_TO_SI.get(info.unit, 1.0)
     if is_daq:
         assert info.sensitivity is not None and info.offset_v is not None

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
-from pipeline.data import QualityFlag, Trial
+from pipeline.data import FlagKind, QualityFlag, Trial
 from pipeline.ingest.errors import IngestError
 from pipeline.ingest.trial import read_trial
 
@@ -28,7 +28,7 @@ def check_day(items: Sequence[Trial | IngestError]) -> list[Trial | IngestError]
         if isinstance(it, Trial) and len(files[it.meta.trial_id]) > 1:
             names = files[it.meta.trial_id]
             flag = QualityFlag(
-                "duplicate_trial_id",
+                FlagKind.DUPLICATE_TRIAL_ID,
                 detail=f"trial_id {it.meta.trial_id!r} is used by {', '.join(names)}",
             )
             it = replace(it, flags=(*it.flags, flag))

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.data import QualityFlag
+from pipeline.data import FlagKind, QualityFlag
 from pipeline.formats.raw import ENCODING_JSON, ENCODING_PROTOBUF, EVENTS_TOPIC
 from pipeline.ingest.framing import Payloads
 
@@ -314,7 +314,7 @@ def decode_events(
             except (ValueError, KeyError, TypeError) as exc:
                 flags.append(
                     QualityFlag(
-                        "decode_error", EVENTS_TOPIC, detail=f"event at log time {lt}: {exc}"
+                        FlagKind.DECODE_ERROR, EVENTS_TOPIC, detail=f"event at log time {lt}: {exc}"
                     )
                 )
     events_raw.sort(key=lambda e: e[0])

@@ -19,7 +19,15 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.data import UNIT_TO_SI, ChannelInfo, ControllerMeta, QualityFlag, RigMeta, TrialMeta
+from pipeline.data import (
+    UNIT_TO_SI,
+    ChannelInfo,
+    ControllerMeta,
+    FlagKind,
+    QualityFlag,
+    RigMeta,
+    TrialMeta,
+)
 from pipeline.formats.raw import (
     ADC_BITS_KEY,
     ADC_BITS_LIMITS,
@@ -408,7 +416,7 @@ def _end_status(end: Mapping[str, str] | None) -> tuple[str, str, list[QualityFl
     if status in END_STATUSES:
         return status, end_reason, []
     flag = QualityFlag(
-        "bad_metadata",
+        FlagKind.BAD_METADATA,
         detail=f"trial_end status {status!r} is not one of {END_STATUSES}; taken as aborted",
     )
     return "aborted", f"status {status!r}: {end_reason}", [flag]
@@ -441,7 +449,9 @@ def parse_trial_records(
             path, f"no 'controller' metadata record (required: control_law is {meta.control_law!r})"
         )
     flags = [
-        QualityFlag("bad_metadata", detail=f"metadata record {name!r} repeated; the first is used")
+        QualityFlag(
+            FlagKind.BAD_METADATA, detail=f"metadata record {name!r} repeated; the first is used"
+        )
         for name in duplicates
     ]
     end = metadata.get(META_TRIAL_END)

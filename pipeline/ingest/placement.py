@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.data import QualityFlag
+from pipeline.data import FlagKind, QualityFlag
 from pipeline.ingest.decode import Blocks
 
 #: Causes of a dropped block, as the ``timing`` flag names them.
@@ -145,7 +145,7 @@ def drop_repeated_blocks(
     if resent:
         flags.append(
             QualityFlag(
-                "duplicate_blocks",
+                FlagKind.DUPLICATE_BLOCKS,
                 topic,
                 count=n_resent,
                 detail=f"{len(resent)} repeated seq ({fmt_seqs(resent)}) with identical "
@@ -175,7 +175,7 @@ def _conflict_flag(
     b = int((t0 + np.maximum(cnt - 1, 0) * per).max())
     first_copies = int(sum(int(blk.count[order[np.searchsorted(seq, s)]]) for s in conflicting))
     return QualityFlag(
-        "conflicting_blocks",
+        FlagKind.CONFLICTING_BLOCKS,
         topic,
         (a - start_ns_hint) * 1e-9,
         (b - start_ns_hint) * 1e-9,
@@ -341,7 +341,7 @@ def _timing_flags(
         n_blocks = "block" if len(grp) == 1 else f"{len(grp)} blocks"
         flags.append(
             QualityFlag(
-                "timing",
+                FlagKind.TIMING,
                 topic,
                 rel(t_a),
                 rel(max(t_a, t_b)),
@@ -359,7 +359,7 @@ def _timing_flags(
         n_after = int(placed.count[g + 1 :].sum())
         flags.append(
             QualityFlag(
-                "timing",
+                FlagKind.TIMING,
                 topic,
                 rel(a),
                 rel(topic_end),
@@ -430,7 +430,7 @@ def lost_block_flags(
         s_a, s_b = int(seq[g]) + 1, int(seq[g + 1]) - 1
         flags.append(
             QualityFlag(
-                "lost_blocks",
+                FlagKind.LOST_BLOCKS,
                 topic,
                 rel(a_ns),
                 rel(max(b_ns, a_ns)),
@@ -442,7 +442,7 @@ def lost_block_flags(
         bs = int(np.median(cnt))
         flags.append(
             QualityFlag(
-                "lost_blocks",
+                FlagKind.LOST_BLOCKS,
                 topic,
                 rel(T0 - int(seq[0]) * bs * P),
                 rel(T0),

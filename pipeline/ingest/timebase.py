@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
-from pipeline.data import SAMPLE_DTYPE, Channel, ProcessingStep, QualityFlag
+from pipeline.data import SAMPLE_DTYPE, Channel, FlagKind, ProcessingStep, QualityFlag
 from pipeline.formats.raw import DAQ_PREFIX, EVENTS_TOPIC
 from pipeline.ingest.assemble import Series
 from pipeline.ingest.decode import Blocks
@@ -48,7 +48,7 @@ def time_zero(starts: Sequence[int], blocks: Mapping[str, Blocks]) -> tuple[int,
     if starts:
         if len(starts) > 1:
             flag = QualityFlag(
-                "bad_metadata",
+                FlagKind.BAD_METADATA,
                 EVENTS_TOPIC,
                 detail=f"{len(starts)} start events; the first is time zero",
             )
@@ -56,7 +56,7 @@ def time_zero(starts: Sequence[int], blocks: Mapping[str, Blocks]) -> tuple[int,
         return starts[0], []
     if first_daq is not None:
         flag = QualityFlag(
-            "no_start_event", EVENTS_TOPIC, detail="time zero is the first DAQ sample"
+            FlagKind.NO_START_EVENT, EVENTS_TOPIC, detail="time zero is the first DAQ sample"
         )
         return first_daq, [flag]
     return 0, []

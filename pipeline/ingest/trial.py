@@ -40,6 +40,7 @@ from pipeline.data import (
     Channel,
     ChannelInfo,
     Event,
+    FlagKind,
     ProcessingStep,
     QualityFlag,
     Trial,
@@ -95,7 +96,7 @@ def _topics(scan: FileScan) -> tuple[dict[str, list[int]], list[QualityFlag]]:
         return by_topic, []
     n_msg = sum(len(scan.messages[c][0]) for c in unknown)
     flag = QualityFlag(
-        "decode_error",
+        FlagKind.DECODE_ERROR,
         detail=f"{n_msg} messages on channel ids {sorted(unknown)} with no channel record; dropped",
     )
     return by_topic, [flag]
@@ -129,7 +130,7 @@ def _decode_topic(
     if len(cids) > 1:
         flags.append(
             QualityFlag(
-                "bad_metadata",
+                FlagKind.BAD_METADATA,
                 topic,
                 detail=f"{len(cids)} channels on one topic; only the first is read",
             )
@@ -138,7 +139,7 @@ def _decode_topic(
     if dec is None:
         flags.append(
             QualityFlag(
-                "decode_error",
+                FlagKind.DECODE_ERROR,
                 topic,
                 detail=f"unsupported message encoding {ch.message_encoding!r}; topic dropped",
             )
@@ -149,7 +150,7 @@ def _decode_topic(
     try:
         return dec(log_times, payloads), flags
     except ValueError as exc:
-        flags.append(QualityFlag("decode_error", topic, detail=f"{exc}; topic dropped"))
+        flags.append(QualityFlag(FlagKind.DECODE_ERROR, topic, detail=f"{exc}; topic dropped"))
         return None, flags
 
 
@@ -182,7 +183,7 @@ def _unreadable_flags(
         for lt, why in blk.bad:
             flags.append(
                 QualityFlag(
-                    "decode_error",
+                    FlagKind.DECODE_ERROR,
                     topic,
                     (lt - start_ns) * 1e-9,
                     (lt - start_ns) * 1e-9,
@@ -193,7 +194,7 @@ def _unreadable_flags(
         topics = sorted({scan.channels[c].topic for c in bc.channel_ids if c in scan.channels})
         flags.append(
             QualityFlag(
-                "decode_error",
+                FlagKind.DECODE_ERROR,
                 topics[0] if len(topics) == 1 else None,
                 (bc.start_ns - start_ns) * 1e-9,
                 (bc.end_ns - start_ns) * 1e-9,
@@ -202,7 +203,7 @@ def _unreadable_flags(
             )
         )
     for msg in scan.bad_records:
-        flags.append(QualityFlag("decode_error", detail=msg))
+        flags.append(QualityFlag(FlagKind.DECODE_ERROR, detail=msg))
     return flags
 
 
@@ -219,14 +220,14 @@ def _topic_series(
         return (
             None,
             None,
-            [QualityFlag("bad_metadata", topic, detail=f"{exc.problem}; channel dropped")],
+            [QualityFlag(FlagKind.BAD_METADATA, topic, detail=f"{exc.problem}; channel dropped")],
         )
     try:
         s, flags = assemble_topic(topic, blk, start_ns)
     except AssemblyError as exc:
         if required:
             raise IngestError(path, f"{topic}: {exc}", topic) from None
-        dropped = QualityFlag("decode_error", topic, detail=f"{exc}; channel dropped")
+        dropped = QualityFlag(FlagKind.DECODE_ERROR, topic, detail=f"{exc}; channel dropped")
         return None, None, [*exc.flags, dropped]
     if s is None:
         return None, None, flags
@@ -234,7 +235,7 @@ def _topic_series(
     if abs(rate_from_period - info.sample_rate_hz) > 1e-6 * info.sample_rate_hz:
         flags.append(
             QualityFlag(
-                "bad_metadata",
+                FlagKind.BAD_METADATA,
                 topic,
                 detail=f"sample_rate_hz {info.sample_rate_hz:g} but blocks have period_ns "
                 f"{s.period_ns} ({rate_from_period:g} Hz); the blocks are used",
@@ -315,7 +316,7 @@ def _lost_at_end_flags(
         if short >= s.block_size * s.period_ns:
             flags.append(
                 QualityFlag(
-                    "lost_blocks",
+                    FlagKind.LOST_BLOCKS,
                     topic,
                     (end + s.period_ns - start_ns) * 1e-9,
                     (grid_end - start_ns) * 1e-9,
@@ -443,22 +444,24 @@ def _trial_flags(
     if not records.has_end:
         flags.append(
             QualityFlag(
-                "cut_off",
+                FlagKind.CUT_OFF,
                 detail="no trial_end record"
                 + (f"; {end_problem}" if end_problem else "")
                 + f"; data up to {grid.t_s[-1]:.3f} s",
             )
         )
     elif end_problem:
-        flags.append(QualityFlag("cut_off", detail=f"{end_problem} (after the trial_end record)"))
+        flags.append(
+            QualityFlag(FlagKind.CUT_OFF, detail=f"{end_problem} (after the trial_end record)")
+        )
     if records.status == "aborted":
-        flags.append(QualityFlag("aborted", detail=records.end_reason or "no reason given"))
+        flags.append(QualityFlag(FlagKind.ABORTED, detail=records.end_reason or "no reason given"))
     P = grid.period_ns
     n_pre = int(np.count_nonzero(grid.rel_ns < 0))
     if starts and n_pre * P < pre_start_required_s * 1e9 * (1 - 1e-9):
         flags.append(
             QualityFlag(
-                "short_pre_start",
+                FlagKind.SHORT_PRE_START,
                 detail=f"{n_pre * P * 1e-9:.3f} s of data before the start event, "
                 f"{pre_start_required_s:g} s required",
             )

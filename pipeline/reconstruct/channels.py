@@ -89,7 +89,7 @@ class TrialChannels:
     def has(self, name: str) -> bool:
         return name in self.trial.daq
 
-    def held(self, name: str, purpose: str) -> np.ndarray:
+    def recorded(self, name: str, purpose: str) -> np.ndarray:
         """Channel ``name`` as recorded (SI) and as the trial holds it (its samples'
         dtype, :data:`~pipeline.data.SAMPLE_DTYPE`; not copied, read only); ``purpose``
         names the need in the error."""
@@ -106,9 +106,10 @@ class TrialChannels:
         return x
 
     def raw(self, name: str, purpose: str) -> np.ndarray:
-        """Channel ``name`` as recorded (SI), in float64 (the held array itself when it
-        is float64 already: not to be written); ``purpose`` names the need in the error."""
-        return np.asarray(self.held(name, purpose), dtype=np.float64)
+        """Channel ``name`` as recorded (SI), in float64 (the recorded array itself when
+        it is float64 already: not to be written); ``purpose`` names the need in the
+        error."""
+        return np.asarray(self.recorded(name, purpose), dtype=np.float64)
 
     def quiet_median(self, name: str, x: np.ndarray) -> float:
         """Median of the valid quiet samples of ``x`` (channel ``name``)."""
@@ -218,7 +219,7 @@ def raw_relative_displacement(channels: TrialChannels, sensors: MotionSensors) -
     rel_raw = np.full((base_raw.size, n_stories), np.nan)
     for i in floors:  # the columns computed in float64 from the held samples, in place
         if floor_disp[i - 1] is not None:
-            floor_raw = channels.held(f"floor{i}_disp", "relative displacement")
+            floor_raw = channels.recorded(f"floor{i}_disp", "relative displacement")
             np.subtract(floor_raw, base_raw, out=rel_raw[:, i - 1])
     measured = [i for i in range(n_stories) if floor_disp[i] is not None]
     if measured:

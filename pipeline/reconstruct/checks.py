@@ -31,8 +31,9 @@ import numpy as np
 import scipy.signal
 
 from pipeline.config import ReconstructConfig
-from pipeline.data import ProcessingStep, QualityFlag
+from pipeline.data import FlagKind, ProcessingStep, QualityFlag
 from pipeline.reconstruct.signals import fill_nan, rms
+from pipeline.response import response_samples
 
 #: The stage's logger (its records keep the name they had as one module).
 log = logging.getLogger("pipeline.reconstruct")
@@ -103,7 +104,7 @@ def _consistency_flag(
 ) -> QualityFlag:
     ratio = check["rms_ratio"]
     return QualityFlag(
-        "sensor_consistency",
+        FlagKind.SENSOR_CONSISTENCY,
         f"/daq/{name}_acc",
         span[0],
         span[1],
@@ -133,7 +134,7 @@ def acceleration_checks(
     Returns the ``absolute_acceleration`` and ``acceleration_consistency`` steps, and a
     ``sensor_consistency`` flag for every judged place outside the tolerance.
     """
-    evaluate = (t >= 0.0) & (t <= t[-1] - CHECK_END_GUARD_S)
+    evaluate = response_samples(t) & (t <= t[-1] - CHECK_END_GUARD_S)
     check: dict[str, dict[str, float]] = {}
     flags: list[QualityFlag] = []
     for name, d, a in places:
@@ -178,7 +179,7 @@ def innovation_flags(kalman_step: ProcessingStep) -> tuple[QualityFlag, ...]:
         t_a, t_b = st["t_start_s"], st["t_end_s"]
         flags.append(
             QualityFlag(
-                "kalman_innovation",
+                FlagKind.KALMAN_INNOVATION,
                 f"/daq/floor{n}_disp",
                 t_a if math.isfinite(t_a) else None,
                 t_b if math.isfinite(t_b) else None,

@@ -73,7 +73,7 @@ def control_force(trial: Trial, channels: TrialChannels) -> tuple[np.ndarray, Pr
                 f"trial {trial.stem!r}: load cell {nm!r} needs channel metadata direction "
                 f"+1 or -1, got {info.direction!r}"
             )
-        t0 = channels.quiet_median(nm, channels.held(nm, "control force"))
+        t0 = channels.quiet_median(nm, channels.recorded(nm, "control force"))
         # compensation with the pretension removed, then add it back for the formula
         tensions.append(channels.get(nm, "control force").x + t0)
         pretensions.append(t0)

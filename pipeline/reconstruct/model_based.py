@@ -51,11 +51,11 @@ import scipy.optimize
 from numba import njit
 
 from pipeline.config import ReconstructConfig
-from pipeline.data import IdentifiedModel, Kinematics, ProcessingStep, QualityFlag, Trial
+from pipeline.data import FlagKind, IdentifiedModel, Kinematics, ProcessingStep, QualityFlag, Trial
 from pipeline.physics.models import frame_model
 from pipeline.reconstruct.channels import quantisation_step, quiet_mask, quiet_variance
 from pipeline.reconstruct.signals import fill_nan
-from pipeline.reconstruct.trial import held
+from pipeline.reconstruct.trial import as_sample_dtype
 
 __all__ = ["MODEL_VELOCITY_METHOD", "estimate_unmeasured_floors"]
 
@@ -343,7 +343,7 @@ def _with_estimate(
             vel["kalman_filtered"][:, i] = v_filtered[:, j]
         if "kalman_smoothed" in disp:
             disp["kalman_smoothed"][:, i] = xs[:, i]
-    vel[MODEL_VELOCITY_METHOD] = held(xs[:, n:])
+    vel[MODEL_VELOCITY_METHOD] = as_sample_dtype(xs[:, n:])
     return dataclasses.replace(
         kin,
         rel_disp_m=rel_disp,
@@ -366,7 +366,7 @@ def _estimate_flags(step: ProcessingStep) -> tuple[QualityFlag, ...]:
         d_std, v_std = p["steady_state_disp_std_m"][j], p["steady_state_vel_std_m_s"][j]
         out.append(
             QualityFlag(
-                "model_estimate",
+                FlagKind.MODEL_ESTIMATE,
                 f"/daq/floor{floor}_disp",
                 detail=f"floor{floor} has no displacement transducer: its displacement and "
                 "velocity are estimated by the Kalman filter through the identified model "

@@ -154,7 +154,7 @@ def _remove_drift(
     )
 
 
-def held(a: np.ndarray) -> np.ndarray:
+def as_sample_dtype(a: np.ndarray) -> np.ndarray:
     """``a`` as the kinematics hold their samples (:data:`~pipeline.data.SAMPLE_DTYPE`):
     every estimate is computed in float64 and held in single precision, a relative
     rounding of 6e-8, five orders of magnitude below the estimates' errors against the
@@ -214,11 +214,11 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     abs_acc = np.empty((t.size, n_st), dtype=SAMPLE_DTYPE)
     for i, c in enumerate(sensors.floor_acc):
         abs_acc[:, i] = c.x
-    base_acc, difference = held(sensors.base_acc.x), held(rel_disp)
+    base_acc, difference = as_sample_dtype(sensors.base_acc.x), as_sample_dtype(rel_disp)
     del sensors, rel_disp
     analog, analog_step = analog_estimate(channels, n_st)  # held already
     force, force_step = control_force(trial, channels)
-    force = held(force)
+    force = as_sample_dtype(force)
     actuator, actuator_step = actuator_displacement(channels)
 
     estimates: dict[str, np.ndarray] = {
@@ -251,7 +251,7 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
         base_acc_m_s2=base_acc,
         velocity_estimates_m_s=estimates,
         displacement_estimates_m={"kalman_smoothed": d_ks, "difference": difference},
-        actuator_disp_m=None if actuator is None else held(actuator),
+        actuator_disp_m=None if actuator is None else as_sample_dtype(actuator),
         steps=(*trial.steps, *steps),
         flags=(*check_flags, *innovation_flags(kalman_step)),
         floors_without_displacement=no_displacement,

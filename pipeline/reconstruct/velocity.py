@@ -38,6 +38,7 @@ from pipeline.reconstruct.kalman import (
     kalman_velocity,
 )
 from pipeline.reconstruct.signals import chain_velocity
+from pipeline.response import response_samples
 
 #: The stage's logger (its records keep the name they had as one module).
 log = logging.getLogger("pipeline.reconstruct")
@@ -143,7 +144,7 @@ def _kalman_floor(
         res,
         meas_var,
         t,
-        (t >= 0.0) & (t <= t[-1] - CHECK_END_GUARD_S),
+        response_samples(t) & (t <= t[-1] - CHECK_END_GUARD_S),
         INNOVATION_WINDOW_S,
         INNOVATION_MAX_NIS,
     )

@@ -16,7 +16,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from pipeline.compare import VALUE_COLUMNS, CellMark, trial_flags
+from pipeline.compare import VALUE_COLUMNS, CellMark
 from pipeline.data import IdentifiedModel, QualityFlag, TrialResult
 from pipeline.formats.outputs import NO_DATA
 from pipeline.report.layout import Note
@@ -63,16 +63,17 @@ def _cells_marked_by(marks: Marks, stem: str, text: str, stem_ids: Mapping[str, 
 
 def flag_anchor(r: TrialResult, text: str) -> str | None:
     """The anchor (``flag-<i>``) of the flag ``text`` on trial ``r``'s page, if it has it."""
-    for i, (_f, t) in enumerate(trial_flags(r), start=1):
-        if t == text:
+    for i, f in enumerate(r.flags, start=1):
+        if str(f) == text:
             return f"flag-{i}"
     return None
 
 
 def flag_rows(r: TrialResult, marks: Marks, stem_ids: Mapping[str, str]) -> list[dict[str, Any]]:
-    """The trial's flags (:func:`pipeline.compare.trial_flags` order) for its page."""
+    """The trial's flags (:class:`pipeline.data.TrialFlags`, in order) for its page."""
     rows = []
-    for i, (f, text) in enumerate(trial_flags(r), start=1):
+    for i, f in enumerate(r.flags, start=1):
+        text = str(f)
         rows.append(
             {
                 "id": f"flag-{i}",

@@ -27,6 +27,7 @@ from pipeline import compare
 from pipeline.data import DayReportInput, IdentifiedModel, LoopHealth, TrialResult
 from pipeline.io import atomic_write_text, csv_text, safe_join
 from pipeline.report import plots
+from pipeline.report.advantage_over_lqr import day_advantage_rows, design_study
 from pipeline.report.flags import flag_rows, mark_rows, model_flag_rows, note_links
 from pipeline.report.latex import table1_tex
 from pipeline.report.layout import (
@@ -38,7 +39,6 @@ from pipeline.report.layout import (
     table1_layout,
     table_notes,
 )
-from pipeline.report.margins import day_margin_rows, design_study
 from pipeline.version import __version__
 
 log = logging.getLogger(__name__)
@@ -459,10 +459,6 @@ def loop_health_context(h: LoopHealth | None) -> dict[str, Any] | None:
 # ------------------------------------------------------------------ trials
 
 
-def _trial_flags(r: TrialResult) -> list[str]:
-    return [text for _f, text in compare.trial_flags(r)]
-
-
 #: Page titles of trials that are not earthquake tests (their law is ``none``, but an
 #: actuator identification drives the actuator open loop: "Without control" misleads).
 KIND_TITLES: dict[str, str] = {
@@ -546,7 +542,7 @@ def trial_context(r: TrialResult) -> dict[str, Any]:
         "law_label": law_label(law, order),
         "status": r.outcome.status,
         "error": r.outcome.error,
-        "flags": _trial_flags(r),
+        "flags": r.flags.texts(),
         "meta_rows": meta_rows,
         "file": r.outcome.file,
         "loop_health": loop_health_context(r.loop_health),
@@ -726,7 +722,7 @@ def write_day_report(
         control_floor=control_floor,
         trials=trials,
         loop_trials=[t for t in trials if t["loop_health"] is not None],
-        margin_rows=day_margin_rows(t1),
+        advantage_rows=day_advantage_rows(t1),
         design_study=design_study(),
         failed=[t for t in trials if t["status"] != "processed"],
         model=model_context(day.model),

@@ -11,8 +11,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
 
-from pipeline.compare.peaks import _run_or_mask
 from pipeline.data import G_M_S2, FrequencyResponse, LoopHealth, TrialResult
+from pipeline.response import response_rows
 
 EXP_STYLE = {"color": "black", "linewidth": 0.9, "label": "experiment"}
 REF_STYLE = {"color": "0.65", "linewidth": 0.8, "label": "uncontrolled"}
@@ -32,7 +32,7 @@ def figure_png_b64(fig: Figure, dpi: int = 100) -> str:
 
 def _after_start(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
     """The samples with ``t >= 0`` (views where they are one run, the usual case)."""
-    m = _run_or_mask(np.asarray(t) >= 0.0)
+    m = response_rows(t)
     return (np.asarray(t)[m], *(np.asarray(y)[m] for y in ys))
 
 

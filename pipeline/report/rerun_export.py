@@ -64,6 +64,7 @@ import rerun.blueprint as rrb
 from pipeline.data import (
     G_M_S2,
     DayReportInput,
+    FlagKind,
     Kinematics,
     QualityFlag,
     SimulationResult,
@@ -319,7 +320,7 @@ def trial_blueprint(
 _DAQ_PANEL = re.compile(r"^/daq/(?:floor(\d+)_(disp|acc)|(base)_(?:disp|acc)|tendon\d+_force)$")
 _SIM_PANEL = re.compile(r"^/sim/(?:floor(\d+)/(rel_disp_cm|abs_acc_g)|control_force_kN)$")
 #: Trial-wide kinds drawn on the control force's panel (the loop's health).
-_FORCE_KINDS = frozenset({"limit_cycle", "low_margin"})
+_FORCE_KINDS = frozenset({FlagKind.LIMIT_CYCLE, FlagKind.LOW_MARGIN})
 
 
 def flag_panels(flag: QualityFlag, n_stories: int) -> tuple[str, ...]:
@@ -339,7 +340,7 @@ def flag_panels(flag: QualityFlag, n_stories: int) -> tuple[str, ...]:
         elif m.group(1):
             q = {"disp": "rel_disp_cm", "acc": "abs_acc_g"}[m.group(2)]
             out.append(f"floor{m.group(1)}/{q}")
-            if flag.kind == "sensor_consistency":
+            if flag.kind == FlagKind.SENSOR_CONSISTENCY:
                 out.append(f"floor{m.group(1)}/rel_disp_cm")
         else:
             out.append("control_force_kN")
@@ -377,13 +378,11 @@ class _FlagSpan:
 def _flag_spans(result: TrialResult, n_stories: int) -> list[_FlagSpan]:
     """The span marks of a trial's flags (:func:`flag_panels`), at 1.05 times the
     panel's experiment peak, on the experiment's samples inside the span."""
-    from pipeline.compare import trial_flags
-
     k = result.kinematics
     assert k is not None
     t = np.asarray(k.t_s, float)
     out = []
-    for j, (f, _text) in enumerate(trial_flags(result), start=1):
+    for j, f in enumerate(result.flags, start=1):
         if f.t_start_s is None or f.t_end_s is None:
             continue
         inside = (t >= f.t_start_s) & (t <= f.t_end_s)
@@ -399,17 +398,15 @@ def _flag_spans(result: TrialResult, n_stories: int) -> list[_FlagSpan]:
 
 def _send_flags(rec: rr.RecordingStream, result: TrialResult, spans: Sequence[_FlagSpan]) -> None:
     """The flags' text log (each at its start, ``t = 0`` without one) and span marks."""
-    from pipeline.compare import trial_flags
-
-    flags = trial_flags(result)
+    flags = result.flags
     if flags:
-        t_log = np.array([f.t_start_s if f.t_start_s is not None else 0.0 for f, _ in flags])
+        t_log = np.array([f.t_start_s if f.t_start_s is not None else 0.0 for f in flags])
         order = np.argsort(t_log, kind="stable")
         rec.send_columns(
             "/flags/log",
             indexes=[_time(t_log[order])],
             columns=rr.TextLog.columns(
-                text=[f"[{j + 1}] {flags[j][1]}" for j in order], level=["WARN"] * len(flags)
+                text=[f"[{j + 1}] {flags[j]}" for j in order], level=["WARN"] * len(flags)
             ),
         )
     for sp in spans:

@@ -5,10 +5,10 @@ nothing lost.
 
     per trial (parallel)   ingest -> reconstruct         key: file name + content hash
                                                               + [ingest], [reconstruct] + code
-    day                    identify (identification runs) key: their front keys + [identify]
-                                                              + code
-    per trial (parallel)   resimulate -> parquet          key: front key + model key
-                                                              + [resimulate] + code
+    day                    identify (identification runs) key: their reconstruction keys
+                                                              + [identify] + code
+    per trial (parallel)   resimulate -> parquet          key: reconstruction key + model
+                                                              key + [resimulate] + code
     per trial (parallel)   Rerun recording                skipped when unchanged
     day                    compare -> report (HTML, CSV, LaTeX, errors.csv, summary.json,
                            day.rrd); validation against truth/ (virtual-lab days only;
@@ -16,8 +16,8 @@ nothing lost.
 
 "code" is :func:`pipeline.run.cache.code_version` (the package's sources and the
 versions of the numerical libraries). Stage outputs live in ``<out>/.cache``; a changed
-trial re-runs its own front and back stages (and, for an identification run,
-identification and every back stage), never the others'.
+trial re-runs its own reconstruction and re-simulation (and, for an identification
+run, identification and every re-simulation), never the others'.
 
 ``<out>/manifest.json`` records the day's keys and every output file written; a run
 whose keys match and whose outputs are all as recorded returns at once. A run killed at
@@ -32,8 +32,8 @@ Modules:
 * :mod:`pipeline.run.api` - :func:`process_day`, :func:`process_days`, :class:`DayResult`
   (light at import: ``import pipeline`` imports it);
 * :mod:`pipeline.run.day` - one day's processing as named phases;
-* :mod:`pipeline.run.jobs` - the stage jobs (front = ingest + reconstruct, identify,
-  back = re-simulate, Rerun recordings) and their cache keys;
+* :mod:`pipeline.run.jobs` - the stage jobs (ingest + reconstruct, identify,
+  re-simulate, loop health, Rerun recordings) and their cache keys;
 * :mod:`pipeline.run.manifest` - ``manifest.json``, the unchanged-day check, stale
   outputs;
 * :mod:`pipeline.run.folders` - the raw files of a day, the output folder's rules;

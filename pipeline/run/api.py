@@ -35,7 +35,7 @@ class DayResult:
 
     The tables are read from the output folder on first use (``table1.csv``,
     ``errors.csv``), so an unchanged day returns without loading pandas.
-    ``computed`` names, per stage (``front`` = ingest + reconstruct, ``identify``,
+    ``computed`` names, per stage (``reconstruct`` = ingest + reconstruct, ``identify``,
     ``resimulate``), the trials this run computed rather than took from the cache.
     """
 

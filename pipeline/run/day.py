@@ -34,11 +34,13 @@ from typing import Any
 from pipeline.config import PipelineConfig
 from pipeline.data import (
     DayReportInput,
+    FlagKind,
     IdentifiedModel,
     LoopHealth,
     QualityFlag,
     SimulationResult,
     Trial,
+    TrialFlags,
     TrialOutcome,
     TrialResult,
 )
@@ -47,17 +49,17 @@ from pipeline.run.cache import StageCache, code_version, make_key
 from pipeline.run.executors import Executor
 from pipeline.run.folders import CACHE_DIR, file_size, input_hashes, stem
 from pipeline.run.jobs import (
-    BackJob,
-    Front,
-    FrontJob,
+    ReconstructedTrial,
+    ReconstructJob,
+    ResimulateJob,
     RrdJob,
-    back_key,
-    front_key,
     identify_model,
     kinematics_key,
     loop_health_key,
-    run_back,
-    run_front,
+    read_and_reconstruct,
+    reconstruct_key,
+    resimulate_and_write,
+    resimulate_key,
     trial_loop_health,
     with_model_estimate,
     write_rrd,
@@ -68,15 +70,16 @@ from pipeline.version import __version__
 
 log = logging.getLogger(__name__)
 
-__all__ = ["DayRun", "duplicate_ids", "process"]
+__all__ = ["DayRun", "DuplicateId", "duplicate_ids", "process"]
 
 
 @dataclass(frozen=True)
 class DayRun:
     """What processing a day computed; its outputs are in the output folder.
 
-    ``computed`` names, per stage (``front``, ``identify``, ``resimulate``,
-    ``loop_health``), what this run computed rather than took from the cache.
+    ``computed`` names, per stage (``reconstruct`` = ingest + reconstruct, ``identify``,
+    ``resimulate``, ``loop_health``), what this run computed rather than took from the
+    cache.
     """
 
     timings_s: dict[str, float]
@@ -98,11 +101,9 @@ class _Day:
     by_stem: dict[str, Path]
 
 
-def outcome(
-    path: Path, trial: Trial | None, status: str, error: str = "", extra_flags: Sequence[str] = ()
-) -> TrialOutcome:
-    """What the run made of one raw file (the trial may be unreadable: None)."""
-    flags = tuple(str(f) for f in trial.flags) if trial is not None else ()
+def outcome(path: Path, trial: Trial | None, status: str, error: str = "") -> TrialOutcome:
+    """What the run made of one raw file (the trial may be unreadable: None), with the
+    ingest's flags."""
     return TrialOutcome(
         stem=stem(path),
         file=path.name,
@@ -110,17 +111,24 @@ def outcome(
         kind=trial.meta.kind if trial is not None else "",
         law=trial.meta.control_law if trial is not None else "",
         status=status,
-        flags=flags + tuple(extra_flags),
+        flags=TrialFlags(trial.flags) if trial is not None else TrialFlags(),
         error=error,
     )
 
 
-def duplicate_ids(trials: dict[str, Trial]) -> dict[str, tuple[str, bool]]:
-    """stem -> (message, is_first) for trials whose trial_id another file also uses.
+@dataclass(frozen=True)
+class DuplicateId:
+    """A trial whose trial_id another file of the day also uses: its flag, and whether
+    it is the first file of its group (in run order: processed and flagged; the others
+    fail, since which of them is right cannot be known from the files)."""
 
-    The first file of a group (in run order) is processed and flagged; the others
-    fail: which of them is right cannot be known from the files.
-    """
+    flag: QualityFlag
+    first: bool
+
+
+def duplicate_ids(trials: dict[str, Trial]) -> dict[str, DuplicateId]:
+    """stem -> :class:`DuplicateId`, for the trials whose trial_id another file also
+    uses."""
     groups: dict[str, list[str]] = {}
     for s in sorted(trials):
         groups.setdefault(trials[s].meta.trial_id, []).append(s)
@@ -129,7 +137,10 @@ def duplicate_ids(trials: dict[str, Trial]) -> dict[str, tuple[str, bool]]:
         if len(stems) > 1:
             for i, s in enumerate(stems):
                 others = ", ".join(f"{o}.mcap" for o in stems if o != s)
-                out[s] = (f"duplicate_trial_id {tid!r} also in {others}", i == 0)
+                flag = QualityFlag(
+                    FlagKind.DUPLICATE_TRIAL_ID, detail=f"trial_id {tid!r} also in {others}"
+                )
+                out[s] = DuplicateId(flag, i == 0)
     return out
 
 
@@ -137,44 +148,44 @@ def duplicate_ids(trials: dict[str, Trial]) -> dict[str, tuple[str, bool]]:
 
 
 @dataclass(frozen=True)
-class _Fronts:
-    fronts: dict[str, Front]  # stem -> front, of the files that could be read
-    keys: dict[str, str]  # stem -> front key, of every file
+class _Reconstructions:
+    trials: dict[str, ReconstructedTrial]  # stem -> trial and kinematics, of the files read
+    keys: dict[str, str]  # stem -> reconstruction key, of every file
     failed: dict[str, TrialOutcome]
     computed: tuple[str, ...]
 
 
-def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Fronts:
+def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Reconstructions:
     """Every file read and reconstructed, the longest files first (load balance)."""
-    keys = {stem(p): front_key(day.cfg, p, hashes[p.name]) for p in day.files}
+    keys = {stem(p): reconstruct_key(day.cfg, p, hashes[p.name]) for p in day.files}
     order = sorted(day.files, key=lambda p: (-file_size(p), p.name))
-    jobs = [FrontJob(p, day.cfg, day.cache.root, keys[stem(p)]) for p in order]
+    jobs = [ReconstructJob(p, day.cfg, day.cache.root, keys[stem(p)]) for p in order]
     failed: dict[str, TrialOutcome] = {}
-    fronts: dict[str, Front] = {}
+    trials: dict[str, ReconstructedTrial] = {}
     computed: list[str] = []
-    for p, res in zip(order, day.ex.map(run_front, jobs, day.bar.update), strict=True):
+    for p, res in zip(order, day.ex.map(read_and_reconstruct, jobs, day.bar.update), strict=True):
         s = stem(p)
         if not res.ok or res.value is None:
             failed[s] = outcome(p, None, "failed", res.error or "no result")
             log.error("%s: %s", p.name, res.error)
             continue
-        front, was_computed = res.value
-        fronts[s] = front
+        reconstructed, was_computed = res.value
+        trials[s] = reconstructed
         if was_computed:
             computed.append(s)
-        if front.kinematics is None:
-            failed[s] = outcome(p, front.trial, "failed", front.reconstruct_error)
-    return _Fronts(fronts, keys, failed, tuple(computed))
+        if reconstructed.kinematics is None:
+            failed[s] = outcome(p, reconstructed.trial, "failed", reconstructed.reconstruct_error)
+    return _Reconstructions(trials, keys, failed, tuple(computed))
 
 
 def _duplicate_failures(
-    day: _Day, fronts: _Fronts, dup: dict[str, tuple[str, bool]]
+    day: _Day, recon: _Reconstructions, dup: dict[str, DuplicateId]
 ) -> dict[str, TrialOutcome]:
     """The files of a duplicate-id group after its first fail (unless failed already)."""
     failed = {}
-    for s, (msg, first) in dup.items():
-        if not first and s not in fronts.failed:
-            failed[s] = outcome(day.by_stem[s], fronts.fronts[s].trial, "failed", msg, (msg,))
+    for s, d in dup.items():
+        if not d.first and s not in recon.failed:
+            failed[s] = outcome(day.by_stem[s], recon.trials[s].trial, "failed", str(d.flag))
     return failed
 
 
@@ -190,11 +201,13 @@ class _Identified:
     failed: dict[str, TrialOutcome]  # every trial, when identification failed
 
 
-def _identify(day: _Day, good: dict[str, Front], front_keys: dict[str, str]) -> _Identified:
+def _identify(
+    day: _Day, good: dict[str, ReconstructedTrial], reconstruct_keys: dict[str, str]
+) -> _Identified:
     """The day's model from the good trials; when it fails every trial fails with the
     reason."""
     try:
-        model, frfs, key, computed = identify_model(good, day.cfg, day.cache, front_keys)
+        model, frfs, key, computed = identify_model(good, day.cfg, day.cache, reconstruct_keys)
     except Exception as exc:  # every trial then fails with the reason
         log.error("%s: identification failed: %s", day.day_dir.name, exc)
         why = f"identification of the day failed: {type(exc).__name__}: {exc}"
@@ -204,21 +217,24 @@ def _identify(day: _Day, good: dict[str, Front], front_keys: dict[str, str]) -> 
 
 
 def _estimate_floors(
-    day: _Day, fronts: _Fronts, good: dict[str, Front], failed: Mapping[str, TrialOutcome],
+    day: _Day,
+    recon: _Reconstructions,
+    good: dict[str, ReconstructedTrial],
+    failed: Mapping[str, TrialOutcome],
     model: IdentifiedModel,
-) -> dict[str, TrialOutcome]:  # fmt: skip
+) -> dict[str, TrialOutcome]:
     """Floors without a displacement transducer estimated through the day's model, in
-    ``good`` and ``fronts.fronts``; a trial whose estimate fails fails."""
+    ``good`` and ``recon.trials``; a trial whose estimate fails fails."""
     now_failed = {}
-    for s, front in good.items():
+    for s, reconstructed in good.items():
         if s in failed:
             continue
         try:
-            good[s] = fronts.fronts[s] = with_model_estimate(front, model, day.cfg)
+            good[s] = recon.trials[s] = with_model_estimate(reconstructed, model, day.cfg)
         except Exception as exc:  # the trial fails, the day goes on
             why = f"model-based estimate failed: {type(exc).__name__}: {exc}"
             log.error("%s: %s", s, why)
-            now_failed[s] = outcome(day.by_stem[s], front.trial, "failed", why)
+            now_failed[s] = outcome(day.by_stem[s], reconstructed.trial, "failed", why)
     return now_failed
 
 
@@ -238,26 +254,26 @@ _NOT_RESIMULATED = _Resimulated({}, {}, (), {})
 
 def _resimulate(
     day: _Day,
-    good: dict[str, Front],
+    good: dict[str, ReconstructedTrial],
     failed: Mapping[str, TrialOutcome],
     ident: _Identified,
-    front_keys: dict[str, str],
+    reconstruct_keys: dict[str, str],
 ) -> _Resimulated:
     """Every good trial re-simulated with the day's model; its parquet files written
     unless they are as the previous run wrote them from the same keys."""
     assert ident.model is not None
     stems = [s for s in good if s not in failed]
-    jobs: list[BackJob] = []
+    jobs: list[ResimulateJob] = []
     out_keys: dict[str, str] = {}
     for s in stems:
         kin = good[s].kinematics
         assert kin is not None
-        key = back_key(day.cfg, front_keys[s], ident.key)
-        k_key = kinematics_key(kin, front_keys[s], ident.key)
+        key = resimulate_key(day.cfg, reconstruct_keys[s], ident.key)
+        k_key = kinematics_key(kin, reconstruct_keys[s], ident.key)
         k_rel, s_rel = f"trials/{s}/kinematics.parquet", f"trials/{s}/simulation.parquet"
         out_keys[k_rel], out_keys[s_rel] = k_key, key
         jobs.append(
-            BackJob(
+            ResimulateJob(
                 good[s].trial,
                 kin,
                 ident.model,
@@ -272,16 +288,16 @@ def _resimulate(
     sims: dict[str, SimulationResult] = {}
     computed: list[str] = []
     now_failed: dict[str, TrialOutcome] = {}
-    for s, back in zip(stems, day.ex.map(run_back, jobs, day.bar.update), strict=True):
-        if back.ok and back.value is not None:
-            sims[s], was_computed = back.value
+    for s, res in zip(stems, day.ex.map(resimulate_and_write, jobs, day.bar.update), strict=True):
+        if res.ok and res.value is not None:
+            sims[s], was_computed = res.value
             if was_computed:
                 computed.append(s)
         else:
             now_failed[s] = outcome(
-                day.by_stem[s], good[s].trial, "failed", f"re-simulation failed: {back.error}"
+                day.by_stem[s], good[s].trial, "failed", f"re-simulation failed: {res.error}"
             )
-            log.error("%s: re-simulation failed: %s", s, back.error)
+            log.error("%s: re-simulation failed: %s", s, res.error)
     return _Resimulated(sims, out_keys, tuple(computed), now_failed)
 
 
@@ -297,10 +313,10 @@ class _Health:
 
 def _loop_health(
     day: _Day,
-    good: dict[str, Front],
+    good: dict[str, ReconstructedTrial],
     failed: Mapping[str, TrialOutcome],
     ident: _Identified,
-    front_keys: dict[str, str],
+    reconstruct_keys: dict[str, str],
 ) -> _Health:
     """Every good controlled trial's loop health (:mod:`pipeline.loop_health`); a trial
     whose loop health cannot be computed keeps going without it (logged)."""
@@ -308,12 +324,16 @@ def _loop_health(
     health: dict[str, LoopHealth] = {}
     computed: list[str] = []
     keys: list[str] = []
-    for s, front in good.items():
-        if s in failed or front.kinematics is None or front.trial.meta.control_law == "none":
+    for s, reconstructed in good.items():
+        if (
+            s in failed
+            or reconstructed.kinematics is None
+            or reconstructed.trial.meta.control_law == "none"
+        ):
             continue
-        key = loop_health_key(day.cfg, front_keys[s], ident.key)
+        key = loop_health_key(day.cfg, reconstruct_keys[s], ident.key)
         try:
-            h, was_computed = trial_loop_health(front, ident.model, day.cfg, day.cache, key)
+            h, was_computed = trial_loop_health(reconstructed, ident.model, day.cfg, day.cache, key)
         except Exception as exc:  # the trial goes on without it
             log.error("%s: loop health failed: %s: %s", s, type(exc).__name__, exc)
             continue
@@ -323,19 +343,6 @@ def _loop_health(
         if was_computed:
             computed.append(s)
     return _Health(health, tuple(computed), tuple(keys))
-
-
-def _with_loop_flags(
-    outcomes: dict[str, TrialOutcome], health: Mapping[str, LoopHealth]
-) -> dict[str, TrialOutcome]:
-    """The loop-health flags (``limit_cycle``, ``low_margin``) added to the outcomes."""
-    out = dict(outcomes)
-    for s, h in health.items():
-        o = out.get(s)
-        if o is not None and h.flags:
-            extra = tuple(str(f) for f in h.flags if str(f) not in o.flags)
-            out[s] = dataclasses.replace(o, flags=(*o.flags, *extra))
-    return out
 
 
 # ------------------------------------------------------------------------- outcomes
@@ -356,49 +363,47 @@ def _model_flags_of(trial: Trial, model: IdentifiedModel | None) -> tuple[Qualit
 
 
 def stage_flags(
-    front: Front | None, sim: SimulationResult | None, model: IdentifiedModel | None
+    reconstructed: ReconstructedTrial | None,
+    sim: SimulationResult | None,
+    model: IdentifiedModel | None,
 ) -> tuple[QualityFlag, ...]:
     """The cross-check flags of one trial's stages after ingest: reconstruction's
     (:attr:`Kinematics.flags`), re-simulation's (:attr:`SimulationResult.flags`) and
     the model's fit flags that belong to the trial (:func:`_model_flags_of`)."""
-    if front is None:
+    if reconstructed is None:
         return ()
-    kin = front.kinematics.flags if front.kinematics is not None else ()
-    return (*kin, *(sim.flags if sim is not None else ()), *_model_flags_of(front.trial, model))
-
-
-def _with_stage_flags(
-    outcomes: dict[str, TrialOutcome],
-    fronts: Mapping[str, Front],
-    sims: Mapping[str, SimulationResult],
-    model: IdentifiedModel | None,
-) -> dict[str, TrialOutcome]:
-    """The stages' cross-check flags (:func:`stage_flags`) added to the outcomes."""
-    out = dict(outcomes)
-    for s, o in outcomes.items():
-        extra = [str(f) for f in stage_flags(fronts.get(s), sims.get(s), model)]
-        extra = [f for f in dict.fromkeys(extra) if f not in o.flags]
-        if extra:
-            out[s] = dataclasses.replace(o, flags=(*o.flags, *extra))
-    return out
+    kin = reconstructed.kinematics.flags if reconstructed.kinematics is not None else ()
+    return (
+        *kin,
+        *(sim.flags if sim is not None else ()),
+        *_model_flags_of(reconstructed.trial, model),
+    )
 
 
 def _final_outcomes(
     day: _Day,
-    fronts: dict[str, Front],
+    trials: dict[str, ReconstructedTrial],
     failed: Mapping[str, TrialOutcome],
-    dup: dict[str, tuple[str, bool]],
+    dup: dict[str, DuplicateId],
+    sims: Mapping[str, SimulationResult],
+    health: Mapping[str, LoopHealth],
+    model: IdentifiedModel | None,
 ) -> dict[str, TrialOutcome]:
-    """Every file's outcome: the failed ones, the others processed; every file of a
-    duplicate-id group flagged."""
+    """Every file's outcome: the failed ones, the others processed; each with every
+    flag of its trial (:class:`~pipeline.data.TrialFlags`): the ingest's, the duplicate
+    trial id (every file of the group), the stages' cross-checks
+    (:func:`stage_flags`) and the loop health's."""
     outcomes = dict(failed)
-    for s, f in fronts.items():
+    for s, f in trials.items():
         if s not in outcomes:
             outcomes[s] = outcome(day.by_stem[s], f.trial, "processed")
-    for s, (msg, _) in dup.items():  # every file of a duplicate group says so
-        if msg not in outcomes[s].flags:
-            o = outcomes[s]
-            outcomes[s] = dataclasses.replace(o, flags=(*o.flags, msg))
+    for s, o in outcomes.items():
+        flags = o.flags.merged(
+            (dup[s].flag,) if s in dup else (),
+            stage_flags(trials.get(s), sims.get(s), model),
+            health[s].flags if s in health else (),
+        )
+        outcomes[s] = dataclasses.replace(o, flags=flags)
     return outcomes
 
 
@@ -407,7 +412,7 @@ class _Products:
     """What the stages made of the day's files, for the report."""
 
     files: tuple[Path, ...]
-    fronts: dict[str, Front]
+    trials: dict[str, ReconstructedTrial]
     sims: dict[str, SimulationResult]
     frfs: dict[str, Any]
     health: Mapping[str, LoopHealth] = dataclasses.field(default_factory=dict)
@@ -418,7 +423,7 @@ class _Products:
         out = []
         for p in self.files:
             s = stem(p)
-            fr = self.fronts.get(s)
+            fr = self.trials.get(s)
             ok = outcomes[s].status == "processed"
             health = self.health.get(s) if ok else None
             out.append(
@@ -429,11 +434,6 @@ class _Products:
                     kinematics=fr.kinematics if fr and ok else None,
                     simulation=self.sims.get(s) if ok else None,
                     frf=tuple(self.frfs.get(s, ())),
-                    flags=(
-                        *(fr.trial.flags if fr else ()),
-                        *stage_flags(fr, self.sims.get(s), self.model),
-                        *(health.flags if health else ()),
-                    ),
                     loop_health=health,
                 )
             )
@@ -663,10 +663,10 @@ def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
     atomic_write_json(out_dir / "summary.json", day_summary(day_in))
 
 
-def _cache_used(fronts: _Fronts, ident: _Identified, resim: _Resimulated) -> list[str]:
+def _cache_used(recon: _Reconstructions, ident: _Identified, resim: _Resimulated) -> list[str]:
     """The stage-cache entries (``<stage>/<key>``) this run's outputs came from (listed
     in the manifest: ``shaketable cache prune`` removes the others first)."""
-    used = {f"front/{k}" for k in fronts.keys.values()}
+    used = {f"reconstruct/{k}" for k in recon.keys.values()}
     if ident.key:
         used.add(f"identify/{ident.key}")
     used |= {
@@ -708,14 +708,14 @@ def process(
     )
 
     t0 = time.perf_counter()
-    fronts = _ingest_and_reconstruct(day, hashes)
+    recon = _ingest_and_reconstruct(day, hashes)
     timings["ingest_reconstruct"] = time.perf_counter() - t0
-    dup = duplicate_ids({s: f.trial for s, f in fronts.fronts.items()})
-    failed = {**fronts.failed, **_duplicate_failures(day, fronts, dup)}
-    good = {s: f for s, f in sorted(fronts.fronts.items()) if s not in failed}
+    dup = duplicate_ids({s: f.trial for s, f in recon.trials.items()})
+    failed = {**recon.failed, **_duplicate_failures(day, recon, dup)}
+    good = {s: f for s, f in sorted(recon.trials.items()) if s not in failed}
 
     t0 = time.perf_counter()
-    ident = _identify(day, good, fronts.keys)
+    ident = _identify(day, good, recon.keys)
     failed.update(ident.failed)
     day.bar.update(1)
     timings["identify"] = time.perf_counter() - t0
@@ -723,19 +723,19 @@ def process(
     resim = _NOT_RESIMULATED
     if ident.model is not None:
         t0 = time.perf_counter()
-        failed.update(_estimate_floors(day, fronts, good, failed, ident.model))
-        resim = _resimulate(day, good, failed, ident, fronts.keys)
+        failed.update(_estimate_floors(day, recon, good, failed, ident.model))
+        resim = _resimulate(day, good, failed, ident, recon.keys)
         timings["resimulate"] = time.perf_counter() - t0
     health = _Health({}, ())
     if ident.model is not None:
         t0 = time.perf_counter()
-        health = _loop_health(day, good, {**failed, **resim.failed}, ident, fronts.keys)
+        health = _loop_health(day, good, {**failed, **resim.failed}, ident, recon.keys)
         timings["loop_health"] = time.perf_counter() - t0
-    outcomes = _final_outcomes(day, fronts.fronts, {**failed, **resim.failed}, dup)
-    outcomes = _with_stage_flags(outcomes, fronts.fronts, resim.sims, ident.model)
-    outcomes = _with_loop_flags(outcomes, health.health)
+    outcomes = _final_outcomes(
+        day, recon.trials, {**failed, **resim.failed}, dup, resim.sims, health.health, ident.model
+    )
     products = _Products(
-        day.files, fronts.fronts, resim.sims, ident.frfs, health.health, ident.model
+        day.files, recon.trials, resim.sims, ident.frfs, health.health, ident.model
     )
 
     t0 = time.perf_counter()
@@ -764,12 +764,12 @@ def process(
         source_key=source_key,
         day_key=day_key,
         cache_entries=sorted(
-            [*_cache_used(fronts, ident, resim), *(f"loop_health/{k}" for k in health.keys)]
+            [*_cache_used(recon, ident, resim), *(f"loop_health/{k}" for k in health.keys)]
         ),
     )
     day.bar.close()
     computed = {
-        "front": tuple(sorted(fronts.computed)),
+        "reconstruct": tuple(sorted(recon.computed)),
         "identify": (day_dir.name,) if ident.computed else (),
         "resimulate": tuple(sorted(resim.computed)),
         "loop_health": tuple(sorted(health.computed)),
@@ -777,8 +777,8 @@ def process(
     log.info(
         "%s: %d trial(s) ingested and reconstructed, %d from the cache; %d re-simulated",
         day_dir.name,
-        len(fronts.computed),
-        n - len(fronts.computed),
+        len(recon.computed),
+        n - len(recon.computed),
         len(resim.computed),
     )
     return DayRun(timings, computed)

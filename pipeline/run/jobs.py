@@ -1,13 +1,14 @@
 """The stage jobs of a day, each through the stage cache.
 
 Per trial, in the workers (a top-level function of one frozen, picklable job each):
-:func:`run_front` (ingest + reconstruct), :func:`run_back` (re-simulate, and write the
-trial's parquet files), :func:`write_rrd` (the trial's Rerun recording). For the day,
-in the main process: :func:`identify_model`, then per controlled trial
-:func:`trial_loop_health` (fast: the margins of a small loop). Every cache key holds
-the code version (:func:`pipeline.run.cache.code_version`), the stage's config and the keys of the
-stage outputs it consumes, so a changed trial re-runs only its own stages (and, for an
-identification run, identification and every back stage).
+:func:`read_and_reconstruct` (ingest + reconstruct: a :class:`ReconstructedTrial`),
+:func:`resimulate_and_write` (re-simulate, and write the trial's parquet files),
+:func:`write_rrd` (the trial's Rerun recording). For the day, in the main process:
+:func:`identify_model`, then per controlled trial :func:`trial_loop_health` (fast: the
+margins of a small loop). Every cache key holds the code version
+(:func:`pipeline.run.cache.code_version`), the stage's config and the keys of the stage
+outputs it consumes, so a changed trial re-runs only its own stages (and, for an
+identification run, identification and every re-simulation).
 """
 
 from __future__ import annotations
@@ -35,16 +36,16 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "STAGE_MODULES",
-    "BackJob",
-    "Front",
-    "FrontJob",
+    "ReconstructJob",
+    "ReconstructedTrial",
+    "ResimulateJob",
     "RrdJob",
-    "back_key",
-    "front_key",
     "identify_model",
     "loop_health_key",
-    "run_back",
-    "run_front",
+    "read_and_reconstruct",
+    "reconstruct_key",
+    "resimulate_and_write",
+    "resimulate_key",
     "trial_loop_health",
     "write_rrd",
 ]
@@ -66,7 +67,7 @@ STAGE_MODULES = (
 
 
 @dataclass(frozen=True)
-class FrontJob:
+class ReconstructJob:
     path: Path
     config: PipelineConfig
     cache_root: Path | None
@@ -74,7 +75,7 @@ class FrontJob:
 
 
 @dataclass(frozen=True)
-class Front:
+class ReconstructedTrial:
     """A trial as read, and its kinematics (None, with the reason, when reconstruction
     failed)."""
 
@@ -83,10 +84,12 @@ class Front:
     reconstruct_error: str = ""
 
 
-def front_key(cfg: PipelineConfig, path: Path, sha256: str) -> str:
-    """The key of a file's :class:`Front`."""
+def reconstruct_key(cfg: PipelineConfig, path: Path, sha256: str) -> str:
+    """The key of a file's :class:`ReconstructedTrial`."""
     # the file name is part of the key: the stem names the trial's outputs
-    return make_key("front", code_version(), cfg.hash("ingest", "reconstruct"), path.name, sha256)
+    return make_key(
+        "reconstruct", code_version(), cfg.hash("ingest", "reconstruct"), path.name, sha256
+    )
 
 
 #: The DAQ channels the stages after reconstruction read from ``Trial.daq``: the
@@ -121,11 +124,11 @@ def without_native_samples(trial: Trial, reconstructed: bool = False) -> Trial:
     return dataclasses.replace(trial, channels=channels, daq=daq, steps=(*trial.steps, step))
 
 
-def run_front(job: FrontJob) -> tuple[Front, bool]:
-    """Ingest and reconstruct one file (cached). Returns ``(front, computed)``."""
+def read_and_reconstruct(job: ReconstructJob) -> tuple[ReconstructedTrial, bool]:
+    """Ingest and reconstruct one file (cached). Returns ``(reconstructed, computed)``."""
     cache = StageCache(job.cache_root)
-    hit = cache.get("front", job.key)
-    if isinstance(hit, Front):
+    hit = cache.get("reconstruct", job.key)
+    if isinstance(hit, ReconstructedTrial):
         if hit.trial.path != job.path:  # the same file, now in another folder
             hit = dataclasses.replace(hit, trial=dataclasses.replace(hit.trial, path=job.path))
         return hit, False
@@ -135,44 +138,48 @@ def run_front(job: FrontJob) -> tuple[Front, bool]:
     trial = read_trial(job.path, pre_start_required_s=job.config.ingest.pre_start_required_s)
     try:
         kin = reconstruct(trial, job.config.reconstruct)
-        front = Front(without_native_samples(trial, reconstructed=True), kin)
+        reconstructed = ReconstructedTrial(without_native_samples(trial, reconstructed=True), kin)
     except Exception as exc:  # the trial fails, the day goes on
         log.warning("%s: reconstruction failed: %s", job.path.name, exc)
-        front = Front(trial, None, f"reconstruction failed: {type(exc).__name__}: {exc}")
-    cache.put("front", job.key, front)
+        reconstructed = ReconstructedTrial(
+            trial, None, f"reconstruction failed: {type(exc).__name__}: {exc}"
+        )
+    cache.put("reconstruct", job.key, reconstructed)
     del trial
     release_freed_memory()
-    return front, True
+    return reconstructed, True
 
 
 # ------------------------------------------------------------------------- identify
 
 
 def identify_model(
-    fronts: dict[str, Front], config: PipelineConfig, cache: StageCache, front_keys: dict[str, str]
+    trials: dict[str, ReconstructedTrial],
+    config: PipelineConfig,
+    cache: StageCache,
+    reconstruct_keys: dict[str, str],
 ) -> tuple[IdentifiedModel, dict[str, Any], str, bool]:
     """The day's model (cached): ``(model, frfs by stem, key, computed)``.
 
-    The key holds the front keys of the identification runs only: a changed
+    The key holds the reconstruction keys of the identification runs only: a changed
     earthquake trial does not re-identify the day.
     """
     from pipeline.identify import identify_day
 
-    usable = {s: f for s, f in sorted(fronts.items()) if f.kinematics is not None}
+    usable = {s: f for s, f in sorted(trials.items()) if f.kinematics is not None}
     id_stems = sorted(
         s
         for s, f in usable.items()
         if f.trial.meta.kind in ("identification", "actuator_identification")
     )
     key = make_key(
-        "identify", code_version(), config.hash("identify"), [front_keys[s] for s in id_stems]
+        "identify", code_version(), config.hash("identify"), [reconstruct_keys[s] for s in id_stems]
     )
     hit = cache.get("identify", key)
     if isinstance(hit, tuple) and len(hit) == 2:
         return hit[0], hit[1], key, False
-    trials = [f.trial for f in usable.values()]
     kins = {s: f.kinematics for s, f in usable.items() if f.kinematics is not None}
-    model, frfs = identify_day(trials, kins, config.identify)
+    model, frfs = identify_day([f.trial for f in usable.values()], kins, config.identify)
     cache.put("identify", key, (model, frfs))
     release_freed_memory()
     return model, frfs, key, True
@@ -181,32 +188,34 @@ def identify_model(
 # ------------------------------------------------------ floors without a transducer
 
 
-def with_model_estimate(front: Front, model: IdentifiedModel, cfg: PipelineConfig) -> Front:
-    """The front with its floors without a displacement transducer estimated through
+def with_model_estimate(
+    reconstructed: ReconstructedTrial, model: IdentifiedModel, cfg: PipelineConfig
+) -> ReconstructedTrial:
+    """The reconstructed with its floors without a displacement transducer estimated through
     the identified model (:mod:`pipeline.reconstruct.model_based`); unchanged when
     every floor has one."""
-    kin = front.kinematics
+    kin = reconstructed.kinematics
     if kin is None or not kin.needs_model_estimate:
-        return front
+        return reconstructed
     from pipeline.reconstruct.model_based import estimate_unmeasured_floors
 
-    est = estimate_unmeasured_floors(front.trial, kin, model, cfg.reconstruct)
-    return dataclasses.replace(front, kinematics=est)
+    est = estimate_unmeasured_floors(reconstructed.trial, kin, model, cfg.reconstruct)
+    return dataclasses.replace(reconstructed, kinematics=est)
 
 
-def kinematics_key(kin: Kinematics, front_key: str, model_key: str) -> str:
-    """What a trial's ``kinematics.parquet`` is made from: its front, and the model
+def kinematics_key(kin: Kinematics, reconstruct_key: str, model_key: str) -> str:
+    """What a trial's ``kinematics.parquet`` is made from: its reconstructed, and the model
     too when floors were estimated through it."""
     if not kin.model_estimated_floors:
-        return front_key
-    return make_key("kinematics", code_version(), front_key, model_key)
+        return reconstruct_key
+    return make_key("kinematics", code_version(), reconstruct_key, model_key)
 
 
 # ----------------------------------------------------------------------- resimulate
 
 
 @dataclass(frozen=True)
-class BackJob:
+class ResimulateJob:
     trial: Trial
     kinematics: Kinematics
     model: IdentifiedModel
@@ -218,12 +227,12 @@ class BackJob:
     write_simulation: bool = True
 
 
-def back_key(cfg: PipelineConfig, front_key: str, model_key: str) -> str:
+def resimulate_key(cfg: PipelineConfig, reconstruct_key: str, model_key: str) -> str:
     """The key of a trial's re-simulation."""
-    return make_key("resim", code_version(), cfg.hash("resimulate"), front_key, model_key)
+    return make_key("resim", code_version(), cfg.hash("resimulate"), reconstruct_key, model_key)
 
 
-def run_back(job: BackJob) -> tuple[SimulationResult, bool]:
+def resimulate_and_write(job: ResimulateJob) -> tuple[SimulationResult, bool]:
     """Re-simulate one trial (cached) and write its parquet files (unless unchanged).
     Returns ``(simulation, computed)``."""
     from pipeline.formats.outputs import simulation_columns
@@ -297,16 +306,24 @@ _LIBC: Any = None
 # ----------------------------------------------------------------------- loop health
 
 
-def loop_health_key(cfg: PipelineConfig, front_key: str, model_key: str) -> str:
+def loop_health_key(cfg: PipelineConfig, reconstruct_key: str, model_key: str) -> str:
     """The key of a trial's loop health (its quiet window is reconstruction's, its
     velocity chain re-simulation's)."""
     return make_key(
-        "loop_health", code_version(), cfg.hash("reconstruct", "resimulate"), front_key, model_key
+        "loop_health",
+        code_version(),
+        cfg.hash("reconstruct", "resimulate"),
+        reconstruct_key,
+        model_key,
     )
 
 
 def trial_loop_health(
-    front: Front, model: IdentifiedModel, config: PipelineConfig, cache: StageCache, key: str
+    reconstructed: ReconstructedTrial,
+    model: IdentifiedModel,
+    config: PipelineConfig,
+    cache: StageCache,
+    key: str,
 ) -> tuple[LoopHealth | None, bool]:
     """One trial's loop health (cached; ``None`` for a trial without a loop).
     Returns ``(health, computed)``."""
@@ -315,9 +332,9 @@ def trial_loop_health(
         return hit[0], False
     from pipeline.loop_health import loop_health
 
-    assert front.kinematics is not None
+    assert reconstructed.kinematics is not None
     health = loop_health(
-        front.trial, front.kinematics, model, config.reconstruct, config.resimulate
+        reconstructed.trial, reconstructed.kinematics, model, config.reconstruct, config.resimulate
     )
     cache.put("loop_health", key, (health,))
     return health, True

@@ -13,11 +13,18 @@ from typing import Any
 from pipeline.config import PipelineConfig
 from pipeline.data import IdentifiedModel
 from pipeline.io import sha256_file
+from pipeline.response import response_rows
 from pipeline.run.cache import StageCache
 from pipeline.run.day import duplicate_ids
 from pipeline.run.executors import Executor
 from pipeline.run.folders import CACHE_DIR, day_files, stem
-from pipeline.run.jobs import Front, FrontJob, front_key, identify_model, run_front
+from pipeline.run.jobs import (
+    ReconstructedTrial,
+    ReconstructJob,
+    identify_model,
+    read_and_reconstruct,
+    reconstruct_key,
+)
 
 log = logging.getLogger(__name__)
 
@@ -54,27 +61,27 @@ def day_model_and_records(
     files = day_files(day)
     out = out_dir if out_dir is not None else Path("reports") / day.name
     cache = StageCache(cache_dir if cache_dir is not None else out / CACHE_DIR)
-    keys = {stem(p): front_key(cfg, p, sha256_file(p)) for p in files}
-    jobs = [FrontJob(p, cfg, cache.root, keys[stem(p)]) for p in files]
-    fronts: dict[str, Front] = {}
-    for p, res in zip(files, ex.map(run_front, jobs), strict=True):
+    keys = {stem(p): reconstruct_key(cfg, p, sha256_file(p)) for p in files}
+    jobs = [ReconstructJob(p, cfg, cache.root, keys[stem(p)]) for p in files]
+    recon_trials: dict[str, ReconstructedTrial] = {}
+    for p, res in zip(files, ex.map(read_and_reconstruct, jobs), strict=True):
         if res.ok and res.value is not None and res.value[0].kinematics is not None:
-            fronts[stem(p)] = res.value[0]
+            recon_trials[stem(p)] = res.value[0]
         else:
             why = res.error if not res.ok else res.value[0].reconstruct_error if res.value else ""
             log.warning("%s: left out of the sweep: %s", p.name, why)
-    dup = duplicate_ids({s: f.trial for s, f in fronts.items()})
-    fronts = {s: f for s, f in fronts.items() if s not in dup or dup[s][1]}
-    model, _, _, _ = identify_model(fronts, cfg, cache, keys)
+    dup = duplicate_ids({s: f.trial for s, f in recon_trials.items()})
+    recon_trials = {s: f for s, f in recon_trials.items() if s not in dup or dup[s].first}
+    model, _, _, _ = identify_model(recon_trials, cfg, cache, keys)
     records: dict[str, Any] = {}
     k_cmd = 0.0
-    for _, f in sorted(fronts.items()):
+    for _, f in sorted(recon_trials.items()):
         t = f.trial
         k_cmd = t.rig.tendon_horizontal_stiffness_N_per_m
         if t.meta.kind == "earthquake" and t.meta.control_law == "none":
             kin = f.kinematics
             assert kin is not None
-            keep = kin.t_s >= 0
+            keep = response_rows(kin.t_s)
             acc = np.nan_to_num(np.asarray(kin.base_acc_m_s2[keep], np.float64))
             name = f"{t.meta.excitation} x {t.meta.excitation_scale:g}"
             dt = float(np.median(np.diff(kin.t_s[keep])))

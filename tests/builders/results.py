@@ -31,6 +31,7 @@ from pipeline.data import (
     Kinematics,
     QualityFlag,
     SimulationResult,
+    TrialFlags,
     TrialMeta,
     TrialOutcome,
     TrialResult,
@@ -156,7 +157,7 @@ def make_trial_result(spec: TrialSpec, feedback: str = "sensor_model") -> TrialR
         kind=spec.kind,
         law=spec.law,
         status=spec.status,
-        flags=tuple(str(f) for f in spec.flags),
+        flags=TrialFlags(spec.flags),
         error=spec.error,
     )
     meta = TrialMeta(
@@ -173,7 +174,7 @@ def make_trial_result(spec: TrialSpec, feedback: str = "sensor_model") -> TrialR
         notes=spec.notes,
     )
     if spec.status != "processed":
-        return TrialResult(outcome=outcome, meta=meta, flags=spec.flags)
+        return TrialResult(outcome=outcome, meta=meta)
     controller = ControllerMeta(
         law=spec.law,
         sample_rate_hz=500.0,
@@ -188,8 +189,13 @@ def make_trial_result(spec: TrialSpec, feedback: str = "sensor_model") -> TrialR
         kinematics=make_kinematics(spec),
         simulation=make_simulation(spec, feedback) if spec.simulate else None,
         frf=(make_frf(),) if spec.frf else (),
-        flags=spec.flags,
     )
+
+
+def with_flags(result: TrialResult, *flags: QualityFlag) -> TrialResult:
+    """``result`` with more quality flags (on its outcome, after its own)."""
+    outcome = replace(result.outcome, flags=result.outcome.flags.merged(flags))
+    return replace(result, outcome=outcome)
 
 
 EL = "El Centro 1940 N-S"

@@ -240,9 +240,9 @@ def test_best_mbb_margin_over_lqr_meets_the_lab_targets(day_csv: pd.DataFrame) -
     law beats LQR in the top-floor peaks by at least 3 points in displacement on each
     record and by at least 2 points in acceleration under El Centro (by more than 0
     under the stand-in record), from cells no flag marks."""
-    from pipeline.compare import margins_over_lqr
+    from pipeline.compare import modified_law_advantage
 
-    m = margins_over_lqr(day_csv)
+    m = modified_law_advantage(day_csv)
     assert len(m) == 4  # two records x two sources
     for r in m.to_dict("records"):
         assert not r["flagged"], r

@@ -59,8 +59,17 @@ def _resolve(name: str, modules: dict[str, Path]) -> str | None:
     return None
 
 
+def _from_source(mod: str, path: Path, node: ast.ImportFrom) -> str:
+    """The absolute module a ``from ... import`` of module ``mod`` (at ``path``) names."""
+    if not node.level:
+        return node.module or ""
+    base = mod if path.name == "__init__.py" else mod.rpartition(".")[0]
+    for _ in range(node.level - 1):
+        base = base.rpartition(".")[0]
+    return f"{base}.{node.module}" if node.module else base
+
+
 def _imports(mod: str, path: Path, modules: dict[str, Path]) -> Iterator[tuple[str, int]]:
-    is_package = path.name == "__init__.py"
     tree = ast.parse(path.read_text(encoding="utf-8"))
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -69,13 +78,7 @@ def _imports(mod: str, path: Path, modules: dict[str, Path]) -> Iterator[tuple[s
                 if target:
                     yield target, node.lineno
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = mod if is_package else mod.rpartition(".")[0]
-                for _ in range(node.level - 1):
-                    base = base.rpartition(".")[0]
-                source = f"{base}.{node.module}" if node.module else base
-            else:
-                source = node.module or ""
+            source = _from_source(mod, path, node)
             if not source.startswith("pipeline"):
                 continue
             for alias in node.names:
@@ -164,7 +167,13 @@ def test_processing_does_not_depend_on_the_virtual_lab() -> None:
 
 
 def test_physics_and_formats_import_no_stage() -> None:
-    lower = ("pipeline.physics", "pipeline.formats", "pipeline.data", "pipeline.io")
+    lower = (
+        "pipeline.physics",
+        "pipeline.formats",
+        "pipeline.data",
+        "pipeline.io",
+        "pipeline.response",
+    )
     for m, edges in GRAPH.items():
         if any(_in(m, p) for p in lower):
             above = [t for t in edges if not any(_in(t, p) for p in (*lower, "pipeline.config"))]
@@ -175,6 +184,81 @@ def test_only_validation_reads_truth() -> None:
     readers = sorted(m for m, e in GRAPH.items() if "pipeline.formats.truth" in e)
     assert all(_in(m, "pipeline.lab") or m == "pipeline.validate" for m in readers), readers
     assert "pipeline.validate" in readers
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def _private_uses(mod: str, path: Path, modules: dict[str, Path]) -> Iterator[str]:
+    """Where ``mod`` uses a private name (``_x``) of another module of the package:
+    ``from pipeline.x import _y``, or ``x._y`` on a module it imported. A private
+    module (``_checks``) may be imported by the modules of its own package only."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    aliases: dict[str, str] = {}  # local name -> module of the package it is bound to
+
+    def outside(target: str) -> bool:
+        """A private part of ``target``'s path that ``mod`` is not inside."""
+        parts = target.split(".")
+        for i, part in enumerate(parts):
+            if _private(part) and not _in(mod, ".".join(parts[:i])):
+                return True
+        return False
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                target = _resolve(alias.name, modules)
+                if target and alias.asname:
+                    aliases[alias.asname] = target
+                if target and outside(target):
+                    yield f"{node.lineno}: import {alias.name}"
+        elif isinstance(node, ast.ImportFrom):
+            source = _from_source(mod, path, node)
+            if not source.startswith("pipeline") or source == mod:
+                continue
+            if outside(source):
+                yield f"{node.lineno}: from {source} import ..."
+            for alias in node.names:
+                full = f"{source}.{alias.name}"
+                if full in modules:
+                    aliases[alias.asname or alias.name] = full
+                    if outside(full):
+                        yield f"{node.lineno}: from {source} import {alias.name}"
+                elif _private(alias.name):
+                    yield f"{node.lineno}: from {source} import {alias.name}"
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            parts = []
+            value: ast.expr = node.value
+            while isinstance(value, ast.Attribute):
+                parts.append(value.attr)
+                value = value.value
+            if isinstance(value, ast.Name) and value.id in aliases:
+                owner = ".".join([aliases[value.id], *reversed(parts)])
+                if owner in modules and owner != mod:
+                    yield f"{node.lineno}: {owner}.{node.attr}"
+
+
+def test_no_private_name_is_used_across_modules() -> None:
+    """A helper one module shares with another is public in the module it belongs to:
+    no ``from pipeline.x import _y``, no ``x._y`` of another module."""
+    modules = _modules()
+    bad = [
+        f"{mod} line {use}"
+        for mod, path in modules.items()
+        for use in _private_uses(mod, path, modules)
+    ]
+    assert bad == []
+
+
+def test_the_private_name_check_sees_both_forms(tmp_path: Path) -> None:
+    modules = {"pipeline.a": tmp_path / "a.py", "pipeline.b": tmp_path / "b.py"}
+    modules["pipeline.b"].write_text(
+        "from pipeline.a import _x, y\nimport pipeline.a as a\na._z\n", encoding="utf-8"
+    )
+    uses = list(_private_uses("pipeline.b", modules["pipeline.b"], modules))
+    assert uses == ["1: from pipeline.a import _x", "3: pipeline.a._z"]
 
 
 def _functions(tree: ast.AST) -> Iterator[ast.FunctionDef | ast.AsyncFunctionDef]:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 
-def _positive_finite(name: str, value: float) -> float:
+def positive_finite(name: str, value: float) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -17,7 +17,7 @@ def _positive_finite(name: str, value: float) -> float:
     return v
 
 
-def _nonnegative_finite(name: str, value: float) -> float:
+def nonnegative_finite(name: str, value: float) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -27,7 +27,7 @@ def _nonnegative_finite(name: str, value: float) -> float:
     return v
 
 
-def _check_seed(seed: int) -> int:
+def checked_seed(seed: int) -> int:
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
         raise ValueError(f"seed must be an integer, got {seed!r}")
     if seed < 0:

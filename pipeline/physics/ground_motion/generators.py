@@ -15,9 +15,9 @@ from scipy import linalg, signal
 
 from pipeline.data import ProcessingStep
 from pipeline.physics.ground_motion._checks import (
-    _check_seed,
-    _nonnegative_finite,
-    _positive_finite,
+    checked_seed,
+    nonnegative_finite,
+    positive_finite,
 )
 from pipeline.physics.ground_motion.motion import GroundMotion
 
@@ -89,13 +89,13 @@ def band_limited_white_noise(
         and ends at rest and stays within the band-limited displacement: a long record
         cannot drift. Equal to the masked noise between the tapers (before scaling).
     """
-    duration = _positive_finite("duration_s", duration_s)
-    fs = _positive_finite("rate_hz", rate_hz)
-    f_lo = _nonnegative_finite("f_lo_hz", f_lo_hz)
-    f_hi = _positive_finite("f_hi_hz", f_hi_hz)
-    rms = _positive_finite("rms_m_s2", rms_m_s2)
-    seed_i = _check_seed(seed)
-    taper = _nonnegative_finite("taper_s", taper_s)
+    duration = positive_finite("duration_s", duration_s)
+    fs = positive_finite("rate_hz", rate_hz)
+    f_lo = nonnegative_finite("f_lo_hz", f_lo_hz)
+    f_hi = positive_finite("f_hi_hz", f_hi_hz)
+    rms = positive_finite("rms_m_s2", rms_m_s2)
+    seed_i = checked_seed(seed)
+    taper = nonnegative_finite("taper_s", taper_s)
     nyquist = 0.5 * fs
     if not f_lo < f_hi:
         raise ValueError(f"f_lo_hz ({f_lo}) must be below f_hi_hz ({f_hi})")
@@ -193,8 +193,8 @@ class JenningsEnvelope:
     decay_per_s: float = 0.3
 
     def __post_init__(self) -> None:
-        _positive_finite("t_rise_s", self.t_rise_s)
-        _positive_finite("decay_per_s", self.decay_per_s)
+        positive_finite("t_rise_s", self.t_rise_s)
+        positive_finite("decay_per_s", self.decay_per_s)
         if not math.isfinite(self.t_decay_start_s) or self.t_decay_start_s < self.t_rise_s:
             raise ValueError(
                 f"t_decay_start_s ({self.t_decay_start_s!r}) must be finite and "
@@ -283,13 +283,13 @@ def _kanai_tajimi_spec(
     taper_s: float,
 ) -> _KanaiTajimiSpec:
     """Check the arguments (the first bad one in this order is reported) and size the grid."""
-    duration = _positive_finite("duration_s", duration_s)
-    fs = _positive_finite("rate_hz", rate_hz)
-    taper = _nonnegative_finite("taper_s", taper_s)
-    pga = _positive_finite("pga_m_s2", pga_m_s2)
-    seed_i = _check_seed(seed)
-    wg = _positive_finite("omega_g_rad_s", omega_g_rad_s)
-    zg = _positive_finite("zeta_g", zeta_g)
+    duration = positive_finite("duration_s", duration_s)
+    fs = positive_finite("rate_hz", rate_hz)
+    taper = nonnegative_finite("taper_s", taper_s)
+    pga = positive_finite("pga_m_s2", pga_m_s2)
+    seed_i = checked_seed(seed)
+    wg = positive_finite("omega_g_rad_s", omega_g_rad_s)
+    zg = positive_finite("zeta_g", zeta_g)
     nyquist = 0.5 * fs
     if not wg / (2.0 * np.pi) < nyquist:
         raise ValueError(
@@ -298,7 +298,7 @@ def _kanai_tajimi_spec(
         )
     hp: float | None = None
     if highpass_hz is not None:
-        hp = _positive_finite("highpass_hz", highpass_hz)
+        hp = positive_finite("highpass_hz", highpass_hz)
         if not hp < nyquist:
             raise ValueError(f"highpass_hz ({hp}) must be below the Nyquist frequency {nyquist}")
     if envelope is not None and not isinstance(envelope, JenningsEnvelope):

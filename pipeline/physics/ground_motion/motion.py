@@ -15,7 +15,7 @@ import numpy as np
 from scipy import interpolate, signal
 
 from pipeline.data import ProcessingStep
-from pipeline.physics.ground_motion._checks import _nonnegative_finite, _positive_finite
+from pipeline.physics.ground_motion._checks import nonnegative_finite, positive_finite
 
 __all__ = ["GroundMotion"]
 
@@ -73,7 +73,7 @@ class GroundMotion:
     steps: tuple[ProcessingStep, ...] = field(default=())
 
     def __post_init__(self) -> None:
-        dt = _positive_finite("dt_s", self.dt_s)
+        dt = positive_finite("dt_s", self.dt_s)
         acc = np.array(self.acc_m_s2, dtype=np.float64, copy=True)
         if acc.ndim != 1:
             raise ValueError(
@@ -188,7 +188,7 @@ class GroundMotion:
         rate_hz : float
             Target sample rate, Hz (positive).
         """
-        fs_new = _positive_finite("rate_hz", rate_hz)
+        fs_new = positive_finite("rate_hz", rate_hz)
         fs_old = 1.0 / self.dt_s
         ratio = fs_new * self.dt_s
         n_new = math.floor(self.duration_s * fs_new * (1.0 + 1e-12)) + 1
@@ -268,8 +268,8 @@ class GroundMotion:
             Non-negative durations, s, rounded to whole samples. The padded record
             starts again at t = 0, so the original motion starts at ``pre_s``.
         """
-        pre = _nonnegative_finite("pre_s", pre_s)
-        post = _nonnegative_finite("post_s", post_s)
+        pre = nonnegative_finite("pre_s", pre_s)
+        post = nonnegative_finite("post_s", post_s)
         n_pre = round(pre / self.dt_s)
         n_post = round(post / self.dt_s)
         acc = np.concatenate([np.zeros(n_pre), self.acc_m_s2, np.zeros(n_post)])

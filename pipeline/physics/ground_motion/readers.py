@@ -12,7 +12,7 @@ from types import MappingProxyType
 import numpy as np
 
 from pipeline.data import G_M_S2
-from pipeline.physics.ground_motion._checks import _positive_finite
+from pipeline.physics.ground_motion._checks import positive_finite
 from pipeline.physics.ground_motion.motion import GroundMotion
 
 logger = logging.getLogger(__name__)
@@ -180,7 +180,7 @@ def read_csv_record(
             f"units must be one of {sorted(CSV_UNITS_TO_M_S2)}, got {units!r} (file {p})"
         )
     factor = CSV_UNITS_TO_M_S2[key]
-    dt_given = None if dt_s is None else _positive_finite("dt_s", dt_s)
+    dt_given = None if dt_s is None else positive_finite("dt_s", dt_s)
 
     data, row_lines = _csv_table(p)
     ncol = data.shape[1]

@@ -23,9 +23,9 @@ from pipeline.compare import (
     table1_marks,
     topic_cells,
 )
-from pipeline.data import DayReportInput, QualityFlag
+from pipeline.data import DayReportInput, FlagKind, QualityFlag
 from pipeline.formats.outputs import cell_flags_text, parse_cell_flags
-from tests.builders.results import DEFAULT_SPECS, make_day_input, with_specs
+from tests.builders.results import DEFAULT_SPECS, make_day_input, with_flags, with_specs
 
 EL_NONE, EL_LQR, EL_MBB1, EL_MBB3 = (s.stem for s in DEFAULT_SPECS[1:5])
 NR_NONE, NR_LQR, NR_QUARTER, BROKEN = (s.stem for s in DEFAULT_SPECS[5:9])
@@ -168,13 +168,12 @@ def test_uncontrolled_trial_level_flag_reaches_its_dependents_reductions() -> No
     assert marked(day, "cut_off") == want
 
 
-def test_text_only_flag_is_trial_level() -> None:
+def test_duplicate_trial_id_flag_is_trial_level() -> None:
     day = make_day_input().day
     trials = list(day.trials)
     i = next(j for j, t in enumerate(trials) if t.outcome.stem == EL_MBB1)
-    o = trials[i].outcome
-    text = "duplicate_trial_id 'T04' also in x.mcap"
-    trials[i] = replace(trials[i], outcome=replace(o, flags=(*o.flags, text)))
+    flag = QualityFlag(FlagKind.DUPLICATE_TRIAL_ID, detail="trial_id 'T04' also in x.mcap")
+    trials[i] = with_flags(trials[i], flag)
     got = marked(replace(day, trials=tuple(trials)), "duplicate_trial_id")
     assert {(s, src) for s, _, src, _ in got} == {(EL_MBB1, "exp"), (EL_MBB1, "sim")}
 

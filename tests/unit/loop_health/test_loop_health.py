@@ -296,7 +296,7 @@ def test_summary_block_is_json() -> None:
 
 def test_pages_show_the_loop_health(tmp_path: Path) -> None:
     from pipeline.report import write_day_report
-    from tests.builders.results import DEFAULT_SPECS, make_day_input
+    from tests.builders.results import DEFAULT_SPECS, make_day_input, with_flags
 
     amp = 0.2 * U_MAX * math.sqrt(2.0)
     force = np.where(T < 0, amp * np.sin(2 * np.pi * 18.2 * T), 0.0)
@@ -307,7 +307,7 @@ def test_pages_show_the_loop_health(tmp_path: Path) -> None:
     day = make_day_input([sp for sp in DEFAULT_SPECS if sp.stem in keep]).day
     stem = "2026-12-12_05_el_mbb3"
     trials = tuple(
-        dataclasses.replace(r, loop_health=h, flags=(*r.flags, *h.flags))
+        dataclasses.replace(with_flags(r, *h.flags), loop_health=h)
         if r.outcome.stem == stem else r
         for r in day.trials
     )  # fmt: skip

@@ -13,7 +13,7 @@ import pytest
 from pipeline.data import SAMPLE_DTYPE
 from pipeline.reconstruct import reconstruct
 from pipeline.reconstruct.kalman import InnovationStats, KalmanResult, innovation_stats
-from pipeline.reconstruct.trial import held
+from pipeline.reconstruct.trial import as_sample_dtype
 from tests.builders.trials import SyntheticSpec, make_trial_and_truth
 
 
@@ -120,7 +120,7 @@ def test_holding_the_trial_single_changes_the_estimates_by_rounding_only() -> No
 
 def test_held_rounds_to_nearest_single() -> None:
     a = np.array([0.1, -3.0e-5, np.nan, 1.0 / 3.0])
-    s = held(a)
+    s = as_sample_dtype(a)
     assert s.dtype == np.float32
     np.testing.assert_array_equal(s, a.astype(np.float32))
     ok = np.isfinite(a)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import os
 import subprocess
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +24,7 @@ from pipeline.report.rerun_export import (
     write_trial_rrd,
 )
 from tests.builders.outputs import rerun_cli
-from tests.builders.results import FS_HZ, make_day_input
+from tests.builders.results import FS_HZ, make_day_input, with_flags
 
 EXAG = 50.0
 H = 0.76
@@ -282,7 +281,7 @@ def flagged(tmp_path_factory: pytest.TempPathFactory, day_trials: dict[str, Tria
         QualityFlag("limit_cycle", None, -0.5, 0.0, detail="419 N RMS at 18 Hz"),
         QualityFlag("low_margin", detail="gain margin 0.67"),
     )
-    tr = replace(tr, flags=(*tr.flags, *extra))
+    tr = with_flags(tr, *extra)
     path = tmp_path_factory.mktemp("flags") / "t03.rrd"
     write_trial_rrd(path, tr, EXAG, 3, story_height_m=H)
     return path, tr, read_rrd(path)

@@ -295,7 +295,7 @@ def test_prune_after_a_changed_trial_keeps_what_the_outputs_came_from(tmp_path: 
         FINISHED
     )
     first_refs = cache_references(out)
-    assert {r.split("/")[0] for r in first_refs} >= {"front"}
+    assert {r.split("/")[0] for r in first_refs} >= {"reconstruct"}
     assert first_refs <= _names(cache_entries(out / ".cache"))
     (day / "02-quake.mcap").unlink()  # the trial re-logged: other content
     write_raw_trial(day / "02-quake.mcap", trial_id="2026-12-12/02", sequence=2, seed=7)

@@ -22,6 +22,7 @@ import pytest
 
 from pipeline import DayResult, process_day, process_days
 from pipeline.cli import main
+from pipeline.data import FlagKind
 from pipeline.errors import EXIT_OK, EXIT_TRIALS_FAILED, EXIT_USAGE
 from pipeline.run.day import duplicate_ids
 from pipeline.run.executors import PARENT_POLL_S
@@ -122,8 +123,9 @@ def test_duplicate_ids_first_processed_others_fail() -> None:
 
     dup = duplicate_ids({"01-a": T("d/1"), "02-b": T("d/1"), "03-c": T("d/3")})  # type: ignore[dict-item]
     assert set(dup) == {"01-a", "02-b"}
-    assert dup["01-a"] == ("duplicate_trial_id 'd/1' also in 02-b.mcap", True)
-    assert dup["02-b"][1] is False
+    assert str(dup["01-a"].flag) == "duplicate_trial_id - trial_id 'd/1' also in 02-b.mcap"
+    assert dup["01-a"].first is True and dup["02-b"].first is False
+    assert dup["01-a"].flag.kind == FlagKind.DUPLICATE_TRIAL_ID
 
 
 # --------------------------------------------------------------- synthetic days
@@ -165,9 +167,22 @@ def test_duplicate_trial_ids_and_a_non_mcap_file(tmp_path: Path) -> None:
     code = main(["-q", "run", str(day), "--out", str(out), "--no-progress"])
     assert code == EXIT_TRIALS_FAILED
     s = {t["stem"]: t for t in json.loads((out / "summary.json").read_text())["trials"]}
-    assert "duplicate_trial_id '2026-12-12/07' also in 02-b.mcap" in s["01-a"]["flags"]
+    first = "duplicate_trial_id - trial_id '2026-12-12/07' also in 02-b.mcap"
+    assert first in s["01-a"]["flags"]
+    (q,) = [f for f in s["01-a"]["quality_flags"] if f["kind"] == "duplicate_trial_id"]
+    assert q == {
+        "kind": "duplicate_trial_id",
+        "topic": None,
+        "t_start_s": None,
+        "t_end_s": None,
+        "count": 0,
+        "detail": "trial_id '2026-12-12/07' also in 02-b.mcap",
+        "values": {},
+        "text": first,
+    }
     assert s["02-b"]["status"] == "failed"
-    assert s["02-b"]["error"] == "duplicate_trial_id '2026-12-12/07' also in 01-a.mcap"
+    second = "duplicate_trial_id - trial_id '2026-12-12/07' also in 01-a.mcap"
+    assert s["02-b"]["error"] == second and second in s["02-b"]["flags"]
     assert s["03-junk"]["status"] == "failed"
     assert "03-junk.mcap" in s["03-junk"]["error"]
     assert s["03-junk"]["file"] == "03-junk.mcap" and s["03-junk"]["trial_id"] == ""
@@ -236,7 +251,7 @@ def test_changed_trial_reruns_only_what_depends_on_it(
     r1 = process_day(day, out)
     assert not r1.from_cache
     assert r1.computed == {
-        "front": ("04-el-centro-lqr",),
+        "reconstruct": ("04-el-centro-lqr",),
         "identify": (),
         "resimulate": ("04-el-centro-lqr",),
         "loop_health": ("04-el-centro-lqr",),
@@ -245,13 +260,13 @@ def test_changed_trial_reruns_only_what_depends_on_it(
 
     rewrite_trial(committed_day / "02-actuator-id.mcap", day / "02-actuator-id.mcap", notes="x")
     r2 = process_day(day, out)
-    assert r2.computed["front"] == ("02-actuator-id",)
+    assert r2.computed["reconstruct"] == ("02-actuator-id",)
     assert r2.computed["identify"] == (day.name,)  # the model depends on it
     assert len(r2.computed["resimulate"]) == 10  # and every re-simulation on the model
 
     (day / "10-corralitos-mbb3.mcap").unlink()  # a trial removed: its outputs go
     r3 = process_day(day, out)
-    assert r3.computed["front"] == ()
+    assert r3.computed["reconstruct"] == ()
     assert not (out / "trials" / "10-corralitos-mbb3").exists()
     assert not (out / "trials" / "10-corralitos-mbb3.rrd").exists()
     assert len(r3.summary["trials"]) == 9
@@ -290,7 +305,7 @@ def test_killed_run_then_rerun_gives_the_same_reports(
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     try:
-        while not list((out / ".cache" / "front").glob("*.pkl")):
+        while not list((out / ".cache" / "reconstruct").glob("*.pkl")):
             assert proc.poll() is None, "the run ended before it could be killed"
             assert time.monotonic() < deadline
             time.sleep(0.02)

@@ -7,7 +7,7 @@ import math
 import pandas as pd
 import pytest
 
-from pipeline.compare import MARGIN_COLUMNS, margins_over_lqr
+from pipeline.compare import ADVANTAGE_COLUMNS, modified_law_advantage
 
 
 def _row(exc: str, law: str, order: float, floor: int, source: str, d: float, a: float, flags=""):
@@ -35,8 +35,8 @@ def test_best_order_and_points_per_block_and_source() -> None:
         _row("EC", "modified_bang_bang", 2, 2, "sim", 20.0, 35.0),
         _row("XX", "modified_bang_bang", 2, 2, "exp", 10.0, 10.0),  # no LQR: no row
     ]
-    m = margins_over_lqr(pd.DataFrame(rows))
-    assert list(m.columns) == list(MARGIN_COLUMNS)
+    m = modified_law_advantage(pd.DataFrame(rows))
+    assert list(m.columns) == list(ADVANTAGE_COLUMNS)
     assert len(m) == 2
     exp, sim = m.iloc[0], m.iloc[1]
     assert (exp.source, exp.best_disp_order, exp.best_acc_order) == ("exp", 3, 1)
@@ -49,7 +49,7 @@ def test_best_order_and_points_per_block_and_source() -> None:
 
 
 def test_no_modified_trial_gives_nan() -> None:
-    m = margins_over_lqr(pd.DataFrame([_row("EC", "lqr", math.nan, 3, "exp", 20.0, 30.0)]))
+    m = modified_law_advantage(pd.DataFrame([_row("EC", "lqr", math.nan, 3, "exp", 20.0, 30.0)]))
     assert len(m) == 1 and math.isnan(m.iloc[0].disp_margin_pts)
     assert m.iloc[0].best_disp_order is None
 
@@ -60,5 +60,5 @@ def test_flags_read_back_from_csv_as_nan_are_clean() -> None:
         _row("EC", "lqr", math.nan, 3, "exp", 20.0, 30.0, flags=math.nan),
         _row("EC", "modified_bang_bang", 3, 3, "exp", 25.0, 33.0, flags=math.nan),
     ]
-    m = margins_over_lqr(pd.DataFrame(rows))
+    m = modified_law_advantage(pd.DataFrame(rows))
     assert not m.iloc[0].flagged and m.iloc[0].disp_margin_pts == pytest.approx(5.0)

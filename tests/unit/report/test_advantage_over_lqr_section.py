@@ -6,7 +6,7 @@ import re
 from pathlib import Path
 
 from pipeline.report import write_day_report
-from pipeline.report.margins import _study, design_study
+from pipeline.report.advantage_over_lqr import _study, design_study
 from tests.builders.results import make_day_input
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -1,7 +1,7 @@
-"""The modified laws' margin over LQR, read off Table 1.
+"""The modified laws' advantage over LQR, read off Table 1 (not a stability margin).
 
-The paper's claim is a margin: at equal peak control force the modified bang-bang law
-reduces the top-floor peaks by more than LQR. :func:`margins_over_lqr` gives it per
+The paper's claim is an advantage: at equal peak control force the modified bang-bang law
+reduces the top-floor peaks by more than LQR. :func:`modified_law_advantage` gives it per
 excitation block (excitation and scale) and source, in percentage points, from the
 day's own Table 1, so the day's page can set it beside the paper's.
 """
@@ -14,10 +14,10 @@ import pandas as pd
 
 from pipeline.compare.peaks import FLAGS_COLUMN
 
-__all__ = ["MARGIN_COLUMNS", "margins_over_lqr"]
+__all__ = ["ADVANTAGE_COLUMNS", "modified_law_advantage"]
 
-#: The columns of :func:`margins_over_lqr`.
-MARGIN_COLUMNS: tuple[str, ...] = (
+#: The columns of :func:`modified_law_advantage`.
+ADVANTAGE_COLUMNS: tuple[str, ...] = (
     "excitation",
     "excitation_scale",
     "source",
@@ -40,7 +40,7 @@ def _best(rows: pd.DataFrame, column: str) -> tuple[int | None, float]:
     return (None if pd.isna(order) else int(order)), float(values.loc[i])
 
 
-def margins_over_lqr(table1: pd.DataFrame) -> pd.DataFrame:
+def modified_law_advantage(table1: pd.DataFrame) -> pd.DataFrame:
     """Best modified bang-bang reduction minus LQR's, top floor, per block and source.
 
     Parameters
@@ -51,7 +51,7 @@ def margins_over_lqr(table1: pd.DataFrame) -> pd.DataFrame:
     Returns
     -------
     pandas.DataFrame
-        :data:`MARGIN_COLUMNS`: LQR's top-floor reductions, and for displacement and
+        :data:`ADVANTAGE_COLUMNS`: LQR's top-floor reductions, and for displacement and
         acceleration separately the order of the modified law with the largest
         reduction and its margin over LQR (points; NaN where the block has no LQR or
         no modified trial with a value). ``flagged`` is true when any cell used is
@@ -59,7 +59,7 @@ def margins_over_lqr(table1: pd.DataFrame) -> pd.DataFrame:
         trial, in Table 1's order.
     """
     if table1.empty:
-        return pd.DataFrame(columns=list(MARGIN_COLUMNS))
+        return pd.DataFrame(columns=list(ADVANTAGE_COLUMNS))
     top = table1[table1["floor"] == table1["floor"].max()]
     rows = []
     keys = ["excitation", "excitation_scale", "source"]
@@ -76,4 +76,4 @@ def margins_over_lqr(table1: pd.DataFrame) -> pd.DataFrame:
         marks = used[FLAGS_COLUMN]  # NaN (read back from CSV) or "" when clean
         flagged = bool((marks.notna() & marks.astype(str).str.len().gt(0)).any())
         rows.append((*key, ld, la, od, bd - ld, oa, ba - la, flagged))
-    return pd.DataFrame(rows, columns=list(MARGIN_COLUMNS))
+    return pd.DataFrame(rows, columns=list(ADVANTAGE_COLUMNS))

@@ -1,6 +1,7 @@
-"""The day page's section on the modified laws' margin over LQR.
+"""The day page's section on the modified laws' advantage over LQR (their reductions
+minus LQR's, in points; the page calls it their margin over LQR).
 
-Two tables: the day's own margin (:func:`pipeline.compare.margins_over_lqr` of its
+Two tables: the day's own (:func:`pipeline.compare.modified_law_advantage` of its
 Table 1) and, beside it, why the paper's simulated margin is larger: the design study
 of ``scripts/why_margin.py`` (docs/virtual-lab.md, "Why the paper's margin is larger"),
 which the script writes to ``pipeline/data/why_margin.json`` and this module reads.
@@ -17,9 +18,9 @@ from typing import Any
 
 import pandas as pd
 
-from pipeline.compare import margins_over_lqr
+from pipeline.compare import modified_law_advantage
 
-__all__ = ["day_margin_rows", "design_study", "study_cell"]
+__all__ = ["day_advantage_rows", "design_study", "study_cell"]
 
 STUDY_FILE = "why_margin.json"
 #: The study's record keys (configs/lab-2026-12-12.toml excitations) as the page names them.
@@ -30,10 +31,10 @@ def _pts(x: float) -> str:
     return "-" if not math.isfinite(x) else f"{x:+.1f}"
 
 
-def day_margin_rows(table1: pd.DataFrame) -> list[dict[str, str]]:
+def day_advantage_rows(table1: pd.DataFrame) -> list[dict[str, str]]:
     """The day's margins, formatted for the page (one row per block and source)."""
     rows = []
-    for r in margins_over_lqr(table1).itertuples(index=False):
+    for r in modified_law_advantage(table1).itertuples(index=False):
         rows.append(
             {
                 "excitation": str(r.excitation),

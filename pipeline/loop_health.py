@@ -48,6 +48,7 @@ import numpy as np
 
 from pipeline.config import ReconstructConfig, ResimulateConfig
 from pipeline.data import (
+    FlagKind,
     ForceWindow,
     IdentifiedModel,
     Kinematics,
@@ -62,6 +63,7 @@ from pipeline.physics.models import frame_model, identified_actuator
 from pipeline.physics.recorded_controller import trial_law, velocity_chain
 from pipeline.physics.simulate import DigitalController
 from pipeline.reconstruct.channels import quiet_mask
+from pipeline.response import response_samples
 
 __all__ = [
     "LIMIT_CYCLE_FRACTION",
@@ -265,7 +267,7 @@ def force_tracking(trial: Trial, kin: Kinematics) -> ForceTracking:
     t = kin.t_s
     c = np.asarray(cmd, float)
     f = np.asarray(kin.control_force_N, float)
-    ok = (t >= 0.0) & np.isfinite(c) & np.isfinite(f)
+    ok = response_samples(t) & np.isfinite(c) & np.isfinite(f)
     if int(ok.sum()) < _MIN_WINDOW_SAMPLES:
         return ForceTracking(nan, nan, nan)
     c, f = c[ok], f[ok]
@@ -308,7 +310,7 @@ def identified_margins(
 
 def _post_limit_cycle(post: ForceWindow, u_max_N: float, critical_hz: float) -> QualityFlag:
     return QualityFlag(
-        "limit_cycle",
+        FlagKind.LIMIT_CYCLE,
         t_start_s=post.t_start_s,
         t_end_s=post.t_end_s,
         values=(
@@ -355,7 +357,7 @@ def loop_flags(
         )
         flags.append(
             QualityFlag(
-                "limit_cycle",
+                FlagKind.LIMIT_CYCLE,
                 t_start_s=pre.t_start_s,
                 t_end_s=pre.t_end_s,
                 values=values,
@@ -374,7 +376,7 @@ def loop_flags(
         at = f" (critical {critical_hz:.2f} Hz)" if math.isfinite(critical_hz) else ""
         flags.append(
             QualityFlag(
-                "low_margin",
+                FlagKind.LOW_MARGIN,
                 values=(("gain_margin", gain_margin), ("critical_hz", critical_hz)),
                 detail=f"small-signal gain margin {gain_margin:.2f} < {LOW_MARGIN:g} on the "
                 f"identified loop{at}",

@@ -54,6 +54,7 @@ import numpy as np
 from pipeline.config import ReconstructConfig, ResimulateConfig
 from pipeline.data import (
     SAMPLE_DTYPE,
+    FlagKind,
     IdentifiedModel,
     Kinematics,
     ProcessingStep,
@@ -61,7 +62,7 @@ from pipeline.data import (
     SimulationResult,
     Trial,
 )
-from pipeline.memory import finite_pair, row_selection
+from pipeline.memory import finite_pair
 from pipeline.physics.control import ControlLaw, NoControl
 from pipeline.physics.models import (
     identified_actuator,
@@ -80,6 +81,7 @@ from pipeline.physics.simulate import (
     with_analog_velocity,
 )
 from pipeline.reconstruct.channels import PreparedChannel, anti_alias_compensated
+from pipeline.response import j_rms_and_peak, response_rows
 
 log = logging.getLogger(__name__)
 
@@ -153,8 +155,8 @@ def _measured_input(
     """The output instants (t >= 0) and the measured table acceleration on them, its
     gaps filled linearly."""
     t = kin.t_s
-    keep = row_selection(t >= -1e-12)
-    t_out = np.asarray(t[keep])
+    keep = response_rows(t)
+    t_out = np.asarray(t[keep])  # a view of the kinematics' instants when one run
     if t_out.size < 2:
         raise ValueError(f"{trial.stem}: no data after the start event to re-simulate")
     acc, n_filled = _fill_gaps(np.asarray(kin.base_acc_m_s2, float)[keep])
@@ -388,11 +390,10 @@ def _signal_flags(
     if e.size < 2:
         return []
     pe, ps = float(np.max(np.abs(e))), float(np.max(np.abs(s_)))
-    rms_e = float(np.sqrt(np.mean(e * e)))
-    if pe == 0.0 or rms_e == 0.0:
+    if pe == 0.0:  # no experiment signal to judge against
         return []
     diff = (ps - pe) / pe * 100.0
-    j_rms = float(np.sqrt(np.mean((s_ - e) ** 2))) / rms_e
+    j_rms, _ = j_rms_and_peak(e, s_)
     bad = []
     if abs(diff) > MAX_PEAK_DIFF_PCT:
         bad.append(
@@ -406,7 +407,7 @@ def _signal_flags(
     t_a, t_b = _diff_span(t if ok is None else t[ok], s_ - e)
     return [
         QualityFlag(
-            "resim_error",
+            FlagKind.RESIM_ERROR,
             topic,
             t_a,
             t_b,
@@ -424,7 +425,7 @@ def resim_flags(
     relative displacement and absolute acceleration and the displacement history
     (:data:`MAX_PEAK_DIFF_PCT`, :data:`MAX_J_RMS_DISP`), and the peak control force.
     Units in the texts: m, m/s^2, N."""
-    keep = row_selection(np.asarray(kin.t_s) >= -1e-12)
+    keep = response_rows(kin.t_s)
     t = np.asarray(kin.t_s)[keep]
     if t.shape != sim.t_s.shape:
         return ()

@@ -12,7 +12,7 @@ import pytest
 
 from pipeline import process_day, process_days
 from pipeline.run.executors import Outcome
-from pipeline.run.jobs import FrontJob
+from pipeline.run.jobs import ReconstructJob
 
 
 class _Sent(Exception):
@@ -48,7 +48,7 @@ def test_one_day_jobs_hold_absolute_paths(tmp_path: Path, monkeypatch: pytest.Mo
     ex = _Recording(stop=True)
     with pytest.raises(_Sent):
         process_day("raw/d1", "reports/d1", executor=ex)
-    assert [type(j) for j in ex.items] == [FrontJob, FrontJob]
+    assert [type(j) for j in ex.items] == [ReconstructJob, ReconstructJob]
     assert {j.path for j in ex.items} == {
         tmp_path / "raw" / "d1" / "01-a.mcap",
         tmp_path / "raw" / "d1" / "02-b.mcap",

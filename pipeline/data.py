@@ -90,7 +90,7 @@ class QualityFlag:
     signal, ``/sim/floor<i>/rel_disp_cm``, ``/sim/floor<i>/abs_acc_g`` or
     ``/sim/control_force_kN``); and ``model_estimate`` (not a fault: a floor without a
     displacement transducer, estimated through the identified model,
-    :mod:`pipeline.reconstruct.model_based`; its ``topic`` is ``/daq/floor<i>_disp``).
+    :mod:`pipeline.reconstruct.unmeasured_floors`; its ``topic`` is ``/daq/floor<i>_disp``).
     ``str(flag)`` is the short form written to ``summary.json``, for example
     ``"lost_blocks /daq/floor2_vel at 4.0-4.3 s"``. ``values`` holds the flag's numbers
     (name, value) beside the text, and :meth:`as_dict` all fields, JSON-ready.
@@ -319,7 +319,7 @@ class Kinematics:
     displacement_estimates_m: Mapping[str, np.ndarray] = field(default_factory=dict)
     #: 1-based floors without a displacement transducer: their ``rel_disp_m`` and
     #: ``rel_vel_m_s`` are NaN as reconstructed, and are estimated through the
-    #: identified model once there is one (:mod:`pipeline.reconstruct.model_based`).
+    #: identified model once there is one (:mod:`pipeline.reconstruct.unmeasured_floors`).
     floors_without_displacement: tuple[int, ...] = ()
     #: The floors whose displacement and velocity are that model-based estimate
     #: (``floors_without_displacement`` once estimated, else empty).

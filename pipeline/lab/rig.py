@@ -31,8 +31,8 @@ from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
-import scipy.linalg as sla
 
+from pipeline.physics.discretise import discretise
 from pipeline.physics.simulate import ActuatorDynamics, VelocityChain
 from pipeline.physics.structure import NOMINAL_RIG, RigParameters, StructuralModel, Tendons
 
@@ -101,11 +101,8 @@ class TableDynamics:
         ``drive[k]`` acting on ``[t_k, t_{k+1})``; the state at t_0 is rest.
         """
         A, b = self.state_space()
-        big = np.zeros((5, 5))
-        big[:4, :4] = A * h_s
-        big[:4, 4] = b * h_s
-        ex = sla.expm(big)
-        Phi, g = ex[:4, :4], ex[:4, 4]
+        d = discretise(A, h_s, zoh=b)
+        Phi, g = d.transition, d.zoh_gain
         drive = np.ascontiguousarray(drive_m_s2, dtype=float)
         states = np.empty((drive.size, 4))
         _run_lti(Phi, g, drive, states)

@@ -42,7 +42,7 @@ import numpy as np
 import scipy.signal as sig
 
 from pipeline.formats.raw import ADC_BITS_KEY, adc_code_limits_v, adc_lsb_v
-from pipeline.physics.simulate import discretize_foh
+from pipeline.physics.discretise import discretise
 
 __all__ = [
     "ADC_BITS",
@@ -113,7 +113,10 @@ class AntiAliasFilter:
         ``dt_s`` apart (exact first-order-hold discretization)."""
         z, p, k = sig.butter(self.order, 2 * math.pi * self.cutoff_hz, analog=True, output="zpk")
         a, b, c, d = sig.zpk2ss(z, p, k)
-        Phi, _, G0, G1 = discretize_foh(a, np.zeros(a.shape[0]), b.ravel(), dt_s)
+        # (with an unused zero-order-hold column: the augmented matrix the virtual lab's
+        # days were made with, so the same bits; without it order 8 moves by rounding)
+        held = discretise(a, dt_s, zoh=np.zeros(a.shape[0]), foh=b.ravel())
+        Phi, G0, G1 = held.transition, held.foh_gain_start, held.foh_gain_end
         # x[k+1] = Phi x[k] + G0 u[k] + G1 u[k+1]; with x' = x - G1 u a standard system
         B = (Phi @ G1 + G0)[:, None]
         D = (c @ G1[:, None] + d).reshape(1, 1)

@@ -17,8 +17,9 @@ from pipeline.data import G_M_S2
 from pipeline.paper.config import PaperConfig
 from pipeline.paper.study import StudyResult, StudyRow, horizontal_per_paper_force
 from pipeline.physics.design import DesignCase
+from pipeline.physics.discretise import discretise
 from pipeline.physics.ground_motion import GroundMotion
-from pipeline.physics.simulate import discretize_foh, ground_on_grid
+from pipeline.physics.simulate import ground_on_grid
 from pipeline.physics.structure import StructuralModel
 
 __all__ = ["OptimalResult", "optimal_control", "optimal_row"]
@@ -115,7 +116,8 @@ def optimal_control(
     """
     ss = model.state_space()
     h = 1.0 / rate_hz
-    Phi, Gc, E0, E1 = discretize_foh(ss.A, ss.B, ss.E, h)
+    d = discretise(ss.A, h, zoh=ss.B, foh=ss.E)
+    Phi, Gc, E0, E1 = d.transition, d.zoh_gain, d.foh_gain_start, d.foh_gain_end
     w = ground_on_grid(ground, h, duration_s)
     N = w.size - 1
     cw = np.full(N + 1, h)

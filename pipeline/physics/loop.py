@@ -21,8 +21,9 @@ without it. With ``tendon_horizontal_stiffness_N_per_m = 0`` the law's force act
 directly on the control floor through the actuator dynamics (an ideal force actuator
 when its bandwidth is None and its delay 0).
 
-The loop is discretised exactly at the controller's sample period T: the plant
-between samples by the matrix exponential, the command held (ZOH) and delayed by
+The loop is discretised exactly at the controller's sample period T
+(:mod:`pipeline.physics.discretise`): the plant between samples by the matrix
+exponential, the command held (ZOH) and delayed by
 :math:`D = d\,T + \tau` (the actuator delay rounded to the simulation step, as
 :func:`~pipeline.physics.simulate.simulate_loop` applies it), a fractional part of a
 sample included (a "modified z-transform": two input matrices). The inner feedback of
@@ -46,7 +47,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.optimize as opt
 
 from pipeline.physics.control import (
@@ -56,6 +56,7 @@ from pipeline.physics.control import (
     ModifiedBangBang,
     NoControl,
 )
+from pipeline.physics.discretise import delayed_zoh
 from pipeline.physics.simulate import (
     ActuatorDynamics,
     DigitalController,
@@ -186,16 +187,6 @@ def loop_plant(spec: LoopSpec) -> LoopPlant:
     return plant
 
 
-def _held_input(A: np.ndarray, b: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(e^{A t}, int_0^t e^{A s} ds b)``."""
-    n = A.shape[0]
-    big = np.zeros((n + 1, n + 1))
-    big[:n, :n] = A * t
-    big[:n, n] = b * t
-    ex = sla.expm(big)
-    return ex[:n, :n], ex[:n, n]
-
-
 def discrete_loop(spec: LoopSpec) -> DiscreteLoop:
     """The loop of ``spec`` at the controller's samples, from u to the inputs y.
 
@@ -213,11 +204,8 @@ def discrete_loop(spec: LoopSpec) -> DiscreteLoop:
     D = ctrl.delay_samples * T + tau
     m = math.floor(D / T + 1e-9)
     f = max(0.0, D / T - m)
-    A, b = plant.A, plant.b_cmd
-    Phi, _ = _held_input(A, b, T)
-    Phi_late, G2 = _held_input(A, b, (1.0 - f) * T)
-    _, G_early = _held_input(A, b, f * T)
-    G1 = Phi_late @ G_early
+    A = plant.A
+    Phi, G1, G2 = delayed_zoh(A, plant.b_cmd, T, f)
     ns, nb = A.shape[0], m + 1
     N = ns + nb
     C_fb = plant.C_fb

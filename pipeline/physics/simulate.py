@@ -13,10 +13,10 @@ actuator command ``c = c_u u + c_y \cdot y`` (``c = u`` for a force actuator;
 ``c = x_c + u / k_h`` for the tendon rig), and outputs it ``delay_samples`` controller
 samples later through a zero-order hold; a pure actuator delay follows (rounded to the
 simulation step). The plant is discretised exactly at the simulation step
-``h = 1 / (rate_hz * substeps)``: zero-order hold for the command (exact: it is
-piecewise constant), first-order hold for the ground acceleration (exact for a record
-that is piecewise linear between its samples, the usual assumption for
-strong-motion records).
+``h = 1 / (rate_hz * substeps)`` (:func:`pipeline.physics.discretise.discretise`):
+zero-order hold for the command (exact: it is piecewise constant), first-order hold
+for the ground acceleration (exact for a record that is piecewise linear between its
+samples, the usual assumption for strong-motion records).
 
 The per-step loop is compiled with numba; it costs well under a microsecond a step for
 the 3-story rig (``benchmarks/bench_simulate.py``).
@@ -31,11 +31,11 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-import scipy.linalg as sla
 import scipy.signal as sig
 
 from pipeline.data import SimulationResult
 from pipeline.physics.control import ControlLaw, KernelParams, NoControl
+from pipeline.physics.discretise import discretise
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.structure import StructuralModel
 
@@ -50,7 +50,6 @@ __all__ = [
     "command_driven_plant",
     "command_from_rest",
     "direct_force_plant",
-    "discretize_foh",
     "ground_on_grid",
     "held_control",
     "open_loop_command_on_grid",
@@ -295,28 +294,6 @@ def with_analog_velocity(
     )
 
 
-def discretize_foh(
-    A: np.ndarray, b_zoh: np.ndarray, e_foh: np.ndarray, h: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Exact discretization: ZOH for ``b_zoh``, first-order hold for ``e_foh``.
-
-    Returns ``Phi, Gc, Ew0, Ew1`` with
-    ``s[k+1] = Phi s[k] + Gc c[k] + Ew0 w[k] + Ew1 w[k+1]``.
-    """
-    ns = A.shape[0]
-    big = np.zeros((ns + 3, ns + 3))
-    big[:ns, :ns] = A * h
-    big[:ns, ns] = b_zoh * h
-    big[:ns, ns + 1] = e_foh * h
-    big[ns + 1, ns + 2] = 1.0
-    ex = sla.expm(big)
-    Phi = ex[:ns, :ns]
-    Gc = ex[:ns, ns]
-    G1 = ex[:ns, ns + 1]  # int e^{A tau} e dtau
-    G2 = ex[:ns, ns + 2]  # FOH ramp term
-    return Phi, Gc, G1 - G2, G2
-
-
 @numba.njit(cache=True, fastmath=False)
 def _loop_kernel(
     Phi,
@@ -492,7 +469,8 @@ class _KernelArgs:
         zero_noise: np.ndarray | None = None,
     ) -> _KernelArgs:
         h = controller.sim_dt_s
-        Phi, Gc, Ew0, Ew1 = discretize_foh(plant.A, plant.b_cmd, plant.e_ground, h)
+        d = discretise(plant.A, h, zoh=plant.b_cmd, foh=plant.e_ground)
+        Phi, Gc, Ew0, Ew1 = d.transition, d.zoh_gain, d.foh_gain_start, d.foh_gain_end
         n_ctrl = n_steps // controller.substeps + 1
         nfb = plant.C_fb.shape[0]
         kp: KernelParams = law.kernel_params(nfb)

@@ -54,16 +54,18 @@ acceleration outputs; the Kalman filter skips a missing measurement (prediction 
 and a missing input (zero input, process noise inflated by the input's variance), so
 its velocity bridges short gaps. The chain estimates are NaN on the missing samples.
 
-The production Kalman filter and smoother are compiled loops (numba); they implement
-exactly the math of filterpy's ``KalmanFilter.predict``/``update`` (Joseph-form
-covariance update) so the two agree to rounding (tested to 1e-9).
+The Kalman filter and smoother (:func:`filter_and_smooth`) are compiled loops (numba)
+in O(N) memory; the filter is the math of filterpy's ``KalmanFilter.predict``/``update``
+(Joseph-form covariance update), so the two agree to rounding (tested to 1e-12).
 
 Modules, in the order the data flow through them: :mod:`.channels` (quiet window,
 channel lookup, offsets, compensation), :mod:`.signals` (one-channel steps:
 anti-alias compensation, the velocity chain, drift removal), :mod:`.kalman` (the
 compiled filter and smoother), :mod:`.velocity` (the estimates of a trial),
 :mod:`.checks` (accelerometers vs displacements), :mod:`.forces` (control force,
-actuator displacement) and :mod:`.trial` (:func:`reconstruct`, the phases in order).
+actuator displacement), :mod:`.trial` (:func:`reconstruct`, the phases in order) and
+:mod:`.unmeasured_floors` (a floor without a displacement transducer, estimated
+through the identified model; run by the day command after identification).
 """
 
 from __future__ import annotations
@@ -73,12 +75,10 @@ from pipeline.reconstruct.forces import control_force_from_tensions
 from pipeline.reconstruct.kalman import (
     KalmanModel,
     KalmanResult,
-    kalman_filter,
+    filter_and_smooth,
     kalman_inputs,
     kalman_model,
     kalman_velocity,
-    rts_smoother,
-    rts_smoother_numpy,
 )
 from pipeline.reconstruct.signals import (
     anti_alias_correction,
@@ -96,12 +96,10 @@ __all__ = [
     "chain_velocity",
     "compensate_anti_alias",
     "control_force_from_tensions",
-    "kalman_filter",
+    "filter_and_smooth",
     "kalman_inputs",
     "kalman_model",
     "kalman_velocity",
     "reconstruct",
     "remove_linear_drift",
-    "rts_smoother",
-    "rts_smoother_numpy",
 ]

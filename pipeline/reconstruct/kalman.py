@@ -1,13 +1,16 @@
-"""Kalman filter and Rauch-Tung-Striebel smoother of one floor.
+"""The Kalman filter and Rauch-Tung-Striebel smoother of one floor, in O(N) memory.
 
 State ``[relative displacement, relative velocity, accelerometer bias]``, input the
 relative acceleration, measurement the relative displacement, exact discretisation at
-the DAQ rate (:func:`kalman_model`). The production filter and smoother are compiled
-loops (numba, cached on disk); they implement exactly the math of filterpy's
-``KalmanFilter.predict``/``update`` (Joseph-form covariance update) so the two agree to
-rounding (tested to 1e-9). :func:`rts_smoother_numpy` is the plain-NumPy reference.
-:func:`kalman_velocity` runs the same filter and smoother without storing the
-per-sample covariances (:mod:`pipeline.reconstruct.kalman_lean`, the same bits).
+the DAQ rate (:func:`kalman_model`, through :mod:`pipeline.physics.discretise`).
+:func:`filter_and_smooth` is the compiled filter (numba, cached on disk) and the
+smoother that keeps the input term; the filter is the math of filterpy's
+``KalmanFilter.predict``/``update`` (Joseph-form covariance update): the two agree to
+1e-12 (tested; ``tests/builders/filterpy_reference.py`` holds filterpy's loop and a
+plain NumPy RTS smoother). The per-sample 3x3 covariances (216 bytes a sample a floor)
+are not stored: a long run's smoother would otherwise hold more than its raw data.
+:func:`kalman_velocity` is what reconstruction calls; :func:`innovation_stats` checks
+the filter's innovations.
 """
 
 from __future__ import annotations
@@ -16,10 +19,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numba import njit
 
-from pipeline.reconstruct.kalman_lean import filter_and_smooth
+from pipeline.physics.discretise import discretise, van_loan
+
+#: Steps between the forward pass's covariance checkpoints (and the backward pass's
+#: recomputed block): 4096 steps of 3x3 doubles are 0.6 MB.
+CHECKPOINT_STEPS = 4096
+#: The model's state ``[d, v, b]``; a constant of the compiled loops (they unroll).
+STATES = 3
 
 
 @dataclass(frozen=True)
@@ -88,28 +96,18 @@ def kalman_model(
     T = 1.0 / fs_hz
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, 0.0]])
     Bc = np.array([[0.0], [1.0], [0.0]])
-    n = 3
-    # augmented exponential: [[A, B, 0], [0, 0, I/T], [0, 0, 0]] * T
-    aug = np.zeros((n + 2, n + 2))
-    aug[:n, :n] = A * T
-    aug[:n, n : n + 1] = Bc * T
-    aug[n, n + 1] = 1.0
-    E = scipy.linalg.expm(aug)
-    F = E[:n, :n]
-    gam0 = E[:n, n]  # int_0^T e^{A tau} B d tau (zero-order hold)
-    gam1 = E[:n, n + 1]  # response to the ramp part
-    B = np.column_stack([gam0 - gam1, gam1]) if hold == "foh" else gam0[:, None].copy()
+    if hold == "foh":
+        d = discretise(A, T, foh=Bc)
+        F, B = d.transition, np.hstack([d.foh_gain_start, d.foh_gain_end])
+    else:
+        d = discretise(A, T, zoh=Bc)
+        F, B = d.transition, d.zoh_gain.copy()
     g = B.sum(axis=1)
-    # Van Loan: bias random walk, G = [0, 0, 1]^T
-    Gq = np.zeros((n, n))
-    Gq[2, 2] = bias_rw_m2_s5
-    vl = np.zeros((2 * n, 2 * n))
-    vl[:n, :n] = -A * T
-    vl[:n, n:] = Gq * T
-    vl[n:, n:] = A.T * T
-    Ev = scipy.linalg.expm(vl)
-    Qb = Ev[n:, n:].T @ Ev[:n, n:]
-    Q = acc_var_m2_s4 * np.outer(g, g) + 0.5 * (Qb + Qb.T)
+    # bias random walk: white noise of intensity bias_rw_m2_s5 on the bias
+    W = np.zeros((3, 3))
+    W[2, 2] = bias_rw_m2_s5
+    _, Qb = van_loan(A, W, T)
+    Q = acc_var_m2_s4 * np.outer(g, g) + Qb
     Qu = np.stack([np.outer(B[:, j], B[:, j]) for j in range(B.shape[1])])
     return KalmanModel(
         F=F,
@@ -139,183 +137,262 @@ def kalman_inputs(acc_m_s2: np.ndarray, hold: str) -> np.ndarray:
     return u
 
 
-@njit(cache=True)
-def _kf_kernel(z, u, F, B, H, R, Q, Qu, gap_var, x0, P0):  # pragma: no cover - compiled
-    N = z.shape[0]
-    n = F.shape[0]
+# ------------------------------------------------------ the compiled filter + smoother
+#
+# What the RTS pass needs at step k is P_{k|k}, P_{k+1|k} and x_{k+1|k}. The covariance
+# recursion does not depend on the data (only on which z and u are missing), so instead
+# of storing the (N, 3, 3) covariances the forward pass keeps the prior covariance every
+# ``block`` steps (a checkpoint) and the backward pass recomputes one block's
+# covariances from its checkpoint with the same operations in the same order (so the
+# same bits), and the prior mean from the filtered mean. Memory: O(N) for the means,
+# O(N / block + block) for the covariances. The step helpers are inlined into the
+# passes and the state size is the constant STATES, so the 3x3 loops unroll (the same
+# operations in the same order: the same bits, 2.6x faster than calls over loops of a
+# run-time length).
+
+
+@njit(cache=True, inline="always")
+def _sandwich(L, P, tmp, out):  # pragma: no cover - compiled
+    """``out = L P L^T`` (``tmp = L P`` first: ``out`` may be ``P``)."""
+    n = STATES
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for q in range(n):
+                s += L[i, q] * P[q, j]
+            tmp[i, j] = s
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for q in range(n):
+                s += tmp[i, q] * L[j, q]
+            out[i, j] = s
+
+
+@njit(cache=True, inline="always")
+def _cov_predict(P, k, u, F, Q, Qu, gap_var, tmp):  # pragma: no cover - compiled
+    """``P = F P F^T + Q (+ gap terms)`` in place."""
+    n = STATES
+    m = Qu.shape[0]
+    _sandwich(F, P, tmp, P)
+    for i in range(n):
+        for j in range(n):
+            qij = Q[i, j]
+            for jj in range(m):
+                if np.isnan(u[k, jj]):
+                    qij += gap_var * Qu[jj, i, j]
+            P[i, j] = P[i, j] + qij
+
+
+@njit(cache=True, inline="always")
+def _cov_update(P, H, R, PHT, K, IKH, tmp):  # pragma: no cover - compiled
+    """Kalman gain into ``K`` and the Joseph-form update of ``P`` in place."""
+    n = STATES
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += P[i, j] * H[j]
+        PHT[i] = s
+    S = 0.0
+    for i in range(n):
+        S += H[i] * PHT[i]
+    S += R
+    SI = 1.0 / S
+    for i in range(n):
+        K[i] = PHT[i] * SI
+    for i in range(n):
+        for j in range(n):
+            IKH[i, j] = (1.0 if i == j else 0.0) - K[i] * H[j]
+    _sandwich(IKH, P, tmp, P)
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = P[i, j] + K[i] * R * K[j]
+
+
+@njit(cache=True, inline="always")
+def _x_predict(X, r, k, u, F, B, xn):  # pragma: no cover - compiled
+    """``xn = F X[r] + B u_k`` (a NaN input taken as 0)."""
+    n = STATES
     m = B.shape[1]
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += F[i, j] * X[r, j]
+        su = 0.0
+        for j in range(m):
+            uj = u[k, j]
+            if not np.isnan(uj):
+                su += B[i, j] * uj
+        xn[i] = s + su
+
+
+@njit(cache=True)
+def _kf_forward(z, u, F, B, H, R, Q, Qu, gap_var, x0, P0, block):  # pragma: no cover
+    N = z.shape[0]
+    n = STATES
     xf = np.empty((N, n))
-    Pf = np.empty((N, n, n))
-    xp = np.empty((N, n))
-    Pp = np.empty((N, n, n))
+    xp0 = np.empty(N)
+    pp00 = np.empty(N)
+    n_blocks = (N + block - 1) // block
+    checkpoints = np.empty((max(n_blocks, 1), n, n))
     x = x0.copy()
     P = P0.copy()
     xn = np.empty(n)
     tmp = np.empty((n, n))
-    Pn = np.empty((n, n))
     PHT = np.empty(n)
     K = np.empty(n)
     IKH = np.empty((n, n))
     for k in range(N):
         if k > 0:
-            # predict: x = F x + B u ; P = F P F^T + Q (+ gap terms)
-            for i in range(n):
-                s = 0.0
-                for j in range(n):
-                    s += F[i, j] * x[j]
-                su = 0.0
-                for j in range(m):
-                    uj = u[k, j]
-                    if not np.isnan(uj):
-                        su += B[i, j] * uj
-                xn[i] = s + su
+            _x_predict(xf, k - 1, k, u, F, B, xn)
             for i in range(n):
                 x[i] = xn[i]
+            _cov_predict(P, k, u, F, Q, Qu, gap_var, tmp)
+        if k % block == 0:
             for i in range(n):
                 for j in range(n):
-                    s = 0.0
-                    for q in range(n):
-                        s += F[i, q] * P[q, j]
-                    tmp[i, j] = s
-            for i in range(n):
-                for j in range(n):
-                    s = 0.0
-                    for q in range(n):
-                        s += tmp[i, q] * F[j, q]
-                    qij = Q[i, j]
-                    for jj in range(m):
-                        if np.isnan(u[k, jj]):
-                            qij += gap_var * Qu[jj, i, j]
-                    Pn[i, j] = s + qij
-            for i in range(n):
-                for j in range(n):
-                    P[i, j] = Pn[i, j]
-        for i in range(n):
-            xp[k, i] = x[i]
-            for j in range(n):
-                Pp[k, i, j] = P[i, j]
+                    checkpoints[k // block, i, j] = P[i, j]
+        xp0[k] = x[0]
+        pp00[k] = P[0, 0]
         zk = z[k]
         if not np.isnan(zk):
-            # update (filterpy's math, Joseph form)
             hx = 0.0
             for i in range(n):
                 hx += H[i] * x[i]
             y = zk - hx
-            for i in range(n):
-                s = 0.0
-                for j in range(n):
-                    s += P[i, j] * H[j]
-                PHT[i] = s
-            S = 0.0
-            for i in range(n):
-                S += H[i] * PHT[i]
-            S += R
-            SI = 1.0 / S
-            for i in range(n):
-                K[i] = PHT[i] * SI
+            _cov_update(P, H, R, PHT, K, IKH, tmp)
             for i in range(n):
                 x[i] = x[i] + K[i] * y
-            for i in range(n):
-                for j in range(n):
-                    IKH[i, j] = (1.0 if i == j else 0.0) - K[i] * H[j]
-            for i in range(n):
-                for j in range(n):
-                    s = 0.0
-                    for q in range(n):
-                        s += IKH[i, q] * P[q, j]
-                    tmp[i, j] = s
-            for i in range(n):
-                for j in range(n):
-                    s = 0.0
-                    for q in range(n):
-                        s += tmp[i, q] * IKH[j, q]
-                    Pn[i, j] = s + K[i] * R * K[j]
-            for i in range(n):
-                for j in range(n):
-                    P[i, j] = Pn[i, j]
         for i in range(n):
             xf[k, i] = x[i]
-            for j in range(n):
-                Pf[k, i, j] = P[i, j]
-    return xf, Pf, xp, Pp
+    return xf, xp0, pp00, checkpoints
 
 
 @njit(cache=True)
-def _rts_kernel(xf, Pf, xp, Pp, F):  # pragma: no cover - compiled
+def _block_covariances(
+    k0, k1, checkpoint, z, u, F, H, R, Q, Qu, gap_var, Pf, Pp
+):  # pragma: no cover
+    """Recompute ``Pp[j] = P_{k|k-1}`` for ``k = k0 .. k1`` (``k1`` included when it is a
+    step) and ``Pf[j] = P_{k|k}`` for ``k = k0 .. k1 - 1`` (``j = k - k0``)."""
+    n = STATES
+    N = z.shape[0]
+    P = checkpoint.copy()
+    tmp = np.empty((n, n))
+    PHT = np.empty(n)
+    K = np.empty(n)
+    IKH = np.empty((n, n))
+    for k in range(k0, k1 + 1):
+        if k >= N:
+            break
+        if k > k0:
+            _cov_predict(P, k, u, F, Q, Qu, gap_var, tmp)
+        for i in range(n):
+            for j in range(n):
+                Pp[k - k0, i, j] = P[i, j]
+        if k == k1:
+            break
+        if not np.isnan(z[k]):
+            _cov_update(P, H, R, PHT, K, IKH, tmp)
+        for i in range(n):
+            for j in range(n):
+                Pf[k - k0, i, j] = P[i, j]
+
+
+@njit(cache=True, inline="always")
+def _rts_step(k, Pf, jf, Pp, jp, Ps, xf, xs, xpk1, F, M, X, C, D, tmp):  # pragma: no cover
+    """One smoother step: ``C = P_{k|k} F^T P_{k+1|k}^{-1}`` (``P_{k+1|k}^T C^T = F
+    P_{k|k}^T`` solved by Gaussian elimination with partial pivoting), ``xs[k]`` and
+    ``Ps`` in place (``P_{k+1|N}`` -> ``P_{k|N}``)."""
+    n = STATES
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = Pp[jp, j, i]
+            s = 0.0
+            for q in range(n):
+                s += F[i, q] * Pf[jf, j, q]
+            X[i, j] = s
+    for c in range(n):
+        piv = c
+        best = abs(M[c, c])
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > best:
+                best = abs(M[r, c])
+                piv = r
+        if piv != c:
+            for j in range(n):
+                t = M[c, j]
+                M[c, j] = M[piv, j]
+                M[piv, j] = t
+                t = X[c, j]
+                X[c, j] = X[piv, j]
+                X[piv, j] = t
+        for r in range(c + 1, n):
+            f = M[r, c] / M[c, c]
+            if f != 0.0:
+                for j in range(c, n):
+                    M[r, j] -= f * M[c, j]
+                for j in range(n):
+                    X[r, j] -= f * X[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(n):
+            s = X[c, j]
+            for q in range(c + 1, n):
+                s -= M[c, q] * X[q, j]
+            X[c, j] = s / M[c, c]
+    for i in range(n):
+        for j in range(n):
+            C[i, j] = X[j, i]
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += C[i, j] * (xs[k + 1, j] - xpk1[j])
+        xs[k, i] = xf[k, i] + s
+    for i in range(n):
+        for j in range(n):
+            D[i, j] = Ps[i, j] - Pp[jp, i, j]
+    _sandwich(C, D, tmp, D)
+    for i in range(n):
+        for j in range(n):
+            Ps[i, j] = Pf[jf, i, j] + D[i, j]
+
+
+@njit(cache=True)
+def _rts_backward(
+    xf, checkpoints, block, z, u, F, B, H, R, Q, Qu, gap_var, in_place
+):  # pragma: no cover
+    # in place: step k reads xf[k] (still the filtered mean: the pass runs backwards and
+    # writes xs[k] last) and xs[k + 1] (smoothed already) - the same numbers
     N = xf.shape[0]
-    n = xf.shape[1]
-    xs = xf.copy()
-    Ps = Pf.copy()
+    n = STATES
+    xs = xf if in_place else xf.copy()
+    Pf = np.empty((block, n, n))
+    Pp = np.empty((block + 1, n, n))
+    Ps = np.empty((n, n))
+    xpk1 = np.empty(n)
     M = np.empty((n, n))
     X = np.empty((n, n))
     C = np.empty((n, n))
-    dx = np.empty(n)
     D = np.empty((n, n))
     tmp = np.empty((n, n))
-    for k in range(N - 2, -1, -1):
-        # C = Pf[k] F^T Pp[k+1]^-1  <=>  Pp[k+1]^T C^T = F Pf[k]^T ; solve for X = C^T
-        for i in range(n):
-            for j in range(n):
-                M[i, j] = Pp[k + 1, j, i]
-                s = 0.0
-                for q in range(n):
-                    s += F[i, q] * Pf[k, j, q]
-                X[i, j] = s
-        # Gaussian elimination with partial pivoting
-        for c in range(n):
-            piv = c
-            best = abs(M[c, c])
-            for r in range(c + 1, n):
-                if abs(M[r, c]) > best:
-                    best = abs(M[r, c])
-                    piv = r
-            if piv != c:
+    n_blocks = (N + block - 1) // block
+    started = False
+    for b in range(n_blocks - 1, -1, -1):
+        k0 = b * block
+        k1 = min(k0 + block, N)
+        _block_covariances(k0, k1, checkpoints[b], z, u, F, H, R, Q, Qu, gap_var, Pf, Pp)
+        if not started:  # P_{N-1|N} = P_{N-1|N-1}
+            for i in range(n):
                 for j in range(n):
-                    t = M[c, j]
-                    M[c, j] = M[piv, j]
-                    M[piv, j] = t
-                    t = X[c, j]
-                    X[c, j] = X[piv, j]
-                    X[piv, j] = t
-            for r in range(c + 1, n):
-                f = M[r, c] / M[c, c]
-                if f != 0.0:
-                    for j in range(c, n):
-                        M[r, j] -= f * M[c, j]
-                    for j in range(n):
-                        X[r, j] -= f * X[c, j]
-        for c in range(n - 1, -1, -1):
-            for j in range(n):
-                s = X[c, j]
-                for q in range(c + 1, n):
-                    s -= M[c, q] * X[q, j]
-                X[c, j] = s / M[c, c]
-        for i in range(n):
-            for j in range(n):
-                C[i, j] = X[j, i]
-        for i in range(n):
-            dx[i] = xs[k + 1, i] - xp[k + 1, i]
-        for i in range(n):
-            s = 0.0
-            for j in range(n):
-                s += C[i, j] * dx[j]
-            xs[k, i] = xf[k, i] + s
-        for i in range(n):
-            for j in range(n):
-                D[i, j] = Ps[k + 1, i, j] - Pp[k + 1, i, j]
-        for i in range(n):
-            for j in range(n):
-                s = 0.0
-                for q in range(n):
-                    s += C[i, q] * D[q, j]
-                tmp[i, j] = s
-        for i in range(n):
-            for j in range(n):
-                s = 0.0
-                for q in range(n):
-                    s += tmp[i, q] * C[j, q]
-                Ps[k, i, j] = Pf[k, i, j] + s
-    return xs, Ps
+                    Ps[i, j] = Pf[k1 - 1 - k0, i, j]
+            started = True
+            k_top = k1 - 2
+        else:
+            k_top = k1 - 1
+        for k in range(k_top, k0 - 1, -1):
+            # P_{k+1|k}: in this block, or the next block's checkpoint (Pp[k1 - k0])
+            _x_predict(xf, k, k + 1, u, F, B, xpk1)  # x_{k+1|k}, from the filtered mean
+            _rts_step(k, Pf, k - k0, Pp, k + 1 - k0, Ps, xf, xs, xpk1, F, M, X, C, D, tmp)
+    return xs
 
 
 @dataclass(frozen=True)
@@ -325,8 +402,7 @@ class KalmanResult:
     ``x_filtered`` and ``x_smoothed`` are ``(n, 3)``: columns displacement (m), velocity
     (m/s), bias (m/s^2); ``x_prior_disp_m`` and ``var_prior_disp_m2`` the one-step
     prediction of the displacement and its variance, ``(n,)`` (the innovations). The
-    per-sample covariances are not kept (:mod:`pipeline.reconstruct.kalman_lean`);
-    :func:`kalman_filter` and :func:`rts_smoother` return them all.
+    per-sample covariances are not kept.
     """
 
     x_filtered: np.ndarray | None  # None: written to ``filtered_velocity_out`` only
@@ -335,93 +411,65 @@ class KalmanResult:
     var_prior_disp_m2: np.ndarray
 
 
-def kalman_filter(
+def filter_and_smooth(
     z: np.ndarray,
     u: np.ndarray,
     model: KalmanModel,
     x0: np.ndarray,
     P0: np.ndarray,
     gap_acc_var: float = 0.0,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Run the compiled Kalman filter (filterpy's predict/update math).
+    checkpoint_steps: int = CHECKPOINT_STEPS,
+    filtered_velocity_out: np.ndarray | None = None,
+) -> KalmanResult:
+    """Forward Kalman filter (filterpy's predict/update math) and the RTS smoother that
+    keeps the input term, in O(N) memory.
 
-    Step 0 updates ``x0, P0`` with ``z[0]``; step ``k >= 1`` predicts with ``u[k]`` then
-    updates with ``z[k]``. A NaN ``z[k]`` skips the update; a NaN ``u[k, j]`` is taken
-    as 0 and adds ``gap_acc_var * model.Qu[j]`` to that step's process noise.
+    Step 0 updates ``x0, P0`` with ``z[0]``; step ``k >= 1`` predicts with ``u[k]``
+    (:func:`kalman_inputs`) then updates with ``z[k]``. A NaN ``z[k]`` skips the update;
+    a NaN ``u[k, j]`` is taken as 0 and adds ``gap_acc_var * model.Qu[j]`` to that
+    step's process noise. The smoother:
 
-    Returns
-    -------
-    x_filtered, P_filtered, x_prior, P_prior
+    .. math::
+        C_k = P_{k|k} F^T P_{k+1|k}^{-1}, \\quad
+        x_{k|N} = x_{k|k} + C_k (x_{k+1|N} - x_{k+1|k}),
+
+    with the priors ``x_{k+1|k} = F x_{k|k} + B u_{k+1}`` (filterpy's ``rts_smoother``
+    recomputes them as ``F x`` and so drops ``B u``). The forward pass keeps the prior
+    covariance every ``checkpoint_steps`` steps and the backward pass recomputes each
+    block's covariances from its checkpoint (the same operations in the same order:
+    the same numbers for every block length).
+
+    ``filtered_velocity_out``: an ``(N,)`` array (any float dtype, a column view too)
+    that receives the filtered velocity; the smoother then runs in place over the
+    filtered means (the same numbers, one ``(N, 3)`` array fewer: a long run,
+    docs/long-runs.md) and the result's ``x_filtered`` is ``None``.
     """
+    if checkpoint_steps < 1:
+        raise ValueError(f"checkpoint_steps must be >= 1, got {checkpoint_steps}")
+    if model.F.shape != (STATES, STATES):
+        raise ValueError(f"filter_and_smooth: a {STATES}-state model, got F {model.F.shape}")
     z = np.ascontiguousarray(z, dtype=float)
     u = np.ascontiguousarray(u, dtype=float)
     if u.shape != (z.size, model.B.shape[1]):
         raise ValueError(
-            f"kalman_filter: u must have shape ({z.size}, {model.B.shape[1]}), got {u.shape}"
+            f"filter_and_smooth: u must have shape ({z.size}, {model.B.shape[1]}), got {u.shape}"
         )
-    result: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] = _kf_kernel(
-        z,
-        u,
-        np.ascontiguousarray(model.F),
-        np.ascontiguousarray(model.B),
-        np.ascontiguousarray(model.H),
-        float(model.R),
-        np.ascontiguousarray(model.Q),
-        np.ascontiguousarray(model.Qu),
-        float(gap_acc_var),
-        np.array(x0, dtype=float),
-        np.array(P0, dtype=float),
+    F, B, H, Q, Qu = (
+        np.ascontiguousarray(a, dtype=float) for a in (model.F, model.B, model.H, model.Q, model.Qu)
     )
-    return result
-
-
-def rts_smoother(
-    x_filtered: np.ndarray,
-    P_filtered: np.ndarray,
-    x_prior: np.ndarray,
-    P_prior: np.ndarray,
-    F: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Compiled Rauch-Tung-Striebel smoother that keeps the input term.
-
-    .. math::
-        C_k = P_{k|k} F^T P_{k+1|k}^{-1}, \\quad
-        x_{k|N} = x_{k|k} + C_k (x_{k+1|N} - x_{k+1|k}), \\quad
-        P_{k|N} = P_{k|k} + C_k (P_{k+1|N} - P_{k+1|k}) C_k^T,
-
-    with the priors ``x_{k+1|k} = F x_{k|k} + B u_{k+1}`` as stored by the forward
-    pass (filterpy's ``rts_smoother`` recomputes them as ``F x`` and so drops ``B u``).
-
-    Returns
-    -------
-    x_smoothed, P_smoothed
-    """
-    result: tuple[np.ndarray, np.ndarray] = _rts_kernel(
-        np.ascontiguousarray(x_filtered),
-        np.ascontiguousarray(P_filtered),
-        np.ascontiguousarray(x_prior),
-        np.ascontiguousarray(P_prior),
-        np.ascontiguousarray(F, dtype=float),
-    )
-    return result
-
-
-def rts_smoother_numpy(
-    x_filtered: np.ndarray,
-    P_filtered: np.ndarray,
-    x_prior: np.ndarray,
-    P_prior: np.ndarray,
-    F: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Plain-NumPy reference of :func:`rts_smoother` (same equations, ``numpy.linalg.inv``,
-    filterpy's formula with the stored priors); for tests and benchmarks."""
-    xs = np.array(x_filtered, dtype=float)
-    Ps = np.array(P_filtered, dtype=float)
-    for k in range(xs.shape[0] - 2, -1, -1):
-        C = Ps[k] @ F.T @ np.linalg.inv(P_prior[k + 1])
-        xs[k] = xs[k] + C @ (xs[k + 1] - x_prior[k + 1])
-        Ps[k] = Ps[k] + C @ (Ps[k + 1] - P_prior[k + 1]) @ C.T
-    return xs, Ps
+    R, gap_var, block = float(model.R), float(gap_acc_var), int(checkpoint_steps)
+    if z.size == 0:
+        empty = np.empty((0, F.shape[0]))
+        return KalmanResult(empty, empty.copy(), np.empty(0), np.empty(0))
+    xf, xp0, pp00, checkpoints = _kf_forward(
+        z, u, F, B, H, R, Q, Qu, gap_var, np.array(x0, dtype=float),
+        np.array(P0, dtype=float), block,
+    )  # fmt: skip
+    in_place = filtered_velocity_out is not None
+    if filtered_velocity_out is not None:
+        filtered_velocity_out[...] = xf[:, 1]
+    xs = _rts_backward(xf, checkpoints, block, z, u, F, B, H, R, Q, Qu, gap_var, in_place)
+    return KalmanResult(None if in_place else xf, xs, xp0, pp00)
 
 
 def kalman_velocity(
@@ -433,7 +481,7 @@ def kalman_velocity(
     gap_acc_var: float | None = None,
     filtered_velocity_out: np.ndarray | None = None,
 ) -> KalmanResult:
-    """Kalman filter and input-aware RTS smoother of one floor.
+    """Kalman filter and input-aware RTS smoother of one floor (:func:`filter_and_smooth`).
 
     Parameters
     ----------
@@ -473,22 +521,8 @@ def kalman_velocity(
     del zok
     P0 = np.diag([model.R, vel_initial_std_m_s**2, bias_initial_std_m_s2**2])
     u = kalman_inputs(a, model.hold)
-    lean = filter_and_smooth(
-        z,
-        u,
-        model.F,
-        model.B,
-        model.H,
-        model.R,
-        model.Q,
-        model.Qu,
-        gap_acc_var,
-        x0,
-        P0,
-        filtered_velocity_out=filtered_velocity_out,
-    )  # the numbers of kalman_filter + rts_smoother, without the covariances
-    return KalmanResult(
-        lean.x_filtered, lean.x_smoothed, lean.x_prior_disp_m, lean.var_prior_disp_m2
+    return filter_and_smooth(
+        z, u, model, x0, P0, gap_acc_var, filtered_velocity_out=filtered_velocity_out
     )
 
 

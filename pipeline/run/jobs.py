@@ -183,12 +183,12 @@ def identify_model(
 
 def with_model_estimate(front: Front, model: IdentifiedModel, cfg: PipelineConfig) -> Front:
     """The front with its floors without a displacement transducer estimated through
-    the identified model (:mod:`pipeline.reconstruct.model_based`); unchanged when
+    the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`); unchanged when
     every floor has one."""
     kin = front.kinematics
     if kin is None or not kin.needs_model_estimate:
         return front
-    from pipeline.reconstruct.model_based import estimate_unmeasured_floors
+    from pipeline.reconstruct.unmeasured_floors import estimate_unmeasured_floors
 
     est = estimate_unmeasured_floors(front.trial, kin, model, cfg.reconstruct)
     return dataclasses.replace(front, kinematics=est)

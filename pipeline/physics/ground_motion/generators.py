@@ -11,9 +11,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg, signal
+from scipy import signal
 
 from pipeline.data import ProcessingStep
+from pipeline.physics.discretise import van_loan
 from pipeline.physics.ground_motion._checks import (
     _check_seed,
     _nonnegative_finite,
@@ -224,23 +225,18 @@ def _kanai_tajimi_stationary(
     Exact discretization of ``z' = A z + B w``, ``y = C z`` for continuous white noise
     ``w`` of unit spectral density: ``z[k+1] = Ad z[k] + e[k]``, ``e ~ N(0, Qd)``, with
     ``Ad = expm(A dt)`` and ``Qd = int_0^dt expm(A s) B B^T expm(A^T s) ds`` by Van
-    Loan's method. The samples then have exactly the autocorrelation of the continuous
-    process (their spectrum is the continuous one folded about the Nyquist frequency).
-    Arbitrary scale: the caller scales to a target peak.
+    Loan's method (:func:`pipeline.physics.discretise.van_loan`). The samples then have
+    exactly the autocorrelation of the continuous process (their spectrum is the
+    continuous one folded about the Nyquist frequency). Arbitrary scale: the caller
+    scales to a target peak.
     """
     wg, zg = omega_g_rad_s, zeta_g
     # Controllable canonical form of H(s); state [x, x'], output wg^2 x + 2 zg wg x'.
     A = np.array([[0.0, 1.0], [-(wg**2), -2.0 * zg * wg]])
     B = np.array([[0.0], [1.0]])
     C = np.array([[wg**2, 2.0 * zg * wg]])
-    M = np.zeros((4, 4))
-    M[:2, :2] = -A
-    M[:2, 2:] = B @ B.T
-    M[2:, 2:] = A.T
-    G = linalg.expm(M * dt_s)
-    Ad = G[2:, 2:].T
-    Qd = Ad @ G[:2, 2:]
-    Lq = np.linalg.cholesky(0.5 * (Qd + Qd.T))
+    Ad, Qd = van_loan(A, B @ B.T, dt_s)
+    Lq = np.linalg.cholesky(Qd)
     e = rng.standard_normal((n, 2))
     y = np.zeros(n)
     for i in range(2):

@@ -17,7 +17,6 @@ from pipeline.physics.simulate import (
     ActuatorDynamics,
     DigitalController,
     direct_force_plant,
-    discretize_foh,
     ground_on_grid,
     result_from_loop,
     simulate,
@@ -83,29 +82,6 @@ def test_free_vibration_closed_form() -> None:
         * (np.cos(wd * t) + ZETA / math.sqrt(1 - ZETA**2) * np.sin(wd * t))
     )
     assert_allclose(res.states[:, 0], x, rtol=0, atol=1e-12 * x0 * 1e3)
-
-
-def test_foh_discretization_against_lsim_piecewise_linear() -> None:
-    model = NOMINAL_RIG.frame_model()
-    ss = model.state_space()
-    h = 0.005
-    rng = np.random.default_rng(7)
-    n = 800
-    w = rng.normal(size=n + 1)  # piecewise-linear ground acceleration, breakpoints every h
-    c = rng.normal(size=n) * 500.0  # piecewise-constant command
-    Phi, Gc, Ew0, Ew1 = discretize_foh(ss.A, ss.B, ss.E, h)
-    s = np.zeros((n + 1, 6))
-    for k in range(n):
-        s[k + 1] = Phi @ s[k] + Gc * c[k] + Ew0 * w[k] + Ew1 * w[k + 1]
-    t = h * np.arange(n + 1)
-    # lsim: ground by linear interpolation, the command as a ZOH, separately (linearity)
-    _, _, xw = sig.lsim((ss.A, ss.E[:, None], np.eye(6), np.zeros((6, 1))), w, t)
-    _, _, xc = sig.lsim(
-        (ss.A, ss.B[:, None], np.eye(6), np.zeros((6, 1))), np.append(c, c[-1]), t, interp=False
-    )
-    ref = xw + xc
-    for i in range(6):
-        assert _rel_err(s[:, i], ref[:, i]) < 1e-8
 
 
 def _decoupled_plant(bandwidth_hz: float | None = None):

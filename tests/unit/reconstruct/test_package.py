@@ -14,14 +14,12 @@ PUBLIC = {
     "chain_velocity",
     "compensate_anti_alias",
     "control_force_from_tensions",
-    "kalman_filter",
+    "filter_and_smooth",
     "kalman_inputs",
     "kalman_model",
     "kalman_velocity",
     "reconstruct",
     "remove_linear_drift",
-    "rts_smoother",
-    "rts_smoother_numpy",
 }
 
 

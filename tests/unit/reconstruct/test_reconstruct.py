@@ -17,16 +17,14 @@ from pipeline.reconstruct import (
     chain_velocity,
     compensate_anti_alias,
     control_force_from_tensions,
-    kalman_filter,
+    filter_and_smooth,
     kalman_inputs,
     kalman_model,
     kalman_velocity,
     reconstruct,
     remove_linear_drift,
-    rts_smoother,
-    rts_smoother_numpy,
 )
-from tests.builders.filterpy_reference import filterpy_filter
+from tests.builders.filterpy_reference import filterpy_filter, rts_smoother_numpy
 from tests.builders.trials import SyntheticSpec, make_trial_and_truth, with_daq
 
 FS = 1000.0
@@ -188,38 +186,79 @@ def test_smoother_beats_filter_and_keeps_input_term() -> None:
     # filterpy's rts_smoother recomputes the prior as F x and so drops B u: far worse
     kf = KalmanFilter(dim_x=3, dim_z=1)
     kf.F, kf.Q = m.F, m.Q
-    u = kalman_inputs(a, m.hold)
     P0 = np.diag([m.R, 0.01**2, 0.01**2])
-    xf, Pf, _, _ = kalman_filter(z, u, m, np.array([z[0], 0.0, 0.0]), P0, float(np.var(a)))
-    assert np.array_equal(xf, res.x_filtered)
+    u = kalman_inputs(a, m.hold)
+    xf, Pf, _, _ = filterpy_filter(z, u, m, np.array([z[0], 0.0, 0.0]), P0, float(np.var(a)))
+    assert_allclose(xf, res.x_filtered, rtol=0, atol=1e-12 * np.max(np.abs(xf)))
     xs_fp, *_ = kf.rts_smoother(xf[:, :, None], Pf)
     assert _rel_rms(xs_fp[:, 1, 0], v_true) > 10 * err_s
 
 
-def test_numba_filter_equals_filterpy_loop() -> None:
-    rng = np.random.default_rng(3)
-    n = 1500
+def _gappy_record(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A displacement and an acceleration with noise, a bias, lost measurement and
+    input blocks (also across the checkpoint blocks' edges)."""
+    rng = np.random.default_rng(seed)
     t = np.arange(n) / FS
     z = 0.003 * np.sin(2 * np.pi * 2.7 * t) + 3e-6 * rng.standard_normal(n)
     a = -0.003 * (2 * np.pi * 2.7) ** 2 * np.sin(2 * np.pi * 2.7 * t) + 0.01
     a += 2e-3 * rng.standard_normal(n)
-    z[400:430] = np.nan  # lost measurement block
-    a[900:910] = np.nan  # lost input block
-    gap_var = float(np.nanvar(a))
+    z[400:430] = np.nan  # lost measurement blocks
+    z[4090:4100] = np.nan
+    a[900:910] = np.nan  # lost input blocks
+    a[(n - 1) // 4096 * 4096 - 1] = np.nan  # the last sample of a block
+    return z, a
+
+
+@pytest.mark.parametrize("hold", ["foh", "zoh"])
+def test_filter_and_smoother_equal_filterpy_and_the_numpy_smoother(hold: str) -> None:
+    """kalman_velocity (the production filter, as reconstruction calls it) against
+    filterpy's predict/update loop and a plain NumPy RTS smoother over filterpy's
+    covariances: the filtered and smoothed states, the displacement's prior and its
+    variance agree to 1e-12 of each state's scale."""
+    z, a = _gappy_record(6000, 3)
+    m = kalman_model(FS, (3e-6) ** 2, (2e-3) ** 2, 1e-6, hold)
+    res = kalman_velocity(z, a, m, 0.01, 0.02)
+    x0 = np.array([z[0], 0.0, 0.0])
+    P0 = np.diag([m.R, 0.01**2, 0.02**2])
+    gap_var = float(np.var(a[np.isfinite(a)]))  # kalman_velocity's default
+    xf, Pf, xp, Pp = filterpy_filter(z, kalman_inputs(a, hold), m, x0, P0, gap_var)
+    xs, _ = rts_smoother_numpy(xf, Pf, xp, Pp, m.F)
+    assert res.x_filtered is not None
+    for got, want in (
+        (res.x_filtered, xf),
+        (res.x_smoothed, xs),
+        (res.x_prior_disp_m, xp[:, 0]),
+        (res.var_prior_disp_m2, Pp[:, 0, 0]),
+    ):
+        assert np.all(np.abs(got - want) <= 1e-12 * np.max(np.abs(want), axis=0))
+
+
+@pytest.mark.parametrize("checkpoint_steps", [1, 7, 4096])
+def test_covariance_checkpoints_change_no_bit(checkpoint_steps: int) -> None:
+    """The smoother recomputes each block's covariances from the forward pass's
+    checkpoints: any block length gives the bits of one block over the whole record,
+    with lost measurements and inputs across block edges; the in-place smoother (the
+    filtered velocity written out to a single-precision column, as the kinematics hold
+    it) gives the same numbers."""
+    z, a = _gappy_record(9001, 11)
     for hold in ("foh", "zoh"):
         m = kalman_model(FS, (3e-6) ** 2, (2e-3) ** 2, 1e-6, hold)
         u = kalman_inputs(a, hold)
         x0 = np.array([z[0], 0.0, 0.0])
         P0 = np.diag([m.R, 1e-4, 1e-4])
-        ours = kalman_filter(z, u, m, x0, P0, gap_var)
-        ref = filterpy_filter(z, u, m, x0, P0, gap_var)
-        for got, exp in zip(ours, ref, strict=True):
-            scale = np.max(np.abs(exp), axis=0)
-            assert np.all(np.abs(got - exp) <= 1e-9 * scale)
-        xs, Ps = rts_smoother(*ours, m.F)
-        xs_np, Ps_np = rts_smoother_numpy(*ref, m.F)
-        assert np.all(np.abs(xs - xs_np) <= 1e-9 * np.max(np.abs(xs_np), axis=0))
-        assert np.all(np.abs(Ps - Ps_np) <= 1e-9 * np.max(np.abs(Ps_np), axis=0))
+        gap_var = float(np.nanvar(a))
+        whole = filter_and_smooth(z, u, m, x0, P0, gap_var, checkpoint_steps=z.size)
+        assert whole.x_filtered is not None
+        blocks = filter_and_smooth(z, u, m, x0, P0, gap_var, checkpoint_steps=checkpoint_steps)
+        for name in ("x_filtered", "x_smoothed", "x_prior_disp_m", "var_prior_disp_m2"):
+            assert np.array_equal(getattr(blocks, name), getattr(whole, name)), name
+        out = np.zeros((z.size, 2), np.float32)
+        inplace = filter_and_smooth(z, u, m, x0, P0, gap_var, checkpoint_steps=checkpoint_steps,
+                                    filtered_velocity_out=out[:, 1])  # fmt: skip
+        assert inplace.x_filtered is None
+        assert np.array_equal(inplace.x_smoothed, whole.x_smoothed)
+        assert np.array_equal(out[:, 1], whole.x_filtered[:, 1].astype(np.float32))
+        assert np.array_equal(inplace.x_prior_disp_m, whole.x_prior_disp_m)
 
 
 def test_kalman_rejects_bad_shapes() -> None:
@@ -228,6 +267,10 @@ def test_kalman_rejects_bad_shapes() -> None:
         kalman_velocity(np.zeros(10), np.zeros(11), m)
     with pytest.raises(ValueError, match="meas_var_m2"):
         kalman_model(FS, 0.0, 1e-6)
+    with pytest.raises(ValueError, match=r"u must have shape \(10, 2\)"):
+        filter_and_smooth(np.zeros(10), np.zeros((10, 1)), m, np.zeros(3), np.eye(3))
+    with pytest.raises(ValueError, match="checkpoint_steps"):
+        filter_and_smooth(np.zeros(10), np.zeros((10, 2)), m, np.zeros(3), np.eye(3), 0.0, 0)
 
 
 # ------------------------------------------------------------------------ drift
@@ -440,44 +483,3 @@ def test_quantisation_step_takes_the_channels_adc_bits() -> None:
     channels = {**trial.channels, topic: dataclasses.replace(ch, info=stated)}
     trial12 = dataclasses.replace(trial, channels=channels)
     assert quantisation_step(trial12, "floor1_acc", 16) == pytest.approx(16 * lsb16, rel=1e-12)
-
-
-@pytest.mark.parametrize("block", [1, 7, 4096, 10_000])
-def test_lean_filter_and_smoother_equal_the_full_ones_bit_for_bit(block: int) -> None:
-    """kalman_velocity's lean pass (covariance checkpoints, blocks recomputed backwards)
-    gives the same bits as kalman_filter + rts_smoother, with lost measurements and
-    inputs across block edges."""
-    from pipeline.reconstruct.kalman_lean import filter_and_smooth
-
-    rng = np.random.default_rng(11)
-    n = 9001
-    t = np.arange(n) / FS
-    z = 0.003 * np.sin(2 * np.pi * 2.7 * t) + 3e-6 * rng.standard_normal(n)
-    a = -0.003 * (2 * np.pi * 2.7) ** 2 * np.sin(2 * np.pi * 2.7 * t) + 0.01
-    a += 2e-3 * rng.standard_normal(n)
-    z[400:430] = np.nan
-    z[4090:4100] = np.nan
-    a[900:910] = np.nan
-    a[8191] = np.nan
-    gap_var = float(np.nanvar(a))
-    for hold in ("foh", "zoh"):
-        m = kalman_model(FS, (3e-6) ** 2, (2e-3) ** 2, 1e-6, hold)
-        u = kalman_inputs(a, hold)
-        x0 = np.array([z[0], 0.0, 0.0])
-        P0 = np.diag([m.R, 1e-4, 1e-4])
-        xf, Pf, xp, Pp = kalman_filter(z, u, m, x0, P0, gap_var)
-        xs, _ = rts_smoother(xf, Pf, xp, Pp, m.F)
-        lean = filter_and_smooth(z, u, m.F, m.B, m.H, m.R, m.Q, m.Qu, gap_var, x0, P0, block)
-        assert np.array_equal(lean.x_filtered, xf)
-        assert np.array_equal(lean.x_smoothed, xs)
-        assert np.array_equal(lean.x_prior_disp_m, xp[:, 0])
-        assert np.array_equal(lean.var_prior_disp_m2, Pp[:, 0, 0])
-        # smoothed in place over the filtered means, the filtered velocity written out
-        # (a single-precision column, as the kinematics hold it): the same numbers
-        out = np.zeros((z.size, 2), np.float32)
-        inplace = filter_and_smooth(z, u, m.F, m.B, m.H, m.R, m.Q, m.Qu, gap_var, x0, P0,
-                                    block, filtered_velocity_out=out[:, 1])  # fmt: skip
-        assert inplace.x_filtered is None
-        assert np.array_equal(inplace.x_smoothed, xs)
-        assert np.array_equal(out[:, 1], xf[:, 1].astype(np.float32))
-        assert np.array_equal(inplace.x_prior_disp_m, xp[:, 0])

@@ -1,4 +1,4 @@
-"""Floors without a displacement transducer (pipeline.reconstruct.model_based).
+"""Floors without a displacement transducer (pipeline.reconstruct.unmeasured_floors).
 
 A synthetic three-story trial (tests/builders/trials.py: an independent ``lsim`` of
 the shear building, the tendons braces on floor 1, sensors with noise, offsets,
@@ -18,9 +18,9 @@ import pytest
 
 from pipeline.data import ActuatorModel, IdentifiedModel, Trial
 from pipeline.reconstruct import reconstruct
-from pipeline.reconstruct.model_based import (
+from pipeline.reconstruct.unmeasured_floors import (
     MODEL_VELOCITY_METHOD,
-    _model,
+    _frame_filter_model,
     _steady_gain,
     estimate_unmeasured_floors,
 )
@@ -127,7 +127,7 @@ def test_steady_state_gain_matches_python_control(case) -> None:
     fs = 1.0 / float(np.median(np.diff(t)))
     from pipeline.config import ReconstructConfig
 
-    dm = _model(trial, kin, _true_model(SPEC), [0, 2], fs, ReconstructConfig())
+    dm = _frame_filter_model(trial, kin, _true_model(SPEC), [0, 2], fs, ReconstructConfig())
     q = 3e-7
     P, K, S = _steady_gain(dm, q)
     Q = q * dm.Qunit + 1e-30 * np.eye(dm.Phi.shape[0])
@@ -156,11 +156,11 @@ def test_compiled_filter_and_in_place_smoother_match_plain_numpy(case) -> None:
     not stored) against a plain NumPy Kalman filter and RTS smoother with the same
     gains and stored priors, on the first 3000 samples with a gap in the data."""
     from pipeline.config import ReconstructConfig
-    from pipeline.reconstruct.model_based import _inputs, _run_filter, _smoother_kernel
+    from pipeline.reconstruct.unmeasured_floors import _inputs, _run_filter, _smoother_kernel
 
     trial, _, kin = case
     fs = 1.0 / float(np.median(np.diff(kin.t_s)))
-    dm = _model(trial, kin, _true_model(SPEC), [0, 2], fs, ReconstructConfig())
+    dm = _frame_filter_model(trial, kin, _true_model(SPEC), [0, 2], fs, ReconstructConfig())
     N = 3000
     diff = kin.displacement_estimates_m["difference"]
     y = np.ascontiguousarray(np.column_stack([diff[:, [0, 2]], kin.abs_acc_m_s2])[:N])

@@ -17,7 +17,7 @@ frame's) and ``a_g`` the measured base acceleration. :func:`estimate_unmeasured_
 runs a Kalman filter and a Rauch-Tung-Striebel smoother on that model:
 
 - state ``z = [x, x']`` (2n), exact first-order-hold discretisation at the DAQ rate of
-  the inputs ``[a_g, u]``;
+  the inputs ``[a_g, u]`` (:mod:`pipeline.physics.discretise`);
 - measurements: every floor's absolute acceleration (``a_abs = -M^-1 (K x + C x') +
   M^-1 d u``) and the relative displacement of every floor that has a transducer;
   their noise variances are the quiet-window variances (with the ADC quantisation as a
@@ -52,6 +52,7 @@ from numba import njit
 
 from pipeline.config import ReconstructConfig
 from pipeline.data import IdentifiedModel, Kinematics, ProcessingStep, QualityFlag, Trial
+from pipeline.physics.discretise import discretise, van_loan
 from pipeline.physics.models import frame_model
 from pipeline.reconstruct.channels import quantisation_step, quiet_mask, quiet_variance
 from pipeline.reconstruct.signals import fill_nan
@@ -68,7 +69,7 @@ TUNE_MAX_SAMPLES = 200_000
 
 
 @dataclass(frozen=True)
-class _Discrete:
+class _FrameFilterModel:
     """``z_{k+1} = Phi z_k + G0 w_k + G1 w_{k+1} + noise``, ``y_k = H z_k + D w_k``."""
 
     Phi: np.ndarray
@@ -80,28 +81,7 @@ class _Discrete:
     R: np.ndarray  # (m,) measurement variances
 
 
-def _discretise(A: np.ndarray, Bw: np.ndarray, G: np.ndarray, T: float) -> tuple[np.ndarray, ...]:
-    """Exact first-order-hold discretisation of ``z' = A z + Bw w`` and the Van Loan
-    covariance of a unit-intensity white noise through ``G``."""
-    n, m = A.shape[0], Bw.shape[1]
-    aug = np.zeros((n + 2 * m, n + 2 * m))
-    aug[:n, :n] = A * T
-    aug[:n, n : n + m] = Bw * T
-    aug[n : n + m, n + m :] = np.eye(m)
-    E = scipy.linalg.expm(aug)
-    Phi = E[:n, :n]
-    gam0 = E[:n, n : n + m]  # zero-order-hold response
-    gam1 = E[:n, n + m :]  # the ramp part
-    vl = np.zeros((2 * n, 2 * n))
-    vl[:n, :n] = -A * T
-    vl[:n, n:] = G @ G.T * T
-    vl[n:, n:] = A.T * T
-    Ev = scipy.linalg.expm(vl)
-    Qu = Ev[n:, n:].T @ Ev[:n, n:]
-    return Phi, gam0 - gam1, gam1, 0.5 * (Qu + Qu.T)
-
-
-def _steady_gain(dm: _Discrete, q: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _steady_gain(dm: _FrameFilterModel, q: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Steady-state prior covariance ``P``, gain ``K`` and innovation covariance ``S``."""
     Q = q * dm.Qunit + 1e-30 * np.eye(dm.Phi.shape[0])
     P = scipy.linalg.solve_discrete_are(dm.Phi.T, dm.H.T, Q, np.diag(dm.R))
@@ -179,7 +159,7 @@ def _smoother_kernel(Phi, G0, G1, Cs, w, x):  # pragma: no cover - compiled
 
 
 def _run_filter(
-    dm: _Discrete, K: np.ndarray, y: np.ndarray, w: np.ndarray, innovations: bool = False
+    dm: _FrameFilterModel, K: np.ndarray, y: np.ndarray, w: np.ndarray, innovations: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """Filtered states ``(N, 2n)`` and (``innovations``) the innovations, else an
     empty ``(0, m)`` array."""
@@ -190,7 +170,7 @@ def _run_filter(
     return xf, innov
 
 
-def _neg_log_likelihood(dm: _Discrete, q: float, y: np.ndarray, w: np.ndarray) -> float:
+def _neg_log_likelihood(dm: _FrameFilterModel, q: float, y: np.ndarray, w: np.ndarray) -> float:
     """Mean negative log-likelihood (per valid sample, constant dropped) of the
     steady-state filter's innovations with process-noise intensity ``q``."""
     try:
@@ -208,7 +188,7 @@ def _neg_log_likelihood(dm: _Discrete, q: float, y: np.ndarray, w: np.ndarray) -
     return float(logdet + np.mean(np.einsum("ki,ij,kj->k", e, Sinv, e)))
 
 
-def _tune_process_noise(dm: _Discrete, y: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+def _tune_process_noise(dm: _FrameFilterModel, y: np.ndarray, w: np.ndarray) -> tuple[float, float]:
     """The maximum-likelihood ``q`` over :data:`LOG10_Q_RANGE`, and its cost."""
     ys, ws = y[:TUNE_MAX_SAMPLES], w[:TUNE_MAX_SAMPLES]
     res = scipy.optimize.minimize_scalar(
@@ -242,17 +222,20 @@ def _measurement_variances(
     return R
 
 
-def _model(
+def _frame_filter_model(
     trial: Trial, kin: Kinematics, model: IdentifiedModel, measured: list[int], fs: float,
     config: ReconstructConfig,
-) -> _Discrete:  # fmt: skip
+) -> _FrameFilterModel:  # fmt: skip
     """The identified frame, discretised, with the trial's measurement map."""
     frame = frame_model(model)
     ss = frame.state_space()
     n = frame.n
     Bw = np.column_stack([ss.E, ss.B])  # inputs [a_g, u]
     G = np.vstack([np.zeros((n, n)), np.eye(n)])  # white acceleration on every floor
-    Phi, G0, G1, Qunit = _discretise(ss.A, Bw, G, 1.0 / fs)
+    T = 1.0 / fs
+    held = discretise(ss.A, T, foh=Bw)
+    _, Qunit = van_loan(ss.A, G @ G.T, T)
+    Phi, G0, G1 = held.transition, held.foh_gain_start, held.foh_gain_end
     Cacc, Dacc, _ = frame.output_map("abs_acc")
     Hd = np.hstack([np.eye(n), np.zeros((n, n))])[measured]
     H = np.vstack([Hd, Cacc])
@@ -260,7 +243,7 @@ def _model(
     D[len(measured) :, 1] = Dacc
     quiet = quiet_mask(np.asarray(kin.t_s, float), config)
     R = _measurement_variances(trial, kin, measured, quiet, config)
-    return _Discrete(Phi, G0, G1, Qunit, H, D, R)
+    return _FrameFilterModel(Phi, G0, G1, Qunit, H, D, R)
 
 
 def _inputs(kin: Kinematics) -> tuple[np.ndarray, int]:
@@ -296,7 +279,7 @@ def estimate_unmeasured_floors(
     measured = [i for i in range(n) if i not in missing]
     t = np.asarray(kin.t_s, float)
     fs = float(1.0 / np.median(np.diff(t)))
-    dm = _model(trial, kin, model, measured, fs, config)
+    dm = _frame_filter_model(trial, kin, model, measured, fs, config)
     diff = kin.displacement_estimates_m["difference"]
     y = np.column_stack([diff[:, measured], kin.abs_acc_m_s2]) if measured else kin.abs_acc_m_s2
     y = np.ascontiguousarray(y, float)
@@ -382,7 +365,7 @@ def _estimate_flags(step: ProcessingStep) -> tuple[QualityFlag, ...]:
 
 
 def _step(
-    kin: Kinematics, measured: list[int], missing: list[int], dm: _Discrete, q: float,
+    kin: Kinematics, measured: list[int], missing: list[int], dm: _FrameFilterModel, q: float,
     cost: float, P: np.ndarray, Pf: np.ndarray, n_filled: int, y: np.ndarray,
 ) -> ProcessingStep:  # fmt: skip
     n = kin.n_stories

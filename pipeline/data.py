@@ -411,7 +411,7 @@ class Kinematics:
     displacement_estimates_m: Mapping[str, np.ndarray] = field(default_factory=dict)
     #: 1-based floors without a displacement transducer: their ``rel_disp_m`` and
     #: ``rel_vel_m_s`` are NaN as reconstructed, and are estimated through the
-    #: identified model once there is one (:mod:`pipeline.reconstruct.model_based`).
+    #: identified model once there is one (:mod:`pipeline.reconstruct.unmeasured_floors`).
     floors_without_displacement: tuple[int, ...] = ()
     #: The floors whose displacement and velocity are that model-based estimate
     #: (``floors_without_displacement`` once estimated, else empty).

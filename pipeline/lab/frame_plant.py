@@ -12,9 +12,10 @@ displacement). The structure:
     M \ddot x + C \dot x + K x = d\, k_h (x_p - x_c) - M 1 \ddot x_g
 
 (C includes the dashpot at the control floor). The linear part is stepped exactly over
-each sub-step ``h / substeps`` (``expm`` of the augmented matrix, zero-order hold): the
-actuator command is constant over a physics step (the DAC holds it, and its delay is a
-whole number of steps), the table's acceleration is taken at each sub-step's midpoint
+each sub-step ``h / substeps`` (zero-order hold,
+:func:`pipeline.physics.discretise.discretise`): the actuator command is constant
+over a physics step (the DAC holds it, and its delay is a whole number of steps), the
+table's acceleration is taken at each sub-step's midpoint
 (linear between the physics grid's instants), and the piston's friction
 ``F_c tanh(x_p' / v_s)`` is evaluated at the start of each sub-step and held over it
 (explicit). At the default 4 sub-steps (16 kHz) the friction's stiffness
@@ -28,10 +29,10 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-import scipy.linalg as sla
 
 from pipeline.lab.frame_rig import FrameRig
 from pipeline.lab.servo import SERVO_STATES
+from pipeline.physics.discretise import discretise
 
 __all__ = ["FramePlant", "SteppedPlant", "advance", "frame_plant", "step_plant"]
 
@@ -133,18 +134,12 @@ class SteppedPlant:
 
 def step_plant(plant: FramePlant, h_s: float, substeps: int) -> SteppedPlant:
     """Discretise ``plant`` for physics steps ``h_s`` of ``substeps`` sub-steps each."""
-    ns = plant.n_states
-    h_sub = h_s / substeps
-    aug = np.zeros((ns + 3, ns + 3))
-    aug[:ns, :ns] = plant.A
-    aug[:ns, ns] = plant.b_cmd
-    aug[:ns, ns + 1] = plant.b_ground
-    aug[:ns, ns + 2] = plant.b_friction
-    ex = sla.expm(aug * h_sub)
+    held = np.column_stack([plant.b_cmd, plant.b_ground, plant.b_friction])
+    d = discretise(plant.A, h_s / substeps, zoh=held)  # each input held over a sub-step
     return SteppedPlant(
-        plant=plant, h_s=h_s, substeps=substeps, Phi=np.ascontiguousarray(ex[:ns, :ns]),
-        g_cmd=ex[:ns, ns].copy(), g_ground=ex[:ns, ns + 1].copy(),
-        g_friction=ex[:ns, ns + 2].copy(),
+        plant=plant, h_s=h_s, substeps=substeps, Phi=np.ascontiguousarray(d.transition),
+        g_cmd=d.zoh_gain[:, 0].copy(), g_ground=d.zoh_gain[:, 1].copy(),
+        g_friction=d.zoh_gain[:, 2].copy(),
     )  # fmt: skip
 
 

@@ -196,12 +196,12 @@ def with_model_estimate(
     reconstructed: ReconstructedTrial, model: IdentifiedModel, cfg: PipelineConfig
 ) -> ReconstructedTrial:
     """The reconstructed with its floors without a displacement transducer estimated through
-    the identified model (:mod:`pipeline.reconstruct.model_based`); unchanged when
+    the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`); unchanged when
     every floor has one."""
     kin = reconstructed.kinematics
     if kin is None or not kin.needs_model_estimate:
         return reconstructed
-    from pipeline.reconstruct.model_based import estimate_unmeasured_floors
+    from pipeline.reconstruct.unmeasured_floors import estimate_unmeasured_floors
 
     est = estimate_unmeasured_floors(reconstructed.trial, kin, model, cfg.reconstruct)
     return dataclasses.replace(reconstructed, kinematics=est)

@@ -343,10 +343,6 @@ PIPELINE_MODEL = (
     "pipeline.physics.loop",
     "pipeline.identify",
 )
-#: The one way out of the frame rig to the pipeline's model code: the lab's sensors
-#: discretise their anti-alias filters with ``physics.simulate.discretize_foh`` (sensor
-#: code, shared by both rigs; not the plant).
-SENSORS = "pipeline.lab.sensors"
 
 
 def _reachable(graph: dict[str, dict[str, int]], start: str, stop: str) -> set[str]:
@@ -367,13 +363,10 @@ def test_the_frame_rig_imports_none_of_the_pipelines_model() -> None:
         assert mod in GRAPH, f"{mod} is not a module of the package"
         direct = [t for t in GRAPH[mod] if any(_in(t, p) for p in PIPELINE_MODEL)]
         assert direct == [], f"{mod} imports {direct}"
-        reached = _reachable(GRAPH, mod, SENSORS) - {SENSORS}
+        reached = _reachable(GRAPH, mod, "")
         bad = sorted(
             t
             for t in reached
             if any(_in(t, p) for p in (*PIPELINE_MODEL, "pipeline.lab.rig", "pipeline.lab.trial"))
         )
         assert bad == [], f"{mod} reaches {bad}"
-    model_imports = [t for t in GRAPH[SENSORS] if any(_in(t, p) for p in PIPELINE_MODEL)]
-    assert model_imports == ["pipeline.physics.simulate"]
-    assert "discretize_foh" in (PACKAGE / "lab" / "sensors.py").read_text(encoding="utf-8")

@@ -26,9 +26,17 @@ locked, tendons attached)
        (:math:`E[\hat S_{xy}] = |W|^2 * S_{xy}`): with 0.8 % damping the half-power
        bandwidth of the first mode (about 0.04 Hz) is narrower than any practical Welch
        resolution, and an uncorrected fit would over-estimate its damping.
-    4. **Uncertainty.** Standard errors from the Jacobian (scaled by the reduced
-       chi-square) and from a seeded block bootstrap over the Welch segments (refit per
-       replicate); ``IdentifiedModel.stderr`` holds the bootstrap values where computed.
+    4. **Uncertainty.** Statistical standard errors from a seeded block bootstrap over
+       the Welch segments (refit per replicate), or the Jacobian's without one; the
+       stated errors (``IdentifiedModel.stderr``) are those times the fit's Birge ratio
+       :math:`\sqrt{\max(1, \chi^2_{red})}` (:func:`~pipeline.identify.spectra.birge_ratio`,
+       structure and actuator fits each by their own), so that they include the
+       model-form error the misfit shows; the statistical ones are kept as
+       ``<name>_statistical``. A mode whose half-power bandwidth :math:`2 \zeta f` is
+       below the FRF's resolution (Welch bin times the window's equivalent noise
+       bandwidth) has its damping published with a NaN standard error and a
+       ``damping_unresolved`` flag giving the reason
+       (:func:`~pipeline.identify.structure.damping_resolution`).
 
 Tendons and actuator (``kind = "actuator_identification"``: table still, actuator
 following an open-loop command)

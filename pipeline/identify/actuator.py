@@ -30,6 +30,7 @@ from pipeline.identify.spectra import (
     block_bootstrap,
     h1_sigma,
     jacobian_stderr,
+    stated_and_statistical,
     welch_frf,
 )
 from pipeline.reconstruct.signals import analog_butterworth_response
@@ -65,12 +66,15 @@ def actuator_frf(f_hz: np.ndarray, gain: float, bandwidth_hz: float, delay_s: fl
 
 @dataclass(frozen=True)
 class ActuatorPathID:
-    """Result of :func:`identify_actuator_path`."""
+    """Result of :func:`identify_actuator_path`. The actuator's ``*_stderr`` are the
+    stated errors: ``stderr_statistical`` (bootstrap where computed, else Jacobian)
+    times the fit's Birge ratio ``sqrt(max(1, chi2_red))``."""
 
     actuator: ActuatorModel
     frf: FrequencyResponse
     stderr_jacobian: Mapping[str, float]
     stderr_bootstrap: Mapping[str, float]
+    stderr_statistical: Mapping[str, float]
     initial: Mapping[str, float]
     fit: Mapping[str, Any]
 
@@ -247,7 +251,8 @@ def identify_actuator_path(
     g, fa, tau = math.exp(res.x[0]), math.exp(res.x[1]), float(res.x[2])
     se_jac = {"gain": g * se[0], "bandwidth_hz": fa * se[1], "delay_s": float(se[2])}
     se_boot = _actuator_bootstrap(spec, res.x, cfg)
-    se_use = se_boot or se_jac
+    stated, statistical, birge = stated_and_statistical(se_boot, se_jac, chi2)
+    se_use = {k: float(v) for k, v in stated.items()}
     act = ActuatorModel(
         bandwidth_hz=fa,
         delay_s=tau,
@@ -277,6 +282,7 @@ def identify_actuator_path(
         frf=frf,
         stderr_jacobian=se_jac,
         stderr_bootstrap=se_boot,
+        stderr_statistical={k: float(v) for k, v in statistical.items()},
         initial={"gain": g0, "bandwidth_hz": fa0, "delay_s": tau0},
         fit={
             "method": "weighted complex least squares on the H1 FRF (scipy least_squares, lm)",
@@ -285,6 +291,8 @@ def identify_actuator_path(
             "df_hz": float(spec.welch.df_hz),
             "n_segments": spec.welch.n_segments,
             "reduced_chi2": chi2,
+            "birge_ratio": birge,
+            "stderr_statistical": "bootstrap over Welch segments" if se_boot else "Jacobian",
             "cmd_lowpass": list(cmd_lowpass) if cmd_lowpass else None,
             "disp_lowpass": list(disp_lowpass) if disp_lowpass else None,
             "n_bootstrap": int(cfg.n_bootstrap) if se_boot else 0,

@@ -251,6 +251,7 @@ def _identified_actuator(
             "actuator_bandwidth_hz": actuator.bandwidth_hz_stderr,
             "actuator_delay_s": actuator.delay_s_stderr,
             "actuator_gain": actuator.gain_stderr,
+            **{f"actuator_{k}_statistical": v for k, v in aid.path.stderr_statistical.items()},
         },
         frfs={at.stem: (aid.path.frf,)},
     )
@@ -389,6 +390,10 @@ def _model_stderr(
     stderr["story_stiffness_N_per_m"] = k.frame_stderr
     stderr["frequencies_hz"] = sid.stderr["frequencies_hz"]
     stderr["damping_ratios"] = sid.stderr["damping_ratios"]
+    k_key = "tested_story_stiffness_N_per_m" if c == 1 else "story_stiffness_N_per_m"
+    stderr[f"{k_key}_statistical"] = sid.stderr_statistical["story_stiffness_N_per_m"]
+    for key in ("frequencies_hz", "damping_ratios"):
+        stderr[f"{key}_statistical"] = sid.stderr_statistical[key]
     for key, val in sid.stderr_jacobian.items():
         stderr[f"{key}_jacobian"] = val
     return stderr
@@ -405,7 +410,9 @@ def _structure_step(
             "initial": dict(sid.initial),
             **sid.fit,
             "tested_story_stiffness_N_per_m": k.tested.tolist(),
-            "stderr": "bootstrap over Welch segments" if sid.stderr_bootstrap else "Jacobian",
+            "stderr": "statistical (see stderr_statistical) x birge_ratio; NaN for the "
+            "damping of a mode the record does not resolve",
+            "damping_resolution": dict(sid.damping_resolution),
         },
     )
 

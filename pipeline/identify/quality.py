@@ -13,6 +13,12 @@ them with what the committed day and a second generated day reach):
 * the tendons (``/model/tendons``): the coefficient of determination of the force on
   ``x_a - x_c`` below :data:`MIN_TENDON_R2`, or the relative standard error of k_h.
 
+The structure also gets a ``damping_unresolved`` flag per mode whose half-power
+bandwidth ``2 zeta f`` is narrower than the FRF's resolution (Welch ``df`` times the
+window's equivalent noise bandwidth in bins), with the numbers and the reason (record
+too short, or Welch segment too short); that mode's damping is published with a NaN
+standard error.
+
 A part taken from nominal values (no actuator run) is not judged: the model's steps
 say so already ("nominal, not identified").
 """
@@ -93,10 +99,38 @@ def _stderr_flags(topic: str, label: str, key: str, value: Any, stderr: Any) -> 
     return out
 
 
+def _unresolved_damping_flags(topic: str, params: Mapping[str, Any]) -> list[QualityFlag]:
+    """``damping_unresolved``: a mode whose half-power bandwidth is below the FRF's
+    resolution (its damping is published with a NaN standard error)."""
+    res = params.get("damping_resolution")
+    if not isinstance(res, Mapping):
+        return []
+    out = []
+    for m in res.get("modes", ()):
+        if m.get("resolved", True):
+            continue
+        out.append(
+            QualityFlag(
+                "damping_unresolved",
+                topic,
+                detail=f"mode {m['mode']} damping not resolved: {m['reason']}",
+                values=(
+                    ("mode", float(m["mode"])),
+                    ("half_power_bandwidth_hz", float(m["half_power_bandwidth_hz"])),
+                    ("resolution_hz", float(res["resolution_hz"])),
+                    ("segment_needed_s", float(m["segment_needed_s"])),
+                ),
+            )
+        )
+    return out
+
+
 def _structure_flags(model: IdentifiedModel) -> list[QualityFlag]:
     topic = "/model/structure"
     step = _step(model, "identify_structure")
     flags = _chi2_flags(topic, "structure fit", step.params) if step is not None else []
+    if step is not None:
+        flags += _unresolved_damping_flags(topic, step.params)
     for key, label in (
         ("story_stiffness_N_per_m", "story stiffness"),
         ("damping_ratios", "damping ratio"),

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.optimize as so
@@ -19,10 +20,13 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "WelchFRF",
+    "birge_ratio",
     "block_bootstrap",
+    "equivalent_noise_bandwidth_bins",
     "h1_sigma",
     "jacobian_stderr",
     "leakage_kernel",
+    "stated_and_statistical",
     "welch_frf",
 ]
 
@@ -274,6 +278,43 @@ def block_bootstrap(rng: np.random.Generator, run_of: np.ndarray, block: int) ->
         pick = (starts[:, None] + np.arange(b)[None, :]).ravel()[:n]
         out.append(idx[pick])
     return np.concatenate(out)
+
+
+def birge_ratio(reduced_chi2: float) -> float:
+    """``sqrt(max(1, reduced_chi2))``: the factor that widens a fit's statistical standard
+    errors to cover the misfit its reduced chi-square shows (Birge 1932). A fit whose
+    residuals are as large as the data's own scatter (chi2_red <= 1) keeps its errors;
+    a non-finite chi-square gives NaN (no honest error can be stated)."""
+    if not math.isfinite(reduced_chi2):
+        return math.nan
+    return math.sqrt(max(1.0, float(reduced_chi2)))
+
+
+def stated_and_statistical(
+    bootstrap: Mapping[str, Any], jacobian: Mapping[str, Any], reduced_chi2: float
+) -> tuple[dict[str, Any], dict[str, Any], float]:
+    """``(stated, statistical, birge)`` standard errors of one fit.
+
+    ``statistical`` are the bootstrap errors where computed, else the Jacobian ones
+    (which :func:`jacobian_stderr` scaled by the reduced chi-square) taken back to the
+    data's own scatter; ``stated`` are those times :func:`birge_ratio`, so that a fit
+    whose model cannot explain the data (chi2_red > 1) states errors that include the
+    model-form error."""
+    birge = birge_ratio(reduced_chi2)
+    if bootstrap:
+        statistical = {k: np.asarray(v, float) for k, v in bootstrap.items()}
+    else:
+        unscale = 1.0 / math.sqrt(reduced_chi2) if reduced_chi2 > 0 else math.nan
+        statistical = {k: np.asarray(v, float) * unscale for k, v in jacobian.items()}
+    stated = {k: v * birge for k, v in statistical.items()}
+    return stated, statistical, birge
+
+
+def equivalent_noise_bandwidth_bins(window: np.ndarray) -> float:
+    """The window's equivalent noise bandwidth in frequency bins,
+    ``N sum w^2 / (sum w)^2`` (1.5 for a Hann window)."""
+    w = np.asarray(window, dtype=float)
+    return float(w.size * np.sum(w * w) / np.sum(w) ** 2)
 
 
 def jacobian_stderr(res: so.OptimizeResult) -> tuple[np.ndarray, np.ndarray, float]:

@@ -27,9 +27,11 @@ from pipeline.identify.shear_model import StructureProblem, modal_params
 from pipeline.identify.spectra import (
     WelchFRF,
     block_bootstrap,
+    equivalent_noise_bandwidth_bins,
     h1_sigma,
     jacobian_stderr,
     leakage_kernel,
+    stated_and_statistical,
     welch_frf,
 )
 from pipeline.physics.structure import (
@@ -43,6 +45,7 @@ log = logging.getLogger(__name__)
 __all__ = [
     "IdentificationRun",
     "StructureID",
+    "damping_resolution",
     "identify_structure",
 ]
 
@@ -120,8 +123,11 @@ class StructureID:
     tested when ``added_stiffness_N_per_m`` is 0); ``damping_ratios`` the modal ratios of
     the fitted structure, ``damping_C`` the matching classical damping matrix;
     ``frequencies_hz`` and ``mode_shapes`` (columns, 1 at the top floor) of the fitted
-    structure. ``stderr`` holds the bootstrap standard errors where computed, else the
-    Jacobian ones; both sets are in ``stderr_jacobian`` / ``stderr_bootstrap``.
+    structure. ``stderr`` holds the stated standard errors: the statistical ones
+    (``stderr_statistical``: the bootstrap's where computed, else the Jacobian's) times
+    the fit's Birge ratio ``sqrt(max(1, chi2_red))``, and NaN for the damping ratio of a
+    mode the record does not resolve (``damping_resolution``); both statistical sets are
+    in ``stderr_jacobian`` (scaled by chi2_red) / ``stderr_bootstrap``.
     """
 
     masses_kg: np.ndarray
@@ -135,6 +141,8 @@ class StructureID:
     stderr: Mapping[str, np.ndarray]
     stderr_jacobian: Mapping[str, np.ndarray]
     stderr_bootstrap: Mapping[str, np.ndarray]
+    stderr_statistical: Mapping[str, np.ndarray]
+    damping_resolution: Mapping[str, Any]
     initial: Mapping[str, Any]
     fit: Mapping[str, Any]
     frf: Mapping[str, tuple[FrequencyResponse, ...]] = field(default_factory=dict)
@@ -462,6 +470,59 @@ def _bootstrap_errors(
     }
 
 
+def damping_resolution(
+    frequencies_hz: np.ndarray,
+    damping_ratios: np.ndarray,
+    wf: WelchFRF,
+    shortest_run_s: float,
+    segment_s: float,
+) -> dict[str, Any]:
+    """Whether the FRF resolves each mode's half-power bandwidth ``2 zeta f``.
+
+    The resolution is the Welch bin ``df`` times the window's equivalent noise
+    bandwidth in bins (1.5 for Hann): a mode narrower than that is smeared by the
+    window, and its damping is biased high by more than the fit's statistics say. Per
+    mode: ``resolved``, and for an unresolved one the segment it would need
+    (``ENBW / bandwidth`` s) and the reason: the record is too short (that segment is
+    longer than a quarter of the shortest run, the longest :func:`welch_frf` uses) or
+    the configured ``welch_segment_s`` is."""
+    enbw = equivalent_noise_bandwidth_bins(wf.window)
+    resolution = enbw * wf.df_hz
+    bandwidth = 2.0 * np.asarray(damping_ratios, float) * np.asarray(frequencies_hz, float)
+    modes = []
+    for r, (f, bw) in enumerate(zip(frequencies_hz, bandwidth, strict=True)):
+        resolved = bool(bw >= resolution)
+        item: dict[str, Any] = {
+            "mode": r + 1,
+            "frequency_hz": float(f),
+            "half_power_bandwidth_hz": float(bw),
+            "resolved": resolved,
+        }
+        if not resolved:
+            need_s = enbw / bw if bw > 0 else math.inf
+            item["segment_needed_s"] = float(need_s)
+            if need_s > shortest_run_s / 4.0:
+                item["reason"] = (
+                    f"record too short: a {need_s:.4g} s Welch segment would resolve the "
+                    f"{bw:.4g} Hz half-power band; four of them need {4 * need_s:.4g} s, "
+                    f"the shortest identification run is {shortest_run_s:.4g} s"
+                )
+            else:
+                item["reason"] = (
+                    f"Welch segment too short: {1.0 / wf.df_hz:.4g} s (welch_segment_s "
+                    f"{segment_s:g}) gives {resolution:.4g} Hz resolution; "
+                    f"{need_s:.4g} s would resolve the {bw:.4g} Hz half-power band"
+                )
+        modes.append(item)
+    return {
+        "resolution_hz": float(resolution),
+        "df_hz": float(wf.df_hz),
+        "enbw_bins": float(enbw),
+        "criterion": "half-power bandwidth 2 zeta f >= df x window ENBW (bins)",
+        "modes": modes,
+    }
+
+
 #: (kind, label, unit in the output names) of the FRFs shown per run.
 _FRF_KINDS = (
     ("abs_acc", "base acceleration to floor absolute acceleration", "acc"),
@@ -603,11 +664,26 @@ def identify_structure(
     se_jac, chi2 = _jacobian_errors(prob, res)
     k, zeta = prob.params(theta)
     se_boot = _bootstrap_errors(prob, theta, meas, cfg)
+    se_stated, se_stat, birge = stated_and_statistical(se_boot, se_jac, chi2)
 
     K = shear_stiffness_matrix(k) + added_K
     C = modal_damping_matrix(np.diag(m), K, zeta)
     fitted = StructuralModel(M=np.diag(m), K=K, C=C, control_floor=control_floor)
     modal = fitted.modal()
+    resolution = damping_resolution(
+        modal.frequencies_hz,
+        zeta,
+        meas.welch,
+        min(r.base_acc_m_s2.size for r in runs) / fs,
+        cfg.welch_segment_s,
+    )
+    unresolved = [m["mode"] - 1 for m in resolution["modes"] if not m["resolved"]]
+    if unresolved:
+        se_stated["damping_ratios"] = se_stated["damping_ratios"].copy()
+        se_stated["damping_ratios"][unresolved] = np.nan
+    fit = _fit_record(cfg, kinds, start.f_peaks, meas.welch, mask, res, chi2)
+    fit["birge_ratio"] = birge
+    fit["stderr_statistical"] = "bootstrap over Welch segments" if se_boot else "Jacobian"
     frf = _run_frfs(runs, meas.welch, prob, theta, kinds, floors)
     log.info(
         "identified structure: f = %s Hz, zeta = %s, k = %s N/m",
@@ -624,10 +700,12 @@ def identify_structure(
         mode_shapes=modal.shapes,
         added_stiffness_N_per_m=float(added_stiffness_N_per_m),
         control_floor=control_floor,
-        stderr=se_boot or se_jac,
+        stderr=se_stated,
         stderr_jacobian=se_jac,
         stderr_bootstrap=se_boot,
+        stderr_statistical=se_stat,
+        damping_resolution=resolution,
         initial=start.record(),
-        fit=_fit_record(cfg, kinds, start.f_peaks, meas.welch, mask, res, chi2),
+        fit=fit,
         frf=frf,
     )

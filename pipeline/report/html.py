@@ -175,7 +175,10 @@ def _err_decimals(err: float, decimals: int, max_decimals: int = 6) -> int:
     return int(min(max(decimals, needed), max_decimals))
 
 
-def _with_err(values: Any, errs: Any, decimals: int, factor: float = 1.0) -> list[str]:
+def _with_err(
+    values: Any, errs: Any, decimals: int, factor: float = 1.0, nan_note: str = ""
+) -> list[str]:
+    """``value ± error`` texts; a NaN error gives ``value`` and ``nan_note``."""
     v = np.atleast_1d(np.asarray(values, dtype=float)) * factor
     e = None if errs is None else np.atleast_1d(np.asarray(errs, dtype=float)) * factor
     out = []
@@ -183,9 +186,26 @@ def _with_err(values: Any, errs: Any, decimals: int, factor: float = 1.0) -> lis
         if e is not None and i < e.size and np.isfinite(e[i]):
             d = _err_decimals(float(e[i]), decimals)
             out.append(f"{x:.{d}f} ± {e[i]:.{d}f}")
+        elif e is not None and i < e.size and nan_note:
+            out.append(f"{x:.{decimals}f} ({nan_note})")
         else:
             out.append(f"{x:.{decimals}f}")
     return out
+
+
+def _fit_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
+    """The fits' reduced chi-square and Birge ratio (the factor on their errors)."""
+    rows = []
+    for name, what in (("identify_structure", "Structure"), ("identify_actuator", "Actuator")):
+        st = next((s for s in model.steps if s.name == name), None)
+        if st is None or "reduced_chi2" not in st.params:
+            continue
+        chi2, birge = st.params.get("reduced_chi2"), st.params.get("birge_ratio")
+        text = f"{float(chi2):.3g}"
+        if isinstance(birge, int | float):
+            text += f" (errors × {float(birge):.3g})"
+        rows.append((f"{what} fit reduced chi-square", text))
+    return rows
 
 
 def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
@@ -201,7 +221,7 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
         ),
         (
             "Damping ratio (%), as tested",
-            _with_err(model.damping_ratios, se.get("damping_ratios"), 2, 100.0),
+            _with_err(model.damping_ratios, se.get("damping_ratios"), 2, 100.0, "unresolved"),
         ),
         (
             "Story stiffness, frame alone (kN/m)",
@@ -223,6 +243,7 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
         ("Actuator bandwidth (Hz)", _with_err(a.bandwidth_hz, a.bandwidth_hz_stderr, 2)[0]),
         ("Actuator delay (ms)", _with_err(a.delay_s, a.delay_s_stderr, 2, 1e3)[0]),
         ("Actuator gain", _with_err(a.gain, a.gain_stderr, 3)[0]),
+        *_fit_rows(model),
         ("Control floor", str(model.control_floor)),
         ("Identified from", ", ".join(model.source_trials)),
     ]

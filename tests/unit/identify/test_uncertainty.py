@@ -1,0 +1,76 @@
+"""Honest uncertainty: Birge inflation of the statistical standard errors, and the
+damping of a mode the record cannot resolve flagged and published without a sigma."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.testing import assert_allclose
+
+from pipeline.config import IdentifyConfig
+from pipeline.identify import identify_structure, welch_frf
+from pipeline.identify.spectra import birge_ratio, stated_and_statistical
+from pipeline.identify.structure import damping_resolution
+from tests.unit.identify.test_identify import MASSES, _three_story
+
+
+def test_birge_ratio_inflates_only_a_misfit() -> None:
+    assert birge_ratio(4.0) == 2.0
+    assert birge_ratio(0.64) == 1.0  # a fit better than its data keeps its errors
+    assert math.isnan(birge_ratio(math.nan))
+    boot = {"a": np.array([1.0, 2.0])}
+    jac = {"a": np.array([3.0, 6.0])}  # Jacobian errors carry sqrt(chi2) already
+    stated, statistical, b = stated_and_statistical(boot, jac, 9.0)
+    assert b == 3.0
+    assert_allclose(statistical["a"], [1.0, 2.0])
+    assert_allclose(stated["a"], [3.0, 6.0])
+    # without a bootstrap: the Jacobian's taken back to the data's scatter, then inflated
+    stated, statistical, _ = stated_and_statistical({}, jac, 9.0)
+    assert_allclose(statistical["a"], [1.0, 2.0])
+    assert_allclose(stated["a"], [3.0, 6.0])
+    stated, statistical, _ = stated_and_statistical({}, jac, 0.25)
+    assert_allclose(statistical["a"], [6.0, 12.0])
+    assert_allclose(stated["a"], [6.0, 12.0])
+
+
+def test_damping_resolution_numbers() -> None:
+    """40 s of data: Welch segments cut to 10 s (a quarter), 0.1 Hz bins, Hann ENBW 1.5
+    bins: 0.15 Hz resolution. A 2.5 Hz mode at 0.8 % (0.04 Hz band) is not resolved
+    (it needs 1.5 / 0.04 = 37.5 s segments: the record is too short); a 10 Hz mode at
+    5 % (1.0 Hz) is."""
+    fs = 200.0
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal(int(40 * fs))
+    wf = welch_frf([x], [x[:, None]], fs, segment_s=20.0)
+    assert wf.df_hz == 0.1
+    res = damping_resolution(np.array([2.5, 10.0]), np.array([0.008, 0.05]), wf, 40.0, 20.0)
+    assert_allclose(res["enbw_bins"], 1.5, rtol=1e-3)
+    assert_allclose(res["resolution_hz"], 0.15, rtol=1e-3)
+    m1, m2 = res["modes"]
+    assert not m1["resolved"] and m2["resolved"]
+    assert_allclose(m1["half_power_bandwidth_hz"], 0.04)
+    assert_allclose(m1["segment_needed_s"], 37.5, rtol=1e-3)
+    assert m1["reason"].startswith("record too short")
+    # a long record with a short configured segment: the segment is to blame
+    res = damping_resolution(np.array([2.5]), np.array([0.008]), wf, 400.0, 10.0)
+    assert res["modes"][0]["reason"].startswith("Welch segment too short")
+
+
+def test_short_record_flags_unresolved_damping_with_nan_sigma() -> None:
+    """On a 40 s record the 0.8 % first mode (about 0.04 Hz wide) is below the 0.15 Hz
+    resolution of 10 s segments: NaN sigma for its damping, the others keep theirs."""
+    sid = identify_structure([_three_story(40.0)], MASSES, config=IdentifyConfig(n_bootstrap=5))
+    modes = sid.damping_resolution["modes"]
+    unresolved = [m["mode"] for m in modes if not m["resolved"]]
+    assert 1 in unresolved
+    se = np.asarray(sid.stderr["damping_ratios"])
+    for r in range(3):
+        assert math.isnan(se[r]) == (r + 1 in unresolved)
+    assert np.all(np.isfinite(sid.stderr_statistical["damping_ratios"]))
+    # stated = statistical x Birge ratio where published
+    b = sid.fit["birge_ratio"]
+    assert b >= 1.0
+    assert_allclose(
+        sid.stderr["frequencies_hz"], b * np.asarray(sid.stderr_statistical["frequencies_hz"])
+    )

@@ -382,6 +382,11 @@ class IdentifyConfig:
     kh_from_locked_tendons
         Without an actuator run, take k_h from the locked identification run's load
         cells (default True) rather than the nominal ``rig`` record.
+    general_model
+        Fit the general structural model (full symmetric stiffness, modal damping plus
+        a dashpot at the control floor) beside the shear building and keep the one the
+        Bayesian information criterion prefers (default True; False: the shear
+        building only, as before issue 21).
     """
 
     welch_segment_s: float = 20.0
@@ -396,6 +401,7 @@ class IdentifyConfig:
     actuator_band_hz: tuple[float, float] = (0.5, 80.0)
     tendon_lowpass_hz: float = 40.0
     kh_from_locked_tendons: bool = True
+    general_model: bool = True
 
     def __post_init__(self) -> None:
         for name in ("welch_segment_s", "actuator_segment_s", "tendon_lowpass_hz"):

@@ -360,7 +360,12 @@ class IdentifiedModel:
     is n k_c cos^2(theta); ``frequencies_hz``, ``damping_ratios`` and
     ``mode_shapes`` are of the structure as tested (tendons attached, actuator
     locked). ``damping_C`` is the identified damping matrix (N s/m).
-    ``stderr`` holds standard errors keyed like the fields.
+    ``stderr`` holds standard errors keyed like the fields (stated: the statistical ones,
+    ``<key>_statistical``, times the fit's Birge ratio). ``structure_model`` is the
+    structural model the data chose, "shear" (the stiffness is the shear building of
+    ``story_stiffness_N_per_m``) or "general" (``stiffness_K_N_per_m``, the frame's full
+    symmetric stiffness, N/m; ``story_stiffness_N_per_m`` then that of the equivalent
+    shear building); ``stiffness_K_N_per_m`` is ``None`` for the shear model.
     """
 
     masses_kg: np.ndarray
@@ -377,6 +382,8 @@ class IdentifiedModel:
     steps: tuple[ProcessingStep, ...] = ()
     #: Identification fits beyond their documented thresholds (``fit_quality``).
     flags: tuple[QualityFlag, ...] = ()
+    structure_model: str = "shear"
+    stiffness_K_N_per_m: np.ndarray | None = None
 
 
 # ------------------------------------------------------------------------ resimulate

@@ -188,6 +188,18 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
             "delay_s_stderr": to_jsonable(a.delay_s_stderr),
             "gain_stderr": to_jsonable(a.gain_stderr),
         },
+        "structure_model": model.structure_model,
+        "stiffness_K_N_per_m": None
+        if model.stiffness_K_N_per_m is None
+        else to_jsonable(np.asarray(model.stiffness_K_N_per_m, float)),
+        "model_selection": next(
+            (
+                to_jsonable(st.params.get("model_selection"))
+                for st in model.steps
+                if st.name == "identify_structure"
+            ),
+            None,
+        ),
         "control_floor": int(model.control_floor),
         "mode_shapes": to_jsonable(np.asarray(model.mode_shapes, float)),
         "damping_C_N_s_per_m": to_jsonable(np.asarray(model.damping_C, float)),

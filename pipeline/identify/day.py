@@ -36,7 +36,12 @@ from pipeline.data import (
 from pipeline.formats.outputs import NOT_IDENTIFIED
 from pipeline.identify.actuator import TendonID, identify_actuator, identify_tendon_stiffness
 from pipeline.identify.quality import fit_flags
-from pipeline.identify.structure import IdentificationRun, StructureID, identify_structure
+from pipeline.identify.structure import (
+    IdentificationRun,
+    StructureID,
+    equivalent_story_stiffness,
+    identify_structure,
+)
 from pipeline.physics.models import DEFAULT_ACTUATOR
 
 log = logging.getLogger(__name__)
@@ -141,6 +146,7 @@ class _FrameStiffness:
     tested_stderr: np.ndarray
     frame: np.ndarray
     frame_stderr: np.ndarray
+    frame_K: np.ndarray | None = None
 
 
 def _choose_runs(trials: Sequence[Trial], kinematics: Mapping[str, Kinematics]) -> _DayRuns:
@@ -362,6 +368,21 @@ def _frame_stiffness(sid: StructureID, kh: float, kh_se: float | None, c: int) -
     one is not positive."""
     k_fit = np.asarray(sid.story_stiffness_N_per_m, float)
     se_k = np.asarray(sid.stderr["story_stiffness_N_per_m"], float)
+    frame_K = None
+    if sid.structure_model == "general" and sid.stiffness_K_N_per_m is not None:
+        # the full stiffness less the tendons (at the control floor, wherever it is);
+        # its story stiffnesses are the equivalent shear building's
+        frame_K = np.array(sid.stiffness_K_N_per_m, float)
+        frame_K[c - 1, c - 1] -= kh
+        if np.any(np.linalg.eigvalsh(frame_K) <= 0):
+            raise ValueError(
+                f"identify_day: the frame's stiffness {frame_K.tolist()} N/m is not "
+                f"positive definite (k_h {kh:.6g} N/m)"
+            )
+        k_frame = equivalent_story_stiffness(sid.masses_kg, frame_K, k_fit)
+        se_frame = se_k.copy()
+        se_frame[c - 1] = math.hypot(se_k[c - 1], kh_se or 0.0)
+        return _FrameStiffness(k_fit, se_k, k_frame, se_frame, frame_K)
     if c == 1:
         k_frame = k_fit.copy()
         k_frame[0] -= kh
@@ -394,6 +415,9 @@ def _model_stderr(
     stderr[f"{k_key}_statistical"] = sid.stderr_statistical["story_stiffness_N_per_m"]
     for key in ("frequencies_hz", "damping_ratios"):
         stderr[f"{key}_statistical"] = sid.stderr_statistical[key]
+    if "stiffness_K_N_per_m" in sid.stderr:
+        # upper triangle, row by row; the tendons' k_h error on the control floor's entry
+        stderr["stiffness_K_N_per_m_upper"] = sid.stderr["stiffness_K_N_per_m"]
     for key, val in sid.stderr_jacobian.items():
         stderr[f"{key}_jacobian"] = val
     return stderr
@@ -499,5 +523,7 @@ def identify_day(
         stderr=_model_stderr(ta, sid, k, c),
         source_trials=tuple(t.stem for t in runs.used),
         steps=(_structure_step(runs.id_trials, sid, k), *ta.steps),
+        structure_model=sid.structure_model,
+        stiffness_K_N_per_m=k.frame_K,
     )
     return dataclasses.replace(model, flags=fit_flags(model)), frfs

@@ -23,6 +23,12 @@ import scipy.signal as sig
 
 from pipeline.config import IdentifyConfig
 from pipeline.data import FrequencyResponse
+from pipeline.identify.model_choice import (
+    equivalent_story_stiffness,
+    general_candidate,
+    model_selection,
+    shear_candidate,
+)
 from pipeline.identify.shear_model import StructureProblem, modal_params
 from pipeline.identify.spectra import (
     WelchFRF,
@@ -36,7 +42,6 @@ from pipeline.identify.spectra import (
 )
 from pipeline.physics.structure import (
     StructuralModel,
-    modal_damping_matrix,
     shear_stiffness_matrix,
 )
 
@@ -46,6 +51,7 @@ __all__ = [
     "IdentificationRun",
     "StructureID",
     "damping_resolution",
+    "equivalent_story_stiffness",
     "identify_structure",
 ]
 
@@ -128,6 +134,12 @@ class StructureID:
     the fit's Birge ratio ``sqrt(max(1, chi2_red))``, and NaN for the damping ratio of a
     mode the record does not resolve (``damping_resolution``); both statistical sets are
     in ``stderr_jacobian`` (scaled by chi2_red) / ``stderr_bootstrap``.
+    ``structure_model`` is the model the data chose ("shear" or "general", by BIC;
+    ``fit["model_selection"]``); ``stiffness_K_N_per_m`` the fitted stiffness matrix as
+    tested (with the added stiffness); for the general model ``story_stiffness_N_per_m``
+    is the equivalent shear building's (:func:`equivalent_story_stiffness`),
+    ``frequencies_hz``, ``damping_ratios`` those of its complex modes and
+    ``mode_shapes`` their real parts.
     """
 
     masses_kg: np.ndarray
@@ -146,12 +158,17 @@ class StructureID:
     initial: Mapping[str, Any]
     fit: Mapping[str, Any]
     frf: Mapping[str, tuple[FrequencyResponse, ...]] = field(default_factory=dict)
+    structure_model: str = "shear"
+    stiffness_K_N_per_m: np.ndarray | None = None
 
     def model(self) -> StructuralModel:
         """The fitted structure as a :class:`StructuralModel`."""
-        K = shear_stiffness_matrix(self.story_stiffness_N_per_m)
-        c = self.control_floor - 1
-        K[c, c] += self.added_stiffness_N_per_m
+        if self.stiffness_K_N_per_m is not None:
+            K = np.array(self.stiffness_K_N_per_m, float)
+        else:
+            K = shear_stiffness_matrix(self.story_stiffness_N_per_m)
+            c = self.control_floor - 1
+            K[c, c] += self.added_stiffness_N_per_m
         return StructuralModel(
             M=np.diag(self.masses_kg), K=K, C=self.damping_C, control_floor=self.control_floor
         )
@@ -660,52 +677,58 @@ def identify_structure(
     res = _fit_structure(prob, start.theta0, meas.H, meas.sigma)
     if not res.success:
         log.warning("identify_structure: least squares did not converge: %s", res.message)
-    theta = res.x
     se_jac, chi2 = _jacobian_errors(prob, res)
-    k, zeta = prob.params(theta)
-    se_boot = _bootstrap_errors(prob, theta, meas, cfg)
-    se_stated, se_stat, birge = stated_and_statistical(se_boot, se_jac, chi2)
-
-    K = shear_stiffness_matrix(k) + added_K
-    C = modal_damping_matrix(np.diag(m), K, zeta)
-    fitted = StructuralModel(M=np.diag(m), K=K, C=C, control_floor=control_floor)
-    modal = fitted.modal()
+    se_boot = _bootstrap_errors(prob, res.x, meas, cfg)
+    shear = shear_candidate(prob, res, se_jac, se_boot, chi2, control_floor)
+    fit = _fit_record(cfg, kinds, start.f_peaks, meas.welch, mask, res, chi2)
+    chosen = shear
+    if cfg.general_model:
+        general = general_candidate(prob, res.x, meas.H, meas.sigma, kernel, control_floor)
+        selection = model_selection(shear, general)
+        fit["model_selection"] = selection
+        if selection["chosen"] == "general":
+            chosen = general
+            fit.update(general.fit)
+    se_stated, se_stat, birge = stated_and_statistical(chosen.se_boot, chosen.se_jac, chosen.chi2)
     resolution = damping_resolution(
-        modal.frequencies_hz,
-        zeta,
+        chosen.frequencies_hz,
+        chosen.damping_ratios,
         meas.welch,
         min(r.base_acc_m_s2.size for r in runs) / fs,
         cfg.welch_segment_s,
     )
-    unresolved = [m["mode"] - 1 for m in resolution["modes"] if not m["resolved"]]
+    unresolved = [md["mode"] - 1 for md in resolution["modes"] if not md["resolved"]]
     if unresolved:
         se_stated["damping_ratios"] = se_stated["damping_ratios"].copy()
         se_stated["damping_ratios"][unresolved] = np.nan
-    fit = _fit_record(cfg, kinds, start.f_peaks, meas.welch, mask, res, chi2)
+    fit["structure_model"] = chosen.name
     fit["birge_ratio"] = birge
-    fit["stderr_statistical"] = "bootstrap over Welch segments" if se_boot else "Jacobian"
-    frf = _run_frfs(runs, meas.welch, prob, theta, kinds, floors)
+    fit["stderr_statistical"] = "bootstrap over Welch segments" if chosen.se_boot else "Jacobian"
+    frf = _run_frfs(runs, meas.welch, chosen.problem, chosen.theta, kinds, floors)
     log.info(
-        "identified structure: f = %s Hz, zeta = %s, k = %s N/m",
-        np.round(modal.frequencies_hz, 4),
-        np.round(zeta, 5),
-        np.round(k, 0),
+        "identified structure (%s model): f = %s Hz, zeta = %s, k = %s N/m",
+        chosen.name,
+        np.round(chosen.frequencies_hz, 4),
+        np.round(chosen.damping_ratios, 5),
+        np.round(chosen.story_stiffness_N_per_m, 0),
     )
     return StructureID(
         masses_kg=m,
-        story_stiffness_N_per_m=k,
-        damping_ratios=zeta,
-        damping_C=C,
-        frequencies_hz=modal.frequencies_hz,
-        mode_shapes=modal.shapes,
+        story_stiffness_N_per_m=chosen.story_stiffness_N_per_m,
+        damping_ratios=chosen.damping_ratios,
+        damping_C=chosen.C,
+        frequencies_hz=chosen.frequencies_hz,
+        mode_shapes=chosen.mode_shapes,
         added_stiffness_N_per_m=float(added_stiffness_N_per_m),
         control_floor=control_floor,
         stderr=se_stated,
-        stderr_jacobian=se_jac,
-        stderr_bootstrap=se_boot,
+        stderr_jacobian=chosen.se_jac,
+        stderr_bootstrap=chosen.se_boot,
         stderr_statistical=se_stat,
         damping_resolution=resolution,
         initial=start.record(),
         fit=fit,
         frf=frf,
+        structure_model=chosen.name,
+        stiffness_K_N_per_m=chosen.K,
     )

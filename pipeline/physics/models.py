@@ -43,10 +43,17 @@ DEFAULT_ACTUATOR = ActuatorModel(bandwidth_hz=60.0, delay_s=0.002, gain=1.0)
 
 
 def frame_model(model: IdentifiedModel) -> StructuralModel:
-    """The identified frame alone (u on the control floor): the control design model."""
+    """The identified frame alone (u on the control floor): the control design model.
+    Its stiffness is the chosen structural model's: the full ``stiffness_K_N_per_m`` of
+    the general model, else the shear building of ``story_stiffness_N_per_m``."""
+    K = (
+        shear_stiffness_matrix(model.story_stiffness_N_per_m)
+        if model.stiffness_K_N_per_m is None
+        else np.array(model.stiffness_K_N_per_m, float)
+    )
     return StructuralModel(
         M=np.diag(np.asarray(model.masses_kg, float)),
-        K=shear_stiffness_matrix(model.story_stiffness_N_per_m),
+        K=K,
         C=np.asarray(model.damping_C, float),
         control_floor=model.control_floor,
     )

@@ -193,14 +193,40 @@ def _with_err(
     return out
 
 
+def _structure_model_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
+    """The structural model the data chose, both criteria, and the general model's
+    stiffness matrix."""
+    st = next((s for s in model.steps if s.name == "identify_structure"), None)
+    sel = None if st is None else st.params.get("model_selection")
+    if not isinstance(sel, dict):
+        return [("Structural model", model.structure_model)]
+    text = (
+        f"{model.structure_model} (BIC: shear {float(sel['shear']['bic']):.6g}, "
+        f"general {float(sel['general']['bic']):.6g}; reduced chi-square: shear "
+        f"{float(sel['shear']['reduced_chi2']):.3g}, general "
+        f"{float(sel['general']['reduced_chi2']):.3g})"
+    )
+    rows = [("Structural model (lower BIC)", text)]
+    if model.stiffness_K_N_per_m is not None:
+        K = np.asarray(model.stiffness_K_N_per_m, float) * 1e-3
+        rows.append(
+            (
+                "Stiffness matrix K, frame alone (kN/m)",
+                "; ".join(" ".join(f"{x:.1f}" for x in row) for row in K),
+            )
+        )
+    return rows
+
+
 def _fit_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     """The fits' reduced chi-square and Birge ratio (the factor on their errors)."""
     rows = []
     for name, what in (("identify_structure", "Structure"), ("identify_actuator", "Actuator")):
         st = next((s for s in model.steps if s.name == name), None)
-        if st is None or "reduced_chi2" not in st.params:
+        chi2 = None if st is None else st.params.get("reduced_chi2")
+        if st is None or not isinstance(chi2, int | float):
             continue
-        chi2, birge = st.params.get("reduced_chi2"), st.params.get("birge_ratio")
+        birge = st.params.get("birge_ratio")
         text = f"{float(chi2):.3g}"
         if isinstance(birge, int | float):
             text += f" (errors × {float(birge):.3g})"
@@ -243,6 +269,7 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
         ("Actuator bandwidth (Hz)", _with_err(a.bandwidth_hz, a.bandwidth_hz_stderr, 2)[0]),
         ("Actuator delay (ms)", _with_err(a.delay_s, a.delay_s_stderr, 2, 1e3)[0]),
         ("Actuator gain", _with_err(a.gain, a.gain_stderr, 3)[0]),
+        *_structure_model_rows(model),
         *_fit_rows(model),
         ("Control floor", str(model.control_floor)),
         ("Identified from", ", ".join(model.source_trials)),

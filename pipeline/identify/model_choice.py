@@ -1,0 +1,230 @@
+"""The structure fit's candidate models and the choice between them.
+
+:func:`shear_candidate` (the shear building fitted by
+:func:`~pipeline.identify.structure.identify_structure`) and :func:`general_candidate`
+(the general model of :mod:`pipeline.identify.general_model`, started from the shear
+fit) as :class:`CandidateFit`; :func:`model_selection` keeps the one with the lower
+Bayesian information criterion of the weighted complex FRF residual,
+``BIC = chi2 + p ln N`` (the weights are the H1 standard errors, so ``chi2`` is a
+log-likelihood up to a constant). :func:`equivalent_story_stiffness` gives a general
+stiffness as the shear building with the same natural frequencies.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.optimize as so
+
+from pipeline.identify.general_model import GeneralStructureProblem, complex_modes
+from pipeline.identify.shear_model import StructureProblem, modal_params
+from pipeline.identify.spectra import jacobian_stderr
+from pipeline.physics.structure import (
+    StructuralModel,
+    modal_damping_matrix,
+    shear_stiffness_matrix,
+)
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "CandidateFit",
+    "equivalent_story_stiffness",
+    "general_candidate",
+    "model_selection",
+    "shear_candidate",
+]
+
+
+@dataclass(frozen=True)
+class CandidateFit:
+    """One candidate model's fit: its problem and parameters, the structure as tested
+    (``K`` with the added stiffness, ``C``), its modes, the story stiffnesses of the
+    shear building (the equivalent one for the general model, added stiffness out), the
+    Jacobian and bootstrap errors, the weighted chi-square, its number of parameters and
+    residuals, and the model's own ``fit`` entries."""
+
+    name: str
+    problem: StructureProblem
+    theta: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+    frequencies_hz: np.ndarray
+    damping_ratios: np.ndarray
+    mode_shapes: np.ndarray
+    story_stiffness_N_per_m: np.ndarray
+    se_jac: dict[str, np.ndarray]
+    se_boot: dict[str, np.ndarray]
+    chi2: float
+    chi2_total: float
+    n_params: int
+    n_residuals: int
+    fit: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def bic(self) -> float:
+        """Bayesian information criterion of the weighted complex residual (the sigma
+        are the H1 standard errors): ``chi2 + p ln N``."""
+        return self.chi2_total + self.n_params * math.log(self.n_residuals)
+
+
+def shear_candidate(
+    prob: StructureProblem,
+    res: so.OptimizeResult,
+    se_jac: dict[str, np.ndarray],
+    se_boot: dict[str, np.ndarray],
+    chi2: float,
+    control_floor: int,
+) -> CandidateFit:
+    k, zeta = prob.params(res.x)
+    K = shear_stiffness_matrix(k) + prob.added_K
+    C = modal_damping_matrix(np.diag(prob.m), K, zeta)
+    modal = StructuralModel(M=np.diag(prob.m), K=K, C=C, control_floor=control_floor).modal()
+    return CandidateFit(
+        name="shear",
+        problem=prob,
+        theta=res.x,
+        K=K,
+        C=C,
+        frequencies_hz=modal.frequencies_hz,
+        damping_ratios=zeta,
+        mode_shapes=modal.shapes,
+        story_stiffness_N_per_m=k,
+        se_jac=se_jac,
+        se_boot=se_boot,
+        chi2=chi2,
+        chi2_total=float(2.0 * res.cost),
+        n_params=int(res.x.size),
+        n_residuals=int(res.fun.size),
+    )
+
+
+def equivalent_story_stiffness(
+    masses_kg: np.ndarray, K: np.ndarray, start_N_per_m: np.ndarray
+) -> np.ndarray:
+    """The story stiffnesses of the shear building with ``masses_kg`` whose undamped
+    natural frequencies are those of ``(K, diag(masses_kg))`` (the nearest to
+    ``start_N_per_m``): what the general model's stiffness is as a shear building,
+    comparable with the story stiffnesses of the shear model."""
+    m = np.asarray(masses_kg, float)
+    w2 = sla.eigh(np.asarray(K, float), np.diag(m), eigvals_only=True)
+    target = np.sqrt(np.maximum(w2, 0.0))
+    zero = np.zeros((m.size, m.size))
+
+    def res(theta: np.ndarray) -> np.ndarray:
+        return np.log(modal_params(m, np.exp(theta), zero)[0] / target)
+
+    out = so.least_squares(res, np.log(start_N_per_m), method="lm", xtol=1e-14, ftol=1e-14)
+    return np.exp(out.x)
+
+
+def _delta_stderr(g: Any, theta: np.ndarray, cov: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """Standard errors of ``g(theta)`` by the delta method (central differences)."""
+    J = np.column_stack(
+        [
+            (np.ravel(g(theta + eps * e)) - np.ravel(g(theta - eps * e))) / (2 * eps)
+            for e in np.eye(theta.size)
+        ]
+    )
+    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", J, cov, J), 0.0))
+
+
+def general_candidate(
+    shear_prob: StructureProblem,
+    theta_shear: np.ndarray,
+    H: np.ndarray,
+    sigma: np.ndarray,
+    kernel: tuple[np.ndarray, np.ndarray] | None,
+    control_floor: int,
+) -> CandidateFit:
+    """The general model (:mod:`pipeline.identify.general_model`) fitted from the shear
+    fit's structure (no dashpot), with Jacobian standard errors (delta method)."""
+    m, added_K = shear_prob.m, shear_prob.added_K
+    k, zeta = shear_prob.params(theta_shear)
+    K0 = shear_stiffness_matrix(k) + added_K
+    c = control_floor - 1
+    prob = GeneralStructureProblem(
+        m,
+        added_K,
+        tuple("abs_acc" if a else "rel_disp" for a in shear_prob.is_acc),
+        shear_prob.floors,
+        shear_prob.f,
+        shear_prob.mask,
+        kernel,
+        control_floor,
+        k_scale=float(np.mean(np.diag(K0))),
+        c_scale=float(2.0 * np.mean(zeta) * math.sqrt(K0[c, c] * m[c])),
+    )
+    theta0 = prob.theta_from(K0, zeta, 0.0)
+    res = so.least_squares(prob.residual, theta0, args=(H, sigma), method="trf", x_scale=1.0)
+    if not res.success:
+        log.warning("identify_structure (general model): no convergence: %s", res.message)
+    cov, _se, chi2 = jacobian_stderr(res)
+    K, C, _zeta_modal, c_d = prob.matrices(res.x)
+    freqs, damping, shapes = complex_modes(np.diag(m), K, C)
+
+    def story(theta: np.ndarray) -> np.ndarray:
+        return equivalent_story_stiffness(m, prob.matrices(theta)[0] - added_K, k)
+
+    iu = np.triu_indices(m.size)
+    se_jac = {
+        "story_stiffness_N_per_m": _delta_stderr(story, res.x, cov),
+        "damping_ratios": _delta_stderr(prob.damping, res.x, cov),
+        "frequencies_hz": _delta_stderr(prob.frequencies, res.x, cov),
+        "stiffness_K_N_per_m": _delta_stderr(lambda t: prob.matrices(t)[0][iu], res.x, cov),
+        "dashpot_N_s_per_m": _delta_stderr(lambda t: prob.matrices(t)[3], res.x, cov),
+    }
+    return CandidateFit(
+        name="general",
+        problem=prob,
+        theta=res.x,
+        K=K,
+        C=C,
+        frequencies_hz=freqs,
+        damping_ratios=damping,
+        mode_shapes=np.real(shapes),
+        story_stiffness_N_per_m=story(res.x),
+        se_jac=se_jac,
+        se_boot={},
+        chi2=chi2,
+        chi2_total=float(2.0 * res.cost),
+        n_params=int(res.x.size),
+        n_residuals=int(res.fun.size),
+        fit={
+            "parameters": "Cholesky factor of K as tested (log diagonal), log modal damping "
+            "ratio, dashpot at the control floor",
+            "cost": float(res.cost),
+            "reduced_chi2": chi2,
+            "nfev": int(res.nfev),
+            "success": bool(res.success),
+            "dashpot_N_s_per_m": float(c_d),
+            "stiffness_K_N_per_m": K.tolist(),
+        },
+    )
+
+
+def model_selection(shear: CandidateFit, general: CandidateFit) -> dict[str, Any]:
+    """Both candidates' criteria and the one chosen (the lower BIC)."""
+
+    def entry(c: CandidateFit) -> dict[str, Any]:
+        return {
+            "bic": c.bic,
+            "chi2": c.chi2_total,
+            "reduced_chi2": c.chi2,
+            "n_params": c.n_params,
+        }
+
+    return {
+        "criterion": "BIC = chi2 + p ln N of the weighted complex FRF residual "
+        "(sigma: the H1 standard errors); the lower is chosen",
+        "n_residuals": shear.n_residuals,
+        "shear": entry(shear),
+        "general": entry(general),
+        "chosen": "general" if general.bic < shear.bic else "shear",
+    }

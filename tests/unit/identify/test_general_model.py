@@ -1,0 +1,105 @@
+"""The general structural model: a known non-tridiagonal K and a non-proportional C
+recovered from synthetic white-noise runs, and the BIC choosing the shear building on a
+shear building and the general model on a frame."""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+from numpy.testing import assert_allclose
+
+from pipeline.config import IdentifyConfig
+from pipeline.identify import IdentificationRun, identify_structure
+from pipeline.identify.general_model import complex_modes, general_frf
+from pipeline.identify.structure import StructureID
+from pipeline.physics.structure import StructuralModel, modal_damping_matrix, shear_stiffness_matrix
+from tests.unit.identify.test_identify import (
+    ACC_NOISE,
+    DISP_NOISE,
+    FS,
+    K_TESTED,
+    MASSES,
+    _base_response,
+    _noisy,
+    _three_story,
+)
+
+#: A frame: the shear building with 4 % coupling between floors 1 and 3 (K[0, 2]).
+K_FRAME_TRUE = shear_stiffness_matrix(K_TESTED)
+K_FRAME_TRUE[0, 2] = K_FRAME_TRUE[2, 0] = 0.04 * K_TESTED[1]
+#: Classical 0.8 % damping plus a 1500 N s/m dashpot at floor 1 (non-proportional).
+DASHPOT = 1500.0
+C_TRUE = modal_damping_matrix(np.diag(MASSES), K_FRAME_TRUE, 0.008)
+C_TRUE[0, 0] += DASHPOT
+FAST = IdentifyConfig(n_bootstrap=5)
+
+
+@cache
+def _frame_run() -> IdentificationRun:
+    model = StructuralModel(M=np.diag(MASSES), K=K_FRAME_TRUE, C=C_TRUE, control_floor=1)
+    w, x, a = _base_response(model, 200.0, 0.03 * 9.80665 * 1.5, 21)
+    rng = np.random.default_rng(22)
+    return IdentificationRun(
+        label="frame",
+        fs_hz=FS,
+        base_acc_m_s2=_noisy(w, ACC_NOISE, rng),
+        abs_acc_m_s2=_noisy(a, ACC_NOISE, rng),
+        rel_disp_m=_noisy(x, DISP_NOISE, rng),
+    )
+
+
+@cache
+def _frame_fit() -> StructureID:
+    return identify_structure([_frame_run()], MASSES, config=FAST)
+
+
+def test_general_frf_modal_sum_equals_direct_solution() -> None:
+    """The complex-mode residues reproduce -(K - w^2 M + i w C)^-1 M 1."""
+    from pipeline.identify.general_model import GeneralStructureProblem
+
+    f = np.linspace(0.5, 20.0, 200)
+    Ha, Hx = general_frf(f, np.diag(MASSES), K_FRAME_TRUE, C_TRUE)
+    kinds = ("abs_acc",) * 3 + ("rel_disp",) * 3
+    prob = GeneralStructureProblem(
+        MASSES, np.zeros((3, 3)), kinds, np.array([0, 1, 2, 0, 1, 2]), f,
+        np.ones((f.size, 6), bool), None, 1, k_scale=1e6, c_scale=1e3,
+    )  # fmt: skip
+    zeta = np.full(3, 0.008)
+    theta = prob.theta_from(K_FRAME_TRUE, zeta, DASHPOT)
+    K, C, _, c_d = prob.matrices(theta)
+    assert_allclose(K, K_FRAME_TRUE, rtol=1e-12)
+    assert_allclose(C, C_TRUE, rtol=1e-12)
+    assert c_d == DASHPOT
+    H = prob.model(theta, f)
+    assert_allclose(H[:, :3], Ha, rtol=1e-9, atol=1e-12)
+    assert_allclose(H[:, 3:], Hx, rtol=1e-9, atol=1e-15)
+
+
+def test_general_model_recovers_a_frame_and_is_chosen() -> None:
+    sid = _frame_fit()
+    sel = sid.fit["model_selection"]
+    assert sid.structure_model == "general" == sel["chosen"]
+    assert sel["general"]["bic"] < sel["shear"]["bic"]
+    assert sid.stiffness_K_N_per_m is not None
+    K = np.asarray(sid.stiffness_K_N_per_m)
+    # every entry within 1 % of the largest, the coupling term within 10 % of itself
+    assert np.max(np.abs(K - K_FRAME_TRUE)) < 0.01 * np.max(np.abs(K_FRAME_TRUE))
+    assert_allclose(K[0, 2], K_FRAME_TRUE[0, 2], rtol=0.10)
+    f_true, z_true, _ = complex_modes(np.diag(MASSES), K_FRAME_TRUE, C_TRUE)
+    assert_allclose(sid.frequencies_hz, f_true, rtol=1e-3)
+    assert_allclose(sid.damping_ratios, z_true, rtol=0.10)
+    assert_allclose(sid.fit["dashpot_N_s_per_m"], DASHPOT, rtol=0.15)
+    assert_allclose(np.asarray(sid.damping_C)[0, 0], C_TRUE[0, 0], rtol=0.10)
+    assert sid.fit["reduced_chi2"] < 1.5
+
+
+def test_bic_keeps_the_shear_building_on_a_shear_building() -> None:
+    sid = identify_structure([_three_story()], MASSES, config=FAST)
+    sel = sid.fit["model_selection"]
+    assert sid.structure_model == "shear" == sel["chosen"]
+    assert sel["shear"]["bic"] < sel["general"]["bic"]
+    # the general model cannot do much better than the true model class
+    assert sel["shear"]["chi2"] - sel["general"]["chi2"] < 4 * np.log(sel["n_residuals"])
+    off = IdentifyConfig(n_bootstrap=5, general_model=False)
+    assert "model_selection" not in identify_structure([_three_story()], MASSES, config=off).fit

@@ -23,18 +23,25 @@ import scipy.signal as sig
 
 from pipeline.config import IdentifyConfig
 from pipeline.data import FrequencyResponse
+from pipeline.identify.model_choice import (
+    equivalent_story_stiffness,
+    general_candidate,
+    model_selection,
+    shear_candidate,
+)
 from pipeline.identify.shear_model import StructureProblem, modal_params
 from pipeline.identify.spectra import (
     WelchFRF,
     block_bootstrap,
+    equivalent_noise_bandwidth_bins,
     h1_sigma,
     jacobian_stderr,
     leakage_kernel,
+    stated_and_statistical,
     welch_frf,
 )
 from pipeline.physics.structure import (
     StructuralModel,
-    modal_damping_matrix,
     shear_stiffness_matrix,
 )
 
@@ -43,6 +50,8 @@ log = logging.getLogger(__name__)
 __all__ = [
     "IdentificationRun",
     "StructureID",
+    "damping_resolution",
+    "equivalent_story_stiffness",
     "identify_structure",
 ]
 
@@ -120,8 +129,17 @@ class StructureID:
     tested when ``added_stiffness_N_per_m`` is 0); ``damping_ratios`` the modal ratios of
     the fitted structure, ``damping_C`` the matching classical damping matrix;
     ``frequencies_hz`` and ``mode_shapes`` (columns, 1 at the top floor) of the fitted
-    structure. ``stderr`` holds the bootstrap standard errors where computed, else the
-    Jacobian ones; both sets are in ``stderr_jacobian`` / ``stderr_bootstrap``.
+    structure. ``stderr`` holds the stated standard errors: the statistical ones
+    (``stderr_statistical``: the bootstrap's where computed, else the Jacobian's) times
+    the fit's Birge ratio ``sqrt(max(1, chi2_red))``, and NaN for the damping ratio of a
+    mode the record does not resolve (``damping_resolution``); both statistical sets are
+    in ``stderr_jacobian`` (scaled by chi2_red) / ``stderr_bootstrap``.
+    ``structure_model`` is the model the data chose ("shear" or "general", by BIC;
+    ``fit["model_selection"]``); ``stiffness_K_N_per_m`` the fitted stiffness matrix as
+    tested (with the added stiffness); for the general model ``story_stiffness_N_per_m``
+    is the equivalent shear building's (:func:`equivalent_story_stiffness`),
+    ``frequencies_hz``, ``damping_ratios`` those of its complex modes and
+    ``mode_shapes`` their real parts.
     """
 
     masses_kg: np.ndarray
@@ -135,15 +153,22 @@ class StructureID:
     stderr: Mapping[str, np.ndarray]
     stderr_jacobian: Mapping[str, np.ndarray]
     stderr_bootstrap: Mapping[str, np.ndarray]
+    stderr_statistical: Mapping[str, np.ndarray]
+    damping_resolution: Mapping[str, Any]
     initial: Mapping[str, Any]
     fit: Mapping[str, Any]
     frf: Mapping[str, tuple[FrequencyResponse, ...]] = field(default_factory=dict)
+    structure_model: str = "shear"
+    stiffness_K_N_per_m: np.ndarray | None = None
 
     def model(self) -> StructuralModel:
         """The fitted structure as a :class:`StructuralModel`."""
-        K = shear_stiffness_matrix(self.story_stiffness_N_per_m)
-        c = self.control_floor - 1
-        K[c, c] += self.added_stiffness_N_per_m
+        if self.stiffness_K_N_per_m is not None:
+            K = np.array(self.stiffness_K_N_per_m, float)
+        else:
+            K = shear_stiffness_matrix(self.story_stiffness_N_per_m)
+            c = self.control_floor - 1
+            K[c, c] += self.added_stiffness_N_per_m
         return StructuralModel(
             M=np.diag(self.masses_kg), K=K, C=self.damping_C, control_floor=self.control_floor
         )
@@ -462,6 +487,76 @@ def _bootstrap_errors(
     }
 
 
+#: With the leakage correction on, the fit models the window's smearing of the FRF (the
+#: model is convolved with the window's kernel, :func:`leakage_kernel`), so a mode
+#: narrower than one resolution cell is still resolved, down to this fraction of it.
+#: Measured: the committed day's mode 1 has a half-power band of 0.49 of the cell and its
+#: damping is found within 6 % of truth; below a quarter cell the smeared peak is the
+#: window's own shape and the damping is no longer identifiable from it.
+LEAKAGE_CORRECTED_MIN_FRACTION = 0.25
+
+
+def damping_resolution(
+    frequencies_hz: np.ndarray,
+    damping_ratios: np.ndarray,
+    wf: WelchFRF,
+    shortest_run_s: float,
+    segment_s: float,
+    leakage_corrected: bool = False,
+) -> dict[str, Any]:
+    """Whether the FRF resolves each mode's half-power bandwidth ``2 zeta f``.
+
+    The resolution is the Welch bin ``df`` times the window's equivalent noise
+    bandwidth in bins (1.5 for Hann): a mode narrower than that is smeared by the
+    window, and its damping is biased high by more than the fit's statistics say,
+    unless the fit models the smearing (``leakage_corrected``: then down to
+    :data:`LEAKAGE_CORRECTED_MIN_FRACTION` of the resolution). Per mode: ``resolved``,
+    and for an unresolved one the segment it would need and the reason: the record is
+    too short (that segment is longer than a quarter of the shortest run, the longest
+    :func:`welch_frf` uses) or the configured ``welch_segment_s`` is."""
+    enbw = equivalent_noise_bandwidth_bins(wf.window)
+    fraction = LEAKAGE_CORRECTED_MIN_FRACTION if leakage_corrected else 1.0
+    resolution = fraction * enbw * wf.df_hz
+    bandwidth = 2.0 * np.asarray(damping_ratios, float) * np.asarray(frequencies_hz, float)
+    modes = []
+    for r, (f, bw) in enumerate(zip(frequencies_hz, bandwidth, strict=True)):
+        resolved = bool(bw >= resolution)
+        item: dict[str, Any] = {
+            "mode": r + 1,
+            "frequency_hz": float(f),
+            "half_power_bandwidth_hz": float(bw),
+            "resolved": resolved,
+        }
+        if not resolved:
+            need_s = fraction * enbw / bw if bw > 0 else math.inf
+            item["segment_needed_s"] = float(need_s)
+            if need_s > shortest_run_s / 4.0:
+                item["reason"] = (
+                    f"record too short: a {need_s:.4g} s Welch segment would resolve the "
+                    f"{bw:.4g} Hz half-power band; four of them need {4 * need_s:.4g} s, "
+                    f"the shortest identification run is {shortest_run_s:.4g} s"
+                )
+            else:
+                item["reason"] = (
+                    f"Welch segment too short: {1.0 / wf.df_hz:.4g} s (welch_segment_s "
+                    f"{segment_s:g}) gives {resolution:.4g} Hz resolution; "
+                    f"{need_s:.4g} s would resolve the {bw:.4g} Hz half-power band"
+                )
+        modes.append(item)
+    return {
+        "resolution_hz": float(resolution),
+        "df_hz": float(wf.df_hz),
+        "enbw_bins": float(enbw),
+        "criterion": "half-power bandwidth 2 zeta f >= df x window ENBW (bins)"
+        + (
+            f" x {LEAKAGE_CORRECTED_MIN_FRACTION:g} (the fit models the window's leakage)"
+            if leakage_corrected
+            else ""
+        ),
+        "modes": modes,
+    }
+
+
 #: (kind, label, unit in the output names) of the FRFs shown per run.
 _FRF_KINDS = (
     ("abs_acc", "base acceleration to floor absolute acceleration", "acc"),
@@ -599,35 +694,59 @@ def identify_structure(
     res = _fit_structure(prob, start.theta0, meas.H, meas.sigma)
     if not res.success:
         log.warning("identify_structure: least squares did not converge: %s", res.message)
-    theta = res.x
     se_jac, chi2 = _jacobian_errors(prob, res)
-    k, zeta = prob.params(theta)
-    se_boot = _bootstrap_errors(prob, theta, meas, cfg)
-
-    K = shear_stiffness_matrix(k) + added_K
-    C = modal_damping_matrix(np.diag(m), K, zeta)
-    fitted = StructuralModel(M=np.diag(m), K=K, C=C, control_floor=control_floor)
-    modal = fitted.modal()
-    frf = _run_frfs(runs, meas.welch, prob, theta, kinds, floors)
+    se_boot = _bootstrap_errors(prob, res.x, meas, cfg)
+    shear = shear_candidate(prob, res, se_jac, se_boot, chi2, control_floor)
+    fit = _fit_record(cfg, kinds, start.f_peaks, meas.welch, mask, res, chi2)
+    chosen = shear
+    if cfg.general_model:
+        general = general_candidate(prob, res.x, meas.H, meas.sigma, kernel, control_floor)
+        selection = model_selection(shear, general)
+        fit["model_selection"] = selection
+        if selection["chosen"] == "general":
+            chosen = general
+            fit.update(general.fit)
+    se_stated, se_stat, birge = stated_and_statistical(chosen.se_boot, chosen.se_jac, chosen.chi2)
+    resolution = damping_resolution(
+        chosen.frequencies_hz,
+        chosen.damping_ratios,
+        meas.welch,
+        min(r.base_acc_m_s2.size for r in runs) / fs,
+        cfg.welch_segment_s,
+        leakage_corrected=bool(cfg.leakage_correction),
+    )
+    unresolved = [md["mode"] - 1 for md in resolution["modes"] if not md["resolved"]]
+    if unresolved:
+        se_stated["damping_ratios"] = se_stated["damping_ratios"].copy()
+        se_stated["damping_ratios"][unresolved] = np.nan
+    fit["structure_model"] = chosen.name
+    fit["birge_ratio"] = birge
+    fit["stderr_statistical"] = "bootstrap over Welch segments" if chosen.se_boot else "Jacobian"
+    frf = _run_frfs(runs, meas.welch, chosen.problem, chosen.theta, kinds, floors)
     log.info(
-        "identified structure: f = %s Hz, zeta = %s, k = %s N/m",
-        np.round(modal.frequencies_hz, 4),
-        np.round(zeta, 5),
-        np.round(k, 0),
+        "identified structure (%s model): f = %s Hz, zeta = %s, k = %s N/m",
+        chosen.name,
+        np.round(chosen.frequencies_hz, 4),
+        np.round(chosen.damping_ratios, 5),
+        np.round(chosen.story_stiffness_N_per_m, 0),
     )
     return StructureID(
         masses_kg=m,
-        story_stiffness_N_per_m=k,
-        damping_ratios=zeta,
-        damping_C=C,
-        frequencies_hz=modal.frequencies_hz,
-        mode_shapes=modal.shapes,
+        story_stiffness_N_per_m=chosen.story_stiffness_N_per_m,
+        damping_ratios=chosen.damping_ratios,
+        damping_C=chosen.C,
+        frequencies_hz=chosen.frequencies_hz,
+        mode_shapes=chosen.mode_shapes,
         added_stiffness_N_per_m=float(added_stiffness_N_per_m),
         control_floor=control_floor,
-        stderr=se_boot or se_jac,
-        stderr_jacobian=se_jac,
-        stderr_bootstrap=se_boot,
+        stderr=se_stated,
+        stderr_jacobian=chosen.se_jac,
+        stderr_bootstrap=chosen.se_boot,
+        stderr_statistical=se_stat,
+        damping_resolution=resolution,
         initial=start.record(),
-        fit=_fit_record(cfg, kinds, start.f_peaks, meas.welch, mask, res, chi2),
+        fit=fit,
         frf=frf,
+        structure_model=chosen.name,
+        stiffness_K_N_per_m=chosen.K,
     )

@@ -175,7 +175,10 @@ def _err_decimals(err: float, decimals: int, max_decimals: int = 6) -> int:
     return int(min(max(decimals, needed), max_decimals))
 
 
-def _with_err(values: Any, errs: Any, decimals: int, factor: float = 1.0) -> list[str]:
+def _with_err(
+    values: Any, errs: Any, decimals: int, factor: float = 1.0, nan_note: str = ""
+) -> list[str]:
+    """``value ± error`` texts; a NaN error gives ``value`` and ``nan_note``."""
     v = np.atleast_1d(np.asarray(values, dtype=float)) * factor
     e = None if errs is None else np.atleast_1d(np.asarray(errs, dtype=float)) * factor
     out = []
@@ -183,9 +186,52 @@ def _with_err(values: Any, errs: Any, decimals: int, factor: float = 1.0) -> lis
         if e is not None and i < e.size and np.isfinite(e[i]):
             d = _err_decimals(float(e[i]), decimals)
             out.append(f"{x:.{d}f} ± {e[i]:.{d}f}")
+        elif e is not None and i < e.size and nan_note:
+            out.append(f"{x:.{decimals}f} ({nan_note})")
         else:
             out.append(f"{x:.{decimals}f}")
     return out
+
+
+def _structure_model_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
+    """The structural model the data chose, both criteria, and the general model's
+    stiffness matrix."""
+    st = next((s for s in model.steps if s.name == "identify_structure"), None)
+    sel = None if st is None else st.params.get("model_selection")
+    if not isinstance(sel, dict):
+        return [("Structural model", model.structure_model)]
+    text = (
+        f"{model.structure_model} (BIC: shear {float(sel['shear']['bic']):.6g}, "
+        f"general {float(sel['general']['bic']):.6g}; reduced chi-square: shear "
+        f"{float(sel['shear']['reduced_chi2']):.3g}, general "
+        f"{float(sel['general']['reduced_chi2']):.3g})"
+    )
+    rows = [("Structural model (lower BIC)", text)]
+    if model.stiffness_K_N_per_m is not None:
+        K = np.asarray(model.stiffness_K_N_per_m, float) * 1e-3
+        rows.append(
+            (
+                "Stiffness matrix K, frame alone (kN/m)",
+                "; ".join(" ".join(f"{x:.1f}" for x in row) for row in K),
+            )
+        )
+    return rows
+
+
+def _fit_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
+    """The fits' reduced chi-square and Birge ratio (the factor on their errors)."""
+    rows = []
+    for name, what in (("identify_structure", "Structure"), ("identify_actuator", "Actuator")):
+        st = next((s for s in model.steps if s.name == name), None)
+        chi2 = None if st is None else st.params.get("reduced_chi2")
+        if st is None or not isinstance(chi2, int | float):
+            continue
+        birge = st.params.get("birge_ratio")
+        text = f"{float(chi2):.3g}"
+        if isinstance(birge, int | float):
+            text += f" (errors × {float(birge):.3g})"
+        rows.append((f"{what} fit reduced chi-square", text))
+    return rows
 
 
 def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
@@ -201,7 +247,7 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
         ),
         (
             "Damping ratio (%), as tested",
-            _with_err(model.damping_ratios, se.get("damping_ratios"), 2, 100.0),
+            _with_err(model.damping_ratios, se.get("damping_ratios"), 2, 100.0, "unresolved"),
         ),
         (
             "Story stiffness, frame alone (kN/m)",
@@ -223,6 +269,8 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
         ("Actuator bandwidth (Hz)", _with_err(a.bandwidth_hz, a.bandwidth_hz_stderr, 2)[0]),
         ("Actuator delay (ms)", _with_err(a.delay_s, a.delay_s_stderr, 2, 1e3)[0]),
         ("Actuator gain", _with_err(a.gain, a.gain_stderr, 3)[0]),
+        *_structure_model_rows(model),
+        *_fit_rows(model),
         ("Control floor", str(model.control_floor)),
         ("Identified from", ", ".join(model.source_trials)),
     ]

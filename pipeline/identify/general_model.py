@@ -130,13 +130,7 @@ class GeneralStructureProblem(StructureProblem):
         f = self.f[self.rows] if f_hz is None else np.asarray(f_hz, float)
         K, C, _, _ = self.matrices(theta)
         lam, _, R = _eig(np.diag(self.m), K, C)
-        if self.kernel is None:
-            ff = f[:, None]
-            wts = np.ones((1,))
-        else:
-            offs, wts = self.kernel
-            ff = f[:, None] - offs[None, :]
-        w = 2.0 * np.pi * ff[..., None]  # (n_f, n_k, 1)
+        w, wts = self.kernel_grid(f)
         inv = 1.0 / (1j * w - lam)  # (n_f, n_k, 2n)
         A = np.einsum("fkr,k->fr", inv, wts)
         B = np.einsum("fkr,k->fr", inv * w**2, wts)

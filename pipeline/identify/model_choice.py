@@ -3,11 +3,15 @@
 :func:`shear_candidate` (the shear building fitted by
 :func:`~pipeline.identify.structure.identify_structure`) and :func:`general_candidate`
 (the general model of :mod:`pipeline.identify.general_model`, started from the shear
-fit) as :class:`CandidateFit`; :func:`model_selection` keeps the one with the lower
-Bayesian information criterion of the weighted complex FRF residual,
-``BIC = chi2 + p ln N`` (the weights are the H1 standard errors, so ``chi2`` is a
-log-likelihood up to a constant). :func:`equivalent_story_stiffness` gives a general
-stiffness as the shear building with the same natural frequencies.
+fit) as :class:`CandidateFit`; :func:`model_selection` keeps the shear building where it
+suffices (its reduced chi-square within the fit-quality limit), else the one with the
+lower Bayesian information criterion of the weighted complex FRF residual with its scale
+estimated, ``BIC = N ln(chi2 / N) + p ln N`` (``N`` real residuals, ``p`` parameters;
+the weights are the H1 standard errors). The scale is estimated because those errors
+are themselves estimates: on clean shear-rig days the reduced chi-square is 1.1-1.3,
+and with ``chi2 + p ln N`` (the scale taken as known) that 10-30 % understatement of the
+noise alone made the general model win on a shear rig. :func:`equivalent_story_stiffness`
+gives a general stiffness as the shear building with the same natural frequencies.
 """
 
 from __future__ import annotations
@@ -23,8 +27,9 @@ import scipy.linalg as sla
 import scipy.optimize as so
 
 from pipeline.identify.general_model import GeneralStructureProblem, complex_modes
+from pipeline.identify.quality import MAX_REDUCED_CHI2
 from pipeline.identify.shear_model import StructureProblem, modal_params
-from pipeline.identify.spectra import jacobian_stderr
+from pipeline.identify.spectra import delta_method_stderr, jacobian_stderr
 from pipeline.physics.structure import (
     StructuralModel,
     modal_damping_matrix,
@@ -69,9 +74,10 @@ class CandidateFit:
 
     @property
     def bic(self) -> float:
-        """Bayesian information criterion of the weighted complex residual (the sigma
-        are the H1 standard errors): ``chi2 + p ln N``."""
-        return self.chi2_total + self.n_params * math.log(self.n_residuals)
+        """Bayesian information criterion of the weighted complex residual, its scale
+        estimated: ``N ln(chi2 / N) + p ln N`` (module docstring)."""
+        n = self.n_residuals
+        return n * math.log(self.chi2_total / n) + self.n_params * math.log(n)
 
 
 def shear_candidate(
@@ -126,17 +132,6 @@ def equivalent_story_stiffness(
     return np.exp(out.x)
 
 
-def _delta_stderr(g: Any, theta: np.ndarray, cov: np.ndarray, eps: float = 1e-6) -> np.ndarray:
-    """Standard errors of ``g(theta)`` by the delta method (central differences)."""
-    J = np.column_stack(
-        [
-            (np.ravel(g(theta + eps * e)) - np.ravel(g(theta - eps * e))) / (2 * eps)
-            for e in np.eye(theta.size)
-        ]
-    )
-    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", J, cov, J), 0.0))
-
-
 def general_candidate(
     shear_prob: StructureProblem,
     theta_shear: np.ndarray,
@@ -176,11 +171,11 @@ def general_candidate(
 
     iu = np.triu_indices(m.size)
     se_jac = {
-        "story_stiffness_N_per_m": _delta_stderr(story, res.x, cov),
-        "damping_ratios": _delta_stderr(prob.damping, res.x, cov),
-        "frequencies_hz": _delta_stderr(prob.frequencies, res.x, cov),
-        "stiffness_K_N_per_m": _delta_stderr(lambda t: prob.matrices(t)[0][iu], res.x, cov),
-        "dashpot_N_s_per_m": _delta_stderr(lambda t: prob.matrices(t)[3], res.x, cov),
+        "story_stiffness_N_per_m": delta_method_stderr(story, res.x, cov),
+        "damping_ratios": delta_method_stderr(prob.damping, res.x, cov),
+        "frequencies_hz": delta_method_stderr(prob.frequencies, res.x, cov),
+        "stiffness_K_N_per_m": delta_method_stderr(lambda t: prob.matrices(t)[0][iu], res.x, cov),
+        "dashpot_N_s_per_m": delta_method_stderr(lambda t: prob.matrices(t)[3], res.x, cov),
     }
     return CandidateFit(
         name="general",
@@ -212,7 +207,14 @@ def general_candidate(
 
 
 def model_selection(shear: CandidateFit, general: CandidateFit) -> dict[str, Any]:
-    """Both candidates' criteria and the one chosen (the lower BIC)."""
+    """Both candidates' criteria and the one chosen: the shear building where it
+    suffices (its reduced chi-square within the fit-quality limit
+    :data:`~pipeline.identify.quality.MAX_REDUCED_CHI2` that judges every fit), else the
+    one with the lower BIC. Measured: on shear-rig days the shear fit's reduced
+    chi-square is 1.1-1.6 and a general model's extra freedom absorbs the residual of
+    the DAQ's own dynamics (at 200 Hz it won on BIC and moved the stiffnesses by 2 %); on
+    frame days it is 40 or more."""
+    suffices = shear.chi2 <= MAX_REDUCED_CHI2
 
     def entry(c: CandidateFit) -> dict[str, Any]:
         return {
@@ -223,10 +225,13 @@ def model_selection(shear: CandidateFit, general: CandidateFit) -> dict[str, Any
         }
 
     return {
-        "criterion": "BIC = chi2 + p ln N of the weighted complex FRF residual "
-        "(sigma: the H1 standard errors); the lower is chosen",
+        "criterion": f"the shear building where its reduced chi-square is at most "
+        f"{MAX_REDUCED_CHI2:g} (the fit-quality limit), else the lower BIC = N ln(chi2 / N) "
+        "+ p ln N of the weighted complex FRF residual (sigma: the H1 standard errors, "
+        "their scale estimated)",
         "n_residuals": shear.n_residuals,
         "shear": entry(shear),
         "general": entry(general),
-        "chosen": "general" if general.bic < shear.bic else "shear",
+        "shear_suffices": suffices,
+        "chosen": "general" if not suffices and general.bic < shear.bic else "shear",
     }

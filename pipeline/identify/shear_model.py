@@ -96,18 +96,25 @@ class StructureProblem:
     def params(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.exp(theta[: self.n]), np.exp(theta[self.n :])
 
-    def model(self, theta: np.ndarray, f_hz: np.ndarray | None = None) -> np.ndarray:
-        """Model FRF ``(n_f, n_out)`` at ``f_hz`` (default: the fitted rows)."""
-        f = self.f[self.rows] if f_hz is None else np.asarray(f_hz, float)
-        k, zeta = self.params(theta)
-        wn, phi, gamma = modal_params(self.m, k, self.added_K)
+    def kernel_grid(self, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The angular frequencies ``(n_f, n_k, 1)`` (rad/s) at which a model FRF is
+        evaluated for the bins ``f`` (Hz), and the weights ``(n_k,)`` that smear it as
+        the window does (:func:`pipeline.identify.spectra.leakage_kernel`); one point of
+        weight 1 a bin without the leakage correction."""
         if self.kernel is None:
             ff = f[:, None]
             wts = np.ones((1,))
         else:
             offs, wts = self.kernel
             ff = f[:, None] - offs[None, :]
-        w = 2.0 * np.pi * ff[..., None]  # (n_f, n_k, 1)
+        return 2.0 * np.pi * ff[..., None], wts
+
+    def model(self, theta: np.ndarray, f_hz: np.ndarray | None = None) -> np.ndarray:
+        """Model FRF ``(n_f, n_out)`` at ``f_hz`` (default: the fitted rows)."""
+        f = self.f[self.rows] if f_hz is None else np.asarray(f_hz, float)
+        k, zeta = self.params(theta)
+        wn, phi, gamma = modal_params(self.m, k, self.added_K)
+        w, wts = self.kernel_grid(f)
         inv = 1.0 / (wn**2 - w**2 + 2j * zeta * wn * w)  # (n_f, n_k, n_modes)
         A = np.einsum("fkr,k->fr", inv, wts)  # kernel-smoothed modal terms
         B = np.einsum("fkr,k->fr", inv * w**2, wts)

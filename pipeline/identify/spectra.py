@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,6 +22,7 @@ __all__ = [
     "WelchFRF",
     "birge_ratio",
     "block_bootstrap",
+    "delta_method_stderr",
     "equivalent_noise_bandwidth_bins",
     "h1_sigma",
     "jacobian_stderr",
@@ -315,6 +316,21 @@ def equivalent_noise_bandwidth_bins(window: np.ndarray) -> float:
     ``N sum w^2 / (sum w)^2`` (1.5 for a Hann window)."""
     w = np.asarray(window, dtype=float)
     return float(w.size * np.sum(w * w) / np.sum(w) ** 2)
+
+
+def delta_method_stderr(
+    g: Callable[[np.ndarray], Any], theta: np.ndarray, cov: np.ndarray, eps: float = 1e-6
+) -> np.ndarray:
+    """Standard errors of ``g(theta)`` (flattened) by the delta method: the central
+    difference Jacobian ``J`` of ``g`` (step ``eps`` in each parameter) and
+    ``sqrt(diag(J cov J^T))``."""
+    J = np.column_stack(
+        [
+            (np.ravel(g(theta + eps * e)) - np.ravel(g(theta - eps * e))) / (2 * eps)
+            for e in np.eye(theta.size)
+        ]
+    )
+    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", J, cov, J), 0.0))
 
 
 def jacobian_stderr(res: so.OptimizeResult) -> tuple[np.ndarray, np.ndarray, float]:

@@ -33,6 +33,7 @@ from pipeline.identify.shear_model import StructureProblem, modal_params
 from pipeline.identify.spectra import (
     WelchFRF,
     block_bootstrap,
+    delta_method_stderr,
     equivalent_noise_bandwidth_bins,
     h1_sigma,
     jacobian_stderr,
@@ -443,15 +444,7 @@ def _jacobian_errors(
     theta = res.x
     cov, se_theta, chi2 = jacobian_stderr(res)
     k, zeta = prob.params(theta)
-    # delta method for the frequencies
-    eps = 1e-6
-    Jf = np.column_stack(
-        [
-            (prob.frequencies(theta + eps * e) - prob.frequencies(theta - eps * e)) / (2 * eps)
-            for e in np.eye(theta.size)
-        ]
-    )
-    se_f = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Jf, cov, Jf), 0.0))
+    se_f = delta_method_stderr(prob.frequencies, theta, cov)
     se_jac = {
         "story_stiffness_N_per_m": k * se_theta[:n],
         "damping_ratios": zeta * se_theta[n:],

@@ -4,9 +4,11 @@ shear building and the general model on a frame."""
 
 from __future__ import annotations
 
+import math
 from functools import cache
 
 import numpy as np
+import pytest
 from numpy.testing import assert_allclose
 
 from pipeline.config import IdentifyConfig
@@ -81,6 +83,7 @@ def test_general_model_recovers_a_frame_and_is_chosen() -> None:
     sel = sid.fit["model_selection"]
     assert sid.structure_model == "general" == sel["chosen"]
     assert sel["general"]["bic"] < sel["shear"]["bic"]
+    assert not sel["shear_suffices"] and sel["shear"]["reduced_chi2"] > 3.0
     assert sid.stiffness_K_N_per_m is not None
     K = np.asarray(sid.stiffness_K_N_per_m)
     # every entry within 1 % of the largest, the coupling term within 10 % of itself
@@ -98,8 +101,31 @@ def test_bic_keeps_the_shear_building_on_a_shear_building() -> None:
     sid = identify_structure([_three_story()], MASSES, config=FAST)
     sel = sid.fit["model_selection"]
     assert sid.structure_model == "shear" == sel["chosen"]
+    assert sel["shear_suffices"] and sel["shear"]["reduced_chi2"] <= 3.0
     assert sel["shear"]["bic"] < sel["general"]["bic"]
     # the general model cannot do much better than the true model class
     assert sel["shear"]["chi2"] - sel["general"]["chi2"] < 4 * np.log(sel["n_residuals"])
     off = IdentifyConfig(n_bootstrap=5, general_model=False)
     assert "model_selection" not in identify_structure([_three_story()], MASSES, config=off).fit
+
+
+def test_bic_estimates_the_noise_scale() -> None:
+    """The criterion is N ln(chi2 / N) + p ln N. Numbers of a clean 1 kHz shear-rig day
+    (984 residuals; chi2 1305.0 with 6 parameters, 1270.8 with 10): the 2.6 % drop
+    of chi2 is what four parameters fit of noise whose scale the H1 errors understate
+    (reduced chi-square 1.3), so the shear building stays (with the scale taken as known,
+    chi2 + p ln N, the general model won by 6.6). A frame day (reduced chi-square 43.6
+    against 1.0) chooses the general model by far."""
+    from types import SimpleNamespace
+
+    from pipeline.identify.model_choice import CandidateFit
+
+    def bic(chi2_total: float, p: int, n: int = 984) -> float:
+        fit = SimpleNamespace(chi2_total=chi2_total, n_params=p, n_residuals=n)
+        return float(CandidateFit.bic.fget(fit))  # type: ignore[attr-defined]
+
+    shear, general = bic(1304.9691594817211, 6), bic(1270.8334281033353, 10)
+    assert shear == pytest.approx(984 * math.log(1304.9691594817211 / 984) + 6 * math.log(984))
+    assert shear < general
+    assert general - shear == pytest.approx(1.484, abs=1e-3)
+    assert bic(43.6 * 978, 6) - bic(1.0 * 974, 10) > 3000

@@ -459,6 +459,10 @@ class IdentifiedModel:
     ``story_stiffness_N_per_m``) or "general" (``stiffness_K_N_per_m``, the frame's full
     symmetric stiffness, N/m; ``story_stiffness_N_per_m`` then that of the equivalent
     shear building); ``stiffness_K_N_per_m`` is ``None`` for the shear model.
+    ``locked_brace_stiffness_N_per_m`` is the horizontal stiffness the structure feels
+    from the tendons with the actuator locked, where it differs from ``k_h`` (the tendons
+    in series with the actuator's oil column and mounts; ``None``: it is ``k_h``,
+    :func:`pipeline.identify.day.identify_day`).
     """
 
     masses_kg: np.ndarray
@@ -477,6 +481,14 @@ class IdentifiedModel:
     flags: tuple[QualityFlag, ...] = ()
     structure_model: str = "shear"
     stiffness_K_N_per_m: np.ndarray | None = None
+    locked_brace_stiffness_N_per_m: float | None = None
+
+    @property
+    def locked_brace_N_per_m(self) -> float:
+        """The tendons' horizontal stiffness as the structure feels it with the actuator
+        locked: ``locked_brace_stiffness_N_per_m``, else ``k_h``."""
+        b = self.locked_brace_stiffness_N_per_m
+        return self.tendon_horizontal_stiffness_N_per_m if b is None else float(b)
 
 
 # ------------------------------------------------------------------------ resimulate

@@ -243,7 +243,7 @@ def _passive_run(
     plant = identified_tested_plant(model)
     loop = _loop(plant, NoControl(), timing, lambda t: np.interp(t, t_out, acc))
     # passive tendon force, as the load cells read it
-    passive = (model.control_floor - 1, model.tendon_horizontal_stiffness_N_per_m)
+    passive = (model.control_floor - 1, model.locked_brace_N_per_m)
     return _Run(loop, "ideal", passive_force=passive)
 
 

@@ -179,6 +179,9 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
         "damping_ratios": to_jsonable(model.damping_ratios),
         "story_stiffness_N_per_m": to_jsonable(model.story_stiffness_N_per_m),
         "tendon_horizontal_stiffness_N_per_m": float(model.tendon_horizontal_stiffness_N_per_m),
+        "locked_brace_stiffness_N_per_m": None
+        if model.locked_brace_stiffness_N_per_m is None
+        else float(model.locked_brace_stiffness_N_per_m),
         "masses_kg": to_jsonable(model.masses_kg),
         "actuator": {
             "bandwidth_hz": to_jsonable(a.bandwidth_hz),

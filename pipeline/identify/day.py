@@ -265,14 +265,19 @@ def _identified_actuator(
     )
 
 
-def _locked_tendon_kh(t0: Trial, kin: Kinematics, c: int, cfg: IdentifyConfig) -> TendonID | None:
+def _locked_tendon_kh(
+    t0: Trial, kin: Kinematics, c: int, cfg: IdentifyConfig, *, brace: bool = False
+) -> TendonID | None:
     """k_h from the load cells of a locked identification run, if it has them and the
-    fit succeeds (else ``None``, with a warning if the fit failed)."""
+    fit succeeds (else ``None``, with a warning if the fit failed): the force on the
+    tendons' stretch ``x_a - x_c``, or with ``brace`` on the control floor's
+    displacement alone (the stiffness the structure feels, the piston's own motion
+    included)."""
     F = kin.control_force_N
     if not (np.any(np.isfinite(F)) and np.nanstd(F) > 0):
         return None
     sl = _span(kin, [F, kin.rel_disp_m[:, c - 1]], "locked-tendon k_h")
-    xa = None if kin.actuator_disp_m is None else kin.actuator_disp_m[sl]
+    xa = None if brace or kin.actuator_disp_m is None else kin.actuator_disp_m[sl]
     if xa is not None and not np.all(np.isfinite(xa)):
         xa = None
     try:
@@ -280,6 +285,62 @@ def _locked_tendon_kh(t0: Trial, kin: Kinematics, c: int, cfg: IdentifyConfig) -
     except ValueError as exc:
         log.warning("identify_day: k_h from %s's load cells failed: %s", t0.stem, exc)
         return None
+
+
+#: The locked brace (:func:`_locked_brace`) is taken apart from k_h when the two differ
+#: by more than this many standard errors and by more than :data:`BRACE_MIN_REL_DIFF`.
+#: Measured: the shear rig's locked piston does not move (2 um RMS, the transducer's
+#: noise), and the two agree within 0.001 % (z = 0.0-0.1); the frame rig's oil column
+#: lets the piston move 0.14 mm RMS, and the brace is 11 % below k_h (z = -370).
+BRACE_MIN_Z = 5.0
+BRACE_MIN_REL_DIFF = 0.01
+
+
+def _locked_brace(
+    t0: Trial, kin: Kinematics, c: int, cfg: IdentifyConfig, k_h: float, k_h_se: float | None
+) -> tuple[float | None, float | None, ProcessingStep]:
+    """The tendons' stiffness as the structure feels it in the locked identification
+    run ``t0`` (the load cells' force on the control floor's displacement), and whether
+    it differs from k_h: the tendons in series with the actuator's oil column and
+    mounts. Returns ``(brace, its standard error, step)``; the brace is ``None`` where it
+    does not differ (:data:`BRACE_MIN_Z`, :data:`BRACE_MIN_REL_DIFF`): k_h is then the
+    stiffness the structure feels."""
+    fit = _locked_tendon_kh(t0, kin, c, cfg, brace=True)
+    if fit is None:
+        step = ProcessingStep(
+            "identify_locked_brace",
+            {"status": NOT_IDENTIFIED, "reason": f"no load-cell fit on {t0.stem}"},
+        )
+        return None, None, step
+    b, b_se = fit.k_h_N_per_m, fit.k_h_stderr_N_per_m
+    se = math.hypot(b_se, k_h_se or 0.0)
+    z = (b - k_h) / se if se > 0 else math.copysign(math.inf, b - k_h)
+    rel = b / k_h - 1.0
+    used = abs(z) > BRACE_MIN_Z and abs(rel) > BRACE_MIN_REL_DIFF
+    step = ProcessingStep(
+        "identify_locked_brace",
+        {
+            "source": f"load cells against the control floor's displacement, {t0.stem}",
+            "locked_brace_N_per_m": b,
+            "stderr_N_per_m": b_se,
+            "k_h_N_per_m": k_h,
+            "z": z,
+            "rel_diff_pct": 100.0 * rel,
+            "criterion": f"|z| > {BRACE_MIN_Z:g} and |brace / k_h - 1| > "
+            f"{100 * BRACE_MIN_REL_DIFF:g} %",
+            "series_compliance": used,
+        },
+    )
+    if used:
+        log.info(
+            "identify_day: the locked brace %.6g N/m is %.1f %% from k_h %.6g N/m (z = %.1f):"
+            " the tendons act in series with a compliance; the locked structure uses it",
+            b,
+            100.0 * rel,
+            k_h,
+            z,
+        )
+    return (b, b_se, step) if used else (None, None, step)
 
 
 def _nominal_actuator(
@@ -502,14 +563,23 @@ def identify_day(
         ta = _identified_actuator(runs.act_trials, kinematics, rig, c, cfg)
     else:
         ta = _nominal_actuator(trials, runs.id_trials[0], kinematics, rig, c, cfg)
+    brace, brace_se, brace_step = (
+        (None, None, ProcessingStep("identify_locked_brace", {"status": NOT_IDENTIFIED}))
+        if unmeasured_c
+        else _locked_brace(
+            runs.id_trials[0], kinematics[runs.id_trials[0].stem], c, cfg, ta.k_h, ta.k_h_stderr
+        )
+    )
+    # what the structure felt from the tendons in the (locked) identification runs
+    locked_k, locked_se = (ta.k_h, ta.k_h_stderr) if brace is None else (brace, brace_se)
     sid = identify_structure(
         _structure_runs(runs.id_trials, kinematics),
         masses,
         config=cfg,
-        added_stiffness_N_per_m=0.0 if c == 1 else ta.k_h,
+        added_stiffness_N_per_m=0.0 if c == 1 else locked_k,
         control_floor=c,
     )
-    k = _frame_stiffness(sid, ta.k_h, ta.k_h_stderr, c)
+    k = _frame_stiffness(sid, locked_k, locked_se, c)
     frfs: dict[str, tuple[FrequencyResponse, ...]] = dict(ta.frfs)
     frfs.update(sid.frf)
     model = IdentifiedModel(
@@ -524,8 +594,13 @@ def identify_day(
         control_floor=c,
         stderr=_model_stderr(ta, sid, k, c),
         source_trials=tuple(t.stem for t in runs.used),
-        steps=(_structure_step(runs.id_trials, sid, k), *ta.steps),
+        steps=(_structure_step(runs.id_trials, sid, k), *ta.steps, brace_step),
         structure_model=sid.structure_model,
         stiffness_K_N_per_m=k.frame_K,
+        locked_brace_stiffness_N_per_m=brace,
     )
+    if brace_se is not None:
+        model = dataclasses.replace(
+            model, stderr={**model.stderr, "locked_brace_stiffness_N_per_m": brace_se}
+        )
     return dataclasses.replace(model, flags=fit_flags(model)), frfs

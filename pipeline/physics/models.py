@@ -60,8 +60,9 @@ def frame_model(model: IdentifiedModel) -> StructuralModel:
 
 
 def tested_model(model: IdentifiedModel) -> StructuralModel:
-    """The identified structure as tested (tendons attached, actuator locked)."""
-    return frame_model(model).with_stiffness_added(model.tendon_horizontal_stiffness_N_per_m)
+    """The identified structure as tested (tendons attached, actuator locked: their
+    stiffness as the structure then feels it, ``model.locked_brace_N_per_m``)."""
+    return frame_model(model).with_stiffness_added(model.locked_brace_N_per_m)
 
 
 def identified_actuator(model: IdentifiedModel) -> ActuatorDynamics:

@@ -284,6 +284,9 @@ def _identification_errors(case: DayCase) -> dict[str, np.ndarray]:
     ],
 )
 def test_identified_model_within_target(day: DayCase, key: str, limit: float) -> None:
+    # the idealised rig's locked piston does not move: no series compliance is found, so
+    # k_h is the stiffness the structure feels
+    assert day.summary["model"]["locked_brace_stiffness_N_per_m"] is None
     err = _identification_errors(day)[key]
     assert err.size >= 1 and np.all(np.isfinite(err)), f"{day.name}: {key} error {err}"
     assert np.all(np.abs(err) <= limit), (

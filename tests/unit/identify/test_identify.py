@@ -449,8 +449,13 @@ def test_identify_day_recovers_the_rig() -> None:
     assert set(frfs) == {"01-white-noise-id", "02-actuator-id"}
     assert frfs["02-actuator-id"][0].input_name == "actuator_cmd"
     assert [s.name for s in model.steps] == [
-        "identify_structure", "identify_tendons", "identify_actuator"
+        "identify_structure", "identify_tendons", "identify_actuator", "identify_locked_brace"
     ]  # fmt: skip
+    # a shear rig's locked piston does not move: the brace is k_h, no series compliance
+    brace = next(s for s in model.steps if s.name == "identify_locked_brace").params
+    assert not brace["series_compliance"] and abs(brace["rel_diff_pct"]) < 0.1
+    assert model.locked_brace_stiffness_N_per_m is None
+    assert model.locked_brace_N_per_m == model.tendon_horizontal_stiffness_N_per_m
     # the frame stiffness error combines the tested stiffness and k_h errors
     se = model.stderr
     assert se["story_stiffness_N_per_m"][0] >= se["tested_story_stiffness_N_per_m"][0]

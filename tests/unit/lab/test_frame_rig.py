@@ -260,6 +260,10 @@ def test_a_short_frame_day_builds_and_the_pipeline_processes_it(tmp_path: Path) 
     assert top < np.abs(day.recordings["03-el-centro-none"].truth["floor3_rel_disp_m"]).max()
     result = process_day(tmp_path / "day", tmp_path / "out", use_cache=False)
     assert not result.failed, result.failed
+    # the locked brace the structure feels: the tendons in series with the oil column
+    brace = result.summary["model"]["locked_brace_stiffness_N_per_m"]
+    assert brace == pytest.approx(record["servo"]["series_stiffness_N_per_m"], rel=0.01)
+    assert brace < 0.95 * result.summary["model"]["tendon_horizontal_stiffness_N_per_m"]
     ident = result.summary["validation"]["identification"]
     # the shear model's frequencies are near the frame's, not within the in-class targets
     err = np.abs(ident["frequencies_hz"]["error_pct"])

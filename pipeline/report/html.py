@@ -206,7 +206,13 @@ def _structure_model_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
         f"{float(sel['shear']['reduced_chi2']):.3g}, general "
         f"{float(sel['general']['reduced_chi2']):.3g})"
     )
-    rows = [("Structural model (lower BIC)", text)]
+    suffices = sel.get("shear_suffices")
+    why = (
+        "the shear building suffices: its reduced chi-square is within the fit-quality limit"
+        if suffices
+        else "the lower BIC"
+    )
+    rows = [(f"Structural model ({why})", text)]
     if model.stiffness_K_N_per_m is not None:
         K = np.asarray(model.stiffness_K_N_per_m, float) * 1e-3
         rows.append(
@@ -265,6 +271,22 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
                 1,
                 1e-3,
             )[0],
+        ),
+        *(
+            []
+            if model.locked_brace_stiffness_N_per_m is None
+            else [
+                (
+                    "Locked brace, as the structure feels it (kN/m): tendons in series with "
+                    "the actuator's compliance",
+                    _with_err(
+                        model.locked_brace_stiffness_N_per_m,
+                        se.get("locked_brace_stiffness_N_per_m"),
+                        1,
+                        1e-3,
+                    )[0],
+                )
+            ]
         ),
         ("Actuator bandwidth (Hz)", _with_err(a.bandwidth_hz, a.bandwidth_hz_stderr, 2)[0]),
         ("Actuator delay (ms)", _with_err(a.delay_s, a.delay_s_stderr, 2, 1e3)[0]),

@@ -1,0 +1,147 @@
+"""The identified-model section of the day's report: the model's values with their
+stated standard errors, the structural model the data chose and why, the fits' reduced
+chi-square and Birge ratio (:func:`model_context`, rendered by ``index.html.jinja``)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from pipeline.data import IdentifiedModel
+
+__all__ = ["fit_rows", "model_context", "structure_model_rows", "with_err"]
+
+
+def _err_decimals(err: float, decimals: int, max_decimals: int = 6) -> int:
+    """At least ``decimals``, more where needed to show one significant digit of ``err``
+    (an uncertainty written as ``± 0.000`` says nothing)."""
+    if not (math.isfinite(err) and err > 0):
+        return decimals
+    needed = -math.floor(math.log10(err))
+    return int(min(max(decimals, needed), max_decimals))
+
+
+def with_err(
+    values: Any, errs: Any, decimals: int, factor: float = 1.0, nan_note: str = ""
+) -> list[str]:
+    """``value ± error`` texts; a NaN error gives ``value`` and ``nan_note``."""
+    v = np.atleast_1d(np.asarray(values, dtype=float)) * factor
+    e = None if errs is None else np.atleast_1d(np.asarray(errs, dtype=float)) * factor
+    out = []
+    for i, x in enumerate(v):
+        if e is not None and i < e.size and np.isfinite(e[i]):
+            d = _err_decimals(float(e[i]), decimals)
+            out.append(f"{x:.{d}f} ± {e[i]:.{d}f}")
+        elif e is not None and i < e.size and nan_note:
+            out.append(f"{x:.{decimals}f} ({nan_note})")
+        else:
+            out.append(f"{x:.{decimals}f}")
+    return out
+
+
+def structure_model_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
+    """The structural model the data chose, both criteria, and the general model's
+    stiffness matrix."""
+    st = next((s for s in model.steps if s.name == "identify_structure"), None)
+    sel = None if st is None else st.params.get("model_selection")
+    if not isinstance(sel, dict):
+        return [("Structural model", model.structure_model)]
+    text = (
+        f"{model.structure_model} (BIC: shear {float(sel['shear']['bic']):.6g}, "
+        f"general {float(sel['general']['bic']):.6g}; reduced chi-square: shear "
+        f"{float(sel['shear']['reduced_chi2']):.3g}, general "
+        f"{float(sel['general']['reduced_chi2']):.3g})"
+    )
+    suffices = sel.get("shear_suffices")
+    why = (
+        "the shear building suffices: its reduced chi-square is within the fit-quality limit"
+        if suffices
+        else "the lower BIC"
+    )
+    rows = [(f"Structural model ({why})", text)]
+    if model.stiffness_K_N_per_m is not None:
+        K = np.asarray(model.stiffness_K_N_per_m, float) * 1e-3
+        rows.append(
+            (
+                "Stiffness matrix K, frame alone (kN/m)",
+                "; ".join(" ".join(f"{x:.1f}" for x in row) for row in K),
+            )
+        )
+    return rows
+
+
+def fit_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
+    """The fits' reduced chi-square and Birge ratio (the factor on their errors)."""
+    rows = []
+    for name, what in (("identify_structure", "Structure"), ("identify_actuator", "Actuator")):
+        st = next((s for s in model.steps if s.name == name), None)
+        chi2 = None if st is None else st.params.get("reduced_chi2")
+        if st is None or not isinstance(chi2, int | float):
+            continue
+        birge = st.params.get("birge_ratio")
+        text = f"{float(chi2):.3g}"
+        if isinstance(birge, int | float):
+            text += f" (errors × {float(birge):.3g})"
+        rows.append((f"{what} fit reduced chi-square", text))
+    return rows
+
+
+def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
+    """The identified model as texts: per-mode and per-story rows, scalar rows."""
+    if model is None:
+        return None
+    se = model.stderr
+    n = len(np.atleast_1d(model.frequencies_hz))
+    per_index = [
+        (
+            "Natural frequency (Hz), as tested",
+            with_err(model.frequencies_hz, se.get("frequencies_hz"), 3),
+        ),
+        (
+            "Damping ratio (%), as tested",
+            with_err(model.damping_ratios, se.get("damping_ratios"), 2, 100.0, "unresolved"),
+        ),
+        (
+            "Story stiffness, frame alone (kN/m)",
+            with_err(model.story_stiffness_N_per_m, se.get("story_stiffness_N_per_m"), 1, 1e-3),
+        ),
+        ("Floor mass (kg)", with_err(model.masses_kg, se.get("masses_kg"), 1)),
+    ]
+    a = model.actuator
+    scalars = [
+        (
+            "Tendon horizontal stiffness n k_c cos²θ (kN/m)",
+            with_err(
+                model.tendon_horizontal_stiffness_N_per_m,
+                se.get("tendon_horizontal_stiffness_N_per_m"),
+                1,
+                1e-3,
+            )[0],
+        ),
+        *(
+            []
+            if model.locked_brace_stiffness_N_per_m is None
+            else [
+                (
+                    "Locked brace, as the structure feels it (kN/m): tendons in series with "
+                    "the actuator's compliance",
+                    with_err(
+                        model.locked_brace_stiffness_N_per_m,
+                        se.get("locked_brace_stiffness_N_per_m"),
+                        1,
+                        1e-3,
+                    )[0],
+                )
+            ]
+        ),
+        ("Actuator bandwidth (Hz)", with_err(a.bandwidth_hz, a.bandwidth_hz_stderr, 2)[0]),
+        ("Actuator delay (ms)", with_err(a.delay_s, a.delay_s_stderr, 2, 1e3)[0]),
+        ("Actuator gain", with_err(a.gain, a.gain_stderr, 3)[0]),
+        *structure_model_rows(model),
+        *fit_rows(model),
+        ("Control floor", str(model.control_floor)),
+        ("Identified from", ", ".join(model.source_trials)),
+    ]
+    return {"n": n, "per_index": per_index, "scalars": scalars}

@@ -592,15 +592,14 @@ def identify_day(
         mode_shapes=sid.mode_shapes,
         actuator=ta.actuator,
         control_floor=c,
-        stderr=_model_stderr(ta, sid, k, c),
+        stderr={
+            **_model_stderr(ta, sid, k, c),
+            **({} if brace_se is None else {"locked_brace_stiffness_N_per_m": brace_se}),
+        },
         source_trials=tuple(t.stem for t in runs.used),
         steps=(_structure_step(runs.id_trials, sid, k), *ta.steps, brace_step),
         structure_model=sid.structure_model,
         stiffness_K_N_per_m=k.frame_K,
         locked_brace_stiffness_N_per_m=brace,
     )
-    if brace_se is not None:
-        model = dataclasses.replace(
-            model, stderr={**model.stderr, "locked_brace_stiffness_N_per_m": brace_se}
-        )
     return dataclasses.replace(model, flags=fit_flags(model)), frfs

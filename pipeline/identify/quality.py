@@ -14,10 +14,11 @@ them with what the committed day and a second generated day reach):
   ``x_a - x_c`` below :data:`MIN_TENDON_R2`, or the relative standard error of k_h.
 
 The structure also gets a ``damping_unresolved`` flag per mode whose half-power
-bandwidth ``2 zeta f`` is narrower than the FRF's resolution (Welch ``df`` times the
-window's equivalent noise bandwidth in bins), with the numbers and the reason (record
-too short, or Welch segment too short); that mode's damping is published with a NaN
-standard error.
+bandwidth ``2 zeta f`` is narrower than the FRF can resolve (Welch ``df`` times the
+window's equivalent noise bandwidth in bins; a quarter of that where the fit models the
+window's leakage, :func:`pipeline.identify.structure.damping_resolution`), with the
+numbers and the reason (record too short, or Welch segment too short); that mode's
+damping is published with a NaN standard error.
 
 A part taken from nominal values (no actuator run) is not judged: the model's steps
 say so already ("nominal, not identified").

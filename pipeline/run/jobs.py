@@ -195,8 +195,8 @@ def identify_model(
 def with_model_estimate(
     reconstructed: ReconstructedTrial, model: IdentifiedModel, cfg: PipelineConfig
 ) -> ReconstructedTrial:
-    """The reconstructed with its floors without a displacement transducer estimated through
-    the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`); unchanged when
+    """The reconstructed trial with its floors without a displacement transducer estimated
+    through the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`); unchanged when
     every floor has one."""
     kin = reconstructed.kinematics
     if kin is None or not kin.needs_model_estimate:

@@ -463,6 +463,11 @@ class IdentifiedModel:
     from the tendons with the actuator locked, where it differs from ``k_h`` (the tendons
     in series with the actuator's oil column and mounts; ``None``: it is ``k_h``,
     :func:`pipeline.identify.day.identify_day`).
+    ``weighed_masses_kg`` are the rig record's masses (``None``: not recorded);
+    ``mass_scale`` the dynamic masses over them as fitted from the measured control
+    force (:mod:`pipeline.identify.mass_scale`; ``None``: not measured) and
+    ``mass_scale_used`` whether ``masses_kg``, the stiffness and the damping carry it
+    (else the weighed masses stand, with the general model's fitted ratios if chosen).
     """
 
     masses_kg: np.ndarray
@@ -482,6 +487,9 @@ class IdentifiedModel:
     structure_model: str = "shear"
     stiffness_K_N_per_m: np.ndarray | None = None
     locked_brace_stiffness_N_per_m: float | None = None
+    weighed_masses_kg: np.ndarray | None = None
+    mass_scale: float | None = None
+    mass_scale_used: bool = False
 
     @property
     def locked_brace_N_per_m(self) -> float:

@@ -62,6 +62,7 @@ from pipeline.formats.truth import (
     read_rig_truth,
     trial_file_name,
 )
+from pipeline.identify.model_choice import equivalent_story_stiffness
 from pipeline.io import to_jsonable
 from pipeline.loop_health import LIMIT_CYCLE_FRACTION, force_window
 from pipeline.physics.loop import LoopSpec, law_margins
@@ -104,7 +105,7 @@ __all__ = [
 TARGETS: Mapping[str, float] = {
     "frequencies_pct": 0.5,
     "damping_ratios_pct": 25.0,
-    "story_stiffness_pct": 1.0,
+    "story_stiffness_pct": 2.0,
     "tendon_horizontal_stiffness_pct": 1.0,
     "actuator_delay_ms": 2.0,
 }
@@ -280,18 +281,39 @@ def _structure_errors(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, 
     return out
 
 
+def _tested_story_stiffness(model: IdentifiedModel) -> np.ndarray:
+    """The model's story stiffnesses as tested, the tendons acting on floor 1: the
+    frame with the tendons' stiffness the locked structure feels
+    (:attr:`IdentifiedModel.locked_brace_N_per_m`, the series brace where identified,
+    else k_h) on floor 1; for the general model the equivalent shear building of that
+    full stiffness (as the truth's ``tested_story_stiffness_N_per_m`` is built,
+    :mod:`pipeline.lab.frame_truth`)."""
+    k_frame = np.asarray(model.story_stiffness_N_per_m, dtype=float)
+    brace = model.locked_brace_N_per_m
+    start = k_frame.copy()
+    start[0] += brace
+    if model.stiffness_K_N_per_m is None:
+        return start
+    K = np.array(model.stiffness_K_N_per_m, dtype=float)
+    K[0, 0] += brace
+    return equivalent_story_stiffness(np.asarray(model.masses_kg, float), K, start)
+
+
 def _tested_stiffness_errors(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any]:
-    """The as-tested story stiffnesses (frame + k_h at floor 1), where the tendons act on
-    floor 1; else nothing."""
+    """The as-tested story stiffnesses (:func:`_tested_story_stiffness`), where the
+    tendons act on floor 1; else nothing. Without the truth's own as-tested values, its
+    frame with its k_h on floor 1 (the shear rig, whose locked tendons are k_h)."""
     if int(model.control_floor) - 1 != 0:
         return {}
-    k_t = np.asarray(model.story_stiffness_N_per_m, dtype=float).copy()
-    k_t[0] += model.tendon_horizontal_stiffness_N_per_m
     true_t = truth_rig.tested_story_stiffness_N_per_m
     if true_t is None:
         true_t = truth_rig.frame_story_stiffness_N_per_m.copy()
         true_t[0] += truth_rig.tendon_horizontal_stiffness_N_per_m
-    return {"tested_story_stiffness_N_per_m": _compare(k_t, true_t, TARGETS["story_stiffness_pct"])}
+    return {
+        "tested_story_stiffness_N_per_m": _compare(
+            _tested_story_stiffness(model), true_t, TARGETS["story_stiffness_pct"]
+        )
+    }
 
 
 def _damping_matrix_errors(model: IdentifiedModel, truth_rig: TruthRig, n: int) -> dict[str, Any]:

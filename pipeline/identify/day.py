@@ -35,6 +35,7 @@ from pipeline.data import (
 )
 from pipeline.formats.outputs import NOT_IDENTIFIED
 from pipeline.identify.actuator import TendonID, identify_actuator, identify_tendon_stiffness
+from pipeline.identify.mass_scale import MassScale, identify_mass_scale
 from pipeline.identify.quality import fit_flags
 from pipeline.identify.structure import (
     IdentificationRun,
@@ -425,12 +426,15 @@ def _structure_runs(
     return runs
 
 
-def _frame_stiffness(sid: StructureID, kh: float, kh_se: float | None, c: int) -> _FrameStiffness:
+def _frame_stiffness(
+    sid: StructureID, kh: float, kh_se: float | None, c: int, mass_rel_se: float = 0.0
+) -> _FrameStiffness:
     """The frame's story stiffnesses: the fitted ones less the tendons' k_h on story 1
     when the tendons act on floor 1 (else the fit already excludes them); raises if
-    one is not positive."""
+    one is not positive. ``mass_rel_se`` is the masses' relative standard error from
+    their scale (the fitted stiffnesses scale with it), added to the fit's."""
     k_fit = np.asarray(sid.story_stiffness_N_per_m, float)
-    se_k = np.asarray(sid.stderr["story_stiffness_N_per_m"], float)
+    se_k = np.hypot(np.asarray(sid.stderr["story_stiffness_N_per_m"], float), k_fit * mass_rel_se)
     frame_K = None
     if sid.structure_model == "general" and sid.stiffness_K_N_per_m is not None:
         # the full stiffness less the tendons (at the control floor, wherever it is);
@@ -462,11 +466,23 @@ def _frame_stiffness(sid: StructureID, kh: float, kh_se: float | None, c: int) -
 
 
 def _model_stderr(
-    ta: _TendonsAndActuator, sid: StructureID, k: _FrameStiffness, c: int
+    ta: _TendonsAndActuator,
+    sid: StructureID,
+    k: _FrameStiffness,
+    c: int,
+    scale: MassScale | None,
 ) -> dict[str, Any]:
-    """The model's ``stderr``: actuator, k_h, stiffnesses (tested when the tendons act
-    on floor 1, frame), frequencies, damping ratios, then the Jacobian ones."""
+    """The model's ``stderr``: actuator, k_h, the mass scale and the masses (where
+    fitted: the ratios' and the applied scale's errors), stiffnesses (tested when the
+    tendons act on floor 1, frame), frequencies, damping ratios, then the Jacobian
+    ones."""
     stderr: dict[str, Any] = dict(ta.stderr)
+    rel = 0.0 if scale is None else scale.applied_rel_stderr
+    if scale is not None:
+        stderr["mass_scale"] = scale.stderr
+    if "masses_kg" in sid.stderr or rel > 0:
+        ratio_se = np.asarray(sid.stderr.get("masses_kg", np.zeros(sid.masses_kg.size)), float)
+        stderr["masses_kg"] = np.hypot(ratio_se, np.asarray(sid.masses_kg, float) * rel)
     if ta.k_h_stderr is not None:
         stderr["tendon_horizontal_stiffness_N_per_m"] = ta.k_h_stderr
     if c == 1:
@@ -480,7 +496,10 @@ def _model_stderr(
         stderr[f"{key}_statistical"] = sid.stderr_statistical[key]
     if "stiffness_K_N_per_m" in sid.stderr:
         # upper triangle, row by row; the tendons' k_h error on the control floor's entry
-        stderr["stiffness_K_N_per_m_upper"] = sid.stderr["stiffness_K_N_per_m"]
+        K_upper = np.asarray(sid.stiffness_K_N_per_m, float)[np.triu_indices(sid.masses_kg.size)]
+        stderr["stiffness_K_N_per_m_upper"] = np.hypot(
+            np.asarray(sid.stderr["stiffness_K_N_per_m"], float), np.abs(K_upper) * rel
+        )
     for key, val in sid.stderr_jacobian.items():
         stderr[f"{key}_jacobian"] = val
     return stderr
@@ -502,6 +521,65 @@ def _structure_step(
             "damping_resolution": dict(sid.damping_resolution),
         },
     )
+
+
+def _mass_scale(
+    runs: _DayRuns,
+    kinematics: Mapping[str, Kinematics],
+    sid: StructureID,
+    locked_k: float,
+    c: int,
+    cfg: IdentifyConfig,
+) -> tuple[MassScale | None, ProcessingStep]:
+    """The masses' scale from the first actuator run's control force
+    (:mod:`pipeline.identify.mass_scale`), and its ``identify_mass_scale`` record;
+    ``None`` without an actuator run, a measured force or the floors' accelerations
+    (the weighed masses stay)."""
+    if not runs.act_trials:
+        reason = "no actuator_identification run"
+        return None, ProcessingStep(
+            "identify_mass_scale", {"status": NOT_IDENTIFIED, "reason": reason}
+        )
+    at = runs.act_trials[0]
+    kin = kinematics[at.stem]
+    F = kin.control_force_N
+    if not (np.any(np.isfinite(F)) and np.nanstd(F) > 0):
+        reason = f"no measured control force in {at.stem}"
+        return None, ProcessingStep(
+            "identify_mass_scale", {"status": NOT_IDENTIFIED, "reason": reason}
+        )
+    sl = _span(kin, [F, kin.abs_acc_m_s2], "mass scale")
+    try:
+        scale = identify_mass_scale(
+            F[sl],
+            kin.abs_acc_m_s2[sl],
+            _fs(kin),
+            masses_kg=sid.masses_kg,
+            tested_K_N_per_m=sid.model().K,
+            damping_C=sid.damping_C,
+            locked_brace_N_per_m=locked_k,
+            control_floor=c,
+            config=cfg,
+            label=at.stem,
+        )
+    except ValueError as exc:
+        log.warning("identify_day: no mass scale from %s: %s", at.stem, exc)
+        reason = f"{at.stem}: {exc}"
+        return None, ProcessingStep(
+            "identify_mass_scale", {"status": NOT_IDENTIFIED, "reason": reason}
+        )
+    if scale.used:
+        log.info(
+            "identify_day: the masses are %.5f +- %.2g x the weighed ones (z = %.1f, from "
+            "the control force of %s): masses, stiffness and damping scaled",
+            scale.scale,
+            scale.stderr,
+            scale.z,
+            at.stem,
+        )
+    else:
+        log.info("identify_day: the weighed masses kept: %s", scale.reason)
+    return scale, ProcessingStep("identify_mass_scale", scale.record())
 
 
 # ---------------------------------------------------------------------------- the day
@@ -572,18 +650,32 @@ def identify_day(
     )
     # what the structure felt from the tendons in the (locked) identification runs
     locked_k, locked_se = (ta.k_h, ta.k_h_stderr) if brace is None else (brace, brace_se)
+    structure_runs = _structure_runs(runs.id_trials, kinematics)
+    added = 0.0 if c == 1 else locked_k
     sid = identify_structure(
-        _structure_runs(runs.id_trials, kinematics),
-        masses,
-        config=cfg,
-        added_stiffness_N_per_m=0.0 if c == 1 else locked_k,
-        control_floor=c,
+        structure_runs, masses, config=cfg, added_stiffness_N_per_m=added, control_floor=c
     )
-    k = _frame_stiffness(sid, locked_k, locked_se, c)
+    scale, scale_step = (
+        (None, ProcessingStep("identify_mass_scale", {"status": NOT_IDENTIFIED}))
+        if unmeasured_c
+        else _mass_scale(runs, kinematics, sid, locked_k, c, cfg)
+    )
+    if scale is not None and scale.used:
+        # the fit again on the scaled masses: K and C scale with them (exactly where the
+        # added stiffness is 0; the locked brace elsewhere is in N/m, not scaled)
+        sid = identify_structure(
+            structure_runs,
+            scale.scale * sid.masses_kg,
+            config=cfg,
+            added_stiffness_N_per_m=added,
+            control_floor=c,
+        )
+    rel = 0.0 if scale is None else scale.applied_rel_stderr
+    k = _frame_stiffness(sid, locked_k, locked_se, c, rel)
     frfs: dict[str, tuple[FrequencyResponse, ...]] = dict(ta.frfs)
     frfs.update(sid.frf)
     model = IdentifiedModel(
-        masses_kg=masses,
+        masses_kg=np.asarray(sid.masses_kg, float),
         story_stiffness_N_per_m=k.frame,
         tendon_horizontal_stiffness_N_per_m=float(ta.k_h),
         damping_C=sid.damping_C,
@@ -593,13 +685,16 @@ def identify_day(
         actuator=ta.actuator,
         control_floor=c,
         stderr={
-            **_model_stderr(ta, sid, k, c),
+            **_model_stderr(ta, sid, k, c, scale),
             **({} if brace_se is None else {"locked_brace_stiffness_N_per_m": brace_se}),
         },
         source_trials=tuple(t.stem for t in runs.used),
-        steps=(_structure_step(runs.id_trials, sid, k), *ta.steps, brace_step),
+        steps=(_structure_step(runs.id_trials, sid, k), *ta.steps, brace_step, scale_step),
         structure_model=sid.structure_model,
         stiffness_K_N_per_m=k.frame_K,
         locked_brace_stiffness_N_per_m=brace,
+        weighed_masses_kg=masses,
+        mass_scale=None if scale is None else scale.scale,
+        mass_scale_used=bool(scale is not None and scale.used),
     )
     return dataclasses.replace(model, flags=fit_flags(model)), frfs

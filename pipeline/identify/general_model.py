@@ -1,8 +1,14 @@
 r"""The general structural model: a full symmetric stiffness and non-proportional damping.
 
 Next to the shear building (:mod:`pipeline.identify.shear_model`) the structure fit
-tries a model that can represent a frame: with the weighed masses :math:`M` (base
-excitation FRFs fix only :math:`M^{-1}K` and :math:`M^{-1}C`),
+tries a model that can represent a frame. Base excitation FRFs fix only :math:`M^{-1}K`
+and :math:`M^{-1}C`, so the control floor's mass is the weighed one (its absolute scale
+comes from the measured control force, :mod:`pipeline.identify.mass_scale`), and
+
+* the other floors' masses relative to it: the weighed ones times free ratios
+  :math:`r_i` (:math:`n - 1` parameters, as logarithms): with :math:`K` symmetric,
+  :math:`M^{-1}K` fixes the mass ratios (measured on the frame day: 1.0021 +- 0.0009 and
+  1.0047 +- 0.0009 against the true 1.0028 and 1.0057);
 
 * a general symmetric positive-definite stiffness :math:`K = L L^T` (:math:`L` lower
   triangular, its diagonal positive: :math:`n(n+1)/2` parameters, the diagonal as
@@ -74,8 +80,10 @@ class GeneralStructureProblem(StructureProblem):
     """Weighted complex least squares of the general model (module docstring).
 
     ``theta``: the ``n(n+1)/2`` entries of ``L`` (row by row, lower triangle; the
-    diagonal as logarithms; ``K = k_scale L L^T``), ``log zeta`` (``n``) and
-    ``c_d / c_scale`` (the dashpot, may come out slightly negative when there is none).
+    diagonal as logarithms; ``K = k_scale L L^T``), ``log zeta`` (``n``),
+    ``c_d / c_scale`` (the dashpot, may come out slightly negative when there is none)
+    and the ``n - 1`` log mass ratios of the floors other than the control floor to the
+    given (weighed) masses (:meth:`masses`).
     """
 
     def __init__(
@@ -100,14 +108,22 @@ class GeneralStructureProblem(StructureProblem):
 
     @property
     def n_params(self) -> int:
-        return self.n * (self.n + 1) // 2 + self.n + 1
+        return self.n * (self.n + 1) // 2 + self.n + 1 + (self.n - 1)
 
     def theta_from(self, K: np.ndarray, zeta: np.ndarray, c_d: float) -> np.ndarray:
-        """The parameters of a stiffness ``K`` (as tested), ratios and dashpot."""
+        """The parameters of a stiffness ``K`` (as tested), ratios and dashpot, the
+        masses the given ones."""
         L = np.linalg.cholesky(np.asarray(K, float) / self.k_scale)
         ell = L[self.tril].copy()
         ell[self.diag_pos] = np.log(ell[self.diag_pos])
-        return np.concatenate([ell, np.log(zeta), [c_d / self.c_scale]])
+        return np.concatenate([ell, np.log(zeta), [c_d / self.c_scale], np.zeros(self.n - 1)])
+
+    def masses(self, theta: np.ndarray) -> np.ndarray:
+        """The floor masses (kg): the given ones, those of the floors other than the
+        control floor times their fitted ratios."""
+        log_r = np.insert(np.asarray(theta[self.n_params - (self.n - 1) :], float),
+                          self.control_floor - 1, 0.0)  # fmt: skip
+        return self.m * np.exp(log_r)
 
     def matrices(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         """``(K, C, zeta, c_d)``: the stiffness as tested, the damping matrix, the
@@ -121,7 +137,7 @@ class GeneralStructureProblem(StructureProblem):
         K = self.k_scale * (L @ L.T)
         zeta = np.exp(theta[m : m + n])
         c_d = float(theta[m + n]) * self.c_scale
-        C = modal_damping_matrix(np.diag(self.m), K, zeta)
+        C = modal_damping_matrix(np.diag(self.masses(theta)), K, zeta)
         c = self.control_floor - 1
         C[c, c] += c_d
         return K, C, zeta, c_d
@@ -129,7 +145,7 @@ class GeneralStructureProblem(StructureProblem):
     def model(self, theta: np.ndarray, f_hz: np.ndarray | None = None) -> np.ndarray:
         f = self.f[self.rows] if f_hz is None else np.asarray(f_hz, float)
         K, C, _, _ = self.matrices(theta)
-        lam, _, R = _eig(np.diag(self.m), K, C)
+        lam, _, R = _eig(np.diag(self.masses(theta)), K, C)
         w, wts = self.kernel_grid(f)
         inv = 1.0 / (1j * w - lam)  # (n_f, n_k, 2n)
         A = np.einsum("fkr,k->fr", inv, wts)
@@ -140,9 +156,9 @@ class GeneralStructureProblem(StructureProblem):
 
     def frequencies(self, theta: np.ndarray) -> np.ndarray:
         K, C, _, _ = self.matrices(theta)
-        return complex_modes(np.diag(self.m), K, C)[0]
+        return complex_modes(np.diag(self.masses(theta)), K, C)[0]
 
     def damping(self, theta: np.ndarray) -> np.ndarray:
         """The complex modes' damping ratios."""
         K, C, _, _ = self.matrices(theta)
-        return complex_modes(np.diag(self.m), K, C)[1]
+        return complex_modes(np.diag(self.masses(theta)), K, C)[1]

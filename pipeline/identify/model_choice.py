@@ -49,7 +49,8 @@ __all__ = [
 
 @dataclass(frozen=True)
 class CandidateFit:
-    """One candidate model's fit: its problem and parameters, the structure as tested
+    """One candidate model's fit: its problem and parameters, the masses (the given
+    ones, or for the general model with its fitted mass ratios), the structure as tested
     (``K`` with the added stiffness, ``C``), its modes, the story stiffnesses of the
     shear building (the equivalent one for the general model, added stiffness out), the
     Jacobian and bootstrap errors, the weighted chi-square, its number of parameters and
@@ -58,6 +59,7 @@ class CandidateFit:
     name: str
     problem: StructureProblem
     theta: np.ndarray
+    masses_kg: np.ndarray
     K: np.ndarray
     C: np.ndarray
     frequencies_hz: np.ndarray
@@ -98,6 +100,7 @@ def shear_candidate(
         name="shear",
         problem=prob,
         theta=res.x,
+        masses_kg=np.asarray(prob.m, float),
         K=K,
         C=C,
         frequencies_hz=modal.frequencies_hz,
@@ -164,10 +167,11 @@ def general_candidate(
         log.warning("identify_structure (general model): no convergence: %s", res.message)
     cov, _se, chi2 = jacobian_stderr(res)
     K, C, _zeta_modal, c_d = prob.matrices(res.x)
-    freqs, damping, shapes = complex_modes(np.diag(m), K, C)
+    masses = prob.masses(res.x)
+    freqs, damping, shapes = complex_modes(np.diag(masses), K, C)
 
     def story(theta: np.ndarray) -> np.ndarray:
-        return equivalent_story_stiffness(m, prob.matrices(theta)[0] - added_K, k)
+        return equivalent_story_stiffness(prob.masses(theta), prob.matrices(theta)[0] - added_K, k)
 
     iu = np.triu_indices(m.size)
     se_jac = {
@@ -176,11 +180,13 @@ def general_candidate(
         "frequencies_hz": delta_method_stderr(prob.frequencies, res.x, cov),
         "stiffness_K_N_per_m": delta_method_stderr(lambda t: prob.matrices(t)[0][iu], res.x, cov),
         "dashpot_N_s_per_m": delta_method_stderr(lambda t: prob.matrices(t)[3], res.x, cov),
+        "masses_kg": delta_method_stderr(prob.masses, res.x, cov),
     }
     return CandidateFit(
         name="general",
         problem=prob,
         theta=res.x,
+        masses_kg=masses,
         K=K,
         C=C,
         frequencies_hz=freqs,
@@ -195,7 +201,9 @@ def general_candidate(
         n_residuals=int(res.fun.size),
         fit={
             "parameters": "Cholesky factor of K as tested (log diagonal), log modal damping "
-            "ratio, dashpot at the control floor",
+            "ratio, dashpot at the control floor, log mass ratio of each other floor to the "
+            "control floor (weighed ratios the start)",
+            "mass_ratios_to_given": (masses / m).tolist(),
             "cost": float(res.cost),
             "reduced_chi2": chi2,
             "nfev": int(res.nfev),

@@ -140,7 +140,8 @@ class StructureID:
     tested (with the added stiffness); for the general model ``story_stiffness_N_per_m``
     is the equivalent shear building's (:func:`equivalent_story_stiffness`),
     ``frequencies_hz``, ``damping_ratios`` those of its complex modes and
-    ``mode_shapes`` their real parts.
+    ``mode_shapes`` their real parts, and ``masses_kg`` the given masses with its
+    fitted ratios (the control floor's the given one; ``stderr["masses_kg"]``).
     """
 
     masses_kg: np.ndarray
@@ -724,7 +725,7 @@ def identify_structure(
         np.round(chosen.story_stiffness_N_per_m, 0),
     )
     return StructureID(
-        masses_kg=m,
+        masses_kg=chosen.masses_kg,
         story_stiffness_N_per_m=chosen.story_stiffness_N_per_m,
         damping_ratios=chosen.damping_ratios,
         damping_C=chosen.C,

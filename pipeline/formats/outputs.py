@@ -166,6 +166,7 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
 
     Keys: ``frequencies_hz``, ``damping_ratios`` (as tested), ``story_stiffness_N_per_m``
     (frame alone), ``tendon_horizontal_stiffness_N_per_m``, ``masses_kg``,
+    ``weighed_masses_kg``, ``mass_scale``, ``mass_scale_used``,
     ``actuator: {bandwidth_hz, delay_s, gain, ..._stderr}``; extras ``control_floor``,
     ``mode_shapes`` (rows = floors), ``stderr`` (keyed like the fields),
     ``source_trials`` and ``not_identified`` (the parts taken from nominal values).
@@ -183,6 +184,11 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
         if model.locked_brace_stiffness_N_per_m is None
         else float(model.locked_brace_stiffness_N_per_m),
         "masses_kg": to_jsonable(model.masses_kg),
+        "weighed_masses_kg": None
+        if model.weighed_masses_kg is None
+        else to_jsonable(np.asarray(model.weighed_masses_kg, float)),
+        "mass_scale": None if model.mass_scale is None else float(model.mass_scale),
+        "mass_scale_used": bool(model.mass_scale_used),
         "actuator": {
             "bandwidth_hz": to_jsonable(a.bandwidth_hz),
             "delay_s": to_jsonable(a.delay_s),

@@ -47,6 +47,16 @@ following an open-loop command)
       ratio of their analog anti-alias filters is divided out), started from the
       magnitude roll-off and the phase slope.
 
+Masses (:mod:`~pipeline.identify.mass_scale`)
+    Base excitation fixes only :math:`M^{-1}K` and :math:`M^{-1}C`. The general model
+    fits the floors' mass ratios to the control floor (the symmetry of :math:`K` fixes
+    them); the actuator run's floor accelerations per measured control force (table at
+    rest) fix the absolute scale :math:`s`. Where :math:`s` differs from 1 by more than
+    5 stated standard errors and 0.5 % the structure is fitted again on the scaled
+    masses (:math:`K`, :math:`C` scale with them) and the scale's error goes into the
+    masses' and stiffnesses' stated errors; else the weighed masses stay and the
+    ``identify_mass_scale`` step says why.
+
 Without an actuator run the tendons' k_h comes from the load cells of the locked
 identification run (force on ``x_a - x_1`` there) when they exist, else from the
 nominal ``rig`` record; the actuator is :data:`DEFAULT_ACTUATOR`. Both are marked in
@@ -56,7 +66,8 @@ Modules, in the order the data flow through them: :mod:`~pipeline.identify.spect
 (Welch H1 estimates, leakage kernel, H1 standard error, segment bootstrap),
 :mod:`~pipeline.identify.shear_model` (the shear-building FRF model and its
 least-squares problem), :mod:`~pipeline.identify.structure` (the structure fit),
-:mod:`~pipeline.identify.actuator` (actuator path and tendons) and
+:mod:`~pipeline.identify.actuator` (actuator path and tendons),
+:mod:`~pipeline.identify.mass_scale` (the masses' scale from the control force) and
 :mod:`~pipeline.identify.day` (:func:`identify_day`: the runs, the fits, the model).
 """
 

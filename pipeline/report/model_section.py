@@ -72,6 +72,21 @@ def structure_model_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     return rows
 
 
+def mass_scale_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
+    """The masses' scale from the measured control force, and whether the model uses
+    it (else why not), where it was measured."""
+    if model.mass_scale is None:
+        return []
+    st = next((s for s in model.steps if s.name == "identify_mass_scale"), None)
+    value = with_err(model.mass_scale, model.stderr.get("mass_scale"), 4)[0]
+    if model.mass_scale_used:
+        text = f"{value}: masses, stiffness and damping scaled"
+    else:
+        reason = "" if st is None else str(st.params.get("reason", ""))
+        text = f"{value}: not used, the weighed masses kept ({reason})"
+    return [("Mass scale, dynamic / weighed, from the control force", text)]
+
+
 def fit_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     """The fits' reduced chi-square and Birge ratio (the factor on their errors)."""
     rows = []
@@ -108,6 +123,11 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
             with_err(model.story_stiffness_N_per_m, se.get("story_stiffness_N_per_m"), 1, 1e-3),
         ),
         ("Floor mass (kg)", with_err(model.masses_kg, se.get("masses_kg"), 1)),
+        *(
+            []
+            if model.weighed_masses_kg is None
+            else [("Floor mass as weighed (kg)", with_err(model.weighed_masses_kg, None, 1))]
+        ),
     ]
     a = model.actuator
     scalars = [
@@ -136,6 +156,7 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
                 )
             ]
         ),
+        *mass_scale_rows(model),
         ("Actuator bandwidth (Hz)", with_err(a.bandwidth_hz, a.bandwidth_hz_stderr, 2)[0]),
         ("Actuator delay (ms)", with_err(a.delay_s, a.delay_s_stderr, 2, 1e3)[0]),
         ("Actuator gain", with_err(a.gain, a.gain_stderr, 3)[0]),

@@ -49,7 +49,10 @@ PEAK_DISP_PCT = 1.0
 PEAK_DISP_SMOOTHED_PCT = 0.25
 FREQ_PCT = 0.5
 DAMPING_PCT = 25.0
-STIFFNESS_PCT = 1.0
+#: The issue's figure ("stiffnesses within 2 %", issue 21), the pipeline's target; the
+#: idealised rig keeps its own, tighter one (nothing worse than before issue 21).
+STIFFNESS_PCT = 2.0
+IDEALISED_RIG_STIFFNESS_PCT = 1.0
 KH_PCT = 1.0
 DELAY_MS = 2.0
 
@@ -278,7 +281,7 @@ def _identification_errors(case: DayCase) -> dict[str, np.ndarray]:
     [
         ("frequencies_hz", FREQ_PCT),
         ("damping_ratios", DAMPING_PCT),
-        ("story_stiffness_N_per_m", STIFFNESS_PCT),
+        ("story_stiffness_N_per_m", IDEALISED_RIG_STIFFNESS_PCT),
         ("tendon_horizontal_stiffness_N_per_m", KH_PCT),
         ("actuator_delay_ms", DELAY_MS),
     ],
@@ -288,11 +291,23 @@ def test_identified_model_within_target(day: DayCase, key: str, limit: float) ->
     # k_h is the stiffness the structure feels
     assert day.summary["model"]["locked_brace_stiffness_N_per_m"] is None
     err = _identification_errors(day)[key]
+    if key == "story_stiffness_N_per_m":
+        _assert_weighed_masses_kept(day)
     assert err.size >= 1 and np.all(np.isfinite(err)), f"{day.name}: {key} error {err}"
     assert np.all(np.abs(err) <= limit), (
         f"{day.name}: identified {key} off by {np.round(err, 4).tolist()} "
         f"({'ms' if key.endswith('_ms') else '%'}), target {limit}"
     )
+
+
+def _assert_weighed_masses_kept(day: DayCase) -> None:
+    """The idealised rig's weighed masses are its dynamic ones: the scale measured from
+    the control force is 1 within 2 of its standard errors (measured: 1.00043 +- 0.0004
+    and 0.99988 +- 0.00035 on the two days), so the weighed masses stay."""
+    m = day.summary["model"]
+    assert m["mass_scale"] is not None and not m["mass_scale_used"]
+    assert abs(m["mass_scale"] - 1.0) <= 2.0 * m["stderr"]["mass_scale"], m["mass_scale"]
+    assert m["masses_kg"] == m["weighed_masses_kg"]
 
 
 # ----------------------------------------------------------------- validation block

@@ -269,3 +269,11 @@ def test_a_short_frame_day_builds_and_the_pipeline_processes_it(tmp_path: Path) 
     err = np.abs(ident["frequencies_hz"]["error_pct"])
     assert np.all(err < 10.0)
     assert any("fit_quality" in f for f in result.summary["model"]["flags"])
+    # the masses from the measured control force (the dynamic ones are 2-3 % above the
+    # weighed): within 1 % of truth, and the stiffnesses they scale within 2 %
+    model = result.summary["model"]
+    assert model["mass_scale_used"] and model["mass_scale"] > 1.01
+    assert model["weighed_masses_kg"] == record["frame"]["weighed_masses_kg"]
+    assert np.all(np.abs(ident["masses_kg"]["error_pct"]) <= 1.0), ident["masses_kg"]
+    for key in ("story_stiffness_N_per_m", "tested_story_stiffness_N_per_m"):
+        assert np.all(np.abs(ident[key]["error_pct"]) <= 2.0), (key, ident[key])

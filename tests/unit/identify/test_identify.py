@@ -31,6 +31,7 @@ from pipeline.data import (
 )
 from pipeline.formats.outputs import model_summary
 from pipeline.identify import (
+    NOT_IDENTIFIED,
     IdentificationRun,
     IdentifyConfig,
     identify_actuator,
@@ -449,8 +450,15 @@ def test_identify_day_recovers_the_rig() -> None:
     assert set(frfs) == {"01-white-noise-id", "02-actuator-id"}
     assert frfs["02-actuator-id"][0].input_name == "actuator_cmd"
     assert [s.name for s in model.steps] == [
-        "identify_structure", "identify_tendons", "identify_actuator", "identify_locked_brace"
+        "identify_structure", "identify_tendons", "identify_actuator", "identify_locked_brace",
+        "identify_mass_scale",
     ]  # fmt: skip
+    # this actuator run records no floor accelerations: no mass scale, the weighed masses
+    scale_step = model.steps[-1].params
+    assert scale_step["status"] == NOT_IDENTIFIED and "coherence" in scale_step["reason"]
+    assert model.mass_scale is None and not model.mass_scale_used
+    assert_allclose(model.masses_kg, MASSES)
+    assert_allclose(np.asarray(model.weighed_masses_kg), MASSES)
     # a shear rig's locked piston does not move: the brace is k_h, no series compliance
     brace = next(s for s in model.steps if s.name == "identify_locked_brace").params
     assert not brace["series_compliance"] and abs(brace["rel_diff_pct"]) < 0.1

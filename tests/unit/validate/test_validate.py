@@ -365,6 +365,45 @@ def test_validate_model_percentages_and_targets(tmp_path: Path) -> None:
     assert bad["all_within_target"] is False
 
 
+def test_tested_stiffness_compares_like_with_like(tmp_path: Path) -> None:
+    """The as-tested story stiffnesses carry the locked brace the structure feels where
+    it is identified (not k_h), and for the general model they are the equivalent shear
+    building of the full stiffness with it, as the frame rig's truth builds them: a
+    model equal to the truth has no error (before: +15 % at story 1 on the frame day)."""
+    import dataclasses
+
+    from pipeline.identify.model_choice import equivalent_story_stiffness
+    from pipeline.physics.structure import shear_stiffness_matrix
+
+    _rig_toml(tmp_path)
+    truth = load_truth(tmp_path)
+    assert truth is not None
+    rig = truth.rig
+    brace = 0.89 * rig.tendon_horizontal_stiffness_N_per_m
+    K = shear_stiffness_matrix(rig.frame_story_stiffness_N_per_m)
+    K[0, 2] = K[2, 0] = 0.04 * K[1, 1]
+    K_locked = K.copy()
+    K_locked[0, 0] += brace
+    start = rig.frame_story_stiffness_N_per_m + np.array([brace, 0.0, 0.0])
+    k_frame = equivalent_story_stiffness(rig.masses_kg, K, rig.frame_story_stiffness_N_per_m)
+    true_tested = equivalent_story_stiffness(rig.masses_kg, K_locked, start)
+    rig_truth = dataclasses.replace(
+        rig, frame_story_stiffness_N_per_m=k_frame, tested_story_stiffness_N_per_m=true_tested
+    )
+    model = dataclasses.replace(
+        _model_from(rig_truth), structure_model="general", stiffness_K_N_per_m=K,
+        locked_brace_stiffness_N_per_m=brace,
+    )  # fmt: skip
+    v = validate_model(model, rig_truth)
+    assert np.max(np.abs(v["tested_story_stiffness_N_per_m"]["error_pct"])) < 1e-4
+    # the shear model: frame + brace on story 1, exactly
+    shear = dataclasses.replace(_model_from(rig), locked_brace_stiffness_N_per_m=brace)
+    tested = rig.frame_story_stiffness_N_per_m + np.array([brace, 0.0, 0.0])
+    v = validate_model(shear, dataclasses.replace(rig, tested_story_stiffness_N_per_m=tested))
+    assert np.max(np.abs(v["tested_story_stiffness_N_per_m"]["error_pct"])) < 1e-9
+    assert v["story_stiffness_N_per_m"]["target_pct"] == 2.0
+
+
 def test_validate_model_reports_nominal_parts_and_floor_mismatch(tmp_path: Path) -> None:
     _rig_toml(tmp_path)
     truth = load_truth(tmp_path)

@@ -6,7 +6,9 @@ assemble the :class:`IdentifiedModel` with its processing records.
 (:func:`_identified_actuator`) or, without one, the documented default actuator and a
 k_h from the locked tendons' load cells or the nominal ``rig`` record
 (:func:`_nominal_actuator`); the structure (:func:`_structure_runs`,
-:func:`~pipeline.identify.structure.identify_structure`); the frame's story
+:func:`~pipeline.identify.structure.identify_structure`); the masses' scale from the
+actuator run's control force (:func:`_mass_scale`), the structure fitted again on the
+scaled masses where it is used; the frame's story
 stiffnesses, the tendons taken out (:func:`_frame_stiffness`); and the model's standard
 errors (:func:`_model_stderr`) and ``identify_structure`` record
 (:func:`_structure_step`).

@@ -39,7 +39,13 @@ import numpy as np
 import scipy.optimize as so
 
 from pipeline.config import IdentifyConfig
-from pipeline.identify.spectra import h1_sigma, jacobian_stderr, leakage_kernel, welch_frf
+from pipeline.identify.spectra import (
+    birge_ratio,
+    h1_sigma,
+    jacobian_stderr,
+    leakage_kernel,
+    welch_frf,
+)
 
 __all__ = [
     "MASS_SCALE_MIN_REL_DIFF",
@@ -223,7 +229,7 @@ def identify_mass_scale(
     _cov, se_theta, chi2 = jacobian_stderr(res)
     scale = math.exp(float(res.x[0]))
     se_stat = scale * float(se_theta[0]) / math.sqrt(chi2) if chi2 > 0 else math.nan
-    se = se_stat * math.sqrt(max(1.0, chi2))
+    se = se_stat * birge_ratio(chi2)
     used, reason = _accept(scale, se)
     return MassScale(
         scale=scale,

@@ -174,3 +174,16 @@ def test_rerun_structure_has_every_floor(processed) -> None:
     assert floors == {f"/structure/floor{i}" for i in range(1, n + 1)}
     assert {f"/exp/floor{i}/rel_disp_cm" for i in range(1, n + 1)} <= entities
     assert {f"/sim/floor{i}/abs_acc_g" for i in range(1, n + 1)} <= entities
+
+
+def test_the_weighed_masses_stay(processed) -> None:
+    """The idealised rig's weighed masses are its dynamic ones: the scale the actuator
+    run's control force gives is 1 within 3 of its standard errors (with the tendons on
+    floor 2 too), and the weighed masses stay (issue 21)."""
+    n, floor, _out, summary = processed
+    m = summary["model"]
+    assert m["mass_scale"] is not None and not m["mass_scale_used"], (n, floor)
+    assert abs(m["mass_scale"] - 1.0) <= 3.0 * m["stderr"]["mass_scale"], (n, floor, m)
+    assert m["masses_kg"] == m["weighed_masses_kg"]
+    log.info("%d stories, tendons on floor %d: mass scale %.5f +- %.2g", n, floor,
+             m["mass_scale"], m["stderr"]["mass_scale"])  # fmt: skip

@@ -486,7 +486,10 @@ def test_model_summary_is_the_outputs_block() -> None:
     assert set(s["actuator"]) >= {"bandwidth_hz", "delay_s", "gain"}
     assert s["story_stiffness_N_per_m"] == pytest.approx(list(model.story_stiffness_N_per_m))
     assert s["actuator"]["delay_s"] == pytest.approx(model.actuator.delay_s)
-    assert s["not_identified"] == []
+    # the synthetic actuator run records no floor accelerations: no mass scale
+    assert s["not_identified"] == ["identify_mass_scale"]
+    assert s["weighed_masses_kg"] == pytest.approx(list(MASSES))
+    assert s["mass_scale"] is None and s["mass_scale_used"] is False
     json.dumps(s, allow_nan=False)
 
 
@@ -501,7 +504,8 @@ def test_identify_day_without_actuator_run_falls_back() -> None:
     assert "locked identification run" in steps["identify_tendons"]["source"]
     assert abs(model.tendon_horizontal_stiffness_N_per_m / K_H - 1) < 0.01
     assert "02-actuator-id" not in frfs
-    assert model_summary(model)["not_identified"] == ["identify_actuator"]
+    assert model_summary(model)["not_identified"] == ["identify_actuator", "identify_mass_scale"]
+    assert steps["identify_mass_scale"]["reason"] == "no actuator_identification run"
     # or from the nominal rig record
     nominal, _ = identify_day(
         no_act, kin, IdentifyConfig(n_bootstrap=0, kh_from_locked_tendons=False)
@@ -511,7 +515,11 @@ def test_identify_day_without_actuator_run_falls_back() -> None:
     )
     steps = {s.name: s.params for s in nominal.steps}
     assert steps["identify_tendons"]["status"] == "nominal, not identified"
-    assert model_summary(nominal)["not_identified"] == ["identify_tendons", "identify_actuator"]
+    assert model_summary(nominal)["not_identified"] == [
+        "identify_tendons",
+        "identify_actuator",
+        "identify_mass_scale",
+    ]
 
 
 def test_identify_day_errors_name_the_files() -> None:

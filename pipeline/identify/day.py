@@ -564,7 +564,7 @@ def _mass_scale(
             config=cfg,
             label=at.stem,
         )
-    except ValueError as exc:
+    except (ValueError, np.linalg.LinAlgError) as exc:
         log.warning("identify_day: no mass scale from %s: %s", at.stem, exc)
         reason = f"{at.stem}: {exc}"
         return None, ProcessingStep(

@@ -21,12 +21,18 @@ accelerations (the H1 standard errors as weights, the model smeared by the windo
 leakage kernel as the structure fit's is), over the coherent bins of the structure
 band. The stated error is the Jacobian's times the fit's Birge ratio.
 
-One scale, not per-floor masses: with the force on one floor the FRF resolves
-:math:`M^{-1} e_c` (at high frequency the accelerance tends to :math:`1 / m_c`), and the
-other floors' masses only through the fitted stiffness's symmetry, which the general
-model already imposes with the weighed mass ratios. The scale is used where it is
-resolved (:data:`MASS_SCALE_MIN_Z`, :data:`MASS_SCALE_MIN_REL_DIFF`); else the weighed
-masses stay and the record says why.
+One scale here, the per-floor ratios elsewhere: with the force on one floor and
+:math:`M^{-1}K`, :math:`M^{-1}C` fixed by base excitation, the force FRF resolves only
+:math:`M^{-1} e_c`, i.e. the control floor's mass (at high frequency the accelerance
+tends to :math:`1 / m_c`; per-floor factors :math:`s_i` enter the model only as
+:math:`s_c`). The other floors' masses relative to it come from the symmetry of
+:math:`K`: the general structural model fits those ratios
+(:mod:`pipeline.identify.general_model`), and ``masses_kg`` given here already carry
+them. So :math:`s` is the control floor's dynamic over its weighed mass, and every floor
+is scaled by it. Measured on the frame day: :math:`s` = 1.02373 +- 0.00039 against the
+true 1.02343 of floor 1 (the floors' true factors 1.0234, 1.0263, 1.0293). The scale
+is used where it is resolved (:data:`MASS_SCALE_MIN_Z`, :data:`MASS_SCALE_MIN_REL_DIFF`);
+else the weighed masses stay and the record says why.
 """
 
 from __future__ import annotations

@@ -31,6 +31,7 @@ from pipeline.data import (
 )
 from pipeline.formats.outputs import model_summary
 from pipeline.identify import (
+    NOT_IDENTIFIED,
     IdentificationRun,
     IdentifyConfig,
     identify_actuator,
@@ -449,8 +450,15 @@ def test_identify_day_recovers_the_rig() -> None:
     assert set(frfs) == {"01-white-noise-id", "02-actuator-id"}
     assert frfs["02-actuator-id"][0].input_name == "actuator_cmd"
     assert [s.name for s in model.steps] == [
-        "identify_structure", "identify_tendons", "identify_actuator", "identify_locked_brace"
+        "identify_structure", "identify_tendons", "identify_actuator", "identify_locked_brace",
+        "identify_mass_scale",
     ]  # fmt: skip
+    # this actuator run records no floor accelerations: no mass scale, the weighed masses
+    scale_step = model.steps[-1].params
+    assert scale_step["status"] == NOT_IDENTIFIED and "coherence" in scale_step["reason"]
+    assert model.mass_scale is None and not model.mass_scale_used
+    assert_allclose(model.masses_kg, MASSES)
+    assert_allclose(np.asarray(model.weighed_masses_kg), MASSES)
     # a shear rig's locked piston does not move: the brace is k_h, no series compliance
     brace = next(s for s in model.steps if s.name == "identify_locked_brace").params
     assert not brace["series_compliance"] and abs(brace["rel_diff_pct"]) < 0.1
@@ -478,7 +486,10 @@ def test_model_summary_is_the_outputs_block() -> None:
     assert set(s["actuator"]) >= {"bandwidth_hz", "delay_s", "gain"}
     assert s["story_stiffness_N_per_m"] == pytest.approx(list(model.story_stiffness_N_per_m))
     assert s["actuator"]["delay_s"] == pytest.approx(model.actuator.delay_s)
-    assert s["not_identified"] == []
+    # the synthetic actuator run records no floor accelerations: no mass scale
+    assert s["not_identified"] == ["identify_mass_scale"]
+    assert s["weighed_masses_kg"] == pytest.approx(list(MASSES))
+    assert s["mass_scale"] is None and s["mass_scale_used"] is False
     json.dumps(s, allow_nan=False)
 
 
@@ -493,7 +504,8 @@ def test_identify_day_without_actuator_run_falls_back() -> None:
     assert "locked identification run" in steps["identify_tendons"]["source"]
     assert abs(model.tendon_horizontal_stiffness_N_per_m / K_H - 1) < 0.01
     assert "02-actuator-id" not in frfs
-    assert model_summary(model)["not_identified"] == ["identify_actuator"]
+    assert model_summary(model)["not_identified"] == ["identify_actuator", "identify_mass_scale"]
+    assert steps["identify_mass_scale"]["reason"] == "no actuator_identification run"
     # or from the nominal rig record
     nominal, _ = identify_day(
         no_act, kin, IdentifyConfig(n_bootstrap=0, kh_from_locked_tendons=False)
@@ -503,7 +515,11 @@ def test_identify_day_without_actuator_run_falls_back() -> None:
     )
     steps = {s.name: s.params for s in nominal.steps}
     assert steps["identify_tendons"]["status"] == "nominal, not identified"
-    assert model_summary(nominal)["not_identified"] == ["identify_tendons", "identify_actuator"]
+    assert model_summary(nominal)["not_identified"] == [
+        "identify_tendons",
+        "identify_actuator",
+        "identify_mass_scale",
+    ]
 
 
 def test_identify_day_errors_name_the_files() -> None:

@@ -435,7 +435,14 @@ class Kinematics:
 
 @dataclass(frozen=True)
 class ActuatorModel:
-    """Actuator path: x_a = gain * exp(-s delay) / (1 + s / (2 pi bandwidth)) x_cmd."""
+    """Actuator path, command to piston: ``servo_order`` 1, ``x_a = gain * exp(-s delay)
+    / (1 + s / (2 pi bandwidth)) x_cmd``; 2, a second-order servo valve
+    (``valve_natural_hz``, ``valve_damping_ratio``) in the displacement loop of
+    crossover ``bandwidth_hz``, and the oil column in series with the tendons
+    (``series_compliance_ratio`` = k_h / (k_h + k_oil), dimensionless; the piston on it
+    resonating at ``oil_column_hz`` with ``oil_column_damping_ratio``), as
+    :class:`pipeline.physics.actuator.ActuatorDynamics` defines it. The order-2 fields
+    are ``None`` (and the ratio 0) for order 1."""
 
     bandwidth_hz: float
     delay_s: float
@@ -443,6 +450,16 @@ class ActuatorModel:
     bandwidth_hz_stderr: float | None = None
     delay_s_stderr: float | None = None
     gain_stderr: float | None = None
+    servo_order: int = 1
+    valve_natural_hz: float | None = None
+    valve_damping_ratio: float | None = None
+    oil_column_hz: float | None = None
+    oil_column_damping_ratio: float | None = None
+    series_compliance_ratio: float = 0.0
+    valve_natural_hz_stderr: float | None = None
+    valve_damping_ratio_stderr: float | None = None
+    oil_column_hz_stderr: float | None = None
+    oil_column_damping_ratio_stderr: float | None = None
 
 
 @dataclass(frozen=True)

@@ -52,6 +52,7 @@ from pipeline.formats.truth import (
     REL_DISP,
     REL_VEL,
     RIG_FILE,
+    SERVO_ORDER2_KEYS,
     TIME,
     TRIAL_SUFFIX,
     TRUTH_DIR,
@@ -106,7 +107,7 @@ TARGETS: Mapping[str, float] = {
     "damping_ratios_pct": 25.0,
     "story_stiffness_pct": 1.0,
     "tendon_horizontal_stiffness_pct": 1.0,
-    "actuator_delay_ms": 2.0,
+    "actuator_delay_ms": 0.5,
 }
 
 #: Target of the peak relative displacement's error against truth, % of the true peak,
@@ -307,9 +308,21 @@ def _damping_matrix_errors(model: IdentifiedModel, truth_rig: TruthRig, n: int) 
     }
 
 
+def _z(identified: float, true: float, stderr: float | None) -> float | None:
+    """The error in stated standard errors (``None`` without one)."""
+    if stderr is None or not stderr > 0:
+        return None
+    return (identified - true) / stderr
+
+
 def _actuator_errors(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any]:
-    """Actuator delay (ms, against its target), bandwidth and gain (%), where true."""
+    """Actuator delay (ms, against its target), bandwidth and gain (%), where true, each
+    with ``z``, its error in stated standard errors. A servo of order 2 is compared
+    with the true servo in its own parametrisation where the truth has it
+    (:func:`pipeline.formats.truth.servo_order2_equivalents`: the bandwidth is then the
+    displacement loop's crossover), the valve and the oil column too."""
     act = model.actuator
+    servo = truth_rig.servo if act.servo_order == 2 else {}
     out: dict[str, Any] = {}
     if truth_rig.actuator_delay_s is not None:
         err_ms = 1e3 * (act.delay_s - truth_rig.actuator_delay_s)
@@ -319,11 +332,21 @@ def _actuator_errors(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, A
             "error_ms": err_ms,
             "target_ms": TARGETS["actuator_delay_ms"],
             "within_target": bool(abs(err_ms) <= TARGETS["actuator_delay_ms"]),
+            "z": _z(act.delay_s, truth_rig.actuator_delay_s, act.delay_s_stderr),
         }
-    if truth_rig.actuator_bandwidth_hz is not None:
-        out["actuator_bandwidth_hz"] = _compare(act.bandwidth_hz, truth_rig.actuator_bandwidth_hz)
-    if truth_rig.actuator_gain is not None:
-        out["actuator_gain"] = _compare(act.gain, truth_rig.actuator_gain)
+    true = {
+        "bandwidth_hz": servo.get("bandwidth_hz", truth_rig.actuator_bandwidth_hz),
+        "gain": servo.get("gain", truth_rig.actuator_gain),
+        **{k: servo.get(k) for k in SERVO_ORDER2_KEYS[3:7]},
+    }
+    for name, value in true.items():
+        identified = getattr(act, name)
+        if value is None or identified is None:
+            continue
+        out[f"actuator_{name}"] = {
+            **_compare(identified, value),
+            "z": _z(identified, value, getattr(act, f"{name}_stderr")),
+        }
     return out
 
 
@@ -373,7 +396,9 @@ def validate_model(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any
 
 
 def true_loop_spec(rig: TruthRig) -> LoopSpec:
-    """The true rig's loop (``rig.toml``): true frame, ``k_h`` and actuator, the nominal
+    """The true rig's loop (``rig.toml``): true frame, ``k_h`` and actuator (a frame
+    rig's servo as the order-2 actuator, :func:`~pipeline.formats.truth.
+    servo_order2_equivalents`: its linear part exactly), the nominal
     ``k_h`` the controller divides by, its rate and delay on the lab's physics step,
     the true velocity chain (KeyError where the file lacks an entry)."""
     timing, chain, n = rig.raw["timing"], rig.raw["velocity_chain"], rig.masses_kg.size
@@ -391,7 +416,9 @@ def true_loop_spec(rig: TruthRig) -> LoopSpec:
         model=frame,
         tendon_horizontal_stiffness_N_per_m=rig.tendon_horizontal_stiffness_N_per_m,
         command_stiffness_N_per_m=float(rig.raw["tendons"]["nominal_horizontal_stiffness_N_per_m"]),
-        actuator=ActuatorDynamics(rig.actuator_bandwidth_hz, delay, gain),
+        actuator=ActuatorDynamics(rig.actuator_bandwidth_hz, delay, gain)
+        if not rig.servo
+        else ActuatorDynamics(servo_order=2, **rig.servo),
         controller=DigitalController(rate, int(timing["controller_delay_samples"]), substeps),
         velocity_chain=vc,
     )

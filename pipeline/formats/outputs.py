@@ -8,6 +8,7 @@ documented columns and keys, so that the contract has one home.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Mapping
 from typing import Any
 
@@ -166,7 +167,9 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
 
     Keys: ``frequencies_hz``, ``damping_ratios`` (as tested), ``story_stiffness_N_per_m``
     (frame alone), ``tendon_horizontal_stiffness_N_per_m``, ``masses_kg``,
-    ``actuator: {bandwidth_hz, delay_s, gain, ..._stderr}``; extras ``control_floor``,
+    ``actuator`` (every :class:`~pipeline.data.ActuatorModel` field: ``servo_order``,
+    ``bandwidth_hz``, ``delay_s``, ``gain``, the order-2 fields, ``..._stderr``) and
+    ``servo_order_selection`` (the order's choice); extras ``control_floor``,
     ``mode_shapes`` (rows = floors), ``stderr`` (keyed like the fields),
     ``source_trials`` and ``not_identified`` (the parts taken from nominal values).
     """
@@ -183,14 +186,7 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
         if model.locked_brace_stiffness_N_per_m is None
         else float(model.locked_brace_stiffness_N_per_m),
         "masses_kg": to_jsonable(model.masses_kg),
-        "actuator": {
-            "bandwidth_hz": to_jsonable(a.bandwidth_hz),
-            "delay_s": to_jsonable(a.delay_s),
-            "gain": to_jsonable(a.gain),
-            "bandwidth_hz_stderr": to_jsonable(a.bandwidth_hz_stderr),
-            "delay_s_stderr": to_jsonable(a.delay_s_stderr),
-            "gain_stderr": to_jsonable(a.gain_stderr),
-        },
+        "actuator": {f.name: to_jsonable(getattr(a, f.name)) for f in dataclasses.fields(a)},
         "structure_model": model.structure_model,
         "stiffness_K_N_per_m": None
         if model.stiffness_K_N_per_m is None
@@ -200,6 +196,14 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
                 to_jsonable(st.params.get("model_selection"))
                 for st in model.steps
                 if st.name == "identify_structure"
+            ),
+            None,
+        ),
+        "servo_order_selection": next(
+            (
+                to_jsonable(st.params.get("servo_order_selection"))
+                for st in model.steps
+                if st.name == "identify_actuator"
             ),
             None,
         ),

@@ -29,6 +29,7 @@ with :data:`SENSOR_KEYS` (and ``direction`` for the tendon load cells); and
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -54,6 +55,7 @@ __all__ = [
     "RIG_TABLE_KEYS",
     "RIG_TOP_KEYS",
     "SENSOR_KEYS",
+    "SERVO_ORDER2_KEYS",
     "TIME",
     "TRIAL_SUFFIX",
     "TRIAL_TIMING_KEYS",
@@ -67,6 +69,7 @@ __all__ = [
     "read_rig_truth",
     "read_trial_truth",
     "rig_record",
+    "servo_order2_equivalents",
     "trial_columns",
     "trial_file_name",
     "trial_record",
@@ -474,6 +477,7 @@ class TruthRig:
     actuator_bandwidth_hz: float | None = None
     actuator_delay_s: float | None = None
     actuator_gain: float | None = None
+    servo: Mapping[str, float] = field(default_factory=dict)
     raw: Mapping[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -512,8 +516,44 @@ class TruthRig:
             ),
             actuator_delay_s=_number(got["actuator_delay_s"], "actuator_delay_s", source),
             actuator_gain=_number(got["actuator_gain"], "actuator_gain", source),
+            servo=servo_order2_equivalents(data.get("servo"), kh),
             raw=dict(data),
         )
+
+
+#: The keys of :func:`servo_order2_equivalents`, the pipeline's order-2 actuator
+#: (``pipeline.physics.actuator.ActuatorDynamics``) fields.
+SERVO_ORDER2_KEYS = ("gain", "bandwidth_hz", "delay_s", "valve_natural_hz",
+                     "valve_damping_ratio", "oil_column_hz", "oil_column_damping_ratio",
+                     "series_compliance_ratio")  # fmt: skip
+
+
+def servo_order2_equivalents(
+    servo: Any, tendon_horizontal_stiffness_N_per_m: float
+) -> dict[str, float]:
+    """The true servo of a frame rig's ``[servo]`` table in the pipeline's order-2
+    parametrisation (docs/virtual-lab.md, "What true means for the actuator"): gain
+    ``1 / feedback_gain``; ``bandwidth_hz`` the displacement loop's crossover
+    ``loop_gain_1_per_s feedback_gain / (2 pi)``; the valve's natural frequency and
+    damping; the oil column's ``sqrt((k_oil + k_h) / m_p) / (2 pi)`` and damping
+    ``c_p / (2 sqrt((k_oil + k_h) m_p))``; ``series_compliance_ratio`` ``k_h / (k_h +
+    k_oil)``; the command's delay. Empty without the table (the shear rig's truth)."""
+    if not isinstance(servo, Mapping) or "oil_stiffness_N_per_m" not in servo:
+        return {}
+    kh = float(tendon_horizontal_stiffness_N_per_m)
+    k_total = float(servo["oil_stiffness_N_per_m"]) + kh
+    m_p, g_fb = float(servo["piston_mass_kg"]), float(servo["feedback_gain"])
+    return {
+        "gain": 1.0 / g_fb,
+        "bandwidth_hz": float(servo["loop_gain_1_per_s"]) * g_fb / (2.0 * math.pi),
+        "delay_s": float(servo["command_delay_s"]),
+        "valve_natural_hz": float(servo["valve_natural_hz"]),
+        "valve_damping_ratio": float(servo["valve_damping_ratio"]),
+        "oil_column_hz": math.sqrt(k_total / m_p) / (2.0 * math.pi),
+        "oil_column_damping_ratio": float(servo["piston_damping_N_s_per_m"])
+        / (2.0 * math.sqrt(k_total * m_p)),
+        "series_compliance_ratio": kh / k_total,
+    }
 
 
 @dataclass(frozen=True)

@@ -1,11 +1,20 @@
 r"""The tendons and the actuator, from an actuator-identification run (table still,
 actuator following an open-loop command).
 
-* The actuator path :math:`x_a = g\,e^{-s\tau}/(1 + s/\omega_a)\,x_{cmd}`
-  (:func:`actuator_frf`) by complex least squares on the command-to-piston H1 FRF
+* The actuator path by complex least squares on the command-to-piston H1 FRF
   (:func:`identify_actuator_path`; recorded, i.e. raw, channels, the ratio of their
-  analog anti-alias filters divided out), started from the magnitude roll-off and the
-  phase slope, with Jacobian and block-bootstrap standard errors.
+  analog anti-alias filters divided out), in both servo orders of
+  :class:`~pipeline.physics.actuator.ActuatorDynamics` (one implementation of the
+  model: its frequency response is what is fitted): order 1,
+  :math:`x_a = g\,e^{-s\tau}/(1 + s/\omega_a)\,x_{cmd}` (:func:`actuator_frf`),
+  started from the magnitude roll-off and the phase slope; order 2, the second-order
+  servo valve in the displacement loop and the oil column in series with the tendons
+  (the series compliance given, from the locked brace; the control floor's measured
+  response to the command closes the control-structure interaction), started from the
+  order-1 fit, its parameters bounded. The order is chosen by the structure's criterion
+  (:func:`pipeline.identify.model_choice.choose_model`): order 1 where its reduced
+  chi-square is within the fit-quality limit, else the lower BIC. Jacobian and
+  block-bootstrap standard errors, Birge-inflated.
 * The tendons' k_h = n k_c cos^2(theta) by least squares of the horizontal force on
   ``x_a - x_1``, both zero-phase low-passed, with an offset
   (:func:`identify_tendon_stiffness`).
@@ -13,9 +22,10 @@ actuator following an open-loop command).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,21 +35,29 @@ import scipy.signal as sig
 
 from pipeline.config import IdentifyConfig
 from pipeline.data import ActuatorModel, FrequencyResponse
+from pipeline.identify.model_choice import bic, choose_model
 from pipeline.identify.spectra import (
     WelchFRF,
     block_bootstrap,
+    delta_method_stderr,
     h1_sigma,
     jacobian_stderr,
     stated_and_statistical,
     welch_frf,
 )
+from pipeline.physics.actuator import ActuatorDynamics, actuator_frf
+from pipeline.physics.models import actuator_dynamics
 from pipeline.reconstruct.signals import analog_butterworth_response
 
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "ORDER1_BOUNDS",
+    "ORDER2_BOUNDS",
+    "ORDER2_PARAMS",
     "ActuatorID",
     "ActuatorPathID",
+    "ServoFit",
     "TendonID",
     "actuator_frf",
     "identify_actuator",
@@ -56,12 +74,6 @@ def _filter_response(f_hz: np.ndarray, lowpass: tuple[float, int] | None) -> np.
     if lowpass is None:
         return np.ones(np.shape(f_hz), dtype=complex)
     return analog_butterworth_response(f_hz, *lowpass)
-
-
-def actuator_frf(f_hz: np.ndarray, gain: float, bandwidth_hz: float, delay_s: float) -> np.ndarray:
-    """``gain exp(-i w delay) / (1 + i f / bandwidth)`` at ``f_hz``."""
-    f = np.asarray(f_hz, dtype=float)
-    return gain * np.exp(-2j * np.pi * f * delay_s) / (1.0 + 1j * f / bandwidth_hz)
 
 
 @dataclass(frozen=True)
@@ -106,7 +118,9 @@ class ActuatorID:
 class _ActuatorSpectrum:
     """The command-to-piston H1 estimate: ``H`` and ``coherence`` at ``f_hz`` (the
     analog filters' ratio ``filt`` divided out), the bins ``keep`` coherent enough to
-    fit; ``welch`` keeps every segment for the bootstrap."""
+    fit; ``welch`` keeps every segment for the bootstrap. ``floor`` (with a floor
+    displacement) is the command-to-control-floor estimate on the same segments, ``Hc``
+    its FRF (the command's filter divided out by ``floor_filt``)."""
 
     welch: WelchFRF
     filt: np.ndarray
@@ -114,31 +128,47 @@ class _ActuatorSpectrum:
     coherence: np.ndarray
     keep: np.ndarray
     n_avg: float
+    floor: WelchFRF | None = None
+    floor_filt: np.ndarray | None = None
+    Hc: np.ndarray | None = None
 
     @property
     def f_hz(self) -> np.ndarray:
         return self.welch.f_hz
 
+    def floor_kept(self, segs: np.ndarray | None = None) -> np.ndarray | None:
+        """The floor's FRF at the kept bins (from the segments ``segs``; all: None)."""
+        if self.floor is None or self.floor_filt is None:
+            return None
+        Hc = self.floor.estimate(segs)[0][:, 0] / self.floor_filt
+        return Hc[self.keep]
+
 
 def _actuator_spectrum(
     cmd_m: np.ndarray,
     actuator_disp_m: np.ndarray,
+    floor_disp_m: np.ndarray | None,
     fs_hz: float,
-    cmd_lowpass: tuple[float, int] | None,
-    disp_lowpass: tuple[float, int] | None,
+    lowpass: tuple[tuple[float, int] | None, tuple[float, int] | None],
     cfg: IdentifyConfig,
     label: str,
 ) -> _ActuatorSpectrum:
-    """Welch H1 of command to piston, filters divided out; raises without enough
-    coherent bins."""
-    wf = welch_frf(
-        [np.asarray(cmd_m, float)],
-        [np.asarray(actuator_disp_m, float)],
-        fs_hz,
-        segment_s=cfg.actuator_segment_s,
-        overlap=cfg.welch_overlap,
-        band_hz=(cfg.actuator_band_hz[0], min(cfg.actuator_band_hz[1], 0.45 * fs_hz)),
-    )
+    """Welch H1 of command to piston (and to the control floor), filters divided out
+    (``lowpass``: the command's and the piston's); raises without enough coherent bins."""
+    cmd_lowpass, disp_lowpass = lowpass
+    band = (cfg.actuator_band_hz[0], min(cfg.actuator_band_hz[1], 0.45 * fs_hz))
+
+    def welch(out: np.ndarray) -> WelchFRF:
+        return welch_frf(
+            [np.asarray(cmd_m, float)],
+            [np.asarray(out, float)],
+            fs_hz,
+            segment_s=cfg.actuator_segment_s,
+            overlap=cfg.welch_overlap,
+            band_hz=band,
+        )
+
+    wf = welch(actuator_disp_m)
     f = wf.f_hz
     filt = _filter_response(f, disp_lowpass) / _filter_response(f, cmd_lowpass)
     Hraw, coh2 = wf.estimate()
@@ -152,7 +182,13 @@ def _actuator_spectrum(
             "command does not excite the actuator"
         )
     n_avg = wf.n_effective
-    return _ActuatorSpectrum(welch=wf, filt=filt, H=H, coherence=coh, keep=keep, n_avg=n_avg)
+    spec = _ActuatorSpectrum(welch=wf, filt=filt, H=H, coherence=coh, keep=keep, n_avg=n_avg)
+    if floor_disp_m is None:
+        return spec
+    floor_filt = 1.0 / _filter_response(f, cmd_lowpass)
+    floor = welch(floor_disp_m)
+    Hc = floor.estimate()[0][:, 0] / floor_filt
+    return dataclasses.replace(spec, floor=floor, floor_filt=floor_filt, Hc=Hc)
 
 
 def _actuator_start(fk: np.ndarray, Hk: np.ndarray) -> tuple[float, float, float]:
@@ -168,36 +204,124 @@ def _actuator_start(fk: np.ndarray, Hk: np.ndarray) -> tuple[float, float, float
     return g0, fa0, tau0
 
 
+#: Bounds of the order-1 fit's parameters ``(log gain, log bandwidth_hz, delay_s)``:
+#: gain 0.01-100, bandwidth 0.01 Hz-100 kHz, delay +-0.1 s. The residual is evaluated
+#: at the parameters clipped to them (identical inside), so that a step of the
+#: Levenberg-Marquardt search far outside cannot overflow (seed 20270105 of the frame
+#: rig did: ``math.exp`` of a log-bandwidth above 709).
+ORDER1_BOUNDS = (
+    np.array([math.log(0.01), math.log(0.01), -0.1]),
+    np.array([math.log(100.0), math.log(1e5), 0.1]),
+)
+
+
 def _actuator_residual(
     theta: np.ndarray, fk: np.ndarray, Hm: np.ndarray, s: np.ndarray
 ) -> np.ndarray:
-    """Weighted residual of ``theta = (log gain, log bandwidth_hz, delay_s)``."""
-    r = (actuator_frf(fk, math.exp(theta[0]), math.exp(theta[1]), theta[2]) - Hm) / s
+    """Weighted residual of ``theta = (log gain, log bandwidth_hz, delay_s)`` (clipped
+    to :data:`ORDER1_BOUNDS`)."""
+    th = np.clip(theta, *ORDER1_BOUNDS)
+    r = (actuator_frf(fk, math.exp(th[0]), math.exp(th[1]), th[2]) - Hm) / s
     return np.concatenate([r.real, r.imag])
 
 
 def _fit_actuator_frf(
     theta0: np.ndarray, fk: np.ndarray, Hk: np.ndarray, sigma: np.ndarray
 ) -> so.OptimizeResult:
-    """Levenberg-Marquardt fit of :func:`actuator_frf` to ``Hk`` at ``fk``."""
-    return so.least_squares(
+    """Levenberg-Marquardt fit of :func:`actuator_frf` to ``Hk`` at ``fk``; the result
+    clipped to :data:`ORDER1_BOUNDS`."""
+    res = so.least_squares(
         _actuator_residual,
-        theta0,
+        np.clip(theta0, *ORDER1_BOUNDS),
         args=(fk, Hk, sigma),
         method="lm",
         x_scale=np.array([1.0, 1.0, 1e-3]),
     )
+    res.x = np.clip(res.x, *ORDER1_BOUNDS)
+    return res
+
+
+#: The order-2 fit's parameters, in order: logs of all but the delay (s).
+ORDER2_PARAMS = ("gain", "bandwidth_hz", "valve_natural_hz", "valve_damping_ratio",
+                 "oil_column_hz", "oil_column_damping_ratio", "delay_s")  # fmt: skip
+#: Their bounds (the logs' where a log is fitted): gain 0.1-10, loop crossover
+#: 0.5-2000 Hz, valve and oil column 5-5000 Hz, damping ratios 0.02-5, delay 0-50 ms.
+ORDER2_BOUNDS = (
+    np.array([*np.log([0.1, 0.5, 5.0, 0.02, 5.0, 0.02]), 0.0]),
+    np.array([*np.log([10.0, 2000.0, 5000.0, 5.0, 5000.0, 5.0]), 0.05]),
+)
+
+
+def _order2_dynamics(theta: np.ndarray, compliance_ratio: float) -> ActuatorDynamics:
+    """The order-2 actuator of the fit's ``theta`` (:data:`ORDER2_PARAMS`)."""
+    g, fb, fv, zv, fo, zo = np.exp(theta[:6])
+    return ActuatorDynamics(
+        bandwidth_hz=float(fb),
+        delay_s=float(theta[6]),
+        gain=float(g),
+        servo_order=2,
+        valve_natural_hz=float(fv),
+        valve_damping_ratio=float(zv),
+        oil_column_hz=float(fo),
+        oil_column_damping_ratio=float(zo),
+        series_compliance_ratio=compliance_ratio,
+    )
+
+
+def _order2_params(theta: np.ndarray) -> np.ndarray:
+    """The order-2 fit's parameters (:data:`ORDER2_PARAMS`) of ``theta``."""
+    return np.array([*np.exp(theta[:6]), theta[6]])
+
+
+def _fit_order2(
+    theta0: np.ndarray,
+    fk: np.ndarray,
+    Hk: np.ndarray,
+    sigma: np.ndarray,
+    Hc: np.ndarray | None,
+    compliance_ratio: float,
+) -> so.OptimizeResult:
+    """Bounded (trust-region) fit of the order-2 actuator's FRF to ``Hk`` at ``fk``,
+    the control floor's FRF ``Hc`` driving the series compliance."""
+
+    def residual(theta: np.ndarray) -> np.ndarray:
+        model = _order2_dynamics(theta, compliance_ratio).frequency_response(fk, Hc)
+        r = (model - Hk) / sigma
+        return np.concatenate([r.real, r.imag])
+
+    return so.least_squares(
+        residual,
+        np.clip(theta0, ORDER2_BOUNDS[0] + 1e-9, ORDER2_BOUNDS[1] - 1e-9),
+        bounds=ORDER2_BOUNDS,
+        method="trf",
+        x_scale=np.array([1.0] * 6 + [1e-3]),
+    )
+
+
+def _order2_start(order1: ActuatorModel) -> np.ndarray:
+    """Where the order-2 fit starts, from the order-1 fit: the same gain, the loop's
+    crossover at 0.3 of the order-1 bandwidth, the valve and the oil column at 1.2 and
+    1.3 times it (damping 0.7 and 0.5), half the delay (the rest was the servo's lag).
+    Measured on the frame day: four such starts from 0.25 to 0.5 times reach the same
+    optimum."""
+    fa, tau = order1.bandwidth_hz, max(order1.delay_s, 0.0)
+    return np.array(
+        [*np.log([order1.gain, 0.3 * fa, 1.2 * fa, 0.7, 1.3 * fa, 0.5]), min(0.5 * tau, 0.04)]
+    )
 
 
 def _actuator_bootstrap(
-    spec: _ActuatorSpectrum, theta: np.ndarray, cfg: IdentifyConfig
+    spec: _ActuatorSpectrum,
+    cfg: IdentifyConfig,
+    refit: Callable[[np.ndarray, np.ndarray, np.ndarray | None], np.ndarray],
+    names: tuple[str, ...],
 ) -> dict[str, float]:
-    """Standard errors from a seeded block bootstrap over the Welch segments (refit per
-    replicate from ``theta``); empty with ``n_bootstrap = 0`` or 2 segments or fewer."""
+    """Standard errors from a seeded block bootstrap over the Welch segments:
+    ``refit(H, sigma, Hc)`` gives a replicate's parameters ``names``; empty with
+    ``n_bootstrap = 0`` or 2 segments or fewer."""
     wf, keep = spec.welch, spec.keep
     if not (cfg.n_bootstrap > 0 and wf.n_segments > 2):
         return {}
-    fk = spec.f_hz[keep]
     rng = np.random.default_rng(cfg.seed + 1)
     block = max(1, round(1.0 / (1.0 - cfg.welch_overlap)))
     draws = []
@@ -205,10 +329,125 @@ def _actuator_bootstrap(
         segs = block_bootstrap(rng, wf.run_of_segment, block)
         Hb, cb = wf.estimate(segs)
         Hbk = Hb[keep, 0] / spec.filt[keep]
-        rb = _fit_actuator_frf(theta, fk, Hbk, h1_sigma(Hbk, cb[keep, 0], spec.n_avg))
-        draws.append([math.exp(rb.x[0]), math.exp(rb.x[1]), rb.x[2]])
+        draws.append(refit(Hbk, h1_sigma(Hbk, cb[keep, 0], spec.n_avg), spec.floor_kept(segs)))
     sd = np.array(draws).std(axis=0, ddof=1)
-    return {"gain": float(sd[0]), "bandwidth_hz": float(sd[1]), "delay_s": float(sd[2])}
+    return {k: float(v) for k, v in zip(names, sd, strict=True)}
+
+
+@dataclass(frozen=True)
+class ServoFit:
+    """One servo order's fit: its actuator, Jacobian, bootstrap, statistical and stated
+    errors (keyed like the actuator's fields), the weighted chi-square (reduced and
+    total), its parameters and residuals (:class:`~pipeline.identify.model_choice.
+    FitCriteria`, ``name`` ``order_1`` or ``order_2``)."""
+
+    name: str
+    actuator: ActuatorModel
+    stderr_jacobian: Mapping[str, float]
+    stderr_bootstrap: Mapping[str, float]
+    stderr_statistical: Mapping[str, float]
+    chi2: float
+    chi2_total: float
+    n_params: int
+    n_residuals: int
+    birge: float
+
+    @property
+    def bic(self) -> float:
+        """:func:`pipeline.identify.model_choice.bic` of the fit."""
+        return bic(self.chi2_total, self.n_params, self.n_residuals)
+
+
+def _servo_fit(
+    name: str,
+    res: so.OptimizeResult,
+    params: Mapping[str, float],
+    se_jac: Mapping[str, float],
+    se_boot: Mapping[str, float],
+    compliance_ratio: float | None,
+) -> ServoFit:
+    """A :class:`ServoFit` from a fit's result, parameters and errors; order 2 with a
+    ``compliance_ratio`` (``None``: order 1)."""
+    _cov, _se, chi2 = jacobian_stderr(res)
+    stated, statistical, birge = stated_and_statistical(se_boot, se_jac, chi2)
+    p, se = {k: float(v) for k, v in params.items()}, {k: float(v) for k, v in stated.items()}
+    act = ActuatorModel(
+        bandwidth_hz=p["bandwidth_hz"],
+        delay_s=p["delay_s"],
+        gain=p["gain"],
+        bandwidth_hz_stderr=se["bandwidth_hz"],
+        delay_s_stderr=se["delay_s"],
+        gain_stderr=se["gain"],
+    )
+    if compliance_ratio is not None:
+        act = dataclasses.replace(
+            act,
+            servo_order=2,
+            valve_natural_hz=p["valve_natural_hz"],
+            valve_damping_ratio=p["valve_damping_ratio"],
+            oil_column_hz=p["oil_column_hz"],
+            oil_column_damping_ratio=p["oil_column_damping_ratio"],
+            series_compliance_ratio=float(compliance_ratio),
+            valve_natural_hz_stderr=se["valve_natural_hz"],
+            valve_damping_ratio_stderr=se["valve_damping_ratio"],
+            oil_column_hz_stderr=se["oil_column_hz"],
+            oil_column_damping_ratio_stderr=se["oil_column_damping_ratio"],
+        )
+    return ServoFit(
+        name=name,
+        actuator=act,
+        stderr_jacobian=dict(se_jac),
+        stderr_bootstrap=dict(se_boot),
+        stderr_statistical={k: float(v) for k, v in statistical.items()},
+        chi2=chi2,
+        chi2_total=float(2.0 * res.cost),
+        n_params=int(res.x.size),
+        n_residuals=int(res.fun.size),
+        birge=birge,
+    )
+
+
+def _order1_fit(
+    spec: _ActuatorSpectrum, cfg: IdentifyConfig
+) -> tuple[ServoFit, tuple[float, float, float]]:
+    """The order-1 fit (and where it started)."""
+    fk, Hk = spec.f_hz[spec.keep], spec.H[spec.keep]
+    g0, fa0, tau0 = _actuator_start(fk, Hk)
+    theta0 = np.array([math.log(g0), math.log(fa0), tau0])
+    res = _fit_actuator_frf(theta0, fk, Hk, h1_sigma(Hk, spec.coherence[spec.keep], spec.n_avg))
+    _cov, se, _chi2 = jacobian_stderr(res)
+    g, fa, tau = math.exp(res.x[0]), math.exp(res.x[1]), float(res.x[2])
+    se_jac = {"gain": g * se[0], "bandwidth_hz": fa * se[1], "delay_s": float(se[2])}
+
+    def refit(Hb: np.ndarray, sb: np.ndarray, _Hc: np.ndarray | None) -> np.ndarray:
+        rb = _fit_actuator_frf(res.x, fk, Hb, sb)
+        return np.array([math.exp(rb.x[0]), math.exp(rb.x[1]), rb.x[2]])
+
+    se_boot = _actuator_bootstrap(spec, cfg, refit, ("gain", "bandwidth_hz", "delay_s"))
+    params = {"bandwidth_hz": fa, "delay_s": tau, "gain": g}
+    return _servo_fit("order_1", res, params, se_jac, se_boot, None), (g0, fa0, tau0)
+
+
+def _order2_fit(
+    spec: _ActuatorSpectrum, cfg: IdentifyConfig, order1: ActuatorModel, compliance_ratio: float
+) -> ServoFit:
+    """The order-2 fit, started from the order-1 fit (:func:`_order2_start`)."""
+    fk, Hk = spec.f_hz[spec.keep], spec.H[spec.keep]
+    Hc = spec.floor_kept() if compliance_ratio > 0 else None
+    sigma = h1_sigma(Hk, spec.coherence[spec.keep], spec.n_avg)
+    res = _fit_order2(_order2_start(order1), fk, Hk, sigma, Hc, compliance_ratio)
+    if not res.success:
+        log.warning("identify_actuator_path (servo order 2): no convergence: %s", res.message)
+    cov, _se, _chi2 = jacobian_stderr(res)
+    se_jac = dict(zip(ORDER2_PARAMS, delta_method_stderr(_order2_params, res.x, cov), strict=True))
+
+    def refit(Hb: np.ndarray, sb: np.ndarray, Hcb: np.ndarray | None) -> np.ndarray:
+        Hcb = Hcb if compliance_ratio > 0 else None
+        return _order2_params(_fit_order2(res.x, fk, Hb, sb, Hcb, compliance_ratio).x)
+
+    se_boot = _actuator_bootstrap(spec, cfg, refit, ORDER2_PARAMS)
+    params = dict(zip(ORDER2_PARAMS, _order2_params(res.x), strict=True))
+    return _servo_fit("order_2", res, params, se_jac, se_boot, compliance_ratio)
 
 
 def identify_actuator_path(
@@ -216,17 +455,25 @@ def identify_actuator_path(
     actuator_disp_m: np.ndarray,
     fs_hz: float,
     *,
+    floor_disp_m: np.ndarray | None = None,
+    series_compliance_ratio: float = 0.0,
     cmd_lowpass: tuple[float, int] | None = None,
     disp_lowpass: tuple[float, int] | None = None,
     config: IdentifyConfig | None = None,
     label: str = "actuator",
 ) -> ActuatorPathID:
-    """Fit ``x_a = gain exp(-s delay) / (1 + s / (2 pi bandwidth)) x_cmd``.
+    """Fit the actuator path in both servo orders and choose one (module docstring).
 
     Parameters
     ----------
     cmd_m, actuator_disp_m
         The command and the piston displacement, ``(N,)``, finite, uniform at ``fs_hz``.
+    floor_disp_m
+        The control floor's relative displacement on the same samples (anti-alias
+        compensated), needed for the series compliance; ``None``: none.
+    series_compliance_ratio
+        ``k_h / (k_h + k_oil)`` of the order-2 model (``1 -`` the locked brace over
+        ``k_h``; 0: a rigid oil column).
     cmd_lowpass, disp_lowpass
         ``(lowpass_hz, order)`` of the analog Butterworth each recorded signal went
         through (``None``: none, or already compensated); their ratio is divided out
@@ -238,64 +485,65 @@ def identify_actuator_path(
     Returns
     -------
     ActuatorPathID
-        Bandwidth, delay and gain with Jacobian (and bootstrap) standard errors.
+        The chosen order's actuator with its stated errors, both orders' fits and the
+        choice (``fit["servo_order_selection"]``).
     """
     cfg = config or IdentifyConfig()
-    spec = _actuator_spectrum(cmd_m, actuator_disp_m, fs_hz, cmd_lowpass, disp_lowpass, cfg, label)
+    floor = floor_disp_m if series_compliance_ratio > 0 else None
+    lowpass = (cmd_lowpass, disp_lowpass)
+    spec = _actuator_spectrum(cmd_m, actuator_disp_m, floor, fs_hz, lowpass, cfg, label)
     f, H, coh, keep = spec.f_hz, spec.H, spec.coherence, spec.keep
-    fk, Hk = f[keep], H[keep]
-    g0, fa0, tau0 = _actuator_start(fk, Hk)
-    theta0 = np.array([math.log(g0), math.log(fa0), tau0])
-    res = _fit_actuator_frf(theta0, fk, Hk, h1_sigma(Hk, coh[keep], spec.n_avg))
-    _cov, se, chi2 = jacobian_stderr(res)
-    g, fa, tau = math.exp(res.x[0]), math.exp(res.x[1]), float(res.x[2])
-    se_jac = {"gain": g * se[0], "bandwidth_hz": fa * se[1], "delay_s": float(se[2])}
-    se_boot = _actuator_bootstrap(spec, res.x, cfg)
-    stated, statistical, birge = stated_and_statistical(se_boot, se_jac, chi2)
-    se_use = {k: float(v) for k, v in stated.items()}
-    act = ActuatorModel(
-        bandwidth_hz=fa,
-        delay_s=tau,
-        gain=g,
-        bandwidth_hz_stderr=float(se_use["bandwidth_hz"]),
-        delay_s_stderr=float(se_use["delay_s"]),
-        gain_stderr=float(se_use["gain"]),
-    )
+    fk = f[keep]
+    fit1, (g0, fa0, tau0) = _order1_fit(spec, cfg)
+    fit2 = _order2_fit(spec, cfg, fit1.actuator, series_compliance_ratio)
+    selection = choose_model(fit1, fit2, "the servo of order 1 (a first-order lag)")
+    chosen = fit2 if selection["chosen"] == fit2.name else fit1
+    act = chosen.actuator
+    model = actuator_dynamics(act).frequency_response(f, spec.Hc if chosen is fit2 else None)
     frf = FrequencyResponse(
         label="actuator command to piston displacement",
         f_hz=f.copy(),
         measured=H[:, None],
         input_name="actuator_cmd",
         output_names=("actuator_disp",),
-        model=actuator_frf(f, g, fa, tau)[:, None],
+        model=model[:, None],
         coherence=coh.copy(),
     )
     log.info(
-        "identified actuator (%s): gain %.4f, bandwidth %.2f Hz, delay %.2f ms",
+        "identified actuator (%s): servo order %d, gain %.4f, bandwidth %.2f Hz, delay %.2f ms",
         label,
-        g,
-        fa,
-        1e3 * tau,
+        act.servo_order,
+        act.gain,
+        act.bandwidth_hz,
+        1e3 * act.delay_s,
     )
+    se_boot = chosen.stderr_bootstrap
     return ActuatorPathID(
         actuator=act,
         frf=frf,
-        stderr_jacobian=se_jac,
+        stderr_jacobian=chosen.stderr_jacobian,
         stderr_bootstrap=se_boot,
-        stderr_statistical={k: float(v) for k, v in statistical.items()},
+        stderr_statistical=chosen.stderr_statistical,
         initial={"gain": g0, "bandwidth_hz": fa0, "delay_s": tau0},
         fit={
-            "method": "weighted complex least squares on the H1 FRF (scipy least_squares, lm)",
+            "method": "weighted complex least squares on the H1 FRF (scipy least_squares, lm;"
+            " order 2: trf, bounded)",
             "band_hz": [float(fk[0]), float(fk[-1])],
             "n_bins_used": int(keep.sum()),
             "df_hz": float(spec.welch.df_hz),
             "n_segments": spec.welch.n_segments,
-            "reduced_chi2": chi2,
-            "birge_ratio": birge,
+            "reduced_chi2": chosen.chi2,
+            "birge_ratio": chosen.birge,
             "stderr_statistical": "bootstrap over Welch segments" if se_boot else "Jacobian",
             "cmd_lowpass": list(cmd_lowpass) if cmd_lowpass else None,
             "disp_lowpass": list(disp_lowpass) if disp_lowpass else None,
             "n_bootstrap": int(cfg.n_bootstrap) if se_boot else 0,
+            "servo_order_selection": selection,
+            "order_2": {
+                **{k: getattr(fit2.actuator, k) for k in ORDER2_PARAMS},
+                "series_compliance_ratio": series_compliance_ratio,
+                "reduced_chi2": fit2.chi2,
+            },
         },
     )
 
@@ -369,6 +617,7 @@ def identify_actuator(
     actuator_disp_for_force_m: np.ndarray | None = None,
     cmd_lowpass: tuple[float, int] | None = None,
     disp_lowpass: tuple[float, int] | None = None,
+    series_compliance_ratio: float = 0.0,
     config: IdentifyConfig | None = None,
     label: str = "actuator",
 ) -> ActuatorID:
@@ -376,13 +625,15 @@ def identify_actuator(
 
     ``actuator_disp_for_force_m`` is the piston displacement on the same footing as
     ``force_N`` and ``floor_disp_m`` (e.g. anti-alias compensated); default
-    ``actuator_disp_m``. See :func:`identify_actuator_path` and
-    :func:`identify_tendon_stiffness`.
+    ``actuator_disp_m``. See :func:`identify_actuator_path` (``floor_disp_m`` and
+    ``series_compliance_ratio`` go to it) and :func:`identify_tendon_stiffness`.
     """
     path = identify_actuator_path(
         cmd_m,
         actuator_disp_m,
         fs_hz,
+        floor_disp_m=floor_disp_m,
+        series_compliance_ratio=series_compliance_ratio,
         cmd_lowpass=cmd_lowpass,
         disp_lowpass=disp_lowpass,
         config=config,

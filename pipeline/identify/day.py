@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,7 +34,13 @@ from pipeline.data import (
     Trial,
 )
 from pipeline.formats.outputs import NOT_IDENTIFIED
-from pipeline.identify.actuator import TendonID, identify_actuator, identify_tendon_stiffness
+from pipeline.identify.actuator import (
+    ORDER2_PARAMS,
+    ActuatorID,
+    TendonID,
+    identify_actuator_path,
+    identify_tendon_stiffness,
+)
 from pipeline.identify.quality import fit_flags
 from pipeline.identify.structure import (
     IdentificationRun,
@@ -183,14 +189,22 @@ def _choose_runs(trials: Sequence[Trial], kinematics: Mapping[str, Kinematics]) 
     return _DayRuns(id_trials=tuple(id_trials), act_trials=tuple(act_trials))
 
 
+#: The locked brace of the tendons with ``(k_h, its standard error)``:
+#: ``(brace or None, its standard error, step)`` (:func:`_locked_brace`).
+BraceOf = Callable[[float, float | None], tuple[float | None, float | None, ProcessingStep]]
+
+
 def _identified_actuator(
     act_trials: Sequence[Trial],
     kinematics: Mapping[str, Kinematics],
     rig: RigMeta,
     c: int,
     cfg: IdentifyConfig,
-) -> _TendonsAndActuator:
-    """Actuator path and k_h from the first actuator-identification run."""
+    brace_of: BraceOf,
+) -> tuple[_TendonsAndActuator, tuple[float | None, float | None, ProcessingStep]]:
+    """k_h, then the locked brace (``brace_of``), then the actuator path with the series
+    compliance ``1 - brace / k_h`` it implies (0 without a brace), from the first
+    actuator-identification run; returns them and the brace's ``brace_of`` result."""
     at = act_trials[0]
     if len(act_trials) > 1:
         log.info("identify_day: %d actuator runs; using %s", len(act_trials), at.stem)
@@ -211,21 +225,24 @@ def _identified_actuator(
         [cmd, raw_xa, xa_kin, kin.control_force_N, kin.rel_disp_m[:, c - 1]],
         "actuator run",
     )
-    aid = identify_actuator(
+    floor = kin.rel_disp_m[sl, c - 1]
+    tendons = identify_tendon_stiffness(kin.control_force_N[sl], xa_kin[sl], floor, fs, config=cfg)
+    kh, kh_se = tendons.k_h_N_per_m, tendons.k_h_stderr_N_per_m
+    brace = brace_of(kh, kh_se)
+    path = identify_actuator_path(
         cmd[sl],
         raw_xa[sl],
         fs,
-        force_N=kin.control_force_N[sl],
-        floor_disp_m=kin.rel_disp_m[sl, c - 1],
-        actuator_disp_for_force_m=xa_kin[sl],
+        floor_disp_m=floor,
+        series_compliance_ratio=0.0 if brace[0] is None else 1.0 - brace[0] / kh,
         cmd_lowpass=_lowpass_of(at, "actuator_cmd"),
         disp_lowpass=_lowpass_of(at, "actuator_disp"),
         config=cfg,
         label=at.stem,
     )
+    aid = ActuatorID(path=path, tendons=tendons)
     actuator = aid.path.actuator
     assert aid.tendons is not None
-    kh, kh_se = aid.tendons.k_h_N_per_m, aid.tendons.k_h_stderr_N_per_m
     tendons_step = ProcessingStep(
         "identify_tendons",
         {
@@ -242,7 +259,10 @@ def _identified_actuator(
         "identify_actuator",
         {
             "source": at.stem,
-            "model": "gain exp(-s delay) / (1 + s / (2 pi bandwidth))",
+            "model": "gain exp(-s delay) / (1 + s / (2 pi bandwidth))"
+            if actuator.servo_order == 1
+            else "servo of order 2: a second-order valve in the displacement loop, the "
+            "oil column in series with the tendons (pipeline.physics.actuator)",
             "bandwidth_hz": actuator.bandwidth_hz,
             "delay_s": actuator.delay_s,
             "gain": actuator.gain,
@@ -250,6 +270,7 @@ def _identified_actuator(
             **aid.path.fit,
         },
     )
+    order2 = {f"actuator_{k}": getattr(actuator, f"{k}_stderr") for k in ORDER2_PARAMS[2:6]}
     return _TendonsAndActuator(
         k_h=kh,
         k_h_stderr=kh_se,
@@ -259,10 +280,11 @@ def _identified_actuator(
             "actuator_bandwidth_hz": actuator.bandwidth_hz_stderr,
             "actuator_delay_s": actuator.delay_s_stderr,
             "actuator_gain": actuator.gain_stderr,
+            **(order2 if actuator.servo_order == 2 else {}),
             **{f"actuator_{k}_statistical": v for k, v in aid.path.stderr_statistical.items()},
         },
         frfs={at.stem: (aid.path.frf,)},
-    )
+    ), brace
 
 
 def _locked_tendon_kh(
@@ -556,20 +578,24 @@ def identify_day(
             c,
             ", ".join(unmeasured_c),
         )
-        ta = _nominal_actuator(
-            trials, runs.id_trials[0], kinematics, rig, c, cfg, kh_from_load_cells=False
-        )
+    t0 = runs.id_trials[0]
+
+    def brace_of(
+        kh: float, kh_se: float | None
+    ) -> tuple[float | None, float | None, ProcessingStep]:
+        return _locked_brace(t0, kinematics[t0.stem], c, cfg, kh, kh_se)
+
+    braced: tuple[float | None, float | None, ProcessingStep]
+
+    if unmeasured_c:
+        ta = _nominal_actuator(trials, t0, kinematics, rig, c, cfg, kh_from_load_cells=False)
+        braced = (None, None, ProcessingStep("identify_locked_brace", {"status": NOT_IDENTIFIED}))
     elif runs.act_trials:
-        ta = _identified_actuator(runs.act_trials, kinematics, rig, c, cfg)
+        ta, braced = _identified_actuator(runs.act_trials, kinematics, rig, c, cfg, brace_of)
     else:
-        ta = _nominal_actuator(trials, runs.id_trials[0], kinematics, rig, c, cfg)
-    brace, brace_se, brace_step = (
-        (None, None, ProcessingStep("identify_locked_brace", {"status": NOT_IDENTIFIED}))
-        if unmeasured_c
-        else _locked_brace(
-            runs.id_trials[0], kinematics[runs.id_trials[0].stem], c, cfg, ta.k_h, ta.k_h_stderr
-        )
-    )
+        ta = _nominal_actuator(trials, t0, kinematics, rig, c, cfg)
+        braced = brace_of(ta.k_h, ta.k_h_stderr)
+    brace, brace_se, brace_step = braced
     # what the structure felt from the tendons in the (locked) identification runs
     locked_k, locked_se = (ta.k_h, ta.k_h_stderr) if brace is None else (brace, brace_se)
     sid = identify_structure(

@@ -3,7 +3,8 @@
 :func:`shear_candidate` (the shear building fitted by
 :func:`~pipeline.identify.structure.identify_structure`) and :func:`general_candidate`
 (the general model of :mod:`pipeline.identify.general_model`, started from the shear
-fit) as :class:`CandidateFit`; :func:`model_selection` keeps the shear building where it
+fit) as :class:`CandidateFit`; :func:`model_selection` (:func:`choose_model`, the one
+criterion, also the actuator's servo order's) keeps the shear building where it
 suffices (its reduced chi-square within the fit-quality limit), else the one with the
 lower Bayesian information criterion of the weighted complex FRF residual with its scale
 estimated, ``BIC = N ln(chi2 / N) + p ln N`` (``N`` real residuals, ``p`` parameters;
@@ -20,7 +21,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.linalg as sla
@@ -40,6 +41,9 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "CandidateFit",
+    "FitCriteria",
+    "bic",
+    "choose_model",
     "equivalent_story_stiffness",
     "general_candidate",
     "model_selection",
@@ -76,8 +80,7 @@ class CandidateFit:
     def bic(self) -> float:
         """Bayesian information criterion of the weighted complex residual, its scale
         estimated: ``N ln(chi2 / N) + p ln N`` (module docstring)."""
-        n = self.n_residuals
-        return n * math.log(self.chi2_total / n) + self.n_params * math.log(n)
+        return bic(self.chi2_total, self.n_params, self.n_residuals)
 
 
 def shear_candidate(
@@ -206,17 +209,42 @@ def general_candidate(
     )
 
 
-def model_selection(shear: CandidateFit, general: CandidateFit) -> dict[str, Any]:
-    """Both candidates' criteria and the one chosen: the shear building where it
-    suffices (its reduced chi-square within the fit-quality limit
-    :data:`~pipeline.identify.quality.MAX_REDUCED_CHI2` that judges every fit), else the
-    one with the lower BIC. Measured: on shear-rig days the shear fit's reduced
-    chi-square is 1.1-1.6 and a general model's extra freedom absorbs the residual of
-    the DAQ's own dynamics (at 200 Hz it won on BIC and moved the stiffnesses by 2 %); on
-    frame days it is 40 or more."""
-    suffices = shear.chi2 <= MAX_REDUCED_CHI2
+def bic(chi2_total: float, n_params: int, n_residuals: int) -> float:
+    """Bayesian information criterion of a weighted residual, its scale estimated:
+    ``N ln(chi2 / N) + p ln N`` (module docstring)."""
+    n = n_residuals
+    return n * math.log(chi2_total / n) + n_params * math.log(n)
 
-    def entry(c: CandidateFit) -> dict[str, Any]:
+
+class FitCriteria(Protocol):
+    """What the model choice reads of a candidate fit: its ``name``, reduced
+    chi-square ``chi2``, weighted ``chi2_total``, ``n_params``, ``n_residuals`` and
+    ``bic``."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def chi2(self) -> float: ...
+    @property
+    def chi2_total(self) -> float: ...
+    @property
+    def n_params(self) -> int: ...
+    @property
+    def n_residuals(self) -> int: ...
+    @property
+    def bic(self) -> float: ...
+
+
+def choose_model(simpler: FitCriteria, richer: FitCriteria, simpler_text: str) -> dict[str, Any]:
+    """The documented choice between two fits of the same residuals: ``simpler`` where
+    it suffices (its reduced chi-square within the fit-quality limit
+    :data:`~pipeline.identify.quality.MAX_REDUCED_CHI2` that judges every fit), else the
+    one with the lower BIC (:func:`bic`). ``simpler_text`` names the simpler model in the
+    recorded criterion. Used by the structure (:func:`model_selection`) and the
+    actuator's servo order (:mod:`pipeline.identify.actuator`)."""
+    suffices = simpler.chi2 <= MAX_REDUCED_CHI2
+
+    def entry(c: FitCriteria) -> dict[str, Any]:
         return {
             "bic": c.bic,
             "chi2": c.chi2_total,
@@ -225,13 +253,22 @@ def model_selection(shear: CandidateFit, general: CandidateFit) -> dict[str, Any
         }
 
     return {
-        "criterion": f"the shear building where its reduced chi-square is at most "
+        "criterion": f"{simpler_text} where its reduced chi-square is at most "
         f"{MAX_REDUCED_CHI2:g} (the fit-quality limit), else the lower BIC = N ln(chi2 / N) "
         "+ p ln N of the weighted complex FRF residual (sigma: the H1 standard errors, "
         "their scale estimated)",
-        "n_residuals": shear.n_residuals,
-        "shear": entry(shear),
-        "general": entry(general),
-        "shear_suffices": suffices,
-        "chosen": "general" if not suffices and general.bic < shear.bic else "shear",
+        "n_residuals": simpler.n_residuals,
+        simpler.name: entry(simpler),
+        richer.name: entry(richer),
+        f"{simpler.name}_suffices": suffices,
+        "chosen": richer.name if not suffices and richer.bic < simpler.bic else simpler.name,
     }
+
+
+def model_selection(shear: CandidateFit, general: CandidateFit) -> dict[str, Any]:
+    """Both candidates' criteria and the one chosen (:func:`choose_model`): the shear
+    building where it suffices, else the one with the lower BIC. Measured: on shear-rig
+    days the shear fit's reduced chi-square is 1.1-1.6 and a general model's extra
+    freedom absorbs the residual of the DAQ's own dynamics (at 200 Hz it won on BIC and
+    moved the stiffnesses by 2 %); on frame days it is 40 or more."""
+    return choose_model(shear, general, "the shear building")

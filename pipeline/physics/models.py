@@ -28,6 +28,7 @@ from pipeline.physics.structure import StructuralModel, shear_stiffness_matrix
 
 __all__ = [
     "DEFAULT_ACTUATOR",
+    "actuator_dynamics",
     "frame_model",
     "identified_actuator",
     "identified_tendon_plant",
@@ -66,9 +67,24 @@ def tested_model(model: IdentifiedModel) -> StructuralModel:
 
 
 def identified_actuator(model: IdentifiedModel) -> ActuatorDynamics:
-    """The identified actuator path (gain, first-order bandwidth, pure delay)."""
-    a = model.actuator
-    return ActuatorDynamics(bandwidth_hz=a.bandwidth_hz, delay_s=a.delay_s, gain=a.gain)
+    """The identified actuator path (its servo order, gain, bandwidth, pure delay and,
+    for order 2, the valve, the oil column and the series compliance)."""
+    return actuator_dynamics(model.actuator)
+
+
+def actuator_dynamics(a: ActuatorModel) -> ActuatorDynamics:
+    """An :class:`~pipeline.data.ActuatorModel` (a record) as physics."""
+    return ActuatorDynamics(
+        bandwidth_hz=a.bandwidth_hz,
+        delay_s=a.delay_s,
+        gain=a.gain,
+        servo_order=a.servo_order,
+        valve_natural_hz=a.valve_natural_hz,
+        valve_damping_ratio=a.valve_damping_ratio,
+        oil_column_hz=a.oil_column_hz,
+        oil_column_damping_ratio=a.oil_column_damping_ratio,
+        series_compliance_ratio=a.series_compliance_ratio,
+    )
 
 
 def identified_tendon_plant(

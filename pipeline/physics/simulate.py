@@ -34,12 +34,14 @@ import numpy as np
 import scipy.signal as sig
 
 from pipeline.data import SimulationResult
+from pipeline.physics.actuator import ActuatorBlock, ActuatorDynamics
 from pipeline.physics.control import ControlLaw, KernelParams, NoControl
 from pipeline.physics.discretise import discretise
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.structure import StructuralModel
 
 __all__ = [
+    "ActuatorBlock",
     "ActuatorDynamics",
     "ChunkedLoop",
     "DigitalController",
@@ -84,27 +86,6 @@ class DigitalController:
 
 
 @dataclass(frozen=True)
-class ActuatorDynamics:
-    """Actuator: ``gain * exp(-s delay_s) / (1 + s / (2 pi bandwidth_hz))``.
-
-    ``bandwidth_hz=None`` is an ideal (infinitely fast) actuator; the delay is then
-    still applied.
-    """
-
-    bandwidth_hz: float | None = None
-    delay_s: float = 0.0
-    gain: float = 1.0
-
-    def __post_init__(self) -> None:
-        if self.bandwidth_hz is not None and not self.bandwidth_hz > 0:
-            raise ValueError(f"actuator bandwidth_hz must be > 0, got {self.bandwidth_hz}")
-        if not self.delay_s >= 0:
-            raise ValueError(f"actuator delay_s must be >= 0, got {self.delay_s}")
-        if not self.gain > 0:
-            raise ValueError(f"actuator gain must be > 0, got {self.gain}")
-
-
-@dataclass(frozen=True)
 class LoopPlant:
     """Augmented continuous plant of a closed loop (see the module docstring).
 
@@ -132,7 +113,9 @@ class LoopPlant:
 def direct_force_plant(
     model: StructuralModel, actuator: ActuatorDynamics | None = None
 ) -> LoopPlant:
-    """The law's force acts on the control floor, through an optional first-order lag.
+    """The law's force acts on the control floor, through the actuator's command path
+    (:meth:`ActuatorDynamics.block`: the force follows the command as the piston
+    would; no floor or ground coupling), or directly with ``bandwidth_hz=None``.
 
     Feedback is the ideal state ``z``.
     """
@@ -153,26 +136,25 @@ def direct_force_plant(
             structure=model,
             state_names=names,
         )
-    w = 2 * np.pi * actuator.bandwidth_hz
-    A = np.zeros((n2 + 1, n2 + 1))
+    blk = actuator.block()
+    na = blk.A.shape[0]
+    A = np.zeros((n2 + na, n2 + na))
     A[:n2, :n2] = ss.A
-    A[:n2, n2] = ss.B
-    A[n2, n2] = -w
-    b = np.zeros(n2 + 1)
-    b[n2] = w * actuator.gain
-    f = np.zeros(n2 + 1)
-    f[n2] = 1.0
+    A[:n2, n2 + blk.stroke_state] = ss.B
+    A[n2:, n2:] = blk.A
+    f = np.zeros(n2 + na)
+    f[n2 + blk.stroke_state] = 1.0
     return LoopPlant(
         A=A,
-        b_cmd=b,
-        e_ground=np.append(ss.E, 0.0),
-        C_fb=np.eye(n2, n2 + 1),
+        b_cmd=np.concatenate([np.zeros(n2), blk.b_cmd]),
+        e_ground=np.concatenate([ss.E, np.zeros(na)]),
+        C_fb=np.eye(n2, n2 + na),
         cmd_from_u=1.0,
         cmd_from_fb=np.zeros(n2),
         force_from_state=f,
         force_from_cmd=0.0,
         structure=model,
-        state_names=(*names, "force"),
+        state_names=(*names, "force", *blk.state_names[1:]),
     )
 
 
@@ -188,42 +170,42 @@ def tendon_plant(
     ``tendon_horizontal_stiffness_N_per_m`` is the (true or identified) ``k_h`` of the
     tendons; ``command_stiffness_N_per_m`` is the ``k_h`` the controller divides by (the
     nominal one from the ``rig`` record). The actuator displacement follows the
-    command through ``actuator`` (a lag is required here).
+    command (and, through a series compliance, the floor) as
+    :meth:`ActuatorDynamics.block` says (a ``bandwidth_hz`` is required here).
     """
     if actuator.bandwidth_hz is None:
         raise ValueError("tendon_plant needs an actuator bandwidth_hz (a lag state)")
     kh = float(tendon_horizontal_stiffness_N_per_m)
     if not kh > 0 or not command_stiffness_N_per_m > 0:
         raise ValueError("tendon stiffnesses must be > 0")
+    blk = actuator.block()
     ss = frame.state_space()
-    n, n2 = frame.n, ss.n_states
-    c = frame.control_floor - 1
-    w = 2 * np.pi * actuator.bandwidth_hz
-    A = np.zeros((n2 + 1, n2 + 1))
+    n, n2, na = frame.n, ss.n_states, blk.A.shape[0]
+    c, xa = frame.control_floor - 1, n2 + blk.stroke_state
+    A = np.zeros((n2 + na, n2 + na))
     A[:n2, :n2] = ss.A
-    # F = kh (xa - xc) acts through B
+    # F = kh (xa - xc) acts through B; the floor's displacement drives the actuator
     A[:n2, c] += -kh * ss.B
-    A[:n2, n2] = kh * ss.B
-    A[n2, n2] = -w
-    b = np.zeros(n2 + 1)
-    b[n2] = w * actuator.gain
-    f = np.zeros(n2 + 1)
-    f[n2] = kh
+    A[:n2, xa] = kh * ss.B
+    A[n2:, n2:] = blk.A
+    A[n2:, c] += blk.b_floor
+    f = np.zeros(n2 + na)
+    f[xa] = kh
     f[c] = -kh
     cmd_fb = np.zeros(n2)
     cmd_fb[c] = 1.0
     names = tuple(f"x{i + 1}" for i in range(n)) + tuple(f"v{i + 1}" for i in range(n))
     return LoopPlant(
         A=A,
-        b_cmd=b,
-        e_ground=np.append(ss.E, 0.0),
-        C_fb=np.eye(n2, n2 + 1),
+        b_cmd=np.concatenate([np.zeros(n2), blk.b_cmd]),
+        e_ground=np.concatenate([ss.E, blk.b_ground]),
+        C_fb=np.eye(n2, n2 + na),
         cmd_from_u=1.0 / float(command_stiffness_N_per_m),
         cmd_from_fb=cmd_fb,
         force_from_state=f,
         force_from_cmd=0.0,
         structure=frame,
-        state_names=(*names, "actuator_disp"),
+        state_names=(*names, *blk.state_names),
     )
 
 

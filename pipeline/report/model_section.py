@@ -1,5 +1,6 @@
 """The identified-model section of the day's report: the model's values with their
-stated standard errors, the structural model the data chose and why, the fits' reduced
+stated standard errors, the structural model and the actuator's servo order the data
+chose and why, the fits' reduced
 chi-square and Birge ratio (:func:`model_context`, rendered by ``index.html.jinja``)."""
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import numpy as np
 
 from pipeline.data import IdentifiedModel
 
-__all__ = ["fit_rows", "model_context", "structure_model_rows", "with_err"]
+__all__ = ["actuator_rows", "fit_rows", "model_context", "structure_model_rows", "with_err"]
 
 
 def _err_decimals(err: float, decimals: int, max_decimals: int = 6) -> int:
@@ -48,19 +49,15 @@ def structure_model_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     sel = None if st is None else st.params.get("model_selection")
     if not isinstance(sel, dict):
         return [("Structural model", model.structure_model)]
-    text = (
-        f"{model.structure_model} (BIC: shear {float(sel['shear']['bic']):.6g}, "
-        f"general {float(sel['general']['bic']):.6g}; reduced chi-square: shear "
-        f"{float(sel['shear']['reduced_chi2']):.3g}, general "
-        f"{float(sel['general']['reduced_chi2']):.3g})"
-    )
-    suffices = sel.get("shear_suffices")
-    why = (
-        "the shear building suffices: its reduced chi-square is within the fit-quality limit"
-        if suffices
-        else "the lower BIC"
-    )
-    rows = [(f"Structural model ({why})", text)]
+    rows = [
+        _choice_row(
+            "Structural model",
+            sel,
+            model.structure_model,
+            ("shear", "general"),
+            "the shear building",
+        )
+    ]
     if model.stiffness_K_N_per_m is not None:
         K = np.asarray(model.stiffness_K_N_per_m, float) * 1e-3
         rows.append(
@@ -69,6 +66,59 @@ def structure_model_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
                 "; ".join(" ".join(f"{x:.1f}" for x in row) for row in K),
             )
         )
+    return rows
+
+
+def _choice_row(
+    what: str, sel: dict[str, Any], chosen: str, names: tuple[str, str], simpler_text: str
+) -> tuple[str, str]:
+    """A model choice (:func:`pipeline.identify.model_choice.choose_model`'s record
+    ``sel`` between ``names``, simpler first) as a row: the one chosen and why, both
+    BICs and reduced chi-squares."""
+    a, b = names
+    label = {n: n.replace("_", " ") for n in names}
+    text = (
+        f"{chosen} (BIC: {label[a]} {float(sel[a]['bic']):.6g}, "
+        f"{label[b]} {float(sel[b]['bic']):.6g}; reduced chi-square: {label[a]} "
+        f"{float(sel[a]['reduced_chi2']):.3g}, {label[b]} "
+        f"{float(sel[b]['reduced_chi2']):.3g})"
+    )
+    why = (
+        f"{simpler_text} suffices: its reduced chi-square is within the fit-quality limit"
+        if sel.get(f"{a}_suffices")
+        else "the lower BIC"
+    )
+    return (f"{what} ({why})", text)
+
+
+def actuator_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
+    """The actuator: bandwidth, delay, gain, the servo order the data chose and why,
+    and for order 2 the valve, the oil column and the series compliance."""
+    a = model.actuator
+    rows = [
+        ("Actuator bandwidth (Hz)", with_err(a.bandwidth_hz, a.bandwidth_hz_stderr, 2)[0]),
+        ("Actuator delay (ms)", with_err(a.delay_s, a.delay_s_stderr, 2, 1e3)[0]),
+        ("Actuator gain", with_err(a.gain, a.gain_stderr, 3)[0]),
+    ]
+    st = next((s for s in model.steps if s.name == "identify_actuator"), None)
+    sel = None if st is None else st.params.get("servo_order_selection")
+    if isinstance(sel, dict):
+        chosen = f"order {a.servo_order}"
+        rows.append(
+            _choice_row("Actuator servo order", sel, chosen, ("order_1", "order_2"), "order 1")
+        )
+    if a.servo_order == 2:
+        rows += [
+            ("Servo valve natural frequency (Hz)",
+             with_err(a.valve_natural_hz, a.valve_natural_hz_stderr, 1)[0]),
+            ("Servo valve damping ratio",
+             with_err(a.valve_damping_ratio, a.valve_damping_ratio_stderr, 2)[0]),
+            ("Oil column resonance (Hz)", with_err(a.oil_column_hz, a.oil_column_hz_stderr, 1)[0]),
+            ("Oil column damping ratio",
+             with_err(a.oil_column_damping_ratio, a.oil_column_damping_ratio_stderr, 2)[0]),
+            ("Series compliance k_h / (k_h + k_oil), from the locked brace",
+             f"{a.series_compliance_ratio:.4f}"),
+        ]  # fmt: skip
     return rows
 
 
@@ -109,7 +159,6 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
         ),
         ("Floor mass (kg)", with_err(model.masses_kg, se.get("masses_kg"), 1)),
     ]
-    a = model.actuator
     scalars = [
         (
             "Tendon horizontal stiffness n k_c cos²θ (kN/m)",
@@ -136,9 +185,7 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
                 )
             ]
         ),
-        ("Actuator bandwidth (Hz)", with_err(a.bandwidth_hz, a.bandwidth_hz_stderr, 2)[0]),
-        ("Actuator delay (ms)", with_err(a.delay_s, a.delay_s_stderr, 2, 1e3)[0]),
-        ("Actuator gain", with_err(a.gain, a.gain_stderr, 3)[0]),
+        *actuator_rows(model),
         *structure_model_rows(model),
         *fit_rows(model),
         ("Control floor", str(model.control_floor)),

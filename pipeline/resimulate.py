@@ -302,6 +302,7 @@ def _resimulate_step(
             "feedback": feedback,
             "input": "measured base acceleration",
             "actuator": {
+                "servo_order": act.servo_order,
                 "bandwidth_hz": act.bandwidth_hz,
                 "delay_s": act.delay_s,
                 "gain": act.gain,

@@ -499,7 +499,11 @@ def identify_actuator_path(
     selection = choose_model(fit1, fit2, "the servo of order 1 (a first-order lag)")
     chosen = fit2 if selection["chosen"] == fit2.name else fit1
     act = chosen.actuator
-    model = actuator_dynamics(act).frequency_response(f, spec.Hc if chosen is fit2 else None)
+    model = (
+        actuator_dynamics(act).frequency_response(f, spec.Hc)
+        if chosen is fit2
+        else actuator_frf(f, act.gain, act.bandwidth_hz, act.delay_s)
+    )
     frf = FrequencyResponse(
         label="actuator command to piston displacement",
         f_hz=f.copy(),

@@ -9,7 +9,9 @@ them with what the committed day and a second generated day reach):
   did not converge, or a relative standard error above :data:`MAX_REL_STDERR` of a
   story stiffness, damping ratio or natural frequency;
 * the actuator path (``/model/actuator``): its reduced chi-square, or the relative
-  standard error of its gain, bandwidth or delay;
+  standard error of its gain, bandwidth or delay (and, servo order 2, of the valve's
+  and the oil column's natural frequency and damping ratio: above 5 % the command's
+  band does not resolve them);
 * the tendons (``/model/tendons``): the coefficient of determination of the force on
   ``x_a - x_c`` below :data:`MIN_TENDON_R2`, or the relative standard error of k_h.
 
@@ -148,11 +150,20 @@ def _actuator_flags(model: IdentifiedModel) -> list[QualityFlag]:
     topic = "/model/actuator"
     flags = _chi2_flags(topic, "actuator path fit", step.params)
     a = model.actuator
-    for label, value, se in (
+    checked: list[tuple[str, float | None, float | None]] = [
         ("actuator gain", a.gain, a.gain_stderr),
         ("actuator bandwidth", a.bandwidth_hz, a.bandwidth_hz_stderr),
         ("actuator delay", a.delay_s, a.delay_s_stderr),
-    ):
+    ]
+    if a.servo_order == 2:
+        checked += [
+            ("servo valve natural frequency", a.valve_natural_hz, a.valve_natural_hz_stderr),
+            ("servo valve damping ratio", a.valve_damping_ratio, a.valve_damping_ratio_stderr),
+            ("oil column resonance", a.oil_column_hz, a.oil_column_hz_stderr),
+            ("oil column damping ratio", a.oil_column_damping_ratio,
+             a.oil_column_damping_ratio_stderr),
+        ]  # fmt: skip
+    for label, value, se in checked:
         flags += _stderr_flags(topic, label, "actuator", value, se)
     return flags
 

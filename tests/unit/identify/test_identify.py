@@ -31,15 +31,18 @@ from pipeline.data import (
 )
 from pipeline.formats.outputs import model_summary
 from pipeline.identify import (
+    ActuatorPathID,
     IdentificationRun,
     IdentifyConfig,
     identify_actuator,
+    identify_actuator_path,
     identify_day,
     identify_structure,
     identify_tendon_stiffness,
     shear_building_frf,
     welch_frf,
 )
+from pipeline.identify.actuator import ORDER1_BOUNDS, ORDER2_PARAMS
 from pipeline.physics.control import NoControl
 from pipeline.physics.models import DEFAULT_ACTUATOR, frame_model
 from pipeline.physics.models import tested_model as as_tested_model
@@ -106,7 +109,9 @@ def _three_story(duration_s: float = 120.0, seed: int = 11) -> IdentificationRun
 
 
 @cache
-def _actuator_run(duration_s: float = 30.0, seed: int = 5) -> dict[str, np.ndarray]:
+def _actuator_run(
+    duration_s: float = 30.0, seed: int = 5, actuator: ActuatorDynamics = ACT
+) -> dict[str, np.ndarray]:
     """An open-loop actuator test on the tendon rig (table still).
 
     The command is band-limited noise held at 500 Hz (the controller's ZOH); the plant
@@ -123,7 +128,7 @@ def _actuator_run(duration_s: float = 30.0, seed: int = 5) -> dict[str, np.ndarr
         frame,
         tendon_horizontal_stiffness_N_per_m=K_H,
         command_stiffness_N_per_m=NOMINAL_RIG.tendons.horizontal_stiffness_N_per_m,
-        actuator=dataclasses.replace(ACT, delay_s=0.0),
+        actuator=dataclasses.replace(actuator, delay_s=0.0),
     )
     # the command enters as the plant's "ground" input; no feedback in the command
     open_loop = dataclasses.replace(
@@ -135,14 +140,14 @@ def _actuator_run(duration_s: float = 30.0, seed: int = 5) -> dict[str, np.ndarr
     n_ctrl = int(duration_s * 500)
     c = sig.sosfilt(sig.butter(4, 50.0, fs=500.0, output="sos"), rng.standard_normal(n_ctrl))
     cmd = np.repeat(0.75e-3 * c / np.std(c), up * 2)
-    d = round(ACT.delay_s / h)
+    d = round(actuator.delay_s / h)
     applied = np.concatenate([np.zeros(d), cmd[:-d]])
     res = simulate_loop(
         open_loop, NoControl(), applied, DigitalController(rate_hz=1.0 / h, delay_samples=0)
     )
     S = res.states
     force = S @ plant.force_from_state
-    xa, x1 = S[:, -1], S[:, 0]
+    xa, x1 = S[:, plant.state_names.index("actuator_disp")], S[:, 0]
     aa_cmd = sig.butter(4, 200.0, fs=1.0 / h, output="sos")
     aa_disp = sig.butter(2, 150.0, fs=1.0 / h, output="sos")
     sl = slice(0, None, up)
@@ -327,6 +332,83 @@ def test_actuator_path_and_tendon_stiffness_recovered() -> None:
     raw = identify_actuator(d["cmd_recorded"], d["disp_recorded"], FS, config=FAST)
     assert raw.tendons is None
     assert abs(raw.path.actuator.delay_s - ACT.delay_s) > 0.5e-3
+
+
+#: A servo of order 2 (valve in the displacement loop, oil column in series with the
+#: tendons) like the frame rig's.
+ACT2 = ActuatorDynamics(
+    bandwidth_hz=44.0,
+    delay_s=0.0015,
+    gain=1.036,
+    servo_order=2,
+    valve_natural_hz=176.0,
+    valve_damping_ratio=0.73,
+    oil_column_hz=185.0,
+    oil_column_damping_ratio=0.28,
+    series_compliance_ratio=0.11,
+)
+
+
+def _path(d: dict[str, np.ndarray], compliance: float) -> ActuatorPathID:
+    return identify_actuator_path(
+        d["cmd_recorded"],
+        d["disp_recorded"],
+        FS,
+        floor_disp_m=d["floor1_disp"],
+        series_compliance_ratio=compliance,
+        cmd_lowpass=(200.0, 4),
+        disp_lowpass=(150.0, 2),
+        config=FAST,
+    )
+
+
+def test_servo_order_2_recovered_and_chosen() -> None:
+    """A run of the order-2 servo (series compliance, the structure moving): order 2 is
+    chosen (order 1's reduced chi-square is far above the limit), its parameters are
+    recovered within 2 stated sigma, the delay within 0.1 ms; order 1 would put the
+    servo's lags into the delay."""
+    path = _path(_actuator_run(actuator=ACT2), ACT2.series_compliance_ratio)
+    sel = path.fit["servo_order_selection"]
+    assert sel["chosen"] == "order_2" and not sel["order_1_suffices"]
+    assert sel["order_1"]["reduced_chi2"] > 3.0 and sel["order_2"]["reduced_chi2"] < 3.0
+    act = path.actuator
+    assert act.servo_order == 2 and act.series_compliance_ratio == ACT2.series_compliance_ratio
+    assert abs(act.delay_s - ACT2.delay_s) < 0.1e-3
+    for name in ORDER2_PARAMS:
+        value, se = getattr(act, name), getattr(act, f"{name}_stderr")
+        assert abs(value - getattr(ACT2, name)) < 2.0 * se, name
+    assert abs(act.gain / ACT2.gain - 1) < 0.002
+    assert abs(act.bandwidth_hz / ACT2.bandwidth_hz - 1) < 0.03
+    order1_delay = path.fit["servo_order_selection"]
+    assert order1_delay["order_2"]["bic"] < order1_delay["order_1"]["bic"]
+
+
+def test_servo_order_1_kept_where_it_suffices() -> None:
+    """A first-order actuator: order 1 suffices (its reduced chi-square within the
+    limit) and is chosen, with the order-1 parameters; the order-2 fit is recorded."""
+    path = _path(_actuator_run(), 0.0)
+    sel = path.fit["servo_order_selection"]
+    assert sel["chosen"] == "order_1" and sel["order_1_suffices"]
+    assert sel["order_1"]["reduced_chi2"] < 3.0
+    act = path.actuator
+    assert act.servo_order == 1 and act.valve_natural_hz is None
+    assert abs(act.delay_s - ACT.delay_s) < 0.5e-3
+    assert abs(act.bandwidth_hz / ACT_BW_HZ - 1) < 0.02
+    assert path.fit["order_2"]["reduced_chi2"] > 0
+
+
+def test_actuator_fit_is_bounded() -> None:
+    """A command that hardly reaches the piston (a wild start): the order-1 search is
+    evaluated at bounded parameters and never overflows (it did, OverflowError in
+    math.exp, on the frame rig's seed 20270105); the result lies within the bounds."""
+    rng = np.random.default_rng(3)
+    cmd = rng.standard_normal(20000)
+    disp = 1e-9 * np.cumsum(cmd) + sig.lfilter([1.0], [1.0, -0.999], cmd) * 1e-3
+    path = identify_actuator_path(cmd, disp, FS, config=IdentifyConfig(n_bootstrap=0))
+    act = path.actuator
+    lo, hi = ORDER1_BOUNDS
+    assert lo[1] <= math.log(act.bandwidth_hz) <= hi[1] and lo[2] <= act.delay_s <= hi[2]
+    assert all(np.isfinite([act.gain, act.bandwidth_hz, act.delay_s]))
 
 
 def test_tendon_stiffness_exact_on_a_static_relation() -> None:

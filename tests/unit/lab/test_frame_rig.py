@@ -268,4 +268,12 @@ def test_a_short_frame_day_builds_and_the_pipeline_processes_it(tmp_path: Path) 
     # the shear model's frequencies are near the frame's, not within the in-class targets
     err = np.abs(ident["frequencies_hz"]["error_pct"])
     assert np.all(err < 10.0)
-    assert any("fit_quality" in f for f in result.summary["model"]["flags"])
+    # the servo of order 2 with the oil column's series compliance represents the
+    # servo: chosen by the data, the delay within the 0.5 ms, the fit within
+    # its chi-square limit (order 1: 21.8, the delay 3 ms long)
+    assert result.summary["model"]["servo_order_selection"]["chosen"] == "order_2"
+    assert result.summary["model"]["actuator"]["servo_order"] == 2
+    assert abs(ident["actuator_delay_s"]["error_ms"]) < 0.5
+    assert ident["actuator_delay_s"]["within_target"]
+    assert abs(ident["actuator_delay_s"]["z"]) < 2.0
+    assert not any("actuator path fit" in f for f in result.summary["model"]["flags"])

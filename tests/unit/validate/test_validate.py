@@ -6,8 +6,11 @@ errors or gaps, so every RMS, peak and percentage error is known in closed form.
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -340,12 +343,13 @@ def test_validate_model_percentages_and_targets(tmp_path: Path) -> None:
     assert truth is not None
     rig = truth.rig
     good = validate_model(_model_from(rig, f_scale=1.004, z_scale=0.8, k_scale=0.992,
-                                      kh_scale=1.005, delay_add_s=-1.5e-3), rig)  # fmt: skip
+                                      kh_scale=1.005, delay_add_s=-0.4e-3), rig)  # fmt: skip
     assert_allclose(good["frequencies_hz"]["error_pct"], [0.4] * 3, rtol=1e-9)
     assert_allclose(good["damping_ratios"]["error_pct"], [-20.0] * 3, rtol=1e-9)
     assert_allclose(good["story_stiffness_N_per_m"]["error_pct"], [-0.8] * 3, rtol=1e-9)
     assert_allclose(good["tendon_horizontal_stiffness_N_per_m"]["error_pct"], 0.5, rtol=1e-9)
-    assert_allclose(good["actuator_delay_s"]["error_ms"], -1.5, rtol=1e-9)
+    assert_allclose(good["actuator_delay_s"]["error_ms"], -0.4, rtol=1e-9)
+    assert good["actuator_delay_s"]["target_ms"] == 0.5 == TARGETS["actuator_delay_ms"]
     assert_allclose(good["actuator_bandwidth_hz"]["error_pct"], 10.0, rtol=1e-9)
     assert_allclose(good["masses_kg"]["error_pct"], [0.0] * 3, atol=1e-12)
     assert_allclose(good["damping_C"]["rel_frobenius_err_pct"], 0.0, atol=1e-9)
@@ -359,10 +363,47 @@ def test_validate_model_percentages_and_targets(tmp_path: Path) -> None:
     assert good["frequencies_hz"]["target_pct"] == TARGETS["frequencies_pct"]
     json.dumps(good, allow_nan=False)
 
-    bad = validate_model(_model_from(rig, f_scale=1.006, delay_add_s=2.5e-3), rig)
+    bad = validate_model(_model_from(rig, f_scale=1.006, delay_add_s=0.6e-3), rig)
     assert bad["frequencies_hz"]["within_target"] is False
     assert bad["actuator_delay_s"]["within_target"] is False
     assert bad["all_within_target"] is False
+
+
+def test_servo_order_2_is_compared_with_the_true_servo(tmp_path: Path) -> None:
+    """An order-2 actuator against a frame rig's ``[servo]``: each parameter in the
+    order-2 parametrisation (servo_order2_equivalents), with its z in stated sigma."""
+    _rig_toml(tmp_path)
+    truth = load_truth(tmp_path)
+    assert truth is not None
+    kh = truth.rig.tendon_horizontal_stiffness_N_per_m
+    servo = {"valve_natural_hz": 170.0, "valve_damping_ratio": 0.7, "loop_gain_1_per_s": 290.0,
+             "feedback_gain": 0.97, "oil_stiffness_N_per_m": 8 * kh, "piston_mass_kg": 4.0,
+             "piston_damping_N_s_per_m": 2400.0, "command_delay_s": 0.0015}  # fmt: skip
+    rig = TruthRig.from_mapping({**truth.rig.raw, "servo": servo})
+    true = rig.servo
+    assert true["series_compliance_ratio"] == pytest.approx(1 / 9, rel=1e-12)
+    assert true["oil_column_hz"] == pytest.approx(math.sqrt(9 * kh / 4.0) / (2 * math.pi))
+    assert true["oil_column_damping_ratio"] == pytest.approx(2400.0 / (2 * math.sqrt(36 * kh)))
+    assert true["bandwidth_hz"] == pytest.approx(290.0 * 0.97 / (2 * math.pi))
+    model = _model_from(rig)
+    fields: dict[str, Any] = {
+        **true,
+        "valve_natural_hz": 1.02 * true["valve_natural_hz"],
+        "valve_natural_hz_stderr": 0.01 * true["valve_natural_hz"],
+        "servo_order": 2,
+        "gain_stderr": 0.001,
+    }
+    act = ActuatorModel(**fields)
+    out = validate_model(dataclasses.replace(model, actuator=act), rig)
+    assert_allclose(out["actuator_valve_natural_hz"]["error_pct"], 2.0, rtol=1e-9)
+    assert_allclose(out["actuator_valve_natural_hz"]["z"], 2.0, rtol=1e-9)
+    assert_allclose(out["actuator_bandwidth_hz"]["error_pct"], 0.0, atol=1e-9)
+    assert_allclose(out["actuator_gain"]["z"], 0.0, atol=1e-9)
+    assert out["actuator_oil_column_hz"]["z"] is None  # no stated error
+    # an order-1 actuator on the same rig: the -3 dB bandwidth of [actuator], no servo
+    order1 = validate_model(model, rig)
+    assert "actuator_valve_natural_hz" not in order1
+    assert_allclose(order1["actuator_bandwidth_hz"]["true"], rig.actuator_bandwidth_hz)
 
 
 def test_validate_model_reports_nominal_parts_and_floor_mismatch(tmp_path: Path) -> None:

@@ -22,10 +22,10 @@ the day's identified model:
 * **margins** (:func:`identified_margins`): the law's small-signal gain margin, phase
   margin, gain-crossover and critical (phase-crossover) frequencies on the
   *identified* loop (:mod:`pipeline.physics.loop`): the identified frame, tendons'
-  ``k_h`` and actuator (gain, bandwidth, delay), the controller's rate and delay from
-  its metadata, the nominal ``k_h`` the controller divides by (``rig`` record), the
-  velocities read through the analog velocity chain of the ``floor1_vel`` channel
-  metadata (the law and the chain as re-simulation takes them,
+  ``k_h`` and actuator (its servo order, gain, bandwidth, delay), the controller's
+  rate and delay from its metadata, the nominal ``k_h`` the controller divides by
+  (``rig`` record), the velocities read through the analog velocity chain of the
+  ``floor1_vel`` channel metadata (the law and the chain as re-simulation takes them,
   :mod:`pipeline.physics.recorded_controller`).
 
 Flags (:class:`pipeline.data.QualityFlag`): ``limit_cycle`` when the pre-start force

@@ -14,7 +14,9 @@ the amplitude), and :func:`small_signal_gain` returns ``None`` for it.
 The loop (:class:`LoopSpec`) is the one the simulator runs
 (:mod:`pipeline.physics.simulate`): the frame, the tendons (``k_h``, true or
 identified) and the controller's command :math:`x_{cmd} = x_1 + u / k_{cmd}`, the
-actuator :math:`g_a e^{-s\tau}/(1 + s/\omega_a)`, the digital controller (rate,
+actuator (:class:`~pipeline.physics.actuator.ActuatorDynamics`: servo order 1,
+:math:`g_a e^{-s\tau}/(1 + s/\omega_a)`, or 2, the valve and the oil column with the
+floor's motion fed back into the stroke), the digital controller (rate,
 zero-order hold, ``delay_samples``), the velocities read through the analog velocity
 chain (low-pass + differentiator; displacement read directly), or the exact states
 without it. With ``tendon_horizontal_stiffness_N_per_m = 0`` the law's force acts

@@ -15,6 +15,8 @@ these conversions, used by re-simulation, the sweep and the report.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from pipeline.data import ActuatorModel, IdentifiedModel
@@ -73,17 +75,10 @@ def identified_actuator(model: IdentifiedModel) -> ActuatorDynamics:
 
 
 def actuator_dynamics(a: ActuatorModel) -> ActuatorDynamics:
-    """An :class:`~pipeline.data.ActuatorModel` (a record) as physics."""
+    """An :class:`~pipeline.data.ActuatorModel` (a record) as physics: its fields of
+    :class:`~pipeline.physics.simulate.ActuatorDynamics` (the record adds the errors)."""
     return ActuatorDynamics(
-        bandwidth_hz=a.bandwidth_hz,
-        delay_s=a.delay_s,
-        gain=a.gain,
-        servo_order=a.servo_order,
-        valve_natural_hz=a.valve_natural_hz,
-        valve_damping_ratio=a.valve_damping_ratio,
-        oil_column_hz=a.oil_column_hz,
-        oil_column_damping_ratio=a.oil_column_damping_ratio,
-        series_compliance_ratio=a.series_compliance_ratio,
+        **{f.name: getattr(a, f.name) for f in dataclasses.fields(ActuatorDynamics)}
     )
 
 

@@ -55,6 +55,7 @@ from pipeline.physics.simulate import (
     tendon_plant,
 )
 from pipeline.physics.structure import NOMINAL_RIG, StructuralModel, shear_building
+from tests.builders.actuators import SERVO_ORDER2
 
 FS = 1000.0
 MASSES = np.array(NOMINAL_RIG.masses_kg)
@@ -336,17 +337,7 @@ def test_actuator_path_and_tendon_stiffness_recovered() -> None:
 
 #: A servo of order 2 (valve in the displacement loop, oil column in series with the
 #: tendons) like the frame rig's.
-ACT2 = ActuatorDynamics(
-    bandwidth_hz=44.0,
-    delay_s=0.0015,
-    gain=1.036,
-    servo_order=2,
-    valve_natural_hz=176.0,
-    valve_damping_ratio=0.73,
-    oil_column_hz=185.0,
-    oil_column_damping_ratio=0.28,
-    series_compliance_ratio=0.11,
-)
+ACT2 = SERVO_ORDER2
 
 
 def _path(d: dict[str, np.ndarray], compliance: float) -> ActuatorPathID:

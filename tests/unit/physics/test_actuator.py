@@ -16,19 +16,10 @@ from pipeline.lab.servo import ServoHydraulic
 from pipeline.physics.actuator import ActuatorDynamics
 from pipeline.physics.simulate import direct_force_plant, tendon_plant
 from pipeline.physics.structure import NOMINAL_RIG, shear_building
+from tests.builders.actuators import SERVO_ORDER2
 
 F_HZ = np.linspace(0.5, 300.0, 120)
-ORDER2 = ActuatorDynamics(
-    bandwidth_hz=44.0,
-    delay_s=0.0015,
-    gain=1.036,
-    servo_order=2,
-    valve_natural_hz=176.0,
-    valve_damping_ratio=0.73,
-    oil_column_hz=185.0,
-    oil_column_damping_ratio=0.28,
-    series_compliance_ratio=0.11,
-)
+ORDER2 = SERVO_ORDER2
 
 
 def _analytic(a: ActuatorDynamics, f_hz: np.ndarray, floor: np.ndarray) -> np.ndarray:

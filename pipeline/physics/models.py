@@ -15,6 +15,8 @@ these conversions, used by re-simulation, the sweep and the report.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from pipeline.data import ActuatorModel, IdentifiedModel
@@ -28,6 +30,7 @@ from pipeline.physics.structure import StructuralModel, shear_stiffness_matrix
 
 __all__ = [
     "DEFAULT_ACTUATOR",
+    "actuator_dynamics",
     "frame_model",
     "identified_actuator",
     "identified_tendon_plant",
@@ -66,9 +69,17 @@ def tested_model(model: IdentifiedModel) -> StructuralModel:
 
 
 def identified_actuator(model: IdentifiedModel) -> ActuatorDynamics:
-    """The identified actuator path (gain, first-order bandwidth, pure delay)."""
-    a = model.actuator
-    return ActuatorDynamics(bandwidth_hz=a.bandwidth_hz, delay_s=a.delay_s, gain=a.gain)
+    """The identified actuator path (its servo order, gain, bandwidth, pure delay and,
+    for order 2, the valve, the oil column and the series compliance)."""
+    return actuator_dynamics(model.actuator)
+
+
+def actuator_dynamics(a: ActuatorModel) -> ActuatorDynamics:
+    """An :class:`~pipeline.data.ActuatorModel` (a record) as physics: its fields of
+    :class:`~pipeline.physics.simulate.ActuatorDynamics` (the record adds the errors)."""
+    return ActuatorDynamics(
+        **{f.name: getattr(a, f.name) for f in dataclasses.fields(ActuatorDynamics)}
+    )
 
 
 def identified_tendon_plant(

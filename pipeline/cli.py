@@ -370,16 +370,23 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_import(args: argparse.Namespace) -> int:
-    """``shaketable import MAP [SOURCE ...] --out DIR [--force]``."""
-    from pipeline.importers import SourceError, import_trial, load_channel_map, select_trials
-    from pipeline.ingest import IngestError, read_trial
+    """``shaketable import MAP [SOURCE ...] --out DIR [--force]``. Errors of the map or
+    the usage are reported in the lab's words (no Python class names), exit code 2."""
+    from pipeline.config import ConfigError
+    from pipeline.importers import load_channel_map, select_trials
 
-    cmap = load_channel_map(args.map)
-    chosen = select_trials(cmap, [Path(s) for s in args.sources])
+    try:
+        cmap = load_channel_map(args.map)
+        chosen = select_trials(cmap, [Path(s) for s in args.sources])
+    except (ConfigError, FileNotFoundError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
     out = Path(args.out)
     existing = [out / t.out for t, _ in chosen if (out / t.out).exists()]
     if existing and not args.force:
         raise UsageError(f"{existing[0]} exists: refusing to overwrite it without --force")
+    from pipeline.importers import SourceError, import_trial
+    from pipeline.ingest import IngestError, read_trial
+
     failed = []
     for spec, files in chosen:
         try:
@@ -398,6 +405,9 @@ def _cmd_import(args: argparse.Namespace) -> int:
             f"{res.path.name} <- {src}: {len(res.topics)} topics{skipped}, "
             f"{res.duration_s:.1f} s; ingest: {kinds}"
         )
+        if len(res.file_starts_s) > 1:  # the devices' own start times, as honoured
+            starts = ", ".join(f"{n} {s * 1e3:+.3f} ms" for n, s in res.file_starts_s.items())
+            print(f"  first samples from the start event: {starts}")
     print(f"wrote {len(chosen) - len(failed)} of {len(chosen)} trials to {out}")
     if failed:
         print(f"failed: {', '.join(failed)}", file=sys.stderr)

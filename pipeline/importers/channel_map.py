@@ -53,18 +53,15 @@ from pipeline.formats.raw import (
     TABLE_DRIVE_TOPIC,
     required_daq_channels,
 )
-from pipeline.ingest.errors import IngestError
-from pipeline.ingest.metadata import (
-    checked_channel_info,
-    parse_controller,
-    parse_rig,
-    parse_trial,
-)
+from pipeline.importers.csv_text import CsvOptions, checked_csv_options
 
 __all__ = [
     "BLOCK_S",
+    "DAQ_CHANNEL_NAMES",
     "NON_DAQ_TOPICS",
+    "SOURCE_SUFFIXES",
     "SOURCE_UNITS",
+    "TIME_UNITS",
     "ChannelEntry",
     "ChannelMap",
     "ChannelSpec",
@@ -90,6 +87,34 @@ SOURCE_UNITS = ("volts", "engineering")
 #: The topics other than DAQ channels a map may fill (values in engineering units).
 NON_DAQ_TOPICS = (FORCE_CMD_TOPIC, SWITCHING_TOPIC, TABLE_DRIVE_TOPIC)
 
+#: The raw format's DAQ channel names (docs/raw-format.md), as patterns.
+DAQ_CHANNEL_NAMES = (
+    "base_disp", "base_acc", "floor<i>_disp", "floor<i>_acc", "floor<i>_vel",
+    "actuator_disp", "actuator_cmd", "tendon<j>_force",
+)  # fmt: skip
+_DAQ_NAME = re.compile(
+    r"^(base_(disp|acc)|floor[1-9][0-9]*_(disp|acc|vel)|actuator_(disp|cmd)|tendon[1-9][0-9]*_force)$"
+)
+
+#: Source file suffix -> format (the reader :func:`pipeline.importers.readers.read_arrays`
+#: picks; a ``.mat`` file is told v5 from v7.3 or plain HDF5 by its header).
+SOURCE_SUFFIXES: Mapping[str, str] = {
+    ".csv": "csv",
+    ".tsv": "tsv",
+    ".tab": "tsv",
+    ".txt": "tsv",
+    ".tdms": "tdms",
+    ".mat": "mat",
+    ".h5": "hdf5",
+    ".hdf5": "hdf5",
+    ".parquet": "parquet",
+}
+
+#: A time array's unit -> seconds (``time_unit``; timestamps are the lab clock itself).
+TIME_UNITS: Mapping[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+#: A unit in a time array's name, ``Time (ms)``, ``t [us]``, ``time_ms``.
+_NAMED_TIME_UNIT = re.compile(r"(?:[(\[]\s*(s|ms|us|µs|ns)\s*[)\]]|_(s|ms|us|ns))\s*$")
+
 _FRAMES = ("absolute", "relative")
 _LOCATION = re.compile(r"^(base|actuator|floor[1-9][0-9]*|tendon[1-9][0-9]*)$")
 _CHANNEL_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -98,23 +123,6 @@ _ISO = re.compile(r"^(\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}:\d{2})(?:\.(\d{1,9}))?(Z|
 
 
 # ------------------------------------------------------------------ TOML tables
-
-
-@dataclass(frozen=True)
-class CsvOptions:
-    """``[csv]``: how CSV/TSV files are read (pandas.read_csv)."""
-
-    delimiter: str | None = None
-    header_row: int = 0
-    comment: str | None = None
-
-    def __post_init__(self) -> None:
-        if self.header_row < 0:
-            raise ValueError(f"header_row must be >= 0, got {self.header_row}")
-        if self.delimiter is not None and len(self.delimiter) != 1:
-            raise ValueError(f"delimiter must be one character, got {self.delimiter!r}")
-        if self.comment is not None and len(self.comment) != 1:
-            raise ValueError(f"comment must be one character, got {self.comment!r}")
 
 
 @dataclass(frozen=True)
@@ -129,7 +137,9 @@ class ChannelEntry:
     ``source_scale`` multiplies the source values first (``1e-3`` for mV, ``100`` for
     m -> cm). The time base is ``rate_hz`` (+ ``t0_s``, source time of the first
     sample) or ``time`` (a time array in seconds, or timestamps, in the same file);
-    a TDMS channel without either uses its ``wf_start_offset``/``wf_increment``.
+    a TDMS channel without either uses its ``wf_start_offset``/``wf_increment`` (and
+    ``wf_start_time``, where it is set). ``time_unit``: the unit of a time array of
+    numbers (``s`` default, ``ms``, ``us``, ``ns``).
     ``extra``: further channel metadata keys written as they are (strings).
     ``optional``: a channel missing from a source file is left out (not an error).
     """
@@ -149,6 +159,7 @@ class ChannelEntry:
     adc_bits: int | None = None
     rate_hz: float | None = None
     time: str | None = None
+    time_unit: Literal["s", "ms", "us", "ns"] | None = None
     t0_s: float | None = None
     lowpass_hz: float | None = None
     lowpass_order: int | None = None
@@ -159,7 +170,7 @@ class ChannelEntry:
 
 #: The keys a ``[topics."<topic>"]`` table may hold (engineering units, no calibration).
 _TOPIC_KEYS = frozenset(
-    {"source", "file", "column", "source_scale", "unit", "rate_hz", "time", "t0_s"}
+    {"source", "file", "column", "source_scale", "unit", "rate_hz", "time", "time_unit", "t0_s"}
     | {"optional", "extra"}
 )
 
@@ -226,11 +237,13 @@ class _MapFile:
 @dataclass(frozen=True)
 class TimeBase:
     """How a channel's sample instants are found (exactly one of ``rate_hz``, ``time``;
-    neither: the file's own, e.g. a TDMS waveform)."""
+    neither: the file's own, e.g. a TDMS waveform); ``time_unit_s``: seconds per unit of
+    a time array of numbers."""
 
     rate_hz: float | None = None
     time: str | None = None
     t0_s: float = 0.0
+    time_unit_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -389,7 +402,23 @@ def _time_base(e: ChannelEntry, where: str) -> TimeBase:
     t0 = 0.0 if e.t0_s is None else e.t0_s
     if not math.isfinite(t0):
         raise ConfigError(f"{where} t0_s: must be finite, got {t0}")
-    return TimeBase(rate_hz=e.rate_hz, time=e.time, t0_s=t0)
+    if e.time_unit is not None and e.time is None:
+        raise ConfigError(f"{where} time_unit: only with time (the unit of the time array)")
+    named = _NAMED_TIME_UNIT.search(e.time or "")
+    if named:
+        said = (named.group(1) or named.group(2)).replace("µs", "us")
+        if e.time_unit is None and said != "s":
+            raise ConfigError(
+                f"{where} time: {e.time!r} is named in {said}, but times are read as seconds: "
+                f'give time_unit = "{said}"'
+            )
+        if e.time_unit is not None and said != e.time_unit:
+            raise ConfigError(
+                f"{where} time_unit: {e.time_unit!r}, but the time array {e.time!r} is named "
+                f"in {said}"
+            )
+    unit_s = TIME_UNITS[e.time_unit or "s"]
+    return TimeBase(rate_hz=e.rate_hz, time=e.time, t0_s=t0, time_unit_s=unit_s)
 
 
 def _require(e: ChannelEntry, where: str, *keys: str) -> None:
@@ -437,6 +466,9 @@ def _check_with_ingest(
     map_path: Path, topic: str, md: Mapping[str, str], rate_hz: float | None, where: str
 ) -> None:
     """The ingest's own channel-metadata checks, on what the file will hold."""
+    from pipeline.ingest.errors import IngestError
+    from pipeline.ingest.metadata import checked_channel_info
+
     probe = dict(md)
     probe["sample_rate_hz"] = repr(rate_hz or 1.0)
     try:
@@ -488,6 +520,22 @@ def _resolve_channel(
     )
 
 
+def _unknown_channel(name: str) -> str:
+    """Why ``name`` is not a channel: not a raw-format name, with the closest one."""
+    import difflib
+
+    m = re.match(r"^([a-z]+)([0-9]*)_([a-z]+)$", name)
+    known = [n.replace("<i>", "1").replace("<j>", "1") for n in DAQ_CHANNEL_NAMES]
+    if m:  # keep the number: flor2_acc -> floor2_acc
+        known = [re.sub(r"1(?=_)", m.group(2) or "1", n) for n in known]
+    close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+    hint = f" (did you mean [channels.{close[0]}]?)" if close else ""
+    return (
+        f"{name!r} is not a channel name of the raw format{hint}; the names are "
+        f"{', '.join(DAQ_CHANNEL_NAMES)} (docs/raw-format.md)"
+    )
+
+
 def _channel_entries(
     mf: _MapFile, trial: TrialEntry, twhere: str
 ) -> list[tuple[str, str, ChannelEntry, str]]:
@@ -510,6 +558,8 @@ def _channel_entries(
         where = f"[channels.{name}]"
         if not _CHANNEL_NAME.match(name):
             raise ConfigError(f"{where}: a channel name is lower case letters, digits and _")
+        if not _DAQ_NAME.match(name):
+            raise ConfigError(f"{where}: {_unknown_channel(name)}")
         entry = _merge(defaults, _entry(table, where))
         if name in over_ch:
             entry = _merge(entry, _entry(over_ch[name], f"{twhere} [trials.channels.{name}]"))
@@ -531,6 +581,11 @@ def _channel_entries(
 
 def _records(map_path: Path, mf: _MapFile, t: TrialEntry, twhere: str) -> dict[str, dict[str, str]]:
     """The trial, rig and controller records, checked as the ingest checks them."""
+    # imported here: the ingest package imports scipy.signal (seconds), and a map
+    # refused before these checks is refused at once
+    from pipeline.ingest.errors import IngestError
+    from pipeline.ingest.metadata import parse_controller, parse_rig, parse_trial
+
     trial_md = {"format_version": FORMAT_VERSION, **record_strings(_table(mf.trial, "[trial]"))}
     trial_md.update(record_strings(_table(t.trial, f"{twhere} [trials.trial]")))
     rig_md = record_strings(_table(mf.rig, "[rig]"))
@@ -590,6 +645,12 @@ def _files(t: TrialEntry, twhere: str) -> dict[str, str]:
         if Path(name).name != name or name in ("", ".", ".."):
             key = f"sources.{alias}" if alias else "source"
             raise ConfigError(f"{twhere} {key}: {name!r} must be a file name, not a path")
+        if Path(name).suffix.lower() not in SOURCE_SUFFIXES:
+            key = f"sources.{alias}" if alias else "source"
+            raise ConfigError(
+                f"{twhere} {key}: {name!r}: no reader for {Path(name).suffix or 'no suffix'!r} "
+                f"files (readers: {', '.join(SOURCE_SUFFIXES)})"
+            )
     return files
 
 
@@ -690,6 +751,7 @@ def load_channel_map(path: str | Path) -> ChannelMap:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
     try:
         mf = from_dict(_MapFile, data, "[top level]")
+        checked_csv_options(mf.csv)
         if not mf.channels:
             raise ConfigError("[channels]: the map has no DAQ channels")
         if not mf.trials:

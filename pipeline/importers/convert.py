@@ -24,7 +24,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -87,6 +87,9 @@ class ImportedTrial:
     n_samples: Mapping[str, int]
     full_scale: Mapping[str, int]
     duration_s: float
+    #: each source file's first sample, seconds from the start event (the devices'
+    #: own start times, e.g. TDMS ``wf_start_time``)
+    file_starts_s: Mapping[str, float] = field(default_factory=dict)
 
 
 # ------------------------------------------------------------------ reading
@@ -159,7 +162,8 @@ def _time_ns(
                 "not usable",
                 channel=c.name, key=f"{c.table} rate_hz",
             )  # fmt: skip
-        return clock_zero_ns + round(t0_s * 1e9), round(inc * 1e9), None
+        zero = clock_zero_ns if arr.start_ns is None else arr.start_ns  # wf_start_time
+        return zero + round(t0_s * 1e9), round(inc * 1e9), None
     key = f"{c.table} time"
     t = t_arr.values.ravel() if t_arr.values.ndim == 2 and 1 in t_arr.values.shape else t_arr.values
     if t.ndim != 1:
@@ -169,7 +173,7 @@ def _time_ns(
         t_ns = t[keep].astype(np.int64)  # timestamps: the lab clock itself
     else:
         keep = np.isfinite(t)
-        t_ns = clock_zero_ns + np.round(t[keep] * 1e9).astype(np.int64)
+        t_ns = clock_zero_ns + np.round(t[keep] * (c.time.time_unit_s * 1e9)).astype(np.int64)
     try:
         t0, period, worst = uniform_time_base(t_ns)
     except ValueError as exc:
@@ -181,6 +185,29 @@ def _time_ns(
             "blocks of uniform samples)", channel=c.name, key=key,
         )  # fmt: skip
     return t0, period, None if keep.all() else keep
+
+
+def _check_rate(c: ChannelSpec, period_ns: int, path: Path) -> None:
+    """A DAQ channel sampled below twice its anti-alias corner is a time base misread
+    (a time column in ms taken as seconds), not a DAQ setting."""
+    corner = c.metadata.get("lowpass_hz")
+    rate_hz = 1e9 / period_ns
+    if corner is not None and rate_hz < 2.0 * float(corner):
+        how = (
+            f"time {c.time.time!r} read in {_unit_name(c.time.time_unit_s)}"
+            if c.time.time
+            else "the time base"
+        )
+        raise SourceError(
+            path, f"sampled at {rate_hz:.6g} Hz ({how}), below twice its anti-alias corner "
+            f"lowpass_hz = {float(corner):g}: the time base is misread (a time column in "
+            "milliseconds? give time_unit)",
+            channel=c.name, key=f"{c.table} {'time_unit' if c.time.time else 'rate_hz'}",
+        )  # fmt: skip
+
+
+def _unit_name(unit_s: float) -> str:
+    return {1.0: "seconds", 1e-3: "ms", 1e-6: "us", 1e-9: "ns"}.get(unit_s, f"{unit_s} s")
 
 
 def _picked(c: ChannelSpec, arr: SourceArray, path: Path) -> np.ndarray:
@@ -262,6 +289,8 @@ def channel_samples(
     if values.size == 0:
         raise SourceError(path, f"{c.source!r} has no samples", channel=c.name,
                           key=f"{c.table} source")  # fmt: skip
+    if c.daq:
+        _check_rate(c, period, path)
     out, full = file_values(c, values)
     if full:
         log.warning("%s: channel %s: %d samples at full scale", path, c.name, full)
@@ -335,6 +364,7 @@ def import_trial(
         for c in spec.channels
         if c.name not in skipped
     ]
+    _check_span(spec, topics, files)
     path = safe_join(out_dir, spec.out)
     write_raw(path, spec, topics, encoding=cmap.encoding, block_s=cmap.block_s, overwrite=overwrite)
     t_first = min(t.t0_ns for t in topics)
@@ -347,7 +377,53 @@ def import_trial(
         n_samples={t.spec.topic: int(t.values.size) for t in topics},
         full_scale={t.spec.topic: t.full_scale for t in topics if t.full_scale},
         duration_s=(t_last - t_first) * 1e-9,
+        file_starts_s=_file_starts_s(spec, topics, files),
     )
+
+
+def _start_ns(spec: TrialSpec) -> int:
+    t_s = next(t for t, ev, _ in spec.events if ev == "start")
+    return spec.clock_zero_ns + round(t_s * 1e9)
+
+
+def _file_starts_s(
+    spec: TrialSpec, topics: Sequence[TopicSamples], files: Mapping[str, Path]
+) -> dict[str, float]:
+    firsts: dict[str, int] = {}
+    for t in topics:
+        name = files[t.spec.file].name
+        firsts[name] = min(firsts.get(name, t.t0_ns), t.t0_ns)
+    start = _start_ns(spec)
+    return {name: (ns - start) * 1e-9 for name, ns in firsts.items()}
+
+
+#: A recording may run this much longer than its trial (start to stop event), and at
+#: least :data:`SPAN_MARGIN_S`, before and after, before it is refused as misread.
+SPAN_FACTOR = 2.0
+SPAN_MARGIN_S = 60.0
+
+
+def _check_span(spec: TrialSpec, topics: Sequence[TopicSamples], files: Mapping[str, Path]) -> None:
+    """A recording much longer than its trial is a misread time base (or a continuous
+    recording not cut into trials): refused, naming the channel."""
+    stop = [t for t, ev, _ in spec.events if ev == "stop"]
+    if not stop:
+        return
+    start_ns = _start_ns(spec)
+    stop_ns = spec.clock_zero_ns + round(stop[0] * 1e9)
+    margin_ns = max(SPAN_MARGIN_S * 1e9, SPAN_FACTOR * (stop_ns - start_ns))
+    for t in topics:
+        last = t.t0_ns + (t.values.size - 1) * t.period_ns
+        if last - stop_ns > margin_ns or start_ns - t.t0_ns > margin_ns:
+            raise SourceError(
+                files[t.spec.file],
+                f"the samples span {(t.t0_ns - start_ns) * 1e-9:.6g} .. "
+                f"{(last - start_ns) * 1e-9:.6g} s from the start event, far beyond the "
+                f"trial's {(stop_ns - start_ns) * 1e-9:.6g} s to its stop event: a misread "
+                "time base (time_unit, rate_hz) or the wrong start_s/stop_s",
+                channel=t.spec.name,
+                key=f"{t.spec.table} {'time' if t.spec.time.time else 'rate_hz'}",
+            )
 
 
 # ------------------------------------------------------------------ which trials

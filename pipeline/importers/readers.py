@@ -18,50 +18,49 @@ file and the array; the converter adds the channel and the map key.
 from __future__ import annotations
 
 import difflib
-from collections.abc import Collection, Mapping, Sequence
+import logging
+from collections.abc import Collection, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from pipeline.importers.channel_map import CsvOptions
+from pipeline.importers.channel_map import SOURCE_SUFFIXES
+from pipeline.importers.csv_text import CsvOptions, csv_lines
 from pipeline.importers.errors import SourceError
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "FORMATS",
     "SourceArray",
     "read_arrays",
     "read_csv",
+    "read_hdf5",
     "read_mat_v5",
     "read_mat_v73",
+    "read_parquet",
     "read_tdms",
     "source_format",
 ]
 
-#: File suffix -> format.
-FORMATS: Mapping[str, str] = {
-    ".csv": "csv",
-    ".tsv": "tsv",
-    ".tab": "tsv",
-    ".txt": "tsv",
-    ".tdms": "tdms",
-    ".mat": "mat",
-}
+#: File suffix -> format (the channel map's ``SOURCE_SUFFIXES``).
+FORMATS: Mapping[str, str] = SOURCE_SUFFIXES
 
 
 _DEFAULT_CSV = CsvOptions()
 
 
+@cache
 def _exact_floats() -> dict[str, str]:
     """pandas < 3 parses floats exactly only with ``float_precision="round_trip"``; from
     3.0 on that is the default and the argument is deprecated."""
     import pandas as pd
 
     return {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
-
-
-_EXACT_FLOATS = _exact_floats()
 
 
 @dataclass(frozen=True)
@@ -71,15 +70,18 @@ class SourceArray:
     ``values``: 1-D, or 2-D with the samples down the rows (MATLAB's orientation), as
     stored (float64, or datetime64 for timestamps). ``waveform``: ``(t0_s, period_s)``
     of the first sample and the sample period when the file states them (a TDMS
-    waveform channel), else None.
+    waveform channel), else None. ``start_ns``: the lab clock (ns since the epoch) of
+    the waveform's time zero when the file states it (TDMS ``wf_start_time``), else None.
     """
 
     values: np.ndarray
     waveform: tuple[float, float] | None = None
+    start_ns: int | None = None
 
 
 def source_format(path: Path) -> str:
-    """``csv``, ``tsv``, ``tdms`` or ``mat``, from the file's suffix."""
+    """``csv``, ``tsv``, ``tdms``, ``mat``, ``hdf5`` or ``parquet``, from the file's
+    suffix."""
     fmt = FORMATS.get(path.suffix.lower())
     if fmt is None:
         raise SourceError(
@@ -127,41 +129,54 @@ def read_csv(
     sep: str = ",",
     optional: Collection[str] = (),
 ) -> dict[str, SourceArray]:
-    """Columns ``names`` of a CSV/TSV file (``options.delimiter`` overrides ``sep``);
-    a column in ``optional`` the file does not have is left out."""
+    """Columns ``names`` of a CSV/TSV file (``options``, with its ``[csv.files]`` entry
+    for this file; its ``delimiter`` overrides ``sep``); a column in ``optional`` the
+    file does not have is left out. Names are compared stripped of surrounding spaces."""
+    import io
+
     import pandas as pd
 
-    kw: dict[str, Any] = {
-        "sep": options.delimiter or sep,
-        "header": options.header_row,
-        "comment": options.comment,
-    }
-    try:
-        header = pd.read_csv(path, nrows=0, **kw)
-    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise SourceError(path, f"cannot read the header line: {exc}") from None
-    columns = [str(c) for c in header.columns]
+    opts = options.for_file(path.name)
+    sep = opts.delimiter or sep
+    table = csv_lines(path, opts, sep)
+    columns = list(table.names)
     for name in names:
-        if name not in columns and name not in optional:
+        if name.strip() not in columns and name not in optional:
             raise _missing(path, "column", name, columns, name)
-    wanted = sorted({n for n in names if n in columns}, key=columns.index)
+    wanted = [n for n in dict.fromkeys(names) if n.strip() in columns]
     if not wanted:
         return {}
+    index = {n: columns.index(n.strip()) for n in wanted}
     try:
-        df = pd.read_csv(path, usecols=wanted, **kw, **_EXACT_FLOATS)
-    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise SourceError(path, f"cannot be read as {kw['sep']!r}-separated text: {exc}") from None
+        df = pd.read_csv(
+            io.StringIO("\n".join(table.data)),
+            sep=sep,
+            header=None,
+            names=list(range(len(columns))),
+            usecols=sorted(set(index.values())),
+            decimal=opts.decimal,
+            **_exact_floats(),
+        )
+    except pd.errors.EmptyDataError:
+        df = pd.DataFrame({i: pd.Series(dtype=float) for i in index.values()})
+    except (ValueError, pd.errors.ParserError) as exc:
+        raise SourceError(path, f"cannot be read as {sep!r}-separated text: {exc}") from None
     out = {}
-    for name in wanted:
-        col = df[name]
+    for name, i in index.items():
+        col = df[i]
         if col.dtype == object or pd.api.types.is_string_dtype(col.dtype):
             num = pd.to_numeric(col, errors="coerce")
             bad = np.flatnonzero(num.isna().to_numpy() & col.notna().to_numpy())
             if bad.size:
-                row = int(bad[0]) + options.header_row + 2
+                hint = (
+                    ' (a decimal comma? give [csv] decimal = ",")'
+                    if "," in str(col.iloc[bad[0]]) and opts.decimal == "."
+                    else ""
+                )
                 raise SourceError(
                     path,
-                    f"column {name!r} line {row}: {col.iloc[bad[0]]!r} is not a number",
+                    f"column {name!r} line {table.line_no[bad[0]]}: {col.iloc[bad[0]]!r} is "
+                    f"not a number{hint}",
                     array=name,
                 )
             col = num
@@ -188,63 +203,126 @@ def _tdms_timestamps_ns(ts: Any) -> np.ndarray:
     return (sec * 1_000_000_000 + ns.astype(np.int64)).astype("datetime64[ns]")
 
 
+def _tdms_time_ns(value: Any) -> int | None:
+    """A TDMS timestamp property (``wf_start_time``) as ns since the Unix epoch; None
+    for the zero timestamp (1904-01-01, what writers put when they know no time)."""
+    if not hasattr(value, "seconds") or (value.seconds == 0 and value.second_fractions == 0):
+        return None
+    ts = np.array(
+        [(value.second_fractions, value.seconds)],
+        dtype=[("second_fractions", "<u8"), ("seconds", "<i8")],
+    )
+    return int(_tdms_timestamps_ns(ts).astype(np.int64)[0])
+
+
+@contextmanager
+def _nptdms_messages() -> Iterator[list[str]]:
+    """npTDMS's log messages while reading, collected (it prints each twice: its own
+    console handler and the root logger's) to be reported once, in the lab's words."""
+    from nptdms.log import log_manager
+
+    messages: list[str] = []
+
+    class _Collect(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            messages.append(record.getMessage())
+
+    collect = _Collect(logging.WARNING)
+    saved = {name: (lg.handlers[:], lg.propagate) for name, lg in log_manager.loggers.items()}
+    for lg in log_manager.loggers.values():
+        lg.handlers, lg.propagate = [collect], False
+    try:
+        yield messages
+    finally:
+        for name, (handlers, propagate) in saved.items():
+            log_manager.loggers[name].handlers = handlers
+            log_manager.loggers[name].propagate = propagate
+
+
+#: npTDMS's words for a file whose last segment was cut off (a DAQ stopped mid-write).
+_TDMS_CUT = ("less data than expected", "not a multiple of the chunk size", "unknown size")
+
+
 def read_tdms(
     path: Path, names: Sequence[str], *, optional: Collection[str] = ()
 ) -> dict[str, SourceArray]:
-    """Channels ``group/channel`` of an NI TDMS file, with their waveform time base; a
-    channel in ``optional`` the file does not have is left out."""
+    """Channels ``group/channel`` of an NI TDMS file, with their waveform time base
+    (``wf_start_offset``, ``wf_increment``) and ``wf_start_time``; a channel in
+    ``optional`` the file does not have is left out. A file cut off mid-write is
+    refused (npTDMS reads what is there; the channels would end at different samples)."""
     from nptdms import TdmsFile
+
+    with _nptdms_messages() as messages:
+        try:
+            f = TdmsFile.open(path, raw_timestamps=True)  # timestamps to the ns, not the us
+        except Exception as exc:  # npTDMS raises plain ValueError/KeyError/struct.error
+            raise SourceError(path, f"not a readable TDMS file ({exc})") from None
+        with f:
+            out = _tdms_channels(path, f, names, optional)
+    cut = [m for m in messages if any(w in m for w in _TDMS_CUT)]
+    if cut:
+        raise SourceError(
+            path,
+            "the file is cut off: its last segment holds less data than its header states "
+            f"(npTDMS: {'; '.join(dict.fromkeys(cut))}); an interrupted recording cannot "
+            "be imported as a trial",
+        )
+    for m in dict.fromkeys(messages):
+        log.warning("%s: npTDMS: %s", path, m)
+    return out
+
+
+def _tdms_channels(
+    path: Path, f: Any, names: Sequence[str], optional: Collection[str]
+) -> dict[str, SourceArray]:
     from nptdms.timestamp import TimestampArray
 
     out: dict[str, SourceArray] = {}
-    try:
-        f = TdmsFile.open(path, raw_timestamps=True)  # timestamps to the ns, not the us
-    except Exception as exc:  # npTDMS raises plain ValueError/KeyError/struct.error
-        raise SourceError(path, f"not a readable TDMS file: {exc}") from None
-    with f:
-        groups = {g.name: g for g in f.groups()}
-        for name in names:
-            group, sep, channel = name.partition("/")
-            if not sep:
-                raise SourceError(path, f"{name!r}: a TDMS source is 'group/channel'", array=name)
-            chans = {c.name: c for c in groups[group].channels()} if group in groups else {}
-            if channel not in chans and name in optional:
-                continue
-            if group not in groups:
-                raise _missing(path, "group", group, list(groups), name)
-            if channel not in chans:
-                raise _missing(path, f"channel in group {group!r}:", channel, list(chans), name)
-            ch = chans[channel]
-            data = ch[:]
-            if isinstance(data, TimestampArray):
-                data = _tdms_timestamps_ns(data)
-            values = _as_float(path, name, data)
-            props = ch.properties
-            wf = None
-            if "wf_increment" in props:
-                inc = float(props["wf_increment"])
-                wf = (float(props.get("wf_start_offset", 0.0)), inc)
-            out[name] = SourceArray(values, wf)
+    groups = {g.name: g for g in f.groups()}
+    for name in names:
+        group, sep, channel = name.partition("/")
+        if not sep:
+            raise SourceError(path, f"{name!r}: a TDMS source is 'group/channel'", array=name)
+        chans = {c.name: c for c in groups[group].channels()} if group in groups else {}
+        if channel not in chans and name in optional:
+            continue
+        if group not in groups:
+            raise _missing(path, "group", group, list(groups), name)
+        if channel not in chans:
+            raise _missing(path, f"channel in group {group!r}:", channel, list(chans), name)
+        ch = chans[channel]
+        data = ch[:]
+        if isinstance(data, TimestampArray):
+            data = _tdms_timestamps_ns(data)
+        values = _as_float(path, name, data)
+        props = ch.properties
+        wf = None
+        if "wf_increment" in props:
+            inc = float(props["wf_increment"])
+            wf = (float(props.get("wf_start_offset", 0.0)), inc)
+        out[name] = SourceArray(values, wf, _tdms_time_ns(props.get("wf_start_time")))
     return out
 
 
 # -------------------------------------------------------------------------- MAT
 
 
-def _mat_version(path: Path) -> int:
-    """7 for an HDF5-based v7.3 file, 5 for v4/v5/v7 (what :func:`loadmat` reads)."""
+def _mat_version(path: Path) -> str:
+    """``"7.3"`` for an HDF5 file with MATLAB's header (column-major), ``"hdf5"`` for an
+    HDF5 file without it (row-major, as h5py and most tools write), ``"5"`` for
+    v4/v5/v7 (what :func:`scipy.io.loadmat` reads)."""
     import h5py
     from scipy.io.matlab import matfile_version
 
+    if h5py.is_hdf5(str(path)):
+        with open(path, "rb") as f:
+            head = f.read(116)
+        return "7.3" if head.startswith(b"MATLAB 7.3 MAT-file") else "hdf5"
     try:
-        major, _ = matfile_version(str(path), appendmat=False)
+        matfile_version(str(path), appendmat=False)
     except (ValueError, OSError, TypeError):
-        major = None
-    if major == 2 or (major is None and h5py.is_hdf5(str(path))):
-        return 7
-    if major is None:
-        raise SourceError(path, "not a MATLAB .mat file (no v4/v5/v7.3 header)")
-    return 5
+        raise SourceError(path, "not a MATLAB .mat file (no v4/v5/v7.3 header)") from None
+    return "5"
 
 
 def _struct_path(path: Path, root: Any, name: str, is_struct: Any, hidden: str) -> Any:
@@ -339,6 +417,75 @@ def read_mat_v73(
         return _present(names, optional, read)
 
 
+def read_hdf5(
+    path: Path, names: Sequence[str], *, optional: Collection[str] = ()
+) -> dict[str, SourceArray]:
+    """Datasets ``group/dataset`` of a plain HDF5 file (``.h5``, ``.hdf5``, or a
+    ``.mat`` without MATLAB's header), row-major as stored: samples down the first
+    axis, one column a channel. A name in ``optional`` the file does not have is left
+    out."""
+    import h5py
+
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise SourceError(path, f"cannot be read as HDF5 ({exc})") from None
+
+    def read(name: str) -> SourceArray:
+        node = f.get(name.strip("/"))
+        if node is None:
+            found: list[str] = []
+            f.visititems(lambda n, o: found.append(n) if isinstance(o, h5py.Dataset) else None)
+            raise _missing(path, "dataset", name, found, name)
+        if not isinstance(node, h5py.Dataset):
+            raise SourceError(path, f"{name!r} is a group, not a dataset", array=name)
+        if node.dtype.kind in "OVS":
+            raise SourceError(path, f"{name!r} holds {node.dtype}, not numbers", array=name)
+        return SourceArray(_matlab_array(path, name, np.asarray(node[()])))
+
+    with f:
+        return _present(names, optional, read)
+
+
+def read_parquet(
+    path: Path, names: Sequence[str], *, optional: Collection[str] = ()
+) -> dict[str, SourceArray]:
+    """Columns of an Apache Parquet file (pandas with pyarrow); a column in
+    ``optional`` the file does not have is left out. Timestamp columns are read to the
+    ns (UTC)."""
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    try:
+        columns = [str(c) for c in pq.read_schema(path).names]
+    except Exception as exc:  # pyarrow raises ArrowInvalid/OSError
+        raise SourceError(path, f"not a readable Parquet file ({exc})") from None
+    for name in names:
+        if name not in columns and name not in optional:
+            raise _missing(path, "column", name, columns, name)
+    wanted = [n for n in dict.fromkeys(names) if n in columns]
+    df = pd.read_parquet(path, columns=wanted) if wanted else pd.DataFrame()
+    out = {}
+    for name in wanted:
+        col = df[name]
+        if isinstance(col.dtype, pd.DatetimeTZDtype):
+            col = col.dt.tz_convert("UTC").dt.tz_localize(None)
+        values = col.to_numpy()
+        if np.issubdtype(values.dtype, np.datetime64):
+            out[name] = SourceArray(values.astype("datetime64[ns]"))
+        else:
+            out[name] = SourceArray(
+                _as_float(
+                    path,
+                    name,
+                    col.to_numpy(np.float64, na_value=np.nan)
+                    if col.dtype.kind in "fiub"
+                    else values,
+                )
+            )
+    return out
+
+
 def read_arrays(
     path: Path,
     names: Sequence[str],
@@ -356,6 +503,13 @@ def read_arrays(
         return read_csv(path, names, options, sep=sep, optional=optional)
     if fmt == "tdms":
         return read_tdms(path, names, optional=optional)
-    if _mat_version(path) == 7:
+    if fmt == "parquet":
+        return read_parquet(path, names, optional=optional)
+    version = "hdf5" if fmt == "hdf5" else _mat_version(path)
+    if version == "hdf5":
+        if fmt == "mat":
+            log.info("%s: HDF5 without MATLAB's header: read row-major, as stored", path)
+        return read_hdf5(path, names, optional=optional)
+    if version == "7.3":
         return read_mat_v73(path, names, optional=optional)
     return read_mat_v5(path, names, optional=optional)

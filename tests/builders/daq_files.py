@@ -10,6 +10,8 @@ software writes it, by those formats' own libraries, and the channel map that im
   MATLAB writes one: the 512-byte MAT header in the user block, ``MATLAB_class``
   attributes, structs as groups with ``MATLAB_fields``, arrays column-major), with
   values in volts or in engineering units.
+- :func:`export_devices_tdms` writes one recording as DAQmx writes a test: a TDMS
+  file a device (DAQ, controller, table), each with its own ``wf_start_time``.
 - :func:`channel_map` builds the TOML map (a dict, :func:`write_channel_map`) that
   imports those files back, from the recordings' own metadata.
 
@@ -212,6 +214,63 @@ def tdms_timestamps(t_ns: np.ndarray) -> Any:
         s, r = divmod(n, 1_000_000_000)
         arr[i] = (-((-r << 64) // 1_000_000_000), s + 2_082_844_800)
     return TimestampArray(arr)
+
+
+def tdms_timestamp(t_ns: int) -> Any:
+    """One lab-clock instant as a TDMS timestamp property value (``wf_start_time``),
+    the smallest at or after the instant (read back to the ns)."""
+    from nptdms.timestamp import TdmsTimestamp
+
+    arr = tdms_timestamps(np.array([t_ns], dtype=np.int64))
+    return TdmsTimestamp(int(arr["seconds"][0]), int(arr["second_fractions"][0]))
+
+
+#: What a DAQ engineer calls the raw format's channels in the DAQ software.
+DAQ_LABELS = {
+    "base_disp": "LVDT base", "base_acc": "ACC base", "actuator_disp": "LVDT actuator",
+    "actuator_cmd": "Actuator command", "tendon1_force": "Load cell T1",
+    "tendon2_force": "Load cell T2",
+    **{f"floor{i}_{q}": f"{label} {i}F" for i in range(1, 10)
+       for q, label in (("disp", "LVDT"), ("acc", "ACC"), ("vel", "VEL"))},
+}  # fmt: skip
+#: Device -> (TDMS group, channel labels of its topics).
+DEVICE_LABELS = {
+    "controller": ("Controller", {FORCE_CMD_TOPIC: "u_cmd", SWITCHING_TOPIC: "v"}),
+    "table": ("Table", {TABLE_DRIVE_TOPIC: "drive"}),
+}
+
+
+def export_devices_tdms(rec: RawRecording, folder: Path) -> list[Path]:
+    """Write ``rec`` as DAQmx writes a test: one TDMS file a device
+    (``<stem>-daq.tdms``, ``-controller``, ``-table``), a group per device, waveform
+    channels with the device's own ``wf_start_time`` (lab clock, to the ns),
+    ``wf_start_offset = 0``, ``wf_increment``, ``wf_samples``, ``unit_string`` (DAQ
+    channels in volts) and ``NI_ChannelName``; channel names as :data:`DAQ_LABELS`."""
+    from nptdms import ChannelObject, GroupObject, RootObject, TdmsWriter
+
+    by_device: dict[str, list[Any]] = {}
+    for t in rec.topics.values():
+        device = "daq" if t.daq else _DEVICE[t.topic]
+        group, label = ("DAQ", DAQ_LABELS[t.name]) if t.daq else (
+            DEVICE_LABELS[device][0], DEVICE_LABELS[device][1][t.topic]
+        )  # fmt: skip
+        props = {
+            "wf_start_time": tdms_timestamp(t.t0_ns),
+            "wf_start_offset": 0.0,
+            "wf_increment": t.period_ns / 1e9,
+            "wf_samples": int(t.values.size),
+            "unit_string": "V" if t.daq else t.metadata["unit"],
+            "NI_ChannelName": label,
+        }
+        objs = by_device.setdefault(device, [GroupObject(group)])
+        objs.append(ChannelObject(group, label, t.values, properties=props))
+    paths = []
+    for device, objs in by_device.items():
+        path = Path(folder) / f"{rec.path.stem}-{device}.tdms"
+        with TdmsWriter(path) as w:
+            w.write_segment([RootObject(properties={"name": path.stem}), *objs])
+        paths.append(path)
+    return paths
 
 
 def export_trial(rec: RawRecording, path: Path, fmt: str, units: str = "volts") -> Path:

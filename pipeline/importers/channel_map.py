@@ -28,12 +28,10 @@ Every error is a :class:`~pipeline.config.ConfigError` naming the map file, the 
 from __future__ import annotations
 
 import dataclasses
-import datetime as dt
-import json
 import math
 import re
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -53,11 +51,19 @@ from pipeline.formats.raw import (
     TABLE_DRIVE_TOPIC,
     required_daq_channels,
 )
+from pipeline.importers.calibration import (
+    CalibrationRow,
+    calibration_for,
+    raw_day_calibrations,
+    read_calibration_sheet,
+)
 from pipeline.importers.csv_text import CsvOptions, checked_csv_options
+from pipeline.importers.names import DAQ_NAME, name_metadata, unknown_channel
+from pipeline.importers.records import parse_iso_ns, record_strings, value_string
+from pipeline.importers.templates import fill_templates, todo_keys
 
 __all__ = [
     "BLOCK_S",
-    "DAQ_CHANNEL_NAMES",
     "NON_DAQ_TOPICS",
     "SOURCE_SUFFIXES",
     "SOURCE_UNITS",
@@ -73,6 +79,7 @@ __all__ = [
     "load_channel_map",
     "parse_iso_ns",
     "record_strings",
+    "todo_keys",
 ]
 
 #: Seconds of samples in one block: the lab's devices write one block per 0.25 s
@@ -86,15 +93,6 @@ SOURCE_UNITS = ("volts", "engineering")
 
 #: The topics other than DAQ channels a map may fill (values in engineering units).
 NON_DAQ_TOPICS = (FORCE_CMD_TOPIC, SWITCHING_TOPIC, TABLE_DRIVE_TOPIC)
-
-#: The raw format's DAQ channel names (docs/raw-format.md), as patterns.
-DAQ_CHANNEL_NAMES = (
-    "base_disp", "base_acc", "floor<i>_disp", "floor<i>_acc", "floor<i>_vel",
-    "actuator_disp", "actuator_cmd", "tendon<j>_force",
-)  # fmt: skip
-_DAQ_NAME = re.compile(
-    r"^(base_(disp|acc)|floor[1-9][0-9]*_(disp|acc|vel)|actuator_(disp|cmd)|tendon[1-9][0-9]*_force)$"
-)
 
 #: Source file suffix -> format (the reader :func:`pipeline.importers.readers.read_arrays`
 #: picks; a ``.mat`` file is told v5 from v7.3 or plain HDF5 by its header).
@@ -119,7 +117,6 @@ _FRAMES = ("absolute", "relative")
 _LOCATION = re.compile(r"^(base|actuator|floor[1-9][0-9]*|tendon[1-9][0-9]*)$")
 _CHANNEL_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 _OUT_NAME = re.compile(r"^[0-9]{2,}-[A-Za-z0-9._-]+\.mcap$")
-_ISO = re.compile(r"^(\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}:\d{2})(?:\.(\d{1,9}))?(Z|[+-]\d{2}:?\d{2})$")
 
 
 # ------------------------------------------------------------------ TOML tables
@@ -225,6 +222,10 @@ class _MapFile:
     channels: dict[str, Any] | None = None
     topics: dict[str, Any] | None = None
     trials: tuple[dict[str, Any], ...] = ()
+    calibration: str | None = None
+    calibration_from: str | None = None
+    source: str | None = None
+    sources: dict[str, str] | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.block_s) and 0.001 <= self.block_s <= 10.0):
@@ -295,6 +296,10 @@ class TrialSpec:
     events: tuple[tuple[float, str, str], ...]
     end_status: str
     end_reason: str
+    #: aliases of files named by the map's ``sources`` template whose channels are all
+    #: optional: a trial without such a file (an uncontrolled trial's controller log)
+    #: imports without it
+    optional_files: frozenset[str] = frozenset()
 
     @property
     def trial_id(self) -> str:
@@ -313,44 +318,6 @@ class ChannelMap:
 
 
 # ------------------------------------------------------------------ helpers
-
-
-def parse_iso_ns(text: str) -> int:
-    """ns since the Unix epoch of an ISO 8601 time with a zone (``Z`` or ``+hh:mm``)
-    and up to 9 decimals (``2026-12-12T10:15:01.447283123Z``)."""
-    m = _ISO.match(text.strip())
-    if not m:
-        raise ValueError(
-            f"{text!r} is not an ISO 8601 time with a zone, e.g. 2026-12-12T10:15:01.5Z"
-        )
-    base, frac, zone = m.groups()
-    zone = "+00:00" if zone == "Z" else zone
-    t = dt.datetime.fromisoformat(base.replace(" ", "T") + zone)
-    seconds = (t - dt.datetime(1970, 1, 1, tzinfo=dt.UTC)) // dt.timedelta(seconds=1)
-    return int(seconds) * 1_000_000_000 + int((frac or "").ljust(9, "0"))
-
-
-def _string(value: Any) -> str:
-    if isinstance(value, str):
-        return value
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, dt.datetime):
-        s = value.isoformat()
-        return s[:-6] + "Z" if s.endswith("+00:00") else s
-    if isinstance(value, dt.date | dt.time):
-        return value.isoformat()
-    return json.dumps(value)
-
-
-def record_strings(table: Mapping[str, Any]) -> dict[str, str]:
-    """A TOML table as a metadata record: every value a string (numbers as Python
-    writes them, lists and tables as JSON, a UTC datetime with ``Z``)."""
-    return {str(k): _string(v) for k, v in table.items()}
 
 
 def _table(value: Any, where: str) -> dict[str, Any]:
@@ -493,7 +460,7 @@ def _resolve_channel(
     for key, value in (e.extra or {}).items():
         if key in md or key == "sample_rate_hz":
             raise ConfigError(f"{where} extra.{key}: is a key of its own (give it as {key})")
-        md[str(key)] = _string(value)
+        md[str(key)] = value_string(value)
     _check_with_ingest(map_path, topic, md, e.rate_hz, where)
     units = e.source_units or ("volts" if daq else "engineering")
     scale = 1.0 if e.source_scale is None else e.source_scale
@@ -520,26 +487,12 @@ def _resolve_channel(
     )
 
 
-def _unknown_channel(name: str) -> str:
-    """Why ``name`` is not a channel: not a raw-format name, with the closest one."""
-    import difflib
-
-    m = re.match(r"^([a-z]+)([0-9]*)_([a-z]+)$", name)
-    known = [n.replace("<i>", "1").replace("<j>", "1") for n in DAQ_CHANNEL_NAMES]
-    if m:  # keep the number: flor2_acc -> floor2_acc
-        known = [re.sub(r"1(?=_)", m.group(2) or "1", n) for n in known]
-    close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
-    hint = f" (did you mean [channels.{close[0]}]?)" if close else ""
-    return (
-        f"{name!r} is not a channel name of the raw format{hint}; the names are "
-        f"{', '.join(DAQ_CHANNEL_NAMES)} (docs/raw-format.md)"
-    )
-
-
 def _channel_entries(
-    mf: _MapFile, trial: TrialEntry, twhere: str
+    mf: _MapFile, trial: TrialEntry, twhere: str, calibrated: Callable[[str], dict[str, Any]]
 ) -> list[tuple[str, str, ChannelEntry, str]]:
-    """``(name, topic, merged entry, table)`` of every channel and topic of a trial."""
+    """``(name, topic, merged entry, table)`` of every channel and topic of a trial: what
+    the name says, ``[channel_defaults]``, ``[channels.<name>]``, the calibrations
+    (``calibrated(name)``), the trial's override, later ones winning key by key."""
     defaults = _entry(mf.channel_defaults, "[channel_defaults]")
     channels = _table(mf.channels, "[channels]")
     topics = _table(mf.topics, "[topics]")
@@ -558,9 +511,10 @@ def _channel_entries(
         where = f"[channels.{name}]"
         if not _CHANNEL_NAME.match(name):
             raise ConfigError(f"{where}: a channel name is lower case letters, digits and _")
-        if not _DAQ_NAME.match(name):
-            raise ConfigError(f"{where}: {_unknown_channel(name)}")
-        entry = _merge(defaults, _entry(table, where))
+        if not DAQ_NAME.match(name):
+            raise ConfigError(f"{where}: {unknown_channel(name)}")
+        cal = _entry(calibrated(name), f"{where} (calibration)")
+        entry = _merge(_entry(name_metadata(name), where), defaults, _entry(table, where), cal)
         if name in over_ch:
             entry = _merge(entry, _entry(over_ch[name], f"{twhere} [trials.channels.{name}]"))
         out.append((name, DAQ_PREFIX + name, entry, where))
@@ -654,9 +608,13 @@ def _files(t: TrialEntry, twhere: str) -> dict[str, str]:
     return files
 
 
-def _out_name(t: TrialEntry, files: Mapping[str, str], sequence: str, twhere: str) -> str:
+def _out_name(
+    t: TrialEntry, files: Mapping[str, str], sequence: str, twhere: str, trial: str | None
+) -> str:
     if t.out is not None:
         name = t.out
+    elif trial is not None:  # the source from the map's template: NN-name.mcap
+        name = f"{trial}.mcap"
     else:
         stem = re.sub(r"[^A-Za-z0-9._-]", "-", Path(next(iter(files.values()))).stem)
         numbered = re.match(r"^[0-9]{2,}-", stem)
@@ -683,15 +641,24 @@ def _clock_zero(t: TrialEntry, trial_md: Mapping[str, str], twhere: str) -> int:
         raise ConfigError(f"{twhere} {key}: {exc}") from None
 
 
-def _resolve_trial(map_path: Path, mf: _MapFile, index: int, table: Any) -> TrialSpec:
+def _resolve_trial(
+    map_path: Path, mf: _MapFile, index: int, table: Any, rows: Sequence[CalibrationRow]
+) -> TrialSpec:
     probe = _table(table, f"[[trials]] {index + 1}")
-    label = probe.get("source") or probe.get("out") or ""
+    named = probe.get("trial", {}).get("name") if isinstance(probe.get("trial"), dict) else None
+    label = probe.get("source") or probe.get("out") or named or ""
     twhere = f"[[trials]] {index + 1}" + (f" ({label})" if isinstance(label, str) and label else "")
     t = from_dict(TrialEntry, probe, twhere)
-    files = _files(t, twhere)
     records = _records(map_path, mf, t, twhere)
+    trial_md = records[META_TRIAL]
+    t, filled, main = fill_templates(mf.source, mf.sources, t, trial_md, twhere)
+    files = _files(t, twhere)
+    seq = int(trial_md["sequence"])
+    ids = (str(seq), f"{seq:02d}", trial_md["trial_id"], trial_md.get("name", ""))
+    date = trial_md.get("started_at", "")[:10]
     channels = []
-    for name, topic, entry, where in _channel_entries(mf, t, twhere):
+    entries = _channel_entries(mf, t, twhere, lambda n: calibration_for(rows, n, ids, date))
+    for name, topic, entry, where in entries:
         spec = _resolve_channel(map_path, name, topic, entry, where)
         if spec.file not in files and spec.optional:
             continue  # an optional channel from a file this trial does not have
@@ -710,17 +677,21 @@ def _resolve_trial(map_path: Path, mf: _MapFile, index: int, table: Any) -> Tria
                 f"{' and may not be optional' if any(c.name == req for c in channels) else ''}"
                 f" ({twhere})"
             )
+    optional_files = frozenset(
+        a for a in filled if all(c.optional for c in channels if c.file == a)
+    )
     return TrialSpec(
         index=index,
         where=twhere,
         files=files,
-        out=_out_name(t, files, records[META_TRIAL]["sequence"], twhere),
+        out=_out_name(t, files, trial_md["sequence"], twhere, main),
         records=records,
         channels=tuple(channels),
-        clock_zero_ns=_clock_zero(t, records[META_TRIAL], twhere),
+        clock_zero_ns=_clock_zero(t, trial_md, twhere),
         events=_events(t, twhere),
         end_status=t.end_status,
         end_reason=t.end_reason,
+        optional_files=optional_files,
     )
 
 
@@ -737,6 +708,17 @@ def _check_unique(trials: Sequence[TrialSpec]) -> None:
         seen_id[t.trial_id] = seen_out[t.out] = t.where
 
 
+def _calibrations(map_path: Path, mf: _MapFile) -> tuple[CalibrationRow, ...]:
+    """The rows of ``calibration_from`` (an earlier raw day) and then of the
+    ``calibration`` sheet (so that the sheet's win), paths relative to the map."""
+    rows: tuple[CalibrationRow, ...] = ()
+    if mf.calibration_from is not None:
+        rows += raw_day_calibrations(map_path.parent / mf.calibration_from)
+    if mf.calibration is not None:
+        rows += read_calibration_sheet(map_path.parent / mf.calibration)
+    return rows
+
+
 def load_channel_map(path: str | Path) -> ChannelMap:
     """Read and validate a channel map; :class:`ConfigError` names the file, the
     table (channel or trial) and the key."""
@@ -750,13 +732,20 @@ def load_channel_map(path: str | Path) -> ChannelMap:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
     try:
+        todo = todo_keys(data)
+        if todo:
+            raise ConfigError(
+                f"{len(todo)} TODO left, first {todo[0]} (shaketable import --check "
+                f"{p} lists them all)"
+            )
         mf = from_dict(_MapFile, data, "[top level]")
         checked_csv_options(mf.csv)
+        rows = _calibrations(p, mf)
         if not mf.channels:
             raise ConfigError("[channels]: the map has no DAQ channels")
         if not mf.trials:
             raise ConfigError("[[trials]]: the map has no trials")
-        trials = tuple(_resolve_trial(p, mf, i, t) for i, t in enumerate(mf.trials))
+        trials = tuple(_resolve_trial(p, mf, i, t, rows) for i, t in enumerate(mf.trials))
         _check_unique(trials)
     except ConfigError as exc:
         raise ConfigError(f"{p}: {exc}") from None

@@ -102,7 +102,7 @@ def read_trial_sources(
     ``(file alias, name)``, each file read once; and the optional channels left out
     (their array is not in their file)."""
     arrays: dict[tuple[str, str], SourceArray] = {}
-    skipped: list[str] = []
+    skipped = [c.name for c in spec.channels if c.file not in files]  # optional_files
     for alias, path in files.items():
         chans = [c for c in spec.channels if c.file == alias]
         names = list(dict.fromkeys(n for c in chans for n in (c.source, c.time.time) if n))
@@ -465,7 +465,9 @@ def select_trials(
                     break
         given = any(name in by_name for name in t.files.values())
         if (folders and not files) or given:
-            missing = [n for a, n in t.files.items() if a not in found]
+            missing = [
+                n for a, n in t.files.items() if a not in found and a not in t.optional_files
+            ]
             if missing:
                 where = ", ".join(str(f) for f in folders) or "the files given"
                 raise FileNotFoundError(f"{t.where}: source file {missing[0]!r} not in {where}")

@@ -186,22 +186,30 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_import_parser(sub: argparse._SubParsersAction) -> None:
     sp = sub.add_parser(
         "import",
-        help="convert a DAQ's files (CSV/TSV, TDMS, MAT) into raw trial files",
+        help="convert a DAQ's files (CSV/TSV, TDMS, MAT, HDF5, Parquet) into raw trial files",
         description="Convert a DAQ's files into the lab's raw format, one .mcap a trial, "
         "from a channel map in TOML (docs/import.md). Each file written is read back by "
         "the ingest and its flags printed. Exit code 0: every trial written; 1: one or "
         "more could not be (named, the others are written); 2: a bad map or usage "
-        "(nothing written).",
+        "(nothing written). --init SOURCE... --out MAP.toml drafts a map from the files; "
+        "--check MAP lists the TODOs a map still holds (exit 2 if any, or if it is invalid).",
     )
-    sp.add_argument("map", help="channel map TOML, e.g. configs/import-example.toml")
     sp.add_argument(
-        "sources",
+        "paths",
         nargs="*",
-        help="source files (they select the trials that name them) or folders (every "
-        "trial's files are looked up there); default: the map's folder",
+        metavar="MAP [SOURCE ...]",
+        help="the channel map TOML, then source files (they select the trials that name "
+        "them) or folders (every trial's files are looked up there; default: the map's "
+        "folder); with --init: the source files or folders only",
     )
-    sp.add_argument("--out", required=True, help="raw day folder to write, e.g. raw/2027-01-15")
-    sp.add_argument("--force", action="store_true", help="replace raw files that exist")
+    sp.add_argument(
+        "--out",
+        help="raw day folder to write, e.g. raw/2027-01-15 (with --init: the map to write)",
+    )
+    sp.add_argument("--force", action="store_true", help="replace files that exist")
+    mode = sp.add_mutually_exclusive_group()
+    mode.add_argument("--init", action="store_true", help="draft a channel map from the files")
+    mode.add_argument("--check", action="store_true", help="list the TODOs left in MAP")
 
 
 # ---------------------------------------------------------------------- the commands
@@ -369,15 +377,71 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_TRIALS_FAILED if failed else EXIT_OK
 
 
+def _cmd_import_init(args: argparse.Namespace) -> int:
+    """``shaketable import --init SOURCE... --out MAP.toml``: a drafted map."""
+    from pipeline.importers.draft import draft_map
+    from pipeline.importers.errors import SourceError
+    from pipeline.io import atomic_write_text
+
+    if not args.paths or not args.out:
+        raise UsageError("import --init: give the source files or folders and --out MAP.toml")
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise UsageError(f"{out} exists: refusing to overwrite it without --force")
+    try:
+        text = draft_map([Path(p) for p in args.paths])
+    except (SourceError, FileNotFoundError) as exc:
+        raise UsageError(str(exc)) from None
+    atomic_write_text(out, text)
+    todo = sum(line.count('"TODO') for line in text.splitlines())
+    print(f"wrote {out}: {len(text.splitlines())} lines, {todo} TODO to fill in")
+    return EXIT_OK
+
+
+def _cmd_import_check(args: argparse.Namespace) -> int:
+    """``shaketable import --check MAP``: the TODOs left, else the map validated."""
+    import tomllib
+
+    from pipeline.config import ConfigError
+    from pipeline.importers import load_channel_map
+    from pipeline.importers.templates import todo_keys
+
+    if len(args.paths) != 1:
+        raise UsageError("import --check: give one channel map")
+    path = Path(args.paths[0])
+    try:
+        todo = todo_keys(tomllib.loads(path.read_text(encoding="utf-8")))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UsageError(f"{path}: cannot be read as TOML ({exc})") from None
+    for item in todo:
+        print(f"{path}: TODO {item}")
+    if todo:
+        print(f"{len(todo)} TODO left in {path}")
+        return EXIT_USAGE
+    try:
+        cmap = load_channel_map(path)
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"{path}: no TODO left; the map is valid ({len(cmap.trials)} trials)")
+    return EXIT_OK
+
+
 def _cmd_import(args: argparse.Namespace) -> int:
-    """``shaketable import MAP [SOURCE ...] --out DIR [--force]``. Errors of the map or
-    the usage are reported in the lab's words (no Python class names), exit code 2."""
+    """``shaketable import MAP [SOURCE ...] --out DIR [--force]`` (``--init``,
+    ``--check``: above). Errors of the map or the usage are reported in the lab's words
+    (no Python class names), exit code 2."""
+    if args.init:
+        return _cmd_import_init(args)
+    if args.check:
+        return _cmd_import_check(args)
     from pipeline.config import ConfigError
     from pipeline.importers import load_channel_map, select_trials
 
+    if not args.paths or not args.out:
+        raise UsageError("import: give the channel map (and sources) and --out DIR")
     try:
-        cmap = load_channel_map(args.map)
-        chosen = select_trials(cmap, [Path(s) for s in args.sources])
+        cmap = load_channel_map(args.paths[0])
+        chosen = select_trials(cmap, [Path(s) for s in args.paths[1:]])
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     out = Path(args.out)

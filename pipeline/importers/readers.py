@@ -37,6 +37,7 @@ log = logging.getLogger(__name__)
 __all__ = [
     "FORMATS",
     "SourceArray",
+    "mat_version",
     "read_arrays",
     "read_csv",
     "read_hdf5",
@@ -45,6 +46,7 @@ __all__ = [
     "read_parquet",
     "read_tdms",
     "source_format",
+    "tdms_start_ns",
 ]
 
 #: File suffix -> format (the channel map's ``SOURCE_SUFFIXES``).
@@ -203,7 +205,7 @@ def _tdms_timestamps_ns(ts: Any) -> np.ndarray:
     return (sec * 1_000_000_000 + ns.astype(np.int64)).astype("datetime64[ns]")
 
 
-def _tdms_time_ns(value: Any) -> int | None:
+def tdms_start_ns(value: Any) -> int | None:
     """A TDMS timestamp property (``wf_start_time``) as ns since the Unix epoch; None
     for the zero timestamp (1904-01-01, what writers put when they know no time)."""
     if not hasattr(value, "seconds") or (value.seconds == 0 and value.second_fractions == 0):
@@ -300,14 +302,14 @@ def _tdms_channels(
         if "wf_increment" in props:
             inc = float(props["wf_increment"])
             wf = (float(props.get("wf_start_offset", 0.0)), inc)
-        out[name] = SourceArray(values, wf, _tdms_time_ns(props.get("wf_start_time")))
+        out[name] = SourceArray(values, wf, tdms_start_ns(props.get("wf_start_time")))
     return out
 
 
 # -------------------------------------------------------------------------- MAT
 
 
-def _mat_version(path: Path) -> str:
+def mat_version(path: Path) -> str:
     """``"7.3"`` for an HDF5 file with MATLAB's header (column-major), ``"hdf5"`` for an
     HDF5 file without it (row-major, as h5py and most tools write), ``"5"`` for
     v4/v5/v7 (what :func:`scipy.io.loadmat` reads)."""
@@ -505,7 +507,7 @@ def read_arrays(
         return read_tdms(path, names, optional=optional)
     if fmt == "parquet":
         return read_parquet(path, names, optional=optional)
-    version = "hdf5" if fmt == "hdf5" else _mat_version(path)
+    version = "hdf5" if fmt == "hdf5" else mat_version(path)
     if version == "hdf5":
         if fmt == "mat":
             log.info("%s: HDF5 without MATLAB's header: read row-major, as stored", path)

@@ -12,6 +12,9 @@ software writes it, by those formats' own libraries, and the channel map that im
   values in volts or in engineering units.
 - :func:`export_devices_tdms` writes one recording as DAQmx writes a test: a TDMS
   file a device (DAQ, controller, table), each with its own ``wf_start_time``.
+- :func:`export_csv_daq` (``;``, decimal commas, a units row) and
+  :func:`export_mat73_daq` (a struct a device, fields named from the DAQ's labels)
+  write one recording as commercial DAQ software exports a test.
 - :func:`channel_map` builds the TOML map (a dict, :func:`write_channel_map`) that
   imports those files back, from the recordings' own metadata.
 
@@ -29,6 +32,7 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import re
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -271,6 +275,54 @@ def export_devices_tdms(rec: RawRecording, folder: Path) -> list[Path]:
             w.write_segment([RootObject(properties={"name": path.stem}), *objs])
         paths.append(path)
     return paths
+
+
+def _by_device(rec: RawRecording) -> dict[str, list[RecordedTopic]]:
+    out: dict[str, list[RecordedTopic]] = {}
+    for t in rec.topics.values():
+        out.setdefault(rec.device(t.topic), []).append(t)
+    return out
+
+
+def _label(t: RecordedTopic) -> str:
+    if t.daq:
+        return DAQ_LABELS[t.name]
+    return DEVICE_LABELS[_DEVICE[t.topic]][1][t.topic]
+
+
+def export_csv_daq(rec: RawRecording, path: Path, *, sep: str = ";", decimal: str = ",") -> Path:
+    """Write ``rec`` as a commercial DAQ exports a test to CSV (``pandas.to_csv``):
+    ``;``-separated with decimal commas, a units row under the names, each device's
+    time column (seconds from the start event) before its channels, DAQ labels as
+    :data:`DAQ_LABELS`, DAQ channels in volts; shorter devices padded with empty cells."""
+    import pandas as pd
+
+    cols: dict[str, pd.Series] = {}
+    units: list[str] = []
+    for device, topics in _by_device(rec).items():
+        cols[f"Time {device}"] = pd.Series(_rel_s(rec, topics[0]))
+        units.append("s")
+        for t in topics:
+            cols[_label(t)] = pd.Series(t.values)
+            units.append("V" if t.daq else t.metadata["unit"])
+    lines = pd.DataFrame(cols).to_csv(sep=sep, decimal=decimal, index=False).splitlines()
+    lines.insert(1, sep.join(units))
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return Path(path)
+
+
+def export_mat73_daq(rec: RawRecording, path: Path) -> Path:
+    """Write ``rec`` as a MATLAB v7.3 file a test (:func:`write_mat73`): a struct a
+    device (``daq``, ``controller``, ``table``) with its time vector ``t`` (seconds from
+    the start event) and a field a channel, named from the DAQ's label (``ACC_3F``),
+    DAQ channels in volts."""
+    variables: dict[str, dict[str, np.ndarray]] = {}
+    for device, topics in _by_device(rec).items():
+        fields = variables.setdefault(device, {"t": _rel_s(rec, topics[0])})
+        for t in topics:
+            fields[re.sub(r"\W+", "_", _label(t))] = t.values
+    write_mat73(path, variables)
+    return Path(path)
 
 
 def export_trial(rec: RawRecording, path: Path, fmt: str, units: str = "volts") -> Path:

@@ -1,0 +1,141 @@
+"""End to end (issue 23): a day's DAQ files -> ``shaketable import --init`` -> the TODOs
+filled in as the lab engineer would (the rig and controller records, the trials'
+start and stop, excitation), calibrations in a sheet -> ``import --check`` -> ``import``
+-> ``shaketable run``: Table 1 and loop health as the original day's.
+
+The committed day is written out three ways, each by its format's own writer: TDMS a
+file a device as DAQmx writes them (npTDMS; each device's ``wf_start_time``, the
+controller 0.25-0.5 ms before the DAQ), CSV as a commercial DAQ exports it (pandas;
+``;``, decimal commas, a units row) and MATLAB v7.3 (h5py, a struct a device).
+Measured on the committed day (10 trials): the filled maps are 73 (TDMS), 49 (CSV) and
+45 (MAT) lines; every ``table1.csv`` number equals the original's, and every trial's
+loop-health command-to-force lag too (the bound is 0.1 ms).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.cli import main
+from pipeline.importers.records import parse_iso_ns
+from tests.builders.daq_files import (
+    RawRecording,
+    export_csv_daq,
+    export_devices_tdms,
+    export_mat73_daq,
+    iso_ns,
+    read_raw_recording,
+)
+
+WRITERS: dict[str, Callable[[RawRecording, Path], Any]] = {
+    "tdms": export_devices_tdms,
+    "csv": lambda rec, folder: export_csv_daq(rec, folder / f"{rec.path.stem}.csv"),
+    "mat73": lambda rec, folder: export_mat73_daq(rec, folder / f"{rec.path.stem}.mat"),
+}
+CAL_KEYS = ("unit", "sensitivity", "offset_v", "range_v", "adc_bits", "lowpass_hz",
+            "lowpass_order", "direction")  # fmt: skip
+
+
+def write_calibration_sheet(rec: RawRecording, path: Path) -> Path:
+    """The calibration sheet of the recording's DAQ channels (channel, unit, ...)."""
+    rows = [
+        {"channel": t.name, **{k: t.metadata.get(k, "") for k in CAL_KEYS}}
+        for t in rec.topics.values()
+        if t.daq
+    ]
+    pd.DataFrame(rows).to_csv(path, index=False)
+    return path
+
+
+def _value(text: str) -> str:
+    """A record string as TOML: numbers and JSON arrays as they are, else a string."""
+    try:
+        json.loads(text)
+        return text
+    except ValueError:
+        return json.dumps(text)
+
+
+def _fill(pattern: str, values: dict[str, str], line: str) -> str:
+    return re.sub(pattern, lambda m: f"{m.group(1)} = {_value(values[m.group(1)])}", line)
+
+
+def fill_todos(draft: str, recs: list[RawRecording], sheet: str) -> str:
+    """The draft with every TODO replaced as the engineer would, from the recordings'
+    own records, line by line, keeping the draft's layout: the start and stop events
+    in seconds after the trial's drafted ``started_at`` (the files' time zero)."""
+    rig = recs[0].records["rig"]
+    ctrl = next(r.records["controller"] for r in recs if "controller" in r.records)
+    out, section, trial, zero = [], "", -1, 0
+    for line in draft.splitlines():
+        if line.startswith("["):
+            section = line.split("]")[0] + "]"
+            trial += section == "[[trials]"
+        rec = recs[max(trial, 0)]
+        key = r'(\w+) = "TODO[^"]*"'
+        if line.startswith("trial = "):
+            md = {**rec.records["trial"], "started_at": iso_ns(rec.start_ns)}
+            line = _fill(key, md, line)
+            zero = parse_iso_ns(re.findall(r'started_at = "([^"]*)"', line)[0])
+        elif line.startswith("events"):
+            times = [(t - zero) / 1e9 for t, ev, _ in rec.events if ev in ("start", "stop")]
+            parts = re.split(r'"TODO[^"]*"', line)
+            line = parts[0] + "".join(repr(t) + p for t, p in zip(times, parts[1:], strict=True))
+        elif line.startswith("controller = "):
+            line = _fill(key, rec.records["controller"], line)
+        else:
+            values = {**{"[rig]": rig, "[controller]": ctrl}.get(section, {}),
+                      "calibration": sheet, "source_units": "volts"}  # fmt: skip
+            line = _fill("^" + key, values, line)
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fmt", list(WRITERS))
+def test_a_drafted_map_reproduces_the_days_table1_and_loop_health(
+    fmt: str, committed_day: Path, processed_day: Any, tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    recs = [read_raw_recording(p) for p in sorted(committed_day.glob("*.mcap"))]
+    daq = tmp_path / "daq"
+    daq.mkdir()
+    for rec in recs:
+        WRITERS[fmt](rec, daq)
+    map_path = tmp_path / "map.toml"
+    assert main(["import", "--init", str(daq), "--out", str(map_path)]) == 0
+    draft = map_path.read_text(encoding="utf-8")
+    assert main(["import", "--check", str(map_path)]) == 2  # the TODOs listed
+    assert "TODO rig.floor_masses_kg: TODO" in capsys.readouterr().out
+    write_calibration_sheet(recs[0], tmp_path / "calibration.csv")
+    filled = fill_todos(draft, recs, "calibration.csv")
+    map_path.write_text(filled, encoding="utf-8")
+    n_lines = len(filled.splitlines())
+    assert n_lines <= 80, n_lines
+    assert main(["import", "--check", str(map_path)]) == 0
+    day = tmp_path / "raw" / committed_day.name
+    assert main(["import", str(map_path), str(daq), "--out", str(day)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("ingest: no flags") == len(recs), printed
+    from pipeline import process_day
+
+    result = process_day(day, tmp_path / "out", use_cache=False)
+    assert not result.failed, result.failed
+    table = pd.read_csv(tmp_path / "out" / "table1.csv")
+    reference = pd.read_csv(processed_day.out_dir / "table1.csv")
+    pd.testing.assert_frame_equal(table, reference, check_exact=False, rtol=0, atol=1e-9)
+    lag = {t["stem"]: t["loop_health"] for t in result.summary["trials"] if t.get("loop_health")}
+    ref = {t["stem"]: t["loop_health"] for t in processed_day.summary["trials"]
+           if t.get("loop_health")}  # fmt: skip
+    assert lag.keys() == ref.keys() and len(ref) == sum("controller" in r.records for r in recs)
+    for stem, health in ref.items():
+        assert abs(lag[stem]["force_lag_s"] - health["force_lag_s"]) <= 1e-4, stem
+    assert np.isfinite([h["force_lag_s"] for h in lag.values()]).all()

@@ -183,12 +183,20 @@ def sniff_csv(path: Path) -> dict[str, Any]:
             out["encoding"] = "cp1252"
         text = raw[: exc.start].decode("utf-8") if "encoding" not in out else raw.decode("cp1252")
     lines = text.removeprefix("\ufeff").splitlines()[:200]
-    tail = [line for line in lines[-20:-1] if line.strip()] or lines
+    if len(raw) == 262144:
+        lines = lines[:-1]  # cut by the sample
+    filled = [line for line in lines if line.strip()]
+    sample = filled[-min(20, max(1, len(filled) // 2)) :]
     for sep in ("\t", ";", ","):
-        widths = [len(split_cells(line, sep)) for line in lines]
-        data = max(set(widths[-20:-1] or widths), key=(widths[-20:-1] or widths).count)
-        if data > 1 and data in widths and widths.index(data) < len(lines) - len(tail):
-            header = widths.index(data)
+        widths = [len(split_cells(line, sep)) for line in sample]
+        data = max(set(widths), key=widths.count)
+        names = [
+            i for i, line in enumerate(lines)
+            if len(cells := split_cells(line, sep)) == data
+            and not all(_NUMBER.match(c) or not c for c in cells)
+        ]  # fmt: skip
+        if data > 1 and names:
+            header = names[0]
             break
     else:
         return out
@@ -198,7 +206,7 @@ def sniff_csv(path: Path) -> dict[str, Any]:
     below = split_cells(lines[header + 1], sep) if header + 1 < len(lines) else []
     if below and not any(_NUMBER.match(c) for c in below):
         out["units_row"] = header + 1
-    first = next((split_cells(line, sep) for line in tail), [])
+    first = split_cells(sample[0], sep) if sample else []
     if sep != "," and any(re.match(r"^[-+]?\d*,\d+", c) for c in first):
         out["decimal"] = ","
     return out

@@ -87,12 +87,13 @@ def test_a_calibration_sheet_by_trial_and_date(tmp_path: Path) -> None:
     assert calibration_for(rows, "floor1_acc", ("2", "02"), "2026-12-12")["sensitivity"] == 0.2502
     third = calibration_for(rows, "floor1_acc", ("3", "03"), "2026-12-21")
     assert (third["sensitivity"], third["offset_v"]) == (0.2504, 0.0171)
-    sheet.write_text("channel,sensitivty\nfloor1_acc,1\n", encoding="utf-8")
-    with pytest.raises(ConfigError, match=r"cal.csv line 1: unknown column 'sensitivty'"):
-        read_calibration_sheet(sheet)
-    sheet.write_text("channel,adc_bits\nfloor1_acc,16.5\n", encoding="utf-8")
-    with pytest.raises(ConfigError, match=r"cal.csv line 2 adc_bits: '16.5' is not an integer"):
-        read_calibration_sheet(sheet)
+    for text, expected in (
+        ("channel,sensitivty\nfloor1_acc,1\n", r"cal.csv line 1: unknown column 'sensitivty'"),
+        ("channel,adc_bits\nfloor1_acc,16.5\n", r"cal.csv line 2 adc_bits: '16.5' is not an int"),
+    ):
+        sheet.write_text(text, encoding="utf-8")
+        with pytest.raises(ConfigError, match=expected):
+            read_calibration_sheet(sheet)
 
 
 def _strip_calibration(m: dict[str, Any]) -> dict[str, dict[str, Any]]:

@@ -5,8 +5,14 @@ channel map in TOML (docs/import.md).
   (:func:`load_channel_map`; :class:`~pipeline.config.ConfigError` names the map
   file, the table and the key; the records and channel metadata pass the ingest's own
   checks before any file is read);
-- :mod:`~pipeline.importers.readers`: CSV/TSV (pandas), NI TDMS (npTDMS), MATLAB .mat
-  v5 (scipy.io) and v7.3 (h5py): named arrays and the time base the file states;
+- :mod:`~pipeline.importers.readers`: CSV/TSV (:mod:`~pipeline.importers.csv_text`
+  and pandas), NI TDMS (npTDMS, ``wf_start_time`` honoured), MATLAB .mat v5 (scipy.io)
+  and v7.3 (h5py), plain HDF5 (h5py), Parquet (pandas): named arrays and the time base
+  the file states;
+- :mod:`~pipeline.importers.calibration` (calibration sheets, an earlier raw day's),
+  :mod:`~pipeline.importers.names` (raw channel names), :mod:`~pipeline.importers.
+  templates` (``{trial}`` file names, ``TODO`` markers);
+- :mod:`~pipeline.importers.draft`: ``import --init``, a map drafted from the files;
 - :mod:`~pipeline.importers.convert`: arrays -> the raw file's blocks
   (:func:`import_trial`, :func:`select_trials`); :class:`SourceError` names the
   source file, the channel and the map key.

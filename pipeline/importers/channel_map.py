@@ -4,8 +4,11 @@ A TOML file with, at the top level:
 
 - ``encoding`` ("protobuf" | "json", the sample blocks' encoding) and ``block_s``
   (seconds of samples a block, 0.25 as the lab's devices write);
-- ``[csv]``: ``delimiter`` (default "," for ``.csv``, a tab for ``.tsv``/``.tab``/``.txt``),
-  ``header_row`` (0-based line of the column names), ``comment``;
+- ``[csv]``: :class:`~pipeline.importers.csv_text.CsvOptions` (``delimiter``,
+  ``header_row``, ``units_row``, ``skip_rows``, ``comment``, ``decimal``, ``encoding``,
+  per-file ``[csv.files."<glob>"]``);
+- ``calibration`` (a sheet), ``calibration_from`` (an earlier raw day), ``source`` /
+  ``sources`` (file-name templates, :mod:`~pipeline.importers.templates`);
 - ``[rig]``, ``[trial]``, ``[controller]``: keys shared by every trial's metadata
   records (``[controller]`` only for trials with a control law);
 - ``[channel_defaults]``: keys shared by every ``[channels.<name>]``;

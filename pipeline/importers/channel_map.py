@@ -142,6 +142,8 @@ class ChannelEntry:
     numbers (``s`` default, ``ms``, ``us``, ``ns``).
     ``extra``: further channel metadata keys written as they are (strings).
     ``optional``: a channel missing from a source file is left out (not an error).
+    ``zero = "quiet"``: each trial's ``offset_v`` is the mean of the channel's volts
+    before the start event (the quiet window), not a number of the map.
     """
 
     source: str | None = None
@@ -155,6 +157,7 @@ class ChannelEntry:
     unit: str | None = None
     sensitivity: float | None = None
     offset_v: float | None = None
+    zero: Literal["quiet"] | None = None
     range_v: float | None = None
     adc_bits: int | None = None
     rate_hz: float | None = None
@@ -274,6 +277,7 @@ class ChannelSpec:
     offset_v: float = 0.0
     range_v: float = 0.0
     adc_bits: int | None = None
+    zero_from_quiet: bool = False
 
     @property
     def daq(self) -> bool:
@@ -400,7 +404,9 @@ def _require(e: ChannelEntry, where: str, *keys: str) -> None:
 def _daq_metadata(e: ChannelEntry, where: str) -> dict[str, str]:
     """The channel metadata (raw-format order) of a DAQ channel; checks the keys the
     ingest does not (quantity, location, frame, the filter given whole)."""
-    _require(e, where, "quantity", "location", "frame", "unit", "sensitivity", "offset_v")
+    _require(e, where, "quantity", "location", "frame", "unit", "sensitivity")
+    if e.zero is None:
+        _require(e, where, "offset_v")
     _require(e, where, "range_v")
     if e.quantity not in DAQ_QUANTITIES:
         raise ConfigError(f"{where} quantity: {e.quantity!r} is not one of {DAQ_QUANTITIES}")
@@ -487,7 +493,26 @@ def _resolve_channel(
         offset_v=float(e.offset_v or 0.0) if daq else 0.0,
         range_v=float(e.range_v or 0.0) if daq else 0.0,
         adc_bits=e.adc_bits if daq else None,
+        zero_from_quiet=_quiet_zero(e, daq, units, where),
     )
+
+
+def _quiet_zero(e: ChannelEntry, daq: bool, units: str, where: str) -> bool:
+    """Whether the channel's offset comes from the quiet window (``zero = "quiet"``):
+    DAQ channels in volts only, and no load cell (its rest reading holds the tendon's
+    pretension, not its zero)."""
+    if e.zero is None:
+        return False
+    if not daq or units != "volts":
+        raise ConfigError(f'{where} zero: "quiet" only for DAQ channels in volts')
+    if e.quantity == "force":
+        raise ConfigError(
+            f'{where} zero: "quiet" does not apply to a load cell: at rest it reads the '
+            "tendon's pretension, which the pipeline needs (give offset_v, the unloaded zero)"
+        )
+    if e.offset_v is not None:
+        raise ConfigError(f'{where}: give offset_v or zero = "quiet", not both')
+    return True
 
 
 def _channel_entries(

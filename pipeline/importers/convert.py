@@ -70,6 +70,7 @@ class TopicSamples:
     period_ns: int
     values: np.ndarray
     full_scale: int = 0
+    metadata: Mapping[str, str] | None = None  # the spec's, with this trial's offset_v
 
     @property
     def rate_hz(self) -> float:
@@ -269,8 +270,11 @@ def channel_samples(
     arrays: Mapping[tuple[str, str], SourceArray],
     files: Mapping[str, Path],
     clock_zero_ns: int,
+    start_ns: int | None = None,
 ) -> TopicSamples:
-    """One channel's samples on the lab clock, as the raw file will hold them."""
+    """One channel's samples on the lab clock, as the raw file will hold them (with
+    ``zero = "quiet"``: the channel metadata's ``offset_v`` the mean before
+    ``start_ns``)."""
     path = files[c.file]
     arr = arrays[(c.file, c.source)]
     t_arr = arrays[(c.file, c.time.time)] if c.time.time else None
@@ -294,7 +298,32 @@ def channel_samples(
     out, full = file_values(c, values)
     if full:
         log.warning("%s: channel %s: %d samples at full scale", path, c.name, full)
-    return TopicSamples(c, t0, period, out, full)
+    md = _quiet_offset(c, out, t0, period, start_ns, path) if c.zero_from_quiet else None
+    return TopicSamples(c, t0, period, out, full, md)
+
+
+#: The fewest quiet samples an offset is taken from.
+MIN_QUIET_SAMPLES = 10
+
+
+def _quiet_offset(
+    c: ChannelSpec, volts: np.ndarray, t0_ns: int, period_ns: int, start_ns: int | None,
+    path: Path,
+) -> dict[str, str]:  # fmt: skip
+    """The channel metadata with ``offset_v`` the mean of the volts before the start."""
+    n = 0 if start_ns is None else max(0, -(-(start_ns - t0_ns) // period_ns))
+    quiet = volts[: min(n, volts.size)]
+    quiet = quiet[np.isfinite(quiet)]
+    key = f"{c.table} zero"
+    if quiet.size < MIN_QUIET_SAMPLES:
+        raise SourceError(path, f"{quiet.size} quiet samples before the start event: too "
+                          f"few for an offset (zero = \"quiet\" needs {MIN_QUIET_SAMPLES})",
+                          channel=c.name, key=key)  # fmt: skip
+    offset = float(np.mean(quiet))
+    if abs(offset) > c.range_v:
+        raise SourceError(path, f"the quiet window's mean {offset:.6g} V is beyond range_v "
+                          f"{c.range_v:g}", channel=c.name, key=key)  # fmt: skip
+    return {**c.metadata, "offset_v": repr(offset)}
 
 
 def _without_padding(values: np.ndarray) -> np.ndarray:
@@ -329,7 +358,8 @@ def write_raw(
         streams = []
         for ts in topics:
             rate = ts.spec.time.rate_hz if ts.spec.time.rate_hz is not None else ts.rate_hz
-            w.add_channel(ts.spec.topic, _with_rate(dict(ts.spec.metadata), rate, ts.spec.daq))
+            md = dict(ts.metadata if ts.metadata is not None else ts.spec.metadata)
+            w.add_channel(ts.spec.topic, _with_rate(md, rate, ts.spec.daq))
             block = max(1, round(block_s * 1e9 / ts.period_ns))
             streams.append(BlockStream(ts.spec.topic, ts.t0_ns, ts.period_ns, ts.values, block))
         w.write_interleaved(streams, events)
@@ -360,7 +390,7 @@ def import_trial(
     """Convert one trial's source files into ``out_dir/<spec.out>``."""
     arrays, skipped = read_trial_sources(spec, files, cmap.csv)
     topics = [
-        channel_samples(c, arrays, files, spec.clock_zero_ns)
+        channel_samples(c, arrays, files, spec.clock_zero_ns, _start_ns(spec))
         for c in spec.channels
         if c.name not in skipped
     ]

@@ -109,9 +109,7 @@ def _strip_calibration(m: dict[str, Any]) -> dict[str, dict[str, Any]]:
 
 
 def _import_one(m: dict[str, Any], folder: Path, out: str) -> bytes:
-    cmap = load_channel_map(write_channel_map(folder / "map.toml", m))
-    ((spec, files),) = select_trials(cmap, [])
-    return import_trial(cmap, spec, files, folder / out).path.read_bytes()
+    return _import_path(m, folder, out).read_bytes()
 
 
 def test_calibrations_from_a_sheet_or_an_earlier_raw_day(
@@ -212,3 +210,34 @@ def test_init_drafts_a_map_and_check_lists_its_todos(
     ):
         load_channel_map(out)
     shutil.rmtree(daq)
+
+
+def test_offsets_from_the_quiet_window(raw_day: list[Path], tmp_path: Path) -> None:
+    rec = read_raw_recording(raw_day[0])
+    src = export_trial(rec, tmp_path / "01-none.csv", "csv", "volts")
+    m = channel_map([rec], "csv", "volts", [src.name])
+    for name in ("floor1_acc", "base_disp"):
+        del m["channels"][name]["offset_v"]
+        m["channels"][name]["zero"] = "quiet"
+    new = read_raw_recording(Path(_import_path(m, tmp_path)))
+    for name in ("floor1_acc", "base_disp"):
+        t = rec.topics[f"/daq/{name}"]
+        expected = float(np.mean(t.values[t.t_ns < rec.start_ns]))  # 500 quiet samples
+        assert float(new.topics[f"/daq/{name}"].metadata["offset_v"]) == expected
+        assert np.array_equal(new.topics[f"/daq/{name}"].values, t.values)  # volts as read
+    assert new.topics["/daq/floor2_acc"].metadata == rec.topics["/daq/floor2_acc"].metadata
+    del m["channels"]["tendon1_force"]["offset_v"]
+    m["channels"]["tendon1_force"]["zero"] = "quiet"
+    expected = (
+        r"\[channels.tendon1_force\] zero: \"quiet\" does not apply to a load cell: at rest "
+        r"it reads the tendon's pretension"
+    )
+    with pytest.raises(ConfigError, match=expected):
+        load_channel_map(write_channel_map(tmp_path / "map.toml", m))
+
+
+def _import_path(m: dict[str, Any], folder: Path, out: str = "out") -> Path:
+    """Import the one trial of map ``m`` (written to ``folder``) into ``folder/out``."""
+    cmap = load_channel_map(write_channel_map(folder / "map.toml", m))
+    ((spec, files),) = select_trials(cmap, [])
+    return import_trial(cmap, spec, files, folder / out).path

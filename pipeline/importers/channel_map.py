@@ -60,6 +60,7 @@ from pipeline.importers.calibration import (
     raw_day_calibrations,
     read_calibration_sheet,
 )
+from pipeline.importers.crop import MarkerCrop, cut_name
 from pipeline.importers.csv_text import CsvOptions, checked_csv_options
 from pipeline.importers.names import DAQ_NAME, name_metadata, unknown_channel
 from pipeline.importers.records import parse_iso_ns, record_strings, value_string
@@ -197,7 +198,9 @@ class TrialEntry:
     no ``NN-``). ``start_s``/``stop_s``: the start and stop events, source time;
     ``events``: more (``{t_s, event, text}``). ``clock_zero``: the lab clock of source
     time zero (ISO 8601 UTC with up to 9 decimals, or integer ns since the epoch;
-    default the trial record's ``started_at``).
+    default the trial record's ``started_at``). ``crop_s`` (files' time) or
+    ``marker``: the part of a continuous recording that is this trial
+    (:mod:`pipeline.importers.crop`).
     """
 
     source: str | None = None
@@ -214,6 +217,8 @@ class TrialEntry:
     controller: dict[str, Any] | None = None
     channels: dict[str, Any] | None = None
     topics: dict[str, Any] | None = None
+    crop_s: tuple[float, float] | None = None
+    marker: MarkerCrop | None = None
 
 
 @dataclass(frozen=True)
@@ -307,6 +312,9 @@ class TrialSpec:
     #: optional: a trial without such a file (an uncontrolled trial's controller log)
     #: imports without it
     optional_files: frozenset[str] = frozenset()
+    #: the window of the files' time that is this trial (``crop_s``), or the marker
+    crop_s: tuple[float, float] | None = None
+    marker: MarkerCrop | None = None
 
     @property
     def trial_id(self) -> str:
@@ -602,7 +610,7 @@ def _events(t: TrialEntry, twhere: str) -> tuple[tuple[float, str, str], ...]:
     events: list[tuple[float, str, str]] = []
     if t.start_s is not None:
         events.append((t.start_s, "start", ""))
-    elif not any(e[1] == "start" for e in listed):
+    elif not any(e[1] == "start" for e in listed) and t.marker is None:
         raise ConfigError(f"{twhere}: missing key 'start_s' (source time of the start event)")
     if t.stop_s is not None:
         if t.start_s is not None and t.stop_s <= t.start_s:
@@ -641,7 +649,7 @@ def _out_name(
 ) -> str:
     if t.out is not None:
         name = t.out
-    elif trial is not None:  # the source from the map's template: NN-name.mcap
+    elif trial is not None:  # the source from the map's template, or cut: NN-name.mcap
         name = f"{trial}.mcap"
     else:
         stem = re.sub(r"[^A-Za-z0-9._-]", "-", Path(next(iter(files.values()))).stem)
@@ -712,7 +720,13 @@ def _resolve_trial(
         index=index,
         where=twhere,
         files=files,
-        out=_out_name(t, files, trial_md["sequence"], twhere, main),
+        out=_out_name(
+            t,
+            files,
+            trial_md["sequence"],
+            twhere,
+            main or cut_name(t.crop_s, t.marker, trial_md, twhere),
+        ),
         records=records,
         channels=tuple(channels),
         clock_zero_ns=_clock_zero(t, trial_md, twhere),
@@ -720,6 +734,8 @@ def _resolve_trial(
         end_status=t.end_status,
         end_reason=t.end_reason,
         optional_files=optional_files,
+        crop_s=t.crop_s,
+        marker=t.marker,
     )
 
 

@@ -21,6 +21,7 @@ channel and the map key.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -36,6 +37,7 @@ from pipeline.formats.raw import (
     adc_lsb_v,
 )
 from pipeline.importers.channel_map import ChannelMap, ChannelSpec, CsvOptions, TrialSpec
+from pipeline.importers.crop import cropped_range, marker_edges
 from pipeline.importers.errors import SourceError
 from pipeline.importers.readers import SourceArray, read_arrays, source_format
 from pipeline.io import atomic_target, safe_join
@@ -108,6 +110,9 @@ def read_trial_sources(
         chans = [c for c in spec.channels if c.file == alias]
         names = list(dict.fromkeys(n for c in chans for n in (c.source, c.time.time) if n))
         needed = {n for c in chans if not c.optional for n in (c.source, c.time.time) if n}
+        if alias == "" and spec.marker is not None:  # the trigger line cutting the trial
+            names.append(spec.marker.source)
+            needed.add(spec.marker.source)
         try:
             got = read_arrays(path, names, csv, optional=set(names) - needed)
         except SourceError as exc:
@@ -387,13 +392,17 @@ def import_trial(
     *,
     overwrite: bool = False,
 ) -> ImportedTrial:
-    """Convert one trial's source files into ``out_dir/<spec.out>``."""
+    """Convert one trial's source files into ``out_dir/<spec.out>`` (the part of them
+    its ``crop_s`` or ``marker`` says, if it says)."""
     arrays, skipped = read_trial_sources(spec, files, cmap.csv)
+    spec, window = _trial_window(spec, arrays, files, skipped)
     topics = [
         channel_samples(c, arrays, files, spec.clock_zero_ns, _start_ns(spec))
         for c in spec.channels
         if c.name not in skipped
     ]
+    if window is not None:
+        topics = [_cropped(t, window, files) for t in topics]
     _check_span(spec, topics, files)
     path = safe_join(out_dir, spec.out)
     write_raw(path, spec, topics, encoding=cmap.encoding, block_s=cmap.block_s, overwrite=overwrite)
@@ -409,6 +418,55 @@ def import_trial(
         duration_s=(t_last - t_first) * 1e-9,
         file_starts_s=_file_starts_s(spec, topics, files),
     )
+
+
+def _trial_window(
+    spec: TrialSpec,
+    arrays: Mapping[tuple[str, str], SourceArray],
+    files: Mapping[str, Path],
+    skipped: Sequence[str],
+) -> tuple[TrialSpec, tuple[int, int] | None]:
+    """The trial's window on the lab clock (``crop_s``, or the ``marker``'s pulse with
+    its margins; None: the whole recording), and the trial with the marker's edges as
+    its start and stop events where it gives none."""
+    if spec.crop_s is not None:
+        lo, hi = (spec.clock_zero_ns + round(v * 1e9) for v in spec.crop_s)
+        return spec, (lo, hi)
+    if spec.marker is None:
+        return spec, None
+    m = spec.marker
+    ref = next((c for c in spec.channels if c.daq and c.file == "" and c.name not in skipped),
+               None)  # fmt: skip
+    key = f"{spec.where} marker"
+    if ref is None:
+        raise SourceError(files[""], "no DAQ channel in the trial's source file to time the "
+                          "marker by", key=key)  # fmt: skip
+    probe = dataclasses.replace(
+        ref, name="marker", table=key, source=m.source, column=None, source_units="volts",
+        source_scale=1.0, zero_from_quiet=False, metadata={},
+    )  # fmt: skip
+    samples = channel_samples(probe, arrays, files, spec.clock_zero_ns)
+    try:
+        rise, last = marker_edges(samples.values, m)
+    except ValueError as exc:
+        raise SourceError(files[""], f"marker {m.source!r}: {exc}", key=key) from None
+    rise_ns = samples.t0_ns + rise * samples.period_ns
+    fall_ns = samples.t0_ns + last * samples.period_ns
+    events = list(spec.events)
+    for ev, t_ns in (("start", rise_ns), ("stop", fall_ns)):
+        if not any(e[1] == ev for e in events):
+            events.append(((t_ns - spec.clock_zero_ns) / 1e9, ev, ""))
+    spec = dataclasses.replace(spec, events=tuple(sorted(events, key=lambda e: e[0])))
+    return spec, (rise_ns - round(m.before_s * 1e9), fall_ns + round(m.after_s * 1e9))
+
+
+def _cropped(t: TopicSamples, window: tuple[int, int], files: Mapping[str, Path]) -> TopicSamples:
+    sl = cropped_range(t.t0_ns, t.period_ns, t.values.size, *window)
+    values = t.values[sl]
+    if values.size == 0:
+        raise SourceError(files[t.spec.file], "no samples within the trial's window",
+                          channel=t.spec.name, key=f"{t.spec.table} source")  # fmt: skip
+    return dataclasses.replace(t, t0_ns=t.t0_ns + sl.start * t.period_ns, values=values)
 
 
 def _start_ns(spec: TrialSpec) -> int:

@@ -15,7 +15,7 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.config import ConfigError
-from pipeline.importers import import_trial, load_channel_map, select_trials
+from pipeline.importers import SourceError, import_trial, load_channel_map, select_trials
 from pipeline.importers.calibration import calibration_for, read_calibration_sheet
 from pipeline.importers.draft import sniff_csv
 from pipeline.importers.names import guess_channel, guess_time_unit, guess_topic, name_metadata
@@ -241,3 +241,52 @@ def _import_path(m: dict[str, Any], folder: Path, out: str = "out") -> Path:
     cmap = load_channel_map(write_channel_map(folder / "map.toml", m))
     ((spec, files),) = select_trials(cmap, [])
     return import_trial(cmap, spec, files, folder / out).path
+
+
+def test_one_recording_cut_into_trials_by_a_marker_or_a_window(
+    raw_day: list[Path], tmp_path: Path
+) -> None:
+    rec = read_raw_recording(raw_day[0])
+    src = export_trial(rec, tmp_path / "cont.csv", "csv", "volts")
+    df = pd.read_csv(src)
+    t = df["t_daq [s]"].to_numpy()
+    df["Trigger"] = np.where(((t >= 0.2) & (t < 1.0)) | ((t >= 1.5) & (t < 2.5)), 5.0, 0.0)
+    df.to_csv(src, index=False)
+    m = channel_map([rec], "csv", "volts", [src.name])
+    base = m["trials"][0]
+    for k in ("out", "events"):
+        del base[k]
+    trials = []
+    for seq, cut in ((1, {"marker": {"source": "Trigger", "before_s": 0.1, "after_s": 0.05}}),
+                     (2, {"marker": {"source": "Trigger", "pulse": 2}}),
+                     (3, {"crop_s": [0.0, 1.0], "start_s": 0.1, "stop_s": 0.9})):  # fmt: skip
+        trial = {**base, **cut, "trial": {**base["trial"], "trial_id": f"2026-12-12/{seq:02d}",
+                                          "sequence": seq, "name": f"part{seq}"}}  # fmt: skip
+        trials.append(trial)
+    m["trials"] = trials
+    cmap = load_channel_map(write_channel_map(tmp_path / "map.toml", m))
+    written = [import_trial(cmap, s, f, tmp_path / "out").path for s, f in select_trials(cmap, [])]
+    assert [p.name for p in written] == ["01-part1.mcap", "02-part2.mcap", "03-part3.mcap"]
+    orig = rec.topics["/daq/floor2_acc"]
+    rel = (orig.t_ns - rec.start_ns) / 1e9  # the DAQ's grid: t = k ms - 0.123457 ms
+    high = df["Trigger"].to_numpy() > 0
+    pulses = [t[high & (t < 1.2)], t[high & (t > 1.2)]]  # the samples of each pulse
+    expected = [
+        ((pulses[0][0] - 0.1, pulses[0][-1] + 0.05), (pulses[0][0], pulses[0][-1])),
+        ((pulses[1][0], pulses[1][-1]), (pulses[1][0], pulses[1][-1])),
+        ((0.0, 1.0), (0.1, 0.9)),
+    ]
+    for path, ((lo, hi), (start, stop)) in zip(written, expected, strict=True):
+        new = read_raw_recording(path)
+        keep = (rel >= lo - 1e-9) & (rel <= hi + 1e-9)
+        got = new.topics["/daq/floor2_acc"]
+        assert np.array_equal(got.values, orig.values[keep]), path.name
+        assert got.t0_ns == orig.t_ns[keep][0]  # on the recording's own grid
+        events = {ev: (t_ns - rec.start_ns) / 1e9 for t_ns, ev, _ in new.events}
+        assert events == pytest.approx({"start": start, "stop": stop}, abs=1e-9), path.name
+    m["trials"][1]["marker"]["pulse"] = 3
+    cmap = load_channel_map(write_channel_map(tmp_path / "map.toml", m))
+    spec, files = select_trials(cmap, [])[1]
+    with pytest.raises(SourceError, match=r"cont.csv: marker 'Trigger': the marker has 2 "
+                       r"pulse\(s\) above 2.5, no pulse 3"):  # fmt: skip
+        import_trial(cmap, spec, files, tmp_path / "out2")

@@ -34,7 +34,7 @@ import datetime as dt
 import json
 import re
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -560,6 +560,28 @@ def write_csv_for_map(rec: RawRecording, spec: Any, folder: Path) -> list[Path]:
             pd.DataFrame(frame).to_csv(path, index=False)
             paths.append(path)
     return paths
+
+
+def csv_day(
+    raw_file: Path,
+    folder: Path,
+    edit_df: Callable[[Any], Any] | None = None,
+    edit_map: Callable[[dict[str, Any]], None] | None = None,
+    name: str = "01-none.csv",
+) -> tuple[Path, Path]:
+    """One raw trial exported as a CSV file in volts (``folder/name``, edited by
+    ``edit_df`` on its DataFrame) and its channel map (``folder/map.toml``, edited by
+    ``edit_map``); returns the map and the CSV file."""
+    import pandas as pd
+
+    rec = read_raw_recording(raw_file)
+    src = export_trial(rec, Path(folder) / name, "csv", "volts")
+    if edit_df is not None:
+        edit_df(pd.read_csv(src)).to_csv(src, index=False)
+    m = channel_map([rec], "csv", "volts", [src.name])
+    if edit_map is not None:
+        edit_map(m)
+    return write_channel_map(Path(folder) / "map.toml", m), src
 
 
 def write_channel_map(path: Path, data: Mapping[str, Any]) -> Path:

@@ -21,6 +21,7 @@ from pipeline.importers.convert import file_values, uniform_time_base
 from pipeline.ingest import read_trial
 from tests.builders.daq_files import (
     channel_map,
+    csv_day,
     export_day,
     export_trial,
     read_raw_recording,
@@ -126,14 +127,7 @@ def test_uniform_time_base() -> None:
 
 
 def _csv_day(raw_day: list[Path], tmp: Path, edit_df=None, edit_map=None) -> tuple[Path, Path]:
-    rec = read_raw_recording(raw_day[0])
-    src = export_trial(rec, tmp / "01-none.csv", "csv", "volts")
-    if edit_df is not None:
-        edit_df(pd.read_csv(src)).to_csv(src, index=False)
-    m = channel_map([rec], "csv", "volts", [src.name])
-    if edit_map is not None:
-        edit_map(m)
-    return write_channel_map(tmp / "map.toml", m), src
+    return csv_day(raw_day[0], tmp, edit_df, edit_map)
 
 
 def test_a_nan_burst_in_the_file_becomes_the_ingests_flag(

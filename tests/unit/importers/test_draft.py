@@ -6,6 +6,7 @@ options sniffed from the text, and a drafted map whose TODOs ``--check`` lists."
 from __future__ import annotations
 
 import shutil
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,7 @@ from pipeline.ingest import read_trial
 from tests.builders.daq_files import (
     DAQ_LABELS,
     channel_map,
+    csv_day,
     export_csv_daq,
     export_devices_tdms,
     export_trial,
@@ -246,24 +248,26 @@ def _import_path(m: dict[str, Any], folder: Path, out: str = "out") -> Path:
 def test_one_recording_cut_into_trials_by_a_marker_or_a_window(
     raw_day: list[Path], tmp_path: Path
 ) -> None:
-    rec = read_raw_recording(raw_day[0])
-    src = export_trial(rec, tmp_path / "cont.csv", "csv", "volts")
-    df = pd.read_csv(src)
+    def trigger(df: pd.DataFrame) -> pd.DataFrame:  # a trigger line high twice
+        t = df["t_daq [s]"].to_numpy()
+        df["Trigger"] = np.where(((t >= 0.2) & (t < 1.0)) | ((t >= 1.5) & (t < 2.5)), 5.0, 0.0)
+        return df
+
+    def three_trials(m: dict[str, Any]) -> None:
+        base = {k: v for k, v in m["trials"][0].items() if k not in ("out", "events")}
+        m["trials"] = [
+            {**base, **cut, "trial": {**base["trial"], "trial_id": f"2026-12-12/{seq:02d}",
+                                      "sequence": seq, "name": f"part{seq}"}}
+            for seq, cut in ((1, {"marker": {"source": "Trigger", "before_s": 0.1,
+                                             "after_s": 0.05}}),
+                             (2, {"marker": {"source": "Trigger", "pulse": 2}}),
+                             (3, {"crop_s": [0.0, 1.0], "start_s": 0.1, "stop_s": 0.9}))
+        ]  # fmt: skip
+
+    map_path, src = csv_day(raw_day[0], tmp_path, trigger, three_trials, name="cont.csv")
+    rec, df = read_raw_recording(raw_day[0]), pd.read_csv(src)
     t = df["t_daq [s]"].to_numpy()
-    df["Trigger"] = np.where(((t >= 0.2) & (t < 1.0)) | ((t >= 1.5) & (t < 2.5)), 5.0, 0.0)
-    df.to_csv(src, index=False)
-    m = channel_map([rec], "csv", "volts", [src.name])
-    base = m["trials"][0]
-    for k in ("out", "events"):
-        del base[k]
-    trials = []
-    for seq, cut in ((1, {"marker": {"source": "Trigger", "before_s": 0.1, "after_s": 0.05}}),
-                     (2, {"marker": {"source": "Trigger", "pulse": 2}}),
-                     (3, {"crop_s": [0.0, 1.0], "start_s": 0.1, "stop_s": 0.9})):  # fmt: skip
-        trial = {**base, **cut, "trial": {**base["trial"], "trial_id": f"2026-12-12/{seq:02d}",
-                                          "sequence": seq, "name": f"part{seq}"}}  # fmt: skip
-        trials.append(trial)
-    m["trials"] = trials
+    m = tomllib.loads(map_path.read_text(encoding="utf-8"))
     cmap = load_channel_map(write_channel_map(tmp_path / "map.toml", m))
     written = [import_trial(cmap, s, f, tmp_path / "out").path for s, f in select_trials(cmap, [])]
     assert [p.name for p in written] == ["01-part1.mcap", "02-part2.mcap", "03-part3.mcap"]

@@ -186,7 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_import_parser(sub: argparse._SubParsersAction) -> None:
     sp = sub.add_parser(
         "import",
-        help="convert a DAQ's files (CSV/TSV, TDMS, MAT, HDF5, Parquet) into raw trial files",
+        help="convert a DAQ's files (CSV/TSV, TDMS, MAT, HDF5, Parquet, MDF4) into raw trial files",
         description="Convert a DAQ's files into the lab's raw format, one .mcap a trial, "
         "from a channel map in TOML (docs/import.md). Each file written is read back by "
         "the ingest and its flags printed. Exit code 0: every trial written; 1: one or "

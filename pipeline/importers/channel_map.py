@@ -110,6 +110,8 @@ SOURCE_SUFFIXES: Mapping[str, str] = {
     ".h5": "hdf5",
     ".hdf5": "hdf5",
     ".parquet": "parquet",
+    ".mf4": "mdf",
+    ".mdf": "mdf",
 }
 
 #: A time array's unit -> seconds (``time_unit``; timestamps are the lab clock itself).

@@ -104,6 +104,25 @@ def _tdms(path: Path) -> list[ArrayInfo]:
 _NAMES_KEYS = ("names", "channel_names", "labels")
 
 
+def _mdf(path: Path) -> list[ArrayInfo]:
+    from asammdf import MDF
+
+    from pipeline.importers.readers import read_mdf
+
+    with MDF(path) as mdf:
+        masters = set(mdf.masters_db.items())
+        units = {
+            n: mdf.get(n).unit or None
+            for n, where in mdf.channels_db.items() if not set(where) <= masters
+        }  # fmt: skip
+    arrays = read_mdf(path, list(units))
+    return [
+        ArrayInfo(n, n, unit=units[n], rate_hz=1.0 / a.waveform[1] if a.waveform else None,
+                  start_ns=a.start_ns)
+        for n, a in arrays.items()
+    ]  # fmt: skip
+
+
 def _walk_mat(node: Any, prefix: str, out: list[ArrayInfo]) -> None:
     """The numeric arrays of a loaded MAT file (struct fields as paths); a matrix's
     columns named by a ``names`` cell beside it, else ``<field> <j>``."""
@@ -230,6 +249,8 @@ def inventory(path: Path, csv: CsvOptions | None = None) -> list[ArrayInfo]:
             return found
         if fmt == "tdms":
             return _tdms(path)
+        if fmt == "mdf":
+            return _mdf(path)
         if fmt == "parquet":
             import pyarrow.parquet as pq
 

@@ -37,12 +37,14 @@ log = logging.getLogger(__name__)
 __all__ = [
     "FORMATS",
     "SourceArray",
+    "datetime_ns",
     "mat_version",
     "read_arrays",
     "read_csv",
     "read_hdf5",
     "read_mat_v5",
     "read_mat_v73",
+    "read_mdf",
     "read_parquet",
     "read_tdms",
     "source_format",
@@ -82,8 +84,8 @@ class SourceArray:
 
 
 def source_format(path: Path) -> str:
-    """``csv``, ``tsv``, ``tdms``, ``mat``, ``hdf5`` or ``parquet``, from the file's
-    suffix."""
+    """``csv``, ``tsv``, ``tdms``, ``mat``, ``hdf5``, ``parquet`` or ``mdf``, from the
+    file's suffix."""
     fmt = FORMATS.get(path.suffix.lower())
     if fmt is None:
         raise SourceError(
@@ -488,6 +490,61 @@ def read_parquet(
     return out
 
 
+def datetime_ns(value: Any) -> int:
+    """ns since the Unix epoch of a timezone-aware datetime (a naive one is UTC)."""
+    import datetime as dt
+
+    if value.tzinfo is None:
+        value = value.replace(tzinfo=dt.UTC)
+    delta = value - dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
+    return (delta // dt.timedelta(microseconds=1)) * 1000
+
+
+def read_mdf(
+    path: Path, names: Sequence[str], *, optional: Collection[str] = ()
+) -> dict[str, SourceArray]:
+    """Channels of an ASAM MDF4 file (asammdf) by name, each with its time base: its
+    group's master timestamps, fitted as ``t0 + k period`` (uniform within 5 % of a
+    period, as a time array), from the measurement's start time (the header's, to the
+    us, the lab clock: ``start_ns``). A name in ``optional`` the file lacks is left out."""
+    from asammdf import MDF
+
+    from pipeline.importers.convert import TIME_JITTER_FRACTION, uniform_time_base
+
+    try:
+        mdf = MDF(path)
+    except Exception as exc:  # asammdf raises plain Exception subclasses for bad files
+        raise SourceError(path, f"not a readable MDF file ({exc})") from None
+    try:
+        start_ns = datetime_ns(mdf.header.start_time)
+        masters = {(g, i) for g, i in mdf.masters_db.items()}
+        listed = [n for n, where in mdf.channels_db.items() if not set(where) <= masters]
+        out: dict[str, SourceArray] = {}
+        for name in names:
+            if name not in listed:
+                if name in optional:
+                    continue
+                raise _missing(path, "channel", name, listed, name)
+            if len(mdf.channels_db[name]) > 1:
+                raise SourceError(path, f"channel {name!r} is in {len(mdf.channels_db[name])} "
+                                  "groups: the name is ambiguous", array=name)  # fmt: skip
+            sig = mdf.get(name)
+            values = _as_float(path, name, sig.samples)
+            try:
+                t0, period, worst = uniform_time_base(
+                    np.round(sig.timestamps * 1e9).astype(np.int64)
+                )
+            except ValueError as exc:
+                raise SourceError(path, f"{name!r}: its timestamps: {exc}", array=name) from None
+            if worst > TIME_JITTER_FRACTION:
+                raise SourceError(path, f"{name!r} is not uniformly sampled (a sample "
+                                  f"{worst:.2f} periods off its grid)", array=name)  # fmt: skip
+            out[name] = SourceArray(values, (t0 / 1e9, period / 1e9), start_ns)
+        return out
+    finally:
+        mdf.close()
+
+
 def read_arrays(
     path: Path,
     names: Sequence[str],
@@ -507,6 +564,8 @@ def read_arrays(
         return read_tdms(path, names, optional=optional)
     if fmt == "parquet":
         return read_parquet(path, names, optional=optional)
+    if fmt == "mdf":
+        return read_mdf(path, names, optional=optional)
     version = "hdf5" if fmt == "hdf5" else mat_version(path)
     if version == "hdf5":
         if fmt == "mat":

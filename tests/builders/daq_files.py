@@ -290,6 +290,30 @@ def _label(t: RecordedTopic) -> str:
     return DEVICE_LABELS[_DEVICE[t.topic]][1][t.topic]
 
 
+def export_mdf4(rec: RawRecording, path: Path) -> Path:
+    """Write ``rec`` as an ASAM MDF4 file (asammdf's writer): a channel group a device
+    (DAQ, controller, table), each channel named as :data:`DAQ_LABELS` with its unit
+    (``V`` for DAQ channels, in volts), timestamps in seconds from the measurement's
+    start time, which is the DAQ's first sample (to the us, as MDF headers are read)."""
+    from asammdf import MDF, Signal
+
+    start_ns = min(t.t0_ns for t in rec.topics.values()) // 1000 * 1000
+    mdf = MDF(version="4.10")
+    mdf.header.start_time = dt.datetime.fromtimestamp(start_ns // 10**9, tz=dt.UTC).replace(
+        microsecond=(start_ns % 10**9) // 1000
+    )
+    for device, topics in _by_device(rec).items():
+        stamps = (topics[0].t_ns - start_ns) / 1e9
+        signals = [
+            Signal(t.values, stamps, name=_label(t), unit="V" if t.daq else t.metadata["unit"])
+            for t in topics
+        ]
+        mdf.append(signals, comment=device)
+    mdf.save(path, overwrite=True)
+    mdf.close()
+    return Path(path)
+
+
 def export_csv_daq(rec: RawRecording, path: Path, *, sep: str = ";", decimal: str = ",") -> Path:
     """Write ``rec`` as a commercial DAQ exports a test to CSV (``pandas.to_csv``):
     ``;``-separated with decimal commas, a units row under the names, each device's

@@ -28,6 +28,7 @@ from tests.builders.daq_files import (
     DEVICE_LABELS,
     channel_map,
     export_devices_tdms,
+    export_mdf4,
     export_trial,
     read_raw_recording,
     write_channel_map,
@@ -277,3 +278,24 @@ def test_the_import_command_does_not_import_the_ingest_before_the_map_is_read() 
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.stdout.strip() == "[]", out.stderr
+
+
+def test_an_mdf4_file_imports_to_the_labs_file(committed_day: Path, tmp_path: Path) -> None:
+    # asammdf's writer: a channel group a device, timestamps from the header's start
+    lab = committed_day / "05-el-centro-mbb3.mcap"
+    rec = read_raw_recording(lab)
+    src = export_mdf4(rec, tmp_path / "05-el-centro-mbb3.mf4")
+    m = channel_map([rec], "tdms", "volts", [src.name])
+    for name, table in m["channels"].items():
+        table["source"] = DAQ_LABELS[name]
+    for topic, table in m["topics"].items():
+        table["source"] = next(lab for _, labels in DEVICE_LABELS.values()
+                               for t, lab in labels.items() if t == topic)  # fmt: skip
+    cmap = load_channel_map(write_channel_map(tmp_path / "map.toml", m))
+    ((spec, found),) = select_trials(cmap, [])
+    assert import_trial(cmap, spec, found, tmp_path / "out").path.read_bytes() == lab.read_bytes()
+    draft = tmp_path / "draft.toml"
+    assert main(["import", "--init", str(src), "--out", str(draft)]) == 0
+    text = draft.read_text(encoding="utf-8")
+    assert 'floor3_acc = { source = "ACC 3F" }  # ACC 3F, V' in text
+    assert '"/controller/force_cmd" = { source = "u_cmd", unit = "kN" }' in text

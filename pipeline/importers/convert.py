@@ -4,13 +4,18 @@
 
 1. :func:`read_trial_sources`: every array the trial's channels name, file by file
    (:mod:`pipeline.importers.readers`);
-2. :func:`channel_samples` per channel: the values picked (a column of a 2-D array),
+2. the trial's window, if it is cut from a longer recording (``crop_s``, or a marker
+   pulse, :mod:`pipeline.importers.crop`);
+3. :func:`channel_samples` per channel: the values picked (a column of a 2-D array),
    their time base on the lab clock (integer ns: ``rate_hz`` and ``t0_s``; a time
-   array, fitted as ``t0 + k period`` and checked to be uniform; or the file's own
-   waveform), and the values the raw file holds (:func:`file_values`: volts as they
-   are, or engineering units back to volts through the sensitivity and offset,
-   quantized to the ADC's codes when ``adc_bits`` is given);
-3. :func:`write_raw`: the records, channels, blocks of ``block_s`` seconds (0.25 s, as
+   array in ``time_unit``, fitted as ``t0 + k period`` and checked to be uniform; or
+   the file's own waveform, from its device's start time where the file states it),
+   checked against the anti-alias corner, and the values the raw file holds
+   (:func:`file_values`: volts as they are, or engineering units back to volts
+   through the sensitivity and offset, quantized to the ADC's codes when
+   ``adc_bits`` is given; ``zero = "quiet"``: the offset from before the start);
+   then cut to the window and checked not to reach far beyond the trial's events;
+4. :func:`write_raw`: the records, channels, blocks of ``block_s`` seconds (0.25 s, as
    the lab's devices write) merged in time order with the events, and ``trial_end``,
    through :class:`~pipeline.formats.raw.RawTrialWriter`, written to a temporary file
    and renamed (an interrupted import leaves no partial raw file).
@@ -40,11 +45,13 @@ from pipeline.importers.channel_map import ChannelMap, ChannelSpec, CsvOptions, 
 from pipeline.importers.crop import cropped_range, marker_edges
 from pipeline.importers.errors import SourceError
 from pipeline.importers.readers import SourceArray, read_arrays, source_format
+from pipeline.importers.timebase import TIME_JITTER_FRACTION, uniform_time_base
 from pipeline.io import atomic_target, safe_join
 
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "TIME_JITTER_FRACTION",
     "ImportedTrial",
     "TopicSamples",
     "channel_samples",
@@ -55,10 +62,6 @@ __all__ = [
     "uniform_time_base",
     "write_raw",
 ]
-
-#: A time array may stray from its fitted uniform grid by at most this fraction of a
-#: sample period (rounding of the times as written, e.g. to microseconds).
-TIME_JITTER_FRACTION = 0.05
 
 
 @dataclass(frozen=True)
@@ -130,22 +133,6 @@ def read_trial_sources(
 
 
 # ------------------------------------------------------------------ time base
-
-
-def uniform_time_base(t_ns: np.ndarray) -> tuple[int, int, float]:
-    """``(t0_ns, period_ns, worst deviation in periods)`` of sample times ``t_ns``
-    (int64, increasing): the first time and the mean period, rounded to ns."""
-    n = t_ns.size
-    if n < 2:
-        raise ValueError(f"{n} sample(s): a time array needs at least 2")
-    d = np.diff(t_ns)
-    if (d <= 0).any():
-        k = int(np.flatnonzero(d <= 0)[0])
-        raise ValueError(f"times do not increase at sample {k + 1} ({t_ns[k]} -> {t_ns[k + 1]} ns)")
-    period = round((int(t_ns[-1]) - int(t_ns[0])) / (n - 1))
-    dev = (t_ns - int(t_ns[0])) - period * np.arange(n, dtype=np.int64)
-    worst = float(np.max(np.abs(dev))) / period
-    return int(t_ns[0]), period, worst
 
 
 def _time_ns(

@@ -31,6 +31,7 @@ import numpy as np
 from pipeline.importers.channel_map import SOURCE_SUFFIXES
 from pipeline.importers.csv_text import CsvOptions, csv_lines
 from pipeline.importers.errors import SourceError
+from pipeline.importers.timebase import TIME_JITTER_FRACTION, uniform_time_base
 
 log = logging.getLogger(__name__)
 
@@ -508,8 +509,6 @@ def read_mdf(
     period, as a time array), from the measurement's start time (the header's, to the
     us, the lab clock: ``start_ns``). A name in ``optional`` the file lacks is left out."""
     from asammdf import MDF
-
-    from pipeline.importers.convert import TIME_JITTER_FRACTION, uniform_time_base
 
     try:
         mdf = MDF(path)

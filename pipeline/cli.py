@@ -434,11 +434,13 @@ def _cmd_import(args: argparse.Namespace) -> int:
         return _cmd_import_init(args)
     if args.check:
         return _cmd_import_check(args)
+    if not args.paths or not args.out:
+        raise UsageError("import: give the channel map (and sources) and --out DIR")
+    if not Path(args.paths[0]).is_file():  # before the map's imports (numpy, mcap)
+        raise UsageError(f"channel map not found: {args.paths[0]}")
     from pipeline.config import ConfigError
     from pipeline.importers import load_channel_map, select_trials
 
-    if not args.paths or not args.out:
-        raise UsageError("import: give the channel map (and sources) and --out DIR")
     try:
         cmap = load_channel_map(args.paths[0])
         chosen = select_trials(cmap, [Path(s) for s in args.paths[1:]])

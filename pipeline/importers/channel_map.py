@@ -4,8 +4,11 @@ A TOML file with, at the top level:
 
 - ``encoding`` ("protobuf" | "json", the sample blocks' encoding) and ``block_s``
   (seconds of samples a block, 0.25 as the lab's devices write);
-- ``[csv]``: ``delimiter`` (default "," for ``.csv``, a tab for ``.tsv``/``.tab``/``.txt``),
-  ``header_row`` (0-based line of the column names), ``comment``;
+- ``[csv]``: :class:`~pipeline.importers.csv_text.CsvOptions` (``delimiter``,
+  ``header_row``, ``units_row``, ``skip_rows``, ``comment``, ``decimal``, ``encoding``,
+  per-file ``[csv.files."<glob>"]``);
+- ``calibration`` (a sheet), ``calibration_from`` (an earlier raw day), ``source`` /
+  ``sources`` (file-name templates, :mod:`~pipeline.importers.templates`);
 - ``[rig]``, ``[trial]``, ``[controller]``: keys shared by every trial's metadata
   records (``[controller]`` only for trials with a control law);
 - ``[channel_defaults]``: keys shared by every ``[channels.<name>]``;
@@ -28,12 +31,10 @@ Every error is a :class:`~pipeline.config.ConfigError` naming the map file, the 
 from __future__ import annotations
 
 import dataclasses
-import datetime as dt
-import json
 import math
 import re
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -53,18 +54,24 @@ from pipeline.formats.raw import (
     TABLE_DRIVE_TOPIC,
     required_daq_channels,
 )
-from pipeline.ingest.errors import IngestError
-from pipeline.ingest.metadata import (
-    checked_channel_info,
-    parse_controller,
-    parse_rig,
-    parse_trial,
+from pipeline.importers.calibration import (
+    CalibrationRow,
+    calibration_for,
+    raw_day_calibrations,
+    read_calibration_sheet,
 )
+from pipeline.importers.crop import MarkerCrop, cut_name
+from pipeline.importers.csv_text import CsvOptions, checked_csv_options
+from pipeline.importers.names import DAQ_NAME, name_metadata, unknown_channel
+from pipeline.importers.records import parse_iso_ns, record_strings, value_string
+from pipeline.importers.templates import fill_templates, todo_keys
 
 __all__ = [
     "BLOCK_S",
     "NON_DAQ_TOPICS",
+    "SOURCE_SUFFIXES",
     "SOURCE_UNITS",
+    "TIME_UNITS",
     "ChannelEntry",
     "ChannelMap",
     "ChannelSpec",
@@ -76,6 +83,7 @@ __all__ = [
     "load_channel_map",
     "parse_iso_ns",
     "record_strings",
+    "todo_keys",
 ]
 
 #: Seconds of samples in one block: the lab's devices write one block per 0.25 s
@@ -90,31 +98,34 @@ SOURCE_UNITS = ("volts", "engineering")
 #: The topics other than DAQ channels a map may fill (values in engineering units).
 NON_DAQ_TOPICS = (FORCE_CMD_TOPIC, SWITCHING_TOPIC, TABLE_DRIVE_TOPIC)
 
+#: Source file suffix -> format (the reader :func:`pipeline.importers.readers.read_arrays`
+#: picks; a ``.mat`` file is told v5 from v7.3 or plain HDF5 by its header).
+SOURCE_SUFFIXES: Mapping[str, str] = {
+    ".csv": "csv",
+    ".tsv": "tsv",
+    ".tab": "tsv",
+    ".txt": "tsv",
+    ".tdms": "tdms",
+    ".mat": "mat",
+    ".h5": "hdf5",
+    ".hdf5": "hdf5",
+    ".parquet": "parquet",
+    ".mf4": "mdf",
+    ".mdf": "mdf",
+}
+
+#: A time array's unit -> seconds (``time_unit``; timestamps are the lab clock itself).
+TIME_UNITS: Mapping[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+#: A unit in a time array's name, ``Time (ms)``, ``t [us]``, ``time_ms``.
+_NAMED_TIME_UNIT = re.compile(r"(?:[(\[]\s*(s|ms|us|µs|ns)\s*[)\]]|_(s|ms|us|ns))\s*$")
+
 _FRAMES = ("absolute", "relative")
 _LOCATION = re.compile(r"^(base|actuator|floor[1-9][0-9]*|tendon[1-9][0-9]*)$")
 _CHANNEL_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 _OUT_NAME = re.compile(r"^[0-9]{2,}-[A-Za-z0-9._-]+\.mcap$")
-_ISO = re.compile(r"^(\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}:\d{2})(?:\.(\d{1,9}))?(Z|[+-]\d{2}:?\d{2})$")
 
 
 # ------------------------------------------------------------------ TOML tables
-
-
-@dataclass(frozen=True)
-class CsvOptions:
-    """``[csv]``: how CSV/TSV files are read (pandas.read_csv)."""
-
-    delimiter: str | None = None
-    header_row: int = 0
-    comment: str | None = None
-
-    def __post_init__(self) -> None:
-        if self.header_row < 0:
-            raise ValueError(f"header_row must be >= 0, got {self.header_row}")
-        if self.delimiter is not None and len(self.delimiter) != 1:
-            raise ValueError(f"delimiter must be one character, got {self.delimiter!r}")
-        if self.comment is not None and len(self.comment) != 1:
-            raise ValueError(f"comment must be one character, got {self.comment!r}")
 
 
 @dataclass(frozen=True)
@@ -129,9 +140,13 @@ class ChannelEntry:
     ``source_scale`` multiplies the source values first (``1e-3`` for mV, ``100`` for
     m -> cm). The time base is ``rate_hz`` (+ ``t0_s``, source time of the first
     sample) or ``time`` (a time array in seconds, or timestamps, in the same file);
-    a TDMS channel without either uses its ``wf_start_offset``/``wf_increment``.
+    a TDMS channel without either uses its ``wf_start_offset``/``wf_increment`` (and
+    ``wf_start_time``, where it is set). ``time_unit``: the unit of a time array of
+    numbers (``s`` default, ``ms``, ``us``, ``ns``).
     ``extra``: further channel metadata keys written as they are (strings).
     ``optional``: a channel missing from a source file is left out (not an error).
+    ``zero = "quiet"``: each trial's ``offset_v`` is the mean of the channel's volts
+    before the start event (the quiet window), not a number of the map.
     """
 
     source: str | None = None
@@ -145,10 +160,12 @@ class ChannelEntry:
     unit: str | None = None
     sensitivity: float | None = None
     offset_v: float | None = None
+    zero: Literal["quiet"] | None = None
     range_v: float | None = None
     adc_bits: int | None = None
     rate_hz: float | None = None
     time: str | None = None
+    time_unit: Literal["s", "ms", "us", "ns"] | None = None
     t0_s: float | None = None
     lowpass_hz: float | None = None
     lowpass_order: int | None = None
@@ -159,7 +176,7 @@ class ChannelEntry:
 
 #: The keys a ``[topics."<topic>"]`` table may hold (engineering units, no calibration).
 _TOPIC_KEYS = frozenset(
-    {"source", "file", "column", "source_scale", "unit", "rate_hz", "time", "t0_s"}
+    {"source", "file", "column", "source_scale", "unit", "rate_hz", "time", "time_unit", "t0_s"}
     | {"optional", "extra"}
 )
 
@@ -183,7 +200,9 @@ class TrialEntry:
     no ``NN-``). ``start_s``/``stop_s``: the start and stop events, source time;
     ``events``: more (``{t_s, event, text}``). ``clock_zero``: the lab clock of source
     time zero (ISO 8601 UTC with up to 9 decimals, or integer ns since the epoch;
-    default the trial record's ``started_at``).
+    default the trial record's ``started_at``). ``crop_s`` (files' time) or
+    ``marker``: the part of a continuous recording that is this trial
+    (:mod:`pipeline.importers.crop`).
     """
 
     source: str | None = None
@@ -200,6 +219,8 @@ class TrialEntry:
     controller: dict[str, Any] | None = None
     channels: dict[str, Any] | None = None
     topics: dict[str, Any] | None = None
+    crop_s: tuple[float, float] | None = None
+    marker: MarkerCrop | None = None
 
 
 @dataclass(frozen=True)
@@ -214,6 +235,10 @@ class _MapFile:
     channels: dict[str, Any] | None = None
     topics: dict[str, Any] | None = None
     trials: tuple[dict[str, Any], ...] = ()
+    calibration: str | None = None
+    calibration_from: str | None = None
+    source: str | None = None
+    sources: dict[str, str] | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.block_s) and 0.001 <= self.block_s <= 10.0):
@@ -226,11 +251,13 @@ class _MapFile:
 @dataclass(frozen=True)
 class TimeBase:
     """How a channel's sample instants are found (exactly one of ``rate_hz``, ``time``;
-    neither: the file's own, e.g. a TDMS waveform)."""
+    neither: the file's own, e.g. a TDMS waveform); ``time_unit_s``: seconds per unit of
+    a time array of numbers."""
 
     rate_hz: float | None = None
     time: str | None = None
     t0_s: float = 0.0
+    time_unit_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -257,6 +284,7 @@ class ChannelSpec:
     offset_v: float = 0.0
     range_v: float = 0.0
     adc_bits: int | None = None
+    zero_from_quiet: bool = False
 
     @property
     def daq(self) -> bool:
@@ -282,6 +310,13 @@ class TrialSpec:
     events: tuple[tuple[float, str, str], ...]
     end_status: str
     end_reason: str
+    #: aliases of files named by the map's ``sources`` template whose channels are all
+    #: optional: a trial without such a file (an uncontrolled trial's controller log)
+    #: imports without it
+    optional_files: frozenset[str] = frozenset()
+    #: the window of the files' time that is this trial (``crop_s``), or the marker
+    crop_s: tuple[float, float] | None = None
+    marker: MarkerCrop | None = None
 
     @property
     def trial_id(self) -> str:
@@ -300,44 +335,6 @@ class ChannelMap:
 
 
 # ------------------------------------------------------------------ helpers
-
-
-def parse_iso_ns(text: str) -> int:
-    """ns since the Unix epoch of an ISO 8601 time with a zone (``Z`` or ``+hh:mm``)
-    and up to 9 decimals (``2026-12-12T10:15:01.447283123Z``)."""
-    m = _ISO.match(text.strip())
-    if not m:
-        raise ValueError(
-            f"{text!r} is not an ISO 8601 time with a zone, e.g. 2026-12-12T10:15:01.5Z"
-        )
-    base, frac, zone = m.groups()
-    zone = "+00:00" if zone == "Z" else zone
-    t = dt.datetime.fromisoformat(base.replace(" ", "T") + zone)
-    seconds = (t - dt.datetime(1970, 1, 1, tzinfo=dt.UTC)) // dt.timedelta(seconds=1)
-    return int(seconds) * 1_000_000_000 + int((frac or "").ljust(9, "0"))
-
-
-def _string(value: Any) -> str:
-    if isinstance(value, str):
-        return value
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, dt.datetime):
-        s = value.isoformat()
-        return s[:-6] + "Z" if s.endswith("+00:00") else s
-    if isinstance(value, dt.date | dt.time):
-        return value.isoformat()
-    return json.dumps(value)
-
-
-def record_strings(table: Mapping[str, Any]) -> dict[str, str]:
-    """A TOML table as a metadata record: every value a string (numbers as Python
-    writes them, lists and tables as JSON, a UTC datetime with ``Z``)."""
-    return {str(k): _string(v) for k, v in table.items()}
 
 
 def _table(value: Any, where: str) -> dict[str, Any]:
@@ -389,7 +386,23 @@ def _time_base(e: ChannelEntry, where: str) -> TimeBase:
     t0 = 0.0 if e.t0_s is None else e.t0_s
     if not math.isfinite(t0):
         raise ConfigError(f"{where} t0_s: must be finite, got {t0}")
-    return TimeBase(rate_hz=e.rate_hz, time=e.time, t0_s=t0)
+    if e.time_unit is not None and e.time is None:
+        raise ConfigError(f"{where} time_unit: only with time (the unit of the time array)")
+    named = _NAMED_TIME_UNIT.search(e.time or "")
+    if named:
+        said = (named.group(1) or named.group(2)).replace("µs", "us")
+        if e.time_unit is None and said != "s":
+            raise ConfigError(
+                f"{where} time: {e.time!r} is named in {said}, but times are read as seconds: "
+                f'give time_unit = "{said}"'
+            )
+        if e.time_unit is not None and said != e.time_unit:
+            raise ConfigError(
+                f"{where} time_unit: {e.time_unit!r}, but the time array {e.time!r} is named "
+                f"in {said}"
+            )
+    unit_s = TIME_UNITS[e.time_unit or "s"]
+    return TimeBase(rate_hz=e.rate_hz, time=e.time, t0_s=t0, time_unit_s=unit_s)
 
 
 def _require(e: ChannelEntry, where: str, *keys: str) -> None:
@@ -401,7 +414,9 @@ def _require(e: ChannelEntry, where: str, *keys: str) -> None:
 def _daq_metadata(e: ChannelEntry, where: str) -> dict[str, str]:
     """The channel metadata (raw-format order) of a DAQ channel; checks the keys the
     ingest does not (quantity, location, frame, the filter given whole)."""
-    _require(e, where, "quantity", "location", "frame", "unit", "sensitivity", "offset_v")
+    _require(e, where, "quantity", "location", "frame", "unit", "sensitivity")
+    if e.zero is None:
+        _require(e, where, "offset_v")
     _require(e, where, "range_v")
     if e.quantity not in DAQ_QUANTITIES:
         raise ConfigError(f"{where} quantity: {e.quantity!r} is not one of {DAQ_QUANTITIES}")
@@ -437,6 +452,9 @@ def _check_with_ingest(
     map_path: Path, topic: str, md: Mapping[str, str], rate_hz: float | None, where: str
 ) -> None:
     """The ingest's own channel-metadata checks, on what the file will hold."""
+    from pipeline.ingest.errors import IngestError
+    from pipeline.ingest.metadata import checked_channel_info
+
     probe = dict(md)
     probe["sample_rate_hz"] = repr(rate_hz or 1.0)
     try:
@@ -461,7 +479,7 @@ def _resolve_channel(
     for key, value in (e.extra or {}).items():
         if key in md or key == "sample_rate_hz":
             raise ConfigError(f"{where} extra.{key}: is a key of its own (give it as {key})")
-        md[str(key)] = _string(value)
+        md[str(key)] = value_string(value)
     _check_with_ingest(map_path, topic, md, e.rate_hz, where)
     units = e.source_units or ("volts" if daq else "engineering")
     scale = 1.0 if e.source_scale is None else e.source_scale
@@ -485,13 +503,34 @@ def _resolve_channel(
         offset_v=float(e.offset_v or 0.0) if daq else 0.0,
         range_v=float(e.range_v or 0.0) if daq else 0.0,
         adc_bits=e.adc_bits if daq else None,
+        zero_from_quiet=_quiet_zero(e, daq, units, where),
     )
 
 
+def _quiet_zero(e: ChannelEntry, daq: bool, units: str, where: str) -> bool:
+    """Whether the channel's offset comes from the quiet window (``zero = "quiet"``):
+    DAQ channels in volts only, and no load cell (its rest reading holds the tendon's
+    pretension, not its zero)."""
+    if e.zero is None:
+        return False
+    if not daq or units != "volts":
+        raise ConfigError(f'{where} zero: "quiet" only for DAQ channels in volts')
+    if e.quantity == "force":
+        raise ConfigError(
+            f'{where} zero: "quiet" does not apply to a load cell: at rest it reads the '
+            "tendon's pretension, which the pipeline needs (give offset_v, the unloaded zero)"
+        )
+    if e.offset_v is not None:
+        raise ConfigError(f'{where}: give offset_v or zero = "quiet", not both')
+    return True
+
+
 def _channel_entries(
-    mf: _MapFile, trial: TrialEntry, twhere: str
+    mf: _MapFile, trial: TrialEntry, twhere: str, calibrated: Callable[[str], dict[str, Any]]
 ) -> list[tuple[str, str, ChannelEntry, str]]:
-    """``(name, topic, merged entry, table)`` of every channel and topic of a trial."""
+    """``(name, topic, merged entry, table)`` of every channel and topic of a trial: what
+    the name says, ``[channel_defaults]``, ``[channels.<name>]``, the calibrations
+    (``calibrated(name)``), the trial's override, later ones winning key by key."""
     defaults = _entry(mf.channel_defaults, "[channel_defaults]")
     channels = _table(mf.channels, "[channels]")
     topics = _table(mf.topics, "[topics]")
@@ -510,7 +549,10 @@ def _channel_entries(
         where = f"[channels.{name}]"
         if not _CHANNEL_NAME.match(name):
             raise ConfigError(f"{where}: a channel name is lower case letters, digits and _")
-        entry = _merge(defaults, _entry(table, where))
+        if not DAQ_NAME.match(name):
+            raise ConfigError(f"{where}: {unknown_channel(name)}")
+        cal = _entry(calibrated(name), f"{where} (calibration)")
+        entry = _merge(_entry(name_metadata(name), where), defaults, _entry(table, where), cal)
         if name in over_ch:
             entry = _merge(entry, _entry(over_ch[name], f"{twhere} [trials.channels.{name}]"))
         out.append((name, DAQ_PREFIX + name, entry, where))
@@ -531,6 +573,11 @@ def _channel_entries(
 
 def _records(map_path: Path, mf: _MapFile, t: TrialEntry, twhere: str) -> dict[str, dict[str, str]]:
     """The trial, rig and controller records, checked as the ingest checks them."""
+    # imported here: the ingest package imports scipy.signal (seconds), and a map
+    # refused before these checks is refused at once
+    from pipeline.ingest.errors import IngestError
+    from pipeline.ingest.metadata import parse_controller, parse_rig, parse_trial
+
     trial_md = {"format_version": FORMAT_VERSION, **record_strings(_table(mf.trial, "[trial]"))}
     trial_md.update(record_strings(_table(t.trial, f"{twhere} [trials.trial]")))
     rig_md = record_strings(_table(mf.rig, "[rig]"))
@@ -565,7 +612,7 @@ def _events(t: TrialEntry, twhere: str) -> tuple[tuple[float, str, str], ...]:
     events: list[tuple[float, str, str]] = []
     if t.start_s is not None:
         events.append((t.start_s, "start", ""))
-    elif not any(e[1] == "start" for e in listed):
+    elif not any(e[1] == "start" for e in listed) and t.marker is None:
         raise ConfigError(f"{twhere}: missing key 'start_s' (source time of the start event)")
     if t.stop_s is not None:
         if t.start_s is not None and t.stop_s <= t.start_s:
@@ -590,12 +637,22 @@ def _files(t: TrialEntry, twhere: str) -> dict[str, str]:
         if Path(name).name != name or name in ("", ".", ".."):
             key = f"sources.{alias}" if alias else "source"
             raise ConfigError(f"{twhere} {key}: {name!r} must be a file name, not a path")
+        if Path(name).suffix.lower() not in SOURCE_SUFFIXES:
+            key = f"sources.{alias}" if alias else "source"
+            raise ConfigError(
+                f"{twhere} {key}: {name!r}: no reader for {Path(name).suffix or 'no suffix'!r} "
+                f"files (readers: {', '.join(SOURCE_SUFFIXES)})"
+            )
     return files
 
 
-def _out_name(t: TrialEntry, files: Mapping[str, str], sequence: str, twhere: str) -> str:
+def _out_name(
+    t: TrialEntry, files: Mapping[str, str], sequence: str, twhere: str, trial: str | None
+) -> str:
     if t.out is not None:
         name = t.out
+    elif trial is not None:  # the source from the map's template, or cut: NN-name.mcap
+        name = f"{trial}.mcap"
     else:
         stem = re.sub(r"[^A-Za-z0-9._-]", "-", Path(next(iter(files.values()))).stem)
         numbered = re.match(r"^[0-9]{2,}-", stem)
@@ -622,15 +679,24 @@ def _clock_zero(t: TrialEntry, trial_md: Mapping[str, str], twhere: str) -> int:
         raise ConfigError(f"{twhere} {key}: {exc}") from None
 
 
-def _resolve_trial(map_path: Path, mf: _MapFile, index: int, table: Any) -> TrialSpec:
+def _resolve_trial(
+    map_path: Path, mf: _MapFile, index: int, table: Any, rows: Sequence[CalibrationRow]
+) -> TrialSpec:
     probe = _table(table, f"[[trials]] {index + 1}")
-    label = probe.get("source") or probe.get("out") or ""
+    named = probe.get("trial", {}).get("name") if isinstance(probe.get("trial"), dict) else None
+    label = probe.get("source") or probe.get("out") or named or ""
     twhere = f"[[trials]] {index + 1}" + (f" ({label})" if isinstance(label, str) and label else "")
     t = from_dict(TrialEntry, probe, twhere)
-    files = _files(t, twhere)
     records = _records(map_path, mf, t, twhere)
+    trial_md = records[META_TRIAL]
+    t, filled, main = fill_templates(mf.source, mf.sources, t, trial_md, twhere)
+    files = _files(t, twhere)
+    seq = int(trial_md["sequence"])
+    ids = (str(seq), f"{seq:02d}", trial_md["trial_id"], trial_md.get("name", ""))
+    date = trial_md.get("started_at", "")[:10]
     channels = []
-    for name, topic, entry, where in _channel_entries(mf, t, twhere):
+    entries = _channel_entries(mf, t, twhere, lambda n: calibration_for(rows, n, ids, date))
+    for name, topic, entry, where in entries:
         spec = _resolve_channel(map_path, name, topic, entry, where)
         if spec.file not in files and spec.optional:
             continue  # an optional channel from a file this trial does not have
@@ -649,17 +715,29 @@ def _resolve_trial(map_path: Path, mf: _MapFile, index: int, table: Any) -> Tria
                 f"{' and may not be optional' if any(c.name == req for c in channels) else ''}"
                 f" ({twhere})"
             )
+    optional_files = frozenset(
+        a for a in filled if all(c.optional for c in channels if c.file == a)
+    )
     return TrialSpec(
         index=index,
         where=twhere,
         files=files,
-        out=_out_name(t, files, records[META_TRIAL]["sequence"], twhere),
+        out=_out_name(
+            t,
+            files,
+            trial_md["sequence"],
+            twhere,
+            main or cut_name(t.crop_s, t.marker, trial_md, twhere),
+        ),
         records=records,
         channels=tuple(channels),
-        clock_zero_ns=_clock_zero(t, records[META_TRIAL], twhere),
+        clock_zero_ns=_clock_zero(t, trial_md, twhere),
         events=_events(t, twhere),
         end_status=t.end_status,
         end_reason=t.end_reason,
+        optional_files=optional_files,
+        crop_s=t.crop_s,
+        marker=t.marker,
     )
 
 
@@ -676,6 +754,17 @@ def _check_unique(trials: Sequence[TrialSpec]) -> None:
         seen_id[t.trial_id] = seen_out[t.out] = t.where
 
 
+def _calibrations(map_path: Path, mf: _MapFile) -> tuple[CalibrationRow, ...]:
+    """The rows of ``calibration_from`` (an earlier raw day) and then of the
+    ``calibration`` sheet (so that the sheet's win), paths relative to the map."""
+    rows: tuple[CalibrationRow, ...] = ()
+    if mf.calibration_from is not None:
+        rows += raw_day_calibrations(map_path.parent / mf.calibration_from)
+    if mf.calibration is not None:
+        rows += read_calibration_sheet(map_path.parent / mf.calibration)
+    return rows
+
+
 def load_channel_map(path: str | Path) -> ChannelMap:
     """Read and validate a channel map; :class:`ConfigError` names the file, the
     table (channel or trial) and the key."""
@@ -689,12 +778,20 @@ def load_channel_map(path: str | Path) -> ChannelMap:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
     try:
+        todo = todo_keys(data)
+        if todo:
+            raise ConfigError(
+                f"{len(todo)} TODO left, first {todo[0]} (shaketable import --check "
+                f"{p} lists them all)"
+            )
         mf = from_dict(_MapFile, data, "[top level]")
+        checked_csv_options(mf.csv)
+        rows = _calibrations(p, mf)
         if not mf.channels:
             raise ConfigError("[channels]: the map has no DAQ channels")
         if not mf.trials:
             raise ConfigError("[[trials]]: the map has no trials")
-        trials = tuple(_resolve_trial(p, mf, i, t) for i, t in enumerate(mf.trials))
+        trials = tuple(_resolve_trial(p, mf, i, t, rows) for i, t in enumerate(mf.trials))
         _check_unique(trials)
     except ConfigError as exc:
         raise ConfigError(f"{p}: {exc}") from None

@@ -4,13 +4,18 @@
 
 1. :func:`read_trial_sources`: every array the trial's channels name, file by file
    (:mod:`pipeline.importers.readers`);
-2. :func:`channel_samples` per channel: the values picked (a column of a 2-D array),
+2. the trial's window, if it is cut from a longer recording (``crop_s``, or a marker
+   pulse, :mod:`pipeline.importers.crop`);
+3. :func:`channel_samples` per channel: the values picked (a column of a 2-D array),
    their time base on the lab clock (integer ns: ``rate_hz`` and ``t0_s``; a time
-   array, fitted as ``t0 + k period`` and checked to be uniform; or the file's own
-   waveform), and the values the raw file holds (:func:`file_values`: volts as they
-   are, or engineering units back to volts through the sensitivity and offset,
-   quantized to the ADC's codes when ``adc_bits`` is given);
-3. :func:`write_raw`: the records, channels, blocks of ``block_s`` seconds (0.25 s, as
+   array in ``time_unit``, fitted as ``t0 + k period`` and checked to be uniform; or
+   the file's own waveform, from its device's start time where the file states it),
+   checked against the anti-alias corner, and the values the raw file holds
+   (:func:`file_values`: volts as they are, or engineering units back to volts
+   through the sensitivity and offset, quantized to the ADC's codes when
+   ``adc_bits`` is given; ``zero = "quiet"``: the offset from before the start);
+   then cut to the window and checked not to reach far beyond the trial's events;
+4. :func:`write_raw`: the records, channels, blocks of ``block_s`` seconds (0.25 s, as
    the lab's devices write) merged in time order with the events, and ``trial_end``,
    through :class:`~pipeline.formats.raw.RawTrialWriter`, written to a temporary file
    and renamed (an interrupted import leaves no partial raw file).
@@ -21,10 +26,11 @@ channel and the map key.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -36,13 +42,16 @@ from pipeline.formats.raw import (
     adc_lsb_v,
 )
 from pipeline.importers.channel_map import ChannelMap, ChannelSpec, CsvOptions, TrialSpec
+from pipeline.importers.crop import cropped_range, marker_edges
 from pipeline.importers.errors import SourceError
 from pipeline.importers.readers import SourceArray, read_arrays, source_format
+from pipeline.importers.timebase import TIME_JITTER_FRACTION, uniform_time_base
 from pipeline.io import atomic_target, safe_join
 
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "TIME_JITTER_FRACTION",
     "ImportedTrial",
     "TopicSamples",
     "channel_samples",
@@ -53,10 +62,6 @@ __all__ = [
     "uniform_time_base",
     "write_raw",
 ]
-
-#: A time array may stray from its fitted uniform grid by at most this fraction of a
-#: sample period (rounding of the times as written, e.g. to microseconds).
-TIME_JITTER_FRACTION = 0.05
 
 
 @dataclass(frozen=True)
@@ -70,6 +75,7 @@ class TopicSamples:
     period_ns: int
     values: np.ndarray
     full_scale: int = 0
+    metadata: Mapping[str, str] | None = None  # the spec's, with this trial's offset_v
 
     @property
     def rate_hz(self) -> float:
@@ -87,6 +93,9 @@ class ImportedTrial:
     n_samples: Mapping[str, int]
     full_scale: Mapping[str, int]
     duration_s: float
+    #: each source file's first sample, seconds from the start event (the devices'
+    #: own start times, e.g. TDMS ``wf_start_time``)
+    file_starts_s: Mapping[str, float] = field(default_factory=dict)
 
 
 # ------------------------------------------------------------------ reading
@@ -99,11 +108,14 @@ def read_trial_sources(
     ``(file alias, name)``, each file read once; and the optional channels left out
     (their array is not in their file)."""
     arrays: dict[tuple[str, str], SourceArray] = {}
-    skipped: list[str] = []
+    skipped = [c.name for c in spec.channels if c.file not in files]  # optional_files
     for alias, path in files.items():
         chans = [c for c in spec.channels if c.file == alias]
         names = list(dict.fromkeys(n for c in chans for n in (c.source, c.time.time) if n))
         needed = {n for c in chans if not c.optional for n in (c.source, c.time.time) if n}
+        if alias == "" and spec.marker is not None:  # the trigger line cutting the trial
+            names.append(spec.marker.source)
+            needed.add(spec.marker.source)
         try:
             got = read_arrays(path, names, csv, optional=set(names) - needed)
         except SourceError as exc:
@@ -121,22 +133,6 @@ def read_trial_sources(
 
 
 # ------------------------------------------------------------------ time base
-
-
-def uniform_time_base(t_ns: np.ndarray) -> tuple[int, int, float]:
-    """``(t0_ns, period_ns, worst deviation in periods)`` of sample times ``t_ns``
-    (int64, increasing): the first time and the mean period, rounded to ns."""
-    n = t_ns.size
-    if n < 2:
-        raise ValueError(f"{n} sample(s): a time array needs at least 2")
-    d = np.diff(t_ns)
-    if (d <= 0).any():
-        k = int(np.flatnonzero(d <= 0)[0])
-        raise ValueError(f"times do not increase at sample {k + 1} ({t_ns[k]} -> {t_ns[k + 1]} ns)")
-    period = round((int(t_ns[-1]) - int(t_ns[0])) / (n - 1))
-    dev = (t_ns - int(t_ns[0])) - period * np.arange(n, dtype=np.int64)
-    worst = float(np.max(np.abs(dev))) / period
-    return int(t_ns[0]), period, worst
 
 
 def _time_ns(
@@ -159,7 +155,8 @@ def _time_ns(
                 "not usable",
                 channel=c.name, key=f"{c.table} rate_hz",
             )  # fmt: skip
-        return clock_zero_ns + round(t0_s * 1e9), round(inc * 1e9), None
+        zero = clock_zero_ns if arr.start_ns is None else arr.start_ns  # wf_start_time
+        return zero + round(t0_s * 1e9), round(inc * 1e9), None
     key = f"{c.table} time"
     t = t_arr.values.ravel() if t_arr.values.ndim == 2 and 1 in t_arr.values.shape else t_arr.values
     if t.ndim != 1:
@@ -169,7 +166,7 @@ def _time_ns(
         t_ns = t[keep].astype(np.int64)  # timestamps: the lab clock itself
     else:
         keep = np.isfinite(t)
-        t_ns = clock_zero_ns + np.round(t[keep] * 1e9).astype(np.int64)
+        t_ns = clock_zero_ns + np.round(t[keep] * (c.time.time_unit_s * 1e9)).astype(np.int64)
     try:
         t0, period, worst = uniform_time_base(t_ns)
     except ValueError as exc:
@@ -181,6 +178,29 @@ def _time_ns(
             "blocks of uniform samples)", channel=c.name, key=key,
         )  # fmt: skip
     return t0, period, None if keep.all() else keep
+
+
+def _check_rate(c: ChannelSpec, period_ns: int, path: Path) -> None:
+    """A DAQ channel sampled below twice its anti-alias corner is a time base misread
+    (a time column in ms taken as seconds), not a DAQ setting."""
+    corner = c.metadata.get("lowpass_hz")
+    rate_hz = 1e9 / period_ns
+    if corner is not None and rate_hz < 2.0 * float(corner):
+        how = (
+            f"time {c.time.time!r} read in {_unit_name(c.time.time_unit_s)}"
+            if c.time.time
+            else "the time base"
+        )
+        raise SourceError(
+            path, f"sampled at {rate_hz:.6g} Hz ({how}), below twice its anti-alias corner "
+            f"lowpass_hz = {float(corner):g}: the time base is misread (a time column in "
+            "milliseconds? give time_unit)",
+            channel=c.name, key=f"{c.table} {'time_unit' if c.time.time else 'rate_hz'}",
+        )  # fmt: skip
+
+
+def _unit_name(unit_s: float) -> str:
+    return {1.0: "seconds", 1e-3: "ms", 1e-6: "us", 1e-9: "ns"}.get(unit_s, f"{unit_s} s")
 
 
 def _picked(c: ChannelSpec, arr: SourceArray, path: Path) -> np.ndarray:
@@ -242,8 +262,11 @@ def channel_samples(
     arrays: Mapping[tuple[str, str], SourceArray],
     files: Mapping[str, Path],
     clock_zero_ns: int,
+    start_ns: int | None = None,
 ) -> TopicSamples:
-    """One channel's samples on the lab clock, as the raw file will hold them."""
+    """One channel's samples on the lab clock, as the raw file will hold them (with
+    ``zero = "quiet"``: the channel metadata's ``offset_v`` the mean before
+    ``start_ns``)."""
     path = files[c.file]
     arr = arrays[(c.file, c.source)]
     t_arr = arrays[(c.file, c.time.time)] if c.time.time else None
@@ -262,10 +285,37 @@ def channel_samples(
     if values.size == 0:
         raise SourceError(path, f"{c.source!r} has no samples", channel=c.name,
                           key=f"{c.table} source")  # fmt: skip
+    if c.daq:
+        _check_rate(c, period, path)
     out, full = file_values(c, values)
     if full:
         log.warning("%s: channel %s: %d samples at full scale", path, c.name, full)
-    return TopicSamples(c, t0, period, out, full)
+    md = _quiet_offset(c, out, t0, period, start_ns, path) if c.zero_from_quiet else None
+    return TopicSamples(c, t0, period, out, full, md)
+
+
+#: The fewest quiet samples an offset is taken from.
+MIN_QUIET_SAMPLES = 10
+
+
+def _quiet_offset(
+    c: ChannelSpec, volts: np.ndarray, t0_ns: int, period_ns: int, start_ns: int | None,
+    path: Path,
+) -> dict[str, str]:  # fmt: skip
+    """The channel metadata with ``offset_v`` the mean of the volts before the start."""
+    n = 0 if start_ns is None else max(0, -(-(start_ns - t0_ns) // period_ns))
+    quiet = volts[: min(n, volts.size)]
+    quiet = quiet[np.isfinite(quiet)]
+    key = f"{c.table} zero"
+    if quiet.size < MIN_QUIET_SAMPLES:
+        raise SourceError(path, f"{quiet.size} quiet samples before the start event: too "
+                          f"few for an offset (zero = \"quiet\" needs {MIN_QUIET_SAMPLES})",
+                          channel=c.name, key=key)  # fmt: skip
+    offset = float(np.mean(quiet))
+    if abs(offset) > c.range_v:
+        raise SourceError(path, f"the quiet window's mean {offset:.6g} V is beyond range_v "
+                          f"{c.range_v:g}", channel=c.name, key=key)  # fmt: skip
+    return {**c.metadata, "offset_v": repr(offset)}
 
 
 def _without_padding(values: np.ndarray) -> np.ndarray:
@@ -300,7 +350,8 @@ def write_raw(
         streams = []
         for ts in topics:
             rate = ts.spec.time.rate_hz if ts.spec.time.rate_hz is not None else ts.rate_hz
-            w.add_channel(ts.spec.topic, _with_rate(dict(ts.spec.metadata), rate, ts.spec.daq))
+            md = dict(ts.metadata if ts.metadata is not None else ts.spec.metadata)
+            w.add_channel(ts.spec.topic, _with_rate(md, rate, ts.spec.daq))
             block = max(1, round(block_s * 1e9 / ts.period_ns))
             streams.append(BlockStream(ts.spec.topic, ts.t0_ns, ts.period_ns, ts.values, block))
         w.write_interleaved(streams, events)
@@ -328,13 +379,18 @@ def import_trial(
     *,
     overwrite: bool = False,
 ) -> ImportedTrial:
-    """Convert one trial's source files into ``out_dir/<spec.out>``."""
+    """Convert one trial's source files into ``out_dir/<spec.out>`` (the part of them
+    its ``crop_s`` or ``marker`` says, if it says)."""
     arrays, skipped = read_trial_sources(spec, files, cmap.csv)
+    spec, window = _trial_window(spec, arrays, files, skipped)
     topics = [
-        channel_samples(c, arrays, files, spec.clock_zero_ns)
+        channel_samples(c, arrays, files, spec.clock_zero_ns, _start_ns(spec))
         for c in spec.channels
         if c.name not in skipped
     ]
+    if window is not None:
+        topics = [_cropped(t, window, files) for t in topics]
+    _check_span(spec, topics, files)
     path = safe_join(out_dir, spec.out)
     write_raw(path, spec, topics, encoding=cmap.encoding, block_s=cmap.block_s, overwrite=overwrite)
     t_first = min(t.t0_ns for t in topics)
@@ -347,7 +403,102 @@ def import_trial(
         n_samples={t.spec.topic: int(t.values.size) for t in topics},
         full_scale={t.spec.topic: t.full_scale for t in topics if t.full_scale},
         duration_s=(t_last - t_first) * 1e-9,
+        file_starts_s=_file_starts_s(spec, topics, files),
     )
+
+
+def _trial_window(
+    spec: TrialSpec,
+    arrays: Mapping[tuple[str, str], SourceArray],
+    files: Mapping[str, Path],
+    skipped: Sequence[str],
+) -> tuple[TrialSpec, tuple[int, int] | None]:
+    """The trial's window on the lab clock (``crop_s``, or the ``marker``'s pulse with
+    its margins; None: the whole recording), and the trial with the marker's edges as
+    its start and stop events where it gives none."""
+    if spec.crop_s is not None:
+        lo, hi = (spec.clock_zero_ns + round(v * 1e9) for v in spec.crop_s)
+        return spec, (lo, hi)
+    if spec.marker is None:
+        return spec, None
+    m = spec.marker
+    ref = next((c for c in spec.channels if c.daq and c.file == "" and c.name not in skipped),
+               None)  # fmt: skip
+    key = f"{spec.where} marker"
+    if ref is None:
+        raise SourceError(files[""], "no DAQ channel in the trial's source file to time the "
+                          "marker by", key=key)  # fmt: skip
+    probe = dataclasses.replace(
+        ref, name="marker", table=key, source=m.source, column=None, source_units="volts",
+        source_scale=1.0, zero_from_quiet=False, metadata={},
+    )  # fmt: skip
+    samples = channel_samples(probe, arrays, files, spec.clock_zero_ns)
+    try:
+        rise, last = marker_edges(samples.values, m)
+    except ValueError as exc:
+        raise SourceError(files[""], f"marker {m.source!r}: {exc}", key=key) from None
+    rise_ns = samples.t0_ns + rise * samples.period_ns
+    fall_ns = samples.t0_ns + last * samples.period_ns
+    events = list(spec.events)
+    for ev, t_ns in (("start", rise_ns), ("stop", fall_ns)):
+        if not any(e[1] == ev for e in events):
+            events.append(((t_ns - spec.clock_zero_ns) / 1e9, ev, ""))
+    spec = dataclasses.replace(spec, events=tuple(sorted(events, key=lambda e: e[0])))
+    return spec, (rise_ns - round(m.before_s * 1e9), fall_ns + round(m.after_s * 1e9))
+
+
+def _cropped(t: TopicSamples, window: tuple[int, int], files: Mapping[str, Path]) -> TopicSamples:
+    sl = cropped_range(t.t0_ns, t.period_ns, t.values.size, *window)
+    values = t.values[sl]
+    if values.size == 0:
+        raise SourceError(files[t.spec.file], "no samples within the trial's window",
+                          channel=t.spec.name, key=f"{t.spec.table} source")  # fmt: skip
+    return dataclasses.replace(t, t0_ns=t.t0_ns + sl.start * t.period_ns, values=values)
+
+
+def _start_ns(spec: TrialSpec) -> int:
+    t_s = next(t for t, ev, _ in spec.events if ev == "start")
+    return spec.clock_zero_ns + round(t_s * 1e9)
+
+
+def _file_starts_s(
+    spec: TrialSpec, topics: Sequence[TopicSamples], files: Mapping[str, Path]
+) -> dict[str, float]:
+    firsts: dict[str, int] = {}
+    for t in topics:
+        name = files[t.spec.file].name
+        firsts[name] = min(firsts.get(name, t.t0_ns), t.t0_ns)
+    start = _start_ns(spec)
+    return {name: (ns - start) * 1e-9 for name, ns in firsts.items()}
+
+
+#: A recording may run this much longer than its trial (start to stop event), and at
+#: least :data:`SPAN_MARGIN_S`, before and after, before it is refused as misread.
+SPAN_FACTOR = 2.0
+SPAN_MARGIN_S = 60.0
+
+
+def _check_span(spec: TrialSpec, topics: Sequence[TopicSamples], files: Mapping[str, Path]) -> None:
+    """A recording much longer than its trial is a misread time base (or a continuous
+    recording not cut into trials): refused, naming the channel."""
+    stop = [t for t, ev, _ in spec.events if ev == "stop"]
+    if not stop:
+        return
+    start_ns = _start_ns(spec)
+    stop_ns = spec.clock_zero_ns + round(stop[0] * 1e9)
+    margin_ns = max(SPAN_MARGIN_S * 1e9, SPAN_FACTOR * (stop_ns - start_ns))
+    for t in topics:
+        last = t.t0_ns + (t.values.size - 1) * t.period_ns
+        if last - stop_ns > margin_ns or start_ns - t.t0_ns > margin_ns:
+            raise SourceError(
+                files[t.spec.file],
+                f"the samples span {(t.t0_ns - start_ns) * 1e-9:.6g} .. "
+                f"{(last - start_ns) * 1e-9:.6g} s from the start event, far beyond the "
+                f"trial's {(stop_ns - start_ns) * 1e-9:.6g} s to its stop event: a misread "
+                "time base (time_unit, rate_hz) or the wrong start_s/stop_s",
+                channel=t.spec.name,
+                key=f"{t.spec.table} {'time' if t.spec.time.time else 'rate_hz'}",
+            )
 
 
 # ------------------------------------------------------------------ which trials
@@ -389,7 +540,9 @@ def select_trials(
                     break
         given = any(name in by_name for name in t.files.values())
         if (folders and not files) or given:
-            missing = [n for a, n in t.files.items() if a not in found]
+            missing = [
+                n for a, n in t.files.items() if a not in found and a not in t.optional_files
+            ]
             if missing:
                 where = ", ".join(str(f) for f in folders) or "the files given"
                 raise FileNotFoundError(f"{t.where}: source file {missing[0]!r} not in {where}")

@@ -10,6 +10,11 @@ software writes it, by those formats' own libraries, and the channel map that im
   MATLAB writes one: the 512-byte MAT header in the user block, ``MATLAB_class``
   attributes, structs as groups with ``MATLAB_fields``, arrays column-major), with
   values in volts or in engineering units.
+- :func:`export_devices_tdms` writes one recording as DAQmx writes a test: a TDMS
+  file a device (DAQ, controller, table), each with its own ``wf_start_time``.
+- :func:`export_csv_daq` (``;``, decimal commas, a units row) and
+  :func:`export_mat73_daq` (a struct a device, fields named from the DAQ's labels)
+  write one recording as commercial DAQ software exports a test.
 - :func:`channel_map` builds the TOML map (a dict, :func:`write_channel_map`) that
   imports those files back, from the recordings' own metadata.
 
@@ -27,8 +32,9 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import re
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -212,6 +218,135 @@ def tdms_timestamps(t_ns: np.ndarray) -> Any:
         s, r = divmod(n, 1_000_000_000)
         arr[i] = (-((-r << 64) // 1_000_000_000), s + 2_082_844_800)
     return TimestampArray(arr)
+
+
+def tdms_timestamp(t_ns: int) -> Any:
+    """One lab-clock instant as a TDMS timestamp property value (``wf_start_time``),
+    the smallest at or after the instant (read back to the ns)."""
+    from nptdms.timestamp import TdmsTimestamp
+
+    arr = tdms_timestamps(np.array([t_ns], dtype=np.int64))
+    return TdmsTimestamp(int(arr["seconds"][0]), int(arr["second_fractions"][0]))
+
+
+#: What a DAQ engineer calls the raw format's channels in the DAQ software.
+DAQ_LABELS = {
+    "base_disp": "LVDT base", "base_acc": "ACC base", "actuator_disp": "LVDT actuator",
+    "actuator_cmd": "Actuator command", "tendon1_force": "Load cell T1",
+    "tendon2_force": "Load cell T2",
+    **{f"floor{i}_{q}": f"{label} {i}F" for i in range(1, 10)
+       for q, label in (("disp", "LVDT"), ("acc", "ACC"), ("vel", "VEL"))},
+}  # fmt: skip
+#: Device -> (TDMS group, channel labels of its topics).
+DEVICE_LABELS = {
+    "controller": ("Controller", {FORCE_CMD_TOPIC: "u_cmd", SWITCHING_TOPIC: "v"}),
+    "table": ("Table", {TABLE_DRIVE_TOPIC: "drive"}),
+}
+
+
+def export_devices_tdms(rec: RawRecording, folder: Path) -> list[Path]:
+    """Write ``rec`` as DAQmx writes a test: one TDMS file a device
+    (``<stem>-daq.tdms``, ``-controller``, ``-table``), a group per device, waveform
+    channels with the device's own ``wf_start_time`` (lab clock, to the ns),
+    ``wf_start_offset = 0``, ``wf_increment``, ``wf_samples``, ``unit_string`` (DAQ
+    channels in volts) and ``NI_ChannelName``; channel names as :data:`DAQ_LABELS`."""
+    from nptdms import ChannelObject, GroupObject, RootObject, TdmsWriter
+
+    by_device: dict[str, list[Any]] = {}
+    for t in rec.topics.values():
+        device = "daq" if t.daq else _DEVICE[t.topic]
+        group, label = ("DAQ", DAQ_LABELS[t.name]) if t.daq else (
+            DEVICE_LABELS[device][0], DEVICE_LABELS[device][1][t.topic]
+        )  # fmt: skip
+        props = {
+            "wf_start_time": tdms_timestamp(t.t0_ns),
+            "wf_start_offset": 0.0,
+            "wf_increment": t.period_ns / 1e9,
+            "wf_samples": int(t.values.size),
+            "unit_string": "V" if t.daq else t.metadata["unit"],
+            "NI_ChannelName": label,
+        }
+        objs = by_device.setdefault(device, [GroupObject(group)])
+        objs.append(ChannelObject(group, label, t.values, properties=props))
+    paths = []
+    for device, objs in by_device.items():
+        path = Path(folder) / f"{rec.path.stem}-{device}.tdms"
+        with TdmsWriter(path) as w:
+            w.write_segment([RootObject(properties={"name": path.stem}), *objs])
+        paths.append(path)
+    return paths
+
+
+def _by_device(rec: RawRecording) -> dict[str, list[RecordedTopic]]:
+    out: dict[str, list[RecordedTopic]] = {}
+    for t in rec.topics.values():
+        out.setdefault(rec.device(t.topic), []).append(t)
+    return out
+
+
+def _label(t: RecordedTopic) -> str:
+    if t.daq:
+        return DAQ_LABELS[t.name]
+    return DEVICE_LABELS[_DEVICE[t.topic]][1][t.topic]
+
+
+def export_mdf4(rec: RawRecording, path: Path) -> Path:
+    """Write ``rec`` as an ASAM MDF4 file (asammdf's writer): a channel group a device
+    (DAQ, controller, table), each channel named as :data:`DAQ_LABELS` with its unit
+    (``V`` for DAQ channels, in volts), timestamps in seconds from the measurement's
+    start time, which is the DAQ's first sample (to the us, as MDF headers are read)."""
+    from asammdf import MDF, Signal
+
+    start_ns = min(t.t0_ns for t in rec.topics.values()) // 1000 * 1000
+    mdf = MDF(version="4.10")
+    mdf.header.start_time = dt.datetime.fromtimestamp(start_ns // 10**9, tz=dt.UTC).replace(
+        microsecond=(start_ns % 10**9) // 1000
+    )
+    for device, topics in _by_device(rec).items():
+        stamps = (topics[0].t_ns - start_ns) / 1e9
+        signals = [
+            Signal(t.values, stamps, name=_label(t), unit="V" if t.daq else t.metadata["unit"])
+            for t in topics
+        ]
+        mdf.append(signals, comment=device)
+    mdf.save(path, overwrite=True)
+    mdf.close()
+    return Path(path)
+
+
+def export_csv_daq(rec: RawRecording, path: Path, *, sep: str = ";", decimal: str = ",") -> Path:
+    """Write ``rec`` as a commercial DAQ exports a test to CSV (``pandas.to_csv``):
+    ``;``-separated with decimal commas, a units row under the names, each device's
+    time column (seconds from the start event) before its channels, DAQ labels as
+    :data:`DAQ_LABELS`, DAQ channels in volts; shorter devices padded with empty cells."""
+    import pandas as pd
+
+    cols: dict[str, pd.Series] = {}
+    units: list[str] = []
+    for device, topics in _by_device(rec).items():
+        cols[f"Time {device}"] = pd.Series(_rel_s(rec, topics[0]))
+        units.append("s")
+        for t in topics:
+            cols[_label(t)] = pd.Series(t.values)
+            units.append("V" if t.daq else t.metadata["unit"])
+    lines = pd.DataFrame(cols).to_csv(sep=sep, decimal=decimal, index=False).splitlines()
+    lines.insert(1, sep.join(units))
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return Path(path)
+
+
+def export_mat73_daq(rec: RawRecording, path: Path) -> Path:
+    """Write ``rec`` as a MATLAB v7.3 file a test (:func:`write_mat73`): a struct a
+    device (``daq``, ``controller``, ``table``) with its time vector ``t`` (seconds from
+    the start event) and a field a channel, named from the DAQ's label (``ACC_3F``),
+    DAQ channels in volts."""
+    variables: dict[str, dict[str, np.ndarray]] = {}
+    for device, topics in _by_device(rec).items():
+        fields = variables.setdefault(device, {"t": _rel_s(rec, topics[0])})
+        for t in topics:
+            fields[re.sub(r"\W+", "_", _label(t))] = t.values
+    write_mat73(path, variables)
+    return Path(path)
 
 
 def export_trial(rec: RawRecording, path: Path, fmt: str, units: str = "volts") -> Path:
@@ -449,6 +584,28 @@ def write_csv_for_map(rec: RawRecording, spec: Any, folder: Path) -> list[Path]:
             pd.DataFrame(frame).to_csv(path, index=False)
             paths.append(path)
     return paths
+
+
+def csv_day(
+    raw_file: Path,
+    folder: Path,
+    edit_df: Callable[[Any], Any] | None = None,
+    edit_map: Callable[[dict[str, Any]], None] | None = None,
+    name: str = "01-none.csv",
+) -> tuple[Path, Path]:
+    """One raw trial exported as a CSV file in volts (``folder/name``, edited by
+    ``edit_df`` on its DataFrame) and its channel map (``folder/map.toml``, edited by
+    ``edit_map``); returns the map and the CSV file."""
+    import pandas as pd
+
+    rec = read_raw_recording(raw_file)
+    src = export_trial(rec, Path(folder) / name, "csv", "volts")
+    if edit_df is not None:
+        edit_df(pd.read_csv(src)).to_csv(src, index=False)
+    m = channel_map([rec], "csv", "volts", [src.name])
+    if edit_map is not None:
+        edit_map(m)
+    return write_channel_map(Path(folder) / "map.toml", m), src
 
 
 def write_channel_map(path: Path, data: Mapping[str, Any]) -> Path:

@@ -8,10 +8,13 @@ them with what the committed day and a second generated day reach):
   explains the measured FRFs) above :data:`MAX_REDUCED_CHI2`, a least-squares run that
   did not converge, or a relative standard error above :data:`MAX_REL_STDERR` of a
   story stiffness, damping ratio or natural frequency;
-* the actuator path (``/model/actuator``): its reduced chi-square, or the relative
-  standard error of its gain, bandwidth or delay (and, servo order 2, of the valve's
-  and the oil column's natural frequency and damping ratio: above 5 % the command's
-  band does not resolve them);
+* the actuator path (``/model/actuator``): its reduced chi-square, the relative
+  standard error of its gain or bandwidth, or a standard error of its delay above
+  :data:`MAX_DELAY_STDERR_S` (half the validation's 0.5 ms target: a relative error
+  means nothing for a delay of a millisecond). Servo order 2's valve and oil column
+  (natural frequencies and damping ratios) lie above the command's band, which
+  resolves them only to 5-30 %: they are shown with their standard errors but not
+  flagged, since the in-band response they shape is what the fit's chi-square judges;
 * the tendons (``/model/tendons``): the coefficient of determination of the force on
   ``x_a - x_c`` below :data:`MIN_TENDON_R2`, or the relative standard error of k_h.
 
@@ -37,7 +40,7 @@ import numpy as np
 from pipeline.data import FlagKind, IdentifiedModel, ProcessingStep, QualityFlag
 from pipeline.formats.outputs import NOT_IDENTIFIED
 
-__all__ = ["MAX_REDUCED_CHI2", "MAX_REL_STDERR", "MIN_TENDON_R2", "fit_flags"]
+__all__ = ["MAX_DELAY_STDERR_S", "MAX_REDUCED_CHI2", "MAX_REL_STDERR", "MIN_TENDON_R2", "fit_flags"]
 
 #: A fit's reduced chi-square above this is flagged (clean days: at most 1.25).
 MAX_REDUCED_CHI2 = 3.0
@@ -50,6 +53,8 @@ MAX_REL_STDERR: Mapping[str, float] = {
     "actuator": 0.05,
     "tendon_horizontal_stiffness_N_per_m": 0.02,
 }
+#: The actuator delay's standard error above this (s) is flagged.
+MAX_DELAY_STDERR_S = 0.25e-3
 #: The tendons' force-on-stretch fit below this R^2 is flagged (clean days: 0.99998).
 MIN_TENDON_R2 = 0.99
 
@@ -150,21 +155,15 @@ def _actuator_flags(model: IdentifiedModel) -> list[QualityFlag]:
     topic = "/model/actuator"
     flags = _chi2_flags(topic, "actuator path fit", step.params)
     a = model.actuator
-    checked: list[tuple[str, float | None, float | None]] = [
+    for label, value, se in (
         ("actuator gain", a.gain, a.gain_stderr),
         ("actuator bandwidth", a.bandwidth_hz, a.bandwidth_hz_stderr),
-        ("actuator delay", a.delay_s, a.delay_s_stderr),
-    ]
-    if a.servo_order == 2:
-        checked += [
-            ("servo valve natural frequency", a.valve_natural_hz, a.valve_natural_hz_stderr),
-            ("servo valve damping ratio", a.valve_damping_ratio, a.valve_damping_ratio_stderr),
-            ("oil column resonance", a.oil_column_hz, a.oil_column_hz_stderr),
-            ("oil column damping ratio", a.oil_column_damping_ratio,
-             a.oil_column_damping_ratio_stderr),
-        ]  # fmt: skip
-    for label, value, se in checked:
+    ):
         flags += _stderr_flags(topic, label, "actuator", value, se)
+    se = a.delay_s_stderr
+    if se is not None and math.isfinite(se) and se > MAX_DELAY_STDERR_S:
+        flags.append(_flag(topic, "actuator delay: standard error (s)", float(se),
+                           MAX_DELAY_STDERR_S, "stderr_s"))  # fmt: skip
     return flags
 
 

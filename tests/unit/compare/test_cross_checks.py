@@ -11,7 +11,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from pipeline.data import ProcessingStep, SimulationResult
-from pipeline.identify.quality import MAX_REDUCED_CHI2, fit_flags
+from pipeline.identify.quality import MAX_DELAY_STDERR_S, MAX_REDUCED_CHI2, fit_flags
 from pipeline.reconstruct import reconstruct
 from pipeline.reconstruct.checks import INNOVATION_MAX_NIS
 from pipeline.reconstruct.kalman import KalmanResult, innovation_stats
@@ -98,6 +98,30 @@ def test_fit_flags() -> None:
     # natural frequency 2: 0.2 / 8.9 relative standard error, above 1 %
     assert "natural frequency 2" in flags[2].detail
     assert_allclose(dict(flags[2].values)["rel_stderr"], 0.2 / 8.9)
+
+
+def test_actuator_fit_flags_judge_the_delay_absolutely() -> None:
+    """The delay by its standard error in seconds (0.12 ms on a 1.8 ms delay is fine,
+    0.3 ms is not); servo order 2's above-band valve and oil column are not flagged,
+    however loosely resolved; gain and bandwidth by their relative error (5 %)."""
+    act = ProcessingStep("identify_actuator", {"reduced_chi2": 1.2, "success": True})
+    base = make_model()
+    order2 = replace(
+        base.actuator, servo_order=2, delay_s=1.8e-3, delay_s_stderr=0.12e-3,
+        valve_natural_hz=170.0, valve_natural_hz_stderr=30.0, valve_damping_ratio=0.7,
+        valve_damping_ratio_stderr=0.2, oil_column_hz=180.0, oil_column_hz_stderr=20.0,
+        oil_column_damping_ratio=0.25, oil_column_damping_ratio_stderr=0.1,
+        gain_stderr=0.001, bandwidth_hz_stderr=0.5,
+    )  # fmt: skip
+    m = replace(base, steps=(act,), actuator=order2)
+    assert fit_flags(m) == ()
+    loose = replace(m, actuator=replace(order2, delay_s_stderr=0.3e-3))
+    (flag,) = fit_flags(loose)
+    assert flag.topic == "/model/actuator" and "delay" in flag.detail
+    assert dict(flag.values) == {"stderr_s": 0.3e-3, "limit": MAX_DELAY_STDERR_S}
+    wide = replace(m, actuator=replace(order2, bandwidth_hz_stderr=0.06 * order2.bandwidth_hz))
+    (flag,) = fit_flags(wide)
+    assert_allclose(dict(flag.values)["rel_stderr"], 0.06)
 
 
 def _sim_of(kin, factor: float) -> SimulationResult:

@@ -1,5 +1,10 @@
 """Shared fixtures: the committed day, a second generated day, and both processed.
 
+The committed day runs on the virtual lab's frame rig (outside the pipeline's model
+class, issue 21); the second day on the idealised shear rig (inside it), with another
+noise seed and another draw of the rig, for the checks that need the model class and
+to show that nothing got worse there.
+
 The processed days are session-scoped: the (slow) processing runs once per test
 session, and every end-to-end test that asks for it reads the same output folder.
 """
@@ -14,8 +19,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED_DAY = ROOT / "raw" / "2026-12-12"
 LAB_CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
+#: The same schedule on the idealised shear rig (``[rig]`` absent: kind "shear").
+SHEAR_LAB_CONFIG = ROOT / "configs" / "lab-2026-12-12-shear.toml"
 
-#: The second day: another noise seed and another draw of the true rig.
+#: The second day (idealised rig): another noise seed and another draw of the true rig.
 SECOND_DAY_SEED = 4242
 SECOND_DAY_RIG_SEED = 777
 
@@ -39,11 +46,12 @@ def processed_day(committed_day: Path, tmp_path_factory: pytest.TempPathFactory)
 
 @pytest.fixture(scope="session")
 def second_day(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A day generated with a different seed and a differently perturbed rig."""
+    """A day of the idealised shear rig, with a different seed and a differently
+    perturbed rig."""
     from pipeline.lab.day import build_day
 
     out = tmp_path_factory.mktemp("second") / "2026-12-13"
-    build_day(LAB_CONFIG, out, seed=SECOND_DAY_SEED, rig_seed=SECOND_DAY_RIG_SEED)
+    build_day(SHEAR_LAB_CONFIG, out, seed=SECOND_DAY_SEED, rig_seed=SECOND_DAY_RIG_SEED)
     return out
 
 

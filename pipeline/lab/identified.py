@@ -24,16 +24,18 @@ __all__ = ["identified_design_case", "identify_written_runs"]
 
 def identify_written_runs(paths: Sequence[Path]) -> IdentifiedModel:
     """The model the pipeline identifies from the raw files ``paths`` (the day's
-    identification and actuator runs written so far), with the shear building only
-    (``general_model=False``): the lab designs as it did before the general model, so
-    the committed days' designs do not move."""
+    identification and actuator runs written so far), with its default configuration:
+    the structural model and the actuator's servo order the data choose (on the
+    idealised rig the shear building and order 1, so those days' designs are as before
+    issue 21; on the frame rig the general model and order 2, on which the laws meet
+    their design force)."""
     from pipeline.identify import IdentifyConfig, identify_day
     from pipeline.ingest import read_trial
     from pipeline.reconstruct import reconstruct
 
     trials = [read_trial(p) for p in paths]
     kinematics = {t.stem: reconstruct(t) for t in trials}
-    model, _ = identify_day(trials, kinematics, IdentifyConfig(general_model=False))
+    model, _ = identify_day(trials, kinematics, IdentifyConfig())
     return model
 
 

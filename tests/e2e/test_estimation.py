@@ -1,8 +1,9 @@
 """End to end: reconstruction and identification against the virtual lab's truth.
 
 Two days, each processed once per session by the ``conftest`` fixtures: the committed
-day (``raw/2026-12-12``) and a second day the virtual lab generates with another noise
-seed and another draw of the true rig. For both, from the processed outputs
+day (``raw/2026-12-12``, the frame rig: outside the pipeline's model class) and a second
+day the virtual lab generates on the idealised shear rig with another noise seed and
+another draw of the true rig. For both, from the processed outputs
 (``trials/<stem>/kinematics.parquet`` and ``summary.json``) and the truth
 (``truth/<stem>.parquet``, ``truth/rig.toml``, read here only):
 
@@ -16,8 +17,11 @@ seed and another draw of the true rig. For both, from the processed outputs
   earthquake trial, within 0.25 % at worst over the day, and closer to it than the raw
   difference of the two transducers (``floor<i>_rel_disp_difference_m``);
 * the identified natural frequencies are within 0.5 %, damping ratios within 25 %,
-  frame story stiffnesses and the tendons' k_h within 1 %, the actuator delay within
-  2 ms of truth;
+  the tendons' k_h within 1 %; on the idealised rig the frame story stiffnesses within
+  1 % (the weighed masses kept, no series compliance) and the actuator delay within
+  2 ms; on the frame rig (issue 21) the stiffnesses within 2 %, the masses from the
+  control force within 1 %, the locked brace (tendons in series with the oil column)
+  within 1 % and the delay within 0.5 ms of truth;
 * the ``validation`` block of ``summary.json`` exists and its numbers agree with the
   ones computed here independently (NumPy on the parquet columns).
 
@@ -55,6 +59,10 @@ STIFFNESS_PCT = 2.0
 IDEALISED_RIG_STIFFNESS_PCT = 1.0
 KH_PCT = 1.0
 DELAY_MS = 2.0
+#: Outside the model class (the frame rig, issue 21): the delay within 0.5 ms (its true
+#: value is the servo's command delay), the masses from the control force within 1 %.
+FRAME_DELAY_MS = 0.5
+MASS_PCT = 1.0
 
 #: Agreement of the validation block with the independent numbers here.
 AGREE_RTOL = 1e-6
@@ -105,6 +113,11 @@ class DayCase:
     summary: dict[str, Any]
     truth_rig: TruthRig
     earthquakes: dict[str, dict[str, FloorErrors]]  # stem -> floor<i> -> errors
+
+    @property
+    def frame_rig(self) -> bool:
+        """The day's true rig is the frame rig (outside the pipeline's model class)."""
+        return self.truth_rig.raw.get("rig_kind") == "frame"
 
     @property
     def validation(self) -> dict[str, Any]:
@@ -287,17 +300,38 @@ def _identification_errors(case: DayCase) -> dict[str, np.ndarray]:
     ],
 )
 def test_identified_model_within_target(day: DayCase, key: str, limit: float) -> None:
-    # the idealised rig's locked piston does not move: no series compliance is found, so
-    # k_h is the stiffness the structure feels
-    assert day.summary["model"]["locked_brace_stiffness_N_per_m"] is None
+    m = day.summary["model"]
+    if day.frame_rig:
+        # outside the model class: the tendons in series with the oil column are the
+        # brace the structure feels, the dynamic masses are above the weighed ones
+        true_brace = _true_locked_brace(day.truth_rig)
+        assert m["locked_brace_stiffness_N_per_m"] == pytest.approx(true_brace, rel=0.01)
+        if key == "story_stiffness_N_per_m":
+            limit = STIFFNESS_PCT
+            assert m["mass_scale_used"], m["mass_scale"]
+            mass_err = _pct(m["masses_kg"], day.truth_rig.masses_kg)
+            assert np.all(np.abs(mass_err) <= MASS_PCT), mass_err
+        if key == "actuator_delay_ms":
+            limit = FRAME_DELAY_MS
+    else:
+        # the idealised rig's locked piston does not move: no series compliance is found,
+        # so k_h is the stiffness the structure feels
+        assert m["locked_brace_stiffness_N_per_m"] is None
+        if key == "story_stiffness_N_per_m":
+            _assert_weighed_masses_kept(day)
     err = _identification_errors(day)[key]
-    if key == "story_stiffness_N_per_m":
-        _assert_weighed_masses_kept(day)
     assert err.size >= 1 and np.all(np.isfinite(err)), f"{day.name}: {key} error {err}"
     assert np.all(np.abs(err) <= limit), (
         f"{day.name}: identified {key} off by {np.round(err, 4).tolist()} "
         f"({'ms' if key.endswith('_ms') else '%'}), target {limit}"
     )
+
+
+def _true_locked_brace(rig: TruthRig) -> float:
+    """The frame rig's tendons in series with the oil column (``[servo]`` table)."""
+    kh = rig.tendon_horizontal_stiffness_N_per_m
+    k_oil = float(rig.raw["servo"]["oil_stiffness_N_per_m"])
+    return kh * k_oil / (kh + k_oil)
 
 
 def _assert_weighed_masses_kept(day: DayCase) -> None:

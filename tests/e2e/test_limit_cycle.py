@@ -1,7 +1,9 @@
 """Loop health checked against truth on a day that keeps today's design (it limit-cycles).
 
-The virtual lab builds a small day from the embedded day's schedule
-(configs/lab-2026-12-12.toml): the white-noise identification run, the actuator run and,
+The virtual lab builds a small day from the embedded day's schedule on the idealised
+shear rig (configs/lab-2026-12-12-shear.toml: inside the loop model's class, so that the
+true margin is the same loop code on the true parameters; the frame rig's margins are
+issue 22's): the white-noise identification run, the actuator run and,
 under the Corralitos record, the uncontrolled, LQR and modified bang-bang 1/2/3 trials
 (shortened excitations). Its laws are designed as today's lab designs them (no gain-margin
 requirement), so the modified laws of order 2 and 3 oscillate at the loop's critical
@@ -38,7 +40,8 @@ from pipeline.physics.simulate import ActuatorDynamics, DigitalController, Veloc
 from pipeline.physics.structure import shear_building
 
 ROOT = Path(__file__).resolve().parents[2]
-CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
+#: The committed day's schedule on the idealised shear rig (the model class these checks need).
+CONFIG = ROOT / "configs" / "lab-2026-12-12-shear.toml"
 TRIALS = (
     "white-noise-id",
     "actuator-id",

@@ -1,5 +1,6 @@
 """Other DAQ and controller rates end to end (issue 13, docs/sensor-layouts.md "Rates"):
-short virtual-lab days cut from configs/lab-2026-12-12.toml (white noise 40 s, actuator
+short virtual-lab days cut from configs/lab-2026-12-12-shear.toml (the idealised rig: the
+rates are the question here, not the model class; white noise 40 s, actuator
 test 20 s, El Centro x 1/4 without control and the stand-in with the modified law of
 order 3, 10 s each; laws designed on the nominal rig), processed with the default
 config, against the three-story targets:
@@ -37,7 +38,8 @@ pytestmark = pytest.mark.slow
 log = logging.getLogger(__name__)
 
 ROOT = Path(__file__).resolve().parents[2]
-CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
+#: The committed day's schedule on the idealised shear rig (the model class these checks need).
+CONFIG = ROOT / "configs" / "lab-2026-12-12-shear.toml"
 
 FREQ_PCT = 0.5
 DAMPING_PCT = 25.0

@@ -228,7 +228,9 @@ def test_rig_kind_in_the_schedule() -> None:
     sched = load_schedule(raw)
     assert sched.rig_kind == "frame"
     assert sched.rig.n_stories == 3  # the rig record's nominal rig
-    assert load_schedule(ROOT / "configs" / "lab-2026-12-12.toml").rig_kind == "shear"
+    # the committed day runs on the frame rig; its twin on the idealised rig
+    assert load_schedule(ROOT / "configs" / "lab-2026-12-12.toml").rig_kind == "frame"
+    assert load_schedule(ROOT / "configs" / "lab-2026-12-12-shear.toml").rig_kind == "shear"
     with pytest.raises(ConfigError, match=r"rig\.kind must be one of shear, frame"):
         load_schedule({**raw, "rig": {"kind": "truss"}})
 

@@ -35,7 +35,10 @@ from tests.builders.lock import require_lock_or_skip
 from tests.builders.outputs import rerun_cli
 
 ROOT = Path(__file__).resolve().parents[3]
-CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
+#: The committed day's schedule on the idealised shear rig (the model class these checks need).
+CONFIG = ROOT / "configs" / "lab-2026-12-12-shear.toml"
+#: The committed day's own schedule (the frame rig).
+COMMITTED_CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
 EMBEDDED_DAY = ROOT / "raw" / "2026-12-12"
 
 #: Table 1 of the paper, El Centro x 1/4 without control, simulation column (the
@@ -445,7 +448,9 @@ _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 def rebuilt_day(tmp_path_factory: pytest.TempPathFactory) -> Any:
     """The whole embedded day rebuilt from its schedule and seed."""
     assert _embedded_files(), f"the embedded day {EMBEDDED_DAY} is missing"
-    return build_day(CONFIG, tmp_path_factory.mktemp("rebuild") / "day", keep_recordings=True)
+    return build_day(
+        COMMITTED_CONFIG, tmp_path_factory.mktemp("rebuild") / "day", keep_recordings=True
+    )
 
 
 def _assert_text_close(got: str, want: str, rtol: float, where: str) -> None:
@@ -508,7 +513,8 @@ def test_full_day_rebuild_is_byte_identical_under_the_lock(rebuilt_day: Any) -> 
 
 def test_embedded_day_is_the_schedule() -> None:
     assert _embedded_files(), f"the embedded day {EMBEDDED_DAY} is missing"
-    sched = load_schedule(CONFIG)
+    sched = load_schedule(COMMITTED_CONFIG)
+    assert sched.rig_kind == "frame"
     assert [p.stem for p in _embedded_files()] == [t.stem for t in sched.trials]
     assert (EMBEDDED_DAY / "truth" / "rig.toml").is_file()
 

@@ -1,41 +1,23 @@
 r"""Loop health: how a controlled trial's loop behaved, and how close to unstable it is.
 
-For every controlled trial (law not ``none``; the actuator-identification run drives
-its actuator open loop and has no loop to judge), from the trial, its kinematics and
-the day's identified model:
+For every controlled trial (law not ``none``; the actuator-identification run has no
+loop to judge), from the trial, its kinematics and the day's identified model:
 
-* **quiet windows** (:func:`force_windows`): the applied control force (load cells,
-  :attr:`pipeline.data.Kinematics.control_force_N`) where nothing excites the rig:
-  ``pre_start``, the quiet data before the start event exactly as reconstruction takes
-  them (:func:`pipeline.reconstruct.channels.quiet_mask`), and ``post_excitation``,
-  the last :data:`POST_WINDOW_S` of the record (before the last ``stop`` event) once
-  the table drive has ended. Per window: RMS, dominant frequency (the peak of a
-  Hann-windowed, zero-padded spectrum, refined by a parabola through the log
-  magnitudes) and the share of command samples at +-u_max;
-* **saturation** (:func:`saturated_fraction`): the share of the record's command
-  samples (``/controller/force_cmd`` held on the DAQ base, so the share of time, equal
-  to the share of controller steps up to a sample) at +-u_max (within
-  :data:`SATURATION_RTOL`);
-* **command against applied force** (:func:`force_tracking`), after the start event:
-  the RMS of their difference and the lag of the applied force (peak of their
-  cross-correlation within +-:data:`MAX_LAG_S`, refined by a parabola);
-* **margins** (:func:`identified_margins`): the law's small-signal gain margin, phase
-  margin, gain-crossover and critical (phase-crossover) frequencies on the
-  *identified* loop (:mod:`pipeline.physics.loop`): the identified frame, tendons'
-  ``k_h`` and actuator (gain, bandwidth, delay), the controller's rate and delay from
-  its metadata, the nominal ``k_h`` the controller divides by (``rig`` record), the
-  velocities read through the analog velocity chain of the ``floor1_vel`` channel
-  metadata (the law and the chain as re-simulation takes them,
-  :mod:`pipeline.physics.recorded_controller`).
+* **quiet windows** (:func:`force_windows`): the applied control force where nothing
+  excites the rig, ``pre_start`` (the quiet data reconstruction takes,
+  :func:`pipeline.reconstruct.channels.quiet_mask`) and ``post_excitation`` (the last
+  :data:`POST_WINDOW_S` before the last ``stop`` event): RMS, dominant frequency and
+  the share of command samples at +-u_max;
+* **saturation** (:func:`saturated_fraction`) and **command against applied force**
+  (:func:`force_tracking`: the RMS of their difference, the applied force's lag);
+* **margins** (:func:`identified_margins`): the law's small-signal margins on the
+  *identified* loop (:mod:`pipeline.physics.loop`), the law and velocity chain rebuilt
+  from the trial's records (:mod:`pipeline.physics.recorded_controller`).
 
-Flags (:class:`pipeline.data.QualityFlag`): ``limit_cycle`` when the pre-start force
-RMS exceeds :data:`LIMIT_CYCLE_FRACTION` of u_max (before the start event the rig is at
-rest: a force there is the loop's own oscillation); ``low_margin`` when the gain margin
-is below :data:`LOW_MARGIN`. The post-excitation window is reported, not judged (the
-structure may still ring there).
-
-A processing stage: it uses physics and the earlier stages, never the virtual lab nor
-truth; :mod:`pipeline.validate` checks it against truth with the same functions.
+Flags ``limit_cycle`` (a force in the pre-start window, or after the excitation at the
+loop's critical frequency) and ``low_margin``: docs/outputs.md ("Loop health") has
+the thresholds. A processing stage: never the virtual lab nor truth;
+:mod:`pipeline.validate` checks it against truth with the same functions.
 """
 
 from __future__ import annotations

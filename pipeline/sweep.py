@@ -3,33 +3,14 @@
 For every earthquake excitation of the day (the measured table acceleration of its
 uncontrolled trial) and every point of the grid (law, order, peak force, design gain
 margin: :meth:`pipeline.config.SweepConfig.design_grid`), the law is designed at that
-peak force on the *identified* frame model (the project's own equal-peak design step:
-LQR's R tuned, alpha iterated per Eq. 17 and raised where needed for the point's
-small-signal gain margin), then simulated in the tendon loop with the identified
-actuator. Per point, ``sweep.csv`` holds:
-
-* the peaks and reductions against the uncontrolled simulation;
-* the law's small-signal **gain and phase margins**, crossover and critical
-  frequencies on the sweep's loop (the identified frame, tendons and actuator, the
-  controller, the analog velocity chain: :mod:`pipeline.physics.loop`), and
-  ``below_min_margin`` when the gain margin is under ``min_gain_margin``;
-* the **limit-cycle test**: the same loop on a quiet record (no ground motion) with
-  white noise on the controller's inputs; the applied force's RMS over the last half,
-  as a fraction of u_max (LQR: of its design peak force), and ``limit_cycle`` when it
-  exceeds ``limit_cycle_fraction``;
-* the **reduction margins over LQR** (``disp_margin_over_lqr_pts``,
-  ``acc_margin_over_lqr_pts``): the point's reductions minus LQR's at the same record
-  and peak force, in percentage points.
-
-What "peak force" is measured on is ``design_plant``: ``"tendon"`` (default) tunes the
-peak force *applied* in the identified tendon loop (identified k_h and actuator, the
-controller's nominal command stiffness, the velocity chain) to the target
-(:class:`pipeline.physics.design.TendonDesignCase`), as the virtual lab's own designs
-do; ``"frame"`` tunes it on the frame with an ideal force actuator, and the actuator's
-lag then adds tens of percent to the applied force (the passive tendon stiffness is
-cancelled only in part). Grid points run on the same executor as the day's trials
-(``--jobs`` or ``--scheduler``). :func:`pipeline.report.sweep.write_sweep_page` draws
-the page.
+peak force on the *identified* frame model with the project's equal-peak design step
+(:mod:`pipeline.physics.design`, on the ``design_plant`` case), then simulated in the
+tendon loop with the identified actuator. Per point ``sweep.csv`` holds the peaks and
+reductions, the loop's small-signal margins (:mod:`pipeline.physics.loop`), a
+limit-cycle test (the same loop on a quiet record with white noise on the
+controller's inputs) and the reduction margins over LQR at the same record and peak
+force; docs/outputs.md lists the columns. Grid points run on the day's executor;
+:func:`pipeline.report.sweep.write_sweep_page` draws the page.
 """
 
 from __future__ import annotations

@@ -1,21 +1,14 @@
 """Assembly: one topic's decoded blocks -> its samples on its own grid -> SI values.
 
 :func:`assemble_topic` places the blocks on the topic's grid
-(:mod:`~pipeline.ingest.placement`: repeated seqs, conflicting copies, timestamps
-checked against seqs, lost blocks). Then :func:`to_channel` converts the raw values to
+(:mod:`~pipeline.ingest.placement`). Then :func:`to_channel` converts the raw values to
 SI: DAQ volts to engineering units, ``(volts - offset_v) sensitivity``, then to SI
 with :data:`pipeline.data.UNIT_TO_SI` (controller and table topics are already in
 engineering units). Non-finite samples (flag ``nonfinite``) and saturated DAQ samples
-(flag ``clipped``) are not valid. A DAQ sample is saturated when
-
-- the channel states ``adc_bits``: it is at the ADC's bottom code ``-range_v`` or its
-  top code ``range_v - 1 LSB`` (two's complement, LSB = ``2 range_v / 2**adc_bits``),
-  or beyond them;
-- without ``adc_bits``: ``|volts| >= range_v (1 - 1e-9)`` (full scale), or it belongs
-  to a run of at least :data:`HELD_RUN_SAMPLES` identical samples at the channel's
-  maximum (or minimum) value when that value is at least :data:`HELD_MIN_FRACTION` of
-  full scale: an ADC of unknown resolution saturates at some code just short of
-  ``range_v``, and a live transducer's noise never holds its extreme value that long.
+(flag ``clipped``) are not valid: with ``adc_bits`` the ADC's bottom and top codes and
+beyond; without it full scale, or a run of :data:`HELD_RUN_SAMPLES` identical samples
+at the channel's extreme when that is at least :data:`HELD_MIN_FRACTION` of full scale
+(docs/raw-format.md, "How the ingest reads it", step 4, says why).
 """
 
 from __future__ import annotations

@@ -1,33 +1,15 @@
 """Block placement: one topic's decoded blocks -> its samples on the topic's grid.
 
-1. **Repeats.** Blocks are sorted by ``seq``. A seq received twice with the same
-   content (``t0_ns``, ``period_ns`` and values, bit for bit) is a harmless resend:
-   the first is kept (flag ``duplicate_blocks``). A seq received with *different*
-   contents cannot be trusted either way: every copy is dropped (flag
-   ``conflicting_blocks`` with the seq and its time), and the seq's span is lost.
-2. **The grid.** The topic's period ``P`` is the most common ``period_ns``; its phase
-   the most common ``t0_ns mod P`` among those blocks. A block with another period
-   (cause ``wrong period_ns``) or off that phase (cause ``off the grid``) is dropped.
-3. **Timestamps against seqs.** Consecutive seqs should be contiguous in time. When
-   they all are (and blocks after a seq gap start no earlier than the gap), every
-   block goes where its ``t0_ns`` says. Otherwise the blocks are cut into chains of
-   consecutive seqs that are contiguous in time, and the chains are placed longest
-   first: a block is placed where its ``t0_ns`` says only if its samples neither land
-   on samples already placed (cause ``overlap``: a ``t0_ns`` that jumped back, or
-   forward onto later data) nor come before an earlier seq's or after a later seq's
-   samples (cause ``out of seq order``); otherwise it is dropped. Nothing valid is
-   ever overwritten. A dropped block gets a ``timing`` flag (its seq, the time it
-   claims, the cause, and how far its ``t0_ns`` jumped from the end of the block
-   before it), and the span where its samples should have been is in a
-   ``lost_blocks`` flag. Consecutive seqs placed with a gap between them (a forward
-   jump of the clock that the blocks after it confirm) get a ``timing`` flag from the
-   gap to the topic's end: no data in the gap, and every sample after it rests on the
-   jumped clock.
-4. **Lost blocks.** Missing seqs between placed blocks and before the first one are
-   lost blocks (NaN on the grid, flag ``lost_blocks <topic> at a-b s``, naming the
-   seqs and, when they were received but dropped, why). Lost blocks at the very end
-   of a topic cannot be seen from seqs (:mod:`~pipeline.ingest.trial` compares the
-   topic's end with the other DAQ channels').
+In order (docs/raw-format.md, "How the ingest reads it", step 4, has each rule and
+its flag): **repeats** (a seq resent with the same content keeps its first copy, one
+with different contents loses every copy); **the grid** (the most common period and
+phase; a block off it is dropped); **timestamps against seqs** (when consecutive seqs
+are not contiguous in time, chains of contiguous seqs are placed longest first, and a
+block that would overwrite placed samples or break seq order is dropped with a
+``timing`` flag: nothing valid is ever overwritten; a forward clock jump that later
+blocks confirm is kept and flagged); **lost blocks** (missing seqs are NaN on the grid,
+flag ``lost_blocks``). Lost blocks at the very end of a topic cannot be seen from seqs
+(:mod:`~pipeline.ingest.trial` compares the topic's end with the other DAQ channels').
 """
 
 from __future__ import annotations

@@ -4,22 +4,17 @@ Time zero is the log time of the first ``start`` event (no start event: flag
 ``no_start_event`` and use the first DAQ sample). All sample times are integer ns on
 the lab clock; trial time is ``t_s = (t0_ns + i period_ns - start_ns) 1e-9``, the
 subtraction done in integers. The DAQ base grid is the fastest ``/daq/`` channels'
-grid (period, and the phase most of them share, ``base_acc``'s on a tie), spanning every
-channel on it: a channel recorded slower is never decimated (which would alias it), it
-is brought up onto the base grid. A DAQ channel on another grid gets a
-:class:`~pipeline.data.ProcessingStep` ``resample_daq_channel``: when its instants are
-every k-th base-grid instant (one DAQ clock divided down) it is interpolated
-band-limited (``method`` ``polyphase``: :func:`scipy.signal.resample_poly` up by k with
-a Kaiser-windowed (beta 8.6) sinc of 40 k + 1 taps, each polyphase branch scaled to unit
-sum, so its centre tap is 1 and every k-th other a zero: its own samples are kept to
-rounding and a constant is interpolated exactly), each gap-free
-stretch separately; otherwise (another phase, a rate not
-dividing the base rate) linearly (``linear``). :func:`measured_on_grid` tells the
-base-grid instants that hold a channel's own samples (the reconstruction's Kalman filter
-uses a slower displacement channel only there). The controller's signals are brought onto the
-base grid by zero-order hold (:func:`hold_on_grid`), the table drive by linear
-interpolation (:func:`interpolate_on_grid`). Outside its span (and across its lost
-blocks) a signal is NaN.
+grid (period, and the phase most of them share, ``base_acc``'s on a tie). A slower DAQ
+channel is never decimated (which would alias it) but brought up onto the base grid,
+with a ``resample_daq_channel`` step: band-limited (``polyphase``,
+:func:`scipy.signal.resample_poly` with a Kaiser-windowed sinc whose branches keep its
+own samples) when its instants are every k-th base instant, each gap-free stretch
+separately, else linearly (docs/sensor-layouts.md, "Mixed rates", has the filter).
+:func:`measured_on_grid` tells the base-grid instants that hold a channel's own
+samples. The controller's signals come onto the base grid by zero-order hold
+(:func:`hold_on_grid`), the table drive by linear interpolation
+(:func:`interpolate_on_grid`); outside its span (and across its lost blocks) a signal
+is NaN.
 """
 
 from __future__ import annotations

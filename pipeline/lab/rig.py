@@ -3,25 +3,14 @@ drawings, plus the actuator, the shaking table and the analog velocity chain.
 
 Everything here is the *truth*: the processing stages never see it (they get the
 nominal values of the ``rig`` metadata record and must identify the rest from the
-logs). :func:`perturbed_rig` draws one seeded rig; the values and the reasons for them
-are in ``docs/virtual-lab.md``.
-
-Models
-------
-* Frame: shear building, the weighed masses, story stiffnesses nominal x (1 + e_i),
-  e_i uniform in +-3 %; classical (modal) damping with ratios uniform in 0.6-1.0 %
-  for the structure as tested (tendons attached, actuator locked).
-* Tendons: n k_c cos^2(theta), k_c nominal x (1 + e), e uniform in +-3 %.
-* Actuator (servo-hydraulic, displacement controlled): piston displacement
-  :math:`x_a = g\,e^{-s\tau} / (1 + s/\omega_a)\, x_{cmd}`, bandwidth 55-65 Hz, pure
-  delay 1.5-2.5 ms (rounded to the physics step), gain about 1.03 (the force overshoot
-  of the paper's experiments); its catalogue values are
-  :data:`pipeline.lab.design.CATALOGUE_ACTUATOR`.
-* Table: its acceleration tracks the drive through
-  :math:`g_t \omega_t^2 / (s^2 + 2\zeta_t\omega_t s + \omega_t^2)`, about 35 Hz,
-  damping about 0.7, gain about 0.98; velocity and displacement are its integrals.
-* Analog velocity chain (what the controller reads as velocity): Butterworth low-pass
-  then band-limited differentiator, :func:`pipeline.physics.simulate.analog_velocity_filter`.
+logs). :func:`perturbed_rig` draws one seeded rig: the frame a shear building with
+perturbed story stiffnesses and classical damping as tested, the tendons
+``n k_c cos^2(theta)``, the actuator :math:`x_a = g\,e^{-s\tau} / (1 + s/\omega_a)\,
+x_{cmd}` (its catalogue values :data:`pipeline.lab.design.CATALOGUE_ACTUATOR`), the
+table's acceleration a second-order response to its drive, and the analog velocity
+chain (:func:`pipeline.physics.simulate.analog_velocity_filter`). The ranges, the
+drawn values and the reasons for them are in docs/virtual-lab.md ("Imperfections,
+their values, and why").
 """
 
 from __future__ import annotations

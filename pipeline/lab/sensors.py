@@ -1,35 +1,15 @@
 r"""The virtual lab's transducers, anti-alias filters, ADCs and device clocks.
 
-Signal path of every DAQ channel (``docs/virtual-lab.md`` has the values and why):
-
-1. the physical signal (engineering units) on the 4 kHz physics grid;
-2. the analog anti-alias filter, Butterworth (``lowpass_order``, ``lowpass_hz``), simulated
-   exactly on the physics grid for an input that is linear between grid instants
-   (first-order-hold discretization of the analog filter, run as second-order
-   sections);
-3. sampled at the DAQ instants (a subset of the physics grid, with the DAQ's own phase);
-4. plus the transducer's zero error (a constant the calibration ``offset_v`` does not
-   remove; the quiet data before the start event shows it) and white noise;
-5. to volts: ``v = eng / sensitivity + offset_v``;
-6. the 16-bit two's-complement ADC over +-``range_v``: step (LSB) ``2 range_v / 2**16``,
-   rounded to the nearest code, codes ``-2**15 .. 2**15 - 1``: a saturated sample reads
-   ``-range_v`` at the bottom and ``range_v - 1 LSB`` at the top, as a real ADC does.
-   The channel metadata records ``adc_bits`` (docs/raw-format.md).
-
-So ``engineering = (volts - offset_v) * sensitivity`` recovers step 4 to within half a
-quantization step (unless saturated): :class:`SensorReading` keeps step 4 (``eng``) for the
-round-trip checks.
-
-Device clocks: every device samples on the common physics grid (by default step 250 us,
-4 kHz): the controller on every 8th instant (500 Hz, phase 0, the simulation grid's
-origin), the DAQ on every 4th (1000 Hz) with a phase of 1-3 physics steps, the table
-controller on every 16th (250 Hz) with a phase of 0-15 steps, drawn per trial (the
-devices are started independently). Other rates (``[daq]``, ``[controller] rate_hz``)
-take the physics rate :func:`physics_rate_for` gives: the smallest common multiple of
-every device's rate that is at least 4 kHz and twice the fastest device. A DAQ channel
-at its own rate (``channel_rates_hz``) samples every k-th instant of the fastest DAQ
-channel (one DAQ clock divided down; same first instant), and its anti-alias filter's
-cutoff is :func:`antialias_cutoff_hz` of its rate.
+Every DAQ channel: the physical signal on the physics grid, the analog Butterworth
+anti-alias filter simulated exactly on that grid (first-order hold, second-order
+sections), sampled at the DAQ instants, plus the transducer's zero error and white
+noise, to volts ``v = eng / sensitivity + offset_v``, then the 16-bit two's-complement
+ADC over +-``range_v`` (a saturated sample reads ``-range_v`` or ``range_v - 1 LSB``).
+So ``engineering = (volts - offset_v) * sensitivity`` recovers the noisy signal to half
+a quantization step: :class:`SensorReading` keeps it (``eng``) for the round-trip
+checks. The devices sample on the common physics grid with their own phases
+(:func:`physics_rate_for`, :func:`antialias_cutoff_hz`). docs/virtual-lab.md
+("Sensors", "Devices and clocks", "DAQ rates and channels") has the values and why.
 """
 
 from __future__ import annotations
@@ -102,12 +82,6 @@ class AntiAliasFilter:
         if not 1 <= self.order <= 10:
             raise ValueError(f"anti-alias order must be 1..10, got {self.order!r}")
 
-    def analog_response(self, f_hz: np.ndarray) -> np.ndarray:
-        """The analog filter's complex frequency response at ``f_hz``."""
-        b, a = sig.butter(self.order, 2 * math.pi * self.cutoff_hz, analog=True)
-        _, h = sig.freqs(b, a, worN=2 * math.pi * np.asarray(f_hz, float))
-        return np.asarray(h)
-
     def discrete_sos(self, dt_s: float) -> np.ndarray:
         """Second-order sections of the filter for an input linear between samples
         ``dt_s`` apart (exact first-order-hold discretization)."""
@@ -158,13 +132,6 @@ class SensorSpec:
     def step_eng(self) -> float:
         """One ADC code in engineering units."""
         return quantization_step_v(self.range_v) * self.sensitivity
-
-    @property
-    def full_scale_eng(self) -> tuple[float, float]:
-        """The engineering values of the ADC's bottom and top codes (-range_v and
-        range_v - 1 LSB)."""
-        lo, hi = adc_code_limits_v(self.range_v, ADC_BITS)
-        return (lo - self.offset_v) * self.sensitivity, (hi - self.offset_v) * self.sensitivity
 
     def channel_metadata(self, sample_rate_hz: float) -> dict[str, str]:
         """Channel metadata exactly as docs/raw-format.md lists it (all strings)."""

@@ -1,35 +1,21 @@
 r"""Simulate one trial of the virtual lab and write it in the raw format.
 
 :func:`simulate_trial` runs the physics of the idealised shear rig (``[rig] kind =
-"shear"``, :class:`pipeline.lab.rig.TrueRig`) on the common grid (4 kHz at the default
-rates; :func:`pipeline.lab.sensors.physics_rate_for`) and passes every signal through its
+"shear"``, :class:`pipeline.lab.rig.TrueRig`) on the common grid
+(:func:`pipeline.lab.sensors.physics_rate_for`) and passes every signal through its
 sensor path (:mod:`pipeline.lab.sensors`); :func:`write_trial` writes the result with
 :class:`pipeline.formats.raw.RawTrialWriter`. What both rigs share (the plan, the grid,
 the table, the DAQ, the topics, the writer) is :mod:`pipeline.lab.recording`; the frame
 rig's trials are :mod:`pipeline.lab.frame_trial`.
 
-Three kinds of run:
-
-* actuator locked (``identification`` and uncontrolled ``earthquake`` trials): the
-  true structure as tested (the tendons a passive brace, ``k_h`` at floor 1),
-  :func:`~pipeline.physics.simulate.direct_force_plant` with
-  :class:`~pipeline.physics.control.NoControl`; the tendon force is ``-k_h x_1``, the
-  actuator and its command stay at zero;
-* controlled ``earthquake`` trials:
-  ``tendon_plant(true frame, true k_h, command_stiffness = nominal k_h, true actuator)``
-  with the analog velocity chain (:func:`~pipeline.physics.simulate.with_analog_velocity`):
-  the digital controller (500 Hz by default, one-sample delay, zero-order hold) reads the
-  relative displacements and the analog velocities with ADC noise and quantization,
-  and commands ``x_cmd = x_1 + u / k_h,nominal``; the actuator's pure delay follows;
-* ``actuator_identification``: the table stands still and the actuator follows an
-  open-loop displacement command (band-limited noise, recorded on ``actuator_cmd``):
-  the same tendon plant with the command entering as the plant's exogenous input
-  (the "ground" slot of :class:`~pipeline.physics.simulate.LoopPlant`, whose own
-  ground acceleration is zero here), delayed by shifting it on the grid.
-
-The table's acceleration is the table model's response to its drive (held at the
-table controller's rate); the structure sees that acceleration (first-order hold
-on the physics grid).
+Three kinds of run (docs/virtual-lab.md, "Trials"): actuator locked (the structure as
+tested, the tendons a passive brace), controlled (the tendon plant with the true
+frame, ``k_h`` and actuator, the digital controller commanding
+``x_cmd = x_1 + u / k_h,nominal`` through the analog velocity chain), and
+``actuator_identification`` (the table still, the open-loop command entering the
+tendon plant as its exogenous input, the "ground" slot of
+:class:`~pipeline.physics.simulate.LoopPlant`). The structure sees the table model's
+acceleration (first-order hold on the physics grid).
 """
 
 from __future__ import annotations

@@ -26,68 +26,15 @@ the tables, ``study.json`` and the page); the command is in :mod:`pipeline.cli`.
 
 from __future__ import annotations
 
-from pipeline.paper.config import (
-    DEFAULT_CONFIG,
-    ControllerConfig,
-    DesignConfig,
-    Fig1Config,
-    ForceConfig,
-    OptimalConfig,
-    PaperConfig,
-    PlotConfig,
-    RecordConfig,
-    SensitivityConfig,
-    StructureConfig,
-    load_paper_config,
-)
-from pipeline.paper.optimal import OptimalResult, optimal_control, optimal_row
+from pipeline.paper.config import DEFAULT_CONFIG, PaperConfig, load_paper_config
 from pipeline.paper.report import run_paper
-from pipeline.paper.study import (
-    FIG1_COLUMNS,
-    PAPER_REDUCTIONS_PCT,
-    SDOF_COLUMNS,
-    StudyResult,
-    StudyRow,
-    design_case,
-    fig1_curves,
-    horizontal_per_paper_force,
-    load_ground,
-    quadratic_cost,
-    run_study,
-    sdof_model,
-    sensitivity,
-    y3_comparison,
-)
+from pipeline.paper.study import StudyResult, run_study
 
 __all__ = [
     "DEFAULT_CONFIG",
-    "FIG1_COLUMNS",
-    "PAPER_REDUCTIONS_PCT",
-    "SDOF_COLUMNS",
-    "ControllerConfig",
-    "DesignConfig",
-    "Fig1Config",
-    "ForceConfig",
-    "OptimalConfig",
-    "OptimalResult",
     "PaperConfig",
-    "PlotConfig",
-    "RecordConfig",
-    "SensitivityConfig",
-    "StructureConfig",
     "StudyResult",
-    "StudyRow",
-    "design_case",
-    "fig1_curves",
-    "horizontal_per_paper_force",
-    "load_ground",
     "load_paper_config",
-    "optimal_control",
-    "optimal_row",
-    "quadratic_cost",
     "run_paper",
     "run_study",
-    "sdof_model",
-    "sensitivity",
-    "y3_comparison",
 ]

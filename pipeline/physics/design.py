@@ -9,53 +9,27 @@ controlled run*; it is not known before the run, so the design solves the fixed 
 strongest law that keeps :math:`|y| \le 1`) by bracketing and Brent's method on the
 design record.
 
-Two state weightings are known by name (:data:`WEIGHTS`, :func:`weight_Q`); the same Q
-serves LQR, the Lyapunov equation (Eq. 9) and so the switching function of the
-bang-bang laws:
+The state weightings (:data:`WEIGHTS`, :func:`weight_Q`; the same Q serves LQR and
+the Lyapunov equation, Eq. 9): ``"energy"``, :math:`Q = \mathrm{diag}(K, M)` (the
+paper's SDOF study); ``"acceleration"``, :math:`Q = C_a^T C_a` with
+:math:`C_a = [-M^{-1}K, -M^{-1}C]`, the squared absolute floor accelerations, which
+raises mode i by :math:`\omega_i^2` against the energy weight's first-mode dominance;
+``"acceleration_energy"`` (:func:`acceleration_energy_Q`), the accelerations plus
+gamma times the first mode's share of the energy (docs/virtual-lab.md, "Designs with
+a gain margin", has the numbers).
 
-* ``"energy"``, :math:`Q = \mathrm{diag}(K, M)` (strain plus kinetic energy, twice
-  over); the default of :func:`design_equal_peak` and the paper's SDOF study
-  (``docs/architecture.md``);
-* ``"acceleration"``, :math:`Q = C_a^T C_a` with :math:`C_a = [-M^{-1}K, -M^{-1}C]`:
-  :math:`z^T Q z` is the sum of the squared absolute floor accelerations the structure's
-  own restoring and damping forces cause. For a lightly damped multi-storey frame the
-  energy weight's Lyapunov solution is dominated by the first mode (its weight goes as
-  :math:`1/(\zeta_i \omega_i)`), so the near-saturated bang-bang force excites the
-  higher modes it does not see, and the top-floor acceleration suffers; the
-  acceleration weight raises mode i by :math:`\omega_i^2`;
-* ``"acceleration_energy"``, :math:`Q = C_a^T C_a + \gamma (\omega_1^2/\bar m)
-  \mathrm{diag}(K, M)` (:func:`acceleration_energy_Q`): the accelerations plus gamma
-  times the first-mode acceleration of the structure's energy. A gain margin bounds
-  the loop gain at the critical frequency (18 Hz on the lab's rig, above the modes);
-  what the law achieves is set by its loop gain at the modes. Per unit of loop gain at
-  18 Hz, the acceleration weight's row has 4.1 / 16.7 / 14.2 at modes 1-3 of the
-  nominal frame, the energy weight's 35 / 17 / 7.4, gamma = 0.4 gives 6.7 / 16.7 /
-  13.6: more on the first mode (the displacement peak) while keeping the higher ones
-  (the acceleration peak). With a margin of 1.5-1.75 the modified laws then lead LQR by
-  5-6 points under El Centro (``docs/virtual-lab.md``). It is what the virtual lab
-  designs its three-storey trials with (:mod:`pipeline.lab.design`).
-
-**Gain margin.** ``min_gain_margin`` (:func:`design_equal_peak`,
-:func:`design_equal_applied_peak`): the modified law's small-signal gain is
+**Gain margin.** The modified law's small-signal gain is
 :math:`u_{max} b / (\alpha S_N(-1))` (:func:`pipeline.physics.loop.small_signal_gain`),
-linear in :math:`u_{max}/\alpha`, so the alpha that gives the case's loop
-(:func:`loop_spec`) a gain margin m is :math:`u_{max} m / (S_N(-1) m_b)`, with
-:math:`m_b` the margin of the row b itself (:func:`margin_alpha`). Eq. 17 only bounds
-alpha from below; the design takes the larger of the two (0: Eq. 17's alpha alone).
-A margin caps the law's small-signal gain and so, with alpha growing with
-:math:`u_{max}`, the largest applied force the law reaches: a target above it is an
-error naming the cap.
+so the alpha that gives the case's loop (:func:`loop_spec`) a gain margin m is
+:math:`u_{max} m / (S_N(-1) m_b)`, with :math:`m_b` the margin of the row b itself
+(:func:`margin_alpha`); the design takes the larger of it and Eq. 17's. A margin caps
+the largest applied force the law reaches: a target above it is an error naming it.
 
-What "peak force" is measured on is the design case's simulation
-(:meth:`DesignCase.run`): the force on the frame with an ideal force actuator
-(:class:`DesignCase`), or the force *applied* by a tendon rig
-(:class:`TendonDesignCase`: ``k_h``, a command stiffness, an actuator with lag and
-delay, optionally the analog velocity chain the controller reads through). In the
-tendon rig the tendons' passive stiffness is cancelled only in part; the residual
-``k_h (x_a - x_cmd)`` adds to the applied force, so the bang-bang laws' ``u_max``
-(which bounds the commanded force only) is tuned until the applied peak equals the
-target (:func:`design_equal_applied_peak`). The virtual lab (:mod:`pipeline.lab.design`)
-and the sweep (:mod:`pipeline.sweep`) design on it.
+The peak force is measured on the design case's simulation (:meth:`DesignCase.run`):
+the frame with an ideal force actuator (:class:`DesignCase`), or the force *applied*
+by a tendon rig (:class:`TendonDesignCase`), whose residual ``k_h (x_a - x_cmd)``
+adds to the commanded force, so ``u_max`` is tuned until the applied peak equals the
+target (:func:`design_equal_applied_peak`).
 """
 
 from __future__ import annotations

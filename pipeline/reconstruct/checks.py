@@ -18,7 +18,7 @@ windows above the threshold.
 
 Both checks leave out the last :data:`CHECK_END_GUARD_S` of the record (the filters'
 edges). The thresholds, and what the committed and a second generated day give, are
-in docs/outputs.md ("Quality flags").
+in docs/outputs.md ("Quality flags from the cross-checks").
 """
 
 from __future__ import annotations

@@ -2,40 +2,24 @@
 Kalman filter through the day's identified model.
 
 Reconstruction estimates every floor that has a displacement transducer on its own
-(:mod:`pipeline.reconstruct.velocity`: the floor's relative acceleration integrated,
-corrected by its transducer). A floor with an accelerometer but no transducer has no
-such correction, and double integration alone drifts. Once the day's model is
-identified (frame story stiffnesses, damping matrix, masses), the equation of motion
-ties that floor's displacement to the measured accelerations and to the other floors'
-displacements::
+(:mod:`pipeline.reconstruct.velocity`); a floor with an accelerometer but no
+transducer has no such correction, and double integration alone drifts. Once the
+day's model is identified, the equation of motion ties that floor's displacement to
+the measured accelerations and to the other floors' displacements::
 
     M x'' + C x' + K x = d u - M 1 a_g,       a_abs = x'' + 1 a_g
 
-with ``x`` the relative displacements, ``u`` the measured control force on the
-control floor (the load cells, so the tendons' stiffness is in ``u``: ``K`` is the
-frame's) and ``a_g`` the measured base acceleration. :func:`estimate_unmeasured_floors`
-runs a Kalman filter and a Rauch-Tung-Striebel smoother on that model:
-
-- state ``z = [x, x']`` (2n), exact first-order-hold discretisation at the DAQ rate of
-  the inputs ``[a_g, u]`` (:mod:`pipeline.physics.discretise`);
-- measurements: every floor's absolute acceleration (``a_abs = -M^-1 (K x + C x') +
-  M^-1 d u``) and the relative displacement of every floor that has a transducer;
-  their noise variances are the quiet-window variances (with the ADC quantisation as a
-  floor);
-- process noise: a white acceleration on every floor, standing for what the model
-  misses (model error, unmeasured forces); its intensity ``q`` (m^2/s^3) is the
-  maximum-likelihood value of the trial's own innovations (steady-state filter, a
-  bounded search over ``log10 q``, :func:`_tune_process_noise`);
-- the gains are the steady-state ones (the model is time-invariant and the filter
-  starts at rest in the quiet window); a sample with a missing measurement is a
-  prediction only, a missing input is interpolated (both counted in the step).
-
-Only the floors without a transducer take this estimate (``rel_disp_m``,
-``rel_vel_m_s``, and the ``kalman_smoothed`` / ``kalman_filtered`` estimates of those
-floors); the model-based estimate of every floor is kept as the velocity estimate
-``model_kalman_smoothed`` (so validation can compare it with the per-floor filter where
-both exist). The ``model_based_estimate`` step records the model, the noise and the
-floors; ``Kinematics.model_estimated_floors`` names them for the report.
+with ``u`` the measured control force (the load cells, so ``K`` is the frame's) and
+``a_g`` the measured base acceleration. :func:`estimate_unmeasured_floors` runs a
+steady-state Kalman filter and Rauch-Tung-Striebel smoother on it: state
+``[x, x']``, inputs ``[a_g, u]`` discretised with a first-order hold
+(:mod:`pipeline.physics.discretise`), measurements every floor's absolute acceleration
+and the measured floors' displacements, process noise a white acceleration on every
+floor whose intensity maximises the likelihood of the trial's own innovations
+(:func:`_tune_process_noise`). A missing measurement is a prediction only, a missing
+input is interpolated. Only the unmeasured floors take this estimate; every floor's is
+kept as ``model_kalman_smoothed``. docs/sensor-layouts.md ("Estimate through the
+model") has the details.
 """
 
 from __future__ import annotations

@@ -114,18 +114,25 @@ class _Deferred:
         return out
 
 
-class SerialExecutor:
+class _MapByStart:
+    """:meth:`Executor.map` as :meth:`Executor.start`, then waiting for the results."""
+
+    def start(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Pending:
+        raise NotImplementedError
+
+    def map(
+        self, fn: Callable[[Any], R], items: Sequence[Any], progress: Progress = None
+    ) -> list[Outcome[R]]:
+        return self.start(fn, items).results(progress)
+
+
+class SerialExecutor(_MapByStart):
     """Everything in this process, in order."""
 
     name = "serial"
 
     def start(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Pending:
         return _Deferred(fn, list(items))
-
-    def map(
-        self, fn: Callable[[Any], R], items: Sequence[Any], progress: Progress = None
-    ) -> list[Outcome[R]]:
-        return self.start(fn, items).results(progress)
 
 
 def _gather(futures: list[Any], progress: Progress, result: Callable[[Any], Any]) -> list[Any]:
@@ -196,7 +203,7 @@ def _worker_init(parent_pid: int) -> None:
     ).start()
 
 
-class ProcessExecutor:
+class ProcessExecutor(_MapByStart):
     """Local worker processes (``--jobs N``)."""
 
     def __init__(self, pool: ProcessPoolExecutor, jobs: int) -> None:
@@ -214,11 +221,6 @@ class ProcessExecutor:
                 f.set_result(_lost(exc))
                 futures.append(f)
         return _PoolPending(futures)
-
-    def map(
-        self, fn: Callable[[Any], R], items: Sequence[Any], progress: Progress = None
-    ) -> list[Outcome[R]]:
-        return self.start(fn, items).results(progress)
 
 
 @dataclass
@@ -294,7 +296,7 @@ def listing_mismatch(
     return None
 
 
-class DaskExecutor:
+class DaskExecutor(_MapByStart):
     """A Dask distributed cluster (``--scheduler ADDRESS``)."""
 
     def __init__(self, client: Any) -> None:
@@ -343,11 +345,6 @@ class DaskExecutor:
         # not inside the task graph
         data = self.client.scatter(list(items), hash=False)
         return _DaskPending([self.client.submit(_call, fn, d, pure=False) for d in data])
-
-    def map(
-        self, fn: Callable[[Any], R], items: Sequence[Any], progress: Progress = None
-    ) -> list[Outcome[R]]:
-        return self.start(fn, items).results(progress)
 
 
 @contextmanager

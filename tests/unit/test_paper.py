@@ -13,17 +13,9 @@ from numpy.testing import assert_allclose
 
 from pipeline.cli import main as cli_main
 from pipeline.config import ConfigError
-from pipeline.paper import (
-    FIG1_COLUMNS,
-    SDOF_COLUMNS,
-    PaperConfig,
-    StudyResult,
-    design_case,
-    load_paper_config,
-    optimal_control,
-    quadratic_cost,
-    run_study,
-)
+from pipeline.paper import PaperConfig, StudyResult, load_paper_config, run_study
+from pipeline.paper.optimal import optimal_control
+from pipeline.paper.study import FIG1_COLUMNS, SDOF_COLUMNS, design_case, quadratic_cost
 from pipeline.physics.design import energy_Q
 from tests.builders.lock import require_lock_or_skip
 

@@ -6,9 +6,9 @@ so a reader never sees a half-written file and a crash leaves either the old fil
 the new one (plus, at worst, a stray ``.<name>.*.tmp`` file). Parent folders are
 created as needed.
 
-:func:`safe_join` and :func:`safe_stem` keep untrusted text (trial metadata, record
-names) from ever becoming a path outside the output folder; :func:`csv_text` keeps it
-from becoming a spreadsheet formula.
+:func:`safe_join` keeps untrusted text (trial metadata, record names) from ever
+becoming a path outside the output folder; :func:`csv_text` keeps it from becoming a
+spreadsheet formula.
 """
 
 from __future__ import annotations
@@ -20,9 +20,8 @@ import json
 import logging
 import math
 import os
-import re
 import tempfile
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterator, Mapping
 from functools import cache
 from pathlib import Path, PurePath
 from typing import Any
@@ -36,13 +35,10 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_json",
     "atomic_write_parquet",
-    "atomic_write_parquet_chunks",
     "atomic_write_parquet_columns",
     "atomic_write_text",
     "csv_text",
     "safe_join",
-    "safe_stem",
-    "sha256_bytes",
     "sha256_file",
     "to_jsonable",
 ]
@@ -50,11 +46,6 @@ __all__ = [
 _CHUNK_BYTES = 1 << 20
 
 # --------------------------------------------------------------------------- hashing
-
-
-def sha256_bytes(data: bytes | bytearray | memoryview) -> str:
-    """Hex SHA-256 digest of ``data``."""
-    return hashlib.sha256(data).hexdigest()
 
 
 def sha256_file(path: str | os.PathLike[str]) -> str:
@@ -137,45 +128,14 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, *, encoding: str 
 
 
 def atomic_write_parquet(path: str | os.PathLike[str], df: Any, **kwargs: Any) -> None:
-    """Write a pandas DataFrame to a Parquet file atomically (pyarrow engine).
-
-    Parameters
-    ----------
-    path : path-like
-        Target file.
-    df : pandas.DataFrame
-        The table.
-    **kwargs
-        Passed to :meth:`pandas.DataFrame.to_parquet` (``index``, ``compression``...).
-    """
+    """Write a pandas DataFrame to a Parquet file atomically (pyarrow engine); ``kwargs``
+    go to :meth:`pandas.DataFrame.to_parquet` (``index``, ``compression``...)."""
     import pandas as pd
 
     if not isinstance(df, pd.DataFrame):
         raise TypeError(f"df must be a pandas DataFrame, got {type(df).__name__}")
     with atomic_target(path) as tmp:
         df.to_parquet(tmp, engine="pyarrow", **kwargs)
-
-
-def atomic_write_parquet_chunks(path: str | os.PathLike[str], frames: Iterable[Any]) -> None:
-    """Write pandas DataFrames (the same columns, in order) as the row groups of one
-    Parquet file, atomically, without the index: one chunk in memory at a time (a long
-    run's table; docs/long-runs.md). Read back, the file is the frames concatenated."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    with atomic_target(path) as tmp:
-        writer = None
-        try:
-            for df in frames:
-                table = pa.Table.from_pandas(df, preserve_index=False)
-                if writer is None:
-                    writer = pq.ParquetWriter(tmp, table.schema)
-                writer.write_table(table)
-        finally:
-            if writer is not None:
-                writer.close()
-        if writer is None:
-            raise ValueError(f"{path}: no frame to write")
 
 
 def atomic_write_parquet_columns(
@@ -189,10 +149,11 @@ def atomic_write_parquet_columns(
     Parquet file, atomically, without the index: only one row group's columns are
     copied at a time, never a whole table (a long run's; docs/long-runs.md).
 
-    The file is the one :func:`atomic_write_parquet_chunks` writes from the frame of
-    these columns cut into the same row chunks: the schema (with its pandas metadata)
-    of that frame, NaN written as null. ``dtype``: every column converted to it, a row
-    group at a time (the file is then that of the frame of the converted columns).
+    The file is the one pyarrow's writer makes from the frame of these columns cut into
+    the same row chunks (``tests/builders/parquet_reference.py``): the schema (with its
+    pandas metadata) of that frame, NaN written as null. ``dtype``: every column
+    converted to it, a row group at a time (the file is then that of the frame of the
+    converted columns).
     """
     import pandas as pd
     import pyarrow as pa
@@ -295,25 +256,11 @@ def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> None:
 
 
 def safe_join(root: str | os.PathLike[str], *parts: str | os.PathLike[str]) -> Path:
-    """Join ``parts`` under ``root`` and refuse any result outside ``root``.
+    """Join ``parts`` (untrusted relative path components) under ``root`` and refuse any
+    result outside ``root``: the joined path, resolved (symlinks followed, ``..`` removed).
 
-    Parameters
-    ----------
-    root : path-like
-        The folder that must contain the result.
-    *parts : str or path-like
-        Relative path components (untrusted).
-
-    Returns
-    -------
-    pathlib.Path
-        The joined path, resolved (symlinks followed, ``..`` removed).
-
-    Raises
-    ------
-    ValueError
-        If a part is absolute or holds a NUL character, or if the resolved result is
-        not ``root`` or inside it (``..``, or a symlink pointing out).
+    A part that is absolute or holds a NUL character, or a resolved result that is not
+    ``root`` or inside it (``..``, or a symlink pointing out), is a ValueError.
     """
     root_resolved = Path(root).resolve()
     for part in parts:
@@ -326,27 +273,6 @@ def safe_join(root: str | os.PathLike[str], *parts: str | os.PathLike[str]) -> P
     if not candidate.is_relative_to(root_resolved):
         raise ValueError(f"path {'/'.join(os.fspath(p) for p in parts)!r} escapes {root_resolved}")
     return candidate
-
-
-_UNSAFE_CHARS = re.compile(r"[^A-Za-z0-9._-]")
-_MAX_STEM_CHARS = 200
-
-
-def safe_stem(name: str) -> str:
-    """Reduce ``name`` to a safe file-name stem.
-
-    Keeps only the ASCII characters ``A-Z a-z 0-9 . _ -``, drops leading dots (no
-    hidden files, no ``.`` or ``..``) and truncates to 200 characters.
-
-    Raises
-    ------
-    ValueError
-        If nothing is left.
-    """
-    stem = _UNSAFE_CHARS.sub("", str(name)).lstrip(".")[:_MAX_STEM_CHARS]
-    if not stem:
-        raise ValueError(f"name {name!r} has no safe characters for a file name")
-    return stem
 
 
 #: A spreadsheet reads a cell that starts with one of these as a formula (OWASP,

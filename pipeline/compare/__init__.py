@@ -28,8 +28,8 @@ from pipeline.compare.marks import (
     table1_marks,
     topic_cells,
 )
-from pipeline.compare.peaks import TABLE1_COLUMNS, normalised_errors
-from pipeline.compare.tables import ERRORS_COLUMNS, errors_table, table1
+from pipeline.compare.peaks import TABLE1_COLUMNS, find_reference, normalised_errors
+from pipeline.compare.tables import ERRORS_COLUMNS, errors_table, peaks_table, table1
 
 __all__ = [
     "ADVANTAGE_COLUMNS",
@@ -40,9 +40,11 @@ __all__ = [
     "CellMark",
     "acc_feeds_disp",
     "errors_table",
+    "find_reference",
     "flag_cells",
     "modified_law_advantage",
     "normalised_errors",
+    "peaks_table",
     "table1",
     "table1_marks",
     "topic_cells",

@@ -41,22 +41,14 @@ def _best(rows: pd.DataFrame, column: str) -> tuple[int | None, float]:
 
 
 def modified_law_advantage(table1: pd.DataFrame) -> pd.DataFrame:
-    """Best modified bang-bang reduction minus LQR's, top floor, per block and source.
+    """Best modified bang-bang reduction minus LQR's, top floor, per block and source, from
+    the day's :func:`pipeline.compare.table1`.
 
-    Parameters
-    ----------
-    table1
-        :func:`pipeline.compare.table1` of the day.
-
-    Returns
-    -------
-    pandas.DataFrame
-        :data:`ADVANTAGE_COLUMNS`: LQR's top-floor reductions, and for displacement and
-        acceleration separately the order of the modified law with the largest
-        reduction and its margin over LQR (points; NaN where the block has no LQR or
-        no modified trial with a value). ``flagged`` is true when any cell used is
-        marked in Table 1. One row per (excitation, scale, source) that has an LQR
-        trial, in Table 1's order.
+    Columns :data:`ADVANTAGE_COLUMNS`: LQR's top-floor reductions, and for displacement and
+    acceleration separately the order of the modified law with the largest reduction and
+    its margin over LQR (points; NaN where the block has no LQR or no modified trial with
+    a value). ``flagged`` is true when any cell used is marked in Table 1. One row per
+    (excitation, scale, source) that has an LQR trial, in Table 1's order.
     """
     if table1.empty:
         return pd.DataFrame(columns=list(ADVANTAGE_COLUMNS))

@@ -96,20 +96,10 @@ def normalised_errors(
 ) -> tuple[float, float]:
     """The benchmark's normalised errors ``(J_rms, J_peak)`` of one signal.
 
-    Parameters
-    ----------
-    t_exp_s, exp
-        The experiment's time base (s) and signal.
-    t_sim_s, sim
-        The simulation's time base (s) and signal; interpolated linearly onto
-        ``t_exp_s`` when the time bases differ.
-
-    Returns
-    -------
-    tuple of float
-        ``J_rms = RMS(sim - exp) / RMS(exp)`` and ``J_peak = max|sim - exp| / max|exp|``
-        over the experiment samples with ``t >= 0`` inside the simulated span; NaN when
-        there are none or the experiment's signal is zero.
+    ``J_rms = RMS(sim - exp) / RMS(exp)`` and ``J_peak = max|sim - exp| / max|exp|`` over
+    the experiment samples with ``t >= 0`` inside the simulated span, the simulation
+    interpolated linearly onto ``t_exp_s`` when the time bases differ; NaN when there are
+    none or the experiment's signal is zero.
     """
     t_exp_s = np.asarray(t_exp_s, dtype=float)
     exp = np.asarray(exp, dtype=float)
@@ -181,21 +171,20 @@ def source_signals(result: TrialResult, source: str) -> tuple[np.ndarray, ...] |
     return obj.t_s, obj.rel_disp_m, obj.abs_acc_m_s2, obj.control_force_N
 
 
+PEAK_AND_RMS_COLUMNS = (
+    "peak_rel_disp_cm",
+    "peak_abs_acc_g",
+    "peak_control_force_kN",
+    "rms_rel_disp_cm",
+    "rms_abs_acc_g",
+    "rms_control_force_kN",
+)
+
+
 def trial_peaks(result: TrialResult, control_floor: int = 1) -> pd.DataFrame:
-    """Peaks and RMS values of one trial, one row per (floor, source).
-
-    Parameters
-    ----------
-    result
-        The trial; a source without data (no kinematics, no simulation) has no rows.
-    control_floor
-        1-based floor the control force acts on; the force columns are NaN elsewhere.
-
-    Returns
-    -------
-    pandas.DataFrame
-        Columns ``floor, source, peak_rel_disp_cm, peak_abs_acc_g,
-        peak_control_force_kN, rms_rel_disp_cm, rms_abs_acc_g, rms_control_force_kN``.
+    """Peaks and RMS values of one trial, one row per (floor, source): columns ``floor,
+    source`` and :data:`PEAK_AND_RMS_COLUMNS`. A source without data (no kinematics, no
+    simulation) has no rows; the force columns are NaN but on ``control_floor`` (1-based).
     """
     rows: list[dict[str, object]] = []
     for source in SOURCES:
@@ -229,19 +218,7 @@ def trial_peaks(result: TrialResult, control_floor: int = 1) -> pd.DataFrame:
                     "rms_control_force_kN": f_stats.rms / 1000.0 if on_cf else np.nan,
                 }
             )
-    return pd.DataFrame(
-        rows,
-        columns=[
-            "floor",
-            "source",
-            "peak_rel_disp_cm",
-            "peak_abs_acc_g",
-            "peak_control_force_kN",
-            "rms_rel_disp_cm",
-            "rms_abs_acc_g",
-            "rms_control_force_kN",
-        ],
-    )
+    return pd.DataFrame(rows, columns=["floor", "source", *PEAK_AND_RMS_COLUMNS])
 
 
 def _is_earthquake(result: TrialResult, with_failed: bool = False) -> bool:
@@ -325,16 +302,6 @@ def default_n_floors(day: DayReportInput) -> int:
         return int(np.asarray(day.model.masses_kg).size)
     n = [r.kinematics.n_stories for r in day.trials if r.kinematics is not None]
     return max(n) if n else 3
-
-
-PEAK_AND_RMS_COLUMNS = (
-    "peak_rel_disp_cm",
-    "peak_abs_acc_g",
-    "peak_control_force_kN",
-    "rms_rel_disp_cm",
-    "rms_abs_acc_g",
-    "rms_control_force_kN",
-)
 
 
 def peak_records(day: DayReportInput, r: TrialResult, control_floor: int) -> list[dict]:

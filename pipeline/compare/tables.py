@@ -6,8 +6,6 @@ See :mod:`pipeline.compare` for the definitions, :mod:`pipeline.compare.marks` f
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import pandas as pd
 
 from pipeline.compare.marks import table1_marks
@@ -97,22 +95,13 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
 def table1(day: DayReportInput) -> pd.DataFrame:
     """The day's Table 1: one row per (earthquake trial, floor, source).
 
-    Parameters
-    ----------
-    day
-        The processed day. Every earthquake trial whose metadata could be read
-        appears, with both sources on every floor; a value the data cannot support
-        (a failed stage, no simulation, a signal without valid samples) is NaN.
-
-    Returns
-    -------
-    pandas.DataFrame
-        Columns ``trial_id, excitation, excitation_scale, law, order, floor, source,
-        peak_rel_disp_cm, peak_abs_acc_g, peak_control_force_kN, disp_reduction_pct,
-        acc_reduction_pct, stem, name, flags`` (``order`` nullable integer, NaN where a
-        value does not exist; ``flags`` the row's marks, :func:`table1_marks`), rows in
-        the paper's order (see :func:`earthquake_trials`), then ``exp`` before ``sim``,
-        floors ascending.
+    Every earthquake trial whose metadata could be read appears, with both sources on
+    every floor; a value the data cannot support (a failed stage, no simulation, a signal
+    without valid samples) is NaN. Columns ``trial_id, excitation, excitation_scale, law,
+    order, floor, source, peak_rel_disp_cm, peak_abs_acc_g, peak_control_force_kN,
+    disp_reduction_pct, acc_reduction_pct, stem, name, flags`` (``order`` nullable
+    integer; ``flags`` the row's marks, :func:`table1_marks`), rows in the paper's order
+    (:func:`earthquake_trials`), then ``exp`` before ``sim``, floors ascending.
     """
     df = peaks_table(day)
     return df[[*TABLE1_COLUMNS, *TABLE1_EXTRA_COLUMNS]].copy()
@@ -217,8 +206,3 @@ def errors_table(day: DayReportInput) -> pd.DataFrame:
     for c in ERRORS_COLUMNS[6:]:
         df[c] = df[c].astype("float64")
     return df.reset_index(drop=True)
-
-
-def trial_rows(df: pd.DataFrame, stems: Sequence[str]) -> pd.DataFrame:
-    """The rows of a table built here that belong to the given trial stems."""
-    return df[df["stem"].isin(list(stems))]

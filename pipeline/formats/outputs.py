@@ -39,7 +39,6 @@ __all__ = [
     "parse_cell_flags",
     "quality_flags_summary",
     "simulation_columns",
-    "simulation_frame",
 ]
 
 #: The ``table1.csv`` column naming, per row, the cells computed from flagged data:
@@ -136,12 +135,6 @@ def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
     if kin.actuator_disp_m is not None:
         cols["actuator_disp_m"] = kin.actuator_disp_m
     return cols
-
-
-def simulation_frame(sim: SimulationResult) -> pd.DataFrame:
-    """The ``simulation.parquet`` table (the columns of :func:`simulation_columns`),
-    every column double."""
-    return double_frame(simulation_columns(sim))
 
 
 def simulation_columns(sim: SimulationResult) -> dict[str, np.ndarray]:

@@ -204,21 +204,10 @@ def _int64_varint(value: int, name: str) -> bytes:
 
 
 def encode_sample_block_pb(t0_ns: int, period_ns: int, seq: int, values: np.ndarray) -> bytes:
-    """Serialize one ``shaketable.SampleBlock`` in the protobuf wire format.
-
-    Parameters
-    ----------
-    t0_ns, period_ns : int
-        Lab clock of ``values[0]`` and the sample period, ns (int64).
-    seq : int
-        Block counter (uint64, >= 0).
-    values : numpy.ndarray
-        Samples; written as packed little-endian doubles.
-
-    Returns
-    -------
-    bytes
-        Identical to ``SampleBlock(...).SerializeToString()`` of the protobuf library.
+    """Serialize one ``shaketable.SampleBlock`` in the protobuf wire format: ``t0_ns`` (the
+    lab clock of ``values[0]``) and ``period_ns`` as int64, ``seq`` as uint64, the values
+    as packed little-endian doubles; identical to ``SampleBlock(...).SerializeToString()``
+    of the protobuf library.
     """
     parts: list[bytes] = []
     if t0_ns:

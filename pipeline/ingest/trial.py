@@ -465,20 +465,9 @@ def _ingest_step(path: Path, sha: str, start_ns: int, grid: DaqGrid) -> Processi
 
 
 def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
-    """Read one raw trial file.
-
-    Parameters
-    ----------
-    path : Path
-        A ``.mcap`` file in the lab's raw format (opened read-only).
-    pre_start_required_s : float
-        Quiet data needed before the ``start`` event; less gives flag
-        ``short_pre_start``.
-
-    Returns
-    -------
-    Trial
-        SI values on the DAQ time base, every topic at its own instants, flags.
+    """Read one raw trial file (opened read-only) into SI values on the DAQ time base, every
+    topic at its own instants, with its flags; less than ``pre_start_required_s`` of quiet
+    data before the ``start`` event gives flag ``short_pre_start``.
 
     Raises
     ------

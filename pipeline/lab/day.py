@@ -2,19 +2,13 @@
 
 ``shaketable lab CONFIG --out DIR [--seed N] [--encoding protobuf|json] [--force]``
 (:func:`cli`) and :func:`build_day` (the Python entry point) read a schedule TOML
-(``configs/lab-2026-12-12.toml``, :mod:`pipeline.lab.schedule`), draw the true rig
-(:func:`pipeline.lab.rig.perturbed_rig`), design the controllers the way the lab would -
-on the NOMINAL frame model, at equal peak force per excitation
-(:func:`pipeline.physics.design.design_equal_peak`, the digital controller's timing, the
-record as the table will play it) - and write::
-
-    <out>/NN-<name>.mcap          one trial per file (docs/raw-format.md)
-    <out>/truth/NN-<name>.parquet the physical motion on the DAQ instants
-    <out>/truth/rig.toml          the true rig, actuator, table, sensors, timing
-
-(the truth folder's contract: :mod:`pipeline.formats.truth`). The day is written into a
-temporary folder beside ``<out>`` and renamed into place when complete; an existing
-``<out>`` is refused unless ``force``.
+(:mod:`pipeline.lab.schedule`), draw the true rig (:func:`pipeline.lab.rig.perturbed_rig`),
+design the controllers the way the lab would (:mod:`pipeline.lab.design`: on the
+nominal model, or on the model identified from the day's identification runs written
+first, :mod:`pipeline.lab.identified`) and write one ``NN-<name>.mcap`` a trial
+(docs/raw-format.md) and the ``truth/`` folder (:mod:`pipeline.formats.truth`). The day
+is written into a temporary folder beside ``<out>`` and renamed into place when
+complete; an existing ``<out>`` is refused unless ``force``.
 """
 
 from __future__ import annotations
@@ -469,20 +463,11 @@ def build_day(
 ) -> DayBuild:
     """Run a virtual lab day and write it to ``out_dir`` (atomically).
 
-    Parameters
-    ----------
-    config
-        The schedule: a TOML path, its parsed mapping, or a :class:`DaySchedule`.
-    seed
-        Overrides the schedule's ``day.seed`` (noise, timing, excitations).
-    rig_seed
-        Overrides the rig's seed (``day.rig_seed``, by default the day's seed).
-    encoding
-        Sample-block encoding (default: the schedule's, protobuf).
-    force
-        Replace an existing ``out_dir``.
-    keep_recordings
-        Return every trial's :class:`~pipeline.lab.trial.TrialRecording` (tests).
+    ``config``: the schedule (a TOML path, its parsed mapping, or a :class:`DaySchedule`).
+    ``seed`` overrides its ``day.seed`` (noise, timing, excitations), ``rig_seed`` the
+    rig's seed (``day.rig_seed``, by default the day's seed), ``encoding`` its sample-block
+    encoding; ``force`` replaces an existing ``out_dir``; ``keep_recordings`` returns every
+    trial's :class:`~pipeline.lab.trial.TrialRecording` (tests).
     """
     schedule = config if isinstance(config, DaySchedule) else load_schedule(config)
     day_seed = schedule.seed if seed is None else int(seed)

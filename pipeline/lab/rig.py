@@ -32,7 +32,6 @@ from pipeline.physics.structure import NOMINAL_RIG, RigParameters, StructuralMod
 
 __all__ = [
     "PHYSICS_RATE_HZ",
-    "PHYSICS_STEP_NS",
     "RigPerturbation",
     "StrokeError",
     "TableDynamics",
@@ -43,7 +42,6 @@ __all__ = [
 
 #: The common physics grid of the virtual lab: 4 kHz, an integer number of ns a step.
 PHYSICS_RATE_HZ = 4000.0
-PHYSICS_STEP_NS = 250_000
 
 
 @dataclass(frozen=True)

@@ -2,18 +2,13 @@
 
 :func:`load_schedule` reads a schedule (a TOML path or its parsed mapping) into a
 :class:`DaySchedule`: ``[day]`` (date, seeds, clock, operator, encoding, recording
-margins), ``[controller]`` (rate, delay, actuator limit, how the laws are designed: the design
-plant, the weight Q and its ``design_energy_weight``, ``min_gain_margin`` - the modified
-laws' small-signal gain margin on the nominal loop, 1.5 by default, 0 for Eq. 17's alpha
-alone),
-``[daq]`` (the DAQ's rate ``rate_hz``, per-channel ``channel_rates_hz`` and the channels
-it does not record, ``omit_channels``),
-``[rig]`` (the rig's ``kind``, :data:`RIG_KINDS`, and the nominal rig: masses, story
-stiffnesses, damping, tendons, control floor; today's three-story
-:data:`~pipeline.physics.structure.NOMINAL_RIG` when absent or given only ``kind``),
-``[excitations.<key>]`` (a record, table white noise or actuator noise) and
-``[[trials]]`` in run order. An unknown key, a missing one or a value of the wrong type
-or range is a :class:`~pipeline.config.ConfigError` naming it.
+margins), ``[controller]`` (rate, delay, actuator limit and the design: plant, weight Q,
+``design_energy_weight``, ``min_gain_margin``, ``design_model``), ``[daq]`` (its rate,
+``channel_rates_hz``, ``omit_channels``), ``[rig]`` (``kind``, :data:`RIG_KINDS`, and
+the nominal rig; :data:`~pipeline.physics.structure.NOMINAL_RIG` when absent or given
+only ``kind``), ``[excitations.<key>]`` (a record, table white noise or actuator
+noise) and ``[[trials]]`` in run order. An unknown key, a missing one or a value of
+the wrong type or range is a :class:`~pipeline.config.ConfigError` naming it.
 """
 
 from __future__ import annotations

@@ -180,15 +180,10 @@ class SensorSpec:
     ) -> SensorReading:
         """Run the channel's signal path on a physical signal given on the physics grid.
 
-        Parameters
-        ----------
-        physical_eng
-            The physical quantity in this channel's engineering unit, on the physics
-            grid (step ``dt_s``).
-        sample_index
-            Physics-grid indices of the DAQ's sample instants.
-        sos
-            The anti-alias filter's sections for ``dt_s`` (computed if not given).
+        ``physical_eng``: the physical quantity in this channel's engineering unit on the
+        physics grid (step ``dt_s``); ``sample_index``: the physics-grid indices of the DAQ's
+        sample instants; ``sos``: the anti-alias filter's sections for ``dt_s`` (computed if
+        not given).
         """
         sections = self.antialias.discrete_sos(dt_s) if sos is None else sos
         x = np.asarray(physical_eng, float)

@@ -236,23 +236,12 @@ def simulate_trial(
     (:func:`~pipeline.lab.recording.table_motion`), the loop (:func:`_run_loop`), the
     structure's motion (:func:`_motion`), then the topics - DAQ channels through their sensor
     paths, the controller's outputs, the table drive - and the truth on the DAQ
-    instants.
-
-    Parameters
-    ----------
-    rig
-        The true rig.
-    sensors
-        The DAQ channels (:func:`pipeline.lab.sensors.default_sensor_specs`).
-    plan
-        Kind, law, excitation and start time.
-    seed
-        Seeds the device phases, the controller's ADC noise and the DAQ noise.
-    tendon_pretension_N
-        Each tendon's static tension T_j0 (the load cells read it).
-    omit_channels
-        DAQ channels of ``sensors`` not recorded (the controller still reads its own
-        analog chain).
+    instants. ``sensors``: the DAQ channels
+    (:func:`pipeline.lab.sensors.default_sensor_specs`); ``plan``: kind, law, excitation
+    and start time; ``seed`` seeds the device phases, the controller's ADC noise and the
+    DAQ noise; ``tendon_pretension_N``: each tendon's static tension T_j0 (the load cells
+    read it); ``omit_channels``: DAQ channels not recorded (the controller still reads its
+    own analog chain).
     """
     timing = timing or DeviceTiming()
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)

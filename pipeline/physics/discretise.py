@@ -62,24 +62,12 @@ def discretise(
     zoh: np.ndarray | None = None,
     foh: np.ndarray | None = None,
 ) -> HeldDiscretisation:
-    """Exact discretisation at step ``dt_s`` (s) of ``x' = A x + zoh u + foh w``.
+    """Exact discretisation at step ``dt_s`` (s, > 0) of ``x' = A x + zoh u + foh w``.
 
-    Parameters
-    ----------
-    A
-        ``(n, n)`` state matrix.
-    dt_s
-        The step (s), > 0.
-    zoh, foh
-        Input matrices ``(n, m)`` (or a vector ``(n,)``: one input) of the inputs held
-        constant over a step and of those linear between samples; ``None``: no such
-        input.
-
-    Returns
-    -------
-    HeldDiscretisation
-        Views into one matrix exponential (the start gains are a new array); a gain
-        is a vector where its input matrix was one.
+    ``zoh`` and ``foh`` are the input matrices ``(n, m)`` (or a vector ``(n,)``: one input)
+    of the inputs held constant over a step and of those linear between samples; ``None``:
+    no such input. The :class:`HeldDiscretisation` holds views into one matrix exponential
+    (the start gains are a new array); a gain is a vector where its input matrix was one.
     """
     A = np.asarray(A, dtype=float)
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
@@ -114,25 +102,12 @@ def delayed_zoh(
     A: np.ndarray, b: np.ndarray, dt_s: float, delay_fraction: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A zero-order-held input ``b c`` that takes effect ``delay_fraction * dt_s`` into
-    each step (the modified z-transform): ``x[k+1] = Phi x[k] + g_previous c[k-1] +
-    g_current c[k]``.
+    each step (the modified z-transform, ``0 <= f < 1``): ``x[k+1] = Phi x[k] +
+    g_previous c[k-1] + g_current c[k]``.
 
-    Parameters
-    ----------
-    A
-        ``(n, n)`` state matrix.
-    b
-        ``(n,)`` input vector.
-    dt_s
-        The step (s).
-    delay_fraction
-        The delay as a fraction of the step, ``0 <= f < 1``.
-
-    Returns
-    -------
-    Phi, g_previous, g_current
-        ``e^{A T}``; ``e^{A (1-f) T} int_0^{f T} e^{A s} ds b`` (the previous input,
-        still acting over the first ``f T``); ``int_0^{(1-f) T} e^{A s} ds b``.
+    Returns ``Phi = e^{A T}``, ``g_previous = e^{A (1-f) T} int_0^{f T} e^{A s} ds b`` (the
+    previous input, still acting over the first ``f T``) and ``g_current =
+    int_0^{(1-f) T} e^{A s} ds b``.
     """
     if not 0.0 <= delay_fraction < 1.0:
         raise ValueError(f"delayed_zoh: delay_fraction must be in [0, 1), got {delay_fraction}")

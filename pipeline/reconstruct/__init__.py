@@ -35,17 +35,25 @@ from pipeline.config import ReconstructConfig
 from pipeline.reconstruct.forces import control_force_from_tensions
 from pipeline.reconstruct.kalman import (
     KalmanModel,
+    KalmanResult,
     filter_and_smooth,
     kalman_inputs,
     kalman_model,
     kalman_velocity,
 )
-from pipeline.reconstruct.signals import chain_velocity, compensate_anti_alias, remove_linear_drift
+from pipeline.reconstruct.signals import (
+    anti_alias_correction,
+    chain_velocity,
+    compensate_anti_alias,
+    remove_linear_drift,
+)
 from pipeline.reconstruct.trial import reconstruct
 
 __all__ = [
     "KalmanModel",
+    "KalmanResult",
     "ReconstructConfig",
+    "anti_alias_correction",
     "chain_velocity",
     "compensate_anti_alias",
     "control_force_from_tensions",

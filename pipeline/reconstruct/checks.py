@@ -1,24 +1,17 @@
 """The reconstruction's cross-checks, and the quality flags they raise.
 
-**Accelerometers against displacement transducers.** In a common band (zero-phase
-Butterworth low-pass), the RMS of each accelerometer is compared with that of the
-second derivative of the displacement measured at the same place (base and every
-floor). A channel at its noise level (band-limited RMS below ``check_min_snr`` times
-the quiet one) is recorded but not judged; a judged ratio outside ``1 +-
-check_tolerance`` (or not finite) is a ``sensor_consistency`` flag on the
-accelerometer's topic (:func:`acceleration_checks`), its time span where the
-band-limited difference is at least half its largest.
-
-**Kalman innovations.** The filter of each floor predicts the next relative
-displacement from the accelerations; its normalised innovation squared has mean 1
-when the data agree with the model. A mean over :data:`INNOVATION_WINDOW_S` above
-:data:`INNOVATION_MAX_NIS` anywhere after the start event is a ``kalman_innovation``
-flag on the floor's displacement topic (:func:`innovation_flags`), its time span the
-windows above the threshold.
-
-Both checks leave out the last :data:`CHECK_END_GUARD_S` of the record (the filters'
-edges). The thresholds, and what the committed and a second generated day give, are
-in docs/outputs.md ("Quality flags from the cross-checks").
+**Accelerometers against displacement transducers** (:func:`acceleration_checks`): in
+a common band, the RMS of each accelerometer against that of the second derivative of
+the displacement measured at the same place; a channel at its noise level is recorded
+but not judged, a judged ratio outside ``1 +- check_tolerance`` is a
+``sensor_consistency`` flag on the accelerometer's topic.
+**Kalman innovations** (:func:`innovation_flags`): each floor's normalised innovation
+squared has mean 1 when the data agree with the model; a mean over
+:data:`INNOVATION_WINDOW_S` above :data:`INNOVATION_MAX_NIS` after the start event is a
+``kalman_innovation`` flag on the floor's displacement topic. Both leave out the last
+:data:`CHECK_END_GUARD_S` of the record (the filters' edges). The thresholds, and what
+the committed and a second generated day give, are in docs/outputs.md ("Quality flags
+from the cross-checks").
 """
 
 from __future__ import annotations

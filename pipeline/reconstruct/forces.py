@@ -28,18 +28,9 @@ def control_force_from_tensions(
     angle_deg: float,
     pretension_N: np.ndarray,
 ) -> np.ndarray:
-    """Horizontal control force ``sum_j direction_j cos(theta) (T_j - T_j0)``.
-
-    Parameters
-    ----------
-    tensions_N
-        ``(n, n_tendons)`` tensions including pretension (N).
-    directions
-        ``(n_tendons,)``, each +1 or -1.
-    angle_deg
-        Tendon angle from the horizontal (degrees).
-    pretension_N
-        ``(n_tendons,)`` pretensions ``T_j0`` (N).
+    """Horizontal control force ``sum_j direction_j cos(theta) (T_j - T_j0)`` (N), from
+    the ``(n, n_tendons)`` tensions including pretension, each tendon's direction (+1 or
+    -1), the tendon angle from the horizontal (degrees) and the pretensions ``T_j0``.
     """
     T = np.asarray(tensions_N, dtype=float)
     d = np.asarray(directions, dtype=float)

@@ -66,22 +66,10 @@ def kalman_model(
 ) -> KalmanModel:
     """Exact discretisation of the displacement/velocity/bias model of one floor.
 
-    Parameters
-    ----------
-    fs_hz
-        Sample rate (Hz).
-    meas_var_m2
-        Variance of the relative-displacement measurement (m^2).
-    acc_var_m2_s4
-        Variance of one relative-acceleration input sample ((m/s^2)^2).
-    bias_rw_m2_s5
-        Bias random-walk intensity ((m/s^2)^2/s).
-    hold
-        ``"foh"`` (piecewise-linear input) or ``"zoh"`` (piecewise-constant).
-
-    Returns
-    -------
-    KalmanModel
+    At ``fs_hz``, with the variances of the relative-displacement measurement
+    (``meas_var_m2``) and of one relative-acceleration input sample (``acc_var_m2_s4``),
+    the bias random walk's intensity (``bias_rw_m2_s5``, (m/s^2)^2/s) and the input's
+    ``hold``: ``"foh"`` (piecewise linear) or ``"zoh"`` (piecewise constant).
     """
     if not fs_hz > 0:
         raise ValueError(f"kalman_model: fs_hz must be > 0, got {fs_hz}")

@@ -21,8 +21,6 @@ from pipeline.io import (
     atomic_write_text,
     csv_text,
     safe_join,
-    safe_stem,
-    sha256_bytes,
     sha256_file,
     to_jsonable,
 )
@@ -42,20 +40,12 @@ def _strict_loads(text: str) -> object:
 # --------------------------------------------------------------------------- hashing
 
 
-def test_sha256_known_vectors() -> None:
-    # FIPS 180-2 test vectors
-    assert sha256_bytes(b"abc") == (
-        "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
-    )
-    assert sha256_bytes(b"") == ("e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855")
-
-
 def test_sha256_file_matches_bytes_across_chunks(tmp_path: Path) -> None:
     data = np.random.default_rng(0).integers(0, 256, size=3 * (1 << 20) + 17, dtype=np.uint8)
     path = tmp_path / "blob.bin"
     path.write_bytes(data.tobytes())
     assert sha256_file(path) == hashlib.sha256(data.tobytes()).hexdigest()
-    assert sha256_file(str(path)) == sha256_bytes(data.tobytes())
+    assert sha256_file(str(path)) == hashlib.sha256(data.tobytes()).hexdigest()
     with pytest.raises(FileNotFoundError):
         sha256_file(tmp_path / "missing.bin")
 
@@ -220,28 +210,6 @@ def test_safe_join_rejects_symlink_out(tmp_path: Path) -> None:
     (root / "link").symlink_to(outside, target_is_directory=True)
     with pytest.raises(ValueError, match="escapes"):
         safe_join(root, "link", "file.txt")
-
-
-@pytest.mark.parametrize(
-    ("name", "expected"),
-    [
-        ("trial_01-a.b", "trial_01-a.b"),
-        ("El Centro x 1/4", "ElCentrox14"),
-        ("../../etc/passwd", "etcpasswd"),
-        ("..hidden", "hidden"),
-        ("<script>alert(1)</script>", "scriptalert1script"),
-        ("Pacoíma Dam", "PacomaDam"),
-    ],
-)
-def test_safe_stem(name: str, expected: str) -> None:
-    assert safe_stem(name) == expected
-
-
-def test_safe_stem_empty_and_long() -> None:
-    for bad in ["", "..", "/", "???", "éé"]:
-        with pytest.raises(ValueError, match="no safe characters"):
-            safe_stem(bad)
-    assert safe_stem("a" * 500) == "a" * 200
 
 
 def test_csv_text_neutralises_formulas_in_text_cells_only() -> None:

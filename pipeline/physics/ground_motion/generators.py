@@ -64,31 +64,18 @@ def band_limited_white_noise(
 
     Gaussian white noise from ``numpy.random.default_rng(seed)`` is band-limited by
     FFT masking (every rFFT bin outside ``[f_lo_hz, f_hi_hz]`` and the DC bin set to
-    zero: an ideal, zero-phase band-pass), multiplied by raised-cosine tapers of
-    ``taper_s`` at both ends (so the record starts and ends at exactly zero), and
-    scaled so that the RMS over the whole record equals ``rms_m_s2`` exactly.
+    zero: an ideal, zero-phase band-pass, ``0 <= f_lo_hz < f_hi_hz < rate_hz / 2``),
+    multiplied by raised-cosine tapers of ``taper_s`` at both ends (so the record starts
+    and ends at exactly zero; ``2 taper_s`` shorter than the record, whose last sample is
+    at ``duration_s`` rounded to the grid), and scaled so that the RMS over the whole
+    record equals ``rms_m_s2`` exactly.
 
-    Parameters
-    ----------
-    duration_s : float
-        Record length, s (the last sample is at ``duration_s`` rounded to the grid).
-    rate_hz : float
-        Sample rate, Hz.
-    f_lo_hz, f_hi_hz : float
-        Band edges, Hz: ``0 <= f_lo_hz < f_hi_hz < rate_hz / 2``.
-    rms_m_s2 : float
-        Target RMS acceleration, m/s^2.
-    seed : int
-        Seed of the generator.
-    taper_s : float, optional
-        Length of each end taper, s; ``2 * taper_s`` must be shorter than the record.
-    at_rest : bool, optional
-        Taper the *displacement* instead (a table drive): the band-limited
-        displacement ``d`` (the masked spectrum over ``-(2 pi f)^2``) is multiplied by
-        the raised-cosine taper ``w`` of ``max(taper_s, 1 / f_lo_hz)`` and the record
-        is ``(w d)''`` (``w a + 2 w' v + w'' d``, exact), so its double integral starts
-        and ends at rest and stays within the band-limited displacement: a long record
-        cannot drift. Equal to the masked noise between the tapers (before scaling).
+    ``at_rest``: taper the *displacement* instead (a table drive): the band-limited
+    displacement ``d`` (the masked spectrum over ``-(2 pi f)^2``) is multiplied by the
+    raised-cosine taper ``w`` of ``max(taper_s, 1 / f_lo_hz)`` and the record is ``(w d)''``
+    (``w a + 2 w' v + w'' d``, exact), so its double integral starts and ends at rest and
+    stays within the band-limited displacement: a long record cannot drift. Equal to the
+    masked noise between the tapers (before scaling).
     """
     duration = positive_finite("duration_s", duration_s)
     fs = positive_finite("rate_hz", rate_hz)
@@ -387,45 +374,26 @@ def kanai_tajimi_noise(
     .. math:: H(s) = \\frac{2 \\zeta_g \\omega_g s + \\omega_g^2}
                          {s^2 + 2 \\zeta_g \\omega_g s + \\omega_g^2}
 
-    discretized exactly for a white-noise input: on the controllable canonical state
-    space, transition ``expm(A dt)`` and discrete noise covariance by Van Loan's
-    method, so the samples have the autocorrelation of the continuous process (a
-    zero-order hold of discrete noise through the ZOH-discretized filter would instead
-    raise the spectrum by about 5 % at an eighth of the sample rate). The recursion
-    runs in ``scipy.signal.lfilter``, seeded by ``numpy.random.default_rng(seed)``. A
-    burn-in of ``10 / (zeta_g omega_g)`` is run and discarded so the process is
-    stationary from t = 0. The process is then multiplied by ``envelope``, high-pass
-    filtered lightly (4th-order zero-phase Butterworth at ``highpass_hz``: a baseline
-    correction, since the Kanai-Tajimi spectrum is non-zero at 0 Hz and the ground
-    displacement would drift), given raised-cosine tapers of ``taper_s`` at both ends
-    (the zero-phase high-pass leaves small non-zero end values) and scaled so that the
-    peak absolute acceleration equals ``pga_m_s2`` exactly.
+    (``omega_g_rad_s`` 15.6 rad/s and ``zeta_g`` 0.6: firm soil, the classic values;
+    ``omega_g / (2 pi)`` must be below the Nyquist frequency of ``rate_hz``), discretized
+    exactly for a white-noise input: on the controllable canonical state space, transition
+    ``expm(A dt)`` and discrete noise covariance by Van Loan's method, so the samples have
+    the autocorrelation of the continuous process (a zero-order hold of discrete noise
+    through the ZOH-discretized filter would instead raise the spectrum by about 5 % at an
+    eighth of the sample rate). The recursion runs in ``scipy.signal.lfilter``, seeded by
+    ``numpy.random.default_rng(seed)``. A burn-in of ``10 / (zeta_g omega_g)`` is run and
+    discarded so the process is stationary from t = 0. The process is then multiplied by
+    ``envelope`` (:data:`DEFAULT_ENVELOPE`: 2 s rise, plateau to 10 s, decay 0.3 /s;
+    ``None``: stationary), high-pass filtered lightly (4th-order zero-phase Butterworth at
+    ``highpass_hz``, ``None`` for none: a baseline correction, since the Kanai-Tajimi
+    spectrum is non-zero at 0 Hz and the ground displacement would drift), given
+    raised-cosine tapers of ``taper_s`` at both ends (0 for none; the zero-phase high-pass
+    leaves small non-zero end values) and scaled so that the peak absolute acceleration
+    equals ``pga_m_s2`` exactly.
 
     The one-sided spectrum of the stationary process has its peak at
     ``omega_g sqrt(sqrt(1 + 8 zeta_g^2) - 1) / (2 zeta_g)`` (0.82 omega_g for
     zeta_g = 0.6).
-
-    Parameters
-    ----------
-    duration_s : float
-        Record length, s.
-    rate_hz : float
-        Sample rate, Hz; ``omega_g_rad_s / (2 pi)`` must be below its Nyquist frequency.
-    pga_m_s2 : float
-        Target peak ground acceleration, m/s^2.
-    seed : int
-        Seed of the generator.
-    omega_g_rad_s : float, optional
-        Ground filter frequency, rad/s (15.6: firm soil, the classic value).
-    zeta_g : float, optional
-        Ground filter damping ratio (0.6).
-    envelope : JenningsEnvelope or None, optional
-        Amplitude envelope (:data:`DEFAULT_ENVELOPE`: 2 s rise, plateau to 10 s, decay
-        0.3 /s); ``None`` for a stationary record.
-    highpass_hz : float or None, optional
-        Corner of the baseline high-pass, Hz; ``None`` for none.
-    taper_s : float, optional
-        Length of each end taper, s (0 for none).
     """
     spec = _kanai_tajimi_spec(
         duration_s,

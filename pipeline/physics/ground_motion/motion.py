@@ -1,8 +1,7 @@
 """The :class:`GroundMotion` record: a uniformly sampled ground acceleration, m/s^2.
 
-Its processing methods (:meth:`GroundMotion.scaled`, :meth:`GroundMotion.resampled`,
-:meth:`GroundMotion.padded`) return new objects and append a
-:class:`~pipeline.data.ProcessingStep` to ``steps``.
+Its processing methods (:meth:`GroundMotion.scaled`, :meth:`GroundMotion.resampled`)
+return new objects and append a :class:`~pipeline.data.ProcessingStep` to ``steps``.
 """
 
 from __future__ import annotations
@@ -15,7 +14,7 @@ import numpy as np
 from scipy import interpolate, signal
 
 from pipeline.data import ProcessingStep
-from pipeline.physics.ground_motion._checks import nonnegative_finite, positive_finite
+from pipeline.physics.ground_motion._checks import positive_finite
 
 __all__ = ["GroundMotion"]
 
@@ -38,29 +37,13 @@ _FIR_HALF_LEN_PER_RATE = 20
 class GroundMotion:
     """A uniformly sampled ground acceleration record.
 
-    Parameters
-    ----------
-    name : str
-        Short name (a record key or the file stem). Free text: never use as a path.
-    dt_s : float
-        Sample interval, s (positive).
-    acc_m_s2 : numpy.ndarray
-        Ground acceleration, m/s^2, one value per sample, sample k at t = k dt_s.
-        Stored as a read-only ``float64`` copy.
-    source : str
-        File path or description of how the record was made.
-    scale : float, optional
-        Scale factor already applied to ``acc_m_s2`` relative to the source.
-    units_note : str, optional
-        How the source units were converted to m/s^2.
-    description : str, optional
-        Longer human description (for example the AT2 header's event line).
-    steps : tuple of ProcessingStep, optional
-        Processing applied since the record was read, in order.
-
-    Notes
-    -----
-    Equality is identity (``eq=False``): records hold arrays.
+    ``name``: a record key or the file stem (free text: never use as a path); ``dt_s``:
+    the sample interval (s, positive); ``acc_m_s2``: one value a sample, sample k at
+    t = k dt_s, stored as a read-only ``float64`` copy; ``source``: the file path or how
+    the record was made; ``scale``: the factor already applied relative to the source;
+    ``units_note``: how the source units were converted; ``description``: a longer human
+    description (the AT2 header's event line); ``steps``: the processing applied since the
+    record was read, in order. Equality is identity (``eq=False``): records hold arrays.
     """
 
     name: str
@@ -146,12 +129,8 @@ class GroundMotion:
         )
 
     def scaled(self, factor: float) -> GroundMotion:
-        """Return the record multiplied by ``factor`` (name unchanged, scale multiplied).
-
-        Parameters
-        ----------
-        factor : float
-            Finite and non-zero; a negative factor also reverses the polarity.
+        """Return the record multiplied by ``factor`` (finite, non-zero; a negative one also
+        reverses the polarity): name unchanged, scale multiplied.
         """
         try:
             f = float(factor)
@@ -166,7 +145,7 @@ class GroundMotion:
         )
 
     def resampled(self, rate_hz: float) -> GroundMotion:
-        """Return the record band-limited and resampled to ``rate_hz``.
+        """Return the record band-limited and resampled to ``rate_hz`` (positive).
 
         The output has ``dt_s = 1 / rate_hz`` and covers the same time span
         ``[0, duration_s]``. Content above the lower of the two Nyquist frequencies is
@@ -177,16 +156,10 @@ class GroundMotion:
         ``fractions.Fraction(ratio).limit_denominator``), polyphase filtering by
         :func:`scipy.signal.resample_poly` (Kaiser-windowed FIR, beta 8.6, pass-band
         ripple about 5e-5; ``padtype="line"`` so an offset or trend at the ends does
-        not ring). Otherwise the record is
-        upsampled by an integer factor with ``resample_poly`` to a dense grid (at least
-        8 times the target rate) through a Kaiser FIR whose cutoff is the lower Nyquist
-        frequency, and a cubic spline through the dense samples is evaluated on the
-        target grid.
-
-        Parameters
-        ----------
-        rate_hz : float
-            Target sample rate, Hz (positive).
+        not ring). Otherwise the record is upsampled by an integer factor with
+        ``resample_poly`` to a dense grid (at least 8 times the target rate) through a
+        Kaiser FIR whose cutoff is the lower Nyquist frequency, and a cubic spline through
+        the dense samples is evaluated on the target grid.
         """
         fs_new = positive_finite("rate_hz", rate_hz)
         fs_old = 1.0 / self.dt_s
@@ -237,46 +210,14 @@ class GroundMotion:
         )
 
     def at(self, t_s: np.ndarray | float) -> np.ndarray:
-        """Evaluate the record at arbitrary times by linear interpolation.
+        """The record at times ``t_s`` (s, finite, any shape) by linear interpolation, m/s^2.
 
         Zero before t = 0 and after the last sample (the ground is at rest). Used to
         feed a simulator on its own time grid. Linear interpolation does not
         band-limit: if the target grid is coarser than the record's, call
         :meth:`resampled` first, or the high-frequency content aliases.
-
-        Parameters
-        ----------
-        t_s : array_like
-            Times, s (finite).
-
-        Returns
-        -------
-        numpy.ndarray
-            Acceleration, m/s^2, same shape as ``t_s``.
         """
         t = np.asarray(t_s, dtype=np.float64)
         if not np.all(np.isfinite(t)):
             raise ValueError("t_s must be finite")
         return np.interp(t, self.t_s, self.acc_m_s2, left=0.0, right=0.0)
-
-    def padded(self, pre_s: float, post_s: float) -> GroundMotion:
-        """Return the record with zeros added before and after.
-
-        Parameters
-        ----------
-        pre_s, post_s : float
-            Non-negative durations, s, rounded to whole samples. The padded record
-            starts again at t = 0, so the original motion starts at ``pre_s``.
-        """
-        pre = nonnegative_finite("pre_s", pre_s)
-        post = nonnegative_finite("post_s", post_s)
-        n_pre = round(pre / self.dt_s)
-        n_post = round(post / self.dt_s)
-        acc = np.concatenate([np.zeros(n_pre), self.acc_m_s2, np.zeros(n_post)])
-        return self._derive(
-            ProcessingStep(
-                "pad",
-                {"pre_s": n_pre * self.dt_s, "post_s": n_post * self.dt_s},
-            ),
-            acc_m_s2=acc,
-        )

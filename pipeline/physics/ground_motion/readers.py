@@ -41,22 +41,13 @@ def _at2_units(path: Path, line: str) -> tuple[float, str]:
 
 
 def read_at2(path: str | Path) -> GroundMotion:
-    """Read a PEER NGA ``.AT2`` acceleration file.
+    """Read a PEER NGA ``.AT2`` acceleration file (read only).
 
     Layout: four header lines (title; event, date, station, component; units, e.g.
     ``ACCELERATION TIME SERIES IN UNITS OF G``; ``NPTS=  5590, DT= .0050 SEC`` or the
-    older ``5590 0.0050 NPTS, DT``), then the NPTS values, several per line.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The file (read only).
-
-    Returns
-    -------
-    GroundMotion
-        Named after the file stem, values converted to m/s^2 with g = 9.80665 m/s^2;
-        ``description`` is the header's second line.
+    older ``5590 0.0050 NPTS, DT``), then the NPTS values, several per line. The record
+    is named after the file stem, its values converted to m/s^2 with g = 9.80665 m/s^2,
+    its ``description`` the header's second line.
 
     Raises
     ------
@@ -149,29 +140,15 @@ def read_csv_record(
     units: str = "g",
     dt_s: float | None = None,
 ) -> GroundMotion:
-    """Read a ground motion from a CSV file.
+    """Read a ground motion from a CSV file (read only).
 
     Two columns (time in s, acceleration) separated by commas or whitespace, with or
-    without one header row; or a single acceleration column when ``dt_s`` is given.
-    Blank lines and lines starting with ``#`` are skipped. The time step must be
-    uniform to a relative 1e-6; a record whose first time is not zero is shifted to
-    start at t = 0 (logged).
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The file (read only).
-    units : str, optional
-        Units of the acceleration column: ``"g"``, ``"m/s2"`` (or ``"m/s^2"``) or
-        ``"cm/s2"`` (or ``"cm/s^2"``).
-    dt_s : float, optional
-        Sample interval, s. Required for a one-column file; with a two-column file it
-        must agree with the time column.
-
-    Raises
-    ------
-    ValueError
-        Naming the file (and line) and the problem.
+    without one header row; or a single acceleration column when ``dt_s`` is given (with
+    two columns ``dt_s`` must agree with the time column). ``units`` of the acceleration:
+    ``"g"``, ``"m/s2"`` (or ``"m/s^2"``) or ``"cm/s2"`` (or ``"cm/s^2"``). Blank lines and
+    lines starting with ``#`` are skipped. The time step must be uniform to a relative
+    1e-6; a record whose first time is not zero is shifted to start at t = 0 (logged). A
+    bad file is a ValueError naming the file (and line) and the problem.
     """
     p = Path(path)
     key = units.strip().lower() if isinstance(units, str) else units

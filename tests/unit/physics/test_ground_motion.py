@@ -125,19 +125,6 @@ def test_at_linear_interpolation_and_zero_outside() -> None:
         g.at(np.array([np.nan]))
 
 
-def test_padded() -> None:
-    g = GroundMotion("p", 0.01, np.array([1.0, 2.0, 3.0]), "t")
-    p = g.padded(0.03, 0.02)
-    assert_array_equal(p.acc_m_s2, [0, 0, 0, 1, 2, 3, 0, 0])
-    assert p.dt_s == g.dt_s
-    assert p.steps[-1].name == "pad"
-    assert_allclose(p.at(np.array([0.035, 0.04])), [1.5, 2.0])
-    with pytest.raises(ValueError, match="pre_s"):
-        g.padded(-1.0, 0.0)
-    with pytest.raises(ValueError, match="post_s"):
-        g.padded(0.0, float("nan"))
-
-
 # ------------------------------------------------------------------------------- AT2
 
 

@@ -11,9 +11,9 @@ import pytest
 
 from pipeline.config import load_config
 from pipeline.formats.outputs import kinematics_columns, kinematics_frame
-from pipeline.io import atomic_write_parquet_chunks
 from pipeline.reconstruct import reconstruct
 from pipeline.run import jobs
+from tests.builders.parquet_reference import write_frames_as_row_groups
 from tests.builders.trials import SyntheticSpec, make_trial_and_truth
 
 
@@ -48,7 +48,7 @@ def test_row_groups_from_the_arrays_are_the_file_of_the_frame_chunks(
     monkeypatch.setattr(jobs, "PARQUET_CHUNK_ROWS", 500)
     jobs._write_table(tmp_path / "cols.parquet", kinematics_columns, kin)
     chunks = (whole.iloc[a : a + 500].reset_index(drop=True) for a in range(0, len(whole), 500))
-    atomic_write_parquet_chunks(tmp_path / "frames.parquet", chunks)
+    write_frames_as_row_groups(tmp_path / "frames.parquet", chunks)
     assert (tmp_path / "cols.parquet").read_bytes() == (tmp_path / "frames.parquet").read_bytes()
     a, b = pq.read_table(tmp_path / "cols.parquet"), pq.read_table(tmp_path / "frames.parquet")
     assert a.schema.equals(b.schema, check_metadata=True) and a.equals(b)

@@ -1,0 +1,26 @@
+"""Reference of ``pipeline.io.atomic_write_parquet_columns``: pandas frames written as
+the row groups of one Parquet file by pyarrow's writer, for the tests."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+
+def write_frames_as_row_groups(path: Path, frames: Iterable[pd.DataFrame]) -> None:
+    """Write frames (the same columns, in order) as the row groups of one Parquet file,
+    without the index; read back, the file is the frames concatenated."""
+    writer = None
+    try:
+        for df in frames:
+            table = pa.Table.from_pandas(df, preserve_index=False)
+            if writer is None:
+                writer = pq.ParquetWriter(path, table.schema)
+            writer.write_table(table)
+    finally:
+        if writer is not None:
+            writer.close()

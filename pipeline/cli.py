@@ -89,6 +89,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--encoding", choices=["protobuf", "json"], default=None, help="sample block encoding"
     )
     sp.add_argument("--force", action="store_true", help="overwrite an existing day folder")
+    sp.add_argument(
+        "--trials",
+        default=None,
+        help="comma-separated trial names to run, the others left out (each keeps its "
+        "sequence number), e.g. white-noise-id,actuator-id",
+    )
 
     sp = sub.add_parser("inspect", help="print a raw day as a table (trials, laws, flags)")
     sp.add_argument("day", help="raw day folder, e.g. raw/2026-12-12")
@@ -234,10 +240,14 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def _cmd_lab(args: argparse.Namespace) -> int:
-    """``shaketable lab CONFIG --out DIR [--seed N] [--encoding E] [--force]``."""
+    """``shaketable lab CONFIG --out DIR [--seed N] [--encoding E] [--force]
+    [--trials NAMES]``."""
     from pipeline.lab.day import build_day, load_schedule
+    from pipeline.lab.schedule import only_trials
 
     schedule = load_schedule(args.config)
+    if args.trials is not None:
+        schedule = only_trials(schedule, [n.strip() for n in args.trials.split(",") if n.strip()])
     out = Path(args.out) if args.out else Path("raw") / schedule.date
     if out.exists() and not args.force:
         raise UsageError(f"{out} exists: refusing to overwrite it without --force")

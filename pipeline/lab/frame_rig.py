@@ -49,6 +49,7 @@ from pipeline.lab.table import (
 )
 
 __all__ = [
+    "FREQUENCY_TOLERANCE",
     "ComplexModes",
     "FrameMembers",
     "FramePerturbation",
@@ -65,6 +66,13 @@ __all__ = [
 
 #: Column lines of the plane frame (one bay).
 _COLUMN_LINES = 2
+#: How far (relative) the sized frame's natural frequencies may lie from the drawing's
+#: (:func:`size_frame`). Three stories match exactly (1e-9); the five-story nominal rig
+#: with the drawn 3.5-4.5 % coupling comes within 1.6-2.4 % and no closer (flexible
+#: beams spread the frequencies wider than a shear building's), so 3 %: the spread of
+#: the drawing's own story stiffnesses (+-3 %, +-1.5 % in frequency) twice over. The
+#: truth holds the frame's own frequencies, whatever the drawing's.
+FREQUENCY_TOLERANCE = 0.03
 
 
 # ------------------------------------------------------------------------- the frame
@@ -179,11 +187,19 @@ def size_frame(
     masses_kg: Sequence[float] | np.ndarray,
     story_stiffness_N_per_m: Sequence[float] | np.ndarray, *, coupling: float,
     story_height_m: float, bay_width_m: float = 1.5, ratio_if_no_coupling: float = 3.0,
+    frequency_tolerance: float = FREQUENCY_TOLERANCE,
 ) -> FrameMembers:  # fmt: skip
     """Members whose frame has the natural frequencies of the shear drawing (columns of
     story stiffness ``story_stiffness_N_per_m``, rigid beams) with ``masses_kg``, and a
     largest non-adjacent coupling of ``coupling`` (:func:`nonadjacent_coupling`; below
-    three stories the beams are ``ratio_if_no_coupling`` times the columns)."""
+    three stories the beams are ``ratio_if_no_coupling`` times the columns).
+
+    The columns fit the drawing's frequencies in least squares (of their logarithms);
+    the fit is accepted when every frequency is within ``frequency_tolerance``
+    (relative) of the drawing's. A frame of three stories matches them exactly; one of
+    five with beams flexible enough for 3.5-4.5 % coupling cannot have a shear
+    building's frequency spacing (its first mode comes out 1-2.5 % low, its top mode
+    1-2 % high: :data:`FREQUENCY_TOLERANCE`)."""
     m = np.asarray(masses_kg, float)
     k = np.asarray(story_stiffness_N_per_m, float)
     h, bay = float(story_height_m), float(bay_width_m)
@@ -202,7 +218,7 @@ def size_frame(
 
         x0 = np.full(k.size, math.log((4.0 + 6.0 * ratio) / (1.0 + 6.0 * ratio)))
         sol = opt.least_squares(resid, x0, xtol=1e-14, ftol=1e-14, gtol=1e-14)
-        if np.max(np.abs(sol.fun)) > 1e-9:
+        if np.max(np.abs(sol.fun)) > math.log1p(frequency_tolerance):
             return None
         return _members(drawing_EI * np.exp(sol.x), ratio, h, bay)
 

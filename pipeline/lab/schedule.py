@@ -18,6 +18,7 @@ or range is a :class:`~pipeline.config.ConfigError` naming it.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import math
 import os
@@ -42,6 +43,7 @@ __all__ = [
     "ExcitationConfig",
     "TrialConfig",
     "load_schedule",
+    "only_trials",
     "rig_daq_channels",
 ]
 
@@ -585,3 +587,23 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
         daq_rate_hz=daq_rate, channel_rates_hz=channel_rates, omit_channels=omit,
         rig_kind=rig_kind,
     )  # fmt: skip
+
+
+def only_trials(schedule: DaySchedule, names: Sequence[str]) -> DaySchedule:
+    """The schedule with only the trials named ``names`` (``[[trials]] name``), each
+    keeping its sequence number, stem and start slot (``shaketable lab --trials``): for
+    instance a day of the identification runs alone. Controllers are designed only for
+    the controlled trials kept. Raises :class:`ConfigError` naming an unknown name, or
+    when none is given."""
+    wanted = [str(n) for n in names]
+    known = [tr.name for tr in schedule.trials]
+    unknown = [n for n in wanted if n not in known]
+    if unknown:
+        raise ConfigError(
+            f"{schedule.source}: no trial named {', '.join(unknown)} (the schedule has "
+            f"{', '.join(known)})"
+        )
+    if not wanted:
+        raise ConfigError(f"{schedule.source}: no trial named to keep")
+    kept = tuple(tr for tr in schedule.trials if tr.name in wanted)
+    return dataclasses.replace(schedule, trials=kept)

@@ -19,6 +19,7 @@ from pipeline.formats.truth import load_truth, read_rig_truth
 from pipeline.lab.day import build_day
 from pipeline.lab.frame_plant import FramePlant, advance, frame_plant, step_plant
 from pipeline.lab.frame_rig import (
+    FREQUENCY_TOLERANCE,
     condensed_lateral_stiffness,
     draw_frame_rig,
     nonadjacent_coupling,
@@ -269,3 +270,27 @@ def test_a_short_frame_day_builds_and_the_pipeline_processes_it(tmp_path: Path) 
     err = np.abs(ident["frequencies_hz"]["error_pct"])
     assert np.all(err < 10.0)
     assert any("fit_quality" in f for f in result.summary["model"]["flags"])
+
+
+def test_five_story_frame_is_drawn_within_the_frequency_tolerance() -> None:
+    # the 5-story nominal rig (configs/lab-5story.toml): no frame with 3.5-4.5 % coupling
+    # has the shear drawing's frequencies exactly; sized in least squares, within 3 %
+    k = np.array([1307e3, 1200e3, 1100e3, 1000e3, 910e3])
+    m = np.full(5, 981.0)
+    members = size_frame(m, k, coupling=0.04, story_height_m=H_M, bay_width_m=BAY_M)
+    K = members.stiffness()
+    assert nonadjacent_coupling(K, k) == pytest.approx(0.04, abs=1e-6)
+    Ks = np.diag(k + np.append(k[1:], 0.0)) - np.diag(k[1:], 1) - np.diag(k[1:], -1)
+    f_frame = np.sort(np.sqrt(np.linalg.eigvals(np.linalg.solve(np.diag(m), K)).real))
+    f_drawing = np.sort(np.sqrt(np.linalg.eigvals(np.linalg.solve(np.diag(m), Ks)).real))
+    rel = f_frame / f_drawing - 1.0
+    assert np.max(np.abs(rel)) <= FREQUENCY_TOLERANCE
+    assert 0.01 < np.max(np.abs(rel)) < 0.025  # measured: 1.9 %, mode 1 low, mode 5 high
+    assert rel[0] < 0 < rel[-1]
+    for seed in (1, 2, 3):
+        rig = _rig(5, seed)
+        c = nonadjacent_coupling(rig.K, rig.drawing_story_stiffness_N_per_m)
+        assert 0.035 <= c <= 0.045
+    with pytest.raises(ValueError, match=r"non-adjacent coupling of 0\.045"):
+        size_frame(m, k, coupling=0.045, story_height_m=H_M, bay_width_m=BAY_M,
+                   frequency_tolerance=0.01)  # fmt: skip

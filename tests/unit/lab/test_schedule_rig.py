@@ -110,3 +110,18 @@ def test_design_model_key() -> None:
     nominal["controller"]["design_model"] = "truth"
     with pytest.raises(ConfigError, match=r"controller\.design_model must be one of"):
         load_schedule(nominal)
+
+
+def test_only_trials_keeps_the_named_trials_with_their_sequence() -> None:
+    from pipeline.lab.schedule import only_trials
+
+    full = load_schedule(FIVE)
+    ids = only_trials(full, ["actuator-id", "white-noise-id"])
+    assert [tr.stem for tr in ids.trials] == ["01-white-noise-id", "02-actuator-id"]
+    assert ids.rig == full.rig and ids.seed == full.seed
+    one = only_trials(full, ["el-centro-lqr"])
+    assert [tr.stem for tr in one.trials] == ["04-el-centro-lqr"]
+    with pytest.raises(ConfigError, match="no trial named taft-none"):
+        only_trials(full, ["white-noise-id", "taft-none"])
+    with pytest.raises(ConfigError, match="no trial named to keep"):
+        only_trials(full, [])

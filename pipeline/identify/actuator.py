@@ -26,7 +26,9 @@ import scipy.signal as sig
 from pipeline.config import IdentifyConfig
 from pipeline.data import ActuatorModel, FrequencyResponse
 from pipeline.identify.spectra import (
+    BAND_CONSISTENCY_BANDS,
     WelchFRF,
+    band_consistency_stderr,
     block_bootstrap,
     h1_sigma,
     jacobian_stderr,
@@ -68,7 +70,9 @@ def actuator_frf(f_hz: np.ndarray, gain: float, bandwidth_hz: float, delay_s: fl
 class ActuatorPathID:
     """Result of :func:`identify_actuator_path`. The actuator's ``*_stderr`` are the
     stated errors: ``stderr_statistical`` (bootstrap where computed, else Jacobian)
-    times the fit's Birge ratio ``sqrt(max(1, chi2_red))``."""
+    times the fit's Birge ratio ``sqrt(max(1, chi2_red))``, or where larger the
+    sub-bands' consistency (:func:`~pipeline.identify.spectra.band_consistency_stderr`,
+    model-form error; in ``fit["stderr_band_consistency"]``)."""
 
     actuator: ActuatorModel
     frf: FrequencyResponse
@@ -211,6 +215,22 @@ def _actuator_bootstrap(
     return {"gain": float(sd[0]), "bandwidth_hz": float(sd[1]), "delay_s": float(sd[2])}
 
 
+def _actuator_band_errors(
+    spec: _ActuatorSpectrum, theta: np.ndarray, sigma: np.ndarray
+) -> dict[str, float]:
+    """The model-form standard errors of gain, bandwidth and delay from the consistency
+    of the fit over disjoint sub-bands (:func:`band_consistency_stderr`), refit per band
+    from ``theta``; ``sigma`` the fitted bins' H1 standard errors."""
+    fk, Hk = spec.f_hz[spec.keep], spec.H[spec.keep]
+
+    def refit(bins: slice) -> np.ndarray:
+        x = _fit_actuator_frf(theta, fk[bins], Hk[bins], sigma[bins]).x
+        return np.array([math.exp(x[0]), math.exp(x[1]), x[2]])
+
+    sd = band_consistency_stderr(refit, fk.size)
+    return {"gain": float(sd[0]), "bandwidth_hz": float(sd[1]), "delay_s": float(sd[2])}
+
+
 def identify_actuator_path(
     cmd_m: np.ndarray,
     actuator_disp_m: np.ndarray,
@@ -246,13 +266,16 @@ def identify_actuator_path(
     fk, Hk = f[keep], H[keep]
     g0, fa0, tau0 = _actuator_start(fk, Hk)
     theta0 = np.array([math.log(g0), math.log(fa0), tau0])
-    res = _fit_actuator_frf(theta0, fk, Hk, h1_sigma(Hk, coh[keep], spec.n_avg))
+    sigma_k = h1_sigma(Hk, coh[keep], spec.n_avg)
+    res = _fit_actuator_frf(theta0, fk, Hk, sigma_k)
     _cov, se, chi2 = jacobian_stderr(res)
     g, fa, tau = math.exp(res.x[0]), math.exp(res.x[1]), float(res.x[2])
     se_jac = {"gain": g * se[0], "bandwidth_hz": fa * se[1], "delay_s": float(se[2])}
     se_boot = _actuator_bootstrap(spec, res.x, cfg)
     stated, statistical, birge = stated_and_statistical(se_boot, se_jac, chi2)
-    se_use = {k: float(v) for k, v in stated.items()}
+    se_band = _actuator_band_errors(spec, res.x, sigma_k)
+    # stated: the larger of the statistical x Birge and the sub-bands' consistency
+    se_use = {k: max(float(v), se_band[k]) for k, v in stated.items()}
     act = ActuatorModel(
         bandwidth_hz=fa,
         delay_s=tau,
@@ -293,6 +316,9 @@ def identify_actuator_path(
             "reduced_chi2": chi2,
             "birge_ratio": birge,
             "stderr_statistical": "bootstrap over Welch segments" if se_boot else "Jacobian",
+            "stderr_band_consistency": se_band,
+            "stderr": "the larger of statistical x birge_ratio and stderr_band_consistency "
+            f"({BAND_CONSISTENCY_BANDS} sub-bands)",
             "cmd_lowpass": list(cmd_lowpass) if cmd_lowpass else None,
             "disp_lowpass": list(disp_lowpass) if disp_lowpass else None,
             "n_bootstrap": int(cfg.n_bootstrap) if se_boot else 0,

@@ -6,6 +6,7 @@ standard errors of a least-squares fit (shared by the structure and actuator fit
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -19,7 +20,9 @@ import scipy.signal as sig
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "BAND_CONSISTENCY_BANDS",
     "WelchFRF",
+    "band_consistency_stderr",
     "birge_ratio",
     "block_bootstrap",
     "delta_method_stderr",
@@ -289,6 +292,32 @@ def birge_ratio(reduced_chi2: float) -> float:
     if not math.isfinite(reduced_chi2):
         return math.nan
     return math.sqrt(max(1.0, float(reduced_chi2)))
+
+
+#: Disjoint contiguous sub-bands of :func:`band_consistency_stderr`: each must hold
+#: enough bins to determine every parameter of the fit; three measured on the actuator
+#: test (0.75-54 Hz, 209 bins: 70 a band).
+BAND_CONSISTENCY_BANDS = 3
+
+
+def band_consistency_stderr(
+    refit: Callable[[slice], np.ndarray], n_bins: int, n_bands: int = BAND_CONSISTENCY_BANDS
+) -> np.ndarray:
+    """The standard error of a frequency-domain fit's parameters from the consistency of
+    its sub-bands: ``refit(bins)`` fits the model to the contiguous slice ``bins`` of the
+    ``n_bins`` fitted bins alone and returns the parameters; the sub-band estimates' sample
+    standard deviation over ``sqrt(n_bands)`` is returned (a jackknife over disjoint
+    bands: the error of their mean, which the full fit's estimate is).
+
+    A model that describes the data has the same parameters in every band up to the
+    statistical error, and then this is the statistical error again. A model that does
+    not (unmodelled dynamics, an estimator's bias or a compensated filter's residual that
+    changes across the band) gets a band-dependent estimate, and the scatter counts it:
+    model-form error that a reduced chi-square near 1 does not show, because each band's
+    misfit is absorbed by the parameters."""
+    edges = np.linspace(0, n_bins, n_bands + 1).round().astype(int)
+    est = np.array([np.ravel(refit(slice(int(a), int(b)))) for a, b in itertools.pairwise(edges)])
+    return est.std(axis=0, ddof=1) / math.sqrt(n_bands)
 
 
 def stated_and_statistical(

@@ -29,7 +29,7 @@ import scipy.optimize as so
 from pipeline.identify.general_model import GeneralStructureProblem, complex_modes
 from pipeline.identify.quality import MAX_REDUCED_CHI2
 from pipeline.identify.shear_model import StructureProblem, modal_params
-from pipeline.identify.spectra import delta_method_stderr, jacobian_stderr
+from pipeline.identify.spectra import WelchFRF, delta_method_stderr, h1_sigma, jacobian_stderr
 from pipeline.physics.structure import (
     StructuralModel,
     modal_damping_matrix,
@@ -42,6 +42,7 @@ __all__ = [
     "CandidateFit",
     "equivalent_story_stiffness",
     "general_candidate",
+    "general_jackknife",
     "model_selection",
     "shear_candidate",
 ]
@@ -204,6 +205,54 @@ def general_candidate(
             "stiffness_K_N_per_m": K.tolist(),
         },
     )
+
+
+def general_jackknife(
+    general: CandidateFit, welch: WelchFRF, n_avg: float, block: int, max_nfev: int = 10
+) -> dict[str, np.ndarray]:
+    """The general model's statistical errors by a delete-one-block jackknife over the
+    Welch segments: the segments, run by run, in contiguous blocks of ``block`` (the
+    overlap's reach), each block left out in turn and the model refitted from its
+    solution (at most ``max_nfev`` evaluations); ``sqrt((g - 1) / g sum (x_i - mean)^2)``
+    over the ``g`` replicates, floored by the Jacobian's (taken back to the data's
+    scatter). Empty with fewer than 3 blocks.
+
+    The Jacobian treats the H1 bins as independent; the window and the leakage kernel
+    correlate neighbouring bins, and on the shear fit, where both are computed, the
+    bootstrap over segments is 1.0-3.1 times the Jacobian. A replicate's refit is as
+    dear as the fit (a bootstrap's 20 of them would double a day's identification), so
+    the general model resamples by blocks."""
+    prob = general.problem
+    assert isinstance(prob, GeneralStructureProblem)
+    groups = [
+        idx[i : i + block]
+        for run in np.unique(welch.run_of_segment)
+        for idx in [np.flatnonzero(welch.run_of_segment == run)]
+        for i in range(0, idx.size, block)
+    ]
+    if len(groups) < 3:
+        return {}
+    k0 = general.story_stiffness_N_per_m
+    draws = []
+    for left_out in groups:
+        keep = np.setdiff1d(np.arange(welch.n_segments), left_out)
+        Hb, cohb = welch.estimate(keep)
+        sb = h1_sigma(Hb, cohb, n_avg * keep.size / welch.n_segments)
+        rb = so.least_squares(prob.residual, general.theta, args=(Hb, sb), method="trf",
+                              x_scale=1.0, max_nfev=max_nfev)  # fmt: skip
+        Kb = prob.matrices(rb.x)[0] - prob.added_K
+        draws.append(np.concatenate([equivalent_story_stiffness(prob.m, Kb, k0),
+                                     prob.damping(rb.x), prob.frequencies(rb.x)]))  # fmt: skip
+    D = np.array(draws)
+    g = D.shape[0]
+    jack = np.sqrt((g - 1) / g * np.sum((D - D.mean(axis=0)) ** 2, axis=0))
+    n = prob.m.size
+    unscale = 1.0 / math.sqrt(general.chi2) if general.chi2 > 0 else math.nan
+    out = {}
+    for j, key in enumerate(("story_stiffness_N_per_m", "damping_ratios", "frequencies_hz")):
+        floor = np.asarray(general.se_jac[key], float) * unscale
+        out[key] = np.maximum(jack[j * n : (j + 1) * n], floor)
+    return out
 
 
 def model_selection(shear: CandidateFit, general: CandidateFit) -> dict[str, Any]:

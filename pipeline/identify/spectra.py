@@ -30,6 +30,7 @@ __all__ = [
     "h1_sigma",
     "jacobian_stderr",
     "leakage_kernel",
+    "local_birge_ratios",
     "stated_and_statistical",
     "welch_frf",
 ]
@@ -318,6 +319,47 @@ def band_consistency_stderr(
     edges = np.linspace(0, n_bins, n_bands + 1).round().astype(int)
     est = np.array([np.ravel(refit(slice(int(a), int(b)))) for a, b in itertools.pairwise(edges)])
     return est.std(axis=0, ddof=1) / math.sqrt(n_bands)
+
+
+#: :func:`local_birge_ratios` judges a mode on the bins within this many half-power
+#: bandwidths ``2 zeta f`` of its frequency (each side), and on at least
+#: :data:`LOCAL_BIRGE_MIN_BINS` bins each side.
+LOCAL_BIRGE_HALF_POWER_BANDS = 2.0
+LOCAL_BIRGE_MIN_BINS = 3
+
+
+def local_birge_ratios(
+    f_hz: np.ndarray,
+    weighted_residual: np.ndarray,
+    mask: np.ndarray,
+    frequencies_hz: np.ndarray,
+    damping_ratios: np.ndarray,
+) -> np.ndarray:
+    """Each mode's Birge ratio :func:`birge_ratio` of the fit's residual near its
+    resonance alone: the reduced chi-square of the weighted complex residual
+    ``weighted_residual`` ``(n_f, n_out)`` (model minus measured over the H1 standard
+    error, at ``f_hz``; entries where ``mask`` is false are not fitted) over the bins
+    within :data:`LOCAL_BIRGE_HALF_POWER_BANDS` half-power bandwidths of the mode
+    (at least :data:`LOCAL_BIRGE_MIN_BINS` bins each side), two real degrees of freedom
+    a complex residual. 1 for a mode with no fitted bin.
+
+    A mode's frequency and damping are set by the few bins around its peak; a model
+    that misses the peak's shape there (non-classical damping, an unmodelled coupling)
+    leaves a local misfit that the reduced chi-square over the whole band, mostly bins
+    the model explains, dilutes. Widening that mode's errors by its local ratio states
+    that model-form error where it acts."""
+    f = np.asarray(f_hz, float)
+    df = float(np.median(np.diff(f))) if f.size > 1 else 0.0
+    r2 = np.where(mask, np.abs(weighted_residual) ** 2, 0.0)
+    out = np.ones(len(frequencies_hz))
+    for i, (fr, z) in enumerate(zip(frequencies_hz, damping_ratios, strict=True)):
+        half = max(LOCAL_BIRGE_HALF_POWER_BANDS * 2.0 * float(z) * float(fr),
+                   LOCAL_BIRGE_MIN_BINS * df)  # fmt: skip
+        near = np.abs(f - float(fr)) <= half
+        n = int(mask[near].sum())
+        if n > 0:
+            out[i] = birge_ratio(float(r2[near].sum()) / (2.0 * n))
+    return out
 
 
 def stated_and_statistical(

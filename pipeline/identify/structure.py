@@ -11,6 +11,7 @@ of each run (:func:`_run_frfs`). The method is described in :mod:`pipeline.ident
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -24,8 +25,10 @@ import scipy.signal as sig
 from pipeline.config import IdentifyConfig
 from pipeline.data import FrequencyResponse
 from pipeline.identify.model_choice import (
+    CandidateFit,
     equivalent_story_stiffness,
     general_candidate,
+    general_jackknife,
     model_selection,
     shear_candidate,
 )
@@ -38,6 +41,7 @@ from pipeline.identify.spectra import (
     h1_sigma,
     jacobian_stderr,
     leakage_kernel,
+    local_birge_ratios,
     stated_and_statistical,
     welch_frf,
 )
@@ -636,6 +640,25 @@ def _fit_record(
 # ------------------------------------------------------------------------ the fit
 
 
+def _widen_by_local_misfit(
+    chosen: CandidateFit, meas: _MeasuredFRFs, stated: dict[str, Any],
+    statistical: Mapping[str, Any], birge: float,
+) -> np.ndarray:  # fmt: skip
+    """Each mode's frequency and damping ratio stated with the larger of the fit's Birge
+    ratio and the mode's own (:func:`~pipeline.identify.spectra.local_birge_ratios`,
+    model-form error near its resonance); updates ``stated`` in place and returns the
+    local ratios."""
+    prob = chosen.problem
+    rows = prob.rows
+    resid = (prob.model(chosen.theta) - meas.H[rows]) / meas.sigma[rows]
+    local = local_birge_ratios(prob.f[rows], resid, prob.mask[rows], chosen.frequencies_hz,
+                               chosen.damping_ratios)  # fmt: skip
+    factor = np.maximum(local, birge)
+    for key in ("frequencies_hz", "damping_ratios"):
+        stated[key] = np.asarray(statistical[key], float) * factor
+    return local
+
+
 def identify_structure(
     runs: Sequence[IdentificationRun],
     masses_kg: Sequence[float] | np.ndarray,
@@ -697,9 +720,12 @@ def identify_structure(
         selection = model_selection(shear, general)
         fit["model_selection"] = selection
         if selection["chosen"] == "general":
-            chosen = general
+            block = max(1, round(1.0 / (1.0 - cfg.welch_overlap)))
+            jack = general_jackknife(general, meas.welch, meas.n_avg, block)
+            chosen = dataclasses.replace(general, se_boot=jack)
             fit.update(general.fit)
     se_stated, se_stat, birge = stated_and_statistical(chosen.se_boot, chosen.se_jac, chosen.chi2)
+    local_birge = _widen_by_local_misfit(chosen, meas, se_stated, se_stat, birge)
     resolution = damping_resolution(
         chosen.frequencies_hz,
         chosen.damping_ratios,
@@ -714,7 +740,9 @@ def identify_structure(
         se_stated["damping_ratios"][unresolved] = np.nan
     fit["structure_model"] = chosen.name
     fit["birge_ratio"] = birge
-    fit["stderr_statistical"] = "bootstrap over Welch segments" if chosen.se_boot else "Jacobian"
+    fit["local_birge_ratios"] = local_birge.tolist()
+    resampled = "jackknife over blocks of" if chosen.name == "general" else "bootstrap over"
+    fit["stderr_statistical"] = f"{resampled} Welch segments" if chosen.se_boot else "Jacobian"
     frf = _run_frfs(runs, meas.welch, chosen.problem, chosen.theta, kinds, floors)
     log.info(
         "identified structure (%s model): f = %s Hz, zeta = %s, k = %s N/m",

@@ -77,9 +77,45 @@ def test_short_record_flags_unresolved_damping_with_nan_sigma() -> None:
     for r in range(3):
         assert math.isnan(se[r]) == (r + 1 in unresolved)
     assert np.all(np.isfinite(sid.stderr_statistical["damping_ratios"]))
-    # stated = statistical x Birge ratio where published
+    # stated = statistical x the larger of the Birge ratio and the mode's local one
     b = sid.fit["birge_ratio"]
-    assert b >= 1.0
+    local = np.asarray(sid.fit["local_birge_ratios"])
+    assert b >= 1.0 and local.shape == (3,) and np.all(local >= 1.0)
     assert_allclose(
-        sid.stderr["frequencies_hz"], b * np.asarray(sid.stderr_statistical["frequencies_hz"])
+        sid.stderr["frequencies_hz"],
+        np.maximum(b, local) * np.asarray(sid.stderr_statistical["frequencies_hz"]),
     )
+    assert_allclose(
+        sid.stderr["story_stiffness_N_per_m"],
+        b * np.asarray(sid.stderr_statistical["story_stiffness_N_per_m"]),
+    )
+
+
+def test_band_consistency_is_the_sub_band_estimates_error_of_their_mean() -> None:
+    from pipeline.identify.spectra import band_consistency_stderr
+
+    seen = []
+
+    def refit(bins: slice) -> np.ndarray:
+        seen.append((bins.start, bins.stop))
+        return np.array([1.0, 10.0]) + (bins.start / 30.0) * np.array([0.3, 0.0])
+
+    sd = band_consistency_stderr(refit, 90, n_bands=3)
+    assert seen == [(0, 30), (30, 60), (60, 90)]
+    # estimates 1.0, 1.3, 1.6: sample sd 0.3, over sqrt(3); a band-independent one: 0
+    assert_allclose(sd, [0.3 / math.sqrt(3.0), 0.0], atol=1e-15)
+
+
+def test_local_birge_ratio_sees_a_misfit_at_one_resonance_only() -> None:
+    from pipeline.identify.spectra import local_birge_ratios
+
+    f = np.arange(0.0, 20.0, 0.05)
+    resid = np.full((f.size, 2), (1.0 + 1.0j) / math.sqrt(2.0))  # |r|^2 = 1: chi2_red 1
+    near5 = np.abs(f - 5.0) <= 0.4
+    resid[near5] *= 3.0  # the model misses the 5 Hz peak: local chi2_red 9
+    mask = np.ones_like(resid, dtype=bool)
+    ratios = local_birge_ratios(f, resid, mask, np.array([2.0, 5.0]), np.array([0.01, 0.01]))
+    # within 2 x 2 zeta f = 0.2 Hz (at least 3 bins, 0.15 Hz) of each mode
+    assert_allclose(ratios, [1.0, 3.0], rtol=1e-12)
+    ratios = local_birge_ratios(f, resid, np.zeros_like(mask), np.array([5.0]), np.array([0.01]))
+    assert_allclose(ratios, [1.0])

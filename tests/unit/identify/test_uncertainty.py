@@ -110,7 +110,7 @@ def test_local_birge_ratio_sees_a_misfit_at_one_resonance_only() -> None:
     from pipeline.identify.spectra import local_birge_ratios
 
     f = np.arange(0.0, 20.0, 0.05)
-    resid = np.full((f.size, 2), (1.0 + 1.0j) / math.sqrt(2.0))  # |r|^2 = 1: chi2_red 1
+    resid = np.full((f.size, 2), 1.0 + 1.0j)  # Re and Im each 1 sigma: chi2_red 1
     near5 = np.abs(f - 5.0) <= 0.4
     resid[near5] *= 3.0  # the model misses the 5 Hz peak: local chi2_red 9
     mask = np.ones_like(resid, dtype=bool)

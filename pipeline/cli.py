@@ -89,12 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--encoding", choices=["protobuf", "json"], default=None, help="sample block encoding"
     )
     sp.add_argument("--force", action="store_true", help="overwrite an existing day folder")
-    sp.add_argument(
-        "--trials",
-        default=None,
-        help="comma-separated trial names to run, the others left out (each keeps its "
-        "sequence number), e.g. white-noise-id,actuator-id",
-    )
+    trials_help = "comma-separated trial names to run alone, e.g. white-noise-id,actuator-id"
+    sp.add_argument("--trials", default=None, help=trials_help)
 
     sp = sub.add_parser("inspect", help="print a raw day as a table (trials, laws, flags)")
     sp.add_argument("day", help="raw day folder, e.g. raw/2026-12-12")

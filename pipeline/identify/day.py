@@ -35,6 +35,7 @@ from pipeline.data import (
 )
 from pipeline.formats.outputs import NOT_IDENTIFIED
 from pipeline.identify.actuator import TendonID, identify_actuator, identify_tendon_stiffness
+from pipeline.identify.model_choice import story_stiffness_read_off
 from pipeline.identify.quality import fit_flags
 from pipeline.identify.structure import (
     IdentificationRun,
@@ -442,7 +443,8 @@ def _frame_stiffness(sid: StructureID, kh: float, kh_se: float | None, c: int) -
                 f"identify_day: the frame's stiffness {frame_K.tolist()} N/m is not "
                 f"positive definite (k_h {kh:.6g} N/m)"
             )
-        k_frame = equivalent_story_stiffness(sid.masses_kg, frame_K, k_fit)
+        start = story_stiffness_read_off(frame_K)  # the branch nearest the K itself
+        k_frame = equivalent_story_stiffness(sid.masses_kg, frame_K, start)
         se_frame = se_k.copy()
         se_frame[c - 1] = math.hypot(se_k[c - 1], kh_se or 0.0)
         return _FrameStiffness(k_fit, se_k, k_frame, se_frame, frame_K)

@@ -45,6 +45,7 @@ __all__ = [
     "general_jackknife",
     "model_selection",
     "shear_candidate",
+    "story_stiffness_read_off",
 ]
 
 
@@ -133,6 +134,16 @@ def equivalent_story_stiffness(
     return np.exp(out.x)
 
 
+def story_stiffness_read_off(K: np.ndarray) -> np.ndarray:
+    """The story stiffnesses (N/m) read off a stiffness matrix as if it were a shear
+    building's: ``k_1 = K_11 + K_12``, ``k_(i+1) = -K_(i,i+1)`` (exact for a shear
+    building; for a frame the nearest shear building to start
+    :func:`equivalent_story_stiffness` from)."""
+    K = np.asarray(K, float)
+    first = K[0, 0] + (K[0, 1] if K.shape[0] > 1 else 0.0)
+    return np.append(first, -np.diag(K, 1))
+
+
 def general_candidate(
     shear_prob: StructureProblem,
     theta_shear: np.ndarray,
@@ -167,8 +178,13 @@ def general_candidate(
     K, C, _zeta_modal, c_d = prob.matrices(res.x)
     freqs, damping, shapes = complex_modes(np.diag(m), K, C)
 
+    # started from the stiffness's own story reading, not the shear fit's stiffnesses:
+    # a general K has several shear buildings with its frequencies, and on the 5-story
+    # frame rig the shear fit's (chi2_red 80) led to another (+190 % on story 1)
+    k_start = story_stiffness_read_off(K - added_K)
+
     def story(theta: np.ndarray) -> np.ndarray:
-        return equivalent_story_stiffness(m, prob.matrices(theta)[0] - added_K, k)
+        return equivalent_story_stiffness(m, prob.matrices(theta)[0] - added_K, k_start)
 
     iu = np.triu_indices(m.size)
     se_jac = {
@@ -215,7 +231,8 @@ def general_jackknife(
     overlap's reach), each block left out in turn and the model refitted from its
     solution (at most ``max_nfev`` evaluations); ``sqrt((g - 1) / g sum (x_i - mean)^2)``
     over the ``g`` replicates, floored by the Jacobian's (taken back to the data's
-    scatter). Empty with fewer than 3 blocks.
+    scatter); the other errors (the stiffness matrix, the dashpot) are the Jacobian's.
+    Empty with fewer than 3 blocks.
 
     The Jacobian treats the H1 bins as independent; the window and the leakage kernel
     correlate neighbouring bins, and on the shear fit, where both are computed, the
@@ -248,10 +265,10 @@ def general_jackknife(
     jack = np.sqrt((g - 1) / g * np.sum((D - D.mean(axis=0)) ** 2, axis=0))
     n = prob.m.size
     unscale = 1.0 / math.sqrt(general.chi2) if general.chi2 > 0 else math.nan
-    out = {}
+    # the rest (the stiffness matrix, the dashpot) keep the Jacobian's
+    out = {key: np.asarray(v, float) * unscale for key, v in general.se_jac.items()}
     for j, key in enumerate(("story_stiffness_N_per_m", "damping_ratios", "frequencies_hz")):
-        floor = np.asarray(general.se_jac[key], float) * unscale
-        out[key] = np.maximum(jack[j * n : (j + 1) * n], floor)
+        out[key] = np.maximum(jack[j * n : (j + 1) * n], out[key])
     return out
 
 

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 import scipy.optimize as so
+import scipy.stats as sst
 
 from pipeline.identify.general_model import GeneralStructureProblem, complex_modes
 from pipeline.identify.quality import MAX_REDUCED_CHI2
@@ -230,9 +231,10 @@ def general_jackknife(
     Welch segments: the segments, run by run, in contiguous blocks of ``block`` (the
     overlap's reach), each block left out in turn and the model refitted from its
     solution (at most ``max_nfev`` evaluations); ``sqrt((g - 1) / g sum (x_i - mean)^2)``
-    over the ``g`` replicates, floored by the Jacobian's (taken back to the data's
-    scatter); the other errors (the stiffness matrix, the dashpot) are the Jacobian's.
-    Empty with fewer than 3 blocks.
+    over the ``g`` replicates times ``t_0.975(g - 1) / z_0.975`` (the replicates' few
+    degrees of freedom: a 2-sigma interval is Student's 95 % one), floored by the
+    Jacobian's (taken back to the data's scatter); the other errors (the stiffness
+    matrix, the dashpot) are the Jacobian's. Empty with fewer than 3 blocks.
 
     The Jacobian treats the H1 bins as independent; the window and the leakage kernel
     correlate neighbouring bins, and on the shear fit, where both are computed, the
@@ -262,7 +264,10 @@ def general_jackknife(
                                      prob.damping(rb.x), prob.frequencies(rb.x)]))  # fmt: skip
     D = np.array(draws)
     g = D.shape[0]
-    jack = np.sqrt((g - 1) / g * np.sum((D - D.mean(axis=0)) ** 2, axis=0))
+    # a standard deviation from g replicates is itself uncertain (g - 1 degrees of
+    # freedom): stated so that +-1.96 of it is Student's 95 % interval (2.2x for g = 3)
+    small_sample = float(sst.t.ppf(0.975, g - 1) / sst.norm.ppf(0.975))
+    jack = small_sample * np.sqrt((g - 1) / g * np.sum((D - D.mean(axis=0)) ** 2, axis=0))
     n = prob.m.size
     unscale = 1.0 / math.sqrt(general.chi2) if general.chi2 > 0 else math.nan
     # the rest (the stiffness matrix, the dashpot) keep the Jacobian's

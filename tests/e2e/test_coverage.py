@@ -30,17 +30,14 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 #: The share of a group's parameters within 2 sigma of truth the issue requires.
 MIN_SHARE = 0.90
-#: Groups known to fail, with the reason: until the parallel work of issue 21 lands (the
-#: masses from the control force; the actuator's servo order), and the frame rig's damping
-#: (open). ``xfail`` only while the share is below 90 %.
+#: Groups known to fail until the parallel work of issue 21 lands (the masses from the
+#: control force; the actuator's servo order), with the reason; ``xfail`` only while the
+#: share is below 90 %.
 KNOWN_FAILING: dict[str, str] = {
     "masses": "the weighed masses are published without a standard error; the frame rig's "
     "dynamic masses are 2-3 % above them (identified from the control force: parallel work)",
     "story stiffnesses": "on the frame rig the story stiffnesses follow the weighed masses "
     "(2-3 % low; the masses from the control force: parallel work)",
-    "damping ratios": "the frame rig's higher modes, 1-3.5 % off at 2.3-4.8 sigma: the truth "
-    "is the complex modes of the whole locked plant (piston, oil column), which the general "
-    "model (modal damping and one dashpot) does not represent; open",
     "actuator": "the frame rig's second-order servo and oil column: the first-order model's "
     "delay is 2-3 ms off (the servo order: parallel work)",
 }

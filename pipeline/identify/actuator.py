@@ -37,7 +37,9 @@ from pipeline.config import IdentifyConfig
 from pipeline.data import ActuatorModel, FrequencyResponse
 from pipeline.identify.model_choice import bic, choose_model
 from pipeline.identify.spectra import (
+    BAND_CONSISTENCY_BANDS,
     WelchFRF,
+    band_consistency_stderr,
     block_bootstrap,
     delta_method_stderr,
     h1_sigma,
@@ -80,7 +82,9 @@ def _filter_response(f_hz: np.ndarray, lowpass: tuple[float, int] | None) -> np.
 class ActuatorPathID:
     """Result of :func:`identify_actuator_path`. The actuator's ``*_stderr`` are the
     stated errors: ``stderr_statistical`` (bootstrap where computed, else Jacobian)
-    times the fit's Birge ratio ``sqrt(max(1, chi2_red))``."""
+    times the fit's Birge ratio ``sqrt(max(1, chi2_red))``, or where larger the
+    sub-bands' consistency (:func:`~pipeline.identify.spectra.band_consistency_stderr`,
+    model-form error; in ``fit["stderr_band_consistency"]``)."""
 
     actuator: ActuatorModel
     frf: FrequencyResponse
@@ -409,12 +413,14 @@ def _servo_fit(
 
 def _order1_fit(
     spec: _ActuatorSpectrum, cfg: IdentifyConfig
-) -> tuple[ServoFit, tuple[float, float, float]]:
-    """The order-1 fit (and where it started)."""
+) -> tuple[ServoFit, tuple[float, float, float], dict[str, float]]:
+    """The order-1 fit, where it started, and the sub-bands' consistency errors
+    (:func:`_actuator_band_errors`), which floor its stated errors."""
     fk, Hk = spec.f_hz[spec.keep], spec.H[spec.keep]
     g0, fa0, tau0 = _actuator_start(fk, Hk)
     theta0 = np.array([math.log(g0), math.log(fa0), tau0])
-    res = _fit_actuator_frf(theta0, fk, Hk, h1_sigma(Hk, spec.coherence[spec.keep], spec.n_avg))
+    sigma = h1_sigma(Hk, spec.coherence[spec.keep], spec.n_avg)
+    res = _fit_actuator_frf(theta0, fk, Hk, sigma)
     _cov, se, _chi2 = jacobian_stderr(res)
     g, fa, tau = math.exp(res.x[0]), math.exp(res.x[1]), float(res.x[2])
     se_jac = {"gain": g * se[0], "bandwidth_hz": fa * se[1], "delay_s": float(se[2])}
@@ -425,7 +431,17 @@ def _order1_fit(
 
     se_boot = _actuator_bootstrap(spec, cfg, refit, ("gain", "bandwidth_hz", "delay_s"))
     params = {"bandwidth_hz": fa, "delay_s": tau, "gain": g}
-    return _servo_fit("order_1", res, params, se_jac, se_boot, None), (g0, fa0, tau0)
+    fit = _servo_fit("order_1", res, params, se_jac, se_boot, None)
+    # stated: the larger of the statistical x Birge and the sub-bands' consistency
+    se_band = _actuator_band_errors(spec, res.x, sigma)
+    a = fit.actuator
+    floored = dataclasses.replace(
+        a,
+        gain_stderr=max(float(a.gain_stderr or 0.0), se_band["gain"]),
+        bandwidth_hz_stderr=max(float(a.bandwidth_hz_stderr or 0.0), se_band["bandwidth_hz"]),
+        delay_s_stderr=max(float(a.delay_s_stderr or 0.0), se_band["delay_s"]),
+    )
+    return dataclasses.replace(fit, actuator=floored), (g0, fa0, tau0), se_band
 
 
 def _order2_fit(
@@ -448,6 +464,22 @@ def _order2_fit(
     se_boot = _actuator_bootstrap(spec, cfg, refit, ORDER2_PARAMS)
     params = dict(zip(ORDER2_PARAMS, _order2_params(res.x), strict=True))
     return _servo_fit("order_2", res, params, se_jac, se_boot, compliance_ratio)
+
+
+def _actuator_band_errors(
+    spec: _ActuatorSpectrum, theta: np.ndarray, sigma: np.ndarray
+) -> dict[str, float]:
+    """The model-form standard errors of gain, bandwidth and delay from the consistency
+    of the fit over disjoint sub-bands (:func:`band_consistency_stderr`), refit per band
+    from ``theta``; ``sigma`` the fitted bins' H1 standard errors."""
+    fk, Hk = spec.f_hz[spec.keep], spec.H[spec.keep]
+
+    def refit(bins: slice) -> np.ndarray:
+        x = _fit_actuator_frf(theta, fk[bins], Hk[bins], sigma[bins]).x
+        return np.array([math.exp(x[0]), math.exp(x[1]), x[2]])
+
+    sd = band_consistency_stderr(refit, fk.size)
+    return {"gain": float(sd[0]), "bandwidth_hz": float(sd[1]), "delay_s": float(sd[2])}
 
 
 def identify_actuator_path(
@@ -494,7 +526,7 @@ def identify_actuator_path(
     spec = _actuator_spectrum(cmd_m, actuator_disp_m, floor, fs_hz, lowpass, cfg, label)
     f, H, coh, keep = spec.f_hz, spec.H, spec.coherence, spec.keep
     fk = f[keep]
-    fit1, (g0, fa0, tau0) = _order1_fit(spec, cfg)
+    fit1, (g0, fa0, tau0), se_band = _order1_fit(spec, cfg)
     fit2 = _order2_fit(spec, cfg, fit1.actuator, series_compliance_ratio)
     selection = choose_model(fit1, fit2, "the servo of order 1 (a first-order lag)")
     chosen = fit2 if selection["chosen"] == fit2.name else fit1
@@ -539,6 +571,9 @@ def identify_actuator_path(
             "reduced_chi2": chosen.chi2,
             "birge_ratio": chosen.birge,
             "stderr_statistical": "bootstrap over Welch segments" if se_boot else "Jacobian",
+            "stderr_band_consistency": se_band,
+            "stderr": "statistical x birge_ratio; order 1: at least stderr_band_consistency "
+            f"(the order-1 fit over {BAND_CONSISTENCY_BANDS} sub-bands)",
             "cmd_lowpass": list(cmd_lowpass) if cmd_lowpass else None,
             "disp_lowpass": list(disp_lowpass) if disp_lowpass else None,
             "n_bootstrap": int(cfg.n_bootstrap) if se_boot else 0,

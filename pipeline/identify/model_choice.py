@@ -26,11 +26,12 @@ from typing import Any, Protocol
 import numpy as np
 import scipy.linalg as sla
 import scipy.optimize as so
+import scipy.stats as sst
 
 from pipeline.identify.general_model import GeneralStructureProblem, complex_modes
 from pipeline.identify.quality import MAX_REDUCED_CHI2
 from pipeline.identify.shear_model import StructureProblem, modal_params
-from pipeline.identify.spectra import delta_method_stderr, jacobian_stderr
+from pipeline.identify.spectra import WelchFRF, delta_method_stderr, h1_sigma, jacobian_stderr
 from pipeline.physics.structure import (
     StructuralModel,
     modal_damping_matrix,
@@ -46,8 +47,10 @@ __all__ = [
     "choose_model",
     "equivalent_story_stiffness",
     "general_candidate",
+    "general_jackknife",
     "model_selection",
     "shear_candidate",
+    "story_stiffness_read_off",
 ]
 
 
@@ -138,6 +141,16 @@ def equivalent_story_stiffness(
     return np.exp(out.x)
 
 
+def story_stiffness_read_off(K: np.ndarray) -> np.ndarray:
+    """The story stiffnesses (N/m) read off a stiffness matrix as if it were a shear
+    building's: ``k_1 = K_11 + K_12``, ``k_(i+1) = -K_(i,i+1)`` (exact for a shear
+    building; for a frame the nearest shear building to start
+    :func:`equivalent_story_stiffness` from)."""
+    K = np.asarray(K, float)
+    first = K[0, 0] + (K[0, 1] if K.shape[0] > 1 else 0.0)
+    return np.append(first, -np.diag(K, 1))
+
+
 def general_candidate(
     shear_prob: StructureProblem,
     theta_shear: np.ndarray,
@@ -173,8 +186,15 @@ def general_candidate(
     masses = prob.masses(res.x)
     freqs, damping, shapes = complex_modes(np.diag(masses), K, C)
 
+    # started from the stiffness's own story reading, not the shear fit's stiffnesses:
+    # a general K has several shear buildings with its frequencies, and on the 5-story
+    # frame rig the shear fit's (chi2_red 80) led to another (+190 % on story 1)
+    k_start = story_stiffness_read_off(K - added_K)
+
     def story(theta: np.ndarray) -> np.ndarray:
-        return equivalent_story_stiffness(prob.masses(theta), prob.matrices(theta)[0] - added_K, k)
+        return equivalent_story_stiffness(
+            prob.masses(theta), prob.matrices(theta)[0] - added_K, k_start
+        )
 
     iu = np.triu_indices(m.size)
     se_jac = {
@@ -222,6 +242,59 @@ def bic(chi2_total: float, n_params: int, n_residuals: int) -> float:
     ``N ln(chi2 / N) + p ln N`` (module docstring)."""
     n = n_residuals
     return n * math.log(chi2_total / n) + n_params * math.log(n)
+
+
+def general_jackknife(
+    general: CandidateFit, welch: WelchFRF, n_avg: float, block: int, max_nfev: int = 10
+) -> dict[str, np.ndarray]:
+    """The general model's statistical errors by a delete-one-block jackknife over the
+    Welch segments: the segments, run by run, in contiguous blocks of ``block`` (the
+    overlap's reach), each block left out in turn and the model refitted from its
+    solution (at most ``max_nfev`` evaluations); ``sqrt((g - 1) / g sum (x_i - mean)^2)``
+    over the ``g`` replicates times ``t_0.975(g - 1) / z_0.975`` (the replicates' few
+    degrees of freedom: a 2-sigma interval is Student's 95 % one), floored by the
+    Jacobian's (taken back to the data's scatter); the other errors (the stiffness
+    matrix, the dashpot) are the Jacobian's. Empty with fewer than 3 blocks.
+
+    The Jacobian treats the H1 bins as independent; the window and the leakage kernel
+    correlate neighbouring bins, and on the shear fit, where both are computed, the
+    bootstrap over segments is 1.0-3.1 times the Jacobian. A replicate's refit is as
+    dear as the fit (a bootstrap's 20 of them would double a day's identification), so
+    the general model resamples by blocks."""
+    prob = general.problem
+    assert isinstance(prob, GeneralStructureProblem)
+    groups = [
+        idx[i : i + block]
+        for run in np.unique(welch.run_of_segment)
+        for idx in [np.flatnonzero(welch.run_of_segment == run)]
+        for i in range(0, idx.size, block)
+    ]
+    if len(groups) < 3:
+        return {}
+    k0 = general.story_stiffness_N_per_m
+    draws = []
+    for left_out in groups:
+        keep = np.setdiff1d(np.arange(welch.n_segments), left_out)
+        Hb, cohb = welch.estimate(keep)
+        sb = h1_sigma(Hb, cohb, n_avg * keep.size / welch.n_segments)
+        rb = so.least_squares(prob.residual, general.theta, args=(Hb, sb), method="trf",
+                              x_scale=1.0, max_nfev=max_nfev)  # fmt: skip
+        Kb = prob.matrices(rb.x)[0] - prob.added_K
+        draws.append(np.concatenate([equivalent_story_stiffness(prob.masses(rb.x), Kb, k0),
+                                     prob.damping(rb.x), prob.frequencies(rb.x)]))  # fmt: skip
+    D = np.array(draws)
+    g = D.shape[0]
+    # a standard deviation from g replicates is itself uncertain (g - 1 degrees of
+    # freedom): stated so that +-1.96 of it is Student's 95 % interval (2.2x for g = 3)
+    small_sample = float(sst.t.ppf(0.975, g - 1) / sst.norm.ppf(0.975))
+    jack = small_sample * np.sqrt((g - 1) / g * np.sum((D - D.mean(axis=0)) ** 2, axis=0))
+    n = prob.m.size
+    unscale = 1.0 / math.sqrt(general.chi2) if general.chi2 > 0 else math.nan
+    # the rest (the stiffness matrix, the dashpot) keep the Jacobian's
+    out = {key: np.asarray(v, float) * unscale for key, v in general.se_jac.items()}
+    for j, key in enumerate(("story_stiffness_N_per_m", "damping_ratios", "frequencies_hz")):
+        out[key] = np.maximum(jack[j * n : (j + 1) * n], out[key])
+    return out
 
 
 class FitCriteria(Protocol):

@@ -6,6 +6,7 @@ standard errors of a least-squares fit (shared by the structure and actuator fit
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -19,7 +20,9 @@ import scipy.signal as sig
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "BAND_CONSISTENCY_BANDS",
     "WelchFRF",
+    "band_consistency_stderr",
     "birge_ratio",
     "block_bootstrap",
     "delta_method_stderr",
@@ -27,6 +30,7 @@ __all__ = [
     "h1_sigma",
     "jacobian_stderr",
     "leakage_kernel",
+    "local_birge_ratios",
     "stated_and_statistical",
     "welch_frf",
 ]
@@ -289,6 +293,73 @@ def birge_ratio(reduced_chi2: float) -> float:
     if not math.isfinite(reduced_chi2):
         return math.nan
     return math.sqrt(max(1.0, float(reduced_chi2)))
+
+
+#: Disjoint contiguous sub-bands of :func:`band_consistency_stderr`: each must hold
+#: enough bins to determine every parameter of the fit; three measured on the actuator
+#: test (0.75-54 Hz, 209 bins: 70 a band).
+BAND_CONSISTENCY_BANDS = 3
+
+
+def band_consistency_stderr(
+    refit: Callable[[slice], np.ndarray], n_bins: int, n_bands: int = BAND_CONSISTENCY_BANDS
+) -> np.ndarray:
+    """The standard error of a frequency-domain fit's parameters from the consistency of
+    its sub-bands: ``refit(bins)`` fits the model to the contiguous slice ``bins`` of the
+    ``n_bins`` fitted bins alone and returns the parameters; the sub-band estimates' sample
+    standard deviation over ``sqrt(n_bands)`` is returned (a jackknife over disjoint
+    bands: the error of their mean, which the full fit's estimate is).
+
+    A model that describes the data has the same parameters in every band up to the
+    statistical error, and then this is the statistical error again. A model that does
+    not (unmodelled dynamics, an estimator's bias or a compensated filter's residual that
+    changes across the band) gets a band-dependent estimate, and the scatter counts it:
+    model-form error that a reduced chi-square near 1 does not show, because each band's
+    misfit is absorbed by the parameters."""
+    edges = np.linspace(0, n_bins, n_bands + 1).round().astype(int)
+    est = np.array([np.ravel(refit(slice(int(a), int(b)))) for a, b in itertools.pairwise(edges)])
+    return est.std(axis=0, ddof=1) / math.sqrt(n_bands)
+
+
+#: :func:`local_birge_ratios` judges a mode on the bins within this many half-power
+#: bandwidths ``2 zeta f`` of its frequency (each side), and on at least
+#: :data:`LOCAL_BIRGE_MIN_BINS` bins each side.
+LOCAL_BIRGE_HALF_POWER_BANDS = 2.0
+LOCAL_BIRGE_MIN_BINS = 3
+
+
+def local_birge_ratios(
+    f_hz: np.ndarray,
+    weighted_residual: np.ndarray,
+    mask: np.ndarray,
+    frequencies_hz: np.ndarray,
+    damping_ratios: np.ndarray,
+) -> np.ndarray:
+    """Each mode's Birge ratio :func:`birge_ratio` of the fit's residual near its
+    resonance alone: the reduced chi-square of the weighted complex residual
+    ``weighted_residual`` ``(n_f, n_out)`` (model minus measured over the H1 standard
+    error, at ``f_hz``; entries where ``mask`` is false are not fitted) over the bins
+    within :data:`LOCAL_BIRGE_HALF_POWER_BANDS` half-power bandwidths of the mode
+    (at least :data:`LOCAL_BIRGE_MIN_BINS` bins each side), two real degrees of freedom
+    a complex residual. 1 for a mode with no fitted bin.
+
+    A mode's frequency and damping are set by the few bins around its peak; a model
+    that misses the peak's shape there (non-classical damping, an unmodelled coupling)
+    leaves a local misfit that the reduced chi-square over the whole band, mostly bins
+    the model explains, dilutes. Widening that mode's errors by its local ratio states
+    that model-form error where it acts."""
+    f = np.asarray(f_hz, float)
+    df = float(np.median(np.diff(f))) if f.size > 1 else 0.0
+    r2 = np.where(mask, np.abs(weighted_residual) ** 2, 0.0)
+    out = np.ones(len(frequencies_hz))
+    for i, (fr, z) in enumerate(zip(frequencies_hz, damping_ratios, strict=True)):
+        half = max(LOCAL_BIRGE_HALF_POWER_BANDS * 2.0 * float(z) * float(fr),
+                   LOCAL_BIRGE_MIN_BINS * df)  # fmt: skip
+        near = np.abs(f - float(fr)) <= half
+        n = int(mask[near].sum())
+        if n > 0:
+            out[i] = birge_ratio(float(r2[near].sum()) / (2.0 * n))
+    return out
 
 
 def stated_and_statistical(

@@ -444,6 +444,9 @@ class ResimulateConfig:
     (``chain_lowpass_hz``, ``chain_lowpass_order``, ``differentiator_hz``) and, where
     absent there, the lab's circuit design: 50 Hz / 2nd order / 100 Hz.
     ``min_substeps``: at least this many plant steps per controller sample.
+    ``n_model_draws``: every earthquake trial is re-simulated again with this many
+    models drawn from the identified parameters' covariance (seed
+    ``model_draw_seed``), for the intervals of Table 1's simulated values (0: none).
     """
 
     feedback: Literal["ideal", "sensor_model"] = "sensor_model"
@@ -451,10 +454,16 @@ class ResimulateConfig:
     velocity_chain_lowpass_order: int | None = None
     velocity_differentiator_hz: float | None = None
     min_substeps: int = 1
+    n_model_draws: int = 16
+    model_draw_seed: int = 20261224
 
     def __post_init__(self) -> None:
         if self.min_substeps < 1:
             raise ValueError(f"min_substeps must be >= 1, got {self.min_substeps}")
+        if self.n_model_draws < 0 or self.n_model_draws == 1:
+            raise ValueError(
+                f"n_model_draws must be 0 (no intervals) or at least 2, got {self.n_model_draws}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)

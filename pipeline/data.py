@@ -446,6 +446,26 @@ class ActuatorModel:
 
 
 @dataclass(frozen=True)
+class ParameterCovariance:
+    """The identified parameters' joint covariance, as stated (the fits' Jacobian
+    correlations, each standard deviation the stated one: statistical x Birge ratio).
+
+    ``names`` say what each entry of ``values`` (the central values) is, in SI units:
+    ``tested_story_stiffness_N_per_m[i]`` (shear model) or
+    ``tested_stiffness_K_N_per_m[i,j]`` (general model, upper triangle) of the
+    structure as tested, ``damping_ratios[r]`` (the modal ratios of its classical
+    damping), ``dashpot_N_s_per_m`` (general model), ``tendon_horizontal_stiffness_N_per_m``,
+    ``locked_brace_stiffness_N_per_m`` and ``actuator.<field>`` (an
+    :class:`ActuatorModel` field). ``covariance`` is block diagonal: one block a fit
+    (structure, tendons, locked brace, actuator).
+    """
+
+    names: tuple[str, ...]
+    values: np.ndarray
+    covariance: np.ndarray
+
+
+@dataclass(frozen=True)
 class IdentifiedModel:
     """The rig as identified from the day's runs.
 
@@ -482,6 +502,11 @@ class IdentifiedModel:
     structure_model: str = "shear"
     stiffness_K_N_per_m: np.ndarray | None = None
     locked_brace_stiffness_N_per_m: float | None = None
+    #: The parameters' joint covariance, to draw models from (``None``: not identified).
+    covariance: ParameterCovariance | None = None
+    #: The fits' binned normalised residual against frequency, JSON-ready, by fit
+    #: (``structure``, ``actuator``; :func:`pipeline.identify.spectra.residual_spectrum`).
+    residual_spectrum: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def locked_brace_N_per_m(self) -> float:
@@ -492,6 +517,20 @@ class IdentifiedModel:
 
 
 # ------------------------------------------------------------------------ resimulate
+
+
+@dataclass(frozen=True)
+class ModelDrawPeaks:
+    """A trial re-simulated with models drawn from the identified covariance
+    (:func:`pipeline.resimulate.model_draw_peaks`): per draw (rows) the peak relative
+    displacement (m) and absolute acceleration (m/s^2) of every floor (columns) and the
+    peak control force (N), over ``t >= 0``; ``seed`` and the number of draws made
+    them."""
+
+    rel_disp_m: np.ndarray
+    abs_acc_m_s2: np.ndarray
+    control_force_N: np.ndarray
+    seed: int
 
 
 @dataclass(frozen=True)
@@ -510,6 +549,8 @@ class SimulationResult:
     steps: tuple[ProcessingStep, ...] = ()
     #: Experiment against re-simulation beyond the documented thresholds (``resim_error``).
     flags: tuple[QualityFlag, ...] = ()
+    #: The peaks of the same trial re-simulated with drawn models (earthquake trials).
+    model_draws: ModelDrawPeaks | None = None
 
 
 # ----------------------------------------------------------------------- loop health

@@ -57,11 +57,13 @@ from pipeline.data import (
     FlagKind,
     IdentifiedModel,
     Kinematics,
+    ModelDrawPeaks,
     ProcessingStep,
     QualityFlag,
     SimulationResult,
     Trial,
 )
+from pipeline.identify.model_draws import draw_models
 from pipeline.memory import finite_pair
 from pipeline.physics.control import ControlLaw, NoControl
 from pipeline.physics.models import (
@@ -85,7 +87,14 @@ from pipeline.response import j_rms_and_peak, response_rows
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MAX_J_RMS_DISP", "MAX_PEAK_DIFF_PCT", "ResimulateConfig", "resim_flags", "resimulate"]
+__all__ = [
+    "MAX_J_RMS_DISP",
+    "MAX_PEAK_DIFF_PCT",
+    "ResimulateConfig",
+    "model_draw_peaks",
+    "resim_flags",
+    "resimulate",
+]
 
 
 @dataclass(frozen=True)
@@ -136,6 +145,21 @@ def resimulate(
     instants from t = 0. ``reconstruct_config``: how the recorded actuator command of
     the actuator run is compensated (as reconstruction compensates every channel)."""
     cfg = config or ResimulateConfig()
+    t_out, input_steps, timing, run = _trial_run(trial, kin, model, cfg, reconstruct_config)
+    steps = (*input_steps, *run.steps, _resimulate_step(trial, model, timing, run.feedback))
+    sim = _on_output_grid(trial, t_out, run, steps)
+    return dataclasses.replace(sim, flags=resim_flags(kin, sim, model.control_floor))
+
+
+def _trial_run(
+    trial: Trial,
+    kin: Kinematics,
+    model: IdentifiedModel,
+    cfg: ResimulateConfig,
+    reconstruct_config: ReconstructConfig | None,
+) -> tuple[np.ndarray, tuple[ProcessingStep, ...], _LoopTiming, _Run]:
+    """The trial's output instants, input records, loop timing and run (its loop not
+    yet run) with ``model``."""
     t_out, acc, input_steps = _measured_input(trial, kin)
     timing = _loop_timing(trial, t_out, cfg)
     if trial.meta.kind == "actuator_identification":
@@ -144,9 +168,49 @@ def resimulate(
         run = _controlled_run(trial, model, cfg, timing, t_out, acc)
     else:
         run = _passive_run(trial, model, timing, t_out, acc)
-    steps = (*input_steps, *run.steps, _resimulate_step(trial, model, timing, run.feedback))
-    sim = _on_output_grid(trial, t_out, run, steps)
-    return dataclasses.replace(sim, flags=resim_flags(kin, sim, model.control_floor))
+    return t_out, input_steps, timing, run
+
+
+def model_draw_peaks(
+    trial: Trial,
+    kin: Kinematics,
+    model: IdentifiedModel,
+    config: ResimulateConfig | None = None,
+    reconstruct_config: ReconstructConfig | None = None,
+) -> ModelDrawPeaks | None:
+    """The trial re-simulated (as :func:`resimulate`, the same loop) with each of
+    ``config.n_model_draws`` models drawn from the identified covariance
+    (:func:`pipeline.identify.model_draws.draw_models`, seed ``config.model_draw_seed``:
+    the same draws for every trial of a day, so that a reduction pairs each draw with
+    itself); per draw the peaks over the simulation grid (t >= 0) of every floor's
+    relative displacement and absolute acceleration and of the control force. ``None``
+    without a covariance, with no draws asked for, or when no valid draws can be made
+    (logged)."""
+    cfg = config or ResimulateConfig()
+    try:
+        models = draw_models(model, cfg.n_model_draws, cfg.model_draw_seed)
+    except ValueError as exc:
+        log.warning("%s: no model draws: %s", trial.stem, exc)
+        return None
+    if not models:
+        return None
+    n = np.asarray(model.masses_kg).size
+    disp, acc, force = np.zeros((len(models), n)), np.zeros((len(models), n)), np.zeros(len(models))
+    for j, drawn in enumerate(models):
+        _t, _steps, _timing, run = _trial_run(trial, kin, drawn, cfg, reconstruct_config)
+        for ch in run.loop.chunks():
+            outs = physical_outputs(run.loop.plant, ch.states, ch.force_N)
+            disp[j] = np.maximum(disp[j], np.max(np.abs(outs[0]), axis=0))
+            acc[j] = np.maximum(acc[j], np.max(np.abs(outs[2]), axis=0))
+            if run.passive_force is None:
+                f = np.asarray(ch.force_N, float)
+            else:
+                c, k_h = run.passive_force
+                f = -k_h * outs[0][:, c]
+            force[j] = max(force[j], float(np.max(np.abs(f))))
+    return ModelDrawPeaks(
+        rel_disp_m=disp, abs_acc_m_s2=acc, control_force_N=force, seed=cfg.model_draw_seed
+    )
 
 
 def _measured_input(

@@ -34,6 +34,22 @@ TABLE1_COLUMNS: tuple[str, ...] = (
 TABLE1_EXTRA_COLUMNS: tuple[str, ...] = ("stem", "name", TABLE1_FLAGS_COLUMN)
 FLAGS_COLUMN = TABLE1_FLAGS_COLUMN
 
+#: The simulated values of Table 1 that carry an interval from the model draws, and
+#: the interval's columns (``<value>_lo``, ``<value>_hi``), appended after
+#: :data:`TABLE1_EXTRA_COLUMNS` (docs/outputs.md).
+INTERVAL_VALUES: tuple[str, ...] = (
+    "peak_rel_disp_cm",
+    "peak_abs_acc_g",
+    "peak_control_force_kN",
+    "disp_reduction_pct",
+    "acc_reduction_pct",
+)
+TABLE1_INTERVAL_COLUMNS: tuple[str, ...] = tuple(
+    f"{v}_{end}" for v in INTERVAL_VALUES for end in ("lo", "hi")
+)
+#: The interval is the central value +- this many standard deviations of the draws.
+INTERVAL_SIGMAS = 2.0
+
 #: Display order of the control laws (the paper's Table 1 order).
 LAW_ORDER: tuple[str, ...] = ("none", "lqr", "bang_bang", "modified_bang_bang")
 
@@ -351,3 +367,64 @@ def peak_records(day: DayReportInput, r: TrialResult, control_floor: int) -> lis
         for src in SOURCES
         for f in range(1, n + 1)
     ]
+
+
+def _draw_values(r: TrialResult, control_floor: int) -> dict[str, np.ndarray] | None:
+    """A trial's peaks per model draw in Table 1's units: ``(n_draws, n_floors)`` for
+    displacement (cm) and acceleration (g), ``(n_draws,)`` force (kN); None without
+    draws."""
+    sim = r.simulation
+    d = None if sim is None else sim.model_draws
+    if d is None:
+        return None
+    return {
+        "peak_rel_disp_cm": np.asarray(d.rel_disp_m, float) * 100.0,
+        "peak_abs_acc_g": np.asarray(d.abs_acc_m_s2, float) / G_M_S2,
+        "peak_control_force_kN": np.asarray(d.control_force_N, float) / 1000.0,
+    }
+
+
+def _reduction_draws(value: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Per draw, the reduction in % of ``value`` against the same draw's ``ref``."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (ref - value) / ref * 100.0
+
+
+def interval_records(
+    r: TrialResult, ref: TrialResult | None, central: dict, control_floor: int
+) -> dict[str, float]:
+    """The interval of one ``sim`` row's Table 1 values (``central``: the row, with its
+    ``floor``): each value +- :data:`INTERVAL_SIGMAS` sample standard deviations of the
+    same value over the model draws (:attr:`~pipeline.data.SimulationResult.model_draws`;
+    a reduction pairs each draw of the trial with the same draw of its reference). NaN
+    where the trial (or for a reduction its reference) has no draws, or the central
+    value is NaN."""
+    out = {c: float("nan") for c in TABLE1_INTERVAL_COLUMNS}
+    draws = _draw_values(r, control_floor)
+    if central.get("source") != "sim" or draws is None:
+        return out
+    i = int(central["floor"]) - 1
+    per_value: dict[str, np.ndarray] = {
+        "peak_rel_disp_cm": draws["peak_rel_disp_cm"][:, i],
+        "peak_abs_acc_g": draws["peak_abs_acc_g"][:, i],
+    }
+    if int(central["floor"]) == control_floor:
+        per_value["peak_control_force_kN"] = draws["peak_control_force_kN"]
+    ref_draws = None if ref is None else _draw_values(ref, control_floor)
+    if (
+        ref_draws is not None
+        and ref_draws["peak_rel_disp_cm"].shape == draws["peak_rel_disp_cm"].shape
+    ):
+        per_value["disp_reduction_pct"] = _reduction_draws(
+            draws["peak_rel_disp_cm"][:, i], ref_draws["peak_rel_disp_cm"][:, i]
+        )
+        per_value["acc_reduction_pct"] = _reduction_draws(
+            draws["peak_abs_acc_g"][:, i], ref_draws["peak_abs_acc_g"][:, i]
+        )
+    for name, vals in per_value.items():
+        c = float(central.get(name, float("nan")))
+        if not np.isfinite(c) or vals.size < 2 or not np.all(np.isfinite(vals)):
+            continue
+        half = INTERVAL_SIGMAS * float(np.std(vals, ddof=1))
+        out[f"{name}_lo"], out[f"{name}_hi"] = c - half, c + half
+    return out

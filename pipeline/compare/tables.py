@@ -7,19 +7,25 @@ See :mod:`pipeline.compare` for the definitions, :mod:`pipeline.compare.marks` f
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from pipeline.compare.marks import table1_marks
 from pipeline.compare.peaks import (
     FLAGS_COLUMN,
+    INTERVAL_SIGMAS,
+    INTERVAL_VALUES,
     PEAK_AND_RMS_COLUMNS,
     TABLE1_COLUMNS,
     TABLE1_EXTRA_COLUMNS,
+    TABLE1_INTERVAL_COLUMNS,
     controller_order,
     day_control_floor,
     earthquake_trials,
     find_reference,
+    interval_records,
     normalised_errors,
     pct_difference,
     peak_records,
@@ -71,10 +77,14 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
                 **{k: rec[k] for k in PEAK_AND_RMS_COLUMNS[3:]},
                 "reference_stem": ref.outcome.stem if ref is not None else "",
             }
+            row.update(interval_records(r, ref, row, control_floor))
             cell_marks = marks.get((r.outcome.stem, int(rec["floor"]), str(rec["source"])), ())
             for m in cell_marks:
                 if m.kind == NO_DATA:
                     row[m.column] = float("nan")
+                    for end in ("lo", "hi"):
+                        if f"{m.column}_{end}" in row:
+                            row[f"{m.column}_{end}"] = float("nan")
             row[FLAGS_COLUMN] = cell_flags_text(m.entry for m in cell_marks)
             rows.append(row)
     columns = [
@@ -84,6 +94,7 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
         "rms_abs_acc_g",
         "rms_control_force_kN",
         "reference_stem",
+        *TABLE1_INTERVAL_COLUMNS,
     ]
     df = pd.DataFrame(rows, columns=columns)
     df["order"] = df["order"].astype("Int64")
@@ -109,13 +120,16 @@ def table1(day: DayReportInput) -> pd.DataFrame:
     pandas.DataFrame
         Columns ``trial_id, excitation, excitation_scale, law, order, floor, source,
         peak_rel_disp_cm, peak_abs_acc_g, peak_control_force_kN, disp_reduction_pct,
-        acc_reduction_pct, stem, name, flags`` (``order`` nullable integer, NaN where a
+        acc_reduction_pct, stem, name, flags``, then the intervals of the simulated
+        values (``<value>_lo``, ``<value>_hi``,
+        :data:`~pipeline.compare.peaks.TABLE1_INTERVAL_COLUMNS`; NaN on ``exp`` rows)
+        (``order`` nullable integer, NaN where a
         value does not exist; ``flags`` the row's marks, :func:`table1_marks`), rows in
         the paper's order (see :func:`earthquake_trials`), then ``exp`` before ``sim``,
         floors ascending.
     """
     df = peaks_table(day)
-    return df[[*TABLE1_COLUMNS, *TABLE1_EXTRA_COLUMNS]].copy()
+    return df[[*TABLE1_COLUMNS, *TABLE1_EXTRA_COLUMNS, *TABLE1_INTERVAL_COLUMNS]].copy()
 
 
 ERRORS_COLUMNS: tuple[str, ...] = (
@@ -222,3 +236,62 @@ def errors_table(day: DayReportInput) -> pd.DataFrame:
 def trial_rows(df: pd.DataFrame, stems: Sequence[str]) -> pd.DataFrame:
     """The rows of a table built here that belong to the given trial stems."""
     return df[df["stem"].isin(list(stems))]
+
+
+#: The peaks whose intervals give the expected agreement of experiment and simulation.
+_AGREEMENT_VALUES = ("peak_rel_disp_cm", "peak_abs_acc_g", "peak_control_force_kN")
+
+
+def propagated_uncertainty(day: DayReportInput, t1: pd.DataFrame | None = None) -> dict[str, Any]:
+    """The identified model's uncertainty carried into Table 1 (``summary.json``
+    ``model.propagated_uncertainty``, docs/outputs.md), JSON-ready: how the intervals
+    are made (the draws, their seed, the interval), the expected exp-vs-sim agreement
+    per peak (the intervals' half-widths in % of the simulated value: median and
+    largest over the simulated cells), whether each experiment's value lies in its
+    simulated interval (counts per value), and every simulated cell's interval.
+    ``t1``: the day's :func:`table1`, if already made."""
+    t1 = table1(day) if t1 is None else t1
+    draws = [
+        r.simulation.model_draws
+        for r in day.trials
+        if r.simulation is not None and r.simulation.model_draws is not None
+    ]
+    sim = t1[t1["source"] == "sim"]
+    exp = t1[t1["source"] == "exp"].set_index(["stem", "floor"])
+    agreement: dict[str, Any] = {}
+    for v in _AGREEMENT_VALUES:
+        half = (sim[f"{v}_hi"] - sim[f"{v}_lo"]) / 2.0 / sim[v].abs() * 100.0
+        half = half[np.isfinite(half)]
+        agreement[v] = {
+            "median_half_width_pct": float(half.median()) if len(half) else None,
+            "max_half_width_pct": float(half.max()) if len(half) else None,
+            "n_cells": len(half),
+        }
+    inside: dict[str, dict[str, int]] = {}
+    cells = []
+    for rec in sim.to_dict("records"):
+        key = (rec["stem"], rec["floor"])
+        cell: dict[str, Any] = {"stem": rec["stem"], "floor": int(rec["floor"])}
+        for v in INTERVAL_VALUES:
+            lo, hi = rec[f"{v}_lo"], rec[f"{v}_hi"]
+            if not (np.isfinite(lo) and np.isfinite(hi)):
+                continue
+            cell[v] = {"sim": float(rec[v]), "lo": float(lo), "hi": float(hi)}
+            e = float(exp.loc[key, v]) if key in exp.index else float("nan")
+            if np.isfinite(e):
+                cell[v]["exp"] = e
+                count = inside.setdefault(v, {"inside": 0, "outside": 0})
+                count["inside" if lo <= e <= hi else "outside"] += 1
+        if len(cell) > 2:
+            cells.append(cell)
+    return {
+        "method": "each earthquake trial re-simulated with models drawn from the identified "
+        "parameters' covariance (model.parameter_covariance: correlated draws, seeded)",
+        "n_draws": int(draws[0].rel_disp_m.shape[0]) if draws else 0,
+        "seed": int(draws[0].seed) if draws else None,
+        "interval": f"simulated value +- {INTERVAL_SIGMAS:g} sample standard deviations of "
+        "the value over the draws",
+        "expected_agreement": agreement,
+        "exp_in_sim_interval": inside,
+        "cells": cells,
+    }

@@ -208,6 +208,14 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
         "damping_C_N_s_per_m": to_jsonable(np.asarray(model.damping_C, float)),
         "stderr": {str(k): to_jsonable(v) for k, v in model.stderr.items()},
         "source_trials": list(model.source_trials),
+        "parameter_covariance": None
+        if model.covariance is None
+        else {
+            "names": list(model.covariance.names),
+            "values": to_jsonable(np.asarray(model.covariance.values, float)),
+            "covariance": to_jsonable(np.asarray(model.covariance.covariance, float)),
+        },
+        "residual_spectrum": to_jsonable(dict(model.residual_spectrum)),
         "not_identified": not_identified,
         "flags": [str(f) for f in model.flags],
         "quality_flags": quality_flags_summary(model.flags),

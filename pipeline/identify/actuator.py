@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -24,13 +24,16 @@ import scipy.optimize as so
 import scipy.signal as sig
 
 from pipeline.config import IdentifyConfig
-from pipeline.data import ActuatorModel, FrequencyResponse
+from pipeline.data import ActuatorModel, FrequencyResponse, ParameterCovariance
 from pipeline.identify.spectra import (
     WelchFRF,
     block_bootstrap,
+    delta_method_covariance,
     h1_sigma,
     jacobian_stderr,
+    residual_spectrum,
     stated_and_statistical,
+    stated_covariance,
     welch_frf,
 )
 from pipeline.reconstruct.signals import analog_butterworth_response
@@ -68,7 +71,9 @@ def actuator_frf(f_hz: np.ndarray, gain: float, bandwidth_hz: float, delay_s: fl
 class ActuatorPathID:
     """Result of :func:`identify_actuator_path`. The actuator's ``*_stderr`` are the
     stated errors: ``stderr_statistical`` (bootstrap where computed, else Jacobian)
-    times the fit's Birge ratio ``sqrt(max(1, chi2_red))``."""
+    times the fit's Birge ratio ``sqrt(max(1, chi2_red))``; ``covariance`` their joint
+    stated covariance (``actuator.<field>``), ``residual_spectrum`` the fit's
+    normalised residual against frequency, binned."""
 
     actuator: ActuatorModel
     frf: FrequencyResponse
@@ -77,6 +82,8 @@ class ActuatorPathID:
     stderr_statistical: Mapping[str, float]
     initial: Mapping[str, float]
     fit: Mapping[str, Any]
+    covariance: ParameterCovariance | None = None
+    residual_spectrum: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -247,7 +254,7 @@ def identify_actuator_path(
     g0, fa0, tau0 = _actuator_start(fk, Hk)
     theta0 = np.array([math.log(g0), math.log(fa0), tau0])
     res = _fit_actuator_frf(theta0, fk, Hk, h1_sigma(Hk, coh[keep], spec.n_avg))
-    _cov, se, chi2 = jacobian_stderr(res)
+    cov_theta, se, chi2 = jacobian_stderr(res)
     g, fa, tau = math.exp(res.x[0]), math.exp(res.x[1]), float(res.x[2])
     se_jac = {"gain": g * se[0], "bandwidth_hz": fa * se[1], "delay_s": float(se[2])}
     se_boot = _actuator_bootstrap(spec, res.x, cfg)
@@ -269,6 +276,15 @@ def identify_actuator_path(
         output_names=("actuator_disp",),
         model=actuator_frf(f, g, fa, tau)[:, None],
         coherence=coh.copy(),
+    )
+    sigma_k = h1_sigma(Hk, coh[keep], spec.n_avg)
+    residual = (actuator_frf(fk, g, fa, tau) - Hk) / sigma_k
+    residuals = residual_spectrum(
+        fk,
+        residual[:, None],
+        np.ones((fk.size, 1), bool),
+        (float(fk[0]), float(fk[-1])),
+        ["actuator_disp"],
     )
     log.info(
         "identified actuator (%s): gain %.4f, bandwidth %.2f Hz, delay %.2f ms",
@@ -297,6 +313,30 @@ def identify_actuator_path(
             "disp_lowpass": list(disp_lowpass) if disp_lowpass else None,
             "n_bootstrap": int(cfg.n_bootstrap) if se_boot else 0,
         },
+        covariance=_actuator_covariance(res.x, cov_theta, chi2, stated),
+        residual_spectrum=residuals,
+    )
+
+
+#: The actuator parameters of the covariance, in order (:class:`ActuatorModel` fields).
+_ACTUATOR_PARAMETERS = ("bandwidth_hz", "delay_s", "gain")
+
+
+def _actuator_covariance(
+    theta: np.ndarray, cov_theta: np.ndarray, chi2: float, stated: Mapping[str, Any]
+) -> ParameterCovariance:
+    """Bandwidth, delay and gain with their stated covariance, by the delta method from
+    the fit's ``theta = (log gain, log bandwidth_hz, delay_s)``."""
+
+    def g(t: np.ndarray) -> np.ndarray:
+        return np.array([math.exp(t[1]), t[2], math.exp(t[0])])
+
+    cov = delta_method_covariance(g, theta, cov_theta)
+    sd = np.array([float(stated[k]) for k in _ACTUATOR_PARAMETERS])
+    return ParameterCovariance(
+        names=tuple(f"actuator.{k}" for k in _ACTUATOR_PARAMETERS),
+        values=g(theta),
+        covariance=stated_covariance(cov, chi2, sd),
     )
 
 

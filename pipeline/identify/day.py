@@ -29,12 +29,14 @@ from pipeline.data import (
     FrequencyResponse,
     IdentifiedModel,
     Kinematics,
+    ParameterCovariance,
     ProcessingStep,
     RigMeta,
     Trial,
 )
 from pipeline.formats.outputs import NOT_IDENTIFIED
 from pipeline.identify.actuator import TendonID, identify_actuator, identify_tendon_stiffness
+from pipeline.identify.model_draws import joint_covariance, scalar_covariance
 from pipeline.identify.quality import fit_flags
 from pipeline.identify.structure import (
     IdentificationRun,
@@ -138,6 +140,8 @@ class _TendonsAndActuator:
     steps: tuple[ProcessingStep, ProcessingStep]
     stderr: Mapping[str, float | None]
     frfs: Mapping[str, tuple[FrequencyResponse, ...]]
+    covariance: ParameterCovariance | None = None
+    residual_spectrum: Mapping[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -262,6 +266,8 @@ def _identified_actuator(
             **{f"actuator_{k}_statistical": v for k, v in aid.path.stderr_statistical.items()},
         },
         frfs={at.stem: (aid.path.frf,)},
+        covariance=aid.path.covariance,
+        residual_spectrum=aid.path.residual_spectrum,
     )
 
 
@@ -601,5 +607,19 @@ def identify_day(
         structure_model=sid.structure_model,
         stiffness_K_N_per_m=k.frame_K,
         locked_brace_stiffness_N_per_m=brace,
+        covariance=joint_covariance(
+            [
+                sid.covariance,
+                scalar_covariance("tendon_horizontal_stiffness_N_per_m", ta.k_h, ta.k_h_stderr),
+                None
+                if brace is None
+                else scalar_covariance("locked_brace_stiffness_N_per_m", brace, brace_se),
+                ta.covariance,
+            ]
+        ),
+        residual_spectrum={
+            "structure": dict(sid.residual_spectrum),
+            **({"actuator": dict(ta.residual_spectrum)} if ta.residual_spectrum else {}),
+        },
     )
     return dataclasses.replace(model, flags=fit_flags(model)), frfs

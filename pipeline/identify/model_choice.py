@@ -26,10 +26,16 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.optimize as so
 
+from pipeline.data import ParameterCovariance
 from pipeline.identify.general_model import GeneralStructureProblem, complex_modes
 from pipeline.identify.quality import MAX_REDUCED_CHI2
 from pipeline.identify.shear_model import StructureProblem, modal_params
-from pipeline.identify.spectra import delta_method_stderr, jacobian_stderr
+from pipeline.identify.spectra import (
+    delta_method_covariance,
+    delta_method_stderr,
+    jacobian_stderr,
+    stated_covariance,
+)
 from pipeline.physics.structure import (
     StructuralModel,
     modal_damping_matrix,
@@ -43,6 +49,7 @@ __all__ = [
     "equivalent_story_stiffness",
     "general_candidate",
     "model_selection",
+    "parameter_covariance",
     "shear_candidate",
 ]
 
@@ -53,7 +60,8 @@ class CandidateFit:
     (``K`` with the added stiffness, ``C``), its modes, the story stiffnesses of the
     shear building (the equivalent one for the general model, added stiffness out), the
     Jacobian and bootstrap errors, the weighted chi-square, its number of parameters and
-    residuals, and the model's own ``fit`` entries."""
+    residuals, the model's own ``fit`` entries, and the Jacobian covariance of
+    ``theta`` (scaled by the reduced chi-square, :func:`jacobian_stderr`)."""
 
     name: str
     problem: StructureProblem
@@ -71,6 +79,7 @@ class CandidateFit:
     n_params: int
     n_residuals: int
     fit: Mapping[str, Any] = field(default_factory=dict)
+    cov_theta: np.ndarray | None = None
 
     @property
     def bic(self) -> float:
@@ -110,6 +119,7 @@ def shear_candidate(
         chi2_total=float(2.0 * res.cost),
         n_params=int(res.x.size),
         n_residuals=int(res.fun.size),
+        cov_theta=jacobian_stderr(res)[0],
     )
 
 
@@ -203,6 +213,7 @@ def general_candidate(
             "dashpot_N_s_per_m": float(c_d),
             "stiffness_K_N_per_m": K.tolist(),
         },
+        cov_theta=cov,
     )
 
 
@@ -235,3 +246,52 @@ def model_selection(shear: CandidateFit, general: CandidateFit) -> dict[str, Any
         "shear_suffices": suffices,
         "chosen": "general" if not suffices and general.bic < shear.bic else "shear",
     }
+
+
+def parameter_covariance(
+    chosen: CandidateFit, stated: Mapping[str, np.ndarray]
+) -> ParameterCovariance | None:
+    """The chosen fit's parameters of the structure as tested and their covariance as
+    stated (:func:`~pipeline.identify.spectra.stated_covariance`, by the delta method
+    from ``theta``'s): the shear model's story stiffnesses and modal damping ratios,
+    the general model's stiffness (upper triangle), the ratios of its classical damping
+    and its dashpot (names as :class:`~pipeline.data.ParameterCovariance` says).
+    ``stated``: the fit's stated standard errors (their scale where given)."""
+    if chosen.cov_theta is None:
+        return None
+    prob = chosen.problem
+    n = prob.n
+    if isinstance(prob, GeneralStructureProblem):
+        gp = prob
+        iu = np.triu_indices(n)
+
+        def g(theta: np.ndarray) -> np.ndarray:
+            K, _C, zeta, c_d = gp.matrices(theta)
+            return np.concatenate([K[iu], zeta, [c_d]])
+
+        names = (
+            *(f"tested_stiffness_K_N_per_m[{i},{j}]" for i, j in zip(*iu, strict=True)),
+            *(f"damping_ratios[{r}]" for r in range(n)),
+            "dashpot_N_s_per_m",
+        )
+        sd = np.concatenate(
+            [
+                np.asarray(stated.get("stiffness_K_N_per_m", np.full(iu[0].size, np.nan))),
+                np.full(n + 1, np.nan),
+            ]
+        )
+    else:
+
+        def g(theta: np.ndarray) -> np.ndarray:
+            return np.concatenate(prob.params(theta))
+
+        names = (
+            *(f"tested_story_stiffness_N_per_m[{i}]" for i in range(n)),
+            *(f"damping_ratios[{r}]" for r in range(n)),
+        )
+        sd = np.concatenate(
+            [np.asarray(stated["story_stiffness_N_per_m"]), np.asarray(stated["damping_ratios"])]
+        )
+    cov_p = delta_method_covariance(g, chosen.theta, chosen.cov_theta)
+    cov = stated_covariance(cov_p, chosen.chi2, np.asarray(sd, float))
+    return ParameterCovariance(names=names, values=g(chosen.theta), covariance=cov)

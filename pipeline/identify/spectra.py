@@ -22,12 +22,15 @@ __all__ = [
     "WelchFRF",
     "birge_ratio",
     "block_bootstrap",
+    "delta_method_covariance",
     "delta_method_stderr",
     "equivalent_noise_bandwidth_bins",
     "h1_sigma",
     "jacobian_stderr",
     "leakage_kernel",
+    "residual_spectrum",
     "stated_and_statistical",
+    "stated_covariance",
     "welch_frf",
 ]
 
@@ -324,13 +327,48 @@ def delta_method_stderr(
     """Standard errors of ``g(theta)`` (flattened) by the delta method: the central
     difference Jacobian ``J`` of ``g`` (step ``eps`` in each parameter) and
     ``sqrt(diag(J cov J^T))``."""
-    J = np.column_stack(
+    J = _central_jacobian(g, theta, eps)
+    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", J, cov, J), 0.0))
+
+
+def _central_jacobian(g: Callable[[np.ndarray], Any], theta: np.ndarray, eps: float) -> np.ndarray:
+    """The central-difference Jacobian of ``g`` (flattened), step ``eps`` a parameter."""
+    return np.column_stack(
         [
             (np.ravel(g(theta + eps * e)) - np.ravel(g(theta - eps * e))) / (2 * eps)
             for e in np.eye(theta.size)
         ]
     )
-    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", J, cov, J), 0.0))
+
+
+def delta_method_covariance(
+    g: Callable[[np.ndarray], Any], theta: np.ndarray, cov: np.ndarray, eps: float = 1e-6
+) -> np.ndarray:
+    """Covariance of ``g(theta)`` (flattened) by the delta method, ``J cov J^T``, with
+    ``J`` the central-difference Jacobian of ``g`` (as :func:`delta_method_stderr`)."""
+    J = _central_jacobian(g, theta, eps)
+    out: np.ndarray = J @ cov @ J.T
+    return 0.5 * (out + out.T)
+
+
+def stated_covariance(
+    cov_jacobian: np.ndarray, reduced_chi2: float, stated_sd: np.ndarray
+) -> np.ndarray:
+    """The covariance behind a fit's stated errors: the Jacobian covariance (which
+    :func:`jacobian_stderr` scaled by the reduced chi-square) taken to the stated scale
+    (``birge_ratio**2 / chi2_red``, :func:`stated_and_statistical`), then each standard
+    deviation set to the stated one ``stated_sd`` where that is finite (the bootstrap's
+    times the Birge ratio), the Jacobian's correlations kept."""
+    cov = np.asarray(cov_jacobian, float)
+    scale = birge_ratio(reduced_chi2) ** 2 / reduced_chi2 if reduced_chi2 > 0 else 1.0
+    base = cov * scale
+    sd_base = np.sqrt(np.maximum(np.diag(base), 0.0))
+    sd = np.where(np.isfinite(stated_sd), np.asarray(stated_sd, float), sd_base)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = base / np.outer(sd_base, sd_base)
+    corr = np.where(np.isfinite(corr), corr, 0.0)
+    np.fill_diagonal(corr, 1.0)
+    return corr * np.outer(sd, sd)
 
 
 def jacobian_stderr(res: so.OptimizeResult) -> tuple[np.ndarray, np.ndarray, float]:
@@ -340,3 +378,55 @@ def jacobian_stderr(res: so.OptimizeResult) -> tuple[np.ndarray, np.ndarray, flo
     chi2 = float(2.0 * res.cost / dof)
     cov = np.linalg.pinv(J.T @ J) * chi2
     return cov, np.sqrt(np.diag(cov)), chi2
+
+
+#: Frequency bands of :func:`residual_spectrum` over a fit's band.
+RESIDUAL_SPECTRUM_BANDS = 24
+
+
+def residual_spectrum(
+    f_hz: np.ndarray,
+    residual: np.ndarray,
+    fitted: np.ndarray,
+    band_hz: tuple[float, float],
+    names: Sequence[str],
+    n_bands: int = RESIDUAL_SPECTRUM_BANDS,
+) -> dict[str, Any]:
+    """A fit's normalised residual against frequency, binned (JSON-ready).
+
+    ``residual`` ``(n_f, n_out)`` is ``(model - measured) / sigma`` (complex; sigma the
+    H1 standard error of Re and Im), ``fitted`` ``(n_f, n_out)`` the bins the fit used.
+    Per band of ``n_bands`` equal bands over ``band_hz`` and per output (``names``),
+    and combined over the outputs: the mean of ``|r|^2 / 2`` over the fitted bins
+    (the band's reduced chi-square: 1 where the model explains the data to its noise,
+    ``None`` for a band without fitted bins), and the number of values averaged."""
+    f = np.asarray(f_hz, float)
+    r2 = np.abs(np.asarray(residual).reshape(f.size, -1)) ** 2 / 2.0
+    used = np.asarray(fitted, bool).reshape(f.size, -1)
+    edges = np.linspace(float(band_hz[0]), float(band_hz[1]), n_bands + 1)
+    band = np.clip(np.searchsorted(edges, f, side="right") - 1, 0, n_bands - 1)
+    inside = (f >= edges[0]) & (f <= edges[-1])
+
+    def means(cols: np.ndarray) -> tuple[list[float | None], list[int]]:
+        vals: list[float | None] = []
+        counts: list[int] = []
+        for b in range(n_bands):
+            sel = used[:, cols] & ((band == b) & inside)[:, None]
+            k = int(sel.sum())
+            counts.append(k)
+            vals.append(float(r2[:, cols][sel].mean()) if k else None)
+        return vals, counts
+
+    per_output = {}
+    for j, name in enumerate(names):
+        per_output[str(name)] = means(np.array([j]))[0]
+    combined, counts = means(np.arange(used.shape[1]))
+    return {
+        "quantity": "mean |r|^2 / 2 of the normalised residual r = (model - measured) / "
+        "sigma over the fitted bins of each band (1: the model explains the data to its "
+        "noise)",
+        "band_edges_hz": edges.tolist(),
+        "combined": combined,
+        "n_values": counts,
+        "outputs": per_output,
+    }

@@ -22,11 +22,13 @@ import scipy.optimize as so
 import scipy.signal as sig
 
 from pipeline.config import IdentifyConfig
-from pipeline.data import FrequencyResponse
+from pipeline.data import FrequencyResponse, ParameterCovariance
 from pipeline.identify.model_choice import (
+    CandidateFit,
     equivalent_story_stiffness,
     general_candidate,
     model_selection,
+    parameter_covariance,
     shear_candidate,
 )
 from pipeline.identify.shear_model import StructureProblem, modal_params
@@ -38,6 +40,7 @@ from pipeline.identify.spectra import (
     h1_sigma,
     jacobian_stderr,
     leakage_kernel,
+    residual_spectrum,
     stated_and_statistical,
     welch_frf,
 )
@@ -140,7 +143,10 @@ class StructureID:
     tested (with the added stiffness); for the general model ``story_stiffness_N_per_m``
     is the equivalent shear building's (:func:`equivalent_story_stiffness`),
     ``frequencies_hz``, ``damping_ratios`` those of its complex modes and
-    ``mode_shapes`` their real parts.
+    ``mode_shapes`` their real parts. ``covariance``: the chosen fit's parameters and
+    their stated covariance (:func:`~pipeline.identify.model_choice.parameter_covariance`);
+    ``residual_spectrum``: its normalised residual against frequency, binned
+    (:func:`~pipeline.identify.spectra.residual_spectrum`).
     """
 
     masses_kg: np.ndarray
@@ -161,6 +167,8 @@ class StructureID:
     frf: Mapping[str, tuple[FrequencyResponse, ...]] = field(default_factory=dict)
     structure_model: str = "shear"
     stiffness_K_N_per_m: np.ndarray | None = None
+    covariance: ParameterCovariance | None = None
+    residual_spectrum: Mapping[str, Any] = field(default_factory=dict)
 
     def model(self) -> StructuralModel:
         """The fitted structure as a :class:`StructuralModel`."""
@@ -595,6 +603,24 @@ def _run_frfs(
     return frf
 
 
+def _residual_spectrum(
+    chosen: CandidateFit,
+    meas: _MeasuredFRFs,
+    kinds: tuple[str, ...],
+    floors: np.ndarray,
+    cfg: IdentifyConfig,
+) -> dict[str, Any]:
+    """The chosen fit's normalised residual on the bins it fitted, binned per output
+    (:func:`~pipeline.identify.spectra.residual_spectrum`)."""
+    prob = chosen.problem
+    r = np.zeros(meas.H.shape, complex)
+    rows = prob.rows
+    r[rows] = (prob.model(chosen.theta) - meas.H[rows]) / meas.sigma[rows]
+    units = dict((k, u) for k, _label, u in _FRF_KINDS)
+    names = [f"floor{floors[j] + 1}_{units[k]}" for j, k in enumerate(kinds)]
+    return residual_spectrum(meas.f_hz, r, prob.mask, cfg.band_hz, names)
+
+
 def _fit_record(
     cfg: IdentifyConfig,
     kinds: tuple[str, ...],
@@ -716,6 +742,7 @@ def identify_structure(
     fit["birge_ratio"] = birge
     fit["stderr_statistical"] = "bootstrap over Welch segments" if chosen.se_boot else "Jacobian"
     frf = _run_frfs(runs, meas.welch, chosen.problem, chosen.theta, kinds, floors)
+    residuals = _residual_spectrum(chosen, meas, kinds, floors, cfg)
     log.info(
         "identified structure (%s model): f = %s Hz, zeta = %s, k = %s N/m",
         chosen.name,
@@ -742,4 +769,6 @@ def identify_structure(
         frf=frf,
         structure_model=chosen.name,
         stiffness_K_N_per_m=chosen.K,
+        covariance=parameter_covariance(chosen, se_stated),
+        residual_spectrum=residuals,
     )

@@ -663,7 +663,7 @@ def write_day_report(
         advantage_rows=day_advantage_rows(t1),
         design_study=design_study(),
         failed=[t for t in trials if t["status"] != "processed"],
-        model=model_context(day.model),
+        model=model_context(day.model, compare.propagated_uncertainty(day, t1)),
         validation=tree(day.validation) if day.validation else None,
         validation_summary=validation_context(day.validation),
         provenance=tree(day.provenance) if day.provenance else None,

@@ -43,6 +43,9 @@ def escape_latex(text: str) -> str:
 
 def _cell(cell: Cell) -> str:
     text = "--" if cell.text == MISSING else escape_latex(cell.text)
+    if cell.interval:
+        half = escape_latex(cell.interval.removeprefix("± "))
+        text += rf"\,$\pm$\,{half}"
     if cell.notes:
         text += r"\textsuperscript{" + ",".join(n.letter for n in cell.notes) + "}"
     return text

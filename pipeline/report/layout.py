@@ -11,7 +11,9 @@ control floor's row.
 Cell texts are formatted here and nowhere else, so the HTML and the LaTeX show the
 same digits: displacements, accelerations and forces with 3 decimals, reductions with
 1. A value that should be shown but does not exist (no simulation, no uncontrolled
-reference) is :data:`MISSING`; positions the layout leaves empty are ``""``.
+reference) is :data:`MISSING`; positions the layout leaves empty are ``""``. A simulated
+value with an interval from the model draws carries its half-width (``Cell.interval``,
+``± h``, with the cell's decimals or more, to one significant digit).
 
 Marks (:func:`pipeline.compare.table1_marks`): a shown cell computed from flagged data,
 or without a value for a reason, carries :class:`Note` letters (``a``, ``b``, ...,
@@ -95,6 +97,28 @@ def fmt(value: object, decimals: int) -> str:
     return f"{v:.{decimals}f}"
 
 
+def error_decimals(err: float, decimals: int, max_decimals: int = 6) -> int:
+    """At least ``decimals``, more where needed to show one significant digit of ``err``
+    (an uncertainty written as ``± 0.000`` says nothing)."""
+    if not (math.isfinite(err) and err > 0):
+        return decimals
+    needed = -math.floor(math.log10(err))
+    return int(min(max(decimals, needed), max_decimals))
+
+
+def interval_text(lo: object, hi: object, decimals: int) -> str:
+    """The half-width of the interval ``[lo, hi]`` as ``± h`` (decimals as
+    :func:`error_decimals`); ``""`` where either end is missing."""
+    try:
+        a, b = float(lo), float(hi)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return ""
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return ""
+    half = (b - a) / 2.0
+    return f"± {half:.{error_decimals(half, decimals)}f}"
+
+
 @dataclass(frozen=True)
 class Note:
     """One mark of Table 1: its letter and what it says.
@@ -124,14 +148,17 @@ class Note:
 
 @dataclass(frozen=True)
 class Cell:
-    """One numeric cell: its text and what it is (for data attributes and tests), and
-    its marks (:class:`Note`, only on shown cells)."""
+    """One numeric cell: its text and what it is (for data attributes and tests), its
+    marks (:class:`Note`, only on shown cells), and for a simulated value the half-width
+    of its interval from the model draws (``± h``, :func:`interval_text`; ``""``:
+    none)."""
 
     text: str
     quantity: str
     source: str
     shown: bool
     notes: tuple[Note, ...] = ()
+    interval: str = ""
 
     @property
     def kinds(self) -> tuple[str, ...]:
@@ -238,7 +265,7 @@ def table1_layout(
                         shown = floor == control_floor
                     else:
                         shown = True
-                    text = ""
+                    text = interval = ""
                     notes: tuple[Note, ...] = ()
                     if shown:
                         m = tdf[(tdf["floor"] == floor) & (tdf["source"] == source)]
@@ -246,7 +273,10 @@ def table1_layout(
                         on = marks.get((str(stem), floor, source), ())
                         found = [letters.note(x) for x in on if x.column == quantity]
                         notes = tuple(sorted(set(found), key=_letter_key))
-                    cells.append(Cell(text, quantity, source, shown, notes))
+                        lo, hi = f"{quantity}_lo", f"{quantity}_hi"
+                        if len(m) and lo in m.columns and text != MISSING:
+                            interval = interval_text(m[lo].iloc[0], m[hi].iloc[0], decimals)
+                    cells.append(Cell(text, quantity, source, shown, notes, interval))
                 rows.append(
                     Row(
                         stem=str(stem),

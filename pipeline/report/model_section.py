@@ -4,23 +4,16 @@ chi-square and Birge ratio (:func:`model_context`, rendered by ``index.html.jinj
 
 from __future__ import annotations
 
-import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from pipeline.data import IdentifiedModel
+from pipeline.report.layout import error_decimals
+from pipeline.report.plots import residual_spectrum_png
 
-__all__ = ["fit_rows", "model_context", "structure_model_rows", "with_err"]
-
-
-def _err_decimals(err: float, decimals: int, max_decimals: int = 6) -> int:
-    """At least ``decimals``, more where needed to show one significant digit of ``err``
-    (an uncertainty written as ``± 0.000`` says nothing)."""
-    if not (math.isfinite(err) and err > 0):
-        return decimals
-    needed = -math.floor(math.log10(err))
-    return int(min(max(decimals, needed), max_decimals))
+__all__ = ["agreement_rows", "fit_rows", "model_context", "structure_model_rows", "with_err"]
 
 
 def with_err(
@@ -32,7 +25,7 @@ def with_err(
     out = []
     for i, x in enumerate(v):
         if e is not None and i < e.size and np.isfinite(e[i]):
-            d = _err_decimals(float(e[i]), decimals)
+            d = error_decimals(float(e[i]), decimals)
             out.append(f"{x:.{d}f} ± {e[i]:.{d}f}")
         elif e is not None and i < e.size and nan_note:
             out.append(f"{x:.{decimals}f} ({nan_note})")
@@ -88,8 +81,51 @@ def fit_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     return rows
 
 
-def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
-    """The identified model as texts: per-mode and per-story rows, scalar rows."""
+_AGREEMENT_LABELS = {
+    "peak_rel_disp_cm": "displacement",
+    "peak_abs_acc_g": "acceleration",
+    "peak_control_force_kN": "control force",
+}
+
+
+def agreement_rows(propagated: Mapping[str, Any] | None) -> list[tuple[str, str]]:
+    """The exp-vs-sim agreement the model's uncertainty leads one to expect
+    (:func:`pipeline.compare.propagated_uncertainty`): per peak the median and largest
+    half-width of the simulated values' intervals, in %, and how many experiment values
+    fall inside their interval."""
+    if not propagated or not propagated.get("n_draws"):
+        return []
+    rows = [
+        (
+            "Uncertainty carried into Table 1",
+            f"{propagated['n_draws']} models drawn from the parameters' covariance (seed "
+            f"{propagated['seed']}); interval: {propagated['interval']}",
+        )
+    ]
+    inside = propagated.get("exp_in_sim_interval", {})
+    for key, label in _AGREEMENT_LABELS.items():
+        a = propagated["expected_agreement"].get(key, {})
+        if not a.get("n_cells"):
+            continue
+        n_in = inside.get(key, {})
+        rows.append(
+            (
+                f"Expected exp-vs-sim agreement, peak {label}",
+                f"± {a['median_half_width_pct']:.2g} % (median), ± {a['max_half_width_pct']:.2g} %"
+                f" (largest) over {a['n_cells']} simulated values; the experiment inside the "
+                f"interval in {n_in.get('inside', 0)} of "
+                f"{n_in.get('inside', 0) + n_in.get('outside', 0)}",
+            )
+        )
+    return rows
+
+
+def model_context(
+    model: IdentifiedModel | None, propagated: Mapping[str, Any] | None = None
+) -> dict[str, Any] | None:
+    """The identified model as texts: per-mode and per-story rows, scalar rows (with
+    the agreement the model's uncertainty leads one to expect, :func:`agreement_rows`,
+    from ``propagated``), and the residual-spectrum figure (base64 PNG, or None)."""
     if model is None:
         return None
     se = model.stderr
@@ -141,7 +177,9 @@ def model_context(model: IdentifiedModel | None) -> dict[str, Any] | None:
         ("Actuator gain", with_err(a.gain, a.gain_stderr, 3)[0]),
         *structure_model_rows(model),
         *fit_rows(model),
+        *agreement_rows(propagated),
         ("Control floor", str(model.control_floor)),
         ("Identified from", ", ".join(model.source_trials)),
     ]
-    return {"n": n, "per_index": per_index, "scalars": scalars}
+    figure = residual_spectrum_png(dict(model.residual_spectrum))
+    return {"n": n, "per_index": per_index, "scalars": scalars, "residual_figure": figure}

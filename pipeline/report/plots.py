@@ -266,3 +266,40 @@ def loop_png(health: LoopHealth) -> str | None:
     ax_mag.tick_params(labelbottom=False)
     ax_ny.grid(True, linewidth=0.3)
     return figure_png_b64(fig)
+
+
+def residual_spectrum_png(residual_spectrum: dict) -> str | None:
+    """The fits' binned normalised residual against frequency (the identified-model
+    section): per fit (``structure``, ``actuator``) a panel of the band means of
+    ``|r|^2 / 2`` per output and combined, on a log scale with the line 1 (the model
+    explains the data to its noise). ``None`` without a fit to show."""
+    fits = [
+        (name, spec)
+        for name, spec in residual_spectrum.items()
+        if isinstance(spec, dict) and spec.get("band_edges_hz")
+    ]
+    if not fits:
+        return None
+    fig = Figure(figsize=(9.0, 2.6 * len(fits)), layout="constrained")
+    for k, (name, spec) in enumerate(fits):
+        ax = fig.add_subplot(len(fits), 1, k + 1)
+        edges = np.asarray(spec["band_edges_hz"], float)
+        mid = 0.5 * (edges[:-1] + edges[1:])
+
+        def values(v: list) -> np.ndarray:
+            return np.array([np.nan if x is None else float(x) for x in v])
+
+        outputs = spec.get("outputs", {})
+        if len(outputs) > 1:
+            for out, v in outputs.items():
+                ax.plot(mid, values(v), marker=".", linewidth=0.7, label=out)
+        ax.plot(mid, values(spec["combined"]), "k-", marker="o", linewidth=1.4, label="combined")
+        ax.axhline(1.0, color="0.5", linestyle=":", linewidth=1.0)
+        ax.set_yscale("log")
+        ax.set_xlim(edges[0], edges[-1])
+        ax.set_ylabel("mean |r|² / 2")
+        ax.set_title(f"{name} fit: normalised residual by frequency band", fontsize=9)
+        ax.legend(fontsize=7, ncol=4, loc="upper right")
+        ax.grid(True, which="both", alpha=0.3)
+    ax.set_xlabel("frequency (Hz)")
+    return figure_png_b64(fig)

@@ -44,7 +44,7 @@ from pipeline.data import (
     TrialOutcome,
     TrialResult,
 )
-from pipeline.io import atomic_write_json, safe_join
+from pipeline.io import atomic_write_json, safe_join, to_jsonable
 from pipeline.run.cache import StageCache, code_version, make_key
 from pipeline.run.executors import Executor
 from pipeline.run.folders import CACHE_DIR, file_size, input_hashes, stem
@@ -658,9 +658,13 @@ def _report(
 
 
 def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
+    from pipeline.compare import propagated_uncertainty
     from pipeline.formats.outputs import day_summary
 
-    atomic_write_json(out_dir / "summary.json", day_summary(day_in))
+    summary = day_summary(day_in)
+    if summary["model"]:
+        summary["model"]["propagated_uncertainty"] = to_jsonable(propagated_uncertainty(day_in))
+    atomic_write_json(out_dir / "summary.json", summary)
 
 
 def _cache_used(recon: _Reconstructions, ident: _Identified, resim: _Resimulated) -> list[str]:

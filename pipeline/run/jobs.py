@@ -244,7 +244,7 @@ def resimulate_and_write(job: ResimulateJob) -> tuple[SimulationResult, bool]:
     """Re-simulate one trial (cached) and write its parquet files (unless unchanged).
     Returns ``(simulation, computed)``."""
     from pipeline.formats.outputs import simulation_columns
-    from pipeline.resimulate import resimulate
+    from pipeline.resimulate import model_draw_peaks, resimulate
 
     cache = StageCache(job.cache_root)
     hit = cache.get("resimulate", job.key)
@@ -254,6 +254,12 @@ def resimulate_and_write(job: ResimulateJob) -> tuple[SimulationResult, bool]:
     else:
         cfg = job.config
         sim = resimulate(job.trial, job.kinematics, job.model, cfg.resimulate, cfg.reconstruct)
+        if job.trial.meta.kind == "earthquake":
+            # Table 1's trials: the peaks with models drawn from the covariance too
+            draws = model_draw_peaks(
+                job.trial, job.kinematics, job.model, cfg.resimulate, cfg.reconstruct
+            )
+            sim = dataclasses.replace(sim, model_draws=draws)
         cache.put("resimulate", job.key, sim)
     tdir = safe_join(job.out_dir, "trials", job.trial.stem)
     if job.write_kinematics:

@@ -260,7 +260,7 @@ def propagated_uncertainty(day: DayReportInput, t1: pd.DataFrame | None = None) 
     exp = t1[t1["source"] == "exp"].set_index(["stem", "floor"])
     agreement: dict[str, Any] = {}
     for v in _AGREEMENT_VALUES:
-        half = (sim[f"{v}_hi"] - sim[f"{v}_lo"]) / 2.0 / sim[v].abs() * 100.0
+        half = ((sim[f"{v}_hi"] - sim[f"{v}_lo"]) / 2.0 / sim[v].abs() * 100.0).astype(float)
         half = half[np.isfinite(half)]
         agreement[v] = {
             "median_half_width_pct": float(half.median()) if len(half) else None,

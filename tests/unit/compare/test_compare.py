@@ -12,6 +12,7 @@ from numpy.testing import assert_allclose
 from pipeline.compare import (
     ERRORS_COLUMNS,
     TABLE1_COLUMNS,
+    TABLE1_INTERVAL_COLUMNS,
     errors_table,
     normalised_errors,
     table1,
@@ -45,7 +46,14 @@ def _row(df: pd.DataFrame, stem: str, floor: int, source: str) -> pd.Series:
 
 def test_table1_columns_are_the_contract(t1: pd.DataFrame) -> None:
     assert tuple(t1.columns[: len(TABLE1_COLUMNS)]) == TABLE1_COLUMNS
-    assert list(t1.columns[len(TABLE1_COLUMNS) :]) == ["stem", "name", "flags"]
+    assert list(t1.columns[len(TABLE1_COLUMNS) :]) == [
+        "stem",
+        "name",
+        "flags",
+        *TABLE1_INTERVAL_COLUMNS,
+    ]
+    assert TABLE1_INTERVAL_COLUMNS[:2] == ("peak_rel_disp_cm_lo", "peak_rel_disp_cm_hi")
+    assert t1[list(TABLE1_INTERVAL_COLUMNS)].isna().all().all()  # no model draws here
 
 
 def test_table1_rows_every_earthquake_trial(t1: pd.DataFrame) -> None:

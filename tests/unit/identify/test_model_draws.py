@@ -37,7 +37,9 @@ K_H = 565e3
 def _cov_3() -> ParameterCovariance:
     sd = np.array([2.0, 0.5, 3.0])
     corr = np.array([[1.0, 0.6, -0.3], [0.6, 1.0, 0.2], [-0.3, 0.2, 1.0]])
-    return ParameterCovariance(("a", "b", "c"), np.array([10.0, 5.0, 20.0]), corr * np.outer(sd, sd))
+    return ParameterCovariance(
+        ("a", "b", "c"), np.array([10.0, 5.0, 20.0]), corr * np.outer(sd, sd)
+    )
 
 
 def test_draws_have_the_stored_covariance() -> None:
@@ -94,7 +96,9 @@ def _shear_model(brace: float | None = None) -> IdentifiedModel:
         *(f"damping_ratios[{r}]" for r in range(3)),
     )
     structure = ParameterCovariance(
-        names, np.concatenate([K_FIT, ZETA]), np.diag(np.concatenate([K_FIT * 1e-3, ZETA * 0.05]) ** 2)
+        names,
+        np.concatenate([K_FIT, ZETA]),
+        np.diag(np.concatenate([K_FIT * 1e-3, ZETA * 0.05]) ** 2),
     )
     act = ActuatorModel(bandwidth_hz=59.0, delay_s=0.00225, gain=1.025)
     act_cov = ParameterCovariance(
@@ -106,7 +110,9 @@ def _shear_model(brace: float | None = None) -> IdentifiedModel:
         [
             structure,
             scalar_covariance("tendon_horizontal_stiffness_N_per_m", K_H, 500.0),
-            None if brace is None else scalar_covariance("locked_brace_stiffness_N_per_m", brace, 800.0),
+            None
+            if brace is None
+            else scalar_covariance("locked_brace_stiffness_N_per_m", brace, 800.0),
             act_cov,
         ]
     )
@@ -129,7 +135,10 @@ def test_joint_covariance_is_block_diagonal() -> None:
     cov = m.covariance
     assert cov is not None
     assert len(cov.names) == 6 + 1 + 1 + 3
-    assert cov.names[6:8] == ("tendon_horizontal_stiffness_N_per_m", "locked_brace_stiffness_N_per_m")
+    assert cov.names[6:8] == (
+        "tendon_horizontal_stiffness_N_per_m",
+        "locked_brace_stiffness_N_per_m",
+    )
     assert_allclose(cov.covariance[6, 6], 500.0**2)
     assert_allclose(cov.covariance[:6, 6:], 0.0)
     assert joint_covariance([None, None]) is None

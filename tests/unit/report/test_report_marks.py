@@ -13,6 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from pipeline.compare import TABLE1_COLUMNS, TABLE1_INTERVAL_COLUMNS
 from pipeline.data import QualityFlag
 from pipeline.report import write_day_report
 from pipeline.report.layout import letter
@@ -44,7 +45,9 @@ def _marks_by_cell(index: str) -> dict[tuple[str, int, str, str], dict[str, str]
 
 def test_csv_flags_column(out: Path) -> None:
     csv = pd.read_csv(out / "table1.csv", keep_default_na=False)
-    assert list(csv.columns[-3:]) == ["stem", "name", "flags"]
+    n = len(TABLE1_COLUMNS)
+    assert list(csv.columns[n : n + 3]) == ["stem", "name", "flags"]
+    assert tuple(csv.columns[n + 3 :]) == TABLE1_INTERVAL_COLUMNS
     flagged = {
         (r.stem, r.floor, r.source): r.flags
         for r in csv.itertuples()

@@ -226,6 +226,37 @@ def test_api_returns_dataframes(processed_day: DayResult) -> None:
 
 
 @pytest.mark.slow
+def test_summary_says_how_good_the_model_is(processed_day: DayResult) -> None:
+    """summary.json's model block: the parameter covariance (positive definite, its
+    standard deviations the stated errors), both fits' residual spectra, and the
+    propagated uncertainty (16 draws; every simulated peak of Table 1 with a finite
+    interval around it, the same numbers as table1.csv's columns)."""
+    model = processed_day.summary["model"]
+    pc = model["parameter_covariance"]
+    import numpy as np
+
+    cov = np.array(pc["covariance"], float)
+    assert len(pc["names"]) == len(pc["values"]) == cov.shape[0]
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+    i = pc["names"].index("tendon_horizontal_stiffness_N_per_m")
+    se = model["stderr"]["tendon_horizontal_stiffness_N_per_m"]
+    assert np.sqrt(cov[i, i]) == pytest.approx(se, rel=1e-9)
+    assert set(model["residual_spectrum"]) == {"structure", "actuator"}
+    rs = model["residual_spectrum"]["structure"]
+    assert len(rs["band_edges_hz"]) == len(rs["combined"]) + 1
+    pu = model["propagated_uncertainty"]
+    assert pu["n_draws"] == 16
+    t1 = processed_day.table1
+    sim = t1[t1["source"] == "sim"]
+    assert (sim["peak_rel_disp_cm_lo"] < sim["peak_rel_disp_cm"]).all()
+    assert (sim["peak_rel_disp_cm"] < sim["peak_rel_disp_cm_hi"]).all()
+    assert pu["expected_agreement"]["peak_rel_disp_cm"]["n_cells"] == len(sim)
+    cell = pu["cells"][0]
+    row = sim[(sim["stem"] == cell["stem"]) & (sim["floor"] == cell["floor"])].iloc[0]
+    assert cell["peak_rel_disp_cm"]["lo"] == pytest.approx(row["peak_rel_disp_cm_lo"], rel=1e-12)
+
+
+@pytest.mark.slow
 def test_unchanged_day_comes_from_cache(processed_day: DayResult, committed_day: Path) -> None:
     again = process_day(committed_day, processed_day.out_dir)
     assert again.from_cache

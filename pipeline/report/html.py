@@ -491,9 +491,11 @@ def _frame_context(df: pd.DataFrame, decimals: dict[str, int]) -> dict[str, Any]
     return {"columns": list(df.columns), "rows": format_frame(df, decimals)}
 
 
-#: Columns a trial's page leaves out of its tables (they are in its metadata).
+#: Columns a trial's page leaves out of its tables (they are in its metadata; the
+#: intervals of the simulated values are in Table 1 and ``table1.csv``).
 TRIAL_PAGE_DROP: tuple[str, ...] = (
     "excitation", "excitation_scale", "stem", "name", "trial_id", "kind", "law", "order",
+    *compare.TABLE1_INTERVAL_COLUMNS,
 )  # fmt: skip
 #: Columns the index's experiment-versus-simulation table leaves out (the RMS values
 #: and the trial's kind and law are in ``errors.csv`` and on the trial's page).

@@ -237,7 +237,12 @@ def screenshot(html: Path, png: Path, profile: Path, size: str = "1400,3000") ->
 
 
 def unmarked(text: str, attrs: Mapping[str, str]) -> str:
-    """A Table 1 cell's value without its mark letters (``data-marks``)."""
+    """A Table 1 cell's value without its mark letters (``data-marks``) and the
+    interval under a simulated value (``data-interval``)."""
+    interval = attrs.get("data-interval", "")
+    if interval:
+        assert text.endswith(interval), (text, attrs)
+        text = text[: -len(interval)]
     for letter in reversed(attrs.get("data-marks", "").split()):
         assert text.endswith(letter), (text, attrs)
         text = text[: -len(letter)]
@@ -258,6 +263,8 @@ def table1_html_rows(html: str) -> list[tuple[str, int, list[tuple[str, dict[str
 
 
 TEX_MARK = re.compile(r"\\textsuperscript\{([a-z,]+)\}$")
+#: The interval after a simulated value in ``table1.tex`` (``\,$\pm$\,0.010``).
+TEX_INTERVAL = re.compile(r"\\,\$\\pm\$\\,[0-9.]+$")
 
 
 def table1_tex_rows(tex: str, marks: bool = False) -> list[list[str]]:
@@ -273,6 +280,7 @@ def table1_tex_rows(tex: str, marks: bool = False) -> list[list[str]]:
             c = c.strip()
             m = TEX_MARK.search(c)
             text, letters = (c[: m.start()], m.group(1)) if m else (c, "")
+            text = TEX_INTERVAL.sub("", text)
             cells.append((text, letters) if marks else text)
         out.append(cells)
     return out

@@ -15,6 +15,7 @@ import pipeline.compare
 from pipeline.compare import TABLE1_INTERVAL_COLUMNS, table1
 from pipeline.report import write_day_report
 from pipeline.report.layout import interval_text
+from tests.builders.outputs import table1_html_rows, table1_tex_rows
 from tests.builders.results import make_day_input
 from tests.unit.compare.test_model_uncertainty import _with_draws
 
@@ -75,6 +76,14 @@ def test_intervals_in_csv_html_and_latex(written: Path) -> None:
     assert f"{half:.3f}" in interval_text(row["peak_rel_disp_cm_lo"], row["peak_rel_disp_cm_hi"], 3)
     tex = (written / "table1.tex").read_text(encoding="utf-8")
     assert tex.count(r"$\pm$") == n_spans
+    # the value itself, marks and interval apart, as the pages' readers take it
+    html_rows = table1_html_rows(index)
+    with_interval = [a for _s, _f, cells in html_rows for _t, a in cells if "data-interval" in a]
+    assert len(with_interval) == n_spans
+    assert {a["data-source"] for a in with_interval} == {"sim"}
+    tex_rows = table1_tex_rows(tex)
+    for cells, (_stem, _floor, hcells) in zip(tex_rows, html_rows, strict=True):
+        assert cells[2:] == ["--" if c[0] == "–" else c[0] for c in hcells]
 
 
 def test_model_section_residual_figure_and_agreement(written: Path) -> None:

@@ -46,7 +46,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,6 +91,7 @@ __all__ = [
     "MAX_J_RMS_DISP",
     "MAX_PEAK_DIFF_PCT",
     "ResimulateConfig",
+    "day_model_draws",
     "model_draw_peaks",
     "resim_flags",
     "resimulate",
@@ -171,30 +172,36 @@ def _trial_run(
     return t_out, input_steps, timing, run
 
 
+def day_model_draws(
+    model: IdentifiedModel, config: ResimulateConfig
+) -> tuple[IdentifiedModel, ...]:
+    """The day's ``config.n_model_draws`` models drawn from the identified covariance
+    (:func:`pipeline.identify.model_draws.draw_models`, seed ``config.model_draw_seed``),
+    made once for every trial of the day (so that a reduction pairs each draw with
+    itself); empty without a covariance, with no draws asked for, or when no valid
+    draws can be made (logged)."""
+    try:
+        return tuple(draw_models(model, config.n_model_draws, config.model_draw_seed))
+    except ValueError as exc:
+        log.warning("no model draws: %s", exc)
+        return ()
+
+
 def model_draw_peaks(
     trial: Trial,
     kin: Kinematics,
-    model: IdentifiedModel,
+    models: Sequence[IdentifiedModel],
     config: ResimulateConfig | None = None,
     reconstruct_config: ReconstructConfig | None = None,
 ) -> ModelDrawPeaks | None:
-    """The trial re-simulated (as :func:`resimulate`, the same loop) with each of
-    ``config.n_model_draws`` models drawn from the identified covariance
-    (:func:`pipeline.identify.model_draws.draw_models`, seed ``config.model_draw_seed``:
-    the same draws for every trial of a day, so that a reduction pairs each draw with
-    itself); per draw the peaks over the simulation grid (t >= 0) of every floor's
-    relative displacement and absolute acceleration and of the control force. ``None``
-    without a covariance, with no draws asked for, or when no valid draws can be made
-    (logged)."""
+    """The trial re-simulated (as :func:`resimulate`, the same loop) with each of the
+    drawn ``models`` (:func:`day_model_draws`); per draw the peaks over the simulation
+    grid (t >= 0) of every floor's relative displacement and absolute acceleration and
+    of the control force. ``None`` without models."""
     cfg = config or ResimulateConfig()
-    try:
-        models = draw_models(model, cfg.n_model_draws, cfg.model_draw_seed)
-    except ValueError as exc:
-        log.warning("%s: no model draws: %s", trial.stem, exc)
-        return None
     if not models:
         return None
-    n = np.asarray(model.masses_kg).size
+    n = np.asarray(models[0].masses_kg).size
     disp, acc, force = np.zeros((len(models), n)), np.zeros((len(models), n)), np.zeros(len(models))
     for j, drawn in enumerate(models):
         _t, _steps, _timing, run = _trial_run(trial, kin, drawn, cfg, reconstruct_config)

@@ -263,6 +263,9 @@ def _resimulate(
     unless they are as the previous run wrote them from the same keys."""
     assert ident.model is not None
     stems = [s for s in good if s not in failed]
+    from pipeline.resimulate import day_model_draws
+
+    drawn = day_model_draws(ident.model, day.cfg.resimulate)
     jobs: list[ResimulateJob] = []
     out_keys: dict[str, str] = {}
     for s in stems:
@@ -283,6 +286,7 @@ def _resimulate(
                 key,
                 write_kinematics=not unchanged(day.out_dir, k_rel, day.recorded.get(k_rel), k_key),
                 write_simulation=not unchanged(day.out_dir, s_rel, day.recorded.get(s_rel), key),
+                drawn_models=drawn,
             )
         )
     sims: dict[str, SimulationResult] = {}

@@ -232,6 +232,8 @@ class ResimulateJob:
     key: str
     write_kinematics: bool = True
     write_simulation: bool = True
+    #: The day's models drawn from the covariance (earthquake trials' intervals).
+    drawn_models: tuple[IdentifiedModel, ...] = ()
 
 
 def resimulate_key(cfg: PipelineConfig, reconstruct_key: str, model_key: str) -> str:
@@ -257,7 +259,7 @@ def resimulate_and_write(job: ResimulateJob) -> tuple[SimulationResult, bool]:
         if job.trial.meta.kind == "earthquake":
             # Table 1's trials: the peaks with models drawn from the covariance too
             draws = model_draw_peaks(
-                job.trial, job.kinematics, job.model, cfg.resimulate, cfg.reconstruct
+                job.trial, job.kinematics, job.drawn_models, cfg.resimulate, cfg.reconstruct
             )
             sim = dataclasses.replace(sim, model_draws=draws)
         cache.put("resimulate", job.key, sim)

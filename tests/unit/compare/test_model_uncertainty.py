@@ -25,7 +25,7 @@ from pipeline.data import (
 from pipeline.identify.model_draws import model_with_parameters
 from pipeline.physics.structure import modal_damping_matrix
 from pipeline.reconstruct import reconstruct
-from pipeline.resimulate import model_draw_peaks, resimulate
+from pipeline.resimulate import day_model_draws, model_draw_peaks, resimulate
 from tests.builders.results import make_day_input
 from tests.builders.trials import SyntheticSpec, make_trial_and_truth
 
@@ -88,9 +88,8 @@ def test_sdof_interval_matches_the_delta_method() -> None:
     trial, kin = _sdof()
     model = _sdof_model()
     n = 96
-    draws = model_draw_peaks(
-        trial, kin, model, ResimulateConfig(n_model_draws=n, model_draw_seed=5)
-    )
+    cfg = ResimulateConfig(n_model_draws=n, model_draw_seed=5)
+    draws = model_draw_peaks(trial, kin, day_model_draws(model, cfg), cfg)
     assert draws is not None and draws.rel_disp_m.shape == (n, 1)
     cov = model.covariance
     assert cov is not None

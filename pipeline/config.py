@@ -454,7 +454,7 @@ class ResimulateConfig:
     velocity_chain_lowpass_order: int | None = None
     velocity_differentiator_hz: float | None = None
     min_substeps: int = 1
-    n_model_draws: int = 16
+    n_model_draws: int = 12
     model_draw_seed: int = 20261224
 
     def __post_init__(self) -> None:

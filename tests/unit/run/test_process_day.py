@@ -229,7 +229,7 @@ def test_api_returns_dataframes(processed_day: DayResult) -> None:
 def test_summary_says_how_good_the_model_is(processed_day: DayResult) -> None:
     """summary.json's model block: the parameter covariance (positive definite, its
     standard deviations the stated errors), both fits' residual spectra, and the
-    propagated uncertainty (16 draws; every simulated peak of Table 1 with a finite
+    propagated uncertainty (12 draws; every simulated peak of Table 1 with a finite
     interval around it, the same numbers as table1.csv's columns)."""
     model = processed_day.summary["model"]
     pc = model["parameter_covariance"]
@@ -245,7 +245,7 @@ def test_summary_says_how_good_the_model_is(processed_day: DayResult) -> None:
     rs = model["residual_spectrum"]["structure"]
     assert len(rs["band_edges_hz"]) == len(rs["combined"]) + 1
     pu = model["propagated_uncertainty"]
-    assert pu["n_draws"] == 16
+    assert pu["n_draws"] == 12
     t1 = processed_day.table1
     sim = t1[t1["source"] == "sim"]
     assert (sim["peak_rel_disp_cm_lo"] < sim["peak_rel_disp_cm"]).all()

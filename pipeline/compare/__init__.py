@@ -28,14 +28,26 @@ from pipeline.compare.marks import (
     table1_marks,
     topic_cells,
 )
-from pipeline.compare.peaks import TABLE1_COLUMNS, find_reference, normalised_errors
-from pipeline.compare.tables import ERRORS_COLUMNS, errors_table, peaks_table, table1
+from pipeline.compare.peaks import (
+    TABLE1_COLUMNS,
+    TABLE1_INTERVAL_COLUMNS,
+    find_reference,
+    normalised_errors,
+)
+from pipeline.compare.tables import (
+    ERRORS_COLUMNS,
+    errors_table,
+    peaks_table,
+    propagated_uncertainty,
+    table1,
+)
 
 __all__ = [
     "ADVANTAGE_COLUMNS",
     "ERRORS_COLUMNS",
     "PEAK_COLUMNS",
     "TABLE1_COLUMNS",
+    "TABLE1_INTERVAL_COLUMNS",
     "VALUE_COLUMNS",
     "CellMark",
     "acc_feeds_disp",
@@ -45,6 +57,7 @@ __all__ = [
     "modified_law_advantage",
     "normalised_errors",
     "peaks_table",
+    "propagated_uncertainty",
     "table1",
     "table1_marks",
     "topic_cells",

@@ -26,7 +26,7 @@ import dataclasses
 import logging
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -34,17 +34,20 @@ import scipy.optimize as so
 import scipy.signal as sig
 
 from pipeline.config import IdentifyConfig
-from pipeline.data import ActuatorModel, FrequencyResponse
+from pipeline.data import ActuatorModel, FrequencyResponse, ParameterCovariance
 from pipeline.identify.model_choice import bic, choose_model
 from pipeline.identify.spectra import (
     BAND_CONSISTENCY_BANDS,
     WelchFRF,
     band_consistency_stderr,
     block_bootstrap,
+    delta_method_covariance,
     delta_method_stderr,
     h1_sigma,
     jacobian_stderr,
+    residual_spectrum,
     stated_and_statistical,
+    stated_covariance,
     welch_frf,
 )
 from pipeline.physics.actuator import ActuatorDynamics, actuator_frf
@@ -84,7 +87,9 @@ class ActuatorPathID:
     stated errors: ``stderr_statistical`` (bootstrap where computed, else Jacobian)
     times the fit's Birge ratio ``sqrt(max(1, chi2_red))``, or where larger the
     sub-bands' consistency (:func:`~pipeline.identify.spectra.band_consistency_stderr`,
-    model-form error; in ``fit["stderr_band_consistency"]``)."""
+    model-form error; in ``fit["stderr_band_consistency"]``); ``covariance`` their joint
+    stated covariance (``actuator.<field>``), ``residual_spectrum`` the chosen fit's
+    normalised residual against frequency, binned."""
 
     actuator: ActuatorModel
     frf: FrequencyResponse
@@ -93,6 +98,8 @@ class ActuatorPathID:
     stderr_statistical: Mapping[str, float]
     initial: Mapping[str, float]
     fit: Mapping[str, Any]
+    covariance: ParameterCovariance | None = None
+    residual_spectrum: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -355,6 +362,8 @@ class ServoFit:
     n_params: int
     n_residuals: int
     birge: float
+    #: The fit's parameters (``actuator.<field>``) with their stated covariance.
+    covariance: ParameterCovariance | None = None
 
     @property
     def bic(self) -> float:
@@ -421,7 +430,7 @@ def _order1_fit(
     theta0 = np.array([math.log(g0), math.log(fa0), tau0])
     sigma = h1_sigma(Hk, spec.coherence[spec.keep], spec.n_avg)
     res = _fit_actuator_frf(theta0, fk, Hk, sigma)
-    _cov, se, _chi2 = jacobian_stderr(res)
+    cov_theta, se, chi2 = jacobian_stderr(res)
     g, fa, tau = math.exp(res.x[0]), math.exp(res.x[1]), float(res.x[2])
     se_jac = {"gain": g * se[0], "bandwidth_hz": fa * se[1], "delay_s": float(se[2])}
 
@@ -441,7 +450,9 @@ def _order1_fit(
         bandwidth_hz_stderr=max(float(a.bandwidth_hz_stderr or 0.0), se_band["bandwidth_hz"]),
         delay_s_stderr=max(float(a.delay_s_stderr or 0.0), se_band["delay_s"]),
     )
-    return dataclasses.replace(fit, actuator=floored), (g0, fa0, tau0), se_band
+    cov = _actuator_covariance(_order1_params, res.x, cov_theta, chi2, floored, ORDER1_PARAMS)
+    fit = dataclasses.replace(fit, actuator=floored, covariance=cov)
+    return fit, (g0, fa0, tau0), se_band
 
 
 def _order2_fit(
@@ -454,7 +465,7 @@ def _order2_fit(
     res = _fit_order2(_order2_start(order1), fk, Hk, sigma, Hc, compliance_ratio)
     if not res.success:
         log.warning("identify_actuator_path (servo order 2): no convergence: %s", res.message)
-    cov, _se, _chi2 = jacobian_stderr(res)
+    cov, _se, chi2 = jacobian_stderr(res)
     se_jac = dict(zip(ORDER2_PARAMS, delta_method_stderr(_order2_params, res.x, cov), strict=True))
 
     def refit(Hb: np.ndarray, sb: np.ndarray, Hcb: np.ndarray | None) -> np.ndarray:
@@ -463,7 +474,10 @@ def _order2_fit(
 
     se_boot = _actuator_bootstrap(spec, cfg, refit, ORDER2_PARAMS)
     params = dict(zip(ORDER2_PARAMS, _order2_params(res.x), strict=True))
-    return _servo_fit("order_2", res, params, se_jac, se_boot, compliance_ratio)
+    fit = _servo_fit("order_2", res, params, se_jac, se_boot, compliance_ratio)
+    covariance = _actuator_covariance(_order2_params, res.x, cov, chi2, fit.actuator,
+                                      ORDER2_PARAMS)  # fmt: skip
+    return dataclasses.replace(fit, covariance=covariance)
 
 
 def _actuator_band_errors(
@@ -545,6 +559,15 @@ def identify_actuator_path(
         model=model[:, None],
         coherence=coh.copy(),
     )
+    Hk = H[keep]
+    residual = (model[keep] - Hk) / h1_sigma(Hk, coh[keep], spec.n_avg)
+    residuals = residual_spectrum(
+        fk,
+        residual[:, None],
+        np.ones((fk.size, 1), bool),
+        (float(fk[0]), float(fk[-1])),
+        ["actuator_disp"],
+    )
     log.info(
         "identified actuator (%s): servo order %d, gain %.4f, bandwidth %.2f Hz, delay %.2f ms",
         label,
@@ -584,6 +607,39 @@ def identify_actuator_path(
                 "reduced_chi2": fit2.chi2,
             },
         },
+        covariance=chosen.covariance,
+        residual_spectrum=residuals,
+    )
+
+
+#: The actuator parameters of the covariance, in order (:class:`ActuatorModel` fields).
+#: The order-1 fit's parameters, in the order of :func:`_order1_params`.
+ORDER1_PARAMS = ("gain", "bandwidth_hz", "delay_s")
+
+
+def _order1_params(theta: np.ndarray) -> np.ndarray:
+    """Gain, bandwidth (Hz) and delay (s) of the order-1 fit's ``theta = (log gain,
+    log bandwidth_hz, delay_s)``."""
+    return np.array([math.exp(theta[0]), math.exp(theta[1]), theta[2]])
+
+
+def _actuator_covariance(
+    params: Callable[[np.ndarray], np.ndarray],
+    theta: np.ndarray,
+    cov_theta: np.ndarray,
+    chi2: float,
+    stated: ActuatorModel,
+    names: tuple[str, ...],
+) -> ParameterCovariance:
+    """The fit's actuator parameters ``names`` (``params(theta)``) with their covariance
+    by the delta method from ``theta``'s, scaled to the stated errors of ``stated``
+    (:func:`~pipeline.identify.spectra.stated_covariance`)."""
+    cov = delta_method_covariance(params, theta, cov_theta)
+    sd = np.array([float(getattr(stated, f"{k}_stderr") or np.nan) for k in names])
+    return ParameterCovariance(
+        names=tuple(f"actuator.{k}" for k in names),
+        values=params(theta),
+        covariance=stated_covariance(cov, chi2, sd),
     )
 
 

@@ -31,6 +31,7 @@ from pipeline.data import (
     FrequencyResponse,
     IdentifiedModel,
     Kinematics,
+    ParameterCovariance,
     ProcessingStep,
     RigMeta,
     Trial,
@@ -45,6 +46,7 @@ from pipeline.identify.actuator import (
 )
 from pipeline.identify.mass_scale import MassScale, identify_mass_scale
 from pipeline.identify.model_choice import story_stiffness_read_off
+from pipeline.identify.model_draws import joint_covariance, scalar_covariance
 from pipeline.identify.quality import fit_flags
 from pipeline.identify.structure import (
     IdentificationRun,
@@ -148,6 +150,8 @@ class _TendonsAndActuator:
     steps: tuple[ProcessingStep, ProcessingStep]
     stderr: Mapping[str, float | None]
     frfs: Mapping[str, tuple[FrequencyResponse, ...]]
+    covariance: ParameterCovariance | None = None
+    residual_spectrum: Mapping[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -288,6 +292,8 @@ def _identified_actuator(
             **{f"actuator_{k}_statistical": v for k, v in aid.path.stderr_statistical.items()},
         },
         frfs={at.stem: (aid.path.frf,)},
+        covariance=aid.path.covariance,
+        residual_spectrum=aid.path.residual_spectrum,
     ), brace
 
 
@@ -726,5 +732,19 @@ def identify_day(
         weighed_masses_kg=masses,
         mass_scale=None if scale is None else scale.scale,
         mass_scale_used=bool(scale is not None and scale.used),
+        covariance=joint_covariance(
+            [
+                sid.covariance,
+                scalar_covariance("tendon_horizontal_stiffness_N_per_m", ta.k_h, ta.k_h_stderr),
+                None
+                if brace is None
+                else scalar_covariance("locked_brace_stiffness_N_per_m", brace, brace_se),
+                ta.covariance,
+            ]
+        ),
+        residual_spectrum={
+            "structure": dict(sid.residual_spectrum),
+            **({"actuator": dict(ta.residual_spectrum)} if ta.residual_spectrum else {}),
+        },
     )
     return dataclasses.replace(model, flags=fit_flags(model)), frfs

@@ -1,12 +1,8 @@
-"""The structure fit: a shear-building model from white-noise base-excitation runs.
-
-:func:`identify_structure` runs these phases in order: check that the runs can be
-pooled (:func:`_check_runs`), measure the H1 FRFs (:func:`_measure_frfs`), starting
-values by peak picking (:func:`_starting_values`), the bins to fit (:func:`_fit_mask`),
-the weighted complex least-squares fit of the model of
-:mod:`pipeline.identify.shear_model`, Jacobian (:func:`_jacobian_errors`) and
-bootstrap (:func:`_bootstrap_errors`) standard errors, and the measured-vs-model FRFs
-of each run (:func:`_run_frfs`). The method is described in :mod:`pipeline.identify`.
+"""The structure fit from white-noise base-excitation runs: :func:`identify_structure`
+pools the runs, measures the H1 FRFs, fits the shear building of
+:mod:`pipeline.identify.shear_model` (and the general model,
+:mod:`pipeline.identify.model_choice`) by weighted complex least squares, with Jacobian
+and bootstrap standard errors; the method is described in :mod:`pipeline.identify`.
 """
 
 from __future__ import annotations
@@ -23,13 +19,14 @@ import scipy.optimize as so
 import scipy.signal as sig
 
 from pipeline.config import IdentifyConfig
-from pipeline.data import FrequencyResponse
+from pipeline.data import FrequencyResponse, ParameterCovariance
 from pipeline.identify.model_choice import (
     CandidateFit,
     equivalent_story_stiffness,
     general_candidate,
     general_jackknife,
     model_selection,
+    parameter_covariance,
     shear_candidate,
 )
 from pipeline.identify.shear_model import StructureProblem, modal_params
@@ -42,6 +39,7 @@ from pipeline.identify.spectra import (
     jacobian_stderr,
     leakage_kernel,
     local_birge_ratios,
+    residual_spectrum,
     stated_and_statistical,
     welch_frf,
 )
@@ -146,6 +144,10 @@ class StructureID:
     ``frequencies_hz``, ``damping_ratios`` those of its complex modes and
     ``mode_shapes`` their real parts, and ``masses_kg`` the given masses with its
     fitted ratios (the control floor's the given one; ``stderr["masses_kg"]``).
+    ``covariance``: the chosen fit's parameters and
+    their stated covariance (:func:`~pipeline.identify.model_choice.parameter_covariance`);
+    ``residual_spectrum``: its normalised residual against frequency, binned
+    (:func:`~pipeline.identify.spectra.residual_spectrum`).
     """
 
     masses_kg: np.ndarray
@@ -166,6 +168,8 @@ class StructureID:
     frf: Mapping[str, tuple[FrequencyResponse, ...]] = field(default_factory=dict)
     structure_model: str = "shear"
     stiffness_K_N_per_m: np.ndarray | None = None
+    covariance: ParameterCovariance | None = None
+    residual_spectrum: Mapping[str, Any] = field(default_factory=dict)
 
     def model(self) -> StructuralModel:
         """The fitted structure as a :class:`StructuralModel`."""
@@ -600,6 +604,24 @@ def _run_frfs(
     return frf
 
 
+def _residual_spectrum(
+    chosen: CandidateFit,
+    meas: _MeasuredFRFs,
+    kinds: tuple[str, ...],
+    floors: np.ndarray,
+    cfg: IdentifyConfig,
+) -> dict[str, Any]:
+    """The chosen fit's normalised residual on the bins it fitted, binned per output
+    (:func:`~pipeline.identify.spectra.residual_spectrum`)."""
+    prob = chosen.problem
+    r = np.zeros(meas.H.shape, complex)
+    rows = prob.rows
+    r[rows] = (prob.model(chosen.theta) - meas.H[rows]) / meas.sigma[rows]
+    units = dict((k, u) for k, _label, u in _FRF_KINDS)
+    names = [f"floor{floors[j] + 1}_{units[k]}" for j, k in enumerate(kinds)]
+    return residual_spectrum(meas.f_hz, r, prob.mask, cfg.band_hz, names)
+
+
 def _fit_record(
     cfg: IdentifyConfig,
     kinds: tuple[str, ...],
@@ -745,6 +767,7 @@ def identify_structure(
     resampled = "jackknife over blocks of" if chosen.name == "general" else "bootstrap over"
     fit["stderr_statistical"] = f"{resampled} Welch segments" if chosen.se_boot else "Jacobian"
     frf = _run_frfs(runs, meas.welch, chosen.problem, chosen.theta, kinds, floors)
+    residuals = _residual_spectrum(chosen, meas, kinds, floors, cfg)
     log.info(
         "identified structure (%s model): f = %s Hz, zeta = %s, k = %s N/m",
         chosen.name,
@@ -771,4 +794,6 @@ def identify_structure(
         frf=frf,
         structure_model=chosen.name,
         stiffness_K_N_per_m=chosen.K,
+        covariance=parameter_covariance(chosen, se_stated),
+        residual_spectrum=residuals,
     )

@@ -44,7 +44,7 @@ from pipeline.data import (
     TrialOutcome,
     TrialResult,
 )
-from pipeline.io import atomic_write_json, safe_join
+from pipeline.io import atomic_write_json, safe_join, to_jsonable
 from pipeline.run.cache import StageCache, code_version, make_key
 from pipeline.run.executors import Executor
 from pipeline.run.folders import CACHE_DIR, file_size, input_hashes, stem
@@ -263,6 +263,9 @@ def _resimulate(
     unless they are as the previous run wrote them from the same keys."""
     assert ident.model is not None
     stems = [s for s in good if s not in failed]
+    from pipeline.resimulate import day_model_draws
+
+    drawn = day_model_draws(ident.model, day.cfg.resimulate)
     jobs: list[ResimulateJob] = []
     out_keys: dict[str, str] = {}
     for s in stems:
@@ -283,6 +286,7 @@ def _resimulate(
                 key,
                 write_kinematics=not unchanged(day.out_dir, k_rel, day.recorded.get(k_rel), k_key),
                 write_simulation=not unchanged(day.out_dir, s_rel, day.recorded.get(s_rel), key),
+                drawn_models=drawn,
             )
         )
     sims: dict[str, SimulationResult] = {}
@@ -658,9 +662,13 @@ def _report(
 
 
 def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
+    from pipeline.compare import propagated_uncertainty
     from pipeline.formats.outputs import day_summary
 
-    atomic_write_json(out_dir / "summary.json", day_summary(day_in))
+    summary = day_summary(day_in)
+    if summary["model"]:
+        summary["model"]["propagated_uncertainty"] = to_jsonable(propagated_uncertainty(day_in))
+    atomic_write_json(out_dir / "summary.json", summary)
 
 
 def _cache_used(recon: _Reconstructions, ident: _Identified, resim: _Resimulated) -> list[str]:

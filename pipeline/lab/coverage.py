@@ -81,8 +81,8 @@ class CoverageDay:
 
 #: The days of the coverage test: 3 and 5 stories, both rig kinds, different seeds.
 DEFAULT_DAYS: tuple[CoverageDay, ...] = (
-    CoverageDay("configs/lab-2026-12-12.toml", 101),
-    CoverageDay("configs/lab-2026-12-12.toml", 102),
+    CoverageDay("configs/lab-2026-12-12-shear.toml", 101),
+    CoverageDay("configs/lab-2026-12-12-shear.toml", 102),
     CoverageDay("configs/lab-2026-12-12.toml", 103, "frame"),
     CoverageDay("configs/lab-2026-12-12.toml", 104, "frame"),
     CoverageDay("configs/lab-frame-3story.toml", 105),

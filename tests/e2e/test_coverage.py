@@ -5,8 +5,8 @@ with the truth. Per parameter group at least 90 % of the identified parameters l
 within 2 sigma of truth (unresolved ones, flagged with their reason, apart), and the
 issue's accuracy targets hold. ``scripts/stderr_coverage.py`` prints the same table.
 
-Groups that fail on b4d57d6 for reasons outside the stated errors are marked ``xfail``
-with the reason (docs/virtual-lab.md, "Coverage of the stated errors")."""
+Groups that still fail are marked ``xfail`` with the measured reason (docs/virtual-lab.md,
+"Coverage of the stated errors")."""
 
 from __future__ import annotations
 
@@ -30,16 +30,16 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 #: The share of a group's parameters within 2 sigma of truth the issue requires.
 MIN_SHARE = 0.90
-#: Groups known to fail until the parallel work of issue 21 lands (the masses from the
-#: control force; the actuator's servo order), with the reason; ``xfail`` only while the
-#: share is below 90 %.
+#: Groups that fail on the frame rig with every other part of issue 21 merged, with the
+#: measured reason (model-form biases the stated errors do not cover); ``xfail`` only
+#: while the share is below 90 %.
 KNOWN_FAILING: dict[str, str] = {
-    "masses": "the weighed masses are published without a standard error; the frame rig's "
-    "dynamic masses are 2-3 % above them (identified from the control force: parallel work)",
-    "story stiffnesses": "on the frame rig the story stiffnesses follow the weighed masses "
-    "(2-3 % low; the masses from the control force: parallel work)",
-    "actuator": "the frame rig's second-order servo and oil column: the first-order model's "
-    "delay is 2-3 ms off (the servo order: parallel work)",
+    "masses": "frame rig: the general model's mass ratios of the upper floors come out "
+    "0.3-0.5 % low against stated errors of 0.12-0.18 % (z -2.3 to -3.6): a model-form "
+    "bias not yet in the stated error",
+    "actuator": "frame rig: the order-2 servo's delay comes out 0.09-0.34 ms long (within "
+    "the 0.5 ms target) against stated errors of 0.035-0.07 ms (z +2.3 to +5.5): a "
+    "model-form bias (friction, the piston) not yet in the stated error",
 }
 
 
@@ -72,17 +72,15 @@ def test_share_within_two_sigma(results: list[DayCoverage], group: str) -> None:
 
 
 def test_accuracy_targets(results: list[DayCoverage]) -> None:
-    """Frequencies within 0.5 %, damping within 25 % or flagged unresolved, and on the
-    shear rig stiffness within 2 % and delay within 0.5 ms (the frame rig's wait for
-    the masses and the servo order: KNOWN_FAILING)."""
+    """Frequencies within 0.5 %, damping within 25 % or flagged unresolved, story
+    stiffness within 2 % and delay within 0.5 ms, on both rigs (measured: stiffness
+    within 1.23 %, delay within 0.34 ms)."""
     for r in results:
         v = r.validation
         assert v["frequencies_hz"]["max_abs_error_pct"] <= 0.5, r.day.label
         for c in r.checks:
             if c.group == "damping ratios" and c.unresolved is None:
                 assert abs(c.error / c.true) <= 0.25, (r.day.label, c)
-        if "frame" in r.day.schedule or r.day.rig_kind == "frame":
-            continue
         assert v["story_stiffness_N_per_m"]["max_abs_error_pct"] <= 2.0, r.day.label
         assert abs(v["actuator_delay_s"]["error_ms"]) <= 0.5, r.day.label
         assert math.isfinite(v["actuator_delay_s"]["error_ms"])

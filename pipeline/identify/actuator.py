@@ -475,8 +475,12 @@ def _order2_fit(
     se_boot = _actuator_bootstrap(spec, cfg, refit, ORDER2_PARAMS)
     params = dict(zip(ORDER2_PARAMS, _order2_params(res.x), strict=True))
     fit = _servo_fit("order_2", res, params, se_jac, se_boot, compliance_ratio)
-    covariance = _actuator_covariance(_order2_params, res.x, cov, chi2, fit.actuator,
-                                      ORDER2_PARAMS)  # fmt: skip
+    # drawn: the in-band parameters' marginal; the valve and the oil column, above the
+    # command's band and resolved only to 5-30 %, are held (a linear draw of them can go
+    # negative, and the sims within the band hardly feel them)
+    in_band = [ORDER2_PARAMS.index(k) for k in ORDER1_PARAMS]
+    covariance = _actuator_covariance(lambda t: _order2_params(t)[in_band], res.x, cov, chi2,
+                                      fit.actuator, ORDER1_PARAMS)  # fmt: skip
     return dataclasses.replace(fit, covariance=covariance)
 
 

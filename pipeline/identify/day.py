@@ -732,7 +732,18 @@ def identify_day(
         weighed_masses_kg=masses,
         mass_scale=None if scale is None else scale.scale,
         mass_scale_used=bool(scale is not None and scale.used),
-        covariance=joint_covariance(
+        **_uncertainty(sid, ta, brace, brace_se),
+    )
+    return dataclasses.replace(model, flags=fit_flags(model)), frfs
+
+
+def _uncertainty(
+    sid: StructureID, ta: _TendonsAndActuator, brace: float | None, brace_se: float | None
+) -> dict[str, Any]:
+    """The model's ``covariance`` (one block a fit: the structure, k_h, the locked brace,
+    the actuator) and the fits' ``residual_spectrum``."""
+    return {
+        "covariance": joint_covariance(
             [
                 sid.covariance,
                 scalar_covariance("tendon_horizontal_stiffness_N_per_m", ta.k_h, ta.k_h_stderr),
@@ -742,9 +753,8 @@ def identify_day(
                 ta.covariance,
             ]
         ),
-        residual_spectrum={
+        "residual_spectrum": {
             "structure": dict(sid.residual_spectrum),
             **({"actuator": dict(ta.residual_spectrum)} if ta.residual_spectrum else {}),
         },
-    )
-    return dataclasses.replace(model, flags=fit_flags(model)), frfs
+    }

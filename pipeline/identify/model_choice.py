@@ -147,7 +147,11 @@ def equivalent_story_stiffness(
     zero = np.zeros((m.size, m.size))
 
     def res(theta: np.ndarray) -> np.ndarray:
-        return np.log(modal_params(m, np.exp(theta), zero)[0] / target)
+        # a trial step of the solver far off (a zero or overflowing frequency) is a
+        # large residual, not a warning
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            r = np.log(modal_params(m, np.exp(theta), zero)[0] / target)
+        return np.where(np.isfinite(r), r, 1e3)
 
     out = so.least_squares(res, np.log(start_N_per_m), method="lm", xtol=1e-14, ftol=1e-14)
     return np.exp(out.x)

@@ -160,11 +160,11 @@ def model_with_parameters(model: IdentifiedModel, values: np.ndarray) -> Identif
 
 def _valid(cov: ParameterCovariance, values: np.ndarray) -> bool:
     """Every stiffness, damping ratio and actuator bandwidth or gain positive, the
-    tested stiffness matrix positive definite."""
+    actuator delay not negative, the tested stiffness matrix positive definite."""
     for name, v in zip(cov.names, values, strict=True):
         positive = name.startswith(("tested_story", "damping_ratios", "tendon", "locked"))
         positive |= name in ("actuator.bandwidth_hz", "actuator.gain")
-        if positive and not v > 0:
+        if (positive and not v > 0) or (name == "actuator.delay_s" and not v >= 0):
             return False
     upper = [v for name, v in zip(cov.names, values, strict=True) if "stiffness_K" in name]
     if upper:

@@ -19,7 +19,7 @@ another draw of the true rig. For both, from the processed outputs
 * the identified natural frequencies are within 0.5 %, damping ratios within 25 %,
   the tendons' k_h within 1 %; on the idealised rig the frame story stiffnesses within
   1 % (the weighed masses kept, no series compliance) and the actuator delay within
-  2 ms; on the frame rig (issue 21) the stiffnesses within 2 %, the masses from the
+  0.5 ms; on the frame rig (issue 21) the stiffnesses within 2 %, the masses from the
   control force within 1 %, the locked brace (tendons in series with the oil column)
   within 1 % and the delay within 0.5 ms of truth;
 * the ``validation`` block of ``summary.json`` exists and its numbers agree with the
@@ -58,10 +58,10 @@ DAMPING_PCT = 25.0
 STIFFNESS_PCT = 2.0
 IDEALISED_RIG_STIFFNESS_PCT = 1.0
 KH_PCT = 1.0
-DELAY_MS = 2.0
-#: Outside the model class (the frame rig, issue 21): the delay within 0.5 ms (its true
-#: value is the servo's command delay), the masses from the control force within 1 %.
-FRAME_DELAY_MS = 0.5
+#: The actuator delay within 0.5 ms (issue 21; on the frame rig its true value is the
+#: servo's command delay); outside the model class the masses from the control force
+#: within 1 %.
+DELAY_MS = 0.5
 MASS_PCT = 1.0
 
 #: Agreement of the validation block with the independent numbers here.
@@ -311,8 +311,6 @@ def test_identified_model_within_target(day: DayCase, key: str, limit: float) ->
             assert m["mass_scale_used"], m["mass_scale"]
             mass_err = _pct(m["masses_kg"], day.truth_rig.masses_kg)
             assert np.all(np.abs(mass_err) <= MASS_PCT), mass_err
-        if key == "actuator_delay_ms":
-            limit = FRAME_DELAY_MS
     else:
         # the idealised rig's locked piston does not move: no series compliance is found,
         # so k_h is the stiffness the structure feels

@@ -127,7 +127,11 @@ def test_a_drafted_map_reproduces_the_days_table1_and_loop_health(
     assert printed.count("ingest: no flags") == len(recs), printed
     from pipeline import process_day
 
-    result = process_day(day, tmp_path / "out", use_cache=False)
+    # the numbers only: no figures, no recordings (Table 1 and loop health do not
+    # depend on them)
+    fast = tmp_path / "fast.toml"
+    fast.write_text("[report]\nrerun = false\nplots = false\n", encoding="utf-8")
+    result = process_day(day, tmp_path / "out", config=fast, use_cache=False)
     assert not result.failed, result.failed
     table = pd.read_csv(tmp_path / "out" / "table1.csv")
     reference = pd.read_csv(processed_day.out_dir / "table1.csv")

@@ -271,7 +271,15 @@ def test_a_short_frame_day_builds_and_the_pipeline_processes_it(tmp_path: Path) 
     # the shear model's frequencies are near the frame's, not within the in-class targets
     err = np.abs(ident["frequencies_hz"]["error_pct"])
     assert np.all(err < 10.0)
-    assert any("fit_quality" in f for f in result.summary["model"]["flags"])
+    # outside the shear building's class: the general model is chosen by the data and
+    # fits within the chi-square limit (no fit_quality flag for the structure); the 30 s
+    # run is too short for mode 1's damping, and says so
+    sel = result.summary["model"]["model_selection"]
+    assert sel["chosen"] == "general" and not sel["shear_suffices"]
+    assert sel["general"]["reduced_chi2"] <= 3.0
+    flags = result.summary["model"]["flags"]
+    assert not any(f.startswith("fit_quality /model/structure") for f in flags), flags
+    assert any("mode 1 damping not resolved: record too short" in f for f in flags), flags
     # the masses from the measured control force (the dynamic ones are 2-3 % above the
     # weighed): within 1 % of truth, and the stiffnesses they scale within 2 %
     model = result.summary["model"]

@@ -35,11 +35,11 @@ MIN_SHARE = 0.90
 #: while the share is below 90 %.
 KNOWN_FAILING: dict[str, str] = {
     "masses": "frame rig: the general model's mass ratios of the upper floors come out "
-    "0.3-0.5 % low against stated errors of 0.12-0.18 % (z -2.3 to -3.6): a model-form "
-    "bias not yet in the stated error",
-    "actuator": "frame rig: the order-2 servo's delay comes out 0.09-0.34 ms long (within "
-    "the 0.5 ms target) against stated errors of 0.035-0.07 ms (z +2.3 to +5.5): a "
-    "model-form bias (friction, the piston) not yet in the stated error",
+    "0.1-0.5 % low against stated errors of 0.03-0.18 % (z -2.3 to -2.8; 35/40 within 2 "
+    "sigma): a model-form bias not yet in the stated error",
+    "actuator": "frame rig: the order-2 servo's delay comes out 0.09-0.22 ms long (within "
+    "the 0.5 ms target) against stated errors of 0.035-0.07 ms (z +2.4 to +4.5; 24/30): a "
+    "model-form bias (friction, the piston) the same over the band, not yet in the error",
 }
 
 

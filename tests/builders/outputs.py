@@ -47,6 +47,19 @@ INSTALL_CHROMIUM = "apt-get update && apt-get install -y chromium"
 BlockEdit = Callable[[str, int, np.ndarray], np.ndarray]
 
 
+#: A pipeline config for tests that check numbers only: no figures, no recordings
+#: (Table 1, the errors, loop health and validation do not depend on them).
+NUMBERS_ONLY_CONFIG = "[report]\nrerun = false\nplots = false\n"
+
+
+def numbers_only_config(folder: Path) -> Path:
+    """:data:`NUMBERS_ONLY_CONFIG` written to ``folder/numbers-only.toml``."""
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    path = Path(folder) / "numbers-only.toml"
+    path.write_text(NUMBERS_ONLY_CONFIG, encoding="utf-8")
+    return path
+
+
 def rewrite_trial(
     src: Path,
     dst: Path,

@@ -37,12 +37,11 @@ from tests.builders.faults import (
     case_stem,
     fault_day,
 )
+from tests.builders.outputs import numbers_only_config
 from tests.builders.raw_files import tree_sha256
 
 pytestmark = pytest.mark.slow
 
-#: The report without Rerun recordings and plots: what the faults change is elsewhere.
-FAST_CONFIG = "[report]\nrerun = false\nplots = false\n"
 #: table1.csv's numeric columns (a marked or empty one must not hold a wrong number).
 NUMBERS = (
     "peak_rel_disp_cm",
@@ -67,8 +66,7 @@ class Run:
 def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
     root = tmp_path_factory.mktemp("faults")
     base = build_base_day(root / "raw" / "2026-12-12")
-    config = root / "fast.toml"
-    config.write_text(FAST_CONFIG, encoding="utf-8")
+    config = numbers_only_config(root)  # what the faults change is not in the figures
     clean = root / "clean"
     process_day(base, clean, config=config, jobs=1, use_cache=False)
     assert [t["status"] for t in _trials(clean).values()] == ["processed"] * len(STEMS)

@@ -40,6 +40,7 @@ from tests.builders.daq_files import (
     write_channel_map,
     write_csv_for_map,
 )
+from tests.builders.outputs import numbers_only_config
 from tests.builders.raw_files import write_raw_trial
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -153,7 +154,8 @@ FORMATS = (("csv", "volts"), ("tdms", "engineering"), ("mat5", "volts"), ("mat73
 def _table1(raw_day: Path, out: Path) -> pd.DataFrame:
     from pipeline import process_day
 
-    result = process_day(raw_day, out, use_cache=False)
+    config = numbers_only_config(out.parent)
+    result = process_day(raw_day, out, config=config, use_cache=False)
     assert not result.failed, result.failed
     return pd.read_csv(out / "table1.csv")
 

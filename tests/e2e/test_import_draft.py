@@ -34,6 +34,7 @@ from tests.builders.daq_files import (
     iso_ns,
     read_raw_recording,
 )
+from tests.builders.outputs import numbers_only_config
 
 WRITERS: dict[str, Callable[[RawRecording, Path], Any]] = {
     "tdms": export_devices_tdms,
@@ -127,10 +128,7 @@ def test_a_drafted_map_reproduces_the_days_table1_and_loop_health(
     assert printed.count("ingest: no flags") == len(recs), printed
     from pipeline import process_day
 
-    # the numbers only: no figures, no recordings (Table 1 and loop health do not
-    # depend on them)
-    fast = tmp_path / "fast.toml"
-    fast.write_text("[report]\nrerun = false\nplots = false\n", encoding="utf-8")
+    fast = numbers_only_config(tmp_path)
     result = process_day(day, tmp_path / "out", config=fast, use_cache=False)
     assert not result.failed, result.failed
     table = pd.read_csv(tmp_path / "out" / "table1.csv")

@@ -32,6 +32,7 @@ import pandas as pd
 import pytest
 
 from pipeline.lab.day import build_day
+from tests.builders.outputs import numbers_only_config
 
 pytestmark = pytest.mark.slow
 
@@ -128,7 +129,8 @@ def days(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, Path
     for layout in LAYOUTS:
         root = tmp_path_factory.mktemp(f"rates-{layout}")
         build_day(short_schedule(layout), root / "day")
-        res = process_day(root / "day", root / "out", use_cache=False)
+        res = process_day(root / "day", root / "out", config=numbers_only_config(root),
+                          use_cache=False)  # fmt: skip
         assert not res.failed, (layout, res.failed)
         out[layout] = (root / "day", Path(res.out_dir), _errors(Path(res.out_dir), res.summary))
     return out

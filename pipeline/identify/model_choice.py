@@ -105,10 +105,12 @@ def shear_candidate(
     se_jac: dict[str, np.ndarray],
     se_boot: dict[str, np.ndarray],
     chi2: float,
+    cov_theta: np.ndarray,
     control_floor: int,
 ) -> CandidateFit:
     """The shear-building fit as a candidate of the model choice: its matrices (classical
-    damping), modal properties, errors and chi-square."""
+    damping), modal properties, errors, chi-square and ``theta``'s covariance (as
+    :func:`jacobian_stderr` gave it to the errors)."""
     k, zeta = prob.params(res.x)
     K = shear_stiffness_matrix(k) + prob.added_K
     C = modal_damping_matrix(np.diag(prob.m), K, zeta)
@@ -130,7 +132,7 @@ def shear_candidate(
         chi2_total=float(2.0 * res.cost),
         n_params=int(res.x.size),
         n_residuals=int(res.fun.size),
-        cov_theta=jacobian_stderr(res)[0],
+        cov_theta=cov_theta,
     )
 
 

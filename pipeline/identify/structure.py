@@ -446,9 +446,9 @@ def _fit_mask(
 
 def _jacobian_errors(
     prob: StructureProblem, res: so.OptimizeResult
-) -> tuple[dict[str, np.ndarray], float]:
-    """Jacobian standard errors (frequencies by the delta method) and the reduced
-    chi-square of the fit."""
+) -> tuple[dict[str, np.ndarray], float, np.ndarray]:
+    """Jacobian standard errors (frequencies by the delta method), the reduced
+    chi-square of the fit and the covariance of its ``theta``."""
     n = prob.n
     theta = res.x
     cov, se_theta, chi2 = jacobian_stderr(res)
@@ -459,7 +459,7 @@ def _jacobian_errors(
         "damping_ratios": zeta * se_theta[n:],
         "frequencies_hz": se_f,
     }
-    return se_jac, chi2
+    return se_jac, chi2, cov
 
 
 def _bootstrap_errors(
@@ -733,9 +733,9 @@ def identify_structure(
     res = _fit_structure(prob, start.theta0, meas.H, meas.sigma)
     if not res.success:
         log.warning("identify_structure: least squares did not converge: %s", res.message)
-    se_jac, chi2 = _jacobian_errors(prob, res)
+    se_jac, chi2, cov_theta = _jacobian_errors(prob, res)
     se_boot = _bootstrap_errors(prob, res.x, meas, cfg)
-    shear = shear_candidate(prob, res, se_jac, se_boot, chi2, control_floor)
+    shear = shear_candidate(prob, res, se_jac, se_boot, chi2, cov_theta, control_floor)
     fit = _fit_record(cfg, kinds, start.f_peaks, meas.welch, mask, res, chi2)
     chosen = shear
     if cfg.general_model:

@@ -1,41 +1,57 @@
-"""Benchmark: processing whole days with ``shaketable run`` (the CLI, end to end).
+"""Benchmark: processing whole days with ``shaketable run`` (the CLI, end to end), by phase.
 
 Measures, with the command a user types (``python -m pipeline run``, a fresh process
-each time, so imports count):
+each time, so interpreter start-up and imports count):
 
-* cold: the committed day into an empty output folder (no stage cache), and the
-  real-time factor (seconds of lab data per second of processing: the trials'
-  recorded durations summed, over the cold time);
-* warm: the same command again, nothing changed;
-* 1, 2 and 4 generated days (``pipeline.lab.day.build_day`` with other seeds, built
-  once into a temporary folder) with ``--jobs 1`` and ``--jobs 2``, cold.
+* cold: the committed day into an empty output folder (no stage cache), with
+  ``--jobs 1`` and ``--jobs 2`` (``--jobs``), wall and CPU time (the process and its
+  workers, ``getrusage(RUSAGE_CHILDREN)``), medians of ``--repeats``;
+* the phases of this code's cold runs, from the run's own timing records
+  (``shaketable run --timings FILE``, :attr:`pipeline.run.api.DayResult.timings_s`):
+  start-up (interpreter and the imports before the run: the wall time minus the run's
+  ``total``), workers (importing the stage modules and forking the local workers),
+  ingest, reconstruct, identify, resimulate, loop health, validate, report, and the
+  rest of the run (hashing the inputs, summary and manifest); medians over the
+  repeats and their shares of the median wall time. With ``--jobs N`` ingest and
+  reconstruct run in the workers at once: their wall time (``ingest_reconstruct``)
+  is split between them in the ratio of the trials' own times summed;
+* warm: the same command again, nothing changed (``--warm`` runs, median);
+* with ``--plots-off``, this code's cold runs with ``[report] plots = false`` too
+  (a config written to the work folder): what the run costs without the figures;
+* the same cold runs of other code, interleaved with this code's (so that a busy
+  machine slows all alike), and the ratios this / other: the named baseline
+  (``--baseline-python PY --baseline-day DAY [--baseline-name NAME]``: a checkout
+  with its own venv, processing its own committed day, e.g. ``git worktree add
+  /work/base-e61 e61b162``) and any number of ``--also NAME PY DAY``. Code whose CLI
+  has no ``--timings`` gets wall and CPU times only;
+* with ``--multi-day``, 1, 2 and 4 generated days (``pipeline.lab.day.build_day`` with
+  other seeds, built once) with ``--jobs 1`` and ``--jobs 2``, cold: linearity in
+  days and the ``--jobs 2`` speed-up.
 
-Prints medians of repeats and the ratios against baselines measured in the same run:
-``--jobs 2`` against ``--jobs 1`` on 4 days, and the time per day against 1 day
-(linearity). Targets: cold < 10 s, warm < 1 s, linear in days, ``--jobs 2`` at least
-1.7x faster than ``--jobs 1`` on 4 days (on a 2-core machine).
-
-With ``--baseline DIR`` (a checkout of other code, e.g. ``git worktree add DIR
-<commit>``), the committed day's cold and warm runs of that code are measured side by
-side with this one's, interleaved (so that a busy machine slows both alike), and the
-ratios printed.
+Targets (issue 24): cold ``--jobs 2`` at most 0.5x the baseline's; warm < 0.3 s.
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_day.py [--repeats 3] [--days-dir DIR] [--quick]
-        [--baseline DIR]
+    .venv/bin/python benchmarks/bench_day.py [--repeats 5] [--jobs 1 2] [--warm 5]
+        [--baseline-python /work/base-e61/.venv/bin/python
+         --baseline-day /work/base-e61/raw/2026-12-12 --baseline-name e61b162]
+        [--also main /work/main/.venv/bin/python /work/main/raw/2026-12-12]
+        [--plots-off] [--multi-day [--days-dir DIR]]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import resource
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,33 +59,183 @@ DAY = ROOT / "raw" / "2026-12-12"
 LAB_CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
 SEEDS = (101, 202, 303, 404)
 
+#: The phases printed, in run order: (label, key of ``DayResult.timings_s``).
+PHASES = (
+    ("start-up (interpreter, imports)", "startup"),
+    ("workers (stage imports, fork)", "workers"),
+    ("ingest", "ingest"),
+    ("reconstruct", "reconstruct"),
+    ("identify", "identify"),
+    ("resimulate", "resimulate"),
+    ("loop health", "loop_health"),
+    ("validate", "validate"),
+    ("report", "report"),
+    ("rest of the run", "rest"),
+)
 
-def run_cli(days: list[Path], out: Path, jobs: int = 1, root: Path = ROOT) -> float:
-    """Wall time of one ``python -m pipeline run`` of the code in ``root`` (must exit 0)."""
-    cmd = [sys.executable, "-m", "pipeline", "-q", "run", *map(str, days)]
+
+@dataclass(frozen=True)
+class Code:
+    """Code to run: a name, the Python of its venv, the day it processes, its checkout."""
+
+    name: str
+    python: Path
+    day: Path
+    root: Path
+    timings: bool  # its CLI has --timings
+
+    @staticmethod
+    def of(name: str, python: Path, day: Path) -> Code:
+        python = python.absolute()  # not resolved: the venv's python, not its target
+        root = python.parents[2] if python.parent.parent.name == ".venv" else ROOT
+        help_text = subprocess.run(
+            [str(python), "-m", "pipeline", "run", "--help"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            env=_env(),
+        ).stdout
+        return Code(name, python, day.absolute(), root, "--timings" in help_text)
+
+
+@dataclass
+class Runs:
+    """One code's measured runs of one setting."""
+
+    wall_s: list[float] = field(default_factory=list)
+    cpu_s: list[float] = field(default_factory=list)
+    phases: list[dict[str, float]] = field(default_factory=list)
+
+
+def _env() -> dict[str, str]:
+    return {**os.environ, "RERUN_ANALYTICS": "0"}
+
+
+def _children_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def run_cli(
+    code: Code, days: list[Path], out: Path, jobs: int, config: Path | None = None
+) -> tuple[float, float, dict[str, float] | None]:
+    """``(wall s, CPU s, phases or None)`` of one ``python -m pipeline run`` of ``code``
+    (must exit 0); the phases from ``--timings`` of a single day."""
+    cmd = [str(code.python), "-m", "pipeline", "-q", "run", *map(str, days)]
     cmd += ["--out", str(out), "--jobs", str(jobs), "--no-progress"]
-    path = os.pathsep.join(p for p in (str(root), os.environ.get("PYTHONPATH", "")) if p)
-    env = {**os.environ, "RERUN_ANALYTICS": "0", "PYTHONPATH": path}
+    if config is not None:
+        cmd += ["--config", str(config)]
+    timings = out.with_name(out.name + "-timings.json")
+    if code.timings:
+        cmd += ["--timings", str(timings)]
+    cpu0 = _children_cpu_s()
     t = time.perf_counter()
-    done = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True)
-    dt = time.perf_counter() - t
+    done = subprocess.run(cmd, cwd=code.root, env=_env(), capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    cpu = _children_cpu_s() - cpu0
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} -> {done.returncode}\n{done.stderr[-2000:]}")
-    return dt
+    phases = None
+    if code.timings and len(days) == 1:
+        (recorded,) = json.loads(timings.read_text()).values()
+        phases = _phases(recorded, wall) if recorded else None
+    return wall, cpu, phases
 
 
-def lab_seconds(out: Path) -> float:
-    """Sum of the trials' recorded durations (s) in a processed day."""
-    import pandas as pd
+def _phases(t: dict[str, float], wall_s: float) -> dict[str, float]:
+    """The printed phases (:data:`PHASES`) from one run's ``timings_s`` and wall time."""
+    out = {k: float(t.get(k, 0.0)) for k in ("workers", "identify", "resimulate")}
+    out.update({k: float(t.get(k, 0.0)) for k in ("loop_health", "validate", "report")})
+    both = t.get("ingest_reconstruct", 0.0)
+    parts = t.get("ingest", 0.0) + t.get("reconstruct", 0.0)
+    share = t.get("ingest", 0.0) / parts if parts > 0 else 0.5
+    out["ingest"], out["reconstruct"] = both * share, both * (1.0 - share)
+    out["startup"] = wall_s - t.get("total", wall_s)
+    out["rest"] = t.get("total", wall_s) - sum(v for k, v in out.items() if k != "startup")
+    return out
 
-    total = 0.0
-    for p in sorted((out / "trials").glob("*/kinematics.parquet")):
-        t = pd.read_parquet(p, columns=["t_s"])["t_s"]
-        total += float(t.iloc[-1] - t.iloc[0])
-    return total
+
+def median(xs: list[float]) -> float:
+    return statistics.median(xs)
+
+
+def print_phases(label: str, runs: Runs) -> None:
+    """This code's phases: medians over the repeats and their shares of the median wall."""
+    wall = median(runs.wall_s)
+    print(f"\n  phases of {label} (median of {len(runs.phases)}; share of the {wall:.2f} s wall):")
+    for name, key in PHASES:
+        m = median([p[key] for p in runs.phases])
+        print(f"    {name:34s} {m:8.3f} s  {100 * m / wall:5.1f} %")
+
+
+def side_by_side(
+    codes: list[Code], jobs_list: list[int], repeats: int, work: Path, plots_off: bool
+) -> dict[tuple[str, int], Runs]:
+    """Cold runs of every code (and, ``plots_off``, of this code without plots),
+    interleaved: repeat by repeat, each ``--jobs`` and code in turn."""
+    config = None
+    settings = [(c.name, c, None) for c in codes]
+    if plots_off:
+        config = work / "plots-off.toml"
+        config.write_text("[report]\nplots = false\n")
+        settings.append((f"{codes[0].name}, plots off", codes[0], config))
+    runs: dict[tuple[str, int], Runs] = {}
+    for r in range(repeats):
+        for jobs in jobs_list:
+            for name, code, cfg in settings:
+                out = work / f"cold-{len(runs)}"
+                shutil.rmtree(out, ignore_errors=True)
+                wall, cpu, phases = run_cli(code, [code.day], out, jobs, cfg)
+                got = runs.setdefault((name, jobs), Runs())
+                got.wall_s.append(wall)
+                got.cpu_s.append(cpu)
+                if phases is not None:
+                    got.phases.append(phases)
+                shutil.rmtree(out, ignore_errors=True)
+                print(
+                    f"  repeat {r + 1}, --jobs {jobs}, {name}: {wall:.2f} s wall, {cpu:.2f} s CPU"
+                )
+    return runs
+
+
+def print_ratios(
+    codes: list[Code], runs: dict[tuple[str, int], Runs], jobs_list: list[int]
+) -> None:
+    """Medians of every setting, and the ratios of this code's to the others'."""
+    this = codes[0].name
+    for jobs in jobs_list:
+        print(f"\ncold, --jobs {jobs} (medians):")
+        names = [n for (n, j) in runs if j == jobs]
+        for n in names:
+            got = runs[(n, jobs)]
+            print(
+                f"  {n:28s} wall {median(got.wall_s):7.2f} s  CPU {median(got.cpu_s):7.2f} s  "
+                f"of {[round(x, 2) for x in got.wall_s]}"
+            )
+        mine = runs[(this, jobs)]
+        for n in names:
+            if n == this:
+                continue
+            other = runs[(n, jobs)]
+            print(
+                f"  {this} / {n}: wall {median(mine.wall_s) / median(other.wall_s):.3f}, "
+                f"CPU {median(mine.cpu_s) / median(other.cpu_s):.3f}"
+            )
+        for n in names:
+            if runs[(n, jobs)].phases:
+                print_phases(f"{n}, --jobs {jobs}", runs[(n, jobs)])
+
+
+def warm_runs(code: Code, work: Path, n: int) -> list[float]:
+    """Wall times of ``n`` runs of an unchanged day (after one cold run)."""
+    out = work / "warm"
+    shutil.rmtree(out, ignore_errors=True)
+    run_cli(code, [code.day], out, 1)
+    return [run_cli(code, [code.day], out, 1)[0] for _ in range(n)]
 
 
 def build_days(folder: Path, n: int) -> list[Path]:
+    """``n`` generated days (the committed day's config, other seeds), built once."""
     from pipeline.lab.day import build_day
 
     days = []
@@ -83,99 +249,78 @@ def build_days(folder: Path, n: int) -> list[Path]:
     return days
 
 
-def median(xs: list[float]) -> float:
-    return statistics.median(xs)
-
-
-def side_by_side(baseline: Path, work: Path, repeats: int) -> None:
-    """Cold and warm times of the committed day, this code and ``baseline``'s,
-    interleaved; medians and ratios (this / baseline)."""
-    trees = {"this": ROOT, "baseline": baseline.resolve()}
-    cold: dict[str, list[float]] = {k: [] for k in trees}
-    warm: dict[str, list[float]] = {k: [] for k in trees}
-    for _ in range(repeats):
-        for name, root in trees.items():
-            out = work / f"side-{name}"
+def multi_day(code: Code, work: Path, days_dir: Path | None) -> None:
+    """1, 2 and 4 generated days, ``--jobs 1`` and ``2``: linearity and speed-up."""
+    folder = days_dir or work / "raw"
+    folder.mkdir(parents=True, exist_ok=True)
+    print(f"\ngenerated days in {folder}:")
+    days = build_days(folder, 4)
+    times: dict[tuple[int, int], float] = {}
+    for jobs in (1, 2):
+        for n in (1, 2, 4):
+            out = work / f"multi-{jobs}-{n}"
             shutil.rmtree(out, ignore_errors=True)
-            cold[name].append(run_cli([DAY], out, root=root))
-            for _ in range(2):
-                warm[name].append(run_cli([DAY], out, root=root))
-    print(f"\nside by side with {trees['baseline']} ({repeats} interleaved repeats, --jobs 1):")
-    for label, times, fmt in (("cold", cold, ".2f"), ("warm", warm, ".3f")):
-        a, b = median(times["this"]), median(times["baseline"])
+            times[(jobs, n)] = run_cli(code, days[:n], out, jobs)[0]
+            shutil.rmtree(out, ignore_errors=True)
+    print("\n  days  --jobs 1 (s)  per day  x(1 day)  --jobs 2 (s)  per day  x(1 day)")
+    for n in (1, 2, 4):
+        t1, t2 = times[(1, n)], times[(2, n)]
         print(
-            f"  {label}: this {a:{fmt}} s, baseline {b:{fmt}} s; ratio {a / b:.3f} "
-            f"({'within' if abs(a / b - 1) <= 0.10 else 'OUTSIDE'} 10 %)"
+            f"  {n:4d}  {t1:12.2f}  {t1 / n:7.2f}  {t1 / n / times[(1, 1)]:8.2f}"
+            f"  {t2:12.2f}  {t2 / n:7.2f}  {t2 / n / times[(2, 1)]:8.2f}"
         )
+    s = times[(1, 4)] / times[(2, 4)]
+    print(f"  --jobs 2 speed-up on 4 days: {s:.2f}x (baseline: --jobs 1 on 4 days)")
+    lin = times[(1, 4)] / (4 * times[(1, 1)])
+    print(f"  linearity, --jobs 1: time(4 days) / (4 x time(1 day)) = {lin:.2f} (1 = linear)")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=3, help="repeats of the single-day runs")
-    ap.add_argument("--days-dir", type=Path, default=None, help="keep generated days here")
-    ap.add_argument("--quick", action="store_true", help="skip the multi-day runs")
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats of the cold runs")
+    ap.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="--jobs of the cold runs")
+    ap.add_argument("--warm", type=int, default=5, help="warm runs of this code (0: none)")
+    ap.add_argument("--baseline-python", type=Path, default=None, help="the baseline's venv python")
+    ap.add_argument("--baseline-day", type=Path, default=None, help="the day the baseline runs")
+    ap.add_argument("--baseline-name", default="baseline", help="the baseline's name (a commit)")
     ap.add_argument(
-        "--baseline",
-        type=Path,
-        default=None,
-        help="a checkout of other code: its committed-day cold and warm times side by side",
+        "--also",
+        nargs=3,
+        action="append",
+        default=[],
+        metavar=("NAME", "PYTHON", "DAY"),
+        help="other code to run side by side (repeatable)",
     )
+    ap.add_argument("--plots-off", action="store_true", help="also this code with plots off")
+    ap.add_argument("--multi-day", action="store_true", help="also 1, 2 and 4 generated days")
+    ap.add_argument("--days-dir", type=Path, default=None, help="keep generated days here")
     args = ap.parse_args()
-    print(f"CPUs: {os.cpu_count()}; python {sys.version.split()[0]}")
+    if (args.baseline_python is None) != (args.baseline_day is None):
+        ap.error("give --baseline-python and --baseline-day together")
+    print(f"CPUs: {os.cpu_count()}; python {sys.version.split()[0]}; load {os.getloadavg()}")
+    codes = [Code.of("this", Path(sys.executable), DAY)]
+    if args.baseline_python is not None:
+        codes.append(Code.of(args.baseline_name, args.baseline_python, args.baseline_day))
+    codes += [Code.of(n, Path(py), Path(d)) for n, py, d in args.also]
+    for c in codes:
+        print(f"  {c.name}: {c.python} in {c.root}, day {c.day}, timings: {c.timings}")
     work = Path(tempfile.mkdtemp(prefix="bench_day_"))
     try:
-        # ---- the committed day: cold, warm
-        cold, warm = [], []
-        out = work / "out"
-        for _ in range(args.repeats):
-            shutil.rmtree(out, ignore_errors=True)
-            cold.append(run_cli([DAY], out))
-            for _ in range(2):
-                warm.append(run_cli([DAY], out))
-        lab_s = lab_seconds(out)
-        c, w = median(cold), median(warm)
-        print(f"\ncommitted day {DAY.name}: {lab_s:.0f} s of lab data in 10 trials")
-        print(f"  cold (no cache), --jobs 1: median {c:.2f} s of {[round(x, 2) for x in cold]}")
-        print(f"  real-time factor: {lab_s / c:.1f} s of lab data per s of processing")
-        print(f"  warm (unchanged), --jobs 1: median {w:.3f} s of {[round(x, 3) for x in warm]}")
-        cold2 = []
-        for _ in range(args.repeats):
-            shutil.rmtree(out, ignore_errors=True)
-            cold2.append(run_cli([DAY], out, jobs=2))
-        c2 = median(cold2)
-        print(f"  cold (no cache), --jobs 2: median {c2:.2f} s; speed-up vs --jobs 1 {c / c2:.2f}x")
-        print(f"  targets: cold < 10 s: {'met' if min(c, c2) < 10 else 'MISSED'}; ", end="")
-        print(f"warm < 1 s: {'met' if w < 1 else 'MISSED'}")
-        if args.baseline is not None:
-            side_by_side(args.baseline, work, args.repeats)
-        if args.quick:
-            return
-
-        # ---- several generated days
-        days_dir = args.days_dir or work / "raw"
-        days_dir.mkdir(parents=True, exist_ok=True)
-        print(f"\ngenerated days in {days_dir}:")
-        days = build_days(days_dir, 4)
-        times: dict[tuple[int, int], float] = {}
-        for jobs in (1, 2):
-            for n in (1, 2, 4):
-                root = work / f"multi-{jobs}-{n}"
-                shutil.rmtree(root, ignore_errors=True)
-                times[(jobs, n)] = run_cli(days[:n], root, jobs=jobs)
-                shutil.rmtree(root, ignore_errors=True)
-        print("\n  days  --jobs 1 (s)  per day  x(1 day)  --jobs 2 (s)  per day  x(1 day)")
-        for n in (1, 2, 4):
-            t1, t2 = times[(1, n)], times[(2, n)]
+        runs = side_by_side(codes, args.jobs, args.repeats, work, args.plots_off)
+        print_ratios(codes, runs, args.jobs)
+        if args.warm:
+            warm = warm_runs(codes[0], work, args.warm)
             print(
-                f"  {n:4d}  {t1:12.2f}  {t1 / n:7.2f}  {t1 / n / times[(1, 1)]:8.2f}"
-                f"  {t2:12.2f}  {t2 / n:7.2f}  {t2 / n / times[(2, 1)]:8.2f}"
+                f"\nwarm (unchanged), --jobs 1: median {median(warm):.3f} s of "
+                f"{[round(x, 3) for x in warm]} (target < 0.3 s: "
+                f"{'met' if median(warm) < 0.3 else 'MISSED'})"
             )
-        s = times[(1, 4)] / times[(2, 4)]
-        print(f"\n  baseline --jobs 1 on 4 days: {times[(1, 4)]:.2f} s")
-        print(f"  --jobs 2 speed-up on 4 days: {s:.2f}x (target >= 1.7x: ", end="")
-        print(f"{'met' if s >= 1.7 else 'MISSED'})")
-        lin = times[(1, 4)] / (4 * times[(1, 1)])
-        print(f"  linearity, --jobs 1: time(4 days) / (4 x time(1 day)) = {lin:.2f} (1 = linear)")
+        if len(codes) > 1 and 2 in args.jobs:
+            ratio = median(runs[("this", 2)].wall_s) / median(runs[(codes[1].name, 2)].wall_s)
+            ok = "met" if ratio <= 0.5 else "MISSED"
+            print(f"target cold --jobs 2 <= 0.5x {codes[1].name}: {ratio:.3f} ({ok})")
+        if args.multi_day:
+            multi_day(codes[0], work, args.days_dir)
     finally:
         shutil.rmtree(work, ignore_errors=True)
 

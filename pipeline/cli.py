@@ -129,6 +129,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--no-cache", action="store_true", help="ignore and rebuild the stage cache")
     sp.add_argument("--no-progress", action="store_true", help="no progress bar")
     sp.add_argument(
+        "--timings",
+        default=None,
+        metavar="FILE",
+        help="also write each day's phase timings (s, DayResult.timings_s) to FILE as JSON "
+        "(benchmarks/bench_day.py reads them)",
+    )
+    sp.add_argument(
         "--wait",
         type=float,
         default=0.0,
@@ -306,6 +313,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         wait_s=args.wait,
     )
+    if args.timings is not None:
+        from pipeline.io import atomic_write_json
+
+        pairs_out = zip(days, results, strict=True)
+        timings = {str(d): res.timings_s if res else None for d, (_, res, _) in pairs_out}
+        atomic_write_json(Path(args.timings), timings)
     code = EXIT_OK
     for day, (_, res, err) in zip(days, results, strict=True):  # the days as given
         if res is None:

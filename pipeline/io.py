@@ -24,9 +24,10 @@ import tempfile
 from collections.abc import Iterator, Mapping
 from functools import cache
 from pathlib import Path, PurePath
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 logger = logging.getLogger(__name__)
 
@@ -155,6 +156,7 @@ def atomic_write_parquet_columns(
     converted to it, a row group at a time (the file is then that of the frame of the
     converted columns).
     """
+    import numpy as np
     import pandas as pd
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -200,6 +202,8 @@ def to_jsonable(obj: Any) -> Any:
 def _to_jsonable(obj: Any, where: str) -> Any:
     if obj is None or isinstance(obj, bool | str):
         return obj
+    import numpy as np  # here, not at the top: an unchanged day's run never loads it
+
     if isinstance(obj, np.bool_):
         return bool(obj)
     if isinstance(obj, int | np.integer):
@@ -234,6 +238,8 @@ def _to_jsonable(obj: Any, where: str) -> Any:
 def _json_key(k: Any, where: str) -> str:
     if isinstance(k, str):
         return k
+    import numpy as np
+
     if k is None or isinstance(k, bool | np.bool_ | int | np.integer | float | np.floating):
         scalar = _to_jsonable(k, where)
         if scalar is None and k is not None:  # a non-finite float key

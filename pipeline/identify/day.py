@@ -45,7 +45,7 @@ from pipeline.identify.actuator import (
     identify_tendon_stiffness,
 )
 from pipeline.identify.mass_scale import MassScale, identify_mass_scale
-from pipeline.identify.model_choice import story_stiffness_read_off
+from pipeline.identify.model_choice import MapItems, map_in_order, story_stiffness_read_off
 from pipeline.identify.model_draws import joint_covariance, scalar_covariance
 from pipeline.identify.quality import fit_flags
 from pipeline.identify.structure import (
@@ -621,6 +621,7 @@ def identify_day(
     trials: Sequence[Trial],
     kinematics: Mapping[str, Kinematics],
     config: IdentifyConfig | None = None,
+    map_items: MapItems = map_in_order,
 ) -> tuple[IdentifiedModel, dict[str, tuple[FrequencyResponse, ...]]]:
     """Identify the day's rig from its identification and actuator-identification runs.
 
@@ -634,6 +635,9 @@ def identify_day(
         Reconstructed kinematics by trial stem (needed for the runs used).
     config
         Settings (:class:`IdentifyConfig`).
+    map_items
+        How the structure fit's independent refits (bootstrap, jackknife) run
+        (:data:`pipeline.identify.model_choice.MapItems`; default here, in order).
 
     Returns
     -------
@@ -689,7 +693,12 @@ def identify_day(
     structure_runs = _structure_runs(runs.id_trials, kinematics)
     added = 0.0 if c == 1 else locked_k
     sid = identify_structure(
-        structure_runs, masses, config=cfg, added_stiffness_N_per_m=added, control_floor=c
+        structure_runs,
+        masses,
+        config=cfg,
+        added_stiffness_N_per_m=added,
+        control_floor=c,
+        map_items=map_items,
     )
     scale, scale_step = (
         (None, ProcessingStep("identify_mass_scale", {"status": NOT_IDENTIFIED}))
@@ -705,6 +714,7 @@ def identify_day(
             config=cfg,
             added_stiffness_N_per_m=added,
             control_floor=c,
+            map_items=map_items,
         )
     rel = 0.0 if scale is None else scale.applied_rel_stderr
     k = _frame_stiffness(sid, locked_k, locked_se, c, rel)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -51,14 +51,21 @@ log = logging.getLogger(__name__)
 __all__ = [
     "CandidateFit",
     "FitCriteria",
+    "GeneralReplicate",
+    "MapItems",
+    "ShearReplicate",
     "bic",
     "choose_model",
     "equivalent_story_stiffness",
+    "fit_shear",
     "general_candidate",
     "general_jackknife",
+    "general_replicate",
+    "map_in_order",
     "model_selection",
     "parameter_covariance",
     "shear_candidate",
+    "shear_replicate",
     "story_stiffness_read_off",
 ]
 
@@ -263,8 +270,82 @@ def bic(chi2_total: float, n_params: int, n_residuals: int) -> float:
     return n * math.log(chi2_total / n) + n_params * math.log(n)
 
 
+#: How independent refits run: ``map_items(fn, items)`` is ``[fn(x) for x in items]``,
+#: in order, here (:func:`map_in_order`) or in worker processes (the day command's
+#: executor; ``fn`` is then a top-level function and the items are pickled).
+MapItems = Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]
+
+
+def map_in_order(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+    """``[fn(x) for x in items]``: the default :data:`MapItems`, in this process."""
+    return [fn(x) for x in items]
+
+
+def fit_shear(
+    problem: StructureProblem,
+    theta0: np.ndarray,
+    H: np.ndarray,
+    sigma: np.ndarray,
+    max_nfev: int | None = None,
+) -> so.OptimizeResult:
+    """The shear model's weighted least-squares fit to ``H`` (``sigma`` its errors)
+    from ``theta0`` (log stiffnesses, log damping ratios)."""
+    return so.least_squares(
+        problem.residual, theta0, args=(H, sigma), method="trf", x_scale=1.0, max_nfev=max_nfev
+    )
+
+
+@dataclass(frozen=True)
+class ShearReplicate:
+    """One bootstrap replicate of the shear fit: its resampled FRF ``H`` and errors
+    ``sigma``, refitted from ``theta``."""
+
+    problem: StructureProblem
+    theta: np.ndarray
+    H: np.ndarray
+    sigma: np.ndarray
+
+
+def shear_replicate(job: ShearReplicate) -> np.ndarray:
+    """A bootstrap replicate's refit (at most 50 evaluations): its story stiffnesses
+    (N/m), damping ratios and frequencies (Hz), end to end."""
+    rb = fit_shear(job.problem, job.theta, job.H, job.sigma, max_nfev=50)
+    kb, zb = job.problem.params(rb.x)
+    return np.concatenate([kb, zb, job.problem.frequencies(rb.x)])
+
+
+@dataclass(frozen=True)
+class GeneralReplicate:
+    """One jackknife replicate of the general fit: the FRF ``H`` and errors ``sigma``
+    without a block of segments, refitted from ``theta`` (at most ``max_nfev``
+    evaluations); ``k0`` the story stiffnesses the equivalent ones start from (N/m)."""
+
+    problem: GeneralStructureProblem
+    theta: np.ndarray
+    H: np.ndarray
+    sigma: np.ndarray
+    max_nfev: int
+    k0: np.ndarray
+
+
+def general_replicate(job: GeneralReplicate) -> np.ndarray:
+    """A jackknife replicate's refit: its equivalent story stiffnesses (N/m), damping
+    ratios and frequencies (Hz), end to end."""
+    prob = job.problem
+    rb = so.least_squares(prob.residual, job.theta, args=(job.H, job.sigma), method="trf",
+                          x_scale=1.0, max_nfev=job.max_nfev)  # fmt: skip
+    Kb = prob.matrices(rb.x)[0] - prob.added_K
+    return np.concatenate([equivalent_story_stiffness(prob.masses(rb.x), Kb, job.k0),
+                           prob.damping(rb.x), prob.frequencies(rb.x)])  # fmt: skip
+
+
 def general_jackknife(
-    general: CandidateFit, welch: WelchFRF, n_avg: float, block: int, max_nfev: int = 10
+    general: CandidateFit,
+    welch: WelchFRF,
+    n_avg: float,
+    block: int,
+    max_nfev: int = 10,
+    map_items: MapItems = map_in_order,
 ) -> dict[str, np.ndarray]:
     """The general model's statistical errors by a delete-one-block jackknife over the
     Welch segments: the segments, run by run, in contiguous blocks of ``block`` (the
@@ -279,7 +360,8 @@ def general_jackknife(
     correlate neighbouring bins, and on the shear fit, where both are computed, the
     bootstrap over segments is 1.0-3.1 times the Jacobian. A replicate's refit is as
     dear as the fit (a bootstrap's 20 of them would double a day's identification), so
-    the general model resamples by blocks."""
+    the general model resamples by blocks. The refits run through ``map_items``
+    (:data:`MapItems`)."""
     prob = general.problem
     assert isinstance(prob, GeneralStructureProblem)
     groups = [
@@ -291,17 +373,13 @@ def general_jackknife(
     if len(groups) < 3:
         return {}
     k0 = general.story_stiffness_N_per_m
-    draws = []
+    jobs = []
     for left_out in groups:
         keep = np.setdiff1d(np.arange(welch.n_segments), left_out)
         Hb, cohb = welch.estimate(keep)
         sb = h1_sigma(Hb, cohb, n_avg * keep.size / welch.n_segments)
-        rb = so.least_squares(prob.residual, general.theta, args=(Hb, sb), method="trf",
-                              x_scale=1.0, max_nfev=max_nfev)  # fmt: skip
-        Kb = prob.matrices(rb.x)[0] - prob.added_K
-        draws.append(np.concatenate([equivalent_story_stiffness(prob.masses(rb.x), Kb, k0),
-                                     prob.damping(rb.x), prob.frequencies(rb.x)]))  # fmt: skip
-    D = np.array(draws)
+        jobs.append(GeneralReplicate(prob, general.theta, Hb, sb, max_nfev, k0))
+    D = np.array(map_items(general_replicate, jobs))
     g = D.shape[0]
     # a standard deviation from g replicates is itself uncertain (g - 1 degrees of
     # freedom): stated so that +-1.96 of it is Student's 95 % interval (2.2x for g = 3)

@@ -22,12 +22,17 @@ from pipeline.config import IdentifyConfig
 from pipeline.data import FrequencyResponse, ParameterCovariance
 from pipeline.identify.model_choice import (
     CandidateFit,
+    MapItems,
+    ShearReplicate,
     equivalent_story_stiffness,
+    fit_shear,
     general_candidate,
     general_jackknife,
+    map_in_order,
     model_selection,
     parameter_covariance,
     shear_candidate,
+    shear_replicate,
 )
 from pipeline.identify.shear_model import StructureProblem, modal_params
 from pipeline.identify.spectra import (
@@ -273,18 +278,6 @@ def _initial_stiffness(
     return np.exp(out.x), method + ", refined to the peak frequencies"
 
 
-def _fit_structure(
-    problem: StructureProblem,
-    theta0: np.ndarray,
-    H: np.ndarray,
-    sigma: np.ndarray,
-    max_nfev: int | None = None,
-) -> so.OptimizeResult:
-    return so.least_squares(
-        problem.residual, theta0, args=(H, sigma), method="trf", x_scale=1.0, max_nfev=max_nfev
-    )
-
-
 # ------------------------------------------------------------------------ the phases
 
 
@@ -463,24 +456,27 @@ def _jacobian_errors(
 
 
 def _bootstrap_errors(
-    prob: StructureProblem, theta: np.ndarray, meas: _MeasuredFRFs, cfg: IdentifyConfig
+    prob: StructureProblem,
+    theta: np.ndarray,
+    meas: _MeasuredFRFs,
+    cfg: IdentifyConfig,
+    map_items: MapItems = map_in_order,
 ) -> dict[str, np.ndarray]:
     """Standard errors from a seeded block bootstrap over the Welch segments, refit per
-    replicate from ``theta``; empty with ``n_bootstrap = 0``."""
+    replicate from ``theta`` (the refits through ``map_items``); empty with
+    ``n_bootstrap = 0``."""
     if cfg.n_bootstrap <= 0:
         return {}
     n = prob.n
     wf = meas.welch
     rng = np.random.default_rng(cfg.seed)
     block = max(1, round(1.0 / (1.0 - cfg.welch_overlap)))
-    draws = []
+    jobs = []
     for _ in range(cfg.n_bootstrap):
         segs = block_bootstrap(rng, wf.run_of_segment, block)
         Hb, cohb = wf.estimate(segs)
-        rb = _fit_structure(prob, theta, Hb, h1_sigma(Hb, cohb, meas.n_avg), max_nfev=50)
-        kb, zb = prob.params(rb.x)
-        draws.append(np.concatenate([kb, zb, prob.frequencies(rb.x)]))
-    D = np.array(draws)
+        jobs.append(ShearReplicate(prob, theta, Hb, h1_sigma(Hb, cohb, meas.n_avg)))
+    D = np.array(map_items(shear_replicate, jobs))
     sd = D.std(axis=0, ddof=1) if D.shape[0] > 1 else np.full(D.shape[1], np.nan)
     return {
         "story_stiffness_N_per_m": sd[:n],
@@ -689,6 +685,7 @@ def identify_structure(
     config: IdentifyConfig | None = None,
     added_stiffness_N_per_m: float = 0.0,
     control_floor: int = 1,
+    map_items: MapItems = map_in_order,
 ) -> StructureID:
     """Identify a shear-building model from white-noise base-excitation runs.
 
@@ -706,6 +703,9 @@ def identify_structure(
         stiffnesses are those of the structure as tested.
     control_floor
         1-based floor of ``added_stiffness_N_per_m``.
+    map_items
+        How the bootstrap's and the jackknife's refits run (default: here, in order;
+        the day command passes its executor's workers).
 
     Returns
     -------
@@ -730,11 +730,11 @@ def identify_structure(
 
     kernel = leakage_kernel(meas.welch.window, fs) if cfg.leakage_correction else None
     prob = StructureProblem(m, added_K, kinds, floors, f, mask, kernel)
-    res = _fit_structure(prob, start.theta0, meas.H, meas.sigma)
+    res = fit_shear(prob, start.theta0, meas.H, meas.sigma)
     if not res.success:
         log.warning("identify_structure: least squares did not converge: %s", res.message)
     se_jac, chi2, cov_theta = _jacobian_errors(prob, res)
-    se_boot = _bootstrap_errors(prob, res.x, meas, cfg)
+    se_boot = _bootstrap_errors(prob, res.x, meas, cfg, map_items)
     shear = shear_candidate(prob, res, se_jac, se_boot, chi2, cov_theta, control_floor)
     fit = _fit_record(cfg, kinds, start.f_peaks, meas.welch, mask, res, chi2)
     chosen = shear
@@ -744,7 +744,7 @@ def identify_structure(
         fit["model_selection"] = selection
         if selection["chosen"] == "general":
             block = max(1, round(1.0 / (1.0 - cfg.welch_overlap)))
-            jack = general_jackknife(general, meas.welch, meas.n_avg, block)
+            jack = general_jackknife(general, meas.welch, meas.n_avg, block, map_items=map_items)
             chosen = dataclasses.replace(general, se_boot=jack)
             fit.update(general.fit)
     se_stated, se_stat, birge = stated_and_statistical(chosen.se_boot, chosen.se_jac, chosen.chi2)

@@ -38,6 +38,9 @@ class DayResult:
     ``errors.csv``), so an unchanged day returns without loading pandas.
     ``computed`` names, per stage (``reconstruct`` = ingest + reconstruct, ``identify``,
     ``resimulate``), the trials this run computed rather than took from the cache.
+    ``timings_s``: ``total`` (s, from the call), ``workers`` (making the executor:
+    importing the stage modules and starting local workers) and the day's phases
+    (:class:`pipeline.run.day.DayRun`); an unchanged day only ``total``.
     """
 
     day: str
@@ -304,10 +307,12 @@ def _process_locked(
 
     if cfg is None:
         cfg = _load(config)
+    t_workers = time.perf_counter()
     with _executor(executor, jobs, scheduler, day_dir) as ex:
+        t_workers = time.perf_counter() - t_workers
         run = process(day_dir, files, out_dir, cfg, source_key, ex, job.use_cache, progress)
     res = DayResult.load(out_dir, from_cache=False)
-    res.timings_s = run.timings_s
+    res.timings_s = {"workers": t_workers, **run.timings_s}
     res.computed = run.computed
     res.timings_s["total"] = time.perf_counter() - t_start
     return res

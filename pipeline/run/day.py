@@ -46,7 +46,7 @@ from pipeline.data import (
 )
 from pipeline.io import atomic_write_json, safe_join, to_jsonable
 from pipeline.run.cache import StageCache, code_version, make_key
-from pipeline.run.executors import Executor
+from pipeline.run.executors import Executor, SerialExecutor
 from pipeline.run.folders import CACHE_DIR, file_size, input_hashes, stem
 from pipeline.run.jobs import (
     ReconstructedTrial,
@@ -79,7 +79,8 @@ class DayRun:
 
     ``computed`` names, per stage (``reconstruct`` = ingest + reconstruct, ``identify``,
     ``resimulate``, ``loop_health``), what this run computed rather than took from the
-    cache.
+    cache. ``timings_s``: the phases' wall times (s), and ``ingest``, ``reconstruct``
+    summed over the trials (in the workers with ``--jobs N``).
     """
 
     timings_s: dict[str, float]
@@ -153,6 +154,7 @@ class _Reconstructions:
     keys: dict[str, str]  # stem -> reconstruction key, of every file
     failed: dict[str, TrialOutcome]
     computed: tuple[str, ...]
+    seconds: dict[str, float]  # "ingest", "reconstruct": the trials' times summed, s
 
 
 def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Reconstructions:
@@ -163,19 +165,21 @@ def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Reconstruc
     failed: dict[str, TrialOutcome] = {}
     trials: dict[str, ReconstructedTrial] = {}
     computed: list[str] = []
+    seconds = {"ingest": 0.0, "reconstruct": 0.0}
     for p, res in zip(order, day.ex.map(read_and_reconstruct, jobs, day.bar.update), strict=True):
         s = stem(p)
         if not res.ok or res.value is None:
             failed[s] = outcome(p, None, "failed", res.error or "no result")
             log.error("%s: %s", p.name, res.error)
             continue
-        reconstructed, was_computed = res.value
+        reconstructed, was_computed, trial_s = res.value
+        seconds.update({k: seconds[k] + dt for k, dt in trial_s.items()})
         trials[s] = reconstructed
         if was_computed:
             computed.append(s)
         if reconstructed.kinematics is None:
             failed[s] = outcome(p, reconstructed.trial, "failed", reconstructed.reconstruct_error)
-    return _Reconstructions(trials, keys, failed, tuple(computed))
+    return _Reconstructions(trials, keys, failed, tuple(computed), seconds)
 
 
 def _duplicate_failures(
@@ -207,7 +211,8 @@ def _identify(
     """The day's model from the good trials; when it fails every trial fails with the
     reason."""
     try:
-        model, frfs, key, computed = identify_model(good, day.cfg, day.cache, reconstruct_keys)
+        ex = None if isinstance(day.ex, SerialExecutor) else day.ex  # the refits on workers
+        model, frfs, key, computed = identify_model(good, day.cfg, day.cache, reconstruct_keys, ex)
     except Exception as exc:  # every trial then fails with the reason
         log.error("%s: identification failed: %s", day.day_dir.name, exc)
         why = f"identification of the day failed: {type(exc).__name__}: {exc}"
@@ -718,6 +723,7 @@ def process(
     t0 = time.perf_counter()
     recon = _ingest_and_reconstruct(day, hashes)
     timings["ingest_reconstruct"] = time.perf_counter() - t0
+    timings.update(recon.seconds)
     dup = duplicate_ids({s: f.trial for s, f in recon.trials.items()})
     failed = {**recon.failed, **_duplicate_failures(day, recon, dup)}
     good = {s: f for s, f in sorted(recon.trials.items()) if s not in failed}

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,6 +34,7 @@ from pipeline.data import (
 from pipeline.io import atomic_write_parquet, atomic_write_parquet_columns, safe_join
 from pipeline.memory import release_freed_memory
 from pipeline.run.cache import StageCache, code_version, make_key
+from pipeline.run.executors import Executor
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +44,7 @@ __all__ = [
     "ReconstructedTrial",
     "ResimulateJob",
     "RrdJob",
+    "executor_map",
     "identify_model",
     "loop_health_key",
     "read_and_reconstruct",
@@ -128,18 +132,24 @@ def without_native_samples(trial: Trial, reconstructed: bool = False) -> Trial:
     return dataclasses.replace(trial, channels=channels, daq=daq, steps=(*trial.steps, step))
 
 
-def read_and_reconstruct(job: ReconstructJob) -> tuple[ReconstructedTrial, bool]:
-    """Ingest and reconstruct one file (cached). Returns ``(reconstructed, computed)``."""
+def read_and_reconstruct(
+    job: ReconstructJob,
+) -> tuple[ReconstructedTrial, bool, dict[str, float]]:
+    """Ingest and reconstruct one file (cached). Returns ``(reconstructed, computed,
+    seconds)``: ``seconds`` the wall time of ``"ingest"`` and ``"reconstruct"`` in the
+    process that ran them (s; empty from the cache), for the run's phase timings."""
     cache = StageCache(job.cache_root)
     hit = cache.get("reconstruct", job.key)
     if isinstance(hit, ReconstructedTrial):
         if hit.trial.path != job.path:  # the same file, now in another folder
             hit = dataclasses.replace(hit, trial=dataclasses.replace(hit.trial, path=job.path))
-        return hit, False
+        return hit, False, {}
     from pipeline.ingest import read_trial
     from pipeline.reconstruct import reconstruct
 
+    t0 = time.perf_counter()
     trial = read_trial(job.path, pre_start_required_s=job.config.ingest.pre_start_required_s)
+    t1 = time.perf_counter()
     try:
         kin = reconstruct(trial, job.config.reconstruct)
         reconstructed = ReconstructedTrial(without_native_samples(trial, reconstructed=True), kin)
@@ -148,10 +158,11 @@ def read_and_reconstruct(job: ReconstructJob) -> tuple[ReconstructedTrial, bool]
         reconstructed = ReconstructedTrial(
             trial, None, f"reconstruction failed: {type(exc).__name__}: {exc}"
         )
+    seconds = {"ingest": t1 - t0, "reconstruct": time.perf_counter() - t1}
     cache.put("reconstruct", job.key, reconstructed)
     del trial
     release_freed_memory()
-    return reconstructed, True
+    return reconstructed, True, seconds
 
 
 # ------------------------------------------------------------------------- identify
@@ -162,8 +173,10 @@ def identify_model(
     config: PipelineConfig,
     cache: StageCache,
     reconstruct_keys: dict[str, str],
+    ex: Executor | None = None,
 ) -> tuple[IdentifiedModel, dict[str, Any], str, bool]:
-    """The day's model (cached): ``(model, frfs by stem, key, computed)``.
+    """The day's model (cached): ``(model, frfs by stem, key, computed)``; the
+    structure fit's independent refits run on ``ex`` (default: here, in order).
 
     The key holds the reconstruction keys of the identification runs only: a changed
     earthquake trial does not re-identify the day.
@@ -183,10 +196,29 @@ def identify_model(
     if isinstance(hit, tuple) and len(hit) == 2:
         return hit[0], hit[1], key, False
     kins = {s: f.kinematics for s, f in usable.items() if f.kinematics is not None}
-    model, frfs = identify_day([f.trial for f in usable.values()], kins, config.identify)
+    trials_used = [f.trial for f in usable.values()]
+    if ex is None:
+        model, frfs = identify_day(trials_used, kins, config.identify)
+    else:
+        model, frfs = identify_day(trials_used, kins, config.identify, executor_map(ex))
     cache.put("identify", key, (model, frfs))
     release_freed_memory()
     return model, frfs, key, True
+
+
+def executor_map(ex: Executor) -> Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]:
+    """``map_items(fn, items)`` on ``ex``: ``[fn(x) for x in items]`` in order (a
+    :data:`pipeline.identify.model_choice.MapItems`); raises RuntimeError with the
+    first failed item's error."""
+
+    def map_items(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+        outcomes = ex.map(fn, items)
+        failed = next((o for o in outcomes if not o.ok), None)
+        if failed is not None:
+            raise RuntimeError(failed.error)
+        return [o.value for o in outcomes]
+
+    return map_items
 
 
 # ------------------------------------------------------ floors without a transducer

@@ -23,6 +23,7 @@ actuator following an open-loop command).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 from collections.abc import Callable, Mapping
@@ -35,7 +36,7 @@ import scipy.signal as sig
 
 from pipeline.config import IdentifyConfig
 from pipeline.data import ActuatorModel, FrequencyResponse, ParameterCovariance
-from pipeline.identify.model_choice import bic, choose_model
+from pipeline.identify.model_choice import MapItems, bic, choose_model, map_in_order
 from pipeline.identify.spectra import (
     BAND_CONSISTENCY_BANDS,
     WelchFRF,
@@ -321,27 +322,33 @@ def _order2_start(order1: ActuatorModel) -> np.ndarray:
     )
 
 
+#: A bootstrap replicate of the actuator's FRF: ``(H, sigma, Hc)``, the kept bins'
+#: FRF, its H1 errors and the control floor's FRF (or None).
+Replicate = tuple[np.ndarray, np.ndarray, np.ndarray | None]
+
+
 def _actuator_bootstrap(
     spec: _ActuatorSpectrum,
     cfg: IdentifyConfig,
-    refit: Callable[[np.ndarray, np.ndarray, np.ndarray | None], np.ndarray],
+    refit: Callable[[Replicate], np.ndarray],
     names: tuple[str, ...],
+    map_items: MapItems = map_in_order,
 ) -> dict[str, float]:
     """Standard errors from a seeded block bootstrap over the Welch segments:
-    ``refit(H, sigma, Hc)`` gives a replicate's parameters ``names``; empty with
-    ``n_bootstrap = 0`` or 2 segments or fewer."""
+    ``refit((H, sigma, Hc))`` gives a replicate's parameters ``names`` (the refits
+    through ``map_items``); empty with ``n_bootstrap = 0`` or 2 segments or fewer."""
     wf, keep = spec.welch, spec.keep
     if not (cfg.n_bootstrap > 0 and wf.n_segments > 2):
         return {}
     rng = np.random.default_rng(cfg.seed + 1)
     block = max(1, round(1.0 / (1.0 - cfg.welch_overlap)))
-    draws = []
+    replicates: list[Replicate] = []
     for _ in range(cfg.n_bootstrap):
         segs = block_bootstrap(rng, wf.run_of_segment, block)
         Hb, cb = wf.estimate(segs)
         Hbk = Hb[keep, 0] / spec.filt[keep]
-        draws.append(refit(Hbk, h1_sigma(Hbk, cb[keep, 0], spec.n_avg), spec.floor_kept(segs)))
-    sd = np.array(draws).std(axis=0, ddof=1)
+        replicates.append((Hbk, h1_sigma(Hbk, cb[keep, 0], spec.n_avg), spec.floor_kept(segs)))
+    sd = np.array(map_items(refit, replicates)).std(axis=0, ddof=1)
     return {k: float(v) for k, v in zip(names, sd, strict=True)}
 
 
@@ -434,8 +441,8 @@ def _order1_fit(
     g, fa, tau = math.exp(res.x[0]), math.exp(res.x[1]), float(res.x[2])
     se_jac = {"gain": g * se[0], "bandwidth_hz": fa * se[1], "delay_s": float(se[2])}
 
-    def refit(Hb: np.ndarray, sb: np.ndarray, _Hc: np.ndarray | None) -> np.ndarray:
-        rb = _fit_actuator_frf(res.x, fk, Hb, sb)
+    def refit(replicate: Replicate) -> np.ndarray:
+        rb = _fit_actuator_frf(res.x, fk, replicate[0], replicate[1])
         return np.array([math.exp(rb.x[0]), math.exp(rb.x[1]), rb.x[2]])
 
     se_boot = _actuator_bootstrap(spec, cfg, refit, ("gain", "bandwidth_hz", "delay_s"))
@@ -455,10 +462,25 @@ def _order1_fit(
     return fit, (g0, fa0, tau0), se_band
 
 
+def _order2_refit(
+    theta: np.ndarray, fk: np.ndarray, compliance_ratio: float, replicate: Replicate
+) -> np.ndarray:
+    """A bootstrap replicate's order-2 parameters, refitted from ``theta`` (top level:
+    a worker process can run it)."""
+    Hb, sb, Hcb = replicate
+    Hcb = Hcb if compliance_ratio > 0 else None
+    return _order2_params(_fit_order2(theta, fk, Hb, sb, Hcb, compliance_ratio).x)
+
+
 def _order2_fit(
-    spec: _ActuatorSpectrum, cfg: IdentifyConfig, order1: ActuatorModel, compliance_ratio: float
+    spec: _ActuatorSpectrum,
+    cfg: IdentifyConfig,
+    order1: ActuatorModel,
+    compliance_ratio: float,
+    map_items: MapItems = map_in_order,
 ) -> ServoFit:
-    """The order-2 fit, started from the order-1 fit (:func:`_order2_start`)."""
+    """The order-2 fit, started from the order-1 fit (:func:`_order2_start`), its
+    bootstrap's refits through ``map_items``."""
     fk, Hk = spec.f_hz[spec.keep], spec.H[spec.keep]
     Hc = spec.floor_kept() if compliance_ratio > 0 else None
     sigma = h1_sigma(Hk, spec.coherence[spec.keep], spec.n_avg)
@@ -468,11 +490,8 @@ def _order2_fit(
     cov, _se, chi2 = jacobian_stderr(res)
     se_jac = dict(zip(ORDER2_PARAMS, delta_method_stderr(_order2_params, res.x, cov), strict=True))
 
-    def refit(Hb: np.ndarray, sb: np.ndarray, Hcb: np.ndarray | None) -> np.ndarray:
-        Hcb = Hcb if compliance_ratio > 0 else None
-        return _order2_params(_fit_order2(res.x, fk, Hb, sb, Hcb, compliance_ratio).x)
-
-    se_boot = _actuator_bootstrap(spec, cfg, refit, ORDER2_PARAMS)
+    refit = functools.partial(_order2_refit, res.x, fk, compliance_ratio)
+    se_boot = _actuator_bootstrap(spec, cfg, refit, ORDER2_PARAMS, map_items)
     params = dict(zip(ORDER2_PARAMS, _order2_params(res.x), strict=True))
     fit = _servo_fit("order_2", res, params, se_jac, se_boot, compliance_ratio)
     # drawn: the in-band parameters' marginal; the valve and the oil column, above the
@@ -511,6 +530,7 @@ def identify_actuator_path(
     disp_lowpass: tuple[float, int] | None = None,
     config: IdentifyConfig | None = None,
     label: str = "actuator",
+    map_items: MapItems = map_in_order,
 ) -> ActuatorPathID:
     """Fit the actuator path in both servo orders and choose one (module docstring).
 
@@ -531,6 +551,8 @@ def identify_actuator_path(
     config
         ``actuator_segment_s``, ``actuator_band_hz``, ``coherence_min``,
         ``n_bootstrap``, ``seed``.
+    map_items
+        How the order-2 bootstrap's refits run (default: here, in order).
 
     Returns
     -------
@@ -545,7 +567,7 @@ def identify_actuator_path(
     f, H, coh, keep = spec.f_hz, spec.H, spec.coherence, spec.keep
     fk = f[keep]
     fit1, (g0, fa0, tau0), se_band = _order1_fit(spec, cfg)
-    fit2 = _order2_fit(spec, cfg, fit1.actuator, series_compliance_ratio)
+    fit2 = _order2_fit(spec, cfg, fit1.actuator, series_compliance_ratio, map_items)
     selection = choose_model(fit1, fit2, "the servo of order 1 (a first-order lag)")
     chosen = fit2 if selection["chosen"] == fit2.name else fit1
     act = chosen.actuator

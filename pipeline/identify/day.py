@@ -209,10 +209,12 @@ def _identified_actuator(
     c: int,
     cfg: IdentifyConfig,
     brace_of: BraceOf,
+    map_items: MapItems = map_in_order,
 ) -> tuple[_TendonsAndActuator, tuple[float | None, float | None, ProcessingStep]]:
     """k_h, then the locked brace (``brace_of``), then the actuator path with the series
     compliance ``1 - brace / k_h`` it implies (0 without a brace), from the first
-    actuator-identification run; returns them and the brace's ``brace_of`` result."""
+    actuator-identification run (its bootstrap's refits through ``map_items``); returns
+    them and the brace's ``brace_of`` result."""
     at = act_trials[0]
     if len(act_trials) > 1:
         log.info("identify_day: %d actuator runs; using %s", len(act_trials), at.stem)
@@ -247,6 +249,7 @@ def _identified_actuator(
         disp_lowpass=_lowpass_of(at, "actuator_disp"),
         config=cfg,
         label=at.stem,
+        map_items=map_items,
     )
     aid = ActuatorID(path=path, tendons=tendons)
     actuator = aid.path.actuator
@@ -683,7 +686,9 @@ def identify_day(
         ta = _nominal_actuator(trials, t0, kinematics, rig, c, cfg, kh_from_load_cells=False)
         braced = (None, None, ProcessingStep("identify_locked_brace", {"status": NOT_IDENTIFIED}))
     elif runs.act_trials:
-        ta, braced = _identified_actuator(runs.act_trials, kinematics, rig, c, cfg, brace_of)
+        ta, braced = _identified_actuator(
+            runs.act_trials, kinematics, rig, c, cfg, brace_of, map_items
+        )
     else:
         ta = _nominal_actuator(trials, t0, kinematics, rig, c, cfg)
         braced = brace_of(ta.k_h, ta.k_h_stderr)

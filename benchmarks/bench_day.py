@@ -22,7 +22,7 @@ each time, so interpreter start-up and imports count):
   machine slows all alike), and the ratios this / other: the named baseline
   (``--baseline-python PY --baseline-day DAY [--baseline-name NAME]``: a checkout
   with its own venv, processing its own committed day, e.g. ``git worktree add
-  /work/base-e61 e61b162``) and any number of ``--also NAME PY DAY``. Code whose CLI
+  ../base-e61 e61b162``) and any number of ``--also NAME PY DAY``. Code whose CLI
   has no ``--timings`` gets wall and CPU times only;
 * with ``--multi-day``, 1, 2 and 4 generated days (``pipeline.lab.day.build_day`` with
   other seeds, built once) with ``--jobs 1`` and ``--jobs 2``, cold: linearity in
@@ -33,9 +33,9 @@ Targets (issue 24): cold ``--jobs 2`` at most 0.5x the baseline's; warm < 0.3 s.
 Usage::
 
     .venv/bin/python benchmarks/bench_day.py [--repeats 5] [--jobs 1 2] [--warm 5]
-        [--baseline-python /work/base-e61/.venv/bin/python
-         --baseline-day /work/base-e61/raw/2026-12-12 --baseline-name e61b162]
-        [--also main /work/main/.venv/bin/python /work/main/raw/2026-12-12]
+        [--baseline-python ../base-e61/.venv/bin/python
+         --baseline-day ../base-e61/raw/2026-12-12 --baseline-name e61b162]
+        [--also main ../main/.venv/bin/python ../main/raw/2026-12-12]
         [--plots-off] [--multi-day [--days-dir DIR]]
 """
 

@@ -10,11 +10,13 @@ of similar size is written to a temporary folder first (9 trials, 15 DAQ channel
 ``--encoding json`` for JSON blocks).
 
 Throughput is MB/s of sample payload (8 bytes per sample, every sample-block message
-of every file), median of ``--repeats`` runs of the whole day. The baseline decodes
+of every file), median of ``--repeats`` runs of the whole day; also given per MB of the
+raw files as stored (zstd-compressed chunks: about a third of the payload). The
+baseline decodes
 every message with ``mcap.reader.make_reader(...).iter_decoded_messages()`` and
 ``mcap_protobuf.decoder.DecoderFactory`` (plus ``json.loads`` for JSON channels) into
-Python lists per topic, which is what a straightforward reader would do. Target: the
-project's ingest >= 100 MB/s on protobuf blocks.
+Python lists per topic, which is what a straightforward reader would do. Target
+(issue 24): the project's ingest >= 300 MB/s of payload on protobuf blocks.
 """
 
 from __future__ import annotations
@@ -143,10 +145,11 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(
             f"project  (pipeline.ingest.read_trial, full Trial):                  "
-            f"{t_proj:.3f} s  {payload_mb / t_proj:8.1f} MB/s"
+            f"{t_proj:.3f} s  {payload_mb / t_proj:8.1f} MB/s "
+            f"({size_mb / t_proj:.1f} MB/s of raw files)"
         )
         print(f"ratio project/baseline: {t_base / t_proj:.1f}x   (median of {args.repeats} runs)")
-        target = 100.0
+        target = 300.0
         ok = payload_mb / t_proj >= target
         print(f"target >= {target:.0f} MB/s: {'met' if ok else 'NOT met'}")
     finally:

@@ -128,21 +128,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scheduler", default=None, help=SCHEDULER_HELP)
     sp.add_argument("--no-cache", action="store_true", help="ignore and rebuild the stage cache")
     sp.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sp.add_argument("--timings", metavar="FILE", help="also write the phase timings (s) as JSON")
     sp.add_argument(
-        "--timings",
-        default=None,
-        metavar="FILE",
-        help="also write each day's phase timings (s, DayResult.timings_s) to FILE as JSON "
-        "(benchmarks/bench_day.py reads them)",
-    )
-    sp.add_argument(
-        "--wait",
-        type=float,
-        default=0.0,
-        metavar="SECONDS",
+        "--wait", type=float, default=0.0, metavar="SECONDS",
         help="when another run is writing the same output folder, wait up to this long "
         "for it to finish (default 0: fail at once with exit code 2)",
-    )
+    )  # fmt: skip
 
     sp = sub.add_parser(
         "cache",

@@ -17,6 +17,7 @@ errors (:func:`_model_stderr`) and ``identify_structure`` record
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -639,8 +640,7 @@ def identify_day(
     config
         Settings (:class:`IdentifyConfig`).
     map_items
-        How the structure fit's independent refits (bootstrap, jackknife) run
-        (:data:`pipeline.identify.model_choice.MapItems`; default here, in order).
+        How the independent refits (bootstraps, jackknife) run (default: here, in order).
 
     Returns
     -------
@@ -686,9 +686,8 @@ def identify_day(
         ta = _nominal_actuator(trials, t0, kinematics, rig, c, cfg, kh_from_load_cells=False)
         braced = (None, None, ProcessingStep("identify_locked_brace", {"status": NOT_IDENTIFIED}))
     elif runs.act_trials:
-        ta, braced = _identified_actuator(
-            runs.act_trials, kinematics, rig, c, cfg, brace_of, map_items
-        )
+        ta, braced = _identified_actuator(runs.act_trials, kinematics, rig, c, cfg, brace_of,
+                                          map_items)  # fmt: skip
     else:
         ta = _nominal_actuator(trials, t0, kinematics, rig, c, cfg)
         braced = brace_of(ta.k_h, ta.k_h_stderr)
@@ -697,14 +696,11 @@ def identify_day(
     locked_k, locked_se = (ta.k_h, ta.k_h_stderr) if brace is None else (brace, brace_se)
     structure_runs = _structure_runs(runs.id_trials, kinematics)
     added = 0.0 if c == 1 else locked_k
-    sid = identify_structure(
-        structure_runs,
-        masses,
-        config=cfg,
-        added_stiffness_N_per_m=added,
-        control_floor=c,
-        map_items=map_items,
-    )
+    structure_of = functools.partial(
+        identify_structure, structure_runs, config=cfg, added_stiffness_N_per_m=added,
+        control_floor=c, map_items=map_items,
+    )  # fmt: skip
+    sid = structure_of(masses)
     scale, scale_step = (
         (None, ProcessingStep("identify_mass_scale", {"status": NOT_IDENTIFIED}))
         if unmeasured_c
@@ -713,14 +709,7 @@ def identify_day(
     if scale is not None and scale.used:
         # the fit again on the scaled masses: K and C scale with them (exactly where the
         # added stiffness is 0; the locked brace elsewhere is in N/m, not scaled)
-        sid = identify_structure(
-            structure_runs,
-            scale.scale * sid.masses_kg,
-            config=cfg,
-            added_stiffness_N_per_m=added,
-            control_floor=c,
-            map_items=map_items,
-        )
+        sid = structure_of(scale.scale * sid.masses_kg)
     rel = 0.0 if scale is None else scale.applied_rel_stderr
     k = _frame_stiffness(sid, locked_k, locked_se, c, rel)
     frfs: dict[str, tuple[FrequencyResponse, ...]] = dict(ta.frfs)

@@ -19,6 +19,7 @@ docs/architecture.md lists the modules.
 """
 
 from pipeline.compare.advantage_over_lqr import ADVANTAGE_COLUMNS, modified_law_advantage
+from pipeline.compare.benchmark_criteria import CRITERIA, CRITERIA_COLUMNS, benchmark_criteria
 from pipeline.compare.marks import (
     PEAK_COLUMNS,
     VALUE_COLUMNS,
@@ -44,6 +45,8 @@ from pipeline.compare.tables import (
 
 __all__ = [
     "ADVANTAGE_COLUMNS",
+    "CRITERIA",
+    "CRITERIA_COLUMNS",
     "ERRORS_COLUMNS",
     "PEAK_COLUMNS",
     "TABLE1_COLUMNS",
@@ -51,6 +54,7 @@ __all__ = [
     "VALUE_COLUMNS",
     "CellMark",
     "acc_feeds_disp",
+    "benchmark_criteria",
     "errors_table",
     "find_reference",
     "flag_cells",

@@ -508,6 +508,25 @@ PEAK_DECIMALS: dict[str, int] = {**DECIMALS, "rms_rel_disp_cm": 3, "rms_abs_acc_
                                  "rms_control_force_kN": 3, "excitation_scale": 3}  # fmt: skip
 
 
+#: The columns of the day page's benchmark-criteria tables (one table per record).
+CRITERIA_PAGE_COLUMNS: tuple[str, ...] = (
+    "trial_id", "law", "order", "source", *(name for name, _ in compare.CRITERIA),
+)  # fmt: skip
+
+
+def criteria_blocks(criteria: pd.DataFrame) -> list[dict[str, Any]]:
+    """The benchmark criteria (``criteria.csv``) as the day page shows them: one table
+    per (record, scale), ``{"record": text, "frame": ...}``; 3 decimals, 4 for the
+    force and power criteria (of the order of 0.01 and 0.001)."""
+    decimals = {name: 4 if name in ("J5", "J6", "J9", "J10") else 3 for name, _ in compare.CRITERIA}
+    blocks = []
+    for (record, scale), rows in criteria.groupby(["excitation", "excitation_scale"], sort=False):
+        label = f"{record} x {scale:g}" if scale != 1 else str(record)
+        frame = rows[list(CRITERIA_PAGE_COLUMNS)].astype({"order": "object"})
+        blocks.append({"record": label, "frame": _frame_context(frame, decimals)})
+    return blocks
+
+
 # ------------------------------------------------------------------ writer
 
 
@@ -604,6 +623,7 @@ def write_day_report(
     t1 = compare.table1(day)
     peaks = compare.peaks_table(day)
     errs = compare.errors_table(day)
+    criteria = compare.benchmark_criteria(day)
     marks = compare.table1_marks(day)
     stem_ids = {r.outcome.stem: trial_context(r)["trial_id"] for r in day.trials}
     blocks = table1_layout(t1, control_floor, marks, stem_ids)
@@ -616,6 +636,9 @@ def write_day_report(
     tex_path = out_dir / "table1.tex"
     atomic_write_text(tex_path, table1_tex(blocks, day.day))
     written.append(tex_path)
+    criteria_path = out_dir / "criteria.csv"
+    atomic_write_text(criteria_path, csv_text(criteria))
+    written.append(criteria_path)
 
     feedback = str(day.settings.get("feedback", "unknown"))
     common = {
@@ -670,6 +693,8 @@ def write_day_report(
         validation_summary=validation_context(day.validation),
         provenance=tree(day.provenance) if day.provenance else None,
         errors=_frame_context(errs[index_err_cols], ERROR_DECIMALS),
+        criteria=criteria_blocks(criteria),
+        criteria_names=compare.CRITERIA,
         settings=tree(dict(day.settings)) if day.settings else None,
     )
     index_path = out_dir / "index.html"

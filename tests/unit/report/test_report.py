@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from numpy.testing import assert_allclose
 
-from pipeline.compare import TABLE1_COLUMNS, errors_table, table1
+from pipeline.compare import CRITERIA_COLUMNS, TABLE1_COLUMNS, errors_table, table1
 from pipeline.report import write_day_report
 from pipeline.report.latex import escape_latex
 from pipeline.report.layout import COLUMNS, MISSING, fmt, law_label, ordinal, scale_label
@@ -80,7 +80,7 @@ def tex_rows(tex: str) -> list[list[str]]:
 
 def test_files_written(report: tuple[Path, list[Path]]) -> None:
     out, paths = report
-    want = {out / "index.html", out / "table1.csv", out / "table1.tex"}
+    want = {out / "index.html", out / "table1.csv", out / "table1.tex", out / "criteria.csv"}
     want |= {out / "trials" / f"{s}.html" for s in STEMS}
     assert {p.resolve() for p in paths} == {p.resolve() for p in want}
     assert paths[-1].name == "index.html"
@@ -363,9 +363,11 @@ def test_errors_table_in_html(index: str) -> None:
 def test_empty_day(tmp_path: Path) -> None:
     day = replace(make_day_input(specs=()).day, model=None, provenance={}, validation={})
     paths = write_day_report(tmp_path, day)
-    assert [p.name for p in paths] == ["table1.csv", "table1.tex", "index.html"]
+    assert [p.name for p in paths] == ["table1.csv", "table1.tex", "criteria.csv", "index.html"]
     html = (tmp_path / "index.html").read_text(encoding="utf-8")
     assert "No processed earthquake trials" in html and "No model was identified" in html
+    assert "None: no controlled earthquake trial with an uncontrolled reference" in html
+    assert list(pd.read_csv(tmp_path / "criteria.csv").columns) == list(CRITERIA_COLUMNS)
     assert list(pd.read_csv(tmp_path / "table1.csv").columns[:12]) == list(TABLE1_COLUMNS)
 
 

@@ -1,0 +1,214 @@
+"""The structural-control benchmark's evaluation criteria, J1-J10, per trial and source.
+
+The ASCE benchmark problems judge a control design by its responses and its control
+effort normalised by the uncontrolled structure's (Spencer, Dyke and Deoskar 1998,
+"Benchmark problems in structural control", Earthquake Engng Struct. Dyn. 27;
+Ohtori, Christenson, Spencer and Dyke 2004, "Benchmark control problems for
+seismically excited nonlinear buildings", J. Eng. Mech. 130(4), criteria J1-J14). The
+lab's set keeps their normalisations for the linear lab structure, peak and RMS of
+each of five quantities (docs/outputs.md, "Benchmark criteria"):
+
+==== ============================== ==========================================
+J1   peak story drift               ``max_i max_t |d_i| / max_i max_t |d_i^0|``
+J2   RMS story drift                ``max_i ||d_i|| / max_i ||d_i^0||``
+J3   peak absolute acceleration     ``max_i max_t |a_i| / max_i max_t |a_i^0|``
+J4   RMS absolute acceleration      ``max_i ||a_i|| / max_i ||a_i^0||``
+J5   peak control force             ``max_t |f| / W``
+J6   RMS control force              ``||f|| / W``
+J7   peak actuator stroke           ``max_t |y| / max_i max_t |x_i^0|``
+J8   RMS actuator stroke            ``||y|| / max_i ||x_i^0||``
+J9   peak control power             ``max_t |f dy/dt| / (max_i max_t |v_i^0| W)``
+J10  RMS control power              ``||f dy/dt|| / (max_i ||v_i^0|| W)``
+==== ============================== ==========================================
+
+``d_i = x_i - x_(i-1)`` is story ``i``'s drift (``x_0 = 0``: displacements are relative
+to the table; the rig record gives no story heights, so the drift is in metres and the
+stories are taken as of equal height, which the ratio then does not depend on), ``a_i``
+the absolute acceleration, ``x_i``/``v_i`` the relative displacement and velocity,
+``f`` the control force, ``y`` the actuator's piston displacement, ``W`` the
+structure's weight (the identified masses times g), ``||s||`` the RMS over the
+response window (``t >= 0``). A superscript 0 marks the uncontrolled trial of the same
+excitation and scale (:func:`pipeline.compare.peaks.find_reference`), of the same
+source: the experiment's criteria are normalised by the measured uncontrolled trial,
+the simulation's by the simulated one. The trials of a day are designed at equal peak
+applied force, so J5 is the same for every law of a record by design.
+
+The piston displacement is the measured ``/actuator/disp`` where the trial has it; for
+the simulation (and a trial without that channel) it is the displacement that gives
+the control force through the identified tendons, ``y = x_c + f / k_h`` (``x_c`` the
+control floor's displacement), with ``stroke_source`` saying which.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from pipeline.compare.peaks import (
+    SOURCES,
+    controller_order,
+    day_control_floor,
+    earthquake_trials,
+    find_reference,
+    finite_samples,
+    source_signals,
+    trial_law_name,
+)
+from pipeline.data import G_M_S2, DayReportInput, TrialResult
+from pipeline.response import response_rows
+
+__all__ = ["CRITERIA", "CRITERIA_COLUMNS", "benchmark_criteria", "trial_criteria_inputs"]
+
+#: The criteria (column name, what it is), in order (module docstring).
+CRITERIA: tuple[tuple[str, str], ...] = (
+    ("J1", "peak story drift"),
+    ("J2", "RMS story drift"),
+    ("J3", "peak absolute acceleration"),
+    ("J4", "RMS absolute acceleration"),
+    ("J5", "peak control force / W"),
+    ("J6", "RMS control force / W"),
+    ("J7", "peak actuator stroke"),
+    ("J8", "RMS actuator stroke"),
+    ("J9", "peak control power"),
+    ("J10", "RMS control power"),
+)
+
+#: The columns of ``criteria.csv`` (docs/outputs.md), in order.
+CRITERIA_COLUMNS: tuple[str, ...] = (
+    "trial_id",
+    "stem",
+    "excitation",
+    "excitation_scale",
+    "law",
+    "order",
+    "source",
+    "reference_trial_id",
+    "stroke_source",
+    *(name for name, _ in CRITERIA),
+)
+
+
+def _peak(values: np.ndarray) -> float:
+    v = finite_samples(np.asarray(values, dtype=float))
+    return float(np.max(np.abs(v))) if v.size else float("nan")
+
+
+def _rms(values: np.ndarray) -> float:
+    v = finite_samples(np.asarray(values, dtype=float))
+    return float(np.sqrt(np.mean(v * v))) if v.size else float("nan")
+
+
+def _max_over_floors(stat, values_2d: np.ndarray) -> float:
+    """``max_i stat(values[:, i])`` over the floors with a value (NaN if none)."""
+    per_floor = np.array([stat(values_2d[:, i]) for i in range(values_2d.shape[1])])
+    finite = per_floor[np.isfinite(per_floor)]
+    return float(finite.max()) if finite.size else float("nan")
+
+
+def trial_criteria_inputs(
+    result: TrialResult, source: str, control_floor: int, k_h_N_per_m: float
+) -> dict[str, float | str] | None:
+    """The un-normalised statistics the criteria are made of, for one trial and source
+    over its response window: ``drift_peak``/``drift_rms`` (m), ``acc_peak``/``acc_rms``
+    (m/s^2), ``disp_peak``/``disp_rms`` (m), ``vel_peak``/``vel_rms`` (m/s),
+    ``force_peak``/``force_rms`` (N), ``stroke_peak``/``stroke_rms`` (m),
+    ``power_peak``/``power_rms`` (W), ``stroke_source`` (``measured`` or ``force/k_h``);
+    None for a source without data."""
+    sig = source_signals(result, source)
+    if sig is None:
+        return None
+    t_s, disp_m, acc_m_s2, force_n = sig
+    obj = result.kinematics if source == "exp" else result.simulation
+    assert obj is not None
+    mask = response_rows(t_s)
+    t = np.asarray(t_s, dtype=float)[mask]
+    x = np.asarray(disp_m, dtype=float)[mask]
+    v = np.asarray(obj.rel_vel_m_s, dtype=float)[mask]
+    a = np.asarray(acc_m_s2, dtype=float)[mask]
+    f = np.asarray(force_n, dtype=float)[mask]
+    drift = np.diff(np.concatenate([np.zeros((x.shape[0], 1)), x], axis=1), axis=1)
+    measured = getattr(obj, "actuator_disp_m", None) if source == "exp" else None
+    if measured is not None and np.asarray(measured).ndim == 1:
+        stroke = np.asarray(measured, dtype=float)[mask]
+        stroke_source = "measured"
+    else:
+        stroke = x[:, control_floor - 1] + f / k_h_N_per_m
+        stroke_source = "force/k_h"
+    stroke_rate = np.gradient(stroke, t) if t.size > 1 else np.full_like(stroke, np.nan)
+    power = f * stroke_rate
+    return {
+        "drift_peak": _max_over_floors(_peak, drift),
+        "drift_rms": _max_over_floors(_rms, drift),
+        "acc_peak": _max_over_floors(_peak, a),
+        "acc_rms": _max_over_floors(_rms, a),
+        "disp_peak": _max_over_floors(_peak, x),
+        "disp_rms": _max_over_floors(_rms, x),
+        "vel_peak": _max_over_floors(_peak, v),
+        "vel_rms": _max_over_floors(_rms, v),
+        "force_peak": _peak(f),
+        "force_rms": _rms(f),
+        "stroke_peak": _peak(stroke),
+        "stroke_rms": _rms(stroke),
+        "power_peak": _peak(power),
+        "power_rms": _rms(power),
+        "stroke_source": stroke_source,
+    }
+
+
+def _ratio(num: float, den: float) -> float:
+    return float(num / den) if np.isfinite(num) and np.isfinite(den) and den > 0 else np.nan
+
+
+def _criteria(s: dict, ref: dict, weight_N: float) -> dict[str, float]:
+    """J1-J10 of one trial's statistics ``s`` against its reference's ``ref``."""
+    return {
+        "J1": _ratio(s["drift_peak"], ref["drift_peak"]),
+        "J2": _ratio(s["drift_rms"], ref["drift_rms"]),
+        "J3": _ratio(s["acc_peak"], ref["acc_peak"]),
+        "J4": _ratio(s["acc_rms"], ref["acc_rms"]),
+        "J5": _ratio(s["force_peak"], weight_N),
+        "J6": _ratio(s["force_rms"], weight_N),
+        "J7": _ratio(s["stroke_peak"], ref["disp_peak"]),
+        "J8": _ratio(s["stroke_rms"], ref["disp_rms"]),
+        "J9": _ratio(s["power_peak"], ref["vel_peak"] * weight_N),
+        "J10": _ratio(s["power_rms"], ref["vel_rms"] * weight_N),
+    }
+
+
+def benchmark_criteria(day: DayReportInput) -> pd.DataFrame:
+    """J1-J10 (module docstring) of every controlled earthquake trial with an
+    uncontrolled reference, per source: columns :data:`CRITERIA_COLUMNS`, rows in Table
+    1's order, ``exp`` before ``sim``. Empty (with the columns) without an identified
+    model (``W`` and ``k_h`` come from it)."""
+    rows: list[dict[str, object]] = []
+    model = day.model
+    if model is not None:
+        weight_N = float(np.sum(np.asarray(model.masses_kg, dtype=float))) * G_M_S2
+        k_h = float(model.tendon_horizontal_stiffness_N_per_m)
+        control_floor = day_control_floor(day)
+        for r in earthquake_trials(day):
+            ref = find_reference(day, r)
+            if ref is None or r.meta is None or ref.meta is None:
+                continue
+            for source in SOURCES:
+                s = trial_criteria_inputs(r, source, control_floor, k_h)
+                s0 = trial_criteria_inputs(ref, source, control_floor, k_h)
+                if s is None or s0 is None:
+                    continue
+                rows.append(
+                    {
+                        "trial_id": r.meta.trial_id,
+                        "stem": r.outcome.stem,
+                        "excitation": r.meta.excitation,
+                        "excitation_scale": float(r.meta.excitation_scale),
+                        "law": trial_law_name(r),
+                        "order": controller_order(r),
+                        "source": source,
+                        "reference_trial_id": ref.meta.trial_id,
+                        "stroke_source": s["stroke_source"],
+                        **_criteria(s, s0, weight_N),
+                    }
+                )
+    df = pd.DataFrame(rows, columns=list(CRITERIA_COLUMNS))
+    df["order"] = df["order"].astype("Int64")
+    return df

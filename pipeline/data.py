@@ -122,6 +122,26 @@ class FlagKind(StrEnum):
     LIMIT_CYCLE = "limit_cycle"
     #: The law's gain margin on the identified loop below 1.5.
     LOW_MARGIN = "low_margin"
+    # record checks (issue 20, part 2: pipeline.ingest.record_checks,
+    # pipeline.physics.recorded_controller, pipeline.run.record_checks)
+    #: The ``controller`` record does not reproduce ``/controller/force_cmd`` (or
+    #: ``/controller/switching``) from the controller's recorded inputs: gains, alpha or
+    #: the law (marks the simulated cells).
+    CONTROLLER_RECORD = "controller_record"
+    #: The ``rig`` record against the data (masses against the measured control force,
+    #: tendon geometry against the identified k_h) or against the day's other trials.
+    RIG_RECORD = "rig_record"
+    #: The record ends before its excitation does, whatever ``trial_end`` says.
+    TRUNCATED = "truncated"
+    #: A topic the trial's kind needs is not in the file (``/table/drive``,
+    #: ``/controller/force_cmd``, ``/controller/switching``): what it feeds is null.
+    MISSING_TOPIC = "missing_topic"
+    #: The events contradict the data: a stop before the start, shaking inside the
+    #: quiet window before the start.
+    EVENT_ORDER = "event_order"
+    #: Not a fault: which uncontrolled trial of a record is the reductions' reference
+    #: when there are several (marks no cell).
+    REFERENCE_CHOICE = "reference_choice"
 
 
 @dataclass(frozen=True)

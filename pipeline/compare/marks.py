@@ -34,7 +34,12 @@ VALUE_COLUMNS: tuple[str, ...] = (*PEAK_COLUMNS, *REDUCTION_OF)
 
 #: Flag kinds that mark no cell: a block received twice with the same content (the
 #: first copy is kept; the data are whole).
-NO_MARK_KINDS: frozenset[FlagKind] = frozenset({FlagKind.DUPLICATE_BLOCKS})
+NO_MARK_KINDS: frozenset[FlagKind] = frozenset(
+    {FlagKind.DUPLICATE_BLOCKS, FlagKind.REFERENCE_CHOICE}
+)
+#: Flag kinds on a trial the model was identified from that say nothing about the
+#: model (not faults): they do not spread to the day's simulated cells.
+_NOT_MODEL_KINDS: frozenset[FlagKind] = frozenset({FlagKind.MODEL_ESTIMATE})
 
 #: ``(source, column, floor)`` of a peak cell; ``floor`` None: every floor.
 Cell = tuple[str, str, int | None]
@@ -121,12 +126,16 @@ def topic_cells(topic: str, acc_in_disp: bool = False) -> frozenset[Cell] | None
 def flag_cells(flag: QualityFlag, acc_in_disp: bool = False) -> frozenset[Cell]:
     """The peak cells a flag marks (:func:`topic_cells` of its topic; the whole
     trial for a flag without a topic, e.g. ``limit_cycle``, ``low_margin``,
-    ``cut_off``; none for :data:`NO_MARK_KINDS`). A ``sensor_consistency`` flag marks
-    both sensors of its place: the accelerometer and the displacement transducer."""
+    ``cut_off``, ``truncated``; none for :data:`NO_MARK_KINDS`). A ``sensor_consistency``
+    flag marks both sensors of its place: the accelerometer and the displacement
+    transducer; a ``controller_record`` flag every simulated cell (the re-simulation
+    runs the recorded law)."""
     if flag.kind in NO_MARK_KINDS:
         return frozenset()
     if not flag.topic:
         return _ALL_PEAKS
+    if flag.kind == FlagKind.CONTROLLER_RECORD:
+        return _SIM_PEAKS  # the re-simulation runs the recorded law
     cells = topic_cells(flag.topic, acc_in_disp)
     if cells is None:
         return _ALL_PEAKS
@@ -141,14 +150,40 @@ def _peak_marks(day: DayReportInput, r: TrialResult) -> dict[Cell, list[CellMark
     floor None for marks on every floor."""
     acc_in_disp = acc_feeds_disp(r)
     marks: dict[Cell, list[CellMark]] = {}
-    flags = [(f, str(f), r.outcome.stem) for f in r.flags]
+    flags = [(f, str(f), r.outcome.stem, flag_cells(f, acc_in_disp)) for f in r.flags]
     if day.model is not None:
-        flags += [(f, f"model: {f}", "") for f in day.model.flags]
-    for f, text, trial in flags:
-        for source, column, floor in sorted(flag_cells(f, acc_in_disp), key=str):
+        flags += [(f, f"model: {f}", "", flag_cells(f)) for f in day.model.flags]
+    flags += model_source_marks(day, r)
+    for f, text, trial, cells in flags:
+        for source, column, floor in sorted(cells, key=str):
             m = CellMark(column, f.kind, text, trial)
             marks.setdefault((source, column, floor), []).append(m)
     return marks
+
+
+def model_source_marks(
+    day: DayReportInput, r: TrialResult
+) -> list[tuple[QualityFlag, str, str, frozenset[Cell]]]:
+    """The flags of the trials the day's model was identified from
+    (``IdentifiedModel.source_trials``), as ``(flag, text, trial, cells)`` marking
+    every simulated cell of ``r``: what is wrong in an identification run's data is
+    wrong in the model every re-simulation runs. The model's own fit flags (topics
+    ``/model/...``) are not repeated (they are the day's model flags), nor flags that
+    mark nothing or say nothing about the model (:data:`_NOT_MODEL_KINDS`)."""
+    if day.model is None:
+        return []
+    sources = set(day.model.source_trials)
+    out: list[tuple[QualityFlag, str, str, frozenset[Cell]]] = []
+    for q in day.trials:
+        stem = q.outcome.stem
+        if q is r or stem not in sources:
+            continue
+        for f in q.flags:
+            if f.kind in _NOT_MODEL_KINDS or (f.topic or "").startswith("/model/"):
+                continue
+            if flag_cells(f):
+                out.append((f, f"model from {stem}: {f}", stem, _SIM_PEAKS))
+    return out
 
 
 def _marks_at(
@@ -249,7 +284,8 @@ def table1_marks(day: DayReportInput) -> dict[tuple[str, int, str], tuple[CellMa
     :data:`VALUE_COLUMNS` order.
 
     A peak cell is marked by every flag of its trial whose data it is computed from
-    (:func:`flag_cells`), and by the day's model flags on the ``sim`` rows; a
+    (:func:`flag_cells`), and by the day's model flags and the flags of the trials the
+    model was identified from (:func:`model_source_marks`) on the ``sim`` rows; a
     reduction by the marks of its own peak and of its reference's (same floor and
     source). A cell the data cannot support gets a :data:`NO_DATA` mark with the
     reason (its trial failed, it was not re-simulated, its signal has no valid or

@@ -278,7 +278,8 @@ def earthquake_trials(day: DayReportInput, with_failed: bool = False) -> list[Tr
     return [r for _, r in sorted(enumerate(trials), key=sort_key)]
 
 
-def _same_block(a: TrialResult, b: TrialResult) -> bool:
+def same_block(a: TrialResult, b: TrialResult) -> bool:
+    """Whether two trials played the same record at the same scale (one block of Table 1)."""
     assert a.meta is not None and b.meta is not None
     return a.meta.excitation == b.meta.excitation and bool(
         np.isclose(a.meta.excitation_scale, b.meta.excitation_scale, rtol=1e-9)
@@ -297,7 +298,7 @@ def find_reference(day: DayReportInput, result: TrialResult) -> TrialResult | No
         if not _is_earthquake(r) or r is result:
             continue
         assert r.meta is not None
-        if r.meta.control_law == "none" and _same_block(r, result):
+        if r.meta.control_law == "none" and same_block(r, result):
             return r
     return None
 
@@ -305,7 +306,7 @@ def find_reference(day: DayReportInput, result: TrialResult) -> TrialResult | No
 def no_reference_reason(day: DayReportInput, result: TrialResult) -> str:
     """Why a controlled trial has no reference: none of its block, or it failed."""
     for r in day.trials:
-        if r is not result and _is_earthquake(r, True) and _same_block(r, result):
+        if r is not result and _is_earthquake(r, True) and same_block(r, result):
             assert r.meta is not None
             if r.meta.control_law == "none":
                 return f"uncontrolled reference {r.meta.trial_id} failed"

@@ -14,7 +14,9 @@ phases, each returning its result and its quality flags:
 7. build the DAQ base grid, convert every topic to SI and bring the DAQ channels, the
    controller's and the table's signals onto the grid;
 8. trial-level flags (``cut_off``, ``aborted``, ``short_pre_start``) and the ``ingest``
-   processing step.
+   processing step;
+9. the records checked against the data (:mod:`~pipeline.ingest.record_checks`:
+   ``missing_topic``, ``event_order``, ``truncated``, ``controller_record``).
 
 The flags of the trial are those of the phases, in this order.
 
@@ -58,6 +60,7 @@ from pipeline.ingest.decode import DECODERS, Blocks, decode_events
 from pipeline.ingest.errors import IngestError
 from pipeline.ingest.framing import FileScan, scan_file
 from pipeline.ingest.metadata import TrialRecords, checked_channel_info, parse_trial_records
+from pipeline.ingest.record_checks import record_check_flags
 from pipeline.ingest.timebase import (
     DaqGrid,
     daq_grid,
@@ -511,7 +514,7 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
         *_lost_at_end_flags(assembled.series, grid, start_ns),
         *_trial_flags(records, scan.end_problem, grid, starts, pre_start_required_s),
     )
-    return Trial(
+    trial = Trial(
         path=path,
         stem=path.stem,
         file_sha256=sha,
@@ -531,3 +534,5 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
         flags=flags,
         steps=(_ingest_step(path, sha, start_ns, grid), *on_grid.steps),
     )
+    checks = record_check_flags(trial)
+    return dataclasses.replace(trial, flags=(*flags, *checks)) if checks else trial

@@ -1,7 +1,8 @@
 """A trial's control law and velocity chain, rebuilt from its records.
 
 The one place that turns what a trial recorded about its controller into the objects
-the simulations and the margin models run: the law (from the ``controller`` record,
+the simulations and the margin models run, and checks that record against what the
+controller did (:func:`controller_record_flags`): the law (from the ``controller`` record,
 not re-designed) and the analog velocity chain the controller read its velocities
 through (from the ``/daq/floor1_vel`` channel metadata). Re-simulation, loop health,
 validation and the sweep all take them from here.
@@ -21,15 +22,25 @@ not in docs/raw-format.md, a record's unknown keys are kept in its ``extra``):
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
+
 from pipeline.config import ResimulateConfig
-from pipeline.data import ControllerMeta, Trial
-from pipeline.physics.control import ControlLaw, law_from_metadata
+from pipeline.data import ControllerMeta, FlagKind, QualityFlag, Trial
+from pipeline.formats.raw import FORCE_CMD_TOPIC, SWITCHING_TOPIC
+from pipeline.physics.control import ControlLaw, LinearFeedback, law_from_metadata
 from pipeline.physics.simulate import VelocityChain
 
 __all__ = [
     "DEFAULT_VELOCITY_CHAIN",
     "DEFAULT_Y3_COEFFICIENT",
+    "GAIN_SCALE_TOL",
+    "LAW_ERROR_TOL",
+    "RESIDUAL_TOL",
     "controller_law",
+    "controller_record_flags",
+    "recorded_controller_inputs",
     "trial_law",
     "velocity_chain",
 ]
@@ -88,3 +99,141 @@ def velocity_chain(trial: Trial, config: ResimulateConfig | None = None) -> Velo
             cfg.velocity_differentiator_hz, "differentiator_hz", d.differentiator_hz
         ),
     )
+
+
+#: ``controller_record`` when the recorded gains (``gain_K``, or ``switching_row``
+#: against ``/controller/switching``) reproduce the recorded output only scaled by a
+#: factor further than this from 1 (least squares over the response). Measured on the
+#: clean committed (frame) and shear days: 0.9975-0.9978 (LQR), 0.995-0.996 (the
+#: switching function); the noise of the DAQ's channels against the controller's own
+#: readings biases it below 1 by their noise-to-signal power.
+GAIN_SCALE_TOL = 0.05
+#: ... or when the scaled prediction leaves an RMS residual above this fraction of the
+#: recorded output's RMS (measured: 0.071-0.073 LQR, 0.085-0.099 switching function:
+#: the DAQ's noise, its anti-alias lag and the instants between the devices' samples).
+RESIDUAL_TOL = 0.3
+#: ... or when the recorded law (``alpha``, ``order``, ``u_max_kN``) applied to the
+#: recorded switching function misses ``/controller/force_cmd`` by more than this
+#: fraction of ``u_max`` (the topic's resolution: single-precision samples, measured
+#: 6.4e-8 of ``u_max``).
+LAW_ERROR_TOL = 1e-4
+
+#: The pre-start samples that fix a channel's zero must be at least this many.
+_MIN_QUIET_SAMPLES = 10
+
+
+def _zeroed(trial: Trial, name: str) -> np.ndarray | None:
+    """DAQ channel ``name`` on the DAQ base, its quiet pre-start mean removed."""
+    v = trial.daq.get(name)
+    if v is None:
+        return None
+    v = np.asarray(v, dtype=float)
+    pre = (trial.t_s < 0) & np.isfinite(v)
+    return v - float(np.mean(v[pre])) if np.count_nonzero(pre) >= _MIN_QUIET_SAMPLES else v
+
+
+def recorded_controller_inputs(trial: Trial, t_s: np.ndarray) -> np.ndarray | None:
+    """What the controller reads (docs/raw-format.md), as the DAQ recorded it, at the
+    instants ``t_s``: ``z = [x_1..x_n (m), x'_1..x'_n (m/s)]``, each floor's
+    displacement transducer minus the base's and the analog velocity channels, their
+    pre-start zeros removed, linearly interpolated; one row an instant (NaN where the
+    DAQ has no sample). None when a channel is missing."""
+    n = trial.rig.n_stories
+    base = _zeroed(trial, "base_disp")
+    cols: list[np.ndarray] = []
+    for name in [f"floor{i}_disp" for i in range(1, n + 1)]:
+        x = _zeroed(trial, name)
+        if x is None or base is None:
+            return None
+        cols.append(x - base)
+    for name in [f"floor{i}_vel" for i in range(1, n + 1)]:
+        v = _zeroed(trial, name)
+        if v is None:
+            return None
+        cols.append(v)
+    return np.column_stack([np.interp(t_s, trial.t_s, c, left=np.nan, right=np.nan) for c in cols])
+
+
+def _scale_fit(recorded: np.ndarray, predicted: np.ndarray) -> tuple[float, float]:
+    """``(a, r)``: the least-squares ``recorded ~ a predicted`` and its RMS residual
+    over the recorded RMS."""
+    a = float(recorded @ predicted) / float(predicted @ predicted)
+    r = float(np.sqrt(np.mean((recorded - a * predicted) ** 2) / np.mean(recorded**2)))
+    return a, r
+
+
+def _fit_flag(what: str, topic: str, a: float, r: float, n: int) -> QualityFlag | None:
+    """The flag of a gains fit beyond :data:`GAIN_SCALE_TOL` or :data:`RESIDUAL_TOL`."""
+    if abs(a - 1.0) <= GAIN_SCALE_TOL and r <= RESIDUAL_TOL:
+        return None
+    return QualityFlag(
+        FlagKind.CONTROLLER_RECORD,
+        topic,
+        count=n,
+        detail=f"the recorded {what}, on the controller's recorded inputs, reproduce {topic} "
+        f"only as {a:.3f} x the prediction (limit 1 +- {GAIN_SCALE_TOL:g}) with an RMS "
+        f"residual of {100 * r:.1f} % (limit {100 * RESIDUAL_TOL:g} %): the record's "
+        f"{what} are not the controller's",
+        values=(("gain_scale", a), ("residual_fraction", r)),
+    )
+
+
+def _law_flag(law: ControlLaw, v: np.ndarray, u: np.ndarray, u_max_N: float) -> QualityFlag | None:
+    """The recorded law applied to the recorded switching function against the command."""
+    unit = dataclasses.replace(law, b=np.ones(1))  # type: ignore[type-var]
+    err = float(np.max(np.abs(unit.force(v[:, None]) - u))) / u_max_N
+    if err <= LAW_ERROR_TOL:
+        return None
+    return QualityFlag(
+        FlagKind.CONTROLLER_RECORD,
+        FORCE_CMD_TOPIC,
+        count=int(v.size),
+        detail=f"the recorded law ({law.name}, alpha, order, u_max) on {SWITCHING_TOPIC} "
+        f"misses {FORCE_CMD_TOPIC} by up to {err:.3g} u_max (limit {LAW_ERROR_TOL:g}): "
+        "the record's alpha or law is not the controller's",
+        values=(("law_error_fraction", err),),
+    )
+
+
+def controller_record_flags(trial: Trial) -> tuple[QualityFlag, ...]:
+    """The ``controller`` record checked against what the controller did: its law,
+    re-evaluated on the controller's recorded inputs (:func:`recorded_controller_inputs`
+    at the controller's own instants, after the start), must reproduce
+    ``/controller/force_cmd`` (and ``switching_row`` the ``/controller/switching``
+    topic); otherwise a ``controller_record`` flag naming the gains or the law/alpha,
+    with its numbers (:data:`GAIN_SCALE_TOL`, :data:`RESIDUAL_TOL`,
+    :data:`LAW_ERROR_TOL`). Nothing to check (no controller, no command topic, a
+    motion channel missing) gives no flag here (``missing_topic`` says what is missing)."""
+    c = trial.controller
+    cmd = trial.channels.get(FORCE_CMD_TOPIC)
+    if c is None or c.law == "none" or cmd is None or cmd.t_s.size == 0:
+        return ()
+    try:
+        law = controller_law(c)
+    except ValueError as exc:
+        return (QualityFlag(FlagKind.CONTROLLER_RECORD, FORCE_CMD_TOPIC, detail=str(exc)),)
+    t = np.asarray(cmd.t_s, dtype=float)
+    u = np.asarray(cmd.values_si, dtype=float)
+    z = recorded_controller_inputs(trial, t)
+    if z is None:
+        return ()
+    ok = (t >= 0) & np.isfinite(u) & np.all(np.isfinite(z), axis=1)
+    if not np.any(u[ok] != 0):
+        return ()
+    sw = trial.channels.get(SWITCHING_TOPIC)
+    if isinstance(law, LinearFeedback) or sw is None or sw.t_s.size != t.size:
+        pred = np.asarray(law.force(z), dtype=float)
+        m = ok & (np.abs(u) < 0.999 * law.u_max_N) & (pred != 0)
+        if not m.any():
+            return ()
+        what = "gains" if isinstance(law, LinearFeedback) else "law and gains"
+        flag = _fit_flag(what, FORCE_CMD_TOPIC, *_scale_fit(u[m], pred[m]), int(m.sum()))
+        return (flag,) if flag is not None else ()
+    v = np.asarray(sw.values_si, dtype=float)
+    b = np.asarray(c.switching_row, dtype=float)
+    m = ok & np.isfinite(v)
+    flags = [
+        _fit_flag("switching_row", SWITCHING_TOPIC, *_scale_fit(v[m], z[m] @ b), int(m.sum())),
+        _law_flag(law, v[m], u[m], law.u_max_N),
+    ]
+    return tuple(f for f in flags if f is not None)

@@ -34,7 +34,6 @@ from typing import Any
 from pipeline.config import PipelineConfig
 from pipeline.data import (
     DayReportInput,
-    FlagKind,
     IdentifiedModel,
     LoopHealth,
     QualityFlag,
@@ -66,6 +65,14 @@ from pipeline.run.jobs import (
 )
 from pipeline.run.manifest import open_outputs, record_outputs, unchanged
 from pipeline.run.progress import progress_bar
+from pipeline.run.record_checks import (
+    DuplicateId,
+    duplicate_ids,
+    rig_record_flags,
+    with_flags,
+    with_model_rig_flags,
+    with_reference_notes,
+)
 from pipeline.version import __version__
 
 log = logging.getLogger(__name__)
@@ -114,34 +121,6 @@ def outcome(path: Path, trial: Trial | None, status: str, error: str = "") -> Tr
         flags=TrialFlags(trial.flags) if trial is not None else TrialFlags(),
         error=error,
     )
-
-
-@dataclass(frozen=True)
-class DuplicateId:
-    """A trial whose trial_id another file of the day also uses: its flag, and whether
-    it is the first file of its group (in run order: processed and flagged; the others
-    fail, since which of them is right cannot be known from the files)."""
-
-    flag: QualityFlag
-    first: bool
-
-
-def duplicate_ids(trials: dict[str, Trial]) -> dict[str, DuplicateId]:
-    """stem -> :class:`DuplicateId`, for the trials whose trial_id another file also
-    uses."""
-    groups: dict[str, list[str]] = {}
-    for s in sorted(trials):
-        groups.setdefault(trials[s].meta.trial_id, []).append(s)
-    out = {}
-    for tid, stems in groups.items():
-        if len(stems) > 1:
-            for i, s in enumerate(stems):
-                others = ", ".join(f"{o}.mcap" for o in stems if o != s)
-                flag = QualityFlag(
-                    FlagKind.DUPLICATE_TRIAL_ID, detail=f"trial_id {tid!r} also in {others}"
-                )
-                out[s] = DuplicateId(flag, i == 0)
-    return out
 
 
 # ------------------------------------------------------------- ingest + reconstruct
@@ -718,12 +697,14 @@ def process(
     t0 = time.perf_counter()
     recon = _ingest_and_reconstruct(day, hashes)
     timings["ingest_reconstruct"] = time.perf_counter() - t0
-    dup = duplicate_ids({s: f.trial for s, f in recon.trials.items()})
+    trials_read = {s: f.trial for s, f in recon.trials.items()}
+    dup = duplicate_ids(trials_read)
     failed = {**recon.failed, **_duplicate_failures(day, recon, dup)}
     good = {s: f for s, f in sorted(recon.trials.items()) if s not in failed}
 
     t0 = time.perf_counter()
     ident = _identify(day, good, recon.keys)
+    ident = dataclasses.replace(ident, model=with_model_rig_flags(ident.model, trials_read))
     failed.update(ident.failed)
     day.bar.update(1)
     timings["identify"] = time.perf_counter() - t0
@@ -742,12 +723,13 @@ def process(
     outcomes = _final_outcomes(
         day, recon.trials, {**failed, **resim.failed}, dup, resim.sims, health.health, ident.model
     )
+    outcomes = with_flags(outcomes, rig_record_flags(trials_read))
     products = _Products(
         day.files, recon.trials, resim.sims, ident.frfs, health.health, ident.model
     )
 
     t0 = time.perf_counter()
-    results = products.results(outcomes)
+    results, outcomes = with_reference_notes(products.results, outcomes, day_dir.name, ident.model)
     validation = _validate(day_dir, results, ident.model)
     timings["validate"] = time.perf_counter() - t0
     frame = _ReportFrame(

@@ -156,6 +156,51 @@ def _signal(
     return x + noise * rng.standard_normal(t_s.size)
 
 
+def _law_outputs(
+    truths: Mapping[str, TopicTruth], t_ns: np.ndarray, n_stories: int, ctrl_md: Mapping[str, str]
+) -> dict[str, np.ndarray] | None:
+    """What a controller running the ``controller`` record ``ctrl_md`` commands at the
+    instants ``t_ns`` from the DAQ's written motion (floor minus base transducers and
+    the velocity channels, as it reads them): ``/controller/force_cmd`` (kN) and, for
+    the bang-bang laws, ``/controller/switching``; None when a channel, or a key of the
+    record, is missing (the file then holds the two-tone signals)."""
+    from pipeline.physics.control import law_from_metadata
+
+    names = [
+        "base_disp",
+        *(f"floor{i}_{q}" for q in ("disp", "vel") for i in range(1, n_stories + 1)),
+    ]
+    if any(DAQ_PREFIX + n not in truths for n in names):
+        return None
+
+    def at(name: str) -> np.ndarray:
+        tt = truths[DAQ_PREFIX + name]
+        return np.interp(t_ns.astype(float), tt.t_ns.astype(float), tt.si)
+
+    base = at("base_disp")
+    z = np.column_stack(
+        [at(f"floor{i}_disp") - base for i in range(1, n_stories + 1)]
+        + [at(f"floor{i}_vel") for i in range(1, n_stories + 1)]
+    )
+    try:
+        law_name = ctrl_md["law"]
+        row = json.loads(ctrl_md.get("switching_row") or ctrl_md.get("gain_K") or "[]")
+        law = law_from_metadata(
+            law_name,
+            u_max_N=float(ctrl_md["u_max_kN"]) * 1e3,
+            gain_K=np.asarray(row, float) if law_name == "lqr" else None,
+            switching_row=np.asarray(row, float) if law_name != "lqr" else None,
+            order=int(ctrl_md["order"]) if "order" in ctrl_md else None,
+            alpha=float(ctrl_md["alpha"]) if "alpha" in ctrl_md else None,
+        )
+        out = {FORCE_CMD_TOPIC: np.asarray(law.force(z), float) / 1e3}
+    except (KeyError, ValueError):
+        return None
+    if law_name != "lqr":
+        out[SWITCHING_TOPIC] = z @ np.asarray(row, float)
+    return out
+
+
 def _quantize(volts: np.ndarray, range_v: float) -> np.ndarray:
     """A two's-complement ADC: codes -2**(b-1) .. 2**(b-1) - 1 of 2 range_v / 2**b."""
     step = 2.0 * range_v / 2**ADC_BITS
@@ -359,6 +404,11 @@ def write_raw_trial(
                 amp = 1.5
             t_s = (t_ns - start_ns) * 1e-9
             eng = _signal(t_s, amp, 0.8 + 0.21 * k, 0.1 * k, rng, 0.0)
+            if topic == TABLE_DRIVE_TOPIC:  # the excitation ends 0.6 s before the record
+                eng = eng * np.clip((duration_s - 0.6 - t_s) / 0.2, 0.0, 1.0)
+            law_out = _law_outputs(truths, t_ns, n_stories, ctrl_md)
+            if law_out is not None and topic in law_out:
+                eng = law_out[topic]
             truths[topic] = TopicTruth(topic, md["unit"], t_ns, period, eng, eng.copy(), 0.0)
             written = eng.copy()
         if topic in nan_ranges:

@@ -11,7 +11,7 @@ Exit codes (documented in README.md and in ``shaketable --help``):
   ``cache prune``); nothing written
 * 3 - an internal error (a bug), or a day of several that could not be processed
   at all: the traceback is logged
-* 130 - interrupted (Ctrl-C)
+* 130 - interrupted (Ctrl-C, or SIGTERM: handled alike, one line, the lock released)
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from pipeline.errors import (
     EXIT_OK,
     EXIT_TRIALS_FAILED,
     EXIT_USAGE,
+    OutputWriteFailed,
     UsageError,
 )
 
@@ -502,24 +503,52 @@ def _setup_logging(verbose: int, quiet: bool) -> None:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is, so that it unwinds as after Ctrl-C: the
+    output folder's lock released and emptied, no temporary file left."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command ``argv`` (default: the process's arguments); returns its exit
-    code (:mod:`pipeline.errors`: errors are logged and mapped to their codes)."""
+    code (:mod:`pipeline.errors`: errors are logged and mapped to their codes). SIGTERM
+    is handled as SIGINT is (exit code 130, one line)."""
+    import signal
+    import threading
+
     args = build_parser().parse_args(argv)
     _setup_logging(args.verbose, args.quiet)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return int(_COMMANDS[args.command](args))
     except UsageError as exc:
         log.error("%s", exc)
         return EXIT_USAGE
+    except OutputWriteFailed as exc:
+        log.error("%s", exc)
+        return EXIT_INTERNAL
     except (FileNotFoundError, NotADirectoryError, ValueError) as exc:
         log.error("%s: %s", type(exc).__name__, exc)
         return EXIT_USAGE
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        why = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        log.error(
+            "%s: stopped; every file written is whole and the output folder's lock is "
+            "released (the next run recomputes what this one did not finish)",
+            why,
+        )
         return EXIT_INTERRUPTED
     except Exception:
         log.exception("internal error")
         return EXIT_INTERNAL
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -13,6 +13,7 @@ __all__ = [
     "EXIT_OK",
     "EXIT_TRIALS_FAILED",
     "EXIT_USAGE",
+    "OutputWriteFailed",
     "UsageError",
 ]
 
@@ -25,3 +26,10 @@ EXIT_INTERRUPTED = 130
 
 class UsageError(Exception):
     """Bad input from the user: reported without a traceback, exit code 2."""
+
+
+class OutputWriteFailed(Exception):
+    """The machine, not the data, stopped a run that had begun writing: the disk full or
+    over quota, the file system read-only. Reported in one line, exit code 3 (the day
+    failed completely); every file written is whole (atomic writes) and the manifest
+    still names the last complete run's outputs, so the next run recomputes."""

@@ -82,6 +82,28 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+#: The longest file name (bytes) the usual file systems take (ext4, xfs, btrfs, tmpfs).
+NAME_MAX_BYTES = 255
+#: What ``tempfile.mkstemp`` adds to a prefix: 8 random characters, then ``.tmp``.
+_TMP_TAIL_BYTES = 8 + len(".tmp")
+
+
+def _tmp_prefix(name: str) -> str:
+    """``.<name>.``, the target's name cut (at a character boundary) so that the
+    temporary name stays within :data:`NAME_MAX_BYTES`."""
+    room = NAME_MAX_BYTES - _TMP_TAIL_BYTES - 2
+    raw = os.fsencode(name)
+    if len(raw) > room:
+        raw = raw[:room]
+        while raw:
+            try:
+                name = raw.decode("utf-8")
+                break
+            except UnicodeDecodeError:  # a multi-byte character cut: drop its bytes
+                raw = raw[:-1]
+    return f".{name}."
+
+
 @contextlib.contextmanager
 def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success fsync it and replace ``path``.
@@ -93,7 +115,7 @@ def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
         raise ValueError(f"cannot write to {target}: not a file name")
     folder = target.parent
     folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
+    fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=_tmp_prefix(target.name), suffix=".tmp")
     os.close(fd)
     tmp = Path(tmp_name)
     replaced = False

@@ -227,9 +227,14 @@ def process_day(
         worker and the folder; no trial is run), or no worker answers.
     pipeline.run.manifest.OutputLocked
         Another run is writing ``out`` (still, after ``wait_s``).
+    pipeline.run.manifest.OutputNotWritable
+        ``out`` cannot be written (read-only, no permission) and its outputs are not
+        current (current ones are returned as they are).
+    pipeline.errors.OutputWriteFailed
+        The disk filled (or went read-only) during the run.
     """
     from pipeline.run.folders import absolute, check_out_dir, day_files
-    from pipeline.run.manifest import output_lock
+    from pipeline.run.manifest import OutputNotWritable, output_lock
 
     t_start = time.perf_counter()
     day_dir = absolute(day)
@@ -240,7 +245,16 @@ def process_day(
     if executor is None and not scheduler:
         check_jobs(jobs)
     cfg = _load(config)  # a bad config is an error before the output folder is touched
-    with output_lock(out_dir, wait_s):
+    with ExitStack() as stack:
+        try:
+            stack.enter_context(output_lock(out_dir, wait_s))
+        except OutputNotWritable:
+            current = _current(day_dir, out_dir, config)[1] if use_cache else None
+            if current is None:
+                raise
+            log.info("%s: %s is read-only, and its outputs are current", day_dir.name, out_dir)
+            current.timings_s = {"total": time.perf_counter() - t_start}
+            return current
         return _process_locked(
             _DayJob(day_dir, out_dir, config, use_cache),
             files,
@@ -251,6 +265,7 @@ def process_day(
             scheduler=scheduler,
             progress=progress,
         )
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _warn_other_day(out_dir: Path, day: str) -> None:
@@ -304,8 +319,20 @@ def _process_locked(
 
     if cfg is None:
         cfg = _load(config)
-    with _executor(executor, jobs, scheduler, day_dir) as ex:
-        run = process(day_dir, files, out_dir, cfg, source_key, ex, job.use_cache, progress)
+    try:
+        with _executor(executor, jobs, scheduler, day_dir) as ex:
+            run = process(day_dir, files, out_dir, cfg, source_key, ex, job.use_cache, progress)
+    except OSError as exc:
+        from pipeline.errors import OutputWriteFailed
+        from pipeline.run.executors import WRITE_FAULT_ERRNOS
+
+        if exc.errno not in WRITE_FAULT_ERRNOS:
+            raise
+        raise OutputWriteFailed(
+            f"{day_dir.name}: cannot write {exc.filename or out_dir}: {exc.strerror}; the run "
+            "stopped (the files written are whole; the manifest still names the last "
+            "complete run's outputs)"
+        ) from None
     res = DayResult.load(out_dir, from_cache=False)
     res.timings_s = run.timings_s
     res.computed = run.computed

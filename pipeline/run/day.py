@@ -45,7 +45,7 @@ from pipeline.data import (
 )
 from pipeline.io import atomic_write_json, safe_join, to_jsonable
 from pipeline.run.cache import StageCache, code_version, make_key
-from pipeline.run.executors import Executor
+from pipeline.run.executors import WRITE_FAULT_ERRNOS, Executor, raise_write_fault
 from pipeline.run.folders import CACHE_DIR, file_size, input_hashes, stem
 from pipeline.run.jobs import (
     ReconstructedTrial,
@@ -144,6 +144,7 @@ def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Reconstruc
     computed: list[str] = []
     for p, res in zip(order, day.ex.map(read_and_reconstruct, jobs, day.bar.update), strict=True):
         s = stem(p)
+        raise_write_fault(res)
         if not res.ok or res.value is None:
             failed[s] = outcome(p, None, "failed", res.error or "no result")
             log.error("%s: %s", p.name, res.error)
@@ -187,7 +188,9 @@ def _identify(
     reason."""
     try:
         model, frfs, key, computed = identify_model(good, day.cfg, day.cache, reconstruct_keys)
-    except Exception as exc:  # every trial then fails with the reason
+    except Exception as exc:  # every trial then fails with the reason (not the disk)
+        if isinstance(exc, OSError) and exc.errno in WRITE_FAULT_ERRNOS:
+            raise
         log.error("%s: identification failed: %s", day.day_dir.name, exc)
         why = f"identification of the day failed: {type(exc).__name__}: {exc}"
         failed = {s: outcome(day.by_stem[s], f.trial, "failed", why) for s, f in good.items()}
@@ -272,6 +275,7 @@ def _resimulate(
     computed: list[str] = []
     now_failed: dict[str, TrialOutcome] = {}
     for s, res in zip(stems, day.ex.map(resimulate_and_write, jobs, day.bar.update), strict=True):
+        raise_write_fault(res)
         if res.ok and res.value is not None:
             sims[s], was_computed = res.value
             if was_computed:
@@ -317,7 +321,9 @@ def _loop_health(
         key = loop_health_key(day.cfg, reconstruct_keys[s], ident.key)
         try:
             h, was_computed = trial_loop_health(reconstructed, ident.model, day.cfg, day.cache, key)
-        except Exception as exc:  # the trial goes on without it
+        except Exception as exc:  # the trial goes on without it (not the disk)
+            if isinstance(exc, OSError) and exc.errno in WRITE_FAULT_ERRNOS:
+                raise
             log.error("%s: loop health failed: %s: %s", s, type(exc).__name__, exc)
             continue
         keys.append(key)
@@ -591,6 +597,7 @@ def _render(
     errors: dict[str, str] = {}
     for job, res in zip(rrd_jobs, pending.results(day.bar.update), strict=True):
         s = job.result.outcome.stem
+        raise_write_fault(res)
         if not res.ok:
             log.error("%s: Rerun recording failed: %s", s, res.error)
             errors[s] = str(res.error)

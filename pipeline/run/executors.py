@@ -20,6 +20,7 @@ as this process does before it hands the executor out (:meth:`DaskExecutor.check
 
 from __future__ import annotations
 
+import errno
 import logging
 import multiprocessing as mp
 import os
@@ -42,6 +43,7 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 __all__ = [
+    "WRITE_FAULT_ERRNOS",
     "DaskExecutor",
     "Executor",
     "Outcome",
@@ -51,7 +53,13 @@ __all__ = [
     "day_listing",
     "listing_mismatch",
     "make_executor",
+    "raise_write_fault",
 ]
+
+#: The errors of the machine, not of a trial: the disk is full (or over quota), the file
+#: system read-only. An item that stops on one of these stops the day (one message, the
+#: day's exit code 3), instead of being blamed on its trial.
+WRITE_FAULT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS})
 
 Progress = Callable[[int], None] | None
 
@@ -63,17 +71,32 @@ class Outcome(Generic[R]):
     value: R | None = None
     error: str | None = None
     traceback: str | None = None
+    #: The ``OSError`` behind ``error`` (its errno and file name), if it was one.
+    os_error: tuple[int, str] | None = None
 
     @property
     def ok(self) -> bool:
         return self.error is None
 
 
+def raise_write_fault(outcome: Outcome[Any]) -> None:
+    """Raise the item's ``OSError`` again when it is one of :data:`WRITE_FAULT_ERRNOS`."""
+    if outcome.os_error is not None and outcome.os_error[0] in WRITE_FAULT_ERRNOS:
+        code, filename = outcome.os_error
+        raise OSError(code, os.strerror(code), filename or None)
+
+
 def _call(fn: Callable[[Any], R], item: Any) -> Outcome[R]:
     try:
         return Outcome(value=fn(item))
     except Exception as exc:  # one bad item must not stop the others
-        return Outcome(error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
+        os_error = (
+            (int(exc.errno), str(exc.filename or ""))
+            if isinstance(exc, OSError) and exc.errno is not None
+            else None
+        )
+        error = f"{type(exc).__name__}: {exc}"
+        return Outcome(error=error, traceback=traceback.format_exc(), os_error=os_error)
 
 
 def _lost(exc: BaseException) -> Outcome[Any]:
@@ -189,14 +212,17 @@ def _exit_when_orphaned(parent_pid: int) -> None:
 
 
 def _worker_init(parent_pid: int) -> None:
-    """Worker initializer: one BLAS/OpenMP thread per worker process, and exit when
-    orphaned (:func:`_exit_when_orphaned`).
+    """Worker initializer: one BLAS/OpenMP thread per worker process, SIGTERM's default
+    action, and exit when orphaned (:func:`_exit_when_orphaned`).
 
     The workers already use every core between them; a multi-threaded BLAS in each
     would oversubscribe the machine and slow all of them down.
     """
+    import signal
+
     from threadpoolctl import threadpool_limits
 
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the command's handler (pipeline.cli)
     threadpool_limits(limits=1)
     threading.Thread(
         target=_exit_when_orphaned, args=(parent_pid,), name="parent-watch", daemon=True
@@ -401,7 +427,12 @@ def make_executor(
         # start every worker now, while this process has no threads of its own yet
         for f in [pool.submit(_noop, None) for _ in range(jobs)]:
             f.result()
-        yield ProcessExecutor(pool, jobs)
+        try:
+            yield ProcessExecutor(pool, jobs)
+        except KeyboardInterrupt:  # SIGTERM too: the workers stop as after Ctrl-C
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            raise
 
 
 def chunks(items: Iterable[T], n: int) -> list[list[T]]:

@@ -45,6 +45,7 @@ __all__ = [
     "MANIFEST",
     "MANIFEST_FORMAT",
     "OutputLocked",
+    "OutputNotWritable",
     "cache_references",
     "is_current",
     "open_outputs",
@@ -218,6 +219,11 @@ class OutputLocked(UsageError):
     """Another run is writing the output folder (exit code 2)."""
 
 
+class OutputNotWritable(UsageError):
+    """The output folder (or its ``.lock``) cannot be created or opened for writing: a
+    read-only file system, no permission (exit code 2; nothing written)."""
+
+
 def _holder(path: Path) -> str:
     """Who holds the lock at ``path``, as its holder wrote it (may be empty)."""
     try:
@@ -251,12 +257,20 @@ def output_lock(out_dir: Path, wait_s: float = 0.0, command: str = "run") -> Ite
     ------
     OutputLocked
         Another process holds the lock (after ``wait_s``); the message names it.
+    OutputNotWritable
+        The folder or its lock file cannot be made (read-only, no permission).
     """
     if not wait_s >= 0:
         raise ValueError(f"wait_s must be >= 0, got {wait_s!r}")
-    out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / LOCK
-    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    except OSError as exc:
+        raise OutputNotWritable(
+            f"output folder {out_dir} cannot be written ({exc.strerror}: "
+            f"{exc.filename or path}); nothing written; make it writable or pass another --out"
+        ) from None
     try:
         deadline = time.monotonic() + wait_s
         waiting = False

@@ -4,7 +4,9 @@ Exit codes (documented in README.md and in ``shaketable --help``):
 
 * 0 - success; every trial processed (``sweep``: every grid point)
 * 1 - finished, but one or more trials (grid points) failed: they are listed in the
-  report, in ``summary.json`` (with the reason) and on stdout
+  report, in ``summary.json`` (with the reason) and on stdout; or the day's model could
+  not be identified (no identification run): the measured cells stand, the simulated
+  ones are empty (flag ``no_model``)
 * 2 - bad usage or bad input (a missing folder, no ``.mcap`` files, an invalid
   config, ``--jobs 0``, an unreachable ``--scheduler`` or a worker of it that does not
   see the day), or the output folder is in use by another ``shaketable run`` (or
@@ -38,7 +40,8 @@ log = logging.getLogger("pipeline")
 
 EXIT_CODES_HELP = """exit codes:
   0    success: every trial processed
-  1    finished, but some trials failed (listed in summary.json and the report)
+  1    finished, but some trials failed (listed in summary.json and the report),
+       or the day's model could not be identified (the simulated cells are empty)
   2    bad usage or input: missing folder, no .mcap files, invalid config,
        --jobs < 1, a --scheduler worker that does not see the day; or the output
        folder is in use by another run (see --wait)
@@ -321,7 +324,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
         for t in bad:
             print(f"  failed: {t['file']}: {t.get('error', '')}")
-        if bad:
+        if not res.summary.get("model"):  # the measured cells stand, the simulated are empty
+            print("  no model: the day's model could not be identified (flag no_model)")
+        if bad or not res.summary.get("model"):
             code = max(code, EXIT_TRIALS_FAILED)
     return code
 

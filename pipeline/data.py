@@ -142,6 +142,9 @@ class FlagKind(StrEnum):
     #: Not a fault: which uncontrolled trial of a record is the reductions' reference
     #: when there are several (marks no cell).
     REFERENCE_CHOICE = "reference_choice"
+    #: The day's model could not be identified (topic ``/model/structure``): the trial's
+    #: simulated cells are empty, its measured ones stand.
+    NO_MODEL = "no_model"
 
 
 @dataclass(frozen=True)

@@ -46,11 +46,13 @@ from pipeline.data import (
     ProcessingStep,
     QualityFlag,
     Trial,
+    TrialMeta,
 )
 from pipeline.formats.raw import (
     DAQ_PREFIX,
     EVENTS_TOPIC,
     FORCE_CMD_TOPIC,
+    META_TRIAL,
     SWITCHING_TOPIC,
     TABLE_DRIVE_TOPIC,
     required_daq_channels,
@@ -59,7 +61,12 @@ from pipeline.ingest.assemble import AssemblyError, Series, assemble_topic, to_c
 from pipeline.ingest.decode import DECODERS, Blocks, decode_events
 from pipeline.ingest.errors import IngestError
 from pipeline.ingest.framing import FileScan, scan_file
-from pipeline.ingest.metadata import TrialRecords, checked_channel_info, parse_trial_records
+from pipeline.ingest.metadata import (
+    TrialRecords,
+    checked_channel_info,
+    parse_trial,
+    parse_trial_records,
+)
 from pipeline.ingest.record_checks import record_check_flags
 from pipeline.ingest.timebase import (
     DaqGrid,
@@ -536,3 +543,17 @@ def read_trial(path: Path | str, *, pre_start_required_s: float = 0.5) -> Trial:
     )
     checks = record_check_flags(trial)
     return dataclasses.replace(trial, flags=(*flags, *checks)) if checks else trial
+
+
+def read_trial_meta(path: Path | str) -> TrialMeta | None:
+    """The ``trial`` record of a file :func:`read_trial` refused, where it can still be
+    read (None where it cannot: no trial record, not MCAP, a link out of the day), so
+    that a failed earthquake trial keeps its rows in Table 1, with empty cells."""
+    path = Path(path)
+    try:
+        _not_followed(path)
+        scan, _ = _scan_and_sha256(path)
+        md = scan.metadata.get(META_TRIAL)
+        return parse_trial(path, md) if md is not None else None
+    except (IngestError, OSError):
+        return None

@@ -34,15 +34,18 @@ from typing import Any
 from pipeline.config import PipelineConfig
 from pipeline.data import (
     DayReportInput,
+    FlagKind,
     IdentifiedModel,
     LoopHealth,
     QualityFlag,
     SimulationResult,
     Trial,
     TrialFlags,
+    TrialMeta,
     TrialOutcome,
     TrialResult,
 )
+from pipeline.ingest.trial import read_trial_meta
 from pipeline.io import atomic_write_json, safe_join, to_jsonable
 from pipeline.run.cache import StageCache, code_version, make_key
 from pipeline.run.executors import WRITE_FAULT_ERRNOS, Executor, raise_write_fault
@@ -61,6 +64,7 @@ from pipeline.run.jobs import (
     resimulate_key,
     trial_loop_health,
     with_model_estimate,
+    write_measured_only,
     write_rrd,
 )
 from pipeline.run.manifest import open_outputs, record_outputs, unchanged
@@ -132,6 +136,7 @@ class _Reconstructions:
     keys: dict[str, str]  # stem -> reconstruction key, of every file
     failed: dict[str, TrialOutcome]
     computed: tuple[str, ...]
+    failed_meta: dict[str, TrialMeta]  # stem -> the trial record of a file ingest refused
 
 
 def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Reconstructions:
@@ -142,11 +147,14 @@ def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Reconstruc
     failed: dict[str, TrialOutcome] = {}
     trials: dict[str, ReconstructedTrial] = {}
     computed: list[str] = []
+    failed_meta: dict[str, TrialMeta] = {}
     for p, res in zip(order, day.ex.map(read_and_reconstruct, jobs, day.bar.update), strict=True):
         s = stem(p)
         raise_write_fault(res)
         if not res.ok or res.value is None:
             failed[s] = outcome(p, None, "failed", res.error or "no result")
+            if (meta := read_trial_meta(p)) is not None:
+                failed_meta[s] = meta
             log.error("%s: %s", p.name, res.error)
             continue
         reconstructed, was_computed = res.value
@@ -155,7 +163,7 @@ def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Reconstruc
             computed.append(s)
         if reconstructed.kinematics is None:
             failed[s] = outcome(p, reconstructed.trial, "failed", reconstructed.reconstruct_error)
-    return _Reconstructions(trials, keys, failed, tuple(computed))
+    return _Reconstructions(trials, keys, failed, tuple(computed), failed_meta)
 
 
 def _duplicate_failures(
@@ -178,23 +186,23 @@ class _Identified:
     frfs: dict[str, Any]
     key: str
     computed: bool
-    failed: dict[str, TrialOutcome]  # every trial, when identification failed
+    no_model: dict[str, QualityFlag]  # every trial's no_model flag, when it failed
 
 
 def _identify(
     day: _Day, good: dict[str, ReconstructedTrial], reconstruct_keys: dict[str, str]
 ) -> _Identified:
-    """The day's model from the good trials; when it fails every trial fails with the
-    reason."""
+    """The day's model from the good trials; when it fails every trial is flagged
+    ``no_model`` with the reason (its measured cells stand, the simulated ones are empty)."""
     try:
         model, frfs, key, computed = identify_model(good, day.cfg, day.cache, reconstruct_keys)
     except Exception as exc:  # every trial then fails with the reason (not the disk)
         if isinstance(exc, OSError) and exc.errno in WRITE_FAULT_ERRNOS:
             raise
         log.error("%s: identification failed: %s", day.day_dir.name, exc)
-        why = f"identification of the day failed: {type(exc).__name__}: {exc}"
-        failed = {s: outcome(day.by_stem[s], f.trial, "failed", why) for s, f in good.items()}
-        return _Identified(None, {}, "", False, failed)
+        why = f"identification of the day failed: {type(exc).__name__}: {exc}; not re-simulated"
+        flag = QualityFlag(FlagKind.NO_MODEL, "/model/structure", detail=why)
+        return _Identified(None, {}, "", False, dict.fromkeys(good, flag))
     return _Identified(model, frfs, key, computed, {})
 
 
@@ -406,6 +414,7 @@ class _Products:
     frfs: dict[str, Any]
     health: Mapping[str, LoopHealth] = dataclasses.field(default_factory=dict)
     model: IdentifiedModel | None = None
+    failed_meta: Mapping[str, TrialMeta] = dataclasses.field(default_factory=dict)
 
     def results(self, outcomes: Mapping[str, TrialOutcome]) -> list[TrialResult]:
         """One result per file, in file order; a failed trial without its data."""
@@ -418,7 +427,7 @@ class _Products:
             out.append(
                 TrialResult(
                     outcome=outcomes[s],
-                    meta=fr.trial.meta if fr else None,
+                    meta=fr.trial.meta if fr else self.failed_meta.get(s),
                     controller=fr.trial.controller if fr else None,
                     kinematics=fr.kinematics if fr and ok else None,
                     simulation=self.sims.get(s) if ok else None,
@@ -641,7 +650,7 @@ def _report(
         written["day.rrd"] = ""
     for r in day_in.trials:
         if r.outcome.status == "processed":
-            for name in ("kinematics.parquet", "simulation.parquet"):
+            for name in ("kinematics.parquet", "simulation.parquet")[: 1 + bool(r.simulation)]:
                 rel = f"trials/{r.outcome.stem}/{name}"
                 written[rel] = out_keys.get(rel, "")
     return day_in, written
@@ -712,12 +721,13 @@ def process(
     t0 = time.perf_counter()
     ident = _identify(day, good, recon.keys)
     ident = dataclasses.replace(ident, model=with_model_rig_flags(ident.model, trials_read))
-    failed.update(ident.failed)
     day.bar.update(1)
     timings["identify"] = time.perf_counter() - t0
 
     resim = _NOT_RESIMULATED
-    if ident.model is not None:
+    if ident.model is None:
+        write_measured_only(out_dir, {s: f for s, f in good.items() if s not in failed})
+    else:
         t0 = time.perf_counter()
         failed.update(_estimate_floors(day, recon, good, failed, ident.model))
         resim = _resimulate(day, good, failed, ident, recon.keys)
@@ -730,10 +740,11 @@ def process(
     outcomes = _final_outcomes(
         day, recon.trials, {**failed, **resim.failed}, dup, resim.sims, health.health, ident.model
     )
-    outcomes = with_flags(outcomes, rig_record_flags(trials_read))
+    outcomes = with_flags(outcomes, rig_record_flags(trials_read), ident.no_model)
     products = _Products(
-        day.files, recon.trials, resim.sims, ident.frfs, health.health, ident.model
-    )
+        day.files, recon.trials, resim.sims, ident.frfs, health.health, ident.model,
+        recon.failed_meta,
+    )  # fmt: skip
 
     t0 = time.perf_counter()
     results, outcomes = with_reference_notes(products.results, outcomes, day_dir.name, ident.model)

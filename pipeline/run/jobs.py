@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -272,6 +273,17 @@ def resimulate_and_write(job: ResimulateJob) -> tuple[SimulationResult, bool]:
         _write_table(tdir / "simulation.parquet", simulation_columns, sim)
     release_freed_memory()
     return sim, computed
+
+
+def write_measured_only(out_dir: Path, good: Mapping[str, ReconstructedTrial]) -> None:
+    """Each trial's ``kinematics.parquet`` on a day without a model (nothing is
+    re-simulated, so :func:`resimulate_and_write` does not write it)."""
+    from pipeline.formats.outputs import kinematics_columns
+
+    for s, f in good.items():
+        if f.kinematics is not None:
+            path = safe_join(out_dir, "trials", s, "kinematics.parquet")
+            _write_table(path, kinematics_columns, f.kinematics)
 
 
 #: A table of more rows than this is written in row groups of this many rows, one in

@@ -195,13 +195,14 @@ def reference_choice_flags(day: DayReportInput) -> dict[str, QualityFlag]:
 
 
 def with_flags(
-    outcomes: Mapping[str, TrialOutcome], flags: Mapping[str, QualityFlag]
+    outcomes: Mapping[str, TrialOutcome], *flags: Mapping[str, QualityFlag]
 ) -> dict[str, TrialOutcome]:
-    """The outcomes with ``flags`` (``stem -> flag``) added to their trials'."""
+    """The outcomes with each mapping's flags (``stem -> flag``) added to their trials'."""
     out = dict(outcomes)
-    for s, f in flags.items():
-        if s in out:
-            out[s] = dataclasses.replace(out[s], flags=out[s].flags.merged((f,)))
+    for group in flags:
+        for s, f in group.items():
+            if s in out:
+                out[s] = dataclasses.replace(out[s], flags=out[s].flags.merged((f,)))
     return out
 
 

@@ -23,6 +23,7 @@ own format.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import struct
@@ -66,6 +67,8 @@ LAB_CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
 #: The base day's trials, by stem; the faults go into copies of TARGET.
 STEMS = ("01-white-noise-id", "02-el-centro-none", "03-el-centro-lqr", "04-el-centro-mbb3")
 TARGET = "03-el-centro-lqr"
+#: The base day's modified bang-bang trial (the source of the cases about its records).
+MBB = "04-el-centro-mbb3"
 #: The channel most data faults hit: floor 3's accelerometer (Table 1's peak_abs_acc_g).
 CHANNEL = "/daq/floor3_acc"
 
@@ -129,8 +132,12 @@ class Expect:
     ``error``: the failed trial's exact error (``summary.json``), or ``flags``: its exact
     ingest flags, in order (``str(QualityFlag)``), the trial processed. ``marks``:
     Table 1 cells ``(floor, column, kind)`` of the trial's experiment rows that must be
-    marked with that flag kind. ``same_numbers``: the trial's Table 1 numbers equal the
-    clean run's (to 1e-9, relative).
+    marked with that flag kind (``sim_marks``: of its simulation rows).
+    ``same_numbers``: the trial's Table 1 numbers equal the clean run's (to 1e-9,
+    relative). ``contains``: texts each of which some flag of the trial (of any stage)
+    holds, for flags whose numbers are measured (:mod:`tests.builders.record_faults`).
+    ``source``: the base day's trial the faulty file was copied from (its clean rows
+    are what the faulty ones are compared with).
     """
 
     stem: str
@@ -138,6 +145,9 @@ class Expect:
     flags: tuple[str, ...] = ()
     marks: tuple[tuple[int, str, str], ...] = ()
     same_numbers: bool = False
+    contains: tuple[str, ...] = ()
+    sim_marks: tuple[tuple[int, str, str], ...] = ()
+    source: str = TARGET
 
 
 @dataclass(frozen=True)
@@ -150,6 +160,7 @@ class FaultCase:
     gives: str  # one line for docs/faults.md
     make: Callable[[Path], Expect]
     copy: bool = True
+    source: str = TARGET  # the base day's trial the case's file is a copy of
 
 
 def case_stem(index: int, case: FaultCase) -> str:
@@ -157,8 +168,9 @@ def case_stem(index: int, case: FaultCase) -> str:
     return f"{11 + index:02d}-{case.name.replace('_', '-')}"
 
 
-def copy_target(day: Path, path: Path, sequence: int) -> None:
-    """``path``: the base day's LQR trial with its own trial_id and sequence."""
+def copy_target(day: Path, path: Path, sequence: int, source: str = TARGET) -> None:
+    """``path``: the base day's trial ``source`` (default its LQR trial) with its own
+    trial_id and sequence."""
 
     def edit(c: RawContent) -> None:
         c.metadata["trial"] = {
@@ -167,7 +179,7 @@ def copy_target(day: Path, path: Path, sequence: int) -> None:
             "sequence": str(sequence),
         }
 
-    content = read_raw(day / f"{TARGET}.mcap")
+    content = read_raw(day / f"{source}.mcap")
     edit(content)
     write_raw(content, path)
 
@@ -179,8 +191,8 @@ def fault_day(base_day: Path, day: Path, cases: Sequence[FaultCase]) -> dict[str
     for i, case in enumerate(cases):
         path = day / f"{case_stem(i, case)}.mcap"
         if case.copy:
-            copy_target(day, path, 11 + i)
-        expect[case.name] = case.make(path)
+            copy_target(day, path, 11 + i, case.source)
+        expect[case.name] = dataclasses.replace(case.make(path), source=case.source)
     return expect
 
 

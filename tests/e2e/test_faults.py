@@ -27,10 +27,11 @@ import pytest
 
 from pipeline import process_day
 from tests.builders.faults import (
-    CASES,
+    CASES as FORMAT_CASES,
+)
+from tests.builders.faults import (
     INGEST_KINDS,
     STEMS,
-    TARGET,
     Expect,
     FaultCase,
     build_base_day,
@@ -39,8 +40,12 @@ from tests.builders.faults import (
 )
 from tests.builders.outputs import numbers_only_config
 from tests.builders.raw_files import tree_sha256
+from tests.builders.record_faults import RECORD_CASES
 
 pytestmark = pytest.mark.slow
+
+#: Every case: the format-level faults, then the records against the data.
+CASES: tuple[FaultCase, ...] = (*FORMAT_CASES, *RECORD_CASES)
 
 #: table1.csv's numeric columns (a marked or empty one must not hold a wrong number).
 NUMBERS = (
@@ -118,7 +123,7 @@ def _check_marks(run: Run, expect: Expect) -> None:
             assert all(r[c] == "" for c in NUMBERS), r
         return
     if expect.same_numbers:
-        clean = _rows(_table1(run.clean), TARGET)
+        clean = _rows(_table1(run.clean), expect.source)
         assert len(rows) == len(clean) > 0
         for r, c in zip(rows, clean, strict=True):
             for col in NUMBERS:
@@ -126,20 +131,21 @@ def _check_marks(run: Run, expect: Expect) -> None:
                     assert r[col] == "", (col, r)
                 else:
                     assert math.isclose(float(r[col]), float(c[col]), rel_tol=1e-9), (col, r)
-    _check_changed_cells_marked(run, rows)
-    if not expect.marks:
+    _check_changed_cells_marked(run, rows, expect.source)
+    if not expect.marks and not expect.sim_marks:
         return
     assert t1 and "flags" in t1[0], "table1.csv has no flags column (docs/outputs.md)"
-    for floor, column, kind in expect.marks:
-        (row,) = [r for r in rows if r["floor"] == str(floor) and r["source"] == "exp"]
-        assert (column, kind) in _marks(row), (floor, column, kind, row.get("flags"))
+    for source, marks in (("exp", expect.marks), ("sim", expect.sim_marks)):
+        for floor, column, kind in marks:
+            (row,) = [r for r in rows if r["floor"] == str(floor) and r["source"] == source]
+            assert (column, kind) in _marks(row), (source, floor, column, kind, row.get("flags"))
     _check_page_mark(run.out / "index.html", expect)
 
 
-def _check_changed_cells_marked(run: Run, rows: list[dict[str, str]]) -> None:
-    """Every number of the faulty copy that differs from the clean LQR trial's (the
-    file it was made from) is marked, or empty with a reason: no wrong value unmarked."""
-    clean = {(r["floor"], r["source"]): r for r in _rows(_table1(run.clean), TARGET)}
+def _check_changed_cells_marked(run: Run, rows: list[dict[str, str]], source: str) -> None:
+    """Every number of the faulty copy that differs from the clean trial's it was made
+    from (``source``) is marked, or empty with a reason: no wrong value unmarked."""
+    clean = {(r["floor"], r["source"]): r for r in _rows(_table1(run.clean), source)}
     for r in rows:
         c = clean[(r["floor"], r["source"])]
         marked = {col for col, _ in _marks(r)}
@@ -175,9 +181,10 @@ def _check_page_mark(page: Path, expect: Expect) -> None:
     trial page's flag)."""
     parser = _Table1Cells()
     parser.feed(page.read_text(encoding="utf-8"))
-    for floor, column, kind in expect.marks:
-        kinds = parser.cells.get((expect.stem, floor, column, "exp"))
-        assert kinds is not None and kind in kinds, (expect.stem, floor, column, kinds)
+    for source, marks in (("exp", expect.marks), ("sim", expect.sim_marks)):
+        for floor, column, kind in marks:
+            kinds = parser.cells.get((expect.stem, floor, column, source))
+            assert kinds is not None and kind in kinds, (expect.stem, source, floor, column, kinds)
 
 
 def test_base_day_trials_are_bit_identical_to_a_clean_run(run: Run) -> None:
@@ -207,6 +214,9 @@ def test_fault(case: FaultCase, run: Run) -> None:
     else:
         assert t["status"] == "processed", t.get("error")
         assert _flag_texts(t) == list(expect.flags)
+        texts = [f if isinstance(f, str) else f["text"] for f in t["flags"]]
+        for part in expect.contains:
+            assert any(part in text for text in texts), (part, texts)
     _check_marks(run, expect)
 
 
@@ -216,3 +226,16 @@ def test_the_suite_has_every_kind_of_issue_11() -> None:
     doc = (Path(__file__).resolve().parents[2] / "docs" / "faults.md").read_text(encoding="utf-8")
     for c in CASES:
         assert f"`{c.name}`" in doc, c.name
+
+
+def test_a_trial_the_ingest_refuses_keeps_its_rows_with_empty_cells(run: Run) -> None:
+    """docs/outputs.md: a failed earthquake trial is listed with empty cells, a file the
+    ingest refused too when its ``trial`` record can be read."""
+    expect = run.expect["sensitivity_zero"]
+    rows = _rows(_table1(run.out), expect.stem)
+    assert [(r["floor"], r["source"]) for r in rows] == [
+        (str(f), s) for s in ("exp", "sim") for f in (1, 2, 3)
+    ]
+    for r in rows:
+        assert all(r[c] == "" for c in NUMBERS), r
+        assert ("peak_abs_acc_g", "no_data:trial failed (IngestError)") in _marks(r), r

@@ -264,3 +264,61 @@ def test_marked_trial_results_are_untouched() -> None:
     flagged = table1(_flagged(EL_NONE, flag))
     cols = ["peak_rel_disp_cm", "peak_abs_acc_g", "peak_control_force_kN", "acc_reduction_pct"]
     np.testing.assert_array_equal(clean[cols].to_numpy(), flagged[cols].to_numpy())
+
+
+# ------------------------------------------------------- records against the data
+
+
+def _with_source_trials(day: DayReportInput, *stems: str) -> DayReportInput:
+    assert day.model is not None
+    return replace(day, model=replace(day.model, source_trials=stems))
+
+
+def test_a_flag_on_an_identification_run_marks_every_simulated_cell_of_the_day() -> None:
+    wn = DEFAULT_SPECS[0].stem
+    flag = QualityFlag("clipped", "/daq/floor3_acc", 3.0, 4.2, 1250, detail="at the top code")
+    day = _with_source_trials(_flagged(wn, flag), wn)
+    got = marked(day, "clipped")
+    assert {src for _, _, src, _ in got} == {"sim"}
+    # every re-simulated earthquake trial: those the model's own flags mark
+    assert {s for s, _, _, _ in got} == {EL_NONE, EL_LQR, EL_MBB1, EL_MBB3, NR_NONE, NR_LQR}
+    (m,) = [m for m in table1_marks(day)[(EL_LQR, 3, "sim")] if m.column == "peak_abs_acc_g"]
+    assert m.trial == wn and m.text == f"model from {wn}: {flag}"
+    # not a trial the model came from: its flags stay on it (an identification run has
+    # no Table 1 row)
+    assert marked(_flagged(wn, flag), "clipped") == set()
+
+
+def test_not_a_fault_on_an_identification_run_marks_nothing() -> None:
+    wn = DEFAULT_SPECS[0].stem
+    note = QualityFlag("model_estimate", "/daq/floor2_disp", detail="no transducer")
+    model_own = QualityFlag("fit_quality", "/model/structure", detail="chi-square 9")
+    day = _with_source_trials(_flagged(wn, note, model_own), wn)
+    assert marked(day, "model_estimate") == set()
+    assert marked(day, "fit_quality") == set()  # the model's flags are the model's
+
+
+def test_controller_record_marks_the_simulated_cells_of_its_trial() -> None:
+    flag = QualityFlag("controller_record", "/controller/force_cmd", detail="gains x0.77")
+    assert flag_cells(flag) == {
+        ("sim", c, None) for c in ("peak_rel_disp_cm", "peak_abs_acc_g", "peak_control_force_kN")
+    }
+    got = marked(_flagged(EL_LQR, flag), "controller_record")
+    assert {(s, src) for s, _, src, _ in got} == {(EL_LQR, "sim")}
+    assert (EL_LQR, 3, "sim", "acc_reduction_pct") in got
+
+
+def test_notes_and_missing_controller_topics_mark_nothing() -> None:
+    for flag in (
+        QualityFlag("reference_choice", detail="reductions against T02"),
+        QualityFlag("missing_topic", "/controller/force_cmd", detail="not in the file"),
+        QualityFlag("missing_topic", "/table/drive", detail="not in the file"),
+    ):
+        assert flag_cells(flag) == frozenset(), flag
+    every = {(s, c, None) for s in ("exp", "sim") for c in PEAK_COLUMNS}
+    for flag in (
+        QualityFlag("truncated", detail="the record ends at 0.5 s"),
+        QualityFlag("event_order", "/events", detail="a stop event at -0.5 s"),
+        QualityFlag("rig_record", detail="the rig record differs from the day's"),
+    ):
+        assert flag_cells(flag) == every, flag

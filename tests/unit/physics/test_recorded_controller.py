@@ -1,9 +1,11 @@
 """A trial's law and velocity chain from its records (pipeline.physics.recorded_controller):
 the ``controller`` record rebuilt, the chain's precedence (config, channel metadata,
-the lab's circuit), and the one place both defaults live."""
+the lab's circuit), and the one place both defaults live; the record checked against
+what the controller did (the committed day's trials, clean and with wrong records)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +18,11 @@ from pipeline.physics.control import LinearFeedback, ModifiedBangBang
 from pipeline.physics.recorded_controller import (
     DEFAULT_VELOCITY_CHAIN,
     DEFAULT_Y3_COEFFICIENT,
+    LAW_ERROR_TOL,
+    RESIDUAL_TOL,
     controller_law,
+    controller_record_flags,
+    recorded_controller_inputs,
     trial_law,
     velocity_chain,
 )
@@ -75,3 +81,79 @@ def test_the_chain_config_then_metadata_then_the_lab_circuit() -> None:
     cfg = ResimulateConfig(velocity_chain_lowpass_hz=40.0, velocity_differentiator_hz=120.0)
     assert velocity_chain(_trial(_mbb(), md), cfg) == VelocityChain(40.0, 4, 120.0)
     assert velocity_chain(_trial(_mbb()), cfg) == VelocityChain(40.0, 2, 120.0)
+
+
+# ------------------------------------------- the record against what the controller did
+
+COMMITTED = Path(__file__).resolve().parents[3] / "raw" / "2026-12-12"
+
+
+@pytest.fixture(scope="module")
+def committed_trials() -> dict[str, Trial]:
+    from pipeline.ingest import read_trial
+
+    return {
+        s: read_trial(COMMITTED / f"{s}.mcap") for s in ("04-el-centro-lqr", "05-el-centro-mbb3")
+    }
+
+
+def test_the_clean_committed_records_reproduce_their_commands(
+    committed_trials: dict[str, Trial],
+) -> None:
+    for trial in committed_trials.values():
+        assert controller_record_flags(trial) == (), trial.stem
+        assert [f for f in trial.flags if f.kind == "controller_record"] == []
+
+
+def _values(trial: Trial) -> dict[str, float]:
+    (flag,) = controller_record_flags(trial)
+    assert flag.kind == "controller_record"
+    return dict(flag.values)
+
+
+def test_lqr_gains_of_the_record_x1_3_are_flagged_with_their_scale(
+    committed_trials: dict[str, Trial],
+) -> None:
+    t = committed_trials["04-el-centro-lqr"]
+    assert t.controller is not None and t.controller.gain_K is not None
+    wrong = replace(t, controller=replace(t.controller, gain_K=1.3 * t.controller.gain_K))
+    v = _values(wrong)
+    # the clean fit's scale is 0.9976 (the DAQ's noise against the controller's readings)
+    assert v["gain_scale"] == pytest.approx(0.9976 / 1.3, abs=0.002)
+    assert v["residual_fraction"] < RESIDUAL_TOL
+    (flag,) = controller_record_flags(wrong)
+    assert flag.topic == "/controller/force_cmd"
+    assert flag.detail.endswith("the record's gains are not the controller's")
+
+
+def test_mbb_switching_row_and_alpha_of_the_record_are_flagged(
+    committed_trials: dict[str, Trial],
+) -> None:
+    t = committed_trials["05-el-centro-mbb3"]
+    c = t.controller
+    assert c is not None and c.switching_row is not None and c.alpha is not None
+    b_wrong = replace(t, controller=replace(c, switching_row=1.3 * c.switching_row))
+    assert _values(b_wrong)["gain_scale"] == pytest.approx(0.9961 / 1.3, abs=0.002)
+    (flag,) = controller_record_flags(b_wrong)
+    assert flag.topic == "/controller/switching"
+    a_wrong = replace(t, controller=replace(c, alpha=1.2 * c.alpha))
+    (flag,) = controller_record_flags(a_wrong)
+    assert flag.topic == "/controller/force_cmd"
+    assert dict(flag.values)["law_error_fraction"] > 100 * LAW_ERROR_TOL
+    assert "the record's alpha or law is not the controller's" in flag.detail
+
+
+def test_the_inputs_are_the_transducers_the_controller_reads(
+    committed_trials: dict[str, Trial],
+) -> None:
+    t = committed_trials["04-el-centro-lqr"]
+    z = recorded_controller_inputs(t, np.array([-1.0, 2.0]))
+    assert z is not None and z.shape == (2, 6)
+    pre = t.t_s < 0
+    base = t.daq["base_disp"].astype(float)
+    x1 = t.daq["floor1_disp"].astype(float)
+    want = (x1 - x1[pre].mean()) - (base - base[pre].mean())
+    assert z[1, 0] == pytest.approx(float(np.interp(2.0, t.t_s, want)), rel=1e-9)
+    gone = replace(t, daq={k: v for k, v in t.daq.items() if k != "floor2_vel"})
+    assert recorded_controller_inputs(gone, np.array([1.0])) is None
+    assert controller_record_flags(gone) == ()  # nothing to check against

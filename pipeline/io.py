@@ -88,10 +88,11 @@ NAME_MAX_BYTES = 255
 _TMP_TAIL_BYTES = 8 + len(".tmp")
 
 
-def _tmp_prefix(name: str) -> str:
+def tmp_prefix(name: str, tail_bytes: int = _TMP_TAIL_BYTES) -> str:
     """``.<name>.``, the target's name cut (at a character boundary) so that the
-    temporary name stays within :data:`NAME_MAX_BYTES`."""
-    room = NAME_MAX_BYTES - _TMP_TAIL_BYTES - 2
+    temporary name, this prefix and ``tail_bytes`` more, stays within
+    :data:`NAME_MAX_BYTES` (default tail: ``tempfile.mkstemp``'s, then ``.tmp``)."""
+    room = NAME_MAX_BYTES - tail_bytes - 2
     raw = os.fsencode(name)
     if len(raw) > room:
         raw = raw[:room]
@@ -115,7 +116,7 @@ def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
         raise ValueError(f"cannot write to {target}: not a file name")
     folder = target.parent
     folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=_tmp_prefix(target.name), suffix=".tmp")
+    fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=tmp_prefix(target.name), suffix=".tmp")
     os.close(fd)
     tmp = Path(tmp_name)
     replaced = False

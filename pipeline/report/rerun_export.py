@@ -70,6 +70,7 @@ from pipeline.data import (
     SimulationResult,
     TrialResult,
 )
+from pipeline.io import tmp_prefix
 from pipeline.report.decimate import minmax_envelope
 from pipeline.report.layout import block_title, law_label
 
@@ -423,7 +424,8 @@ def _span_panels(spans: Sequence[_FlagSpan]) -> dict[str, list[str]]:
 
 
 def _tmp_path(path: Path) -> Path:
-    return path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    tail = f"{uuid.uuid4().hex}.tmp"
+    return path.with_name(tmp_prefix(path.name, len(tail)) + tail)
 
 
 def _finish(rec: rr.RecordingStream, tmp: Path, path: Path) -> None:

@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline.data import FlagKind, QualityFlag
 from pipeline.formats.raw import adc_code_limits_v, adc_lsb_v
 from pipeline.importers import SourceError, import_trial, load_channel_map, select_trials
 from pipeline.importers.channel_map import ChannelSpec, TimeBase
@@ -31,6 +32,16 @@ from tests.builders.daq_files import (
 from tests.builders.raw_files import write_raw_trial
 
 ROOT = Path(__file__).resolve().parents[3]
+
+#: A map without its ``topics`` table imports the DAQ channels only: the trial has no
+#: table drive, which the ingest says (pipeline.ingest.record_checks).
+NO_DRIVE = (
+    QualityFlag(
+        FlagKind.MISSING_TOPIC,
+        "/table/drive",
+        detail="not in the file: the record's end is not checked against the drive",
+    ),
+)
 
 
 @pytest.fixture(scope="module")
@@ -224,7 +235,7 @@ def test_a_rate_instead_of_a_time_column(raw_day: list[Path], tmp_path: Path) ->
     )  # fmt: skip
     (new,) = _import_all(map_path, tmp_path / "out")
     a, b = read_trial(raw_day[0]), read_trial(new)
-    assert b.flags == () and np.array_equal(a.t_s, b.t_s)
+    assert b.flags == NO_DRIVE and np.array_equal(a.t_s, b.t_s)
     for name in a.daq:
         assert np.array_equal(a.daq[name], b.daq[name]), name
 
@@ -278,7 +289,7 @@ def test_a_tdms_time_channel_of_timestamps(raw_day: list[Path], tmp_path: Path) 
     del m["topics"]
     (new,) = _import_all(write_channel_map(tmp_path / "map.toml", m), tmp_path / "out")
     a, b = read_trial(raw_day[0]), read_trial(new)
-    assert b.flags == ()
+    assert b.flags == NO_DRIVE
     assert np.array_equal(a.t_s, b.t_s)  # TDMS timestamps are the lab clock, to the ns
     assert np.array_equal(a.daq["floor1_acc"], b.daq["floor1_acc"])
 

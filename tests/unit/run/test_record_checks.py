@@ -6,7 +6,9 @@ trials named."""
 
 from __future__ import annotations
 
+import csv
 import dataclasses
+import json
 import math
 from pathlib import Path
 from types import SimpleNamespace
@@ -111,3 +113,32 @@ def test_two_uncontrolled_trials_of_one_record_name_the_reference() -> None:
             f"trial of {none.excitation!r} x {none.scale:g}; also uncontrolled: {second.stem}",
         )
     assert reference_choice_flags(make_day_input().day) == {}
+
+
+def test_a_day_without_identification_runs_keeps_its_measured_cells(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pipeline.cli import main
+    from pipeline.errors import EXIT_TRIALS_FAILED
+    from tests.builders.raw_files import write_raw_trial
+
+    day = tmp_path / "raw" / "2026-12-12"
+    day.mkdir(parents=True)
+    write_raw_trial(day / "01-none.mcap", control_law="none", seed=1)
+    out = tmp_path / "out"
+    code = main(["-q", "run", str(day), "--out", str(out), "--no-progress", "--jobs", "1"])
+    assert code == EXIT_TRIALS_FAILED  # README.md: the day's model could not be identified
+    assert "  no model: the day's model could not be identified (flag no_model)" in (
+        capsys.readouterr().out.splitlines()
+    )
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    (trial,) = summary["trials"]
+    assert trial["status"] == "processed"
+    why = "no_model /model/structure - identification of the day failed"
+    assert any(f.startswith(why) for f in trial["flags"]), trial["flags"]
+    with open(out / "table1.csv", newline="", encoding="utf-8") as fh:
+        rows = {(r["floor"], r["source"]): r for r in csv.DictReader(fh)}
+    assert float(rows[("3", "exp")]["peak_abs_acc_g"]) > 0  # the measured cells stand
+    assert rows[("3", "sim")]["peak_abs_acc_g"] == ""
+    assert (out / "trials" / "01-none" / "kinematics.parquet").is_file()
+    assert not (out / "trials" / "01-none" / "simulation.parquet").exists()

@@ -4,14 +4,16 @@ Exit codes (documented in README.md and in ``shaketable --help``):
 
 * 0 - success; every trial processed (``sweep``: every grid point)
 * 1 - finished, but one or more trials (grid points) failed: they are listed in the
-  report, in ``summary.json`` (with the reason) and on stdout
+  report, in ``summary.json`` (with the reason) and on stdout; or the day's model could
+  not be identified (no identification run): the measured cells stand, the simulated
+  ones are empty (flag ``no_model``)
 * 2 - bad usage or bad input (a missing folder, no ``.mcap`` files, an invalid
   config, ``--jobs 0``, an unreachable ``--scheduler`` or a worker of it that does not
   see the day), or the output folder is in use by another ``shaketable run`` (or
   ``cache prune``); nothing written
 * 3 - an internal error (a bug), or a day of several that could not be processed
   at all: the traceback is logged
-* 130 - interrupted (Ctrl-C)
+* 130 - interrupted (Ctrl-C, or SIGTERM: handled alike, one line, the lock released)
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from pipeline.errors import (
     EXIT_OK,
     EXIT_TRIALS_FAILED,
     EXIT_USAGE,
+    OutputWriteFailed,
     UsageError,
 )
 
@@ -37,7 +40,8 @@ log = logging.getLogger("pipeline")
 
 EXIT_CODES_HELP = """exit codes:
   0    success: every trial processed
-  1    finished, but some trials failed (listed in summary.json and the report)
+  1    finished, but some trials failed (listed in summary.json and the report),
+       or the day's model could not be identified (the simulated cells are empty)
   2    bad usage or input: missing folder, no .mcap files, invalid config,
        --jobs < 1, a --scheduler worker that does not see the day; or the output
        folder is in use by another run (see --wait)
@@ -320,7 +324,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
         for t in bad:
             print(f"  failed: {t['file']}: {t.get('error', '')}")
-        if bad:
+        if not res.summary.get("model"):  # the measured cells stand, the simulated are empty
+            print("  no model: the day's model could not be identified (flag no_model)")
+        if bad or not res.summary.get("model"):
             code = max(code, EXIT_TRIALS_FAILED)
     return code
 
@@ -502,24 +508,52 @@ def _setup_logging(verbose: int, quiet: bool) -> None:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is, so that it unwinds as after Ctrl-C: the
+    output folder's lock released and emptied, no temporary file left."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command ``argv`` (default: the process's arguments); returns its exit
-    code (:mod:`pipeline.errors`: errors are logged and mapped to their codes)."""
+    code (:mod:`pipeline.errors`: errors are logged and mapped to their codes). SIGTERM
+    is handled as SIGINT is (exit code 130, one line)."""
+    import signal
+    import threading
+
     args = build_parser().parse_args(argv)
     _setup_logging(args.verbose, args.quiet)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return int(_COMMANDS[args.command](args))
     except UsageError as exc:
         log.error("%s", exc)
         return EXIT_USAGE
+    except OutputWriteFailed as exc:
+        log.error("%s", exc)
+        return EXIT_INTERNAL
     except (FileNotFoundError, NotADirectoryError, ValueError) as exc:
         log.error("%s: %s", type(exc).__name__, exc)
         return EXIT_USAGE
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        why = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        log.error(
+            "%s: stopped; every file written is whole and the output folder's lock is "
+            "released (the next run recomputes what this one did not finish)",
+            why,
+        )
         return EXIT_INTERRUPTED
     except Exception:
         log.exception("internal error")
         return EXIT_INTERNAL
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

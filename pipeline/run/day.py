@@ -41,12 +41,14 @@ from pipeline.data import (
     SimulationResult,
     Trial,
     TrialFlags,
+    TrialMeta,
     TrialOutcome,
     TrialResult,
 )
+from pipeline.ingest.trial import read_trial_meta
 from pipeline.io import atomic_write_json, safe_join, to_jsonable
 from pipeline.run.cache import StageCache, code_version, make_key
-from pipeline.run.executors import Executor
+from pipeline.run.executors import WRITE_FAULT_ERRNOS, Executor, raise_write_fault
 from pipeline.run.folders import CACHE_DIR, file_size, input_hashes, stem
 from pipeline.run.jobs import (
     ReconstructedTrial,
@@ -62,10 +64,19 @@ from pipeline.run.jobs import (
     resimulate_key,
     trial_loop_health,
     with_model_estimate,
+    write_measured_only,
     write_rrd,
 )
 from pipeline.run.manifest import open_outputs, record_outputs, unchanged
 from pipeline.run.progress import progress_bar
+from pipeline.run.record_checks import (
+    DuplicateId,
+    duplicate_ids,
+    rig_record_flags,
+    with_flags,
+    with_model_rig_flags,
+    with_reference_notes,
+)
 from pipeline.version import __version__
 
 log = logging.getLogger(__name__)
@@ -116,34 +127,6 @@ def outcome(path: Path, trial: Trial | None, status: str, error: str = "") -> Tr
     )
 
 
-@dataclass(frozen=True)
-class DuplicateId:
-    """A trial whose trial_id another file of the day also uses: its flag, and whether
-    it is the first file of its group (in run order: processed and flagged; the others
-    fail, since which of them is right cannot be known from the files)."""
-
-    flag: QualityFlag
-    first: bool
-
-
-def duplicate_ids(trials: dict[str, Trial]) -> dict[str, DuplicateId]:
-    """stem -> :class:`DuplicateId`, for the trials whose trial_id another file also
-    uses."""
-    groups: dict[str, list[str]] = {}
-    for s in sorted(trials):
-        groups.setdefault(trials[s].meta.trial_id, []).append(s)
-    out = {}
-    for tid, stems in groups.items():
-        if len(stems) > 1:
-            for i, s in enumerate(stems):
-                others = ", ".join(f"{o}.mcap" for o in stems if o != s)
-                flag = QualityFlag(
-                    FlagKind.DUPLICATE_TRIAL_ID, detail=f"trial_id {tid!r} also in {others}"
-                )
-                out[s] = DuplicateId(flag, i == 0)
-    return out
-
-
 # ------------------------------------------------------------- ingest + reconstruct
 
 
@@ -153,6 +136,7 @@ class _Reconstructions:
     keys: dict[str, str]  # stem -> reconstruction key, of every file
     failed: dict[str, TrialOutcome]
     computed: tuple[str, ...]
+    failed_meta: dict[str, TrialMeta]  # stem -> the trial record of a file ingest refused
 
 
 def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Reconstructions:
@@ -163,10 +147,14 @@ def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Reconstruc
     failed: dict[str, TrialOutcome] = {}
     trials: dict[str, ReconstructedTrial] = {}
     computed: list[str] = []
+    failed_meta: dict[str, TrialMeta] = {}
     for p, res in zip(order, day.ex.map(read_and_reconstruct, jobs, day.bar.update), strict=True):
         s = stem(p)
+        raise_write_fault(res)
         if not res.ok or res.value is None:
             failed[s] = outcome(p, None, "failed", res.error or "no result")
+            if (meta := read_trial_meta(p)) is not None:
+                failed_meta[s] = meta
             log.error("%s: %s", p.name, res.error)
             continue
         reconstructed, was_computed = res.value
@@ -175,7 +163,7 @@ def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Reconstruc
             computed.append(s)
         if reconstructed.kinematics is None:
             failed[s] = outcome(p, reconstructed.trial, "failed", reconstructed.reconstruct_error)
-    return _Reconstructions(trials, keys, failed, tuple(computed))
+    return _Reconstructions(trials, keys, failed, tuple(computed), failed_meta)
 
 
 def _duplicate_failures(
@@ -198,21 +186,23 @@ class _Identified:
     frfs: dict[str, Any]
     key: str
     computed: bool
-    failed: dict[str, TrialOutcome]  # every trial, when identification failed
+    no_model: dict[str, QualityFlag]  # every trial's no_model flag, when it failed
 
 
 def _identify(
     day: _Day, good: dict[str, ReconstructedTrial], reconstruct_keys: dict[str, str]
 ) -> _Identified:
-    """The day's model from the good trials; when it fails every trial fails with the
-    reason."""
+    """The day's model from the good trials; when it fails every trial is flagged
+    ``no_model`` with the reason (its measured cells stand, the simulated ones are empty)."""
     try:
         model, frfs, key, computed = identify_model(good, day.cfg, day.cache, reconstruct_keys)
-    except Exception as exc:  # every trial then fails with the reason
+    except Exception as exc:  # every trial then fails with the reason (not the disk)
+        if isinstance(exc, OSError) and exc.errno in WRITE_FAULT_ERRNOS:
+            raise
         log.error("%s: identification failed: %s", day.day_dir.name, exc)
-        why = f"identification of the day failed: {type(exc).__name__}: {exc}"
-        failed = {s: outcome(day.by_stem[s], f.trial, "failed", why) for s, f in good.items()}
-        return _Identified(None, {}, "", False, failed)
+        why = f"identification of the day failed: {type(exc).__name__}: {exc}; not re-simulated"
+        flag = QualityFlag(FlagKind.NO_MODEL, "/model/structure", detail=why)
+        return _Identified(None, {}, "", False, dict.fromkeys(good, flag))
     return _Identified(model, frfs, key, computed, {})
 
 
@@ -293,6 +283,7 @@ def _resimulate(
     computed: list[str] = []
     now_failed: dict[str, TrialOutcome] = {}
     for s, res in zip(stems, day.ex.map(resimulate_and_write, jobs, day.bar.update), strict=True):
+        raise_write_fault(res)
         if res.ok and res.value is not None:
             sims[s], was_computed = res.value
             if was_computed:
@@ -338,7 +329,9 @@ def _loop_health(
         key = loop_health_key(day.cfg, reconstruct_keys[s], ident.key)
         try:
             h, was_computed = trial_loop_health(reconstructed, ident.model, day.cfg, day.cache, key)
-        except Exception as exc:  # the trial goes on without it
+        except Exception as exc:  # the trial goes on without it (not the disk)
+            if isinstance(exc, OSError) and exc.errno in WRITE_FAULT_ERRNOS:
+                raise
             log.error("%s: loop health failed: %s: %s", s, type(exc).__name__, exc)
             continue
         keys.append(key)
@@ -421,6 +414,7 @@ class _Products:
     frfs: dict[str, Any]
     health: Mapping[str, LoopHealth] = dataclasses.field(default_factory=dict)
     model: IdentifiedModel | None = None
+    failed_meta: Mapping[str, TrialMeta] = dataclasses.field(default_factory=dict)
 
     def results(self, outcomes: Mapping[str, TrialOutcome]) -> list[TrialResult]:
         """One result per file, in file order; a failed trial without its data."""
@@ -433,7 +427,7 @@ class _Products:
             out.append(
                 TrialResult(
                     outcome=outcomes[s],
-                    meta=fr.trial.meta if fr else None,
+                    meta=fr.trial.meta if fr else self.failed_meta.get(s),
                     controller=fr.trial.controller if fr else None,
                     kinematics=fr.kinematics if fr and ok else None,
                     simulation=self.sims.get(s) if ok else None,
@@ -612,6 +606,7 @@ def _render(
     errors: dict[str, str] = {}
     for job, res in zip(rrd_jobs, pending.results(day.bar.update), strict=True):
         s = job.result.outcome.stem
+        raise_write_fault(res)
         if not res.ok:
             log.error("%s: Rerun recording failed: %s", s, res.error)
             errors[s] = str(res.error)
@@ -655,7 +650,7 @@ def _report(
         written["day.rrd"] = ""
     for r in day_in.trials:
         if r.outcome.status == "processed":
-            for name in ("kinematics.parquet", "simulation.parquet"):
+            for name in ("kinematics.parquet", "simulation.parquet")[: 1 + bool(r.simulation)]:
                 rel = f"trials/{r.outcome.stem}/{name}"
                 written[rel] = out_keys.get(rel, "")
     return day_in, written
@@ -718,18 +713,21 @@ def process(
     t0 = time.perf_counter()
     recon = _ingest_and_reconstruct(day, hashes)
     timings["ingest_reconstruct"] = time.perf_counter() - t0
-    dup = duplicate_ids({s: f.trial for s, f in recon.trials.items()})
+    trials_read = {s: f.trial for s, f in recon.trials.items()}
+    dup = duplicate_ids(trials_read)
     failed = {**recon.failed, **_duplicate_failures(day, recon, dup)}
     good = {s: f for s, f in sorted(recon.trials.items()) if s not in failed}
 
     t0 = time.perf_counter()
     ident = _identify(day, good, recon.keys)
-    failed.update(ident.failed)
+    ident = dataclasses.replace(ident, model=with_model_rig_flags(ident.model, trials_read))
     day.bar.update(1)
     timings["identify"] = time.perf_counter() - t0
 
     resim = _NOT_RESIMULATED
-    if ident.model is not None:
+    if ident.model is None:
+        write_measured_only(out_dir, {s: f for s, f in good.items() if s not in failed})
+    else:
         t0 = time.perf_counter()
         failed.update(_estimate_floors(day, recon, good, failed, ident.model))
         resim = _resimulate(day, good, failed, ident, recon.keys)
@@ -742,12 +740,14 @@ def process(
     outcomes = _final_outcomes(
         day, recon.trials, {**failed, **resim.failed}, dup, resim.sims, health.health, ident.model
     )
+    outcomes = with_flags(outcomes, rig_record_flags(trials_read), ident.no_model)
     products = _Products(
-        day.files, recon.trials, resim.sims, ident.frfs, health.health, ident.model
-    )
+        day.files, recon.trials, resim.sims, ident.frfs, health.health, ident.model,
+        recon.failed_meta,
+    )  # fmt: skip
 
     t0 = time.perf_counter()
-    results = products.results(outcomes)
+    results, outcomes = with_reference_notes(products.results, outcomes, day_dir.name, ident.model)
     validation = _validate(day_dir, results, ident.model)
     timings["validate"] = time.perf_counter() - t0
     frame = _ReportFrame(

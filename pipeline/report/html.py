@@ -530,6 +530,16 @@ def criteria_blocks(criteria: pd.DataFrame) -> list[dict[str, Any]]:
 # ------------------------------------------------------------------ writer
 
 
+def _write_tables(out_dir: Path, texts: Mapping[str, str]) -> list[Path]:
+    """Each ``{file name: text}`` written atomically into ``out_dir``, in order."""
+    paths = []
+    for name, text in texts.items():
+        path = out_dir / name
+        atomic_write_text(path, text)
+        paths.append(path)
+    return paths
+
+
 @dataclass(frozen=True)
 class FigureJob:
     """What one trial page's figures need (picklable: figures render in workers)."""
@@ -630,15 +640,9 @@ def write_day_report(
     notes = table_notes(blocks)
     written: list[Path] = []
 
-    csv_path = out_dir / "table1.csv"
-    atomic_write_text(csv_path, csv_text(t1))
-    written.append(csv_path)
-    tex_path = out_dir / "table1.tex"
-    atomic_write_text(tex_path, table1_tex(blocks, day.day))
-    written.append(tex_path)
-    criteria_path = out_dir / "criteria.csv"
-    atomic_write_text(criteria_path, csv_text(criteria))
-    written.append(criteria_path)
+    written += _write_tables(out_dir, {"table1.csv": csv_text(t1),
+                                       "table1.tex": table1_tex(blocks, day.day),
+                                       "criteria.csv": csv_text(criteria)})  # fmt: skip
 
     feedback = str(day.settings.get("feedback", "unknown"))
     common = {

@@ -34,8 +34,10 @@ at the law's force command u: :math:`L(z) = g\,P(z)`, with P from u to the
 controller's inputs, so the closed loop is :math:`1 + L(z) = 0` and a gain margin
 below 1 means the linearised loop is unstable (a limit cycle for the saturating laws).
 
-:func:`loop_margins` sweeps :math:`L(e^{j\omega T})` up to the Nyquist frequency and
-refines the crossings by Brent's method. Conventions are python-control's
+:func:`loop_margins` sweeps :math:`L(e^{j\omega T})` up to the Nyquist frequency (all
+frequencies in one compiled loop, :func:`sweep_response`) and refines the crossings by Brent's
+method (all together, :func:`brentq_all`, on the one-solve-a-point evaluator).
+Conventions are python-control's
 (``control.stability_margins``, checked in the tests): the gain margin is
 :math:`1/|L|` at the phase crossing (phase -180 degrees, :math:`L` on the negative
 real axis) whose margin is closest to 1 in log; the phase margin is
@@ -46,10 +48,11 @@ smallest magnitude.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
-import scipy.optimize as opt
 
 from pipeline.physics.control import (
     BangBang,
@@ -101,12 +104,15 @@ __all__ = [
     "LoopMargins",
     "LoopSpec",
     "below_margin",
+    "brentq_all",
     "discrete_loop",
+    "frequency_grid",
     "law_margins",
     "loop_margins",
     "loop_plant",
     "series_at_minus_one",
     "small_signal_gain",
+    "sweep_response",
 ]
 
 
@@ -182,12 +188,25 @@ class DiscreteLoop:
     dt_s: float
 
     def response(self, f_hz: np.ndarray, gain: np.ndarray) -> np.ndarray:
-        """``L(e^{j 2 pi f T}) = gain . C (zI - A)^-1 B`` at the frequencies ``f_hz``."""
+        """``L(e^{j 2 pi f T}) = gain . C (zI - A)^-1 B`` at the frequencies ``f_hz``.
+
+        All frequencies in one compiled loop (:func:`sweep_response`): the sweep's
+        evaluator.
+        """
+        z = np.exp(2j * np.pi * np.asarray(f_hz, float) * self.dt_s)
+        return sweep_response(self.A, self.B, np.asarray(gain, float) @ self.C, z)
+
+    def response_at_points(self, f_hz: np.ndarray, gain: np.ndarray) -> np.ndarray:
+        """``L`` at ``f_hz`` by one LU solve per frequency, each point exactly as a
+        one-frequency call computes it (whatever else is in the batch): the evaluator
+        the margins' root refinement calls, so that a crossing does not depend on the
+        other crossings refined with it."""
         z = np.exp(2j * np.pi * np.asarray(f_hz, float) * self.dt_s)
         n = self.A.shape[0]
         M = z[:, None, None] * np.eye(n)[None] - self.A[None]
         x = np.linalg.solve(M, np.broadcast_to(self.B.astype(complex), (z.size, n))[..., None])
-        return (np.asarray(gain, float) @ self.C) @ x[..., 0].T
+        row = np.asarray(gain, float) @ self.C
+        return np.array([(row @ x[i : i + 1, :, 0].T)[0] for i in range(z.size)], complex)
 
     def closed_loop_poles(self, gain: np.ndarray) -> np.ndarray:
         """Eigenvalues (z-plane) of the loop closed by ``u = -gain . y``."""
@@ -263,16 +282,152 @@ def discrete_loop(spec: LoopSpec) -> DiscreteLoop:
     return DiscreteLoop(A=Ad, B=Bd, C=Cd, dt_s=T)
 
 
-def _frequency_grid(rate_hz: float, n: int = 6000) -> np.ndarray:
+def sweep_response(A: np.ndarray, B: np.ndarray, row: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """``row . (zI - A)^-1 B`` at every point of ``z``: a compiled loop over the points,
+    each an LU factorisation with partial pivoting of ``zI - A`` and its two triangular
+    solves (the dense LU LAPACK would do, without a call and its copies a point).
+
+    Agrees with one LAPACK solve a point to about 1e-12 of ``|L|`` (tested), not bit
+    for bit; the margins' refinement uses :meth:`DiscreteLoop.response_at_points`.
+    """
+    return _lu_solve_all(
+        np.ascontiguousarray(A, complex), np.ascontiguousarray(B, complex),
+        np.ascontiguousarray(row, complex), np.ascontiguousarray(z, complex),
+    )  # fmt: skip
+
+
+@numba.njit(cache=True, fastmath=False)
+def _lu_solve_all(
+    A: np.ndarray, B: np.ndarray, row: np.ndarray, z: np.ndarray
+) -> np.ndarray:  # pragma: no cover - compiled
+    """``row . (z_p I - A)^-1 B`` for every point ``z_p`` (see :func:`sweep_response`)."""
+    n = A.shape[0]
+    out = np.empty(z.size, np.complex128)
+    M = np.empty((n, n), np.complex128)
+    r = np.empty(n, np.complex128)
+    for p in range(z.size):
+        for i in range(n):
+            r[i] = B[i]
+            for j in range(n):
+                M[i, j] = -A[i, j]
+            M[i, i] += z[p]
+        for k in range(n):
+            piv, best = k, abs(M[k, k].real) + abs(M[k, k].imag)
+            for i in range(k + 1, n):
+                v = abs(M[i, k].real) + abs(M[i, k].imag)
+                if v > best:
+                    piv, best = i, v
+            if piv != k:
+                for j in range(n):
+                    M[k, j], M[piv, j] = M[piv, j], M[k, j]
+                r[k], r[piv] = r[piv], r[k]
+            inv = 1.0 / M[k, k]
+            for i in range(k + 1, n):
+                factor = M[i, k] * inv
+                if factor != 0:
+                    for j in range(k + 1, n):
+                        M[i, j] -= factor * M[k, j]
+                    r[i] -= factor * r[k]
+        acc = 0j
+        for i in range(n - 1, -1, -1):
+            s = r[i]
+            for j in range(i + 1, n):
+                s -= M[i, j] * r[j]
+            r[i] = s / M[i, i]
+            acc += row[i] * r[i]
+        out[p] = acc
+    return out
+
+
+def frequency_grid(rate_hz: float, n: int = 6000) -> np.ndarray:
+    """The margins' sweep, Hz: ``n/2`` log-spaced from 0.01 Hz and ``n/2`` linear from
+    0.05 Hz, both to just below the Nyquist frequency of ``rate_hz``."""
     nyq = 0.5 * rate_hz
     return np.unique(np.concatenate([np.geomspace(0.01, nyq * 0.9999, n // 2),
                                      np.linspace(0.05, nyq * 0.9999, n // 2)]))  # fmt: skip
 
 
-def _refine(fun, f: np.ndarray, vals: np.ndarray) -> list[float]:
-    """Roots of ``fun`` where ``vals`` (``fun`` on the grid ``f``) changes sign."""
+#: Relative closeness to a sign change of the sweep below which a grid point is
+#: evaluated again by :meth:`DiscreteLoop.response_at_points` (the brackets are those
+#: of the per-point values).
+_SWEEP_RECHECK = 1e-3
+
+#: scipy's default relative tolerance of ``brentq`` (4 machine epsilons).
+_BRENT_RTOL = 4 * np.finfo(float).eps
+
+
+def brentq_all(
+    fun: Callable[[np.ndarray], np.ndarray],
+    lower: np.ndarray,
+    upper: np.ndarray,
+    xtol: float,
+    max_iter: int = 100,
+) -> np.ndarray:
+    """Roots of ``fun`` in every bracket ``[lower_i, upper_i]`` at once.
+
+    Brent's method step for step as ``scipy.optimize.brentq`` takes it (same
+    arithmetic, its ``rtol`` default, so each root equals brentq's bit for bit: tested),
+    with ``fun`` called once per iteration on the brackets still open, a vector of
+    points in, a vector of values out. Each bracket must change sign.
+    """
+    xpre, xcur = np.array(lower, float), np.array(upper, float)
+    n = xpre.size
+    fpre, fcur = fun(xpre), fun(xcur)
+    if np.any((fpre != 0) & (fcur != 0) & (np.signbit(fpre) == np.signbit(fcur))):
+        raise ValueError("brentq_all: f(a) and f(b) must have different signs")
+    root = np.where(fpre == 0, xpre, xcur)
+    active = (fpre != 0) & (fcur != 0)
+    xblk, fblk, spre, scur = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    for _ in range(max_iter):
+        if not active.any():
+            return root
+        for i in np.nonzero(active)[0]:
+            if fpre[i] != 0 and fcur[i] != 0 and np.signbit(fpre[i]) != np.signbit(fcur[i]):
+                xblk[i], fblk[i] = xpre[i], fpre[i]
+                spre[i] = scur[i] = xcur[i] - xpre[i]
+            if abs(fblk[i]) < abs(fcur[i]):
+                xpre[i], xcur[i], xblk[i] = xcur[i], xblk[i], xcur[i]
+                fpre[i], fcur[i], fblk[i] = fcur[i], fblk[i], fcur[i]
+            delta = (xtol + _BRENT_RTOL * abs(xcur[i])) / 2
+            sbis = (xblk[i] - xcur[i]) / 2
+            if fcur[i] == 0 or abs(sbis) < delta:
+                root[i], active[i] = xcur[i], False
+                continue
+            spre[i], scur[i] = _brent_step(
+                xpre[i], xcur[i], xblk[i], fpre[i], fcur[i], fblk[i], spre[i], scur[i],
+                sbis, delta,
+            )  # fmt: skip
+            xpre[i], fpre[i] = xcur[i], fcur[i]
+            xcur[i] += scur[i] if abs(scur[i]) > delta else (delta if sbis > 0 else -delta)
+        idx = np.nonzero(active)[0]
+        if idx.size:
+            fcur[idx] = fun(xcur[idx])
+    root[active] = xcur[active]
+    return root
+
+
+def _brent_step(
+    xpre: float, xcur: float, xblk: float, fpre: float, fcur: float, fblk: float,
+    spre: float, scur: float, sbis: float, delta: float,
+) -> tuple[float, float]:  # fmt: skip
+    """Brent's next (spre, scur): inverse interpolation when it is a good short step,
+    else bisection (scipy's brentq.c)."""
+    if abs(spre) > delta and abs(fcur) < abs(fpre):
+        if xpre == xblk:
+            stry = -fcur * (xcur - xpre) / (fcur - fpre)
+        else:
+            dpre = (fpre - fcur) / (xpre - xcur)
+            dblk = (fblk - fcur) / (xblk - xcur)
+            stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+        if 2 * abs(stry) < min(abs(spre), 3 * abs(sbis) - delta):
+            return scur, stry
+    return sbis, sbis
+
+
+def _sign_changes(f: np.ndarray, vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The grid brackets ``[f_i, f_{i+1}]`` where ``vals`` changes sign."""
     idx = np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)[0]
-    return [float(opt.brentq(fun, f[i], f[i + 1], xtol=1e-10)) for i in idx]
+    return f[idx], f[idx + 1]
 
 
 def loop_margins(spec: LoopSpec, gain: np.ndarray | None) -> LoopMargins:
@@ -291,24 +446,41 @@ def loop_margins(spec: LoopSpec, gain: np.ndarray | None) -> LoopMargins:
 
 
 def _margins_of(dl: DiscreteLoop, g: np.ndarray, rate_hz: float) -> LoopMargins:
-    f = _frequency_grid(rate_hz)
+    """The sweep over the whole grid at once, then every crossing refined together
+    (:func:`brentq_all`) on the per-point evaluator."""
+    f = frequency_grid(rate_hz)
     L = dl.response(f, g)
+    # where the sweep is near a sign change of Im L or |L| - 1, the per-point values
+    # decide (the sweep's rounding must not move a bracket)
+    near = (np.abs(L.imag) < _SWEEP_RECHECK * np.abs(L)) | (
+        np.abs(np.abs(L) - 1.0) < _SWEEP_RECHECK * np.abs(L)
+    )
+    L[near] = dl.response_at_points(f[near], g)
 
-    def L_at(x: float) -> complex:
-        return complex(dl.response(np.array([x]), g)[0])
+    def L_at(x: np.ndarray) -> np.ndarray:
+        return dl.response_at_points(x, g)
 
-    crossings = [x for x in _refine(lambda x: L_at(x).imag, f, L.imag) if L_at(x).real <= 0]
+    phase_x = brentq_all(lambda x: L_at(x).imag, *_sign_changes(f, L.imag), xtol=1e-10)
+    L_phase = L_at(phase_x)
+    crossings, L_cross = phase_x[L_phase.real <= 0], L_phase[L_phase.real <= 0]
     gm, f_crit = math.inf, math.nan
-    if crossings:
-        gms = np.array([1.0 / abs(L_at(x)) for x in crossings])
+    if crossings.size:
+        gms = np.array([1.0 / abs(complex(v)) for v in L_cross])
         i = int(np.argmin(np.abs(np.log(gms))))
-        gm, f_crit = float(gms[i]), crossings[i]
-    gains = _refine(lambda x: abs(L_at(x)) - 1.0, f, np.abs(L) - 1.0)
+        gm, f_crit = float(gms[i]), float(crossings[i])
+
+    def magnitude_excess(x: np.ndarray) -> np.ndarray:  # Python's abs, as brentq had it
+        return np.array([abs(complex(v)) for v in L_at(x)]) - 1.0
+
+    gain_x = brentq_all(magnitude_excess, *_sign_changes(f, np.abs(L) - 1.0),
+                        xtol=1e-10)  # fmt: skip
     pm, f_c = math.inf, math.nan
-    if gains:
-        pms = np.array([np.remainder(np.angle(L_at(x), deg=True), 360.0) - 180.0 for x in gains])
+    if gain_x.size:
+        L_gain = L_at(gain_x)
+        pms = np.array([np.remainder(np.angle(complex(v), deg=True), 360.0) - 180.0
+                        for v in L_gain])  # fmt: skip
         i = int(np.argmin(np.abs(pms)))
-        pm, f_c = float(pms[i]), gains[i]
+        pm, f_c = float(pms[i]), float(gain_x[i])
     return LoopMargins(gain_margin=gm, phase_margin_deg=pm, crossover_hz=f_c,
                        critical_hz=f_crit, f_hz=f, loop_response=L)  # fmt: skip
 

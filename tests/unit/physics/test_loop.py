@@ -7,6 +7,7 @@ import math
 import control as ct
 import numpy as np
 import pytest
+import scipy.optimize as opt
 from numpy.testing import assert_allclose
 
 from pipeline.physics.control import (
@@ -14,17 +15,18 @@ from pipeline.physics.control import (
     LinearFeedback,
     ModifiedBangBang,
     NoControl,
-    design_lyapunov,
 )
-from pipeline.physics.design import acceleration_Q
 from pipeline.physics.loop import (
     MARGIN_RTOL,
     LoopSpec,
     below_margin,
+    brentq_all,
     discrete_loop,
+    frequency_grid,
     law_margins,
     loop_margins,
     small_signal_gain,
+    sweep_response,
 )
 from pipeline.physics.simulate import (
     ActuatorDynamics,
@@ -34,7 +36,8 @@ from pipeline.physics.simulate import (
     tendon_plant,
     with_analog_velocity,
 )
-from pipeline.physics.structure import NOMINAL_RIG, shear_building
+from pipeline.physics.structure import shear_building
+from tests.builders.loops import nominal_tendon_loop, switching_row
 
 
 def test_margin_checks_allow_the_rounding_of_the_linear_algebra() -> None:
@@ -130,21 +133,11 @@ def test_gain_margin_is_where_the_closed_loop_reaches_the_unit_circle() -> None:
 
 
 def _switching_row() -> np.ndarray:
-    frame = NOMINAL_RIG.frame_model()
-    ss = frame.state_space()
-    return design_lyapunov(ss.A, acceleration_Q(frame)) @ ss.B
+    return switching_row()
 
 
 def _nominal_spec(chain: VelocityChain | None, substeps: int = 8) -> LoopSpec:
-    kh = NOMINAL_RIG.tendons.horizontal_stiffness_N_per_m
-    return LoopSpec(
-        model=NOMINAL_RIG.frame_model(),
-        tendon_horizontal_stiffness_N_per_m=0.985 * kh,
-        command_stiffness_N_per_m=kh,
-        actuator=ActuatorDynamics(bandwidth_hz=58.0, delay_s=0.00225, gain=1.03),
-        controller=DigitalController(rate_hz=500.0, delay_samples=1, substeps=substeps),
-        velocity_chain=chain,
-    )
+    return nominal_tendon_loop(chain, substeps)
 
 
 def _free_response(spec: LoopSpec, K: np.ndarray, seconds: float) -> tuple[np.ndarray, float]:
@@ -194,3 +187,42 @@ def test_the_simulator_oscillates_at_the_predicted_margin_and_frequency() -> Non
     early, _ = _band_rms(force, h, m.critical_hz, 2.0, 6.0)
     late, _ = _band_rms(force, h, m.critical_hz, 8.0, 12.0)
     assert late / early < 0.2  # decays
+
+
+def test_the_sweep_agrees_with_one_dense_solve_a_frequency() -> None:
+    """The compiled sweep against LAPACK's LU a point, on a random loop and on the badly
+    scaled tendon loop (its states span ten decades)."""
+    rng = np.random.default_rng(3)
+    A = 0.3 * rng.standard_normal((9, 9))
+    B, row = rng.standard_normal(9), rng.standard_normal(9)
+    z = np.exp(1j * np.linspace(0.01, math.pi, 50))
+    dense = np.array([row @ np.linalg.solve(zz * np.eye(9) - A, B) for zz in z])
+    assert_allclose(sweep_response(A, B, row, z), dense, rtol=1e-12)
+    spec = _nominal_spec(VelocityChain())
+    dl = discrete_loop(spec)
+    f = frequency_grid(spec.controller.rate_hz)[::7]
+    g = _switching_row() * 5e4
+    assert_allclose(dl.response(f, g), dl.response_at_points(f, g), rtol=1e-10)
+
+
+def test_brentq_all_is_brentq_bit_for_bit() -> None:
+    """Every root of the vectorised Brent equals scipy's brentq on its bracket exactly."""
+    rng = np.random.default_rng(7)
+    n_roots = 0
+    for _ in range(40):
+        c = rng.uniform(-3.0, 3.0, 4)
+
+        def fun(x: np.ndarray, c: np.ndarray = c) -> np.ndarray:
+            return np.sin(c[0] * x) + c[1] * x**3 - c[2] + 0.1 * np.exp(c[3] * x)
+
+        x = np.linspace(-5.0, 5.0, 300)
+        v = fun(x)
+        i = np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
+        roots = brentq_all(fun, x[i], x[i + 1], xtol=1e-10)
+        scalar = [opt.brentq(lambda t: float(fun(np.array([t]))[0]), x[k], x[k + 1], xtol=1e-10)
+                  for k in i]  # fmt: skip
+        assert roots.tolist() == scalar
+        n_roots += i.size
+    assert n_roots > 40
+    with pytest.raises(ValueError, match="different signs"):
+        brentq_all(lambda t: t**2 + 1.0, np.array([-1.0]), np.array([1.0]), xtol=1e-10)

@@ -18,6 +18,7 @@ Data flow (see ``docs/architecture.md``)::
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -120,8 +121,13 @@ class FlagKind(StrEnum):
     # loop health (pipeline.loop_health)
     #: The quiet pre-start force above 5 % of u_max.
     LIMIT_CYCLE = "limit_cycle"
-    #: The law's gain margin on the identified loop below 1.5.
+    #: The identified loop's robustness below a threshold at a break point (gain margin
+    #: below 1.5, phase margin below 30 deg, sensitivity peak above 2).
     LOW_MARGIN = "low_margin"
+    #: A parameter of the velocity chain the controller read through was neither in the
+    #: config nor in the ``floor1_vel`` record: the lab's default was assumed (topic
+    #: ``/model/velocity_chain``: marks every simulated cell and the margins).
+    VELOCITY_CHAIN_ASSUMED = "velocity_chain_assumed"
 
 
 @dataclass(frozen=True)
@@ -601,6 +607,23 @@ class ForceWindow:
 
 
 @dataclass(frozen=True)
+class BreakPointMargins:
+    """The small-signal margins of a controlled trial's identified loop broken at one
+    point (``break_point``: ``law_output`` or ``actuator_input``,
+    :data:`pipeline.physics.loop.BREAK_POINTS`): gain margin, phase margin (deg), the
+    sensitivity peak Ms = max |1 / (1 + L)| and their frequencies (Hz; inf margins and
+    NaN frequencies where there is no crossing)."""
+
+    break_point: str
+    gain_margin: float
+    phase_margin_deg: float
+    sensitivity_peak: float
+    critical_hz: float
+    crossover_hz: float
+    sensitivity_peak_hz: float
+
+
+@dataclass(frozen=True)
 class LoopHealth:
     """How one controlled trial's loop behaved (:mod:`pipeline.loop_health`).
 
@@ -629,6 +652,11 @@ class LoopHealth:
     f_hz: np.ndarray
     loop_response: np.ndarray  # complex
     margin_error: str = ""
+    #: the margins at every break point (law output first), GM, PM and Ms
+    margins: tuple[BreakPointMargins, ...] = ()
+    #: the gain margin the law was designed for (the ``controller`` record's
+    #: ``design_gain_margin``; NaN: not recorded)
+    design_gain_margin: float = math.nan
     flags: tuple[QualityFlag, ...] = ()
     steps: tuple[ProcessingStep, ...] = ()
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from pipeline.config import ReconstructConfig, ResimulateConfig
 from pipeline.data import (
+    BreakPointMargins,
     FlagKind,
     ForceWindow,
     IdentifiedModel,
@@ -41,20 +42,37 @@ from pipeline.data import (
     Trial,
 )
 from pipeline.physics.control import ControlLaw
-from pipeline.physics.loop import LoopMargins, LoopSpec, below_margin, law_margins
+from pipeline.physics.loop import (
+    ACTUATOR_INPUT,
+    BREAK_POINTS,
+    LoopMargins,
+    LoopSpec,
+    below_margin,
+    law_margins,
+)
 from pipeline.physics.models import frame_model, identified_actuator
-from pipeline.physics.recorded_controller import trial_law, velocity_chain
+from pipeline.physics.recorded_controller import (
+    CHAIN_ASSUMED,
+    command_formulation,
+    trial_law,
+    velocity_chain,
+    velocity_chain_sources,
+)
 from pipeline.physics.simulate import DigitalController
 from pipeline.reconstruct.channels import quiet_mask
 from pipeline.response import response_samples
 
 __all__ = [
+    "HIGH_SENSITIVITY_PEAK",
     "LIMIT_CYCLE_FRACTION",
     "LOW_MARGIN",
+    "LOW_PHASE_MARGIN_DEG",
     "MARGIN_SUBSTEPS",
     "MAX_LAG_S",
     "POST_WINDOW_S",
     "SATURATION_RTOL",
+    "break_point_margins",
+    "chain_assumed_flag",
     "dominant_frequency_hz",
     "excitation_end_s",
     "force_tracking",
@@ -64,13 +82,19 @@ __all__ = [
     "loop_flags",
     "loop_health",
     "post_excitation_mask",
+    "robustness_flags",
     "saturated_fraction",
 ]
 
 #: ``limit_cycle``: the pre-start force RMS above this share of u_max.
 LIMIT_CYCLE_FRACTION = 0.05
-#: ``low_margin``: a small-signal gain margin below this.
+#: ``low_margin``: a small-signal gain margin below this (at either break point).
 LOW_MARGIN = 1.5
+#: ``low_margin``: a phase margin below this (deg, at either break point).
+LOW_PHASE_MARGIN_DEG = 30.0
+#: ``low_margin``: a sensitivity peak Ms above this (at either break point; 1 / Ms is
+#: the distance of ``L`` from -1, the disk margin's radius).
+HIGH_SENSITIVITY_PEAK = 2.0
 #: Length of the post-excitation window, at the end of the record (s).
 POST_WINDOW_S = 1.0
 #: Largest lag searched between the commanded and the applied force (s).
@@ -284,6 +308,7 @@ def identified_margins(
             rate_hz=c.sample_rate_hz, delay_samples=c.delay_samples, substeps=MARGIN_SUBSTEPS
         ),
         velocity_chain=velocity_chain(trial, cfg),
+        command_formulation=command_formulation(c),
     )
     return law_margins(spec, law), spec
 
@@ -311,13 +336,15 @@ def _post_limit_cycle(post: ForceWindow, u_max_N: float, critical_hz: float) -> 
 
 
 def loop_flags(
-    windows: tuple[ForceWindow, ...], u_max_N: float, gain_margin: float, critical_hz: float
-) -> tuple[QualityFlag, ...]:
+    windows: tuple[ForceWindow, ...], u_max_N: float, gain_margin: float, critical_hz: float,
+    margins: tuple[BreakPointMargins, ...] = (),
+) -> tuple[QualityFlag, ...]:  # fmt: skip
     """``limit_cycle`` (pre-start force RMS above :data:`LIMIT_CYCLE_FRACTION` of
     u_max; or after the excitation, where the structure still rings, the same at a
     dominant frequency within :data:`POST_CRITICAL_TOLERANCE` of the loop's critical
     frequency: the loop's own oscillation, not the structure's free decay; its time
-    span the window) and ``low_margin`` (gain margin below :data:`LOW_MARGIN`)."""
+    span the window) and ``low_margin`` (:func:`robustness_flags` of ``margins``;
+    without them, the law-output ``gain_margin`` below :data:`LOW_MARGIN`)."""
     flags: list[QualityFlag] = []
     pre = next((w for w in windows if w.label == "pre_start"), None)
     post = next((w for w in windows if w.label == "post_excitation"), None)
@@ -355,7 +382,9 @@ def loop_flags(
                 f"{100 * LIMIT_CYCLE_FRACTION:g} %)",
             )
         )
-    if below_margin(gain_margin, LOW_MARGIN):
+    if margins:
+        flags.extend(robustness_flags(margins))
+    elif below_margin(gain_margin, LOW_MARGIN):
         at = f" (critical {critical_hz:.2f} Hz)" if math.isfinite(critical_hz) else ""
         flags.append(
             QualityFlag(
@@ -366,6 +395,98 @@ def loop_flags(
             )
         )
     return tuple(flags)
+
+
+def robustness_flags(margins: tuple[BreakPointMargins, ...]) -> tuple[QualityFlag, ...]:
+    """One ``low_margin`` flag per break point whose loop fails a robustness threshold:
+    gain margin below :data:`LOW_MARGIN`, phase margin (its magnitude: the angle from
+    -1 at the gain crossover) below :data:`LOW_PHASE_MARGIN_DEG`, sensitivity peak above
+    :data:`HIGH_SENSITIVITY_PEAK`
+    (docs/outputs.md, "Loop health"); its values give each number
+    (``at_actuator_input`` 1 for the actuator input, 0 for the law output)."""
+    flags: list[QualityFlag] = []
+    for m in margins:
+        failed: list[str] = []
+        if below_margin(m.gain_margin, LOW_MARGIN):
+            at = f" at {m.critical_hz:.2f} Hz" if math.isfinite(m.critical_hz) else ""
+            failed.append(f"gain margin {m.gain_margin:.2f} < {LOW_MARGIN:g}{at}")
+        # python-control's convention: a crossover above -180 deg (between -180 and -360,
+        # as the brace-cancelling command's floor feedback gives at the actuator input)
+        # has a negative phase margin; its distance from -1 is |PM|
+        if abs(m.phase_margin_deg) < LOW_PHASE_MARGIN_DEG:
+            failed.append(
+                f"phase margin {m.phase_margin_deg:.1f} deg, |PM| < {LOW_PHASE_MARGIN_DEG:g}"
+            )
+        if m.sensitivity_peak > HIGH_SENSITIVITY_PEAK:
+            failed.append(
+                f"sensitivity peak Ms {m.sensitivity_peak:.2f} > {HIGH_SENSITIVITY_PEAK:g} at "
+                f"{m.sensitivity_peak_hz:.2f} Hz"
+            )
+        if not failed:
+            continue
+        values = (
+            ("at_actuator_input", 1.0 if m.break_point == ACTUATOR_INPUT else 0.0),
+            ("gain_margin", m.gain_margin),
+            ("critical_hz", m.critical_hz),
+            ("phase_margin_deg", m.phase_margin_deg),
+            ("sensitivity_peak", m.sensitivity_peak),
+            ("sensitivity_peak_hz", m.sensitivity_peak_hz),
+        )
+        where = m.break_point.replace("_", " ")
+        detail = f"identified loop broken at the {where}: " + "; ".join(failed)
+        flags.append(QualityFlag(FlagKind.LOW_MARGIN, values=values, detail=detail))
+    return tuple(flags)
+
+
+def break_point_margins(spec: LoopSpec, law: ControlLaw) -> tuple[BreakPointMargins, ...]:
+    """GM, PM and Ms of ``law`` on the loop ``spec`` broken at the law's output and at
+    the actuator's input (:data:`pipeline.physics.loop.BREAK_POINTS`)."""
+    out: list[BreakPointMargins] = []
+    for at in BREAK_POINTS:
+        m = law_margins(spec, law, at)
+        out.append(
+            BreakPointMargins(
+                break_point=at,
+                gain_margin=m.gain_margin,
+                phase_margin_deg=m.phase_margin_deg,
+                sensitivity_peak=m.sensitivity_peak,
+                critical_hz=m.critical_hz,
+                crossover_hz=m.crossover_hz,
+                sensitivity_peak_hz=m.sensitivity_peak_hz,
+            )
+        )
+    return tuple(out)
+
+
+#: The topic of ``velocity_chain_assumed``: a model input, so it marks every simulated
+#: cell (:func:`pipeline.compare.marks.topic_cells`).
+VELOCITY_CHAIN_TOPIC = "/model/velocity_chain"
+
+
+def chain_assumed_flag(trial: Trial, cfg: ResimulateConfig | None = None) -> QualityFlag | None:
+    """``velocity_chain_assumed`` when a parameter of the trial's velocity chain came from
+    neither the config nor the ``floor1_vel`` record (None when every one did)."""
+    chain, sources = velocity_chain_sources(trial, cfg)
+    assumed = [name for name, src in sources.items() if src == CHAIN_ASSUMED]
+    if not assumed:
+        return None
+    values = tuple((name, float(getattr(chain, name))) for name in assumed)
+    text = ", ".join(f"{name} = {v:g}" for name, v in values)
+    return QualityFlag(
+        FlagKind.VELOCITY_CHAIN_ASSUMED, topic=VELOCITY_CHAIN_TOPIC, values=values,
+        detail=f"velocity chain not in the records nor the config, the lab's default "
+        f"assumed for re-simulation and margins: {text}",
+    )  # fmt: skip
+
+
+def _design_gain_margin(trial: Trial) -> float:
+    """The ``controller`` record's ``design_gain_margin`` (NaN without it)."""
+    c = trial.controller
+    text = "" if c is None else c.extra.get("design_gain_margin", "")
+    try:
+        return float(text) if text else math.nan
+    except ValueError:
+        return math.nan
 
 
 # ------------------------------------------------------------------------ the stage
@@ -395,17 +516,21 @@ def loop_health(
                                margins.crossover_hz, margins.critical_hz)  # fmt: skip
         error = ""
         chain = spec.velocity_chain
+        break_points = break_point_margins(spec, law)
     except (ValueError, TypeError, np.linalg.LinAlgError) as exc:
         f_hz, response = np.zeros(0), np.zeros(0, complex)
         gm, pm, f_c, f_crit = nan, nan, nan, nan
         error = f"{type(exc).__name__}: {exc}"
         chain = None
+        break_points = ()
     step = ProcessingStep(
         "loop_health",
         {
             "quiet_windows": [w.label for w in windows],
             "limit_cycle_fraction_of_u_max": LIMIT_CYCLE_FRACTION,
             "low_margin": LOW_MARGIN,
+            "low_phase_margin_deg": LOW_PHASE_MARGIN_DEG,
+            "high_sensitivity_peak": HIGH_SENSITIVITY_PEAK,
             "loop": "identified frame, k_h and actuator; controller rate and delay from its "
             "metadata; nominal k_h of the rig record; velocities through the analog chain",
             "velocity_chain": None if chain is None else dataclasses.asdict(chain),
@@ -428,6 +553,9 @@ def loop_health(
         f_hz=f_hz,
         loop_response=response,
         margin_error=error,
-        flags=loop_flags(windows, u_max, gm, f_crit),
+        margins=break_points,
+        design_gain_margin=_design_gain_margin(trial),
+        flags=loop_flags(windows, u_max, gm, f_crit, break_points)
+        + tuple(f for f in (chain_assumed_flag(trial, resimulate_cfg),) if f is not None),
         steps=(step,),
     )

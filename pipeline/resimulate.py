@@ -71,7 +71,7 @@ from pipeline.physics.models import (
     identified_tendon_plant,
     identified_tested_plant,
 )
-from pipeline.physics.recorded_controller import trial_law, velocity_chain
+from pipeline.physics.recorded_controller import command_formulation, trial_law, velocity_chain
 from pipeline.physics.simulate import (
     ChunkedLoop,
     DigitalController,
@@ -283,8 +283,9 @@ def _controlled_run(
     """The trial's law, rebuilt from its metadata, in the identified tendon loop."""
     law = trial_law(trial)
     plant = identified_tendon_plant(
-        model, command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m
-    )
+        model, command_stiffness_N_per_m=trial.rig.tendon_horizontal_stiffness_N_per_m,
+        command_formulation=command_formulation(trial.controller),
+    )  # fmt: skip
     feedback = "ideal"
     steps: tuple[ProcessingStep, ...] = ()
     if cfg.feedback == "sensor_model":

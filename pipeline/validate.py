@@ -33,6 +33,7 @@ interpolated onto the estimate's instants, and the result says so (``time_match`
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -67,7 +68,7 @@ from pipeline.identify.model_choice import equivalent_story_stiffness
 from pipeline.io import to_jsonable
 from pipeline.loop_health import LIMIT_CYCLE_FRACTION, force_window
 from pipeline.physics.loop import LoopSpec, law_margins
-from pipeline.physics.recorded_controller import controller_law
+from pipeline.physics.recorded_controller import command_formulation, controller_law
 from pipeline.physics.simulate import ActuatorDynamics, DigitalController, VelocityChain
 from pipeline.physics.structure import shear_building
 from pipeline.validate_signals import (
@@ -479,6 +480,7 @@ def validate_loop_health(
             out.update(limit_cycle=flagged, true_limit_cycle=true_lc)
             out["limit_cycle_agrees"] = flagged == true_lc
     if spec is not None and r.controller is not None:
+        spec = dataclasses.replace(spec, command_formulation=command_formulation(r.controller))
         m = law_margins(spec, controller_law(r.controller))
         out.update(true_gain_margin=m.gain_margin, true_phase_margin_deg=m.phase_margin_deg)
         out["true_critical_hz"] = m.critical_hz

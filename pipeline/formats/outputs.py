@@ -260,6 +260,18 @@ def loop_health_summary(h: LoopHealth) -> dict[str, Any]:
         "crossover_hz": h.crossover_hz,
         "critical_hz": h.critical_hz,
         "margin_error": h.margin_error,
+        "margins": {
+            m.break_point: {
+                "gain_margin": m.gain_margin,
+                "phase_margin_deg": m.phase_margin_deg,
+                "sensitivity_peak": m.sensitivity_peak,
+                "critical_hz": m.critical_hz,
+                "crossover_hz": m.crossover_hz,
+                "sensitivity_peak_hz": m.sensitivity_peak_hz,
+            }
+            for m in h.margins
+        },
+        "design_gain_margin": h.design_gain_margin,
         "flags": [str(f) for f in h.flags],
     }
     return dict(to_jsonable(block))

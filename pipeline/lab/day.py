@@ -62,7 +62,13 @@ from pipeline.lab.trial import (
     table_drive,
     write_trial,
 )
-from pipeline.physics.control import ControlLaw, LinearFeedback, ModifiedBangBang, NoControl
+from pipeline.physics.control import (
+    BRACE_CANCELLING,
+    ControlLaw,
+    LinearFeedback,
+    ModifiedBangBang,
+    NoControl,
+)
 from pipeline.physics.design import LawSpec, weight_Q, weight_text
 from pipeline.physics.ground_motion import (
     RECORDS,
@@ -150,13 +156,15 @@ def design_laws(schedule: DaySchedule, timing: DeviceTiming,
         target = ex.target_peak_force_kN * 1e3
         if model is None:
             case = design_case(schedule.rig, drive, ctrl, plant=schedule.design_plant,
-                               actuator=actuator, velocity_chain=vchain)  # fmt: skip
+                               actuator=actuator, velocity_chain=vchain,
+                               command_formulation=schedule.command_formulation)  # fmt: skip
         else:
             case = identified_design_case(
                 model, drive, ctrl, velocity_chain=vchain,
                 command_stiffness_N_per_m=schedule.rig.tendons.horizontal_stiffness_N_per_m,
+                command_formulation=schedule.command_formulation,
             )  # fmt: skip
-        Q = weight_Q(case.model, schedule.design_weight,
+        Q = weight_Q(case.law_model, schedule.design_weight,
                      energy_weight=schedule.design_energy_weight)  # fmt: skip
         laws = design_lab_laws(case, target, specs, Q=Q,
                                min_gain_margin=schedule.min_gain_margin)  # fmt: skip
@@ -262,10 +270,13 @@ def _controller_record(
     md["sample_rate_hz"] = repr(float(schedule.controller_rate_hz))
     md["delay_samples"] = str(schedule.controller_delay_samples)
     md["u_max_kN"] = f"{law.u_max_N / 1e3:.9g}"
+    if schedule.command_formulation != BRACE_CANCELLING:  # absent: brace-cancelling
+        md["command_formulation"] = schedule.command_formulation
     md["design_peak_force_kN"] = f"{target_N / 1e3:.9g}"
     weight = weight_text(schedule.design_weight, schedule.design_energy_weight)
     md["design_model"] = f"{basis}, {weight}; peak force on the {schedule.design_plant} plant"
     if isinstance(law, ModifiedBangBang) and schedule.min_gain_margin > 0:
+        md["design_gain_margin"] = f"{schedule.min_gain_margin:g}"
         md["design_model"] += (
             f"; alpha at least Eq. 17's bound and the value for a small-signal gain margin of "
             f"{schedule.min_gain_margin:g} on the "
@@ -321,7 +332,7 @@ def _run_trial(lab: _Lab, tr: TrialConfig, start_ns: int) -> _TrialRun:
     plan = TrialPlan(
         kind=tr.kind, law=law, drive=drive, actuator_command_m=command,
         command_dt_s=timing.dt_s, start_ns=start_ns, pre_start_s=schedule.pre_start_s,
-        post_s=schedule.post_s,
+        post_s=schedule.post_s, command_formulation=schedule.command_formulation,
     )  # fmt: skip
     seed = np.random.SeedSequence([lab.day_seed, tr.sequence])
     try:

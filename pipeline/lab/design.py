@@ -16,6 +16,7 @@ design knows only nominal values; the true rig differs.
 
 from __future__ import annotations
 
+from pipeline.physics.control import BRACE_CANCELLING
 from pipeline.physics.design import DesignCase, TendonDesignCase, design_equal_applied_peak
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.models import DEFAULT_ACTUATOR
@@ -50,11 +51,14 @@ def design_case(
     plant: str = "tendon",
     actuator: ActuatorDynamics | None = None,
     velocity_chain: VelocityChain | None = None,
+    command_formulation: str = BRACE_CANCELLING,
 ) -> DesignCase:
     """The lab's design case on the nominal rig (see the module docstring).
 
     ``velocity_chain`` (tendon plant only): the analog chain the controller reads its
-    velocities through; None: exact states.
+    velocities through; None: exact states. ``command_formulation`` (tendon plant
+    only): the paper's designs the laws on the braced structure and tunes the piston's
+    force (:class:`~pipeline.physics.design.TendonDesignCase`).
     """
     if plant == "frame":
         return DesignCase(model=nominal.frame_model(), ground=ground, controller=controller)
@@ -63,6 +67,6 @@ def design_case(
         return TendonDesignCase(
             model=nominal.frame_model(), ground=ground, controller=controller, actuator=act,
             tendon_horizontal_stiffness_N_per_m=nominal.tendons.horizontal_stiffness_N_per_m,
-            velocity_chain=velocity_chain,
+            velocity_chain=velocity_chain, command_formulation=command_formulation,
         )  # fmt: skip
     raise ValueError(f"design plant must be 'frame' or 'tendon', got {plant!r}")

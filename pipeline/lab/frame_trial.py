@@ -13,8 +13,9 @@ the same plan, grid, table, sensors, DAQ, topics, truth and writer
   sample of delay, zero-order hold, the law of :mod:`pipeline.physics.control` evaluated
   by the law's own :meth:`~pipeline.physics.control.ControlLaw.force`) reads the
   floor-minus-base displacements and the analog velocities with ADC noise and
-  quantization, and commands ``x_cmd = x_c,measured + u / k_h,nominal``; the servo
-  follows it after its command delay;
+  quantization, and commands ``x_cmd = x_c,measured + u / k_h,nominal`` (the
+  brace-cancelling formulation) or ``x_cmd = u / k_h,nominal`` (the paper's: the plan's
+  ``command_formulation``); the servo follows it after its command delay;
 * ``actuator_identification``: the table still, the servo driven open loop by the
   test command (after its command delay).
 
@@ -47,6 +48,7 @@ from pipeline.lab.recording import (
     trial_grid,
 )
 from pipeline.lab.sensors import DeviceTiming, SensorSpec
+from pipeline.physics.control import command_follows_floor
 
 __all__ = ["pink_noise", "simulate_frame_trial"]
 
@@ -115,6 +117,7 @@ def _run(
         return _Run(plant, states, cmd_dac, u_ctrl, feedback, delay)
     cf = rig.control_floor - 1
     k_cmd = rig.nominal_tendon_horizontal_stiffness_N_per_m
+    follows_floor = command_follows_floor(plan.command_formulation)
     cmd_hist = np.zeros(n_ctrl)
     d = timing.controller_delay_samples
     for j in range(n_ctrl):
@@ -122,7 +125,7 @@ def _run(
         y = quant * np.round((plant.C_fb @ s + noise[j]) / quant)
         u = float(plan.law.force(y))
         feedback[j], u_ctrl[j] = y, u
-        cmd_hist[j] = y[cf] + u / k_cmd
+        cmd_hist[j] = follows_floor * y[cf] + u / k_cmd
         k_end = min(k + every, n_sim + 1)
         cmd_dac[k:k_end] = cmd_hist[j - d] if j >= d else 0.0
         _delayed(cmd_dac, delay, k, k_end, servo_cmd)

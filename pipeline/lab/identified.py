@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pipeline.data import IdentifiedModel
+from pipeline.physics.control import BRACE_CANCELLING
 from pipeline.physics.design import DesignCase, TendonDesignCase
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.models import frame_model, identified_actuator
@@ -46,6 +47,7 @@ def identified_design_case(
     *,
     command_stiffness_N_per_m: float,
     velocity_chain: VelocityChain | None,
+    command_formulation: str = BRACE_CANCELLING,
 ) -> DesignCase:
     """The tendon design case on the identified rig (see the module docstring)."""
     return TendonDesignCase(
@@ -56,4 +58,5 @@ def identified_design_case(
         tendon_horizontal_stiffness_N_per_m=float(model.tendon_horizontal_stiffness_N_per_m),
         command_stiffness_N_per_m=float(command_stiffness_N_per_m),
         velocity_chain=velocity_chain,
+        command_formulation=command_formulation,
     )

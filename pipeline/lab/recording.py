@@ -168,6 +168,10 @@ class TrialPlan:
     start_ns: int = 1_797_069_600_000_000_000
     pre_start_s: float = 2.0
     post_s: float = 3.0
+    #: how the controller commands the piston (``pipeline.physics.control``'s
+    #: ``BRACE_CANCELLING``, ``x_cmd = x_c + u / k_h``, or ``PAPER_FORMULATION``,
+    #: ``x_cmd = u / k_h``)
+    command_formulation: str = "brace_cancelling"
 
     def __post_init__(self) -> None:
         if self.kind not in (*LOCKED_KINDS, KIND_ACTUATOR_ID):

@@ -28,6 +28,7 @@ from pipeline.config import ConfigError
 from pipeline.lab.design import CATALOGUE_ACTUATOR
 from pipeline.lab.rig import RigPerturbation
 from pipeline.lab.trial import KIND_ACTUATOR_ID
+from pipeline.physics.control import BRACE_CANCELLING, check_command_formulation
 from pipeline.physics.design import DEFAULT_ENERGY_WEIGHT, WEIGHTS, LawSpec
 from pipeline.physics.ground_motion import RECORDS
 from pipeline.physics.structure import NOMINAL_RIG, RigParameters, Tendons
@@ -174,6 +175,10 @@ class DaySchedule:
     design_model: str = "nominal"
     #: ``[rig] kind`` (:data:`RIG_KINDS`): the idealised shear rig or the frame rig.
     rig_kind: str = "shear"
+    #: ``controller.command_formulation``
+    #: (:data:`~pipeline.physics.control.COMMAND_FORMULATIONS`): how the controller
+    #: commands the piston from the law's force, recorded in the ``controller`` record.
+    command_formulation: str = BRACE_CANCELLING
     #: ``[daq]``: the DAQ's rate, channels recorded at another rate, channels not recorded.
     daq_rate_hz: float = 1000.0
     channel_rates_hz: Mapping[str, float] = field(default_factory=dict)
@@ -196,6 +201,7 @@ _CTRL_KEYS = (
     "min_gain_margin",
     "design_energy_weight",
     "design_model",
+    "command_formulation",
 )
 _EXC_KEYS = {
     "record": ("type", "label", "record", "scale", "duration_s", "target_peak_force_kN"),
@@ -424,6 +430,15 @@ def _daq_section(daq: Any, rig: RigParameters, src: str
     return rate, rates, tuple(omit)
 
 
+def _command_formulation(ctrl: Mapping[str, Any], src: str) -> str:
+    """``controller.command_formulation``: ``brace_cancelling`` (default) or ``paper``."""
+    name = _str(ctrl, "command_formulation", "controller", src, BRACE_CANCELLING)
+    try:
+        return check_command_formulation(name, f"{src}: controller.command_formulation")
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
 def _design_model(ctrl: Mapping[str, Any], src: str) -> str:
     """``controller.design_model``: ``nominal`` (default) or ``identified``."""
     model = _str(ctrl, "design_model", "controller", src, "nominal")
@@ -580,7 +595,7 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
         rig=rig, damping_ratio_range=zrange or RigPerturbation().damping_ratio_range,
         design_model=_design_model(ctrl, src),
         daq_rate_hz=daq_rate, channel_rates_hz=channel_rates, omit_channels=omit,
-        rig_kind=rig_kind,
+        rig_kind=rig_kind, command_formulation=_command_formulation(ctrl, src),
     )  # fmt: skip
 
 

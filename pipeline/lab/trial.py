@@ -47,6 +47,7 @@ from pipeline.lab.recording import (
 )
 from pipeline.lab.rig import TrueRig
 from pipeline.lab.sensors import DeviceTiming, SensorSpec
+from pipeline.physics.control import BRACE_CANCELLING
 from pipeline.physics.simulate import (
     DigitalController,
     LoopPlant,
@@ -77,12 +78,13 @@ def _locked_plant(rig: TrueRig) -> LoopPlant:
     return direct_force_plant(rig.tested_model())
 
 
-def _controlled_plant(rig: TrueRig) -> LoopPlant:
+def _controlled_plant(rig: TrueRig, command_formulation: str = BRACE_CANCELLING) -> LoopPlant:
     return tendon_plant(
         rig.frame_model(),
         tendon_horizontal_stiffness_N_per_m=rig.tendon_horizontal_stiffness_N_per_m,
         command_stiffness_N_per_m=rig.nominal_tendon_horizontal_stiffness_N_per_m,
         actuator=rig.actuator,
+        command_formulation=command_formulation,
     )
 
 
@@ -120,7 +122,7 @@ def _loop_plant(rig: TrueRig, plan: TrialPlan, locked: bool) -> LoopPlant:
     elif locked:
         base_plant = _locked_plant(rig)
     else:
-        base_plant = _controlled_plant(rig)
+        base_plant = _controlled_plant(rig, plan.command_formulation)
     vc = rig.velocity_chain
     return with_analog_velocity(
         base_plant, lowpass_hz=vc.lowpass_hz, lowpass_order=vc.lowpass_order,

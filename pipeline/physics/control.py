@@ -31,10 +31,13 @@ import numpy as np
 import scipy.linalg as sla
 
 __all__ = [
+    "BRACE_CANCELLING",
+    "COMMAND_FORMULATIONS",
     "LAW_BANG_BANG",
     "LAW_LINEAR",
     "LAW_MODIFIED",
     "LAW_NONE",
+    "PAPER_FORMULATION",
     "BangBang",
     "ControlLaw",
     "KernelParams",
@@ -42,6 +45,8 @@ __all__ = [
     "LinearFeedback",
     "ModifiedBangBang",
     "NoControl",
+    "check_command_formulation",
+    "command_follows_floor",
     "design_lqr",
     "design_lyapunov",
     "law_from_metadata",
@@ -49,6 +54,32 @@ __all__ = [
 ]
 
 LAW_NONE, LAW_LINEAR, LAW_BANG_BANG, LAW_MODIFIED = 0, 1, 2, 3
+
+#: How a tendon controller turns the law's force u into the actuator command
+#: (the ``controller`` record's ``command_formulation``, docs/raw-format.md):
+#: ``x_cmd = x_c + u / k_h``, cancelling the tendons' passive brace (the law's plant is
+#: the bare frame; a zero law output leaves the frame unbraced). A record without the
+#: key means this one (every day recorded before the key existed).
+BRACE_CANCELLING = "brace_cancelling"
+#: ``x_cmd = u / k_h``, the paper's: the piston is commanded from the law's force, the
+#: braced structure is the law's plant, and a zero law output leaves the brace in place.
+PAPER_FORMULATION = "paper"
+COMMAND_FORMULATIONS = (BRACE_CANCELLING, PAPER_FORMULATION)
+
+
+def check_command_formulation(name: str, where: str = "command_formulation") -> str:
+    """``name`` if it is one of :data:`COMMAND_FORMULATIONS`, else ``ValueError`` naming
+    ``where``."""
+    if name not in COMMAND_FORMULATIONS:
+        raise ValueError(f"{where}: {name!r} is not one of {', '.join(COMMAND_FORMULATIONS)}")
+    return name
+
+
+def command_follows_floor(formulation: str) -> float:
+    """The coefficient of the measured control-floor displacement in the actuator
+    command: 1 (brace-cancelling) or 0 (the paper's)."""
+    return 1.0 if check_command_formulation(formulation) == BRACE_CANCELLING else 0.0
+
 
 #: Binomial coefficients of sqrt(1 + y) = sum_k c_k y^k (Eq. 16).
 _SQRT_SERIES = (1.0, 0.5, -0.125, 0.0625, -5.0 / 128.0)

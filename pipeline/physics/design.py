@@ -34,6 +34,7 @@ target (:func:`design_equal_applied_peak`).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Callable
@@ -45,6 +46,8 @@ import scipy.optimize as opt
 from pipeline.config import DESIGN_WEIGHT_NAMES
 from pipeline.data import SimulationResult
 from pipeline.physics.control import (
+    BRACE_CANCELLING,
+    PAPER_FORMULATION,
     BangBang,
     ControlLaw,
     LinearFeedback,
@@ -185,6 +188,12 @@ class DesignCase:
     actuator: ActuatorDynamics = field(default_factory=ActuatorDynamics)
     duration_s: float | None = None
 
+    @property
+    def law_model(self) -> StructuralModel:
+        """The structure the laws are designed on (CARE, Lyapunov, the weight Q): here
+        ``model`` itself."""
+        return self.model
+
     def run(self, law: ControlLaw):  # -> SimulationResult
         return simulate(
             self.model,
@@ -200,8 +209,10 @@ class DesignCase:
 class TendonDesignCase(DesignCase):
     """A design case whose runs go through a tendon rig.
 
-    ``model`` stays the frame (the laws are designed on it); :meth:`run` simulates
-    ``tendon_plant(model, k_h, k_cmd, actuator)`` and reports the applied tendon force.
+    ``model`` stays the frame; the laws are designed on :attr:`law_model` (the frame, or
+    the braced structure under the paper's ``command_formulation``); :meth:`run`
+    simulates ``tendon_plant(model, k_h, k_cmd, actuator, command_formulation)`` and
+    reports the force the law applies.
     ``command_stiffness_N_per_m`` (k_cmd) is the stiffness the controller divides by,
     by default the tendons' own. With ``velocity_chain`` the law reads its velocities
     through that analog chain (:func:`~pipeline.physics.simulate.with_analog_velocity`),
@@ -211,8 +222,22 @@ class TendonDesignCase(DesignCase):
     tendon_horizontal_stiffness_N_per_m: float = 0.0
     command_stiffness_N_per_m: float | None = None
     velocity_chain: VelocityChain | None = None
+    command_formulation: str = BRACE_CANCELLING
+
+    @property
+    def law_model(self) -> StructuralModel:
+        """The frame (brace-cancelling command), or the braced structure, the frame
+        with the tendons' ``k_h`` on the control floor (the paper's formulation)."""
+        if self.command_formulation == PAPER_FORMULATION:
+            return self.model.with_stiffness_added(self.tendon_horizontal_stiffness_N_per_m)
+        return self.model
 
     def run(self, law: ControlLaw) -> SimulationResult:
+        """The tendon loop's run; its ``control_force_N`` is the force the law applies:
+        the tendon force ``k_h (x_a - x_c)`` (brace-cancelling), or the piston's
+        ``k_h x_a`` (the paper's formulation: "the control force was obtained from
+        measured displacements of the actuator piston"; the brace's ``-k_h x_c`` is the
+        structure's, as in the uncontrolled trials)."""
         k_h = self.tendon_horizontal_stiffness_N_per_m
         plant = tendon_plant(
             self.model,
@@ -221,6 +246,7 @@ class TendonDesignCase(DesignCase):
                 k_h if self.command_stiffness_N_per_m is None else self.command_stiffness_N_per_m
             ),
             actuator=self.actuator,
+            command_formulation=self.command_formulation,
         )
         if self.velocity_chain is not None:
             vc = self.velocity_chain
@@ -232,7 +258,12 @@ class TendonDesignCase(DesignCase):
             )
         w = ground_on_grid(self.ground, self.controller.sim_dt_s, self.duration_s)
         res = simulate_loop(plant, law, w, self.controller, actuator_delay_s=self.actuator.delay_s)
-        return result_from_loop(plant, res)
+        out = result_from_loop(plant, res)
+        if self.command_formulation == PAPER_FORMULATION:
+            c = self.model.control_floor - 1
+            piston_N = out.control_force_N + k_h * np.asarray(out.rel_disp_m)[:, c]
+            out = dataclasses.replace(out, control_force_N=piston_N)
+        return out
 
 
 def loop_spec(case: DesignCase) -> LoopSpec:
@@ -245,7 +276,8 @@ def loop_spec(case: DesignCase) -> LoopSpec:
         return LoopSpec(model=case.model, tendon_horizontal_stiffness_N_per_m=k_h,
                         command_stiffness_N_per_m=k_h if k_cmd is None else k_cmd,
                         actuator=case.actuator, controller=case.controller,
-                        velocity_chain=case.velocity_chain)  # fmt: skip
+                        velocity_chain=case.velocity_chain,
+                        command_formulation=case.command_formulation)  # fmt: skip
     return LoopSpec(model=case.model, tendon_horizontal_stiffness_N_per_m=0.0,
                     command_stiffness_N_per_m=1.0, actuator=case.actuator,
                     controller=case.controller)  # fmt: skip
@@ -333,7 +365,7 @@ def tune_lqr(
     """
     if not target_peak_N > 0:
         raise ValueError(f"target_peak_N must be > 0, got {target_peak_N}")
-    ss = case.model.state_space()
+    ss = case.law_model.state_space()
 
     def law_for(log_r: float) -> LinearFeedback:
         d = design_lqr(ss.A, ss.B, Q, 10.0**log_r)
@@ -412,8 +444,8 @@ def design_equal_peak(
     raised above Eq. 17's bound where needed for that small-signal gain margin on the
     case's loop (:func:`margin_alpha`); 0 keeps Eq. 17's alpha.
     """
-    Qm = energy_Q(case.model) if Q is None else np.asarray(Q, float)
-    ss = case.model.state_space()
+    Qm = energy_Q(case.law_model) if Q is None else np.asarray(Q, float)
+    ss = case.law_model.state_space()
     out: dict[str, ControlLaw] = {}
     b: np.ndarray | None = None
     row_margin = math.inf
@@ -508,8 +540,9 @@ def _tune_u_max(
 
     lo, hi = math.log(0.05 * target_peak_N), math.log(target_peak_N)
     g_lo, g_hi = g(lo), g(hi)
-    # a raised alpha leaves the peak command below u_max: widen the bracket upwards
-    for _ in range(6 if min_gain_margin > 0 else 0):
+    # a raised alpha leaves the peak command below u_max, and the paper's formulation's
+    # piston force follows the command without the brace's residual: widen upwards
+    for _ in range(6):
         if g_hi >= 0:
             break
         lo, g_lo = hi, g_hi

@@ -13,7 +13,8 @@ the amplitude), and :func:`small_signal_gain` returns ``None`` for it.
 
 The loop (:class:`LoopSpec`) is the one the simulator runs
 (:mod:`pipeline.physics.simulate`): the frame, the tendons (``k_h``, true or
-identified) and the controller's command :math:`x_{cmd} = x_1 + u / k_{cmd}`, the
+identified) and the controller's command :math:`x_{cmd} = x_1 + u / k_{cmd}`
+(brace-cancelling) or :math:`u / k_{cmd}` (the paper's formulation), the
 actuator (:class:`~pipeline.physics.actuator.ActuatorDynamics`: servo order 1,
 :math:`g_a e^{-s\tau}/(1 + s/\omega_a)`, or 2, the valve and the oil column with the
 floor's motion fed back into the stroke), the digital controller (rate,
@@ -53,8 +54,10 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+import scipy.optimize as opt
 
 from pipeline.physics.control import (
+    BRACE_CANCELLING,
     BangBang,
     ControlLaw,
     LinearFeedback,
@@ -99,11 +102,15 @@ def below_margin(gain_margin: float, required: float) -> bool:
 
 
 __all__ = [
+    "ACTUATOR_INPUT",
+    "BREAK_POINTS",
+    "LAW_OUTPUT",
     "MARGIN_RTOL",
     "DiscreteLoop",
     "LoopMargins",
     "LoopSpec",
     "below_margin",
+    "break_row",
     "brentq_all",
     "discrete_loop",
     "frequency_grid",
@@ -147,7 +154,9 @@ class LoopSpec:
     ``tendon_horizontal_stiffness_N_per_m`` the tendons' ``k_h`` (0: the force acts
     directly, through ``actuator``); ``command_stiffness_N_per_m`` the ``k_h`` the
     controller divides by; ``velocity_chain`` the analog chain the velocities are read
-    through (None: exact states).
+    through (None: exact states); ``command_formulation`` whether the command adds the
+    measured control-floor displacement (:data:`~pipeline.physics.control.BRACE_CANCELLING`)
+    or not (the paper's).
     """
 
     model: StructuralModel
@@ -156,6 +165,7 @@ class LoopSpec:
     actuator: ActuatorDynamics
     controller: DigitalController
     velocity_chain: VelocityChain | None = None
+    command_formulation: str = BRACE_CANCELLING
 
 
 @dataclass(frozen=True)
@@ -166,6 +176,9 @@ class LoopMargins:
     frequency (0 for a law of infinite small-signal gain); ``phase_margin_deg`` inf
     when ``|L|`` never crosses 1; the frequencies NaN then. ``f_hz`` and
     ``loop_response`` hold the sweep (for Bode and Nyquist plots).
+    ``sensitivity_peak`` is Ms = max |1 / (1 + L)| below the Nyquist frequency (its
+    inverse the disk of the critical point -1 that ``L`` stays out of: python-control's
+    ``stability_margins`` "stability margin"), at ``sensitivity_peak_hz``.
     """
 
     gain_margin: float
@@ -174,6 +187,8 @@ class LoopMargins:
     critical_hz: float
     f_hz: np.ndarray
     loop_response: np.ndarray
+    sensitivity_peak: float = math.nan
+    sensitivity_peak_hz: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -223,6 +238,7 @@ def loop_plant(spec: LoopSpec) -> LoopPlant:
             tendon_horizontal_stiffness_N_per_m=kh,
             command_stiffness_N_per_m=spec.command_stiffness_N_per_m,
             actuator=spec.actuator,
+            command_formulation=spec.command_formulation,
         )
     else:
         plant = direct_force_plant(spec.model, spec.actuator)
@@ -235,8 +251,31 @@ def loop_plant(spec: LoopSpec) -> LoopPlant:
     return plant
 
 
-def discrete_loop(spec: LoopSpec) -> DiscreteLoop:
-    """The loop of ``spec`` at the controller's samples, from u to the inputs y.
+#: Where a loop is broken (:func:`discrete_loop`, :func:`law_margins`): at the law's
+#: force output u (the margins the design and the laws speak of), or at the actuator's
+#: command input x_cmd (where actuator gain and ``k_h`` errors act; differs from the
+#: law output only where the command feeds the measured floor back, brace-cancelling).
+LAW_OUTPUT = "law_output"
+ACTUATOR_INPUT = "actuator_input"
+BREAK_POINTS = (LAW_OUTPUT, ACTUATOR_INPUT)
+
+
+def break_row(spec: LoopSpec, gain: np.ndarray, at: str) -> np.ndarray:
+    """The feedback row on the controller's inputs that closes :func:`discrete_loop`
+    ``(spec, at)``: the law's ``gain`` (law output), or ``cmd_u gain - cmd_fb`` (actuator
+    input: the command is ``c = cmd_fb . y + cmd_u u = -(cmd_u gain - cmd_fb) . y``)."""
+    if at == LAW_OUTPUT:
+        return np.asarray(gain, float)
+    if at != ACTUATOR_INPUT:
+        raise ValueError(f"break point must be one of {', '.join(BREAK_POINTS)}, got {at!r}")
+    plant = loop_plant(spec)
+    return plant.cmd_from_u * np.asarray(gain, float) - np.asarray(plant.cmd_from_fb, float)
+
+
+def discrete_loop(spec: LoopSpec, at: str = LAW_OUTPUT) -> DiscreteLoop:
+    """The loop of ``spec`` at the controller's samples, from u to the inputs y
+    (``at`` :data:`ACTUATOR_INPUT`: from the actuator command c itself, the command's
+    feedback of y left open; :func:`break_row` closes it).
 
     The command ``c[k] = cmd_u u[k] + cmd_fb . y[k]`` acts over
     ``[kT + D, (k+1)T + D)``, ``D = d T + tau`` (``tau`` rounded to the simulation
@@ -258,7 +297,12 @@ def discrete_loop(spec: LoopSpec) -> DiscreteLoop:
     N = ns + nb
     C_fb = plant.C_fb
     # c[k-j] as (row over X, coefficient of u)
-    c_now = (np.concatenate([plant.cmd_from_fb @ C_fb, np.zeros(nb)]), plant.cmd_from_u)
+    if at == LAW_OUTPUT:
+        c_now = (np.concatenate([plant.cmd_from_fb @ C_fb, np.zeros(nb)]), plant.cmd_from_u)
+    elif at == ACTUATOR_INPUT:
+        c_now = (np.zeros(N), 1.0)
+    else:
+        raise ValueError(f"break point must be one of {', '.join(BREAK_POINTS)}, got {at!r}")
 
     def past(j: int) -> tuple[np.ndarray, float]:
         if j == 0:
@@ -481,17 +525,42 @@ def _margins_of(dl: DiscreteLoop, g: np.ndarray, rate_hz: float) -> LoopMargins:
                         for v in L_gain])  # fmt: skip
         i = int(np.argmin(np.abs(pms)))
         pm, f_c = float(pms[i]), float(gain_x[i])
+    ms, f_ms = _sensitivity_peak(f, L, L_at)
     return LoopMargins(gain_margin=gm, phase_margin_deg=pm, crossover_hz=f_c,
-                       critical_hz=f_crit, f_hz=f, loop_response=L)  # fmt: skip
+                       critical_hz=f_crit, f_hz=f, loop_response=L,
+                       sensitivity_peak=ms, sensitivity_peak_hz=f_ms)  # fmt: skip
 
 
-def law_margins(spec: LoopSpec, law: ControlLaw) -> LoopMargins:
-    """:func:`loop_margins` of ``law``'s small-signal gain; for plain bang-bang the
-    loop shape of its switching row gives the critical frequency and the gain margin
-    is 0 (infinite small-signal gain)."""
+def _sensitivity_peak(
+    f: np.ndarray, L: np.ndarray, L_at: Callable[[np.ndarray], np.ndarray]
+) -> tuple[float, float]:
+    """Ms = max |1 / (1 + L)| and its frequency: the sweep's largest, refined between its
+    neighbours (bounded Brent on |1 + L|, per-point evaluator)."""
+    distance = np.abs(1.0 + L)
+    i = int(np.argmin(distance))
+    lo, hi = f[max(i - 1, 0)], f[min(i + 1, f.size - 1)]
+    best_f, best = float(f[i]), float(distance[i])
+    if hi > lo:
+        res = opt.minimize_scalar(
+            lambda x: float(np.abs(1.0 + L_at(np.array([x]))[0])),
+            bounds=(lo, hi), method="bounded", options={"xatol": 1e-9},
+        )  # fmt: skip
+        if res.fun < best:
+            best_f, best = float(res.x), float(res.fun)
+    return (math.inf if best == 0 else 1.0 / best), best_f
+
+
+def law_margins(spec: LoopSpec, law: ControlLaw, at: str = LAW_OUTPUT) -> LoopMargins:
+    """:func:`loop_margins` of ``law``'s small-signal gain, the loop broken ``at`` the
+    law's output (default) or the actuator's input (:data:`BREAK_POINTS`); for plain
+    bang-bang the loop shape of its switching row gives the critical frequency and the
+    gain margin is 0 (infinite small-signal gain)."""
     g = small_signal_gain(law)
     if g is not None and g.size:
-        return loop_margins(spec, g)
+        if at == LAW_OUTPUT:
+            return loop_margins(spec, g)
+        dl = discrete_loop(spec, at)
+        return _margins_of(dl, break_row(spec, g, at), spec.controller.rate_hz)
     if isinstance(law, BangBang):
         m = _margins_of(discrete_loop(spec), np.asarray(law.b, float), spec.controller.rate_hz)
         nan = float("nan")

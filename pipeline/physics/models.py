@@ -20,6 +20,7 @@ import dataclasses
 import numpy as np
 
 from pipeline.data import ActuatorModel, IdentifiedModel
+from pipeline.physics.control import BRACE_CANCELLING
 from pipeline.physics.simulate import (
     ActuatorDynamics,
     LoopPlant,
@@ -83,17 +84,20 @@ def actuator_dynamics(a: ActuatorModel) -> ActuatorDynamics:
 
 
 def identified_tendon_plant(
-    model: IdentifiedModel, *, command_stiffness_N_per_m: float
-) -> LoopPlant:
+    model: IdentifiedModel, *, command_stiffness_N_per_m: float,
+    command_formulation: str = BRACE_CANCELLING,
+) -> LoopPlant:  # fmt: skip
     """The identified tendon loop: frame, tendons' ``k_h`` and actuator as identified;
-    the controller commands ``x_cmd = x_c + u / k_cmd`` with ``k_cmd`` =
-    ``command_stiffness_N_per_m`` (the nominal ``k_h`` the rig's controller divides by).
+    the controller commands ``x_cmd = x_c + u / k_cmd`` (or ``u / k_cmd``: the paper's
+    ``command_formulation``) with ``k_cmd`` = ``command_stiffness_N_per_m`` (the
+    nominal ``k_h`` the rig's controller divides by).
     """
     return tendon_plant(
         frame_model(model),
         tendon_horizontal_stiffness_N_per_m=model.tendon_horizontal_stiffness_N_per_m,
         command_stiffness_N_per_m=command_stiffness_N_per_m,
         actuator=identified_actuator(model),
+        command_formulation=command_formulation,
     )
 
 

@@ -35,7 +35,13 @@ import scipy.signal as sig
 
 from pipeline.data import SimulationResult
 from pipeline.physics.actuator import ActuatorBlock, ActuatorDynamics
-from pipeline.physics.control import ControlLaw, KernelParams, NoControl
+from pipeline.physics.control import (
+    BRACE_CANCELLING,
+    ControlLaw,
+    KernelParams,
+    NoControl,
+    command_follows_floor,
+)
 from pipeline.physics.discretise import discretise
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.structure import StructuralModel
@@ -164,8 +170,11 @@ def tendon_plant(
     tendon_horizontal_stiffness_N_per_m: float,
     command_stiffness_N_per_m: float,
     actuator: ActuatorDynamics,
+    command_formulation: str = BRACE_CANCELLING,
 ) -> LoopPlant:
-    """The tendon rig: force ``k_h (x_a - x_c)``, command ``x_cmd = x_c + u / k_cmd``.
+    """The tendon rig: force ``k_h (x_a - x_c)``, command ``x_cmd = x_c + u / k_cmd``
+    (``command_formulation`` brace-cancelling) or ``x_cmd = u / k_cmd`` (the paper's:
+    :data:`~pipeline.physics.control.PAPER_FORMULATION`).
 
     ``tendon_horizontal_stiffness_N_per_m`` is the (true or identified) ``k_h`` of the
     tendons; ``command_stiffness_N_per_m`` is the ``k_h`` the controller divides by (the
@@ -193,7 +202,7 @@ def tendon_plant(
     f[xa] = kh
     f[c] = -kh
     cmd_fb = np.zeros(n2)
-    cmd_fb[c] = 1.0
+    cmd_fb[c] = command_follows_floor(command_formulation)
     names = tuple(f"x{i + 1}" for i in range(n)) + tuple(f"v{i + 1}" for i in range(n))
     return LoopPlant(
         A=A,

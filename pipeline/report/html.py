@@ -376,6 +376,20 @@ def loop_health_context(h: LoopHealth | None) -> dict[str, Any] | None:
         ("Gain crossover (Hz)", _num_text(h.crossover_hz, ".2f")),
         ("Critical frequency, phase −180° (Hz)", _num_text(h.critical_hz, ".2f")),
     ]  # fmt: skip
+    for m in h.margins:  # both break points: GM, PM, Ms (docs/outputs.md)
+        where = m.break_point.replace("_", " ")
+        rows.append((
+            f"At the {where}: GM / PM (deg) / Ms",
+            f"{_num_text(m.gain_margin, '.2f')} at {_num_text(m.critical_hz, '.2f')} Hz / "
+            f"{_num_text(m.phase_margin_deg, '.1f')} / {_num_text(m.sensitivity_peak, '.2f')} "
+            f"at {_num_text(m.sensitivity_peak_hz, '.2f')} Hz",
+        ))  # fmt: skip
+    if math.isfinite(h.design_gain_margin):
+        rows.append((
+            "Designed for a gain margin of (controller record)",
+            f"{h.design_gain_margin:g}; the identified loop gives "
+            f"{_num_text(h.gain_margin, '.2f')}",
+        ))  # fmt: skip
     if h.margin_error:
         rows.append(("Margins not computed", h.margin_error))
     pre = h.window("pre_start")

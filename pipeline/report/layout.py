@@ -4,9 +4,9 @@ rendered by both the HTML templates and :mod:`pipeline.report.latex`.
 Layout (Wu & Soong, Table 1): one block per excitation and scale; in a block one group
 of rows per trial (uncontrolled, LQR, bang-bang, modified bang-bang by order), one row
 per floor. Columns: relative displacement values (cm) Simu./Exp., its reduction (%)
-Simu./Exp. shown on the top floor's row, absolute acceleration values (g) Simu./Exp.,
-its reduction (top floor), the maximum actuator force (kN) Simu./Exp. shown on the
-control floor's row.
+Simu./Exp. on every floor's row (the paper's experiment discussion reads every floor,
+not only the top), absolute acceleration values (g) Simu./Exp., its reduction (every
+floor), the maximum actuator force (kN) Simu./Exp. shown on the control floor's row.
 
 Cell texts are formatted here and nowhere else, so the HTML and the LaTeX show the
 same digits: displacements, accelerations and forces with 3 decimals, reductions with
@@ -251,7 +251,6 @@ def table1_layout(
         for stem in dict.fromkeys(bdf["stem"]):
             tdf = bdf[bdf["stem"] == stem]
             floors = sorted(int(f) for f in tdf["floor"].unique())
-            top = max(floors)
             first = tdf.iloc[0]
             order = first["order"]
             label = law_label(str(first["law"]), None if pd.isna(order) else int(order))
@@ -259,8 +258,8 @@ def table1_layout(
             for i, floor in enumerate(floors):
                 cells: list[Cell] = []
                 for quantity, source, decimals in COLUMNS:
-                    if quantity.endswith("_reduction_pct"):
-                        shown = floor == top and not uncontrolled
+                    if quantity.endswith("_reduction_pct"):  # every floor (issue 22)
+                        shown = not uncontrolled
                     elif quantity == "peak_control_force_kN":
                         shown = floor == control_floor
                     else:

@@ -197,7 +197,11 @@ def test_identified_gain_margin_within_10_pct_of_the_true_rigs(day: dict[str, An
         true_gm = _true_gain_margin(day["raw"], stem, spec)
         assert lh["gain_margin"] == pytest.approx(true_gm, rel=0.10), stem
         flagged = any(f.startswith("low_margin") for f in t["flags"])
-        assert flagged == (lh["gain_margin"] < 1.5), stem
+        weak = any(
+            m["gain_margin"] < 1.5 or abs(m["phase_margin_deg"]) < 30 or m["sensitivity_peak"] > 2
+            for m in lh["margins"].values()
+        )  # the robustness thresholds at either break point (docs/outputs.md)
+        assert flagged == weak, stem
         val = day["summary"]["validation"]["loop_health"][stem]
         assert val["true_gain_margin"] == pytest.approx(true_gm, rel=1e-9)
         print(f"{stem}: gain margin identified {lh['gain_margin']:.4f}, true {true_gm:.4f}")

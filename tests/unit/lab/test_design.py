@@ -26,6 +26,8 @@ ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
 #: the embedded day's rig seed (its day seed) and the second test day's (tests/conftest.py)
 RIG_SEEDS = (20261212, 777)
+#: The embedded schedule's command formulation (the paper's since issue 22).
+FORMULATION = tomllib.loads(CONFIG.read_text())["controller"]["command_formulation"]
 
 
 def _schedule(duration_s: float, **controller: Any):
@@ -43,7 +45,8 @@ def _nominal_loop() -> LoopSpec:
     return LoopSpec(model=NOMINAL_RIG.frame_model(), tendon_horizontal_stiffness_N_per_m=kh,
                     command_stiffness_N_per_m=kh, actuator=CATALOGUE_ACTUATOR,
                     controller=DigitalController(500.0, 1, 4),
-                    velocity_chain=VelocityChain())  # fmt: skip
+                    velocity_chain=VelocityChain(),
+                    command_formulation=FORMULATION)  # fmt: skip
 
 
 def _true_loop(rig_seed: int) -> LoopSpec:
@@ -52,7 +55,8 @@ def _true_loop(rig_seed: int) -> LoopSpec:
                     tendon_horizontal_stiffness_N_per_m=rig.tendon_horizontal_stiffness_N_per_m,
                     command_stiffness_N_per_m=rig.nominal_tendon_horizontal_stiffness_N_per_m,
                     actuator=rig.actuator, controller=DigitalController(500.0, 1, 8),
-                    velocity_chain=rig.velocity_chain)  # fmt: skip
+                    velocity_chain=rig.velocity_chain,
+                    command_formulation=FORMULATION)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +79,8 @@ def test_the_lab_designs_the_modified_laws_for_its_margin(laws: dict) -> None:
             assert gm >= 1.75 * (1 - 1e-6), label
             binding += math.isclose(gm, 1.75, rel_tol=1e-4)
         else:
-            assert isinstance(law, LinearFeedback) and gm > 5.0
+            # 4.3 on the braced plant of the paper's formulation, 5-7 on the bare frame
+            assert isinstance(law, LinearFeedback) and gm > 4.0
         for seed in RIG_SEEDS:
             assert law_margins(_true_loop(seed), law).gain_margin >= 1.5, (label, seed)
     assert binding >= 2  # the margin, not Eq. 17, sets alpha for the higher orders

@@ -39,6 +39,7 @@ from pipeline.loop_health import (
     force_tracking,
     force_windows,
     loop_health,
+    robustness_flags,
     saturated_fraction,
 )
 from pipeline.physics.control import LinearFeedback, design_lqr
@@ -251,10 +252,17 @@ def test_gain_times_c_divides_the_gain_margin_by_c(c: float) -> None:
     assert base is not None and scaled is not None
     assert scaled.gain_margin == pytest.approx(base.gain_margin / c, rel=1e-7)
     assert scaled.critical_hz == pytest.approx(base.critical_hz, rel=1e-7)
-    assert ("low_margin" in [f.kind for f in scaled.flags]) == (scaled.gain_margin < 1.5)
+    weak = [
+        m
+        for m in scaled.margins
+        if m.gain_margin < 1.5 or abs(m.phase_margin_deg) < 30 or m.sensitivity_peak > 2
+    ]
+    low = [f for f in scaled.flags if f.kind == "low_margin"]
+    assert len(low) == len(weak)  # one flag a break point that fails a threshold
     if scaled.gain_margin < 1.5:
-        flag = next(f for f in scaled.flags if f.kind == "low_margin")
+        flag = next(f for f in low if dict(f.values)["at_actuator_input"] == 0.0)
         assert dict(flag.values)["gain_margin"] == pytest.approx(scaled.gain_margin)
+        assert "gain margin" in flag.detail
 
 
 def test_velocity_chain_comes_from_the_channel_metadata() -> None:
@@ -285,8 +293,13 @@ def test_summary_block_is_json() -> None:
     assert set(json.loads(text)) == {
         "u_max_N", "quiet_windows", "saturated_fraction", "force_cmd_rms_N",
         "force_rms_error_N", "force_lag_s", "gain_margin", "phase_margin_deg",
-        "crossover_hz", "critical_hz", "margin_error", "flags",
+        "crossover_hz", "critical_hz", "margin_error", "margins", "design_gain_margin",
+        "flags",
     }  # fmt: skip
+    assert set(block["margins"]) == {"law_output", "actuator_input"}
+    for m in block["margins"].values():
+        assert set(m) == {"gain_margin", "phase_margin_deg", "sensitivity_peak", "critical_hz",
+                          "crossover_hz", "sensitivity_peak_hz"}  # fmt: skip
     assert set(block["quiet_windows"]) == {"pre_start", "post_excitation"}
     assert block["force_lag_s"] is None  # a zero force has no lag
 
@@ -301,8 +314,9 @@ def test_pages_show_the_loop_health(tmp_path: Path) -> None:
     amp = 0.2 * U_MAX * math.sqrt(2.0)
     force = np.where(T < 0, amp * np.sin(2 * np.pi * 18.2 * T), 0.0)
     K = _lqr_gain(_model())
-    h = loop_health(_trial(np.zeros(T.size), gain_K=2 * K), _kin(force), _model())
-    assert h is not None and {f.kind for f in h.flags} == {"limit_cycle"}
+    chain = {"chain_lowpass_hz": "50", "chain_lowpass_order": "2", "differentiator_hz": "100"}
+    h = loop_health(_trial(np.zeros(T.size), gain_K=2 * K, chain=chain), _kin(force), _model())
+    assert h is not None and {f.kind for f in h.flags} == {"limit_cycle", "low_margin"}
     keep = ("2026-12-12_02_el_none", "2026-12-12_03_el_lqr", "2026-12-12_05_el_mbb3")
     day = make_day_input([sp for sp in DEFAULT_SPECS if sp.stem in keep]).day
     stem = "2026-12-12_05_el_mbb3"
@@ -317,6 +331,7 @@ def test_pages_show_the_loop_health(tmp_path: Path) -> None:
     assert 'id="loop-health-verdict"' in page and "limit_cycle" in page
     assert 'alt="Bode and Nyquist plots of the identified loop"' in page
     assert f"{h.gain_margin:.3f}" in page
+    assert "At the actuator input: GM / PM (deg) / Ms" in page
     index = (tmp_path / "index.html").read_text(encoding="utf-8")
     assert 'id="loop-health-summary"' in index
     assert f'<tr data-stem="{stem}">' in index
@@ -347,3 +362,48 @@ def test_post_excitation_limit_cycle_is_judged_at_the_critical_frequency() -> No
     both = loop_flags((w("pre_start", 60.0, 18.0), w("post_excitation", 60.0, 18.0)), u_max,
                       2.0, crit)  # fmt: skip
     assert len(both) == 1 and "before the start event" in both[0].detail
+
+
+def test_margins_at_both_break_points_and_their_flags() -> None:
+    """GM, PM and Ms at the law output (the loop-health margins) and the actuator input
+    (the loop broken at the command, the brace-cancelling command's floor feedback open);
+    a threshold failed at either is a ``low_margin`` flag naming it."""
+    model = _model()
+    K = _lqr_gain(model)
+    chain = {"chain_lowpass_hz": "50", "chain_lowpass_order": "2", "differentiator_hz": "100"}
+    h = loop_health(_trial(gain_K=K, chain=chain), _kin(np.zeros(T.size)), model)
+    assert h is not None
+    at_u, at_x = h.margins
+    assert (at_u.break_point, at_x.break_point) == ("law_output", "actuator_input")
+    assert at_u.gain_margin == h.gain_margin and at_u.phase_margin_deg == h.phase_margin_deg
+    spec = _by_hand(model, VelocityChain(50.0, 2, 100.0))
+    law = LinearFeedback(K=K, u_max_N=U_MAX)
+    m_x = law_margins(spec, law, "actuator_input")
+    assert at_x.gain_margin == pytest.approx(m_x.gain_margin, rel=1e-12)
+    assert at_x.sensitivity_peak == pytest.approx(m_x.sensitivity_peak, rel=1e-12)
+    assert not any(f.kind == "velocity_chain_assumed" for f in h.flags)  # all recorded
+    good = dataclasses.replace(at_u, gain_margin=3.0, phase_margin_deg=45.0, sensitivity_peak=1.5)
+    assert robustness_flags((good,)) == ()
+    weak = dataclasses.replace(at_x, gain_margin=1.8, phase_margin_deg=25.0, sensitivity_peak=3.2)
+    (flag,) = robustness_flags((good, weak))
+    assert flag.kind == "low_margin" and dict(flag.values)["at_actuator_input"] == 1.0
+    assert "phase margin 25.0 deg, |PM| < 30" in flag.detail and "Ms 3.20 > 2" in flag.detail
+    assert "gain margin" not in flag.detail
+
+
+def test_an_assumed_velocity_chain_is_a_flag_on_every_sim_cell() -> None:
+    """Without the chain in the record or the config, the default is flagged, parameter
+    by parameter, on the model topic that marks every simulated cell."""
+    from pipeline.compare.marks import flag_cells
+
+    model = _model()
+    K = _lqr_gain(model)
+    partial = {"chain_lowpass_hz": "25"}
+    h = loop_health(_trial(gain_K=K, chain=partial), _kin(np.zeros(T.size)), model)
+    assert h is not None
+    (flag,) = [f for f in h.flags if f.kind == "velocity_chain_assumed"]
+    assert dict(flag.values) == {"lowpass_order": 2.0, "differentiator_hz": 100.0}
+    assert {c for c in flag_cells(flag) if c[0] == "sim"} == {
+        ("sim", c, None) for c in ("peak_rel_disp_cm", "peak_abs_acc_g", "peak_control_force_kN")
+    }
+    assert not any(c[0] == "exp" for c in flag_cells(flag))

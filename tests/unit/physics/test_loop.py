@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import control as ct
@@ -11,15 +12,18 @@ import scipy.optimize as opt
 from numpy.testing import assert_allclose
 
 from pipeline.physics.control import (
+    PAPER_FORMULATION,
     BangBang,
     LinearFeedback,
     ModifiedBangBang,
     NoControl,
 )
 from pipeline.physics.loop import (
+    ACTUATOR_INPUT,
     MARGIN_RTOL,
     LoopSpec,
     below_margin,
+    break_row,
     brentq_all,
     discrete_loop,
     frequency_grid,
@@ -226,3 +230,64 @@ def test_brentq_all_is_brentq_bit_for_bit() -> None:
     assert n_roots > 40
     with pytest.raises(ValueError, match="different signs"):
         brentq_all(lambda t: t**2 + 1.0, np.array([-1.0]), np.array([1.0]), xtol=1e-10)
+
+
+@pytest.mark.parametrize(("delay_samples", "actuator_delay_s"), [(0, 0.0), (1, 0.005)])
+def test_sensitivity_peak_agrees_with_python_control(
+    delay_samples: int, actuator_delay_s: float
+) -> None:
+    """Ms = 1 / min |1 + L|: python-control's stability margin of the same loop."""
+    spec = _sdof_spec(delay_samples, actuator_delay_s)
+    gain = np.array([2.0e5, 3.0e3])
+    ours = loop_margins(spec, gain)
+    _, _, sm, _, _, wms = ct.stability_margins(_control_loop(spec, gain), method="poly")
+    assert 1.0 / ours.sensitivity_peak == pytest.approx(sm, rel=1e-6)
+    assert ours.sensitivity_peak_hz == pytest.approx(wms / (2 * math.pi), rel=1e-4)
+
+
+def test_the_actuator_input_margin_is_where_that_loop_reaches_the_unit_circle() -> None:
+    """Broken at the actuator's command, with the command's floor feedback (brace-
+    cancelling): the actuator-input loop scaled by its gain margin has a pole on the unit
+    circle; under the paper's formulation (no feedback in the command) both break points
+    give the same loop."""
+    law = LinearFeedback(K=_switching_row() * 5e4)
+    spec = _nominal_spec(VelocityChain())
+    at_u = law_margins(spec, law)
+    at_x = law_margins(spec, law, ACTUATOR_INPUT)
+    assert at_x.gain_margin != pytest.approx(at_u.gain_margin, rel=1e-3)
+    dl = discrete_loop(spec, ACTUATOR_INPUT)
+    row = break_row(spec, law.K, ACTUATOR_INPUT)
+    poles = dl.closed_loop_poles(at_x.gain_margin * row)
+    assert np.max(np.abs(poles)) == pytest.approx(1.0, abs=1e-6)
+    # the unscaled actuator-input loop closes to the same poles as the law-output loop
+    assert_allclose(
+        np.sort_complex(dl.closed_loop_poles(row)),
+        np.sort_complex(discrete_loop(spec).closed_loop_poles(law.K)),
+        rtol=1e-8, atol=1e-10,
+    )  # fmt: skip
+    paper = dataclasses.replace(spec, command_formulation=PAPER_FORMULATION)
+    p_u, p_x = law_margins(paper, law), law_margins(paper, law, ACTUATOR_INPUT)
+    assert p_x.gain_margin == pytest.approx(p_u.gain_margin, rel=1e-9)
+    assert p_x.phase_margin_deg == pytest.approx(p_u.phase_margin_deg, abs=1e-6)
+    assert p_x.sensitivity_peak == pytest.approx(p_u.sensitivity_peak, rel=1e-6)
+
+
+def test_a_zero_law_output_leaves_the_brace_only_under_the_papers_formulation() -> None:
+    """The loop closed with a zero law gain: the paper's command (x_cmd = u / k_h) holds
+    the piston, so the structure is the braced one (the frame with k_h on floor 1);
+    the brace-cancelling command (x_cmd = x_1 + u / k_h) leaves the bare frame."""
+    spec = _nominal_spec(None)
+    kh = spec.tendon_horizontal_stiffness_N_per_m
+    braced = spec.model.with_stiffness_added(kh).modal().frequencies_hz[0]
+    bare = spec.model.modal().frequencies_hz[0]
+    assert braced / bare > 1.05
+
+    def first_mode_hz(formulation: str) -> float:
+        dl = discrete_loop(dataclasses.replace(spec, command_formulation=formulation))
+        poles = dl.closed_loop_poles(np.zeros(dl.C.shape[0]))
+        f = np.abs(np.angle(poles)) / (2 * math.pi * dl.dt_s)
+        slow = poles[(np.abs(poles) > 0.9) & (f > 0.5)]
+        return float(np.min(np.abs(np.angle(slow))) / (2 * math.pi * dl.dt_s))
+
+    assert first_mode_hz(PAPER_FORMULATION) == pytest.approx(braced, rel=0.01)
+    assert first_mode_hz("brace_cancelling") == pytest.approx(bare, rel=0.01)

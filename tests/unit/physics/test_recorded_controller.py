@@ -75,3 +75,20 @@ def test_the_chain_config_then_metadata_then_the_lab_circuit() -> None:
     cfg = ResimulateConfig(velocity_chain_lowpass_hz=40.0, velocity_differentiator_hz=120.0)
     assert velocity_chain(_trial(_mbb(), md), cfg) == VelocityChain(40.0, 4, 120.0)
     assert velocity_chain(_trial(_mbb()), cfg) == VelocityChain(40.0, 2, 120.0)
+
+
+def test_the_command_formulation_is_the_records_else_brace_cancelling() -> None:
+    """No key (today's days) and no record: brace-cancelling; the key is followed; an
+    unknown value is an error naming the key."""
+    from pipeline.physics.recorded_controller import command_formulation
+
+    meta = ControllerMeta(law="lqr", sample_rate_hz=500.0, delay_samples=1, u_max_N=1.0)
+    assert command_formulation(meta) == "brace_cancelling"
+    assert command_formulation(None) == "brace_cancelling"
+    paper = ControllerMeta(law="lqr", sample_rate_hz=500.0, delay_samples=1, u_max_N=1.0,
+                           extra={"command_formulation": "paper"})  # fmt: skip
+    assert command_formulation(paper) == "paper"
+    bad = ControllerMeta(law="lqr", sample_rate_hz=500.0, delay_samples=1, u_max_N=1.0,
+                         extra={"command_formulation": "piston"})  # fmt: skip
+    with pytest.raises(ValueError, match="command_formulation: 'piston' is not one of"):
+        command_formulation(bad)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -253,3 +254,30 @@ def test_a_margin_raises_alpha_above_eq17_at_equal_applied_peak(
     assert held.alpha > 1.2 * eq17
     assert_allclose(peak_force_N(rig_case, held), 861.0, rtol=1e-4)
     assert_allclose(peak_force_N(rig_case, free), 861.0, rtol=1e-4)
+
+
+def test_the_papers_formulation_designs_on_the_braced_structure(
+    rig_case: TendonDesignCase,
+) -> None:
+    """Under the paper's command formulation the laws' plant is the frame plus k_h on
+    floor 1, a zero law output leaves the brace in place (the uncontrolled structure's
+    response, up to the servo holding the piston) and the design's force is the
+    piston's, zero then."""
+    paper = dataclasses.replace(rig_case, command_formulation="paper")
+    kh = rig_case.tendon_horizontal_stiffness_N_per_m
+    K_frame, K_braced = rig_case.law_model.K, paper.law_model.K
+    assert K_braced[0, 0] == pytest.approx(K_frame[0, 0] + kh, rel=1e-12)
+    assert_allclose(K_braced[1:, 1:], K_frame[1:, 1:])
+    held = paper.run(NoControl())
+    assert np.max(np.abs(held.control_force_N)) == 0.0
+    braced = simulate(rig_case.model.with_stiffness_added(kh), NoControl(), rig_case.ground,
+                      controller=rig_case.controller, duration_s=rig_case.duration_s)  # fmt: skip
+    top = np.max(np.abs(braced.rel_disp_m[:, -1]))
+    assert np.max(np.abs(held.rel_disp_m[:, -1])) == pytest.approx(top, rel=1e-6)
+    # brace-cancelling: the bare frame (up to the actuator's lag behind floor 1)
+    free = rig_case.run(NoControl())
+    bare = simulate(rig_case.model, NoControl(), rig_case.ground,
+                    controller=rig_case.controller, duration_s=rig_case.duration_s)  # fmt: skip
+    bare_top = np.max(np.abs(bare.rel_disp_m[:, -1]))
+    free_top = np.max(np.abs(free.rel_disp_m[:, -1]))
+    assert abs(free_top - bare_top) < abs(free_top - top)

@@ -89,6 +89,7 @@ __all__ = [
     "build_day",
     "design_laws",
     "load_schedule",
+    "true_rig",
 ]
 
 
@@ -218,7 +219,7 @@ def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
         controller_delay_samples=schedule.controller_delay_samples,
         channel_rates_hz=schedule.channel_rates_hz,
     )
-    rig = _true_rig(schedule, rig_seed, timing)
+    rig = true_rig(schedule, rig_seed, timing)
     nom = schedule.rig
     sensors = default_sensor_specs(
         nom.n_stories, nom.tendons.n_tendons,
@@ -232,7 +233,7 @@ def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
                 pretension=pretension, laws=laws)  # fmt: skip
 
 
-def _true_rig(schedule: DaySchedule, rig_seed: int, timing: DeviceTiming) -> TrueRig | FrameRig:
+def true_rig(schedule: DaySchedule, rig_seed: int, timing: DeviceTiming) -> TrueRig | FrameRig:
     """The day's true rig, drawn from the schedule's nominal rig (``[rig] kind``)."""
     nom = schedule.rig
     if schedule.rig_kind == "frame":

@@ -171,9 +171,9 @@ def test_html_table1_agrees_with_csv(index: str, csv: pd.DataFrame) -> None:
             want = MISSING if r is None else fmt(r[quantity], decimals)
             assert text == want, (stem, floor, quantity, source)
             n_checked += 1
-    # per trial: 4 values x 3 floors + 2 forces; 4 reductions (top floor) except for
-    # the uncontrolled trials' reductions
-    assert n_checked == 8 * (4 * 3 + 2) + 6 * 4
+    # per trial: 4 values x 3 floors + 2 forces; 4 reductions on every floor (issue 22)
+    # except for the uncontrolled trials' reductions
+    assert n_checked == 8 * (4 * 3 + 2) + 6 * 4 * 3
 
 
 def test_html_table1_spot_values(index: str) -> None:

@@ -66,7 +66,7 @@ def test_html_cells_marked_exactly(out: Path) -> None:
     index = (out / "index.html").read_text(encoding="utf-8")
     cells = _marks_by_cell(index)
     clipped = {k for k, a in cells.items() if "clipped" in a["data-flags"].split()}
-    # in the HTML the reductions are shown on the top floor only (floor 3 here)
+    # the flag's topic is floor 3's accelerometer: it marks floor 3's cells only
     want = {(EL_NONE, 3, "exp", "peak_abs_acc_g")}
     want |= {(s, 3, "exp", "acc_reduction_pct") for s in (EL_LQR, EL_MBB1, EL_MBB3)}
     assert clipped == want

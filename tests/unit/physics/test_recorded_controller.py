@@ -157,3 +157,20 @@ def test_the_inputs_are_the_transducers_the_controller_reads(
     gone = replace(t, daq={k: v for k, v in t.daq.items() if k != "floor2_vel"})
     assert recorded_controller_inputs(gone, np.array([1.0])) is None
     assert controller_record_flags(gone) == ()  # nothing to check against
+
+
+def test_the_command_formulation_is_the_records_else_brace_cancelling() -> None:
+    """No key (today's days) and no record: brace-cancelling; the key is followed; an
+    unknown value is an error naming the key."""
+    from pipeline.physics.recorded_controller import command_formulation
+
+    meta = ControllerMeta(law="lqr", sample_rate_hz=500.0, delay_samples=1, u_max_N=1.0)
+    assert command_formulation(meta) == "brace_cancelling"
+    assert command_formulation(None) == "brace_cancelling"
+    paper = ControllerMeta(law="lqr", sample_rate_hz=500.0, delay_samples=1, u_max_N=1.0,
+                           extra={"command_formulation": "paper"})  # fmt: skip
+    assert command_formulation(paper) == "paper"
+    bad = ControllerMeta(law="lqr", sample_rate_hz=500.0, delay_samples=1, u_max_N=1.0,
+                         extra={"command_formulation": "piston"})  # fmt: skip
+    with pytest.raises(ValueError, match="command_formulation: 'piston' is not one of"):
+        command_formulation(bad)

@@ -125,13 +125,18 @@ def topic_cells(topic: str, acc_in_disp: bool = False) -> frozenset[Cell] | None
 
 def flag_cells(flag: QualityFlag, acc_in_disp: bool = False) -> frozenset[Cell]:
     """The peak cells a flag marks (:func:`topic_cells` of its topic; the whole
-    trial for a flag without a topic, e.g. ``limit_cycle``, ``low_margin``,
-    ``cut_off``, ``truncated``; none for :data:`NO_MARK_KINDS`). A ``sensor_consistency``
-    flag marks both sensors of its place: the accelerometer and the displacement
-    transducer; a ``controller_record`` flag every simulated cell (the re-simulation
+    trial for a flag without a topic, e.g. ``limit_cycle``, ``cut_off``, ``truncated``;
+    none for :data:`NO_MARK_KINDS`; the simulated cells for ``low_margin``). A
+    ``sensor_consistency`` flag marks both sensors of its place: the accelerometer and
+    the displacement transducer; a ``controller_record`` flag every simulated cell (the re-simulation
     runs the recorded law)."""
     if flag.kind in NO_MARK_KINDS:
         return frozenset()
+    if flag.kind == FlagKind.LOW_MARGIN:
+        # the measured response of a loop with small margins is what it is (a loop that
+        # does oscillate is ``limit_cycle``); its simulation is as sensitive to the
+        # model's errors as the loop's sensitivity peak says
+        return _SIM_PEAKS
     if not flag.topic:
         return _ALL_PEAKS
     if flag.kind == FlagKind.CONTROLLER_RECORD:

@@ -52,6 +52,7 @@ from pipeline.lab.sensors import (
     SensorSpec,
     default_sensor_specs,
     with_rate_antialias,
+    with_velocity_chain,
 )
 from pipeline.lab.trial import (
     TrialPlan,
@@ -227,6 +228,13 @@ def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
     )  # fmt: skip
     # every channel's anti-alias filter suits its rate (100 Hz at today's 1 kHz)
     sensors = {n: with_rate_antialias(s, timing.channel_rate_hz(n)) for n, s in sensors.items()}
+    # the velocity channels record the analog chain the controller reads through
+    vc = rig.velocity_chain
+    sensors = {
+        n: with_velocity_chain(s, vc.lowpass_hz, vc.lowpass_order, vc.differentiator_hz)
+        if s.quantity == "velocity" else s
+        for n, s in sensors.items()
+    }  # fmt: skip
     pretension = tuple(4500.0 - 200.0 * j for j in range(nom.tendons.n_tendons))
     laws = design_laws(schedule, timing) if schedule.design_model == "nominal" else {}
     return _Lab(schedule=schedule, day_seed=day_seed, timing=timing, rig=rig, sensors=sensors,

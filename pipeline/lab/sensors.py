@@ -37,6 +37,7 @@ __all__ = [
     "physics_rate_for",
     "quantization_step_v",
     "with_rate_antialias",
+    "with_velocity_chain",
 ]
 
 #: Resolution of every ADC in the virtual lab.
@@ -127,6 +128,9 @@ class SensorSpec:
     zero_error_eng: float = 0.0
     antialias: AntiAliasFilter = field(default_factory=AntiAliasFilter)
     direction: str | None = None
+    #: Further channel metadata, ``(key, value)`` strings in order: a velocity channel's
+    #: analog chain (docs/raw-format.md, :func:`with_velocity_chain`).
+    extra_metadata: tuple[tuple[str, str], ...] = ()
 
     @property
     def step_eng(self) -> float:
@@ -150,6 +154,7 @@ class SensorSpec:
         }
         if self.direction is not None:
             md["direction"] = self.direction
+        md.update(self.extra_metadata)
         return md
 
     def truth_dict(self) -> dict[str, object]:
@@ -248,6 +253,20 @@ def with_rate_antialias(spec: SensorSpec, rate_hz: float) -> SensorSpec:
     if cutoff == spec.antialias.cutoff_hz:
         return spec
     return replace(spec, antialias=AntiAliasFilter(cutoff_hz=cutoff, order=spec.antialias.order))
+
+
+def with_velocity_chain(
+    spec: SensorSpec, lowpass_hz: float, lowpass_order: int, differentiator_hz: float
+) -> SensorSpec:
+    """A velocity channel's ``spec`` whose metadata records the analog chain it reads
+    through (docs/raw-format.md: ``chain_lowpass_hz``, ``chain_lowpass_order``,
+    ``differentiator_hz``), as the lab's electronics are built."""
+    chain = (
+        ("chain_lowpass_hz", repr(float(lowpass_hz))),
+        ("chain_lowpass_order", str(int(lowpass_order))),
+        ("differentiator_hz", repr(float(differentiator_hz))),
+    )
+    return replace(spec, extra_metadata=chain)
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,8 @@ through (from the ``/daq/floor1_vel`` channel metadata). Re-simulation, loop hea
 validation and the sweep all take them from here.
 
 Where the records are silent, the defaults are these (kept here only; the keys are
-not in docs/raw-format.md, a record's unknown keys are kept in its ``extra``):
+optional in docs/raw-format.md, and a record's keys beyond the format's are kept in its
+``extra``):
 
 * the command formulation: :data:`~pipeline.physics.control.BRACE_CANCELLING`
   (``x_cmd = x_c + u / k_h``) when the ``controller`` record has no

@@ -128,8 +128,8 @@ def flag_cells(flag: QualityFlag, acc_in_disp: bool = False) -> frozenset[Cell]:
     trial for a flag without a topic, e.g. ``limit_cycle``, ``cut_off``, ``truncated``;
     none for :data:`NO_MARK_KINDS`; the simulated cells for ``low_margin``). A
     ``sensor_consistency`` flag marks both sensors of its place: the accelerometer and
-    the displacement transducer; a ``controller_record`` flag every simulated cell (the re-simulation
-    runs the recorded law)."""
+    the displacement transducer; a ``controller_record`` flag every simulated cell (the
+    re-simulation runs the recorded law)."""
     if flag.kind in NO_MARK_KINDS:
         return frozenset()
     if flag.kind == FlagKind.LOW_MARGIN:

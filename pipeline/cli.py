@@ -94,7 +94,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("inspect", help="print a raw day as a table (trials, laws, flags)")
     sp.add_argument("day", help="raw day folder, e.g. raw/2026-12-12")
-
     sp = sub.add_parser(
         "run",
         help="process one or more days into reports",
@@ -181,8 +180,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="when a run (or cache prune) holds the folder whose stage cache the sweep "
         "uses, wait up to this long (default: fail at once, exit code 2)",
     )
+    _add_figures_parser(sub)
     _add_import_parser(sub)
     return p
+
+
+def _add_figures_parser(sub: argparse._SubParsersAction) -> None:
+    sp = sub.add_parser(
+        "figures",
+        help="a processed day's static figures for a manuscript (Fig. 4 per trial, ...)",
+        description="Static figures from a processed day's outputs (no reprocessing): the "
+        "paper's Fig. 4 per trial from its Parquet tables, the fits' residual spectrum.",
+    )
+    sp.add_argument("day", help="processed day folder (reports/<day>), or its raw day folder")
+    sp.add_argument("--format", choices=["pdf", "png", "svg"], default="pdf")
+    sp.add_argument("--out", default=None, help="output folder (default <day outputs>/figures)")
 
 
 def _add_import_parser(sub: argparse._SubParsersAction) -> None:
@@ -383,6 +395,16 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_TRIALS_FAILED if failed else EXIT_OK
 
 
+def _cmd_figures(args: argparse.Namespace) -> int:
+    """``shaketable figures DAY``: static figures of a processed day."""
+    from pipeline.report.figures import write_figures
+
+    paths = write_figures(Path(args.day), Path(args.out) if args.out else None, args.format)
+    for p in paths:
+        print(p)
+    return EXIT_OK
+
+
 def _cmd_import_init(args: argparse.Namespace) -> int:
     """``shaketable import --init SOURCE... --out MAP.toml``: a drafted map."""
     from pipeline.importers.draft import draft_map
@@ -493,6 +515,7 @@ _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "run": _cmd_run,
     "cache": _cmd_cache,
     "sweep": _cmd_sweep,
+    "figures": _cmd_figures,
     "import": _cmd_import,
 }
 

@@ -3,8 +3,10 @@
 The HTML is rendered from Jinja2 templates kept as files in
 ``pipeline/report/templates/*.html.jinja`` with autoescaping on for every template, so
 metadata text (trial names, notes, operators, excitations: untrusted) always shows as
-text. Pages are self-contained (inline CSS, figures as base64 PNG, no external URL,
-a Content-Security-Policy that allows no script) and sections collapse (``<details>``).
+text. Pages are self-contained (inline CSS, no external URL) and sections collapse
+(``<details>``); their plots are interactive (:mod:`pipeline.report.interactive`:
+plotly.js from the report folder's ``assets/``, the data in the page as JSON), and a
+Content-Security-Policy runs no script but those two files.
 Output file names come from the trial's raw-file stem (``outcome.stem``), never from
 metadata; every file is written atomically (:mod:`pipeline.io`).
 """
@@ -26,7 +28,7 @@ import pandas as pd
 from pipeline import compare
 from pipeline.data import DayReportInput, LoopHealth, TrialResult
 from pipeline.io import atomic_write_text, csv_text, safe_join
-from pipeline.report import plots
+from pipeline.report import interactive
 from pipeline.report.advantage_over_lqr import day_advantage_rows, design_study
 from pipeline.report.flags import flag_rows, mark_rows, model_flag_rows, note_links
 from pipeline.report.latex import table1_tex
@@ -529,19 +531,39 @@ def figure_jobs(day: DayReportInput) -> list[FigureJob]:
     ]
 
 
-#: A trial page's figures: the histories, the FRF plots, the loop's Bode/Nyquist plot.
-TrialFigures = tuple[str | None, list[dict[str, str]], str | None]
+#: A trial page's plots (HTML blocks of :func:`interactive.plot_block`): the histories,
+#: the FRF plots (``label``, ``plot``), the loop's Bode/Nyquist plot.
+TrialFigures = tuple[markupsafe.Markup | None, list[dict[str, Any]], markupsafe.Markup | None]
 
 
 def render_trial_figures(job: FigureJob) -> TrialFigures:
-    """A trial page's figures (base64 PNG): the Fig. 4-style histories, the FRF plots
+    """A trial page's interactive plots: the Fig. 4-style histories, the FRF plots
     and the identified loop's Bode and Nyquist plot (controlled trials)."""
-    figure = plots.time_histories_png(
-        job.result, control_floor=job.control_floor, reference=job.reference
-    )
-    frfs = [{"label": f.label, "png": plots.frf_png(f)} for f in job.result.frf]
-    health = job.result.loop_health
-    loop = plots.loop_png(health) if health is not None else None
+    r, ref = job.result, job.reference
+    figure = None
+    if r.kinematics is not None:
+        spec = interactive.time_histories_figure(
+            r.kinematics,
+            r.simulation,
+            ref.kinematics if ref is not None else None,
+            n_stories=r.kinematics.n_stories,
+            control_floor=job.control_floor,
+            ref_label=ref.outcome.stem if ref is not None else "",
+        )
+        figure = interactive.plot_block(spec, "plot-histories", "time")
+    frfs = [
+        {
+            "label": f.label,
+            "plot": interactive.plot_block(
+                interactive.frf_figure(f), f"plot-frf-{k + 1}", "frequency"
+            ),
+        }
+        for k, f in enumerate(r.frf)
+    ]
+    health = r.loop_health
+    loop = None
+    if health is not None:
+        loop = interactive.plot_block(interactive.loop_figure(health), "plot-loop", "frequency")
     return figure, frfs, loop
 
 
@@ -555,6 +577,48 @@ def _figures_of(
     if figures is not None and stem in figures:
         return figures[stem]
     return render_trial_figures(job)
+
+
+@dataclass(frozen=True)
+class _TrialPages:
+    """What every trial page of a day shares: the template, the common texts, the
+    day's peaks and errors (with their ``stem`` column), the marks and trial ids."""
+
+    page: jinja2.Template
+    common: Mapping[str, Any]
+    peaks: pd.DataFrame
+    errors: pd.DataFrame
+    marks: Mapping[Any, Any]
+    stem_ids: Mapping[str, str]
+
+    def write(
+        self, out_dir: Path, job: FigureJob, ctx: dict[str, Any], figures: TrialFigures
+    ) -> tuple[Path, bool]:
+        """Write one trial's page; returns its path and whether it has plots."""
+        r, ref = job.result, job.reference
+        stem = r.outcome.stem
+        figure, frfs, loop_figure = figures
+        ctx["reference"] = (
+            {"stem": ref.outcome.stem, "label": trial_context(ref)["trial_id"]} if ref else None
+        )
+        ctx["flag_rows"] = flag_rows(r, self.marks, self.stem_ids)
+        ctx["mark_rows"] = mark_rows(r, self.marks, self.stem_ids)
+        has_plots = bool(figure or frfs or loop_figure)
+        peaks = self.peaks[self.peaks["stem"] == stem].drop(columns="stem")
+        errors = self.errors[self.errors["stem"] == stem].drop(columns="stem")
+        html = self.page.render(
+            **self.common,
+            trial=ctx,
+            peaks=_frame_context(peaks, PEAK_DECIMALS),
+            errors=_frame_context(errors, ERROR_DECIMALS),
+            figure=figure,
+            frfs=frfs,
+            loop_figure=loop_figure,
+            scripts=interactive.script_tags("../") if has_plots else None,
+        )
+        path = trial_page_path(out_dir, stem)
+        atomic_write_text(path, html)
+        return path, has_plots
 
 
 def write_day_report(
@@ -576,14 +640,15 @@ def write_day_report(
         Figures already rendered by :func:`render_trial_figures` (for example in
         worker processes), by stem; trials missing here are rendered now.
     plots
-        Render the trial pages' figures (``[report] plots``); ``False`` writes the
-        pages without them (faster; the tables and flags are all there).
+        Draw the pages' plots (``[report] plots``); ``False`` writes the pages without
+        them (the tables and flags are all there).
 
     Returns
     -------
     list of pathlib.Path
-        The files written: ``table1.csv``, ``table1.tex``, ``trials/<stem>.html`` per
-        trial, ``index.html`` (last).
+        The files written: ``table1.csv``, ``table1.tex``, the plotting scripts
+        ``assets/*.js`` (with ``plots``), ``trials/<stem>.html`` per trial,
+        ``index.html`` (last).
 
     Raises
     ------
@@ -629,29 +694,15 @@ def write_day_report(
     peak_cols = [c for c in peaks.columns if c not in TRIAL_PAGE_DROP]
     err_cols = [c for c in errs.columns if c not in TRIAL_PAGE_DROP]
     index_err_cols = [c for c in errs.columns if c not in INDEX_ERRORS_DROP]
-    page = env.get_template("trial.html.jinja")
+    pages = _TrialPages(env.get_template("trial.html.jinja"), common, peaks[["stem", *peak_cols]],
+                        errs[["stem", *err_cols]], marks, stem_ids)  # fmt: skip
+    drawn = False
     for job, ctx in zip(figure_jobs(day), trials, strict=True):
-        r, ref = job.result, job.reference
-        stem = r.outcome.stem
-        figure, frfs, loop_figure = _figures_of(job, figures, plots)
-        ctx["reference"] = (
-            {"stem": ref.outcome.stem, "label": trial_context(ref)["trial_id"]} if ref else None
-        )
-        ctx["flag_rows"] = flag_rows(r, marks, stem_ids)
-        ctx["mark_rows"] = mark_rows(r, marks, stem_ids)
-        html = page.render(
-            **common,
-            trial=ctx,
-            peaks=_frame_context(peaks[peaks["stem"] == stem][peak_cols], PEAK_DECIMALS),
-            errors=_frame_context(errs[errs["stem"] == stem][err_cols], ERROR_DECIMALS),
-            figure=figure,
-            frfs=frfs,
-            loop_figure=loop_figure,
-        )
-        path = trial_page_path(out_dir, stem)
-        atomic_write_text(path, html)
+        path, has_plots = pages.write(out_dir, job, ctx, _figures_of(job, figures, plots))
         written.append(path)
+        drawn |= has_plots
 
+    model = model_context(day.model, compare.propagated_uncertainty(day, t1), plots=plots)
     index = env.get_template("index.html.jinja").render(
         **common,
         blocks=blocks,
@@ -665,13 +716,16 @@ def write_day_report(
         advantage_rows=day_advantage_rows(t1),
         design_study=design_study(),
         failed=[t for t in trials if t["status"] != "processed"],
-        model=model_context(day.model, compare.propagated_uncertainty(day, t1)),
+        model=model,
         validation=tree(day.validation) if day.validation else None,
         validation_summary=validation_context(day.validation),
         provenance=tree(day.provenance) if day.provenance else None,
         errors=_frame_context(errs[index_err_cols], ERROR_DECIMALS),
         settings=tree(dict(day.settings)) if day.settings else None,
+        scripts=interactive.script_tags() if model and model["residual_figure"] else None,
     )
+    if drawn or (model and model["residual_figure"]):
+        written[:0] = interactive.write_assets(out_dir)  # before the pages that load them
     index_path = out_dir / "index.html"
     atomic_write_text(index_path, index)
     written.append(index_path)

@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 
 from pipeline.data import IdentifiedModel
+from pipeline.report import interactive
 from pipeline.report.layout import error_decimals
-from pipeline.report.plots import residual_spectrum_png
 
 __all__ = [
     "actuator_rows",
@@ -193,11 +193,15 @@ def agreement_rows(propagated: Mapping[str, Any] | None) -> list[tuple[str, str]
 
 
 def model_context(
-    model: IdentifiedModel | None, propagated: Mapping[str, Any] | None = None
+    model: IdentifiedModel | None,
+    propagated: Mapping[str, Any] | None = None,
+    *,
+    plots: bool = True,
 ) -> dict[str, Any] | None:
     """The identified model as texts: per-mode and per-story rows, scalar rows (with
     the agreement the model's uncertainty leads one to expect, :func:`agreement_rows`,
-    from ``propagated``), and the residual-spectrum figure (base64 PNG, or None)."""
+    from ``propagated``), and the residual-spectrum plot (an interactive plot's HTML,
+    empty without a fit to show or with ``plots`` off)."""
     if model is None:
         return None
     se = model.stderr
@@ -256,5 +260,6 @@ def model_context(
         ("Control floor", str(model.control_floor)),
         ("Identified from", ", ".join(model.source_trials)),
     ]
-    figure = residual_spectrum_png(dict(model.residual_spectrum))
+    spec = interactive.residual_spectrum_figure(model.residual_spectrum) if plots else None
+    figure = interactive.plot_block(spec, "model-residual-figure", "frequency")
     return {"n": n, "per_index": per_index, "scalars": scalars, "residual_figure": figure}

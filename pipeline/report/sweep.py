@@ -4,8 +4,9 @@ One table of the design points (margins, the limit-cycle test, reductions, the m
 over LQR; rows below the minimum gain margin or that limit-cycle marked) and, per
 excitation, a plot of the modified laws' reduction margin over LQR (displacement and
 acceleration, percentage points) against their small-signal gain margin: the price of
-a stable loop. Self-contained (inline CSS, the figure as a base64 PNG), every text cell
-escaped (excitation names come from metadata), written atomically.
+a stable loop. Self-contained (inline CSS, interactive plots with the plotting scripts
+in the sweep folder's ``assets/``), every text cell escaped (excitation names come
+from metadata), written atomically.
 """
 
 from __future__ import annotations
@@ -16,15 +17,14 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure
 
 from pipeline.io import atomic_write_text
 from pipeline.physics.loop import below_margin
+from pipeline.report import interactive as iplot
 from pipeline.report.html import environment
-from pipeline.report.plots import figure_png_b64
 from pipeline.version import __version__
 
-__all__ = ["SWEEP_PAGE", "TABLE_COLUMNS", "margin_plot_png", "write_sweep_page"]
+__all__ = ["SWEEP_PAGE", "TABLE_COLUMNS", "margin_figure", "write_sweep_page"]
 
 #: The page's file name.
 SWEEP_PAGE = "sweep.html"
@@ -46,13 +46,14 @@ TABLE_COLUMNS: dict[str, int] = {
     "acc_margin_over_lqr_pts": 1,
 }
 
-_MARKERS = {1: "o", 2: "s", 3: "^", 4: "D"}
+_SYMBOLS = {1: "circle", 2: "square", 3: "triangle-up", 4: "diamond"}
 
 
-def margin_plot_png(df: pd.DataFrame, excitation: str, min_gain_margin: float) -> str | None:
+def margin_figure(df: pd.DataFrame, excitation: str, min_gain_margin: float) -> dict | None:
     """Reduction margin over LQR against gain margin for the modified laws under one
-    excitation (both peaks; one marker per order, hollow where the design
-    limit-cycles); None without such rows."""
+    excitation, as an interactive plot (:mod:`pipeline.report.interactive`): both
+    peaks side by side, one marker per order, hollow red where the design
+    limit-cycles; None without such rows."""
     need = {"law", "gain_margin", "disp_margin_over_lqr_pts", "acc_margin_over_lqr_pts"}
     if not need <= set(df.columns):
         return None
@@ -60,30 +61,83 @@ def margin_plot_png(df: pd.DataFrame, excitation: str, min_gain_margin: float) -
     rows = rows[np.isfinite(rows["gain_margin"].astype(float))]
     if rows.empty:
         return None
-    fig = Figure(figsize=(9.0, 3.6))
-    axes = fig.subplots(1, 2, sharex=True)
     lc = rows["limit_cycle"].astype(bool) if "limit_cycle" in rows else pd.Series(False, rows.index)
-    for ax, col, what in zip(axes, ("disp_margin_over_lqr_pts", "acc_margin_over_lqr_pts"),
-                             ("displacement", "acceleration"), strict=True):  # fmt: skip
+    gm = rows["gain_margin"].astype(float)
+    x_lo, x_hi = float(min(gm.min(), min_gain_margin)), float(gm.max())
+    data: list[dict] = []
+    layout: dict = {
+        "hovermode": "closest",
+        "title": {
+            "text": "modified bang-bang over LQR at equal peak applied force",
+            "font": {"size": 11},
+        },
+    }
+    for k, (col, what) in enumerate(
+        (("disp_margin_over_lqr_pts", "displacement"), ("acc_margin_over_lqr_pts", "acceleration"))
+    ):
+        sx = "" if k == 0 else "2"
+        layout[f"xaxis{sx}"] = iplot.axis_layout(
+            "small-signal gain margin",
+            anchor=f"y{sx}",
+            domain=[0.0, 0.46] if k == 0 else [0.54, 1.0],
+        )
+        layout[f"yaxis{sx}"] = iplot.axis_layout(
+            f"top-floor {what} reduction minus LQR's (points)", anchor=f"x{sx}"
+        )
         for order, g in rows.groupby("order"):
-            mk = _MARKERS.get(int(order), "x")
             cyc = lc.loc[g.index]
-            ax.scatter(g["gain_margin"][~cyc], g[col][~cyc], marker=mk, label=f"order {int(order)}")
-            if cyc.any():
-                ax.scatter(
-                    g["gain_margin"][cyc], g[col][cyc], marker=mk, facecolors="none",
-                    edgecolors="tab:red", label=f"order {int(order)}, limit cycle",
-                )  # fmt: skip
-        ax.axhline(0.0, color="0.5", linewidth=0.8)
+            for sel, suffix, marker in (
+                (~cyc, "", {}),
+                (
+                    cyc,
+                    ", limit cycle",
+                    {"color": "rgba(0,0,0,0)", "line": {"color": "#d62728", "width": 1.5}},
+                ),
+            ):
+                if not sel.any():
+                    continue
+                name = f"order {int(order)}{suffix}"
+                data.append(
+                    {
+                        "type": "scatter",
+                        "mode": "markers",
+                        "name": name,
+                        "legendgroup": name,
+                        "showlegend": k == 0,
+                        "x": iplot.f4(g["gain_margin"][sel]),
+                        "y": iplot.f4(g[col][sel]),
+                        "xaxis": f"x{sx}",
+                        "yaxis": f"y{sx}",
+                        "marker": {"symbol": _SYMBOLS.get(int(order), "x"), "size": 8, **marker},
+                    }
+                )
+        data.append(
+            iplot.line_trace(
+                [x_lo, x_hi],
+                [0.0, 0.0],
+                "0: as LQR",
+                "#808080",
+                xaxis=f"x{sx}",
+                yaxis=f"y{sx}",
+                showlegend=False,
+            )
+        )
         if min_gain_margin > 0:
-            ax.axvline(min_gain_margin, color="tab:red", linewidth=0.8, linestyle="--")
-        ax.set_xlabel("small-signal gain margin")
-        ax.set_ylabel(f"top-floor {what} reduction\nminus LQR's (points)")
-        ax.grid(True, linewidth=0.3)
-    axes[0].legend(fontsize=7, loc="best")
-    fig.suptitle("modified bang-bang over LQR at equal peak applied force", fontsize=9)
-    fig.tight_layout()
-    return figure_png_b64(fig)
+            span = [float(rows[col].min()), float(rows[col].max())]
+            data.append(
+                iplot.line_trace(
+                    [min_gain_margin] * 2,
+                    span,
+                    "minimum gain margin",
+                    "#d62728",
+                    line={"dash": "dash"},
+                    xaxis=f"x{sx}",
+                    yaxis=f"y{sx}",
+                    legendgroup="min",
+                    showlegend=k == 0,
+                )
+            )
+    return iplot.figure_spec(data, layout, 380)
 
 
 def _cell(v: Any, decimals: int) -> str:
@@ -116,13 +170,17 @@ def write_sweep_page(
     df: pd.DataFrame, out_dir: str | Path, *, title: str, min_gain_margin: float,
     limit_cycle_fraction: float,
 ) -> Path:  # fmt: skip
-    """Render ``sweep.html`` for the sweep table ``df`` into ``out_dir``."""
+    """Render ``sweep.html`` for the sweep table ``df`` into ``out_dir`` (and the
+    plotting scripts into ``out_dir/assets/``)."""
     env = environment()
     figures = []
-    for exc in dict.fromkeys(df["excitation"].astype(str)):
-        png = margin_plot_png(df, exc, min_gain_margin)
-        if png is not None:
-            figures.append({"excitation": exc, "png": png})
+    for k, exc in enumerate(dict.fromkeys(df["excitation"].astype(str))):
+        spec = margin_figure(df, exc, min_gain_margin)
+        if spec is not None:
+            figures.append(
+                {"excitation": exc, "plot": iplot.plot_block(spec, f"plot-sweep-{k + 1}", "value")}
+            )
+    iplot.write_assets(Path(out_dir))
     html = env.get_template("sweep.html.jinja").render(
         version=__version__,
         title=title,
@@ -131,6 +189,7 @@ def write_sweep_page(
         figures=figures,
         min_gain_margin=min_gain_margin,
         limit_cycle_fraction=limit_cycle_fraction,
+        scripts=iplot.script_tags(),
     )
     path = Path(out_dir) / SWEEP_PAGE
     atomic_write_text(path, html)

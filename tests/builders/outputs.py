@@ -216,10 +216,16 @@ def _chromium_cmd(profile: Path) -> list[str]:
     ]
 
 
-def dump_dom(html: Path, profile: Path) -> str:
-    """The DOM of a page after Chromium loaded it (scripts would have run)."""
+def dump_dom(html: Path, profile: Path, fragment: str = "") -> str:
+    """The DOM of a page after Chromium loaded it and its scripts ran (the plots drawn:
+    up to 20 s of virtual time); ``fragment`` is added to its address (``#t=0,1``)."""
     res = subprocess.run(
-        [*_chromium_cmd(profile), "--dump-dom", html.resolve().as_uri()],
+        [
+            *_chromium_cmd(profile),
+            "--virtual-time-budget=20000",
+            "--dump-dom",
+            html.resolve().as_uri() + fragment,
+        ],
         capture_output=True,
         text=True,
         timeout=90,
@@ -229,14 +235,19 @@ def dump_dom(html: Path, profile: Path) -> str:
     return res.stdout
 
 
-def screenshot(html: Path, png: Path, profile: Path, size: str = "1400,3000") -> Path:
+def screenshot(
+    html: Path, png: Path, profile: Path, size: str = "1400,3000", fragment: str = ""
+) -> Path:
+    """A PNG of a page as Chromium draws it (its plots drawn), ``fragment`` added to
+    its address."""
     res = subprocess.run(
         [
             *_chromium_cmd(profile),
             "--hide-scrollbars",
+            "--virtual-time-budget=20000",
             f"--screenshot={png}",
             f"--window-size={size}",
-            html.resolve().as_uri(),
+            html.resolve().as_uri() + fragment,
         ],
         capture_output=True,
         text=True,

@@ -15,6 +15,9 @@ the difference fall on samples).
 
 from __future__ import annotations
 
+import base64
+import json
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from html.parser import HTMLParser
@@ -447,3 +450,37 @@ def parse_tables(html: str) -> dict[str, list[list[tuple[str, dict[str, str]]]]]
             assert isinstance(rows, list)
             out[str(t["id"])] = rows
     return out
+
+
+# ------------------------------------------------------------------ interactive plots
+
+#: The script tags a page may hold: the report folder's two scripts, and plot data.
+_SCRIPT_TAG = re.compile(r"<script\b([^>]*)>", re.I)
+_ASSET_SRC = re.compile(r'^ src="(\.\./)?assets/(plotly-[0-9.]+\.min|plots-[0-9a-f]{12})\.js"$')
+_DATA_BLOCK = ' type="application/json" class="plot-data" data-for="'
+
+
+def page_scripts(html: str) -> list[str]:
+    """The attributes of every ``<script>`` tag of a page, each checked to be one of the
+    report folder's two scripts (``assets/plotly-*.min.js``, ``assets/plots-*.js``) or a
+    plot's JSON data block: anything else fails."""
+    tags = _SCRIPT_TAG.findall(html)
+    for attrs in tags:
+        assert _ASSET_SRC.match(attrs) or attrs.startswith(_DATA_BLOCK), attrs
+    return tags
+
+
+def _decode(v: object) -> object:
+    if isinstance(v, dict):
+        if set(v) == {"f4"}:
+            return np.frombuffer(base64.b64decode(v["f4"]), dtype="<f4")
+        return {k: _decode(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_decode(x) for x in v]
+    return v
+
+
+def page_plots(html: str) -> dict[str, dict]:
+    """The figures of a page's plots by plot id, arrays decoded (float32 numpy)."""
+    blocks = re.findall(r'class="plot-data" data-for="([^"]+)">(.*?)</script>', html, re.S)
+    return {pid: _decode(json.loads(blob)) for pid, blob in blocks}  # type: ignore[misc]

@@ -45,7 +45,7 @@ from tests.builders.outputs import (
     table1_tex_rows,
     trial_metadata,
 )
-from tests.builders.results import parse_tables
+from tests.builders.results import page_scripts, parse_tables
 
 pytestmark = pytest.mark.slow
 
@@ -520,7 +520,7 @@ def test_tampered_day_in_browser(
     page = dump_dom(report / "trials" / f"{TAMPERED_STEM}.html", tmp_path / "profile")
     assert _check_table1_html(index, tcsv, control_floor, n_floors) == 8 * (4 * n_floors + 2) + 24
     for dom in (index, page):
-        assert "<script" not in dom.lower()  # no script element reached the DOM
+        page_scripts(dom)  # no script element but the report's own reached the DOM
         assert '<p id="pwned">' not in dom  # the element the script would add
         title = dom.split("<title>", 1)[1].split("</title>", 1)[0]
         assert "PWNED" not in title

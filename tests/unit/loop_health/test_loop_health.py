@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 from pipeline.data import (
     ActuatorModel,
@@ -296,7 +297,7 @@ def test_summary_block_is_json() -> None:
 
 def test_pages_show_the_loop_health(tmp_path: Path) -> None:
     from pipeline.report import write_day_report
-    from tests.builders.results import DEFAULT_SPECS, make_day_input, with_flags
+    from tests.builders.results import DEFAULT_SPECS, make_day_input, page_plots, with_flags
 
     amp = 0.2 * U_MAX * math.sqrt(2.0)
     force = np.where(T < 0, amp * np.sin(2 * np.pi * 18.2 * T), 0.0)
@@ -315,7 +316,12 @@ def test_pages_show_the_loop_health(tmp_path: Path) -> None:
     page = (tmp_path / "trials" / f"{stem}.html").read_text(encoding="utf-8")
     assert 'id="section-loop-health"' in page
     assert 'id="loop-health-verdict"' in page and "limit_cycle" in page
-    assert 'alt="Bode and Nyquist plots of the identified loop"' in page
+    loop = page_plots(page)["plot-loop"]["data"]
+    marker = next(t for t in loop if t["name"].startswith("−1 / gain margin"))
+    assert marker["x"] == [pytest.approx(-1.0 / h.gain_margin)]
+    nyquist = next(t for t in loop if t["name"].startswith("L, 0 to Nyquist"))
+    at = np.argmin(np.abs(h.f_hz - nyquist["text"][5]))  # a frequency drawn: its L
+    assert_allclose(nyquist["x"][5] + 1j * nyquist["y"][5], h.loop_response[at], rtol=1e-5)
     assert f"{h.gain_margin:.3f}" in page
     index = (tmp_path / "index.html").read_text(encoding="utf-8")
     assert 'id="loop-health-summary"' in index

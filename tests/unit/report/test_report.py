@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 import re
 from dataclasses import replace
 from pathlib import Path
@@ -13,7 +12,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 from pipeline.compare import TABLE1_COLUMNS, errors_table, table1
+from pipeline.data import G_M_S2
 from pipeline.report import write_day_report
+from pipeline.report.interactive import asset_names, plotly_js
 from pipeline.report.latex import escape_latex
 from pipeline.report.layout import COLUMNS, MISSING, fmt, law_label, ordinal, scale_label
 from tests.builders.outputs import TEX_MARK, unmarked
@@ -21,6 +22,8 @@ from tests.builders.results import (
     DEFAULT_SPECS,
     TRICKY_EXCITATION,
     make_day_input,
+    page_plots,
+    page_scripts,
     parse_tables,
 )
 
@@ -82,6 +85,7 @@ def test_files_written(report: tuple[Path, list[Path]]) -> None:
     out, paths = report
     want = {out / "index.html", out / "table1.csv", out / "table1.tex"}
     want |= {out / "trials" / f"{s}.html" for s in STEMS}
+    want |= {out / n for n in asset_names().values()}  # the plots' scripts
     assert {p.resolve() for p in paths} == {p.resolve() for p in want}
     assert paths[-1].name == "index.html"
     for p in want:
@@ -265,8 +269,11 @@ def test_script_in_metadata_is_text(report: tuple[Path, list[Path]], index: str)
     out, _ = report
     pages = [index] + [p.read_text(encoding="utf-8") for p in (out / "trials").glob("*.html")]
     for html in pages:
-        assert "<script" not in html.lower()
+        page_scripts(html)  # only the report's own scripts and plot data
         assert "<b>Sylmar" not in html
+        for figure in page_plots(html).values():  # labels reach plotly escaped
+            names = [str(t.get("name", "")) for t in figure["data"]]
+            assert not any("<" in n or ">" in n for n in names), names
     t04 = (out / "trials" / "2026-12-12_04_el_mbb1.html").read_text(encoding="utf-8")
     assert "&lt;script&gt;document.title=&#39;PWNED&#39;" in t04  # notes
     assert "O&#39;Brien &amp; &lt;Co&gt;" in t04  # operator
@@ -288,17 +295,46 @@ def test_self_contained(report: tuple[Path, list[Path]]) -> None:
         assert "http://" not in html and "https://" not in html, p.name
         assert "<link" not in html
         for src in re.findall(r'src="([^"]*)"', html):
-            assert src.startswith("data:image/png;base64,"), p.name
+            assert src.endswith(".js") and (p.parent / src).is_file(), (p.name, src)
         assert "<style>" in html
-        assert "Content-Security-Policy" in html
+        assert "script-src 'self'" in html  # no inline script runs
+    assets = sorted(p.name for p in (out / "assets").iterdir())
+    assert assets == sorted(Path(n).name for n in asset_names().values())
+    assert (out / asset_names()["plotly"]).read_bytes() == plotly_js()[1]
     wn = (out / "trials" / "2026-12-12_01_wn.html").read_text(encoding="utf-8")
-    imgs = re.findall(r'src="data:image/png;base64,([^"]+)"', wn)
-    assert len(imgs) == 2  # the time histories and the frequency response
-    for b in imgs:
-        assert base64.b64decode(b)[:8] == b"\x89PNG\r\n\x1a\n"
+    plots = page_plots(wn)
+    assert sorted(plots) == ["plot-frf-1", "plot-histories"]
     assert 'class="frf"' in wn
     broken = (out / "trials" / "2026-12-12_09_broken.html").read_text(encoding="utf-8")
     assert "src=" not in broken and 'id="error"' in broken
+
+
+def test_time_history_plot_holds_the_signals(report: tuple[Path, list[Path]]) -> None:
+    """The page's Fig. 4 plot carries the top floor's samples after the start (800, fewer
+    than the envelope's points: all of them), in cm, g and kN, to float32 precision;
+    the experiment's peak is the one written beside it."""
+    out, _ = report
+    day = make_day_input().day
+    r = next(x for x in day.trials if x.outcome.stem == "2026-12-12_04_el_mbb1")
+    k, s = r.kinematics, r.simulation
+    assert k is not None and s is not None
+    fig = page_plots((out / "trials" / "2026-12-12_04_el_mbb1.html").read_text("utf-8"))
+    traces = fig["plot-histories"]["data"]
+    axes = {"y": 0, "y2": 1, "y3": 2}
+    exp = {axes[t.get("yaxis", "y")]: t for t in traces if t["legendgroup"] == "exp"}
+    sim = {axes[t.get("yaxis", "y")]: t for t in traces if t["legendgroup"] == "sim"}
+    m, ms = k.t_s >= 0, s.t_s >= 0
+    top = k.n_stories - 1
+    expected = [k.rel_disp_m[m, top] * 100, k.abs_acc_m_s2[m, top] / G_M_S2,
+                k.control_force_N[m] / 1000]  # fmt: skip
+    for j, y in enumerate(expected):
+        assert m.sum() == 800
+        assert_allclose(exp[j]["x"], k.t_s[m], rtol=1e-7, atol=1e-6)
+        assert_allclose(exp[j]["y"], y, rtol=1e-6, atol=1e-9)
+    assert_allclose(sim[0]["y"], s.rel_disp_m[ms, top] * 100, rtol=1e-6, atol=1e-9)
+    peaks = [a["text"] for a in fig["plot-histories"]["layout"]["annotations"]]
+    assert peaks[0] == f"experiment peak {np.abs(expected[0]).max():.3f}"
+    assert any(t["legendgroup"] == "ref" for t in traces)  # the uncontrolled trial behind
 
 
 def test_collapsible_sections(index: str) -> None:
@@ -390,14 +426,13 @@ def test_plots_off_writes_pages_without_figures(
     paths = write_day_report(out, make_day_input().day, plots=False)
     with_plots = report[0]
     assert sorted(p.relative_to(out) for p in paths) == sorted(
-        p.relative_to(with_plots) for p in report[1]
+        p.relative_to(with_plots) for p in report[1] if p.parent.name != "assets"
     )
     pages = [p for p in paths if p.parent.name == "trials" and p.suffix == ".html"]
     with_figures = [
-        p.name
-        for p in pages
-        if "data:image/png;base64" in (with_plots / "trials" / p.name).read_text()
+        p.name for p in pages if 'class="plot-data"' in (with_plots / "trials" / p.name).read_text()
     ]
     assert len(with_figures) >= len(pages) - 1 > 0  # all but the broken trial
-    assert all("data:image/png;base64" not in p.read_text(encoding="utf-8") for p in pages)
+    assert all("<script" not in p.read_text(encoding="utf-8") for p in pages)
+    assert not (out / "assets").exists()
     assert (out / "table1.csv").read_bytes() == (with_plots / "table1.csv").read_bytes()

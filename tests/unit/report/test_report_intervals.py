@@ -16,7 +16,7 @@ from pipeline.compare import TABLE1_INTERVAL_COLUMNS, table1
 from pipeline.report import write_day_report
 from pipeline.report.layout import interval_text
 from tests.builders.outputs import table1_html_rows, table1_tex_rows
-from tests.builders.results import make_day_input
+from tests.builders.results import make_day_input, page_plots
 from tests.unit.compare.test_model_uncertainty import _with_draws
 
 RESIDUALS = {
@@ -89,7 +89,9 @@ def test_intervals_in_csv_html_and_latex(written: Path) -> None:
 def test_model_section_residual_figure_and_agreement(written: Path) -> None:
     index = (written / "index.html").read_text(encoding="utf-8")
     assert 'id="model-residual-figure"' in index
-    assert 'src="data:image/png;base64,' in index.split('id="model-residual-figure"')[1][:200]
+    residual = page_plots(index)["model-residual-figure"]
+    combined = [t for t in residual["data"] if t["name"].endswith(": combined")]
+    assert combined and all(np.isfinite(t["y"]).any() for t in combined)
     assert "Expected exp-vs-sim agreement, peak displacement" in index
     assert "16 models drawn from the parameters&#39; covariance (seed 1)" in index
 

@@ -12,6 +12,7 @@ residual spectrum from ``summary.json``. Drawn by :mod:`pipeline.report.plots`
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,7 +46,7 @@ def read_histories(path: Path) -> TableHistories | None:
 
     names = pq.read_schema(path).names
     floors = sorted(
-        int(n[5:-10]) for n in names if n.startswith("floor") and n.endswith("_rel_disp_m")
+        int(m.group(1)) for n in names if (m := re.fullmatch(r"floor(\d+)_rel_disp_m", n))
     )
     disp = [f"floor{i}_rel_disp_m" for i in floors]
     acc = [f"floor{i}_abs_acc_m_s2" for i in floors]

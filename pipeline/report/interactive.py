@@ -43,7 +43,7 @@ DRIVER_TEMPLATE = Path(__file__).with_name("templates") / "plot_driver.js.jinja"
 #: Points a time history is drawn with at most (the min/max envelope of half as many
 #: bins): a few per pixel column of a page-wide plot, the day's pages and plotly.js
 #: within 8 MB (docs/outputs.md).
-TIME_POINTS = 2400
+TIME_POINTS = 2000
 #: Bins of a measured FRF with a lower coherence are drawn faint (unexcited or noisy).
 COHERENCE_FAINT = 0.5
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 
+import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -26,7 +27,8 @@ def save_figure(fig: Figure, path: str | os.PathLike[str], fmt: str, dpi: int = 
     metadata, so the same data give the same bytes."""
     FigureCanvasAgg(fig)
     metadata = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}.get(fmt, {"Software": None})
-    fig.savefig(path, format=fmt, dpi=dpi, metadata=metadata)
+    with matplotlib.rc_context({"svg.hashsalt": "shaketable"}):  # stable SVG ids
+        fig.savefig(path, format=fmt, dpi=dpi, metadata=metadata)
 
 
 #: A manuscript figure's curves: the min/max envelope of this many points (finer than

@@ -207,7 +207,7 @@ def time_histories_figure(
                     line=line,
                     yaxis=yname,
                     legendgroup=group,
-                    showlegend=j == 0 or (group == "sim" and not data),
+                    showlegend=j == 0,
                 )
             )
     layout["annotations"] = annotations

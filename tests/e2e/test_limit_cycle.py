@@ -38,6 +38,7 @@ from pipeline.physics.control import law_from_metadata
 from pipeline.physics.loop import LoopSpec, law_margins
 from pipeline.physics.simulate import ActuatorDynamics, DigitalController, VelocityChain
 from pipeline.physics.structure import shear_building
+from tests.builders.results import page_plots
 
 ROOT = Path(__file__).resolve().parents[2]
 #: The committed day's schedule on the idealised shear rig (the model class these checks need).
@@ -230,8 +231,10 @@ def test_pages_show_the_loop_health(day: dict[str, Any]) -> None:
     out = day["out"]
     index = (out / "index.html").read_text(encoding="utf-8")
     assert 'id="loop-health-summary"' in index
-    for stem in _controlled(day["summary"]):
+    for stem, t in _controlled(day["summary"]).items():
         assert f'data-stem="{stem}"' in index
         page = (out / "trials" / f"{stem}.html").read_text(encoding="utf-8")
         assert 'id="section-loop-health"' in page
-        assert 'alt="Bode and Nyquist plots of the identified loop"' in page
+        loop = page_plots(page)["plot-loop"]["data"]  # the Bode and Nyquist plots
+        marker = next(tr for tr in loop if tr["name"].startswith("−1 / gain margin"))
+        assert marker["x"] == [pytest.approx(-1.0 / t["loop_health"]["gain_margin"])]

@@ -257,13 +257,21 @@ class ReconstructConfig:
         Common band of the acceleration consistency check (zero-phase 4th-order
         Butterworth, default 20 Hz).
     check_tolerance
-        A consistency RMS ratio further than this from 1 is logged as a warning
-        (default 0.1).
+        A sensitivity check's gain (an accelerometer against the second derivative of
+        its place's displacement, a load cell against the others; the transfer
+        magnitude in the coherent bins of 0.5 Hz to ``check_lowpass_hz``,
+        :func:`pipeline.reconstruct.signal_checks.band_gain`) further than this from 1
+        is a ``sensor_consistency`` flag (default 0.01: clean days stay within 0.0017,
+        a 3 % sensitivity error gives 0.03; docs/outputs.md).
     check_min_snr
         The check is judged only where the band-limited accelerometer RMS after the start
         event is at least this multiple of its quiet-data RMS (default 10): a channel
         at its noise level (the base of a run with the table still) carries no motion
         to compare, and its ratio is a ratio of two noises (recorded, not warned about).
+    mains_notch
+        Remove the flagged 50/60 Hz mains lines (``mains_line`` flags) from their
+        channels by zero-phase notches before anything else reads them, the lines
+        removed recorded in the ``mains_lines`` step (default False: flagged only).
     """
 
     quiet_window_s: float | None = None
@@ -285,8 +293,9 @@ class ReconstructConfig:
     kalman_input_hold: str = "foh"
     adc_bits: int = 16
     check_lowpass_hz: float = 20.0
-    check_tolerance: float = 0.1
+    check_tolerance: float = 0.01
     check_min_snr: float = 10.0
+    mains_notch: bool = False
 
     def __post_init__(self) -> None:
         if self.quiet_window_s is not None and not self.quiet_window_s > 0:

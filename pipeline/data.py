@@ -122,6 +122,14 @@ class FlagKind(StrEnum):
     LIMIT_CYCLE = "limit_cycle"
     #: The law's gain margin on the identified loop below 1.5.
     LOW_MARGIN = "low_margin"
+    # signal cross-checks from the sensors' physics (pipeline.reconstruct.signal_checks)
+    #: Samples that change faster than the channel's anti-alias filter allows (repaired).
+    GLITCH = "glitch"
+    #: A 50/60 Hz mains line or harmonic above the channel's noise floor.
+    MAINS_LINE = "mains_line"
+    #: A displacement's (relative to the base) or load cell's zero that moved between
+    #: the quiet windows before and after the excitation.
+    ZERO_DRIFT = "zero_drift"
 
 
 @dataclass(frozen=True)

@@ -122,7 +122,10 @@ def flag_cells(flag: QualityFlag, acc_in_disp: bool = False) -> frozenset[Cell]:
     """The peak cells a flag marks (:func:`topic_cells` of its topic; the whole
     trial for a flag without a topic, e.g. ``limit_cycle``, ``low_margin``,
     ``cut_off``; none for :data:`NO_MARK_KINDS`). A ``sensor_consistency`` flag marks
-    both sensors of its place: the accelerometer and the displacement transducer."""
+    both sensors of its place: the accelerometer and the displacement transducer; a
+    ``kalman_innovation`` flag (on a floor's displacement) the floor's accelerometer
+    too; a ``resim_error`` flag the experiment's cell beside the simulated one (the
+    disagreement cannot say which side is wrong)."""
     if flag.kind in NO_MARK_KINDS:
         return frozenset()
     if not flag.topic:
@@ -133,6 +136,11 @@ def flag_cells(flag: QualityFlag, acc_in_disp: bool = False) -> frozenset[Cell]:
     if flag.kind == FlagKind.SENSOR_CONSISTENCY and flag.topic.endswith("_acc"):
         partner = topic_cells(flag.topic[: -len("_acc")] + "_disp", acc_in_disp) or frozenset()
         cells = cells | partner
+    if flag.kind == FlagKind.KALMAN_INNOVATION and flag.topic.endswith("_disp"):
+        partner = topic_cells(flag.topic[: -len("_disp")] + "_acc", acc_in_disp) or frozenset()
+        cells = cells | partner
+    if flag.kind == FlagKind.RESIM_ERROR:  # either side may be the wrong one
+        cells = cells | {("exp", column, floor) for _source, column, floor in cells}
     return cells
 
 

@@ -1,10 +1,13 @@
 """The reconstruction's cross-checks, and the quality flags they raise.
 
-**Accelerometers against displacement transducers** (:func:`acceleration_checks`): in
-a common band, the RMS of each accelerometer against that of the second derivative of
-the displacement measured at the same place; a channel at its noise level is recorded
-but not judged, a judged ratio outside ``1 +- check_tolerance`` is a
-``sensor_consistency`` flag on the accelerometer's topic.
+**Sensitivities** (:func:`acceleration_checks`, :func:`load_cell_checks`): in the band
+where both sensors are well above their noise (the coherent bins between 0.5 Hz and
+``check_lowpass_hz``, around the modes), the transfer magnitude from the second
+derivative of each displacement transducer to the accelerometer at its place (base,
+each floor), and from the other load cells to each load cell
+(:func:`~pipeline.reconstruct.signal_checks.band_gain`); a gain outside ``1 +-
+check_tolerance`` is a ``sensor_consistency`` flag on the accelerometer's (load cell's)
+topic. An accelerometer at its noise level is recorded but not judged.
 **Kalman innovations** (:func:`innovation_flags`): each floor's normalised innovation
 squared has mean 1 when the data agree with the model; a mean over
 :data:`INNOVATION_WINDOW_S` above :data:`INNOVATION_MAX_NIS` after the start event is a
@@ -24,7 +27,8 @@ import numpy as np
 import scipy.signal
 
 from pipeline.config import ReconstructConfig
-from pipeline.data import FlagKind, ProcessingStep, QualityFlag
+from pipeline.data import FlagKind, ProcessingStep, QualityFlag, Trial
+from pipeline.reconstruct.signal_checks import GAIN_BAND_LO_HZ, BandGain, band_gain
 from pipeline.reconstruct.signals import fill_nan, rms
 from pipeline.response import response_samples
 
@@ -95,22 +99,35 @@ def _mismatch_span(
 def _consistency_flag(
     name: str, check: dict[str, float], span: tuple[float, float], tolerance: float
 ) -> QualityFlag:
-    ratio = check["rms_ratio"]
+    gain = check["gain"]
     return QualityFlag(
         FlagKind.SENSOR_CONSISTENCY,
         f"/daq/{name}_acc",
         span[0],
         span[1],
-        detail=f"{name} accelerometer against the displacement /daq/{name}_disp: RMS ratio "
-        f"{ratio:.3f} (allowed 1 +- {tolerance:.2f}), relative RMS difference "
-        f"{check['rel_rms_diff']:.3f}",
+        detail=f"{name} accelerometer against the displacement /daq/{name}_disp: gain "
+        f"{gain:.4f} over {check['n_bins']:.0f} coherent bins {check['f_lo_hz']:.2f}-"
+        f"{check['f_hi_hz']:.2f} Hz (allowed 1 +- {tolerance:.3g}), relative RMS "
+        f"difference {check['rel_rms_diff']:.3f}",
         values=(
-            ("rms_ratio", float(ratio)),
+            ("gain", float(gain)),
             ("tolerance", float(tolerance)),
+            ("n_bins", float(check["n_bins"])),
             ("rel_rms_diff", float(check["rel_rms_diff"])),
             ("snr", float(check["snr"])),
         ),
     )
+
+
+def check_window(t: np.ndarray) -> np.ndarray:
+    """The samples the sensitivity checks compare: from ``t = 0`` to
+    :data:`CHECK_END_GUARD_S` before the end."""
+    return response_samples(t) & (t <= t[-1] - CHECK_END_GUARD_S)
+
+
+def _gain_judged(gain: BandGain, tolerance: float) -> bool:
+    """A finite gain outside ``1 +- tolerance``."""
+    return math.isfinite(gain.gain) and not abs(gain.gain - 1.0) <= tolerance
 
 
 def acceleration_checks(
@@ -123,23 +140,35 @@ def acceleration_checks(
 ) -> tuple[tuple[ProcessingStep, ProcessingStep], tuple[QualityFlag, ...]]:
     """Check every ``(name, displacement, acceleration)`` of ``places`` (trial ``stem``).
 
-    The band-limited RMS values are compared from ``t = 0`` to 0.2 s before the end.
-    Returns the ``absolute_acceleration`` and ``acceleration_consistency`` steps, and a
-    ``sensor_consistency`` flag for every judged place outside the tolerance.
+    The accelerometer's gain against ``d2 disp / dt2`` (:func:`band_gain`) and the
+    band-limited relative RMS difference are taken over :func:`check_window`. Returns
+    the ``absolute_acceleration`` and ``acceleration_consistency`` steps, and a
+    ``sensor_consistency`` flag for every judged place whose gain is outside the
+    tolerance.
     """
-    evaluate = response_samples(t) & (t <= t[-1] - CHECK_END_GUARD_S)
+    evaluate = check_window(t)
+    band = (GAIN_BAND_LO_HZ, config.check_lowpass_hz)
     check: dict[str, dict[str, float]] = {}
     flags: list[QualityFlag] = []
     for name, d, a in places:
-        ratio, rel, snr = acc_consistency(d, a, fs, config.check_lowpass_hz, evaluate, quiet)
+        _ratio, rel, snr = acc_consistency(d, a, fs, config.check_lowpass_hz, evaluate, quiet)
+        g = band_gain(d, a, fs, band, evaluate, x_derivative=2)
         judged = not snr < config.check_min_snr  # NaN (no quiet noise) counts as judged
-        check[name] = {"rms_ratio": ratio, "rel_rms_diff": rel, "snr": snr, "judged": judged}
-        if judged and not (abs(ratio - 1.0) <= config.check_tolerance):
+        check[name] = {
+            "gain": g.gain,
+            "n_bins": g.n_bins,
+            "f_lo_hz": g.f_lo_hz,
+            "f_hi_hz": g.f_hi_hz,
+            "rel_rms_diff": rel,
+            "snr": snr,
+            "judged": judged,
+        }
+        if judged and _gain_judged(g, config.check_tolerance):
             log.warning(
-                "trial %s: %s accelerometer vs displacement'' RMS ratio %.3f (tolerance %.2f)",
+                "trial %s: %s accelerometer vs displacement'' gain %.4f (tolerance %.3g)",
                 stem,
                 name,
-                ratio,
+                g.gain,
                 config.check_tolerance,
             )
             span = _mismatch_span(d, a, t, fs, config.check_lowpass_hz, evaluate)
@@ -151,13 +180,74 @@ def acceleration_checks(
     consistency = ProcessingStep(
         "acceleration_consistency",
         {
-            "method": "rms(d2 disp/dt2) / rms(acc), zero-phase Butterworth(4) band",
+            "method": "gain |P(d2 disp, acc)| / P(d2 disp) over the coherent bins (>= 0.98) "
+            "of the band; relative RMS difference in a zero-phase Butterworth(4) band",
+            "band_hz": list(band),
+            "tolerance": config.check_tolerance,
             "lowpass_hz": config.check_lowpass_hz,
             "min_snr": config.check_min_snr,
             "channels": check,
         },
     )
     return (absolute, consistency), tuple(flags)
+
+
+def load_cell_checks(
+    trial: Trial, t: np.ndarray, fs: float, config: ReconstructConfig
+) -> tuple[ProcessingStep, tuple[QualityFlag, ...]]:
+    """Each tendon load cell's dynamic tension (times its ``direction``) against the
+    mean of the others' (:func:`band_gain` over :func:`check_window`): the tendons
+    share the control force equally, so the gain is 1. With two load cells the pair
+    disagrees and the flag (on the second's topic) cannot say which is off; both
+    mark the same cells (the experiment's control force)."""
+    names = sorted(
+        (n for n in trial.daq if n.startswith("tendon") and n.endswith("_force")),
+        key=lambda n: (len(n), n),
+    )
+    evaluate = check_window(t)
+    band = (GAIN_BAND_LO_HZ, config.check_lowpass_hz)
+    signals = {}
+    for n in names:
+        direction = trial.info(n).direction
+        if direction in (1.0, -1.0):
+            signals[n] = np.asarray(trial.daq[n], dtype=float) * float(direction)
+    gains: dict[str, dict[str, float]] = {}
+    flags: list[QualityFlag] = []
+    if len(signals) >= 2:
+        checked = list(signals)[1:] if len(signals) == 2 else list(signals)
+        for n in checked:
+            others = np.mean([x for m, x in signals.items() if m != n], axis=0)
+            g = band_gain(others, signals[n], fs, band, evaluate)
+            gains[n] = {"gain": g.gain, "n_bins": g.n_bins}
+            if _gain_judged(g, config.check_tolerance):
+                flags.append(
+                    QualityFlag(
+                        FlagKind.SENSOR_CONSISTENCY,
+                        f"/daq/{n}",
+                        float(t[evaluate][0]),
+                        float(t[evaluate][-1]),
+                        detail=f"load cell {n} against the other load cells: gain "
+                        f"{g.gain:.4f} over {g.n_bins} coherent bins {g.f_lo_hz:.2f}-"
+                        f"{g.f_hi_hz:.2f} Hz (allowed 1 +- {config.check_tolerance:.3g})"
+                        + ("; one of the two is off" if len(signals) == 2 else ""),
+                        values=(
+                            ("gain", g.gain),
+                            ("tolerance", config.check_tolerance),
+                            ("n_bins", float(g.n_bins)),
+                        ),
+                    )
+                )
+    step = ProcessingStep(
+        "load_cell_consistency",
+        {
+            "method": "gain of each load cell's direction x tension against the mean of "
+            "the others' over the coherent bins of the band",
+            "band_hz": list(band),
+            "tolerance": config.check_tolerance,
+            "channels": gains,
+        },
+    )
+    return step, tuple(flags)
 
 
 def innovation_flags(kalman_step: ProcessingStep) -> tuple[QualityFlag, ...]:

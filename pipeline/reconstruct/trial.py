@@ -29,8 +29,9 @@ from pipeline.reconstruct.channels import (
     quiet_mask,
     raw_relative_displacement,
 )
-from pipeline.reconstruct.checks import acceleration_checks, innovation_flags
+from pipeline.reconstruct.checks import acceleration_checks, innovation_flags, load_cell_checks
 from pipeline.reconstruct.forces import actuator_displacement, control_force
+from pipeline.reconstruct.signal_checks import signal_checks
 from pipeline.reconstruct.signals import remove_linear_drift
 from pipeline.reconstruct.velocity import analog_estimate, chain_estimates, kalman_estimates
 
@@ -195,6 +196,8 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     t, fs = _time_base(trial)
     n_st = int(trial.rig.n_stories)
     quiet, quiet_step = _quiet_window(trial, t, config)
+    # glitches repaired (and mains lines notched, if asked) before any phase reads them
+    trial, signal_steps, signal_flags = signal_checks(trial, quiet, config.mains_notch)
     channels = TrialChannels(trial, config, quiet, fs)
     sensors = motion_sensors(channels, n_st)
     rel_disp, rel_off = _relative_displacement(sensors, quiet)
@@ -223,6 +226,7 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
     del sensors, rel_disp
     analog, analog_step = analog_estimate(channels, n_st)  # held already
     force, force_step = control_force(trial, channels)
+    load_cell_step, load_cell_flags = load_cell_checks(trial, t, fs, config)
     force = as_sample_dtype(force)
     actuator, actuator_step = actuator_displacement(channels)
 
@@ -236,6 +240,7 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
         estimates["analog"] = analog
     steps = [
         quiet_step,
+        *signal_steps,
         *sensor_steps,
         disp_step,
         chain_step,
@@ -243,6 +248,7 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
         analog_step,
         *check_steps,
         force_step,
+        load_cell_step,
     ]
     if actuator_step is not None:
         steps.append(actuator_step)
@@ -258,6 +264,6 @@ def reconstruct(trial: Trial, config: ReconstructConfig = ReconstructConfig()) -
         displacement_estimates_m={"kalman_smoothed": d_ks, "difference": difference},
         actuator_disp_m=None if actuator is None else as_sample_dtype(actuator),
         steps=(*trial.steps, *steps),
-        flags=(*check_flags, *innovation_flags(kalman_step)),
+        flags=(*signal_flags, *check_flags, *load_cell_flags, *innovation_flags(kalman_step)),
         floors_without_displacement=no_displacement,
     )

@@ -93,11 +93,12 @@ INGEST_KINDS = frozenset(
 # ------------------------------------------------------------------------ base day
 
 
-def base_schedule() -> dict[str, Any]:
-    """The lab's schedule for 2026-12-12, cut down to four short trials."""
+def base_schedule(post_s: float = 1.0) -> dict[str, Any]:
+    """The lab's schedule for 2026-12-12, cut down to four short trials (``post_s``:
+    the quiet record after each excitation, s)."""
     cfg = tomllib.loads(LAB_CONFIG.read_text(encoding="utf-8"))
     cfg["day"]["pre_start_s"] = 1.0
-    cfg["day"]["post_s"] = 1.0
+    cfg["day"]["post_s"] = post_s
     cfg["excitations"]["white_noise"]["duration_s"] = 20.0
     cfg["excitations"]["el_centro"]["duration_s"] = 6.0
     names = [s.split("-", 1)[1] for s in STEMS]
@@ -108,12 +109,12 @@ def base_schedule() -> dict[str, Any]:
     return cfg
 
 
-def build_base_day(out: Path) -> Path:
+def build_base_day(out: Path, post_s: float = 1.0) -> Path:
     """Write the base day to ``out`` (the lab's own writer) without its ``truth/``
     (validation is not what the faults are about); returns ``out``."""
     from pipeline.lab.day import build_day
 
-    build_day(base_schedule(), out)
+    build_day(base_schedule(post_s), out)
     shutil.rmtree(out / "truth")
     assert sorted(p.stem for p in out.glob("*.mcap")) == list(STEMS)
     return out

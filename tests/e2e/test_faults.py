@@ -19,7 +19,6 @@ import csv
 import json
 import math
 from dataclasses import dataclass
-from html.parser import HTMLParser
 from pathlib import Path
 from typing import Any
 
@@ -39,17 +38,9 @@ from tests.builders.faults import (
 )
 from tests.builders.outputs import numbers_only_config
 from tests.builders.raw_files import tree_sha256
+from tests.builders.table_marks import NUMBERS, csv_marks, page_cells
 
 pytestmark = pytest.mark.slow
-
-#: table1.csv's numeric columns (a marked or empty one must not hold a wrong number).
-NUMBERS = (
-    "peak_rel_disp_cm",
-    "peak_abs_acc_g",
-    "peak_control_force_kN",
-    "disp_reduction_pct",
-    "acc_reduction_pct",
-)
 
 
 @dataclass(frozen=True)
@@ -99,16 +90,6 @@ def _rows(table: list[dict[str, str]], stem: str) -> list[dict[str, str]]:
     return [r for r in table if r["stem"] == stem]
 
 
-def _marks(row: dict[str, str]) -> set[tuple[str, str]]:
-    """The ``(column, kind)`` entries of a row's ``flags`` cell (docs/outputs.md)."""
-    text = row.get("flags") or ""
-    out = set()
-    for entry in filter(None, text.split(";")):
-        col, _, kind = entry.partition("=")
-        out.add((col, kind))
-    return out
-
-
 def _check_marks(run: Run, expect: Expect) -> None:
     """No number of the faulty trial reaches Table 1 unmarked."""
     t1 = _table1(run.out)
@@ -132,7 +113,7 @@ def _check_marks(run: Run, expect: Expect) -> None:
     assert t1 and "flags" in t1[0], "table1.csv has no flags column (docs/outputs.md)"
     for floor, column, kind in expect.marks:
         (row,) = [r for r in rows if r["floor"] == str(floor) and r["source"] == "exp"]
-        assert (column, kind) in _marks(row), (floor, column, kind, row.get("flags"))
+        assert (column, kind) in csv_marks(row), (floor, column, kind, row.get("flags"))
     _check_page_mark(run.out / "index.html", expect)
 
 
@@ -142,7 +123,7 @@ def _check_changed_cells_marked(run: Run, rows: list[dict[str, str]]) -> None:
     clean = {(r["floor"], r["source"]): r for r in _rows(_table1(run.clean), TARGET)}
     for r in rows:
         c = clean[(r["floor"], r["source"])]
-        marked = {col for col, _ in _marks(r)}
+        marked = {col for col, _ in csv_marks(r)}
         for col in NUMBERS:
             same = r[col] == c[col] or (
                 r[col] != ""
@@ -153,30 +134,12 @@ def _check_changed_cells_marked(run: Run, rows: list[dict[str, str]]) -> None:
                 assert col in marked, (r["stem"], r["floor"], r["source"], col, r[col], c[col])
 
 
-class _Table1Cells(HTMLParser):
-    """The day page's Table 1 cells: ``(stem, floor, column, source) -> flag kinds``."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.row: tuple[str, str] | None = None
-        self.cells: dict[tuple[str, int, str, str], set[str]] = {}
-
-    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
-        a = dict(attrs)
-        if tag == "tr" and "data-stem" in a:
-            self.row = (a["data-stem"] or "", a.get("data-floor") or "")
-        elif tag == "td" and self.row is not None and "data-q" in a:
-            key = (self.row[0], int(self.row[1]), a["data-q"] or "", a.get("data-source") or "")
-            self.cells[key] = set((a.get("data-flags") or "").split())
-
-
 def _check_page_mark(page: Path, expect: Expect) -> None:
     """The day's page marks the same cells (``data-flags``, a letter linking to the
     trial page's flag)."""
-    parser = _Table1Cells()
-    parser.feed(page.read_text(encoding="utf-8"))
+    cells = page_cells(page.parent)
     for floor, column, kind in expect.marks:
-        kinds = parser.cells.get((expect.stem, floor, column, "exp"))
+        kinds = cells.get((expect.stem, floor, column, "exp"))
         assert kinds is not None and kind in kinds, (expect.stem, floor, column, kinds)
 
 

@@ -535,8 +535,16 @@ def test_tampered_day_in_browser(
 #: Flag kinds a clean day may carry before the coordinator rebuilds the embedded day
 #: with designs that keep their gain margin (issue 12): the loop-health ones.
 LOOP_KINDS = {"limit_cycle", "low_margin"}
-#: The cross-checks of issue 11 that a clean day must not trip.
-CHECK_KINDS = {"sensor_consistency", "kalman_innovation", "fit_quality", "resim_error"}
+#: The cross-checks of issues 11 and 20 that a clean day must not trip.
+CHECK_KINDS = {
+    "sensor_consistency",
+    "kalman_innovation",
+    "fit_quality",
+    "resim_error",
+    "glitch",
+    "mains_line",
+    "zero_drift",
+}
 
 
 def _row_marks(csv: pd.DataFrame) -> dict[tuple[str, int, str], list[tuple[str, str]]]:

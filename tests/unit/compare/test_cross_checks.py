@@ -42,8 +42,8 @@ def test_consistent_trial_raises_no_flag(trial) -> None:
 
 
 def test_miscalibrated_accelerometer_flags_its_floor(trial) -> None:
-    """floor2_acc reading 1.3 times too much: its RMS ratio against the displacement's
-    second derivative is 1/1.3, and the floor's filter sees it in its innovations."""
+    """floor2_acc reading 1.3 times too much: its gain against the displacement's
+    second derivative is 1.3, and the floor's filter sees it in its innovations."""
     bad = with_daq(trial, {"floor2_acc": 1.3 * trial.daq["floor2_acc"]})
     kin = reconstruct(bad)
     by_kind = {(f.kind, f.topic): f for f in kin.flags}
@@ -53,9 +53,9 @@ def test_miscalibrated_accelerometer_flags_its_floor(trial) -> None:
     }
     cons = by_kind[("sensor_consistency", "/daq/floor2_acc")]
     values = dict(cons.values)
-    assert_allclose(values["rms_ratio"], 1 / 1.3, rtol=0.02)
-    assert values["tolerance"] == 0.1
-    assert "RMS ratio 0.769" in cons.detail and "/daq/floor2_disp" in cons.detail
+    assert_allclose(values["gain"], 1.3, rtol=0.002)
+    assert values["tolerance"] == 0.01
+    assert "gain 1.30" in cons.detail and "/daq/floor2_disp" in cons.detail
     assert cons.t_start_s is not None and 0.0 <= cons.t_start_s < cons.t_end_s <= 6.0
     inn = by_kind[("kalman_innovation", "/daq/floor2_disp")]
     assert dict(inn.values)["max_window_nis"] > INNOVATION_MAX_NIS

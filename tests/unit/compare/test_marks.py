@@ -178,11 +178,20 @@ def test_duplicate_trial_id_flag_is_trial_level() -> None:
     assert {(s, src) for s, _, src, _ in got} == {(EL_MBB1, "exp"), (EL_MBB1, "sim")}
 
 
-def test_resimulation_flag_marks_its_simulated_signal() -> None:
+def test_resimulation_flag_marks_its_simulated_signal_and_the_experiment_beside_it() -> None:
     day = _flagged(EL_LQR, QualityFlag("resim_error", "/sim/floor2/abs_acc_g", 3.0, 4.0))
     assert marked(day, "resim_error") == {
-        (EL_LQR, 2, "sim", "peak_abs_acc_g"),
-        (EL_LQR, 2, "sim", "acc_reduction_pct"),
+        (EL_LQR, 2, src, col)
+        for src in ("sim", "exp")
+        for col in ("peak_abs_acc_g", "acc_reduction_pct")
+    }
+
+
+def test_innovation_flag_marks_the_floors_accelerometer_too() -> None:
+    day = _flagged(EL_LQR, QualityFlag("kalman_innovation", "/daq/floor3_disp", 3.0, 4.0))
+    assert marked(day, "kalman_innovation") == {
+        (EL_LQR, 3, "exp", col)
+        for col in ("peak_rel_disp_cm", "disp_reduction_pct", "peak_abs_acc_g", "acc_reduction_pct")
     }
 
 

@@ -1,0 +1,105 @@
+"""Table 1's marks as the outputs show them, and the fault suites' one assertion:
+every cell of a faulty trial that moved from the clean run is marked, in
+``table1.csv`` (its ``flags`` column, docs/outputs.md) and on the day's page
+(``index.html``, the cell's ``data-flags``).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from html.parser import HTMLParser
+from pathlib import Path
+
+#: table1.csv's numeric columns (a marked or empty one must not hold a wrong number).
+NUMBERS = (
+    "peak_rel_disp_cm",
+    "peak_abs_acc_g",
+    "peak_control_force_kN",
+    "disp_reduction_pct",
+    "acc_reduction_pct",
+)
+
+
+def table1_rows(out: Path, stem: str | None = None) -> list[dict[str, str]]:
+    """``table1.csv``'s rows (of trial ``stem`` only, when given)."""
+    with open(out / "table1.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    return rows if stem is None else [r for r in rows if r["stem"] == stem]
+
+
+def csv_marks(row: dict[str, str]) -> set[tuple[str, str]]:
+    """The ``(column, kind)`` entries of a row's ``flags`` cell (docs/outputs.md)."""
+    out = set()
+    for entry in filter(None, (row.get("flags") or "").split(";")):
+        col, _, kind = entry.partition("=")
+        out.add((col, kind))
+    return out
+
+
+class Table1Cells(HTMLParser):
+    """The day page's Table 1 cells: ``(stem, floor, column, source) -> flag kinds``."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.row: tuple[str, str] | None = None
+        self.cells: dict[tuple[str, int, str, str], set[str]] = {}
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        a = dict(attrs)
+        if tag == "tr" and "data-stem" in a:
+            self.row = (a["data-stem"] or "", a.get("data-floor") or "")
+        elif tag == "td" and self.row is not None and "data-q" in a:
+            key = (self.row[0], int(self.row[1]), a["data-q"] or "", a.get("data-source") or "")
+            self.cells[key] = set((a.get("data-flags") or "").split())
+
+
+def page_cells(out: Path) -> dict[tuple[str, int, str, str], set[str]]:
+    """:class:`Table1Cells` of the day's ``index.html``."""
+    parser = Table1Cells()
+    parser.feed((out / "index.html").read_text(encoding="utf-8"))
+    return parser.cells
+
+
+def _moved(value: str, clean: str, rel_tol: float) -> bool:
+    if value == clean:
+        return False
+    if value == "" or clean == "":
+        return True
+    return not math.isclose(float(value), float(clean), rel_tol=rel_tol, abs_tol=0.0)
+
+
+def assert_moved_cells_marked(
+    clean_out: Path, clean_stem: str, out: Path, stem: str, rel_tol: float = 0.005
+) -> list[tuple[str, str, str]]:
+    """Every Table 1 number of trial ``stem`` in ``out`` that differs from trial
+    ``clean_stem``'s in ``clean_out`` by more than ``rel_tol`` (relative; a reduction,
+    in points, by more than ``rel_tol`` x 100 points) is marked in ``table1.csv`` and
+    on ``index.html``, or has no value (a reason); returns the moved cells
+    ``(floor, source, column)``."""
+    clean = {(r["floor"], r["source"]): r for r in table1_rows(clean_out, clean_stem)}
+    rows = table1_rows(out, stem)
+    assert rows and len(rows) == len(clean), (stem, len(rows), len(clean))
+    page = page_cells(out)
+    moved = []
+    for r in rows:
+        c = clean[(r["floor"], r["source"])]
+        marked = {col for col, _ in csv_marks(r)}
+        for col in NUMBERS:
+            if col.endswith("_pct"):
+                diff = r[col] != c[col] and (
+                    r[col] == ""
+                    or c[col] == ""
+                    or abs(float(r[col]) - float(c[col])) > rel_tol * 100
+                )
+            else:
+                diff = _moved(r[col], c[col], rel_tol)
+            if not diff:
+                continue
+            moved.append((r["floor"], r["source"], col))
+            where = (stem, r["floor"], r["source"], col, r[col], c[col])
+            assert col in marked, ("table1.csv", *where)
+            if r[col] != "":
+                kinds = page.get((stem, int(r["floor"]), col, r["source"]))
+                assert kinds, ("index.html", *where)
+    return moved

@@ -1,0 +1,90 @@
+"""The signal fault suite (issue 20, part 1): faults only the sensors' physics can
+catch, each made by rewriting the copy of a short day's LQR trial
+(tests/builders/signal_faults.py, docs/faults.md "Signal faults").
+
+One day holds them all, processed once from its files; each case asserts that its
+trial is processed, that the check's flag marks the cell the fault hits (in
+``table1.csv`` and on the page), and that every Table 1 cell that moved from the clean
+LQR trial by more than 0.5 % is marked in both (:mod:`tests.builders.table_marks`).
+The clean base day raises none of the new checks.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from pipeline import process_day
+from tests.builders.faults import STEMS, TARGET, Expect, FaultCase, build_base_day, fault_day
+from tests.builders.outputs import numbers_only_config
+from tests.builders.signal_faults import SIGNAL_CASES
+from tests.builders.table_marks import (
+    assert_moved_cells_marked,
+    csv_marks,
+    page_cells,
+    table1_rows,
+)
+
+pytestmark = pytest.mark.slow
+
+#: The base day's quiet record after each excitation (s): the committed day's 3 s, so
+#: that the zeros after the excitation can be compared with those before.
+POST_S = 3.0
+#: The kinds this suite's checks raise.
+SIGNAL_KINDS = {"glitch", "mains_line", "zero_drift", "sensor_consistency"}
+
+
+@dataclass(frozen=True)
+class Run:
+    """The clean run of the base day, and the fault day's run with its expectations."""
+
+    clean: Path
+    out: Path
+    expect: dict[str, Expect]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
+    root = tmp_path_factory.mktemp("signal-faults")
+    base = build_base_day(root / "raw" / "2026-12-12", post_s=POST_S)
+    config = numbers_only_config(root)
+    clean = root / "clean"
+    process_day(base, clean, config=config, jobs=1, use_cache=False)
+    day = root / "faults" / "2026-12-12"
+    expect = fault_day(base, day, SIGNAL_CASES)
+    out = root / "out"
+    process_day(day, out, config=config, jobs=1, use_cache=False)
+    return Run(clean, out, expect)
+
+
+def _trials(out: Path) -> dict[str, dict[str, Any]]:
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    return {t["stem"]: t for t in summary["trials"]}
+
+
+def _kinds(trial: dict[str, Any]) -> set[str]:
+    return {f["kind"] for f in trial.get("quality_flags", [])}
+
+
+def test_clean_base_day_raises_no_signal_check(run: Run) -> None:
+    for stem in STEMS:
+        assert not _kinds(_trials(run.clean)[stem]) & SIGNAL_KINDS, stem
+
+
+@pytest.mark.parametrize("case", SIGNAL_CASES, ids=[c.name for c in SIGNAL_CASES])
+def test_signal_fault(case: FaultCase, run: Run) -> None:
+    expect = run.expect[case.name]
+    t = _trials(run.out)[expect.stem]
+    assert t["status"] == "processed", t.get("error")
+    rows = table1_rows(run.out, expect.stem)
+    page = page_cells(run.out)
+    for floor, column, kind in expect.marks:
+        assert kind in _kinds(t), (kind, t["flags"])
+        (row,) = [r for r in rows if r["floor"] == str(floor) and r["source"] == "exp"]
+        assert (column, kind) in csv_marks(row), (floor, column, kind, row.get("flags"))
+        assert kind in page[(expect.stem, floor, column, "exp")], (floor, column)
+    assert_moved_cells_marked(run.clean, TARGET, run.out, expect.stem)

@@ -1,0 +1,139 @@
+"""The signal checks of issue 20 against answers known by construction: the transfer
+gain of a signal and its scaled second derivative, the anti-alias filter's bound on a
+second difference (reached by the worst-case input, simulated by scipy's ``lsim``), a
+spike repaired, a mains line's amplitude, the notch, a zero's drift."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.signal
+from numpy.testing import assert_allclose
+
+from pipeline.config import ReconstructConfig
+from pipeline.reconstruct import reconstruct
+from pipeline.reconstruct.signal_checks import (
+    DRIFT_MAX_DISP_M,
+    DRIFT_TAIL_S,
+    MAINS_MAX_RATIO,
+    band_gain,
+    glitch_repair,
+    mains_lines,
+    notch_lines,
+    second_difference_gain,
+)
+from tests.builders.trials import SyntheticSpec, make_trial_and_truth, with_daq
+
+FS = 1000.0
+RNG = np.random.default_rng(20)
+
+
+def _motion(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``t``, a displacement of three modes and its exact second derivative."""
+    t = np.arange(n) / FS
+    f = np.array([2.6, 7.7, 9.9])
+    a = np.array([1e-2, 2e-3, 1e-3])
+    ph = np.array([0.3, 1.1, 2.0])
+    x = (a * np.sin(2 * np.pi * f * t[:, None] + ph)).sum(axis=1)
+    d2 = (-a * (2 * np.pi * f) ** 2 * np.sin(2 * np.pi * f * t[:, None] + ph)).sum(axis=1)
+    return t, x, d2
+
+
+def test_band_gain_of_a_scaled_second_derivative() -> None:
+    t, x, d2 = _motion(40_000)
+    y = 1.03 * d2 + 1e-3 * RNG.standard_normal(t.size)
+    g = band_gain(x + 5e-6 * RNG.standard_normal(t.size), y, FS, (0.5, 20.0), t >= 0, 2)
+    assert_allclose(g.gain, 1.03, rtol=1e-3)
+    assert g.n_bins >= 3 and 0.5 <= g.f_lo_hz <= g.f_hi_hz <= 20.0
+    same = band_gain(y, 0.97 * y, FS, (0.5, 20.0), t >= 0)
+    assert_allclose(same.gain, 0.97, rtol=1e-9)
+
+
+def test_second_difference_bound_is_reached_by_the_worst_input() -> None:
+    """The input +-1 with the signs of the kernel ``h(s + dt) - 2 h(s) + h(s - dt)``,
+    run backwards from the instant T, drives the filter's output second difference at
+    T (scipy's ``lsim``) to the bound."""
+    fc, order, dt = 100.0, 4, 1.0 / FS
+    gain = second_difference_gain(fc, order, dt)
+    b, a = scipy.signal.butter(order, 2 * np.pi * fc, analog=True)
+    k = 64
+    step = dt / k
+    t = np.arange(0.0, 0.4, step)
+    _, h = scipy.signal.impulse((b, a), T=t)
+    g = np.zeros(h.size + 2 * k)  # g[m]: tau = (m - k) step, from -dt on
+    g[: h.size] += h
+    g[k : k + h.size] -= 2 * h
+    g[2 * k :] += h
+    n_t = h.size  # T = t[n_t]; the input on [0, T + dt]
+    u = np.sign(g[n_t + k - np.arange(n_t + k + 1)])
+    tt = np.arange(n_t + k + 1) * step
+    _, y, _ = scipy.signal.lsim((b, a), u, tt)
+    reached = y[n_t + k] - 2 * y[n_t] + y[n_t - k]
+    assert_allclose(abs(reached), gain, rtol=0.02)
+    assert 0.3 < gain < 2.0
+
+
+def test_spike_is_flagged_and_repaired_clean_record_is_not() -> None:
+    t, x, _ = _motion(20_000)
+    ramp = np.clip((t - 2.0) / 1.0, 0.0, 1.0)  # at rest, then the motion fades in
+    x = x * (0.5 - 0.5 * np.cos(np.pi * ramp)) + 5e-6 * RNG.standard_normal(t.size)
+    quiet = t < 2.0
+    clean = glitch_repair(x, quiet, FS, 100.0, 4)
+    assert clean.repaired.size == 0 and clean.max_ratio < 1.0
+    bad = x.copy()
+    bad[12_345] += 0.05
+    r = glitch_repair(bad, quiet, FS, 100.0, 4)
+    assert r.repaired.tolist() == [12_345] and r.max_ratio > 1.0
+    assert_allclose(r.x[12_345], 0.5 * (x[12_344] + x[12_346]), atol=1e-12)
+    assert np.array_equal(np.delete(r.x, 12_345), np.delete(x, 12_345))
+
+
+def test_mains_line_amplitude_and_notch() -> None:
+    t = np.arange(30_000) / FS
+    noise = 1e-3 * RNG.standard_normal(t.size)
+    lines = {ln.f_hz: ln for ln in mains_lines(noise, FS)}
+    assert set(lines) == {50.0, 100.0, 150.0, 60.0, 120.0, 180.0}
+    assert max(ln.ratio for ln in lines.values()) < 3.0
+    hum = noise + 0.02 * np.sin(2 * np.pi * 50.0 * t)
+    line = {ln.f_hz: ln for ln in mains_lines(hum, FS)}[50.0]
+    assert_allclose(line.amplitude_rms_si, 0.02 / np.sqrt(2), rtol=0.03)
+    assert line.ratio > 1e3 * MAINS_MAX_RATIO
+    notched = notch_lines(hum, FS, [line])
+    after = {ln.f_hz: ln for ln in mains_lines(notched, FS)}[50.0]
+    assert after.ratio < MAINS_MAX_RATIO
+
+
+SPEC = SyntheticSpec(duration_s=6.0, excitation_s=4.0)
+
+
+@pytest.fixture(scope="module")
+def trial():
+    return make_trial_and_truth(SPEC)[0]
+
+
+def test_reconstruct_flags_a_drifting_transducer_and_notches_on_request(trial) -> None:
+    t = trial.t_s
+    drift = 3 * DRIFT_MAX_DISP_M * np.clip(t, 0.0, None) / t[-1]
+    hum = 0.05 * np.sin(2 * np.pi * 60.0 * t)
+    bad = with_daq(
+        trial,
+        {
+            "floor2_disp": trial.daq["floor2_disp"] + drift,
+            "floor1_acc": trial.daq["floor1_acc"] + hum,
+        },
+    )
+    kin = reconstruct(bad)
+    kinds = {(f.kind, f.topic) for f in kin.flags}
+    assert ("zero_drift", "/daq/floor2_disp") in kinds
+    assert ("mains_line", "/daq/floor1_acc") in kinds
+    drift_flag = next(f for f in kin.flags if f.kind == "zero_drift")
+    middle_of_tail = t[-1] - DRIFT_TAIL_S / 2  # the Blackman window's centre
+    expected = 3 * DRIFT_MAX_DISP_M * middle_of_tail / t[-1]
+    assert_allclose(dict(drift_flag.values)["shift_si"], expected, rtol=0.05)
+    steps = {s.name: s.params for s in kin.steps}
+    assert steps["mains_lines"]["removed"] == {}
+    notched = reconstruct(bad, ReconstructConfig(mains_notch=True))
+    removed = {s.name: s.params for s in notched.steps}["mains_lines"]["removed"]
+    assert [ln["f_hz"] for ln in removed["floor1_acc"]] == [60.0]
+    g = 9.80665  # the channel's unit is g: the amplitude is given in it
+    assert_allclose(removed["floor1_acc"][0]["amplitude_rms"], 0.05 / g / np.sqrt(2), rtol=0.05)

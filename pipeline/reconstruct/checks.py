@@ -19,6 +19,7 @@ from the cross-checks").
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Sequence
@@ -27,7 +28,7 @@ import numpy as np
 import scipy.signal
 
 from pipeline.config import ReconstructConfig
-from pipeline.data import FlagKind, ProcessingStep, QualityFlag, Trial
+from pipeline.data import FlagKind, IdentifiedModel, Kinematics, ProcessingStep, QualityFlag, Trial
 from pipeline.reconstruct.signal_checks import GAIN_BAND_LO_HZ, BandGain, band_gain
 from pipeline.reconstruct.signals import fill_nan, rms
 from pipeline.response import response_samples
@@ -280,3 +281,63 @@ def innovation_flags(kalman_step: ProcessingStep) -> tuple[QualityFlag, ...]:
             )
         )
     return tuple(flags)
+
+
+def tendon_stiffness_check(
+    kin: Kinematics, model: IdentifiedModel, config: ReconstructConfig
+) -> Kinematics:
+    """The kinematics with the load cells' control force checked against
+    ``k_h (x_a - x_c)`` (the identified tendon stiffness, the actuator transducer and
+    the control floor's displacement; :func:`band_gain` over :func:`check_window`): a
+    gain outside ``1 +- (check_tolerance + 3 stderr(k_h) / k_h)`` is a
+    ``sensor_consistency`` flag on the first load cell's topic (the load cells
+    together; it marks the experiment's control force), and step
+    ``tendon_stiffness_consistency`` records the gain. Run by the day command after
+    identification; unchanged where the trial has no actuator transducer or load cells,
+    or the day's ``k_h`` was not identified (the nominal one has no standard error)."""
+    se = model.stderr.get("tendon_horizontal_stiffness_N_per_m")
+    kh = float(model.tendon_horizontal_stiffness_N_per_m)
+    force_step = next((s for s in kin.steps if s.name == "control_force"), None)
+    cells = list(force_step.params.get("channels", ())) if force_step is not None else []
+    if (
+        kin.actuator_disp_m is None
+        or not cells
+        or not isinstance(se, int | float)
+        or not (math.isfinite(se) and se > 0 and kh > 0)
+    ):
+        return kin
+    c = model.control_floor
+    t = kin.t_s
+    fs = float(1.0 / np.median(np.diff(t)))
+    stretch = np.asarray(kin.actuator_disp_m, float) - np.asarray(kin.rel_disp_m[:, c - 1], float)
+    band = (GAIN_BAND_LO_HZ, config.check_lowpass_hz)
+    g = band_gain(kh * stretch, np.asarray(kin.control_force_N, float), fs, band, check_window(t))
+    tolerance = config.check_tolerance + 3.0 * float(se) / kh
+    step = ProcessingStep(
+        "tendon_stiffness_consistency",
+        {
+            "method": "gain of the load cells' control force against k_h (x_a - x_c) over "
+            "the coherent bins of the band",
+            "k_h_N_per_m": kh,
+            "band_hz": list(band),
+            "gain": g.gain,
+            "n_bins": g.n_bins,
+            "tolerance": tolerance,
+        },
+    )
+    flags: tuple[QualityFlag, ...] = ()
+    if _gain_judged(g, tolerance):
+        flags = (
+            QualityFlag(
+                FlagKind.SENSOR_CONSISTENCY,
+                f"/daq/{cells[0]}",
+                float(t[check_window(t)][0]),
+                float(t[check_window(t)][-1]),
+                detail=f"the load cells' control force against k_h (x_a - x_{c}) with the "
+                f"identified k_h {kh / 1e3:.1f} kN/m: gain {g.gain:.4f} over {g.n_bins} "
+                f"coherent bins {g.f_lo_hz:.2f}-{g.f_hi_hz:.2f} Hz (allowed 1 +- "
+                f"{tolerance:.3g})",
+                values=(("gain", g.gain), ("tolerance", tolerance), ("n_bins", float(g.n_bins))),
+            ),
+        )
+    return dataclasses.replace(kin, steps=(*kin.steps, step), flags=(*kin.flags, *flags))

@@ -196,15 +196,22 @@ def with_model_estimate(
     reconstructed: ReconstructedTrial, model: IdentifiedModel, cfg: PipelineConfig
 ) -> ReconstructedTrial:
     """The reconstructed trial with its floors without a displacement transducer estimated
-    through the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`); unchanged when
-    every floor has one."""
+    through the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`), and its
+    load cells checked against the identified k_h
+    (:func:`pipeline.reconstruct.checks.tendon_stiffness_check`)."""
     kin = reconstructed.kinematics
-    if kin is None or not kin.needs_model_estimate:
+    if kin is None:
         return reconstructed
-    from pipeline.reconstruct.unmeasured_floors import estimate_unmeasured_floors
+    from pipeline.reconstruct.checks import tendon_stiffness_check
 
-    est = estimate_unmeasured_floors(reconstructed.trial, kin, model, cfg.reconstruct)
-    return dataclasses.replace(reconstructed, kinematics=est)
+    if kin.needs_model_estimate:
+        from pipeline.reconstruct.unmeasured_floors import estimate_unmeasured_floors
+
+        kin = estimate_unmeasured_floors(reconstructed.trial, kin, model, cfg.reconstruct)
+    kin = tendon_stiffness_check(kin, model, cfg.reconstruct)  # the load cells against k_h
+    if kin is reconstructed.kinematics:
+        return reconstructed
+    return dataclasses.replace(reconstructed, kinematics=kin)
 
 
 def kinematics_key(kin: Kinematics, reconstruct_key: str, model_key: str) -> str:

@@ -74,9 +74,10 @@ def assert_moved_cells_marked(
 ) -> list[tuple[str, str, str]]:
     """Every Table 1 number of trial ``stem`` in ``out`` that differs from trial
     ``clean_stem``'s in ``clean_out`` by more than ``rel_tol`` (relative; a reduction,
-    in points, by more than ``rel_tol`` x 100 points) is marked in ``table1.csv`` and
-    on ``index.html``, or has no value (a reason); returns the moved cells
-    ``(floor, source, column)``."""
+    in points, by more than ``rel_tol`` x 100 points) is marked in ``table1.csv`` and,
+    where the page shows it (reductions on the top floor's row, the force on the
+    control floor's, as the paper's Table 1), on ``index.html``, or has no value (a
+    reason); returns the moved cells ``(floor, source, column)``."""
     clean = {(r["floor"], r["source"]): r for r in table1_rows(clean_out, clean_stem)}
     rows = table1_rows(out, stem)
     assert rows and len(rows) == len(clean), (stem, len(rows), len(clean))
@@ -99,7 +100,7 @@ def assert_moved_cells_marked(
             moved.append((r["floor"], r["source"], col))
             where = (stem, r["floor"], r["source"], col, r[col], c[col])
             assert col in marked, ("table1.csv", *where)
-            if r[col] != "":
-                kinds = page.get((stem, int(r["floor"]), col, r["source"]))
-                assert kinds, ("index.html", *where)
+            key = (stem, int(r["floor"]), col, r["source"])
+            if r[col] != "" and key in page:  # the page shows reductions on the top floor
+                assert page[key], ("index.html", *where)
     return moved

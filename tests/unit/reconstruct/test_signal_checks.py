@@ -137,3 +137,48 @@ def test_reconstruct_flags_a_drifting_transducer_and_notches_on_request(trial) -
     assert [ln["f_hz"] for ln in removed["floor1_acc"]] == [60.0]
     g = 9.80665  # the channel's unit is g: the amplitude is given in it
     assert_allclose(removed["floor1_acc"][0]["amplitude_rms"], 0.05 / g / np.sqrt(2), rtol=0.05)
+
+
+def test_load_cells_against_the_identified_tendon_stiffness() -> None:
+    """``F = k_h (x_a - x_1)`` by construction: gain 1, no flag; the load cells reading
+    3 % high: a flag on the first load cell; a nominal k_h (no standard error): not run."""
+    from dataclasses import replace
+
+    from pipeline.data import Kinematics, ProcessingStep
+    from pipeline.reconstruct.checks import tendon_stiffness_check
+    from tests.builders.results import make_model
+
+    t, x1, _ = _motion(30_000)
+    xa = 0.3 * np.roll(x1, 5) + 1e-6 * RNG.standard_normal(t.size)
+    kh = 5.6e5
+    model = replace(
+        make_model(),
+        tendon_horizontal_stiffness_N_per_m=kh,
+        stderr={"tendon_horizontal_stiffness_N_per_m": 100.0},
+    )
+    disp = np.column_stack([x1, 2 * x1, 3 * x1])
+
+    def kin(scale: float) -> Kinematics:
+        return Kinematics(
+            stem="T",
+            t_s=t - 2.0,
+            rel_disp_m=disp,
+            rel_vel_m_s=disp,
+            abs_acc_m_s2=disp,
+            control_force_N=scale * kh * (xa - x1) + 4.0 * RNG.standard_normal(t.size),
+            base_acc_m_s2=x1,
+            velocity_estimates_m_s={},
+            actuator_disp_m=xa,
+            steps=(ProcessingStep("control_force", {"channels": ["tendon1_force"]}),),
+        )
+
+    clean = tendon_stiffness_check(kin(1.0), model, ReconstructConfig())
+    step = clean.steps[-1].params
+    assert clean.flags == () and abs(step["gain"] - 1.0) < 1e-3
+    assert_allclose(step["tolerance"], 0.01 + 3 * 100.0 / kh)
+    off = tendon_stiffness_check(kin(1.03), model, ReconstructConfig())
+    (flag,) = off.flags
+    assert (flag.kind, flag.topic) == ("sensor_consistency", "/daq/tendon1_force")
+    assert_allclose(dict(flag.values)["gain"], 1.03, rtol=1e-3)
+    nominal = replace(model, stderr={})
+    assert tendon_stiffness_check(kin(1.03), nominal, ReconstructConfig()).flags == ()

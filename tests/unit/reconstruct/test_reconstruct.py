@@ -347,7 +347,7 @@ def test_steps_record_processing(synthetic: tuple) -> None:
         assert name in steps
     assert len(steps["anti_alias_compensation"]["channels"]) >= 8
     for ch in steps["acceleration_consistency"]["channels"].values():
-        assert abs(ch["rms_ratio"] - 1.0) < 0.02
+        assert abs(ch["gain"] - 1.0) < 0.01
     # noise from quiet data, never below the quantisation floor
     for fl in steps["velocity_kalman"]["floors"]:
         assert fl["meas_var_m2"] >= fl["quantisation_floor_meas_var_m2"]

@@ -88,3 +88,11 @@ def test_signal_fault(case: FaultCase, run: Run) -> None:
         assert (column, kind) in csv_marks(row), (floor, column, kind, row.get("flags"))
         assert kind in page[(expect.stem, floor, column, "exp")], (floor, column)
     assert_moved_cells_marked(run.clean, TARGET, run.out, expect.stem)
+
+
+def test_the_suite_has_every_signal_fault_of_issue_20() -> None:
+    names = {c.name for c in SIGNAL_CASES}
+    assert len(names) == len(SIGNAL_CASES) >= 10
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "faults.md").read_text(encoding="utf-8")
+    for c in SIGNAL_CASES:
+        assert f"`{c.name}`" in doc, c.name

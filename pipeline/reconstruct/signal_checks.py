@@ -21,6 +21,7 @@ docs/outputs.md ("Quality flags from the cross-checks").
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -114,11 +115,13 @@ GLITCH_NOISE_SIGMAS = 8.0
 GLITCH_PEAK_FACTOR = 1.5
 
 
+@functools.lru_cache(maxsize=32)
 def second_difference_gain(lowpass_hz: float, order: int, dt_s: float) -> float:
     """``integral |h(t + dt) - 2 h(t) + h(t - dt)| dt`` of the analog Butterworth's
     impulse response ``h`` (zero before the impulse): the largest second difference at
     step ``dt_s`` its output can have per unit of its input's peak
-    (``|d2 y| <= gain * max |x|``, reached by the input of that kernel's signs)."""
+    (``|d2 y| <= gain * max |x|``, reached by the input of that kernel's signs); cached
+    (every channel of a DAQ has the same filter)."""
     b, a = scipy.signal.butter(int(order), 2.0 * np.pi * float(lowpass_hz), analog=True)
     k = 64
     step = dt_s / k

@@ -152,7 +152,7 @@ def acceleration_checks(
     check: dict[str, dict[str, float]] = {}
     flags: list[QualityFlag] = []
     for name, d, a in places:
-        _ratio, rel, snr = acc_consistency(d, a, fs, config.check_lowpass_hz, evaluate, quiet)
+        ratio, rel, snr = acc_consistency(d, a, fs, config.check_lowpass_hz, evaluate, quiet)
         g = band_gain(d, a, fs, band, evaluate, x_derivative=2)
         judged = not snr < config.check_min_snr  # NaN (no quiet noise) counts as judged
         check[name] = {
@@ -160,6 +160,7 @@ def acceleration_checks(
             "n_bins": g.n_bins,
             "f_lo_hz": g.f_lo_hz,
             "f_hi_hz": g.f_hi_hz,
+            "rms_ratio": ratio,
             "rel_rms_diff": rel,
             "snr": snr,
             "judged": judged,

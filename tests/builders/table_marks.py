@@ -7,9 +7,11 @@ every cell of a faulty trial that moved from the clean run is marked, in
 from __future__ import annotations
 
 import csv
+import json
 import math
 from html.parser import HTMLParser
 from pathlib import Path
+from typing import Any
 
 #: table1.csv's numeric columns (a marked or empty one must not hold a wrong number).
 NUMBERS = (
@@ -19,6 +21,12 @@ NUMBERS = (
     "disp_reduction_pct",
     "acc_reduction_pct",
 )
+
+
+def summary_trials(out: Path) -> dict[str, dict[str, Any]]:
+    """``summary.json``'s trial entries by stem."""
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    return {t["stem"]: t for t in summary["trials"]}
 
 
 def table1_rows(out: Path, stem: str | None = None) -> list[dict[str, str]]:

@@ -16,7 +16,6 @@ rows), and the raw folder unchanged by the run.
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +37,7 @@ from tests.builders.faults import (
 )
 from tests.builders.outputs import numbers_only_config
 from tests.builders.raw_files import tree_sha256
-from tests.builders.table_marks import NUMBERS, csv_marks, page_cells
+from tests.builders.table_marks import NUMBERS, csv_marks, page_cells, summary_trials
 
 pytestmark = pytest.mark.slow
 
@@ -60,7 +59,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
     config = numbers_only_config(root)  # what the faults change is not in the figures
     clean = root / "clean"
     process_day(base, clean, config=config, jobs=1, use_cache=False)
-    assert [t["status"] for t in _trials(clean).values()] == ["processed"] * len(STEMS)
+    assert [t["status"] for t in summary_trials(clean).values()] == ["processed"] * len(STEMS)
     day = root / "faults" / "2026-12-12"
     expect = fault_day(base, day, CASES)
     raw_before = tree_sha256(day)
@@ -68,11 +67,6 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
     process_day(day, out, config=config, jobs=1, use_cache=False)
     assert tree_sha256(day) == raw_before  # raw files are read-only to processing
     return Run(clean, out, day, expect)
-
-
-def _trials(out: Path) -> dict[str, dict[str, Any]]:
-    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    return {t["stem"]: t for t in summary["trials"]}
 
 
 def _flag_texts(trial: dict[str, Any]) -> list[str]:
@@ -144,7 +138,7 @@ def _check_page_mark(page: Path, expect: Expect) -> None:
 
 
 def test_base_day_trials_are_bit_identical_to_a_clean_run(run: Run) -> None:
-    trials = _trials(run.out)
+    trials = summary_trials(run.out)
     clean_t1, t1 = _table1(run.clean), _table1(run.out)
     for stem in STEMS:
         assert trials[stem]["status"] == "processed", stem
@@ -152,18 +146,18 @@ def test_base_day_trials_are_bit_identical_to_a_clean_run(run: Run) -> None:
             a = (run.clean / "trials" / stem / name).read_bytes()
             assert (run.out / "trials" / stem / name).read_bytes() == a, f"{stem}/{name}"
         assert _rows(t1, stem) == _rows(clean_t1, stem), stem
-        assert trials[stem]["flags"] == _trials(run.clean)[stem]["flags"], stem
+        assert trials[stem]["flags"] == summary_trials(run.clean)[stem]["flags"], stem
 
 
 def test_every_file_is_listed_and_no_stray_one(run: Run) -> None:
     stems = set(STEMS) | {case_stem(i, c) for i, c in enumerate(CASES)}
-    assert set(_trials(run.out)) == stems
+    assert set(summary_trials(run.out)) == stems
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_fault(case: FaultCase, run: Run) -> None:
     expect = run.expect[case.name]
-    t = _trials(run.out)[expect.stem]
+    t = summary_trials(run.out)[expect.stem]
     if expect.error is not None:
         assert t["status"] == "failed"
         assert t["error"] == expect.error

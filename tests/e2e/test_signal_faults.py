@@ -11,7 +11,6 @@ The clean base day raises none of the new checks.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ from tests.builders.table_marks import (
     assert_moved_cells_marked,
     csv_marks,
     page_cells,
+    summary_trials,
     table1_rows,
 )
 
@@ -61,24 +61,19 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
     return Run(clean, out, expect)
 
 
-def _trials(out: Path) -> dict[str, dict[str, Any]]:
-    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    return {t["stem"]: t for t in summary["trials"]}
-
-
 def _kinds(trial: dict[str, Any]) -> set[str]:
     return {f["kind"] for f in trial.get("quality_flags", [])}
 
 
 def test_clean_base_day_raises_no_signal_check(run: Run) -> None:
     for stem in STEMS:
-        assert not _kinds(_trials(run.clean)[stem]) & SIGNAL_KINDS, stem
+        assert not _kinds(summary_trials(run.clean)[stem]) & SIGNAL_KINDS, stem
 
 
 @pytest.mark.parametrize("case", SIGNAL_CASES, ids=[c.name for c in SIGNAL_CASES])
 def test_signal_fault(case: FaultCase, run: Run) -> None:
     expect = run.expect[case.name]
-    t = _trials(run.out)[expect.stem]
+    t = summary_trials(run.out)[expect.stem]
     assert t["status"] == "processed", t.get("error")
     rows = table1_rows(run.out, expect.stem)
     page = page_cells(run.out)

@@ -151,6 +151,14 @@ class FlagKind(StrEnum):
     #: config nor in the ``floor1_vel`` record: the lab's default was assumed (topic
     #: ``/model/velocity_chain``: marks every simulated cell and the margins).
     VELOCITY_CHAIN_ASSUMED = "velocity_chain_assumed"
+    # signal cross-checks from the sensors' physics (pipeline.reconstruct.signal_checks)
+    #: Samples that change faster than the channel's anti-alias filter allows (repaired).
+    GLITCH = "glitch"
+    #: A 50/60 Hz mains line or harmonic above the channel's noise floor.
+    MAINS_LINE = "mains_line"
+    #: A displacement's (relative to the base) or load cell's zero that moved between
+    #: the quiet windows before and after the excitation.
+    ZERO_DRIFT = "zero_drift"
 
 
 @dataclass(frozen=True)

@@ -128,8 +128,11 @@ def flag_cells(flag: QualityFlag, acc_in_disp: bool = False) -> frozenset[Cell]:
     trial for a flag without a topic, e.g. ``limit_cycle``, ``cut_off``, ``truncated``;
     none for :data:`NO_MARK_KINDS`; the simulated cells for ``low_margin``). A
     ``sensor_consistency`` flag marks both sensors of its place: the accelerometer and
-    the displacement transducer; a ``controller_record`` flag every simulated cell (the
-    re-simulation runs the recorded law)."""
+    the displacement transducer; a ``kalman_innovation`` flag (on a floor's
+    displacement) the floor's accelerometer too; a ``resim_error`` flag the experiment's
+    cell beside the simulated one (the disagreement cannot say which side is wrong); a
+    ``controller_record`` flag every simulated cell (the re-simulation runs the recorded
+    law)."""
     if flag.kind in NO_MARK_KINDS:
         return frozenset()
     if flag.kind == FlagKind.LOW_MARGIN:
@@ -147,6 +150,11 @@ def flag_cells(flag: QualityFlag, acc_in_disp: bool = False) -> frozenset[Cell]:
     if flag.kind == FlagKind.SENSOR_CONSISTENCY and flag.topic.endswith("_acc"):
         partner = topic_cells(flag.topic[: -len("_acc")] + "_disp", acc_in_disp) or frozenset()
         cells = cells | partner
+    if flag.kind == FlagKind.KALMAN_INNOVATION and flag.topic.endswith("_disp"):
+        partner = topic_cells(flag.topic[: -len("_disp")] + "_acc", acc_in_disp) or frozenset()
+        cells = cells | partner
+    if flag.kind == FlagKind.RESIM_ERROR:  # either side may be the wrong one
+        cells = cells | {("exp", column, floor) for _source, column, floor in cells}
     return cells
 
 

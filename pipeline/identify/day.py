@@ -45,13 +45,12 @@ from pipeline.identify.actuator import (
     identify_tendon_stiffness,
 )
 from pipeline.identify.mass_scale import MassScale, identify_mass_scale
-from pipeline.identify.model_choice import story_stiffness_read_off
+from pipeline.identify.model_choice import frame_stiffness
 from pipeline.identify.model_draws import joint_covariance, scalar_covariance
 from pipeline.identify.quality import fit_flags
 from pipeline.identify.structure import (
     IdentificationRun,
     StructureID,
-    equivalent_story_stiffness,
     identify_structure,
 )
 from pipeline.physics.models import DEFAULT_ACTUATOR
@@ -466,35 +465,27 @@ def _frame_stiffness(
     their scale (the fitted stiffnesses scale with it), added to the fit's."""
     k_fit = np.asarray(sid.story_stiffness_N_per_m, float)
     se_k = np.hypot(np.asarray(sid.stderr["story_stiffness_N_per_m"], float), k_fit * mass_rel_se)
-    frame_K = None
-    if sid.structure_model == "general" and sid.stiffness_K_N_per_m is not None:
-        # the full stiffness less the tendons (at the control floor, wherever it is);
-        # its story stiffnesses are the equivalent shear building's
-        frame_K = np.array(sid.stiffness_K_N_per_m, float)
-        frame_K[c - 1, c - 1] -= kh
-        if np.any(np.linalg.eigvalsh(frame_K) <= 0):
-            raise ValueError(
-                f"identify_day: the frame's stiffness {frame_K.tolist()} N/m is not "
-                f"positive definite (k_h {kh:.6g} N/m)"
-            )
-        start = story_stiffness_read_off(frame_K)  # the branch nearest the K itself
-        k_frame = equivalent_story_stiffness(sid.masses_kg, frame_K, start)
-        se_frame = se_k.copy()
+    general = sid.structure_model == "general" and sid.stiffness_K_N_per_m is not None
+    frame_K, k_frame = frame_stiffness(
+        sid.masses_kg, kh, c,
+        tested_K=sid.stiffness_K_N_per_m if general else None, tested_story_N_per_m=k_fit,
+    )  # fmt: skip
+    if frame_K is not None and np.any(np.linalg.eigvalsh(frame_K) <= 0):
+        raise ValueError(
+            f"identify_day: the frame's stiffness {frame_K.tolist()} N/m is not "
+            f"positive definite (k_h {kh:.6g} N/m)"
+        )
+    se_frame = se_k.copy()
+    if frame_K is not None or c == 1:
+        # the brace comes off the control floor's story (of the general K, or of story 1)
         se_frame[c - 1] = math.hypot(se_k[c - 1], kh_se or 0.0)
-        return _FrameStiffness(k_fit, se_k, k_frame, se_frame, frame_K)
-    if c == 1:
-        k_frame = k_fit.copy()
-        k_frame[0] -= kh
-        se_frame = se_k.copy()
-        se_frame[0] = math.hypot(se_k[0], kh_se or 0.0)
-    else:
-        k_frame, se_frame = k_fit, se_k
     if np.any(k_frame <= 0):
         raise ValueError(
             f"identify_day: frame story stiffness {k_frame.tolist()} N/m is not "
             f"positive (tested {k_fit.tolist()}, k_h {kh:.6g} N/m)"
         )
-    return _FrameStiffness(tested=k_fit, tested_stderr=se_k, frame=k_frame, frame_stderr=se_frame)
+    return _FrameStiffness(tested=k_fit, tested_stderr=se_k, frame=k_frame,
+                           frame_stderr=se_frame, frame_K=frame_K)  # fmt: skip
 
 
 def _model_stderr(

@@ -49,11 +49,13 @@ from pipeline.physics.structure import (
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "JACKKNIFED",
     "CandidateFit",
     "FitCriteria",
     "bic",
     "choose_model",
     "equivalent_story_stiffness",
+    "frame_stiffness",
     "general_candidate",
     "general_jackknife",
     "model_selection",
@@ -169,6 +171,36 @@ def story_stiffness_read_off(K: np.ndarray) -> np.ndarray:
     return np.append(first, -np.diag(K, 1))
 
 
+def frame_stiffness(
+    masses_kg: np.ndarray,
+    locked_brace_N_per_m: float,
+    control_floor: int,
+    *,
+    tested_K: np.ndarray | None = None,
+    tested_story_N_per_m: np.ndarray | None = None,
+) -> tuple[np.ndarray | None, np.ndarray]:
+    """The frame alone from the structure as tested: ``(frame K, story stiffnesses)``
+    (N/m). Given the general model's full stiffness ``tested_K``: it less the locked
+    brace at the control floor, and the story stiffnesses of its equivalent shear
+    building (:func:`equivalent_story_stiffness`, started from the frame K's own
+    :func:`story_stiffness_read_off`, the branch nearest the K itself). Else the shear
+    model's ``tested_story_N_per_m``, story 1 less the brace when the tendons act on
+    floor 1 (elsewhere the fit holds the brace apart), and ``None`` for K. Nothing is
+    checked (a caller that must refuse a non-positive frame does)."""
+    c = int(control_floor) - 1
+    if tested_K is not None:
+        frame_K = np.array(tested_K, float)
+        frame_K[c, c] -= locked_brace_N_per_m
+        start = story_stiffness_read_off(frame_K)
+        return frame_K, equivalent_story_stiffness(np.asarray(masses_kg, float), frame_K, start)
+    if tested_story_N_per_m is None:
+        raise ValueError("frame_stiffness: give tested_K or tested_story_N_per_m")
+    story = np.array(tested_story_N_per_m, float)
+    if c == 0:
+        story[0] -= locked_brace_N_per_m
+    return None, story
+
+
 def general_candidate(
     shear_prob: StructureProblem,
     theta_shear: np.ndarray,
@@ -263,6 +295,13 @@ def bic(chi2_total: float, n_params: int, n_residuals: int) -> float:
     return n * math.log(chi2_total / n) + n_params * math.log(n)
 
 
+#: The general model's errors :func:`general_jackknife` resamples, in its replicates'
+#: order. The masses (the ratios to the control floor) are among them: with the
+#: Jacobian's alone, on the frame days the upper floors' masses were 0.2-0.5 % off
+#: against stated errors of 0.12-0.18 % (z down to -2.8).
+JACKKNIFED = ("story_stiffness_N_per_m", "damping_ratios", "frequencies_hz", "masses_kg")
+
+
 def general_jackknife(
     general: CandidateFit, welch: WelchFRF, n_avg: float, block: int, max_nfev: int = 10
 ) -> dict[str, np.ndarray]:
@@ -272,8 +311,9 @@ def general_jackknife(
     solution (at most ``max_nfev`` evaluations); ``sqrt((g - 1) / g sum (x_i - mean)^2)``
     over the ``g`` replicates times ``t_0.975(g - 1) / z_0.975`` (the replicates' few
     degrees of freedom: a 2-sigma interval is Student's 95 % one), floored by the
-    Jacobian's (taken back to the data's scatter); the other errors (the stiffness
-    matrix, the dashpot) are the Jacobian's. Empty with fewer than 3 blocks.
+    Jacobian's (taken back to the data's scatter), for the parameters of
+    :data:`JACKKNIFED`; the other errors (the stiffness matrix, the dashpot) are the
+    Jacobian's. Empty with fewer than 3 blocks.
 
     The Jacobian treats the H1 bins as independent; the window and the leakage kernel
     correlate neighbouring bins, and on the shear fit, where both are computed, the
@@ -300,7 +340,8 @@ def general_jackknife(
                               x_scale=1.0, max_nfev=max_nfev)  # fmt: skip
         Kb = prob.matrices(rb.x)[0] - prob.added_K
         draws.append(np.concatenate([equivalent_story_stiffness(prob.masses(rb.x), Kb, k0),
-                                     prob.damping(rb.x), prob.frequencies(rb.x)]))  # fmt: skip
+                                     prob.damping(rb.x), prob.frequencies(rb.x),
+                                     prob.masses(rb.x)]))  # fmt: skip
     D = np.array(draws)
     g = D.shape[0]
     # a standard deviation from g replicates is itself uncertain (g - 1 degrees of
@@ -311,7 +352,7 @@ def general_jackknife(
     unscale = 1.0 / math.sqrt(general.chi2) if general.chi2 > 0 else math.nan
     # the rest (the stiffness matrix, the dashpot) keep the Jacobian's
     out = {key: np.asarray(v, float) * unscale for key, v in general.se_jac.items()}
-    for j, key in enumerate(("story_stiffness_N_per_m", "damping_ratios", "frequencies_hz")):
+    for j, key in enumerate(JACKKNIFED):
         out[key] = np.maximum(jack[j * n : (j + 1) * n], out[key])
     return out
 

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.data import IdentifiedModel, ParameterCovariance
-from pipeline.identify.model_choice import equivalent_story_stiffness
+from pipeline.identify.model_choice import frame_stiffness
 from pipeline.physics.structure import (
     StructuralModel,
     modal_damping_matrix,
@@ -110,24 +110,18 @@ def model_with_parameters(model: IdentifiedModel, values: np.ndarray) -> Identif
     central_locked = model.locked_brace_N_per_m
     stories = _indexed(cov, values, "tested_story_stiffness_N_per_m")
     upper = _indexed(cov, values, "tested_stiffness_K_N_per_m")
-    frame_K = None
     if upper:
         K_t = np.zeros((n, n))
         for (i, j), v in upper.items():
             K_t[i, j] = K_t[j, i] = v
-        frame_K = K_t.copy()
-        frame_K[c, c] -= locked
-        story = equivalent_story_stiffness(m, frame_K, model.story_stiffness_N_per_m)
+        frame_K, story = frame_stiffness(m, locked, c + 1, tested_K=K_t)
     elif stories:
         k_fit = np.array([stories[(i,)] for i in range(n)])
-        # as identify_day: story 1 fitted as tested; elsewhere the fit held the brace apart
-        story = k_fit.copy()
-        if c == 0:
-            story[0] -= locked
+        frame_K, story = frame_stiffness(m, locked, c + 1, tested_story_N_per_m=k_fit)
         K_t = shear_stiffness_matrix(story)
         K_t[c, c] += locked
     else:
-        story = np.asarray(model.story_stiffness_N_per_m, float)
+        frame_K, story = None, np.asarray(model.story_stiffness_N_per_m, float)
         K_t = shear_stiffness_matrix(story)
         K_t[c, c] += central_locked
     zeta = _indexed(cov, values, "damping_ratios")

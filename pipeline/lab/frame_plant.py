@@ -13,10 +13,11 @@ displacement). The structure:
 
 (C includes the dashpot at the control floor). The linear part is stepped exactly over
 each sub-step ``h / substeps`` (zero-order hold,
-:func:`pipeline.physics.discretise.discretise`): the actuator command is constant
-over a physics step (the DAC holds it, and its delay is a whole number of steps), the
-table's acceleration is taken at each sub-step's midpoint
-(linear between the physics grid's instants), and the piston's friction
+:func:`pipeline.physics.discretise.discretise`): the controller's command is
+constant over a physics step (the DAC holds it, and its delay is a whole number of
+steps), the actuator test's open-loop command (``command_linear``) and the table's
+acceleration are taken at each sub-step's midpoint (linear between the physics grid's
+instants, as the DAQ's emulation records them), and the piston's friction
 ``F_c tanh(x_p' / v_s)`` is evaluated at the start of each sub-step and held over it
 (explicit). At the default 4 sub-steps (16 kHz) the friction's stiffness
 ``F_c / (v_s m_p)`` times the sub-step is about 0.1.
@@ -144,27 +145,30 @@ def step_plant(plant: FramePlant, h_s: float, substeps: int) -> SteppedPlant:
 
 
 def advance(sp: SteppedPlant, state: np.ndarray, cmd: np.ndarray, ground: np.ndarray,
-            k0: int, k1: int, states_out: np.ndarray) -> None:  # fmt: skip
+            k0: int, k1: int, states_out: np.ndarray, *,
+            command_linear: bool = False) -> None:  # fmt: skip
     """Step physics steps ``k0 .. k1 - 1`` in place: ``state`` is the state at ``k0`` and
     is left at ``k1``; ``states_out[k]`` receives the state at ``k`` (``k0 < k <= k1``).
-    ``cmd[k]`` is the servo's command over step ``k``, ``ground[k]`` the table's
-    acceleration at grid instant ``k``."""
+    ``cmd[k]`` is the servo's command over step ``k`` (held: a DAC's output), or with
+    ``command_linear`` at grid instant ``k``, linear between instants as the table's
+    acceleration (an analog signal, as the DAQ's emulation records it); ``ground[k]``
+    the table's acceleration at grid instant ``k``."""
     p = sp.plant
     friction_N = p.friction_N if math.isfinite(p.friction_N) else 0.0
     _advance(sp.Phi, sp.g_cmd, sp.g_ground, sp.g_friction, state, cmd, ground, friction_N,
              p.friction_velocity_m_s, p.i_piston_vel, sp.substeps, k0, k1,
-             states_out)  # fmt: skip
+             states_out, command_linear)  # fmt: skip
 
 
 @numba.njit(cache=True)
 def _advance(Phi, g_cmd, g_ground, g_fric, s, cmd, w, f_c, v_s, i_v, substeps, k0, k1,
-             out):  # pragma: no cover - compiled  # fmt: skip
+             out, cmd_linear):  # pragma: no cover - compiled  # fmt: skip
     ns = Phi.shape[0]
     snew = np.empty(ns)
     for k in range(k0, k1):
-        c = cmd[k]
         for sub in range(substeps):
             frac = (sub + 0.5) / substeps
+            c = cmd[k] + (cmd[k + 1] - cmd[k]) * frac if cmd_linear else cmd[k]
             wk = w[k] + (w[k + 1] - w[k]) * frac
             f = f_c * np.tanh(s[i_v] / v_s)
             for m in range(ns):

@@ -16,7 +16,8 @@ the same plan, grid, table, sensors, DAQ, topics, truth and writer
   quantization, and commands ``x_cmd = x_c,measured + u / k_h,nominal``; the servo
   follows it after its command delay;
 * ``actuator_identification``: the table still, the servo driven open loop by the
-  test command (after its command delay).
+  test command (after its command delay; linear between the grid's instants, the
+  signal the DAQ records as ``actuator_cmd``).
 
 The accelerometers (``base_acc``, ``floor<i>_acc``) carry 1/f noise (:func:`pink_noise`)
 beside the white noise of their sensor spec.
@@ -111,7 +112,11 @@ def _run(
             m1 = min(n_sim + 1, g.k_start + c.size)
             cmd_dac[g.k_start : m1] = c[: m1 - g.k_start]
             _delayed(cmd_dac, delay, 0, n_sim + 1, servo_cmd)
-        advance(sp, s, servo_cmd, ground, 0, n_sim, states)
+        # the open-loop test command is an analog signal, linear between the grid's
+        # instants (as the DAQ records it, and as the shear rig applies it); a held
+        # command here would reach the servo half a physics step (0.125 ms) later
+        # than the recorded one
+        advance(sp, s, servo_cmd, ground, 0, n_sim, states, command_linear=True)
         return _Run(plant, states, cmd_dac, u_ctrl, feedback, delay)
     cf = rig.control_floor - 1
     k_cmd = rig.nominal_tendon_horizontal_stiffness_N_per_m

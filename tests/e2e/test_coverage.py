@@ -5,8 +5,7 @@ with the truth. Per parameter group at least 90 % of the identified parameters l
 within 2 sigma of truth (unresolved ones, flagged with their reason, apart), and the
 issue's accuracy targets hold. ``scripts/stderr_coverage.py`` prints the same table.
 
-Groups that still fail are marked ``xfail`` with the measured reason (docs/virtual-lab.md,
-"Coverage of the stated errors")."""
+The measured table is in docs/virtual-lab.md, "Coverage of the stated errors"."""
 
 from __future__ import annotations
 
@@ -30,17 +29,6 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 #: The share of a group's parameters within 2 sigma of truth the issue requires.
 MIN_SHARE = 0.90
-#: Groups that fail on the frame rig with every other part of issue 21 merged, with the
-#: measured reason (model-form biases the stated errors do not cover); ``xfail`` only
-#: while the share is below 90 %.
-KNOWN_FAILING: dict[str, str] = {
-    "masses": "frame rig: the general model's mass ratios of the upper floors come out "
-    "0.1-0.5 % low against stated errors of 0.03-0.18 % (z -2.3 to -2.8; 35/40 within 2 "
-    "sigma): a model-form bias not yet in the stated error",
-    "actuator": "frame rig: the order-2 servo's delay comes out 0.09-0.22 ms long (within "
-    "the 0.5 ms target) against stated errors of 0.035-0.07 ms (z +2.4 to +4.5; 24/30): a "
-    "model-form bias (friction, the piston) the same over the band, not yet in the error",
-}
 
 
 @pytest.fixture(scope="module")
@@ -63,8 +51,6 @@ def test_the_days_span_both_rigs_and_both_heights(results: list[DayCoverage]) ->
 @pytest.mark.parametrize("group", GROUPS)
 def test_share_within_two_sigma(results: list[DayCoverage], group: str) -> None:
     row = next(g for g in coverage_table(results) if g.group == group)
-    if group in KNOWN_FAILING and row.share < MIN_SHARE:
-        pytest.xfail(f"{group}: {row.covered}/{row.n}: {KNOWN_FAILING[group]}")
     assert row.n > 0
     assert row.share >= MIN_SHARE, format_table([row])
     for reason in row.unresolved:  # an unresolved parameter says why

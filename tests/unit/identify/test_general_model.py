@@ -129,3 +129,30 @@ def test_bic_estimates_the_noise_scale() -> None:
     assert shear < general
     assert general - shear == pytest.approx(1.484, abs=1e-3)
     assert bic(43.6 * 978, 6) - bic(1.0 * 974, 10) > 3000
+
+
+@pytest.mark.parametrize("control_floor", [1, 2])
+def test_frame_stiffness_takes_the_brace_off_the_control_floor(control_floor: int) -> None:
+    """A shear building as tested (the brace on the control floor): the general branch
+    gives back the frame's K and, its equivalent shear building being itself, its story
+    stiffnesses; the shear branch takes the brace off story 1 only where the tendons
+    act on floor 1 (elsewhere the shear fit holds it apart)."""
+    from pipeline.identify.model_choice import frame_stiffness
+
+    m = np.array([1000.0, 990.0, 1010.0])
+    k = np.array([1.5e6, 1.3e6, 1.1e6])
+    brace = 5.0e5
+    c = control_floor - 1
+    K_t = shear_stiffness_matrix(k)
+    K_t[c, c] += brace
+    frame_K, story = frame_stiffness(m, brace, control_floor, tested_K=K_t)
+    assert frame_K is not None
+    assert_allclose(frame_K, shear_stiffness_matrix(k), rtol=1e-12)
+    assert_allclose(story, k, rtol=1e-9)
+    tested = k.copy()
+    tested[0] += brace if control_floor == 1 else 0.0
+    none, story = frame_stiffness(m, brace, control_floor, tested_story_N_per_m=tested)
+    assert none is None
+    assert_allclose(story, k, rtol=1e-12)
+    with pytest.raises(ValueError, match="tested_K or tested_story"):
+        frame_stiffness(m, brace, control_floor)

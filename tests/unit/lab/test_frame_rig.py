@@ -126,10 +126,12 @@ def _servo_plant(sv: ServoHydraulic) -> FramePlant:
                       state_names=())  # fmt: skip
 
 
-def _run(plant: FramePlant, cmd: np.ndarray, h: float = 2.5e-4) -> np.ndarray:
+def _run(plant: FramePlant, cmd: np.ndarray, h: float = 2.5e-4, *,
+         command_linear: bool = False) -> np.ndarray:  # fmt: skip
     sp = step_plant(plant, h, 4)
     states = np.zeros((cmd.size, plant.n_states))
-    advance(sp, np.zeros(plant.n_states), cmd, np.zeros(cmd.size), 0, cmd.size - 1, states)
+    advance(sp, np.zeros(plant.n_states), cmd, np.zeros(cmd.size), 0, cmd.size - 1, states,
+            command_linear=command_linear)  # fmt: skip
     return states
 
 
@@ -147,16 +149,22 @@ def test_servo_steady_state_is_command_over_feedback_gain() -> None:
         assert states[-1, 3] == pytest.approx(1e-3 / sv.feedback_gain, rel=1e-4)
 
 
-def test_servo_frequency_response_and_bandwidth_match_its_transfer_function() -> None:
+@pytest.mark.parametrize("command_linear", [False, True])
+def test_servo_frequency_response_and_bandwidth_match_its_transfer_function(
+    command_linear: bool,
+) -> None:
     sv = _servo()
     h = 2.5e-4
     for f in (5.0, 20.0, 50.0, 90.0):
         t = h * np.arange(round(2.0 / h) + 1)
-        states = _run(_servo_plant(sv), 1e-3 * np.cos(2 * np.pi * f * t), h)
+        states = _run(_servo_plant(sv), 1e-3 * np.cos(2 * np.pi * f * t), h,
+                      command_linear=command_linear)  # fmt: skip
         last = t > 1.0
         sim = _amplitude(t[last], states[last, 3], f) / 1e-3
-        # the command is held over each step: half a step of delay
-        expected = _servo_tf(sv, np.array([f]))[0] * np.exp(-1j * np.pi * f * h)
+        # a command held over each step (a DAC's) comes half a step late; one linear
+        # between the instants (the actuator test's, as the DAQ records it) does not
+        late_s = 0.0 if command_linear else h / 2
+        expected = _servo_tf(sv, np.array([f]))[0] * np.exp(-2j * np.pi * f * late_s)
         assert abs(sim) == pytest.approx(abs(expected), rel=2e-3)
         assert np.angle(sim / expected) == pytest.approx(0.0, abs=2e-3)
     np.testing.assert_allclose(sv.stroke_response(np.array([3.0, 40.0]), KH),

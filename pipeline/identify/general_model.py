@@ -8,7 +8,8 @@ comes from the measured control force, :mod:`pipeline.identify.mass_scale`), and
 * the other floors' masses relative to it: the weighed ones times free ratios
   :math:`r_i` (:math:`n - 1` parameters, as logarithms): with :math:`K` symmetric,
   :math:`M^{-1}K` fixes the mass ratios (measured on the frame day: 1.0021 +- 0.0009 and
-  1.0047 +- 0.0009 against the true 1.0028 and 1.0057);
+  1.0047 +- 0.0009, the Jacobian's errors, against the true 1.0028 and 1.0057; the
+  stated errors are the jackknife's, :data:`pipeline.identify.model_choice.JACKKNIFED`);
 
 * a general symmetric positive-definite stiffness :math:`K = L L^T` (:math:`L` lower
   triangular, its diagonal positive: :math:`n(n+1)/2` parameters, the diagonal as

@@ -60,7 +60,7 @@ def test_share_within_two_sigma(results: list[DayCoverage], group: str) -> None:
 def test_accuracy_targets(results: list[DayCoverage]) -> None:
     """Frequencies within 0.5 %, damping within 25 % or flagged unresolved, story
     stiffness within 2 % and delay within 0.5 ms, on both rigs (measured: stiffness
-    within 1.23 %, delay within 0.34 ms)."""
+    within 1.15 %, delay within 0.10 ms)."""
     for r in results:
         v = r.validation
         assert v["frequencies_hz"]["max_abs_error_pct"] <= 0.5, r.day.label

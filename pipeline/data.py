@@ -448,6 +448,12 @@ class Kinematics:
     #: The floors whose displacement and velocity are that model-based estimate
     #: (``floors_without_displacement`` once estimated, else empty).
     model_estimated_floors: tuple[int, ...] = ()
+    #: The piston's force ``k_h x_a`` (N) under the paper's command formulation: the
+    #: applied tendon force ``control_force_N`` plus ``k_h x_c`` (``x_c`` the control
+    #: floor's displacement, ``k_h`` the identified tendon stiffness), set by the day
+    #: command after identification (:func:`pipeline.reconstruct.forces.with_piston_force`);
+    #: None under the brace-cancelling formulation. :func:`shown_control_force_N`.
+    piston_force_N: np.ndarray | None = None
 
     @property
     def n_stories(self) -> int:
@@ -578,8 +584,8 @@ class ModelDrawPeaks:
     """A trial re-simulated with models drawn from the identified covariance
     (:func:`pipeline.resimulate.model_draw_peaks`): per draw (rows) the peak relative
     displacement (m) and absolute acceleration (m/s^2) of every floor (columns) and the
-    peak control force (N), over ``t >= 0``; ``seed`` and the number of draws made
-    them."""
+    peak control force (N, :func:`shown_control_force_N`'s), over ``t >= 0``; ``seed``
+    and the number of draws made them."""
 
     rel_disp_m: np.ndarray
     abs_acc_m_s2: np.ndarray
@@ -605,6 +611,18 @@ class SimulationResult:
     flags: tuple[QualityFlag, ...] = ()
     #: The peaks of the same trial re-simulated with drawn models (earthquake trials).
     model_draws: ModelDrawPeaks | None = None
+    #: The piston's force ``k_h x_a`` (N) of the re-simulation, where the trial's
+    #: kinematics carry the piston force (the paper's command formulation); else None.
+    piston_force_N: np.ndarray | None = None
+
+
+def shown_control_force_N(obj: Kinematics | SimulationResult) -> np.ndarray:
+    """The control force Table 1, the error and criteria tables, the plots and the
+    recordings show (N): the piston's force ``k_h x_a`` where the trial has it (the
+    paper's command formulation, the law's force), else the applied tendon force
+    ``control_force_N`` (the brace-cancelling formulation, where the two are the law's
+    force alike)."""
+    return obj.control_force_N if obj.piston_force_N is None else obj.piston_force_N
 
 
 # ----------------------------------------------------------------------- loop health

@@ -40,6 +40,7 @@ from pipeline.data import (
     ProcessingStep,
     QualityFlag,
     Trial,
+    shown_control_force_N,
 )
 from pipeline.physics.control import ControlLaw
 from pipeline.physics.loop import (
@@ -266,14 +267,17 @@ def _peak_lag(a: np.ndarray, b: np.ndarray, max_lag: int) -> float:
 
 def force_tracking(trial: Trial, kin: Kinematics) -> ForceTracking:
     """RMS of (applied - commanded) force and the applied force's lag, over the
-    samples after the start event where both are finite (NaN without a command)."""
+    samples after the start event where both are finite (NaN without a command). The
+    applied force is the one that follows the command: the piston's ``k_h x_a`` under
+    the paper's command formulation (``x_cmd = u / k_h``), else the tendon force
+    (:func:`~pipeline.data.shown_control_force_N`)."""
     nan = math.nan
     cmd = trial.controller_force_cmd_N
     if cmd is None:
         return ForceTracking(nan, nan, nan)
     t = kin.t_s
     c = np.asarray(cmd, float)
-    f = np.asarray(kin.control_force_N, float)
+    f = np.asarray(shown_control_force_N(kin), float)
     ok = response_samples(t) & np.isfinite(c) & np.isfinite(f)
     if int(ok.sum()) < _MIN_WINDOW_SAMPLES:
         return ForceTracking(nan, nan, nan)

@@ -20,7 +20,10 @@ For every trial:
 * controlled trials use the tendon loop (``x_cmd = x_c + u / k_h,nominal``, force
   ``k_h (x_a - x_c)``); uncontrolled and identification trials the structure as
   tested with the actuator locked (the load cells then read the passive tendon force
-  ``-k_h x_c``);
+  ``-k_h x_c``); where the trial's kinematics carry the piston's force (the paper's
+  command formulation, :func:`pipeline.physics.recorded_controller.shows_piston_force`)
+  the simulation gives its own, ``k_h x_a`` = its tendon force plus ``k_h x_c``
+  (:attr:`SimulationResult.piston_force_N`);
 * feedback (``ResimulateConfig.feedback``): ``"ideal"`` - the law reads the model's
   exact relative displacements and velocities; ``"sensor_model"`` - it reads the
   displacements and the output of a model of the lab's analog low-pass +
@@ -62,6 +65,7 @@ from pipeline.data import (
     QualityFlag,
     SimulationResult,
     Trial,
+    shown_control_force_N,
 )
 from pipeline.identify.model_draws import draw_models
 from pipeline.memory import finite_pair
@@ -83,6 +87,7 @@ from pipeline.physics.simulate import (
     with_analog_velocity,
 )
 from pipeline.reconstruct.channels import PreparedChannel, anti_alias_compensated
+from pipeline.reconstruct.forces import piston_force_N
 from pipeline.response import j_rms_and_peak, response_rows
 
 log = logging.getLogger(__name__)
@@ -149,7 +154,19 @@ def resimulate(
     t_out, input_steps, timing, run = _trial_run(trial, kin, model, cfg, reconstruct_config)
     steps = (*input_steps, *run.steps, _resimulate_step(trial, model, timing, run.feedback))
     sim = _on_output_grid(trial, t_out, run, steps)
+    if kin.piston_force_N is not None:
+        sim = dataclasses.replace(sim, piston_force_N=_piston_force(sim, model))
     return dataclasses.replace(sim, flags=resim_flags(kin, sim, model.control_floor))
+
+
+def _piston_force(sim: SimulationResult, model: IdentifiedModel) -> np.ndarray:
+    """The re-simulation's piston force ``k_h x_a``: its applied tendon force plus the
+    model's ``k_h`` times its control-floor displacement (the model's tendons,
+    ``k_h (x_a - x_c)``, so exactly ``k_h`` times its piston)."""
+    c = model.control_floor - 1
+    k_h = model.tendon_horizontal_stiffness_N_per_m
+    force = piston_force_N(sim.control_force_N, np.asarray(sim.rel_disp_m)[:, c], k_h)
+    return np.asarray(force, dtype=SAMPLE_DTYPE)
 
 
 def _trial_run(
@@ -197,7 +214,8 @@ def model_draw_peaks(
     """The trial re-simulated (as :func:`resimulate`, the same loop) with each of the
     drawn ``models`` (:func:`day_model_draws`); per draw the peaks over the simulation
     grid (t >= 0) of every floor's relative displacement and absolute acceleration and
-    of the control force. ``None`` without models."""
+    of the control force (the piston's ``k_h x_a``, the drawn model's ``k_h``, where
+    ``kin`` has the piston force, as :func:`resimulate`). ``None`` without models."""
     cfg = config or ResimulateConfig()
     if not models:
         return None
@@ -214,6 +232,9 @@ def model_draw_peaks(
             else:
                 c, k_h = run.passive_force
                 f = -k_h * outs[0][:, c]
+            if kin.piston_force_N is not None:
+                c = drawn.control_floor - 1
+                f = piston_force_N(f, outs[0][:, c], drawn.tendon_horizontal_stiffness_N_per_m)
             force[j] = max(force[j], float(np.max(np.abs(f))))
     return ModelDrawPeaks(
         rel_disp_m=disp, abs_acc_m_s2=acc, control_force_N=force, seed=cfg.model_draw_seed
@@ -526,8 +547,8 @@ def resim_flags(
         "/sim/control_force_kN",
         f"control force on floor {control_floor}",
         t,
-        kin.control_force_N[keep],
-        sim.control_force_N,
+        shown_control_force_N(kin)[keep],
+        shown_control_force_N(sim),
         math.inf,
     )
     return tuple(flags)

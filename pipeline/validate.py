@@ -48,6 +48,7 @@ from pipeline.data import FlagKind, IdentifiedModel, Kinematics, SimulationResul
 from pipeline.formats.outputs import NOT_IDENTIFIED
 from pipeline.formats.truth import (
     ABS_ACC,
+    ACTUATOR_DISP,
     BASE_ACC,
     CONTROL_FORCE,
     REL_DISP,
@@ -155,8 +156,27 @@ def _floor_errors(
     return out
 
 
+def _piston_force_errors(
+    force_N: np.ndarray | None,
+    idx: np.ndarray | slice,
+    at: Callable[[str], np.ndarray],
+    table: TruthTable,
+    true_k_h_N_per_m: float | None,
+) -> dict[str, Any] | None:
+    """The piston force's errors (:func:`error_stats`) against the true piston's
+    ``k_h x_a`` (the true tendon stiffness times the true ``actuator_disp_m``); None
+    where the signal has no piston force, or the truth no piston or stiffness."""
+    if force_N is None or true_k_h_N_per_m is None or ACTUATOR_DISP not in table.columns:
+        return None
+    return error_stats(np.asarray(force_N)[idx], true_k_h_N_per_m * at(ACTUATOR_DISP))
+
+
 def validate_kinematics(
-    kin: Kinematics, truth_df: TruthTable | pd.DataFrame, *, t_min_s: float | None = 0.0
+    kin: Kinematics,
+    truth_df: TruthTable | pd.DataFrame,
+    *,
+    t_min_s: float | None = 0.0,
+    true_k_h_N_per_m: float | None = None,
 ) -> dict[str, Any]:
     """Reconstruction errors of one trial against its truth table.
 
@@ -178,7 +198,9 @@ def validate_kinematics(
         ``floors``: per ``floor<i>``: ``rel_disp`` (``kin.rel_disp_m``), ``abs_acc``
         (each :func:`error_stats`), ``rel_vel``: one entry per velocity estimate plus
         ``best`` (``kin.rel_vel_m_s``), and ``rel_disp_by_method``: one entry per
-        displacement estimate; ``control_force``, ``base_acc``; the time
+        displacement estimate; ``control_force`` (the applied tendon force, as the
+        truth's), ``piston_force`` (where ``kin`` has the piston's ``k_h x_a``, against
+        ``true_k_h_N_per_m`` times the true piston displacement), ``base_acc``; the time
         matching (``time_match``, ``max_dt_s``, ``n_samples``, ``t_span_s``, maybe
         ``note``); and the headline numbers, worst over floors, at the top level
         (``disp_rms_err_pct``, ``vel_rms_err_pct``, ``acc_rms_err_pct``,
@@ -205,6 +227,9 @@ def validate_kinematics(
     if CONTROL_FORCE in table.columns:
         force = error_stats(np.asarray(kin.control_force_N)[idx], at(CONTROL_FORCE))
         out["control_force"] = force
+    piston = _piston_force_errors(kin.piston_force_N, idx, at, table, true_k_h_N_per_m)
+    if piston is not None:
+        out["piston_force"] = piston
     if BASE_ACC in table.columns:
         out["base_acc"] = error_stats(np.asarray(kin.base_acc_m_s2)[idx], at(BASE_ACC))
     out.update(worst_errors_summary(floors, force, methods))
@@ -212,7 +237,11 @@ def validate_kinematics(
 
 
 def validate_simulation(
-    sim: SimulationResult, truth_df: TruthTable | pd.DataFrame, *, t_min_s: float | None = 0.0
+    sim: SimulationResult,
+    truth_df: TruthTable | pd.DataFrame,
+    *,
+    t_min_s: float | None = 0.0,
+    true_k_h_N_per_m: float | None = None,
 ) -> dict[str, Any]:
     """Errors of a re-simulation against the true response (as
     :func:`validate_kinematics`, one velocity: ``rel_vel.best``)."""
@@ -230,6 +259,9 @@ def validate_simulation(
     if CONTROL_FORCE in table.columns:
         force = error_stats(np.asarray(sim.control_force_N)[idx], at(CONTROL_FORCE))
         out["control_force"] = force
+    piston = _piston_force_errors(sim.piston_force_N, idx, at, table, true_k_h_N_per_m)
+    if piston is not None:
+        out["piston_force"] = piston
     out.update(worst_errors_summary(floors, force, []))
     return to_jsonable(out)
 
@@ -514,6 +546,11 @@ class _DayTruth:
     rig: TruthRig
     trials: Mapping[str, TruthTable]
 
+    @property
+    def true_k_h_N_per_m(self) -> float:
+        """The true tendons' horizontal stiffness (the piston force's truth)."""
+        return float(self.rig.tendon_horizontal_stiffness_N_per_m)
+
     @classmethod
     def of(cls, truth: Truth) -> _DayTruth:
         return cls(truth.rig, {s: truth_table(df) for s, df in truth.trials.items()})
@@ -562,7 +599,9 @@ def _validate_reconstructions(
             notes.append(f"{stem}: no {TRUTH_DIR}/{trial_file_name(stem)}")
             continue
         try:
-            recon[stem] = validate_kinematics(kins[stem], df, t_min_s=t_min_s)
+            recon[stem] = validate_kinematics(
+                kins[stem], df, t_min_s=t_min_s, true_k_h_N_per_m=truth.true_k_h_N_per_m
+            )
         except ValueError as exc:
             notes.append(f"{stem}: reconstruction not validated: {exc}")
     return recon, notes
@@ -579,7 +618,9 @@ def _validate_simulations(
         if df is None:
             continue
         try:
-            sims[stem] = validate_simulation(sims_in[stem], df, t_min_s=t_min_s)
+            sims[stem] = validate_simulation(
+                sims_in[stem], df, t_min_s=t_min_s, true_k_h_N_per_m=truth.true_k_h_N_per_m
+            )
         except ValueError as exc:
             notes.append(f"{stem}: simulation not validated: {exc}")
     return sims, notes

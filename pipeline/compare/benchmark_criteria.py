@@ -31,12 +31,16 @@ response window (``t >= 0``). A superscript 0 marks the uncontrolled trial of th
 excitation and scale (:func:`pipeline.compare.peaks.find_reference`), of the same
 source: the experiment's criteria are normalised by the measured uncontrolled trial,
 the simulation's by the simulated one. The trials of a day are designed at equal peak
-applied force, so J5 is the same for every law of a record by design.
+force (the applied tendon force; the piston's under the paper's command formulation),
+so J5 is the same for every law of a record by design.
 
 The piston displacement is the measured ``/actuator/disp`` where the trial has it; for
 the simulation (and a trial without that channel) it is the displacement that gives
-the control force through the identified tendons, ``y = x_c + f / k_h`` (``x_c`` the
-control floor's displacement), with ``stroke_source`` saying which.
+the applied tendon force through the identified tendons, ``y = x_c + F / k_h`` (``F``
+the tendon force, ``x_c`` the control floor's displacement), with ``stroke_source``
+saying which. Under the paper's command formulation ``f`` is the piston's force
+``k_h x_a`` (:func:`pipeline.data.shown_control_force_N`), the force the laws are
+designed at: an uncontrolled trial's is about 0.
 """
 
 from __future__ import annotations
@@ -132,7 +136,8 @@ def trial_criteria_inputs(
         stroke = np.asarray(measured, dtype=float)[mask]
         stroke_source = "measured"
     else:
-        stroke = x[:, control_floor - 1] + f / k_h_N_per_m
+        tendon_f = np.asarray(obj.control_force_N, dtype=float)[mask]
+        stroke = x[:, control_floor - 1] + tendon_f / k_h_N_per_m
         stroke_source = "force/k_h"
     stroke_rate = np.gradient(stroke, t) if t.size > 1 else np.full_like(stroke, np.nan)
     power = f * stroke_rate

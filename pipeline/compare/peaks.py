@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pipeline.data import G_M_S2, DayReportInput, TrialResult
+from pipeline.data import G_M_S2, DayReportInput, TrialResult, shown_control_force_N
 from pipeline.formats.outputs import TABLE1_FLAGS_COLUMN
 from pipeline.memory import row_selection
 from pipeline.response import j_rms_and_peak, response_rows, response_samples
@@ -164,6 +164,14 @@ def day_control_floor(day: DayReportInput) -> int:
     return int(day.settings.get("control_floor", 1))
 
 
+def day_shows_piston_force(day: DayReportInput) -> bool:
+    """Whether Table 1's control force is the piston's ``k_h x_a`` (the paper's command
+    formulation): every earthquake trial with kinematics has it
+    (:attr:`~pipeline.data.Kinematics.piston_force_N`), and there is one."""
+    kins = [r.kinematics for r in earthquake_trials(day) if r.kinematics is not None]
+    return bool(kins) and all(k.piston_force_N is not None for k in kins)
+
+
 def controller_order(result: TrialResult) -> int | None:
     """The order of the trial's modified bang-bang law, None for other laws."""
     if result.controller is not None and result.controller.order is not None:
@@ -180,11 +188,13 @@ def trial_law_name(result: TrialResult) -> str:
 
 
 def source_signals(result: TrialResult, source: str) -> tuple[np.ndarray, ...] | None:
-    """``(t_s, rel_disp_m, abs_acc_m_s2, control_force_N)`` of one source, or None."""
+    """``(t_s, rel_disp_m, abs_acc_m_s2, control_force_N)`` of one source, or None; the
+    force the tables show (:func:`~pipeline.data.shown_control_force_N`: the piston's
+    ``k_h x_a`` under the paper's command formulation)."""
     obj = result.kinematics if source == "exp" else result.simulation
     if obj is None:
         return None
-    return obj.t_s, obj.rel_disp_m, obj.abs_acc_m_s2, obj.control_force_N
+    return obj.t_s, obj.rel_disp_m, obj.abs_acc_m_s2, shown_control_force_N(obj)
 
 
 PEAK_AND_RMS_COLUMNS = (

@@ -113,8 +113,10 @@ def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
     ``base_acc_m_s2``, ``floor<i>_rel_vel_<method>_m_s`` for every velocity estimate
     (methods in :data:`VELOCITY_METHODS` order, then any others),
     ``floor<i>_rel_disp_<method>_m`` for every displacement estimate (``kalman_smoothed``
-    is ``floor<i>_rel_disp_m``; ``difference`` the two transducers' difference), and
-    ``actuator_disp_m`` when present.
+    is ``floor<i>_rel_disp_m``; ``difference`` the two transducers' difference),
+    ``actuator_disp_m`` when present, and ``piston_force_N`` (the piston's ``k_h x_a``,
+    :attr:`~pipeline.data.Kinematics.piston_force_N`) under the paper's command
+    formulation.
     """
     cols: dict[str, np.ndarray] = {"t_s": np.asarray(kin.t_s, dtype=float)}
     n = kin.n_stories
@@ -135,12 +137,15 @@ def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
             cols[f"floor{i + 1}_rel_disp_{m}_m"] = d[:, i]
     if kin.actuator_disp_m is not None:
         cols["actuator_disp_m"] = kin.actuator_disp_m
+    if kin.piston_force_N is not None:
+        cols["piston_force_N"] = kin.piston_force_N
     return cols
 
 
 def simulation_columns(sim: SimulationResult) -> dict[str, np.ndarray]:
     """The ``simulation.parquet`` columns (same as ``kinematics.parquet``), in order
-    (views of the simulation's arrays)."""
+    (views of the simulation's arrays): ``force_cmd_N`` and ``piston_force_N`` where the
+    simulation has them."""
     cols: dict[str, np.ndarray] = {"t_s": sim.t_s}
     n = sim.rel_disp_m.shape[1]
     for i in range(n):
@@ -152,6 +157,8 @@ def simulation_columns(sim: SimulationResult) -> dict[str, np.ndarray]:
     cols["control_force_N"] = sim.control_force_N
     if sim.force_cmd_N is not None:
         cols["force_cmd_N"] = sim.force_cmd_N
+    if sim.piston_force_N is not None:
+        cols["piston_force_N"] = sim.piston_force_N
     return cols
 
 

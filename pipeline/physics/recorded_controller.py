@@ -24,12 +24,15 @@ optional in docs/raw-format.md, and a record's keys beyond the format's are kept
   (50 Hz second-order Butterworth, 100 Hz differentiator corner). Never silently:
   loop health raises ``velocity_chain_assumed`` (topic ``/model/velocity_chain``: it
   marks every simulated cell of the trial, and its margins) naming each parameter
-  assumed (:func:`velocity_chain_sources`).
+  assumed (:func:`velocity_chain_sources`);
+* whose control force the tables show: the piston's ``k_h x_a`` under the paper's
+  formulation (:func:`shows_piston_force`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -38,6 +41,7 @@ from pipeline.data import ControllerMeta, FlagKind, QualityFlag, Trial
 from pipeline.formats.raw import FORCE_CMD_TOPIC, SWITCHING_TOPIC
 from pipeline.physics.control import (
     BRACE_CANCELLING,
+    PAPER_FORMULATION,
     ControlLaw,
     LinearFeedback,
     check_command_formulation,
@@ -58,6 +62,7 @@ __all__ = [
     "controller_law",
     "controller_record_flags",
     "recorded_controller_inputs",
+    "shows_piston_force",
     "trial_law",
     "velocity_chain",
     "velocity_chain_sources",
@@ -96,6 +101,18 @@ def command_formulation(controller: ControllerMeta | None) -> str:
         controller.extra.get("command_formulation", BRACE_CANCELLING),
         "controller record's command_formulation",
     )
+
+
+def shows_piston_force(trial: Trial, day_trials: Sequence[Trial]) -> bool:
+    """Whether the trial's control force is reported as the piston's ``k_h x_a``: a
+    trial with a ``controller`` record under the paper's command formulation; a trial
+    without one (uncontrolled, identification: the actuator locked) when every
+    ``controller`` record of the day (``day_trials``) is under the paper's, so that its
+    rows are compared with the controlled trials' on one force."""
+    if trial.controller is not None:
+        return command_formulation(trial.controller) == PAPER_FORMULATION
+    formulations = {command_formulation(t.controller) for t in day_trials if t.controller}
+    return formulations == {PAPER_FORMULATION}
 
 
 def trial_law(trial: Trial) -> ControlLaw:

@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline import compare
+from pipeline.compare.peaks import day_shows_piston_force
 from pipeline.data import DayReportInput, LoopHealth, TrialResult
 from pipeline.io import atomic_write_text, csv_text, safe_join
 from pipeline.report import plots
@@ -607,7 +608,8 @@ def write_day_report(
     *,
     plots: bool = True,
 ) -> list[Path]:
-    """Write the day's report into ``out_dir``.
+    """Write the day's report into ``out_dir``; ``ValueError`` if a trial's stem is not a
+    plain file name, or two trials share a stem.
 
     Parameters
     ----------
@@ -627,11 +629,6 @@ def write_day_report(
     list of pathlib.Path
         The files written: ``table1.csv``, ``table1.tex``, ``trials/<stem>.html`` per
         trial, ``index.html`` (last).
-
-    Raises
-    ------
-    ValueError
-        If a trial's stem is not a plain file name, or two trials share a stem.
     """
     out_dir = Path(out_dir)
     stems = [r.outcome.stem for r in day.trials]
@@ -645,6 +642,7 @@ def write_day_report(
     control_floor = day.model.control_floor if day.model is not None else 1
 
     t1 = compare.table1(day)
+    piston = day_shows_piston_force(day)
     peaks = compare.peaks_table(day)
     errs = compare.errors_table(day)
     criteria = compare.benchmark_criteria(day)
@@ -655,7 +653,7 @@ def write_day_report(
     written: list[Path] = []
 
     written += _write_tables(out_dir, {"table1.csv": csv_text(t1),
-                                       "table1.tex": table1_tex(blocks, day.day),
+                                       "table1.tex": table1_tex(blocks, day.day, piston),
                                        "criteria.csv": csv_text(criteria)})  # fmt: skip
 
     feedback = str(day.settings.get("feedback", "unknown"))
@@ -701,6 +699,7 @@ def write_day_report(
         model_flags=model_flag_rows(day.model),
         columns=COLUMNS,
         control_floor=control_floor,
+        piston_force=piston,
         trials=trials,
         loop_trials=[t for t in trials if t["loop_health"] is not None],
         advantage_rows=day_advantage_rows(t1),

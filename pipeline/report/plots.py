@@ -11,7 +11,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
 
-from pipeline.data import G_M_S2, FrequencyResponse, LoopHealth, TrialResult
+from pipeline.data import G_M_S2, FrequencyResponse, LoopHealth, TrialResult, shown_control_force_N
 from pipeline.response import response_rows
 
 EXP_STYLE = {"color": "black", "linewidth": 0.9, "label": "experiment"}
@@ -82,7 +82,8 @@ def time_histories_png(
     reference: TrialResult | None = None,
 ) -> str | None:
     """The paper's Fig. 4 for one trial: top-floor relative displacement and absolute
-    acceleration and the control force on the control floor, experiment against
+    acceleration and the control force on the control floor (the piston's ``k_h x_a``
+    under the paper's command formulation), experiment against
     simulation, over ``t >= 0``; ``None`` without kinematics.
 
     ``reference``: the uncontrolled trial of the same excitation, drawn (experiment)
@@ -93,6 +94,11 @@ def time_histories_png(
         return None
     i = (floor if floor is not None else k.n_stories) - 1
     ref = reference.kinematics if reference is not None else None
+    force_label = (
+        f"control force, floor {control_floor} (kN)"
+        if k.piston_force_N is None
+        else "piston force k_h x_a (kN)"
+    )
     # fixed margins: a constrained layout costs as much as drawing the figure
     fig = Figure(figsize=(10.0, 7.0))
     fig.subplots_adjust(left=0.08, right=0.985, top=0.985, bottom=0.07, hspace=0.08)
@@ -100,7 +106,7 @@ def time_histories_png(
     series = [
         (f"floor {i + 1} rel. displacement (cm)", lambda o: o.rel_disp_m[:, i] * 100.0),
         (f"floor {i + 1} abs. acceleration (g)", lambda o: o.abs_acc_m_s2[:, i] / G_M_S2),
-        (f"control force, floor {control_floor} (kN)", lambda o: o.control_force_N / 1000.0),
+        (force_label, lambda o: shown_control_force_N(o) / 1000.0),
     ]
     for j, (ax, (label, get)) in enumerate(zip(axes, series, strict=True)):
         # one full-length signal at a time (a long run's are 3.6 M samples each)

@@ -12,14 +12,15 @@ Entity paths of a trial recording (``write_trial_rrd``), ``i`` = 1..n_stories:
   displacement (cm), experiment (reconstructed kinematics) and re-simulation;
 * ``/exp/floor<i>/abs_acc_g``, ``/sim/floor<i>/abs_acc_g`` - absolute acceleration (g);
 * ``/exp/control_force_kN``, ``/sim/control_force_kN`` - control force on the control
-  floor (kN);
+  floor (kN), the one the tables show (:func:`pipeline.data.shown_control_force_N`: the
+  piston's ``k_h x_a`` under the paper's command formulation, its series so named);
 * ``/exp/base_acc_g`` - the measured table (base) acceleration (g);
 * ``/structure/base`` - the table, a static box;
 * ``/structure/floor<i>`` - floor ``i`` as a box at height ``i * story_height_m``,
   displaced horizontally (x) by ``exaggeration`` times the measured relative
   displacement, decimated to ``structure_rate_hz`` (default 50 Hz);
 * ``/structure/columns`` - the four corner columns as line strips through the floors;
-* ``/structure/tendon_force`` - the control force as an arrow from the tendons' base
+* ``/structure/tendon_force`` - the applied tendon force as an arrow from the tendons' base
   anchor towards floor 1, its length ``|force| / max|force|`` times the tendon length
   (pointing back when the force is negative);
 * ``/description`` - a text document stating the exaggeration and these conventions;
@@ -69,6 +70,7 @@ from pipeline.data import (
     QualityFlag,
     SimulationResult,
     TrialResult,
+    shown_control_force_N,
 )
 from pipeline.io import tmp_prefix
 from pipeline.report.decimate import minmax_envelope
@@ -134,8 +136,9 @@ def _send_source(
         _series_style(rec, p, f"{label} floor {floor}", color)
         _send_scalars(rec, p, obj.t_s, _f64(obj.abs_acc_m_s2[:, i]) / G_M_S2)
     p = f"/{source}/control_force_kN"
-    _series_style(rec, p, f"{label} control force", color)
-    _send_scalars(rec, p, obj.t_s, _f64(obj.control_force_N) / 1000.0)
+    what = "control force" if obj.piston_force_N is None else "piston force k_h x_a"
+    _series_style(rec, p, f"{label} {what}", color)
+    _send_scalars(rec, p, obj.t_s, _f64(shown_control_force_N(obj)) / 1000.0)
 
 
 def decimation_step(t_s: np.ndarray, rate_hz: float) -> int:
@@ -357,7 +360,7 @@ def _panel_signal(k: Kinematics, panel: str) -> np.ndarray:
     if panel == "base":
         return np.asarray(k.base_acc_m_s2, float) / G_M_S2
     if panel == "control_force_kN":
-        return np.asarray(k.control_force_N, float) / 1000.0
+        return np.asarray(shown_control_force_N(k), float) / 1000.0
     floor, q = panel[5:].split("/")
     i = int(floor) - 1
     if q == "rel_disp_cm":
@@ -585,7 +588,7 @@ def write_day_rrd(path: Path, day: DayReportInput) -> Path:
             _send_scalars(rec, p, k.t_s, _f64(k.rel_disp_m[:, n - 1]) * 100.0)
             p = day_entity(stem, "exp", "control_force_kN")
             _series_style(rec, p, f"{label} (exp)", color)
-            _send_scalars(rec, p, k.t_s, _f64(k.control_force_N) / 1000.0)
+            _send_scalars(rec, p, k.t_s, _f64(shown_control_force_N(k)) / 1000.0)
             s = r.simulation
             if s is not None:
                 p = day_entity(stem, "sim", f"floor{n}/rel_disp_cm")

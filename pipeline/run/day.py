@@ -47,6 +47,7 @@ from pipeline.data import (
 )
 from pipeline.ingest.trial import read_trial_meta
 from pipeline.io import atomic_write_json, safe_join, to_jsonable
+from pipeline.physics.recorded_controller import shows_piston_force
 from pipeline.run.cache import StageCache, code_version, make_key
 from pipeline.run.executors import WRITE_FAULT_ERRNOS, Executor, raise_write_fault
 from pipeline.run.folders import CACHE_DIR, file_size, input_hashes, stem
@@ -213,14 +214,17 @@ def _estimate_floors(
     failed: Mapping[str, TrialOutcome],
     model: IdentifiedModel,
 ) -> dict[str, TrialOutcome]:
-    """Floors without a displacement transducer estimated through the day's model, in
-    ``good`` and ``recon.trials``; a trial whose estimate fails fails."""
+    """Floors without a displacement transducer estimated through the day's model, and
+    the piston's force where the tables show it (``shows_piston_force``), in ``good`` and
+    ``recon.trials``; a trial whose estimate fails fails."""
     now_failed = {}
+    day_trials = [f.trial for f in good.values()]
     for s, reconstructed in good.items():
         if s in failed:
             continue
         try:
-            good[s] = recon.trials[s] = with_model_estimate(reconstructed, model, day.cfg)
+            piston = shows_piston_force(reconstructed.trial, day_trials)
+            good[s] = recon.trials[s] = with_model_estimate(reconstructed, model, day.cfg, piston)
         except Exception as exc:  # the trial fails, the day goes on
             why = f"model-based estimate failed: {type(exc).__name__}: {exc}"
             log.error("%s: %s", s, why)
@@ -261,7 +265,8 @@ def _resimulate(
     for s in stems:
         kin = good[s].kinematics
         assert kin is not None
-        key = resimulate_key(day.cfg, reconstruct_keys[s], ident.key)
+        piston = kin.piston_force_N is not None
+        key = resimulate_key(day.cfg, reconstruct_keys[s], ident.key, piston)
         k_key = kinematics_key(kin, reconstruct_keys[s], ident.key)
         k_rel, s_rel = f"trials/{s}/kinematics.parquet", f"trials/{s}/simulation.parquet"
         out_keys[k_rel], out_keys[s_rel] = k_key, key

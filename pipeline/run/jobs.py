@@ -194,24 +194,34 @@ def identify_model(
 
 
 def with_model_estimate(
-    reconstructed: ReconstructedTrial, model: IdentifiedModel, cfg: PipelineConfig
+    reconstructed: ReconstructedTrial,
+    model: IdentifiedModel,
+    cfg: PipelineConfig,
+    piston_force: bool = False,
 ) -> ReconstructedTrial:
     """The reconstructed trial with its floors without a displacement transducer estimated
-    through the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`); unchanged when
-    every floor has one."""
+    through the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`), and with
+    ``piston_force`` the piston's force ``k_h x_a`` from the identified tendon stiffness
+    (:func:`pipeline.reconstruct.forces.with_piston_force`, on the estimated floors);
+    unchanged when every floor has a transducer and ``piston_force`` is false."""
     kin = reconstructed.kinematics
-    if kin is None or not kin.needs_model_estimate:
+    if kin is None or not (kin.needs_model_estimate or piston_force):
         return reconstructed
-    from pipeline.reconstruct.unmeasured_floors import estimate_unmeasured_floors
+    if kin.needs_model_estimate:
+        from pipeline.reconstruct.unmeasured_floors import estimate_unmeasured_floors
 
-    est = estimate_unmeasured_floors(reconstructed.trial, kin, model, cfg.reconstruct)
-    return dataclasses.replace(reconstructed, kinematics=est)
+        kin = estimate_unmeasured_floors(reconstructed.trial, kin, model, cfg.reconstruct)
+    if piston_force:
+        from pipeline.reconstruct.forces import with_piston_force
+
+        kin = with_piston_force(kin, model.tendon_horizontal_stiffness_N_per_m, model.control_floor)
+    return dataclasses.replace(reconstructed, kinematics=kin)
 
 
 def kinematics_key(kin: Kinematics, reconstruct_key: str, model_key: str) -> str:
     """What a trial's ``kinematics.parquet`` is made from: its reconstructed, and the model
-    too when floors were estimated through it."""
-    if not kin.model_estimated_floors:
+    too when floors were estimated through it or it has the piston force."""
+    if not kin.model_estimated_floors and kin.piston_force_N is None:
         return reconstruct_key
     return make_key("kinematics", code_version(), reconstruct_key, model_key)
 
@@ -237,10 +247,14 @@ class ResimulateJob:
     drawn_models: tuple[IdentifiedModel, ...] = ()
 
 
-def resimulate_key(cfg: PipelineConfig, reconstruct_key: str, model_key: str) -> str:
+def resimulate_key(
+    cfg: PipelineConfig, reconstruct_key: str, model_key: str, piston_force: bool = False
+) -> str:
     """The key of a trial's re-simulation (the reconstruction config it also reads is
-    in ``reconstruct_key``)."""
-    return make_key("resim", code_version(), cfg.hash("resimulate"), reconstruct_key, model_key)
+    in ``reconstruct_key``; ``piston_force``: it gives the piston's force too, which
+    the day's other records decide for an uncontrolled trial)."""
+    parts = [cfg.hash("resimulate"), reconstruct_key, model_key]
+    return make_key("resim", code_version(), *parts, *(["piston_force"] if piston_force else []))
 
 
 def resimulate_and_write(job: ResimulateJob) -> tuple[SimulationResult, bool]:

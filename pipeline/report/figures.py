@@ -29,12 +29,14 @@ FORMATS = ("pdf", "png", "svg")
 @dataclass(frozen=True)
 class TableHistories:
     """A trial's time histories as its Parquet table holds them (SI units, columns
-    ``t_s``, ``floor<i>_rel_disp_m``, ``floor<i>_abs_acc_m_s2``, ``control_force_N``)."""
+    ``t_s``, ``floor<i>_rel_disp_m``, ``floor<i>_abs_acc_m_s2``, ``control_force_N``,
+    and ``piston_force_N`` where the trial shows the piston's force)."""
 
     t_s: np.ndarray
     rel_disp_m: np.ndarray  # (n_samples, n_floors)
     abs_acc_m_s2: np.ndarray  # (n_samples, n_floors)
     control_force_N: np.ndarray
+    piston_force_N: np.ndarray | None = None
 
 
 def read_histories(path: Path) -> TableHistories | None:
@@ -50,7 +52,8 @@ def read_histories(path: Path) -> TableHistories | None:
     )
     disp = [f"floor{i}_rel_disp_m" for i in floors]
     acc = [f"floor{i}_abs_acc_m_s2" for i in floors]
-    table = pq.read_table(path, columns=["t_s", *disp, *acc, "control_force_N"])
+    piston = ["piston_force_N"] if "piston_force_N" in names else []
+    table = pq.read_table(path, columns=["t_s", *disp, *acc, "control_force_N", *piston])
 
     def col(name: str) -> np.ndarray:
         return table.column(name).to_numpy().astype(float)
@@ -60,6 +63,7 @@ def read_histories(path: Path) -> TableHistories | None:
         rel_disp_m=np.column_stack([col(c) for c in disp]),
         abs_acc_m_s2=np.column_stack([col(c) for c in acc]),
         control_force_N=col("control_force_N"),
+        piston_force_N=col("piston_force_N") if piston else None,
     )
 
 

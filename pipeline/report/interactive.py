@@ -30,7 +30,7 @@ from typing import Any, Protocol
 import markupsafe
 import numpy as np
 
-from pipeline.data import G_M_S2, FrequencyResponse, LoopHealth
+from pipeline.data import G_M_S2, FrequencyResponse, LoopHealth, shown_control_force_N
 from pipeline.io import atomic_write_bytes
 from pipeline.report.decimate import minmax_envelope
 from pipeline.response import response_rows
@@ -64,16 +64,23 @@ class Histories(Protocol):
     def abs_acc_m_s2(self) -> np.ndarray: ...
     @property
     def control_force_N(self) -> np.ndarray: ...
+    @property
+    def piston_force_N(self) -> np.ndarray | None: ...
 
 
 #: The Fig. 4 panels: label and the values shown (cm, g, kN) of a floor index ``i``.
-def history_panels(i: int, control_floor: int) -> list[tuple[str, Any]]:
+def history_panels(i: int, control_floor: int, piston: bool = False) -> list[tuple[str, Any]]:
     """The three panels of the paper's Fig. 4 for floor index ``i`` (0-based): axis
-    label and a function of a :class:`Histories` giving the values in cm, g and kN."""
+    label and a function of a :class:`Histories` giving the values in cm, g and kN; the
+    force the tables show (:func:`pipeline.data.shown_control_force_N`: with ``piston``
+    the piston's ``k_h x_a``, the paper's command formulation)."""
+    force_label = (
+        "piston force k_h x_a (kN)" if piston else f"control force, floor {control_floor} (kN)"
+    )
     return [
         (f"floor {i + 1} rel. displacement (cm)", lambda o: o.rel_disp_m[:, i] * 100.0),
         (f"floor {i + 1} abs. acceleration (g)", lambda o: o.abs_acc_m_s2[:, i] / G_M_S2),
-        (f"control force, floor {control_floor} (kN)", lambda o: o.control_force_N / 1000.0),
+        (force_label, lambda o: shown_control_force_N(o) / 1000.0),
     ]
 
 
@@ -170,7 +177,8 @@ def time_histories_figure(
     layout: dict[str, Any] = {"xaxis": axis_layout("time (s)", anchor="y3")}
     annotations = []
     domains = _stacked_domains(3)
-    for j, (label, get) in enumerate(history_panels(i, control_floor)):
+    panels = history_panels(i, control_floor, exp.piston_force_N is not None)
+    for j, (label, get) in enumerate(panels):
         yname = "y" if j == 0 else f"y{j + 1}"
         layout["yaxis" if j == 0 else f"yaxis{j + 1}"] = axis_layout(
             label, domain=domains[j], anchor="x"

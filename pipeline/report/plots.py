@@ -56,7 +56,7 @@ def time_histories(
     axes = fig.subplots(3, 1, sharex=True)
     ref_name = f"uncontrolled ({ref_label}), experiment"
     for j, (ax, (label, get)) in enumerate(
-        zip(axes, history_panels(i, control_floor), strict=True)
+        zip(axes, history_panels(i, control_floor, exp.piston_force_N is not None), strict=True)
     ):
         if ref is not None and ref.rel_disp_m.shape[1] > i and j < 2:
             tr, yr = after_start(ref.t_s, get(ref))

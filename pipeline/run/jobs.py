@@ -194,12 +194,17 @@ def identify_model(
 
 
 def with_model_estimate(
-    reconstructed: ReconstructedTrial, model: IdentifiedModel, cfg: PipelineConfig
+    reconstructed: ReconstructedTrial,
+    model: IdentifiedModel,
+    cfg: PipelineConfig,
+    piston_force: bool = False,
 ) -> ReconstructedTrial:
     """The reconstructed trial with its floors without a displacement transducer estimated
-    through the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`), and its
+    through the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`), its
     load cells checked against the identified k_h
-    (:func:`pipeline.reconstruct.checks.tendon_stiffness_check`)."""
+    (:func:`pipeline.reconstruct.checks.tendon_stiffness_check`), and with
+    ``piston_force`` the piston's force ``k_h x_a`` from the identified tendon stiffness
+    (:func:`pipeline.reconstruct.forces.with_piston_force`, on the estimated floors)."""
     kin = reconstructed.kinematics
     if kin is None:
         return reconstructed
@@ -210,6 +215,10 @@ def with_model_estimate(
 
         kin = estimate_unmeasured_floors(reconstructed.trial, kin, model, cfg.reconstruct)
     kin = tendon_stiffness_check(kin, model, cfg.reconstruct)  # the load cells against k_h
+    if piston_force:
+        from pipeline.reconstruct.forces import with_piston_force
+
+        kin = with_piston_force(kin, model.tendon_horizontal_stiffness_N_per_m, model.control_floor)
     if kin is reconstructed.kinematics:
         return reconstructed
     return dataclasses.replace(reconstructed, kinematics=kin)
@@ -217,8 +226,8 @@ def with_model_estimate(
 
 def kinematics_key(kin: Kinematics, reconstruct_key: str, model_key: str) -> str:
     """What a trial's ``kinematics.parquet`` is made from: its reconstructed, and the model
-    too when floors were estimated through it."""
-    if not kin.model_estimated_floors:
+    too when floors were estimated through it or it has the piston force."""
+    if not kin.model_estimated_floors and kin.piston_force_N is None:
         return reconstruct_key
     return make_key("kinematics", code_version(), reconstruct_key, model_key)
 
@@ -244,10 +253,14 @@ class ResimulateJob:
     drawn_models: tuple[IdentifiedModel, ...] = ()
 
 
-def resimulate_key(cfg: PipelineConfig, reconstruct_key: str, model_key: str) -> str:
+def resimulate_key(
+    cfg: PipelineConfig, reconstruct_key: str, model_key: str, piston_force: bool = False
+) -> str:
     """The key of a trial's re-simulation (the reconstruction config it also reads is
-    in ``reconstruct_key``)."""
-    return make_key("resim", code_version(), cfg.hash("resimulate"), reconstruct_key, model_key)
+    in ``reconstruct_key``; ``piston_force``: it gives the piston's force too, which
+    the day's other records decide for an uncontrolled trial)."""
+    parts = [cfg.hash("resimulate"), reconstruct_key, model_key]
+    return make_key("resim", code_version(), *parts, *(["piston_force"] if piston_force else []))
 
 
 def resimulate_and_write(job: ResimulateJob) -> tuple[SimulationResult, bool]:

@@ -18,6 +18,7 @@ Data flow (see ``docs/architecture.md``)::
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -120,8 +121,44 @@ class FlagKind(StrEnum):
     # loop health (pipeline.loop_health)
     #: The quiet pre-start force above 5 % of u_max.
     LIMIT_CYCLE = "limit_cycle"
-    #: The law's gain margin on the identified loop below 1.5.
+    #: The identified loop's robustness below a threshold at a break point (gain margin
+    #: below 1.5, phase margin below 30 deg, sensitivity peak above 2).
     LOW_MARGIN = "low_margin"
+    # record checks (issue 20, part 2: pipeline.ingest.record_checks,
+    # pipeline.physics.recorded_controller, pipeline.run.record_checks)
+    #: The ``controller`` record does not reproduce ``/controller/force_cmd`` (or
+    #: ``/controller/switching``) from the controller's recorded inputs: gains, alpha or
+    #: the law (marks the simulated cells).
+    CONTROLLER_RECORD = "controller_record"
+    #: The ``rig`` record against the data (masses against the measured control force,
+    #: tendon geometry against the identified k_h) or against the day's other trials.
+    RIG_RECORD = "rig_record"
+    #: The record ends before its excitation does, whatever ``trial_end`` says.
+    TRUNCATED = "truncated"
+    #: A topic the trial's kind needs is not in the file (``/table/drive``,
+    #: ``/controller/force_cmd``, ``/controller/switching``): what it feeds is null.
+    MISSING_TOPIC = "missing_topic"
+    #: The events contradict the data: a stop before the start, shaking inside the
+    #: quiet window before the start.
+    EVENT_ORDER = "event_order"
+    #: Not a fault: which uncontrolled trial of a record is the reductions' reference
+    #: when there are several (marks no cell).
+    REFERENCE_CHOICE = "reference_choice"
+    #: The day's model could not be identified (topic ``/model/structure``): the trial's
+    #: simulated cells are empty, its measured ones stand.
+    NO_MODEL = "no_model"
+    #: A parameter of the velocity chain the controller read through was neither in the
+    #: config nor in the ``floor1_vel`` record: the lab's default was assumed (topic
+    #: ``/model/velocity_chain``: marks every simulated cell and the margins).
+    VELOCITY_CHAIN_ASSUMED = "velocity_chain_assumed"
+    # signal cross-checks from the sensors' physics (pipeline.reconstruct.signal_checks)
+    #: Samples that change faster than the channel's anti-alias filter allows (repaired).
+    GLITCH = "glitch"
+    #: A 50/60 Hz mains line or harmonic above the channel's noise floor.
+    MAINS_LINE = "mains_line"
+    #: A displacement's (relative to the base) or load cell's zero that moved between
+    #: the quiet windows before and after the excitation.
+    ZERO_DRIFT = "zero_drift"
 
 
 @dataclass(frozen=True)
@@ -419,6 +456,12 @@ class Kinematics:
     #: The floors whose displacement and velocity are that model-based estimate
     #: (``floors_without_displacement`` once estimated, else empty).
     model_estimated_floors: tuple[int, ...] = ()
+    #: The piston's force ``k_h x_a`` (N) under the paper's command formulation: the
+    #: applied tendon force ``control_force_N`` plus ``k_h x_c`` (``x_c`` the control
+    #: floor's displacement, ``k_h`` the identified tendon stiffness), set by the day
+    #: command after identification (:func:`pipeline.reconstruct.forces.with_piston_force`);
+    #: None under the brace-cancelling formulation. :func:`shown_control_force_N`.
+    piston_force_N: np.ndarray | None = None
 
     @property
     def n_stories(self) -> int:
@@ -549,8 +592,8 @@ class ModelDrawPeaks:
     """A trial re-simulated with models drawn from the identified covariance
     (:func:`pipeline.resimulate.model_draw_peaks`): per draw (rows) the peak relative
     displacement (m) and absolute acceleration (m/s^2) of every floor (columns) and the
-    peak control force (N), over ``t >= 0``; ``seed`` and the number of draws made
-    them."""
+    peak control force (N, :func:`shown_control_force_N`'s), over ``t >= 0``; ``seed``
+    and the number of draws made them."""
 
     rel_disp_m: np.ndarray
     abs_acc_m_s2: np.ndarray
@@ -576,6 +619,18 @@ class SimulationResult:
     flags: tuple[QualityFlag, ...] = ()
     #: The peaks of the same trial re-simulated with drawn models (earthquake trials).
     model_draws: ModelDrawPeaks | None = None
+    #: The piston's force ``k_h x_a`` (N) of the re-simulation, where the trial's
+    #: kinematics carry the piston force (the paper's command formulation); else None.
+    piston_force_N: np.ndarray | None = None
+
+
+def shown_control_force_N(obj: Kinematics | SimulationResult) -> np.ndarray:
+    """The control force Table 1, the error and criteria tables, the plots and the
+    recordings show (N): the piston's force ``k_h x_a`` where the trial has it (the
+    paper's command formulation, the law's force), else the applied tendon force
+    ``control_force_N`` (the brace-cancelling formulation, where the two are the law's
+    force alike)."""
+    return obj.control_force_N if obj.piston_force_N is None else obj.piston_force_N
 
 
 # ----------------------------------------------------------------------- loop health
@@ -598,6 +653,23 @@ class ForceWindow:
     force_rms_N: float
     dominant_hz: float
     saturated_fraction: float
+
+
+@dataclass(frozen=True)
+class BreakPointMargins:
+    """The small-signal margins of a controlled trial's identified loop broken at one
+    point (``break_point``: ``law_output`` or ``actuator_input``,
+    :data:`pipeline.physics.loop.BREAK_POINTS`): gain margin, phase margin (deg), the
+    sensitivity peak Ms = max |1 / (1 + L)| and their frequencies (Hz; inf margins and
+    NaN frequencies where there is no crossing)."""
+
+    break_point: str
+    gain_margin: float
+    phase_margin_deg: float
+    sensitivity_peak: float
+    critical_hz: float
+    crossover_hz: float
+    sensitivity_peak_hz: float
 
 
 @dataclass(frozen=True)
@@ -629,6 +701,11 @@ class LoopHealth:
     f_hz: np.ndarray
     loop_response: np.ndarray  # complex
     margin_error: str = ""
+    #: the margins at every break point (law output first), GM, PM and Ms
+    margins: tuple[BreakPointMargins, ...] = ()
+    #: the gain margin the law was designed for (the ``controller`` record's
+    #: ``design_gain_margin``; NaN: not recorded)
+    design_gain_margin: float = math.nan
     flags: tuple[QualityFlag, ...] = ()
     steps: tuple[ProcessingStep, ...] = ()
 

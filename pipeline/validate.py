@@ -33,6 +33,7 @@ interpolated onto the estimate's instants, and the result says so (``time_match`
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -47,6 +48,7 @@ from pipeline.data import FlagKind, IdentifiedModel, Kinematics, SimulationResul
 from pipeline.formats.outputs import NOT_IDENTIFIED
 from pipeline.formats.truth import (
     ABS_ACC,
+    ACTUATOR_DISP,
     BASE_ACC,
     CONTROL_FORCE,
     REL_DISP,
@@ -67,7 +69,7 @@ from pipeline.identify.model_choice import equivalent_story_stiffness
 from pipeline.io import to_jsonable
 from pipeline.loop_health import LIMIT_CYCLE_FRACTION, force_window
 from pipeline.physics.loop import LoopSpec, law_margins
-from pipeline.physics.recorded_controller import controller_law
+from pipeline.physics.recorded_controller import command_formulation, controller_law
 from pipeline.physics.simulate import ActuatorDynamics, DigitalController, VelocityChain
 from pipeline.physics.structure import shear_building
 from pipeline.validate_signals import (
@@ -154,8 +156,27 @@ def _floor_errors(
     return out
 
 
+def _piston_force_errors(
+    force_N: np.ndarray | None,
+    idx: np.ndarray | slice,
+    at: Callable[[str], np.ndarray],
+    table: TruthTable,
+    true_k_h_N_per_m: float | None,
+) -> dict[str, Any] | None:
+    """The piston force's errors (:func:`error_stats`) against the true piston's
+    ``k_h x_a`` (the true tendon stiffness times the true ``actuator_disp_m``); None
+    where the signal has no piston force, or the truth no piston or stiffness."""
+    if force_N is None or true_k_h_N_per_m is None or ACTUATOR_DISP not in table.columns:
+        return None
+    return error_stats(np.asarray(force_N)[idx], true_k_h_N_per_m * at(ACTUATOR_DISP))
+
+
 def validate_kinematics(
-    kin: Kinematics, truth_df: TruthTable | pd.DataFrame, *, t_min_s: float | None = 0.0
+    kin: Kinematics,
+    truth_df: TruthTable | pd.DataFrame,
+    *,
+    t_min_s: float | None = 0.0,
+    true_k_h_N_per_m: float | None = None,
 ) -> dict[str, Any]:
     """Reconstruction errors of one trial against its truth table.
 
@@ -177,7 +198,9 @@ def validate_kinematics(
         ``floors``: per ``floor<i>``: ``rel_disp`` (``kin.rel_disp_m``), ``abs_acc``
         (each :func:`error_stats`), ``rel_vel``: one entry per velocity estimate plus
         ``best`` (``kin.rel_vel_m_s``), and ``rel_disp_by_method``: one entry per
-        displacement estimate; ``control_force``, ``base_acc``; the time
+        displacement estimate; ``control_force`` (the applied tendon force, as the
+        truth's), ``piston_force`` (where ``kin`` has the piston's ``k_h x_a``, against
+        ``true_k_h_N_per_m`` times the true piston displacement), ``base_acc``; the time
         matching (``time_match``, ``max_dt_s``, ``n_samples``, ``t_span_s``, maybe
         ``note``); and the headline numbers, worst over floors, at the top level
         (``disp_rms_err_pct``, ``vel_rms_err_pct``, ``acc_rms_err_pct``,
@@ -204,6 +227,9 @@ def validate_kinematics(
     if CONTROL_FORCE in table.columns:
         force = error_stats(np.asarray(kin.control_force_N)[idx], at(CONTROL_FORCE))
         out["control_force"] = force
+    piston = _piston_force_errors(kin.piston_force_N, idx, at, table, true_k_h_N_per_m)
+    if piston is not None:
+        out["piston_force"] = piston
     if BASE_ACC in table.columns:
         out["base_acc"] = error_stats(np.asarray(kin.base_acc_m_s2)[idx], at(BASE_ACC))
     out.update(worst_errors_summary(floors, force, methods))
@@ -211,7 +237,11 @@ def validate_kinematics(
 
 
 def validate_simulation(
-    sim: SimulationResult, truth_df: TruthTable | pd.DataFrame, *, t_min_s: float | None = 0.0
+    sim: SimulationResult,
+    truth_df: TruthTable | pd.DataFrame,
+    *,
+    t_min_s: float | None = 0.0,
+    true_k_h_N_per_m: float | None = None,
 ) -> dict[str, Any]:
     """Errors of a re-simulation against the true response (as
     :func:`validate_kinematics`, one velocity: ``rel_vel.best``)."""
@@ -229,6 +259,9 @@ def validate_simulation(
     if CONTROL_FORCE in table.columns:
         force = error_stats(np.asarray(sim.control_force_N)[idx], at(CONTROL_FORCE))
         out["control_force"] = force
+    piston = _piston_force_errors(sim.piston_force_N, idx, at, table, true_k_h_N_per_m)
+    if piston is not None:
+        out["piston_force"] = piston
     out.update(worst_errors_summary(floors, force, []))
     return to_jsonable(out)
 
@@ -479,6 +512,7 @@ def validate_loop_health(
             out.update(limit_cycle=flagged, true_limit_cycle=true_lc)
             out["limit_cycle_agrees"] = flagged == true_lc
     if spec is not None and r.controller is not None:
+        spec = dataclasses.replace(spec, command_formulation=command_formulation(r.controller))
         m = law_margins(spec, controller_law(r.controller))
         out.update(true_gain_margin=m.gain_margin, true_phase_margin_deg=m.phase_margin_deg)
         out["true_critical_hz"] = m.critical_hz
@@ -511,6 +545,11 @@ class _DayTruth:
 
     rig: TruthRig
     trials: Mapping[str, TruthTable]
+
+    @property
+    def true_k_h_N_per_m(self) -> float:
+        """The true tendons' horizontal stiffness (the piston force's truth)."""
+        return float(self.rig.tendon_horizontal_stiffness_N_per_m)
 
     @classmethod
     def of(cls, truth: Truth) -> _DayTruth:
@@ -560,7 +599,9 @@ def _validate_reconstructions(
             notes.append(f"{stem}: no {TRUTH_DIR}/{trial_file_name(stem)}")
             continue
         try:
-            recon[stem] = validate_kinematics(kins[stem], df, t_min_s=t_min_s)
+            recon[stem] = validate_kinematics(
+                kins[stem], df, t_min_s=t_min_s, true_k_h_N_per_m=truth.true_k_h_N_per_m
+            )
         except ValueError as exc:
             notes.append(f"{stem}: reconstruction not validated: {exc}")
     return recon, notes
@@ -577,7 +618,9 @@ def _validate_simulations(
         if df is None:
             continue
         try:
-            sims[stem] = validate_simulation(sims_in[stem], df, t_min_s=t_min_s)
+            sims[stem] = validate_simulation(
+                sims_in[stem], df, t_min_s=t_min_s, true_k_h_N_per_m=truth.true_k_h_N_per_m
+            )
         except ValueError as exc:
             notes.append(f"{stem}: simulation not validated: {exc}")
     return sims, notes

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pipeline.data import G_M_S2, DayReportInput, TrialResult
+from pipeline.data import G_M_S2, DayReportInput, TrialResult, shown_control_force_N
 from pipeline.formats.outputs import TABLE1_FLAGS_COLUMN
 from pipeline.memory import row_selection
 from pipeline.response import j_rms_and_peak, response_rows, response_samples
@@ -164,6 +164,14 @@ def day_control_floor(day: DayReportInput) -> int:
     return int(day.settings.get("control_floor", 1))
 
 
+def day_shows_piston_force(day: DayReportInput) -> bool:
+    """Whether Table 1's control force is the piston's ``k_h x_a`` (the paper's command
+    formulation): every earthquake trial with kinematics has it
+    (:attr:`~pipeline.data.Kinematics.piston_force_N`), and there is one."""
+    kins = [r.kinematics for r in earthquake_trials(day) if r.kinematics is not None]
+    return bool(kins) and all(k.piston_force_N is not None for k in kins)
+
+
 def controller_order(result: TrialResult) -> int | None:
     """The order of the trial's modified bang-bang law, None for other laws."""
     if result.controller is not None and result.controller.order is not None:
@@ -180,11 +188,13 @@ def trial_law_name(result: TrialResult) -> str:
 
 
 def source_signals(result: TrialResult, source: str) -> tuple[np.ndarray, ...] | None:
-    """``(t_s, rel_disp_m, abs_acc_m_s2, control_force_N)`` of one source, or None."""
+    """``(t_s, rel_disp_m, abs_acc_m_s2, control_force_N)`` of one source, or None; the
+    force the tables show (:func:`~pipeline.data.shown_control_force_N`: the piston's
+    ``k_h x_a`` under the paper's command formulation)."""
     obj = result.kinematics if source == "exp" else result.simulation
     if obj is None:
         return None
-    return obj.t_s, obj.rel_disp_m, obj.abs_acc_m_s2, obj.control_force_N
+    return obj.t_s, obj.rel_disp_m, obj.abs_acc_m_s2, shown_control_force_N(obj)
 
 
 PEAK_AND_RMS_COLUMNS = (
@@ -278,7 +288,8 @@ def earthquake_trials(day: DayReportInput, with_failed: bool = False) -> list[Tr
     return [r for _, r in sorted(enumerate(trials), key=sort_key)]
 
 
-def _same_block(a: TrialResult, b: TrialResult) -> bool:
+def same_block(a: TrialResult, b: TrialResult) -> bool:
+    """Whether two trials played the same record at the same scale (one block of Table 1)."""
     assert a.meta is not None and b.meta is not None
     return a.meta.excitation == b.meta.excitation and bool(
         np.isclose(a.meta.excitation_scale, b.meta.excitation_scale, rtol=1e-9)
@@ -297,7 +308,7 @@ def find_reference(day: DayReportInput, result: TrialResult) -> TrialResult | No
         if not _is_earthquake(r) or r is result:
             continue
         assert r.meta is not None
-        if r.meta.control_law == "none" and _same_block(r, result):
+        if r.meta.control_law == "none" and same_block(r, result):
             return r
     return None
 
@@ -305,7 +316,7 @@ def find_reference(day: DayReportInput, result: TrialResult) -> TrialResult | No
 def no_reference_reason(day: DayReportInput, result: TrialResult) -> str:
     """Why a controlled trial has no reference: none of its block, or it failed."""
     for r in day.trials:
-        if r is not result and _is_earthquake(r, True) and _same_block(r, result):
+        if r is not result and _is_earthquake(r, True) and same_block(r, result):
             assert r.meta is not None
             if r.meta.control_law == "none":
                 return f"uncontrolled reference {r.meta.trial_id} failed"

@@ -49,6 +49,7 @@ from pipeline.physics.structure import (
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "JACKKNIFED",
     "CandidateFit",
     "FitCriteria",
     "GeneralReplicate",
@@ -58,6 +59,7 @@ __all__ = [
     "choose_model",
     "equivalent_story_stiffness",
     "fit_shear",
+    "frame_stiffness",
     "general_candidate",
     "general_jackknife",
     "general_replicate",
@@ -174,6 +176,36 @@ def story_stiffness_read_off(K: np.ndarray) -> np.ndarray:
     K = np.asarray(K, float)
     first = K[0, 0] + (K[0, 1] if K.shape[0] > 1 else 0.0)
     return np.append(first, -np.diag(K, 1))
+
+
+def frame_stiffness(
+    masses_kg: np.ndarray,
+    locked_brace_N_per_m: float,
+    control_floor: int,
+    *,
+    tested_K: np.ndarray | None = None,
+    tested_story_N_per_m: np.ndarray | None = None,
+) -> tuple[np.ndarray | None, np.ndarray]:
+    """The frame alone from the structure as tested: ``(frame K, story stiffnesses)``
+    (N/m). Given the general model's full stiffness ``tested_K``: it less the locked
+    brace at the control floor, and the story stiffnesses of its equivalent shear
+    building (:func:`equivalent_story_stiffness`, started from the frame K's own
+    :func:`story_stiffness_read_off`, the branch nearest the K itself). Else the shear
+    model's ``tested_story_N_per_m``, story 1 less the brace when the tendons act on
+    floor 1 (elsewhere the fit holds the brace apart), and ``None`` for K. Nothing is
+    checked (a caller that must refuse a non-positive frame does)."""
+    c = int(control_floor) - 1
+    if tested_K is not None:
+        frame_K = np.array(tested_K, float)
+        frame_K[c, c] -= locked_brace_N_per_m
+        start = story_stiffness_read_off(frame_K)
+        return frame_K, equivalent_story_stiffness(np.asarray(masses_kg, float), frame_K, start)
+    if tested_story_N_per_m is None:
+        raise ValueError("frame_stiffness: give tested_K or tested_story_N_per_m")
+    story = np.array(tested_story_N_per_m, float)
+    if c == 0:
+        story[0] -= locked_brace_N_per_m
+    return None, story
 
 
 def general_candidate(
@@ -330,13 +362,22 @@ class GeneralReplicate:
 
 def general_replicate(job: GeneralReplicate) -> np.ndarray:
     """A jackknife replicate's refit: its equivalent story stiffnesses (N/m), damping
-    ratios and frequencies (Hz), end to end."""
+    ratios, frequencies (Hz) and masses (kg): the parameters of :data:`JACKKNIFED`,
+    end to end."""
     prob = job.problem
     rb = so.least_squares(prob.residual, job.theta, args=(job.H, job.sigma), method="trf",
                           x_scale=1.0, max_nfev=job.max_nfev)  # fmt: skip
     Kb = prob.matrices(rb.x)[0] - prob.added_K
     return np.concatenate([equivalent_story_stiffness(prob.masses(rb.x), Kb, job.k0),
-                           prob.damping(rb.x), prob.frequencies(rb.x)])  # fmt: skip
+                           prob.damping(rb.x), prob.frequencies(rb.x),
+                           prob.masses(rb.x)])  # fmt: skip
+
+
+#: The general model's errors :func:`general_jackknife` resamples, in its replicates'
+#: order. The masses (the ratios to the control floor) are among them: with the
+#: Jacobian's alone, on the frame days the upper floors' masses were 0.2-0.5 % off
+#: against stated errors of 0.12-0.18 % (z down to -2.8).
+JACKKNIFED = ("story_stiffness_N_per_m", "damping_ratios", "frequencies_hz", "masses_kg")
 
 
 def general_jackknife(
@@ -353,8 +394,9 @@ def general_jackknife(
     solution (at most ``max_nfev`` evaluations); ``sqrt((g - 1) / g sum (x_i - mean)^2)``
     over the ``g`` replicates times ``t_0.975(g - 1) / z_0.975`` (the replicates' few
     degrees of freedom: a 2-sigma interval is Student's 95 % one), floored by the
-    Jacobian's (taken back to the data's scatter); the other errors (the stiffness
-    matrix, the dashpot) are the Jacobian's. Empty with fewer than 3 blocks.
+    Jacobian's (taken back to the data's scatter), for the parameters of
+    :data:`JACKKNIFED`; the other errors (the stiffness matrix, the dashpot) are the
+    Jacobian's. Empty with fewer than 3 blocks.
 
     The Jacobian treats the H1 bins as independent; the window and the leakage kernel
     correlate neighbouring bins, and on the shear fit, where both are computed, the
@@ -389,7 +431,7 @@ def general_jackknife(
     unscale = 1.0 / math.sqrt(general.chi2) if general.chi2 > 0 else math.nan
     # the rest (the stiffness matrix, the dashpot) keep the Jacobian's
     out = {key: np.asarray(v, float) * unscale for key, v in general.se_jac.items()}
-    for j, key in enumerate(("story_stiffness_N_per_m", "damping_ratios", "frequencies_hz")):
+    for j, key in enumerate(JACKKNIFED):
         out[key] = np.maximum(jack[j * n : (j + 1) * n], out[key])
     return out
 

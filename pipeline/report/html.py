@@ -3,8 +3,10 @@
 The HTML is rendered from Jinja2 templates kept as files in
 ``pipeline/report/templates/*.html.jinja`` with autoescaping on for every template, so
 metadata text (trial names, notes, operators, excitations: untrusted) always shows as
-text. Pages are self-contained (inline CSS, figures as base64 PNG, no external URL,
-a Content-Security-Policy that allows no script) and sections collapse (``<details>``).
+text. Pages are self-contained (inline CSS, no external URL) and sections collapse
+(``<details>``); their plots are interactive (:mod:`pipeline.report.interactive`:
+plotly.js from the report folder's ``assets/``, the data in the page as JSON), and a
+Content-Security-Policy runs no script but those two files.
 Output file names come from the trial's raw-file stem (``outcome.stem``), never from
 metadata; every file is written atomically (:mod:`pipeline.io`).
 """
@@ -24,9 +26,10 @@ import numpy as np
 import pandas as pd
 
 from pipeline import compare
+from pipeline.compare.peaks import day_shows_piston_force
 from pipeline.data import DayReportInput, LoopHealth, TrialResult
 from pipeline.io import atomic_write_text, csv_text, safe_join
-from pipeline.report import plots
+from pipeline.report import interactive
 from pipeline.report.advantage_over_lqr import day_advantage_rows, design_study
 from pipeline.report.flags import flag_rows, mark_rows, model_flag_rows, note_links
 from pipeline.report.latex import table1_tex
@@ -376,6 +379,20 @@ def loop_health_context(h: LoopHealth | None) -> dict[str, Any] | None:
         ("Gain crossover (Hz)", _num_text(h.crossover_hz, ".2f")),
         ("Critical frequency, phase −180° (Hz)", _num_text(h.critical_hz, ".2f")),
     ]  # fmt: skip
+    for m in h.margins:  # both break points: GM, PM, Ms (docs/outputs.md)
+        where = m.break_point.replace("_", " ")
+        rows.append((
+            f"At the {where}: GM / PM (deg) / Ms",
+            f"{_num_text(m.gain_margin, '.2f')} at {_num_text(m.critical_hz, '.2f')} Hz / "
+            f"{_num_text(m.phase_margin_deg, '.1f')} / {_num_text(m.sensitivity_peak, '.2f')} "
+            f"at {_num_text(m.sensitivity_peak_hz, '.2f')} Hz",
+        ))  # fmt: skip
+    if math.isfinite(h.design_gain_margin):
+        rows.append((
+            "Designed for a gain margin of (controller record)",
+            f"{h.design_gain_margin:g}; the identified loop gives "
+            f"{_num_text(h.gain_margin, '.2f')}",
+        ))  # fmt: skip
     if h.margin_error:
         rows.append(("Margins not computed", h.margin_error))
     pre = h.window("pre_start")
@@ -508,7 +525,36 @@ PEAK_DECIMALS: dict[str, int] = {**DECIMALS, "rms_rel_disp_cm": 3, "rms_abs_acc_
                                  "rms_control_force_kN": 3, "excitation_scale": 3}  # fmt: skip
 
 
+#: The columns of the day page's benchmark-criteria tables (one table per record).
+CRITERIA_PAGE_COLUMNS: tuple[str, ...] = (
+    "trial_id", "law", "order", "source", *(name for name, _ in compare.CRITERIA),
+)  # fmt: skip
+
+
+def criteria_blocks(criteria: pd.DataFrame) -> list[dict[str, Any]]:
+    """The benchmark criteria (``criteria.csv``) as the day page shows them: one table
+    per (record, scale), ``{"record": text, "frame": ...}``; 3 decimals, 4 for the
+    force and power criteria (of the order of 0.01 and 0.001)."""
+    decimals = {name: 4 if name in ("J5", "J6", "J9", "J10") else 3 for name, _ in compare.CRITERIA}
+    blocks = []
+    for (record, scale), rows in criteria.groupby(["excitation", "excitation_scale"], sort=False):
+        label = f"{record} x {scale:g}" if scale != 1 else str(record)
+        frame = rows[list(CRITERIA_PAGE_COLUMNS)].astype({"order": "object"})
+        blocks.append({"record": label, "frame": _frame_context(frame, decimals)})
+    return blocks
+
+
 # ------------------------------------------------------------------ writer
+
+
+def _write_tables(out_dir: Path, texts: Mapping[str, str]) -> list[Path]:
+    """Each ``{file name: text}`` written atomically into ``out_dir``, in order."""
+    paths = []
+    for name, text in texts.items():
+        path = out_dir / name
+        atomic_write_text(path, text)
+        paths.append(path)
+    return paths
 
 
 @dataclass(frozen=True)
@@ -529,19 +575,39 @@ def figure_jobs(day: DayReportInput) -> list[FigureJob]:
     ]
 
 
-#: A trial page's figures: the histories, the FRF plots, the loop's Bode/Nyquist plot.
-TrialFigures = tuple[str | None, list[dict[str, str]], str | None]
+#: A trial page's plots (HTML blocks of :func:`interactive.plot_block`): the histories,
+#: the FRF plots (``label``, ``plot``), the loop's Bode/Nyquist plot.
+TrialFigures = tuple[markupsafe.Markup | None, list[dict[str, Any]], markupsafe.Markup | None]
 
 
 def render_trial_figures(job: FigureJob) -> TrialFigures:
-    """A trial page's figures (base64 PNG): the Fig. 4-style histories, the FRF plots
+    """A trial page's interactive plots: the Fig. 4-style histories, the FRF plots
     and the identified loop's Bode and Nyquist plot (controlled trials)."""
-    figure = plots.time_histories_png(
-        job.result, control_floor=job.control_floor, reference=job.reference
-    )
-    frfs = [{"label": f.label, "png": plots.frf_png(f)} for f in job.result.frf]
-    health = job.result.loop_health
-    loop = plots.loop_png(health) if health is not None else None
+    r, ref = job.result, job.reference
+    figure = None
+    if r.kinematics is not None:
+        spec = interactive.time_histories_figure(
+            r.kinematics,
+            r.simulation,
+            ref.kinematics if ref is not None else None,
+            n_stories=r.kinematics.n_stories,
+            control_floor=job.control_floor,
+            ref_label=ref.outcome.stem if ref is not None else "",
+        )
+        figure = interactive.plot_block(spec, "plot-histories", "time")
+    frfs = [
+        {
+            "label": f.label,
+            "plot": interactive.plot_block(
+                interactive.frf_figure(f), f"plot-frf-{k + 1}", "frequency"
+            ),
+        }
+        for k, f in enumerate(r.frf)
+    ]
+    health = r.loop_health
+    loop = None
+    if health is not None:
+        loop = interactive.plot_block(interactive.loop_figure(health), "plot-loop", "frequency")
     return figure, frfs, loop
 
 
@@ -557,6 +623,48 @@ def _figures_of(
     return render_trial_figures(job)
 
 
+@dataclass(frozen=True)
+class _TrialPages:
+    """What every trial page of a day shares: the template, the common texts, the
+    day's peaks and errors (with their ``stem`` column), the marks and trial ids."""
+
+    page: jinja2.Template
+    common: Mapping[str, Any]
+    peaks: pd.DataFrame
+    errors: pd.DataFrame
+    marks: Mapping[Any, Any]
+    stem_ids: Mapping[str, str]
+
+    def write(
+        self, out_dir: Path, job: FigureJob, ctx: dict[str, Any], figures: TrialFigures
+    ) -> tuple[Path, bool]:
+        """Write one trial's page; returns its path and whether it has plots."""
+        r, ref = job.result, job.reference
+        stem = r.outcome.stem
+        figure, frfs, loop_figure = figures
+        ctx["reference"] = (
+            {"stem": ref.outcome.stem, "label": trial_context(ref)["trial_id"]} if ref else None
+        )
+        ctx["flag_rows"] = flag_rows(r, self.marks, self.stem_ids)
+        ctx["mark_rows"] = mark_rows(r, self.marks, self.stem_ids)
+        has_plots = bool(figure or frfs or loop_figure)
+        peaks = self.peaks[self.peaks["stem"] == stem].drop(columns="stem")
+        errors = self.errors[self.errors["stem"] == stem].drop(columns="stem")
+        html = self.page.render(
+            **self.common,
+            trial=ctx,
+            peaks=_frame_context(peaks, PEAK_DECIMALS),
+            errors=_frame_context(errors, ERROR_DECIMALS),
+            figure=figure,
+            frfs=frfs,
+            loop_figure=loop_figure,
+            scripts=interactive.script_tags("../") if has_plots else None,
+        )
+        path = trial_page_path(out_dir, stem)
+        atomic_write_text(path, html)
+        return path, has_plots
+
+
 def write_day_report(
     out_dir: Path,
     day: DayReportInput,
@@ -564,7 +672,8 @@ def write_day_report(
     *,
     plots: bool = True,
 ) -> list[Path]:
-    """Write the day's report into ``out_dir``.
+    """Write the day's report into ``out_dir``; ``ValueError`` if a trial's stem is not a
+    plain file name, or two trials share a stem.
 
     Parameters
     ----------
@@ -576,19 +685,15 @@ def write_day_report(
         Figures already rendered by :func:`render_trial_figures` (for example in
         worker processes), by stem; trials missing here are rendered now.
     plots
-        Render the trial pages' figures (``[report] plots``); ``False`` writes the
-        pages without them (faster; the tables and flags are all there).
+        Draw the pages' plots (``[report] plots``); ``False`` writes the pages without
+        them (the tables and flags are all there).
 
     Returns
     -------
     list of pathlib.Path
-        The files written: ``table1.csv``, ``table1.tex``, ``trials/<stem>.html`` per
+        The files written: ``table1.csv``, ``table1.tex``, ``criteria.csv``, the
+        plotting scripts ``assets/*.js`` (with ``plots``), ``trials/<stem>.html`` per
         trial, ``index.html`` (last).
-
-    Raises
-    ------
-    ValueError
-        If a trial's stem is not a plain file name, or two trials share a stem.
     """
     out_dir = Path(out_dir)
     stems = [r.outcome.stem for r in day.trials]
@@ -602,20 +707,19 @@ def write_day_report(
     control_floor = day.model.control_floor if day.model is not None else 1
 
     t1 = compare.table1(day)
+    piston = day_shows_piston_force(day)
     peaks = compare.peaks_table(day)
     errs = compare.errors_table(day)
+    criteria = compare.benchmark_criteria(day)
     marks = compare.table1_marks(day)
     stem_ids = {r.outcome.stem: trial_context(r)["trial_id"] for r in day.trials}
     blocks = table1_layout(t1, control_floor, marks, stem_ids)
     notes = table_notes(blocks)
     written: list[Path] = []
 
-    csv_path = out_dir / "table1.csv"
-    atomic_write_text(csv_path, csv_text(t1))
-    written.append(csv_path)
-    tex_path = out_dir / "table1.tex"
-    atomic_write_text(tex_path, table1_tex(blocks, day.day))
-    written.append(tex_path)
+    written += _write_tables(out_dir, {"table1.csv": csv_text(t1),
+                                       "table1.tex": table1_tex(blocks, day.day, piston),
+                                       "criteria.csv": csv_text(criteria)})  # fmt: skip
 
     feedback = str(day.settings.get("feedback", "unknown"))
     common = {
@@ -629,29 +733,15 @@ def write_day_report(
     peak_cols = [c for c in peaks.columns if c not in TRIAL_PAGE_DROP]
     err_cols = [c for c in errs.columns if c not in TRIAL_PAGE_DROP]
     index_err_cols = [c for c in errs.columns if c not in INDEX_ERRORS_DROP]
-    page = env.get_template("trial.html.jinja")
+    pages = _TrialPages(env.get_template("trial.html.jinja"), common, peaks[["stem", *peak_cols]],
+                        errs[["stem", *err_cols]], marks, stem_ids)  # fmt: skip
+    drawn = False
     for job, ctx in zip(figure_jobs(day), trials, strict=True):
-        r, ref = job.result, job.reference
-        stem = r.outcome.stem
-        figure, frfs, loop_figure = _figures_of(job, figures, plots)
-        ctx["reference"] = (
-            {"stem": ref.outcome.stem, "label": trial_context(ref)["trial_id"]} if ref else None
-        )
-        ctx["flag_rows"] = flag_rows(r, marks, stem_ids)
-        ctx["mark_rows"] = mark_rows(r, marks, stem_ids)
-        html = page.render(
-            **common,
-            trial=ctx,
-            peaks=_frame_context(peaks[peaks["stem"] == stem][peak_cols], PEAK_DECIMALS),
-            errors=_frame_context(errs[errs["stem"] == stem][err_cols], ERROR_DECIMALS),
-            figure=figure,
-            frfs=frfs,
-            loop_figure=loop_figure,
-        )
-        path = trial_page_path(out_dir, stem)
-        atomic_write_text(path, html)
+        path, has_plots = pages.write(out_dir, job, ctx, _figures_of(job, figures, plots))
         written.append(path)
+        drawn |= has_plots
 
+    model = model_context(day.model, compare.propagated_uncertainty(day, t1), plots=plots)
     index = env.get_template("index.html.jinja").render(
         **common,
         blocks=blocks,
@@ -660,18 +750,24 @@ def write_day_report(
         model_flags=model_flag_rows(day.model),
         columns=COLUMNS,
         control_floor=control_floor,
+        piston_force=piston,
         trials=trials,
         loop_trials=[t for t in trials if t["loop_health"] is not None],
         advantage_rows=day_advantage_rows(t1),
         design_study=design_study(),
         failed=[t for t in trials if t["status"] != "processed"],
-        model=model_context(day.model, compare.propagated_uncertainty(day, t1)),
+        model=model,
         validation=tree(day.validation) if day.validation else None,
         validation_summary=validation_context(day.validation),
         provenance=tree(day.provenance) if day.provenance else None,
         errors=_frame_context(errs[index_err_cols], ERROR_DECIMALS),
+        criteria=criteria_blocks(criteria),
+        criteria_names=compare.CRITERIA,
         settings=tree(dict(day.settings)) if day.settings else None,
+        scripts=interactive.script_tags() if model and model["residual_figure"] else None,
     )
+    if drawn or (model and model["residual_figure"]):
+        written[:0] = interactive.write_assets(out_dir)  # before the pages that load them
     index_path = out_dir / "index.html"
     atomic_write_text(index_path, index)
     written.append(index_path)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -225,24 +225,40 @@ def executor_map(ex: Executor) -> Callable[[Callable[[Any], Any], Sequence[Any]]
 
 
 def with_model_estimate(
-    reconstructed: ReconstructedTrial, model: IdentifiedModel, cfg: PipelineConfig
+    reconstructed: ReconstructedTrial,
+    model: IdentifiedModel,
+    cfg: PipelineConfig,
+    piston_force: bool = False,
 ) -> ReconstructedTrial:
     """The reconstructed trial with its floors without a displacement transducer estimated
-    through the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`); unchanged when
-    every floor has one."""
+    through the identified model (:mod:`pipeline.reconstruct.unmeasured_floors`), its
+    load cells checked against the identified k_h
+    (:func:`pipeline.reconstruct.checks.tendon_stiffness_check`), and with
+    ``piston_force`` the piston's force ``k_h x_a`` from the identified tendon stiffness
+    (:func:`pipeline.reconstruct.forces.with_piston_force`, on the estimated floors)."""
     kin = reconstructed.kinematics
-    if kin is None or not kin.needs_model_estimate:
+    if kin is None:
         return reconstructed
-    from pipeline.reconstruct.unmeasured_floors import estimate_unmeasured_floors
+    from pipeline.reconstruct.checks import tendon_stiffness_check
 
-    est = estimate_unmeasured_floors(reconstructed.trial, kin, model, cfg.reconstruct)
-    return dataclasses.replace(reconstructed, kinematics=est)
+    if kin.needs_model_estimate:
+        from pipeline.reconstruct.unmeasured_floors import estimate_unmeasured_floors
+
+        kin = estimate_unmeasured_floors(reconstructed.trial, kin, model, cfg.reconstruct)
+    kin = tendon_stiffness_check(kin, model, cfg.reconstruct)  # the load cells against k_h
+    if piston_force:
+        from pipeline.reconstruct.forces import with_piston_force
+
+        kin = with_piston_force(kin, model.tendon_horizontal_stiffness_N_per_m, model.control_floor)
+    if kin is reconstructed.kinematics:
+        return reconstructed
+    return dataclasses.replace(reconstructed, kinematics=kin)
 
 
 def kinematics_key(kin: Kinematics, reconstruct_key: str, model_key: str) -> str:
     """What a trial's ``kinematics.parquet`` is made from: its reconstructed, and the model
-    too when floors were estimated through it."""
-    if not kin.model_estimated_floors:
+    too when floors were estimated through it or it has the piston force."""
+    if not kin.model_estimated_floors and kin.piston_force_N is None:
         return reconstruct_key
     return make_key("kinematics", code_version(), reconstruct_key, model_key)
 
@@ -268,10 +284,14 @@ class ResimulateJob:
     drawn_models: tuple[IdentifiedModel, ...] = ()
 
 
-def resimulate_key(cfg: PipelineConfig, reconstruct_key: str, model_key: str) -> str:
+def resimulate_key(
+    cfg: PipelineConfig, reconstruct_key: str, model_key: str, piston_force: bool = False
+) -> str:
     """The key of a trial's re-simulation (the reconstruction config it also reads is
-    in ``reconstruct_key``)."""
-    return make_key("resim", code_version(), cfg.hash("resimulate"), reconstruct_key, model_key)
+    in ``reconstruct_key``; ``piston_force``: it gives the piston's force too, which
+    the day's other records decide for an uncontrolled trial)."""
+    parts = [cfg.hash("resimulate"), reconstruct_key, model_key]
+    return make_key("resim", code_version(), *parts, *(["piston_force"] if piston_force else []))
 
 
 def resimulate_and_write(job: ResimulateJob) -> tuple[SimulationResult, bool]:
@@ -304,6 +324,17 @@ def resimulate_and_write(job: ResimulateJob) -> tuple[SimulationResult, bool]:
         _write_table(tdir / "simulation.parquet", simulation_columns, sim)
     release_freed_memory()
     return sim, computed
+
+
+def write_measured_only(out_dir: Path, good: Mapping[str, ReconstructedTrial]) -> None:
+    """Each trial's ``kinematics.parquet`` on a day without a model (nothing is
+    re-simulated, so :func:`resimulate_and_write` does not write it)."""
+    from pipeline.formats.outputs import kinematics_columns
+
+    for s, f in good.items():
+        if f.kinematics is not None:
+            path = safe_join(out_dir, "trials", s, "kinematics.parquet")
+            _write_table(path, kinematics_columns, f.kinematics)
 
 
 #: A table of more rows than this is written in row groups of this many rows, one in

@@ -23,6 +23,7 @@ own format.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import struct
@@ -66,6 +67,8 @@ LAB_CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
 #: The base day's trials, by stem; the faults go into copies of TARGET.
 STEMS = ("01-white-noise-id", "02-el-centro-none", "03-el-centro-lqr", "04-el-centro-mbb3")
 TARGET = "03-el-centro-lqr"
+#: The base day's modified bang-bang trial (the source of the cases about its records).
+MBB = "04-el-centro-mbb3"
 #: The channel most data faults hit: floor 3's accelerometer (Table 1's peak_abs_acc_g).
 CHANNEL = "/daq/floor3_acc"
 
@@ -93,11 +96,12 @@ INGEST_KINDS = frozenset(
 # ------------------------------------------------------------------------ base day
 
 
-def base_schedule() -> dict[str, Any]:
-    """The lab's schedule for 2026-12-12, cut down to four short trials."""
+def base_schedule(post_s: float = 1.0) -> dict[str, Any]:
+    """The lab's schedule for 2026-12-12, cut down to four short trials (``post_s``:
+    the quiet record after each excitation, s)."""
     cfg = tomllib.loads(LAB_CONFIG.read_text(encoding="utf-8"))
     cfg["day"]["pre_start_s"] = 1.0
-    cfg["day"]["post_s"] = 1.0
+    cfg["day"]["post_s"] = post_s
     cfg["excitations"]["white_noise"]["duration_s"] = 20.0
     cfg["excitations"]["el_centro"]["duration_s"] = 6.0
     names = [s.split("-", 1)[1] for s in STEMS]
@@ -108,12 +112,12 @@ def base_schedule() -> dict[str, Any]:
     return cfg
 
 
-def build_base_day(out: Path) -> Path:
+def build_base_day(out: Path, post_s: float = 1.0) -> Path:
     """Write the base day to ``out`` (the lab's own writer) without its ``truth/``
     (validation is not what the faults are about); returns ``out``."""
     from pipeline.lab.day import build_day
 
-    build_day(base_schedule(), out)
+    build_day(base_schedule(post_s), out)
     shutil.rmtree(out / "truth")
     assert sorted(p.stem for p in out.glob("*.mcap")) == list(STEMS)
     return out
@@ -129,8 +133,12 @@ class Expect:
     ``error``: the failed trial's exact error (``summary.json``), or ``flags``: its exact
     ingest flags, in order (``str(QualityFlag)``), the trial processed. ``marks``:
     Table 1 cells ``(floor, column, kind)`` of the trial's experiment rows that must be
-    marked with that flag kind. ``same_numbers``: the trial's Table 1 numbers equal the
-    clean run's (to 1e-9, relative).
+    marked with that flag kind (``sim_marks``: of its simulation rows).
+    ``same_numbers``: the trial's Table 1 numbers equal the clean run's (to 1e-9,
+    relative). ``contains``: texts each of which some flag of the trial (of any stage)
+    holds, for flags whose numbers are measured (:mod:`tests.builders.record_faults`).
+    ``source``: the base day's trial the faulty file was copied from (its clean rows
+    are what the faulty ones are compared with).
     """
 
     stem: str
@@ -138,6 +146,9 @@ class Expect:
     flags: tuple[str, ...] = ()
     marks: tuple[tuple[int, str, str], ...] = ()
     same_numbers: bool = False
+    contains: tuple[str, ...] = ()
+    sim_marks: tuple[tuple[int, str, str], ...] = ()
+    source: str = TARGET
 
 
 @dataclass(frozen=True)
@@ -150,6 +161,7 @@ class FaultCase:
     gives: str  # one line for docs/faults.md
     make: Callable[[Path], Expect]
     copy: bool = True
+    source: str = TARGET  # the base day's trial the case's file is a copy of
 
 
 def case_stem(index: int, case: FaultCase) -> str:
@@ -157,8 +169,9 @@ def case_stem(index: int, case: FaultCase) -> str:
     return f"{11 + index:02d}-{case.name.replace('_', '-')}"
 
 
-def copy_target(day: Path, path: Path, sequence: int) -> None:
-    """``path``: the base day's LQR trial with its own trial_id and sequence."""
+def copy_target(day: Path, path: Path, sequence: int, source: str = TARGET) -> None:
+    """``path``: the base day's trial ``source`` (default its LQR trial) with its own
+    trial_id and sequence."""
 
     def edit(c: RawContent) -> None:
         c.metadata["trial"] = {
@@ -167,7 +180,7 @@ def copy_target(day: Path, path: Path, sequence: int) -> None:
             "sequence": str(sequence),
         }
 
-    content = read_raw(day / f"{TARGET}.mcap")
+    content = read_raw(day / f"{source}.mcap")
     edit(content)
     write_raw(content, path)
 
@@ -179,8 +192,8 @@ def fault_day(base_day: Path, day: Path, cases: Sequence[FaultCase]) -> dict[str
     for i, case in enumerate(cases):
         path = day / f"{case_stem(i, case)}.mcap"
         if case.copy:
-            copy_target(day, path, 11 + i)
-        expect[case.name] = case.make(path)
+            copy_target(day, path, 11 + i, case.source)
+        expect[case.name] = dataclasses.replace(case.make(path), source=case.source)
     return expect
 
 

@@ -15,11 +15,8 @@ rows), and the raw folder unchanged by the run.
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 from dataclasses import dataclass
-from html.parser import HTMLParser
 from pathlib import Path
 from typing import Any
 
@@ -27,10 +24,11 @@ import pytest
 
 from pipeline import process_day
 from tests.builders.faults import (
-    CASES,
+    CASES as FORMAT_CASES,
+)
+from tests.builders.faults import (
     INGEST_KINDS,
     STEMS,
-    TARGET,
     Expect,
     FaultCase,
     build_base_day,
@@ -39,17 +37,20 @@ from tests.builders.faults import (
 )
 from tests.builders.outputs import numbers_only_config
 from tests.builders.raw_files import tree_sha256
+from tests.builders.record_faults import RECORD_CASES
+from tests.builders.table_marks import (
+    NUMBERS,
+    assert_moved_cells_marked,
+    csv_marks,
+    page_cells,
+    summary_trials,
+    table1_rows,
+)
 
 pytestmark = pytest.mark.slow
 
-#: table1.csv's numeric columns (a marked or empty one must not hold a wrong number).
-NUMBERS = (
-    "peak_rel_disp_cm",
-    "peak_abs_acc_g",
-    "peak_control_force_kN",
-    "disp_reduction_pct",
-    "acc_reduction_pct",
-)
+#: Every case: the format-level faults, then the records against the data.
+CASES: tuple[FaultCase, ...] = (*FORMAT_CASES, *RECORD_CASES)
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
     config = numbers_only_config(root)  # what the faults change is not in the figures
     clean = root / "clean"
     process_day(base, clean, config=config, jobs=1, use_cache=False)
-    assert [t["status"] for t in _trials(clean).values()] == ["processed"] * len(STEMS)
+    assert [t["status"] for t in summary_trials(clean).values()] == ["processed"] * len(STEMS)
     day = root / "faults" / "2026-12-12"
     expect = fault_day(base, day, CASES)
     raw_before = tree_sha256(day)
@@ -79,46 +80,22 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
     return Run(clean, out, day, expect)
 
 
-def _trials(out: Path) -> dict[str, dict[str, Any]]:
-    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    return {t["stem"]: t for t in summary["trials"]}
-
-
 def _flag_texts(trial: dict[str, Any]) -> list[str]:
     """The trial's ingest flags, as ``summary.json`` writes them."""
     texts = [f if isinstance(f, str) else f["text"] for f in trial["flags"]]
     return [t for t in texts if t.split(" ", 1)[0] in INGEST_KINDS]
 
 
-def _table1(out: Path) -> list[dict[str, str]]:
-    with open(out / "table1.csv", newline="", encoding="utf-8") as fh:
-        return list(csv.DictReader(fh))
-
-
-def _rows(table: list[dict[str, str]], stem: str) -> list[dict[str, str]]:
-    return [r for r in table if r["stem"] == stem]
-
-
-def _marks(row: dict[str, str]) -> set[tuple[str, str]]:
-    """The ``(column, kind)`` entries of a row's ``flags`` cell (docs/outputs.md)."""
-    text = row.get("flags") or ""
-    out = set()
-    for entry in filter(None, text.split(";")):
-        col, _, kind = entry.partition("=")
-        out.add((col, kind))
-    return out
-
-
 def _check_marks(run: Run, expect: Expect) -> None:
     """No number of the faulty trial reaches Table 1 unmarked."""
-    t1 = _table1(run.out)
-    rows = _rows(t1, expect.stem)
+    t1 = table1_rows(run.out)
+    rows = table1_rows(run.out, expect.stem)
     if expect.error is not None:  # a failed trial: no row, or rows without numbers
         for r in rows:
             assert all(r[c] == "" for c in NUMBERS), r
         return
     if expect.same_numbers:
-        clean = _rows(_table1(run.clean), TARGET)
+        clean = table1_rows(run.clean, expect.source)
         assert len(rows) == len(clean) > 0
         for r, c in zip(rows, clean, strict=True):
             for col in NUMBERS:
@@ -126,87 +103,61 @@ def _check_marks(run: Run, expect: Expect) -> None:
                     assert r[col] == "", (col, r)
                 else:
                     assert math.isclose(float(r[col]), float(c[col]), rel_tol=1e-9), (col, r)
-    _check_changed_cells_marked(run, rows)
-    if not expect.marks:
+    # no wrong value unmarked: every number that differs from the clean trial's it was
+    # made from (``source``) at all is marked, or empty with a reason
+    assert_moved_cells_marked(run.clean, expect.source, run.out, expect.stem, rel_tol=1e-9)
+    if not expect.marks and not expect.sim_marks:
         return
     assert t1 and "flags" in t1[0], "table1.csv has no flags column (docs/outputs.md)"
-    for floor, column, kind in expect.marks:
-        (row,) = [r for r in rows if r["floor"] == str(floor) and r["source"] == "exp"]
-        assert (column, kind) in _marks(row), (floor, column, kind, row.get("flags"))
+    for source, marks in (("exp", expect.marks), ("sim", expect.sim_marks)):
+        for floor, column, kind in marks:
+            (row,) = [r for r in rows if r["floor"] == str(floor) and r["source"] == source]
+            assert (column, kind) in csv_marks(row), (source, floor, column, kind, row.get("flags"))
     _check_page_mark(run.out / "index.html", expect)
-
-
-def _check_changed_cells_marked(run: Run, rows: list[dict[str, str]]) -> None:
-    """Every number of the faulty copy that differs from the clean LQR trial's (the
-    file it was made from) is marked, or empty with a reason: no wrong value unmarked."""
-    clean = {(r["floor"], r["source"]): r for r in _rows(_table1(run.clean), TARGET)}
-    for r in rows:
-        c = clean[(r["floor"], r["source"])]
-        marked = {col for col, _ in _marks(r)}
-        for col in NUMBERS:
-            same = r[col] == c[col] or (
-                r[col] != ""
-                and c[col] != ""
-                and math.isclose(float(r[col]), float(c[col]), rel_tol=1e-9)
-            )
-            if not same:
-                assert col in marked, (r["stem"], r["floor"], r["source"], col, r[col], c[col])
-
-
-class _Table1Cells(HTMLParser):
-    """The day page's Table 1 cells: ``(stem, floor, column, source) -> flag kinds``."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.row: tuple[str, str] | None = None
-        self.cells: dict[tuple[str, int, str, str], set[str]] = {}
-
-    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
-        a = dict(attrs)
-        if tag == "tr" and "data-stem" in a:
-            self.row = (a["data-stem"] or "", a.get("data-floor") or "")
-        elif tag == "td" and self.row is not None and "data-q" in a:
-            key = (self.row[0], int(self.row[1]), a["data-q"] or "", a.get("data-source") or "")
-            self.cells[key] = set((a.get("data-flags") or "").split())
 
 
 def _check_page_mark(page: Path, expect: Expect) -> None:
     """The day's page marks the same cells (``data-flags``, a letter linking to the
     trial page's flag)."""
-    parser = _Table1Cells()
-    parser.feed(page.read_text(encoding="utf-8"))
-    for floor, column, kind in expect.marks:
-        kinds = parser.cells.get((expect.stem, floor, column, "exp"))
-        assert kinds is not None and kind in kinds, (expect.stem, floor, column, kinds)
+    cells = page_cells(page.parent)
+    for source, marks in (("exp", expect.marks), ("sim", expect.sim_marks)):
+        for floor, column, kind in marks:
+            kinds = cells.get((expect.stem, floor, column, source))
+            assert kinds is not None and kind in kinds, (expect.stem, source, floor, column, kinds)
 
 
 def test_base_day_trials_are_bit_identical_to_a_clean_run(run: Run) -> None:
-    trials = _trials(run.out)
-    clean_t1, t1 = _table1(run.clean), _table1(run.out)
+    trials = summary_trials(run.out)
+    clean_t1, t1 = table1_rows(run.clean), table1_rows(run.out)
     for stem in STEMS:
         assert trials[stem]["status"] == "processed", stem
         for name in ("kinematics.parquet", "simulation.parquet"):
             a = (run.clean / "trials" / stem / name).read_bytes()
             assert (run.out / "trials" / stem / name).read_bytes() == a, f"{stem}/{name}"
-        assert _rows(t1, stem) == _rows(clean_t1, stem), stem
-        assert trials[stem]["flags"] == _trials(run.clean)[stem]["flags"], stem
+        assert [r for r in t1 if r["stem"] == stem] == [r for r in clean_t1 if r["stem"] == stem], (
+            stem
+        )
+        assert trials[stem]["flags"] == summary_trials(run.clean)[stem]["flags"], stem
 
 
 def test_every_file_is_listed_and_no_stray_one(run: Run) -> None:
     stems = set(STEMS) | {case_stem(i, c) for i, c in enumerate(CASES)}
-    assert set(_trials(run.out)) == stems
+    assert set(summary_trials(run.out)) == stems
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_fault(case: FaultCase, run: Run) -> None:
     expect = run.expect[case.name]
-    t = _trials(run.out)[expect.stem]
+    t = summary_trials(run.out)[expect.stem]
     if expect.error is not None:
         assert t["status"] == "failed"
         assert t["error"] == expect.error
     else:
         assert t["status"] == "processed", t.get("error")
         assert _flag_texts(t) == list(expect.flags)
+        texts = [f if isinstance(f, str) else f["text"] for f in t["flags"]]
+        for part in expect.contains:
+            assert any(part in text for text in texts), (part, texts)
     _check_marks(run, expect)
 
 
@@ -216,3 +167,16 @@ def test_the_suite_has_every_kind_of_issue_11() -> None:
     doc = (Path(__file__).resolve().parents[2] / "docs" / "faults.md").read_text(encoding="utf-8")
     for c in CASES:
         assert f"`{c.name}`" in doc, c.name
+
+
+def test_a_trial_the_ingest_refuses_keeps_its_rows_with_empty_cells(run: Run) -> None:
+    """docs/outputs.md: a failed earthquake trial is listed with empty cells, a file the
+    ingest refused too when its ``trial`` record can be read."""
+    expect = run.expect["sensitivity_zero"]
+    rows = table1_rows(run.out, expect.stem)
+    assert [(r["floor"], r["source"]) for r in rows] == [
+        (str(f), s) for s in ("exp", "sim") for f in (1, 2, 3)
+    ]
+    for r in rows:
+        assert all(r[c] == "" for c in NUMBERS), r
+        assert ("peak_abs_acc_g", "no_data:trial failed (IngestError)") in csv_marks(r), r

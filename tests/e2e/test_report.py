@@ -45,7 +45,7 @@ from tests.builders.outputs import (
     table1_tex_rows,
     trial_metadata,
 )
-from tests.builders.results import parse_tables
+from tests.builders.results import page_scripts, parse_tables
 
 pytestmark = pytest.mark.slow
 
@@ -520,7 +520,7 @@ def test_tampered_day_in_browser(
     page = dump_dom(report / "trials" / f"{TAMPERED_STEM}.html", tmp_path / "profile")
     assert _check_table1_html(index, tcsv, control_floor, n_floors) == 8 * (4 * n_floors + 2) + 24
     for dom in (index, page):
-        assert "<script" not in dom.lower()  # no script element reached the DOM
+        page_scripts(dom)  # no script element but the report's own reached the DOM
         assert '<p id="pwned">' not in dom  # the element the script would add
         title = dom.split("<title>", 1)[1].split("</title>", 1)[0]
         assert "PWNED" not in title
@@ -535,8 +535,16 @@ def test_tampered_day_in_browser(
 #: Flag kinds a clean day may carry before the coordinator rebuilds the embedded day
 #: with designs that keep their gain margin (issue 12): the loop-health ones.
 LOOP_KINDS = {"limit_cycle", "low_margin"}
-#: The cross-checks of issue 11 that a clean day must not trip.
-CHECK_KINDS = {"sensor_consistency", "kalman_innovation", "fit_quality", "resim_error"}
+#: The cross-checks of issues 11 and 20 that a clean day must not trip.
+CHECK_KINDS = {
+    "sensor_consistency",
+    "kalman_innovation",
+    "fit_quality",
+    "resim_error",
+    "glitch",
+    "mains_line",
+    "zero_drift",
+}
 
 
 def _row_marks(csv: pd.DataFrame) -> dict[tuple[str, int, str], list[tuple[str, str]]]:

@@ -2,29 +2,35 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import control as ct
 import numpy as np
 import pytest
+import scipy.optimize as opt
 from numpy.testing import assert_allclose
 
 from pipeline.physics.control import (
+    PAPER_FORMULATION,
     BangBang,
     LinearFeedback,
     ModifiedBangBang,
     NoControl,
-    design_lyapunov,
 )
-from pipeline.physics.design import acceleration_Q
 from pipeline.physics.loop import (
+    ACTUATOR_INPUT,
     MARGIN_RTOL,
     LoopSpec,
     below_margin,
+    break_row,
+    brentq_all,
     discrete_loop,
+    frequency_grid,
     law_margins,
     loop_margins,
     small_signal_gain,
+    sweep_response,
 )
 from pipeline.physics.simulate import (
     ActuatorDynamics,
@@ -34,7 +40,8 @@ from pipeline.physics.simulate import (
     tendon_plant,
     with_analog_velocity,
 )
-from pipeline.physics.structure import NOMINAL_RIG, shear_building
+from pipeline.physics.structure import shear_building
+from tests.builders.loops import nominal_tendon_loop, switching_row
 
 
 def test_margin_checks_allow_the_rounding_of_the_linear_algebra() -> None:
@@ -130,21 +137,11 @@ def test_gain_margin_is_where_the_closed_loop_reaches_the_unit_circle() -> None:
 
 
 def _switching_row() -> np.ndarray:
-    frame = NOMINAL_RIG.frame_model()
-    ss = frame.state_space()
-    return design_lyapunov(ss.A, acceleration_Q(frame)) @ ss.B
+    return switching_row()
 
 
 def _nominal_spec(chain: VelocityChain | None, substeps: int = 8) -> LoopSpec:
-    kh = NOMINAL_RIG.tendons.horizontal_stiffness_N_per_m
-    return LoopSpec(
-        model=NOMINAL_RIG.frame_model(),
-        tendon_horizontal_stiffness_N_per_m=0.985 * kh,
-        command_stiffness_N_per_m=kh,
-        actuator=ActuatorDynamics(bandwidth_hz=58.0, delay_s=0.00225, gain=1.03),
-        controller=DigitalController(rate_hz=500.0, delay_samples=1, substeps=substeps),
-        velocity_chain=chain,
-    )
+    return nominal_tendon_loop(chain, substeps)
 
 
 def _free_response(spec: LoopSpec, K: np.ndarray, seconds: float) -> tuple[np.ndarray, float]:
@@ -194,3 +191,103 @@ def test_the_simulator_oscillates_at_the_predicted_margin_and_frequency() -> Non
     early, _ = _band_rms(force, h, m.critical_hz, 2.0, 6.0)
     late, _ = _band_rms(force, h, m.critical_hz, 8.0, 12.0)
     assert late / early < 0.2  # decays
+
+
+def test_the_sweep_agrees_with_one_dense_solve_a_frequency() -> None:
+    """The compiled sweep against LAPACK's LU a point, on a random loop and on the badly
+    scaled tendon loop (its states span ten decades)."""
+    rng = np.random.default_rng(3)
+    A = 0.3 * rng.standard_normal((9, 9))
+    B, row = rng.standard_normal(9), rng.standard_normal(9)
+    z = np.exp(1j * np.linspace(0.01, math.pi, 50))
+    dense = np.array([row @ np.linalg.solve(zz * np.eye(9) - A, B) for zz in z])
+    assert_allclose(sweep_response(A, B, row, z), dense, rtol=1e-12)
+    spec = _nominal_spec(VelocityChain())
+    dl = discrete_loop(spec)
+    f = frequency_grid(spec.controller.rate_hz)[::7]
+    g = _switching_row() * 5e4
+    assert_allclose(dl.response(f, g), dl.response_at_points(f, g), rtol=1e-10)
+
+
+def test_brentq_all_is_brentq_bit_for_bit() -> None:
+    """Every root of the vectorised Brent equals scipy's brentq on its bracket exactly."""
+    rng = np.random.default_rng(7)
+    n_roots = 0
+    for _ in range(40):
+        c = rng.uniform(-3.0, 3.0, 4)
+
+        def fun(x: np.ndarray, c: np.ndarray = c) -> np.ndarray:
+            return np.sin(c[0] * x) + c[1] * x**3 - c[2] + 0.1 * np.exp(c[3] * x)
+
+        x = np.linspace(-5.0, 5.0, 300)
+        v = fun(x)
+        i = np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
+        roots = brentq_all(fun, x[i], x[i + 1], xtol=1e-10)
+        scalar = [opt.brentq(lambda t: float(fun(np.array([t]))[0]), x[k], x[k + 1], xtol=1e-10)
+                  for k in i]  # fmt: skip
+        assert roots.tolist() == scalar
+        n_roots += i.size
+    assert n_roots > 40
+    with pytest.raises(ValueError, match="different signs"):
+        brentq_all(lambda t: t**2 + 1.0, np.array([-1.0]), np.array([1.0]), xtol=1e-10)
+
+
+@pytest.mark.parametrize(("delay_samples", "actuator_delay_s"), [(0, 0.0), (1, 0.005)])
+def test_sensitivity_peak_agrees_with_python_control(
+    delay_samples: int, actuator_delay_s: float
+) -> None:
+    """Ms = 1 / min |1 + L|: python-control's stability margin of the same loop."""
+    spec = _sdof_spec(delay_samples, actuator_delay_s)
+    gain = np.array([2.0e5, 3.0e3])
+    ours = loop_margins(spec, gain)
+    _, _, sm, _, _, wms = ct.stability_margins(_control_loop(spec, gain), method="poly")
+    assert 1.0 / ours.sensitivity_peak == pytest.approx(sm, rel=1e-6)
+    assert ours.sensitivity_peak_hz == pytest.approx(wms / (2 * math.pi), rel=1e-4)
+
+
+def test_the_actuator_input_margin_is_where_that_loop_reaches_the_unit_circle() -> None:
+    """Broken at the actuator's command, with the command's floor feedback (brace-
+    cancelling): the actuator-input loop scaled by its gain margin has a pole on the unit
+    circle; under the paper's formulation (no feedback in the command) both break points
+    give the same loop."""
+    law = LinearFeedback(K=_switching_row() * 5e4)
+    spec = _nominal_spec(VelocityChain())
+    at_u = law_margins(spec, law)
+    at_x = law_margins(spec, law, ACTUATOR_INPUT)
+    assert at_x.gain_margin != pytest.approx(at_u.gain_margin, rel=1e-3)
+    dl = discrete_loop(spec, ACTUATOR_INPUT)
+    row = break_row(spec, law.K, ACTUATOR_INPUT)
+    poles = dl.closed_loop_poles(at_x.gain_margin * row)
+    assert np.max(np.abs(poles)) == pytest.approx(1.0, abs=1e-6)
+    # the unscaled actuator-input loop closes to the same poles as the law-output loop
+    assert_allclose(
+        np.sort_complex(dl.closed_loop_poles(row)),
+        np.sort_complex(discrete_loop(spec).closed_loop_poles(law.K)),
+        rtol=1e-8, atol=1e-10,
+    )  # fmt: skip
+    paper = dataclasses.replace(spec, command_formulation=PAPER_FORMULATION)
+    p_u, p_x = law_margins(paper, law), law_margins(paper, law, ACTUATOR_INPUT)
+    assert p_x.gain_margin == pytest.approx(p_u.gain_margin, rel=1e-9)
+    assert p_x.phase_margin_deg == pytest.approx(p_u.phase_margin_deg, abs=1e-6)
+    assert p_x.sensitivity_peak == pytest.approx(p_u.sensitivity_peak, rel=1e-6)
+
+
+def test_a_zero_law_output_leaves_the_brace_only_under_the_papers_formulation() -> None:
+    """The loop closed with a zero law gain: the paper's command (x_cmd = u / k_h) holds
+    the piston, so the structure is the braced one (the frame with k_h on floor 1);
+    the brace-cancelling command (x_cmd = x_1 + u / k_h) leaves the bare frame."""
+    spec = _nominal_spec(None)
+    kh = spec.tendon_horizontal_stiffness_N_per_m
+    braced = spec.model.with_stiffness_added(kh).modal().frequencies_hz[0]
+    bare = spec.model.modal().frequencies_hz[0]
+    assert braced / bare > 1.05
+
+    def first_mode_hz(formulation: str) -> float:
+        dl = discrete_loop(dataclasses.replace(spec, command_formulation=formulation))
+        poles = dl.closed_loop_poles(np.zeros(dl.C.shape[0]))
+        f = np.abs(np.angle(poles)) / (2 * math.pi * dl.dt_s)
+        slow = poles[(np.abs(poles) > 0.9) & (f > 0.5)]
+        return float(np.min(np.abs(np.angle(slow))) / (2 * math.pi * dl.dt_s))
+
+    assert first_mode_hz(PAPER_FORMULATION) == pytest.approx(braced, rel=0.01)
+    assert first_mode_hz("brace_cancelling") == pytest.approx(bare, rel=0.01)

@@ -6,7 +6,13 @@ noise seed and another draw of the rig, for the checks that need the model class
 to show that nothing got worse there.
 
 The processed days are session-scoped: the (slow) processing runs once per test
-session, and every end-to-end test that asks for it reads the same output folder.
+session (once per pytest-xdist worker), and every end-to-end test that asks for it reads
+the same output folder.
+
+The suite runs on every core (``-n auto --dist loadgroup``, pyproject.toml): a test
+module's tests stay on one worker, so its module-scoped fixtures (a fault day, a rig's
+day) are built once; the modules in one of :data:`SHARED_GROUPS` share a worker, so the
+session-scoped days they all ask for are processed once.
 """
 
 from __future__ import annotations
@@ -27,6 +33,22 @@ SECOND_DAY_SEED = 4242
 SECOND_DAY_RIG_SEED = 777
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
+
+#: Modules that share a pytest-xdist worker (their session-scoped processed second day
+#: is built once); every other module is a group of its own.
+SHARED_GROUPS = {
+    "tests.e2e.test_report": "second-day",
+    "tests.e2e.test_estimation": "second-day",
+}
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Each test in its module's ``xdist_group`` (:data:`SHARED_GROUPS`, else the
+    module's own), for ``--dist loadgroup``; an explicit ``xdist_group`` mark stands."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            module = item.module.__name__ if item.module is not None else item.nodeid
+            item.add_marker(pytest.mark.xdist_group(SHARED_GROUPS.get(module, module)))
 
 
 @pytest.fixture(scope="session")

@@ -477,20 +477,28 @@ _CAL_KEYS = ("quantity", "location", "frame", "unit", "sensitivity", "offset_v",
 _NUMBER_KEYS = ("sensitivity", "offset_v", "range_v", "lowpass_hz")
 
 
+_DAQ_KEYS = (*_CAL_KEYS, "lowpass_hz", "lowpass_order", "adc_bits", "direction")
+
+
 def _channel_table(t: RecordedTopic, src: Mapping[str, Any], units: str) -> dict[str, Any]:
     md = t.metadata
     table: dict[str, Any] = dict(src)
-    if not t.daq:
-        table["unit"] = md["unit"]
-        return table
-    table["source_units"] = units
-    for k in (*_CAL_KEYS, "lowpass_hz", "lowpass_order", "adc_bits", "direction"):
+    own = ("unit",)
+    if t.daq:
+        table["source_units"] = units
+        own = _DAQ_KEYS
+    for k in own:
         if k not in md:
             continue
         v = md[k]
         table[k] = (
             float(v) if k in _NUMBER_KEYS else int(v) if k in ("lowpass_order", "adc_bits") else v
         )
+    # the keys the map has no key of its own for (the velocity channels' chain_* ones),
+    # as the file holds them, in its order
+    extra = {k: v for k, v in md.items() if k not in own and k != "sample_rate_hz"}
+    if extra:
+        table["extra"] = extra
     return table
 
 

@@ -24,6 +24,7 @@ from pipeline.config import ConfigError
 
 __all__ = [
     "CALIBRATION_KEYS",
+    "EXTRA_KEYS",
     "CalibrationRow",
     "calibration_for",
     "raw_day_calibrations",
@@ -40,7 +41,14 @@ CALIBRATION_KEYS: Mapping[str, type] = {
     "lowpass_order": int,
     "unit": str,
     "direction": str,
+    # a velocity channel's analog chain (docs/raw-format.md)
+    "chain_lowpass_hz": float,
+    "chain_lowpass_order": int,
+    "differentiator_hz": float,
 }
+#: The keys of :data:`CALIBRATION_KEYS` a channel table has no key of its own for: they
+#: go to its ``extra`` table.
+EXTRA_KEYS = ("chain_lowpass_hz", "chain_lowpass_order", "differentiator_hz")
 #: Columns that say which rows apply: ``channel`` (required), ``trial`` (the trial's
 #: sequence number, ``trial_id`` or raw file name), ``date`` (valid from, ISO date).
 _SELECT = ("channel", "trial", "date")
@@ -136,7 +144,8 @@ def calibration_for(
 ) -> dict[str, Any]:
     """The keys of ``channel`` for a trial known by ``trial`` (its sequence number,
     ``trial_id``, raw file name) on ``date`` (ISO ``YYYY-MM-DD``): rows for every trial,
-    then the latest dated row on or before ``date``, then the trial's own rows."""
+    then the latest dated row on or before ``date``, then the trial's own rows; as a
+    channel table (:data:`EXTRA_KEYS` in its ``extra`` table)."""
     mine = [r for r in rows if r.channel == channel]
     out: dict[str, Any] = {}
     for r in mine:
@@ -149,4 +158,5 @@ def calibration_for(
     for r in mine:
         if r.trial and r.trial in trial:
             out.update(r.keys)
-    return out
+    extra = {k: out.pop(k) for k in EXTRA_KEYS if k in out}
+    return out | ({"extra": extra} if extra else {})

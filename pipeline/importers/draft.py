@@ -29,6 +29,7 @@ from pipeline.importers.csv_text import CsvOptions, csv_lines, split_cells
 from pipeline.importers.errors import SourceError
 from pipeline.importers.names import guess_channel, guess_time_unit, guess_topic
 from pipeline.importers.readers import FORMATS, source_format
+from pipeline.physics.control import COMMAND_FORMULATIONS
 
 __all__ = ["ArrayInfo", "draft_map", "inventory", "sniff_csv", "source_files"]
 
@@ -434,7 +435,11 @@ def draft_map(sources: Sequence[Path], csv: CsvOptions | None = None) -> str:
     laws = [_guess_kind_law(tr.name)[1] for tr in trials]
     if any(law not in ("none", "TODO") for law in laws):
         rate = f"{ctrl_rate!r}  # the force command's log rate" if ctrl_rate else '"TODO"'
-        lines += ["[controller]", f"sample_rate_hz = {rate}", 'delay_samples = "TODO"']
+        # how the controller turned the law's force into the actuator command: the files
+        # cannot say, and re-simulation and loop health follow it (docs/raw-format.md)
+        formulation = f'"TODO: {" or ".join(COMMAND_FORMULATIONS)}"'
+        lines += ["[controller]", f"sample_rate_hz = {rate}", 'delay_samples = "TODO"',
+                  f"command_formulation = {formulation}"]  # fmt: skip
     units = "volts" if volts == {True} else "engineering" if volts == {False} else (
         "TODO: volts or engineering (the files do not say)"
     )  # fmt: skip

@@ -122,15 +122,20 @@ def test_the_worked_example_imports_the_lab_day(
     files = [
         p for rec, spec in zip(recs, specs, strict=True) for p in write_csv_for_map(rec, spec, daq)
     ]
-    assert len(files) == 5  # the controlled trials have a controller file
+    assert len(files) == 8  # each trial has a table file, the controlled ones a controller file
     out = tmp_path / "raw" / "2027-01-15"
     assert main(["import", str(example), *map(str, files), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert printed.count("ingest: no flags") == 3, printed
-    assert "04-el-centro-lqr-controller.csv: 16 topics (left out: switching)" in printed
+    assert "04-el-centro-lqr-table.csv: 17 topics (left out: switching)" in printed
     for spec, rec in zip(specs, recs, strict=True):
         new = read_raw_recording(out / spec.out)
         assert new.records["trial"]["trial_id"] == spec.trial_id
+        vel = "/daq/floor1_vel"  # its analog chain, as the lab's file says
+        assert new.topics[vel].metadata == rec.topics[vel].metadata
+        assert new.topics[vel].metadata["differentiator_hz"] == "100.0"
+        if "controller" in rec.records:
+            assert new.records["controller"]["command_formulation"] == "paper"
         for topic, t in new.topics.items():  # the volts as the DAQ read them
             assert np.array_equal(t.values, rec.topics[topic].values), (spec.out, topic)
             assert t.t_ns[0] - new.start_ns == rec.topics[topic].t0_ns - rec.start_ns

@@ -42,7 +42,8 @@ WRITERS: dict[str, Callable[[RawRecording, Path], Any]] = {
     "mat73": lambda rec, folder: export_mat73_daq(rec, folder / f"{rec.path.stem}.mat"),
 }
 CAL_KEYS = ("unit", "sensitivity", "offset_v", "range_v", "adc_bits", "lowpass_hz",
-            "lowpass_order", "direction")  # fmt: skip
+            "lowpass_order", "direction", "chain_lowpass_hz", "chain_lowpass_order",
+            "differentiator_hz")  # fmt: skip
 
 
 def write_calibration_sheet(rec: RawRecording, path: Path) -> Path:

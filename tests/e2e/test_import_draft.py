@@ -7,8 +7,8 @@ The committed day is written out three ways, each by its format's own writer: TD
 file a device as DAQmx writes them (npTDMS; each device's ``wf_start_time``, the
 controller 0.25-0.5 ms before the DAQ), CSV as a commercial DAQ exports it (pandas;
 ``;``, decimal commas, a units row) and MATLAB v7.3 (h5py, a struct a device).
-Measured on the committed day (10 trials): the filled maps are 73 (TDMS), 49 (CSV) and
-45 (MAT) lines; every ``table1.csv`` number equals the original's, and every trial's
+Measured on the committed day (10 trials): the filled maps are 74 (TDMS), 77 (CSV) and
+73 (MAT) lines; every ``table1.csv`` number equals the original's, and every trial's
 loop-health command-to-force lag too (the bound is 0.1 ms).
 """
 

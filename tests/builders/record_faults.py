@@ -60,10 +60,16 @@ def _controller_fault(
 
 
 def _record_from_another_trial(c: RawContent) -> None:
-    """The controller record copied from another trial: the committed day's El Centro
-    LQR trial (designed on another rig's identified model)."""
+    """The controller record copied from another trial: the committed day's LQR trial
+    under the stand-in record, designed for another peak force (1.0 kN, against the
+    El Centro trials' 0.861) on the committed day's own identified model: its gains
+    are 0.87-1.12 times the base day's (the fit: 1.077). Not the committed day's El
+    Centro LQR trial: that one is the same design on the same rig (the same config,
+    since the day was rebuilt under the paper's formulation), its gains differing
+    only through the longer identification run, by a fitted 1.040, within the
+    check's 5 % (``GAIN_SCALE_TOL``)."""
     root = Path(__file__).resolve().parents[2]
-    other = read_raw(root / "raw" / "2026-12-12" / "04-el-centro-lqr.mcap")
+    other = read_raw(root / "raw" / "2026-12-12" / "07-corralitos-lqr.mcap")
     c.metadata["controller"] = dict(other.metadata["controller"])
 
 

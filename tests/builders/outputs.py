@@ -133,6 +133,19 @@ def trial_metadata(path: Path) -> dict[str, dict[str, str]]:
         return {m.name: dict(m.metadata) for m in make_reader(fh).iter_metadata()}
 
 
+def day_command_formulation(day: Path) -> str:
+    """The command formulation of the day's first controlled trial's ``controller``
+    record (the virtual lab writes one formulation a day)."""
+    from pipeline.ingest.trial import read_trial, read_trial_meta
+    from pipeline.physics.recorded_controller import command_formulation
+
+    for path in sorted(day.glob("*.mcap")):
+        meta = read_trial_meta(path)
+        if meta is not None and meta.control_law != "none":
+            return command_formulation(read_trial(path).controller)
+    raise AssertionError(f"{day}: no controlled trial")
+
+
 # ------------------------------------------------------------------ rrd files
 
 

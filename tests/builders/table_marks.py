@@ -13,6 +13,10 @@ from html.parser import HTMLParser
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+
+from pipeline.data import FlagKind
+
 #: table1.csv's numeric columns (a marked or empty one must not hold a wrong number).
 NUMBERS = (
     "peak_rel_disp_cm",
@@ -112,3 +116,18 @@ def assert_moved_cells_marked(
             if r[col] != "" and key in page:  # the page shows reductions on the top floor
                 assert page[key], ("index.html", *where)
     return moved
+
+
+def assert_only_low_margin_on_sim(table1: pd.DataFrame) -> None:
+    """In ``table1`` (``table1.csv`` read by pandas) the cells the modified laws'
+    advantage over LQR is computed from (top floor, LQR and modified laws) carry no mark
+    but ``low_margin``, and that one only on the simulated rows (docs/outputs.md,
+    "Marks": a loop with small margins marks its simulated cells)."""
+    top = table1[(table1["floor"] == table1["floor"].max())]
+    used = top[top["law"].isin(["lqr", "modified_bang_bang"])]
+    assert not used.empty
+    for r in used.to_dict("records"):
+        flags = r["flags"] if isinstance(r["flags"], str) else ""
+        kinds = {kind for _, kind in csv_marks({"flags": flags})}
+        allowed = {FlagKind.LOW_MARGIN.value} if r["source"] == "sim" else set()
+        assert kinds <= allowed, (r["trial_id"], r["source"], kinds)

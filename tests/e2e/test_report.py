@@ -248,36 +248,6 @@ PAPER_FORMULATION_MISSES_TARGETS = (
 )
 
 
-def _day_command_formulation(day: Path) -> str:
-    """The command formulation of the day's first controlled trial's ``controller``
-    record (the virtual lab writes one formulation a day)."""
-    from pipeline.ingest.trial import read_trial, read_trial_meta
-    from pipeline.physics.recorded_controller import command_formulation
-
-    for path in sorted(day.glob("*.mcap")):
-        meta = read_trial_meta(path)
-        if meta is not None and meta.control_law != "none":
-            return command_formulation(read_trial(path).controller)
-    raise AssertionError(f"{day}: no controlled trial")
-
-
-def _assert_only_low_margin_on_sim(table1: pd.DataFrame) -> None:
-    """The cells the advantage is computed from (top floor, LQR and modified laws) carry
-    no mark but ``low_margin``, and that one only on the simulated rows (docs/outputs.md,
-    "Marks": a loop with small margins marks its simulated cells)."""
-    from pipeline.data import FlagKind
-    from tests.builders.table_marks import csv_marks
-
-    top = table1[(table1["floor"] == table1["floor"].max())]
-    used = top[top["law"].isin(["lqr", "modified_bang_bang"])]
-    assert not used.empty
-    for r in used.to_dict("records"):
-        flags = r["flags"] if isinstance(r["flags"], str) else ""
-        kinds = {kind for _, kind in csv_marks({"flags": flags})}
-        allowed = {FlagKind.LOW_MARGIN.value} if r["source"] == "sim" else set()
-        assert kinds <= allowed, (r["trial_id"], r["source"], kinds)
-
-
 def test_best_mbb_margin_over_lqr_meets_the_lab_targets(
     request: pytest.FixtureRequest, day_csv: pd.DataFrame
 ) -> None:
@@ -291,15 +261,17 @@ def test_best_mbb_margin_over_lqr_meets_the_lab_targets(
     until the mark is removed), the laws' order asserted all the same."""
     from pipeline.compare import modified_law_advantage
     from pipeline.physics.control import PAPER_FORMULATION
+    from tests.builders.outputs import day_command_formulation
+    from tests.builders.table_marks import assert_only_low_margin_on_sim
 
     m = modified_law_advantage(day_csv)
     assert len(m) == 4  # two records x two sources
-    _assert_only_low_margin_on_sim(day_csv)
+    assert_only_low_margin_on_sim(day_csv)
     for r in m.to_dict("records"):
         assert r["disp_margin_pts"] > 0 and r["acc_margin_pts"] > 0, r
     which = request.node.callspec.params["day_csv"]
     day = request.getfixturevalue("committed_day" if which == "committed" else "second_day")
-    if _day_command_formulation(day) == PAPER_FORMULATION:
+    if day_command_formulation(day) == PAPER_FORMULATION:
         request.applymarker(pytest.mark.xfail(strict=True, reason=PAPER_FORMULATION_MISSES_TARGETS))
     for r in m.to_dict("records"):
         assert r["disp_margin_pts"] >= 3.0, r

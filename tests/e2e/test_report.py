@@ -258,6 +258,14 @@ def _processed(summary: dict) -> list[str]:
     return [t["stem"] for t in summary["trials"] if t["status"] == "processed"]
 
 
+def _shown_force_kN(frame: pd.DataFrame) -> np.ndarray:
+    """The force the recordings show (kN): the piston's ``k_h x_a`` where the parquet
+    carries it (the paper's command formulation), the applied tendon force otherwise
+    (docs/outputs.md, ``pipeline.data.shown_control_force_N``)."""
+    column = "piston_force_N" if "piston_force_N" in frame else "control_force_N"
+    return frame[column].to_numpy() / 1000.0
+
+
 def test_rrd_files_verify(out: Path, summary: dict, tmp_path: Path) -> None:
     paths = [out / "trials" / f"{s}.rrd" for s in _processed(summary)] + [out / "day.rrd"]
     assert len(paths) == 11
@@ -326,7 +334,7 @@ def test_trial_rrd_against_parquet(out: Path, summary: dict, n_floors: int, stem
                 assert_allclose(v, frame[col].to_numpy() * factor, rtol=1e-12, atol=1e-15)
         t, v = scalar_series(data, f"/{source}/control_force_kN")
         assert t.size == len(frame)
-        assert_allclose(v, frame["control_force_N"].to_numpy() / 1000.0, rtol=1e-12)
+        assert_allclose(v, _shown_force_kN(frame), rtol=1e-12)
 
     # the 3D structure: decimated, floors displaced by exaggeration x displacement
     exag = float(summary["provenance"]["config"]["report"]["rerun_exaggeration"])
@@ -374,7 +382,7 @@ def test_day_rrd_against_parquet(out: Path, summary: dict, n_floors: int) -> Non
             assert_allclose(t, frame["t_s"].to_numpy(), atol=1e-9)
             assert_allclose(v, frame[f"floor{n_floors}_rel_disp_m"].to_numpy() * 100, rtol=1e-12)
         t, v = scalar_series(data, day_entity(stem, "exp", "control_force_kN"))
-        assert_allclose(v, kin["control_force_N"].to_numpy() / 1000, rtol=1e-12)
+        assert_allclose(v, _shown_force_kN(kin), rtol=1e-12)
     (rec,) = RrdReader(out / "day.rrd").recordings()
     assert rec.recording_id == f"day-{summary['day']}"
 
@@ -392,7 +400,7 @@ def _check_table1_html(html: str, csv: pd.DataFrame, control_floor: int, n_floor
             shown = "data-q" in attrs
             if quantity.endswith("_reduction_pct"):
                 law = csv[csv["stem"] == stem]["law"].iloc[0]
-                assert shown == (floor == n_floors and law != "none"), (stem, floor, quantity)
+                assert shown == (law != "none"), (stem, floor, quantity)  # every floor
             elif quantity == "peak_control_force_kN":
                 assert shown == (floor == control_floor)
             else:
@@ -415,8 +423,8 @@ def test_table1_html_csv_tex_agree(
 ) -> None:
     html = (out / "index.html").read_text(encoding="utf-8")
     checked = _check_table1_html(html, csv, control_floor, n_floors)
-    # 8 trials x (3 floors x 4 values + 2 forces) + 6 controlled x 4 reductions
-    assert checked == 8 * (4 * n_floors + 2) + 6 * 4
+    # 8 trials x (3 floors x 4 values + 2 forces) + 6 controlled x 3 floors x 4 reductions
+    assert checked == 8 * (4 * n_floors + 2) + 6 * 4 * n_floors
     tex = (out / "table1.tex").read_text(encoding="utf-8")
     tex_rows = table1_tex_rows(tex)
     html_rows = table1_html_rows(html)
@@ -518,7 +526,8 @@ def test_tampered_day_in_browser(
 
     index = dump_dom(report / "index.html", tmp_path / "profile")
     page = dump_dom(report / "trials" / f"{TAMPERED_STEM}.html", tmp_path / "profile")
-    assert _check_table1_html(index, tcsv, control_floor, n_floors) == 8 * (4 * n_floors + 2) + 24
+    want = 8 * (4 * n_floors + 2) + 6 * 4 * n_floors
+    assert _check_table1_html(index, tcsv, control_floor, n_floors) == want
     for dom in (index, page):
         page_scripts(dom)  # no script element but the report's own reached the DOM
         assert '<p id="pwned">' not in dom  # the element the script would add
@@ -532,8 +541,8 @@ def test_tampered_day_in_browser(
 
 # ------------------------------------------------------------------ 6. flags and marks
 
-#: Flag kinds a clean day may carry before the coordinator rebuilds the embedded day
-#: with designs that keep their gain margin (issue 12): the loop-health ones.
+#: Flag kinds a clean day may carry: the loop-health ones (issue 12; ``low_margin`` also
+#: below 30 deg phase margin or above Ms 2, which the day's designs reach).
 LOOP_KINDS = {"limit_cycle", "low_margin"}
 #: The cross-checks of issues 11 and 20 that a clean day must not trip.
 CHECK_KINDS = {
@@ -557,6 +566,11 @@ def _row_marks(csv: pd.DataFrame) -> dict[tuple[str, int, str], list[tuple[str, 
     }
 
 
+def _kinds(trial: dict) -> set[str]:
+    """The kinds of a ``summary.json`` trial entry's flags."""
+    return {q["kind"] for q in trial["quality_flags"]}
+
+
 @pytest.fixture(scope="module", params=["committed", "second"])
 def clean_day(request: pytest.FixtureRequest, processed_day) -> tuple[Path, dict]:
     day = (
@@ -570,21 +584,27 @@ def clean_day(request: pytest.FixtureRequest, processed_day) -> tuple[Path, dict
 
 def test_clean_day_no_new_flags_no_marks(clean_day) -> None:
     """Neither the committed nor the second day trips a cross-check; Table 1 carries
-    marks only where a loop-health flag (issue 12, gone once the embedded day is
-    rebuilt) marks a whole trial."""
+    marks only where a loop-health flag marks a trial: ``low_margin`` its simulated
+    cells (docs/outputs.md, "Marks in Table 1"), ``limit_cycle`` every cell."""
     out, summary = clean_day
     kinds = {q["kind"] for t in summary["trials"] for q in t["quality_flags"]}
     assert kinds <= LOOP_KINDS, kinds
     assert summary["model"]["flags"] == []
     loop_stems = {t["stem"] for t in summary["trials"] if t["flags"]}
+    # the trials all of whose cells a flag marks (low_margin marks the simulated ones)
+    whole = {t["stem"] for t in summary["trials"] if _kinds(t) - {"low_margin"}}
     csv = pd.read_csv(out / "table1.csv")
     marks = _row_marks(csv)
-    assert {stem for stem, _, _ in marks} == loop_stems & set(csv["stem"])
+    marked_rows = {(s, f, src) for s in loop_stems & set(csv["stem"])
+                   for f in range(1, int(csv["floor"].max()) + 1)
+                   for src in (("exp", "sim") if s in whole else ("sim",))}  # fmt: skip
+    assert set(marks) == marked_rows
     assert {k for entries in marks.values() for _, k in entries} <= LOOP_KINDS
     html = (out / "index.html").read_text(encoding="utf-8")
-    for stem, _floor, cells in table1_html_rows(html):
+    for stem, floor, cells in table1_html_rows(html):
         for _text, attrs in cells:
-            assert ("data-marks" in attrs) == (stem in loop_stems and "data-q" in attrs)
+            marked = (stem, floor, attrs.get("data-source")) in marked_rows
+            assert ("data-marks" in attrs) == (marked and "data-q" in attrs), (stem, floor, attrs)
     if not loop_stems:
         assert r"\textsuperscript" not in (out / "table1.tex").read_text(encoding="utf-8")
 
@@ -663,16 +683,14 @@ def test_fault_flagged_with_numbers(faulted) -> None:
     assert clipped[0]["text"] in entry["flags"]
     for t in summary["trials"]:  # the other trials carry no new flag
         if t["stem"] != FAULT_STEM:
-            assert {q["kind"] for q in t["quality_flags"]} <= LOOP_KINDS
+            assert _kinds(t) <= LOOP_KINDS
 
 
 def test_fault_marks_exactly_the_affected_cells(faulted, csv: pd.DataFrame) -> None:
     report, summary = faulted
     fcsv = pd.read_csv(report / "table1.csv")
     want = _expected_fault_cells(report, fcsv)
-    loop_stems = {
-        t["stem"] for t in summary["trials"] if {q["kind"] for q in t["quality_flags"]} & LOOP_KINDS
-    }
+    loop_stems = {t["stem"] for t in summary["trials"] if _kinds(t) & LOOP_KINDS}
     got = {
         (stem, floor, source, col)
         for (stem, floor, source), entries in _row_marks(fcsv).items()
@@ -738,5 +756,7 @@ def test_fault_on_trial_page_and_recording(faulted) -> None:
     t, v = scalar_series(data, "/flags/marks/floor3/abs_acc_g/1")
     assert t.min() >= 3.0 - 0.01 and t.max() <= 3.5 + 0.01 and np.all(v == v[0])
     tl, texts = data["/flags/log"]["TextLog:text"]
-    assert tl is not None and abs(tl[0] - 3.0) < 0.01
-    assert texts.to_pylist()[0][0].startswith("[1] clipped /daq/floor3_acc")
+    assert tl is not None and np.all(np.diff(tl) >= 0)  # the log in time order
+    logged = [v[0] for v in texts.to_pylist()]
+    (i,) = [j for j, text in enumerate(logged) if text.startswith("[1] clipped /daq/floor3_acc")]
+    assert abs(tl[i] - 3.0) < 0.01  # at the clipped flag's start

@@ -145,7 +145,8 @@ def test_table1_values_in_rendered_dom(rendered: tuple[Path, str, str]) -> None:
             ]
             assert text == (MISSING if m.empty else fmt(m.iloc[0][q], decimals))
             checked += 1
-    assert checked == 8 * (4 * 3 + 2) + 6 * 4
+    # 8 trials x (3 floors x 4 values + 2 forces) + 6 controlled x 3 floors x 4 reductions
+    assert checked == 8 * (4 * 3 + 2) + 6 * 4 * 3
     assert "45.5" in dom and "40.0" in dom
 
 

@@ -72,22 +72,36 @@ def band_gain(
     ``(2 pi f)^2`` bin by bin. The gain is ``sum |P_xy| c / sum P_xx c^2`` (``c`` the
     correction): the H1 estimate weighted by the input's power, so the strong bins
     around the modes count most; 1 for two sensors that agree.
+
+    Samples missing in either signal (NaN: lost blocks, clipping; for ``x_derivative``
+    = 2 every second difference that reaches one) are zeroed in both: the same mask on
+    ``x`` and ``y = g x`` leaves their gain ``g``, where an interpolated gap in one of
+    them would read as a sensitivity error (0.5 s of a clipped floor accelerometer in
+    the strong motion: 0.959 against 1.000).
     """
     sel = np.flatnonzero(evaluate)
     nan = BandGain(float("nan"), 0, float("nan"), float("nan"))
     if sel.size < 64:
         return nan
     lo, hi = sel[0], sel[-1] + 1
-    xs, _ = fill_nan(np.asarray(x, dtype=float))
-    ys, _ = fill_nan(np.asarray(y[lo:hi], dtype=float))
+    xs, bad_x = fill_nan(np.asarray(x, dtype=float))
+    ys, bad_y = fill_nan(np.asarray(y[lo:hi], dtype=float))
     if x_derivative == 2:
         d2 = np.zeros_like(xs)
         d2[1:-1] = (xs[2:] - 2.0 * xs[1:-1] + xs[:-2]) * fs_hz * fs_hz
         xs = d2[lo:hi]
+        reach = bad_x.copy()
+        reach[1:] |= bad_x[:-1]
+        reach[:-1] |= bad_x[1:]
+        bad_x = reach
     elif x_derivative == 0:
         xs = xs[lo:hi]
     else:
         raise ValueError(f"x_derivative must be 0 or 2, got {x_derivative}")
+    bad = bad_x[lo:hi] | bad_y
+    if bad.any():
+        xs = np.where(bad, 0.0, xs)
+        ys = np.where(bad, 0.0, ys)
     nper = int(min(GAIN_SEGMENT_S * fs_hz, xs.size // 4))
     if nper < 32:
         return nan

@@ -49,6 +49,21 @@ def test_band_gain_of_a_scaled_second_derivative() -> None:
     assert_allclose(same.gain, 0.97, rtol=1e-9)
 
 
+def test_band_gain_leaves_missing_samples_out_of_both_signals() -> None:
+    """A gap (0.5 s of NaN: a clipped or lost stretch) in either signal keeps the gain
+    of the samples both have; the gap interpolated instead reads as a gain error."""
+    t, x, d2 = _motion(40_000)
+    y = 1.03 * d2
+    gap = (t >= 3.0) & (t < 3.5)
+    y_gap = np.where(gap, np.nan, y)
+    x_gap = np.where(gap, np.nan, x)
+    assert_allclose(band_gain(x, y_gap, FS, (0.5, 20.0), t >= 0, 2).gain, 1.03, rtol=1e-3)
+    assert_allclose(band_gain(x_gap, y, FS, (0.5, 20.0), t >= 0, 2).gain, 1.03, rtol=1e-3)
+    assert_allclose(band_gain(d2, y_gap, FS, (0.5, 20.0), t >= 0).gain, 1.03, rtol=1e-9)
+    filled = np.interp(t, t[~gap], y[~gap])  # what the check saw before
+    assert abs(band_gain(x, filled, FS, (0.5, 20.0), t >= 0, 2).gain / 1.03 - 1.0) > 5e-3
+
+
 def test_second_difference_bound_is_reached_by_the_worst_input() -> None:
     """The input +-1 with the signs of the kernel ``h(s + dt) - 2 h(s) + h(s - dt)``,
     run backwards from the instant T, drives the filter's output second difference at

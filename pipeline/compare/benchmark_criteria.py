@@ -131,7 +131,8 @@ def trial_criteria_inputs(
     a = np.asarray(acc_m_s2, dtype=float)[mask]
     f = np.asarray(force_n, dtype=float)[mask]
     drift = np.diff(np.concatenate([np.zeros((x.shape[0], 1)), x], axis=1), axis=1)
-    measured = getattr(obj, "actuator_disp_m", None) if source == "exp" else None
+    k = result.kinematics
+    measured = k.actuator_disp_m if source == "exp" and k is not None else None
     if measured is not None and np.asarray(measured).ndim == 1:
         stroke = np.asarray(measured, dtype=float)[mask]
         stroke_source = "measured"

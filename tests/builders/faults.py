@@ -197,6 +197,43 @@ def fault_day(base_day: Path, day: Path, cases: Sequence[FaultCase]) -> dict[str
     return expect
 
 
+@dataclass(frozen=True)
+class FaultRun:
+    """A fault suite's runs: the clean base day's outputs (``clean``), the fault day
+    (``day``, the base day with one faulty file per case) and its outputs (``out``),
+    and each case's expectations."""
+
+    clean: Path
+    out: Path
+    day: Path
+    expect: dict[str, Expect]
+
+
+def run_fault_day(root: Path, cases: Sequence[FaultCase], post_s: float = 1.0) -> FaultRun:
+    """Build the base day (``post_s`` of record after each excitation) under ``root``,
+    process it clean, then its fault day with ``cases``, each once, from their files
+    (no stage cache, numbers only: what the faults change is not in the figures).
+    Asserts the clean day's trials all processed, and the fault day's raw files
+    unchanged by the run (raw files are read-only to processing)."""
+    from pipeline import process_day
+    from tests.builders.outputs import numbers_only_config
+    from tests.builders.raw_files import tree_sha256
+    from tests.builders.table_marks import summary_trials
+
+    base = build_base_day(root / "raw" / "2026-12-12", post_s=post_s)
+    config = numbers_only_config(root)
+    clean = root / "clean"
+    process_day(base, clean, config=config, jobs=1, use_cache=False)
+    assert [t["status"] for t in summary_trials(clean).values()] == ["processed"] * len(STEMS)
+    day = root / "faults" / "2026-12-12"
+    expect = fault_day(base, day, cases)
+    raw_before = tree_sha256(day)
+    out = root / "out"
+    process_day(day, out, config=config, jobs=1, use_cache=False)
+    assert tree_sha256(day) == raw_before
+    return FaultRun(clean, out, day, expect)
+
+
 def _rel(t_ns: int, start_ns: int) -> float:
     return (t_ns - start_ns) * 1e-9
 

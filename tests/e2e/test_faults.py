@@ -16,13 +16,11 @@ rows), and the raw folder unchanged by the run.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from pipeline import process_day
 from tests.builders.faults import (
     CASES as FORMAT_CASES,
 )
@@ -31,12 +29,10 @@ from tests.builders.faults import (
     STEMS,
     Expect,
     FaultCase,
-    build_base_day,
+    FaultRun,
     case_stem,
-    fault_day,
+    run_fault_day,
 )
-from tests.builders.outputs import numbers_only_config
-from tests.builders.raw_files import tree_sha256
 from tests.builders.record_faults import RECORD_CASES
 from tests.builders.table_marks import (
     NUMBERS,
@@ -53,31 +49,9 @@ pytestmark = pytest.mark.slow
 CASES: tuple[FaultCase, ...] = (*FORMAT_CASES, *RECORD_CASES)
 
 
-@dataclass(frozen=True)
-class Run:
-    """The clean run of the base day, and the fault day's run with its expectations."""
-
-    clean: Path
-    out: Path
-    day: Path
-    expect: dict[str, Expect]
-
-
 @pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
-    root = tmp_path_factory.mktemp("faults")
-    base = build_base_day(root / "raw" / "2026-12-12")
-    config = numbers_only_config(root)  # what the faults change is not in the figures
-    clean = root / "clean"
-    process_day(base, clean, config=config, jobs=1, use_cache=False)
-    assert [t["status"] for t in summary_trials(clean).values()] == ["processed"] * len(STEMS)
-    day = root / "faults" / "2026-12-12"
-    expect = fault_day(base, day, CASES)
-    raw_before = tree_sha256(day)
-    out = root / "out"
-    process_day(day, out, config=config, jobs=1, use_cache=False)
-    assert tree_sha256(day) == raw_before  # raw files are read-only to processing
-    return Run(clean, out, day, expect)
+def run(tmp_path_factory: pytest.TempPathFactory) -> FaultRun:
+    return run_fault_day(tmp_path_factory.mktemp("faults"), CASES)
 
 
 def _flag_texts(trial: dict[str, Any]) -> list[str]:
@@ -86,7 +60,7 @@ def _flag_texts(trial: dict[str, Any]) -> list[str]:
     return [t for t in texts if t.split(" ", 1)[0] in INGEST_KINDS]
 
 
-def _check_marks(run: Run, expect: Expect) -> None:
+def _check_marks(run: FaultRun, expect: Expect) -> None:
     """No number of the faulty trial reaches Table 1 unmarked."""
     t1 = table1_rows(run.out)
     rows = table1_rows(run.out, expect.stem)
@@ -126,7 +100,7 @@ def _check_page_mark(page: Path, expect: Expect) -> None:
             assert kinds is not None and kind in kinds, (expect.stem, source, floor, column, kinds)
 
 
-def test_base_day_trials_are_bit_identical_to_a_clean_run(run: Run) -> None:
+def test_base_day_trials_are_bit_identical_to_a_clean_run(run: FaultRun) -> None:
     trials = summary_trials(run.out)
     clean_t1, t1 = table1_rows(run.clean), table1_rows(run.out)
     for stem in STEMS:
@@ -140,13 +114,13 @@ def test_base_day_trials_are_bit_identical_to_a_clean_run(run: Run) -> None:
         assert trials[stem]["flags"] == summary_trials(run.clean)[stem]["flags"], stem
 
 
-def test_every_file_is_listed_and_no_stray_one(run: Run) -> None:
+def test_every_file_is_listed_and_no_stray_one(run: FaultRun) -> None:
     stems = set(STEMS) | {case_stem(i, c) for i, c in enumerate(CASES)}
     assert set(summary_trials(run.out)) == stems
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
-def test_fault(case: FaultCase, run: Run) -> None:
+def test_fault(case: FaultCase, run: FaultRun) -> None:
     expect = run.expect[case.name]
     t = summary_trials(run.out)[expect.stem]
     if expect.error is not None:
@@ -169,7 +143,7 @@ def test_the_suite_has_every_kind_of_issue_11() -> None:
         assert f"`{c.name}`" in doc, c.name
 
 
-def test_a_trial_the_ingest_refuses_keeps_its_rows_with_empty_cells(run: Run) -> None:
+def test_a_trial_the_ingest_refuses_keeps_its_rows_with_empty_cells(run: FaultRun) -> None:
     """docs/outputs.md: a failed earthquake trial is listed with empty cells, a file the
     ingest refused too when its ``trial`` record can be read."""
     expect = run.expect["sensitivity_zero"]

@@ -11,15 +11,12 @@ The clean base day raises none of the new checks.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from pipeline import process_day
-from tests.builders.faults import STEMS, TARGET, Expect, FaultCase, build_base_day, fault_day
-from tests.builders.outputs import numbers_only_config
+from tests.builders.faults import STEMS, TARGET, FaultCase, FaultRun, run_fault_day
 from tests.builders.signal_faults import SIGNAL_CASES
 from tests.builders.table_marks import (
     assert_moved_cells_marked,
@@ -38,40 +35,22 @@ POST_S = 3.0
 SIGNAL_KINDS = {"glitch", "mains_line", "zero_drift", "sensor_consistency"}
 
 
-@dataclass(frozen=True)
-class Run:
-    """The clean run of the base day, and the fault day's run with its expectations."""
-
-    clean: Path
-    out: Path
-    expect: dict[str, Expect]
-
-
 @pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
-    root = tmp_path_factory.mktemp("signal-faults")
-    base = build_base_day(root / "raw" / "2026-12-12", post_s=POST_S)
-    config = numbers_only_config(root)
-    clean = root / "clean"
-    process_day(base, clean, config=config, jobs=1, use_cache=False)
-    day = root / "faults" / "2026-12-12"
-    expect = fault_day(base, day, SIGNAL_CASES)
-    out = root / "out"
-    process_day(day, out, config=config, jobs=1, use_cache=False)
-    return Run(clean, out, expect)
+def run(tmp_path_factory: pytest.TempPathFactory) -> FaultRun:
+    return run_fault_day(tmp_path_factory.mktemp("signal-faults"), SIGNAL_CASES, post_s=POST_S)
 
 
 def _kinds(trial: dict[str, Any]) -> set[str]:
     return {f["kind"] for f in trial.get("quality_flags", [])}
 
 
-def test_clean_base_day_raises_no_signal_check(run: Run) -> None:
+def test_clean_base_day_raises_no_signal_check(run: FaultRun) -> None:
     for stem in STEMS:
         assert not _kinds(summary_trials(run.clean)[stem]) & SIGNAL_KINDS, stem
 
 
 @pytest.mark.parametrize("case", SIGNAL_CASES, ids=[c.name for c in SIGNAL_CASES])
-def test_signal_fault(case: FaultCase, run: Run) -> None:
+def test_signal_fault(case: FaultCase, run: FaultRun) -> None:
     expect = run.expect[case.name]
     t = summary_trials(run.out)[expect.stem]
     assert t["status"] == "processed", t.get("error")

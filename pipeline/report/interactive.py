@@ -5,8 +5,9 @@ Each plot is a ``<div class="plot">`` followed by its figure as JSON in a
 pages' Content-Security-Policy runs only the two scripts of the report folder's
 ``assets/``). Arrays travel as little-endian float32 in base64 (``{"f4": "..."}``),
 long time histories as the min/max envelope of :mod:`pipeline.report.decimate` (every
-peak kept). ``assets/plotly-<version>.min.js`` (the plotly.js bundled by the PyPI
-package ``plotly``) and ``assets/plots-<hash>.js`` (the page driver,
+peak kept). ``assets/plotly-<version>.min.js`` (plotly.js's basic bundle from the npm
+registry, vendored in ``assets/`` by ``scripts/vendor-plotly-js.sh``: every trace the
+pages draw is a scatter) and ``assets/plots-<hash>.js`` (the page driver,
 ``templates/plot_driver.js.jinja``) are written once per report folder
 (:func:`write_assets`), so the pages work offline.
 
@@ -20,9 +21,7 @@ import base64
 import functools
 import hashlib
 import html
-import importlib.util
 import json
-import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -576,17 +575,22 @@ def plot_block(figure: Mapping[str, Any] | None, plot_id: str, xkind: str) -> ma
     )
 
 
+#: The vendored plotly.js and its record (version, npm tarball, integrity, sha256).
+VENDORED_DIR = Path(__file__).with_name("assets")
+
+
+@functools.cache
+def vendored_plotly() -> dict[str, str]:
+    """The record of the vendored plotly.js (``assets/vendored.json``)."""
+    doc = json.loads((VENDORED_DIR / "vendored.json").read_text(encoding="utf-8"))
+    return dict(doc["plotly.js"])
+
+
 @functools.cache
 def plotly_js() -> tuple[str, bytes]:
-    """The plotly.js bundled with the installed ``plotly`` package: its version (from the
-    file's header) and its bytes (read once a process)."""
-    spec = importlib.util.find_spec("plotly")
-    if spec is None or not spec.submodule_search_locations:
-        raise RuntimeError("the package 'plotly' is not installed: it ships the pages' plotly.js")
-    path = Path(next(iter(spec.submodule_search_locations))) / "package_data" / "plotly.min.js"
-    data = path.read_bytes()
-    m = re.search(rb"plotly\.js v([0-9A-Za-z.\-]+)", data[:400])
-    return (m.group(1).decode() if m else "unknown"), data
+    """The vendored plotly.js: its version and its bytes (read once a process)."""
+    record = vendored_plotly()
+    return record["version"], (VENDORED_DIR / record["file"]).read_bytes()
 
 
 @functools.cache

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import re
 from dataclasses import replace
 from pathlib import Path
@@ -14,7 +15,7 @@ from numpy.testing import assert_allclose
 from pipeline.compare import CRITERIA_COLUMNS, TABLE1_COLUMNS, errors_table, table1
 from pipeline.data import G_M_S2
 from pipeline.report import write_day_report
-from pipeline.report.interactive import asset_names, plotly_js
+from pipeline.report.interactive import VENDORED_DIR, asset_names, plotly_js, vendored_plotly
 from pipeline.report.latex import escape_latex
 from pipeline.report.layout import COLUMNS, MISSING, fmt, law_label, ordinal, scale_label
 from tests.builders.outputs import TEX_MARK, unmarked
@@ -307,6 +308,29 @@ def test_self_contained(report: tuple[Path, list[Path]]) -> None:
     assert 'class="frf"' in wn
     broken = (out / "trials" / "2026-12-12_09_broken.html").read_text(encoding="utf-8")
     assert "src=" not in broken and 'id="error"' in broken
+
+
+def test_vendored_plotly_is_the_recorded_npm_file() -> None:
+    """The pages' plotly.js is the npm basic bundle recorded in assets/vendored.json:
+    its bytes hash to the recorded sha256, and its banner names the version."""
+    record = vendored_plotly()
+    version, data = plotly_js()
+    assert record["package"] == "plotly.js-basic-dist-min"
+    assert hashlib.sha256(data).hexdigest() == record["sha256"]
+    assert f"plotly.js (basic - minified) v{version}".encode() in data[:200]
+    licence = (VENDORED_DIR / "plotly-basic.LICENSE").read_text(encoding="utf-8")
+    assert licence.startswith("MIT License")
+
+
+def test_every_plot_uses_a_trace_of_the_basic_bundle(report: tuple[Path, list[Path]]) -> None:
+    """The basic bundle draws scatter, bar and pie traces only: every trace of every page
+    is one of them (another type would not render)."""
+    out, _ = report
+    types = set()
+    for page in out.rglob("*.html"):
+        for fig in page_plots(page.read_text(encoding="utf-8")).values():
+            types |= {tr.get("type", "scatter") for tr in fig["data"]}
+    assert types and types <= {"scatter", "bar", "pie"}, types
 
 
 def test_time_history_plot_holds_the_signals(report: tuple[Path, list[Path]]) -> None:

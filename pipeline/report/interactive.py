@@ -168,7 +168,9 @@ def time_histories_figure(
 ) -> dict[str, Any]:
     """The paper's Fig. 4 for one trial as a plotly figure: top-floor relative
     displacement (cm), absolute acceleration (g) and the control force on the control
-    floor (kN) over ``t >= 0``, experiment (black) against simulation (red dashed),
+    floor (kN) over the whole record (the quiet pre-start window left of the start
+    event's dotted line; the peak written beside is over ``t >= 0``), experiment
+    (black) against simulation (red dashed),
     the uncontrolled trial ``ref`` (experiment, grey) behind the first two; one time
     axis for the three panels; each curve the min/max envelope of ``max_points``."""
     i = n_stories - 1
@@ -189,11 +191,12 @@ def time_histories_figure(
         if sim is not None:
             curves.append((sim, "sim", "simulation", SIM_COLOR, {"dash": "dash"}))
         for series, group, name, color, line in curves:
-            t, y = after_start(series.t_s, get(series))
-            if group == "exp" and y.size and np.isfinite(y).any():
+            t, y = np.asarray(series.t_s, dtype=float), np.asarray(get(series), dtype=float)
+            _, y_response = after_start(t, y)
+            if group == "exp" and y_response.size and np.isfinite(y_response).any():
                 annotations.append(
                     {
-                        "text": f"experiment peak {np.nanmax(np.abs(y)):.3f}",
+                        "text": f"experiment peak {np.nanmax(np.abs(y_response)):.3f}",
                         "xref": "paper",
                         "yref": f"{yname} domain",
                         "x": 0.005,
@@ -218,6 +221,20 @@ def time_histories_figure(
                 )
             )
     layout["annotations"] = annotations
+    # the start event: the quiet pre-start window (where a loop that oscillates shows
+    # before any excitation) lies left of it
+    layout["shapes"] = [
+        {
+            "type": "line",
+            "xref": "x",
+            "yref": "paper",
+            "x0": 0.0,
+            "x1": 0.0,
+            "y0": 0.0,
+            "y1": 1.0,
+            "line": {"color": "#7f7f7f", "width": 1, "dash": "dot"},
+        }
+    ]
     return figure_spec(data, layout, 620)
 
 

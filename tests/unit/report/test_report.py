@@ -334,9 +334,10 @@ def test_every_plot_uses_a_trace_of_the_basic_bundle(report: tuple[Path, list[Pa
 
 
 def test_time_history_plot_holds_the_signals(report: tuple[Path, list[Path]]) -> None:
-    """The page's Fig. 4 plot carries the top floor's samples after the start (800, fewer
-    than the envelope's points: all of them), in cm, g and kN, to float32 precision;
-    the experiment's peak is the one written beside it."""
+    """The page's Fig. 4 plot carries the top floor's samples from the first, pre-start
+    one (fewer than the envelope's points: all of them), in cm, g and kN, to float32
+    precision; the experiment's peak (over the response window t >= 0) is the one
+    written beside it, and the start event is a line at t = 0."""
     out, _ = report
     day = make_day_input().day
     r = next(x for x in day.trials if x.outcome.stem == "2026-12-12_04_el_mbb1")
@@ -347,17 +348,19 @@ def test_time_history_plot_holds_the_signals(report: tuple[Path, list[Path]]) ->
     axes = {"y": 0, "y2": 1, "y3": 2}
     exp = {axes[t.get("yaxis", "y")]: t for t in traces if t["legendgroup"] == "exp"}
     sim = {axes[t.get("yaxis", "y")]: t for t in traces if t["legendgroup"] == "sim"}
-    m, ms = k.t_s >= 0, s.t_s >= 0
+    m = k.t_s >= 0
+    assert (~m).sum() > 0 and m.sum() == 800  # pre-start samples, then the response
     top = k.n_stories - 1
-    expected = [k.rel_disp_m[m, top] * 100, k.abs_acc_m_s2[m, top] / G_M_S2,
-                k.control_force_N[m] / 1000]  # fmt: skip
+    expected = [k.rel_disp_m[:, top] * 100, k.abs_acc_m_s2[:, top] / G_M_S2,
+                k.control_force_N / 1000]  # fmt: skip
     for j, y in enumerate(expected):
-        assert m.sum() == 800
-        assert_allclose(exp[j]["x"], k.t_s[m], rtol=1e-7, atol=1e-6)
+        assert_allclose(exp[j]["x"], k.t_s, rtol=1e-7, atol=1e-6)
         assert_allclose(exp[j]["y"], y, rtol=1e-6, atol=1e-9)
-    assert_allclose(sim[0]["y"], s.rel_disp_m[ms, top] * 100, rtol=1e-6, atol=1e-9)
+    assert_allclose(sim[0]["y"], s.rel_disp_m[:, top] * 100, rtol=1e-6, atol=1e-9)
     peaks = [a["text"] for a in fig["plot-histories"]["layout"]["annotations"]]
-    assert peaks[0] == f"experiment peak {np.abs(expected[0]).max():.3f}"
+    assert peaks[0] == f"experiment peak {np.abs(expected[0][m]).max():.3f}"
+    (start,) = fig["plot-histories"]["layout"]["shapes"]
+    assert start["x0"] == start["x1"] == 0.0
     assert any(t["legendgroup"] == "ref" for t in traces)  # the uncontrolled trial behind
 
 

@@ -47,9 +47,11 @@ INSTALL_CHROMIUM = "apt-get update && apt-get install -y chromium"
 BlockEdit = Callable[[str, int, np.ndarray], np.ndarray]
 
 
-#: A pipeline config for tests that check numbers only: no figures, no recordings
-#: (Table 1, the errors, loop health and validation do not depend on them).
-NUMBERS_ONLY_CONFIG = "[report]\nrerun = false\nplots = false\n"
+#: A pipeline config for tests that check numbers only: no figures, no recordings, and
+#: no model draws (Table 1's central values, the errors, loop health and validation do
+#: not depend on them; the simulated intervals, ``*_lo``/``*_hi``, are then empty:
+#: tests of the intervals use the default config).
+NUMBERS_ONLY_CONFIG = "[report]\nrerun = false\nplots = false\n\n[resimulate]\nn_model_draws = 0\n"
 
 
 def numbers_only_config(folder: Path) -> Path:

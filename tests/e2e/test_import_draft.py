@@ -134,7 +134,13 @@ def test_a_drafted_map_reproduces_the_days_table1_and_loop_health(
     assert not result.failed, result.failed
     table = pd.read_csv(tmp_path / "out" / "table1.csv")
     reference = pd.read_csv(processed_day.out_dir / "table1.csv")
-    pd.testing.assert_frame_equal(table, reference, check_exact=False, rtol=0, atol=1e-9)
+    # the numbers-only run draws no models: its interval columns are empty, every other
+    # column (the identified model's central values and all that follows) must agree
+    central = [c for c in reference.columns if not c.endswith(("_lo", "_hi"))]
+    assert len(central) < len(reference.columns) and table[central[0]].notna().all()
+    pd.testing.assert_frame_equal(
+        table[central], reference[central], check_exact=False, rtol=0, atol=1e-9
+    )
     lag = {t["stem"]: t["loop_health"] for t in result.summary["trials"] if t.get("loop_health")}
     ref = {t["stem"]: t["loop_health"] for t in processed_day.summary["trials"]
            if t.get("loop_health")}  # fmt: skip

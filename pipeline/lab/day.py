@@ -41,11 +41,11 @@ from pipeline.formats.truth import (
     write_trial_truth,
 )
 from pipeline.lab.design import design_case, design_lab_laws
-from pipeline.lab.frame_rig import FrameRig, draw_frame_rig
+from pipeline.lab.frame_rig import FrameRig, VelocityChainFilters, draw_frame_rig
 from pipeline.lab.frame_trial import simulate_frame_trial
 from pipeline.lab.frame_truth import frame_truth_dict
 from pipeline.lab.identified import identified_design_case, identify_written_runs
-from pipeline.lab.rig import RigPerturbation, StrokeError, TrueRig, VelocityChain, perturbed_rig
+from pipeline.lab.rig import RigPerturbation, StrokeError, TrueRig, perturbed_rig
 from pipeline.lab.schedule import DaySchedule, ExcitationConfig, TrialConfig, load_schedule
 from pipeline.lab.sensors import (
     DeviceTiming,
@@ -88,6 +88,7 @@ __all__ = [
     "ExcitationConfig",
     "TrialConfig",
     "build_day",
+    "day_devices",
     "design_laws",
     "load_schedule",
     "true_rig",
@@ -145,7 +146,7 @@ def design_laws(schedule: DaySchedule, timing: DeviceTiming,
                              substeps=schedule.design_substeps)  # fmt: skip
     actuator = ActuatorDynamics(bandwidth_hz=schedule.design_actuator_bandwidth_hz,
                                 delay_s=schedule.design_actuator_delay_s)  # fmt: skip
-    vchain = VelocityChain()  # the lab's own electronics, as built (nominal = true)
+    vchain = schedule.velocity_chain  # the lab's own electronics, as built (nominal = true)
     for key, ex in schedule.excitations.items():
         specs: list[LawSpec] = []
         for tr in schedule.trials:
@@ -212,8 +213,12 @@ class _Lab:
     design_basis: str = "nominal frame (rig record)"
 
 
-def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
-    """Draw the true rig and the sensors' calibration, and design the laws."""
+def day_devices(schedule: DaySchedule, day_seed: int, rig_seed: int
+                ) -> tuple[DeviceTiming, TrueRig | FrameRig, dict[str, SensorSpec]]:  # fmt: skip
+    """The day's devices as :func:`build_day` draws them from its seeds: the timing,
+    the true rig (:func:`true_rig`) and every DAQ channel's sensor (calibration drawn
+    from ``day_seed``; the velocity channels' metadata with the analog chain unless
+    ``[rig] record_velocity_chain = false``)."""
     timing = DeviceTiming.for_rates(
         daq_rate_hz=schedule.daq_rate_hz,
         controller_rate_hz=schedule.controller_rate_hz,
@@ -229,12 +234,20 @@ def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
     # every channel's anti-alias filter suits its rate (100 Hz at today's 1 kHz)
     sensors = {n: with_rate_antialias(s, timing.channel_rate_hz(n)) for n, s in sensors.items()}
     # the velocity channels record the analog chain the controller reads through
+    # (unless the schedule says not to: `[rig] record_velocity_chain = false`)
     vc = rig.velocity_chain
     sensors = {
         n: with_velocity_chain(s, vc.lowpass_hz, vc.lowpass_order, vc.differentiator_hz)
-        if s.quantity == "velocity" else s
+        if s.quantity == "velocity" and schedule.record_velocity_chain else s
         for n, s in sensors.items()
     }  # fmt: skip
+    return timing, rig, sensors
+
+
+def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
+    """Draw the true rig and the sensors' calibration, and design the laws."""
+    timing, rig, sensors = day_devices(schedule, day_seed, rig_seed)
+    nom = schedule.rig
     pretension = tuple(4500.0 - 200.0 * j for j in range(nom.tendons.n_tendons))
     laws = design_laws(schedule, timing) if schedule.design_model == "nominal" else {}
     return _Lab(schedule=schedule, day_seed=day_seed, timing=timing, rig=rig, sensors=sensors,
@@ -242,10 +255,12 @@ def _setup_lab(schedule: DaySchedule, day_seed: int, rig_seed: int) -> _Lab:
 
 
 def true_rig(schedule: DaySchedule, rig_seed: int, timing: DeviceTiming) -> TrueRig | FrameRig:
-    """The day's true rig, drawn from the schedule's nominal rig (``[rig] kind``)."""
+    """The day's true rig, drawn from the schedule's nominal rig (``[rig] kind``), with
+    the schedule's analog velocity chain (``[rig] velocity_chain_*``)."""
     nom = schedule.rig
+    vc = schedule.velocity_chain
     if schedule.rig_kind == "frame":
-        return draw_frame_rig(
+        frame = draw_frame_rig(
             rig_seed, weighed_masses_kg=nom.masses_kg,
             story_stiffness_N_per_m=nom.frame_story_stiffness_N_per_m,
             n_tendons=nom.tendons.n_tendons, tendon_angle_deg=nom.tendons.angle_deg,
@@ -253,10 +268,13 @@ def true_rig(schedule: DaySchedule, rig_seed: int, timing: DeviceTiming) -> True
             control_floor=nom.tendons.control_floor, story_height_m=nom.story_height_m,
             table_rate_hz=timing.table_rate_hz, physics_rate_hz=timing.physics_rate_hz,
         )  # fmt: skip
+        chain = VelocityChainFilters(lowpass_hz=vc.lowpass_hz, lowpass_order=vc.lowpass_order,
+                                     differentiator_hz=vc.differentiator_hz)  # fmt: skip
+        return dataclasses.replace(frame, velocity_chain=chain)
     return perturbed_rig(
         rig_seed, nominal=nom, table_rate_hz=timing.table_rate_hz,
         perturbation=RigPerturbation(damping_ratio_range=schedule.damping_ratio_range),
-        physics_rate_hz=timing.physics_rate_hz,
+        physics_rate_hz=timing.physics_rate_hz, velocity_chain=vc,
     )  # fmt: skip
 
 

@@ -4,9 +4,10 @@
 :class:`DaySchedule`: ``[day]`` (date, seeds, clock, operator, encoding, recording
 margins), ``[controller]`` (rate, delay, actuator limit and the design: plant, weight Q,
 ``design_energy_weight``, ``min_gain_margin``, ``design_model``), ``[daq]`` (its rate,
-``channel_rates_hz``, ``omit_channels``), ``[rig]`` (``kind``, :data:`RIG_KINDS`, and
-the nominal rig; :data:`~pipeline.physics.structure.NOMINAL_RIG` when absent or given
-only ``kind``), ``[excitations.<key>]`` (a record, table white noise or actuator
+``channel_rates_hz``, ``omit_channels``), ``[rig]`` (``kind``, :data:`RIG_KINDS`, the
+lab's true analog velocity chain, :data:`VELOCITY_CHAIN_KEYS`, and the nominal rig;
+:data:`~pipeline.physics.structure.NOMINAL_RIG` when absent or given only ``kind`` and
+the chain's keys), ``[excitations.<key>]`` (a record, table white noise or actuator
 noise) and ``[[trials]]`` in run order. An unknown key, a missing one or a value of
 the wrong type or range is a :class:`~pipeline.config.ConfigError` naming it.
 """
@@ -31,10 +32,12 @@ from pipeline.lab.trial import KIND_ACTUATOR_ID
 from pipeline.physics.control import BRACE_CANCELLING, check_command_formulation
 from pipeline.physics.design import DEFAULT_ENERGY_WEIGHT, WEIGHTS, LawSpec
 from pipeline.physics.ground_motion import RECORDS
+from pipeline.physics.simulate import VelocityChain
 from pipeline.physics.structure import NOMINAL_RIG, RigParameters, Tendons
 
 __all__ = [
     "RIG_KINDS",
+    "VELOCITY_CHAIN_KEYS",
     "DaySchedule",
     "ExcitationConfig",
     "TrialConfig",
@@ -183,6 +186,13 @@ class DaySchedule:
     daq_rate_hz: float = 1000.0
     channel_rates_hz: Mapping[str, float] = field(default_factory=dict)
     omit_channels: tuple[str, ...] = ()
+    #: ``[rig] velocity_chain_lowpass_hz``, ``velocity_chain_lowpass_order``,
+    #: ``velocity_differentiator_hz``: the lab's analog velocity chain as built (its
+    #: electronics: true and known to the lab, so the laws are designed with it).
+    velocity_chain: VelocityChain = field(default_factory=VelocityChain)
+    #: ``[rig] record_velocity_chain``: write the chain into the ``floor<i>_vel``
+    #: channel metadata (``chain_lowpass_hz``, ...; docs/raw-format.md), or not.
+    record_velocity_chain: bool = True
 
 
 DESIGN_MODELS = ("nominal", "identified")
@@ -216,6 +226,11 @@ RIG_KINDS = ("shear", "frame")
 _RIG_KEYS = ("stories", "masses_kg", "story_stiffness_kN_per_m", "damping_ratios",
              "damping_ratio_range", "n_tendons", "tendon_angle_deg",
              "tendon_stiffness_kN_per_m", "control_floor", "story_height_m")  # fmt: skip
+#: ``[rig]`` keys of the lab's true analog velocity chain (:class:`DaySchedule`
+#: ``velocity_chain``, ``record_velocity_chain``; docs/virtual-lab.md): allowed with
+#: either kind, and, like ``kind``, not part of the nominal rig.
+VELOCITY_CHAIN_KEYS = ("velocity_chain_lowpass_hz", "velocity_chain_lowpass_order",
+                       "velocity_differentiator_hz", "record_velocity_chain")  # fmt: skip
 _DAQ_KEYS = ("rate_hz", "channel_rates_hz", "omit_channels")
 #: The DAQ's and the controller's allowed rates (Hz): whole Hz, so that every device's
 #: period is a whole number of ns on the lab's physics grid.
@@ -321,13 +336,35 @@ def _rig_section(rig: Mapping[str, Any], src: str
 
 
 def _rig_kind(rig: Any, src: str) -> tuple[str, dict[str, Any]]:
-    """``[rig] kind`` (default ``"shear"``) and the table's other (nominal-rig) keys."""
+    """``[rig] kind`` (default ``"shear"``) and the table's nominal-rig keys (all but
+    ``kind`` and :data:`VELOCITY_CHAIN_KEYS`)."""
     if not isinstance(rig, Mapping):
         raise ConfigError(f"{src}: [rig] must be a table")
     kind = _str(rig, "kind", "rig", src, "shear")
     if kind not in RIG_KINDS:
         raise ConfigError(f"{src}: rig.kind must be one of {', '.join(RIG_KINDS)}, got {kind!r}")
-    return kind, {k: v for k, v in rig.items() if k != "kind"}
+    return kind, {k: v for k, v in rig.items() if k != "kind" and k not in VELOCITY_CHAIN_KEYS}
+
+
+def _velocity_chain(rig: Mapping[str, Any], src: str) -> tuple[VelocityChain, bool]:
+    """``[rig]``'s velocity chain (:data:`VELOCITY_CHAIN_KEYS`; the lab's 50 Hz
+    2nd-order Butterworth and 100 Hz differentiator by default) and whether the
+    velocity channels' metadata records it (default ``true``)."""
+    d = VelocityChain()
+    chain = VelocityChain(
+        lowpass_hz=_num(rig, "velocity_chain_lowpass_hz", "rig", src, default=d.lowpass_hz),
+        lowpass_order=_int(rig, "velocity_chain_lowpass_order", "rig", src, d.lowpass_order),
+        differentiator_hz=_num(rig, "velocity_differentiator_hz", "rig", src,
+                               default=d.differentiator_hz),
+    )  # fmt: skip
+    if not 1 <= chain.lowpass_order <= 8:
+        raise ConfigError(
+            f"{src}: rig.velocity_chain_lowpass_order must be 1..8, got {chain.lowpass_order}"
+        )
+    record = rig.get("record_velocity_chain", True)
+    if not isinstance(record, bool):
+        raise ConfigError(f"{src}: rig.record_velocity_chain must be true or false, got {record!r}")
+    return chain, record
 
 
 def _controller_section(ctrl: Mapping[str, Any], src: str) -> tuple[int, str, str, int]:
@@ -559,8 +596,10 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
     delay, design_plant, design_weight, design_substeps = _controller_section(ctrl, src)
     excitations = {key: _excitation(key, ex, src) for key, ex in raw["excitations"].items()}
     rig, zrange, rig_kind = NOMINAL_RIG, None, "shear"
+    chain, record_chain = _velocity_chain({}, src)
     if "rig" in raw:
         rig_kind, nominal_keys = _rig_kind(raw["rig"], src)
+        chain, record_chain = _velocity_chain(raw["rig"], src)
         if nominal_keys:  # a [rig] table with only `kind` keeps the lab's nominal rig
             rig, zrange = _rig_section(nominal_keys, src)
     daq_rate, channel_rates, omit = _daq_section(raw.get("daq", {}), rig, src)
@@ -596,6 +635,7 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
         design_model=_design_model(ctrl, src),
         daq_rate_hz=daq_rate, channel_rates_hz=channel_rates, omit_channels=omit,
         rig_kind=rig_kind, command_formulation=_command_formulation(ctrl, src),
+        velocity_chain=chain, record_velocity_chain=record_chain,
     )  # fmt: skip
 
 

@@ -24,8 +24,6 @@ then reads the truth itself (``pipeline.formats.truth``, validation's side):
 from __future__ import annotations
 
 import copy
-import json
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +37,7 @@ from pipeline.physics.loop import LoopSpec, law_margins
 from pipeline.physics.simulate import ActuatorDynamics, DigitalController, VelocityChain
 from pipeline.physics.structure import shear_building
 from tests.builders.results import page_plots
+from tests.builders.schedules import build_and_process, cut_schedule
 
 ROOT = Path(__file__).resolve().parents[2]
 #: The committed day's schedule on the idealised shear rig (the model class these checks need).
@@ -65,11 +64,7 @@ def _schedule() -> dict[str, Any]:
     weight and ``controller.min_gain_margin = 0`` (where the lab knows that key)."""
     from pipeline.lab.schedule import load_schedule
 
-    raw = copy.deepcopy(tomllib.loads(CONFIG.read_text(encoding="utf-8")))
-    raw["trials"] = [t for t in raw["trials"] if t["name"] in TRIALS]
-    raw["excitations"] = {k: v for k, v in raw["excitations"].items() if k in DURATIONS_S}
-    for key, duration in DURATIONS_S.items():
-        raw["excitations"][key]["duration_s"] = duration
+    raw = cut_schedule(CONFIG, TRIALS, DURATIONS_S)
     raw["controller"]["design_weight"] = "acceleration"
     raw["controller"].pop("design_energy_weight", None)
     raw["controller"]["design_model"] = "nominal"  # today's design: on the nominal rig
@@ -86,15 +81,7 @@ def _schedule() -> dict[str, Any]:
 
 @pytest.fixture(scope="module")
 def day(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    from pipeline import process_day
-    from pipeline.lab.day import build_day
-
-    base = tmp_path_factory.mktemp("limit_cycle")
-    raw_dir = base / "raw" / "2026-12-20"
-    build_day(_schedule(), raw_dir)
-    result = process_day(raw_dir, base / "out", use_cache=False)
-    summary = json.loads((base / "out" / "summary.json").read_text(encoding="utf-8"))
-    return {"raw": raw_dir, "out": base / "out", "summary": summary, "result": result}
+    return build_and_process(_schedule(), tmp_path_factory.mktemp("limit_cycle"), "2026-12-20")
 
 
 def _controlled(summary: dict[str, Any]) -> dict[str, dict[str, Any]]:

@@ -4,6 +4,7 @@ three-story frame, defaulting to it."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import tomllib
@@ -125,3 +126,65 @@ def test_only_trials_keeps_the_named_trials_with_their_sequence() -> None:
         only_trials(full, ["white-noise-id", "taft-none"])
     with pytest.raises(ConfigError, match="no trial named to keep"):
         only_trials(full, [])
+
+
+def test_velocity_chain_keys_set_the_true_chain_and_its_record() -> None:
+    """``[rig] velocity_chain_*``: the lab's analog chain as built (default 50 Hz, 2nd
+    order, 100 Hz), on both rigs' truth; ``record_velocity_chain = false`` leaves it out
+    of the velocity channels' metadata; a ``[rig]`` of ``kind`` and these keys keeps the
+    nominal rig."""
+    from pipeline.lab.day import day_devices
+    from pipeline.physics.simulate import VelocityChain
+
+    raw = _raw(EMBEDDED)
+    default = load_schedule(raw)
+    assert default.velocity_chain == VelocityChain(50.0, 2, 100.0)
+    assert default.record_velocity_chain is True
+    _, rig, default_sensors = day_devices(default, default.seed, default.seed)
+    assert rig.velocity_chain.lowpass_hz == 50.0
+    assert dict(default_sensors["floor1_vel"].extra_metadata) == {
+        "chain_lowpass_hz": "50.0", "chain_lowpass_order": "2", "differentiator_hz": "100.0"
+    }  # fmt: skip
+    for kind in ("frame", "shear"):
+        changed = copy.deepcopy(raw)
+        changed["rig"] = {"kind": kind, "velocity_chain_lowpass_hz": 25.0,
+                          "velocity_chain_lowpass_order": 3, "velocity_differentiator_hz": 80.0,
+                          "record_velocity_chain": False}  # fmt: skip
+        s = load_schedule(changed)
+        assert s.rig == NOMINAL_RIG and s.rig_kind == kind
+        assert s.velocity_chain == VelocityChain(25.0, 3, 80.0)
+        _, rig, sensors = day_devices(s, s.seed, s.seed)
+        vc = rig.velocity_chain
+        assert (vc.lowpass_hz, vc.lowpass_order, vc.differentiator_hz) == (25.0, 3, 80.0)
+        assert sensors["floor1_vel"].extra_metadata == ()
+        assert sensors["floor1_vel"] == dataclasses.replace(
+            default_sensors["floor1_vel"], extra_metadata=()
+        )
+
+
+def test_frame_rigs_chain_has_the_butterworth_and_differentiator_response() -> None:
+    """The frame rig's chain (its own filters) at its corner: a 2nd-order Butterworth is
+    1/sqrt(2) at 25 Hz, the differentiator ``s / (1 + s / (2 pi 100 Hz))``."""
+    from pipeline.lab.frame_rig import VelocityChainFilters
+
+    a, b, c, d = VelocityChainFilters(lowpass_hz=25.0).state_space()
+    s = 2j * math.pi * 25.0
+    h = c @ np.linalg.solve(s * np.eye(a.shape[0]) - a, b) + d
+    expected = abs(s / (1 + s / (2 * math.pi * 100.0))) / math.sqrt(2.0)
+    assert abs(h) == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"velocity_chain_lowpass_hz": -1.0}, r"rig\.velocity_chain_lowpass_hz must be > 0"),
+        ({"velocity_chain_lowpass_order": 0}, r"rig\.velocity_chain_lowpass_order must be 1\.\.8"),
+        ({"velocity_chain_lowpass_order": 2.0}, r"velocity_chain_lowpass_order must be an integer"),
+        ({"record_velocity_chain": "no"}, r"rig\.record_velocity_chain must be true or false"),
+    ],
+)
+def test_bad_velocity_chain_keys_name_the_key(change: dict, message: str) -> None:
+    raw = copy.deepcopy(_raw(EMBEDDED))
+    raw["rig"].update(change)
+    with pytest.raises(ConfigError, match=message):
+        load_schedule(raw)

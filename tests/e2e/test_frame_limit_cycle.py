@@ -1,0 +1,123 @@
+"""Issue 22: the reported gain margins hold on the independent frame rig, by direct
+simulation of the rig (not the pipeline's loop model).
+
+The virtual lab builds a small frame-rig day from the committed day's schedule
+(configs/lab-2026-12-12.toml: the paper's command formulation, laws designed on the
+identified model for a gain margin of 1.75) whose analog velocity chain is not the
+lab's usual one: a 25 Hz second-order low-pass (:data:`RIG_VELOCITY_CHAIN`), about 25 deg
+more lag at 13-17 Hz than the 50 Hz the pipeline assumes by default, and not recorded
+in the ``floor<i>_vel`` channel metadata (the situation of the issue's other generator).
+Trials: the white-noise and actuator identification runs, and under the Corralitos
+record the uncontrolled, LQR and modified bang-bang (order 2) trials, with shortened
+excitations. The pipeline processes the day, told the chain through the processing
+config (:data:`PROCESSING_CHAIN_OVERRIDE`) until it identifies the chain from the data
+(branch ``velocity-chain``; then set that constant to ``{}``). On the truth side
+(:mod:`pipeline.lab.limit_cycle`: the lab's own trial simulator, quiet runs, the force's
+growth rate averaged over three noise seeds) for the LQR and the modified-law trial:
+
+* at c = 0.95 x the reported gain margin the quiet-window force does not grow, at
+  1.05 x it does (a limit cycle): the margin is right within 5 %;
+* the force's spectral peak at 1.05 x is within 2 % of the reported critical frequency.
+
+Without the override the pipeline assumes the 50 Hz chain (flagged
+``velocity_chain_assumed``) and its margins on this day are 25-30 % too high (measured
+in the branch's report): the check fails, as it should.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.builders.schedules import build_and_process, cut_schedule
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
+TRIALS = ("white-noise-id", "actuator-id", "corralitos-none", "corralitos-lqr", "corralitos-mbb2")
+CHECKED = ("07-corralitos-lqr", "09-corralitos-mbb2")
+#: Shortened excitations (s), as tests/e2e/test_limit_cycle.py's.
+DURATIONS_S = {"white_noise": 30.0, "actuator_test": 12.0, "corralitos": 4.0}
+#: The design's peak force under the shortened record (kN): with the 25 Hz chain's lag
+#: the gain margin of 1.75 caps the modified law's force there near 0.64 kN (the
+#: schedule's 1.0 kN is out of its reach).
+TARGET_PEAK_FORCE_KN = 0.5
+#: The rig's true analog velocity chain (``[rig]`` keys of the lab's schedule), not
+#: recorded in the velocity channels' metadata.
+RIG_VELOCITY_CHAIN = {
+    "velocity_chain_lowpass_hz": 25.0,
+    "velocity_chain_lowpass_order": 2,
+    "velocity_differentiator_hz": 100.0,
+    "record_velocity_chain": False,
+}
+#: What the processing config's ``[resimulate]`` tells the pipeline about the chain.
+#: Until the pipeline identifies the chain from the data (branch ``velocity-chain``) it
+#: cannot know it; after that merge set this to ``{}``: the test then checks the
+#: identified chain's margins.
+PROCESSING_CHAIN_OVERRIDE = {
+    "velocity_chain_lowpass_hz": 25.0,
+    "velocity_chain_lowpass_order": 2,
+    "velocity_differentiator_hz": 100.0,
+}
+GAIN_MARGIN_TOLERANCE = 0.05
+FREQUENCY_TOLERANCE = 0.02
+
+pytestmark = pytest.mark.slow
+
+
+def schedule() -> dict[str, Any]:
+    """The committed day's schedule cut to :data:`TRIALS`, its excitations shortened,
+    on the frame rig with :data:`RIG_VELOCITY_CHAIN`."""
+    raw = cut_schedule(CONFIG, TRIALS, DURATIONS_S)
+    raw["excitations"]["corralitos"]["target_peak_force_kN"] = TARGET_PEAK_FORCE_KN
+    assert raw["rig"]["kind"] == "frame"
+    raw["rig"].update(RIG_VELOCITY_CHAIN)
+    return raw
+
+
+def processing_config(path: Path, chain: dict[str, float]) -> Path:
+    """A pipeline config whose ``[resimulate]`` table holds ``chain`` (maybe empty)."""
+    lines = ["[resimulate]"] + [f"{k} = {v!r}" for k, v in chain.items()]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def day(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    base = tmp_path_factory.mktemp("frame_limit_cycle")
+    cfg = processing_config(base / "pipeline.toml", PROCESSING_CHAIN_OVERRIDE)
+    return build_and_process(schedule(), base, "2026-12-22", config=cfg)
+
+
+def test_the_rigs_chain_is_the_25_hz_one_and_not_recorded(day: dict[str, Any]) -> None:
+    from pipeline.formats.truth import read_rig_truth
+    from pipeline.ingest import read_trial
+
+    vc = read_rig_truth(day["raw"] / "truth" / "rig.toml")["velocity_chain"]
+    assert (vc["lowpass_hz"], vc["lowpass_order"], vc["differentiator_hz"]) == (25.0, 2, 100.0)
+    vel = read_trial(day["raw"] / f"{CHECKED[0]}.mcap").channels["/daq/floor1_vel"]
+    assert not {"chain_lowpass_hz", "chain_lowpass_order", "differentiator_hz"} & set(
+        vel.info.extra
+    )
+
+
+@pytest.mark.parametrize("stem", CHECKED)
+def test_reported_margin_brackets_the_simulated_limit_cycle(day: dict[str, Any], stem: str) -> None:
+    """Quiet at 0.95 x the reported margin, limit-cycling at 1.05 x, at the reported
+    critical frequency within 2 %."""
+    from pipeline.ingest import read_trial
+    from pipeline.lab.limit_cycle import GROWING_PER_S, limit_cycle_lab, quiet_growth
+    from pipeline.lab.schedule import load_schedule
+    from pipeline.physics.recorded_controller import command_formulation, trial_law
+
+    health = {t["stem"]: t["loop_health"] for t in day["summary"]["trials"]}[stem]
+    gm, critical_hz = float(health["gain_margin"]), float(health["critical_hz"])
+    lab = limit_cycle_lab(load_schedule(schedule()))
+    trial = read_trial(day["raw"] / f"{stem}.mcap")
+    law, formulation = trial_law(trial), command_formulation(trial.controller)
+    below, _ = quiet_growth(lab, law, (1.0 - GAIN_MARGIN_TOLERANCE) * gm, formulation)
+    above, peak_hz = quiet_growth(lab, law, (1.0 + GAIN_MARGIN_TOLERANCE) * gm, formulation)
+    assert below <= GROWING_PER_S, (stem, gm, below)
+    assert above > GROWING_PER_S, (stem, gm, above)
+    assert peak_hz == pytest.approx(critical_hz, rel=FREQUENCY_TOLERANCE), (stem, peak_hz)

@@ -296,7 +296,8 @@ def _num_list(table: Mapping[str, Any], key: str, src: str, n: int | None) -> tu
 def _rig_section(rig: Mapping[str, Any], src: str
                  ) -> tuple[RigParameters, tuple[float, float] | None]:  # fmt: skip
     """``[rig]``: the nominal rig (the ``rig`` record) and the true damping ratios' range."""
-    _check_keys(rig, _RIG_KEYS, ("masses_kg", "story_stiffness_kN_per_m"), "rig", src)
+    allowed = (*_RIG_KEYS, "kind", *VELOCITY_CHAIN_KEYS)  # named in the message; read apart
+    _check_keys(rig, allowed, ("masses_kg", "story_stiffness_kN_per_m"), "rig", src)
     masses = _num_list(rig, "masses_kg", src, None)
     n = len(masses)
     if not 1 <= n <= 8:

@@ -4,8 +4,8 @@ simulation of the rig (not the pipeline's loop model).
 The virtual lab builds a small frame-rig day from the committed day's schedule
 (configs/lab-2026-12-12.toml: the paper's command formulation, laws designed on the
 identified model for a gain margin of 1.75) whose analog velocity chain is not the
-lab's usual one: a 25 Hz second-order low-pass (:data:`RIG_VELOCITY_CHAIN`), about 25 deg
-more lag at 13-17 Hz than the 50 Hz the pipeline assumes by default, and not recorded
+lab's usual one: a 25 Hz second-order low-pass (:data:`RIG_VELOCITY_CHAIN`), 24 deg more
+lag at 13 Hz than the 50 Hz one the pipeline assumes by default, and not recorded
 in the ``floor<i>_vel`` channel metadata (the situation of the issue's other generator).
 Trials: the white-noise and actuator identification runs, and under the Corralitos
 record the uncontrolled, LQR and modified bang-bang (order 2) trials, with shortened
@@ -20,8 +20,10 @@ growth rate averaged over three noise seeds) for the LQR and the modified-law tr
 * the force's spectral peak at 1.05 x is within 2 % of the reported critical frequency.
 
 Without the override the pipeline assumes the 50 Hz chain (flagged
-``velocity_chain_assumed``) and its margins on this day are 25-30 % too high (measured
-in the branch's report): the check fails, as it should.
+``velocity_chain_assumed``) and reports about twice the true margins at the wrong
+frequency (LQR 7.30 at 16.5 Hz against an onset of 3.48 at 12.5 Hz, MBB2 3.32 at
+17.0 Hz against 1.70 at 12.8 Hz; docs/virtual-lab.md, "Limit cycles on the frame rig"):
+the check fails, as it should.
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ from tests.builders.schedules import build_and_process, cut_schedule
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "lab-2026-12-12.toml"
 TRIALS = ("white-noise-id", "actuator-id", "corralitos-none", "corralitos-lqr", "corralitos-mbb2")
-CHECKED = ("07-corralitos-lqr", "09-corralitos-mbb2")
+#: The trials checked (stems of the cut schedule: its trials are numbered in its order).
+CHECKED = ("04-corralitos-lqr", "05-corralitos-mbb2")
 #: Shortened excitations (s), as tests/e2e/test_limit_cycle.py's.
 DURATIONS_S = {"white_noise": 30.0, "actuator_test": 12.0, "corralitos": 4.0}
 #: The design's peak force under the shortened record (kN): with the 25 Hz chain's lag
@@ -77,8 +80,11 @@ def schedule() -> dict[str, Any]:
 
 
 def processing_config(path: Path, chain: dict[str, float]) -> Path:
-    """A pipeline config whose ``[resimulate]`` table holds ``chain`` (maybe empty)."""
-    lines = ["[resimulate]"] + [f"{k} = {v!r}" for k, v in chain.items()]
+    """A pipeline config whose ``[resimulate]`` table holds ``chain`` (maybe empty),
+    without what loop health does not need (the model draws' re-simulations, the
+    pages' plots and Rerun recordings)."""
+    lines = ["[resimulate]", "n_model_draws = 0"] + [f"{k} = {v!r}" for k, v in chain.items()]
+    lines += ["[report]", "plots = false", "rerun = false"]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
@@ -111,7 +117,7 @@ def test_reported_margin_brackets_the_simulated_limit_cycle(day: dict[str, Any],
     from pipeline.lab.schedule import load_schedule
     from pipeline.physics.recorded_controller import command_formulation, trial_law
 
-    health = {t["stem"]: t["loop_health"] for t in day["summary"]["trials"]}[stem]
+    health = next(t for t in day["summary"]["trials"] if t["stem"] == stem)["loop_health"]
     gm, critical_hz = float(health["gain_margin"]), float(health["critical_hz"])
     lab = limit_cycle_lab(load_schedule(schedule()))
     trial = read_trial(day["raw"] / f"{stem}.mcap")

@@ -71,7 +71,7 @@ from pipeline.loop_health import LIMIT_CYCLE_FRACTION, force_window
 from pipeline.physics.loop import LoopSpec, law_margins
 from pipeline.physics.recorded_controller import command_formulation, controller_law
 from pipeline.physics.simulate import ActuatorDynamics, DigitalController, VelocityChain
-from pipeline.physics.structure import shear_building
+from pipeline.physics.structure import StructuralModel, shear_building
 from pipeline.validate_signals import (
     TIME_TOLERANCE_S,
     ParquetTruthTable,
@@ -95,6 +95,7 @@ __all__ = [
     "error_stats",
     "load_truth",
     "peak_displacement_summary",
+    "true_frame_model",
     "true_loop_spec",
     "validate_day",
     "validate_kinematics",
@@ -450,18 +451,33 @@ def validate_model(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any
 # ---------------------------------------------------------------------- loop health
 
 
-def true_loop_spec(rig: TruthRig) -> LoopSpec:
-    """The true rig's loop (``rig.toml``): true frame, ``k_h`` and actuator (a frame
-    rig's servo as the order-2 actuator, :func:`~pipeline.formats.truth.
-    servo_order2_equivalents`: its linear part exactly), the nominal
-    ``k_h`` the controller divides by, its rate and delay on the lab's physics step,
-    the true velocity chain (KeyError where the file lacks an entry)."""
-    timing, chain, n = rig.raw["timing"], rig.raw["velocity_chain"], rig.masses_kg.size
-    rate = float(timing["controller_rate_hz"])
+def true_frame_model(rig: TruthRig) -> StructuralModel:
+    """The true structure without the tendons: a frame rig's own condensed stiffness
+    (``[frame] stiffness_K_N_per_m``, a full matrix) with its dynamic masses and full
+    damping matrix; else the shear building of the story stiffnesses. (A frame rig's
+    ``structure.frame_story_stiffness_N_per_m`` is the shear building with the frame's
+    natural frequencies, not the frame: on the loop it put the true gain margins
+    4-10 % above the gain at which the rig limit-cycles, docs/virtual-lab.md.)"""
+    n = rig.masses_kg.size
     C = None if rig.damping_C is None else rig.damping_C.reshape(n, n)
+    frame_table = rig.raw.get("frame")
+    if isinstance(frame_table, Mapping) and C is not None:
+        K = np.asarray(frame_table["stiffness_K_N_per_m"], float).reshape(n, n)
+        return StructuralModel(M=np.diag(rig.masses_kg), K=K, C=C, control_floor=rig.control_floor)
     zeta = None if C is not None else rig.damping_ratios
-    frame = shear_building(rig.masses_kg, rig.frame_story_stiffness_N_per_m, C=C,
-                           damping_ratios=zeta, control_floor=rig.control_floor)  # fmt: skip
+    return shear_building(rig.masses_kg, rig.frame_story_stiffness_N_per_m, C=C,
+                          damping_ratios=zeta, control_floor=rig.control_floor)  # fmt: skip
+
+
+def true_loop_spec(rig: TruthRig) -> LoopSpec:
+    """The true rig's loop (``rig.toml``): true frame (:func:`true_frame_model`), ``k_h``
+    and actuator (a frame rig's servo as the order-2 actuator,
+    :func:`~pipeline.formats.truth.servo_order2_equivalents`: its linear part exactly),
+    the nominal ``k_h`` the controller divides by, its rate and delay on the lab's
+    physics step, the true velocity chain (KeyError where the file lacks an entry)."""
+    timing, chain = rig.raw["timing"], rig.raw["velocity_chain"]
+    rate = float(timing["controller_rate_hz"])
+    frame = true_frame_model(rig)
     delay, gain = float(rig.actuator_delay_s or 0.0), float(rig.actuator_gain or 1.0)
     substeps = max(1, round(float(timing["physics_rate_hz"]) / rate))
     vc = VelocityChain(

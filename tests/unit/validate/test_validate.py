@@ -498,3 +498,53 @@ def test_validate_day_block(tmp_path: Path) -> None:
     assert v2["simulation"]["03-el-centro"]["acc_rms_err_pct"] == pytest.approx(1.0)
     assert "identification" not in v2
     assert v2["notes"] == ["no identified model to validate"]
+
+
+# ------------------------------------------------------------ the frame rig's true loop
+
+EMBEDDED_DAY = Path(__file__).resolve().parents[3] / "raw" / "2026-12-12"
+
+
+def test_true_frame_model_is_the_frame_rigs_own() -> None:
+    """On a frame day (the committed one) the true structure is the frame's condensed K
+    with the dynamic masses and the full C: its complex modes (eigenvalues of the
+    first-order form, computed here) are the truth's ``[modes] frame_*``."""
+    from pipeline.formats.truth import read_rig_truth
+    from pipeline.validate import true_frame_model
+
+    raw = read_rig_truth(EMBEDDED_DAY / "truth" / "rig.toml")
+    rig = TruthRig.from_mapping(raw)
+    model = true_frame_model(rig)
+    assert_allclose(model.K, np.array(raw["frame"]["stiffness_K_N_per_m"]), rtol=0, atol=0)
+    assert abs(model.K[0, 2]) > 0.01 * model.K[0, 0]  # a frame, not a shear building
+    n = rig.masses_kg.size
+    Minv = np.linalg.inv(model.M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ model.K, -Minv @ model.C]])
+    lam = np.linalg.eigvals(A)
+    lam = lam[lam.imag > 0]
+    lam = lam[np.argsort(np.abs(lam))]
+    assert_allclose(np.abs(lam) / (2 * np.pi), raw["modes"]["frame_frequencies_hz"], rtol=1e-9)
+    assert_allclose(-lam.real / np.abs(lam), raw["modes"]["frame_damping_ratios"], rtol=1e-6)
+
+
+def test_true_loop_margin_is_where_the_frame_rig_limit_cycles() -> None:
+    """The committed day's El Centro LQR trial on the true loop: gain margin and
+    critical frequency at the onset of the limit cycle found by direct simulation of the
+    frame rig (``pipeline.lab.limit_cycle.onset_gain``, scripts/frame_limit_cycle.py:
+    between c = 3.6285 and 3.6433, at 16.15 Hz; docs/virtual-lab.md). With the shear
+    building of the frame's frequencies instead of the frame it was 3.786 (+4 %)."""
+    from pipeline.formats.truth import read_rig_truth
+    from pipeline.ingest import read_trial
+    from pipeline.physics.loop import law_margins
+    from pipeline.physics.recorded_controller import command_formulation, controller_law
+    from pipeline.validate import true_loop_spec
+
+    spec = true_loop_spec(
+        TruthRig.from_mapping(read_rig_truth(EMBEDDED_DAY / "truth" / "rig.toml"))
+    )
+    trial = read_trial(EMBEDDED_DAY / "04-el-centro-lqr.mcap")
+    assert trial.controller is not None
+    spec = dataclasses.replace(spec, command_formulation=command_formulation(trial.controller))
+    m = law_margins(spec, controller_law(trial.controller))
+    assert 3.6285 * 0.99 < m.gain_margin < 3.6433 * 1.01
+    assert m.critical_hz == pytest.approx(16.15, rel=0.005)

@@ -394,7 +394,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     ):
         inputs = day_model_and_records(day, cfg, ex, cache_dir=cache_dir)
         df = run_sweep(inputs.model, inputs.records, cfg.sweep, ex,
-                       inputs.command_stiffness_N_per_m, inputs.velocity_chain)  # fmt: skip
+                       inputs.command_stiffness_N_per_m, inputs.velocity_chain,
+                       command_formulation=inputs.command_formulation)  # fmt: skip
     atomic_write_text(out / "sweep.csv", csv_text(df))
     page = write_sweep_page(df, out, title=day.name, min_gain_margin=cfg.sweep.min_gain_margin,
                             limit_cycle_fraction=cfg.sweep.limit_cycle_fraction)  # fmt: skip

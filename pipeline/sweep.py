@@ -5,7 +5,11 @@ uncontrolled trial) and every point of the grid (law, order, peak force, design 
 margin: :meth:`pipeline.config.SweepConfig.design_grid`), the law is designed at that
 peak force on the *identified* frame model with the project's equal-peak design step
 (:mod:`pipeline.physics.design`, on the ``design_plant`` case), then simulated in the
-tendon loop with the identified actuator. Per point ``sweep.csv`` holds the peaks and
+tendon loop with the identified actuator, under the controller record's command
+formulation (``x_cmd = x_c + u / k_h`` brace-cancelling, or ``u / k_h``, the paper's:
+:func:`pipeline.physics.recorded_controller.command_formulation`, as re-simulation
+follows it; under the paper's the laws are designed on the braced structure and the
+force reported is the piston's ``k_h x_a``). Per point ``sweep.csv`` holds the peaks and
 reductions, the loop's small-signal margins (:mod:`pipeline.physics.loop`), a
 limit-cycle test (the same loop on a quiet record with white noise on the
 controller's inputs) and the reduction margins over LQR at the same record and peak
@@ -25,7 +29,13 @@ import pandas as pd
 
 from pipeline.config import SweepConfig
 from pipeline.data import G_M_S2, IdentifiedModel
-from pipeline.physics.control import ControlLaw, LinearFeedback, NoControl
+from pipeline.physics.control import (
+    BRACE_CANCELLING,
+    PAPER_FORMULATION,
+    ControlLaw,
+    LinearFeedback,
+    NoControl,
+)
 from pipeline.physics.design import (
     DesignCase,
     LawSpec,
@@ -52,6 +62,7 @@ from pipeline.physics.simulate import (
     simulate_loop,
     with_analog_velocity,
 )
+from pipeline.reconstruct.forces import piston_force_N
 
 log = logging.getLogger(__name__)
 
@@ -84,12 +95,19 @@ class SweepPoint:
     design_margin: float = 0.0
     config: SweepConfig = field(default_factory=SweepConfig)
     velocity_chain: VelocityChain | None = DEFAULT_VELOCITY_CHAIN
+    #: the controller record's ``command_formulation`` (brace-cancelling or the paper's)
+    command_formulation: str = BRACE_CANCELLING
 
 
 def design_case(point: SweepPoint) -> DesignCase:
-    """The case a grid point's law is designed on (``design_plant``)."""
+    """The case a grid point's law is designed on (``design_plant``): the tendon loop
+    under the point's command formulation, or the structure the law sees with an ideal
+    force actuator (the frame; the braced structure under the paper's formulation)."""
     frame = frame_model(point.model)
     if point.design_plant == "frame":
+        if point.command_formulation == PAPER_FORMULATION:
+            k_h = point.model.tendon_horizontal_stiffness_N_per_m
+            return DesignCase(frame.with_stiffness_added(k_h), point.record, point.controller)
         return DesignCase(frame, point.record, point.controller)
     return TendonDesignCase(
         model=frame,
@@ -99,6 +117,7 @@ def design_case(point: SweepPoint) -> DesignCase:
         tendon_horizontal_stiffness_N_per_m=point.model.tendon_horizontal_stiffness_N_per_m,
         command_stiffness_N_per_m=point.command_stiffness_N_per_m,
         velocity_chain=point.velocity_chain,
+        command_formulation=point.command_formulation,
     )
 
 
@@ -112,18 +131,31 @@ def sweep_loop(point: SweepPoint) -> LoopSpec:
         actuator=identified_actuator(point.model),
         controller=point.controller,
         velocity_chain=point.velocity_chain,
+        command_formulation=point.command_formulation,
     )
 
 
 def _controlled_plant(point: SweepPoint) -> LoopPlant:
     plant = identified_tendon_plant(
-        point.model, command_stiffness_N_per_m=point.command_stiffness_N_per_m
-    )
+        point.model, command_stiffness_N_per_m=point.command_stiffness_N_per_m,
+        command_formulation=point.command_formulation,
+    )  # fmt: skip
     vc = point.velocity_chain
     if vc is None:
         return plant
     return with_analog_velocity(plant, lowpass_hz=vc.lowpass_hz, lowpass_order=vc.lowpass_order,
                                 differentiator_hz=vc.differentiator_hz)  # fmt: skip
+
+
+def _applied_force_N(point: SweepPoint, force_N: np.ndarray, disp_m: np.ndarray) -> np.ndarray:
+    """The force the law applies: the tendon force (brace-cancelling), or the piston's
+    ``k_h x_a`` = tendon force + ``k_h x_c`` (the paper's formulation, as re-simulation
+    and the lab's design report it)."""
+    if point.command_formulation != PAPER_FORMULATION:
+        return force_N
+    m = point.model
+    x_c = np.asarray(disp_m)[:, m.control_floor - 1]
+    return np.asarray(piston_force_N(force_N, x_c, m.tendon_horizontal_stiffness_N_per_m))
 
 
 def _loop_peaks(point: SweepPoint, law: Any) -> dict[str, float]:
@@ -138,18 +170,20 @@ def _loop_peaks(point: SweepPoint, law: Any) -> dict[str, float]:
         res = simulate_loop(plant, law, w, point.controller, actuator_delay_s=delay)
     sim = result_from_loop(plant, res)
     top = sim.rel_disp_m.shape[1] - 1
+    force = _applied_force_N(point, sim.control_force_N, sim.rel_disp_m) if law else 0.0
     return {
         "peak_rel_disp_cm": float(np.max(np.abs(sim.rel_disp_m[:, top])) * 100),
         "peak_abs_acc_g": float(np.max(np.abs(sim.abs_acc_m_s2[:, top])) / G_M_S2),
-        "peak_control_force_kN": float(np.max(np.abs(sim.control_force_N)) / 1e3) if law else 0.0,
+        "peak_control_force_kN": float(np.max(np.abs(force)) / 1e3),
     }
 
 
 def quiet_force_rms_N(point: SweepPoint, law: ControlLaw) -> float:
-    """The limit-cycle test: the applied force's RMS over the last half of a quiet
-    record (no ground motion, ``config.quiet_s`` long) of the point's loop, the
-    controller's inputs read with seeded white noise (``quiet_noise_disp_m`` on the
-    displacements, ``quiet_noise_vel_m_s`` on the velocities)."""
+    """The limit-cycle test: the applied force's (:func:`_applied_force_N`) RMS over
+    the last half of a quiet record (no ground motion, ``config.quiet_s`` long) of the
+    point's loop, the controller's inputs read with seeded white noise
+    (``quiet_noise_disp_m`` on the displacements, ``quiet_noise_vel_m_s`` on the
+    velocities)."""
     cfg = point.config
     plant = _controlled_plant(point)
     ctrl = point.controller
@@ -161,7 +195,11 @@ def quiet_force_rms_N(point: SweepPoint, law: ControlLaw) -> float:
     noise = rng.standard_normal((n_ctrl, 2 * n)) * sd
     res = simulate_loop(plant, law, np.zeros(n_steps + 1), ctrl, noise=noise,
                         actuator_delay_s=identified_actuator(point.model).delay_s)  # fmt: skip
-    tail = res.force_N[res.t_s >= 0.5 * cfg.quiet_s]
+    tail_rows = res.t_s >= 0.5 * cfg.quiet_s
+    tail = res.force_N[tail_rows]
+    if point.command_formulation == PAPER_FORMULATION:
+        disp = result_from_loop(plant, res).rel_disp_m
+        tail = _applied_force_N(point, res.force_N, disp)[tail_rows]
     return float(np.sqrt(np.mean(tail**2)))
 
 
@@ -197,6 +235,7 @@ def sweep_point(point: SweepPoint) -> dict[str, Any]:
         "order": point.order,
         "design_plant": point.design_plant,
         "design_weight": point.design_weight,
+        "command_formulation": point.command_formulation,
         "design_peak_force_kN": point.peak_force_kN,
         "design_min_gain_margin": point.design_margin,
         # the peak force of the design simulation: the design's target, met by
@@ -213,6 +252,7 @@ def sweep_point(point: SweepPoint) -> dict[str, Any]:
 def _points(
     model: IdentifiedModel, records: dict[str, GroundMotion], config: SweepConfig,
     command_stiffness_N_per_m: float, velocity_chain: VelocityChain | None,
+    command_formulation: str,
 ) -> list[SweepPoint]:  # fmt: skip
     ctrl = DigitalController(config.controller_rate_hz, config.delay_samples)
     k_cmd = command_stiffness_N_per_m
@@ -223,6 +263,7 @@ def _points(
             peak_force_kN=f, controller=ctrl, command_stiffness_N_per_m=k_cmd,
             design_plant=config.design_plant, design_weight=config.design_weight,
             design_margin=margin, config=config, velocity_chain=velocity_chain,
+            command_formulation=command_formulation,
         )
         for name, rec in records.items()
         for (law, order, f, margin) in config.design_grid()
@@ -250,8 +291,13 @@ def run_sweep(
     executor: Any,
     command_stiffness_N_per_m: float,
     velocity_chain: VelocityChain | None = None,
+    command_formulation: str = BRACE_CANCELLING,
 ) -> pd.DataFrame:
-    """Run the grid over every record; reductions against the uncontrolled loop.
+    """Run the grid over every record; reductions against the uncontrolled loop (the
+    structure as tested, the actuator locked).
+
+    ``command_formulation``: the controller records' (:class:`SweepInputs
+    <pipeline.run.sweep_inputs.SweepInputs>`), brace-cancelling by default.
 
     ``velocity_chain``: the analog chain the controller reads its velocities through,
     as the day's trials recorded it (:func:`pipeline.run.sweep_inputs.day_model_and_records`);
@@ -259,7 +305,8 @@ def run_sweep(
     :data:`~pipeline.physics.recorded_controller.DEFAULT_VELOCITY_CHAIN`.
     """
     chain = velocity_chain or DEFAULT_VELOCITY_CHAIN
-    points = _points(model, records, config, command_stiffness_N_per_m, chain)
+    points = _points(model, records, config, command_stiffness_N_per_m, chain,
+                     command_formulation)  # fmt: skip
     outs = executor.map(sweep_point, points)
     rows = []
     for p, o in zip(points, outs, strict=True):

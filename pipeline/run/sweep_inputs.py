@@ -1,5 +1,5 @@
 """The sweep's inputs from a raw day: its identified model, measured records and the
-controller's command stiffness and velocity chain.
+controller's command stiffness, velocity chain and command formulation.
 
 Made by the same stage jobs as :func:`pipeline.process_day`, through the same stage
 cache, so that a sweep after ``shaketable run`` ingests and identifies nothing again.
@@ -15,7 +15,12 @@ from typing import Any
 from pipeline.config import PipelineConfig
 from pipeline.data import IdentifiedModel
 from pipeline.io import sha256_file
-from pipeline.physics.recorded_controller import DEFAULT_VELOCITY_CHAIN, velocity_chain
+from pipeline.physics.control import BRACE_CANCELLING
+from pipeline.physics.recorded_controller import (
+    DEFAULT_VELOCITY_CHAIN,
+    command_formulation,
+    velocity_chain,
+)
 from pipeline.physics.simulate import VelocityChain
 from pipeline.response import response_rows
 from pipeline.run.cache import StageCache
@@ -41,12 +46,15 @@ class SweepInputs:
     measured earthquake records by name, and the rig's controller as the trials
     recorded it: its command stiffness (the nominal k_h it divides by, ``rig`` record)
     and the analog velocity chain it reads
-    (:func:`pipeline.physics.recorded_controller.velocity_chain`)."""
+    (:func:`pipeline.physics.recorded_controller.velocity_chain`), and the command
+    formulation of its ``controller`` records
+    (:func:`pipeline.physics.recorded_controller.command_formulation`)."""
 
     model: IdentifiedModel
     records: dict[str, Any]
     command_stiffness_N_per_m: float
     velocity_chain: VelocityChain
+    command_formulation: str = BRACE_CANCELLING
 
 
 def day_model_and_records(
@@ -59,7 +67,8 @@ def day_model_and_records(
 ) -> SweepInputs:
     """The day's identified model, its measured earthquake records (the uncontrolled
     trials' table acceleration), and the controller's command stiffness (nominal k_h)
-    and velocity chain, those of the last trial in name order (:class:`SweepInputs`).
+    and velocity chain, those of the last trial in name order, and the command
+    formulation of the controlled trials' ``controller`` records (:class:`SweepInputs`).
 
     Uses (and fills) the same stage cache as :func:`pipeline.process_day`:
     ``cache_dir``, by default ``<out_dir>/.cache`` with ``out_dir`` by default
@@ -71,7 +80,8 @@ def day_model_and_records(
     FileNotFoundError
         No ``.mcap`` file in ``day``.
     ValueError
-        No identification could be made, or no uncontrolled earthquake trial.
+        No identification could be made, no uncontrolled earthquake trial, or the
+        controlled trials' records name different command formulations.
     """
     import numpy as np
 
@@ -95,10 +105,13 @@ def day_model_and_records(
     model, _, _, _ = identify_model(recon_trials, cfg, cache, keys)
     records: dict[str, Any] = {}
     k_cmd, chain = 0.0, DEFAULT_VELOCITY_CHAIN
+    formulations: dict[str, str] = {}  # formulation -> a trial recording it
     for _, f in sorted(recon_trials.items()):
         t = f.trial
         k_cmd = t.rig.tendon_horizontal_stiffness_N_per_m
         chain = velocity_chain(t, cfg.resimulate)
+        if t.controller is not None and t.meta.control_law != "none":
+            formulations.setdefault(command_formulation(t.controller), t.stem)
         if t.meta.kind == "earthquake" and t.meta.control_law == "none":
             kin = f.kinematics
             assert kin is not None
@@ -111,4 +124,9 @@ def day_model_and_records(
             )
     if not records:
         raise ValueError(f"{day}: no uncontrolled earthquake trial to take a record from")
-    return SweepInputs(model, records, k_cmd, chain)
+    if len(formulations) > 1:
+        named = ", ".join(f"{v} ({s})" for v, s in formulations.items())
+        raise ValueError(f"{day}: the controller records name different command "
+                         f"formulations: {named}; the sweep needs one")  # fmt: skip
+    formulation = next(iter(formulations), BRACE_CANCELLING)
+    return SweepInputs(model, records, k_cmd, chain, formulation)

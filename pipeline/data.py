@@ -713,6 +713,14 @@ class LoopHealth:
         """The window called ``label`` (``pre_start``, ``post_excitation``), if any."""
         return next((w for w in self.windows if w.label == label), None)
 
+    @property
+    def design_gain_margin_difference(self) -> float:
+        """The identified loop's gain margin (at the law's output, where the design sets
+        it) minus the one the law was designed for (``design_gain_margin``): negative
+        when the identified loop gives less than the design's target; NaN without a
+        recorded target or a finite margin."""
+        return self.gain_margin - self.design_gain_margin
+
 
 @dataclass(frozen=True)
 class TrialOutcome:

@@ -279,6 +279,7 @@ def loop_health_summary(h: LoopHealth) -> dict[str, Any]:
             for m in h.margins
         },
         "design_gain_margin": h.design_gain_margin,
+        "design_gain_margin_difference": h.design_gain_margin_difference,
         "flags": [str(f) for f in h.flags],
     }
     return dict(to_jsonable(block))

@@ -351,6 +351,14 @@ def _num_text(v: float, fmt: str, unit: str = "") -> str:
     return f"{f:{fmt}}{unit}"
 
 
+def _design_difference_text(h: LoopHealth) -> str:
+    """The identified loop's gain margin minus the design's target, and in % of it."""
+    d = h.design_gain_margin_difference
+    if not math.isfinite(d):
+        return "difference –"
+    return f"{d:+.3f}, {100 * d / h.design_gain_margin:+.1f} % of the target"
+
+
 def loop_health_context(h: LoopHealth | None) -> dict[str, Any] | None:
     """A trial's loop health as texts: the quiet windows (rows), the scalar rows, and
     its flags' kinds."""
@@ -391,7 +399,7 @@ def loop_health_context(h: LoopHealth | None) -> dict[str, Any] | None:
         rows.append((
             "Designed for a gain margin of (controller record)",
             f"{h.design_gain_margin:g}; the identified loop gives "
-            f"{_num_text(h.gain_margin, '.2f')}",
+            f"{_num_text(h.gain_margin, '.3f')} ({_design_difference_text(h)})",
         ))  # fmt: skip
     if h.margin_error:
         rows.append(("Margins not computed", h.margin_error))
@@ -401,6 +409,11 @@ def loop_health_context(h: LoopHealth | None) -> dict[str, Any] | None:
         "rows": rows,
         "kinds": sorted({f.kind for f in h.flags}),
         "gain_margin": _num_text(h.gain_margin, ".2f"),
+        "design_margin": (
+            f"{h.design_gain_margin:g} ({_design_difference_text(h)})"
+            if math.isfinite(h.design_gain_margin)
+            else "–"
+        ),
         "phase_margin": _num_text(h.phase_margin_deg, ".1f"),
         "critical_hz": _num_text(h.critical_hz, ".2f"),
         "pre_rms": _num_text(pre.force_rms_N, ".0f") if pre else "–",

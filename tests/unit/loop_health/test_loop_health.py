@@ -295,7 +295,7 @@ def test_summary_block_is_json() -> None:
         "u_max_N", "quiet_windows", "saturated_fraction", "force_cmd_rms_N",
         "force_rms_error_N", "force_lag_s", "gain_margin", "phase_margin_deg",
         "crossover_hz", "critical_hz", "margin_error", "margins", "design_gain_margin",
-        "flags",
+        "design_gain_margin_difference", "flags",
     }  # fmt: skip
     assert set(block["margins"]) == {"law_output", "actuator_input"}
     for m in block["margins"].values():
@@ -303,6 +303,28 @@ def test_summary_block_is_json() -> None:
                           "crossover_hz", "sensitivity_peak_hz"}  # fmt: skip
     assert set(block["quiet_windows"]) == {"pre_start", "post_excitation"}
     assert block["force_lag_s"] is None  # a zero force has no lag
+
+
+def test_design_target_beside_what_the_identified_loop_gives() -> None:
+    """Where the controller record states a design gain margin, summary.json and the
+    pages give it, the identified loop's margin and their difference (identified minus
+    target, and in % of the target); without a target the difference is null."""
+    from pipeline.report.html import loop_health_context
+
+    h = loop_health(_trial(np.zeros(T.size)), _kin(np.zeros(T.size)), _model())
+    assert h is not None and math.isfinite(h.gain_margin)
+    assert loop_health_summary(h)["design_gain_margin_difference"] is None
+    assert loop_health_context(h)["design_margin"] == "–"
+    target = dataclasses.replace(h, design_gain_margin=1.75)
+    block = loop_health_summary(target)
+    assert block["design_gain_margin"] == 1.75
+    assert block["design_gain_margin_difference"] == pytest.approx(h.gain_margin - 1.75, abs=1e-12)
+    d = h.gain_margin - 1.75
+    ctx = loop_health_context(target)
+    want = f"{d:+.3f}, {100 * d / 1.75:+.1f} % of the target"
+    assert ctx["design_margin"] == f"1.75 ({want})"
+    row = dict(ctx["rows"])["Designed for a gain margin of (controller record)"]
+    assert row == f"1.75; the identified loop gives {h.gain_margin:.3f} ({want})"
 
 
 # -------------------------------------------------------------------------- report

@@ -771,6 +771,8 @@ class TrialResult:
     simulation: SimulationResult | None = None
     frf: tuple[FrequencyResponse, ...] = ()
     loop_health: LoopHealth | None = None
+    #: the ``rig`` record (nominal values; the ``k_h`` the controller divides by)
+    rig: RigMeta | None = None
 
     @property
     def flags(self) -> TrialFlags:

@@ -20,6 +20,12 @@ docs/architecture.md lists the modules.
 
 from pipeline.compare.advantage_over_lqr import ADVANTAGE_COLUMNS, modified_law_advantage
 from pipeline.compare.benchmark_criteria import CRITERIA, CRITERIA_COLUMNS, benchmark_criteria
+from pipeline.compare.law_zero import (
+    LAW_ZERO,
+    LAW_ZERO_COLUMNS,
+    law_zero_comparison,
+    with_sign_marks,
+)
 from pipeline.compare.marks import (
     PEAK_COLUMNS,
     VALUE_COLUMNS,
@@ -48,6 +54,8 @@ __all__ = [
     "CRITERIA",
     "CRITERIA_COLUMNS",
     "ERRORS_COLUMNS",
+    "LAW_ZERO",
+    "LAW_ZERO_COLUMNS",
     "PEAK_COLUMNS",
     "TABLE1_COLUMNS",
     "TABLE1_INTERVAL_COLUMNS",
@@ -58,6 +66,7 @@ __all__ = [
     "errors_table",
     "find_reference",
     "flag_cells",
+    "law_zero_comparison",
     "modified_law_advantage",
     "normalised_errors",
     "peaks_table",
@@ -65,4 +74,5 @@ __all__ = [
     "table1",
     "table1_marks",
     "topic_cells",
+    "with_sign_marks",
 ]

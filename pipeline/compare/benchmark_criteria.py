@@ -32,7 +32,10 @@ excitation and scale (:func:`pipeline.compare.peaks.find_reference`), of the sam
 source: the experiment's criteria are normalised by the measured uncontrolled trial,
 the simulation's by the simulated one. The trials of a day are designed at equal peak
 force (the applied tendon force; the piston's under the paper's command formulation),
-so J5 is the same for every law of a record by design.
+so J5 is the same for every law of a record by design. At equal RMS force (J6) the
+laws are compared in simulation, LQR re-tuned to each modified law's RMS force
+(:mod:`pipeline.compare.equal_rms`; ``normalisation`` says which comparison a row
+belongs to).
 
 The piston displacement is the measured ``/actuator/disp`` where the trial has it; for
 the simulation (and a trial without that channel) it is the displacement that gives
@@ -48,6 +51,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from pipeline.compare.equal_rms import equal_rms_pairs
 from pipeline.compare.peaks import (
     SOURCES,
     controller_order,
@@ -61,7 +65,14 @@ from pipeline.compare.peaks import (
 from pipeline.data import G_M_S2, DayReportInput, TrialResult
 from pipeline.response import response_rows
 
-__all__ = ["CRITERIA", "CRITERIA_COLUMNS", "benchmark_criteria", "trial_criteria_inputs"]
+__all__ = [
+    "CRITERIA",
+    "CRITERIA_COLUMNS",
+    "EQUAL_PEAK",
+    "EQUAL_RMS",
+    "benchmark_criteria",
+    "trial_criteria_inputs",
+]
 
 #: The criteria (column name, what it is), in order (module docstring).
 CRITERIA: tuple[tuple[str, str], ...] = (
@@ -86,10 +97,15 @@ CRITERIA_COLUMNS: tuple[str, ...] = (
     "law",
     "order",
     "source",
+    "normalisation",
     "reference_trial_id",
+    "force_matched_to",
     "stroke_source",
     *(name for name, _ in CRITERIA),
 )
+#: ``normalisation``: the day's trials as run (designed at equal peak force), or
+#: LQR re-tuned to a modified law's RMS force (:mod:`pipeline.compare.equal_rms`).
+EQUAL_PEAK, EQUAL_RMS = "equal_peak", "equal_rms"
 
 
 def _peak(values: np.ndarray) -> float:
@@ -181,11 +197,53 @@ def _criteria(s: dict, ref: dict, weight_N: float) -> dict[str, float]:
     }
 
 
+def _row(r: TrialResult, ref: TrialResult, source: str, normalisation: str, matched_to: str,
+         s: dict, s0: dict, weight_N: float) -> dict[str, object]:  # fmt: skip
+    assert r.meta is not None and ref.meta is not None
+    return {
+        "trial_id": r.meta.trial_id,
+        "stem": r.outcome.stem,
+        "excitation": r.meta.excitation,
+        "excitation_scale": float(r.meta.excitation_scale),
+        "law": trial_law_name(r),
+        "order": controller_order(r),
+        "source": source,
+        "normalisation": normalisation,
+        "reference_trial_id": ref.meta.trial_id,
+        "force_matched_to": matched_to,
+        "stroke_source": s["stroke_source"],
+        **_criteria(s, s0, weight_N),
+    }
+
+
+def _equal_rms_rows(day: DayReportInput, control_floor: int, k_h: float,
+                    weight_N: float) -> list[dict[str, object]]:  # fmt: skip
+    """Per modified-law trial, its simulated criteria and those of LQR re-tuned to its
+    RMS force (:func:`pipeline.compare.equal_rms.equal_rms_pairs`), both against the
+    simulated uncontrolled trial."""
+    rows: list[dict[str, object]] = []
+    for pair in equal_rms_pairs(day):
+        ref = find_reference(day, pair.modified)
+        assert ref is not None and pair.modified.meta is not None
+        s0 = trial_criteria_inputs(ref, "sim", control_floor, k_h)
+        if s0 is None:
+            continue
+        matched = pair.modified.meta.trial_id
+        for r in (pair.modified, pair.lqr_at_rms):
+            s = trial_criteria_inputs(r, "sim", control_floor, k_h)
+            if s is not None:
+                rows.append(_row(r, ref, "sim", EQUAL_RMS, matched, s, s0, weight_N))
+    return rows
+
+
 def benchmark_criteria(day: DayReportInput) -> pd.DataFrame:
     """J1-J10 (module docstring) of every controlled earthquake trial with an
-    uncontrolled reference, per source: columns :data:`CRITERIA_COLUMNS`, rows in Table
-    1's order, ``exp`` before ``sim``. Empty (with the columns) without an identified
-    model (``W`` and ``k_h`` come from it)."""
+    uncontrolled reference, per source (``normalisation`` :data:`EQUAL_PEAK`, the
+    trials as designed and run), then the simulated ones at equal RMS force
+    (:data:`EQUAL_RMS`: each modified law and LQR re-tuned to its RMS force,
+    ``force_matched_to`` the modified trial): columns :data:`CRITERIA_COLUMNS`, rows in
+    Table 1's order, ``exp`` before ``sim``. Empty (with the columns) without an
+    identified model (``W`` and ``k_h`` come from it)."""
     rows: list[dict[str, object]] = []
     model = day.model
     if model is not None:
@@ -201,20 +259,8 @@ def benchmark_criteria(day: DayReportInput) -> pd.DataFrame:
                 s0 = trial_criteria_inputs(ref, source, control_floor, k_h)
                 if s is None or s0 is None:
                     continue
-                rows.append(
-                    {
-                        "trial_id": r.meta.trial_id,
-                        "stem": r.outcome.stem,
-                        "excitation": r.meta.excitation,
-                        "excitation_scale": float(r.meta.excitation_scale),
-                        "law": trial_law_name(r),
-                        "order": controller_order(r),
-                        "source": source,
-                        "reference_trial_id": ref.meta.trial_id,
-                        "stroke_source": s["stroke_source"],
-                        **_criteria(s, s0, weight_N),
-                    }
-                )
+                rows.append(_row(r, ref, source, EQUAL_PEAK, "", s, s0, weight_N))
+        rows += _equal_rms_rows(day, control_floor, k_h, weight_N)
     df = pd.DataFrame(rows, columns=list(CRITERIA_COLUMNS))
     df["order"] = df["order"].astype("Int64")
     return df

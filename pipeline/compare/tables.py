@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from pipeline.compare.law_zero import law_zero_table_rows, with_law_zero_rows, with_sign_marks
 from pipeline.compare.marks import table1_marks
 from pipeline.compare.peaks import (
     FLAGS_COLUMN,
@@ -47,7 +48,7 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
     control_floor = day_control_floor(day)
     trials = earthquake_trials(day, with_failed=True)
     records = {id(r): peak_records(day, r, control_floor) for r in trials}
-    marks = table1_marks(day)
+    marks = with_sign_marks(table1_marks(day), day)
     rows: list[dict[str, object]] = []
     for r in trials:
         assert r.meta is not None
@@ -116,10 +117,14 @@ def table1(day: DayReportInput) -> pd.DataFrame:
     :data:`~pipeline.compare.peaks.TABLE1_INTERVAL_COLUMNS`; NaN on ``exp`` rows)
     (``order`` nullable integer; ``flags`` the row's marks, :func:`table1_marks`), rows in
     the paper's order (:func:`earthquake_trials`), then ``exp`` before ``sim``, floors
-    ascending.
+    ascending. Under the brace-cancelling command formulation each block's law-zero
+    reference follows its uncontrolled trial (law ``law_zero``, simulated rows only:
+    :mod:`pipeline.compare.law_zero`), and a reduction whose sign flips against it is
+    marked.
     """
     df = peaks_table(day)
-    return df[[*TABLE1_COLUMNS, *TABLE1_EXTRA_COLUMNS, *TABLE1_INTERVAL_COLUMNS]].copy()
+    t1 = df[[*TABLE1_COLUMNS, *TABLE1_EXTRA_COLUMNS, *TABLE1_INTERVAL_COLUMNS]].copy()
+    return with_law_zero_rows(t1, law_zero_table_rows(day))
 
 
 ERRORS_COLUMNS: tuple[str, ...] = (

@@ -61,7 +61,9 @@ from pipeline.physics.loop import LoopSpec, loop_margins, series_at_minus_one
 from pipeline.physics.simulate import (
     ActuatorDynamics,
     DigitalController,
+    LoopPlant,
     VelocityChain,
+    direct_force_plant,
     ground_on_grid,
     result_from_loop,
     simulate,
@@ -75,6 +77,7 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "DEFAULT_ENERGY_WEIGHT",
+    "FORCE_STATISTICS",
     "WEIGHTS",
     "DesignCase",
     "LawSpec",
@@ -88,6 +91,7 @@ __all__ = [
     "loop_spec",
     "margin_alpha",
     "peak_force_N",
+    "rms_force_N",
     "row_gain_margin",
     "tune_lqr",
     "weight_Q",
@@ -180,13 +184,16 @@ def weight_text(name: str, energy_weight: float = DEFAULT_ENERGY_WEIGHT) -> str:
 
 @dataclass(frozen=True)
 class DesignCase:
-    """What a design is tuned on: model, record, controller timing, actuator."""
+    """What a design is tuned on: model, record, controller timing, actuator, and the
+    analog chain the law reads its velocities through (``velocity_chain``; None: the
+    exact states)."""
 
     model: StructuralModel
     ground: GroundMotion
     controller: DigitalController = field(default_factory=DigitalController)
     actuator: ActuatorDynamics = field(default_factory=ActuatorDynamics)
     duration_s: float | None = None
+    velocity_chain: VelocityChain | None = None
 
     @property
     def law_model(self) -> StructuralModel:
@@ -195,14 +202,26 @@ class DesignCase:
         return self.model
 
     def run(self, law: ControlLaw):  # -> SimulationResult
-        return simulate(
-            self.model,
-            law,
-            self.ground,
-            controller=self.controller,
-            actuator=self.actuator,
-            duration_s=self.duration_s,
-        )
+        if self.velocity_chain is None:
+            return simulate(
+                self.model,
+                law,
+                self.ground,
+                controller=self.controller,
+                actuator=self.actuator,
+                duration_s=self.duration_s,
+            )
+        plant = _read_through_chain(direct_force_plant(self.model, self.actuator),
+                                    self.velocity_chain)  # fmt: skip
+        w = ground_on_grid(self.ground, self.controller.sim_dt_s, self.duration_s)
+        res = simulate_loop(plant, law, w, self.controller, actuator_delay_s=self.actuator.delay_s)
+        return result_from_loop(plant, res)
+
+
+def _read_through_chain(plant: LoopPlant, vc: VelocityChain) -> LoopPlant:
+    """``plant`` with its velocities read through the analog chain ``vc``."""
+    return with_analog_velocity(plant, lowpass_hz=vc.lowpass_hz, lowpass_order=vc.lowpass_order,
+                                differentiator_hz=vc.differentiator_hz)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -221,7 +240,6 @@ class TendonDesignCase(DesignCase):
 
     tendon_horizontal_stiffness_N_per_m: float = 0.0
     command_stiffness_N_per_m: float | None = None
-    velocity_chain: VelocityChain | None = None
     command_formulation: str = BRACE_CANCELLING
 
     @property
@@ -249,13 +267,7 @@ class TendonDesignCase(DesignCase):
             command_formulation=self.command_formulation,
         )
         if self.velocity_chain is not None:
-            vc = self.velocity_chain
-            plant = with_analog_velocity(
-                plant,
-                lowpass_hz=vc.lowpass_hz,
-                lowpass_order=vc.lowpass_order,
-                differentiator_hz=vc.differentiator_hz,
-            )
+            plant = _read_through_chain(plant, self.velocity_chain)
         w = ground_on_grid(self.ground, self.controller.sim_dt_s, self.duration_s)
         res = simulate_loop(plant, law, w, self.controller, actuator_delay_s=self.actuator.delay_s)
         out = result_from_loop(plant, res)
@@ -280,7 +292,7 @@ def loop_spec(case: DesignCase) -> LoopSpec:
                         command_formulation=case.command_formulation)  # fmt: skip
     return LoopSpec(model=case.model, tendon_horizontal_stiffness_N_per_m=0.0,
                     command_stiffness_N_per_m=1.0, actuator=case.actuator,
-                    controller=case.controller)  # fmt: skip
+                    controller=case.controller, velocity_chain=case.velocity_chain)  # fmt: skip
 
 
 def row_gain_margin(case: DesignCase, b: np.ndarray) -> float:
@@ -332,6 +344,20 @@ def peak_force_N(case: DesignCase, law: ControlLaw) -> float:
     return float(np.max(np.abs(case.run(law).control_force_N)))
 
 
+def rms_force_N(case: DesignCase, law: ControlLaw) -> float:
+    """RMS of the applied control force of ``law`` over the design case's run."""
+    f = np.asarray(case.run(law).control_force_N, dtype=float)
+    return float(np.sqrt(np.mean(f * f)))
+
+
+#: The force statistics a law can be tuned to (:func:`tune_lqr`): the paper's equal
+#: peak force, and the equal RMS force of the benchmark criteria's second comparison.
+FORCE_STATISTICS: dict[str, Callable[[DesignCase, ControlLaw], float]] = {
+    "peak": peak_force_N,
+    "rms": rms_force_N,
+}
+
+
 def _solve_monotone(
     f: Callable[[float], float], x0: float, step: float, *, what: str, max_expand: int = 60
 ) -> float:
@@ -356,15 +382,20 @@ def tune_lqr(
     *,
     u_max_N: float = math.inf,
     rtol: float = 1e-4,
+    statistic: str = "peak",
 ) -> LinearFeedback:
-    """LQR whose peak force on the design case equals ``target_peak_N``.
+    """LQR whose peak force on the design case equals ``target_peak_N`` (or, with
+    ``statistic="rms"``, whose RMS force does: :data:`FORCE_STATISTICS`).
 
-    R is found by Brent's method on ``log10 R`` (peak force falls as R grows).
+    R is found by Brent's method on ``log10 R`` (the force falls as R grows).
     ``u_max_N`` is the actuator limit recorded with the law (not reached at the
     design point).
     """
     if not target_peak_N > 0:
         raise ValueError(f"target_peak_N must be > 0, got {target_peak_N}")
+    if statistic not in FORCE_STATISTICS:
+        raise ValueError(f"statistic must be one of {sorted(FORCE_STATISTICS)}, got {statistic!r}")
+    force_N = FORCE_STATISTICS[statistic]
     ss = case.law_model.state_space()
 
     def law_for(log_r: float) -> LinearFeedback:
@@ -372,7 +403,7 @@ def tune_lqr(
         return LinearFeedback(K=d.K, u_max_N=u_max_N, Q=Q, R=10.0**log_r)
 
     def g(log_r: float) -> float:
-        return math.log(peak_force_N(case, law_for(log_r)) / target_peak_N)
+        return math.log(force_N(case, law_for(log_r)) / target_peak_N)
 
     # initial guess from the scale of the problem: K ~ sqrt(q / R)
     q_scale = float(np.trace(Q[: case.model.n, : case.model.n]))
@@ -383,10 +414,10 @@ def tune_lqr(
     x0 = math.log10(q_scale * 1e-4 / target_peak_N**2)
     log_r = _solve_monotone(g, x0, 1.0, what="LQR weight R for the target peak force")
     law = law_for(log_r)
-    got = peak_force_N(case, law)
+    got = force_N(case, law)
     if abs(got / target_peak_N - 1) > rtol * 10:
         raise RuntimeError(f"LQR tuning missed the target: {got:.6g} N vs {target_peak_N:.6g} N")
-    log.debug("LQR tuned: R = %.4g, peak force %.6g N", 10**log_r, got)
+    log.debug("LQR tuned: R = %.4g, %s force %.6g N", 10**log_r, statistic, got)
     return law
 
 
@@ -486,11 +517,13 @@ def design_equal_applied_peak(
     *,
     Q: np.ndarray | None = None,
     min_gain_margin: float = 0.0,
+    y3_coefficient: float = 1.0 / 16.0,
 ) -> dict[str, ControlLaw]:
     """Every law at the same peak *applied* force on ``case`` (keys as
     :func:`design_equal_peak`), all with the weight ``Q`` (default: the energy weight;
     see :func:`weight_Q`), the modified laws with at least ``min_gain_margin`` (0:
-    Eq. 17's alpha, see :func:`design_equal_peak`).
+    Eq. 17's alpha, see :func:`design_equal_peak`) and the ``y^3`` coefficient
+    ``y3_coefficient`` (Eq. 16's 1/16; the 3/16 printed in Eq. 19 only to compare).
 
     LQR is tuned by :func:`design_equal_peak` (its R already targets the applied peak
     force of ``case.run``). For the bang-bang laws ``design_equal_peak`` sets
@@ -501,7 +534,8 @@ def design_equal_applied_peak(
     ``design_equal_peak``'s (with a margin, a raised alpha leaves the commanded peak
     below ``u_max``: its ``u_max`` is tuned too).
     """
-    laws = design_equal_peak(case, target_peak_N, specs, Q=Q, min_gain_margin=min_gain_margin)
+    laws = design_equal_peak(case, target_peak_N, specs, Q=Q, min_gain_margin=min_gain_margin,
+                             y3_coefficient=y3_coefficient)  # fmt: skip
     if not isinstance(case, TendonDesignCase) and not min_gain_margin > 0:
         return laws
     row_margin = math.inf

@@ -4,8 +4,11 @@ minus LQR's, in points; the page calls it their margin over LQR).
 Two tables: the day's own (:func:`pipeline.compare.modified_law_advantage` of its
 Table 1) and, beside it, why the paper's simulated margin is larger: the design study
 of ``scripts/why_margin.py`` (docs/virtual-lab.md, "Why the paper's margin is larger"),
-which the script writes to ``pipeline/data/why_margin.json`` and this module reads.
-The study is of the nominal rig and does not change from day to day.
+which the script writes to ``pipeline/data/why_margin.json`` (``--path``: the stages
+added in one order) and ``pipeline/data/why_margin_shapley.json`` (the change from
+the paper's idealisation to the lab's design attributed to the stages by Shapley
+values), and this module reads. The study is of the nominal rig and does not change
+from day to day.
 """
 
 from __future__ import annotations
@@ -20,9 +23,10 @@ import pandas as pd
 
 from pipeline.compare import modified_law_advantage
 
-__all__ = ["day_advantage_rows", "design_study", "study_cell"]
+__all__ = ["day_advantage_rows", "design_study", "shapley_study", "study_cell"]
 
 STUDY_FILE = "why_margin.json"
+SHAPLEY_FILE = "why_margin_shapley.json"
 #: The study's record keys (configs/lab-2026-12-12.toml excitations) as the page names them.
 RECORD_LABELS = {"el_centro": "El Centro x 1/4", "corralitos": "stand-in (Corralitos x 0.14)"}
 
@@ -63,12 +67,39 @@ def study_cell(row: dict[str, Any]) -> str:
 
 
 @cache
-def _study() -> dict[str, Any] | None:
+def _study(name: str = STUDY_FILE) -> dict[str, Any] | None:
     try:
-        text = resources.files("pipeline").joinpath("data", STUDY_FILE).read_text("utf-8")
+        text = resources.files("pipeline").joinpath("data", name).read_text("utf-8")
     except (FileNotFoundError, OSError):
         return None
     return dict(json.loads(text))
+
+
+def _pair(values: list[float]) -> str:
+    return f"{float(values[0]):+.1f} / {float(values[1]):+.1f}"
+
+
+def shapley_study() -> dict[str, Any] | None:
+    """The Shapley attribution for the page: ``{"stages", "rows", "order"}``, a row per
+    (record, weight) with the paper's idealisation, each stage's Shapley value and the
+    lab's design as ``"d / a"`` points; ``None`` when the package carries none."""
+    doc = _study(SHAPLEY_FILE)
+    if doc is None:
+        return None
+    stages = [str(s) for s in doc["stages"]]
+    rows = [
+        {
+            "record": RECORD_LABELS.get(str(r["record"]), str(r["record"])),
+            "weight": str(r["weight"]),
+            "cells": [
+                _pair(r["paper_idealisation"]),
+                *(_pair(r["shapley"][s]) for s in stages),
+                _pair(r["lab_design"]),
+            ],
+        }
+        for r in doc["rows"]
+    ]
+    return {"stages": stages, "rows": rows, "order": int(doc.get("order", 3))}
 
 
 def design_study() -> dict[str, Any] | None:

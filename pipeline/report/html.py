@@ -30,9 +30,10 @@ from pipeline.compare.peaks import day_shows_piston_force
 from pipeline.data import DayReportInput, LoopHealth, TrialResult
 from pipeline.io import atomic_write_text, csv_text, safe_join
 from pipeline.report import interactive
-from pipeline.report.advantage_over_lqr import day_advantage_rows, design_study
+from pipeline.report.advantage_over_lqr import day_advantage_rows, design_study, shapley_study
 from pipeline.report.flags import flag_rows, mark_rows, model_flag_rows, note_links
 from pipeline.report.latex import table1_tex
+from pipeline.report.law_zero import law_zero_context
 from pipeline.report.layout import (
     COLUMNS,
     DECIMALS,
@@ -540,7 +541,8 @@ PEAK_DECIMALS: dict[str, int] = {**DECIMALS, "rms_rel_disp_cm": 3, "rms_abs_acc_
 
 #: The columns of the day page's benchmark-criteria tables (one table per record).
 CRITERIA_PAGE_COLUMNS: tuple[str, ...] = (
-    "trial_id", "law", "order", "source", *(name for name, _ in compare.CRITERIA),
+    "trial_id", "law", "order", "source", "normalisation", "force_matched_to",
+    *(name for name, _ in compare.CRITERIA),
 )  # fmt: skip
 
 
@@ -724,7 +726,7 @@ def write_day_report(
     peaks = compare.peaks_table(day)
     errs = compare.errors_table(day)
     criteria = compare.benchmark_criteria(day)
-    marks = compare.table1_marks(day)
+    marks = compare.with_sign_marks(compare.table1_marks(day), day)
     stem_ids = {r.outcome.stem: trial_context(r)["trial_id"] for r in day.trials}
     blocks = table1_layout(t1, control_floor, marks, stem_ids)
     notes = table_notes(blocks)
@@ -767,7 +769,9 @@ def write_day_report(
         trials=trials,
         loop_trials=[t for t in trials if t["loop_health"] is not None],
         advantage_rows=day_advantage_rows(t1),
+        law_zero=law_zero_context(day),
         design_study=design_study(),
+        shapley_study=shapley_study(),
         failed=[t for t in trials if t["status"] != "processed"],
         model=model,
         validation=tree(day.validation) if day.validation else None,

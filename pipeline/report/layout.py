@@ -30,7 +30,7 @@ from fractions import Fraction
 
 import pandas as pd
 
-from pipeline.compare import CellMark
+from pipeline.compare import LAW_ZERO, CellMark
 from pipeline.formats.outputs import NO_DATA
 
 #: Text of a value that should be shown but does not exist.
@@ -57,6 +57,7 @@ LAW_LABELS: dict[str, str] = {
     "lqr": "Linear control (LQR)",
     "bang_bang": "Bang-bang control",
     "modified_bang_bang": "Modified B-B control",
+    LAW_ZERO: "Controller on, law output zero (simulated reference)",
 }
 
 
@@ -176,6 +177,8 @@ class Row:
     n_rows: int  # the trial's number of rows (rowspan)
     label: str
     cells: tuple[Cell, ...]
+    #: the row's trial has a page (the law-zero reference, a simulation, has none)
+    has_page: bool = True
 
 
 @dataclass(frozen=True)
@@ -285,6 +288,7 @@ def table1_layout(
                         n_rows=len(floors),
                         label=label,
                         cells=tuple(cells),
+                        has_page=first["law"] != LAW_ZERO,
                     )
                 )
         blocks.append(

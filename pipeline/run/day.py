@@ -444,6 +444,7 @@ class _Products:
                     simulation=self.sims.get(s) if ok else None,
                     frf=tuple(self.frfs.get(s, ())),
                     loop_health=health,
+                    rig=fr.trial.rig if fr else None,
                 )
             )
         return out

@@ -79,6 +79,10 @@ class TrialSpec:
     error: str = ""
     flags: tuple[QualityFlag, ...] = ()
     frf: bool = False
+    #: the controller record's ``command_formulation``: the paper's (the committed
+    #: day's; a zero law is the uncontrolled structure, Table 1 has no law-zero rows),
+    #: or ``brace_cancelling`` (the law-zero reference rows of pipeline.compare.law_zero)
+    command_formulation: str = "paper"
 
 
 def _time(fs_hz: float) -> np.ndarray:
@@ -184,6 +188,7 @@ def make_trial_result(spec: TrialSpec, feedback: str = "sensor_model") -> TrialR
         delay_samples=1,
         u_max_N=spec.force_kN * 1000.0,
         order=spec.order,
+        extra={"command_formulation": spec.command_formulation},
     )
     return TrialResult(
         outcome=outcome,

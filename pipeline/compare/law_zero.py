@@ -243,7 +243,7 @@ def law_zero_comparison(
     control_floor = day_control_floor(day)
     rows = []
     for r in earthquake_trials(day):
-        if r.meta is None or r.controller is None:
+        if r.meta is None or r.controller is None or r.meta.control_law == "none":
             continue
         z = refs.get((r.meta.excitation, float(r.meta.excitation_scale)))
         if z is None or command_formulation(r.controller) != BRACE_CANCELLING:

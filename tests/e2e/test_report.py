@@ -572,6 +572,7 @@ def test_tampered_day_in_browser(
 #: Flag kinds a clean day may carry: the loop-health ones (issue 12; ``low_margin`` also
 #: below 30 deg phase margin or above Ms 2, which the day's designs reach).
 LOOP_KINDS = {"limit_cycle", "low_margin"}
+SIGN_FLIP = "law_zero_sign_flip"
 #: The cross-checks of issues 11 and 20 that a clean day must not trip.
 CHECK_KINDS = {
     "sensor_consistency",
@@ -622,7 +623,10 @@ def test_clean_day_no_new_flags_no_marks(clean_day) -> None:
     # the trials all of whose cells a flag marks (low_margin marks the simulated ones)
     whole = {t["stem"] for t in summary["trials"] if _kinds(t) - {"low_margin"}}
     csv = pd.read_csv(out / "table1.csv")
-    marks = _row_marks(csv)
+    # a brace-cancelling day's reductions whose sign the law-zero reference flips are
+    # marked too (docs/outputs.md, "The law-zero reference"; tests/unit/compare/test_law_zero.py)
+    marks = {k: v for k, v in ((k, [e for e in v if e[1] != SIGN_FLIP])
+                               for k, v in _row_marks(csv).items()) if v}  # fmt: skip
     marked_rows = {(s, f, src) for s in loop_stems & set(csv["stem"])
                    for f in range(1, int(csv["floor"].max()) + 1)
                    for src in (("exp", "sim") if s in whole else ("sim",))}  # fmt: skip
@@ -631,6 +635,8 @@ def test_clean_day_no_new_flags_no_marks(clean_day) -> None:
     html = (out / "index.html").read_text(encoding="utf-8")
     for stem, floor, cells in table1_html_rows(html):
         for _text, attrs in cells:
+            if attrs.get("data-flags") == SIGN_FLIP:
+                continue
             marked = (stem, floor, attrs.get("data-source")) in marked_rows
             assert ("data-marks" in attrs) == (marked and "data-q" in attrs), (stem, floor, attrs)
     if not loop_stems:

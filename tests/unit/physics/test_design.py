@@ -133,6 +133,20 @@ def test_tune_lqr_hits_target_peak(case: DesignCase) -> None:
     assert law2.R is not None and law.R is not None and law2.R > law.R
 
 
+def test_tune_lqr_hits_a_target_rms_force(case: DesignCase) -> None:
+    """``statistic="rms"``: the RMS of the applied force over the run (computed here from
+    the run itself) equals the target; the peak is then above it (crest factor > 1)."""
+    from pipeline.physics.design import rms_force_N
+
+    law = tune_lqr(case, energy_Q(case.model), 500.0, statistic="rms")
+    f = np.asarray(case.run(law).control_force_N, float)
+    assert_allclose(np.sqrt(np.mean(f * f)), 500.0, rtol=1e-4)
+    assert_allclose(rms_force_N(case, law), 500.0, rtol=1e-4)
+    assert peak_force_N(case, law) > 1.5 * 500.0
+    with pytest.raises(ValueError, match=r"statistic must be one of \['peak', 'rms'\]"):
+        tune_lqr(case, energy_Q(case.model), 500.0, statistic="mean")
+
+
 def test_design_alpha_is_the_eq17_fixed_point(case: DesignCase) -> None:
     ss = case.model.state_space()
     b = design_lyapunov(ss.A, energy_Q(case.model)) @ ss.B

@@ -1,0 +1,64 @@
+"""The benchmark criteria at equal RMS force (pipeline.compare.equal_rms): LQR re-tuned
+to each modified law's simulated RMS force, J6 then equal by construction."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pipeline.compare import benchmark_criteria
+from pipeline.compare.equal_rms import equal_rms_pairs
+from pipeline.data import shown_control_force_N
+from pipeline.physics.design import acceleration_Q
+from pipeline.physics.models import frame_model
+from pipeline.response import response_rows
+from tests.builders.results import make_day_input
+
+
+def _rms(sim) -> float:
+    f = np.asarray(shown_control_force_N(sim), float)[response_rows(sim.t_s)]
+    return float(np.sqrt(np.mean(f * f)))
+
+
+@pytest.mark.parametrize("formulation", ["paper", "brace_cancelling"])
+def test_lqr_at_each_modified_laws_rms_force(formulation: str) -> None:
+    day = make_day_input().day
+    Q = acceleration_Q(frame_model(day.model))
+    trials = tuple(
+        dataclasses.replace(r, controller=dataclasses.replace(
+            r.controller, Q=Q, extra={"command_formulation": formulation}))
+        if r.controller is not None else r
+        for r in day.trials
+    )  # fmt: skip
+    day = dataclasses.replace(day, trials=trials)
+    pairs = equal_rms_pairs(day)
+    modified = [r for r in day.trials if r.meta.control_law == "modified_bang_bang"
+                and r.simulation is not None]  # fmt: skip
+    assert [p.modified.outcome.stem for p in pairs] == [r.outcome.stem for r in modified]
+    for p in pairs:
+        assert p.lqr.meta.control_law == "lqr" and p.lqr_at_rms.simulation is not None
+        assert _rms(p.lqr_at_rms.simulation) == pytest.approx(p.target_rms_force_N, rel=1e-3)
+        assert p.target_rms_force_N == pytest.approx(_rms(p.modified.simulation), rel=1e-12)
+    crit = benchmark_criteria(day)
+    rms_rows = crit[crit["normalisation"] == "equal_rms"]
+    assert len(rms_rows) == 2 * len(pairs) and (rms_rows["source"] == "sim").all()
+    for matched, rows in rms_rows.groupby("force_matched_to"):
+        assert sorted(rows["law"]) == ["lqr", "modified_bang_bang"]
+        j6 = rows["J6"].to_numpy()
+        assert j6[0] == pytest.approx(j6[1], rel=1e-3)
+        # the modified law's equal-RMS row is its equal-peak simulated row
+        peak = crit[(crit["normalisation"] == "equal_peak") & (crit["trial_id"] == matched)
+                    & (crit["source"] == "sim")]  # fmt: skip
+        mine = rows[rows["law"] == "modified_bang_bang"]
+        cols = [f"J{i}" for i in range(1, 11)]
+        np.testing.assert_allclose(mine[cols].to_numpy(), peak[cols].to_numpy(), rtol=1e-12)
+    assert (crit[crit["normalisation"] == "equal_peak"]["force_matched_to"] == "").all()
+
+
+def test_no_pairs_without_an_lqr_weight() -> None:
+    """The synthetic day's LQR records carry no Q: nothing to re-tune, no rows."""
+    day = make_day_input().day
+    assert equal_rms_pairs(day) == []
+    assert (benchmark_criteria(day)["normalisation"] == "equal_peak").all()

@@ -148,3 +148,31 @@ def test_no_reference_under_the_paper_formulation() -> None:
     assert law_zero_comparison(day).empty
     ctx = law_zero_context(day)
     assert ctx["paper"] and not ctx["cancelling"] and ctx["rows"] == []
+
+
+def test_html_and_latex_carry_the_reference(tmp_path) -> None:
+    """The day page: Table 1's law-zero rows (linked to the section, no trial page), the
+    section's table with a row per controlled trial, floor and source, the sign flips
+    in bold; table1.tex has the rows too. Under the paper's formulation: the note."""
+    from pipeline.report import write_day_report
+    from tests.builders.outputs import table1_html_rows
+
+    day = _day("brace_cancelling", ideal=False)
+    out = tmp_path / "cancelling"
+    write_day_report(out, day)
+    html = (out / "index.html").read_text(encoding="utf-8")
+    refs = law_zero_references(day)
+    rows = table1_html_rows(html)
+    for z in refs.values():
+        assert sum(s == z.stem for s, _, _ in rows) == 3
+        assert z.trial_id in html and z.trial_id in (out / "table1.tex").read_text("utf-8")
+    assert 'href="#section-law-zero">Controller on, law output zero' in html
+    comp = law_zero_comparison(day)
+    assert html.count("<tr data-law-zero-of=") == len(comp)
+    n_flips = sum(len(f.split()) for f in comp["sign_flips"])
+    assert html.count('class="num flip"><strong>') == 2 * n_flips
+    assert 'id="law-zero-paper-note"' not in html
+    paper = tmp_path / "paper"
+    write_day_report(paper, _day("paper", ideal=False))
+    text = (paper / "index.html").read_text(encoding="utf-8")
+    assert 'id="law-zero-paper-note"' in text and "<tr data-law-zero-of=" not in text

@@ -713,6 +713,14 @@ class LoopHealth:
         """The window called ``label`` (``pre_start``, ``post_excitation``), if any."""
         return next((w for w in self.windows if w.label == label), None)
 
+    @property
+    def design_gain_margin_difference(self) -> float:
+        """The identified loop's gain margin (at the law's output, where the design sets
+        it) minus the one the law was designed for (``design_gain_margin``): negative
+        when the identified loop gives less than the design's target; NaN without a
+        recorded target or a finite margin."""
+        return self.gain_margin - self.design_gain_margin
+
 
 @dataclass(frozen=True)
 class TrialOutcome:
@@ -763,6 +771,8 @@ class TrialResult:
     simulation: SimulationResult | None = None
     frf: tuple[FrequencyResponse, ...] = ()
     loop_health: LoopHealth | None = None
+    #: the ``rig`` record (nominal values; the ``k_h`` the controller divides by)
+    rig: RigMeta | None = None
 
     @property
     def flags(self) -> TrialFlags:

@@ -30,9 +30,10 @@ from pipeline.compare.peaks import day_shows_piston_force
 from pipeline.data import DayReportInput, LoopHealth, TrialResult
 from pipeline.io import atomic_write_text, csv_text, safe_join
 from pipeline.report import interactive
-from pipeline.report.advantage_over_lqr import day_advantage_rows, design_study
+from pipeline.report.advantage_over_lqr import day_advantage_rows, design_study, shapley_study
 from pipeline.report.flags import flag_rows, mark_rows, model_flag_rows, note_links
 from pipeline.report.latex import table1_tex
+from pipeline.report.law_zero import law_zero_context
 from pipeline.report.layout import (
     COLUMNS,
     DECIMALS,
@@ -351,6 +352,14 @@ def _num_text(v: float, fmt: str, unit: str = "") -> str:
     return f"{f:{fmt}}{unit}"
 
 
+def _design_difference_text(h: LoopHealth) -> str:
+    """The identified loop's gain margin minus the design's target, and in % of it."""
+    d = h.design_gain_margin_difference
+    if not math.isfinite(d):
+        return "difference –"
+    return f"{d:+.3f}, {100 * d / h.design_gain_margin:+.1f} % of the target"
+
+
 def loop_health_context(h: LoopHealth | None) -> dict[str, Any] | None:
     """A trial's loop health as texts: the quiet windows (rows), the scalar rows, and
     its flags' kinds."""
@@ -391,7 +400,7 @@ def loop_health_context(h: LoopHealth | None) -> dict[str, Any] | None:
         rows.append((
             "Designed for a gain margin of (controller record)",
             f"{h.design_gain_margin:g}; the identified loop gives "
-            f"{_num_text(h.gain_margin, '.2f')}",
+            f"{_num_text(h.gain_margin, '.3f')} ({_design_difference_text(h)})",
         ))  # fmt: skip
     if h.margin_error:
         rows.append(("Margins not computed", h.margin_error))
@@ -401,6 +410,11 @@ def loop_health_context(h: LoopHealth | None) -> dict[str, Any] | None:
         "rows": rows,
         "kinds": sorted({f.kind for f in h.flags}),
         "gain_margin": _num_text(h.gain_margin, ".2f"),
+        "design_margin": (
+            f"{h.design_gain_margin:g} ({_design_difference_text(h)})"
+            if math.isfinite(h.design_gain_margin)
+            else "–"
+        ),
         "phase_margin": _num_text(h.phase_margin_deg, ".1f"),
         "critical_hz": _num_text(h.critical_hz, ".2f"),
         "pre_rms": _num_text(pre.force_rms_N, ".0f") if pre else "–",
@@ -527,7 +541,8 @@ PEAK_DECIMALS: dict[str, int] = {**DECIMALS, "rms_rel_disp_cm": 3, "rms_abs_acc_
 
 #: The columns of the day page's benchmark-criteria tables (one table per record).
 CRITERIA_PAGE_COLUMNS: tuple[str, ...] = (
-    "trial_id", "law", "order", "source", *(name for name, _ in compare.CRITERIA),
+    "trial_id", "law", "order", "source", "normalisation", "force_matched_to",
+    *(name for name, _ in compare.CRITERIA),
 )  # fmt: skip
 
 
@@ -711,7 +726,7 @@ def write_day_report(
     peaks = compare.peaks_table(day)
     errs = compare.errors_table(day)
     criteria = compare.benchmark_criteria(day)
-    marks = compare.table1_marks(day)
+    marks = compare.with_sign_marks(compare.table1_marks(day), day)
     stem_ids = {r.outcome.stem: trial_context(r)["trial_id"] for r in day.trials}
     blocks = table1_layout(t1, control_floor, marks, stem_ids)
     notes = table_notes(blocks)
@@ -754,7 +769,9 @@ def write_day_report(
         trials=trials,
         loop_trials=[t for t in trials if t["loop_health"] is not None],
         advantage_rows=day_advantage_rows(t1),
+        law_zero=law_zero_context(day),
         design_study=design_study(),
+        shapley_study=shapley_study(),
         failed=[t for t in trials if t["status"] != "processed"],
         model=model,
         validation=tree(day.validation) if day.validation else None,

@@ -337,6 +337,10 @@ class TrialMeta:
     operator: str = ""
     notes: str = ""
     extra: Mapping[str, str] = field(default_factory=dict)  # unknown keys, kept as read
+    #: ``repeat_of`` / ``repeat_index`` (docs/raw-format.md): the repeat group's name and
+    #: the run's number in it (1-based); ``""`` / None for a trial not marked as a repeat.
+    repeat_of: str = ""
+    repeat_index: int | None = None
 
 
 @dataclass(frozen=True)

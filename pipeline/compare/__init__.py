@@ -6,8 +6,12 @@ the report only formats them. Statistics are over the response window (``t >= 0`
 
 * peak relative displacement (cm) and absolute acceleration (g) per floor, peak control
   force (kN) on the control floor's rows only (the paper's Table 1), and RMS values;
-* reduction (%) = ``(r_ref - r) / r_ref * 100``, ``r_ref`` the same peak of the first
-  uncontrolled trial of the same excitation, scale and source (:func:`find_reference`);
+* reduction (%) = ``(r_ref - r) / r_ref * 100``, ``r_ref`` the same peak of the
+  uncontrolled trials of the same excitation, scale and source, averaged over their
+  repeat group (:func:`~pipeline.compare.peaks.reference_group`; its first trial is
+  :func:`find_reference`'s);
+* repeats (:mod:`pipeline.compare.repeats`): Table 1's row of a repeat group is the mean
+  over its trials with their sample standard deviations;
 * experiment-versus-simulation difference (%) = ``(sim - exp) / exp * 100``, and the
   benchmark's normalised errors ``J_rms``, ``J_peak``
   (:func:`pipeline.response.j_rms_and_peak`).
@@ -35,6 +39,7 @@ from pipeline.compare.peaks import (
     find_reference,
     normalised_errors,
 )
+from pipeline.compare.repeats import REPEAT_COLUMNS, repeat_marks, table1_groups
 from pipeline.compare.tables import (
     ERRORS_COLUMNS,
     errors_table,
@@ -49,6 +54,7 @@ __all__ = [
     "CRITERIA_COLUMNS",
     "ERRORS_COLUMNS",
     "PEAK_COLUMNS",
+    "REPEAT_COLUMNS",
     "TABLE1_COLUMNS",
     "TABLE1_INTERVAL_COLUMNS",
     "VALUE_COLUMNS",
@@ -62,7 +68,9 @@ __all__ = [
     "normalised_errors",
     "peaks_table",
     "propagated_uncertainty",
+    "repeat_marks",
     "table1",
+    "table1_groups",
     "table1_marks",
     "topic_cells",
 ]

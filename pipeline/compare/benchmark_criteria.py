@@ -27,10 +27,12 @@ stories are taken as of equal height, which the ratio then does not depend on), 
 the absolute acceleration, ``x_i``/``v_i`` the relative displacement and velocity,
 ``f`` the control force, ``y`` the actuator's piston displacement, ``W`` the
 structure's weight (the identified masses times g), ``||s||`` the RMS over the
-response window (``t >= 0``). A superscript 0 marks the uncontrolled trial of the same
-excitation and scale (:func:`pipeline.compare.peaks.find_reference`), of the same
-source: the experiment's criteria are normalised by the measured uncontrolled trial,
-the simulation's by the simulated one. The trials of a day are designed at equal peak
+response window (``t >= 0``). A superscript 0 marks the uncontrolled response of the
+same excitation and scale (the mean statistics of its uncontrolled repeat group,
+:func:`pipeline.compare.peaks.reference_group`; one trial's without repeats), of the same
+source: the experiment's criteria are normalised by the measured uncontrolled trials,
+the simulation's by the simulated ones. A repeat group's row is the mean of its trials'
+criteria. The trials of a day are designed at equal peak
 force (the applied tendon force; the piston's under the paper's command formulation),
 so J5 is the same for every law of a record by design.
 
@@ -53,8 +55,9 @@ from pipeline.compare.peaks import (
     controller_order,
     day_control_floor,
     earthquake_trials,
-    find_reference,
     finite_samples,
+    reference_group,
+    repeat_groups,
     source_signals,
     trial_law_name,
 )
@@ -89,6 +92,8 @@ CRITERIA_COLUMNS: tuple[str, ...] = (
     "reference_trial_id",
     "stroke_source",
     *(name for name, _ in CRITERIA),
+    "n_runs",
+    "run_stems",
 )
 
 
@@ -181,40 +186,80 @@ def _criteria(s: dict, ref: dict, weight_N: float) -> dict[str, float]:
     }
 
 
+def _mean_stats(stats: list[dict[str, float | str]]) -> dict[str, float | str]:
+    """The reference group's statistics (:func:`trial_criteria_inputs` of each trial):
+    each number's mean over the trials (one trial's as it is)."""
+    if len(stats) == 1:
+        return stats[0]
+    return {k: (float(np.mean([float(x[k]) for x in stats])) if k != "stroke_source"
+                else str(stats[0][k])) for k in stats[0]}  # fmt: skip
+
+
+def _group_row(rows: list[dict[str, object]]) -> dict[str, object]:
+    """One repeat group's row of ``criteria.csv``: its first trial's columns, each
+    criterion's mean over the trials (finite values), ``n_runs`` and ``run_stems``."""
+    out = dict(rows[0])
+    if len(rows) > 1:
+        for name, _ in CRITERIA:
+            v = np.array([float(x[name]) for x in rows])  # type: ignore[arg-type]
+            v = v[np.isfinite(v)]
+            out[name] = float(v.mean()) if v.size else float("nan")
+    out["n_runs"] = len(rows)
+    out["run_stems"] = ";".join(str(x["stem"]) for x in rows)
+    return out
+
+
 def benchmark_criteria(day: DayReportInput) -> pd.DataFrame:
-    """J1-J10 (module docstring) of every controlled earthquake trial with an
+    """J1-J10 (module docstring) of every controlled earthquake repeat group with an
     uncontrolled reference, per source: columns :data:`CRITERIA_COLUMNS`, rows in Table
-    1's order, ``exp`` before ``sim``. Empty (with the columns) without an identified
-    model (``W`` and ``k_h`` come from it)."""
+    1's order, ``exp`` before ``sim``. A trial's criteria are normalised by the mean
+    statistics of its reference group (:func:`~pipeline.compare.peaks.reference_group`;
+    ``reference_trial_id``: their ids, ``;``-separated), and a group's row is the mean
+    of its trials' (``n_runs``, ``run_stems``; a trial not repeated: its own). Empty
+    (with the columns) without an identified model (``W`` and ``k_h`` come from it)."""
     rows: list[dict[str, object]] = []
     model = day.model
     if model is not None:
         weight_N = float(np.sum(np.asarray(model.masses_kg, dtype=float))) * G_M_S2
         k_h = float(model.tendon_horizontal_stiffness_N_per_m)
         control_floor = day_control_floor(day)
-        for r in earthquake_trials(day):
-            ref = find_reference(day, r)
-            if ref is None or r.meta is None or ref.meta is None:
-                continue
-            for source in SOURCES:
-                s = trial_criteria_inputs(r, source, control_floor, k_h)
-                s0 = trial_criteria_inputs(ref, source, control_floor, k_h)
-                if s is None or s0 is None:
+        memo: dict[tuple[str, str], dict[str, float | str] | None] = {}
+
+        def inputs(q: TrialResult, source: str) -> dict[str, float | str] | None:
+            key = (q.outcome.stem, source)
+            if key not in memo:
+                memo[key] = trial_criteria_inputs(q, source, control_floor, k_h)
+            return memo[key]
+
+        for group in repeat_groups(earthquake_trials(day)):
+            per_source: dict[str, list[dict[str, object]]] = {src: [] for src in SOURCES}
+            for r in group:
+                refs = reference_group(day, r)
+                if not refs or r.meta is None:
                     continue
-                rows.append(
-                    {
-                        "trial_id": r.meta.trial_id,
-                        "stem": r.outcome.stem,
-                        "excitation": r.meta.excitation,
-                        "excitation_scale": float(r.meta.excitation_scale),
-                        "law": trial_law_name(r),
-                        "order": controller_order(r),
-                        "source": source,
-                        "reference_trial_id": ref.meta.trial_id,
-                        "stroke_source": s["stroke_source"],
-                        **_criteria(s, s0, weight_N),
-                    }
-                )
+                for source in SOURCES:
+                    s = inputs(r, source)
+                    s0 = [inputs(q, source) for q in refs]
+                    if s is None or any(x is None for x in s0):
+                        continue
+                    base = _mean_stats([x for x in s0 if x is not None])
+                    per_source[source].append(
+                        {
+                            "trial_id": r.meta.trial_id,
+                            "stem": r.outcome.stem,
+                            "excitation": r.meta.excitation,
+                            "excitation_scale": float(r.meta.excitation_scale),
+                            "law": trial_law_name(r),
+                            "order": controller_order(r),
+                            "source": source,
+                            "reference_trial_id": ";".join(
+                                q.meta.trial_id for q in refs if q.meta is not None
+                            ),
+                            "stroke_source": s["stroke_source"],
+                            **_criteria(s, base, weight_N),
+                        }
+                    )
+            rows += [_group_row(v) for v in per_source.values() if v]
     df = pd.DataFrame(rows, columns=list(CRITERIA_COLUMNS))
     df["order"] = df["order"].astype("Int64")
     return df

@@ -15,9 +15,9 @@ from pipeline.compare.peaks import (
     day_control_floor,
     default_n_floors,
     earthquake_trials,
-    find_reference,
     finite_samples,
     no_reference_reason,
+    reference_group,
     source_signals,
 )
 from pipeline.data import DayReportInput, FlagKind, QualityFlag, TrialResult
@@ -286,6 +286,28 @@ def _reduction_marks(
     return out
 
 
+def _baseline_cells(
+    cells: list[dict[str, list[CellMark]] | None],
+) -> dict[str, list[CellMark]] | None:
+    """The marks of a reductions' baseline (the mean of the reference group's trials,
+    :func:`~pipeline.compare.peaks.reference_group`) per peak column: one trial's as
+    they are; of several, every trial's flags, or the first trial's no-data reason where
+    no trial of the group has the value. None without a reference."""
+    if not cells:
+        return None
+    if len(cells) == 1:
+        return cells[0]
+    got = [c or {} for c in cells]
+    out: dict[str, list[CellMark]] = {}
+    for column in dict.fromkeys(c for cell in got for c in cell):
+        per = [cell.get(column, []) for cell in got]
+        if all(any(m.kind == NO_DATA for m in marks) for marks in per):
+            out[column] = per[0]
+        else:
+            out[column] = list(dict.fromkeys(m for p in per for m in p if m.kind != NO_DATA))
+    return out
+
+
 def _no_data_only(marks: list[CellMark]) -> list[CellMark]:
     """A cell without a value carries its reasons only."""
     reasons = [m for m in marks if m.kind == NO_DATA]
@@ -311,12 +333,13 @@ def table1_marks(day: DayReportInput) -> dict[tuple[str, int, str], tuple[CellMa
     peaks = {id(r): _trial_cell_marks(day, r, control_floor) for r in trials}
     out: dict[tuple[str, int, str], tuple[CellMark, ...]] = {}
     for r in trials:
-        ref = find_reference(day, r)
+        refs = reference_group(day, r)
+        ref = refs[0] if refs else None
         controlled = r.meta is not None and r.meta.control_law != "none"
         for (floor, source), cols in peaks[id(r)].items():
             cells = dict(cols)
             if controlled:
-                ref_cells = peaks[id(ref)].get((floor, source)) if ref is not None else None
+                ref_cells = _baseline_cells([peaks[id(q)].get((floor, source)) for q in refs])
                 cells.update(_reduction_marks(day, r, cols, ref, ref_cells))
             marks = [m for c in VALUE_COLUMNS for m in _no_data_only(cells.get(c, []))]
             out[(r.outcome.stem, floor, source)] = tuple(marks)

@@ -5,6 +5,7 @@ See :mod:`pipeline.compare` for the definitions.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -313,6 +314,60 @@ def find_reference(day: DayReportInput, result: TrialResult) -> TrialResult | No
     return None
 
 
+def _numbers(values: object) -> tuple[str, ...] | None:
+    """A law parameter as comparable text (9 significant digits), None when absent."""
+    if values is None:
+        return None
+    return tuple(f"{float(x):.9g}" for x in np.asarray(values, dtype=float).ravel())
+
+
+def repeat_key(r: TrialResult) -> tuple[object, ...]:
+    """The repeat group of an earthquake trial with metadata: its block and either its
+    ``repeat_of`` or its law, order and law parameters (module docstring)."""
+    assert r.meta is not None
+    block = (r.meta.excitation, f"{float(r.meta.excitation_scale):.9g}")
+    if r.meta.repeat_of:
+        return (*block, "repeat_of", r.meta.repeat_of)
+    c = r.controller
+    params = (
+        ()
+        if c is None
+        else (_numbers(c.u_max_N), _numbers(c.gain_K), _numbers(c.switching_row), _numbers(c.alpha))
+    )
+    return (*block, "law", r.meta.control_law, controller_order(r), params)
+
+
+def repeat_groups(trials: Sequence[TrialResult]) -> list[tuple[TrialResult, ...]]:
+    """The trials (with metadata) as repeat groups, each in the trials' order, the
+    groups in the order of their first trial."""
+    groups: dict[tuple[object, ...], list[TrialResult]] = {}
+    for r in trials:
+        if r.meta is not None:
+            groups.setdefault(repeat_key(r), []).append(r)
+    return [tuple(g) for g in groups.values()]
+
+
+def reference_group(day: DayReportInput, result: TrialResult) -> tuple[TrialResult, ...]:
+    """The uncontrolled trials whose mean response is the baseline of ``result``'s
+    reductions: the first (in run order) repeat group of uncontrolled earthquake trials
+    with kinematics of its block; ``()`` for an uncontrolled trial or when there is none.
+    Its first trial is :func:`~pipeline.compare.peaks.find_reference`'s."""
+    if result.meta is None or result.meta.control_law == "none":
+        return ()
+    candidates = [
+        r
+        for r in day.trials
+        if r is not result
+        and r.meta is not None
+        and r.meta.kind == "earthquake"
+        and r.kinematics is not None
+        and r.meta.control_law == "none"
+        and same_block(r, result)
+    ]
+    groups = repeat_groups(candidates)
+    return groups[0] if groups else ()
+
+
 def no_reference_reason(day: DayReportInput, result: TrialResult) -> str:
     """Why a controlled trial has no reference: none of its block, or it failed."""
     for r in day.trials:
@@ -368,15 +423,29 @@ def _reduction_draws(value: np.ndarray, ref: np.ndarray) -> np.ndarray:
         return (ref - value) / ref * 100.0
 
 
+def _mean_draws(refs: Sequence[TrialResult], control_floor: int) -> dict[str, np.ndarray] | None:
+    """The reference trials' peaks per model draw, averaged over the trials draw by draw
+    (the baseline of a reduction, :func:`reference_group`); None unless every one has
+    draws of one shape."""
+    draws = [_draw_values(q, control_floor) for q in refs]
+    if not draws or any(d is None for d in draws):
+        return None
+    first = draws[0]
+    assert first is not None
+    if any(d is None or d[k].shape != first[k].shape for d in draws for k in first):
+        return None
+    return {k: np.mean([d[k] for d in draws if d is not None], axis=0) for k in first}
+
+
 def interval_records(
-    r: TrialResult, ref: TrialResult | None, central: dict, control_floor: int
+    r: TrialResult, refs: Sequence[TrialResult], central: dict, control_floor: int
 ) -> dict[str, float]:
     """The interval of one ``sim`` row's Table 1 values (``central``: the row, with its
     ``floor``): each value +- :data:`INTERVAL_SIGMAS` sample standard deviations of the
     same value over the model draws (:attr:`~pipeline.data.SimulationResult.model_draws`;
-    a reduction pairs each draw of the trial with the same draw of its reference). NaN
-    where the trial (or for a reduction its reference) has no draws, or the central
-    value is NaN."""
+    a reduction pairs each draw of the trial with the same draw of its baseline, the
+    mean of the reference trials ``refs``, :func:`reference_group`). NaN where the trial
+    (or for a reduction a reference) has no draws, or the central value is NaN."""
     out = {c: float("nan") for c in TABLE1_INTERVAL_COLUMNS}
     draws = _draw_values(r, control_floor)
     if central.get("source") != "sim" or draws is None:
@@ -388,7 +457,7 @@ def interval_records(
     }
     if int(central["floor"]) == control_floor:
         per_value["peak_control_force_kN"] = draws["peak_control_force_kN"]
-    ref_draws = None if ref is None else _draw_values(ref, control_floor)
+    ref_draws = _mean_draws(refs, control_floor)
     if (
         ref_draws is not None
         and ref_draws["peak_rel_disp_cm"].shape == draws["peak_rel_disp_cm"].shape

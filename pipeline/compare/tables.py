@@ -23,15 +23,16 @@ from pipeline.compare.peaks import (
     controller_order,
     day_control_floor,
     earthquake_trials,
-    find_reference,
     interval_records,
     normalised_errors,
     pct_difference,
     peak_records,
     reduction_pct,
+    reference_group,
     trial_law_name,
     trial_peaks,
 )
+from pipeline.compare.repeats import baseline_records, repeat_means, table1_groups
 from pipeline.data import DayReportInput
 from pipeline.formats.outputs import NO_DATA, cell_flags_text
 
@@ -39,9 +40,10 @@ from pipeline.formats.outputs import NO_DATA, cell_flags_text
 def peaks_table(day: DayReportInput) -> pd.DataFrame:
     """Peaks, RMS values and reductions of every earthquake trial, floor and source.
 
-    The columns of :func:`table1` (``flags`` included) followed by the RMS values
-    (``rms_rel_disp_cm, rms_abs_acc_g, rms_control_force_kN``) and ``reference_stem``
-    (the uncontrolled trial used for the reductions, empty where none). A cell that the
+    One row per trial (no repeat groups): the columns of :func:`table1` up to ``flags``
+    followed by the RMS values (``rms_rel_disp_cm, rms_abs_acc_g,
+    rms_control_force_kN``), ``reference_stem`` (the uncontrolled trials whose mean is
+    the reductions' baseline, ``;``-separated, empty where none) and the intervals. A cell that the
     data cannot support (:func:`table1_marks`, ``no_data``) is NaN.
     """
     control_floor = day_control_floor(day)
@@ -51,8 +53,8 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
     rows: list[dict[str, object]] = []
     for r in trials:
         assert r.meta is not None
-        ref = find_reference(day, r)
-        ref_recs = {(x["floor"], x["source"]): x for x in records.get(id(ref), [])}
+        refs = reference_group(day, r)
+        ref_recs = baseline_records([records[id(q)] for q in refs])
         for rec in records[id(r)]:
             ref_rec = ref_recs.get((rec["floor"], rec["source"]), {})
             row = {
@@ -74,9 +76,9 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
                 "name": r.meta.name,
                 FLAGS_COLUMN: "",
                 **{k: rec[k] for k in PEAK_AND_RMS_COLUMNS[3:]},
-                "reference_stem": ref.outcome.stem if ref is not None else "",
+                "reference_stem": ";".join(q.outcome.stem for q in refs),
             }
-            row.update(interval_records(r, ref, row, control_floor))
+            row.update(interval_records(r, refs, row, control_floor))
             cell_marks = marks.get((r.outcome.stem, int(rec["floor"]), str(rec["source"])), ())
             for m in cell_marks:
                 if m.kind == NO_DATA:
@@ -105,7 +107,9 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
 
 
 def table1(day: DayReportInput) -> pd.DataFrame:
-    """The day's Table 1: one row per (earthquake trial, floor, source).
+    """The day's Table 1: one row per (repeat group, floor, source), a group's row the
+    mean over its trials (:mod:`pipeline.compare.repeats`; a trial not repeated is a
+    group of one: its own row).
 
     Every earthquake trial whose metadata could be read appears, with both sources on
     every floor; a value the data cannot support (a failed stage, no simulation, a signal
@@ -113,13 +117,14 @@ def table1(day: DayReportInput) -> pd.DataFrame:
     order, floor, source, peak_rel_disp_cm, peak_abs_acc_g, peak_control_force_kN,
     disp_reduction_pct, acc_reduction_pct, stem, name, flags``, then the simulated
     values' intervals (``<value>_lo``, ``<value>_hi``,
-    :data:`~pipeline.compare.peaks.TABLE1_INTERVAL_COLUMNS`; NaN on ``exp`` rows)
-    (``order`` nullable integer; ``flags`` the row's marks, :func:`table1_marks`), rows in
-    the paper's order (:func:`earthquake_trials`), then ``exp`` before ``sim``, floors
-    ascending.
+    :data:`~pipeline.compare.peaks.TABLE1_INTERVAL_COLUMNS`; NaN on ``exp`` rows), then
+    :data:`~pipeline.compare.repeats.REPEAT_COLUMNS` (``order`` nullable integer;
+    ``flags`` the row's marks, :func:`table1_marks`), rows in the paper's order
+    (:func:`earthquake_trials`), then ``exp`` before ``sim``, floors ascending.
     """
     df = peaks_table(day)
-    return df[[*TABLE1_COLUMNS, *TABLE1_EXTRA_COLUMNS, *TABLE1_INTERVAL_COLUMNS]].copy()
+    per_trial = df[[*TABLE1_COLUMNS, *TABLE1_EXTRA_COLUMNS, *TABLE1_INTERVAL_COLUMNS]]
+    return repeat_means(per_trial, table1_groups(day))
 
 
 ERRORS_COLUMNS: tuple[str, ...] = (

@@ -301,6 +301,10 @@ TRIAL_TIMING_KEYS = (
     "end_ns",
     "excitation_seed",
 )
+#: ``trials.<stem>.repeat``'s keys (a repeated run only, docs/virtual-lab.md "Repeats"):
+#: its group's first run's name, its number in the group, and how its table drive was
+#: varied (amplitude factor, start delay in s).
+TRIAL_REPEAT_KEYS = ("repeat_of", "repeat_index", "drive_amplitude_factor", "drive_delay_s")
 
 
 def trial_record(
@@ -310,17 +314,22 @@ def trial_record(
     start_ns: int,
     end_ns: int,
     excitation_seed: int,
+    repeat: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """``trials.<stem>``: the law's label and the trial's timing facts (integers stay
     integers, everything else becomes a float), its start and stop instants (lab clock,
-    ns) and the excitation's seed."""
+    ns) and the excitation's seed; for a repeated run its ``repeat`` table
+    (:data:`TRIAL_REPEAT_KEYS`)."""
     tt: dict[str, int | float] = {
         k: int(v) if isinstance(v, int | np.integer) else float(v) for k, v in timing.items()
     }
     tt["start_ns"] = start_ns
     tt["end_ns"] = end_ns
     tt["excitation_seed"] = excitation_seed
-    return {"law": law, "timing": tt}
+    out: dict[str, Any] = {"law": law, "timing": tt}
+    if repeat is not None:
+        out["repeat"] = dict(repeat)
+    return out
 
 
 def rig_record(
@@ -382,8 +391,10 @@ def check_rig_record(record: Mapping[str, Any]) -> None:
     for channel, spec in record["sensors"].items():
         _check_keys(spec, SENSOR_KEYS, _SENSOR_OPTIONAL_KEYS, f"{RIG_FILE} [sensors.{channel}]")
     for stem, tr in record["trials"].items():
-        _check_keys(tr, ("law", "timing"), (), f"{RIG_FILE} [trials.{stem}]")
+        _check_keys(tr, ("law", "timing"), ("repeat",), f"{RIG_FILE} [trials.{stem}]")
         _check_keys(tr["timing"], TRIAL_TIMING_KEYS, (), f"{RIG_FILE} [trials.{stem}.timing]")
+        if "repeat" in tr:
+            _check_keys(tr["repeat"], TRIAL_REPEAT_KEYS, (), f"{RIG_FILE} [trials.{stem}.repeat]")
 
 
 def write_rig_truth(path: str | Path, record: Mapping[str, Any]) -> None:

@@ -99,7 +99,25 @@ _TRIAL_KEYS = (
     "excitation_source",
     "operator",
     "notes",
+    "repeat_of",
+    "repeat_index",
 )
+
+
+def _repeat(path: Path, md: Mapping[str, str]) -> tuple[str, int | None]:
+    """The optional ``repeat_of`` / ``repeat_index`` pair (both or neither)."""
+    if "repeat_of" not in md and "repeat_index" not in md:
+        return "", None
+    if "repeat_of" not in md or "repeat_index" not in md:
+        missing = "repeat_of" if "repeat_of" not in md else "repeat_index"
+        raise IngestError(path, f"metadata 'trial': a repeat needs both keys, no {missing!r}")
+    group = md["repeat_of"]
+    if not group.strip():
+        raise IngestError(path, "metadata 'trial' key 'repeat_of' is empty")
+    index = _num(path, META_TRIAL, md, "repeat_index", int)
+    if index < 1:
+        raise IngestError(path, f"metadata 'trial' key 'repeat_index': {index} < 1")
+    return group, index
 
 
 def parse_trial(path: Path, md: Mapping[str, str]) -> TrialMeta:
@@ -124,6 +142,7 @@ def parse_trial(path: Path, md: Mapping[str, str]) -> TrialMeta:
     trial_id = _get(path, META_TRIAL, md, "trial_id")
     if not trial_id.strip():
         raise IngestError(path, "metadata 'trial' key 'trial_id' is empty")
+    repeat_of, repeat_index = _repeat(path, md)
     return TrialMeta(
         format_version=version,
         trial_id=trial_id,
@@ -138,6 +157,8 @@ def parse_trial(path: Path, md: Mapping[str, str]) -> TrialMeta:
         operator=md.get("operator", ""),
         notes=md.get("notes", ""),
         extra={k: v for k, v in md.items() if k not in _TRIAL_KEYS},
+        repeat_of=repeat_of,
+        repeat_index=repeat_index,
     )
 
 

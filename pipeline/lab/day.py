@@ -45,6 +45,7 @@ from pipeline.lab.frame_rig import FrameRig, draw_frame_rig
 from pipeline.lab.frame_trial import simulate_frame_trial
 from pipeline.lab.frame_truth import frame_truth_dict
 from pipeline.lab.identified import identified_design_case, identify_written_runs
+from pipeline.lab.recording import RunVariation, varied_drive
 from pipeline.lab.rig import RigPerturbation, StrokeError, TrueRig, VelocityChain, perturbed_rig
 from pipeline.lab.schedule import DaySchedule, ExcitationConfig, TrialConfig, load_schedule
 from pipeline.lab.sensors import (
@@ -312,6 +313,17 @@ class _TrialRun:
     target_N: float
     excitation_source: str
     excitation_seed: int
+    variation: RunVariation | None = None
+
+
+def _run_variation(exc_seed: int, tr: TrialConfig) -> RunVariation | None:
+    """A repeated run's table variation, drawn from the trial's excitation seed
+    (``truth/rig.toml``'s ``excitation_seed``, :func:`_noise_seed`); None for a trial
+    that is not repeated (its drive is the schedule's)."""
+    if not tr.repeat_index:
+        return None
+    rng = np.random.default_rng(np.random.SeedSequence([exc_seed, 0x4E9]))
+    return RunVariation.draw(rng)
 
 
 def _excitation_input(
@@ -334,6 +346,9 @@ def _run_trial(lab: _Lab, tr: TrialConfig, start_ns: int) -> _TrialRun:
     ex = schedule.excitations[tr.excitation]
     exc_seed = _noise_seed(lab.day_seed, tr.sequence)
     drive, command, exc_source = _excitation_input(ex, timing, exc_seed)
+    variation = _run_variation(exc_seed, tr)
+    if variation is not None and drive is not None:
+        drive = varied_drive(drive, variation)
     law: ControlLaw = NoControl()
     target_N = 0.0
     if tr.law != "none":
@@ -359,7 +374,7 @@ def _run_trial(lab: _Lab, tr: TrialConfig, start_ns: int) -> _TrialRun:
         raise StrokeError(e.needed_m, e.available_m, trial=tr.name,
                           excitation=tr.excitation) from None  # fmt: skip
     return _TrialRun(recording=rec, law=law, target_N=target_N, excitation_source=exc_source,
-                     excitation_seed=exc_seed)  # fmt: skip
+                     excitation_seed=exc_seed, variation=variation)  # fmt: skip
 
 
 def _trial_metadata(lab: _Lab, tr: TrialConfig, run: _TrialRun) -> dict[str, dict[str, str]]:
@@ -380,6 +395,9 @@ def _trial_metadata(lab: _Lab, tr: TrialConfig, run: _TrialRun) -> dict[str, dic
         "operator": tr.operator or schedule.operator,
         "notes": tr.notes,
     }
+    if tr.repeat_index:  # docs/raw-format.md: which trials repeat one another
+        trial_md["repeat_of"] = tr.repeat_of
+        trial_md["repeat_index"] = str(tr.repeat_index)
     metadata = {"trial": trial_md, "rig": _rig_record(schedule.rig)}
     if tr.law != "none":
         metadata["controller"] = _controller_record(
@@ -440,6 +458,14 @@ def _identified_lab(lab: _Lab, folder: Path, written: Mapping[str, ControlLaw]) 
     return dataclasses.replace(lab, laws=laws, design_basis=basis)
 
 
+def _repeat_truth(tr: TrialConfig, run: _TrialRun) -> dict[str, Any] | None:
+    """``truth/rig.toml``'s ``trials.<stem>.repeat`` of a repeated run, else None."""
+    if run.variation is None:
+        return None
+    return {"repeat_of": tr.repeat_of, "repeat_index": tr.repeat_index,
+            **run.variation.truth_dict()}  # fmt: skip
+
+
 def _write_day(
     lab: _Lab, folder: Path, rig_seed: int, encoding: str, keep_recordings: bool
 ) -> tuple[dict[str, ControlLaw], dict[str, TrialRecording]]:
@@ -464,7 +490,7 @@ def _write_day(
             recordings[tr.stem] = rec
         trial_truth[tr.stem] = trial_record(
             tr.law_spec.label, rec.timing, start_ns=rec.start_ns, end_ns=rec.end_ns,
-            excitation_seed=run.excitation_seed,
+            excitation_seed=run.excitation_seed, repeat=_repeat_truth(tr, run),
         )  # fmt: skip
         log.info("wrote %s (%s, %s)", path.name, tr.kind, tr.law_spec.label)
     write_rig_truth(folder / TRUTH_DIR / RIG_FILE, _day_truth(lab, rig_seed, trial_truth))

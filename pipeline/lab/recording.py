@@ -133,6 +133,54 @@ def compensate_drive(g: GroundMotion, *, highpass_hz: float = 0.1) -> GroundMoti
     )  # fmt: skip
 
 
+#: A repeated run's table variation (docs/virtual-lab.md, "Repeats"): the drive's
+#: amplitude factor is drawn uniformly in ``1 +- REPEAT_AMPLITUDE_RANGE`` (the table's
+#: gain from run to run: oil temperature, the servo's tuning) and its start delay
+#: uniformly in ``[0, REPEAT_DELAY_MAX_S]`` (the table controller's start latency).
+REPEAT_AMPLITUDE_RANGE = 0.015
+REPEAT_DELAY_MAX_S = 0.003
+
+
+@dataclass(frozen=True)
+class RunVariation:
+    """How one repeated run's table drive differs from the schedule's: the amplitude
+    factor and the start delay (s)."""
+
+    amplitude_factor: float = 1.0
+    delay_s: float = 0.0
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator) -> RunVariation:
+        """A run's variation, drawn from ``rng`` in the documented ranges."""
+        a = 1.0 + float(rng.uniform(-REPEAT_AMPLITUDE_RANGE, REPEAT_AMPLITUDE_RANGE))
+        return cls(amplitude_factor=a, delay_s=float(rng.uniform(0.0, REPEAT_DELAY_MAX_S)))
+
+    def truth_dict(self) -> dict[str, float]:
+        """The variation as ``truth/rig.toml`` records it (``trials.<stem>.repeat``)."""
+        return {"drive_amplitude_factor": self.amplitude_factor, "drive_delay_s": self.delay_s}
+
+
+def varied_drive(g: GroundMotion, variation: RunVariation) -> GroundMotion:
+    """The drive ``g`` as a repeated run plays it: scaled by the amplitude factor and
+    delayed by ``delay_s`` (a band-limited fractional delay: the spectrum times
+    ``exp(-i w delay_s)`` over the drive padded with zeros, lengthened by the delay's
+    whole samples plus one), then brought to rest at its end again
+    (:func:`compensate_drive`'s pulses)."""
+    fs = g.rate_hz
+    n_extra = math.ceil(variation.delay_s * fs) + 1
+    x = np.concatenate([np.asarray(g.acc_m_s2, float), np.zeros(n_extra)])
+    n_fft = 2 * x.size
+    w = 2.0 * np.pi * np.fft.rfftfreq(n_fft, 1.0 / fs)
+    spec = np.fft.rfft(x, n_fft) * np.exp(-1j * w * variation.delay_s)
+    acc = variation.amplitude_factor * np.fft.irfft(spec, n_fft)[: x.size]
+    acc = _end_at_rest(acc, g.dt_s)
+    step = ProcessingStep("run_to_run_variation", variation.truth_dict())
+    return GroundMotion(
+        name=g.name, dt_s=g.dt_s, acc_m_s2=acc, source=g.source, scale=g.scale,
+        units_note=g.units_note, description=g.description, steps=(*g.steps, step),
+    )  # fmt: skip
+
+
 def _end_at_rest(acc: np.ndarray, dt_s: float) -> np.ndarray:
     """Subtract two smooth pulses (zero at both ends) so that a table driven by ``acc``
     held over each sample ends with zero velocity and zero displacement: the sum of

@@ -7,8 +7,10 @@ margins), ``[controller]`` (rate, delay, actuator limit and the design: plant, w
 ``channel_rates_hz``, ``omit_channels``), ``[rig]`` (``kind``, :data:`RIG_KINDS`, and
 the nominal rig; :data:`~pipeline.physics.structure.NOMINAL_RIG` when absent or given
 only ``kind``), ``[excitations.<key>]`` (a record, table white noise or actuator
-noise) and ``[[trials]]`` in run order. An unknown key, a missing one or a value of
-the wrong type or range is a :class:`~pipeline.config.ConfigError` naming it.
+noise) and ``[[trials]]`` in run order (an entry with ``repeat = n`` is n runs,
+:func:`repeat_name`, ordered by ``[day] repeat_order``; docs/virtual-lab.md,
+"Repeats"). An unknown key, a missing one or a value of the wrong type or range is a
+:class:`~pipeline.config.ConfigError` naming it.
 """
 
 from __future__ import annotations
@@ -34,12 +36,15 @@ from pipeline.physics.ground_motion import RECORDS
 from pipeline.physics.structure import NOMINAL_RIG, RigParameters, Tendons
 
 __all__ = [
+    "MAX_REPEATS",
+    "REPEAT_ORDERS",
     "RIG_KINDS",
     "DaySchedule",
     "ExcitationConfig",
     "TrialConfig",
     "load_schedule",
     "only_trials",
+    "repeat_name",
     "rig_daq_channels",
 ]
 
@@ -130,6 +135,11 @@ class TrialConfig:
     order: int | None = None
     operator: str = ""
     notes: str = ""
+    #: A repeated entry (``repeat = n`` in ``[[trials]]``): the name of the group's first
+    #: run (``repeat_of`` in the ``trial`` record, docs/raw-format.md), ``""`` otherwise.
+    repeat_of: str = ""
+    #: The run's number in its repeat group, 1 to n; 0 for a trial that is not repeated.
+    repeat_index: int = 0
 
     @property
     def stem(self) -> str:
@@ -188,7 +198,14 @@ class DaySchedule:
 DESIGN_MODELS = ("nominal", "identified")
 
 _DAY_KEYS = ("date", "seed", "rig_seed", "first_start_utc", "minutes_between_trials",
-             "operator", "encoding", "pre_start_s", "post_s")  # fmt: skip
+             "operator", "encoding", "pre_start_s", "post_s", "repeat_order")  # fmt: skip
+#: ``[day] repeat_order``: how the runs of repeated entries (``[[trials]] repeat``) are
+#: ordered. ``"consecutive"`` (default): an entry's runs one after another;
+#: ``"series"``: every entry once in the schedule's order, then the second runs of the
+#: repeated entries in that order, then their third runs, ... (a slow drift of the rig
+#: over the day then spreads over the laws instead of being confounded with one; the
+#: first series keeps the sequence numbers of the schedule without repeats).
+REPEAT_ORDERS = ("consecutive", "series")
 _CTRL_KEYS = (
     "rate_hz",
     "delay_samples",
@@ -223,7 +240,15 @@ DAQ_RATE_RANGE_HZ = (200.0, 5000.0)
 CONTROLLER_RATE_RANGE_HZ = (200.0, 2000.0)
 #: DAQ channels a schedule may not omit (the table's motion is every trial's input).
 REQUIRED_CHANNELS = ("base_acc", "base_disp")
-_TRIAL_KEYS = ("name", "kind", "excitation", "law", "order", "operator", "notes")
+_TRIAL_KEYS = ("name", "kind", "excitation", "law", "order", "operator", "notes", "repeat")
+#: ``[[trials]] repeat``: at most this many runs of one entry.
+MAX_REPEATS = 20
+
+
+def repeat_name(name: str, index: int) -> str:
+    """The name of run ``index`` (1-based) of a repeated entry: ``name`` for the first,
+    ``name-r<index>`` after it (``el-centro-lqr``, ``el-centro-lqr-r2``, ...)."""
+    return name if index == 1 else f"{name}-r{index}"
 
 
 def _read(config: str | os.PathLike[str] | Mapping[str, Any]) -> tuple[Mapping[str, Any], str]:
@@ -501,12 +526,53 @@ _KIND_EXCITATIONS = {
 }
 
 
+def _repeats(tr: Mapping[str, Any], kind: str, where: str, src: str) -> int:
+    """``[[trials]] repeat``: the number of runs of the entry (1 without the key)."""
+    n = _int(tr, "repeat", where, src, 1)
+    if not 1 <= n <= MAX_REPEATS:
+        raise ConfigError(f"{src}: {where}.repeat must be 1..{MAX_REPEATS}, got {n}")
+    if n > 1 and kind != "earthquake":
+        raise ConfigError(f"{src}: {where}.repeat: only earthquake trials are repeated")
+    return n
+
+
+def _trial_runs(
+    entry: int, tr: Any, excitations: Mapping[str, ExcitationConfig],
+    earlier_names: Sequence[str], src: str,
+) -> list[TrialConfig]:  # fmt: skip
+    """The runs of ``[[trials]]`` entry number ``entry`` (from 1): one, or ``repeat`` of
+    them (:func:`repeat_name`), numbered later (:func:`_in_run_order`)."""
+    one = _trial(entry, tr, excitations, earlier_names, src, where=f"trials[{entry}]")
+    n = _repeats(tr, one.kind, f"trials[{entry}]", src)
+    if n == 1:
+        return [one]
+    runs: list[TrialConfig] = []
+    for i in range(1, n + 1):
+        name = repeat_name(one.name, i)
+        if i > 1 and name in earlier_names:
+            raise ConfigError(f"{src}: trials[{entry}]: repeat {i}'s name {name!r} is used twice")
+        runs.append(dataclasses.replace(one, name=name, repeat_of=one.name, repeat_index=i))
+    return runs
+
+
+def _in_run_order(entries: Sequence[Sequence[TrialConfig]], order: str) -> tuple[TrialConfig, ...]:
+    """Every entry's runs in run order (``[day] repeat_order``, :data:`REPEAT_ORDERS`),
+    numbered from 1."""
+    if order == "consecutive":
+        runs = [r for e in entries for r in e]
+    else:
+        depth = max(len(e) for e in entries)
+        runs = [e[k] for k in range(depth) for e in entries if k < len(e)]
+    return tuple(dataclasses.replace(r, sequence=i) for i, r in enumerate(runs, start=1))
+
+
 def _trial(
     sequence: int, tr: Any, excitations: Mapping[str, ExcitationConfig],
-    earlier_names: Sequence[str], src: str,
+    earlier_names: Sequence[str], src: str, where: str = "",
 ) -> TrialConfig:  # fmt: skip
-    """``[[trials]]`` number ``sequence`` (from 1), after the trials named ``earlier_names``."""
-    where = f"trials[{sequence}]"
+    """``[[trials]]`` entry ``where`` (default ``trials[<sequence>]``), of sequence number
+    ``sequence`` (from 1), after the trials named ``earlier_names``."""
+    where = where or f"trials[{sequence}]"
     if not isinstance(tr, Mapping):
         raise ConfigError(f"{src}: {where} must be a table")
     _check_keys(tr, _TRIAL_KEYS, ("name", "kind", "excitation", "law"), where, src)
@@ -566,11 +632,19 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
     daq_rate, channel_rates, omit = _daq_section(raw.get("daq", {}), rig, src)
     ctrl_rate = _rate(ctrl.get("rate_hz", 500.0), "controller.rate_hz",
                       CONTROLLER_RATE_RANGE_HZ, src)  # fmt: skip
-    trials: list[TrialConfig] = []
-    for i, tr in enumerate(raw["trials"], start=1):
-        trials.append(_trial(i, tr, excitations, [t.name for t in trials], src))
-    if not trials:
+    entries: list[list[TrialConfig]] = []
+    for entry, tr in enumerate(raw["trials"], start=1):
+        names = [t.name for e in entries for t in e]
+        entries.append(_trial_runs(entry, tr, excitations, names, src))
+    if not entries:
         raise ConfigError(f"{src}: the schedule has no trials")
+    repeat_order = _str(day, "repeat_order", "day", src, "consecutive")
+    if repeat_order not in REPEAT_ORDERS:
+        raise ConfigError(
+            f"{src}: day.repeat_order must be one of {', '.join(REPEAT_ORDERS)}, "
+            f"got {repeat_order!r}"
+        )
+    trials = _in_run_order(entries, repeat_order)
     return DaySchedule(
         date=date, seed=seed, rig_seed=rig_seed, first_start_utc=first,
         minutes_between_trials=_num(day, "minutes_between_trials", "day", src, default=15.0),
@@ -587,7 +661,7 @@ def load_schedule(config: str | os.PathLike[str] | Mapping[str, Any]) -> DaySche
         design_actuator_delay_s=_num(ctrl, "design_actuator_delay_s", "controller", src,
                                      positive=False, default=CATALOGUE_ACTUATOR.delay_s),
         design_substeps=design_substeps,
-        excitations=excitations, trials=tuple(trials), source=src,
+        excitations=excitations, trials=trials, source=src,
         min_gain_margin=_num(ctrl, "min_gain_margin", "controller", src, positive=False,
                              default=1.5),
         design_energy_weight=_num(ctrl, "design_energy_weight", "controller", src,

@@ -31,20 +31,39 @@ def _pts(x: float) -> str:
     return "-" if not math.isfinite(x) else f"{x:+.1f}"
 
 
+def _with_unc(margin: float, unc: float) -> str:
+    """``+1.2 ± 0.4`` (points), the margin alone where its uncertainty is not known."""
+    text = _pts(margin)
+    return f"{text} ± {unc:.1f}" if math.isfinite(margin) and math.isfinite(unc) else text
+
+
+def _significant(flag: object, unc: float) -> str:
+    return "no repeats" if not math.isfinite(unc) else ("yes" if bool(flag) else "no")
+
+
+def _runs(n: float) -> str:
+    return str(int(n)) if math.isfinite(n) else "-"
+
+
 def day_advantage_rows(table1: pd.DataFrame) -> list[dict[str, str]]:
-    """The day's margins, formatted for the page (one row per block and source)."""
+    """The day's margins with their uncertainties, formatted for the page (one row per
+    block and source)."""
     rows = []
     for r in modified_law_advantage(table1).itertuples(index=False):
+        ud, ua = float(r.disp_margin_unc_pts), float(r.acc_margin_unc_pts)
         rows.append(
             {
                 "excitation": str(r.excitation),
                 "scale": f"{float(r.excitation_scale):g}",
                 "source": "Simu." if r.source == "sim" else "Exp.",
                 "lqr": f"{r.lqr_disp_reduction_pct:.1f} / {r.lqr_acc_reduction_pct:.1f}",
-                "disp": _pts(float(r.disp_margin_pts)),
+                "runs": f"{_runs(float(r.lqr_n_runs))} / {_runs(float(r.mbb_n_runs))}",
+                "disp": _with_unc(float(r.disp_margin_pts), ud),
                 "disp_order": "-" if r.best_disp_order is None else str(r.best_disp_order),
-                "acc": _pts(float(r.acc_margin_pts)),
+                "disp_significant": _significant(r.disp_margin_significant, ud),
+                "acc": _with_unc(float(r.acc_margin_pts), ua),
                 "acc_order": "-" if r.best_acc_order is None else str(r.best_acc_order),
+                "acc_significant": _significant(r.acc_margin_significant, ua),
                 "flagged": "yes" if r.flagged else "",
             }
         )

@@ -713,13 +713,16 @@ def write_day_report(
     criteria = compare.benchmark_criteria(day)
     marks = compare.table1_marks(day)
     stem_ids = {r.outcome.stem: trial_context(r)["trial_id"] for r in day.trials}
-    blocks = table1_layout(t1, control_floor, marks, stem_ids)
+    group_marks = compare.repeat_marks(marks, compare.table1_groups(day))
+    blocks = table1_layout(t1, control_floor, group_marks, stem_ids)
+    advantage = compare.modified_law_advantage(t1)
     notes = table_notes(blocks)
     written: list[Path] = []
 
     written += _write_tables(out_dir, {"table1.csv": csv_text(t1),
                                        "table1.tex": table1_tex(blocks, day.day, piston),
-                                       "criteria.csv": csv_text(criteria)})  # fmt: skip
+                                       "criteria.csv": csv_text(criteria),
+                                       "margin_over_lqr.csv": csv_text(advantage)})  # fmt: skip
 
     feedback = str(day.settings.get("feedback", "unknown"))
     common = {
@@ -754,6 +757,7 @@ def write_day_report(
         trials=trials,
         loop_trials=[t for t in trials if t["loop_health"] is not None],
         advantage_rows=day_advantage_rows(t1),
+        repeats=bool((t1["n_runs"] > 1).any()) if len(t1) else False,
         design_study=design_study(),
         failed=[t for t in trials if t["status"] != "processed"],
         model=model,

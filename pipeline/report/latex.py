@@ -4,7 +4,8 @@ The numbers are the cell texts of :func:`pipeline.report.layout.table1_layout`, 
 they agree digit for digit with ``index.html``; strings (excitations, trial ids) are
 escaped with :func:`escape_latex`. A marked cell carries its note letters as
 ``\\textsuperscript{a}``, the notes under the tabular. The file is a ``table`` float;
-it needs ``\\usepackage{booktabs}`` in the preamble.
+it needs ``\\usepackage{booktabs}`` in the preamble. A repeat group's mean carries
+its runs' sample standard deviation as ``(s x)`` after the value.
 """
 
 from __future__ import annotations
@@ -46,9 +47,23 @@ def _cell(cell: Cell) -> str:
     if cell.interval:
         half = escape_latex(cell.interval.removeprefix("± "))
         text += rf"\,$\pm$\,{half}"
+    if cell.spread:
+        sd = escape_latex(cell.spread.removeprefix("s = "))
+        text += rf"\,($s$\,{sd})"
     if cell.notes:
         text += r"\textsuperscript{" + ",".join(n.letter for n in cell.notes) + "}"
     return text
+
+
+def _repeats_note(blocks: Sequence[Block]) -> list[str]:
+    """The line under the table that says what ``(s x)`` is, where a cell has one."""
+    if not any(c.spread for b in blocks for r in b.rows for c in r.cells):
+        return []
+    return [
+        r"\par\smallskip{\footnotesize A law run several times: the mean of its runs, "
+        r"($s$~x) their sample standard deviation; reductions of each run against the "
+        r"mean uncontrolled response, then averaged.\par}"
+    ]
 
 
 def _notes(blocks: Sequence[Block]) -> list[str]:
@@ -116,5 +131,6 @@ def table1_tex(blocks: Sequence[Block], day: str = "", piston_force: bool = Fals
             after_first = row.first
             cells = [label, str(row.floor), *(_cell(c) for c in row.cells)]
             lines.append(" & ".join(cells) + r" \\")
-    lines += [r"\bottomrule", r"\end{tabular}", *_notes(blocks), r"\end{table}", ""]
+    lines += [r"\bottomrule", r"\end{tabular}", *_repeats_note(blocks), *_notes(blocks)]
+    lines += [r"\end{table}", ""]
     return "\n".join(lines)

@@ -13,7 +13,10 @@ same digits: displacements, accelerations and forces with 3 decimals, reductions
 1. A value that should be shown but does not exist (no simulation, no uncontrolled
 reference) is :data:`MISSING`; positions the layout leaves empty are ``""``. A simulated
 value with an interval from the model draws carries its half-width (``Cell.interval``,
-``± h``, with the cell's decimals or more, to one significant digit).
+``± h``, with the cell's decimals or more, to one significant digit). A repeat group's
+row (``n_runs`` > 1, :mod:`pipeline.compare.repeats`) shows the means, its label says
+how many runs, and each value carries its sample standard deviation over the runs
+(``Cell.spread``, ``s = x``, :func:`spread_text`).
 
 Marks (:func:`pipeline.compare.table1_marks`): a shown cell computed from flagged data,
 or without a value for a reason, carries :class:`Note` letters (``a``, ``b``, ...,
@@ -119,6 +122,27 @@ def interval_text(lo: object, hi: object, decimals: int) -> str:
     return f"± {half:.{error_decimals(half, decimals)}f}"
 
 
+def spread_text(sd: object, decimals: int) -> str:
+    """A repeat group's sample standard deviation as ``s = x`` (decimals as
+    :func:`error_decimals`); ``""`` where it is missing."""
+    try:
+        v = float(sd)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return ""
+    if not math.isfinite(v):
+        return ""
+    return f"s = {v:.{error_decimals(v, decimals)}f}"
+
+
+def runs_label(n_runs: object) -> str:
+    """``" (mean of 3 runs)"`` for a repeat group of 3, ``""`` for one trial."""
+    try:
+        n = int(n_runs)  # type: ignore[call-overload]
+    except (TypeError, ValueError):
+        return ""
+    return f" (mean of {n} runs)" if n > 1 else ""
+
+
 @dataclass(frozen=True)
 class Note:
     """One mark of Table 1: its letter and what it says.
@@ -151,7 +175,8 @@ class Cell:
     """One numeric cell: its text and what it is (for data attributes and tests), its
     marks (:class:`Note`, only on shown cells), and for a simulated value the half-width
     of its interval from the model draws (``± h``, :func:`interval_text`; ``""``:
-    none)."""
+    none); for a repeat group's mean the runs' standard deviation (``spread``,
+    :func:`spread_text`)."""
 
     text: str
     quantity: str
@@ -159,6 +184,7 @@ class Cell:
     shown: bool
     notes: tuple[Note, ...] = ()
     interval: str = ""
+    spread: str = ""
 
     @property
     def kinds(self) -> tuple[str, ...]:
@@ -254,6 +280,7 @@ def table1_layout(
             first = tdf.iloc[0]
             order = first["order"]
             label = law_label(str(first["law"]), None if pd.isna(order) else int(order))
+            label += runs_label(first["n_runs"]) if "n_runs" in tdf.columns else ""
             uncontrolled = first["law"] == "none"
             for i, floor in enumerate(floors):
                 cells: list[Cell] = []
@@ -264,7 +291,7 @@ def table1_layout(
                         shown = floor == control_floor
                     else:
                         shown = True
-                    text = interval = ""
+                    text = interval = spread = ""
                     notes: tuple[Note, ...] = ()
                     if shown:
                         m = tdf[(tdf["floor"] == floor) & (tdf["source"] == source)]
@@ -275,7 +302,10 @@ def table1_layout(
                         lo, hi = f"{quantity}_lo", f"{quantity}_hi"
                         if len(m) and lo in m.columns and text != MISSING:
                             interval = interval_text(m[lo].iloc[0], m[hi].iloc[0], decimals)
-                    cells.append(Cell(text, quantity, source, shown, notes, interval))
+                        sd = f"{quantity}_sd"
+                        if len(m) and sd in m.columns and text != MISSING:
+                            spread = spread_text(m[sd].iloc[0], decimals)
+                    cells.append(Cell(text, quantity, source, shown, notes, interval, spread))
                 rows.append(
                     Row(
                         stem=str(stem),

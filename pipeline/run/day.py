@@ -616,12 +616,14 @@ def _report(
 
 
 def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
-    from pipeline.compare import propagated_uncertainty
+    from pipeline.compare import modified_law_advantage, propagated_uncertainty, table1
     from pipeline.formats.outputs import day_summary
 
     summary = day_summary(day_in)
+    t1 = table1(day_in)
     if summary["model"]:
-        summary["model"]["propagated_uncertainty"] = to_jsonable(propagated_uncertainty(day_in))
+        summary["model"]["propagated_uncertainty"] = to_jsonable(propagated_uncertainty(day_in, t1))
+    summary["margin_over_lqr"] = to_jsonable(modified_law_advantage(t1).to_dict("records"))
     atomic_write_json(out_dir / "summary.json", summary)
 
 

@@ -167,29 +167,39 @@ def model_rig_flags(model: IdentifiedModel, rig: RigMeta) -> tuple[QualityFlag, 
 
 def reference_choice_flags(day: DayReportInput) -> dict[str, QualityFlag]:
     """``stem -> reference_choice`` note for each controlled trial whose record and
-    scale have more than one uncontrolled earthquake trial."""
-    from pipeline.compare.peaks import find_reference, same_block  # the report's rule
+    scale have more than one uncontrolled earthquake trial: the baseline is the mean of
+    the first uncontrolled repeat group (one trial, or its repeats), and the others are
+    named."""
+    from pipeline.compare.peaks import reference_group, same_block  # the report's rule
 
     out: dict[str, QualityFlag] = {}
     for r in day.trials:
-        ref = find_reference(day, r)
-        if ref is None or r.meta is None or ref.meta is None:
+        refs = reference_group(day, r)
+        if not refs or r.meta is None or refs[0].meta is None:
             continue
+        ref = refs[0]
+        assert ref.meta is not None
         others = [
             q.outcome.stem
             for q in day.trials
-            if q is not ref
+            if q is not r
+            and not any(q is x for x in refs)
             and q.meta is not None
             and q.meta.kind == "earthquake"
             and q.meta.control_law == "none"
             and same_block(q, r)
         ]
-        if others:
+        if len(refs) > 1:
+            runs = ", ".join(f"{q.outcome.stem}" for q in refs)
+            what = f"the mean of the uncontrolled repeats {runs}"
+        else:
+            what = f"{ref.outcome.stem} ({ref.meta.trial_id}), the first uncontrolled trial"
+        if others or len(refs) > 1:
+            also = f"; also uncontrolled: {', '.join(others)}" if others else ""
             out[r.outcome.stem] = QualityFlag(
                 FlagKind.REFERENCE_CHOICE,
-                detail=f"reductions against {ref.outcome.stem} ({ref.meta.trial_id}), the "
-                f"first uncontrolled trial of {ref.meta.excitation!r} x "
-                f"{ref.meta.excitation_scale:g}; also uncontrolled: {', '.join(others)}",
+                detail=f"reductions against {what} of {ref.meta.excitation!r} x "
+                f"{ref.meta.excitation_scale:g}{also}",
             )
     return out
 

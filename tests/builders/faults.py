@@ -106,6 +106,8 @@ def base_schedule(post_s: float = 1.0) -> dict[str, Any]:
     cfg["excitations"]["el_centro"]["duration_s"] = 6.0
     names = [s.split("-", 1)[1] for s in STEMS]
     cfg["trials"] = [t for t in cfg["trials"] if t["name"] in names]
+    for t in cfg["trials"]:  # one run of each (the schedule repeats El Centro's)
+        t.pop("repeat", None)
     cfg["excitations"] = {
         k: v for k, v in cfg["excitations"].items() if k in {t["excitation"] for t in cfg["trials"]}
     }

@@ -79,6 +79,8 @@ class TrialSpec:
     error: str = ""
     flags: tuple[QualityFlag, ...] = ()
     frf: bool = False
+    repeat_of: str = ""
+    repeat_index: int | None = None
 
 
 def _time(fs_hz: float) -> np.ndarray:
@@ -175,6 +177,8 @@ def make_trial_result(spec: TrialSpec, feedback: str = "sensor_model") -> TrialR
         control_law=spec.law,
         operator=spec.operator,
         notes=spec.notes,
+        repeat_of=spec.repeat_of,
+        repeat_index=spec.repeat_index,
     )
     if spec.status != "processed":
         return TrialResult(outcome=outcome, meta=meta)

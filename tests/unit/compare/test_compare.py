@@ -11,6 +11,7 @@ from numpy.testing import assert_allclose
 
 from pipeline.compare import (
     ERRORS_COLUMNS,
+    REPEAT_COLUMNS,
     TABLE1_COLUMNS,
     TABLE1_INTERVAL_COLUMNS,
     errors_table,
@@ -51,7 +52,10 @@ def test_table1_columns_are_the_contract(t1: pd.DataFrame) -> None:
         "name",
         "flags",
         *TABLE1_INTERVAL_COLUMNS,
+        *REPEAT_COLUMNS,
     ]
+    assert (t1["n_runs"] == 1).all()  # no repeats: every trial a group of one
+    assert (t1["run_stems"] == t1["stem"]).all()
     assert TABLE1_INTERVAL_COLUMNS[:2] == ("peak_rel_disp_cm_lo", "peak_rel_disp_cm_hi")
     assert t1[list(TABLE1_INTERVAL_COLUMNS)].isna().all().all()  # no model draws here
 

@@ -188,5 +188,5 @@ def test_intervals_of_peaks_and_paired_reductions() -> None:
 def test_interval_records_without_draws_are_nan() -> None:
     day = make_day_input().day
     r = next(x for x in day.trials if x.simulation is not None)
-    out = interval_records(r, None, {"source": "sim", "floor": 1, "peak_rel_disp_cm": 1.0}, 1)
+    out = interval_records(r, (), {"source": "sim", "floor": 1, "peak_rel_disp_cm": 1.0}, 1)
     assert all(np.isnan(v) for v in out.values())

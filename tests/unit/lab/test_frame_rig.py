@@ -252,6 +252,8 @@ def _short_schedule() -> dict:
     raw["excitations"]["el_centro"]["duration_s"] = 8.0
     raw["trials"] = [t for t in raw["trials"] if not t["name"].startswith("corralitos")]
     raw["trials"] = [t for t in raw["trials"] if t["name"] != "el-centro-mbb3"]
+    for t in raw["trials"]:  # one run of each (the schedule repeats El Centro's)
+        t.pop("repeat", None)
     return raw
 
 

@@ -491,7 +491,9 @@ def test_full_day_rebuild_matches_embedded(rebuilt_day: Any) -> None:
         for s in [lqr, *mbb]:
             assert peaks[s] < peaks[none]  # controlled and stable
         assert min(peaks[s] for s in mbb) < peaks[lqr]
-    assert sum(p.stat().st_size for p in EMBEDDED_DAY.rglob("*") if p.is_file()) <= 20e6
+    assert (
+        sum(p.stat().st_size for p in EMBEDDED_DAY.rglob("*") if p.is_file()) <= 30e6
+    )  # 16 trials (El Centro x 3): 27.2 MB
 
 
 @pytest.mark.slow

@@ -84,6 +84,7 @@ def tex_rows(tex: str) -> list[list[str]]:
 def test_files_written(report: tuple[Path, list[Path]]) -> None:
     out, paths = report
     want = {out / "index.html", out / "table1.csv", out / "table1.tex", out / "criteria.csv"}
+    want.add(out / "margin_over_lqr.csv")
     want |= {out / "trials" / f"{s}.html" for s in STEMS}
     want |= {out / n for n in asset_names().values()}  # the plots' scripts
     assert {p.resolve() for p in paths} == {p.resolve() for p in want}
@@ -399,7 +400,9 @@ def test_errors_table_in_html(index: str) -> None:
 def test_empty_day(tmp_path: Path) -> None:
     day = replace(make_day_input(specs=()).day, model=None, provenance={}, validation={})
     paths = write_day_report(tmp_path, day)
-    assert [p.name for p in paths] == ["table1.csv", "table1.tex", "criteria.csv", "index.html"]
+    assert [p.name for p in paths] == [
+        "table1.csv", "table1.tex", "criteria.csv", "margin_over_lqr.csv", "index.html"
+    ]  # fmt: skip
     html = (tmp_path / "index.html").read_text(encoding="utf-8")
     assert "No processed earthquake trials" in html and "No model was identified" in html
     assert "None: no controlled earthquake trial with an uncontrolled reference" in html

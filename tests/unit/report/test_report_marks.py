@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from pipeline.compare import TABLE1_COLUMNS, TABLE1_INTERVAL_COLUMNS
+from pipeline.compare import REPEAT_COLUMNS, TABLE1_COLUMNS, TABLE1_INTERVAL_COLUMNS
 from pipeline.data import QualityFlag
 from pipeline.report import write_day_report
 from pipeline.report.layout import letter
@@ -47,7 +47,7 @@ def test_csv_flags_column(out: Path) -> None:
     csv = pd.read_csv(out / "table1.csv", keep_default_na=False)
     n = len(TABLE1_COLUMNS)
     assert list(csv.columns[n : n + 3]) == ["stem", "name", "flags"]
-    assert tuple(csv.columns[n + 3 :]) == TABLE1_INTERVAL_COLUMNS
+    assert tuple(csv.columns[n + 3 :]) == (*TABLE1_INTERVAL_COLUMNS, *REPEAT_COLUMNS)
     flagged = {
         (r.stem, r.floor, r.source): r.flags
         for r in csv.itertuples()

@@ -107,12 +107,22 @@ def test_two_uncontrolled_trials_of_one_record_name_the_reference() -> None:
     for stem, flag in notes.items():
         r = next(t for t in day.trials if t.outcome.stem == stem)
         assert r.meta is not None and r.meta.excitation == none.excitation
+        # two unmarked uncontrolled runs of one record are repeats: their mean is the baseline
         assert flag == QualityFlag(
             FlagKind.REFERENCE_CHOICE,
-            detail=f"reductions against {none.stem} ({none.trial_id}), the first uncontrolled "
-            f"trial of {none.excitation!r} x {none.scale:g}; also uncontrolled: {second.stem}",
+            detail=f"reductions against the mean of the uncontrolled repeats {none.stem}, "
+            f"{second.stem} of {none.excitation!r} x {none.scale:g}",
         )
     assert reference_choice_flags(make_day_input().day) == {}
+    # marked as different tests (repeat_of): the first is the baseline, the other named
+    a = dataclasses.replace(none, repeat_of="morning", repeat_index=1)
+    b = dataclasses.replace(second, repeat_of="afternoon", repeat_index=1)
+    specs = [a if s is none else s for s in with_specs()]
+    notes = reference_choice_flags(make_day_input((*specs, b)).day)
+    assert {str(f.detail) for f in notes.values()} == {
+        f"reductions against {none.stem} ({none.trial_id}), the first uncontrolled trial of "
+        f"{none.excitation!r} x {none.scale:g}; also uncontrolled: {second.stem}"
+    }
 
 
 def test_a_day_without_identification_runs_keeps_its_measured_cells(

@@ -68,9 +68,10 @@ def read_histories(path: Path) -> TableHistories | None:
 
 
 def reference_stems(table1_csv: Path) -> dict[str, str]:
-    """Per controlled trial of ``table1.csv``, the stem of the uncontrolled trial its
-    reductions are measured against: the first trial of law ``none`` with the same
-    excitation and scale (as :func:`pipeline.compare.find_reference` chose it)."""
+    """Per controlled trial of ``table1.csv`` (every run of a repeat group's row,
+    ``run_stems``), the stem of the uncontrolled trial drawn beside it: the first trial
+    of law ``none`` with the same excitation and scale (as
+    :func:`pipeline.compare.find_reference` chose it; the first of the baseline's runs)."""
     if not table1_csv.is_file():
         return {}
     import pandas as pd
@@ -79,9 +80,11 @@ def reference_stems(table1_csv: Path) -> dict[str, str]:
     refs: dict[str, str] = {}
     for _, block in df.groupby(["excitation", "excitation_scale"], sort=False):
         none = block[block["law"] == "none"]["stem"].tolist()
-        for stem in block[block["law"] != "none"]["stem"]:
-            if none:
-                refs[str(stem)] = str(none[0])
+        for _, row in block[block["law"] != "none"].iterrows():
+            runs = row.get("run_stems")
+            for stem in str(runs).split(";") if isinstance(runs, str) else [row["stem"]]:
+                if none:
+                    refs[str(stem)] = str(none[0])
     return refs
 
 

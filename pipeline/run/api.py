@@ -61,7 +61,8 @@ class DayResult:
 
     @property
     def table1(self) -> pd.DataFrame:
-        """Table 1 (``table1.csv``): peaks per trial, floor and source, reductions."""
+        """Table 1 (``table1.csv``): peaks per trial (a repeat group: its runs' mean and
+        spread), floor and source, reductions."""
         return self._csv("table1.csv")
 
     @property

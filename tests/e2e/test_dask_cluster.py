@@ -118,7 +118,7 @@ def test_relative_day_on_a_cluster_elsewhere_equals_the_local_run(
     out = tmp_path / "dask"
     done = _run(DAY, out, cluster)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert f"{DAY}: 10/10 trials processed" in done.stdout
+    assert f"{DAY}: 16/16 trials processed" in done.stdout
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     assert summary["provenance"]["executor"] == f"dask:{cluster.address}"
     assert processed_day.summary["provenance"]["executor"] == "serial"

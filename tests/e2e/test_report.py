@@ -113,9 +113,13 @@ def _pair(csv: pd.DataFrame, stem: str, floor: int, column: str) -> tuple[float,
 def test_every_earthquake_trial_in_table1(csv: pd.DataFrame, summary: dict, n_floors: int) -> None:
     assert tuple(csv.columns[: len(TABLE1_COLUMNS)]) == TABLE1_COLUMNS
     stems = _earthquake_stems(summary)
-    assert len(stems) == 8
-    assert list(dict.fromkeys(csv["stem"])) == stems  # the paper's order is the day's here
-    for stem in stems:
+    assert len(stems) == 14  # El Centro's three trials run three times each
+    groups = list(dict.fromkeys(csv["stem"]))  # one row set per repeat group
+    assert len(groups) == 8
+    runs = [s for g in csv.drop_duplicates("stem")["run_stems"] for s in g.split(";")]
+    assert sorted(runs) == sorted(stems)  # every run in its group's row
+    assert [s for s in stems if s in groups] == groups  # the first series in the day's order
+    for stem in groups:
         rows = csv[csv["stem"] == stem]
         assert sorted(zip(rows["floor"], rows["source"], strict=True)) == sorted(
             (f, s) for f in range(1, n_floors + 1) for s in ("exp", "sim")
@@ -127,7 +131,7 @@ def test_experiment_against_simulation_within_10_pct(
 ) -> None:
     worst = (0.0, "")
     n = 0
-    for stem in _earthquake_stems(summary):
+    for stem in dict.fromkeys(csv["stem"]):  # a repeat group's means
         for floor in range(1, n_floors + 1):
             columns = ["peak_rel_disp_cm", "peak_abs_acc_g"]
             if floor == control_floor:

@@ -211,13 +211,13 @@ def test_api_returns_dataframes(processed_day: DayResult) -> None:
     assert r.failed == []
     assert isinstance(r.peaks, pd.DataFrame)
     assert set(r.peaks["source"]) == {"exp", "sim"}
-    assert len(r.peaks) == 8 * 3 * 2  # earthquake trials x floors x sources
+    assert len(r.peaks) == 8 * 3 * 2  # earthquake repeat groups x floors x sources
     assert {"trial_id", "floor", "peak_rel_disp_cm", "disp_reduction_pct"} <= set(r.peaks.columns)
     assert len(r.errors) > 0
     assert list(r.model["floor_or_mode"]) == [1, 2, 3]
     f1 = float(r.model["frequency_hz"].iloc[0])
     assert 2.3 < f1 < 2.9  # nominal rig as tested: about 2.6 Hz
-    assert len(r.trials) == 10 and set(r.trials["status"]) == {"processed"}
+    assert len(r.trials) == 16 and set(r.trials["status"]) == {"processed"}
     for name in ("index.html", "table1.csv", "table1.tex", "summary.json", "errors.csv"):
         assert (r.out_dir / name).is_file()
     for stem in r.trials["stem"]:
@@ -293,7 +293,7 @@ def test_changed_trial_reruns_only_what_depends_on_it(
     r2 = process_day(day, out)
     assert r2.computed["reconstruct"] == ("02-actuator-id",)
     assert r2.computed["identify"] == (day.name,)  # the model depends on it
-    assert len(r2.computed["resimulate"]) == 10  # and every re-simulation on the model
+    assert len(r2.computed["resimulate"]) == 16  # and every re-simulation on the model
 
     (day / "10-corralitos-mbb3.mcap").unlink()  # a trial removed: its outputs go
     r3 = process_day(day, out)

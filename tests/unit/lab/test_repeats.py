@@ -182,3 +182,34 @@ def test_repeated_runs_record_their_group_and_their_own_table_motion(tmp_path: P
         # the drive's RMS scales with the run's factor (a delay keeps it)
         assert rms(f) / rms(files[2]) == pytest.approx(r["drive_amplitude_factor"], rel=2e-3)
     assert rep[0]["drive_amplitude_factor"] != rep[1]["drive_amplitude_factor"]
+
+
+def test_the_design_runs_once_per_excitation_and_law_not_per_repeat(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``design_laws`` on the committed schedule (El Centro's laws run three times): one
+    design per excitation, each law once (the design itself stubbed out)."""
+    from types import SimpleNamespace
+
+    import pipeline.lab.day as lab_day
+    from pipeline.lab.sensors import DeviceTiming
+    from pipeline.physics.control import NoControl
+
+    calls: list[tuple[float, list[str]]] = []
+
+    def fake_design(case: object, target: float, specs: list, **kw: object) -> dict:
+        calls.append((target, [s.label for s in specs]))
+        return {s.label: NoControl() for s in specs}
+
+    monkeypatch.setattr(lab_day, "design_case", lambda *a, **k: SimpleNamespace(law_model=None))
+    monkeypatch.setattr(lab_day, "weight_Q", lambda *a, **k: None)
+    monkeypatch.setattr(lab_day, "design_lab_laws", fake_design)
+    schedule = load_schedule(CONFIG)
+    timing = DeviceTiming.for_rates(daq_rate_hz=1000.0, controller_rate_hz=500.0,
+                                    controller_delay_samples=1, channel_rates_hz={})  # fmt: skip
+    laws = lab_day.design_laws(schedule, timing)
+    assert calls == [
+        (861.0, ["lqr", "modified_bang_bang3"]),
+        (1000.0, ["lqr", "modified_bang_bang1", "modified_bang_bang2", "modified_bang_bang3"]),
+    ]
+    assert len(laws) == 6

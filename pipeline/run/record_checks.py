@@ -167,9 +167,9 @@ def model_rig_flags(model: IdentifiedModel, rig: RigMeta) -> tuple[QualityFlag, 
 
 def reference_choice_flags(day: DayReportInput) -> dict[str, QualityFlag]:
     """``stem -> reference_choice`` note for each controlled trial whose record and
-    scale have more than one uncontrolled earthquake trial: the baseline is the mean of
-    the first uncontrolled repeat group (one trial, or its repeats), and the others are
-    named."""
+    scale have uncontrolled earthquake trials outside its baseline (the mean of the
+    first uncontrolled repeat group: one trial, or its repeats): says what the baseline
+    is and names the others. Repeats of one uncontrolled test alone are no choice."""
     from pipeline.compare.peaks import reference_group, same_block  # the report's rule
 
     out: dict[str, QualityFlag] = {}
@@ -194,12 +194,11 @@ def reference_choice_flags(day: DayReportInput) -> dict[str, QualityFlag]:
             what = f"the mean of the uncontrolled repeats {runs}"
         else:
             what = f"{ref.outcome.stem} ({ref.meta.trial_id}), the first uncontrolled trial"
-        if others or len(refs) > 1:
-            also = f"; also uncontrolled: {', '.join(others)}" if others else ""
+        if others:
             out[r.outcome.stem] = QualityFlag(
                 FlagKind.REFERENCE_CHOICE,
                 detail=f"reductions against {what} of {ref.meta.excitation!r} x "
-                f"{ref.meta.excitation_scale:g}{also}",
+                f"{ref.meta.excitation_scale:g}; also uncontrolled: {', '.join(others)}",
             )
     return out
 

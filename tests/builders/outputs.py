@@ -274,8 +274,13 @@ def screenshot(
 
 
 def unmarked(text: str, attrs: Mapping[str, str]) -> str:
-    """A Table 1 cell's value without its mark letters (``data-marks``) and the
-    interval under a simulated value (``data-interval``)."""
+    """A Table 1 cell's value without its mark letters (``data-marks``), the
+    interval under a simulated value (``data-interval``) and a repeat group's spread
+    under it (``data-spread``)."""
+    spread = attrs.get("data-spread", "")
+    if spread:
+        assert text.endswith(spread), (text, attrs)
+        text = text[: -len(spread)]
     interval = attrs.get("data-interval", "")
     if interval:
         assert text.endswith(interval), (text, attrs)
@@ -302,12 +307,14 @@ def table1_html_rows(html: str) -> list[tuple[str, int, list[tuple[str, dict[str
 TEX_MARK = re.compile(r"\\textsuperscript\{([a-z,]+)\}$")
 #: The interval after a simulated value in ``table1.tex`` (``\,$\pm$\,0.010``).
 TEX_INTERVAL = re.compile(r"\\,\$\\pm\$\\,[0-9.]+$")
+#: A repeat group's spread after a value in ``table1.tex``: ``\,($s$\,0.002)``.
+TEX_SPREAD = re.compile(r"\\,\(\$s\$\\,[0-9.]+\)$")
 
 
 def table1_tex_rows(tex: str, marks: bool = False) -> list[list[str]]:
-    """The data rows of ``table1.tex``, split into cells; a cell's mark
-    (``\\textsuperscript{a,b}``) is stripped, or with ``marks`` kept as ``(text,
-    "a,b")`` pairs."""
+    """The data rows of ``table1.tex``, split into cells; a cell's interval, a repeat
+    group's spread and its mark (``\\textsuperscript{a,b}``) are stripped, or with
+    ``marks`` the mark kept as ``(text, "a,b")`` pairs."""
     out: list[list] = []
     for line in tex.splitlines():
         if not line.endswith(r"\\") or "multicolumn" in line or "Simu." in line:
@@ -317,7 +324,7 @@ def table1_tex_rows(tex: str, marks: bool = False) -> list[list[str]]:
             c = c.strip()
             m = TEX_MARK.search(c)
             text, letters = (c[: m.start()], m.group(1)) if m else (c, "")
-            text = TEX_INTERVAL.sub("", text)
+            text = TEX_INTERVAL.sub("", TEX_SPREAD.sub("", text))
             cells.append((text, letters) if marks else text)
         out.append(cells)
     return out

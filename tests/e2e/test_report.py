@@ -151,20 +151,27 @@ def test_experiment_against_simulation_within_10_pct(
 
 
 def test_errors_csv_agrees_with_table1(out: Path, csv: pd.DataFrame, control_floor: int) -> None:
+    """errors.csv is per run; Table 1's row of a repeat group is its runs' mean."""
     errs = pd.read_csv(out / "errors.csv")
-    for rec in errs[errs["kind"] == "earthquake"].to_dict("records"):
-        stem, floor = rec["stem"], int(rec["floor"])
-        for q, col in (
-            ("rel_disp_cm", "disp"),
-            ("abs_acc_g", "acc"),
-            ("control_force_kN", "force"),
-        ):
-            if q == "control_force_kN" and floor != control_floor:
-                continue
-            exp, sim = _pair(csv, stem, floor, f"peak_{q}")
-            assert_allclose(rec[f"exp_peak_{q}"], exp, rtol=1e-12)
-            assert_allclose(rec[f"sim_peak_{q}"], sim, rtol=1e-12)
-            assert_allclose(rec[f"peak_{col}_diff_pct"], (sim - exp) / exp * 100, rtol=1e-9)
+    eq = errs[errs["kind"] == "earthquake"].set_index(["stem", "floor"])
+    groups = csv.drop_duplicates("stem").set_index("stem")["run_stems"].str.split(";")
+    assert sorted(s for runs in groups for s in runs) == sorted(set(eq.index.get_level_values(0)))
+    for stem, runs in groups.items():
+        for floor in range(1, int(csv["floor"].max()) + 1):
+            for q, col in (
+                ("rel_disp_cm", "disp"),
+                ("abs_acc_g", "acc"),
+                ("control_force_kN", "force"),
+            ):
+                if q == "control_force_kN" and floor != control_floor:
+                    continue
+                exp, sim = _pair(csv, str(stem), floor, f"peak_{q}")
+                recs = eq.loc[[(s, floor) for s in runs]]
+                assert_allclose(recs[f"exp_peak_{q}"].mean(), exp, rtol=1e-12)
+                assert_allclose(recs[f"sim_peak_{q}"].mean(), sim, rtol=1e-12)
+                if len(runs) == 1:
+                    diff = float(recs[f"peak_{col}_diff_pct"].iloc[0])
+                    assert_allclose(diff, (sim - exp) / exp * 100, rtol=1e-9)
 
 
 # ------------------------------------------------------------------ 2. MBB vs LQR
@@ -465,10 +472,13 @@ def test_table1_html_csv_tex_agree(
         assert len(cells) == 12, cells
         assert cells[1] == str(floor)
         assert cells[2:] == ["--" if c[0] == MISSING else c[0] for c in hcells]
-    # a spot value: the uncontrolled El Centro top floor, experiment, in all three
+    # a spot value: the uncontrolled El Centro top floor, experiment, in all three (the
+    # mean of its three runs, its spread after it in the LaTeX)
     r = csv[(csv["stem"] == "03-el-centro-none") & (csv["floor"] == 3) & (csv["source"] == "exp")]
     text = fmt(r["peak_rel_disp_cm"].iloc[0], 3)
-    assert "Without control & 1 & " in tex and f"& {text} &" in tex and f">{text}<" in html
+    sd = fmt(r["peak_rel_disp_cm_sd"].iloc[0], 3)
+    assert "Without control (mean of 3 runs) & 1 & " in tex
+    assert f"& {text}\\,($s$\\,{sd}) &" in tex and f">{text}<" in html
 
 
 # ------------------------------------------------------------------ 5. hostile metadata

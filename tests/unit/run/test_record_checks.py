@@ -101,26 +101,31 @@ def test_the_tendon_angle_wrong_in_every_file(id_runs: list[Trial]) -> None:
 def test_two_uncontrolled_trials_of_one_record_name_the_reference() -> None:
     none = next(s for s in DEFAULT_SPECS if s.law == "none" and s.kind == "earthquake")
     second = dataclasses.replace(none, stem="2026-12-12_99_again", trial_id="T99")
-    day = make_day_input((*with_specs(), second)).day
-    notes = reference_choice_flags(day)
-    assert notes, "the controlled trials of that record get a note"
-    for stem, flag in notes.items():
-        r = next(t for t in day.trials if t.outcome.stem == stem)
-        assert r.meta is not None and r.meta.excitation == none.excitation
-        # two unmarked uncontrolled runs of one record are repeats: their mean is the baseline
-        assert flag == QualityFlag(
-            FlagKind.REFERENCE_CHOICE,
-            detail=f"reductions against the mean of the uncontrolled repeats {none.stem}, "
-            f"{second.stem} of {none.excitation!r} x {none.scale:g}",
-        )
+    # two unmarked uncontrolled runs of one record are repeats: their mean is the
+    # baseline, no choice to note
+    assert reference_choice_flags(make_day_input((*with_specs(), second)).day) == {}
     assert reference_choice_flags(make_day_input().day) == {}
     # marked as different tests (repeat_of): the first is the baseline, the other named
     a = dataclasses.replace(none, repeat_of="morning", repeat_index=1)
     b = dataclasses.replace(second, repeat_of="afternoon", repeat_index=1)
     specs = [a if s is none else s for s in with_specs()]
-    notes = reference_choice_flags(make_day_input((*specs, b)).day)
-    assert {str(f.detail) for f in notes.values()} == {
-        f"reductions against {none.stem} ({none.trial_id}), the first uncontrolled trial of "
+    day = make_day_input((*specs, b)).day
+    notes = reference_choice_flags(day)
+    assert notes, "the controlled trials of that record get a note"
+    for stem, flag in notes.items():
+        r = next(t for t in day.trials if t.outcome.stem == stem)
+        assert r.meta is not None and r.meta.excitation == none.excitation
+        assert flag == QualityFlag(
+            FlagKind.REFERENCE_CHOICE,
+            detail=f"reductions against {none.stem} ({none.trial_id}), the first uncontrolled "
+            f"trial of {none.excitation!r} x {none.scale:g}; also uncontrolled: {second.stem}",
+        )
+    # a repeated baseline beside another uncontrolled test
+    c = dataclasses.replace(second, stem="2026-12-12_98_r2", trial_id="T98", repeat_of="morning",
+                            repeat_index=2)  # fmt: skip
+    notes = reference_choice_flags(make_day_input((*specs, c, b)).day)
+    assert {f.detail for f in notes.values()} == {
+        f"reductions against the mean of the uncontrolled repeats {none.stem}, {c.stem} of "
         f"{none.excitation!r} x {none.scale:g}; also uncontrolled: {second.stem}"
     }
 

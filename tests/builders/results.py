@@ -83,6 +83,8 @@ class TrialSpec:
     #: day's; a zero law is the uncontrolled structure, Table 1 has no law-zero rows),
     #: or ``brace_cancelling`` (the law-zero reference rows of pipeline.compare.law_zero)
     command_formulation: str = "paper"
+    repeat_of: str = ""
+    repeat_index: int | None = None
 
 
 def _time(fs_hz: float) -> np.ndarray:
@@ -179,6 +181,8 @@ def make_trial_result(spec: TrialSpec, feedback: str = "sensor_model") -> TrialR
         control_law=spec.law,
         operator=spec.operator,
         notes=spec.notes,
+        repeat_of=spec.repeat_of,
+        repeat_index=spec.repeat_index,
     )
     if spec.status != "processed":
         return TrialResult(outcome=outcome, meta=meta)

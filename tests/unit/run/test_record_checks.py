@@ -101,7 +101,15 @@ def test_the_tendon_angle_wrong_in_every_file(id_runs: list[Trial]) -> None:
 def test_two_uncontrolled_trials_of_one_record_name_the_reference() -> None:
     none = next(s for s in DEFAULT_SPECS if s.law == "none" and s.kind == "earthquake")
     second = dataclasses.replace(none, stem="2026-12-12_99_again", trial_id="T99")
-    day = make_day_input((*with_specs(), second)).day
+    # two unmarked uncontrolled runs of one record are repeats: their mean is the
+    # baseline, no choice to note
+    assert reference_choice_flags(make_day_input((*with_specs(), second)).day) == {}
+    assert reference_choice_flags(make_day_input().day) == {}
+    # marked as different tests (repeat_of): the first is the baseline, the other named
+    a = dataclasses.replace(none, repeat_of="morning", repeat_index=1)
+    b = dataclasses.replace(second, repeat_of="afternoon", repeat_index=1)
+    specs = [a if s is none else s for s in with_specs()]
+    day = make_day_input((*specs, b)).day
     notes = reference_choice_flags(day)
     assert notes, "the controlled trials of that record get a note"
     for stem, flag in notes.items():
@@ -112,7 +120,14 @@ def test_two_uncontrolled_trials_of_one_record_name_the_reference() -> None:
             detail=f"reductions against {none.stem} ({none.trial_id}), the first uncontrolled "
             f"trial of {none.excitation!r} x {none.scale:g}; also uncontrolled: {second.stem}",
         )
-    assert reference_choice_flags(make_day_input().day) == {}
+    # a repeated baseline beside another uncontrolled test
+    c = dataclasses.replace(second, stem="2026-12-12_98_r2", trial_id="T98", repeat_of="morning",
+                            repeat_index=2)  # fmt: skip
+    notes = reference_choice_flags(make_day_input((*specs, c, b)).day)
+    assert {f.detail for f in notes.values()} == {
+        f"reductions against the mean of the uncontrolled repeats {none.stem}, {c.stem} of "
+        f"{none.excitation!r} x {none.scale:g}; also uncontrolled: {second.stem}"
+    }
 
 
 def test_a_day_without_identification_runs_keeps_its_measured_cells(

@@ -3,11 +3,10 @@
 Every object here is a frozen dataclass (and :class:`FlagKind` the enumeration of the
 quality flags' kinds); stages return new objects and never mutate their inputs. Units
 are SI inside the code and are part of every field name (``_m``, ``_m_s``, ``_m_s2``,
-``_N``, ``_kg``, ``_s``, ``_hz``). Arrays are NumPy
-``float64`` unless a field says otherwise; the per-sample signals the stages hand on
-(the samples of a :class:`Trial`, every array of :class:`Kinematics` and
-:class:`SimulationResult` but ``t_s``) are held in :data:`SAMPLE_DTYPE`, and every
-stage computes in ``float64``.
+``_N``, ``_kg``, ``_s``, ``_hz``). Arrays are NumPy ``float64`` unless a field says
+otherwise; the per-sample signals the stages hand on (the samples of a :class:`Trial`,
+every array of :class:`Kinematics` and :class:`SimulationResult` but ``t_s``) are held
+in :data:`SAMPLE_DTYPE`, and every stage computes in ``float64``.
 
 Data flow (see ``docs/architecture.md``)::
 
@@ -30,32 +29,22 @@ import numpy as np
 #: Standard gravity, m/s^2 (the paper's unit "g").
 G_M_S2 = 9.80665
 
-#: The dtype the per-sample signals are held in between and inside the stages (the
-#: trial's samples ``Channel.values_si``, ``Trial.daq`` and its aligned controller and
-#: table signals; the kinematics' estimates; the re-simulation's outputs): single
-#: precision. Its relative rounding, 6e-8, is below the quantization of any DAQ's ADC
-#: (a 16-bit ADC's step is 3e-5 of its range, a 24-bit one's 1.2e-7, the rounding at
-#: most 6e-8 of it), far below the transducers' noise and five orders of magnitude below
-#: the estimates' errors against the truth; it halves what a long run holds
-#: (docs/long-runs.md). Time bases stay ``float64`` (a 1 ms step an hour into a trial
-#: needs more than float32's 24 bits), every stage computes in ``float64`` (the signals
-#: are converted where they are read, a column or a block at a time), and the Parquet
-#: outputs hold doubles.
+#: The dtype the per-sample signals are held in between and inside the stages (the trial's samples
+#: ``Channel.values_si``, ``Trial.daq`` and its aligned controller and table signals; the
+#: kinematics' estimates; the re-simulation's outputs): single precision. Its relative rounding,
+#: 6e-8, is below the quantization of any DAQ's ADC (a 16-bit ADC's step is 3e-5 of its range, a
+#: 24-bit one's 1.2e-7, the rounding at most 6e-8 of it), far below the transducers' noise and five
+#: orders of magnitude below the estimates' errors against the truth; it halves what a long run
+#: holds (docs/long-runs.md). Time bases stay ``float64`` (a 1 ms step an hour into a trial needs
+#: more than float32's 24 bits), every stage computes in ``float64`` (the signals are converted
+#: where they are read, a column or a block at a time), and the Parquet outputs hold doubles.
 SAMPLE_DTYPE = np.float32
 
 #: Conversions from the raw format's engineering units to SI.
 UNIT_TO_SI: Mapping[str, float] = {
-    "cm": 0.01,
-    "mm": 0.001,
-    "m": 1.0,
-    "g": G_M_S2,
-    "m/s^2": 1.0,
-    "m/s2": 1.0,
-    "cm/s": 0.01,
-    "m/s": 1.0,
-    "kN": 1000.0,
-    "N": 1.0,
-}
+    "cm": 0.01, "mm": 0.001, "m": 1.0, "g": G_M_S2, "m/s^2": 1.0, "m/s2": 1.0,
+    "cm/s": 0.01, "m/s": 1.0, "kN": 1000.0, "N": 1.0,
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -151,6 +140,9 @@ class FlagKind(StrEnum):
     #: config nor in the ``floor1_vel`` record: the lab's default was assumed (topic
     #: ``/model/velocity_chain``: marks every simulated cell and the margins).
     VELOCITY_CHAIN_ASSUMED = "velocity_chain_assumed"
+    #: The ``floor1_vel`` record's chain's phase at the loop's critical frequency is beyond
+    #: max(3 sigma, 3 deg) of the identified chain's (marks like ``velocity_chain_assumed``).
+    VELOCITY_CHAIN_MISMATCH = "velocity_chain_mismatch"
     # signal cross-checks from the sensors' physics (pipeline.reconstruct.signal_checks)
     #: Samples that change faster than the channel's anti-alias filter allows (repaired).
     GLITCH = "glitch"
@@ -225,11 +217,9 @@ class QualityFlag:
 class TrialFlags:
     """Every quality flag of one trial, from every stage, in the order they were raised
     (ingest; the duplicate trial id; reconstruction, re-simulation and the model's fits;
-    loop health), each once: a flag whose text is already there is not added again.
-
-    The flags stay objects through the run; they become text (``str(flag)``) only where
-    ``summary.json`` and the pages are written.
-    """
+    loop health), each once: a flag whose text is already there is not added again. The
+    flags stay objects through the run; they become text (``str(flag)``) only where
+    ``summary.json`` and the pages are written."""
 
     flags: tuple[QualityFlag, ...] = ()
 
@@ -506,6 +496,28 @@ class ActuatorModel:
 
 
 @dataclass(frozen=True)
+class VelocityChainEstimate:
+    """The analog velocity chain identified from the data (:mod:`pipeline.identify.
+    velocity_chain`): displacement to velocity channel, ``gain s B_n(lowpass_hz) / (1 + s /
+    (2 pi differentiator_hz))`` (``gain`` 1 where the sensitivity is right: reported, not
+    absorbed); stated errors, the ``covariance`` of ``(lowpass_hz, differentiator_hz,
+    gain)``, the fit's reduced chi-square, band (Hz), the floors and runs pooled."""
+
+    lowpass_hz: float
+    lowpass_order: int
+    differentiator_hz: float
+    gain: float
+    lowpass_hz_stderr: float
+    differentiator_hz_stderr: float
+    gain_stderr: float
+    covariance: np.ndarray
+    reduced_chi2: float
+    band_hz: tuple[float, float]
+    floors: tuple[int, ...]
+    source_trials: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class ParameterCovariance:
     """The identified parameters' joint covariance, as stated (the fits' Jacobian
     correlations, each standard deviation the stated one: statistical x Birge ratio).
@@ -575,6 +587,7 @@ class IdentifiedModel:
     #: The fits' binned normalised residual against frequency, JSON-ready, by fit
     #: (``structure``, ``actuator``; :func:`pipeline.identify.spectra.residual_spectrum`).
     residual_spectrum: Mapping[str, Any] = field(default_factory=dict)
+    velocity_chain: VelocityChainEstimate | None = None  # from the data; None: not identified
 
     @property
     def locked_brace_N_per_m(self) -> float:

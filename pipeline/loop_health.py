@@ -13,11 +13,13 @@ loop to judge), from the trial, its kinematics and the day's identified model:
 * **margins** (:func:`identified_margins`): the law's small-signal margins on the
   *identified* loop (:mod:`pipeline.physics.loop`; the identified actuator with its
   servo order), the law and velocity chain rebuilt from the trial's records
-  (:mod:`pipeline.physics.recorded_controller`).
+  (:mod:`pipeline.physics.recorded_controller`; the chain identified from the data
+  where the config does not set it).
 
 Flags ``limit_cycle`` (a force in the pre-start window, or after the excitation at the
-loop's critical frequency) and ``low_margin``: docs/outputs.md ("Loop health") has
-the thresholds. A processing stage: never the virtual lab nor truth;
+loop's critical frequency), ``low_margin``, ``velocity_chain_assumed`` and
+``velocity_chain_mismatch`` (:func:`chain_mismatch_flag`): docs/outputs.md ("Loop
+health") has the thresholds. A processing stage: never the virtual lab nor truth;
 :mod:`pipeline.validate` checks it against truth with the same functions.
 """
 
@@ -40,8 +42,10 @@ from pipeline.data import (
     ProcessingStep,
     QualityFlag,
     Trial,
+    VelocityChainEstimate,
     shown_control_force_N,
 )
+from pipeline.identify.velocity_chain import chain_phase_stderr_deg
 from pipeline.physics.control import ControlLaw
 from pipeline.physics.loop import (
     ACTUATOR_INPUT,
@@ -55,11 +59,12 @@ from pipeline.physics.models import frame_model, identified_actuator
 from pipeline.physics.recorded_controller import (
     CHAIN_ASSUMED,
     command_formulation,
+    recorded_velocity_chain,
     trial_law,
     velocity_chain,
     velocity_chain_sources,
 )
-from pipeline.physics.simulate import DigitalController
+from pipeline.physics.simulate import DigitalController, VelocityChain
 from pipeline.reconstruct.channels import quiet_mask
 from pipeline.response import response_samples
 
@@ -311,7 +316,7 @@ def identified_margins(
         controller=DigitalController(
             rate_hz=c.sample_rate_hz, delay_samples=c.delay_samples, substeps=MARGIN_SUBSTEPS
         ),
-        velocity_chain=velocity_chain(trial, cfg),
+        velocity_chain=velocity_chain(trial, cfg, model.velocity_chain),
         command_formulation=command_formulation(c),
     )
     return law_margins(spec, law), spec
@@ -467,10 +472,15 @@ def break_point_margins(spec: LoopSpec, law: ControlLaw) -> tuple[BreakPointMarg
 VELOCITY_CHAIN_TOPIC = "/model/velocity_chain"
 
 
-def chain_assumed_flag(trial: Trial, cfg: ResimulateConfig | None = None) -> QualityFlag | None:
+def chain_assumed_flag(
+    trial: Trial,
+    cfg: ResimulateConfig | None = None,
+    identified: VelocityChainEstimate | None = None,
+) -> QualityFlag | None:
     """``velocity_chain_assumed`` when a parameter of the trial's velocity chain came from
-    neither the config nor the ``floor1_vel`` record (None when every one did)."""
-    chain, sources = velocity_chain_sources(trial, cfg)
+    neither the config, the data (``identified``) nor the ``floor1_vel`` record (None
+    when every one did)."""
+    chain, sources = velocity_chain_sources(trial, cfg, identified)
     assumed = [name for name, src in sources.items() if src == CHAIN_ASSUMED]
     if not assumed:
         return None
@@ -480,6 +490,44 @@ def chain_assumed_flag(trial: Trial, cfg: ResimulateConfig | None = None) -> Qua
         FlagKind.VELOCITY_CHAIN_ASSUMED, topic=VELOCITY_CHAIN_TOPIC, values=values,
         detail=f"velocity chain not in the records nor the config, the lab's default "
         f"assumed for re-simulation and margins: {text}",
+    )  # fmt: skip
+
+
+#: ``velocity_chain_mismatch`` when the record's chain's phase at the loop's critical
+#: frequency is further than the larger of this many standard errors of the identified
+#: chain's phase and :data:`CHAIN_MISMATCH_MIN_DEG` from it.
+CHAIN_MISMATCH_SIGMAS = 3.0
+CHAIN_MISMATCH_MIN_DEG = 3.0
+
+
+def chain_mismatch_flag(
+    trial: Trial, identified: VelocityChainEstimate | None, critical_hz: float
+) -> QualityFlag | None:
+    """``velocity_chain_mismatch`` where the ``floor1_vel`` record states a chain whose
+    phase at ``critical_hz`` (the loop's, law output) differs from the identified
+    chain's by more than max(:data:`CHAIN_MISMATCH_SIGMAS` sigma,
+    :data:`CHAIN_MISMATCH_MIN_DEG`); None without a record, an identified chain or a
+    finite frequency."""
+    recorded = recorded_velocity_chain(trial)
+    if recorded is None or identified is None or not math.isfinite(critical_hz):
+        return None
+    ident = VelocityChain(identified.lowpass_hz, identified.lowpass_order,
+                          identified.differentiator_hz)  # fmt: skip
+    diff = recorded.phase_deg(critical_hz) - ident.phase_deg(critical_hz)
+    sigma = chain_phase_stderr_deg(identified, critical_hz)
+    limit = max(CHAIN_MISMATCH_SIGMAS * sigma, CHAIN_MISMATCH_MIN_DEG)
+    if abs(diff) <= limit:
+        return None
+    return QualityFlag(
+        FlagKind.VELOCITY_CHAIN_MISMATCH, topic=VELOCITY_CHAIN_TOPIC,
+        values=(("phase_difference_deg", diff), ("limit_deg", limit),
+                ("critical_hz", critical_hz), ("phase_stderr_deg", sigma)),
+        detail=f"the floor1_vel record's chain ({recorded.lowpass_hz:g} Hz order "
+        f"{recorded.lowpass_order}, differentiator {recorded.differentiator_hz:g} Hz) is "
+        f"{diff:+.1f} deg off the identified one ({identified.lowpass_hz:.1f} Hz order "
+        f"{identified.lowpass_order}, {identified.differentiator_hz:.0f} Hz) at "
+        f"{critical_hz:.1f} Hz (limit {limit:.1f} deg): re-simulation and margins use the "
+        "identified chain",
     )  # fmt: skip
 
 
@@ -527,6 +575,9 @@ def loop_health(
         error = f"{type(exc).__name__}: {exc}"
         chain = None
         break_points = ()
+    identified = model.velocity_chain
+    chain_flags = (chain_assumed_flag(trial, resimulate_cfg, identified),
+                   chain_mismatch_flag(trial, identified, f_crit))  # fmt: skip
     step = ProcessingStep(
         "loop_health",
         {
@@ -560,6 +611,6 @@ def loop_health(
         margins=break_points,
         design_gain_margin=_design_gain_margin(trial),
         flags=loop_flags(windows, u_max, gm, f_crit, break_points)
-        + tuple(f for f in (chain_assumed_flag(trial, resimulate_cfg),) if f is not None),
+        + tuple(f for f in chain_flags if f is not None),
         steps=(step,),
     )

@@ -310,7 +310,7 @@ def _controlled_run(
     feedback = "ideal"
     steps: tuple[ProcessingStep, ...] = ()
     if cfg.feedback == "sensor_model":
-        chain = velocity_chain(trial, cfg)
+        chain = velocity_chain(trial, cfg, model.velocity_chain)
         plant = with_analog_velocity(
             plant,
             lowpass_hz=chain.lowpass_hz,

@@ -405,6 +405,39 @@ def _actuator_errors(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, A
     return out
 
 
+def true_velocity_chain(rig: TruthRig) -> VelocityChain | None:
+    """The true analog velocity chain of ``rig.toml``'s ``[velocity_chain]`` (None
+    without the table)."""
+    chain = rig.raw.get("velocity_chain")
+    if not chain:
+        return None
+    return VelocityChain(
+        float(chain["lowpass_hz"]), int(chain["lowpass_order"]), float(chain["differentiator_hz"])
+    )
+
+
+def _velocity_chain_errors(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any]:
+    """The chain identified from the data against the true one: ``velocity_chain`` with
+    the low-pass corner, the differentiator's corner and the gain (true 1) as
+    ``{true, identified, error_pct, z}``, ``lowpass_order`` (true, identified,
+    ``agrees``) and ``within_3_sigma`` (the order right, every ``|z| <= 3``); empty
+    without either."""
+    est, true = model.velocity_chain, true_velocity_chain(truth_rig)
+    if est is None or true is None:
+        return {}
+    out: dict[str, Any] = {}
+    for name, t in (("lowpass_hz", true.lowpass_hz), ("differentiator_hz",
+                    true.differentiator_hz), ("gain", 1.0)):  # fmt: skip
+        value = float(getattr(est, name))
+        out[name] = {**_compare(value, t), "z": _z(value, t, getattr(est, f"{name}_stderr"))}
+    agrees = est.lowpass_order == true.lowpass_order
+    out["lowpass_order"] = {"true": true.lowpass_order, "identified": est.lowpass_order,
+                            "agrees": agrees}  # fmt: skip
+    zs = [out[k]["z"] for k in ("lowpass_hz", "differentiator_hz", "gain")]
+    out["within_3_sigma"] = bool(agrees and all(z is not None and abs(z) <= 3.0 for z in zs))
+    return {"velocity_chain": out}
+
+
 def validate_model(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any]:
     """Identified model against the true rig.
 
@@ -417,6 +450,8 @@ def validate_model(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any
         identified, error_pct, max_abs_error_pct[, target_pct, within_target]}``;
         ``actuator_delay_s`` (``error_ms``, ``target_ms``), ``actuator_bandwidth_hz``,
         ``actuator_gain`` (%), ``damping_C`` (relative Frobenius error, %),
+        ``velocity_chain`` (the identified chain against the true one, in its stated
+        errors: :func:`_velocity_chain_errors`; outside ``all_within_target``),
         ``not_identified`` (model parts taken from nominal values), ``all_within_target``.
         JSON-ready.
 
@@ -439,6 +474,7 @@ def validate_model(model: IdentifiedModel, truth_rig: TruthRig) -> dict[str, Any
         **_tested_stiffness_errors(model, truth_rig),
         **_damping_matrix_errors(model, truth_rig, n),
         **_actuator_errors(model, truth_rig),
+        **_velocity_chain_errors(model, truth_rig),
     }
     out["not_identified"] = not_identified
     out["all_within_target"] = all(
@@ -456,7 +492,7 @@ def true_loop_spec(rig: TruthRig) -> LoopSpec:
     servo_order2_equivalents`: its linear part exactly), the nominal
     ``k_h`` the controller divides by, its rate and delay on the lab's physics step,
     the true velocity chain (KeyError where the file lacks an entry)."""
-    timing, chain, n = rig.raw["timing"], rig.raw["velocity_chain"], rig.masses_kg.size
+    timing, n = rig.raw["timing"], rig.masses_kg.size
     rate = float(timing["controller_rate_hz"])
     C = None if rig.damping_C is None else rig.damping_C.reshape(n, n)
     zeta = None if C is not None else rig.damping_ratios
@@ -464,9 +500,9 @@ def true_loop_spec(rig: TruthRig) -> LoopSpec:
                            damping_ratios=zeta, control_floor=rig.control_floor)  # fmt: skip
     delay, gain = float(rig.actuator_delay_s or 0.0), float(rig.actuator_gain or 1.0)
     substeps = max(1, round(float(timing["physics_rate_hz"]) / rate))
-    vc = VelocityChain(
-        float(chain["lowpass_hz"]), int(chain["lowpass_order"]), float(chain["differentiator_hz"])
-    )
+    vc = true_velocity_chain(rig)
+    if vc is None:
+        raise KeyError(f"{TRUTH_DIR}/{RIG_FILE} has no [velocity_chain]")
     return LoopSpec(
         model=frame,
         tendon_horizontal_stiffness_N_per_m=rig.tendon_horizontal_stiffness_N_per_m,

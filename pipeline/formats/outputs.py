@@ -22,6 +22,7 @@ from pipeline.data import (
     LoopHealth,
     QualityFlag,
     SimulationResult,
+    VelocityChainEstimate,
 )
 from pipeline.io import to_jsonable
 
@@ -40,6 +41,7 @@ __all__ = [
     "parse_cell_flags",
     "quality_flags_summary",
     "simulation_columns",
+    "velocity_chain_summary",
 ]
 
 #: The ``table1.csv`` column naming, per row, the cells computed from flagged data:
@@ -226,10 +228,20 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
             "covariance": to_jsonable(np.asarray(model.covariance.covariance, float)),
         },
         "residual_spectrum": to_jsonable(dict(model.residual_spectrum)),
+        "velocity_chain": velocity_chain_summary(model.velocity_chain),
         "not_identified": not_identified,
         "flags": [str(f) for f in model.flags],
         "quality_flags": quality_flags_summary(model.flags),
     }
+
+
+def velocity_chain_summary(est: VelocityChainEstimate | None) -> dict[str, Any] | None:
+    """The ``model.velocity_chain`` block of ``summary.json`` (docs/outputs.md): every
+    :class:`~pipeline.data.VelocityChainEstimate` field, JSON-ready; None: not
+    identified."""
+    if est is None:
+        return None
+    return {f.name: to_jsonable(getattr(est, f.name)) for f in dataclasses.fields(est)}
 
 
 def quality_flags_summary(flags: Iterable[QualityFlag]) -> list[dict[str, Any]]:

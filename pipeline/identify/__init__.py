@@ -67,8 +67,10 @@ Modules, in the order the data flow through them: :mod:`~pipeline.identify.spect
 :mod:`~pipeline.identify.shear_model` (the shear-building FRF model and its
 least-squares problem), :mod:`~pipeline.identify.structure` (the structure fit),
 :mod:`~pipeline.identify.actuator` (actuator path and tendons),
-:mod:`~pipeline.identify.mass_scale` (the masses' scale from the control force) and
-:mod:`~pipeline.identify.day` (:func:`identify_day`: the runs, the fits, the model).
+:mod:`~pipeline.identify.mass_scale` (the masses' scale from the control force),
+:mod:`~pipeline.identify.velocity_chain` (the analog velocity chain, each floor's
+displacement to its velocity channel) and :mod:`~pipeline.identify.day`
+(:func:`identify_day`: the runs, the fits, the model).
 """
 
 from pipeline.config import IdentifyConfig
@@ -86,6 +88,7 @@ from pipeline.identify.day import KIND_ACTUATOR, KIND_STRUCTURE, identify_day
 from pipeline.identify.shear_model import shear_building_frf
 from pipeline.identify.spectra import WelchFRF, welch_frf
 from pipeline.identify.structure import IdentificationRun, StructureID, identify_structure
+from pipeline.identify.velocity_chain import identify_velocity_chain
 from pipeline.physics.models import DEFAULT_ACTUATOR, frame_model, tested_model
 
 __all__ = [
@@ -107,6 +110,7 @@ __all__ = [
     "identify_day",
     "identify_structure",
     "identify_tendon_stiffness",
+    "identify_velocity_chain",
     "model_summary",
     "shear_building_frf",
     "tested_model",

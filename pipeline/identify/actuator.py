@@ -35,7 +35,7 @@ import scipy.optimize as so
 import scipy.signal as sig
 
 from pipeline.config import IdentifyConfig
-from pipeline.data import ActuatorModel, FrequencyResponse, ParameterCovariance
+from pipeline.data import ActuatorModel, FrequencyResponse, ParameterCovariance, Trial
 from pipeline.identify.model_choice import MapItems, bic, choose_model, map_in_order
 from pipeline.identify.spectra import (
     BAND_CONSISTENCY_BANDS,
@@ -66,20 +66,30 @@ __all__ = [
     "ServoFit",
     "TendonID",
     "actuator_frf",
+    "channel_lowpass",
     "identify_actuator",
     "identify_actuator_path",
     "identify_tendon_stiffness",
+    "lowpass_response",
 ]
 
 
 # ------------------------------------------------------------------- model, results
 
 
-def _filter_response(f_hz: np.ndarray, lowpass: tuple[float, int] | None) -> np.ndarray:
+def lowpass_response(f_hz: np.ndarray, lowpass: tuple[float, int] | None) -> np.ndarray:
     """The analog anti-alias filter ``(lowpass_hz, order)`` at ``f_hz``; 1 without one."""
     if lowpass is None:
         return np.ones(np.shape(f_hz), dtype=complex)
     return analog_butterworth_response(f_hz, *lowpass)
+
+
+def channel_lowpass(trial: Trial, name: str) -> tuple[float, int] | None:
+    """``(lowpass_hz, order)`` of DAQ channel ``name``'s anti-alias filter; None: none."""
+    ch = trial.channels.get(f"/daq/{name}")
+    if ch is None or ch.info.lowpass_hz is None:
+        return None
+    return float(ch.info.lowpass_hz), int(ch.info.lowpass_order or 1)
 
 
 @dataclass(frozen=True)
@@ -182,7 +192,7 @@ def _actuator_spectrum(
 
     wf = welch(actuator_disp_m)
     f = wf.f_hz
-    filt = _filter_response(f, disp_lowpass) / _filter_response(f, cmd_lowpass)
+    filt = lowpass_response(f, disp_lowpass) / lowpass_response(f, cmd_lowpass)
     Hraw, coh2 = wf.estimate()
     H = Hraw[:, 0] / filt
     coh = coh2[:, 0]
@@ -197,7 +207,7 @@ def _actuator_spectrum(
     spec = _ActuatorSpectrum(welch=wf, filt=filt, H=H, coherence=coh, keep=keep, n_avg=n_avg)
     if floor_disp_m is None:
         return spec
-    floor_filt = 1.0 / _filter_response(f, cmd_lowpass)
+    floor_filt = 1.0 / lowpass_response(f, cmd_lowpass)
     floor = welch(floor_disp_m)
     Hc = floor.estimate()[0][:, 0] / floor_filt
     return dataclasses.replace(spec, floor=floor, floor_filt=floor_filt, Hc=Hc)

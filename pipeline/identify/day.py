@@ -42,6 +42,7 @@ from pipeline.identify.actuator import (
     ORDER2_PARAMS,
     ActuatorID,
     TendonID,
+    channel_lowpass,
     identify_actuator_path,
     identify_tendon_stiffness,
 )
@@ -53,11 +54,13 @@ from pipeline.identify.model_choice import (
 )
 from pipeline.identify.model_draws import joint_covariance, scalar_covariance
 from pipeline.identify.quality import fit_flags
+from pipeline.identify.spectra import longest_true_run
 from pipeline.identify.structure import (
     IdentificationRun,
     StructureID,
     identify_structure,
 )
+from pipeline.identify.velocity_chain import identify_velocity_chain
 from pipeline.physics.models import DEFAULT_ACTUATOR
 from pipeline.response import response_samples
 
@@ -73,17 +76,6 @@ KIND_ACTUATOR = "actuator_identification"
 # ---------------------------------------------------------------------------- helpers
 
 
-def _longest_finite(mask: np.ndarray) -> slice:
-    """The longest run of True in ``mask``."""
-    if not mask.any():
-        return slice(0, 0)
-    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
-    d = np.diff(m)
-    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
-    i = int(np.argmax(ends - starts))
-    return slice(int(starts[i]), int(ends[i]))
-
-
 def _span(kin: Kinematics, arrays: Sequence[np.ndarray | None], what: str) -> slice:
     """Samples with t >= 0 where every array is finite (longest such stretch)."""
     response = response_samples(kin.t_s)
@@ -93,7 +85,7 @@ def _span(kin: Kinematics, arrays: Sequence[np.ndarray | None], what: str) -> sl
             continue
         a = np.asarray(a, float)
         ok &= np.all(np.isfinite(a.reshape(a.shape[0], -1)), axis=1)
-    sl = _longest_finite(ok)
+    sl = longest_true_run(ok)
     n_ok, n_all = sl.stop - sl.start, int(response.sum())
     if n_ok < n_all:
         log.warning(
@@ -104,13 +96,6 @@ def _span(kin: Kinematics, arrays: Sequence[np.ndarray | None], what: str) -> sl
             n_all,
         )
     return sl
-
-
-def _lowpass_of(trial: Trial, name: str) -> tuple[float, int] | None:
-    ch = trial.channels.get(f"/daq/{name}")
-    if ch is None or ch.info.lowpass_hz is None:
-        return None
-    return float(ch.info.lowpass_hz), int(ch.info.lowpass_order or 1)
 
 
 def _fs(kin: Kinematics) -> float:
@@ -249,8 +234,8 @@ def _identified_actuator(
         fs,
         floor_disp_m=floor,
         series_compliance_ratio=0.0 if brace[0] is None else 1.0 - brace[0] / kh,
-        cmd_lowpass=_lowpass_of(at, "actuator_cmd"),
-        disp_lowpass=_lowpass_of(at, "actuator_disp"),
+        cmd_lowpass=channel_lowpass(at, "actuator_cmd"),
+        disp_lowpass=channel_lowpass(at, "actuator_disp"),
         config=cfg,
         label=at.stem,
         map_items=map_items,
@@ -709,6 +694,9 @@ def identify_day(
     k = _frame_stiffness(sid, locked_k, locked_se, c, rel)
     frfs: dict[str, tuple[FrequencyResponse, ...]] = dict(ta.frfs)
     frfs.update(sid.frf)
+    chain, chain_step, chain_frfs = identify_velocity_chain(runs.used, kinematics, cfg)
+    for stem, frf in chain_frfs.items():
+        frfs[stem] = (*frfs.get(stem, ()), frf)
     model = IdentifiedModel(
         masses_kg=np.asarray(sid.masses_kg, float),
         story_stiffness_N_per_m=k.frame,
@@ -724,7 +712,13 @@ def identify_day(
             **({} if brace_se is None else {"locked_brace_stiffness_N_per_m": brace_se}),
         },
         source_trials=tuple(t.stem for t in runs.used),
-        steps=(_structure_step(runs.id_trials, sid, k), *ta.steps, brace_step, scale_step),
+        steps=(
+            _structure_step(runs.id_trials, sid, k),
+            *ta.steps,
+            brace_step,
+            scale_step,
+            chain_step,
+        ),
         structure_model=sid.structure_model,
         stiffness_K_N_per_m=k.frame_K,
         locked_brace_stiffness_N_per_m=brace,
@@ -732,6 +726,7 @@ def identify_day(
         mass_scale=None if scale is None else scale.scale,
         mass_scale_used=bool(scale is not None and scale.used),
         **_uncertainty(sid, ta, brace, brace_se),
+        velocity_chain=chain,
     )
     return dataclasses.replace(model, flags=fit_flags(model)), frfs
 

@@ -32,6 +32,7 @@ __all__ = [
     "jacobian_stderr",
     "leakage_kernel",
     "local_birge_ratios",
+    "longest_true_run",
     "residual_spectrum",
     "stated_and_statistical",
     "stated_covariance",
@@ -253,6 +254,18 @@ def welch_frf(
         window=window,
         run_of_segment=run_of,
     )
+
+
+def longest_true_run(mask: np.ndarray) -> slice:
+    """The longest run of True in ``mask`` (empty for none): the gap-free stretch of a
+    run the spectra are taken over."""
+    if not mask.any():
+        return slice(0, 0)
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    d = np.diff(m)
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    i = int(np.argmax(ends - starts))
+    return slice(int(starts[i]), int(ends[i]))
 
 
 def leakage_kernel(

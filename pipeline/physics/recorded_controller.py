@@ -18,13 +18,16 @@ optional in docs/raw-format.md, and a record's keys beyond the format's are kept
   (Eq. 16), when the ``controller`` record has no ``y3_coefficient``;
 * each parameter of the velocity chain, in this order: the config's value
   (:class:`pipeline.config.ResimulateConfig` ``velocity_chain_lowpass_hz``,
-  ``velocity_chain_lowpass_order``, ``velocity_differentiator_hz``), else the
-  ``floor1_vel`` channel metadata (``chain_lowpass_hz``, ``chain_lowpass_order``,
-  ``differentiator_hz``), else the lab's circuit design, :data:`DEFAULT_VELOCITY_CHAIN`
-  (50 Hz second-order Butterworth, 100 Hz differentiator corner). Never silently:
-  loop health raises ``velocity_chain_assumed`` (topic ``/model/velocity_chain``: it
-  marks every simulated cell of the trial, and its margins) naming each parameter
-  assumed (:func:`velocity_chain_sources`);
+  ``velocity_chain_lowpass_order``, ``velocity_differentiator_hz``), else the chain the
+  day's data give (:mod:`pipeline.identify.velocity_chain`, the identified model's
+  ``velocity_chain``), else the ``floor1_vel`` channel metadata (``chain_lowpass_hz``,
+  ``chain_lowpass_order``, ``differentiator_hz``), else the lab's circuit design,
+  :data:`DEFAULT_VELOCITY_CHAIN` (50 Hz second-order Butterworth, 100 Hz differentiator
+  corner). Never silently: loop health raises ``velocity_chain_assumed`` (topic
+  ``/model/velocity_chain``: it marks every simulated cell of the trial, and its
+  margins) naming each parameter assumed (:func:`velocity_chain_sources`), and
+  ``velocity_chain_mismatch`` where the record's chain disagrees with the identified
+  one;
 * whose control force the tables show: the piston's ``k_h x_a`` under the paper's
   formulation (:func:`shows_piston_force`).
 """
@@ -37,7 +40,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from pipeline.config import ResimulateConfig
-from pipeline.data import ControllerMeta, FlagKind, QualityFlag, Trial
+from pipeline.data import ControllerMeta, FlagKind, QualityFlag, Trial, VelocityChainEstimate
 from pipeline.formats.raw import FORCE_CMD_TOPIC, SWITCHING_TOPIC
 from pipeline.physics.control import (
     BRACE_CANCELLING,
@@ -53,6 +56,7 @@ __all__ = [
     "CHAIN_ASSUMED",
     "CHAIN_FROM_CONFIG",
     "CHAIN_FROM_RECORD",
+    "CHAIN_IDENTIFIED",
     "DEFAULT_VELOCITY_CHAIN",
     "DEFAULT_Y3_COEFFICIENT",
     "GAIN_SCALE_TOL",
@@ -62,6 +66,7 @@ __all__ = [
     "controller_law",
     "controller_record_flags",
     "recorded_controller_inputs",
+    "recorded_velocity_chain",
     "shows_piston_force",
     "trial_law",
     "velocity_chain",
@@ -125,25 +130,48 @@ def trial_law(trial: Trial) -> ControlLaw:
 
 #: Where each velocity-chain parameter came from (:func:`velocity_chain_sources`).
 CHAIN_FROM_CONFIG, CHAIN_FROM_RECORD, CHAIN_ASSUMED = "config", "record", "assumed"
+CHAIN_IDENTIFIED = "identified"
+
+
+def recorded_velocity_chain(trial: Trial) -> VelocityChain | None:
+    """The chain the ``floor1_vel`` channel metadata state (None unless all three keys
+    are there)."""
+    ch = trial.channels.get(VELOCITY_CHAIN_TOPIC)
+    rec = dict(ch.info.extra) if ch is not None else {}
+    keys = ("chain_lowpass_hz", "chain_lowpass_order", "differentiator_hz")
+    if not all(k in rec for k in keys):
+        return None
+    return VelocityChain(float(rec[keys[0]]), int(float(rec[keys[1]])), float(rec[keys[2]]))
 
 
 def velocity_chain_sources(
-    trial: Trial, config: ResimulateConfig | None = None
+    trial: Trial,
+    config: ResimulateConfig | None = None,
+    identified: VelocityChainEstimate | None = None,
 ) -> tuple[VelocityChain, dict[str, str]]:
     """The analog velocity chain the trial's controller read through and, per parameter
     (``lowpass_hz``, ``lowpass_order``, ``differentiator_hz``), where it came from: the
-    config's value (:data:`CHAIN_FROM_CONFIG`), else the ``floor1_vel`` channel metadata
-    (:data:`CHAIN_FROM_RECORD`), else :data:`DEFAULT_VELOCITY_CHAIN`
+    config's value (:data:`CHAIN_FROM_CONFIG`), else the chain identified from the day's
+    data (``identified``, :data:`CHAIN_IDENTIFIED`), else the ``floor1_vel`` channel
+    metadata (:data:`CHAIN_FROM_RECORD`), else :data:`DEFAULT_VELOCITY_CHAIN`
     (:data:`CHAIN_ASSUMED`: loop health flags it, ``velocity_chain_assumed``)."""
     cfg = config or ResimulateConfig()
     ch = trial.channels.get(VELOCITY_CHAIN_TOPIC)
     recorded = dict(ch.info.extra) if ch is not None else {}
     sources: dict[str, str] = {}
+    ident = {} if identified is None else {
+        "chain_lowpass_hz": identified.lowpass_hz,
+        "chain_lowpass_order": identified.lowpass_order,
+        "differentiator_hz": identified.differentiator_hz,
+    }  # fmt: skip
 
     def pick(name: str, cfg_value: float | None, key: str, default: float) -> float:
         if cfg_value is not None:
             sources[name] = CHAIN_FROM_CONFIG
             return float(cfg_value)
+        if key in ident:
+            sources[name] = CHAIN_IDENTIFIED
+            return float(ident[key])
         if key in recorded:
             sources[name] = CHAIN_FROM_RECORD
             return float(recorded[key])
@@ -162,12 +190,16 @@ def velocity_chain_sources(
     return chain, sources
 
 
-def velocity_chain(trial: Trial, config: ResimulateConfig | None = None) -> VelocityChain:
+def velocity_chain(
+    trial: Trial,
+    config: ResimulateConfig | None = None,
+    identified: VelocityChainEstimate | None = None,
+) -> VelocityChain:
     """The analog velocity chain the trial's controller read through: per parameter
-    the config's value, else the ``floor1_vel`` channel metadata, else
-    :data:`DEFAULT_VELOCITY_CHAIN` (module docstring; :func:`velocity_chain_sources`
-    says which)."""
-    return velocity_chain_sources(trial, config)[0]
+    the config's value, else the identified chain, else the ``floor1_vel`` channel
+    metadata, else :data:`DEFAULT_VELOCITY_CHAIN` (module docstring;
+    :func:`velocity_chain_sources` says which)."""
+    return velocity_chain_sources(trial, config, identified)[0]
 
 
 #: ``controller_record`` when the recorded gains (``gain_K``, or ``switching_row``

@@ -226,13 +226,22 @@ def analog_velocity_filter(
     Butterworth low-pass (``lowpass_hz``, ``lowpass_order``; None for none) in series
     with a band-limited differentiator ``s / (1 + s / (2 pi differentiator_hz))``.
     """
+    a, b, c, d = sig.tf2ss(*analog_velocity_tf(lowpass_hz, lowpass_order, differentiator_hz))
+    return a, b.ravel(), c.ravel(), d.ravel()
+
+
+def analog_velocity_tf(
+    lowpass_hz: float | None, lowpass_order: int, differentiator_hz: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(num, den)`` in ``s`` of the lab's analog velocity chain from displacement (the
+    one definition :func:`analog_velocity_filter` and
+    :meth:`VelocityChain.frequency_response` use)."""
     wd = 2 * np.pi * differentiator_hz
     num, den = np.array([wd, 0.0]), np.array([1.0, wd])
     if lowpass_hz is not None:
         bl, al = sig.butter(lowpass_order, 2 * np.pi * lowpass_hz, analog=True)
         num, den = np.polymul(num, bl), np.polymul(den, al)
-    a, b, c, d = sig.tf2ss(num, den)
-    return a, b.ravel(), c.ravel(), d.ravel()
+    return num, den
 
 
 @dataclass(frozen=True)
@@ -244,6 +253,21 @@ class VelocityChain:
     lowpass_hz: float = 50.0
     lowpass_order: int = 2
     differentiator_hz: float = 100.0
+
+    def frequency_response(self, f_hz: np.ndarray) -> np.ndarray:
+        """The chain's response, displacement (m) to velocity (m/s), at ``f_hz`` (Hz):
+        :func:`analog_velocity_tf`'s, evaluated from the Butterworth prototype's poles
+        (``scipy.signal.buttap``, the poles ``butter`` scales; fast enough to fit)."""
+        s = 2j * np.pi * np.asarray(f_hz, float)
+        h = s / (1.0 + s / (2 * np.pi * self.differentiator_hz))
+        _z, poles, _k = sig.buttap(int(self.lowpass_order))
+        for p in poles:
+            h = h / (1.0 - s / (2 * np.pi * self.lowpass_hz * p))
+        return np.asarray(h)
+
+    def phase_deg(self, f_hz: float) -> float:
+        """The chain's phase (deg) at ``f_hz``: +90 (the derivative) minus its lag."""
+        return float(np.degrees(np.angle(self.frequency_response(np.array([f_hz]))[0])))
 
 
 def with_analog_velocity(

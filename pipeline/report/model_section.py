@@ -1,6 +1,6 @@
 """The identified-model section of the day's report: the model's values with their
-stated standard errors, the structural model and the actuator's servo order the data
-chose and why, the fits' reduced
+stated standard errors, the structural model, the actuator's servo order and the velocity
+chain's low-pass order the data chose and why, the fits' reduced
 chi-square and Birge ratio (:func:`model_context`, rendered by ``index.html.jinja``)."""
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ __all__ = [
     "fit_rows",
     "model_context",
     "structure_model_rows",
+    "velocity_chain_rows",
     "with_err",
 ]
 
@@ -137,10 +138,39 @@ def actuator_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     return rows
 
 
+def velocity_chain_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
+    """The analog velocity chain identified from the data: low-pass corner and order
+    (every order's reduced chi-square and BIC), the differentiator's corner, the gain
+    (1 where the channels' sensitivities are right), the band and floors it pooled."""
+    vc = model.velocity_chain
+    if vc is None:
+        st = next((s for s in model.steps if s.name == "identify_velocity_chain"), None)
+        why = "" if st is None else str(st.params.get("reason", ""))
+        return [("Velocity chain", f"not identified from the data ({why})")]
+    st = next((s for s in model.steps if s.name == "identify_velocity_chain"), None)
+    orders = {} if st is None else st.params.get("orders", {})
+    fits = "; ".join(
+        f"{k.replace('_', ' ')}: {float(v['reduced_chi2']):.3g} (BIC {float(v['bic']):.6g})"
+        for k, v in orders.items()
+    )
+    return [
+        (f"Velocity chain low-pass (Hz), Butterworth of order {vc.lowpass_order} (reduced "
+         f"chi-square by order: {fits})", with_err(vc.lowpass_hz, vc.lowpass_hz_stderr, 1)[0]),
+        ("Velocity chain differentiator corner (Hz)",
+         with_err(vc.differentiator_hz, vc.differentiator_hz_stderr, 1)[0]),
+        ("Velocity chain gain (1: the channels' sensitivities right)",
+         with_err(vc.gain, vc.gain_stderr, 3)[0]),
+        ("Velocity chain fitted over", f"{vc.band_hz[0]:.1f}-{vc.band_hz[1]:.1f} Hz, floors "
+         f"{', '.join(map(str, vc.floors))}, from {', '.join(vc.source_trials)} (their pages "
+         "show the measured response)"),
+    ]  # fmt: skip
+
+
 def fit_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     """The fits' reduced chi-square and Birge ratio (the factor on their errors)."""
     rows = []
-    for name, what in (("identify_structure", "Structure"), ("identify_actuator", "Actuator")):
+    for name, what in (("identify_structure", "Structure"), ("identify_actuator", "Actuator"),
+                       ("identify_velocity_chain", "Velocity chain")):  # fmt: skip
         st = next((s for s in model.steps if s.name == name), None)
         chi2 = None if st is None else st.params.get("reduced_chi2")
         if st is None or not isinstance(chi2, int | float):
@@ -254,6 +284,7 @@ def model_context(
         ),
         *mass_scale_rows(model),
         *actuator_rows(model),
+        *velocity_chain_rows(model),
         *structure_model_rows(model),
         *fit_rows(model),
         *agreement_rows(propagated),

@@ -98,7 +98,7 @@ def day_model_and_records(
     for _, f in sorted(recon_trials.items()):
         t = f.trial
         k_cmd = t.rig.tendon_horizontal_stiffness_N_per_m
-        chain = velocity_chain(t, cfg.resimulate)
+        chain = velocity_chain(t, cfg.resimulate, model.velocity_chain)
         if t.meta.kind == "earthquake" and t.meta.control_law == "none":
             kin = f.kinematics
             assert kin is not None

@@ -31,6 +31,7 @@ from pipeline.data import (
     RigMeta,
     Trial,
     TrialMeta,
+    VelocityChainEstimate,
 )
 from pipeline.formats.outputs import loop_health_summary
 from pipeline.loop_health import (
@@ -413,3 +414,45 @@ def test_an_assumed_velocity_chain_is_a_flag_on_every_sim_cell() -> None:
         ("sim", c, None) for c in ("peak_rel_disp_cm", "peak_abs_acc_g", "peak_control_force_kN")
     }
     assert not any(c[0] == "exp" for c in flag_cells(flag))
+
+
+def _chain_estimate(lowpass_hz: float, diff_hz: float) -> VelocityChainEstimate:
+    return VelocityChainEstimate(
+        lowpass_hz=lowpass_hz, lowpass_order=2, differentiator_hz=diff_hz, gain=1.0,
+        lowpass_hz_stderr=0.5, differentiator_hz_stderr=5.0, gain_stderr=0.001,
+        covariance=np.diag([0.25, 25.0, 1e-6]), reduced_chi2=1.0, band_hz=(0.5, 50.0),
+        floors=(1, 2, 3), source_trials=("01-id",),
+    )  # fmt: skip
+
+
+def test_the_identified_chain_sets_the_margins_and_a_record_that_disagrees_is_a_flag() -> None:
+    """The margins are those of the chain identified from the data (25 Hz), not the
+    record's (50 Hz); the record's chain is 20-odd deg off it at the critical frequency:
+    ``velocity_chain_mismatch``, on the model topic that marks every simulated cell. A
+    record within the identified chain's errors raises nothing."""
+    from pipeline.compare.marks import flag_cells
+
+    model = dataclasses.replace(_model(), velocity_chain=_chain_estimate(25.0, 100.0))
+    K = _lqr_gain(model)
+    chain = {"chain_lowpass_hz": "50", "chain_lowpass_order": "2", "differentiator_hz": "100"}
+    h = loop_health(_trial(gain_K=K, chain=chain), _kin(np.zeros(T.size)), model)
+    assert h is not None
+    m = law_margins(
+        _by_hand(model, VelocityChain(25.0, 2, 100.0)), LinearFeedback(K=K, u_max_N=U_MAX)
+    )
+    assert h.gain_margin == pytest.approx(m.gain_margin, rel=1e-12)
+    (flag,) = [f for f in h.flags if f.kind == "velocity_chain_mismatch"]
+    values = dict(flag.values)
+    f_c = h.critical_hz
+    by_hand = VelocityChain(50.0, 2, 100.0).phase_deg(f_c) - VelocityChain(
+        25.0, 2, 100.0
+    ).phase_deg(f_c)
+    assert values["phase_difference_deg"] == pytest.approx(by_hand, rel=1e-9) and by_hand > 10.0
+    assert values["limit_deg"] == pytest.approx(max(3 * values["phase_stderr_deg"], 3.0))
+    assert not any(f.kind == "velocity_chain_assumed" for f in h.flags)
+    assert {c for c in flag_cells(flag) if c[0] == "sim"} and not any(
+        c[0] == "exp" for c in flag_cells(flag)
+    )
+    close = dataclasses.replace(model, velocity_chain=_chain_estimate(50.4, 101.0))
+    h = loop_health(_trial(gain_K=K, chain=chain), _kin(np.zeros(T.size)), close)
+    assert h is not None and not any(f.kind == "velocity_chain_mismatch" for f in h.flags)

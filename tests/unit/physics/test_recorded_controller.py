@@ -1,7 +1,8 @@
-"""A trial's law and velocity chain from its records (pipeline.physics.recorded_controller):
-the ``controller`` record rebuilt, the chain's precedence (config, channel metadata,
-the lab's circuit), and the one place both defaults live; the record checked against
-what the controller did (the committed day's trials, clean and with wrong records)."""
+"""A trial's law and velocity chain from its records
+(pipeline.physics.recorded_controller): the ``controller`` record rebuilt, the chain's
+precedence (config, the chain identified from the data, channel metadata, the lab's
+circuit), and the one place both defaults live; the record checked against what the
+controller did (the committed day's trials, clean and with wrong records)."""
 
 from __future__ import annotations
 
@@ -13,9 +14,18 @@ import pytest
 from numpy.testing import assert_allclose
 
 from pipeline.config import ResimulateConfig
-from pipeline.data import Channel, ChannelInfo, ControllerMeta, RigMeta, Trial, TrialMeta
+from pipeline.data import (
+    Channel,
+    ChannelInfo,
+    ControllerMeta,
+    RigMeta,
+    Trial,
+    TrialMeta,
+    VelocityChainEstimate,
+)
 from pipeline.physics.control import LinearFeedback, ModifiedBangBang
 from pipeline.physics.recorded_controller import (
+    CHAIN_IDENTIFIED,
     DEFAULT_VELOCITY_CHAIN,
     DEFAULT_Y3_COEFFICIENT,
     LAW_ERROR_TOL,
@@ -23,8 +33,10 @@ from pipeline.physics.recorded_controller import (
     controller_law,
     controller_record_flags,
     recorded_controller_inputs,
+    recorded_velocity_chain,
     trial_law,
     velocity_chain,
+    velocity_chain_sources,
 )
 from pipeline.physics.simulate import VelocityChain
 
@@ -81,6 +93,31 @@ def test_the_chain_config_then_metadata_then_the_lab_circuit() -> None:
     cfg = ResimulateConfig(velocity_chain_lowpass_hz=40.0, velocity_differentiator_hz=120.0)
     assert velocity_chain(_trial(_mbb(), md), cfg) == VelocityChain(40.0, 4, 120.0)
     assert velocity_chain(_trial(_mbb()), cfg) == VelocityChain(40.0, 2, 120.0)
+
+
+def _estimate(lowpass_hz: float, order: int, diff_hz: float) -> VelocityChainEstimate:
+    return VelocityChainEstimate(
+        lowpass_hz=lowpass_hz, lowpass_order=order, differentiator_hz=diff_hz, gain=1.0,
+        lowpass_hz_stderr=0.2, differentiator_hz_stderr=2.0, gain_stderr=0.001,
+        covariance=np.diag([0.04, 4.0, 1e-6]), reduced_chi2=1.0, band_hz=(0.5, 50.0),
+        floors=(1, 2, 3), source_trials=("01-id",),
+    )  # fmt: skip
+
+
+def test_the_chain_config_then_the_data_then_the_record() -> None:
+    """The chain identified from the data comes after the config, before the record."""
+    md = {"chain_lowpass_hz": "50", "chain_lowpass_order": "2", "differentiator_hz": "100"}
+    est = _estimate(25.0, 2, 90.0)
+    chain, sources = velocity_chain_sources(_trial(_mbb(), md), None, est)
+    assert chain == VelocityChain(25.0, 2, 90.0)
+    assert set(sources.values()) == {CHAIN_IDENTIFIED}
+    cfg = ResimulateConfig(velocity_chain_lowpass_hz=40.0)
+    chain, sources = velocity_chain_sources(_trial(_mbb()), cfg, est)
+    assert chain == VelocityChain(40.0, 2, 90.0)
+    assert sources == {"lowpass_hz": "config", "lowpass_order": "identified",
+                       "differentiator_hz": "identified"}  # fmt: skip
+    assert recorded_velocity_chain(_trial(_mbb(), md)) == VelocityChain(50.0, 2, 100.0)
+    assert recorded_velocity_chain(_trial(_mbb(), {"chain_lowpass_hz": "50"})) is None
 
 
 # ------------------------------------------- the record against what the controller did

@@ -14,7 +14,7 @@ from numpy.testing import assert_allclose
 from pipeline import resimulate as rs
 from pipeline.config import ReconstructConfig
 from pipeline.data import Channel, ChannelInfo, RigMeta, Trial, TrialMeta
-from pipeline.identify.actuator import _filter_response
+from pipeline.identify.actuator import lowpass_response
 from pipeline.reconstruct.channels import TrialChannels, anti_alias_compensated, quiet_mask
 from pipeline.reconstruct.signals import analog_butterworth_response, compensate_anti_alias
 
@@ -33,8 +33,8 @@ def test_butterworth_response_is_the_analytic_one() -> None:
     assert abs(h[2]) == pytest.approx(1 / math.sqrt(2.0), rel=1e-12)
     assert np.angle(h[2]) == pytest.approx(-math.pi / 2, rel=1e-12)
     # identification divides out the same response (1 without a filter)
-    assert np.array_equal(_filter_response(f, (fc, 2)), h)
-    assert np.array_equal(_filter_response(f, None), np.ones(4, complex))
+    assert np.array_equal(lowpass_response(f, (fc, 2)), h)
+    assert np.array_equal(lowpass_response(f, None), np.ones(4, complex))
 
 
 def _trial(cmd: np.ndarray, lowpass: tuple[float, int] | None) -> Trial:

@@ -380,10 +380,11 @@ class IdentifyConfig:
     seed
         Seed of the bootstrap's random generator (default 20261212).
     actuator_segment_s
-        Welch segment length of the actuator FRF (default 4 s).
+        Welch segment length of the actuator FRF and of the velocity chain's (default 4 s).
     actuator_band_hz
-        Band of the actuator-path fit (default 0.5-80 Hz; bins below
-        ``coherence_min`` are dropped, so an unexcited band costs nothing).
+        Band of the actuator-path fit and of the velocity chain's (default 0.5-80 Hz,
+        the chain's up to 0.45 of the DAQ rate; bins below ``coherence_min`` are
+        dropped, so an unexcited band costs nothing).
     tendon_lowpass_hz
         Zero-phase low-pass (4th-order Butterworth, forward-backward) applied to force
         and ``x_a - x_1`` before the k_h regression (default 40 Hz; noise out, the

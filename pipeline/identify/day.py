@@ -598,6 +598,17 @@ def _mass_scale(
     return scale, ProcessingStep("identify_mass_scale", scale.record())
 
 
+def _merged_frfs(
+    *parts: Mapping[str, tuple[FrequencyResponse, ...]],
+) -> dict[str, tuple[FrequencyResponse, ...]]:
+    """The fits' FRFs by trial stem, each trial's in the order of ``parts``."""
+    out: dict[str, tuple[FrequencyResponse, ...]] = {}
+    for part in parts:
+        for stem, frfs in part.items():
+            out[stem] = (*out.get(stem, ()), *frfs)
+    return out
+
+
 # ---------------------------------------------------------------------------- the day
 
 
@@ -692,11 +703,9 @@ def identify_day(
         sid = structure_of(scale.scale * sid.masses_kg)
     rel = 0.0 if scale is None else scale.applied_rel_stderr
     k = _frame_stiffness(sid, locked_k, locked_se, c, rel)
-    frfs: dict[str, tuple[FrequencyResponse, ...]] = dict(ta.frfs)
-    frfs.update(sid.frf)
     chain, chain_step, chain_frfs = identify_velocity_chain(runs.used, kinematics, cfg)
-    for stem, frf in chain_frfs.items():
-        frfs[stem] = (*frfs.get(stem, ()), frf)
+    frfs = _merged_frfs(ta.frfs, sid.frf, {s: (f,) for s, f in chain_frfs.items()})
+    fit_steps = (_structure_step(runs.id_trials, sid, k), *ta.steps)
     model = IdentifiedModel(
         masses_kg=np.asarray(sid.masses_kg, float),
         story_stiffness_N_per_m=k.frame,
@@ -712,13 +721,7 @@ def identify_day(
             **({} if brace_se is None else {"locked_brace_stiffness_N_per_m": brace_se}),
         },
         source_trials=tuple(t.stem for t in runs.used),
-        steps=(
-            _structure_step(runs.id_trials, sid, k),
-            *ta.steps,
-            brace_step,
-            scale_step,
-            chain_step,
-        ),
+        steps=(*fit_steps, brace_step, scale_step, chain_step),
         structure_model=sid.structure_model,
         stiffness_K_N_per_m=k.frame_K,
         locked_brace_stiffness_N_per_m=brace,

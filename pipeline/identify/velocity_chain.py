@@ -1,13 +1,14 @@
 r"""The analog velocity chain the controller reads through, identified from the day's data.
 
-Each floor with a ``floor{i}_disp`` and a ``floor{i}_vel`` DAQ channel gives the chain's
-frequency response, displacement relative to the base to analog velocity
-(:func:`chain_spectra`): both channels as the DAQ recorded them, each one's anti-alias
-filter divided out (:func:`~pipeline.identify.actuator.lowpass_response`, the
-actuator's), as the ratio of their H1 responses to the run's excitation (the actuator
-command in an actuator run, the base acceleration in an identification run), so that
-neither channel's noise biases it (an H1 from the noisy displacement would be biased
-low where the displacement is small: measured 6-14 % at 30 Hz on the committed day).
+Each floor with a displacement transducer and an analog velocity channel gives the
+chain's frequency response, displacement relative to the base to analog velocity
+(:func:`chain_spectra`), from the run's kinematics: the transducers' difference as
+reconstruction compensated it and the velocity channel as recorded, the analog filter
+left on each divided out (:func:`as_reconstructed`), as the ratio of their H1 responses
+to the run's excitation (the actuator command in an actuator run, the base acceleration
+in an identification run; the reference's own filter cancels), so that neither
+channel's noise biases it (an H1 from the noisy displacement would be biased low where
+the displacement is small: measured 6-14 % at 30 Hz on the committed day).
 The model (:func:`fit_velocity_chain`) is
 :math:`g\,s\,B_n(s/\omega_{lp})/(1 + s/\omega_d)`, :class:`~pipeline.physics.simulate.
 VelocityChain`'s response times a gain ``g`` (1 where the channel's sensitivity is
@@ -190,10 +191,6 @@ class ChainFit:
         """:func:`pipeline.identify.model_choice.bic` of the fit."""
         return bic(self.chi2_total, self.n_params, self.n_residuals)
 
-    def chain(self) -> VelocityChain:
-        """The fitted chain (without its gain)."""
-        return VelocityChain(math.exp(self.theta[1]), self.order, math.exp(self.theta[2]))
-
 
 def _residual(
     theta: np.ndarray, order: int, f: np.ndarray, H: np.ndarray, s: np.ndarray
@@ -255,6 +252,28 @@ def _params(theta: np.ndarray) -> np.ndarray:
     return np.exp(theta[[1, 2, 0]])
 
 
+def _jackknife(
+    specs: Sequence[ChainSpectrum], coherence_min: float, keep: Sequence[np.ndarray], fit: ChainFit
+) -> np.ndarray | None:
+    """The delete-group jackknife's standard errors of ``(lowpass_hz, differentiator_hz,
+    gain)``: each run's Welch segments split into up to :data:`JACKKNIFE_GROUPS`
+    contiguous blocks, group ``g`` deleting block ``g`` of every run, refitted from
+    ``fit`` on the same bins ``keep``; None with fewer than 2 groups (one segment a run)."""
+    n_groups = min(JACKKNIFE_GROUPS, max(sp.welch.n_segments for sp in specs))
+    if n_groups < 2:
+        return None
+    blocks = [np.array_split(np.arange(sp.welch.n_segments), n_groups) for sp in specs]
+    reps = []
+    for g in range(n_groups):
+        segs = [
+            np.setdiff1d(np.arange(sp.welch.n_segments), b[g])
+            for sp, b in zip(specs, blocks, strict=True)
+        ]
+        f, H, s, _ = _pooled(specs, coherence_min, segs, keep)
+        reps.append(_params(_fit_order(fit.order, f, H, s, [fit.theta]).theta))
+    return np.sqrt((n_groups - 1) * np.var(np.array(reps), axis=0))
+
+
 def fit_velocity_chain(
     specs: Sequence[ChainSpectrum], cfg: IdentifyConfig
 ) -> tuple[VelocityChainEstimate, dict[str, object]]:
@@ -273,25 +292,13 @@ def fit_velocity_chain(
         sel = choose_model(chosen, fits[n], f"the low-pass of order {chosen.order}")
         selections.append(sel)
         chosen = fits[n] if sel["chosen"] == fits[n].name else chosen
-    # delete-group jackknife over the Welch segments, refitted from the chosen fit
-    groups = [np.array_split(np.arange(sp.welch.n_segments), JACKKNIFE_GROUPS) for sp in specs]
-    reps = []
-    for g in range(JACKKNIFE_GROUPS):
-        segs = [
-            np.setdiff1d(np.arange(sp.welch.n_segments), gr[g])
-            for sp, gr in zip(specs, groups, strict=True)
-        ]
-        fg, Hg, sg, _ = _pooled(specs, cfg.coherence_min, segs, keep)
-        reps.append(_params(_fit_order(chosen.order, fg, Hg, sg, [chosen.theta]).theta))
-    G = len(reps)
-    jack = np.sqrt((G - 1) * np.var(np.array(reps), axis=0))  # the jackknife's errors
-    p = _params(chosen.theta)
+    jack = _jackknife(specs, cfg.coherence_min, keep, chosen)
     names = ("lowpass_hz", "differentiator_hz", "gain")
+    p = _params(chosen.theta)
     cov_jac = delta_method_covariance(_params, chosen.theta, chosen.cov_theta)
     se_jac = dict(zip(names, np.sqrt(np.maximum(np.diag(cov_jac), 0.0)), strict=True))
-    stated, _statistical, birge = stated_and_statistical(
-        dict(zip(names, jack, strict=True)), se_jac, chosen.chi2
-    )
+    jack_se = {} if jack is None else dict(zip(names, map(float, jack), strict=True))
+    stated, _statistical, birge = stated_and_statistical(jack_se, se_jac, chosen.chi2)
     cov = stated_covariance(cov_jac, chosen.chi2, np.array([float(stated[k]) for k in names]))
     se = np.sqrt(np.diag(cov))
     floors = tuple(sorted({fl for sp in specs for fl in sp.floors}))
@@ -328,7 +335,7 @@ def fit_velocity_chain(
         "order_selection": selections,
         "stderr": f"the delete-group jackknife's ({JACKKNIFE_GROUPS} groups of Welch "
         "segments) times the Birge ratio; the Jacobian's correlations",
-        "stderr_jackknife": dict(zip(names, map(float, jack), strict=True)),
+        "stderr_jackknife": jack_se,
         "birge_ratio": birge,
     }
     return est, record

@@ -155,11 +155,11 @@ def velocity_chain_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     )
     return [
         (f"Velocity chain low-pass (Hz), Butterworth of order {vc.lowpass_order} (reduced "
-         f"chi-square by order: {fits})", with_err(vc.lowpass_hz, vc.lowpass_hz_stderr, 1)[0]),
+         f"chi-square by order: {fits})", with_err(vc.lowpass_hz, vc.lowpass_hz_stderr, 2)[0]),
         ("Velocity chain differentiator corner (Hz)",
          with_err(vc.differentiator_hz, vc.differentiator_hz_stderr, 1)[0]),
         ("Velocity chain gain (1: the channels' sensitivities right)",
-         with_err(vc.gain, vc.gain_stderr, 3)[0]),
+         with_err(vc.gain, vc.gain_stderr, 4)[0]),
         ("Velocity chain fitted over", f"{vc.band_hz[0]:.1f}-{vc.band_hz[1]:.1f} Hz, floors "
          f"{', '.join(map(str, vc.floors))}, from {', '.join(vc.source_trials)} (their pages "
          "show the measured response)"),

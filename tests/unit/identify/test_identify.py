@@ -524,10 +524,10 @@ def test_identify_day_recovers_the_rig() -> None:
     assert frfs["02-actuator-id"][0].input_name == "actuator_cmd"
     assert [s.name for s in model.steps] == [
         "identify_structure", "identify_tendons", "identify_actuator", "identify_locked_brace",
-        "identify_mass_scale",
+        "identify_mass_scale", "identify_velocity_chain",
     ]  # fmt: skip
     # this actuator run records no floor accelerations: no mass scale, the weighed masses
-    scale_step = model.steps[-1].params
+    scale_step = model.steps[-2].params
     assert scale_step["status"] == NOT_IDENTIFIED and "coherence" in scale_step["reason"]
     assert model.mass_scale is None and not model.mass_scale_used
     assert_allclose(model.masses_kg, MASSES)
@@ -657,7 +657,8 @@ def test_the_package_keeps_its_public_names() -> None:
         "DEFAULT_ACTUATOR", "KIND_ACTUATOR", "KIND_STRUCTURE", "NOT_IDENTIFIED", "ActuatorID",
         "ActuatorPathID", "IdentificationRun", "IdentifyConfig", "StructureID", "TendonID",
         "WelchFRF", "actuator_frf", "frame_model", "identify_actuator", "identify_actuator_path",
-        "identify_day", "identify_structure", "identify_tendon_stiffness", "model_summary",
+        "identify_day", "identify_structure", "identify_tendon_stiffness",
+        "identify_velocity_chain", "model_summary",
         "shear_building_frf", "tested_model", "welch_frf",
     }  # fmt: skip
     assert set(identify.__all__) == expected

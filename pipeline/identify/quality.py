@@ -16,7 +16,10 @@ them with what the committed day and a second generated day reach):
   resolves them only to 5-30 %: they are shown with their standard errors but not
   flagged, since the in-band response they shape is what the fit's chi-square judges;
 * the tendons (``/model/tendons``): the coefficient of determination of the force on
-  ``x_a - x_c`` below :data:`MIN_TENDON_R2`, or the relative standard error of k_h.
+  ``x_a - x_c`` below :data:`MIN_TENDON_R2`, or the relative standard error of k_h;
+* the velocity chain (``/model/velocity_chain``): its reduced chi-square, or a gain
+  further from 1 than :data:`MAX_CHAIN_GAIN_ERROR` and 3 standard errors (a channel's
+  sensitivity is wrong: the gain is reported, never absorbed into the chain).
 
 The structure also gets a ``damping_unresolved`` flag per mode whose half-power
 bandwidth ``2 zeta f`` is narrower than the FRF can resolve (Welch ``df`` times the
@@ -40,7 +43,14 @@ import numpy as np
 from pipeline.data import FlagKind, IdentifiedModel, ProcessingStep, QualityFlag
 from pipeline.formats.outputs import NOT_IDENTIFIED
 
-__all__ = ["MAX_DELAY_STDERR_S", "MAX_REDUCED_CHI2", "MAX_REL_STDERR", "MIN_TENDON_R2", "fit_flags"]
+__all__ = [
+    "MAX_CHAIN_GAIN_ERROR",
+    "MAX_DELAY_STDERR_S",
+    "MAX_REDUCED_CHI2",
+    "MAX_REL_STDERR",
+    "MIN_TENDON_R2",
+    "fit_flags",
+]
 
 #: A fit's reduced chi-square above this is flagged (clean days: at most 1.25).
 MAX_REDUCED_CHI2 = 3.0
@@ -57,6 +67,9 @@ MAX_REL_STDERR: Mapping[str, float] = {
 MAX_DELAY_STDERR_S = 0.25e-3
 #: The tendons' force-on-stretch fit below this R^2 is flagged (clean days: 0.99998).
 MIN_TENDON_R2 = 0.99
+#: The velocity chain's gain further from 1 than this (or 3 of its standard errors, if
+#: more) is flagged (committed day: 0.0024, its standard error 0.0012).
+MAX_CHAIN_GAIN_ERROR = 0.02
 
 
 def _step(model: IdentifiedModel, name: str) -> ProcessingStep | None:
@@ -183,6 +196,23 @@ def _tendon_flags(model: IdentifiedModel) -> list[QualityFlag]:
     return flags
 
 
+def _velocity_chain_flags(model: IdentifiedModel) -> list[QualityFlag]:
+    vc, step = model.velocity_chain, _step(model, "identify_velocity_chain")
+    if vc is None or step is None:
+        return []
+    topic = "/model/velocity_chain"
+    flags = _chi2_flags(topic, "velocity chain fit", step.params)
+    limit = max(3.0 * vc.gain_stderr, MAX_CHAIN_GAIN_ERROR)
+    if not abs(vc.gain - 1.0) <= limit:
+        flags.append(QualityFlag(
+            FlagKind.FIT_QUALITY, topic, values=(("gain", vc.gain), ("limit", limit)),
+            detail=f"velocity chain gain {vc.gain:.4f} (limit 1 +- {limit:.3g}): a velocity "
+            "or displacement channel's sensitivity is not the recorded one",
+        ))  # fmt: skip
+    return flags
+
+
 def fit_flags(model: IdentifiedModel) -> tuple[QualityFlag, ...]:
     """The ``fit_quality`` flags of an identified model (module docstring)."""
-    return (*_structure_flags(model), *_actuator_flags(model), *_tendon_flags(model))
+    return (*_structure_flags(model), *_actuator_flags(model), *_tendon_flags(model),
+            *_velocity_chain_flags(model))  # fmt: skip

@@ -359,14 +359,16 @@ def _loop_health(
 def _model_flags_of(trial: Trial, model: IdentifiedModel | None) -> tuple[QualityFlag, ...]:
     """The model's ``fit_quality`` flags that belong to ``trial``: the structure's to
     the identification runs it was fitted to, the actuator's and tendons' to the
-    actuator run (to the identification runs when there is none)."""
+    actuator run (to the identification runs when there is none), the velocity chain's
+    to both."""
     if model is None or trial.stem not in model.source_trials:
         return ()
-    structure = "/model/structure"
+    here = ("/model/structure", "/model/velocity_chain")
     act = next((st for st in model.steps if st.name == "identify_actuator"), None)
     has_actuator_run = act is not None and "source" in act.params
     if trial.meta.kind == "identification":
-        return tuple(f for f in model.flags if f.topic == structure or not has_actuator_run)
+        return tuple(f for f in model.flags if f.topic in here or not has_actuator_run)
+    structure = here[0]
     return tuple(f for f in model.flags if f.topic != structure)
 
 

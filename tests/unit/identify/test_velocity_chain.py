@@ -149,3 +149,27 @@ def test_the_committed_day_chain_within_three_sigma_of_truth() -> None:
     assert est.floors == (1, 2, 3) and set(frfs) == {"01-white-noise-id", "02-actuator-id"}
     assert step.params["lowpass_order"] == 2 and math.isfinite(est.reduced_chi2)
     assert elapsed < 3.0  # measured 0.6 s on a loaded machine (the check leaves headroom)
+
+
+def test_a_gain_off_one_is_a_fit_quality_flag() -> None:
+    """The gain is reported, not absorbed: 3 % off 1 (beyond 2 % and 3 sigma) is a
+    ``fit_quality`` flag on ``/model/velocity_chain``; 0.3 % is not."""
+    import dataclasses
+
+    from pipeline.data import ActuatorModel, IdentifiedModel, ProcessingStep
+    from pipeline.identify.quality import fit_flags
+
+    est, _record = fit_velocity_chain([_synthetic_spectrum(25.0, 2, 100.0)], IdentifyConfig())
+    step = ProcessingStep("identify_velocity_chain", {"reduced_chi2": est.reduced_chi2})
+    model = IdentifiedModel(
+        masses_kg=np.ones(3), story_stiffness_N_per_m=np.ones(3),
+        tendon_horizontal_stiffness_N_per_m=1.0, damping_C=np.eye(3),
+        frequencies_hz=np.ones(3), damping_ratios=np.ones(3), mode_shapes=np.eye(3),
+        actuator=ActuatorModel(50.0, 0.002), steps=(step,),
+        velocity_chain=dataclasses.replace(est, gain=1.003),
+    )  # fmt: skip
+    assert fit_flags(model) == ()
+    off = dataclasses.replace(model, velocity_chain=dataclasses.replace(est, gain=1.03))
+    (flag,) = fit_flags(off)
+    assert flag.kind == "fit_quality" and flag.topic == "/model/velocity_chain"
+    assert dict(flag.values) == {"gain": 1.03, "limit": max(3 * est.gain_stderr, 0.02)}

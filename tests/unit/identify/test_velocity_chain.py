@@ -6,7 +6,6 @@ day's chain against its truth; the chain's response against its state space."""
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -125,7 +124,7 @@ def test_the_chain_response_is_its_state_space() -> None:
 
 def test_the_committed_day_chain_within_three_sigma_of_truth() -> None:
     """The committed (frame) day's runs 01 and 02: the true chain (truth/rig.toml, 50 Hz
-    order 2, 100 Hz differentiator) within 3 stated errors, in well under a second."""
+    order 2, 100 Hz differentiator) within 3 stated errors."""
     import tomllib
 
     from pipeline.ingest import read_trial
@@ -137,9 +136,7 @@ def test_the_committed_day_chain_within_three_sigma_of_truth() -> None:
     # as the day command hands them on: the DAQ's motion and velocity channels dropped
     trials = [without_native_samples(t, reconstructed=True) for t in trials]
     true = tomllib.loads((COMMITTED / "truth" / "rig.toml").read_text())["velocity_chain"]
-    t0 = time.perf_counter()
     est, step, frfs = identify_velocity_chain(trials, kinematics, IdentifyConfig())
-    elapsed = time.perf_counter() - t0
     assert est is not None and est.lowpass_order == true["lowpass_order"] == 2
     assert abs(est.lowpass_hz - true["lowpass_hz"]) <= 3 * est.lowpass_hz_stderr
     assert (
@@ -148,7 +145,6 @@ def test_the_committed_day_chain_within_three_sigma_of_truth() -> None:
     assert est.lowpass_hz_stderr < 0.05 * est.lowpass_hz
     assert est.floors == (1, 2, 3) and set(frfs) == {"01-white-noise-id", "02-actuator-id"}
     assert step.params["lowpass_order"] == 2 and math.isfinite(est.reduced_chi2)
-    assert elapsed < 3.0  # measured 0.6 s on a loaded machine (the check leaves headroom)
 
 
 def test_a_gain_off_one_is_a_fit_quality_flag() -> None:

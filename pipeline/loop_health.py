@@ -45,7 +45,7 @@ from pipeline.data import (
     VelocityChainEstimate,
     shown_control_force_N,
 )
-from pipeline.identify.velocity_chain import chain_phase_stderr_deg
+from pipeline.identify.velocity_chain import chain_phase_stderr_deg, identified_chain
 from pipeline.physics.control import ControlLaw
 from pipeline.physics.loop import (
     ACTUATOR_INPUT,
@@ -64,7 +64,7 @@ from pipeline.physics.recorded_controller import (
     velocity_chain,
     velocity_chain_sources,
 )
-from pipeline.physics.simulate import DigitalController, VelocityChain
+from pipeline.physics.simulate import DigitalController
 from pipeline.reconstruct.channels import quiet_mask
 from pipeline.response import response_samples
 
@@ -511,9 +511,7 @@ def chain_mismatch_flag(
     recorded = recorded_velocity_chain(trial)
     if recorded is None or identified is None or not math.isfinite(critical_hz):
         return None
-    ident = VelocityChain(identified.lowpass_hz, identified.lowpass_order,
-                          identified.differentiator_hz)  # fmt: skip
-    diff = recorded.phase_deg(critical_hz) - ident.phase_deg(critical_hz)
+    diff = recorded.phase_deg(critical_hz) - identified_chain(identified).phase_deg(critical_hz)
     sigma = chain_phase_stderr_deg(identified, critical_hz)
     limit = max(CHAIN_MISMATCH_SIGMAS * sigma, CHAIN_MISMATCH_MIN_DEG)
     if abs(diff) <= limit:
@@ -527,7 +525,7 @@ def chain_mismatch_flag(
         f"{diff:+.1f} deg off the identified one ({identified.lowpass_hz:.1f} Hz order "
         f"{identified.lowpass_order}, {identified.differentiator_hz:.0f} Hz) at "
         f"{critical_hz:.1f} Hz (limit {limit:.1f} deg): re-simulation and margins use the "
-        "identified chain",
+        "identified chain where the config does not set it",
     )  # fmt: skip
 
 

@@ -65,6 +65,7 @@ __all__ = [
     "chain_phase_stderr_deg",
     "chain_spectra",
     "fit_velocity_chain",
+    "identified_chain",
     "identify_velocity_chain",
 ]
 
@@ -341,6 +342,11 @@ def fit_velocity_chain(
     return est, record
 
 
+def identified_chain(est: VelocityChainEstimate) -> VelocityChain:
+    """The identified chain as the simulations and margins run it (without its gain)."""
+    return VelocityChain(est.lowpass_hz, est.lowpass_order, est.differentiator_hz)
+
+
 def chain_phase_stderr_deg(est: VelocityChainEstimate, f_hz: float) -> float:
     """The standard error (deg) of the identified chain's phase at ``f_hz``, by the
     delta method from its covariance (the gain does not move the phase)."""
@@ -363,7 +369,7 @@ def chain_phase_stderr_deg(est: VelocityChainEstimate, f_hz: float) -> float:
 def _frf(sp: ChainSpectrum, est: VelocityChainEstimate) -> FrequencyResponse:
     """The run's measured chain response per floor with the identified one beside it."""
     H, coh, _rel = sp.responses()
-    chain = VelocityChain(est.lowpass_hz, est.lowpass_order, est.differentiator_hz)
+    chain = identified_chain(est)
     model = est.gain * chain.frequency_response(sp.welch.f_hz)
     return FrequencyResponse(
         label="velocity chain: floor displacement to analog velocity",

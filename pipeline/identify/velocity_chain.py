@@ -23,6 +23,7 @@ times the Birge ratio.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -108,6 +109,14 @@ class ChainSpectrum:
             h1_sigma(np.ones_like(v), coh[:, 1::2], n_avg),
         )
         return v / d, np.minimum(coh[:, 0::2], coh[:, 1::2]), rel
+
+    def floor_only(self, floor: int) -> ChainSpectrum:
+        """These spectra of ``floor`` alone (one of :attr:`floors`)."""
+        c = self.floors.index(floor)
+        cols = [2 * c, 2 * c + 1]
+        w = dataclasses.replace(self.welch, Sxy_seg=self.welch.Sxy_seg[:, :, cols],
+                                Syy_seg=self.welch.Syy_seg[:, :, cols])  # fmt: skip
+        return ChainSpectrum(self.stem, (floor,), w, self.aa[:, cols])
 
 
 def as_reconstructed(kin: Kinematics, trial: Trial, name: str, f_hz: np.ndarray) -> np.ndarray:
@@ -275,6 +284,31 @@ def _jackknife(
     return np.sqrt((n_groups - 1) * np.var(np.array(reps), axis=0))
 
 
+def _per_floor(
+    specs: Sequence[ChainSpectrum], coherence_min: float, fit: ChainFit
+) -> dict[str, dict[str, float]]:
+    """The chosen order fitted to each floor's bins alone, from the pooled ``fit``:
+    ``(lowpass_hz, differentiator_hz, gain)`` with their Jacobian errors times the
+    Birge ratio, and the reduced chi-square, by floor (whether the floors share one
+    chain); a floor with fewer than 8 coherent bins is left out."""
+    out: dict[str, dict[str, float]] = {}
+    for floor in sorted({fl for sp in specs for fl in sp.floors}):
+        one = [sp.floor_only(floor) for sp in specs if floor in sp.floors]
+        f, H, s, _ = _pooled(one, coherence_min)
+        if f.size < 8:
+            continue
+        ff = _fit_order(fit.order, f, H, s, [fit.theta])
+        cov = delta_method_covariance(_params, ff.theta, ff.cov_theta) * max(1.0, ff.chi2) / ff.chi2
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        names = ("lowpass_hz", "differentiator_hz", "gain")
+        out[f"floor{floor}"] = {
+            **{k: float(v) for k, v in zip(names, _params(ff.theta), strict=True)},
+            **{f"{k}_stderr": float(v) for k, v in zip(names, se, strict=True)},
+            "reduced_chi2": ff.chi2,
+        }
+    return out
+
+
 def fit_velocity_chain(
     specs: Sequence[ChainSpectrum], cfg: IdentifyConfig
 ) -> tuple[VelocityChainEstimate, dict[str, object]]:
@@ -334,6 +368,7 @@ def fit_velocity_chain(
             for fit in fits.values()
         },
         "order_selection": selections,
+        "per_floor": _per_floor(specs, cfg.coherence_min, chosen),
         "stderr": f"the delete-group jackknife's ({JACKKNIFE_GROUPS} groups of Welch "
         "segments) times the Birge ratio; the Jacobian's correlations",
         "stderr_jackknife": jack_se,

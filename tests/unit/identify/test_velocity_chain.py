@@ -145,6 +145,10 @@ def test_the_committed_day_chain_within_three_sigma_of_truth() -> None:
     assert est.lowpass_hz_stderr < 0.05 * est.lowpass_hz
     assert est.floors == (1, 2, 3) and set(frfs) == {"01-white-noise-id", "02-actuator-id"}
     assert step.params["lowpass_order"] == 2 and math.isfinite(est.reduced_chi2)
+    per_floor = step.params["per_floor"]  # the floors share the chain: each alone agrees
+    assert set(per_floor) == {"floor1", "floor2", "floor3"}
+    for fit in per_floor.values():
+        assert abs(fit["lowpass_hz"] - est.lowpass_hz) <= 3 * fit["lowpass_hz_stderr"]
 
 
 def test_a_gain_off_one_is_a_fit_quality_flag() -> None:

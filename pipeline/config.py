@@ -545,8 +545,8 @@ class SweepConfig:
             if law not in ("lqr", "bang_bang", "modified_bang_bang"):
                 raise ValueError(f"laws: unknown law {law!r}")
         for o in self.orders:
-            if not 1 <= o <= 4:
-                raise ValueError(f"orders: {o} is not in 1..4")
+            if not 1 <= o <= 5:  # pipeline.physics.control.MAX_SERIES_ORDER
+                raise ValueError(f"orders: {o} is not in 1..5")
         if any(not f > 0 for f in self.peak_forces_kN):
             raise ValueError("peak_forces_kN must all be > 0")
         if not self.design_margins or any(not m >= 0 for m in self.design_margins):

@@ -124,6 +124,9 @@ class FlagKind(StrEnum):
     #: The identified loop's robustness below a threshold at a break point (gain margin
     #: below 1.5, phase margin below 30 deg, sensitivity peak above 2).
     LOW_MARGIN = "low_margin"
+    #: The identified small-signal loop closed by the law's gain at rest has a pole
+    #: outside the unit circle: the loop is unstable at rest (its gain margin below 1).
+    UNSTABLE_LOOP = "unstable_loop"
     # record checks (issue 20, part 2: pipeline.ingest.record_checks,
     # pipeline.physics.recorded_controller, pipeline.run.record_checks)
     #: The ``controller`` record does not reproduce ``/controller/force_cmd`` (or

@@ -16,9 +16,11 @@ loop to judge), from the trial, its kinematics and the day's identified model:
   (:mod:`pipeline.physics.recorded_controller`).
 
 Flags ``limit_cycle`` (a force in the pre-start window, or after the excitation at the
-loop's critical frequency) and ``low_margin``: docs/outputs.md ("Loop health") has
-the thresholds. A processing stage: never the virtual lab nor truth;
-:mod:`pipeline.validate` checks it against truth with the same functions.
+loop's critical frequency), ``unstable_loop`` (the identified small-signal loop has a
+pole outside the unit circle: :func:`unstable_loop_flag`) and ``low_margin``:
+docs/outputs.md ("Loop health") has the thresholds. A processing stage: never the
+virtual lab nor truth; :mod:`pipeline.validate` checks it against truth with the same
+functions.
 """
 
 from __future__ import annotations
@@ -46,9 +48,11 @@ from pipeline.physics.control import ControlLaw
 from pipeline.physics.loop import (
     ACTUATOR_INPUT,
     BREAK_POINTS,
+    DominantPole,
     LoopMargins,
     LoopSpec,
     below_margin,
+    dominant_pole,
     law_margins,
 )
 from pipeline.physics.models import frame_model, identified_actuator
@@ -85,6 +89,7 @@ __all__ = [
     "post_excitation_mask",
     "robustness_flags",
     "saturated_fraction",
+    "unstable_loop_flag",
 ]
 
 #: ``limit_cycle``: the pre-start force RMS above this share of u_max.
@@ -339,17 +344,42 @@ def _post_limit_cycle(post: ForceWindow, u_max_N: float, critical_hz: float) -> 
     )
 
 
+def unstable_loop_flag(pole: DominantPole | None, gain_margin: float) -> QualityFlag | None:
+    """``unstable_loop`` when the identified small-signal loop's dominant pole
+    (:func:`pipeline.physics.loop.dominant_pole`) lies outside the unit circle: the law's
+    gain at rest destabilises the loop (its gain margin below 1), so on the rig it grows
+    from any noise until the law's saturation bounds it (a limit cycle); None otherwise."""
+    if pole is None or not pole.modulus > 1.0:
+        return None
+    return QualityFlag(
+        FlagKind.UNSTABLE_LOOP,
+        values=(
+            ("pole_modulus", pole.modulus),
+            ("growth_per_s", pole.growth_per_s),
+            ("frequency_hz", pole.frequency_hz),
+            ("gain_margin", gain_margin),
+        ),
+        detail=f"the identified loop is unstable at rest: closed-loop pole |z| = "
+        f"{pole.modulus:.4f} at {pole.frequency_hz:.2f} Hz, growing {pole.growth_per_s:.2f} "
+        f"1/s (gain margin {gain_margin:.2f} < 1)",
+    )
+
+
 def loop_flags(
     windows: tuple[ForceWindow, ...], u_max_N: float, gain_margin: float, critical_hz: float,
-    margins: tuple[BreakPointMargins, ...] = (),
+    margins: tuple[BreakPointMargins, ...] = (), pole: DominantPole | None = None,
 ) -> tuple[QualityFlag, ...]:  # fmt: skip
     """``limit_cycle`` (pre-start force RMS above :data:`LIMIT_CYCLE_FRACTION` of
     u_max; or after the excitation, where the structure still rings, the same at a
     dominant frequency within :data:`POST_CRITICAL_TOLERANCE` of the loop's critical
     frequency: the loop's own oscillation, not the structure's free decay; its time
-    span the window) and ``low_margin`` (:func:`robustness_flags` of ``margins``;
-    without them, the law-output ``gain_margin`` below :data:`LOW_MARGIN`)."""
+    span the window), ``unstable_loop`` (:func:`unstable_loop_flag` of ``pole``) and
+    ``low_margin`` (:func:`robustness_flags` of ``margins``; without them, the
+    law-output ``gain_margin`` below :data:`LOW_MARGIN`)."""
     flags: list[QualityFlag] = []
+    unstable = unstable_loop_flag(pole, gain_margin)
+    if unstable is not None:
+        flags.append(unstable)
     pre = next((w for w in windows if w.label == "pre_start"), None)
     post = next((w for w in windows if w.label == "post_excitation"), None)
     pre_cycle = pre is not None and pre.force_rms_N > LIMIT_CYCLE_FRACTION * u_max_N
@@ -521,12 +551,14 @@ def loop_health(
         error = ""
         chain = spec.velocity_chain
         break_points = break_point_margins(spec, law)
+        pole = dominant_pole(spec, law)
     except (ValueError, TypeError, np.linalg.LinAlgError) as exc:
         f_hz, response = np.zeros(0), np.zeros(0, complex)
         gm, pm, f_c, f_crit = nan, nan, nan, nan
         error = f"{type(exc).__name__}: {exc}"
         chain = None
         break_points = ()
+        pole = None
     step = ProcessingStep(
         "loop_health",
         {
@@ -559,7 +591,7 @@ def loop_health(
         margin_error=error,
         margins=break_points,
         design_gain_margin=_design_gain_margin(trial),
-        flags=loop_flags(windows, u_max, gm, f_crit, break_points)
+        flags=loop_flags(windows, u_max, gm, f_crit, break_points, pole)
         + tuple(f for f in (chain_assumed_flag(trial, resimulate_cfg),) if f is not None),
         steps=(step,),
     )

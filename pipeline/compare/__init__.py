@@ -29,6 +29,7 @@ from pipeline.compare.marks import (
     table1_marks,
     topic_cells,
 )
+from pipeline.compare.order_trend import ORDER_TREND_COLUMNS, reduction_by_order
 from pipeline.compare.peaks import (
     TABLE1_COLUMNS,
     TABLE1_INTERVAL_COLUMNS,
@@ -48,6 +49,7 @@ __all__ = [
     "CRITERIA",
     "CRITERIA_COLUMNS",
     "ERRORS_COLUMNS",
+    "ORDER_TREND_COLUMNS",
     "PEAK_COLUMNS",
     "TABLE1_COLUMNS",
     "TABLE1_INTERVAL_COLUMNS",
@@ -62,6 +64,7 @@ __all__ = [
     "normalised_errors",
     "peaks_table",
     "propagated_uncertainty",
+    "reduction_by_order",
     "table1",
     "table1_marks",
     "topic_cells",

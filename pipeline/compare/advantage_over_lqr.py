@@ -12,7 +12,7 @@ import math
 
 import pandas as pd
 
-from pipeline.compare.peaks import FLAGS_COLUMN
+from pipeline.compare.peaks import any_marked
 
 __all__ = ["ADVANTAGE_COLUMNS", "modified_law_advantage"]
 
@@ -64,8 +64,6 @@ def modified_law_advantage(table1: pd.DataFrame) -> pd.DataFrame:
         la = float(pd.to_numeric(lqr["acc_reduction_pct"], errors="coerce").iloc[0])
         od, bd = _best(mbb, "disp_reduction_pct") if not mbb.empty else (None, math.nan)
         oa, ba = _best(mbb, "acc_reduction_pct") if not mbb.empty else (None, math.nan)
-        used = pd.concat([lqr, mbb])
-        marks = used[FLAGS_COLUMN]  # NaN (read back from CSV) or "" when clean
-        flagged = bool((marks.notna() & marks.astype(str).str.len().gt(0)).any())
+        flagged = any_marked(pd.concat([lqr, mbb]))
         rows.append((*key, ld, la, od, bd - ld, oa, ba - la, flagged))
     return pd.DataFrame(rows, columns=list(ADVANTAGE_COLUMNS))

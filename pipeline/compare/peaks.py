@@ -56,6 +56,13 @@ LAW_ORDER: tuple[str, ...] = ("none", "lqr", "bang_bang", "modified_bang_bang")
 SOURCES: tuple[str, ...] = ("exp", "sim")
 
 
+def any_marked(rows: pd.DataFrame) -> bool:
+    """Whether any of Table 1's ``rows`` carries a mark in its flags column (NaN, as read
+    back from CSV, or ``""`` when clean)."""
+    marks = rows[FLAGS_COLUMN]
+    return bool((marks.notna() & marks.astype(str).str.len().gt(0)).any())
+
+
 @dataclass(frozen=True)
 class SignalStats:
     """Peak and RMS of one floor's (or the control force's) signal over ``t >= 0``."""

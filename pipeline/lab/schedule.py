@@ -28,7 +28,11 @@ from pipeline.config import ConfigError
 from pipeline.lab.design import CATALOGUE_ACTUATOR
 from pipeline.lab.rig import RigPerturbation
 from pipeline.lab.trial import KIND_ACTUATOR_ID
-from pipeline.physics.control import BRACE_CANCELLING, check_command_formulation
+from pipeline.physics.control import (
+    BRACE_CANCELLING,
+    MAX_SERIES_ORDER,
+    check_command_formulation,
+)
 from pipeline.physics.design import DEFAULT_ENERGY_WEIGHT, WEIGHTS, LawSpec
 from pipeline.physics.ground_motion import RECORDS
 from pipeline.physics.structure import NOMINAL_RIG, RigParameters, Tendons
@@ -538,8 +542,8 @@ def _trial(
     order: int | None = None
     if law == "modified_bang_bang":
         order = _int(tr, "order", where, src)
-        if not 1 <= order <= 4:
-            raise ConfigError(f"{src}: {where}.order must be 1..4, got {order}")
+        if not 1 <= order <= MAX_SERIES_ORDER:
+            raise ConfigError(f"{src}: {where}.order must be 1..{MAX_SERIES_ORDER}, got {order}")
     elif "order" in tr:
         raise ConfigError(f"{src}: {where}.order is only for law 'modified_bang_bang'")
     return TrialConfig(

@@ -10,7 +10,9 @@ r"""Control laws behind one interface, each with its design step.
 * :class:`ModifiedBangBang` - Eq. 13-19: :math:`v = B^T S z`,
   :math:`y = (v^2 - \alpha^2)/\alpha^2`, :math:`u = -u_{max} v / (\alpha\, p_N(y))` with
   :math:`p_N` the binomial series of :math:`\sqrt{1+y}` truncated after :math:`y^N`:
-  :math:`1 + y/2 - y^2/8 + y^3/16 - 5y^4/128`. Eq. 19 of the paper prints 3/16 for the
+  :math:`1 + y/2 - y^2/8 + y^3/16 - 5y^4/128 + 7y^5/256` (orders 1 to
+  :data:`MAX_SERIES_ORDER` = 5; the paper tested up to five and saw the actuator loop
+  go unstable above four). Eq. 19 of the paper prints 3/16 for the
   :math:`y^3` term, contradicting its own Eq. 16 (:math:`\frac12\cdot\frac14\cdot\frac36
   = \frac1{16}`); 1/16 is used, and 3/16 is selectable (``y3_coefficient``) only to
   compare.
@@ -37,6 +39,7 @@ __all__ = [
     "LAW_LINEAR",
     "LAW_MODIFIED",
     "LAW_NONE",
+    "MAX_SERIES_ORDER",
     "PAPER_FORMULATION",
     "BangBang",
     "ControlLaw",
@@ -82,7 +85,9 @@ def command_follows_floor(formulation: str) -> float:
 
 
 #: Binomial coefficients of sqrt(1 + y) = sum_k c_k y^k (Eq. 16).
-_SQRT_SERIES = (1.0, 0.5, -0.125, 0.0625, -5.0 / 128.0)
+_SQRT_SERIES = (1.0, 0.5, -0.125, 0.0625, -5.0 / 128.0, 7.0 / 256.0)
+#: The highest series order of the modified bang-bang law (Eq. 16 truncated after y^N).
+MAX_SERIES_ORDER = len(_SQRT_SERIES) - 1
 
 
 def series_coefficients(order: int, *, y3_coefficient: float = 1.0 / 16.0) -> np.ndarray:
@@ -91,13 +96,15 @@ def series_coefficients(order: int, *, y3_coefficient: float = 1.0 / 16.0) -> np
     Parameters
     ----------
     order
-        Series order N, 1 to 4.
+        Series order N, 1 to :data:`MAX_SERIES_ORDER` (5).
     y3_coefficient
         The y^3 coefficient: 1/16 is the binomial value (Eq. 16); the paper's
         Eq. 19 prints 3/16, selectable here only to compare.
     """
-    if not isinstance(order, int | np.integer) or not 1 <= int(order) <= 4:
-        raise ValueError(f"modified bang-bang order must be an integer 1..4, got {order!r}")
+    if not isinstance(order, int | np.integer) or not 1 <= int(order) <= MAX_SERIES_ORDER:
+        raise ValueError(
+            f"modified bang-bang order must be an integer 1..{MAX_SERIES_ORDER}, got {order!r}"
+        )
     c = np.array(_SQRT_SERIES[: int(order) + 1], dtype=float)
     if order >= 3:
         c[3] = y3_coefficient
@@ -222,7 +229,7 @@ class BangBang:
 
 @dataclass(frozen=True)
 class ModifiedBangBang:
-    """Modified bang-bang of order 1-4, Eq. 13-19, saturated at ``u_max_N``.
+    """Modified bang-bang of order 1-5, Eq. 13-19, saturated at ``u_max_N``.
 
     ``alpha`` must satisfy ``alpha >= max|v| / sqrt(2)`` (Eq. 17) over the run for the
     series to converge (|y| <= 1); :func:`pipeline.physics.design.design_alpha`

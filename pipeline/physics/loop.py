@@ -4,7 +4,7 @@ A law is linearised at the rest state (:func:`small_signal_gain`): LQR is its ga
 the modified bang-bang law of order N, :math:`u = -u_{max} v / (\alpha p_N(y))` with
 :math:`y = (v^2 - \alpha^2)/\alpha^2`, has at :math:`v = 0` (:math:`y = -1`) the slope
 :math:`u_{max} / (\alpha\, S_N(-1))` on :math:`v = b z`, where :math:`S_N(-1) =
-p_N(-1)` = 0.5, 0.375, 0.3125, 0.2734 for orders 1-4: a state-feedback row
+p_N(-1)` = 0.5, 0.375, 0.3125, 0.2734, 0.2461 for orders 1-5: a state-feedback row
 :math:`g = u_{max} b / (\alpha S_N(-1))`. The plain bang-bang law
 (:math:`u = -u_{max}\,\mathrm{sgn}(v)`) has no small-signal gain: its slope at
 :math:`v = 0` is infinite, so its gain margin is 0 by this definition (any loop whose
@@ -107,12 +107,14 @@ __all__ = [
     "LAW_OUTPUT",
     "MARGIN_RTOL",
     "DiscreteLoop",
+    "DominantPole",
     "LoopMargins",
     "LoopSpec",
     "below_margin",
     "break_row",
     "brentq_all",
     "discrete_loop",
+    "dominant_pole",
     "frequency_grid",
     "law_margins",
     "loop_margins",
@@ -548,6 +550,35 @@ def _sensitivity_peak(
         if res.fun < best:
             best_f, best = float(res.x), float(res.fun)
     return (math.inf if best == 0 else 1.0 / best), best_f
+
+
+@dataclass(frozen=True)
+class DominantPole:
+    """The closed small-signal loop's pole of largest modulus: its modulus (z-plane; above
+    1 the loop is unstable at rest), its growth rate ``ln|z| / T`` (1/s; positive:
+    growing) and its frequency ``|arg z| / (2 pi T)`` (Hz)."""
+
+    modulus: float
+    growth_per_s: float
+    frequency_hz: float
+
+
+def dominant_pole(spec: LoopSpec, law: ControlLaw) -> DominantPole | None:
+    """The pole of largest modulus of ``spec``'s sampled loop closed by ``law``'s
+    small-signal gain (:func:`small_signal_gain`, :meth:`DiscreteLoop.closed_loop_poles`);
+    None for a law without a finite small-signal gain (plain bang-bang) or none at all."""
+    g = small_signal_gain(law)
+    if g is None or not g.size:
+        return None
+    dl = discrete_loop(spec)
+    poles = dl.closed_loop_poles(g)
+    p = complex(poles[int(np.argmax(np.abs(poles)))])
+    modulus = abs(p)
+    return DominantPole(
+        modulus=modulus,
+        growth_per_s=math.log(modulus) / dl.dt_s if modulus > 0 else -math.inf,
+        frequency_hz=abs(math.atan2(p.imag, p.real)) / (2.0 * math.pi * dl.dt_s),
+    )
 
 
 def law_margins(spec: LoopSpec, law: ControlLaw, at: str = LAW_OUTPUT) -> LoopMargins:

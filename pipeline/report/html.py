@@ -43,6 +43,7 @@ from pipeline.report.layout import (
     table_notes,
 )
 from pipeline.report.model_section import model_context
+from pipeline.report.order_trend import order_trend_blocks
 from pipeline.version import __version__
 
 log = logging.getLogger(__name__)
@@ -691,7 +692,8 @@ def write_day_report(
     Returns
     -------
     list of pathlib.Path
-        The files written: ``table1.csv``, ``table1.tex``, ``criteria.csv``, the
+        The files written: ``table1.csv``, ``table1.tex``, ``criteria.csv``,
+        ``order_trend.csv``, the
         plotting scripts ``assets/*.js`` (with ``plots``), ``trials/<stem>.html`` per
         trial, ``index.html`` (last).
     """
@@ -719,7 +721,9 @@ def write_day_report(
 
     written += _write_tables(out_dir, {"table1.csv": csv_text(t1),
                                        "table1.tex": table1_tex(blocks, day.day, piston),
-                                       "criteria.csv": csv_text(criteria)})  # fmt: skip
+                                       "criteria.csv": csv_text(criteria),
+                                       "order_trend.csv": csv_text(compare.reduction_by_order(t1))
+                                       })  # fmt: skip
 
     feedback = str(day.settings.get("feedback", "unknown"))
     common = {
@@ -754,6 +758,7 @@ def write_day_report(
         trials=trials,
         loop_trials=[t for t in trials if t["loop_health"] is not None],
         advantage_rows=day_advantage_rows(t1),
+        order_trend=order_trend_blocks(t1),
         design_study=design_study(),
         failed=[t for t in trials if t["status"] != "processed"],
         model=model,

@@ -324,7 +324,7 @@ def trial_blueprint(
 _DAQ_PANEL = re.compile(r"^/daq/(?:floor(\d+)_(disp|acc)|(base)_(?:disp|acc)|tendon\d+_force)$")
 _SIM_PANEL = re.compile(r"^/sim/(?:floor(\d+)/(rel_disp_cm|abs_acc_g)|control_force_kN)$")
 #: Trial-wide kinds drawn on the control force's panel (the loop's health).
-_FORCE_KINDS = frozenset({FlagKind.LIMIT_CYCLE, FlagKind.LOW_MARGIN})
+_FORCE_KINDS = frozenset({FlagKind.LIMIT_CYCLE, FlagKind.LOW_MARGIN, FlagKind.UNSTABLE_LOOP})
 
 
 def flag_panels(flag: QualityFlag, n_stories: int) -> tuple[str, ...]:
@@ -332,7 +332,8 @@ def flag_panels(flag: QualityFlag, n_stories: int) -> tuple[str, ...]:
     ``control_force_kN``, ``base``) of the channel a flag concerns: a floor's
     displacement transducer or accelerometer, the table's sensors, the load cells; a
     simulated signal's own panel; both sensors of the place for ``sensor_consistency``;
-    the control force for ``limit_cycle`` and ``low_margin``; none otherwise."""
+    the control force for ``limit_cycle``, ``unstable_loop`` and ``low_margin``; none
+    otherwise."""
     if flag.kind in _FORCE_KINDS:
         return ("control_force_kN",)
     topic = flag.topic or ""

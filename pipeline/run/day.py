@@ -616,12 +616,14 @@ def _report(
 
 
 def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
-    from pipeline.compare import propagated_uncertainty
+    from pipeline.compare import propagated_uncertainty, reduction_by_order, table1
     from pipeline.formats.outputs import day_summary
 
     summary = day_summary(day_in)
     if summary["model"]:
         summary["model"]["propagated_uncertainty"] = to_jsonable(propagated_uncertainty(day_in))
+    trend = reduction_by_order(table1(day_in)).astype(object)
+    summary["order_trend"] = to_jsonable(trend.where(trend.notna(), None).to_dict("records"))
     atomic_write_json(out_dir / "summary.json", summary)
 
 

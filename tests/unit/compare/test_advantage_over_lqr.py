@@ -8,20 +8,11 @@ import pandas as pd
 import pytest
 
 from pipeline.compare import ADVANTAGE_COLUMNS, modified_law_advantage
+from tests.builders.table1_rows import table1_row
 
 
 def _row(exc: str, law: str, order: float, floor: int, source: str, d: float, a: float, flags=""):
-    return {
-        "excitation": exc,
-        "excitation_scale": 0.25,
-        "law": law,
-        "order": order,
-        "floor": floor,
-        "source": source,
-        "disp_reduction_pct": d,
-        "acc_reduction_pct": a,
-        "flags": flags,
-    }
+    return table1_row(exc, law, order, floor, source, d, a, flags)
 
 
 def test_best_order_and_points_per_block_and_source() -> None:

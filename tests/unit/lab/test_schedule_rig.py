@@ -125,3 +125,22 @@ def test_only_trials_keeps_the_named_trials_with_their_sequence() -> None:
         only_trials(full, ["white-noise-id", "taft-none"])
     with pytest.raises(ConfigError, match="no trial named to keep"):
         only_trials(full, [])
+
+
+def test_the_paper_regime_schedule_lists_orders_1_to_5_at_eq17s_alpha() -> None:
+    """configs/lab-paper-regime.toml: the frame rig, the paper's command formulation, no
+    gain-margin requirement, one record at 0.861 kN with LQR and orders 1-5; an order
+    beyond the series' fifth is refused naming the key."""
+    path = ROOT / "configs" / "lab-paper-regime.toml"
+    s = load_schedule(path)
+    assert (s.rig_kind, s.command_formulation, s.min_gain_margin) == ("frame", "paper", 0.0)
+    assert s.controller_delay_samples == 0
+    assert s.excitations["el_centro"].target_peak_force_kN == 0.861
+    laws = [(t.law, t.order) for t in s.trials if t.kind == "earthquake"]
+    assert laws == [("none", None), ("lqr", None)] + [
+        ("modified_bang_bang", n) for n in range(1, 6)
+    ]
+    raw = _raw(path)
+    raw["trials"][-1]["order"] = 6
+    with pytest.raises(ConfigError, match=r"trials\[9\]\.order must be 1\.\.5, got 6"):
+        load_schedule(raw)

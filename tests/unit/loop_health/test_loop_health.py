@@ -266,6 +266,27 @@ def test_gain_times_c_divides_the_gain_margin_by_c(c: float) -> None:
         assert "gain margin" in flag.detail
 
 
+def test_a_gain_beyond_the_margin_is_an_unstable_loop() -> None:
+    """``unstable_loop`` exactly where the gain exceeds the margin (the identified
+    loop's dominant pole crosses the unit circle there), with the pole's numbers."""
+    model = _model()
+    K = _lqr_gain(model)
+    base = loop_health(_trial(gain_K=K), _kin(np.zeros(T.size)), model)
+    assert base is not None
+    assert not any(f.kind == "unstable_loop" for f in base.flags)
+    for c, unstable in ((0.98, False), (1.02, True)):
+        h = loop_health(_trial(gain_K=c * base.gain_margin * K), _kin(np.zeros(T.size)), model)
+        assert h is not None
+        flags = [f for f in h.flags if f.kind == "unstable_loop"]
+        assert bool(flags) == unstable
+        if unstable:
+            values = dict(flags[0].values)
+            assert values["pole_modulus"] > 1.0 and values["growth_per_s"] > 0.0
+            assert values["gain_margin"] == pytest.approx(1 / 1.02, rel=1e-6)
+            assert values["frequency_hz"] == pytest.approx(h.critical_hz, rel=0.02)
+            assert "unstable at rest" in flags[0].detail
+
+
 def test_velocity_chain_comes_from_the_channel_metadata() -> None:
     model = _model()
     K = _lqr_gain(model)

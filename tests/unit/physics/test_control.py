@@ -88,15 +88,17 @@ def test_series_coefficients() -> None:
     assert_allclose(series_coefficients(4), [1.0, 0.5, -1 / 8, 1 / 16, -5 / 128])
     assert_allclose(series_coefficients(3, y3_coefficient=3 / 16), [1.0, 0.5, -1 / 8, 3 / 16])
     # they are the binomial coefficients of sqrt(1 + y) = sum binom(1/2, k) y^k
-    binom = [math.prod(0.5 - j for j in range(k)) / math.factorial(k) for k in range(5)]
-    assert_allclose(series_coefficients(4), binom, rtol=1e-15)
+    binom = [math.prod(0.5 - j for j in range(k)) / math.factorial(k) for k in range(6)]
+    assert_allclose(series_coefficients(4), binom[:5], rtol=1e-15)
+    assert_allclose(series_coefficients(5), binom, rtol=1e-15)
+    assert series_coefficients(5)[5] == 7.0 / 256.0
     # and Eq. 16's products: 1/2 * 1/4 * 3/6 = 1/16 (not Eq. 19's 3/16)
     assert series_coefficients(3)[3] == 0.5 * 0.25 * 3 / 6
 
 
-@pytest.mark.parametrize("order", [0, 5, -1, 2.5])
+@pytest.mark.parametrize("order", [0, 6, -1, 2.5])
 def test_order_out_of_range(order) -> None:
-    with pytest.raises(ValueError, match=r"modified bang-bang order must be an integer 1\.\.4"):
+    with pytest.raises(ValueError, match=r"modified bang-bang order must be an integer 1\.\.5"):
         series_coefficients(order)
     with pytest.raises(ValueError, match="order"):
         ModifiedBangBang(b=[1.0], u_max_N=1.0, alpha=1.0, order=order)
@@ -115,26 +117,29 @@ def test_modified_approaches_bang_bang_where_series_converges() -> None:
     u_bb = BangBang(b=[1.0], u_max_N=u_max).force(z)
     err = {
         n: np.abs(ModifiedBangBang(b=[1.0], u_max_N=u_max, alpha=alpha, order=n).force(z) - u_bb)
-        for n in (1, 2, 3, 4)
+        for n in (1, 2, 3, 4, 5)
     }
     neg, pos = y < 0, y > 0
     # y < 0 (|v| < alpha): every term after the first is negative, p_N falls to sqrt(1+y)
     # from above, so the error falls strictly with every order, pointwise
     for n in (1, 2, 3):
         assert np.all(err[n + 1][neg] < err[n][neg])
+    # (order 4 is exact to rounding just below y = 0, where its next term is 1e-20)
+    resolved = neg & (err[4] > 1e-9 * u_max)
+    assert np.all(err[5][resolved] < err[4][resolved]) and np.all(err[5][neg] <= err[4][neg])
     # y > 0: the series alternates; odd orders undershoot u_max (3rd closer than 1st),
     # even orders overshoot and are clipped to exactly u_max = bang-bang
-    assert np.all(err[3][pos] < err[1][pos])
+    assert np.all(err[3][pos] < err[1][pos]) and np.all(err[5][pos] < err[3][pos])
     assert np.all(err[1][pos] > 0) and np.all(err[3][pos] > 0)
     assert np.max(err[2][pos]) == 0.0 and np.max(err[4][pos]) == 0.0
     # the mean error over the grid decreases with the order
-    means = [float(np.mean(err[n])) for n in (1, 2, 3, 4)]
+    means = [float(np.mean(err[n])) for n in (1, 2, 3, 4, 5)]
     assert means == sorted(means, reverse=True)
     # towards |y| = 1 the odd-order errors reach 1 - sqrt(2)/p_N(1) (grid ends short of it)
     assert_allclose(np.max(err[1][pos]) / u_max, 1 - math.sqrt(2) / 1.5, rtol=5e-3)
     assert_allclose(np.max(err[3][pos]) / u_max, 1 - math.sqrt(2) / 1.4375, rtol=1e-2)
     # but no order is close near v = 0, where the modified law is linear and bang-bang is not
-    assert all(np.max(err[n]) > 0.99 * u_max for n in (1, 2, 3, 4))
+    assert all(np.max(err[n]) > 0.99 * u_max for n in (1, 2, 3, 4, 5))
 
 
 @pytest.mark.parametrize(("order", "p_at_1"), [(2, 1.375), (4, 1.375 + 1 / 16 - 5 / 128)])

@@ -26,6 +26,7 @@ from pipeline.physics.loop import (
     break_row,
     brentq_all,
     discrete_loop,
+    dominant_pole,
     frequency_grid,
     law_margins,
     loop_margins,
@@ -56,7 +57,9 @@ def test_margin_checks_allow_the_rounding_of_the_linear_algebra() -> None:
     assert not below_margin(0.1, 0.0)
 
 
-@pytest.mark.parametrize(("order", "s_minus_one"), [(1, 0.5), (2, 0.375), (3, 0.3125)])
+@pytest.mark.parametrize(
+    ("order", "s_minus_one"), [(1, 0.5), (2, 0.375), (3, 0.3125), (4, 0.2734375), (5, 0.24609375)]
+)
 def test_small_signal_gain_of_the_modified_law(order: int, s_minus_one: float) -> None:
     b = np.array([1.0, -2.0, 3.0, 0.5, 0.1, -0.2])
     law = ModifiedBangBang(b=b, u_max_N=700.0, alpha=0.02, order=order)
@@ -134,6 +137,37 @@ def test_gain_margin_is_where_the_closed_loop_reaches_the_unit_circle() -> None:
     f_pole = abs(np.angle(poles[i])) / (2 * math.pi * dl.dt_s)
     assert f_pole == pytest.approx(m.critical_hz, rel=1e-6)
     assert np.max(np.abs(dl.closed_loop_poles(0.9 * m.gain_margin * g))) < 1.0
+
+
+def test_dominant_pole_crosses_the_unit_circle_at_the_gain_margin() -> None:
+    """A modified law's dominant pole: inside the unit circle below its gain margin,
+    outside above, at the critical frequency there; its growth rate is ln|z| / T, and
+    its sign agrees with the simulator's free response (decays at 0.8 GM, grows at
+    1.25 GM)."""
+    spec = _nominal_spec(VelocityChain())
+    b = _switching_row()
+    law = ModifiedBangBang(b=b, u_max_N=700.0, alpha=0.02, order=5)
+    m = law_margins(spec, law)
+    assert math.isfinite(m.gain_margin)
+    at_margin = dominant_pole(spec, dataclasses.replace(law, u_max_N=700.0 * m.gain_margin))
+    assert at_margin is not None
+    assert at_margin.modulus == pytest.approx(1.0, abs=1e-6)
+    assert at_margin.frequency_hz == pytest.approx(m.critical_hz, rel=1e-6)
+    below = dominant_pole(spec, dataclasses.replace(law, u_max_N=700.0 * 0.98 * m.gain_margin))
+    above = dominant_pole(spec, dataclasses.replace(law, u_max_N=700.0 * 1.02 * m.gain_margin))
+    assert below is not None and above is not None
+    assert below.modulus < 1.0 < above.modulus
+    assert above.growth_per_s == pytest.approx(math.log(above.modulus) * 500.0, rel=1e-12)
+    g = small_signal_gain(law)
+    assert g is not None
+    for c, grows in ((0.8, False), (1.25, True)):
+        force, h = _free_response(spec, c * m.gain_margin * g, 8.0)
+        early, _ = _band_rms(force, h, m.critical_hz, 1.0, 3.0)
+        late, _ = _band_rms(force, h, m.critical_hz, 5.0, 7.0)
+        assert (late > early) == grows
+    # no small-signal gain (plain bang-bang), no loop (no control): no pole
+    assert dominant_pole(spec, BangBang(b=b, u_max_N=700.0)) is None
+    assert dominant_pole(spec, NoControl()) is None
 
 
 def _switching_row() -> np.ndarray:

@@ -35,7 +35,7 @@ def test_grid_expands_orders_for_the_modified_law_only() -> None:
     ("table", "match"),
     [
         ({"laws": ["pid"]}, "unknown law 'pid'"),
-        ({"orders": [5]}, "orders: 5 is not in 1..4"),
+        ({"orders": [6]}, "orders: 6 is not in 1..5"),
         ({"peak_forces_kN": [1.0, 0.0]}, "peak_forces_kN must all be > 0"),
         ({"peak_force_kN": [1.0]}, "unknown key 'peak_force_kN'"),
         (

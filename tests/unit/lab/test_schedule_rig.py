@@ -134,7 +134,7 @@ def test_the_paper_regime_schedule_lists_orders_1_to_5_at_eq17s_alpha() -> None:
     path = ROOT / "configs" / "lab-paper-regime.toml"
     s = load_schedule(path)
     assert (s.rig_kind, s.command_formulation, s.min_gain_margin) == ("frame", "paper", 0.0)
-    assert s.controller_delay_samples == 0
+    assert (s.controller_rate_hz, s.controller_delay_samples, s.pre_start_s) == (800.0, 0, 6.0)
     assert s.excitations["el_centro"].target_peak_force_kN == 0.861
     laws = [(t.law, t.order) for t in s.trials if t.kind == "earthquake"]
     assert laws == [("none", None), ("lqr", None)] + [

@@ -11,7 +11,13 @@ import pandas as pd
 import pytest
 from numpy.testing import assert_allclose
 
-from pipeline.compare import CRITERIA_COLUMNS, TABLE1_COLUMNS, errors_table, table1
+from pipeline.compare import (
+    CRITERIA_COLUMNS,
+    ORDER_TREND_COLUMNS,
+    TABLE1_COLUMNS,
+    errors_table,
+    table1,
+)
 from pipeline.data import G_M_S2
 from pipeline.report import write_day_report
 from pipeline.report.interactive import asset_names, plotly_js
@@ -84,6 +90,7 @@ def tex_rows(tex: str) -> list[list[str]]:
 def test_files_written(report: tuple[Path, list[Path]]) -> None:
     out, paths = report
     want = {out / "index.html", out / "table1.csv", out / "table1.tex", out / "criteria.csv"}
+    want |= {out / "order_trend.csv"}
     want |= {out / "trials" / f"{s}.html" for s in STEMS}
     want |= {out / n for n in asset_names().values()}  # the plots' scripts
     assert {p.resolve() for p in paths} == {p.resolve() for p in want}
@@ -399,7 +406,10 @@ def test_errors_table_in_html(index: str) -> None:
 def test_empty_day(tmp_path: Path) -> None:
     day = replace(make_day_input(specs=()).day, model=None, provenance={}, validation={})
     paths = write_day_report(tmp_path, day)
-    assert [p.name for p in paths] == ["table1.csv", "table1.tex", "criteria.csv", "index.html"]
+    assert [p.name for p in paths] == [
+        "table1.csv", "table1.tex", "criteria.csv", "order_trend.csv", "index.html"
+    ]  # fmt: skip
+    assert list(pd.read_csv(tmp_path / "order_trend.csv").columns) == list(ORDER_TREND_COLUMNS)
     html = (tmp_path / "index.html").read_text(encoding="utf-8")
     assert "No processed earthquake trials" in html and "No model was identified" in html
     assert "None: no controlled earthquake trial with an uncontrolled reference" in html

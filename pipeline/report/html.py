@@ -758,7 +758,9 @@ def write_day_report(
         trials=trials,
         loop_trials=[t for t in trials if t["loop_health"] is not None],
         advantage_rows=day_advantage_rows(t1),
-        order_trend=order_trend_blocks(t1),
+        order_trend=order_trend_blocks(
+            t1, {t["stem"]: t["loop_health"]["gain_margin"] for t in trials if t["loop_health"]}
+        ),
         design_study=design_study(),
         failed=[t for t in trials if t["status"] != "processed"],
         model=model,

@@ -10,6 +10,7 @@ unstable from its data (Table 1 marks ``limit_cycle`` or ``unstable_loop``) says
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import pandas as pd
 
@@ -36,11 +37,14 @@ def _force_pair(rows: pd.DataFrame) -> str:
     return " / ".join(out)
 
 
-def order_trend_blocks(table1: pd.DataFrame) -> list[dict[str, object]]:
+def order_trend_blocks(
+    table1: pd.DataFrame, gain_margins: Mapping[str, str] | None = None
+) -> list[dict[str, object]]:
     """The section's tables, formatted for the page: per block its ``excitation``,
     ``scale``, the floors shown (top first) and ``rows`` (law label, per floor the
     displacement and acceleration reductions ``"exp / sim"``, the peak force, the
-    status text)."""
+    trial's identified gain margin as loop health gives it, ``gain_margins`` by stem,
+    and the status text)."""
     trend = reduction_by_order(table1)
     blocks: list[dict[str, object]] = []
     for (exc, scale), block in trend.groupby(["excitation", "excitation_scale"], sort=False):
@@ -60,6 +64,7 @@ def order_trend_blocks(table1: pd.DataFrame) -> list[dict[str, object]]:
                 status.append("flagged")
             rows.append({"stem": str(stem), "law": law, "cells": cells,
                          "force": _force_pair(trial[trial["floor"] == floors[0]]),
+                         "gain_margin": (gain_margins or {}).get(str(stem), "-"),
                          "status": ", ".join(status),
                          "unstable": bool(trial["unstable"].any())})  # fmt: skip
         blocks.append({"excitation": str(exc), "scale": f"{float(scale):g}", "floors": floors,

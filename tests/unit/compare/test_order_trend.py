@@ -102,7 +102,7 @@ def test_unstable_from_the_marks_of_any_cell_of_the_trial() -> None:
 
 def test_empty_and_page_blocks() -> None:
     assert list(reduction_by_order(pd.DataFrame()).columns) == list(ORDER_TREND_COLUMNS)
-    blocks = order_trend_blocks(_table1())
+    blocks = order_trend_blocks(_table1(), {"07-mbb4": "0.93"})
     assert len(blocks) == 1 and blocks[0]["floors"] == [3, 1]
     rows = blocks[0]["rows"]
     assert isinstance(rows, list)
@@ -115,3 +115,4 @@ def test_empty_and_page_blocks() -> None:
     assert rows[1]["cells"][:2] == ["38.7 / 38.3", "32.1 / 31.4"]  # top floor, exp / sim
     assert rows[1]["force"] == "0.870 / 0.861"
     assert rows[3]["unstable"] and rows[3]["status"] == "unstable (from the data)"
+    assert rows[3]["gain_margin"] == "0.93" and rows[1]["gain_margin"] == "-"

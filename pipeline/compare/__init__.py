@@ -39,6 +39,7 @@ from pipeline.compare.marks import (
     table1_marks,
     topic_cells,
 )
+from pipeline.compare.order_trend import ORDER_TREND_COLUMNS, reduction_by_order
 from pipeline.compare.peaks import (
     TABLE1_COLUMNS,
     TABLE1_INTERVAL_COLUMNS,
@@ -61,6 +62,7 @@ __all__ = [
     "ERRORS_COLUMNS",
     "LAW_ZERO",
     "LAW_ZERO_COLUMNS",
+    "ORDER_TREND_COLUMNS",
     "PEAK_COLUMNS",
     "REPEAT_COLUMNS",
     "TABLE1_COLUMNS",
@@ -77,6 +79,7 @@ __all__ = [
     "normalised_errors",
     "peaks_table",
     "propagated_uncertainty",
+    "reduction_by_order",
     "repeat_marks",
     "table1",
     "table1_groups",

@@ -25,7 +25,7 @@ import math
 
 import pandas as pd
 
-from pipeline.compare.peaks import FLAGS_COLUMN, INTERVAL_SIGMAS
+from pipeline.compare.peaks import INTERVAL_SIGMAS, any_marked
 
 __all__ = [
     "ADVANTAGE_COLUMNS",
@@ -131,9 +131,7 @@ def modified_law_advantage(table1: pd.DataFrame) -> pd.DataFrame:
         la = _value(first, "acc_reduction_pct")
         od, bd, rd = _best(mbb, "disp_reduction_pct") if not mbb.empty else (None, math.nan, None)
         oa, ba, ra = _best(mbb, "acc_reduction_pct") if not mbb.empty else (None, math.nan, None)
-        used = pd.concat([lqr, mbb])
-        marks = used[FLAGS_COLUMN]  # NaN (read back from CSV) or "" when clean
-        flagged = bool((marks.notna() & marks.astype(str).str.len().gt(0)).any())
+        flagged = any_marked(pd.concat([lqr, mbb]))
         source = str(key[2])
         ud = margin_uncertainty(first, rd, "disp_reduction_pct", source)
         ua = margin_uncertainty(first, ra, "acc_reduction_pct", source)

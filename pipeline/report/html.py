@@ -44,6 +44,7 @@ from pipeline.report.layout import (
     table_notes,
 )
 from pipeline.report.model_section import model_context
+from pipeline.report.order_trend import order_trend_blocks
 from pipeline.version import __version__
 
 log = logging.getLogger(__name__)
@@ -706,7 +707,8 @@ def write_day_report(
     Returns
     -------
     list of pathlib.Path
-        The files written: ``table1.csv``, ``table1.tex``, ``criteria.csv``, the
+        The files written: ``table1.csv``, ``table1.tex``, ``criteria.csv``,
+        ``order_trend.csv``, the
         plotting scripts ``assets/*.js`` (with ``plots``), ``trials/<stem>.html`` per
         trial, ``index.html`` (last).
     """
@@ -737,7 +739,9 @@ def write_day_report(
     written += _write_tables(out_dir, {"table1.csv": csv_text(t1),
                                        "table1.tex": table1_tex(blocks, day.day, piston),
                                        "criteria.csv": csv_text(criteria),
-                                       "margin_over_lqr.csv": csv_text(advantage)})  # fmt: skip
+                                       "margin_over_lqr.csv": csv_text(advantage),
+                                       "order_trend.csv": csv_text(compare.reduction_by_order(t1))
+                                       })  # fmt: skip
 
     feedback = str(day.settings.get("feedback", "unknown"))
     common = {
@@ -774,6 +778,9 @@ def write_day_report(
         advantage_rows=day_advantage_rows(t1),
         law_zero=law_zero_context(day),
         repeats=bool((t1["n_runs"] > 1).any()) if len(t1) else False,
+        order_trend=order_trend_blocks(
+            t1, {t["stem"]: t["loop_health"]["gain_margin"] for t in trials if t["loop_health"]}
+        ),
         design_study=design_study(),
         shapley_study=shapley_study(),
         failed=[t for t in trials if t["status"] != "processed"],

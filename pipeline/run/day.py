@@ -619,7 +619,12 @@ def _report(
 
 
 def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
-    from pipeline.compare import modified_law_advantage, propagated_uncertainty, table1
+    from pipeline.compare import (
+        modified_law_advantage,
+        propagated_uncertainty,
+        reduction_by_order,
+        table1,
+    )
     from pipeline.formats.outputs import day_summary
 
     summary = day_summary(day_in)
@@ -627,6 +632,8 @@ def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
     if summary["model"]:
         summary["model"]["propagated_uncertainty"] = to_jsonable(propagated_uncertainty(day_in, t1))
     summary["margin_over_lqr"] = to_jsonable(modified_law_advantage(t1).to_dict("records"))
+    trend = reduction_by_order(t1).astype(object)
+    summary["order_trend"] = to_jsonable(trend.where(trend.notna(), None).to_dict("records"))
     atomic_write_json(out_dir / "summary.json", summary)
 
 

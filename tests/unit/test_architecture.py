@@ -171,6 +171,7 @@ def test_physics_and_formats_import_no_stage() -> None:
         "pipeline.physics",
         "pipeline.formats",
         "pipeline.data",
+        "pipeline.flag_kinds",
         "pipeline.io",
         "pipeline.memory",
         "pipeline.response",

@@ -10,6 +10,7 @@ across messages; anything that vectorised decoder does not handle falls back to
 
 from __future__ import annotations
 
+import itertools
 import json
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -137,9 +138,40 @@ def _joined(payloads: Sequence[bytes], pad: int) -> tuple[bytes | bytearray, int
     return joined, len(joined) - pad, np.cumsum(lens)
 
 
-def _decode_pb_vectorized(
-    payloads: Sequence[bytes],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+def _strided_runs(start: np.ndarray, length: np.ndarray) -> list[int]:
+    """Where the runs of segments ``buf[start:start + length]`` begin, and their count
+    last: within a run every segment is as long as the first and as far from the one
+    before as the second is from the first, so that a run is one strided view."""
+    m = start.size
+    new = np.zeros(m, dtype=bool)
+    new[:1] = True
+    new[1:] = length[1:] != length[:-1]
+    if m > 2:
+        step = np.diff(start)
+        new[2:] |= step[1:] != step[:-1]
+    return [*np.flatnonzero(new).tolist(), m]
+
+
+def _gathered_doubles(buf: np.ndarray, start: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """The little-endian doubles in the segments ``buf[start:start + length]`` (bytes,
+    multiples of 8), concatenated in order: one strided copy per run of equally long,
+    equally spaced segments (a topic's blocks are usually all alike), not one per
+    segment."""
+    out = np.empty(int(length.sum()), dtype=np.uint8)
+    runs = _strided_runs(start, length)
+    pos = 0
+    for i, j in itertools.pairwise(runs):
+        ln, rows = int(length[i]), j - i
+        step = int(start[i + 1] - start[i]) if rows > 1 else ln
+        view = np.lib.stride_tricks.as_strided(
+            buf[int(start[i]) :], shape=(rows, ln), strides=(step, 1), writeable=False
+        )
+        out[pos : pos + rows * ln].reshape(rows, ln)[...] = view  # no temporary
+        pos += rows * ln
+    return out.view("<f8").astype(np.float64, copy=False)
+
+
+def _decode_pb_vectorized(payloads: Sequence[bytes]) -> tuple[np.ndarray, ...] | None:
     """Decode all of a topic's protobuf blocks at once, field by field across messages.
 
     Handles any field order, omitted (zero) fields and unknown varint or
@@ -147,11 +179,26 @@ def _decode_pb_vectorized(
     for anything else: multi-byte tags, fixed-width fields, unpacked or repeated
     ``values`` segments, malformed messages. Returns ``(t0, period, seq, count, values)``.
     """
-    m = len(payloads)
     joined, n_joined, ends = _joined(payloads, 16)
-    pos = np.empty_like(ends)
-    pos[:1] = 0
-    pos[1:] = ends[:-1]
+    starts = np.empty_like(ends)
+    starts[:1] = 0
+    starts[1:] = ends[:-1]
+    return _decode_pb_at(joined, n_joined, starts, ends)
+
+
+def _decode_pb_at(
+    joined: bytes | bytearray,
+    n_joined: int,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    *,
+    gather: bool = True,
+) -> tuple[np.ndarray, ...] | None:
+    """:func:`_decode_pb_vectorized` of the messages ``joined[starts:ends]`` (the buffer
+    padded by >= 16 bytes beyond ``n_joined``); with ``gather=False`` the values are
+    not gathered: ``(t0, period, seq, count, values_start, values_bytes)``."""
+    m = starts.size
+    pos = starts.copy()
     buf = np.frombuffer(joined, dtype=np.uint8)
     t0 = np.zeros(m, dtype=np.uint64)
     per = np.zeros(m, dtype=np.uint64)
@@ -196,17 +243,13 @@ def _decode_pb_vectorized(
         pos[act] = p
     else:
         return None
-    if (vlen % 8).any():
+    if (vlen % 8).any() or seq.max(initial=0) >= np.uint64(_I64):
         return None
-    mv = memoryview(joined)
+    t0i, peri, seqi = t0.view(np.int64), per.view(np.int64), seq.view(np.int64)
+    if not gather:
+        return t0i, peri, seqi, vlen >> 3, vstart, vlen
     has = np.nonzero(vlen)[0]
-    vs = vstart[has].tolist()
-    ve = (vstart[has] + vlen[has]).tolist()
-    data = b"".join([mv[a:b] for a, b in zip(vs, ve, strict=True)])
-    values = np.frombuffer(data, dtype="<f8").astype(np.float64, copy=False)
-    if seq.max(initial=0) >= np.uint64(_I64):
-        return None
-    return t0.view(np.int64), per.view(np.int64), seq.view(np.int64), vlen >> 3, values
+    return t0i, peri, seqi, vlen >> 3, _gathered_doubles(buf, vstart[has], vlen[has])
 
 
 def decode_pb_blocks(log_times: Sequence[int], payloads: Sequence[bytes]) -> Blocks:
@@ -216,6 +259,49 @@ def decode_pb_blocks(log_times: Sequence[int], payloads: Sequence[bytes]) -> Blo
         if fast is not None:
             t0a, pera, seqa, cnta, values = fast
             return Blocks(t0a, pera, seqa, cnta, values, ())
+    return _decode_pb_one_by_one(log_times, payloads)
+
+
+def decode_pb_topics(
+    topics: Sequence[tuple[Sequence[int], Sequence[bytes]]],
+) -> list[Blocks] | None:
+    """:func:`decode_pb_blocks` of each topic's ``(log_times, payloads)``, all in one
+    vectorised pass over the topics' messages joined (a copy of their payloads); None
+    when that pass does not handle every message (decode them topic by topic then)."""
+    if not topics or not all(payloads for _, payloads in topics):
+        return None
+    parts, ends, base = [], [], 0
+    for _, payloads in topics:
+        packed, n, topic_ends = _joined(payloads, 0)
+        parts.append(memoryview(packed)[:n])
+        ends.append(topic_ends + base)
+        base += n
+    joined = b"".join([*parts, bytes(16)])
+    del parts
+    all_ends = np.concatenate(ends)
+    starts = np.empty_like(all_ends)
+    starts[:1] = 0
+    starts[1:] = all_ends[:-1]
+    fast = _decode_pb_at(joined, base, starts, all_ends, gather=False)
+    if fast is None:
+        return None
+    t0, per, seq, _, vstart, vlen = fast
+    buf = np.frombuffer(joined, dtype=np.uint8)
+    out: list[Blocks] = []
+    i = 0
+    for topic_ends in ends:
+        j = i + topic_ends.size
+        start, length = vstart[i:j], vlen[i:j]
+        has = np.nonzero(length)[0]
+        values = _gathered_doubles(buf, start[has], length[has])
+        out.append(
+            Blocks(t0[i:j].copy(), per[i:j].copy(), seq[i:j].copy(), length >> 3, values, ())
+        )
+        i = j
+    return out
+
+
+def _decode_pb_one_by_one(log_times: Sequence[int], payloads: Sequence[bytes]) -> Blocks:
     t0s: list[int] = []
     pers: list[int] = []
     seqs: list[int] = []

@@ -43,6 +43,7 @@ class Payloads(Sequence[bytes]):
         self._buf = bytearray()
         self._ends = array("q")  # one past each payload's last byte
         self._padded = False
+        self._pad = 0  # zero bytes after the last payload
 
     def extend(self, buf: bytes, starts: list[int], ends: list[int]) -> None:
         """Append the payloads ``buf[a:e]`` for ``a, e`` in ``starts, ends``."""
@@ -55,16 +56,22 @@ class Payloads(Sequence[bytes]):
                 out.append(len(dst))
 
     def packed(self, pad: int) -> tuple[bytearray, int, list[int]]:
-        """The payloads end to end followed by ``pad`` zero bytes, their total size and
-        where each ends; no more payloads can be added afterwards."""
+        """The payloads end to end followed by at least ``pad`` zero bytes, their total
+        size and where each ends; no more payloads can be added afterwards."""
         n = self._ends[-1] if self._ends else 0
-        if not self._padded:
-            self._buf += bytes(pad)
-            self._padded = True
+        self._padded = True
+        if pad > self._pad:
+            self._buf += bytes(pad - self._pad)
+            self._pad = pad
         return self._buf, n, self._ends.tolist()
 
     def __len__(self) -> int:
         return len(self._ends)
+
+    @property
+    def n_bytes(self) -> int:
+        """The payloads' total size in bytes."""
+        return self._ends[-1] if self._ends else 0
 
     @overload
     def __getitem__(self, i: int) -> bytes: ...

@@ -31,8 +31,9 @@ import dataclasses
 import hashlib
 import mmap
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +51,7 @@ from pipeline.data import (
 )
 from pipeline.formats.raw import (
     DAQ_PREFIX,
+    ENCODING_PROTOBUF,
     EVENTS_TOPIC,
     FORCE_CMD_TOPIC,
     META_TRIAL,
@@ -58,9 +60,15 @@ from pipeline.formats.raw import (
     required_daq_channels,
 )
 from pipeline.ingest.assemble import AssemblyError, Series, assemble_topic, to_channel
-from pipeline.ingest.decode import DECODERS, Blocks, decode_events
+from pipeline.ingest.decode import (
+    DECODERS,
+    Blocks,
+    decode_events,
+    decode_pb_blocks,
+    decode_pb_topics,
+)
 from pipeline.ingest.errors import IngestError
-from pipeline.ingest.framing import FileScan, scan_file
+from pipeline.ingest.framing import FileScan, Payloads, scan_file
 from pipeline.ingest.metadata import (
     TrialRecords,
     checked_channel_info,
@@ -129,11 +137,17 @@ class _Decoded:
     flags: list[QualityFlag]
 
 
-def _decode_topic(
+#: The payload bytes of the protobuf topics decoded in one pass
+#: (:func:`~pipeline.ingest.decode.decode_pb_topics`): a copy of at most this much is
+#: made on top of the payloads; a long run's topics go a few at a time.
+DECODE_BATCH_BYTES = 1 << 20
+
+
+def _topic_messages(
     topic: str, cids: list[int], scan: FileScan
-) -> tuple[Blocks | None, list[QualityFlag]]:
-    """One sample topic decoded with its first channel's encoding (None: dropped), and
-    its flags. Its messages are taken out of ``scan``: they are freed on return."""
+) -> tuple[str | None, tuple[Sequence[int], Sequence[bytes]], list[QualityFlag]]:
+    """One sample topic's encoding (None: dropped), its first channel's messages and its
+    flags. The messages are taken out of ``scan``: they are freed once decoded."""
     messages: list[tuple[Sequence[int], Sequence[bytes]]]
     messages = [scan.messages.pop(c, ([], [])) for c in cids]
     ch = scan.channels[cids[0]]
@@ -146,8 +160,7 @@ def _decode_topic(
                 detail=f"{len(cids)} channels on one topic; only the first is read",
             )
         )
-    dec = DECODERS.get(ch.message_encoding)
-    if dec is None:
+    if ch.message_encoding not in DECODERS:
         flags.append(
             QualityFlag(
                 FlagKind.DECODE_ERROR,
@@ -155,34 +168,81 @@ def _decode_topic(
                 detail=f"unsupported message encoding {ch.message_encoding!r}; topic dropped",
             )
         )
-        return None, flags
-    log_times, payloads = messages[0]
-    del messages
+        return None, ([], []), flags
+    return ch.message_encoding, messages[0], flags
+
+
+def _decoded(topic: str, decode: Callable[[], Blocks], flags: list[QualityFlag]) -> Blocks | None:
+    """``decode()``, or None with a ``decode_error`` flag added to ``flags``."""
     try:
-        return dec(log_times, payloads), flags
+        return decode()
     except ValueError as exc:
         flags.append(QualityFlag(FlagKind.DECODE_ERROR, topic, detail=f"{exc}; topic dropped"))
-        return None, flags
+        return None
+
+
+def _pb_batches(
+    pending: list[tuple[str, tuple[Sequence[int], Sequence[bytes]]]],
+) -> Iterator[list[tuple[str, tuple[Sequence[int], Sequence[bytes]]]]]:
+    """The protobuf topics in batches of at most :data:`DECODE_BATCH_BYTES` of payload
+    (a topic larger than that alone)."""
+    batch: list[tuple[str, tuple[Sequence[int], Sequence[bytes]]]] = []
+    size = 0
+    for item in pending:
+        n = _payload_bytes(item[1][1])
+        if batch and size + n > DECODE_BATCH_BYTES:
+            yield batch
+            batch, size = [], 0
+        batch.append(item)
+        size += n
+    if batch:
+        yield batch
+
+
+def _payload_bytes(payloads: Sequence[bytes]) -> int:
+    return payloads.n_bytes if isinstance(payloads, Payloads) else sum(map(len, payloads))
 
 
 def _decode_topics(scan: FileScan, by_topic: Mapping[str, list[int]]) -> _Decoded:
     """Decode every sample topic with its channel's encoding (the first channel of a
     topic); a topic that cannot be decoded is dropped with a flag. The messages are
-    taken out of ``scan`` topic by topic, each topic's payloads freed once decoded;
-    none are left in it afterwards."""
-    blocks: dict[str, Blocks] = {}
+    taken out of ``scan``, the protobuf topics a batch at a time (decoded in one pass),
+    each batch's payloads freed once decoded; none are left in it afterwards."""
+    blocks: dict[str, Blocks | None] = {}
     chan_md: dict[str, dict[str, str]] = {}
-    flags: list[QualityFlag] = []
+    flags: dict[str, list[QualityFlag]] = {}
+    pending: list[tuple[str, tuple[Sequence[int], Sequence[bytes]]]] = []
     for topic, cids in sorted(by_topic.items()):
         if topic == EVENTS_TOPIC:
             continue
-        blk, topic_flags = _decode_topic(topic, cids, scan)
-        flags += topic_flags
-        if blk is not None:
-            blocks[topic] = blk
-            chan_md[topic] = dict(scan.channels[cids[0]].metadata)
+        encoding, messages, flags[topic] = _topic_messages(topic, cids, scan)
+        if encoding is None:
+            continue
+        chan_md[topic] = dict(scan.channels[cids[0]].metadata)
+        blocks[topic] = None  # its place in topic order
+        if encoding == ENCODING_PROTOBUF:
+            pending.append((topic, messages))
+        else:
+            blocks[topic] = _decoded(topic, partial(DECODERS[encoding], *messages), flags[topic])
     scan.messages.clear()  # the events' (decoded already), those without a channel record
-    return _Decoded(blocks, chan_md, flags)
+    batches = list(_pb_batches(pending))
+    pending.clear()
+    while batches:
+        batch = batches.pop(0)  # its payloads freed once decoded
+        together = decode_pb_topics([m for _, m in batch])
+        for k, (topic, m) in enumerate(batch):
+            blocks[topic] = (
+                together[k]
+                if together is not None
+                else _decoded(topic, partial(decode_pb_blocks, *m), flags[topic])
+            )
+        del batch, together, m
+    kept = {topic: blk for topic, blk in blocks.items() if blk is not None}
+    return _Decoded(
+        kept,
+        {t: md for t, md in chan_md.items() if t in kept},
+        [f for topic_flags in flags.values() for f in topic_flags],
+    )
 
 
 def _unreadable_flags(

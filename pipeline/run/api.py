@@ -132,7 +132,7 @@ def _current(
     """``(source key, result if the outputs are current)`` for a day."""
     from pipeline.run.manifest import is_current, source_key
 
-    key = source_key(day_dir, config)
+    key = source_key(day_dir, config, out_dir)
     if is_current(out_dir, key):
         return key, DayResult.load(out_dir)
     return key, None

@@ -20,6 +20,8 @@ import json
 import logging
 import os
 import pickle
+import re
+import sys
 import tempfile
 from collections.abc import Collection
 from dataclasses import dataclass
@@ -46,16 +48,46 @@ __all__ = [
 _DEPENDENCIES = ("numpy", "scipy", "pandas", "pyarrow", "numba", "matplotlib", "rerun-sdk", "mcap")
 
 
-def _dependency_versions() -> list[str]:
-    from importlib import metadata
+def _normalised(name: str) -> str:
+    """A distribution's name as its ``.dist-info`` folder spells it (PEP 503, PEP 427)."""
+    return re.sub(r"[-_.]+", "_", name).lower()
 
-    out = []
-    for name in _DEPENDENCIES:
+
+def _dependency_versions() -> list[str]:
+    """``name==version`` of each of :data:`_DEPENDENCIES`, as the first
+    ``<name>-<version>.dist-info`` (or ``.egg-info``) folder on ``sys.path`` names it:
+    the distribution ``importlib.metadata`` would find, read from one directory listing
+    a path entry instead of its metadata files (the warm path stays fast)."""
+    wanted = {_normalised(name): name for name in _DEPENDENCIES}
+    found: dict[str, str] = {}
+    for entry in sys.path:
         try:
-            out.append(f"{name}=={metadata.version(name)}")
-        except metadata.PackageNotFoundError:
-            out.append(f"{name}==absent")
-    return out
+            names = os.listdir(entry or ".")
+        except OSError:
+            continue
+        for folder in names:
+            stem, dot, suffix = folder.rpartition(".")
+            if not dot or suffix not in ("dist-info", "egg-info"):
+                continue
+            name, dash, version = stem.partition("-")
+            key = _normalised(name)
+            if dash and key in wanted and key not in found:
+                found[key] = version.partition("-")[0]  # an egg-info's "-py3.11" goes
+    return [f"{wanted[key]}=={found.get(key, 'absent')}" for key in wanted]
+
+
+def _source_files(root: Path) -> list[tuple[str, str]]:
+    """``(path relative to root, absolute path)`` of the package's sources and
+    templates (``.py``, ``.jinja``, ``.css``), sorted by relative path."""
+    out = []
+    for folder, dirs, files in os.walk(root):
+        dirs[:] = [d for d in dirs if d != "__pycache__"]
+        rel_folder = os.path.relpath(folder, root)
+        for name in files:
+            if name.endswith((".py", ".jinja", ".css")):
+                rel = name if rel_folder == "." else os.path.join(rel_folder, name)
+                out.append((rel, os.path.join(folder, name)))
+    return sorted(out, key=lambda pair: Path(pair[0]).parts)
 
 
 @lru_cache(maxsize=1)
@@ -65,10 +97,10 @@ def code_version() -> str:
     root = Path(__file__).parent.parent  # the package folder, pipeline/
     h = hashlib.sha256(__version__.encode())
     h.update("\n".join(_dependency_versions()).encode())
-    for p in sorted(root.rglob("*")):
-        if p.suffix in (".py", ".jinja", ".css") and "__pycache__" not in p.parts:
-            h.update(str(p.relative_to(root)).encode())
-            h.update(p.read_bytes())
+    for rel, path in _source_files(root):
+        h.update(rel.encode())
+        with open(path, "rb") as f:
+            h.update(f.read())
     return h.hexdigest()[:16]
 
 

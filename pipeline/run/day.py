@@ -50,7 +50,7 @@ from pipeline.io import atomic_write_json, to_jsonable
 from pipeline.physics.recorded_controller import shows_piston_force
 from pipeline.run.cache import StageCache, code_version, make_key
 from pipeline.run.executors import WRITE_FAULT_ERRNOS, Executor, SerialExecutor, raise_write_fault
-from pipeline.run.folders import CACHE_DIR, file_size, input_hashes, stem
+from pipeline.run.folders import CACHE_DIR, file_size, input_hash_records, input_hashes, stem
 from pipeline.run.jobs import (
     ReconstructedTrial,
     ReconstructJob,
@@ -734,6 +734,7 @@ def process(
         cache_entries=sorted(
             [*_cache_used(recon, ident, resim), *(f"loop_health/{k}" for k in health.keys)]
         ),
+        inputs=input_hash_records(day_dir, files),
     )
     day.bar.close()
     computed = {

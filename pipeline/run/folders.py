@@ -6,8 +6,9 @@ Output paths come from the raw files' names (:func:`stem`), never from metadata 
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from pipeline.io import sha256_file
 
@@ -16,14 +17,22 @@ __all__ = [
     "absolute",
     "check_out_dir",
     "day_files",
+    "file_identity",
+    "file_sha256",
     "file_size",
+    "input_hash_records",
     "input_hashes",
     "links_out",
+    "remember_input_hashes",
     "stem",
 ]
 
 #: The stage cache's folder inside a day's output folder.
 CACHE_DIR = ".cache"
+
+#: The files hashed (or recorded hashed, :func:`remember_input_hashes`) in this
+#: process: absolute path -> (:func:`file_identity` when hashed, hex SHA-256).
+_SHA256_BY_PATH: dict[str, tuple[tuple[int, ...], str]] = {}
 
 
 def absolute(path: str | os.PathLike[str]) -> Path:
@@ -76,14 +85,62 @@ def check_out_dir(day_dir: Path, out_dir: Path) -> None:
         raise ValueError(f"output folder {out_dir} is inside the raw day folder {day_dir}")
 
 
+def file_identity(path: str | os.PathLike[str]) -> tuple[int, ...]:
+    """What changes whenever a file's content can have: its device, inode, size, and
+    modification and status-change times in ns (a write, a rename onto it or a restored
+    modification time all set the status-change time, which no program can set back)."""
+    st = os.stat(path)
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """Hex SHA-256 of the file at ``path``, read once while its :func:`file_identity`
+    stays what it was when it was hashed (in this process, or by the run whose
+    manifest recorded it: :func:`remember_input_hashes`)."""
+    key = os.path.abspath(path)
+    identity = file_identity(key)
+    known = _SHA256_BY_PATH.get(key)
+    if known is not None and known[0] == identity:
+        return known[1]
+    digest = sha256_file(key)
+    _SHA256_BY_PATH[key] = (identity, digest)
+    return digest
+
+
+def _truth_files(day_dir: Path) -> list[Path]:
+    truth_dir = day_dir / "truth"
+    return [p for p in sorted(truth_dir.iterdir()) if p.is_file()] if truth_dir.is_dir() else []
+
+
 def input_hashes(day_dir: Path, files: Sequence[Path]) -> tuple[dict[str, str], dict[str, str]]:
     """``(raw file name -> SHA-256, truth file name -> SHA-256)``; no truth: ``{}``. A
-    symbolic link out of the day folder is keyed by its text (its target is never read)."""
-    hashes = {p.name: ("link:" + os.readlink(p)) if links_out(p) else sha256_file(p) for p in files}
-    truth_dir = day_dir / "truth"
-    truth = (
-        {p.name: sha256_file(p) for p in sorted(truth_dir.iterdir()) if p.is_file()}
-        if truth_dir.is_dir()
-        else {}
-    )
+    symbolic link out of the day folder is keyed by its text (its target is never read).
+    A file is hashed once while it stays unchanged (:func:`file_sha256`)."""
+    hashes = {p.name: ("link:" + os.readlink(p)) if links_out(p) else file_sha256(p) for p in files}
+    truth = {p.name: file_sha256(p) for p in _truth_files(day_dir)}
     return hashes, truth
+
+
+def input_hash_records(day_dir: Path, files: Sequence[Path]) -> dict[str, list[Any]]:
+    """The day's input files hashed in this process, as a manifest records them:
+    absolute path -> ``[*file_identity, sha256]``."""
+    paths = [os.path.abspath(p) for p in [*files, *_truth_files(day_dir)] if not links_out(p)]
+    known = _SHA256_BY_PATH
+    return {p: [*known[p][0], known[p][1]] for p in paths if p in known}
+
+
+def remember_input_hashes(records: Mapping[str, Any] | Any) -> None:
+    """Take the hashes a manifest recorded (:func:`input_hash_records`) as known: a
+    file whose identity is still the recorded one is not read again. Malformed
+    records are ignored."""
+    if not isinstance(records, Mapping):
+        return
+    for path, rec in records.items():
+        if (
+            isinstance(path, str)
+            and isinstance(rec, list)
+            and len(rec) == 6
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in rec[:5])
+            and isinstance(rec[5], str)
+        ):
+            _SHA256_BY_PATH.setdefault(path, (tuple(rec[:5]), rec[5]))

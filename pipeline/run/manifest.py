@@ -1,13 +1,16 @@
 """A day's ``manifest.json``: what made its outputs, and the outputs as they were written.
 
 The manifest records the day's keys (the raw files' and truth files' hashes, the
-config, the code version) and every output file written with its size and
-modification time. A run whose keys match and whose outputs are all as recorded
-returns at once (:func:`is_current`). The manifest is removed before a run writes
-anything (:func:`open_outputs`) and written last (:func:`record_outputs`), so a run
-killed at any point (SIGKILL included) leaves no manifest, and the next run redoes the
-day from the stage cache. Files a previous run wrote that this run does not (a trial
-removed from the day) are deleted (:func:`remove_stale`).
+config, the code version), every output file written with its size and
+modification time, and the input files' hashes with the files' identities (inode,
+size, modification and status-change times: :func:`pipeline.run.folders.file_sha256`),
+so that the next run reads an unchanged raw file only to process it. A run whose keys
+match and whose outputs are all as recorded returns at once (:func:`is_current`). The
+manifest is removed before a run writes anything (:func:`open_outputs`) and written
+last (:func:`record_outputs`), so a run killed at any point (SIGKILL included) leaves
+no manifest, and the next run redoes the day from the stage cache. Files a previous
+run wrote that this run does not (a trial removed from the day) are deleted
+(:func:`remove_stale`).
 
 One run at a time writes an output folder: :func:`output_lock` holds an exclusive
 ``flock`` on ``<out>/.lock`` while a run (or ``shaketable cache prune``) works in it.
@@ -27,7 +30,7 @@ import os
 import shutil
 import socket
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -36,7 +39,7 @@ from pipeline.config import PipelineConfig
 from pipeline.errors import UsageError
 from pipeline.io import atomic_write_json, safe_join, sha256_file
 from pipeline.run.cache import PruneResult, code_version, make_key, prune
-from pipeline.run.folders import CACHE_DIR, day_files, input_hashes
+from pipeline.run.folders import CACHE_DIR, day_files, input_hashes, remember_input_hashes
 
 log = logging.getLogger(__name__)
 
@@ -117,10 +120,16 @@ def _config_fingerprint(config: PipelineConfig | str | Path | None) -> str:
         return f"unreadable:{config}"  # load_config reports it
 
 
-def source_key(day_dir: Path, config: PipelineConfig | str | Path | None) -> str:
+def source_key(
+    day_dir: Path, config: PipelineConfig | str | Path | None, out_dir: Path | None = None
+) -> str:
     """The key of what a day's outputs are made from: its name (the report says which
     day it is), raw and truth files, the config (as given, not loaded) and the code
-    version."""
+    version. With ``out_dir``, the input hashes its manifest recorded are taken for
+    the files still as they were then (:func:`pipeline.run.folders.file_sha256`): an
+    unchanged day is recognised without reading its raw files."""
+    if out_dir is not None:
+        remember_input_hashes(read_manifest(out_dir / MANIFEST).get("inputs"))
     files = day_files(day_dir)
     hashes, truth = input_hashes(day_dir, files)
     return make_key(
@@ -187,10 +196,13 @@ def record_outputs(
     source_key: str,
     day_key: str,
     cache_entries: Sequence[str] = (),
+    inputs: Mapping[str, Any] | None = None,
 ) -> None:
     """Write the manifest of the outputs this run wrote (relative path -> the key it
     was made from), after removing those of the previous run it did not write.
-    ``cache_entries``: the stage-cache entries (``<stage>/<key>``) they came from."""
+    ``cache_entries``: the stage-cache entries (``<stage>/<key>``) they came from;
+    ``inputs``: the input files' hashes with their identities
+    (:func:`pipeline.run.folders.input_hash_records`)."""
     outputs = {rel: _stat_record(out_dir / rel, key) for rel, key in sorted(written.items())}
     remove_stale(out_dir, previous, set(outputs))
     atomic_write_json(
@@ -201,6 +213,7 @@ def record_outputs(
             "day_key": day_key,
             "outputs": outputs,
             "cache": sorted(set(cache_entries)),
+            "inputs": dict(inputs or {}),
         },
     )
 

@@ -36,7 +36,7 @@ locked, tendons attached)
        below the FRF's resolution (Welch bin times the window's equivalent noise
        bandwidth) has its damping published with a NaN standard error and a
        ``damping_unresolved`` flag giving the reason
-       (:func:`~pipeline.identify.structure.damping_resolution`).
+       (:func:`~pipeline.identify.spectra.damping_resolution`).
 
 Tendons and actuator (``kind = "actuator_identification"``: table still, actuator
 following an open-loop command)

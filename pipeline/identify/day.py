@@ -47,6 +47,7 @@ from pipeline.identify.actuator import (
 )
 from pipeline.identify.mass_scale import MassScale, identify_mass_scale
 from pipeline.identify.model_choice import (
+    CandidateFit,
     MapItems,
     frame_stiffness,
     map_in_order,
@@ -56,6 +57,7 @@ from pipeline.identify.quality import fit_flags
 from pipeline.identify.structure import (
     IdentificationRun,
     StructureID,
+    fit_structure,
     identify_structure,
 )
 from pipeline.physics.models import DEFAULT_ACTUATOR
@@ -557,15 +559,16 @@ def _structure_step(
 def _mass_scale(
     runs: _DayRuns,
     kinematics: Mapping[str, Kinematics],
-    sid: StructureID,
+    structure: CandidateFit,
     locked_k: float,
     c: int,
     cfg: IdentifyConfig,
 ) -> tuple[MassScale | None, ProcessingStep]:
     """The masses' scale from the first actuator run's control force
-    (:mod:`pipeline.identify.mass_scale`), and its ``identify_mass_scale`` record;
-    ``None`` without an actuator run, a measured force or the floors' accelerations
-    (the weighed masses stay)."""
+    (:mod:`pipeline.identify.mass_scale`) on the fitted ``structure`` (its masses,
+    ``K`` and ``C``), and its ``identify_mass_scale`` record; ``None`` without an
+    actuator run, a measured force or the floors' accelerations (the weighed masses
+    stay)."""
     if not runs.act_trials:
         reason = "no actuator_identification run"
         return None, ProcessingStep(
@@ -585,9 +588,9 @@ def _mass_scale(
             F[sl],
             kin.abs_acc_m_s2[sl],
             _fs(kin),
-            masses_kg=sid.masses_kg,
-            tested_K_N_per_m=sid.model().K,
-            damping_C=sid.damping_C,
+            masses_kg=structure.masses_kg,
+            tested_K_N_per_m=np.array(structure.K, float),
+            damping_C=structure.C,
             locked_brace_N_per_m=locked_k,
             control_floor=c,
             config=cfg,
@@ -695,16 +698,20 @@ def identify_day(
         identify_structure, structure_runs, config=cfg, added_stiffness_N_per_m=added,
         control_floor=c, map_items=map_items,
     )  # fmt: skip
-    sid = structure_of(masses)
+    # the fit first; its errors' refits only for the structure kept
+    fitted = fit_structure(structure_runs, masses, config=cfg, added_stiffness_N_per_m=added,
+                           control_floor=c)  # fmt: skip
     scale, scale_step = (
         (None, ProcessingStep("identify_mass_scale", {"status": NOT_IDENTIFIED}))
         if unmeasured_c
-        else _mass_scale(runs, kinematics, sid, locked_k, c, cfg)
+        else _mass_scale(runs, kinematics, fitted.chosen, locked_k, c, cfg)
     )
     if scale is not None and scale.used:
         # the fit again on the scaled masses: K and C scale with them (exactly where the
         # added stiffness is 0; the locked brace elsewhere is in N/m, not scaled)
-        sid = structure_of(scale.scale * sid.masses_kg)
+        sid = structure_of(scale.scale * fitted.chosen.masses_kg)
+    else:
+        sid = structure_of(masses, fitted=fitted)
     rel = 0.0 if scale is None else scale.applied_rel_stderr
     k = _frame_stiffness(sid, locked_k, locked_se, c, rel)
     frfs: dict[str, tuple[FrequencyResponse, ...]] = dict(ta.frfs)

@@ -21,7 +21,7 @@ them with what the committed day and a second generated day reach):
 The structure also gets a ``damping_unresolved`` flag per mode whose half-power
 bandwidth ``2 zeta f`` is narrower than the FRF can resolve (Welch ``df`` times the
 window's equivalent noise bandwidth in bins; a quarter of that where the fit models the
-window's leakage, :func:`pipeline.identify.structure.damping_resolution`), with the
+window's leakage, :func:`pipeline.identify.spectra.damping_resolution`), with the
 numbers and the reason (record too short, or Welch segment too short); that mode's
 damping is published with a NaN standard error.
 

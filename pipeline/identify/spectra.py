@@ -21,10 +21,12 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "BAND_CONSISTENCY_BANDS",
+    "LEAKAGE_CORRECTED_MIN_FRACTION",
     "WelchFRF",
     "band_consistency_stderr",
     "birge_ratio",
     "block_bootstrap",
+    "damping_resolution",
     "delta_method_covariance",
     "delta_method_stderr",
     "equivalent_noise_bandwidth_bins",
@@ -500,4 +502,74 @@ def residual_spectrum(
         "combined": combined,
         "n_values": counts,
         "outputs": per_output,
+    }
+
+
+#: With the leakage correction on, the fit models the window's smearing of the FRF (the
+#: model is convolved with the window's kernel, :func:`leakage_kernel`), so a mode
+#: narrower than one resolution cell is still resolved, down to this fraction of it.
+#: Measured: the committed day's mode 1 has a half-power band of 0.49 of the cell and its
+#: damping is found within 6 % of truth; below a quarter cell the smeared peak is the
+#: window's own shape and the damping is no longer identifiable from it.
+LEAKAGE_CORRECTED_MIN_FRACTION = 0.25
+
+
+def damping_resolution(
+    frequencies_hz: np.ndarray,
+    damping_ratios: np.ndarray,
+    wf: WelchFRF,
+    shortest_run_s: float,
+    segment_s: float,
+    leakage_corrected: bool = False,
+) -> dict[str, Any]:
+    """Whether the FRF resolves each mode's half-power bandwidth ``2 zeta f``.
+
+    The resolution is the Welch bin ``df`` times the window's equivalent noise
+    bandwidth in bins (1.5 for Hann): a mode narrower than that is smeared by the
+    window, and its damping is biased high by more than the fit's statistics say,
+    unless the fit models the smearing (``leakage_corrected``: then down to
+    :data:`LEAKAGE_CORRECTED_MIN_FRACTION` of the resolution). Per mode: ``resolved``,
+    and for an unresolved one the segment it would need and the reason: the record is
+    too short (that segment is longer than a quarter of the shortest run, the longest
+    :func:`welch_frf` uses) or the configured ``welch_segment_s`` is."""
+    enbw = equivalent_noise_bandwidth_bins(wf.window)
+    fraction = LEAKAGE_CORRECTED_MIN_FRACTION if leakage_corrected else 1.0
+    resolution = fraction * enbw * wf.df_hz
+    bandwidth = 2.0 * np.asarray(damping_ratios, float) * np.asarray(frequencies_hz, float)
+    modes = []
+    for r, (f, bw) in enumerate(zip(frequencies_hz, bandwidth, strict=True)):
+        resolved = bool(bw >= resolution)
+        item: dict[str, Any] = {
+            "mode": r + 1,
+            "frequency_hz": float(f),
+            "half_power_bandwidth_hz": float(bw),
+            "resolved": resolved,
+        }
+        if not resolved:
+            need_s = fraction * enbw / bw if bw > 0 else math.inf
+            item["segment_needed_s"] = float(need_s)
+            if need_s > shortest_run_s / 4.0:
+                item["reason"] = (
+                    f"record too short: a {need_s:.4g} s Welch segment would resolve the "
+                    f"{bw:.4g} Hz half-power band; four of them need {4 * need_s:.4g} s, "
+                    f"the shortest identification run is {shortest_run_s:.4g} s"
+                )
+            else:
+                item["reason"] = (
+                    f"Welch segment too short: {1.0 / wf.df_hz:.4g} s (welch_segment_s "
+                    f"{segment_s:g}) gives {resolution:.4g} Hz resolution; "
+                    f"{need_s:.4g} s would resolve the {bw:.4g} Hz half-power band"
+                )
+        modes.append(item)
+    return {
+        "resolution_hz": float(resolution),
+        "df_hz": float(wf.df_hz),
+        "enbw_bins": float(enbw),
+        "criterion": "half-power bandwidth 2 zeta f >= df x window ENBW (bins)"
+        + (
+            f" x {LEAKAGE_CORRECTED_MIN_FRACTION:g} (the fit models the window's leakage)"
+            if leakage_corrected
+            else ""
+        ),
+        "modes": modes,
     }

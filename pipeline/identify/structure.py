@@ -38,8 +38,8 @@ from pipeline.identify.shear_model import StructureProblem, modal_params
 from pipeline.identify.spectra import (
     WelchFRF,
     block_bootstrap,
+    damping_resolution,
     delta_method_stderr,
-    equivalent_noise_bandwidth_bins,
     h1_sigma,
     jacobian_stderr,
     leakage_kernel,
@@ -57,9 +57,10 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "IdentificationRun",
+    "StructureFit",
     "StructureID",
-    "damping_resolution",
     "equivalent_story_stiffness",
+    "fit_structure",
     "identify_structure",
 ]
 
@@ -485,76 +486,6 @@ def _bootstrap_errors(
     }
 
 
-#: With the leakage correction on, the fit models the window's smearing of the FRF (the
-#: model is convolved with the window's kernel, :func:`leakage_kernel`), so a mode
-#: narrower than one resolution cell is still resolved, down to this fraction of it.
-#: Measured: the committed day's mode 1 has a half-power band of 0.49 of the cell and its
-#: damping is found within 6 % of truth; below a quarter cell the smeared peak is the
-#: window's own shape and the damping is no longer identifiable from it.
-LEAKAGE_CORRECTED_MIN_FRACTION = 0.25
-
-
-def damping_resolution(
-    frequencies_hz: np.ndarray,
-    damping_ratios: np.ndarray,
-    wf: WelchFRF,
-    shortest_run_s: float,
-    segment_s: float,
-    leakage_corrected: bool = False,
-) -> dict[str, Any]:
-    """Whether the FRF resolves each mode's half-power bandwidth ``2 zeta f``.
-
-    The resolution is the Welch bin ``df`` times the window's equivalent noise
-    bandwidth in bins (1.5 for Hann): a mode narrower than that is smeared by the
-    window, and its damping is biased high by more than the fit's statistics say,
-    unless the fit models the smearing (``leakage_corrected``: then down to
-    :data:`LEAKAGE_CORRECTED_MIN_FRACTION` of the resolution). Per mode: ``resolved``,
-    and for an unresolved one the segment it would need and the reason: the record is
-    too short (that segment is longer than a quarter of the shortest run, the longest
-    :func:`welch_frf` uses) or the configured ``welch_segment_s`` is."""
-    enbw = equivalent_noise_bandwidth_bins(wf.window)
-    fraction = LEAKAGE_CORRECTED_MIN_FRACTION if leakage_corrected else 1.0
-    resolution = fraction * enbw * wf.df_hz
-    bandwidth = 2.0 * np.asarray(damping_ratios, float) * np.asarray(frequencies_hz, float)
-    modes = []
-    for r, (f, bw) in enumerate(zip(frequencies_hz, bandwidth, strict=True)):
-        resolved = bool(bw >= resolution)
-        item: dict[str, Any] = {
-            "mode": r + 1,
-            "frequency_hz": float(f),
-            "half_power_bandwidth_hz": float(bw),
-            "resolved": resolved,
-        }
-        if not resolved:
-            need_s = fraction * enbw / bw if bw > 0 else math.inf
-            item["segment_needed_s"] = float(need_s)
-            if need_s > shortest_run_s / 4.0:
-                item["reason"] = (
-                    f"record too short: a {need_s:.4g} s Welch segment would resolve the "
-                    f"{bw:.4g} Hz half-power band; four of them need {4 * need_s:.4g} s, "
-                    f"the shortest identification run is {shortest_run_s:.4g} s"
-                )
-            else:
-                item["reason"] = (
-                    f"Welch segment too short: {1.0 / wf.df_hz:.4g} s (welch_segment_s "
-                    f"{segment_s:g}) gives {resolution:.4g} Hz resolution; "
-                    f"{need_s:.4g} s would resolve the {bw:.4g} Hz half-power band"
-                )
-        modes.append(item)
-    return {
-        "resolution_hz": float(resolution),
-        "df_hz": float(wf.df_hz),
-        "enbw_bins": float(enbw),
-        "criterion": "half-power bandwidth 2 zeta f >= df x window ENBW (bins)"
-        + (
-            f" x {LEAKAGE_CORRECTED_MIN_FRACTION:g} (the fit models the window's leakage)"
-            if leakage_corrected
-            else ""
-        ),
-        "modes": modes,
-    }
-
-
 #: (kind, label, unit in the output names) of the FRFs shown per run.
 _FRF_KINDS = (
     ("abs_acc", "base acceleration to floor absolute acceleration", "acc"),
@@ -678,16 +609,38 @@ def _widen_by_local_misfit(
     return local
 
 
-def identify_structure(
+@dataclass(frozen=True)
+class StructureFit:
+    """The structure fit before its errors (:func:`fit_structure`): what
+    :func:`identify_structure` goes on from, and the chosen candidate's matrices
+    (``chosen.masses_kg``, ``chosen.K``, ``chosen.C``: the identified values)."""
+
+    runs: tuple[IdentificationRun, ...]
+    config: IdentifyConfig
+    fs_hz: float
+    kinds: tuple[str, ...]
+    floors: np.ndarray
+    meas: _MeasuredFRFs
+    start: _StartingValues
+    res: so.OptimizeResult  # the shear fit's
+    chosen: CandidateFit  # its se_boot still empty
+    fit: dict[str, Any]
+    added_stiffness_N_per_m: float
+    control_floor: int
+
+
+def fit_structure(
     runs: Sequence[IdentificationRun],
     masses_kg: Sequence[float] | np.ndarray,
     *,
     config: IdentifyConfig | None = None,
     added_stiffness_N_per_m: float = 0.0,
     control_floor: int = 1,
-    map_items: MapItems = map_in_order,
-) -> StructureID:
-    """Identify a shear-building model from white-noise base-excitation runs.
+) -> StructureFit:
+    """The structure's fit from white-noise base-excitation runs, without its errors'
+    refits: FRFs, starting values, the shear fit and, with ``general_model``, the
+    general candidate and the choice. The values :func:`identify_structure` gives
+    (which goes on from this) are ``StructureFit.chosen``'s.
 
     Parameters
     ----------
@@ -703,13 +656,6 @@ def identify_structure(
         stiffnesses are those of the structure as tested.
     control_floor
         1-based floor of ``added_stiffness_N_per_m``.
-    map_items
-        How the bootstrap's and the jackknife's refits run (default: here, in order;
-        the day command passes its executor's workers).
-
-    Returns
-    -------
-    StructureID
 
     Raises
     ------
@@ -734,8 +680,7 @@ def identify_structure(
     if not res.success:
         log.warning("identify_structure: least squares did not converge: %s", res.message)
     se_jac, chi2, cov_theta = _jacobian_errors(prob, res)
-    se_boot = _bootstrap_errors(prob, res.x, meas, cfg, map_items)
-    shear = shear_candidate(prob, res, se_jac, se_boot, chi2, cov_theta, control_floor)
+    shear = shear_candidate(prob, res, se_jac, {}, chi2, cov_theta, control_floor)
     fit = _fit_record(cfg, kinds, start.f_peaks, meas.welch, mask, res, chi2)
     chosen = shear
     if cfg.general_model:
@@ -743,10 +688,41 @@ def identify_structure(
         selection = model_selection(shear, general)
         fit["model_selection"] = selection
         if selection["chosen"] == "general":
-            block = max(1, round(1.0 / (1.0 - cfg.welch_overlap)))
-            jack = general_jackknife(general, meas.welch, meas.n_avg, block, map_items=map_items)
-            chosen = dataclasses.replace(general, se_boot=jack)
+            chosen = general
             fit.update(general.fit)
+    return StructureFit(tuple(runs), cfg, fs, kinds, floors, meas, start, res, chosen, fit,
+                        float(added_stiffness_N_per_m), control_floor)  # fmt: skip
+
+
+def identify_structure(
+    runs: Sequence[IdentificationRun],
+    masses_kg: Sequence[float] | np.ndarray,
+    *,
+    config: IdentifyConfig | None = None,
+    added_stiffness_N_per_m: float = 0.0,
+    control_floor: int = 1,
+    map_items: MapItems = map_in_order,
+    fitted: StructureFit | None = None,
+) -> StructureID:
+    """Identify a shear-building model from white-noise base-excitation runs: the fit
+    (:func:`fit_structure`, or ``fitted``, its result for these arguments), then its
+    errors (the bootstrap's or the general model's jackknife refits through
+    ``map_items``: default here, in order; the day command passes its executor's
+    workers), the errors' scale and the FRFs. Raises ValueError as
+    :func:`fit_structure` does."""
+    sf = fitted or fit_structure(runs, masses_kg, config=config, control_floor=control_floor,
+                                 added_stiffness_N_per_m=added_stiffness_N_per_m)  # fmt: skip
+    runs, cfg, fs, kinds, floors, meas, start, chosen = (
+        sf.runs, sf.config, sf.fs_hz, sf.kinds, sf.floors, sf.meas, sf.start, sf.chosen
+    )  # fmt: skip
+    fit, added, control_floor = dict(sf.fit), sf.added_stiffness_N_per_m, sf.control_floor
+    if chosen.name == "shear":
+        se_boot = _bootstrap_errors(chosen.problem, sf.res.x, meas, cfg, map_items)
+        chosen = dataclasses.replace(chosen, se_boot=se_boot)
+    else:
+        block = max(1, round(1.0 / (1.0 - cfg.welch_overlap)))
+        jack = general_jackknife(chosen, meas.welch, meas.n_avg, block, map_items=map_items)
+        chosen = dataclasses.replace(chosen, se_boot=jack)
     se_stated, se_stat, birge = stated_and_statistical(chosen.se_boot, chosen.se_jac, chosen.chi2)
     local_birge = _widen_by_local_misfit(chosen, meas, se_stated, se_stat, birge)
     resolution = damping_resolution(
@@ -782,7 +758,7 @@ def identify_structure(
         damping_C=chosen.C,
         frequencies_hz=chosen.frequencies_hz,
         mode_shapes=chosen.mode_shapes,
-        added_stiffness_N_per_m=float(added_stiffness_N_per_m),
+        added_stiffness_N_per_m=added,
         control_floor=control_floor,
         stderr=se_stated,
         stderr_jacobian=chosen.se_jac,

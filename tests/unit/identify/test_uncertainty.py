@@ -10,8 +10,12 @@ from numpy.testing import assert_allclose
 
 from pipeline.config import IdentifyConfig
 from pipeline.identify import identify_structure, welch_frf
-from pipeline.identify.spectra import birge_ratio, stated_and_statistical
-from pipeline.identify.structure import LEAKAGE_CORRECTED_MIN_FRACTION, damping_resolution
+from pipeline.identify.spectra import (
+    LEAKAGE_CORRECTED_MIN_FRACTION,
+    birge_ratio,
+    damping_resolution,
+    stated_and_statistical,
+)
 from tests.unit.identify.test_identify import MASSES, _three_story
 
 

@@ -247,7 +247,9 @@ def process_day(
     check_out_dir(day_dir, out_dir)
     if executor is None and not scheduler:
         check_jobs(jobs)
-    cfg = _load(config)  # a bad config is an error before the output folder is touched
+    # a bad config is an error before the output folder is touched; the defaults (None)
+    # cannot be bad: loaded only if the day is not current (the warm path stays fast)
+    cfg = _load(config) if config is not None else None
     with ExitStack() as stack:
         try:
             stack.enter_context(output_lock(out_dir, wait_s))

@@ -33,13 +33,15 @@ import time
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from pipeline.config import PipelineConfig
 from pipeline.errors import UsageError
 from pipeline.io import atomic_write_json, safe_join, sha256_file
 from pipeline.run.cache import PruneResult, code_version, make_key, prune
 from pipeline.run.folders import CACHE_DIR, day_files, input_hashes, remember_input_hashes
+
+if TYPE_CHECKING:
+    from pipeline.config import PipelineConfig
 
 log = logging.getLogger(__name__)
 
@@ -112,7 +114,7 @@ def _config_fingerprint(config: PipelineConfig | str | Path | None) -> str:
     """What the config is, without loading it (the warm path must stay fast)."""
     if config is None:
         return "defaults"  # the defaults live in the code: code_version covers them
-    if isinstance(config, PipelineConfig):
+    if not isinstance(config, str | os.PathLike):  # a PipelineConfig (not imported here)
         return "typed:" + config.hash()
     try:
         return "toml:" + sha256_file(config)

@@ -17,7 +17,6 @@ errors (:func:`_model_stderr`) and ``identify_structure`` record
 from __future__ import annotations
 
 import dataclasses
-import functools
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -694,11 +693,7 @@ def identify_day(
     locked_k, locked_se = (ta.k_h, ta.k_h_stderr) if brace is None else (brace, brace_se)
     structure_runs = _structure_runs(runs.id_trials, kinematics)
     added = 0.0 if c == 1 else locked_k
-    structure_of = functools.partial(
-        identify_structure, structure_runs, config=cfg, added_stiffness_N_per_m=added,
-        control_floor=c, map_items=map_items,
-    )  # fmt: skip
-    # the fit first; its errors' refits only for the structure kept
+    # the fit first, its errors' refits (map_items) only for the structure kept
     fitted = fit_structure(structure_runs, masses, config=cfg, added_stiffness_N_per_m=added,
                            control_floor=c)  # fmt: skip
     scale, scale_step = (
@@ -706,12 +701,14 @@ def identify_day(
         if unmeasured_c
         else _mass_scale(runs, kinematics, fitted.chosen, locked_k, c, cfg)
     )
-    if scale is not None and scale.used:
-        # the fit again on the scaled masses: K and C scale with them (exactly where the
-        # added stiffness is 0; the locked brace elsewhere is in N/m, not scaled)
-        sid = structure_of(scale.scale * fitted.chosen.masses_kg)
-    else:
-        sid = structure_of(masses, fitted=fitted)
+    # with the masses scaled, the fit again on them: K and C scale with them (exactly
+    # where the added stiffness is 0; the locked brace elsewhere is in N/m, not scaled)
+    factor = scale.scale if scale is not None and scale.used else None
+    sid = identify_structure(
+        structure_runs, fitted.chosen.masses_kg * (1.0 if factor is None else factor), config=cfg,
+        added_stiffness_N_per_m=added, control_floor=c, map_items=map_items,
+        fitted=fitted if factor is None else None,
+    )  # fmt: skip
     rel = 0.0 if scale is None else scale.applied_rel_stderr
     k = _frame_stiffness(sid, locked_k, locked_se, c, rel)
     frfs: dict[str, tuple[FrequencyResponse, ...]] = dict(ta.frfs)

@@ -133,7 +133,7 @@ def _current(
     """``(source key, result if the outputs are current)`` for a day."""
     from pipeline.run.manifest import is_current, source_key
 
-    key = source_key(day_dir, config)
+    key = source_key(day_dir, config, out_dir)
     if is_current(out_dir, key):
         return key, DayResult.load(out_dir)
     return key, None
@@ -248,7 +248,9 @@ def process_day(
     check_out_dir(day_dir, out_dir)
     if executor is None and not scheduler:
         check_jobs(jobs)
-    cfg = _load(config)  # a bad config is an error before the output folder is touched
+    # a bad config is an error before the output folder is touched; the defaults (None)
+    # cannot be bad: loaded only if the day is not current (the warm path stays fast)
+    cfg = _load(config) if config is not None else None
     with ExitStack() as stack:
         try:
             stack.enter_context(output_lock(out_dir, wait_s))

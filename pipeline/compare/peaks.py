@@ -321,27 +321,16 @@ def find_reference(day: DayReportInput, result: TrialResult) -> TrialResult | No
     return None
 
 
-def _numbers(values: object) -> tuple[str, ...] | None:
-    """A law parameter as comparable text (9 significant digits), None when absent."""
-    if values is None:
-        return None
-    return tuple(f"{float(x):.9g}" for x in np.asarray(values, dtype=float).ravel())
-
-
 def repeat_key(r: TrialResult) -> tuple[object, ...]:
-    """The repeat group of an earthquake trial with metadata: its block and either its
-    ``repeat_of`` or its law, order and law parameters (module docstring)."""
+    """The repeat group of an earthquake trial with metadata: its block and its
+    ``repeat_of``; a trial without the key is a group of its own (its stem): runs are
+    grouped only where the records say so, never by their likeness (a fault's copy of
+    a trial, or a rerun after a repair, is not silently averaged with it)."""
     assert r.meta is not None
     block = (r.meta.excitation, f"{float(r.meta.excitation_scale):.9g}")
     if r.meta.repeat_of:
         return (*block, "repeat_of", r.meta.repeat_of)
-    c = r.controller
-    params = (
-        ()
-        if c is None
-        else (_numbers(c.u_max_N), _numbers(c.gain_K), _numbers(c.switching_row), _numbers(c.alpha))
-    )
-    return (*block, "law", r.meta.control_law, controller_order(r), params)
+    return (*block, "trial", r.outcome.stem)
 
 
 def repeat_groups(trials: Sequence[TrialResult]) -> list[tuple[TrialResult, ...]]:

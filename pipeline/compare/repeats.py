@@ -3,10 +3,9 @@
 A **repeat group** (docs/outputs.md, "Repeats") is the trials of one excitation block
 (excitation and scale, :func:`~pipeline.compare.peaks.same_block`) that ran the same
 test: those whose ``trial`` record carries ``repeat_of`` (docs/raw-format.md) are
-grouped by its value; a trial without it is grouped with the unmarked trials of the
-same law, order and law parameters (the ``controller`` record's ``u_max_kN``,
-``gain_K``, ``switching_row``, ``alpha``: :func:`~pipeline.compare.peaks.repeat_key`).
-Names are never read.
+grouped by its value; a trial without it is a group of its own
+(:func:`~pipeline.compare.peaks.repeat_key`: runs are grouped only where the records say
+so, never by their likeness). Names are never read.
 
 The baseline of a block's reductions is the mean response of its uncontrolled group
 (:func:`~pipeline.compare.peaks.reference_group`: the first in run order); Table 1's row of a group

@@ -305,9 +305,9 @@ def _shown_force_kN(frame: pd.DataFrame) -> np.ndarray:
     return frame[column].to_numpy() / 1000.0
 
 
-def test_rrd_files_verify(out: Path, summary: dict, tmp_path: Path) -> None:
+def test_rrd_files_verify(committed_day: Path, out: Path, summary: dict, tmp_path: Path) -> None:
     paths = [out / "trials" / f"{s}.rrd" for s in _processed(summary)] + [out / "day.rrd"]
-    assert len(paths) == 11
+    assert len(paths) == len(list(committed_day.glob("*.mcap"))) + 1  # every trial, the day
     env = {**os.environ, "RERUN_ANALYTICS": "0"}
     procs = [
         (

@@ -105,23 +105,22 @@ def test_every_run_keeps_its_row_against_the_mean_baseline() -> None:
     assert _top(peaks, DEFAULT_SPECS[3].stem, "exp")["disp_reduction_pct"] == pytest.approx(50.0)
 
 
-def test_groups_follow_repeat_of_else_law_and_parameters() -> None:
+def test_groups_follow_repeat_of_only() -> None:
     day = _repeat_day()
     assert [len(g) for g in table1_groups(day)] == [3, 3, *[1] * (len(DEFAULT_SPECS) - 3)]
     lqr = next(r for r in day.trials if r.outcome.stem == f"{LQR.stem}_r2")
     assert [r.outcome.stem for r in reference_group(day, lqr)] == [
         NONE.stem, f"{NONE.stem}_r2", f"{NONE.stem}_r3"
     ]  # fmt: skip
-    # unmarked trials: the same law and parameters are one group, another u_max is not
+    # unmarked trials are groups of their own, even with the same law and parameters
+    # (a trial copied with a fault is not averaged with its original)
     twin = dataclasses.replace(LQR, stem="twin", trial_id="T99")
-    other = dataclasses.replace(LQR, stem="other", trial_id="T98", force_kN=1.5)
-    plain = make_day_input((*DEFAULT_SPECS, twin, other)).day
+    plain = make_day_input((*DEFAULT_SPECS, twin)).day
     eq = [r for r in plain.trials if r.meta is not None and r.meta.kind == "earthquake"]
     stems = [[r.outcome.stem for r in g] for g in repeat_groups(eq)]
-    assert [LQR.stem, "twin"] in stems and ["other"] in stems
+    assert [LQR.stem] in stems and ["twin"] in stems
     by_stem = {r.outcome.stem: r for r in plain.trials}
-    assert repeat_key(by_stem["twin"]) == repeat_key(by_stem[LQR.stem])
-    assert repeat_key(by_stem["other"]) != repeat_key(by_stem[LQR.stem])
+    assert repeat_key(by_stem["twin"]) != repeat_key(by_stem[LQR.stem])
 
 
 def test_a_group_s_marks_are_every_run_s() -> None:

@@ -483,13 +483,18 @@ class ReportConfig:
     ``rerun_exaggeration``: factor on the measured displacement in the Rerun 3D view
     (floors move by ``exaggeration x`` their displacement, stated in the viewer).
     ``rerun``: write the ``.rrd`` recordings. ``plots``: embed plots in the pages.
-    ``story_height_m``: drawn story height in the 3D view.
+    ``story_height_m``: drawn story height in the 3D view. ``margin_cost``: say what
+    the gain-margin design costs in reduction (:mod:`pipeline.compare.margin_cost`:
+    the day page's section and ``summary.json`` ``margin_design_cost``; about 1 s of
+    CPU a modified-law repeat group designed with a margin, some 10 % of the committed
+    day's cold run; ``false``: not computed, the list empty).
     """
 
     rerun_exaggeration: float = 20.0
     rerun: bool = True
     plots: bool = True
     story_height_m: float = 0.76
+    margin_cost: bool = True
 
     def __post_init__(self) -> None:
         if not self.rerun_exaggeration > 0:

@@ -63,6 +63,7 @@ from pipeline.physics.models import frame_model, identified_actuator
 from pipeline.physics.recorded_controller import (
     CHAIN_ASSUMED,
     command_formulation,
+    design_gain_margin,
     recorded_velocity_chain,
     trial_law,
     velocity_chain,
@@ -559,16 +560,6 @@ def chain_mismatch_flag(
     )  # fmt: skip
 
 
-def _design_gain_margin(trial: Trial) -> float:
-    """The ``controller`` record's ``design_gain_margin`` (NaN without it)."""
-    c = trial.controller
-    text = "" if c is None else c.extra.get("design_gain_margin", "")
-    try:
-        return float(text) if text else math.nan
-    except ValueError:
-        return math.nan
-
-
 # ------------------------------------------------------------------------ the stage
 
 
@@ -639,7 +630,7 @@ def loop_health(
         loop_response=response,
         margin_error=error,
         margins=break_points,
-        design_gain_margin=_design_gain_margin(trial),
+        design_gain_margin=design_gain_margin(trial.controller),
         flags=loop_flags(windows, u_max, gm, f_crit, break_points, pole)
         + tuple(f for f in chain_flags if f is not None),
         steps=(step,),

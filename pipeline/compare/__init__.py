@@ -30,6 +30,7 @@ from pipeline.compare.law_zero import (
     law_zero_comparison,
     with_sign_marks,
 )
+from pipeline.compare.margin_cost import MARGIN_COST_COLUMNS, margin_design_cost
 from pipeline.compare.marks import (
     PEAK_COLUMNS,
     VALUE_COLUMNS,
@@ -62,6 +63,7 @@ __all__ = [
     "ERRORS_COLUMNS",
     "LAW_ZERO",
     "LAW_ZERO_COLUMNS",
+    "MARGIN_COST_COLUMNS",
     "ORDER_TREND_COLUMNS",
     "PEAK_COLUMNS",
     "REPEAT_COLUMNS",
@@ -75,6 +77,7 @@ __all__ = [
     "find_reference",
     "flag_cells",
     "law_zero_comparison",
+    "margin_design_cost",
     "modified_law_advantage",
     "normalised_errors",
     "peaks_table",

@@ -48,7 +48,7 @@ from pipeline.physics.design import TendonDesignCase
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.models import frame_model, identified_actuator
 from pipeline.physics.recorded_controller import command_formulation
-from pipeline.physics.simulate import DigitalController
+from pipeline.physics.simulate import DigitalController, VelocityChain
 from pipeline.response import response_rows
 
 __all__ = [
@@ -56,11 +56,13 @@ __all__ = [
     "LAW_ZERO_COLUMNS",
     "SIGN_FLIP",
     "LawZeroReference",
+    "identified_loop_case",
     "law_zero_comparison",
     "law_zero_references",
     "law_zero_sign_marks",
     "law_zero_simulation",
     "law_zero_table_rows",
+    "measured_ground",
     "with_law_zero_rows",
     "with_sign_marks",
 ]
@@ -112,43 +114,60 @@ class LawZeroReference:
         return f"{self.reference.meta.trial_id}/law-zero"
 
 
-def _measured_ground(reference: TrialResult) -> GroundMotion:
-    """The uncontrolled trial's measured table acceleration from ``t >= 0`` (gaps 0)."""
-    kin = reference.kinematics
-    assert kin is not None
+def measured_ground(result: TrialResult) -> GroundMotion:
+    """A trial's measured table acceleration from ``t >= 0`` (gaps 0), as a record."""
+    kin = result.kinematics
+    if kin is None:
+        raise ValueError(f"{result.outcome.stem}: no kinematics, no measured table motion")
     keep = response_rows(kin.t_s)
     t = np.asarray(kin.t_s, dtype=float)[keep]
     acc = np.nan_to_num(np.asarray(kin.base_acc_m_s2, dtype=float)[keep])
-    return GroundMotion(name=reference.outcome.stem, dt_s=float(np.median(np.diff(t))),
+    return GroundMotion(name=result.outcome.stem, dt_s=float(np.median(np.diff(t))),
                         acc_m_s2=acc, source="measured table acceleration")  # fmt: skip
 
 
-def law_zero_simulation(
-    day: DayReportInput, reference: TrialResult, controller_trial: TrialResult
-) -> SimulationResult:
-    """The identified tendon loop with ``controller_trial``'s controller timing (rate,
-    delay; as many plant steps a sample as re-simulation takes for the DAQ rate) and
-    command formulation, its law's output zero, driven by ``reference``'s measured table
-    acceleration. Its ``control_force_N`` is the tendon force (the actuator's lag behind
-    the floor it follows)."""
+def identified_loop_case(
+    day: DayReportInput, ground: GroundMotion, controller_trial: TrialResult,
+    velocity_chain: VelocityChain | None = None,
+) -> TendonDesignCase:  # fmt: skip
+    """The identified tendon loop as a design case (:class:`TendonDesignCase`), run as
+    re-simulation runs ``controller_trial``: its controller timing (rate, delay; as many
+    plant steps a sample as re-simulation takes for ``ground``'s rate), its command
+    formulation, the ``k_h`` of its rig record as the command stiffness, the law
+    reading its velocities through ``velocity_chain`` (None: the exact states), driven
+    by ``ground``. Its ``run`` reports the force the law applies (the piston's under
+    the paper's formulation, as Table 1 shows it)."""
     model, c = day.model, controller_trial.controller
-    if model is None or c is None or reference.kinematics is None:
-        raise ValueError("a law-zero reference needs the model, a controller record and "
-                         "the uncontrolled trial's kinematics")  # fmt: skip
-    ground = _measured_ground(reference)
+    if model is None or c is None:
+        raise ValueError("the identified loop needs the model and a controller record")
     substeps = max(1, math.ceil((1.0 / ground.dt_s) / c.sample_rate_hz - 1e-9))
     k_h = float(model.tendon_horizontal_stiffness_N_per_m)
-    case = TendonDesignCase(
+    rig = controller_trial.rig
+    return TendonDesignCase(
         model=frame_model(model),
         ground=ground,
         controller=DigitalController(c.sample_rate_hz, c.delay_samples, substeps),
         actuator=identified_actuator(model),
         tendon_horizontal_stiffness_N_per_m=k_h,
-        # the law's output is zero: the stiffness it would be divided by does not matter
-        command_stiffness_N_per_m=k_h,
+        command_stiffness_N_per_m=k_h if rig is None else rig.tendon_horizontal_stiffness_N_per_m,
+        velocity_chain=velocity_chain,
         command_formulation=command_formulation(c),
     )
-    return case.run(NoControl())
+
+
+def law_zero_simulation(
+    day: DayReportInput, reference: TrialResult, controller_trial: TrialResult
+) -> SimulationResult:
+    """The identified tendon loop (:func:`identified_loop_case`) with
+    ``controller_trial``'s controller timing and command formulation, its law's output
+    zero, driven by ``reference``'s measured table acceleration. Its
+    ``control_force_N`` is the tendon force (the actuator's lag behind the floor it
+    follows)."""
+    if day.model is None or controller_trial.controller is None or reference.kinematics is None:
+        raise ValueError("a law-zero reference needs the model, a controller record and "
+                         "the uncontrolled trial's kinematics")  # fmt: skip
+    # the law's output is zero: the stiffness it would be divided by does not matter
+    return identified_loop_case(day, measured_ground(reference), controller_trial).run(NoControl())
 
 
 #: The last day's references (the report asks for them several times; a weak

@@ -94,6 +94,7 @@ __all__ = [
     "rms_force_N",
     "row_gain_margin",
     "tune_lqr",
+    "tune_u_max",
     "weight_Q",
     "weight_text",
 ]
@@ -324,10 +325,11 @@ def margin_alpha(
 
 def _alpha(
     case: DesignCase, b: np.ndarray, u_max_N: float, order: int, y3_coefficient: float,
-    min_gain_margin: float, row_margin: float,
+    min_gain_margin: float, row_margin: float, alpha_xtol: float = 1e-10,
 ) -> float:  # fmt: skip
-    """Eq. 17's alpha, raised to :func:`margin_alpha` when that is larger (then Eq. 17
-    holds at it: one run checks ``max|v| <= sqrt(2) alpha``)."""
+    """Eq. 17's alpha (to ``alpha_xtol`` in ``log10 alpha``), raised to
+    :func:`margin_alpha` when that is larger (then Eq. 17 holds at it: one run checks
+    ``max|v| <= sqrt(2) alpha``)."""
     a_m = margin_alpha(u_max_N, order, min_gain_margin, row_margin, y3_coefficient=y3_coefficient)
     if a_m > 0:
         law = ModifiedBangBang(b=b, u_max_N=u_max_N, alpha=a_m, order=order,
@@ -336,7 +338,8 @@ def _alpha(
         v = np.hstack([r.rel_disp_m, r.rel_vel_m_s]) @ b
         if float(np.max(np.abs(v))) <= math.sqrt(2) * a_m:
             return a_m
-    return max(a_m, design_alpha(case, b, u_max_N, order, y3_coefficient=y3_coefficient))
+    return max(a_m, design_alpha(case, b, u_max_N, order, y3_coefficient=y3_coefficient,
+                                 xtol=alpha_xtol))  # fmt: skip
 
 
 def peak_force_N(case: DesignCase, law: ControlLaw) -> float:
@@ -359,8 +362,9 @@ FORCE_STATISTICS: dict[str, Callable[[DesignCase, ControlLaw], float]] = {
 
 
 def _solve_monotone(
-    f: Callable[[float], float], x0: float, step: float, *, what: str, max_expand: int = 60
-) -> float:
+    f: Callable[[float], float], x0: float, step: float, *, what: str, max_expand: int = 60,
+    xtol: float = 1e-10,
+) -> float:  # fmt: skip
     """Root of ``f`` in log space, expanding a bracket from ``x0`` by ``step``."""
     a, fa = x0, f(x0)
     b, fb = a, fa
@@ -372,7 +376,7 @@ def _solve_monotone(
         a, fa = b, fb
     else:
         raise ValueError(f"could not bracket the {what}")
-    return float(opt.brentq(f, min(a, b), max(a, b), xtol=1e-10, rtol=1e-10))
+    return float(opt.brentq(f, min(a, b), max(a, b), xtol=xtol, rtol=1e-10))
 
 
 def tune_lqr(
@@ -428,8 +432,10 @@ def design_alpha(
     order: int,
     *,
     y3_coefficient: float = 1.0 / 16.0,
+    xtol: float = 1e-10,
 ) -> float:
-    """Solve ``alpha = max|v(alpha)| / sqrt 2`` (Eq. 17 with equality) on the case."""
+    """Solve ``alpha = max|v(alpha)| / sqrt 2`` (Eq. 17 with equality) on the case, to
+    ``xtol`` in ``log10 alpha``."""
     z_unc = case.run(NoControl())
     v_unc = float(np.max(np.abs(np.hstack([z_unc.rel_disp_m, z_unc.rel_vel_m_s]) @ b)))
     if not v_unc > 0:
@@ -444,7 +450,8 @@ def design_alpha(
         return math.log(float(np.max(np.abs(v))) / math.sqrt(2) / 10.0**log_a)
 
     x0 = math.log10(v_unc / math.sqrt(2))
-    return 10.0 ** _solve_monotone(g, x0, 0.3, what="modified bang-bang alpha (Eq. 17)")
+    return 10.0 ** _solve_monotone(g, x0, 0.3, what="modified bang-bang alpha (Eq. 17)",
+                                   xtol=xtol)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -545,18 +552,23 @@ def design_equal_applied_peak(
         if isinstance(law, ModifiedBangBang) and min_gain_margin > 0 and math.isinf(row_margin):
             row_margin = row_gain_margin(case, law.b)
         if isinstance(law, ModifiedBangBang | BangBang):
-            out[spec.label] = _tune_u_max(case, law, target_peak_N, min_gain_margin, row_margin)
+            out[spec.label] = tune_u_max(case, law, target_peak_N, min_gain_margin, row_margin)
         else:
             out[spec.label] = law
     return out
 
 
+#: The secant steps :func:`tune_u_max` takes from a guess before it brackets.
+_SECANT_STEPS = 5
+
+
 def _law_with_u_max(
-    case: DesignCase, law: ControlLaw, u_max_N: float, min_gain_margin: float, row_margin: float
-) -> ControlLaw:
+    case: DesignCase, law: ControlLaw, u_max_N: float, min_gain_margin: float, row_margin: float,
+    alpha_xtol: float = 1e-10,
+) -> ControlLaw:  # fmt: skip
     if isinstance(law, ModifiedBangBang):
         alpha = _alpha(case, law.b, u_max_N, law.order, law.y3_coefficient, min_gain_margin,
-                       row_margin)  # fmt: skip
+                       row_margin, alpha_xtol)  # fmt: skip
         return ModifiedBangBang(b=law.b, u_max_N=u_max_N, alpha=alpha, order=law.order,
                                 y3_coefficient=law.y3_coefficient, Q=law.Q)  # fmt: skip
     if isinstance(law, BangBang):
@@ -564,23 +576,72 @@ def _law_with_u_max(
     raise TypeError(f"cannot retune u_max of a {type(law).__name__}")
 
 
-def _tune_u_max(
+def _secant_log_u(g: Callable[[float], float], x: float, tol: float) -> float:
+    """Secant steps on ``g`` (increasing) from ``x``, the first with slope 1, at most
+    :data:`_SECANT_STEPS`; the last point tried (``|g| <= tol`` there when they
+    converged)."""
+    gx, slope = g(x), 1.0
+    for _ in range(_SECANT_STEPS):
+        if abs(gx) <= tol:
+            break
+        x_new = x - gx / slope
+        g_new = g(x_new)
+        if x_new != x and (g_new - gx) / (x_new - x) > 0.1:  # keep a sane, rising slope
+            slope = (g_new - gx) / (x_new - x)
+        x, gx = x_new, g_new
+    return x
+
+
+def tune_u_max(
     case: DesignCase, law: ControlLaw, target_peak_N: float, min_gain_margin: float = 0.0,
-    row_margin: float = math.inf,
+    row_margin: float = math.inf, *, u_max_guess_N: float | None = None, rtol: float = 1e-6,
+    alpha_xtol: float = 1e-10,
 ) -> ControlLaw:  # fmt: skip
+    """``law`` (bang-bang or modified bang-bang) with ``u_max`` tuned until its peak
+    force on the design case (:func:`peak_force_N`) equals ``target_peak_N``.
+
+    A modified law's alpha is re-designed at each trial ``u_max`` (:func:`_alpha`: Eq.
+    17's fixed point, raised to :func:`margin_alpha` for ``min_gain_margin`` > 0 on the
+    row's ``row_margin``). Brent's method on ``log u_max`` to ``rtol`` (relative, in
+    ``u_max``) in a bracket that starts at [0.05, 1] x the target and widens upwards.
+    With ``u_max_guess_N``, first a few secant steps on ``log u_max`` from the guess
+    (the first with the slope 1 of a peak proportional to ``u_max``), done when the peak
+    is within ``rtol`` of the target; where they do not get there, Brent's method in a
+    bracket of [0.95, 1.05] x their last value, widened by factors of 1.5 both ways.
+    ``alpha_xtol``: the tolerance of Eq. 17's alpha at each step (:func:`design_alpha`).
+    ``ValueError`` naming the forces when the target cannot be reached (a gain margin
+    caps the force).
+    """
+    laws: dict[float, ControlLaw] = {}  # the law of each u_max tried, for the result
+
     def g(log_u: float) -> float:
-        trial = _law_with_u_max(case, law, math.exp(log_u), min_gain_margin, row_margin)
+        trial = _law_with_u_max(case, law, math.exp(log_u), min_gain_margin, row_margin,
+                                alpha_xtol)  # fmt: skip
+        laws[log_u] = trial
         return math.log(peak_force_N(case, trial) / target_peak_N)
 
-    lo, hi = math.log(0.05 * target_peak_N), math.log(target_peak_N)
+    if u_max_guess_N is None:
+        lo, hi = math.log(0.05 * target_peak_N), math.log(target_peak_N)
+        widen_down = False
+    else:
+        x = _secant_log_u(g, math.log(u_max_guess_N), rtol)
+        if abs(g(x)) <= rtol:  # x was tried: one more run to know
+            return laws[x]
+        lo, hi = x + math.log(0.95), x + math.log(1.05)
+        widen_down = True
     g_lo, g_hi = g(lo), g(hi)
     # a raised alpha leaves the peak command below u_max, and the paper's formulation's
     # piston force follows the command without the brace's residual: widen upwards
     for _ in range(6):
+        if widen_down and g_lo > 0:
+            hi, g_hi = lo, g_lo
+            lo = lo - math.log(1.5)
+            g_lo = g(lo)
+            continue
         if g_hi >= 0:
             break
         lo, g_lo = hi, g_hi
-        hi = hi + math.log(2.0)
+        hi = hi + math.log(2.0 if u_max_guess_N is None else 1.5)
         g_hi = g(hi)
     if g_lo > 0 or g_hi < 0:
         capped = (
@@ -595,8 +656,9 @@ def _tune_u_max(
             f"{law.name}: u_max in [{math.exp(lo):.4g}, {math.exp(hi):.4g}] N gives "
             f"log ratios {g_lo:.3g}, {g_hi:.3g}{capped}"
         )
-    log_u = float(opt.brentq(g, lo, hi, xtol=1e-6))
-    tuned = _law_with_u_max(case, law, math.exp(log_u), min_gain_margin, row_margin)
+    log_u = float(opt.brentq(g, lo, hi, xtol=rtol))
+    tuned = laws.get(log_u) or _law_with_u_max(case, law, math.exp(log_u), min_gain_margin,
+                                               row_margin, alpha_xtol)  # fmt: skip
     log.debug("%s: u_max %.4g N for an applied peak of %.4g N", law.name, tuned.u_max_N,
               target_peak_N)  # fmt: skip
     return tuned

@@ -35,6 +35,7 @@ optional in docs/raw-format.md, and a record's keys beyond the format's are kept
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -65,6 +66,7 @@ __all__ = [
     "command_formulation",
     "controller_law",
     "controller_record_flags",
+    "design_gain_margin",
     "recorded_controller_inputs",
     "recorded_velocity_chain",
     "shows_piston_force",
@@ -106,6 +108,17 @@ def command_formulation(controller: ControllerMeta | None) -> str:
         controller.extra.get("command_formulation", BRACE_CANCELLING),
         "controller record's command_formulation",
     )
+
+
+def design_gain_margin(controller: ControllerMeta | None) -> float:
+    """The ``controller`` record's ``design_gain_margin``, the small-signal gain margin
+    the law was designed for (docs/raw-format.md); NaN without a record, without the
+    key or for a value that is not a number."""
+    text = "" if controller is None else controller.extra.get("design_gain_margin", "")
+    try:
+        return float(text) if text else math.nan
+    except ValueError:
+        return math.nan
 
 
 def shows_piston_force(trial: Trial, day_trials: Sequence[Trial]) -> bool:

@@ -520,6 +520,7 @@ def _report_settings(cfg: PipelineConfig) -> dict[str, Any]:
         "feedback": cfg.resimulate.feedback,
         "rerun_exaggeration": cfg.report.rerun_exaggeration,
         "story_height_m": cfg.report.story_height_m,
+        "margin_cost": cfg.report.margin_cost,
     }
 
 
@@ -620,6 +621,7 @@ def _report(
 
 def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
     from pipeline.compare import (
+        margin_design_cost,
         modified_law_advantage,
         propagated_uncertainty,
         reduction_by_order,
@@ -634,6 +636,8 @@ def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
     summary["margin_over_lqr"] = to_jsonable(modified_law_advantage(t1).to_dict("records"))
     trend = reduction_by_order(t1).astype(object)
     summary["order_trend"] = to_jsonable(trend.where(trend.notna(), None).to_dict("records"))
+    cost = margin_design_cost(day_in).astype(object)
+    summary["margin_design_cost"] = to_jsonable(cost.where(cost.notna(), None).to_dict("records"))
     atomic_write_json(out_dir / "summary.json", summary)
 
 

@@ -102,6 +102,9 @@ def repeat_means(per_trial: pd.DataFrame, groups: Sequence[Sequence[str]]) -> pd
             row[FLAGS_COLUMN] = cell_flags_text(entries)
             rows.append(row)
     out = pd.DataFrame(rows, columns=[*per_trial.columns, *REPEAT_COLUMNS])
+    # rows built from dicts lose the per-trial columns' dtypes (an order column of
+    # integers with gaps came back as floats: "3.0" in table1.csv)
+    out = out.astype({c: per_trial[c].dtype for c in per_trial.columns})
     out["n_runs"] = out["n_runs"].astype("int64")
     for c in REPEAT_COLUMNS[2:]:
         out[c] = out[c].astype("float64")

@@ -93,6 +93,11 @@ def test_table1_has_one_row_per_group_with_mean_and_sample_sd() -> None:
     mbb = _top(t1, DEFAULT_SPECS[3].stem, "exp")
     assert (mbb["n_runs"], mbb["run_stems"]) == (1, DEFAULT_SPECS[3].stem)
     assert math.isnan(mbb["peak_rel_disp_cm_sd"])
+    # the per-trial columns keep their types: the order an integer with gaps (table1.csv
+    # "3", not "3.0")
+    assert str(t1["order"].dtype) == "Int64"
+    assert t1.to_csv(index=False).count(",3.0,") == 0
+    assert mbb["order"] == DEFAULT_SPECS[3].order
 
 
 def test_every_run_keeps_its_row_against_the_mean_baseline() -> None:

@@ -3,6 +3,7 @@
 direct simulation: the law's gain stepped until a quiet run's force grows.
 
     python scripts/frame_limit_cycle.py CONFIG DAY STEM [STEM ...] [--out-dir OUT]
+        [--tap] [--no-friction]
 
 CONFIG is the lab schedule the day DAY was built from (its true rig is drawn again from
 the schedule's seeds); each STEM's law is rebuilt from its controller record, scaled by
@@ -10,6 +11,9 @@ c and run quiet on the lab's own trial simulator; the onset is bisected in log c
 between 0.5 and 4 (:mod:`pipeline.lab.limit_cycle`, which says how). With ``--out-dir``
 (the day's processed output) each result is printed beside the reported gain margin and
 critical frequency (``summary.json`` ``loop_health``) that issue 22 compares it with.
+``--tap``: the onset by tapping the loop without the ADC noise
+(:func:`pipeline.lab.limit_cycle.tap_run`); ``--no-friction``: on the frame rig with its
+piston friction off (:func:`pipeline.lab.limit_cycle.without_friction`).
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import json
 from pathlib import Path
 
 from pipeline.ingest import read_trial
-from pipeline.lab.limit_cycle import limit_cycle_lab, onset_gain
+from pipeline.lab.limit_cycle import limit_cycle_lab, onset_gain, without_friction
 from pipeline.lab.schedule import load_schedule
 from pipeline.physics.recorded_controller import command_formulation, trial_law
 
@@ -32,8 +36,14 @@ def main() -> None:
     ap.add_argument("stems", nargs="+")
     ap.add_argument("--out-dir", type=Path, default=None,
                     help="the day's processed output, for the reported margins")  # fmt: skip
+    ap.add_argument("--tap", action="store_true",
+                    help="tap the loop without the ADC noise instead of quiet runs")  # fmt: skip
+    ap.add_argument("--no-friction", action="store_true",
+                    help="the frame rig with its piston friction off")  # fmt: skip
     args = ap.parse_args()
     lab = limit_cycle_lab(load_schedule(args.config))
+    if args.no_friction:
+        lab = without_friction(lab)
     reported = {}
     if args.out_dir is not None:
         summary = json.loads((args.out_dir / "summary.json").read_text(encoding="utf-8"))
@@ -44,6 +54,7 @@ def main() -> None:
             lab, trial_law(trial), command_formulation(trial.controller),
             on_step=lambda c, g, f, stem=stem: print(
                 f"{stem}: c = {c:.4f}, growth {g:+.3f} 1/s, peak {f:.2f} Hz", flush=True),
+            tap=args.tap,
         )  # fmt: skip
         line = (f"{stem}: limit cycle from c = {onset.c_quiet:.4f} to {onset.c_growing:.4f}, "
                 f"at {onset.frequency_hz:.2f} Hz")  # fmt: skip

@@ -13,7 +13,17 @@ is given the raw files only, never the schedule), and the test reads its outputs
   has a pole outside the unit circle) or ``limit_cycle`` (the quiet windows' force),
   and are marked unstable in the order trend; orders 1-3 carry neither, their
   identified gain margin is above 1, and the margins fall with the order (order 5's
-  below 1).
+  below 1);
+* the identified loop's gain margin holds on the lab's rig (issue 22: 5 % and 2 %),
+  orders 3 and 4: the loop tapped through the table without the ADC noise
+  (:func:`pipeline.lab.limit_cycle.tap_run`) decays at 0.95 x the reported margin and
+  grows at 1.05 x it, at the reported critical frequency within 2 %; on the rig as it is
+  (its tapped onset about 3 % below the margin: the piston's Coulomb friction) and with
+  the friction off (the linear loop the model describes: within 0.3 %).
+
+The day is processed with numbers only (no figures, recordings or model draws:
+:data:`tests.builders.outputs.NUMBERS_ONLY_CONFIG`; nothing checked here depends on
+them).
 """
 
 from __future__ import annotations
@@ -36,6 +46,10 @@ TRIALS = ("white-noise-id", "actuator-id", "el-centro-none",
 #: runs keep their length (shorter ones move the identified actuator, and the margins).
 EL_CENTRO_S = 8.0
 UNSTABLE = ("unstable_loop", "limit_cycle")
+#: The bracket of the reported gain margin the frictionless rig's tap must decay and grow
+#: at (issue 22: within 5 %), and the critical frequency's tolerance (2 %).
+GAIN_MARGIN_TOLERANCE = 0.05
+CRITICAL_HZ_RTOL = 0.02
 
 pytestmark = pytest.mark.slow
 
@@ -51,13 +65,14 @@ def _schedule() -> dict[str, Any]:
 def day(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     from pipeline import process_day
     from pipeline.lab.day import build_day
+    from tests.builders.outputs import numbers_only_config
 
     base = tmp_path_factory.mktemp("paper_regime")
     raw_dir = base / "raw" / "2026-12-24"
     t0 = time.perf_counter()
     build_day(_schedule(), raw_dir)
     t1 = time.perf_counter()
-    process_day(raw_dir, base / "out", use_cache=False)
+    process_day(raw_dir, base / "out", config=numbers_only_config(base), use_cache=False)
     print(f"paper-regime day: built in {t1 - t0:.0f} s, processed in "
           f"{time.perf_counter() - t1:.0f} s")  # fmt: skip
     out = base / "out"
@@ -66,7 +81,7 @@ def day(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     with (out / "order_trend.csv").open(encoding="utf-8") as fh:
         trend = list(csv.DictReader(fh))
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    return {"table1": table1, "trend": trend, "summary": summary}
+    return {"table1": table1, "trend": trend, "summary": summary, "raw": raw_dir}
 
 
 def _top(rows: list[dict[str, str]], source: str) -> dict[int, dict[str, str]]:
@@ -127,3 +142,33 @@ def test_orders_4_and_5_are_unstable_from_the_data(day: dict[str, Any]) -> None:
     for r in day["table1"]:
         if r["law"] == "modified_bang_bang" and int(r["order"]) >= 4:
             assert any(k in r["flags"] for k in UNSTABLE), r
+
+
+@pytest.mark.parametrize("friction", [True, False], ids=["rig", "frictionless"])
+@pytest.mark.parametrize("order", [3, 4])
+def test_identified_margin_holds_on_the_rig(
+    day: dict[str, Any], order: int, friction: bool
+) -> None:
+    from pipeline.ingest import read_trial
+    from pipeline.lab.limit_cycle import (
+        limit_cycle_lab,
+        tap_run,
+        without_adc_noise,
+        without_friction,
+    )
+    from pipeline.lab.schedule import load_schedule
+    from pipeline.physics.recorded_controller import command_formulation, trial_law
+
+    modified = [t for t in day["summary"]["trials"] if t["law"] == "modified_bang_bang"]
+    trial_summary = next(t for t in modified if int(t["order"]) == order)
+    gm = float(trial_summary["loop_health"]["gain_margin"])
+    critical_hz = float(trial_summary["loop_health"]["critical_hz"])
+    trial = read_trial(day["raw"] / f"{trial_summary['stem']}.mcap")
+    law, formulation = trial_law(trial), command_formulation(trial.controller)
+    lab = without_adc_noise(limit_cycle_lab(load_schedule(_schedule())))
+    if not friction:
+        lab = without_friction(lab)
+    below = tap_run(lab, law, (1.0 - GAIN_MARGIN_TOLERANCE) * gm, formulation)
+    above = tap_run(lab, law, (1.0 + GAIN_MARGIN_TOLERANCE) * gm, formulation)
+    assert below.growth_per_s < 0.0 < above.growth_per_s, (order, gm, below, above)
+    assert above.peak_hz == pytest.approx(critical_hz, rel=CRITICAL_HZ_RTOL), (order, above)

@@ -42,9 +42,12 @@ ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "lab-paper-regime.toml"
 TRIALS = ("white-noise-id", "actuator-id", "el-centro-none",
           *(f"el-centro-mbb{n}" for n in range(1, 6)))  # fmt: skip
-#: El Centro's strong motion (the peaks of every trial fall in it); the identification
-#: runs keep their length (shorter ones move the identified actuator, and the margins).
-EL_CENTRO_S = 8.0
+#: El Centro's strong motion (the peaks of every trial fall in it: the laws are tuned to
+#: the same peak force on these 6 s, 8 s before). The identification
+#: runs keep their length: from 30 s of white noise instead of 60 the first mode's damping
+#: comes out 0.26 % (60 s: 0.69 %, true 0.65 %), and the Lyapunov design on it moves
+#: (order 3: alpha 0.0875 m against 0.0353, gain margin 2.62 against 1.15).
+EL_CENTRO_S = 6.0
 UNSTABLE = ("unstable_loop", "limit_cycle")
 #: The bracket of the reported gain margin the frictionless rig's tap must decay and grow
 #: at (issue 22: within 5 %), and the critical frequency's tolerance (2 %).

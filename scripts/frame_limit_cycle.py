@@ -12,8 +12,9 @@ between 0.5 and 4 (:mod:`pipeline.lab.limit_cycle`, which says how). With ``--ou
 (the day's processed output) each result is printed beside the reported gain margin and
 critical frequency (``summary.json`` ``loop_health``) that issue 22 compares it with.
 ``--tap``: the onset by tapping the loop without the ADC noise
-(:func:`pipeline.lab.limit_cycle.tap_run`); ``--no-friction``: on the frame rig with its
-piston friction off (:func:`pipeline.lab.limit_cycle.without_friction`).
+(:func:`pipeline.lab.limit_cycle.tap_run`; ``--tap-acc``: the tap's size);
+``--no-friction``: on the frame rig with its piston friction off
+(:func:`pipeline.lab.limit_cycle.without_friction`).
 """
 
 from __future__ import annotations
@@ -23,7 +24,12 @@ import json
 from pathlib import Path
 
 from pipeline.ingest import read_trial
-from pipeline.lab.limit_cycle import limit_cycle_lab, onset_gain, without_friction
+from pipeline.lab.limit_cycle import (
+    TAP_ACC_M_S2,
+    limit_cycle_lab,
+    onset_gain,
+    without_friction,
+)
 from pipeline.lab.schedule import load_schedule
 from pipeline.physics.recorded_controller import command_formulation, trial_law
 
@@ -38,6 +44,8 @@ def main() -> None:
                     help="the day's processed output, for the reported margins")  # fmt: skip
     ap.add_argument("--tap", action="store_true",
                     help="tap the loop without the ADC noise instead of quiet runs")  # fmt: skip
+    ap.add_argument("--tap-acc", type=float, default=TAP_ACC_M_S2,
+                    help="the tap's table acceleration, m/s^2 (default %(default)s)")  # fmt: skip
     ap.add_argument("--no-friction", action="store_true",
                     help="the frame rig with its piston friction off")  # fmt: skip
     args = ap.parse_args()
@@ -54,7 +62,7 @@ def main() -> None:
             lab, trial_law(trial), command_formulation(trial.controller),
             on_step=lambda c, g, f, stem=stem: print(
                 f"{stem}: c = {c:.4f}, growth {g:+.3f} 1/s, peak {f:.2f} Hz", flush=True),
-            tap=args.tap,
+            tap=args.tap, tap_acc_m_s2=args.tap_acc,
         )  # fmt: skip
         line = (f"{stem}: limit cycle from c = {onset.c_quiet:.4f} to {onset.c_growing:.4f}, "
                 f"at {onset.frequency_hz:.2f} Hz")  # fmt: skip

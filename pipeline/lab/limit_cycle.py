@@ -221,7 +221,8 @@ class LimitCycleOnset:
 def onset_gain(lab: LimitCycleLab, law: ControlLaw, formulation: str, *, lo: float = 0.5,
                hi: float = 4.0, n_steps: int = 9, seeds: Sequence[int] = SEEDS,
                on_step: Callable[[float, float, float], None] | None = None,
-               tap: bool = False) -> LimitCycleOnset:  # fmt: skip
+               tap: bool = False, tap_acc_m_s2: float = TAP_ACC_M_S2,
+               ) -> LimitCycleOnset:  # fmt: skip
     """Bisect (in log c, between ``lo`` and ``hi``, ``n_steps`` steps) the gain factor
     at which the law's loop starts to limit-cycle (:func:`quiet_growth` above
     :data:`GROWING_PER_S`; with ``tap``, :func:`tap_run` on :func:`without_adc_noise`'s
@@ -232,7 +233,7 @@ def onset_gain(lab: LimitCycleLab, law: ControlLaw, formulation: str, *, lo: flo
     for _ in range(n_steps):
         mid = math.sqrt(lo * hi)
         if tap:
-            run = tap_run(tapped, law, mid, formulation, seeds[0])
+            run = tap_run(tapped, law, mid, formulation, seeds[0], tap_acc_m_s2)
             growth, peak, grows = run.growth_per_s, run.peak_hz, run.growth_per_s > 0.0
         else:
             growth, peak = quiet_growth(lab, law, mid, formulation, seeds)
@@ -277,13 +278,17 @@ class TapRun:
 
 
 def tap_run(lab: LimitCycleLab, law: ControlLaw, c: float, formulation: str,
-            seed: int = SEEDS[0]) -> TapRun:  # fmt: skip
-    """Tap the loop of the law scaled by ``c`` through the table (module docstring) on
-    the lab's trial simulator and follow the force for :data:`TAP_RUN_S` (use it on
-    :func:`without_adc_noise`'s lab: the noise would hide the decay)."""
+            seed: int = SEEDS[0], tap_acc_m_s2: float = TAP_ACC_M_S2) -> TapRun:  # fmt: skip
+    """Tap the loop of the law scaled by ``c`` through the table (module docstring; a
+    doublet of ``tap_acc_m_s2``) on the lab's trial simulator and follow the force for
+    :data:`TAP_RUN_S` (use it on :func:`without_adc_noise`'s lab: the noise would hide
+    the decay). The tap must set the force well above the loop's own quantization
+    cycle (the ADC's steps times the law's gain: about 20 N for the committed day's LQR,
+    1 N for the paper-regime day's modified laws) and below the force at which the law
+    departs from its small-signal gain (the modified laws' softening)."""
     timing = lab.timing
     acc = np.zeros(round(TAP_RUN_S * timing.table_rate_hz))
-    acc[0], acc[1] = TAP_ACC_M_S2, -TAP_ACC_M_S2
+    acc[0], acc[1] = tap_acc_m_s2, -tap_acc_m_s2
     tap = GroundMotion(name="tap", dt_s=1.0 / timing.table_rate_hz, acc_m_s2=acc,
                        source="a table doublet")  # fmt: skip
     truth = _run_truth(lab, scaled_law(law, c), tap, 1.0, formulation, seed)

@@ -614,6 +614,27 @@ def _merged_frfs(
 # ---------------------------------------------------------------------------- the day
 
 
+def _control_floor_unmeasured(
+    runs: _DayRuns, kinematics: Mapping[str, Kinematics], c: int
+) -> list[str]:
+    """The runs used whose control floor ``c`` has no displacement transducer (logged:
+    the tendons and the actuator are then not identified)."""
+    unmeasured = [
+        t.stem
+        for t in (*runs.act_trials, *runs.id_trials)
+        if c in kinematics[t.stem].floors_without_displacement
+    ]
+    if unmeasured:
+        log.warning(
+            "identify_day: the control floor %d has no displacement transducer in %s: "
+            "the tendons and the actuator are not identified (documented default actuator, "
+            "nominal k_h)",
+            c,
+            ", ".join(unmeasured),
+        )
+    return unmeasured
+
+
 def identify_day(
     trials: Sequence[Trial],
     kinematics: Mapping[str, Kinematics],
@@ -653,19 +674,7 @@ def identify_day(
     rig = runs.rig
     masses = np.asarray(rig.floor_masses_kg, dtype=float)
     c = int(rig.control_floor)
-    unmeasured_c = [
-        t.stem
-        for t in (*runs.act_trials, *runs.id_trials)
-        if c in kinematics[t.stem].floors_without_displacement
-    ]
-    if unmeasured_c:
-        log.warning(
-            "identify_day: the control floor %d has no displacement transducer in %s: "
-            "the tendons and the actuator are not identified (documented default actuator, "
-            "nominal k_h)",
-            c,
-            ", ".join(unmeasured_c),
-        )
+    unmeasured_c = _control_floor_unmeasured(runs, kinematics, c)
     t0 = runs.id_trials[0]
 
     def brace_of(

@@ -448,6 +448,16 @@ class _TrialPages:
         return path, has_plots
 
 
+def _check_stems(day: DayReportInput) -> None:
+    """``ValueError`` if a trial's stem is not a plain file name, or two trials share one."""
+    stems = [r.outcome.stem for r in day.trials]
+    for s in stems:
+        check_stem(s)
+    dupes = sorted({s for s in stems if stems.count(s) > 1})
+    if dupes:
+        raise ValueError(f"trials share the stem(s) {dupes}: each needs its own page")
+
+
 def write_day_report(
     out_dir: Path,
     day: DayReportInput,
@@ -475,17 +485,12 @@ def write_day_report(
     -------
     list of pathlib.Path
         The files written: ``table1.csv``, ``table1.tex``, ``criteria.csv``,
-        ``order_trend.csv``, the
-        plotting scripts ``assets/*.js`` (with ``plots``), ``trials/<stem>.html`` per
-        trial, ``index.html`` (last).
+        ``margin_over_lqr.csv``, ``order_trend.csv``, the plotting scripts
+        ``assets/*.js`` (with ``plots``), ``trials/<stem>.html`` per trial,
+        ``index.html`` (last).
     """
     out_dir = Path(out_dir)
-    stems = [r.outcome.stem for r in day.trials]
-    for s in stems:
-        check_stem(s)
-    dupes = sorted({s for s in stems if stems.count(s) > 1})
-    if dupes:
-        raise ValueError(f"trials share the stem(s) {dupes}: each needs its own page")
+    _check_stems(day)
     out_dir.mkdir(parents=True, exist_ok=True)
     env = environment()
     control_floor = day.model.control_floor if day.model is not None else 1

@@ -122,25 +122,36 @@ def input_hashes(day_dir: Path, files: Sequence[Path]) -> tuple[dict[str, str], 
 
 
 def input_hash_records(day_dir: Path, files: Sequence[Path]) -> dict[str, list[Any]]:
-    """The day's input files hashed in this process, as a manifest records them:
-    absolute path -> ``[*file_identity, sha256]``."""
+    """The day's input files hashed in this process, as a manifest records them: the
+    path relative to the day folder (``01-x.mcap``, ``truth/rig.toml``; outputs never
+    name the folders they were made in) -> ``[*file_identity, sha256]``."""
+    root = os.path.abspath(day_dir)
     paths = [os.path.abspath(p) for p in [*files, *_truth_files(day_dir)] if not links_out(p)]
     known = _SHA256_BY_PATH
-    return {p: [*known[p][0], known[p][1]] for p in paths if p in known}
+    return {
+        os.path.relpath(p, root).replace(os.sep, "/"): [*known[p][0], known[p][1]]
+        for p in paths
+        if p in known
+    }
 
 
-def remember_input_hashes(records: Mapping[str, Any] | Any) -> None:
-    """Take the hashes a manifest recorded (:func:`input_hash_records`) as known: a
-    file whose identity is still the recorded one is not read again. Malformed
-    records are ignored."""
+def remember_input_hashes(day_dir: Path, records: Mapping[str, Any] | Any) -> None:
+    """Take the hashes a manifest recorded (:func:`input_hash_records`, paths relative
+    to ``day_dir``) as known: a file whose identity is still the recorded one is not
+    read again. Malformed records, and paths that leave the day folder, are ignored."""
     if not isinstance(records, Mapping):
         return
-    for path, rec in records.items():
-        if (
-            isinstance(path, str)
+    root = os.path.abspath(day_dir)
+    for rel, rec in records.items():
+        if not (
+            isinstance(rel, str)
             and isinstance(rec, list)
             and len(rec) == 6
             and all(isinstance(v, int) and not isinstance(v, bool) for v in rec[:5])
             and isinstance(rec[5], str)
         ):
-            _SHA256_BY_PATH.setdefault(path, (tuple(rec[:5]), rec[5]))
+            continue
+        path = os.path.abspath(os.path.join(root, rel))
+        if os.path.isabs(rel) or os.path.commonpath([root, path]) != root:
+            continue
+        _SHA256_BY_PATH.setdefault(path, (tuple(rec[:5]), rec[5]))

@@ -131,7 +131,7 @@ def source_key(
     the files still as they were then (:func:`pipeline.run.folders.file_sha256`): an
     unchanged day is recognised without reading its raw files."""
     if out_dir is not None:
-        remember_input_hashes(read_manifest(out_dir / MANIFEST).get("inputs"))
+        remember_input_hashes(day_dir, read_manifest(out_dir / MANIFEST).get("inputs"))
     files = day_files(day_dir)
     hashes, truth = input_hashes(day_dir, files)
     return make_key(

@@ -154,12 +154,13 @@ def test_workers_that_cannot_see_the_day_exit_2_within_10_s(
     assert done.stdout == ""  # no trial reported, failed or not
     [line] = done.stderr.splitlines()
     worker = r"tcp://127\.0\.0\.1:\d+"
+    n_here = len(list((ROOT / DAY).glob("*.mcap")))
     if view == "no folder":
         pattern = rf"ERROR pipeline: worker ({worker}) cannot see {re.escape(day)} "
     else:
         pattern = (
             rf"ERROR pipeline: worker ({worker}) sees other files in {re.escape(day)} "
-            r"\(1 \.mcap files, no 02-actuator-id\.mcap; here 10\) "
+            rf"\(1 \.mcap files, no 02-actuator-id\.mcap; here {n_here}\) "
         )
     m = re.fullmatch(pattern + re.escape(SAME), line)
     assert m, line

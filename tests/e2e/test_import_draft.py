@@ -121,7 +121,9 @@ def test_a_drafted_map_reproduces_the_days_table1_and_loop_health(
     filled = fill_todos(draft, recs, "calibration.csv")
     map_path.write_text(filled, encoding="utf-8")
     n_lines = len(filled.splitlines())
-    assert n_lines <= 80, n_lines
+    # short: the day's channels, rig and controller once, then about four lines a trial
+    # (the committed day: 73 lines for 10 trials, 96 for 16)
+    assert n_lines <= 36 + 4 * len(recs), n_lines
     assert main(["import", "--check", str(map_path)]) == 0
     day = tmp_path / "raw" / committed_day.name
     assert main(["import", str(map_path), str(daq), "--out", str(day)]) == 0

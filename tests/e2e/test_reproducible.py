@@ -109,7 +109,7 @@ def test_same_files_and_csv_tex_html_parquet_identical(
 def test_recordings_hold_the_same_data(processed_day: DayResult, second_run: DayResult) -> None:
     rerun = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     rrds = sorted(p for p in _files(processed_day.out_dir) if p.endswith(".rrd"))
-    assert len(rrds) == 11  # day.rrd and one a trial
+    assert len(rrds) == len(processed_day.summary["trials"]) + 1  # day.rrd and one a trial
     for rel in rrds:
         r = subprocess.run(
             [rerun, "rrd", "compare", "--unordered", str(processed_day.out_dir / rel),

@@ -125,10 +125,11 @@ def test_sensor_layout_is_said_in_the_report(processed) -> None:
         assert not any("model_estimate" in f for f in csv["flags"])
         assert not any("model_estimate" in f for t in summary["trials"] for f in t["flags"])
         return
-    exp3 = csv[(csv["floor"] == 3) & (csv["source"] == "exp")]
+    measured = csv[csv["law"] != "law_zero"]  # the law-zero reference is simulated only
+    exp3 = measured[(measured["floor"] == 3) & (measured["source"] == "exp")]
     assert len(exp3) == 3
     assert all("peak_rel_disp_cm=model_estimate" in f for f in exp3["flags"]), exp3["flags"]
-    others = csv[(csv["floor"] != 3) & (csv["source"] == "exp")]
+    others = measured[(measured["floor"] != 3) & (measured["source"] == "exp")]
     assert not any("model_estimate" in f for f in others["flags"])
     page = (out / "trials" / "04-el-centro-lqr.html").read_text(encoding="utf-8")
     assert "floor3 has no displacement transducer" in page  # the flag

@@ -79,14 +79,16 @@ def test_recorded_hashes_are_used_only_for_files_as_they_were(tmp_path: Path) ->
     files = folders.day_files(day)
     folders.input_hashes(day, files)
     records = folders.input_hash_records(day, files)
-    assert sorted(records) == [str(f.absolute()) for f in files]
-    assert records[str(files[0].absolute())][5] == hashlib.sha256(b"one").hexdigest()
+    assert sorted(records) == ["01-a.mcap", "02-b.mcap"]  # no folder named
+    assert records["01-a.mcap"][5] == hashlib.sha256(b"one").hexdigest()
     folders._SHA256_BY_PATH.clear()  # a new process: only the manifest's records known
     # a record that still matches the file's identity is trusted (not read again) ...
-    records[str(files[0].absolute())][5] = "recorded"
+    records["01-a.mcap"][5] = "recorded"
     # ... one that does not is not: the file is read
-    records[str(files[1].absolute())][2] += 1  # another size than the file's
-    folders.remember_input_hashes({**records, "bad": ["x"], 3: [1]})
+    records["02-b.mcap"][2] += 1  # another size than the file's
+    outside = {"../elsewhere.mcap": [*records["01-a.mcap"][:5], "x"]}  # leaves the day
+    folders.remember_input_hashes(day, {**records, **outside, "bad": ["x"], 3: [1]})
+    assert str((tmp_path / "elsewhere.mcap").absolute()) not in folders._SHA256_BY_PATH
     hashes, truth = folders.input_hashes(day, files)
     assert hashes == {"01-a.mcap": "recorded", "02-b.mcap": hashlib.sha256(b"two").hexdigest()}
     assert truth == {}

@@ -300,7 +300,7 @@ def test_changed_trial_reruns_only_what_depends_on_it(
     assert r3.computed["reconstruct"] == ()
     assert not (out / "trials" / "10-corralitos-mbb3").exists()
     assert not (out / "trials" / "10-corralitos-mbb3.rrd").exists()
-    assert len(r3.summary["trials"]) == 9
+    assert len(r3.summary["trials"]) == len(list(day.glob("*.mcap")))  # one fewer
 
 
 def _stat(pid: int) -> list[str] | None:
@@ -397,7 +397,7 @@ def test_bad_trials_are_listed_the_good_ones_reported(
     code = main(["-q", "run", str(day), "--out", str(out), "--no-progress"])
     assert code == EXIT_TRIALS_FAILED
     s = {t["file"]: t for t in json.loads((out / "summary.json").read_text())["trials"]}
-    assert len(s) == 11
+    assert len(s) == len(list(committed_day.glob("*.mcap"))) + 1  # and the junk file
     junk = s["11-not-mcap.mcap"]
     assert junk["status"] == "failed" and "11-not-mcap.mcap" in junk["error"]
     cut = s["03-el-centro-none.mcap"]

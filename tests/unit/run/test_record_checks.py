@@ -101,9 +101,10 @@ def test_the_tendon_angle_wrong_in_every_file(id_runs: list[Trial]) -> None:
 def test_two_uncontrolled_trials_of_one_record_name_the_reference() -> None:
     none = next(s for s in DEFAULT_SPECS if s.law == "none" and s.kind == "earthquake")
     second = dataclasses.replace(none, stem="2026-12-12_99_again", trial_id="T99")
-    # two unmarked uncontrolled runs of one record are repeats: their mean is the
-    # baseline, no choice to note
-    assert reference_choice_flags(make_day_input((*with_specs(), second)).day) == {}
+    # two unmarked uncontrolled runs of one record are not taken for repeats (only a
+    # record's repeat_of says so): the first is the baseline, and the choice is noted
+    unmarked = reference_choice_flags(make_day_input((*with_specs(), second)).day)
+    assert unmarked and all(second.stem in f.detail for f in unmarked.values())
     assert reference_choice_flags(make_day_input().day) == {}
     # marked as different tests (repeat_of): the first is the baseline, the other named
     a = dataclasses.replace(none, repeat_of="morning", repeat_index=1)

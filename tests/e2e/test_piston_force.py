@@ -111,7 +111,7 @@ def test_errors_criteria_and_validation_use_the_same_force(processed) -> None:
         assert errs.loc[tid, "exp_peak_control_force_kN"] == pytest.approx(t1.loc[tid, "exp"])
         assert errs.loc[tid, "sim_peak_control_force_kN"] == pytest.approx(t1.loc[tid, "sim"])
     crit = pd.read_csv(result.out_dir / "criteria.csv")
-    crit = crit[crit["normalisation"] == "equal_peak"]  # the trials as run (equal_rms: LQR re-tuned)
+    crit = crit[crit["normalisation"] == "equal_peak"]  # as run (equal_rms: LQR re-tuned)
     assert len(crit) > 0
     weight_N = float(np.sum(result.summary["model"]["masses_kg"])) * G_M_S2
     for _, row in crit.iterrows():

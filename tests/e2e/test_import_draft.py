@@ -73,7 +73,9 @@ def _fill(pattern: str, values: dict[str, str], line: str) -> str:
 def fill_todos(draft: str, recs: list[RawRecording], sheet: str) -> str:
     """The draft with every TODO replaced as the engineer would, from the recordings'
     own records, line by line, keeping the draft's layout: the start and stop events
-    in seconds after the trial's drafted ``started_at`` (the files' time zero)."""
+    in seconds after the trial's drafted ``started_at`` (the files' time zero), and the
+    repeats (``repeat_of``, ``repeat_index``: no file says which runs repeat one test)
+    added to their trials' records."""
     rig = recs[0].records["rig"]
     ctrl = next(r.records["controller"] for r in recs if "controller" in r.records)
     out, section, trial, zero = [], "", -1, 0
@@ -87,6 +89,14 @@ def fill_todos(draft: str, recs: list[RawRecording], sheet: str) -> str:
             md = {**rec.records["trial"], "started_at": iso_ns(rec.start_ns)}
             line = _fill(key, md, line)
             zero = parse_iso_ns(re.findall(r'started_at = "([^"]*)"', line)[0])
+            if "repeat_of" in md:  # which runs repeat one test: the lab's log says so
+                extra = {k: md[k] for k in ("repeat_of", "repeat_index")}
+                line = (
+                    line[: line.rindex("}")].rstrip()
+                    + ", "
+                    + ", ".join(f"{k} = {json.dumps(v)}" for k, v in extra.items())
+                    + " }"
+                )
         elif line.startswith("events"):
             times = [(t - zero) / 1e9 for t, ev, _ in rec.events if ev in ("start", "stop")]
             parts = re.split(r'"TODO[^"]*"', line)

@@ -21,14 +21,12 @@ import math
 
 import numpy as np
 
+from pipeline.compare.law_zero import identified_loop_case, measured_ground, resimulated_chain
 from pipeline.compare.peaks import earthquake_trials, find_reference, same_block
-from pipeline.data import DayReportInput, SimulationResult, TrialResult, shown_control_force_N
+from pipeline.data import DayReportInput, TrialResult, shown_control_force_N
 from pipeline.physics.control import PAPER_FORMULATION
-from pipeline.physics.design import TendonDesignCase, tune_lqr
-from pipeline.physics.ground_motion import GroundMotion
-from pipeline.physics.models import frame_model, identified_actuator
+from pipeline.physics.design import tune_lqr
 from pipeline.physics.recorded_controller import command_formulation
-from pipeline.physics.simulate import DigitalController, VelocityChain
 from pipeline.response import response_rows
 
 log = logging.getLogger(__name__)
@@ -54,17 +52,6 @@ def _response_rms(values: np.ndarray, t_s: np.ndarray) -> float:
     return float(np.sqrt(np.mean(v * v))) if v.size else math.nan
 
 
-def _chain(sim: SimulationResult) -> VelocityChain | None:
-    """The velocity chain the re-simulation's law read through (its recorded step),
-    None where it read exact states."""
-    for step in sim.steps:
-        if step.name == "sensor_model_feedback":
-            p = step.params
-            return VelocityChain(float(p["chain_lowpass_hz"]), int(p["chain_lowpass_order"]),
-                                 float(p["differentiator_hz"]))  # fmt: skip
-    return None
-
-
 def lqr_at_rms_force(day: DayReportInput, modified: TrialResult, lqr: TrialResult) -> EqualRmsPair:
     """LQR re-tuned (its R) to the modified trial's simulated RMS control force (the
     force Table 1 shows, over the response window), simulated in the modified trial's
@@ -77,26 +64,9 @@ def lqr_at_rms_force(day: DayReportInput, modified: TrialResult, lqr: TrialResul
     if q.Q is None:
         raise ValueError(f"{lqr.outcome.stem}: the LQR record has no weight Q to re-tune with")
     target = _response_rms(shown_control_force_N(sim), sim.t_s)
-    keep = response_rows(kin.t_s)
-    t = np.asarray(kin.t_s, dtype=float)[keep]
-    dt = float(np.median(np.diff(t)))
-    ground = GroundMotion(name=modified.outcome.stem, dt_s=dt,
-                          acc_m_s2=np.nan_to_num(np.asarray(kin.base_acc_m_s2, float)[keep]),
-                          source="measured table acceleration")  # fmt: skip
     k_h = float(model.tendon_horizontal_stiffness_N_per_m)
-    k_cmd = modified.rig.tendon_horizontal_stiffness_N_per_m if modified.rig else k_h
     formulation = command_formulation(c)
-    case = TendonDesignCase(
-        model=frame_model(model),
-        ground=ground,
-        controller=DigitalController(c.sample_rate_hz, c.delay_samples,
-                                     max(1, math.ceil(1.0 / dt / c.sample_rate_hz - 1e-9))),
-        actuator=identified_actuator(model),
-        tendon_horizontal_stiffness_N_per_m=k_h,
-        command_stiffness_N_per_m=k_cmd,
-        velocity_chain=_chain(sim),
-        command_formulation=formulation,
-    )  # fmt: skip
+    case = identified_loop_case(day, measured_ground(modified), modified, resimulated_chain(sim))
     law = tune_lqr(case, np.asarray(q.Q, float), target, u_max_N=q.u_max_N, statistic="rms")
     run = case.run(law)
     cf = model.control_floor - 1

@@ -63,6 +63,7 @@ __all__ = [
     "law_zero_simulation",
     "law_zero_table_rows",
     "measured_ground",
+    "resimulated_chain",
     "with_law_zero_rows",
     "with_sign_marks",
 ]
@@ -124,6 +125,17 @@ def measured_ground(result: TrialResult) -> GroundMotion:
     acc = np.nan_to_num(np.asarray(kin.base_acc_m_s2, dtype=float)[keep])
     return GroundMotion(name=result.outcome.stem, dt_s=float(np.median(np.diff(t))),
                         acc_m_s2=acc, source="measured table acceleration")  # fmt: skip
+
+
+def resimulated_chain(sim: SimulationResult) -> VelocityChain | None:
+    """The analog velocity chain re-simulation read the law's velocities through (its
+    ``sensor_model_feedback`` step); None where it read the exact states."""
+    step = next((s for s in sim.steps if s.name == "sensor_model_feedback"), None)
+    if step is None:
+        return None
+    p = step.params
+    return VelocityChain(float(p["chain_lowpass_hz"]), int(p["chain_lowpass_order"]),
+                         float(p["differentiator_hz"]))  # fmt: skip
 
 
 def identified_loop_case(

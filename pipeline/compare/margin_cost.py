@@ -8,8 +8,8 @@ modified-law repeat group (:func:`~pipeline.compare.peaks.repeat_groups`: one pe
 record, law and order, not per run) whose record has a ``design_gain_margin`` > 0, its
 first trial's loop is rebuilt as re-simulation ran it (:func:`identified_loop_case`:
 the identified model, the trial's controller timing, command formulation, command
-stiffness and velocity chain, :func:`resimulated_chain`, driven by its measured table
-acceleration), and the law is simulated twice there:
+stiffness and velocity chain, :func:`~pipeline.compare.law_zero.resimulated_chain`,
+driven by its measured table acceleration), and the law is simulated twice there:
 
 * as designed (the recorded alpha and ``u_max``);
 * with Eq. 17's alpha, the fixed point :math:`\alpha = \max|v| / \sqrt 2` of
@@ -37,7 +37,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from pipeline.compare.law_zero import identified_loop_case, measured_ground
+from pipeline.compare.law_zero import identified_loop_case, measured_ground, resimulated_chain
 from pipeline.compare.peaks import (
     day_control_floor,
     earthquake_trials,
@@ -51,14 +51,12 @@ from pipeline.data import G_M_S2, DayReportInput, SimulationResult, TrialResult
 from pipeline.physics.control import ModifiedBangBang
 from pipeline.physics.design import tune_u_max
 from pipeline.physics.recorded_controller import controller_law, design_gain_margin
-from pipeline.physics.simulate import VelocityChain
 
 __all__ = [
     "ALPHA_XTOL",
     "MARGIN_COST_COLUMNS",
     "U_MAX_RTOL",
     "margin_design_cost",
-    "resimulated_chain",
 ]
 
 #: The relative tolerance of Eq. 17's re-tuned ``u_max`` (its peak force then meets
@@ -95,17 +93,6 @@ MARGIN_COST_COLUMNS: tuple[str, ...] = (
     "acc_cost_pts",
     "error",
 )
-
-
-def resimulated_chain(sim: SimulationResult) -> VelocityChain | None:
-    """The analog velocity chain re-simulation read the law's velocities through (its
-    ``sensor_model_feedback`` step); None where it read the exact states."""
-    step = next((s for s in sim.steps if s.name == "sensor_model_feedback"), None)
-    if step is None:
-        return None
-    p = step.params
-    return VelocityChain(float(p["chain_lowpass_hz"]), int(p["chain_lowpass_order"]),
-                         float(p["differentiator_hz"]))  # fmt: skip
 
 
 def _peaks(sim: SimulationResult, floor: int) -> tuple[float, float]:

@@ -24,7 +24,6 @@ structure itself, and no row is added (docs/outputs.md, "The law-zero reference"
 from __future__ import annotations
 
 import math
-import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -39,6 +38,7 @@ from pipeline.compare.peaks import (
     day_control_floor,
     earthquake_trials,
     find_reference,
+    last_day_cached,
     peak_records,
     reduction_pct,
 )
@@ -182,22 +182,14 @@ def law_zero_simulation(
     return identified_loop_case(day, measured_ground(reference), controller_trial).run(NoControl())
 
 
-#: The last day's references (the report asks for them several times; a weak
-#: reference, so that the day is not kept alive).
-_LAST: list[tuple[weakref.ref, dict[tuple[str, float], LawZeroReference]]] = []
-
-
+@last_day_cached
 def law_zero_references(day: DayReportInput) -> dict[tuple[str, float], LawZeroReference]:
     """Per excitation block ``(excitation, scale)`` that has an uncontrolled trial with
     kinematics and a controlled trial under the brace-cancelling formulation, its
     law-zero reference (the block's first such trial's controller record); empty
     without an identified model. The last day's are kept (the report asks several
-    times)."""
-    if _LAST and _LAST[0][0]() is day:
-        return _LAST[0][1]
-    out = _references(day)
-    _LAST[:] = [(weakref.ref(day), out)]
-    return out
+    times: :func:`~pipeline.compare.peaks.last_day_cached`)."""
+    return _references(day)
 
 
 def _references(day: DayReportInput) -> dict[tuple[str, float], LawZeroReference]:

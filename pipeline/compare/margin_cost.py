@@ -31,7 +31,6 @@ what keeps the loop stable. docs/outputs.md, "The cost of the gain-margin design
 from __future__ import annotations
 
 import math
-import weakref
 from collections.abc import Sequence
 
 import numpy as np
@@ -41,6 +40,7 @@ from pipeline.compare.law_zero import identified_loop_case, measured_ground, res
 from pipeline.compare.peaks import (
     day_control_floor,
     earthquake_trials,
+    last_day_cached,
     peak_records,
     reduction_pct,
     reference_group,
@@ -191,23 +191,17 @@ def _group_rows(day: DayReportInput, group: Sequence[TrialResult]) -> list[dict[
     return rows
 
 
-#: The last day's table (the page and ``summary.json`` both ask; a weak reference, so
-#: that the day is not kept alive).
-_LAST: list[tuple[weakref.ref, pd.DataFrame]] = []
-
-
+@last_day_cached
 def margin_design_cost(day: DayReportInput) -> pd.DataFrame:
     """The cost of the gain-margin design (module docstring): columns
     :data:`MARGIN_COST_COLUMNS`, one row per modified-law repeat group with a
     ``design_gain_margin`` > 0 and floor (the top floor, then floor 1), groups in
     Table 1's order; ``error`` says why Eq. 17's design could not be made (its values
     NaN). Empty on a day without such groups (Eq. 17's alpha, or no model), and where
-    the day's settings turn it off (``margin_cost`` false: ``[report] margin_cost``)."""
-    if _LAST and _LAST[0][0]() is day:
-        return _LAST[0][1].copy()
+    the day's settings turn it off (``margin_cost`` false: ``[report] margin_cost``). The
+    last day's is kept (the page and ``summary.json`` both ask:
+    :func:`~pipeline.compare.peaks.last_day_cached`)."""
     on = bool(day.settings.get("margin_cost", True))
     trials = [r for r in earthquake_trials(day) if on and _wanted(day, r)]
     rows = [row for g in repeat_groups(trials) for row in _group_rows(day, g)]
-    df = pd.DataFrame(rows, columns=list(MARGIN_COST_COLUMNS))
-    _LAST[:] = [(weakref.ref(day), df)]
-    return df.copy()
+    return pd.DataFrame(rows, columns=list(MARGIN_COST_COLUMNS))

@@ -5,8 +5,11 @@ See :mod:`pipeline.compare` for the definitions.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+import weakref
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import pandas as pd
@@ -62,6 +65,25 @@ def any_marked(rows: pd.DataFrame) -> bool:
     back from CSV, or ``""`` when clean)."""
     marks = rows[FLAGS_COLUMN]
     return bool((marks.notna() & marks.astype(str).str.len().gt(0)).any())
+
+
+_R = TypeVar("_R")
+
+
+def last_day_cached(fn: Callable[[DayReportInput], _R]) -> Callable[[DayReportInput], _R]:
+    """``fn(day)`` computed once for the last day asked (the report asks several times
+    for a day's law-zero references or margin costs): held by a weak reference, so the
+    day is not kept alive; a pandas result is handed out as a copy."""
+    last: list[tuple[weakref.ref, _R]] = []
+
+    @functools.wraps(fn)
+    def cached(day: DayReportInput) -> _R:
+        if not (last and last[0][0]() is day):
+            last[:] = [(weakref.ref(day), fn(day))]
+        out = last[0][1]
+        return out.copy() if isinstance(out, pd.DataFrame) else out
+
+    return cached
 
 
 @dataclass(frozen=True)

@@ -27,10 +27,99 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.fft
+import scipy.linalg
 import scipy.signal
+from numpy.lib.stride_tricks import sliding_window_view
 
 from pipeline.data import UNIT_TO_SI, FlagKind, ProcessingStep, QualityFlag, Trial
 from pipeline.reconstruct.signals import fill_nan
+
+# ---------------------------------------------------------------- Welch spectra
+
+
+@functools.lru_cache(maxsize=8)
+def _welch_frame(nperseg: int, fs_hz: float) -> scipy.signal.ShortTimeFFT:
+    """The frame ``scipy.signal.welch`` and ``csd`` build for ``nperseg`` (periodic
+    Hann, half overlap, one-sided, density scaling): its window, hop and frequencies."""
+    return scipy.signal.ShortTimeFFT(
+        scipy.signal.get_window("hann", nperseg),
+        nperseg - nperseg // 2,
+        fs_hz,
+        fft_mode="onesided",
+        mfft=nperseg,
+        scale_to="psd",
+        phase_shift=None,
+    )
+
+
+def _linear_detrended(segments: np.ndarray) -> np.ndarray:
+    """Each row of ``segments`` less its least-squares line, as
+    ``scipy.signal.detrend(row, type="linear")`` removes it, to the bit: the same LAPACK
+    least squares (``gelsd``, one right-hand side a segment, as scipy solves it) and the
+    same ``A @ coef`` (a stacked ``matmul`` makes one matrix-vector product a segment,
+    as scipy's does), without scipy's per-call overhead."""
+    n = segments.shape[1]
+    design = np.ones((n, 2))
+    design[:, 0] = np.arange(1, n + 1, dtype=float) / n
+    design_f = np.asfortranarray(design)  # gelsd's layout (C order for the matmul)
+    gelsd, gelsd_lwork = scipy.linalg.get_lapack_funcs(("gelsd", "gelsd_lwork"), (design,))
+    cond = float(np.finfo(float).eps)
+    work, iwork, info = gelsd_lwork(n, 2, 1, cond)
+    if info != 0:
+        raise ValueError(f"gelsd work size query failed: {info}")
+    lwork = int(work)
+    coef = np.empty((segments.shape[0], 2, 1))
+    for k, row in enumerate(segments):
+        solution, _, _, info = gelsd(design_f, row[:, None], lwork, iwork, cond, False, False)
+        if info != 0:
+            raise ValueError(f"the linear detrend's least squares failed (gelsd info {info})")
+        coef[k] = solution[:2]
+    return np.asarray(segments - np.matmul(design, coef)[:, :, 0])
+
+
+def welch_segment_spectra(
+    rows: np.ndarray, fs_hz: float, nperseg: int
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The segments' spectra that ``scipy.signal.welch`` and ``csd`` average
+    (``nperseg``-sample periodic Hann segments at half overlap, a linear trend removed
+    from each, density scaling), of every row of ``rows`` (``(n_signals, n)``, finite):
+    the frequencies (Hz) and, per row, its ``(frequency, segment)`` array.
+
+    All rows' segments are detrended and transformed at once (the FFT in one call),
+    with scipy's arithmetic: :func:`welch_power` and :func:`welch_cross` of them are
+    ``welch`` and ``csd`` of the rows bit for bit, at a fraction of the cost of one
+    ``welch`` call a signal (whose segment loop detrends and transforms one segment at
+    a time).
+    """
+    frame = _welch_frame(int(nperseg), float(fs_hz))
+    rows = np.asarray(rows, dtype=float)
+    n_seg = (rows.shape[1] - nperseg // 2) // frame.hop
+    segments = sliding_window_view(rows, nperseg, axis=-1)[:, : n_seg * frame.hop : frame.hop]
+    detrended = _linear_detrended(segments.reshape(-1, nperseg))
+    spectra = scipy.fft.rfft(detrended * frame.win, n=nperseg, axis=-1)
+    per_row = spectra.reshape(rows.shape[0], n_seg, -1)
+    return frame.f, [np.ascontiguousarray(s.T) for s in per_row]
+
+
+def _segment_mean(per_segment: np.ndarray, nperseg: int) -> np.ndarray:
+    """The one-sided segments' average as ``welch``/``csd`` take it: the bins other than
+    0 (and Nyquist, for an even ``nperseg``) doubled, then the mean over the segments."""
+    doubled = per_segment.copy()
+    doubled[1 : -1 if nperseg % 2 == 0 else None] *= 2
+    return np.asarray(doubled.mean(axis=-1))
+
+
+def welch_power(spectra: np.ndarray, nperseg: int) -> np.ndarray:
+    """``scipy.signal.welch`` of a signal from its :func:`welch_segment_spectra`."""
+    return _segment_mean(spectra.real**2 + spectra.imag**2, nperseg)
+
+
+def welch_cross(spectra_x: np.ndarray, spectra_y: np.ndarray, nperseg: int) -> np.ndarray:
+    """``scipy.signal.csd(x, y)`` (``conj(X) Y`` averaged) from the two signals'
+    :func:`welch_segment_spectra`."""
+    return _segment_mean(spectra_y * spectra_x.conj(), nperseg)
+
 
 # ------------------------------------------------------------------ transfer gain
 
@@ -105,9 +194,8 @@ def band_gain(
     nper = int(min(GAIN_SEGMENT_S * fs_hz, xs.size // 4))
     if nper < 32:
         return nan
-    f, pxx = scipy.signal.welch(xs, fs_hz, nperseg=nper, detrend="linear")
-    _, pyy = scipy.signal.welch(ys, fs_hz, nperseg=nper, detrend="linear")
-    _, pxy = scipy.signal.csd(xs, ys, fs_hz, nperseg=nper, detrend="linear")
+    f, (sx, sy) = welch_segment_spectra(np.stack([xs, ys]), fs_hz, nper)
+    pxx, pyy, pxy = welch_power(sx, nper), welch_power(sy, nper), welch_cross(sx, sy, nper)
     with np.errstate(divide="ignore", invalid="ignore"):
         coherence = np.abs(pxy) ** 2 / (pxx * pyy)
         c = np.ones_like(f)
@@ -308,7 +396,8 @@ def mains_lines(x: np.ndarray, fs_hz: float) -> list[MainsLine]:
     flagging is the caller's: ``ratio`` > :data:`MAINS_MAX_RATIO`)."""
     xs, _ = fill_nan(np.asarray(x, dtype=float))
     nper = int(min(MAINS_SEGMENT_S * fs_hz, xs.size // 4))
-    f, p = scipy.signal.welch(xs, fs_hz, nperseg=nper, detrend="linear")
+    f, (spectra,) = welch_segment_spectra(xs[None, :], fs_hz, nper)
+    p = welch_power(spectra, nper)
     df = float(f[1] - f[0])
     out = []
     for base in MAINS_HZ:

@@ -21,6 +21,9 @@ from pipeline.reconstruct.signal_checks import (
     mains_lines,
     notch_lines,
     second_difference_gain,
+    welch_cross,
+    welch_power,
+    welch_segment_spectra,
 )
 from tests.builders.trials import SyntheticSpec, make_trial_and_truth, with_daq
 
@@ -37,6 +40,31 @@ def _motion(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     x = (a * np.sin(2 * np.pi * f * t[:, None] + ph)).sum(axis=1)
     d2 = (-a * (2 * np.pi * f) ** 2 * np.sin(2 * np.pi * f * t[:, None] + ph)).sum(axis=1)
     return t, x, d2
+
+
+@pytest.mark.parametrize(
+    ("n", "nperseg"), [(30_000, 1000), (12_345, 4000), (9_999, 999), (4_000, 1002)]
+)
+def test_welch_spectra_are_scipys_welch_and_csd(n: int, nperseg: int) -> None:
+    """The batched segment spectra give scipy's linear-detrend Welch PSDs and CSD (odd
+    and even segment lengths, a record that does not end on a segment): scipy's
+    arithmetic, so equal to rounding (bit for bit under the lock)."""
+    rng = np.random.default_rng(7)
+    t = np.arange(n) / FS
+    rows = np.stack(
+        [
+            0.3 * t + np.sin(2 * np.pi * 50.0 * t) + rng.standard_normal(n),
+            -0.1 * t + 0.5 * np.sin(2 * np.pi * 50.0 * t + 0.4) + rng.standard_normal(n),
+        ]
+    )
+    f, (sx, sy) = welch_segment_spectra(rows, FS, nperseg)
+    f_ref, pxx = scipy.signal.welch(rows[0], FS, nperseg=nperseg, detrend="linear")
+    _, pyy = scipy.signal.welch(rows[1], FS, nperseg=nperseg, detrend="linear")
+    _, pxy = scipy.signal.csd(rows[0], rows[1], FS, nperseg=nperseg, detrend="linear")
+    assert_allclose(f, f_ref, rtol=0, atol=0)
+    assert_allclose(welch_power(sx, nperseg), pxx, rtol=1e-12)
+    assert_allclose(welch_power(sy, nperseg), pyy, rtol=1e-12)
+    assert_allclose(welch_cross(sx, sy, nperseg), pxy, rtol=1e-12, atol=1e-12 * np.abs(pxy).max())
 
 
 def test_band_gain_of_a_scaled_second_derivative() -> None:

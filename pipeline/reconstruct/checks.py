@@ -30,7 +30,7 @@ import scipy.signal
 from pipeline.config import ReconstructConfig
 from pipeline.data import FlagKind, IdentifiedModel, Kinematics, ProcessingStep, QualityFlag, Trial
 from pipeline.reconstruct.signal_checks import GAIN_BAND_LO_HZ, BandGain, band_gain
-from pipeline.reconstruct.signals import fill_nan, rms
+from pipeline.reconstruct.signals import fill_nan, lowpass_sos, rms
 from pipeline.response import response_samples
 
 #: The stage's logger (its records keep the name they had as one module).
@@ -50,7 +50,7 @@ def _band_limited(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(d2, a, bad_d, bad_a)``: the second derivative of the band-limited displacement
     and the band-limited acceleration (gaps filled, marked in ``bad_*``)."""
-    sos = scipy.signal.butter(4, min(fc, 0.45 * fs), fs=fs, output="sos")
+    sos = lowpass_sos(4, min(fc, 0.45 * fs), fs)
     d, bad_d = fill_nan(disp)
     a, bad_a = fill_nan(acc)
     d = scipy.signal.sosfiltfilt(sos, d)

@@ -10,6 +10,7 @@ and drift removal.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,19 @@ def fill_nan(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     filled = x.copy()
     filled[bad] = np.interp(idx[bad], idx[good], x[good])
     return filled, bad
+
+
+def lowpass_sos(order: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
+    """The digital Butterworth low-pass ``scipy.signal.butter(order, cutoff_hz,
+    fs=fs_hz, output="sos")`` (bilinear, pre-warped), a copy of the design made once
+    for each ``(order, cutoff_hz, fs_hz)``: every floor of every trial filters with the
+    same few (a design costs about 3 ms, filtering a 20 s channel about 1 ms)."""
+    return _lowpass_sos_design(int(order), float(cutoff_hz), float(fs_hz)).copy()
+
+
+@functools.lru_cache(maxsize=16)
+def _lowpass_sos_design(order: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
+    return np.asarray(scipy.signal.butter(order, cutoff_hz, fs=fs_hz, output="sos"))
 
 
 def rms(x: np.ndarray) -> float:
@@ -95,6 +109,25 @@ def anti_alias_correction(
     return np.exp(-w * log_h)
 
 
+@functools.lru_cache(maxsize=1)
+def _correction_on_grid(
+    n_fft: int,
+    fs_hz: float,
+    lowpass_hz: float,
+    order: int,
+    pass_fraction: float,
+    stop_fraction: float,
+) -> np.ndarray:
+    """:func:`anti_alias_correction` on the bins of an ``n_fft``-sample real FFT at
+    ``fs_hz``, read-only, held for the next channel of the same length and filter (a
+    trial's DAQ channels share both, so it is computed once a trial instead of once a
+    channel; one spectrum held, the size of one channel in double)."""
+    f = np.fft.rfftfreq(n_fft, 1.0 / fs_hz)
+    correction = anti_alias_correction(f, lowpass_hz, order, pass_fraction, stop_fraction)
+    correction.flags.writeable = False
+    return correction
+
+
 def compensate_anti_alias(
     x: np.ndarray,
     fs_hz: float,
@@ -143,8 +176,7 @@ def compensate_anti_alias(
     # layout: [data, gap] is one period; the gap joins the end back to the start
     y = np.concatenate([filled, gap])
     spec = np.fft.rfft(y)
-    f = np.fft.rfftfreq(n_fft, 1.0 / fs_hz)
-    spec *= anti_alias_correction(f, lowpass_hz, order, pass_fraction, stop_fraction)
+    spec *= _correction_on_grid(n_fft, fs_hz, lowpass_hz, order, pass_fraction, stop_fraction)
     out = np.fft.irfft(spec, n_fft)[:n]
     out[bad] = np.nan
     return out
@@ -192,7 +224,7 @@ def chain_velocity(
     if not 0 < lowpass_hz < nyq:
         raise ValueError(f"chain_velocity: lowpass_hz must be in (0, {nyq}), got {lowpass_hz}")
     x, bad = fill_nan(np.asarray(disp_m, dtype=float))
-    sos = scipy.signal.butter(lowpass_order, lowpass_hz, fs=fs_hz, output="sos")
+    sos = lowpass_sos(lowpass_order, lowpass_hz, fs_hz)
     if zero_phase:
         y = scipy.signal.sosfiltfilt(sos, x)
         v = np.gradient(y, 1.0 / fs_hz)

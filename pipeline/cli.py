@@ -81,9 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    sp = sub.add_parser("paper", help="reproduce the paper's SDOF numerical example")
-    sp.add_argument("--out", default="reports/paper", help="output folder (default reports/paper)")
-    sp.add_argument("--config", default=None, help="TOML config (default configs/paper.toml)")
+    _add_paper_parser(sub)
 
     sp = sub.add_parser("lab", help="run the virtual lab: write a day of raw logs and truth")
     sp.add_argument("config", help="day schedule TOML, e.g. configs/lab-2026-12-12.toml")
@@ -187,6 +185,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _add_paper_parser(sub: argparse._SubParsersAction) -> None:
+    sp = sub.add_parser("paper", help="reproduce the paper's SDOF numerical example")
+    sp.add_argument("--out", default="reports/paper", help="output folder (default reports/paper)")
+    sp.add_argument("--config", default=None, help="TOML config (default configs/paper.toml)")
+    sp.add_argument(
+        "--figures",
+        choices=["pdf", "png", "svg"],
+        default=None,
+        help="also write Fig. 1 and Fig. 2 as static figures into <out>/figures/ "
+        "(the page's plots are interactive; a default run writes none)",
+    )
+
+
 def _add_figures_parser(sub: argparse._SubParsersAction) -> None:
     sp = sub.add_parser(
         "figures",
@@ -235,7 +246,7 @@ def _add_import_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    """``shaketable paper [--out DIR] [--config TOML]``."""
+    """``shaketable paper [--out DIR] [--config TOML] [--figures pdf|png|svg]``."""
     from pipeline.paper import DEFAULT_CONFIG, load_paper_config, run_paper
 
     config_path = (
@@ -244,7 +255,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     cfg = load_paper_config(config_path)
     out = Path(args.out or "reports/paper")
     t_start = time.perf_counter()
-    summary = run_paper(cfg, out, config_path=config_path)
+    summary = run_paper(cfg, out, config_path=config_path, figures_format=args.figures)
     for r in summary["rows"]:
         lab = r["label"]
         pd_, pa = r["paper_disp_reduction_pct"], r["paper_acc_reduction_pct"]

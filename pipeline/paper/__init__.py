@@ -14,14 +14,17 @@ horizontal force; every such assumption is a key of ``configs/paper.toml``
 (Eq. 4-7) is solved offline as a reference (:func:`optimal_control`).
 
 Outputs (docs/outputs.md, "The paper study"): ``sdof_study.csv``, ``fig1.csv`` and
-``index.html``; beside them ``sdof_variants.csv`` (the 3/16 comparison and the optimal
-reference), ``sensitivity.csv`` (controller rate, delay, record resampling) and
-``study.json`` (designs, assumptions, provenance).
+``index.html`` (interactive plots, their scripts in ``assets/``); beside them
+``sdof_variants.csv`` (the 3/16 comparison and the optimal reference),
+``sensitivity.csv`` (controller rate, delay, record resampling) and ``study.json``
+(designs, assumptions, provenance); with ``--figures FMT`` the static figures in
+``figures/``.
 
 Modules: ``config`` (:class:`PaperConfig` and its tables, :func:`load_paper_config`),
 ``study`` (the SDOF model, equal-peak designs, Fig. 1 curves, sensitivity), ``optimal``
-(the offline optimal reference), ``plots`` (the figures), ``report`` (:func:`run_paper`:
-the tables, ``study.json`` and the page); the command is in :mod:`pipeline.cli`.
+(the offline optimal reference), ``plots`` (the figures: interactive on the page, static
+with ``--figures``), ``report`` (:func:`run_paper`: the tables, ``study.json`` and the
+page); the command is in :mod:`pipeline.cli`.
 """
 
 from __future__ import annotations

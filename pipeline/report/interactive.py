@@ -130,7 +130,7 @@ def axis_layout(title: str, **kw: Any) -> dict[str, Any]:
     }
 
 
-def _stacked_domains(n: int, gap: float = 0.04) -> list[list[float]]:
+def stacked_domains(n: int, gap: float = 0.04) -> list[list[float]]:
     """``n`` vertical domains top to bottom, ``gap`` apart."""
     h = (1.0 - gap * (n - 1)) / n
     return [[1.0 - (k + 1) * h - k * gap, 1.0 - k * (h + gap)] for k in range(n)]
@@ -177,7 +177,7 @@ def time_histories_figure(
     data: list[dict] = []
     layout: dict[str, Any] = {"xaxis": axis_layout("time (s)", anchor="y3")}
     annotations = []
-    domains = _stacked_domains(3)
+    domains = stacked_domains(3)
     panels = history_panels(i, control_floor, exp.piston_force_N is not None)
     for j, (label, get) in enumerate(panels):
         yname = "y" if j == 0 else f"y{j + 1}"
@@ -270,7 +270,7 @@ def frf_figure(frf: FrequencyResponse) -> dict[str, Any]:
     bins with a coherence below :data:`COHERENCE_FAINT` drawn faint (noise there)."""
     f_hz, measured, model, coh = _frf_rows(frf)
     n_rows = 3 if coh is not None else 2
-    domains = _stacked_domains(n_rows)
+    domains = stacked_domains(n_rows)
     layout: dict[str, Any] = {
         "xaxis": axis_layout("frequency (Hz)", type="log", anchor=f"y{n_rows}")
     }
@@ -507,7 +507,7 @@ def residual_spectrum_figure(residual_spectrum: Mapping[str, Any]) -> dict[str, 
     fits = residual_fits(residual_spectrum)
     if not fits:
         return None
-    domains = _stacked_domains(len(fits), 0.1)
+    domains = stacked_domains(len(fits), 0.1)
     data: list[dict] = []
     layout: dict[str, Any] = {"annotations": [], "hovermode": "closest"}
     for k, (name, spec) in enumerate(fits):

@@ -14,6 +14,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from pipeline.paper import PaperConfig, run_paper
+from pipeline.paper.config import Fig1Config, OptimalConfig, SensitivityConfig
 from pipeline.report import write_day_report
 from pipeline.report.layout import COLUMNS, MISSING, fmt
 from pipeline.report.sweep import write_sweep_page
@@ -21,8 +23,9 @@ from tests.builders.outputs import dump_dom, unmarked
 from tests.builders.results import make_day_input, page_plots, page_scripts, parse_tables
 
 #: The zoom the pages are opened with: the first second after the start event (time
-#: plots), 0.5 to 2 Hz (frequency plots).
-ZOOM = "#t=0,1&f=0.5,2"
+#: plots), 0.5 to 2 Hz (frequency plots), 1 to 2 on the other plots' x axes (the paper
+#: page's Fig. 1: kN).
+ZOOM = "#t=0,1&f=0.5,2&x=1,2"
 
 WN = "2026-12-12_01_wn.html"
 
@@ -76,7 +79,7 @@ def _check_drawn(dom: str, html: str) -> dict[str, dict[str, str]]:
         assert int(d["data-points"]) == n > 0, pid
         assert d["svg"].count("L") > 0, pid  # lines drawn through the points
         lo, hi = (float(v) for v in d["data-xrange"].split(","))
-        want = {"time": (0.0, 1.0), "frequency": (0.5, 2.0)}[d["data-xkind"]]
+        want = {"time": (0.0, 1.0), "frequency": (0.5, 2.0), "value": (1.0, 2.0)}[d["data-xkind"]]
         assert (lo, hi) == pytest.approx(want, rel=1e-5, abs=1e-9), pid
     return drawn
 
@@ -124,6 +127,35 @@ def test_sweep_plot_renders_and_zooms(tmp_path: Path) -> None:
     assert int(d["data-points"]) == sum(len(t["x"]) for t in written["plot-sweep-1"]["data"])
     assert "js-plotly-plot" in d["class"] and 'class="point"' in dom  # the markers drawn
     assert [float(v) for v in d["data-xrange"].split(",")] == [1.0, 2.0]
+
+
+def test_paper_page_plots_render_and_zoom(tmp_path: Path) -> None:
+    """The paper study's page (a fast config: 3 forces, no sensitivity, no optimal):
+    Fig. 1 (markers on its curves; zoomed to 1-2 kN, both panels: their axes match)
+    and Fig. 2 (six panels on one time axis, zoomed to the first second) drawn with
+    all their points, only the study folder's scripts run."""
+    cfg = dataclasses.replace(
+        PaperConfig(),
+        fig1=Fig1Config(n_points=3),
+        sensitivity=SensitivityConfig(enabled=False),
+        optimal=OptimalConfig(enabled=False),
+    )
+    run_paper(cfg, tmp_path / "paper")
+    page = tmp_path / "paper" / "index.html"
+    dom = dump_dom(page, tmp_path / "profile", ZOOM)
+    drawn = _check_drawn(dom, page.read_text("utf-8"))
+    assert list(drawn) == ["plot-fig1", "plot-fig2"]
+    assert 'class="point"' in dom  # Fig. 1's markers and the paper's stars
+    for pid, (lo, hi) in (("plot-fig1", (1.0, 2.0)), ("plot-fig2", (0.0, 1.0))):
+        start = dom.index(f'id="{pid}"')
+        block = dom[start : dom.index('class="plot-data"', start)]
+        ticks = [  # the tick labels of the left and the right panels' x axes
+            sorted(float(v) for v in re.findall(rf'<g class="{ax}tick"><text[^>]*>([^<]*)<', block))
+            for ax in ("x", "x2")
+        ]
+        assert ticks[0] == ticks[1] and len(ticks[0]) >= 2, (pid, ticks)  # zoomed alike
+        assert lo <= ticks[0][0] and ticks[0][-1] <= hi, (pid, ticks)
+    page_scripts(dom)
 
 
 def test_table1_values_in_rendered_dom(rendered: tuple[Path, str, str]) -> None:

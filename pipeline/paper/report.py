@@ -182,6 +182,17 @@ def _tables(study: StudyResult, variants: list[StudyRow]) -> tuple[pd.DataFrame,
 FIGURES_DIR = "figures"
 
 
+def _write_assets(out: Path) -> None:
+    """The plotting scripts into ``out/assets/``, and the plotting scripts of other
+    versions there removed (a changed driver or plotly.js leaves no stale file in the
+    committed study: a rerun leaves ``git status`` clean but for the change itself)."""
+    current = {p.resolve() for p in iplot.write_assets(out)}
+    for pattern in ("plotly-*.min.js", "plots-*.js"):
+        for path in (out / iplot.ASSETS_DIR).glob(pattern):
+            if path.resolve() not in current:
+                path.unlink()
+
+
 def run_paper(
     cfg: PaperConfig,
     out: Path,
@@ -226,7 +237,7 @@ def run_paper(
     if not sens.empty:
         atomic_write_text(out / "sensitivity.csv", sens.to_csv(index=False))
     atomic_write_json(out / "study.json", summary)
-    iplot.write_assets(out)  # before the page that loads them
+    _write_assets(out)  # before the page that loads them
     atomic_write_text(out / "index.html", _render_html(context))
     if figures_format is not None:
         for path in write_figures(cfg, fig1, study, out / FIGURES_DIR, figures_format):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ from pipeline.errors import UsageError
 from pipeline.paper import PaperConfig, StudyResult, load_paper_config, run_paper, run_study
 from pipeline.paper.optimal import optimal_control
 from pipeline.paper.plots import FIG2_POINTS, write_figures
-from pipeline.paper.report import FIGURES_DIR
+from pipeline.paper.report import FIGURES_DIR, _write_assets
 from pipeline.paper.study import FIG1_COLUMNS, SDOF_COLUMNS, design_case, quadratic_cost
 from pipeline.physics.design import energy_Q
 from pipeline.report.interactive import asset_names
@@ -237,6 +238,21 @@ def test_page_plots_are_interactive_with_the_studys_numbers(fast_out: Path) -> N
         assert_allclose(np.abs(force["y"]).max(), peak[key].peak_force_kN, rtol=1e-6)
 
 
+def test_a_rerun_removes_stale_plotting_scripts(fast_out: Path, tmp_path: Path) -> None:
+    """Scripts of another driver or plotly.js version in ``assets/`` are removed by a
+    rerun (the current ones kept, other files left alone)."""
+    out = tmp_path / "paper"
+    shutil.copytree(fast_out, out)
+    stale = [out / "assets" / "plots-000000000000.js", out / "assets" / "plotly-0.1.min.js"]
+    for path in stale:
+        path.write_text("old", encoding="utf-8")
+    (out / "assets" / "notes.txt").write_text("mine", encoding="utf-8")
+    _write_assets(out)
+    assert sorted(p.name for p in (out / "assets").iterdir()) == sorted(
+        [Path(n).name for n in asset_names().values()] + ["notes.txt"]
+    )
+
+
 def test_static_figures_on_demand(fast_out: Path, cfg: PaperConfig, study: StudyResult) -> None:
     """``--figures FMT``: Fig. 1 and Fig. 2 as files, the same bytes twice; a bad
     format is refused before the study runs."""
@@ -265,7 +281,9 @@ def test_committed_paper_study_is_a_rerun_under_the_lock(
     monkeypatch.chdir(ROOT)  # the committed study names its config as the CLI's default
     assert cli_main(["paper", "--out", str(out)]) == 0
     names = sorted(str(p.relative_to(committed)) for p in committed.rglob("*") if p.is_file())
-    assert names == sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert names == sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()), (
+        "reports/paper/ is not a rerun: run `shaketable paper` under the lock"
+    )
     assert f"assets/{Path(asset_names()['plotly']).name}" in names
     for name in names:
         assert (out / name).read_bytes() == (committed / name).read_bytes(), (

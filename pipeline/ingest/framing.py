@@ -168,10 +168,17 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     raise ValueError(f"unsupported chunk compression {compression!r}")
 
 
-def _split_records(buf: bytes, channels: dict[int, McapChannel], messages: _Index) -> None:
+def _split_records(
+    buf: bytes,
+    channels: dict[int, McapChannel],
+    messages: _Index,
+    parsed: dict[bytes, McapChannel] | None = None,
+) -> None:
     """Parse the records inside a decompressed chunk: channel records into ``channels``,
     messages into ``messages[channel_id] = (log_times, starts, ends)``, where the
-    payload of a message is ``buf[start:end]``."""
+    payload of a message is ``buf[start:end]``. ``parsed``: the channel records parsed
+    already, by their bytes (a writer repeats every channel record in every chunk: each
+    distinct one is parsed once a file)."""
     unpack = struct.unpack_from
     off, n = 0, len(buf)
     n23 = n - 23
@@ -200,17 +207,22 @@ def _split_records(buf: bytes, channels: dict[int, McapChannel], messages: _Inde
             lists[1].append(off + 31)
             lists[2].append(e)
         elif op == 0x04:
-            ch = McapChannel.read(_stream(buf[off + 9 : e]))
+            body = bytes(buf[off + 9 : e])
+            ch = parsed.get(body) if parsed is not None else None
+            if ch is None:
+                ch = McapChannel.read(_stream(body))
+                if parsed is not None:
+                    parsed[body] = ch
             channels[ch.id] = ch
         off = e
 
 
 def _read_chunk(
-    record: bytes, off: int
+    record: bytes, off: int, parsed: dict[bytes, McapChannel] | None = None
 ) -> tuple[dict[int, McapChannel], bytes, _Index] | _OpenBadChunk:
     """The channels, decompressed records and messages (in those records) of the chunk
     record starting at byte ``off``, or the bad chunk if it fails decompression, its
-    size or CRC check, or record parsing.
+    size or CRC check, or record parsing (``parsed``: :func:`_split_records`').
     A chunk record that cannot be parsed at all raises (a bad record)."""
     chunk = McapChunk.read(_stream(record))
     try:
@@ -221,7 +233,7 @@ def _read_chunk(
             raise ValueError("CRC mismatch")
         chans: dict[int, McapChannel] = {}
         msgs: _Index = {}
-        _split_records(raw, chans, msgs)
+        _split_records(raw, chans, msgs, parsed)
     except Exception as exc:
         return _OpenBadChunk(
             off,
@@ -280,6 +292,7 @@ def scan_file(path: Path, data: bytes | mmap.mmap) -> FileScan:
     unpack = struct.unpack_from
     off = 8
     last_bad: _OpenBadChunk | None = None
+    parsed: dict[bytes, McapChannel] = {}  # channel records by their bytes
     while True:
         end_problem = _end_of_records(data, off)
         if end_problem is not None:
@@ -292,7 +305,7 @@ def scan_file(path: Path, data: bytes | mmap.mmap) -> FileScan:
             last_bad = None
         try:
             if op == Opcode.CHUNK:
-                read = _read_chunk(data[b:e], off)
+                read = _read_chunk(data[b:e], off, parsed)
                 if isinstance(read, _OpenBadChunk):
                     last_bad = read
                     bad_chunks.append(last_bad)

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.fft
+import scipy.signal
 from numpy.testing import assert_allclose
 
 from pipeline import resimulate as rs
@@ -16,7 +18,12 @@ from pipeline.config import ReconstructConfig
 from pipeline.data import Channel, ChannelInfo, RigMeta, Trial, TrialMeta
 from pipeline.identify.actuator import lowpass_response
 from pipeline.reconstruct.channels import TrialChannels, anti_alias_compensated, quiet_mask
-from pipeline.reconstruct.signals import analog_butterworth_response, compensate_anti_alias
+from pipeline.reconstruct.signals import (
+    analog_butterworth_response,
+    anti_alias_correction,
+    compensate_anti_alias,
+    lowpass_sos,
+)
 
 FS = 1000.0
 
@@ -73,3 +80,30 @@ def test_resimulation_compensates_the_command_as_the_config_says() -> None:
     assert off.compensation is None and np.array_equal(off.x, x)
     bare = rs._recorded_command(_trial(cmd, None), cfg)
     assert bare.compensation is None and bare.no_metadata and np.array_equal(bare.x, x)
+
+
+def test_lowpass_design_is_scipys_and_each_call_gets_its_own_copy() -> None:
+    """``lowpass_sos`` is ``scipy.signal.butter(..., output="sos")``, designed once: a
+    caller that writes into its copy does not change the next caller's."""
+    first = lowpass_sos(2, 50.0, 1000.0)
+    np.testing.assert_array_equal(first, scipy.signal.butter(2, 50.0, fs=1000.0, output="sos"))
+    first[...] = 0.0
+    np.testing.assert_array_equal(
+        lowpass_sos(2, 50.0, 1000.0), scipy.signal.butter(2, 50.0, fs=1000.0, output="sos")
+    )
+
+
+def test_compensation_of_channels_sharing_a_filter_is_each_channels_own() -> None:
+    """Two channels of one length and filter, compensated one after the other (the held
+    correction), each equal to the division by the correction done here directly."""
+    rng = np.random.default_rng(24)
+    fs, n = 1000.0, 3000
+    for x in (rng.standard_normal(n), np.sin(np.arange(n) / 40.0)):
+        out = compensate_anti_alias(x, fs, 100.0, 4)
+        pad = max(round(0.5 * fs), 16)
+        n_fft = scipy.fft.next_fast_len(n + 2 * pad, real=True)
+        ramp = 0.5 - 0.5 * np.cos(np.pi * (np.arange(1, n_fft - n + 1) / (n_fft - n + 1)))
+        y = np.concatenate([x, x[-1] + (x[0] - x[-1]) * ramp])
+        f = np.fft.rfftfreq(n_fft, 1.0 / fs)
+        direct = np.fft.irfft(np.fft.rfft(y) * anti_alias_correction(f, 100.0, 4), n_fft)[:n]
+        assert_allclose(out, direct, rtol=0, atol=1e-12 * np.abs(x).max())

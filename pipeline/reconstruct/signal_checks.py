@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -78,36 +79,49 @@ def _linear_detrended(segments: np.ndarray) -> np.ndarray:
     return np.asarray(segments - np.matmul(design, coef)[:, :, 0])
 
 
+#: Segments detrended and transformed per call (a batch's temporaries: 16 MB for 4 s
+#: segments at 1 kHz, whatever the record's length).
+WELCH_BATCH_SEGMENTS = 512
+
+
 def welch_segment_spectra(
-    rows: np.ndarray, fs_hz: float, nperseg: int
+    rows: Sequence[np.ndarray], fs_hz: float, nperseg: int
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """The segments' spectra that ``scipy.signal.welch`` and ``csd`` average
     (``nperseg``-sample periodic Hann segments at half overlap, a linear trend removed
-    from each, density scaling), of every row of ``rows`` (``(n_signals, n)``, finite):
-    the frequencies (Hz) and, per row, its ``(frequency, segment)`` array.
+    from each, density scaling), of every signal of ``rows`` (1-D, finite, of one
+    length): the frequencies (Hz) and, per signal, its ``(frequency, segment)`` array.
 
-    All rows' segments are detrended and transformed at once (the FFT in one call),
-    with scipy's arithmetic: :func:`welch_power` and :func:`welch_cross` of them are
-    ``welch`` and ``csd`` of the rows bit for bit, at a fraction of the cost of one
-    ``welch`` call a signal (whose segment loop detrends and transforms one segment at
-    a time).
+    The segments are detrended and transformed :data:`WELCH_BATCH_SEGMENTS` at a time
+    (one FFT call a batch, its temporaries bounded for a long record), with scipy's
+    arithmetic: :func:`welch_power` and :func:`welch_cross` of them are ``welch`` and
+    ``csd`` of the rows bit for bit, at a fraction of the cost of one ``welch`` call a
+    signal (whose segment loop detrends and transforms one segment at a time). Memory:
+    the spectra, as scipy's (16 bytes a sample a row).
     """
     frame = _welch_frame(int(nperseg), float(fs_hz))
-    rows = np.asarray(rows, dtype=float)
-    n_seg = (rows.shape[1] - nperseg // 2) // frame.hop
-    segments = sliding_window_view(rows, nperseg, axis=-1)[:, : n_seg * frame.hop : frame.hop]
-    detrended = _linear_detrended(segments.reshape(-1, nperseg))
-    spectra = scipy.fft.rfft(detrended * frame.win, n=nperseg, axis=-1)
-    per_row = spectra.reshape(rows.shape[0], n_seg, -1)
-    return frame.f, [np.ascontiguousarray(s.T) for s in per_row]
+    n_bins = nperseg // 2 + 1
+    out = []
+    for signal in rows:
+        row = np.asarray(signal, dtype=float)
+        n_seg = (row.size - nperseg // 2) // frame.hop
+        segments = sliding_window_view(row, nperseg)[: n_seg * frame.hop : frame.hop]
+        spectra = np.empty((n_bins, n_seg), dtype=complex)
+        for k0 in range(0, n_seg, WELCH_BATCH_SEGMENTS):
+            k1 = min(k0 + WELCH_BATCH_SEGMENTS, n_seg)
+            detrended = _linear_detrended(np.ascontiguousarray(segments[k0:k1]))
+            detrended *= frame.win
+            spectra[:, k0:k1] = scipy.fft.rfft(detrended, n=nperseg, axis=-1).T
+        out.append(spectra)
+    return frame.f, out
 
 
 def _segment_mean(per_segment: np.ndarray, nperseg: int) -> np.ndarray:
     """The one-sided segments' average as ``welch``/``csd`` take it: the bins other than
-    0 (and Nyquist, for an even ``nperseg``) doubled, then the mean over the segments."""
-    doubled = per_segment.copy()
-    doubled[1 : -1 if nperseg % 2 == 0 else None] *= 2
-    return np.asarray(doubled.mean(axis=-1))
+    0 (and Nyquist, for an even ``nperseg``) doubled (in place: ``per_segment`` is the
+    caller's temporary), then the mean over the segments."""
+    per_segment[1 : -1 if nperseg % 2 == 0 else None] *= 2
+    return np.asarray(per_segment.mean(axis=-1))
 
 
 def welch_power(spectra: np.ndarray, nperseg: int) -> np.ndarray:
@@ -194,7 +208,7 @@ def band_gain(
     nper = int(min(GAIN_SEGMENT_S * fs_hz, xs.size // 4))
     if nper < 32:
         return nan
-    f, (sx, sy) = welch_segment_spectra(np.stack([xs, ys]), fs_hz, nper)
+    f, (sx, sy) = welch_segment_spectra((xs, ys), fs_hz, nper)
     pxx, pyy, pxy = welch_power(sx, nper), welch_power(sy, nper), welch_cross(sx, sy, nper)
     with np.errstate(divide="ignore", invalid="ignore"):
         coherence = np.abs(pxy) ** 2 / (pxx * pyy)
@@ -396,7 +410,7 @@ def mains_lines(x: np.ndarray, fs_hz: float) -> list[MainsLine]:
     flagging is the caller's: ``ratio`` > :data:`MAINS_MAX_RATIO`)."""
     xs, _ = fill_nan(np.asarray(x, dtype=float))
     nper = int(min(MAINS_SEGMENT_S * fs_hz, xs.size // 4))
-    f, (spectra,) = welch_segment_spectra(xs[None, :], fs_hz, nper)
+    f, (spectra,) = welch_segment_spectra((xs,), fs_hz, nper)
     p = welch_power(spectra, nper)
     df = float(f[1] - f[0])
     out = []

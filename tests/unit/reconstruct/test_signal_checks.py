@@ -57,7 +57,7 @@ def test_welch_spectra_are_scipys_welch_and_csd(n: int, nperseg: int) -> None:
             -0.1 * t + 0.5 * np.sin(2 * np.pi * 50.0 * t + 0.4) + rng.standard_normal(n),
         ]
     )
-    f, (sx, sy) = welch_segment_spectra(rows, FS, nperseg)
+    f, (sx, sy) = welch_segment_spectra(list(rows), FS, nperseg)
     f_ref, pxx = scipy.signal.welch(rows[0], FS, nperseg=nperseg, detrend="linear")
     _, pyy = scipy.signal.welch(rows[1], FS, nperseg=nperseg, detrend="linear")
     _, pxy = scipy.signal.csd(rows[0], rows[1], FS, nperseg=nperseg, detrend="linear")

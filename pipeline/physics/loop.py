@@ -48,9 +48,14 @@ smallest magnitude.
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import math
+import pickle
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -277,7 +282,20 @@ def break_row(spec: LoopSpec, gain: np.ndarray, at: str) -> np.ndarray:
 def discrete_loop(spec: LoopSpec, at: str = LAW_OUTPUT) -> DiscreteLoop:
     """The loop of ``spec`` at the controller's samples, from u to the inputs y
     (``at`` :data:`ACTUATOR_INPUT`: from the actuator command c itself, the command's
-    feedback of y left open; :func:`break_row` closes it).
+    feedback of y left open; :func:`break_row` closes it). Made once per value of
+    ``(spec, at)`` in a process (:class:`_ValueMemo`): loop health's margins, its
+    dominant pole and a design's margin evaluations share it."""
+    return _DISCRETE_LOOPS.get((spec, at), lambda: _read_only_loop(_discrete_loop(spec, at)))
+
+
+def _read_only_loop(dl: DiscreteLoop) -> DiscreteLoop:
+    for x in (dl.A, dl.B, dl.C):
+        x.setflags(write=False)
+    return dl
+
+
+def _discrete_loop(spec: LoopSpec, at: str) -> DiscreteLoop:
+    """:func:`discrete_loop`, computed.
 
     The command ``c[k] = cmd_u u[k] + cmd_fb . y[k]`` acts over
     ``[kT + D, (k+1)T + D)``, ``D = d T + tau`` (``tau`` rounded to the simulation
@@ -585,7 +603,22 @@ def law_margins(spec: LoopSpec, law: ControlLaw, at: str = LAW_OUTPUT) -> LoopMa
     """:func:`loop_margins` of ``law``'s small-signal gain, the loop broken ``at`` the
     law's output (default) or the actuator's input (:data:`BREAK_POINTS`); for plain
     bang-bang the loop shape of its switching row gives the critical frequency and the
-    gain margin is 0 (infinite small-signal gain)."""
+    gain margin is 0 (infinite small-signal gain).
+
+    Computed once per value of ``(spec, law, at)`` in a process (:class:`_ValueMemo`:
+    a day's repeated trials run one law in one loop); the result's arrays are
+    read-only, shared by the callers."""
+    return _LAW_MARGINS.get((spec, law, at), lambda: _read_only(_law_margins(spec, law, at)))
+
+
+def _read_only(m: LoopMargins) -> LoopMargins:
+    for x in (m.f_hz, m.loop_response):
+        x.setflags(write=False)
+    return m
+
+
+def _law_margins(spec: LoopSpec, law: ControlLaw, at: str) -> LoopMargins:
+    """:func:`law_margins`, computed."""
     g = small_signal_gain(law)
     if g is not None and g.size:
         if at == LAW_OUTPUT:
@@ -598,3 +631,41 @@ def law_margins(spec: LoopSpec, law: ControlLaw, at: str = LAW_OUTPUT) -> LoopMa
         return LoopMargins(0.0, nan, nan, m.critical_hz, m.f_hz, m.loop_response)
     nan = float("nan")
     return LoopMargins(math.inf, math.inf, nan, nan, np.zeros(0), np.zeros(0, complex))
+
+
+class _FieldsPickler(pickle.Pickler):
+    """Pickles a dataclass as its type and its fields' values only (not what a
+    ``cached_property`` has stored on it since)."""
+
+    def reducer_override(self, obj: Any) -> Any:
+        if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+            return type(obj), tuple(getattr(obj, f.name) for f in dataclasses.fields(obj))
+        return NotImplemented
+
+
+class _ValueMemo:
+    """The last ``size`` results of a pure function by the value of its arguments: the
+    key is their pickle (:class:`_FieldsPickler`: equal values, equal bytes; a value
+    pickled differently only misses), so a hit returns the very result a call would
+    compute, bit for bit."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.results: OrderedDict[bytes, Any] = OrderedDict()
+
+    def get(self, args: tuple[object, ...], compute: Callable[[], Any]) -> Any:
+        buf = io.BytesIO()
+        _FieldsPickler(buf, protocol=pickle.HIGHEST_PROTOCOL).dump(args)
+        key = buf.getvalue()
+        if key in self.results:
+            self.results.move_to_end(key)
+            return self.results[key]
+        out = compute()
+        self.results[key] = out
+        if len(self.results) > self.size:
+            self.results.popitem(last=False)
+        return out
+
+
+_DISCRETE_LOOPS = _ValueMemo(32)
+_LAW_MARGINS = _ValueMemo(32)

@@ -25,6 +25,7 @@ the 3-story rig (``benchmarks/bench_simulate.py``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -226,8 +227,21 @@ def analog_velocity_filter(
     Butterworth low-pass (``lowpass_hz``, ``lowpass_order``; None for none) in series
     with a band-limited differentiator ``s / (1 + s / (2 pi differentiator_hz))``.
     """
+    a, b, c, d = _analog_velocity_ss(lowpass_hz, lowpass_order, differentiator_hz)
+    return a.copy(), b.copy(), c.copy(), d.copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _analog_velocity_ss(
+    lowpass_hz: float | None, lowpass_order: int, differentiator_hz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`analog_velocity_filter`'s matrices, made once per chain (a day's loops and
+    model draws read the same few chains); read-only, the caller copies."""
     a, b, c, d = sig.tf2ss(*analog_velocity_tf(lowpass_hz, lowpass_order, differentiator_hz))
-    return a, b.ravel(), c.ravel(), d.ravel()
+    out = (a, b.ravel(), c.ravel(), d.ravel())
+    for x in out:
+        x.setflags(write=False)
+    return out
 
 
 def analog_velocity_tf(
@@ -311,7 +325,7 @@ def with_analog_velocity(
 
 @numba.njit(cache=True, fastmath=False)
 def _loop_kernel(
-    Phi,
+    PhiT,
     Gc,
     Ew0,
     Ew1,
@@ -340,7 +354,7 @@ def _loop_kernel(
     # and ``cmd_out`` hold those steps' rows; ``s`` (the state at k_start, left at
     # k_stop's) and ``cmd_hist`` carry over to the next range, which starts at k_stop
     # (its controller sample is then taken again, with the same result)
-    ns = Phi.shape[0]
+    ns = PhiT.shape[0]
     nfb = C_fb.shape[0]
     k_stop = k_start + w.shape[0] - 1
     snew = np.empty(ns)
@@ -399,11 +413,15 @@ def _loop_kernel(
             break
         wk = w[k - k_start]
         wk1 = w[k - k_start + 1]
+        # snew[m] = Gc[m] c + Ew0[m] w_k + Ew1[m] w_k+1 + Phi[m, 0] s[0] + ... + Phi[m, ns-1]
+        # s[ns-1], added in that order for each m; the loop over m innermost (PhiT's rows
+        # are Phi's columns, contiguous) so that the states are updated side by side
         for m in range(ns):
-            acc = Gc[m] * c_app + Ew0[m] * wk + Ew1[m] * wk1
-            for r in range(ns):
-                acc += Phi[m, r] * s[r]
-            snew[m] = acc
+            snew[m] = Gc[m] * c_app + Ew0[m] * wk + Ew1[m] * wk1
+        for r in range(ns):
+            sr = s[r]
+            for m in range(ns):
+                snew[m] += PhiT[r, m] * sr
         for m in range(ns):
             s[m] = snew[m]
             states_out[k + 1 - k_start, m] = s[m]
@@ -469,7 +487,7 @@ class _KernelArgs:
 
     h: float
     n_ctrl: int
-    head: tuple[object, ...]  # Phi .. C_fb
+    head: tuple[object, ...]  # Phi transposed .. C_fb
     tail: tuple[object, ...]  # substeps .. quant
 
     @staticmethod
@@ -498,7 +516,9 @@ class _KernelArgs:
         quant = np.zeros(nfb) if quantization is None else np.asarray(quantization, float)
         delay_sim = round(actuator_delay_s / h)
         u_max = kp.u_max_N if math.isfinite(kp.u_max_N) else 1e300
-        head = (Phi, Gc, Ew0, Ew1, np.ascontiguousarray(plant.C_fb, dtype=float))
+        # the kernel reads the transition by columns: its transpose, C order
+        PhiT = np.ascontiguousarray(Phi.T)
+        head = (PhiT, Gc, Ew0, Ew1, np.ascontiguousarray(plant.C_fb, dtype=float))
         tail = (
             controller.substeps,
             controller.delay_samples,

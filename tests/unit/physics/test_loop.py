@@ -325,3 +325,22 @@ def test_a_zero_law_output_leaves_the_brace_only_under_the_papers_formulation() 
 
     assert first_mode_hz(PAPER_FORMULATION) == pytest.approx(braced, rel=0.01)
     assert first_mode_hz("brace_cancelling") == pytest.approx(bare, rel=0.01)
+
+
+def test_margins_are_computed_once_per_value_of_the_loop_and_the_law() -> None:
+    """Equal loops and laws (new objects, the model's cached inverse mass already made)
+    give the very result of the first call, read-only, equal bit for bit to the margins
+    computed afresh from the gain; another gain is computed anew."""
+    K = 1e4 * switching_row()
+    first = law_margins(nominal_tendon_loop(VelocityChain()), LinearFeedback(K=K))
+    spec = nominal_tendon_loop(VelocityChain())
+    spec.model.state_space()  # fills the model's cached_property: not part of the value
+    assert law_margins(spec, LinearFeedback(K=K.copy())) is first
+    assert discrete_loop(spec) is discrete_loop(nominal_tendon_loop(VelocityChain()))
+    assert not first.loop_response.flags.writeable and not first.f_hz.flags.writeable
+    afresh = loop_margins(spec, K)
+    assert afresh.gain_margin == first.gain_margin
+    assert np.array_equal(afresh.loop_response, first.loop_response)
+    other = law_margins(spec, LinearFeedback(K=1.25 * K))
+    assert other is not first
+    assert other.gain_margin == pytest.approx(first.gain_margin / 1.25, rel=1e-7)

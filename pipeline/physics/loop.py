@@ -353,20 +353,29 @@ def sweep_response(A: np.ndarray, B: np.ndarray, row: np.ndarray, z: np.ndarray)
 
     Agrees with one LAPACK solve a point to about 1e-12 of ``|L|`` (tested), not bit
     for bit; the margins' refinement uses :meth:`DiscreteLoop.response_at_points`.
+    The solutions ``(zI - A)^-1 B`` do not depend on ``row``: they are solved once per
+    value of ``(A, B, z)`` in a process (:class:`_ValueMemo`; the laws of a day, and a
+    design's trial gains, share a loop), and each row's sum is taken in the order the
+    back substitution gives them, so the values are those of one solve per row.
     """
-    return _lu_solve_all(
-        np.ascontiguousarray(A, complex), np.ascontiguousarray(B, complex),
-        np.ascontiguousarray(row, complex), np.ascontiguousarray(z, complex),
+    solutions = _SWEEP_SOLUTIONS.get(
+        (A, B, z),
+        lambda: _lu_solutions(
+            np.ascontiguousarray(A, complex), np.ascontiguousarray(B, complex),
+            np.ascontiguousarray(z, complex),
+        ),
     )  # fmt: skip
+    return _row_times_solutions(np.ascontiguousarray(row, complex), solutions)
 
 
 @numba.njit(cache=True, fastmath=False)
-def _lu_solve_all(
-    A: np.ndarray, B: np.ndarray, row: np.ndarray, z: np.ndarray
+def _lu_solutions(
+    A: np.ndarray, B: np.ndarray, z: np.ndarray
 ) -> np.ndarray:  # pragma: no cover - compiled
-    """``row . (z_p I - A)^-1 B`` for every point ``z_p`` (see :func:`sweep_response`)."""
+    """``(z_p I - A)^-1 B`` for every point ``z_p``, one row a point (see
+    :func:`sweep_response`)."""
     n = A.shape[0]
-    out = np.empty(z.size, np.complex128)
+    out = np.empty((z.size, n), np.complex128)
     M = np.empty((n, n), np.complex128)
     r = np.empty(n, np.complex128)
     for p in range(z.size):
@@ -392,13 +401,27 @@ def _lu_solve_all(
                     for j in range(k + 1, n):
                         M[i, j] -= factor * M[k, j]
                     r[i] -= factor * r[k]
-        acc = 0j
         for i in range(n - 1, -1, -1):
             s = r[i]
             for j in range(i + 1, n):
                 s -= M[i, j] * r[j]
             r[i] = s / M[i, i]
-            acc += row[i] * r[i]
+            out[p, i] = r[i]
+    return out
+
+
+@numba.njit(cache=True, fastmath=False)
+def _row_times_solutions(
+    row: np.ndarray, solutions: np.ndarray
+) -> np.ndarray:  # pragma: no cover - compiled
+    """``row . x_p`` for every solution ``x_p`` (a row of ``solutions``), summed from the
+    last state to the first, as the back substitution finds them."""
+    n = solutions.shape[1]
+    out = np.empty(solutions.shape[0], np.complex128)
+    for p in range(solutions.shape[0]):
+        acc = 0j
+        for i in range(n - 1, -1, -1):
+            acc += row[i] * solutions[p, i]
         out[p] = acc
     return out
 
@@ -669,3 +692,5 @@ class _ValueMemo:
 
 _DISCRETE_LOOPS = _ValueMemo(32)
 _LAW_MARGINS = _ValueMemo(32)
+#: The sweep's solutions, 6000 x n complex a loop (2 MB for 23 states): a few loops.
+_SWEEP_SOLUTIONS = _ValueMemo(4)

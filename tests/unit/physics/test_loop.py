@@ -243,6 +243,21 @@ def test_the_sweep_agrees_with_one_dense_solve_a_frequency() -> None:
     assert_allclose(dl.response(f, g), dl.response_at_points(f, g), rtol=1e-10)
 
 
+def test_rows_on_one_loop_share_its_solutions_bit_for_bit() -> None:
+    """A second row on a loop already swept (its solutions reused) gives, bit for bit,
+    what a fresh sweep of that row gives (the loop in Fortran order: another key, solved
+    anew), and the rows' responses add up as the rows do."""
+    rng = np.random.default_rng(5)
+    A = 0.3 * rng.standard_normal((11, 11))
+    B, row1, row2 = rng.standard_normal(11), rng.standard_normal(11), rng.standard_normal(11)
+    z = np.exp(1j * np.linspace(0.01, math.pi, 300))
+    first = sweep_response(A, B, row1, z)
+    shared = sweep_response(A, B, row2, z)
+    fresh = sweep_response(np.asfortranarray(A), B, row2, z)
+    assert np.array_equal(shared, fresh)
+    assert_allclose(sweep_response(A, B, row1 + row2, z), first + shared, rtol=1e-12)
+
+
 def test_brentq_all_is_brentq_bit_for_bit() -> None:
     """Every root of the vectorised Brent equals scipy's brentq on its bracket exactly."""
     rng = np.random.default_rng(7)

@@ -44,6 +44,12 @@ Conventions are python-control's
 real axis) whose margin is closest to 1 in log; the phase margin is
 :math:`\angle L + 180` degrees at the gain crossover (:math:`|L| = 1`) with the
 smallest magnitude.
+
+A process computes each discrete loop (:func:`discrete_loop`), each law's margins
+(:func:`law_margins`) and each loop's sweep solutions (:func:`sweep_response`) once per
+value of their arguments and hands the same result to every later call: a day's
+repeated trials, its laws on one loop, loop health's two break points and a design's
+trial gains share them, with the values of a computation each.
 """
 
 from __future__ import annotations

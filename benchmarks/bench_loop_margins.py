@@ -13,7 +13,12 @@ crossing, each step a one-frequency call. New: :func:`pipeline.physics.loop.loop
 (the compiled sweep, all crossings refined together by ``brentq_all``). Both
 start from the same discretised loop; the margins must be equal bit for bit.
 
-Prints medians of repeats and the ratio.
+A process keeps each discrete loop and each loop's sweep solutions (the LU a
+frequency, the law's row aside) for later calls, so the new margins are timed twice:
+cold (those memos emptied before every gain: a loop seen for the first time) and
+shared (the five gains on one loop, as a day's laws or a design's trial gains are).
+
+Prints medians of repeats and the ratios.
 
 Run: ``.venv/bin/python benchmarks/bench_loop_margins.py``
 """
@@ -34,6 +39,7 @@ import scipy.optimize as opt
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pipeline.physics import loop  # noqa: E402
 from pipeline.physics.loop import LoopSpec, discrete_loop, frequency_grid, loop_margins  # noqa: E402
 from pipeline.physics.simulate import VelocityChain  # noqa: E402
 from tests.builders.loops import nominal_tendon_loop, switching_row  # noqa: E402
@@ -86,23 +92,29 @@ def main() -> None:
     gains = [s * row for s in SCALES]
     loop_margins(spec, gains[0])  # compile the sweep's kernel
 
-    def new() -> list[tuple[float, float, float, float]]:
+    def new(cold: bool) -> list[tuple[float, float, float, float]]:
         out = []
         for g in gains:
+            if cold:  # a loop seen for the first time: its discretisation and its LUs
+                loop._DISCRETE_LOOPS.results.clear()
+                loop._SWEEP_SOLUTIONS.results.clear()
             m = loop_margins(spec, g)
             out.append((m.gain_margin, m.phase_margin_deg, m.crossover_hz, m.critical_hz))
         return out
 
     t_old, old = _median_time(lambda: [_old_margins(spec, g) for g in gains])
-    t_new, res = _median_time(new)
-    same = all(
-        all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in zip(o, n, strict=True))
-        for o, n in zip(old, res, strict=True)
-    )
+    t_cold, res_cold = _median_time(lambda: new(True))
+    t_new, res = _median_time(lambda: new(False))
+
+    def equal(x: tuple[float, ...], y: tuple[float, ...]) -> bool:
+        return all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in zip(x, y, strict=True))
+
+    same = all(equal(o, n) and equal(o, c) for o, n, c in zip(old, res, res_cold, strict=True))
     print(f"margins identical: {same}; gain margins {[round(r[0], 3) for r in res]}")
     print(f"old (one frequency a solve): {t_old / len(gains) * 1e3:8.1f} ms a loop")
-    print(f"new (all frequencies at once): {t_new / len(gains) * 1e3:6.1f} ms a loop")
-    print(f"ratio old/new: {t_old / t_new:.1f}x")
+    print(f"new, cold (all frequencies at once): {t_cold / len(gains) * 1e3:6.1f} ms a loop")
+    print(f"new, five gains on one loop: {t_new / len(gains) * 1e3:6.1f} ms a gain")
+    print(f"ratio old/new: cold {t_old / t_cold:.1f}x, shared {t_old / t_new:.1f}x")
     if not same:
         raise SystemExit("the margins differ")
 

@@ -30,6 +30,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import Any
 
 import pandas as pd
 
@@ -285,6 +286,10 @@ def table1_layout(
             label = law_label(str(first["law"]), None if pd.isna(order) else int(order))
             label += runs_label(first["n_runs"]) if "n_runs" in tdf.columns else ""
             uncontrolled = first["law"] == "none"
+            # the trial's first row of each (floor, source), by position in tdf
+            at: dict[tuple[Any, Any], int] = {}
+            for j, key in enumerate(zip(tdf["floor"], tdf["source"], strict=True)):
+                at.setdefault(key, j)
             for i, floor in enumerate(floors):
                 cells: list[Cell] = []
                 for quantity, source, decimals in COLUMNS:
@@ -297,17 +302,17 @@ def table1_layout(
                     text = interval = spread = ""
                     notes: tuple[Note, ...] = ()
                     if shown:
-                        m = tdf[(tdf["floor"] == floor) & (tdf["source"] == source)]
-                        text = fmt(m[quantity].iloc[0], decimals) if len(m) else MISSING
+                        k = at.get((floor, source))
+                        text = fmt(tdf[quantity].iloc[k], decimals) if k is not None else MISSING
                         on = marks.get((str(stem), floor, source), ())
                         found = [letters.note(x) for x in on if x.column == quantity]
                         notes = tuple(sorted(set(found), key=_letter_key))
                         lo, hi = f"{quantity}_lo", f"{quantity}_hi"
-                        if len(m) and lo in m.columns and text != MISSING:
-                            interval = interval_text(m[lo].iloc[0], m[hi].iloc[0], decimals)
+                        if k is not None and lo in tdf.columns and text != MISSING:
+                            interval = interval_text(tdf[lo].iloc[k], tdf[hi].iloc[k], decimals)
                         sd = f"{quantity}_sd"
-                        if len(m) and sd in m.columns and text != MISSING:
-                            spread = spread_text(m[sd].iloc[0], decimals)
+                        if k is not None and sd in tdf.columns and text != MISSING:
+                            spread = spread_text(tdf[sd].iloc[k], decimals)
                     cells.append(Cell(text, quantity, source, shown, notes, interval, spread))
                 rows.append(
                     Row(

@@ -3,8 +3,9 @@
 Every writer here is atomic: the data goes to a temporary file in the target's own
 folder, is flushed and ``fsync``-ed, and replaces the target with :func:`os.replace`,
 so a reader never sees a half-written file and a crash leaves either the old file or
-the new one (plus, at worst, a stray ``.<name>.*.tmp`` file). Parent folders are
-created as needed.
+the new one (plus, at worst, a stray ``.<name>.*.tmp`` file); the folder is then
+``fsync``-ed (once per folder for the writes of a :func:`folder_syncs_deferred` block).
+Parent folders are created as needed.
 
 :func:`safe_join` keeps untrusted text (trial metadata, record names) from ever
 becoming a path outside the output folder; :func:`csv_text` keeps it from becoming a
@@ -21,6 +22,7 @@ import logging
 import math
 import os
 import tempfile
+import threading
 from collections.abc import Iterator, Mapping
 from functools import cache
 from pathlib import Path, PurePath
@@ -32,6 +34,7 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 __all__ = [
+    "PARQUET_WRITE_OPTIONS",
     "atomic_target",
     "atomic_write_bytes",
     "atomic_write_json",
@@ -39,6 +42,7 @@ __all__ = [
     "atomic_write_parquet_columns",
     "atomic_write_text",
     "csv_text",
+    "folder_syncs_deferred",
     "safe_join",
     "sha256_file",
     "to_jsonable",
@@ -81,6 +85,37 @@ def _fsync_dir(folder: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+_deferred = threading.local()  # .folders: the folders to fsync at the end of the block
+
+
+@contextlib.contextmanager
+def folder_syncs_deferred() -> Iterator[None]:
+    """Within the block, this thread's atomic writes fsync each file before its rename
+    as always, but each folder's entry table once, when the block ends (also when it
+    raises), instead of after every rename: one folder fsync makes every rename in it so
+    far durable, so when the block ends its files are as durable as if written outside
+    it. Nested blocks sync at the end of the outermost."""
+    if getattr(_deferred, "folders", None) is not None:
+        yield
+        return
+    _deferred.folders = {}
+    try:
+        yield
+    finally:
+        folders, _deferred.folders = _deferred.folders, None
+        for folder in folders:
+            _fsync_dir(folder)
+
+
+def _sync_folder(folder: Path) -> None:
+    """fsync ``folder`` now, or at the end of the :func:`folder_syncs_deferred` block."""
+    folders = getattr(_deferred, "folders", None)
+    if folders is None:
+        _fsync_dir(folder)
+    else:
+        folders[folder] = None
 
 
 #: The longest file name (bytes) the usual file systems take (ext4, xfs, btrfs, tmpfs).
@@ -133,7 +168,7 @@ def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
         if not replaced:
             with contextlib.suppress(FileNotFoundError):
                 tmp.unlink()
-    _fsync_dir(folder)
+    _sync_folder(folder)
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes | bytearray | memoryview) -> None:
@@ -151,15 +186,23 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, *, encoding: str 
     atomic_write_bytes(path, text.encode(encoding))
 
 
+#: The options of every Parquet file written here (pyarrow's writer): no dictionary
+#: encoding, which the signals' float columns (nearly every value distinct) never fill
+#: but pyarrow tries first: the same data, 2.5x faster to write and a fifth smaller
+#: (a 20 000-row kinematics table: 26 ms and 4.1 MB instead of 65 ms and 5.3 MB).
+PARQUET_WRITE_OPTIONS: dict[str, Any] = {"use_dictionary": False}
+
+
 def atomic_write_parquet(path: str | os.PathLike[str], df: Any, **kwargs: Any) -> None:
-    """Write a pandas DataFrame to a Parquet file atomically (pyarrow engine); ``kwargs``
-    go to :meth:`pandas.DataFrame.to_parquet` (``index``, ``compression``...)."""
+    """Write a pandas DataFrame to a Parquet file atomically (pyarrow engine, with
+    :data:`PARQUET_WRITE_OPTIONS`); ``kwargs`` go to :meth:`pandas.DataFrame.to_parquet`
+    (``index``, ``compression``...)."""
     import pandas as pd
 
     if not isinstance(df, pd.DataFrame):
         raise TypeError(f"df must be a pandas DataFrame, got {type(df).__name__}")
     with atomic_target(path) as tmp:
-        df.to_parquet(tmp, engine="pyarrow", **kwargs)
+        df.to_parquet(tmp, engine="pyarrow", **{**PARQUET_WRITE_OPTIONS, **kwargs})
 
 
 def atomic_write_parquet_columns(
@@ -173,9 +216,10 @@ def atomic_write_parquet_columns(
     Parquet file, atomically, without the index: only one row group's columns are
     copied at a time, never a whole table (a long run's; docs/long-runs.md).
 
-    The file is the one pyarrow's writer makes from the frame of these columns cut into
-    the same row chunks (``tests/builders/parquet_reference.py``): the schema (with its
-    pandas metadata) of that frame, NaN written as null. ``dtype``: every column
+    The file is the one pyarrow's writer makes (with :data:`PARQUET_WRITE_OPTIONS`) from
+    the frame of these columns cut into the same row chunks
+    (``tests/builders/parquet_reference.py``): the schema (with its pandas metadata) of
+    that frame, NaN written as null. ``dtype``: every column
     converted to it, a row group at a time (the file is then that of the frame of the
     converted columns).
     """
@@ -192,7 +236,10 @@ def atomic_write_parquet_columns(
         raise ValueError(f"{path}: no rows to write")
     empty = pd.DataFrame({k: np.asarray(v[:0], dtype=dtype) for k, v in columns.items()})
     schema = pa.Table.from_pandas(empty, preserve_index=False).schema
-    with atomic_target(path) as tmp, pq.ParquetWriter(tmp, schema) as writer:
+    with (
+        atomic_target(path) as tmp,
+        pq.ParquetWriter(tmp, schema, **PARQUET_WRITE_OPTIONS) as writer,
+    ):
         for a in range(0, n, chunk_rows):
             arrays = [
                 pa.array(np.ascontiguousarray(v[a : a + chunk_rows], dtype=dtype), from_pandas=True)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,6 +45,7 @@ from pipeline.report.layout import (
 from pipeline.report.margin_cost import margin_cost_rows
 from pipeline.report.model_section import model_context
 from pipeline.report.order_trend import order_trend_blocks
+from pipeline.report.slow_tables import slow_tables
 from pipeline.report.tree import tree
 from pipeline.report.validation_section import validation_context
 from pipeline.version import __version__
@@ -342,7 +343,7 @@ def _write_tables(out_dir: Path, texts: Mapping[str, str]) -> list[Path]:
 
 @dataclass(frozen=True)
 class FigureJob:
-    """What one trial page's figures need (picklable: figures render in workers)."""
+    """What one trial page's figures need: the trial, its reference and the control floor."""
 
     result: TrialResult
     reference: TrialResult | None
@@ -394,16 +395,9 @@ def render_trial_figures(job: FigureJob) -> TrialFigures:
     return figure, frfs, loop
 
 
-def _figures_of(
-    job: FigureJob, figures: Mapping[str, TrialFigures] | None, plots: bool
-) -> TrialFigures:
-    """A trial page's figures: none with ``plots`` off, those rendered already, or now."""
-    if not plots:
-        return None, [], None
-    stem = job.result.outcome.stem
-    if figures is not None and stem in figures:
-        return figures[stem]
-    return render_trial_figures(job)
+def _figures_of(job: FigureJob, plots: bool) -> TrialFigures:
+    """A trial page's figures: none with ``plots`` off."""
+    return render_trial_figures(job) if plots else (None, [], None)
 
 
 @dataclass(frozen=True)
@@ -461,9 +455,9 @@ def _check_stems(day: DayReportInput) -> None:
 def write_day_report(
     out_dir: Path,
     day: DayReportInput,
-    figures: Mapping[str, TrialFigures] | None = None,
     *,
     plots: bool = True,
+    tables: Callable[[], Mapping[str, pd.DataFrame]] | None = None,
 ) -> list[Path]:
     """Write the day's report into ``out_dir``; ``ValueError`` if a trial's stem is not a
     plain file name, or two trials share a stem.
@@ -474,20 +468,21 @@ def write_day_report(
         The output folder (created if needed), e.g. ``reports/<day>``.
     day
         The processed day.
-    figures
-        Figures already rendered by :func:`render_trial_figures` (for example in
-        worker processes), by stem; trials missing here are rendered now.
     plots
         Draw the pages' plots (``[report] plots``); ``False`` writes the pages without
         them (the tables and flags are all there).
+    tables
+        Gives the slow tables of :data:`pipeline.report.slow_tables.SLOW_TABLES` made
+        elsewhere from ``day`` (by name; those missing are computed here); called once
+        the trial pages are written, so that they may be made meanwhile (the day
+        command's workers do).
 
     Returns
     -------
     list of pathlib.Path
-        The files written: ``table1.csv``, ``table1.tex``, ``criteria.csv``,
-        ``margin_over_lqr.csv``, ``order_trend.csv``, the plotting scripts
-        ``assets/*.js`` (with ``plots``), ``trials/<stem>.html`` per trial,
-        ``index.html`` (last).
+        The files written: ``table1.csv``, ``table1.tex``, ``margin_over_lqr.csv``,
+        ``order_trend.csv``, the plotting scripts ``assets/*.js`` (with ``plots``),
+        ``trials/<stem>.html`` per trial, ``criteria.csv``, ``index.html`` (last).
     """
     out_dir = Path(out_dir)
     _check_stems(day)
@@ -499,19 +494,17 @@ def write_day_report(
     piston = day_shows_piston_force(day)
     peaks = compare.peaks_table(day)
     errs = compare.errors_table(day)
-    criteria = compare.benchmark_criteria(day)
     marks = compare.with_sign_marks(compare.table1_marks(day), day)
     stem_ids = {r.outcome.stem: trial_context(r)["trial_id"] for r in day.trials}
     group_marks = compare.repeat_marks(marks, compare.table1_groups(day))
     blocks = table1_layout(t1, control_floor, group_marks, stem_ids)
-    advantage = compare.modified_law_advantage(t1)
     notes = table_notes(blocks)
     written: list[Path] = []
 
     written += _write_tables(out_dir, {"table1.csv": csv_text(t1),
                                        "table1.tex": table1_tex(blocks, day.day, piston),
-                                       "criteria.csv": csv_text(criteria),
-                                       "margin_over_lqr.csv": csv_text(advantage),
+                                       "margin_over_lqr.csv":
+                                           csv_text(compare.modified_law_advantage(t1)),
                                        "order_trend.csv": csv_text(compare.reduction_by_order(t1))
                                        })  # fmt: skip
 
@@ -531,10 +524,12 @@ def write_day_report(
                         errs[["stem", *err_cols]], marks, stem_ids)  # fmt: skip
     drawn = False
     for job, ctx in zip(figure_jobs(day), trials, strict=True):
-        path, has_plots = pages.write(out_dir, job, ctx, _figures_of(job, figures, plots))
+        path, has_plots = pages.write(out_dir, job, ctx, _figures_of(job, plots))
         written.append(path)
         drawn |= has_plots
 
+    slow = slow_tables(day, tables() if tables is not None else None)
+    written += _write_tables(out_dir, {"criteria.csv": csv_text(slow["criteria"])})
     model = model_context(day.model, compare.propagated_uncertainty(day, t1), plots=plots)
     index = env.get_template("index.html.jinja").render(
         **common,
@@ -553,7 +548,7 @@ def write_day_report(
         order_trend=order_trend_blocks(
             t1, {t["stem"]: t["loop_health"]["gain_margin"] for t in trials if t["loop_health"]}
         ),
-        margin_cost=margin_cost_rows(day),
+        margin_cost=margin_cost_rows(day, slow["margin_cost"]),
         design_study=design_study(),
         shapley_study=shapley_study(),
         failed=[t for t in trials if t["status"] != "processed"],
@@ -562,7 +557,7 @@ def write_day_report(
         validation_summary=validation_context(day.validation),
         provenance=tree(day.provenance) if day.provenance else None,
         errors=_frame_context(errs[index_err_cols], ERROR_DECIMALS),
-        criteria=criteria_blocks(criteria),
+        criteria=criteria_blocks(slow["criteria"]),
         criteria_names=compare.CRITERIA,
         settings=tree(dict(day.settings)) if day.settings else None,
         scripts=interactive.script_tags() if model and model["residual_figure"] else None,

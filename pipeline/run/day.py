@@ -11,6 +11,8 @@
     day                    validation against truth/       _validate
                            (virtual-lab days only; the only step that reads truth)
     per trial (parallel)   Rerun recording                 plan_recordings, _report
+    day (2 parallel jobs)  the slow tables: criteria,      _render
+                           margin cost (the same time as)
     day                    compare -> report (HTML, CSV,   _report
                            LaTeX, errors.csv, day.rrd)
     day                    summary.json, manifest.json     _write_summary, record_outputs
@@ -26,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,7 +48,7 @@ from pipeline.data import (
     TrialResult,
 )
 from pipeline.ingest.trial import read_trial_meta
-from pipeline.io import atomic_write_json, to_jsonable
+from pipeline.io import atomic_write_json, folder_syncs_deferred, to_jsonable
 from pipeline.physics.recorded_controller import shows_piston_force
 from pipeline.run.cache import StageCache, code_version, make_key
 from pipeline.run.executors import WRITE_FAULT_ERRNOS, Executor, SerialExecutor, raise_write_fault
@@ -525,14 +527,18 @@ def _report_settings(cfg: PipelineConfig) -> dict[str, Any]:
 
 
 def _write_pages(
-    out_dir: Path, day: DayReportInput, figures: dict[str, Any] | None = None, plots: bool = True
+    out_dir: Path,
+    day: DayReportInput,
+    plots: bool = True,
+    tables: Callable[[], Mapping[str, Any]] | None = None,
 ) -> list[str]:
-    """index.html, table1.csv/.tex, the trial pages and errors.csv; relative paths."""
+    """index.html, table1.csv/.tex, the trial pages and errors.csv; relative paths.
+    ``tables``: the slow tables made elsewhere (``write_day_report``'s)."""
     from pipeline.compare import errors_table
     from pipeline.io import atomic_write_text, csv_text
     from pipeline.report import write_day_report
 
-    paths = list(write_day_report(out_dir, day, figures, plots=plots))
+    paths = list(write_day_report(out_dir, day, plots=plots, tables=tables))
     errors_path = out_dir / "errors.csv"
     atomic_write_text(errors_path, csv_text(errors_table(day)))
     paths.append(errors_path)
@@ -542,28 +548,29 @@ def _write_pages(
 
 def _render(
     day: _Day, day_in: DayReportInput, rrd_jobs: Sequence[RrdJob]
-) -> tuple[list[str], dict[str, str]]:
-    """The Rerun recordings (in the workers) while the pages are written (their
-    figures rendered in the workers too, unless serial). Returns ``(pages, errors of
-    the recordings that failed, by stem)``."""
+) -> tuple[list[str], dict[str, str], dict[str, Any]]:
+    """The pages, with the slow tables (:mod:`pipeline.report.slow_tables`) and the
+    Rerun recordings made in the workers meanwhile (unless serial: here). Returns
+    ``(pages, errors of the recordings that failed by stem, the slow tables made in
+    the workers by name)``."""
     ex = day.ex
-    fig_jobs: list[Any] = []
-    fig_pending = None
-    plots = bool(day.cfg.report.plots)
-    if plots and ex.name != "serial":  # render the trial pages' figures in the workers too
-        from pipeline.report.html import figure_jobs, render_trial_figures
+    slow: dict[str, Any] = {}
+    slow_pending = None
+    if ex.name != "serial":  # first in the workers' queue: they take longest
+        from pipeline.report.slow_tables import SLOW_TABLES, SlowTableJob, slow_table
 
-        fig_jobs = figure_jobs(day_in)
-        fig_pending = ex.start(render_trial_figures, fig_jobs)
+        slow_jobs = [SlowTableJob(day_in, name) for name in SLOW_TABLES]
+        slow_pending = ex.start(slow_table, slow_jobs)
     pending = ex.start(write_rrd, list(rrd_jobs))
-    figures = None
-    if fig_pending is not None:
-        figures = {
-            job.result.outcome.stem: res.value
-            for job, res in zip(fig_jobs, fig_pending.results(), strict=True)
-            if res.ok and res.value is not None
-        }
-    pages = _write_pages(day.out_dir, day_in, figures, plots)
+
+    def slow_tables() -> dict[str, Any]:
+        if slow_pending is not None:
+            for job, res in zip(slow_jobs, slow_pending.results(), strict=True):
+                if res.ok:  # else made here, where its error shows
+                    slow[job.name] = res.value
+        return slow
+
+    pages = _write_pages(day.out_dir, day_in, bool(day.cfg.report.plots), slow_tables)
     errors: dict[str, str] = {}
     for job, res in zip(rrd_jobs, pending.results(day.bar.update), strict=True):
         s = job.result.outcome.stem
@@ -571,7 +578,7 @@ def _render(
         if not res.ok:
             log.error("%s: Rerun recording failed: %s", s, res.error)
             errors[s] = str(res.error)
-    return pages, errors
+    return pages, errors, slow
 
 
 def _report(
@@ -582,16 +589,17 @@ def _report(
     frame: _ReportFrame,
     model_key: str,
     out_keys: Mapping[str, str],
-) -> tuple[DayReportInput, dict[str, str]]:
+) -> tuple[DayReportInput, dict[str, str], dict[str, Any]]:
     """The report of ``results`` (``products`` with ``outcomes``): Rerun recordings,
     pages, tables, ``day.rrd``. Returns the report's input (a trial whose recording
-    failed shown as failed) and the outputs written (relative path -> the key each was
-    made from; ``""`` for day-wide files)."""
+    failed shown as failed), the outputs written (relative path -> the key each was
+    made from; ``""`` for day-wide files) and the slow tables made in the workers, of
+    that input (by name)."""
     recordings = plan_recordings(
         day.cfg, day.out_dir, day.recorded, results, frame.model, model_key, out_keys
     )
     day_in = frame.input(results)
-    pages, rrd_errors = _render(day, day_in, recordings.jobs)
+    pages, rrd_errors, slow = _render(day, day_in, recordings.jobs)
     written = dict(recordings.unchanged)
     for job in recordings.jobs:
         s = job.result.outcome.stem
@@ -604,6 +612,7 @@ def _report(
                 outcomes[s], status="failed", error=f"Rerun recording failed: {error}"
             )
         day_in = frame.input(products.results(outcomes))
+        slow = {}  # of the day before: made again
         pages = _write_pages(day.out_dir, day_in, plots=bool(day.cfg.report.plots))
     written.update({rel: "" for rel in pages})
     if day.cfg.report.rerun:
@@ -616,10 +625,13 @@ def _report(
             for name in ("kinematics.parquet", "simulation.parquet")[: 1 + bool(r.simulation)]:
                 rel = f"trials/{r.outcome.stem}/{name}"
                 written[rel] = out_keys.get(rel, "")
-    return day_in, written
+    return day_in, written, slow
 
 
-def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
+def _write_summary(
+    out_dir: Path, day_in: DayReportInput, slow: Mapping[str, Any] | None = None
+) -> None:
+    """``summary.json``; ``slow``: the slow tables made in the workers, by name."""
     from pipeline.compare import (
         margin_design_cost,
         modified_law_advantage,
@@ -636,7 +648,8 @@ def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
     summary["margin_over_lqr"] = to_jsonable(modified_law_advantage(t1).to_dict("records"))
     trend = reduction_by_order(t1).astype(object)
     summary["order_trend"] = to_jsonable(trend.where(trend.notna(), None).to_dict("records"))
-    cost = margin_design_cost(day_in).astype(object)
+    made = (slow or {}).get("margin_cost")
+    cost = (margin_design_cost(day_in) if made is None else made).astype(object)
     summary["margin_design_cost"] = to_jsonable(cost.where(cost.notna(), None).to_dict("records"))
     atomic_write_json(out_dir / "summary.json", summary)
 
@@ -735,11 +748,14 @@ def process(
     )
 
     t0 = time.perf_counter()
-    day_in, written = _report(day, products, outcomes, results, frame, ident.key, resim.out_keys)
+    with folder_syncs_deferred():  # one fsync per folder of the report, not per file
+        day_in, written, slow = _report(
+            day, products, outcomes, results, frame, ident.key, resim.out_keys
+        )
     day.bar.update(1)
     timings["report"] = time.perf_counter() - t0
 
-    _write_summary(out_dir, day_in)
+    _write_summary(out_dir, day_in, slow)
     written["summary.json"] = ""
     record_outputs(
         out_dir,

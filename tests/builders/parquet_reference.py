@@ -10,16 +10,19 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.io import PARQUET_WRITE_OPTIONS
+
 
 def write_frames_as_row_groups(path: Path, frames: Iterable[pd.DataFrame]) -> None:
     """Write frames (the same columns, in order) as the row groups of one Parquet file,
-    without the index; read back, the file is the frames concatenated."""
+    without the index, with the pipeline's writer options; read back, the file is the
+    frames concatenated."""
     writer = None
     try:
         for df in frames:
             table = pa.Table.from_pandas(df, preserve_index=False)
             if writer is None:
-                writer = pq.ParquetWriter(path, table.schema)
+                writer = pq.ParquetWriter(path, table.schema, **PARQUET_WRITE_OPTIONS)
             writer.write_table(table)
     finally:
         if writer is not None:

@@ -18,6 +18,7 @@ from pipeline.io import (
     atomic_write_bytes,
     atomic_write_json,
     atomic_write_parquet,
+    atomic_write_parquet_columns,
     atomic_write_text,
     csv_text,
     safe_join,
@@ -234,3 +235,49 @@ def test_csv_text_neutralises_formulas_in_text_cells_only() -> None:
     assert back["floor"].tolist() == ["1", "2", "3", "1", "2", "3", "1"]
     assert text.endswith("\n") and "\r\n" not in text
     assert df["name"].iloc[1].startswith("=")  # the caller's frame is not changed
+
+
+def test_parquet_files_are_written_without_dictionary_pages(tmp_path: Path) -> None:
+    """PARQUET_WRITE_OPTIONS: float signals are written plain (no dictionary page),
+    and read back exactly, from a frame and from row groups alike."""
+    import pyarrow.parquet as pq
+
+    rng = np.random.default_rng(7)
+    df = pd.DataFrame({"t_s": np.arange(3000) / 1000.0, "x_m": rng.normal(size=3000)})
+    atomic_write_parquet(tmp_path / "frame.parquet", df, index=False)
+    cols = {c: df[c].to_numpy() for c in df.columns}
+    atomic_write_parquet_columns(tmp_path / "groups.parquet", cols, chunk_rows=1000)
+    for name in ("frame.parquet", "groups.parquet"):
+        meta = pq.ParquetFile(tmp_path / name).metadata
+        for g in range(meta.num_row_groups):
+            for c in range(meta.num_columns):
+                assert not meta.row_group(g).column(c).has_dictionary_page
+        assert_frame_equal(pd.read_parquet(tmp_path / name), df)
+
+
+def test_folder_syncs_deferred_syncs_each_folder_once_at_the_end(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import pipeline.io as io_module
+
+    synced: list[Path] = []
+    monkeypatch.setattr(io_module, "_fsync_dir", synced.append)
+    a, b = tmp_path / "a", tmp_path / "b"
+    atomic_write_text(a / "1.txt", "x")
+    assert synced == [a]  # outside a block: after each rename
+    synced.clear()
+    with io_module.folder_syncs_deferred():
+        atomic_write_text(a / "2.txt", "x")
+        atomic_write_text(b / "3.txt", "x")
+        with io_module.folder_syncs_deferred():  # nested: the outer block syncs
+            atomic_write_text(a / "4.txt", "x")
+        assert synced == []
+    assert synced == [a, b]
+    synced.clear()
+    with pytest.raises(RuntimeError), io_module.folder_syncs_deferred():
+        atomic_write_text(b / "5.txt", "x")
+        raise RuntimeError("stop")
+    assert synced == [b]  # synced when the block raises too
+    atomic_write_text(a / "6.txt", "x")
+    assert synced == [b, a]
+    assert (a / "4.txt").read_text() == "x" and (b / "5.txt").read_text() == "x"

@@ -435,7 +435,7 @@ def test_empty_day(tmp_path: Path) -> None:
     day = replace(make_day_input(specs=()).day, model=None, provenance={}, validation={})
     paths = write_day_report(tmp_path, day)
     assert [p.name for p in paths] == [
-        "table1.csv", "table1.tex", "criteria.csv", "margin_over_lqr.csv", "order_trend.csv",
+        "table1.csv", "table1.tex", "margin_over_lqr.csv", "order_trend.csv", "criteria.csv",
         "index.html",
     ]  # fmt: skip
     assert list(pd.read_csv(tmp_path / "order_trend.csv").columns) == list(ORDER_TREND_COLUMNS)

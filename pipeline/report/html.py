@@ -499,14 +499,14 @@ def write_day_report(
     group_marks = compare.repeat_marks(marks, compare.table1_groups(day))
     blocks = table1_layout(t1, control_floor, group_marks, stem_ids)
     notes = table_notes(blocks)
+    trend = compare.reduction_by_order(t1)
     written: list[Path] = []
 
     written += _write_tables(out_dir, {"table1.csv": csv_text(t1),
                                        "table1.tex": table1_tex(blocks, day.day, piston),
                                        "margin_over_lqr.csv":
                                            csv_text(compare.modified_law_advantage(t1)),
-                                       "order_trend.csv": csv_text(compare.reduction_by_order(t1))
-                                       })  # fmt: skip
+                                       "order_trend.csv": csv_text(trend)})  # fmt: skip
 
     feedback = str(day.settings.get("feedback", "unknown"))
     common = {
@@ -546,7 +546,9 @@ def write_day_report(
         law_zero=law_zero_context(day),
         repeats=bool((t1["n_runs"] > 1).any()) if len(t1) else False,
         order_trend=order_trend_blocks(
-            t1, {t["stem"]: t["loop_health"]["gain_margin"] for t in trials if t["loop_health"]}
+            t1,
+            {t["stem"]: t["loop_health"]["gain_margin"] for t in trials if t["loop_health"]},
+            trend,
         ),
         margin_cost=margin_cost_rows(day, slow["margin_cost"]),
         design_study=design_study(),

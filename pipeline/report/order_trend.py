@@ -38,14 +38,17 @@ def _force_pair(rows: pd.DataFrame) -> str:
 
 
 def order_trend_blocks(
-    table1: pd.DataFrame, gain_margins: Mapping[str, str] | None = None
+    table1: pd.DataFrame,
+    gain_margins: Mapping[str, str] | None = None,
+    trend: pd.DataFrame | None = None,
 ) -> list[dict[str, object]]:
     """The section's tables, formatted for the page: per block its ``excitation``,
     ``scale``, the floors shown (top first) and ``rows`` (law label, per floor the
     displacement and acceleration reductions ``"exp / sim"``, the peak force, the
     trial's identified gain margin as loop health gives it, ``gain_margins`` by stem,
-    and the status text)."""
-    trend = reduction_by_order(table1)
+    and the status text). ``trend``: ``reduction_by_order(table1)`` if made already."""
+    if trend is None:
+        trend = reduction_by_order(table1)
     blocks: list[dict[str, object]] = []
     for (exc, scale), block in trend.groupby(["excitation", "excitation_scale"], sort=False):
         floors = list(dict.fromkeys(int(f) for f in block["floor"]))

@@ -1,5 +1,5 @@
 """``python -m pipeline`` is the ``shaketable`` command."""
 
-from pipeline.cli import main
+from pipeline.cli import command
 
-raise SystemExit(main())
+command()

@@ -19,11 +19,13 @@ Exit codes (documented in README.md and in ``shaketable --help``):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from pipeline.errors import (
     EXIT_INTERNAL,
@@ -584,5 +586,29 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def exit_process(code: int) -> NoReturn:
+    """End this process with exit code ``code`` at once, once the logging handlers
+    and the standard streams are flushed, without the interpreter's teardown.
+
+    A day's run leaves scipy, pandas, numba, Rerun and the stages loaded: tearing them
+    down module by module costs about 0.5 s of CPU time, and nothing is left to do by
+    then (every file is written whole and closed, the workers are joined, the lock is
+    released). For the ``shaketable`` command and ``python -m pipeline`` only, never
+    from :func:`main` (a caller in Python keeps its interpreter)."""
+    import os
+
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe: nothing to say
+            stream.flush()
+    os._exit(code)
+
+
+def command() -> NoReturn:
+    """The ``shaketable`` command: :func:`main` with the process's arguments, then
+    :func:`exit_process` with its exit code."""
+    exit_process(main())
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    command()

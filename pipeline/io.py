@@ -20,7 +20,6 @@ import json
 import logging
 import math
 import os
-import tempfile
 from collections.abc import Iterator, Mapping
 from functools import cache
 from pathlib import Path, PurePath
@@ -117,6 +116,8 @@ def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
         raise ValueError(f"cannot write to {target}: not a file name")
     folder = target.parent
     folder.mkdir(parents=True, exist_ok=True)
+    import tempfile  # here: an unchanged day's run writes nothing
+
     fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=tmp_prefix(target.name), suffix=".tmp")
     os.close(fd)
     tmp = Path(tmp_name)

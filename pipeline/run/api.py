@@ -321,10 +321,13 @@ def _process_locked(
     else:
         source_key = ""
     _warn_other_day(out_dir, day_dir.name)
-    from pipeline.run.day import process
+    from pipeline.run.executors import long_lived_imports
 
-    if cfg is None:
-        cfg = _load(config)
+    with long_lived_imports():  # the stages: 2.5 s of imports, without collections
+        from pipeline.run.day import process
+
+        if cfg is None:
+            cfg = _load(config)
     t_workers = time.perf_counter()
     try:
         with _executor(executor, jobs, scheduler, day_dir) as ex:

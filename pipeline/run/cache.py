@@ -19,10 +19,8 @@ import hashlib
 import json
 import logging
 import os
-import pickle
 import re
 import sys
-import tempfile
 from collections.abc import Collection
 from dataclasses import dataclass
 from functools import lru_cache
@@ -123,6 +121,8 @@ class StageCache:
     def get(self, stage: str, key: str) -> Any | None:
         if self.root is None:
             return None
+        import pickle  # here: an unchanged day's run reads no entry
+
         p = self._path(stage, key)
         try:
             with p.open("rb") as f:
@@ -139,6 +139,9 @@ class StageCache:
     def put(self, stage: str, key: str, value: Any) -> None:
         if self.root is None:
             return
+        import pickle
+        import tempfile
+
         p = self._path(stage, key)
         p.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=".tmp-", suffix=".pkl")

@@ -24,6 +24,7 @@ import errno
 import logging
 import multiprocessing as mp
 import os
+import sys
 import threading
 import time
 import traceback
@@ -52,7 +53,9 @@ __all__ = [
     "SerialExecutor",
     "day_listing",
     "listing_mismatch",
+    "long_lived_imports",
     "make_executor",
+    "preload_for_workers",
     "raise_write_fault",
 ]
 
@@ -373,6 +376,56 @@ class DaskExecutor(_MapByStart):
         return _DaskPending([self.client.submit(_call, fn, d, pure=False) for d in data])
 
 
+#: What every local worker needs whatever it runs (its initializer's threadpoolctl).
+WORKER_MODULES = ("threadpoolctl",)
+
+
+@contextmanager
+def long_lived_imports() -> Iterator[None]:
+    """Import modules in the block without the cyclic garbage collector, then keep it
+    off what they made.
+
+    What imports make lives as long as the process (modules, classes, functions), yet
+    every collection on the way walks it again: a day's stage modules cost 0.3 s of
+    collections on top of 2.5 s of imports. The collector is off in the block; if the
+    block imported anything, the objects alive at its end are then frozen
+    (:func:`gc.freeze`: no later full collection of this process, or of a worker
+    forked from it, walks them again, and the workers' copies of their pages stay
+    shared). A block that imports nothing (the modules are loaded already) freezes
+    nothing."""
+    import gc
+
+    enabled = gc.isenabled()
+    loaded = len(sys.modules)
+    gc.disable()
+    try:
+        yield
+    finally:
+        if len(sys.modules) > loaded:
+            gc.freeze()
+        if enabled:
+            gc.enable()
+
+
+def preload_for_workers(modules: Sequence[str]) -> None:
+    """Make ready in this process, before local workers are forked, what they would
+    otherwise each make ready on their own (:func:`long_lived_imports`): the
+    ``modules`` and :data:`WORKER_MODULES` imported, and, when numba is loaded, its
+    CPU target initialised (its typing and target contexts import some 70 modules of
+    registrations on a process's first compiled call, about 0.2 s: done here once,
+    not again in every worker)."""
+    import importlib
+
+    with long_lived_imports():
+        for name in (*modules, *WORKER_MODULES):
+            importlib.import_module(name)
+        if "numba" in sys.modules:
+            from numba.core.registry import cpu_target
+
+            cpu_target.typing_context.refresh()
+            cpu_target.target_context.refresh()
+
+
 @contextmanager
 def make_executor(
     jobs: int = 1,
@@ -383,7 +436,8 @@ def make_executor(
     """An executor for ``--jobs`` / ``--scheduler``; closed on exit.
 
     ``preload``: modules imported in this process before local workers are forked,
-    so every worker starts with them (instead of importing them on first use).
+    so every worker starts with them (instead of importing them on first use;
+    :func:`preload_for_workers`).
     ``days``: the (absolute) day folders the work reads; on a cluster, every worker
     must list their ``.mcap`` files as this process does before any work is sent
     (:meth:`DaskExecutor.check_days`). Local workers share this process's view.
@@ -417,16 +471,15 @@ def make_executor(
         return
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
     if ctx is not None:
-        import importlib
-
-        for name in preload:
-            importlib.import_module(name)
+        preload_for_workers(preload)
     with ProcessPoolExecutor(
         max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
     ) as pool:
-        # start every worker now, while this process has no threads of its own yet
-        for f in [pool.submit(_noop, None) for _ in range(jobs)]:
-            f.result()
+        # start every worker now (a fork context forks them all at the first submission),
+        # while this process has no threads of its own yet; not waited for: this process
+        # goes on while the workers run their initializer
+        for _ in range(jobs):
+            pool.submit(_noop, None)
         try:
             yield ProcessExecutor(pool, jobs)
         except KeyboardInterrupt:  # SIGTERM too: the workers stop as after Ctrl-C

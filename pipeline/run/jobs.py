@@ -55,8 +55,10 @@ __all__ = [
     "write_rrd",
 ]
 
-#: The modules of the stages the jobs run (with their packages): imported before local
-#: workers are forked, so that each starts with them.
+#: The modules of the stages the jobs run (with their packages), and the Parquet writer
+#: their tables go through (:func:`pipeline.io.atomic_write_parquet` imports it on
+#: first use) with its pandas conversion: imported before local workers are forked, so
+#: that each starts with them.
 STAGE_MODULES = (
     "pipeline.ingest.trial",
     "pipeline.reconstruct.trial",
@@ -65,6 +67,8 @@ STAGE_MODULES = (
     "pipeline.compare",
     "pipeline.report.html",
     "pipeline.report.rerun_export",
+    "pyarrow.parquet",
+    "pyarrow.pandas_compat",
 )
 
 

@@ -28,7 +28,6 @@ import json
 import logging
 import os
 import shutil
-import socket
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -309,7 +308,7 @@ def output_lock(out_dir: Path, wait_s: float = 0.0, command: str = "run") -> Ite
             time.sleep(LOCK_POLL_S)
         info = {
             "pid": os.getpid(),
-            "host": socket.gethostname(),
+            "host": os.uname().nodename,  # socket.gethostname(), without loading socket
             "since": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "command": command,
         }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 __all__ = ["progress_bar"]
@@ -17,8 +18,9 @@ class _NoBar:
 
 def progress_bar(enabled: bool, total: int, desc: str) -> Any:
     """A bar with ``update(n)`` and ``close()``; a silent one when not ``enabled``."""
-    if not enabled:
-        return _NoBar()
+    isatty = getattr(sys.stderr, "isatty", None)
+    if not enabled or isatty is None or not isatty():
+        return _NoBar()  # as tqdm's disable=None would, without loading tqdm (0.03 s)
     from tqdm import tqdm
 
     # disable=None: no bar when stderr is not a terminal (logs, CI)

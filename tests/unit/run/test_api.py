@@ -5,6 +5,7 @@ from __future__ import annotations
 import inspect
 import subprocess
 import sys
+from pathlib import Path
 
 import pipeline
 from pipeline.run import api
@@ -66,3 +67,16 @@ def test_stage_modules_exist() -> None:
 
     for name in STAGE_MODULES:
         importlib.import_module(name)
+
+
+def test_the_command_exits_with_its_code_and_its_output_flushed(tmp_path: Path) -> None:
+    # python -m pipeline ends through cli.exit_process (no interpreter teardown): the
+    # exit code is the command's and what it printed or logged reaches the pipes
+    committed = Path(__file__).resolve().parents[3] / "raw" / "2026-12-12"
+    cmd = [sys.executable, "-m", "pipeline", "inspect"]
+    listed = subprocess.run([*cmd, str(committed)], capture_output=True, text=True, timeout=120)
+    assert listed.returncode == 0, listed.stderr
+    assert len([line for line in listed.stdout.splitlines() if ".mcap " in line]) == 16
+    missing = subprocess.run([*cmd, str(tmp_path / "nope")], capture_output=True, text=True)
+    assert missing.returncode == 2
+    assert "nope" in missing.stderr

@@ -4,6 +4,8 @@ a cluster whose workers do not see a day is refused before any work is sent."""
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -11,7 +13,11 @@ from typing import Any
 import pytest
 
 from pipeline.errors import UsageError
-from pipeline.run.executors import day_listing, listing_mismatch, make_executor
+from pipeline.run.executors import (
+    day_listing,
+    listing_mismatch,
+    make_executor,
+)
 
 
 def _square(x: int) -> int:
@@ -127,3 +133,74 @@ def test_cluster_check_names_the_worker_that_cannot_see_the_day(
     ):
         pass
     assert str(err.value) == f"worker {blind} cannot see {day} {SAME}"
+
+
+# ------------------------------------------------------------- what workers start with
+
+_WORKER_START = """
+import sys
+from pipeline.run.executors import make_executor
+
+
+def first_compiled_call(x):
+    before = set(sys.modules)
+    import numba
+
+    value = numba.njit(lambda y: y + 1)(x)
+    registries = ("numba.cpython", "numba.np", "numba.core.typing")  # ~70 modules
+    return value, sorted(m for m in set(sys.modules) - before if m.startswith(registries))
+
+
+if __name__ == "__main__":
+    with make_executor(2, preload=["pipeline.physics.simulate"]) as ex:
+        outs = ex.map(first_compiled_call, [1, 2])
+    print([o.value if o.ok else o.error for o in outs])
+"""
+
+
+def test_local_workers_start_with_the_preloads_and_numbas_target_ready(tmp_path: Path) -> None:
+    # a fresh interpreter: the workers' first compiled call imports none of numba's
+    # registrations (its target initialised once before the fork, not in every worker:
+    # ~0.2 s each)
+    script = tmp_path / "start.py"
+    script.write_text(_WORKER_START, encoding="utf-8")
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, check=True, timeout=300
+    )
+    assert done.stdout.strip() == "[(2, []), (3, [])]"
+
+
+_LONG_LIVED = """
+import gc
+import sys
+
+from pipeline.run.executors import long_lived_imports
+
+sys.path.insert(0, sys.argv[1])
+frozen = gc.get_freeze_count()
+with long_lived_imports():
+    inside = gc.isenabled()
+nothing_imported = (gc.isenabled(), gc.get_freeze_count() - frozen)
+with long_lived_imports():
+    import sp_fresh_module
+after = (gc.isenabled(), gc.get_freeze_count() - frozen >= len(sp_fresh_module.TABLE))
+gc.disable()
+with long_lived_imports():
+    pass
+print(inside, nothing_imported, after, gc.isenabled())
+"""
+
+
+def test_long_lived_imports_collect_nothing_and_freeze_only_what_they_imported(
+    tmp_path: Path,
+) -> None:
+    # in a fresh interpreter: freezing every live object is not for a test session
+    (tmp_path / "sp_fresh_module.py").write_text("TABLE = [[i] for i in range(1000)]\n")
+    script = tmp_path / "long_lived.py"
+    script.write_text(_LONG_LIVED, encoding="utf-8")
+    done = subprocess.run(
+        [sys.executable, str(script), str(tmp_path)], capture_output=True, text=True, check=True
+    )
+    # off inside; nothing imported: on again, nothing frozen; the module's 1000 lists
+    # frozen; a caller's disabled collector stays disabled
+    assert done.stdout.strip() == "False (True, 0) (True, True) False"

@@ -328,9 +328,14 @@ def _process_locked(
 
         if cfg is None:
             cfg = _load(config)
+    from threadpoolctl import threadpool_limits
+
     t_workers = time.perf_counter()
     try:
-        with _executor(executor, jobs, scheduler, day_dir) as ex:
+        # one BLAS/OpenMP thread here too, as in every worker (executors._worker_init):
+        # the numbers then do not depend on --jobs or on the machine's core count, and
+        # this process's serial stages do not oversubscribe the cores the workers use
+        with threadpool_limits(limits=1), _executor(executor, jobs, scheduler, day_dir) as ex:
             t_workers = time.perf_counter() - t_workers
             run = process(day_dir, files, out_dir, cfg, source_key, ex, job.use_cache, progress)
     except OSError as exc:

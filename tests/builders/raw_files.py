@@ -9,7 +9,9 @@ the quantized volts actually written and the quantization step in engineering un
 Keyword arguments inject the faults the ingest must catch (lost blocks, NaN bursts,
 clipping, missing channels or metadata, other format versions, no ``trial_end``).
 :func:`truncate_file` and :func:`corrupt_chunk` damage a written file afterwards;
-:func:`tree_sha256` fingerprints a folder to prove it was not modified.
+:func:`tree_sha256` fingerprints a folder to prove it was not modified;
+:func:`copy_day` copies a raw day (or some of its trials, with their truth) into files
+that can be changed.
 
 :func:`read_raw` reads any valid raw file record by record (the ``mcap`` package's reader,
 blocks decoded with the protobuf library or ``json``, never with the ingest under test)
@@ -33,6 +35,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import shutil
 import struct
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
@@ -516,6 +519,24 @@ def corrupt_chunk(path: Path, index: int = 1, n_bytes: int = 16) -> tuple[int, i
     Path(path).write_bytes(bytes(data))
     t_start, t_end = struct.unpack_from("<QQ", data, rec + 9)
     return t_start, t_end
+
+
+def copy_day(src: Path, dst: Path, stems: Iterable[str] | None = None) -> Path:
+    """A copy of the raw day ``src`` at ``dst`` whose files can be changed: every file
+    (trials and truth), or with ``stems`` only those trials (``<stem>.mcap``), their
+    ``truth/<stem>.parquet`` and the rig's ``truth/rig.toml``."""
+    if stems is None:
+        shutil.copytree(src, dst)
+    else:
+        (dst / "truth").mkdir(parents=True)
+        for name in stems:
+            shutil.copy(src / f"{name}.mcap", dst)
+            shutil.copy(src / "truth" / f"{name}.parquet", dst / "truth")
+        shutil.copy(src / "truth" / "rig.toml", dst / "truth")
+    for p in dst.rglob("*"):
+        if p.is_file():
+            p.chmod(0o644)
+    return dst
 
 
 def tree_sha256(folder: Path) -> dict[str, str]:

@@ -2,11 +2,13 @@
 
 A ``dask scheduler`` and a ``dask worker --nworkers 2 --nthreads 1`` are started as
 separate processes, in a temporary folder that is not the checkout, on 127.0.0.1 (the
-scheduler picks a free port and writes it to its scheduler file). From the checkout,
+scheduler picks a free port and writes it to its scheduler file). From the folder that
+holds the committed day's six-trial subset as ``raw/2026-12-12`` (the session's
+``subset_day``, laid out as the checkout holds its day),
 ``python -m pipeline run raw/2026-12-12 --scheduler ...`` with the day and the output
 folder given as relative paths must process every trial, with the outputs of the local
-run (the session's ``processed_day``) apart from the documented run-specific fields,
-compared by ``scripts/compare_outputs.py``.
+run (the session's ``processed_subset_day``) apart from the documented run-specific
+fields, compared by ``scripts/compare_outputs.py``.
 
 Workers that cannot see the day are made without a second mount namespace: the day is
 given as ``/proc/self/cwd/raw/2026-12-12``, an absolute path that every process
@@ -104,27 +106,32 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
             _stop(p)
 
 
-def _run(day: str, out: Path, cluster: Cluster) -> subprocess.CompletedProcess[str]:
+def _run(
+    day: str, out: Path, cluster: Cluster, cwd: Path = ROOT
+) -> subprocess.CompletedProcess[str]:
+    """``python -m pipeline run DAY --scheduler ...`` in ``cwd``, ``out`` relative to it."""
     cmd = [sys.executable, "-m", "pipeline", "run", day, "--scheduler", cluster.address]
-    cmd += ["--out", os.path.relpath(out, ROOT), "--no-progress"]
+    cmd += ["--out", os.path.relpath(out, cwd), "--no-progress"]
     env = {**os.environ, "RERUN_ANALYTICS": "0"}
-    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
 
 
 def test_relative_day_on_a_cluster_elsewhere_equals_the_local_run(
-    cluster: Cluster, processed_day: DayResult, tmp_path: Path
+    cluster: Cluster, subset_day: Path, processed_subset_day: DayResult, tmp_path: Path
 ) -> None:
-    assert (ROOT / DAY).is_dir() and not (cluster.cwd / DAY).exists()
+    here = subset_day.parents[1]  # holds raw/2026-12-12, as the checkout does
+    assert (here / DAY).resolve() == subset_day.resolve()
+    assert not (cluster.cwd / DAY).exists()
     out = tmp_path / "dask"
-    done = _run(DAY, out, cluster)
+    done = _run(DAY, out, cluster, cwd=here)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert f"{DAY}: 16/16 trials processed" in done.stdout
+    assert f"{DAY}: 6/6 trials processed" in done.stdout
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     assert summary["provenance"]["executor"] == f"dask:{cluster.address}"
-    assert processed_day.summary["provenance"]["executor"] == "serial"
+    assert processed_subset_day.summary["provenance"]["executor"] == "serial"
     compare = [sys.executable, str(ROOT / "scripts" / "compare_outputs.py")]
     compared = subprocess.run(
-        [*compare, str(processed_day.out_dir), str(out)],
+        [*compare, str(processed_subset_day.out_dir), str(out)],
         capture_output=True,
         text=True,
         timeout=300,

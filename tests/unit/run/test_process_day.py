@@ -1,8 +1,10 @@
 """Processing a day (pipeline.run): one call for a day, cached, parallel, nothing lost.
 
 Fast tests use synthetic trials (tests/builders/raw_files.py); the whole-day tests
-(marked slow) process the committed day, reusing the session's processed copy
-(tests/conftest.py) and its stage cache where they can.
+(marked slow) process the committed day, or its six-trial subset where the question is
+not the whole day (a rerun after a kill, a Dask cluster, what a changed trial reruns),
+reusing the session's processed copies (tests/conftest.py) and their stage cache where
+they can.
 """
 
 from __future__ import annotations
@@ -27,7 +29,13 @@ from pipeline.errors import EXIT_OK, EXIT_TRIALS_FAILED, EXIT_USAGE
 from pipeline.run.day import duplicate_ids
 from pipeline.run.executors import PARENT_POLL_S
 from pipeline.run.manifest import MANIFEST
-from tests.builders.raw_files import corrupt_chunk, tree_sha256, truncate_file, write_raw_trial
+from tests.builders.raw_files import (
+    copy_day,
+    corrupt_chunk,
+    tree_sha256,
+    truncate_file,
+    write_raw_trial,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -66,15 +74,6 @@ def rewrite_trial(src: Path, dst: Path, **trial_meta: str) -> None:
                 channel_ids[channel.id], msg.log_time, msg.data, msg.publish_time, msg.sequence
             )
         w.finish()
-
-
-def copy_day(src: Path, dst: Path) -> Path:
-    """A copy of a raw day (trials and truth) whose files can be changed."""
-    shutil.copytree(src, dst)
-    for p in dst.rglob("*"):
-        if p.is_file():
-            p.chmod(0o644)
-    return dst
 
 
 def comparable_summary(path: Path) -> dict[str, Any]:
@@ -266,18 +265,18 @@ def test_unchanged_day_comes_from_cache(processed_day: DayResult, committed_day:
 
 @pytest.mark.slow
 def test_changed_trial_reruns_only_what_depends_on_it(
-    processed_day: DayResult, committed_day: Path, tmp_path: Path
+    processed_subset_day: DayResult, subset_day: Path, tmp_path: Path
 ) -> None:
-    day = copy_day(committed_day, tmp_path / "raw" / committed_day.name)
+    day = copy_day(subset_day, tmp_path / "raw" / subset_day.name)
     out = tmp_path / "out"
-    shutil.copytree(processed_day.out_dir, out)  # outputs, manifest and stage cache
+    shutil.copytree(processed_subset_day.out_dir, out)  # outputs, manifest and stage cache
     r0 = process_day(day, out)
     assert r0.from_cache  # same contents, another folder
 
     os.utime(day / "04-el-centro-lqr.mcap")  # touched, not changed
     assert process_day(day, out).from_cache
 
-    src = committed_day / "04-el-centro-lqr.mcap"
+    src = subset_day / "04-el-centro-lqr.mcap"
     rewrite_trial(src, day / "04-el-centro-lqr.mcap", notes="re-logged")
     r1 = process_day(day, out)
     assert not r1.from_cache
@@ -287,19 +286,21 @@ def test_changed_trial_reruns_only_what_depends_on_it(
         "resimulate": ("04-el-centro-lqr",),
         "loop_health": ("04-el-centro-lqr",),
     }
-    assert (out / "table1.csv").read_bytes() == (processed_day.out_dir / "table1.csv").read_bytes()
+    table1 = (processed_subset_day.out_dir / "table1.csv").read_bytes()
+    assert (out / "table1.csv").read_bytes() == table1
 
-    rewrite_trial(committed_day / "02-actuator-id.mcap", day / "02-actuator-id.mcap", notes="x")
+    rewrite_trial(subset_day / "02-actuator-id.mcap", day / "02-actuator-id.mcap", notes="x")
     r2 = process_day(day, out)
     assert r2.computed["reconstruct"] == ("02-actuator-id",)
     assert r2.computed["identify"] == (day.name,)  # the model depends on it
-    assert len(r2.computed["resimulate"]) == 16  # and every re-simulation on the model
+    resimulated = r2.computed["resimulate"]  # and every re-simulation on the model
+    assert len(resimulated) == len(list(day.glob("*.mcap"))) == 6
 
-    (day / "10-corralitos-mbb3.mcap").unlink()  # a trial removed: its outputs go
+    (day / "05-el-centro-mbb3.mcap").unlink()  # a trial removed: its outputs go
     r3 = process_day(day, out)
     assert r3.computed["reconstruct"] == ()
-    assert not (out / "trials" / "10-corralitos-mbb3").exists()
-    assert not (out / "trials" / "10-corralitos-mbb3.rrd").exists()
+    assert not (out / "trials" / "05-el-centro-mbb3").exists()
+    assert not (out / "trials" / "05-el-centro-mbb3.rrd").exists()
     assert len(r3.summary["trials"]) == len(list(day.glob("*.mcap")))  # one fewer
 
 
@@ -327,10 +328,10 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.slow
 def test_killed_run_then_rerun_gives_the_same_reports(
-    processed_day: DayResult, committed_day: Path, tmp_path: Path
+    processed_subset_day: DayResult, subset_day: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "pipeline", "-q", "run", str(committed_day), "--out", str(out)]
+    cmd = [sys.executable, "-m", "pipeline", "-q", "run", str(subset_day), "--out", str(out)]
     cmd += ["--no-progress", "--jobs", "2"]
     env = {**os.environ, "RERUN_ANALYTICS": "0"}
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
@@ -354,7 +355,7 @@ def test_killed_run_then_rerun_gives_the_same_reports(
     assert not alive, f"worker processes {alive} outlived the killed run"
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == EXIT_OK, done.stderr
-    assert_same_outputs(out, processed_day.out_dir)
+    assert_same_outputs(out, processed_subset_day.out_dir)
     assert not list(out.rglob(".*.tmp"))  # no stray temporary files left visible to users
 
 
@@ -363,7 +364,7 @@ def test_killed_run_then_rerun_gives_the_same_reports(
 
 @pytest.mark.slow
 def test_dask_local_cluster_same_table1(
-    processed_day: DayResult, committed_day: Path, tmp_path: Path
+    processed_subset_day: DayResult, subset_day: Path, tmp_path: Path
 ) -> None:
     import distributed
 
@@ -375,11 +376,11 @@ def test_dask_local_cluster_same_table1(
         dashboard_address=":0",  # any free port: 8787 may be taken
     ) as cluster:
         r = process_day(
-            committed_day, tmp_path / "dask", scheduler=cluster.scheduler_address, use_cache=False
+            subset_day, tmp_path / "dask", scheduler=cluster.scheduler_address, use_cache=False
         )
     assert r.summary["provenance"]["executor"].startswith("dask:tcp://127.0.0.1:")
     assert (r.out_dir / "table1.csv").read_bytes() == (
-        processed_day.out_dir / "table1.csv"
+        processed_subset_day.out_dir / "table1.csv"
     ).read_bytes()
     assert r.failed == []
 

@@ -11,10 +11,12 @@
   in volts or in engineering units, imported with a channel map, and each day
   processed: ``table1.csv`` has the same rows and, in every number, the original's
   values to within the ADC's quantization (one code of the channel behind the
-  column). Measured on the committed day: from volts (CSV, MAT v5) the raw files are
-  byte for byte the lab's and Table 1 is identical; from engineering units (TDMS, MAT
-  v7.3; files without ``adc_bits``, so not re-quantized) every number is within 1e-8
-  of the original's (one ADC code: 4.6e-4 cm, 7.6e-5 g).
+  column). From volts (CSV, MAT v5) the raw files are byte for byte the lab's (asserted:
+  their days are processed on the original's stage cache, which serves exactly the
+  stages of byte-identical files) and Table 1 is identical; from engineering units
+  (TDMS, MAT v7.3; files without ``adc_bits``, so not re-quantized, asserted to differ
+  from the lab's: processed from scratch) every number is within 1e-8 of the
+  original's (one ADC code: 4.6e-4 cm, 7.6e-5 g).
 """
 
 from __future__ import annotations
@@ -156,11 +158,18 @@ ROUND_TRIP_TRIALS = (
 FORMATS = (("csv", "volts"), ("tdms", "engineering"), ("mat5", "volts"), ("mat73", "engineering"))
 
 
-def _table1(raw_day: Path, out: Path) -> pd.DataFrame:
+def _table1(raw_day: Path, out: Path, cache_from: Path | None = None) -> pd.DataFrame:
+    """Table 1 of ``raw_day`` processed (numbers only) into the new folder ``out``: from
+    scratch (an empty stage cache, which the run fills), or on a copy of the stage cache
+    of ``cache_from`` (an output folder), which serves the stages of the trials whose
+    files are byte for byte those it was made from (the cache is keyed by content)."""
     from pipeline import process_day
 
+    assert not out.exists(), out
     config = numbers_only_config(out.parent)
-    result = process_day(raw_day, out, config=config, use_cache=False)
+    if cache_from is not None:
+        shutil.copytree(cache_from / ".cache", out / ".cache")
+    result = process_day(raw_day, out, config=config, use_cache=True)
     assert not result.failed, result.failed
     return pd.read_csv(out / "table1.csv")
 
@@ -203,7 +212,11 @@ def test_round_trip_through_every_format_gives_the_same_table1(
         map_path, _ = export_day(raw_files, tmp_path / fmt, fmt, units)
         day = tmp_path / f"imported-{fmt}" / committed_day.name
         assert main(["import", str(map_path), "--out", str(day)]) == 0
-        table = _table1(day, tmp_path / "reports" / fmt)
+        same_bytes = [(day / p.name).read_bytes() == p.read_bytes() for p in raw_files]
+        assert all(same_bytes) if units == "volts" else not any(same_bytes), (fmt, same_bytes)
+        # the volts files, the lab's byte for byte, reuse the original's stages
+        cache_from = tmp_path / "reports" / "original" if units == "volts" else None
+        table = _table1(day, tmp_path / "reports" / fmt, cache_from)
         text = [c for c in reference.columns if c not in quantum]
         pd.testing.assert_frame_equal(table[text], reference[text])
         for col, q in quantum.items():

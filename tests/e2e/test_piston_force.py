@@ -2,9 +2,13 @@
 
 A short day of the committed schedule (configs/lab-2026-12-12.toml, the frame rig, the
 paper's formulation; its identification runs and El Centro without control, LQR and
-the modified law of order 3) built by the virtual lab and processed with the default
-config. The laws are designed at equal peak piston force ``k_h x_a`` (the controller
-record's ``design_peak_force_kN``), and Table 1 now shows that force:
+the modified law of order 3) processed with the default config: the committed day's
+five trials of :data:`TRIALS`, which are the virtual lab's build of the schedule cut to
+them (``only_trials``) byte for byte (measured: the controlled trials are designed on
+the identification runs alone; the committed day is the lab's build under the lock,
+tests/unit/lab/test_lab.py), copied rather than built again. The laws are designed
+at equal peak piston force ``k_h x_a`` (the controller record's
+``design_peak_force_kN``), and Table 1 now shows that force:
 
 * every controlled trial's peak, experiment and simulation, within 3 % of the design
   force (the load cells' tendon force, brace included, is twice it);
@@ -24,7 +28,7 @@ import pandas as pd
 import pytest
 
 from pipeline.data import G_M_S2
-from pipeline.lab.day import build_day, load_schedule
+from pipeline.lab.day import load_schedule
 from pipeline.lab.schedule import only_trials
 
 pytestmark = pytest.mark.slow
@@ -39,12 +43,13 @@ MEASURED_PISTON_PCT = 5.0
 
 
 @pytest.fixture(scope="module")
-def processed(tmp_path_factory: pytest.TempPathFactory):
+def processed(committed_day: Path, tmp_path_factory: pytest.TempPathFactory):
     from pipeline import process_day
+    from tests.builders.raw_files import copy_day
 
-    schedule = only_trials(load_schedule(CONFIG), list(TRIALS))
+    stems = [t.stem for t in only_trials(load_schedule(CONFIG), list(TRIALS)).trials]
     raw = tmp_path_factory.mktemp("paper-formulation") / "2026-12-12"
-    build_day(schedule, raw)
+    copy_day(committed_day, raw, stems)
     return raw, process_day(raw, raw.parent / "out", use_cache=False)
 
 

@@ -5,7 +5,9 @@ assemble the :class:`IdentifiedModel` with its processing records.
 (:func:`_choose_runs`); the tendons and the actuator, from the first actuator run
 (:func:`_identified_actuator`) or, without one, the documented default actuator and a
 k_h from the locked tendons' load cells or the nominal ``rig`` record
-(:func:`_nominal_actuator`); the structure (:func:`_structure_runs`,
+(:func:`_nominal_actuator`), the actuator path's fit started there and waited for
+after the velocity chain and the structure's fits (``start_items``: on a worker while
+this process fits the structure); the structure (:func:`_structure_runs`,
 :func:`~pipeline.identify.structure.identify_structure`); the masses' scale from the
 actuator run's control force (:func:`_mass_scale`), the structure fitted again on the
 scaled masses where it is used; the frame's story
@@ -27,30 +29,32 @@ import numpy as np
 
 from pipeline.config import IdentifyConfig
 from pipeline.data import (
-    ActuatorModel,
     FrequencyResponse,
     IdentifiedModel,
     Kinematics,
-    ParameterCovariance,
     ProcessingStep,
     RigMeta,
     Trial,
 )
 from pipeline.formats.outputs import NOT_IDENTIFIED
 from pipeline.identify.actuator import (
-    ORDER2_PARAMS,
     ActuatorID,
     TendonID,
     channel_lowpass,
-    identify_actuator_path,
     identify_tendon_stiffness,
+)
+from pipeline.identify.actuator_records import (
+    TendonsAndActuator,
+    actuator_path_or_error,
+    tendons_and_actuator,
 )
 from pipeline.identify.mass_scale import MassScale, identify_mass_scale
 from pipeline.identify.model_choice import (
     CandidateFit,
-    MapItems,
+    StartItems,
     frame_stiffness,
-    map_in_order,
+    start_in_order,
+    started_map,
 )
 from pipeline.identify.model_draws import joint_covariance, scalar_covariance
 from pipeline.identify.quality import fit_flags
@@ -129,22 +133,6 @@ class _DayRuns:
 
 
 @dataclass(frozen=True)
-class _TendonsAndActuator:
-    """The tendons' k_h (and its standard error, if any), the actuator, their
-    ``identify_tendons`` and ``identify_actuator`` records, the actuator's standard
-    errors and its FRF (by trial stem)."""
-
-    k_h: float
-    k_h_stderr: float | None
-    actuator: ActuatorModel
-    steps: tuple[ProcessingStep, ProcessingStep]
-    stderr: Mapping[str, float | None]
-    frfs: Mapping[str, tuple[FrequencyResponse, ...]]
-    covariance: ParameterCovariance | None = None
-    residual_spectrum: Mapping[str, Any] | None = None
-
-
-@dataclass(frozen=True)
 class _FrameStiffness:
     """Story stiffnesses as tested (fitted) and of the frame alone, with their errors."""
 
@@ -192,6 +180,22 @@ def _choose_runs(trials: Sequence[Trial], kinematics: Mapping[str, Kinematics]) 
 BraceOf = Callable[[float, float | None], tuple[float | None, float | None, ProcessingStep]]
 
 
+@dataclass(frozen=True)
+class _StartedActuator:
+    """The tendons' k_h and its standard error (known at once), and the tendons and the
+    actuator (:class:`TendonsAndActuator`) when waited for (``wait``): the actuator
+    path's fit may still be running in a worker."""
+
+    k_h: float
+    k_h_stderr: float | None
+    wait: Callable[[], TendonsAndActuator]
+
+
+def _ready(ta: TendonsAndActuator) -> _StartedActuator:
+    """``ta``, already known, as a :class:`_StartedActuator`."""
+    return _StartedActuator(ta.k_h, ta.k_h_stderr, lambda: ta)
+
+
 def _identified_actuator(
     act_trials: Sequence[Trial],
     kinematics: Mapping[str, Kinematics],
@@ -199,12 +203,13 @@ def _identified_actuator(
     c: int,
     cfg: IdentifyConfig,
     brace_of: BraceOf,
-    map_items: MapItems = map_in_order,
-) -> tuple[_TendonsAndActuator, tuple[float | None, float | None, ProcessingStep]]:
+    start_items: StartItems = start_in_order,
+) -> tuple[_StartedActuator, tuple[float | None, float | None, ProcessingStep]]:
     """k_h, then the locked brace (``brace_of``), then the actuator path with the series
     compliance ``1 - brace / k_h`` it implies (0 without a brace), from the first
-    actuator-identification run (its bootstrap's refits through ``map_items``); returns
-    them and the brace's ``brace_of`` result."""
+    actuator-identification run: the path's fit started through ``start_items`` (in a
+    worker, its bootstrap's refits there in order), waited for by the result's ``wait``;
+    returns it and the brace's ``brace_of`` result."""
     at = act_trials[0]
     if len(act_trials) > 1:
         log.info("identify_day: %d actuator runs; using %s", len(act_trials), at.stem)
@@ -229,65 +234,26 @@ def _identified_actuator(
     tendons = identify_tendon_stiffness(kin.control_force_N[sl], xa_kin[sl], floor, fs, config=cfg)
     kh, kh_se = tendons.k_h_N_per_m, tendons.k_h_stderr_N_per_m
     brace = brace_of(kh, kh_se)
-    path = identify_actuator_path(
-        cmd[sl],
-        raw_xa[sl],
-        fs,
-        floor_disp_m=floor,
-        series_compliance_ratio=0.0 if brace[0] is None else 1.0 - brace[0] / kh,
-        cmd_lowpass=channel_lowpass(at, "actuator_cmd"),
-        disp_lowpass=channel_lowpass(at, "actuator_disp"),
-        config=cfg,
-        label=at.stem,
-        map_items=map_items,
-    )
-    aid = ActuatorID(path=path, tendons=tendons)
-    actuator = aid.path.actuator
-    assert aid.tendons is not None
-    tendons_step = ProcessingStep(
-        "identify_tendons",
-        {
-            "source": at.stem,
-            "method": aid.tendons.method,
-            "k_h_N_per_m": kh,
-            "stderr_N_per_m": kh_se,
-            "offset_N": aid.tendons.offset_N,
-            "r2": aid.tendons.r2,
-            "nominal_k_h_N_per_m": rig.tendon_horizontal_stiffness_N_per_m,
-        },
-    )
-    actuator_step = ProcessingStep(
-        "identify_actuator",
-        {
-            "source": at.stem,
-            "model": "gain exp(-s delay) / (1 + s / (2 pi bandwidth))"
-            if actuator.servo_order == 1
-            else "servo of order 2: a second-order valve in the displacement loop, the "
-            "oil column in series with the tendons (pipeline.physics.actuator)",
-            "bandwidth_hz": actuator.bandwidth_hz,
-            "delay_s": actuator.delay_s,
-            "gain": actuator.gain,
-            "initial": dict(aid.path.initial),
-            **aid.path.fit,
-        },
-    )
-    order2 = {f"actuator_{k}": getattr(actuator, f"{k}_stderr") for k in ORDER2_PARAMS[2:6]}
-    return _TendonsAndActuator(
-        k_h=kh,
-        k_h_stderr=kh_se,
-        actuator=actuator,
-        steps=(tendons_step, actuator_step),
-        stderr={
-            "actuator_bandwidth_hz": actuator.bandwidth_hz_stderr,
-            "actuator_delay_s": actuator.delay_s_stderr,
-            "actuator_gain": actuator.gain_stderr,
-            **(order2 if actuator.servo_order == 2 else {}),
-            **{f"actuator_{k}_statistical": v for k, v in aid.path.stderr_statistical.items()},
-        },
-        frfs={at.stem: (aid.path.frf,)},
-        covariance=aid.path.covariance,
-        residual_spectrum=aid.path.residual_spectrum,
-    ), brace
+    path_args = {
+        "cmd_m": cmd[sl],
+        "actuator_disp_m": raw_xa[sl],
+        "fs_hz": fs,
+        "floor_disp_m": floor,
+        "series_compliance_ratio": 0.0 if brace[0] is None else 1.0 - brace[0] / kh,
+        "cmd_lowpass": channel_lowpass(at, "actuator_cmd"),
+        "disp_lowpass": channel_lowpass(at, "actuator_disp"),
+        "config": cfg,
+        "label": at.stem,
+    }
+    wait_path = start_items(actuator_path_or_error, [path_args])
+
+    def wait() -> TendonsAndActuator:
+        path = wait_path()[0]
+        if isinstance(path, Exception):
+            raise path
+        return tendons_and_actuator(at, rig, ActuatorID(path=path, tendons=tendons))
+
+    return _StartedActuator(kh, kh_se, wait), brace
 
 
 def _locked_tendon_kh(
@@ -376,7 +342,7 @@ def _nominal_actuator(
     c: int,
     cfg: IdentifyConfig,
     kh_from_load_cells: bool = True,
-) -> _TendonsAndActuator:
+) -> TendonsAndActuator:
     """Without an actuator run (or with the control floor's displacement unmeasured):
     the documented default actuator, and k_h from the load cells of the first
     identification run ``t0`` (tendons locked) or, when ``kh_from_load_cells`` is false
@@ -416,7 +382,7 @@ def _nominal_actuator(
             "gain": actuator.gain,
         },
     )
-    return _TendonsAndActuator(
+    return TendonsAndActuator(
         k_h=kh,
         k_h_stderr=kh_se,
         actuator=actuator,
@@ -483,7 +449,7 @@ def _frame_stiffness(
 
 
 def _model_stderr(
-    ta: _TendonsAndActuator,
+    ta: TendonsAndActuator,
     sid: StructureID,
     k: _FrameStiffness,
     c: int,
@@ -639,7 +605,7 @@ def identify_day(
     trials: Sequence[Trial],
     kinematics: Mapping[str, Kinematics],
     config: IdentifyConfig | None = None,
-    map_items: MapItems = map_in_order,
+    start_items: StartItems = start_in_order,
 ) -> tuple[IdentifiedModel, dict[str, tuple[FrequencyResponse, ...]]]:
     """Identify the day's rig from its identification and actuator-identification runs.
 
@@ -653,8 +619,10 @@ def identify_day(
         Reconstructed kinematics by trial stem (needed for the runs used).
     config
         Settings (:class:`IdentifyConfig`).
-    map_items
-        How the independent refits (bootstraps, jackknife) run (default: here, in order).
+    start_items
+        How the independent work runs: the actuator path's fit (with its bootstrap),
+        started before the structure's fits and waited for after them, and the
+        structure's jackknife or bootstrap refits (default: here, in order).
 
     Returns
     -------
@@ -685,22 +653,26 @@ def identify_day(
     braced: tuple[float | None, float | None, ProcessingStep]
 
     if unmeasured_c:
-        ta = _nominal_actuator(trials, t0, kinematics, rig, c, cfg, kh_from_load_cells=False)
+        started = _ready(_nominal_actuator(trials, t0, kinematics, rig, c, cfg,
+                                           kh_from_load_cells=False))  # fmt: skip
         braced = (None, None, ProcessingStep("identify_locked_brace", {"status": NOT_IDENTIFIED}))
     elif runs.act_trials:
-        ta, braced = _identified_actuator(runs.act_trials, kinematics, rig, c, cfg, brace_of,
-                                          map_items)  # fmt: skip
+        started, braced = _identified_actuator(runs.act_trials, kinematics, rig, c, cfg,
+                                               brace_of, start_items)  # fmt: skip
     else:
-        ta = _nominal_actuator(trials, t0, kinematics, rig, c, cfg)
-        braced = brace_of(ta.k_h, ta.k_h_stderr)
+        started = _ready(_nominal_actuator(trials, t0, kinematics, rig, c, cfg))
+        braced = brace_of(started.k_h, started.k_h_stderr)
     brace, brace_se, brace_step = braced
+    # while the actuator path is fitted (a worker): the velocity chain and the structure
+    chain, chain_step, chain_frfs = identify_velocity_chain(runs.used, kinematics, cfg)
     # what the structure felt from the tendons in the (locked) identification runs
-    locked_k, locked_se = (ta.k_h, ta.k_h_stderr) if brace is None else (brace, brace_se)
+    kh, kh_se = started.k_h, started.k_h_stderr
+    locked_k, locked_se = (kh, kh_se) if brace is None else (brace, brace_se)
     structure_runs = _structure_runs(runs.id_trials, kinematics)
     added = 0.0 if c == 1 else locked_k
-    # the fit first, its errors' refits (map_items) only for the structure kept
+    # the fit first, its errors' refits (start_items) only for the structure kept
     fitted = fit_structure(structure_runs, masses, config=cfg, added_stiffness_N_per_m=added,
-                           control_floor=c)  # fmt: skip
+                           control_floor=c, jacobian_errors=False)  # fmt: skip
     scale, scale_step = (
         (None, ProcessingStep("identify_mass_scale", {"status": NOT_IDENTIFIED}))
         if unmeasured_c
@@ -711,12 +683,12 @@ def identify_day(
     factor = scale.scale if scale is not None and scale.used else None
     sid = identify_structure(
         structure_runs, fitted.chosen.masses_kg * (1.0 if factor is None else factor), config=cfg,
-        added_stiffness_N_per_m=added, control_floor=c, map_items=map_items,
+        added_stiffness_N_per_m=added, control_floor=c, map_items=started_map(start_items),
         fitted=fitted if factor is None else None,
     )  # fmt: skip
     rel = 0.0 if scale is None else scale.applied_rel_stderr
     k = _frame_stiffness(sid, locked_k, locked_se, c, rel)
-    chain, chain_step, chain_frfs = identify_velocity_chain(runs.used, kinematics, cfg)
+    ta = started.wait()
     frfs = _merged_frfs(ta.frfs, sid.frf, {s: (f,) for s, f in chain_frfs.items()})
     fit_steps = (_structure_step(runs.id_trials, sid, k), *ta.steps)
     model = IdentifiedModel(
@@ -748,7 +720,7 @@ def identify_day(
 
 
 def _uncertainty(
-    sid: StructureID, ta: _TendonsAndActuator, brace: float | None, brace_se: float | None
+    sid: StructureID, ta: TendonsAndActuator, brace: float | None, brace_se: float | None
 ) -> dict[str, Any]:
     """The model's ``covariance`` (one block a fit: the structure, k_h, the locked brace,
     the actuator) and the fits' ``residual_spectrum``."""

@@ -17,6 +17,8 @@ gives a general stiffness as the shear building with the same natural frequencie
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -55,6 +57,7 @@ __all__ = [
     "GeneralReplicate",
     "MapItems",
     "ShearReplicate",
+    "StartItems",
     "bic",
     "choose_model",
     "equivalent_story_stiffness",
@@ -62,12 +65,15 @@ __all__ = [
     "frame_stiffness",
     "general_candidate",
     "general_jackknife",
+    "general_jacobian_errors",
     "general_replicate",
     "map_in_order",
     "model_selection",
     "parameter_covariance",
     "shear_candidate",
     "shear_replicate",
+    "start_in_order",
+    "started_map",
     "story_stiffness_read_off",
 ]
 
@@ -215,9 +221,12 @@ def general_candidate(
     sigma: np.ndarray,
     kernel: tuple[np.ndarray, np.ndarray] | None,
     control_floor: int,
+    jacobian_errors: bool = True,
 ) -> CandidateFit:
     """The general model (:mod:`pipeline.identify.general_model`) fitted from the shear
-    fit's structure (no dashpot), with Jacobian standard errors (delta method)."""
+    fit's structure (no dashpot), with Jacobian standard errors (delta method,
+    :func:`general_jacobian_errors`; with ``jacobian_errors=False`` left empty, for a
+    fit whose errors may not be used)."""
     m, added_K = shear_prob.m, shear_prob.added_K
     k, zeta = shear_prob.params(theta_shear)
     K0 = shear_stiffness_matrix(k) + added_K
@@ -243,26 +252,8 @@ def general_candidate(
     masses = prob.masses(res.x)
     freqs, damping, shapes = complex_modes(np.diag(masses), K, C)
 
-    # started from the stiffness's own story reading, not the shear fit's stiffnesses:
-    # a general K has several shear buildings with its frequencies, and on the 5-story
-    # frame rig the shear fit's (chi2_red 80) led to another (+190 % on story 1)
-    k_start = story_stiffness_read_off(K - added_K)
-
-    def story(theta: np.ndarray) -> np.ndarray:
-        return equivalent_story_stiffness(
-            prob.masses(theta), prob.matrices(theta)[0] - added_K, k_start
-        )
-
-    iu = np.triu_indices(m.size)
-    se_jac = {
-        "story_stiffness_N_per_m": delta_method_stderr(story, res.x, cov),
-        "damping_ratios": delta_method_stderr(prob.damping, res.x, cov),
-        "frequencies_hz": delta_method_stderr(prob.frequencies, res.x, cov),
-        "stiffness_K_N_per_m": delta_method_stderr(lambda t: prob.matrices(t)[0][iu], res.x, cov),
-        "dashpot_N_s_per_m": delta_method_stderr(lambda t: prob.matrices(t)[3], res.x, cov),
-        "masses_kg": delta_method_stderr(prob.masses, res.x, cov),
-    }
-    return CandidateFit(
+    story = _equivalent_story(prob, K)
+    general = CandidateFit(
         name="general",
         problem=prob,
         theta=res.x,
@@ -273,7 +264,7 @@ def general_candidate(
         damping_ratios=damping,
         mode_shapes=np.real(shapes),
         story_stiffness_N_per_m=story(res.x),
-        se_jac=se_jac,
+        se_jac={},
         se_boot={},
         chi2=chi2,
         chi2_total=float(2.0 * res.cost),
@@ -293,6 +284,44 @@ def general_candidate(
         },
         cov_theta=cov,
     )
+    if not jacobian_errors:
+        return general
+    return dataclasses.replace(general, se_jac=general_jacobian_errors(general))
+
+
+def _equivalent_story(
+    prob: GeneralStructureProblem, K: np.ndarray
+) -> Callable[[np.ndarray], np.ndarray]:
+    """The equivalent shear building's story stiffnesses (N/m) of ``prob``'s parameters,
+    its solve started from the story reading of ``K`` (as tested), the fit's."""
+    # started from the stiffness's own story reading, not the shear fit's stiffnesses:
+    # a general K has several shear buildings with its frequencies, and on the 5-story
+    # frame rig the shear fit's (chi2_red 80) led to another (+190 % on story 1)
+    k_start = story_stiffness_read_off(K - prob.added_K)
+
+    def story(theta: np.ndarray) -> np.ndarray:
+        return equivalent_story_stiffness(
+            prob.masses(theta), prob.matrices(theta)[0] - prob.added_K, k_start
+        )
+
+    return story
+
+
+def general_jacobian_errors(general: CandidateFit) -> dict[str, np.ndarray]:
+    """The general candidate's Jacobian standard errors, by the delta method from its
+    parameters' covariance: story stiffnesses (the equivalent shear building's), damping
+    ratios, frequencies, the stiffness matrix's upper triangle, the dashpot, the masses."""
+    prob, x, cov = general.problem, general.theta, general.cov_theta
+    assert isinstance(prob, GeneralStructureProblem) and cov is not None
+    iu = np.triu_indices(prob.m.size)
+    return {
+        "story_stiffness_N_per_m": delta_method_stderr(_equivalent_story(prob, general.K), x, cov),
+        "damping_ratios": delta_method_stderr(prob.damping, x, cov),
+        "frequencies_hz": delta_method_stderr(prob.frequencies, x, cov),
+        "stiffness_K_N_per_m": delta_method_stderr(lambda t: prob.matrices(t)[0][iu], x, cov),
+        "dashpot_N_s_per_m": delta_method_stderr(lambda t: prob.matrices(t)[3], x, cov),
+        "masses_kg": delta_method_stderr(prob.masses, x, cov),
+    }
 
 
 def bic(chi2_total: float, n_params: int, n_residuals: int) -> float:
@@ -311,6 +340,29 @@ MapItems = Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]
 def map_in_order(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
     """``[fn(x) for x in items]``: the default :data:`MapItems`, in this process."""
     return [fn(x) for x in items]
+
+
+#: How independent work starts while this process goes on: ``start_items(fn, items)``
+#: begins ``[fn(x) for x in items]`` and returns a function that waits for that list,
+#: in order: here, when waited for (:func:`start_in_order`), or in worker processes
+#: (the day command's executor, :func:`pipeline.run.jobs.executor_start`; ``fn`` is then
+#: a top-level function and the items are pickled).
+StartItems = Callable[[Callable[[Any], Any], Sequence[Any]], Callable[[], list[Any]]]
+
+
+def start_in_order(fn: Callable[[Any], Any], items: Sequence[Any]) -> Callable[[], list[Any]]:
+    """The default :data:`StartItems`: ``[fn(x) for x in items]`` in this process, run
+    when waited for."""
+    return functools.partial(map_in_order, fn, list(items))
+
+
+def started_map(start_items: StartItems) -> MapItems:
+    """The :data:`MapItems` of ``start_items``: the items started, then waited for."""
+
+    def map_items(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+        return start_items(fn, items)()
+
+    return map_items
 
 
 def fit_shear(

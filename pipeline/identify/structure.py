@@ -28,6 +28,7 @@ from pipeline.identify.model_choice import (
     fit_shear,
     general_candidate,
     general_jackknife,
+    general_jacobian_errors,
     map_in_order,
     model_selection,
     parameter_covariance,
@@ -636,6 +637,7 @@ def fit_structure(
     config: IdentifyConfig | None = None,
     added_stiffness_N_per_m: float = 0.0,
     control_floor: int = 1,
+    jacobian_errors: bool = True,
 ) -> StructureFit:
     """The structure's fit from white-noise base-excitation runs, without its errors'
     refits: FRFs, starting values, the shear fit and, with ``general_model``, the
@@ -656,6 +658,10 @@ def fit_structure(
         stiffnesses are those of the structure as tested.
     control_floor
         1-based floor of ``added_stiffness_N_per_m``.
+    jacobian_errors
+        False: the general candidate's Jacobian errors (its delta method, most of a
+        fit's cost after the fit) are left empty, for a fit whose errors may not be
+        used; :func:`identify_structure` computes them when it goes on from it.
 
     Raises
     ------
@@ -684,7 +690,8 @@ def fit_structure(
     fit = _fit_record(cfg, kinds, start.f_peaks, meas.welch, mask, res, chi2)
     chosen = shear
     if cfg.general_model:
-        general = general_candidate(prob, res.x, meas.H, meas.sigma, kernel, control_floor)
+        general = general_candidate(prob, res.x, meas.H, meas.sigma, kernel, control_floor,
+                                    jacobian_errors)  # fmt: skip
         selection = model_selection(shear, general)
         fit["model_selection"] = selection
         if selection["chosen"] == "general":
@@ -716,6 +723,8 @@ def identify_structure(
         sf.runs, sf.config, sf.fs_hz, sf.kinds, sf.floors, sf.meas, sf.start, sf.chosen
     )  # fmt: skip
     fit, added, control_floor = dict(sf.fit), sf.added_stiffness_N_per_m, sf.control_floor
+    if chosen.name == "general" and not chosen.se_jac:  # fit_structure(jacobian_errors=False)
+        chosen = dataclasses.replace(chosen, se_jac=general_jacobian_errors(chosen))
     if chosen.name == "shear":
         se_boot = _bootstrap_errors(chosen.problem, sf.res.x, meas, cfg, map_items)
         chosen = dataclasses.replace(chosen, se_boot=se_boot)

@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.config import PipelineConfig
 from pipeline.data import (
@@ -36,6 +36,9 @@ from pipeline.memory import release_freed_memory
 from pipeline.run.cache import StageCache, code_version, make_key
 from pipeline.run.executors import Executor
 
+if TYPE_CHECKING:
+    from pipeline.identify.model_choice import StartItems
+
 log = logging.getLogger(__name__)
 
 __all__ = [
@@ -44,7 +47,7 @@ __all__ = [
     "ReconstructedTrial",
     "ResimulateJob",
     "RrdJob",
-    "executor_map",
+    "executor_start",
     "identify_model",
     "loop_health_key",
     "read_and_reconstruct",
@@ -176,7 +179,8 @@ def identify_model(
     ex: Executor | None = None,
 ) -> tuple[IdentifiedModel, dict[str, Any], str, bool]:
     """The day's model (cached): ``(model, frfs by stem, key, computed)``; the
-    structure fit's independent refits run on ``ex`` (default: here, in order).
+    actuator path's fit and the structure fit's independent refits run on ``ex``
+    (default: here, in order).
 
     The key holds the reconstruction keys of the identification runs only: a changed
     earthquake trial does not re-identify the day.
@@ -200,25 +204,31 @@ def identify_model(
     if ex is None:
         model, frfs = identify_day(trials_used, kins, config.identify)
     else:
-        model, frfs = identify_day(trials_used, kins, config.identify, executor_map(ex))
+        model, frfs = identify_day(trials_used, kins, config.identify, executor_start(ex))
     cache.put("identify", key, (model, frfs))
     release_freed_memory()
     return model, frfs, key, True
 
 
-def executor_map(ex: Executor) -> Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]:
-    """``map_items(fn, items)`` on ``ex``: ``[fn(x) for x in items]`` in order (a
-    :data:`pipeline.identify.model_choice.MapItems`); raises RuntimeError with the
-    first failed item's error."""
+def executor_start(ex: Executor) -> StartItems:
+    """``start_items(fn, items)`` on ``ex`` (a :data:`pipeline.identify.model_choice.
+    StartItems`): ``[fn(x) for x in items]`` started on its workers, in order, and a
+    function that waits for the list; it raises RuntimeError with the first failed
+    item's error."""
 
-    def map_items(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
-        outcomes = ex.map(fn, items)
-        failed = next((o for o in outcomes if not o.ok), None)
-        if failed is not None:
-            raise RuntimeError(failed.error)
-        return [o.value for o in outcomes]
+    def start_items(fn: Callable[[Any], Any], items: Sequence[Any]) -> Callable[[], list[Any]]:
+        pending = ex.start(fn, items)
 
-    return map_items
+        def wait() -> list[Any]:
+            outcomes = pending.results()
+            failed = next((o for o in outcomes if not o.ok), None)
+            if failed is not None:
+                raise RuntimeError(failed.error)
+            return [o.value for o in outcomes]
+
+        return wait
+
+    return start_items
 
 
 # ------------------------------------------------------ floors without a transducer

@@ -56,6 +56,8 @@ from pipeline.physics.simulate import (
     tendon_plant,
 )
 from pipeline.physics.structure import NOMINAL_RIG, StructuralModel, shear_building
+from pipeline.run.executors import make_executor
+from pipeline.run.jobs import executor_start
 from tests.builders.actuators import SERVO_ORDER2
 
 FS = 1000.0
@@ -547,6 +549,29 @@ def test_identify_day_recovers_the_rig() -> None:
     assert_allclose(tm.modal().frequencies_hz, model.frequencies_hz, rtol=1e-9)
     assert_allclose(tm.modal().damping_ratios, model.damping_ratios, rtol=1e-6)
     assert_allclose(tm.C, model.damping_C)
+
+
+def test_identify_day_on_two_workers_is_the_serial_identification() -> None:
+    """The actuator path's fit (with its bootstrap) on a worker while the structure is
+    fitted here, the refits on the workers: the model and its FRFs are the serial run's,
+    to the bit (NaN where NaN)."""
+    trials, kin = _day()
+    serial = identify_day(trials, kin, FAST)
+    with make_executor(2) as ex:
+        pooled = identify_day(trials, kin, FAST, executor_start(ex))
+    np.testing.assert_equal(_plain(pooled), _plain(serial))
+    assert pooled[0].actuator.bandwidth_hz == serial[0].actuator.bandwidth_hz
+
+
+def _plain(x: object) -> object:
+    """``x`` with its dataclasses as dicts (recursively), for ``assert_equal``."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, Mapping):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
 
 
 def test_model_summary_is_the_outputs_block() -> None:

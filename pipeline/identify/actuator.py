@@ -14,7 +14,8 @@ actuator following an open-loop command).
   order-1 fit, its parameters bounded. The order is chosen by the structure's criterion
   (:func:`pipeline.identify.model_choice.choose_model`): order 1 where its reduced
   chi-square is within the fit-quality limit, else the lower BIC. Jacobian and
-  block-bootstrap standard errors, Birge-inflated.
+  block-bootstrap standard errors (the bootstrap of the chosen order alone: the choice
+  needs only the fits), Birge-inflated.
 * The tendons' k_h = n k_c cos^2(theta) by least squares of the horizontal force on
   ``x_a - x_1``, both zero-phase low-passed, with an offset
   (:func:`identify_tendon_stiffness`).
@@ -437,11 +438,16 @@ def _servo_fit(
     )
 
 
+#: A servo order's fit with its Jacobian errors only, and a function that gives it with
+#: its bootstrap's (where the order is chosen: the choice needs the fits, not errors).
+Fitted = tuple[ServoFit, Callable[[], ServoFit]]
+
+
 def _order1_fit(
     spec: _ActuatorSpectrum, cfg: IdentifyConfig
-) -> tuple[ServoFit, tuple[float, float, float], dict[str, float]]:
-    """The order-1 fit, where it started, and the sub-bands' consistency errors
-    (:func:`_actuator_band_errors`), which floor its stated errors."""
+) -> tuple[Fitted, tuple[float, float, float], dict[str, float]]:
+    """The order-1 fit (:data:`Fitted`), where it started, and the sub-bands'
+    consistency errors (:func:`_actuator_band_errors`), which floor its stated errors."""
     fk, Hk = spec.f_hz[spec.keep], spec.H[spec.keep]
     g0, fa0, tau0 = _actuator_start(fk, Hk)
     theta0 = np.array([math.log(g0), math.log(fa0), tau0])
@@ -455,21 +461,25 @@ def _order1_fit(
         rb = _fit_actuator_frf(res.x, fk, replicate[0], replicate[1])
         return np.array([math.exp(rb.x[0]), math.exp(rb.x[1]), rb.x[2]])
 
-    se_boot = _actuator_bootstrap(spec, cfg, refit, ("gain", "bandwidth_hz", "delay_s"))
     params = {"bandwidth_hz": fa, "delay_s": tau, "gain": g}
-    fit = _servo_fit("order_1", res, params, se_jac, se_boot, None)
     # stated: the larger of the statistical x Birge and the sub-bands' consistency
     se_band = _actuator_band_errors(spec, res.x, sigma)
-    a = fit.actuator
-    floored = dataclasses.replace(
-        a,
-        gain_stderr=max(float(a.gain_stderr or 0.0), se_band["gain"]),
-        bandwidth_hz_stderr=max(float(a.bandwidth_hz_stderr or 0.0), se_band["bandwidth_hz"]),
-        delay_s_stderr=max(float(a.delay_s_stderr or 0.0), se_band["delay_s"]),
-    )
-    cov = _actuator_covariance(_order1_params, res.x, cov_theta, chi2, floored, ORDER1_PARAMS)
-    fit = dataclasses.replace(fit, actuator=floored, covariance=cov)
-    return fit, (g0, fa0, tau0), se_band
+
+    def bootstrapped() -> ServoFit:
+        se_boot = _actuator_bootstrap(spec, cfg, refit, ("gain", "bandwidth_hz", "delay_s"))
+        fit = _servo_fit("order_1", res, params, se_jac, se_boot, None)
+        a = fit.actuator
+        floored = dataclasses.replace(
+            a,
+            gain_stderr=max(float(a.gain_stderr or 0.0), se_band["gain"]),
+            bandwidth_hz_stderr=max(float(a.bandwidth_hz_stderr or 0.0), se_band["bandwidth_hz"]),
+            delay_s_stderr=max(float(a.delay_s_stderr or 0.0), se_band["delay_s"]),
+        )
+        cov = _actuator_covariance(_order1_params, res.x, cov_theta, chi2, floored, ORDER1_PARAMS)
+        return dataclasses.replace(fit, actuator=floored, covariance=cov)
+
+    fit = _servo_fit("order_1", res, params, se_jac, {}, None)
+    return (fit, bootstrapped), (g0, fa0, tau0), se_band
 
 
 def _order2_refit(
@@ -488,9 +498,9 @@ def _order2_fit(
     order1: ActuatorModel,
     compliance_ratio: float,
     map_items: MapItems = map_in_order,
-) -> ServoFit:
-    """The order-2 fit, started from the order-1 fit (:func:`_order2_start`), its
-    bootstrap's refits through ``map_items``."""
+) -> Fitted:
+    """The order-2 fit (:data:`Fitted`), started from the order-1 fit
+    (:func:`_order2_start`), its bootstrap's refits through ``map_items``."""
     fk, Hk = spec.f_hz[spec.keep], spec.H[spec.keep]
     Hc = spec.floor_kept() if compliance_ratio > 0 else None
     sigma = h1_sigma(Hk, spec.coherence[spec.keep], spec.n_avg)
@@ -501,16 +511,20 @@ def _order2_fit(
     se_jac = dict(zip(ORDER2_PARAMS, delta_method_stderr(_order2_params, res.x, cov), strict=True))
 
     refit = functools.partial(_order2_refit, res.x, fk, compliance_ratio)
-    se_boot = _actuator_bootstrap(spec, cfg, refit, ORDER2_PARAMS, map_items)
     params = dict(zip(ORDER2_PARAMS, _order2_params(res.x), strict=True))
-    fit = _servo_fit("order_2", res, params, se_jac, se_boot, compliance_ratio)
-    # drawn: the in-band parameters' marginal; the valve and the oil column, above the
-    # command's band and resolved only to 5-30 %, are held (a linear draw of them can go
-    # negative, and the sims within the band hardly feel them)
-    in_band = [ORDER2_PARAMS.index(k) for k in ORDER1_PARAMS]
-    covariance = _actuator_covariance(lambda t: _order2_params(t)[in_band], res.x, cov, chi2,
-                                      fit.actuator, ORDER1_PARAMS)  # fmt: skip
-    return dataclasses.replace(fit, covariance=covariance)
+
+    def bootstrapped() -> ServoFit:
+        se_boot = _actuator_bootstrap(spec, cfg, refit, ORDER2_PARAMS, map_items)
+        fit = _servo_fit("order_2", res, params, se_jac, se_boot, compliance_ratio)
+        # drawn: the in-band parameters' marginal; the valve and the oil column, above the
+        # command's band and resolved only to 5-30 %, are held (a linear draw of them can
+        # go negative, and the sims within the band hardly feel them)
+        in_band = [ORDER2_PARAMS.index(k) for k in ORDER1_PARAMS]
+        covariance = _actuator_covariance(lambda t: _order2_params(t)[in_band], res.x, cov,
+                                          chi2, fit.actuator, ORDER1_PARAMS)  # fmt: skip
+        return dataclasses.replace(fit, covariance=covariance)
+
+    return _servo_fit("order_2", res, params, se_jac, {}, compliance_ratio), bootstrapped
 
 
 def _actuator_band_errors(
@@ -576,14 +590,15 @@ def identify_actuator_path(
     spec = _actuator_spectrum(cmd_m, actuator_disp_m, floor, fs_hz, lowpass, cfg, label)
     f, H, coh, keep = spec.f_hz, spec.H, spec.coherence, spec.keep
     fk = f[keep]
-    fit1, (g0, fa0, tau0), se_band = _order1_fit(spec, cfg)
-    fit2 = _order2_fit(spec, cfg, fit1.actuator, series_compliance_ratio, map_items)
+    (fit1, boot1), (g0, fa0, tau0), se_band = _order1_fit(spec, cfg)
+    fit2, boot2 = _order2_fit(spec, cfg, fit1.actuator, series_compliance_ratio, map_items)
     selection = choose_model(fit1, fit2, "the servo of order 1 (a first-order lag)")
-    chosen = fit2 if selection["chosen"] == fit2.name else fit1
+    order2 = selection["chosen"] == fit2.name
+    chosen = boot2() if order2 else boot1()  # the chosen order's bootstrap alone
     act = chosen.actuator
     model = (
         actuator_dynamics(act).frequency_response(f, spec.Hc)
-        if chosen is fit2
+        if order2
         else actuator_frf(f, act.gain, act.bandwidth_hz, act.delay_s)
     )
     frf = FrequencyResponse(

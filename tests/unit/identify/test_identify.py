@@ -14,6 +14,7 @@ import math
 from collections.abc import Mapping
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -389,6 +390,27 @@ def test_servo_order_1_kept_where_it_suffices() -> None:
     assert abs(act.delay_s - ACT.delay_s) < 0.5e-3
     assert abs(act.bandwidth_hz / ACT_BW_HZ - 1) < 0.02
     assert path.fit["order_2"]["reduced_chi2"] > 0
+
+
+def test_only_the_chosen_servo_order_is_bootstrapped(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The choice of the servo order needs the two fits, not their errors: the bootstrap
+    runs for the chosen order alone (order 1 here), and its errors are the stated ones'
+    source."""
+    import pipeline.identify.actuator as actuator_module
+
+    bootstrapped: list[tuple[str, ...]] = []
+    bootstrap = actuator_module._actuator_bootstrap
+
+    def counted(*args: Any, **kwargs: Any) -> dict[str, float]:
+        bootstrapped.append(args[3])
+        return bootstrap(*args, **kwargs)
+
+    monkeypatch.setattr(actuator_module, "_actuator_bootstrap", counted)
+    path = _path(_actuator_run(), 0.0)
+    assert path.fit["servo_order_selection"]["chosen"] == "order_1"
+    assert bootstrapped == [("gain", "bandwidth_hz", "delay_s")]
+    assert set(path.stderr_bootstrap) == {"gain", "bandwidth_hz", "delay_s"}
+    assert path.fit["stderr_statistical"] == "bootstrap over Welch segments"
 
 
 def test_actuator_fit_is_bounded() -> None:

@@ -180,7 +180,7 @@ def identify_model(
 ) -> tuple[IdentifiedModel, dict[str, Any], str, bool]:
     """The day's model (cached): ``(model, frfs by stem, key, computed)``; the
     actuator path's fit and the structure fit's independent refits run on ``ex``
-    (default: here, in order).
+    (default: here, in order), this process then with one BLAS thread.
 
     The key holds the reconstruction keys of the identification runs only: a changed
     earthquake trial does not re-identify the day.
@@ -204,7 +204,13 @@ def identify_model(
     if ex is None:
         model, frfs = identify_day(trials_used, kins, config.identify)
     else:
-        model, frfs = identify_day(trials_used, kins, config.identify, executor_start(ex))
+        from threadpoolctl import threadpool_limits
+
+        # one BLAS thread here, as in the workers: this process fits the structure while
+        # they fit the actuator, and a second BLAS thread spinning beside them only took
+        # CPU from them (the same bits: measured on both reference days)
+        with threadpool_limits(limits=1):
+            model, frfs = identify_day(trials_used, kins, config.identify, executor_start(ex))
     cache.put("identify", key, (model, frfs))
     release_freed_memory()
     return model, frfs, key, True

@@ -24,13 +24,14 @@ docs/architecture.md lists the modules.
 
 from pipeline.compare.advantage_over_lqr import ADVANTAGE_COLUMNS, modified_law_advantage
 from pipeline.compare.benchmark_criteria import CRITERIA, CRITERIA_COLUMNS, benchmark_criteria
+from pipeline.compare.equal_rms import start_equal_rms
 from pipeline.compare.law_zero import (
     LAW_ZERO,
     LAW_ZERO_COLUMNS,
     law_zero_comparison,
     with_sign_marks,
 )
-from pipeline.compare.margin_cost import MARGIN_COST_COLUMNS, margin_design_cost
+from pipeline.compare.margin_cost import MARGIN_COST_COLUMNS, margin_design_cost, start_margin_cost
 from pipeline.compare.marks import (
     PEAK_COLUMNS,
     VALUE_COLUMNS,
@@ -84,6 +85,8 @@ __all__ = [
     "propagated_uncertainty",
     "reduction_by_order",
     "repeat_marks",
+    "start_equal_rms",
+    "start_margin_cost",
     "table1",
     "table1_groups",
     "table1_marks",

@@ -62,6 +62,7 @@ __all__ = [
     "law_zero_sign_marks",
     "law_zero_simulation",
     "law_zero_table_rows",
+    "loop_job_inputs",
     "measured_ground",
     "resimulated_chain",
     "with_law_zero_rows",
@@ -136,6 +137,19 @@ def resimulated_chain(sim: SimulationResult) -> VelocityChain | None:
     p = step.params
     return VelocityChain(float(p["chain_lowpass_hz"]), int(p["chain_lowpass_order"]),
                          float(p["differentiator_hz"]))  # fmt: skip
+
+
+def loop_job_inputs(
+    day: DayReportInput, controller_trial: TrialResult
+) -> tuple[DayReportInput, TrialResult]:
+    """What :func:`identified_loop_case` reads of ``day`` and ``controller_trial``, for a
+    job sent to a worker: the day with its model and settings but no trials, and the
+    trial's records (outcome, metadata, controller, rig) without its signals."""
+    r = controller_trial
+    return (
+        DayReportInput(day.day, (), day.model, settings=dict(day.settings)),
+        TrialResult(outcome=r.outcome, meta=r.meta, controller=r.controller, rig=r.rig),
+    )
 
 
 def identified_loop_case(

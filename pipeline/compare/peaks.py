@@ -6,10 +6,11 @@ See :mod:`pipeline.compare` for the definitions.
 from __future__ import annotations
 
 import functools
+import logging
 import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -18,6 +19,8 @@ from pipeline.data import G_M_S2, DayReportInput, TrialResult, shown_control_for
 from pipeline.formats.outputs import TABLE1_FLAGS_COLUMN
 from pipeline.memory import row_selection
 from pipeline.response import j_rms_and_peak, response_rows, response_samples
+
+log = logging.getLogger(__name__)
 
 #: The columns of ``table1.csv`` (docs/outputs.md), in order.
 TABLE1_COLUMNS: tuple[str, ...] = (
@@ -63,17 +66,17 @@ SOURCES: tuple[str, ...] = ("exp", "sim")
 def any_marked(rows: pd.DataFrame) -> bool:
     """Whether any of Table 1's ``rows`` carries a mark in its flags column (NaN, as read
     back from CSV, or ``""`` when clean)."""
-    marks = rows[FLAGS_COLUMN]
-    return bool((marks.notna() & marks.astype(str).str.len().gt(0)).any())
+    return any(not pd.isna(x) and str(x) != "" for x in rows[FLAGS_COLUMN].tolist())
 
 
 _R = TypeVar("_R")
 
 
 def last_day_cached(fn: Callable[[DayReportInput], _R]) -> Callable[[DayReportInput], _R]:
-    """``fn(day)`` computed once for the last day asked (the report asks several times
-    for a day's law-zero references or margin costs): held by a weak reference, so the
-    day is not kept alive; a pandas result is handed out as a copy."""
+    """``fn(day)`` computed once for the last day asked (the report and ``summary.json``
+    ask several times for a day's Table 1, peaks, errors, law-zero references and
+    margin costs): held by a weak reference, so the day is not kept alive; a pandas
+    result is handed out as a copy."""
     last: list[tuple[weakref.ref, _R]] = []
 
     @functools.wraps(fn)
@@ -84,6 +87,67 @@ def last_day_cached(fn: Callable[[DayReportInput], _R]) -> Callable[[DayReportIn
         return out.copy() if isinstance(out, pd.DataFrame) else out
 
     return cached
+
+
+#: ``start(fn, items)`` starts ``fn`` over ``items`` (on a run's workers) and returns a
+#: callable that waits for the values, in order, and raises when an item failed
+#: (:func:`pipeline.run.jobs.executor_start`).
+StartJobs = Callable[[Callable[[Any], Any], Sequence[Any]], Callable[[], list[Any]]]
+
+
+@dataclass(frozen=True)
+class _StartedJobs:
+    """Jobs started for a day: weak references to its model and trials (the day they
+    were planned from), its settings, and the callable that waits for the values."""
+
+    refs: tuple[weakref.ref, ...]
+    settings: dict[str, Any]
+    values: Callable[[], list[Any]]
+
+    def of(self, day: DayReportInput) -> bool:
+        """Whether ``day`` has the planning day's model, trials (the same objects, in
+        order) and settings: the jobs' inputs are then ``day``'s."""
+        now = (day.model, *day.trials)
+        return (
+            len(now) == len(self.refs)
+            and all(ref() is x for ref, x in zip(self.refs, now, strict=True))
+            and dict(day.settings) == self.settings
+        )
+
+
+_STARTED: dict[str, _StartedJobs] = {}
+
+
+def start_day_jobs(
+    day: DayReportInput, kind: str, fn: Callable[[Any], Any], jobs: Sequence[Any], start: StartJobs
+) -> None:
+    """Start ``fn`` over ``jobs`` (the day's jobs of one ``kind``, planned from ``day``)
+    with ``start``, for :func:`day_job_values` to collect (the last day's of each kind
+    are kept: weak references to the day's objects, the pending values)."""
+    _STARTED.pop(kind, None)
+    if day.model is None or not jobs:
+        return
+    refs = tuple(weakref.ref(x) for x in (day.model, *day.trials))
+    _STARTED[kind] = _StartedJobs(refs, dict(day.settings), start(fn, list(jobs)))
+
+
+def day_job_values(
+    day: DayReportInput, kind: str, fn: Callable[[Any], Any], jobs: Sequence[Any]
+) -> list[Any]:
+    """``[fn(job) for job in jobs]``: the values :func:`start_day_jobs` started for
+    ``day``'s inputs (the same model and trial objects, the same settings), else (none
+    started, another day's, or one failed) computed here. The started values are handed
+    out once."""
+    started = _STARTED.pop(kind, None)
+    if started is not None and started.of(day):
+        try:
+            values = started.values()
+        except Exception as exc:  # a lost worker: the same work here
+            log.warning("%s: the started jobs failed (%s); computing them here", kind, exc)
+        else:
+            if len(values) == len(jobs):
+                return values
+    return [fn(job) for job in jobs]
 
 
 @dataclass(frozen=True)

@@ -58,17 +58,16 @@ def baseline_records(
         for rec in recs:
             by_cell.setdefault((rec["floor"], rec["source"]), []).append(rec)
     return {
-        cell: {c: _mean_sd(pd.Series([x[c] for x in recs], dtype=float))[0]
+        cell: {c: _mean_sd(np.array([x[c] for x in recs], dtype=float))[0]
                for c in PEAK_AND_RMS_COLUMNS}
         for cell, recs in by_cell.items()
     }  # fmt: skip
 
 
-def _mean_sd(values: pd.Series) -> tuple[float, float]:
-    """Mean and sample standard deviation (``ddof = 1``) of the finite values; NaN where
-    there are none (mean) or fewer than two (s.d.)."""
-    v = pd.to_numeric(values, errors="coerce").to_numpy(dtype=float)
-    v = v[np.isfinite(v)]
+def _mean_sd(values: np.ndarray) -> tuple[float, float]:
+    """Mean and sample standard deviation (``ddof = 1``) of the finite values (floats,
+    in their order); NaN where there are none (mean) or fewer than two (s.d.)."""
+    v = values[np.isfinite(values)]
     mean = float(v.mean()) if v.size else float("nan")
     return mean, float(v.std(ddof=1)) if v.size >= 2 else float("nan")
 
@@ -79,25 +78,34 @@ def repeat_means(per_trial: pd.DataFrame, groups: Sequence[Sequence[str]]) -> pd
     ``per_trial``: :func:`pipeline.compare.tables.peaks_table`'s Table 1 columns (one
     row per trial, floor and source); ``groups``: the stems of each group, in Table 1's
     order. A group's row takes its first trial's identification columns, the mean of
-    each value over the trials (finite values only), the mean of the intervals' ends,
-    the trials' marks (each once) and :data:`REPEAT_COLUMNS`; a group of one trial is
-    that trial's row, with ``n_runs`` 1 and no standard deviations.
+    each value over the trials (finite values only, in the rows' order), the mean of
+    the intervals' ends, the trials' marks (each once) and :data:`REPEAT_COLUMNS`; a
+    group of one trial is that trial's row, with ``n_runs`` 1 and no standard
+    deviations.
     """
+    records = per_trial.to_dict("records")
+    rows_of: dict[object, list[int]] = {}
+    for i, rec in enumerate(records):
+        rows_of.setdefault(rec["stem"], []).append(i)
+    averaged = (*INTERVAL_VALUES, *TABLE1_INTERVAL_COLUMNS)
+    values = {
+        c: pd.to_numeric(per_trial[c], errors="coerce").to_numpy(dtype=float) for c in averaged
+    }
     rows: list[dict[str, object]] = []
     for stems in groups:
-        members = per_trial[per_trial["stem"].isin(list(stems))]
-        first = per_trial[per_trial["stem"] == stems[0]]
-        for _, base in first.iterrows():
-            at = (members["floor"] == base["floor"]) & (members["source"] == base["source"])
-            same = members[at]
-            row = base.to_dict()
+        members = sorted({i for s in stems for i in rows_of.get(s, ())})
+        for b in rows_of.get(stems[0], ()):
+            base = records[b]
+            same = [i for i in members if records[i]["floor"] == base["floor"]
+                    and records[i]["source"] == base["source"]]  # fmt: skip
+            row = dict(base)
             row["n_runs"] = len(stems)
             row["run_stems"] = ";".join(stems)
             for v in INTERVAL_VALUES:
-                row[v], row[f"{v}_sd"] = _mean_sd(same[v])
+                row[v], row[f"{v}_sd"] = _mean_sd(values[v][same])
             for c in TABLE1_INTERVAL_COLUMNS:
-                row[c] = _mean_sd(same[c])[0]
-            entries = [e for text in same[FLAGS_COLUMN] for e in parse_cell_flags(text)]
+                row[c] = _mean_sd(values[c][same])[0]
+            entries = [e for i in same for e in parse_cell_flags(records[i][FLAGS_COLUMN])]
             row[FLAGS_COLUMN] = cell_flags_text(entries)
             rows.append(row)
     out = pd.DataFrame(rows, columns=[*per_trial.columns, *REPEAT_COLUMNS])

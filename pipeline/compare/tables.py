@@ -25,6 +25,7 @@ from pipeline.compare.peaks import (
     day_control_floor,
     earthquake_trials,
     interval_records,
+    last_day_cached,
     normalised_errors,
     pct_difference,
     peak_records,
@@ -38,6 +39,7 @@ from pipeline.data import DayReportInput
 from pipeline.formats.outputs import NO_DATA, cell_flags_text
 
 
+@last_day_cached
 def peaks_table(day: DayReportInput) -> pd.DataFrame:
     """Peaks, RMS values and reductions of every earthquake trial, floor and source.
 
@@ -45,7 +47,8 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
     followed by the RMS values (``rms_rel_disp_cm, rms_abs_acc_g,
     rms_control_force_kN``), ``reference_stem`` (the uncontrolled trials whose mean is
     the reductions' baseline, ``;``-separated, empty where none) and the intervals. A cell that the
-    data cannot support (:func:`table1_marks`, ``no_data``) is NaN.
+    data cannot support (:func:`table1_marks`, ``no_data``) is NaN. Computed once per
+    day (:func:`~pipeline.compare.peaks.last_day_cached`).
     """
     control_floor = day_control_floor(day)
     trials = earthquake_trials(day, with_failed=True)
@@ -107,6 +110,7 @@ def peaks_table(day: DayReportInput) -> pd.DataFrame:
     return df.reset_index(drop=True)
 
 
+@last_day_cached
 def table1(day: DayReportInput) -> pd.DataFrame:
     """The day's Table 1: one row per (repeat group, floor, source), a group's row the
     mean over its trials (:mod:`pipeline.compare.repeats`; a trial not repeated is a
@@ -125,7 +129,8 @@ def table1(day: DayReportInput) -> pd.DataFrame:
     brace-cancelling command formulation each block's law-zero reference follows its
     uncontrolled trial (law ``law_zero``, simulated rows only:
     :mod:`pipeline.compare.law_zero`), and a reduction whose sign flips against it is
-    marked.
+    marked. Computed once per day (the pages and ``summary.json`` both ask:
+    :func:`~pipeline.compare.peaks.last_day_cached`).
     """
     df = peaks_table(day)
     per_trial = df[[*TABLE1_COLUMNS, *TABLE1_EXTRA_COLUMNS, *TABLE1_INTERVAL_COLUMNS]]
@@ -159,6 +164,7 @@ ERRORS_COLUMNS: tuple[str, ...] = (
 )
 
 
+@last_day_cached
 def errors_table(day: DayReportInput) -> pd.DataFrame:
     """Experiment-versus-simulation errors per trial and floor.
 
@@ -170,7 +176,8 @@ def errors_table(day: DayReportInput) -> pd.DataFrame:
         Columns :data:`ERRORS_COLUMNS`: the peaks of both sources, their differences
         ``(sim - exp) / exp * 100`` (the force on the control floor's row only), RMS
         values, and the normalised errors ``J_rms``, ``J_peak`` of the displacement and
-        acceleration histories (see the module docstring).
+        acceleration histories (see the module docstring). Computed once per day (the
+        pages and ``errors.csv`` both ask: :func:`~pipeline.compare.peaks.last_day_cached`).
     """
     control_floor = day_control_floor(day)
     eq = earthquake_trials(day)

@@ -56,6 +56,7 @@ from pipeline.run.jobs import (
     ReconstructJob,
     ResimulateJob,
     RrdJob,
+    executor_start,
     identify_model,
     kinematics_key,
     loop_health_key,
@@ -455,6 +456,27 @@ class _Products:
 # ------------------------------------------------------------------------- validate
 
 
+def _start_report_simulations(
+    day: _Day, results: list[TrialResult], model: IdentifiedModel | None
+) -> None:
+    """The report's independent simulations (the margin cost's groups, the equal-RMS
+    LQR searches) started on the workers, to run while validation runs here; the
+    report collects them (:func:`pipeline.compare.peaks.day_job_values`). Serially, or
+    where they cannot be planned, the report runs them itself."""
+    if day.ex.name == "serial" or model is None:
+        return
+    from pipeline.compare import start_equal_rms, start_margin_cost
+
+    day_in = DayReportInput(day.day_dir.name, tuple(results), model,
+                            settings=_report_settings(day.cfg))  # fmt: skip
+    start = executor_start(day.ex)
+    try:
+        start_equal_rms(day_in, start)
+        start_margin_cost(day_in, start)
+    except Exception as exc:  # the report meets it again, where it always did
+        log.debug("the report's simulations not started: %s", exc)
+
+
 def _validate(
     day_dir: Path, results: list[TrialResult], model: IdentifiedModel | None
 ) -> dict[str, Any]:
@@ -724,6 +746,7 @@ def process(
 
     t0 = time.perf_counter()
     results, outcomes = with_reference_notes(products.results, outcomes, day_dir.name, ident.model)
+    _start_report_simulations(day, results, ident.model)
     validation = _validate(day_dir, results, ident.model)
     timings["validate"] = time.perf_counter() - t0
     frame = _ReportFrame(

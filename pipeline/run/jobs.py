@@ -45,6 +45,7 @@ __all__ = [
     "ResimulateJob",
     "RrdJob",
     "executor_map",
+    "executor_start",
     "identify_model",
     "loop_health_key",
     "read_and_reconstruct",
@@ -206,17 +207,37 @@ def identify_model(
     return model, frfs, key, True
 
 
+def executor_start(
+    ex: Executor,
+) -> Callable[[Callable[[Any], Any], Sequence[Any]], Callable[[], list[Any]]]:
+    """``start(fn, items)`` on ``ex``: the items started (:meth:`Executor.start`) and a
+    callable returned that waits for ``[fn(x) for x in items]`` in order (a
+    :data:`pipeline.compare.peaks.StartJobs`); it raises RuntimeError with the first
+    failed item's error."""
+
+    def start(fn: Callable[[Any], Any], items: Sequence[Any]) -> Callable[[], list[Any]]:
+        pending = ex.start(fn, items)
+
+        def values() -> list[Any]:
+            outcomes = pending.results()
+            failed = next((o for o in outcomes if not o.ok), None)
+            if failed is not None:
+                raise RuntimeError(failed.error)
+            return [o.value for o in outcomes]
+
+        return values
+
+    return start
+
+
 def executor_map(ex: Executor) -> Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]:
     """``map_items(fn, items)`` on ``ex``: ``[fn(x) for x in items]`` in order (a
     :data:`pipeline.identify.model_choice.MapItems`); raises RuntimeError with the
-    first failed item's error."""
+    first failed item's error (:func:`executor_start`, then waiting)."""
+    start = executor_start(ex)
 
     def map_items(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
-        outcomes = ex.map(fn, items)
-        failed = next((o for o in outcomes if not o.ok), None)
-        if failed is not None:
-            raise RuntimeError(failed.error)
-        return [o.value for o in outcomes]
+        return start(fn, items)()
 
     return map_items
 

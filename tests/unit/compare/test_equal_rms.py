@@ -62,3 +62,42 @@ def test_no_pairs_without_an_lqr_weight() -> None:
     day = make_day_input().day
     assert equal_rms_pairs(day) == []
     assert (benchmark_criteria(day)["normalisation"] == "equal_peak").all()
+
+
+def test_searches_started_on_a_worker_process_are_collected_with_the_same_bits() -> None:
+    """The LQR searches started for a day on a worker process (pickled there and back)
+    are the ones the report's day collects (the same model, trials and settings): the
+    same pairs, their simulations equal to the bit to those computed here."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from pipeline.compare.equal_rms import start_equal_rms
+    from pipeline.run.executors import ProcessExecutor
+    from pipeline.run.jobs import executor_start
+
+    day = make_day_input().day
+    Q = acceleration_Q(frame_model(day.model))
+    trials = tuple(
+        dataclasses.replace(r, controller=dataclasses.replace(r.controller, Q=Q))
+        if r.controller is not None else r
+        for r in day.trials
+    )  # fmt: skip
+    day = dataclasses.replace(day, trials=trials)
+    here = equal_rms_pairs(dataclasses.replace(day))
+    waits: list[int] = []
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
+        start = executor_start(ProcessExecutor(pool, 1))
+
+        def counted(fn, items):
+            values = start(fn, items)
+            return lambda: waits.append(len(items)) or values()
+
+        start_equal_rms(day, counted)
+        got = equal_rms_pairs(dataclasses.replace(day, validation={"x": 1}))
+    assert waits == [len(here)] and len(here) == 2
+    for a, b in zip(got, here, strict=True):
+        assert a.modified is b.modified and a.lqr is b.lqr
+        assert a.target_rms_force_N == b.target_rms_force_N
+        sa, sb = a.lqr_at_rms.simulation, b.lqr_at_rms.simulation
+        for name in ("t_s", "rel_disp_m", "abs_acc_m_s2", "control_force_N"):
+            np.testing.assert_array_equal(getattr(sa, name), getattr(sb, name))

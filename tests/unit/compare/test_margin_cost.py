@@ -10,6 +10,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from pipeline.compare.law_zero import identified_loop_case, measured_ground
@@ -158,3 +159,73 @@ def test_the_report_option_turns_it_off(designed, tmp_path) -> None:
     day = dataclasses.replace(designed["day"], settings=_report_settings(cfg))
     assert day.settings["margin_cost"] is False
     assert margin_design_cost(day).empty
+
+
+def _lazy_start(calls: list[str]):
+    """A run's ``start`` done lazily in this process, recording each started item and
+    each wait (``"start"``, ``"values"``)."""
+
+    def start(fn, items):
+        calls.extend("start" for _ in items)
+
+        def values():
+            calls.append("values")
+            return [fn(x) for x in items]
+
+        return values
+
+    return start
+
+
+def test_started_simulations_are_collected_once(designed) -> None:
+    """The groups' simulations started for a day (on a run's workers) are the report's:
+    the report's day (the same model, trials and settings; another validation) collects
+    them instead of running them again, and the table is the one computed here."""
+    from pipeline.compare.margin_cost import start_margin_cost
+
+    day = designed["day"]
+    here = margin_design_cost(dataclasses.replace(day))
+    calls: list[str] = []
+    start_margin_cost(dataclasses.replace(day), _lazy_start(calls))
+    got = margin_design_cost(dataclasses.replace(day, validation={"notes": []}))
+    assert calls == ["start", "values"]  # one group, one simulation job, collected
+    pd.testing.assert_frame_equal(got, here, check_exact=True)
+
+
+def test_started_simulations_of_other_inputs_or_failed_are_not_used(designed) -> None:
+    from pipeline.compare.margin_cost import start_margin_cost
+
+    day = designed["day"]
+    here = margin_design_cost(dataclasses.replace(day))
+    calls: list[str] = []
+    start_margin_cost(day, _lazy_start(calls))
+    other = dataclasses.replace(day, trials=tuple(dataclasses.replace(t) for t in day.trials))
+    pd.testing.assert_frame_equal(margin_design_cost(other), here, check_exact=True)
+    assert calls == ["start"]  # planned, never waited for: other trial objects
+
+    def failing(fn, items):
+        def values():
+            raise RuntimeError("worker failed: BrokenProcessPool")
+
+        return values
+
+    start_margin_cost(day, failing)
+    fresh = dataclasses.replace(day, validation={"x": 1})
+    pd.testing.assert_frame_equal(margin_design_cost(fresh), here, check_exact=True)
+
+
+def test_started_on_a_worker_process_the_same_bits(designed) -> None:
+    """Sent to a worker process (pickled there and back), the same table to the bit."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from pipeline.compare.margin_cost import start_margin_cost
+    from pipeline.run.executors import ProcessExecutor
+    from pipeline.run.jobs import executor_start
+
+    day = designed["day"]
+    here = margin_design_cost(dataclasses.replace(day))
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
+        start_margin_cost(day, executor_start(ProcessExecutor(pool, 1)))
+        got = margin_design_cost(dataclasses.replace(day, validation={"x": 2}))
+    pd.testing.assert_frame_equal(got, here, check_exact=True)

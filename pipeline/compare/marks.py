@@ -16,6 +16,7 @@ from pipeline.compare.peaks import (
     default_n_floors,
     earthquake_trials,
     finite_samples,
+    last_day_cached,
     no_reference_reason,
     reference_group,
     source_signals,
@@ -314,6 +315,7 @@ def _no_data_only(marks: list[CellMark]) -> list[CellMark]:
     return reasons or marks
 
 
+@last_day_cached
 def table1_marks(day: DayReportInput) -> dict[tuple[str, int, str], tuple[CellMark, ...]]:
     """The marks of every Table 1 row, keyed ``(stem, floor, source)``, in
     :data:`VALUE_COLUMNS` order.
@@ -326,7 +328,8 @@ def table1_marks(day: DayReportInput) -> dict[tuple[str, int, str], tuple[CellMa
     reason (its trial failed, it was not re-simulated, its signal has no valid or
     only constant samples after the start, the reduction has no reference); its value
     is NaN, and it carries no other mark. Uncontrolled trials have no reductions,
-    other floors than the control floor no force: those cells have no marks.
+    other floors than the control floor no force: those cells have no marks. Made
+    once per day (:func:`~pipeline.compare.peaks.last_day_cached`).
     """
     control_floor = day_control_floor(day)
     trials = earthquake_trials(day, with_failed=True)

@@ -74,9 +74,9 @@ _R = TypeVar("_R")
 
 def last_day_cached(fn: Callable[[DayReportInput], _R]) -> Callable[[DayReportInput], _R]:
     """``fn(day)`` computed once for the last day asked (the report and ``summary.json``
-    ask several times for a day's Table 1, peaks, errors, law-zero references and
-    margin costs): held by a weak reference, so the day is not kept alive; a pandas
-    result is handed out as a copy."""
+    ask several times for a day's Table 1, its marks, peaks, errors, law-zero
+    references and margin costs): held by a weak reference, so the day is not kept alive; a pandas
+    result or a dict is handed out as a (shallow) copy."""
     last: list[tuple[weakref.ref, _R]] = []
 
     @functools.wraps(fn)
@@ -84,6 +84,8 @@ def last_day_cached(fn: Callable[[DayReportInput], _R]) -> Callable[[DayReportIn
         if not (last and last[0][0]() is day):
             last[:] = [(weakref.ref(day), fn(day))]
         out = last[0][1]
+        if isinstance(out, dict):
+            return dict(out)  # type: ignore[return-value]
         return out.copy() if isinstance(out, pd.DataFrame) else out
 
     return cached
@@ -301,11 +303,35 @@ PEAK_AND_RMS_COLUMNS = (
 )
 
 
+#: :func:`trial_peaks` by ``(id(result), control_floor)``: a weak reference to the
+#: result (its entry dropped with it) and its table.
+_TRIAL_PEAKS: dict[tuple[int, int], tuple[weakref.ref, pd.DataFrame]] = {}
+
+
 def trial_peaks(result: TrialResult, control_floor: int = 1) -> pd.DataFrame:
     """Peaks and RMS values of one trial, one row per (floor, source): columns ``floor,
     source`` and :data:`PEAK_AND_RMS_COLUMNS`. A source without data (no kinematics, no
     simulation) has no rows; the force columns are NaN but on ``control_floor`` (1-based).
+    Computed once per trial result (Table 1, the errors, the margin cost and the
+    law-zero rows all ask; kept while the result lives) and handed out as a copy.
     """
+    key = (id(result), int(control_floor))
+    hit = _TRIAL_PEAKS.get(key)
+    if hit is None or hit[0]() is not result:
+        ref = weakref.ref(result, functools.partial(_drop_trial_peaks, key))
+        hit = (ref, _trial_peaks(result, control_floor))
+        _TRIAL_PEAKS[key] = hit
+    return hit[1].copy()
+
+
+def _drop_trial_peaks(key: tuple[int, int], dead: weakref.ref) -> None:
+    """Forget a dead result's peaks (not a newer result's under the same id)."""
+    hit = _TRIAL_PEAKS.get(key)
+    if hit is not None and hit[0] is dead:
+        del _TRIAL_PEAKS[key]
+
+
+def _trial_peaks(result: TrialResult, control_floor: int) -> pd.DataFrame:
     rows: list[dict[str, object]] = []
     for source in SOURCES:
         sig = source_signals(result, source)

@@ -83,6 +83,10 @@ def _trial_row(
     )
 
 
+#: The last table :func:`reduction_by_order` was asked for (a copy) and its answer.
+_LAST: list[tuple[pd.DataFrame, pd.DataFrame]] = []
+
+
 def reduction_by_order(table1: pd.DataFrame) -> pd.DataFrame:
     """Reductions of the modified bang-bang trials against their order, per block, source
     and floor (the top floor and floor 1), from the day's
@@ -94,8 +98,18 @@ def reduction_by_order(table1: pd.DataFrame) -> pd.DataFrame:
     ``lqr_*`` the block's first LQR trial's (NaN without one); ``unstable`` whether any
     of the trial's cells (either source) is marked :data:`UNSTABLE_KINDS`, ``flagged`` whether the
     row's cells (its floor's reductions, its force) are marked at all. Only blocks with
-    modified trials of two or more orders.
+    modified trials of two or more orders. The last table's answer is kept (the page,
+    ``order_trend.csv`` and ``summary.json`` ask for the same Table 1): an equal table
+    (:meth:`pandas.DataFrame.equals`: the same columns, dtypes and values) gets a copy.
     """
+    if _LAST and _LAST[0][0].equals(table1):
+        return _LAST[0][1].copy()
+    out = _reduction_by_order(table1)
+    _LAST[:] = [(table1.copy(), out)]
+    return out.copy()
+
+
+def _reduction_by_order(table1: pd.DataFrame) -> pd.DataFrame:
     if table1.empty:
         return pd.DataFrame(columns=list(ORDER_TREND_COLUMNS))
     rows = []

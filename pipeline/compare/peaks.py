@@ -1,6 +1,10 @@
 """Statistics of one trial's signals, the order of Table 1's trials, references.
 
-See :mod:`pipeline.compare` for the definitions.
+Also what makes a day's comparisons once: the per-day memo :func:`last_day_cached`, a
+trial's peaks kept while its result lives (:func:`trial_peaks`), and the report's
+simulations started ahead on a run's workers (:func:`start_day_jobs`) and collected
+by the report (:func:`day_job_values`). See :mod:`pipeline.compare` for the
+definitions.
 """
 
 from __future__ import annotations

@@ -1,23 +1,31 @@
 """Statistics of one trial's signals, the order of Table 1's trials, references.
 
-See :mod:`pipeline.compare` for the definitions.
+Also what makes a day's comparisons once: the per-day memo :func:`last_day_cached`, a
+trial's peaks kept while its result lives (:func:`trial_peaks`), and the report's
+simulations started ahead on a run's workers (:func:`start_day_jobs`) and collected
+by the report (:func:`day_job_values`). See :mod:`pipeline.compare` for the
+definitions.
 """
 
 from __future__ import annotations
 
 import functools
+import logging
 import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import pandas as pd
 
 from pipeline.data import G_M_S2, DayReportInput, TrialResult, shown_control_force_N
 from pipeline.formats.outputs import TABLE1_FLAGS_COLUMN
+from pipeline.identify.model_choice import StartItems
 from pipeline.memory import row_selection
 from pipeline.response import j_rms_and_peak, response_rows, response_samples
+
+log = logging.getLogger(__name__)
 
 #: The columns of ``table1.csv`` (docs/outputs.md), in order.
 TABLE1_COLUMNS: tuple[str, ...] = (
@@ -63,17 +71,17 @@ SOURCES: tuple[str, ...] = ("exp", "sim")
 def any_marked(rows: pd.DataFrame) -> bool:
     """Whether any of Table 1's ``rows`` carries a mark in its flags column (NaN, as read
     back from CSV, or ``""`` when clean)."""
-    marks = rows[FLAGS_COLUMN]
-    return bool((marks.notna() & marks.astype(str).str.len().gt(0)).any())
+    return any(not pd.isna(x) and str(x) != "" for x in rows[FLAGS_COLUMN].tolist())
 
 
 _R = TypeVar("_R")
 
 
 def last_day_cached(fn: Callable[[DayReportInput], _R]) -> Callable[[DayReportInput], _R]:
-    """``fn(day)`` computed once for the last day asked (the report asks several times
-    for a day's law-zero references or margin costs): held by a weak reference, so the
-    day is not kept alive; a pandas result is handed out as a copy."""
+    """``fn(day)`` computed once for the last day asked (the report and ``summary.json``
+    ask several times for a day's Table 1, its marks, peaks, errors, law-zero
+    references and margin costs): held by a weak reference, so the day is not kept alive; a pandas
+    result or a dict is handed out as a (shallow) copy."""
     last: list[tuple[weakref.ref, _R]] = []
 
     @functools.wraps(fn)
@@ -81,9 +89,66 @@ def last_day_cached(fn: Callable[[DayReportInput], _R]) -> Callable[[DayReportIn
         if not (last and last[0][0]() is day):
             last[:] = [(weakref.ref(day), fn(day))]
         out = last[0][1]
+        if isinstance(out, dict):
+            return dict(out)  # type: ignore[return-value]
         return out.copy() if isinstance(out, pd.DataFrame) else out
 
     return cached
+
+
+@dataclass(frozen=True)
+class _StartedJobs:
+    """Jobs started for a day: weak references to its model and trials (the day they
+    were planned from), its settings, and the callable that waits for the values."""
+
+    refs: tuple[weakref.ref, ...]
+    settings: dict[str, Any]
+    values: Callable[[], list[Any]]
+
+    def of(self, day: DayReportInput) -> bool:
+        """Whether ``day`` has the planning day's model, trials (the same objects, in
+        order) and settings: the jobs' inputs are then ``day``'s."""
+        now = (day.model, *day.trials)
+        return (
+            len(now) == len(self.refs)
+            and all(ref() is x for ref, x in zip(self.refs, now, strict=True))
+            and dict(day.settings) == self.settings
+        )
+
+
+_STARTED: dict[str, _StartedJobs] = {}
+
+
+def start_day_jobs(
+    day: DayReportInput, kind: str, fn: Callable[[Any], Any], jobs: Sequence[Any], start: StartItems
+) -> None:
+    """Start ``fn`` over ``jobs`` (the day's jobs of one ``kind``, planned from ``day``)
+    with ``start``, for :func:`day_job_values` to collect (the last day's of each kind
+    are kept: weak references to the day's objects, the pending values)."""
+    _STARTED.pop(kind, None)
+    if day.model is None or not jobs:
+        return
+    refs = tuple(weakref.ref(x) for x in (day.model, *day.trials))
+    _STARTED[kind] = _StartedJobs(refs, dict(day.settings), start(fn, list(jobs)))
+
+
+def day_job_values(
+    day: DayReportInput, kind: str, fn: Callable[[Any], Any], jobs: Sequence[Any]
+) -> list[Any]:
+    """``[fn(job) for job in jobs]``: the values :func:`start_day_jobs` started for
+    ``day``'s inputs (the same model and trial objects, the same settings), else (none
+    started, another day's, or one failed) computed here. The started values are handed
+    out once."""
+    started = _STARTED.pop(kind, None)
+    if started is not None and started.of(day):
+        try:
+            values = started.values()
+        except Exception as exc:  # a lost worker: the same work here
+            log.warning("%s: the started jobs failed (%s); computing them here", kind, exc)
+        else:
+            if len(values) == len(jobs):
+                return values
+    return [fn(job) for job in jobs]
 
 
 @dataclass(frozen=True)
@@ -237,11 +302,35 @@ PEAK_AND_RMS_COLUMNS = (
 )
 
 
+#: :func:`trial_peaks` by ``(id(result), control_floor)``: a weak reference to the
+#: result (its entry dropped with it) and its table.
+_TRIAL_PEAKS: dict[tuple[int, int], tuple[weakref.ref, pd.DataFrame]] = {}
+
+
 def trial_peaks(result: TrialResult, control_floor: int = 1) -> pd.DataFrame:
     """Peaks and RMS values of one trial, one row per (floor, source): columns ``floor,
     source`` and :data:`PEAK_AND_RMS_COLUMNS`. A source without data (no kinematics, no
     simulation) has no rows; the force columns are NaN but on ``control_floor`` (1-based).
+    Computed once per trial result (Table 1, the errors, the margin cost and the
+    law-zero rows all ask; kept while the result lives) and handed out as a copy.
     """
+    key = (id(result), int(control_floor))
+    hit = _TRIAL_PEAKS.get(key)
+    if hit is None or hit[0]() is not result:
+        ref = weakref.ref(result, functools.partial(_drop_trial_peaks, key))
+        hit = (ref, _trial_peaks(result, control_floor))
+        _TRIAL_PEAKS[key] = hit
+    return hit[1].copy()
+
+
+def _drop_trial_peaks(key: tuple[int, int], dead: weakref.ref) -> None:
+    """Forget a dead result's peaks (not a newer result's under the same id)."""
+    hit = _TRIAL_PEAKS.get(key)
+    if hit is not None and hit[0] is dead:
+        del _TRIAL_PEAKS[key]
+
+
+def _trial_peaks(result: TrialResult, control_floor: int) -> pd.DataFrame:
     rows: list[dict[str, object]] = []
     for source in SOURCES:
         sig = source_signals(result, source)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,7 +45,6 @@ from pipeline.report.layout import (
 from pipeline.report.margin_cost import margin_cost_rows
 from pipeline.report.model_section import model_context
 from pipeline.report.order_trend import order_trend_blocks
-from pipeline.report.slow_tables import slow_tables
 from pipeline.report.tree import tree
 from pipeline.report.validation_section import validation_context
 from pipeline.version import __version__
@@ -457,7 +456,6 @@ def write_day_report(
     day: DayReportInput,
     *,
     plots: bool = True,
-    tables: Callable[[], Mapping[str, pd.DataFrame]] | None = None,
 ) -> list[Path]:
     """Write the day's report into ``out_dir``; ``ValueError`` if a trial's stem is not a
     plain file name, or two trials share a stem.
@@ -471,11 +469,6 @@ def write_day_report(
     plots
         Draw the pages' plots (``[report] plots``); ``False`` writes the pages without
         them (the tables and flags are all there).
-    tables
-        Gives the slow tables of :data:`pipeline.report.slow_tables.SLOW_TABLES` made
-        elsewhere from ``day`` (by name; those missing are computed here); called once
-        the trial pages are written, so that they may be made meanwhile (the day
-        command's workers do).
 
     Returns
     -------
@@ -528,8 +521,10 @@ def write_day_report(
         written.append(path)
         drawn |= has_plots
 
-    slow = slow_tables(day, tables() if tables is not None else None)
-    written += _write_tables(out_dir, {"criteria.csv": csv_text(slow["criteria"])})
+    # the tables that simulate, after the trial pages: their simulations may have been
+    # started on the day command's workers (compare.start_equal_rms, start_margin_cost)
+    criteria = compare.benchmark_criteria(day)
+    written += _write_tables(out_dir, {"criteria.csv": csv_text(criteria)})
     model = model_context(day.model, compare.propagated_uncertainty(day, t1), plots=plots)
     index = env.get_template("index.html.jinja").render(
         **common,
@@ -550,7 +545,7 @@ def write_day_report(
             {t["stem"]: t["loop_health"]["gain_margin"] for t in trials if t["loop_health"]},
             trend,
         ),
-        margin_cost=margin_cost_rows(day, slow["margin_cost"]),
+        margin_cost=margin_cost_rows(day),
         design_study=design_study(),
         shapley_study=shapley_study(),
         failed=[t for t in trials if t["status"] != "processed"],
@@ -559,7 +554,7 @@ def write_day_report(
         validation_summary=validation_context(day.validation),
         provenance=tree(day.provenance) if day.provenance else None,
         errors=_frame_context(errs[index_err_cols], ERROR_DECIMALS),
-        criteria=criteria_blocks(slow["criteria"]),
+        criteria=criteria_blocks(criteria),
         criteria_names=compare.CRITERIA,
         settings=tree(dict(day.settings)) if day.settings else None,
         scripts=interactive.script_tags() if model and model["residual_figure"] else None,

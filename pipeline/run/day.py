@@ -8,11 +8,11 @@
     per trial (parallel)   resimulate -> parquet           _resimulate
     per controlled trial   loop health (quiet-window       _loop_health
                            force, margins; flags)
+    day (on the workers)   the report's simulations        _start_report_simulations
+                           started (margin cost, equal RMS)
     day                    validation against truth/       _validate
                            (virtual-lab days only; the only step that reads truth)
     per trial (parallel)   Rerun recording                 plan_recordings, _report
-    day (2 parallel jobs)  the slow tables: criteria,      _render
-                           margin cost (the same time as)
     day                    compare -> report (HTML, CSV,   _report
                            LaTeX, errors.csv, day.rrd)
     day                    summary.json, manifest.json     _write_summary, record_outputs
@@ -28,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -58,6 +58,7 @@ from pipeline.run.jobs import (
     ReconstructJob,
     ResimulateJob,
     RrdJob,
+    executor_start,
     identify_model,
     kinematics_key,
     loop_health_key,
@@ -457,6 +458,27 @@ class _Products:
 # ------------------------------------------------------------------------- validate
 
 
+def _start_report_simulations(
+    day: _Day, results: list[TrialResult], model: IdentifiedModel | None
+) -> None:
+    """The report's independent simulations (the margin cost's groups, the equal-RMS
+    LQR searches) started on the workers, to run while validation runs here; the
+    report collects them (:func:`pipeline.compare.peaks.day_job_values`). Serially, or
+    where they cannot be planned, the report runs them itself."""
+    if day.ex.name == "serial" or model is None:
+        return
+    from pipeline.compare import start_equal_rms, start_margin_cost
+
+    day_in = DayReportInput(day.day_dir.name, tuple(results), model,
+                            settings=_report_settings(day.cfg))  # fmt: skip
+    start = executor_start(day.ex)
+    try:
+        start_equal_rms(day_in, start)
+        start_margin_cost(day_in, start)
+    except Exception as exc:  # the report meets it again, where it always did
+        log.debug("the report's simulations not started: %s", exc)
+
+
 def _validate(
     day_dir: Path, results: list[TrialResult], model: IdentifiedModel | None
 ) -> dict[str, Any]:
@@ -526,19 +548,13 @@ def _report_settings(cfg: PipelineConfig) -> dict[str, Any]:
     }
 
 
-def _write_pages(
-    out_dir: Path,
-    day: DayReportInput,
-    plots: bool = True,
-    tables: Callable[[], Mapping[str, Any]] | None = None,
-) -> list[str]:
-    """index.html, table1.csv/.tex, the trial pages and errors.csv; relative paths.
-    ``tables``: the slow tables made elsewhere (``write_day_report``'s)."""
+def _write_pages(out_dir: Path, day: DayReportInput, plots: bool = True) -> list[str]:
+    """index.html, table1.csv/.tex, the trial pages and errors.csv; relative paths."""
     from pipeline.compare import errors_table
     from pipeline.io import atomic_write_text, csv_text
     from pipeline.report import write_day_report
 
-    paths = list(write_day_report(out_dir, day, plots=plots, tables=tables))
+    paths = list(write_day_report(out_dir, day, plots=plots))
     errors_path = out_dir / "errors.csv"
     atomic_write_text(errors_path, csv_text(errors_table(day)))
     paths.append(errors_path)
@@ -548,29 +564,11 @@ def _write_pages(
 
 def _render(
     day: _Day, day_in: DayReportInput, rrd_jobs: Sequence[RrdJob]
-) -> tuple[list[str], dict[str, str], dict[str, Any]]:
-    """The pages, with the slow tables (:mod:`pipeline.report.slow_tables`) and the
-    Rerun recordings made in the workers meanwhile (unless serial: here). Returns
-    ``(pages, errors of the recordings that failed by stem, the slow tables made in
-    the workers by name)``."""
-    ex = day.ex
-    slow: dict[str, Any] = {}
-    slow_pending = None
-    if ex.name != "serial":  # first in the workers' queue: they take longest
-        from pipeline.report.slow_tables import SLOW_TABLES, SlowTableJob, slow_table
-
-        slow_jobs = [SlowTableJob(day_in, name) for name in SLOW_TABLES]
-        slow_pending = ex.start(slow_table, slow_jobs)
-    pending = ex.start(write_rrd, list(rrd_jobs))
-
-    def slow_tables() -> dict[str, Any]:
-        if slow_pending is not None:
-            for job, res in zip(slow_jobs, slow_pending.results(), strict=True):
-                if res.ok:  # else made here, where its error shows
-                    slow[job.name] = res.value
-        return slow
-
-    pages = _write_pages(day.out_dir, day_in, bool(day.cfg.report.plots), slow_tables)
+) -> tuple[list[str], dict[str, str]]:
+    """The pages, with the Rerun recordings made in the workers meanwhile (unless
+    serial: here). Returns ``(pages, errors of the recordings that failed by stem)``."""
+    pending = day.ex.start(write_rrd, list(rrd_jobs))
+    pages = _write_pages(day.out_dir, day_in, bool(day.cfg.report.plots))
     errors: dict[str, str] = {}
     for job, res in zip(rrd_jobs, pending.results(day.bar.update), strict=True):
         s = job.result.outcome.stem
@@ -578,7 +576,7 @@ def _render(
         if not res.ok:
             log.error("%s: Rerun recording failed: %s", s, res.error)
             errors[s] = str(res.error)
-    return pages, errors, slow
+    return pages, errors
 
 
 def _report(
@@ -589,17 +587,16 @@ def _report(
     frame: _ReportFrame,
     model_key: str,
     out_keys: Mapping[str, str],
-) -> tuple[DayReportInput, dict[str, str], dict[str, Any]]:
+) -> tuple[DayReportInput, dict[str, str]]:
     """The report of ``results`` (``products`` with ``outcomes``): Rerun recordings,
     pages, tables, ``day.rrd``. Returns the report's input (a trial whose recording
-    failed shown as failed), the outputs written (relative path -> the key each was
-    made from; ``""`` for day-wide files) and the slow tables made in the workers, of
-    that input (by name)."""
+    failed shown as failed) and the outputs written (relative path -> the key each was
+    made from; ``""`` for day-wide files)."""
     recordings = plan_recordings(
         day.cfg, day.out_dir, day.recorded, results, frame.model, model_key, out_keys
     )
     day_in = frame.input(results)
-    pages, rrd_errors, slow = _render(day, day_in, recordings.jobs)
+    pages, rrd_errors = _render(day, day_in, recordings.jobs)
     written = dict(recordings.unchanged)
     for job in recordings.jobs:
         s = job.result.outcome.stem
@@ -612,7 +609,6 @@ def _report(
                 outcomes[s], status="failed", error=f"Rerun recording failed: {error}"
             )
         day_in = frame.input(products.results(outcomes))
-        slow = {}  # of the day before: made again
         pages = _write_pages(day.out_dir, day_in, plots=bool(day.cfg.report.plots))
     written.update({rel: "" for rel in pages})
     if day.cfg.report.rerun:
@@ -625,13 +621,11 @@ def _report(
             for name in ("kinematics.parquet", "simulation.parquet")[: 1 + bool(r.simulation)]:
                 rel = f"trials/{r.outcome.stem}/{name}"
                 written[rel] = out_keys.get(rel, "")
-    return day_in, written, slow
+    return day_in, written
 
 
-def _write_summary(
-    out_dir: Path, day_in: DayReportInput, slow: Mapping[str, Any] | None = None
-) -> None:
-    """``summary.json``; ``slow``: the slow tables made in the workers, by name."""
+def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
+    """``summary.json``."""
     from pipeline.compare import (
         margin_design_cost,
         modified_law_advantage,
@@ -648,8 +642,7 @@ def _write_summary(
     summary["margin_over_lqr"] = to_jsonable(modified_law_advantage(t1).to_dict("records"))
     trend = reduction_by_order(t1).astype(object)
     summary["order_trend"] = to_jsonable(trend.where(trend.notna(), None).to_dict("records"))
-    made = (slow or {}).get("margin_cost")
-    cost = (margin_design_cost(day_in) if made is None else made).astype(object)
+    cost = margin_design_cost(day_in).astype(object)
     summary["margin_design_cost"] = to_jsonable(cost.where(cost.notna(), None).to_dict("records"))
     atomic_write_json(out_dir / "summary.json", summary)
 
@@ -737,6 +730,7 @@ def process(
 
     t0 = time.perf_counter()
     results, outcomes = with_reference_notes(products.results, outcomes, day_dir.name, ident.model)
+    _start_report_simulations(day, results, ident.model)
     validation = _validate(day_dir, results, ident.model)
     timings["validate"] = time.perf_counter() - t0
     frame = _ReportFrame(
@@ -749,13 +743,13 @@ def process(
 
     t0 = time.perf_counter()
     with folder_syncs_deferred():  # one fsync per folder of the report, not per file
-        day_in, written, slow = _report(
+        day_in, written = _report(
             day, products, outcomes, results, frame, ident.key, resim.out_keys
         )
     day.bar.update(1)
     timings["report"] = time.perf_counter() - t0
 
-    _write_summary(out_dir, day_in, slow)
+    _write_summary(out_dir, day_in)
     written["summary.json"] = ""
     record_outputs(
         out_dir,

@@ -259,7 +259,7 @@ class ForceTracking:
     lag_s: float
 
 
-def _peak_lag(a: np.ndarray, b: np.ndarray, max_lag: int) -> float:
+def peak_lag(a: np.ndarray, b: np.ndarray, max_lag: int) -> float:
     """The lag (samples, sub-sample refined) at which ``b`` best matches ``a`` shifted:
     ``b[n] ~ a[n - lag]``."""
     n = a.size
@@ -297,7 +297,7 @@ def force_tracking(trial: Trial, kin: Kinematics) -> ForceTracking:
     lag = nan
     if np.ptp(c) > 0 and np.ptp(f) > 0:
         max_lag = max(1, round(MAX_LAG_S * fs))
-        lag = _peak_lag(c - c.mean(), f - f.mean(), max_lag) / fs
+        lag = peak_lag(c - c.mean(), f - f.mean(), max_lag) / fs
     return ForceTracking(
         cmd_rms_N=float(np.sqrt(np.mean(c * c))),
         rms_error_N=float(np.sqrt(np.mean((f - c) ** 2))),

@@ -29,6 +29,7 @@ from pipeline.errors import EXIT_OK, EXIT_TRIALS_FAILED, EXIT_USAGE
 from pipeline.run.day import duplicate_ids
 from pipeline.run.executors import PARENT_POLL_S
 from pipeline.run.manifest import MANIFEST
+from tests.builders.outputs import rewrite_trial
 from tests.builders.raw_files import (
     copy_day,
     corrupt_chunk,
@@ -41,39 +42,6 @@ ROOT = Path(__file__).resolve().parents[3]
 
 
 # ------------------------------------------------------------------------- helpers
-
-
-def rewrite_trial(src: Path, dst: Path, **trial_meta: str) -> None:
-    """Copy an MCAP trial file record by record, with ``trial`` metadata changed."""
-    from mcap.reader import make_reader
-    from mcap.writer import CompressionType, Writer
-
-    with open(src, "rb") as f_in, open(dst, "wb") as f_out:
-        reader = make_reader(f_in)
-        header = reader.get_header()
-        summary = reader.get_summary()
-        assert summary is not None
-        w = Writer(f_out, compression=CompressionType.ZSTD)
-        w.start(profile=header.profile, library=header.library)
-        schema_ids = {
-            sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()
-        }
-        channel_ids = {
-            cid: w.register_channel(
-                c.topic, c.message_encoding, schema_ids.get(c.schema_id, 0), dict(c.metadata)
-            )
-            for cid, c in summary.channels.items()
-        }
-        for m in reader.iter_metadata():
-            data = dict(m.metadata)
-            if m.name == "trial":
-                data.update(trial_meta)
-            w.add_metadata(m.name, data)
-        for _, channel, msg in reader.iter_messages(log_time_order=False):
-            w.add_message(
-                channel_ids[channel.id], msg.log_time, msg.data, msg.publish_time, msg.sequence
-            )
-        w.finish()
 
 
 def comparable_summary(path: Path) -> dict[str, Any]:
@@ -277,7 +245,8 @@ def test_changed_trial_reruns_only_what_depends_on_it(
     assert process_day(day, out).from_cache
 
     src = subset_day / "04-el-centro-lqr.mcap"
-    rewrite_trial(src, day / "04-el-centro-lqr.mcap", notes="re-logged")
+    (day / "04-el-centro-lqr.mcap").unlink()  # the writer makes a new file, never overwrites
+    rewrite_trial(src, day / "04-el-centro-lqr.mcap", {"notes": "re-logged"})
     r1 = process_day(day, out)
     assert not r1.from_cache
     assert r1.computed == {
@@ -289,7 +258,8 @@ def test_changed_trial_reruns_only_what_depends_on_it(
     table1 = (processed_subset_day.out_dir / "table1.csv").read_bytes()
     assert (out / "table1.csv").read_bytes() == table1
 
-    rewrite_trial(subset_day / "02-actuator-id.mcap", day / "02-actuator-id.mcap", notes="x")
+    (day / "02-actuator-id.mcap").unlink()
+    rewrite_trial(subset_day / "02-actuator-id.mcap", day / "02-actuator-id.mcap", {"notes": "x"})
     r2 = process_day(day, out)
     assert r2.computed["reconstruct"] == ("02-actuator-id",)
     assert r2.computed["identify"] == (day.name,)  # the model depends on it

@@ -41,7 +41,7 @@ from pipeline.compare.marks import (
     table1_marks,
     topic_cells,
 )
-from pipeline.compare.order_trend import ORDER_TREND_COLUMNS, reduction_by_order
+from pipeline.compare.order_trend import ORDER_TREND_COLUMNS, day_order_trend, reduction_by_order
 from pipeline.compare.peaks import (
     TABLE1_COLUMNS,
     TABLE1_INTERVAL_COLUMNS,
@@ -74,6 +74,7 @@ __all__ = [
     "CellMark",
     "acc_feeds_disp",
     "benchmark_criteria",
+    "day_order_trend",
     "errors_table",
     "find_reference",
     "flag_cells",

@@ -17,11 +17,18 @@ import math
 
 import pandas as pd
 
-from pipeline.compare.peaks import FLAGS_COLUMN, any_marked
-from pipeline.data import FlagKind
+from pipeline.compare.peaks import FLAGS_COLUMN, any_marked, last_day_cached
+from pipeline.compare.tables import table1
+from pipeline.data import DayReportInput, FlagKind
 from pipeline.formats.outputs import parse_cell_flags
 
-__all__ = ["ORDER_TREND_COLUMNS", "UNSTABLE_KINDS", "reduction_by_order", "unstable_marked"]
+__all__ = [
+    "ORDER_TREND_COLUMNS",
+    "UNSTABLE_KINDS",
+    "day_order_trend",
+    "reduction_by_order",
+    "unstable_marked",
+]
 
 #: The columns of :func:`reduction_by_order`.
 ORDER_TREND_COLUMNS: tuple[str, ...] = (
@@ -83,10 +90,6 @@ def _trial_row(
     )
 
 
-#: The last table :func:`reduction_by_order` was asked for (a copy) and its answer.
-_LAST: list[tuple[pd.DataFrame, pd.DataFrame]] = []
-
-
 def reduction_by_order(table1: pd.DataFrame) -> pd.DataFrame:
     """Reductions of the modified bang-bang trials against their order, per block, source
     and floor (the top floor and floor 1), from the day's
@@ -98,18 +101,8 @@ def reduction_by_order(table1: pd.DataFrame) -> pd.DataFrame:
     ``lqr_*`` the block's first LQR trial's (NaN without one); ``unstable`` whether any
     of the trial's cells (either source) is marked :data:`UNSTABLE_KINDS`, ``flagged`` whether the
     row's cells (its floor's reductions, its force) are marked at all. Only blocks with
-    modified trials of two or more orders. The last table's answer is kept (the page,
-    ``order_trend.csv`` and ``summary.json`` ask for the same Table 1): an equal table
-    (:meth:`pandas.DataFrame.equals`: the same columns, dtypes and values) gets a copy.
+    modified trials of two or more orders. A day's is :func:`day_order_trend`.
     """
-    if _LAST and _LAST[0][0].equals(table1):
-        return _LAST[0][1].copy()
-    out = _reduction_by_order(table1)
-    _LAST[:] = [(table1.copy(), out)]
-    return out.copy()
-
-
-def _reduction_by_order(table1: pd.DataFrame) -> pd.DataFrame:
     if table1.empty:
         return pd.DataFrame(columns=list(ORDER_TREND_COLUMNS))
     rows = []
@@ -143,3 +136,11 @@ def _reduction_by_order(table1: pd.DataFrame) -> pd.DataFrame:
     out = pd.DataFrame(rows, columns=list(ORDER_TREND_COLUMNS))
     out["order"] = out["order"].astype("Int64")
     return out
+
+
+@last_day_cached
+def day_order_trend(day: DayReportInput) -> pd.DataFrame:
+    """:func:`reduction_by_order` of the day's Table 1, made once per day (the page,
+    ``order_trend.csv`` and ``summary.json`` all ask:
+    :func:`~pipeline.compare.peaks.last_day_cached`)."""
+    return reduction_by_order(table1(day))

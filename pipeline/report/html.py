@@ -492,7 +492,7 @@ def write_day_report(
     group_marks = compare.repeat_marks(marks, compare.table1_groups(day))
     blocks = table1_layout(t1, control_floor, group_marks, stem_ids)
     notes = table_notes(blocks)
-    trend = compare.reduction_by_order(t1)
+    trend = compare.day_order_trend(day)
     written: list[Path] = []
 
     written += _write_tables(out_dir, {"table1.csv": csv_text(t1),

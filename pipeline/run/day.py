@@ -627,10 +627,10 @@ def _report(
 def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
     """``summary.json``."""
     from pipeline.compare import (
+        day_order_trend,
         margin_design_cost,
         modified_law_advantage,
         propagated_uncertainty,
-        reduction_by_order,
         table1,
     )
     from pipeline.formats.outputs import day_summary
@@ -640,7 +640,7 @@ def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
     if summary["model"]:
         summary["model"]["propagated_uncertainty"] = to_jsonable(propagated_uncertainty(day_in, t1))
     summary["margin_over_lqr"] = to_jsonable(modified_law_advantage(t1).to_dict("records"))
-    trend = reduction_by_order(t1).astype(object)
+    trend = day_order_trend(day_in).astype(object)
     summary["order_trend"] = to_jsonable(trend.where(trend.notna(), None).to_dict("records"))
     cost = margin_design_cost(day_in).astype(object)
     summary["margin_design_cost"] = to_jsonable(cost.where(cost.notna(), None).to_dict("records"))

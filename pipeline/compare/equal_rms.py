@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,7 +29,6 @@ from pipeline.compare.law_zero import (
     resimulated_chain,
 )
 from pipeline.compare.peaks import (
-    StartItems,
     day_job_values,
     earthquake_trials,
     find_reference,
@@ -42,6 +42,9 @@ from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.recorded_controller import command_formulation
 from pipeline.physics.simulate import VelocityChain
 from pipeline.response import response_rows
+
+if TYPE_CHECKING:
+    from pipeline.identify.model_choice import StartItems
 
 log = logging.getLogger(__name__)
 

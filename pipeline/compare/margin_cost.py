@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -45,7 +45,6 @@ from pipeline.compare.law_zero import (
     resimulated_chain,
 )
 from pipeline.compare.peaks import (
-    StartItems,
     day_control_floor,
     day_job_values,
     earthquake_trials,
@@ -63,6 +62,9 @@ from pipeline.physics.design import tune_u_max
 from pipeline.physics.ground_motion import GroundMotion
 from pipeline.physics.recorded_controller import controller_law, design_gain_margin
 from pipeline.physics.simulate import VelocityChain
+
+if TYPE_CHECKING:
+    from pipeline.identify.model_choice import StartItems
 
 __all__ = [
     "ALPHA_XTOL",

@@ -14,16 +14,18 @@ import logging
 import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import pandas as pd
 
 from pipeline.data import G_M_S2, DayReportInput, TrialResult, shown_control_force_N
 from pipeline.formats.outputs import TABLE1_FLAGS_COLUMN
-from pipeline.identify.model_choice import StartItems
 from pipeline.memory import row_selection
 from pipeline.response import j_rms_and_peak, response_rows, response_samples
+
+if TYPE_CHECKING:
+    from pipeline.identify.model_choice import StartItems
 
 log = logging.getLogger(__name__)
 

@@ -25,12 +25,11 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.signal
 
 from pipeline.config import ReconstructConfig
 from pipeline.data import FlagKind, IdentifiedModel, Kinematics, ProcessingStep, QualityFlag, Trial
 from pipeline.reconstruct.signal_checks import GAIN_BAND_LO_HZ, BandGain, band_gain
-from pipeline.reconstruct.signals import fill_nan, lowpass_sos, rms
+from pipeline.reconstruct.signals import fill_nan, lowpass_filtfilt, rms
 from pipeline.response import response_samples
 
 #: The stage's logger (its records keep the name they had as one module).
@@ -50,11 +49,11 @@ def _band_limited(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(d2, a, bad_d, bad_a)``: the second derivative of the band-limited displacement
     and the band-limited acceleration (gaps filled, marked in ``bad_*``)."""
-    sos = lowpass_sos(4, min(fc, 0.45 * fs), fs)
+    design = (4, min(fc, 0.45 * fs), fs)
     d, bad_d = fill_nan(disp)
     a, bad_a = fill_nan(acc)
-    d = scipy.signal.sosfiltfilt(sos, d)
-    a = scipy.signal.sosfiltfilt(sos, a)
+    d = lowpass_filtfilt(d, *design)
+    a = lowpass_filtfilt(a, *design)
     d2 = np.full_like(d, np.nan)
     d2[1:-1] = (d[2:] - 2.0 * d[1:-1] + d[:-2]) * fs * fs
     return d2, a, bad_d, bad_a

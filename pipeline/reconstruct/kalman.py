@@ -556,6 +556,23 @@ def _window_mean(num: np.ndarray, cnt: np.ndarray, where: np.ndarray) -> np.ndar
     return out
 
 
+def window_count(mask: np.ndarray, n_win: int) -> np.ndarray:
+    """How many of the ``n_win`` samples of ``mask`` (bool, 1-D) around each sample are
+    true: ``np.convolve(mask.astype(float), np.ones(n_win), "same")``, the same numbers
+    (whole counts: an integer running sum has no rounding), by differences of one
+    cumulative sum instead of ``n_win`` additions a sample."""
+    mask = np.asarray(mask, dtype=bool)
+    n = mask.size
+    if mask.ndim != 1 or n_win < 1 or n < n_win:
+        return np.convolve(mask.astype(float), np.ones(n_win), "same")
+    # the window of sample i is [i - n_win // 2, i + (n_win - 1) // 2], cut at the ends:
+    # counts[i] = total[i + n_win] - total[i] with the running total padded both sides
+    total = np.zeros(n + n_win, dtype=np.int64)
+    np.cumsum(mask, out=total[n_win // 2 + 1 : n_win // 2 + 1 + n])
+    total[n_win // 2 + 1 + n :] = total[n_win // 2 + n]
+    return np.subtract(total[n_win:], total[:n]).astype(float)
+
+
 def innovation_stats(
     z: np.ndarray,
     result: KalmanResult,
@@ -590,7 +607,7 @@ def innovation_stats(
     np.copyto(nis, 0.0, where=~ok)  # np.where(ok, nis, 0.0)
     num = np.convolve(nis, box, "same")
     del nis
-    cnt = np.convolve(ok.astype(float), box, "same")
+    cnt = window_count(ok, n_win)
     del ok
     win = _window_mean(num, cnt, cnt >= 0.5 * n_win)
     if not np.any(np.isfinite(win)):

@@ -32,17 +32,65 @@ def fill_nan(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return filled, bad
 
 
-def lowpass_sos(order: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
+@functools.lru_cache(maxsize=16)
+def _lowpass_sos_design(order: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
     """The digital Butterworth low-pass ``scipy.signal.butter(order, cutoff_hz,
-    fs=fs_hz, output="sos")`` (bilinear, pre-warped), a copy of the design made once
-    for each ``(order, cutoff_hz, fs_hz)``: every floor of every trial filters with the
-    same few (a design costs about 3 ms, filtering a 20 s channel about 1 ms)."""
-    return _lowpass_sos_design(int(order), float(cutoff_hz), float(fs_hz)).copy()
+    fs=fs_hz, output="sos")`` (bilinear, pre-warped), read-only, made once a design:
+    every floor of every trial filters with the same few (a design costs about 3 ms,
+    filtering a 20 s channel about 1 ms)."""
+    sos = np.asarray(scipy.signal.butter(order, cutoff_hz, fs=fs_hz, output="sos"))
+    sos.flags.writeable = False
+    return sos
 
 
 @functools.lru_cache(maxsize=16)
-def _lowpass_sos_design(order: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
-    return np.asarray(scipy.signal.butter(order, cutoff_hz, fs=fs_hz, output="sos"))
+def _lowpass_sos_zi(order: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
+    """``scipy.signal.sosfilt_zi`` of the design (its step response's steady state per
+    unit input), read-only: one linear solve a section, made once a design instead of
+    once a filtered channel (about 1 ms each)."""
+    zi = np.asarray(scipy.signal.sosfilt_zi(_lowpass_sos_design(order, cutoff_hz, fs_hz)))
+    zi.flags.writeable = False
+    return zi
+
+
+def lowpass_filtfilt(x: np.ndarray, order: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
+    """``scipy.signal.sosfiltfilt(scipy.signal.butter(order, cutoff_hz, fs=fs_hz,
+    output="sos"), x)`` of a 1-D
+    ``x``, to the bit: the same odd extension by ``3 (2 n_sections + 1 - ...)`` samples
+    (scipy's default ``padlen``), the same forward and backward ``sosfilt`` from the
+    same initial conditions, with the design and its ``sosfilt_zi`` made once a design
+    instead of once a call."""
+    key = (int(order), float(cutoff_hz), float(fs_hz))
+    sos, zi = _lowpass_sos_design(*key), _lowpass_sos_zi(*key)
+    x = np.asarray(x)
+    ntaps = 2 * sos.shape[0] + 1 - min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum()))
+    edge = 3 * ntaps
+    if x.ndim != 1 or x.size <= edge:
+        raise ValueError(
+            f"lowpass_filtfilt: x must be 1-D and longer than {edge} samples (the odd "
+            f"extension), got shape {x.shape}"
+        )
+    # scipy.signal's odd_ext, as sosfiltfilt makes it
+    ext = np.concatenate(
+        (2 * x[0:1] - x[edge:0:-1], x, 2 * x[-1:] - x[-2 : -(edge + 2) : -1]), axis=0
+    )
+    sos = sos.copy()  # sosfilt's buffers are writeable ones
+    y, _ = scipy.signal.sosfilt(sos, ext, zi=zi * ext[0:1])
+    y, _ = scipy.signal.sosfilt(sos, y[::-1], zi=zi * y[-1:])
+    return np.asarray(y[::-1][edge:-edge])
+
+
+@functools.lru_cache(maxsize=16)
+def _chain_differentiator(diff_corner_hz: float, fs_hz: float) -> tuple[np.ndarray, ...]:
+    """The chain's band-limited differentiator ``s / (1 + s / w_d)`` by the bilinear
+    transform, ``(b, a, lfilter_zi(b, a))``, read-only, made once a design (scipy's
+    ``bilinear`` costs about 8 ms)."""
+    wd = 2.0 * np.pi * diff_corner_hz
+    b, a = scipy.signal.bilinear([1.0, 0.0], [1.0 / wd, 1.0], fs=fs_hz)
+    out = (np.asarray(b), np.asarray(a), np.asarray(scipy.signal.lfilter_zi(b, a)))
+    for arr in out:
+        arr.flags.writeable = False
+    return out
 
 
 def rms(x: np.ndarray) -> float:
@@ -224,19 +272,17 @@ def chain_velocity(
     if not 0 < lowpass_hz < nyq:
         raise ValueError(f"chain_velocity: lowpass_hz must be in (0, {nyq}), got {lowpass_hz}")
     x, bad = fill_nan(np.asarray(disp_m, dtype=float))
-    sos = lowpass_sos(lowpass_order, lowpass_hz, fs_hz)
+    design = (int(lowpass_order), float(lowpass_hz), float(fs_hz))
     if zero_phase:
-        y = scipy.signal.sosfiltfilt(sos, x)
+        y = lowpass_filtfilt(x, *design)
         v = np.gradient(y, 1.0 / fs_hz)
     else:
         if not diff_corner_hz > 0:
             raise ValueError(f"chain_velocity: diff_corner_hz must be > 0, got {diff_corner_hz}")
-        zi = scipy.signal.sosfilt_zi(sos) * x[0]
-        y, _ = scipy.signal.sosfilt(sos, x, zi=zi)
-        wd = 2.0 * np.pi * diff_corner_hz
-        b, a = scipy.signal.bilinear([1.0, 0.0], [1.0 / wd, 1.0], fs=fs_hz)
-        zi_d = scipy.signal.lfilter_zi(b, a) * y[0]
-        v, _ = scipy.signal.lfilter(b, a, y, zi=zi_d)
+        zi = _lowpass_sos_zi(*design) * x[0]
+        y, _ = scipy.signal.sosfilt(_lowpass_sos_design(*design).copy(), x, zi=zi)
+        b, a, zi_unit = _chain_differentiator(float(diff_corner_hz), float(fs_hz))
+        v, _ = scipy.signal.lfilter(b, a, y, zi=zi_unit * y[0])
     v = np.asarray(v, dtype=float)
     v[bad] = np.nan
     return v

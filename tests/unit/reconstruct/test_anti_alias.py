@@ -21,8 +21,9 @@ from pipeline.reconstruct.channels import TrialChannels, anti_alias_compensated,
 from pipeline.reconstruct.signals import (
     analog_butterworth_response,
     anti_alias_correction,
+    chain_velocity,
     compensate_anti_alias,
-    lowpass_sos,
+    lowpass_filtfilt,
 )
 
 FS = 1000.0
@@ -82,15 +83,35 @@ def test_resimulation_compensates_the_command_as_the_config_says() -> None:
     assert bare.compensation is None and bare.no_metadata and np.array_equal(bare.x, x)
 
 
-def test_lowpass_design_is_scipys_and_each_call_gets_its_own_copy() -> None:
-    """``lowpass_sos`` is ``scipy.signal.butter(..., output="sos")``, designed once: a
-    caller that writes into its copy does not change the next caller's."""
-    first = lowpass_sos(2, 50.0, 1000.0)
-    np.testing.assert_array_equal(first, scipy.signal.butter(2, 50.0, fs=1000.0, output="sos"))
-    first[...] = 0.0
-    np.testing.assert_array_equal(
-        lowpass_sos(2, 50.0, 1000.0), scipy.signal.butter(2, 50.0, fs=1000.0, output="sos")
-    )
+@pytest.mark.parametrize("order, cutoff_hz", [(1, 20.0), (2, 30.0), (3, 12.5), (4, 45.0)])
+def test_lowpass_filtfilt_is_scipys_sosfiltfilt_to_the_bit(order: int, cutoff_hz: float) -> None:
+    """``lowpass_filtfilt`` (the design and its initial conditions made once) gives
+    ``scipy.signal.sosfiltfilt`` of scipy's Butterworth bit for bit, for float64 and
+    float32 samples, on every call (the held design is not written into)."""
+    rng = np.random.default_rng(order)
+    sos = scipy.signal.butter(order, cutoff_hz, fs=FS, output="sos")
+    for n in (100, 4001):
+        for dtype in (np.float64, np.float32):
+            x = rng.standard_normal(n).cumsum().astype(dtype)
+            for _ in range(2):
+                out = lowpass_filtfilt(x, order, cutoff_hz, FS)
+                expected = scipy.signal.sosfiltfilt(sos, x)
+                assert out.dtype == expected.dtype and np.array_equal(out, expected)
+    with pytest.raises(ValueError, match="longer than"):
+        lowpass_filtfilt(np.zeros(5), order, cutoff_hz, FS)
+
+
+def test_causal_chain_is_scipys_filters_to_the_bit() -> None:
+    """The causal chain (held designs) is scipy's ``sosfilt`` from ``sosfilt_zi`` then
+    ``lfilter`` of the bilinear differentiator from ``lfilter_zi``, bit for bit."""
+    x = np.random.default_rng(7).standard_normal(3000).cumsum() * 1e-4
+    sos = scipy.signal.butter(2, 30.0, fs=FS, output="sos")
+    y, _ = scipy.signal.sosfilt(sos, x, zi=scipy.signal.sosfilt_zi(sos) * x[0])
+    wd = 2.0 * np.pi * 100.0
+    b, a = scipy.signal.bilinear([1.0, 0.0], [1.0 / wd, 1.0], fs=FS)
+    v, _ = scipy.signal.lfilter(b, a, y, zi=scipy.signal.lfilter_zi(b, a) * y[0])
+    for _ in range(2):
+        assert np.array_equal(chain_velocity(x, FS, 30.0, 2, 100.0), v)
 
 
 def test_compensation_of_channels_sharing_a_filter_is_each_channels_own() -> None:

@@ -12,7 +12,12 @@ import pytest
 
 from pipeline.data import SAMPLE_DTYPE
 from pipeline.reconstruct import reconstruct
-from pipeline.reconstruct.kalman import InnovationStats, KalmanResult, innovation_stats
+from pipeline.reconstruct.kalman import (
+    InnovationStats,
+    KalmanResult,
+    innovation_stats,
+    window_count,
+)
 from pipeline.reconstruct.trial import as_sample_dtype
 from tests.builders.trials import SyntheticSpec, make_trial_and_truth
 
@@ -62,6 +67,20 @@ def test_innovation_stats_in_place_has_the_direct_formulas_bits(sparse: bool) ->
         a, b = getattr(got, f.name), getattr(want, f.name)
         assert (a == b) or (np.isnan(a) and np.isnan(b)), f.name
     assert got.t_start_s < 4.4 < got.t_end_s  # the burst (4.0-4.4 s) is found
+
+
+@pytest.mark.parametrize("n_win", [1, 2, 3, 4, 499, 500, 501, 4000])
+def test_window_count_is_the_box_convolution(n_win: int) -> None:
+    """The innovation windows' sample counts by one running sum are
+    ``np.convolve(mask, ones(n_win), "same")``, bit for bit, windows of either parity,
+    masks shorter than the window and all true or all false included."""
+    rng = np.random.default_rng(n_win)
+    for n in (1, 3, 999, 1000, 7001):
+        for p in (0.0, 0.3, 0.97, 1.0):
+            mask = rng.random(n) < p
+            want = np.convolve(mask.astype(float), np.ones(n_win), "same")
+            got = window_count(mask, n_win)
+            assert got.dtype == want.dtype and np.array_equal(got, want), (n, p)
 
 
 def _estimates(kin):  # type: ignore[no-untyped-def]

@@ -287,10 +287,11 @@ def _block_covariances(
 
 
 @njit(cache=True, inline="always")
-def _rts_step(k, Pf, jf, Pp, jp, Ps, xf, xs, xpk1, F, M, X, C, D, tmp):  # pragma: no cover
+def _rts_step(k, Pf, jf, Pp, jp, xf, xs, xpk1, F, M, X, C):  # pragma: no cover
     """One smoother step: ``C = P_{k|k} F^T P_{k+1|k}^{-1}`` (``P_{k+1|k}^T C^T = F
-    P_{k|k}^T`` solved by Gaussian elimination with partial pivoting), ``xs[k]`` and
-    ``Ps`` in place (``P_{k+1|N}`` -> ``P_{k|N}``)."""
+    P_{k|k}^T`` solved by Gaussian elimination with partial pivoting) and ``xs[k]`` in
+    place. The smoothed covariance ``P_{k|N}`` is not computed: the means do not read
+    it and nothing keeps it."""
     n = STATES
     for i in range(n):
         for j in range(n):
@@ -335,13 +336,6 @@ def _rts_step(k, Pf, jf, Pp, jp, Ps, xf, xs, xpk1, F, M, X, C, D, tmp):  # pragm
         for j in range(n):
             s += C[i, j] * (xs[k + 1, j] - xpk1[j])
         xs[k, i] = xf[k, i] + s
-    for i in range(n):
-        for j in range(n):
-            D[i, j] = Ps[i, j] - Pp[jp, i, j]
-    _sandwich(C, D, tmp, D)
-    for i in range(n):
-        for j in range(n):
-            Ps[i, j] = Pf[jf, i, j] + D[i, j]
 
 
 @njit(cache=True)
@@ -355,31 +349,21 @@ def _rts_backward(
     xs = xf if in_place else xf.copy()
     Pf = np.empty((block, n, n))
     Pp = np.empty((block + 1, n, n))
-    Ps = np.empty((n, n))
     xpk1 = np.empty(n)
     M = np.empty((n, n))
     X = np.empty((n, n))
     C = np.empty((n, n))
-    D = np.empty((n, n))
-    tmp = np.empty((n, n))
     n_blocks = (N + block - 1) // block
-    started = False
     for b in range(n_blocks - 1, -1, -1):
         k0 = b * block
         k1 = min(k0 + block, N)
         _block_covariances(k0, k1, checkpoints[b], z, u, F, H, R, Q, Qu, gap_var, Pf, Pp)
-        if not started:  # P_{N-1|N} = P_{N-1|N-1}
-            for i in range(n):
-                for j in range(n):
-                    Ps[i, j] = Pf[k1 - 1 - k0, i, j]
-            started = True
-            k_top = k1 - 2
-        else:
-            k_top = k1 - 1
+        # x_{N-1|N} = x_{N-1|N-1}: the last block starts one step lower
+        k_top = k1 - 2 if b == n_blocks - 1 else k1 - 1
         for k in range(k_top, k0 - 1, -1):
             # P_{k+1|k}: in this block, or the next block's checkpoint (Pp[k1 - k0])
             _x_predict(xf, k, k + 1, u, F, B, xpk1)  # x_{k+1|k}, from the filtered mean
-            _rts_step(k, Pf, k - k0, Pp, k + 1 - k0, Ps, xf, xs, xpk1, F, M, X, C, D, tmp)
+            _rts_step(k, Pf, k - k0, Pp, k + 1 - k0, xf, xs, xpk1, F, M, X, C)
     return xs
 
 

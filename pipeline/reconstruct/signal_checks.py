@@ -290,7 +290,10 @@ def glitch_repair(
     empty = np.zeros(0, dtype=int)
     if bound <= 0.0:
         return GlitchResult(x, empty, bound, float("nan"))
-    d2_ok = np.where(good & np.roll(good, 1) & np.roll(good, -1), np.abs(d2), 0.0)
+    if good.all():  # every second difference reads good samples (the common case)
+        d2_ok = np.abs(d2)
+    else:
+        d2_ok = np.where(good & np.roll(good, 1) & np.roll(good, -1), np.abs(d2), 0.0)
     d2_ok[[0, -1]] = 0.0
     max_ratio = float(d2_ok.max() / bound)
     if max_ratio <= 1.0:
@@ -414,21 +417,39 @@ def mains_lines(x: np.ndarray, fs_hz: float) -> list[MainsLine]:
     p = welch_power(spectra, nper)
     df = float(f[1] - f[0])
     out = []
+    for f0, line, side in _line_bins(nper, float(fs_hz)):
+        floor = float(np.median(p[side]))
+        power = float(np.sum(np.maximum(p[line] - floor, 0.0)) * df)
+        ratio = float(np.max(p[line]) / floor) if floor > 0 else float("inf")
+        out.append(MainsLine(f0, math.sqrt(power), ratio))
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _line_bins(nperseg: int, fs_hz: float) -> tuple[tuple[float, np.ndarray, np.ndarray], ...]:
+    """The lines :func:`mains_lines` checks on the ``nperseg``-sample Welch bins at
+    ``fs_hz``, in order: ``(f0, the line's bins, its floor's bins)`` (read-only
+    indices), a line without a bin or with fewer than 3 floor bins left out. The floor
+    bins lie 3-10 Hz either side, none within 1.5 bins of any line. Made once a
+    segment length (every channel of a trial has the same)."""
+    f = _welch_frame(nperseg, fs_hz).f
+    df = float(f[1] - f[0])
+    near_a_line = np.any([np.abs(f - o) <= 1.5 * df for o in _all_lines(fs_hz)], axis=0)
+    out = []
     for base in MAINS_HZ:
         for h in range(1, MAINS_HARMONICS + 1):
             f0 = base * h
             if f0 > 0.45 * fs_hz:
                 continue
             line = np.abs(f - f0) <= 1.5 * df
-            side = (np.abs(f - f0) >= 3.0) & (np.abs(f - f0) <= 10.0)
-            side &= ~np.any([np.abs(f - o) <= 1.5 * df for o in _all_lines(fs_hz)], axis=0)
+            side = (np.abs(f - f0) >= 3.0) & (np.abs(f - f0) <= 10.0) & ~near_a_line
             if not line.any() or side.sum() < 3:
                 continue
-            floor = float(np.median(p[side]))
-            power = float(np.sum(np.maximum(p[line] - floor, 0.0)) * df)
-            ratio = float(np.max(p[line]) / floor) if floor > 0 else float("inf")
-            out.append(MainsLine(f0, math.sqrt(power), ratio))
-    return out
+            bins = (np.flatnonzero(line), np.flatnonzero(side))
+            for b in bins:
+                b.flags.writeable = False
+            out.append((f0, *bins))
+    return tuple(out)
 
 
 def _all_lines(fs_hz: float) -> list[float]:

@@ -154,6 +154,27 @@ def _stream(buf: bytes | memoryview) -> ReadDataStream:
     return ReadDataStream(io.BytesIO(bytes(buf)))
 
 
+#: Channel records parsed in this process, by their bytes (:func:`_channel_record`);
+#: emptied when it holds this many.
+_CHANNELS_KEPT = 4096
+_CHANNELS_BY_BYTES: dict[bytes, McapChannel] = {}
+
+
+def _channel_record(body: bytes) -> McapChannel:
+    """The channel record ``body`` (its bytes after the opcode and length) parsed by
+    :meth:`mcap.records.Channel.read`, once a process for the same bytes: a writer
+    repeats every channel record in every chunk and in the summary section, and a
+    day's trials repeat one another's (the parsed records are not changed by anyone:
+    the ingest copies what it keeps out of them). Raises as ``Channel.read`` does."""
+    ch = _CHANNELS_BY_BYTES.get(body)
+    if ch is None:
+        ch = McapChannel.read(_stream(body))
+        if len(_CHANNELS_BY_BYTES) >= _CHANNELS_KEPT:
+            _CHANNELS_BY_BYTES.clear()
+        _CHANNELS_BY_BYTES[body] = ch
+    return ch
+
+
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
     if compression == "":
         return data
@@ -168,17 +189,10 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     raise ValueError(f"unsupported chunk compression {compression!r}")
 
 
-def _split_records(
-    buf: bytes,
-    channels: dict[int, McapChannel],
-    messages: _Index,
-    parsed: dict[bytes, McapChannel] | None = None,
-) -> None:
-    """Parse the records inside a decompressed chunk: channel records into ``channels``,
-    messages into ``messages[channel_id] = (log_times, starts, ends)``, where the
-    payload of a message is ``buf[start:end]``. ``parsed``: the channel records parsed
-    already, by their bytes (a writer repeats every channel record in every chunk: each
-    distinct one is parsed once a file)."""
+def _split_records(buf: bytes, channels: dict[int, McapChannel], messages: _Index) -> None:
+    """Parse the records inside a decompressed chunk: channel records into ``channels``
+    (:func:`_channel_record`), messages into ``messages[channel_id] = (log_times,
+    starts, ends)``, where the payload of a message is ``buf[start:end]``."""
     unpack = struct.unpack_from
     off, n = 0, len(buf)
     n23 = n - 23
@@ -207,23 +221,18 @@ def _split_records(
             lists[1].append(off + 31)
             lists[2].append(e)
         elif op == 0x04:
-            body = bytes(buf[off + 9 : e])
-            ch = parsed.get(body) if parsed is not None else None
-            if ch is None:
-                ch = McapChannel.read(_stream(body))
-                if parsed is not None:
-                    parsed[body] = ch
+            ch = _channel_record(bytes(buf[off + 9 : e]))
             channels[ch.id] = ch
         off = e
 
 
 def _read_chunk(
-    record: bytes, off: int, parsed: dict[bytes, McapChannel] | None = None
+    record: bytes, off: int
 ) -> tuple[dict[int, McapChannel], bytes, _Index] | _OpenBadChunk:
     """The channels, decompressed records and messages (in those records) of the chunk
     record starting at byte ``off``, or the bad chunk if it fails decompression, its
-    size or CRC check, or record parsing (``parsed``: :func:`_split_records`').
-    A chunk record that cannot be parsed at all raises (a bad record)."""
+    size or CRC check, or record parsing. A chunk record that cannot be parsed at all
+    raises (a bad record)."""
     chunk = McapChunk.read(_stream(record))
     try:
         raw = _decompress(chunk.compression, chunk.data, chunk.uncompressed_size)
@@ -233,7 +242,7 @@ def _read_chunk(
             raise ValueError("CRC mismatch")
         chans: dict[int, McapChannel] = {}
         msgs: _Index = {}
-        _split_records(raw, chans, msgs, parsed)
+        _split_records(raw, chans, msgs)
     except Exception as exc:
         return _OpenBadChunk(
             off,
@@ -292,7 +301,6 @@ def scan_file(path: Path, data: bytes | mmap.mmap) -> FileScan:
     unpack = struct.unpack_from
     off = 8
     last_bad: _OpenBadChunk | None = None
-    parsed: dict[bytes, McapChannel] = {}  # channel records by their bytes
     while True:
         end_problem = _end_of_records(data, off)
         if end_problem is not None:
@@ -305,7 +313,7 @@ def scan_file(path: Path, data: bytes | mmap.mmap) -> FileScan:
             last_bad = None
         try:
             if op == Opcode.CHUNK:
-                read = _read_chunk(data[b:e], off, parsed)
+                read = _read_chunk(data[b:e], off)
                 if isinstance(read, _OpenBadChunk):
                     last_bad = read
                     bad_chunks.append(last_bad)
@@ -322,7 +330,7 @@ def scan_file(path: Path, data: bytes | mmap.mmap) -> FileScan:
                 else:
                     metadata[md.name] = dict(md.metadata)
             elif op == Opcode.CHANNEL:
-                ch = McapChannel.read(_stream(data[b:e]))
+                ch = _channel_record(bytes(data[b:e]))
                 (summary_channels if data_end else channels)[ch.id] = ch
             elif op == Opcode.MESSAGE and not data_end:
                 record = data[off:e]

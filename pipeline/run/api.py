@@ -39,7 +39,8 @@ class DayResult:
     ``computed`` names, per stage (``reconstruct`` = ingest + reconstruct, ``identify``,
     ``resimulate``), the trials this run computed rather than took from the cache.
     ``timings_s``: ``total`` (s, from the call), ``workers`` (making the executor:
-    importing the stage modules and starting local workers) and the day's phases
+    importing the first stages' modules and starting local workers; the other stage
+    modules are imported while they ingest) and the day's phases
     (:class:`pipeline.run.day.DayRun`); an unchanged day only ``total``.
     """
 
@@ -147,10 +148,18 @@ def _executor(
         yield executor
         return
     from pipeline.run.executors import make_executor
-    from pipeline.run.jobs import STAGE_MODULES
+    from pipeline.run.jobs import FIRST_STAGE_MODULES, STAGE_MODULES
 
-    with make_executor(jobs, scheduler, preload=STAGE_MODULES, days=[day_dir]) as ex:
+    later = (*(m for m in STAGE_MODULES if m not in FIRST_STAGE_MODULES), *_MAIN_MODULES)
+    with make_executor(
+        jobs, scheduler, preload=FIRST_STAGE_MODULES, days=[day_dir], later_modules=later
+    ) as ex:
         yield ex
+
+
+#: What this process alone imports during a day's run (after the stage modules): with
+#: local workers, imported while they ingest (:func:`_executor`).
+_MAIN_MODULES = ("pipeline.loop_health", "pipeline.validate", "pandas.io.formats.csvs")
 
 
 def _absolute_config(

@@ -9,8 +9,10 @@ serial executor runs the items when ``results`` is called).
 
 Local processes are forked (POSIX): workers inherit the imported modules and the
 logging set-up, and are started when the executor is made, before the main process
-starts threads of its own. A local worker exits by itself within
-:data:`PARENT_POLL_S` when the main process dies without closing the pool (SIGKILL).
+starts threads of its own (with ``later_modules``, forked again once this process has
+imported those in a thread meanwhile, the thread and the first workers done). A local
+worker exits by itself within :data:`PARENT_POLL_S` when the main process dies without
+closing the pool (SIGKILL).
 On Dask the workers must see the raw and output folders at the same absolute paths as
 the client (a shared file system, mounted alike), and have the package installed: the
 callers send absolute paths only (:func:`pipeline.run.folders.absolute`), and
@@ -233,23 +235,76 @@ def _worker_init(parent_pid: int) -> None:
 
 
 class ProcessExecutor(_MapByStart):
-    """Local worker processes (``--jobs N``)."""
+    """Local worker processes (``--jobs N``).
 
-    def __init__(self, pool: ProcessPoolExecutor, jobs: int) -> None:
+    Made with ``later`` (:class:`_LaterImports`, under way in this process), the first
+    workers are forked before those imports; the first :meth:`start` after the first
+    workers have finished all their work waits for the imports, closes those workers and
+    forks new ones, which start with the modules loaded (:func:`make_executor`)."""
+
+    def __init__(
+        self,
+        pool: ProcessPoolExecutor,
+        jobs: int,
+        fork: Callable[[], ProcessPoolExecutor] | None = None,
+        later: _LaterImports | None = None,
+    ) -> None:
         self.pool = pool
         self.jobs = jobs
         self.name = f"processes:{jobs}"
+        self._fork = fork
+        self._later = later
+        self._submitted: list[Future[Any]] = []  # the first workers' work
+        self._any_work = False  # work submitted to the first workers
+
+    def _pool_for_next_work(self) -> ProcessPoolExecutor:
+        """The pool to submit to: a fresh one once the later imports are wanted and the
+        first workers are idle (forked with no other thread of this process alive)."""
+        if self._later is None or self._fork is None:
+            return self.pool
+        self._submitted = [f for f in self._submitted if not f.done()]
+        if self._submitted or not self._any_work:  # the first work, or it is running
+            return self.pool
+        t0 = time.perf_counter()
+        self._later.wait()
+        t1 = time.perf_counter()
+        self._later = None
+        self.pool.shutdown(wait=True)
+        self.pool = self._fork()
+        log.debug(
+            "workers forked again with the later imports (waited %.3f s for them, %.3f s "
+            "to close and fork)",
+            t1 - t0,
+            time.perf_counter() - t1,
+        )
+        return self.pool
 
     def start(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Pending:
+        pool = self._pool_for_next_work()
         futures = []
         for item in items:
             try:
-                futures.append(self.pool.submit(_call, fn, item))
+                futures.append(pool.submit(_call, fn, item))
             except Exception as exc:  # the pool broke earlier
                 f: Future[Any] = Future()
                 f.set_result(_lost(exc))
                 futures.append(f)
+        if self._later is not None:
+            self._submitted.extend(futures)
+            self._any_work = self._any_work or bool(futures)
         return _PoolPending(futures)
+
+    def close(self) -> None:
+        """Wait for the later imports (if any), then shut the workers down."""
+        if self._later is not None:
+            self._later.wait()
+            self._later = None
+        self.pool.shutdown(wait=True)
+
+    def terminate(self) -> None:
+        """Stop the workers at once (Ctrl-C, SIGTERM)."""
+        for proc in list(getattr(self.pool, "_processes", {}).values()):
+            proc.terminate()
 
 
 @dataclass
@@ -426,18 +481,52 @@ def preload_for_workers(modules: Sequence[str]) -> None:
             cpu_target.target_context.refresh()
 
 
+class _LaterImports:
+    """Modules imported in a background thread of this process (:func:`long_lived_imports`),
+    started at once; :meth:`wait` joins it.
+
+    An import that fails here is left to fail again, with its own traceback, where the
+    code that needs the module imports it (a failed import leaves no module behind)."""
+
+    def __init__(self, modules: Sequence[str]) -> None:
+        self.modules = tuple(modules)
+        self._thread = threading.Thread(target=self._run, name="later-imports", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import importlib
+
+        with long_lived_imports():
+            for name in self.modules:
+                try:
+                    importlib.import_module(name)
+                except Exception as exc:  # the module's user imports it again, and fails
+                    log.debug("importing %s in the background failed: %s", name, exc)
+
+    def wait(self) -> None:
+        """Wait until the imports are done."""
+        self._thread.join()
+
+
 @contextmanager
 def make_executor(
     jobs: int = 1,
     scheduler: str | None = None,
     preload: Sequence[str] = (),
     days: Sequence[Path] = (),
+    later_modules: Sequence[str] = (),
 ) -> Iterator[Executor]:
     """An executor for ``--jobs`` / ``--scheduler``; closed on exit.
 
     ``preload``: modules imported in this process before local workers are forked,
     so every worker starts with them (instead of importing them on first use;
     :func:`preload_for_workers`).
+    ``later_modules``: modules the work needs after its first part, imported in this
+    process by a background thread (:class:`_LaterImports`) while the local workers,
+    forked with ``preload`` alone, run that first part; the first submission after they
+    have finished it waits for the imports and forks new workers with them (the first
+    ones closed). Both cores are then busy while this process imports the rest, and
+    every module is still imported once. Ignored serially and on a cluster.
     ``days``: the (absolute) day folders the work reads; on a cluster, every worker
     must list their ``.mcap`` files as this process does before any work is sent
     (:meth:`DaskExecutor.check_days`). Local workers share this process's view.
@@ -472,20 +561,28 @@ def make_executor(
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
     if ctx is not None:
         preload_for_workers(preload)
-    with ProcessPoolExecutor(
-        max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
-    ) as pool:
+
+    def fork() -> ProcessPoolExecutor:
+        pool = ProcessPoolExecutor(
+            max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+        )
         # start every worker now (a fork context forks them all at the first submission),
-        # while this process has no threads of its own yet; not waited for: this process
+        # while this process has no threads of its own; not waited for: this process
         # goes on while the workers run their initializer
         for _ in range(jobs):
             pool.submit(_noop, None)
-        try:
-            yield ProcessExecutor(pool, jobs)
-        except KeyboardInterrupt:  # SIGTERM too: the workers stop as after Ctrl-C
-            for proc in list(getattr(pool, "_processes", {}).values()):
-                proc.terminate()
-            raise
+        return pool
+
+    pool = fork()
+    later = _LaterImports(later_modules) if ctx is not None and later_modules else None
+    local = ProcessExecutor(pool, jobs, fork if later is not None else None, later)
+    try:
+        yield local
+    except KeyboardInterrupt:  # SIGTERM too: the workers stop as after Ctrl-C
+        local.terminate()
+        raise
+    finally:
+        local.close()
 
 
 def chunks(items: Iterable[T], n: int) -> list[list[T]]:

@@ -42,6 +42,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "FIRST_STAGE_MODULES",
     "STAGE_MODULES",
     "ReconstructJob",
     "ReconstructedTrial",
@@ -73,6 +74,11 @@ STAGE_MODULES = (
     "pyarrow.parquet",
     "pyarrow.pandas_compat",
 )
+
+#: Of :data:`STAGE_MODULES`, those of a day's first work, ingest and reconstruction:
+#: a day's local workers are forked with these, the others imported meanwhile
+#: (:func:`pipeline.run.executors.make_executor`'s ``later_modules``).
+FIRST_STAGE_MODULES = ("pipeline.ingest.trial", "pipeline.reconstruct.trial")
 
 
 # ------------------------------------------------------------- ingest + reconstruct

@@ -162,12 +162,66 @@ def test_local_workers_start_with_the_preloads_and_numbas_target_ready(tmp_path:
     # a fresh interpreter: the workers' first compiled call imports none of numba's
     # registrations (its target initialised once before the fork, not in every worker:
     # ~0.2 s each)
-    script = tmp_path / "start.py"
-    script.write_text(_WORKER_START, encoding="utf-8")
+    assert _fresh_interpreter(tmp_path, _WORKER_START) == "[(2, []), (3, [])]"
+
+
+def _fresh_interpreter(tmp_path: Path, script: str, **modules: str) -> str:
+    """The standard output (stripped) of ``script`` run by a fresh interpreter, with
+    ``tmp_path`` (holding ``modules``: name -> source) as its first argument."""
+    for name, source in modules.items():
+        (tmp_path / f"{name}.py").write_text(source, encoding="utf-8")
+    path = tmp_path / "script.py"
+    path.write_text(script, encoding="utf-8")
     done = subprocess.run(
-        [sys.executable, str(script)], capture_output=True, text=True, check=True, timeout=300
+        [sys.executable, str(path), str(tmp_path)],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=300,
     )
-    assert done.stdout.strip() == "[(2, []), (3, [])]"
+    return done.stdout.strip()
+
+
+_LATER = """
+import os
+import sys
+import time
+
+sys.path.insert(0, sys.argv[1])
+from pipeline.run.executors import make_executor
+
+
+def seen(seconds):
+    time.sleep(seconds)
+    return os.getpid(), "sp_later_module" in sys.modules
+
+
+if __name__ == "__main__":
+    later = ["sp_no_such_module", "sp_later_module"]
+    with make_executor(2, preload=["json"], later_modules=later) as ex:
+        running = ex.start(seen, [0.5, 0.5])
+        meanwhile = ex.start(seen, [0.0])  # the first work still runs: the same workers
+        first = running.results() + meanwhile.results()
+        second = ex.map(seen, [0.0, 0.0, 0.0, 0.0])
+    pids = [{o.value[0] for o in outs} for outs in (first, second)]
+    print(
+        [o.value[1] for o in first],
+        [o.value[1] for o in second],
+        not pids[0] & pids[1],
+        "sp_later_module" in sys.modules,
+    )
+"""
+
+
+def test_later_modules_are_imported_meanwhile_and_the_next_workers_start_with_them(
+    tmp_path: Path,
+) -> None:
+    # a fresh interpreter: the first workers are forked before the later import and do
+    # not have it, nor does work submitted while theirs runs; the next submission once
+    # they are idle forks new workers (other pids) that do; an import that fails in the
+    # background stops nothing
+    out = _fresh_interpreter(tmp_path, _LATER, sp_later_module="VALUE = 1\n")
+    assert out == "[False, False, False] [True, True, True, True] True True"
 
 
 _LONG_LIVED = """
@@ -195,12 +249,8 @@ def test_long_lived_imports_collect_nothing_and_freeze_only_what_they_imported(
     tmp_path: Path,
 ) -> None:
     # in a fresh interpreter: freezing every live object is not for a test session
-    (tmp_path / "sp_fresh_module.py").write_text("TABLE = [[i] for i in range(1000)]\n")
-    script = tmp_path / "long_lived.py"
-    script.write_text(_LONG_LIVED, encoding="utf-8")
-    done = subprocess.run(
-        [sys.executable, str(script), str(tmp_path)], capture_output=True, text=True, check=True
-    )
+    table = "TABLE = [[i] for i in range(1000)]\n"
+    out = _fresh_interpreter(tmp_path, _LONG_LIVED, sp_fresh_module=table)
     # off inside; nothing imported: on again, nothing frozen; the module's 1000 lists
     # frozen; a caller's disabled collector stays disabled
-    assert done.stdout.strip() == "False (True, 0) (True, True) False"
+    assert out == "False (True, 0) (True, True) False"

@@ -9,7 +9,8 @@ each time, so interpreter start-up and imports count):
 * the phases of this code's cold runs, from the run's own timing records
   (``shaketable run --timings FILE``, :attr:`pipeline.run.api.DayResult.timings_s`):
   start-up (interpreter and the imports before the run: the wall time minus the run's
-  ``total``), workers (importing the stage modules and forking the local workers),
+  ``total``), workers (importing the first stages' modules and forking the local
+  workers; the other stage modules are imported while they ingest),
   ingest, reconstruct, identify, resimulate, loop health, validate, report, and the
   rest of the run (hashing the inputs, summary and manifest); medians over the
   repeats and their shares of the median wall time. With ``--jobs N`` ingest and
@@ -24,6 +25,13 @@ each time, so interpreter start-up and imports count):
   with its own venv, processing its own committed day, e.g. ``git worktree add
   ../base-e61 e61b162``) and any number of ``--also NAME PY DAY``. Code whose CLI
   has no ``--timings`` gets wall and CPU times only;
+* the package's bytecode alike for every code (``--bytecode``): by default each code's
+  ``pipeline/`` is compiled first (``python -m compileall``, as the README's set-up
+  does), so that no run compiles the package's ~150 modules from source (0.2-0.3 s of
+  CPU in the main process where ``PYTHONDONTWRITEBYTECODE`` is set, as on the lab's
+  shared machine; elsewhere the first run writes the ``.pyc`` files); ``as-is`` leaves
+  every checkout as it is (a read-only baseline) and prints how many ``.pyc`` files
+  each has;
 * with ``--multi-day``, 1, 2 and 4 generated days (``pipeline.lab.day.build_day`` with
   other seeds, built once) with ``--jobs 1`` and ``--jobs 2``, cold: linearity in
   days and the ``--jobs 2`` speed-up.
@@ -36,7 +44,7 @@ Usage::
         [--baseline-python ../base-e61/.venv/bin/python
          --baseline-day ../base-e61/raw/2026-12-12 --baseline-name e61b162]
         [--also main ../main/.venv/bin/python ../main/raw/2026-12-12]
-        [--plots-off] [--multi-day [--days-dir DIR]]
+        [--plots-off] [--multi-day [--days-dir DIR]] [--bytecode compiled|as-is]
 """
 
 from __future__ import annotations
@@ -62,7 +70,7 @@ SEEDS = (101, 202, 303, 404)
 #: The phases printed, in run order: (label, key of ``DayResult.timings_s``).
 PHASES = (
     ("start-up (interpreter, imports)", "startup"),
-    ("workers (stage imports, fork)", "workers"),
+    ("workers (first imports, fork)", "workers"),
     ("ingest", "ingest"),
     ("reconstruct", "reconstruct"),
     ("identify", "identify"),
@@ -109,6 +117,33 @@ class Runs:
 
 def _env() -> dict[str, str]:
     return {**os.environ, "RERUN_ANALYTICS": "0"}
+
+
+def bytecode(code: Code, compile_first: bool) -> str:
+    """Compile ``code``'s package to bytecode first (``compile_first``), and say how many
+    of its modules have a ``.pyc`` file of this Python's version."""
+    package = code.root / "pipeline"
+    if compile_first:
+        done = subprocess.run(
+            [str(code.python), "-m", "compileall", "-q", str(package)],
+            capture_output=True,
+            text=True,
+            env=_env(),
+        )
+        if done.returncode != 0:
+            raise RuntimeError(
+                f"cannot compile {package} (read-only? run with --bytecode as-is): "
+                f"{(done.stdout + done.stderr)[-500:]}"
+            )
+    tag = subprocess.run(
+        [str(code.python), "-c", "import sys; print(sys.implementation.cache_tag)"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    sources = list(package.rglob("*.py"))
+    compiled = sum((p.parent / "__pycache__" / f"{p.stem}.{tag}.pyc").is_file() for p in sources)
+    return f"{compiled} of {len(sources)} modules compiled"
 
 
 def _children_cpu_s() -> float:
@@ -294,6 +329,12 @@ def main() -> None:
     ap.add_argument("--plots-off", action="store_true", help="also this code with plots off")
     ap.add_argument("--multi-day", action="store_true", help="also 1, 2 and 4 generated days")
     ap.add_argument("--days-dir", type=Path, default=None, help="keep generated days here")
+    ap.add_argument(
+        "--bytecode",
+        choices=["compiled", "as-is"],
+        default="compiled",
+        help="compile every code's package first (default), or leave the checkouts as they are",
+    )
     args = ap.parse_args()
     if (args.baseline_python is None) != (args.baseline_day is None):
         ap.error("give --baseline-python and --baseline-day together")
@@ -303,7 +344,8 @@ def main() -> None:
         codes.append(Code.of(args.baseline_name, args.baseline_python, args.baseline_day))
     codes += [Code.of(n, Path(py), Path(d)) for n, py, d in args.also]
     for c in codes:
-        print(f"  {c.name}: {c.python} in {c.root}, day {c.day}, timings: {c.timings}")
+        compiled = bytecode(c, args.bytecode == "compiled")
+        print(f"  {c.name}: {c.python} in {c.root}, day {c.day}, timings: {c.timings}, {compiled}")
     work = Path(tempfile.mkdtemp(prefix="bench_day_"))
     try:
         runs = side_by_side(codes, args.jobs, args.repeats, work, args.plots_off)

@@ -78,6 +78,7 @@ log = logging.getLogger(__name__)
 __all__ = [
     "DEFAULT_ENERGY_WEIGHT",
     "FORCE_STATISTICS",
+    "KEPT_RUN_BYTES",
     "WEIGHTS",
     "DesignCase",
     "LawSpec",
@@ -195,6 +196,10 @@ class DesignCase:
     actuator: ActuatorDynamics = field(default_factory=ActuatorDynamics)
     duration_s: float | None = None
     velocity_chain: VelocityChain | None = None
+    #: The case's latest runs by law (:meth:`run`), newest last.
+    _runs: dict[tuple[object, ...], SimulationResult] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     @property
     def law_model(self) -> StructuralModel:
@@ -202,7 +207,26 @@ class DesignCase:
         ``model`` itself."""
         return self.model
 
-    def run(self, law: ControlLaw):  # -> SimulationResult
+    def run(self, law: ControlLaw) -> SimulationResult:
+        """The case's simulation under ``law`` (:meth:`simulate`), kept for the case's
+        next runs of an equal law (the searches ask again for their brackets' ends and
+        their answers, the designs for the uncontrolled run): the same result, without
+        simulating again. The latest runs are kept, up to :data:`KEPT_RUN_BYTES`."""
+        key = _law_key(law)
+        if key is None:
+            return self.simulate(law)
+        result = self._runs.pop(key, None)
+        if result is None:
+            result = self.simulate(law)
+        self._runs[key] = result
+        kept = sum(_result_bytes(r) for r in self._runs.values())
+        while len(self._runs) > 1 and kept > KEPT_RUN_BYTES:
+            kept -= _result_bytes(self._runs.pop(next(iter(self._runs))))
+        return result
+
+    def simulate(self, law: ControlLaw) -> SimulationResult:
+        """The case's record simulated under ``law`` (the frame with its actuator, the
+        velocities read through the case's chain where it has one)."""
         if self.velocity_chain is None:
             return simulate(
                 self.model,
@@ -219,6 +243,33 @@ class DesignCase:
         return result_from_loop(plant, res)
 
 
+#: The bytes of the latest runs a design case keeps (:meth:`DesignCase.run`; the
+#: newest is kept whatever its size).
+KEPT_RUN_BYTES = 64 << 20
+
+
+def _law_key(law: ControlLaw) -> tuple[object, ...] | None:
+    """What tells a law's simulations apart: its class and fields (arrays by dtype,
+    shape and bytes); None for a law that is not a dataclass (not kept)."""
+    if not dataclasses.is_dataclass(law):
+        return None
+    key: list[object] = [type(law)]
+    for f in dataclasses.fields(law):
+        v = getattr(law, f.name)
+        if isinstance(v, np.ndarray):
+            v = (v.dtype.str, v.shape, v.tobytes())
+        key.append(v)
+    try:
+        hash(tuple(key))
+    except TypeError:
+        return None
+    return tuple(key)
+
+
+def _result_bytes(r: SimulationResult) -> int:
+    return sum(int(a.nbytes) for a in vars(r).values() if isinstance(a, np.ndarray))
+
+
 def _read_through_chain(plant: LoopPlant, vc: VelocityChain) -> LoopPlant:
     """``plant`` with its velocities read through the analog chain ``vc``."""
     return with_analog_velocity(plant, lowpass_hz=vc.lowpass_hz, lowpass_order=vc.lowpass_order,
@@ -230,7 +281,7 @@ class TendonDesignCase(DesignCase):
     """A design case whose runs go through a tendon rig.
 
     ``model`` stays the frame; the laws are designed on :attr:`law_model` (the frame, or
-    the braced structure under the paper's ``command_formulation``); :meth:`run`
+    the braced structure under the paper's ``command_formulation``); :meth:`simulate`
     simulates ``tendon_plant(model, k_h, k_cmd, actuator, command_formulation)`` and
     reports the force the law applies.
     ``command_stiffness_N_per_m`` (k_cmd) is the stiffness the controller divides by,
@@ -251,7 +302,7 @@ class TendonDesignCase(DesignCase):
             return self.model.with_stiffness_added(self.tendon_horizontal_stiffness_N_per_m)
         return self.model
 
-    def run(self, law: ControlLaw) -> SimulationResult:
+    def simulate(self, law: ControlLaw) -> SimulationResult:
         """The tendon loop's run; its ``control_force_N`` is the force the law applies:
         the tendon force ``k_h (x_a - x_c)`` (brace-cancelling), or the piston's
         ``k_h x_a`` (the paper's formulation: "the control force was obtained from
@@ -361,11 +412,26 @@ FORCE_STATISTICS: dict[str, Callable[[DesignCase, ControlLaw], float]] = {
 }
 
 
+def _evaluated_once(f: Callable[[float], float]) -> Callable[[float], float]:
+    """``f`` with its value at each point kept: asked again, the same value (``f`` is a
+    simulation's, deterministic)."""
+    values: dict[float, float] = {}
+
+    def once(x: float) -> float:
+        if x not in values:
+            values[x] = f(x)
+        return values[x]
+
+    return once
+
+
 def _solve_monotone(
     f: Callable[[float], float], x0: float, step: float, *, what: str, max_expand: int = 60,
     xtol: float = 1e-10,
 ) -> float:  # fmt: skip
-    """Root of ``f`` in log space, expanding a bracket from ``x0`` by ``step``."""
+    """Root of ``f`` in log space, expanding a bracket from ``x0`` by ``step`` (each
+    point evaluated once: Brent's method starts again at the bracket's ends)."""
+    f = _evaluated_once(f)
     a, fa = x0, f(x0)
     b, fb = a, fa
     for _ in range(max_expand):
@@ -614,18 +680,19 @@ def tune_u_max(
     """
     laws: dict[float, ControlLaw] = {}  # the law of each u_max tried, for the result
 
-    def g(log_u: float) -> float:
+    def log_ratio(log_u: float) -> float:
         trial = _law_with_u_max(case, law, math.exp(log_u), min_gain_margin, row_margin,
                                 alpha_xtol)  # fmt: skip
         laws[log_u] = trial
         return math.log(peak_force_N(case, trial) / target_peak_N)
 
+    g = _evaluated_once(log_ratio)  # a point asked again (its check, Brent's ends): its value
     if u_max_guess_N is None:
         lo, hi = math.log(0.05 * target_peak_N), math.log(target_peak_N)
         widen_down = False
     else:
         x = _secant_log_u(g, math.log(u_max_guess_N), rtol)
-        if abs(g(x)) <= rtol:  # x was tried: one more run to know
+        if abs(g(x)) <= rtol:  # x was tried: its value
             return laws[x]
         lo, hi = x + math.log(0.95), x + math.log(1.05)
         widen_down = True

@@ -180,13 +180,28 @@ def _trial_run(
     yet run) with ``model``."""
     t_out, acc, input_steps = _measured_input(trial, kin)
     timing = _loop_timing(trial, t_out, cfg)
+    run = _model_run(trial, model, cfg, reconstruct_config, timing, t_out, acc)
+    return t_out, input_steps, timing, run
+
+
+def _model_run(
+    trial: Trial,
+    model: IdentifiedModel,
+    cfg: ResimulateConfig,
+    reconstruct_config: ReconstructConfig | None,
+    timing: _LoopTiming,
+    t_out: np.ndarray,
+    acc: np.ndarray,
+) -> _Run:
+    """The trial's run (its loop not yet run) with ``model``, on the timing's grid,
+    driven by the measured table acceleration ``acc`` at ``t_out``."""
     if trial.meta.kind == "actuator_identification":
         run = _actuator_run(trial, model, timing, reconstruct_config or ReconstructConfig())
     elif trial.meta.control_law != "none" and trial.controller is not None:
         run = _controlled_run(trial, model, cfg, timing, t_out, acc)
     else:
         run = _passive_run(trial, model, timing, t_out, acc)
-    return t_out, input_steps, timing, run
+    return run
 
 
 def day_model_draws(
@@ -221,12 +236,15 @@ def model_draw_peaks(
         return None
     n = np.asarray(models[0].masses_kg).size
     disp, acc, force = np.zeros((len(models), n)), np.zeros((len(models), n)), np.zeros(len(models))
+    # the measured input and the loop's timing are the trial's, whatever the model
+    t_out, acc_in, _steps = _measured_input(trial, kin)
+    timing = _loop_timing(trial, t_out, cfg)
     for j, drawn in enumerate(models):
-        _t, _steps, _timing, run = _trial_run(trial, kin, drawn, cfg, reconstruct_config)
+        run = _model_run(trial, drawn, cfg, reconstruct_config, timing, t_out, acc_in)
         for ch in run.loop.chunks():
             outs = physical_outputs(run.loop.plant, ch.states, ch.force_N)
-            disp[j] = np.maximum(disp[j], np.max(np.abs(outs[0]), axis=0))
-            acc[j] = np.maximum(acc[j], np.max(np.abs(outs[2]), axis=0))
+            disp[j] = np.maximum(disp[j], _column_peaks(outs[0]))
+            acc[j] = np.maximum(acc[j], _column_peaks(outs[2]))
             if run.passive_force is None:
                 f = np.asarray(ch.force_N, float)
             else:
@@ -239,6 +257,13 @@ def model_draw_peaks(
     return ModelDrawPeaks(
         rel_disp_m=disp, abs_acc_m_s2=acc, control_force_N=force, seed=cfg.model_draw_seed
     )
+
+
+def _column_peaks(x: np.ndarray) -> np.ndarray:
+    """``max |x|`` of each column (as ``np.max(np.abs(x), axis=0)``, exactly: a maximum
+    does not round; a column at a time, several times faster on a loop's strided
+    columns)."""
+    return np.array([np.max(np.abs(x[:, i])) for i in range(x.shape[1])])
 
 
 def _measured_input(

@@ -190,3 +190,17 @@ def test_interval_records_without_draws_are_nan() -> None:
     r = next(x for x in day.trials if x.simulation is not None)
     out = interval_records(r, (), {"source": "sim", "floor": 1, "peak_rel_disp_cm": 1.0}, 1)
     assert all(np.isnan(v) for v in out.values())
+
+
+def test_the_draws_column_peaks_are_numpys_max_of_abs() -> None:
+    """The draws' peaks, a column at a time of a loop's strided rows, are
+    ``np.max(np.abs(x), axis=0)`` exactly, a NaN included."""
+    from pipeline.resimulate import _column_peaks
+
+    rng = np.random.default_rng(3)
+    states = rng.standard_normal((5001, 14))
+    for x in (states[:, :3], states[:, 3:6], states[:, :1]):
+        assert np.array_equal(_column_peaks(x), np.max(np.abs(x), axis=0))
+    states[17, 1] = np.nan
+    got, want = _column_peaks(states[:, :3]), np.max(np.abs(states[:, :3]), axis=0)
+    assert np.isnan(got[1]) and np.array_equal(got, want, equal_nan=True)

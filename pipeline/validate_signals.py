@@ -25,6 +25,7 @@ import pyarrow.parquet as pq
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "HELD_TABLE_BYTES",
     "TIME_TOLERANCE_S",
     "ParquetTruthTable",
     "SampleSelection",
@@ -69,9 +70,18 @@ class _FrameTable:
         return np.asarray(self._df[name], dtype=float)
 
 
+#: A truth table of at most this many bytes in float64 is read whole when its first
+#: column is asked for, and held (a day's trials: one read instead of one a column, and
+#: validation asks for every column more than once); a larger one (a long run) is read
+#: a column at a time, each time it is asked for.
+HELD_TABLE_BYTES = 16 << 20
+
+
 class ParquetTruthTable:
     """``truth/<stem>.parquet``, each column read from the file when asked for (row
-    group by row group into one float64 array: the float32 signals widen exactly).
+    group by row group into one float64 array: the float32 signals widen exactly); a
+    table of at most :data:`HELD_TABLE_BYTES` is read whole at the first column asked
+    for and its columns held, read-only.
 
     Raises ``ValueError`` (naming the file) when the file cannot be read or has no
     ``required`` column (the time), as :func:`~pipeline.formats.truth.read_trial_truth`
@@ -81,7 +91,8 @@ class ParquetTruthTable:
     def __init__(self, path: str | Path, required: str) -> None:
         self.path = Path(path)
         try:
-            schema = pq.read_schema(self.path)
+            metadata = pq.read_metadata(self.path)
+            schema = metadata.schema.to_arrow_schema()
         except Exception as exc:  # pyarrow raises several types
             raise ValueError(f"{self.path}: cannot read the truth table: {exc}") from exc
         meta = schema.pandas_metadata or {}
@@ -91,23 +102,37 @@ class ParquetTruthTable:
             raise ValueError(
                 f"{self.path}: truth table has no {required} column (columns: {list(self.columns)})"
             )
+        self._held: dict[str, np.ndarray] | None = None
+        self._hold = metadata.num_rows * len(self.columns) * 8 <= HELD_TABLE_BYTES
 
     def column(self, name: str) -> np.ndarray:
         if name not in self.columns:
             raise KeyError(name)
+        if self._hold:
+            if self._held is None:
+                self._held = self._read(self.columns)
+            return self._held[name]
+        return self._read((name,))[name]
+
+    def _read(self, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """The columns ``names``, each one float64 array (read-only where held)."""
         try:
             pf = pq.ParquetFile(self.path)
-            out = np.empty(pf.metadata.num_rows, dtype=float)
+            out = {n: np.empty(pf.metadata.num_rows, dtype=float) for n in names}
             pos = 0
             for g in range(pf.num_row_groups):
-                part = pf.read_row_group(g, columns=[name]).column(0).to_numpy()
-                out[pos : pos + part.size] = part
-                pos += part.size
-                del part
+                group = pf.read_row_group(g, columns=list(names))
+                size = group.num_rows
+                for n in names:
+                    out[n][pos : pos + size] = group.column(n).to_numpy()
+                pos += size
+                del group
         except Exception as exc:  # pyarrow raises several types
             raise ValueError(f"{self.path}: cannot read the truth table: {exc}") from exc
-        if pos != out.size:
-            raise ValueError(f"{self.path}: column {name!r} has {pos} of {out.size} rows")
+        for n, a in out.items():
+            if pos != a.size:
+                raise ValueError(f"{self.path}: column {n!r} has {pos} of {a.size} rows")
+            a.setflags(write=not self._hold)
         return out
 
 

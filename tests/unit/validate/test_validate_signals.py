@@ -122,6 +122,41 @@ def test_parquet_table_reads_the_columns_as_the_dataframe(tmp_path: Path) -> Non
         table.column("nope")
 
 
+def test_a_small_table_is_read_once_a_long_one_a_column_at_a_time(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A table within HELD_TABLE_BYTES: one read for all its columns, held read-only; a
+    larger one: one read per column asked for, each a new writable array; both the
+    DataFrame's values."""
+    df = _truth_df()
+    path = tmp_path / "01-x.parquet"
+    write_trial_truth(path, df)
+    whole = read_trial_truth(path)
+    reads: list[object] = []
+    read_row_group = pq.ParquetFile.read_row_group
+
+    def counted(self: pq.ParquetFile, i: int, columns: list[str]) -> pa.Table:
+        reads.append(tuple(columns))
+        return read_row_group(self, i, columns=columns)
+
+    monkeypatch.setattr(pq.ParquetFile, "read_row_group", counted)
+    small = vs.ParquetTruthTable(path, "t_s")
+    for _ in range(2):
+        for c in whole.columns:
+            got = small.column(c)
+            assert np.array_equal(got, np.asarray(whole[c], dtype=float))
+            assert not got.flags.writeable
+    assert reads == [tuple(whole.columns)]
+    reads.clear()
+    monkeypatch.setattr(vs, "HELD_TABLE_BYTES", 8 * len(whole.columns) * len(whole) - 1)
+    large = vs.ParquetTruthTable(path, "t_s")
+    for c in ("t_s", "floor1_rel_disp_m", "t_s"):
+        got = large.column(c)
+        assert np.array_equal(got, np.asarray(whole[c], dtype=float))
+        assert got.flags.writeable
+    assert reads == [("t_s",), ("floor1_rel_disp_m",), ("t_s",)]
+
+
 def test_parquet_table_errors_name_the_file(tmp_path: Path) -> None:
     bad = tmp_path / "02-bad.parquet"
     bad.write_bytes(b"not parquet")

@@ -620,12 +620,19 @@ def physical_outputs(
     plant: LoopPlant, states: np.ndarray, force_N: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(rel_disp, rel_vel, abs_acc)`` (views where possible) of loop states and the
-    applied force (rows of a :class:`LoopResult` or a :class:`LoopChunk`)."""
+    applied force (rows of a :class:`LoopResult` or a :class:`LoopChunk`).
+
+    ``abs_acc = z @ Cz.T + force_N[:, None] * Du[None, :]``, its force term added a
+    floor at a time (the same products and sums, several times faster than the
+    broadcast over rows of three)."""
     model = plant.structure
     n = model.n
     z = states[:, : 2 * n]
     Cz, Du, _ = model.output_map("abs_acc")
-    abs_acc = z @ Cz.T + force_N[:, None] * Du[None, :]
+    abs_acc = z @ Cz.T
+    force = np.asarray(force_N)
+    for i in range(abs_acc.shape[1]):
+        abs_acc[:, i] += force * Du[i]
     return z[:, :n], z[:, n:], abs_acc
 
 

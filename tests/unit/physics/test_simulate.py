@@ -20,6 +20,7 @@ from pipeline.physics.simulate import (
     analog_velocity_tf,
     direct_force_plant,
     ground_on_grid,
+    physical_outputs,
     result_from_loop,
     simulate,
     simulate_loop,
@@ -218,3 +219,26 @@ def test_the_analog_velocity_filter_is_tf2ss_of_its_transfer_function_each_call(
     again[0][0, 0] = 1.0e9
     assert again[0] is not first[0] and first[0][0, 0] == a[0, 0]
     assert analog_velocity_filter(48.0, 3, 95.0)[0][0, 0] == a[0, 0]
+
+
+def test_physical_outputs_are_the_output_map_applied_to_the_rows() -> None:
+    """``abs_acc`` is ``z @ Cz.T + force[:, None] * Du[None, :]`` bit for bit, on a
+    loop's strided rows and with forces of every size; displacements and velocities
+    are views of the states."""
+    frame = NOMINAL_RIG.frame_model()
+    plant = tendon_plant(
+        frame,
+        tendon_horizontal_stiffness_N_per_m=4e5,
+        command_stiffness_N_per_m=4e5,
+        actuator=ActuatorDynamics(bandwidth_hz=30.0),
+    )
+    rng = np.random.default_rng(11)
+    states = rng.standard_normal((3001, plant.n_states)) * 10.0 ** rng.uniform(-6, 2, (3001, 1))
+    force = rng.standard_normal(3001) * 10.0 ** rng.uniform(-3, 4, 3001)
+    disp, vel, acc = physical_outputs(plant, states, force)
+    Cz, Du, _ = frame.output_map("abs_acc")
+    z = states[:, : 2 * frame.n]
+    np.testing.assert_array_equal(acc, z @ Cz.T + force[:, None] * Du[None, :])
+    assert np.shares_memory(disp, states) and np.shares_memory(vel, states)
+    np.testing.assert_array_equal(disp, states[:, :3])
+    np.testing.assert_array_equal(vel, states[:, 3:6])

@@ -415,13 +415,31 @@ def _loop_kernel(
         wk1 = w[k - k_start + 1]
         # snew[m] = Gc[m] c + Ew0[m] w_k + Ew1[m] w_k+1 + Phi[m, 0] s[0] + ... + Phi[m, ns-1]
         # s[ns-1], added in that order for each m; the loop over m innermost (PhiT's rows
-        # are Phi's columns, contiguous) so that the states are updated side by side
+        # are Phi's columns, contiguous) so that the states are updated side by side, eight
+        # of the r terms a pass over m (the last few one a pass), added in order
         for m in range(ns):
             snew[m] = Gc[m] * c_app + Ew0[m] * wk + Ew1[m] * wk1
-        for r in range(ns):
+        r = 0
+        while r + 8 <= ns:
+            s0, s1, s2, s3 = s[r], s[r + 1], s[r + 2], s[r + 3]
+            s4, s5, s6, s7 = s[r + 4], s[r + 5], s[r + 6], s[r + 7]
+            for m in range(ns):
+                acc = snew[m]
+                acc += PhiT[r, m] * s0
+                acc += PhiT[r + 1, m] * s1
+                acc += PhiT[r + 2, m] * s2
+                acc += PhiT[r + 3, m] * s3
+                acc += PhiT[r + 4, m] * s4
+                acc += PhiT[r + 5, m] * s5
+                acc += PhiT[r + 6, m] * s6
+                acc += PhiT[r + 7, m] * s7
+                snew[m] = acc
+            r += 8
+        while r < ns:
             sr = s[r]
             for m in range(ns):
                 snew[m] += PhiT[r, m] * sr
+            r += 1
         for m in range(ns):
             s[m] = snew[m]
             states_out[k + 1 - k_start, m] = s[m]

@@ -4,7 +4,8 @@ Every writer here is atomic: the data goes to a temporary file in the target's o
 folder, is flushed and ``fsync``-ed, and replaces the target with :func:`os.replace`,
 so a reader never sees a half-written file and a crash leaves either the old file or
 the new one (plus, at worst, a stray ``.<name>.*.tmp`` file); the folder is then
-``fsync``-ed (once per folder for the writes of a :func:`folder_syncs_deferred` block).
+``fsync``-ed (once per folder for the writes of a :func:`folder_syncs_deferred` block,
+whose files are fsync-ed and renamed on a background thread while the writer goes on).
 Parent folders are created as needed.
 
 :func:`safe_join` keeps untrusted text (trial metadata, record names) from ever
@@ -86,35 +87,51 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-_deferred = threading.local()  # .folders: the folders to fsync at the end of the block
+#: This thread's :func:`folder_syncs_deferred` block: ``.folders``, the folders to fsync
+#: at its end; ``.finishing``, the writes handed to its finisher thread (their futures,
+#: in order); ``.finisher``, that thread (made at the block's first write).
+_deferred = threading.local()
 
 
 @contextlib.contextmanager
 def folder_syncs_deferred() -> Iterator[None]:
-    """Within the block, this thread's atomic writes fsync each file before its rename
-    as always, but each folder's entry table once, when the block ends (also when it
-    raises), instead of after every rename: one folder fsync makes every rename in it so
-    far durable, so when the block ends its files are as durable as if written outside
-    it. Nested blocks sync at the end of the outermost."""
+    """Within the block, this thread's atomic writes are finished on one background
+    thread, in the order written: each file fsync-ed, then renamed over its target, as
+    always (the data is written here, before the write returns); and each folder's
+    entry table is fsync-ed once, when the block ends (also when it raises), instead of
+    after every rename: one folder fsync makes every rename in it so far durable. The
+    block's end waits for every write to be finished, so that its files are then as
+    durable as if written outside it, and raises the first error of a write finished
+    in the background (its temporary file removed, its target untouched). While the
+    block runs, a target may still show its old content (this thread computes on
+    meanwhile: a file's fsync waits on the disk). Nested blocks finish at the end of the
+    outermost."""
     if getattr(_deferred, "folders", None) is not None:
         yield
         return
-    _deferred.folders = {}
+    _deferred.folders, _deferred.finishing, _deferred.finisher = {}, [], None
     try:
         yield
-    finally:
-        folders, _deferred.folders = _deferred.folders, None
-        for folder in folders:
-            _fsync_dir(folder)
+    except BaseException:
+        _end_deferred_block()  # the block's own error is the one raised
+        raise
+    errors = _end_deferred_block()
+    if errors:
+        raise errors[0]
 
 
-def _sync_folder(folder: Path) -> None:
-    """fsync ``folder`` now, or at the end of the :func:`folder_syncs_deferred` block."""
-    folders = getattr(_deferred, "folders", None)
-    if folders is None:
+def _end_deferred_block() -> list[BaseException]:
+    """The end of this thread's :func:`folder_syncs_deferred` block: its writes waited
+    for, its folders fsync-ed; returns the errors of the writes that failed, in order."""
+    folders, _deferred.folders = _deferred.folders, None
+    finishing, finisher = _deferred.finishing, _deferred.finisher
+    _deferred.finishing, _deferred.finisher = [], None
+    errors = [exc for f in finishing if (exc := f.exception()) is not None]
+    if finisher is not None:
+        finisher.shutdown()
+    for folder in folders:
         _fsync_dir(folder)
-    else:
-        folders[folder] = None
+    return errors
 
 
 #: The longest file name (bytes) the usual file systems take (ext4, xfs, btrfs, tmpfs).
@@ -142,7 +159,8 @@ def tmp_prefix(name: str, tail_bytes: int = _TMP_TAIL_BYTES) -> str:
 
 @contextlib.contextmanager
 def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success fsync it and replace ``path``.
+    """Yield a temporary path beside ``path``; on success fsync it and replace ``path``
+    (within a :func:`folder_syncs_deferred` block: on its thread, by the block's end).
 
     On any exception the temporary file is removed and the target is untouched.
     """
@@ -156,20 +174,40 @@ def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
     fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=tmp_prefix(target.name), suffix=".tmp")
     os.close(fd)
     tmp = Path(tmp_name)
-    replaced = False
+    handed_over = False
     try:
         yield tmp
         mode = target.stat().st_mode & 0o777 if target.exists() else _default_mode()
+        if getattr(_deferred, "folders", None) is not None:  # in a folder_syncs_deferred block
+            if _deferred.finisher is None:
+                from concurrent.futures import ThreadPoolExecutor
+
+                _deferred.finisher = ThreadPoolExecutor(1, thread_name_prefix="atomic-write")
+            _deferred.finishing.append(_deferred.finisher.submit(_finish, tmp, target, mode))
+            _deferred.folders[folder] = None
+            handed_over = True
+            return
+        _finish(tmp, target, mode)
+        handed_over = True
+    finally:
+        if not handed_over:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+    _fsync_dir(folder)
+
+
+def _finish(tmp: Path, target: Path, mode: int) -> None:
+    """A written temporary file given ``mode``, fsync-ed and renamed over ``target``
+    (removed instead if one of these fails: the target is untouched)."""
+    try:
         os.chmod(tmp, mode)
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, target)
-        replaced = True
-    finally:
-        if not replaced:
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
-    _sync_folder(folder)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes | bytearray | memoryview) -> None:

@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import jinja2
+import jinja2.bccache
 import markupsafe
 import pandas as pd
 
@@ -66,8 +67,49 @@ ERROR_DECIMALS: dict[str, int] = {
 }
 
 
-def environment() -> jinja2.Environment:
-    """The Jinja2 environment of the report's templates (autoescape on everywhere)."""
+#: The templates of a day's pages, with those they extend and import: the ones
+#: :func:`template_code` generates ahead for :func:`write_day_report`.
+DAY_TEMPLATES: tuple[str, ...] = (
+    "trial.html.jinja", "index.html.jinja", "base.html.jinja", "macros.html.jinja",
+)  # fmt: skip
+
+#: Templates' Python code generated ahead (:func:`template_code`): template name ->
+#: (the checksum of the template text it was generated from, the code's source).
+TemplateCode = Mapping[str, tuple[str, str]]
+
+
+class _CodeGeneratedAhead(jinja2.BytecodeCache):
+    """Jinja's bytecode-cache hook serving templates whose Python code was generated
+    ahead (:func:`template_code`, on a worker while this process did other work): a
+    template is then only compiled by Python here, not parsed and translated again.
+    A template whose text is not the one the code was generated from (its checksum
+    differs) is compiled as usual. Nothing is stored: not a cache across runs."""
+
+    def __init__(self, code: TemplateCode) -> None:
+        self.code = dict(code)
+
+    def get_bucket(
+        self, environment: jinja2.Environment, name: str, filename: str | None, source: str
+    ) -> jinja2.bccache.Bucket:
+        bucket = jinja2.bccache.Bucket(
+            environment, self.get_cache_key(name, filename), self.get_source_checksum(source)
+        )
+        ahead = self.code.get(name)
+        if ahead is not None and ahead[0] == bucket.checksum:
+            bucket.code = compile(ahead[1], filename or name, "exec")
+        return bucket
+
+    def load_bytecode(self, bucket: jinja2.bccache.Bucket) -> None:
+        """Nothing stored to load (:meth:`get_bucket` serves the generated code)."""
+
+    def dump_bytecode(self, bucket: jinja2.bccache.Bucket) -> None:
+        """Nothing is stored."""
+
+
+def environment(code: TemplateCode | None = None) -> jinja2.Environment:
+    """The Jinja2 environment of the report's templates (autoescape on everywhere);
+    ``code``: templates' code generated ahead (:func:`template_code`), used for the
+    templates whose text it was generated from."""
     env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(TEMPLATES_DIR),
         autoescape=True,
@@ -75,11 +117,27 @@ def environment() -> jinja2.Environment:
         trim_blocks=True,
         lstrip_blocks=True,
         keep_trailing_newline=True,
+        bytecode_cache=_CodeGeneratedAhead(code) if code else None,
     )
     env.filters["law_label"] = law_label
     env.filters["scale_label"] = scale_label
     env.filters["wbr"] = wbr
     return env
+
+
+def template_code(names: Sequence[str] = DAY_TEMPLATES) -> dict[str, tuple[str, str]]:
+    """The Python code Jinja generates for each template ``names`` (parsing and
+    translating is most of what compiling a template costs), with the checksum of the
+    text it was generated from (:data:`TemplateCode`): made on a worker while the day
+    command's main process works, for :func:`environment` there."""
+    env = environment()
+    assert env.loader is not None
+    out = {}
+    for name in names:
+        source, filename, _ = env.loader.get_source(env, name)
+        checksum = jinja2.BytecodeCache().get_source_checksum(source)
+        out[name] = (checksum, env.compile(source, name, filename, raw=True))
+    return out
 
 
 def wbr(text: str) -> markupsafe.Markup:
@@ -400,14 +458,38 @@ def _figures_of(job: FigureJob, plots: bool) -> TrialFigures:
 
 
 @dataclass(frozen=True)
+class _StemRows:
+    """A day table's rows as a trial page shows them, by the trial's stem: texts
+    (:func:`~pipeline.report.layout.format_frame`, the same texts row by row as of each
+    trial's rows alone), without the columns of :data:`TRIAL_PAGE_DROP` (the page shows
+    its metadata above the tables: no need to repeat it per row)."""
+
+    columns: list[str]
+    rows: dict[str, list[list[str]]]
+
+    @classmethod
+    def of(cls, df: pd.DataFrame, decimals: dict[str, int]) -> _StemRows:
+        """``df``'s rows by its ``stem`` column, in order."""
+        shown = df[[c for c in df.columns if c not in TRIAL_PAGE_DROP and c != "stem"]]
+        rows: dict[str, list[list[str]]] = {}
+        for stem, row in zip(df["stem"].tolist(), format_frame(shown, decimals), strict=True):
+            rows.setdefault(stem, []).append(row)
+        return cls(list(shown.columns), rows)
+
+    def context(self, stem: str) -> dict[str, Any]:
+        """The rows of ``stem`` as :func:`_frame_context` gives them."""
+        return {"columns": self.columns, "rows": self.rows.get(stem, [])}
+
+
+@dataclass(frozen=True)
 class _TrialPages:
     """What every trial page of a day shares: the template, the common texts, the
-    day's peaks and errors (with their ``stem`` column), the marks and trial ids."""
+    day's peaks and errors (as texts, by stem), the marks and trial ids."""
 
     page: jinja2.Template
     common: Mapping[str, Any]
-    peaks: pd.DataFrame
-    errors: pd.DataFrame
+    peaks: _StemRows
+    errors: _StemRows
     marks: Mapping[Any, Any]
     stem_ids: Mapping[str, str]
 
@@ -424,13 +506,11 @@ class _TrialPages:
         ctx["flag_rows"] = flag_rows(r, self.marks, self.stem_ids)
         ctx["mark_rows"] = mark_rows(r, self.marks, self.stem_ids)
         has_plots = bool(figure or frfs or loop_figure)
-        peaks = self.peaks[self.peaks["stem"] == stem].drop(columns="stem")
-        errors = self.errors[self.errors["stem"] == stem].drop(columns="stem")
         html = self.page.render(
             **self.common,
             trial=ctx,
-            peaks=_frame_context(peaks, PEAK_DECIMALS),
-            errors=_frame_context(errors, ERROR_DECIMALS),
+            peaks=self.peaks.context(stem),
+            errors=self.errors.context(stem),
             figure=figure,
             frfs=frfs,
             loop_figure=loop_figure,
@@ -456,6 +536,7 @@ def write_day_report(
     day: DayReportInput,
     *,
     plots: bool = True,
+    templates: TemplateCode | None = None,
 ) -> list[Path]:
     """Write the day's report into ``out_dir``; ``ValueError`` if a trial's stem is not a
     plain file name, or two trials share a stem.
@@ -469,6 +550,9 @@ def write_day_report(
     plots
         Draw the pages' plots (``[report] plots``); ``False`` writes the pages without
         them (the tables and flags are all there).
+    templates
+        The templates' code generated ahead (:func:`template_code`), if it was; else
+        the templates are compiled here.
 
     Returns
     -------
@@ -480,7 +564,7 @@ def write_day_report(
     out_dir = Path(out_dir)
     _check_stems(day)
     out_dir.mkdir(parents=True, exist_ok=True)
-    env = environment()
+    env = environment(templates)
     control_floor = day.model.control_floor if day.model is not None else 1
 
     t1 = compare.table1(day)
@@ -509,12 +593,10 @@ def write_day_report(
         "feedback_text": FEEDBACK_TEXT.get(feedback, "not recorded"),
     }
     trials = [trial_context(r) for r in day.trials]
-    # a trial's page shows its metadata above the tables: no need to repeat it per row
-    peak_cols = [c for c in peaks.columns if c not in TRIAL_PAGE_DROP]
-    err_cols = [c for c in errs.columns if c not in TRIAL_PAGE_DROP]
     index_err_cols = [c for c in errs.columns if c not in INDEX_ERRORS_DROP]
-    pages = _TrialPages(env.get_template("trial.html.jinja"), common, peaks[["stem", *peak_cols]],
-                        errs[["stem", *err_cols]], marks, stem_ids)  # fmt: skip
+    pages = _TrialPages(env.get_template("trial.html.jinja"), common,
+                        _StemRows.of(peaks, PEAK_DECIMALS), _StemRows.of(errs, ERROR_DECIMALS),
+                        marks, stem_ids)  # fmt: skip
     drawn = False
     for job, ctx in zip(figure_jobs(day), trials, strict=True):
         path, has_plots = pages.write(out_dir, job, ctx, _figures_of(job, plots))

@@ -538,30 +538,86 @@ def day_entity(stem: str, source: str, leaf: str) -> str:
     return f"/trials/{rr.escape_entity_path_part(stem)}/{source}/{leaf}"
 
 
+@dataclass(frozen=True)
+class DayTrialSeries:
+    """What the day recording shows of one trial: its entity-path stem, the plot it
+    is in (``block``), its label, and its top floor's relative displacement (m,
+    experiment and re-simulation: the held columns) and shown control force (N,
+    :func:`pipeline.data.shown_control_force_N`) with their times (s)."""
+
+    stem: str
+    block: str
+    label: str
+    top_floor: int
+    t_s: np.ndarray
+    top_disp_m: np.ndarray
+    force_N: np.ndarray
+    sim_t_s: np.ndarray | None = None
+    sim_top_disp_m: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class DayRecording:
+    """A day recording to write (:func:`write_day_recording`): its file, the day's
+    name and the series of its trials (:func:`day_recording`), a small picklable
+    record (the trials' other signals left out), so that a worker can write it."""
+
+    path: Path
+    day: str
+    trials: tuple[DayTrialSeries, ...]
+
+
+def day_recording(path: Path, day: DayReportInput) -> DayRecording:
+    """What :func:`write_day_rrd` records of ``day``: each trial with kinematics, its
+    top floor's series and its plot."""
+    series = []
+    for r in day.trials:
+        k, m = r.kinematics, r.meta
+        if k is None:
+            continue
+        block = block_title(m.excitation, m.excitation_scale) if m else "other"
+        if m is not None and m.kind != "earthquake":
+            block = f"{m.kind} trials"
+        stem = r.outcome.stem
+        tag = m.trial_id if m is not None else stem
+        order = r.controller.order if r.controller is not None else None
+        label = f"{tag} {law_label(r.outcome.law if m is None else m.control_law, order)}"
+        n = k.n_stories
+        s = r.simulation
+        series.append(
+            DayTrialSeries(
+                stem, block, label, n, k.t_s, k.rel_disp_m[:, n - 1].copy(),
+                shown_control_force_N(k),
+                None if s is None else s.t_s,
+                None if s is None else s.rel_disp_m[:, n - 1].copy(),
+            )
+        )  # fmt: skip
+    return DayRecording(Path(path), day.day, tuple(series))
+
+
 def write_day_rrd(path: Path, day: DayReportInput) -> Path:
     """One recording of the whole day to compare trials on one time-in-trial timeline.
 
     Each trial with kinematics contributes its top-floor relative displacement
     (experiment and, where re-simulated, simulation) and its control force; the
     blueprint has one plot per excitation block (experiment and simulation) and one of
-    the control forces.
+    the control forces (:func:`write_day_recording` of :func:`day_recording`).
     """
-    path = Path(path)
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"day-{day.day}")
+    return write_day_recording(day_recording(path, day))
+
+
+def write_day_recording(recording: DayRecording) -> Path:
+    """Write the day recording ``recording`` (:func:`write_day_rrd`); returns its path."""
+    path = recording.path
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"day-{recording.day}")
     blocks: dict[str, list[str]] = {}
     forces: list[str] = []
-    trials = [r for r in day.trials if r.kinematics is not None]
-    for r in trials:
-        m = r.meta
-        title = block_title(m.excitation, m.excitation_scale) if m else "other"
-        if m is not None and m.kind != "earthquake":
-            title = f"{m.kind} trials"
-        n = r.kinematics.n_stories if r.kinematics is not None else 0
-        leaf = f"floor{n}/rel_disp_cm"
-        blocks.setdefault(title, []).append(day_entity(r.outcome.stem, "exp", leaf))
-        if r.simulation is not None:
-            blocks[title].append(day_entity(r.outcome.stem, "sim", leaf))
-        forces.append(day_entity(r.outcome.stem, "exp", "control_force_kN"))
+    for ts in recording.trials:
+        leaf = f"floor{ts.top_floor}/rel_disp_cm"
+        blocks.setdefault(ts.block, []).append(day_entity(ts.stem, "exp", leaf))
+        if ts.sim_t_s is not None:
+            blocks[ts.block].append(day_entity(ts.stem, "sim", leaf))
+        forces.append(day_entity(ts.stem, "exp", "control_force_kN"))
     views = [
         rrb.TimeSeriesView(name=f"Top floor displacement (cm): {title}", origin="/", contents=c)
         for title, c in blocks.items()
@@ -572,33 +628,23 @@ def write_day_rrd(path: Path, day: DayReportInput) -> Path:
     done = False
     try:
         rec.save(tmp, default_blueprint=blueprint)
-        rec.send_recording_name(f"day {day.day}")
-        for j, r in enumerate(trials):
-            k = r.kinematics
-            assert k is not None
-            stem = r.outcome.stem
-            tag = r.meta.trial_id if r.meta is not None else stem
-            order = r.controller.order if r.controller is not None else None
-            label = (
-                f"{tag} {law_label(r.outcome.law if r.meta is None else r.meta.control_law, order)}"
-            )
+        rec.send_recording_name(f"day {recording.day}")
+        for j, ts in enumerate(recording.trials):
             color = [int(c * 255) for c in _palette(j)]
-            n = k.n_stories
-            p = day_entity(stem, "exp", f"floor{n}/rel_disp_cm")
-            _series_style(rec, p, f"{label} (exp)", color)
-            _send_scalars(rec, p, k.t_s, _f64(k.rel_disp_m[:, n - 1]) * 100.0)
-            p = day_entity(stem, "exp", "control_force_kN")
-            _series_style(rec, p, f"{label} (exp)", color)
-            _send_scalars(rec, p, k.t_s, _f64(shown_control_force_N(k)) / 1000.0)
-            s = r.simulation
-            if s is not None:
-                p = day_entity(stem, "sim", f"floor{n}/rel_disp_cm")
+            p = day_entity(ts.stem, "exp", f"floor{ts.top_floor}/rel_disp_cm")
+            _series_style(rec, p, f"{ts.label} (exp)", color)
+            _send_scalars(rec, p, ts.t_s, _f64(ts.top_disp_m) * 100.0)
+            p = day_entity(ts.stem, "exp", "control_force_kN")
+            _series_style(rec, p, f"{ts.label} (exp)", color)
+            _send_scalars(rec, p, ts.t_s, _f64(ts.force_N) / 1000.0)
+            if ts.sim_t_s is not None and ts.sim_top_disp_m is not None:
+                p = day_entity(ts.stem, "sim", f"floor{ts.top_floor}/rel_disp_cm")
                 rec.log(
                     p,
-                    rr.SeriesLines(colors=[color], names=[f"{label} (sim)"], widths=[0.8]),
+                    rr.SeriesLines(colors=[color], names=[f"{ts.label} (sim)"], widths=[0.8]),
                     static=True,
                 )
-                _send_scalars(rec, p, s.t_s, _f64(s.rel_disp_m[:, n - 1]) * 100.0)
+                _send_scalars(rec, p, ts.sim_t_s, _f64(ts.sim_top_disp_m) * 100.0)
         _finish(rec, tmp, path)
         done = True
     finally:

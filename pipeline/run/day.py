@@ -6,15 +6,16 @@
     day                    duplicate trial ids             _duplicate_failures
     day                    identify (identification runs)  _identify
     per trial (parallel)   resimulate -> parquet           _resimulate
+    day (on a worker)      the pages' templates' code      jobs.start_templates
     per controlled trial   loop health (quiet-window       _loop_health
                            force, margins; flags)
     day (on the workers)   the report's simulations        _start_report_simulations
                            started (margin cost, equal RMS)
     day                    validation against truth/       _validate
                            (virtual-lab days only; the only step that reads truth)
-    per trial (parallel)   Rerun recording                 plan_recordings, _report
+    per trial (parallel)   Rerun recordings, day.rrd       plan_recordings, _report
     day                    compare -> report (HTML, CSV,   _report
-                           LaTeX, errors.csv, day.rrd)
+                           LaTeX, errors.csv)
     day                    summary.json, manifest.json     _write_summary, record_outputs
 
 Each phase returns what it made (a frozen record, or plain values); the trials that
@@ -31,7 +32,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.config import PipelineConfig
 from pipeline.data import (
@@ -59,6 +60,7 @@ from pipeline.run.jobs import (
     ResimulateJob,
     RrdJob,
     executor_start,
+    generated_templates,
     identify_model,
     kinematics_key,
     loop_health_key,
@@ -66,6 +68,7 @@ from pipeline.run.jobs import (
     reconstruct_key,
     resimulate_and_write,
     resimulate_key,
+    start_templates,
     trial_loop_health,
     with_model_estimate,
     write_measured_only,
@@ -83,6 +86,10 @@ from pipeline.run.record_checks import (
 )
 from pipeline.run.recordings import plan_recordings
 from pipeline.version import __version__
+
+if TYPE_CHECKING:
+    from pipeline.report.html import TemplateCode
+    from pipeline.run.executors import Pending
 
 log = logging.getLogger(__name__)
 
@@ -548,13 +555,16 @@ def _report_settings(cfg: PipelineConfig) -> dict[str, Any]:
     }
 
 
-def _write_pages(out_dir: Path, day: DayReportInput, plots: bool = True) -> list[str]:
-    """index.html, table1.csv/.tex, the trial pages and errors.csv; relative paths."""
+def _write_pages(
+    out_dir: Path, day: DayReportInput, plots: bool = True, templates: TemplateCode | None = None
+) -> list[str]:
+    """index.html, table1.csv/.tex, the trial pages and errors.csv; relative paths.
+    ``templates``: their code generated ahead, if it was."""
     from pipeline.compare import errors_table
     from pipeline.io import atomic_write_text, csv_text
     from pipeline.report import write_day_report
 
-    paths = list(write_day_report(out_dir, day, plots=plots))
+    paths = list(write_day_report(out_dir, day, plots=plots, templates=templates))
     errors_path = out_dir / "errors.csv"
     atomic_write_text(errors_path, csv_text(errors_table(day)))
     paths.append(errors_path)
@@ -563,12 +573,12 @@ def _write_pages(out_dir: Path, day: DayReportInput, plots: bool = True) -> list
 
 
 def _render(
-    day: _Day, day_in: DayReportInput, rrd_jobs: Sequence[RrdJob]
+    day: _Day, day_in: DayReportInput, rrd_jobs: Sequence[RrdJob], templates: TemplateCode | None
 ) -> tuple[list[str], dict[str, str]]:
     """The pages, with the Rerun recordings made in the workers meanwhile (unless
     serial: here). Returns ``(pages, errors of the recordings that failed by stem)``."""
     pending = day.ex.start(write_rrd, list(rrd_jobs))
-    pages = _write_pages(day.out_dir, day_in, bool(day.cfg.report.plots))
+    pages = _write_pages(day.out_dir, day_in, bool(day.cfg.report.plots), templates)
     errors: dict[str, str] = {}
     for job, res in zip(rrd_jobs, pending.results(day.bar.update), strict=True):
         s = job.result.outcome.stem
@@ -587,16 +597,25 @@ def _report(
     frame: _ReportFrame,
     model_key: str,
     out_keys: Mapping[str, str],
+    templates: Pending | None = None,
 ) -> tuple[DayReportInput, dict[str, str]]:
     """The report of ``results`` (``products`` with ``outcomes``): Rerun recordings,
     pages, tables, ``day.rrd``. Returns the report's input (a trial whose recording
     failed shown as failed) and the outputs written (relative path -> the key each was
-    made from; ``""`` for day-wide files)."""
+    made from; ``""`` for day-wide files). The recordings are made on the workers
+    (``day.rrd`` first, the longest), the pages here meanwhile, with the templates'
+    code ``templates`` generated ahead (:func:`~pipeline.run.jobs.start_templates`)."""
     recordings = plan_recordings(
         day.cfg, day.out_dir, day.recorded, results, frame.model, model_key, out_keys
     )
     day_in = frame.input(results)
-    pages, rrd_errors = _render(day, day_in, recordings.jobs)
+    day_rrd = None
+    if day.cfg.report.rerun:
+        from pipeline.report.rerun_export import day_recording, write_day_recording, write_day_rrd
+
+        recording = day_recording(day.out_dir / "day.rrd", day_in)
+        day_rrd = day.ex.start(write_day_recording, [recording])
+    pages, rrd_errors = _render(day, day_in, recordings.jobs, generated_templates(templates))
     written = dict(recordings.unchanged)
     for job in recordings.jobs:
         s = job.result.outcome.stem
@@ -611,10 +630,11 @@ def _report(
         day_in = frame.input(products.results(outcomes))
         pages = _write_pages(day.out_dir, day_in, plots=bool(day.cfg.report.plots))
     written.update({rel: "" for rel in pages})
-    if day.cfg.report.rerun:
-        from pipeline.report.rerun_export import write_day_rrd
-
-        write_day_rrd(day.out_dir / "day.rrd", day_in)
+    if day_rrd is not None:
+        (res,) = day_rrd.results()
+        raise_write_fault(res)
+        if rrd_errors or not res.ok:  # of the trials as the pages show them; an error here
+            write_day_rrd(day.out_dir / "day.rrd", day_in)
         written["day.rrd"] = ""
     for r in day_in.trials:
         if r.outcome.status == "processed":
@@ -714,6 +734,7 @@ def process(
         failed.update(_estimate_floors(day, recon, good, failed, ident.model))
         resim = _resimulate(day, good, failed, ident, recon.keys)
         timings["resimulate"] = time.perf_counter() - t0
+    templates = start_templates(day.ex)  # on the workers while this process works alone
     health = _Health({}, ())
     if ident.model is not None:
         t0 = time.perf_counter()
@@ -744,7 +765,7 @@ def process(
     t0 = time.perf_counter()
     with folder_syncs_deferred():  # one fsync per folder of the report, not per file
         day_in, written = _report(
-            day, products, outcomes, results, frame, ident.key, resim.out_keys
+            day, products, outcomes, results, frame, ident.key, resim.out_keys, templates
         )
     day.bar.update(1)
     timings["report"] = time.perf_counter() - t0

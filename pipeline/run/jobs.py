@@ -31,13 +31,19 @@ from pipeline.data import (
     Trial,
     TrialResult,
 )
-from pipeline.io import atomic_write_parquet, atomic_write_parquet_columns, safe_join
+from pipeline.io import (
+    atomic_write_parquet,
+    atomic_write_parquet_columns,
+    folder_syncs_deferred,
+    safe_join,
+)
 from pipeline.memory import release_freed_memory
 from pipeline.run.cache import StageCache, code_version, make_key
-from pipeline.run.executors import Executor
+from pipeline.run.executors import Executor, Pending
 
 if TYPE_CHECKING:
     from pipeline.identify.model_choice import StartItems
+    from pipeline.report.html import TemplateCode
 
 log = logging.getLogger(__name__)
 
@@ -48,12 +54,14 @@ __all__ = [
     "ResimulateJob",
     "RrdJob",
     "executor_start",
+    "generated_templates",
     "identify_model",
     "loop_health_key",
     "read_and_reconstruct",
     "reconstruct_key",
     "resimulate_and_write",
     "resimulate_key",
+    "start_templates",
     "trial_loop_health",
     "write_rrd",
 ]
@@ -330,12 +338,13 @@ def resimulate_and_write(job: ResimulateJob) -> tuple[SimulationResult, bool]:
             sim = dataclasses.replace(sim, model_draws=draws)
         cache.put("resimulate", job.key, sim)
     tdir = safe_join(job.out_dir, "trials", job.trial.stem)
-    if job.write_kinematics:
-        from pipeline.formats.outputs import kinematics_columns
+    with folder_syncs_deferred():  # the first table's fsync while the second is encoded
+        if job.write_kinematics:
+            from pipeline.formats.outputs import kinematics_columns
 
-        _write_table(tdir / "kinematics.parquet", kinematics_columns, job.kinematics)
-    if job.write_simulation:
-        _write_table(tdir / "simulation.parquet", simulation_columns, sim)
+            _write_table(tdir / "kinematics.parquet", kinematics_columns, job.kinematics)
+        if job.write_simulation:
+            _write_table(tdir / "simulation.parquet", simulation_columns, sim)
     release_freed_memory()
     return sim, computed
 
@@ -410,6 +419,33 @@ def trial_loop_health(
     )
     cache.put("loop_health", key, (health,))
     return health, True
+
+
+# ------------------------------------------------------------------------ the report
+
+
+def start_templates(ex: Executor) -> Pending | None:
+    """The day pages' templates' code generated on a worker
+    (:func:`pipeline.report.html.template_code`), started where the workers wait for
+    the main process (its loop health and validation); None serially (the report
+    compiles the templates itself, as it would)."""
+    if ex.name == "serial":
+        return None
+    from pipeline.report.html import DAY_TEMPLATES, template_code
+
+    return ex.start(template_code, [DAY_TEMPLATES])
+
+
+def generated_templates(pending: Pending | None) -> TemplateCode | None:
+    """The templates' code :func:`start_templates` started; None if it failed (the
+    report then compiles the templates itself)."""
+    if pending is None:
+        return None
+    (res,) = pending.results()
+    if not res.ok:
+        log.debug("the templates' code not generated ahead: %s", res.error)
+        return None
+    return res.value
 
 
 # -------------------------------------------------------------------- Rerun records

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import io
 import json
@@ -281,3 +282,33 @@ def test_folder_syncs_deferred_syncs_each_folder_once_at_the_end(
     atomic_write_text(a / "6.txt", "x")
     assert synced == [b, a]
     assert (a / "4.txt").read_text() == "x" and (b / "5.txt").read_text() == "x"
+
+
+def test_deferred_block_finishes_writes_in_order_and_raises_the_first_failed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Within a block the fsync and rename run on a background thread, in the order
+    written (the same target twice: the second text stays); a write whose fsync fails
+    there is raised at the block's end, its target untouched and no temporary left."""
+    import pipeline.io as io_module
+
+    target, other = tmp_path / "page.html", tmp_path / "other.html"
+    atomic_write_text(target, "old")
+    with io_module.folder_syncs_deferred():
+        for k in range(20):
+            atomic_write_text(target, f"text {k}")
+    assert target.read_text() == "text 19"
+
+    real_fsync = os.fsync
+
+    def fsync(fd: int) -> None:  # the disk fills under other.html's temporary file
+        if Path(os.readlink(f"/proc/self/fd/{fd}")).name.startswith(".other.html."):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real_fsync(fd)
+
+    monkeypatch.setattr(io_module.os, "fsync", fsync)
+    with pytest.raises(OSError, match="No space left"), io_module.folder_syncs_deferred():
+        atomic_write_text(other, "lost")
+        atomic_write_text(target, "kept")  # a later write is still finished
+    assert not other.exists() and target.read_text() == "kept"
+    assert [p.name for p in tmp_path.iterdir()] == ["page.html"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import pickle
 import re
 from dataclasses import replace
 from pathlib import Path
@@ -21,6 +22,7 @@ from pipeline.compare import (
 )
 from pipeline.data import G_M_S2
 from pipeline.report import write_day_report
+from pipeline.report.html import DAY_TEMPLATES, environment, template_code
 from pipeline.report.interactive import VENDORED_DIR, asset_names, plotly_js, vendored_plotly
 from pipeline.report.latex import escape_latex
 from pipeline.report.layout import COLUMNS, MISSING, fmt, law_label, ordinal, scale_label
@@ -134,6 +136,24 @@ def test_rewrite_is_identical(tmp_path: Path) -> None:
     for p, q in zip(paths, again, strict=True):
         assert p.name == q.name
         assert p.read_bytes() == q.read_bytes(), p.name
+
+
+def test_templates_generated_ahead_make_the_same_pages(tmp_path: Path) -> None:
+    """The templates' code generated ahead (in another process: pickled) renders the
+    same files; code is used only for the template text it was generated from."""
+    day = make_day_input(DEFAULT_SPECS[:3]).day
+    paths = write_day_report(tmp_path / "one", day)
+    code = pickle.loads(pickle.dumps(template_code()))
+    assert set(code) == set(DAY_TEMPLATES)
+    again = write_day_report(tmp_path / "two", day, templates=code)
+    for p, q in zip(paths, again, strict=True):
+        assert p.read_bytes() == q.read_bytes(), p.name
+    name = "index.html.jinja"
+    planted = {name: (code[name][0], "raise RuntimeError('the code generated ahead')")}
+    with pytest.raises(RuntimeError, match="generated ahead"):
+        environment(planted).get_template(name)
+    stale = {name: ("0" * 40, planted[name][1])}  # of another text: compiled here
+    assert environment(stale).get_template(name).render is not None
 
 
 # ------------------------------------------------------------------------ CSV

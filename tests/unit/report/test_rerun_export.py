@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import pickle
 import subprocess
 from pathlib import Path
 
@@ -246,6 +247,24 @@ def test_day_rrd(tmp_path: Path) -> None:
     assert not any("09_broken" in e for e in data)
     res = subprocess.run(
         [rerun_cli(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_day_recording_written_elsewhere_is_the_day_rrd(tmp_path: Path) -> None:
+    """The day recording's record (what a worker gets: the trials' top-floor series
+    only, pickled) writes the recording write_day_rrd writes of the day itself."""
+    day = make_day_input().day
+    here = write_day_rrd(tmp_path / "here.rrd", day)
+    record = rerun_export.day_recording(tmp_path / "there.rrd", day)
+    sent = pickle.dumps(record)
+    assert len(sent) < len(pickle.dumps(day)) / 3
+    there = rerun_export.write_day_recording(pickle.loads(sent))
+    res = subprocess.run(
+        [rerun_cli(), "rrd", "compare", "--unordered", str(here), str(there)],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert res.returncode == 0, res.stdout + res.stderr
 

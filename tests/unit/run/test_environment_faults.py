@@ -25,7 +25,7 @@ import pytest
 
 from pipeline import process_day
 from pipeline.cli import main
-from pipeline.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_USAGE
+from pipeline.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_TRIALS_FAILED, EXIT_USAGE
 from pipeline.io import NAME_MAX_BYTES, atomic_write_text
 from pipeline.run.manifest import LOCK, MANIFEST
 from tests.builders.raw_files import write_raw_trial
@@ -187,3 +187,33 @@ def test_a_worker_on_a_full_disk_stops_the_day_not_its_trial() -> None:
     assert (
         missing.error == "FileNotFoundError: [Errno 2] No such file or directory: '/raw/gone.mcap'"
     )
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_failed_recording_fails_its_trial_and_day_rrd_is_made_without_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, jobs: int
+) -> None:
+    """A trial whose Rerun recording fails is reported failed, and ``day.rrd`` (made on
+    a worker at first, with every trial) is made again without it."""
+    import pipeline.report.rerun_export as rerun_export
+    from tests.unit.report.test_rerun_export import read_rrd
+
+    day, out = small_day(tmp_path / "raw" / "2026-12-12"), tmp_path / "out"
+    write_trial_rrd = rerun_export.write_trial_rrd
+
+    def broken(path: Path, result, *args, **kwargs):  # type: ignore[no-untyped-def]
+        if result.outcome.stem == "02-quake":
+            raise RuntimeError("the recorder broke")
+        return write_trial_rrd(path, result, *args, **kwargs)
+
+    monkeypatch.setattr(rerun_export, "write_trial_rrd", broken)  # the workers fork after
+    code = main(["-q", "run", str(day), "--out", str(out), "--no-progress", "--jobs", str(jobs)])
+    assert code == EXIT_TRIALS_FAILED
+    trials = {t["stem"]: t for t in json.loads((out / "summary.json").read_text())["trials"]}
+    assert trials["02-quake"]["status"] == "failed"
+    assert trials["02-quake"]["error"] == "Rerun recording failed: RuntimeError: the recorder broke"
+    assert trials["01-noise"]["status"] == "processed"
+    entities = set(read_rrd(out / "day.rrd"))
+    assert any("/01-noise/" in e for e in entities)
+    assert not any("02-quake" in e for e in entities)
+    assert not (out / "trials" / "02-quake.rrd").exists()

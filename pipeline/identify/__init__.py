@@ -66,7 +66,8 @@ Modules, in the order the data flow through them: :mod:`~pipeline.identify.spect
 (Welch H1 estimates, leakage kernel, H1 standard error, segment bootstrap),
 :mod:`~pipeline.identify.shear_model` (the shear-building FRF model and its
 least-squares problem), :mod:`~pipeline.identify.structure` (the structure fit),
-:mod:`~pipeline.identify.actuator` (actuator path and tendons),
+:mod:`~pipeline.identify.actuator` (the actuator path, fitted and then bootstrapped),
+:mod:`~pipeline.identify.tendons` (the tendons' k_h),
 :mod:`~pipeline.identify.mass_scale` (the masses' scale from the control force),
 :mod:`~pipeline.identify.velocity_chain` (the analog velocity chain, each floor's
 displacement to its velocity channel) and :mod:`~pipeline.identify.day`
@@ -78,16 +79,15 @@ from pipeline.formats.outputs import NOT_IDENTIFIED, model_summary
 from pipeline.identify.actuator import (
     ActuatorID,
     ActuatorPathID,
-    TendonID,
     actuator_frf,
     identify_actuator,
     identify_actuator_path,
-    identify_tendon_stiffness,
 )
 from pipeline.identify.day import KIND_ACTUATOR, KIND_STRUCTURE, identify_day
 from pipeline.identify.shear_model import shear_building_frf
 from pipeline.identify.spectra import WelchFRF, welch_frf
 from pipeline.identify.structure import IdentificationRun, StructureID, identify_structure
+from pipeline.identify.tendons import TendonID, identify_tendon_stiffness
 from pipeline.identify.velocity_chain import identify_velocity_chain
 from pipeline.physics.models import DEFAULT_ACTUATOR, frame_model, tested_model
 

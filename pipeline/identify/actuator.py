@@ -16,9 +16,8 @@ actuator following an open-loop command).
   chi-square is within the fit-quality limit, else the lower BIC. Jacobian and
   block-bootstrap standard errors (the bootstrap of the chosen order alone: the choice
   needs only the fits), Birge-inflated.
-* The tendons' k_h = n k_c cos^2(theta) by least squares of the horizontal force on
-  ``x_a - x_1``, both zero-phase low-passed, with an offset
-  (:func:`identify_tendon_stiffness`).
+* With the force, the tendons' k_h (:mod:`pipeline.identify.tendons`,
+  :func:`identify_actuator`).
 """
 
 from __future__ import annotations
@@ -27,13 +26,12 @@ import dataclasses
 import functools
 import logging
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import scipy.optimize as so
-import scipy.signal as sig
 
 from pipeline.config import IdentifyConfig
 from pipeline.data import ActuatorModel, FrequencyResponse, ParameterCovariance, Trial
@@ -52,6 +50,7 @@ from pipeline.identify.spectra import (
     stated_covariance,
     welch_frf,
 )
+from pipeline.identify.tendons import TendonID, identify_tendon_stiffness
 from pipeline.physics.actuator import ActuatorDynamics, actuator_frf
 from pipeline.physics.models import actuator_dynamics
 from pipeline.reconstruct.signals import analog_butterworth_response
@@ -65,12 +64,10 @@ __all__ = [
     "ActuatorID",
     "ActuatorPathID",
     "ServoFit",
-    "TendonID",
     "actuator_frf",
     "channel_lowpass",
     "identify_actuator",
     "identify_actuator_path",
-    "identify_tendon_stiffness",
     "lowpass_response",
 ]
 
@@ -112,18 +109,6 @@ class ActuatorPathID:
     fit: Mapping[str, Any]
     covariance: ParameterCovariance | None = None
     residual_spectrum: Mapping[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class TendonID:
-    """Result of :func:`identify_tendon_stiffness`: ``F = k_h (x_a - x_c) + offset``."""
-
-    k_h_N_per_m: float
-    k_h_stderr_N_per_m: float
-    offset_N: float
-    r2: float
-    n_samples: int
-    method: str
 
 
 @dataclass(frozen=True)
@@ -338,19 +323,12 @@ def _order2_start(order1: ActuatorModel) -> np.ndarray:
 Replicate = tuple[np.ndarray, np.ndarray, np.ndarray | None]
 
 
-def _actuator_bootstrap(
-    spec: _ActuatorSpectrum,
-    cfg: IdentifyConfig,
-    refit: Callable[[Replicate], np.ndarray],
-    names: tuple[str, ...],
-    map_items: MapItems = map_in_order,
-) -> dict[str, float]:
-    """Standard errors from a seeded block bootstrap over the Welch segments:
-    ``refit((H, sigma, Hc))`` gives a replicate's parameters ``names`` (the refits
-    through ``map_items``); empty with ``n_bootstrap = 0`` or 2 segments or fewer."""
+def _bootstrap_replicates(spec: _ActuatorSpectrum, cfg: IdentifyConfig) -> tuple[Replicate, ...]:
+    """The seeded block bootstrap's replicates over the Welch segments (the same for
+    either servo order); none with ``n_bootstrap = 0`` or 2 segments or fewer."""
     wf, keep = spec.welch, spec.keep
     if not (cfg.n_bootstrap > 0 and wf.n_segments > 2):
-        return {}
+        return ()
     rng = np.random.default_rng(cfg.seed + 1)
     block = max(1, round(1.0 / (1.0 - cfg.welch_overlap)))
     replicates: list[Replicate] = []
@@ -359,7 +337,15 @@ def _actuator_bootstrap(
         Hb, cb = wf.estimate(segs)
         Hbk = Hb[keep, 0] / spec.filt[keep]
         replicates.append((Hbk, h1_sigma(Hbk, cb[keep, 0], spec.n_avg), spec.floor_kept(segs)))
-    sd = np.array(map_items(refit, replicates)).std(axis=0, ddof=1)
+    return tuple(replicates)
+
+
+def _bootstrap_stderr(refits: Sequence[np.ndarray], names: tuple[str, ...]) -> dict[str, float]:
+    """The standard deviations of the replicates' refitted parameters ``names``; empty
+    without replicates."""
+    if not refits:
+        return {}
+    sd = np.array(refits).std(axis=0, ddof=1)
     return {k: float(v) for k, v in zip(names, sd, strict=True)}
 
 
@@ -438,16 +424,66 @@ def _servo_fit(
     )
 
 
-#: A servo order's fit with its Jacobian errors only, and a function that gives it with
-#: its bootstrap's (where the order is chosen: the choice needs the fits, not errors).
-Fitted = tuple[ServoFit, Callable[[], ServoFit]]
+@dataclass(frozen=True)
+class _ServoResult:
+    """One servo order's fit before its bootstrap: the least-squares result, its
+    parameters, Jacobian errors, ``theta``'s covariance and reduced chi-square; a
+    bootstrap replicate's ``refit`` (a partial of a top-level function: a worker can run
+    it) and the names of what it gives; order 2 with its ``compliance_ratio`` (``None``:
+    order 1, its stated errors floored by ``se_band``)."""
+
+    name: str
+    res: so.OptimizeResult
+    params: Mapping[str, float]
+    se_jac: Mapping[str, float]
+    cov_theta: np.ndarray
+    chi2: float
+    refit: Callable[[Replicate], np.ndarray]
+    names: tuple[str, ...]
+    compliance_ratio: float | None = None
+    se_band: Mapping[str, float] = field(default_factory=dict)
+
+    def servo_fit(self, se_boot: Mapping[str, float]) -> ServoFit:
+        """The :class:`ServoFit` with the bootstrap's errors ``se_boot`` (empty: none)."""
+        return _servo_fit(self.name, self.res, self.params, self.se_jac, se_boot,
+                          self.compliance_ratio)  # fmt: skip
 
 
-def _order1_fit(
-    spec: _ActuatorSpectrum, cfg: IdentifyConfig
-) -> tuple[Fitted, tuple[float, float, float], dict[str, float]]:
-    """The order-1 fit (:data:`Fitted`), where it started, and the sub-bands'
-    consistency errors (:func:`_actuator_band_errors`), which floor its stated errors."""
+def _bootstrapped(sr: _ServoResult, se_boot: Mapping[str, float]) -> ServoFit:
+    """The order's :class:`ServoFit` with its bootstrap's errors ``se_boot``, its stated
+    errors (order 1: at least the sub-bands' consistency) and their covariance."""
+    fit = sr.servo_fit(se_boot)
+    if sr.compliance_ratio is None:
+        a, se_band = fit.actuator, sr.se_band
+        floored = dataclasses.replace(
+            a,
+            gain_stderr=max(float(a.gain_stderr or 0.0), se_band["gain"]),
+            bandwidth_hz_stderr=max(float(a.bandwidth_hz_stderr or 0.0), se_band["bandwidth_hz"]),
+            delay_s_stderr=max(float(a.delay_s_stderr or 0.0), se_band["delay_s"]),
+        )
+        cov = _actuator_covariance(_order1_params, sr.res.x, sr.cov_theta, sr.chi2, floored,
+                                   ORDER1_PARAMS)  # fmt: skip
+        return dataclasses.replace(fit, actuator=floored, covariance=cov)
+    # drawn: the in-band parameters' marginal; the valve and the oil column, above the
+    # command's band and resolved only to 5-30 %, are held (a linear draw of them can
+    # go negative, and the sims within the band hardly feel them)
+    in_band = [ORDER2_PARAMS.index(k) for k in ORDER1_PARAMS]
+    covariance = _actuator_covariance(lambda t: _order2_params(t)[in_band], sr.res.x,
+                                      sr.cov_theta, sr.chi2, fit.actuator,
+                                      ORDER1_PARAMS)  # fmt: skip
+    return dataclasses.replace(fit, covariance=covariance)
+
+
+def _order1_refit(theta: np.ndarray, fk: np.ndarray, replicate: Replicate) -> np.ndarray:
+    """A bootstrap replicate's order-1 gain, bandwidth (Hz) and delay (s), refitted from
+    ``theta`` (top level: a worker process can run it)."""
+    rb = _fit_actuator_frf(theta, fk, replicate[0], replicate[1])
+    return np.array([math.exp(rb.x[0]), math.exp(rb.x[1]), rb.x[2]])
+
+
+def _order1_fit(spec: _ActuatorSpectrum) -> tuple[_ServoResult, tuple[float, float, float]]:
+    """The order-1 fit, with the sub-bands' consistency errors
+    (:func:`_actuator_band_errors`) that floor its stated errors, and where it started."""
     fk, Hk = spec.f_hz[spec.keep], spec.H[spec.keep]
     g0, fa0, tau0 = _actuator_start(fk, Hk)
     theta0 = np.array([math.log(g0), math.log(fa0), tau0])
@@ -456,30 +492,12 @@ def _order1_fit(
     cov_theta, se, chi2 = jacobian_stderr(res)
     g, fa, tau = math.exp(res.x[0]), math.exp(res.x[1]), float(res.x[2])
     se_jac = {"gain": g * se[0], "bandwidth_hz": fa * se[1], "delay_s": float(se[2])}
-
-    def refit(replicate: Replicate) -> np.ndarray:
-        rb = _fit_actuator_frf(res.x, fk, replicate[0], replicate[1])
-        return np.array([math.exp(rb.x[0]), math.exp(rb.x[1]), rb.x[2]])
-
     params = {"bandwidth_hz": fa, "delay_s": tau, "gain": g}
     # stated: the larger of the statistical x Birge and the sub-bands' consistency
     se_band = _actuator_band_errors(spec, res.x, sigma)
-
-    def bootstrapped() -> ServoFit:
-        se_boot = _actuator_bootstrap(spec, cfg, refit, ("gain", "bandwidth_hz", "delay_s"))
-        fit = _servo_fit("order_1", res, params, se_jac, se_boot, None)
-        a = fit.actuator
-        floored = dataclasses.replace(
-            a,
-            gain_stderr=max(float(a.gain_stderr or 0.0), se_band["gain"]),
-            bandwidth_hz_stderr=max(float(a.bandwidth_hz_stderr or 0.0), se_band["bandwidth_hz"]),
-            delay_s_stderr=max(float(a.delay_s_stderr or 0.0), se_band["delay_s"]),
-        )
-        cov = _actuator_covariance(_order1_params, res.x, cov_theta, chi2, floored, ORDER1_PARAMS)
-        return dataclasses.replace(fit, actuator=floored, covariance=cov)
-
-    fit = _servo_fit("order_1", res, params, se_jac, {}, None)
-    return (fit, bootstrapped), (g0, fa0, tau0), se_band
+    refit = functools.partial(_order1_refit, res.x, fk)
+    return _ServoResult("order_1", res, params, se_jac, cov_theta, chi2, refit, ORDER1_PARAMS,
+                        se_band=se_band), (g0, fa0, tau0)  # fmt: skip
 
 
 def _order2_refit(
@@ -493,14 +511,9 @@ def _order2_refit(
 
 
 def _order2_fit(
-    spec: _ActuatorSpectrum,
-    cfg: IdentifyConfig,
-    order1: ActuatorModel,
-    compliance_ratio: float,
-    map_items: MapItems = map_in_order,
-) -> Fitted:
-    """The order-2 fit (:data:`Fitted`), started from the order-1 fit
-    (:func:`_order2_start`), its bootstrap's refits through ``map_items``."""
+    spec: _ActuatorSpectrum, order1: ActuatorModel, compliance_ratio: float
+) -> _ServoResult:
+    """The order-2 fit, started from the order-1 fit (:func:`_order2_start`)."""
     fk, Hk = spec.f_hz[spec.keep], spec.H[spec.keep]
     Hc = spec.floor_kept() if compliance_ratio > 0 else None
     sigma = h1_sigma(Hk, spec.coherence[spec.keep], spec.n_avg)
@@ -509,22 +522,10 @@ def _order2_fit(
         log.warning("identify_actuator_path (servo order 2): no convergence: %s", res.message)
     cov, _se, chi2 = jacobian_stderr(res)
     se_jac = dict(zip(ORDER2_PARAMS, delta_method_stderr(_order2_params, res.x, cov), strict=True))
-
     refit = functools.partial(_order2_refit, res.x, fk, compliance_ratio)
     params = dict(zip(ORDER2_PARAMS, _order2_params(res.x), strict=True))
-
-    def bootstrapped() -> ServoFit:
-        se_boot = _actuator_bootstrap(spec, cfg, refit, ORDER2_PARAMS, map_items)
-        fit = _servo_fit("order_2", res, params, se_jac, se_boot, compliance_ratio)
-        # drawn: the in-band parameters' marginal; the valve and the oil column, above the
-        # command's band and resolved only to 5-30 %, are held (a linear draw of them can
-        # go negative, and the sims within the band hardly feel them)
-        in_band = [ORDER2_PARAMS.index(k) for k in ORDER1_PARAMS]
-        covariance = _actuator_covariance(lambda t: _order2_params(t)[in_band], res.x, cov,
-                                          chi2, fit.actuator, ORDER1_PARAMS)  # fmt: skip
-        return dataclasses.replace(fit, covariance=covariance)
-
-    return _servo_fit("order_2", res, params, se_jac, {}, compliance_ratio), bootstrapped
+    return _ServoResult("order_2", res, params, se_jac, cov, chi2, refit, ORDER2_PARAMS,
+                        compliance_ratio=compliance_ratio)  # fmt: skip
 
 
 def _actuator_band_errors(
@@ -543,7 +544,35 @@ def _actuator_band_errors(
     return {"gain": float(sd[0]), "bandwidth_hz": float(sd[1]), "delay_s": float(sd[2])}
 
 
-def identify_actuator_path(
+@dataclass(frozen=True)
+class ActuatorPathFit:
+    """The actuator path fitted in both servo orders and one chosen, before the chosen
+    order's bootstrap (:func:`fit_actuator_path`): ``replicates``, the bootstrap's
+    resampled FRFs, each refitted by ``refit`` (picklable: a worker can run it) before
+    :func:`finish_actuator_path` makes the :class:`ActuatorPathID`."""
+
+    spec: _ActuatorSpectrum
+    config: IdentifyConfig
+    orders: tuple[_ServoResult, _ServoResult]
+    selection: Mapping[str, Any]
+    initial: Mapping[str, float]
+    lowpass: tuple[tuple[float, int] | None, tuple[float, int] | None]
+    series_compliance_ratio: float
+    label: str
+    replicates: tuple[Replicate, ...]
+
+    @property
+    def chosen(self) -> _ServoResult:
+        """The chosen servo order's fit."""
+        return next(o for o in self.orders if o.name == self.selection["chosen"])
+
+    @property
+    def refit(self) -> Callable[[Replicate], np.ndarray]:
+        """A bootstrap replicate's refit in the chosen order: its parameters."""
+        return self.chosen.refit
+
+
+def fit_actuator_path(
     cmd_m: np.ndarray,
     actuator_disp_m: np.ndarray,
     fs_hz: float,
@@ -554,9 +583,9 @@ def identify_actuator_path(
     disp_lowpass: tuple[float, int] | None = None,
     config: IdentifyConfig | None = None,
     label: str = "actuator",
-    map_items: MapItems = map_in_order,
-) -> ActuatorPathID:
-    """Fit the actuator path in both servo orders and choose one (module docstring).
+) -> ActuatorPathFit:
+    """The actuator path's fits in both servo orders and the choice, with the chosen
+    order's bootstrap replicates, not yet refitted (:class:`ActuatorPathFit`).
 
     Parameters
     ----------
@@ -575,26 +604,52 @@ def identify_actuator_path(
     config
         ``actuator_segment_s``, ``actuator_band_hz``, ``coherence_min``,
         ``n_bootstrap``, ``seed``.
-    map_items
-        How the order-2 bootstrap's refits run (default: here, in order).
 
-    Returns
-    -------
-    ActuatorPathID
-        The chosen order's actuator with its stated errors, both orders' fits and the
-        choice (``fit["servo_order_selection"]``).
     """
     cfg = config or IdentifyConfig()
     floor = floor_disp_m if series_compliance_ratio > 0 else None
     lowpass = (cmd_lowpass, disp_lowpass)
     spec = _actuator_spectrum(cmd_m, actuator_disp_m, floor, fs_hz, lowpass, cfg, label)
+    order1, (g0, fa0, tau0) = _order1_fit(spec)
+    fit1 = order1.servo_fit({})
+    order2 = _order2_fit(spec, fit1.actuator, series_compliance_ratio)
+    selection = choose_model(fit1, order2.servo_fit({}), "the servo of order 1 (a first-order lag)")
+    initial = {"gain": g0, "bandwidth_hz": fa0, "delay_s": tau0}
+    # the chosen order's bootstrap alone (the choice needs the fits, not their errors)
+    return ActuatorPathFit(spec, cfg, (order1, order2), selection, initial, lowpass,
+                           series_compliance_ratio, label,
+                           _bootstrap_replicates(spec, cfg))  # fmt: skip
+
+
+def identify_actuator_path(
+    cmd_m: np.ndarray,
+    actuator_disp_m: np.ndarray,
+    fs_hz: float,
+    *,
+    map_items: MapItems = map_in_order,
+    **fit_args: Any,
+) -> ActuatorPathID:
+    """Fit the actuator path in both servo orders and choose one (module docstring):
+    :func:`fit_actuator_path` (``fit_args``: its keywords), the chosen order's bootstrap
+    refits through ``map_items`` (default: here, in order), :func:`finish_actuator_path`.
+    Returns the chosen order's actuator with its stated errors, both orders' fits and
+    the choice (``fit["servo_order_selection"]``)."""
+    fitted = fit_actuator_path(cmd_m, actuator_disp_m, fs_hz, **fit_args)
+    return finish_actuator_path(fitted, map_items(fitted.refit, fitted.replicates))
+
+
+def finish_actuator_path(fitted: ActuatorPathFit, refits: Sequence[np.ndarray]) -> ActuatorPathID:
+    """The :class:`ActuatorPathID` of ``fitted`` from its replicates' ``refits`` (in
+    the replicates' order): the chosen order's bootstrap errors, its stated errors, the
+    model's FRF and residual spectrum, the fit's record."""
+    spec, cfg, selection, label = fitted.spec, fitted.config, fitted.selection, fitted.label
+    (cmd_lowpass, disp_lowpass), compliance = fitted.lowpass, fitted.series_compliance_ratio
     f, H, coh, keep = spec.f_hz, spec.H, spec.coherence, spec.keep
     fk = f[keep]
-    (fit1, boot1), (g0, fa0, tau0), se_band = _order1_fit(spec, cfg)
-    fit2, boot2 = _order2_fit(spec, cfg, fit1.actuator, series_compliance_ratio, map_items)
-    selection = choose_model(fit1, fit2, "the servo of order 1 (a first-order lag)")
-    order2 = selection["chosen"] == fit2.name
-    chosen = boot2() if order2 else boot1()  # the chosen order's bootstrap alone
+    se_band = fitted.orders[0].se_band
+    fit2 = fitted.orders[1].servo_fit({})
+    chosen = _bootstrapped(fitted.chosen, _bootstrap_stderr(refits, fitted.chosen.names))
+    order2 = chosen.name == fit2.name
     act = chosen.actuator
     model = (
         actuator_dynamics(act).frequency_response(f, spec.Hc)
@@ -612,21 +667,11 @@ def identify_actuator_path(
     )
     Hk = H[keep]
     residual = (model[keep] - Hk) / h1_sigma(Hk, coh[keep], spec.n_avg)
-    residuals = residual_spectrum(
-        fk,
-        residual[:, None],
-        np.ones((fk.size, 1), bool),
-        (float(fk[0]), float(fk[-1])),
-        ["actuator_disp"],
-    )
-    log.info(
-        "identified actuator (%s): servo order %d, gain %.4f, bandwidth %.2f Hz, delay %.2f ms",
-        label,
-        act.servo_order,
-        act.gain,
-        act.bandwidth_hz,
-        1e3 * act.delay_s,
-    )
+    residuals = residual_spectrum(fk, residual[:, None], np.ones((fk.size, 1), bool),
+                                  (float(fk[0]), float(fk[-1])), ["actuator_disp"])  # fmt: skip
+    log.info("identified actuator (%s): servo order %d, gain %.4f, bandwidth %.2f Hz, delay "
+             "%.2f ms", label, act.servo_order, act.gain, act.bandwidth_hz,
+             1e3 * act.delay_s)  # fmt: skip
     se_boot = chosen.stderr_bootstrap
     return ActuatorPathID(
         actuator=act,
@@ -634,7 +679,7 @@ def identify_actuator_path(
         stderr_jacobian=chosen.stderr_jacobian,
         stderr_bootstrap=se_boot,
         stderr_statistical=chosen.stderr_statistical,
-        initial={"gain": g0, "bandwidth_hz": fa0, "delay_s": tau0},
+        initial=dict(fitted.initial),
         fit={
             "method": "weighted complex least squares on the H1 FRF (scipy least_squares, lm;"
             " order 2: trf, bounded)",
@@ -651,10 +696,10 @@ def identify_actuator_path(
             "cmd_lowpass": list(cmd_lowpass) if cmd_lowpass else None,
             "disp_lowpass": list(disp_lowpass) if disp_lowpass else None,
             "n_bootstrap": int(cfg.n_bootstrap) if se_boot else 0,
-            "servo_order_selection": selection,
+            "servo_order_selection": dict(selection),
             "order_2": {
                 **{k: getattr(fit2.actuator, k) for k in ORDER2_PARAMS},
-                "series_compliance_ratio": series_compliance_ratio,
+                "series_compliance_ratio": compliance,
                 "reduced_chi2": fit2.chi2,
             },
         },
@@ -691,65 +736,6 @@ def _actuator_covariance(
         names=tuple(f"actuator.{k}" for k in names),
         values=params(theta),
         covariance=stated_covariance(cov, chi2, sd),
-    )
-
-
-# ------------------------------------------------------------------------ the tendons
-
-
-def identify_tendon_stiffness(
-    force_N: np.ndarray,
-    actuator_disp_m: np.ndarray | None,
-    floor_disp_m: np.ndarray,
-    fs_hz: float,
-    *,
-    config: IdentifyConfig | None = None,
-) -> TendonID:
-    """k_h by least squares of ``F = k_h (x_a - x_c) + offset``.
-
-    Both sides are zero-phase low-passed at ``config.tendon_lowpass_hz`` first (the
-    relation is static, so it is untouched, and the transducer noise on ``x_a - x_c``
-    that would bias the slope low is removed). ``actuator_disp_m=None`` means a locked
-    actuator (``x_a = 0``). The standard error allows for the residuals' serial
-    correlation (AR(1) effective sample size).
-    """
-    cfg = config or IdentifyConfig()
-    F = np.asarray(force_N, dtype=float)
-    xc = np.asarray(floor_disp_m, dtype=float)
-    xa = np.zeros_like(xc) if actuator_disp_m is None else np.asarray(actuator_disp_m, float)
-    if not (F.shape == xc.shape == xa.shape and F.ndim == 1):
-        raise ValueError(
-            f"identify_tendon_stiffness: force {F.shape}, actuator {xa.shape} and "
-            f"floor {xc.shape} must be equal 1-D shapes"
-        )
-    d = xa - xc
-    ok = np.isfinite(F) & np.isfinite(d)
-    F, d = F[ok], d[ok]
-    if F.size < 100:
-        raise ValueError(f"identify_tendon_stiffness: only {F.size} finite samples")
-    if cfg.tendon_lowpass_hz < 0.45 * fs_hz and F.size > 60:
-        sos = sig.butter(4, cfg.tendon_lowpass_hz, fs=fs_hz, output="sos")
-        F = sig.sosfiltfilt(sos, F)
-        d = sig.sosfiltfilt(sos, d)
-    A = np.column_stack([d, np.ones_like(d)])
-    coef, *_ = np.linalg.lstsq(A, F, rcond=None)
-    r = F - A @ coef
-    if np.std(d) <= 0:
-        raise ValueError("identify_tendon_stiffness: x_a - x_c does not vary")
-    rho = float(np.corrcoef(r[:-1], r[1:])[0, 1]) if r.size > 2 and np.std(r) > 0 else 0.0
-    rho = float(np.clip(rho, 0.0, 0.999))
-    n_eff = max(F.size * (1 - rho) / (1 + rho), 3.0)
-    s2 = float(np.sum(r**2) / max(n_eff - 2, 1.0)) * n_eff / F.size
-    se = math.sqrt(s2 / np.sum((d - d.mean()) ** 2) * F.size / n_eff)
-    r2 = 1.0 - float(np.sum(r**2) / np.sum((F - F.mean()) ** 2))
-    return TendonID(
-        k_h_N_per_m=float(coef[0]),
-        k_h_stderr_N_per_m=se,
-        offset_N=float(coef[1]),
-        r2=r2,
-        n_samples=int(F.size),
-        method=f"least squares F on (x_a - x_c) + offset, zero-phase low-pass "
-        f"{cfg.tendon_lowpass_hz:g} Hz",
     )
 
 

@@ -1,8 +1,8 @@
 """The day's records of its actuator-identification run (:mod:`pipeline.identify.day`):
 the tendons and the actuator with their ``identify_tendons`` and ``identify_actuator``
 processing steps, errors and FRF (:class:`TendonsAndActuator`,
-:func:`tendons_and_actuator`), and the actuator path's fit as a worker process runs it
-(:func:`actuator_path_or_error`)."""
+:func:`tendons_and_actuator`), and the actuator path's fits as a worker process runs them
+(:func:`actuator_fit_or_error`)."""
 
 from __future__ import annotations
 
@@ -21,11 +21,11 @@ from pipeline.data import (
 from pipeline.identify.actuator import (
     ORDER2_PARAMS,
     ActuatorID,
-    ActuatorPathID,
-    identify_actuator_path,
+    ActuatorPathFit,
+    fit_actuator_path,
 )
 
-__all__ = ["TendonsAndActuator", "actuator_path_or_error", "tendons_and_actuator"]
+__all__ = ["TendonsAndActuator", "actuator_fit_or_error", "tendons_and_actuator"]
 
 
 @dataclass(frozen=True)
@@ -44,11 +44,12 @@ class TendonsAndActuator:
     residual_spectrum: Mapping[str, Any] | None = None
 
 
-def actuator_path_or_error(kwargs: dict[str, Any]) -> ActuatorPathID | Exception:
-    """``identify_actuator_path(**kwargs)``, or the exception it raised (returned, to be
-    raised as it is where the result is waited for); top level: a worker runs it."""
+def actuator_fit_or_error(kwargs: dict[str, Any]) -> ActuatorPathFit | Exception:
+    """``fit_actuator_path(**kwargs)`` (the fits and the choice, the bootstrap's refits
+    still to run), or the exception it raised (returned, to be raised as it is where the
+    result is waited for); top level: a worker runs it."""
     try:
-        return identify_actuator_path(**kwargs)
+        return fit_actuator_path(**kwargs)
     except Exception as exc:  # raised again by the caller, in its own process
         return exc
 

@@ -5,9 +5,11 @@ assemble the :class:`IdentifiedModel` with its processing records.
 (:func:`_choose_runs`); the tendons and the actuator, from the first actuator run
 (:func:`_identified_actuator`) or, without one, the documented default actuator and a
 k_h from the locked tendons' load cells or the nominal ``rig`` record
-(:func:`_nominal_actuator`), the actuator path's fit started there and waited for
-after the velocity chain and the structure's fits (``start_items``: on a worker while
-this process fits the structure); the structure (:func:`_structure_runs`,
+(:func:`_nominal_actuator`), the actuator path's fits started there (``start_items``:
+on a worker while this process fits the velocity chain and the structure), waited for
+after the structure's first fit and the masses' scale, and the chosen servo order's
+bootstrap refits then started (on the workers while this process fits the structure
+again) and waited for at the end; the structure (:func:`_structure_runs`,
 :func:`~pipeline.identify.structure.identify_structure`); the masses' scale from the
 actuator run's control force (:func:`_mass_scale`), the structure fitted again on the
 scaled masses where it is used; the frame's story
@@ -37,15 +39,10 @@ from pipeline.data import (
     Trial,
 )
 from pipeline.formats.outputs import NOT_IDENTIFIED
-from pipeline.identify.actuator import (
-    ActuatorID,
-    TendonID,
-    channel_lowpass,
-    identify_tendon_stiffness,
-)
+from pipeline.identify.actuator import ActuatorID, channel_lowpass, finish_actuator_path
 from pipeline.identify.actuator_records import (
     TendonsAndActuator,
-    actuator_path_or_error,
+    actuator_fit_or_error,
     tendons_and_actuator,
 )
 from pipeline.identify.mass_scale import MassScale, identify_mass_scale
@@ -65,6 +62,7 @@ from pipeline.identify.structure import (
     fit_structure,
     identify_structure,
 )
+from pipeline.identify.tendons import TendonID, identify_tendon_stiffness
 from pipeline.identify.velocity_chain import identify_velocity_chain
 from pipeline.physics.models import DEFAULT_ACTUATOR
 from pipeline.response import response_samples
@@ -182,18 +180,20 @@ BraceOf = Callable[[float, float | None], tuple[float | None, float | None, Proc
 
 @dataclass(frozen=True)
 class _StartedActuator:
-    """The tendons' k_h and its standard error (known at once), and the tendons and the
-    actuator (:class:`TendonsAndActuator`) when waited for (``wait``): the actuator
-    path's fit may still be running in a worker."""
+    """The tendons' k_h and its standard error (known at once), and ``start_refits``:
+    waits for the actuator path's fits (which may still be running in a worker), starts
+    the chosen servo order's bootstrap refits (``start_items``: on the workers) and
+    returns the function that waits for them and gives the tendons and the actuator
+    (:class:`TendonsAndActuator`)."""
 
     k_h: float
     k_h_stderr: float | None
-    wait: Callable[[], TendonsAndActuator]
+    start_refits: Callable[[], Callable[[], TendonsAndActuator]]
 
 
 def _ready(ta: TendonsAndActuator) -> _StartedActuator:
     """``ta``, already known, as a :class:`_StartedActuator`."""
-    return _StartedActuator(ta.k_h, ta.k_h_stderr, lambda: ta)
+    return _StartedActuator(ta.k_h, ta.k_h_stderr, lambda: lambda: ta)
 
 
 def _identified_actuator(
@@ -207,9 +207,9 @@ def _identified_actuator(
 ) -> tuple[_StartedActuator, tuple[float | None, float | None, ProcessingStep]]:
     """k_h, then the locked brace (``brace_of``), then the actuator path with the series
     compliance ``1 - brace / k_h`` it implies (0 without a brace), from the first
-    actuator-identification run: the path's fit started through ``start_items`` (in a
-    worker, its bootstrap's refits there in order), waited for by the result's ``wait``;
-    returns it and the brace's ``brace_of`` result."""
+    actuator-identification run: the path's fits started through ``start_items`` (in a
+    worker), the bootstrap's refits started by the result's ``start_refits`` (on the
+    workers); returns it and the brace's ``brace_of`` result."""
     at = act_trials[0]
     if len(act_trials) > 1:
         log.info("identify_day: %d actuator runs; using %s", len(act_trials), at.stem)
@@ -245,15 +245,23 @@ def _identified_actuator(
         "config": cfg,
         "label": at.stem,
     }
-    wait_path = start_items(actuator_path_or_error, [path_args])
+    wait_fits = start_items(actuator_fit_or_error, [path_args])
 
-    def wait() -> TendonsAndActuator:
-        path = wait_path()[0]
-        if isinstance(path, Exception):
-            raise path
-        return tendons_and_actuator(at, rig, ActuatorID(path=path, tendons=tendons))
+    def start_refits() -> Callable[[], TendonsAndActuator]:
+        fitted = wait_fits()[0]
+        wait_refits = (lambda: []) if isinstance(fitted, Exception) else (
+            start_items(fitted.refit, fitted.replicates))  # fmt: skip
 
-    return _StartedActuator(kh, kh_se, wait), brace
+        def wait() -> TendonsAndActuator:
+            refits = wait_refits()
+            if isinstance(fitted, Exception):
+                raise fitted
+            path = finish_actuator_path(fitted, refits)
+            return tendons_and_actuator(at, rig, ActuatorID(path=path, tendons=tendons))
+
+        return wait
+
+    return _StartedActuator(kh, kh_se, start_refits), brace
 
 
 def _locked_tendon_kh(
@@ -620,9 +628,9 @@ def identify_day(
     config
         Settings (:class:`IdentifyConfig`).
     start_items
-        How the independent work runs: the actuator path's fit (with its bootstrap),
-        started before the structure's fits and waited for after them, and the
-        structure's jackknife or bootstrap refits (default: here, in order).
+        How the independent work runs: the actuator path's fits, started before the
+        structure's fits, then its bootstrap's refits, started after the first one,
+        and the structure's jackknife or bootstrap refits (default: here, in order).
 
     Returns
     -------
@@ -678,6 +686,9 @@ def identify_day(
         if unmeasured_c
         else _mass_scale(runs, kinematics, fitted.chosen, locked_k, c, cfg)
     )
+    # the actuator's fits done (a worker), its bootstrap's refits on the workers while
+    # this process fits the structure again on the scaled masses
+    wait_actuator = started.start_refits()
     # with the masses scaled, the fit again on them: K and C scale with them (exactly
     # where the added stiffness is 0; the locked brace elsewhere is in N/m, not scaled)
     factor = scale.scale if scale is not None and scale.used else None
@@ -688,7 +699,7 @@ def identify_day(
     )  # fmt: skip
     rel = 0.0 if scale is None else scale.applied_rel_stderr
     k = _frame_stiffness(sid, locked_k, locked_se, c, rel)
-    ta = started.wait()
+    ta = wait_actuator()
     frfs = _merged_frfs(ta.frfs, sid.frf, {s: (f,) for s, f in chain_frfs.items()})
     fit_steps = (_structure_step(runs.id_trials, sid, k), *ta.steps)
     model = IdentifiedModel(

@@ -398,17 +398,17 @@ def test_only_the_chosen_servo_order_is_bootstrapped(monkeypatch: pytest.MonkeyP
     source."""
     import pipeline.identify.actuator as actuator_module
 
-    bootstrapped: list[tuple[str, ...]] = []
-    bootstrap = actuator_module._actuator_bootstrap
+    bootstrapped: list[tuple[tuple[str, ...], int]] = []
+    bootstrap = actuator_module._bootstrap_stderr
 
-    def counted(*args: Any, **kwargs: Any) -> dict[str, float]:
-        bootstrapped.append(args[3])
-        return bootstrap(*args, **kwargs)
+    def counted(refits: Any, names: tuple[str, ...]) -> dict[str, float]:
+        bootstrapped.append((names, len(refits)))
+        return bootstrap(refits, names)
 
-    monkeypatch.setattr(actuator_module, "_actuator_bootstrap", counted)
+    monkeypatch.setattr(actuator_module, "_bootstrap_stderr", counted)
     path = _path(_actuator_run(), 0.0)
     assert path.fit["servo_order_selection"]["chosen"] == "order_1"
-    assert bootstrapped == [("gain", "bandwidth_hz", "delay_s")]
+    assert bootstrapped == [(("gain", "bandwidth_hz", "delay_s"), FAST.n_bootstrap)]
     assert set(path.stderr_bootstrap) == {"gain", "bandwidth_hz", "delay_s"}
     assert path.fit["stderr_statistical"] == "bootstrap over Welch segments"
 

@@ -6,6 +6,7 @@ standard errors of a least-squares fit (shared by the structure and actuator fit
 
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import math
@@ -273,14 +274,29 @@ def longest_true_run(mask: np.ndarray) -> slice:
 def leakage_kernel(
     window: np.ndarray, fs_hz: float, *, half_width_bins: int = 5, per_bin: int = 8
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Offsets (Hz) and weights (sum 1) of the window's spectral kernel |W(nu)|^2."""
+    """Offsets (Hz) and weights (sum 1) of the window's spectral kernel |W(nu)|^2
+    (read-only arrays, made once a process for each window and rate: the structure's
+    fit, its refit on the scaled masses and the masses' scale share one)."""
+    w = np.ascontiguousarray(window, dtype=float)
+    return _leakage_kernel(w.tobytes(), float(fs_hz), int(half_width_bins), int(per_bin))
+
+
+@functools.lru_cache(maxsize=8)
+def _leakage_kernel(
+    window_bytes: bytes, fs_hz: float, half_width_bins: int, per_bin: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`leakage_kernel` of the window given by its float64 bytes."""
+    window = np.frombuffer(window_bytes, dtype=float)
     n = window.size
     df = fs_hz / n
     offs = df * np.arange(-half_width_bins * per_bin, half_width_bins * per_bin + 1) / per_bin
     # W(nu) = sum_n w[n] exp(-2 pi i nu n / fs); |W| is symmetric in nu
     ph = np.exp(-2j * np.pi * np.outer(offs, np.arange(n)) / fs_hz)
     W2 = np.abs(ph @ window) ** 2
-    return offs, W2 / W2.sum()
+    weights = W2 / W2.sum()
+    offs.setflags(write=False)
+    weights.setflags(write=False)
+    return offs, weights
 
 
 def h1_sigma(H: np.ndarray, coh: np.ndarray, n_avg: float) -> np.ndarray:

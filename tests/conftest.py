@@ -59,32 +59,45 @@ SHARED_GROUPS = {
     "tests.e2e.test_report": "second-day",
     "tests.e2e.test_estimation": "second-day",
 }
+#: Modules whose tests are grouped by their parametrization instead (``<module>[<id>]``):
+#: each parameter of the module-scoped fixture they all take builds a day of its own,
+#: so the days can go to different workers (finer units for the two workers to share).
+SPLIT_BY_PARAM = {"tests.e2e.test_rigs"}
 
 
-#: The groups that take longest (worker seconds in CI, ecfc9c4's fresh-clone run, with
-#: this branch's subsets), longest first. They are sent to the workers first and every
-#: other group after them (``--no-loadscope-reorder``, pyproject.toml; xdist would
-#: otherwise send the groups with the most tests first, which puts most of these last,
-#: so that one worker ran a long group alone at the end): the longest jobs first, the
-#: short ones fill in at the end. Only the order depends on this list.
+#: The groups that take longest (worker seconds in CI, ecfc9c4's fresh-clone run, and
+#: CPU seconds of ebae48f's groups at -n 0: coverage 168, the second day 110 with the
+#: committed day, test_process_day's slow tests 114, the drafted maps 57, the rebuilt
+#: day 39, the paper study's rerun 36, the three rig days 56, the record checks 18),
+#: longest first. They are sent to the workers first and every other group after them
+#: (``--no-loadscope-reorder``, pyproject.toml; xdist would otherwise send the groups
+#: with the most tests first, which puts most of these last, so that one worker ran a
+#: long group alone at the end): the longest jobs first, the short ones fill in at the
+#: end. Only the order depends on this list.
 LONGEST_GROUPS = (
     "second-day",
     "tests.e2e.test_coverage",
-    "tests.e2e.test_rigs",
+    "tests.unit.run.test_process_day",
     "tests.e2e.test_rates",
     "tests.e2e.test_faults",
-    "tests.unit.run.test_process_day",
-    "tests.e2e.test_import",
     "tests.e2e.test_import_draft",
-    "tests.e2e.test_paper_regime",
     "tests.unit.lab.test_lab",
-    "tests.e2e.test_reproducible",
     "tests.e2e.test_dask_cluster",
-    "tests.e2e.test_piston_force",
+    "tests.e2e.test_paper_regime",
+    "tests.e2e.test_import",
+    "tests.unit.test_paper",
+    "tests.e2e.test_reproducible",
+    "tests.e2e.test_frame_limit_cycle",
+    "tests.e2e.test_rigs[5story-floor1]",
+    "tests.e2e.test_rigs[5story-floor2]",
     "tests.e2e.test_signal_faults",
     "tests.e2e.test_limit_cycle",
-    "tests.e2e.test_frame_limit_cycle",
+    "tests.unit.run.test_record_checks",
+    "tests.e2e.test_rigs[1story-floor1]",
+    "tests.unit.identify.test_identify",
+    "tests.unit.lab.test_frame_rig",
     "tests.e2e.test_report_browser",
+    "tests.e2e.test_piston_force",
     "tests.unit.sweep.test_sweep",
 )
 
@@ -105,7 +118,12 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
             module = item.module.__name__ if item.module is not None else item.nodeid
-            item.add_marker(pytest.mark.xdist_group(SHARED_GROUPS.get(module, module)))
+            group = SHARED_GROUPS.get(module, module)
+            if module in SPLIT_BY_PARAM:
+                callspec = getattr(item, "callspec", None)
+                assert callspec is not None, f"{item.nodeid}: not parametrized"
+                group = f"{module}[{callspec.id}]"
+            item.add_marker(pytest.mark.xdist_group(group))
     slow = {_group(item) for item in items if item.get_closest_marker("slow") is not None}
     rank = {name: i for i, name in enumerate(LONGEST_GROUPS)}
 

@@ -11,12 +11,14 @@
   in volts or in engineering units, imported with a channel map, and each day
   processed: ``table1.csv`` has the same rows and, in every number, the original's
   values to within the ADC's quantization (one code of the channel behind the
-  column). From volts (CSV, MAT v5) the raw files are byte for byte the lab's (asserted:
-  their days are processed on the original's stage cache, which serves exactly the
-  stages of byte-identical files) and Table 1 is identical; from engineering units
-  (TDMS, MAT v7.3; files without ``adc_bits``, so not re-quantized, asserted to differ
-  from the lab's: processed from scratch) every number is within 1e-8 of the
-  original's (one ADC code: 4.6e-4 cm, 7.6e-5 g).
+  column). The original is processed on a copy of the session's processed subset's
+  stage cache (``processed_subset_day``, which holds these trials: their reconstruction
+  and the model are served from it). From volts (CSV, MAT v5) the raw files are byte
+  for byte the lab's (asserted: their days are processed on the original's stage cache,
+  which serves exactly the stages of byte-identical files) and Table 1 is identical;
+  from engineering units (TDMS, MAT v7.3; files without ``adc_bits``, so not
+  re-quantized, asserted to differ from the lab's: processed from scratch) every number
+  is within 1e-8 of the original's (one ADC code: 4.6e-4 cm, 7.6e-5 g).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from __future__ import annotations
 import logging
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -198,14 +201,18 @@ def _quantum(raw_files: list[Path]) -> dict[str, float]:
 
 @pytest.mark.slow
 def test_round_trip_through_every_format_gives_the_same_table1(
-    committed_day: Path, tmp_path: Path
+    committed_day: Path, processed_subset_day: Any, tmp_path: Path
 ) -> None:
     raw = tmp_path / "raw" / committed_day.name
     raw.mkdir(parents=True)
     for stem in ROUND_TRIP_TRIALS:
         shutil.copy(committed_day / f"{stem}.mcap", raw)
     raw_files = sorted(raw.glob("*.mcap"))
-    reference = _table1(raw, tmp_path / "reports" / "original")
+    # the original's reconstruction and model from the session's processed subset (the
+    # same files: ROUND_TRIP_TRIALS are among SUBSET_STEMS); its re-simulations, loop
+    # health and tables are this numbers-only run's own
+    assert set(ROUND_TRIP_TRIALS) < set(processed_subset_day.trials["stem"])
+    reference = _table1(raw, tmp_path / "reports" / "original", processed_subset_day.out_dir)
     quantum = _quantum(raw_files)
     assert len(reference) == 12 and set(reference["law"]) == {"none", "modified_bang_bang"}
     for fmt, units in FORMATS:

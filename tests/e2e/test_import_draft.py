@@ -6,9 +6,14 @@ start and stop, excitation), calibrations in a sheet -> ``import --check`` -> ``
 The committed day is written out three ways, each by its format's own writer: TDMS a
 file a device as DAQmx writes them (npTDMS; each device's ``wf_start_time``, the
 controller 0.25-0.5 ms before the DAQ), CSV as a commercial DAQ exports it (pandas;
-``;``, decimal commas, a units row) and MATLAB v7.3 (h5py, a struct a device).
-Measured on the committed day (10 trials): the filled maps are 74 (TDMS), 77 (CSV) and
-73 (MAT) lines; every ``table1.csv`` number equals the original's, and every trial's
+``;``, decimal commas, a units row) and MATLAB v7.3 (h5py, a struct a device). CSV
+writes the whole day (16 trials), TDMS and MAT its six-trial subset (:data:`DAYS`; the
+session's ``subset_day``: both identification runs, El Centro uncontrolled, with LQR,
+with the modified law and a repeat of the LQR run, so that its Table 1 has a repeat
+group too), each compared with that day as the session processed it. Measured on the
+committed day (10 trials): the filled maps are 74 (TDMS), 77 (CSV) and 73 (MAT) lines;
+on the subset 59, 62 and 58 (so CSV's, over the bound of 36 + 4 a trial, writes the
+whole day); every ``table1.csv`` number equals the original's, and every trial's
 loop-health command-to-force lag too (the bound is 0.1 ms).
 """
 
@@ -40,6 +45,13 @@ WRITERS: dict[str, Callable[[RawRecording, Path], Any]] = {
     "tdms": export_devices_tdms,
     "csv": lambda rec, folder: export_csv_daq(rec, folder / f"{rec.path.stem}.csv"),
     "mat73": lambda rec, folder: export_mat73_daq(rec, folder / f"{rec.path.stem}.mat"),
+}
+#: The day each format writes (the raw day's fixture, its processed fixture): the whole
+#: committed day once, the six-trial subset otherwise (about 40 % of its processing).
+DAYS: dict[str, tuple[str, str]] = {
+    "tdms": ("subset_day", "processed_subset_day"),
+    "csv": ("committed_day", "processed_day"),
+    "mat73": ("subset_day", "processed_subset_day"),
 }
 CAL_KEYS = ("unit", "sensitivity", "offset_v", "range_v", "adc_bits", "lowpass_hz",
             "lowpass_order", "direction", "chain_lowpass_hz", "chain_lowpass_order",
@@ -114,10 +126,13 @@ def fill_todos(draft: str, recs: list[RawRecording], sheet: str) -> str:
 @pytest.mark.slow
 @pytest.mark.parametrize("fmt", list(WRITERS))
 def test_a_drafted_map_reproduces_the_days_table1_and_loop_health(
-    fmt: str, committed_day: Path, processed_day: Any, tmp_path: Path,
+    fmt: str, request: pytest.FixtureRequest, tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
 ) -> None:  # fmt: skip
-    recs = [read_raw_recording(p) for p in sorted(committed_day.glob("*.mcap"))]
+    raw_day: Path = request.getfixturevalue(DAYS[fmt][0])
+    processed_day = request.getfixturevalue(DAYS[fmt][1])
+    recs = [read_raw_recording(p) for p in sorted(raw_day.glob("*.mcap"))]
+    assert any("repeat_of" in r.records["trial"] for r in recs)  # Table 1 repeat groups
     daq = tmp_path / "daq"
     daq.mkdir()
     for rec in recs:
@@ -135,7 +150,7 @@ def test_a_drafted_map_reproduces_the_days_table1_and_loop_health(
     # (the committed day: 73 lines for 10 trials, 96 for 16)
     assert n_lines <= 36 + 4 * len(recs), n_lines
     assert main(["import", "--check", str(map_path)]) == 0
-    day = tmp_path / "raw" / committed_day.name
+    day = tmp_path / "raw" / raw_day.name
     assert main(["import", str(map_path), str(daq), "--out", str(day)]) == 0
     printed = capsys.readouterr().out
     assert printed.count("ingest: no flags") == len(recs), printed

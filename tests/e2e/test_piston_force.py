@@ -6,7 +6,11 @@ the modified law of order 3) processed with the default config: the committed da
 five trials of :data:`TRIALS`, which are the virtual lab's build of the schedule cut to
 them (``only_trials``) byte for byte (measured: the controlled trials are designed on
 the identification runs alone; the committed day is the lab's build under the lock,
-tests/unit/lab/test_lab.py), copied rather than built again. The laws are designed
+tests/unit/lab/test_lab.py), copied rather than built again, and processed on a copy
+of the stage cache of the session's processed six-trial subset (``processed_subset_day``,
+which holds these five trials: their reconstruction, the model, the re-simulations and
+loop health are served from it, keyed by content; Table 1, the other tables, validation
+and the pages are made for this day). The laws are designed
 at equal peak piston force ``k_h x_a`` (the controller record's
 ``design_peak_force_kN``), and Table 1 now shows that force:
 
@@ -21,6 +25,7 @@ at equal peak piston force ``k_h x_a`` (the controller record's
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -43,14 +48,20 @@ MEASURED_PISTON_PCT = 5.0
 
 
 @pytest.fixture(scope="module")
-def processed(committed_day: Path, tmp_path_factory: pytest.TempPathFactory):
+def processed(committed_day: Path, processed_subset_day, tmp_path_factory: pytest.TempPathFactory):
     from pipeline import process_day
     from tests.builders.raw_files import copy_day
 
     stems = [t.stem for t in only_trials(load_schedule(CONFIG), list(TRIALS)).trials]
+    assert set(stems) < set(processed_subset_day.trials["stem"])
     raw = tmp_path_factory.mktemp("paper-formulation") / "2026-12-12"
     copy_day(committed_day, raw, stems)
-    return raw, process_day(raw, raw.parent / "out", use_cache=False)
+    out = raw.parent / "out"
+    shutil.copytree(processed_subset_day.out_dir / ".cache", out / ".cache")
+    result = process_day(raw, out, use_cache=True)
+    assert not result.from_cache  # this day's tables and pages made
+    assert all(names == () for names in result.computed.values()), result.computed
+    return raw, result
 
 
 def _design_forces_kN(raw: Path) -> dict[str, float]:

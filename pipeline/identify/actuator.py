@@ -50,8 +50,9 @@ from pipeline.identify.spectra import (
     stated_covariance,
     welch_frf,
 )
+from pipeline.identify.stacked_fit import least_squares_stacked
 from pipeline.identify.tendons import TendonID, identify_tendon_stiffness
-from pipeline.physics.actuator import ActuatorDynamics, actuator_frf
+from pipeline.physics.actuator import ORDER2_FIELDS, actuator_frf, order2_frequency_responses
 from pipeline.physics.models import actuator_dynamics
 from pipeline.reconstruct.signals import analog_butterworth_response
 
@@ -250,8 +251,7 @@ def _fit_actuator_frf(
 
 
 #: The order-2 fit's parameters, in order: logs of all but the delay (s).
-ORDER2_PARAMS = ("gain", "bandwidth_hz", "valve_natural_hz", "valve_damping_ratio",
-                 "oil_column_hz", "oil_column_damping_ratio", "delay_s")  # fmt: skip
+ORDER2_PARAMS = ORDER2_FIELDS
 #: Their bounds (the logs' where a log is fitted): gain 0.1-10, loop crossover
 #: 0.5-2000 Hz, valve and oil column 5-5000 Hz, damping ratios 0.02-5, delay 0-50 ms.
 ORDER2_BOUNDS = (
@@ -260,20 +260,14 @@ ORDER2_BOUNDS = (
 )
 
 
-def _order2_dynamics(theta: np.ndarray, compliance_ratio: float) -> ActuatorDynamics:
-    """The order-2 actuator of the fit's ``theta`` (:data:`ORDER2_PARAMS`)."""
-    g, fb, fv, zv, fo, zo = np.exp(theta[:6])
-    return ActuatorDynamics(
-        bandwidth_hz=float(fb),
-        delay_s=float(theta[6]),
-        gain=float(g),
-        servo_order=2,
-        valve_natural_hz=float(fv),
-        valve_damping_ratio=float(zv),
-        oil_column_hz=float(fo),
-        oil_column_damping_ratio=float(zo),
-        series_compliance_ratio=compliance_ratio,
-    )
+def _order2_responses(
+    thetas: np.ndarray, fk: np.ndarray, Hc: np.ndarray | None, compliance_ratio: float
+) -> np.ndarray:
+    """The order-2 actuator's FRFs ``(k, fk.size)`` at ``fk`` of the fit's ``k``
+    parameter vectors ``thetas`` (:data:`ORDER2_PARAMS`), ``Hc`` the control floor's."""
+    params = np.array([_order2_params(theta) for theta in thetas])
+    return order2_frequency_responses(fk, params, series_compliance_ratio=compliance_ratio,
+                                      floor_over_cmd=Hc)  # fmt: skip
 
 
 def _order2_params(theta: np.ndarray) -> np.ndarray:
@@ -292,13 +286,12 @@ def _fit_order2(
     """Bounded (trust-region) fit of the order-2 actuator's FRF to ``Hk`` at ``fk``,
     the control floor's FRF ``Hc`` driving the series compliance."""
 
-    def residual(theta: np.ndarray) -> np.ndarray:
-        model = _order2_dynamics(theta, compliance_ratio).frequency_response(fk, Hc)
-        r = (model - Hk) / sigma
-        return np.concatenate([r.real, r.imag])
+    def residuals(thetas: np.ndarray) -> np.ndarray:
+        r = (_order2_responses(thetas, fk, Hc, compliance_ratio) - Hk) / sigma
+        return np.concatenate([r.real, r.imag], axis=1)
 
-    return so.least_squares(
-        residual,
+    return least_squares_stacked(
+        residuals,
         np.clip(theta0, ORDER2_BOUNDS[0] + 1e-9, ORDER2_BOUNDS[1] - 1e-9),
         bounds=ORDER2_BOUNDS,
         method="trf",

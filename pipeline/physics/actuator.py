@@ -11,10 +11,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-__all__ = ["ActuatorBlock", "ActuatorDynamics", "actuator_frf"]
+__all__ = [
+    "ORDER2_FIELDS",
+    "ActuatorBlock",
+    "ActuatorDynamics",
+    "actuator_frf",
+    "order2_frequency_responses",
+]
 
 
 def actuator_frf(f_hz: np.ndarray, gain: float, bandwidth_hz: float, delay_s: float) -> np.ndarray:
@@ -22,6 +29,12 @@ def actuator_frf(f_hz: np.ndarray, gain: float, bandwidth_hz: float, delay_s: fl
     ``f_hz`` (any parameters: the fit's search may step outside the physical ones)."""
     f = np.asarray(f_hz, dtype=float)
     return gain * np.exp(-2j * np.pi * f * delay_s) / (1.0 + 1j * f / bandwidth_hz)
+
+
+#: The parameters of a servo of order 2 (:class:`ActuatorDynamics`' fields), in the
+#: order of :func:`order2_frequency_responses`' columns.
+ORDER2_FIELDS = ("gain", "bandwidth_hz", "valve_natural_hz", "valve_damping_ratio",
+                 "oil_column_hz", "oil_column_damping_ratio", "delay_s")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -89,19 +102,11 @@ class ActuatorDynamics:
                                  np.zeros(1), 0, ("actuator_disp",))  # fmt: skip
         assert self.valve_natural_hz and self.valve_damping_ratio and self.oil_column_hz
         assert self.oil_column_damping_ratio
-        wv, zv = 2.0 * math.pi * self.valve_natural_hz, self.valve_damping_ratio
-        wo, zo = 2.0 * math.pi * self.oil_column_hz, self.oil_column_damping_ratio
-        r = self.series_compliance_ratio
-        # states: x_a, x_a', flow displacement y, valve velocity y', its rate y''
-        A = np.zeros((5, 5))
-        A[0, 1] = 1.0
-        A[1, 0], A[1, 1], A[1, 2] = -wo * wo, -2.0 * zo * wo, wo * wo * (1.0 - r)
-        A[2, 3] = 1.0
-        A[3, 4] = 1.0
-        A[4, 0], A[4, 3], A[4, 4] = -wv * wv * wb, -wv * wv, -2.0 * zv * wv
-        b_cmd, b_floor, b_ground = np.zeros(5), np.zeros(5), np.zeros(5)
-        b_cmd[4] = wv * wv * wb * self.gain
-        b_floor[1] = wo * wo * r
+        A, b_cmd, b_floor = _order2_matrices(
+            self.gain, self.bandwidth_hz, self.valve_natural_hz, self.valve_damping_ratio,
+            self.oil_column_hz, self.oil_column_damping_ratio, self.series_compliance_ratio,
+        )  # fmt: skip
+        b_ground = np.zeros(5)
         b_ground[1] = -1.0
         names = ("actuator_disp", "actuator_vel", "valve_flow_disp", "valve_flow_vel",
                  "valve_flow_acc")  # fmt: skip
@@ -113,18 +118,79 @@ class ActuatorDynamics:
         """``x_a / x_cmd`` at ``f_hz``, the delay included; ``floor_over_cmd``: the
         control floor's ``x_c / x_cmd`` at ``f_hz`` (``None``: held still)."""
         f = np.atleast_1d(np.asarray(f_hz, dtype=float))
-        delay = np.exp(-2j * np.pi * f * self.delay_s)
         if self.bandwidth_hz is None:
-            return self.gain * delay
+            return self.gain * np.exp(-2j * np.pi * f * self.delay_s)
         if self.servo_order == 1:
             return actuator_frf(f, self.gain, self.bandwidth_hz, self.delay_s)
-        blk = self.block()
-        s = 2j * np.pi * f
-        lhs = s[:, None, None] * np.eye(blk.A.shape[0]) - blk.A
-        rhs = blk.b_cmd[None, :] * delay[:, None]
-        if floor_over_cmd is not None:
-            rhs = rhs + blk.b_floor[None, :] * np.asarray(floor_over_cmd)[:, None]
-        return np.linalg.solve(lhs, rhs[..., None])[:, blk.stroke_state, 0]
+        assert self.valve_natural_hz and self.valve_damping_ratio and self.oil_column_hz
+        assert self.oil_column_damping_ratio
+        return order2_frequency_responses(
+            f, self._order2_row(), series_compliance_ratio=self.series_compliance_ratio,
+            floor_over_cmd=floor_over_cmd,
+        )[0]  # fmt: skip
+
+    def _order2_row(self) -> np.ndarray:
+        """This actuator's :data:`ORDER2_FIELDS`, ``(1, 7)``."""
+        return np.array([[getattr(self, name) for name in ORDER2_FIELDS]], dtype=float)
+
+
+def _order2_matrices(
+    gain: Any,
+    bandwidth_hz: Any,
+    valve_natural_hz: Any,
+    valve_damping_ratio: Any,
+    oil_column_hz: Any,
+    oil_column_damping_ratio: Any,
+    series_compliance_ratio: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, b_cmd, b_floor)`` of an order-2 actuator (floats: ``(5, 5)``, ``(5,)``,
+    ``(5,)``) or of ``k`` (arrays ``(k,)``: ``(k, 5, 5)``, ``(k, 5)``, ``(k, 5)``): the
+    states and equations of :meth:`ActuatorDynamics.block`, each actuator's entries by
+    the same float arithmetic either way."""
+    wb = 2.0 * math.pi * bandwidth_hz
+    wv, zv = 2.0 * math.pi * valve_natural_hz, valve_damping_ratio
+    wo, zo = 2.0 * math.pi * oil_column_hz, oil_column_damping_ratio
+    r = series_compliance_ratio
+    lead = np.shape(wb)
+    # states: x_a, x_a', flow displacement y, valve velocity y', its rate y''
+    A = np.zeros((*lead, 5, 5))
+    A[..., 0, 1] = 1.0
+    A[..., 1, 0], A[..., 1, 1], A[..., 1, 2] = -wo * wo, -2.0 * zo * wo, wo * wo * (1.0 - r)
+    A[..., 2, 3] = 1.0
+    A[..., 3, 4] = 1.0
+    A[..., 4, 0], A[..., 4, 3], A[..., 4, 4] = -wv * wv * wb, -wv * wv, -2.0 * zv * wv
+    b_cmd, b_floor = np.zeros((*lead, 5)), np.zeros((*lead, 5))
+    b_cmd[..., 4] = wv * wv * wb * gain
+    b_floor[..., 1] = wo * wo * r
+    return A, b_cmd, b_floor
+
+
+def order2_frequency_responses(
+    f_hz: np.ndarray,
+    params: np.ndarray,
+    *,
+    series_compliance_ratio: float = 0.0,
+    floor_over_cmd: np.ndarray | None = None,
+) -> np.ndarray:
+    """``x_a / x_cmd``, ``(k, f_hz.size)``, of ``k`` order-2 actuators at once
+    (``params`` ``(k, 7)``, their :data:`ORDER2_FIELDS`, unchecked: a fit's search may step
+    outside the physical ones): one :func:`numpy.linalg.solve` of all their 5x5
+    systems (LAPACK solves each alone), each actuator's row the bits of its
+    :meth:`ActuatorDynamics.frequency_response`, which is this with ``k = 1``.
+    ``floor_over_cmd``: the control floor's ``x_c / x_cmd`` at ``f_hz`` (``None``:
+    held still)."""
+    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    g, fb, fv, zv, fo, zo = params[:, :6].T
+    A, b_cmd, b_floor = _order2_matrices(g, fb, fv, zv, fo, zo, series_compliance_ratio)
+    # each actuator's delay phasor as one actuator's: ((-2j pi) f) delay, then exp
+    minus_2j_pi_f = -2j * np.pi * f
+    delay = np.stack([np.exp(minus_2j_pi_f * float(d)) for d in params[:, 6]])
+    s_eye = (2j * np.pi * f)[:, None, None] * np.eye(5)
+    lhs = s_eye[None] - A[:, None]
+    rhs = b_cmd[:, None, :] * delay[:, :, None]
+    if floor_over_cmd is not None:
+        rhs = rhs + b_floor[:, None, :] * np.asarray(floor_over_cmd)[None, :, None]
+    return np.linalg.solve(lhs, rhs[..., None])[:, :, 0, 0]
 
 
 @dataclass(frozen=True)

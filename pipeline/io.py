@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import numpy as np
+    import pyarrow as pa
 
 logger = logging.getLogger(__name__)
 
@@ -43,6 +44,7 @@ __all__ = [
     "atomic_write_text",
     "csv_text",
     "folder_syncs_deferred",
+    "parquet_write_options",
     "safe_join",
     "sha256_file",
     "to_jsonable",
@@ -225,23 +227,41 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, *, encoding: str 
     atomic_write_bytes(path, text.encode(encoding))
 
 
-#: The options of every Parquet file written here (pyarrow's writer): no dictionary
-#: encoding, which the signals' float columns (nearly every value distinct) never fill
-#: but pyarrow tries first: the same data, 2.5x faster to write and a fifth smaller
-#: (a 20 000-row kinematics table: 26 ms and 4.1 MB instead of 65 ms and 5.3 MB).
+#: The options of every Parquet file written here (pyarrow's writer), beside the
+#: byte-stream-split encoding of its floating-point columns
+#: (:func:`parquet_write_options`): no dictionary encoding, which the signals' float
+#: columns (nearly every value distinct) never fill but pyarrow tries first: the same
+#: data, 2.5x faster to write and a fifth smaller (a 20 000-row kinematics table: 26 ms
+#: and 4.1 MB instead of 65 ms and 5.3 MB).
 PARQUET_WRITE_OPTIONS: dict[str, Any] = {"use_dictionary": False}
+
+
+def parquet_write_options(schema: pa.Schema) -> dict[str, Any]:
+    """The writer options of a Parquet file of arrow ``schema``:
+    :data:`PARQUET_WRITE_OPTIONS`, and its floating-point columns byte-stream-split
+    (each value's bytes stored by byte position, which Snappy then compresses: a
+    signal's doubles share their sign and exponent bytes). Lossless, as plain encoding
+    is: the columns read back bit for bit; a 65 000 x 35 kinematics table is written in
+    44 ms instead of 68 (CPU), is 8.2 MB instead of 13.4 and reads back in 26 ms instead
+    of 46. Other columns (integers, strings, booleans) are encoded as before."""
+    import pyarrow as pa
+
+    floats = [f.name for f in schema if pa.types.is_floating(f.type)]
+    return {**PARQUET_WRITE_OPTIONS, "use_byte_stream_split": floats}
 
 
 def atomic_write_parquet(path: str | os.PathLike[str], df: Any, **kwargs: Any) -> None:
     """Write a pandas DataFrame to a Parquet file atomically (pyarrow engine, with
-    :data:`PARQUET_WRITE_OPTIONS`); ``kwargs`` go to :meth:`pandas.DataFrame.to_parquet`
-    (``index``, ``compression``...)."""
+    :func:`parquet_write_options` of its float columns); ``kwargs`` go to
+    :meth:`pandas.DataFrame.to_parquet` (``index``, ``compression``...)."""
     import pandas as pd
+    import pyarrow as pa
 
     if not isinstance(df, pd.DataFrame):
         raise TypeError(f"df must be a pandas DataFrame, got {type(df).__name__}")
+    options = parquet_write_options(pa.Schema.from_pandas(df))
     with atomic_target(path) as tmp:
-        df.to_parquet(tmp, engine="pyarrow", **{**PARQUET_WRITE_OPTIONS, **kwargs})
+        df.to_parquet(tmp, engine="pyarrow", **{**options, **kwargs})
 
 
 def atomic_write_parquet_columns(
@@ -253,10 +273,11 @@ def atomic_write_parquet_columns(
 ) -> None:
     """Write equal-length 1-D columns as the row groups of ``chunk_rows`` rows of one
     Parquet file, atomically, without the index: only one row group's columns are
-    copied at a time, never a whole table (a long run's; docs/long-runs.md).
+    copied at a time, never a whole table (a long run's; docs/long-runs.md), and no
+    pandas frame is made.
 
-    The file is the one pyarrow's writer makes (with :data:`PARQUET_WRITE_OPTIONS`) from
-    the frame of these columns cut into the same row chunks
+    The file is the one pyarrow's writer makes (with :func:`parquet_write_options`)
+    from the frame of these columns cut into the same row chunks
     (``tests/builders/parquet_reference.py``): the schema (with its pandas metadata) of
     that frame, NaN written as null. ``dtype``: every column
     converted to it, a row group at a time (the file is then that of the frame of the
@@ -277,7 +298,7 @@ def atomic_write_parquet_columns(
     schema = pa.Table.from_pandas(empty, preserve_index=False).schema
     with (
         atomic_target(path) as tmp,
-        pq.ParquetWriter(tmp, schema, **PARQUET_WRITE_OPTIONS) as writer,
+        pq.ParquetWriter(tmp, schema, **parquet_write_options(schema)) as writer,
     ):
         for a in range(0, n, chunk_rows):
             arrays = [
@@ -308,6 +329,18 @@ def to_jsonable(obj: Any) -> Any:
     return _to_jsonable(obj, "$")
 
 
+def _plain(obj: Any) -> tuple[bool, Any]:
+    """``(True, obj as JSON)`` for an object of exactly a plain JSON type (a float made
+    ``None`` where not finite), else ``(False, None)``: the common case, done without
+    the place's name :func:`_to_jsonable` formats for its errors."""
+    t = type(obj)
+    if t is float:
+        return True, obj if math.isfinite(obj) else None
+    if t is str or t is int or t is bool or obj is None:
+        return True, obj
+    return False, None
+
+
 def _to_jsonable(obj: Any, where: str) -> Any:
     if obj is None or isinstance(obj, bool | str):
         return obj
@@ -323,6 +356,8 @@ def _to_jsonable(obj: Any, where: str) -> Any:
     if isinstance(obj, np.ndarray):
         if obj.dtype.kind not in "biuf":
             raise TypeError(f"{where}: cannot write a numpy array of dtype {obj.dtype} as JSON")
+        if obj.dtype.kind != "f" or np.isfinite(obj).all():
+            return obj.tolist()  # nested lists of Python bools, ints or finite floats
         return _to_jsonable(obj.tolist(), where)
     if isinstance(obj, Mapping):
         out: dict[str, Any] = {}
@@ -330,10 +365,15 @@ def _to_jsonable(obj: Any, where: str) -> Any:
             key = _json_key(k, where)
             if key in out:
                 raise TypeError(f"{where}: two keys map to the JSON key {key!r}")
-            out[key] = _to_jsonable(v, f"{where}.{key}")
+            done, value = _plain(v)
+            out[key] = value if done else _to_jsonable(v, f"{where}.{key}")
         return out
     if isinstance(obj, list | tuple):
-        return [_to_jsonable(v, f"{where}[{i}]") for i, v in enumerate(obj)]
+        items = []
+        for i, v in enumerate(obj):
+            done, value = _plain(v)
+            items.append(value if done else _to_jsonable(v, f"{where}[{i}]"))
+        return items
     if isinstance(obj, PurePath):
         return str(obj)
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):

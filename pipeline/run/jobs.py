@@ -32,7 +32,6 @@ from pipeline.data import (
     TrialResult,
 )
 from pipeline.io import (
-    atomic_write_parquet,
     atomic_write_parquet_columns,
     folder_syncs_deferred,
     safe_join,
@@ -60,6 +59,7 @@ __all__ = [
     "loop_health_key",
     "read_and_reconstruct",
     "reconstruct_key",
+    "recorded_part",
     "resimulate_and_write",
     "resimulate_key",
     "start_templates",
@@ -68,7 +68,7 @@ __all__ = [
 ]
 
 #: The modules of the stages the jobs run (with their packages), and the Parquet writer
-#: their tables go through (:func:`pipeline.io.atomic_write_parquet` imports it on
+#: their tables go through (:func:`pipeline.io.atomic_write_parquet_columns` imports it on
 #: first use) with its pandas conversion: imported before local workers are forked, so
 #: that each starts with them.
 STAGE_MODULES = (
@@ -367,24 +367,19 @@ def write_measured_only(out_dir: Path, good: Mapping[str, ReconstructedTrial]) -
 
 
 #: A table of more rows than this is written in row groups of this many rows, one in
-#: memory at a time (a long run; docs/long-runs.md); a shorter one as one frame.
+#: memory at a time (a long run; docs/long-runs.md); a shorter one as one row group.
 PARQUET_CHUNK_ROWS = 500_000
 
 
 def _write_table(path: Path, columns: Any, obj: Any) -> None:
     """The table of ``columns(obj)`` (the column arrays of the table, in order) to
-    ``path``: as one frame, or when long by row groups built straight from the arrays
-    (no frame of the whole table, one row group's columns copied at a time). Every
-    column is written as double (the arrays are held in single precision,
-    :data:`pipeline.data.SAMPLE_DTYPE`)."""
+    ``path``, in row groups of at most :data:`PARQUET_CHUNK_ROWS` rows built straight
+    from the arrays (:func:`pipeline.io.atomic_write_parquet_columns`: no frame of the
+    table, one row group's columns copied at a time; the file reads back as the frame
+    of :func:`pipeline.formats.outputs.double_frame`). Every column is written as
+    double (the arrays are held in single precision, :data:`pipeline.data.SAMPLE_DTYPE`)."""
     import numpy as np
 
-    from pipeline.formats.outputs import double_frame
-
-    n = int(obj.t_s.size)
-    if n <= PARQUET_CHUNK_ROWS:
-        atomic_write_parquet(path, double_frame(columns(obj)))
-        return
     atomic_write_parquet_columns(
         path, columns(obj), chunk_rows=PARQUET_CHUNK_ROWS, dtype=np.dtype(float)
     )
@@ -459,7 +454,8 @@ def generated_templates(pending: Pending | None) -> TemplateCode | None:
 
 @dataclass(frozen=True)
 class RrdJob:
-    """Write a trial's Rerun recording to ``path`` (:func:`write_rrd`)."""
+    """Write a trial's Rerun recording to ``path`` (:func:`write_rrd`); ``result``: its
+    :func:`recorded_part`."""
 
     result: TrialResult
     path: Path
@@ -467,6 +463,32 @@ class RrdJob:
     n_stories: int
     story_height_m: float
     control_floor: int = 1
+
+
+def recorded_part(result: TrialResult) -> TrialResult:
+    """``result`` with only what its Rerun recording reads
+    (:func:`pipeline.report.rerun_export.write_trial_rrd`): the outcome, the metadata
+    and, of the kinematics and the simulation, the time, the floors' relative
+    displacement and absolute acceleration, the control and piston forces and the
+    table's acceleration; the velocities (``rel_vel_m_s`` left with no rows), the other
+    estimates, the simulation's command and drawn models, the FRFs and the loop health
+    left out. An :class:`RrdJob`'s result, sent to a worker: about 40 % of the whole
+    result's pickle (66 -> 27 MB for the committed day's 16 trials)."""
+    k, s = result.kinematics, result.simulation
+    if k is not None:
+        k = dataclasses.replace(
+            k,
+            rel_vel_m_s=k.rel_vel_m_s[:0],
+            velocity_estimates_m_s={},
+            displacement_estimates_m={},
+            actuator_disp_m=None,
+            steps=(),
+        )
+    if s is not None:
+        s = dataclasses.replace(
+            s, rel_vel_m_s=s.rel_vel_m_s[:0], force_cmd_N=None, model_draws=None, steps=()
+        )
+    return dataclasses.replace(result, kinematics=k, simulation=s, frf=(), loop_health=None)
 
 
 def write_rrd(job: RrdJob) -> Path:

@@ -15,7 +15,7 @@ from pipeline.config import PipelineConfig
 from pipeline.data import IdentifiedModel, TrialResult
 from pipeline.io import safe_join
 from pipeline.run.cache import code_version, make_key
-from pipeline.run.jobs import RrdJob
+from pipeline.run.jobs import RrdJob, recorded_part
 from pipeline.run.manifest import unchanged
 
 __all__ = ["RecordingsPlan", "plan_recordings"]
@@ -70,7 +70,7 @@ def plan_recordings(
         keys[rel] = key
         jobs.append(
             RrdJob(
-                r,
+                recorded_part(r),
                 safe_join(out_dir, "trials", f"{s}.rrd"),
                 cfg.report.rerun_exaggeration,
                 n_st,

@@ -10,7 +10,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.io import PARQUET_WRITE_OPTIONS
+from pipeline.io import parquet_write_options
 
 
 def write_frames_as_row_groups(path: Path, frames: Iterable[pd.DataFrame]) -> None:
@@ -22,7 +22,8 @@ def write_frames_as_row_groups(path: Path, frames: Iterable[pd.DataFrame]) -> No
         for df in frames:
             table = pa.Table.from_pandas(df, preserve_index=False)
             if writer is None:
-                writer = pq.ParquetWriter(path, table.schema, **PARQUET_WRITE_OPTIONS)
+                options = parquet_write_options(table.schema)
+                writer = pq.ParquetWriter(path, table.schema, **options)
             writer.write_table(table)
     finally:
         if writer is not None:

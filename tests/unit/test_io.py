@@ -239,12 +239,15 @@ def test_csv_text_neutralises_formulas_in_text_cells_only() -> None:
 
 
 def test_parquet_files_are_written_without_dictionary_pages(tmp_path: Path) -> None:
-    """PARQUET_WRITE_OPTIONS: float signals are written plain (no dictionary page),
-    and read back exactly, from a frame and from row groups alike."""
+    """PARQUET_WRITE_OPTIONS: float signals are written without a dictionary page,
+    byte-stream-split (parquet_write_options), and read back exactly, bit for bit,
+    from a frame and from row groups alike; other columns are encoded as before."""
     import pyarrow.parquet as pq
 
     rng = np.random.default_rng(7)
-    df = pd.DataFrame({"t_s": np.arange(3000) / 1000.0, "x_m": rng.normal(size=3000)})
+    x = rng.normal(size=3000)
+    x[[3, 99]] = [np.nan, -0.0]
+    df = pd.DataFrame({"t_s": np.arange(3000) / 1000.0, "x_m": x})
     atomic_write_parquet(tmp_path / "frame.parquet", df, index=False)
     cols = {c: df[c].to_numpy() for c in df.columns}
     atomic_write_parquet_columns(tmp_path / "groups.parquet", cols, chunk_rows=1000)
@@ -252,8 +255,19 @@ def test_parquet_files_are_written_without_dictionary_pages(tmp_path: Path) -> N
         meta = pq.ParquetFile(tmp_path / name).metadata
         for g in range(meta.num_row_groups):
             for c in range(meta.num_columns):
-                assert not meta.row_group(g).column(c).has_dictionary_page
-        assert_frame_equal(pd.read_parquet(tmp_path / name), df)
+                column = meta.row_group(g).column(c)
+                assert not column.has_dictionary_page
+                assert "BYTE_STREAM_SPLIT" in column.encodings
+        back = pd.read_parquet(tmp_path / name)
+        assert_frame_equal(back, df)
+        assert back["x_m"].to_numpy().tobytes() == x.tobytes()  # the same bits (NaN, -0.0)
+    mixed = df.assign(name=["a"] * 3000, n=np.arange(3000), ok=True)
+    atomic_write_parquet(tmp_path / "mixed.parquet", mixed)
+    assert_frame_equal(pd.read_parquet(tmp_path / "mixed.parquet"), mixed)
+    meta = pq.ParquetFile(tmp_path / "mixed.parquet").metadata.row_group(0)
+    split = {meta.column(c).path_in_schema: "BYTE_STREAM_SPLIT" in meta.column(c).encodings
+             for c in range(meta.num_columns)}  # fmt: skip
+    assert split == {"t_s": True, "x_m": True, "name": False, "n": False, "ok": False}
 
 
 def test_folder_syncs_deferred_syncs_each_folder_once_at_the_end(

@@ -63,6 +63,17 @@ def read_rrd(path: Path) -> dict[str, dict[str, tuple[np.ndarray | None, list[ob
     return out
 
 
+def assert_same_recording(a: Path, b: Path) -> None:
+    """``rerun rrd compare --unordered`` finds the two recordings the same."""
+    res = subprocess.run(
+        [rerun_cli(), "rrd", "compare", "--unordered", str(a), str(b)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
 def scalars(data: dict, entity: str) -> tuple[np.ndarray, np.ndarray]:
     t, vals = data[entity]["Scalars:scalars"]
     assert t is not None
@@ -260,13 +271,7 @@ def test_day_recording_written_elsewhere_is_the_day_rrd(tmp_path: Path) -> None:
     sent = pickle.dumps(record)
     assert len(sent) < len(pickle.dumps(day)) / 3
     there = rerun_export.write_day_recording(pickle.loads(sent))
-    res = subprocess.run(
-        [rerun_cli(), "rrd", "compare", "--unordered", str(here), str(there)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert res.returncode == 0, res.stdout + res.stderr
+    assert_same_recording(here, there)
 
 
 # ------------------------------------------------------------------ flags
@@ -377,3 +382,17 @@ def test_tendon_arrow_ends_at_the_control_floor(tmp_path: Path, day_trials) -> N
     assert_allclose(tip, [EXAG * k.rel_disp_m[::step][j, 1] - FLOOR_HALF_X_M, 0, 2 * H], atol=1e-5)
     assert_allclose(o[j], [-FLOOR_HALF_X_M - 2 * H / math.tan(math.radians(36.0)), 0, 0],
                     atol=1e-6)  # fmt: skip
+
+
+def test_trial_recording_of_its_recorded_part_is_the_same(flagged, tmp_path: Path) -> None:
+    """An RrdJob's result (run.jobs.recorded_part: what a worker gets, pickled) writes
+    the recording the whole result writes, flags and spans included, in a much
+    smaller pickle."""
+    from pipeline.run.jobs import recorded_part
+
+    whole_path, tr, _ = flagged
+    part = recorded_part(tr)
+    sent = pickle.dumps(part)
+    assert len(sent) < 0.8 * len(pickle.dumps(tr))
+    there = write_trial_rrd(tmp_path / "part.rrd", pickle.loads(sent), EXAG, 3, story_height_m=H)
+    assert_same_recording(whole_path, there)

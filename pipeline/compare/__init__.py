@@ -51,6 +51,7 @@ from pipeline.compare.peaks import (
 from pipeline.compare.repeats import REPEAT_COLUMNS, repeat_marks, table1_groups
 from pipeline.compare.tables import (
     ERRORS_COLUMNS,
+    day_law_advantage,
     errors_table,
     peaks_table,
     propagated_uncertainty,
@@ -74,6 +75,7 @@ __all__ = [
     "CellMark",
     "acc_feeds_disp",
     "benchmark_criteria",
+    "day_law_advantage",
     "day_order_trend",
     "errors_table",
     "find_reference",

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from pipeline.compare.advantage_over_lqr import modified_law_advantage
 from pipeline.compare.law_zero import law_zero_table_rows, with_law_zero_rows, with_sign_marks
 from pipeline.compare.marks import table1_marks
 from pipeline.compare.peaks import (
@@ -238,6 +239,14 @@ def errors_table(day: DayReportInput) -> pd.DataFrame:
     for c in ERRORS_COLUMNS[6:]:
         df[c] = df[c].astype("float64")
     return df.reset_index(drop=True)
+
+
+@last_day_cached
+def day_law_advantage(day: DayReportInput) -> pd.DataFrame:
+    """:func:`~pipeline.compare.advantage_over_lqr.modified_law_advantage` of the day's
+    :func:`table1`, made once per day (``margin_over_lqr.csv``, the day page's rows and
+    ``summary.json`` ask: :func:`~pipeline.compare.peaks.last_day_cached`)."""
+    return modified_law_advantage(table1(day))
 
 
 #: The peaks whose intervals give the expected agreement of experiment and simulation.

@@ -21,8 +21,6 @@ from typing import Any
 
 import pandas as pd
 
-from pipeline.compare import modified_law_advantage
-
 __all__ = ["day_advantage_rows", "design_study", "shapley_study", "study_cell"]
 
 STUDY_FILE = "why_margin.json"
@@ -49,11 +47,12 @@ def _runs(n: float) -> str:
     return str(int(n)) if math.isfinite(n) else "-"
 
 
-def day_advantage_rows(table1: pd.DataFrame) -> list[dict[str, str]]:
-    """The day's margins with their uncertainties, formatted for the page (one row per
+def day_advantage_rows(advantage: pd.DataFrame) -> list[dict[str, str]]:
+    """The day's margins with their uncertainties (``advantage``, the day's
+    :func:`pipeline.compare.day_law_advantage`), formatted for the page (one row per
     block and source)."""
     rows = []
-    for r in modified_law_advantage(table1).itertuples(index=False):
+    for r in advantage.itertuples(index=False):
         ud, ua = float(r.disp_margin_unc_pts), float(r.acc_margin_unc_pts)
         rows.append(
             {

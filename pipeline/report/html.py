@@ -582,7 +582,7 @@ def write_day_report(
     written += _write_tables(out_dir, {"table1.csv": csv_text(t1),
                                        "table1.tex": table1_tex(blocks, day.day, piston),
                                        "margin_over_lqr.csv":
-                                           csv_text(compare.modified_law_advantage(t1)),
+                                           csv_text(compare.day_law_advantage(day)),
                                        "order_trend.csv": csv_text(trend)})  # fmt: skip
 
     feedback = str(day.settings.get("feedback", "unknown"))
@@ -619,7 +619,7 @@ def write_day_report(
         piston_force=piston,
         trials=trials,
         loop_trials=[t for t in trials if t["loop_health"] is not None],
-        advantage_rows=day_advantage_rows(t1),
+        advantage_rows=day_advantage_rows(compare.day_law_advantage(day)),
         law_zero=law_zero_context(day),
         repeats=bool((t1["n_runs"] > 1).any()) if len(t1) else False,
         order_trend=order_trend_blocks(

@@ -647,9 +647,9 @@ def _report(
 def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
     """``summary.json``."""
     from pipeline.compare import (
+        day_law_advantage,
         day_order_trend,
         margin_design_cost,
-        modified_law_advantage,
         propagated_uncertainty,
         table1,
     )
@@ -659,7 +659,7 @@ def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
     t1 = table1(day_in)
     if summary["model"]:
         summary["model"]["propagated_uncertainty"] = to_jsonable(propagated_uncertainty(day_in, t1))
-    summary["margin_over_lqr"] = to_jsonable(modified_law_advantage(t1).to_dict("records"))
+    summary["margin_over_lqr"] = to_jsonable(day_law_advantage(day_in).to_dict("records"))
     trend = day_order_trend(day_in).astype(object)
     summary["order_trend"] = to_jsonable(trend.where(trend.notna(), None).to_dict("records"))
     cost = margin_design_cost(day_in).astype(object)

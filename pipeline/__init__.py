@@ -8,13 +8,16 @@ Stages, in the order data flows: :mod:`pipeline.ingest`, :mod:`pipeline.reconstr
 :mod:`pipeline.data`.
 
 ``import pipeline`` is cheap: the run API (:mod:`pipeline.run.api`) is imported on
-first use of one of its names, and the stages only when a day is processed.
+first use of one of its names, and the stages only when a day is processed. It makes
+scipy's later import cheaper (:mod:`pipeline.scipy_docs`: scipy's functions keep their
+docstrings without the array-API notes scipy would parse and write into each).
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from pipeline import scipy_docs
 from pipeline.version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -23,6 +26,8 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["DayResult", "__version__", "process_day", "process_days"]
 
 _RUN_API = ("DayResult", "process_day", "process_days")
+
+scipy_docs.install()
 
 
 def __getattr__(name: str) -> Any:

@@ -248,6 +248,29 @@ def second_difference_gain(lowpass_hz: float, order: int, dt_s: float) -> float:
     return float(np.sum(np.abs(np.convolve(h, kernel))) * step)
 
 
+def median_filter5(x: np.ndarray) -> np.ndarray:
+    """``scipy.signal.medfilt(x, 5)`` of a 1-D float array without NaN (zero-padded at
+    the ends), the same values: each sample's median of five picked by a network of
+    elementwise minima and maxima (a median is one of its five samples; a minimum or
+    maximum of two floats is one of them, exactly), about 4x faster than the rank
+    filter (and without scipy's warning for a record shorter than five samples)."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 1:
+        raise ValueError(f"median_filter5: a 1-D array, got shape {x.shape}")
+    n = x.size
+    padded = np.zeros(n + 4)
+    padded[2:-2] = x
+    a, b, c, d, e = (padded[i : i + n] for i in range(5))
+    # the median of five: the median of c and of the middle two of a, b, d, e's four
+    # (the larger of the pairs' minima, the smaller of their maxima)
+    low = np.maximum(np.minimum(a, b), np.minimum(d, e))
+    high = np.minimum(np.maximum(a, b), np.maximum(d, e))
+    lower = np.minimum(low, high)
+    np.maximum(low, high, out=high)
+    np.minimum(high, c, out=high)
+    return np.maximum(lower, high, out=high)
+
+
 @dataclass(frozen=True)
 class GlitchResult:
     """One channel's glitch check: the repaired samples (the input itself when none
@@ -277,7 +300,7 @@ def glitch_repair(
     xf = np.asarray(x, dtype=float)
     good = np.isfinite(xf)
     filled, _ = fill_nan(xf)
-    med = scipy.signal.medfilt(filled, 5)
+    med = median_filter5(filled)
     q = quiet & good
     zero = float(np.median(filled[q])) if q.any() else 0.0
     peak = float(np.max(np.abs(med[good] - zero))) if good.any() else 0.0

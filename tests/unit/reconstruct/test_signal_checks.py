@@ -5,6 +5,8 @@ spike repaired, a mains line's amplitude, the notch, a zero's drift."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 import scipy.signal
@@ -19,6 +21,7 @@ from pipeline.reconstruct.signal_checks import (
     band_gain,
     glitch_repair,
     mains_lines,
+    median_filter5,
     notch_lines,
     second_difference_gain,
     welch_cross,
@@ -225,3 +228,25 @@ def test_load_cells_against_the_identified_tendon_stiffness() -> None:
     assert_allclose(dict(flag.values)["gain"], 1.03, rtol=1e-3)
     nominal = replace(model, stderr={})
     assert tendon_stiffness_check(kin(1.03), nominal, ReconstructConfig()).flags == ()
+
+
+@pytest.mark.parametrize("kind", ["ties", "gaussian", "rounded", "signed zeros"])
+def test_median_filter5_is_scipy_medfilt_to_the_bit(kind: str) -> None:
+    rng = np.random.default_rng(5)
+    for n in (*range(1, 12), 997, 60_000):
+        if kind == "ties":
+            x = rng.integers(-3, 4, n).astype(float)
+        elif kind == "gaussian":
+            x = np.cumsum(rng.standard_normal(n)) * 1e-3 + 0.02
+        elif kind == "rounded":
+            x = np.round(rng.standard_normal(n), 1)
+        else:
+            x = rng.choice([-0.0, 0.0, -1.5, 2.0], n)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # scipy: a kernel longer than the record
+            expected = scipy.signal.medfilt(x, 5)
+        got = median_filter5(x)  # n < 5 too, without the warning
+        assert got.dtype == expected.dtype and got.shape == expected.shape
+        assert np.array_equal(got, expected), (kind, n)
+    with pytest.raises(ValueError, match="1-D"):
+        median_filter5(np.zeros((2, 5)))

@@ -17,12 +17,14 @@ until scipy is imported. A scipy without that module or name is left alone.
 
 from __future__ import annotations
 
-import importlib.abc
 import sys
-from collections.abc import Callable, Sequence
-from importlib.machinery import ModuleSpec
-from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover
+    from collections.abc import Callable, Sequence
+    from importlib.abc import Loader
+    from importlib.machinery import ModuleSpec
+    from types import ModuleType
 
 __all__ = ["PlainDoc", "install"]
 
@@ -51,10 +53,12 @@ def _patch(module: ModuleType) -> None:
         module.FunctionDoc = PlainDoc  # type: ignore[attr-defined]
 
 
-class _PatchingLoader(importlib.abc.Loader):
-    """The module's own loader, then :func:`_patch` of the module it made."""
+class _PatchingLoader:
+    """The module's own loader, then :func:`_patch` of the module it made (the loader
+    and finder protocols by their methods: ``importlib.abc`` would cost ``import
+    pipeline`` 25 ms, a tenth of a warm run)."""
 
-    def __init__(self, loader: importlib.abc.Loader) -> None:
+    def __init__(self, loader: Loader) -> None:
         self._loader = loader
 
     def create_module(self, spec: ModuleSpec) -> ModuleType | None:
@@ -68,7 +72,7 @@ class _PatchingLoader(importlib.abc.Loader):
         return getattr(self._loader, name)
 
 
-class _Finder(importlib.abc.MetaPathFinder):
+class _Finder:
     """Finds :data:`ARRAY_API_MODULE` with the other finders, its loader wrapped in
     :class:`_PatchingLoader`; once (it leaves ``sys.meta_path`` when it has found it)."""
 

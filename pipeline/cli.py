@@ -565,6 +565,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     import signal
     import threading
 
+    from pipeline import scipy_docs
+
+    scipy_docs.install()  # before any stage imports scipy: a cheaper start-up
     args = build_parser().parse_args(argv)
     _setup_logging(args.verbose, args.quiet)
     previous = None

@@ -8,7 +8,9 @@ holds the committed day's six-trial subset as ``raw/2026-12-12`` (the session's
 ``python -m pipeline run raw/2026-12-12 --scheduler ...`` with the day and the output
 folder given as relative paths must process every trial, with the outputs of the local
 run (the session's ``processed_subset_day``) apart from the documented run-specific
-fields, compared by ``scripts/compare_outputs.py``.
+fields, compared by ``scripts/compare_outputs.py``, and ``table1.csv`` byte for byte.
+It is the suite's one run of a day on Dask (the command calls the API's
+``process_day(scheduler=...)`` path).
 
 Workers that cannot see the day are made without a second mount namespace: the day is
 given as ``/proc/self/cwd/raw/2026-12-12``, an absolute path that every process
@@ -127,7 +129,11 @@ def test_relative_day_on_a_cluster_elsewhere_equals_the_local_run(
     assert done.returncode == 0, done.stdout + done.stderr
     assert f"{DAY}: 6/6 trials processed" in done.stdout
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert [t["status"] for t in summary["trials"]] == ["processed"] * 6
     assert summary["provenance"]["executor"] == f"dask:{cluster.address}"
+    assert cluster.address.startswith("tcp://127.0.0.1:")
+    table1 = (processed_subset_day.out_dir / "table1.csv").read_bytes()
+    assert (out / "table1.csv").read_bytes() == table1
     assert processed_subset_day.summary["provenance"]["executor"] == "serial"
     compare = [sys.executable, str(ROOT / "scripts" / "compare_outputs.py")]
     compared = subprocess.run(

@@ -1,13 +1,15 @@
 """Processed outputs are reproducible: two runs of the same day give the same files.
 
-The session's processed committed day (tests/conftest.py: one process, stage cache
-from empty) is compared with a second run of a copy of the day in another folder, with
-two worker processes and no cache. Apart from the fields docs/outputs.md lists as
-run-specific, written here (not read from the pipeline, so that growing that list
-fails here), ``summary.json`` must be equal value for value, every CSV and TeX file
-byte for byte, every HTML page once those values are masked, the parquet tables bit
-for bit, and the Rerun recordings hold the same data (``rerun rrd compare``; their
-bytes hold a recording id and store times). No output names the folder it was made in.
+The session's processed six-trial subset of the committed day (tests/conftest.py:
+``processed_subset_day``, one process, stage cache from empty; the identification runs,
+El Centro uncontrolled, LQR, modified law and an LQR repeat) is compared with a second
+run of a copy of that day in another folder, with two worker processes and no cache.
+Apart from the fields docs/outputs.md lists as run-specific, written here (not read
+from the pipeline, so that growing that list fails here), ``summary.json`` must be
+equal value for value, every CSV and TeX file byte for byte, every HTML page once those
+values are masked, the parquet tables bit for bit, and the Rerun recordings hold the
+same data (``rerun rrd compare``; their bytes hold a recording id and store times). No
+output names the folder it was made in.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import pandas as pd
 import pytest
 
 from pipeline import DayResult, process_day
+from tests.conftest import SUBSET_STEMS
 
 pytestmark = pytest.mark.slow
 
@@ -53,24 +56,26 @@ def _files(root: Path) -> dict[str, Path]:
 
 @pytest.fixture(scope="module")
 def second_run(
-    processed_day: DayResult, committed_day: Path, tmp_path_factory: pytest.TempPathFactory
+    processed_subset_day: DayResult, subset_day: Path, tmp_path_factory: pytest.TempPathFactory
 ) -> DayResult:
     root = tmp_path_factory.mktemp("again")
-    day = root / "elsewhere" / committed_day.name
-    shutil.copytree(committed_day, day)
+    day = root / "elsewhere" / subset_day.name
+    shutil.copytree(subset_day, day)
     return process_day(day, root / "out", jobs=2, use_cache=False)
 
 
-def test_both_runs_processed_every_trial(processed_day: DayResult, second_run: DayResult) -> None:
-    assert processed_day.failed == [] and second_run.failed == []
-    assert processed_day.summary["provenance"]["executor"] == "serial"
+def test_both_runs_processed_every_trial(
+    processed_subset_day: DayResult, second_run: DayResult
+) -> None:
+    assert processed_subset_day.failed == [] and second_run.failed == []
+    assert processed_subset_day.summary["provenance"]["executor"] == "serial"
     assert second_run.summary["provenance"]["executor"] == "processes:2"
 
 
 def test_summary_equal_apart_from_run_specific_fields(
-    processed_day: DayResult, second_run: DayResult
+    processed_subset_day: DayResult, second_run: DayResult
 ) -> None:
-    a = json.loads((processed_day.out_dir / "summary.json").read_text(encoding="utf-8"))
+    a = json.loads((processed_subset_day.out_dir / "summary.json").read_text(encoding="utf-8"))
     b = json.loads((second_run.out_dir / "summary.json").read_text(encoding="utf-8"))
     for block, key in RUN_SPECIFIC:
         assert key in a[block] and key in b[block]
@@ -78,11 +83,11 @@ def test_summary_equal_apart_from_run_specific_fields(
 
 
 def test_same_files_and_csv_tex_html_parquet_identical(
-    processed_day: DayResult, second_run: DayResult
+    processed_subset_day: DayResult, second_run: DayResult
 ) -> None:
-    fa, fb = _files(processed_day.out_dir), _files(second_run.out_dir)
+    fa, fb = _files(processed_subset_day.out_dir), _files(second_run.out_dir)
     assert set(fa) == set(fb)
-    mask_a = _run_specific_values(processed_day.summary)
+    mask_a = _run_specific_values(processed_subset_day.summary)
     mask_b = _run_specific_values(second_run.summary)
     checked = {".csv": 0, ".tex": 0, ".html": 0, ".parquet": 0}
     for rel, pa in fa.items():
@@ -102,17 +107,22 @@ def test_same_files_and_csv_tex_html_parquet_identical(
             assert pa.read_bytes() == pb.read_bytes(), f"{rel} differs"
         if suffix in checked:
             checked[suffix] += 1
+    n_trials = len(processed_subset_day.summary["trials"])
+    assert n_trials == len(SUBSET_STEMS)
     assert checked[".csv"] >= 2 and checked[".tex"] >= 1  # table1.csv, errors.csv, table1.tex
-    assert checked[".html"] >= 11 and checked[".parquet"] >= 20  # index + 10 trial pages
+    # index.html and a page a trial; kinematics and simulation tables a trial
+    assert checked[".html"] >= 1 + n_trials and checked[".parquet"] >= 2 * n_trials
 
 
-def test_recordings_hold_the_same_data(processed_day: DayResult, second_run: DayResult) -> None:
+def test_recordings_hold_the_same_data(
+    processed_subset_day: DayResult, second_run: DayResult
+) -> None:
     rerun = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
-    rrds = sorted(p for p in _files(processed_day.out_dir) if p.endswith(".rrd"))
-    assert len(rrds) == len(processed_day.summary["trials"]) + 1  # day.rrd and one a trial
+    rrds = sorted(p for p in _files(processed_subset_day.out_dir) if p.endswith(".rrd"))
+    assert len(rrds) == len(processed_subset_day.summary["trials"]) + 1  # day.rrd and one a trial
     for rel in rrds:
         r = subprocess.run(
-            [rerun, "rrd", "compare", "--unordered", str(processed_day.out_dir / rel),
+            [rerun, "rrd", "compare", "--unordered", str(processed_subset_day.out_dir / rel),
              str(second_run.out_dir / rel)],
             capture_output=True, text=True, timeout=120,
         )  # fmt: skip

@@ -332,27 +332,9 @@ def test_killed_run_then_rerun_gives_the_same_reports(
 # Two worker processes, no cache, another folder: tests/e2e/test_reproducible.py.
 
 
-@pytest.mark.slow
-def test_dask_local_cluster_same_table1(
-    processed_subset_day: DayResult, subset_day: Path, tmp_path: Path
-) -> None:
-    import distributed
-
-    with distributed.LocalCluster(
-        n_workers=2,
-        processes=True,
-        host="127.0.0.1",
-        threads_per_worker=1,
-        dashboard_address=":0",  # any free port: 8787 may be taken
-    ) as cluster:
-        r = process_day(
-            subset_day, tmp_path / "dask", scheduler=cluster.scheduler_address, use_cache=False
-        )
-    assert r.summary["provenance"]["executor"].startswith("dask:tcp://127.0.0.1:")
-    assert (r.out_dir / "table1.csv").read_bytes() == (
-        processed_subset_day.out_dir / "table1.csv"
-    ).read_bytes()
-    assert r.failed == []
+# A Dask cluster (separate scheduler and worker processes, the command from another
+# folder) processing the subset with every output equal to the local run's, table1.csv
+# byte for byte: tests/e2e/test_dask_cluster.py.
 
 
 @pytest.mark.slow

@@ -252,8 +252,9 @@ def median_filter5(x: np.ndarray) -> np.ndarray:
     """``scipy.signal.medfilt(x, 5)`` of a 1-D float array without NaN (zero-padded at
     the ends), the same values: each sample's median of five picked by a network of
     elementwise minima and maxima (a median is one of its five samples; a minimum or
-    maximum of two floats is one of them, exactly), about 4x faster than the rank
-    filter (and without scipy's warning for a record shorter than five samples)."""
+    maximum of two floats is one of them, exactly), about 9x faster than the rank
+    filter (60 000 samples: 0.23 ms against 2.2 ms; without scipy's warning for a record
+    shorter than five samples)."""
     x = np.asarray(x, dtype=float)
     if x.ndim != 1:
         raise ValueError(f"median_filter5: a 1-D array, got shape {x.shape}")

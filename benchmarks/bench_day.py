@@ -9,13 +9,19 @@ each time, so interpreter start-up and imports count):
 * the phases of this code's cold runs, from the run's own timing records
   (``shaketable run --timings FILE``, :attr:`pipeline.run.api.DayResult.timings_s`):
   start-up (interpreter and the imports before the run: the wall time minus the run's
-  ``total``), workers (importing the first stages' modules and forking the local
-  workers; the other stage modules are imported while they ingest),
+  ``total``), imports (of the day's processing, ``pipeline.run.day``; 0 for code that
+  does not record it), workers (importing the first stages' modules and forking the
+  local workers; the other stage modules are imported while they ingest),
   ingest, reconstruct, identify, resimulate, loop health, validate, report, and the
   rest of the run (hashing the inputs, summary and manifest); medians over the
   repeats and their shares of the median wall time. With ``--jobs N`` ingest and
   reconstruct run in the workers at once: their wall time (``ingest_reconstruct``)
   is split between them in the ratio of the trials' own times summed;
+* the 2-core bound of this code, when it ran with ``--jobs 1`` and ``--jobs 2``: its
+  serial start (start-up, imports and workers of the ``--jobs 2`` runs, one process,
+  medians) plus the rest of its ``--jobs 1`` CPU time split evenly over 2 cores
+  (``serial + (CPU(--jobs 1) - serial) / 2``), against the baseline's ``--jobs 2`` wall:
+  what a perfect split of today's work would reach, with no cost for the split;
 * warm: the same command again, nothing changed (``--warm`` runs, median);
 * with ``--plots-off``, this code's cold runs with ``[report] plots = false`` too
   (a config written to the work folder): what the run costs without the figures;
@@ -70,6 +76,7 @@ SEEDS = (101, 202, 303, 404)
 #: The phases printed, in run order: (label, key of ``DayResult.timings_s``).
 PHASES = (
     ("start-up (interpreter, imports)", "startup"),
+    ("imports (the day's processing)", "imports"),
     ("workers (first imports, fork)", "workers"),
     ("ingest", "ingest"),
     ("reconstruct", "reconstruct"),
@@ -179,7 +186,7 @@ def run_cli(
 
 def _phases(t: dict[str, float], wall_s: float) -> dict[str, float]:
     """The printed phases (:data:`PHASES`) from one run's ``timings_s`` and wall time."""
-    out = {k: float(t.get(k, 0.0)) for k in ("workers", "identify", "resimulate")}
+    out = {k: float(t.get(k, 0.0)) for k in ("imports", "workers", "identify", "resimulate")}
     out.update({k: float(t.get(k, 0.0)) for k in ("loop_health", "validate", "report")})
     both = t.get("ingest_reconstruct", 0.0)
     parts = t.get("ingest", 0.0) + t.get("reconstruct", 0.0)
@@ -259,6 +266,29 @@ def print_ratios(
         for n in names:
             if runs[(n, jobs)].phases:
                 print_phases(f"{n}, --jobs {jobs}", runs[(n, jobs)])
+
+
+def two_core_bound_s(runs: dict[tuple[str, int], Runs]) -> tuple[float, float]:
+    """``(serial s, bound s)`` of this code: the median serial start of its ``--jobs 2``
+    runs (start-up, imports, workers: one process, before any worker computes) and that
+    plus the rest of its median ``--jobs 1`` CPU time split evenly over 2 cores."""
+    serial = median([p["startup"] + p["imports"] + p["workers"] for p in runs[("this", 2)].phases])
+    cpu_1 = median(runs[("this", 1)].cpu_s)
+    return serial, serial + max(cpu_1 - serial, 0.0) / 2.0
+
+
+def print_two_core_bound(runs: dict[tuple[str, int], Runs], baseline: str | None) -> None:
+    """The 2-core bound (:func:`two_core_bound_s`), and its ratio to the baseline's
+    ``--jobs 2`` wall."""
+    serial, bound = two_core_bound_s(runs)
+    line = (
+        f"2-core bound of this code: serial start {serial:.2f} s + "
+        f"(--jobs 1 CPU {median(runs[('this', 1)].cpu_s):.2f} s - {serial:.2f} s) / 2 "
+        f"= {bound:.2f} s"
+    )
+    if baseline is not None and (baseline, 2) in runs:
+        line += f" = {bound / median(runs[(baseline, 2)].wall_s):.3f}x {baseline} (--jobs 2)"
+    print(line)
 
 
 def warm_runs(code: Code, work: Path, n: int) -> list[float]:
@@ -361,6 +391,8 @@ def main() -> None:
             ratio = median(runs[("this", 2)].wall_s) / median(runs[(codes[1].name, 2)].wall_s)
             ok = "met" if ratio <= 0.5 else "MISSED"
             print(f"target cold --jobs 2 <= 0.5x {codes[1].name}: {ratio:.3f} ({ok})")
+        if 1 in args.jobs and 2 in args.jobs and runs[("this", 2)].phases:
+            print_two_core_bound(runs, codes[1].name if len(codes) > 1 else None)
         if args.multi_day:
             multi_day(codes[0], work, args.days_dir)
     finally:

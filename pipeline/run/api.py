@@ -38,9 +38,11 @@ class DayResult:
     ``errors.csv``), so an unchanged day returns without loading pandas.
     ``computed`` names, per stage (``reconstruct`` = ingest + reconstruct, ``identify``,
     ``resimulate``), the trials this run computed rather than took from the cache.
-    ``timings_s``: ``total`` (s, from the call), ``workers`` (making the executor:
-    importing the first stages' modules and starting local workers; the other stage
-    modules are imported while they ingest) and the day's phases
+    ``timings_s``: ``total`` (s, from the call), ``imports`` (importing the day's
+    processing, :mod:`pipeline.run.day`, and the modules it imports: one process, before
+    any worker), ``workers`` (making the executor: importing the first stages' modules
+    and starting local workers; the other stage modules are imported while they ingest)
+    and the day's phases
     (:class:`pipeline.run.day.DayRun`); an unchanged day only ``total``.
     """
 
@@ -332,9 +334,11 @@ def _process_locked(
     _warn_other_day(out_dir, day_dir.name)
     from pipeline.run.executors import long_lived_imports
 
+    t_imports = time.perf_counter()
     with long_lived_imports():  # the stages: 2.5 s of imports, without collections
         from pipeline.run.day import process
 
+        t_imports = time.perf_counter() - t_imports
         if cfg is None:
             cfg = _load(config)
     from threadpoolctl import threadpool_limits
@@ -359,7 +363,7 @@ def _process_locked(
             "complete run's outputs)"
         ) from None
     res = DayResult.load(out_dir, from_cache=False)
-    res.timings_s = {"workers": t_workers, **run.timings_s}
+    res.timings_s = {"imports": t_imports, "workers": t_workers, **run.timings_s}
     res.computed = run.computed
     res.timings_s["total"] = time.perf_counter() - t_start
     return res

@@ -121,6 +121,31 @@ def test_metadata_name_never_becomes_a_path(tmp_path: Path) -> None:
         assert t["status"] == "processed" or t["error"]
 
 
+def test_timings_name_every_phase_within_the_total(tmp_path: Path) -> None:
+    """``--timings FILE``: the run's phases (s), each >= 0 and together within ``total``
+    (the serial ``imports`` and ``workers`` are what benchmarks/bench_day.py's 2-core
+    bound adds to the rest of the work split over the cores)."""
+    day = synthetic_day(
+        tmp_path / "raw" / "2026-12-12",
+        {
+            "01-noise.mcap": {"kind": "identification", "control_law": "none"},
+            "02-lqr.mcap": {"control_law": "lqr"},
+        },
+    )
+    out, timings = tmp_path / "out", tmp_path / "timings.json"
+    args = ["-q", "run", str(day), "--out", str(out), "--no-progress", "--jobs", "1"]
+    code = main([*args, "--timings", str(timings)])
+    assert code in (EXIT_OK, EXIT_TRIALS_FAILED)
+    (t,) = json.loads(timings.read_text(encoding="utf-8")).values()
+    serial = ("imports", "workers")
+    always = ("ingest_reconstruct", "identify", "validate", "report")  # with a model also:
+    with_model = ("resimulate", "loop_health")  # (this day's two trials identify none)
+    assert {*serial, *always, "total", "ingest", "reconstruct"} <= set(t), sorted(t)
+    assert all(t[k] >= 0.0 for k in t), t
+    assert t["imports"] > 0.0 and t["ingest_reconstruct"] > 0.0
+    assert sum(t.get(k, 0.0) for k in (*serial, *always, *with_model)) <= t["total"]
+
+
 def test_duplicate_trial_ids_and_a_non_mcap_file(tmp_path: Path) -> None:
     day = synthetic_day(
         tmp_path / "day",

@@ -72,6 +72,7 @@ from pipeline.physics.simulate import (
     with_analog_velocity,
 )
 from pipeline.physics.structure import StructuralModel
+from pipeline.physics.value_memo import ValueMemo
 
 log = logging.getLogger(__name__)
 
@@ -196,10 +197,11 @@ class DesignCase:
     actuator: ActuatorDynamics = field(default_factory=ActuatorDynamics)
     duration_s: float | None = None
     velocity_chain: VelocityChain | None = None
-    #: The case's latest runs by law (:meth:`run`), newest last.
-    _runs: dict[tuple[object, ...], SimulationResult] = field(
-        default_factory=dict, init=False, repr=False, compare=False
-    )
+    #: The case's latest runs by law (:meth:`run`), up to :data:`KEPT_RUN_BYTES`.
+    _runs: ValueMemo = field(
+        default_factory=lambda: ValueMemo(max_bytes=KEPT_RUN_BYTES, nbytes=_result_bytes),
+        init=False, repr=False, compare=False,
+    )  # fmt: skip
 
     @property
     def law_model(self) -> StructuralModel:
@@ -211,17 +213,9 @@ class DesignCase:
         """The case's simulation under ``law`` (:meth:`simulate`), kept for the case's
         next runs of an equal law (the searches ask again for their brackets' ends and
         their answers, the designs for the uncontrolled run): the same result, without
-        simulating again. The latest runs are kept, up to :data:`KEPT_RUN_BYTES`."""
-        key = _law_key(law)
-        if key is None:
-            return self.simulate(law)
-        result = self._runs.pop(key, None)
-        if result is None:
-            result = self.simulate(law)
-        self._runs[key] = result
-        kept = sum(_result_bytes(r) for r in self._runs.values())
-        while len(self._runs) > 1 and kept > KEPT_RUN_BYTES:
-            kept -= _result_bytes(self._runs.pop(next(iter(self._runs))))
+        simulating again. The latest runs are kept by the law's value (a
+        :class:`ValueMemo`), up to :data:`KEPT_RUN_BYTES`."""
+        result: SimulationResult = self._runs.get((law,), lambda: self.simulate(law))
         return result
 
     def simulate(self, law: ControlLaw) -> SimulationResult:
@@ -246,24 +240,6 @@ class DesignCase:
 #: The bytes of the latest runs a design case keeps (:meth:`DesignCase.run`; the
 #: newest is kept whatever its size).
 KEPT_RUN_BYTES = 64 << 20
-
-
-def _law_key(law: ControlLaw) -> tuple[object, ...] | None:
-    """What tells a law's simulations apart: its class and fields (arrays by dtype,
-    shape and bytes); None for a law that is not a dataclass (not kept)."""
-    if not dataclasses.is_dataclass(law):
-        return None
-    key: list[object] = [type(law)]
-    for f in dataclasses.fields(law):
-        v = getattr(law, f.name)
-        if isinstance(v, np.ndarray):
-            v = (v.dtype.str, v.shape, v.tobytes())
-        key.append(v)
-    try:
-        hash(tuple(key))
-    except TypeError:
-        return None
-    return tuple(key)
 
 
 def _result_bytes(r: SimulationResult) -> int:
@@ -413,16 +389,10 @@ FORCE_STATISTICS: dict[str, Callable[[DesignCase, ControlLaw], float]] = {
 
 
 def _evaluated_once(f: Callable[[float], float]) -> Callable[[float], float]:
-    """``f`` with its value at each point kept: asked again, the same value (``f`` is a
-    simulation's, deterministic)."""
-    values: dict[float, float] = {}
-
-    def once(x: float) -> float:
-        if x not in values:
-            values[x] = f(x)
-        return values[x]
-
-    return once
+    """``f`` with its value at each point kept (a :class:`ValueMemo` of the search's
+    points): asked again, the same value (``f`` is a simulation's, deterministic)."""
+    values = ValueMemo()
+    return lambda x: float(values.get((x,), lambda: f(x)))
 
 
 def _solve_monotone(

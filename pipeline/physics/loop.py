@@ -54,14 +54,9 @@ trial gains share them, with the values of a computation each.
 
 from __future__ import annotations
 
-import dataclasses
-import io
 import math
-import pickle
-from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numba
 import numpy as np
@@ -86,6 +81,7 @@ from pipeline.physics.simulate import (
     with_analog_velocity,
 )
 from pipeline.physics.structure import StructuralModel
+from pipeline.physics.value_memo import ValueMemo
 
 #: Relative tolerance of every gain-margin check (:func:`below_margin`). A design for a
 #: margin m meets m to the rounding of the linear algebra under it (a margin of 1.5 has
@@ -289,7 +285,7 @@ def discrete_loop(spec: LoopSpec, at: str = LAW_OUTPUT) -> DiscreteLoop:
     """The loop of ``spec`` at the controller's samples, from u to the inputs y
     (``at`` :data:`ACTUATOR_INPUT`: from the actuator command c itself, the command's
     feedback of y left open; :func:`break_row` closes it). Made once per value of
-    ``(spec, at)`` in a process (:class:`_ValueMemo`): loop health's margins, its
+    ``(spec, at)`` in a process (:class:`ValueMemo`): loop health's margins, its
     dominant pole and a design's margin evaluations share it."""
     return _DISCRETE_LOOPS.get((spec, at), lambda: _read_only_loop(_discrete_loop(spec, at)))
 
@@ -360,7 +356,7 @@ def sweep_response(A: np.ndarray, B: np.ndarray, row: np.ndarray, z: np.ndarray)
     Agrees with one LAPACK solve a point to about 1e-12 of ``|L|`` (tested), not bit
     for bit; the margins' refinement uses :meth:`DiscreteLoop.response_at_points`.
     The solutions ``(zI - A)^-1 B`` do not depend on ``row``: they are solved once per
-    value of ``(A, B, z)`` in a process (:class:`_ValueMemo`; the laws of a day, and a
+    value of ``(A, B, z)`` in a process (:class:`ValueMemo`; the laws of a day, and a
     design's trial gains, share a loop), and each row's sum is taken in the order the
     back substitution gives them, so the values are those of one solve per row.
     """
@@ -634,7 +630,7 @@ def law_margins(spec: LoopSpec, law: ControlLaw, at: str = LAW_OUTPUT) -> LoopMa
     bang-bang the loop shape of its switching row gives the critical frequency and the
     gain margin is 0 (infinite small-signal gain).
 
-    Computed once per value of ``(spec, law, at)`` in a process (:class:`_ValueMemo`:
+    Computed once per value of ``(spec, law, at)`` in a process (:class:`ValueMemo`:
     a day's repeated trials run one law in one loop); the result's arrays are
     read-only, shared by the callers."""
     return _LAW_MARGINS.get((spec, law, at), lambda: _read_only(_law_margins(spec, law, at)))
@@ -662,41 +658,7 @@ def _law_margins(spec: LoopSpec, law: ControlLaw, at: str) -> LoopMargins:
     return LoopMargins(math.inf, math.inf, nan, nan, np.zeros(0), np.zeros(0, complex))
 
 
-class _FieldsPickler(pickle.Pickler):
-    """Pickles a dataclass as its type and its fields' values only (not what a
-    ``cached_property`` has stored on it since)."""
-
-    def reducer_override(self, obj: Any) -> Any:
-        if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-            return type(obj), tuple(getattr(obj, f.name) for f in dataclasses.fields(obj))
-        return NotImplemented
-
-
-class _ValueMemo:
-    """The last ``size`` results of a pure function by the value of its arguments: the
-    key is their pickle (:class:`_FieldsPickler`: equal values, equal bytes; a value
-    pickled differently only misses), so a hit returns the very result a call would
-    compute, bit for bit."""
-
-    def __init__(self, size: int) -> None:
-        self.size = size
-        self.results: OrderedDict[bytes, Any] = OrderedDict()
-
-    def get(self, args: tuple[object, ...], compute: Callable[[], Any]) -> Any:
-        buf = io.BytesIO()
-        _FieldsPickler(buf, protocol=pickle.HIGHEST_PROTOCOL).dump(args)
-        key = buf.getvalue()
-        if key in self.results:
-            self.results.move_to_end(key)
-            return self.results[key]
-        out = compute()
-        self.results[key] = out
-        if len(self.results) > self.size:
-            self.results.popitem(last=False)
-        return out
-
-
-_DISCRETE_LOOPS = _ValueMemo(32)
-_LAW_MARGINS = _ValueMemo(32)
+_DISCRETE_LOOPS = ValueMemo(32)
+_LAW_MARGINS = ValueMemo(32)
 #: The sweep's solutions, 6000 x n complex a loop (2 MB for 23 states): a few loops.
-_SWEEP_SOLUTIONS = _ValueMemo(4)
+_SWEEP_SOLUTIONS = ValueMemo(4)

@@ -39,7 +39,6 @@ __all__ = [
     "atomic_target",
     "atomic_write_bytes",
     "atomic_write_json",
-    "atomic_write_parquet",
     "atomic_write_parquet_columns",
     "atomic_write_text",
     "csv_text",
@@ -248,20 +247,6 @@ def parquet_write_options(schema: pa.Schema) -> dict[str, Any]:
 
     floats = [f.name for f in schema if pa.types.is_floating(f.type)]
     return {**PARQUET_WRITE_OPTIONS, "use_byte_stream_split": floats}
-
-
-def atomic_write_parquet(path: str | os.PathLike[str], df: Any, **kwargs: Any) -> None:
-    """Write a pandas DataFrame to a Parquet file atomically (pyarrow engine, with
-    :func:`parquet_write_options` of its float columns); ``kwargs`` go to
-    :meth:`pandas.DataFrame.to_parquet` (``index``, ``compression``...)."""
-    import pandas as pd
-    import pyarrow as pa
-
-    if not isinstance(df, pd.DataFrame):
-        raise TypeError(f"df must be a pandas DataFrame, got {type(df).__name__}")
-    options = parquet_write_options(pa.Schema.from_pandas(df))
-    with atomic_target(path) as tmp:
-        df.to_parquet(tmp, engine="pyarrow", **{**options, **kwargs})
 
 
 def atomic_write_parquet_columns(

@@ -13,7 +13,6 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from pipeline.data import (
     DayReportInput,
@@ -33,9 +32,7 @@ __all__ = [
     "VELOCITY_METHODS",
     "cell_flags_text",
     "day_summary",
-    "double_frame",
     "kinematics_columns",
-    "kinematics_frame",
     "loop_health_summary",
     "model_summary",
     "parse_cell_flags",
@@ -91,24 +88,11 @@ VELOCITY_METHODS: tuple[str, ...] = (
 NOT_IDENTIFIED = "nominal, not identified"
 
 
-def double_frame(columns: Mapping[str, np.ndarray]) -> pd.DataFrame:
-    """The table of ``columns`` (name -> column array, in order), every column double:
-    how the Parquet outputs hold the single-precision arrays
-    (:data:`~pipeline.data.SAMPLE_DTYPE`)."""
-    return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in columns.items()})
-
-
-def kinematics_frame(kin: Kinematics) -> pd.DataFrame:
-    """The ``kinematics.parquet`` table of docs/outputs.md, with extra columns (those of
-    :func:`kinematics_columns`), every column double."""
-    return double_frame(kinematics_columns(kin))
-
-
 def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
     """The columns of the ``kinematics.parquet`` table of docs/outputs.md, in order (views
     of the kinematics' arrays, in their own dtype: :data:`pipeline.data.SAMPLE_DTYPE`,
-    single precision; the table holds doubles, :func:`kinematics_frame`, and a long
-    table's writer converts a row group at a time).
+    single precision; the table holds doubles: its writer converts a row group at a
+    time, :func:`pipeline.io.atomic_write_parquet_columns`).
 
     Columns: ``t_s``; per floor ``floor<i>_rel_disp_m``, ``floor<i>_rel_vel_m_s``,
     ``floor<i>_abs_acc_m_s2``; ``control_force_N``; then the extras

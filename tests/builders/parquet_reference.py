@@ -1,11 +1,13 @@
 """Reference of ``pipeline.io.atomic_write_parquet_columns``: pandas frames written as
-the row groups of one Parquet file by pyarrow's writer, for the tests."""
+the row groups of one Parquet file by pyarrow's writer, and the frame a written table
+reads back as, for the tests."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -28,3 +30,10 @@ def write_frames_as_row_groups(path: Path, frames: Iterable[pd.DataFrame]) -> No
     finally:
         if writer is not None:
             writer.close()
+
+
+def double_frame(columns: Mapping[str, np.ndarray]) -> pd.DataFrame:
+    """The frame a table the pipeline writes from ``columns`` (name -> column array, in
+    order) reads back as: every column double (the Parquet tables hold doubles of the
+    single-precision arrays)."""
+    return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in columns.items()})

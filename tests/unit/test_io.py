@@ -18,7 +18,6 @@ from pandas.testing import assert_frame_equal
 from pipeline.io import (
     atomic_write_bytes,
     atomic_write_json,
-    atomic_write_parquet,
     atomic_write_parquet_columns,
     atomic_write_text,
     csv_text,
@@ -82,12 +81,12 @@ def test_atomic_write_mode(tmp_path: Path) -> None:
 
 def test_atomic_write_failure_leaves_old_file_and_no_temp(tmp_path: Path) -> None:
     target = tmp_path / "table.parquet"
-    good = pd.DataFrame({"a": [1.0, 2.0], "b": ["x", "y"]})
-    atomic_write_parquet(target, good)
+    good = {"a": np.array([1.0, 2.0]), "n": np.array([1, 2])}
+    atomic_write_parquet_columns(target, good, chunk_rows=1)
     before = target.read_bytes()
-    bad = pd.DataFrame({"a": [object(), object()]})  # pyarrow cannot convert
+    bad = {"a": np.array([object(), object()])}  # pyarrow cannot convert
     with pytest.raises(Exception, match="object"):
-        atomic_write_parquet(target, bad)
+        atomic_write_parquet_columns(target, bad, chunk_rows=1)
     assert target.read_bytes() == before
     assert _all_files(tmp_path) == ["table.parquet"]
     with pytest.raises(TypeError, match="str"):
@@ -96,20 +95,30 @@ def test_atomic_write_failure_leaves_old_file_and_no_temp(tmp_path: Path) -> Non
     assert _all_files(tmp_path) == ["table.parquet"]
 
 
-def test_atomic_write_parquet_roundtrip(tmp_path: Path) -> None:
-    df = pd.DataFrame(
-        {
-            "floor": [1, 2, 3],
-            "peak_disp_cm": [0.45, 1.10, np.nan],
-            "law": ["none", "lqr", "mbb3"],
-        }
-    )
+def test_atomic_write_parquet_columns_roundtrip(tmp_path: Path) -> None:
+    """Integer and float columns (NaN written as null) read back as their frame, in
+    row groups of ``chunk_rows``; bad columns are refused, naming the file."""
+    import pyarrow.parquet as pq
+
+    columns = {"floor": np.array([1, 2, 3]), "peak_disp_cm": np.array([0.45, 1.10, np.nan])}
     path = tmp_path / "out" / "peaks.parquet"
-    atomic_write_parquet(path, df, index=False)
-    assert_frame_equal(pd.read_parquet(path), df)
+    atomic_write_parquet_columns(path, columns, chunk_rows=2)
+    assert_frame_equal(pd.read_parquet(path), pd.DataFrame(columns))
+    assert pq.ParquetFile(path).metadata.num_row_groups == 2
+    assert pq.read_table(path).column("peak_disp_cm").null_count == 1
     assert _all_files(tmp_path) == ["out/peaks.parquet"]
-    with pytest.raises(TypeError, match="pandas DataFrame"):
-        atomic_write_parquet(path, {"a": [1]})
+    single = {"peak_disp_cm": np.array([0.45, 1.10], dtype=np.float32)}
+    atomic_write_parquet_columns(path, single, chunk_rows=5, dtype=np.dtype(float))
+    back = pd.read_parquet(path)["peak_disp_cm"].to_numpy()
+    assert (
+        back.dtype == np.float64
+        and back.tobytes() == single["peak_disp_cm"].astype(float).tobytes()
+    )
+    for bad, chunk_rows, what in (({"a": np.zeros(2), "b": np.zeros(3)}, 1, "one length"),
+                                  ({"a": np.zeros(2)}, 0, "chunk_rows >= 1"),
+                                  ({"a": np.zeros(0)}, 1, "no rows")):  # fmt: skip
+        with pytest.raises(ValueError, match=f"peaks.parquet: .*{what}"):
+            atomic_write_parquet_columns(path, bad, chunk_rows=chunk_rows)
 
 
 def test_atomic_write_rejects_non_file_target(tmp_path: Path) -> None:
@@ -248,11 +257,11 @@ def test_parquet_files_are_written_without_dictionary_pages(tmp_path: Path) -> N
     x = rng.normal(size=3000)
     x[[3, 99]] = [np.nan, -0.0]
     df = pd.DataFrame({"t_s": np.arange(3000) / 1000.0, "x_m": x})
-    atomic_write_parquet(tmp_path / "frame.parquet", df, index=False)
     cols = {c: df[c].to_numpy() for c in df.columns}
-    atomic_write_parquet_columns(tmp_path / "groups.parquet", cols, chunk_rows=1000)
-    for name in ("frame.parquet", "groups.parquet"):
+    for name, chunk_rows in (("one.parquet", 3000), ("groups.parquet", 1000)):
+        atomic_write_parquet_columns(tmp_path / name, cols, chunk_rows=chunk_rows)
         meta = pq.ParquetFile(tmp_path / name).metadata
+        assert meta.num_row_groups == 3000 // chunk_rows
         for g in range(meta.num_row_groups):
             for c in range(meta.num_columns):
                 column = meta.row_group(g).column(c)
@@ -261,13 +270,13 @@ def test_parquet_files_are_written_without_dictionary_pages(tmp_path: Path) -> N
         back = pd.read_parquet(tmp_path / name)
         assert_frame_equal(back, df)
         assert back["x_m"].to_numpy().tobytes() == x.tobytes()  # the same bits (NaN, -0.0)
-    mixed = df.assign(name=["a"] * 3000, n=np.arange(3000), ok=True)
-    atomic_write_parquet(tmp_path / "mixed.parquet", mixed)
-    assert_frame_equal(pd.read_parquet(tmp_path / "mixed.parquet"), mixed)
+    mixed = {**cols, "n": np.arange(3000), "ok": np.ones(3000, dtype=bool)}
+    atomic_write_parquet_columns(tmp_path / "mixed.parquet", mixed, chunk_rows=3000)
+    assert_frame_equal(pd.read_parquet(tmp_path / "mixed.parquet"), pd.DataFrame(mixed))
     meta = pq.ParquetFile(tmp_path / "mixed.parquet").metadata.row_group(0)
     split = {meta.column(c).path_in_schema: "BYTE_STREAM_SPLIT" in meta.column(c).encodings
              for c in range(meta.num_columns)}  # fmt: skip
-    assert split == {"t_s": True, "x_m": True, "name": False, "n": False, "ok": False}
+    assert split == {"t_s": True, "x_m": True, "n": False, "ok": False}
 
 
 def test_folder_syncs_deferred_syncs_each_folder_once_at_the_end(

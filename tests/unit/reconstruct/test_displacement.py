@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from pipeline.formats.outputs import kinematics_frame
+from pipeline.formats.outputs import kinematics_columns
 from pipeline.reconstruct import reconstruct
 from tests.builders.trials import SyntheticSpec, make_trial_and_truth
 
@@ -69,14 +69,14 @@ def test_displacement_gap_stays_a_gap() -> None:
     assert e_k * 2 < e_d
 
 
-def test_kinematics_frame_has_every_displacement_estimate(synthetic: tuple) -> None:
+def test_the_kinematics_table_has_every_displacement_estimate(synthetic: tuple) -> None:
     _, _, kin = synthetic
-    df = kinematics_frame(kin)
+    cols = kinematics_columns(kin)
     for i in (1, 2, 3):
         for m in ("kalman_smoothed", "difference"):
             assert_allclose(
-                df[f"floor{i}_rel_disp_{m}_m"], kin.displacement_estimates_m[m][:, i - 1]
+                cols[f"floor{i}_rel_disp_{m}_m"], kin.displacement_estimates_m[m][:, i - 1]
             )
-        assert_allclose(df[f"floor{i}_rel_disp_m"], df[f"floor{i}_rel_disp_kalman_smoothed_m"])
+        assert_allclose(cols[f"floor{i}_rel_disp_m"], cols[f"floor{i}_rel_disp_kalman_smoothed_m"])
     step = next(s for s in kin.steps if s.name == "velocity_kalman")
     assert "smoothed state d" in step.params["displacement"]

@@ -5,13 +5,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pandas as pd
 import pytest
 import scipy.signal
 from filterpy.kalman import KalmanFilter
 from numpy.testing import assert_allclose
 
-from pipeline.formats.outputs import VELOCITY_METHODS, kinematics_frame
+from pipeline.formats.outputs import VELOCITY_METHODS, kinematics_columns
 from pipeline.reconstruct import (
     ReconstructConfig,
     chain_velocity,
@@ -440,30 +439,29 @@ def test_missing_analog_velocity_is_skipped(synthetic: tuple) -> None:
     trial = with_daq(synthetic[0], {"floor3_vel": None})
     kin = reconstruct(trial)
     assert "analog" not in kin.velocity_estimates_m_s
-    assert "floor1_rel_vel_analog_m_s" not in kinematics_frame(kin).columns
+    assert "floor1_rel_vel_analog_m_s" not in kinematics_columns(kin)
 
 
 # ------------------------------------------------------------------- the table
 
 
-def test_kinematics_frame_columns(synthetic: tuple) -> None:
+def test_kinematics_table_columns(synthetic: tuple) -> None:
     _, _, kin = synthetic
-    df = kinematics_frame(kin)
-    assert isinstance(df, pd.DataFrame)
+    cols = kinematics_columns(kin)
     required = ["t_s"]
     for i in (1, 2, 3):
         required += [f"floor{i}_rel_disp_m", f"floor{i}_rel_vel_m_s", f"floor{i}_abs_acc_m_s2"]
     required.append("control_force_N")
-    assert list(df.columns[: len(required)]) == required
+    assert list(cols)[: len(required)] == required
     for m in VELOCITY_METHODS:
         for i in (1, 2, 3):
             assert_allclose(
-                df[f"floor{i}_rel_vel_{m}_m_s"], kin.velocity_estimates_m_s[m][:, i - 1]
+                cols[f"floor{i}_rel_vel_{m}_m_s"], kin.velocity_estimates_m_s[m][:, i - 1]
             )
-    assert "base_acc_m_s2" in df.columns
-    assert "actuator_disp_m" in df.columns
-    assert len(df) == kin.t_s.size
-    assert_allclose(df["floor2_rel_vel_m_s"], kin.rel_vel_m_s[:, 1])
+    assert "base_acc_m_s2" in cols
+    assert "actuator_disp_m" in cols
+    assert {len(c) for c in cols.values()} == {kin.t_s.size}
+    assert_allclose(cols["floor2_rel_vel_m_s"], kin.rel_vel_m_s[:, 1])
 
 
 def test_quantisation_step_takes_the_channels_adc_bits() -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
@@ -12,8 +13,8 @@ from pipeline import compare
 from pipeline.cli import main
 from pipeline.data import G_M_S2
 from pipeline.errors import UsageError
-from pipeline.formats.outputs import double_frame, kinematics_frame, simulation_columns
-from pipeline.io import csv_text
+from pipeline.formats.outputs import kinematics_columns, simulation_columns
+from pipeline.io import atomic_write_parquet_columns, csv_text
 from pipeline.report import plots
 from pipeline.report.figures import read_histories, reference_stems, write_figures
 from tests.builders.results import make_day_input
@@ -31,11 +32,13 @@ def outputs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for r in day.trials:
         folder = out / "trials" / r.outcome.stem
         folder.mkdir(parents=True)
+        as_run = {"chunk_rows": 1 << 20, "dtype": np.dtype(float)}  # doubles, as a run's
         if r.kinematics is not None:
-            kinematics_frame(r.kinematics).to_parquet(folder / "kinematics.parquet")
+            cols = kinematics_columns(r.kinematics)
+            atomic_write_parquet_columns(folder / "kinematics.parquet", cols, **as_run)
         if r.simulation is not None:
-            frame = double_frame(simulation_columns(r.simulation))
-            frame.to_parquet(folder / "simulation.parquet")
+            cols = simulation_columns(r.simulation)
+            atomic_write_parquet_columns(folder / "simulation.parquet", cols, **as_run)
     (out / "table1.csv").write_text(csv_text(compare.table1(day)))
     trials = [{"stem": r.outcome.stem, "status": r.outcome.status} for r in day.trials]
     summary = {"trials": trials, "model": {"control_floor": 1, "residual_spectrum": RESIDUAL}}

@@ -10,10 +10,10 @@ import pyarrow.parquet as pq
 import pytest
 
 from pipeline.config import load_config
-from pipeline.formats.outputs import kinematics_columns, kinematics_frame
+from pipeline.formats.outputs import kinematics_columns
 from pipeline.reconstruct import reconstruct
 from pipeline.run import jobs
-from tests.builders.parquet_reference import write_frames_as_row_groups
+from tests.builders.parquet_reference import double_frame, write_frames_as_row_groups
 from tests.builders.trials import SyntheticSpec, make_trial_and_truth
 
 
@@ -22,7 +22,7 @@ def test_a_table_written_in_row_groups_reads_back_as_the_whole_frame(
 ) -> None:
     trial, _ = make_trial_and_truth(SyntheticSpec(duration_s=2.0))
     kin = reconstruct(trial, load_config(None).reconstruct)
-    whole = kinematics_frame(kin)
+    whole = double_frame(kinematics_columns(kin))
     monkeypatch.setattr(jobs, "PARQUET_CHUNK_ROWS", 777)
     jobs._write_table(tmp_path / "k.parquet", kinematics_columns, kin)
     meta = pq.ParquetFile(tmp_path / "k.parquet").metadata
@@ -44,7 +44,7 @@ def test_row_groups_from_the_arrays_are_the_file_of_the_frame_chunks(
     trial, _ = make_trial_and_truth(SyntheticSpec(duration_s=2.0))
     kin = reconstruct(trial, load_config(None).reconstruct)
     kin.rel_disp_m[5:9, 1] = np.nan  # a gap reads back as null, as from a frame
-    whole = kinematics_frame(kin)
+    whole = double_frame(kinematics_columns(kin))
     monkeypatch.setattr(jobs, "PARQUET_CHUNK_ROWS", 500)
     jobs._write_table(tmp_path / "cols.parquet", kinematics_columns, kin)
     chunks = (whole.iloc[a : a + 500].reset_index(drop=True) for a in range(0, len(whole), 500))

@@ -82,8 +82,9 @@ _R = TypeVar("_R")
 def last_day_cached(fn: Callable[[DayReportInput], _R]) -> Callable[[DayReportInput], _R]:
     """``fn(day)`` computed once for the last day asked (the report and ``summary.json``
     ask several times for a day's Table 1, its marks, peaks, errors, law-zero
-    references and margin costs): held by a weak reference, so the day is not kept alive; a pandas
-    result or a dict is handed out as a (shallow) copy."""
+    references, margin costs and propagated uncertainty): held by a weak reference, so
+    the day is not kept alive; a pandas result or a dict is handed out as a (shallow)
+    copy."""
     last: list[tuple[weakref.ref, _R]] = []
 
     @functools.wraps(fn)

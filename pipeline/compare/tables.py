@@ -253,15 +253,17 @@ def day_law_advantage(day: DayReportInput) -> pd.DataFrame:
 _AGREEMENT_VALUES = ("peak_rel_disp_cm", "peak_abs_acc_g", "peak_control_force_kN")
 
 
-def propagated_uncertainty(day: DayReportInput, t1: pd.DataFrame | None = None) -> dict[str, Any]:
+@last_day_cached
+def propagated_uncertainty(day: DayReportInput) -> dict[str, Any]:
     """The identified model's uncertainty carried into Table 1 (``summary.json``
     ``model.propagated_uncertainty``, docs/outputs.md), JSON-ready: how the intervals
     are made (the draws, their seed, the interval), the expected exp-vs-sim agreement
     per peak (the intervals' half-widths in % of the simulated value: median and
     largest over the simulated cells), whether each experiment's value lies in its
     simulated interval (counts per value), and every simulated cell's interval.
-    ``t1``: the day's :func:`table1`, if already made."""
-    t1 = table1(day) if t1 is None else t1
+    Made once per day (the index page and ``summary.json`` ask:
+    :func:`~pipeline.compare.peaks.last_day_cached`; a shallow copy, not to be changed)."""
+    t1 = table1(day)
     draws = [
         r.simulation.model_draws
         for r in day.trials

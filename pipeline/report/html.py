@@ -607,7 +607,7 @@ def write_day_report(
     # started on the day command's workers (compare.start_equal_rms, start_margin_cost)
     criteria = compare.benchmark_criteria(day)
     written += _write_tables(out_dir, {"criteria.csv": csv_text(criteria)})
-    model = model_context(day.model, compare.propagated_uncertainty(day, t1), plots=plots)
+    model = model_context(day.model, compare.propagated_uncertainty(day), plots=plots)
     index = env.get_template("index.html.jinja").render(
         **common,
         blocks=blocks,

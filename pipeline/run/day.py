@@ -651,14 +651,12 @@ def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
         day_order_trend,
         margin_design_cost,
         propagated_uncertainty,
-        table1,
     )
     from pipeline.formats.outputs import day_summary
 
     summary = day_summary(day_in)
-    t1 = table1(day_in)
     if summary["model"]:
-        summary["model"]["propagated_uncertainty"] = to_jsonable(propagated_uncertainty(day_in, t1))
+        summary["model"]["propagated_uncertainty"] = to_jsonable(propagated_uncertainty(day_in))
     summary["margin_over_lqr"] = to_jsonable(day_law_advantage(day_in).to_dict("records"))
     trend = day_order_trend(day_in).astype(object)
     summary["order_trend"] = to_jsonable(trend.where(trend.notna(), None).to_dict("records"))

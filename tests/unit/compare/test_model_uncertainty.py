@@ -183,6 +183,12 @@ def test_intervals_of_peaks_and_paired_reductions() -> None:
     counts = pu["exp_in_sim_interval"]["peak_rel_disp_cm"]
     assert counts["inside"] + counts["outside"] == 6
     assert len(pu["cells"]) == 6
+    # made once per day: asked again (the index page, then summary.json), the same values
+    again = propagated_uncertainty(day)
+    assert again == pu and again is not pu and again["cells"] is pu["cells"]
+    other = _with_draws(day, {ref_stem: 2.0 * ref_draws, ctrl: 1.2 * ref_draws})  # sd x 2
+    wider = propagated_uncertainty(other)["expected_agreement"]["peak_rel_disp_cm"]
+    assert wider["max_half_width_pct"] == pytest.approx(2.0 * a["max_half_width_pct"], rel=1e-9)
 
 
 def test_interval_records_without_draws_are_nan() -> None:

@@ -100,8 +100,8 @@ def test_agreement_text_is_escaped(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     day = _day()
     real = pipeline.compare.propagated_uncertainty
 
-    def tricky(d, t1=None):  # type: ignore[no-untyped-def]
-        out = real(d, t1)
+    def tricky(d):  # type: ignore[no-untyped-def]
+        out = real(d)
         return {**out, "interval": "<script>alert(1)</script> & more"}
 
     monkeypatch.setattr(pipeline.compare, "propagated_uncertainty", tricky)

@@ -49,12 +49,13 @@ which then replaces the target.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
 import re
 import uuid
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -432,10 +433,26 @@ def _tmp_path(path: Path) -> Path:
     return path.with_name(tmp_prefix(path.name, len(tail)) + tail)
 
 
-def _finish(rec: rr.RecordingStream, tmp: Path, path: Path) -> None:
-    rec.flush()
-    rec.disconnect()
-    os.replace(tmp, path)
+@contextlib.contextmanager
+def _saved_to(
+    rec: rr.RecordingStream, path: Path, blueprint: rrb.Blueprint, name: str
+) -> Iterator[None]:
+    """``rec`` saved, with ``blueprint`` and the recording name ``name``, to a temporary
+    file beside ``path`` while the block logs to it; then flushed, disconnected and
+    renamed to ``path``. On an error the stream is disconnected and the temporary file
+    removed: ``path`` is untouched."""
+    tmp = _tmp_path(path)
+    try:
+        rec.save(tmp, default_blueprint=blueprint)
+        rec.send_recording_name(name)
+        yield
+        rec.flush()
+        rec.disconnect()
+        os.replace(tmp, path)
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def write_trial_rrd(
@@ -497,14 +514,10 @@ def write_trial_rrd(
             f"{s.rel_disp_m.shape[1]} floors"
         )
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=stem)
-    tmp = _tmp_path(path)
-    done = False
     spans = _flag_spans(result, n_stories)
     blueprint = trial_blueprint(n_stories, exaggeration, s is not None, _span_panels(spans))
-    try:
-        rec.save(tmp, default_blueprint=blueprint)
-        title = stem if result.meta is None else f"{result.meta.trial_id} {stem}"
-        rec.send_recording_name(title)
+    title = stem if result.meta is None else f"{result.meta.trial_id} {stem}"
+    with _saved_to(rec, path, blueprint, title):
         rec.log(
             "/description",
             rr.TextDocument(
@@ -523,12 +536,6 @@ def write_trial_rrd(
         n_rows = _send_structure(rec, k, exaggeration, n_stories, story_height_m,
                                  structure_rate_hz, control_floor)  # fmt: skip
         _send_flags(rec, result, spans)
-        _finish(rec, tmp, path)
-        done = True
-    finally:
-        if not done:
-            rec.disconnect()
-            tmp.unlink(missing_ok=True)
     log.debug("wrote %s (%d structure rows)", path, n_rows)
     return path
 
@@ -624,11 +631,7 @@ def write_day_recording(recording: DayRecording) -> Path:
     ]
     views.append(rrb.TimeSeriesView(name="Control force (kN)", origin="/", contents=forces))
     blueprint = rrb.Blueprint(rrb.Vertical(*views), collapse_panels=True)
-    tmp = _tmp_path(path)
-    done = False
-    try:
-        rec.save(tmp, default_blueprint=blueprint)
-        rec.send_recording_name(f"day {recording.day}")
+    with _saved_to(rec, path, blueprint, f"day {recording.day}"):
         for j, ts in enumerate(recording.trials):
             color = [int(c * 255) for c in _palette(j)]
             p = day_entity(ts.stem, "exp", f"floor{ts.top_floor}/rel_disp_cm")
@@ -645,12 +648,6 @@ def write_day_recording(recording: DayRecording) -> Path:
                     static=True,
                 )
                 _send_scalars(rec, p, ts.sim_t_s, _f64(ts.sim_top_disp_m) * 100.0)
-        _finish(rec, tmp, path)
-        done = True
-    finally:
-        if not done:
-            rec.disconnect()
-            tmp.unlink(missing_ok=True)
     return path
 
 

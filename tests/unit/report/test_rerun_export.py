@@ -239,6 +239,32 @@ def test_trial_bad_input(tmp_path: Path, day_trials: dict[str, TrialResult]) -> 
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_failed_recording_leaves_the_old_file_and_no_temporary(
+    tmp_path: Path, day_trials: dict[str, TrialResult], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An error while a trial's or the day's recording is logged leaves ``path`` as it
+    was and no temporary file; the next write replaces it."""
+    tr = day_trials["2026-12-12_08_nr_lqr_quarter"]
+    path = write_trial_rrd(tmp_path / "t.rrd", tr, 10.0, 3)
+    before = path.read_bytes()
+
+    def fail(*args: object) -> None:
+        raise RuntimeError("disk gone")
+
+    monkeypatch.setattr(rerun_export, "_send_flags", fail)
+    with pytest.raises(RuntimeError, match="disk gone"):
+        write_trial_rrd(path, tr, 10.0, 3)
+    monkeypatch.setattr(rerun_export, "_palette", fail)
+    with pytest.raises(RuntimeError, match="disk gone"):
+        write_day_rrd(path, make_day_input().day)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["t.rrd"]
+    monkeypatch.undo()
+    write_day_rrd(path, make_day_input().day)
+    assert RrdReader(path).recordings()[0].recording_id == "day-2026-12-12"
+    assert [p.name for p in tmp_path.iterdir()] == ["t.rrd"]
+
+
 def test_day_rrd(tmp_path: Path) -> None:
     day = make_day_input().day
     path = write_day_rrd(tmp_path / "day.rrd", day)

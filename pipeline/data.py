@@ -57,6 +57,11 @@ class ProcessingStep:
     params: Mapping[str, Any] = field(default_factory=dict)
 
 
+def find_step(steps: Iterable[ProcessingStep], name: str) -> ProcessingStep | None:
+    """The first of ``steps`` (a result's provenance) named ``name``; None if none is."""
+    return next((s for s in steps if s.name == name), None)
+
+
 # ----------------------------------------------------------------------------- ingest
 
 

@@ -42,7 +42,7 @@ from pipeline.compare.peaks import (
     peak_records,
     reduction_pct,
 )
-from pipeline.data import G_M_S2, DayReportInput, SimulationResult, TrialResult
+from pipeline.data import G_M_S2, DayReportInput, SimulationResult, TrialResult, find_step
 from pipeline.physics.control import BRACE_CANCELLING, NoControl
 from pipeline.physics.design import TendonDesignCase
 from pipeline.physics.ground_motion import GroundMotion
@@ -131,7 +131,7 @@ def measured_ground(result: TrialResult) -> GroundMotion:
 def resimulated_chain(sim: SimulationResult) -> VelocityChain | None:
     """The analog velocity chain re-simulation read the law's velocities through (its
     ``sensor_model_feedback`` step); None where it read the exact states."""
-    step = next((s for s in sim.steps if s.name == "sensor_model_feedback"), None)
+    step = find_step(sim.steps, "sensor_model_feedback")
     if step is None:
         return None
     p = step.params

@@ -22,6 +22,7 @@ from pipeline.data import (
     QualityFlag,
     SimulationResult,
     VelocityChainEstimate,
+    find_step,
 )
 from pipeline.io import to_jsonable
 
@@ -161,6 +162,8 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
     ``source_trials`` and ``not_identified`` (the parts taken from nominal values).
     """
     a = model.actuator
+    structure = find_step(model.steps, "identify_structure")
+    actuator = find_step(model.steps, "identify_actuator")
     not_identified = [
         str(s.name) for s in model.steps if str(s.params.get("status", "")) == NOT_IDENTIFIED
     ]
@@ -183,21 +186,11 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
         "stiffness_K_N_per_m": None
         if model.stiffness_K_N_per_m is None
         else to_jsonable(np.asarray(model.stiffness_K_N_per_m, float)),
-        "model_selection": next(
-            (
-                to_jsonable(st.params.get("model_selection"))
-                for st in model.steps
-                if st.name == "identify_structure"
-            ),
-            None,
+        "model_selection": to_jsonable(
+            None if structure is None else structure.params.get("model_selection")
         ),
-        "servo_order_selection": next(
-            (
-                to_jsonable(st.params.get("servo_order_selection"))
-                for st in model.steps
-                if st.name == "identify_actuator"
-            ),
-            None,
+        "servo_order_selection": to_jsonable(
+            None if actuator is None else actuator.params.get("servo_order_selection")
         ),
         "control_floor": int(model.control_floor),
         "mode_shapes": to_jsonable(np.asarray(model.mode_shapes, float)),

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.data import IdentifiedModel
+from pipeline.data import IdentifiedModel, find_step
 from pipeline.report import interactive
 from pipeline.report.layout import error_decimals
 
@@ -46,7 +46,7 @@ def with_err(
 def structure_model_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     """The structural model the data chose, both criteria, and the general model's
     stiffness matrix."""
-    st = next((s for s in model.steps if s.name == "identify_structure"), None)
+    st = find_step(model.steps, "identify_structure")
     sel = None if st is None else st.params.get("model_selection")
     if not isinstance(sel, dict):
         return [("Structural model", model.structure_model)]
@@ -75,7 +75,7 @@ def mass_scale_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     it (else why not), where it was measured."""
     if model.mass_scale is None:
         return []
-    st = next((s for s in model.steps if s.name == "identify_mass_scale"), None)
+    st = find_step(model.steps, "identify_mass_scale")
     value = with_err(model.mass_scale, model.stderr.get("mass_scale"), 4)[0]
     if model.mass_scale_used:
         text = f"{value}: masses, stiffness and damping scaled"
@@ -116,7 +116,7 @@ def actuator_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
         ("Actuator delay (ms)", with_err(a.delay_s, a.delay_s_stderr, 2, 1e3)[0]),
         ("Actuator gain", with_err(a.gain, a.gain_stderr, 3)[0]),
     ]
-    st = next((s for s in model.steps if s.name == "identify_actuator"), None)
+    st = find_step(model.steps, "identify_actuator")
     sel = None if st is None else st.params.get("servo_order_selection")
     if isinstance(sel, dict):
         chosen = f"order {a.servo_order}"
@@ -144,10 +144,10 @@ def velocity_chain_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     (1 where the channels' sensitivities are right), the band and floors it pooled."""
     vc = model.velocity_chain
     if vc is None:
-        st = next((s for s in model.steps if s.name == "identify_velocity_chain"), None)
+        st = find_step(model.steps, "identify_velocity_chain")
         why = "" if st is None else str(st.params.get("reason", ""))
         return [("Velocity chain", f"not identified from the data ({why})")]
-    st = next((s for s in model.steps if s.name == "identify_velocity_chain"), None)
+    st = find_step(model.steps, "identify_velocity_chain")
     orders = {} if st is None else st.params.get("orders", {})
     fits = "; ".join(
         f"{k.replace('_', ' ')}: {float(v['reduced_chi2']):.3g} (BIC {float(v['bic']):.6g})"
@@ -171,7 +171,7 @@ def fit_rows(model: IdentifiedModel) -> list[tuple[str, str]]:
     rows = []
     for name, what in (("identify_structure", "Structure"), ("identify_actuator", "Actuator"),
                        ("identify_velocity_chain", "Velocity chain")):  # fmt: skip
-        st = next((s for s in model.steps if s.name == name), None)
+        st = find_step(model.steps, name)
         chi2 = None if st is None else st.params.get("reduced_chi2")
         if st is None or not isinstance(chi2, int | float):
             continue

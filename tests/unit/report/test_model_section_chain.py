@@ -4,9 +4,17 @@ chi-square, and the reason where it was not identified."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from pipeline.data import ActuatorModel, IdentifiedModel, ProcessingStep, VelocityChainEstimate
+from pipeline.data import (
+    ActuatorModel,
+    IdentifiedModel,
+    ProcessingStep,
+    VelocityChainEstimate,
+    find_step,
+)
 from pipeline.formats.outputs import model_summary, velocity_chain_summary
 from pipeline.report.model_section import velocity_chain_rows
 
@@ -50,3 +58,23 @@ def test_a_chain_not_identified_says_why() -> None:
         ("Velocity chain", "not identified from the data (x)")
     ]
     assert model_summary(_model(None, why))["velocity_chain"] is None
+
+
+def test_the_model_blocks_choices_are_their_steps_first_record() -> None:
+    """``summary.json``'s ``model_selection`` and ``servo_order_selection`` are those of
+    the first ``identify_structure`` and ``identify_actuator`` steps (find_step); a
+    model without them has None."""
+    chosen = {"chosen": "shear", "bic": {"shear": -10.0, "general": -4.5}}
+    steps = (
+        ProcessingStep("identify_structure", {"model_selection": chosen}),
+        ProcessingStep("identify_structure", {"model_selection": {"chosen": "general"}}),
+        ProcessingStep("identify_actuator", {"servo_order_selection": {"chosen": 2}}),
+    )
+    assert find_step(steps, "identify_structure") is steps[0]
+    assert find_step(steps, "identify_mass_scale") is None
+    model = dataclasses.replace(_model(None, steps[0]), steps=steps)
+    block = model_summary(model)
+    assert block["model_selection"] == chosen
+    assert block["servo_order_selection"] == {"chosen": 2}
+    bare = model_summary(_model(None, ProcessingStep("identify_velocity_chain")))
+    assert bare["model_selection"] is None and bare["servo_order_selection"] is None

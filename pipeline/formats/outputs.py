@@ -13,7 +13,6 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from pipeline.data import (
     DayReportInput,
@@ -23,6 +22,7 @@ from pipeline.data import (
     QualityFlag,
     SimulationResult,
     VelocityChainEstimate,
+    find_step,
 )
 from pipeline.io import to_jsonable
 
@@ -33,9 +33,7 @@ __all__ = [
     "VELOCITY_METHODS",
     "cell_flags_text",
     "day_summary",
-    "double_frame",
     "kinematics_columns",
-    "kinematics_frame",
     "loop_health_summary",
     "model_summary",
     "parse_cell_flags",
@@ -91,24 +89,11 @@ VELOCITY_METHODS: tuple[str, ...] = (
 NOT_IDENTIFIED = "nominal, not identified"
 
 
-def double_frame(columns: Mapping[str, np.ndarray]) -> pd.DataFrame:
-    """The table of ``columns`` (name -> column array, in order), every column double:
-    how the Parquet outputs hold the single-precision arrays
-    (:data:`~pipeline.data.SAMPLE_DTYPE`)."""
-    return pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in columns.items()})
-
-
-def kinematics_frame(kin: Kinematics) -> pd.DataFrame:
-    """The ``kinematics.parquet`` table of docs/outputs.md, with extra columns (those of
-    :func:`kinematics_columns`), every column double."""
-    return double_frame(kinematics_columns(kin))
-
-
 def kinematics_columns(kin: Kinematics) -> dict[str, np.ndarray]:
     """The columns of the ``kinematics.parquet`` table of docs/outputs.md, in order (views
     of the kinematics' arrays, in their own dtype: :data:`pipeline.data.SAMPLE_DTYPE`,
-    single precision; the table holds doubles, :func:`kinematics_frame`, and a long
-    table's writer converts a row group at a time).
+    single precision; the table holds doubles: its writer converts a row group at a
+    time, :func:`pipeline.io.atomic_write_parquet_columns`).
 
     Columns: ``t_s``; per floor ``floor<i>_rel_disp_m``, ``floor<i>_rel_vel_m_s``,
     ``floor<i>_abs_acc_m_s2``; ``control_force_N``; then the extras
@@ -177,6 +162,8 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
     ``source_trials`` and ``not_identified`` (the parts taken from nominal values).
     """
     a = model.actuator
+    structure = find_step(model.steps, "identify_structure")
+    actuator = find_step(model.steps, "identify_actuator")
     not_identified = [
         str(s.name) for s in model.steps if str(s.params.get("status", "")) == NOT_IDENTIFIED
     ]
@@ -199,21 +186,11 @@ def model_summary(model: IdentifiedModel) -> dict[str, Any]:
         "stiffness_K_N_per_m": None
         if model.stiffness_K_N_per_m is None
         else to_jsonable(np.asarray(model.stiffness_K_N_per_m, float)),
-        "model_selection": next(
-            (
-                to_jsonable(st.params.get("model_selection"))
-                for st in model.steps
-                if st.name == "identify_structure"
-            ),
-            None,
+        "model_selection": to_jsonable(
+            None if structure is None else structure.params.get("model_selection")
         ),
-        "servo_order_selection": next(
-            (
-                to_jsonable(st.params.get("servo_order_selection"))
-                for st in model.steps
-                if st.name == "identify_actuator"
-            ),
-            None,
+        "servo_order_selection": to_jsonable(
+            None if actuator is None else actuator.params.get("servo_order_selection")
         ),
         "control_floor": int(model.control_floor),
         "mode_shapes": to_jsonable(np.asarray(model.mode_shapes, float)),

@@ -96,8 +96,8 @@ def main() -> None:
         out = []
         for g in gains:
             if cold:  # a loop seen for the first time: its discretisation and its LUs
-                loop._DISCRETE_LOOPS.results.clear()
-                loop._SWEEP_SOLUTIONS.results.clear()
+                loop._DISCRETE_LOOPS.clear()
+                loop._SWEEP_SOLUTIONS.clear()
             m = loop_margins(spec, g)
             out.append((m.gain_margin, m.phase_margin_deg, m.crossover_hz, m.critical_hz))
         return out

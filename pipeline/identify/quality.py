@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.data import FlagKind, IdentifiedModel, ProcessingStep, QualityFlag
+from pipeline.data import FlagKind, IdentifiedModel, QualityFlag, find_step
 from pipeline.formats.outputs import NOT_IDENTIFIED
 
 __all__ = [
@@ -70,10 +70,6 @@ MIN_TENDON_R2 = 0.99
 #: The velocity chain's gain further from 1 than this (or 3 of its standard errors, if
 #: more) is flagged (committed day: 0.0024, its standard error 0.0012).
 MAX_CHAIN_GAIN_ERROR = 0.02
-
-
-def _step(model: IdentifiedModel, name: str) -> ProcessingStep | None:
-    return next((s for s in model.steps if s.name == name), None)
 
 
 def _flag(topic: str, what: str, value: float, limit: float, key: str) -> QualityFlag:
@@ -148,7 +144,7 @@ def _unresolved_damping_flags(topic: str, params: Mapping[str, Any]) -> list[Qua
 
 def _structure_flags(model: IdentifiedModel) -> list[QualityFlag]:
     topic = "/model/structure"
-    step = _step(model, "identify_structure")
+    step = find_step(model.steps, "identify_structure")
     flags = _chi2_flags(topic, "structure fit", step.params) if step is not None else []
     if step is not None:
         flags += _unresolved_damping_flags(topic, step.params)
@@ -162,7 +158,7 @@ def _structure_flags(model: IdentifiedModel) -> list[QualityFlag]:
 
 
 def _actuator_flags(model: IdentifiedModel) -> list[QualityFlag]:
-    step = _step(model, "identify_actuator")
+    step = find_step(model.steps, "identify_actuator")
     if step is None or step.params.get("status") == NOT_IDENTIFIED:
         return []
     topic = "/model/actuator"
@@ -181,7 +177,7 @@ def _actuator_flags(model: IdentifiedModel) -> list[QualityFlag]:
 
 
 def _tendon_flags(model: IdentifiedModel) -> list[QualityFlag]:
-    step = _step(model, "identify_tendons")
+    step = find_step(model.steps, "identify_tendons")
     if step is None or step.params.get("status") == NOT_IDENTIFIED:
         return []
     topic = "/model/tendons"
@@ -197,7 +193,7 @@ def _tendon_flags(model: IdentifiedModel) -> list[QualityFlag]:
 
 
 def _velocity_chain_flags(model: IdentifiedModel) -> list[QualityFlag]:
-    vc, step = model.velocity_chain, _step(model, "identify_velocity_chain")
+    vc, step = model.velocity_chain, find_step(model.steps, "identify_velocity_chain")
     if vc is None or step is None:
         return []
     topic = "/model/velocity_chain"

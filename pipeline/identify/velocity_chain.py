@@ -39,6 +39,7 @@ from pipeline.data import (
     ProcessingStep,
     Trial,
     VelocityChainEstimate,
+    find_step,
 )
 from pipeline.identify.actuator import channel_lowpass, lowpass_response
 from pipeline.identify.model_choice import bic, choose_model
@@ -127,7 +128,8 @@ def as_reconstructed(kin: Kinematics, trial: Trial, name: str, f_hz: np.ndarray)
     fraction of the corner), else the Butterworth alone (1 without metadata)."""
     lowpass = channel_lowpass(trial, name)
     h = lowpass_response(f_hz, lowpass)
-    step = next((s.params for s in kin.steps if s.name == "anti_alias_compensation"), {})
+    found = find_step(kin.steps, "anti_alias_compensation")
+    step = found.params if found is not None else {}
     done = step.get("channels", {}) if step.get("enabled") else {}
     if lowpass is None or name not in done:
         return h

@@ -27,7 +27,15 @@ from collections.abc import Sequence
 import numpy as np
 
 from pipeline.config import ReconstructConfig
-from pipeline.data import FlagKind, IdentifiedModel, Kinematics, ProcessingStep, QualityFlag, Trial
+from pipeline.data import (
+    FlagKind,
+    IdentifiedModel,
+    Kinematics,
+    ProcessingStep,
+    QualityFlag,
+    Trial,
+    find_step,
+)
 from pipeline.reconstruct.signal_checks import GAIN_BAND_LO_HZ, BandGain, band_gain
 from pipeline.reconstruct.signals import fill_nan, lowpass_filtfilt, rms
 from pipeline.response import response_samples
@@ -297,7 +305,7 @@ def tendon_stiffness_check(
     or the day's ``k_h`` was not identified (the nominal one has no standard error)."""
     se = model.stderr.get("tendon_horizontal_stiffness_N_per_m")
     kh = float(model.tendon_horizontal_stiffness_N_per_m)
-    force_step = next((s for s in kin.steps if s.name == "control_force"), None)
+    force_step = find_step(kin.steps, "control_force")
     cells = list(force_step.params.get("channels", ())) if force_step is not None else []
     if (
         kin.actuator_disp_m is None

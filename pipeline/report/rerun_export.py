@@ -52,9 +52,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import os
 import re
-import uuid
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,7 +71,7 @@ from pipeline.data import (
     TrialResult,
     shown_control_force_N,
 )
-from pipeline.io import tmp_prefix
+from pipeline.io import atomic_target
 from pipeline.report.decimate import minmax_envelope
 from pipeline.report.layout import block_title, law_label
 
@@ -428,31 +426,23 @@ def _span_panels(spans: Sequence[_FlagSpan]) -> dict[str, list[str]]:
     return out
 
 
-def _tmp_path(path: Path) -> Path:
-    tail = f"{uuid.uuid4().hex}.tmp"
-    return path.with_name(tmp_prefix(path.name, len(tail)) + tail)
-
-
 @contextlib.contextmanager
 def _saved_to(
     rec: rr.RecordingStream, path: Path, blueprint: rrb.Blueprint, name: str
 ) -> Iterator[None]:
     """``rec`` saved, with ``blueprint`` and the recording name ``name``, to a temporary
-    file beside ``path`` while the block logs to it; then flushed, disconnected and
-    renamed to ``path``. On an error the stream is disconnected and the temporary file
-    removed: ``path`` is untouched."""
-    tmp = _tmp_path(path)
-    try:
-        rec.save(tmp, default_blueprint=blueprint)
-        rec.send_recording_name(name)
-        yield
-        rec.flush()
-        rec.disconnect()
-        os.replace(tmp, path)
-    except BaseException:
-        rec.disconnect()
-        tmp.unlink(missing_ok=True)
-        raise
+    file beside ``path`` while the block logs to it; then flushed, disconnected, and
+    fsync-ed and renamed to ``path`` as every output is (:func:`pipeline.io.atomic_target`).
+    On an error the stream is disconnected and the temporary file removed: ``path`` is
+    untouched."""
+    with atomic_target(path) as tmp:
+        try:
+            rec.save(tmp, default_blueprint=blueprint)
+            rec.send_recording_name(name)
+            yield
+            rec.flush()
+        finally:
+            rec.disconnect()
 
 
 def write_trial_rrd(

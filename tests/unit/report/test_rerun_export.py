@@ -265,6 +265,34 @@ def test_a_failed_recording_leaves_the_old_file_and_no_temporary(
     assert [p.name for p in tmp_path.iterdir()] == ["t.rrd"]
 
 
+def test_recordings_are_fsynced_before_they_replace_the_target(
+    tmp_path: Path, day_trials: dict[str, TrialResult], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A trial's and the day's recordings are written as every output is
+    (:func:`pipeline.io.atomic_target`): the whole file fsync-ed, then renamed, then its
+    folder fsync-ed, so a power loss cannot leave a named but empty recording."""
+    import os
+
+    from pipeline import io as pio
+
+    synced: list[str] = []
+    real_fsync = os.fsync
+
+    def fsync(fd: int) -> None:
+        name = os.readlink(f"/proc/self/fd/{fd}")
+        synced.append(Path(name).name if not os.path.isdir(name) else "<folder>")
+        real_fsync(fd)
+
+    monkeypatch.setattr(pio.os, "fsync", fsync)
+    tr = day_trials["2026-12-12_08_nr_lqr_quarter"]
+    path = write_trial_rrd(tmp_path / "t.rrd", tr, 10.0, 3)
+    write_day_rrd(tmp_path / "day.rrd", make_day_input().day)
+    files = [n for n in synced if n != "<folder>"]
+    assert len(files) == 2 and all(n.endswith(".tmp") for n in files), synced
+    assert synced.count("<folder>") == 2  # after each rename
+    assert path.stat().st_size > 0 and RrdReader(path).recordings()
+
+
 def test_day_rrd(tmp_path: Path) -> None:
     day = make_day_input().day
     path = write_day_rrd(tmp_path / "day.rrd", day)

@@ -2,9 +2,9 @@
 
 :func:`process` runs, for one raw day folder::
 
-    per trial (parallel)   ingest -> reconstruct          _ingest_and_reconstruct
-    day                    duplicate trial ids             _duplicate_failures
-    day                    identify (identification runs)  _identify
+    per trial (parallel)   ingest -> reconstruct          ingest_and_reconstruct
+    day                    duplicate trial ids             duplicate_failures
+    day                    identify (identification runs)  identify
     per trial (parallel)   resimulate -> parquet           _resimulate
     day (on a worker)      the pages' templates' code      jobs.start_templates
     per controlled trial   loop health (quiet-window       _loop_health
@@ -20,8 +20,8 @@
 
 Each phase returns what it made (a frozen record, or plain values); the trials that
 fail in a phase come back as its ``failed`` outcomes, and the others go on. The stage
-jobs and their cache keys are in :mod:`pipeline.run.jobs`, the manifest in
-:mod:`pipeline.run.manifest`.
+jobs and their cache keys are in :mod:`pipeline.run.jobs`, the first three phases in
+:mod:`pipeline.run.reconstruct_identify`, the manifest in :mod:`pipeline.run.manifest`.
 """
 
 from __future__ import annotations
@@ -37,35 +37,28 @@ from typing import TYPE_CHECKING, Any
 from pipeline.config import PipelineConfig
 from pipeline.data import (
     DayReportInput,
-    FlagKind,
     IdentifiedModel,
     LoopHealth,
     QualityFlag,
     SimulationResult,
     Trial,
-    TrialFlags,
     TrialMeta,
     TrialOutcome,
     TrialResult,
 )
-from pipeline.ingest.trial import read_trial_meta
 from pipeline.io import atomic_write_json, folder_syncs_deferred, to_jsonable
 from pipeline.physics.recorded_controller import shows_piston_force
 from pipeline.run.cache import StageCache, code_version, make_key
-from pipeline.run.executors import WRITE_FAULT_ERRNOS, Executor, SerialExecutor, raise_write_fault
-from pipeline.run.folders import CACHE_DIR, file_size, input_hash_records, input_hashes, stem
+from pipeline.run.executors import WRITE_FAULT_ERRNOS, Executor, raise_write_fault
+from pipeline.run.folders import CACHE_DIR, input_hash_records, input_hashes, stem
 from pipeline.run.jobs import (
     ReconstructedTrial,
-    ReconstructJob,
     ResimulateJob,
     RrdJob,
     executor_start,
     generated_templates,
-    identify_model,
     kinematics_key,
     loop_health_key,
-    read_and_reconstruct,
-    reconstruct_key,
     resimulate_and_write,
     resimulate_key,
     start_templates,
@@ -76,6 +69,15 @@ from pipeline.run.jobs import (
 )
 from pipeline.run.manifest import open_outputs, record_outputs, unchanged
 from pipeline.run.progress import progress_bar
+from pipeline.run.reconstruct_identify import (
+    DaySetting,
+    Identified,
+    Reconstructions,
+    duplicate_failures,
+    identify,
+    ingest_and_reconstruct,
+    outcome,
+)
 from pipeline.run.record_checks import (
     DuplicateId,
     duplicate_ids,
@@ -110,122 +112,9 @@ class DayRun:
     computed: dict[str, tuple[str, ...]]
 
 
-@dataclass(frozen=True)
-class _Day:
-    """The fixed setting of one day's run, shared by its phases."""
-
-    day_dir: Path
-    files: tuple[Path, ...]
-    out_dir: Path
-    cfg: PipelineConfig
-    ex: Executor
-    cache: StageCache
-    recorded: Mapping[str, Any]  # the previous run's output records ({} without cache)
-    bar: Any
-    by_stem: dict[str, Path]
-
-
-def outcome(path: Path, trial: Trial | None, status: str, error: str = "") -> TrialOutcome:
-    """What the run made of one raw file (the trial may be unreadable: None), with the
-    ingest's flags."""
-    return TrialOutcome(
-        stem=stem(path),
-        file=path.name,
-        trial_id=trial.meta.trial_id if trial is not None else "",
-        kind=trial.meta.kind if trial is not None else "",
-        law=trial.meta.control_law if trial is not None else "",
-        status=status,
-        flags=TrialFlags(trial.flags) if trial is not None else TrialFlags(),
-        error=error,
-    )
-
-
-# ------------------------------------------------------------- ingest + reconstruct
-
-
-@dataclass(frozen=True)
-class _Reconstructions:
-    trials: dict[str, ReconstructedTrial]  # stem -> trial and kinematics, of the files read
-    keys: dict[str, str]  # stem -> reconstruction key, of every file
-    failed: dict[str, TrialOutcome]
-    computed: tuple[str, ...]
-    seconds: dict[str, float]  # "ingest", "reconstruct": the trials' times summed, s
-    failed_meta: dict[str, TrialMeta]  # stem -> the trial record of a file ingest refused
-
-
-def _ingest_and_reconstruct(day: _Day, hashes: Mapping[str, str]) -> _Reconstructions:
-    """Every file read and reconstructed, the longest files first (load balance)."""
-    keys = {stem(p): reconstruct_key(day.cfg, p, hashes[p.name]) for p in day.files}
-    order = sorted(day.files, key=lambda p: (-file_size(p), p.name))
-    jobs = [ReconstructJob(p, day.cfg, day.cache.root, keys[stem(p)]) for p in order]
-    failed: dict[str, TrialOutcome] = {}
-    trials: dict[str, ReconstructedTrial] = {}
-    computed: list[str] = []
-    seconds = {"ingest": 0.0, "reconstruct": 0.0}
-    failed_meta: dict[str, TrialMeta] = {}
-    for p, res in zip(order, day.ex.map(read_and_reconstruct, jobs, day.bar.update), strict=True):
-        s = stem(p)
-        raise_write_fault(res)
-        if not res.ok or res.value is None:
-            failed[s] = outcome(p, None, "failed", res.error or "no result")
-            if (meta := read_trial_meta(p)) is not None:
-                failed_meta[s] = meta
-            log.error("%s: %s", p.name, res.error)
-            continue
-        reconstructed, was_computed, trial_s = res.value
-        seconds.update({k: seconds[k] + dt for k, dt in trial_s.items()})
-        trials[s] = reconstructed
-        if was_computed:
-            computed.append(s)
-        if reconstructed.kinematics is None:
-            failed[s] = outcome(p, reconstructed.trial, "failed", reconstructed.reconstruct_error)
-    return _Reconstructions(trials, keys, failed, tuple(computed), seconds, failed_meta)
-
-
-def _duplicate_failures(
-    day: _Day, recon: _Reconstructions, dup: dict[str, DuplicateId]
-) -> dict[str, TrialOutcome]:
-    """The files of a duplicate-id group after its first fail (unless failed already)."""
-    failed = {}
-    for s, d in dup.items():
-        if not d.first and s not in recon.failed:
-            failed[s] = outcome(day.by_stem[s], recon.trials[s].trial, "failed", str(d.flag))
-    return failed
-
-
-# ------------------------------------------------------------------------- identify
-
-
-@dataclass(frozen=True)
-class _Identified:
-    model: IdentifiedModel | None  # None: identification failed
-    frfs: dict[str, Any]
-    key: str
-    computed: bool
-    no_model: dict[str, QualityFlag]  # every trial's no_model flag, when it failed
-
-
-def _identify(
-    day: _Day, good: dict[str, ReconstructedTrial], reconstruct_keys: dict[str, str]
-) -> _Identified:
-    """The day's model from the good trials; when it fails every trial is flagged
-    ``no_model`` with the reason (its measured cells stand, the simulated ones are empty)."""
-    try:
-        ex = None if isinstance(day.ex, SerialExecutor) else day.ex  # the refits on workers
-        model, frfs, key, computed = identify_model(good, day.cfg, day.cache, reconstruct_keys, ex)
-    except Exception as exc:  # every trial then fails with the reason (not the disk)
-        if isinstance(exc, OSError) and exc.errno in WRITE_FAULT_ERRNOS:
-            raise
-        log.error("%s: identification failed: %s", day.day_dir.name, exc)
-        why = f"identification of the day failed: {type(exc).__name__}: {exc}; not re-simulated"
-        flag = QualityFlag(FlagKind.NO_MODEL, "/model/structure", detail=why)
-        return _Identified(None, {}, "", False, dict.fromkeys(good, flag))
-    return _Identified(model, frfs, key, computed, {})
-
-
 def _estimate_floors(
-    day: _Day,
-    recon: _Reconstructions,
+    day: DaySetting,
+    recon: Reconstructions,
     good: dict[str, ReconstructedTrial],
     failed: Mapping[str, TrialOutcome],
     model: IdentifiedModel,
@@ -263,10 +152,10 @@ _NOT_RESIMULATED = _Resimulated({}, {}, (), {})
 
 
 def _resimulate(
-    day: _Day,
+    day: DaySetting,
     good: dict[str, ReconstructedTrial],
     failed: Mapping[str, TrialOutcome],
-    ident: _Identified,
+    ident: Identified,
     reconstruct_keys: dict[str, str],
 ) -> _Resimulated:
     """Every good trial re-simulated with the day's model; its parquet files written
@@ -328,10 +217,10 @@ class _Health:
 
 
 def _loop_health(
-    day: _Day,
+    day: DaySetting,
     good: dict[str, ReconstructedTrial],
     failed: Mapping[str, TrialOutcome],
-    ident: _Identified,
+    ident: Identified,
     reconstruct_keys: dict[str, str],
 ) -> _Health:
     """Every good controlled trial's loop health (:mod:`pipeline.loop_health`); a trial
@@ -401,7 +290,7 @@ def stage_flags(
 
 
 def _final_outcomes(
-    day: _Day,
+    day: DaySetting,
     trials: dict[str, ReconstructedTrial],
     failed: Mapping[str, TrialOutcome],
     dup: dict[str, DuplicateId],
@@ -466,7 +355,7 @@ class _Products:
 
 
 def _start_report_simulations(
-    day: _Day, results: list[TrialResult], model: IdentifiedModel | None
+    day: DaySetting, results: list[TrialResult], model: IdentifiedModel | None
 ) -> None:
     """The report's independent simulations (the margin cost's groups, the equal-RMS
     LQR searches) started on the workers, to run while validation runs here; the
@@ -573,7 +462,10 @@ def _write_pages(
 
 
 def _render(
-    day: _Day, day_in: DayReportInput, rrd_jobs: Sequence[RrdJob], templates: TemplateCode | None
+    day: DaySetting,
+    day_in: DayReportInput,
+    rrd_jobs: Sequence[RrdJob],
+    templates: TemplateCode | None,
 ) -> tuple[list[str], dict[str, str]]:
     """The pages, with the Rerun recordings made in the workers meanwhile (unless
     serial: here). Returns ``(pages, errors of the recordings that failed by stem)``."""
@@ -590,7 +482,7 @@ def _render(
 
 
 def _report(
-    day: _Day,
+    day: DaySetting,
     products: _Products,
     outcomes: dict[str, TrialOutcome],
     results: list[TrialResult],
@@ -667,7 +559,7 @@ def _write_summary(out_dir: Path, day_in: DayReportInput) -> None:
     atomic_write_json(out_dir / "summary.json", summary)
 
 
-def _cache_used(recon: _Reconstructions, ident: _Identified, resim: _Resimulated) -> list[str]:
+def _cache_used(recon: Reconstructions, ident: Identified, resim: _Resimulated) -> list[str]:
     """The stage-cache entries (``<stage>/<key>``) this run's outputs came from (listed
     in the manifest: ``shaketable cache prune`` removes the others first)."""
     used = {f"reconstruct/{k}" for k in recon.keys.values()}
@@ -699,7 +591,7 @@ def process(
     day_key = make_key("day", code_version(), cfg.as_dict(), hashes, truth_hashes)
     previous = open_outputs(out_dir, use_cache)
     n = len(files)
-    day = _Day(
+    day = DaySetting(
         day_dir,
         tuple(files),
         out_dir,
@@ -712,16 +604,16 @@ def process(
     )
 
     t0 = time.perf_counter()
-    recon = _ingest_and_reconstruct(day, hashes)
+    recon = ingest_and_reconstruct(day, hashes)
     timings["ingest_reconstruct"] = time.perf_counter() - t0
     timings.update(recon.seconds)
     trials_read = {s: f.trial for s, f in recon.trials.items()}
     dup = duplicate_ids(trials_read)
-    failed = {**recon.failed, **_duplicate_failures(day, recon, dup)}
+    failed = {**recon.failed, **duplicate_failures(day, recon, dup)}
     good = {s: f for s, f in sorted(recon.trials.items()) if s not in failed}
 
     t0 = time.perf_counter()
-    ident = _identify(day, good, recon.keys)
+    ident = identify(day, good, recon.keys)
     ident = dataclasses.replace(ident, model=with_model_rig_flags(ident.model, trials_read))
     day.bar.update(1)
     timings["identify"] = time.perf_counter() - t0

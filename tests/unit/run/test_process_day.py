@@ -338,6 +338,46 @@ def test_killed_run_then_rerun_gives_the_same_reports(
 
 
 @pytest.mark.slow
+def test_a_failed_resimulation_keeps_no_loop_health(
+    processed_subset_day: DayResult, subset_day: Path, tmp_path: Path, monkeypatch: Any
+) -> None:
+    """The loop health is computed while the re-simulations run; a trial whose
+    re-simulation then fails has none in the day's outputs, nor in the manifest's cache
+    entries, as when it was computed after them; the others keep theirs."""
+    import pipeline.run.day as run_day
+
+    resimulate = run_day.resimulate_and_write
+
+    def failing(job: Any) -> Any:
+        if job.trial.stem == "04-el-centro-lqr":
+            raise RuntimeError("the re-simulation broke")
+        return resimulate(job)
+
+    monkeypatch.setattr(run_day, "resimulate_and_write", failing)
+    out = tmp_path / "out"
+    shutil.copytree(processed_subset_day.out_dir / ".cache", out / ".cache")  # the stages
+    code = main(["-q", "run", str(subset_day), "--out", str(out), "--no-progress", "--jobs", "1"])
+    assert code == EXIT_TRIALS_FAILED
+    ref_dir = processed_subset_day.out_dir
+    ref = {t["stem"]: t for t in json.loads((ref_dir / "summary.json").read_text())["trials"]}
+    got = {t["stem"]: t for t in json.loads((out / "summary.json").read_text())["trials"]}
+    broken = got["04-el-centro-lqr"]
+    assert broken["status"] == "failed"
+    assert broken["error"] == "re-simulation failed: RuntimeError: the re-simulation broke"
+    assert ref["04-el-centro-lqr"]["loop_health"] and not broken.get("loop_health")
+    assert any(f.startswith("low_margin") for f in ref["04-el-centro-lqr"]["flags"])
+    assert not any(f.startswith("low_margin") for f in broken["flags"])  # its loop's flags
+    for s in ("05-el-centro-mbb3", "12-el-centro-lqr-r2"):
+        assert got[s]["loop_health"] == ref[s]["loop_health"] and got[s]["loop_health"]
+
+    def loop_entries(folder: Path) -> set[str]:
+        cache = json.loads((folder / MANIFEST).read_text())["cache"]
+        return {c for c in cache if c.startswith("loop_health/")}
+
+    assert len(loop_entries(ref_dir)) == 3 and len(loop_entries(out)) == 2
+    assert loop_entries(out) < loop_entries(ref_dir)
+
+
 def test_bad_trials_are_listed_the_good_ones_reported(
     processed_day: DayResult, committed_day: Path, tmp_path: Path
 ) -> None:

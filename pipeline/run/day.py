@@ -5,11 +5,10 @@
     per trial (parallel)   ingest -> reconstruct          ingest_and_reconstruct
     day                    duplicate trial ids             duplicate_failures
     day                    identify (identification runs)  identify
-    per trial (parallel)   resimulate -> parquet           _start_resimulations
+    per trial (parallel)   resimulate -> parquet           _resimulate
     day (on a worker)      the pages' templates' code      jobs.start_templates
-    per controlled trial   loop health (quiet-window       _loop_health, while the
-                           force, margins; flags)          workers re-simulate
-    per trial              the re-simulations waited for   _resimulated
+    per controlled trial   loop health (quiet-window       _loop_health
+                           force, margins; flags)
     day (on the workers)   the report's simulations        _start_report_simulations
                            started (margin cost, equal RMS)
     day                    validation against truth/       _validate
@@ -106,8 +105,7 @@ class DayRun:
     ``computed`` names, per stage (``reconstruct`` = ingest + reconstruct, ``identify``,
     ``resimulate``, ``loop_health``), what this run computed rather than took from the
     cache. ``timings_s``: the phases' wall times (s), and ``ingest``, ``reconstruct``
-    summed over the trials (in the workers with ``--jobs N``); ``loop_health`` runs while
-    the workers re-simulate, and ``resimulate`` is that phase's wall time without it.
+    summed over the trials (in the workers with ``--jobs N``).
     """
 
     timings_s: dict[str, float]
@@ -153,25 +151,15 @@ class _Resimulated:
 _NOT_RESIMULATED = _Resimulated({}, {}, (), {})
 
 
-@dataclass(frozen=True)
-class _ResimulationsStarted:
-    """The good trials' re-simulations, started on the workers (:func:`_start_resimulations`)."""
-
-    stems: list[str]
-    out_keys: dict[str, str]  # output rel path -> the key it is made from
-    pending: Pending
-
-
-def _start_resimulations(
+def _resimulate(
     day: DaySetting,
     good: dict[str, ReconstructedTrial],
     failed: Mapping[str, TrialOutcome],
     ident: Identified,
     reconstruct_keys: dict[str, str],
-) -> _ResimulationsStarted:
-    """Every good trial's re-simulation with the day's model started (serially: run when
-    :func:`_resimulated` asks); its parquet files written unless they are as the
-    previous run wrote them from the same keys."""
+) -> _Resimulated:
+    """Every good trial re-simulated with the day's model; its parquet files written
+    unless they are as the previous run wrote them from the same keys."""
     assert ident.model is not None
     stems = [s for s in good if s not in failed]
     from pipeline.resimulate import day_model_draws
@@ -201,18 +189,10 @@ def _start_resimulations(
                 drawn_models=drawn,
             )
         )
-    return _ResimulationsStarted(stems, out_keys, day.ex.start(resimulate_and_write, jobs))
-
-
-def _resimulated(
-    day: DaySetting, started: _ResimulationsStarted, good: dict[str, ReconstructedTrial]
-) -> _Resimulated:
-    """The re-simulations :func:`_start_resimulations` started, waited for."""
     sims: dict[str, SimulationResult] = {}
     computed: list[str] = []
     now_failed: dict[str, TrialOutcome] = {}
-    results = started.pending.results(day.bar.update)
-    for s, res in zip(started.stems, results, strict=True):
+    for s, res in zip(stems, day.ex.map(resimulate_and_write, jobs, day.bar.update), strict=True):
         raise_write_fault(res)
         if res.ok and res.value is not None:
             sims[s], was_computed = res.value
@@ -223,7 +203,7 @@ def _resimulated(
                 day.by_stem[s], good[s].trial, "failed", f"re-simulation failed: {res.error}"
             )
             log.error("%s: re-simulation failed: %s", s, res.error)
-    return _Resimulated(sims, started.out_keys, tuple(computed), now_failed)
+    return _Resimulated(sims, out_keys, tuple(computed), now_failed)
 
 
 # ---------------------------------------------------------------------- loop health
@@ -233,16 +213,7 @@ def _resimulated(
 class _Health:
     health: dict[str, LoopHealth]  # stem -> loop health, of the controlled trials
     computed: tuple[str, ...]
-    keys: dict[str, str] = dataclasses.field(default_factory=dict)  # stem -> its cache key
-
-    def without(self, stems: Mapping[str, Any]) -> _Health:
-        """The loop healths of the trials not in ``stems`` (those whose re-simulation
-        failed: the day then has none of theirs, as if never computed)."""
-        return _Health(
-            {s: h for s, h in self.health.items() if s not in stems},
-            tuple(s for s in self.computed if s not in stems),
-            {s: k for s, k in self.keys.items() if s not in stems},
-        )
+    keys: tuple[str, ...] = ()  # the cache keys of the loop healths
 
 
 def _loop_health(
@@ -257,7 +228,7 @@ def _loop_health(
     assert ident.model is not None
     health: dict[str, LoopHealth] = {}
     computed: list[str] = []
-    keys: dict[str, str] = {}
+    keys: list[str] = []
     for s, reconstructed in good.items():
         if (
             s in failed
@@ -273,12 +244,12 @@ def _loop_health(
                 raise
             log.error("%s: loop health failed: %s: %s", s, type(exc).__name__, exc)
             continue
-        keys[s] = key
+        keys.append(key)
         if h is not None:
             health[s] = h
         if was_computed:
             computed.append(s)
-    return _Health(health, tuple(computed), keys)
+    return _Health(health, tuple(computed), tuple(keys))
 
 
 # ------------------------------------------------------------------------- outcomes
@@ -648,21 +619,19 @@ def process(
     timings["identify"] = time.perf_counter() - t0
 
     resim = _NOT_RESIMULATED
-    health = _Health({}, ())
     if ident.model is None:
         write_measured_only(out_dir, {s: f for s, f in good.items() if s not in failed})
-        templates = start_templates(day.ex)  # on the workers while this process works alone
     else:
         t0 = time.perf_counter()
         failed.update(_estimate_floors(day, recon, good, failed, ident.model))
-        started = _start_resimulations(day, good, failed, ident, recon.keys)
-        templates = start_templates(day.ex)  # after them, on the first worker they free
-        t1 = time.perf_counter()
-        health = _loop_health(day, good, failed, ident, recon.keys)  # while they run
-        timings["loop_health"] = time.perf_counter() - t1
-        resim = _resimulated(day, started, good)
-        health = health.without(resim.failed)
-        timings["resimulate"] = time.perf_counter() - t0 - timings["loop_health"]
+        resim = _resimulate(day, good, failed, ident, recon.keys)
+        timings["resimulate"] = time.perf_counter() - t0
+    templates = start_templates(day.ex)  # on the workers while this process works alone
+    health = _Health({}, ())
+    if ident.model is not None:
+        t0 = time.perf_counter()
+        health = _loop_health(day, good, {**failed, **resim.failed}, ident, recon.keys)
+        timings["loop_health"] = time.perf_counter() - t0
     outcomes = _final_outcomes(
         day, recon.trials, {**failed, **resim.failed}, dup, resim.sims, health.health, ident.model
     )
@@ -702,7 +671,7 @@ def process(
         source_key=source_key,
         day_key=day_key,
         cache_entries=sorted(
-            [*_cache_used(recon, ident, resim), *(f"loop_health/{k}" for k in health.keys.values())]
+            [*_cache_used(recon, ident, resim), *(f"loop_health/{k}" for k in health.keys)]
         ),
         inputs=input_hash_records(day_dir, files),
     )

@@ -4,11 +4,11 @@ Per trial, in the workers (a top-level function of one frozen, picklable job eac
 :func:`read_and_reconstruct` (ingest + reconstruct: a :class:`ReconstructedTrial`),
 :func:`resimulate_and_write` (re-simulate, and write the trial's parquet files),
 :func:`write_rrd` (the trial's Rerun recording). For the day, in the main process:
-:func:`identify_model`, then per controlled trial :func:`trial_loop_health` (while the
-workers re-simulate; fast: the margins of a small loop). Every cache key holds the code
-version (:func:`pipeline.run.cache.code_version`), the stage's config and the keys of
-the stage outputs it consumes, so a changed trial re-runs only its own stages (and, for
-an identification run, identification and every re-simulation).
+:func:`identify_model`, then per controlled trial :func:`trial_loop_health` (fast: the
+margins of a small loop). Every cache key holds the code version
+(:func:`pipeline.run.cache.code_version`), the stage's config and the keys of the stage
+outputs it consumes, so a changed trial re-runs only its own stages (and, for an
+identification run, identification and every re-simulation).
 """
 
 from __future__ import annotations
@@ -427,9 +427,9 @@ def trial_loop_health(
 
 def start_templates(ex: Executor) -> Pending | None:
     """The day pages' templates' code generated on a worker
-    (:func:`pipeline.report.html.template_code`), started behind the re-simulations, for
-    the first worker they free while the main process computes the loop health; None
-    serially (the report compiles the templates itself, as it would)."""
+    (:func:`pipeline.report.html.template_code`), started where the workers wait for
+    the main process (its loop health and validation); None serially (the report
+    compiles the templates itself, as it would)."""
     if ex.name == "serial":
         return None
     from pipeline.report.html import DAY_TEMPLATES, template_code

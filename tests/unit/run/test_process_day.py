@@ -341,9 +341,9 @@ def test_killed_run_then_rerun_gives_the_same_reports(
 def test_a_failed_resimulation_keeps_no_loop_health(
     processed_subset_day: DayResult, subset_day: Path, tmp_path: Path, monkeypatch: Any
 ) -> None:
-    """The loop health is computed while the re-simulations run; a trial whose
-    re-simulation then fails has none in the day's outputs, nor in the manifest's cache
-    entries, as when it was computed after them; the others keep theirs."""
+    """A trial whose re-simulation fails has no loop health in the day's outputs (nor its
+    loop's flags), nor in the manifest's cache entries, wherever the loop health is
+    computed; the others keep theirs."""
     import pipeline.run.day as run_day
 
     resimulate = run_day.resimulate_and_write

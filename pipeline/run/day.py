@@ -45,6 +45,7 @@ from pipeline.data import (
     TrialMeta,
     TrialOutcome,
     TrialResult,
+    find_step,
 )
 from pipeline.io import atomic_write_json, folder_syncs_deferred, to_jsonable
 from pipeline.physics.recorded_controller import shows_piston_force
@@ -263,7 +264,7 @@ def _model_flags_of(trial: Trial, model: IdentifiedModel | None) -> tuple[Qualit
     if model is None or trial.stem not in model.source_trials:
         return ()
     here = ("/model/structure", "/model/velocity_chain")
-    act = next((st for st in model.steps if st.name == "identify_actuator"), None)
+    act = find_step(model.steps, "identify_actuator")
     has_actuator_run = act is not None and "source" in act.params
     if trial.meta.kind == "identification":
         return tuple(f for f in model.flags if f.topic in here or not has_actuator_run)

@@ -43,8 +43,8 @@ under ``/trials/<stem>/exp/floor<n>/rel_disp_cm`` and ``/trials/<stem>/sim/...``
 under ``/trials/<stem>/exp/control_force_kN``, all on the same ``time`` timeline (time
 in trial), with one plot per excitation block.
 
-Files are written atomically: recorded to a temporary file in the target's folder,
-which then replaces the target.
+Files are written as every output is (:func:`pipeline.io.atomic_target`): recorded to
+a temporary file in the target's folder, which is fsync-ed and then replaces the target.
 """
 
 from __future__ import annotations

@@ -375,9 +375,8 @@ def _write_table(path: Path, columns: Any, obj: Any) -> None:
     """The table of ``columns(obj)`` (the column arrays of the table, in order) to
     ``path``, in row groups of at most :data:`PARQUET_CHUNK_ROWS` rows built straight
     from the arrays (:func:`pipeline.io.atomic_write_parquet_columns`: no frame of the
-    table, one row group's columns copied at a time; the file reads back as the frame
-    of the columns as doubles). Every column is written as
-    double (the arrays are held in single precision, :data:`pipeline.data.SAMPLE_DTYPE`)."""
+    table, one row group's columns copied at a time). Every column is written as double
+    (the arrays are held in single precision, :data:`pipeline.data.SAMPLE_DTYPE`)."""
     import numpy as np
 
     atomic_write_parquet_columns(

@@ -27,13 +27,9 @@ from pipeline.run.cache import StageCache
 from pipeline.run.day import duplicate_ids
 from pipeline.run.executors import Executor
 from pipeline.run.folders import CACHE_DIR, absolute, day_files, stem
-from pipeline.run.jobs import (
-    ReconstructedTrial,
-    ReconstructJob,
-    identify_model,
-    read_and_reconstruct,
-    reconstruct_key,
-)
+from pipeline.run.jobs import identify_model
+from pipeline.run.progress import progress_bar
+from pipeline.run.reconstruct_identify import DaySetting, ingest_and_reconstruct
 
 log = logging.getLogger(__name__)
 
@@ -91,18 +87,17 @@ def day_model_and_records(
     files = day_files(day)
     out = out_dir if out_dir is not None else Path("reports") / day.name
     cache = StageCache(absolute(cache_dir if cache_dir is not None else out / CACHE_DIR))
-    keys = {stem(p): reconstruct_key(cfg, p, sha256_file(p)) for p in files}
-    jobs = [ReconstructJob(p, cfg, cache.root, keys[stem(p)]) for p in files]
-    recon_trials: dict[str, ReconstructedTrial] = {}
-    for p, res in zip(files, ex.map(read_and_reconstruct, jobs), strict=True):
-        if res.ok and res.value is not None and res.value[0].kinematics is not None:
-            recon_trials[stem(p)] = res.value[0]
-        else:
-            why = res.error if not res.ok else res.value[0].reconstruct_error if res.value else ""
-            log.warning("%s: left out of the sweep: %s", p.name, why)
+    setting = DaySetting(day, tuple(files), out, cfg, ex, cache, {},
+                         progress_bar(False, 0, ""), {stem(p): p for p in files})  # fmt: skip
+    recon = ingest_and_reconstruct(setting, {p.name: sha256_file(p) for p in files})
+    for failed in recon.failed.values():
+        log.warning("%s: left out of the sweep: %s", failed.file, failed.error)
+    recon_trials = {  # in the files' order
+        stem(p): recon.trials[stem(p)] for p in files if stem(p) not in recon.failed
+    }
     dup = duplicate_ids({s: f.trial for s, f in recon_trials.items()})
     recon_trials = {s: f for s, f in recon_trials.items() if s not in dup or dup[s].first}
-    model, _, _, _ = identify_model(recon_trials, cfg, cache, keys)
+    model, _, _, _ = identify_model(recon_trials, cfg, cache, recon.keys)
     records: dict[str, Any] = {}
     k_cmd, chain = 0.0, DEFAULT_VELOCITY_CHAIN
     formulations: dict[str, str] = {}  # formulation -> a trial recording it
